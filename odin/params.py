@@ -1,0 +1,338 @@
+"""Parameters as frozen dataclasses, their validation, and the presets.
+
+Units: SI throughout. Masses in kg, inertias in kg m^2, linear damping d_l in kg/s, yaw damping
+d_r in kg m^2/s, forces in N, moments in N m, angles in rad, times in s.
+
+Field names are the element names of the generated functions' inputs (generated/manifest.json),
+so the mapping to the vectors the compiled code takes is by name, never by position.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from dataclasses import dataclass, field
+
+
+class ParameterError(ValueError):
+    """A parameter violates a condition of the design; the message names it and the numbers."""
+
+
+class LoadOutsideBoundsWarning(UserWarning):
+    """A true load lies outside the bounds (8) the observers assume: a robustness experiment."""
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """ODIN vehicle, Section 2.1 and Section 6."""
+    m_RB: float = 125.0   #: rigid-body mass, kg
+    m_A: float = 62.5     #: added mass, kg
+    J_RB: float = 8.0     #: rigid-body yaw inertia, kg m^2
+    J_A: float = 4.0      #: added yaw inertia, kg m^2
+    d_l: float = 468.0    #: surge and sway damping, kg/s (Section 6 prints m/s^2)
+    d_r: float = 30.0     #: yaw damping, kg m^2/s
+
+    @property
+    def m(self):
+        """m = m_RB + m_A, kg."""
+        return self.m_RB + self.m_A
+
+    @property
+    def J(self):
+        """J = J_RB + J_A, kg m^2."""
+        return self.J_RB + self.J_A
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Bounds (8) on the earth-fixed loads: tau_Eu, tau_Ev in N, tau_Er in N m."""
+    tau_Eu_min: float
+    tau_Eu_max: float
+    tau_Ev_min: float
+    tau_Ev_max: float
+    tau_Er_min: float
+    tau_Er_max: float
+
+    @classmethod
+    def section6(cls, v: Vehicle):
+        """Section 6: tau_Eu in (0.5, 1.5) m, tau_Ev in (0.2, 0.8) m, tau_Er in (0.5, 1.5) J."""
+        return cls(0.5 * v.m, 1.5 * v.m, 0.2 * v.m, 0.8 * v.m, 0.5 * v.J, 1.5 * v.J)
+
+    def tau_El_max(self):
+        """tau_El^max of condition (10): componentwise max(|min|, |max|), N."""
+        return (max(abs(self.tau_Eu_min), abs(self.tau_Eu_max)),
+                max(abs(self.tau_Ev_min), abs(self.tau_Ev_max)))
+
+
+@dataclass(frozen=True)
+class Loads:
+    """True constant earth-fixed loads tau_E of Assumption 2.1 / Eq. (7) that the plant feels."""
+    tau_Eu: float  #: N
+    tau_Ev: float  #: N
+    tau_Er: float  #: N m
+
+    @classmethod
+    def section6(cls, b: Bounds):
+        """Section 6: each component (min + max)/3."""
+        return cls((b.tau_Eu_min + b.tau_Eu_max) / 3, (b.tau_Ev_min + b.tau_Ev_max) / 3,
+                   (b.tau_Er_min + b.tau_Er_max) / 3)
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Control and observer gains (dimensionless unless noted).
+
+    K1 = diag(k11, k12), 1/s (29). K2 = diag(k21, k22), N: the gain applied in tau_u* (39),
+    K2 = beta_u1 K2bar. k3, 1/s (57). k4, kg m^2/s (64); tau_r* applies beta_r1 k4 (65).
+    kEl1, kEl2, kEr: observers (24), state feedback. k1El*, k2El*, k1Er, k2Er: observers (69),
+    output feedback. Defaults: Section 6 (kEl*, kEr, which the paper does not give for its
+    output-feedback run, are set to 5 like K_1El, K_2El)."""
+    beta_u1: float = 2.0
+    beta_r1: float = 2.0
+    k11: float = 0.5
+    k12: float = 0.5
+    k21: float = 1.0
+    k22: float = 1.0
+    k3: float = 4.0
+    k4: float = 8.0
+    kEl1: float = 5.0
+    kEl2: float = 5.0
+    kEr: float = 5.0
+    k1El1: float = 5.0
+    k1El2: float = 5.0
+    k2El1: float = 5.0
+    k2El2: float = 5.0
+    k1Er: float = 5.0
+    k2Er: float = 5.0
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Lyapunov weights rho1 (33), rho2 (54), rho3 (61). They change no control, only the values
+    of V1..V4 and the cost integrand W. The paper gives no values; 1 is this project's choice."""
+    rho1: float = 1.0
+    rho2: float = 1.0
+    rho3: float = 1.0
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Reference model (9) and its inputs.
+
+    tau_ud0 is the initial surge force, N. tau_ud_steps are (time s, new command N) pairs: at each
+    time the command of a third-order prefilter with poles at -omega_ud (1/s) changes, so tau_ud
+    moves smoothly and twice differentiably (Control Objective 2.1). tau_rd_steps are
+    (time s, value N m) pairs of the piecewise-constant yaw reference moment, the first at t = 0.
+    Defaults: Section 6, tau_ud = 10 m constant, tau_rd = 0 until 12 s, 1.33 J after."""
+    tau_ud0: float
+    tau_rd_steps: tuple
+    tau_ud_steps: tuple = ()
+    omega_ud: float = 1.0
+    eta_d0: tuple = (0.0, 0.0, 0.0)  #: (x_d m, y_d m, psi_d rad)
+    nu_d0: tuple = (0.0, 0.0, 0.0)   #: (u_d m/s, v_d m/s, r_d rad/s)
+
+    @classmethod
+    def section6(cls, v: Vehicle):
+        return cls(tau_ud0=10.0 * v.m, tau_rd_steps=((0.0, 0.0), (12.0, 1.33 * v.J)))
+
+    def tau_ud_values(self):
+        """Every value tau_ud passes through the ends of: the initial one and each command."""
+        return (self.tau_ud0,) + tuple(c for _, c in self.tau_ud_steps)
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial conditions. eta0 = (x m, y m, psi rad), nu0 = (u m/s, v m/s, r rad/s).
+
+    observer_init: 'centre' chooses xi(0) so that every estimate starts at the centre of its
+    bounds (the argument of sigma is 0); 'zero' takes xi(0) = 0. Xhat2_0 (m/s, earth-fixed) and
+    r_hat0 (rad/s) start the output-feedback state observer (69)."""
+    eta0: tuple = (-5.0, 5.0, 0.5)
+    nu0: tuple = (0.0, 0.0, 0.0)
+    observer_init: str = "centre"
+    Xhat2_0: tuple = (0.0, 0.0)
+    r_hat0: float = 0.0
+
+
+OBSERVER_INIT = ("centre", "zero")
+FEEDBACK = ("of", "sf")
+
+
+@dataclass(frozen=True)
+class Solver:
+    """Integration and output options. feedback: 'of' output feedback (Section 5, the paper's
+    experiment), 'sf' state feedback (Section 4). sigma: saturation function of Definition 3.1
+    (a folder of generated/). t_final and dt in s."""
+    t_final: float = 60.0
+    dt: float = 0.05
+    rtol: float = 1e-10
+    atol: float = 1e-10
+    feedback: str = "of"
+    sigma: str = "tanh"
+    max_num_steps: int = 100000
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a simulation needs. The defaults are the Section 6 experiment."""
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    bounds: Bounds = None
+    loads: Loads = None
+    gains: Gains = field(default_factory=Gains)
+    weights: Weights = field(default_factory=Weights)
+    reference: Reference = None
+    initial: Initial = field(default_factory=Initial)
+    solver: Solver = field(default_factory=Solver)
+
+    def __post_init__(self):
+        # Section 6 quantities that scale with the vehicle are filled from it, once, here.
+        if self.bounds is None:
+            object.__setattr__(self, "bounds", Bounds.section6(self.vehicle))
+        if self.loads is None:
+            object.__setattr__(self, "loads", Loads.section6(self.bounds))
+        if self.reference is None:
+            object.__setattr__(self, "reference", Reference.section6(self.vehicle))
+
+    def replace(self, **groups):
+        """A copy with whole groups or fields of groups replaced:
+        ``s.replace(gains={'k21': 500.0})``."""
+        new = {}
+        for g, val in groups.items():
+            cur = getattr(self, g)
+            new[g] = dataclasses.replace(cur, **val) if isinstance(val, dict) else val
+        return dataclasses.replace(self, **new)
+
+    def named_values(self):
+        """Every scalar parameter by the element name the generated functions use."""
+        out = {}
+        for g in (self.vehicle, self.bounds, self.gains, self.weights, self.loads):
+            out.update(dataclasses.asdict(g))
+        return out
+
+    def as_dict(self):
+        return {f.name: dataclasses.asdict(getattr(self, f.name))
+                for f in dataclasses.fields(self)}
+
+
+def _gain_condition_47(s: Scenario):
+    g, b = s.gains, s.bounds
+    eu, ev = b.tau_El_max()
+    lhs = math.hypot(g.k21 + eu, g.k22 + ev)
+    rhs = min(abs(t) for t in s.reference.tau_ud_values())
+    return lhs, rhs, eu, ev
+
+
+def condition_10(s: Scenario):
+    """Condition (10): |tau_ud| >= ||tau_El^max|| + varpi0 with varpi0 > 0, for every value the
+    tau_ud schedule passes through. Returns (|tau_ud| smallest, ||tau_El^max||, margin)."""
+    eu, ev = s.bounds.tau_El_max()
+    n = math.hypot(eu, ev)
+    t = min(abs(x) for x in s.reference.tau_ud_values())
+    return t, n, t - n
+
+
+def condition_47(s: Scenario):
+    """Condition (47): ||(k21 + max|tau_Eu|, k22 + max|tau_Ev|)|| < |tau_ud| - varpi0,
+    varpi0 > 0. Returns (left side, |tau_ud| smallest, margin)."""
+    lhs, rhs, _, _ = _gain_condition_47(s)
+    return lhs, rhs, rhs - lhs
+
+
+def validate(s: Scenario):
+    """Check every condition the design needs before any simulation; raise ParameterError
+    naming the condition and printing both sides. A true load outside its bounds only warns."""
+    v = s.vehicle
+    for name in ("m_RB", "m_A", "J_RB", "J_A", "d_l", "d_r"):
+        val = getattr(v, name)
+        if not (math.isfinite(val) and val > 0):
+            raise ParameterError(f"vehicle.{name} must be positive and finite: got {val}")
+    b = s.bounds
+    for comp in ("Eu", "Ev", "Er"):
+        lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ParameterError(f"bounds (8): tau_{comp}_min < tau_{comp}_max fails: "
+                                 f"{lo} >= {hi}")
+    g = s.gains
+    for name, val in dataclasses.asdict(g).items():
+        if not (math.isfinite(val) and val > 0):
+            raise ParameterError(f"gains.{name} must be positive and finite: got {val}")
+    for name in ("beta_u1", "beta_r1"):
+        if getattr(g, name) < 2:
+            raise ParameterError(f"Lemma 3.3 needs {name} >= 2: got {getattr(g, name)}")
+    for name, val in dataclasses.asdict(s.weights).items():
+        if not (math.isfinite(val) and val > 0):
+            raise ParameterError(f"weights.{name} must be positive and finite: got {val}")
+    ref = s.reference
+    signs = {math.copysign(1.0, t) for t in ref.tau_ud_values()}
+    if len(signs) > 1 or 0.0 in ref.tau_ud_values():
+        raise ParameterError("condition (10) fails: tau_ud changes sign or is zero along the "
+                             f"schedule {ref.tau_ud_values()}")
+    t, n, margin = condition_10(s)
+    if margin <= 0:
+        raise ParameterError(f"condition (10) fails: |tau_ud| = {t:.6g} N is not > "
+                             f"||tau_El^max|| = {n:.6g} N (varpi0 must be > 0)")
+    lhs, rhs, margin = condition_47(s)
+    if margin <= 0:
+        eu, ev = b.tau_El_max()
+        raise ParameterError(f"condition (47) fails: ||(k21 + {eu:.6g}, k22 + {ev:.6g})|| = "
+                             f"{lhs:.6g} N >= |tau_ud| - varpi0 with |tau_ud| = {rhs:.6g} N "
+                             f"(k21 = {g.k21:.6g}, k22 = {g.k22:.6g})")
+    if not (ref.omega_ud > 0 and math.isfinite(ref.omega_ud)):
+        raise ParameterError(f"reference.omega_ud must be positive: got {ref.omega_ud}")
+    _check_steps("reference.tau_rd_steps", ref.tau_rd_steps, first_at_zero=True)
+    _check_steps("reference.tau_ud_steps", ref.tau_ud_steps, first_at_zero=False)
+    i = s.initial
+    if i.observer_init not in OBSERVER_INIT:
+        raise ParameterError(f"initial.observer_init must be one of {OBSERVER_INIT}: "
+                             f"got {i.observer_init!r}")
+    for name, n_el in (("eta0", 3), ("nu0", 3), ("Xhat2_0", 2)):
+        val = getattr(i, name)
+        if len(val) != n_el or not all(math.isfinite(x) for x in val):
+            raise ParameterError(f"initial.{name} must be {n_el} finite numbers: got {val}")
+    so = s.solver
+    if so.feedback not in FEEDBACK:
+        raise ParameterError(f"solver.feedback must be one of {FEEDBACK}: got {so.feedback!r}")
+    for name in ("t_final", "dt", "rtol", "atol"):
+        val = getattr(so, name)
+        if not (math.isfinite(val) and val > 0):
+            raise ParameterError(f"solver.{name} must be positive and finite: got {val}")
+    if so.dt > so.t_final:
+        raise ParameterError(f"solver.dt = {so.dt} s exceeds solver.t_final = {so.t_final} s")
+    L = s.loads
+    for comp in ("Eu", "Ev", "Er"):
+        lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
+        val = getattr(L, f"tau_{comp}")
+        if not lo < val < hi:
+            warnings.warn(f"true load tau_{comp} = {val:.6g} lies outside the bounds (8) "
+                          f"({lo:.6g}, {hi:.6g}): the observers' guarantees do not apply",
+                          LoadOutsideBoundsWarning, stacklevel=2)
+    return s
+
+
+def _check_steps(name, steps, first_at_zero):
+    times = [t for t, _ in steps]
+    if first_at_zero and (not steps or times[0] != 0.0):
+        raise ParameterError(f"{name} must start with a step at t = 0: got {steps}")
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise ParameterError(f"{name} times must increase strictly: got {times}")
+    if any(not math.isfinite(t) or t < 0 for t in times):
+        raise ParameterError(f"{name} times must be finite and >= 0: got {times}")
+
+
+def section6(**solver):
+    """The Section 6 experiment exactly as printed (output feedback, the paper's gains)."""
+    return Scenario(solver=Solver(**solver))
+
+
+# A gain set that satisfies (47) and brings every tracking error below 1e-3 within 60 s.
+# K2 is the force that corrects the velocity error: with the paper's K2 = I (at most 1 N against
+# d_l = 468 kg/s) the position error decays with a time constant of ~1000 s; K2 = 600 I makes
+# it ~3 s. Chosen by simulation (docs in README).
+FAST_GAINS = Gains(k11=0.5, k12=0.5, k21=600.0, k22=600.0, k3=4.0, k4=8.0)
+
+
+def fast(**solver):
+    return Scenario(gains=FAST_GAINS, solver=Solver(**solver))
+
+
+PRESETS = {"paper": section6, "fast": fast}
