@@ -1,0 +1,127 @@
+"""Scenario files: TOML that can set any parameter of odin.params.Scenario.
+
+Layout: an optional top-level ``preset`` (``"paper"`` by default, or ``"fast"``) gives the
+starting values; then tables named like the Scenario groups override single fields:
+
+    preset = "paper"
+    [gains]
+    k21 = 600.0
+    [solver]
+    t_final = 90.0
+
+Bounds, loads and the reference are numbers: changing the vehicle does not rescale them.
+An unknown table or key, or a value of the wrong type, is an error naming the key and the file.
+"""
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+
+from . import params
+
+
+class ScenarioFileError(ValueError):
+    """A scenario file is unreadable, has an unknown key, or a value of the wrong type."""
+
+
+_GROUPS = {f.name: f for f in dataclasses.fields(params.Scenario)}
+_GROUP_TYPES = {"vehicle": params.Vehicle, "bounds": params.Bounds, "loads": params.Loads,
+                "gains": params.Gains, "weights": params.Weights,
+                "reference": params.Reference, "initial": params.Initial,
+                "solver": params.Solver}
+# shapes of the non-scalar fields: fixed-length tuples or lists of (time, value) pairs
+_TUPLES = {("reference", "eta_d0"): 3, ("reference", "nu_d0"): 3, ("initial", "eta0"): 3,
+           ("initial", "nu0"): 3, ("initial", "Xhat2_0"): 2}
+_STEPS = {("reference", "tau_rd_steps"), ("reference", "tau_ud_steps")}
+
+
+def _is_number(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _convert(path, group, key, value, default):
+    where = f"{path}: [{group}] {key}"
+    if (group, key) in _TUPLES:
+        n = _TUPLES[(group, key)]
+        if not (isinstance(value, list) and len(value) == n and all(map(_is_number, value))):
+            raise ScenarioFileError(f"{where} must be a list of {n} numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+    if (group, key) in _STEPS:
+        ok = isinstance(value, list) and all(
+            isinstance(s, list) and len(s) == 2 and all(map(_is_number, s)) for s in value)
+        if not ok:
+            raise ScenarioFileError(f"{where} must be a list of [time, value] pairs, "
+                                    f"got {value!r}")
+        return tuple((float(a), float(b)) for a, b in value)
+    if isinstance(default, bool):
+        raise AssertionError("no boolean parameters")
+    if isinstance(default, int) and not isinstance(default, bool) and key == "max_num_steps":
+        if not (isinstance(value, int) and not isinstance(value, bool)):
+            raise ScenarioFileError(f"{where} must be an integer, got {value!r}")
+        return value
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ScenarioFileError(f"{where} must be a string, got {value!r}")
+        return value
+    if not _is_number(value):
+        raise ScenarioFileError(f"{where} must be a number, got {value!r}")
+    return float(value)
+
+
+def load(path) -> params.Scenario:
+    """Read a scenario TOML file into a Scenario (not yet validated)."""
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ScenarioFileError(f"{path}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioFileError(f"{path}: not valid TOML: {e}") from None
+    return from_dict(data, str(path))
+
+
+def from_dict(data: dict, path="<dict>") -> params.Scenario:
+    data = dict(data)
+    preset = data.pop("preset", "paper")
+    if preset not in params.PRESETS:
+        raise ScenarioFileError(f"{path}: preset must be one of {sorted(params.PRESETS)}, "
+                                f"got {preset!r}")
+    base = params.PRESETS[preset]()
+    changes = {}
+    for group, table in data.items():
+        if group not in _GROUP_TYPES:
+            raise ScenarioFileError(f"{path}: unknown key {group!r}; the tables are "
+                                    f"{sorted(_GROUP_TYPES)} and the key 'preset'")
+        if not isinstance(table, dict):
+            raise ScenarioFileError(f"{path}: {group!r} must be a table [{group}]")
+        current = getattr(base, group)
+        fields = {f.name for f in dataclasses.fields(current)}
+        vals = {}
+        for key, value in table.items():
+            if key not in fields:
+                raise ScenarioFileError(f"{path}: unknown key {key!r} in [{group}]; known: "
+                                        f"{sorted(fields)}")
+            vals[key] = _convert(path, group, key, value, getattr(current, key))
+        changes[group] = vals
+    return base.replace(**changes)
+
+
+def to_toml(s: params.Scenario, preset="paper") -> str:
+    """Write every parameter of a scenario as a TOML scenario file."""
+    lines = [f'preset = "{preset}"']
+    for group in _GROUP_TYPES:
+        lines.append(f"\n[{group}]")
+        for f in dataclasses.fields(getattr(s, group)):
+            lines.append(f"{f.name} = {_toml_value(getattr(getattr(s, group), f.name))}")
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(v):
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, int):
+        return str(v)
+    return repr(float(v))

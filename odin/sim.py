@@ -1,0 +1,132 @@
+"""python -m odin.sim: simulate the ODIN closed loop; by default the paper's Section 6 run.
+
+Writes timeseries.npz, timeseries.csv, metadata.json and fig2.png/.pdf into the output folder
+and prints a summary. See README.md for every saved array and column.
+"""
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+from . import core, loader, output, params, scenario as scenario_mod
+
+
+def build_parser():
+    p = argparse.ArgumentParser(
+        prog="python -m odin.sim",
+        description="Simulate the inverse optimal tracking controller of the ODIN (paper, "
+                    "Sections 4-6). With no options: the Section 6 experiment, output feedback, "
+                    "the paper's gains, 60 s.",
+        epilog="Command-line options override the preset and the scenario file, in that order.")
+    p.add_argument("--preset", choices=sorted(params.PRESETS), default=None,
+                   help="starting parameter set: 'paper' (Section 6 as printed, default) or "
+                        "'fast' (K2 = 600 I, satisfies (47), errors < 1e-3 within 60 s)")
+    p.add_argument("--scenario", metavar="FILE", type=pathlib.Path,
+                   help="TOML scenario file setting any parameter (see scenarios/section6.toml)")
+    p.add_argument("--feedback", choices=params.FEEDBACK,
+                   help="'of': output feedback, only eta measured (Section 5, default); "
+                        "'sf': state feedback (Section 4)")
+    p.add_argument("--sigma", help="saturation function of Definition 3.1, one of the folders "
+                                   "of generated/ (default tanh)")
+    p.add_argument("--observer-init", choices=params.OBSERVER_INIT,
+                   help="initial observer state xi(0): 'centre' puts every estimate at the "
+                        "centre of its bounds (default); 'zero' takes xi(0) = 0")
+    p.add_argument("--t-final", type=float, metavar="S", help="duration in s (default 60)")
+    p.add_argument("--dt", type=float, metavar="S", help="output sample period in s "
+                                                         "(default 0.05)")
+    p.add_argument("--rtol", type=float, help="CVODES relative tolerance (default 1e-10)")
+    p.add_argument("--atol", type=float, help="CVODES absolute tolerance (default 1e-10)")
+    p.add_argument("--backend", choices=("auto", "compiled", "serialized"), default="auto",
+                   help="'compiled' generated C (needs a C compiler), 'serialized' CasADi "
+                        "virtual machine, 'auto' compiled when a compiler exists (default)")
+    p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/sim"),
+                   help="output folder (default out/sim)")
+    p.add_argument("--no-plot", action="store_true", help="skip the figure")
+    return p
+
+
+def scenario_from_args(args):
+    if args.scenario is not None:
+        s = scenario_mod.load(args.scenario)
+        if args.preset is not None:
+            raise SystemExit("error: give either --preset or --scenario (a scenario file "
+                             "names its preset itself)")
+    else:
+        s = params.PRESETS[args.preset or "paper"]()
+    solver = {k: v for k, v in (("feedback", args.feedback), ("sigma", args.sigma),
+                                ("t_final", args.t_final), ("dt", args.dt),
+                                ("rtol", args.rtol), ("atol", args.atol)) if v is not None}
+    changes = {"solver": solver}
+    if args.observer_init is not None:
+        changes["initial"] = {"observer_init": args.observer_init}
+    return s.replace(**changes)
+
+
+def summary(result, wall):
+    r, s = result, result.scenario
+    lines = [f"feedback {s.solver.feedback}, sigma {s.solver.sigma}, "
+             f"t = 0..{r.t[-1]:g} s, {len(r.t)} samples, wall time {wall:.3f} s"]
+    e = r.diag["errors"]
+    lines.append("final tracking errors: " + ", ".join(
+        f"{n} = {v:+.3e}" for n, v in zip(r.diag_names["errors"], e[-1])))
+    big = np.abs(e).max(axis=1)
+    above = np.nonzero(big >= 1e-3)[0]
+    lines.append("all tracking errors < 1e-3 from t = "
+                 + (f"{r.t[above[-1] + 1]:g} s" if len(above) and above[-1] + 1 < len(r.t)
+                    else ("0 s" if not len(above) else "never within the run")))
+    for i, n in enumerate(r.diag_names["tau_hat"]):
+        comp = n.split("_")[-1]
+        lo, hi = getattr(s.bounds, f"tau_{comp}_min"), getattr(s.bounds, f"tau_{comp}_max")
+        col = r.diag["tau_hat"][:, i]
+        lines.append(f"{n}: range [{col.min():.6g}, {col.max():.6g}] within bounds "
+                     f"[{lo:.6g}, {hi:.6g}]: {bool(col.min() >= lo and col.max() <= hi)}; "
+                     f"final error {r.diag['tau_tilde'][-1, i]:+.3e}")
+    tau = r.diag["tau"]
+    lines.append(f"peak |tau_u| = {np.abs(tau[:, 0]).max():.6g} N, "
+                 f"peak |tau_r| = {np.abs(tau[:, 1]).max():.6g} N m")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        s = scenario_from_args(args)
+        params.validate(s)
+        lib = loader.library(s.solver.sigma, args.backend)
+    except (params.ParameterError, scenario_mod.ScenarioFileError, loader.CompileError,
+            ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    failed = None
+    try:
+        result = core.simulate(s, lib, validate=False)
+    except core.SimulationError as e:
+        failed, result = e, e.result
+    wall = time.perf_counter() - t0
+    paths = output.write(result, args.out, wall, lib)
+    if not args.no_plot:
+        from . import plots
+        paths += plots.save(plots.fig2(result, _title(s)), args.out / "fig2")
+    print(summary(result, wall))
+    print("wrote " + ", ".join(str(p) for p in paths))
+    if failed is not None:
+        print(f"error: {failed}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _title(s):
+    fb = "output feedback (Section 5)" if s.solver.feedback == "of" else \
+        "state feedback (Section 4)"
+    g = s.gains
+    return (f"ODIN, {fb}; K1 = {g.k11:g} I, K2 = {g.k21:g} I, k3 = {g.k3:g}, k4 = {g.k4:g}, "
+            f"beta = {g.beta_u1:g}, observer init {s.initial.observer_init}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

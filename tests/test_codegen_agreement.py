@@ -1,0 +1,80 @@
+"""The three faces of every generated function agree: SymPy (evaluated with mpmath at 30
+digits), the compiled C and the serialized CasADi function."""
+import mpmath
+import numpy as np
+import pytest
+import sympy as sp
+
+from derive import closed_loop
+from conftest import RTOL_BACKENDS, RTOL_CODEGEN
+from points import draw
+
+SPECS = {s[0]: s for s in closed_loop.specs("tanh")}
+N_POINTS = 3
+
+
+def _sympy_eval(spec, point_inputs):
+    _, _, inputs, outputs, _ = spec
+    syms = [s for _, ss in inputs for s in ss]
+    flat = [e for _, es in outputs for e in es]
+    if not flat:
+        return []
+    f = sp.lambdify(syms, flat, modules="mpmath", cse=True)
+    with mpmath.workdps(30):
+        vals = f(*[mpmath.mpf(float(v)) for v in point_inputs])
+    return np.array([float(v) for v in vals])
+
+
+def _inputs(rng, spec):
+    return [draw(rng, [str(s) for s in ss]) for _, ss in spec[2]]
+
+
+def _close(a, b, rtol):
+    """|a - b| <= rtol * max(|b|, ||b||_inf): relative, scaled by the output's magnitude where
+    an element is near zero."""
+    scale = np.maximum(np.abs(b), np.max(np.abs(b)) if b.size else 0.0)
+    return np.all(np.abs(a - b) <= rtol * np.maximum(scale, 1e-300))
+
+
+@pytest.mark.parametrize("name", sorted(SPECS))
+def test_three_faces_agree(name, lib, lib_serialized, rng):
+    spec = SPECS[name]
+    fc, fs = lib.function(name), lib_serialized.function(name)
+    for _ in range(N_POINTS):
+        args = _inputs(rng, spec)
+        c = np.concatenate([np.array(o).ravel() for o in fc.call(args)])
+        s = np.concatenate([np.array(o).ravel() for o in fs.call(args)])
+        ref = _sympy_eval(spec, np.concatenate(args))
+        assert _close(c, ref, RTOL_CODEGEN), (name, np.max(np.abs(c - ref)))
+        assert _close(c, s, RTOL_BACKENDS), (name, np.max(np.abs(c - s)))
+
+
+@pytest.mark.parametrize("name", ["ode_sf", "ode_of"])
+def test_jacobian_compiled_matches_serialized(name, lib, lib_serialized, rng):
+    spec = SPECS[name]
+    jc = lib.function(name).jacobian()
+    js = lib_serialized.function(name).jacobian()
+    args = _inputs(rng, spec)
+    outs = [np.array(o) for o in lib.function(name).call(args)]
+    a = np.array(jc.call(args + outs)[1])  # d ode / d x
+    b = np.array(js.call(args + outs)[1])
+    assert a.shape == (len(spec[2][1][1]),) * 2
+    assert _close(a.ravel(), b.ravel(), RTOL_BACKENDS)
+
+
+def test_saturation_alternative_runs():
+    """The algebraic saturation x/sqrt(1+x^2) derives, generates and drives a simulation."""
+    from odin import core, loader, params
+    s = params.fast(feedback="sf", sigma="algebraic", t_final=60.0)
+    r = core.simulate(s, loader.library("algebraic"))
+    assert np.abs(r.diag["errors"][-1]).max() < 1e-3
+    # the estimates obey the bounds with this sigma too (Theorem 4.1, item 2)
+    _within_bounds(r)
+
+
+def _within_bounds(r):
+    b = r.scenario.bounds
+    for i, comp in enumerate(("Eu", "Ev", "Er")):
+        col = r.diag["tau_hat"][:, i]
+        assert col.min() >= getattr(b, f"tau_{comp}_min")
+        assert col.max() <= getattr(b, f"tau_{comp}_max")
