@@ -7,7 +7,7 @@ p = P + ENV + REFCMD of derive.symbols.
 """
 import sympy as sp
 
-from . import control, lyapunov, model, observers, saturation
+from . import control, cost, lyapunov, model, observers, saturation
 from .symbols import (ENV, MEAS_OF, MEAS_SF, OBS_OF, OBS_SF, P, PLANT, REF, REFCMD, TAUREF,
                       Symbols)
 
@@ -132,6 +132,17 @@ def specs(sigma_name):
         diag_out = [("errors", errs), ("alphas", alphas), ("V", V), ("tau", ctrl_tau),
                     ("tau_hat", tau_hat), ("tau_tilde", tau_tilde),
                     ("state_tilde", state_err), ("sigma_args", args)]
+        # cost (19)-(20), (72) with V = V_Sigma of (C6): derivative along the closed loop by
+        # the chain rule through the closed-loop state, exactly (sympy.diff)
+        V_S = (V[3] + (tau_tilde.T * tau_tilde)[0] / 2).xreplace(sub)
+        V_S_dot = sum((sp.diff(V_S, xk) * fk for xk, fk in zip(x_cl, ode)), sp.Integer(0))
+        c = cost.cost_terms(S, sigma, law["X2e"].xreplace(sub), law["r_e"].xreplace(sub),
+                            V_S, V_S_dot)
+        out.append((f"cost_{mode}",
+                    f"Cost integrand ({label}): V_Sigma (C6), its derivative along the closed "
+                    "loop, l of (20), u*^T R u*, W = l + u*^T R u* of (72); see derive/cost.py.",
+                    [("x", x_cl), ("p", p_dae)],
+                    [("cost", sp.Matrix([V_S, V_S_dot, c["ell"], c["uRu"], c["W"]]))], False))
         out.append((f"diagnostics_{mode}",
                      f"Diagnostics ({label}): tracking errors (26), (52); alpha_1, alpha_psi, "
                      "alpha_r; V1..V4; controls; estimates and their errors.",

@@ -172,5 +172,8 @@ def _finish(lib, scenario, t, x, stats, complete):
     names = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
     diag = {n: np.array(o).T for n, o in zip(names, out if isinstance(out, (list, tuple)) else [out])}
     diag_names = {n: lib.names(f"diagnostics_{mode}", "outputs", n) for n in names}
+    cost = lib.function(f"cost_{mode}").map(len(t))(x.T, P.T)
+    diag["cost"] = np.array(cost).T
+    diag_names["cost"] = lib.names(f"cost_{mode}", "outputs", "cost")
     return Result(scenario, t, x, lib.names(fname, "inputs", "x"), diag, diag_names,
                   complete, stats)

@@ -1,25 +1,46 @@
 """generated/ is exactly what `make derive` writes, and the runtime never imports SymPy."""
 import difflib
+import os
 import pathlib
 import subprocess
 import sys
 
 import pytest
 
-from derive import casadi_emit, emit
+from derive import casadi_emit
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
-def test_regeneration_matches_committed(tmp_path):
-    emit.main([str(tmp_path)])
-    committed = ROOT / "generated"
-    new = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
-    old = sorted(p.relative_to(committed) for p in committed.rglob("*") if p.is_file())
-    assert new == old, f"file lists differ: only new {set(new) - set(old)}, " \
-                       f"only committed {set(old) - set(new)}"
-    for rel in new:
-        a, b = (committed / rel).read_bytes(), (tmp_path / rel).read_bytes()
+SEEDS = ("1", "4242")
+
+
+@pytest.fixture(scope="module")
+def regenerated(tmp_path_factory):
+    """`python -m derive` into two fresh folders, under two hash seeds, run in parallel."""
+    base = tmp_path_factory.mktemp("regen")
+    procs = [(seed, subprocess.Popen([sys.executable, "-m", "derive", str(base / seed)],
+                                     cwd=ROOT, env={**os.environ, "PYTHONHASHSEED": seed},
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT))
+             for seed in SEEDS]
+    for seed, p in procs:
+        out, _ = p.communicate()
+        assert p.returncode == 0, out.decode()
+    return {seed: base / seed for seed in SEEDS}
+
+
+def _files(d):
+    return {p.relative_to(d): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+def test_regeneration_matches_committed(regenerated):
+    committed = _files(ROOT / "generated")
+    new = _files(regenerated[SEEDS[0]])
+    assert sorted(new) == sorted(committed), (
+        f"file lists differ: only regenerated {set(new) - set(committed)}, "
+        f"only committed {set(committed) - set(new)}")
+    for rel, b in new.items():
+        a = committed[rel]
         if a != b:
             diff = difflib.unified_diff(a.decode(errors="replace").splitlines(),
                                         b.decode(errors="replace").splitlines(),
@@ -29,14 +50,8 @@ def test_regeneration_matches_committed(tmp_path):
                         "and commit:\n" + "\n".join(list(diff)[:60]))
 
 
-def test_regeneration_is_deterministic_across_hash_seeds(tmp_path):
-    outs = []
-    for seed in ("1", "4242"):
-        d = tmp_path / seed
-        subprocess.run([sys.executable, "-m", "derive", str(d)], cwd=ROOT, check=True,
-                       env={"PYTHONHASHSEED": seed, "PATH": "/usr/bin:/bin"})
-        outs.append({p.relative_to(d): p.read_bytes() for p in d.rglob("*") if p.is_file()})
-    assert outs[0] == outs[1]
+def test_regeneration_is_deterministic_across_hash_seeds(regenerated):
+    assert _files(regenerated[SEEDS[0]]) == _files(regenerated[SEEDS[1]])
 
 
 def test_headers():

@@ -126,6 +126,24 @@ int jac_ode_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define jac_ode_sf_SZ_RES 20
 #define jac_ode_sf_SZ_IW 0
 #define jac_ode_sf_SZ_W 0
+int cost_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int cost_sf_checkout(void);
+void cost_sf_release(int mem);
+void cost_sf_incref(void);
+void cost_sf_decref(void);
+casadi_int cost_sf_n_in(void);
+casadi_int cost_sf_n_out(void);
+casadi_real cost_sf_default_in(casadi_int i);
+const char* cost_sf_name_in(casadi_int i);
+const char* cost_sf_name_out(casadi_int i);
+const casadi_int* cost_sf_sparsity_in(casadi_int i);
+const casadi_int* cost_sf_sparsity_out(casadi_int i);
+int cost_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int cost_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define cost_sf_SZ_ARG 2
+#define cost_sf_SZ_RES 1
+#define cost_sf_SZ_IW 0
+#define cost_sf_SZ_W 0
 int diagnostics_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int diagnostics_sf_checkout(void);
 void diagnostics_sf_release(int mem);
@@ -216,6 +234,24 @@ int jac_ode_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define jac_ode_of_SZ_RES 20
 #define jac_ode_of_SZ_IW 0
 #define jac_ode_of_SZ_W 0
+int cost_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int cost_of_checkout(void);
+void cost_of_release(int mem);
+void cost_of_incref(void);
+void cost_of_decref(void);
+casadi_int cost_of_n_in(void);
+casadi_int cost_of_n_out(void);
+casadi_real cost_of_default_in(casadi_int i);
+const char* cost_of_name_in(casadi_int i);
+const char* cost_of_name_out(casadi_int i);
+const casadi_int* cost_of_sparsity_in(casadi_int i);
+const casadi_int* cost_of_sparsity_out(casadi_int i);
+int cost_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int cost_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define cost_of_SZ_ARG 2
+#define cost_of_SZ_RES 1
+#define cost_of_SZ_IW 0
+#define cost_of_SZ_W 0
 int diagnostics_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int diagnostics_of_checkout(void);
 void diagnostics_of_release(int mem);
