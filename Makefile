@@ -1,7 +1,7 @@
 # ODIN: derive -> generated -> runtime. See README.md.
 PYTHON ?= python
 
-.PHONY: derive sim test check-generated fig
+.PHONY: derive sim test check-generated figures
 
 ## derive: regenerate generated/ from the SymPy derivation (byte-for-byte reproducible)
 derive:
@@ -18,3 +18,9 @@ test:
 ## check-generated: fail with a diff when generated/ is not what `make derive` writes
 check-generated:
 	$(PYTHON) -m pytest -q tests/test_generated.py
+
+## figures: the README's figures (Fig. 2 under both presets and both observer initializations)
+figures:
+	$(PYTHON) -m odin.sim --out out/paper && cp out/paper/fig2.png docs/figures/fig2_paper.png
+	$(PYTHON) -m odin.sim --preset fast --out out/fast && cp out/fast/fig2.png docs/figures/fig2_fast.png
+	$(PYTHON) -m odin.sim --observer-init zero --out out/paper_zero && cp out/paper_zero/fig2.png docs/figures/fig2_paper_zero.png

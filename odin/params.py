@@ -80,13 +80,14 @@ class Loads:
 
 @dataclass(frozen=True)
 class Gains:
-    """Control and observer gains (dimensionless unless noted).
+    """Control and observer gains.
 
-    K1 = diag(k11, k12), 1/s (29). K2 = diag(k21, k22), N: the gain applied in tau_u* (39),
-    K2 = beta_u1 K2bar. k3, 1/s (57). k4, kg m^2/s (64); tau_r* applies beta_r1 k4 (65).
-    kEl1, kEl2, kEr: observers (24), state feedback. k1El*, k2El*, k1Er, k2Er: observers (69),
-    output feedback. Defaults: Section 6 (kEl*, kEr, which the paper does not give for its
-    output-feedback run, are set to 5 like K_1El, K_2El)."""
+    beta_u1, beta_r1: dimensionless, >= 2 (Lemma 3.3). K1 = diag(k11, k12), 1/s (29).
+    K2 = diag(k21, k22), N: the gain applied in tau_u* (39), K2 = beta_u1 K2bar. k3, 1/s (57).
+    k4, N m s/rad (64); tau_r* applies beta_r1 k4 (65). State-feedback observers (24):
+    kEl1, kEl2 in 1/(N s), kEr in 1/(N m s). Output-feedback observers (69): k1El1, k1El2 in
+    1/m, k2El1, k2El2 in 1/(N s), k1Er in 1/rad, k2Er in 1/(N m s). Defaults: Section 6; the
+    paper gives no K_El, k_Er for (24), they default to 5 like K_1El, K_2El."""
     beta_u1: float = 2.0
     beta_r1: float = 2.0
     k11: float = 0.5

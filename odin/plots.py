@@ -57,7 +57,7 @@ def fig2(result, title=None):
     if "cost" in r.diag:
         a.plot(t, r.series("cost", "W"))
         a.set_yscale("symlog", linthresh=1e-3)
-        a.set_xlabel("t (s)"), a.set_ylabel("W (N m/s)"), a.set_title("(i) cost integrand W (72)")
+        a.set_xlabel("t (s)"), a.set_ylabel("W (units of V_Sigma per s)"), a.set_title("(i) cost integrand W (72)")
     else:
         e = np.abs(r.diag["errors"]).max(axis=1)
         a.semilogy(t, np.maximum(e, 1e-16))

@@ -15,6 +15,9 @@ import numpy as np
 from . import core, loader, output, params, scenario as scenario_mod
 
 
+FEEDBACK_ALIASES = {"of": "of", "output": "of", "sf": "sf", "state": "sf"}
+
+
 def build_parser():
     p = argparse.ArgumentParser(
         prog="python -m odin.sim",
@@ -27,9 +30,9 @@ def build_parser():
                         "'fast' (K2 = 600 I, satisfies (47), errors < 1e-3 within 60 s)")
     p.add_argument("--scenario", metavar="FILE", type=pathlib.Path,
                    help="TOML scenario file setting any parameter (see scenarios/section6.toml)")
-    p.add_argument("--feedback", choices=params.FEEDBACK,
-                   help="'of': output feedback, only eta measured (Section 5, default); "
-                        "'sf': state feedback (Section 4)")
+    p.add_argument("--feedback", choices=sorted(FEEDBACK_ALIASES),
+                   help="'output' (or 'of'): output feedback, only eta measured (Section 5, "
+                        "default); 'state' (or 'sf'): state feedback (Section 4)")
     p.add_argument("--sigma", help="saturation function of Definition 3.1, one of the folders "
                                    "of generated/ (default tanh)")
     p.add_argument("--observer-init", choices=params.OBSERVER_INIT,
@@ -57,7 +60,8 @@ def scenario_from_args(args):
                              "names its preset itself)")
     else:
         s = params.PRESETS[args.preset or "paper"]()
-    solver = {k: v for k, v in (("feedback", args.feedback), ("sigma", args.sigma),
+    feedback = FEEDBACK_ALIASES[args.feedback] if args.feedback else None
+    solver = {k: v for k, v in (("feedback", feedback), ("sigma", args.sigma),
                                 ("t_final", args.t_final), ("dt", args.dt),
                                 ("rtol", args.rtol), ("atol", args.atol)) if v is not None}
     changes = {"solver": solver}
@@ -85,6 +89,20 @@ def summary(result, wall):
         lines.append(f"{n}: range [{col.min():.6g}, {col.max():.6g}] within bounds "
                      f"[{lo:.6g}, {hi:.6g}]: {bool(col.min() >= lo and col.max() <= hi)}; "
                      f"final error {r.diag['tau_tilde'][-1, i]:+.3e}")
+    n1 = np.hypot(r.series("errors", "X1e1"), r.series("errors", "X1e2"))
+    k = int(np.argmax(n1))
+    half = np.nonzero(n1[k:] <= n1[k] / 2)[0]
+    lines.append(f"||X1e||: {n1[0]:.4g} m at t = 0, peak {n1[k]:.4g} m at t = {r.t[k]:g} s, "
+                 + (f"halved by t = {r.t[k + half[0]]:g} s" if len(half)
+                    else f"not halved within the run ({n1[-1]:.4g} m at the end)"))
+    obs = np.abs(np.column_stack([r.diag["state_tilde"], r.diag["tau_tilde"]])).max(axis=1)
+    above = np.nonzero(obs >= 1e-4)[0]
+    lines.append("observer errors (X2~, r~, tau~) < 1e-4 from t = "
+                 + (f"{r.t[above[-1] + 1]:g} s" if len(above) and above[-1] + 1 < len(r.t)
+                    else ("0 s" if not len(above) else "never within the run")))
+    W = r.series("cost", "W")
+    lines.append(f"cost integrand W (72): {W[0]:.4g} at t = 0, {W[-1]:.4g} at the end, "
+                 f"minimum {W.min():.4g}")
     tau = r.diag["tau"]
     lines.append(f"peak |tau_u| = {np.abs(tau[:, 0]).max():.6g} N, "
                  f"peak |tau_r| = {np.abs(tau[:, 1]).max():.6g} N m")

@@ -87,3 +87,11 @@ def test_deterministic(lib):
     s = params.section6()
     a, b = core.simulate(s, lib), core.simulate(s, lib)
     np.testing.assert_array_equal(a.x, b.x)
+
+
+def test_default_run_observer_errors_small_after_30s(lib):
+    """Section 6 default (output feedback, centre initialization): X2~, r~, tau~_El, tau~_Er are
+    below 1e-4 from t = 30 s on (Lemma 3.2's convergence)."""
+    r = core.simulate(params.section6(), lib)
+    obs = np.abs(np.column_stack([r.diag["state_tilde"], r.diag["tau_tilde"]]))
+    assert obs[r.t >= 30.0].max() < 1e-4
