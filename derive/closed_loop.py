@@ -7,13 +7,14 @@ p = P + ENV + REFCMD of derive.symbols.
 """
 import sympy as sp
 
-from . import control, cost, lyapunov, model, observers, saturation
-from .symbols import (ENV, MEAS_OF, MEAS_SF, OBS_OF, OBS_SF, P, PLANT, REF, REFCMD, TAUREF,
-                      Symbols)
+from . import control, cost, full_model, lyapunov, model, observers, saturation
+from .symbols import (ENV, ENV_FULL, MEAS_OF, MEAS_SF, OBS_OF, OBS_SF, P, PLANT, REF, REFCMD,
+                      TAUREF, Symbols)
 
 STATE_SF = PLANT + REF + ("tau_ud", "dtau_ud", "ddtau_ud") + OBS_SF
 STATE_OF = PLANT + REF + ("tau_ud", "dtau_ud", "ddtau_ud") + OBS_OF
 P_DAE = P + ENV + REFCMD
+P_DAE_FULL = P + ENV_FULL + REFCMD
 
 
 def _controller_sf(S, sigma, y, xi):
@@ -77,6 +78,18 @@ def specs(sigma_name):
     out.append(("reference", "Reference model (9)/(23).",
                 [("ref", ref_x), ("tauref", tauref), ("p", p)], [("ref_dot", ref_rhs)], False))
 
+    env_full = v(S.env_full, ENV_FULL)
+    vE = sp.Matrix([env_full[0], env_full[1], 0])
+    wind, wave = env_full[2:5, 0], env_full[5:8, 0]
+
+    def full_rhs(tu, tr):
+        return full_model.plant_rhs(S, plant_x[:3, 0], plant_x[3:, 0], tu, tr, vE, wind, wave)
+
+    out.append(("plant_full", "Full model (1) with constant earth-fixed current v_Ec, wind and "
+                "wave loads (Assumption 2.1).",
+                [("x", plant_x), ("tau", tau), ("p", p), ("env", env_full)],
+                [("x_dot", full_rhs(tau[0], tau[1]))], False))
+
     for mode in ("sf", "of"):
         obs_names = OBS_SF if mode == "sf" else OBS_OF
         meas_names = MEAS_SF if mode == "sf" else MEAS_OF
@@ -118,6 +131,12 @@ def specs(sigma_name):
                     [("t", sp.Matrix([t])), ("x", x_cl), ("z", empty), ("p", p_dae),
                      ("u", empty)],
                     [("ode", ode), ("alg", empty), ("quad", empty), ("zero", empty)], True))
+        ode_full = ode.copy()
+        ode_full[:6, 0] = full_rhs(law["tau_u"], law["tau_r"]).xreplace(sub)
+        out.append((f"ode_full_{mode}", f"Closed loop ({label}) on the full model (1), DAE form.",
+                    [("t", sp.Matrix([t])), ("x", x_cl), ("z", empty),
+                     ("p", sp.Matrix(list(p) + list(env_full) + cmd)), ("u", empty)],
+                    [("ode", ode_full), ("alg", empty), ("quad", empty), ("zero", empty)], True))
 
         # diagnostics along the closed loop
         X2_true = model.rotation_l(plant_x[2]) * sp.Matrix([plant_x[3], plant_x[4]])

@@ -26,6 +26,10 @@ WEIGHTS = ("rho1", "rho2", "rho3")
 P = VEHICLE + BOUNDS + GAINS + WEIGHTS
 # True constant earth-fixed loads of Assumption 2.1 / Eq. (7), seen only by the plant.
 ENV = ("tau_Eu", "tau_Ev", "tau_Er")
+# Environment of the full model (1): earth-fixed constant current (m/s), wind and wave loads
+# (N, N, N m), Assumption 2.1.
+ENV_FULL = ("v_Ecx", "v_Ecy", "tau_Ewind1", "tau_Ewind2", "tau_Ewind3", "tau_Ewave1",
+            "tau_Ewave2", "tau_Ewave3")
 
 # Plant (7): earth-fixed position and yaw, body-fixed velocities.
 PLANT = ("x", "y", "psi", "u", "v", "r")
@@ -57,6 +61,7 @@ class Symbols:
         self.p = {n: sp.Symbol(n, real=True) if n in BOUNDS else sp.Symbol(n, positive=True)
                   for n in P}
         self.env = dict(zip(ENV, syms(ENV)))
+        self.env_full = dict(zip(ENV_FULL, syms(ENV_FULL)))
         self.plant = dict(zip(PLANT, syms(PLANT)))
         self.ref = dict(zip(REF, syms(REF)))
         self.tauref = dict(zip(TAUREF, syms(TAUREF)))

@@ -115,7 +115,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         params.validate(scenario)
     so = scenario.solver
     lib = lib or loader.library(so.sigma)
-    fname = f"ode_{so.feedback}"
+    fname = f"ode_{so.feedback}" if so.plant == "reduced" else f"ode_full_{so.feedback}"
     F = lib.function(fname)
     grid = output_grid(scenario)
     x = initial_state(lib, scenario)

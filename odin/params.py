@@ -79,6 +79,29 @@ class Loads:
 
 
 @dataclass(frozen=True)
+class Environment:
+    """Environment of the full model (1), used with ``solver.plant = 'full'``: a constant
+    earth-fixed ocean current v_Ec (m/s) and constant earth-fixed wind and wave loads (N, N, N m),
+    Assumption 2.1. It is equivalent to the reduced model (7) with
+    tau_E = D v_Ec + tau_Ewind + tau_Ewave (docs/errata.md, Eq. (5)). The defaults make that
+    equivalent load the Section 6 one, (125, 62.5, 8)."""
+    v_Ecx: float = 0.2
+    v_Ecy: float = 0.1
+    tau_Ewind1: float = 20.0
+    tau_Ewind2: float = 10.0
+    tau_Ewind3: float = 5.0
+    tau_Ewave1: float = 11.4
+    tau_Ewave2: float = 5.7
+    tau_Ewave3: float = 3.0
+
+    def equivalent_loads(self, v: Vehicle) -> "Loads":
+        """tau_E = D v_Ec + tau_Ewind + tau_Ewave, the load of (7) the full model amounts to."""
+        return Loads(v.d_l * self.v_Ecx + self.tau_Ewind1 + self.tau_Ewave1,
+                     v.d_l * self.v_Ecy + self.tau_Ewind2 + self.tau_Ewave2,
+                     self.tau_Ewind3 + self.tau_Ewave3)
+
+
+@dataclass(frozen=True)
 class Gains:
     """Control and observer gains.
 
@@ -157,6 +180,7 @@ class Initial:
 
 OBSERVER_INIT = ("centre", "zero")
 FEEDBACK = ("of", "sf")
+PLANTS = ("reduced", "full")
 
 
 @dataclass(frozen=True)
@@ -171,6 +195,7 @@ class Solver:
     feedback: str = "of"
     sigma: str = "tanh"
     max_num_steps: int = 100000
+    plant: str = "reduced"  #: 'reduced': model (7) with loads; 'full': model (1) with environment
 
 
 @dataclass(frozen=True)
@@ -184,6 +209,7 @@ class Scenario:
     reference: Reference = None
     initial: Initial = field(default_factory=Initial)
     solver: Solver = field(default_factory=Solver)
+    environment: Environment = field(default_factory=Environment)
 
     def __post_init__(self):
         # Section 6 quantities that scale with the vehicle are filled from it, once, here.
@@ -203,10 +229,18 @@ class Scenario:
             new[g] = dataclasses.replace(cur, **val) if isinstance(val, dict) else val
         return dataclasses.replace(self, **new)
 
+    def true_loads(self) -> Loads:
+        """The load tau_E of (7) the plant feels: ``loads``, or with the full plant the
+        equivalent of ``environment``."""
+        if self.solver.plant == "full":
+            return self.environment.equivalent_loads(self.vehicle)
+        return self.loads
+
     def named_values(self):
         """Every scalar parameter by the element name the generated functions use."""
         out = {}
-        for g in (self.vehicle, self.bounds, self.gains, self.weights, self.loads):
+        for g in (self.vehicle, self.bounds, self.gains, self.weights, self.true_loads(),
+                  self.environment):
             out.update(dataclasses.asdict(g))
         return out
 
@@ -293,13 +327,15 @@ def validate(s: Scenario):
     so = s.solver
     if so.feedback not in FEEDBACK:
         raise ParameterError(f"solver.feedback must be one of {FEEDBACK}: got {so.feedback!r}")
+    if so.plant not in PLANTS:
+        raise ParameterError(f"solver.plant must be one of {PLANTS}: got {so.plant!r}")
     for name in ("t_final", "dt", "rtol", "atol"):
         val = getattr(so, name)
         if not (math.isfinite(val) and val > 0):
             raise ParameterError(f"solver.{name} must be positive and finite: got {val}")
     if so.dt > so.t_final:
         raise ParameterError(f"solver.dt = {so.dt} s exceeds solver.t_final = {so.t_final} s")
-    L = s.loads
+    L = s.true_loads()
     for comp in ("Eu", "Ev", "Er"):
         lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
         val = getattr(L, f"tau_{comp}")

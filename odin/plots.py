@@ -39,7 +39,7 @@ def fig2(result, title=None):
     a.set_title("(d) state-observer errors" + (" (zero: state feedback)"
                                                 if s.solver.feedback == "sf" else ""))
     a.legend()
-    b, L = s.bounds, s.loads
+    b, L = s.bounds, s.true_loads()
     for k, (comp, unit) in enumerate((("Eu", "N"), ("Ev", "N"), ("Er", "N m"))):
         a = ax[4 + k]
         a.plot(t, r.series("tau_hat", f"tau_hat_{comp}"), label=f"tau^_{comp}")

@@ -29,7 +29,7 @@ _GROUPS = {f.name: f for f in dataclasses.fields(params.Scenario)}
 _GROUP_TYPES = {"vehicle": params.Vehicle, "bounds": params.Bounds, "loads": params.Loads,
                 "gains": params.Gains, "weights": params.Weights,
                 "reference": params.Reference, "initial": params.Initial,
-                "solver": params.Solver}
+                "solver": params.Solver, "environment": params.Environment}
 # shapes of the non-scalar fields: fixed-length tuples or lists of (time, value) pairs
 _TUPLES = {("reference", "eta_d0"): 3, ("reference", "nu_d0"): 3, ("initial", "eta0"): 3,
            ("initial", "nu0"): 3, ("initial", "Xhat2_0"): 2}

@@ -33,6 +33,9 @@ def build_parser():
     p.add_argument("--feedback", choices=sorted(FEEDBACK_ALIASES),
                    help="'output' (or 'of'): output feedback, only eta measured (Section 5, "
                         "default); 'state' (or 'sf'): state feedback (Section 4)")
+    p.add_argument("--plant", choices=params.PLANTS,
+                   help="'reduced': model (7) with the constant loads [loads] (default); 'full': "
+                        "model (1) with ocean current, wind and waves [environment]")
     p.add_argument("--sigma", help="saturation function of Definition 3.1, one of the folders "
                                    "of generated/ (default tanh)")
     p.add_argument("--observer-init", choices=params.OBSERVER_INIT,
@@ -61,7 +64,7 @@ def scenario_from_args(args):
     else:
         s = params.PRESETS[args.preset or "paper"]()
     feedback = FEEDBACK_ALIASES[args.feedback] if args.feedback else None
-    solver = {k: v for k, v in (("feedback", feedback), ("sigma", args.sigma),
+    solver = {k: v for k, v in (("feedback", feedback), ("sigma", args.sigma), ("plant", args.plant),
                                 ("t_final", args.t_final), ("dt", args.dt),
                                 ("rtol", args.rtol), ("atol", args.atol)) if v is not None}
     changes = {"solver": solver}

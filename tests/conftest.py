@@ -25,3 +25,18 @@ def lib():
 def lib_serialized():
     from odin import loader
     return loader.library("tanh", "serialized")
+
+
+_symbolic = {"n": 0, "seconds": 0.0}
+
+
+def pytest_runtest_logreport(report):
+    if report.when == "call" and "symbolic" in report.keywords:
+        _symbolic["n"] += 1
+        _symbolic["seconds"] += report.duration
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _symbolic["n"]:
+        terminalreporter.write_line(f"symbolic suite: {_symbolic['n']} proofs in "
+                                    f"{_symbolic['seconds']:.1f} s")

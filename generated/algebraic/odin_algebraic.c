@@ -36,6 +36,11 @@ extern "C" {
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
 #define casadi_f13 CASADI_PREFIX(f13)
+#define casadi_f14 CASADI_PREFIX(f14)
+#define casadi_f15 CASADI_PREFIX(f15)
+#define casadi_f16 CASADI_PREFIX(f16)
+#define casadi_f17 CASADI_PREFIX(f17)
+#define casadi_f18 CASADI_PREFIX(f18)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -60,6 +65,11 @@ extern "C" {
 #define casadi_s20 CASADI_PREFIX(s20)
 #define casadi_s21 CASADI_PREFIX(s21)
 #define casadi_s22 CASADI_PREFIX(s22)
+#define casadi_s23 CASADI_PREFIX(s23)
+#define casadi_s24 CASADI_PREFIX(s24)
+#define casadi_s25 CASADI_PREFIX(s25)
+#define casadi_s26 CASADI_PREFIX(s26)
+#define casadi_s27 CASADI_PREFIX(s27)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
@@ -100,12 +110,13 @@ static const casadi_int casadi_s1[3] = {2, 1, 1};
 static const casadi_int casadi_s2[3] = {32, 1, 1};
 static const casadi_int casadi_s3[3] = {3, 1, 1};
 static const casadi_int casadi_s4[3] = {4, 1, 1};
-static const casadi_int casadi_s5[3] = {1, 1, 1};
-static const casadi_int casadi_s6[3] = {18, 1, 1};
-static const casadi_int casadi_s7[3] = {0, 1, 1};
-static const casadi_int casadi_s8[3] = {38, 1, 1};
-static const casadi_int casadi_s9[4] = {18, 1, 0, 0};
-static const casadi_int casadi_s10[128] = 
+static const casadi_int casadi_s5[3] = {8, 1, 1};
+static const casadi_int casadi_s6[3] = {1, 1, 1};
+static const casadi_int casadi_s7[3] = {18, 1, 1};
+static const casadi_int casadi_s8[3] = {0, 1, 1};
+static const casadi_int casadi_s9[3] = {38, 1, 1};
+static const casadi_int casadi_s10[4] = {18, 1, 0, 0};
+static const casadi_int casadi_s11[128] = 
   {18, 18, 0, 5, 10, 18, 26, 34,
   39, 44, 49, 56, 65, 74, 80, 87,
   91, 95, 100, 105, 107, 3, 5, 15,
@@ -122,8 +133,8 @@ static const casadi_int casadi_s10[128] =
   14, 15, 16, 17, 5, 12, 14, 17,
   5, 13, 14, 17, 3, 5, 15, 16,
   17, 3, 5, 15, 16, 17, 5, 17};
-static const casadi_int casadi_s11[3] = {18, 0, 1};
-static const casadi_int casadi_s12[144] = 
+static const casadi_int casadi_s12[3] = {18, 0, 1};
+static const casadi_int casadi_s13[144] = 
   {18, 38, 0, 8, 16, 19, 22, 28,
   31, 36, 41, 46, 51, 53, 55, 55,
   57, 62, 67, 72, 77, 79, 81, 86,
@@ -142,13 +153,36 @@ static const casadi_int casadi_s12[144] =
   5, 17, 3, 5, 15, 16, 17, 3,
   5, 15, 16, 17, 5, 17, 3, 4,
   3, 4, 5, 14, 14, 5, 11, 17};
-static const casadi_int casadi_s13[3] = {0, 18, 1};
-static const casadi_int casadi_s14[3] = {0, 0, 1};
-static const casadi_int casadi_s15[3] = {0, 38, 1};
-static const casadi_int casadi_s16[3] = {5, 1, 1};
-static const casadi_int casadi_s17[3] = {21, 1, 1};
-static const casadi_int casadi_s18[4] = {21, 1, 0, 0};
-static const casadi_int casadi_s19[177] = 
+static const casadi_int casadi_s14[3] = {0, 18, 1};
+static const casadi_int casadi_s15[3] = {0, 0, 1};
+static const casadi_int casadi_s16[3] = {0, 38, 1};
+static const casadi_int casadi_s17[3] = {43, 1, 1};
+static const casadi_int casadi_s18[158] = 
+  {18, 43, 0, 8, 16, 19, 22, 28,
+  31, 36, 41, 46, 51, 53, 55, 55,
+  57, 62, 67, 72, 77, 79, 81, 86,
+  91, 93, 93, 93, 93, 93, 93, 93,
+  93, 93, 93, 95, 97, 99, 101, 102,
+  104, 106, 107, 108, 109, 112, 3, 4,
+  5, 9, 10, 15, 16, 17, 3, 4,
+  5, 9, 10, 15, 16, 17, 5, 11,
+  17, 5, 11, 17, 3, 4, 9, 10,
+  15, 16, 5, 11, 17, 3, 5, 15,
+  16, 17, 3, 5, 15, 16, 17, 3,
+  5, 15, 16, 17, 3, 5, 15, 16,
+  17, 5, 17, 5, 17, 5, 17, 3,
+  5, 15, 16, 17, 3, 5, 15, 16,
+  17, 3, 5, 15, 16, 17, 3, 5,
+  15, 16, 17, 5, 17, 5, 17, 3,
+  5, 15, 16, 17, 3, 5, 15, 16,
+  17, 5, 17, 3, 4, 3, 4, 3,
+  4, 3, 4, 5, 3, 4, 3, 4,
+  5, 14, 14, 5, 11, 17};
+static const casadi_int casadi_s19[3] = {0, 43, 1};
+static const casadi_int casadi_s20[3] = {5, 1, 1};
+static const casadi_int casadi_s21[3] = {21, 1, 1};
+static const casadi_int casadi_s22[4] = {21, 1, 0, 0};
+static const casadi_int casadi_s23[177] = 
   {21, 21, 0, 8, 16, 27, 31, 35,
   39, 47, 55, 65, 77, 89, 96, 106,
   111, 116, 124, 132, 140, 148, 150, 153,
@@ -172,8 +206,8 @@ static const casadi_int casadi_s19[177] =
   17, 18, 19, 20, 3, 5, 15, 16,
   17, 18, 19, 20, 5, 19, 5, 19,
   20};
-static const casadi_int casadi_s20[3] = {21, 0, 1};
-static const casadi_int casadi_s21[207] = 
+static const casadi_int casadi_s24[3] = {21, 0, 1};
+static const casadi_int casadi_s25[207] = 
   {21, 38, 0, 11, 22, 26, 30, 38,
   42, 50, 58, 66, 74, 76, 78, 78,
   81, 89, 97, 105, 113, 116, 119, 119,
@@ -200,7 +234,36 @@ static const casadi_int casadi_s21[207] =
   3, 5, 15, 16, 17, 18, 19, 20,
   5, 19, 5, 19, 3, 4, 3, 4,
   5, 14, 14, 5, 11, 19, 20};
-static const casadi_int casadi_s22[3] = {0, 21, 1};
+static const casadi_int casadi_s26[3] = {0, 21, 1};
+static const casadi_int casadi_s27[221] = 
+  {21, 43, 0, 11, 22, 26, 30, 38,
+  42, 50, 58, 66, 74, 76, 78, 78,
+  81, 89, 97, 105, 113, 116, 119, 119,
+  119, 119, 127, 135, 143, 151, 153, 155,
+  155, 155, 155, 157, 159, 161, 163, 164,
+  166, 168, 169, 170, 171, 175, 3, 4,
+  5, 9, 10, 15, 16, 17, 18, 19,
+  20, 3, 4, 5, 9, 10, 15, 16,
+  17, 18, 19, 20, 5, 11, 19, 20,
+  5, 11, 19, 20, 3, 4, 9, 10,
+  15, 16, 17, 18, 5, 11, 19, 20,
+  3, 5, 15, 16, 17, 18, 19, 20,
+  3, 5, 15, 16, 17, 18, 19, 20,
+  3, 5, 15, 16, 17, 18, 19, 20,
+  3, 5, 15, 16, 17, 18, 19, 20,
+  5, 19, 5, 19, 5, 19, 20, 3,
+  5, 15, 16, 17, 18, 19, 20, 3,
+  5, 15, 16, 17, 18, 19, 20, 3,
+  5, 15, 16, 17, 18, 19, 20, 3,
+  5, 15, 16, 17, 18, 19, 20, 5,
+  19, 20, 5, 19, 20, 3, 5, 15,
+  16, 17, 18, 19, 20, 3, 5, 15,
+  16, 17, 18, 19, 20, 3, 5, 15,
+  16, 17, 18, 19, 20, 3, 5, 15,
+  16, 17, 18, 19, 20, 5, 19, 5,
+  19, 3, 4, 3, 4, 3, 4, 3,
+  4, 5, 3, 4, 3, 4, 5, 14,
+  14, 5, 11, 19, 20};
 
 /* plant:(x[6],tau[2],p[32],env[3])->(x_dot[6]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -461,8 +524,171 @@ CASADI_SYMBOL_EXPORT int reference_work_bytes(casadi_int *sz_arg, casadi_int* sz
   return 0;
 }
 
-/* controller_sf:(meas[6],xi[3],ref[6],tauref[4],p[32])->(tau[2],xi_dot[3],tau_hat[3]) */
+/* plant_full:(x[6],tau[2],p[32],env[8])->(x_dot[6]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=cos(a00);
+  a02=arg[0]? arg[0][3] : 0;
+  a03=(a01*a02);
+  a00=sin(a00);
+  a04=arg[0]? arg[0][4] : 0;
+  a05=(a00*a04);
+  a03=(a03-a05);
+  if (res[0]!=0) res[0][0]=a03;
+  a03=(a01*a04);
+  a05=(a00*a02);
+  a03=(a03+a05);
+  if (res[0]!=0) res[0][1]=a03;
+  a03=arg[0]? arg[0][5] : 0;
+  if (res[0]!=0) res[0][2]=a03;
+  a05=arg[1]? arg[1][0] : 0;
+  a06=arg[3]? arg[3][5] : 0;
+  a07=arg[3]? arg[3][2] : 0;
+  a06=(a06+a07);
+  a07=(a01*a06);
+  a05=(a05+a07);
+  a07=arg[3]? arg[3][6] : 0;
+  a08=arg[3]? arg[3][3] : 0;
+  a07=(a07+a08);
+  a08=(a00*a07);
+  a05=(a05+a08);
+  a08=arg[3]? arg[3][0] : 0;
+  a09=(a00*a08);
+  a10=arg[3]? arg[3][1] : 0;
+  a11=(a01*a10);
+  a09=(a09-a11);
+  a11=(a09+a04);
+  a12=arg[2]? arg[2][1] : 0;
+  a13=(a03*a12);
+  a14=(a11*a13);
+  a05=(a05+a14);
+  a14=arg[2]? arg[2][0] : 0;
+  a15=(a03*a14);
+  a04=(a15*a04);
+  a05=(a05+a04);
+  a08=(a01*a08);
+  a10=(a00*a10);
+  a08=(a08+a10);
+  a10=(a08-a02);
+  a04=arg[2]? arg[2][4] : 0;
+  a16=(a10*a04);
+  a05=(a05+a16);
+  a09=(a09*a13);
+  a05=(a05-a09);
+  a14=(a12+a14);
+  a05=(a05/a14);
+  if (res[0]!=0) res[0][3]=a05;
+  a01=(a01*a07);
+  a00=(a00*a06);
+  a01=(a01-a00);
+  a10=(a10*a13);
+  a01=(a01+a10);
+  a11=(a11*a04);
+  a01=(a01-a11);
+  a15=(a15*a02);
+  a01=(a01-a15);
+  a08=(a08*a03);
+  a08=(a08*a12);
+  a01=(a01-a08);
+  a01=(a01/a14);
+  if (res[0]!=0) res[0][4]=a01;
+  a01=arg[3]? arg[3][7] : 0;
+  a14=arg[3]? arg[3][4] : 0;
+  a01=(a01+a14);
+  a14=arg[1]? arg[1][1] : 0;
+  a01=(a01+a14);
+  a14=arg[2]? arg[2][5] : 0;
+  a03=(a03*a14);
+  a01=(a01-a03);
+  a03=arg[2]? arg[2][3] : 0;
+  a14=arg[2]? arg[2][2] : 0;
+  a03=(a03+a14);
+  a01=(a01/a03);
+  if (res[0]!=0) res[0][5]=a01;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int plant_full(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int plant_full_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void plant_full_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void plant_full_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void plant_full_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int plant_full_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int plant_full_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real plant_full_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* plant_full_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "tau";
+    case 2: return "p";
+    case 3: return "env";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* plant_full_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "x_dot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* plant_full_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
+    case 3: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* plant_full_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int plant_full_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int plant_full_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* controller_sf:(meas[6],xi[3],ref[6],tauref[4],p[32])->(tau[2],xi_dot[3],tau_hat[3]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -760,7 +986,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int controller_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int controller_sf_checkout(void) {
@@ -843,7 +1069,7 @@ CASADI_SYMBOL_EXPORT int controller_sf_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* observer_centre_sf:(meas[6],xi[3],p[32])->(xi0[3]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[0]? arg[0][2] : 0;
   a1=sin(a0);
@@ -896,7 +1122,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_sf_checkout(void) {
@@ -971,7 +1197,7 @@ CASADI_SYMBOL_EXPORT int observer_centre_sf_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* ode_sf:(t,x[18],z[0],p[38],u[0])->(ode[18],alg[0],quad[0],zero[0]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -1331,7 +1557,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int ode_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int ode_sf_checkout(void) {
@@ -1380,21 +1606,21 @@ CASADI_SYMBOL_EXPORT const char* ode_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s6;
-    case 2: return casadi_s7;
-    case 3: return casadi_s8;
-    case 4: return casadi_s7;
+    case 0: return casadi_s6;
+    case 1: return casadi_s7;
+    case 2: return casadi_s8;
+    case 3: return casadi_s9;
+    case 4: return casadi_s8;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s7;
-    case 2: return casadi_s7;
-    case 3: return casadi_s7;
+    case 0: return casadi_s7;
+    case 1: return casadi_s8;
+    case 2: return casadi_s8;
+    case 3: return casadi_s8;
     default: return 0;
   }
 }
@@ -1416,7 +1642,7 @@ CASADI_SYMBOL_EXPORT int ode_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 }
 
 /* jac_ode_sf:(t,x[18],z[0],p[38],u[0],out_ode[18x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[18x1,0nz],jac_ode_x[18x18,107nz],jac_ode_z[18x0],jac_ode_p[18x38,103nz],jac_ode_u[18x0],jac_alg_t[0],jac_alg_x[0x18],jac_alg_z[],jac_alg_p[0x38],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x18],jac_quad_z[],jac_quad_p[0x38],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x18],jac_zero_z[],jac_zero_p[0x38],jac_zero_u[]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -3081,7 +3307,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_sf_checkout(void) {
@@ -3150,41 +3376,41 @@ CASADI_SYMBOL_EXPORT const char* jac_ode_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s6;
-    case 2: return casadi_s7;
-    case 3: return casadi_s8;
-    case 4: return casadi_s7;
-    case 5: return casadi_s9;
-    case 6: return casadi_s7;
-    case 7: return casadi_s7;
-    case 8: return casadi_s7;
+    case 0: return casadi_s6;
+    case 1: return casadi_s7;
+    case 2: return casadi_s8;
+    case 3: return casadi_s9;
+    case 4: return casadi_s8;
+    case 5: return casadi_s10;
+    case 6: return casadi_s8;
+    case 7: return casadi_s8;
+    case 8: return casadi_s8;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s9;
-    case 1: return casadi_s10;
-    case 2: return casadi_s11;
-    case 3: return casadi_s12;
-    case 4: return casadi_s11;
-    case 5: return casadi_s7;
-    case 6: return casadi_s13;
-    case 7: return casadi_s14;
-    case 8: return casadi_s15;
-    case 9: return casadi_s14;
-    case 10: return casadi_s7;
-    case 11: return casadi_s13;
-    case 12: return casadi_s14;
-    case 13: return casadi_s15;
-    case 14: return casadi_s14;
-    case 15: return casadi_s7;
-    case 16: return casadi_s13;
-    case 17: return casadi_s14;
-    case 18: return casadi_s15;
-    case 19: return casadi_s14;
+    case 0: return casadi_s10;
+    case 1: return casadi_s11;
+    case 2: return casadi_s12;
+    case 3: return casadi_s13;
+    case 4: return casadi_s12;
+    case 5: return casadi_s8;
+    case 6: return casadi_s14;
+    case 7: return casadi_s15;
+    case 8: return casadi_s16;
+    case 9: return casadi_s15;
+    case 10: return casadi_s8;
+    case 11: return casadi_s14;
+    case 12: return casadi_s15;
+    case 13: return casadi_s16;
+    case 14: return casadi_s15;
+    case 15: return casadi_s8;
+    case 16: return casadi_s14;
+    case 17: return casadi_s15;
+    case 18: return casadi_s16;
+    case 19: return casadi_s15;
     default: return 0;
   }
 }
@@ -3205,8 +3431,2325 @@ CASADI_SYMBOL_EXPORT int jac_ode_sf_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
+/* ode_full_sf:(t,x[18],z[0],p[43],u[0])->(ode[18],alg[0],quad[0],zero[0]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  a04=sin(a00);
+  a05=arg[1]? arg[1][4] : 0;
+  a06=(a04*a05);
+  a03=(a03-a06);
+  if (res[0]!=0) res[0][0]=a03;
+  a06=(a01*a05);
+  a07=(a04*a02);
+  a06=(a06+a07);
+  if (res[0]!=0) res[0][1]=a06;
+  a07=arg[1]? arg[1][5] : 0;
+  if (res[0]!=0) res[0][2]=a07;
+  a08=arg[1]? arg[1][8] : 0;
+  a09=sin(a08);
+  a10=arg[1]? arg[1][12] : 0;
+  a11=(a09*a10);
+  a12=5.0000000000000000e-01;
+  a13=arg[3]? arg[3][9] : 0;
+  a13=(a12*a13);
+  a14=arg[3]? arg[3][8] : 0;
+  a14=(a12*a14);
+  a15=(a13+a14);
+  a16=arg[1]? arg[1][16] : 0;
+  a17=arg[3]? arg[3][1] : 0;
+  a18=arg[3]? arg[3][0] : 0;
+  a19=(a17+a18);
+  a20=(a06*a19);
+  a21=arg[3]? arg[3][21] : 0;
+  a20=(a20*a21);
+  a16=(a16+a20);
+  a20=1.;
+  a22=casadi_sq(a16);
+  a22=(a20+a22);
+  a22=sqrt(a22);
+  a16=(a16/a22);
+  a13=(a13-a14);
+  a16=(a16*a13);
+  a15=(a15+a16);
+  a11=(a11-a15);
+  a16=arg[1]? arg[1][9] : 0;
+  a13=(a09*a16);
+  a14=(a06-a13);
+  a22=cos(a08);
+  a23=arg[1]? arg[1][10] : 0;
+  a24=(a22*a23);
+  a14=(a14-a24);
+  a25=arg[3]? arg[3][15] : 0;
+  a26=arg[1]? arg[1][1] : 0;
+  a27=arg[1]? arg[1][7] : 0;
+  a26=(a26-a27);
+  a25=(a25*a26);
+  a14=(a14+a25);
+  a25=arg[3]? arg[3][17] : 0;
+  a25=(a14*a25);
+  a14=casadi_sq(a14);
+  a14=(a20+a14);
+  a14=sqrt(a14);
+  a25=(a25/a14);
+  a11=(a11-a25);
+  a25=(a04*a11);
+  a14=arg[3]? arg[3][7] : 0;
+  a14=(a12*a14);
+  a26=arg[3]? arg[3][6] : 0;
+  a26=(a12*a26);
+  a27=(a14+a26);
+  a28=arg[1]? arg[1][15] : 0;
+  a29=(a03*a19);
+  a30=arg[3]? arg[3][20] : 0;
+  a29=(a29*a30);
+  a28=(a28+a29);
+  a29=casadi_sq(a28);
+  a29=(a20+a29);
+  a29=sqrt(a29);
+  a28=(a28/a29);
+  a14=(a14-a26);
+  a28=(a28*a14);
+  a27=(a27+a28);
+  a28=(a22*a10);
+  a28=(a27-a28);
+  a14=(a09*a23);
+  a26=(a03+a14);
+  a29=(a22*a16);
+  a26=(a26-a29);
+  a31=arg[3]? arg[3][14] : 0;
+  a32=arg[1]? arg[1][0] : 0;
+  a33=arg[1]? arg[1][6] : 0;
+  a32=(a32-a33);
+  a31=(a31*a32);
+  a26=(a26+a31);
+  a31=arg[3]? arg[3][16] : 0;
+  a31=(a26*a31);
+  a26=casadi_sq(a26);
+  a26=(a20+a26);
+  a26=sqrt(a26);
+  a31=(a31/a26);
+  a28=(a28+a31);
+  a31=(a01*a28);
+  a25=(a25-a31);
+  a31=arg[3]? arg[3][37] : 0;
+  a26=arg[3]? arg[3][34] : 0;
+  a31=(a31+a26);
+  a26=(a01*a31);
+  a26=(a25+a26);
+  a32=arg[3]? arg[3][38] : 0;
+  a33=arg[3]? arg[3][35] : 0;
+  a32=(a32+a33);
+  a33=(a04*a32);
+  a26=(a26+a33);
+  a18=(a07*a18);
+  a33=(a18*a05);
+  a26=(a26+a33);
+  a33=(a07*a17);
+  a34=arg[3]? arg[3][32] : 0;
+  a35=(a04*a34);
+  a36=arg[3]? arg[3][33] : 0;
+  a37=(a01*a36);
+  a35=(a35-a37);
+  a05=(a35+a05);
+  a37=(a33*a05);
+  a26=(a26+a37);
+  a34=(a01*a34);
+  a36=(a04*a36);
+  a34=(a34+a36);
+  a36=(a34-a02);
+  a37=arg[3]? arg[3][4] : 0;
+  a38=(a36*a37);
+  a26=(a26+a38);
+  a35=(a35*a33);
+  a26=(a26-a35);
+  a26=(a26/a19);
+  if (res[0]!=0) res[0][3]=a26;
+  a32=(a01*a32);
+  a31=(a04*a31);
+  a32=(a32-a31);
+  a36=(a36*a33);
+  a32=(a32+a36);
+  a18=(a18*a02);
+  a32=(a32-a18);
+  a05=(a05*a37);
+  a32=(a32-a05);
+  a34=(a34*a07);
+  a34=(a34*a17);
+  a32=(a32-a34);
+  a32=(a32/a19);
+  if (res[0]!=0) res[0][4]=a32;
+  a32=arg[3]? arg[3][39] : 0;
+  a34=arg[3]? arg[3][36] : 0;
+  a32=(a32+a34);
+  a34=arg[3]? arg[3][11] : 0;
+  a34=(a12*a34);
+  a17=arg[3]? arg[3][10] : 0;
+  a12=(a12*a17);
+  a17=(a34+a12);
+  a05=arg[1]? arg[1][17] : 0;
+  a18=arg[3]? arg[3][3] : 0;
+  a02=arg[3]? arg[3][2] : 0;
+  a18=(a18+a02);
+  a02=(a18*a07);
+  a36=arg[3]? arg[3][22] : 0;
+  a02=(a02*a36);
+  a05=(a05+a02);
+  a02=casadi_sq(a05);
+  a02=(a20+a02);
+  a02=sqrt(a02);
+  a05=(a05/a02);
+  a34=(a34-a12);
+  a05=(a05*a34);
+  a17=(a17+a05);
+  a05=arg[3]? arg[3][5] : 0;
+  a34=(a07*a05);
+  a34=(a17+a34);
+  a12=(a22*a28);
+  a02=casadi_sq(a22);
+  a02=(a02*a10);
+  a33=casadi_sq(a09);
+  a33=(a33*a10);
+  a31=(a02+a33);
+  a26=(a09*a11);
+  a31=(a31-a26);
+  a35=(a12+a31);
+  a38=(a22*a28);
+  a39=(a26-a38);
+  a40=(a35/a39);
+  a22=(a22*a11);
+  a11=(a09*a28);
+  a11=(a22+a11);
+  a41=casadi_sq(a39);
+  a42=(a11/a41);
+  a09=(a09*a28);
+  a28=(a09+a22);
+  a43=(a42*a28);
+  a40=(a40-a43);
+  a43=casadi_sq(a11);
+  a44=(a43/a41);
+  a44=(a20+a44);
+  a45=(a40/a44);
+  a20=(a20+a45);
+  a45=arg[3]? arg[3][42] : 0;
+  a46=arg[1]? arg[1][11] : 0;
+  a47=(a46*a05);
+  a45=(a45-a47);
+  a47=(a20*a45);
+  a34=(a34-a47);
+  a20=(a20*a46);
+  a47=arg[1]? arg[1][13] : 0;
+  a48=(a47/a44);
+  a49=(a42*a48);
+  a20=(a20-a49);
+  a05=(a20*a05);
+  a34=(a34-a05);
+  a05=arg[3]? arg[3][13] : 0;
+  a49=arg[3]? arg[3][19] : 0;
+  a05=(a05*a49);
+  a07=(a07-a20);
+  a20=arg[3]? arg[3][18] : 0;
+  a00=(a00-a08);
+  a08=(a11/a39);
+  a08=atan(a08);
+  a00=(a00-a08);
+  a20=(a20*a00);
+  a07=(a07+a20);
+  a05=(a05*a07);
+  a34=(a34+a05);
+  a05=(a18*a47);
+  a07=casadi_sq(a44);
+  a20=(a47/a07);
+  a00=(-a20);
+  a00=(2.*a00);
+  a08=casadi_sq(a39);
+  a08=casadi_sq(a08);
+  a08=(a39*a08);
+  a00=(a00/a08);
+  a08=casadi_sq(a11);
+  a08=(a11*a08);
+  a00=(a00*a08);
+  a08=-2.;
+  a49=casadi_sq(a39);
+  a49=(a39*a49);
+  a50=(a08/a49);
+  a51=(a11*a48);
+  a52=(a50*a51);
+  a35=(a35/a41);
+  a53=(a11*a28);
+  a54=(a50*a53);
+  a54=(a35+a54);
+  a54=(a54/a44);
+  a50=(a43*a50);
+  a40=(a40/a07);
+  a50=(a50*a40);
+  a54=(a54+a50);
+  a54=(a46*a54);
+  a52=(a52+a54);
+  a00=(a00-a52);
+  a05=(a05*a00);
+  a34=(a34-a05);
+  a05=(a18*a46);
+  a28=(-a28);
+  a28=(2.*a28);
+  a28=(a28*a35);
+  a31=(a31+a38);
+  a31=(a42*a31);
+  a22=(a08*a22);
+  a09=(-a09);
+  a09=(2.*a09);
+  a22=(a22+a09);
+  a22=(a22/a49);
+  a53=(a53*a22);
+  a31=(a31+a53);
+  a39=(a11/a39);
+  a31=(a31+a39);
+  a28=(a28-a31);
+  a28=(a28/a44);
+  a08=(a08*a26);
+  a12=(2.*a12);
+  a08=(a08+a12);
+  a02=(2.*a02);
+  a08=(a08+a02);
+  a33=(2.*a33);
+  a08=(a08+a33);
+  a08=(a42*a08);
+  a43=(a43*a22);
+  a08=(a08+a43);
+  a40=(a40*a08);
+  a28=(a28-a40);
+  a28=(a46*a28);
+  a48=(a48*a35);
+  a51=(a51*a22);
+  a48=(a48+a51);
+  a28=(a28-a48);
+  a42=(a42*a20);
+  a42=(a42*a08);
+  a28=(a28+a42);
+  a05=(a05*a28);
+  a34=(a34-a05);
+  a41=(a18/a41);
+  a41=(a41*a11);
+  a41=(a41/a44);
+  a44=arg[1]? arg[1][14] : 0;
+  a41=(a41*a44);
+  a34=(a34+a41);
+  a32=(a32-a34);
+  a32=(a32/a18);
+  if (res[0]!=0) res[0][5]=a32;
+  a29=(a29-a14);
+  if (res[0]!=0) res[0][6]=a29;
+  a13=(a13+a24);
+  if (res[0]!=0) res[0][7]=a13;
+  if (res[0]!=0) res[0][8]=a46;
+  a46=(a19*a46);
+  a13=(a46*a23);
+  a13=(a10+a13);
+  a24=(a16*a37);
+  a13=(a13-a24);
+  a13=(a13/a19);
+  if (res[0]!=0) res[0][9]=a13;
+  a46=(a46*a16);
+  a23=(a23*a37);
+  a46=(a46+a23);
+  a46=(a46/a19);
+  a46=(-a46);
+  if (res[0]!=0) res[0][10]=a46;
+  a45=(a45/a18);
+  if (res[0]!=0) res[0][11]=a45;
+  if (res[0]!=0) res[0][12]=a47;
+  if (res[0]!=0) res[0][13]=a44;
+  a45=arg[3]? arg[3][41] : 0;
+  a18=casadi_sq(a45);
+  a18=(a45*a18);
+  a46=arg[3]? arg[3][40] : 0;
+  a46=(a46-a10);
+  a18=(a18*a46);
+  a46=-3.;
+  a44=(a46*a44);
+  a44=(a44*a45);
+  a18=(a18+a44);
+  a46=(a46*a47);
+  a45=casadi_sq(a45);
+  a46=(a46*a45);
+  a18=(a18+a46);
+  if (res[0]!=0) res[0][14]=a18;
+  a27=(a27*a30);
+  a01=(a01*a25);
+  a03=(a03*a37);
+  a01=(a01-a03);
+  a30=(a30*a01);
+  a27=(a27+a30);
+  a27=(-a27);
+  if (res[0]!=0) res[0][15]=a27;
+  a15=(a15*a21);
+  a04=(a04*a25);
+  a06=(a06*a37);
+  a04=(a04-a06);
+  a21=(a21*a04);
+  a15=(a15+a21);
+  a15=(-a15);
+  if (res[0]!=0) res[0][16]=a15;
+  a34=(a34*a36);
+  a17=(a17*a36);
+  a34=(a34-a17);
+  if (res[0]!=0) res[0][17]=a34;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_sf_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_sf_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_sf_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_sf_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int ode_full_sf_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int ode_full_sf_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real ode_full_sf_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ode_full_sf_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "z";
+    case 3: return "p";
+    case 4: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ode_full_sf_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "ode";
+    case 1: return "alg";
+    case 2: return "quad";
+    case 3: return "zero";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ode_full_sf_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s7;
+    case 2: return casadi_s8;
+    case 3: return casadi_s17;
+    case 4: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ode_full_sf_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s7;
+    case 1: return casadi_s8;
+    case 2: return casadi_s8;
+    case 3: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* jac_ode_full_sf:(t,x[18],z[0],p[43],u[0],out_ode[18x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[18x1,0nz],jac_ode_x[18x18,107nz],jac_ode_z[18x0],jac_ode_p[18x43,112nz],jac_ode_u[18x0],jac_alg_t[0],jac_alg_x[0x18],jac_alg_z[],jac_alg_p[0x43],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x18],jac_quad_z[],jac_quad_p[0x43],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x18],jac_zero_z[],jac_zero_p[0x43],jac_zero_u[]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
+  casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
+  casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
+  casadi_real a036, a037, a038, a039, a040, a041, a042, a043, a044, a045, a046, a047;
+  casadi_real a048, a049, a050, a051, a052, a053, a054, a055, a056, a057, a058, a059;
+  casadi_real a060, a061, a062, a063, a064, a065, a066, a067, a068, a069, a070, a071;
+  casadi_real a072, a073, a074, a075, a076, a077, a078, a079, a080, a081, a082, a083;
+  casadi_real a084, a085, a086, a087, a088, a089, a090, a091, a092, a093, a094, a095;
+  casadi_real a096, a097, a098, a099, a100, a101, a102, a103, a104, a105, a106, a107;
+  casadi_real a108, a109, a110, a111, a112, a113, a114, a115, a116, a117, a118, a119;
+  casadi_real a120, a121, a122, a123, a124, a125, a126, a127, a128, a129, a130, a131;
+  casadi_real a132, a133, a134, a135, a136, a137, a138, a139, a140, a141, a142, a143;
+  casadi_real a144, a145, a146, a147, a148, a149, a150, a151, a152, a153, a154, a155;
+  casadi_real a156, a157, a158, a159, a160, a161, a162, a163, a164, a165, a166, a167;
+  casadi_real a168, a169, a170, a171, a172, a173, a174, a175, a176, a177, a178, a179;
+  casadi_real a180, a181, a182, a183, a184, a185, a186, a187, a188, a189, a190;
+  a000=arg[3]? arg[3][14] : 0;
+  a001=arg[1]? arg[1][2] : 0;
+  a002=cos(a001);
+  a003=arg[1]? arg[1][3] : 0;
+  a004=(a002*a003);
+  a005=sin(a001);
+  a006=arg[1]? arg[1][4] : 0;
+  a007=(a005*a006);
+  a004=(a004-a007);
+  a007=arg[1]? arg[1][8] : 0;
+  a008=sin(a007);
+  a009=arg[1]? arg[1][10] : 0;
+  a010=(a008*a009);
+  a010=(a004+a010);
+  a011=cos(a007);
+  a012=arg[1]? arg[1][9] : 0;
+  a013=(a011*a012);
+  a010=(a010-a013);
+  a013=arg[1]? arg[1][0] : 0;
+  a014=arg[1]? arg[1][6] : 0;
+  a013=(a013-a014);
+  a014=(a000*a013);
+  a010=(a010+a014);
+  a014=(2.*a010);
+  a015=arg[3]? arg[3][16] : 0;
+  a016=(a010*a015);
+  a017=1.;
+  a018=casadi_sq(a010);
+  a018=(a017+a018);
+  a018=sqrt(a018);
+  a016=(a016/a018);
+  a019=(a016/a018);
+  a020=arg[3]? arg[3][1] : 0;
+  a021=arg[3]? arg[3][0] : 0;
+  a022=(a020+a021);
+  a023=(a002/a022);
+  a024=(a019*a023);
+  a025=(2.*a018);
+  a024=(a024/a025);
+  a024=(a014*a024);
+  a026=(a023/a018);
+  a027=(a015*a026);
+  a024=(a024-a027);
+  a027=(a000*a024);
+  if (res[1]!=0) res[1][0]=a027;
+  a028=arg[1]? arg[1][12] : 0;
+  a029=(a008*a028);
+  a030=5.0000000000000000e-01;
+  a031=arg[3]? arg[3][9] : 0;
+  a031=(a030*a031);
+  a032=arg[3]? arg[3][8] : 0;
+  a032=(a030*a032);
+  a033=(a031+a032);
+  a034=arg[1]? arg[1][16] : 0;
+  a035=(a002*a006);
+  a036=(a005*a003);
+  a035=(a035+a036);
+  a036=(a035*a022);
+  a037=arg[3]? arg[3][21] : 0;
+  a038=(a036*a037);
+  a034=(a034+a038);
+  a038=casadi_sq(a034);
+  a038=(a017+a038);
+  a038=sqrt(a038);
+  a039=(a034/a038);
+  a031=(a031-a032);
+  a032=(a039*a031);
+  a033=(a033+a032);
+  a029=(a029-a033);
+  a032=(a008*a012);
+  a032=(a035-a032);
+  a040=(a011*a009);
+  a032=(a032-a040);
+  a040=arg[3]? arg[3][15] : 0;
+  a041=arg[1]? arg[1][1] : 0;
+  a042=arg[1]? arg[1][7] : 0;
+  a041=(a041-a042);
+  a042=(a040*a041);
+  a032=(a032+a042);
+  a042=arg[3]? arg[3][17] : 0;
+  a043=(a032*a042);
+  a044=casadi_sq(a032);
+  a044=(a017+a044);
+  a044=sqrt(a044);
+  a043=(a043/a044);
+  a029=(a029-a043);
+  a045=(a011*a029);
+  a046=arg[3]? arg[3][7] : 0;
+  a046=(a030*a046);
+  a047=arg[3]? arg[3][6] : 0;
+  a047=(a030*a047);
+  a048=(a046+a047);
+  a049=arg[1]? arg[1][15] : 0;
+  a050=(a004*a022);
+  a051=arg[3]? arg[3][20] : 0;
+  a052=(a050*a051);
+  a049=(a049+a052);
+  a052=casadi_sq(a049);
+  a052=(a017+a052);
+  a052=sqrt(a052);
+  a053=(a049/a052);
+  a046=(a046-a047);
+  a047=(a053*a046);
+  a048=(a048+a047);
+  a047=(a011*a028);
+  a047=(a048-a047);
+  a047=(a047+a016);
+  a016=(a008*a047);
+  a016=(a045+a016);
+  a054=casadi_sq(a016);
+  a055=arg[1]? arg[1][13] : 0;
+  a056=casadi_sq(a016);
+  a057=(a008*a029);
+  a058=(a011*a047);
+  a059=(a057-a058);
+  a060=casadi_sq(a059);
+  a061=(a056/a060);
+  a062=(a017+a061);
+  a063=casadi_sq(a062);
+  a064=(a055/a063);
+  a065=(-a064);
+  a065=(2.*a065);
+  a066=casadi_sq(a059);
+  a067=casadi_sq(a066);
+  a068=(a059*a067);
+  a065=(a065/a068);
+  a069=(a065*a055);
+  a070=(a054*a069);
+  a071=arg[3]? arg[3][3] : 0;
+  a072=arg[3]? arg[3][2] : 0;
+  a071=(a071+a072);
+  a072=(a071/a060);
+  a073=arg[1]? arg[1][14] : 0;
+  a074=(a073/a071);
+  a075=(a074/a062);
+  a076=(a072*a075);
+  a077=arg[1]? arg[1][11] : 0;
+  a078=casadi_sq(a077);
+  a079=(a078/a062);
+  a080=(a079/a059);
+  a076=(a076+a080);
+  a080=(a008*a047);
+  a081=(a080+a045);
+  a082=-2.;
+  a045=(a082*a045);
+  a080=(-a080);
+  a080=(2.*a080);
+  a045=(a045+a080);
+  a080=casadi_sq(a059);
+  a083=(a059*a080);
+  a045=(a045/a083);
+  a084=(a045*a079);
+  a085=(a082/a083);
+  a086=(a077*a055);
+  a087=(a086/a062);
+  a088=(a085*a087);
+  a084=(a084+a088);
+  a088=(a081*a084);
+  a076=(a076+a088);
+  a088=(a055/a062);
+  a089=(a045*a077);
+  a090=(a085*a055);
+  a089=(a089+a090);
+  a090=(a088*a089);
+  a076=(a076+a090);
+  a070=(a070-a076);
+  a076=(2.*a016);
+  a069=(a016*a069);
+  a069=(a076*a069);
+  a070=(a070+a069);
+  a069=arg[3]? arg[3][18] : 0;
+  a090=arg[3]? arg[3][13] : 0;
+  a091=arg[3]? arg[3][19] : 0;
+  a092=(a090*a091);
+  a093=(a092/a071);
+  a094=(a069*a093);
+  a095=(a016/a059);
+  a096=casadi_sq(a095);
+  a096=(a017+a096);
+  a097=(a094/a096);
+  a098=(a097/a059);
+  a070=(a070+a098);
+  a098=(2.*a016);
+  a099=(a016/a060);
+  a100=(a099*a064);
+  a101=(a100*a077);
+  a102=(a011*a047);
+  a103=casadi_sq(a011);
+  a104=(a103*a028);
+  a105=casadi_sq(a008);
+  a106=(a105*a028);
+  a107=(a104+a106);
+  a107=(a107-a057);
+  a108=(a102+a107);
+  a109=(a108/a059);
+  a110=(a099*a081);
+  a110=(a109-a110);
+  a111=(a110/a063);
+  a112=(a111*a078);
+  a101=(a101-a112);
+  a112=(a045*a101);
+  a113=(a111*a086);
+  a114=(a085*a113);
+  a112=(a112-a114);
+  a114=(a072*a016);
+  a114=(a114/a062);
+  a115=(a114/a062);
+  a074=(a115*a074);
+  a116=(-a081);
+  a116=(2.*a116);
+  a108=(a108/a060);
+  a117=(a116*a108);
+  a107=(a107+a058);
+  a058=(a099*a107);
+  a118=(a016*a081);
+  a119=(a118*a045);
+  a058=(a058+a119);
+  a119=(a016/a059);
+  a058=(a058+a119);
+  a117=(a117-a058);
+  a117=(a117/a062);
+  a058=(a117/a062);
+  a120=(a058*a078);
+  a074=(a074-a120);
+  a120=(a085*a118);
+  a120=(a108+a120);
+  a120=(a120/a062);
+  a121=(a120/a062);
+  a122=(a121*a086);
+  a074=(a074+a122);
+  a122=(2.*a062);
+  a123=(a111/a063);
+  a057=(a082*a057);
+  a102=(2.*a102);
+  a057=(a057+a102);
+  a104=(2.*a104);
+  a057=(a057+a104);
+  a106=(2.*a106);
+  a057=(a057+a106);
+  a106=(a099*a057);
+  a104=(a056*a045);
+  a106=(a106+a104);
+  a078=(a106*a078);
+  a104=(a056*a085);
+  a086=(a104*a086);
+  a078=(a078+a086);
+  a086=(a123*a078);
+  a102=(a064/a063);
+  a124=(a106*a077);
+  a125=(a099*a124);
+  a126=(a016*a054);
+  a127=(a126*a055);
+  a128=(a127/a068);
+  a128=(2.*a128);
+  a125=(a125-a128);
+  a128=(a102*a125);
+  a086=(a086-a128);
+  a086=(a122*a086);
+  a074=(a074+a086);
+  a086=(a088/a062);
+  a128=(a108*a077);
+  a089=(a016*a089);
+  a128=(a128+a089);
+  a089=arg[3]? arg[3][5] : 0;
+  a129=(a089/a071);
+  a129=(a093+a129);
+  a130=(a099*a129);
+  a128=(a128+a130);
+  a130=(a086*a128);
+  a074=(a074+a130);
+  a110=(a110/a062);
+  a130=(a110/a062);
+  a131=(a077*a129);
+  a132=arg[3]? arg[3][42] : 0;
+  a133=(a077*a089);
+  a132=(a132-a133);
+  a133=(a132/a071);
+  a131=(a131+a133);
+  a133=(a130*a131);
+  a074=(a074-a133);
+  a133=(a074/a060);
+  a112=(a112+a133);
+  a112=(a098*a112);
+  a070=(a070+a112);
+  a124=(a064*a124);
+  a112=(a057*a101);
+  a124=(a124+a112);
+  a112=(a107*a079);
+  a124=(a124-a112);
+  a112=(a088*a129);
+  a124=(a124-a112);
+  a131=(a131/a062);
+  a078=(a078/a063);
+  a131=(a131-a078);
+  a078=(a081*a131);
+  a124=(a124-a078);
+  a078=(a124/a060);
+  a070=(a070+a078);
+  a078=(a008*a070);
+  a112=(a056*a101);
+  a133=(a016*a088);
+  a134=(a133*a077);
+  a112=(a112-a134);
+  a134=(a118*a079);
+  a112=(a112-a134);
+  a134=(a112/a083);
+  a135=(2.*a134);
+  a136=(a108*a079);
+  a136=(2.*a136);
+  a084=(a016*a084);
+  a136=(a136+a084);
+  a084=(a099*a131);
+  a136=(a136+a084);
+  a135=(a135+a136);
+  a084=(a008*a135);
+  a078=(a078-a084);
+  a084=(a099*a079);
+  a119=(a119/a059);
+  a137=(a119*a079);
+  a138=(a085/a083);
+  a113=(a056*a113);
+  a139=(a118*a087);
+  a113=(a113+a139);
+  a139=(a133*a055);
+  a113=(a113+a139);
+  a113=(a138*a113);
+  a139=(a045/a083);
+  a112=(a139*a112);
+  a113=(a113-a112);
+  a112=(a080*a113);
+  a137=(a137+a112);
+  a112=(2.*a059);
+  a113=(a059*a113);
+  a113=(a112*a113);
+  a137=(a137+a113);
+  a113=(a065/a068);
+  a127=(a113*a127);
+  a140=(a067*a127);
+  a137=(a137-a140);
+  a140=(2.*a059);
+  a066=(2.*a066);
+  a127=(a059*a127);
+  a127=(a066*a127);
+  a127=(a140*a127);
+  a137=(a137-a127);
+  a127=(a095/a059);
+  a097=(a127*a097);
+  a137=(a137-a097);
+  a097=(2.*a059);
+  a141=(a072/a060);
+  a075=(a016*a075);
+  a142=(a141*a075);
+  a143=(a108/a060);
+  a079=(a116*a079);
+  a144=(a088*a077);
+  a079=(a079-a144);
+  a079=(a079-a087);
+  a087=(a143*a079);
+  a142=(a142-a087);
+  a061=(a061/a060);
+  a074=(a061*a074);
+  a142=(a142-a074);
+  a074=(a099/a060);
+  a124=(a074*a124);
+  a142=(a142-a124);
+  a142=(a097*a142);
+  a137=(a137+a142);
+  a109=(a109/a059);
+  a142=(a109*a131);
+  a137=(a137-a142);
+  a142=(a084+a137);
+  a124=(a011*a142);
+  a078=(a078-a124);
+  a101=(a099*a101);
+  a124=(2.*a101);
+  a079=(a079/a060);
+  a131=(a131/a059);
+  a079=(a079+a131);
+  a124=(a124+a079);
+  a131=(a011*a124);
+  a078=(a078+a131);
+  a131=(a078/a018);
+  a087=(a015*a131);
+  a144=(a019*a078);
+  a144=(a144/a025);
+  a144=(a014*a144);
+  a087=(a087-a144);
+  a144=(a000*a087);
+  if (res[1]!=0) res[1][1]=a144;
+  a145=(a002*a051);
+  a146=(a002*a145);
+  a147=(a146/a018);
+  a148=(a015*a147);
+  a149=(a019*a146);
+  a149=(a149/a025);
+  a149=(a014*a149);
+  a148=(a148-a149);
+  a149=(a000*a148);
+  if (res[1]!=0) res[1][2]=a149;
+  a150=(a005*a037);
+  a151=(a002*a150);
+  a152=(a151/a018);
+  a153=(a015*a152);
+  a154=(a019*a151);
+  a154=(a154/a025);
+  a154=(a014*a154);
+  a153=(a153-a154);
+  a154=(a000*a153);
+  if (res[1]!=0) res[1][3]=a154;
+  a155=(a071*a077);
+  a156=arg[3]? arg[3][22] : 0;
+  a157=(a155*a156);
+  a158=(a077*a157);
+  a159=(a158/a062);
+  a160=(a045*a159);
+  a161=(a071*a055);
+  a162=(a161*a156);
+  a163=(a077*a162);
+  a164=(a163/a062);
+  a165=(a085*a164);
+  a160=(a160+a165);
+  a165=(a016*a160);
+  a166=(a108*a159);
+  a166=(-a166);
+  a166=(2.*a166);
+  a165=(a165-a166);
+  a166=(a106*a158);
+  a167=(a104*a163);
+  a166=(a166+a167);
+  a167=(a166/a063);
+  a168=(a092*a156);
+  a169=(a089*a156);
+  a169=(a168+a169);
+  a170=(a077*a169);
+  a171=(a132*a156);
+  a170=(a170+a171);
+  a171=(a170/a062);
+  a167=(a167-a171);
+  a171=(a099*a167);
+  a165=(a165-a171);
+  a171=(a133*a157);
+  a172=(a111*a158);
+  a173=(a100*a157);
+  a172=(a172-a173);
+  a173=(a056*a172);
+  a171=(a171+a173);
+  a173=(a118*a159);
+  a171=(a171+a173);
+  a083=(a171/a083);
+  a173=(2.*a083);
+  a173=(a165-a173);
+  a174=(a008*a173);
+  a175=(a073*a156);
+  a176=(a175/a062);
+  a072=(a072*a176);
+  a177=(a159/a059);
+  a072=(a072+a177);
+  a160=(a081*a160);
+  a072=(a072+a160);
+  a160=(a045*a157);
+  a177=(a085*a162);
+  a160=(a160+a177);
+  a177=(a088*a160);
+  a072=(a072+a177);
+  a177=(a065*a162);
+  a054=(a054*a177);
+  a072=(a072-a054);
+  a177=(a016*a177);
+  a076=(a076*a177);
+  a072=(a072-a076);
+  a076=(a069*a168);
+  a096=(a076/a096);
+  a177=(a096/a059);
+  a072=(a072-a177);
+  a177=(a045*a172);
+  a054=(a111*a163);
+  a178=(a085*a054);
+  a177=(a177+a178);
+  a058=(a058*a158);
+  a115=(a115*a175);
+  a058=(a058-a115);
+  a121=(a121*a163);
+  a058=(a058-a121);
+  a121=(a106*a157);
+  a163=(a099*a121);
+  a115=(a126*a162);
+  a068=(a115/a068);
+  a068=(-a068);
+  a068=(2.*a068);
+  a163=(a163+a068);
+  a102=(a102*a163);
+  a123=(a123*a166);
+  a102=(a102-a123);
+  a122=(a122*a102);
+  a058=(a058+a122);
+  a122=(a108*a157);
+  a160=(a016*a160);
+  a122=(a122+a160);
+  a160=(a099*a169);
+  a122=(a122+a160);
+  a086=(a086*a122);
+  a058=(a058-a086);
+  a130=(a130*a170);
+  a058=(a058+a130);
+  a130=(a058/a060);
+  a177=(a177+a130);
+  a098=(a098*a177);
+  a072=(a072+a098);
+  a057=(a057*a172);
+  a064=(a064*a121);
+  a057=(a057-a064);
+  a107=(a107*a159);
+  a057=(a057+a107);
+  a107=(a088*a169);
+  a057=(a057+a107);
+  a081=(a081*a167);
+  a057=(a057-a081);
+  a081=(a057/a060);
+  a072=(a072+a081);
+  a081=(a008*a072);
+  a174=(a174+a081);
+  a081=(a099*a159);
+  a113=(a113*a115);
+  a067=(a067*a113);
+  a119=(a119*a159);
+  a139=(a139*a171);
+  a056=(a056*a054);
+  a118=(a118*a164);
+  a056=(a056+a118);
+  a118=(a133*a162);
+  a056=(a056+a118);
+  a138=(a138*a056);
+  a139=(a139+a138);
+  a080=(a080*a139);
+  a119=(a119+a080);
+  a139=(a059*a139);
+  a112=(a112*a139);
+  a119=(a119+a112);
+  a067=(a067-a119);
+  a113=(a059*a113);
+  a066=(a066*a113);
+  a140=(a140*a066);
+  a067=(a067+a140);
+  a127=(a127*a096);
+  a067=(a067+a127);
+  a016=(a016*a176);
+  a141=(a141*a016);
+  a176=(a088*a157);
+  a116=(a116*a159);
+  a176=(a176-a116);
+  a176=(a176+a164);
+  a143=(a143*a176);
+  a141=(a141+a143);
+  a061=(a061*a058);
+  a141=(a141+a061);
+  a074=(a074*a057);
+  a141=(a141+a074);
+  a097=(a097*a141);
+  a067=(a067-a097);
+  a109=(a109*a167);
+  a067=(a067-a109);
+  a109=(a081-a067);
+  a097=(a011*a109);
+  a174=(a174+a097);
+  a172=(a099*a172);
+  a097=(2.*a172);
+  a176=(a176/a060);
+  a167=(a167/a059);
+  a176=(a176+a167);
+  a097=(a097+a176);
+  a167=(a011*a097);
+  a174=(a174+a167);
+  a018=(a174/a018);
+  a015=(a015*a018);
+  a019=(a019*a174);
+  a019=(a019/a025);
+  a014=(a014*a019);
+  a015=(a015-a014);
+  a000=(a000*a015);
+  if (res[1]!=0) res[1][4]=a000;
+  a014=(2.*a032);
+  a043=(a043/a044);
+  a019=(a005/a022);
+  a025=(a043*a019);
+  a167=(2.*a044);
+  a025=(a025/a167);
+  a025=(a014*a025);
+  a059=(a019/a044);
+  a141=(a042*a059);
+  a025=(a025-a141);
+  a141=(a040*a025);
+  if (res[1]!=0) res[1][5]=a141;
+  a134=(a082*a134);
+  a134=(a134-a136);
+  a134=(a134+a070);
+  a136=(a011*a134);
+  a074=(a082*a101);
+  a074=(a074+a137);
+  a079=(a079-a084);
+  a074=(a074-a079);
+  a084=(a008*a074);
+  a136=(a136+a084);
+  a084=(a043*a136);
+  a084=(a084/a167);
+  a084=(a014*a084);
+  a137=(a136/a044);
+  a057=(a042*a137);
+  a084=(a084-a057);
+  a057=(a040*a084);
+  if (res[1]!=0) res[1][6]=a057;
+  a061=(a005*a145);
+  a058=(a061/a044);
+  a143=(a042*a058);
+  a164=(a043*a061);
+  a164=(a164/a167);
+  a164=(a014*a164);
+  a143=(a143-a164);
+  a164=(a040*a143);
+  if (res[1]!=0) res[1][7]=a164;
+  a116=(a005*a150);
+  a159=(a116/a044);
+  a127=(a042*a159);
+  a096=(a043*a116);
+  a096=(a096/a167);
+  a096=(a014*a096);
+  a127=(a127-a096);
+  a096=(a040*a127);
+  if (res[1]!=0) res[1][8]=a096;
+  a083=(a082*a083);
+  a083=(a083+a165);
+  a083=(a083+a072);
+  a165=(a011*a083);
+  a082=(a082*a172);
+  a082=(a082+a067);
+  a081=(a081+a176);
+  a082=(a082-a081);
+  a176=(a008*a082);
+  a165=(a165+a176);
+  a043=(a043*a165);
+  a043=(a043/a167);
+  a014=(a014*a043);
+  a044=(a165/a044);
+  a042=(a042*a044);
+  a014=(a014-a042);
+  a040=(a040*a014);
+  if (res[1]!=0) res[1][9]=a040;
+  a042=cos(a001);
+  a043=(a042*a006);
+  a167=sin(a001);
+  a176=(a167*a003);
+  a043=(a043+a176);
+  a043=(-a043);
+  if (res[1]!=0) res[1][10]=a043;
+  a043=(a042*a003);
+  a176=(a167*a006);
+  a043=(a043-a176);
+  if (res[1]!=0) res[1][11]=a043;
+  a043=arg[3]? arg[3][33] : 0;
+  a176=arg[3]? arg[3][4] : 0;
+  a067=(a176/a022);
+  a140=(a043*a067);
+  a066=arg[3]? arg[3][38] : 0;
+  a113=arg[3]? arg[3][35] : 0;
+  a066=(a066+a113);
+  a113=(a066/a022);
+  a140=(a140+a113);
+  a113=(a029/a022);
+  a140=(a140+a113);
+  a034=(2.*a034);
+  a113=(a039/a038);
+  a119=(a031*a019);
+  a112=(a113*a119);
+  a139=(2.*a038);
+  a112=(a112/a139);
+  a112=(a034*a112);
+  a119=(a119/a038);
+  a112=(a112-a119);
+  a119=(a037*a112);
+  a080=(a022*a119);
+  a080=(a025+a080);
+  a138=(a003*a080);
+  a140=(a140+a138);
+  a049=(2.*a049);
+  a138=(a053/a052);
+  a056=(a046*a023);
+  a118=(a138*a056);
+  a054=(2.*a052);
+  a118=(a118/a054);
+  a118=(a049*a118);
+  a056=(a056/a052);
+  a118=(a118-a056);
+  a056=(a051*a118);
+  a171=(a022*a056);
+  a171=(a024+a171);
+  a115=(a006*a171);
+  a140=(a140-a115);
+  a140=(a042*a140);
+  a115=arg[3]? arg[3][32] : 0;
+  a107=(a115*a067);
+  a064=arg[3]? arg[3][37] : 0;
+  a121=arg[3]? arg[3][34] : 0;
+  a064=(a064+a121);
+  a121=(a064/a022);
+  a107=(a107+a121);
+  a121=(a047/a022);
+  a107=(a107-a121);
+  a121=(a006*a080);
+  a107=(a107+a121);
+  a121=(a003*a171);
+  a107=(a107+a121);
+  a107=(a167*a107);
+  a140=(a140-a107);
+  if (res[1]!=0) res[1][12]=a140;
+  a140=arg[1]? arg[1][5] : 0;
+  a107=(a140*a020);
+  a121=(a107/a022);
+  a098=(a020/a022);
+  a177=(a140*a098);
+  a177=(a121-a177);
+  a130=(a043*a177);
+  a170=(a064/a022);
+  a130=(a130-a170);
+  a170=(a176/a022);
+  a086=(a115*a170);
+  a130=(a130-a086);
+  a130=(a042*a130);
+  a086=(a066/a022);
+  a160=(a115*a177);
+  a086=(a086+a160);
+  a160=(a043*a170);
+  a086=(a086+a160);
+  a086=(a167*a086);
+  a130=(a130-a086);
+  if (res[1]!=0) res[1][13]=a130;
+  a130=(a031*a136);
+  a086=(a113*a130);
+  a086=(a086/a139);
+  a086=(a034*a086);
+  a130=(a130/a038);
+  a086=(a086-a130);
+  a130=(a037*a086);
+  a160=(a022*a130);
+  a160=(a084+a160);
+  a102=(a003*a160);
+  a123=(a046*a078);
+  a166=(a123/a052);
+  a123=(a138*a123);
+  a123=(a123/a054);
+  a123=(a049*a123);
+  a166=(a166-a123);
+  a123=(a051*a166);
+  a068=(a022*a123);
+  a068=(a087+a068);
+  a175=(a006*a068);
+  a102=(a102-a175);
+  a102=(a042*a102);
+  a102=(a102-a094);
+  a175=(a006*a160);
+  a158=(a003*a068);
+  a175=(a175+a158);
+  a175=(a167*a175);
+  a102=(a102-a175);
+  if (res[1]!=0) res[1][14]=a102;
+  a102=(a031*a061);
+  a175=(a102/a038);
+  a102=(a113*a102);
+  a102=(a102/a139);
+  a102=(a034*a102);
+  a175=(a175-a102);
+  a102=(a037*a175);
+  a158=(a022*a102);
+  a158=(a143+a158);
+  a178=(a003*a158);
+  a179=(a029*a145);
+  a178=(a178-a179);
+  a179=(a176*a051);
+  a179=(a179+a148);
+  a180=(a146-a051);
+  a181=(a046*a180);
+  a182=(a181/a052);
+  a181=(a138*a181);
+  a181=(a181/a054);
+  a181=(a049*a181);
+  a182=(a182-a181);
+  a181=(a051*a182);
+  a183=(a022*a181);
+  a179=(a179+a183);
+  a183=(a006*a179);
+  a178=(a178-a183);
+  a178=(a042*a178);
+  a145=(a047*a145);
+  a183=(a005*a029);
+  a184=(a002*a047);
+  a183=(a183-a184);
+  a184=(a183*a051);
+  a145=(a145-a184);
+  a184=(a006*a158);
+  a145=(a145+a184);
+  a184=(a003*a179);
+  a145=(a145+a184);
+  a145=(a167*a145);
+  a178=(a178-a145);
+  if (res[1]!=0) res[1][15]=a178;
+  a178=(a176*a037);
+  a178=(a178+a127);
+  a145=(a116-a037);
+  a184=(a031*a145);
+  a185=(a184/a038);
+  a184=(a113*a184);
+  a184=(a184/a139);
+  a184=(a034*a184);
+  a185=(a185-a184);
+  a184=(a037*a185);
+  a186=(a022*a184);
+  a178=(a178+a186);
+  a186=(a003*a178);
+  a187=(a183*a037);
+  a188=(a029*a150);
+  a187=(a187+a188);
+  a186=(a186-a187);
+  a187=(a046*a151);
+  a188=(a187/a052);
+  a187=(a138*a187);
+  a187=(a187/a054);
+  a187=(a049*a187);
+  a188=(a188-a187);
+  a187=(a051*a188);
+  a189=(a022*a187);
+  a189=(a153+a189);
+  a190=(a006*a189);
+  a186=(a186-a190);
+  a186=(a042*a186);
+  a150=(a047*a150);
+  a190=(a006*a178);
+  a150=(a150+a190);
+  a190=(a003*a189);
+  a150=(a150+a190);
+  a150=(a167*a150);
+  a186=(a186-a150);
+  if (res[1]!=0) res[1][16]=a186;
+  a031=(a031*a165);
+  a113=(a113*a031);
+  a113=(a113/a139);
+  a034=(a034*a113);
+  a031=(a031/a038);
+  a034=(a034-a031);
+  a031=(a037*a034);
+  a038=(a022*a031);
+  a038=(a014+a038);
+  a113=(a003*a038);
+  a046=(a046*a174);
+  a052=(a046/a052);
+  a138=(a138*a046);
+  a138=(a138/a054);
+  a049=(a049*a138);
+  a052=(a052-a049);
+  a049=(a051*a052);
+  a138=(a022*a049);
+  a138=(a015+a138);
+  a054=(a006*a138);
+  a113=(a113-a054);
+  a042=(a042*a113);
+  a042=(a076+a042);
+  a113=(a006*a038);
+  a054=(a003*a138);
+  a113=(a113+a054);
+  a167=(a167*a113);
+  a042=(a042-a167);
+  if (res[1]!=0) res[1][17]=a042;
+  if (res[1]!=0) res[1][18]=a002;
+  if (res[1]!=0) res[1][19]=a005;
+  a042=(a005*a080);
+  a042=(a042-a067);
+  a167=(a002*a171);
+  a042=(a042+a167);
+  if (res[1]!=0) res[1][20]=a042;
+  a042=(a140*a021);
+  a167=(a042/a022);
+  a167=(a167+a121);
+  a167=(-a167);
+  if (res[1]!=0) res[1][21]=a167;
+  a167=(a005*a160);
+  a121=(a002*a068);
+  a167=(a167+a121);
+  if (res[1]!=0) res[1][22]=a167;
+  a167=(a005*a158);
+  a121=(a002*a179);
+  a167=(a167+a121);
+  if (res[1]!=0) res[1][23]=a167;
+  a167=(a005*a178);
+  a121=(a002*a189);
+  a167=(a167+a121);
+  if (res[1]!=0) res[1][24]=a167;
+  a167=(a005*a038);
+  a121=(a002*a138);
+  a167=(a167+a121);
+  if (res[1]!=0) res[1][25]=a167;
+  a167=(-a005);
+  if (res[1]!=0) res[1][26]=a167;
+  if (res[1]!=0) res[1][27]=a002;
+  a167=(a107/a022);
+  a121=(a042/a022);
+  a167=(a167+a121);
+  a080=(a002*a080);
+  a167=(a167+a080);
+  a171=(a005*a171);
+  a167=(a167-a171);
+  if (res[1]!=0) res[1][28]=a167;
+  a167=(-a170);
+  if (res[1]!=0) res[1][29]=a167;
+  a160=(a002*a160);
+  a068=(a005*a068);
+  a160=(a160-a068);
+  if (res[1]!=0) res[1][30]=a160;
+  a158=(a002*a158);
+  a179=(a005*a179);
+  a158=(a158-a179);
+  if (res[1]!=0) res[1][31]=a158;
+  a178=(a002*a178);
+  a189=(a005*a189);
+  a178=(a178-a189);
+  if (res[1]!=0) res[1][32]=a178;
+  a038=(a002*a038);
+  a138=(a005*a138);
+  a038=(a038-a138);
+  if (res[1]!=0) res[1][33]=a038;
+  if (res[1]!=0) res[1][34]=a017;
+  a038=(a005*a115);
+  a138=(a002*a043);
+  a038=(a038-a138);
+  a138=(a038+a006);
+  a178=(a138/a022);
+  a189=(a038/a022);
+  a178=(a178-a189);
+  a189=(a020*a178);
+  a158=(a006/a022);
+  a179=(a021*a158);
+  a189=(a189+a179);
+  if (res[1]!=0) res[1][35]=a189;
+  a115=(a002*a115);
+  a043=(a005*a043);
+  a115=(a115+a043);
+  a043=(a115-a003);
+  a189=(a043/a022);
+  a179=(a020*a189);
+  a098=(a115*a098);
+  a179=(a179-a098);
+  a098=(a003/a022);
+  a021=(a021*a098);
+  a179=(a179-a021);
+  if (res[1]!=0) res[1][36]=a179;
+  a179=arg[1]? arg[1][17] : 0;
+  a021=(a071*a140);
+  a160=(a021*a156);
+  a179=(a179+a160);
+  a160=(2.*a179);
+  a068=casadi_sq(a179);
+  a068=(a017+a068);
+  a068=sqrt(a068);
+  a179=(a179/a068);
+  a167=(a179/a068);
+  a171=arg[3]? arg[3][11] : 0;
+  a171=(a030*a171);
+  a080=arg[3]? arg[3][10] : 0;
+  a080=(a030*a080);
+  a121=(a171-a080);
+  a113=(a121/a071);
+  a167=(a167*a113);
+  a054=(2.*a068);
+  a167=(a167/a054);
+  a160=(a160*a167);
+  a113=(a113/a068);
+  a160=(a160-a113);
+  a113=(a156*a160);
+  a068=(a071*a113);
+  a167=(a089/a071);
+  a167=(a093+a167);
+  a068=(a068-a167);
+  if (res[1]!=0) res[1][37]=a068;
+  a068=(a089*a156);
+  a068=(a168+a068);
+  if (res[1]!=0) res[1][38]=a068;
+  a027=(-a027);
+  if (res[1]!=0) res[1][39]=a027;
+  a144=(-a144);
+  if (res[1]!=0) res[1][40]=a144;
+  a149=(-a149);
+  if (res[1]!=0) res[1][41]=a149;
+  a154=(-a154);
+  if (res[1]!=0) res[1][42]=a154;
+  a000=(-a000);
+  if (res[1]!=0) res[1][43]=a000;
+  a141=(-a141);
+  if (res[1]!=0) res[1][44]=a141;
+  a057=(-a057);
+  if (res[1]!=0) res[1][45]=a057;
+  a164=(-a164);
+  if (res[1]!=0) res[1][46]=a164;
+  a096=(-a096);
+  if (res[1]!=0) res[1][47]=a096;
+  a040=(-a040);
+  if (res[1]!=0) res[1][48]=a040;
+  a040=cos(a007);
+  a096=(a009*a024);
+  a164=(a012*a025);
+  a096=(a096-a164);
+  a164=(a028*a019);
+  a096=(a096+a164);
+  a096=(a040*a096);
+  a164=sin(a007);
+  a057=(a028*a023);
+  a141=(a012*a024);
+  a057=(a057-a141);
+  a141=(a009*a025);
+  a057=(a057-a141);
+  a057=(a164*a057);
+  a096=(a096-a057);
+  if (res[1]!=0) res[1][49]=a096;
+  a134=(a029*a134);
+  a142=(a047*a142);
+  a134=(a134-a142);
+  a142=(2.*a011);
+  a096=(2.*a101);
+  a096=(a096+a079);
+  a057=(a028*a096);
+  a057=(a142*a057);
+  a134=(a134+a057);
+  a124=(a047*a124);
+  a134=(a134+a124);
+  a124=(a012*a087);
+  a134=(a134-a124);
+  a124=(a028*a078);
+  a134=(a134-a124);
+  a124=(a009*a084);
+  a134=(a134-a124);
+  a134=(a164*a134);
+  a094=(a094-a134);
+  a070=(a047*a070);
+  a135=(a047*a135);
+  a070=(a070-a135);
+  a074=(a029*a074);
+  a070=(a070+a074);
+  a074=(2.*a008);
+  a101=(2.*a101);
+  a101=(a101+a079);
+  a079=(a028*a101);
+  a079=(a074*a079);
+  a070=(a070+a079);
+  a079=(a009*a087);
+  a070=(a070+a079);
+  a079=(a012*a084);
+  a070=(a070-a079);
+  a079=(a028*a136);
+  a070=(a070+a079);
+  a070=(a040*a070);
+  a094=(a094+a070);
+  if (res[1]!=0) res[1][50]=a094;
+  a094=(a164*a012);
+  a070=(a040*a009);
+  a094=(a094+a070);
+  a094=(-a094);
+  if (res[1]!=0) res[1][51]=a094;
+  a094=(a040*a012);
+  a070=(a164*a009);
+  a094=(a094-a070);
+  if (res[1]!=0) res[1][52]=a094;
+  a094=(a012*a148);
+  a070=(a028*a146);
+  a094=(a094+a070);
+  a070=(a009*a143);
+  a094=(a094+a070);
+  a094=(a164*a094);
+  a070=(a009*a148);
+  a079=(a012*a143);
+  a070=(a070-a079);
+  a079=(a028*a061);
+  a070=(a070-a079);
+  a070=(a040*a070);
+  a094=(a094+a070);
+  if (res[1]!=0) res[1][53]=a094;
+  a094=(a012*a153);
+  a070=(a028*a151);
+  a094=(a094+a070);
+  a070=(a009*a127);
+  a094=(a094+a070);
+  a094=(a164*a094);
+  a070=(a009*a153);
+  a079=(a012*a127);
+  a070=(a070-a079);
+  a079=(a028*a116);
+  a070=(a070-a079);
+  a070=(a040*a070);
+  a094=(a094+a070);
+  if (res[1]!=0) res[1][54]=a094;
+  a173=(a047*a173);
+  a072=(a047*a072);
+  a173=(a173+a072);
+  a082=(a029*a082);
+  a173=(a173+a082);
+  a082=(2.*a172);
+  a082=(a082+a081);
+  a072=(a028*a082);
+  a074=(a074*a072);
+  a173=(a173+a074);
+  a074=(a009*a015);
+  a173=(a173+a074);
+  a074=(a012*a014);
+  a173=(a173-a074);
+  a074=(a028*a165);
+  a173=(a173+a074);
+  a040=(a040*a173);
+  a029=(a029*a083);
+  a109=(a047*a109);
+  a029=(a029+a109);
+  a172=(2.*a172);
+  a172=(a172+a081);
+  a081=(a028*a172);
+  a142=(a142*a081);
+  a029=(a029+a142);
+  a047=(a047*a097);
+  a029=(a029+a047);
+  a047=(a012*a015);
+  a029=(a029-a047);
+  a047=(a028*a174);
+  a029=(a029-a047);
+  a047=(a009*a014);
+  a029=(a029-a047);
+  a164=(a164*a029);
+  a076=(a076+a164);
+  a040=(a040-a076);
+  if (res[1]!=0) res[1][55]=a040;
+  a040=(a011*a024);
+  a076=(a008*a025);
+  a040=(a040+a076);
+  a040=(-a040);
+  if (res[1]!=0) res[1][56]=a040;
+  a040=(a011*a087);
+  a076=(a008*a084);
+  a040=(a040+a076);
+  a040=(-a040);
+  if (res[1]!=0) res[1][57]=a040;
+  if (res[1]!=0) res[1][58]=a011;
+  if (res[1]!=0) res[1][59]=a008;
+  a040=(a176/a022);
+  a040=(-a040);
+  if (res[1]!=0) res[1][60]=a040;
+  a040=(-a077);
+  if (res[1]!=0) res[1][61]=a040;
+  a040=(a011*a148);
+  a076=(a008*a143);
+  a040=(a040+a076);
+  a040=(-a040);
+  if (res[1]!=0) res[1][62]=a040;
+  a040=(a011*a153);
+  a076=(a008*a127);
+  a040=(a040+a076);
+  a040=(-a040);
+  if (res[1]!=0) res[1][63]=a040;
+  a040=(a011*a015);
+  a076=(a008*a014);
+  a040=(a040+a076);
+  a040=(-a040);
+  if (res[1]!=0) res[1][64]=a040;
+  a040=(a008*a024);
+  a076=(a011*a025);
+  a040=(a040-a076);
+  if (res[1]!=0) res[1][65]=a040;
+  a040=(a008*a087);
+  a076=(a011*a084);
+  a040=(a040-a076);
+  if (res[1]!=0) res[1][66]=a040;
+  a040=(-a008);
+  if (res[1]!=0) res[1][67]=a040;
+  if (res[1]!=0) res[1][68]=a011;
+  if (res[1]!=0) res[1][69]=a077;
+  a040=(a176/a022);
+  a040=(-a040);
+  if (res[1]!=0) res[1][70]=a040;
+  a040=(a008*a148);
+  a076=(a011*a143);
+  a040=(a040-a076);
+  if (res[1]!=0) res[1][71]=a040;
+  a040=(a008*a153);
+  a076=(a011*a127);
+  a040=(a040-a076);
+  if (res[1]!=0) res[1][72]=a040;
+  a040=(a008*a015);
+  a076=(a011*a014);
+  a040=(a040-a076);
+  if (res[1]!=0) res[1][73]=a040;
+  a040=(a111*a106);
+  a117=(a117-a040);
+  a040=(a117*a077);
+  a076=(a077*a117);
+  a108=(a088*a108);
+  a045=(a133*a045);
+  a108=(a108+a045);
+  a076=(a076-a108);
+  a100=(a100*a106);
+  a076=(a076+a100);
+  a040=(a040+a076);
+  a104=(a104*a111);
+  a120=(a120+a104);
+  a104=(a120*a055);
+  a040=(a040-a104);
+  a110=(a017+a110);
+  a129=(a110*a129);
+  a040=(a040+a129);
+  a129=(a110/a071);
+  a104=(a089*a129);
+  a040=(a040-a104);
+  if (res[1]!=0) res[1][74]=a040;
+  if (res[1]!=0) res[1][75]=a017;
+  if (res[1]!=0) res[1][76]=a009;
+  a040=(-a012);
+  if (res[1]!=0) res[1][77]=a040;
+  a040=(a089/a071);
+  a040=(-a040);
+  if (res[1]!=0) res[1][78]=a040;
+  a162=(a120*a162);
+  a117=(a117*a157);
+  a157=(a076*a156);
+  a040=(a071*a157);
+  a117=(a117+a040);
+  a162=(a162-a117);
+  a169=(a110*a169);
+  a162=(a162-a169);
+  a169=(a110*a156);
+  a117=(a089*a169);
+  a162=(a162+a117);
+  if (res[1]!=0) res[1][79]=a162;
+  a162=(a011*a023);
+  a117=(a008*a019);
+  a162=(a162+a117);
+  if (res[1]!=0) res[1][80]=a162;
+  a101=(a105*a101);
+  a096=(a103*a096);
+  a101=(a101+a096);
+  a096=(a011*a078);
+  a101=(a101-a096);
+  a096=(a008*a136);
+  a101=(a101+a096);
+  if (res[1]!=0) res[1][81]=a101;
+  a101=(1./a022);
+  if (res[1]!=0) res[1][82]=a101;
+  a101=arg[3]? arg[3][41] : 0;
+  a096=casadi_sq(a101);
+  a162=(a101*a096);
+  a117=(-a162);
+  if (res[1]!=0) res[1][83]=a117;
+  a146=(a011*a146);
+  a117=(a008*a061);
+  a146=(a146+a117);
+  a146=(-a146);
+  if (res[1]!=0) res[1][84]=a146;
+  a146=(a011*a151);
+  a116=(a008*a116);
+  a146=(a146+a116);
+  a146=(-a146);
+  if (res[1]!=0) res[1][85]=a146;
+  a105=(a105*a082);
+  a103=(a103*a172);
+  a105=(a105+a103);
+  a011=(a011*a174);
+  a105=(a105-a011);
+  a008=(a008*a165);
+  a105=(a105+a008);
+  if (res[1]!=0) res[1][86]=a105;
+  a125=(a125/a063);
+  a065=(a065*a126);
+  a085=(a085*a133);
+  a120=(a077*a120);
+  a085=(a085+a120);
+  a065=(a065-a085);
+  a125=(a125+a065);
+  a128=(a128/a062);
+  a125=(a125-a128);
+  if (res[1]!=0) res[1][87]=a125;
+  if (res[1]!=0) res[1][88]=a017;
+  a125=-3.;
+  a128=casadi_sq(a101);
+  a128=(a125*a128);
+  if (res[1]!=0) res[1][89]=a128;
+  a122=(a122/a062);
+  a163=(a163/a063);
+  a063=(a065*a156);
+  a062=(a071*a063);
+  a163=(a163+a062);
+  a122=(a122-a163);
+  if (res[1]!=0) res[1][90]=a122;
+  a122=(a114/a071);
+  a122=(-a122);
+  if (res[1]!=0) res[1][91]=a122;
+  if (res[1]!=0) res[1][92]=a017;
+  a017=(a125*a101);
+  if (res[1]!=0) res[1][93]=a017;
+  a017=(a114*a156);
+  if (res[1]!=0) res[1][94]=a017;
+  if (res[1]!=0) res[1][95]=a118;
+  if (res[1]!=0) res[1][96]=a166;
+  if (res[1]!=0) res[1][97]=a182;
+  if (res[1]!=0) res[1][98]=a188;
+  if (res[1]!=0) res[1][99]=a052;
+  if (res[1]!=0) res[1][100]=a112;
+  if (res[1]!=0) res[1][101]=a086;
+  if (res[1]!=0) res[1][102]=a175;
+  if (res[1]!=0) res[1][103]=a185;
+  if (res[1]!=0) res[1][104]=a034;
+  if (res[1]!=0) res[1][105]=a160;
+  a017=0.;
+  if (res[1]!=0) res[1][106]=a017;
+  a158=(a140*a158);
+  a056=(a004*a056);
+  a122=(a002*a064);
+  a122=(a183+a122);
+  a163=(a005*a066);
+  a122=(a122+a163);
+  a006=(a042*a006);
+  a122=(a122+a006);
+  a006=(a107*a138);
+  a122=(a122+a006);
+  a006=(a043*a176);
+  a122=(a122+a006);
+  a038=(a038*a107);
+  a122=(a122-a038);
+  a122=(a122/a022);
+  a122=(a122/a022);
+  a056=(a056-a122);
+  a119=(a035*a119);
+  a056=(a056+a119);
+  a158=(a158+a056);
+  if (res[3]!=0) res[3][0]=a158;
+  a098=(a140*a098);
+  a066=(a002*a066);
+  a064=(a005*a064);
+  a066=(a066-a064);
+  a107=(a043*a107);
+  a066=(a066+a107);
+  a042=(a042*a003);
+  a066=(a066-a042);
+  a042=(a138*a176);
+  a066=(a066-a042);
+  a115=(a115*a140);
+  a020=(a115*a020);
+  a066=(a066-a020);
+  a066=(a066/a022);
+  a066=(a066/a022);
+  a098=(a098+a066);
+  a098=(-a098);
+  if (res[3]!=0) res[3][1]=a098;
+  a123=(a004*a123);
+  a130=(a035*a130);
+  a123=(a123+a130);
+  if (res[3]!=0) res[3][2]=a123;
+  a130=(a009/a022);
+  a130=(a077*a130);
+  a098=(a022*a077);
+  a020=(a098*a009);
+  a020=(a028+a020);
+  a042=(a012*a176);
+  a020=(a020-a042);
+  a020=(a020/a022);
+  a020=(a020/a022);
+  a130=(a130-a020);
+  if (res[3]!=0) res[3][3]=a130;
+  a098=(a098*a012);
+  a020=(a009*a176);
+  a098=(a098+a020);
+  a098=(a098/a022);
+  a098=(a098/a022);
+  a020=(a012/a022);
+  a020=(a077*a020);
+  a098=(a098-a020);
+  if (res[3]!=0) res[3][4]=a098;
+  a181=(a004*a181);
+  a102=(a035*a102);
+  a181=(a181+a102);
+  if (res[3]!=0) res[3][5]=a181;
+  a187=(a004*a187);
+  a184=(a035*a184);
+  a187=(a187+a184);
+  if (res[3]!=0) res[3][6]=a187;
+  a049=(a004*a049);
+  a031=(a035*a031);
+  a049=(a049+a031);
+  if (res[3]!=0) res[3][7]=a049;
+  a178=(a140*a178);
+  a178=(a178+a056);
+  if (res[3]!=0) res[3][8]=a178;
+  a189=(a140*a189);
+  a115=(a115/a022);
+  a189=(a189-a115);
+  a189=(a189-a066);
+  if (res[3]!=0) res[3][9]=a189;
+  if (res[3]!=0) res[3][10]=a123;
+  if (res[3]!=0) res[3][11]=a130;
+  if (res[3]!=0) res[3][12]=a098;
+  if (res[3]!=0) res[3][13]=a181;
+  if (res[3]!=0) res[3][14]=a187;
+  if (res[3]!=0) res[3][15]=a049;
+  a049=(a076/a071);
+  a049=(a077*a049);
+  a187=arg[3]? arg[3][39] : 0;
+  a181=arg[3]? arg[3][36] : 0;
+  a187=(a187+a181);
+  a171=(a171+a080);
+  a121=(a179*a121);
+  a171=(a171+a121);
+  a121=(a140*a089);
+  a121=(a171+a121);
+  a080=(a110*a132);
+  a121=(a121-a080);
+  a110=(a110*a077);
+  a099=(a099*a088);
+  a110=(a110-a099);
+  a089=(a110*a089);
+  a121=(a121-a089);
+  a089=(a140-a110);
+  a001=(a001-a007);
+  a095=atan(a095);
+  a001=(a001-a095);
+  a069=(a069*a001);
+  a089=(a089+a069);
+  a092=(a092*a089);
+  a121=(a121+a092);
+  a161=(a161*a065);
+  a121=(a121-a161);
+  a155=(a155*a076);
+  a121=(a121-a155);
+  a114=(a114*a073);
+  a121=(a121+a114);
+  a187=(a187-a121);
+  a187=(a187/a071);
+  a187=(a187/a071);
+  a075=(a075/a060);
+  a187=(a187+a075);
+  a049=(a049-a187);
+  a065=(a065/a071);
+  a065=(a055*a065);
+  a049=(a049+a065);
+  a113=(a140*a113);
+  a049=(a049+a113);
+  if (res[3]!=0) res[3][16]=a049;
+  a132=(a132/a071);
+  a132=(a132/a071);
+  a132=(-a132);
+  if (res[3]!=0) res[3][17]=a132;
+  a016=(a016/a060);
+  a157=(a077*a157);
+  a016=(a016-a157);
+  a063=(a055*a063);
+  a016=(a016-a063);
+  if (res[3]!=0) res[3][18]=a016;
+  if (res[3]!=0) res[3][19]=a049;
+  if (res[3]!=0) res[3][20]=a132;
+  if (res[3]!=0) res[3][21]=a016;
+  a043=(a043/a022);
+  if (res[3]!=0) res[3][22]=a043;
+  a138=(a138/a022);
+  a138=(-a138);
+  if (res[3]!=0) res[3][23]=a138;
+  a012=(a012/a022);
+  a012=(-a012);
+  if (res[3]!=0) res[3][24]=a012;
+  a009=(a009/a022);
+  a009=(-a009);
+  if (res[3]!=0) res[3][25]=a009;
+  a051=(a004*a051);
+  if (res[3]!=0) res[3][26]=a051;
+  a037=(a035*a037);
+  if (res[3]!=0) res[3][27]=a037;
+  a037=(a110/a071);
+  a051=(a077*a129);
+  a037=(a037-a051);
+  a051=(a140/a071);
+  a037=(a037-a051);
+  if (res[3]!=0) res[3][28]=a037;
+  a037=(a077/a071);
+  a037=(-a037);
+  if (res[3]!=0) res[3][29]=a037;
+  a077=(a077*a169);
+  a110=(a110*a156);
+  a077=(a077-a110);
+  a140=(a140*a156);
+  a077=(a077+a140);
+  if (res[3]!=0) res[3][30]=a077;
+  a077=(a053*a023);
+  a140=(a077-a023);
+  a140=(a030*a140);
+  if (res[3]!=0) res[3][31]=a140;
+  a140=(a053*a078);
+  a110=(a078-a140);
+  a110=(a030*a110);
+  if (res[3]!=0) res[3][32]=a110;
+  a110=(a053*a180);
+  a037=(a180-a110);
+  a037=(a030*a037);
+  if (res[3]!=0) res[3][33]=a037;
+  a037=(a053*a151);
+  a051=(a151-a037);
+  a051=(a030*a051);
+  if (res[3]!=0) res[3][34]=a051;
+  a053=(a053*a174);
+  a051=(a174-a053);
+  a051=(a030*a051);
+  if (res[3]!=0) res[3][35]=a051;
+  a077=(a077+a023);
+  a077=(a030*a077);
+  a077=(-a077);
+  if (res[3]!=0) res[3][36]=a077;
+  a140=(a140+a078);
+  a140=(a030*a140);
+  if (res[3]!=0) res[3][37]=a140;
+  a110=(a110+a180);
+  a110=(a030*a110);
+  if (res[3]!=0) res[3][38]=a110;
+  a037=(a037+a151);
+  a037=(a030*a037);
+  if (res[3]!=0) res[3][39]=a037;
+  a053=(a053+a174);
+  a053=(a030*a053);
+  if (res[3]!=0) res[3][40]=a053;
+  a053=(a039*a019);
+  a174=(a053-a019);
+  a174=(a030*a174);
+  if (res[3]!=0) res[3][41]=a174;
+  a174=(a039*a136);
+  a037=(a174-a136);
+  a037=(a030*a037);
+  if (res[3]!=0) res[3][42]=a037;
+  a037=(a039*a061);
+  a151=(a061-a037);
+  a151=(a030*a151);
+  if (res[3]!=0) res[3][43]=a151;
+  a151=(a039*a145);
+  a110=(a145-a151);
+  a110=(a030*a110);
+  if (res[3]!=0) res[3][44]=a110;
+  a039=(a039*a165);
+  a110=(a039-a165);
+  a110=(a030*a110);
+  if (res[3]!=0) res[3][45]=a110;
+  a053=(a053+a019);
+  a053=(a030*a053);
+  a053=(-a053);
+  if (res[3]!=0) res[3][46]=a053;
+  a174=(a174+a136);
+  a174=(a030*a174);
+  a174=(-a174);
+  if (res[3]!=0) res[3][47]=a174;
+  a037=(a037+a061);
+  a037=(a030*a037);
+  if (res[3]!=0) res[3][48]=a037;
+  a151=(a151+a145);
+  a151=(a030*a151);
+  if (res[3]!=0) res[3][49]=a151;
+  a039=(a039+a165);
+  a039=(a030*a039);
+  a039=(-a039);
+  if (res[3]!=0) res[3][50]=a039;
+  a179=(a179/a071);
+  a039=(1./a071);
+  a165=(a179-a039);
+  a165=(a030*a165);
+  if (res[3]!=0) res[3][51]=a165;
+  if (res[3]!=0) res[3][52]=a017;
+  a179=(a179+a039);
+  a030=(a030*a179);
+  a030=(-a030);
+  if (res[3]!=0) res[3][53]=a030;
+  if (res[3]!=0) res[3][54]=a017;
+  a017=(a089/a071);
+  a030=(a091*a017);
+  a030=(-a030);
+  if (res[3]!=0) res[3][55]=a030;
+  a089=(a089*a156);
+  a091=(a091*a089);
+  if (res[3]!=0) res[3][56]=a091;
+  a024=(a013*a024);
+  if (res[3]!=0) res[3][57]=a024;
+  a087=(a013*a087);
+  if (res[3]!=0) res[3][58]=a087;
+  a148=(a013*a148);
+  if (res[3]!=0) res[3][59]=a148;
+  a153=(a013*a153);
+  if (res[3]!=0) res[3][60]=a153;
+  a013=(a013*a015);
+  if (res[3]!=0) res[3][61]=a013;
+  a025=(a041*a025);
+  if (res[3]!=0) res[3][62]=a025;
+  a084=(a041*a084);
+  if (res[3]!=0) res[3][63]=a084;
+  a143=(a041*a143);
+  if (res[3]!=0) res[3][64]=a143;
+  a127=(a041*a127);
+  if (res[3]!=0) res[3][65]=a127;
+  a041=(a041*a014);
+  if (res[3]!=0) res[3][66]=a041;
+  a026=(a010*a026);
+  a026=(-a026);
+  if (res[3]!=0) res[3][67]=a026;
+  a131=(a010*a131);
+  if (res[3]!=0) res[3][68]=a131;
+  a147=(a010*a147);
+  if (res[3]!=0) res[3][69]=a147;
+  a152=(a010*a152);
+  if (res[3]!=0) res[3][70]=a152;
+  a010=(a010*a018);
+  if (res[3]!=0) res[3][71]=a010;
+  a059=(a032*a059);
+  a059=(-a059);
+  if (res[3]!=0) res[3][72]=a059;
+  a137=(a032*a137);
+  a137=(-a137);
+  if (res[3]!=0) res[3][73]=a137;
+  a058=(a032*a058);
+  if (res[3]!=0) res[3][74]=a058;
+  a159=(a032*a159);
+  if (res[3]!=0) res[3][75]=a159;
+  a032=(a032*a044);
+  a032=(-a032);
+  if (res[3]!=0) res[3][76]=a032;
+  a093=(a001*a093);
+  a093=(-a093);
+  if (res[3]!=0) res[3][77]=a093;
+  a001=(a001*a168);
+  if (res[3]!=0) res[3][78]=a001;
+  a017=(a090*a017);
+  a017=(-a017);
+  if (res[3]!=0) res[3][79]=a017;
+  a090=(a090*a089);
+  if (res[3]!=0) res[3][80]=a090;
+  a118=(a050*a118);
+  if (res[3]!=0) res[3][81]=a118;
+  a166=(a050*a166);
+  if (res[3]!=0) res[3][82]=a166;
+  a182=(a050*a182);
+  a166=(a002*a183);
+  a004=(a004*a176);
+  a166=(a166-a004);
+  a166=(a166+a048);
+  a182=(a182-a166);
+  if (res[3]!=0) res[3][83]=a182;
+  a188=(a050*a188);
+  if (res[3]!=0) res[3][84]=a188;
+  a050=(a050*a052);
+  if (res[3]!=0) res[3][85]=a050;
+  a112=(a036*a112);
+  if (res[3]!=0) res[3][86]=a112;
+  a086=(a036*a086);
+  if (res[3]!=0) res[3][87]=a086;
+  a175=(a036*a175);
+  if (res[3]!=0) res[3][88]=a175;
+  a185=(a036*a185);
+  a183=(a005*a183);
+  a035=(a035*a176);
+  a183=(a183-a035);
+  a183=(a183+a033);
+  a185=(a185-a183);
+  if (res[3]!=0) res[3][89]=a185;
+  a036=(a036*a034);
+  if (res[3]!=0) res[3][90]=a036;
+  a021=(a021*a160);
+  if (res[3]!=0) res[3][91]=a021;
+  a121=(a121-a171);
+  if (res[3]!=0) res[3][92]=a121;
+  a121=(a002*a067);
+  if (res[3]!=0) res[3][93]=a121;
+  a121=(a002*a177);
+  a171=(a005*a170);
+  a121=(a121-a171);
+  if (res[3]!=0) res[3][94]=a121;
+  a067=(a005*a067);
+  if (res[3]!=0) res[3][95]=a067;
+  a177=(a005*a177);
+  a170=(a002*a170);
+  a177=(a177+a170);
+  if (res[3]!=0) res[3][96]=a177;
+  a177=(a002/a022);
+  if (res[3]!=0) res[3][97]=a177;
+  a170=(a005/a022);
+  a170=(-a170);
+  if (res[3]!=0) res[3][98]=a170;
+  a005=(a005/a022);
+  if (res[3]!=0) res[3][99]=a005;
+  a002=(a002/a022);
+  if (res[3]!=0) res[3][100]=a002;
+  if (res[3]!=0) res[3][101]=a039;
+  if (res[3]!=0) res[3][102]=a177;
+  if (res[3]!=0) res[3][103]=a170;
+  if (res[3]!=0) res[3][104]=a005;
+  if (res[3]!=0) res[3][105]=a002;
+  if (res[3]!=0) res[3][106]=a039;
+  if (res[3]!=0) res[3][107]=a162;
+  a162=(2.*a101);
+  a055=(a125*a055);
+  a162=(a162*a055);
+  a125=(a125*a073);
+  a162=(a162+a125);
+  a125=arg[3]? arg[3][40] : 0;
+  a125=(a125-a028);
+  a096=(a096*a125);
+  a162=(a162+a096);
+  a096=(2.*a101);
+  a101=(a101*a125);
+  a096=(a096*a101);
+  a162=(a162+a096);
+  if (res[3]!=0) res[3][108]=a162;
+  if (res[3]!=0) res[3][109]=a129;
+  a071=(1./a071);
+  if (res[3]!=0) res[3][110]=a071;
+  a169=(-a169);
+  if (res[3]!=0) res[3][111]=a169;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_sf_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_sf_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_sf_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_sf_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_ode_full_sf_n_in(void) { return 9;}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_ode_full_sf_n_out(void) { return 20;}
+
+CASADI_SYMBOL_EXPORT casadi_real jac_ode_full_sf_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_ode_full_sf_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "z";
+    case 3: return "p";
+    case 4: return "u";
+    case 5: return "out_ode";
+    case 6: return "out_alg";
+    case 7: return "out_quad";
+    case 8: return "out_zero";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_ode_full_sf_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "jac_ode_t";
+    case 1: return "jac_ode_x";
+    case 2: return "jac_ode_z";
+    case 3: return "jac_ode_p";
+    case 4: return "jac_ode_u";
+    case 5: return "jac_alg_t";
+    case 6: return "jac_alg_x";
+    case 7: return "jac_alg_z";
+    case 8: return "jac_alg_p";
+    case 9: return "jac_alg_u";
+    case 10: return "jac_quad_t";
+    case 11: return "jac_quad_x";
+    case 12: return "jac_quad_z";
+    case 13: return "jac_quad_p";
+    case 14: return "jac_quad_u";
+    case 15: return "jac_zero_t";
+    case 16: return "jac_zero_x";
+    case 17: return "jac_zero_z";
+    case 18: return "jac_zero_p";
+    case 19: return "jac_zero_u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_sf_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s7;
+    case 2: return casadi_s8;
+    case 3: return casadi_s17;
+    case 4: return casadi_s8;
+    case 5: return casadi_s10;
+    case 6: return casadi_s8;
+    case 7: return casadi_s8;
+    case 8: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_sf_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s10;
+    case 1: return casadi_s11;
+    case 2: return casadi_s12;
+    case 3: return casadi_s18;
+    case 4: return casadi_s12;
+    case 5: return casadi_s8;
+    case 6: return casadi_s14;
+    case 7: return casadi_s15;
+    case 8: return casadi_s19;
+    case 9: return casadi_s15;
+    case 10: return casadi_s8;
+    case 11: return casadi_s14;
+    case 12: return casadi_s15;
+    case 13: return casadi_s19;
+    case 14: return casadi_s15;
+    case 15: return casadi_s8;
+    case 16: return casadi_s14;
+    case 17: return casadi_s15;
+    case 18: return casadi_s19;
+    case 19: return casadi_s15;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 9;
+  if (sz_res) *sz_res = 20;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 20*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* cost_sf:(x[18],p[38])->(cost[5]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -4513,7 +7056,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int cost_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cost_sf_checkout(void) {
@@ -4556,15 +7099,15 @@ CASADI_SYMBOL_EXPORT const char* cost_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 0: return casadi_s7;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s16;
+    case 0: return casadi_s20;
     default: return 0;
   }
 }
@@ -4586,7 +7129,7 @@ CASADI_SYMBOL_EXPORT int cost_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 /* diagnostics_sf:(x[18],p[38])->(errors[6],alphas[4],V[4],tau[2],tau_hat[3],tau_tilde[3],state_tilde[3],sigma_args[3]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -4904,7 +7447,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_sf_checkout(void) {
@@ -4954,8 +7497,8 @@ CASADI_SYMBOL_EXPORT const char* diagnostics_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* diagnostics_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 0: return casadi_s7;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
@@ -4991,7 +7534,7 @@ CASADI_SYMBOL_EXPORT int diagnostics_sf_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* controller_of:(meas[3],xi[6],ref[6],tauref[4],p[32])->(tau[2],xi_dot[6],tau_hat[3]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -5309,7 +7852,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int controller_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int controller_of_checkout(void) {
@@ -5392,7 +7935,7 @@ CASADI_SYMBOL_EXPORT int controller_of_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* observer_centre_of:(meas[3],xi[6],p[32])->(xi0[6]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[1]? arg[1][2] : 0;
   a1=arg[2]? arg[2][25] : 0;
@@ -5441,7 +7984,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_of_checkout(void) {
@@ -5516,7 +8059,7 @@ CASADI_SYMBOL_EXPORT int observer_centre_of_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* ode_of:(t,x[21],z[0],p[38],u[0])->(ode[21],alg[0],quad[0],zero[0]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -5907,7 +8450,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int ode_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int ode_of_checkout(void) {
@@ -5956,21 +8499,21 @@ CASADI_SYMBOL_EXPORT const char* ode_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s17;
-    case 2: return casadi_s7;
-    case 3: return casadi_s8;
-    case 4: return casadi_s7;
+    case 0: return casadi_s6;
+    case 1: return casadi_s21;
+    case 2: return casadi_s8;
+    case 3: return casadi_s9;
+    case 4: return casadi_s8;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s17;
-    case 1: return casadi_s7;
-    case 2: return casadi_s7;
-    case 3: return casadi_s7;
+    case 0: return casadi_s21;
+    case 1: return casadi_s8;
+    case 2: return casadi_s8;
+    case 3: return casadi_s8;
     default: return 0;
   }
 }
@@ -5992,7 +8535,7 @@ CASADI_SYMBOL_EXPORT int ode_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 }
 
 /* jac_ode_of:(t,x[21],z[0],p[38],u[0],out_ode[21x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[21x1,0nz],jac_ode_x[21x21,153nz],jac_ode_z[21x0],jac_ode_p[21x38,166nz],jac_ode_u[21x0],jac_alg_t[0],jac_alg_x[0x21],jac_alg_z[],jac_alg_p[0x38],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x21],jac_quad_z[],jac_quad_p[0x38],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x21],jac_zero_z[],jac_zero_p[0x38],jac_zero_u[]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -8271,7 +10814,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_of_checkout(void) {
@@ -8340,41 +10883,41 @@ CASADI_SYMBOL_EXPORT const char* jac_ode_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s17;
-    case 2: return casadi_s7;
-    case 3: return casadi_s8;
-    case 4: return casadi_s7;
-    case 5: return casadi_s18;
-    case 6: return casadi_s7;
-    case 7: return casadi_s7;
-    case 8: return casadi_s7;
+    case 0: return casadi_s6;
+    case 1: return casadi_s21;
+    case 2: return casadi_s8;
+    case 3: return casadi_s9;
+    case 4: return casadi_s8;
+    case 5: return casadi_s22;
+    case 6: return casadi_s8;
+    case 7: return casadi_s8;
+    case 8: return casadi_s8;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s18;
-    case 1: return casadi_s19;
-    case 2: return casadi_s20;
-    case 3: return casadi_s21;
-    case 4: return casadi_s20;
-    case 5: return casadi_s7;
-    case 6: return casadi_s22;
-    case 7: return casadi_s14;
-    case 8: return casadi_s15;
-    case 9: return casadi_s14;
-    case 10: return casadi_s7;
-    case 11: return casadi_s22;
-    case 12: return casadi_s14;
-    case 13: return casadi_s15;
-    case 14: return casadi_s14;
-    case 15: return casadi_s7;
-    case 16: return casadi_s22;
-    case 17: return casadi_s14;
-    case 18: return casadi_s15;
-    case 19: return casadi_s14;
+    case 0: return casadi_s22;
+    case 1: return casadi_s23;
+    case 2: return casadi_s24;
+    case 3: return casadi_s25;
+    case 4: return casadi_s24;
+    case 5: return casadi_s8;
+    case 6: return casadi_s26;
+    case 7: return casadi_s15;
+    case 8: return casadi_s16;
+    case 9: return casadi_s15;
+    case 10: return casadi_s8;
+    case 11: return casadi_s26;
+    case 12: return casadi_s15;
+    case 13: return casadi_s16;
+    case 14: return casadi_s15;
+    case 15: return casadi_s8;
+    case 16: return casadi_s26;
+    case 17: return casadi_s15;
+    case 18: return casadi_s16;
+    case 19: return casadi_s15;
     default: return 0;
   }
 }
@@ -8395,8 +10938,3001 @@ CASADI_SYMBOL_EXPORT int jac_ode_of_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
+/* ode_full_of:(t,x[21],z[0],p[43],u[0])->(ode[21],alg[0],quad[0],zero[0]) */
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  a04=sin(a00);
+  a05=arg[1]? arg[1][4] : 0;
+  a06=(a04*a05);
+  a03=(a03-a06);
+  if (res[0]!=0) res[0][0]=a03;
+  a03=(a01*a05);
+  a06=(a04*a02);
+  a03=(a03+a06);
+  if (res[0]!=0) res[0][1]=a03;
+  a03=arg[1]? arg[1][5] : 0;
+  if (res[0]!=0) res[0][2]=a03;
+  a06=arg[1]? arg[1][8] : 0;
+  a07=sin(a06);
+  a08=arg[1]? arg[1][12] : 0;
+  a09=(a07*a08);
+  a10=5.0000000000000000e-01;
+  a11=arg[3]? arg[3][9] : 0;
+  a11=(a10*a11);
+  a12=arg[3]? arg[3][8] : 0;
+  a12=(a10*a12);
+  a13=(a11+a12);
+  a14=arg[1]? arg[1][16] : 0;
+  a15=arg[1]? arg[1][1] : 0;
+  a16=arg[3]? arg[3][24] : 0;
+  a17=(a15*a16);
+  a14=(a14+a17);
+  a17=arg[3]? arg[3][1] : 0;
+  a18=arg[3]? arg[3][0] : 0;
+  a19=(a17+a18);
+  a20=arg[1]? arg[1][18] : 0;
+  a21=(a19*a20);
+  a22=arg[3]? arg[3][26] : 0;
+  a21=(a21*a22);
+  a14=(a14+a21);
+  a21=1.;
+  a23=casadi_sq(a14);
+  a23=(a21+a23);
+  a23=sqrt(a23);
+  a14=(a14/a23);
+  a11=(a11-a12);
+  a14=(a14*a11);
+  a13=(a13+a14);
+  a09=(a09-a13);
+  a14=arg[1]? arg[1][9] : 0;
+  a11=(a07*a14);
+  a12=(a20-a11);
+  a23=cos(a06);
+  a24=arg[1]? arg[1][10] : 0;
+  a25=(a23*a24);
+  a12=(a12-a25);
+  a26=arg[3]? arg[3][15] : 0;
+  a27=arg[1]? arg[1][7] : 0;
+  a15=(a15-a27);
+  a26=(a26*a15);
+  a12=(a12+a26);
+  a26=arg[3]? arg[3][17] : 0;
+  a26=(a12*a26);
+  a12=casadi_sq(a12);
+  a12=(a21+a12);
+  a12=sqrt(a12);
+  a26=(a26/a12);
+  a09=(a09-a26);
+  a26=(a04*a09);
+  a12=arg[3]? arg[3][7] : 0;
+  a12=(a10*a12);
+  a15=arg[3]? arg[3][6] : 0;
+  a15=(a10*a15);
+  a27=(a12+a15);
+  a28=arg[1]? arg[1][15] : 0;
+  a29=arg[1]? arg[1][0] : 0;
+  a30=arg[3]? arg[3][23] : 0;
+  a31=(a29*a30);
+  a28=(a28+a31);
+  a31=arg[1]? arg[1][17] : 0;
+  a32=(a19*a31);
+  a33=arg[3]? arg[3][25] : 0;
+  a32=(a32*a33);
+  a28=(a28+a32);
+  a32=casadi_sq(a28);
+  a32=(a21+a32);
+  a32=sqrt(a32);
+  a28=(a28/a32);
+  a12=(a12-a15);
+  a28=(a28*a12);
+  a27=(a27+a28);
+  a28=(a23*a08);
+  a28=(a27-a28);
+  a12=(a07*a24);
+  a15=(a12+a31);
+  a32=(a23*a14);
+  a15=(a15-a32);
+  a34=arg[3]? arg[3][14] : 0;
+  a35=arg[1]? arg[1][6] : 0;
+  a29=(a29-a35);
+  a34=(a34*a29);
+  a15=(a15+a34);
+  a34=arg[3]? arg[3][16] : 0;
+  a34=(a15*a34);
+  a15=casadi_sq(a15);
+  a15=(a21+a15);
+  a15=sqrt(a15);
+  a34=(a34/a15);
+  a28=(a28+a34);
+  a34=(a01*a28);
+  a26=(a26-a34);
+  a34=arg[3]? arg[3][37] : 0;
+  a15=arg[3]? arg[3][34] : 0;
+  a34=(a34+a15);
+  a15=(a01*a34);
+  a15=(a26+a15);
+  a29=arg[3]? arg[3][38] : 0;
+  a35=arg[3]? arg[3][35] : 0;
+  a29=(a29+a35);
+  a35=(a04*a29);
+  a15=(a15+a35);
+  a35=(a03*a17);
+  a36=arg[3]? arg[3][32] : 0;
+  a37=(a04*a36);
+  a38=arg[3]? arg[3][33] : 0;
+  a39=(a01*a38);
+  a37=(a37-a39);
+  a39=(a37+a05);
+  a40=(a35*a39);
+  a15=(a15+a40);
+  a18=(a03*a18);
+  a05=(a18*a05);
+  a15=(a15+a05);
+  a37=(a37*a35);
+  a15=(a15-a37);
+  a36=(a01*a36);
+  a38=(a04*a38);
+  a36=(a36+a38);
+  a38=(a36-a02);
+  a37=arg[3]? arg[3][4] : 0;
+  a05=(a38*a37);
+  a15=(a15+a05);
+  a15=(a15/a19);
+  if (res[0]!=0) res[0][3]=a15;
+  a29=(a01*a29);
+  a34=(a04*a34);
+  a29=(a29-a34);
+  a35=(a35*a38);
+  a29=(a29+a35);
+  a39=(a39*a37);
+  a29=(a29-a39);
+  a18=(a18*a02);
+  a29=(a29-a18);
+  a36=(a36*a03);
+  a36=(a36*a17);
+  a29=(a29-a36);
+  a29=(a29/a19);
+  if (res[0]!=0) res[0][4]=a29;
+  a29=arg[3]? arg[3][39] : 0;
+  a36=arg[3]? arg[3][36] : 0;
+  a29=(a29+a36);
+  a36=arg[3]? arg[3][13] : 0;
+  a17=arg[3]? arg[3][19] : 0;
+  a36=(a36*a17);
+  a17=arg[1]? arg[1][20] : 0;
+  a18=(a23*a28);
+  a02=casadi_sq(a23);
+  a02=(a02*a08);
+  a39=casadi_sq(a07);
+  a39=(a39*a08);
+  a35=(a02+a39);
+  a38=(a07*a09);
+  a35=(a35-a38);
+  a34=(a18+a35);
+  a15=(a23*a28);
+  a05=(a38-a15);
+  a40=(a34/a05);
+  a23=(a23*a09);
+  a09=(a07*a28);
+  a09=(a23+a09);
+  a41=casadi_sq(a05);
+  a42=(a09/a41);
+  a07=(a07*a28);
+  a28=(a07+a23);
+  a43=(a42*a28);
+  a40=(a40-a43);
+  a43=casadi_sq(a09);
+  a44=(a43/a41);
+  a44=(a21+a44);
+  a45=(a40/a44);
+  a45=(a21+a45);
+  a46=arg[1]? arg[1][11] : 0;
+  a47=(a45*a46);
+  a48=arg[1]? arg[1][13] : 0;
+  a49=(a48/a44);
+  a50=(a42*a49);
+  a47=(a47-a50);
+  a50=(a17-a47);
+  a51=arg[3]? arg[3][18] : 0;
+  a06=(a00-a06);
+  a52=(a09/a05);
+  a52=atan(a52);
+  a06=(a06-a52);
+  a51=(a51*a06);
+  a50=(a50+a51);
+  a36=(a36*a50);
+  a50=arg[3]? arg[3][11] : 0;
+  a50=(a10*a50);
+  a51=arg[3]? arg[3][10] : 0;
+  a10=(a10*a51);
+  a51=(a50+a10);
+  a06=arg[1]? arg[1][19] : 0;
+  a52=arg[3]? arg[3][27] : 0;
+  a00=(a00*a52);
+  a06=(a06+a00);
+  a00=arg[3]? arg[3][3] : 0;
+  a53=arg[3]? arg[3][2] : 0;
+  a00=(a00+a53);
+  a53=(a00*a17);
+  a54=arg[3]? arg[3][28] : 0;
+  a53=(a53*a54);
+  a06=(a06+a53);
+  a53=casadi_sq(a06);
+  a21=(a21+a53);
+  a21=sqrt(a21);
+  a06=(a06/a21);
+  a50=(a50-a10);
+  a06=(a06*a50);
+  a51=(a51+a06);
+  a06=(a36+a51);
+  a50=arg[3]? arg[3][42] : 0;
+  a10=arg[3]? arg[3][5] : 0;
+  a21=(a46*a10);
+  a50=(a50-a21);
+  a21=(a45*a50);
+  a06=(a06-a21);
+  a21=(a47*a10);
+  a06=(a06-a21);
+  a21=casadi_sq(a44);
+  a53=(a48/a21);
+  a55=(-a53);
+  a55=(2.*a55);
+  a56=casadi_sq(a05);
+  a56=casadi_sq(a56);
+  a56=(a05*a56);
+  a55=(a55/a56);
+  a56=casadi_sq(a09);
+  a56=(a09*a56);
+  a55=(a55*a56);
+  a56=-2.;
+  a57=casadi_sq(a05);
+  a57=(a05*a57);
+  a58=(a56/a57);
+  a59=(a09*a49);
+  a60=(a58*a59);
+  a34=(a34/a41);
+  a61=(a09*a28);
+  a62=(a58*a61);
+  a62=(a34+a62);
+  a62=(a62/a44);
+  a58=(a43*a58);
+  a40=(a40/a21);
+  a58=(a58*a40);
+  a62=(a62+a58);
+  a62=(a46*a62);
+  a60=(a60+a62);
+  a55=(a55-a60);
+  a60=(a00*a55);
+  a60=(a60*a48);
+  a06=(a06-a60);
+  a28=(-a28);
+  a28=(2.*a28);
+  a28=(a28*a34);
+  a35=(a35+a15);
+  a35=(a42*a35);
+  a23=(a56*a23);
+  a07=(-a07);
+  a07=(2.*a07);
+  a23=(a23+a07);
+  a23=(a23/a57);
+  a61=(a61*a23);
+  a35=(a35+a61);
+  a05=(a09/a05);
+  a35=(a35+a05);
+  a28=(a28-a35);
+  a28=(a28/a44);
+  a56=(a56*a38);
+  a18=(2.*a18);
+  a56=(a56+a18);
+  a02=(2.*a02);
+  a56=(a56+a02);
+  a39=(2.*a39);
+  a56=(a56+a39);
+  a56=(a42*a56);
+  a43=(a43*a23);
+  a56=(a56+a43);
+  a40=(a40*a56);
+  a28=(a28-a40);
+  a28=(a46*a28);
+  a49=(a49*a34);
+  a59=(a59*a23);
+  a49=(a49+a59);
+  a28=(a28-a49);
+  a53=(a42*a53);
+  a53=(a53*a56);
+  a28=(a28+a53);
+  a53=(a00*a28);
+  a53=(a53*a46);
+  a06=(a06-a53);
+  a41=(a00/a41);
+  a41=(a41*a09);
+  a41=(a41/a44);
+  a09=arg[1]? arg[1][14] : 0;
+  a41=(a41*a09);
+  a06=(a06+a41);
+  a29=(a29-a06);
+  a03=(a03*a10);
+  a29=(a29-a03);
+  a29=(a29/a00);
+  if (res[0]!=0) res[0][5]=a29;
+  a32=(a32-a12);
+  if (res[0]!=0) res[0][6]=a32;
+  a11=(a11+a25);
+  if (res[0]!=0) res[0][7]=a11;
+  if (res[0]!=0) res[0][8]=a46;
+  a11=(a19*a46);
+  a25=(a11*a24);
+  a25=(a08+a25);
+  a32=(a14*a37);
+  a25=(a25-a32);
+  a25=(a25/a19);
+  if (res[0]!=0) res[0][9]=a25;
+  a11=(a11*a14);
+  a24=(a24*a37);
+  a11=(a11+a24);
+  a11=(a11/a19);
+  a11=(-a11);
+  if (res[0]!=0) res[0][10]=a11;
+  a11=(a50/a00);
+  if (res[0]!=0) res[0][11]=a11;
+  if (res[0]!=0) res[0][12]=a48;
+  if (res[0]!=0) res[0][13]=a09;
+  a11=arg[3]? arg[3][41] : 0;
+  a24=casadi_sq(a11);
+  a24=(a11*a24);
+  a14=arg[3]? arg[3][40] : 0;
+  a14=(a14-a08);
+  a24=(a24*a14);
+  a14=-3.;
+  a08=(a14*a09);
+  a08=(a08*a11);
+  a24=(a24+a08);
+  a14=(a14*a48);
+  a11=casadi_sq(a11);
+  a14=(a14*a11);
+  a24=(a24+a14);
+  if (res[0]!=0) res[0][14]=a24;
+  a24=(a27*a33);
+  a30=(a31*a30);
+  a24=(a24+a30);
+  a01=(a01*a26);
+  a31=(a31*a37);
+  a30=(a01-a31);
+  a33=(a33*a30);
+  a24=(a24+a33);
+  a24=(-a24);
+  if (res[0]!=0) res[0][15]=a24;
+  a24=(a13*a22);
+  a16=(a20*a16);
+  a24=(a24+a16);
+  a04=(a04*a26);
+  a20=(a20*a37);
+  a37=(a04-a20);
+  a22=(a22*a37);
+  a24=(a24+a22);
+  a24=(-a24);
+  if (res[0]!=0) res[0][16]=a24;
+  a27=(a27-a31);
+  a27=(a27+a01);
+  a27=(a27/a19);
+  if (res[0]!=0) res[0][17]=a27;
+  a13=(a13-a20);
+  a13=(a13+a04);
+  a13=(a13/a19);
+  if (res[0]!=0) res[0][18]=a13;
+  a13=(a17*a10);
+  a06=(a06+a13);
+  a06=(a54*a06);
+  a51=(a51*a54);
+  a17=(a17*a52);
+  a51=(a51+a17);
+  a06=(a06-a51);
+  if (res[0]!=0) res[0][19]=a06;
+  a45=(a45*a50);
+  a36=(a36+a13);
+  a45=(a45-a36);
+  a47=(a47*a10);
+  a45=(a45+a47);
+  a55=(a00*a55);
+  a55=(a55*a48);
+  a45=(a45+a55);
+  a28=(a00*a28);
+  a28=(a28*a46);
+  a45=(a45+a28);
+  a42=(a00*a42);
+  a42=(a42/a44);
+  a42=(a42*a09);
+  a45=(a45-a42);
+  a45=(a45/a00);
+  if (res[0]!=0) res[0][20]=a45;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f15(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_of_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_of_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_of_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_of_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int ode_full_of_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int ode_full_of_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real ode_full_of_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ode_full_of_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "z";
+    case 3: return "p";
+    case 4: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ode_full_of_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "ode";
+    case 1: return "alg";
+    case 2: return "quad";
+    case 3: return "zero";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ode_full_of_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s21;
+    case 2: return casadi_s8;
+    case 3: return casadi_s17;
+    case 4: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ode_full_of_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s21;
+    case 1: return casadi_s8;
+    case 2: return casadi_s8;
+    case 3: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* jac_ode_full_of:(t,x[21],z[0],p[43],u[0],out_ode[21x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[21x1,0nz],jac_ode_x[21x21,153nz],jac_ode_z[21x0],jac_ode_p[21x43,175nz],jac_ode_u[21x0],jac_alg_t[0],jac_alg_x[0x21],jac_alg_z[],jac_alg_p[0x43],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x21],jac_quad_z[],jac_quad_p[0x43],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x21],jac_zero_z[],jac_zero_p[0x43],jac_zero_u[]) */
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
+  casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
+  casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
+  casadi_real a036, a037, a038, a039, a040, a041, a042, a043, a044, a045, a046, a047;
+  casadi_real a048, a049, a050, a051, a052, a053, a054, a055, a056, a057, a058, a059;
+  casadi_real a060, a061, a062, a063, a064, a065, a066, a067, a068, a069, a070, a071;
+  casadi_real a072, a073, a074, a075, a076, a077, a078, a079, a080, a081, a082, a083;
+  casadi_real a084, a085, a086, a087, a088, a089, a090, a091, a092, a093, a094, a095;
+  casadi_real a096, a097, a098, a099, a100, a101, a102, a103, a104, a105, a106, a107;
+  casadi_real a108, a109, a110, a111, a112, a113, a114, a115, a116, a117, a118, a119;
+  casadi_real a120, a121, a122, a123, a124, a125, a126, a127, a128, a129, a130, a131;
+  casadi_real a132, a133, a134, a135, a136, a137, a138, a139, a140, a141, a142, a143;
+  casadi_real a144, a145, a146, a147, a148, a149, a150, a151, a152, a153, a154, a155;
+  casadi_real a156, a157, a158, a159, a160, a161, a162, a163, a164, a165, a166, a167;
+  casadi_real a168, a169, a170, a171, a172, a173, a174, a175, a176, a177, a178, a179;
+  casadi_real a180, a181, a182, a183, a184, a185, a186, a187, a188, a189, a190, a191;
+  casadi_real a192, a193, a194, a195, a196, a197, a198, a199, a200, a201, a202, a203;
+  casadi_real a204, a205, a206, a207, a208, a209, a210, a211, a212, a213, a214, a215;
+  casadi_real a216, a217, a218, a219, a220, a221, a222, a223, a224, a225, a226, a227;
+  casadi_real a228, a229;
+  a000=arg[3]? arg[3][14] : 0;
+  a001=arg[1]? arg[1][8] : 0;
+  a002=sin(a001);
+  a003=arg[1]? arg[1][10] : 0;
+  a004=(a002*a003);
+  a005=arg[1]? arg[1][17] : 0;
+  a004=(a004+a005);
+  a006=cos(a001);
+  a007=arg[1]? arg[1][9] : 0;
+  a008=(a006*a007);
+  a004=(a004-a008);
+  a008=arg[1]? arg[1][0] : 0;
+  a009=arg[1]? arg[1][6] : 0;
+  a009=(a008-a009);
+  a010=(a000*a009);
+  a004=(a004+a010);
+  a010=(2.*a004);
+  a011=arg[3]? arg[3][16] : 0;
+  a012=(a004*a011);
+  a013=1.;
+  a014=casadi_sq(a004);
+  a014=(a013+a014);
+  a014=sqrt(a014);
+  a012=(a012/a014);
+  a015=(a012/a014);
+  a016=arg[1]? arg[1][2] : 0;
+  a017=cos(a016);
+  a018=arg[3]? arg[3][1] : 0;
+  a019=arg[3]? arg[3][0] : 0;
+  a020=(a018+a019);
+  a021=(a017/a020);
+  a022=(a015*a021);
+  a023=(2.*a014);
+  a022=(a022/a023);
+  a022=(a010*a022);
+  a024=(a021/a014);
+  a025=(a011*a024);
+  a022=(a022-a025);
+  a025=(a000*a022);
+  a026=arg[3]? arg[3][23] : 0;
+  a027=arg[1]? arg[1][15] : 0;
+  a028=(a008*a026);
+  a027=(a027+a028);
+  a028=(a020*a005);
+  a029=arg[3]? arg[3][25] : 0;
+  a030=(a028*a029);
+  a027=(a027+a030);
+  a030=(2.*a027);
+  a031=casadi_sq(a027);
+  a031=(a013+a031);
+  a031=sqrt(a031);
+  a027=(a027/a031);
+  a032=(a027/a031);
+  a033=5.0000000000000000e-01;
+  a034=arg[3]? arg[3][7] : 0;
+  a034=(a033*a034);
+  a035=arg[3]? arg[3][6] : 0;
+  a035=(a033*a035);
+  a036=(a034-a035);
+  a037=(a036*a021);
+  a038=(a032*a037);
+  a039=(2.*a031);
+  a038=(a038/a039);
+  a038=(a030*a038);
+  a037=(a037/a031);
+  a038=(a038-a037);
+  a037=(a026*a038);
+  a037=(a025+a037);
+  if (res[1]!=0) res[1][0]=a037;
+  a037=arg[1]? arg[1][12] : 0;
+  a040=(a002*a037);
+  a041=arg[3]? arg[3][9] : 0;
+  a041=(a033*a041);
+  a042=arg[3]? arg[3][8] : 0;
+  a042=(a033*a042);
+  a043=(a041+a042);
+  a044=arg[1]? arg[1][16] : 0;
+  a045=arg[1]? arg[1][1] : 0;
+  a046=arg[3]? arg[3][24] : 0;
+  a047=(a045*a046);
+  a044=(a044+a047);
+  a047=arg[1]? arg[1][18] : 0;
+  a048=(a020*a047);
+  a049=arg[3]? arg[3][26] : 0;
+  a050=(a048*a049);
+  a044=(a044+a050);
+  a050=casadi_sq(a044);
+  a050=(a013+a050);
+  a050=sqrt(a050);
+  a051=(a044/a050);
+  a041=(a041-a042);
+  a042=(a051*a041);
+  a043=(a043+a042);
+  a040=(a040-a043);
+  a042=(a002*a007);
+  a042=(a047-a042);
+  a052=(a006*a003);
+  a042=(a042-a052);
+  a052=arg[3]? arg[3][15] : 0;
+  a053=arg[1]? arg[1][7] : 0;
+  a053=(a045-a053);
+  a054=(a052*a053);
+  a042=(a042+a054);
+  a054=arg[3]? arg[3][17] : 0;
+  a055=(a042*a054);
+  a056=casadi_sq(a042);
+  a056=(a013+a056);
+  a056=sqrt(a056);
+  a055=(a055/a056);
+  a040=(a040-a055);
+  a057=(a006*a040);
+  a034=(a034+a035);
+  a035=(a027*a036);
+  a034=(a034+a035);
+  a035=(a006*a037);
+  a035=(a034-a035);
+  a035=(a035+a012);
+  a012=(a002*a035);
+  a012=(a057+a012);
+  a058=casadi_sq(a012);
+  a059=arg[1]? arg[1][13] : 0;
+  a060=casadi_sq(a012);
+  a061=(a002*a040);
+  a062=(a006*a035);
+  a063=(a061-a062);
+  a064=casadi_sq(a063);
+  a065=(a060/a064);
+  a066=(a013+a065);
+  a067=casadi_sq(a066);
+  a068=(a059/a067);
+  a069=(-a068);
+  a069=(2.*a069);
+  a070=casadi_sq(a063);
+  a071=casadi_sq(a070);
+  a072=(a063*a071);
+  a069=(a069/a072);
+  a073=(a069*a059);
+  a074=(a058*a073);
+  a075=arg[3]? arg[3][3] : 0;
+  a076=arg[3]? arg[3][2] : 0;
+  a075=(a075+a076);
+  a076=(a075/a064);
+  a077=arg[1]? arg[1][14] : 0;
+  a078=(a077/a075);
+  a079=(a078/a066);
+  a080=(a076*a079);
+  a081=arg[1]? arg[1][11] : 0;
+  a082=casadi_sq(a081);
+  a083=(a082/a066);
+  a084=(a083/a063);
+  a080=(a080+a084);
+  a084=(a002*a035);
+  a085=(a084+a057);
+  a086=-2.;
+  a057=(a086*a057);
+  a084=(-a084);
+  a084=(2.*a084);
+  a057=(a057+a084);
+  a084=casadi_sq(a063);
+  a087=(a063*a084);
+  a057=(a057/a087);
+  a088=(a057*a083);
+  a089=(a086/a087);
+  a090=(a081*a059);
+  a091=(a090/a066);
+  a092=(a089*a091);
+  a088=(a088+a092);
+  a092=(a085*a088);
+  a080=(a080+a092);
+  a092=(a059/a066);
+  a093=(a057*a081);
+  a094=(a089*a059);
+  a093=(a093+a094);
+  a094=(a092*a093);
+  a080=(a080+a094);
+  a074=(a074-a080);
+  a080=(2.*a012);
+  a073=(a012*a073);
+  a073=(a080*a073);
+  a074=(a074+a073);
+  a073=arg[3]? arg[3][18] : 0;
+  a094=arg[3]? arg[3][13] : 0;
+  a095=arg[3]? arg[3][19] : 0;
+  a096=(a094*a095);
+  a097=(a096/a075);
+  a098=(a073*a097);
+  a099=(a012/a063);
+  a100=casadi_sq(a099);
+  a100=(a013+a100);
+  a101=(a098/a100);
+  a102=(a101/a063);
+  a074=(a074+a102);
+  a102=(2.*a012);
+  a103=(a012/a064);
+  a104=(a103*a068);
+  a105=(a104*a081);
+  a106=(a006*a035);
+  a107=casadi_sq(a006);
+  a108=(a107*a037);
+  a109=casadi_sq(a002);
+  a110=(a109*a037);
+  a111=(a108+a110);
+  a111=(a111-a061);
+  a112=(a106+a111);
+  a113=(a112/a063);
+  a114=(a103*a085);
+  a114=(a113-a114);
+  a115=(a114/a067);
+  a116=(a115*a082);
+  a105=(a105-a116);
+  a116=(a057*a105);
+  a117=(a115*a090);
+  a118=(a089*a117);
+  a116=(a116-a118);
+  a118=(a076*a012);
+  a118=(a118/a066);
+  a119=(a118/a066);
+  a078=(a119*a078);
+  a120=(-a085);
+  a120=(2.*a120);
+  a112=(a112/a064);
+  a121=(a120*a112);
+  a111=(a111+a062);
+  a062=(a103*a111);
+  a122=(a012*a085);
+  a123=(a122*a057);
+  a062=(a062+a123);
+  a123=(a012/a063);
+  a062=(a062+a123);
+  a121=(a121-a062);
+  a121=(a121/a066);
+  a062=(a121/a066);
+  a124=(a062*a082);
+  a078=(a078-a124);
+  a124=(a089*a122);
+  a124=(a112+a124);
+  a124=(a124/a066);
+  a125=(a124/a066);
+  a126=(a125*a090);
+  a078=(a078+a126);
+  a126=(2.*a066);
+  a127=(a115/a067);
+  a061=(a086*a061);
+  a106=(2.*a106);
+  a061=(a061+a106);
+  a108=(2.*a108);
+  a061=(a061+a108);
+  a110=(2.*a110);
+  a061=(a061+a110);
+  a110=(a103*a061);
+  a108=(a060*a057);
+  a110=(a110+a108);
+  a082=(a110*a082);
+  a108=(a060*a089);
+  a090=(a108*a090);
+  a082=(a082+a090);
+  a090=(a127*a082);
+  a106=(a068/a067);
+  a128=(a110*a081);
+  a129=(a103*a128);
+  a130=(a012*a058);
+  a131=(a130*a059);
+  a132=(a131/a072);
+  a132=(2.*a132);
+  a129=(a129-a132);
+  a132=(a106*a129);
+  a090=(a090-a132);
+  a090=(a126*a090);
+  a078=(a078+a090);
+  a090=(a092/a066);
+  a132=(a112*a081);
+  a093=(a012*a093);
+  a132=(a132+a093);
+  a093=arg[3]? arg[3][5] : 0;
+  a133=(a093/a075);
+  a133=(a133+a097);
+  a134=(a103*a133);
+  a132=(a132+a134);
+  a134=(a090*a132);
+  a078=(a078+a134);
+  a114=(a114/a066);
+  a134=(a114/a066);
+  a135=arg[3]? arg[3][42] : 0;
+  a136=(a081*a093);
+  a135=(a135-a136);
+  a136=(a135/a075);
+  a137=(a081*a133);
+  a136=(a136+a137);
+  a137=(a134*a136);
+  a078=(a078-a137);
+  a137=(a078/a064);
+  a116=(a116+a137);
+  a116=(a102*a116);
+  a074=(a074+a116);
+  a128=(a068*a128);
+  a116=(a061*a105);
+  a128=(a128+a116);
+  a116=(a111*a083);
+  a128=(a128-a116);
+  a116=(a092*a133);
+  a128=(a128-a116);
+  a136=(a136/a066);
+  a082=(a082/a067);
+  a136=(a136-a082);
+  a082=(a085*a136);
+  a128=(a128-a082);
+  a082=(a128/a064);
+  a074=(a074+a082);
+  a082=(a002*a074);
+  a116=(a060*a105);
+  a137=(a012*a092);
+  a138=(a137*a081);
+  a116=(a116-a138);
+  a138=(a122*a083);
+  a116=(a116-a138);
+  a138=(a116/a087);
+  a139=(2.*a138);
+  a140=(a112*a083);
+  a140=(2.*a140);
+  a088=(a012*a088);
+  a140=(a140+a088);
+  a088=(a103*a136);
+  a140=(a140+a088);
+  a139=(a139+a140);
+  a088=(a002*a139);
+  a082=(a082-a088);
+  a088=(a103*a083);
+  a123=(a123/a063);
+  a141=(a123*a083);
+  a142=(a089/a087);
+  a117=(a060*a117);
+  a143=(a122*a091);
+  a117=(a117+a143);
+  a143=(a137*a059);
+  a117=(a117+a143);
+  a117=(a142*a117);
+  a143=(a057/a087);
+  a116=(a143*a116);
+  a117=(a117-a116);
+  a116=(a084*a117);
+  a141=(a141+a116);
+  a116=(2.*a063);
+  a117=(a063*a117);
+  a117=(a116*a117);
+  a141=(a141+a117);
+  a117=(a069/a072);
+  a131=(a117*a131);
+  a144=(a071*a131);
+  a141=(a141-a144);
+  a144=(2.*a063);
+  a070=(2.*a070);
+  a131=(a063*a131);
+  a131=(a070*a131);
+  a131=(a144*a131);
+  a141=(a141-a131);
+  a131=(a099/a063);
+  a101=(a131*a101);
+  a141=(a141-a101);
+  a101=(2.*a063);
+  a145=(a076/a064);
+  a079=(a012*a079);
+  a146=(a145*a079);
+  a147=(a112/a064);
+  a083=(a120*a083);
+  a148=(a092*a081);
+  a083=(a083-a148);
+  a083=(a083-a091);
+  a091=(a147*a083);
+  a146=(a146-a091);
+  a065=(a065/a064);
+  a078=(a065*a078);
+  a146=(a146-a078);
+  a078=(a103/a064);
+  a128=(a078*a128);
+  a146=(a146-a128);
+  a146=(a101*a146);
+  a141=(a141+a146);
+  a113=(a113/a063);
+  a146=(a113*a136);
+  a141=(a141-a146);
+  a146=(a088+a141);
+  a128=(a006*a146);
+  a082=(a082-a128);
+  a105=(a103*a105);
+  a128=(2.*a105);
+  a083=(a083/a064);
+  a136=(a136/a063);
+  a083=(a083+a136);
+  a128=(a128+a083);
+  a136=(a006*a128);
+  a082=(a082+a136);
+  a136=(a082/a014);
+  a091=(a011*a136);
+  a148=(a015*a082);
+  a148=(a148/a023);
+  a148=(a010*a148);
+  a091=(a091-a148);
+  a148=(a000*a091);
+  a149=(a036*a082);
+  a150=(a149/a031);
+  a149=(a032*a149);
+  a149=(a149/a039);
+  a149=(a030*a149);
+  a150=(a150-a149);
+  a149=(a026*a150);
+  a149=(a148+a149);
+  if (res[1]!=0) res[1][1]=a149;
+  a149=(a017*a029);
+  a151=(a017*a149);
+  a152=(a151/a014);
+  a153=(a011*a152);
+  a154=(a015*a151);
+  a154=(a154/a023);
+  a154=(a010*a154);
+  a153=(a153-a154);
+  a154=(a000*a153);
+  a155=(a151-a029);
+  a156=(a036*a155);
+  a157=(a156/a031);
+  a156=(a032*a156);
+  a156=(a156/a039);
+  a156=(a030*a156);
+  a157=(a157-a156);
+  a156=(a026*a157);
+  a156=(a154+a156);
+  if (res[1]!=0) res[1][2]=a156;
+  a156=sin(a016);
+  a158=(a156*a049);
+  a159=(a017*a158);
+  a160=(a159/a014);
+  a161=(a011*a160);
+  a162=(a015*a159);
+  a162=(a162/a023);
+  a162=(a010*a162);
+  a161=(a161-a162);
+  a162=(a000*a161);
+  a163=(a036*a159);
+  a164=(a163/a031);
+  a163=(a032*a163);
+  a163=(a163/a039);
+  a163=(a030*a163);
+  a164=(a164-a163);
+  a163=(a026*a164);
+  a163=(a162+a163);
+  if (res[1]!=0) res[1][3]=a163;
+  a163=(a017/a020);
+  a165=(a017*a163);
+  a166=(a015*a165);
+  a166=(a166/a023);
+  a166=(a010*a166);
+  a167=(a165/a014);
+  a168=(a011*a167);
+  a166=(a166-a168);
+  a168=(a000*a166);
+  a169=(1./a020);
+  a169=(a169-a165);
+  a170=(a036*a169);
+  a171=(a170/a031);
+  a170=(a032*a170);
+  a170=(a170/a039);
+  a170=(a030*a170);
+  a171=(a171-a170);
+  a170=(a026*a171);
+  a170=(a168+a170);
+  if (res[1]!=0) res[1][4]=a170;
+  a170=(a156/a020);
+  a172=(a017*a170);
+  a173=(a015*a172);
+  a173=(a173/a023);
+  a173=(a010*a173);
+  a174=(a172/a014);
+  a175=(a011*a174);
+  a173=(a173-a175);
+  a175=(a000*a173);
+  a176=(a036*a172);
+  a177=(a032*a176);
+  a177=(a177/a039);
+  a177=(a030*a177);
+  a176=(a176/a031);
+  a177=(a177-a176);
+  a176=(a026*a177);
+  a176=(a175+a176);
+  if (res[1]!=0) res[1][5]=a176;
+  a176=arg[3]? arg[3][28] : 0;
+  a178=(a081*a176);
+  a179=(a075*a178);
+  a180=(a081*a179);
+  a181=(a180/a066);
+  a182=(a057*a181);
+  a183=(a059*a176);
+  a184=(a075*a183);
+  a185=(a081*a184);
+  a186=(a185/a066);
+  a187=(a089*a186);
+  a182=(a182+a187);
+  a187=(a012*a182);
+  a188=(a112*a181);
+  a188=(-a188);
+  a188=(2.*a188);
+  a187=(a187-a188);
+  a188=(a110*a180);
+  a189=(a108*a185);
+  a188=(a188+a189);
+  a189=(a188/a067);
+  a190=(a135*a176);
+  a191=(a093*a176);
+  a192=(a096*a176);
+  a191=(a191+a192);
+  a193=(a081*a191);
+  a190=(a190+a193);
+  a193=(a190/a066);
+  a189=(a189-a193);
+  a193=(a103*a189);
+  a187=(a187-a193);
+  a193=(a137*a179);
+  a194=(a115*a180);
+  a195=(a104*a179);
+  a194=(a194-a195);
+  a195=(a060*a194);
+  a193=(a193+a195);
+  a195=(a122*a181);
+  a193=(a193+a195);
+  a195=(a193/a087);
+  a196=(2.*a195);
+  a196=(a187-a196);
+  a197=(a002*a196);
+  a198=(a077*a176);
+  a199=(a198/a066);
+  a076=(a076*a199);
+  a200=(a181/a063);
+  a076=(a076+a200);
+  a182=(a085*a182);
+  a076=(a076+a182);
+  a182=(a057*a179);
+  a200=(a089*a184);
+  a182=(a182+a200);
+  a200=(a092*a182);
+  a076=(a076+a200);
+  a200=(a069*a184);
+  a201=(a058*a200);
+  a076=(a076-a201);
+  a200=(a012*a200);
+  a200=(a080*a200);
+  a076=(a076-a200);
+  a200=(a073*a192);
+  a201=(a200/a100);
+  a202=(a201/a063);
+  a076=(a076-a202);
+  a202=(a057*a194);
+  a203=(a115*a185);
+  a204=(a089*a203);
+  a202=(a202+a204);
+  a180=(a062*a180);
+  a119=(a119*a198);
+  a180=(a180-a119);
+  a185=(a125*a185);
+  a180=(a180-a185);
+  a185=(a110*a179);
+  a119=(a103*a185);
+  a198=(a130*a184);
+  a204=(a198/a072);
+  a204=(-a204);
+  a204=(2.*a204);
+  a119=(a119+a204);
+  a204=(a106*a119);
+  a188=(a127*a188);
+  a204=(a204-a188);
+  a204=(a126*a204);
+  a180=(a180+a204);
+  a204=(a112*a179);
+  a182=(a012*a182);
+  a204=(a204+a182);
+  a182=(a103*a191);
+  a204=(a204+a182);
+  a182=(a090*a204);
+  a180=(a180-a182);
+  a190=(a134*a190);
+  a180=(a180+a190);
+  a190=(a180/a064);
+  a202=(a202+a190);
+  a202=(a102*a202);
+  a076=(a076+a202);
+  a202=(a061*a194);
+  a185=(a068*a185);
+  a202=(a202-a185);
+  a185=(a111*a181);
+  a202=(a202+a185);
+  a185=(a092*a191);
+  a202=(a202+a185);
+  a185=(a085*a189);
+  a202=(a202-a185);
+  a185=(a202/a064);
+  a076=(a076+a185);
+  a185=(a002*a076);
+  a197=(a197+a185);
+  a185=(a103*a181);
+  a198=(a117*a198);
+  a190=(a071*a198);
+  a182=(a123*a181);
+  a193=(a143*a193);
+  a203=(a060*a203);
+  a188=(a122*a186);
+  a203=(a203+a188);
+  a188=(a137*a184);
+  a203=(a203+a188);
+  a203=(a142*a203);
+  a193=(a193+a203);
+  a203=(a084*a193);
+  a182=(a182+a203);
+  a193=(a063*a193);
+  a193=(a116*a193);
+  a182=(a182+a193);
+  a190=(a190-a182);
+  a198=(a063*a198);
+  a198=(a070*a198);
+  a198=(a144*a198);
+  a190=(a190+a198);
+  a201=(a131*a201);
+  a190=(a190+a201);
+  a199=(a012*a199);
+  a145=(a145*a199);
+  a201=(a092*a179);
+  a181=(a120*a181);
+  a201=(a201-a181);
+  a201=(a201+a186);
+  a186=(a147*a201);
+  a145=(a145+a186);
+  a180=(a065*a180);
+  a145=(a145+a180);
+  a202=(a078*a202);
+  a145=(a145+a202);
+  a145=(a101*a145);
+  a190=(a190-a145);
+  a145=(a113*a189);
+  a190=(a190-a145);
+  a145=(a185-a190);
+  a202=(a006*a145);
+  a197=(a197+a202);
+  a194=(a103*a194);
+  a202=(2.*a194);
+  a201=(a201/a064);
+  a189=(a189/a063);
+  a201=(a201+a189);
+  a202=(a202+a201);
+  a189=(a006*a202);
+  a197=(a197+a189);
+  a189=(a197/a014);
+  a180=(a011*a189);
+  a186=(a015*a197);
+  a186=(a186/a023);
+  a186=(a010*a186);
+  a180=(a180-a186);
+  a186=(a000*a180);
+  a181=(a036*a197);
+  a198=(a181/a031);
+  a181=(a032*a181);
+  a181=(a181/a039);
+  a181=(a030*a181);
+  a198=(a198-a181);
+  a181=(a026*a198);
+  a181=(a186+a181);
+  if (res[1]!=0) res[1][6]=a181;
+  a181=(a069*a059);
+  a058=(a058*a181);
+  a182=casadi_sq(a081);
+  a193=(a182/a066);
+  a203=(a193/a063);
+  a188=(a057*a193);
+  a205=(a081*a059);
+  a206=(a205/a066);
+  a207=(a089*a206);
+  a188=(a188+a207);
+  a207=(a085*a188);
+  a203=(a203+a207);
+  a207=(a057*a081);
+  a208=(a089*a059);
+  a207=(a207+a208);
+  a208=(a092*a207);
+  a203=(a203+a208);
+  a058=(a058-a203);
+  a181=(a012*a181);
+  a080=(a080*a181);
+  a058=(a058+a080);
+  a080=(a096/a075);
+  a181=(a073*a080);
+  a100=(a181/a100);
+  a203=(a100/a063);
+  a058=(a058+a203);
+  a203=(a104*a081);
+  a208=(a115*a182);
+  a203=(a203-a208);
+  a208=(a057*a203);
+  a209=(a115*a205);
+  a210=(a089*a209);
+  a208=(a208-a210);
+  a210=(a075*a103);
+  a210=(a210/a066);
+  a211=(a210/a066);
+  a212=(a077/a075);
+  a211=(a211*a212);
+  a062=(a062*a182);
+  a211=(a211-a062);
+  a125=(a125*a205);
+  a211=(a211+a125);
+  a182=(a110*a182);
+  a205=(a108*a205);
+  a182=(a182+a205);
+  a127=(a127*a182);
+  a205=(a110*a081);
+  a125=(a103*a205);
+  a062=(a130*a059);
+  a072=(a062/a072);
+  a072=(2.*a072);
+  a125=(a125-a072);
+  a106=(a106*a125);
+  a127=(a127-a106);
+  a126=(a126*a127);
+  a211=(a211+a126);
+  a126=(a112*a081);
+  a207=(a012*a207);
+  a126=(a126+a207);
+  a207=(a093/a075);
+  a207=(a207+a080);
+  a127=(a103*a207);
+  a126=(a126+a127);
+  a090=(a090*a126);
+  a211=(a211+a090);
+  a090=(a135/a075);
+  a127=(a081*a207);
+  a090=(a090+a127);
+  a134=(a134*a090);
+  a211=(a211-a134);
+  a134=(a211/a064);
+  a208=(a208+a134);
+  a102=(a102*a208);
+  a058=(a058+a102);
+  a068=(a068*a205);
+  a212=(a212/a066);
+  a205=(a075*a212);
+  a068=(a068-a205);
+  a061=(a061*a203);
+  a068=(a068+a061);
+  a111=(a111*a193);
+  a068=(a068-a111);
+  a111=(a092*a207);
+  a068=(a068-a111);
+  a090=(a090/a066);
+  a182=(a182/a067);
+  a090=(a090-a182);
+  a085=(a085*a090);
+  a068=(a068-a085);
+  a085=(a068/a064);
+  a058=(a058+a085);
+  a085=(a002*a058);
+  a182=(a060*a203);
+  a111=(a137*a081);
+  a182=(a182-a111);
+  a111=(a122*a193);
+  a182=(a182-a111);
+  a087=(a182/a087);
+  a111=(2.*a087);
+  a061=(a112*a193);
+  a061=(2.*a061);
+  a012=(a012*a188);
+  a061=(a061+a012);
+  a012=(a103*a090);
+  a061=(a061+a012);
+  a111=(a111+a061);
+  a012=(a002*a111);
+  a085=(a085-a012);
+  a012=(a103*a193);
+  a123=(a123*a193);
+  a060=(a060*a209);
+  a122=(a122*a206);
+  a060=(a060+a122);
+  a122=(a137*a059);
+  a060=(a060+a122);
+  a142=(a142*a060);
+  a143=(a143*a182);
+  a142=(a142-a143);
+  a084=(a084*a142);
+  a123=(a123+a084);
+  a142=(a063*a142);
+  a116=(a116*a142);
+  a123=(a123+a116);
+  a117=(a117*a062);
+  a071=(a071*a117);
+  a123=(a123-a071);
+  a117=(a063*a117);
+  a070=(a070*a117);
+  a144=(a144*a070);
+  a123=(a123-a144);
+  a131=(a131*a100);
+  a123=(a123-a131);
+  a120=(a120*a193);
+  a193=(a092*a081);
+  a120=(a120-a193);
+  a120=(a120-a206);
+  a147=(a147*a120);
+  a065=(a065*a211);
+  a147=(a147+a065);
+  a078=(a078*a068);
+  a147=(a147+a078);
+  a101=(a101*a147);
+  a123=(a123-a101);
+  a113=(a113*a090);
+  a123=(a123-a113);
+  a113=(a012+a123);
+  a101=(a006*a113);
+  a085=(a085-a101);
+  a203=(a103*a203);
+  a101=(2.*a203);
+  a120=(a120/a064);
+  a090=(a090/a063);
+  a120=(a120+a090);
+  a101=(a101+a120);
+  a090=(a006*a101);
+  a085=(a085+a090);
+  a014=(a085/a014);
+  a011=(a011*a014);
+  a015=(a015*a085);
+  a015=(a015/a023);
+  a010=(a010*a015);
+  a011=(a011-a010);
+  a000=(a000*a011);
+  a036=(a036*a085);
+  a031=(a036/a031);
+  a032=(a032*a036);
+  a032=(a032/a039);
+  a030=(a030*a032);
+  a031=(a031-a030);
+  a030=(a026*a031);
+  a030=(a000+a030);
+  if (res[1]!=0) res[1][7]=a030;
+  a030=(2.*a042);
+  a055=(a055/a056);
+  a032=(a156/a020);
+  a039=(a055*a032);
+  a036=(2.*a056);
+  a039=(a039/a036);
+  a039=(a030*a039);
+  a010=(a032/a056);
+  a015=(a054*a010);
+  a039=(a039-a015);
+  a015=(a052*a039);
+  a044=(2.*a044);
+  a023=(a051/a050);
+  a090=(a041*a032);
+  a063=(a023*a090);
+  a147=(2.*a050);
+  a063=(a063/a147);
+  a063=(a044*a063);
+  a090=(a090/a050);
+  a063=(a063-a090);
+  a090=(a046*a063);
+  a090=(a015+a090);
+  if (res[1]!=0) res[1][8]=a090;
+  a138=(a086*a138);
+  a138=(a138-a140);
+  a138=(a138+a074);
+  a140=(a006*a138);
+  a090=(a086*a105);
+  a090=(a090+a141);
+  a083=(a083-a088);
+  a090=(a090-a083);
+  a088=(a002*a090);
+  a140=(a140+a088);
+  a088=(a055*a140);
+  a088=(a088/a036);
+  a088=(a030*a088);
+  a141=(a140/a056);
+  a078=(a054*a141);
+  a088=(a088-a078);
+  a078=(a052*a088);
+  a068=(a041*a140);
+  a065=(a023*a068);
+  a065=(a065/a147);
+  a065=(a044*a065);
+  a068=(a068/a050);
+  a065=(a065-a068);
+  a068=(a046*a065);
+  a068=(a078+a068);
+  if (res[1]!=0) res[1][9]=a068;
+  a068=(a156*a149);
+  a211=(a068/a056);
+  a206=(a054*a211);
+  a193=(a055*a068);
+  a193=(a193/a036);
+  a193=(a030*a193);
+  a206=(a206-a193);
+  a193=(a052*a206);
+  a131=(a041*a068);
+  a100=(a131/a050);
+  a131=(a023*a131);
+  a131=(a131/a147);
+  a131=(a044*a131);
+  a100=(a100-a131);
+  a131=(a046*a100);
+  a131=(a193+a131);
+  if (res[1]!=0) res[1][10]=a131;
+  a131=(a156*a158);
+  a144=(a131/a056);
+  a070=(a054*a144);
+  a117=(a055*a131);
+  a117=(a117/a036);
+  a117=(a030*a117);
+  a070=(a070-a117);
+  a117=(a052*a070);
+  a071=(a131-a049);
+  a062=(a041*a071);
+  a116=(a062/a050);
+  a062=(a023*a062);
+  a062=(a062/a147);
+  a062=(a044*a062);
+  a116=(a116-a062);
+  a062=(a046*a116);
+  a062=(a117+a062);
+  if (res[1]!=0) res[1][11]=a062;
+  a062=(a156*a163);
+  a142=(a055*a062);
+  a142=(a142/a036);
+  a142=(a030*a142);
+  a084=(a062/a056);
+  a143=(a054*a084);
+  a142=(a142-a143);
+  a143=(a052*a142);
+  a182=(a041*a062);
+  a060=(a023*a182);
+  a060=(a060/a147);
+  a060=(a044*a060);
+  a182=(a182/a050);
+  a060=(a060-a182);
+  a182=(a046*a060);
+  a182=(a143+a182);
+  if (res[1]!=0) res[1][12]=a182;
+  a182=(a156*a170);
+  a122=(a055*a182);
+  a122=(a122/a036);
+  a122=(a030*a122);
+  a209=(a182/a056);
+  a188=(a054*a209);
+  a122=(a122-a188);
+  a188=(a052*a122);
+  a205=(1./a020);
+  a205=(a205-a182);
+  a102=(a041*a205);
+  a208=(a102/a050);
+  a102=(a023*a102);
+  a102=(a102/a147);
+  a102=(a044*a102);
+  a208=(a208-a102);
+  a102=(a046*a208);
+  a102=(a188+a102);
+  if (res[1]!=0) res[1][13]=a102;
+  a195=(a086*a195);
+  a195=(a195+a187);
+  a195=(a195+a076);
+  a187=(a006*a195);
+  a102=(a086*a194);
+  a102=(a102+a190);
+  a185=(a185+a201);
+  a102=(a102-a185);
+  a201=(a002*a102);
+  a187=(a187+a201);
+  a201=(a055*a187);
+  a201=(a201/a036);
+  a201=(a030*a201);
+  a190=(a187/a056);
+  a134=(a054*a190);
+  a201=(a201-a134);
+  a134=(a052*a201);
+  a127=(a041*a187);
+  a106=(a023*a127);
+  a106=(a106/a147);
+  a106=(a044*a106);
+  a127=(a127/a050);
+  a106=(a106-a127);
+  a127=(a046*a106);
+  a127=(a134+a127);
+  if (res[1]!=0) res[1][14]=a127;
+  a087=(a086*a087);
+  a087=(a087-a061);
+  a087=(a087+a058);
+  a061=(a006*a087);
+  a086=(a086*a203);
+  a086=(a086+a123);
+  a120=(a120-a012);
+  a086=(a086-a120);
+  a012=(a002*a086);
+  a061=(a061+a012);
+  a055=(a055*a061);
+  a055=(a055/a036);
+  a030=(a030*a055);
+  a056=(a061/a056);
+  a054=(a054*a056);
+  a030=(a030-a054);
+  a052=(a052*a030);
+  a041=(a041*a061);
+  a023=(a023*a041);
+  a023=(a023/a147);
+  a044=(a044*a023);
+  a041=(a041/a050);
+  a044=(a044-a041);
+  a041=(a046*a044);
+  a041=(a052+a041);
+  if (res[1]!=0) res[1][15]=a041;
+  a041=cos(a016);
+  a050=arg[1]? arg[1][4] : 0;
+  a023=(a041*a050);
+  a147=sin(a016);
+  a054=arg[1]? arg[1][3] : 0;
+  a055=(a147*a054);
+  a023=(a023+a055);
+  a023=(-a023);
+  if (res[1]!=0) res[1][16]=a023;
+  a023=(a041*a054);
+  a055=(a147*a050);
+  a023=(a023-a055);
+  if (res[1]!=0) res[1][17]=a023;
+  a023=arg[3]? arg[3][33] : 0;
+  a055=arg[3]? arg[3][4] : 0;
+  a036=(a055/a020);
+  a012=(a023*a036);
+  a123=arg[3]? arg[3][38] : 0;
+  a127=arg[3]? arg[3][35] : 0;
+  a123=(a123+a127);
+  a127=(a123/a020);
+  a012=(a012+a127);
+  a127=(a040/a020);
+  a012=(a012+a127);
+  a012=(a041*a012);
+  a127=arg[3]? arg[3][32] : 0;
+  a072=(a127*a036);
+  a213=arg[3]? arg[3][37] : 0;
+  a214=arg[3]? arg[3][34] : 0;
+  a213=(a213+a214);
+  a214=(a213/a020);
+  a072=(a072+a214);
+  a214=(a035/a020);
+  a072=(a072-a214);
+  a072=(a147*a072);
+  a012=(a012-a072);
+  if (res[1]!=0) res[1][18]=a012;
+  a012=arg[1]? arg[1][5] : 0;
+  a072=(a012*a018);
+  a214=(a072/a020);
+  a215=(a018/a020);
+  a216=(a012*a215);
+  a216=(a214-a216);
+  a217=(a023*a216);
+  a218=(a213/a020);
+  a217=(a217-a218);
+  a218=(a055/a020);
+  a219=(a127*a218);
+  a217=(a217-a219);
+  a217=(a041*a217);
+  a219=(a123/a020);
+  a220=(a127*a216);
+  a219=(a219+a220);
+  a220=(a023*a218);
+  a219=(a219+a220);
+  a219=(a147*a219);
+  a217=(a217-a219);
+  if (res[1]!=0) res[1][19]=a217;
+  a217=arg[3]? arg[3][27] : 0;
+  a219=arg[1]? arg[1][19] : 0;
+  a220=(a016*a217);
+  a219=(a219+a220);
+  a220=arg[1]? arg[1][20] : 0;
+  a221=(a075*a220);
+  a222=(a221*a176);
+  a219=(a219+a222);
+  a222=(2.*a219);
+  a223=casadi_sq(a219);
+  a223=(a013+a223);
+  a223=sqrt(a223);
+  a219=(a219/a223);
+  a224=(a219/a223);
+  a225=arg[3]? arg[3][11] : 0;
+  a225=(a033*a225);
+  a226=arg[3]? arg[3][10] : 0;
+  a226=(a033*a226);
+  a227=(a225-a226);
+  a228=(a227/a075);
+  a224=(a224*a228);
+  a229=(2.*a223);
+  a224=(a224/a229);
+  a222=(a222*a224);
+  a228=(a228/a223);
+  a222=(a222-a228);
+  a228=(a217*a222);
+  a228=(a228-a098);
+  if (res[1]!=0) res[1][20]=a228;
+  a228=(a040*a149);
+  a228=(a041*a228);
+  a149=(a035*a149);
+  a223=(a156*a040);
+  a224=(a017*a035);
+  a223=(a223-a224);
+  a224=(a223*a029);
+  a149=(a149-a224);
+  a149=(a147*a149);
+  a228=(a228+a149);
+  a228=(-a228);
+  if (res[1]!=0) res[1][21]=a228;
+  a228=(a223*a049);
+  a149=(a040*a158);
+  a228=(a228+a149);
+  a228=(a041*a228);
+  a158=(a035*a158);
+  a158=(a147*a158);
+  a228=(a228+a158);
+  a228=(-a228);
+  if (res[1]!=0) res[1][22]=a228;
+  a228=(a040*a163);
+  a228=(a041*a228);
+  a158=(a223/a020);
+  a163=(a035*a163);
+  a158=(a158-a163);
+  a158=(a147*a158);
+  a228=(a228-a158);
+  if (res[1]!=0) res[1][23]=a228;
+  a228=(a223/a020);
+  a158=(a040*a170);
+  a228=(a228+a158);
+  a041=(a041*a228);
+  a170=(a035*a170);
+  a147=(a147*a170);
+  a041=(a041+a147);
+  if (res[1]!=0) res[1][24]=a041;
+  if (res[1]!=0) res[1][25]=a200;
+  a041=(-a181);
+  if (res[1]!=0) res[1][26]=a041;
+  if (res[1]!=0) res[1][27]=a017;
+  if (res[1]!=0) res[1][28]=a156;
+  a041=(-a036);
+  if (res[1]!=0) res[1][29]=a041;
+  a041=(a012*a019);
+  a147=(a041/a020);
+  a147=(a147+a214);
+  a147=(-a147);
+  if (res[1]!=0) res[1][30]=a147;
+  a147=(-a156);
+  if (res[1]!=0) res[1][31]=a147;
+  if (res[1]!=0) res[1][32]=a017;
+  a147=(a041/a020);
+  a214=(a072/a020);
+  a147=(a147+a214);
+  if (res[1]!=0) res[1][33]=a147;
+  a147=(-a218);
+  if (res[1]!=0) res[1][34]=a147;
+  if (res[1]!=0) res[1][35]=a013;
+  a147=(a050/a020);
+  a214=(a019*a147);
+  a170=(a156*a127);
+  a228=(a017*a023);
+  a170=(a170-a228);
+  a228=(a170+a050);
+  a158=(a228/a020);
+  a163=(a170/a020);
+  a158=(a158-a163);
+  a163=(a018*a158);
+  a214=(a214+a163);
+  if (res[1]!=0) res[1][36]=a214;
+  a127=(a017*a127);
+  a023=(a156*a023);
+  a127=(a127+a023);
+  a023=(a127-a054);
+  a214=(a023/a020);
+  a163=(a018*a214);
+  a215=(a127*a215);
+  a149=(a054/a020);
+  a019=(a019*a149);
+  a215=(a215+a019);
+  a163=(a163-a215);
+  if (res[1]!=0) res[1][37]=a163;
+  a163=(a093/a075);
+  a163=(-a163);
+  if (res[1]!=0) res[1][38]=a163;
+  a025=(-a025);
+  if (res[1]!=0) res[1][39]=a025;
+  a148=(-a148);
+  if (res[1]!=0) res[1][40]=a148;
+  a154=(-a154);
+  if (res[1]!=0) res[1][41]=a154;
+  a162=(-a162);
+  if (res[1]!=0) res[1][42]=a162;
+  a168=(-a168);
+  if (res[1]!=0) res[1][43]=a168;
+  a175=(-a175);
+  if (res[1]!=0) res[1][44]=a175;
+  a186=(-a186);
+  if (res[1]!=0) res[1][45]=a186;
+  a000=(-a000);
+  if (res[1]!=0) res[1][46]=a000;
+  a015=(-a015);
+  if (res[1]!=0) res[1][47]=a015;
+  a078=(-a078);
+  if (res[1]!=0) res[1][48]=a078;
+  a193=(-a193);
+  if (res[1]!=0) res[1][49]=a193;
+  a117=(-a117);
+  if (res[1]!=0) res[1][50]=a117;
+  a143=(-a143);
+  if (res[1]!=0) res[1][51]=a143;
+  a188=(-a188);
+  if (res[1]!=0) res[1][52]=a188;
+  a134=(-a134);
+  if (res[1]!=0) res[1][53]=a134;
+  a052=(-a052);
+  if (res[1]!=0) res[1][54]=a052;
+  a052=cos(a001);
+  a134=(a003*a022);
+  a188=(a007*a039);
+  a134=(a134-a188);
+  a188=(a037*a032);
+  a134=(a134+a188);
+  a134=(a052*a134);
+  a188=sin(a001);
+  a143=(a037*a021);
+  a117=(a007*a022);
+  a143=(a143-a117);
+  a117=(a003*a039);
+  a143=(a143-a117);
+  a143=(a188*a143);
+  a134=(a134-a143);
+  if (res[1]!=0) res[1][55]=a134;
+  a138=(a040*a138);
+  a146=(a035*a146);
+  a138=(a138-a146);
+  a146=(2.*a006);
+  a134=(2.*a105);
+  a134=(a134+a083);
+  a143=(a037*a134);
+  a143=(a146*a143);
+  a138=(a138+a143);
+  a128=(a035*a128);
+  a138=(a138+a128);
+  a128=(a007*a091);
+  a138=(a138-a128);
+  a128=(a037*a082);
+  a138=(a138-a128);
+  a128=(a003*a088);
+  a138=(a138-a128);
+  a138=(a188*a138);
+  a098=(a098-a138);
+  a074=(a035*a074);
+  a139=(a035*a139);
+  a074=(a074-a139);
+  a090=(a040*a090);
+  a074=(a074+a090);
+  a090=(2.*a002);
+  a105=(2.*a105);
+  a105=(a105+a083);
+  a083=(a037*a105);
+  a083=(a090*a083);
+  a074=(a074+a083);
+  a083=(a003*a091);
+  a074=(a074+a083);
+  a083=(a007*a088);
+  a074=(a074-a083);
+  a083=(a037*a140);
+  a074=(a074+a083);
+  a074=(a052*a074);
+  a098=(a098+a074);
+  if (res[1]!=0) res[1][56]=a098;
+  a098=(a188*a007);
+  a074=(a052*a003);
+  a098=(a098+a074);
+  a098=(-a098);
+  if (res[1]!=0) res[1][57]=a098;
+  a098=(a052*a007);
+  a074=(a188*a003);
+  a098=(a098-a074);
+  if (res[1]!=0) res[1][58]=a098;
+  a098=(a007*a153);
+  a074=(a037*a151);
+  a098=(a098+a074);
+  a074=(a003*a206);
+  a098=(a098+a074);
+  a098=(a188*a098);
+  a074=(a003*a153);
+  a083=(a007*a206);
+  a074=(a074-a083);
+  a083=(a037*a068);
+  a074=(a074-a083);
+  a074=(a052*a074);
+  a098=(a098+a074);
+  if (res[1]!=0) res[1][59]=a098;
+  a098=(a007*a161);
+  a074=(a037*a159);
+  a098=(a098+a074);
+  a074=(a003*a070);
+  a098=(a098+a074);
+  a098=(a188*a098);
+  a074=(a003*a161);
+  a083=(a007*a070);
+  a074=(a074-a083);
+  a083=(a037*a131);
+  a074=(a074-a083);
+  a074=(a052*a074);
+  a098=(a098+a074);
+  if (res[1]!=0) res[1][60]=a098;
+  a098=(a003*a166);
+  a074=(a007*a142);
+  a098=(a098-a074);
+  a074=(a037*a062);
+  a098=(a098+a074);
+  a098=(a052*a098);
+  a074=(a037*a165);
+  a083=(a007*a166);
+  a074=(a074-a083);
+  a083=(a003*a142);
+  a074=(a074-a083);
+  a074=(a188*a074);
+  a098=(a098-a074);
+  if (res[1]!=0) res[1][61]=a098;
+  a098=(a003*a173);
+  a074=(a007*a122);
+  a098=(a098-a074);
+  a074=(a037*a182);
+  a098=(a098+a074);
+  a098=(a052*a098);
+  a074=(a037*a172);
+  a083=(a007*a173);
+  a074=(a074-a083);
+  a083=(a003*a122);
+  a074=(a074-a083);
+  a074=(a188*a074);
+  a098=(a098-a074);
+  if (res[1]!=0) res[1][62]=a098;
+  a196=(a035*a196);
+  a076=(a035*a076);
+  a196=(a196+a076);
+  a102=(a040*a102);
+  a196=(a196+a102);
+  a102=(2.*a194);
+  a102=(a102+a185);
+  a076=(a037*a102);
+  a076=(a090*a076);
+  a196=(a196+a076);
+  a076=(a003*a180);
+  a196=(a196+a076);
+  a076=(a007*a201);
+  a196=(a196-a076);
+  a076=(a037*a187);
+  a196=(a196+a076);
+  a196=(a052*a196);
+  a195=(a040*a195);
+  a145=(a035*a145);
+  a195=(a195+a145);
+  a194=(2.*a194);
+  a194=(a194+a185);
+  a185=(a037*a194);
+  a185=(a146*a185);
+  a195=(a195+a185);
+  a202=(a035*a202);
+  a195=(a195+a202);
+  a202=(a007*a180);
+  a195=(a195-a202);
+  a202=(a037*a197);
+  a195=(a195-a202);
+  a202=(a003*a201);
+  a195=(a195-a202);
+  a195=(a188*a195);
+  a200=(a200+a195);
+  a196=(a196-a200);
+  if (res[1]!=0) res[1][63]=a196;
+  a087=(a040*a087);
+  a113=(a035*a113);
+  a087=(a087-a113);
+  a113=(2.*a203);
+  a113=(a113+a120);
+  a196=(a037*a113);
+  a146=(a146*a196);
+  a087=(a087+a146);
+  a101=(a035*a101);
+  a087=(a087+a101);
+  a101=(a007*a011);
+  a087=(a087-a101);
+  a101=(a037*a085);
+  a087=(a087-a101);
+  a101=(a003*a030);
+  a087=(a087-a101);
+  a188=(a188*a087);
+  a181=(a181-a188);
+  a058=(a035*a058);
+  a035=(a035*a111);
+  a058=(a058-a035);
+  a040=(a040*a086);
+  a058=(a058+a040);
+  a203=(2.*a203);
+  a203=(a203+a120);
+  a120=(a037*a203);
+  a090=(a090*a120);
+  a058=(a058+a090);
+  a090=(a003*a011);
+  a058=(a058+a090);
+  a090=(a007*a030);
+  a058=(a058-a090);
+  a090=(a037*a061);
+  a058=(a058+a090);
+  a052=(a052*a058);
+  a181=(a181+a052);
+  if (res[1]!=0) res[1][64]=a181;
+  a181=(a006*a022);
+  a052=(a002*a039);
+  a181=(a181+a052);
+  a181=(-a181);
+  if (res[1]!=0) res[1][65]=a181;
+  a181=(a006*a091);
+  a052=(a002*a088);
+  a181=(a181+a052);
+  a181=(-a181);
+  if (res[1]!=0) res[1][66]=a181;
+  if (res[1]!=0) res[1][67]=a006;
+  if (res[1]!=0) res[1][68]=a002;
+  a181=(a055/a020);
+  a181=(-a181);
+  if (res[1]!=0) res[1][69]=a181;
+  a181=(-a081);
+  if (res[1]!=0) res[1][70]=a181;
+  a181=(a006*a153);
+  a052=(a002*a206);
+  a181=(a181+a052);
+  a181=(-a181);
+  if (res[1]!=0) res[1][71]=a181;
+  a181=(a006*a161);
+  a052=(a002*a070);
+  a181=(a181+a052);
+  a181=(-a181);
+  if (res[1]!=0) res[1][72]=a181;
+  a181=(a006*a166);
+  a052=(a002*a142);
+  a181=(a181+a052);
+  a181=(-a181);
+  if (res[1]!=0) res[1][73]=a181;
+  a181=(a006*a173);
+  a052=(a002*a122);
+  a181=(a181+a052);
+  a181=(-a181);
+  if (res[1]!=0) res[1][74]=a181;
+  a181=(a006*a180);
+  a052=(a002*a201);
+  a181=(a181+a052);
+  a181=(-a181);
+  if (res[1]!=0) res[1][75]=a181;
+  a181=(a006*a011);
+  a052=(a002*a030);
+  a181=(a181+a052);
+  a181=(-a181);
+  if (res[1]!=0) res[1][76]=a181;
+  a181=(a002*a022);
+  a052=(a006*a039);
+  a181=(a181-a052);
+  if (res[1]!=0) res[1][77]=a181;
+  a181=(a002*a091);
+  a052=(a006*a088);
+  a181=(a181-a052);
+  if (res[1]!=0) res[1][78]=a181;
+  a181=(-a002);
+  if (res[1]!=0) res[1][79]=a181;
+  if (res[1]!=0) res[1][80]=a006;
+  if (res[1]!=0) res[1][81]=a081;
+  a181=(a055/a020);
+  a181=(-a181);
+  if (res[1]!=0) res[1][82]=a181;
+  a181=(a002*a153);
+  a052=(a006*a206);
+  a181=(a181-a052);
+  if (res[1]!=0) res[1][83]=a181;
+  a181=(a002*a161);
+  a052=(a006*a070);
+  a181=(a181-a052);
+  if (res[1]!=0) res[1][84]=a181;
+  a181=(a002*a166);
+  a052=(a006*a142);
+  a181=(a181-a052);
+  if (res[1]!=0) res[1][85]=a181;
+  a181=(a002*a173);
+  a052=(a006*a122);
+  a181=(a181-a052);
+  if (res[1]!=0) res[1][86]=a181;
+  a181=(a002*a180);
+  a052=(a006*a201);
+  a181=(a181-a052);
+  if (res[1]!=0) res[1][87]=a181;
+  a181=(a002*a011);
+  a052=(a006*a030);
+  a181=(a181-a052);
+  if (res[1]!=0) res[1][88]=a181;
+  a181=(a115*a110);
+  a121=(a121-a181);
+  a181=(a081*a121);
+  a112=(a092*a112);
+  a057=(a137*a057);
+  a112=(a112+a057);
+  a181=(a181-a112);
+  a104=(a104*a110);
+  a181=(a181+a104);
+  a104=(a121*a081);
+  a104=(a181+a104);
+  a108=(a108*a115);
+  a124=(a124+a108);
+  a108=(a124*a059);
+  a104=(a104-a108);
+  a114=(a013+a114);
+  a108=(a114/a075);
+  a115=(a093*a108);
+  a104=(a104-a115);
+  a133=(a114*a133);
+  a104=(a104+a133);
+  if (res[1]!=0) res[1][89]=a104;
+  if (res[1]!=0) res[1][90]=a013;
+  if (res[1]!=0) res[1][91]=a003;
+  a104=(-a007);
+  if (res[1]!=0) res[1][92]=a104;
+  a104=(a093/a075);
+  a104=(-a104);
+  if (res[1]!=0) res[1][93]=a104;
+  a184=(a124*a184);
+  a104=(a075*a181);
+  a133=(a104*a176);
+  a179=(a121*a179);
+  a133=(a133+a179);
+  a184=(a184-a133);
+  a133=(a114*a176);
+  a179=(a093*a133);
+  a184=(a184+a179);
+  a191=(a114*a191);
+  a184=(a184-a191);
+  if (res[1]!=0) res[1][94]=a184;
+  a121=(a121*a081);
+  a121=(a181+a121);
+  a184=(a124*a059);
+  a121=(a121-a184);
+  a184=(a114/a075);
+  a191=(a093*a184);
+  a121=(a121-a191);
+  a207=(a114*a207);
+  a121=(a121+a207);
+  if (res[1]!=0) res[1][95]=a121;
+  a121=(a006*a021);
+  a207=(a002*a032);
+  a121=(a121+a207);
+  if (res[1]!=0) res[1][96]=a121;
+  a105=(a109*a105);
+  a134=(a107*a134);
+  a105=(a105+a134);
+  a134=(a006*a082);
+  a105=(a105-a134);
+  a134=(a002*a140);
+  a105=(a105+a134);
+  if (res[1]!=0) res[1][97]=a105;
+  a105=(1./a020);
+  if (res[1]!=0) res[1][98]=a105;
+  a105=arg[3]? arg[3][41] : 0;
+  a134=casadi_sq(a105);
+  a121=(a105*a134);
+  a207=(-a121);
+  if (res[1]!=0) res[1][99]=a207;
+  a151=(a006*a151);
+  a207=(a002*a068);
+  a151=(a151+a207);
+  a151=(-a151);
+  if (res[1]!=0) res[1][100]=a151;
+  a151=(a006*a159);
+  a131=(a002*a131);
+  a151=(a151+a131);
+  a151=(-a151);
+  if (res[1]!=0) res[1][101]=a151;
+  a165=(a006*a165);
+  a151=(a002*a062);
+  a165=(a165+a151);
+  if (res[1]!=0) res[1][102]=a165;
+  a165=(a006*a172);
+  a182=(a002*a182);
+  a165=(a165+a182);
+  if (res[1]!=0) res[1][103]=a165;
+  a102=(a109*a102);
+  a194=(a107*a194);
+  a102=(a102+a194);
+  a194=(a006*a197);
+  a102=(a102-a194);
+  a194=(a002*a187);
+  a102=(a102+a194);
+  if (res[1]!=0) res[1][104]=a102;
+  a109=(a109*a203);
+  a107=(a107*a113);
+  a109=(a109+a107);
+  a006=(a006*a085);
+  a109=(a109-a006);
+  a002=(a002*a061);
+  a109=(a109+a002);
+  if (res[1]!=0) res[1][105]=a109;
+  a069=(a069*a130);
+  a089=(a089*a137);
+  a124=(a081*a124);
+  a089=(a089+a124);
+  a069=(a069-a089);
+  a129=(a129/a067);
+  a129=(a069+a129);
+  a132=(a132/a066);
+  a129=(a129-a132);
+  if (res[1]!=0) res[1][106]=a129;
+  if (res[1]!=0) res[1][107]=a013;
+  a129=-3.;
+  a132=casadi_sq(a105);
+  a132=(a129*a132);
+  if (res[1]!=0) res[1][108]=a132;
+  a204=(a204/a066);
+  a132=(a075*a069);
+  a089=(a132*a176);
+  a119=(a119/a067);
+  a089=(a089+a119);
+  a204=(a204-a089);
+  if (res[1]!=0) res[1][109]=a204;
+  a125=(a125/a067);
+  a125=(a069+a125);
+  a126=(a126/a066);
+  a125=(a125-a126);
+  if (res[1]!=0) res[1][110]=a125;
+  a125=(a118/a075);
+  a125=(-a125);
+  if (res[1]!=0) res[1][111]=a125;
+  if (res[1]!=0) res[1][112]=a013;
+  a013=(a129*a105);
+  if (res[1]!=0) res[1][113]=a013;
+  a013=(a118*a176);
+  if (res[1]!=0) res[1][114]=a013;
+  a013=(a210/a075);
+  a013=(-a013);
+  if (res[1]!=0) res[1][115]=a013;
+  if (res[1]!=0) res[1][116]=a038;
+  if (res[1]!=0) res[1][117]=a150;
+  if (res[1]!=0) res[1][118]=a157;
+  if (res[1]!=0) res[1][119]=a164;
+  if (res[1]!=0) res[1][120]=a171;
+  if (res[1]!=0) res[1][121]=a177;
+  if (res[1]!=0) res[1][122]=a198;
+  if (res[1]!=0) res[1][123]=a031;
+  if (res[1]!=0) res[1][124]=a063;
+  if (res[1]!=0) res[1][125]=a065;
+  if (res[1]!=0) res[1][126]=a100;
+  if (res[1]!=0) res[1][127]=a116;
+  if (res[1]!=0) res[1][128]=a060;
+  if (res[1]!=0) res[1][129]=a208;
+  if (res[1]!=0) res[1][130]=a106;
+  if (res[1]!=0) res[1][131]=a044;
+  a013=(a029*a038);
+  a125=(a020*a013);
+  a125=(a022+a125);
+  if (res[1]!=0) res[1][132]=a125;
+  a125=(a029*a150);
+  a126=(a020*a125);
+  a126=(a091+a126);
+  if (res[1]!=0) res[1][133]=a126;
+  a126=(a055*a029);
+  a126=(a126-a026);
+  a126=(a126+a153);
+  a026=(a029*a157);
+  a066=(a020*a026);
+  a126=(a126+a066);
+  if (res[1]!=0) res[1][134]=a126;
+  a126=(a029*a164);
+  a066=(a020*a126);
+  a066=(a161+a066);
+  if (res[1]!=0) res[1][135]=a066;
+  a066=(a055/a020);
+  a066=(a166-a066);
+  a067=(a029*a171);
+  a204=(a020*a067);
+  a066=(a066+a204);
+  if (res[1]!=0) res[1][136]=a066;
+  a066=(a029*a177);
+  a204=(a020*a066);
+  a204=(a173+a204);
+  if (res[1]!=0) res[1][137]=a204;
+  a204=(a029*a198);
+  a089=(a020*a204);
+  a089=(a180+a089);
+  if (res[1]!=0) res[1][138]=a089;
+  a089=(a029*a031);
+  a119=(a020*a089);
+  a119=(a011+a119);
+  if (res[1]!=0) res[1][139]=a119;
+  a119=(a049*a063);
+  a124=(a020*a119);
+  a124=(a039+a124);
+  if (res[1]!=0) res[1][140]=a124;
+  a124=(a049*a065);
+  a137=(a020*a124);
+  a137=(a088+a137);
+  if (res[1]!=0) res[1][141]=a137;
+  a137=(a049*a100);
+  a130=(a020*a137);
+  a130=(a206+a130);
+  if (res[1]!=0) res[1][142]=a130;
+  a130=(a055*a049);
+  a130=(a130-a046);
+  a130=(a130+a070);
+  a046=(a049*a116);
+  a109=(a020*a046);
+  a130=(a130+a109);
+  if (res[1]!=0) res[1][143]=a130;
+  a130=(a049*a060);
+  a109=(a020*a130);
+  a109=(a142+a109);
+  if (res[1]!=0) res[1][144]=a109;
+  a109=(a055/a020);
+  a109=(a122-a109);
+  a002=(a049*a208);
+  a006=(a020*a002);
+  a109=(a109+a006);
+  if (res[1]!=0) res[1][145]=a109;
+  a109=(a049*a106);
+  a006=(a020*a109);
+  a006=(a201+a006);
+  if (res[1]!=0) res[1][146]=a006;
+  a006=(a049*a044);
+  a107=(a020*a006);
+  a107=(a030+a107);
+  if (res[1]!=0) res[1][147]=a107;
+  if (res[1]!=0) res[1][148]=a222;
+  a107=0.;
+  if (res[1]!=0) res[1][149]=a107;
+  a113=(a176*a222);
+  a203=(a075*a113);
+  a203=(a203-a097);
+  if (res[1]!=0) res[1][150]=a203;
+  a203=(a093*a176);
+  a203=(a203-a217);
+  a203=(a203+a192);
+  if (res[1]!=0) res[1][151]=a203;
+  a203=(a093/a075);
+  a203=(a203+a080);
+  a203=(-a203);
+  if (res[1]!=0) res[1][152]=a203;
+  a147=(a012*a147);
+  a013=(a005*a013);
+  a203=(a017*a213);
+  a203=(a223+a203);
+  a217=(a156*a123);
+  a203=(a203+a217);
+  a217=(a072*a228);
+  a203=(a203+a217);
+  a050=(a041*a050);
+  a203=(a203+a050);
+  a170=(a170*a072);
+  a203=(a203-a170);
+  a170=(a023*a055);
+  a203=(a203+a170);
+  a203=(a203/a020);
+  a203=(a203/a020);
+  a013=(a013-a203);
+  a119=(a047*a119);
+  a013=(a013+a119);
+  a147=(a147+a013);
+  if (res[3]!=0) res[3][0]=a147;
+  a149=(a012*a149);
+  a123=(a017*a123);
+  a213=(a156*a213);
+  a123=(a123-a213);
+  a072=(a072*a023);
+  a123=(a123+a072);
+  a072=(a228*a055);
+  a123=(a123-a072);
+  a041=(a041*a054);
+  a123=(a123-a041);
+  a127=(a127*a012);
+  a018=(a127*a018);
+  a123=(a123-a018);
+  a123=(a123/a020);
+  a123=(a123/a020);
+  a149=(a149+a123);
+  a149=(-a149);
+  if (res[3]!=0) res[3][1]=a149;
+  a125=(a005*a125);
+  a124=(a047*a124);
+  a125=(a125+a124);
+  if (res[3]!=0) res[3][2]=a125;
+  a124=(a003/a020);
+  a124=(a081*a124);
+  a149=(a020*a081);
+  a018=(a149*a003);
+  a018=(a037+a018);
+  a041=(a007*a055);
+  a018=(a018-a041);
+  a018=(a018/a020);
+  a018=(a018/a020);
+  a124=(a124-a018);
+  if (res[3]!=0) res[3][3]=a124;
+  a149=(a149*a007);
+  a018=(a003*a055);
+  a149=(a149+a018);
+  a149=(a149/a020);
+  a149=(a149/a020);
+  a018=(a007/a020);
+  a018=(a081*a018);
+  a149=(a149-a018);
+  if (res[3]!=0) res[3][4]=a149;
+  a026=(a005*a026);
+  a137=(a047*a137);
+  a026=(a026+a137);
+  if (res[3]!=0) res[3][5]=a026;
+  a126=(a005*a126);
+  a046=(a047*a046);
+  a126=(a126+a046);
+  if (res[3]!=0) res[3][6]=a126;
+  a067=(a005*a067);
+  a046=(a005*a055);
+  a137=(a034-a046);
+  a018=(a017*a223);
+  a137=(a137+a018);
+  a137=(a137/a020);
+  a137=(a137/a020);
+  a067=(a067-a137);
+  a130=(a047*a130);
+  a067=(a067+a130);
+  if (res[3]!=0) res[3][7]=a067;
+  a066=(a005*a066);
+  a055=(a047*a055);
+  a130=(a043-a055);
+  a223=(a156*a223);
+  a130=(a130+a223);
+  a130=(a130/a020);
+  a130=(a130/a020);
+  a066=(a066-a130);
+  a002=(a047*a002);
+  a066=(a066+a002);
+  if (res[3]!=0) res[3][8]=a066;
+  a204=(a005*a204);
+  a109=(a047*a109);
+  a204=(a204+a109);
+  if (res[3]!=0) res[3][9]=a204;
+  a089=(a005*a089);
+  a006=(a047*a006);
+  a089=(a089+a006);
+  if (res[3]!=0) res[3][10]=a089;
+  a158=(a012*a158);
+  a158=(a158+a013);
+  if (res[3]!=0) res[3][11]=a158;
+  a214=(a012*a214);
+  a127=(a127/a020);
+  a214=(a214-a127);
+  a214=(a214-a123);
+  if (res[3]!=0) res[3][12]=a214;
+  if (res[3]!=0) res[3][13]=a125;
+  if (res[3]!=0) res[3][14]=a124;
+  if (res[3]!=0) res[3][15]=a149;
+  if (res[3]!=0) res[3][16]=a026;
+  if (res[3]!=0) res[3][17]=a126;
+  if (res[3]!=0) res[3][18]=a067;
+  if (res[3]!=0) res[3][19]=a066;
+  if (res[3]!=0) res[3][20]=a204;
+  if (res[3]!=0) res[3][21]=a089;
+  a089=(a081/a075);
+  a089=(a181*a089);
+  a204=arg[3]? arg[3][39] : 0;
+  a066=arg[3]? arg[3][36] : 0;
+  a204=(a204+a066);
+  a066=(a114*a081);
+  a092=(a103*a092);
+  a066=(a066-a092);
+  a092=(a220-a066);
+  a001=(a016-a001);
+  a099=atan(a099);
+  a001=(a001-a099);
+  a073=(a073*a001);
+  a092=(a092+a073);
+  a096=(a096*a092);
+  a225=(a225+a226);
+  a227=(a219*a227);
+  a225=(a225+a227);
+  a227=(a096+a225);
+  a226=(a114*a135);
+  a227=(a227-a226);
+  a226=(a066*a093);
+  a227=(a227-a226);
+  a132=(a132*a059);
+  a227=(a227-a132);
+  a104=(a104*a081);
+  a227=(a227-a104);
+  a118=(a118*a077);
+  a227=(a227+a118);
+  a204=(a204-a227);
+  a118=(a012*a093);
+  a204=(a204-a118);
+  a204=(a204/a075);
+  a204=(a204/a075);
+  a079=(a079/a064);
+  a204=(a204+a079);
+  a089=(a089-a204);
+  a204=(a059/a075);
+  a204=(a069*a204);
+  a089=(a089+a204);
+  a113=(a220*a113);
+  a089=(a089+a113);
+  if (res[3]!=0) res[3][22]=a089;
+  a113=(a135/a075);
+  a113=(a113/a075);
+  a113=(-a113);
+  if (res[3]!=0) res[3][23]=a113;
+  a199=(a199/a064);
+  a178=(a181*a178);
+  a199=(a199-a178);
+  a183=(a069*a183);
+  a199=(a199-a183);
+  if (res[3]!=0) res[3][24]=a199;
+  a183=(a081/a075);
+  a183=(a181*a183);
+  a114=(a114*a135);
+  a135=(a220*a093);
+  a096=(a096+a135);
+  a114=(a114-a096);
+  a093=(a066*a093);
+  a114=(a114+a093);
+  a093=(a075*a069);
+  a093=(a093*a059);
+  a114=(a114+a093);
+  a181=(a075*a181);
+  a181=(a181*a081);
+  a114=(a114+a181);
+  a210=(a210*a077);
+  a114=(a114-a210);
+  a114=(a114/a075);
+  a114=(a114/a075);
+  a103=(a103*a212);
+  a114=(a114+a103);
+  a183=(a183-a114);
+  a114=(a059/a075);
+  a069=(a069*a114);
+  a183=(a183+a069);
+  if (res[3]!=0) res[3][25]=a183;
+  if (res[3]!=0) res[3][26]=a089;
+  if (res[3]!=0) res[3][27]=a113;
+  if (res[3]!=0) res[3][28]=a199;
+  if (res[3]!=0) res[3][29]=a183;
+  a023=(a023/a020);
+  if (res[3]!=0) res[3][30]=a023;
+  a228=(a228/a020);
+  a228=(-a228);
+  if (res[3]!=0) res[3][31]=a228;
+  a007=(a007/a020);
+  a007=(-a007);
+  if (res[3]!=0) res[3][32]=a007;
+  a003=(a003/a020);
+  a003=(-a003);
+  if (res[3]!=0) res[3][33]=a003;
+  a029=(a005*a029);
+  if (res[3]!=0) res[3][34]=a029;
+  a049=(a047*a049);
+  if (res[3]!=0) res[3][35]=a049;
+  a049=(a005/a020);
+  a049=(-a049);
+  if (res[3]!=0) res[3][36]=a049;
+  a049=(a047/a020);
+  a049=(-a049);
+  if (res[3]!=0) res[3][37]=a049;
+  a049=(a066/a075);
+  a012=(a012/a075);
+  a049=(a049-a012);
+  a012=(a081*a108);
+  a049=(a049-a012);
+  if (res[3]!=0) res[3][38]=a049;
+  a049=(a081/a075);
+  a049=(-a049);
+  if (res[3]!=0) res[3][39]=a049;
+  a049=(a220*a176);
+  a012=(a066*a176);
+  a049=(a049-a012);
+  a012=(a081*a133);
+  a049=(a049+a012);
+  if (res[3]!=0) res[3][40]=a049;
+  a066=(a066/a075);
+  a049=(a220/a075);
+  a066=(a066-a049);
+  a081=(a081*a184);
+  a066=(a066-a081);
+  if (res[3]!=0) res[3][41]=a066;
+  a066=(a027*a021);
+  a081=(a066-a021);
+  a081=(a033*a081);
+  if (res[3]!=0) res[3][42]=a081;
+  a081=(a027*a082);
+  a049=(a082-a081);
+  a049=(a033*a049);
+  if (res[3]!=0) res[3][43]=a049;
+  a049=(a027*a155);
+  a012=(a155-a049);
+  a012=(a033*a012);
+  if (res[3]!=0) res[3][44]=a012;
+  a012=(a027*a159);
+  a029=(a159-a012);
+  a029=(a033*a029);
+  if (res[3]!=0) res[3][45]=a029;
+  a029=(a027*a169);
+  a003=(a169-a029);
+  a003=(a033*a003);
+  if (res[3]!=0) res[3][46]=a003;
+  a003=(a027*a172);
+  a007=(a003-a172);
+  a007=(a033*a007);
+  if (res[3]!=0) res[3][47]=a007;
+  a007=(a027*a197);
+  a228=(a197-a007);
+  a228=(a033*a228);
+  if (res[3]!=0) res[3][48]=a228;
+  a027=(a027*a085);
+  a228=(a085-a027);
+  a228=(a033*a228);
+  if (res[3]!=0) res[3][49]=a228;
+  a066=(a066+a021);
+  a066=(a033*a066);
+  a066=(-a066);
+  if (res[3]!=0) res[3][50]=a066;
+  a081=(a081+a082);
+  a081=(a033*a081);
+  if (res[3]!=0) res[3][51]=a081;
+  a049=(a049+a155);
+  a049=(a033*a049);
+  if (res[3]!=0) res[3][52]=a049;
+  a012=(a012+a159);
+  a012=(a033*a012);
+  if (res[3]!=0) res[3][53]=a012;
+  a029=(a029+a169);
+  a029=(a033*a029);
+  if (res[3]!=0) res[3][54]=a029;
+  a003=(a003+a172);
+  a003=(a033*a003);
+  a003=(-a003);
+  if (res[3]!=0) res[3][55]=a003;
+  a007=(a007+a197);
+  a007=(a033*a007);
+  if (res[3]!=0) res[3][56]=a007;
+  a027=(a027+a085);
+  a027=(a033*a027);
+  if (res[3]!=0) res[3][57]=a027;
+  a027=(a051*a032);
+  a085=(a027-a032);
+  a085=(a033*a085);
+  if (res[3]!=0) res[3][58]=a085;
+  a085=(a051*a140);
+  a007=(a085-a140);
+  a007=(a033*a007);
+  if (res[3]!=0) res[3][59]=a007;
+  a007=(a051*a068);
+  a197=(a068-a007);
+  a197=(a033*a197);
+  if (res[3]!=0) res[3][60]=a197;
+  a197=(a051*a071);
+  a003=(a071-a197);
+  a003=(a033*a003);
+  if (res[3]!=0) res[3][61]=a003;
+  a003=(a051*a062);
+  a172=(a003-a062);
+  a172=(a033*a172);
+  if (res[3]!=0) res[3][62]=a172;
+  a172=(a051*a205);
+  a029=(a205-a172);
+  a029=(a033*a029);
+  if (res[3]!=0) res[3][63]=a029;
+  a029=(a051*a187);
+  a169=(a029-a187);
+  a169=(a033*a169);
+  if (res[3]!=0) res[3][64]=a169;
+  a051=(a051*a061);
+  a169=(a051-a061);
+  a169=(a033*a169);
+  if (res[3]!=0) res[3][65]=a169;
+  a027=(a027+a032);
+  a027=(a033*a027);
+  a027=(-a027);
+  if (res[3]!=0) res[3][66]=a027;
+  a085=(a085+a140);
+  a085=(a033*a085);
+  a085=(-a085);
+  if (res[3]!=0) res[3][67]=a085;
+  a007=(a007+a068);
+  a007=(a033*a007);
+  if (res[3]!=0) res[3][68]=a007;
+  a197=(a197+a071);
+  a197=(a033*a197);
+  if (res[3]!=0) res[3][69]=a197;
+  a003=(a003+a062);
+  a003=(a033*a003);
+  a003=(-a003);
+  if (res[3]!=0) res[3][70]=a003;
+  a172=(a172+a205);
+  a172=(a033*a172);
+  if (res[3]!=0) res[3][71]=a172;
+  a029=(a029+a187);
+  a029=(a033*a029);
+  a029=(-a029);
+  if (res[3]!=0) res[3][72]=a029;
+  a051=(a051+a061);
+  a051=(a033*a051);
+  a051=(-a051);
+  if (res[3]!=0) res[3][73]=a051;
+  a219=(a219/a075);
+  a051=(1./a075);
+  a061=(a219-a051);
+  a061=(a033*a061);
+  if (res[3]!=0) res[3][74]=a061;
+  if (res[3]!=0) res[3][75]=a107;
+  a219=(a219+a051);
+  a033=(a033*a219);
+  a033=(-a033);
+  if (res[3]!=0) res[3][76]=a033;
+  if (res[3]!=0) res[3][77]=a107;
+  a107=(a092/a075);
+  a033=(a095*a107);
+  a033=(-a033);
+  if (res[3]!=0) res[3][78]=a033;
+  a176=(a092*a176);
+  a033=(a095*a176);
+  if (res[3]!=0) res[3][79]=a033;
+  a092=(a092/a075);
+  a095=(a095*a092);
+  a095=(-a095);
+  if (res[3]!=0) res[3][80]=a095;
+  a022=(a009*a022);
+  if (res[3]!=0) res[3][81]=a022;
+  a091=(a009*a091);
+  if (res[3]!=0) res[3][82]=a091;
+  a153=(a009*a153);
+  if (res[3]!=0) res[3][83]=a153;
+  a161=(a009*a161);
+  if (res[3]!=0) res[3][84]=a161;
+  a166=(a009*a166);
+  if (res[3]!=0) res[3][85]=a166;
+  a173=(a009*a173);
+  if (res[3]!=0) res[3][86]=a173;
+  a180=(a009*a180);
+  if (res[3]!=0) res[3][87]=a180;
+  a009=(a009*a011);
+  if (res[3]!=0) res[3][88]=a009;
+  a039=(a053*a039);
+  if (res[3]!=0) res[3][89]=a039;
+  a088=(a053*a088);
+  if (res[3]!=0) res[3][90]=a088;
+  a206=(a053*a206);
+  if (res[3]!=0) res[3][91]=a206;
+  a070=(a053*a070);
+  if (res[3]!=0) res[3][92]=a070;
+  a142=(a053*a142);
+  if (res[3]!=0) res[3][93]=a142;
+  a122=(a053*a122);
+  if (res[3]!=0) res[3][94]=a122;
+  a201=(a053*a201);
+  if (res[3]!=0) res[3][95]=a201;
+  a053=(a053*a030);
+  if (res[3]!=0) res[3][96]=a053;
+  a024=(a004*a024);
+  a024=(-a024);
+  if (res[3]!=0) res[3][97]=a024;
+  a136=(a004*a136);
+  if (res[3]!=0) res[3][98]=a136;
+  a152=(a004*a152);
+  if (res[3]!=0) res[3][99]=a152;
+  a160=(a004*a160);
+  if (res[3]!=0) res[3][100]=a160;
+  a167=(a004*a167);
+  a167=(-a167);
+  if (res[3]!=0) res[3][101]=a167;
+  a174=(a004*a174);
+  a174=(-a174);
+  if (res[3]!=0) res[3][102]=a174;
+  a189=(a004*a189);
+  if (res[3]!=0) res[3][103]=a189;
+  a004=(a004*a014);
+  if (res[3]!=0) res[3][104]=a004;
+  a010=(a042*a010);
+  a010=(-a010);
+  if (res[3]!=0) res[3][105]=a010;
+  a141=(a042*a141);
+  a141=(-a141);
+  if (res[3]!=0) res[3][106]=a141;
+  a211=(a042*a211);
+  if (res[3]!=0) res[3][107]=a211;
+  a144=(a042*a144);
+  if (res[3]!=0) res[3][108]=a144;
+  a084=(a042*a084);
+  a084=(-a084);
+  if (res[3]!=0) res[3][109]=a084;
+  a209=(a042*a209);
+  a209=(-a209);
+  if (res[3]!=0) res[3][110]=a209;
+  a190=(a042*a190);
+  a190=(-a190);
+  if (res[3]!=0) res[3][111]=a190;
+  a042=(a042*a056);
+  a042=(-a042);
+  if (res[3]!=0) res[3][112]=a042;
+  a097=(a001*a097);
+  a097=(-a097);
+  if (res[3]!=0) res[3][113]=a097;
+  a192=(a001*a192);
+  if (res[3]!=0) res[3][114]=a192;
+  a001=(a001*a080);
+  a001=(-a001);
+  if (res[3]!=0) res[3][115]=a001;
+  a107=(a094*a107);
+  a107=(-a107);
+  if (res[3]!=0) res[3][116]=a107;
+  a176=(a094*a176);
+  if (res[3]!=0) res[3][117]=a176;
+  a094=(a094*a092);
+  a094=(-a094);
+  if (res[3]!=0) res[3][118]=a094;
+  a094=(a008*a038);
+  if (res[3]!=0) res[3][119]=a094;
+  a094=(a008*a150);
+  if (res[3]!=0) res[3][120]=a094;
+  a094=(a008*a157);
+  a094=(a094-a005);
+  if (res[3]!=0) res[3][121]=a094;
+  a094=(a008*a164);
+  if (res[3]!=0) res[3][122]=a094;
+  a094=(a008*a171);
+  if (res[3]!=0) res[3][123]=a094;
+  a094=(a008*a177);
+  if (res[3]!=0) res[3][124]=a094;
+  a094=(a008*a198);
+  if (res[3]!=0) res[3][125]=a094;
+  a008=(a008*a031);
+  if (res[3]!=0) res[3][126]=a008;
+  a008=(a045*a063);
+  if (res[3]!=0) res[3][127]=a008;
+  a008=(a045*a065);
+  if (res[3]!=0) res[3][128]=a008;
+  a008=(a045*a100);
+  if (res[3]!=0) res[3][129]=a008;
+  a008=(a045*a116);
+  a008=(a008-a047);
+  if (res[3]!=0) res[3][130]=a008;
+  a008=(a045*a060);
+  if (res[3]!=0) res[3][131]=a008;
+  a008=(a045*a208);
+  if (res[3]!=0) res[3][132]=a008;
+  a008=(a045*a106);
+  if (res[3]!=0) res[3][133]=a008;
+  a045=(a045*a044);
+  if (res[3]!=0) res[3][134]=a045;
+  a038=(a028*a038);
+  if (res[3]!=0) res[3][135]=a038;
+  a150=(a028*a150);
+  if (res[3]!=0) res[3][136]=a150;
+  a157=(a028*a157);
+  a018=(a018-a046);
+  a018=(a018+a034);
+  a157=(a157-a018);
+  if (res[3]!=0) res[3][137]=a157;
+  a164=(a028*a164);
+  if (res[3]!=0) res[3][138]=a164;
+  a171=(a028*a171);
+  if (res[3]!=0) res[3][139]=a171;
+  a177=(a028*a177);
+  if (res[3]!=0) res[3][140]=a177;
+  a198=(a028*a198);
+  if (res[3]!=0) res[3][141]=a198;
+  a028=(a028*a031);
+  if (res[3]!=0) res[3][142]=a028;
+  a063=(a048*a063);
+  if (res[3]!=0) res[3][143]=a063;
+  a065=(a048*a065);
+  if (res[3]!=0) res[3][144]=a065;
+  a100=(a048*a100);
+  if (res[3]!=0) res[3][145]=a100;
+  a116=(a048*a116);
+  a223=(a223-a055);
+  a223=(a223+a043);
+  a116=(a116-a223);
+  if (res[3]!=0) res[3][146]=a116;
+  a060=(a048*a060);
+  if (res[3]!=0) res[3][147]=a060;
+  a208=(a048*a208);
+  if (res[3]!=0) res[3][148]=a208;
+  a106=(a048*a106);
+  if (res[3]!=0) res[3][149]=a106;
+  a048=(a048*a044);
+  if (res[3]!=0) res[3][150]=a048;
+  a016=(a016*a222);
+  if (res[3]!=0) res[3][151]=a016;
+  a220=(-a220);
+  if (res[3]!=0) res[3][152]=a220;
+  a221=(a221*a222);
+  if (res[3]!=0) res[3][153]=a221;
+  a227=(a227+a135);
+  a227=(a227-a225);
+  if (res[3]!=0) res[3][154]=a227;
+  a227=(a017*a036);
+  if (res[3]!=0) res[3][155]=a227;
+  a227=(a017*a216);
+  a225=(a156*a218);
+  a227=(a227-a225);
+  if (res[3]!=0) res[3][156]=a227;
+  a036=(a156*a036);
+  if (res[3]!=0) res[3][157]=a036;
+  a216=(a156*a216);
+  a218=(a017*a218);
+  a216=(a216+a218);
+  if (res[3]!=0) res[3][158]=a216;
+  a216=(a017/a020);
+  if (res[3]!=0) res[3][159]=a216;
+  a218=(a156/a020);
+  a218=(-a218);
+  if (res[3]!=0) res[3][160]=a218;
+  a156=(a156/a020);
+  if (res[3]!=0) res[3][161]=a156;
+  a017=(a017/a020);
+  if (res[3]!=0) res[3][162]=a017;
+  if (res[3]!=0) res[3][163]=a051;
+  if (res[3]!=0) res[3][164]=a216;
+  if (res[3]!=0) res[3][165]=a218;
+  if (res[3]!=0) res[3][166]=a156;
+  if (res[3]!=0) res[3][167]=a017;
+  if (res[3]!=0) res[3][168]=a051;
+  if (res[3]!=0) res[3][169]=a121;
+  a121=(2.*a105);
+  a059=(a129*a059);
+  a121=(a121*a059);
+  a129=(a129*a077);
+  a121=(a121+a129);
+  a129=arg[3]? arg[3][40] : 0;
+  a129=(a129-a037);
+  a134=(a134*a129);
+  a121=(a121+a134);
+  a134=(2.*a105);
+  a105=(a105*a129);
+  a134=(a134*a105);
+  a121=(a121+a134);
+  if (res[3]!=0) res[3][170]=a121;
+  if (res[3]!=0) res[3][171]=a108;
+  a075=(1./a075);
+  if (res[3]!=0) res[3][172]=a075;
+  a133=(-a133);
+  if (res[3]!=0) res[3][173]=a133;
+  if (res[3]!=0) res[3][174]=a184;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f16(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_of_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_of_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_of_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_of_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_ode_full_of_n_in(void) { return 9;}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_ode_full_of_n_out(void) { return 20;}
+
+CASADI_SYMBOL_EXPORT casadi_real jac_ode_full_of_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_ode_full_of_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "z";
+    case 3: return "p";
+    case 4: return "u";
+    case 5: return "out_ode";
+    case 6: return "out_alg";
+    case 7: return "out_quad";
+    case 8: return "out_zero";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_ode_full_of_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "jac_ode_t";
+    case 1: return "jac_ode_x";
+    case 2: return "jac_ode_z";
+    case 3: return "jac_ode_p";
+    case 4: return "jac_ode_u";
+    case 5: return "jac_alg_t";
+    case 6: return "jac_alg_x";
+    case 7: return "jac_alg_z";
+    case 8: return "jac_alg_p";
+    case 9: return "jac_alg_u";
+    case 10: return "jac_quad_t";
+    case 11: return "jac_quad_x";
+    case 12: return "jac_quad_z";
+    case 13: return "jac_quad_p";
+    case 14: return "jac_quad_u";
+    case 15: return "jac_zero_t";
+    case 16: return "jac_zero_x";
+    case 17: return "jac_zero_z";
+    case 18: return "jac_zero_p";
+    case 19: return "jac_zero_u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_of_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s21;
+    case 2: return casadi_s8;
+    case 3: return casadi_s17;
+    case 4: return casadi_s8;
+    case 5: return casadi_s22;
+    case 6: return casadi_s8;
+    case 7: return casadi_s8;
+    case 8: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_of_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s22;
+    case 1: return casadi_s23;
+    case 2: return casadi_s24;
+    case 3: return casadi_s27;
+    case 4: return casadi_s24;
+    case 5: return casadi_s8;
+    case 6: return casadi_s26;
+    case 7: return casadi_s15;
+    case 8: return casadi_s19;
+    case 9: return casadi_s15;
+    case 10: return casadi_s8;
+    case 11: return casadi_s26;
+    case 12: return casadi_s15;
+    case 13: return casadi_s19;
+    case 14: return casadi_s15;
+    case 15: return casadi_s8;
+    case 16: return casadi_s26;
+    case 17: return casadi_s15;
+    case 18: return casadi_s19;
+    case 19: return casadi_s15;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 9;
+  if (sz_res) *sz_res = 20;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 20*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* cost_of:(x[21],p[38])->(cost[5]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -9592,7 +15128,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int cost_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cost_of_checkout(void) {
@@ -9635,15 +15171,15 @@ CASADI_SYMBOL_EXPORT const char* cost_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s17;
-    case 1: return casadi_s8;
+    case 0: return casadi_s21;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s16;
+    case 0: return casadi_s20;
     default: return 0;
   }
 }
@@ -9665,7 +15201,7 @@ CASADI_SYMBOL_EXPORT int cost_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 /* diagnostics_of:(x[21],p[38])->(errors[6],alphas[4],V[4],tau[2],tau_hat[3],tau_tilde[3],state_tilde[3],sigma_args[3]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -9997,7 +15533,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_of_checkout(void) {
@@ -10047,8 +15583,8 @@ CASADI_SYMBOL_EXPORT const char* diagnostics_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* diagnostics_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s17;
-    case 1: return casadi_s8;
+    case 0: return casadi_s21;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }

@@ -54,6 +54,24 @@ int reference_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define reference_SZ_RES 1
 #define reference_SZ_IW 0
 #define reference_SZ_W 0
+int plant_full(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int plant_full_checkout(void);
+void plant_full_release(int mem);
+void plant_full_incref(void);
+void plant_full_decref(void);
+casadi_int plant_full_n_in(void);
+casadi_int plant_full_n_out(void);
+casadi_real plant_full_default_in(casadi_int i);
+const char* plant_full_name_in(casadi_int i);
+const char* plant_full_name_out(casadi_int i);
+const casadi_int* plant_full_sparsity_in(casadi_int i);
+const casadi_int* plant_full_sparsity_out(casadi_int i);
+int plant_full_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int plant_full_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define plant_full_SZ_ARG 4
+#define plant_full_SZ_RES 1
+#define plant_full_SZ_IW 0
+#define plant_full_SZ_W 0
 int controller_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int controller_sf_checkout(void);
 void controller_sf_release(int mem);
@@ -126,6 +144,42 @@ int jac_ode_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define jac_ode_sf_SZ_RES 20
 #define jac_ode_sf_SZ_IW 0
 #define jac_ode_sf_SZ_W 0
+int ode_full_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ode_full_sf_checkout(void);
+void ode_full_sf_release(int mem);
+void ode_full_sf_incref(void);
+void ode_full_sf_decref(void);
+casadi_int ode_full_sf_n_in(void);
+casadi_int ode_full_sf_n_out(void);
+casadi_real ode_full_sf_default_in(casadi_int i);
+const char* ode_full_sf_name_in(casadi_int i);
+const char* ode_full_sf_name_out(casadi_int i);
+const casadi_int* ode_full_sf_sparsity_in(casadi_int i);
+const casadi_int* ode_full_sf_sparsity_out(casadi_int i);
+int ode_full_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ode_full_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ode_full_sf_SZ_ARG 5
+#define ode_full_sf_SZ_RES 4
+#define ode_full_sf_SZ_IW 0
+#define ode_full_sf_SZ_W 0
+int jac_ode_full_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int jac_ode_full_sf_checkout(void);
+void jac_ode_full_sf_release(int mem);
+void jac_ode_full_sf_incref(void);
+void jac_ode_full_sf_decref(void);
+casadi_int jac_ode_full_sf_n_in(void);
+casadi_int jac_ode_full_sf_n_out(void);
+casadi_real jac_ode_full_sf_default_in(casadi_int i);
+const char* jac_ode_full_sf_name_in(casadi_int i);
+const char* jac_ode_full_sf_name_out(casadi_int i);
+const casadi_int* jac_ode_full_sf_sparsity_in(casadi_int i);
+const casadi_int* jac_ode_full_sf_sparsity_out(casadi_int i);
+int jac_ode_full_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int jac_ode_full_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define jac_ode_full_sf_SZ_ARG 9
+#define jac_ode_full_sf_SZ_RES 20
+#define jac_ode_full_sf_SZ_IW 0
+#define jac_ode_full_sf_SZ_W 0
 int cost_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cost_sf_checkout(void);
 void cost_sf_release(int mem);
@@ -234,6 +288,42 @@ int jac_ode_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define jac_ode_of_SZ_RES 20
 #define jac_ode_of_SZ_IW 0
 #define jac_ode_of_SZ_W 0
+int ode_full_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ode_full_of_checkout(void);
+void ode_full_of_release(int mem);
+void ode_full_of_incref(void);
+void ode_full_of_decref(void);
+casadi_int ode_full_of_n_in(void);
+casadi_int ode_full_of_n_out(void);
+casadi_real ode_full_of_default_in(casadi_int i);
+const char* ode_full_of_name_in(casadi_int i);
+const char* ode_full_of_name_out(casadi_int i);
+const casadi_int* ode_full_of_sparsity_in(casadi_int i);
+const casadi_int* ode_full_of_sparsity_out(casadi_int i);
+int ode_full_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ode_full_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ode_full_of_SZ_ARG 5
+#define ode_full_of_SZ_RES 4
+#define ode_full_of_SZ_IW 0
+#define ode_full_of_SZ_W 0
+int jac_ode_full_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int jac_ode_full_of_checkout(void);
+void jac_ode_full_of_release(int mem);
+void jac_ode_full_of_incref(void);
+void jac_ode_full_of_decref(void);
+casadi_int jac_ode_full_of_n_in(void);
+casadi_int jac_ode_full_of_n_out(void);
+casadi_real jac_ode_full_of_default_in(casadi_int i);
+const char* jac_ode_full_of_name_in(casadi_int i);
+const char* jac_ode_full_of_name_out(casadi_int i);
+const casadi_int* jac_ode_full_of_sparsity_in(casadi_int i);
+const casadi_int* jac_ode_full_of_sparsity_out(casadi_int i);
+int jac_ode_full_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int jac_ode_full_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define jac_ode_full_of_SZ_ARG 9
+#define jac_ode_full_of_SZ_RES 20
+#define jac_ode_full_of_SZ_IW 0
+#define jac_ode_full_of_SZ_W 0
 int cost_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cost_of_checkout(void);
 void cost_of_release(int mem);

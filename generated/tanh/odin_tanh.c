@@ -36,6 +36,11 @@ extern "C" {
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
 #define casadi_f13 CASADI_PREFIX(f13)
+#define casadi_f14 CASADI_PREFIX(f14)
+#define casadi_f15 CASADI_PREFIX(f15)
+#define casadi_f16 CASADI_PREFIX(f16)
+#define casadi_f17 CASADI_PREFIX(f17)
+#define casadi_f18 CASADI_PREFIX(f18)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -60,6 +65,11 @@ extern "C" {
 #define casadi_s20 CASADI_PREFIX(s20)
 #define casadi_s21 CASADI_PREFIX(s21)
 #define casadi_s22 CASADI_PREFIX(s22)
+#define casadi_s23 CASADI_PREFIX(s23)
+#define casadi_s24 CASADI_PREFIX(s24)
+#define casadi_s25 CASADI_PREFIX(s25)
+#define casadi_s26 CASADI_PREFIX(s26)
+#define casadi_s27 CASADI_PREFIX(s27)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
@@ -100,12 +110,13 @@ static const casadi_int casadi_s1[3] = {2, 1, 1};
 static const casadi_int casadi_s2[3] = {32, 1, 1};
 static const casadi_int casadi_s3[3] = {3, 1, 1};
 static const casadi_int casadi_s4[3] = {4, 1, 1};
-static const casadi_int casadi_s5[3] = {1, 1, 1};
-static const casadi_int casadi_s6[3] = {18, 1, 1};
-static const casadi_int casadi_s7[3] = {0, 1, 1};
-static const casadi_int casadi_s8[3] = {38, 1, 1};
-static const casadi_int casadi_s9[4] = {18, 1, 0, 0};
-static const casadi_int casadi_s10[128] = 
+static const casadi_int casadi_s5[3] = {8, 1, 1};
+static const casadi_int casadi_s6[3] = {1, 1, 1};
+static const casadi_int casadi_s7[3] = {18, 1, 1};
+static const casadi_int casadi_s8[3] = {0, 1, 1};
+static const casadi_int casadi_s9[3] = {38, 1, 1};
+static const casadi_int casadi_s10[4] = {18, 1, 0, 0};
+static const casadi_int casadi_s11[128] = 
   {18, 18, 0, 5, 10, 18, 26, 34,
   39, 44, 49, 56, 65, 74, 80, 87,
   91, 95, 100, 105, 107, 3, 5, 15,
@@ -122,8 +133,8 @@ static const casadi_int casadi_s10[128] =
   14, 15, 16, 17, 5, 12, 14, 17,
   5, 13, 14, 17, 3, 5, 15, 16,
   17, 3, 5, 15, 16, 17, 5, 17};
-static const casadi_int casadi_s11[3] = {18, 0, 1};
-static const casadi_int casadi_s12[144] = 
+static const casadi_int casadi_s12[3] = {18, 0, 1};
+static const casadi_int casadi_s13[144] = 
   {18, 38, 0, 8, 16, 19, 22, 28,
   31, 36, 41, 46, 51, 53, 55, 55,
   57, 62, 67, 72, 77, 79, 81, 86,
@@ -142,13 +153,36 @@ static const casadi_int casadi_s12[144] =
   5, 17, 3, 5, 15, 16, 17, 3,
   5, 15, 16, 17, 5, 17, 3, 4,
   3, 4, 5, 14, 14, 5, 11, 17};
-static const casadi_int casadi_s13[3] = {0, 18, 1};
-static const casadi_int casadi_s14[3] = {0, 0, 1};
-static const casadi_int casadi_s15[3] = {0, 38, 1};
-static const casadi_int casadi_s16[3] = {5, 1, 1};
-static const casadi_int casadi_s17[3] = {21, 1, 1};
-static const casadi_int casadi_s18[4] = {21, 1, 0, 0};
-static const casadi_int casadi_s19[177] = 
+static const casadi_int casadi_s14[3] = {0, 18, 1};
+static const casadi_int casadi_s15[3] = {0, 0, 1};
+static const casadi_int casadi_s16[3] = {0, 38, 1};
+static const casadi_int casadi_s17[3] = {43, 1, 1};
+static const casadi_int casadi_s18[158] = 
+  {18, 43, 0, 8, 16, 19, 22, 28,
+  31, 36, 41, 46, 51, 53, 55, 55,
+  57, 62, 67, 72, 77, 79, 81, 86,
+  91, 93, 93, 93, 93, 93, 93, 93,
+  93, 93, 93, 95, 97, 99, 101, 102,
+  104, 106, 107, 108, 109, 112, 3, 4,
+  5, 9, 10, 15, 16, 17, 3, 4,
+  5, 9, 10, 15, 16, 17, 5, 11,
+  17, 5, 11, 17, 3, 4, 9, 10,
+  15, 16, 5, 11, 17, 3, 5, 15,
+  16, 17, 3, 5, 15, 16, 17, 3,
+  5, 15, 16, 17, 3, 5, 15, 16,
+  17, 5, 17, 5, 17, 5, 17, 3,
+  5, 15, 16, 17, 3, 5, 15, 16,
+  17, 3, 5, 15, 16, 17, 3, 5,
+  15, 16, 17, 5, 17, 5, 17, 3,
+  5, 15, 16, 17, 3, 5, 15, 16,
+  17, 5, 17, 3, 4, 3, 4, 3,
+  4, 3, 4, 5, 3, 4, 3, 4,
+  5, 14, 14, 5, 11, 17};
+static const casadi_int casadi_s19[3] = {0, 43, 1};
+static const casadi_int casadi_s20[3] = {5, 1, 1};
+static const casadi_int casadi_s21[3] = {21, 1, 1};
+static const casadi_int casadi_s22[4] = {21, 1, 0, 0};
+static const casadi_int casadi_s23[177] = 
   {21, 21, 0, 8, 16, 27, 31, 35,
   39, 47, 55, 65, 77, 89, 96, 106,
   111, 116, 124, 132, 140, 148, 150, 153,
@@ -172,8 +206,8 @@ static const casadi_int casadi_s19[177] =
   17, 18, 19, 20, 3, 5, 15, 16,
   17, 18, 19, 20, 5, 19, 5, 19,
   20};
-static const casadi_int casadi_s20[3] = {21, 0, 1};
-static const casadi_int casadi_s21[207] = 
+static const casadi_int casadi_s24[3] = {21, 0, 1};
+static const casadi_int casadi_s25[207] = 
   {21, 38, 0, 11, 22, 26, 30, 38,
   42, 50, 58, 66, 74, 76, 78, 78,
   81, 89, 97, 105, 113, 116, 119, 119,
@@ -200,7 +234,36 @@ static const casadi_int casadi_s21[207] =
   3, 5, 15, 16, 17, 18, 19, 20,
   5, 19, 5, 19, 3, 4, 3, 4,
   5, 14, 14, 5, 11, 19, 20};
-static const casadi_int casadi_s22[3] = {0, 21, 1};
+static const casadi_int casadi_s26[3] = {0, 21, 1};
+static const casadi_int casadi_s27[221] = 
+  {21, 43, 0, 11, 22, 26, 30, 38,
+  42, 50, 58, 66, 74, 76, 78, 78,
+  81, 89, 97, 105, 113, 116, 119, 119,
+  119, 119, 127, 135, 143, 151, 153, 155,
+  155, 155, 155, 157, 159, 161, 163, 164,
+  166, 168, 169, 170, 171, 175, 3, 4,
+  5, 9, 10, 15, 16, 17, 18, 19,
+  20, 3, 4, 5, 9, 10, 15, 16,
+  17, 18, 19, 20, 5, 11, 19, 20,
+  5, 11, 19, 20, 3, 4, 9, 10,
+  15, 16, 17, 18, 5, 11, 19, 20,
+  3, 5, 15, 16, 17, 18, 19, 20,
+  3, 5, 15, 16, 17, 18, 19, 20,
+  3, 5, 15, 16, 17, 18, 19, 20,
+  3, 5, 15, 16, 17, 18, 19, 20,
+  5, 19, 5, 19, 5, 19, 20, 3,
+  5, 15, 16, 17, 18, 19, 20, 3,
+  5, 15, 16, 17, 18, 19, 20, 3,
+  5, 15, 16, 17, 18, 19, 20, 3,
+  5, 15, 16, 17, 18, 19, 20, 5,
+  19, 20, 5, 19, 20, 3, 5, 15,
+  16, 17, 18, 19, 20, 3, 5, 15,
+  16, 17, 18, 19, 20, 3, 5, 15,
+  16, 17, 18, 19, 20, 3, 5, 15,
+  16, 17, 18, 19, 20, 5, 19, 5,
+  19, 3, 4, 3, 4, 3, 4, 3,
+  4, 5, 3, 4, 3, 4, 5, 14,
+  14, 5, 11, 19, 20};
 
 /* plant:(x[6],tau[2],p[32],env[3])->(x_dot[6]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -461,8 +524,171 @@ CASADI_SYMBOL_EXPORT int reference_work_bytes(casadi_int *sz_arg, casadi_int* sz
   return 0;
 }
 
-/* controller_sf:(meas[6],xi[3],ref[6],tauref[4],p[32])->(tau[2],xi_dot[3],tau_hat[3]) */
+/* plant_full:(x[6],tau[2],p[32],env[8])->(x_dot[6]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=cos(a00);
+  a02=arg[0]? arg[0][3] : 0;
+  a03=(a01*a02);
+  a00=sin(a00);
+  a04=arg[0]? arg[0][4] : 0;
+  a05=(a00*a04);
+  a03=(a03-a05);
+  if (res[0]!=0) res[0][0]=a03;
+  a03=(a01*a04);
+  a05=(a00*a02);
+  a03=(a03+a05);
+  if (res[0]!=0) res[0][1]=a03;
+  a03=arg[0]? arg[0][5] : 0;
+  if (res[0]!=0) res[0][2]=a03;
+  a05=arg[1]? arg[1][0] : 0;
+  a06=arg[3]? arg[3][5] : 0;
+  a07=arg[3]? arg[3][2] : 0;
+  a06=(a06+a07);
+  a07=(a01*a06);
+  a05=(a05+a07);
+  a07=arg[3]? arg[3][6] : 0;
+  a08=arg[3]? arg[3][3] : 0;
+  a07=(a07+a08);
+  a08=(a00*a07);
+  a05=(a05+a08);
+  a08=arg[3]? arg[3][0] : 0;
+  a09=(a00*a08);
+  a10=arg[3]? arg[3][1] : 0;
+  a11=(a01*a10);
+  a09=(a09-a11);
+  a11=(a09+a04);
+  a12=arg[2]? arg[2][1] : 0;
+  a13=(a03*a12);
+  a14=(a11*a13);
+  a05=(a05+a14);
+  a14=arg[2]? arg[2][0] : 0;
+  a15=(a03*a14);
+  a04=(a15*a04);
+  a05=(a05+a04);
+  a08=(a01*a08);
+  a10=(a00*a10);
+  a08=(a08+a10);
+  a10=(a08-a02);
+  a04=arg[2]? arg[2][4] : 0;
+  a16=(a10*a04);
+  a05=(a05+a16);
+  a09=(a09*a13);
+  a05=(a05-a09);
+  a14=(a12+a14);
+  a05=(a05/a14);
+  if (res[0]!=0) res[0][3]=a05;
+  a01=(a01*a07);
+  a00=(a00*a06);
+  a01=(a01-a00);
+  a10=(a10*a13);
+  a01=(a01+a10);
+  a11=(a11*a04);
+  a01=(a01-a11);
+  a15=(a15*a02);
+  a01=(a01-a15);
+  a08=(a08*a03);
+  a08=(a08*a12);
+  a01=(a01-a08);
+  a01=(a01/a14);
+  if (res[0]!=0) res[0][4]=a01;
+  a01=arg[3]? arg[3][7] : 0;
+  a14=arg[3]? arg[3][4] : 0;
+  a01=(a01+a14);
+  a14=arg[1]? arg[1][1] : 0;
+  a01=(a01+a14);
+  a14=arg[2]? arg[2][5] : 0;
+  a03=(a03*a14);
+  a01=(a01-a03);
+  a03=arg[2]? arg[2][3] : 0;
+  a14=arg[2]? arg[2][2] : 0;
+  a03=(a03+a14);
+  a01=(a01/a03);
+  if (res[0]!=0) res[0][5]=a01;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int plant_full(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int plant_full_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void plant_full_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void plant_full_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void plant_full_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int plant_full_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int plant_full_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real plant_full_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* plant_full_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "tau";
+    case 2: return "p";
+    case 3: return "env";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* plant_full_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "x_dot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* plant_full_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
+    case 3: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* plant_full_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int plant_full_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int plant_full_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* controller_sf:(meas[6],xi[3],ref[6],tauref[4],p[32])->(tau[2],xi_dot[3],tau_hat[3]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -745,7 +971,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int controller_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int controller_sf_checkout(void) {
@@ -828,7 +1054,7 @@ CASADI_SYMBOL_EXPORT int controller_sf_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* observer_centre_sf:(meas[6],xi[3],p[32])->(xi0[3]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[0]? arg[0][2] : 0;
   a1=sin(a0);
@@ -881,7 +1107,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_sf_checkout(void) {
@@ -956,7 +1182,7 @@ CASADI_SYMBOL_EXPORT int observer_centre_sf_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* ode_sf:(t,x[18],z[0],p[38],u[0])->(ode[18],alg[0],quad[0],zero[0]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -1301,7 +1527,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int ode_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int ode_sf_checkout(void) {
@@ -1350,21 +1576,21 @@ CASADI_SYMBOL_EXPORT const char* ode_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s6;
-    case 2: return casadi_s7;
-    case 3: return casadi_s8;
-    case 4: return casadi_s7;
+    case 0: return casadi_s6;
+    case 1: return casadi_s7;
+    case 2: return casadi_s8;
+    case 3: return casadi_s9;
+    case 4: return casadi_s8;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s7;
-    case 2: return casadi_s7;
-    case 3: return casadi_s7;
+    case 0: return casadi_s7;
+    case 1: return casadi_s8;
+    case 2: return casadi_s8;
+    case 3: return casadi_s8;
     default: return 0;
   }
 }
@@ -1386,7 +1612,7 @@ CASADI_SYMBOL_EXPORT int ode_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 }
 
 /* jac_ode_sf:(t,x[18],z[0],p[38],u[0],out_ode[18x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[18x1,0nz],jac_ode_x[18x18,107nz],jac_ode_z[18x0],jac_ode_p[18x38,103nz],jac_ode_u[18x0],jac_alg_t[0],jac_alg_x[0x18],jac_alg_z[],jac_alg_p[0x38],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x18],jac_quad_z[],jac_quad_p[0x38],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x18],jac_zero_z[],jac_zero_p[0x38],jac_zero_u[]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -2961,7 +3187,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_sf_checkout(void) {
@@ -3030,41 +3256,41 @@ CASADI_SYMBOL_EXPORT const char* jac_ode_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s6;
-    case 2: return casadi_s7;
-    case 3: return casadi_s8;
-    case 4: return casadi_s7;
-    case 5: return casadi_s9;
-    case 6: return casadi_s7;
-    case 7: return casadi_s7;
-    case 8: return casadi_s7;
+    case 0: return casadi_s6;
+    case 1: return casadi_s7;
+    case 2: return casadi_s8;
+    case 3: return casadi_s9;
+    case 4: return casadi_s8;
+    case 5: return casadi_s10;
+    case 6: return casadi_s8;
+    case 7: return casadi_s8;
+    case 8: return casadi_s8;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s9;
-    case 1: return casadi_s10;
-    case 2: return casadi_s11;
-    case 3: return casadi_s12;
-    case 4: return casadi_s11;
-    case 5: return casadi_s7;
-    case 6: return casadi_s13;
-    case 7: return casadi_s14;
-    case 8: return casadi_s15;
-    case 9: return casadi_s14;
-    case 10: return casadi_s7;
-    case 11: return casadi_s13;
-    case 12: return casadi_s14;
-    case 13: return casadi_s15;
-    case 14: return casadi_s14;
-    case 15: return casadi_s7;
-    case 16: return casadi_s13;
-    case 17: return casadi_s14;
-    case 18: return casadi_s15;
-    case 19: return casadi_s14;
+    case 0: return casadi_s10;
+    case 1: return casadi_s11;
+    case 2: return casadi_s12;
+    case 3: return casadi_s13;
+    case 4: return casadi_s12;
+    case 5: return casadi_s8;
+    case 6: return casadi_s14;
+    case 7: return casadi_s15;
+    case 8: return casadi_s16;
+    case 9: return casadi_s15;
+    case 10: return casadi_s8;
+    case 11: return casadi_s14;
+    case 12: return casadi_s15;
+    case 13: return casadi_s16;
+    case 14: return casadi_s15;
+    case 15: return casadi_s8;
+    case 16: return casadi_s14;
+    case 17: return casadi_s15;
+    case 18: return casadi_s16;
+    case 19: return casadi_s15;
     default: return 0;
   }
 }
@@ -3085,8 +3311,2220 @@ CASADI_SYMBOL_EXPORT int jac_ode_sf_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
+/* ode_full_sf:(t,x[18],z[0],p[43],u[0])->(ode[18],alg[0],quad[0],zero[0]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  a04=sin(a00);
+  a05=arg[1]? arg[1][4] : 0;
+  a06=(a04*a05);
+  a03=(a03-a06);
+  if (res[0]!=0) res[0][0]=a03;
+  a06=(a01*a05);
+  a07=(a04*a02);
+  a06=(a06+a07);
+  if (res[0]!=0) res[0][1]=a06;
+  a07=arg[1]? arg[1][5] : 0;
+  if (res[0]!=0) res[0][2]=a07;
+  a08=arg[1]? arg[1][8] : 0;
+  a09=sin(a08);
+  a10=arg[1]? arg[1][12] : 0;
+  a11=(a09*a10);
+  a12=5.0000000000000000e-01;
+  a13=arg[3]? arg[3][9] : 0;
+  a13=(a12*a13);
+  a14=arg[3]? arg[3][8] : 0;
+  a14=(a12*a14);
+  a15=(a13+a14);
+  a13=(a13-a14);
+  a14=arg[1]? arg[1][16] : 0;
+  a16=arg[3]? arg[3][1] : 0;
+  a17=arg[3]? arg[3][0] : 0;
+  a18=(a16+a17);
+  a19=(a06*a18);
+  a20=arg[3]? arg[3][21] : 0;
+  a19=(a19*a20);
+  a14=(a14+a19);
+  a14=tanh(a14);
+  a13=(a13*a14);
+  a15=(a15+a13);
+  a11=(a11-a15);
+  a13=arg[3]? arg[3][17] : 0;
+  a14=arg[1]? arg[1][9] : 0;
+  a19=(a09*a14);
+  a21=cos(a08);
+  a22=arg[1]? arg[1][10] : 0;
+  a23=(a21*a22);
+  a24=(a19+a23);
+  a24=(a24-a06);
+  a25=arg[3]? arg[3][15] : 0;
+  a26=arg[1]? arg[1][1] : 0;
+  a27=arg[1]? arg[1][7] : 0;
+  a26=(a26-a27);
+  a25=(a25*a26);
+  a24=(a24-a25);
+  a24=tanh(a24);
+  a13=(a13*a24);
+  a11=(a11+a13);
+  a13=(a04*a11);
+  a24=arg[3]? arg[3][7] : 0;
+  a24=(a12*a24);
+  a25=arg[3]? arg[3][6] : 0;
+  a25=(a12*a25);
+  a26=(a24+a25);
+  a24=(a24-a25);
+  a25=arg[1]? arg[1][15] : 0;
+  a27=(a03*a18);
+  a28=arg[3]? arg[3][20] : 0;
+  a27=(a27*a28);
+  a25=(a25+a27);
+  a25=tanh(a25);
+  a24=(a24*a25);
+  a26=(a26+a24);
+  a24=arg[3]? arg[3][16] : 0;
+  a25=(a09*a22);
+  a27=(a03+a25);
+  a29=(a21*a14);
+  a27=(a27-a29);
+  a30=arg[3]? arg[3][14] : 0;
+  a31=arg[1]? arg[1][0] : 0;
+  a32=arg[1]? arg[1][6] : 0;
+  a31=(a31-a32);
+  a30=(a30*a31);
+  a27=(a27+a30);
+  a27=tanh(a27);
+  a24=(a24*a27);
+  a24=(a26+a24);
+  a27=(a21*a10);
+  a24=(a24-a27);
+  a27=(a01*a24);
+  a13=(a13-a27);
+  a27=arg[3]? arg[3][37] : 0;
+  a30=arg[3]? arg[3][34] : 0;
+  a27=(a27+a30);
+  a30=(a01*a27);
+  a30=(a13+a30);
+  a31=arg[3]? arg[3][38] : 0;
+  a32=arg[3]? arg[3][35] : 0;
+  a31=(a31+a32);
+  a32=(a04*a31);
+  a30=(a30+a32);
+  a17=(a07*a17);
+  a32=(a17*a05);
+  a30=(a30+a32);
+  a32=(a07*a16);
+  a33=arg[3]? arg[3][32] : 0;
+  a34=(a04*a33);
+  a35=arg[3]? arg[3][33] : 0;
+  a36=(a01*a35);
+  a34=(a34-a36);
+  a05=(a34+a05);
+  a36=(a32*a05);
+  a30=(a30+a36);
+  a33=(a01*a33);
+  a35=(a04*a35);
+  a33=(a33+a35);
+  a35=(a33-a02);
+  a36=arg[3]? arg[3][4] : 0;
+  a37=(a35*a36);
+  a30=(a30+a37);
+  a34=(a34*a32);
+  a30=(a30-a34);
+  a30=(a30/a18);
+  if (res[0]!=0) res[0][3]=a30;
+  a31=(a01*a31);
+  a27=(a04*a27);
+  a31=(a31-a27);
+  a35=(a35*a32);
+  a31=(a31+a35);
+  a17=(a17*a02);
+  a31=(a31-a17);
+  a05=(a05*a36);
+  a31=(a31-a05);
+  a33=(a33*a07);
+  a33=(a33*a16);
+  a31=(a31-a33);
+  a31=(a31/a18);
+  if (res[0]!=0) res[0][4]=a31;
+  a31=arg[3]? arg[3][39] : 0;
+  a33=arg[3]? arg[3][36] : 0;
+  a31=(a31+a33);
+  a33=arg[3]? arg[3][11] : 0;
+  a33=(a12*a33);
+  a16=arg[3]? arg[3][10] : 0;
+  a12=(a12*a16);
+  a16=(a33+a12);
+  a33=(a33-a12);
+  a12=arg[1]? arg[1][17] : 0;
+  a05=arg[3]? arg[3][3] : 0;
+  a17=arg[3]? arg[3][2] : 0;
+  a05=(a05+a17);
+  a17=(a05*a07);
+  a02=arg[3]? arg[3][22] : 0;
+  a17=(a17*a02);
+  a12=(a12+a17);
+  a12=tanh(a12);
+  a33=(a33*a12);
+  a16=(a16+a33);
+  a33=arg[3]? arg[3][5] : 0;
+  a12=(a07*a33);
+  a12=(a16+a12);
+  a17=1.;
+  a35=(a21*a24);
+  a32=casadi_sq(a21);
+  a32=(a32*a10);
+  a27=casadi_sq(a09);
+  a27=(a27*a10);
+  a30=(a32+a27);
+  a34=(a09*a11);
+  a30=(a30-a34);
+  a37=(a35+a30);
+  a38=(a21*a24);
+  a39=(a34-a38);
+  a40=(a37/a39);
+  a21=(a21*a11);
+  a11=(a09*a24);
+  a11=(a21+a11);
+  a41=casadi_sq(a39);
+  a42=(a11/a41);
+  a09=(a09*a24);
+  a24=(a09+a21);
+  a43=(a42*a24);
+  a40=(a40-a43);
+  a43=casadi_sq(a11);
+  a44=(a43/a41);
+  a44=(a17+a44);
+  a45=(a40/a44);
+  a17=(a17+a45);
+  a45=arg[3]? arg[3][42] : 0;
+  a46=arg[1]? arg[1][11] : 0;
+  a47=(a46*a33);
+  a45=(a45-a47);
+  a47=(a17*a45);
+  a12=(a12-a47);
+  a17=(a17*a46);
+  a47=arg[1]? arg[1][13] : 0;
+  a48=(a47/a44);
+  a49=(a42*a48);
+  a17=(a17-a49);
+  a33=(a17*a33);
+  a12=(a12-a33);
+  a33=arg[3]? arg[3][13] : 0;
+  a49=arg[3]? arg[3][19] : 0;
+  a33=(a33*a49);
+  a07=(a07-a17);
+  a17=arg[3]? arg[3][18] : 0;
+  a00=(a00-a08);
+  a08=(a11/a39);
+  a08=atan(a08);
+  a00=(a00-a08);
+  a17=(a17*a00);
+  a07=(a07+a17);
+  a33=(a33*a07);
+  a12=(a12+a33);
+  a33=(a05*a47);
+  a07=casadi_sq(a44);
+  a17=(a47/a07);
+  a00=(-a17);
+  a00=(2.*a00);
+  a08=casadi_sq(a39);
+  a08=casadi_sq(a08);
+  a08=(a39*a08);
+  a00=(a00/a08);
+  a08=casadi_sq(a11);
+  a08=(a11*a08);
+  a00=(a00*a08);
+  a08=-2.;
+  a49=casadi_sq(a39);
+  a49=(a39*a49);
+  a50=(a08/a49);
+  a51=(a11*a48);
+  a52=(a50*a51);
+  a37=(a37/a41);
+  a53=(a11*a24);
+  a54=(a50*a53);
+  a54=(a37+a54);
+  a54=(a54/a44);
+  a50=(a43*a50);
+  a40=(a40/a07);
+  a50=(a50*a40);
+  a54=(a54+a50);
+  a54=(a46*a54);
+  a52=(a52+a54);
+  a00=(a00-a52);
+  a33=(a33*a00);
+  a12=(a12-a33);
+  a33=(a05*a46);
+  a24=(-a24);
+  a24=(2.*a24);
+  a24=(a24*a37);
+  a30=(a30+a38);
+  a30=(a42*a30);
+  a21=(a08*a21);
+  a09=(-a09);
+  a09=(2.*a09);
+  a21=(a21+a09);
+  a21=(a21/a49);
+  a53=(a53*a21);
+  a30=(a30+a53);
+  a39=(a11/a39);
+  a30=(a30+a39);
+  a24=(a24-a30);
+  a24=(a24/a44);
+  a08=(a08*a34);
+  a35=(2.*a35);
+  a08=(a08+a35);
+  a32=(2.*a32);
+  a08=(a08+a32);
+  a27=(2.*a27);
+  a08=(a08+a27);
+  a08=(a42*a08);
+  a43=(a43*a21);
+  a08=(a08+a43);
+  a40=(a40*a08);
+  a24=(a24-a40);
+  a24=(a46*a24);
+  a48=(a48*a37);
+  a51=(a51*a21);
+  a48=(a48+a51);
+  a24=(a24-a48);
+  a42=(a42*a17);
+  a42=(a42*a08);
+  a24=(a24+a42);
+  a33=(a33*a24);
+  a12=(a12-a33);
+  a41=(a05/a41);
+  a41=(a41*a11);
+  a41=(a41/a44);
+  a44=arg[1]? arg[1][14] : 0;
+  a41=(a41*a44);
+  a12=(a12+a41);
+  a31=(a31-a12);
+  a31=(a31/a05);
+  if (res[0]!=0) res[0][5]=a31;
+  a29=(a29-a25);
+  if (res[0]!=0) res[0][6]=a29;
+  a19=(a19+a23);
+  if (res[0]!=0) res[0][7]=a19;
+  if (res[0]!=0) res[0][8]=a46;
+  a46=(a18*a46);
+  a19=(a46*a22);
+  a19=(a10+a19);
+  a23=(a14*a36);
+  a19=(a19-a23);
+  a19=(a19/a18);
+  if (res[0]!=0) res[0][9]=a19;
+  a46=(a46*a14);
+  a22=(a22*a36);
+  a46=(a46+a22);
+  a46=(a46/a18);
+  a46=(-a46);
+  if (res[0]!=0) res[0][10]=a46;
+  a45=(a45/a05);
+  if (res[0]!=0) res[0][11]=a45;
+  if (res[0]!=0) res[0][12]=a47;
+  if (res[0]!=0) res[0][13]=a44;
+  a45=arg[3]? arg[3][41] : 0;
+  a05=casadi_sq(a45);
+  a05=(a45*a05);
+  a46=arg[3]? arg[3][40] : 0;
+  a46=(a46-a10);
+  a05=(a05*a46);
+  a46=-3.;
+  a44=(a46*a44);
+  a44=(a44*a45);
+  a05=(a05+a44);
+  a46=(a46*a47);
+  a45=casadi_sq(a45);
+  a46=(a46*a45);
+  a05=(a05+a46);
+  if (res[0]!=0) res[0][14]=a05;
+  a26=(a26*a28);
+  a01=(a01*a13);
+  a03=(a03*a36);
+  a01=(a01-a03);
+  a28=(a28*a01);
+  a26=(a26+a28);
+  a26=(-a26);
+  if (res[0]!=0) res[0][15]=a26;
+  a15=(a15*a20);
+  a04=(a04*a13);
+  a06=(a06*a36);
+  a04=(a04-a06);
+  a20=(a20*a04);
+  a15=(a15+a20);
+  a15=(-a15);
+  if (res[0]!=0) res[0][16]=a15;
+  a12=(a12*a02);
+  a16=(a16*a02);
+  a12=(a12-a16);
+  if (res[0]!=0) res[0][17]=a12;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_sf_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_sf_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_sf_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_sf_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int ode_full_sf_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int ode_full_sf_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real ode_full_sf_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ode_full_sf_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "z";
+    case 3: return "p";
+    case 4: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ode_full_sf_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "ode";
+    case 1: return "alg";
+    case 2: return "quad";
+    case 3: return "zero";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ode_full_sf_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s7;
+    case 2: return casadi_s8;
+    case 3: return casadi_s17;
+    case 4: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ode_full_sf_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s7;
+    case 1: return casadi_s8;
+    case 2: return casadi_s8;
+    case 3: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* jac_ode_full_sf:(t,x[18],z[0],p[43],u[0],out_ode[18x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[18x1,0nz],jac_ode_x[18x18,107nz],jac_ode_z[18x0],jac_ode_p[18x43,112nz],jac_ode_u[18x0],jac_alg_t[0],jac_alg_x[0x18],jac_alg_z[],jac_alg_p[0x43],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x18],jac_quad_z[],jac_quad_p[0x43],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x18],jac_zero_z[],jac_zero_p[0x43],jac_zero_u[]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
+  casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
+  casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
+  casadi_real a036, a037, a038, a039, a040, a041, a042, a043, a044, a045, a046, a047;
+  casadi_real a048, a049, a050, a051, a052, a053, a054, a055, a056, a057, a058, a059;
+  casadi_real a060, a061, a062, a063, a064, a065, a066, a067, a068, a069, a070, a071;
+  casadi_real a072, a073, a074, a075, a076, a077, a078, a079, a080, a081, a082, a083;
+  casadi_real a084, a085, a086, a087, a088, a089, a090, a091, a092, a093, a094, a095;
+  casadi_real a096, a097, a098, a099, a100, a101, a102, a103, a104, a105, a106, a107;
+  casadi_real a108, a109, a110, a111, a112, a113, a114, a115, a116, a117, a118, a119;
+  casadi_real a120, a121, a122, a123, a124, a125, a126, a127, a128, a129, a130, a131;
+  casadi_real a132, a133, a134, a135, a136, a137, a138, a139, a140, a141, a142, a143;
+  casadi_real a144, a145, a146, a147, a148, a149, a150, a151, a152, a153, a154, a155;
+  casadi_real a156, a157, a158, a159, a160, a161, a162, a163, a164, a165, a166, a167;
+  casadi_real a168, a169, a170, a171, a172, a173, a174, a175;
+  a000=arg[3]? arg[3][14] : 0;
+  a001=1.;
+  a002=arg[1]? arg[1][2] : 0;
+  a003=cos(a002);
+  a004=arg[1]? arg[1][3] : 0;
+  a005=(a003*a004);
+  a006=sin(a002);
+  a007=arg[1]? arg[1][4] : 0;
+  a008=(a006*a007);
+  a005=(a005-a008);
+  a008=arg[1]? arg[1][8] : 0;
+  a009=sin(a008);
+  a010=arg[1]? arg[1][10] : 0;
+  a011=(a009*a010);
+  a011=(a005+a011);
+  a012=cos(a008);
+  a013=arg[1]? arg[1][9] : 0;
+  a014=(a012*a013);
+  a011=(a011-a014);
+  a014=arg[1]? arg[1][0] : 0;
+  a015=arg[1]? arg[1][6] : 0;
+  a014=(a014-a015);
+  a015=(a000*a014);
+  a011=(a011+a015);
+  a011=tanh(a011);
+  a015=casadi_sq(a011);
+  a015=(a001-a015);
+  a016=arg[3]? arg[3][16] : 0;
+  a017=arg[3]? arg[3][1] : 0;
+  a018=arg[3]? arg[3][0] : 0;
+  a019=(a017+a018);
+  a020=(a003/a019);
+  a021=(a016*a020);
+  a021=(a015*a021);
+  a022=(a000*a021);
+  a023=(-a022);
+  if (res[1]!=0) res[1][0]=a023;
+  a023=arg[1]? arg[1][12] : 0;
+  a024=(a009*a023);
+  a025=5.0000000000000000e-01;
+  a026=arg[3]? arg[3][9] : 0;
+  a026=(a025*a026);
+  a027=arg[3]? arg[3][8] : 0;
+  a027=(a025*a027);
+  a028=(a026+a027);
+  a026=(a026-a027);
+  a027=arg[1]? arg[1][16] : 0;
+  a029=(a003*a007);
+  a030=(a006*a004);
+  a029=(a029+a030);
+  a030=(a029*a019);
+  a031=arg[3]? arg[3][21] : 0;
+  a032=(a030*a031);
+  a027=(a027+a032);
+  a027=tanh(a027);
+  a032=(a026*a027);
+  a028=(a028+a032);
+  a024=(a024-a028);
+  a032=arg[3]? arg[3][17] : 0;
+  a033=(a009*a013);
+  a034=(a012*a010);
+  a033=(a033+a034);
+  a033=(a033-a029);
+  a034=arg[3]? arg[3][15] : 0;
+  a035=arg[1]? arg[1][1] : 0;
+  a036=arg[1]? arg[1][7] : 0;
+  a035=(a035-a036);
+  a036=(a034*a035);
+  a033=(a033-a036);
+  a033=tanh(a033);
+  a036=(a032*a033);
+  a024=(a024+a036);
+  a036=(a012*a024);
+  a037=arg[3]? arg[3][7] : 0;
+  a037=(a025*a037);
+  a038=arg[3]? arg[3][6] : 0;
+  a038=(a025*a038);
+  a039=(a037+a038);
+  a037=(a037-a038);
+  a038=arg[1]? arg[1][15] : 0;
+  a040=(a005*a019);
+  a041=arg[3]? arg[3][20] : 0;
+  a042=(a040*a041);
+  a038=(a038+a042);
+  a038=tanh(a038);
+  a042=(a037*a038);
+  a039=(a039+a042);
+  a042=(a016*a011);
+  a042=(a039+a042);
+  a043=(a012*a023);
+  a042=(a042-a043);
+  a043=(a009*a042);
+  a043=(a036+a043);
+  a044=casadi_sq(a043);
+  a045=arg[1]? arg[1][13] : 0;
+  a046=casadi_sq(a043);
+  a047=(a009*a024);
+  a048=(a012*a042);
+  a049=(a047-a048);
+  a050=casadi_sq(a049);
+  a051=(a046/a050);
+  a052=(a001+a051);
+  a053=casadi_sq(a052);
+  a054=(a045/a053);
+  a055=(-a054);
+  a055=(2.*a055);
+  a056=casadi_sq(a049);
+  a057=casadi_sq(a056);
+  a058=(a049*a057);
+  a055=(a055/a058);
+  a059=(a055*a045);
+  a060=(a044*a059);
+  a061=arg[3]? arg[3][3] : 0;
+  a062=arg[3]? arg[3][2] : 0;
+  a061=(a061+a062);
+  a062=(a061/a050);
+  a063=arg[1]? arg[1][14] : 0;
+  a064=(a063/a061);
+  a065=(a064/a052);
+  a066=(a062*a065);
+  a067=arg[1]? arg[1][11] : 0;
+  a068=casadi_sq(a067);
+  a069=(a068/a052);
+  a070=(a069/a049);
+  a066=(a066+a070);
+  a070=(a009*a042);
+  a071=(a070+a036);
+  a072=-2.;
+  a036=(a072*a036);
+  a070=(-a070);
+  a070=(2.*a070);
+  a036=(a036+a070);
+  a070=casadi_sq(a049);
+  a073=(a049*a070);
+  a036=(a036/a073);
+  a074=(a036*a069);
+  a075=(a072/a073);
+  a076=(a067*a045);
+  a077=(a076/a052);
+  a078=(a075*a077);
+  a074=(a074+a078);
+  a078=(a071*a074);
+  a066=(a066+a078);
+  a078=(a045/a052);
+  a079=(a036*a067);
+  a080=(a075*a045);
+  a079=(a079+a080);
+  a080=(a078*a079);
+  a066=(a066+a080);
+  a060=(a060-a066);
+  a066=(2.*a043);
+  a059=(a043*a059);
+  a059=(a066*a059);
+  a060=(a060+a059);
+  a059=arg[3]? arg[3][18] : 0;
+  a080=arg[3]? arg[3][13] : 0;
+  a081=arg[3]? arg[3][19] : 0;
+  a082=(a080*a081);
+  a083=(a082/a061);
+  a084=(a059*a083);
+  a085=(a043/a049);
+  a086=casadi_sq(a085);
+  a086=(a001+a086);
+  a087=(a084/a086);
+  a088=(a087/a049);
+  a060=(a060+a088);
+  a088=(2.*a043);
+  a089=(a043/a050);
+  a090=(a089*a054);
+  a091=(a090*a067);
+  a092=(a012*a042);
+  a093=casadi_sq(a012);
+  a094=(a093*a023);
+  a095=casadi_sq(a009);
+  a096=(a095*a023);
+  a097=(a094+a096);
+  a097=(a097-a047);
+  a098=(a092+a097);
+  a099=(a098/a049);
+  a100=(a089*a071);
+  a100=(a099-a100);
+  a101=(a100/a053);
+  a102=(a101*a068);
+  a091=(a091-a102);
+  a102=(a036*a091);
+  a103=(a101*a076);
+  a104=(a075*a103);
+  a102=(a102-a104);
+  a104=(a062*a043);
+  a104=(a104/a052);
+  a105=(a104/a052);
+  a064=(a105*a064);
+  a106=(-a071);
+  a106=(2.*a106);
+  a098=(a098/a050);
+  a107=(a106*a098);
+  a097=(a097+a048);
+  a048=(a089*a097);
+  a108=(a043*a071);
+  a109=(a108*a036);
+  a048=(a048+a109);
+  a109=(a043/a049);
+  a048=(a048+a109);
+  a107=(a107-a048);
+  a107=(a107/a052);
+  a048=(a107/a052);
+  a110=(a048*a068);
+  a064=(a064-a110);
+  a110=(a075*a108);
+  a110=(a098+a110);
+  a110=(a110/a052);
+  a111=(a110/a052);
+  a112=(a111*a076);
+  a064=(a064+a112);
+  a112=(2.*a052);
+  a113=(a101/a053);
+  a047=(a072*a047);
+  a092=(2.*a092);
+  a047=(a047+a092);
+  a094=(2.*a094);
+  a047=(a047+a094);
+  a096=(2.*a096);
+  a047=(a047+a096);
+  a096=(a089*a047);
+  a094=(a046*a036);
+  a096=(a096+a094);
+  a068=(a096*a068);
+  a094=(a046*a075);
+  a076=(a094*a076);
+  a068=(a068+a076);
+  a076=(a113*a068);
+  a092=(a054/a053);
+  a114=(a096*a067);
+  a115=(a089*a114);
+  a116=(a043*a044);
+  a117=(a116*a045);
+  a118=(a117/a058);
+  a118=(2.*a118);
+  a115=(a115-a118);
+  a118=(a092*a115);
+  a076=(a076-a118);
+  a076=(a112*a076);
+  a064=(a064+a076);
+  a076=(a078/a052);
+  a118=(a098*a067);
+  a079=(a043*a079);
+  a118=(a118+a079);
+  a079=arg[3]? arg[3][5] : 0;
+  a119=(a079/a061);
+  a119=(a083+a119);
+  a120=(a089*a119);
+  a118=(a118+a120);
+  a120=(a076*a118);
+  a064=(a064+a120);
+  a100=(a100/a052);
+  a120=(a100/a052);
+  a121=(a067*a119);
+  a122=arg[3]? arg[3][42] : 0;
+  a123=(a067*a079);
+  a122=(a122-a123);
+  a123=(a122/a061);
+  a121=(a121+a123);
+  a123=(a120*a121);
+  a064=(a064-a123);
+  a123=(a064/a050);
+  a102=(a102+a123);
+  a102=(a088*a102);
+  a060=(a060+a102);
+  a114=(a054*a114);
+  a102=(a047*a091);
+  a114=(a114+a102);
+  a102=(a097*a069);
+  a114=(a114-a102);
+  a102=(a078*a119);
+  a114=(a114-a102);
+  a121=(a121/a052);
+  a068=(a068/a053);
+  a121=(a121-a068);
+  a068=(a071*a121);
+  a114=(a114-a068);
+  a068=(a114/a050);
+  a060=(a060+a068);
+  a068=(a009*a060);
+  a102=(a046*a091);
+  a123=(a043*a078);
+  a124=(a123*a067);
+  a102=(a102-a124);
+  a124=(a108*a069);
+  a102=(a102-a124);
+  a124=(a102/a073);
+  a125=(2.*a124);
+  a126=(a098*a069);
+  a126=(2.*a126);
+  a074=(a043*a074);
+  a126=(a126+a074);
+  a074=(a089*a121);
+  a126=(a126+a074);
+  a125=(a125+a126);
+  a074=(a009*a125);
+  a068=(a068-a074);
+  a074=(a089*a069);
+  a109=(a109/a049);
+  a127=(a109*a069);
+  a128=(a075/a073);
+  a103=(a046*a103);
+  a129=(a108*a077);
+  a103=(a103+a129);
+  a129=(a123*a045);
+  a103=(a103+a129);
+  a103=(a128*a103);
+  a129=(a036/a073);
+  a102=(a129*a102);
+  a103=(a103-a102);
+  a102=(a070*a103);
+  a127=(a127+a102);
+  a102=(2.*a049);
+  a103=(a049*a103);
+  a103=(a102*a103);
+  a127=(a127+a103);
+  a103=(a055/a058);
+  a117=(a103*a117);
+  a130=(a057*a117);
+  a127=(a127-a130);
+  a130=(2.*a049);
+  a056=(2.*a056);
+  a117=(a049*a117);
+  a117=(a056*a117);
+  a117=(a130*a117);
+  a127=(a127-a117);
+  a117=(a085/a049);
+  a087=(a117*a087);
+  a127=(a127-a087);
+  a087=(2.*a049);
+  a131=(a062/a050);
+  a065=(a043*a065);
+  a132=(a131*a065);
+  a133=(a098/a050);
+  a069=(a106*a069);
+  a134=(a078*a067);
+  a069=(a069-a134);
+  a069=(a069-a077);
+  a077=(a133*a069);
+  a132=(a132-a077);
+  a051=(a051/a050);
+  a064=(a051*a064);
+  a132=(a132-a064);
+  a064=(a089/a050);
+  a114=(a064*a114);
+  a132=(a132-a114);
+  a132=(a087*a132);
+  a127=(a127+a132);
+  a099=(a099/a049);
+  a132=(a099*a121);
+  a127=(a127-a132);
+  a132=(a074+a127);
+  a114=(a012*a132);
+  a068=(a068-a114);
+  a091=(a089*a091);
+  a114=(2.*a091);
+  a069=(a069/a050);
+  a121=(a121/a049);
+  a069=(a069+a121);
+  a114=(a114+a069);
+  a121=(a012*a114);
+  a068=(a068+a121);
+  a121=(a016*a068);
+  a121=(a015*a121);
+  a077=(a000*a121);
+  if (res[1]!=0) res[1][1]=a077;
+  a134=(a003*a041);
+  a135=(a003*a134);
+  a136=(a016*a135);
+  a136=(a015*a136);
+  a137=(a000*a136);
+  if (res[1]!=0) res[1][2]=a137;
+  a138=(a006*a031);
+  a139=(a003*a138);
+  a140=(a016*a139);
+  a140=(a015*a140);
+  a141=(a000*a140);
+  if (res[1]!=0) res[1][3]=a141;
+  a142=(a061*a067);
+  a143=arg[3]? arg[3][22] : 0;
+  a144=(a142*a143);
+  a145=(a067*a144);
+  a146=(a145/a052);
+  a147=(a036*a146);
+  a148=(a061*a045);
+  a149=(a148*a143);
+  a150=(a067*a149);
+  a151=(a150/a052);
+  a152=(a075*a151);
+  a147=(a147+a152);
+  a152=(a043*a147);
+  a153=(a098*a146);
+  a153=(-a153);
+  a153=(2.*a153);
+  a152=(a152-a153);
+  a153=(a096*a145);
+  a154=(a094*a150);
+  a153=(a153+a154);
+  a154=(a153/a053);
+  a155=(a082*a143);
+  a156=(a079*a143);
+  a156=(a155+a156);
+  a157=(a067*a156);
+  a158=(a122*a143);
+  a157=(a157+a158);
+  a158=(a157/a052);
+  a154=(a154-a158);
+  a158=(a089*a154);
+  a152=(a152-a158);
+  a158=(a123*a144);
+  a159=(a101*a145);
+  a160=(a090*a144);
+  a159=(a159-a160);
+  a160=(a046*a159);
+  a158=(a158+a160);
+  a160=(a108*a146);
+  a158=(a158+a160);
+  a073=(a158/a073);
+  a160=(2.*a073);
+  a160=(a152-a160);
+  a161=(a009*a160);
+  a162=(a063*a143);
+  a163=(a162/a052);
+  a062=(a062*a163);
+  a164=(a146/a049);
+  a062=(a062+a164);
+  a147=(a071*a147);
+  a062=(a062+a147);
+  a147=(a036*a144);
+  a164=(a075*a149);
+  a147=(a147+a164);
+  a164=(a078*a147);
+  a062=(a062+a164);
+  a164=(a055*a149);
+  a044=(a044*a164);
+  a062=(a062-a044);
+  a164=(a043*a164);
+  a066=(a066*a164);
+  a062=(a062-a066);
+  a066=(a059*a155);
+  a086=(a066/a086);
+  a164=(a086/a049);
+  a062=(a062-a164);
+  a164=(a036*a159);
+  a044=(a101*a150);
+  a165=(a075*a044);
+  a164=(a164+a165);
+  a048=(a048*a145);
+  a105=(a105*a162);
+  a048=(a048-a105);
+  a111=(a111*a150);
+  a048=(a048-a111);
+  a111=(a096*a144);
+  a150=(a089*a111);
+  a105=(a116*a149);
+  a058=(a105/a058);
+  a058=(-a058);
+  a058=(2.*a058);
+  a150=(a150+a058);
+  a092=(a092*a150);
+  a113=(a113*a153);
+  a092=(a092-a113);
+  a112=(a112*a092);
+  a048=(a048+a112);
+  a112=(a098*a144);
+  a147=(a043*a147);
+  a112=(a112+a147);
+  a147=(a089*a156);
+  a112=(a112+a147);
+  a076=(a076*a112);
+  a048=(a048-a076);
+  a120=(a120*a157);
+  a048=(a048+a120);
+  a120=(a048/a050);
+  a164=(a164+a120);
+  a088=(a088*a164);
+  a062=(a062+a088);
+  a047=(a047*a159);
+  a054=(a054*a111);
+  a047=(a047-a054);
+  a097=(a097*a146);
+  a047=(a047+a097);
+  a097=(a078*a156);
+  a047=(a047+a097);
+  a071=(a071*a154);
+  a047=(a047-a071);
+  a071=(a047/a050);
+  a062=(a062+a071);
+  a071=(a009*a062);
+  a161=(a161+a071);
+  a071=(a089*a146);
+  a103=(a103*a105);
+  a057=(a057*a103);
+  a109=(a109*a146);
+  a129=(a129*a158);
+  a046=(a046*a044);
+  a108=(a108*a151);
+  a046=(a046+a108);
+  a108=(a123*a149);
+  a046=(a046+a108);
+  a128=(a128*a046);
+  a129=(a129+a128);
+  a070=(a070*a129);
+  a109=(a109+a070);
+  a129=(a049*a129);
+  a102=(a102*a129);
+  a109=(a109+a102);
+  a057=(a057-a109);
+  a103=(a049*a103);
+  a056=(a056*a103);
+  a130=(a130*a056);
+  a057=(a057+a130);
+  a117=(a117*a086);
+  a057=(a057+a117);
+  a043=(a043*a163);
+  a131=(a131*a043);
+  a163=(a078*a144);
+  a106=(a106*a146);
+  a163=(a163-a106);
+  a163=(a163+a151);
+  a133=(a133*a163);
+  a131=(a131+a133);
+  a051=(a051*a048);
+  a131=(a131+a051);
+  a064=(a064*a047);
+  a131=(a131+a064);
+  a087=(a087*a131);
+  a057=(a057-a087);
+  a099=(a099*a154);
+  a057=(a057-a099);
+  a099=(a071-a057);
+  a087=(a012*a099);
+  a161=(a161+a087);
+  a159=(a089*a159);
+  a087=(2.*a159);
+  a163=(a163/a050);
+  a154=(a154/a049);
+  a163=(a163+a154);
+  a087=(a087+a163);
+  a154=(a012*a087);
+  a161=(a161+a154);
+  a016=(a016*a161);
+  a015=(a015*a016);
+  a000=(a000*a015);
+  if (res[1]!=0) res[1][4]=a000;
+  a016=casadi_sq(a033);
+  a016=(a001-a016);
+  a154=(a006/a019);
+  a049=(a032*a154);
+  a049=(a016*a049);
+  a131=(a034*a049);
+  a064=(-a131);
+  if (res[1]!=0) res[1][5]=a064;
+  a124=(a072*a124);
+  a124=(a124-a126);
+  a124=(a124+a060);
+  a126=(a012*a124);
+  a064=(a072*a091);
+  a064=(a064+a127);
+  a069=(a069-a074);
+  a064=(a064-a069);
+  a074=(a009*a064);
+  a126=(a126+a074);
+  a074=(a032*a126);
+  a074=(a016*a074);
+  a127=(a034*a074);
+  a047=(-a127);
+  if (res[1]!=0) res[1][6]=a047;
+  a047=(a006*a134);
+  a051=(a032*a047);
+  a051=(a016*a051);
+  a048=(a034*a051);
+  if (res[1]!=0) res[1][7]=a048;
+  a133=(a006*a138);
+  a151=(a032*a133);
+  a151=(a016*a151);
+  a106=(a034*a151);
+  if (res[1]!=0) res[1][8]=a106;
+  a073=(a072*a073);
+  a073=(a073+a152);
+  a073=(a073+a062);
+  a152=(a012*a073);
+  a072=(a072*a159);
+  a072=(a072+a057);
+  a071=(a071+a163);
+  a072=(a072-a071);
+  a163=(a009*a072);
+  a152=(a152+a163);
+  a032=(a032*a152);
+  a016=(a016*a032);
+  a034=(a034*a016);
+  a032=(-a034);
+  if (res[1]!=0) res[1][9]=a032;
+  a032=cos(a002);
+  a163=(a032*a007);
+  a057=sin(a002);
+  a146=(a057*a004);
+  a163=(a163+a146);
+  a163=(-a163);
+  if (res[1]!=0) res[1][10]=a163;
+  a163=(a032*a004);
+  a146=(a057*a007);
+  a163=(a163-a146);
+  if (res[1]!=0) res[1][11]=a163;
+  a163=arg[3]? arg[3][33] : 0;
+  a146=arg[3]? arg[3][4] : 0;
+  a117=(a146/a019);
+  a086=(a163*a117);
+  a130=arg[3]? arg[3][38] : 0;
+  a056=arg[3]? arg[3][35] : 0;
+  a130=(a130+a056);
+  a056=(a130/a019);
+  a086=(a086+a056);
+  a056=(a024/a019);
+  a086=(a086+a056);
+  a056=casadi_sq(a027);
+  a056=(a001-a056);
+  a103=(a026*a154);
+  a103=(a056*a103);
+  a109=(a031*a103);
+  a102=(a019*a109);
+  a102=(a049+a102);
+  a129=(a004*a102);
+  a086=(a086-a129);
+  a129=casadi_sq(a038);
+  a129=(a001-a129);
+  a070=(a037*a020);
+  a070=(a129*a070);
+  a128=(a041*a070);
+  a046=(a019*a128);
+  a046=(a021+a046);
+  a108=(a007*a046);
+  a086=(a086+a108);
+  a086=(a032*a086);
+  a108=arg[3]? arg[3][32] : 0;
+  a044=(a108*a117);
+  a158=arg[3]? arg[3][37] : 0;
+  a105=arg[3]? arg[3][34] : 0;
+  a158=(a158+a105);
+  a105=(a158/a019);
+  a044=(a044+a105);
+  a105=(a042/a019);
+  a044=(a044-a105);
+  a105=(a007*a102);
+  a044=(a044-a105);
+  a105=(a004*a046);
+  a044=(a044-a105);
+  a044=(a057*a044);
+  a086=(a086-a044);
+  if (res[1]!=0) res[1][12]=a086;
+  a086=arg[1]? arg[1][5] : 0;
+  a044=(a086*a017);
+  a105=(a044/a019);
+  a097=(a017/a019);
+  a054=(a086*a097);
+  a054=(a105-a054);
+  a111=(a163*a054);
+  a088=(a158/a019);
+  a111=(a111-a088);
+  a088=(a146/a019);
+  a164=(a108*a088);
+  a111=(a111-a164);
+  a111=(a032*a111);
+  a164=(a130/a019);
+  a120=(a108*a054);
+  a164=(a164+a120);
+  a120=(a163*a088);
+  a164=(a164+a120);
+  a164=(a057*a164);
+  a111=(a111-a164);
+  if (res[1]!=0) res[1][13]=a111;
+  a111=(a026*a126);
+  a111=(a056*a111);
+  a164=(a031*a111);
+  a120=(a019*a164);
+  a120=(a074+a120);
+  a157=(a004*a120);
+  a076=(a037*a068);
+  a076=(a129*a076);
+  a147=(a041*a076);
+  a092=(a019*a147);
+  a092=(a121+a092);
+  a113=(a007*a092);
+  a157=(a157+a113);
+  a157=(a032*a157);
+  a157=(a084+a157);
+  a113=(a004*a092);
+  a153=(a007*a120);
+  a113=(a113-a153);
+  a113=(a057*a113);
+  a157=(a157+a113);
+  a157=(-a157);
+  if (res[1]!=0) res[1][14]=a157;
+  a157=(a026*a047);
+  a157=(a056*a157);
+  a113=(a031*a157);
+  a153=(a019*a113);
+  a153=(a051+a153);
+  a058=(a004*a153);
+  a162=(a024*a134);
+  a058=(a058-a162);
+  a162=(a146*a041);
+  a162=(a162+a136);
+  a145=(a135-a041);
+  a165=(a037*a145);
+  a165=(a129*a165);
+  a166=(a041*a165);
+  a167=(a019*a166);
+  a162=(a162+a167);
+  a167=(a007*a162);
+  a058=(a058-a167);
+  a058=(a032*a058);
+  a134=(a042*a134);
+  a167=(a006*a024);
+  a168=(a003*a042);
+  a167=(a167-a168);
+  a168=(a167*a041);
+  a134=(a134-a168);
+  a168=(a007*a153);
+  a134=(a134+a168);
+  a168=(a004*a162);
+  a134=(a134+a168);
+  a134=(a057*a134);
+  a058=(a058-a134);
+  if (res[1]!=0) res[1][15]=a058;
+  a058=(a146*a031);
+  a058=(a058+a151);
+  a134=(a133-a031);
+  a168=(a026*a134);
+  a168=(a056*a168);
+  a169=(a031*a168);
+  a170=(a019*a169);
+  a058=(a058+a170);
+  a170=(a004*a058);
+  a171=(a167*a031);
+  a172=(a024*a138);
+  a171=(a171+a172);
+  a170=(a170-a171);
+  a171=(a037*a139);
+  a171=(a129*a171);
+  a172=(a041*a171);
+  a173=(a019*a172);
+  a173=(a140+a173);
+  a174=(a007*a173);
+  a170=(a170-a174);
+  a170=(a032*a170);
+  a138=(a042*a138);
+  a174=(a007*a058);
+  a138=(a138+a174);
+  a174=(a004*a173);
+  a138=(a138+a174);
+  a138=(a057*a138);
+  a170=(a170-a138);
+  if (res[1]!=0) res[1][16]=a170;
+  a026=(a026*a152);
+  a056=(a056*a026);
+  a026=(a031*a056);
+  a170=(a019*a026);
+  a170=(a016+a170);
+  a138=(a004*a170);
+  a037=(a037*a161);
+  a129=(a129*a037);
+  a037=(a041*a129);
+  a174=(a019*a037);
+  a174=(a015+a174);
+  a175=(a007*a174);
+  a138=(a138+a175);
+  a032=(a032*a138);
+  a032=(a066-a032);
+  a138=(a004*a174);
+  a175=(a007*a170);
+  a138=(a138-a175);
+  a057=(a057*a138);
+  a032=(a032-a057);
+  if (res[1]!=0) res[1][17]=a032;
+  if (res[1]!=0) res[1][18]=a003;
+  if (res[1]!=0) res[1][19]=a006;
+  a032=(a006*a102);
+  a032=(a117+a032);
+  a057=(a003*a046);
+  a032=(a032+a057);
+  a032=(-a032);
+  if (res[1]!=0) res[1][20]=a032;
+  a032=(a086*a018);
+  a057=(a032/a019);
+  a057=(a057+a105);
+  a057=(-a057);
+  if (res[1]!=0) res[1][21]=a057;
+  a057=(a003*a092);
+  a105=(a006*a120);
+  a057=(a057-a105);
+  if (res[1]!=0) res[1][22]=a057;
+  a057=(a006*a153);
+  a105=(a003*a162);
+  a057=(a057+a105);
+  if (res[1]!=0) res[1][23]=a057;
+  a057=(a006*a058);
+  a105=(a003*a173);
+  a057=(a057+a105);
+  if (res[1]!=0) res[1][24]=a057;
+  a057=(a003*a174);
+  a105=(a006*a170);
+  a057=(a057-a105);
+  if (res[1]!=0) res[1][25]=a057;
+  a057=(-a006);
+  if (res[1]!=0) res[1][26]=a057;
+  if (res[1]!=0) res[1][27]=a003;
+  a057=(a044/a019);
+  a105=(a032/a019);
+  a057=(a057+a105);
+  a102=(a003*a102);
+  a057=(a057-a102);
+  a046=(a006*a046);
+  a057=(a057+a046);
+  if (res[1]!=0) res[1][28]=a057;
+  a057=(-a088);
+  if (res[1]!=0) res[1][29]=a057;
+  a120=(a003*a120);
+  a092=(a006*a092);
+  a120=(a120+a092);
+  a120=(-a120);
+  if (res[1]!=0) res[1][30]=a120;
+  a153=(a003*a153);
+  a162=(a006*a162);
+  a153=(a153-a162);
+  if (res[1]!=0) res[1][31]=a153;
+  a058=(a003*a058);
+  a173=(a006*a173);
+  a058=(a058-a173);
+  if (res[1]!=0) res[1][32]=a058;
+  a170=(a003*a170);
+  a174=(a006*a174);
+  a170=(a170+a174);
+  a170=(-a170);
+  if (res[1]!=0) res[1][33]=a170;
+  if (res[1]!=0) res[1][34]=a001;
+  a170=(a006*a108);
+  a174=(a003*a163);
+  a170=(a170-a174);
+  a174=(a170+a007);
+  a058=(a174/a019);
+  a173=(a170/a019);
+  a058=(a058-a173);
+  a173=(a017*a058);
+  a153=(a007/a019);
+  a162=(a018*a153);
+  a173=(a173+a162);
+  if (res[1]!=0) res[1][35]=a173;
+  a108=(a003*a108);
+  a163=(a006*a163);
+  a108=(a108+a163);
+  a163=(a108-a004);
+  a173=(a163/a019);
+  a162=(a017*a173);
+  a097=(a108*a097);
+  a162=(a162-a097);
+  a097=(a004/a019);
+  a018=(a018*a097);
+  a162=(a162-a018);
+  if (res[1]!=0) res[1][36]=a162;
+  a162=(a079/a061);
+  a162=(a083+a162);
+  a018=arg[1]? arg[1][17] : 0;
+  a120=(a061*a086);
+  a092=(a120*a143);
+  a018=(a018+a092);
+  a018=tanh(a018);
+  a092=casadi_sq(a018);
+  a092=(a001-a092);
+  a057=arg[3]? arg[3][11] : 0;
+  a057=(a025*a057);
+  a046=arg[3]? arg[3][10] : 0;
+  a046=(a025*a046);
+  a102=(a057-a046);
+  a105=(a102/a061);
+  a092=(a092*a105);
+  a105=(a143*a092);
+  a138=(a061*a105);
+  a162=(a162+a138);
+  a162=(-a162);
+  if (res[1]!=0) res[1][37]=a162;
+  a162=(a079*a143);
+  a162=(a155+a162);
+  if (res[1]!=0) res[1][38]=a162;
+  if (res[1]!=0) res[1][39]=a022;
+  a077=(-a077);
+  if (res[1]!=0) res[1][40]=a077;
+  a137=(-a137);
+  if (res[1]!=0) res[1][41]=a137;
+  a141=(-a141);
+  if (res[1]!=0) res[1][42]=a141;
+  a000=(-a000);
+  if (res[1]!=0) res[1][43]=a000;
+  if (res[1]!=0) res[1][44]=a131;
+  if (res[1]!=0) res[1][45]=a127;
+  a048=(-a048);
+  if (res[1]!=0) res[1][46]=a048;
+  a106=(-a106);
+  if (res[1]!=0) res[1][47]=a106;
+  if (res[1]!=0) res[1][48]=a034;
+  a034=cos(a008);
+  a106=(a013*a049);
+  a048=(a010*a021);
+  a106=(a106-a048);
+  a048=(a023*a154);
+  a106=(a106+a048);
+  a106=(a034*a106);
+  a048=sin(a008);
+  a127=(a023*a020);
+  a131=(a013*a021);
+  a127=(a127+a131);
+  a131=(a010*a049);
+  a127=(a127+a131);
+  a127=(a048*a127);
+  a106=(a106-a127);
+  if (res[1]!=0) res[1][49]=a106;
+  a124=(a024*a124);
+  a132=(a042*a132);
+  a124=(a124-a132);
+  a132=(2.*a012);
+  a106=(2.*a091);
+  a106=(a106+a069);
+  a127=(a023*a106);
+  a127=(a132*a127);
+  a124=(a124+a127);
+  a114=(a042*a114);
+  a124=(a124+a114);
+  a114=(a023*a068);
+  a124=(a124-a114);
+  a114=(a013*a121);
+  a124=(a124-a114);
+  a114=(a010*a074);
+  a124=(a124+a114);
+  a124=(a048*a124);
+  a084=(a084-a124);
+  a060=(a042*a060);
+  a125=(a042*a125);
+  a060=(a060-a125);
+  a064=(a024*a064);
+  a060=(a060+a064);
+  a064=(2.*a009);
+  a091=(2.*a091);
+  a091=(a091+a069);
+  a069=(a023*a091);
+  a069=(a064*a069);
+  a060=(a060+a069);
+  a069=(a010*a121);
+  a060=(a060+a069);
+  a069=(a013*a074);
+  a060=(a060+a069);
+  a069=(a023*a126);
+  a060=(a060+a069);
+  a060=(a034*a060);
+  a084=(a084+a060);
+  if (res[1]!=0) res[1][50]=a084;
+  a084=(a048*a013);
+  a060=(a034*a010);
+  a084=(a084+a060);
+  a084=(-a084);
+  if (res[1]!=0) res[1][51]=a084;
+  a084=(a034*a013);
+  a060=(a048*a010);
+  a084=(a084-a060);
+  if (res[1]!=0) res[1][52]=a084;
+  a084=(a023*a135);
+  a060=(a013*a136);
+  a084=(a084+a060);
+  a060=(a010*a051);
+  a084=(a084+a060);
+  a084=(a048*a084);
+  a060=(a010*a136);
+  a069=(a013*a051);
+  a060=(a060-a069);
+  a069=(a023*a047);
+  a060=(a060-a069);
+  a060=(a034*a060);
+  a084=(a084+a060);
+  if (res[1]!=0) res[1][53]=a084;
+  a084=(a023*a139);
+  a060=(a013*a140);
+  a084=(a084+a060);
+  a060=(a010*a151);
+  a084=(a084+a060);
+  a084=(a048*a084);
+  a060=(a010*a140);
+  a069=(a013*a151);
+  a060=(a060-a069);
+  a069=(a023*a133);
+  a060=(a060-a069);
+  a060=(a034*a060);
+  a084=(a084+a060);
+  if (res[1]!=0) res[1][54]=a084;
+  a160=(a042*a160);
+  a062=(a042*a062);
+  a160=(a160+a062);
+  a072=(a024*a072);
+  a160=(a160+a072);
+  a072=(2.*a159);
+  a072=(a072+a071);
+  a062=(a023*a072);
+  a064=(a064*a062);
+  a160=(a160+a064);
+  a064=(a010*a015);
+  a160=(a160+a064);
+  a064=(a013*a016);
+  a160=(a160+a064);
+  a064=(a023*a152);
+  a160=(a160+a064);
+  a034=(a034*a160);
+  a024=(a024*a073);
+  a099=(a042*a099);
+  a024=(a024+a099);
+  a159=(2.*a159);
+  a159=(a159+a071);
+  a071=(a023*a159);
+  a132=(a132*a071);
+  a024=(a024+a132);
+  a042=(a042*a087);
+  a024=(a024+a042);
+  a042=(a023*a161);
+  a024=(a024-a042);
+  a042=(a013*a015);
+  a024=(a024-a042);
+  a042=(a010*a016);
+  a024=(a024+a042);
+  a048=(a048*a024);
+  a066=(a066+a048);
+  a034=(a034-a066);
+  if (res[1]!=0) res[1][55]=a034;
+  a034=(a012*a021);
+  a066=(a009*a049);
+  a034=(a034+a066);
+  if (res[1]!=0) res[1][56]=a034;
+  a034=(a009*a074);
+  a066=(a012*a121);
+  a034=(a034-a066);
+  if (res[1]!=0) res[1][57]=a034;
+  if (res[1]!=0) res[1][58]=a012;
+  if (res[1]!=0) res[1][59]=a009;
+  a034=(a146/a019);
+  a034=(-a034);
+  if (res[1]!=0) res[1][60]=a034;
+  a034=(-a067);
+  if (res[1]!=0) res[1][61]=a034;
+  a034=(a012*a136);
+  a066=(a009*a051);
+  a034=(a034+a066);
+  a034=(-a034);
+  if (res[1]!=0) res[1][62]=a034;
+  a034=(a012*a140);
+  a066=(a009*a151);
+  a034=(a034+a066);
+  a034=(-a034);
+  if (res[1]!=0) res[1][63]=a034;
+  a034=(a009*a016);
+  a066=(a012*a015);
+  a034=(a034-a066);
+  if (res[1]!=0) res[1][64]=a034;
+  a034=(a012*a049);
+  a066=(a009*a021);
+  a034=(a034-a066);
+  if (res[1]!=0) res[1][65]=a034;
+  a034=(a009*a121);
+  a066=(a012*a074);
+  a034=(a034+a066);
+  if (res[1]!=0) res[1][66]=a034;
+  a034=(-a009);
+  if (res[1]!=0) res[1][67]=a034;
+  if (res[1]!=0) res[1][68]=a012;
+  if (res[1]!=0) res[1][69]=a067;
+  a034=(a146/a019);
+  a034=(-a034);
+  if (res[1]!=0) res[1][70]=a034;
+  a034=(a009*a136);
+  a066=(a012*a051);
+  a034=(a034-a066);
+  if (res[1]!=0) res[1][71]=a034;
+  a034=(a009*a140);
+  a066=(a012*a151);
+  a034=(a034-a066);
+  if (res[1]!=0) res[1][72]=a034;
+  a034=(a009*a015);
+  a066=(a012*a016);
+  a034=(a034+a066);
+  if (res[1]!=0) res[1][73]=a034;
+  a034=(a101*a096);
+  a107=(a107-a034);
+  a034=(a107*a067);
+  a066=(a067*a107);
+  a098=(a078*a098);
+  a036=(a123*a036);
+  a098=(a098+a036);
+  a066=(a066-a098);
+  a090=(a090*a096);
+  a066=(a066+a090);
+  a034=(a034+a066);
+  a094=(a094*a101);
+  a110=(a110+a094);
+  a094=(a110*a045);
+  a034=(a034-a094);
+  a100=(a001+a100);
+  a119=(a100*a119);
+  a034=(a034+a119);
+  a119=(a100/a061);
+  a094=(a079*a119);
+  a034=(a034-a094);
+  if (res[1]!=0) res[1][74]=a034;
+  if (res[1]!=0) res[1][75]=a001;
+  if (res[1]!=0) res[1][76]=a010;
+  a034=(-a013);
+  if (res[1]!=0) res[1][77]=a034;
+  a034=(a079/a061);
+  a034=(-a034);
+  if (res[1]!=0) res[1][78]=a034;
+  a149=(a110*a149);
+  a107=(a107*a144);
+  a144=(a066*a143);
+  a034=(a061*a144);
+  a107=(a107+a034);
+  a149=(a149-a107);
+  a156=(a100*a156);
+  a149=(a149-a156);
+  a156=(a100*a143);
+  a107=(a079*a156);
+  a149=(a149+a107);
+  if (res[1]!=0) res[1][79]=a149;
+  a149=(a012*a020);
+  a107=(a009*a154);
+  a149=(a149+a107);
+  if (res[1]!=0) res[1][80]=a149;
+  a091=(a095*a091);
+  a106=(a093*a106);
+  a091=(a091+a106);
+  a106=(a012*a068);
+  a091=(a091-a106);
+  a106=(a009*a126);
+  a091=(a091+a106);
+  if (res[1]!=0) res[1][81]=a091;
+  a091=(1./a019);
+  if (res[1]!=0) res[1][82]=a091;
+  a091=arg[3]? arg[3][41] : 0;
+  a106=casadi_sq(a091);
+  a149=(a091*a106);
+  a107=(-a149);
+  if (res[1]!=0) res[1][83]=a107;
+  a107=(a012*a135);
+  a034=(a009*a047);
+  a107=(a107+a034);
+  a107=(-a107);
+  if (res[1]!=0) res[1][84]=a107;
+  a107=(a012*a139);
+  a034=(a009*a133);
+  a107=(a107+a034);
+  a107=(-a107);
+  if (res[1]!=0) res[1][85]=a107;
+  a095=(a095*a072);
+  a093=(a093*a159);
+  a095=(a095+a093);
+  a012=(a012*a161);
+  a095=(a095-a012);
+  a009=(a009*a152);
+  a095=(a095+a009);
+  if (res[1]!=0) res[1][86]=a095;
+  a115=(a115/a053);
+  a055=(a055*a116);
+  a075=(a075*a123);
+  a110=(a067*a110);
+  a075=(a075+a110);
+  a055=(a055-a075);
+  a115=(a115+a055);
+  a118=(a118/a052);
+  a115=(a115-a118);
+  if (res[1]!=0) res[1][87]=a115;
+  if (res[1]!=0) res[1][88]=a001;
+  a115=-3.;
+  a118=casadi_sq(a091);
+  a118=(a115*a118);
+  if (res[1]!=0) res[1][89]=a118;
+  a112=(a112/a052);
+  a150=(a150/a053);
+  a053=(a055*a143);
+  a052=(a061*a053);
+  a150=(a150+a052);
+  a112=(a112-a150);
+  if (res[1]!=0) res[1][90]=a112;
+  a112=(a104/a061);
+  a112=(-a112);
+  if (res[1]!=0) res[1][91]=a112;
+  if (res[1]!=0) res[1][92]=a001;
+  a001=(a115*a091);
+  if (res[1]!=0) res[1][93]=a001;
+  a001=(a104*a143);
+  if (res[1]!=0) res[1][94]=a001;
+  a001=(-a070);
+  if (res[1]!=0) res[1][95]=a001;
+  if (res[1]!=0) res[1][96]=a076;
+  if (res[1]!=0) res[1][97]=a165;
+  if (res[1]!=0) res[1][98]=a171;
+  if (res[1]!=0) res[1][99]=a129;
+  a001=(-a103);
+  if (res[1]!=0) res[1][100]=a001;
+  a001=(-a111);
+  if (res[1]!=0) res[1][101]=a001;
+  if (res[1]!=0) res[1][102]=a157;
+  if (res[1]!=0) res[1][103]=a168;
+  a001=(-a056);
+  if (res[1]!=0) res[1][104]=a001;
+  a001=(-a092);
+  if (res[1]!=0) res[1][105]=a001;
+  a001=0.;
+  if (res[1]!=0) res[1][106]=a001;
+  a153=(a086*a153);
+  a112=(a003*a158);
+  a112=(a167+a112);
+  a150=(a006*a130);
+  a112=(a112+a150);
+  a007=(a032*a007);
+  a112=(a112+a007);
+  a007=(a044*a174);
+  a112=(a112+a007);
+  a007=(a163*a146);
+  a112=(a112+a007);
+  a170=(a170*a044);
+  a112=(a112-a170);
+  a112=(a112/a019);
+  a112=(a112/a019);
+  a128=(a005*a128);
+  a112=(a112+a128);
+  a109=(a029*a109);
+  a112=(a112+a109);
+  a153=(a153-a112);
+  if (res[3]!=0) res[3][0]=a153;
+  a097=(a086*a097);
+  a130=(a003*a130);
+  a158=(a006*a158);
+  a130=(a130-a158);
+  a044=(a163*a044);
+  a130=(a130+a044);
+  a032=(a032*a004);
+  a130=(a130-a032);
+  a032=(a174*a146);
+  a130=(a130-a032);
+  a108=(a108*a086);
+  a017=(a108*a017);
+  a130=(a130-a017);
+  a130=(a130/a019);
+  a130=(a130/a019);
+  a097=(a097+a130);
+  a097=(-a097);
+  if (res[3]!=0) res[3][1]=a097;
+  a147=(a005*a147);
+  a164=(a029*a164);
+  a147=(a147-a164);
+  if (res[3]!=0) res[3][2]=a147;
+  a164=(a010/a019);
+  a164=(a067*a164);
+  a097=(a019*a067);
+  a017=(a097*a010);
+  a017=(a023+a017);
+  a032=(a013*a146);
+  a017=(a017-a032);
+  a017=(a017/a019);
+  a017=(a017/a019);
+  a164=(a164-a017);
+  if (res[3]!=0) res[3][3]=a164;
+  a097=(a097*a013);
+  a017=(a010*a146);
+  a097=(a097+a017);
+  a097=(a097/a019);
+  a097=(a097/a019);
+  a017=(a013/a019);
+  a017=(a067*a017);
+  a097=(a097-a017);
+  if (res[3]!=0) res[3][4]=a097;
+  a166=(a005*a166);
+  a113=(a029*a113);
+  a166=(a166+a113);
+  if (res[3]!=0) res[3][5]=a166;
+  a172=(a005*a172);
+  a169=(a029*a169);
+  a172=(a172+a169);
+  if (res[3]!=0) res[3][6]=a172;
+  a037=(a005*a037);
+  a026=(a029*a026);
+  a037=(a037-a026);
+  if (res[3]!=0) res[3][7]=a037;
+  a058=(a086*a058);
+  a058=(a058-a112);
+  if (res[3]!=0) res[3][8]=a058;
+  a173=(a086*a173);
+  a108=(a108/a019);
+  a173=(a173-a108);
+  a173=(a173-a130);
+  if (res[3]!=0) res[3][9]=a173;
+  if (res[3]!=0) res[3][10]=a147;
+  if (res[3]!=0) res[3][11]=a164;
+  if (res[3]!=0) res[3][12]=a097;
+  if (res[3]!=0) res[3][13]=a166;
+  if (res[3]!=0) res[3][14]=a172;
+  if (res[3]!=0) res[3][15]=a037;
+  a037=(a066/a061);
+  a037=(a067*a037);
+  a172=arg[3]? arg[3][39] : 0;
+  a166=arg[3]? arg[3][36] : 0;
+  a172=(a172+a166);
+  a057=(a057+a046);
+  a102=(a102*a018);
+  a057=(a057+a102);
+  a102=(a086*a079);
+  a102=(a057+a102);
+  a046=(a100*a122);
+  a102=(a102-a046);
+  a100=(a100*a067);
+  a089=(a089*a078);
+  a100=(a100-a089);
+  a079=(a100*a079);
+  a102=(a102-a079);
+  a079=(a086-a100);
+  a002=(a002-a008);
+  a085=atan(a085);
+  a002=(a002-a085);
+  a059=(a059*a002);
+  a079=(a079+a059);
+  a082=(a082*a079);
+  a102=(a102+a082);
+  a148=(a148*a055);
+  a102=(a102-a148);
+  a142=(a142*a066);
+  a102=(a102-a142);
+  a104=(a104*a063);
+  a102=(a102+a104);
+  a172=(a172-a102);
+  a172=(a172/a061);
+  a172=(a172/a061);
+  a065=(a065/a050);
+  a172=(a172+a065);
+  a037=(a037-a172);
+  a055=(a055/a061);
+  a055=(a045*a055);
+  a037=(a037+a055);
+  a105=(a086*a105);
+  a037=(a037-a105);
+  if (res[3]!=0) res[3][16]=a037;
+  a122=(a122/a061);
+  a122=(a122/a061);
+  a122=(-a122);
+  if (res[3]!=0) res[3][17]=a122;
+  a043=(a043/a050);
+  a144=(a067*a144);
+  a043=(a043-a144);
+  a053=(a045*a053);
+  a043=(a043-a053);
+  if (res[3]!=0) res[3][18]=a043;
+  if (res[3]!=0) res[3][19]=a037;
+  if (res[3]!=0) res[3][20]=a122;
+  if (res[3]!=0) res[3][21]=a043;
+  a163=(a163/a019);
+  if (res[3]!=0) res[3][22]=a163;
+  a174=(a174/a019);
+  a174=(-a174);
+  if (res[3]!=0) res[3][23]=a174;
+  a013=(a013/a019);
+  a013=(-a013);
+  if (res[3]!=0) res[3][24]=a013;
+  a010=(a010/a019);
+  a010=(-a010);
+  if (res[3]!=0) res[3][25]=a010;
+  a041=(a005*a041);
+  if (res[3]!=0) res[3][26]=a041;
+  a031=(a029*a031);
+  if (res[3]!=0) res[3][27]=a031;
+  a031=(a100/a061);
+  a041=(a067*a119);
+  a031=(a031-a041);
+  a041=(a086/a061);
+  a031=(a031-a041);
+  if (res[3]!=0) res[3][28]=a031;
+  a031=(a067/a061);
+  a031=(-a031);
+  if (res[3]!=0) res[3][29]=a031;
+  a067=(a067*a156);
+  a100=(a100*a143);
+  a067=(a067-a100);
+  a086=(a086*a143);
+  a067=(a067+a086);
+  if (res[3]!=0) res[3][30]=a067;
+  a067=(a038*a020);
+  a086=(a067-a020);
+  a086=(a025*a086);
+  if (res[3]!=0) res[3][31]=a086;
+  a086=(a038*a068);
+  a100=(a068-a086);
+  a100=(a025*a100);
+  if (res[3]!=0) res[3][32]=a100;
+  a100=(a038*a145);
+  a031=(a145-a100);
+  a031=(a025*a031);
+  if (res[3]!=0) res[3][33]=a031;
+  a031=(a038*a139);
+  a041=(a139-a031);
+  a041=(a025*a041);
+  if (res[3]!=0) res[3][34]=a041;
+  a038=(a038*a161);
+  a041=(a161-a038);
+  a041=(a025*a041);
+  if (res[3]!=0) res[3][35]=a041;
+  a067=(a067+a020);
+  a067=(a025*a067);
+  a067=(-a067);
+  if (res[3]!=0) res[3][36]=a067;
+  a086=(a086+a068);
+  a086=(a025*a086);
+  if (res[3]!=0) res[3][37]=a086;
+  a100=(a100+a145);
+  a100=(a025*a100);
+  if (res[3]!=0) res[3][38]=a100;
+  a031=(a031+a139);
+  a031=(a025*a031);
+  if (res[3]!=0) res[3][39]=a031;
+  a038=(a038+a161);
+  a038=(a025*a038);
+  if (res[3]!=0) res[3][40]=a038;
+  a038=(a027*a154);
+  a031=(a038-a154);
+  a031=(a025*a031);
+  if (res[3]!=0) res[3][41]=a031;
+  a031=(a027*a126);
+  a100=(a031-a126);
+  a100=(a025*a100);
+  if (res[3]!=0) res[3][42]=a100;
+  a100=(a027*a047);
+  a145=(a047-a100);
+  a145=(a025*a145);
+  if (res[3]!=0) res[3][43]=a145;
+  a145=(a027*a134);
+  a086=(a134-a145);
+  a086=(a025*a086);
+  if (res[3]!=0) res[3][44]=a086;
+  a027=(a027*a152);
+  a086=(a027-a152);
+  a086=(a025*a086);
+  if (res[3]!=0) res[3][45]=a086;
+  a038=(a038+a154);
+  a038=(a025*a038);
+  a038=(-a038);
+  if (res[3]!=0) res[3][46]=a038;
+  a031=(a031+a126);
+  a031=(a025*a031);
+  a031=(-a031);
+  if (res[3]!=0) res[3][47]=a031;
+  a100=(a100+a047);
+  a100=(a025*a100);
+  if (res[3]!=0) res[3][48]=a100;
+  a145=(a145+a134);
+  a145=(a025*a145);
+  if (res[3]!=0) res[3][49]=a145;
+  a027=(a027+a152);
+  a027=(a025*a027);
+  a027=(-a027);
+  if (res[3]!=0) res[3][50]=a027;
+  a018=(a018/a061);
+  a027=(1./a061);
+  a145=(a018-a027);
+  a145=(a025*a145);
+  if (res[3]!=0) res[3][51]=a145;
+  if (res[3]!=0) res[3][52]=a001;
+  a018=(a018+a027);
+  a025=(a025*a018);
+  a025=(-a025);
+  if (res[3]!=0) res[3][53]=a025;
+  if (res[3]!=0) res[3][54]=a001;
+  a001=(a079/a061);
+  a025=(a081*a001);
+  a025=(-a025);
+  if (res[3]!=0) res[3][55]=a025;
+  a079=(a079*a143);
+  a081=(a081*a079);
+  if (res[3]!=0) res[3][56]=a081;
+  a021=(a014*a021);
+  a021=(-a021);
+  if (res[3]!=0) res[3][57]=a021;
+  a121=(a014*a121);
+  if (res[3]!=0) res[3][58]=a121;
+  a136=(a014*a136);
+  if (res[3]!=0) res[3][59]=a136;
+  a140=(a014*a140);
+  if (res[3]!=0) res[3][60]=a140;
+  a014=(a014*a015);
+  if (res[3]!=0) res[3][61]=a014;
+  a049=(a035*a049);
+  a049=(-a049);
+  if (res[3]!=0) res[3][62]=a049;
+  a074=(a035*a074);
+  a074=(-a074);
+  if (res[3]!=0) res[3][63]=a074;
+  a051=(a035*a051);
+  if (res[3]!=0) res[3][64]=a051;
+  a151=(a035*a151);
+  if (res[3]!=0) res[3][65]=a151;
+  a035=(a035*a016);
+  a035=(-a035);
+  if (res[3]!=0) res[3][66]=a035;
+  a020=(a011*a020);
+  a020=(-a020);
+  if (res[3]!=0) res[3][67]=a020;
+  a068=(a011*a068);
+  if (res[3]!=0) res[3][68]=a068;
+  a135=(a011*a135);
+  if (res[3]!=0) res[3][69]=a135;
+  a139=(a011*a139);
+  if (res[3]!=0) res[3][70]=a139;
+  a011=(a011*a161);
+  if (res[3]!=0) res[3][71]=a011;
+  a154=(a033*a154);
+  if (res[3]!=0) res[3][72]=a154;
+  a126=(a033*a126);
+  if (res[3]!=0) res[3][73]=a126;
+  a047=(a033*a047);
+  a047=(-a047);
+  if (res[3]!=0) res[3][74]=a047;
+  a133=(a033*a133);
+  a133=(-a133);
+  if (res[3]!=0) res[3][75]=a133;
+  a033=(a033*a152);
+  if (res[3]!=0) res[3][76]=a033;
+  a083=(a002*a083);
+  a083=(-a083);
+  if (res[3]!=0) res[3][77]=a083;
+  a002=(a002*a155);
+  if (res[3]!=0) res[3][78]=a002;
+  a001=(a080*a001);
+  a001=(-a001);
+  if (res[3]!=0) res[3][79]=a001;
+  a080=(a080*a079);
+  if (res[3]!=0) res[3][80]=a080;
+  a070=(a040*a070);
+  a070=(-a070);
+  if (res[3]!=0) res[3][81]=a070;
+  a076=(a040*a076);
+  if (res[3]!=0) res[3][82]=a076;
+  a165=(a040*a165);
+  a076=(a003*a167);
+  a005=(a005*a146);
+  a076=(a076-a005);
+  a076=(a076+a039);
+  a165=(a165-a076);
+  if (res[3]!=0) res[3][83]=a165;
+  a171=(a040*a171);
+  if (res[3]!=0) res[3][84]=a171;
+  a040=(a040*a129);
+  if (res[3]!=0) res[3][85]=a040;
+  a103=(a030*a103);
+  a103=(-a103);
+  if (res[3]!=0) res[3][86]=a103;
+  a111=(a030*a111);
+  a111=(-a111);
+  if (res[3]!=0) res[3][87]=a111;
+  a157=(a030*a157);
+  if (res[3]!=0) res[3][88]=a157;
+  a168=(a030*a168);
+  a167=(a006*a167);
+  a029=(a029*a146);
+  a167=(a167-a029);
+  a167=(a167+a028);
+  a168=(a168-a167);
+  if (res[3]!=0) res[3][89]=a168;
+  a030=(a030*a056);
+  a030=(-a030);
+  if (res[3]!=0) res[3][90]=a030;
+  a120=(a120*a092);
+  a120=(-a120);
+  if (res[3]!=0) res[3][91]=a120;
+  a102=(a102-a057);
+  if (res[3]!=0) res[3][92]=a102;
+  a102=(a003*a117);
+  if (res[3]!=0) res[3][93]=a102;
+  a102=(a003*a054);
+  a057=(a006*a088);
+  a102=(a102-a057);
+  if (res[3]!=0) res[3][94]=a102;
+  a117=(a006*a117);
+  if (res[3]!=0) res[3][95]=a117;
+  a054=(a006*a054);
+  a088=(a003*a088);
+  a054=(a054+a088);
+  if (res[3]!=0) res[3][96]=a054;
+  a054=(a003/a019);
+  if (res[3]!=0) res[3][97]=a054;
+  a088=(a006/a019);
+  a088=(-a088);
+  if (res[3]!=0) res[3][98]=a088;
+  a006=(a006/a019);
+  if (res[3]!=0) res[3][99]=a006;
+  a003=(a003/a019);
+  if (res[3]!=0) res[3][100]=a003;
+  if (res[3]!=0) res[3][101]=a027;
+  if (res[3]!=0) res[3][102]=a054;
+  if (res[3]!=0) res[3][103]=a088;
+  if (res[3]!=0) res[3][104]=a006;
+  if (res[3]!=0) res[3][105]=a003;
+  if (res[3]!=0) res[3][106]=a027;
+  if (res[3]!=0) res[3][107]=a149;
+  a149=(2.*a091);
+  a045=(a115*a045);
+  a149=(a149*a045);
+  a115=(a115*a063);
+  a149=(a149+a115);
+  a115=arg[3]? arg[3][40] : 0;
+  a115=(a115-a023);
+  a106=(a106*a115);
+  a149=(a149+a106);
+  a106=(2.*a091);
+  a091=(a091*a115);
+  a106=(a106*a091);
+  a149=(a149+a106);
+  if (res[3]!=0) res[3][108]=a149;
+  if (res[3]!=0) res[3][109]=a119;
+  a061=(1./a061);
+  if (res[3]!=0) res[3][110]=a061;
+  a156=(-a156);
+  if (res[3]!=0) res[3][111]=a156;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_sf_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_sf_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_sf_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_sf_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_ode_full_sf_n_in(void) { return 9;}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_ode_full_sf_n_out(void) { return 20;}
+
+CASADI_SYMBOL_EXPORT casadi_real jac_ode_full_sf_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_ode_full_sf_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "z";
+    case 3: return "p";
+    case 4: return "u";
+    case 5: return "out_ode";
+    case 6: return "out_alg";
+    case 7: return "out_quad";
+    case 8: return "out_zero";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_ode_full_sf_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "jac_ode_t";
+    case 1: return "jac_ode_x";
+    case 2: return "jac_ode_z";
+    case 3: return "jac_ode_p";
+    case 4: return "jac_ode_u";
+    case 5: return "jac_alg_t";
+    case 6: return "jac_alg_x";
+    case 7: return "jac_alg_z";
+    case 8: return "jac_alg_p";
+    case 9: return "jac_alg_u";
+    case 10: return "jac_quad_t";
+    case 11: return "jac_quad_x";
+    case 12: return "jac_quad_z";
+    case 13: return "jac_quad_p";
+    case 14: return "jac_quad_u";
+    case 15: return "jac_zero_t";
+    case 16: return "jac_zero_x";
+    case 17: return "jac_zero_z";
+    case 18: return "jac_zero_p";
+    case 19: return "jac_zero_u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_sf_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s7;
+    case 2: return casadi_s8;
+    case 3: return casadi_s17;
+    case 4: return casadi_s8;
+    case 5: return casadi_s10;
+    case 6: return casadi_s8;
+    case 7: return casadi_s8;
+    case 8: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_sf_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s10;
+    case 1: return casadi_s11;
+    case 2: return casadi_s12;
+    case 3: return casadi_s18;
+    case 4: return casadi_s12;
+    case 5: return casadi_s8;
+    case 6: return casadi_s14;
+    case 7: return casadi_s15;
+    case 8: return casadi_s19;
+    case 9: return casadi_s15;
+    case 10: return casadi_s8;
+    case 11: return casadi_s14;
+    case 12: return casadi_s15;
+    case 13: return casadi_s19;
+    case 14: return casadi_s15;
+    case 15: return casadi_s8;
+    case 16: return casadi_s14;
+    case 17: return casadi_s15;
+    case 18: return casadi_s19;
+    case 19: return casadi_s15;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 9;
+  if (sz_res) *sz_res = 20;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 20*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* cost_sf:(x[18],p[38])->(cost[5]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -4174,7 +6612,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int cost_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cost_sf_checkout(void) {
@@ -4217,15 +6655,15 @@ CASADI_SYMBOL_EXPORT const char* cost_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 0: return casadi_s7;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s16;
+    case 0: return casadi_s20;
     default: return 0;
   }
 }
@@ -4247,7 +6685,7 @@ CASADI_SYMBOL_EXPORT int cost_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 /* diagnostics_sf:(x[18],p[38])->(errors[6],alphas[4],V[4],tau[2],tau_hat[3],tau_tilde[3],state_tilde[3],sigma_args[3]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -4552,7 +6990,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_sf_checkout(void) {
@@ -4602,8 +7040,8 @@ CASADI_SYMBOL_EXPORT const char* diagnostics_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* diagnostics_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s8;
+    case 0: return casadi_s7;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
@@ -4639,7 +7077,7 @@ CASADI_SYMBOL_EXPORT int diagnostics_sf_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* controller_of:(meas[3],xi[6],ref[6],tauref[4],p[32])->(tau[2],xi_dot[6],tau_hat[3]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -4942,7 +7380,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int controller_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int controller_of_checkout(void) {
@@ -5025,7 +7463,7 @@ CASADI_SYMBOL_EXPORT int controller_of_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* observer_centre_of:(meas[3],xi[6],p[32])->(xi0[6]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[1]? arg[1][2] : 0;
   a1=arg[2]? arg[2][25] : 0;
@@ -5074,7 +7512,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_of_checkout(void) {
@@ -5149,7 +7587,7 @@ CASADI_SYMBOL_EXPORT int observer_centre_of_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* ode_of:(t,x[21],z[0],p[38],u[0])->(ode[21],alg[0],quad[0],zero[0]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -5525,7 +7963,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int ode_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int ode_of_checkout(void) {
@@ -5574,21 +8012,21 @@ CASADI_SYMBOL_EXPORT const char* ode_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s17;
-    case 2: return casadi_s7;
-    case 3: return casadi_s8;
-    case 4: return casadi_s7;
+    case 0: return casadi_s6;
+    case 1: return casadi_s21;
+    case 2: return casadi_s8;
+    case 3: return casadi_s9;
+    case 4: return casadi_s8;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s17;
-    case 1: return casadi_s7;
-    case 2: return casadi_s7;
-    case 3: return casadi_s7;
+    case 0: return casadi_s21;
+    case 1: return casadi_s8;
+    case 2: return casadi_s8;
+    case 3: return casadi_s8;
     default: return 0;
   }
 }
@@ -5610,7 +8048,7 @@ CASADI_SYMBOL_EXPORT int ode_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 }
 
 /* jac_ode_of:(t,x[21],z[0],p[38],u[0],out_ode[21x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[21x1,0nz],jac_ode_x[21x21,153nz],jac_ode_z[21x0],jac_ode_p[21x38,166nz],jac_ode_u[21x0],jac_alg_t[0],jac_alg_x[0x21],jac_alg_z[],jac_alg_p[0x38],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x21],jac_quad_z[],jac_quad_p[0x38],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x21],jac_zero_z[],jac_zero_p[0x38],jac_zero_u[]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -7769,7 +10207,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_of_checkout(void) {
@@ -7838,41 +10276,41 @@ CASADI_SYMBOL_EXPORT const char* jac_ode_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s17;
-    case 2: return casadi_s7;
-    case 3: return casadi_s8;
-    case 4: return casadi_s7;
-    case 5: return casadi_s18;
-    case 6: return casadi_s7;
-    case 7: return casadi_s7;
-    case 8: return casadi_s7;
+    case 0: return casadi_s6;
+    case 1: return casadi_s21;
+    case 2: return casadi_s8;
+    case 3: return casadi_s9;
+    case 4: return casadi_s8;
+    case 5: return casadi_s22;
+    case 6: return casadi_s8;
+    case 7: return casadi_s8;
+    case 8: return casadi_s8;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s18;
-    case 1: return casadi_s19;
-    case 2: return casadi_s20;
-    case 3: return casadi_s21;
-    case 4: return casadi_s20;
-    case 5: return casadi_s7;
-    case 6: return casadi_s22;
-    case 7: return casadi_s14;
-    case 8: return casadi_s15;
-    case 9: return casadi_s14;
-    case 10: return casadi_s7;
-    case 11: return casadi_s22;
-    case 12: return casadi_s14;
-    case 13: return casadi_s15;
-    case 14: return casadi_s14;
-    case 15: return casadi_s7;
-    case 16: return casadi_s22;
-    case 17: return casadi_s14;
-    case 18: return casadi_s15;
-    case 19: return casadi_s14;
+    case 0: return casadi_s22;
+    case 1: return casadi_s23;
+    case 2: return casadi_s24;
+    case 3: return casadi_s25;
+    case 4: return casadi_s24;
+    case 5: return casadi_s8;
+    case 6: return casadi_s26;
+    case 7: return casadi_s15;
+    case 8: return casadi_s16;
+    case 9: return casadi_s15;
+    case 10: return casadi_s8;
+    case 11: return casadi_s26;
+    case 12: return casadi_s15;
+    case 13: return casadi_s16;
+    case 14: return casadi_s15;
+    case 15: return casadi_s8;
+    case 16: return casadi_s26;
+    case 17: return casadi_s15;
+    case 18: return casadi_s16;
+    case 19: return casadi_s15;
     default: return 0;
   }
 }
@@ -7893,8 +10331,2866 @@ CASADI_SYMBOL_EXPORT int jac_ode_of_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
+/* ode_full_of:(t,x[21],z[0],p[43],u[0])->(ode[21],alg[0],quad[0],zero[0]) */
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=cos(a00);
+  a02=arg[1]? arg[1][3] : 0;
+  a03=(a01*a02);
+  a04=sin(a00);
+  a05=arg[1]? arg[1][4] : 0;
+  a06=(a04*a05);
+  a03=(a03-a06);
+  if (res[0]!=0) res[0][0]=a03;
+  a03=(a01*a05);
+  a06=(a04*a02);
+  a03=(a03+a06);
+  if (res[0]!=0) res[0][1]=a03;
+  a03=arg[1]? arg[1][5] : 0;
+  if (res[0]!=0) res[0][2]=a03;
+  a06=arg[1]? arg[1][8] : 0;
+  a07=sin(a06);
+  a08=arg[1]? arg[1][12] : 0;
+  a09=(a07*a08);
+  a10=5.0000000000000000e-01;
+  a11=arg[3]? arg[3][9] : 0;
+  a11=(a10*a11);
+  a12=arg[3]? arg[3][8] : 0;
+  a12=(a10*a12);
+  a13=(a11+a12);
+  a11=(a11-a12);
+  a12=arg[1]? arg[1][16] : 0;
+  a14=arg[1]? arg[1][1] : 0;
+  a15=arg[3]? arg[3][24] : 0;
+  a16=(a14*a15);
+  a12=(a12+a16);
+  a16=arg[3]? arg[3][1] : 0;
+  a17=arg[3]? arg[3][0] : 0;
+  a18=(a16+a17);
+  a19=arg[1]? arg[1][18] : 0;
+  a20=(a18*a19);
+  a21=arg[3]? arg[3][26] : 0;
+  a20=(a20*a21);
+  a12=(a12+a20);
+  a12=tanh(a12);
+  a11=(a11*a12);
+  a13=(a13+a11);
+  a09=(a09-a13);
+  a11=arg[3]? arg[3][17] : 0;
+  a12=arg[1]? arg[1][9] : 0;
+  a20=(a07*a12);
+  a22=(a19-a20);
+  a23=cos(a06);
+  a24=arg[1]? arg[1][10] : 0;
+  a25=(a23*a24);
+  a22=(a22-a25);
+  a26=arg[3]? arg[3][15] : 0;
+  a27=arg[1]? arg[1][7] : 0;
+  a14=(a14-a27);
+  a26=(a26*a14);
+  a22=(a22+a26);
+  a22=tanh(a22);
+  a11=(a11*a22);
+  a09=(a09-a11);
+  a11=(a04*a09);
+  a22=arg[3]? arg[3][7] : 0;
+  a22=(a10*a22);
+  a26=arg[3]? arg[3][6] : 0;
+  a26=(a10*a26);
+  a14=(a22+a26);
+  a22=(a22-a26);
+  a26=arg[1]? arg[1][15] : 0;
+  a27=arg[1]? arg[1][0] : 0;
+  a28=arg[3]? arg[3][23] : 0;
+  a29=(a27*a28);
+  a26=(a26+a29);
+  a29=arg[1]? arg[1][17] : 0;
+  a30=(a18*a29);
+  a31=arg[3]? arg[3][25] : 0;
+  a30=(a30*a31);
+  a26=(a26+a30);
+  a26=tanh(a26);
+  a22=(a22*a26);
+  a14=(a14+a22);
+  a22=arg[3]? arg[3][16] : 0;
+  a26=(a07*a24);
+  a30=(a26+a29);
+  a32=(a23*a12);
+  a30=(a30-a32);
+  a33=arg[3]? arg[3][14] : 0;
+  a34=arg[1]? arg[1][6] : 0;
+  a27=(a27-a34);
+  a33=(a33*a27);
+  a30=(a30+a33);
+  a30=tanh(a30);
+  a22=(a22*a30);
+  a22=(a14+a22);
+  a30=(a23*a08);
+  a22=(a22-a30);
+  a30=(a01*a22);
+  a11=(a11-a30);
+  a30=arg[3]? arg[3][37] : 0;
+  a33=arg[3]? arg[3][34] : 0;
+  a30=(a30+a33);
+  a33=(a01*a30);
+  a33=(a11+a33);
+  a27=arg[3]? arg[3][38] : 0;
+  a34=arg[3]? arg[3][35] : 0;
+  a27=(a27+a34);
+  a34=(a04*a27);
+  a33=(a33+a34);
+  a34=(a03*a16);
+  a35=arg[3]? arg[3][32] : 0;
+  a36=(a04*a35);
+  a37=arg[3]? arg[3][33] : 0;
+  a38=(a01*a37);
+  a36=(a36-a38);
+  a38=(a36+a05);
+  a39=(a34*a38);
+  a33=(a33+a39);
+  a17=(a03*a17);
+  a05=(a17*a05);
+  a33=(a33+a05);
+  a36=(a36*a34);
+  a33=(a33-a36);
+  a35=(a01*a35);
+  a37=(a04*a37);
+  a35=(a35+a37);
+  a37=(a35-a02);
+  a36=arg[3]? arg[3][4] : 0;
+  a05=(a37*a36);
+  a33=(a33+a05);
+  a33=(a33/a18);
+  if (res[0]!=0) res[0][3]=a33;
+  a27=(a01*a27);
+  a30=(a04*a30);
+  a27=(a27-a30);
+  a34=(a34*a37);
+  a27=(a27+a34);
+  a38=(a38*a36);
+  a27=(a27-a38);
+  a17=(a17*a02);
+  a27=(a27-a17);
+  a35=(a35*a03);
+  a35=(a35*a16);
+  a27=(a27-a35);
+  a27=(a27/a18);
+  if (res[0]!=0) res[0][4]=a27;
+  a27=arg[3]? arg[3][39] : 0;
+  a35=arg[3]? arg[3][36] : 0;
+  a27=(a27+a35);
+  a35=arg[3]? arg[3][13] : 0;
+  a16=arg[3]? arg[3][19] : 0;
+  a35=(a35*a16);
+  a16=arg[1]? arg[1][20] : 0;
+  a17=1.;
+  a02=(a23*a22);
+  a38=casadi_sq(a23);
+  a38=(a38*a08);
+  a34=casadi_sq(a07);
+  a34=(a34*a08);
+  a37=(a38+a34);
+  a30=(a07*a09);
+  a37=(a37-a30);
+  a33=(a02+a37);
+  a05=(a23*a22);
+  a39=(a30-a05);
+  a40=(a33/a39);
+  a23=(a23*a09);
+  a09=(a07*a22);
+  a09=(a23+a09);
+  a41=casadi_sq(a39);
+  a42=(a09/a41);
+  a07=(a07*a22);
+  a22=(a07+a23);
+  a43=(a42*a22);
+  a40=(a40-a43);
+  a43=casadi_sq(a09);
+  a44=(a43/a41);
+  a44=(a17+a44);
+  a45=(a40/a44);
+  a17=(a17+a45);
+  a45=arg[1]? arg[1][11] : 0;
+  a46=(a17*a45);
+  a47=arg[1]? arg[1][13] : 0;
+  a48=(a47/a44);
+  a49=(a42*a48);
+  a46=(a46-a49);
+  a49=(a16-a46);
+  a50=arg[3]? arg[3][18] : 0;
+  a06=(a00-a06);
+  a51=(a09/a39);
+  a51=atan(a51);
+  a06=(a06-a51);
+  a50=(a50*a06);
+  a49=(a49+a50);
+  a35=(a35*a49);
+  a49=arg[3]? arg[3][11] : 0;
+  a49=(a10*a49);
+  a50=arg[3]? arg[3][10] : 0;
+  a10=(a10*a50);
+  a50=(a49+a10);
+  a49=(a49-a10);
+  a10=arg[1]? arg[1][19] : 0;
+  a06=arg[3]? arg[3][27] : 0;
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a00=arg[3]? arg[3][3] : 0;
+  a51=arg[3]? arg[3][2] : 0;
+  a00=(a00+a51);
+  a51=(a00*a16);
+  a52=arg[3]? arg[3][28] : 0;
+  a51=(a51*a52);
+  a10=(a10+a51);
+  a10=tanh(a10);
+  a49=(a49*a10);
+  a50=(a50+a49);
+  a49=(a35+a50);
+  a10=arg[3]? arg[3][42] : 0;
+  a51=arg[3]? arg[3][5] : 0;
+  a53=(a45*a51);
+  a10=(a10-a53);
+  a53=(a17*a10);
+  a49=(a49-a53);
+  a53=(a46*a51);
+  a49=(a49-a53);
+  a53=casadi_sq(a44);
+  a54=(a47/a53);
+  a55=(-a54);
+  a55=(2.*a55);
+  a56=casadi_sq(a39);
+  a56=casadi_sq(a56);
+  a56=(a39*a56);
+  a55=(a55/a56);
+  a56=casadi_sq(a09);
+  a56=(a09*a56);
+  a55=(a55*a56);
+  a56=-2.;
+  a57=casadi_sq(a39);
+  a57=(a39*a57);
+  a58=(a56/a57);
+  a59=(a09*a48);
+  a60=(a58*a59);
+  a33=(a33/a41);
+  a61=(a09*a22);
+  a62=(a58*a61);
+  a62=(a33+a62);
+  a62=(a62/a44);
+  a58=(a43*a58);
+  a40=(a40/a53);
+  a58=(a58*a40);
+  a62=(a62+a58);
+  a62=(a45*a62);
+  a60=(a60+a62);
+  a55=(a55-a60);
+  a60=(a00*a55);
+  a60=(a60*a47);
+  a49=(a49-a60);
+  a22=(-a22);
+  a22=(2.*a22);
+  a22=(a22*a33);
+  a37=(a37+a05);
+  a37=(a42*a37);
+  a23=(a56*a23);
+  a07=(-a07);
+  a07=(2.*a07);
+  a23=(a23+a07);
+  a23=(a23/a57);
+  a61=(a61*a23);
+  a37=(a37+a61);
+  a39=(a09/a39);
+  a37=(a37+a39);
+  a22=(a22-a37);
+  a22=(a22/a44);
+  a56=(a56*a30);
+  a02=(2.*a02);
+  a56=(a56+a02);
+  a38=(2.*a38);
+  a56=(a56+a38);
+  a34=(2.*a34);
+  a56=(a56+a34);
+  a56=(a42*a56);
+  a43=(a43*a23);
+  a56=(a56+a43);
+  a40=(a40*a56);
+  a22=(a22-a40);
+  a22=(a45*a22);
+  a48=(a48*a33);
+  a59=(a59*a23);
+  a48=(a48+a59);
+  a22=(a22-a48);
+  a54=(a42*a54);
+  a54=(a54*a56);
+  a22=(a22+a54);
+  a54=(a00*a22);
+  a54=(a54*a45);
+  a49=(a49-a54);
+  a41=(a00/a41);
+  a41=(a41*a09);
+  a41=(a41/a44);
+  a09=arg[1]? arg[1][14] : 0;
+  a41=(a41*a09);
+  a49=(a49+a41);
+  a27=(a27-a49);
+  a03=(a03*a51);
+  a27=(a27-a03);
+  a27=(a27/a00);
+  if (res[0]!=0) res[0][5]=a27;
+  a32=(a32-a26);
+  if (res[0]!=0) res[0][6]=a32;
+  a20=(a20+a25);
+  if (res[0]!=0) res[0][7]=a20;
+  if (res[0]!=0) res[0][8]=a45;
+  a20=(a18*a45);
+  a25=(a20*a24);
+  a25=(a08+a25);
+  a32=(a12*a36);
+  a25=(a25-a32);
+  a25=(a25/a18);
+  if (res[0]!=0) res[0][9]=a25;
+  a20=(a20*a12);
+  a24=(a24*a36);
+  a20=(a20+a24);
+  a20=(a20/a18);
+  a20=(-a20);
+  if (res[0]!=0) res[0][10]=a20;
+  a20=(a10/a00);
+  if (res[0]!=0) res[0][11]=a20;
+  if (res[0]!=0) res[0][12]=a47;
+  if (res[0]!=0) res[0][13]=a09;
+  a20=arg[3]? arg[3][41] : 0;
+  a24=casadi_sq(a20);
+  a24=(a20*a24);
+  a12=arg[3]? arg[3][40] : 0;
+  a12=(a12-a08);
+  a24=(a24*a12);
+  a12=-3.;
+  a08=(a12*a09);
+  a08=(a08*a20);
+  a24=(a24+a08);
+  a12=(a12*a47);
+  a20=casadi_sq(a20);
+  a12=(a12*a20);
+  a24=(a24+a12);
+  if (res[0]!=0) res[0][14]=a24;
+  a24=(a14*a31);
+  a28=(a29*a28);
+  a24=(a24+a28);
+  a01=(a01*a11);
+  a29=(a29*a36);
+  a28=(a01-a29);
+  a31=(a31*a28);
+  a24=(a24+a31);
+  a24=(-a24);
+  if (res[0]!=0) res[0][15]=a24;
+  a24=(a13*a21);
+  a15=(a19*a15);
+  a24=(a24+a15);
+  a04=(a04*a11);
+  a19=(a19*a36);
+  a36=(a04-a19);
+  a21=(a21*a36);
+  a24=(a24+a21);
+  a24=(-a24);
+  if (res[0]!=0) res[0][16]=a24;
+  a14=(a14-a29);
+  a14=(a14+a01);
+  a14=(a14/a18);
+  if (res[0]!=0) res[0][17]=a14;
+  a13=(a13-a19);
+  a13=(a13+a04);
+  a13=(a13/a18);
+  if (res[0]!=0) res[0][18]=a13;
+  a13=(a16*a51);
+  a49=(a49+a13);
+  a49=(a52*a49);
+  a50=(a50*a52);
+  a16=(a16*a06);
+  a50=(a50+a16);
+  a49=(a49-a50);
+  if (res[0]!=0) res[0][19]=a49;
+  a17=(a17*a10);
+  a35=(a35+a13);
+  a17=(a17-a35);
+  a46=(a46*a51);
+  a17=(a17+a46);
+  a55=(a00*a55);
+  a55=(a55*a47);
+  a17=(a17+a55);
+  a22=(a00*a22);
+  a22=(a22*a45);
+  a17=(a17+a22);
+  a42=(a00*a42);
+  a42=(a42/a44);
+  a42=(a42*a09);
+  a17=(a17-a42);
+  a17=(a17/a00);
+  if (res[0]!=0) res[0][20]=a17;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f15(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_of_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_of_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_of_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void ode_full_of_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int ode_full_of_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int ode_full_of_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real ode_full_of_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ode_full_of_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "z";
+    case 3: return "p";
+    case 4: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ode_full_of_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "ode";
+    case 1: return "alg";
+    case 2: return "quad";
+    case 3: return "zero";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ode_full_of_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s21;
+    case 2: return casadi_s8;
+    case 3: return casadi_s17;
+    case 4: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ode_full_of_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s21;
+    case 1: return casadi_s8;
+    case 2: return casadi_s8;
+    case 3: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ode_full_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* jac_ode_full_of:(t,x[21],z[0],p[43],u[0],out_ode[21x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[21x1,0nz],jac_ode_x[21x21,153nz],jac_ode_z[21x0],jac_ode_p[21x43,175nz],jac_ode_u[21x0],jac_alg_t[0],jac_alg_x[0x21],jac_alg_z[],jac_alg_p[0x43],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x21],jac_quad_z[],jac_quad_p[0x43],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x21],jac_zero_z[],jac_zero_p[0x43],jac_zero_u[]) */
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
+  casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
+  casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
+  casadi_real a036, a037, a038, a039, a040, a041, a042, a043, a044, a045, a046, a047;
+  casadi_real a048, a049, a050, a051, a052, a053, a054, a055, a056, a057, a058, a059;
+  casadi_real a060, a061, a062, a063, a064, a065, a066, a067, a068, a069, a070, a071;
+  casadi_real a072, a073, a074, a075, a076, a077, a078, a079, a080, a081, a082, a083;
+  casadi_real a084, a085, a086, a087, a088, a089, a090, a091, a092, a093, a094, a095;
+  casadi_real a096, a097, a098, a099, a100, a101, a102, a103, a104, a105, a106, a107;
+  casadi_real a108, a109, a110, a111, a112, a113, a114, a115, a116, a117, a118, a119;
+  casadi_real a120, a121, a122, a123, a124, a125, a126, a127, a128, a129, a130, a131;
+  casadi_real a132, a133, a134, a135, a136, a137, a138, a139, a140, a141, a142, a143;
+  casadi_real a144, a145, a146, a147, a148, a149, a150, a151, a152, a153, a154, a155;
+  casadi_real a156, a157, a158, a159, a160, a161, a162, a163, a164, a165, a166, a167;
+  casadi_real a168, a169, a170, a171, a172, a173, a174, a175, a176, a177, a178, a179;
+  casadi_real a180, a181, a182, a183, a184, a185, a186, a187, a188, a189, a190, a191;
+  casadi_real a192, a193, a194, a195, a196, a197, a198, a199, a200, a201, a202, a203;
+  casadi_real a204, a205, a206, a207, a208, a209, a210, a211, a212;
+  a000=arg[3]? arg[3][14] : 0;
+  a001=1.;
+  a002=arg[1]? arg[1][8] : 0;
+  a003=sin(a002);
+  a004=arg[1]? arg[1][10] : 0;
+  a005=(a003*a004);
+  a006=arg[1]? arg[1][17] : 0;
+  a005=(a005+a006);
+  a007=cos(a002);
+  a008=arg[1]? arg[1][9] : 0;
+  a009=(a007*a008);
+  a005=(a005-a009);
+  a009=arg[1]? arg[1][0] : 0;
+  a010=arg[1]? arg[1][6] : 0;
+  a010=(a009-a010);
+  a011=(a000*a010);
+  a005=(a005+a011);
+  a005=tanh(a005);
+  a011=casadi_sq(a005);
+  a011=(a001-a011);
+  a012=arg[3]? arg[3][16] : 0;
+  a013=arg[1]? arg[1][2] : 0;
+  a014=cos(a013);
+  a015=arg[3]? arg[3][1] : 0;
+  a016=arg[3]? arg[3][0] : 0;
+  a017=(a015+a016);
+  a018=(a014/a017);
+  a019=(a012*a018);
+  a019=(a011*a019);
+  a020=(a000*a019);
+  a021=arg[3]? arg[3][23] : 0;
+  a022=arg[1]? arg[1][15] : 0;
+  a023=(a009*a021);
+  a022=(a022+a023);
+  a023=(a017*a006);
+  a024=arg[3]? arg[3][25] : 0;
+  a025=(a023*a024);
+  a022=(a022+a025);
+  a022=tanh(a022);
+  a025=casadi_sq(a022);
+  a025=(a001-a025);
+  a026=5.0000000000000000e-01;
+  a027=arg[3]? arg[3][7] : 0;
+  a027=(a026*a027);
+  a028=arg[3]? arg[3][6] : 0;
+  a028=(a026*a028);
+  a029=(a027-a028);
+  a030=(a029*a018);
+  a030=(a025*a030);
+  a031=(a021*a030);
+  a031=(a020+a031);
+  a031=(-a031);
+  if (res[1]!=0) res[1][0]=a031;
+  a031=arg[1]? arg[1][12] : 0;
+  a032=(a003*a031);
+  a033=arg[3]? arg[3][9] : 0;
+  a033=(a026*a033);
+  a034=arg[3]? arg[3][8] : 0;
+  a034=(a026*a034);
+  a035=(a033+a034);
+  a033=(a033-a034);
+  a034=arg[1]? arg[1][16] : 0;
+  a036=arg[1]? arg[1][1] : 0;
+  a037=arg[3]? arg[3][24] : 0;
+  a038=(a036*a037);
+  a034=(a034+a038);
+  a038=arg[1]? arg[1][18] : 0;
+  a039=(a017*a038);
+  a040=arg[3]? arg[3][26] : 0;
+  a041=(a039*a040);
+  a034=(a034+a041);
+  a034=tanh(a034);
+  a041=(a033*a034);
+  a035=(a035+a041);
+  a032=(a032-a035);
+  a041=arg[3]? arg[3][17] : 0;
+  a042=(a003*a008);
+  a042=(a038-a042);
+  a043=(a007*a004);
+  a042=(a042-a043);
+  a043=arg[3]? arg[3][15] : 0;
+  a044=arg[1]? arg[1][7] : 0;
+  a044=(a036-a044);
+  a045=(a043*a044);
+  a042=(a042+a045);
+  a042=tanh(a042);
+  a045=(a041*a042);
+  a032=(a032-a045);
+  a045=(a007*a032);
+  a027=(a027+a028);
+  a028=(a029*a022);
+  a027=(a027+a028);
+  a028=(a012*a005);
+  a028=(a027+a028);
+  a046=(a007*a031);
+  a028=(a028-a046);
+  a046=(a003*a028);
+  a046=(a045+a046);
+  a047=casadi_sq(a046);
+  a048=arg[1]? arg[1][13] : 0;
+  a049=casadi_sq(a046);
+  a050=(a003*a032);
+  a051=(a007*a028);
+  a052=(a050-a051);
+  a053=casadi_sq(a052);
+  a054=(a049/a053);
+  a055=(a001+a054);
+  a056=casadi_sq(a055);
+  a057=(a048/a056);
+  a058=(-a057);
+  a058=(2.*a058);
+  a059=casadi_sq(a052);
+  a060=casadi_sq(a059);
+  a061=(a052*a060);
+  a058=(a058/a061);
+  a062=(a058*a048);
+  a063=(a047*a062);
+  a064=arg[3]? arg[3][3] : 0;
+  a065=arg[3]? arg[3][2] : 0;
+  a064=(a064+a065);
+  a065=(a064/a053);
+  a066=arg[1]? arg[1][14] : 0;
+  a067=(a066/a064);
+  a068=(a067/a055);
+  a069=(a065*a068);
+  a070=arg[1]? arg[1][11] : 0;
+  a071=casadi_sq(a070);
+  a072=(a071/a055);
+  a073=(a072/a052);
+  a069=(a069+a073);
+  a073=(a003*a028);
+  a074=(a073+a045);
+  a075=-2.;
+  a045=(a075*a045);
+  a073=(-a073);
+  a073=(2.*a073);
+  a045=(a045+a073);
+  a073=casadi_sq(a052);
+  a076=(a052*a073);
+  a045=(a045/a076);
+  a077=(a045*a072);
+  a078=(a075/a076);
+  a079=(a070*a048);
+  a080=(a079/a055);
+  a081=(a078*a080);
+  a077=(a077+a081);
+  a081=(a074*a077);
+  a069=(a069+a081);
+  a081=(a048/a055);
+  a082=(a045*a070);
+  a083=(a078*a048);
+  a082=(a082+a083);
+  a083=(a081*a082);
+  a069=(a069+a083);
+  a063=(a063-a069);
+  a069=(2.*a046);
+  a062=(a046*a062);
+  a062=(a069*a062);
+  a063=(a063+a062);
+  a062=arg[3]? arg[3][18] : 0;
+  a083=arg[3]? arg[3][13] : 0;
+  a084=arg[3]? arg[3][19] : 0;
+  a085=(a083*a084);
+  a086=(a085/a064);
+  a087=(a062*a086);
+  a088=(a046/a052);
+  a089=casadi_sq(a088);
+  a089=(a001+a089);
+  a090=(a087/a089);
+  a091=(a090/a052);
+  a063=(a063+a091);
+  a091=(2.*a046);
+  a092=(a046/a053);
+  a093=(a092*a057);
+  a094=(a093*a070);
+  a095=(a007*a028);
+  a096=casadi_sq(a007);
+  a097=(a096*a031);
+  a098=casadi_sq(a003);
+  a099=(a098*a031);
+  a100=(a097+a099);
+  a100=(a100-a050);
+  a101=(a095+a100);
+  a102=(a101/a052);
+  a103=(a092*a074);
+  a103=(a102-a103);
+  a104=(a103/a056);
+  a105=(a104*a071);
+  a094=(a094-a105);
+  a105=(a045*a094);
+  a106=(a104*a079);
+  a107=(a078*a106);
+  a105=(a105-a107);
+  a107=(a065*a046);
+  a107=(a107/a055);
+  a108=(a107/a055);
+  a067=(a108*a067);
+  a109=(-a074);
+  a109=(2.*a109);
+  a101=(a101/a053);
+  a110=(a109*a101);
+  a100=(a100+a051);
+  a051=(a092*a100);
+  a111=(a046*a074);
+  a112=(a111*a045);
+  a051=(a051+a112);
+  a112=(a046/a052);
+  a051=(a051+a112);
+  a110=(a110-a051);
+  a110=(a110/a055);
+  a051=(a110/a055);
+  a113=(a051*a071);
+  a067=(a067-a113);
+  a113=(a078*a111);
+  a113=(a101+a113);
+  a113=(a113/a055);
+  a114=(a113/a055);
+  a115=(a114*a079);
+  a067=(a067+a115);
+  a115=(2.*a055);
+  a116=(a104/a056);
+  a050=(a075*a050);
+  a095=(2.*a095);
+  a050=(a050+a095);
+  a097=(2.*a097);
+  a050=(a050+a097);
+  a099=(2.*a099);
+  a050=(a050+a099);
+  a099=(a092*a050);
+  a097=(a049*a045);
+  a099=(a099+a097);
+  a071=(a099*a071);
+  a097=(a049*a078);
+  a079=(a097*a079);
+  a071=(a071+a079);
+  a079=(a116*a071);
+  a095=(a057/a056);
+  a117=(a099*a070);
+  a118=(a092*a117);
+  a119=(a046*a047);
+  a120=(a119*a048);
+  a121=(a120/a061);
+  a121=(2.*a121);
+  a118=(a118-a121);
+  a121=(a095*a118);
+  a079=(a079-a121);
+  a079=(a115*a079);
+  a067=(a067+a079);
+  a079=(a081/a055);
+  a121=(a101*a070);
+  a082=(a046*a082);
+  a121=(a121+a082);
+  a082=arg[3]? arg[3][5] : 0;
+  a122=(a082/a064);
+  a122=(a122+a086);
+  a123=(a092*a122);
+  a121=(a121+a123);
+  a123=(a079*a121);
+  a067=(a067+a123);
+  a103=(a103/a055);
+  a123=(a103/a055);
+  a124=arg[3]? arg[3][42] : 0;
+  a125=(a070*a082);
+  a124=(a124-a125);
+  a125=(a124/a064);
+  a126=(a070*a122);
+  a125=(a125+a126);
+  a126=(a123*a125);
+  a067=(a067-a126);
+  a126=(a067/a053);
+  a105=(a105+a126);
+  a105=(a091*a105);
+  a063=(a063+a105);
+  a117=(a057*a117);
+  a105=(a050*a094);
+  a117=(a117+a105);
+  a105=(a100*a072);
+  a117=(a117-a105);
+  a105=(a081*a122);
+  a117=(a117-a105);
+  a125=(a125/a055);
+  a071=(a071/a056);
+  a125=(a125-a071);
+  a071=(a074*a125);
+  a117=(a117-a071);
+  a071=(a117/a053);
+  a063=(a063+a071);
+  a071=(a003*a063);
+  a105=(a049*a094);
+  a126=(a046*a081);
+  a127=(a126*a070);
+  a105=(a105-a127);
+  a127=(a111*a072);
+  a105=(a105-a127);
+  a127=(a105/a076);
+  a128=(2.*a127);
+  a129=(a101*a072);
+  a129=(2.*a129);
+  a077=(a046*a077);
+  a129=(a129+a077);
+  a077=(a092*a125);
+  a129=(a129+a077);
+  a128=(a128+a129);
+  a077=(a003*a128);
+  a071=(a071-a077);
+  a077=(a092*a072);
+  a112=(a112/a052);
+  a130=(a112*a072);
+  a131=(a078/a076);
+  a106=(a049*a106);
+  a132=(a111*a080);
+  a106=(a106+a132);
+  a132=(a126*a048);
+  a106=(a106+a132);
+  a106=(a131*a106);
+  a132=(a045/a076);
+  a105=(a132*a105);
+  a106=(a106-a105);
+  a105=(a073*a106);
+  a130=(a130+a105);
+  a105=(2.*a052);
+  a106=(a052*a106);
+  a106=(a105*a106);
+  a130=(a130+a106);
+  a106=(a058/a061);
+  a120=(a106*a120);
+  a133=(a060*a120);
+  a130=(a130-a133);
+  a133=(2.*a052);
+  a059=(2.*a059);
+  a120=(a052*a120);
+  a120=(a059*a120);
+  a120=(a133*a120);
+  a130=(a130-a120);
+  a120=(a088/a052);
+  a090=(a120*a090);
+  a130=(a130-a090);
+  a090=(2.*a052);
+  a134=(a065/a053);
+  a068=(a046*a068);
+  a135=(a134*a068);
+  a136=(a101/a053);
+  a072=(a109*a072);
+  a137=(a081*a070);
+  a072=(a072-a137);
+  a072=(a072-a080);
+  a080=(a136*a072);
+  a135=(a135-a080);
+  a054=(a054/a053);
+  a067=(a054*a067);
+  a135=(a135-a067);
+  a067=(a092/a053);
+  a117=(a067*a117);
+  a135=(a135-a117);
+  a135=(a090*a135);
+  a130=(a130+a135);
+  a102=(a102/a052);
+  a135=(a102*a125);
+  a130=(a130-a135);
+  a135=(a077+a130);
+  a117=(a007*a135);
+  a071=(a071-a117);
+  a094=(a092*a094);
+  a117=(2.*a094);
+  a072=(a072/a053);
+  a125=(a125/a052);
+  a072=(a072+a125);
+  a117=(a117+a072);
+  a125=(a007*a117);
+  a071=(a071+a125);
+  a125=(a012*a071);
+  a125=(a011*a125);
+  a080=(a000*a125);
+  a137=(a029*a071);
+  a137=(a025*a137);
+  a138=(a021*a137);
+  a138=(a080+a138);
+  if (res[1]!=0) res[1][1]=a138;
+  a138=(a014*a024);
+  a139=(a014*a138);
+  a140=(a012*a139);
+  a140=(a011*a140);
+  a141=(a000*a140);
+  a142=(a139-a024);
+  a143=(a029*a142);
+  a143=(a025*a143);
+  a144=(a021*a143);
+  a144=(a141+a144);
+  if (res[1]!=0) res[1][2]=a144;
+  a144=sin(a013);
+  a145=(a144*a040);
+  a146=(a014*a145);
+  a147=(a012*a146);
+  a147=(a011*a147);
+  a148=(a000*a147);
+  a149=(a029*a146);
+  a149=(a025*a149);
+  a150=(a021*a149);
+  a150=(a148+a150);
+  if (res[1]!=0) res[1][3]=a150;
+  a150=(1./a017);
+  a151=(a014/a017);
+  a152=(a014*a151);
+  a150=(a150-a152);
+  a153=(a029*a150);
+  a153=(a025*a153);
+  a154=(a021*a153);
+  a155=(a012*a152);
+  a155=(a011*a155);
+  a156=(a000*a155);
+  a154=(a154-a156);
+  if (res[1]!=0) res[1][4]=a154;
+  a154=(a144/a017);
+  a157=(a014*a154);
+  a158=(a012*a157);
+  a158=(a011*a158);
+  a159=(a000*a158);
+  a160=(a029*a157);
+  a160=(a025*a160);
+  a161=(a021*a160);
+  a161=(a159+a161);
+  a161=(-a161);
+  if (res[1]!=0) res[1][5]=a161;
+  a161=arg[3]? arg[3][28] : 0;
+  a162=(a070*a161);
+  a163=(a064*a162);
+  a164=(a070*a163);
+  a165=(a164/a055);
+  a166=(a045*a165);
+  a167=(a048*a161);
+  a168=(a064*a167);
+  a169=(a070*a168);
+  a170=(a169/a055);
+  a171=(a078*a170);
+  a166=(a166+a171);
+  a171=(a046*a166);
+  a172=(a101*a165);
+  a172=(-a172);
+  a172=(2.*a172);
+  a171=(a171-a172);
+  a172=(a099*a164);
+  a173=(a097*a169);
+  a172=(a172+a173);
+  a173=(a172/a056);
+  a174=(a124*a161);
+  a175=(a082*a161);
+  a176=(a085*a161);
+  a175=(a175+a176);
+  a177=(a070*a175);
+  a174=(a174+a177);
+  a177=(a174/a055);
+  a173=(a173-a177);
+  a177=(a092*a173);
+  a171=(a171-a177);
+  a177=(a126*a163);
+  a178=(a104*a164);
+  a179=(a093*a163);
+  a178=(a178-a179);
+  a179=(a049*a178);
+  a177=(a177+a179);
+  a179=(a111*a165);
+  a177=(a177+a179);
+  a179=(a177/a076);
+  a180=(2.*a179);
+  a180=(a171-a180);
+  a181=(a003*a180);
+  a182=(a066*a161);
+  a183=(a182/a055);
+  a065=(a065*a183);
+  a184=(a165/a052);
+  a065=(a065+a184);
+  a166=(a074*a166);
+  a065=(a065+a166);
+  a166=(a045*a163);
+  a184=(a078*a168);
+  a166=(a166+a184);
+  a184=(a081*a166);
+  a065=(a065+a184);
+  a184=(a058*a168);
+  a185=(a047*a184);
+  a065=(a065-a185);
+  a184=(a046*a184);
+  a184=(a069*a184);
+  a065=(a065-a184);
+  a184=(a062*a176);
+  a185=(a184/a089);
+  a186=(a185/a052);
+  a065=(a065-a186);
+  a186=(a045*a178);
+  a187=(a104*a169);
+  a188=(a078*a187);
+  a186=(a186+a188);
+  a164=(a051*a164);
+  a108=(a108*a182);
+  a164=(a164-a108);
+  a169=(a114*a169);
+  a164=(a164-a169);
+  a169=(a099*a163);
+  a108=(a092*a169);
+  a182=(a119*a168);
+  a188=(a182/a061);
+  a188=(-a188);
+  a188=(2.*a188);
+  a108=(a108+a188);
+  a188=(a095*a108);
+  a172=(a116*a172);
+  a188=(a188-a172);
+  a188=(a115*a188);
+  a164=(a164+a188);
+  a188=(a101*a163);
+  a166=(a046*a166);
+  a188=(a188+a166);
+  a166=(a092*a175);
+  a188=(a188+a166);
+  a166=(a079*a188);
+  a164=(a164-a166);
+  a174=(a123*a174);
+  a164=(a164+a174);
+  a174=(a164/a053);
+  a186=(a186+a174);
+  a186=(a091*a186);
+  a065=(a065+a186);
+  a186=(a050*a178);
+  a169=(a057*a169);
+  a186=(a186-a169);
+  a169=(a100*a165);
+  a186=(a186+a169);
+  a169=(a081*a175);
+  a186=(a186+a169);
+  a169=(a074*a173);
+  a186=(a186-a169);
+  a169=(a186/a053);
+  a065=(a065+a169);
+  a169=(a003*a065);
+  a181=(a181+a169);
+  a169=(a092*a165);
+  a182=(a106*a182);
+  a174=(a060*a182);
+  a166=(a112*a165);
+  a177=(a132*a177);
+  a187=(a049*a187);
+  a172=(a111*a170);
+  a187=(a187+a172);
+  a172=(a126*a168);
+  a187=(a187+a172);
+  a187=(a131*a187);
+  a177=(a177+a187);
+  a187=(a073*a177);
+  a166=(a166+a187);
+  a177=(a052*a177);
+  a177=(a105*a177);
+  a166=(a166+a177);
+  a174=(a174-a166);
+  a182=(a052*a182);
+  a182=(a059*a182);
+  a182=(a133*a182);
+  a174=(a174+a182);
+  a185=(a120*a185);
+  a174=(a174+a185);
+  a183=(a046*a183);
+  a134=(a134*a183);
+  a185=(a081*a163);
+  a165=(a109*a165);
+  a185=(a185-a165);
+  a185=(a185+a170);
+  a170=(a136*a185);
+  a134=(a134+a170);
+  a164=(a054*a164);
+  a134=(a134+a164);
+  a186=(a067*a186);
+  a134=(a134+a186);
+  a134=(a090*a134);
+  a174=(a174-a134);
+  a134=(a102*a173);
+  a174=(a174-a134);
+  a134=(a169-a174);
+  a186=(a007*a134);
+  a181=(a181+a186);
+  a178=(a092*a178);
+  a186=(2.*a178);
+  a185=(a185/a053);
+  a173=(a173/a052);
+  a185=(a185+a173);
+  a186=(a186+a185);
+  a173=(a007*a186);
+  a181=(a181+a173);
+  a173=(a012*a181);
+  a173=(a011*a173);
+  a164=(a000*a173);
+  a170=(a029*a181);
+  a170=(a025*a170);
+  a165=(a021*a170);
+  a165=(a164+a165);
+  if (res[1]!=0) res[1][6]=a165;
+  a165=(a058*a048);
+  a047=(a047*a165);
+  a182=casadi_sq(a070);
+  a166=(a182/a055);
+  a177=(a166/a052);
+  a187=(a045*a166);
+  a172=(a070*a048);
+  a189=(a172/a055);
+  a190=(a078*a189);
+  a187=(a187+a190);
+  a190=(a074*a187);
+  a177=(a177+a190);
+  a190=(a045*a070);
+  a191=(a078*a048);
+  a190=(a190+a191);
+  a191=(a081*a190);
+  a177=(a177+a191);
+  a047=(a047-a177);
+  a165=(a046*a165);
+  a069=(a069*a165);
+  a047=(a047+a069);
+  a069=(a085/a064);
+  a165=(a062*a069);
+  a089=(a165/a089);
+  a177=(a089/a052);
+  a047=(a047+a177);
+  a177=(a093*a070);
+  a191=(a104*a182);
+  a177=(a177-a191);
+  a191=(a045*a177);
+  a192=(a104*a172);
+  a193=(a078*a192);
+  a191=(a191-a193);
+  a193=(a064*a092);
+  a193=(a193/a055);
+  a194=(a193/a055);
+  a195=(a066/a064);
+  a194=(a194*a195);
+  a051=(a051*a182);
+  a194=(a194-a051);
+  a114=(a114*a172);
+  a194=(a194+a114);
+  a182=(a099*a182);
+  a172=(a097*a172);
+  a182=(a182+a172);
+  a116=(a116*a182);
+  a172=(a099*a070);
+  a114=(a092*a172);
+  a051=(a119*a048);
+  a061=(a051/a061);
+  a061=(2.*a061);
+  a114=(a114-a061);
+  a095=(a095*a114);
+  a116=(a116-a095);
+  a115=(a115*a116);
+  a194=(a194+a115);
+  a115=(a101*a070);
+  a190=(a046*a190);
+  a115=(a115+a190);
+  a190=(a082/a064);
+  a190=(a190+a069);
+  a116=(a092*a190);
+  a115=(a115+a116);
+  a079=(a079*a115);
+  a194=(a194+a079);
+  a079=(a124/a064);
+  a116=(a070*a190);
+  a079=(a079+a116);
+  a123=(a123*a079);
+  a194=(a194-a123);
+  a123=(a194/a053);
+  a191=(a191+a123);
+  a091=(a091*a191);
+  a047=(a047+a091);
+  a057=(a057*a172);
+  a195=(a195/a055);
+  a172=(a064*a195);
+  a057=(a057-a172);
+  a050=(a050*a177);
+  a057=(a057+a050);
+  a100=(a100*a166);
+  a057=(a057-a100);
+  a100=(a081*a190);
+  a057=(a057-a100);
+  a079=(a079/a055);
+  a182=(a182/a056);
+  a079=(a079-a182);
+  a074=(a074*a079);
+  a057=(a057-a074);
+  a074=(a057/a053);
+  a047=(a047+a074);
+  a074=(a003*a047);
+  a182=(a049*a177);
+  a100=(a126*a070);
+  a182=(a182-a100);
+  a100=(a111*a166);
+  a182=(a182-a100);
+  a076=(a182/a076);
+  a100=(2.*a076);
+  a050=(a101*a166);
+  a050=(2.*a050);
+  a046=(a046*a187);
+  a050=(a050+a046);
+  a046=(a092*a079);
+  a050=(a050+a046);
+  a100=(a100+a050);
+  a046=(a003*a100);
+  a074=(a074-a046);
+  a046=(a092*a166);
+  a112=(a112*a166);
+  a049=(a049*a192);
+  a111=(a111*a189);
+  a049=(a049+a111);
+  a111=(a126*a048);
+  a049=(a049+a111);
+  a131=(a131*a049);
+  a132=(a132*a182);
+  a131=(a131-a132);
+  a073=(a073*a131);
+  a112=(a112+a073);
+  a131=(a052*a131);
+  a105=(a105*a131);
+  a112=(a112+a105);
+  a106=(a106*a051);
+  a060=(a060*a106);
+  a112=(a112-a060);
+  a106=(a052*a106);
+  a059=(a059*a106);
+  a133=(a133*a059);
+  a112=(a112-a133);
+  a120=(a120*a089);
+  a112=(a112-a120);
+  a109=(a109*a166);
+  a166=(a081*a070);
+  a109=(a109-a166);
+  a109=(a109-a189);
+  a136=(a136*a109);
+  a054=(a054*a194);
+  a136=(a136+a054);
+  a067=(a067*a057);
+  a136=(a136+a067);
+  a090=(a090*a136);
+  a112=(a112-a090);
+  a102=(a102*a079);
+  a112=(a112-a102);
+  a102=(a046+a112);
+  a090=(a007*a102);
+  a074=(a074-a090);
+  a177=(a092*a177);
+  a090=(2.*a177);
+  a109=(a109/a053);
+  a079=(a079/a052);
+  a109=(a109+a079);
+  a090=(a090+a109);
+  a079=(a007*a090);
+  a074=(a074+a079);
+  a012=(a012*a074);
+  a011=(a011*a012);
+  a000=(a000*a011);
+  a029=(a029*a074);
+  a025=(a025*a029);
+  a029=(a021*a025);
+  a029=(a000+a029);
+  if (res[1]!=0) res[1][7]=a029;
+  a029=casadi_sq(a042);
+  a029=(a001-a029);
+  a012=(a144/a017);
+  a079=(a041*a012);
+  a079=(a029*a079);
+  a052=(a043*a079);
+  a136=casadi_sq(a034);
+  a136=(a001-a136);
+  a067=(a033*a012);
+  a067=(a136*a067);
+  a057=(a037*a067);
+  a057=(a052+a057);
+  a057=(-a057);
+  if (res[1]!=0) res[1][8]=a057;
+  a127=(a075*a127);
+  a127=(a127-a129);
+  a127=(a127+a063);
+  a129=(a007*a127);
+  a057=(a075*a094);
+  a057=(a057+a130);
+  a072=(a072-a077);
+  a057=(a057-a072);
+  a077=(a003*a057);
+  a129=(a129+a077);
+  a077=(a041*a129);
+  a077=(a029*a077);
+  a130=(a043*a077);
+  a054=(a033*a129);
+  a054=(a136*a054);
+  a194=(a037*a054);
+  a194=(a130+a194);
+  a194=(-a194);
+  if (res[1]!=0) res[1][9]=a194;
+  a194=(a144*a138);
+  a189=(a041*a194);
+  a189=(a029*a189);
+  a166=(a043*a189);
+  a120=(a033*a194);
+  a120=(a136*a120);
+  a089=(a037*a120);
+  a089=(a166+a089);
+  if (res[1]!=0) res[1][10]=a089;
+  a089=(a144*a145);
+  a133=(a041*a089);
+  a133=(a029*a133);
+  a059=(a043*a133);
+  a106=(a089-a040);
+  a060=(a033*a106);
+  a060=(a136*a060);
+  a051=(a037*a060);
+  a051=(a059+a051);
+  if (res[1]!=0) res[1][11]=a051;
+  a051=(a144*a151);
+  a105=(a041*a051);
+  a105=(a029*a105);
+  a131=(a043*a105);
+  a073=(a033*a051);
+  a073=(a136*a073);
+  a132=(a037*a073);
+  a132=(a131+a132);
+  a132=(-a132);
+  if (res[1]!=0) res[1][12]=a132;
+  a132=(1./a017);
+  a182=(a144*a154);
+  a132=(a132-a182);
+  a049=(a033*a132);
+  a049=(a136*a049);
+  a111=(a037*a049);
+  a192=(a041*a182);
+  a192=(a029*a192);
+  a187=(a043*a192);
+  a111=(a111-a187);
+  if (res[1]!=0) res[1][13]=a111;
+  a179=(a075*a179);
+  a179=(a179+a171);
+  a179=(a179+a065);
+  a171=(a007*a179);
+  a111=(a075*a178);
+  a111=(a111+a174);
+  a169=(a169+a185);
+  a111=(a111-a169);
+  a185=(a003*a111);
+  a171=(a171+a185);
+  a185=(a041*a171);
+  a185=(a029*a185);
+  a174=(a043*a185);
+  a172=(a033*a171);
+  a172=(a136*a172);
+  a091=(a037*a172);
+  a091=(a174+a091);
+  a091=(-a091);
+  if (res[1]!=0) res[1][14]=a091;
+  a076=(a075*a076);
+  a076=(a076-a050);
+  a076=(a076+a047);
+  a050=(a007*a076);
+  a075=(a075*a177);
+  a075=(a075+a112);
+  a109=(a109-a046);
+  a075=(a075-a109);
+  a046=(a003*a075);
+  a050=(a050+a046);
+  a041=(a041*a050);
+  a029=(a029*a041);
+  a043=(a043*a029);
+  a033=(a033*a050);
+  a136=(a136*a033);
+  a033=(a037*a136);
+  a033=(a043+a033);
+  a033=(-a033);
+  if (res[1]!=0) res[1][15]=a033;
+  a033=cos(a013);
+  a041=arg[1]? arg[1][4] : 0;
+  a046=(a033*a041);
+  a112=sin(a013);
+  a091=arg[1]? arg[1][3] : 0;
+  a191=(a112*a091);
+  a046=(a046+a191);
+  a046=(-a046);
+  if (res[1]!=0) res[1][16]=a046;
+  a046=(a033*a091);
+  a191=(a112*a041);
+  a046=(a046-a191);
+  if (res[1]!=0) res[1][17]=a046;
+  a046=arg[3]? arg[3][33] : 0;
+  a191=arg[3]? arg[3][4] : 0;
+  a123=(a191/a017);
+  a116=(a046*a123);
+  a095=arg[3]? arg[3][38] : 0;
+  a061=arg[3]? arg[3][35] : 0;
+  a095=(a095+a061);
+  a061=(a095/a017);
+  a116=(a116+a061);
+  a061=(a032/a017);
+  a116=(a116+a061);
+  a116=(a033*a116);
+  a061=arg[3]? arg[3][32] : 0;
+  a196=(a061*a123);
+  a197=arg[3]? arg[3][37] : 0;
+  a198=arg[3]? arg[3][34] : 0;
+  a197=(a197+a198);
+  a198=(a197/a017);
+  a196=(a196+a198);
+  a198=(a028/a017);
+  a196=(a196-a198);
+  a196=(a112*a196);
+  a116=(a116-a196);
+  if (res[1]!=0) res[1][18]=a116;
+  a116=arg[1]? arg[1][5] : 0;
+  a196=(a116*a015);
+  a198=(a196/a017);
+  a199=(a015/a017);
+  a200=(a116*a199);
+  a200=(a198-a200);
+  a201=(a046*a200);
+  a202=(a197/a017);
+  a201=(a201-a202);
+  a202=(a191/a017);
+  a203=(a061*a202);
+  a201=(a201-a203);
+  a201=(a033*a201);
+  a203=(a095/a017);
+  a204=(a061*a200);
+  a203=(a203+a204);
+  a204=(a046*a202);
+  a203=(a203+a204);
+  a203=(a112*a203);
+  a201=(a201-a203);
+  if (res[1]!=0) res[1][19]=a201;
+  a201=arg[3]? arg[3][27] : 0;
+  a203=arg[1]? arg[1][19] : 0;
+  a204=(a013*a201);
+  a203=(a203+a204);
+  a204=arg[1]? arg[1][20] : 0;
+  a205=(a064*a204);
+  a206=(a205*a161);
+  a203=(a203+a206);
+  a203=tanh(a203);
+  a206=casadi_sq(a203);
+  a206=(a001-a206);
+  a207=arg[3]? arg[3][11] : 0;
+  a207=(a026*a207);
+  a208=arg[3]? arg[3][10] : 0;
+  a208=(a026*a208);
+  a209=(a207-a208);
+  a210=(a209/a064);
+  a206=(a206*a210);
+  a210=(a201*a206);
+  a210=(a210+a087);
+  a210=(-a210);
+  if (res[1]!=0) res[1][20]=a210;
+  a210=(a032*a138);
+  a210=(a033*a210);
+  a138=(a028*a138);
+  a211=(a144*a032);
+  a212=(a014*a028);
+  a211=(a211-a212);
+  a212=(a211*a024);
+  a138=(a138-a212);
+  a138=(a112*a138);
+  a210=(a210+a138);
+  a210=(-a210);
+  if (res[1]!=0) res[1][21]=a210;
+  a210=(a211*a040);
+  a138=(a032*a145);
+  a210=(a210+a138);
+  a210=(a033*a210);
+  a145=(a028*a145);
+  a145=(a112*a145);
+  a210=(a210+a145);
+  a210=(-a210);
+  if (res[1]!=0) res[1][22]=a210;
+  a210=(a032*a151);
+  a210=(a033*a210);
+  a145=(a211/a017);
+  a151=(a028*a151);
+  a145=(a145-a151);
+  a145=(a112*a145);
+  a210=(a210-a145);
+  if (res[1]!=0) res[1][23]=a210;
+  a210=(a211/a017);
+  a145=(a032*a154);
+  a210=(a210+a145);
+  a033=(a033*a210);
+  a154=(a028*a154);
+  a112=(a112*a154);
+  a033=(a033+a112);
+  if (res[1]!=0) res[1][24]=a033;
+  if (res[1]!=0) res[1][25]=a184;
+  a033=(-a165);
+  if (res[1]!=0) res[1][26]=a033;
+  if (res[1]!=0) res[1][27]=a014;
+  if (res[1]!=0) res[1][28]=a144;
+  a033=(-a123);
+  if (res[1]!=0) res[1][29]=a033;
+  a033=(a116*a016);
+  a112=(a033/a017);
+  a112=(a112+a198);
+  a112=(-a112);
+  if (res[1]!=0) res[1][30]=a112;
+  a112=(-a144);
+  if (res[1]!=0) res[1][31]=a112;
+  if (res[1]!=0) res[1][32]=a014;
+  a112=(a033/a017);
+  a198=(a196/a017);
+  a112=(a112+a198);
+  if (res[1]!=0) res[1][33]=a112;
+  a112=(-a202);
+  if (res[1]!=0) res[1][34]=a112;
+  if (res[1]!=0) res[1][35]=a001;
+  a112=(a041/a017);
+  a198=(a016*a112);
+  a154=(a144*a061);
+  a210=(a014*a046);
+  a154=(a154-a210);
+  a210=(a154+a041);
+  a145=(a210/a017);
+  a151=(a154/a017);
+  a145=(a145-a151);
+  a151=(a015*a145);
+  a198=(a198+a151);
+  if (res[1]!=0) res[1][36]=a198;
+  a061=(a014*a061);
+  a046=(a144*a046);
+  a061=(a061+a046);
+  a046=(a061-a091);
+  a198=(a046/a017);
+  a151=(a015*a198);
+  a199=(a061*a199);
+  a138=(a091/a017);
+  a016=(a016*a138);
+  a199=(a199+a016);
+  a151=(a151-a199);
+  if (res[1]!=0) res[1][37]=a151;
+  a151=(a082/a064);
+  a151=(-a151);
+  if (res[1]!=0) res[1][38]=a151;
+  if (res[1]!=0) res[1][39]=a020;
+  a080=(-a080);
+  if (res[1]!=0) res[1][40]=a080;
+  a141=(-a141);
+  if (res[1]!=0) res[1][41]=a141;
+  a148=(-a148);
+  if (res[1]!=0) res[1][42]=a148;
+  if (res[1]!=0) res[1][43]=a156;
+  if (res[1]!=0) res[1][44]=a159;
+  a164=(-a164);
+  if (res[1]!=0) res[1][45]=a164;
+  a000=(-a000);
+  if (res[1]!=0) res[1][46]=a000;
+  if (res[1]!=0) res[1][47]=a052;
+  if (res[1]!=0) res[1][48]=a130;
+  a166=(-a166);
+  if (res[1]!=0) res[1][49]=a166;
+  a059=(-a059);
+  if (res[1]!=0) res[1][50]=a059;
+  if (res[1]!=0) res[1][51]=a131;
+  if (res[1]!=0) res[1][52]=a187;
+  if (res[1]!=0) res[1][53]=a174;
+  if (res[1]!=0) res[1][54]=a043;
+  a043=cos(a002);
+  a174=(a008*a079);
+  a187=(a004*a019);
+  a174=(a174-a187);
+  a187=(a031*a012);
+  a174=(a174+a187);
+  a174=(a043*a174);
+  a187=sin(a002);
+  a131=(a031*a018);
+  a059=(a008*a019);
+  a131=(a131+a059);
+  a059=(a004*a079);
+  a131=(a131+a059);
+  a131=(a187*a131);
+  a174=(a174-a131);
+  if (res[1]!=0) res[1][55]=a174;
+  a127=(a032*a127);
+  a135=(a028*a135);
+  a127=(a127-a135);
+  a135=(2.*a007);
+  a174=(2.*a094);
+  a174=(a174+a072);
+  a131=(a031*a174);
+  a131=(a135*a131);
+  a127=(a127+a131);
+  a117=(a028*a117);
+  a127=(a127+a117);
+  a117=(a031*a071);
+  a127=(a127-a117);
+  a117=(a008*a125);
+  a127=(a127-a117);
+  a117=(a004*a077);
+  a127=(a127+a117);
+  a127=(a187*a127);
+  a087=(a087-a127);
+  a063=(a028*a063);
+  a128=(a028*a128);
+  a063=(a063-a128);
+  a057=(a032*a057);
+  a063=(a063+a057);
+  a057=(2.*a003);
+  a094=(2.*a094);
+  a094=(a094+a072);
+  a072=(a031*a094);
+  a072=(a057*a072);
+  a063=(a063+a072);
+  a072=(a004*a125);
+  a063=(a063+a072);
+  a072=(a008*a077);
+  a063=(a063+a072);
+  a072=(a031*a129);
+  a063=(a063+a072);
+  a063=(a043*a063);
+  a087=(a087+a063);
+  if (res[1]!=0) res[1][56]=a087;
+  a087=(a187*a008);
+  a063=(a043*a004);
+  a087=(a087+a063);
+  a087=(-a087);
+  if (res[1]!=0) res[1][57]=a087;
+  a087=(a043*a008);
+  a063=(a187*a004);
+  a087=(a087-a063);
+  if (res[1]!=0) res[1][58]=a087;
+  a087=(a031*a139);
+  a063=(a008*a140);
+  a087=(a087+a063);
+  a063=(a004*a189);
+  a087=(a087+a063);
+  a087=(a187*a087);
+  a063=(a004*a140);
+  a072=(a008*a189);
+  a063=(a063-a072);
+  a072=(a031*a194);
+  a063=(a063-a072);
+  a063=(a043*a063);
+  a087=(a087+a063);
+  if (res[1]!=0) res[1][59]=a087;
+  a087=(a031*a146);
+  a063=(a008*a147);
+  a087=(a087+a063);
+  a063=(a004*a133);
+  a087=(a087+a063);
+  a087=(a187*a087);
+  a063=(a004*a147);
+  a072=(a008*a133);
+  a063=(a063-a072);
+  a072=(a031*a089);
+  a063=(a063-a072);
+  a063=(a043*a063);
+  a087=(a087+a063);
+  if (res[1]!=0) res[1][60]=a087;
+  a087=(a008*a105);
+  a063=(a004*a155);
+  a087=(a087-a063);
+  a063=(a031*a051);
+  a087=(a087+a063);
+  a087=(a043*a087);
+  a063=(a031*a152);
+  a072=(a008*a155);
+  a063=(a063+a072);
+  a072=(a004*a105);
+  a063=(a063+a072);
+  a063=(a187*a063);
+  a087=(a087-a063);
+  if (res[1]!=0) res[1][61]=a087;
+  a087=(a008*a192);
+  a063=(a004*a158);
+  a087=(a087-a063);
+  a063=(a031*a182);
+  a087=(a087+a063);
+  a087=(a043*a087);
+  a063=(a031*a157);
+  a072=(a008*a158);
+  a063=(a063+a072);
+  a072=(a004*a192);
+  a063=(a063+a072);
+  a063=(a187*a063);
+  a087=(a087-a063);
+  if (res[1]!=0) res[1][62]=a087;
+  a180=(a028*a180);
+  a065=(a028*a065);
+  a180=(a180+a065);
+  a111=(a032*a111);
+  a180=(a180+a111);
+  a111=(2.*a178);
+  a111=(a111+a169);
+  a065=(a031*a111);
+  a065=(a057*a065);
+  a180=(a180+a065);
+  a065=(a004*a173);
+  a180=(a180+a065);
+  a065=(a008*a185);
+  a180=(a180+a065);
+  a065=(a031*a171);
+  a180=(a180+a065);
+  a180=(a043*a180);
+  a179=(a032*a179);
+  a134=(a028*a134);
+  a179=(a179+a134);
+  a178=(2.*a178);
+  a178=(a178+a169);
+  a169=(a031*a178);
+  a169=(a135*a169);
+  a179=(a179+a169);
+  a186=(a028*a186);
+  a179=(a179+a186);
+  a186=(a031*a181);
+  a179=(a179-a186);
+  a186=(a008*a173);
+  a179=(a179-a186);
+  a186=(a004*a185);
+  a179=(a179+a186);
+  a179=(a187*a179);
+  a184=(a184+a179);
+  a180=(a180-a184);
+  if (res[1]!=0) res[1][63]=a180;
+  a076=(a032*a076);
+  a102=(a028*a102);
+  a076=(a076-a102);
+  a102=(2.*a177);
+  a102=(a102+a109);
+  a180=(a031*a102);
+  a135=(a135*a180);
+  a076=(a076+a135);
+  a090=(a028*a090);
+  a076=(a076+a090);
+  a090=(a031*a074);
+  a076=(a076-a090);
+  a090=(a008*a011);
+  a076=(a076-a090);
+  a090=(a004*a029);
+  a076=(a076+a090);
+  a187=(a187*a076);
+  a165=(a165-a187);
+  a047=(a028*a047);
+  a028=(a028*a100);
+  a047=(a047-a028);
+  a032=(a032*a075);
+  a047=(a047+a032);
+  a177=(2.*a177);
+  a177=(a177+a109);
+  a109=(a031*a177);
+  a057=(a057*a109);
+  a047=(a047+a057);
+  a057=(a004*a011);
+  a047=(a047+a057);
+  a057=(a008*a029);
+  a047=(a047+a057);
+  a057=(a031*a050);
+  a047=(a047+a057);
+  a043=(a043*a047);
+  a165=(a165+a043);
+  if (res[1]!=0) res[1][64]=a165;
+  a165=(a007*a019);
+  a043=(a003*a079);
+  a165=(a165+a043);
+  if (res[1]!=0) res[1][65]=a165;
+  a165=(a003*a077);
+  a043=(a007*a125);
+  a165=(a165-a043);
+  if (res[1]!=0) res[1][66]=a165;
+  if (res[1]!=0) res[1][67]=a007;
+  if (res[1]!=0) res[1][68]=a003;
+  a165=(a191/a017);
+  a165=(-a165);
+  if (res[1]!=0) res[1][69]=a165;
+  a165=(-a070);
+  if (res[1]!=0) res[1][70]=a165;
+  a165=(a007*a140);
+  a043=(a003*a189);
+  a165=(a165+a043);
+  a165=(-a165);
+  if (res[1]!=0) res[1][71]=a165;
+  a165=(a007*a147);
+  a043=(a003*a133);
+  a165=(a165+a043);
+  a165=(-a165);
+  if (res[1]!=0) res[1][72]=a165;
+  a165=(a007*a155);
+  a043=(a003*a105);
+  a165=(a165+a043);
+  if (res[1]!=0) res[1][73]=a165;
+  a165=(a007*a158);
+  a043=(a003*a192);
+  a165=(a165+a043);
+  if (res[1]!=0) res[1][74]=a165;
+  a165=(a003*a185);
+  a043=(a007*a173);
+  a165=(a165-a043);
+  if (res[1]!=0) res[1][75]=a165;
+  a165=(a003*a029);
+  a043=(a007*a011);
+  a165=(a165-a043);
+  if (res[1]!=0) res[1][76]=a165;
+  a165=(a007*a079);
+  a043=(a003*a019);
+  a165=(a165-a043);
+  if (res[1]!=0) res[1][77]=a165;
+  a165=(a003*a125);
+  a043=(a007*a077);
+  a165=(a165+a043);
+  if (res[1]!=0) res[1][78]=a165;
+  a165=(-a003);
+  if (res[1]!=0) res[1][79]=a165;
+  if (res[1]!=0) res[1][80]=a007;
+  if (res[1]!=0) res[1][81]=a070;
+  a165=(a191/a017);
+  a165=(-a165);
+  if (res[1]!=0) res[1][82]=a165;
+  a165=(a003*a140);
+  a043=(a007*a189);
+  a165=(a165-a043);
+  if (res[1]!=0) res[1][83]=a165;
+  a165=(a003*a147);
+  a043=(a007*a133);
+  a165=(a165-a043);
+  if (res[1]!=0) res[1][84]=a165;
+  a165=(a007*a105);
+  a043=(a003*a155);
+  a165=(a165-a043);
+  if (res[1]!=0) res[1][85]=a165;
+  a165=(a007*a192);
+  a043=(a003*a158);
+  a165=(a165-a043);
+  if (res[1]!=0) res[1][86]=a165;
+  a165=(a003*a173);
+  a043=(a007*a185);
+  a165=(a165+a043);
+  if (res[1]!=0) res[1][87]=a165;
+  a165=(a003*a011);
+  a043=(a007*a029);
+  a165=(a165+a043);
+  if (res[1]!=0) res[1][88]=a165;
+  a165=(a104*a099);
+  a110=(a110-a165);
+  a165=(a070*a110);
+  a101=(a081*a101);
+  a045=(a126*a045);
+  a101=(a101+a045);
+  a165=(a165-a101);
+  a093=(a093*a099);
+  a165=(a165+a093);
+  a093=(a110*a070);
+  a093=(a165+a093);
+  a097=(a097*a104);
+  a113=(a113+a097);
+  a097=(a113*a048);
+  a093=(a093-a097);
+  a103=(a001+a103);
+  a097=(a103/a064);
+  a104=(a082*a097);
+  a093=(a093-a104);
+  a122=(a103*a122);
+  a093=(a093+a122);
+  if (res[1]!=0) res[1][89]=a093;
+  if (res[1]!=0) res[1][90]=a001;
+  if (res[1]!=0) res[1][91]=a004;
+  a093=(-a008);
+  if (res[1]!=0) res[1][92]=a093;
+  a093=(a082/a064);
+  a093=(-a093);
+  if (res[1]!=0) res[1][93]=a093;
+  a168=(a113*a168);
+  a093=(a064*a165);
+  a122=(a093*a161);
+  a163=(a110*a163);
+  a122=(a122+a163);
+  a168=(a168-a122);
+  a122=(a103*a161);
+  a163=(a082*a122);
+  a168=(a168+a163);
+  a175=(a103*a175);
+  a168=(a168-a175);
+  if (res[1]!=0) res[1][94]=a168;
+  a110=(a110*a070);
+  a110=(a165+a110);
+  a168=(a113*a048);
+  a110=(a110-a168);
+  a168=(a103/a064);
+  a175=(a082*a168);
+  a110=(a110-a175);
+  a190=(a103*a190);
+  a110=(a110+a190);
+  if (res[1]!=0) res[1][95]=a110;
+  a110=(a007*a018);
+  a190=(a003*a012);
+  a110=(a110+a190);
+  if (res[1]!=0) res[1][96]=a110;
+  a094=(a098*a094);
+  a174=(a096*a174);
+  a094=(a094+a174);
+  a174=(a007*a071);
+  a094=(a094-a174);
+  a174=(a003*a129);
+  a094=(a094+a174);
+  if (res[1]!=0) res[1][97]=a094;
+  a094=(1./a017);
+  if (res[1]!=0) res[1][98]=a094;
+  a094=arg[3]? arg[3][41] : 0;
+  a174=casadi_sq(a094);
+  a110=(a094*a174);
+  a190=(-a110);
+  if (res[1]!=0) res[1][99]=a190;
+  a190=(a007*a139);
+  a175=(a003*a194);
+  a190=(a190+a175);
+  a190=(-a190);
+  if (res[1]!=0) res[1][100]=a190;
+  a190=(a007*a146);
+  a175=(a003*a089);
+  a190=(a190+a175);
+  a190=(-a190);
+  if (res[1]!=0) res[1][101]=a190;
+  a190=(a007*a152);
+  a175=(a003*a051);
+  a190=(a190+a175);
+  if (res[1]!=0) res[1][102]=a190;
+  a190=(a007*a157);
+  a175=(a003*a182);
+  a190=(a190+a175);
+  if (res[1]!=0) res[1][103]=a190;
+  a111=(a098*a111);
+  a178=(a096*a178);
+  a111=(a111+a178);
+  a178=(a007*a181);
+  a111=(a111-a178);
+  a178=(a003*a171);
+  a111=(a111+a178);
+  if (res[1]!=0) res[1][104]=a111;
+  a098=(a098*a177);
+  a096=(a096*a102);
+  a098=(a098+a096);
+  a007=(a007*a074);
+  a098=(a098-a007);
+  a003=(a003*a050);
+  a098=(a098+a003);
+  if (res[1]!=0) res[1][105]=a098;
+  a058=(a058*a119);
+  a078=(a078*a126);
+  a113=(a070*a113);
+  a078=(a078+a113);
+  a058=(a058-a078);
+  a118=(a118/a056);
+  a118=(a058+a118);
+  a121=(a121/a055);
+  a118=(a118-a121);
+  if (res[1]!=0) res[1][106]=a118;
+  if (res[1]!=0) res[1][107]=a001;
+  a118=-3.;
+  a121=casadi_sq(a094);
+  a121=(a118*a121);
+  if (res[1]!=0) res[1][108]=a121;
+  a188=(a188/a055);
+  a121=(a064*a058);
+  a078=(a121*a161);
+  a108=(a108/a056);
+  a078=(a078+a108);
+  a188=(a188-a078);
+  if (res[1]!=0) res[1][109]=a188;
+  a114=(a114/a056);
+  a114=(a058+a114);
+  a115=(a115/a055);
+  a114=(a114-a115);
+  if (res[1]!=0) res[1][110]=a114;
+  a114=(a107/a064);
+  a114=(-a114);
+  if (res[1]!=0) res[1][111]=a114;
+  if (res[1]!=0) res[1][112]=a001;
+  a001=(a118*a094);
+  if (res[1]!=0) res[1][113]=a001;
+  a001=(a107*a161);
+  if (res[1]!=0) res[1][114]=a001;
+  a001=(a193/a064);
+  a001=(-a001);
+  if (res[1]!=0) res[1][115]=a001;
+  a001=(-a030);
+  if (res[1]!=0) res[1][116]=a001;
+  if (res[1]!=0) res[1][117]=a137;
+  if (res[1]!=0) res[1][118]=a143;
+  if (res[1]!=0) res[1][119]=a149;
+  if (res[1]!=0) res[1][120]=a153;
+  a001=(-a160);
+  if (res[1]!=0) res[1][121]=a001;
+  if (res[1]!=0) res[1][122]=a170;
+  if (res[1]!=0) res[1][123]=a025;
+  a001=(-a067);
+  if (res[1]!=0) res[1][124]=a001;
+  a001=(-a054);
+  if (res[1]!=0) res[1][125]=a001;
+  if (res[1]!=0) res[1][126]=a120;
+  if (res[1]!=0) res[1][127]=a060;
+  a001=(-a073);
+  if (res[1]!=0) res[1][128]=a001;
+  if (res[1]!=0) res[1][129]=a049;
+  a001=(-a172);
+  if (res[1]!=0) res[1][130]=a001;
+  a001=(-a136);
+  if (res[1]!=0) res[1][131]=a001;
+  a001=(a024*a030);
+  a114=(a017*a001);
+  a114=(a019+a114);
+  a114=(-a114);
+  if (res[1]!=0) res[1][132]=a114;
+  a114=(a024*a137);
+  a115=(a017*a114);
+  a115=(a125+a115);
+  if (res[1]!=0) res[1][133]=a115;
+  a115=(a191*a024);
+  a115=(a115-a021);
+  a115=(a115+a140);
+  a021=(a024*a143);
+  a055=(a017*a021);
+  a115=(a115+a055);
+  if (res[1]!=0) res[1][134]=a115;
+  a115=(a024*a149);
+  a055=(a017*a115);
+  a055=(a147+a055);
+  if (res[1]!=0) res[1][135]=a055;
+  a055=(a024*a153);
+  a056=(a017*a055);
+  a188=(a191/a017);
+  a188=(a188+a155);
+  a056=(a056-a188);
+  if (res[1]!=0) res[1][136]=a056;
+  a056=(a024*a160);
+  a188=(a017*a056);
+  a188=(a158+a188);
+  a188=(-a188);
+  if (res[1]!=0) res[1][137]=a188;
+  a188=(a024*a170);
+  a078=(a017*a188);
+  a078=(a173+a078);
+  if (res[1]!=0) res[1][138]=a078;
+  a078=(a024*a025);
+  a108=(a017*a078);
+  a108=(a011+a108);
+  if (res[1]!=0) res[1][139]=a108;
+  a108=(a040*a067);
+  a113=(a017*a108);
+  a113=(a079+a113);
+  a113=(-a113);
+  if (res[1]!=0) res[1][140]=a113;
+  a113=(a040*a054);
+  a126=(a017*a113);
+  a126=(a077+a126);
+  a126=(-a126);
+  if (res[1]!=0) res[1][141]=a126;
+  a126=(a040*a120);
+  a119=(a017*a126);
+  a119=(a189+a119);
+  if (res[1]!=0) res[1][142]=a119;
+  a119=(a191*a040);
+  a119=(a119-a037);
+  a119=(a119+a133);
+  a037=(a040*a060);
+  a098=(a017*a037);
+  a119=(a119+a098);
+  if (res[1]!=0) res[1][143]=a119;
+  a119=(a040*a073);
+  a098=(a017*a119);
+  a098=(a105+a098);
+  a098=(-a098);
+  if (res[1]!=0) res[1][144]=a098;
+  a098=(a040*a049);
+  a003=(a017*a098);
+  a007=(a191/a017);
+  a007=(a007+a192);
+  a003=(a003-a007);
+  if (res[1]!=0) res[1][145]=a003;
+  a003=(a040*a172);
+  a007=(a017*a003);
+  a007=(a185+a007);
+  a007=(-a007);
+  if (res[1]!=0) res[1][146]=a007;
+  a007=(a040*a136);
+  a096=(a017*a007);
+  a096=(a029+a096);
+  a096=(-a096);
+  if (res[1]!=0) res[1][147]=a096;
+  a096=(-a206);
+  if (res[1]!=0) res[1][148]=a096;
+  a096=0.;
+  if (res[1]!=0) res[1][149]=a096;
+  a102=(a161*a206);
+  a177=(a064*a102);
+  a177=(a177+a086);
+  a177=(-a177);
+  if (res[1]!=0) res[1][150]=a177;
+  a177=(a082*a161);
+  a177=(a177-a201);
+  a177=(a177+a176);
+  if (res[1]!=0) res[1][151]=a177;
+  a177=(a082/a064);
+  a177=(a177+a069);
+  a177=(-a177);
+  if (res[1]!=0) res[1][152]=a177;
+  a112=(a116*a112);
+  a177=(a014*a197);
+  a177=(a211+a177);
+  a201=(a144*a095);
+  a177=(a177+a201);
+  a201=(a196*a210);
+  a177=(a177+a201);
+  a041=(a033*a041);
+  a177=(a177+a041);
+  a154=(a154*a196);
+  a177=(a177-a154);
+  a154=(a046*a191);
+  a177=(a177+a154);
+  a177=(a177/a017);
+  a177=(a177/a017);
+  a001=(a006*a001);
+  a177=(a177+a001);
+  a108=(a038*a108);
+  a177=(a177+a108);
+  a112=(a112-a177);
+  if (res[3]!=0) res[3][0]=a112;
+  a138=(a116*a138);
+  a095=(a014*a095);
+  a197=(a144*a197);
+  a095=(a095-a197);
+  a196=(a196*a046);
+  a095=(a095+a196);
+  a196=(a210*a191);
+  a095=(a095-a196);
+  a033=(a033*a091);
+  a095=(a095-a033);
+  a061=(a061*a116);
+  a015=(a061*a015);
+  a095=(a095-a015);
+  a095=(a095/a017);
+  a095=(a095/a017);
+  a138=(a138+a095);
+  a138=(-a138);
+  if (res[3]!=0) res[3][1]=a138;
+  a114=(a006*a114);
+  a113=(a038*a113);
+  a114=(a114-a113);
+  if (res[3]!=0) res[3][2]=a114;
+  a113=(a004/a017);
+  a113=(a070*a113);
+  a138=(a017*a070);
+  a015=(a138*a004);
+  a015=(a031+a015);
+  a033=(a008*a191);
+  a015=(a015-a033);
+  a015=(a015/a017);
+  a015=(a015/a017);
+  a113=(a113-a015);
+  if (res[3]!=0) res[3][3]=a113;
+  a138=(a138*a008);
+  a015=(a004*a191);
+  a138=(a138+a015);
+  a138=(a138/a017);
+  a138=(a138/a017);
+  a015=(a008/a017);
+  a015=(a070*a015);
+  a138=(a138-a015);
+  if (res[3]!=0) res[3][4]=a138;
+  a021=(a006*a021);
+  a126=(a038*a126);
+  a021=(a021+a126);
+  if (res[3]!=0) res[3][5]=a021;
+  a115=(a006*a115);
+  a037=(a038*a037);
+  a115=(a115+a037);
+  if (res[3]!=0) res[3][6]=a115;
+  a055=(a006*a055);
+  a037=(a006*a191);
+  a126=(a027-a037);
+  a015=(a014*a211);
+  a126=(a126+a015);
+  a126=(a126/a017);
+  a126=(a126/a017);
+  a055=(a055-a126);
+  a119=(a038*a119);
+  a055=(a055-a119);
+  if (res[3]!=0) res[3][7]=a055;
+  a098=(a038*a098);
+  a191=(a038*a191);
+  a119=(a035-a191);
+  a211=(a144*a211);
+  a119=(a119+a211);
+  a119=(a119/a017);
+  a119=(a119/a017);
+  a056=(a006*a056);
+  a119=(a119+a056);
+  a098=(a098-a119);
+  if (res[3]!=0) res[3][8]=a098;
+  a188=(a006*a188);
+  a003=(a038*a003);
+  a188=(a188-a003);
+  if (res[3]!=0) res[3][9]=a188;
+  a078=(a006*a078);
+  a007=(a038*a007);
+  a078=(a078-a007);
+  if (res[3]!=0) res[3][10]=a078;
+  a145=(a116*a145);
+  a145=(a145-a177);
+  if (res[3]!=0) res[3][11]=a145;
+  a198=(a116*a198);
+  a061=(a061/a017);
+  a198=(a198-a061);
+  a198=(a198-a095);
+  if (res[3]!=0) res[3][12]=a198;
+  if (res[3]!=0) res[3][13]=a114;
+  if (res[3]!=0) res[3][14]=a113;
+  if (res[3]!=0) res[3][15]=a138;
+  if (res[3]!=0) res[3][16]=a021;
+  if (res[3]!=0) res[3][17]=a115;
+  if (res[3]!=0) res[3][18]=a055;
+  if (res[3]!=0) res[3][19]=a098;
+  if (res[3]!=0) res[3][20]=a188;
+  if (res[3]!=0) res[3][21]=a078;
+  a078=(a070/a064);
+  a078=(a165*a078);
+  a188=arg[3]? arg[3][39] : 0;
+  a098=arg[3]? arg[3][36] : 0;
+  a188=(a188+a098);
+  a098=(a103*a070);
+  a081=(a092*a081);
+  a098=(a098-a081);
+  a081=(a204-a098);
+  a002=(a013-a002);
+  a088=atan(a088);
+  a002=(a002-a088);
+  a062=(a062*a002);
+  a081=(a081+a062);
+  a085=(a085*a081);
+  a207=(a207+a208);
+  a209=(a209*a203);
+  a207=(a207+a209);
+  a209=(a085+a207);
+  a208=(a103*a124);
+  a209=(a209-a208);
+  a208=(a098*a082);
+  a209=(a209-a208);
+  a121=(a121*a048);
+  a209=(a209-a121);
+  a093=(a093*a070);
+  a209=(a209-a093);
+  a107=(a107*a066);
+  a209=(a209+a107);
+  a188=(a188-a209);
+  a107=(a116*a082);
+  a188=(a188-a107);
+  a188=(a188/a064);
+  a188=(a188/a064);
+  a068=(a068/a053);
+  a188=(a188+a068);
+  a078=(a078-a188);
+  a188=(a048/a064);
+  a188=(a058*a188);
+  a078=(a078+a188);
+  a102=(a204*a102);
+  a078=(a078-a102);
+  if (res[3]!=0) res[3][22]=a078;
+  a102=(a124/a064);
+  a102=(a102/a064);
+  a102=(-a102);
+  if (res[3]!=0) res[3][23]=a102;
+  a183=(a183/a053);
+  a162=(a165*a162);
+  a183=(a183-a162);
+  a167=(a058*a167);
+  a183=(a183-a167);
+  if (res[3]!=0) res[3][24]=a183;
+  a167=(a070/a064);
+  a167=(a165*a167);
+  a103=(a103*a124);
+  a124=(a204*a082);
+  a085=(a085+a124);
+  a103=(a103-a085);
+  a082=(a098*a082);
+  a103=(a103+a082);
+  a082=(a064*a058);
+  a082=(a082*a048);
+  a103=(a103+a082);
+  a165=(a064*a165);
+  a165=(a165*a070);
+  a103=(a103+a165);
+  a193=(a193*a066);
+  a103=(a103-a193);
+  a103=(a103/a064);
+  a103=(a103/a064);
+  a092=(a092*a195);
+  a103=(a103+a092);
+  a167=(a167-a103);
+  a103=(a048/a064);
+  a058=(a058*a103);
+  a167=(a167+a058);
+  if (res[3]!=0) res[3][25]=a167;
+  if (res[3]!=0) res[3][26]=a078;
+  if (res[3]!=0) res[3][27]=a102;
+  if (res[3]!=0) res[3][28]=a183;
+  if (res[3]!=0) res[3][29]=a167;
+  a046=(a046/a017);
+  if (res[3]!=0) res[3][30]=a046;
+  a210=(a210/a017);
+  a210=(-a210);
+  if (res[3]!=0) res[3][31]=a210;
+  a008=(a008/a017);
+  a008=(-a008);
+  if (res[3]!=0) res[3][32]=a008;
+  a004=(a004/a017);
+  a004=(-a004);
+  if (res[3]!=0) res[3][33]=a004;
+  a024=(a006*a024);
+  if (res[3]!=0) res[3][34]=a024;
+  a040=(a038*a040);
+  if (res[3]!=0) res[3][35]=a040;
+  a040=(a006/a017);
+  a040=(-a040);
+  if (res[3]!=0) res[3][36]=a040;
+  a040=(a038/a017);
+  a040=(-a040);
+  if (res[3]!=0) res[3][37]=a040;
+  a040=(a098/a064);
+  a116=(a116/a064);
+  a040=(a040-a116);
+  a116=(a070*a097);
+  a040=(a040-a116);
+  if (res[3]!=0) res[3][38]=a040;
+  a040=(a070/a064);
+  a040=(-a040);
+  if (res[3]!=0) res[3][39]=a040;
+  a040=(a204*a161);
+  a116=(a098*a161);
+  a040=(a040-a116);
+  a116=(a070*a122);
+  a040=(a040+a116);
+  if (res[3]!=0) res[3][40]=a040;
+  a098=(a098/a064);
+  a040=(a204/a064);
+  a098=(a098-a040);
+  a070=(a070*a168);
+  a098=(a098-a070);
+  if (res[3]!=0) res[3][41]=a098;
+  a098=(a022*a018);
+  a070=(a098-a018);
+  a070=(a026*a070);
+  if (res[3]!=0) res[3][42]=a070;
+  a070=(a022*a071);
+  a040=(a071-a070);
+  a040=(a026*a040);
+  if (res[3]!=0) res[3][43]=a040;
+  a040=(a022*a142);
+  a116=(a142-a040);
+  a116=(a026*a116);
+  if (res[3]!=0) res[3][44]=a116;
+  a116=(a022*a146);
+  a024=(a146-a116);
+  a024=(a026*a024);
+  if (res[3]!=0) res[3][45]=a024;
+  a024=(a022*a150);
+  a004=(a150-a024);
+  a004=(a026*a004);
+  if (res[3]!=0) res[3][46]=a004;
+  a004=(a022*a157);
+  a008=(a004-a157);
+  a008=(a026*a008);
+  if (res[3]!=0) res[3][47]=a008;
+  a008=(a022*a181);
+  a210=(a181-a008);
+  a210=(a026*a210);
+  if (res[3]!=0) res[3][48]=a210;
+  a022=(a022*a074);
+  a210=(a074-a022);
+  a210=(a026*a210);
+  if (res[3]!=0) res[3][49]=a210;
+  a098=(a098+a018);
+  a098=(a026*a098);
+  a098=(-a098);
+  if (res[3]!=0) res[3][50]=a098;
+  a070=(a070+a071);
+  a070=(a026*a070);
+  if (res[3]!=0) res[3][51]=a070;
+  a040=(a040+a142);
+  a040=(a026*a040);
+  if (res[3]!=0) res[3][52]=a040;
+  a116=(a116+a146);
+  a116=(a026*a116);
+  if (res[3]!=0) res[3][53]=a116;
+  a024=(a024+a150);
+  a024=(a026*a024);
+  if (res[3]!=0) res[3][54]=a024;
+  a004=(a004+a157);
+  a004=(a026*a004);
+  a004=(-a004);
+  if (res[3]!=0) res[3][55]=a004;
+  a008=(a008+a181);
+  a008=(a026*a008);
+  if (res[3]!=0) res[3][56]=a008;
+  a022=(a022+a074);
+  a022=(a026*a022);
+  if (res[3]!=0) res[3][57]=a022;
+  a022=(a034*a012);
+  a008=(a022-a012);
+  a008=(a026*a008);
+  if (res[3]!=0) res[3][58]=a008;
+  a008=(a034*a129);
+  a004=(a008-a129);
+  a004=(a026*a004);
+  if (res[3]!=0) res[3][59]=a004;
+  a004=(a034*a194);
+  a024=(a194-a004);
+  a024=(a026*a024);
+  if (res[3]!=0) res[3][60]=a024;
+  a024=(a034*a106);
+  a150=(a106-a024);
+  a150=(a026*a150);
+  if (res[3]!=0) res[3][61]=a150;
+  a150=(a034*a051);
+  a116=(a150-a051);
+  a116=(a026*a116);
+  if (res[3]!=0) res[3][62]=a116;
+  a116=(a034*a132);
+  a040=(a132-a116);
+  a040=(a026*a040);
+  if (res[3]!=0) res[3][63]=a040;
+  a040=(a034*a171);
+  a142=(a040-a171);
+  a142=(a026*a142);
+  if (res[3]!=0) res[3][64]=a142;
+  a034=(a034*a050);
+  a142=(a034-a050);
+  a142=(a026*a142);
+  if (res[3]!=0) res[3][65]=a142;
+  a022=(a022+a012);
+  a022=(a026*a022);
+  a022=(-a022);
+  if (res[3]!=0) res[3][66]=a022;
+  a008=(a008+a129);
+  a008=(a026*a008);
+  a008=(-a008);
+  if (res[3]!=0) res[3][67]=a008;
+  a004=(a004+a194);
+  a004=(a026*a004);
+  if (res[3]!=0) res[3][68]=a004;
+  a024=(a024+a106);
+  a024=(a026*a024);
+  if (res[3]!=0) res[3][69]=a024;
+  a150=(a150+a051);
+  a150=(a026*a150);
+  a150=(-a150);
+  if (res[3]!=0) res[3][70]=a150;
+  a116=(a116+a132);
+  a116=(a026*a116);
+  if (res[3]!=0) res[3][71]=a116;
+  a040=(a040+a171);
+  a040=(a026*a040);
+  a040=(-a040);
+  if (res[3]!=0) res[3][72]=a040;
+  a034=(a034+a050);
+  a034=(a026*a034);
+  a034=(-a034);
+  if (res[3]!=0) res[3][73]=a034;
+  a203=(a203/a064);
+  a034=(1./a064);
+  a040=(a203-a034);
+  a040=(a026*a040);
+  if (res[3]!=0) res[3][74]=a040;
+  if (res[3]!=0) res[3][75]=a096;
+  a203=(a203+a034);
+  a026=(a026*a203);
+  a026=(-a026);
+  if (res[3]!=0) res[3][76]=a026;
+  if (res[3]!=0) res[3][77]=a096;
+  a096=(a081/a064);
+  a026=(a084*a096);
+  a026=(-a026);
+  if (res[3]!=0) res[3][78]=a026;
+  a161=(a081*a161);
+  a026=(a084*a161);
+  if (res[3]!=0) res[3][79]=a026;
+  a081=(a081/a064);
+  a084=(a084*a081);
+  a084=(-a084);
+  if (res[3]!=0) res[3][80]=a084;
+  a019=(a010*a019);
+  a019=(-a019);
+  if (res[3]!=0) res[3][81]=a019;
+  a125=(a010*a125);
+  if (res[3]!=0) res[3][82]=a125;
+  a140=(a010*a140);
+  if (res[3]!=0) res[3][83]=a140;
+  a147=(a010*a147);
+  if (res[3]!=0) res[3][84]=a147;
+  a155=(a010*a155);
+  a155=(-a155);
+  if (res[3]!=0) res[3][85]=a155;
+  a158=(a010*a158);
+  a158=(-a158);
+  if (res[3]!=0) res[3][86]=a158;
+  a173=(a010*a173);
+  if (res[3]!=0) res[3][87]=a173;
+  a010=(a010*a011);
+  if (res[3]!=0) res[3][88]=a010;
+  a079=(a044*a079);
+  a079=(-a079);
+  if (res[3]!=0) res[3][89]=a079;
+  a077=(a044*a077);
+  a077=(-a077);
+  if (res[3]!=0) res[3][90]=a077;
+  a189=(a044*a189);
+  if (res[3]!=0) res[3][91]=a189;
+  a133=(a044*a133);
+  if (res[3]!=0) res[3][92]=a133;
+  a105=(a044*a105);
+  a105=(-a105);
+  if (res[3]!=0) res[3][93]=a105;
+  a192=(a044*a192);
+  a192=(-a192);
+  if (res[3]!=0) res[3][94]=a192;
+  a185=(a044*a185);
+  a185=(-a185);
+  if (res[3]!=0) res[3][95]=a185;
+  a044=(a044*a029);
+  a044=(-a044);
+  if (res[3]!=0) res[3][96]=a044;
+  a018=(a005*a018);
+  a018=(-a018);
+  if (res[3]!=0) res[3][97]=a018;
+  a071=(a005*a071);
+  if (res[3]!=0) res[3][98]=a071;
+  a139=(a005*a139);
+  if (res[3]!=0) res[3][99]=a139;
+  a146=(a005*a146);
+  if (res[3]!=0) res[3][100]=a146;
+  a152=(a005*a152);
+  a152=(-a152);
+  if (res[3]!=0) res[3][101]=a152;
+  a157=(a005*a157);
+  a157=(-a157);
+  if (res[3]!=0) res[3][102]=a157;
+  a181=(a005*a181);
+  if (res[3]!=0) res[3][103]=a181;
+  a005=(a005*a074);
+  if (res[3]!=0) res[3][104]=a005;
+  a012=(a042*a012);
+  a012=(-a012);
+  if (res[3]!=0) res[3][105]=a012;
+  a129=(a042*a129);
+  a129=(-a129);
+  if (res[3]!=0) res[3][106]=a129;
+  a194=(a042*a194);
+  if (res[3]!=0) res[3][107]=a194;
+  a089=(a042*a089);
+  if (res[3]!=0) res[3][108]=a089;
+  a051=(a042*a051);
+  a051=(-a051);
+  if (res[3]!=0) res[3][109]=a051;
+  a182=(a042*a182);
+  a182=(-a182);
+  if (res[3]!=0) res[3][110]=a182;
+  a171=(a042*a171);
+  a171=(-a171);
+  if (res[3]!=0) res[3][111]=a171;
+  a042=(a042*a050);
+  a042=(-a042);
+  if (res[3]!=0) res[3][112]=a042;
+  a086=(a002*a086);
+  a086=(-a086);
+  if (res[3]!=0) res[3][113]=a086;
+  a176=(a002*a176);
+  if (res[3]!=0) res[3][114]=a176;
+  a002=(a002*a069);
+  a002=(-a002);
+  if (res[3]!=0) res[3][115]=a002;
+  a096=(a083*a096);
+  a096=(-a096);
+  if (res[3]!=0) res[3][116]=a096;
+  a161=(a083*a161);
+  if (res[3]!=0) res[3][117]=a161;
+  a083=(a083*a081);
+  a083=(-a083);
+  if (res[3]!=0) res[3][118]=a083;
+  a083=(a009*a030);
+  a083=(-a083);
+  if (res[3]!=0) res[3][119]=a083;
+  a083=(a009*a137);
+  if (res[3]!=0) res[3][120]=a083;
+  a083=(a009*a143);
+  a083=(a083-a006);
+  if (res[3]!=0) res[3][121]=a083;
+  a083=(a009*a149);
+  if (res[3]!=0) res[3][122]=a083;
+  a083=(a009*a153);
+  if (res[3]!=0) res[3][123]=a083;
+  a083=(a009*a160);
+  a083=(-a083);
+  if (res[3]!=0) res[3][124]=a083;
+  a083=(a009*a170);
+  if (res[3]!=0) res[3][125]=a083;
+  a009=(a009*a025);
+  if (res[3]!=0) res[3][126]=a009;
+  a009=(a036*a067);
+  a009=(-a009);
+  if (res[3]!=0) res[3][127]=a009;
+  a009=(a036*a054);
+  a009=(-a009);
+  if (res[3]!=0) res[3][128]=a009;
+  a009=(a036*a120);
+  if (res[3]!=0) res[3][129]=a009;
+  a009=(a036*a060);
+  a009=(a009-a038);
+  if (res[3]!=0) res[3][130]=a009;
+  a009=(a036*a073);
+  a009=(-a009);
+  if (res[3]!=0) res[3][131]=a009;
+  a009=(a036*a049);
+  if (res[3]!=0) res[3][132]=a009;
+  a009=(a036*a172);
+  a009=(-a009);
+  if (res[3]!=0) res[3][133]=a009;
+  a036=(a036*a136);
+  a036=(-a036);
+  if (res[3]!=0) res[3][134]=a036;
+  a030=(a023*a030);
+  a030=(-a030);
+  if (res[3]!=0) res[3][135]=a030;
+  a137=(a023*a137);
+  if (res[3]!=0) res[3][136]=a137;
+  a143=(a023*a143);
+  a015=(a015-a037);
+  a015=(a015+a027);
+  a143=(a143-a015);
+  if (res[3]!=0) res[3][137]=a143;
+  a149=(a023*a149);
+  if (res[3]!=0) res[3][138]=a149;
+  a153=(a023*a153);
+  if (res[3]!=0) res[3][139]=a153;
+  a160=(a023*a160);
+  a160=(-a160);
+  if (res[3]!=0) res[3][140]=a160;
+  a170=(a023*a170);
+  if (res[3]!=0) res[3][141]=a170;
+  a023=(a023*a025);
+  if (res[3]!=0) res[3][142]=a023;
+  a067=(a039*a067);
+  a067=(-a067);
+  if (res[3]!=0) res[3][143]=a067;
+  a054=(a039*a054);
+  a054=(-a054);
+  if (res[3]!=0) res[3][144]=a054;
+  a120=(a039*a120);
+  if (res[3]!=0) res[3][145]=a120;
+  a060=(a039*a060);
+  a211=(a211-a191);
+  a211=(a211+a035);
+  a060=(a060-a211);
+  if (res[3]!=0) res[3][146]=a060;
+  a073=(a039*a073);
+  a073=(-a073);
+  if (res[3]!=0) res[3][147]=a073;
+  a049=(a039*a049);
+  if (res[3]!=0) res[3][148]=a049;
+  a172=(a039*a172);
+  a172=(-a172);
+  if (res[3]!=0) res[3][149]=a172;
+  a039=(a039*a136);
+  a039=(-a039);
+  if (res[3]!=0) res[3][150]=a039;
+  a013=(a013*a206);
+  a013=(-a013);
+  if (res[3]!=0) res[3][151]=a013;
+  a204=(-a204);
+  if (res[3]!=0) res[3][152]=a204;
+  a205=(a205*a206);
+  a205=(-a205);
+  if (res[3]!=0) res[3][153]=a205;
+  a209=(a209+a124);
+  a209=(a209-a207);
+  if (res[3]!=0) res[3][154]=a209;
+  a209=(a014*a123);
+  if (res[3]!=0) res[3][155]=a209;
+  a209=(a014*a200);
+  a207=(a144*a202);
+  a209=(a209-a207);
+  if (res[3]!=0) res[3][156]=a209;
+  a123=(a144*a123);
+  if (res[3]!=0) res[3][157]=a123;
+  a200=(a144*a200);
+  a202=(a014*a202);
+  a200=(a200+a202);
+  if (res[3]!=0) res[3][158]=a200;
+  a200=(a014/a017);
+  if (res[3]!=0) res[3][159]=a200;
+  a202=(a144/a017);
+  a202=(-a202);
+  if (res[3]!=0) res[3][160]=a202;
+  a144=(a144/a017);
+  if (res[3]!=0) res[3][161]=a144;
+  a014=(a014/a017);
+  if (res[3]!=0) res[3][162]=a014;
+  if (res[3]!=0) res[3][163]=a034;
+  if (res[3]!=0) res[3][164]=a200;
+  if (res[3]!=0) res[3][165]=a202;
+  if (res[3]!=0) res[3][166]=a144;
+  if (res[3]!=0) res[3][167]=a014;
+  if (res[3]!=0) res[3][168]=a034;
+  if (res[3]!=0) res[3][169]=a110;
+  a110=(2.*a094);
+  a048=(a118*a048);
+  a110=(a110*a048);
+  a118=(a118*a066);
+  a110=(a110+a118);
+  a118=arg[3]? arg[3][40] : 0;
+  a118=(a118-a031);
+  a174=(a174*a118);
+  a110=(a110+a174);
+  a174=(2.*a094);
+  a094=(a094*a118);
+  a174=(a174*a094);
+  a110=(a110+a174);
+  if (res[3]!=0) res[3][170]=a110;
+  if (res[3]!=0) res[3][171]=a097;
+  a064=(1./a064);
+  if (res[3]!=0) res[3][172]=a064;
+  a122=(-a122);
+  if (res[3]!=0) res[3][173]=a122;
+  if (res[3]!=0) res[3][174]=a168;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f16(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_of_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_of_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_of_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_ode_full_of_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_ode_full_of_n_in(void) { return 9;}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_ode_full_of_n_out(void) { return 20;}
+
+CASADI_SYMBOL_EXPORT casadi_real jac_ode_full_of_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_ode_full_of_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "z";
+    case 3: return "p";
+    case 4: return "u";
+    case 5: return "out_ode";
+    case 6: return "out_alg";
+    case 7: return "out_quad";
+    case 8: return "out_zero";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_ode_full_of_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "jac_ode_t";
+    case 1: return "jac_ode_x";
+    case 2: return "jac_ode_z";
+    case 3: return "jac_ode_p";
+    case 4: return "jac_ode_u";
+    case 5: return "jac_alg_t";
+    case 6: return "jac_alg_x";
+    case 7: return "jac_alg_z";
+    case 8: return "jac_alg_p";
+    case 9: return "jac_alg_u";
+    case 10: return "jac_quad_t";
+    case 11: return "jac_quad_x";
+    case 12: return "jac_quad_z";
+    case 13: return "jac_quad_p";
+    case 14: return "jac_quad_u";
+    case 15: return "jac_zero_t";
+    case 16: return "jac_zero_x";
+    case 17: return "jac_zero_z";
+    case 18: return "jac_zero_p";
+    case 19: return "jac_zero_u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_of_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s21;
+    case 2: return casadi_s8;
+    case 3: return casadi_s17;
+    case 4: return casadi_s8;
+    case 5: return casadi_s22;
+    case 6: return casadi_s8;
+    case 7: return casadi_s8;
+    case 8: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_of_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s22;
+    case 1: return casadi_s23;
+    case 2: return casadi_s24;
+    case 3: return casadi_s27;
+    case 4: return casadi_s24;
+    case 5: return casadi_s8;
+    case 6: return casadi_s26;
+    case 7: return casadi_s15;
+    case 8: return casadi_s19;
+    case 9: return casadi_s15;
+    case 10: return casadi_s8;
+    case 11: return casadi_s26;
+    case 12: return casadi_s15;
+    case 13: return casadi_s19;
+    case 14: return casadi_s15;
+    case 15: return casadi_s8;
+    case 16: return casadi_s26;
+    case 17: return casadi_s15;
+    case 18: return casadi_s19;
+    case 19: return casadi_s15;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 9;
+  if (sz_res) *sz_res = 20;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_ode_full_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 20*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* cost_of:(x[21],p[38])->(cost[5]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -8993,7 +14289,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int cost_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cost_of_checkout(void) {
@@ -9036,15 +14332,15 @@ CASADI_SYMBOL_EXPORT const char* cost_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s17;
-    case 1: return casadi_s8;
+    case 0: return casadi_s21;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s16;
+    case 0: return casadi_s20;
     default: return 0;
   }
 }
@@ -9066,7 +14362,7 @@ CASADI_SYMBOL_EXPORT int cost_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 /* diagnostics_of:(x[21],p[38])->(errors[6],alphas[4],V[4],tau[2],tau_hat[3],tau_tilde[3],state_tilde[3],sigma_args[3]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -9385,7 +14681,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_of_checkout(void) {
@@ -9435,8 +14731,8 @@ CASADI_SYMBOL_EXPORT const char* diagnostics_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* diagnostics_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s17;
-    case 1: return casadi_s8;
+    case 0: return casadi_s21;
+    case 1: return casadi_s9;
     default: return 0;
   }
 }
