@@ -155,13 +155,16 @@ def specs(sigma_name):
         # the chain rule through the closed-loop state, exactly (sympy.diff)
         V_S = (V[3] + (tau_tilde.T * tau_tilde)[0] / 2).xreplace(sub)
         V_S_dot = sum((sp.diff(V_S, xk) * fk for xk, fk in zip(x_cl, ode)), sp.Integer(0))
+        V4 = V[3].xreplace(sub)
+        V4_dot = sum((sp.diff(V4, xk) * fk for xk, fk in zip(x_cl, ode)), sp.Integer(0))
         c = cost.cost_terms(S, sigma, law["X2e"].xreplace(sub), law["r_e"].xreplace(sub),
                             V_S, V_S_dot)
         out.append((f"cost_{mode}",
                     f"Cost integrand ({label}): V_Sigma (C6), its derivative along the closed "
                     "loop, l of (20), u*^T R u*, W = l + u*^T R u* of (72); see derive/cost.py.",
                     [("x", x_cl), ("p", p_dae)],
-                    [("cost", sp.Matrix([V_S, V_S_dot, c["ell"], c["uRu"], c["W"]]))], False))
+                    [("cost", sp.Matrix([V_S, V_S_dot, c["ell"], c["uRu"], c["W"], V4,
+                                         V4_dot]))], False))
         out.append((f"diagnostics_{mode}",
                      f"Diagnostics ({label}): tracking errors (26), (52); alpha_1, alpha_psi, "
                      "alpha_r; V1..V4; controls; estimates and their errors.",

@@ -94,7 +94,7 @@ _OUT_ELEMENTS = {
     "alphas": ["alpha11", "alpha12", "alpha_psi", "alpha_r"], "V": ["V1", "V2", "V3", "V4"],
     "state_tilde": ["X2_tilde1", "X2_tilde2", "r_tilde"],
     "sigma_args": ["arg_Eu", "arg_Ev", "arg_Er"],
-    "cost": ["V_Sigma", "V_Sigma_dot", "ell", "uRu", "W"],
+    "cost": ["V_Sigma", "V_Sigma_dot", "ell", "uRu", "W", "V4", "V4_dot"],
 }
 
 

@@ -1,0 +1,179 @@
+"""python -m odin.lyapunov: where does V4' < 0 hold? (Theorem 4.1 rests on it.)
+
+Samples the tracking-error space of the state-feedback loop (X1e, X2e, psi_e, r_e, and the
+estimate errors tau~, zero or not), maps each point to a closed-loop state on the straight-line
+and on the circle segment of the Section 6 reference, and evaluates the exact V4' of the
+generated loop (cost_sf). Also reports V4' along a simulated run. Claims nothing beyond the
+counts it prints; docs/lyapunov.md records a run.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+
+from . import core, loader, params
+
+# inverse of each generated saturation function, to place an estimate where asked
+SIGMA_INVERSE = {"tanh": np.arctanh, "algebraic": lambda y: y / np.sqrt(1.0 - y * y)}
+
+
+def reference_state(scenario, segment):
+    """(x_d, y_d, psi_d, u_d, v_d, r_d) and tau_rd at the steady state of a segment of (9)."""
+    v, ref = scenario.vehicle, scenario.reference
+    tau_ud = ref.tau_ud0
+    if segment == "line":
+        return np.array([0.0, 0.0, 0.0, tau_ud / v.d_l, 0.0, 0.0]), 0.0
+    tau_rd = ref.tau_rd_steps[-1][1]
+    rd = tau_rd / v.d_r
+    ud = tau_ud * v.d_l / (v.d_l**2 + (v.m * rd) ** 2)
+    return np.array([0.0, 0.0, 1.0, ud, -v.m * ud * rd / v.d_l, rd]), tau_rd
+
+
+def error_states(lib, scenario, errors, tau_hat, segment):
+    """Closed-loop states (ode_sf order) with the given tracking errors (N x 6: X1e, X2e,
+    psi_e, r_e) and estimates tau_hat (N x 3) about the reference of ``segment``.
+    Returns (states N x n, parameter vectors N x m)."""
+    names = lib.names("ode_sf", "inputs", "x")
+    ref, tau_rd = reference_state(scenario, segment)
+    k1 = np.array([scenario.gains.k11, scenario.gains.k12])
+    b = scenario.bounds
+    lo = np.array([b.tau_Eu_min, b.tau_Ev_min, b.tau_Er_min])
+    hi = np.array([b.tau_Eu_max, b.tau_Ev_max, b.tau_Er_max])
+    inv = SIGMA_INVERSE[scenario.solver.sigma]
+    target_args = inv((tau_hat - (hi + lo) / 2) / ((hi - lo) / 2))
+    p = core.parameter_vector(lib, "ode_sf", scenario, scenario.reference.tau_ud0, tau_rd)
+    diag = lib.function("diagnostics_sf")
+    centre = lib.function("observer_centre_sf")
+    p_centre = [scenario.named_values()[n] for n in lib.names("observer_centre_sf", "inputs",
+                                                                   "p")]
+    X = np.zeros((len(errors), len(names)))
+    idx = {n: i for i, n in enumerate(names)}
+    for k, (e, args) in enumerate(zip(errors, target_args)):
+        x = np.zeros(len(names))
+        x[[idx[n] for n in ("x_d", "y_d", "psi_d", "u_d", "v_d", "r_d")]] = ref
+        x[idx["tau_ud"]] = scenario.reference.tau_ud0
+        psi_d = ref[2]
+        X2d = np.array([math.cos(psi_d) * ref[3] - math.sin(psi_d) * ref[4],
+                        math.sin(psi_d) * ref[3] + math.cos(psi_d) * ref[4]])
+        X1e, X2e, psi_e, r_e = e[0:2], e[2:4], e[4], e[5]
+        x[idx["x"]], x[idx["y"]] = X1e
+        X2 = X2e + (-k1 * X1e + X2d)
+        for step in range(3):   # alpha_psi does not depend on psi, alpha_r not on r
+            psi = x[idx["psi"]]
+            c, s = math.cos(psi), math.sin(psi)
+            x[idx["u"]], x[idx["v"]] = c * X2[0] + s * X2[1], -s * X2[0] + c * X2[1]
+            meas = x[[idx[n] for n in ("x", "y", "psi", "u", "v", "r")]]
+            xi0 = np.array(centre(meas, np.zeros(3), p_centre)).ravel()
+            x[[idx["xi_El1"], idx["xi_El2"], idx["xi_r"]]] = xi0 + args
+            alphas = np.array(diag(x, p)[1]).ravel()
+            if step == 0:
+                x[idx["psi"]] = psi_e + alphas[2]
+            elif step == 1:
+                x[idx["r"]] = r_e + alphas[3]
+        X[k] = x
+    return X, np.tile(p, (len(errors), 1))
+
+
+def sample_errors(rng, n, radius):
+    """X1e uniform in a disc, X2e ~ N(0, 2 m/s), psi_e uniform in (-pi, pi), r_e ~ N(0, 1)."""
+    rad = radius * np.sqrt(rng.uniform(size=n))
+    ang = rng.uniform(0, 2 * np.pi, n)
+    return np.column_stack([rad * np.cos(ang), rad * np.sin(ang), rng.normal(0, 2.0, (n, 2)),
+                            rng.uniform(-np.pi, np.pi, n), rng.normal(0, 1.0, n)])
+
+
+def evaluate(lib, scenario, n, seed, radius, scale=1.0):
+    """Rows: (segment, tau~ case, points, fraction V4' < 0, worst V4', where it fails most).
+    ``scale`` multiplies every sampled error (tracking and estimate errors alike)."""
+    rng = np.random.default_rng(seed)
+    f = lib.function("cost_sf")
+    k_dot = lib.names("cost_sf", "outputs", "cost").index("V4_dot")
+    b = scenario.bounds
+    lo = np.array([b.tau_Eu_min, b.tau_Ev_min, b.tau_Er_min])
+    hi = np.array([b.tau_Eu_max, b.tau_Ev_max, b.tau_Er_max])
+    L = scenario.loads
+    true = np.array([L.tau_Eu, L.tau_Ev, L.tau_Er])
+    rows = []
+    for segment in ("line", "circle"):
+        for case in ("tau~ = 0", "tau~ != 0"):
+            errs = scale * sample_errors(rng, n, radius)
+            th = np.tile(true, (n, 1)) if case == "tau~ = 0" else \
+                true + scale * (lo + (hi - lo) * rng.uniform(0.02, 0.98, (n, 3)) - true)
+            X, P = error_states(lib, scenario, errs, th, segment)
+            vd = np.array(f.map(n)(X.T, P.T))[k_dot]
+            neg = vd < 0
+            r = np.hypot(errs[:, 0], errs[:, 1])
+            fails = ~neg
+            rows.append({"segment": segment, "case": case, "n": n, "scale": scale,
+                         "fraction_negative": float(neg.mean()),
+                         "max_V4_dot": float(vd.max()),
+                         "median_X1e_norm_where_fails": float(np.median(r[fails]))
+                         if fails.any() else None,
+                         "median_abs_psi_e_where_fails": float(np.median(np.abs(errs[fails, 4])))
+                         if fails.any() else None})
+    return rows
+
+
+def along_run(lib, scenario):
+    r = core.simulate(scenario.replace(solver={"feedback": "sf"}), lib)
+    vd = r.series("cost", "V4_dot")
+    pos = vd > 0
+    return {"samples": len(vd), "fraction_negative": float((vd < 0).mean()),
+            "last_time_positive": float(r.t[pos][-1]) if pos.any() else None,
+            "max_V4_dot": float(vd.max())}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m odin.lyapunov", description=__doc__.split(
+        "\n\n")[0] + " State feedback (Section 4).")
+    ap.add_argument("--preset", choices=sorted(params.PRESETS), default="paper")
+    ap.add_argument("-n", type=int, default=2000, help="points per segment and case "
+                                                       "(default 2000)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--radius", type=float, default=10.0,
+                    help="radius of the disc X1e is drawn from, m (default 10)")
+    for k in (1, 2, 3):
+        ap.add_argument(f"--rho{k}", type=float, help=f"Lyapunov weight rho{k} (default: the "
+                                                      "preset's, 1)")
+    ap.add_argument("--scales", default="1,0.1,0.01",
+                    help="comma-separated factors applied to every sampled error, to look at "
+                         "smaller neighbourhoods of the reference (default 1,0.1,0.01)")
+    a = ap.parse_args(argv)
+    try:
+        scales = [float(x) for x in a.scales.split(",")]
+    except ValueError:
+        ap.error(f"--scales must be numbers separated by commas: got {a.scales!r}")
+    if a.n < 1 or a.radius <= 0 or any(x <= 0 for x in scales):
+        ap.error(f"-n must be >= 1, --radius and --scales > 0: got -n {a.n}, "
+                 f"--radius {a.radius}, --scales {a.scales}")
+    s = params.PRESETS[a.preset](feedback="sf")
+    rho = {f"rho{k}": getattr(a, f"rho{k}") for k in (1, 2, 3) if getattr(a, f"rho{k}")}
+    s = s.replace(weights=rho)
+    params.validate(s)
+    lib = loader.library(s.solver.sigma)
+    w = s.weights
+    print(f"preset {a.preset}, rho = ({w.rho1:g}, {w.rho2:g}, {w.rho3:g}), state feedback, "
+          f"{a.n} points per row, seed {a.seed}, "
+          f"X1e in a disc of {a.radius:g} m, X2e ~ N(0, 2), psi_e ~ U(-pi, pi), r_e ~ N(0, 1)")
+    print(f"{'scale':>6} {'segment':8} {'case':10} {'V4dot<0':>8} {'max V4dot':>11} "
+          f"{'med|X1e| fail':>14} {'med|psi_e| fail':>16}")
+    rows = [row for sc in scales for row in evaluate(lib, s, a.n, a.seed, a.radius, sc)]
+    for row in rows:
+        fx = row["median_X1e_norm_where_fails"]
+        fp = row["median_abs_psi_e_where_fails"]
+        print(f"{row['scale']:6g} {row['segment']:8} {row['case']:10} "
+              f"{row['fraction_negative']:8.4f} "
+              f"{row['max_V4_dot']:11.4g} {('-' if fx is None else f'{fx:.3g}'):>14} "
+              f"{('-' if fp is None else f'{fp:.3g}'):>16}")
+    run = along_run(lib, s)
+    print(f"along the Section 6 run ({run['samples']} samples): V4' < 0 at "
+          f"{run['fraction_negative']:.4f} of them, last V4' > 0 at t = "
+          f"{run['last_time_positive']} s, max V4' = {run['max_V4_dot']:.4g}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
