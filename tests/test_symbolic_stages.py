@@ -359,3 +359,13 @@ def test_C1_partials_of_alpha_r(L2):
     for v in (c["X2e1"], c["X2e2"], c["tau_hat_Eu"], c["tau_hat_Ev"]):
         assert is_zero(d(ar, v) - (d(d(A, c["psi_d"]), v) * c["r_d"]
                                    + d(d(A, c["tau_ud"]), v) * c["dtau_ud"]))
+
+
+def test_text_after_44_is_not_an_identity():
+    """The identity quoted after (44) adds Omega1(-sin a Omega1 + cos a Omega2) +
+    Omega2(sin a Omega1 - cos a Omega2) to Omega1 cos a + Omega2 sin a: quadratic in Omega, it is
+    not tau_u* = Omega1 cos psi + Omega2 sin psi, not even at psi_e = 0."""
+    printed = (O1 * sp.cos(al) + O2 * sp.sin(al) + O1 * (-sp.sin(al) * O1 + sp.cos(al) * O2)
+               + O2 * (sp.sin(al) * O1 - sp.cos(al) * O2))
+    tu = O1 * sp.cos(al + pe) + O2 * sp.sin(al + pe)
+    assert not is_zero((printed - tu).subs(pe, 0))
