@@ -1,7 +1,7 @@
 # ODIN: derive -> generated -> runtime. See README.md.
 PYTHON ?= python
 
-.PHONY: derive sim test check-generated figures
+.PHONY: derive sim test check-generated figures tune
 
 ## derive: regenerate generated/ from the SymPy derivation (byte-for-byte reproducible)
 derive:
@@ -24,3 +24,7 @@ figures:
 	$(PYTHON) -m odin.sim --out out/paper && cp out/paper/fig2.png docs/figures/fig2_paper.png
 	$(PYTHON) -m odin.sim --preset fast --out out/fast && cp out/fast/fig2.png docs/figures/fig2_fast.png
 	$(PYTHON) -m odin.sim --observer-init zero --out out/paper_zero && cp out/paper_zero/fig2.png docs/figures/fig2_paper_zero.png
+
+## tune: regenerate scenarios/tuned.toml (IPOPT through CVODES)
+tune:
+	$(PYTHON) -m odin.gains tune --out scenarios/tuned.toml

@@ -32,11 +32,14 @@ def reference_state(scenario, segment):
     return np.array([0.0, 0.0, 1.0, ud, -v.m * ud * rd / v.d_l, rd]), tau_rd
 
 
-def error_states(lib, scenario, errors, tau_hat, segment):
-    """Closed-loop states (ode_sf order) with the given tracking errors (N x 6: X1e, X2e,
-    psi_e, r_e) and estimates tau_hat (N x 3) about the reference of ``segment``.
+def error_states(lib, scenario, errors, tau_hat, segment, mode="sf"):
+    """Closed-loop states (ode_<mode> order) with the given tracking errors (N x 6: X1e, X2e,
+    psi_e, r_e) and estimates tau_hat (N x 3) about the reference of ``segment``; for output
+    feedback the state estimates are exact (X2~ = 0, r~ = 0).
     Returns (states N x n, parameter vectors N x m)."""
-    names = lib.names("ode_sf", "inputs", "x")
+    names = lib.names(f"ode_{mode}", "inputs", "x")
+    obs_names = lib.names(f"controller_{mode}", "inputs", "xi")
+    meas_names = lib.names(f"observer_centre_{mode}", "inputs", "meas")
     ref, tau_rd = reference_state(scenario, segment)
     k1 = np.array([scenario.gains.k11, scenario.gains.k12])
     b = scenario.bounds
@@ -44,11 +47,13 @@ def error_states(lib, scenario, errors, tau_hat, segment):
     hi = np.array([b.tau_Eu_max, b.tau_Ev_max, b.tau_Er_max])
     inv = SIGMA_INVERSE[scenario.solver.sigma]
     target_args = inv((tau_hat - (hi + lo) / 2) / ((hi - lo) / 2))
-    p = core.parameter_vector(lib, "ode_sf", scenario, scenario.reference.tau_ud0, tau_rd)
-    diag = lib.function("diagnostics_sf")
-    centre = lib.function("observer_centre_sf")
-    p_centre = [scenario.named_values()[n] for n in lib.names("observer_centre_sf", "inputs",
-                                                                   "p")]
+    fname = f"ode_{mode}"
+    p = core.parameter_vector(lib, fname, scenario, scenario.reference.tau_ud0, tau_rd)
+    diag = lib.function(f"diagnostics_{mode}")
+    centre = lib.function(f"observer_centre_{mode}")
+    p_centre = [scenario.named_values()[n]
+                for n in lib.names(f"observer_centre_{mode}", "inputs", "p")]
+    xi_args = [n for n in obs_names if n.startswith("xi_")]   # the estimators' xi
     X = np.zeros((len(errors), len(names)))
     idx = {n: i for i, n in enumerate(names)}
     for k, (e, args) in enumerate(zip(errors, target_args)):
@@ -65,9 +70,13 @@ def error_states(lib, scenario, errors, tau_hat, segment):
             psi = x[idx["psi"]]
             c, s = math.cos(psi), math.sin(psi)
             x[idx["u"]], x[idx["v"]] = c * X2[0] + s * X2[1], -s * X2[0] + c * X2[1]
-            meas = x[[idx[n] for n in ("x", "y", "psi", "u", "v", "r")]]
-            xi0 = np.array(centre(meas, np.zeros(3), p_centre)).ravel()
-            x[[idx["xi_El1"], idx["xi_El2"], idx["xi_r"]]] = xi0 + args
+            if mode == "of":
+                x[idx["Xhat21"]], x[idx["Xhat22"]], x[idx["r_hat"]] = X2[0], X2[1], x[idx["r"]]
+            meas = x[[idx[n] for n in meas_names]]
+            xi_now = x[[idx[n] for n in obs_names]]
+            xi0 = np.array(centre(meas, xi_now, p_centre)).ravel()
+            x[[idx[n] for n in obs_names]] = xi0
+            x[[idx[n] for n in xi_args]] += args
             alphas = np.array(diag(x, p)[1]).ravel()
             if step == 0:
                 x[idx["psi"]] = psi_e + alphas[2]

@@ -1,0 +1,398 @@
+"""python -m odin.gains: is a gain set admissible, how fast does it converge, and better gains.
+
+``check`` prints condition (10) and (47) with their margins, eps0 of (48), the bound (41) on
+|tau_u*|, r_d^max, and the local convergence of the closed loop: the eigenvalues of its
+Jacobian on the straight-line segment (an equilibrium of the error dynamics) and the Floquet
+multipliers over one period on the circle (there the earth-fixed load turns relative to the
+vehicle, so the error dynamics are periodic, not constant), both from the generated exact
+Jacobians. ``tune`` minimizes a stated objective with IPOPT (casadi.nlpsol), with exact
+sensitivities through CVODES, and writes the result as a scenario file.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import pathlib
+import sys
+
+import casadi as ca
+import numpy as np
+
+from . import core, loader, lyapunov, params, scenario as scenario_mod
+
+# states of the error dynamics: the reference and the tau_ud prefilter do not depend on them,
+# so the Jacobian is block-triangular and these rows and columns carry the tracking modes
+REFERENCE_STATES = ("x_d", "y_d", "psi_d", "u_d", "v_d", "r_d", "tau_ud", "dtau_ud",
+                    "ddtau_ud")
+
+
+def bound_41(s):
+    """|tau_u*| bounds: (41) as printed with the tau_Ev misprint fixed, and the tighter
+    |tau_u*| <= |Omega| <= ||(k21 + max|tau_Eu|, k22 + max|tau_Ev|)|| + max|tau_ud|."""
+    eu, ev = s.bounds.tau_El_max()
+    tmax = max(abs(t) for t in s.reference.tau_ud_values())
+    g = s.gains
+    return g.k21 + g.k22 + eu + ev + 2 * tmax, math.hypot(g.k21 + eu, g.k22 + ev) + tmax
+
+
+def r_d_max(s):
+    """r_d^max = sqrt((tau_rd^max/d_r)^2 + r_d(t0)^2), below (10)."""
+    trd = max(abs(v) for _, v in s.reference.tau_rd_steps)
+    return math.sqrt((trd / s.vehicle.d_r) ** 2 + s.reference.nu_d0[2] ** 2)
+
+
+def _error_indices(lib, mode):
+    names = lib.names(f"ode_{mode}", "inputs", "x")
+    return [i for i, n in enumerate(names) if n not in REFERENCE_STATES], names
+
+
+def _on_reference(lib, s, segment, mode):
+    L = s.true_loads()
+    th = np.array([[L.tau_Eu, L.tau_Ev, L.tau_Er]])
+    X, P = lyapunov.error_states(lib, s, np.zeros((1, 6)), th, segment, mode)
+    return X[0], P[0]
+
+
+def _dominant(lib, s, x0, p, idx, vec, k=3):
+    """The mode's shape in the design's error coordinates: tracking errors (SI units),
+    estimate errors (as fractions of each bound's half-width) and state-observer errors,
+    normalized to the largest; the k largest. The map from states to those coordinates is
+    differentiated by central differences along the eigenvector: this labels the mode, the
+    eigenvalue itself is exact."""
+    mode = s.solver.feedback
+    D = lib.function(f"diagnostics_{mode}")
+    dn = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
+    b = s.bounds
+    half = np.array([b.tau_Eu_max - b.tau_Eu_min, b.tau_Ev_max - b.tau_Ev_min,
+                     b.tau_Er_max - b.tau_Er_min]) / 2
+
+    def coords(x):
+        out = D(x, p)
+        return np.concatenate([np.array(out[dn.index("errors")]).ravel(),
+                               np.array(out[dn.index("tau_hat")]).ravel() / half,
+                               np.array(out[dn.index("state_tilde")]).ravel()])
+
+    labels = (lib.names(f"diagnostics_{mode}", "outputs", "errors")
+              + lib.names(f"diagnostics_{mode}", "outputs", "tau_hat")
+              + (lib.names(f"diagnostics_{mode}", "outputs", "state_tilde")
+                 if mode == "of" else []))
+    mag = np.zeros(len(labels))
+    for part in (vec.real, vec.imag):
+        full = np.zeros(len(x0))
+        full[idx] = part
+        if not np.any(full):
+            continue
+        h = 1e-6 / max(np.abs(full).max(), 1e-300)
+        d = (coords(x0 + h * full) - coords(x0 - h * full)) / (2 * h)
+        mag += d[:len(labels)] ** 2
+    mag = np.sqrt(mag)
+    mag /= max(mag.max(), 1e-300)
+    order = np.argsort(-mag)[:k]
+    return [(labels[i], float(mag[i])) for i in order]
+
+
+def local_modes(lib, s):
+    """{'line': ..., 'circle': ...}: slowest time constant (s), its rate, and the states that
+    dominate its mode (normalized eigenvector magnitudes)."""
+    mode = s.solver.feedback
+    F = lib.function(f"ode_{mode}")
+    idx, names = _error_indices(lib, mode)
+    out = {}
+    # straight line: an equilibrium of the error dynamics
+    x0, p = _on_reference(lib, s, "line", mode)
+    xs = ca.MX.sym("x", len(names))
+    ode = F(0, xs, ca.MX(0, 1), p, ca.MX(0, 1))[0]
+    A = np.array(ca.Function("A", [xs], [ca.jacobian(ode, xs)])(x0))[np.ix_(idx, idx)]
+    lam, vec = np.linalg.eig(A)
+    k = int(np.argmax(lam.real))
+    out["line"] = {"rate": float(-lam[k].real), "time_constant": float(-1 / lam[k].real),
+                   "eigenvalue": complex(lam[k]),
+                   "dominant": _dominant(lib, s, x0, p, idx, vec[:, k])}
+    # circle: Floquet multipliers of one period 2 pi / r_d
+    if s.reference.tau_rd_steps[-1][1] == 0:
+        out["circle"] = None   # the scenario's reference never turns
+        return out
+    x0, p = _on_reference(lib, s, "circle", mode)
+    T = 2 * math.pi / abs(x0[names.index("r_d")])
+    opts = {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 1000000}
+    I = ca.integrator("period", "cvodes", F, 0.0, [T], opts)
+    # reverse mode (adjoint sensitivities): forward sensitivities of CVODES would need second
+    # derivatives of the closed loop, which the generated code does not carry
+    flow = ca.Function("flow", [xs], [I(x0=xs, p=p)["xf"]], {"ad_weight": 1.0,
+                                                             "ad_weight_sp": 1.0})
+    M = np.array(flow.jacobian()(x0, 0))[np.ix_(idx, idx)]
+    mu, vec = np.linalg.eig(M)
+    k = int(np.argmax(np.abs(mu)))
+    rate = -math.log(abs(mu[k])) / T
+    out["circle"] = {"rate": rate, "time_constant": 1 / rate, "multiplier": complex(mu[k]),
+                     "period": T, "dominant": _dominant(lib, s, x0, p, idx, vec[:, k])}
+    return out
+
+
+def check(s, lib=None, file=None):
+    """Print the admissibility report; return (ok, report dict)."""
+    say = lambda *a: print(*a, file=file or sys.stdout)  # noqa: E731
+    t10, n10, m10 = params.condition_10(s)
+    lhs, rhs, m47 = params.condition_47(s)
+    ok10, ok47 = m10 > 0, m47 > 0
+    eu, ev = s.bounds.tau_El_max()
+    say(f"condition (10): |tau_ud| = {t10:.6g} N >= ||tau_El^max|| + varpi0 = {n10:.6g} N + "
+        f"varpi0: margin varpi0 = {m10:.6g} N -> {'holds' if ok10 else 'FAILS'}")
+    say(f"condition (47): ||(k21 + {eu:.6g}, k22 + {ev:.6g})|| = {lhs:.6g} N < |tau_ud| - "
+        f"varpi0 = {rhs:.6g} N - varpi0: margin {m47:.6g} N -> {'holds' if ok47 else 'FAILS'}")
+    report = {"condition_10_margin": m10, "condition_47_margin": m47}
+    if not (ok10 and ok47):
+        return False, report
+    b41, tight = bound_41(s)
+    say(f"eps0 of (48): Omega1^2 + Omega2^2 >= eps0^2 with eps0 = {m47:.6g} N")
+    say(f"bound (41): |tau_u*| <= {b41:.6g} N (as printed, tau_Ev fixed); tighter "
+        f"|tau_u*| <= |Omega| <= {tight:.6g} N")
+    say(f"r_d^max = {r_d_max(s):.6g} rad/s")
+    lib = lib or loader.library(s.solver.sigma)
+    modes = local_modes(lib, s)
+    for seg, m in modes.items():
+        if m is None:
+            say(f"local convergence, {seg}: no such segment (tau_rd is 0 at the end)")
+            continue
+        dom = ", ".join(f"{n} {w:.2f}" for n, w in m["dominant"])
+        what = (f"eigenvalue {m['eigenvalue']:.6g}" if seg == "line" else
+                f"Floquet multiplier {m['multiplier']:.6g} over T = {m['period']:.4g} s")
+        say(f"local convergence, {seg}: slowest time constant {m['time_constant']:.6g} s "
+            f"({what}); mode dominated by {dom}")
+    report.update(eps0=m47, bound_41=b41, bound_41_tight=tight, r_d_max=r_d_max(s),
+                  modes=modes)
+    return True, report
+
+
+# ----------------------------------------------------------------------------- tuning
+TUNED = ("k1", "k2", "k3", "k4")   # K1 = k1 I, K2 = k2 I, k3, k4; beta_u1 = beta_r1 fixed
+
+
+def _with(s, z):
+    k1, k2, k3, k4 = (float(v) for v in z)
+    return s.replace(gains={"k11": k1, "k12": k1, "k21": k2, "k22": k2, "k3": k3, "k4": k4})
+
+
+OBJECTIVES = {
+    "ise": "int_0^T (||X1e||^2 + psi_e^2) dt",
+    "itse": "int_0^T t (||X1e||^2 + psi_e^2) dt",
+}
+
+
+def _integrand(objective, e2, t):
+    """The objective's integrand from e2 = ||X1e||^2 + psi_e^2 sampled at times t."""
+    if objective == "ise":
+        return e2
+    return e2 * (ca.DM(t).T if isinstance(e2, ca.MX) else t)
+
+
+def build_problem(lib, s, objective="itse"):
+    """Objective (OBJECTIVES, trapezoid on the output grid) of the scenario's run, as a CasADi
+    function of z = (k1, k2, k3, k4), with the samples of tau_u, tau_r for the actuator
+    constraints. Sensitivities come from CVODES."""
+    mode = s.solver.feedback
+    fname = f"ode_{mode}"
+    F = lib.function(fname)
+    names_p = lib.names(fname, "inputs", "p")
+    z = ca.MX.sym("z", 4)
+    gain_of = {"k11": z[0], "k12": z[0], "k21": z[1], "k22": z[1], "k3": z[2], "k4": z[3]}
+    grid = core.output_grid(s)
+    x = ca.MX(core.initial_state(lib, s))
+    xs, ps = [x], []
+    so = s.solver
+    opts = {"abstol": so.atol, "reltol": so.rtol, "max_num_steps": so.max_num_steps}
+    for t0, t1, cmd, tau_rd in core.segments(s):
+        p_num = core.parameter_vector(lib, fname, s, cmd, tau_rd)
+        p = ca.vertcat(*[gain_of.get(n, ca.MX(float(v))) for n, v in zip(names_p, p_num)])
+        tout = grid[(grid > t0 + 1e-12) & (grid <= t1 + 1e-12)]
+        I = ca.integrator(f"tune{len(ps)}", "cvodes", F, t0, tout.tolist(), opts)
+        xf = I(x0=x, p=p)["xf"]
+        xs.append(xf)
+        ps += [p] * (len(tout) + (1 if not ps else 0))
+        x = xf[:, -1]
+    X = ca.horzcat(*xs)
+    P = ca.horzcat(*ps)
+    # the serialized (SX) diagnostics carry derivatives; the compiled ones carry none
+    D = loader.library(lib.sigma, "serialized").function(f"diagnostics_{mode}").map(len(grid))
+    out = D(X, P)
+    dnames = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
+    errors = out[dnames.index("errors")]
+    tau = out[dnames.index("tau")]
+    integrand = _integrand(objective, ca.sum1(errors[0:2, :] ** 2) + errors[4, :] ** 2, grid)
+    dt = np.diff(grid)
+    J = ca.sum2((integrand[:, :-1] + integrand[:, 1:]) / 2 * ca.DM(dt).T)
+    return z, J, tau
+
+
+def objective_value(lib, s, objective="itse"):
+    """The tuning objective of a scenario, by plain simulation (no sensitivities)."""
+    r = core.simulate(s, lib)
+    e = r.diag["errors"]
+    f = _integrand(objective, e[:, 0] ** 2 + e[:, 1] ** 2 + e[:, 4] ** 2, r.t)
+    return float(np.sum((f[1:] + f[:-1]) / 2 * np.diff(r.t)))
+
+
+KS_RHO = 200.0  # sharpness of the Kreisselmeier-Steinhauser aggregate of the actuator limits
+
+
+def _ks(v, rho=KS_RHO):
+    """KS aggregate (1/rho) log sum exp(rho v_k) >= max_k v_k: one smooth, conservative
+    constraint for the limits at every sample (its gradient costs one adjoint sweep)."""
+    m = ca.mmax(v)
+    return m + ca.log(ca.sum2(ca.exp(rho * (v - m)))) / rho
+
+
+def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse"):
+    """Minimize J over (k1, k2, k3, k4) subject to (47) with margin varpi0, beta >= 2 (kept at
+    the scenario's values), |tau_u| <= tau_u_max and |tau_r| <= tau_r_max at every output
+    sample (each aggregated into one KS constraint). Start: the scenario's gains.
+    Returns (tuned scenario, solver stats)."""
+    lib = lib or loader.library(s.solver.sigma)
+    z, J, tau = build_problem(lib, s, objective)
+    eu, ev = s.bounds.tau_El_max()
+    tud = min(abs(t) for t in s.reference.tau_ud_values())
+    g47 = ca.sqrt((z[1] + eu) ** 2 + (z[1] + ev) ** 2) - (tud - varpi0)
+    g_u = _ks((tau[0, :] / tau_u_max) ** 2 - 1)
+    g_r = _ks((tau[1, :] / tau_r_max) ** 2 - 1)
+    # reverse mode through CVODES: forward sensitivities would need second derivatives of the
+    # generated closed loop
+    Fz = ca.Function("Fz", [z], [J, ca.vertcat(g47, g_u, g_r)],
+                     {"ad_weight": 1.0, "ad_weight_sp": 1.0})
+    z0 = _z0(s)
+    J0 = float(Fz(z0)[0])
+    zz = ca.MX.sym("z", 4)
+    Jz, gz = Fz(zz)
+    solver = ca.nlpsol("tune", "ipopt", {"x": zz, "f": Jz / abs(J0), "g": gz}, {
+        "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": max_iter,
+        "ipopt.hessian_approximation": "limited-memory", "ipopt.tol": 1e-6})
+    # box: the admissible K2 is bounded by (47) itself
+    lbz = [0.05, 1.0, 0.5, 0.5]
+    ubz = [5.0, tud, 50.0, 100.0]
+    sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=[-np.inf] * 3, ubg=[0.0] * 3)
+    stats = solver.stats()
+    zt = np.array(sol["x"]).ravel()
+    return _with(s, zt), {"status": stats["return_status"], "iterations": stats["iter_count"],
+                          "objective_start": J0, "objective": float(sol["f"]) * abs(J0),
+                          "z": zt.tolist()}
+
+
+def table_row(s, lib=None):
+    """Measured numbers of a scenario for the README table."""
+    lib = lib or loader.library(s.solver.sigma)
+    modes = local_modes(lib, s)
+    r = core.simulate(s, lib)
+    big = np.abs(r.diag["errors"]).max(axis=1)
+    above = np.nonzero(big >= 1e-3)[0]
+    t3 = (r.t[above[-1] + 1] if above[-1] + 1 < len(r.t) else None) if len(above) else 0.0
+    peak = np.abs(r.diag["tau"]).max(axis=0)
+    return {"tau_line": modes["line"]["time_constant"],
+            "tau_circle": modes["circle"]["time_constant"] if modes["circle"] else float("nan"),
+            "t_1e-3": t3,
+            "peak_tau_u": float(peak[0]), "peak_tau_r": float(peak[1]),
+            "objective": objective_value(lib, s)}
+
+
+def _z0(s):
+    g = s.gains
+    return [g.k11, g.k21, g.k3, g.k4]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m odin.gains", description=__doc__.split(
+        "\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    tb = sub.add_parser("table", help="measure and print the comparison table of the README",
+                        description="slowest time constants, time to 1e-3, peak controls and "
+                                    "the tuning objective for presets and scenario files")
+    tb.add_argument("items", nargs="+", metavar="PRESET_OR_FILE")
+    for name, help_ in (("check", "admissibility and local convergence of a gain set"),
+                        ("tune", "find gains that minimize int (||X1e||^2 + psi_e^2) dt")):
+        sp = sub.add_parser(name, help=help_, description=help_)
+        sp.add_argument("--preset", choices=sorted(params.PRESETS))
+        sp.add_argument("--scenario", metavar="FILE", type=pathlib.Path)
+        sp.add_argument("--feedback", choices=params.FEEDBACK)
+    t = sub.choices["tune"]
+    t.add_argument("--tau-u-max", type=float, default=2500.0, metavar="N",
+                   help="actuator limit |tau_u| <= this at every sample, N (default 2500)")
+    t.add_argument("--tau-r-max", type=float, default=100.0, metavar="NM",
+                   help="actuator limit |tau_r| <= this at every sample, N m (default 100)")
+    t.add_argument("--varpi0", type=float, default=50.0, metavar="N",
+                   help="margin kept in (47): lhs <= |tau_ud| - varpi0, N (default 50)")
+    t.add_argument("--max-iter", type=int, default=60, help="IPOPT iterations (default 60)")
+    t.add_argument("--objective", choices=sorted(OBJECTIVES), default="itse",
+                   help="; ".join(f"{k}: {v}" for k, v in OBJECTIVES.items())
+                   + " (default itse: the weight t penalizes slow tails)")
+    t.add_argument("--out", type=pathlib.Path, default=pathlib.Path("scenarios/tuned.toml"),
+                   help="scenario file to write (default scenarios/tuned.toml)")
+    a = ap.parse_args(argv)
+    if a.cmd == "table":
+        return _table(a.items)
+    try:
+        if a.scenario is not None and a.preset is not None:
+            raise params.ParameterError("give either --preset or --scenario")
+        s = scenario_mod.load(a.scenario) if a.scenario else \
+            params.PRESETS[a.preset or ("fast" if a.cmd == "tune" else "paper")]()
+        if a.feedback:
+            s = s.replace(solver={"feedback": a.feedback})
+        if a.cmd == "tune":
+            for name in ("tau_u_max", "tau_r_max", "varpi0"):
+                v = getattr(a, name)
+                if not (math.isfinite(v) and v > 0):
+                    raise params.ParameterError(f"--{name.replace('_', '-')} must be positive: "
+                                                f"got {v}")
+            if a.max_iter < 1:
+                raise params.ParameterError(f"--max-iter must be >= 1: got {a.max_iter}")
+        if a.cmd == "check":
+            ok, _ = check(s)
+            params.validate(s)
+            return 0 if ok else 1
+        params.validate(s)
+    except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1 if a.cmd == "check" else 2
+    tuned, stats = tune(s, a.tau_u_max, a.tau_r_max, a.varpi0, max_iter=a.max_iter,
+                        objective=a.objective)
+    params.validate(tuned)
+    g = tuned.gains
+    print(f"IPOPT: {stats['status']} after {stats['iterations']} iterations; objective "
+          f"{OBJECTIVES[a.objective]}: {stats['objective_start']:.6g} -> "
+          f"{stats['objective']:.6g} (factor {stats['objective_start'] / stats['objective']:.3g})")
+    print(f"gains: K1 = {g.k11:.6g} I, K2 = {g.k21:.6g} I, k3 = {g.k3:.6g}, k4 = {g.k4:.6g}")
+    r = core.simulate(tuned)
+    peak = np.abs(r.diag["tau"]).max(axis=0)
+    print(f"peak |tau_u| = {peak[0]:.6g} N (limit {a.tau_u_max:g}), peak |tau_r| = "
+          f"{peak[1]:.6g} N m (limit {a.tau_r_max:g})")
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    head = (f"# Gains tuned by `python -m odin.gains tune --objective {a.objective}` (IPOPT, "
+            f"{stats['status']}):\n# minimize {OBJECTIVES[a.objective]} subject to (47) with "
+            f"varpi0 = {a.varpi0:g} N,\n"
+            f"# |tau_u| <= {a.tau_u_max:g} N, |tau_r| <= {a.tau_r_max:g} N m at every sample.\n")
+    a.out.write_text(head + scenario_mod.to_toml(tuned, "paper"))
+    print(f"wrote {a.out}")
+    return 0
+
+
+def _table(items):
+    print("| gains | slowest time constant, line (s) | circle (s) | all errors < 1e-3 from (s) "
+          "| peak \\|tau_u\\| (N) | peak \\|tau_r\\| (N m) | int(‖X1e‖² + ψ_e²) dt "
+          "| int t(‖X1e‖² + ψ_e²) dt |")
+    print("|---|---|---|---|---|---|---|---|")
+    for item in items:
+        try:
+            s = params.PRESETS[item]() if item in params.PRESETS else scenario_mod.load(item)
+            params.validate(s)
+        except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        row = table_row(s)
+        row["objective_ise"] = objective_value(loader.library(s.solver.sigma), s, "ise")
+        t3 = "never within the run" if row["t_1e-3"] is None else f"{row['t_1e-3']:g}"
+        print(f"| {item} | {row['tau_line']:.4g} | {row['tau_circle']:.4g} | {t3} | "
+              f"{row['peak_tau_u']:.5g} | {row['peak_tau_r']:.4g} | {row['objective_ise']:.5g} "
+              f"| {row['objective']:.5g} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
