@@ -101,7 +101,8 @@ def initial_state(lib, scenario):
     if i.observer_init == "centre":
         meas_names = lib.names(f"observer_centre_{mode}", "inputs", "meas")
         meas = [plant[n] for n in meas_names]
-        p = [scenario.named_values()[n] for n in lib.names(f"observer_centre_{mode}", "inputs", "p")]
+        values = scenario.named_values()
+        p = [values[n] for n in lib.names(f"observer_centre_{mode}", "inputs", "p")]
         xi0 = np.array(lib.function(f"observer_centre_{mode}")(
             meas, [xi[n] for n in obs_names], p)).ravel()
         xi = dict(zip(obs_names, xi0))

@@ -51,8 +51,8 @@ def error_states(lib, scenario, errors, tau_hat, segment, mode="sf"):
     p = core.parameter_vector(lib, fname, scenario, scenario.reference.tau_ud0, tau_rd)
     diag = lib.function(f"diagnostics_{mode}")
     centre = lib.function(f"observer_centre_{mode}")
-    p_centre = [scenario.named_values()[n]
-                for n in lib.names(f"observer_centre_{mode}", "inputs", "p")]
+    values = scenario.named_values()
+    p_centre = [values[n] for n in lib.names(f"observer_centre_{mode}", "inputs", "p")]
     xi_args = [n for n in obs_names if n.startswith("xi_")]   # the estimators' xi
     X = np.zeros((len(errors), len(names)))
     idx = {n: i for i, n in enumerate(names)}

@@ -1,0 +1,368 @@
+"""python -m odin.montecarlo: test the global tracking claim on many random runs.
+
+Each run draws an initial position in a disc around the reference's start, an initial heading
+in [-3 pi, 3 pi] (errors beyond +-pi are the interesting global cases), initial velocities,
+true loads uniformly inside their bounds (8) and, with --vary-gains, gains that satisfy (47).
+Run i is drawn from its own seed sequence (seed, i), so it is the same whatever -n is and
+wherever it runs. Runs are integrated in chunks by a mapped CVODES integrator (CasADi
+Function.map with threads on all cores) or, with --scheduler, on a Dask cluster; only one
+summary row per run is kept (streamed to summary.csv), never the trajectories.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import pathlib
+import sys
+import time
+
+import casadi as ca
+import numpy as np
+
+from . import core, loader, params, scenario as scenario_mod
+
+TOL = 1e-3   # "converged": every tracking error below this from some time on
+COLUMNS = ("run", "x0", "y0", "psi0", "u0", "v0", "r0", "tau_Eu", "tau_Ev", "tau_Er", "k11",
+           "k21", "k3", "k4", "converged", "t_settle", "final_max_error",
+           "max_bound_excursion", "peak_tau_u", "peak_tau_r", "status")
+
+
+class Draws:
+    """The random parts of run i of a sweep. Units: m, rad, m/s, rad/s, N, N m."""
+
+    def __init__(self, base: params.Scenario, seed: int, radius: float, vary_gains: bool,
+                 speed: float = 2.0, yaw_rate: float = 0.5):
+        self.base, self.seed, self.radius, self.vary_gains = base, seed, radius, vary_gains
+        self.speed, self.yaw_rate = speed, yaw_rate
+
+    def scenario(self, i: int) -> params.Scenario:
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, i]))
+        rad = self.radius * math.sqrt(rng.uniform())
+        ang = rng.uniform(0, 2 * math.pi)
+        eta0 = (rad * math.cos(ang), rad * math.sin(ang), rng.uniform(-3 * math.pi, 3 * math.pi))
+        nu0 = (rng.uniform(-self.speed, self.speed), rng.uniform(-self.speed, self.speed),
+               rng.uniform(-self.yaw_rate, self.yaw_rate))
+        b = self.base.bounds
+        loads = {f"tau_{c}": rng.uniform(getattr(b, f"tau_{c}_min"), getattr(b, f"tau_{c}_max"))
+                 for c in ("Eu", "Ev", "Er")}
+        changes = {"initial": {"eta0": eta0, "nu0": nu0}, "loads": loads}
+        if self.vary_gains:
+            # K2 up to 90 % of what (47) admits, K1, k3, k4 log-uniform around the fast preset
+            eu, ev = b.tau_El_max()
+            tud = min(abs(t) for t in self.base.reference.tau_ud_values())
+            # largest k with ||(k + eu, k + ev)|| = 0.9 tud
+            k2max = (-(eu + ev) + math.sqrt((eu + ev) ** 2 - 2 * (eu**2 + ev**2 - (0.9 * tud) ** 2))) / 2
+            k1 = math.exp(rng.uniform(math.log(0.2), math.log(2.0)))
+            k2 = rng.uniform(50.0, k2max)
+            k3 = math.exp(rng.uniform(math.log(1.0), math.log(20.0)))
+            k4 = math.exp(rng.uniform(math.log(1.0), math.log(30.0)))
+            changes["gains"] = {"k11": k1, "k12": k1, "k21": k2, "k22": k2, "k3": k3, "k4": k4}
+        return self.base.replace(**changes)
+
+
+_WORKER = {}
+
+
+def _pipeline(lib, s):
+    """One CasADi function for a whole run: (x0, p of each segment for the loop, p of each
+    segment for the diagnostics) -> (largest |tracking error| at every output sample, smallest
+    and largest estimates, peak |tau_u| and |tau_r|). It chains CVODES over the segments and
+    the diagnostics over the samples, so a mapped call runs whole runs in C++ threads."""
+    key = (lib.sigma, lib.backend, s.solver.feedback, s.solver.plant, s.solver.t_final,
+           s.solver.dt, s.solver.rtol, s.solver.atol, s.solver.max_num_steps,
+           tuple(core.segments(s)))
+    if key in _WORKER:
+        return _WORKER[key]
+    so = s.solver
+    fname = f"ode_{so.feedback}" if so.plant == "reduced" else f"ode_full_{so.feedback}"
+    dname = f"ode_{so.feedback}"
+    F = lib.function(fname)
+    grid = core.output_grid(s)
+    opts = {"abstol": so.atol, "reltol": so.rtol, "max_num_steps": so.max_num_steps}
+    segs = core.segments(s)
+    x0 = ca.MX.sym("x0", F.size1_in(1))
+    ps = [ca.MX.sym(f"p{k}", F.size1_in(3)) for k in range(len(segs))]
+    pd = [ca.MX.sym(f"pd{k}", lib.function(dname).size1_in(3)) for k in range(len(segs))]
+    x, cols, pcols = x0, [x0], [pd[0]]
+    for k, (t0, t1, cmd, tau_rd) in enumerate(segs):
+        tout = grid[(grid > t0 + 1e-12) & (grid <= t1 + 1e-12)]
+        I = ca.integrator(f"mc{k}", "cvodes", F, t0, tout.tolist(), opts)
+        xf = I(x0=x, p=ps[k])["xf"]
+        cols.append(xf)
+        pcols.append(ca.repmat(pd[k], 1, len(tout)))
+        x = xf[:, -1]
+    X, P = ca.horzcat(*cols), ca.horzcat(*pcols)
+    D = lib.function(f"diagnostics_{so.feedback}")
+    dn = [n for n, _ in lib.entry["functions"][D.name()]["outputs"]]
+    out = D.map(len(grid))(X, P)
+    e = ca.fabs(out[dn.index("errors")])
+    emax = e[0, :]
+    for i in range(1, e.shape[0]):
+        emax = ca.fmax(emax, e[i, :])
+    th, tau = out[dn.index("tau_hat")], out[dn.index("tau")]
+    thmin = ca.vertcat(*[ca.mmin(th[i, :]) for i in range(3)])
+    thmax = ca.vertcat(*[ca.mmax(th[i, :]) for i in range(3)])
+    peak = ca.vertcat(*[ca.mmax(ca.fabs(tau[i, :])) for i in range(2)])
+    run = ca.Function("run", [x0] + ps + pd, [emax, thmin, thmax, peak])
+    _WORKER[key] = (fname, dname, grid, segs, run, {})
+    return _WORKER[key]
+
+
+def _mapped(pipe, n):
+    run, maps = pipe[4], pipe[5]
+    if n not in maps:
+        maps[n] = run.map(n, "thread", min(n, os.cpu_count() or 1)) if n > 1 else run
+    return maps[n]
+
+
+def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend):
+    """Integrate runs ``indices`` of a sweep; return their summary rows (dicts). Runs that make
+    the integrator fail are retried alone and reported with their error."""
+    base = scenario_mod.from_dict(base_dict)
+    lib = loader.library(sigma, backend)
+    draws = Draws(base, seed, radius, vary_gains)
+    scen = [draws.scenario(i) for i in indices]
+    try:
+        rows = _integrate(lib, scen)
+    except RuntimeError:
+        rows = []
+        for s in scen:
+            try:
+                rows += _integrate(lib, [s])
+            except RuntimeError as e:
+                rows.append(dict(converged=False, t_settle=math.nan, final_max_error=math.nan,
+                                 max_bound_excursion=math.nan, peak_tau_u=math.nan,
+                                 peak_tau_r=math.nan,
+                                 status="integrator failure: " + str(e).splitlines()[-1][:120]))
+    out = []
+    for i, s, row in zip(indices, scen, rows):
+        g, ini, L = s.gains, s.initial, s.loads
+        out.append({"run": i, "x0": ini.eta0[0], "y0": ini.eta0[1], "psi0": ini.eta0[2],
+                    "u0": ini.nu0[0], "v0": ini.nu0[1], "r0": ini.nu0[2], "tau_Eu": L.tau_Eu,
+                    "tau_Ev": L.tau_Ev, "tau_Er": L.tau_Er, "k11": g.k11, "k21": g.k21,
+                    "k3": g.k3, "k4": g.k4, **row})
+    return out
+
+
+def _integrate(lib, scen):
+    """Summary rows for scenarios that differ only in initial conditions, loads and gains."""
+    n = len(scen)
+    pipe = _pipeline(lib, scen[0])
+    fname, dname, grid, segs = pipe[:4]
+    args = [np.column_stack([core.initial_state(lib, s) for s in scen])]
+    args += [np.column_stack([core.parameter_vector(lib, fname, s, cmd, tau_rd) for s in scen])
+             for _, _, cmd, tau_rd in segs]
+    args += [np.column_stack([core.parameter_vector(lib, dname, s, cmd, tau_rd) for s in scen])
+             for _, _, cmd, tau_rd in segs]
+    emax, thmin, thmax, peak = (np.array(o) for o in _mapped(pipe, n)(*args))
+    if not (np.all(np.isfinite(emax)) and np.all(np.isfinite(peak))):
+        raise RuntimeError("non-finite state")
+    rows = []
+    ns = len(grid)
+    for k, s in enumerate(scen):
+        e = emax[0, k * ns:(k + 1) * ns]
+        b = s.bounds
+        lo = np.array([b.tau_Eu_min, b.tau_Ev_min, b.tau_Er_min])
+        hi = np.array([b.tau_Eu_max, b.tau_Ev_max, b.tau_Er_max])
+        exc = float(max(0.0, (lo - thmin[:, k]).max(), (thmax[:, k] - hi).max()))
+        above = np.nonzero(e >= TOL)[0]
+        conv = bool(len(above) == 0 or above[-1] + 1 < ns)
+        t_settle = 0.0 if len(above) == 0 else (float(grid[above[-1] + 1]) if conv else math.nan)
+        rows.append(dict(converged=conv, t_settle=t_settle, final_max_error=float(e[-1]),
+                         max_bound_excursion=exc, peak_tau_u=float(peak[0, k]),
+                         peak_tau_r=float(peak[1, k]), status="ok"))
+    return rows
+
+
+def _chunks(n, size):
+    return [list(range(a, min(n, a + size))) for a in range(0, n, size)]
+
+
+def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None,
+          out_csv=None, progress=True, backend="auto"):
+    """Run the sweep; stream rows to ``out_csv`` in run order; return a list of the rows'
+    (run, converged, t_settle, final_max_error) and counts (the full rows stay on disk)."""
+    from tqdm import tqdm
+    base_dict = _as_dict(base)
+    args = (base_dict,)
+    chunks = _chunks(n, chunk)
+    writer, fh = None, None
+    if out_csv is not None:
+        fh = open(out_csv, "w", newline="")
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+    kept, pending, next_chunk = [], {}, 0
+    bar = tqdm(total=n, unit="run", disable=not progress, file=sys.stderr)
+
+    def emit(k, rows):
+        nonlocal next_chunk
+        pending[k] = rows
+        while next_chunk in pending:   # write in run order, whatever order chunks finish in
+            for row in pending.pop(next_chunk):
+                if writer:
+                    writer.writerow(row)
+                kept.append({c: row[c] for c in ("run", "x0", "y0", "psi0", "converged",
+                                                 "t_settle", "final_max_error",
+                                                 "max_bound_excursion", "status")})
+            next_chunk += 1
+        bar.update(len(rows))
+
+    sig, be = base.solver.sigma, backend
+    try:
+        if scheduler is None:
+            for k, idx in enumerate(chunks):
+                emit(k, run_chunk(*args, idx, seed, radius, vary_gains, sig, be))
+        else:
+            from dask.distributed import Client, as_completed
+            client = scheduler if not isinstance(scheduler, str) else Client(scheduler)
+            futs = {client.submit(run_chunk, *args, idx, seed, radius, vary_gains, sig, be,
+                                  pure=False): k for k, idx in enumerate(chunks)}
+            for fut in as_completed(futs):
+                emit(futs[fut], fut.result())
+    finally:
+        bar.close()
+        if fh:
+            fh.close()
+    return kept
+
+
+def _as_dict(s):
+    d = s.as_dict()
+    for g in ("reference", "initial"):
+        for k, v in d[g].items():
+            if isinstance(v, tuple):
+                d[g][k] = [list(x) if isinstance(x, tuple) else x for x in v]
+    return d
+
+
+def figure(rows, path, horizon):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    x = np.array([r["x0"] for r in rows])
+    y = np.array([r["y0"] for r in rows])
+    psi = np.array([r["psi0"] for r in rows])
+    conv = np.array([r["converged"] for r in rows])
+    ts = np.array([r["t_settle"] for r in rows], dtype=float)
+    fig, ax = plt.subplots(1, 3, figsize=(16, 5))
+    for a, (u, v, xl, yl) in zip(ax[:2], ((x, y, "x(0) (m)", "y(0) (m)"),
+                                         (np.hypot(x, y), psi, "distance from reference start (m)",
+                                          "psi(0) (rad)"))):
+        a.scatter(u[conv], v[conv], s=6, c=ts[conv], cmap="viridis", label="converged")
+        a.scatter(u[~conv], v[~conv], s=14, c="r", marker="x", label="not converged")
+        a.set_xlabel(xl), a.set_ylabel(yl), a.legend()
+    ax[0].set_title("outcome over initial position (colour: settling time)")
+    ax[1].set_title("outcome over distance and initial heading")
+    ax[2].hist(ts[conv], bins=40)
+    ax[2].set_xlabel(f"time until every tracking error stays < {TOL:g} (s)")
+    ax[2].set_ylabel("runs"), ax[2].set_title(f"settling times (horizon {horizon:g} s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="python -m odin.montecarlo", description=__doc__.split(
+        "\n\n")[0], epilog="Worst cases are printed with the command that re-runs each alone "
+                           "(--rerun I with the same -n, --seed and options).")
+    p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sweep (default 0)")
+    p.add_argument("--scenario", type=pathlib.Path, metavar="FILE",
+                   help="base scenario (default: the fast preset, output feedback)")
+    p.add_argument("--radius", type=float, default=50.0,
+                   help="initial positions uniform in a disc of this radius, m (default 50)")
+    p.add_argument("--horizon", type=float, default=60.0, help="duration of each run, s "
+                                                                "(default 60)")
+    p.add_argument("--dt", type=float, default=0.1, help="output sample period, s (default 0.1)")
+    p.add_argument("--rtol", type=float, default=1e-8, help="CVODES tolerance (default 1e-8)")
+    p.add_argument("--vary-gains", action="store_true",
+                   help="also draw K1, K2 (satisfying (47)), k3, k4")
+    p.add_argument("--chunk", type=int, default=64, help="runs per mapped integrator call "
+                                                         "(default 64)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on the Dask distributed cluster at ADDRESS (extra 'dask')")
+    p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/montecarlo"))
+    p.add_argument("--worst", type=int, default=5, help="worst cases to list (default 5)")
+    p.add_argument("--rerun", type=int, metavar="I",
+                   help="re-run run I alone with full output (time series, Fig. 2) in --out")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def main(argv=None):
+    a = build_parser().parse_args(argv)
+    try:
+        for name, cond in (("-n", a.n >= 1), ("--radius", a.radius > 0),
+                           ("--horizon", a.horizon > 0), ("--dt", 0 < a.dt <= a.horizon),
+                           ("--rtol", a.rtol > 0), ("--chunk", a.chunk >= 1)):
+            if not cond:
+                raise params.ParameterError(f"{name} is out of range: -n {a.n} >= 1, --radius "
+                                            f"{a.radius} > 0, --horizon {a.horizon} > 0, 0 < "
+                                            f"--dt {a.dt} <= horizon, --rtol {a.rtol} > 0, "
+                                            f"--chunk {a.chunk} >= 1")
+        base = scenario_mod.load(a.scenario) if a.scenario else params.fast()
+        base = base.replace(solver={"t_final": a.horizon, "dt": a.dt, "rtol": a.rtol,
+                                    "atol": a.rtol})
+        params.validate(base)
+        if a.rerun is not None and not 0 <= a.rerun < a.n:
+            raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
+    except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    a.out.mkdir(parents=True, exist_ok=True)
+    if a.rerun is not None:
+        from . import output, plots, sim
+        s = Draws(base, a.seed, a.radius, a.vary_gains).scenario(a.rerun)
+        (a.out / f"run{a.rerun}.toml").write_text(scenario_mod.to_toml(s))
+        t0 = time.perf_counter()
+        r = core.simulate(s.replace(solver={"dt": 0.05}), validate=False)
+        wall = time.perf_counter() - t0
+        paths = output.write(r, a.out, wall) + plots.save(plots.fig2(r), a.out / "fig2")
+        print(sim.summary(r, wall))
+        toml_path = a.out / f"run{a.rerun}.toml"
+        print("wrote " + ", ".join(map(str, paths)) + f", {toml_path}")
+        return 0
+    if a.scheduler:
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            print("error: --scheduler needs the 'dask' extra: pip install -e '.[dask]'",
+                  file=sys.stderr)
+            return 2
+    t0 = time.perf_counter()
+    rows = sweep(base, a.n, a.seed, a.radius, a.vary_gains, a.chunk, a.scheduler,
+                 a.out / "summary.csv", not a.no_progress)
+    wall = time.perf_counter() - t0
+    conv = [r for r in rows if r["converged"]]
+    fails = [r for r in rows if not r["status"] == "ok"]
+    ts = np.array([r["t_settle"] for r in conv])
+    print(f"{a.n} runs in {wall:.2f} s ({a.n / wall:.1f} runs/s): {len(conv)} converged "
+          f"(every tracking error < {TOL:g} until {a.horizon:g} s), {a.n - len(conv)} not"
+          + (f", {len(fails)} integrator failures" if fails else ""))
+    if len(conv):
+        print(f"settling time: median {np.median(ts):.3g} s, 95th percentile "
+              f"{np.percentile(ts, 95):.3g} s, max {ts.max():.3g} s")
+    exc = max(r["max_bound_excursion"] for r in rows if r["status"] == "ok")
+    print(f"largest excursion of an estimate outside its bounds: {exc:.3g}")
+    worst = sorted(rows, key=lambda r: (r["converged"], -(r["t_settle"] if r["converged"]
+                                                          else r["final_max_error"])))
+    opts = f"-n {a.n} --seed {a.seed} --radius {a.radius:g} --horizon {a.horizon:g} " \
+           f"--dt {a.dt:g} --rtol {a.rtol:g}" + (" --vary-gains" if a.vary_gains else "") + \
+           (f" --scenario {a.scenario}" if a.scenario else "")
+    print("worst cases:")
+    for r in worst[:a.worst]:
+        what = (f"settles at {r['t_settle']:.3g} s" if r["converged"] else
+                f"final error {r['final_max_error']:.3g}, {r['status']}")
+        rerun_dir = a.out / f"run{r['run']}"
+        print(f"  run {r['run']}: x0 = ({r['x0']:.3g}, {r['y0']:.3g}) m, psi0 = "
+              f"{r['psi0']:.3g} rad, {what}; re-run: python -m odin.montecarlo {opts} "
+              f"--rerun {r['run']} --out {rerun_dir}")
+    figure(rows, a.out / "montecarlo.png", a.horizon)
+    print(f"wrote {a.out / 'summary.csv'}, {a.out / 'montecarlo.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""odin.montecarlo: per-run draws independent of N, summaries equal to a full simulation of the
+same run, the Dask path gives the same table as the local one, and bad input is refused."""
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from odin import core, montecarlo, params
+
+BASE = params.fast().replace(solver={"t_final": 20.0, "dt": 0.1, "rtol": 1e-8, "atol": 1e-8})
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_draws_do_not_depend_on_n(tmp_path):
+    a = montecarlo.sweep(BASE, 12, seed=3, chunk=5, out_csv=tmp_path / "a.csv", progress=False)
+    b = montecarlo.sweep(BASE, 7, seed=3, chunk=4, out_csv=tmp_path / "b.csv", progress=False)
+    assert _rows(tmp_path / "a.csv")[:7] == _rows(tmp_path / "b.csv")
+    assert [r["run"] for r in a] == list(range(12))
+    # heading drawn over [-3 pi, 3 pi], positions inside the disc
+    assert all(abs(r["psi0"]) <= 3 * math.pi and math.hypot(r["x0"], r["y0"]) <= 50 for r in a)
+    # Theorem 4.1 item 2 on every run: no estimate ever leaves its bounds
+    assert all(r["max_bound_excursion"] == 0.0 for r in a)
+
+
+def test_summary_matches_full_simulation(tmp_path):
+    """The mapped pipeline's summary of run i equals what core.simulate of the same scenario
+    gives (a different code path: per-sample diagnostics in numpy)."""
+    montecarlo.sweep(BASE, 4, seed=5, chunk=4, out_csv=tmp_path / "s.csv", progress=False)
+    rows = _rows(tmp_path / "s.csv")
+    draws = montecarlo.Draws(BASE, 5, 50.0, False)
+    for i in (0, 3):
+        r = core.simulate(draws.scenario(i))
+        e = np.abs(r.diag["errors"]).max(axis=1)
+        peak = np.abs(r.diag["tau"]).max(axis=0)
+        assert float(rows[i]["peak_tau_u"]) == pytest.approx(peak[0], rel=1e-6)
+        assert float(rows[i]["peak_tau_r"]) == pytest.approx(peak[1], rel=1e-6)
+        assert float(rows[i]["final_max_error"]) == pytest.approx(e[-1], rel=1e-4, abs=1e-9)
+        above = np.nonzero(e >= montecarlo.TOL)[0]
+        conv = len(above) == 0 or above[-1] + 1 < len(e)
+        assert (rows[i]["converged"] == "True") == conv
+
+
+def test_dask_local_cluster_same_table(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    montecarlo.sweep(BASE, 10, seed=7, chunk=3, out_csv=tmp_path / "local.csv", progress=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        montecarlo.sweep(BASE, 10, seed=7, chunk=3, scheduler=client,
+                         out_csv=tmp_path / "dask.csv", progress=False)
+    assert _rows(tmp_path / "local.csv") == _rows(tmp_path / "dask.csv")
+
+
+def test_cli_sweep_and_rerun(tmp_path, capsys):
+    assert montecarlo.main(["-n", "6", "--horizon", "10", "--out", str(tmp_path),
+                            "--no-progress", "--worst", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "6 runs in" in out and "--rerun" in out
+    assert (tmp_path / "summary.csv").is_file() and (tmp_path / "montecarlo.png").is_file()
+    assert montecarlo.main(["-n", "6", "--horizon", "10", "--rerun", "2",
+                            "--out", str(tmp_path / "r2")]) == 0
+    assert (tmp_path / "r2" / "timeseries.npz").is_file()
+    # the re-run reproduces the sweep's run 2
+    row = _rows(tmp_path / "summary.csv")[2]
+    data = np.load(tmp_path / "r2" / "timeseries.npz")
+    assert data["x"][0] == pytest.approx(float(row["x0"]))
+    assert data["psi"][0] == pytest.approx(float(row["psi0"]))
+
+
+@pytest.mark.parametrize("args,msg", [(["-n", "0"], "-n is out of range"),
+                                      (["--rerun", "9", "-n", "3"], "--rerun 9 is not a run"),
+                                      (["--radius", "-1"], "--radius is out of range")])
+def test_cli_bad_input(args, msg, capsys, tmp_path):
+    assert montecarlo.main(args + ["--out", str(tmp_path)]) == 2
+    assert msg in capsys.readouterr().err
