@@ -1,7 +1,7 @@
 # ODIN: derive -> generated -> runtime. See README.md.
 PYTHON ?= python
 
-.PHONY: derive sim test check-generated figures tune
+.PHONY: derive sim test check-generated figures tune bench
 
 ## derive: regenerate generated/ from the SymPy derivation (byte-for-byte reproducible)
 derive:
@@ -28,3 +28,7 @@ figures:
 ## tune: regenerate scenarios/tuned.toml (IPOPT through CVODES)
 tune:
 	$(PYTHON) -m odin.gains tune --out scenarios/tuned.toml
+
+## bench: speed table (controller call, 60-s simulation vs SciPy, Monte Carlo, derive)
+bench:
+	$(PYTHON) bench/run.py

@@ -110,6 +110,23 @@ def initial_state(lib, scenario):
     return np.array([float(values[n]) for n in names])
 
 
+_INTEGRATORS = {}
+
+
+def segment_integrator(lib, fname, t0, tout, opts):
+    """CVODES over one segment, built once per (library, function, times, options): building
+    costs about as much as a 60-s run, so repeated runs reuse it."""
+    key = (str(lib.path), lib.backend, lib.sigma, fname, float(t0), tuple(tout),
+           tuple(sorted(opts.items())))
+    integ = _INTEGRATORS.get(key)
+    if integ is None:
+        if len(_INTEGRATORS) > 64:
+            _INTEGRATORS.clear()
+        integ = _INTEGRATORS[key] = ca.integrator(f"seg_{fname}", "cvodes",
+                                                  lib.function(fname), t0, list(tout), opts)
+    return integ
+
+
 def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> Result:
     """Integrate the closed loop of ``scenario`` and evaluate its diagnostics at every sample."""
     if validate:
@@ -127,7 +144,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
     for t0, t1, cmd, tau_rd in segments(scenario):
         p = parameter_vector(lib, fname, scenario, cmd, tau_rd)
         tout = grid[(grid > t0 + 1e-12) & (grid <= t1 + 1e-12)]
-        integ = ca.integrator(f"seg{stats['segments']}", "cvodes", F, t0, tout.tolist(), opts)
+        integ = segment_integrator(lib, fname, t0, tout.tolist(), opts)
         try:
             xf = np.array(integ(x0=x, p=p)["xf"]).T
         except RuntimeError as e:
