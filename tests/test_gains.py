@@ -79,3 +79,18 @@ def test_unknown_option():
     with pytest.raises(SystemExit) as e:
         gains.main(["check", "--no-such-option"])
     assert e.value.code == 2
+
+
+def test_shipped_tuned_file_runs_within_its_limits(lib):
+    """scenarios/tuned.toml (written by `make tune`) is a valid scenario that keeps the limits
+    its header states and (47) with the margin it was tuned for."""
+    import pathlib
+    from odin import scenario
+    path = pathlib.Path(__file__).resolve().parent.parent / "scenarios" / "tuned.toml"
+    s = scenario.load(path)
+    params.validate(s)
+    assert params.condition_47(s)[2] >= 50.0 - 1e-6
+    r = core.simulate(s, lib)
+    peak = np.abs(r.diag["tau"]).max(axis=0)
+    assert peak[0] <= 2500.0 and peak[1] <= 100.0
+    assert gains.objective_value(lib, s) < gains.objective_value(lib, params.fast())
