@@ -164,8 +164,7 @@ def _integrate(lib, scen):
     for k, s in enumerate(scen):
         e = emax[0, k * ns:(k + 1) * ns]
         b = s.bounds
-        lo = np.array([b.tau_Eu_min, b.tau_Ev_min, b.tau_Er_min])
-        hi = np.array([b.tau_Eu_max, b.tau_Ev_max, b.tau_Er_max])
+        lo, hi = (np.array(v) for v in b.lo_hi())
         exc = float(max(0.0, (lo - thmin[:, k]).max(), (thmax[:, k] - hi).max()))
         above = np.nonzero(e >= TOL)[0]
         conv = bool(len(above) == 0 or above[-1] + 1 < ns)

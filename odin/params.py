@@ -58,6 +58,11 @@ class Bounds:
         """Section 6: tau_Eu in (0.5, 1.5) m, tau_Ev in (0.2, 0.8) m, tau_Er in (0.5, 1.5) J."""
         return cls(0.5 * v.m, 1.5 * v.m, 0.2 * v.m, 0.8 * v.m, 0.5 * v.J, 1.5 * v.J)
 
+    def lo_hi(self):
+        """(min, max) of (tau_Eu, tau_Ev, tau_Er), two tuples in that order."""
+        return ((self.tau_Eu_min, self.tau_Ev_min, self.tau_Er_min),
+                (self.tau_Eu_max, self.tau_Ev_max, self.tau_Er_max))
+
     def tau_El_max(self):
         """tau_El^max of condition (10): componentwise max(|min|, |max|), N."""
         return (max(abs(self.tau_Eu_min), abs(self.tau_Eu_max)),

@@ -9,8 +9,7 @@ def test_error_states_hit_requested_errors(lib, rng):
     s = params.fast(feedback="sf")
     errs = lyapunov.sample_errors(rng, 20, 10.0)
     b = s.bounds
-    lo = np.array([b.tau_Eu_min, b.tau_Ev_min, b.tau_Er_min])
-    hi = np.array([b.tau_Eu_max, b.tau_Ev_max, b.tau_Er_max])
+    lo, hi = (np.array(v) for v in b.lo_hi())
     th = lo + (hi - lo) * rng.uniform(0.05, 0.95, (20, 3))
     for segment in ("line", "circle"):
         X, P = lyapunov.error_states(lib, s, errs, th, segment)
