@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 
 import casadi as ca
 import numpy as np
@@ -177,20 +178,20 @@ def _finish(lib, scenario, t, x, stats, complete):
     mode = scenario.solver.feedback
     D = lib.function(f"diagnostics_{mode}")
     fname = f"ode_{mode}"
-    # p holds the reference commands in force at each sample; diagnostics use only tau_rd of it
+    # p holds the reference commands in force at each sample (a sample at a switch time
+    # closes the segment before it); diagnostics read tau_rd from it
     segs = segments(scenario)
-    P = np.empty((len(t), len(lib.names(fname, "inputs", "p"))))
-    for k, tk in enumerate(t):
-        seg = next((s for s in segs if s[0] <= tk < s[1]), segs[-1])
-        if k > 0 and tk in [s[0] for s in segs]:  # a sample at a switch closes the segment
-            seg = next(s for s in segs if s[1] == tk)
-        P[k] = parameter_vector(lib, fname, scenario, seg[2], seg[3])
-    Dm = D.map(len(t))
+    pvec = [parameter_vector(lib, fname, scenario, cmd, tau_rd) for _, _, cmd, tau_rd in segs]
+    which = np.searchsorted([b for _, b, _, _ in segs], t, side="left")
+    which = np.minimum(which, len(segs) - 1)
+    P = np.array(pvec)[which]
+    threads = min(len(t), os.cpu_count() or 1)
+    Dm = D.map(len(t), "thread", threads)
     out = Dm(x.T, P.T)
     names = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
     diag = {n: np.array(o).T for n, o in zip(names, out if isinstance(out, (list, tuple)) else [out])}
     diag_names = {n: lib.names(f"diagnostics_{mode}", "outputs", n) for n in names}
-    cost = lib.function(f"cost_{mode}").map(len(t))(x.T, P.T)
+    cost = lib.function(f"cost_{mode}").map(len(t), "thread", threads)(x.T, P.T)
     diag["cost"] = np.array(cost).T
     diag_names["cost"] = lib.names(f"cost_{mode}", "outputs", "cost")
     return Result(scenario, t, x, lib.names(fname, "inputs", "x"), diag, diag_names,

@@ -94,3 +94,15 @@ def test_shipped_tuned_file_runs_within_its_limits(lib):
     peak = np.abs(r.diag["tau"]).max(axis=0)
     assert peak[0] <= 2500.0 and peak[1] <= 100.0
     assert gains.objective_value(lib, s) < gains.objective_value(lib, params.fast())
+
+
+def test_bound_41(lib):
+    """(41) with the tau_Ev misprint fixed, by hand for the fast preset:
+    k21 + k22 + max|tau_Eu| + max|tau_Ev| + 2 tau_ud = 600 + 600 + 281.25 + 150 + 3750; the
+    simulated |tau_u*| stays below the tighter |Omega| bound."""
+    s = params.fast()
+    printed, tight = gains.bound_41(s)
+    assert printed == pytest.approx(5381.25)
+    assert tight == pytest.approx(math.hypot(881.25, 750.0) + 1875.0)
+    r = core.simulate(s, lib)
+    assert np.abs(r.series("tau", "tau_u")).max() <= tight
