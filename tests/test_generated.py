@@ -65,7 +65,8 @@ def test_headers():
 
 def test_odin_does_not_import_sympy():
     code = ("import sys, odin, odin.sim, odin.core, odin.loader, odin.scenario, odin.plots, "
-            "odin.output; from odin import core, params; "
+            "odin.output, odin.gains, odin.lyapunov, odin.montecarlo; "
+            "from odin import core, params; "
             "core.simulate(params.section6(t_final=1.0)); "
             "print('sympy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
