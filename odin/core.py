@@ -149,7 +149,23 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         try:
             xf = np.array(integ(x0=x, p=p)["xf"]).T
         except RuntimeError as e:
-            failure = (t0, t1, x, e)
+            # salvage the segment sample by sample up to where CVODES gives up
+            t_prev, x_prev, err = t0, x, e
+            for tk in tout:
+                try:
+                    one = ca.integrator("salvage", "cvodes", F, t_prev, [float(tk)], opts)
+                    x_prev = np.array(one(x0=x_prev, p=p)["xf"]).ravel()
+                except RuntimeError as e_one:
+                    err = e_one
+                    break
+                ts.append(float(tk))
+                xs.append(x_prev)
+                t_prev = float(tk)
+            else:   # sample by sample it went through: carry on
+                x = x_prev
+                stats["segments"] += 1
+                continue
+            failure = (t_prev, t1, x_prev, err)
             break
         st = integ.stats()
         stats["steps"] += int(st.get("nsteps", 0))
@@ -168,7 +184,8 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         names = result.state_names
         state = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, xstart))
         raise SimulationError(
-            f"CVODES failed on the segment [{t0:g}, {t1:g}] s that started from {state}: {err}. "
+            f"CVODES failed after t = {t0:g} s, within the segment ending at {t1:g} s, from the "
+            f"state {state}: {str(err).splitlines()[-1]}. "
             f"Samples up to t = {result.t[-1]:g} s are kept in this error's result. Try looser "
             "tolerances (--rtol/--atol) or a larger max_num_steps, or check the gains.", result)
     return result

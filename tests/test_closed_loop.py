@@ -95,3 +95,40 @@ def test_default_run_observer_errors_small_after_30s(lib):
     r = core.simulate(params.section6(), lib)
     obs = np.abs(np.column_stack([r.diag["state_tilde"], r.diag["tau_tilde"]]))
     assert obs[r.t >= 30.0].max() < 1e-4
+
+
+def test_integrator_failure_keeps_computed_samples(lib, tmp_path, capsys, monkeypatch):
+    """A failing integration raises SimulationError naming the time and the state, and every
+    sample computed before it is kept (the failing segment is retried sample by sample); the
+    CLI still writes them and exits 1. The failure is injected: CVODES is made to give up
+    from t = 20 s on."""
+    import casadi
+    from odin import sim
+    real = casadi.integrator
+
+    def failing(name, solver, f, t0, tout, opts):
+        integ = real(name, solver, f, t0, tout, opts)
+        if max(tout) <= 20.0:
+            return integ
+
+        def call(**kw):
+            raise RuntimeError("CVode returned \"CV_TOO_MUCH_WORK\" (injected)")
+        return call
+
+    monkeypatch.setattr(casadi, "integrator", failing)
+    monkeypatch.setattr(core, "_INTEGRATORS", {})
+    with pytest.raises(core.SimulationError, match=r"failed after t = 20 s.*x=.*injected") as e:
+        core.simulate(params.section6(), lib)
+    r = e.value.result
+    assert not r.complete and r.t[-1] == pytest.approx(20.0) and len(r.t) == 401
+    monkeypatch.setattr(casadi, "integrator", real)
+    monkeypatch.setattr(core, "_INTEGRATORS", {})
+    ok = core.simulate(params.section6(t_final=20.0), lib)
+    # the kept samples are right (restarting at every sample costs a little accuracy)
+    scale = np.maximum(np.abs(ok.x).max(axis=0), 1.0)
+    assert np.max(np.abs(r.x - ok.x) / scale) < 1e-6
+    monkeypatch.setattr(casadi, "integrator", failing)
+    assert sim.main(["--no-plot", "--out", str(tmp_path / "o")]) == 1
+    assert (tmp_path / "o" / "timeseries.csv").is_file()
+    assert "CVODES failed after t = 20 s" in capsys.readouterr().err
+    monkeypatch.setattr(core, "_INTEGRATORS", {})
