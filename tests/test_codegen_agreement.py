@@ -9,7 +9,8 @@ from derive import closed_loop
 from conftest import RTOL_BACKENDS, RTOL_CODEGEN
 from points import draw
 
-SPECS = {s[0]: s for s in closed_loop.specs("tanh")}
+SIGMAS = ("tanh", "algebraic")
+SPECS = {sig: {s[0]: s for s in closed_loop.specs(sig)} for sig in SIGMAS}
 N_POINTS = 3
 
 
@@ -36,10 +37,13 @@ def _close(a, b, rtol):
     return np.all(np.abs(a - b) <= rtol * np.maximum(scale, 1e-300))
 
 
-@pytest.mark.parametrize("name", sorted(SPECS))
-def test_three_faces_agree(name, lib, lib_serialized, rng):
-    spec = SPECS[name]
-    fc, fs = lib.function(name), lib_serialized.function(name)
+@pytest.mark.parametrize("sigma", SIGMAS)
+@pytest.mark.parametrize("name", sorted(SPECS["tanh"]))
+def test_three_faces_agree(name, sigma, rng):
+    from odin import loader
+    spec = SPECS[sigma][name]
+    fc = loader.library(sigma, "compiled").function(name)
+    fs = loader.library(sigma, "serialized").function(name)
     for _ in range(N_POINTS):
         args = _inputs(rng, spec)
         c = np.concatenate([np.array(o).ravel() for o in fc.call(args)])
@@ -51,7 +55,7 @@ def test_three_faces_agree(name, lib, lib_serialized, rng):
 
 @pytest.mark.parametrize("name", ["ode_sf", "ode_of"])
 def test_jacobian_compiled_matches_serialized(name, lib, lib_serialized, rng):
-    spec = SPECS[name]
+    spec = SPECS["tanh"][name]
     jc = lib.function(name).jacobian()
     js = lib_serialized.function(name).jacobian()
     args = _inputs(rng, spec)
