@@ -215,11 +215,16 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
                 emit(k, run_chunk(*args, idx, seed, radius, vary_gains, sig, be))
         else:
             from dask.distributed import Client, as_completed
-            client = scheduler if not isinstance(scheduler, str) else Client(scheduler)
-            futs = {client.submit(run_chunk, *args, idx, seed, radius, vary_gains, sig, be,
-                                  pure=False): k for k, idx in enumerate(chunks)}
-            for fut in as_completed(futs):
-                emit(futs[fut], fut.result())
+            own = isinstance(scheduler, str)
+            client = Client(scheduler) if own else scheduler
+            try:
+                futs = {client.submit(run_chunk, *args, idx, seed, radius, vary_gains, sig, be,
+                                      pure=False): k for k, idx in enumerate(chunks)}
+                for fut in as_completed(futs):
+                    emit(futs[fut], fut.result())
+            finally:
+                if own:
+                    client.close()
     finally:
         bar.close()
         if fh:

@@ -78,3 +78,15 @@ def test_cli_sweep_and_rerun(tmp_path, capsys):
 def test_cli_bad_input(args, msg, capsys, tmp_path):
     assert montecarlo.main(args + ["--out", str(tmp_path)]) == 2
     assert msg in capsys.readouterr().err
+
+
+def test_cli_scheduler_address(tmp_path, capsys):
+    """--scheduler ADDRESS connects to a running cluster and writes the local table."""
+    distributed = pytest.importorskip("dask.distributed")
+    args = ["-n", "5", "--horizon", "10", "--seed", "11", "--no-progress", "--chunk", "2"]
+    assert montecarlo.main(args + ["--out", str(tmp_path / "local")]) == 0
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        assert montecarlo.main(args + ["--out", str(tmp_path / "dask"), "--scheduler",
+                                       cluster.scheduler_address]) == 0
+    assert _rows(tmp_path / "local" / "summary.csv") == _rows(tmp_path / "dask" / "summary.csv")
