@@ -19,7 +19,6 @@ W = l(x) + u*^T R u* with l of (20). When beta_u1 = beta_r1 = beta this is exact
 W = -2 beta dV_Sigma/dt along the closed loop (tests/test_cost.py proves it symbolically), so
 the cost (19) accumulated up to t is 2 beta (V_Sigma(0) - V_Sigma(t)).
 """
-import sympy as sp
 
 from .saturation import vector
 

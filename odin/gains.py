@@ -11,7 +11,6 @@ sensitivities through CVODES, and writes the result as a scenario file.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import pathlib
 import sys
@@ -166,8 +165,7 @@ def check(s, lib=None, file=None):
 
 
 # ----------------------------------------------------------------------------- tuning
-TUNED = ("k1", "k2", "k3", "k4")   # K1 = k1 I, K2 = k2 I, k3, k4; beta_u1 = beta_r1 fixed
-
+# z = (k1, k2, k3, k4): K1 = k1 I, K2 = k2 I, k3, k4; beta_u1 = beta_r1 stay fixed
 
 def _with(s, z):
     k1, k2, k3, k4 = (float(v) for v in z)

@@ -1,7 +1,6 @@
 """The runtime's loading: compile cache, fallback without a compiler, compiler failure."""
 import subprocess
 import sys
-import warnings
 
 import numpy as np
 import pytest

@@ -18,7 +18,7 @@ def _rows(path):
 
 def test_draws_do_not_depend_on_n(tmp_path):
     a = montecarlo.sweep(BASE, 12, seed=3, chunk=5, out_csv=tmp_path / "a.csv", progress=False)
-    b = montecarlo.sweep(BASE, 7, seed=3, chunk=4, out_csv=tmp_path / "b.csv", progress=False)
+    montecarlo.sweep(BASE, 7, seed=3, chunk=4, out_csv=tmp_path / "b.csv", progress=False)
     assert _rows(tmp_path / "a.csv")[:7] == _rows(tmp_path / "b.csv")
     assert [r["run"] for r in a] == list(range(12))
     # heading drawn over [-3 pi, 3 pi], positions inside the disc
