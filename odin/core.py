@@ -14,7 +14,7 @@ import os
 import casadi as ca
 import numpy as np
 
-from . import loader, params
+from . import errors, loader, params
 
 
 class SimulationError(RuntimeError):
@@ -129,7 +129,13 @@ def segment_integrator(lib, fname, t0, tout, opts):
 
 
 def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> Result:
-    """Integrate the closed loop of ``scenario`` and evaluate its diagnostics at every sample."""
+    """Integrate the closed loop of ``scenario`` and evaluate its diagnostics at every sample.
+    Ctrl-C raises KeyboardInterrupt (never a SimulationError, never a salvage run)."""
+    with errors.watching_sigint():
+        return _simulate(scenario, lib, validate)
+
+
+def _simulate(scenario, lib, validate):
     if validate:
         params.validate(scenario)
     so = scenario.solver
@@ -149,6 +155,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         try:
             xf = np.array(integ(x0=x, p=p)["xf"]).T
         except RuntimeError as e:
+            errors.reraise_if_interrupted(e)   # Ctrl-C, not an integrator failure
             # salvage the segment sample by sample up to where CVODES gives up
             t_prev, x_prev, err = t0, x, e
             for tk in tout:
@@ -156,6 +163,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
                     one = ca.integrator("salvage", "cvodes", F, t_prev, [float(tk)], opts)
                     x_prev = np.array(one(x0=x_prev, p=p)["xf"]).ravel()
                 except RuntimeError as e_one:
+                    errors.reraise_if_interrupted(e_one)
                     err = e_one
                     break
                 ts.append(float(tk))

@@ -393,4 +393,5 @@ def _table(items):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from .errors import run
+    sys.exit(run(main, prog="python -m odin.gains"))

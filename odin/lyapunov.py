@@ -183,4 +183,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from .errors import run
+    sys.exit(run(main, prog="python -m odin.lyapunov"))

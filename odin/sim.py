@@ -150,4 +150,5 @@ def _title(s):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from .errors import run
+    sys.exit(run(main, prog="python -m odin.sim"))
