@@ -1,4 +1,4 @@
-"""python -m odin.gains: is a gain set admissible, how fast does it converge, and better gains.
+"""odin gains (python -m odin.gains): is a gain set admissible, how fast does it converge, and better gains.
 
 ``check`` prints condition (10) and (47) with their margins, eps0 of (48), the bound (41) on
 |tau_u*|, r_d^max, and the local convergence of the closed loop: the eigenvalues of its
@@ -10,7 +10,6 @@ sensitivities through CVODES, and writes the result as a scenario file.
 """
 from __future__ import annotations
 
-import argparse
 import math
 import pathlib
 import sys
@@ -18,7 +17,7 @@ import sys
 import casadi as ca
 import numpy as np
 
-from . import core, loader, lyapunov, params, scenario as scenario_mod
+from . import cli, core, errors, loader, lyapunov, params, scenario as scenario_mod
 
 # states of the error dynamics: the reference and the tau_ud prefilter do not depend on them,
 # so the Jacobian is block-triangular and these rows and columns carry the tracking modes
@@ -241,10 +240,50 @@ def _ks(v, rho=KS_RHO):
     return m + ca.log(ca.sum2(ca.exp(rho * (v - m)))) / rho
 
 
-def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse"):
+class _Progress(ca.Callback):
+    """IPOPT's iteration callback: calls ``report(k, J, z)`` once per iteration with the
+    objective in its own units (the NLP sees J / |J0|)."""
+
+    def __init__(self, report, scale, nx, ng):
+        ca.Callback.__init__(self)
+        self.report, self.scale, self.nx, self.ng, self.k = report, scale, nx, ng, 0
+        self.construct("tune_progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        n = ca.nlpsol_out(i)
+        if n == "f":
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.report(self.k, float(arg[ca.nlpsol_out().index("f")]) * self.scale,
+                    np.array(arg[ca.nlpsol_out().index("x")]).ravel())
+        self.k += 1
+        return [0]
+
+
+def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse",
+         verbose=False, progress=None):
     """Minimize J over (k1, k2, k3, k4) subject to (47) with margin varpi0, beta >= 2 (kept at
     the scenario's values), |tau_u| <= tau_u_max and |tau_r| <= tau_r_max at every output
-    sample (each aggregated into one KS constraint). Start: the scenario's gains.
+    sample (each aggregated into one KS constraint). Start: the scenario's gains. IPOPT is
+    silent unless ``verbose``; ``progress(k, J, z)`` is called at every iteration.
     Returns (tuned scenario, solver stats)."""
     lib = lib or loader.library(s.solver.sigma)
     z, J, tau = build_problem(lib, s, objective)
@@ -261,9 +300,14 @@ def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse
     J0 = float(Fz(z0)[0])
     zz = ca.MX.sym("z", 4)
     Jz, gz = Fz(zz)
-    solver = ca.nlpsol("tune", "ipopt", {"x": zz, "f": Jz / abs(J0), "g": gz}, {
-        "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": max_iter,
-        "ipopt.hessian_approximation": "limited-memory", "ipopt.tol": 1e-6})
+    opts = {"ipopt.max_iter": max_iter, "ipopt.hessian_approximation": "limited-memory",
+            "ipopt.tol": 1e-6}
+    if not verbose:   # print_level 0 alone still prints IPOPT's banner; sb suppresses it
+        opts.update({"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"})
+    if progress is not None:
+        cb = _Progress(progress, abs(J0), 4, 3)
+        opts["iteration_callback"] = cb
+    solver = ca.nlpsol("tune", "ipopt", {"x": zz, "f": Jz / abs(J0), "g": gz}, opts)
     # box: the admissible K2 is bounded by (47) itself
     lbz = [0.05, 1.0, 0.5, 0.5]
     ubz = [5.0, tud, 50.0, 100.0]
@@ -296,21 +340,26 @@ def _z0(s):
     return [g.k11, g.k21, g.k3, g.k4]
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m odin.gains", description=__doc__.split(
-        "\n\n")[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    tb = sub.add_parser("table", help="measure and print the comparison table of the README",
-                        description="slowest time constants, time to 1e-3, peak controls and "
-                                    "the tuning objective for presets and scenario files")
-    tb.add_argument("items", nargs="+", metavar="PRESET_OR_FILE")
-    for name, help_ in (("check", "admissibility and local convergence of a gain set"),
-                        ("tune", "find gains that minimize int (||X1e||^2 + psi_e^2) dt")):
-        sp = sub.add_parser(name, help=help_, description=help_)
-        sp.add_argument("--preset", choices=sorted(params.PRESETS))
-        sp.add_argument("--scenario", metavar="FILE", type=pathlib.Path)
-        sp.add_argument("--feedback", choices=params.FEEDBACK)
-    t = sub.choices["tune"]
+def configure(p):
+    """`odin gains check|tune|table` (and `python -m odin.gains ...`)."""
+    sub = p.add_subparsers(dest="gains_cmd", metavar="{check,tune,table}")
+    sp = sub.add_parser("check", help="admissibility and local convergence of a gain set",
+                        description="conditions (10), (47), eps0 of (48), the bound (41), "
+                                    "r_d^max and the local convergence (eigenvalues on the "
+                                    "line, Floquet multipliers on the circle); exit 1 when a "
+                                    "condition fails")
+    sp.set_defaults(_command="gains-check", _prog=f"{p.prog} check", _run=run_check)
+    cli.shared(sp, "preset", "scenario", "feedback", "sigma", "backend", "out")
+    t = sub.add_parser("tune", help="find gains that minimize int (||X1e||^2 + psi_e^2) dt",
+                       description="minimize the objective with IPOPT (exact sensitivities "
+                                   "through CVODES) over K1 = k1 I, K2 = k2 I, k3, k4; writes "
+                                   "tuned.toml and metadata.json into --out, and with --save "
+                                   "FILE also the scenario file FILE; refuses (exit 1) a "
+                                   "result worse than its start")
+    t.set_defaults(_command="gains-tune", _prog=f"{p.prog} tune", _run=run_tune)
+    cli.shared(t, "preset", "scenario", "feedback", "sigma", "t_final", "dt", "rtol", "atol",
+               "out", base="fast", base_note=" (the start of the search: the paper's gains "
+                                             "are far from any optimum)")
     t.add_argument("--tau-u-max", type=float, default=2500.0, metavar="N",
                    help="actuator limit |tau_u| <= this at every sample, N (default 2500)")
     t.add_argument("--tau-r-max", type=float, default=100.0, metavar="NM",
@@ -321,54 +370,111 @@ def main(argv=None):
     t.add_argument("--objective", choices=sorted(OBJECTIVES), default="itse",
                    help="; ".join(f"{k}: {v}" for k, v in OBJECTIVES.items())
                    + " (default itse: the weight t penalizes slow tails)")
-    t.add_argument("--out", type=pathlib.Path, default=pathlib.Path("scenarios/tuned.toml"),
-                   help="scenario file to write (default scenarios/tuned.toml)")
-    a = ap.parse_args(argv)
-    if a.cmd == "table":
-        return _table(a.items)
-    try:
-        if a.scenario is not None and a.preset is not None:
-            raise params.ParameterError("give either --preset or --scenario")
-        s = scenario_mod.load(a.scenario) if a.scenario else \
-            params.PRESETS[a.preset or ("fast" if a.cmd == "tune" else "paper")]()
-        if a.feedback:
-            s = s.replace(solver={"feedback": a.feedback})
-        if a.cmd == "tune":
-            for name in ("tau_u_max", "tau_r_max", "varpi0"):
-                v = getattr(a, name)
-                if not (math.isfinite(v) and v > 0):
-                    raise params.ParameterError(f"--{name.replace('_', '-')} must be positive: "
-                                                f"got {v}")
-            if a.max_iter < 1:
-                raise params.ParameterError(f"--max-iter must be >= 1: got {a.max_iter}")
-        if a.cmd == "check":
-            ok, _ = check(s)
-            params.validate(s)
-            return 0 if ok else 1
-        params.validate(s)
-    except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1 if a.cmd == "check" else 2
-    tuned, stats = tune(s, a.tau_u_max, a.tau_r_max, a.varpi0, max_iter=a.max_iter,
-                        objective=a.objective)
-    params.validate(tuned)
+    t.add_argument("--save", type=pathlib.Path, metavar="FILE",
+                   help="also write the tuned scenario to FILE, replacing it if it exists "
+                        "(`make tune` uses --save scenarios/tuned.toml)")
+    t.add_argument("--verbose", action="store_true", help="show IPOPT's own output")
+    tb = sub.add_parser("table", help="measure and print the comparison table of the README",
+                        description="slowest time constants, time to 1e-3, peak controls and "
+                                    "the tuning objectives for presets and scenario files "
+                                    "(output feedback, 60 s unless a file says otherwise)")
+    tb.set_defaults(_command="gains-table", _prog=f"{p.prog} table", _run=run_table)
+    tb.add_argument("items", nargs="+", metavar="PRESET_OR_FILE",
+                    help=f"a preset ({', '.join(sorted(params.PRESETS))}), a scenario file or "
+                         "the name of a shipped scenario")
+    cli.shared(tb, "out")
+    p.set_defaults(_run=run)
+    return p
+
+
+def run(args):
+    """`odin gains` without a subcommand: its help."""
+    raise errors.InputError(f"{args._prog}: choose a subcommand: check, tune or table (see "
+                            f"{args._prog} --help)")
+
+
+def run_check(args):
+    s = cli.scenario(args)
+    lib = loader.library(s.solver.sigma, args.backend)
+    out = cli.outdir(args)
+    ok, report = check(s, lib)
+    cli.write_metadata(args, out, scenario=s.as_dict(), complete=True, admissible=ok,
+                       report=_plain(report))
+    if not ok:   # the failed condition is printed with its numbers above
+        return 1
+    params.validate(s)
+    return 0
+
+
+def _plain(v):
+    """A report as JSON-able values (complex numbers as [re, im])."""
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, complex):
+        return [v.real, v.imag]
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def run_tune(args):
+    s = cli.scenario(args)
+    for name in ("tau_u_max", "tau_r_max", "varpi0"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v > 0):
+            raise params.ParameterError(f"--{name.replace('_', '-')} must be positive: got {v}")
+    if args.max_iter < 1:
+        raise params.ParameterError(f"--max-iter must be >= 1: got {args.max_iter}")
+    params.validate(s)
+    out = cli.outdir(args)
+    tuned, stats = tune(s, args.tau_u_max, args.tau_r_max, args.varpi0, max_iter=args.max_iter,
+                        objective=args.objective, verbose=args.verbose,
+                        progress=lambda k, f, z: print(
+                            f"iteration {k:3d}: objective {f:.6g}, k1 = {z[0]:.4g}, "
+                            f"k2 = {z[1]:.4g}, k3 = {z[2]:.4g}, k4 = {z[3]:.4g}", flush=True))
     g = tuned.gains
+    j0, j1 = stats["objective_start"], stats["objective"]
     print(f"IPOPT: {stats['status']} after {stats['iterations']} iterations; objective "
-          f"{OBJECTIVES[a.objective]}: {stats['objective_start']:.6g} -> "
-          f"{stats['objective']:.6g} (factor {stats['objective_start'] / stats['objective']:.3g})")
-    print(f"gains: K1 = {g.k11:.6g} I, K2 = {g.k21:.6g} I, k3 = {g.k3:.6g}, k4 = {g.k4:.6g}")
+          f"{OBJECTIVES[args.objective]}: {j0:.6g} -> {j1:.6g}")
+    if not j1 < j0:
+        raise errors.RunError(
+            f"tuning did not improve the objective {OBJECTIVES[args.objective]}: {j0:.6g} at "
+            f"the start, {j1:.6g} at the result (IPOPT: {stats['status']}); nothing written. "
+            "Try another start (--preset, --scenario) or more iterations (--max-iter)")
+    params.validate(tuned)
+    print(f"gains: K1 = {g.k11:.6g} I, K2 = {g.k21:.6g} I, k3 = {g.k3:.6g}, k4 = {g.k4:.6g} "
+          f"(factor {j0 / j1:.3g})")
     r = core.simulate(tuned)
     peak = np.abs(r.diag["tau"]).max(axis=0)
-    print(f"peak |tau_u| = {peak[0]:.6g} N (limit {a.tau_u_max:g}), peak |tau_r| = "
-          f"{peak[1]:.6g} N m (limit {a.tau_r_max:g})")
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    head = (f"# Gains tuned by `python -m odin.gains tune --objective {a.objective}` (IPOPT, "
-            f"{stats['status']}):\n# minimize {OBJECTIVES[a.objective]} subject to (47) with "
-            f"varpi0 = {a.varpi0:g} N,\n"
-            f"# |tau_u| <= {a.tau_u_max:g} N, |tau_r| <= {a.tau_r_max:g} N m at every sample.\n")
-    a.out.write_text(head + scenario_mod.to_toml(tuned, "paper"))
-    print(f"wrote {a.out}")
+    print(f"peak |tau_u| = {peak[0]:.6g} N (limit {args.tau_u_max:g}), peak |tau_r| = "
+          f"{peak[1]:.6g} N m (limit {args.tau_r_max:g})")
+    head = (f"# Gains tuned by `odin gains tune --objective {args.objective}` (IPOPT, "
+            f"{stats['status']}):\n# minimize {OBJECTIVES[args.objective]} subject to (47) "
+            f"with varpi0 = {args.varpi0:g} N,\n"
+            f"# |tau_u| <= {args.tau_u_max:g} N, |tau_r| <= {args.tau_r_max:g} N m at every "
+            "sample.\n")
+    text = head + scenario_mod.to_toml(tuned, "paper")
+    written = [cli.write_text(out / "tuned.toml", text)]
+    if args.save is not None:
+        written.append(cli.write_text(args.save, text))
+    written.append(cli.write_metadata(args, out, scenario_start=s.as_dict(),
+                                      scenario=tuned.as_dict(), complete=True,
+                                      ipopt=_plain(stats), peak_tau=peak.tolist()))
+    print("wrote " + ", ".join(map(str, written)))
     return 0
+
+
+def run_table(args):
+    rows = _table(args.items)
+    cli.write_metadata(args, cli.outdir(args), complete=True, rows=rows)
+    return 0
+
+
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.gains", "gains",
+                           __doc__.split("\n\n")[0], argv)
 
 
 def _table(items):
@@ -376,22 +482,21 @@ def _table(items):
           "| peak \\|tau_u\\| (N) | peak \\|tau_r\\| (N m) | int(‖X1e‖² + ψ_e²) dt "
           "| int t(‖X1e‖² + ψ_e²) dt |")
     print("|---|---|---|---|---|---|---|---|")
-    for item in items:
-        try:
-            s = params.PRESETS[item]() if item in params.PRESETS else scenario_mod.load(item)
-            params.validate(s)
-        except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+    scen = [params.PRESETS[item]() if item in params.PRESETS
+            else scenario_mod.load(cli.scenario_path(item)) for item in items]
+    for s in scen:   # every item is checked before the first (slow) row
+        params.validate(s)
+    rows = []
+    for item, s in zip(items, scen):
         row = table_row(s)
         row["objective_ise"] = objective_value(loader.library(s.solver.sigma), s, "ise")
         t3 = "never within the run" if row["t_1e-3"] is None else f"{row['t_1e-3']:g}"
         print(f"| {item} | {row['tau_line']:.4g} | {row['tau_circle']:.4g} | {t3} | "
               f"{row['peak_tau_u']:.5g} | {row['peak_tau_r']:.4g} | {row['objective_ise']:.5g} "
-              f"| {row['objective']:.5g} |")
-    return 0
+              f"| {row['objective']:.5g} |", flush=True)
+        rows.append({"item": item, **row})
+    return rows
 
 
 if __name__ == "__main__":
-    from .errors import run
-    sys.exit(run(main, prog="python -m odin.gains"))
+    sys.exit(main())   # main goes through the error boundary (odin.errors.run) itself

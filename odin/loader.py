@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.resources
 import json
 import os
 import pathlib
@@ -19,7 +20,19 @@ import warnings
 
 import casadi as ca
 
-GENERATED = pathlib.Path(__file__).resolve().parent.parent / "generated"
+
+
+def package_data(name: str) -> pathlib.Path:
+    """Folder ``name`` (generated, scenarios): inside the installed package (a wheel carries
+    them as odin/generated and odin/scenarios, read through importlib.resources), else at the
+    top of the source tree beside the odin package (a clone, an editable install)."""
+    packaged = importlib.resources.files(__package__) / name
+    if packaged.is_dir():
+        return pathlib.Path(str(packaged))
+    return pathlib.Path(__file__).resolve().parent.parent / name
+
+
+GENERATED = package_data("generated")
 CFLAGS = ("-O2", "-fPIC", "-shared")
 
 
@@ -35,9 +48,9 @@ def generated_dir() -> pathlib.Path:
     d = pathlib.Path(os.environ.get("ODIN_GENERATED", GENERATED))
     if not (d / "manifest.json").is_file():
         raise FileNotFoundError(
-            f"no generated/manifest.json under {d}: the runtime reads generated/ next to the "
-            "odin package; work from a clone installed with `pip install -e .`, or run "
-            "`make derive` to regenerate")
+            f"no generated/manifest.json under {d}: the runtime reads odin/generated inside "
+            "an installed package, else generated/ beside the odin package of a clone (or "
+            "$ODIN_GENERATED); reinstall (`pip install .`), or run `make derive` in the clone")
     return d
 
 

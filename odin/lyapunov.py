@@ -1,4 +1,4 @@
-"""python -m odin.lyapunov: where does V4' < 0 hold? (Theorem 4.1 rests on it.)
+"""odin lyapunov (python -m odin.lyapunov): where does V4' < 0 hold? (Theorem 4.1 rests on it.)
 
 Samples the tracking-error space of the state-feedback loop (X1e, X2e, psi_e, r_e, and the
 estimate errors tau~, zero or not), maps each point to a closed-loop state on the straight-line
@@ -8,13 +8,12 @@ counts it prints; docs/lyapunov.md records a run.
 """
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 
 import numpy as np
 
-from . import core, loader, params
+from . import cli, core, errors, loader, params
 
 # inverse of each generated saturation function, to place an estimate where asked
 SIGMA_INVERSE = {"tanh": np.arctanh, "algebraic": lambda y: y / np.sqrt(1.0 - y * y)}
@@ -133,36 +132,43 @@ def along_run(lib, scenario):
             "max_V4_dot": float(vd.max())}
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m odin.lyapunov", description=__doc__.split(
-        "\n\n")[0] + " State feedback (Section 4).")
-    ap.add_argument("--preset", choices=sorted(params.PRESETS), default="paper")
-    ap.add_argument("-n", type=int, default=2000, help="points per segment and case "
-                                                       "(default 2000)")
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--radius", type=float, default=10.0,
-                    help="radius of the disc X1e is drawn from, m (default 10)")
+def configure(p):
+    """The options of `odin lyapunov` (and `python -m odin.lyapunov`)."""
+    p.epilog = ("State feedback only (V4 is the Lyapunov function of Section 4): --feedback "
+                "does not apply. Writes lyapunov.csv (one row per scale, segment and case) and "
+                "metadata.json into --out.")
+    cli.shared(p, "preset", "scenario", "sigma", "seed", "t_final", "dt", "rtol", "atol",
+               "backend", "out")
+    p.add_argument("-n", type=int, default=2000, help="points per segment and case "
+                                                      "(default 2000)")
+    p.add_argument("--radius", type=float, default=10.0,
+                   help="radius of the disc X1e is drawn from, m (default 10)")
     for k in (1, 2, 3):
-        ap.add_argument(f"--rho{k}", type=float, help=f"Lyapunov weight rho{k} (default: the "
-                                                      "preset's, 1)")
-    ap.add_argument("--scales", default="1,0.1,0.01",
-                    help="comma-separated factors applied to every sampled error, to look at "
-                         "smaller neighbourhoods of the reference (default 1,0.1,0.01)")
-    a = ap.parse_args(argv)
+        p.add_argument(f"--rho{k}", type=float, help=f"Lyapunov weight rho{k} (default: the "
+                                                     "scenario's, 1)")
+    p.add_argument("--scales", default="1,0.1,0.01",
+                   help="comma-separated factors applied to every sampled error, to look at "
+                        "smaller neighbourhoods of the reference (default 1,0.1,0.01)")
+    return p
+
+
+def run(a):
     try:
         scales = [float(x) for x in a.scales.split(",")]
     except ValueError:
-        ap.error(f"--scales must be numbers separated by commas: got {a.scales!r}")
+        raise errors.InputError(f"--scales must be numbers separated by commas: got "
+                                f"{a.scales!r}") from None
     if a.n < 1 or a.radius <= 0 or any(x <= 0 for x in scales):
-        ap.error(f"-n must be >= 1, --radius and --scales > 0: got -n {a.n}, "
-                 f"--radius {a.radius}, --scales {a.scales}")
-    s = params.PRESETS[a.preset](feedback="sf")
+        raise errors.InputError(f"-n must be >= 1, --radius and --scales > 0: got -n {a.n}, "
+                                f"--radius {a.radius}, --scales {a.scales}")
+    s = cli.scenario(a).replace(solver={"feedback": "sf"})
     rho = {f"rho{k}": getattr(a, f"rho{k}") for k in (1, 2, 3) if getattr(a, f"rho{k}")}
     s = s.replace(weights=rho)
     params.validate(s)
-    lib = loader.library(s.solver.sigma)
+    lib = loader.library(s.solver.sigma, a.backend)
     w = s.weights
-    print(f"preset {a.preset}, rho = ({w.rho1:g}, {w.rho2:g}, {w.rho3:g}), state feedback, "
+    source = f"scenario {a.scenario}" if a.scenario else f"preset {a.preset or a._base}"
+    print(f"{source}, rho = ({w.rho1:g}, {w.rho2:g}, {w.rho3:g}), state feedback, "
           f"{a.n} points per row, seed {a.seed}, "
           f"X1e in a disc of {a.radius:g} m, X2e ~ N(0, 2), psi_e ~ U(-pi, pi), r_e ~ N(0, 1)")
     print(f"{'scale':>6} {'segment':8} {'case':10} {'V4dot<0':>8} {'max V4dot':>11} "
@@ -175,13 +181,25 @@ def main(argv=None):
               f"{row['fraction_negative']:8.4f} "
               f"{row['max_V4_dot']:11.4g} {('-' if fx is None else f'{fx:.3g}'):>14} "
               f"{('-' if fp is None else f'{fp:.3g}'):>16}")
-    run = along_run(lib, s)
-    print(f"along the Section 6 run ({run['samples']} samples): V4' < 0 at "
-          f"{run['fraction_negative']:.4f} of them, last V4' > 0 at t = "
-          f"{run['last_time_positive']} s, max V4' = {run['max_V4_dot']:.4g}")
+    run_ = along_run(lib, s)
+    print(f"along the Section 6 run ({run_['samples']} samples): V4' < 0 at "
+          f"{run_['fraction_negative']:.4f} of them, last V4' > 0 at t = "
+          f"{run_['last_time_positive']} s, max V4' = {run_['max_V4_dot']:.4g}")
+    out = cli.outdir(a)
+    keys = list(rows[0])
+    table = ",".join(keys) + "\n" + "".join(
+        ",".join("" if r[k] is None else str(r[k]) for k in keys) + "\n" for r in rows)
+    written = [cli.write_text(out / "lyapunov.csv", table),
+               cli.write_metadata(a, out, scenario=s.as_dict(), complete=True, rows=rows,
+                                  along_run=run_)]
+    print("wrote " + ", ".join(map(str, written)))
     return 0
 
 
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.lyapunov", "lyapunov",
+                           __doc__.split("\n\n")[0] + " State feedback (Section 4).", argv)
+
+
 if __name__ == "__main__":
-    from .errors import run
-    sys.exit(run(main, prog="python -m odin.lyapunov"))
+    sys.exit(main())   # main goes through the error boundary (odin.errors.run) itself

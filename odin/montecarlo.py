@@ -1,4 +1,4 @@
-"""python -m odin.montecarlo: test the global tracking claim on many random runs.
+"""odin montecarlo (python -m odin.montecarlo): test the global tracking claim on many random runs.
 
 Each run draws an initial position in a disc around the reference's start, an initial heading
 in [-3 pi, 3 pi] (errors beyond +-pi are the interesting global cases), initial velocities,
@@ -21,7 +21,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from . import core, loader, params, scenario as scenario_mod
+from . import cli, core, errors, loader, params, scenario as scenario_mod
 
 TOL = 1e-3   # "converged": every tracking error below this from some time on
 COLUMNS = ("run", "x0", "y0", "psi0", "u0", "v0", "r0", "tau_Eu", "tau_Ev", "tau_Er", "k11",
@@ -242,132 +242,161 @@ def _as_dict(s):
 
 
 def figure(rows, path, horizon):
-    import matplotlib
-    matplotlib.use("Agg")
+    """Outcome over initial position and over (distance, initial heading), coloured by the
+    settling time (colour bar), red crosses where a run did not converge; histogram of the
+    settling times."""
+    from . import plots   # noqa: F401 - selects the Agg backend
     import matplotlib.pyplot as plt
     x = np.array([r["x0"] for r in rows])
     y = np.array([r["y0"] for r in rows])
     psi = np.array([r["psi0"] for r in rows])
-    conv = np.array([r["converged"] for r in rows])
+    conv = np.array([r["converged"] for r in rows], dtype=bool)
     ts = np.array([r["t_settle"] for r in rows], dtype=float)
-    fig, ax = plt.subplots(1, 3, figsize=(16, 5))
-    for a, (u, v, xl, yl) in zip(ax[:2], ((x, y, "x(0) (m)", "y(0) (m)"),
-                                         (np.hypot(x, y), psi, "distance from reference start (m)",
-                                          "psi(0) (rad)"))):
-        a.scatter(u[conv], v[conv], s=6, c=ts[conv], cmap="viridis", label="converged")
-        a.scatter(u[~conv], v[~conv], s=14, c="r", marker="x", label="not converged")
-        a.set_xlabel(xl), a.set_ylabel(yl), a.legend()
-    ax[0].set_title("outcome over initial position (colour: settling time)")
-    ax[1].set_title("outcome over distance and initial heading")
-    ax[2].hist(ts[conv], bins=40)
-    ax[2].set_xlabel(f"time until every tracking error stays < {TOL:g} (s)")
-    ax[2].set_ylabel("runs"), ax[2].set_title(f"settling times (horizon {horizon:g} s)")
-    fig.tight_layout()
+    fig, ax = plt.subplots(1, 3, figsize=(17, 5), layout="constrained",
+                           gridspec_kw={"width_ratios": [1, 1, 0.8]})
+    vmax = max(float(np.nanmax(ts[conv])) if conv.any() else horizon, 1e-9)
+    for a, (u, v, xl, yl) in zip(ax[:2], (
+            (x, y, "$x(0)$ (m)", "$y(0)$ (m)"),
+            (np.hypot(x, y), psi, "distance from the reference's start (m)",
+             r"$\psi(0)$ (rad)"))):
+        sc = a.scatter(u[conv], v[conv], s=7, c=ts[conv], cmap="viridis", vmin=0, vmax=vmax,
+                       label="converged")
+        a.scatter(u[~conv], v[~conv], s=16, c="tab:red", marker="x",
+                  label=f"not converged within {horizon:g} s")
+        a.set_xlabel(xl), a.set_ylabel(yl), a.legend(fontsize=8, loc="upper right")
+        a.grid(True, alpha=0.35)
+    ax[0].set_aspect("equal", adjustable="datalim")
+    fig.colorbar(sc, ax=list(ax[:2]), label=f"settling time: every tracking error < {TOL:g} "
+                 "from then on (s)", shrink=0.9, pad=0.02)
+    ax[0].set_title("outcome over initial position", fontsize=10)
+    ax[1].set_title("outcome over distance and initial heading", fontsize=10)
+    ax[2].hist(ts[conv], bins=40, color="tab:blue")
+    ax[2].set_xlabel("settling time (s)")
+    ax[2].set_ylabel("runs"), ax[2].grid(True, alpha=0.35)
+    ax[2].set_title(f"settling times: {int(conv.sum())} of {len(rows)} runs converged "
+                    f"within {horizon:g} s", fontsize=10)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def build_parser():
-    p = argparse.ArgumentParser(prog="python -m odin.montecarlo", description=__doc__.split(
-        "\n\n")[0], epilog="Worst cases are printed with the command that re-runs each alone "
-                           "(--rerun I with the same -n, --seed and options).")
+def configure(p):
+    """The options of `odin montecarlo` (and `python -m odin.montecarlo`)."""
+    p.epilog = ("Worst cases are printed with the command that re-runs each alone (--rerun I "
+                "with the same -n, --seed and options). Writes summary.csv, montecarlo.png "
+                "(unless --no-plot) and metadata.json into --out.")
     p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sweep (default 0)")
-    p.add_argument("--scenario", type=pathlib.Path, metavar="FILE",
-                   help="base scenario (default: the fast preset, output feedback)")
+    cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt",
+               "rtol", "atol", "backend", "out", "no_plot", base="fast",
+               base_note=" (not the paper's: with its K2 = I no run converges within 60 s, "
+                         "see odin gains check)")
+    # the option's name before the shared vocabulary; same meaning as --t-final
+    p.add_argument("--horizon", dest="t_final", type=float, help=argparse.SUPPRESS)
     p.add_argument("--radius", type=float, default=50.0,
                    help="initial positions uniform in a disc of this radius, m (default 50)")
-    p.add_argument("--horizon", type=float, default=60.0, help="duration of each run, s "
-                                                                "(default 60)")
-    p.add_argument("--dt", type=float, default=0.1, help="output sample period, s (default 0.1)")
-    p.add_argument("--rtol", type=float, default=1e-8, help="CVODES tolerance (default 1e-8)")
     p.add_argument("--vary-gains", action="store_true",
                    help="also draw K1, K2 (satisfying (47)), k3, k4")
     p.add_argument("--chunk", type=int, default=64, help="runs per mapped integrator call "
                                                          "(default 64)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on the Dask distributed cluster at ADDRESS (extra 'dask')")
-    p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/montecarlo"))
     p.add_argument("--worst", type=int, default=5, help="worst cases to list (default 5)")
     p.add_argument("--rerun", type=int, metavar="I",
                    help="re-run run I alone with full output (time series, Fig. 2) in --out")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return p
 
 
-def main(argv=None):
-    a = build_parser().parse_args(argv)
-    try:
-        for name, cond in (("-n", a.n >= 1), ("--radius", a.radius > 0),
-                           ("--horizon", a.horizon > 0), ("--dt", 0 < a.dt <= a.horizon),
-                           ("--rtol", a.rtol > 0), ("--chunk", a.chunk >= 1)):
-            if not cond:
-                raise params.ParameterError(f"{name} is out of range: -n {a.n} >= 1, --radius "
-                                            f"{a.radius} > 0, --horizon {a.horizon} > 0, 0 < "
-                                            f"--dt {a.dt} <= horizon, --rtol {a.rtol} > 0, "
-                                            f"--chunk {a.chunk} >= 1")
-        base = scenario_mod.load(a.scenario) if a.scenario else params.fast()
-        base = base.replace(solver={"t_final": a.horizon, "dt": a.dt, "rtol": a.rtol,
-                                    "atol": a.rtol})
-        params.validate(base)
-        if a.rerun is not None and not 0 <= a.rerun < a.n:
-            raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
-    except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    a.out.mkdir(parents=True, exist_ok=True)
+def _rerun_options(a):
+    """The options that define the sweep, as the command line that repeats them."""
+    opts = [f"-n {a.n}", f"--seed {a.seed}", f"--radius {a.radius:g}"]
+    for name in ("preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt", "rtol",
+                 "atol"):
+        v = getattr(a, name)
+        if v is not None:
+            opts.append(f"--{name.replace('_', '-')} {v:g}" if isinstance(v, float)
+                        else f"--{name.replace('_', '-')} {v}")
+    if a.vary_gains:
+        opts.append("--vary-gains")
+    return " ".join(opts)
+
+
+def run(a):
+    for name, cond in (("-n", a.n >= 1), ("--radius", a.radius > 0),
+                       ("--chunk", a.chunk >= 1)):
+        if not cond:
+            raise params.ParameterError(f"{name} is out of range: -n {a.n} >= 1, --radius "
+                                        f"{a.radius} > 0, --chunk {a.chunk} >= 1")
+    base = cli.scenario(a)
+    params.validate(base)
+    if a.rerun is not None and not 0 <= a.rerun < a.n:
+        raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
+    horizon = base.solver.t_final
+    out = cli.outdir(a)
+    out.mkdir(parents=True, exist_ok=True)
     if a.rerun is not None:
-        from . import output, plots, sim
+        from . import output, sim
         s = Draws(base, a.seed, a.radius, a.vary_gains).scenario(a.rerun)
-        (a.out / f"run{a.rerun}.toml").write_text(scenario_mod.to_toml(s))
+        toml_path = cli.write_text(out / f"run{a.rerun}.toml", scenario_mod.to_toml(s))
         t0 = time.perf_counter()
-        r = core.simulate(s.replace(solver={"dt": 0.05}), validate=False)
+        r = core.simulate(s, validate=False)
         wall = time.perf_counter() - t0
-        paths = output.write(r, a.out, wall) + plots.save(plots.fig2(r), a.out / "fig2")
+        paths = output.write(r, out, wall)
+        paths.append(cli.write_metadata(a, out, **output.metadata(r, wall), rerun=a.rerun))
+        if not a.no_plot:
+            from . import plots
+            paths += plots.save(plots.fig2(r, plots.title(s, f"Monte Carlo run {a.rerun}")),
+                                out / "fig2")
         print(sim.summary(r, wall))
-        toml_path = a.out / f"run{a.rerun}.toml"
         print("wrote " + ", ".join(map(str, paths)) + f", {toml_path}")
         return 0
     if a.scheduler:
         try:
             import dask.distributed  # noqa: F401
         except ImportError:
-            print("error: --scheduler needs the 'dask' extra: pip install -e '.[dask]'",
-                  file=sys.stderr)
-            return 2
+            raise errors.InputError("--scheduler needs the 'dask' extra: "
+                                    "pip install -e '.[dask]'") from None
     t0 = time.perf_counter()
     rows = sweep(base, a.n, a.seed, a.radius, a.vary_gains, a.chunk, a.scheduler,
-                 a.out / "summary.csv", not a.no_progress)
+                 out / "summary.csv", not a.no_progress, a.backend)
     wall = time.perf_counter() - t0
     conv = [r for r in rows if r["converged"]]
     fails = [r for r in rows if not r["status"] == "ok"]
     ts = np.array([r["t_settle"] for r in conv])
     print(f"{a.n} runs in {wall:.2f} s ({a.n / wall:.1f} runs/s): {len(conv)} converged "
-          f"(every tracking error < {TOL:g} until {a.horizon:g} s), {a.n - len(conv)} not"
+          f"(every tracking error < {TOL:g} until {horizon:g} s), {a.n - len(conv)} not"
           + (f", {len(fails)} integrator failures" if fails else ""))
     if len(conv):
         print(f"settling time: median {np.median(ts):.3g} s, 95th percentile "
               f"{np.percentile(ts, 95):.3g} s, max {ts.max():.3g} s")
-    exc = max(r["max_bound_excursion"] for r in rows if r["status"] == "ok")
-    print(f"largest excursion of an estimate outside its bounds: {exc:.3g}")
+    ok = [r["max_bound_excursion"] for r in rows if r["status"] == "ok"]
+    if ok:
+        print(f"largest excursion of an estimate outside its bounds: {max(ok):.3g}")
     worst = sorted(rows, key=lambda r: (r["converged"], -(r["t_settle"] if r["converged"]
                                                           else r["final_max_error"])))
-    opts = f"-n {a.n} --seed {a.seed} --radius {a.radius:g} --horizon {a.horizon:g} " \
-           f"--dt {a.dt:g} --rtol {a.rtol:g}" + (" --vary-gains" if a.vary_gains else "") + \
-           (f" --scenario {a.scenario}" if a.scenario else "")
+    opts = _rerun_options(a)
     print("worst cases:")
     for r in worst[:a.worst]:
         what = (f"settles at {r['t_settle']:.3g} s" if r["converged"] else
                 f"final error {r['final_max_error']:.3g}, {r['status']}")
-        rerun_dir = a.out / f"run{r['run']}"
+        rerun_dir = out / f"run{r['run']}"
         print(f"  run {r['run']}: x0 = ({r['x0']:.3g}, {r['y0']:.3g}) m, psi0 = "
-              f"{r['psi0']:.3g} rad, {what}; re-run: python -m odin.montecarlo {opts} "
+              f"{r['psi0']:.3g} rad, {what}; re-run: odin montecarlo {opts} "
               f"--rerun {r['run']} --out {rerun_dir}")
-    figure(rows, a.out / "montecarlo.png", a.horizon)
-    print(f"wrote {a.out / 'summary.csv'}, {a.out / 'montecarlo.png'}")
+    written = [out / "summary.csv"]
+    if not a.no_plot:
+        figure(rows, out / "montecarlo.png", horizon)
+        written.append(out / "montecarlo.png")
+    written.append(cli.write_metadata(
+        a, out, scenario=base.as_dict(), complete=True, wall_time_s=wall, runs=a.n,
+        converged=len(conv), integrator_failures=len(fails)))
+    print("wrote " + ", ".join(map(str, written)))
     return 0
 
 
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.montecarlo", "montecarlo",
+                           __doc__.split("\n\n")[0], argv)
+
+
 if __name__ == "__main__":
-    from .errors import run
-    sys.exit(run(main, prog="python -m odin.montecarlo"))
+    sys.exit(main())   # main goes through the error boundary (odin.errors.run) itself

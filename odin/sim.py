@@ -1,76 +1,46 @@
-"""python -m odin.sim: simulate the ODIN closed loop; by default the paper's Section 6 run.
+"""odin sim (python -m odin.sim): simulate the ODIN closed loop; by default the paper's
+Section 6 experiment (output feedback, the paper's gains, 60 s).
 
-Writes timeseries.npz, timeseries.csv, metadata.json and fig2.png/.pdf into the output folder
-and prints a summary. See README.md for every saved array and column.
+Writes timeseries.npz, timeseries.csv, metadata.json and fig2.png into the output folder and
+prints a summary. See README.md for every saved array and column.
 """
 from __future__ import annotations
 
-import argparse
-import pathlib
 import sys
 import time
 
 import numpy as np
 
-from . import core, loader, output, params, scenario as scenario_mod
+from . import cli, core, errors, loader, output, params
 
 
-FEEDBACK_ALIASES = {"of": "of", "output": "of", "sf": "sf", "state": "sf"}
-
-
-def build_parser():
-    p = argparse.ArgumentParser(
-        prog="python -m odin.sim",
-        description="Simulate the inverse optimal tracking controller of the ODIN (paper, "
-                    "Sections 4-6). With no options: the Section 6 experiment, output feedback, "
-                    "the paper's gains, 60 s.",
-        epilog="Command-line options override the preset and the scenario file, in that order.")
-    p.add_argument("--preset", choices=sorted(params.PRESETS), default=None,
-                   help="starting parameter set: 'paper' (Section 6 as printed, default) or "
-                        "'fast' (K2 = 600 I, satisfies (47), errors < 1e-3 within 60 s)")
-    p.add_argument("--scenario", metavar="FILE", type=pathlib.Path,
-                   help="TOML scenario file setting any parameter (see scenarios/section6.toml)")
-    p.add_argument("--feedback", choices=sorted(FEEDBACK_ALIASES),
-                   help="'output' (or 'of'): output feedback, only eta measured (Section 5, "
-                        "default); 'state' (or 'sf'): state feedback (Section 4)")
-    p.add_argument("--plant", choices=params.PLANTS,
-                   help="'reduced': model (7) with the constant loads [loads] (default); 'full': "
-                        "model (1) with ocean current, wind and waves [environment]")
-    p.add_argument("--sigma", help="saturation function of Definition 3.1, one of the folders "
-                                   "of generated/ (default tanh)")
+def configure(p):
+    """The options of `odin sim` (and `python -m odin.sim`)."""
+    p.epilog = ("Command-line options override the preset or the scenario file. Writes "
+                "timeseries.npz, timeseries.csv, metadata.json, fig2.png (unless --no-plot) "
+                "and, with --animate, path.gif or path.mp4 into --out.")
+    cli.shared(p, "preset", "scenario", "feedback", "plant", "sigma")
     p.add_argument("--observer-init", choices=params.OBSERVER_INIT,
                    help="initial observer state xi(0): 'centre' puts every estimate at the "
-                        "centre of its bounds (default); 'zero' takes xi(0) = 0")
-    p.add_argument("--t-final", type=float, metavar="S", help="duration in s (default 60)")
-    p.add_argument("--dt", type=float, metavar="S", help="output sample period in s "
-                                                         "(default 0.05)")
-    p.add_argument("--rtol", type=float, help="CVODES relative tolerance (default 1e-10)")
-    p.add_argument("--atol", type=float, help="CVODES absolute tolerance (default 1e-10)")
-    p.add_argument("--backend", choices=("auto", "compiled", "serialized"), default="auto",
-                   help="'compiled' generated C (needs a C compiler), 'serialized' CasADi "
-                        "virtual machine, 'auto' compiled when a compiler exists (default)")
-    p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/sim"),
-                   help="output folder (default out/sim)")
-    p.add_argument("--no-plot", action="store_true", help="skip the figure")
+                        "centre of its bounds; 'zero' takes xi(0) = 0; default: the "
+                        "scenario's (centre)")
+    cli.shared(p, "t_final", "dt", "rtol", "atol", "backend", "out", "no_plot")
+    p.add_argument("--pdf", action="store_true", help="also write fig2.pdf (vector)")
+    p.add_argument("--north-east", action="store_true",
+                   help="draw the path with x (north) up and y (east) to the right, as "
+                        "marine charts do (default: x to the right, y up)")
+    p.add_argument("--animate", action="store_true",
+                   help="also write an animation of the path: path.mp4 when ffmpeg is "
+                        "installed, else path.gif (matplotlib's Pillow writer)")
     return p
 
 
 def scenario_from_args(args):
-    if args.scenario is not None:
-        s = scenario_mod.load(args.scenario)
-        if args.preset is not None:
-            raise SystemExit("error: give either --preset or --scenario (a scenario file "
-                             "names its preset itself)")
-    else:
-        s = params.PRESETS[args.preset or "paper"]()
-    feedback = FEEDBACK_ALIASES[args.feedback] if args.feedback else None
-    solver = {k: v for k, v in (("feedback", feedback), ("sigma", args.sigma), ("plant", args.plant),
-                                ("t_final", args.t_final), ("dt", args.dt),
-                                ("rtol", args.rtol), ("atol", args.atol)) if v is not None}
-    changes = {"solver": solver}
+    """The scenario of the options, with --observer-init applied (not yet validated)."""
+    s = cli.scenario(args)
     if args.observer_init is not None:
-        changes["initial"] = {"observer_init": args.observer_init}
-    return s.replace(**changes)
+        s = s.replace(initial={"observer_init": args.observer_init})
+    return s
 
 
 def summary(result, wall):
@@ -112,16 +82,11 @@ def summary(result, wall):
     return "\n".join(lines)
 
 
-def main(argv=None):
-    args = build_parser().parse_args(argv)
-    try:
-        s = scenario_from_args(args)
-        params.validate(s)
-        lib = loader.library(s.solver.sigma, args.backend)
-    except (params.ParameterError, scenario_mod.ScenarioFileError, loader.CompileError,
-            ValueError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+def run(args):
+    s = scenario_from_args(args)
+    params.validate(s)
+    lib = loader.library(s.solver.sigma, args.backend)
+    out = cli.outdir(args)
     t0 = time.perf_counter()
     failed = None
     try:
@@ -129,26 +94,25 @@ def main(argv=None):
     except core.SimulationError as e:
         failed, result = e, e.result
     wall = time.perf_counter() - t0
-    paths = output.write(result, args.out, wall, lib)
+    paths = output.write(result, out, wall, lib)
+    paths.append(cli.write_metadata(args, out, **output.metadata(result, wall, lib)))
     if not args.no_plot:
         from . import plots
-        paths += plots.save(plots.fig2(result, _title(s)), args.out / "fig2")
+        fig = plots.fig2(result, plots.title(s), north_east=args.north_east)
+        paths += plots.save(fig, out / "fig2", pdf=args.pdf)
+    if args.animate:
+        from . import animate
+        paths.append(animate.save(result, out / "path", north_east=args.north_east))
     print(summary(result, wall))
     print("wrote " + ", ".join(str(p) for p in paths))
     if failed is not None:
-        print(f"error: {failed}", file=sys.stderr)
-        return 1
+        raise errors.RunError(f"{failed}; the samples computed up to then are written")
     return 0
 
 
-def _title(s):
-    fb = "output feedback (Section 5)" if s.solver.feedback == "of" else \
-        "state feedback (Section 4)"
-    g = s.gains
-    return (f"ODIN, {fb}; K1 = {g.k11:g} I, K2 = {g.k21:g} I, k3 = {g.k3:g}, k4 = {g.k4:g}, "
-            f"beta = {g.beta_u1:g}, observer init {s.initial.observer_init}")
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.sim", "sim", __doc__, argv)
 
 
 if __name__ == "__main__":
-    from .errors import run
-    sys.exit(run(main, prog="python -m odin.sim"))
+    sys.exit(main())   # main goes through the error boundary (odin.errors.run) itself

@@ -75,10 +75,9 @@ def test_tune_rejects_negative_limit(capsys):
     assert "--tau-u-max must be positive: got -5" in capsys.readouterr().err
 
 
-def test_unknown_option():
-    with pytest.raises(SystemExit) as e:
-        gains.main(["check", "--no-such-option"])
-    assert e.value.code == 2
+def test_unknown_option(capsys):
+    assert gains.main(["check", "--no-such-option"]) == 2
+    assert "--no-such-option" in capsys.readouterr().err
 
 
 def test_shipped_tuned_file_runs_within_its_limits(lib):

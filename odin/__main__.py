@@ -1,0 +1,6 @@
+"""python -m odin: the `odin` command line (odin.cli)."""
+import sys
+
+from .cli import main
+
+sys.exit(main())

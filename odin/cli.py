@@ -1,0 +1,304 @@
+"""The `odin` command line: one program, subcommands, one vocabulary of options.
+
+    odin sim | gains {check,tune,table} | montecarlo | lyapunov [options]
+    odin --version
+
+Every option that more than one command takes is defined once, in SHARED, with one name, one
+meaning and one default; a command adds the ones that apply to it with ``shared(parser, ...)``.
+An option another command takes but this one does not is refused by name ("--feedback does
+not apply to odin lyapunov"), exit 2.
+
+Adding a command is one line of COMMANDS: the module either provides ``configure(parser)``
+(its options) and ``run(args)`` (returns the exit code), or only ``main(argv)``, which then gets
+its arguments unparsed. Adding a shared option is one entry of SHARED, plus its name in the
+``shared(...)`` call of each command it applies to.
+
+Exit codes (odin.errors.run, the boundary every entry point goes through): 0 done, 1 the run failed, 2 bad input, 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import pathlib
+import platform
+import shlex
+import sys
+
+from . import __version__, errors, params
+
+# name: (module, one-line help). The order is the order of `odin --help`.
+COMMANDS = {
+    "sim": ("odin.sim", "simulate the closed loop (default: the paper's Section 6 run)"),
+    "gains": ("odin.gains", "check, tune and compare gain sets"),
+    "montecarlo": ("odin.montecarlo", "many random runs: test the global tracking claim"),
+    "lyapunov": ("odin.lyapunov", "sample the error space for V4' < 0 (state feedback)"),
+}
+
+BASE_PRESET = "paper"   # the paper's Section 6 experiment; a command that differs says so
+FEEDBACK = {"output": "of", "of": "of", "state": "sf", "sf": "sf"}
+BACKENDS = ("auto", "compiled", "serialized")
+_SOLVER = params.Solver()   # the one source of the numeric defaults below
+
+
+def _sigmas():
+    from . import loader
+    try:
+        m = loader.manifest()
+        return tuple(sorted(m["saturations"])), m["default_saturation"]
+    except FileNotFoundError:   # reported by the command that needs generated/
+        return ("algebraic", "tanh"), _SOLVER.sigma
+
+
+_SIGMAS, _SIGMA_DEFAULT = _sigmas()
+
+# The shared options: dest -> (flags, add_argument keywords). Defaults of None mean "the
+# scenario's value"; the help states what that is for both presets.
+SHARED = {
+    "preset": (("--preset",), dict(
+        choices=sorted(params.PRESETS), default=None,
+        help="starting parameter set: 'paper' (Section 6 as printed) or 'fast' (K2 = 600 I, "
+             "satisfies (47), errors < 1e-3 within 60 s); default %(base)s")),
+    "scenario": (("--scenario",), dict(
+        metavar="FILE", default=None,
+        help="TOML scenario file setting any parameter, or the name of a scenario shipped "
+             "with the package (fast, section6, tuned); not together with --preset")),
+    "feedback": (("--feedback",), dict(
+        choices=tuple(FEEDBACK), default=None,
+        help="'output' (alias 'of'): output feedback, only eta measured (Section 5); 'state' "
+             "(alias 'sf'): state feedback (Section 4); default: the scenario's (output)")),
+    "plant": (("--plant",), dict(
+        choices=params.PLANTS, default=None,
+        help="'reduced': model (7) with the constant loads [loads]; 'full': model (1) with "
+             "ocean current, wind and waves [environment]; default: the scenario's (reduced)")),
+    "sigma": (("--sigma",), dict(
+        choices=_SIGMAS, default=None,
+        help=f"saturation function of Definition 3.1 (a folder of generated/): "
+             f"{', '.join(_SIGMAS)}; default: the scenario's ({_SIGMA_DEFAULT})")),
+    "t_final": (("--t-final",), dict(
+        type=float, metavar="S", default=None,
+        help=f"duration of a run in s; default: the scenario's ({_SOLVER.t_final:g})")),
+    "dt": (("--dt",), dict(
+        type=float, metavar="S", default=None,
+        help=f"output sample period in s; default: the scenario's ({_SOLVER.dt:g})")),
+    "rtol": (("--rtol",), dict(
+        type=float, metavar="R", default=None,
+        help=f"CVODES relative tolerance; default: the scenario's ({_SOLVER.rtol:g})")),
+    "atol": (("--atol",), dict(
+        type=float, metavar="A", default=None,
+        help=f"CVODES absolute tolerance; default: the scenario's ({_SOLVER.atol:g})")),
+    "seed": (("--seed",), dict(
+        type=int, default=0, help="seed of the random draws (default 0)")),
+    "out": (("--out",), dict(
+        type=pathlib.Path, metavar="DIR", default=None,
+        help="output folder, created if missing; default out/%(command)s")),
+    "no_plot": (("--no-plot",), dict(
+        action="store_true", help="write no figure (faster)")),
+    "backend": (("--backend",), dict(
+        choices=BACKENDS, default="auto",
+        help="'compiled': the generated C (needs a C compiler); 'serialized': CasADi's "
+             "virtual machine; 'auto': compiled when a compiler exists (default auto)")),
+}
+# what the solver options of a scenario are called in odin.params.Solver
+_SOLVER_FIELDS = ("feedback", "plant", "sigma", "t_final", "dt", "rtol", "atol")
+_ALL_FLAGS = {f: dest for dest, (flags, _) in SHARED.items() for f in flags}
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors raised as errors.InputError (exit 2 through the boundary)."""
+
+    def error(self, message):
+        raise errors.InputError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def shared(parser, *names, base=BASE_PRESET, base_note=""):
+    """Add the shared options ``names`` (keys of SHARED) to ``parser``. ``base``: the preset
+    used when neither --preset nor --scenario is given; a command whose base is not the
+    paper's says why in ``base_note``."""
+    group = parser.add_mutually_exclusive_group() if {"preset", "scenario"} <= set(names) \
+        else parser
+    command = parser.get_default("_command") or "sim"
+    for name in names:
+        flags, kw = SHARED[name]
+        kw = dict(kw)
+        kw["help"] = kw["help"] % {"base": base + base_note, "command": command}
+        (group if name in ("preset", "scenario") else parser).add_argument(
+            *flags, dest=name, **kw)
+    parser.set_defaults(_base=base)
+    return parser
+
+
+def command_parser(prog, command, description, parent=None, **kw):
+    """A parser for one command: standalone (``python -m odin.sim``) or, given the
+    sub-parsers action ``parent``, as ``odin <command>``."""
+    kw.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+    if parent is None:
+        p = Parser(prog=prog, description=description, **kw)
+        p.add_argument("--version", action="version", version=version_line())
+    else:
+        p = parent.add_parser(command, description=description, **kw)
+    p.set_defaults(_command=command, _prog=p.prog)
+    return p
+
+
+def scenario_path(name):
+    """A scenario file: the path given, or a scenario shipped with the package by name."""
+    from . import loader, scenario as scenario_mod
+    path = pathlib.Path(name)
+    if path.is_file():
+        return path
+    shipped = loader.package_data("scenarios")
+    for cand in (shipped / name, shipped / f"{name}.toml"):
+        if path.parent == pathlib.Path(".") and cand.is_file():
+            return cand
+    have = sorted(p.stem for p in shipped.glob("*.toml"))
+    raise scenario_mod.ScenarioFileError(
+        f"--scenario {name}: no such file, and not a shipped scenario ({', '.join(have)})")
+
+
+def scenario(args):
+    """The Scenario the options ask for: --scenario or --preset (else the command's base
+    preset), then every solver option given on the command line. Not yet validated."""
+    from . import scenario as scenario_mod
+    if getattr(args, "scenario", None) is not None:
+        s = scenario_mod.load(scenario_path(args.scenario))
+    else:
+        s = params.PRESETS[getattr(args, "preset", None) or args._base]()
+    solver = {}
+    for name in _SOLVER_FIELDS:
+        v = getattr(args, name, None)
+        if v is not None:
+            solver[name] = FEEDBACK[v] if name == "feedback" else v
+    return s.replace(solver=solver) if solver else s
+
+
+def outdir(args):
+    """The output folder: --out, else out/<command>."""
+    return args.out if args.out is not None else pathlib.Path("out") / args._command
+
+
+def command_line(args):
+    """The command line that made a result, as a shell would run it again."""
+    return shlex.join(getattr(args, "_argv", None) or sys.argv)
+
+
+def version_line():
+    import casadi
+    import numpy
+    return (f"odin {__version__} (CasADi {casadi.__version__}, NumPy {numpy.__version__}, "
+            f"Python {platform.python_version()})")
+
+
+def metadata(args, **extra):
+    """The metadata every command writes beside its outputs: the command line, the options,
+    the versions and the SHA-256 of generated/."""
+    import casadi
+    import numpy
+    from . import loader
+    m = loader.manifest()
+    meta = {"command": command_line(args),
+            "options": {k: (str(v) if isinstance(v, pathlib.Path) else v)
+                        for k, v in sorted(vars(args).items()) if not k.startswith("_")},
+            "odin": __version__, "casadi": casadi.__version__, "numpy": numpy.__version__,
+            "python": platform.python_version(), "generated_sha256": loader.generated_hash(),
+            "generated_with": {"sympy": m["sympy"], "casadi": m["casadi"]}}
+    meta.update(extra)
+    return meta
+
+
+def write_metadata(args, folder, **extra):
+    """Write metadata.json into ``folder`` (atomically); return its path."""
+    path = pathlib.Path(folder) / "metadata.json"
+    write_text(path, json.dumps(metadata(args, **extra), indent=1, default=_jsonable) + "\n")
+    return path
+
+
+def write_text(path, text):
+    """Write ``text`` beside ``path`` and move it into place when complete."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
+
+
+def _jsonable(v):
+    if isinstance(v, pathlib.Path):
+        return str(v)
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    raise TypeError(f"not JSON serializable: {type(v).__name__}")
+
+
+def parse(parser, argv):
+    """Parse ``argv``; an argument no option of the command takes is one line naming it."""
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        prog = getattr(args, "_prog", parser.prog)
+        bad = next((e for e in extra if e.startswith("-")), extra[0])
+        flag = bad.split("=")[0]
+        if flag in _ALL_FLAGS:
+            raise errors.InputError(f"{prog}: option {flag} does not apply to {prog} "
+                                  f"(see {prog} --help)")
+        raise errors.InputError(f"{prog}: unrecognized argument {bad!r} (see {prog} --help)")
+    return args
+
+
+def _standalone(module):
+    return not hasattr(module, "configure")
+
+
+def build_parser():
+    """The `odin` parser with every command of COMMANDS."""
+    p = Parser(prog="odin", description="ODIN: inverse optimal tracking control of an "
+               "underactuated omni-directional intelligent navigator, derived with SymPy and "
+               "compiled with CasADi. `odin COMMAND --help` explains each command.",
+               epilog="Exit codes: 0 done, 1 the run failed, 2 bad input, 130 interrupted.")
+    p.add_argument("--version", action="version", version=version_line())
+    sub = p.add_subparsers(dest="_cmd", metavar="COMMAND", parser_class=Parser)
+    for name, (modname, help_) in COMMANDS.items():
+        mod = importlib.import_module(modname)
+        if _standalone(mod):
+            sp = sub.add_parser(name, help=help_, add_help=False, prefix_chars="\0")
+            sp.add_argument("rest", nargs=argparse.REMAINDER)
+            sp.set_defaults(_main=mod.main, _command=name, _prog=f"odin {name}")
+        else:
+            sp = command_parser(None, name, mod.__doc__, parent=sub, help=help_)
+            mod.configure(sp)
+            sp.set_defaults(_run=mod.run)
+    return p
+
+
+def module_main(configure, run, prog, command, description, argv=None):
+    """``python -m odin.<command>``: the same parser and run as ``odin <command>``, through the
+    error boundary; returns the exit code."""
+    def go(argv):
+        p = command_parser(prog, command, description)
+        configure(p)
+        args = parse(p, argv)
+        args._argv = [prog, *argv]
+        return getattr(args, "_run", run)(args)
+    return errors.run(go, argv, prog=prog)
+
+
+def main(argv=None):
+    """Entry point of the `odin` console script; returns the exit code."""
+    def go(argv):
+        if argv and argv[0] in COMMANDS:
+            mod = importlib.import_module(COMMANDS[argv[0]][0])
+            if _standalone(mod):   # a command that parses its own arguments gets them as given
+                return mod.main(argv[1:])
+        p = build_parser()
+        if not argv:
+            p.print_help()
+            return 0
+        args = parse(p, argv)
+        args._argv = ["odin", *argv]
+        return args._run(args)
+    return errors.run(go, argv, prog="odin")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+"""The package people install: a wheel carries generated/ and scenarios/ and runs outside the
+clone.
+
+Builds the wheel with pip (its build isolation fetches the setuptools pyproject.toml asks for),
+installs it into a fresh virtual environment (system site-packages visible, for CasADi and
+NumPy, but odin itself from the wheel) and runs a short simulation from a folder outside the
+clone.
+"""
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import zipfile
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def _tracked(folder):
+    """Every file git tracks under folder (relative to it): what the wheel must carry."""
+    out = subprocess.run(["git", "ls-files", folder], cwd=ROOT, capture_output=True,
+                         text=True, check=True).stdout.split()
+    return {str(pathlib.Path(p).relative_to(folder)) for p in out}
+
+
+@pytest.mark.slow
+def test_wheel_carries_data_and_runs_outside_the_clone(tmp_path):
+    # build from a copy of the files git knows (tracked or not ignored): a build folder left
+    # in the clone could smuggle stale files into the wheel
+    src = tmp_path / "src"
+    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+                           cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    for f in files:
+        if (ROOT / f).is_file():
+            (src / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / f, src / f)
+    wheels = tmp_path / "wheels"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-q",
+                    "-w", str(wheels)], check=True, capture_output=True)
+    (whl,) = wheels.glob("odin-*.whl")
+    names = set(zipfile.ZipFile(whl).namelist())
+    for folder in ("generated", "scenarios"):
+        want = _tracked(folder)
+        assert want, folder
+        missing = sorted(f for f in want if f"odin/{folder}/{f}" not in names)
+        assert not missing, f"the wheel lacks {folder}/: {missing}"
+
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],
+                   check=True)
+    py = venv / "bin" / "python"
+    subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", "--no-index",
+                    "--force-reinstall", str(whl)], check=True, capture_output=True)
+    work = tmp_path / "elsewhere"   # not the clone: nothing to find generated/ by accident
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "ODIN_GENERATED", "VIRTUAL_ENV")}
+    probe = subprocess.run(
+        [str(py), "-c", "import odin, odin.loader as l; print(odin.__file__); "
+                        "print(l.generated_dir()); print(l.package_data('scenarios'))"],
+        cwd=work, env=env, capture_output=True, text=True, check=True).stdout.split("\n")
+    site = str(venv.resolve())
+    assert probe[0].startswith(site), f"odin imported from {probe[0]}, not the wheel"
+    assert probe[1].startswith(site) and probe[1].endswith("odin/generated"), probe[1]
+    assert probe[2].startswith(site) and probe[2].endswith("odin/scenarios"), probe[2]
+    assert not str(ROOT) in "".join(probe)
+
+    # the console script and the module entry point, both from the wheel
+    for cmd, out in (([str(venv / "bin" / "odin"), "sim"], "a"),
+                     ([str(py), "-m", "odin.sim"], "b")):
+        p = subprocess.run(cmd + ["--t-final", "2", "--no-plot", "--out", out,
+                                  "--scenario", "fast"],
+                           cwd=work, env=env, capture_output=True, text=True)
+        assert p.returncode == 0, p.stderr
+        meta = json.loads((work / out / "metadata.json").read_text())
+        assert meta["scenario"]["solver"]["t_final"] == 2.0
+        assert meta["scenario"]["gains"]["k21"] == 600.0   # the packaged fast.toml was read
+        assert (work / out / "timeseries.npz").is_file()
