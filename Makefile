@@ -9,7 +9,7 @@ derive:
 
 ## sim: the Section 6 experiment (output feedback, paper's gains) into out/sim
 sim:
-	$(PYTHON) -m odin.sim --out out/sim
+	$(PYTHON) -m odin sim --out out/sim
 
 ## test: every test, the symbolic and slow ones included
 test:
@@ -19,16 +19,19 @@ test:
 check-generated:
 	$(PYTHON) -m pytest -q tests/test_generated.py
 
-## figures: the README's figures (Fig. 2 under both presets and both observer initializations)
+## figures: the README's figures (Fig. 2 under both presets and both observer initializations,
+## the Monte Carlo map)
 figures:
-	$(PYTHON) -m odin.sim --out out/paper && cp out/paper/fig2.png docs/figures/fig2_paper.png
-	$(PYTHON) -m odin.sim --preset fast --out out/fast && cp out/fast/fig2.png docs/figures/fig2_fast.png
-	$(PYTHON) -m odin.sim --observer-init zero --out out/paper_zero && cp out/paper_zero/fig2.png docs/figures/fig2_paper_zero.png
+	$(PYTHON) -m odin sim --out out/paper && cp out/paper/fig2.png docs/figures/fig2_paper.png
+	$(PYTHON) -m odin sim --preset fast --out out/fast && cp out/fast/fig2.png docs/figures/fig2_fast.png
+	$(PYTHON) -m odin sim --observer-init zero --out out/paper_zero && cp out/paper_zero/fig2.png docs/figures/fig2_paper_zero.png
+	$(PYTHON) -m odin montecarlo -n 1000 --seed 0 --no-progress --out out/montecarlo-figure && cp out/montecarlo-figure/montecarlo.png docs/figures/montecarlo.png
 
-## tune: regenerate scenarios/tuned.toml (IPOPT through CVODES)
+## tune: regenerate scenarios/tuned.toml (IPOPT through CVODES); the result also in out/gains-tune
 tune:
-	$(PYTHON) -m odin.gains tune --out scenarios/tuned.toml
+	$(PYTHON) -m odin gains tune --save scenarios/tuned.toml
 
-## bench: speed table (controller call, 60-s simulation vs SciPy, Monte Carlo, derive)
+## bench: speed table (controller call, 60-s simulation vs SciPy, Monte Carlo, derive);
+## needs the bench extra: pip install -e '.[bench]' (bench/run.py checks and says so)
 bench:
 	$(PYTHON) bench/run.py

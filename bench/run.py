@@ -9,6 +9,7 @@
 4. `make derive` wall time.
 Timings are medians of repeats; ratios are against baselines measured in the same run.
 """
+import importlib.util
 import os
 import pathlib
 import subprocess
@@ -16,8 +17,14 @@ import sys
 import tempfile
 import time
 
-import numpy as np
-import sympy as sp
+# the baselines need the 'bench' extra: say so instead of a ModuleNotFoundError
+_MISSING = [m for m in ("scipy", "sympy") if importlib.util.find_spec(m) is None]
+if _MISSING:
+    sys.exit(f"make bench needs the 'bench' extra ({', '.join(_MISSING)} not installed): "
+             "pip install -e '.[bench]'")
+
+import numpy as np  # noqa: E402
+import sympy as sp  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))

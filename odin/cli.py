@@ -94,7 +94,7 @@ SHARED = {
         type=pathlib.Path, metavar="DIR", default=None,
         help="output folder, created if missing; default out/%(command)s")),
     "no_plot": (("--no-plot",), dict(
-        action="store_true", help="write no figure (faster)")),
+        action="store_true", default=False, help="write no figure (faster)")),
     "backend": (("--backend",), dict(
         choices=BACKENDS, default="auto",
         help="'compiled': the generated C (needs a C compiler); 'serialized': CasADi's "
@@ -171,6 +171,13 @@ def scenario(args):
         if v is not None:
             solver[name] = FEEDBACK[v] if name == "feedback" else v
     return s.replace(solver=solver) if solver else s
+
+
+def source(args):
+    """Where the parameters come from, for titles: 'preset paper', 'scenario FILE'."""
+    if getattr(args, "scenario", None) is not None:
+        return f"scenario {pathlib.Path(args.scenario).name}"
+    return f"preset {getattr(args, 'preset', None) or args._base}"
 
 
 def outdir(args):

@@ -98,7 +98,7 @@ def run(args):
     paths.append(cli.write_metadata(args, out, **output.metadata(result, wall, lib)))
     if not args.no_plot:
         from . import plots
-        fig = plots.fig2(result, plots.title(s), north_east=args.north_east)
+        fig = plots.fig2(result, plots.title(s, cli.source(args)), north_east=args.north_east)
         paths += plots.save(fig, out / "fig2", pdf=args.pdf)
     if args.animate:
         from . import animate
