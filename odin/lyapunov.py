@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+import textwrap
 
 import numpy as np
 
@@ -134,7 +135,7 @@ def along_run(lib, scenario):
 
 def configure(p):
     """The options of `odin lyapunov` (and `python -m odin.lyapunov`)."""
-    p.epilog = ("State feedback only (V4 is the Lyapunov function of Section 4): --feedback "
+    p.epilog = textwrap.fill("State feedback only (V4 is the Lyapunov function of Section 4): --feedback "
                 "does not apply. Writes lyapunov.csv (one row per scale, segment and case) and "
                 "metadata.json into --out.")
     cli.shared(p, "preset", "scenario", "sigma", "seed", "t_final", "dt", "rtol", "atol",

@@ -16,6 +16,7 @@ import math
 import os
 import pathlib
 import sys
+import textwrap
 import time
 
 import casadi as ca
@@ -281,7 +282,7 @@ def figure(rows, path, horizon):
 
 def configure(p):
     """The options of `odin montecarlo` (and `python -m odin.montecarlo`)."""
-    p.epilog = ("Worst cases are printed with the command that re-runs each alone (--rerun I "
+    p.epilog = textwrap.fill("Worst cases are printed with the command that re-runs each alone (--rerun I "
                 "with the same -n, --seed and options). Writes summary.csv, montecarlo.png "
                 "(unless --no-plot) and metadata.json into --out.")
     p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
@@ -341,7 +342,7 @@ def run(a):
         r = core.simulate(s, validate=False)
         wall = time.perf_counter() - t0
         paths = output.write(r, out, wall)
-        paths.append(cli.write_metadata(a, out, **output.metadata(r, wall), rerun=a.rerun))
+        cli.write_metadata(a, out, **output.metadata(r, wall), rerun=a.rerun)
         if not a.no_plot:
             from . import plots
             paths += plots.save(plots.fig2(r, plots.title(s, f"Monte Carlo run {a.rerun}")),

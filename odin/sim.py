@@ -7,6 +7,7 @@ prints a summary. See README.md for every saved array and column.
 from __future__ import annotations
 
 import sys
+import textwrap
 import time
 
 import numpy as np
@@ -16,7 +17,7 @@ from . import cli, core, errors, loader, output, params
 
 def configure(p):
     """The options of `odin sim` (and `python -m odin.sim`)."""
-    p.epilog = ("Command-line options override the preset or the scenario file. Writes "
+    p.epilog = textwrap.fill("Command-line options override the preset or the scenario file. Writes "
                 "timeseries.npz, timeseries.csv, metadata.json, fig2.png (unless --no-plot) "
                 "and, with --animate, path.gif or path.mp4 into --out.")
     cli.shared(p, "preset", "scenario", "feedback", "plant", "sigma")
@@ -95,7 +96,8 @@ def run(args):
         failed, result = e, e.result
     wall = time.perf_counter() - t0
     paths = output.write(result, out, wall, lib)
-    paths.append(cli.write_metadata(args, out, **output.metadata(result, wall, lib)))
+    # the run's metadata again, with the command line and the options
+    cli.write_metadata(args, out, **output.metadata(result, wall, lib))
     if not args.no_plot:
         from . import plots
         fig = plots.fig2(result, plots.title(s, cli.source(args)), north_east=args.north_east)
