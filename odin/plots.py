@@ -9,6 +9,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib import ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 NEGATIVE = "tab:red"   # colour of the samples where W < 0
@@ -36,6 +37,13 @@ def path_axes(a, north_east=False):
 
 
 def _finish(a, xlabel="$t$ (s)", ylabel=None, title_=None, legend=True):
+    # few ticks: drawing the figure is mostly laying out tick labels (~5 ms each)
+    a.xaxis.set_major_locator(ticker.MaxNLocator(6, steps=[1, 2, 5, 10]))
+    if a.get_yscale() == "log":
+        a.yaxis.set_major_locator(ticker.LogLocator(numticks=5))
+        a.yaxis.set_minor_locator(ticker.NullLocator())
+    else:
+        a.yaxis.set_major_locator(ticker.MaxNLocator(5, steps=[1, 2, 5, 10]))
     a.set_xlabel(xlabel)
     if ylabel:
         a.set_ylabel(ylabel)
