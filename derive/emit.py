@@ -73,6 +73,8 @@ def write_sigma(sigma_name, outdir):
             "outputs": [[n, _out_names(f.name(), n, len(outputs[n]))] for n, _ in spec[3]],
             "jacobian": jac,
             "serialized": ser.name,
+            # the runtime checks the file against this before deserializing it
+            "serialized_sha256": hashlib.sha256(ser.read_bytes()).hexdigest(),
         }
     cwd = pathlib.Path.cwd()
     try:
@@ -84,7 +86,11 @@ def write_sigma(sigma_name, outdir):
     for suffix in (".c", ".h"):
         p = folder / f"{lib}{suffix}"
         p.write_text(f"/* {HEADER} */\n" + p.read_text())
-    return {"library": lib, "sources": [f"{lib}.c", f"{lib}.h"], "functions": functions}
+    sources = [f"{lib}.c", f"{lib}.h"]
+    return {"library": lib, "sources": sources, "functions": functions,
+            # the runtime checks the C source against this before compiling it
+            "sources_sha256": {n: hashlib.sha256((folder / n).read_bytes()).hexdigest()
+                               for n in sources}}
 
 
 _OUT_ELEMENTS = {

@@ -81,10 +81,14 @@ def output_grid(scenario):
     """Output times: multiples of dt up to t_final, plus every switch time and t_final."""
     so = scenario.solver
     n = int(math.floor(so.t_final / so.dt + 1e-9))
-    grid = set(np.round(np.arange(n + 1) * so.dt, 12).tolist())
-    grid.update(a for a, _, _, _ in segments(scenario))
-    grid.add(so.t_final)
-    return np.array(sorted(grid))
+    grid = np.round(np.arange(n + 1) * so.dt, 12)
+    switches = np.array([a for a, _, _, _ in segments(scenario)] + [so.t_final])
+    # a multiple of dt closer to a switch than the time resolution is the switch's sample
+    k = np.searchsorted(switches, grid)
+    near = np.minimum(np.abs(grid - switches[np.minimum(k, len(switches) - 1)]),
+                      np.abs(grid - switches[np.maximum(k - 1, 0)]))
+    keep = grid[(near == 0) | (near >= params.TIME_RESOLUTION)]
+    return np.array(sorted(set(keep.tolist()) | set(switches.tolist())))
 
 
 def initial_state(lib, scenario):

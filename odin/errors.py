@@ -150,7 +150,7 @@ def _failure_errors():
     """The exception classes that mean a run that failed (exit 1)."""
     classes = [RunError]
     from . import core, loader
-    classes += [core.SimulationError, loader.CompileError]
+    classes += [core.SimulationError, loader.CompileError, loader.GeneratedFileError]
     return tuple(classes)
 
 

@@ -4,9 +4,19 @@ Compiled path: the generated C is compiled once with the system C compiler into 
 by the SHA-256 of the source and the compile command, written atomically, then loaded with
 casadi.external. Fallback: when no C compiler is found, the serialized CasADi functions are
 deserialized and run in CasADi's virtual machine, with a warning.
+
+The cache is verified: the size and SHA-256 of each compiled library are recorded beside it at
+compile time (``<library>.so.json``) and checked before it is loaded, so a truncated or
+garbage file never reaches dlopen (it would end the process with SIGBUS); a bad one is rebuilt.
+A compiler that reports success without writing a library is a CompileError. A cache folder
+that cannot be written (read-only, a file) falls back to a temporary folder, and failing that
+to the serialized functions, with a warning. Compilation holds a lock file in the cache entry,
+so concurrent processes compile once and never see a half-written library. The C source and
+the serialized files are checked against the SHA-256 hashes in generated/manifest.json.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import json
@@ -14,8 +24,14 @@ import os
 import pathlib
 import shutil
 import subprocess
+import sys
 import tempfile
 import warnings
+
+try:
+    import fcntl
+except ImportError:        # not POSIX: no lock, os.replace still keeps each file whole
+    fcntl = None
 
 import casadi as ca
 
@@ -29,6 +45,15 @@ class CompilerMissingWarning(UserWarning):
 
 class CompileError(RuntimeError):
     """The C compiler failed; the message holds its command and output."""
+
+
+class CacheWarning(UserWarning):
+    """The compile cache was bad or unusable: rebuilt, moved to a temporary folder, or the
+    serialized functions are used."""
+
+
+class GeneratedFileError(RuntimeError):
+    """A file of generated/ does not match the SHA-256 hash the manifest records for it."""
 
 
 def generated_dir() -> pathlib.Path:
@@ -56,6 +81,21 @@ def generated_hash() -> str:
     return h.hexdigest()
 
 
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def verified_bytes(path: pathlib.Path, expected: str | None) -> bytes:
+    """The bytes of a generated file, checked against its manifest hash (when recorded)."""
+    data = path.read_bytes()
+    if expected is not None and _sha256(data) != expected:
+        raise GeneratedFileError(
+            f"{path} does not match generated/manifest.json (SHA-256 {_sha256(data)[:16]}..., "
+            f"expected {expected[:16]}..., {len(data)} bytes): the file is damaged or was "
+            "edited; restore it (git checkout generated/) or run `make derive`")
+    return data
+
+
 def cache_dir() -> pathlib.Path:
     base = os.environ.get("ODIN_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "odin")
@@ -77,27 +117,133 @@ def find_compiler():
     return None
 
 
-def compile_library(sigma: str, compiler: str) -> pathlib.Path:
-    """Compile generated/<sigma>/odin_<sigma>.c into the cache (once per content hash)."""
+def _record_path(lib: pathlib.Path) -> pathlib.Path:
+    return lib.with_name(lib.name + ".json")
+
+
+def cached_library_ok(lib: pathlib.Path) -> bool:
+    """True when ``lib`` exists and matches the size and SHA-256 recorded when it was built."""
+    try:
+        rec = json.loads(_record_path(lib).read_text())
+        size = lib.stat().st_size
+        if size != rec["bytes"] or size == 0:
+            return False
+        return _sha256(lib.read_bytes()) == rec["sha256"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
+@contextlib.contextmanager
+def _locked(folder: pathlib.Path):
+    """An exclusive lock on folder/.lock (held by one process at a time)."""
+    if fcntl is None:
+        yield
+        return
+    with open(folder / ".lock", "a") as fh:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
+_LIBRARY_MAGIC = {"linux": b"\x7fELF", "darwin": (b"\xcf\xfa\xed\xfe", b"\xca\xfe\xba\xbe")}
+
+
+def _looks_like_library(data: bytes) -> bool:
+    magic = _LIBRARY_MAGIC.get(sys.platform if sys.platform != "linux2" else "linux")
+    if not data:
+        return False
+    if magic is None:
+        return True
+    return data.startswith(magic if isinstance(magic, tuple) else (magic,))
+
+
+def _announce(folder):
+    print(f"compiling generated C once, cached in {folder}", file=sys.stderr, flush=True)
+
+
+def compile_library(sigma: str, compiler: str, base: pathlib.Path = None) -> pathlib.Path:
+    """Compile generated/<sigma>/odin_<sigma>.c into the cache (once per content hash) and
+    return the verified library. Raises OSError when the cache folder cannot be written."""
     entry = manifest()["saturations"][sigma]
     src = generated_dir() / sigma / entry["sources"][0]
-    code = src.read_bytes()
+    code = verified_bytes(src, entry.get("sources_sha256", {}).get(src.name))
     cmd_id = " ".join((os.path.basename(compiler),) + CFLAGS)
     key = hashlib.sha256(code + b"\0" + cmd_id.encode()).hexdigest()[:24]
-    target = cache_dir() / key / f"{entry['library']}.so"
-    if target.is_file():
+    base = cache_dir() if base is None else base
+    target = base / key / f"{entry['library']}.so"
+    if cached_library_ok(target):
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
-    os.close(fd)
-    cmd = [compiler, *CFLAGS, str(src), "-o", tmp, "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        os.unlink(tmp)
-        raise CompileError(f"compiling {src.name} failed ({' '.join(cmd)}), exit "
-                           f"{proc.returncode}:\n{proc.stdout}{proc.stderr}")
-    os.replace(tmp, target)  # atomic: a concurrent loader sees the old file or the whole new one
+    with _locked(target.parent):
+        if cached_library_ok(target):       # another process built it while we waited
+            return target
+        if target.exists():
+            warnings.warn(f"the cached library {target} does not match its recorded size and "
+                          "SHA-256 (truncated or damaged): rebuilding it", CacheWarning,
+                          stacklevel=3)
+        _announce(target.parent)
+        fd, tmp = tempfile.mkstemp(suffix=".so.tmp", dir=target.parent)
+        os.close(fd)
+        try:
+            cmd = [compiler, *CFLAGS, str(src), "-o", tmp, "-lm"]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise CompileError(f"compiling {src.name} failed ({' '.join(cmd)}), exit "
+                                   f"{proc.returncode}:\n{proc.stdout}{proc.stderr}")
+            data = pathlib.Path(tmp).read_bytes()
+            if not _looks_like_library(data):
+                raise CompileError(
+                    f"compiling {src.name}: the compiler ({' '.join(cmd)}) exited 0 but wrote "
+                    + ("no library (0 bytes)" if not data else
+                       f"{len(data)} bytes that are not a shared library")
+                    + f"; its output:\n{proc.stdout}{proc.stderr}\nCheck CC, or run with "
+                    "--backend serialized")
+            rec = {"bytes": len(data), "sha256": _sha256(data), "command": cmd_id,
+                   "source": src.name, "source_sha256": _sha256(code)}
+            rtmp = _record_path(pathlib.Path(tmp))
+            rtmp.write_text(json.dumps(rec, indent=1) + "\n")
+            # library first, then its record: a reader that finds a record always finds the
+            # library it describes (an older record with a new library fails the check and
+            # waits for this lock)
+            os.replace(tmp, target)
+            os.replace(rtmp, _record_path(target))
+        finally:
+            for leftover in (tmp, tmp + ".json"):
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(leftover)
     return target
+
+
+def fallback_cache_dir() -> pathlib.Path:
+    """A per-user temporary cache, used when the configured one cannot be written."""
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    return pathlib.Path(tempfile.gettempdir()) / f"odin-cache-{uid}"
+
+
+def compile_with_fallback(sigma: str, compiler: str, required: bool):
+    """compile_library into the cache, else into a temporary cache, with a warning; returns
+    the library path, or None (serialized functions) when neither can be written and the
+    compiled backend is not ``required``."""
+    first = cache_dir()
+    try:
+        return compile_library(sigma, compiler, first)
+    except OSError as e:
+        reason = f"{e.strerror or e}{': ' + str(e.filename) if e.filename else ''}"
+    second = fallback_cache_dir()
+    warnings.warn(f"the cache folder {first} cannot be used ({reason}): compiling into "
+                  f"{second} instead (set ODIN_CACHE to choose another)", CacheWarning,
+                  stacklevel=3)
+    try:
+        return compile_library(sigma, compiler, second)
+    except OSError as e:
+        msg = (f"no writable cache folder ({first}: {reason}; {second}: {e.strerror or e})")
+    if required:
+        raise CompileError(msg + "; set ODIN_CACHE to a writable folder")
+    warnings.warn(msg + ": using the serialized CasADi functions, which run slower",
+                  CacheWarning, stacklevel=3)
+    return None
 
 
 class Library:
@@ -124,8 +270,8 @@ class Library:
                               CompilerMissingWarning, stacklevel=2)
                 backend = "serialized"
             else:
-                self.path = compile_library(sigma, compiler)
-                backend = "compiled"
+                self.path = compile_with_fallback(sigma, compiler, backend == "compiled")
+                backend = "compiled" if self.path is not None else "serialized"
         self.backend = backend
         self._cache = {}
 
@@ -137,8 +283,9 @@ class Library:
             if self.backend == "compiled":
                 f = ca.external(name, str(self.path))
             else:
-                text = (generated_dir() / self.sigma /
-                        self.entry["functions"][name]["serialized"]).read_text()
+                info = self.entry["functions"][name]
+                text = verified_bytes(generated_dir() / self.sigma / info["serialized"],
+                                      info.get("serialized_sha256")).decode()
                 body = "".join(l for l in text.splitlines() if not l.startswith("#"))
                 f = ca.Function.deserialize(body)
             self._cache[name] = f

@@ -1,17 +1,150 @@
-"""Writing a run: NPZ and CSV time series and a JSON metadata record.
+"""Writing a run: NPZ and CSV time series and a JSON metadata record, set in place atomically.
 
 Columns (CSV) and arrays (NPZ) are named in README.md, section "Output files".
+
+Every command writes its results through ``OutputSet``: the files go into a temporary folder
+next to the output folder, and only when every one of them is complete are they moved into
+place (os.replace, metadata.json last, the previous set's metadata removed first, so a folder
+with a metadata.json always holds one complete set). A result marked incomplete never replaces
+a complete one: it goes to ``<out>.incomplete`` instead. The folder is checked for
+writability before any work.
 """
 from __future__ import annotations
 
+import contextlib
+import errno
+import hashlib
 import json
+import os
 import pathlib
 import platform
+import shutil
+import tempfile
 
 import casadi as ca
 import numpy as np
 
-from . import __version__, loader
+from . import __version__, errors, loader
+
+METADATA = "metadata.json"
+
+
+def check_writable(target, option="--out") -> pathlib.Path:
+    """Raise errors.InputError naming ``option`` unless ``target`` can receive an output set:
+    it is a folder or does not exist yet, and a temporary folder can be made beside it."""
+    target = pathlib.Path(target)
+    if target.exists() and not target.is_dir():
+        raise errors.InputError(f"{option} {target}: exists and is not a folder; choose a "
+                                "folder")
+    parent = target.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.mkdtemp(prefix=f".{target.name}.probe-", dir=parent)
+        os.rmdir(probe)
+    except OSError as e:
+        raise errors.InputError(f"{option} {target}: cannot write beside it in {parent} "
+                                f"({e.strerror or e}); choose a writable folder") from None
+    if target.is_dir() and not os.access(target, os.W_OK | os.X_OK):
+        raise errors.InputError(f"{option} {target}: the folder is not writable; choose "
+                                "another one")
+    return target
+
+
+def _previous(target):
+    """The metadata of the set now in ``target`` (None when there is none or it is unreadable)."""
+    try:
+        return json.loads((target / METADATA).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _digest(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+class OutputSet:
+    """An output set written into a temporary folder next to ``target`` and moved into place
+    by ``commit``::
+
+        with output.OutputSet(args.out) as o:      # checks --out before any work
+            result = simulate(...)
+            write(result, o.dir, ...)              # any files into o.dir
+            final = o.commit(meta, complete=True, requested={...}, completed={...})
+
+    ``owns`` names files a previous set of this command may hold (besides those its metadata
+    lists); any of them the new set does not write are removed, so no stale figure stays
+    beside new data. An exception inside the block leaves ``target`` untouched."""
+
+    def __init__(self, target, option="--out", owns=()):
+        self.target = pathlib.Path(target)
+        self.option = option
+        self.owns = set(owns)
+        self.dir = None
+        self.final = None
+
+    def __enter__(self):
+        check_writable(self.target, self.option)
+        self.dir = pathlib.Path(tempfile.mkdtemp(prefix=f".{self.target.name}.tmp-",
+                                                 dir=self.target.absolute().parent))
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if self.dir is not None:
+            shutil.rmtree(self.dir, ignore_errors=True)
+        if exc is None or self.final is not None:
+            return False
+        unchanged = self._unchanged()
+        if isinstance(exc, errors.Interrupted):
+            return False
+        if isinstance(exc, KeyboardInterrupt):
+            raise errors.Interrupted(f"nothing was written; {unchanged}") from None
+        if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO,
+                                                      errno.EROFS, errno.EACCES):
+            raise errors.RunError(f"writing the results failed: {exc.strerror or exc}"
+                                  f"{' (' + str(exc.filename) + ')' if exc.filename else ''}; "
+                                  f"nothing was replaced: {unchanged}") from exc
+        return False
+
+    def _unchanged(self):
+        if _previous(self.target) is not None:
+            return f"the previous results in {self.target} are unchanged"
+        return f"{self.target} is unchanged"
+
+    def commit(self, meta: dict, complete: bool = True, requested=None, completed=None):
+        """Write ``meta`` (plus completeness, requested and completed work and every file's
+        size and SHA-256) as metadata.json and move the set into place. Returns the folder it
+        went to: ``target``, or ``<target>.incomplete`` when an incomplete set would
+        otherwise replace a complete one."""
+        files = sorted(p.name for p in self.dir.iterdir() if p.is_file() and p.name != METADATA)
+        meta = dict(meta, complete=bool(complete), requested=requested, completed=completed,
+                    files={n: {"bytes": (self.dir / n).stat().st_size,
+                               "sha256": _digest(self.dir / n)} for n in files})
+        with open(self.dir / METADATA, "w") as fh:
+            fh.write(json.dumps(meta, indent=1) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        dest = self.target
+        prev = _previous(dest)
+        if not complete and prev is not None and prev.get("complete"):
+            dest = dest.with_name(dest.name + ".incomplete")
+            prev = _previous(dest)
+        dest.mkdir(parents=True, exist_ok=True)
+        stale = (set(prev.get("files", {})) if isinstance(prev, dict) else set()) | self.owns
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(dest / METADATA)   # from here on the folder claims no complete set
+        for n in files:
+            os.replace(self.dir / n, dest / n)
+        for n in stale - set(files) - {METADATA}:
+            with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+                os.unlink(dest / n)
+        os.replace(self.dir / METADATA, dest / METADATA)
+        self.final = dest
+        return dest
+
 
 
 def columns(result):
@@ -29,6 +162,7 @@ def columns(result):
 
 
 def metadata(result, wall_time=None, lib=None):
+    """The provenance record of a run: versions, generated/ hash, backend, parameters."""
     m = loader.manifest()
     return {
         "odin": __version__, "casadi": ca.__version__, "numpy": np.__version__,
@@ -40,10 +174,20 @@ def metadata(result, wall_time=None, lib=None):
     }
 
 
-def write(result, outdir, wall_time=None, lib=None):
-    """Write timeseries.npz, timeseries.csv and metadata.json into outdir; return the paths."""
+SIM_FILES = ("timeseries.npz", "timeseries.csv", METADATA, "fig2.png", "fig2.pdf")
+
+
+def run_progress(result):
+    """(requested, completed) work of a simulated run, for the metadata."""
+    so = result.scenario.solver
+    t_end = float(result.t[-1]) if len(result.t) else 0.0
+    return ({"t_final_s": so.t_final, "dt_s": so.dt},
+            {"t_end_s": t_end, "samples": int(len(result.t))})
+
+
+def write_files(result, outdir):
+    """Write timeseries.npz and timeseries.csv into outdir (a staging folder); return paths."""
     outdir = pathlib.Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
     cols = columns(result)
     npz = outdir / "timeseries.npz"
     arrays = {n: a for n, a in cols}
@@ -53,6 +197,18 @@ def write(result, outdir, wall_time=None, lib=None):
     csv = outdir / "timeseries.csv"
     np.savetxt(csv, np.column_stack([a for _, a in cols]), delimiter=",",
                header=",".join(n for n, _ in cols), comments="", fmt="%.12g")
-    meta = outdir / "metadata.json"
-    meta.write_text(json.dumps(metadata(result, wall_time, lib), indent=1) + "\n")
-    return [npz, csv, meta]
+    return [npz, csv]
+
+
+def write(result, outdir, wall_time=None, lib=None, figure=None):
+    """Write timeseries.npz, timeseries.csv, metadata.json (and fig2.png/.pdf when ``figure``
+    is a matplotlib figure) as one output set into outdir; return the final paths."""
+    with OutputSet(outdir, owns=SIM_FILES) as o:
+        names = [p.name for p in write_files(result, o.dir)]
+        if figure is not None:
+            from . import plots
+            names += [pathlib.Path(p).name for p in plots.save(figure, o.dir / "fig2")]
+        requested, completed = run_progress(result)
+        final = o.commit(metadata(result, wall_time, lib), result.complete, requested,
+                         completed)
+    return [final / n for n in names + [METADATA]]

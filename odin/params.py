@@ -278,9 +278,68 @@ def condition_47(s: Scenario):
     return lhs, rhs, rhs - lhs
 
 
+# Ranges of the solver options, and why.
+# rtol, atol: CVODES' local error control. Below 1e-14 it asks for more than a double's
+# precision (eps = 2.2e-16, times the ~100 operations of a step) and CVODES stalls or fails;
+# above 1e-2 the error control no longer resolves the dynamics and a run ends "successfully"
+# with meaningless numbers (rtol = 1 was accepted once).
+TOL_RANGE = (1e-14, 1e-2)
+# Time resolution of the output grid and the segments: grid times are rounded to 1e-12 s and
+# segments matched with a 1e-12-s slack, so switches, t_final and dt must be resolvable far
+# above that.
+TIME_RESOLUTION = 1e-9   #: s
+# Output samples a run may ask for: its arrays (state, diagnostics, cost) and the CSV hold
+# about BYTES_PER_SAMPLE each, so 1e6 samples take about 2 GB.
+MAX_SAMPLES = 1_000_000
+BYTES_PER_SAMPLE = 2_000
+# Lyapunov weights rho1..rho3 scale single terms of V and W linearly; outside [1e-12, 1e12]
+# one term outweighs the others by more than a double resolves, and 1e308 overflows W to NaN.
+WEIGHT_RANGE = (1e-12, 1e12)
+
+
+def _finite(name, val):
+    if isinstance(val, bool) or not isinstance(val, (int, float)):
+        raise ParameterError(f"{name} must be a number: got {val!r}")
+    if not math.isfinite(val):
+        raise ParameterError(f"{name} must be finite: got {val}")
+
+
+def _finite_all(prefix, obj):
+    """Every number of a parameter group is finite, tuples and (time, value) pairs included."""
+    for f in dataclasses.fields(obj):
+        val = getattr(obj, f.name)
+        if isinstance(val, str) or f.name == "max_num_steps":   # checked as an integer below
+            continue
+        if isinstance(val, tuple):
+            for k, x in enumerate(val):
+                if isinstance(x, tuple):
+                    for j, y in enumerate(x):
+                        _finite(f"{prefix}.{f.name}[{k}][{j}]", y)
+                else:
+                    _finite(f"{prefix}.{f.name}[{k}]", x)
+        else:
+            _finite(f"{prefix}.{f.name}", val)
+
+
+def format_bytes(n):
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if n < 1000:
+            return f"{n:.3g} {unit}"
+        n /= 1000
+    return f"{n:.3g} EB"
+
+
+def output_samples(so) -> float:
+    """Number of output samples of a run, t_final / dt + 1 (a float: it may be huge)."""
+    return math.floor(so.t_final / so.dt + 1e-9) + 1
+
+
 def validate(s: Scenario):
     """Check every condition the design needs before any simulation; raise ParameterError
     naming the condition and printing both sides. A true load outside its bounds only warns."""
+    for group in ("vehicle", "bounds", "loads", "gains", "weights", "reference", "initial",
+                  "solver", "environment"):
+        _finite_all(group, getattr(s, group))
     v = s.vehicle
     for name in ("m_RB", "m_A", "J_RB", "J_A", "d_l", "d_r"):
         val = getattr(v, name)
@@ -299,9 +358,12 @@ def validate(s: Scenario):
     for name in ("beta_u1", "beta_r1"):
         if getattr(g, name) < 2:
             raise ParameterError(f"Lemma 3.3 needs {name} >= 2: got {getattr(g, name)}")
+    lo_w, hi_w = WEIGHT_RANGE
     for name, val in dataclasses.asdict(s.weights).items():
-        if not (math.isfinite(val) and val > 0):
-            raise ParameterError(f"weights.{name} must be positive and finite: got {val}")
+        if not (math.isfinite(val) and lo_w <= val <= hi_w):
+            raise ParameterError(f"weights.{name} must lie in [{lo_w:g}, {hi_w:g}] (V and W "
+                                 f"are linear in it; beyond, W loses precision or overflows): "
+                                 f"got {val}")
     ref = s.reference
     signs = {math.copysign(1.0, t) for t in ref.tau_ud_values()}
     if len(signs) > 1 or 0.0 in ref.tau_ud_values():
@@ -321,6 +383,10 @@ def validate(s: Scenario):
         raise ParameterError(f"reference.omega_ud must be positive: got {ref.omega_ud}")
     _check_steps("reference.tau_rd_steps", ref.tau_rd_steps, first_at_zero=True)
     _check_steps("reference.tau_ud_steps", ref.tau_ud_steps, first_at_zero=False)
+    for name, n_el in (("eta_d0", 3), ("nu_d0", 3)):
+        if len(getattr(ref, name)) != n_el:
+            raise ParameterError(f"reference.{name} must be {n_el} finite numbers: got "
+                                 f"{getattr(ref, name)}")
     i = s.initial
     if i.observer_init not in OBSERVER_INIT:
         raise ParameterError(f"initial.observer_init must be one of {OBSERVER_INIT}: "
@@ -334,13 +400,35 @@ def validate(s: Scenario):
         raise ParameterError(f"solver.feedback must be one of {FEEDBACK}: got {so.feedback!r}")
     if so.plant not in PLANTS:
         raise ParameterError(f"solver.plant must be one of {PLANTS}: got {so.plant!r}")
-    for name in ("t_final", "dt", "rtol", "atol"):
+    for name in ("t_final", "dt"):
         val = getattr(so, name)
-        if not (math.isfinite(val) and val > 0):
-            raise ParameterError(f"solver.{name} must be positive and finite: got {val}")
+        if not (math.isfinite(val) and val >= TIME_RESOLUTION):
+            raise ParameterError(f"solver.{name} must be at least the time resolution "
+                                 f"{TIME_RESOLUTION:g} s and finite: got {val}")
+    lo_t, hi_t = TOL_RANGE
+    for name in ("rtol", "atol"):
+        val = getattr(so, name)
+        if not (lo_t <= val <= hi_t):
+            raise ParameterError(f"solver.{name} must lie in [{lo_t:g}, {hi_t:g}] (below, "
+                                 "beyond double precision; above, CVODES' error control "
+                                 f"means nothing): got {val}")
+    if isinstance(so.max_num_steps, bool) or not isinstance(so.max_num_steps, int) \
+            or so.max_num_steps < 1:
+        raise ParameterError(f"solver.max_num_steps must be an integer >= 1: got "
+                             f"{so.max_num_steps!r}")
     if so.dt > so.t_final:
         raise ParameterError(f"solver.dt = {so.dt} s exceeds solver.t_final = {so.t_final} s")
+    n_samples = output_samples(so)
+    if n_samples > MAX_SAMPLES:
+        raise ParameterError(
+            f"solver.t_final / solver.dt = {so.t_final:g} s / {so.dt:g} s gives "
+            f"{n_samples:.4g} output samples, more than the cap of {MAX_SAMPLES:,}: they would "
+            f"take about {format_bytes(n_samples * BYTES_PER_SAMPLE)} of memory; raise dt or "
+            "shorten t_final")
+    _check_events(s)
     L = s.true_loads()
+    for comp in ("Eu", "Ev", "Er"):
+        _finite(f"true load tau_{comp}", getattr(L, f"tau_{comp}"))
     for comp in ("Eu", "Ev", "Er"):
         lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
         val = getattr(L, f"tau_{comp}")
@@ -355,10 +443,26 @@ def _check_steps(name, steps, first_at_zero):
     times = [t for t, _ in steps]
     if first_at_zero and (not steps or times[0] != 0.0):
         raise ParameterError(f"{name} must start with a step at t = 0: got {steps}")
-    if any(b <= a for a, b in zip(times, times[1:])):
-        raise ParameterError(f"{name} times must increase strictly: got {times}")
     if any(not math.isfinite(t) or t < 0 for t in times):
         raise ParameterError(f"{name} times must be finite and >= 0: got {times}")
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise ParameterError(f"{name} times must increase strictly: got {times}")
+
+
+def _check_events(s):
+    """Every segment of constant reference inputs (the run is cut at each switch) is longer
+    than the time resolution: two switches 1e-13 s apart, or a switch just before t_final,
+    are rejected (merge them into one)."""
+    T, ref = s.solver.t_final, s.reference
+    events = [(0.0, "t = 0"), (T, "solver.t_final")]
+    events += [(t, "reference.tau_rd_steps") for t, _ in ref.tau_rd_steps if 0 < t < T]
+    events += [(t, "reference.tau_ud_steps") for t, _ in ref.tau_ud_steps if 0 < t < T]
+    events.sort()
+    for (a, na), (b, nb) in zip(events, events[1:]):
+        if 0 < b - a < TIME_RESOLUTION:
+            raise ParameterError(
+                f"{nb} at t = {b!r} s is {b - a:.3g} s after {na} at t = {a!r} s, less than "
+                f"the time resolution {TIME_RESOLUTION:g} s: merge the two switches")
 
 
 def section6(**solver):

@@ -35,6 +35,9 @@ _TUPLES = {("reference", "eta_d0"): 3, ("reference", "nu_d0"): 3, ("initial", "e
 _STEPS = {("reference", "tau_rd_steps"), ("reference", "tau_ud_steps")}
 
 
+MAX_FILE_BYTES = 1 << 20   # a scenario file is a few hundred bytes; refuse anything over 1 MiB
+
+
 def _is_number(x):
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
@@ -44,48 +47,77 @@ def _convert(path, group, key, value, default):
     if (group, key) in _TUPLES:
         n = _TUPLES[(group, key)]
         if not (isinstance(value, list) and len(value) == n and all(map(_is_number, value))):
-            raise ScenarioFileError(f"{where} must be a list of {n} numbers, got {value!r}")
-        return tuple(float(v) for v in value)
+            raise ScenarioFileError(f"{where} must be a list of {n} numbers, got "
+                                    f"{_short(value)}")
+        return tuple(_float(where, v) for v in value)
     if (group, key) in _STEPS:
         ok = isinstance(value, list) and all(
             isinstance(s, list) and len(s) == 2 and all(map(_is_number, s)) for s in value)
         if not ok:
             raise ScenarioFileError(f"{where} must be a list of [time, value] pairs, "
-                                    f"got {value!r}")
-        return tuple((float(a), float(b)) for a, b in value)
+                                    f"got {_short(value)}")
+        return tuple((_float(where, a), _float(where, b)) for a, b in value)
     if isinstance(default, bool):
         raise AssertionError("no boolean parameters")
     if isinstance(default, int) and not isinstance(default, bool) and key == "max_num_steps":
         if not (isinstance(value, int) and not isinstance(value, bool)):
-            raise ScenarioFileError(f"{where} must be an integer, got {value!r}")
+            raise ScenarioFileError(f"{where} must be an integer, got {_short(value)}")
         return value
     if isinstance(default, str):
         if not isinstance(value, str):
-            raise ScenarioFileError(f"{where} must be a string, got {value!r}")
+            raise ScenarioFileError(f"{where} must be a string, got {_short(value)}")
         return value
     if not _is_number(value):
-        raise ScenarioFileError(f"{where} must be a number, got {value!r}")
-    return float(value)
+        raise ScenarioFileError(f"{where} must be a number, got {_short(value)}")
+    return _float(where, value)
+
+
+def _float(where, x):
+    try:
+        return float(x)
+    except OverflowError:
+        raise ScenarioFileError(f"{where} is too large for a double: {_short(x)}") from None
+
+
+def _short(value):
+    r = repr(value)
+    return r if len(r) <= 80 else r[:77] + "..."
 
 
 def load(path) -> params.Scenario:
     """Read a scenario TOML file into a Scenario (not yet validated)."""
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ScenarioFileError(f"{path}: no such scenario file") from None
+    except IsADirectoryError:
+        raise ScenarioFileError(f"{path}: is a directory, not a scenario file") from None
+    except OSError as e:
+        raise ScenarioFileError(f"{path}: cannot be read ({e.strerror or e})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioFileError(f"{path}: larger than {MAX_FILE_BYTES} bytes; a scenario file "
+                                "is a few hundred bytes")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioFileError(f"{path}: not UTF-8 text (byte {e.start}); TOML files are "
+                                "UTF-8") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioFileError(f"{path}: not valid TOML: {e}") from None
+    except RecursionError:
+        raise ScenarioFileError(f"{path}: nested too deeply to be a scenario file") from None
     return from_dict(data, str(path))
 
 
 def from_dict(data: dict, path="<dict>") -> params.Scenario:
     data = dict(data)
     preset = data.pop("preset", "paper")
-    if preset not in params.PRESETS:
+    if not isinstance(preset, str) or preset not in params.PRESETS:
         raise ScenarioFileError(f"{path}: preset must be one of {sorted(params.PRESETS)}, "
-                                f"got {preset!r}")
+                                f"got {_short(preset)}")
     base = params.PRESETS[preset]()
     changes = {}
     for group, table in data.items():

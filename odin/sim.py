@@ -81,7 +81,7 @@ def summary(result, wall):
     lines.append("final tracking errors: " + ", ".join(
         f"{n} = {v:+.3e}" for n, v in zip(r.diag_names["errors"], e[-1])))
     big = np.abs(e).max(axis=1)
-    above = np.nonzero(big >= 1e-3)[0]
+    above = np.nonzero(~(big < 1e-3))[0]     # NaN counts as above: never "converged"
     lines.append("all tracking errors < 1e-3 from t = "
                  + (f"{r.t[above[-1] + 1]:g} s" if len(above) and above[-1] + 1 < len(r.t)
                     else ("0 s" if not len(above) else "never within the run")))
@@ -99,13 +99,20 @@ def summary(result, wall):
                  + (f"halved by t = {r.t[k + half[0]]:g} s" if len(half)
                     else f"not halved within the run ({n1[-1]:.4g} m at the end)"))
     obs = np.abs(np.column_stack([r.diag["state_tilde"], r.diag["tau_tilde"]])).max(axis=1)
-    above = np.nonzero(obs >= 1e-4)[0]
+    above = np.nonzero(~(obs < 1e-4))[0]
     lines.append("observer errors (X2~, r~, tau~) < 1e-4 from t = "
                  + (f"{r.t[above[-1] + 1]:g} s" if len(above) and above[-1] + 1 < len(r.t)
                     else ("0 s" if not len(above) else "never within the run")))
     W = r.series("cost", "W")
     lines.append(f"cost integrand W (72): {W[0]:.4g} at t = 0, {W[-1]:.4g} at the end, "
                  f"minimum {W.min():.4g}")
+    bad = [n for n, a in r.diag.items() if not np.all(np.isfinite(a))]
+    if bad or not np.all(np.isfinite(r.x)):
+        rows = ~np.all(np.isfinite(r.x), axis=1)
+        for n in bad:
+            rows |= ~np.all(np.isfinite(r.diag[n]), axis=1)
+        lines.append(f"NON-FINITE values (NaN or inf) from t = {r.t[np.argmax(rows)]:g} s in "
+                     f"{', '.join(bad) or 'the state'}: this run is not converged")
     tau = r.diag["tau"]
     lines.append(f"peak |tau_u| = {np.abs(tau[:, 0]).max():.6g} N, "
                  f"peak |tau_r| = {np.abs(tau[:, 1]).max():.6g} N m")
@@ -117,26 +124,39 @@ def main(argv=None):
     try:
         s = scenario_from_args(args)
         params.validate(s)
-        lib = loader.library(s.solver.sigma, args.backend)
-    except (params.ParameterError, scenario_mod.ScenarioFileError, loader.CompileError,
-            ValueError, FileNotFoundError) as e:
+    except (params.ParameterError, scenario_mod.ScenarioFileError, ValueError,
+            FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    t0 = time.perf_counter()
-    failed = None
-    try:
-        result = core.simulate(s, lib, validate=False)
-    except core.SimulationError as e:
-        failed, result = e, e.result
-    wall = time.perf_counter() - t0
-    paths = output.write(result, args.out, wall, lib)
-    if not args.no_plot:
-        from . import plots
-        paths += plots.save(plots.fig2(result, _title(s)), args.out / "fig2")
+    # --out is checked before any work; the files appear there only when all are complete
+    with output.OutputSet(args.out, owns=output.SIM_FILES) as o:
+        try:
+            lib = loader.library(s.solver.sigma, args.backend)
+        except ValueError as e:      # --sigma or --backend not available
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        t0 = time.perf_counter()
+        failed = None
+        try:
+            result = core.simulate(s, lib, validate=False)
+        except core.SimulationError as e:
+            failed, result = e, e.result
+        wall = time.perf_counter() - t0
+        names = [p.name for p in output.write_files(result, o.dir)]
+        if not args.no_plot:
+            from . import plots
+            names += [pathlib.Path(p).name
+                      for p in plots.save(plots.fig2(result, _title(s)), o.dir / "fig2")]
+        requested, completed = output.run_progress(result)
+        final = o.commit(output.metadata(result, wall, lib), result.complete, requested,
+                         completed)
     print(summary(result, wall))
-    print("wrote " + ", ".join(str(p) for p in paths))
+    print("wrote " + ", ".join(str(final / n) for n in names + [output.METADATA]))
     if failed is not None:
-        print(f"error: {failed}", file=sys.stderr)
+        where = ("" if final == args.out else
+                 f"; the samples computed are kept in {final} (marked incomplete), the "
+                 f"complete previous results in {args.out} are unchanged")
+        print(f"error: {failed}{where}", file=sys.stderr)
         return 1
     return 0
 

@@ -67,7 +67,7 @@ def test_load_outside_bounds_warns_only():
 
 @pytest.mark.parametrize("group,field,value,pattern", [
     ("solver", "feedback", "xx", "solver.feedback must be one of"),
-    ("solver", "t_final", -1.0, "solver.t_final must be positive"),
+    ("solver", "t_final", -1.0, "solver.t_final must be at least the time resolution"),
     ("solver", "dt", 100.0, "exceeds solver.t_final"),
     ("initial", "observer_init", "middle", "initial.observer_init must be one of"),
     ("reference", "tau_rd_steps", ((1.0, 0.0),), "must start with a step at t = 0"),
@@ -82,3 +82,89 @@ def test_other_rules(group, field, value, pattern):
 def test_section6_is_valid():
     params.validate(params.section6())
     params.validate(params.fast())
+
+
+# --- every number finite, sane ranges, sizes (issue: NaN compares false, so (10) and (47)
+# "held" and the run failed later as an integrator error blaming the tolerances) -------------
+
+NAN, INF = float("nan"), float("inf")
+S6 = params.section6()
+
+
+@pytest.mark.parametrize("group,field,value,name", [
+    ("loads", "tau_Eu", NAN, "loads.tau_Eu"),
+    ("loads", "tau_Er", INF, "loads.tau_Er"),
+    ("reference", "tau_ud0", NAN, "reference.tau_ud0"),
+    ("reference", "tau_ud0", -INF, "reference.tau_ud0"),
+    ("reference", "tau_rd_steps", ((0.0, 0.0), (12.0, NAN)), r"reference.tau_rd_steps\[1\]\[1\]"),
+    ("reference", "tau_ud_steps", ((5.0, INF),), r"reference.tau_ud_steps\[0\]\[1\]"),
+    ("reference", "eta_d0", (0.0, NAN, 0.0), r"reference.eta_d0\[1\]"),
+    ("reference", "nu_d0", (INF, 0.0, 0.0), r"reference.nu_d0\[0\]"),
+    ("initial", "r_hat0", NAN, "initial.r_hat0"),
+    ("initial", "Xhat2_0", (0.0, INF), r"initial.Xhat2_0\[1\]"),
+    ("environment", "v_Ecx", NAN, "environment.v_Ecx"),
+    ("environment", "tau_Ewave3", INF, "environment.tau_Ewave3"),
+    ("weights", "rho2", NAN, "weights.rho2"),
+    ("gains", "k3", INF, "gains.k3"),
+    ("bounds", "tau_Ev_max", NAN, "bounds.tau_Ev_max"),
+    ("vehicle", "d_r", NAN, "vehicle.d_r"),
+    ("solver", "rtol", NAN, "solver.rtol"),
+])
+def test_every_number_finite(group, field, value, name):
+    with pytest.raises(params.ParameterError, match=name + r" must be finite: got (nan|-?inf)"):
+        params.validate(bad(**{group: {field: value}}))
+
+
+@pytest.mark.parametrize("field,value", [("rtol", 1.0), ("rtol", 0.05), ("atol", 1e-15),
+                                         ("rtol", 0.0), ("atol", -1e-8)])
+def test_tolerances_in_range(field, value):
+    with pytest.raises(params.ParameterError,
+                       match=rf"solver.{field} must lie in \[1e-14, 0.01\].*got {value}"):
+        params.validate(bad(solver={field: value}))
+
+
+def test_tolerance_range_ends_accepted():
+    params.validate(bad(solver={"rtol": 1e-2, "atol": 1e-14}))
+
+
+@pytest.mark.parametrize("value", [0, -5, 2.5, True])
+def test_max_num_steps_integer_at_least_one(value):
+    with pytest.raises(params.ParameterError, match="solver.max_num_steps must be an integer "
+                                                    ">= 1"):
+        params.validate(bad(solver={"max_num_steps": value}))
+
+
+def test_weights_that_overflow_W_rejected():
+    with pytest.raises(params.ParameterError, match=r"weights.rho1 must lie in \[1e-12, 1e\+12\]"
+                                                    r".*got 1e\+308"):
+        params.validate(bad(weights={"rho1": 1e308}))
+
+
+def test_sample_cap_names_numbers_and_memory():
+    # 60 s / 1e-9 s = 6e10 samples at 2 kB each = 120 TB
+    with pytest.raises(params.ParameterError) as e:
+        params.validate(bad(solver={"dt": 1e-9}))
+    msg = str(e.value)
+    assert "6e+10 output samples" in msg and "1,000,000" in msg and "120 TB" in msg
+    with pytest.raises(params.ParameterError, match=r"1e\+12 output samples"):
+        params.validate(bad(solver={"t_final": 1e12, "dt": 1.0}))
+
+
+def test_switches_closer_than_resolution_rejected():
+    steps = ((0.0, 0.0), (12.0, 16.0), (12.0 + 1e-13, 10.0))
+    with pytest.raises(params.ParameterError, match=r"reference.tau_rd_steps at t = "
+                                                    r"12.0000000000001 s is [0-9.e-]+ s after "
+                                                    r"reference.tau_rd_steps at t = 12.0 s"):
+        params.validate(bad(reference={"tau_rd_steps": steps}))
+    with pytest.raises(params.ParameterError, match=r"solver.t_final at t = 60.0 s .* after "
+                                                    r"reference.tau_ud_steps"):
+        params.validate(bad(reference={"tau_ud_steps": ((60.0 - 1e-12, 1900.0),)}))
+
+
+def test_switches_just_resolvable_simulate():
+    """Two switches 1e-6 s apart (above the resolution) run; the tau_rd sample between them
+    is kept."""
+    from odin import core
+    steps = ((0.0, 0.0), (1.0, 16.0), (1.0 + 1e-6, 10.0))
+    r = core.simulate(bad(reference={"tau_rd_steps": steps}, solver={"t_final": 2.0}))
+    assert r.complete and 1.0 + 1e-6 in r.t.tolist()
