@@ -21,9 +21,13 @@ import time
 import casadi as ca
 import numpy as np
 
-from . import core, loader, params, scenario as scenario_mod
+from . import core, errors, loader, params, scenario as scenario_mod
 
 TOL = 1e-3   # "converged": every tracking error below this from some time on
+MAX_RUNS = 10_000_000     # runs a sweep may ask for: one summary row each is kept in memory
+BYTES_PER_ROW = 1_200     # a kept row (a dict of 9 values), measured with tracemalloc
+CONNECT_TIMEOUT = 10.0    # s, to reach a --scheduler before it is called unreachable
+SUMMARY_FILES = ("summary.csv", "montecarlo.png", "metadata.json")
 COLUMNS = ("run", "x0", "y0", "psi0", "u0", "v0", "r0", "tau_Eu", "tau_Ev", "tau_Er", "k11",
            "k21", "k3", "k4", "converged", "t_settle", "final_max_error",
            "max_bound_excursion", "peak_tau_u", "peak_tau_r", "status")
@@ -126,12 +130,14 @@ def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend):
     scen = [draws.scenario(i) for i in indices]
     try:
         rows = _integrate(lib, scen)
-    except RuntimeError:
+    except RuntimeError as e:
+        errors.reraise_if_interrupted(e)    # Ctrl-C is not an integrator failure
         rows = []
         for s in scen:
             try:
                 rows += _integrate(lib, [s])
             except RuntimeError as e:
+                errors.reraise_if_interrupted(e)
                 rows.append(dict(converged=False, t_settle=math.nan, final_max_error=math.nan,
                                  max_bound_excursion=math.nan, peak_tau_u=math.nan,
                                  peak_tau_r=math.nan,
@@ -166,7 +172,7 @@ def _integrate(lib, scen):
         b = s.bounds
         lo, hi = (np.array(v) for v in b.lo_hi())
         exc = float(max(0.0, (lo - thmin[:, k]).max(), (thmax[:, k] - hi).max()))
-        above = np.nonzero(e >= TOL)[0]
+        above = np.nonzero(~(e < TOL))[0]      # NaN counts as above: never converged
         conv = bool(len(above) == 0 or above[-1] + 1 < ns)
         t_settle = 0.0 if len(above) == 0 else (float(grid[above[-1] + 1]) if conv else math.nan)
         rows.append(dict(converged=conv, t_settle=t_settle, final_max_error=float(e[-1]),
@@ -179,56 +185,89 @@ def _chunks(n, size):
     return [list(range(a, min(n, a + size))) for a in range(0, n, size)]
 
 
+def check_size(n, base):
+    """Refuse a sweep whose kept rows would not fit: -n at most MAX_RUNS (ParameterError with
+    the numbers and the memory they would take)."""
+    if n > MAX_RUNS:
+        raise params.ParameterError(
+            f"-n {n:,} runs exceed the cap of {MAX_RUNS:,}: their summary rows alone would take "
+            f"about {params.format_bytes(n * BYTES_PER_ROW)} of memory; split the sweep "
+            "(run i is the same whatever -n is)")
+    params.validate(base)   # the samples per run are capped there
+
+
 def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None,
-          out_csv=None, progress=True, backend="auto"):
+          out_csv=None, progress=True, backend="auto", into=None):
     """Run the sweep; stream rows to ``out_csv`` in run order; return a list of the rows'
-    (run, converged, t_settle, final_max_error) and counts (the full rows stay on disk)."""
+    (run, converged, t_settle, final_max_error) and counts (the full rows stay on disk).
+    ``into``, a list, receives the same rows as they finish, so a caller still has them
+    when the sweep is interrupted (KeyboardInterrupt propagates; the rows written to
+    ``out_csv`` are exactly those in ``into``)."""
+    check_size(n, base)
+    with errors.watching_sigint():
+        return _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress,
+                      backend, [] if into is None else into)
+
+
+def _connect(scheduler):
+    from dask.distributed import Client
+    try:
+        return Client(scheduler, timeout=CONNECT_TIMEOUT)
+    except (OSError, ValueError, TypeError) as e:
+        raise errors.InputError(f"--scheduler {scheduler!r}: cannot reach a Dask scheduler "
+                                f"there ({str(e).splitlines()[0]}); check the address "
+                                "(tcp://host:port)") from None
+
+
+def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress, backend,
+           kept):
     from tqdm import tqdm
-    base_dict = _as_dict(base)
-    args = (base_dict,)
+    args = (_as_dict(base),)
     chunks = _chunks(n, chunk)
+    own = isinstance(scheduler, str)
+    client = _connect(scheduler) if own else scheduler   # before any file is opened
     writer, fh = None, None
     if out_csv is not None:
         fh = open(out_csv, "w", newline="")
         writer = csv.DictWriter(fh, fieldnames=COLUMNS)
         writer.writeheader()
-    kept, pending, next_chunk = [], {}, 0
+    pending, next_chunk = {}, 0
     bar = tqdm(total=n, unit="run", disable=not progress, file=sys.stderr)
 
     def emit(k, rows):
         nonlocal next_chunk
         pending[k] = rows
         while next_chunk in pending:   # write in run order, whatever order chunks finish in
-            for row in pending.pop(next_chunk):
+            done = pending.pop(next_chunk)
+            for row in done:
                 if writer:
                     writer.writerow(row)
-                kept.append({c: row[c] for c in ("run", "x0", "y0", "psi0", "converged",
-                                                 "t_settle", "final_max_error",
-                                                 "max_bound_excursion", "status")})
+            if fh:
+                fh.flush()             # the file holds whole chunks only, like ``kept``
+            kept.extend({c: row[c] for c in ("run", "x0", "y0", "psi0", "converged",
+                                             "t_settle", "final_max_error",
+                                             "max_bound_excursion", "status")}
+                        for row in done)
             next_chunk += 1
         bar.update(len(rows))
 
     sig, be = base.solver.sigma, backend
     try:
-        if scheduler is None:
+        if client is None:
             for k, idx in enumerate(chunks):
                 emit(k, run_chunk(*args, idx, seed, radius, vary_gains, sig, be))
         else:
-            from dask.distributed import Client, as_completed
-            own = isinstance(scheduler, str)
-            client = Client(scheduler) if own else scheduler
-            try:
-                futs = {client.submit(run_chunk, *args, idx, seed, radius, vary_gains, sig, be,
-                                      pure=False): k for k, idx in enumerate(chunks)}
-                for fut in as_completed(futs):
-                    emit(futs[fut], fut.result())
-            finally:
-                if own:
-                    client.close()
+            from dask.distributed import as_completed
+            futs = {client.submit(run_chunk, *args, idx, seed, radius, vary_gains, sig, be,
+                                  pure=False): k for k, idx in enumerate(chunks)}
+            for fut in as_completed(futs):
+                emit(futs[fut], fut.result())
     finally:
         bar.close()
         if fh:
             fh.close()
+        if own and client is not None:
+            client.close()
     return kept
 
 
@@ -309,24 +348,34 @@ def main(argv=None):
         base = scenario_mod.load(a.scenario) if a.scenario else params.fast()
         base = base.replace(solver={"t_final": a.horizon, "dt": a.dt, "rtol": a.rtol,
                                     "atol": a.rtol})
-        params.validate(base)
+        check_size(a.n, base)
         if a.rerun is not None and not 0 <= a.rerun < a.n:
             raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
     except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    a.out.mkdir(parents=True, exist_ok=True)
+    from . import output
     if a.rerun is not None:
-        from . import output, plots, sim
+        from . import plots, sim
         s = Draws(base, a.seed, a.radius, a.vary_gains).scenario(a.rerun)
-        (a.out / f"run{a.rerun}.toml").write_text(scenario_mod.to_toml(s))
-        t0 = time.perf_counter()
-        r = core.simulate(s.replace(solver={"dt": 0.05}), validate=False)
-        wall = time.perf_counter() - t0
-        paths = output.write(r, a.out, wall) + plots.save(plots.fig2(r), a.out / "fig2")
+        toml_name = f"run{a.rerun}.toml"
+        with output.OutputSet(a.out, owns=output.SIM_FILES + (toml_name,)) as o:
+            (o.dir / toml_name).write_text(scenario_mod.to_toml(s))
+            t0 = time.perf_counter()
+            failed = None
+            try:
+                r = core.simulate(s.replace(solver={"dt": 0.05}), validate=False)
+            except core.SimulationError as e:
+                failed, r = e, e.result
+            wall = time.perf_counter() - t0
+            names = [p.name for p in output.write_files(r, o.dir)]
+            names += [pathlib.Path(p).name for p in plots.save(plots.fig2(r), o.dir / "fig2")]
+            requested, completed = output.run_progress(r)
+            final = o.commit(output.metadata(r, wall), r.complete, requested, completed)
         print(sim.summary(r, wall))
-        toml_path = a.out / f"run{a.rerun}.toml"
-        print("wrote " + ", ".join(map(str, paths)) + f", {toml_path}")
+        print("wrote " + ", ".join(str(final / n) for n in names + [output.METADATA, toml_name]))
+        if failed is not None:
+            raise errors.RunError(f"{failed} (kept in {final})")
         return 0
     if a.scheduler:
         try:
@@ -335,10 +384,38 @@ def main(argv=None):
             print("error: --scheduler needs the 'dask' extra: pip install -e '.[dask]'",
                   file=sys.stderr)
             return 2
-    t0 = time.perf_counter()
-    rows = sweep(base, a.n, a.seed, a.radius, a.vary_gains, a.chunk, a.scheduler,
-                 a.out / "summary.csv", not a.no_progress)
-    wall = time.perf_counter() - t0
+    meta = {"command": "montecarlo", "n_requested": a.n, "seed": a.seed, "radius_m": a.radius,
+            "horizon_s": a.horizon, "dt_s": a.dt, "rtol": a.rtol, "vary_gains": a.vary_gains,
+            "scheduler": a.scheduler, "scenario": base.as_dict()}
+    # --out is checked before any run; summary.csv is streamed into a temporary folder beside
+    # it and replaces the previous summary only when complete
+    with output.OutputSet(a.out, owns=SUMMARY_FILES) as o:
+        t0 = time.perf_counter()
+        rows = []
+        try:
+            sweep(base, a.n, a.seed, a.radius, a.vary_gains, a.chunk, a.scheduler,
+                  o.dir / "summary.csv", not a.no_progress, into=rows)
+        except KeyboardInterrupt:
+            final = o.commit(dict(meta, rows_written=len(rows)), complete=False,
+                             requested={"runs": a.n}, completed={"runs": len(rows)})
+            raise errors.Interrupted(
+                f"{len(rows)} of {a.n} runs had finished; their rows are kept in "
+                f"{final / 'summary.csv'} (metadata.json: complete false, rows_written "
+                f"{len(rows)}, seed {a.seed})"
+                + ("" if final == a.out else f"; the complete previous results in {a.out} "
+                   "are unchanged")) from None
+        wall = time.perf_counter() - t0
+        ok = [r for r in rows if r["status"] == "ok"]
+        if ok:
+            figure(rows, o.dir / "montecarlo.png", a.horizon)
+        final = o.commit(dict(meta, rows_written=len(rows), runs_failed=len(rows) - len(ok),
+                              wall_time_s=wall),
+                         complete=True, requested={"runs": a.n}, completed={"runs": len(rows)})
+    if not ok:
+        first = rows[0]["status"] if rows else "no run finished"
+        raise errors.RunError(f"every one of the {a.n} runs failed (run 0: {first}); their "
+                              f"rows are in {final / 'summary.csv'}. Try a looser --rtol, a "
+                              "shorter --horizon or check the scenario's gains")
     conv = [r for r in rows if r["converged"]]
     fails = [r for r in rows if not r["status"] == "ok"]
     ts = np.array([r["t_settle"] for r in conv])
@@ -348,7 +425,7 @@ def main(argv=None):
     if len(conv):
         print(f"settling time: median {np.median(ts):.3g} s, 95th percentile "
               f"{np.percentile(ts, 95):.3g} s, max {ts.max():.3g} s")
-    exc = max(r["max_bound_excursion"] for r in rows if r["status"] == "ok")
+    exc = max(r["max_bound_excursion"] for r in ok)
     print(f"largest excursion of an estimate outside its bounds: {exc:.3g}")
     worst = sorted(rows, key=lambda r: (r["converged"], -(r["t_settle"] if r["converged"]
                                                           else r["final_max_error"])))
@@ -359,12 +436,12 @@ def main(argv=None):
     for r in worst[:a.worst]:
         what = (f"settles at {r['t_settle']:.3g} s" if r["converged"] else
                 f"final error {r['final_max_error']:.3g}, {r['status']}")
-        rerun_dir = a.out / f"run{r['run']}"
+        rerun_dir = final / f"run{r['run']}"
         print(f"  run {r['run']}: x0 = ({r['x0']:.3g}, {r['y0']:.3g}) m, psi0 = "
               f"{r['psi0']:.3g} rad, {what}; re-run: python -m odin.montecarlo {opts} "
               f"--rerun {r['run']} --out {rerun_dir}")
-    figure(rows, a.out / "montecarlo.png", a.horizon)
-    print(f"wrote {a.out / 'summary.csv'}, {a.out / 'montecarlo.png'}")
+    print(f"wrote {final / 'summary.csv'}, {final / 'montecarlo.png'}, "
+          f"{final / output.METADATA}")
     return 0
 
 

@@ -75,9 +75,8 @@ class OutputSet:
             write(result, o.dir, ...)              # any files into o.dir
             final = o.commit(meta, complete=True, requested={...}, completed={...})
 
-    ``owns`` names files a previous set of this command may hold (besides those its metadata
-    lists); any of them the new set does not write are removed, so no stale figure stays
-    beside new data. An exception inside the block leaves ``target`` untouched."""
+    ``owns`` names every file a set of this command may hold; those the new set does not
+    write are removed, so no stale figure stays beside new data (other files are left). An exception inside the block leaves ``target`` untouched."""
 
     def __init__(self, target, option="--out", owns=()):
         self.target = pathlib.Path(target)
@@ -131,9 +130,8 @@ class OutputSet:
         prev = _previous(dest)
         if not complete and prev is not None and prev.get("complete"):
             dest = dest.with_name(dest.name + ".incomplete")
-            prev = _previous(dest)
         dest.mkdir(parents=True, exist_ok=True)
-        stale = (set(prev.get("files", {})) if isinstance(prev, dict) else set()) | self.owns
+        stale = self.owns     # only this command's own names: other files in the folder stay
         with contextlib.suppress(FileNotFoundError):
             os.unlink(dest / METADATA)   # from here on the folder claims no complete set
         for n in files:
