@@ -326,6 +326,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.cmd == "table":
         return _table(a.items)
+    checked = False    # after check() printed its table, a failed condition is exit 1
     try:
         if a.scenario is not None and a.preset is not None:
             raise params.ParameterError("give either --preset or --scenario")
@@ -342,13 +343,15 @@ def main(argv=None):
             if a.max_iter < 1:
                 raise params.ParameterError(f"--max-iter must be >= 1: got {a.max_iter}")
         if a.cmd == "check":
+            params.validate_numbers(s)   # a NaN would pass (10) and (47) and reach eig()
             ok, _ = check(s)
+            checked = True
             params.validate(s)
             return 0 if ok else 1
         params.validate(s)
     except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return 1 if a.cmd == "check" else 2
+        return 1 if checked else 2
     tuned, stats = tune(s, a.tau_u_max, a.tau_r_max, a.varpi0, max_iter=a.max_iter,
                         objective=a.objective)
     params.validate(tuned)

@@ -153,7 +153,7 @@ def main(argv=None):
         scales = [float(x) for x in a.scales.split(",")]
     except ValueError:
         ap.error(f"--scales must be numbers separated by commas: got {a.scales!r}")
-    if a.n < 1 or a.radius <= 0 or any(x <= 0 for x in scales):
+    if a.n < 1 or not 0 < a.radius < math.inf or not all(0 < x < math.inf for x in scales):
         ap.error(f"-n must be >= 1, --radius and --scales > 0: got -n {a.n}, "
                  f"--radius {a.radius}, --scales {a.scales}")
     s = params.PRESETS[a.preset](feedback="sf")

@@ -337,7 +337,7 @@ def build_parser():
 def main(argv=None):
     a = build_parser().parse_args(argv)
     try:
-        for name, cond in (("-n", a.n >= 1), ("--radius", a.radius > 0),
+        for name, cond in (("-n", a.n >= 1), ("--radius", 0 < a.radius < math.inf),
                            ("--horizon", a.horizon > 0), ("--dt", 0 < a.dt <= a.horizon),
                            ("--rtol", a.rtol > 0), ("--chunk", a.chunk >= 1)):
             if not cond:

@@ -334,12 +334,19 @@ def output_samples(so) -> float:
     return math.floor(so.t_final / so.dt + 1e-9) + 1
 
 
-def validate(s: Scenario):
-    """Check every condition the design needs before any simulation; raise ParameterError
-    naming the condition and printing both sides. A true load outside its bounds only warns."""
+def validate_numbers(s: Scenario):
+    """Every number of every group finite (NaN compares false, so a NaN would pass the
+    conditions below); raise ParameterError naming the first that is not."""
     for group in ("vehicle", "bounds", "loads", "gains", "weights", "reference", "initial",
                   "solver", "environment"):
         _finite_all(group, getattr(s, group))
+    return s
+
+
+def validate(s: Scenario):
+    """Check every condition the design needs before any simulation; raise ParameterError
+    naming the condition and printing both sides. A true load outside its bounds only warns."""
+    validate_numbers(s)
     v = s.vehicle
     for name in ("m_RB", "m_A", "J_RB", "J_A", "d_l", "d_r"):
         val = getattr(v, name)
