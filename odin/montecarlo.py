@@ -339,12 +339,13 @@ def main(argv=None):
     try:
         for name, cond in (("-n", a.n >= 1), ("--radius", 0 < a.radius < math.inf),
                            ("--horizon", a.horizon > 0), ("--dt", 0 < a.dt <= a.horizon),
-                           ("--rtol", a.rtol > 0), ("--chunk", a.chunk >= 1)):
+                           ("--rtol", a.rtol > 0), ("--chunk", a.chunk >= 1),
+                           ("--seed", a.seed >= 0)):
             if not cond:
                 raise params.ParameterError(f"{name} is out of range: -n {a.n} >= 1, --radius "
                                             f"{a.radius} > 0, --horizon {a.horizon} > 0, 0 < "
                                             f"--dt {a.dt} <= horizon, --rtol {a.rtol} > 0, "
-                                            f"--chunk {a.chunk} >= 1")
+                                            f"--chunk {a.chunk} >= 1, --seed {a.seed} >= 0")
         base = scenario_mod.load(a.scenario) if a.scenario else params.fast()
         base = base.replace(solver={"t_final": a.horizon, "dt": a.dt, "rtol": a.rtol,
                                     "atol": a.rtol})

@@ -1,0 +1,291 @@
+"""Property-based fuzzing of the command lines through the error boundary (Hypothesis).
+
+Generated scenario files (valid and invalid values, unknown keys, wrong types, NaN and inf,
+garbage bytes, a directory) and generated command lines of sim, montecarlo and lyapunov run
+in-process through odin.errors.run. For every input: no traceback, the exit code is 0, 1 or 2,
+a rejected input (2) gets an error line that names an option, a parameter or the file, a
+failed run (1) an error line, and no output folder is left half-written (a metadata.json
+always describes files that are all there, whole; no staging folder stays behind).
+
+The profile is derandomized (the same examples on every run, so CI is deterministic), with no
+deadline, and small: the runs are short (t_final <= 1 s) and the example counts low.
+"""
+import contextlib
+import dataclasses
+import io
+import json
+import math
+import pathlib
+import tempfile
+import warnings
+
+from hypothesis import HealthCheck, event, example, given, settings, strategies as st
+
+from odin import errors, lyapunov, montecarlo, params, sim
+
+PROFILE = dict(derandomize=True, deadline=None, database=None,
+               suppress_health_check=[HealthCheck.too_slow])
+
+GROUPS = {f.name: [g.name for g in dataclasses.fields(f.type if isinstance(f.type, type)
+                                                       else getattr(params, f.type))]
+          for f in dataclasses.fields(params.Scenario)}
+PARAMETER_NAMES = {k for keys in GROUPS.values() for k in keys} | set(GROUPS) | {
+    "tau_ud", "tau_El", "tau_Eu", "tau_Ev", "tau_Er", "varpi0"}
+
+def mostly(draw, valid, invalid, odds=4):
+    """A valid choice ``odds`` times in ``odds + 1``, else an invalid one."""
+    return draw(st.sampled_from(valid if draw(st.integers(0, odds)) else invalid))
+
+
+# --- scenario files --------------------------------------------------------------------------
+
+numbers = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, 1.0, -1.0, 0.5, 2.0, 600.0, 1875.0, 1e-13, 1e308, 12.0]),
+    st.integers(-10**6, 10**6))
+values = st.one_of(
+    numbers, st.booleans(), st.text(max_size=4),
+    st.lists(numbers, max_size=4),
+    st.lists(st.lists(numbers, min_size=2, max_size=2), max_size=3))
+
+
+DEFAULTS = {g: dataclasses.asdict(getattr(params.fast(), g)) for g in GROUPS}
+
+
+@st.composite
+def a_value(draw, default):
+    """A value for a key whose default is ``default``: mostly of the right type and near it,
+    sometimes NaN, inf, huge, negative, zero, or of the wrong type."""
+    if draw(st.integers(0, 3)) == 0:
+        return draw(values)
+    if isinstance(default, str):
+        return draw(st.sampled_from({"feedback": ["of", "sf"], "plant": ["reduced", "full"],
+                                     "sigma": ["tanh", "algebraic"],
+                                     "observer_init": ["centre", "zero"]}.get(
+                                         "x", ["of", "sf", "tanh", "zero", "full"])))
+    if isinstance(default, (list, tuple)):
+        if default and isinstance(default[0], (list, tuple)):
+            return [[draw(st.sampled_from([0.0, 5.0, 12.0, 30.0])) + k,
+                     draw(st.sampled_from([10.0, 1875.0, 2000.0]))] for k in range(
+                         draw(st.integers(0, 3)))]
+        return [draw(a_value(x)) for x in default]
+    if isinstance(default, int):
+        return draw(st.sampled_from([default, 1, 0, -1, 10**9]))
+    factor = draw(st.sampled_from([1.0, 0.5, 2.0, 1.1, -1.0, 0.0, 1e3]))
+    return default * factor
+
+
+@st.composite
+def scenario_tables(draw):
+    data = {}
+    if draw(st.booleans()):
+        data["preset"] = mostly(draw, ["paper", "fast"], ["slow", 3])
+    for group in draw(st.lists(st.sampled_from(sorted(GROUPS) + ["gainz"]), max_size=3,
+                               unique=True)):
+        if draw(st.integers(0, 9)) == 0:
+            data[group] = draw(numbers)          # a value where a table belongs
+            continue
+        keys = GROUPS.get(group, ["k1"]) + ["bogus_key"]
+        data[group] = {k: draw(a_value(DEFAULTS.get(group, {}).get(k, 1.0))) for k in draw(
+            st.lists(st.sampled_from(keys), min_size=1, max_size=3, unique=True))}
+    return data
+
+
+def _toml(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v == math.inf else
+                                            "-inf" if v == -math.inf else repr(v))
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    return "[" + ", ".join(_toml(x) for x in v) + "]"
+
+
+def write_toml(data, path):
+    lines = [f"preset = {_toml(data['preset'])}"] if "preset" in data else []
+    tables = []
+    for g, table in data.items():
+        if g == "preset":
+            continue
+        if isinstance(table, dict):
+            tables.append(f"[{g}]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in table.items()))
+        else:
+            lines.append(f"{g} = {_toml(table)}")
+    path.write_text("\n".join(lines) + "\n" + "\n".join(tables))
+
+
+scenario_files = st.one_of(
+    scenario_tables().map(lambda d: ("toml", d)),
+    st.sampled_from([("bytes", b"\xff\xfe[gains]\n"), ("bytes", b"[gains\n"),
+                     ("bytes", b"a = " + b"[" * 3000 + b"]" * 3000), ("dir", None),
+                     ("missing", None)]))
+
+
+def _materialize(kind, content, folder):
+    path = folder / "scenario.toml"
+    if kind == "toml":
+        write_toml(content, path)
+    elif kind == "bytes":
+        path.write_bytes(content)
+    elif kind == "dir":
+        path.mkdir()
+    return path
+
+
+# --- running through the boundary ------------------------------------------------------------
+
+def run_cli(main, argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
+            warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # load-outside-bounds warnings only inform
+        rc = errors.run(main, argv)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _tokens(argv, path=None, data=None):
+    """What an error line may name: the options given, every parameter, the file."""
+    toks = {a for a in argv if a.startswith("-")} | PARAMETER_NAMES
+    toks |= {a.lstrip("-").replace("-", "_") for a in argv if a.startswith("--")}
+    if path is not None:
+        toks.add(str(path))
+    return toks
+
+
+def check_outcome(rc, out, err, argv, out_dir, existed, path=None):
+    assert "Traceback" not in out + err, err
+    assert rc in (0, 1, 2), (rc, err)
+    event(f"exit {rc}")
+    error_lines = [l for l in err.splitlines() if "error:" in l]
+    if rc == 2:
+        assert error_lines, err
+        assert any(t in l for l in error_lines for t in _tokens(argv, path)), err
+        if not existed:
+            assert not out_dir.exists(), "bad input created the output folder"
+    if rc == 1:
+        assert error_lines, err
+    parent = out_dir.parent
+    assert not [p.name for p in parent.iterdir() if ".tmp-" in p.name or ".probe-" in p.name]
+    for d in (out_dir, out_dir.with_name(out_dir.name + ".incomplete")):
+        meta = d / "metadata.json"
+        if d.is_dir() and meta.exists():
+            m = json.loads(meta.read_text())
+            assert isinstance(m["complete"], bool)
+            for name, info in m["files"].items():
+                assert (d / name).stat().st_size == info["bytes"], name
+    if rc == 0 and out_dir.is_dir():
+        assert json.loads((out_dir / "metadata.json").read_text())["complete"] is True
+
+
+# --- odin.sim --------------------------------------------------------------------------------
+
+T_FINAL = (["0.2", "0.5", "1"], ["0", "-1", "nan", "inf", "abc", "1e12"])
+DT = (["0.1", "0.05", "0.25"], ["0", "1e-12", "nan", "x", "2"])
+OPTIONAL = {
+    "--preset": (["paper", "fast"], ["bogus"]), "--feedback": (["of", "state"], ["xx"]),
+    "--plant": (["reduced", "full"], ["mixed"]), "--sigma": (["tanh", "algebraic"], ["erf"]),
+    "--observer-init": (["centre", "zero"], ["middle"]),
+    "--rtol": (["1e-8", "1e-6"], ["1", "nan", "0", "1e-20", "x"]),
+    "--atol": (["1e-8", "1e-10"], ["-1", "inf"]),
+    "--backend": (["auto", "compiled", "serialized"], ["gpu"]), "--bogus": (["1"], ["1"]),
+}
+
+
+@st.composite
+def sim_command_lines(draw):
+    argv = ["--t-final", mostly(draw, *T_FINAL), "--dt", mostly(draw, *DT), "--no-plot"]
+    for opt in draw(st.lists(st.sampled_from(sorted(OPTIONAL)), max_size=3, unique=True)):
+        if opt == "--bogus" and draw(st.integers(0, 3)):
+            continue
+        argv += [opt, mostly(draw, *OPTIONAL[opt])]
+    return argv
+
+
+VALID_ARGV = ["--t-final", "0.5", "--dt", "0.1", "--no-plot"]
+
+
+@settings(max_examples=60, **PROFILE)
+@example(argv=VALID_ARGV, scenario=None, out_kind="new")       # each unreadable file, always
+@example(argv=VALID_ARGV, scenario=("bytes", b"\xff\xfe[gains]\n"), out_kind="new")
+@example(argv=VALID_ARGV, scenario=("bytes", b"[gains\n"), out_kind="existing")
+@example(argv=VALID_ARGV, scenario=("bytes", b"a = " + b"[" * 3000 + b"]" * 3000),
+         out_kind="new")
+@example(argv=VALID_ARGV, scenario=("dir", None), out_kind="new")
+@example(argv=VALID_ARGV, scenario=("missing", None), out_kind="new")
+@example(argv=VALID_ARGV, scenario=("toml", {"reference": {"tau_rd_steps": [
+    [0.0, 0.0], [0.2, 16.0], [0.2 + 1e-13, 10.0]]}}), out_kind="new")
+@given(argv=sim_command_lines(), scenario=st.one_of(st.none(), scenario_files),
+       out_kind=st.sampled_from(["new", "new", "existing", "file"]))
+def test_fuzz_sim(argv, scenario, out_kind):
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        path = None
+        event(f"scenario {scenario[0] if scenario else None}")
+        if scenario is not None:
+            path = _materialize(*scenario, tmp)
+            argv = argv + ["--scenario", str(path)]
+        out_dir = tmp / "out"
+        if out_kind == "existing":
+            out_dir.mkdir()
+        elif out_kind == "file":
+            out_dir.write_text("x")
+        rc, out, err = run_cli(sim.main, argv + ["--out", str(out_dir)])
+        if out_kind == "file":      # refused before any work, the file untouched
+            assert rc == 2 and "Traceback" not in out + err, err
+            assert out_dir.read_text() == "x"
+            return
+        check_outcome(rc, out, err, argv, out_dir, out_kind == "existing", path)
+        if scenario is not None and scenario[0] != "toml":   # unreadable files: bad input
+            assert rc == 2, err
+
+
+# --- odin.montecarlo and odin.lyapunov --------------------------------------------------------
+
+@st.composite
+def mc_command_lines(draw):
+    def pick(valid, invalid):
+        return mostly(draw, valid, invalid, odds=6)
+    return ["-n", pick(["1", "2", "3"], ["0", "-3", "x", "20000000"]),
+            "--horizon", pick(["0.5", "1"], ["0", "nan", "inf"]),
+            "--dt", pick(["0.5", "0.25"], ["0", "2", "nan"]),
+            "--rtol", pick(["1e-6", "1e-8"], ["1", "nan", "0"]),
+            "--radius", pick(["5", "50"], ["0", "nan", "inf"]),
+            "--chunk", pick(["1", "2"], ["0"]), "--seed", pick(["0", "3"], ["-1", "x"]),
+            "--worst", pick(["1", "0"], ["-1"]), "--no-progress"]
+
+
+@settings(max_examples=14, **PROFILE)
+@given(argv=mc_command_lines())
+def test_fuzz_montecarlo(argv):
+    with tempfile.TemporaryDirectory() as tmp:
+        out_dir = pathlib.Path(tmp) / "mc"
+        rc, out, err = run_cli(montecarlo.main, argv + ["--out", str(out_dir)])
+        check_outcome(rc, out, err, argv, out_dir, False)
+
+
+@st.composite
+def lyapunov_command_lines(draw):
+    def pick(valid, invalid):
+        return mostly(draw, valid, invalid)
+    argv = ["-n", pick(["5", "20"], ["0", "x"]), "--radius", pick(["1", "10"], ["0", "nan"]),
+            "--scales", pick(["1", "1,0.1"], ["0", "nan", "0.1,x", "inf"]),
+            "--seed", pick(["1", "2"], ["-1"])]
+    if draw(st.booleans()):
+        argv += ["--rho1", pick(["1", "2.5"], ["nan", "-1", "1e308"])]
+    if draw(st.booleans()):
+        argv += ["--preset", pick(["paper", "fast"], ["nope"])]
+    return argv
+
+
+@settings(max_examples=10, **PROFILE)
+@given(argv=lyapunov_command_lines())
+def test_fuzz_lyapunov(argv):
+    rc, out, err = run_cli(lyapunov.main, argv)
+    assert "Traceback" not in out + err, err
+    assert rc in (0, 1, 2)
+    if rc == 2:
+        lines = [l for l in err.splitlines() if "error:" in l]
+        assert lines and any(t in l for l in lines for t in _tokens(argv)), err
