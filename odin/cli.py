@@ -53,6 +53,17 @@ def _sigmas():
 
 _SIGMAS, _SIGMA_DEFAULT = _sigmas()
 
+def _seed(text):
+    """--seed: an integer >= 0 (NumPy's SeedSequence takes no negative entropy)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: got {v}")
+    return v
+
+
 # The shared options: dest -> (flags, add_argument keywords). Defaults of None mean "the
 # scenario's value"; the help states what that is for both presets.
 SHARED = {
@@ -89,7 +100,8 @@ SHARED = {
         type=float, metavar="A", default=None,
         help=f"CVODES absolute tolerance; default: the scenario's ({_SOLVER.atol:g})")),
     "seed": (("--seed",), dict(
-        type=int, default=0, help="seed of the random draws (default 0)")),
+        type=_seed, metavar="S", default=0,
+        help="seed of the random draws, an integer >= 0 (default 0)")),
     "out": (("--out",), dict(
         type=pathlib.Path, metavar="DIR", default=None,
         help="output folder, created if missing; default out/%(command)s")),
@@ -100,6 +112,8 @@ SHARED = {
         help="'compiled': the generated C (needs a C compiler); 'serialized': CasADi's "
              "virtual machine; 'auto': compiled when a compiler exists (default auto)")),
 }
+
+
 # what the solver options of a scenario are called in odin.params.Solver
 _SOLVER_FIELDS = ("feedback", "plant", "sigma", "t_final", "dt", "rtol", "atol")
 _ALL_FLAGS = {f: dest for dest, (flags, _) in SHARED.items() for f in flags}
@@ -181,8 +195,11 @@ def source(args):
 
 
 def outdir(args):
-    """The output folder: --out, else out/<command>."""
-    return args.out if args.out is not None else pathlib.Path("out") / args._command
+    """The output folder: --out, else out/<command>; checked for writability (an InputError
+    naming --out) before the command does any work."""
+    from . import output
+    out = args.out if args.out is not None else pathlib.Path("out") / args._command
+    return output.check_writable(out)
 
 
 def command_line(args):
@@ -214,11 +231,19 @@ def metadata(args, **extra):
     return meta
 
 
-def write_metadata(args, folder, **extra):
-    """Write metadata.json into ``folder`` (atomically); return its path."""
-    path = pathlib.Path(folder) / "metadata.json"
-    write_text(path, json.dumps(metadata(args, **extra), indent=1, default=_jsonable) + "\n")
-    return path
+def write_outputs(args, folder, files=None, **extra):
+    """Write ``files`` (name -> text) and metadata.json as one output set into ``folder``
+    (odin.output.OutputSet: staged beside it, moved into place when complete); return the
+    paths written."""
+    from . import output
+    files = files or {}
+    complete = extra.pop("complete", True)
+    with output.OutputSet(folder, owns=tuple(files) + (output.METADATA,)) as o:
+        for name, text in files.items():
+            (o.dir / name).write_text(text)
+        final = o.commit(json.loads(json.dumps(metadata(args, **extra), default=_jsonable)),
+                         complete=complete)
+    return [final / n for n in list(files) + [output.METADATA]]
 
 
 def write_text(path, text):

@@ -397,12 +397,15 @@ def run_check(args):
     s = cli.scenario(args)
     lib = loader.library(s.solver.sigma, args.backend)
     out = cli.outdir(args)
+    params.validate_numbers(s)   # a NaN would pass (10) and (47) and reach eig()
     ok, report = check(s, lib)
-    cli.write_metadata(args, out, scenario=s.as_dict(), complete=True, admissible=ok,
-                       report=_plain(report))
+    cli.write_outputs(args, out, scenario=s.as_dict(), admissible=ok, report=_plain(report))
     if not ok:   # the failed condition is printed with its numbers above
         return 1
-    params.validate(s)
+    try:
+        params.validate(s)
+    except params.ParameterError as e:   # after the report: the gain set fails, exit 1
+        raise errors.RunError(str(e)) from None
     return 0
 
 
@@ -456,19 +459,19 @@ def run_tune(args):
             f"# |tau_u| <= {args.tau_u_max:g} N, |tau_r| <= {args.tau_r_max:g} N m at every "
             "sample.\n")
     text = head + scenario_mod.to_toml(tuned, "paper")
-    written = [cli.write_text(out / "tuned.toml", text)]
+    written = cli.write_outputs(args, out, {"tuned.toml": text}, scenario_start=s.as_dict(),
+                                scenario=tuned.as_dict(), ipopt=_plain(stats),
+                                peak_tau=peak.tolist())
     if args.save is not None:
         written.append(cli.write_text(args.save, text))
-    written.append(cli.write_metadata(args, out, scenario_start=s.as_dict(),
-                                      scenario=tuned.as_dict(), complete=True,
-                                      ipopt=_plain(stats), peak_tau=peak.tolist()))
     print("wrote " + ", ".join(map(str, written)))
     return 0
 
 
 def run_table(args):
+    out = cli.outdir(args)
     rows = _table(args.items)
-    cli.write_metadata(args, cli.outdir(args), complete=True, rows=rows)
+    cli.write_outputs(args, out, rows=rows)
     return 0
 
 

@@ -159,13 +159,14 @@ def run(a):
     except ValueError:
         raise errors.InputError(f"--scales must be numbers separated by commas: got "
                                 f"{a.scales!r}") from None
-    if a.n < 1 or a.radius <= 0 or any(x <= 0 for x in scales):
+    if a.n < 1 or not 0 < a.radius < math.inf or not all(0 < x < math.inf for x in scales):
         raise errors.InputError(f"-n must be >= 1, --radius and --scales > 0: got -n {a.n}, "
                                 f"--radius {a.radius}, --scales {a.scales}")
     s = cli.scenario(a).replace(solver={"feedback": "sf"})
     rho = {f"rho{k}": getattr(a, f"rho{k}") for k in (1, 2, 3) if getattr(a, f"rho{k}")}
     s = s.replace(weights=rho)
     params.validate(s)
+    out = cli.outdir(a)
     lib = loader.library(s.solver.sigma, a.backend)
     w = s.weights
     source = f"scenario {a.scenario}" if a.scenario else f"preset {a.preset or a._base}"
@@ -186,13 +187,11 @@ def run(a):
     print(f"along the Section 6 run ({run_['samples']} samples): V4' < 0 at "
           f"{run_['fraction_negative']:.4f} of them, last V4' > 0 at t = "
           f"{run_['last_time_positive']} s, max V4' = {run_['max_V4_dot']:.4g}")
-    out = cli.outdir(a)
     keys = list(rows[0])
     table = ",".join(keys) + "\n" + "".join(
         ",".join("" if r[k] is None else str(r[k]) for k in keys) + "\n" for r in rows)
-    written = [cli.write_text(out / "lyapunov.csv", table),
-               cli.write_metadata(a, out, scenario=s.as_dict(), complete=True, rows=rows,
-                                  along_run=run_)]
+    written = cli.write_outputs(a, out, {"lyapunov.csv": table}, scenario=s.as_dict(),
+                                rows=rows, along_run=run_)
     print("wrote " + ", ".join(map(str, written)))
     return 0
 

@@ -6,6 +6,7 @@ prints a summary. See README.md for every saved array and column.
 """
 from __future__ import annotations
 
+import pathlib
 import sys
 import textwrap
 import time
@@ -13,6 +14,10 @@ import time
 import numpy as np
 
 from . import cli, core, errors, loader, output, params
+
+
+# every file `odin sim` may leave in --out: a new set removes those it does not write
+SIM_FILES = output.SIM_FILES + ("path.gif", "path.mp4")
 
 
 def configure(p):
@@ -52,7 +57,7 @@ def summary(result, wall):
     lines.append("final tracking errors: " + ", ".join(
         f"{n} = {v:+.3e}" for n, v in zip(r.diag_names["errors"], e[-1])))
     big = np.abs(e).max(axis=1)
-    above = np.nonzero(big >= 1e-3)[0]
+    above = np.nonzero(~(big < 1e-3))[0]     # NaN counts as above: never "converged"
     lines.append("all tracking errors < 1e-3 from t = "
                  + (f"{r.t[above[-1] + 1]:g} s" if len(above) and above[-1] + 1 < len(r.t)
                     else ("0 s" if not len(above) else "never within the run")))
@@ -70,13 +75,20 @@ def summary(result, wall):
                  + (f"halved by t = {r.t[k + half[0]]:g} s" if len(half)
                     else f"not halved within the run ({n1[-1]:.4g} m at the end)"))
     obs = np.abs(np.column_stack([r.diag["state_tilde"], r.diag["tau_tilde"]])).max(axis=1)
-    above = np.nonzero(obs >= 1e-4)[0]
+    above = np.nonzero(~(obs < 1e-4))[0]
     lines.append("observer errors (X2~, r~, tau~) < 1e-4 from t = "
                  + (f"{r.t[above[-1] + 1]:g} s" if len(above) and above[-1] + 1 < len(r.t)
                     else ("0 s" if not len(above) else "never within the run")))
     W = r.series("cost", "W")
     lines.append(f"cost integrand W (72): {W[0]:.4g} at t = 0, {W[-1]:.4g} at the end, "
                  f"minimum {W.min():.4g}")
+    bad = [n for n, a in r.diag.items() if not np.all(np.isfinite(a))]
+    if bad or not np.all(np.isfinite(r.x)):
+        rows = ~np.all(np.isfinite(r.x), axis=1)
+        for n in bad:
+            rows |= ~np.all(np.isfinite(r.diag[n]), axis=1)
+        lines.append(f"NON-FINITE values (NaN or inf) from t = {r.t[np.argmax(rows)]:g} s in "
+                     f"{', '.join(bad) or 'the state'}: this run is not converged")
     tau = r.diag["tau"]
     lines.append(f"peak |tau_u| = {np.abs(tau[:, 0]).max():.6g} N, "
                  f"peak |tau_r| = {np.abs(tau[:, 1]).max():.6g} N m")
@@ -86,29 +98,41 @@ def summary(result, wall):
 def run(args):
     s = scenario_from_args(args)
     params.validate(s)
-    lib = loader.library(s.solver.sigma, args.backend)
     out = cli.outdir(args)
-    t0 = time.perf_counter()
-    failed = None
-    try:
-        result = core.simulate(s, lib, validate=False)
-    except core.SimulationError as e:
-        failed, result = e, e.result
-    wall = time.perf_counter() - t0
-    paths = output.write(result, out, wall, lib)
-    # the run's metadata again, with the command line and the options
-    cli.write_metadata(args, out, **output.metadata(result, wall, lib))
-    if not args.no_plot:
-        from . import plots
-        fig = plots.fig2(result, plots.title(s, cli.source(args)), north_east=args.north_east)
-        paths += plots.save(fig, out / "fig2", pdf=args.pdf)
-    if args.animate:
-        from . import animate
-        paths.append(animate.save(result, out / "path", north_east=args.north_east))
+    # --out is checked before any work; the files appear there only when all are complete
+    with output.OutputSet(out, owns=SIM_FILES) as o:
+        try:
+            lib = loader.library(s.solver.sigma, args.backend)
+        except ValueError as e:      # --sigma or --backend not available
+            raise errors.InputError(str(e)) from None
+        t0 = time.perf_counter()
+        failed = None
+        try:
+            result = core.simulate(s, lib, validate=False)
+        except core.SimulationError as e:
+            failed, result = e, e.result
+        wall = time.perf_counter() - t0
+        names = [p.name for p in output.write_files(result, o.dir)]
+        if not args.no_plot:
+            from . import plots
+            fig = plots.fig2(result, plots.title(s, cli.source(args)),
+                             north_east=args.north_east)
+            names += [pathlib.Path(p).name
+                      for p in plots.save(fig, o.dir / "fig2", pdf=args.pdf)]
+        if args.animate:
+            from . import animate
+            names.append(pathlib.Path(animate.save(result, o.dir / "path",
+                                                   north_east=args.north_east)).name)
+        requested, completed = output.run_progress(result)
+        final = o.commit(cli.metadata(args, **output.metadata(result, wall, lib)),
+                         result.complete, requested, completed)
     print(summary(result, wall))
-    print("wrote " + ", ".join(str(p) for p in paths))
+    print("wrote " + ", ".join(str(final / n) for n in names + [output.METADATA]))
     if failed is not None:
-        raise errors.RunError(f"{failed}; the samples computed up to then are written")
+        where = ("" if final == out else
+                 f"; the samples computed are kept in {final} (marked incomplete), the "
+                 f"complete previous results in {out} are unchanged")
+        raise errors.RunError(f"{failed}{where}")
     return 0
 
 
