@@ -40,10 +40,10 @@ def _finish(a, xlabel="$t$ (s)", ylabel=None, title_=None, legend=True):
     # few ticks: drawing the figure is mostly laying out tick labels (~5 ms each)
     a.xaxis.set_major_locator(ticker.MaxNLocator(6, steps=[1, 2, 5, 10]))
     if a.get_yscale() == "log":
-        a.yaxis.set_major_locator(ticker.LogLocator(numticks=5))
+        a.yaxis.set_major_locator(ticker.LogLocator(numticks=6))
         a.yaxis.set_minor_locator(ticker.NullLocator())
     else:
-        a.yaxis.set_major_locator(ticker.MaxNLocator(5, steps=[1, 2, 5, 10]))
+        a.yaxis.set_major_locator(ticker.MaxNLocator(6, steps=[1, 2, 2.5, 5, 10]))
     a.set_xlabel(xlabel)
     if ylabel:
         a.set_ylabel(ylabel)
@@ -117,8 +117,8 @@ def fig2(result, title_=None, north_east=False):
                         label="$-W$ where $W < 0$")
         iw.tick_params(labelbottom=False)
         peak = np.abs(W).max()
-        if peak > 0:   # below 1e-9 of the peak W is round-off of a difference of large terms
-            iw.set_ylim(peak * 1e-9, peak * 3)
+        if peak > 0:   # below 1e-15 of its peak W is round-off (a sum of terms of either sign)
+            iw.set_ylim(max(peak * 1e-15, np.abs(W[W != 0]).min()), peak * 3)
         _finish(iw, "", "$|W|$ (log)", "(i) cost integrand $W$ (72)")
         cum = np.concatenate([[0.0], np.cumsum((W[1:] + W[:-1]) / 2 * np.diff(t))])
         ii.plot(t, cum, color="tab:green")
