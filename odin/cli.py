@@ -11,7 +11,8 @@ not apply to odin lyapunov"), exit 2.
 Adding a command is one line of COMMANDS: the module either provides ``configure(parser)``
 (its options) and ``run(args)`` (returns the exit code), or only ``main(argv)``, which then gets
 its arguments unparsed. Adding a shared option is one entry of SHARED, plus its name in the
-``shared(...)`` call of each command it applies to.
+``shared(...)`` call of each command it applies to (and in _SOLVER_FIELDS when it sets a field
+of params.Solver of the same name, which ``scenario(args)`` then applies).
 
 Exit codes (odin.errors.run, the boundary every entry point goes through): 0 done, 1 the run failed, 2 bad input, 130 interrupted.
 """
