@@ -342,6 +342,8 @@ def main(argv=None):
                                                 f"got {v}")
             if a.max_iter < 1:
                 raise params.ParameterError(f"--max-iter must be >= 1: got {a.max_iter}")
+            from . import output
+            output.check_file_writable(a.out, "--out")   # before minutes of tuning
         if a.cmd == "check":
             params.validate_numbers(s)   # a NaN would pass (10) and (47) and reach eig()
             ok, _ = check(s)
@@ -364,12 +366,12 @@ def main(argv=None):
     peak = np.abs(r.diag["tau"]).max(axis=0)
     print(f"peak |tau_u| = {peak[0]:.6g} N (limit {a.tau_u_max:g}), peak |tau_r| = "
           f"{peak[1]:.6g} N m (limit {a.tau_r_max:g})")
-    a.out.parent.mkdir(parents=True, exist_ok=True)
     head = (f"# Gains tuned by `python -m odin.gains tune --objective {a.objective}` (IPOPT, "
             f"{stats['status']}):\n# minimize {OBJECTIVES[a.objective]} subject to (47) with "
             f"varpi0 = {a.varpi0:g} N,\n"
             f"# |tau_u| <= {a.tau_u_max:g} N, |tau_r| <= {a.tau_r_max:g} N m at every sample.\n")
-    a.out.write_text(head + scenario_mod.to_toml(tuned, "paper"))
+    from . import output
+    output.write_text_atomic(a.out, head + scenario_mod.to_toml(tuned, "paper"))
     print(f"wrote {a.out}")
     return 0
 

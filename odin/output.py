@@ -50,6 +50,42 @@ def check_writable(target, option="--out") -> pathlib.Path:
     return target
 
 
+def check_file_writable(path, option="--out") -> pathlib.Path:
+    """Raise errors.InputError naming ``option`` unless the file ``path`` can be written in
+    place (atomically, by write_text_atomic): not a folder, and its folder writable."""
+    path = pathlib.Path(path)
+    if path.is_dir():
+        raise errors.InputError(f"{option} {path}: is a folder; give a file name")
+    parent = path.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.probe-", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise errors.InputError(f"{option} {path}: cannot write in {parent} "
+                                f"({e.strerror or e}); choose a writable place") from None
+    return path
+
+
+def write_text_atomic(path, text):
+    """Write ``text`` to a temporary file beside ``path``, then move it into place: a reader
+    sees the old file or the whole new one, never a truncated one."""
+    path = pathlib.Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.absolute().parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
 def _previous(target):
     """The metadata of the set now in ``target`` (None when there is none or it is unreadable)."""
     try:

@@ -480,3 +480,23 @@ def test_lyapunov_refuses_nan(capsys):
     assert rc == 2 and "weights.rho1 must be finite: got nan" in err
     rc, _, err = _run(lyapunov.main, ["--radius", "nan", "-n", "5"], capsys)
     assert rc == 2 and "--radius" in err
+
+
+def test_gains_tune_checks_out_before_tuning(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(gains, "tune", lambda *a, **k: pytest.fail("tuned first"))
+    rc, _, err = _run(gains.main, ["tune", "--out", str(tmp_path)], capsys)
+    assert rc == 2 and f"--out {tmp_path}: is a folder" in err
+
+
+def test_atomic_text_keeps_the_old_file_on_a_full_disk(tmp_path, monkeypatch):
+    f = tmp_path / "tuned.toml"
+    f.write_text("old, complete")
+    real = os.fsync
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(output.os, "fsync", full)
+    with pytest.raises(OSError, match="No space left"):
+        output.write_text_atomic(f, "new " * 1000)
+    monkeypatch.setattr(output.os, "fsync", real)
+    assert f.read_text() == "old, complete" and [p.name for p in tmp_path.iterdir()] == [f.name]
