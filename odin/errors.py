@@ -97,6 +97,24 @@ def watching_sigint():
         signal.signal(signal.SIGINT, previous)
 
 
+@contextlib.contextmanager
+def deferred_sigint():
+    """Hold back SIGINT for the duration (a few renames that must not stop half-way), then
+    raise KeyboardInterrupt if one arrived. Main thread only; elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if got:
+        _INTERRUPT.set()
+        raise KeyboardInterrupt
+
+
 # --- crash reports ---------------------------------------------------------------------------
 
 def report_dir() -> pathlib.Path:

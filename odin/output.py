@@ -168,15 +168,20 @@ class OutputSet:
             dest = dest.with_name(dest.name + ".incomplete")
         dest.mkdir(parents=True, exist_ok=True)
         stale = self.owns     # only this command's own names: other files in the folder stay
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(dest / METADATA)   # from here on the folder claims no complete set
-        for n in files:
-            os.replace(self.dir / n, dest / n)
-        for n in stale - set(files) - {METADATA}:
-            with contextlib.suppress(FileNotFoundError, IsADirectoryError):
-                os.unlink(dest / n)
-        os.replace(self.dir / METADATA, dest / METADATA)
-        self.final = dest
+        try:
+            with errors.deferred_sigint():     # a Ctrl-C now waits for the last rename
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(dest / METADATA)   # from here on the folder claims no set
+                for n in files:
+                    os.replace(self.dir / n, dest / n)
+                for n in stale - set(files) - {METADATA}:
+                    with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+                        os.unlink(dest / n)
+                os.replace(self.dir / METADATA, dest / METADATA)
+                self.final = dest
+        except KeyboardInterrupt:
+            raise errors.Interrupted(f"the results had been written completely to {dest}"
+                                     + ("" if complete else " (marked incomplete)")) from None
         return dest
 
 

@@ -132,7 +132,7 @@ def main(argv=None):
     with output.OutputSet(args.out, owns=output.SIM_FILES) as o:
         try:
             lib = loader.library(s.solver.sigma, args.backend)
-        except ValueError as e:      # --sigma or --backend not available
+        except (ValueError, FileNotFoundError) as e:   # --sigma not generated, no generated/
             print(f"error: {e}", file=sys.stderr)
             return 2
         t0 = time.perf_counter()

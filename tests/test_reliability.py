@@ -500,3 +500,25 @@ def test_atomic_text_keeps_the_old_file_on_a_full_disk(tmp_path, monkeypatch):
         output.write_text_atomic(f, "new " * 1000)
     monkeypatch.setattr(output.os, "fsync", real)
     assert f.read_text() == "old, complete" and [p.name for p in tmp_path.iterdir()] == [f.name]
+
+
+def test_ctrl_c_during_the_final_renames_waits_for_them(tmp_path):
+    """A SIGINT while the set is moved into place is held back until the last rename: the
+    folder holds the whole new set, and the interrupt then says so."""
+    out = tmp_path / "o"
+    with pytest.raises(errors.Interrupted, match=f"written completely to {out}"):
+        with output.OutputSet(out, owns=("a.txt",)) as o:
+            (o.dir / "a.txt").write_text("new")
+            real = os.replace
+
+            def replace(src, dst):
+                real(src, dst)
+                if pathlib.Path(dst).name == "a.txt":
+                    os.kill(os.getpid(), signal.SIGINT)    # arrives between two renames
+            output.os.replace = replace
+            try:
+                o.commit({}, complete=True)
+            finally:
+                output.os.replace = real
+    assert (out / "a.txt").read_text() == "new"
+    assert json.loads((out / "metadata.json").read_text())["complete"] is True
