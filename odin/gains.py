@@ -354,8 +354,16 @@ def main(argv=None):
     except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1 if checked else 2
-    tuned, stats = tune(s, a.tau_u_max, a.tau_r_max, a.varpi0, max_iter=a.max_iter,
-                        objective=a.objective)
+    from . import errors
+    kept = f"nothing was written, {a.out} is unchanged"
+    try:
+        tuned, stats = tune(s, a.tau_u_max, a.tau_r_max, a.varpi0, max_iter=a.max_iter,
+                            objective=a.objective)
+    except RuntimeError as e:
+        errors.reraise_if_interrupted(e)
+        raise
+    if errors.interrupted():      # IPOPT stops on Ctrl-C and returns: not a tuned result
+        raise errors.Interrupted(f"tuning stopped; {kept}")
     params.validate(tuned)
     g = tuned.gains
     print(f"IPOPT: {stats['status']} after {stats['iterations']} iterations; objective "

@@ -522,3 +522,29 @@ def test_ctrl_c_during_the_final_renames_waits_for_them(tmp_path):
                 output.os.replace = real
     assert (out / "a.txt").read_text() == "new"
     assert json.loads((out / "metadata.json").read_text())["complete"] is True
+
+
+def test_ctrl_c_in_tuning_writes_nothing(tmp_path, monkeypatch, capsys):
+    """IPOPT returns normally after a Ctrl-C (the objective then is garbage): gains tune
+    must exit 130 and leave --out alone, not write the half-tuned gains."""
+    target = tmp_path / "tuned.toml"
+    target.write_text("previous")
+
+    def interrupted_tune(s, *a, **k):
+        errors._INTERRUPT.set()         # what the SIGINT handler does
+        return s, {"status": "User_Requested_Stop", "iterations": 3, "objective": 0.0,
+                   "objective_start": 1.0}
+    monkeypatch.setattr(gains, "tune", interrupted_tune)
+    monkeypatch.setattr(errors, "watching_sigint", _keep_flag)
+    rc, _, err = _run(gains.main, ["tune", "--out", str(target)], capsys)
+    errors._INTERRUPT.clear()
+    assert rc == 130 and f"tuning stopped; nothing was written, {target} is unchanged" in err
+    assert target.read_text() == "previous"
+
+
+import contextlib  # noqa: E402
+
+
+@contextlib.contextmanager
+def _keep_flag():
+    yield
