@@ -36,10 +36,11 @@ def check_writable(target, option="--out") -> pathlib.Path:
     if target.exists() and not target.is_dir():
         raise errors.InputError(f"{option} {target}: exists and is not a folder; choose a "
                                 "folder")
-    parent = target.absolute().parent
+    full = pathlib.Path(os.path.abspath(target))     # "." and ".." have a real name here
+    parent = full.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.mkdtemp(prefix=f".{target.name}.probe-", dir=parent)
+        probe = tempfile.mkdtemp(prefix=f".{full.name}.probe-", dir=parent)
         os.rmdir(probe)
     except OSError as e:
         raise errors.InputError(f"{option} {target}: cannot write beside it in {parent} "
@@ -112,7 +113,8 @@ class OutputSet:
             final = o.commit(meta, complete=True, requested={...}, completed={...})
 
     ``owns`` names every file a set of this command may hold; those the new set does not
-    write are removed, so no stale figure stays beside new data (other files are left). An exception inside the block leaves ``target`` untouched."""
+    write are removed, so no stale figure stays beside new data (other files are left). An
+    exception inside the block leaves ``target`` untouched."""
 
     def __init__(self, target, option="--out", owns=()):
         self.target = pathlib.Path(target)
@@ -123,8 +125,8 @@ class OutputSet:
 
     def __enter__(self):
         check_writable(self.target, self.option)
-        self.dir = pathlib.Path(tempfile.mkdtemp(prefix=f".{self.target.name}.tmp-",
-                                                 dir=self.target.absolute().parent))
+        full = pathlib.Path(os.path.abspath(self.target))
+        self.dir = pathlib.Path(tempfile.mkdtemp(prefix=f".{full.name}.tmp-", dir=full.parent))
         return self
 
     def __exit__(self, exc_type, exc, tb):
@@ -165,7 +167,8 @@ class OutputSet:
         dest = self.target
         prev = _previous(dest)
         if not complete and prev is not None and prev.get("complete"):
-            dest = dest.with_name(dest.name + ".incomplete")
+            full = pathlib.Path(os.path.abspath(dest))
+            dest = full.with_name(full.name + ".incomplete")
         dest.mkdir(parents=True, exist_ok=True)
         stale = self.owns     # only this command's own names: other files in the folder stay
         try:
