@@ -147,16 +147,14 @@ def _locked(folder: pathlib.Path):
             fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
 
 
-_LIBRARY_MAGIC = {"linux": b"\x7fELF", "darwin": (b"\xcf\xfa\xed\xfe", b"\xca\xfe\xba\xbe")}
+# the first bytes of a shared library: ELF on Linux, Mach-O (64-bit or universal) on macOS
+_LIBRARY_MAGIC = {"linux": (b"\x7fELF",), "darwin": (b"\xcf\xfa\xed\xfe", b"\xca\xfe\xba\xbe")}
 
 
 def _looks_like_library(data: bytes) -> bool:
-    magic = _LIBRARY_MAGIC.get(sys.platform if sys.platform != "linux2" else "linux")
-    if not data:
-        return False
-    if magic is None:
-        return True
-    return data.startswith(magic if isinstance(magic, tuple) else (magic,))
+    """Non-empty, and starting with the platform's shared-library magic where it is known."""
+    magic = _LIBRARY_MAGIC.get(sys.platform)
+    return bool(data) and (magic is None or data.startswith(magic))
 
 
 def _announce(folder):

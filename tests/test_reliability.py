@@ -37,7 +37,8 @@ def fake_cc(tmp_path, good_library):
 
     def make(delay=0.0, writes=True):
         script = tmp_path / "fakecc"
-        body = f'cp "{good_library}" "$out"' if writes else ": # writes nothing"
+        body = {True: f'cp "{good_library}" "$out"', False: ": # writes nothing",
+                "garbage": 'echo "not a library" > "$out"'}[writes]
         script.write_text("#!/bin/sh\nout=\nwhile [ $# -gt 0 ]; do [ \"$1\" = -o ] && "
                           f"out=\"$2\"; shift; done\necho called >> \"{log}\"\n"
                           f"sleep {delay}\n{body}\nexit 0\n")
@@ -131,6 +132,15 @@ def test_compiler_that_writes_nothing(tmp_path, monkeypatch, fake_cc):
     finally:
         loader.library.cache_clear()
     assert rc == 1 and not (tmp_path / "o").exists()
+
+
+def test_compiler_that_writes_garbage(tmp_path, monkeypatch, fake_cc):
+    monkeypatch.setenv("ODIN_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", str(fake_cc(writes="garbage")))
+    with pytest.raises(loader.CompileError, match=r"exited 0 but wrote 14 bytes that are not "
+                                                  r"a shared library"):
+        loader.Library("tanh", "compiled")
+    assert not [p for p in (tmp_path / "cache").rglob("*.so*")]
 
 
 def test_cache_that_is_a_file_falls_back_to_a_temporary_folder(tmp_path, monkeypatch,
