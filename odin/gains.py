@@ -346,7 +346,7 @@ def main(argv=None):
             output.check_file_writable(a.out, "--out")   # before minutes of tuning
         if a.cmd == "check":
             params.validate_numbers(s)   # a NaN would pass (10) and (47) and reach eig()
-            ok, _ = check(s)
+            ok, _ = _checked(s)
             checked = True
             params.validate(s)
             return 0 if ok else 1
@@ -382,6 +382,18 @@ def main(argv=None):
     output.write_text_atomic(a.out, head + scenario_mod.to_toml(tuned, "paper"))
     print(f"wrote {a.out}")
     return 0
+
+
+def _checked(s):
+    """check(s), with a numerical failure of the linearization reported as a failed run."""
+    from . import errors
+    try:
+        return check(s)
+    except (RuntimeError, ArithmeticError) as e:
+        errors.reraise_if_interrupted(e)
+        raise errors.RunError(f"the local convergence analysis failed numerically for these "
+                              f"parameters ({type(e).__name__}: {str(e).splitlines()[0][:160]}); "
+                              "they are far from the design's range: check the scenario") from e
 
 
 def _table(items):

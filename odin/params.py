@@ -295,6 +295,12 @@ BYTES_PER_SAMPLE = 2_000
 # Lyapunov weights rho1..rho3 scale single terms of V and W linearly; outside [1e-12, 1e12]
 # one term outweighs the others by more than a double resolves, and 1e308 overflows W to NaN.
 WEIGHT_RANGE = (1e-12, 1e12)
+# Every number at most 1e15 in magnitude: the design multiplies a few parameters and squared
+# errors together (m k x^2, beta^2 k4 rho3 r_e^2), which must stay far inside the double range
+# (1e308); the Section 6 values are below 1e4. The model divides by m and J, so the vehicle's
+# parameters are at least 1e-6 (kg, kg m^2, kg/s, kg m^2/s).
+MAX_MAGNITUDE = 1e15
+VEHICLE_MIN = 1e-6
 
 
 def _finite(name, val):
@@ -302,6 +308,9 @@ def _finite(name, val):
         raise ParameterError(f"{name} must be a number: got {val!r}")
     if not math.isfinite(val):
         raise ParameterError(f"{name} must be finite: got {val}")
+    if abs(val) > MAX_MAGNITUDE:
+        raise ParameterError(f"{name} must be at most {MAX_MAGNITUDE:g} in magnitude (products "
+                             f"of parameters must stay inside the double range): got {val:g}")
 
 
 def _finite_all(prefix, obj):
@@ -335,11 +344,23 @@ def output_samples(so) -> float:
 
 
 def validate_numbers(s: Scenario):
-    """Every number of every group finite (NaN compares false, so a NaN would pass the
-    conditions below); raise ParameterError naming the first that is not."""
+    """Every number of every group finite and at most MAX_MAGNITUDE (NaN compares false, so a
+    NaN would pass the conditions of ``validate``), the vehicle's parameters at least
+    VEHICLE_MIN, the gains positive; raise ParameterError naming the first that is not.
+    These are what any analysis of the design (gains check) needs to be meaningful."""
     for group in ("vehicle", "bounds", "loads", "gains", "weights", "reference", "initial",
                   "solver", "environment"):
         _finite_all(group, getattr(s, group))
+    v = s.vehicle
+    for name in ("m_RB", "m_A", "J_RB", "J_A", "d_l", "d_r"):
+        val = getattr(v, name)
+        if not (math.isfinite(val) and val >= VEHICLE_MIN):
+            raise ParameterError(f"vehicle.{name} must be positive and finite (at least "
+                                 f"{VEHICLE_MIN:g}; the model divides by m and J): got {val}")
+    g = s.gains
+    for name, val in dataclasses.asdict(g).items():
+        if not (math.isfinite(val) and val > 0):
+            raise ParameterError(f"gains.{name} must be positive and finite: got {val}")
     return s
 
 
@@ -347,11 +368,6 @@ def validate(s: Scenario):
     """Check every condition the design needs before any simulation; raise ParameterError
     naming the condition and printing both sides. A true load outside its bounds only warns."""
     validate_numbers(s)
-    v = s.vehicle
-    for name in ("m_RB", "m_A", "J_RB", "J_A", "d_l", "d_r"):
-        val = getattr(v, name)
-        if not (math.isfinite(val) and val > 0):
-            raise ParameterError(f"vehicle.{name} must be positive and finite: got {val}")
     b = s.bounds
     for comp in ("Eu", "Ev", "Er"):
         lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
@@ -359,9 +375,6 @@ def validate(s: Scenario):
             raise ParameterError(f"bounds (8): tau_{comp}_min < tau_{comp}_max fails: "
                                  f"{lo} >= {hi}")
     g = s.gains
-    for name, val in dataclasses.asdict(g).items():
-        if not (math.isfinite(val) and val > 0):
-            raise ParameterError(f"gains.{name} must be positive and finite: got {val}")
     for name in ("beta_u1", "beta_r1"):
         if getattr(g, name) < 2:
             raise ParameterError(f"Lemma 3.3 needs {name} >= 2: got {getattr(g, name)}")
@@ -370,7 +383,7 @@ def validate(s: Scenario):
         if not (math.isfinite(val) and lo_w <= val <= hi_w):
             raise ParameterError(f"weights.{name} must lie in [{lo_w:g}, {hi_w:g}] (V and W "
                                  f"are linear in it; beyond, W loses precision or overflows): "
-                                 f"got {val}")
+                                 f"got {val:g}")
     ref = s.reference
     signs = {math.copysign(1.0, t) for t in ref.tau_ud_values()}
     if len(signs) > 1 or 0.0 in ref.tau_ud_values():

@@ -558,3 +558,12 @@ import contextlib  # noqa: E402
 @contextlib.contextmanager
 def _keep_flag():
     yield
+
+
+def test_gains_check_numerical_failure_is_a_failed_run(monkeypatch, capsys):
+    def overflow(s, lib=None, file=None):
+        raise OverflowError(34, "Numerical result out of range")
+    monkeypatch.setattr(gains, "check", overflow)
+    rc, _, err = _run(gains.main, ["check", "--preset", "fast"], capsys)
+    assert rc == 1 and "the local convergence analysis failed numerically" in err
+    assert "OverflowError" in err and "internal error" not in err

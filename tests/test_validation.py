@@ -135,9 +135,14 @@ def test_max_num_steps_integer_at_least_one(value):
 
 
 def test_weights_that_overflow_W_rejected():
-    with pytest.raises(params.ParameterError, match=r"weights.rho1 must lie in \[1e-12, 1e\+12\]"
-                                                    r".*got 1e\+308"):
+    with pytest.raises(params.ParameterError, match=r"weights.rho1 must be at most 1e\+15.*"
+                                                    r"got 1e\+308"):
         params.validate(bad(weights={"rho1": 1e308}))
+    with pytest.raises(params.ParameterError, match=r"weights.rho3 must lie in \[1e-12, 1e\+12\]"
+                                                    r".*got 1e\+13"):
+        params.validate(bad(weights={"rho3": 1e13}))
+    with pytest.raises(params.ParameterError, match=r"weights.rho2 must lie in \[1e-12"):
+        params.validate(bad(weights={"rho2": 1e-13}))
 
 
 def test_sample_cap_names_numbers_and_memory():
@@ -168,3 +173,20 @@ def test_switches_just_resolvable_simulate():
     steps = ((0.0, 0.0), (1.0, 16.0), (1.0 + 1e-6, 10.0))
     r = core.simulate(bad(reference={"tau_rd_steps": steps}, solver={"t_final": 2.0}))
     assert r.complete and 1.0 + 1e-6 in r.t.tolist()
+
+
+def test_magnitude_cap():
+    # products of a few parameters must stay inside the double range: 1e300 N is refused
+    with pytest.raises(params.ParameterError, match=r"loads.tau_Ev must be at most 1e\+15 in "
+                                                    r"magnitude.*got 1e\+300"):
+        params.validate(bad(loads={"tau_Ev": 1e300}))
+    with pytest.raises(params.ParameterError, match=r"reference.tau_ud_steps\[0\]\[1\] must "
+                                                    r"be at most 1e\+15"):
+        params.validate(bad(reference={"tau_ud_steps": ((5.0, -1e16),)}))
+
+
+def test_vehicle_at_least_a_microunit():
+    # the model divides by m = m_RB + m_A and J = J_RB + J_A: 1e-300 kg overflowed in gains check
+    with pytest.raises(params.ParameterError, match=r"vehicle.m_A must be positive and finite "
+                                                    r"\(at least 1e-06.*got 1e-300"):
+        params.validate_numbers(bad(vehicle={"m_A": 1e-300}))
