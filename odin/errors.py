@@ -192,6 +192,7 @@ def run(main, argv=None, prog: str | None = None) -> int:
     try:
         with watching_sigint():
             rc = main(argv)
+            sys.stdout.flush()       # a closed pipe shows here, not at interpreter exit
         return EXIT_OK if rc is None else int(rc)
     except SystemExit as e:      # argparse (exit 2 after its own "error:" line), --help (0)
         if e.code is None or isinstance(e.code, int):

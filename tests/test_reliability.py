@@ -567,3 +567,16 @@ def test_gains_check_numerical_failure_is_a_failed_run(monkeypatch, capsys):
     rc, _, err = _run(gains.main, ["check", "--preset", "fast"], capsys)
     assert rc == 1 and "the local convergence analysis failed numerically" in err
     assert "OverflowError" in err and "internal error" not in err
+
+
+def test_closed_stdout_pipe_is_quiet(tmp_path):
+    """`odin.sim | head` with the reader gone: exit 1, no traceback, no 'Exception ignored'
+    at interpreter exit, and the results are still written whole."""
+    p = subprocess.Popen([sys.executable, "-m", "odin.sim"] + TINY + ["--out",
+                                                                      str(tmp_path / "o")],
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    p.wait(timeout=120)
+    assert p.returncode == 1 and "Traceback" not in err and "Exception ignored" not in err
+    assert json.loads((tmp_path / "o" / "metadata.json").read_text())["complete"] is True
