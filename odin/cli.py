@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import os
 import pathlib
 import platform
 import shlex
@@ -245,16 +244,6 @@ def write_outputs(args, folder, files=None, **extra):
         final = o.commit(json.loads(json.dumps(metadata(args, **extra), default=_jsonable)),
                          complete=complete)
     return [final / n for n in list(files) + [output.METADATA]]
-
-
-def write_text(path, text):
-    """Write ``text`` beside ``path`` and move it into place when complete."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
 
 
 def _jsonable(v):

@@ -17,7 +17,7 @@ import sys
 import casadi as ca
 import numpy as np
 
-from . import cli, core, errors, loader, lyapunov, params, scenario as scenario_mod
+from . import cli, core, errors, loader, lyapunov, output, params, scenario as scenario_mod
 
 # states of the error dynamics: the reference and the tau_ud prefilter do not depend on them,
 # so the Jacobian is block-triangular and these rows and columns carry the tracking modes
@@ -398,7 +398,7 @@ def run_check(args):
     lib = loader.library(s.solver.sigma, args.backend)
     out = cli.outdir(args)
     params.validate_numbers(s)   # a NaN would pass (10) and (47) and reach eig()
-    ok, report = check(s, lib)
+    ok, report = _checked(s, lib)
     cli.write_outputs(args, out, scenario=s.as_dict(), admissible=ok, report=_plain(report))
     if not ok:   # the failed condition is printed with its numbers above
         return 1
@@ -431,12 +431,22 @@ def run_tune(args):
     if args.max_iter < 1:
         raise params.ParameterError(f"--max-iter must be >= 1: got {args.max_iter}")
     params.validate(s)
-    out = cli.outdir(args)
-    tuned, stats = tune(s, args.tau_u_max, args.tau_r_max, args.varpi0, max_iter=args.max_iter,
-                        objective=args.objective, verbose=args.verbose,
-                        progress=lambda k, f, z: print(
-                            f"iteration {k:3d}: objective {f:.6g}, k1 = {z[0]:.4g}, "
-                            f"k2 = {z[1]:.4g}, k3 = {z[2]:.4g}, k4 = {z[3]:.4g}", flush=True))
+    out = cli.outdir(args)         # both checked before minutes of tuning
+    if args.save is not None:
+        output.check_file_writable(args.save, "--save")
+    try:
+        tuned, stats = tune(s, args.tau_u_max, args.tau_r_max, args.varpi0,
+                            max_iter=args.max_iter, objective=args.objective,
+                            verbose=args.verbose, progress=lambda k, f, z: print(
+                                f"iteration {k:3d}: objective {f:.6g}, k1 = {z[0]:.4g}, "
+                                f"k2 = {z[1]:.4g}, k3 = {z[2]:.4g}, k4 = {z[3]:.4g}",
+                                flush=True))
+    except RuntimeError as e:
+        errors.reraise_if_interrupted(e)
+        raise
+    if errors.interrupted():      # IPOPT stops on Ctrl-C and returns: not a tuned result
+        kept = f"{out} and {args.save} are" if args.save is not None else f"{out} is"
+        raise errors.Interrupted(f"tuning stopped; nothing was written, {kept} unchanged")
     g = tuned.gains
     j0, j1 = stats["objective_start"], stats["objective"]
     print(f"IPOPT: {stats['status']} after {stats['iterations']} iterations; objective "
@@ -463,7 +473,8 @@ def run_tune(args):
                                 scenario=tuned.as_dict(), ipopt=_plain(stats),
                                 peak_tau=peak.tolist())
     if args.save is not None:
-        written.append(cli.write_text(args.save, text))
+        output.write_text_atomic(args.save, text)
+        written.append(args.save)
     print("wrote " + ", ".join(map(str, written)))
     return 0
 
@@ -478,6 +489,17 @@ def run_table(args):
 def main(argv=None):
     return cli.module_main(configure, run, "python -m odin.gains", "gains",
                            __doc__.split("\n\n")[0], argv)
+
+
+def _checked(s, lib=None):
+    """check(s), with a numerical failure of the linearization reported as a failed run."""
+    try:
+        return check(s, lib)
+    except (RuntimeError, ArithmeticError) as e:
+        errors.reraise_if_interrupted(e)
+        raise errors.RunError(f"the local convergence analysis failed numerically for these "
+                              f"parameters ({type(e).__name__}: {str(e).splitlines()[0][:160]}); "
+                              "they are far from the design's range: check the scenario") from e
 
 
 def _table(items):

@@ -103,7 +103,7 @@ def run(args):
     with output.OutputSet(out, owns=SIM_FILES) as o:
         try:
             lib = loader.library(s.solver.sigma, args.backend)
-        except ValueError as e:      # --sigma or --backend not available
+        except (ValueError, FileNotFoundError) as e:   # --sigma not generated, no generated/
             raise errors.InputError(str(e)) from None
         t0 = time.perf_counter()
         failed = None

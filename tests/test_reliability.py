@@ -37,7 +37,8 @@ def fake_cc(tmp_path, good_library):
 
     def make(delay=0.0, writes=True):
         script = tmp_path / "fakecc"
-        body = f'cp "{good_library}" "$out"' if writes else ": # writes nothing"
+        body = {True: f'cp "{good_library}" "$out"', False: ": # writes nothing",
+                "garbage": 'echo "not a library" > "$out"'}[writes]
         script.write_text("#!/bin/sh\nout=\nwhile [ $# -gt 0 ]; do [ \"$1\" = -o ] && "
                           f"out=\"$2\"; shift; done\necho called >> \"{log}\"\n"
                           f"sleep {delay}\n{body}\nexit 0\n")
@@ -131,6 +132,15 @@ def test_compiler_that_writes_nothing(tmp_path, monkeypatch, fake_cc):
     finally:
         loader.library.cache_clear()
     assert rc == 1 and not (tmp_path / "o").exists()
+
+
+def test_compiler_that_writes_garbage(tmp_path, monkeypatch, fake_cc):
+    monkeypatch.setenv("ODIN_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", str(fake_cc(writes="garbage")))
+    with pytest.raises(loader.CompileError, match=r"exited 0 but wrote 14 bytes that are not "
+                                                  r"a shared library"):
+        loader.Library("tanh", "compiled")
+    assert not [p for p in (tmp_path / "cache").rglob("*.so*")]
 
 
 def test_cache_that_is_a_file_falls_back_to_a_temporary_folder(tmp_path, monkeypatch,
@@ -480,3 +490,101 @@ def test_lyapunov_refuses_nan(capsys):
     assert rc == 2 and "weights.rho1 must be finite: got nan" in err
     rc, _, err = _run(lyapunov.main, ["--radius", "nan", "-n", "5"], capsys)
     assert rc == 2 and "--radius" in err
+
+
+def test_gains_tune_checks_out_before_tuning(tmp_path, monkeypatch, capsys):
+    """--out is a folder (as everywhere), --save FILE a file; both are checked first."""
+    monkeypatch.setattr(gains, "tune", lambda *a, **k: pytest.fail("tuned first"))
+    rc, _, err = _run(gains.main, ["tune", "--save", str(tmp_path), "--out",
+                                   str(tmp_path / "o")], capsys)
+    assert rc == 2 and f"--save {tmp_path}: is a folder" in err
+    f = tmp_path / "a-file"
+    f.write_text("x")
+    rc, _, err = _run(gains.main, ["tune", "--out", str(f)], capsys)
+    assert rc == 2 and f"--out {f}: exists and is not a folder" in err
+
+
+def test_atomic_text_keeps_the_old_file_on_a_full_disk(tmp_path, monkeypatch):
+    f = tmp_path / "tuned.toml"
+    f.write_text("old, complete")
+    real = os.fsync
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(output.os, "fsync", full)
+    with pytest.raises(OSError, match="No space left"):
+        output.write_text_atomic(f, "new " * 1000)
+    monkeypatch.setattr(output.os, "fsync", real)
+    assert f.read_text() == "old, complete" and [p.name for p in tmp_path.iterdir()] == [f.name]
+
+
+def test_ctrl_c_during_the_final_renames_waits_for_them(tmp_path):
+    """A SIGINT while the set is moved into place is held back until the last rename: the
+    folder holds the whole new set, and the interrupt then says so."""
+    out = tmp_path / "o"
+    with pytest.raises(errors.Interrupted, match=f"written completely to {out}"):
+        with output.OutputSet(out, owns=("a.txt",)) as o:
+            (o.dir / "a.txt").write_text("new")
+            real = os.replace
+
+            def replace(src, dst):
+                real(src, dst)
+                if pathlib.Path(dst).name == "a.txt":
+                    os.kill(os.getpid(), signal.SIGINT)    # arrives between two renames
+            output.os.replace = replace
+            try:
+                o.commit({}, complete=True)
+            finally:
+                output.os.replace = real
+    assert (out / "a.txt").read_text() == "new"
+    assert json.loads((out / "metadata.json").read_text())["complete"] is True
+
+
+def test_ctrl_c_in_tuning_writes_nothing(tmp_path, monkeypatch, capsys):
+    """IPOPT returns normally after a Ctrl-C (the objective then is garbage): gains tune
+    must exit 130 and leave --out alone, not write the half-tuned gains."""
+    target = tmp_path / "tuned.toml"
+    target.write_text("previous")
+
+    def interrupted_tune(s, *a, **k):
+        errors._INTERRUPT.set()         # what the SIGINT handler does
+        return s, {"status": "User_Requested_Stop", "iterations": 3, "objective": 0.0,
+                   "objective_start": 1.0}
+    monkeypatch.setattr(gains, "tune", interrupted_tune)
+    monkeypatch.setattr(errors, "watching_sigint", _keep_flag)
+    out = tmp_path / "o"
+    rc, _, err = _run(gains.main, ["tune", "--save", str(target), "--out", str(out)], capsys)
+    errors._INTERRUPT.clear()
+    assert rc == 130 and (f"tuning stopped; nothing was written, {out} and {target} are "
+                          "unchanged") in err
+    assert target.read_text() == "previous" and not (out / "tuned.toml").exists()
+
+
+import contextlib  # noqa: E402
+
+
+@contextlib.contextmanager
+def _keep_flag():
+    yield
+
+
+def test_gains_check_numerical_failure_is_a_failed_run(monkeypatch, capsys):
+    def overflow(s, lib=None, file=None):
+        raise OverflowError(34, "Numerical result out of range")
+    monkeypatch.setattr(gains, "check", overflow)
+    rc, _, err = _run(gains.main, ["check", "--preset", "fast"], capsys)
+    assert rc == 1 and "the local convergence analysis failed numerically" in err
+    assert "OverflowError" in err and "internal error" not in err
+
+
+def test_closed_stdout_pipe_is_quiet(tmp_path):
+    """`odin.sim | head` with the reader gone: exit 1, no traceback, no 'Exception ignored'
+    at interpreter exit, and the results are still written whole."""
+    p = subprocess.Popen([sys.executable, "-m", "odin.sim"] + TINY + ["--out",
+                                                                      str(tmp_path / "o")],
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    p.wait(timeout=120)
+    assert p.returncode == 1 and "Traceback" not in err and "Exception ignored" not in err
+    assert json.loads((tmp_path / "o" / "metadata.json").read_text())["complete"] is True
