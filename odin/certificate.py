@@ -1,0 +1,470 @@
+"""python -m odin.certificate: is V4' negative definite near the reference for some rho > 0?
+
+H(rho, phi) = d^2 V4'/de^2 at e = 0, e = col(X1e, X2e, psi_e, r_e) (26), (52), with the
+estimate errors held at zero (tau~ = 0 (25); with output feedback also X2~ = 0, r~ = 0 (70)).
+V4 (61) = rho1 |X1e|^2/2 + m |X2e|^2/2 + rho2 psi_e^2/2 + rho3 J r_e^2/2 and the closed loop does
+not depend on rho (the weights change no control), so H(rho, phi) = H0(phi) + rho1 H1(phi)
++ rho2 H2(phi) + rho3 H3(phi) is affine in rho. H0 (the m |X2e|^2/2 term) is not zero.
+
+Why this is the local question of Theorem 4.1: with the estimate errors at zero they stay zero
+(their dynamics (25), (70) are autonomous with the origin an equilibrium), and the tracking
+errors then obey a closed system, autonomous on the straight line and periodic in the phase
+phi = psi_d (mod 2 pi) on the circle (the earth-fixed loads turn relative to the path). (C5) with
+tau~ = 0 bounds V4' above by -k1*|X1e|^2 - X2e^T K2 sigma(X2e) - k2*|X2e|^2 - k3* psi_e^2
+- k4* r_e^2; both sides vanish to second order at e = 0, so (C5) with k_i* > 0 implies
+H(rho, phi) <= -2 diag(k1*, k1*, k2* + k21 sigma'(0), k2* + k22 sigma'(0), k3*, k4*) < 0 at every
+phi. Conversely H(rho, phi) <= -t I with t > 0 for every phi makes V4 a strict local Lyapunov
+function of the tracking-error system (uniformly in time on the circle), and the cascade with
+the exponentially convergent estimate errors (Lemmas 3.1, 3.2) keeps the origin locally
+exponentially stable.
+
+The Hessian is taken by CasADi's automatic differentiation through the serialized generated
+functions (cost_<mode> output V4_dot, diagnostics_<mode> and observer_centre_<mode> to place a
+closed-loop state at given errors). A semidefinite program (cvxpy with Clarabel) maximises the
+margin t of H(rho, phi_k) + (t + b(rho)) I <= 0 over the phases phi_k, where b(rho) bounds the
+change of H between phases (see ``phase_bound``); an infeasible program gives a dual matrix Z
+that proves no rho works (``verify_infeasibility``).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+from fractions import Fraction
+
+import casadi as ca
+import numpy as np
+
+from . import core, loader, params
+
+SEGMENTS = ("line", "circle")
+MODES = ("sf", "of")
+ERRORS = ("X1e1", "X1e2", "X2e1", "X2e2", "psi_e", "r_e")
+RHO = ("rho1", "rho2", "rho3")
+N_PHASES = 64          #: phases sampled on the circle (the SDP's grid), spacing 2 pi / 64 rad
+FINE = 4               #: the derivative bounds are taken on a grid FINE times finer
+
+# sigma^-1 of each generated saturation function, as CasADi expressions
+SIGMA_INVERSE = {"tanh": ca.atanh, "algebraic": lambda y: y / ca.sqrt(1 - y * y)}
+
+
+class CertificateError(RuntimeError):
+    """The SDP solver failed or returned a status that proves nothing."""
+
+
+def steady_reference(scenario, segment):
+    """(u_d m/s, v_d m/s, r_d rad/s, tau_rd N m) at the steady state of the reference model (9)
+    on a segment: r_d = tau_rd/d_r, u_d = tau_ud d_l/(d_l^2 + (m r_d)^2), v_d = -m u_d r_d/d_l."""
+    v, ref = scenario.vehicle, scenario.reference
+    tau_ud = ref.tau_ud0
+    tau_rd = 0.0 if segment == "line" else ref.tau_rd_steps[-1][1]
+    r_d = tau_rd / v.d_r
+    u_d = tau_ud * v.d_l / (v.d_l ** 2 + (v.m * r_d) ** 2)
+    return u_d, -v.m * u_d * r_d / v.d_l, r_d, tau_rd
+
+
+def state_at_errors(lib, mode, e, psi_d, nu_d, p):
+    """Closed-loop state x (ode_<mode> order) with tracking errors e = (X1e, X2e, psi_e, r_e),
+    the reference at (x_d, y_d) = 0, heading psi_d (rad), velocities nu_d = (u_d, v_d, r_d),
+    tau_ud = tau_ud_cmd, its derivatives 0, and every estimate at the true load (tau~ = 0; with
+    output feedback Xhat2 = X2, r_hat = r). CasADi SX in, SX out (differentiable in e, psi_d, p).
+
+    alpha_1 depends only on X1e and the reference, alpha_psi not on psi, alpha_r not on r, and
+    the estimates fix xi given the measurements: three passes through diagnostics_<mode> and
+    observer_centre_<mode> place the state exactly (the same order as odin.lyapunov)."""
+    names = lib.names(f"ode_{mode}", "inputs", "x")
+    pn = lib.names(f"ode_{mode}", "inputs", "p")
+    P = {n: p[i] for i, n in enumerate(pn)}
+    idx = {n: i for i, n in enumerate(names)}
+    diag = lib.function(f"diagnostics_{mode}")
+    centre = lib.function(f"observer_centre_{mode}")
+    meas_names = lib.names(f"observer_centre_{mode}", "inputs", "meas")
+    xi_names = lib.names(f"observer_centre_{mode}", "inputs", "xi")
+    pc = ca.vertcat(*[P[n] for n in lib.names(f"observer_centre_{mode}", "inputs", "p")])
+    alpha_names = lib.names(f"diagnostics_{mode}", "outputs", "alphas")
+    sig_inv = SIGMA_INVERSE[lib.sigma]
+    target = []
+    for c in ("Eu", "Ev", "Er"):
+        lo, hi = P[f"tau_{c}_min"], P[f"tau_{c}_max"]
+        target.append(sig_inv((P[f"tau_{c}"] - (hi + lo) / 2) / ((hi - lo) / 2)))
+    est_xi = [n for n in xi_names if n.startswith("xi_")]
+    x = [ca.SX(0)] * len(names)
+
+    def put(n, val):
+        x[idx[n]] = val
+
+    put("psi_d", psi_d)
+    for i, n in enumerate(("u_d", "v_d", "r_d")):
+        put(n, nu_d[i])
+    put("tau_ud", P["tau_ud_cmd"])
+    put("x", e[0])
+    put("y", e[1])
+    X2 = None
+    for step in range(4):
+        al = diag(ca.vertcat(*x), p)[1]
+        A = {n: al[i] for i, n in enumerate(alpha_names)}
+        if step == 0:
+            X2 = [e[2] + A["alpha11"], e[3] + A["alpha12"]]
+        elif step == 1:
+            put("psi", e[4] + A["alpha_psi"])
+        elif step == 2:
+            put("r", e[5] + A["alpha_r"])
+        psi = x[idx["psi"]]
+        put("u", ca.cos(psi) * X2[0] + ca.sin(psi) * X2[1])
+        put("v", -ca.sin(psi) * X2[0] + ca.cos(psi) * X2[1])
+        if mode == "of":
+            put("Xhat21", X2[0])
+            put("Xhat22", X2[1])
+            put("r_hat", x[idx["r"]])
+        meas = ca.vertcat(*[x[idx[n]] for n in meas_names])
+        xi_now = ca.vertcat(*[x[idx[n]] for n in xi_names])
+        xi0 = centre(meas, xi_now, pc)
+        for i, n in enumerate(xi_names):
+            put(n, xi0[i])
+        for n, a in zip(est_xi, target):
+            put(n, x[idx[n]] + a)
+    return ca.vertcat(*x)
+
+
+@dataclasses.dataclass
+class Case:
+    """One local question: preset, feedback mode, segment."""
+    preset: str
+    mode: str
+    segment: str
+
+
+def hessian_function(lib, mode):
+    """CasADi Functions of (psi_d, nu_d, p), p the ode_<mode> parameter vector, at e = 0:
+    ``H``: (V4', H) and ``D``: (dH/dpsi_d, d^2H/dpsi_d^2), with H = T^T (d^2V4'/de^2) T the
+    Hessian in path-frame coordinates, T = blkdiag(R(psi_d), R(psi_d), 1, 1) (R the rotation by
+    psi_d): X1e = R X1e_path, X2e = R X2e_path. T is orthogonal, so H and d^2V4'/de^2 have the
+    same eigenvalues; in the path frame H varies with the phase only through the direction of
+    the load relative to the path, and its phase derivatives stay small."""
+    e = ca.SX.sym("e", 6)
+    psi_d = ca.SX.sym("psi_d")
+    nu_d = ca.SX.sym("nu_d", 3)
+    p = ca.SX.sym("p", len(lib.names(f"ode_{mode}", "inputs", "p")))
+    x = state_at_errors(lib, mode, e, psi_d, nu_d, p)
+    k = lib.names(f"cost_{mode}", "outputs", "cost").index("V4_dot")
+    vdot = lib.function(f"cost_{mode}")(x, p)[k]
+    c, s = ca.cos(psi_d), ca.sin(psi_d)
+    R = ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
+    T = ca.diagcat(R, R, ca.SX.eye(2))
+    H = ca.mtimes([T.T, ca.hessian(vdot, e)[0], T])
+    H = ca.substitute(H, e, ca.DM.zeros(6))
+    dH = ca.jacobian(ca.vec(H), psi_d)
+    ddH = ca.jacobian(dH, psi_d)
+    v0 = ca.substitute(vdot, e, ca.DM.zeros(6))
+    return (ca.Function("H", [psi_d, nu_d, p], [v0, H]),
+            ca.Function("D", [psi_d, nu_d, p], [ca.reshape(dH, 6, 6), ca.reshape(ddH, 6, 6)]))
+
+
+@dataclasses.dataclass
+class Family:
+    """The affine family H(rho, phi_k) = H[k, 0] + sum_i rho_i H[k, i] on a phase grid.
+
+    phases (rad, psi_d); H (K x 4 x 6 x 6, symmetrised); L (4,) bounds of |dH_i/dphi|_2 over
+    every phase (0 on the line); spacing (rad) of the grid, 0 on the line; affinity_residual:
+    max |H(rho5) - (H0 + sum rho5_i H_i)| / max |H(rho5)| at a fifth rho; vdot0: max |V4'| at
+    e = 0 over the grid (W/s-like units of V4, J/s); off_diag: max |H_i[j, k]| below which
+    entries are taken as round-off."""
+    case: Case
+    phases: np.ndarray
+    H: np.ndarray
+    L: np.ndarray
+    spacing: float
+    affinity_residual: float
+    vdot0: float
+    gains: dict
+
+    def at(self, rho, k=None):
+        """H(rho, phi_k) (or the whole grid, K x 6 x 6)."""
+        c = np.concatenate([[1.0], np.asarray(rho, float)])
+        Hk = np.tensordot(c, np.moveaxis(self.H, 1, 0), axes=1)
+        return Hk if k is None else Hk[k]
+
+    def bound(self, rho):
+        """b(rho) = (spacing/2)(L0 + sum rho_i L_i) >= |H(rho, phi) - H(rho, phi_k)|_2 for every
+        phi within half a spacing of phi_k (rho >= 0)."""
+        return self.spacing / 2 * (self.L[0] + float(np.dot(rho, self.L[1:])))
+
+
+def scenario_of(preset, mode, gains=None):
+    """The preset's scenario in the given feedback mode with optional gain overrides."""
+    s = params.PRESETS[preset](feedback=mode)
+    if gains:
+        s = s.replace(gains=dict(gains))
+    return params.validate(s)
+
+
+def family(case, gains=None, n_phases=N_PHASES, lib=None):
+    """H_0..H_3 of (case) at e = 0, by CasADi AD through the serialized generated functions:
+    on the line at the Section 6 heading psi_d = eta_d0[2]; on the circle at n_phases phases
+    psi_d = 2 pi k / n_phases, with the derivative bounds L_i from a grid FINE times finer:
+    L_i = max |H_i'|_2 + (h/2) max |H_i''|_2 (h the fine spacing), Taylor's bound of
+    sup |H_i'| when |H_i''| stays below its fine-grid maximum."""
+    s = scenario_of(case.preset, case.mode, gains)
+    lib = lib or loader.Library(s.solver.sigma, backend="serialized")
+    F = _hessian_function_cached(lib, case.mode)
+    u_d, v_d, r_d, tau_rd = steady_reference(s, case.segment)
+    fname = f"ode_{case.mode}"
+    p = core.parameter_vector(lib, fname, s, s.reference.tau_ud0, tau_rd)
+    pn = lib.names(fname, "inputs", "p")
+    ir = [pn.index(n) for n in RHO]
+    rhos = [np.zeros(3), *np.eye(3), np.array([3.0, 7.0, 11.0])]
+    if case.segment == "line":
+        phases, spacing = np.array([float(s.reference.eta_d0[2])]), 0.0
+    else:
+        phases, spacing = 2 * np.pi * np.arange(n_phases) / n_phases, 2 * np.pi / n_phases
+    fine = phases if case.segment == "line" else \
+        2 * np.pi * np.arange(n_phases * FINE) / (n_phases * FINE)
+    FH, FD = F
+    out, der = [], []
+    for j, rho in enumerate(rhos):
+        q = p.copy()
+        q[ir] = rho
+        vd, H = (np.array(a) for a in FH.map(len(phases))(phases, [u_d, v_d, r_d], q))
+        out.append((vd.ravel(), H.reshape(6, len(phases), 6).transpose(1, 0, 2)))
+        if case.segment == "circle" and j < 4:
+            dH, ddH = (np.array(a).reshape(6, len(fine), 6).transpose(1, 0, 2)
+                       for a in FD.map(len(fine))(fine, [u_d, v_d, r_d], q))
+            der.append((dH, ddH))
+    Hs = [out[0][1]] + [out[i][1] - out[0][1] for i in (1, 2, 3)]
+    rec = Hs[0] + sum(rhos[4][i] * Hs[i + 1] for i in range(3))
+    resid = float(np.abs(rec - out[4][1]).max() / np.abs(out[4][1]).max())
+    H = np.stack([0.5 * (h + np.swapaxes(h, 1, 2)) for h in Hs], axis=1)
+    if case.segment == "circle":
+        dHs = [der[0][0]] + [der[i][0] - der[0][0] for i in (1, 2, 3)]
+        ddHs = [der[0][1]] + [der[i][1] - der[0][1] for i in (1, 2, 3)]
+        h = 2 * np.pi / len(fine)
+        L = np.array([np.linalg.norm(d, 2, axis=(1, 2)).max()
+                      + h / 2 * np.linalg.norm(dd, 2, axis=(1, 2)).max()
+                      for d, dd in zip(dHs, ddHs)])
+    else:
+        L = np.zeros(4)
+    vdot0 = float(max(np.abs(o[0]).max() for o in out))
+    return Family(case, phases, H, L, spacing, resid, vdot0,
+                  dict(dataclasses.asdict(s.gains)))
+
+
+_F_CACHE = {}
+
+
+def _hessian_function_cached(lib, mode):
+    key = (lib.sigma, lib.backend, mode)
+    if key not in _F_CACHE:
+        _F_CACHE[key] = hessian_function(lib, mode)
+    return _F_CACHE[key]
+
+
+@dataclasses.dataclass
+class Answer:
+    """The SDP's answer for one family. t: the largest margin with H(rho, phi_k) + (t + b) I <= 0
+    at every sampled phase, b = 0 (``sampled``) or b = b(rho) (``certified``, which then holds
+    at every phase); rho: the weights that attain it; status: the solver's."""
+    t: float
+    rho: np.ndarray
+    status: str
+
+
+def _sdp(fam, with_bound, solver=None):
+    import cvxpy as cp   # optional extra "sdp"
+    rho = cp.Variable(3, nonneg=True)
+    t = cp.Variable()
+    b = fam.spacing / 2 * (fam.L[0] + fam.L[1:] @ rho) if with_bound else 0
+    I = np.eye(6)
+    cons = [fam.H[k, 0] + sum(rho[i] * fam.H[k, i + 1] for i in range(3)) + (t + b) * I << 0
+            for k in range(len(fam.phases))]
+    prob = cp.Problem(cp.Maximize(t), cons)
+    _run(prob, fam, solver)
+    return Answer(float(t.value), np.array(rho.value), prob.status)
+
+
+def _run(prob, fam, solver):
+    import warnings
+
+    import cvxpy as cp
+    with warnings.catch_warnings():   # an inaccurate solution shows in prob.status instead
+        warnings.simplefilter("ignore", UserWarning)
+        prob.solve(solver=solver or cp.CLARABEL)
+    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        raise CertificateError(f"the SDP solver returned {prob.status!r} for {fam.case}; "
+                               "nothing is proved; try another solver (--solver SCS)")
+
+
+def solve(fam, solver=None):
+    """(sampled, certified): max t s.t. H(rho, phi_k) + (t + b) I <= 0 at every sampled phase,
+    rho >= 0, with b = 0 and with b = b(rho) (Family.bound). sampled.t <= 0 proves that no
+    rho >= 0 makes H negative definite (dual_certificate gives the proof); certified.t > 0 proves
+    H(rho, phi) <= -certified.t I at every phase for certified.rho."""
+    sampled = _sdp(fam, False, solver)
+    certified = _sdp(fam, True, solver) if fam.spacing else sampled
+    return sampled, certified
+
+
+def dual_certificate(fam, delta=1e-4, solver=None):
+    """Z_k >= 0 with sum_k tr Z_k = 1 and sum_k tr(Z_k H_ik) >= delta (i = 1, 2, 3) that
+    maximises s0 = sum_k tr(Z_k H0_k): the dual of ``solve``'s sampled program. If s0 > 0 then
+    for every rho >= 0, sum_k tr(Z_k H(rho, phi_k)) >= s0 > 0, so some sampled phase has
+    lambda_max(H(rho, phi_k)) >= s0: no rho works. Returns Z (K x 6 x 6) or None when s0 <= 0."""
+    import cvxpy as cp
+    K = len(fam.phases)
+    Z = [cp.Variable((6, 6), PSD=True) for _ in range(K)]
+    s = [sum(cp.trace(Z[k] @ fam.H[k, i]) for k in range(K)) for i in range(4)]
+    prob = cp.Problem(cp.Maximize(s[0]), [sum(cp.trace(z) for z in Z) == 1]
+                      + [s[i] >= delta for i in (1, 2, 3)])
+    _run(prob, fam, solver)
+    if prob.value <= 0:
+        return None
+    return np.array([0.5 * (z.value + z.value.T) for z in Z])
+
+
+def verify_certificate(fam, Z):
+    """Exact check of a dual certificate in rational arithmetic. Z_k is rebuilt as V_k V_k^T
+    with V_k = Q sqrt(max(Lambda, 0)) converted exactly to fractions (so it is PSD exactly),
+    scaled to sum_k tr Z_k = 1, and s_i = sum_k tr(Z_k H_ik) is computed exactly from the
+    floating-point H_ik. Returns (s0, s1, s2, s3) as Fractions; the certificate holds when
+    s0 > 0 and s1, s2, s3 >= 0: then lambda_max(H(rho, phi_k)) >= s0 at some sampled phase for
+    every rho >= 0."""
+    K = len(fam.phases)
+    Vs = []
+    for z in Z:
+        lam, Q = np.linalg.eigh(z)
+        V = Q * np.sqrt(np.clip(lam, 0, None))
+        Vs.append([[Fraction(float(v)) for v in row] for row in V])
+    Zs = [[[sum(V[a][c] * V[b][c] for c in range(6)) for b in range(6)] for a in range(6)]
+          for V in Vs]
+    tr = sum(Zk[a][a] for Zk in Zs for a in range(6))
+    out = []
+    for i in range(4):
+        acc = Fraction(0)
+        for k in range(K):
+            Hk = fam.H[k, i]
+            acc += sum(Zs[k][a][b] * Fraction(float(Hk[b, a])) for a in range(6)
+                       for b in range(6))
+        out.append(acc / tr)
+    return tuple(out)
+
+
+def lambda_max(fam, rho, dps=50):
+    """max over the sampled phases of lambda_max(H(rho, phi_k)), by numpy.linalg.eigvalsh and
+    by mpmath.eigsy at ``dps`` digits on the same matrices: (numpy, mpmath as float)."""
+    import mpmath   # test extra
+    Hs = fam.at(rho)
+    npv = float(max(np.linalg.eigvalsh(h).max() for h in Hs))
+    best = None
+    with mpmath.workdps(dps):
+        for h in Hs:
+            E = mpmath.eigsy(mpmath.matrix(h.tolist()), eigvals_only=True)
+            m = max(E)
+            best = m if best is None or m > best else best
+    return npv, float(best)
+
+
+def r_e_diagonal(fam):
+    """e_r^T H(rho, phi) e_r = rho3 * 2 (J k3 - d_r - beta_r1 k4) (the r_e diagonal comes only
+    from rho3 J r_e r_e' with d(r_e')/d(r_e) = -(d_r + beta_r1 k4)/J + k3, (67) with (65)):
+    returns the four coefficients (H0..H3)[5, 5], max over the phases."""
+    return fam.H[:, :, 5, 5].max(axis=0)
+
+
+def certify(case, gains=None, n_phases=N_PHASES, solver=None, lib=None):
+    """Everything the command prints for one case, as a dict."""
+    fam = family(case, gains, n_phases, lib)
+    sampled, certified = solve(fam, solver)
+    row = {"case": case, "family": fam, "sampled": sampled, "certified": certified,
+           "lambda_max": lambda_max(fam, sampled.rho), "r_e_diagonal": r_e_diagonal(fam)}
+    if sampled.t <= 0:
+        Z = dual_certificate(fam, solver=solver)
+        row["Z"] = Z
+        row["s"] = None if Z is None else verify_certificate(fam, Z)
+    return row
+
+
+def _gain(text):
+    name, _, val = text.partition("=")
+    if name not in {f.name for f in dataclasses.fields(params.Gains)} or not val:
+        raise argparse.ArgumentTypeError(f"--gain takes NAME=VALUE with NAME a field of "
+                                         f"params.Gains: got {text!r}")
+    try:
+        return name, float(val)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--gain {name}: {val!r} is not a number") from None
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m odin.certificate",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--preset", choices=sorted(params.PRESETS) + ["all"], default="all")
+    ap.add_argument("--feedback", choices=list(MODES) + ["both"], default="both",
+                    help="sf: state feedback, V4 of (61) on the measured errors; of: output "
+                         "feedback, V4 on the errors of the estimates (Section 5), with the "
+                         "observer errors at zero (default both)")
+    ap.add_argument("--segment", choices=list(SEGMENTS) + ["both"], default="both")
+    ap.add_argument("--phases", type=int, default=N_PHASES,
+                    help=f"phases sampled on the circle (default {N_PHASES})")
+    ap.add_argument("--gain", type=_gain, action="append", default=[],
+                    help="override a gain of the preset, NAME=VALUE (repeatable), e.g. k4=16")
+    ap.add_argument("--solver", choices=("CLARABEL", "SCS"), default="CLARABEL")
+    a = ap.parse_args(argv)
+    if a.phases < 4:
+        ap.error(f"--phases must be >= 4: got {a.phases}")
+    try:
+        import cvxpy  # noqa: F401
+        import mpmath  # noqa: F401
+    except ImportError as exc:
+        print(f"error: {exc.name} is missing; install the optional extra: "
+              "pip install -e '.[sdp]'", file=sys.stderr)
+        return 2
+    presets = sorted(params.PRESETS) if a.preset == "all" else [a.preset]
+    modes = list(MODES) if a.feedback == "both" else [a.feedback]
+    segs = list(SEGMENTS) if a.segment == "both" else [a.segment]
+    gains = dict(a.gain)
+    try:
+        for pr in presets:
+            scenario_of(pr, "sf", gains)
+    except params.ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print("H(rho, phi) = d^2 V4'/de^2 at e = 0, e = (X1e, X2e in the path frame, psi_e, r_e), "
+          "estimate errors 0; margin t: H + t I <= 0 (units of H).")
+    if gains:
+        print(f"gain overrides: {gains}")
+    print(f"{'preset':6} {'fb':2} {'segment':7} {'t sampled':>11} {'t all phases':>12} "
+          f"{'rho at t sampled':>30} {'lmax numpy':>11} {'lmax mpmath':>11} {'H66/rho3':>8} "
+          "answer")
+    status = 0
+    for pr in presets:
+        for mo in modes:
+            for sg in segs:
+                try:
+                    row = certify(Case(pr, mo, sg), gains, a.phases, a.solver)
+                except CertificateError as exc:
+                    print(f"error: {exc}", file=sys.stderr)
+                    status = 1
+                    continue
+                sa, ce = row["sampled"], row["certified"]
+                rho = "(" + ", ".join(f"{x:.4g}" for x in sa.rho) + ")"
+                if sa.t <= 0:
+                    s = row.get("s")
+                    ok = s is not None and s[0] > 0 and min(s[1:]) >= 0
+                    ans = (f"INFEASIBLE: exact dual certificate s0 = {float(s[0]):.6g} > 0, "
+                           f"s1..s3 = {', '.join(f'{float(x):.3g}' for x in s[1:])} >= 0"
+                           if ok else "infeasible at the samples; dual certificate NOT verified")
+                    if not ok:
+                        status = 1
+                elif ce.t > 0:
+                    ans = f"FEASIBLE at every phase: H <= -{ce.t:.4g} I"
+                else:
+                    ans = ("feasible at the sampled phases only; the phase bound is too "
+                           "coarse (raise --phases)")
+                lm = row["lambda_max"]
+                print(f"{pr:6} {mo:2} {sg:7} {sa.t:11.5g} {ce.t:12.5g} {rho:>30} "
+                      f"{lm[0]:11.5g} {lm[1]:11.5g} {row['r_e_diagonal'][3]:8.4g} {ans}")
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
