@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import math
 import sys
 from fractions import Fraction
@@ -42,8 +43,8 @@ SEGMENTS = ("line", "circle")
 MODES = ("sf", "of")
 ERRORS = ("X1e1", "X1e2", "X2e1", "X2e2", "psi_e", "r_e")
 RHO = ("rho1", "rho2", "rho3")
-N_PHASES = 64          #: phases sampled on the circle (the SDP's grid), spacing 2 pi / 64 rad
-FINE = 4               #: the derivative bounds are taken on a grid FINE times finer
+N_PHASES = 64          #: phases sampled on the circle in the SDP, spacing 2 pi / 64 rad
+CERT_PHASES = 256      #: phases of the every-phase bound at fixed rho (every_phase)
 
 # sigma^-1 of each generated saturation function, as CasADi expressions
 SIGMA_INVERSE = {"tanh": ca.atanh, "algebraic": lambda y: y / ca.sqrt(1 - y * y)}
@@ -165,30 +166,21 @@ def hessian_function(lib, mode):
 class Family:
     """The affine family H(rho, phi_k) = H[k, 0] + sum_i rho_i H[k, i] on a phase grid.
 
-    phases (rad, psi_d); H (K x 4 x 6 x 6, symmetrised); L (4,) bounds of |dH_i/dphi|_2 over
-    every phase (0 on the line); spacing (rad) of the grid, 0 on the line; affinity_residual:
-    max |H(rho5) - (H0 + sum rho5_i H_i)| / max |H(rho5)| at a fifth rho; vdot0: max |V4'| at
-    e = 0 over the grid (W/s-like units of V4, J/s); off_diag: max |H_i[j, k]| below which
-    entries are taken as round-off."""
+    phases: psi_d (rad) of the grid (one heading on the line); H: K x 4 x 6 x 6, symmetrised;
+    affinity_residual: max |H(rho5) - (H0 + sum_i rho5_i H_i)| / max |H(rho5)| at a fifth rho;
+    vdot0: max |V4'| at e = 0 over the grid (J/s), zero since e = 0 is a solution;
+    context: (library, (u_d, v_d, r_d), parameter vector, indices of rho in it)."""
     case: Case
     phases: np.ndarray
     H: np.ndarray
-    L: np.ndarray
-    spacing: float
     affinity_residual: float
     vdot0: float
-    gains: dict
+    context: tuple = dataclasses.field(default=None, repr=False)
 
-    def at(self, rho, k=None):
-        """H(rho, phi_k) (or the whole grid, K x 6 x 6)."""
+    def at(self, rho):
+        """H(rho, phi_k) for every sampled phase (K x 6 x 6)."""
         c = np.concatenate([[1.0], np.asarray(rho, float)])
-        Hk = np.tensordot(c, np.moveaxis(self.H, 1, 0), axes=1)
-        return Hk if k is None else Hk[k]
-
-    def bound(self, rho):
-        """b(rho) = (spacing/2)(L0 + sum rho_i L_i) >= |H(rho, phi) - H(rho, phi_k)|_2 for every
-        phi within half a spacing of phi_k (rho >= 0)."""
-        return self.spacing / 2 * (self.L[0] + float(np.dot(rho, self.L[1:])))
+        return np.tensordot(c, np.moveaxis(self.H, 1, 0), axes=1)
 
 
 def scenario_of(preset, mode, gains=None):
@@ -200,14 +192,13 @@ def scenario_of(preset, mode, gains=None):
 
 
 def family(case, gains=None, n_phases=N_PHASES, lib=None):
-    """H_0..H_3 of (case) at e = 0, by CasADi AD through the serialized generated functions:
-    on the line at the Section 6 heading psi_d = eta_d0[2]; on the circle at n_phases phases
-    psi_d = 2 pi k / n_phases, with the derivative bounds L_i from a grid FINE times finer:
-    L_i = max |H_i'|_2 + (h/2) max |H_i''|_2 (h the fine spacing), Taylor's bound of
-    sup |H_i'| when |H_i''| stays below its fine-grid maximum."""
+    """H_0..H_3 of ``case`` at e = 0, by CasADi AD through the serialized generated functions,
+    on the line at the Section 6 heading psi_d = eta_d0[2], on the circle at the n_phases
+    phases psi_d = 2 pi k / n_phases. H at rho = 0 and at the three unit vectors gives H0..H3;
+    H at a fifth rho checks the affinity."""
     s = scenario_of(case.preset, case.mode, gains)
     lib = lib or loader.Library(s.solver.sigma, backend="serialized")
-    F = _hessian_function_cached(lib, case.mode)
+    FH, _ = _hessian_function_cached(lib, case.mode)
     u_d, v_d, r_d, tau_rd = steady_reference(s, case.segment)
     fname = f"ode_{case.mode}"
     p = core.parameter_vector(lib, fname, s, s.reference.tau_ud0, tau_rd)
@@ -215,38 +206,22 @@ def family(case, gains=None, n_phases=N_PHASES, lib=None):
     ir = [pn.index(n) for n in RHO]
     rhos = [np.zeros(3), *np.eye(3), np.array([3.0, 7.0, 11.0])]
     if case.segment == "line":
-        phases, spacing = np.array([float(s.reference.eta_d0[2])]), 0.0
+        phases = np.array([float(s.reference.eta_d0[2])])
     else:
-        phases, spacing = 2 * np.pi * np.arange(n_phases) / n_phases, 2 * np.pi / n_phases
-    fine = phases if case.segment == "line" else \
-        2 * np.pi * np.arange(n_phases * FINE) / (n_phases * FINE)
-    FH, FD = F
-    out, der = [], []
-    for j, rho in enumerate(rhos):
+        phases = 2 * np.pi * np.arange(n_phases) / n_phases
+    K = len(phases)
+    vds, Hr = [], []
+    for rho in rhos:
         q = p.copy()
         q[ir] = rho
-        vd, H = (np.array(a) for a in FH.map(len(phases))(phases, [u_d, v_d, r_d], q))
-        out.append((vd.ravel(), H.reshape(6, len(phases), 6).transpose(1, 0, 2)))
-        if case.segment == "circle" and j < 4:
-            dH, ddH = (np.array(a).reshape(6, len(fine), 6).transpose(1, 0, 2)
-                       for a in FD.map(len(fine))(fine, [u_d, v_d, r_d], q))
-            der.append((dH, ddH))
-    Hs = [out[0][1]] + [out[i][1] - out[0][1] for i in (1, 2, 3)]
+        vd, H = (np.array(a) for a in FH.map(K)(phases, [u_d, v_d, r_d], q))
+        vds.append(np.abs(vd).max())
+        Hr.append(H.reshape(6, K, 6).transpose(1, 0, 2))
+    Hs = [Hr[0]] + [Hr[i] - Hr[0] for i in (1, 2, 3)]
     rec = Hs[0] + sum(rhos[4][i] * Hs[i + 1] for i in range(3))
-    resid = float(np.abs(rec - out[4][1]).max() / np.abs(out[4][1]).max())
+    resid = float(np.abs(rec - Hr[4]).max() / np.abs(Hr[4]).max())
     H = np.stack([0.5 * (h + np.swapaxes(h, 1, 2)) for h in Hs], axis=1)
-    if case.segment == "circle":
-        dHs = [der[0][0]] + [der[i][0] - der[0][0] for i in (1, 2, 3)]
-        ddHs = [der[0][1]] + [der[i][1] - der[0][1] for i in (1, 2, 3)]
-        h = 2 * np.pi / len(fine)
-        L = np.array([np.linalg.norm(d, 2, axis=(1, 2)).max()
-                      + h / 2 * np.linalg.norm(dd, 2, axis=(1, 2)).max()
-                      for d, dd in zip(dHs, ddHs)])
-    else:
-        L = np.zeros(4)
-    vdot0 = float(max(np.abs(o[0]).max() for o in out))
-    return Family(case, phases, H, L, spacing, resid, vdot0,
-                  dict(dataclasses.asdict(s.gains)))
+    return Family(case, phases, H, resid, float(max(vds)), (lib, (u_d, v_d, r_d), p, ir))
 
 
 _F_CACHE = {}
@@ -261,21 +236,20 @@ def _hessian_function_cached(lib, mode):
 
 @dataclasses.dataclass
 class Answer:
-    """The SDP's answer for one family. t: the largest margin with H(rho, phi_k) + (t + b) I <= 0
-    at every sampled phase, b = 0 (``sampled``) or b = b(rho) (``certified``, which then holds
-    at every phase); rho: the weights that attain it; status: the solver's."""
+    """The SDP's answer for one family. t: the largest margin with H(rho, phi_k) + t I <= 0
+    at every sampled phase (units of H: J/s per unit of e squared); rho: the weights that
+    attain it; status: the solver's."""
     t: float
     rho: np.ndarray
     status: str
 
 
-def _sdp(fam, with_bound, solver=None):
+def _sdp(fam, solver=None):
     import cvxpy as cp   # optional extra "sdp"
     rho = cp.Variable(3, nonneg=True)
     t = cp.Variable()
-    b = fam.spacing / 2 * (fam.L[0] + fam.L[1:] @ rho) if with_bound else 0
     I = np.eye(6)
-    cons = [fam.H[k, 0] + sum(rho[i] * fam.H[k, i + 1] for i in range(3)) + (t + b) * I << 0
+    cons = [fam.H[k, 0] + sum(rho[i] * fam.H[k, i + 1] for i in range(3)) + t * I << 0
             for k in range(len(fam.phases))]
     prob = cp.Problem(cp.Maximize(t), cons)
     _run(prob, fam, solver)
@@ -295,13 +269,10 @@ def _run(prob, fam, solver):
 
 
 def solve(fam, solver=None):
-    """(sampled, certified): max t s.t. H(rho, phi_k) + (t + b) I <= 0 at every sampled phase,
-    rho >= 0, with b = 0 and with b = b(rho) (Family.bound). sampled.t <= 0 proves that no
-    rho >= 0 makes H negative definite (dual_certificate gives the proof); certified.t > 0 proves
-    H(rho, phi) <= -certified.t I at every phase for certified.rho."""
-    sampled = _sdp(fam, False, solver)
-    certified = _sdp(fam, True, solver) if fam.spacing else sampled
-    return sampled, certified
+    """max t s.t. H(rho, phi_k) + t I <= 0 at every sampled phase, rho >= 0. t <= 0 proves that
+    no rho >= 0 makes H negative definite at every phase (dual_certificate gives the proof);
+    t > 0 holds at the samples, and every_phase extends it to every phase."""
+    return _sdp(fam, solver)
 
 
 def dual_certificate(fam, delta=1e-4, solver=None):
@@ -363,6 +334,51 @@ def lambda_max(fam, rho, dps=50):
     return npv, float(best)
 
 
+def weight_matrix(fam, rho):
+    """P(rho) = diag(rho1, rho1, m, m, rho2, rho3 J) with V4 = e^T P e / 2 (61); kg, kg m^2."""
+    lib, nu, p, ir = fam.context
+    pn = lib.names(f"ode_{fam.case.mode}", "inputs", "p")
+    val = dict(zip(pn, p))
+    m, J = val["m_RB"] + val["m_A"], val["J_RB"] + val["J_A"]
+    return np.diag([rho[0], rho[0], m, m, rho[1], rho[2] * J])
+
+
+def every_phase(fam, rho, n_phases=CERT_PHASES):
+    """Decay rate of V4 at fixed rho over every phase of the circle (every phase = the one
+    heading on the line): S(phi) = P^-1/2 H(rho, phi) P^-1/2 (P = weight_matrix), so that
+    V4' <= lambda_max(S) V4 to second order near e = 0. Weyl's inequality gives
+    lambda_max(S(phi)) <= lambda_max(S(phi_k)) + |phi - phi_k| sup |S'|_2 on the n_phases grid
+    phi_k (spacing h), and sup |S'|_2 <= max_k |S'(phi_k)|_2 + h max_k |S''(phi_k)|_2 (Taylor's
+    (h/2) sup |S''|, with a factor 2 on the sampled maximum of |S''|, the one estimate taken
+    from samples). S' and S'' by CasADi AD in the phase. Returns (gamma_sampled, gamma_all, h)
+    with gamma = -lambda_max, in 1/s: gamma_all > 0 proves V4' <= -gamma_all V4 to second order,
+    hence H(rho, phi) < 0, at every phase."""
+    if not np.all(np.asarray(rho) > 0):
+        raise ValueError(f"every_phase needs rho > 0 (V4 positive definite): got {rho}")
+    P = weight_matrix(fam, rho)
+    W = np.diag(1 / np.sqrt(np.diag(P)))
+    if fam.case.segment != "circle":
+        lm = float(max(np.linalg.eigvalsh(W @ h @ W).max() for h in fam.at(rho)))
+        return -lm, -lm, 0.0
+    lib, nu, p, ir = fam.context
+    FH, FD = _hessian_function_cached(lib, fam.case.mode)
+    q = p.copy()
+    q[ir] = rho
+    phases = 2 * np.pi * np.arange(n_phases) / n_phases
+    h = 2 * np.pi / n_phases
+
+    def scaled(a):
+        a = np.array(a).reshape(6, n_phases, 6).transpose(1, 0, 2)
+        return W @ (0.5 * (a + np.swapaxes(a, 1, 2))) @ W
+
+    S = scaled(FH.map(n_phases)(phases, nu, q)[1])
+    dS, ddS = (scaled(a) for a in FD.map(n_phases)(phases, nu, q))
+    lm = float(np.linalg.eigvalsh(S).max())
+    L = float(np.linalg.norm(dS, 2, axis=(1, 2)).max()
+              + h * np.linalg.norm(ddS, 2, axis=(1, 2)).max())
+    return -lm, -(lm + h / 2 * L), h
+
+
 def r_e_diagonal(fam):
     """e_r^T H(rho, phi) e_r = rho3 * 2 (J k3 - d_r - beta_r1 k4) (the r_e diagonal comes only
     from rho3 J r_e r_e' with d(r_e')/d(r_e) = -(d_r + beta_r1 k4)/J + k3, (67) with (65)):
@@ -370,13 +386,22 @@ def r_e_diagonal(fam):
     return fam.H[:, :, 5, 5].max(axis=0)
 
 
-def certify(case, gains=None, n_phases=N_PHASES, solver=None, lib=None):
-    """Everything the command prints for one case, as a dict."""
+def certify(case, gains=None, n_phases=N_PHASES, solver=None, lib=None,
+            cert_phases=CERT_PHASES):
+    """The whole answer for one case, as a dict: family, SDP answer, eigenvalue checks at its
+    rho, the decay rate of V4 at its rho over every phase, and, when no rho works, the dual
+    certificate with its exact check (s0, s1, s2, s3)."""
     fam = family(case, gains, n_phases, lib)
-    sampled, certified = solve(fam, solver)
-    row = {"case": case, "family": fam, "sampled": sampled, "certified": certified,
-           "lambda_max": lambda_max(fam, sampled.rho), "r_e_diagonal": r_e_diagonal(fam)}
-    if sampled.t <= 0:
+    ans = solve(fam, solver)
+    row = {"case": case, "family": fam, "answer": ans,
+           "lambda_max": lambda_max(fam, ans.rho), "r_e_diagonal": r_e_diagonal(fam),
+           "every_phase": None, "t_all": None}
+    if np.all(ans.rho > 0):   # V4 is positive definite: its decay rate is defined
+        row["every_phase"] = every_phase(fam, ans.rho, cert_phases)
+        gamma_all = row["every_phase"][1]
+        if gamma_all > 0:
+            row["t_all"] = gamma_all * float(np.diag(weight_matrix(fam, ans.rho)).min())
+    if ans.t <= 0:
         Z = dual_certificate(fam, solver=solver)
         row["Z"] = Z
         row["s"] = None if Z is None else verify_certificate(fam, Z)
@@ -411,11 +436,9 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.phases < 4:
         ap.error(f"--phases must be >= 4: got {a.phases}")
-    try:
-        import cvxpy  # noqa: F401
-        import mpmath  # noqa: F401
-    except ImportError as exc:
-        print(f"error: {exc.name} is missing; install the optional extra: "
+    missing = [m for m in ("cvxpy", "clarabel", "mpmath") if importlib.util.find_spec(m) is None]
+    if missing:
+        print(f"error: {', '.join(missing)} missing; install the optional extra: "
               "pip install -e '.[sdp]'", file=sys.stderr)
         return 2
     presets = sorted(params.PRESETS) if a.preset == "all" else [a.preset]
@@ -428,41 +451,51 @@ def main(argv=None):
     except params.ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print("H(rho, phi) = d^2 V4'/de^2 at e = 0, e = (X1e, X2e in the path frame, psi_e, r_e), "
-          "estimate errors 0; margin t: H + t I <= 0 (units of H).")
+    print("H(rho, phi) = d^2 V4'/de^2 at e = 0, e = (X1e, X2e in the path frame, psi_e, "
+          "r_e), estimate errors 0. t: the SDP's largest margin, H + t I <= 0 at the sampled "
+          "phases, rho >= 0; lmax: max eigenvalue of H at its rho; gamma: decay rate of V4 "
+          "(V4' <= -gamma V4 to second order) at that rho, at the samples and bounded over every "
+          "phase (1/s); H3[r_e,r_e] = 2 (J k3 - d_r - beta_r1 k4).")
     if gains:
         print(f"gain overrides: {gains}")
-    print(f"{'preset':6} {'fb':2} {'segment':7} {'t sampled':>11} {'t all phases':>12} "
-          f"{'rho at t sampled':>30} {'lmax numpy':>11} {'lmax mpmath':>11} {'H66/rho3':>8} "
-          "answer")
+    print(f"{'preset':6} {'fb':2} {'segment':7} {'t':>10} {'rho':>30} {'lmax numpy':>11} "
+          f"{'lmax mpmath':>11} {'gamma samp':>10} {'gamma all':>10} {'H3[r,r]':>7}  answer",
+          flush=True)
     status = 0
     for pr in presets:
         for mo in modes:
             for sg in segs:
                 try:
                     row = certify(Case(pr, mo, sg), gains, a.phases, a.solver)
-                except CertificateError as exc:
-                    print(f"error: {exc}", file=sys.stderr)
+                except KeyboardInterrupt:
+                    print("interrupted", file=sys.stderr)
+                    return 130
+                except (CertificateError, np.linalg.LinAlgError, ArithmeticError) as exc:
+                    print(f"error: {pr} {mo} {sg}: {type(exc).__name__}: {exc}; the rows "
+                          "printed above stand", file=sys.stderr)
                     status = 1
                     continue
-                sa, ce = row["sampled"], row["certified"]
-                rho = "(" + ", ".join(f"{x:.4g}" for x in sa.rho) + ")"
-                if sa.t <= 0:
+                ans = row["answer"]
+                rho = "(" + ", ".join(f"{x:.4g}" for x in ans.rho) + ")"
+                g_s, g_all, _ = row["every_phase"] or (math.nan, math.nan, 0)
+                if ans.t <= 0:
                     s = row.get("s")
                     ok = s is not None and s[0] > 0 and min(s[1:]) >= 0
-                    ans = (f"INFEASIBLE: exact dual certificate s0 = {float(s[0]):.6g} > 0, "
-                           f"s1..s3 = {', '.join(f'{float(x):.3g}' for x in s[1:])} >= 0"
-                           if ok else "infeasible at the samples; dual certificate NOT verified")
-                    if not ok:
-                        status = 1
-                elif ce.t > 0:
-                    ans = f"FEASIBLE at every phase: H <= -{ce.t:.4g} I"
+                    text = (f"NO rho >= 0: exact dual certificate s0 = {float(s[0]):.6g} > 0, "
+                            f"s1..s3 = {', '.join(f'{float(x):.3g}' for x in s[1:])} >= 0"
+                            if ok else "infeasible at the samples; dual certificate NOT "
+                                       "verified")
+                    status = status if ok else 1
+                elif row["t_all"] is not None:
+                    text = (f"FEASIBLE at every phase: H <= -{row['t_all']:.4g} I, "
+                            f"V4' <= -{g_all:.4g} V4 to second order")
                 else:
-                    ans = ("feasible at the sampled phases only; the phase bound is too "
-                           "coarse (raise --phases)")
+                    text = ("feasible at the sampled phases; the bound between phases does "
+                            "not close: raise --phases")
                 lm = row["lambda_max"]
-                print(f"{pr:6} {mo:2} {sg:7} {sa.t:11.5g} {ce.t:12.5g} {rho:>30} "
-                      f"{lm[0]:11.5g} {lm[1]:11.5g} {row['r_e_diagonal'][3]:8.4g} {ans}")
+                print(f"{pr:6} {mo:2} {sg:7} {ans.t:10.5g} {rho:>30} {lm[0]:11.5g} "
+                      f"{lm[1]:11.5g} {g_s:10.4g} {g_all:10.4g} "
+                      f"{row['r_e_diagonal'][3]:7.4g}  {text}", flush=True)
     return status
 
 
