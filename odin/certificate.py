@@ -6,10 +6,10 @@ V4 (61) = rho1 |X1e|^2/2 + m |X2e|^2/2 + rho2 psi_e^2/2 + rho3 J r_e^2/2 and the
 not depend on rho (the weights change no control), so H(rho, phi) = H0(phi) + rho1 H1(phi)
 + rho2 H2(phi) + rho3 H3(phi) is affine in rho. H0 (the m |X2e|^2/2 term) is not zero.
 
-Why this is the local question of Theorem 4.1: with the estimate errors at zero they stay zero
-(their dynamics (25), (70) are autonomous with the origin an equilibrium), and the tracking
-errors then obey a closed system, autonomous on the straight line and periodic in the phase
-phi = psi_d (mod 2 pi) on the circle (the earth-fixed loads turn relative to the path). (C5) with
+Why this is the local question of Theorem 4.1: estimate errors at zero stay zero ((25) and
+(70) make tau~ = 0, and X2~ = 0, r~ = 0, invariant), and the tracking errors then obey a
+closed system, autonomous on the straight line and periodic in the phase phi = psi_d
+(mod 2 pi) on the circle (the earth-fixed loads turn relative to the path). (C5) with
 tau~ = 0 bounds V4' above by -k1*|X1e|^2 - X2e^T K2 sigma(X2e) - k2*|X2e|^2 - k3* psi_e^2
 - k4* r_e^2; both sides vanish to second order at e = 0, so (C5) with k_i* > 0 implies
 H(rho, phi) <= -2 diag(k1*, k1*, k2* + k21 sigma'(0), k2* + k22 sigma'(0), k3*, k4*) < 0 at every
@@ -19,11 +19,18 @@ the exponentially convergent estimate errors (Lemmas 3.1, 3.2) keeps the origin 
 exponentially stable.
 
 The Hessian is taken by CasADi's automatic differentiation through the serialized generated
-functions (cost_<mode> output V4_dot, diagnostics_<mode> and observer_centre_<mode> to place a
-closed-loop state at given errors). A semidefinite program (cvxpy with Clarabel) maximises the
-margin t of H(rho, phi_k) + (t + b(rho)) I <= 0 over the phases phi_k, where b(rho) bounds the
-change of H between phases (see ``phase_bound``); an infeasible program gives a dual matrix Z
-that proves no rho works (``verify_infeasibility``).
+functions (cost_<mode> output V4_dot; diagnostics_<mode> and observer_centre_<mode> place a
+closed-loop state at given errors), in path-frame coordinates for X1e, X2e (an orthogonal change
+of variables, so the eigenvalues are those of the earth-frame Hessian). With output feedback V4
+is (61) on the errors of the estimates (X2e from Xhat2, r_e from r_hat); with the observer
+errors at zero it is the same function of the same errors as with state feedback.
+
+A semidefinite program (cvxpy with Clarabel) maximises t subject to H(rho, phi_k) + t I <= 0 at
+the sampled phases phi_k, rho >= 0. If its optimum is t <= 0 no rho works, even at the samples
+alone, and ``dual_certificate`` returns matrices Z_k >= 0 that prove it, checked in exact
+rational arithmetic by ``verify_certificate``. If t > 0, ``every_phase`` bounds the eigenvalues
+of P^-1/2 H P^-1/2 between the samples (a derivative bound in the phase times the spacing) and
+so proves, or fails to prove, V4' <= -gamma V4 to second order at every phase.
 """
 from __future__ import annotations
 
@@ -222,6 +229,30 @@ def family(case, gains=None, n_phases=N_PHASES, lib=None):
     resid = float(np.abs(rec - Hr[4]).max() / np.abs(Hr[4]).max())
     H = np.stack([0.5 * (h + np.swapaxes(h, 1, 2)) for h in Hs], axis=1)
     return Family(case, phases, H, resid, float(max(vds)), (lib, (u_d, v_d, r_d), p, ir))
+
+
+def hessian_at(case, rho, psi_d, gains=None, frame="path", lib=None):
+    """H(rho, psi_d) = d^2 V4'/de^2 at e = 0 at one heading psi_d (rad) of the case's segment,
+    in path-frame (``frame='path'``) or earth-frame (``'earth'``, e = (X1e, X2e earth-fixed,
+    psi_e, r_e) as in diagnostics_<mode>) coordinates."""
+    s = scenario_of(case.preset, case.mode, gains)
+    lib = lib or loader.Library(s.solver.sigma, backend="serialized")
+    FH, _ = _hessian_function_cached(lib, case.mode)
+    u_d, v_d, r_d, tau_rd = steady_reference(s, case.segment)
+    fname = f"ode_{case.mode}"
+    p = core.parameter_vector(lib, fname, s, s.reference.tau_ud0, tau_rd)
+    pn = lib.names(fname, "inputs", "p")
+    p[[pn.index(n) for n in RHO]] = rho
+    H = np.array(FH(psi_d, [u_d, v_d, r_d], p)[1])
+    H = 0.5 * (H + H.T)
+    if frame == "path":
+        return H
+    if frame != "earth":
+        raise ValueError(f"frame must be 'path' or 'earth': got {frame!r}")
+    c, sn = math.cos(psi_d), math.sin(psi_d)
+    T = np.eye(6)
+    T[0:2, 0:2] = T[2:4, 2:4] = [[c, -sn], [sn, c]]
+    return T @ H @ T.T
 
 
 _F_CACHE = {}
