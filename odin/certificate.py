@@ -293,7 +293,11 @@ def _run(prob, fam, solver):
     import cvxpy as cp
     with warnings.catch_warnings():   # an inaccurate solution shows in prob.status instead
         warnings.simplefilter("ignore", UserWarning)
-        prob.solve(solver=solver or cp.CLARABEL)
+        try:
+            prob.solve(solver=solver or cp.CLARABEL)
+        except cp.error.SolverError as exc:
+            raise CertificateError(f"the SDP solver failed for {fam.case}: {exc}; nothing is "
+                                   "proved; try another solver (--solver SCS)") from exc
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         raise CertificateError(f"the SDP solver returned {prob.status!r} for {fam.case}; "
                                "nothing is proved; try another solver (--solver SCS)")
