@@ -232,6 +232,21 @@ def test_decay_rate_against_the_sampling_tool(lib, rng):
     assert abs(ratio[0] + g) <= RTOL_QUADRATIC * g
 
 
+def test_decay_rate_within_the_slowest_mode(lib):
+    """V4 = e^T P e / 2 decaying at gamma makes every tracking mode decay at least at gamma/2,
+    so gamma <= 2 x the slowest rate of the linearised closed loop (odin.gains.local_modes, from
+    the Jacobian of ode_sf; its slowest mode on the line is a tracking mode, X1e)."""
+    from odin import gains as gains_cmd
+    g = {"k4": 10.0}
+    line = C.family(C.Case("paper", "sf", "line"), gains=g)
+    rho = C.solve(line).rho
+    gamma = C.every_phase(line, rho)[0]
+    s = C.scenario_of("paper", "sf", g).replace(reference={"tau_rd_steps": ((0.0, 0.0),)})
+    rate = gains_cmd.local_modes(lib, s)["line"]["rate"]
+    assert 0 < gamma <= 2 * rate
+    assert gamma >= 0.9 * 2 * rate     # and the SDP's weights come close to that limit
+
+
 def test_feasible_when_k4_exceeds_the_bound(rng):
     """beta_r1 k4 + d_r > J k3 needs k4 > 9 with the other Section 6 gains; k4 = 10 works on the
     line and, over every phase, on the circle; rho1 outside (168, 208) fails ((35) per axis)."""
