@@ -109,7 +109,7 @@ def state_at_errors(lib, mode, e, psi_d, nu_d, p):
     put("x", e[0])
     put("y", e[1])
     X2 = None
-    for step in range(4):
+    for step in range(3):
         al = diag(ca.vertcat(*x), p)[1]
         A = {n: al[i] for i, n in enumerate(alpha_names)}
         if step == 0:
@@ -268,8 +268,9 @@ def _hessian_function_cached(lib, mode):
 @dataclasses.dataclass
 class Answer:
     """The SDP's answer for one family. t: the largest margin with H(rho, phi_k) + t I <= 0
-    at every sampled phase (units of H: J/s per unit of e squared); rho: the weights that
-    attain it; status: the solver's."""
+    at every sampled phase (units of H: W per squared unit of the errors); rho: the weights
+    that attain it; status: the solver's. Neither verdict rests on the solver's accuracy: "no
+    rho" on the exactly checked dual certificate, "feasible" on eigenvalues at rho."""
     t: float
     rho: np.ndarray
     status: str
@@ -527,6 +528,8 @@ def main(argv=None):
                 else:
                     text = ("feasible at the sampled phases; the bound between phases does "
                             "not close: raise --phases")
+                if ans.status != "optimal":
+                    text += f" (solver status {ans.status})"
                 lm = row["lambda_max"]
                 print(f"{pr:6} {mo:2} {sg:7} {ans.t:10.5g} {rho:>30} {lm[0]:11.5g} "
                       f"{lm[1]:11.5g} {g_s:10.4g} {g_all:10.4g} "
