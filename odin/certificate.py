@@ -311,6 +311,32 @@ def solve(fam, solver=None):
     return _sdp(fam, solver)
 
 
+RHO_CAP = 1e9   #: rho_i above this is reported as unbounded by feasible_ranges
+
+
+def feasible_ranges(fam, t=0.0, solver=None):
+    """min and max of each rho_i over {rho >= 0 : H(rho, phi_k) + t I <= 0 at every sampled
+    phase, rho_i <= RHO_CAP} (the closure of the feasible set for t = 0): 3 x 2 array, a max at
+    RHO_CAP meaning unbounded as far as the solver can tell; None when the set is empty."""
+    import cvxpy as cp
+    rho = cp.Variable(3, nonneg=True)
+    I = np.eye(6)
+    cons = [fam.H[k, 0] + sum(rho[i] * fam.H[k, i + 1] for i in range(3)) + t * I << 0
+            for k in range(len(fam.phases))] + [rho <= RHO_CAP]
+    out = np.zeros((3, 2))
+    for i in range(3):
+        for j, sense in enumerate((cp.Minimize, cp.Maximize)):
+            prob = cp.Problem(sense(rho[i]), cons)
+            try:
+                _run(prob, fam, solver)
+            except CertificateError:
+                if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+                    return None
+                raise
+            out[i, j] = rho.value[i]
+    return out
+
+
 def dual_certificate(fam, delta=1e-4, solver=None):
     """Z_k >= 0 with sum_k tr Z_k = 1 and sum_k tr(Z_k H_ik) >= delta (i = 1, 2, 3) that
     maximises s0 = sum_k tr(Z_k H0_k): the dual of ``solve``'s sampled program. If s0 > 0 then
@@ -437,6 +463,8 @@ def certify(case, gains=None, n_phases=N_PHASES, solver=None, lib=None,
         gamma_all = row["every_phase"][1]
         if gamma_all > 0:
             row["t_all"] = gamma_all * float(np.diag(weight_matrix(fam, ans.rho)).min())
+    if ans.t > 0:
+        row["ranges"] = feasible_ranges(fam, 0.0, solver)
     if ans.t <= 0:
         Z = dual_certificate(fam, solver=solver)
         row["Z"] = Z
@@ -534,6 +562,11 @@ def main(argv=None):
                 print(f"{pr:6} {mo:2} {sg:7} {ans.t:10.5g} {rho:>30} {lm[0]:11.5g} "
                       f"{lm[1]:11.5g} {g_s:10.4g} {g_all:10.4g} "
                       f"{row['r_e_diagonal'][3]:7.4g}  {text}", flush=True)
+                if row.get("ranges") is not None:
+                    print("    feasible set at the samples (closure), each rho_i over it: " +
+                          ", ".join(f"rho{i + 1} in [{lo:.4g}, "
+                                    f"{'unbounded' if hi >= RHO_CAP * (1 - 1e-6) else f'{hi:.4g}'}]"
+                                    for i, (lo, hi) in enumerate(row["ranges"])), flush=True)
     return status
 
 

@@ -288,6 +288,22 @@ def test_phase_bound_covers_the_phases_between_samples(n, rng):
     assert max(off) <= -g_all       # the bound covers it
 
 
+def test_outside_the_feasible_ranges_no_rho_works(rng):
+    """feasible_ranges bounds each rho_i over the feasible set: any rho with one component
+    outside its range (the others anywhere in theirs) has a positive eigenvalue; the set is
+    empty (None) for the preset's own k4."""
+    fam = C.family(C.Case("fast", "sf", "line"), gains={"k4": 80.0})
+    R = C.feasible_ranges(fam)
+    assert np.all(R[:, 0] > 0) and np.all(R[:, 1] > R[:, 0]) and np.all(R[:, 1] < C.RHO_CAP)
+    for i in range(3):
+        for factor in (0.97, 1.03):
+            for _ in range(10):
+                rho = rng.uniform(R[:, 0], R[:, 1])
+                rho[i] = R[i, 0] * factor if factor < 1 else R[i, 1] * factor
+                assert _lambda_max_grid(fam, rho) > 0, (i, rho)
+    assert C.feasible_ranges(C.family(C.Case("fast", "sf", "line"))) is None
+
+
 def test_cli_in_a_fresh_interpreter_without_sympy():
     code = ("import sys; from odin import certificate as c; "
             "rc = c.main(['--preset', 'paper', '--feedback', 'sf', '--segment', 'line']); "
