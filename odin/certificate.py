@@ -384,7 +384,7 @@ def verify_certificate(fam, Z):
 def lambda_max(fam, rho, dps=50):
     """max over the sampled phases of lambda_max(H(rho, phi_k)), by numpy.linalg.eigvalsh and
     by mpmath.eigsy at ``dps`` digits on the same matrices: (numpy, mpmath as float)."""
-    import mpmath   # test extra
+    import mpmath   # optional extra "sdp"
     Hs = fam.at(rho)
     npv = float(max(np.linalg.eigvalsh(h).max() for h in Hs))
     best = None
@@ -486,17 +486,21 @@ def _gain(text):
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m odin.certificate",
                                  description=__doc__.split("\n\n")[0])
-    ap.add_argument("--preset", choices=sorted(params.PRESETS) + ["all"], default="all")
+    ap.add_argument("--preset", choices=sorted(params.PRESETS) + ["all"], default="all",
+                    help="gain preset of odin.params (default all)")
     ap.add_argument("--feedback", choices=list(MODES) + ["both"], default="both",
                     help="sf: state feedback, V4 of (61) on the measured errors; of: output "
                          "feedback, V4 on the errors of the estimates (Section 5), with the "
                          "observer errors at zero (default both)")
-    ap.add_argument("--segment", choices=list(SEGMENTS) + ["both"], default="both")
+    ap.add_argument("--segment", choices=list(SEGMENTS) + ["both"], default="both",
+                    help="steady state of the Section 6 reference: the straight line "
+                         "(psi_d = 0) or the circle (every phase) (default both)")
     ap.add_argument("--phases", type=int, default=N_PHASES,
                     help=f"phases sampled on the circle (default {N_PHASES})")
     ap.add_argument("--gain", type=_gain, action="append", default=[],
                     help="override a gain of the preset, NAME=VALUE (repeatable), e.g. k4=16")
-    ap.add_argument("--solver", choices=("CLARABEL", "SCS"), default="CLARABEL")
+    ap.add_argument("--solver", choices=("CLARABEL", "SCS"), default="CLARABEL",
+                    help="SDP solver of cvxpy (default CLARABEL)")
     a = ap.parse_args(argv)
     if a.phases < 4:
         ap.error(f"--phases must be >= 4: got {a.phases}")
