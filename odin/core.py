@@ -14,7 +14,7 @@ import os
 import casadi as ca
 import numpy as np
 
-from . import loader, params
+from . import errors, loader, params
 
 
 class SimulationError(RuntimeError):
@@ -81,10 +81,14 @@ def output_grid(scenario):
     """Output times: multiples of dt up to t_final, plus every switch time and t_final."""
     so = scenario.solver
     n = int(math.floor(so.t_final / so.dt + 1e-9))
-    grid = set(np.round(np.arange(n + 1) * so.dt, 12).tolist())
-    grid.update(a for a, _, _, _ in segments(scenario))
-    grid.add(so.t_final)
-    return np.array(sorted(grid))
+    grid = np.round(np.arange(n + 1) * so.dt, 12)
+    switches = np.array([a for a, _, _, _ in segments(scenario)] + [so.t_final])
+    # a multiple of dt closer to a switch than the time resolution is the switch's sample
+    k = np.searchsorted(switches, grid)
+    near = np.minimum(np.abs(grid - switches[np.minimum(k, len(switches) - 1)]),
+                      np.abs(grid - switches[np.maximum(k - 1, 0)]))
+    keep = grid[(near == 0) | (near >= params.TIME_RESOLUTION)]
+    return np.array(sorted(set(keep.tolist()) | set(switches.tolist())))
 
 
 def initial_state(lib, scenario):
@@ -129,7 +133,13 @@ def segment_integrator(lib, fname, t0, tout, opts):
 
 
 def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> Result:
-    """Integrate the closed loop of ``scenario`` and evaluate its diagnostics at every sample."""
+    """Integrate the closed loop of ``scenario`` and evaluate its diagnostics at every sample.
+    Ctrl-C raises KeyboardInterrupt (never a SimulationError, never a salvage run)."""
+    with errors.watching_sigint():
+        return _simulate(scenario, lib, validate)
+
+
+def _simulate(scenario, lib, validate):
     if validate:
         params.validate(scenario)
     so = scenario.solver
@@ -149,6 +159,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         try:
             xf = np.array(integ(x0=x, p=p)["xf"]).T
         except RuntimeError as e:
+            errors.reraise_if_interrupted(e)   # Ctrl-C, not an integrator failure
             # salvage the segment sample by sample up to where CVODES gives up
             t_prev, x_prev, err = t0, x, e
             for tk in tout:
@@ -156,6 +167,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
                     one = ca.integrator("salvage", "cvodes", F, t_prev, [float(tk)], opts)
                     x_prev = np.array(one(x0=x_prev, p=p)["xf"]).ravel()
                 except RuntimeError as e_one:
+                    errors.reraise_if_interrupted(e_one)
                     err = e_one
                     break
                 ts.append(float(tk))

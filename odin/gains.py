@@ -326,6 +326,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.cmd == "table":
         return _table(a.items)
+    checked = False    # after check() printed its table, a failed condition is exit 1
     try:
         if a.scenario is not None and a.preset is not None:
             raise params.ParameterError("give either --preset or --scenario")
@@ -341,16 +342,28 @@ def main(argv=None):
                                                 f"got {v}")
             if a.max_iter < 1:
                 raise params.ParameterError(f"--max-iter must be >= 1: got {a.max_iter}")
+            from . import output
+            output.check_file_writable(a.out, "--out")   # before minutes of tuning
         if a.cmd == "check":
-            ok, _ = check(s)
+            params.validate_numbers(s)   # a NaN would pass (10) and (47) and reach eig()
+            ok, _ = _checked(s)
+            checked = True
             params.validate(s)
             return 0 if ok else 1
         params.validate(s)
     except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return 1 if a.cmd == "check" else 2
-    tuned, stats = tune(s, a.tau_u_max, a.tau_r_max, a.varpi0, max_iter=a.max_iter,
-                        objective=a.objective)
+        return 1 if checked else 2
+    from . import errors
+    kept = f"nothing was written, {a.out} is unchanged"
+    try:
+        tuned, stats = tune(s, a.tau_u_max, a.tau_r_max, a.varpi0, max_iter=a.max_iter,
+                            objective=a.objective)
+    except RuntimeError as e:
+        errors.reraise_if_interrupted(e)
+        raise
+    if errors.interrupted():      # IPOPT stops on Ctrl-C and returns: not a tuned result
+        raise errors.Interrupted(f"tuning stopped; {kept}")
     params.validate(tuned)
     g = tuned.gains
     print(f"IPOPT: {stats['status']} after {stats['iterations']} iterations; objective "
@@ -361,14 +374,26 @@ def main(argv=None):
     peak = np.abs(r.diag["tau"]).max(axis=0)
     print(f"peak |tau_u| = {peak[0]:.6g} N (limit {a.tau_u_max:g}), peak |tau_r| = "
           f"{peak[1]:.6g} N m (limit {a.tau_r_max:g})")
-    a.out.parent.mkdir(parents=True, exist_ok=True)
     head = (f"# Gains tuned by `python -m odin.gains tune --objective {a.objective}` (IPOPT, "
             f"{stats['status']}):\n# minimize {OBJECTIVES[a.objective]} subject to (47) with "
             f"varpi0 = {a.varpi0:g} N,\n"
             f"# |tau_u| <= {a.tau_u_max:g} N, |tau_r| <= {a.tau_r_max:g} N m at every sample.\n")
-    a.out.write_text(head + scenario_mod.to_toml(tuned, "paper"))
+    from . import output
+    output.write_text_atomic(a.out, head + scenario_mod.to_toml(tuned, "paper"))
     print(f"wrote {a.out}")
     return 0
+
+
+def _checked(s):
+    """check(s), with a numerical failure of the linearization reported as a failed run."""
+    from . import errors
+    try:
+        return check(s)
+    except (RuntimeError, ArithmeticError) as e:
+        errors.reraise_if_interrupted(e)
+        raise errors.RunError(f"the local convergence analysis failed numerically for these "
+                              f"parameters ({type(e).__name__}: {str(e).splitlines()[0][:160]}); "
+                              "they are far from the design's range: check the scenario") from e
 
 
 def _table(items):
@@ -393,4 +418,5 @@ def _table(items):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from .errors import run
+    sys.exit(run(main, prog="python -m odin.gains"))
