@@ -34,6 +34,8 @@ COMMANDS = {
     "gains": ("odin.gains", "check, tune and compare gain sets"),
     "montecarlo": ("odin.montecarlo", "many random runs: test the global tracking claim"),
     "lyapunov": ("odin.lyapunov", "sample the error space for V4' < 0 (state feedback)"),
+    "certificate": ("odin.certificate", "SDP certificate of V4' < 0 near the reference "
+                                        "(extra sdp)"),
 }
 
 BASE_PRESET = "paper"   # the paper's Section 6 experiment; a command that differs says so
@@ -284,7 +286,8 @@ def build_parser():
         mod = importlib.import_module(modname)
         if _standalone(mod):
             sp = sub.add_parser(name, help=help_, add_help=False, prefix_chars="\0")
-            sp.add_argument("rest", nargs=argparse.REMAINDER)
+            sp.add_argument("rest", nargs=argparse.REMAINDER,
+                            help=f"the options of the command: see odin {name} --help")
             sp.set_defaults(_main=mod.main, _command=name, _prog=f"odin {name}")
         else:
             sp = command_parser(None, name, mod.__doc__, parent=sub, help=help_)

@@ -57,6 +57,14 @@ def test_help_of_each_command(argv, capsys):
     assert out.startswith("usage: odin " + " ".join(argv[:-1]))
 
 
+def test_a_command_with_its_own_parser_gets_its_arguments(capsys):
+    """odin certificate has only main(argv): `odin certificate ARGS` is main(ARGS)."""
+    assert cli.main(["certificate", "--help"]) == 0
+    assert "--preset" in capsys.readouterr().out
+    assert cli.main(["certificate", "--no-such-option"]) == 2
+    assert "--no-such-option" in capsys.readouterr().err
+
+
 def test_every_option_is_explained_and_lists_its_choices():
     for cmd, p in _parsers():
         text = p.format_help()
