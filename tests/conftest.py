@@ -1,4 +1,6 @@
-"""Shared fixtures: seeds and tolerances live here, once."""
+"""Shared fixtures: seeds and tolerances live here, once; and the memory guard of the suite."""
+import os
+
 import numpy as np
 import pytest
 
@@ -8,6 +10,34 @@ RTOL_BACKENDS = 1e-12     # compiled C against serialized CasADi, per evaluation
 ATOL_TRAJECTORY = 1e-8    # compiled against serialized, along a simulated trajectory
 RTOL_AD = 1e-10           # exact SymPy partials against CasADi AD
 TRACKING_TOL = 1e-3       # "all tracking errors below 1e-3"
+
+
+# Memory guard: the address space of the test process (and of every subprocess it starts) is
+# capped, so a runaway loop that allocates without bound raises MemoryError in its test instead
+# of exhausting the machine. The whole suite peaks well below the default; ODIN_TEST_MEMORY_GB
+# changes it. Time guard: pytest-timeout, default in pyproject.toml ([tool.pytest.ini_options]).
+MEMORY_LIMIT_GB = float(os.environ.get("ODIN_TEST_MEMORY_GB", "6"))
+
+
+def install_memory_guard(limit_gb=None):
+    """Cap RLIMIT_AS of this process at ``limit_gb`` GiB (never raising an existing hard cap).
+    Returns the soft limit in bytes now in force, or None where the platform has no such
+    limit."""
+    try:
+        import resource
+    except ImportError:       # not POSIX: no guard
+        return None
+    limit = int((MEMORY_LIMIT_GB if limit_gb is None else limit_gb) * 2**30)
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    if hard != resource.RLIM_INFINITY:
+        limit = min(limit, hard)
+    if soft == resource.RLIM_INFINITY or soft > limit:
+        resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    return resource.getrlimit(resource.RLIMIT_AS)[0]
+
+
+def pytest_configure(config):
+    install_memory_guard()
 
 
 @pytest.fixture

@@ -1,7 +1,10 @@
 """Runtime plumbing: backends, the compile cache key, the parameters at a switch sample, and that
 every element of every parameter vector reaches the function it names (and nothing else)."""
 import dataclasses
+import os
+import pathlib
 import shutil
+import subprocess
 import sys
 
 import numpy as np
@@ -215,3 +218,45 @@ def test_every_parameter_reaches_where_the_reference_says(lib, fname, rng):
         if expect:
             reached.append(n)
     assert reached, f"no parameter reaches {fname}"
+
+
+# ---------------------------------------------------------------- time and memory guards
+
+TESTS = pathlib.Path(__file__).resolve().parent
+ROOT = TESTS.parent
+
+
+def _pytest_subprocess(tmp_path, body, *opts, memory_gb=None):
+    """Run one throwaway test under this suite's guards (tests/conftest.py as a plugin, the
+    project's pytest configuration) in a subprocess; returns (exit code, output)."""
+    (tmp_path / "test_runaway.py").write_text(body)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), str(ROOT)])}
+    if memory_gb is not None:
+        env["ODIN_TEST_MEMORY_GB"] = str(memory_gb)
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "conftest",
+                           "-c", str(ROOT / "pyproject.toml"), "--rootdir", str(tmp_path),
+                           "-p", "no:cacheprovider", *opts, str(tmp_path / "test_runaway.py")],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    return proc.returncode, proc.stdout + proc.stderr
+
+
+def test_time_guard_is_configured(pytestconfig):
+    assert float(pytestconfig.getini("timeout")) > 0
+    assert pytestconfig.pluginmanager.hasplugin("timeout"), "pytest-timeout is not installed"
+
+
+def test_time_guard_stops_an_endless_loop(tmp_path):
+    """A test that never ends is stopped by pytest-timeout and reported as failed."""
+    code, out = _pytest_subprocess(tmp_path, "def test_endless():\n    while True:\n"
+                                   "        pass\n", "--timeout=2")
+    assert code != 0 and "Timeout" in out, out[-2000:]
+
+
+def test_memory_guard_turns_runaway_allocation_into_a_failed_test(tmp_path):
+    """A test whose array doubles without bound (as a diverging state would) gets MemoryError
+    under the guard (capped at 1 GiB here so the demonstration stays light) and is reported as
+    failed; the process lives and the run reports it."""
+    body = ("import numpy as np\n\ndef test_allocates_forever():\n    n = 2**20\n"
+            "    while True:\n        a = np.ones(n)\n        n *= 2\n")
+    code, out = _pytest_subprocess(tmp_path, body, memory_gb=1)
+    assert code == 1 and "MemoryError" in out and "1 failed" in out, out[-2000:]
