@@ -10,6 +10,7 @@ RTOL_BACKENDS = 1e-12     # compiled C against serialized CasADi, per evaluation
 ATOL_TRAJECTORY = 1e-8    # compiled against serialized, along a simulated trajectory
 RTOL_AD = 1e-10           # exact SymPy partials against CasADi AD
 TRACKING_TOL = 1e-3       # "all tracking errors below 1e-3"
+RTOL_REFERENCE = 1e-10    # generated functions against tests/reference/, per element
 
 
 # Memory guard: the address space of the test process (and of every subprocess it starts) is

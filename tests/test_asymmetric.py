@@ -20,8 +20,9 @@ FINAL_TRACKING = 1e-4      # largest tracking error at t_final
 FINAL_LOAD_ERROR = 1e-5    # N, N m: largest |tau_tilde| at t_final
 FINAL_STATE_ERROR = 1e-7   # m/s, rad/s: largest |X2_tilde|, |r_tilde| at t_final
 # tau_ud, its first and second derivative against the closed form, relative to the step size
-# |cmd - tau_ud0| times omega_ud^k for the k-th derivative (CVODES at rtol = atol = 1e-10)
-RTOL_PREFILTER = 1e-7
+# |cmd - tau_ud0| times omega_ud^k for the k-th derivative (CVODES at rtol = atol = 1e-10;
+# measured 4.2e-10 at worst)
+RTOL_PREFILTER = 1e-8
 INIT_RTOL = 1e-12          # the initial state against the reference, per element
 
 

@@ -10,12 +10,11 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import RTOL_BACKENDS
+from conftest import RTOL_BACKENDS, RTOL_REFERENCE
 from odin import core, loader, params
 from reference import functions, lyapunov, observers
 from reference import points as pts
 
-RTOL_REFERENCE = 1e-10     # generated against the reference, per element (as test_reference)
 PERTURB = 1e-3             # relative perturbation of one parameter in the dependency test
 # an output counts as changed when it moves by more than this, relative to its value: above
 # the rounding of outputs that cancel exactly (l (20) does not depend on beta_r1: the two
@@ -257,6 +256,6 @@ def test_memory_guard_turns_runaway_allocation_into_a_failed_test(tmp_path):
     under the guard (capped at 1 GiB here so the demonstration stays light) and is reported as
     failed; the process lives and the run reports it."""
     body = ("import numpy as np\n\ndef test_allocates_forever():\n    n = 2**20\n"
-            "    while True:\n        a = np.ones(n)\n        n *= 2\n")
+            "    while True:\n        a = np.empty(n)\n        n *= 2\n")
     code, out = _pytest_subprocess(tmp_path, body, memory_gb=1)
     assert code == 1 and "MemoryError" in out and "1 failed" in out, out[-2000:]

@@ -10,14 +10,15 @@ import numpy as np
 import pytest
 from mpmath import mp
 
+from conftest import RTOL_REFERENCE
 from odin import loader
 from reference import control, lyapunov, model, mpf, observers, workdps
 from reference import points as pts
 
-# The generated double-precision code against the 40-digit reference, per element. Measured
-# worst case over these points: a few 1e-14 (tau_r, the longest chain); 1e-10 leaves room for
-# cancellation at other seeds and still rejects any wrong term, index or factor.
-RTOL_REFERENCE = 1e-10
+# RTOL_REFERENCE (conftest.py): the generated double-precision code against the 40-digit
+# reference, per element. Measured worst case over these points 2.0e-15; where an element is
+# itself ill-conditioned in its inputs it is larger (a sigma argument near 0 that cancels terms
+# of 1e3, V_Sigma' along a run: 1.2e-12, tests/test_plumbing.py).
 ZERO_ATOL = 1e-12
 # The hand-derived partials of alpha_psi, alpha_r against mpmath's numerical differentiation
 # at 40 digits.
