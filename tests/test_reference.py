@@ -67,6 +67,19 @@ def glib(sigma):
     return loader.library(sigma, "compiled")
 
 
+def test_reference_imports_nothing_of_the_implementation():
+    """The reference shares no code with derive/ or odin/: no module of it imports them."""
+    import ast
+    import pathlib
+    import reference
+    for path in pathlib.Path(reference.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            for n in names:
+                assert n.split(".")[0] not in ("derive", "odin", "sympy"), (path.name, n)
+
+
 def test_points_are_asymmetric():
     a = pts.ASYMMETRIC
     for x, y in (("k11", "k12"), ("k21", "k22"), ("kEl1", "kEl2"), ("k1El1", "k1El2"),

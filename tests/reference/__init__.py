@@ -30,7 +30,3 @@ def mpf(x):
 def workdps():
     """Context in which every reference function runs."""
     return mp.workdps(DPS)
-
-
-def as_floats(values):
-    return [float(v) for v in values]
