@@ -7,9 +7,9 @@ import pathlib
 import numpy as np
 import pytest
 
-from conftest import TRACKING_TOL
+from conftest import RTOL_REFERENCE, TRACKING_TOL
 from odin import core, scenario
-from reference import lyapunov, model, mpf, observers, workdps
+from reference import functions, lyapunov, model, mpf, observers, workdps
 
 SCENARIO = pathlib.Path(__file__).resolve().parent.parent / "scenarios" / "asymmetric.toml"
 # Measured (45 s, rtol = atol = 1e-10): every tracking error below 1e-3 from 33.7 s (of) and
@@ -24,6 +24,11 @@ FINAL_STATE_ERROR = 1e-7   # m/s, rad/s: largest |X2_tilde|, |r_tilde| at t_fina
 # measured 4.2e-10 at worst)
 RTOL_PREFILTER = 1e-8
 INIT_RTOL = 1e-12          # the initial state against the reference, per element
+# conditioning of an element along the run: spread of the reference over N_CONDITIONING draws
+# of relative input noise INPUT_ROUNDING (about 5 ulp), times COND_FACTOR
+INPUT_ROUNDING = 1e-15
+N_CONDITIONING = 3
+COND_FACTOR = 100
 
 
 @pytest.fixture(scope="module")
@@ -105,3 +110,45 @@ def test_tau_ud_follows_the_analytic_step_response(run):
     # the transient is really there: tau_ud' reaches its analytic peak 2 e^-2 w |step| at 2/w
     peak = 2 * math.exp(-2) * w * step
     assert abs(np.abs(sim[:, 1]).max() - peak) < 1e-3 * peak
+
+
+def _reference_rows(mode, sigma, values):
+    want = functions.evaluate(f"diagnostics_{mode}", sigma, values)
+    want["cost"] = functions.evaluate(f"cost_{mode}", sigma, values)["cost"]
+    return {k: np.array([float(z) for z in v]) for k, v in want.items()}
+
+
+def test_sampled_diagnostics_match_the_reference(run, rng):
+    """The diagnostics and cost the runtime evaluates along the run (mapped over the samples,
+    each with its segment's parameters) equal the reference at the simulated states, element by
+    element: at the start, at both switches (5 s: tau_ud command, 12 s: tau_rd) and between.
+
+    Along a run some elements are differences of nearly equal numbers (the sigma arguments at
+    the centre start, the tracking and observer errors once they are small), so their value is
+    ill-conditioned in the state itself. Each element's tolerance is therefore
+    RTOL_REFERENCE |reference| plus COND_FACTOR times its own conditioning: the spread of the
+    reference when every input moves by INPUT_ROUNDING relative (a property of the element,
+    measured on the reference, not on the implementation)."""
+    s = run.scenario
+    mode = s.solver.feedback
+    base = {**s.named_values(), "omega_ud": s.reference.omega_ud}
+    segs = core.segments(s)
+    for t in (0.0, 5.0, 7.3, 12.0, 12.05, 30.0, s.solver.t_final):
+        k = int(np.flatnonzero(np.isclose(run.t, t, rtol=0, atol=1e-9))[0])
+        # the segment a sample belongs to: the first whose end is at or after it
+        _, _, cmd, tau_rd = next(g for g in segs if g[1] >= run.t[k] - 1e-12)
+        values = {**base, **dict(zip(run.state_names, run.x[k])), "tau_ud_cmd": cmd,
+                  "tau_rd": tau_rd}
+        want = _reference_rows(mode, s.solver.sigma, values)
+        spread = {out: np.zeros_like(w) for out, w in want.items()}
+        for _ in range(N_CONDITIONING):
+            noisy = {n: v * (1 + INPUT_ROUNDING * rng.standard_normal())
+                     for n, v in values.items()}
+            for out, w in _reference_rows(mode, s.solver.sigma, noisy).items():
+                spread[out] = np.maximum(spread[out], np.abs(w - want[out]))
+        for out, w in want.items():
+            got = run.diag[out][k]
+            tol = RTOL_REFERENCE * np.abs(w) + COND_FACTOR * spread[out]
+            bad = [(name, g, ww, tt) for name, g, ww, tt in
+                   zip(run.diag_names[out], got, w, tol) if not abs(g - ww) <= tt]
+            assert not bad, (t, out, bad)
