@@ -1,4 +1,4 @@
-"""python -m odin.montecarlo: test the global tracking claim on many random runs.
+"""odin montecarlo (python -m odin.montecarlo): test the global tracking claim on many random runs.
 
 Each run draws an initial position in a disc around the reference's start, an initial heading
 in [-3 pi, 3 pi] (errors beyond +-pi are the interesting global cases), initial velocities,
@@ -16,12 +16,13 @@ import math
 import os
 import pathlib
 import sys
+import textwrap
 import time
 
 import casadi as ca
 import numpy as np
 
-from . import core, errors, loader, params, scenario as scenario_mod
+from . import cli, core, errors, loader, params, scenario as scenario_mod
 
 TOL = 1e-3   # "converged": every tracking error below this from some time on
 MAX_RUNS = 10_000_000     # runs a sweep may ask for: one summary row each is kept in memory
@@ -281,98 +282,119 @@ def _as_dict(s):
 
 
 def figure(rows, path, horizon):
-    import matplotlib
-    matplotlib.use("Agg")
+    """Outcome over initial position and over (distance, initial heading), coloured by the
+    settling time (colour bar), red crosses where a run did not converge; histogram of the
+    settling times."""
+    from . import plots   # noqa: F401 - selects the Agg backend
     import matplotlib.pyplot as plt
     x = np.array([r["x0"] for r in rows])
     y = np.array([r["y0"] for r in rows])
     psi = np.array([r["psi0"] for r in rows])
-    conv = np.array([r["converged"] for r in rows])
+    conv = np.array([r["converged"] for r in rows], dtype=bool)
     ts = np.array([r["t_settle"] for r in rows], dtype=float)
-    fig, ax = plt.subplots(1, 3, figsize=(16, 5))
-    for a, (u, v, xl, yl) in zip(ax[:2], ((x, y, "x(0) (m)", "y(0) (m)"),
-                                         (np.hypot(x, y), psi, "distance from reference start (m)",
-                                          "psi(0) (rad)"))):
-        a.scatter(u[conv], v[conv], s=6, c=ts[conv], cmap="viridis", label="converged")
-        a.scatter(u[~conv], v[~conv], s=14, c="r", marker="x", label="not converged")
-        a.set_xlabel(xl), a.set_ylabel(yl), a.legend()
-    ax[0].set_title("outcome over initial position (colour: settling time)")
-    ax[1].set_title("outcome over distance and initial heading")
-    ax[2].hist(ts[conv], bins=40)
-    ax[2].set_xlabel(f"time until every tracking error stays < {TOL:g} (s)")
-    ax[2].set_ylabel("runs"), ax[2].set_title(f"settling times (horizon {horizon:g} s)")
-    fig.tight_layout()
+    fig, ax = plt.subplots(1, 3, figsize=(17, 5), layout="constrained",
+                           gridspec_kw={"width_ratios": [1, 1, 0.8]})
+    vmax = max(float(np.nanmax(ts[conv])) if conv.any() else horizon, 1e-9)
+    for a, (u, v, xl, yl) in zip(ax[:2], (
+            (x, y, "$x(0)$ (m)", "$y(0)$ (m)"),
+            (np.hypot(x, y), psi, "distance from the reference's start (m)",
+             r"$\psi(0)$ (rad)"))):
+        sc = a.scatter(u[conv], v[conv], s=7, c=ts[conv], cmap="viridis", vmin=0, vmax=vmax,
+                       label="converged")
+        a.scatter(u[~conv], v[~conv], s=16, c="tab:red", marker="x",
+                  label=f"not converged within {horizon:g} s")
+        a.set_xlabel(xl), a.set_ylabel(yl), a.legend(fontsize=8, loc="upper right")
+        a.grid(True, alpha=0.35)
+    ax[0].set_aspect("equal", adjustable="datalim")
+    fig.colorbar(sc, ax=list(ax[:2]), label=f"settling time: every tracking error < {TOL:g} "
+                 "from then on (s)", shrink=0.9, pad=0.02)
+    ax[0].set_title("outcome over initial position", fontsize=10)
+    ax[1].set_title("outcome over distance and initial heading", fontsize=10)
+    ax[2].hist(ts[conv], bins=40, color="tab:blue")
+    ax[2].set_xlabel("settling time (s)")
+    ax[2].set_ylabel("runs"), ax[2].grid(True, alpha=0.35)
+    ax[2].set_title(f"settling times: {int(conv.sum())} of {len(rows)} runs converged "
+                    f"within {horizon:g} s", fontsize=10)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def build_parser():
-    p = argparse.ArgumentParser(prog="python -m odin.montecarlo", description=__doc__.split(
-        "\n\n")[0], epilog="Worst cases are printed with the command that re-runs each alone "
-                           "(--rerun I with the same -n, --seed and options).")
+def configure(p):
+    """The options of `odin montecarlo` (and `python -m odin.montecarlo`)."""
+    p.epilog = textwrap.fill("Worst cases are printed with the command that re-runs each alone (--rerun I "
+                "with the same -n, --seed and options). Writes summary.csv, montecarlo.png "
+                "(unless --no-plot) and metadata.json into --out.")
     p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sweep (default 0)")
-    p.add_argument("--scenario", type=pathlib.Path, metavar="FILE",
-                   help="base scenario (default: the fast preset, output feedback)")
+    cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt",
+               "rtol", "atol", "backend", "out", "no_plot", base="fast",
+               base_note=" (not the paper's: with its K2 = I no run converges within 60 s, "
+                         "see odin gains check)")
+    # the option's name before the shared vocabulary; same meaning as --t-final
+    p.add_argument("--horizon", dest="t_final", type=float, help=argparse.SUPPRESS)
     p.add_argument("--radius", type=float, default=50.0,
                    help="initial positions uniform in a disc of this radius, m (default 50)")
-    p.add_argument("--horizon", type=float, default=60.0, help="duration of each run, s "
-                                                                "(default 60)")
-    p.add_argument("--dt", type=float, default=0.1, help="output sample period, s (default 0.1)")
-    p.add_argument("--rtol", type=float, default=1e-8, help="CVODES tolerance (default 1e-8)")
     p.add_argument("--vary-gains", action="store_true",
                    help="also draw K1, K2 (satisfying (47)), k3, k4")
     p.add_argument("--chunk", type=int, default=64, help="runs per mapped integrator call "
                                                          "(default 64)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on the Dask distributed cluster at ADDRESS (extra 'dask')")
-    p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/montecarlo"))
     p.add_argument("--worst", type=int, default=5, help="worst cases to list (default 5)")
     p.add_argument("--rerun", type=int, metavar="I",
                    help="re-run run I alone with full output (time series, Fig. 2) in --out")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return p
 
 
-def main(argv=None):
-    a = build_parser().parse_args(argv)
-    try:
-        for name, cond in (("-n", a.n >= 1), ("--radius", 0 < a.radius < math.inf),
-                           ("--horizon", a.horizon > 0), ("--dt", 0 < a.dt <= a.horizon),
-                           ("--rtol", a.rtol > 0), ("--chunk", a.chunk >= 1),
-                           ("--seed", a.seed >= 0)):
-            if not cond:
-                raise params.ParameterError(f"{name} is out of range: -n {a.n} >= 1, --radius "
-                                            f"{a.radius} > 0, --horizon {a.horizon} > 0, 0 < "
-                                            f"--dt {a.dt} <= horizon, --rtol {a.rtol} > 0, "
-                                            f"--chunk {a.chunk} >= 1, --seed {a.seed} >= 0")
-        base = scenario_mod.load(a.scenario) if a.scenario else params.fast()
-        base = base.replace(solver={"t_final": a.horizon, "dt": a.dt, "rtol": a.rtol,
-                                    "atol": a.rtol})
-        check_size(a.n, base)
-        if a.rerun is not None and not 0 <= a.rerun < a.n:
-            raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
-    except (params.ParameterError, scenario_mod.ScenarioFileError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+def _rerun_options(a):
+    """The options that define the sweep, as the command line that repeats them."""
+    opts = [f"-n {a.n}", f"--seed {a.seed}", f"--radius {a.radius:g}"]
+    for name in ("preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt", "rtol",
+                 "atol"):
+        v = getattr(a, name)
+        if v is not None:
+            opts.append(f"--{name.replace('_', '-')} {v:g}" if isinstance(v, float)
+                        else f"--{name.replace('_', '-')} {v}")
+    if a.vary_gains:
+        opts.append("--vary-gains")
+    return " ".join(opts)
+
+
+def run(a):
+    for name, cond in (("-n", a.n >= 1), ("--radius", 0 < a.radius < math.inf),
+                       ("--chunk", a.chunk >= 1), ("--seed", a.seed >= 0)):
+        if not cond:
+            raise params.ParameterError(f"{name} is out of range: -n {a.n} >= 1, --radius "
+                                        f"{a.radius} > 0, --chunk {a.chunk} >= 1, --seed "
+                                        f"{a.seed} >= 0")
+    base = cli.scenario(a)
+    check_size(a.n, base)
+    if a.rerun is not None and not 0 <= a.rerun < a.n:
+        raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
+    horizon = base.solver.t_final
+    out = cli.outdir(a)
     from . import output
     if a.rerun is not None:
-        from . import plots, sim
+        from . import sim
         s = Draws(base, a.seed, a.radius, a.vary_gains).scenario(a.rerun)
         toml_name = f"run{a.rerun}.toml"
-        with output.OutputSet(a.out, owns=output.SIM_FILES + (toml_name,)) as o:
+        with output.OutputSet(out, owns=output.SIM_FILES + (toml_name,)) as o:
             (o.dir / toml_name).write_text(scenario_mod.to_toml(s))
             t0 = time.perf_counter()
             failed = None
             try:
-                r = core.simulate(s.replace(solver={"dt": 0.05}), validate=False)
+                r = core.simulate(s, validate=False)
             except core.SimulationError as e:
                 failed, r = e, e.result
             wall = time.perf_counter() - t0
             names = [p.name for p in output.write_files(r, o.dir)]
-            names += [pathlib.Path(p).name for p in plots.save(plots.fig2(r), o.dir / "fig2")]
+            if not a.no_plot:
+                from . import plots
+                fig = plots.fig2(r, plots.title(s, f"Monte Carlo run {a.rerun}"))
+                names += [pathlib.Path(p).name for p in plots.save(fig, o.dir / "fig2")]
             requested, completed = output.run_progress(r)
-            final = o.commit(output.metadata(r, wall), r.complete, requested, completed)
+            final = o.commit(cli.metadata(a, **output.metadata(r, wall), rerun=a.rerun),
+                             r.complete, requested, completed)
         print(sim.summary(r, wall))
         print("wrote " + ", ".join(str(final / n) for n in names + [output.METADATA, toml_name]))
         if failed is not None:
@@ -382,20 +404,21 @@ def main(argv=None):
         try:
             import dask.distributed  # noqa: F401
         except ImportError:
-            print("error: --scheduler needs the 'dask' extra: pip install -e '.[dask]'",
-                  file=sys.stderr)
-            return 2
-    meta = {"command": "montecarlo", "n_requested": a.n, "seed": a.seed, "radius_m": a.radius,
-            "horizon_s": a.horizon, "dt_s": a.dt, "rtol": a.rtol, "vary_gains": a.vary_gains,
-            "scheduler": a.scheduler, "scenario": base.as_dict()}
+            raise errors.InputError("--scheduler needs the 'dask' extra: "
+                                    "pip install -e '.[dask]'") from None
+    so = base.solver
+    meta = cli.metadata(a, n_requested=a.n, seed=a.seed, radius_m=a.radius,
+                        horizon_s=so.t_final, dt_s=so.dt, rtol=so.rtol, atol=so.atol,
+                        vary_gains=a.vary_gains, scheduler=a.scheduler,
+                        scenario=base.as_dict())
     # --out is checked before any run; summary.csv is streamed into a temporary folder beside
     # it and replaces the previous summary only when complete
-    with output.OutputSet(a.out, owns=SUMMARY_FILES) as o:
+    with output.OutputSet(out, owns=SUMMARY_FILES) as o:
         t0 = time.perf_counter()
         rows = []
         try:
             sweep(base, a.n, a.seed, a.radius, a.vary_gains, a.chunk, a.scheduler,
-                  o.dir / "summary.csv", not a.no_progress, into=rows)
+                  o.dir / "summary.csv", not a.no_progress, a.backend, into=rows)
         except KeyboardInterrupt:
             final = o.commit(dict(meta, rows_written=len(rows)), complete=False,
                              requested={"runs": a.n}, completed={"runs": len(rows)})
@@ -403,25 +426,27 @@ def main(argv=None):
                 f"{len(rows)} of {a.n} runs had finished; their rows are kept in "
                 f"{final / 'summary.csv'} (metadata.json: complete false, rows_written "
                 f"{len(rows)}, seed {a.seed})"
-                + ("" if final == a.out else f"; the complete previous results in {a.out} "
+                + ("" if final == out else f"; the complete previous results in {out} "
                    "are unchanged")) from None
         wall = time.perf_counter() - t0
         ok = [r for r in rows if r["status"] == "ok"]
-        if ok:
-            figure(rows, o.dir / "montecarlo.png", a.horizon)
+        conv = [r for r in rows if r["converged"]]
+        written = ["summary.csv"]
+        if ok and not a.no_plot:
+            figure(rows, o.dir / "montecarlo.png", horizon)
+            written.append("montecarlo.png")
         final = o.commit(dict(meta, rows_written=len(rows), runs_failed=len(rows) - len(ok),
-                              wall_time_s=wall),
+                              converged=len(conv), wall_time_s=wall),
                          complete=True, requested={"runs": a.n}, completed={"runs": len(rows)})
     if not ok:
         first = rows[0]["status"] if rows else "no run finished"
         raise errors.RunError(f"every one of the {a.n} runs failed (run 0: {first}); their "
                               f"rows are in {final / 'summary.csv'}. Try a looser --rtol, a "
-                              "shorter --horizon or check the scenario's gains")
-    conv = [r for r in rows if r["converged"]]
+                              "shorter --t-final or check the scenario's gains")
     fails = [r for r in rows if not r["status"] == "ok"]
     ts = np.array([r["t_settle"] for r in conv])
     print(f"{a.n} runs in {wall:.2f} s ({a.n / wall:.1f} runs/s): {len(conv)} converged "
-          f"(every tracking error < {TOL:g} until {a.horizon:g} s), {a.n - len(conv)} not"
+          f"(every tracking error < {TOL:g} until {horizon:g} s), {a.n - len(conv)} not"
           + (f", {len(fails)} integrator failures" if fails else ""))
     if len(conv):
         print(f"settling time: median {np.median(ts):.3g} s, 95th percentile "
@@ -430,22 +455,23 @@ def main(argv=None):
     print(f"largest excursion of an estimate outside its bounds: {exc:.3g}")
     worst = sorted(rows, key=lambda r: (r["converged"], -(r["t_settle"] if r["converged"]
                                                           else r["final_max_error"])))
-    opts = f"-n {a.n} --seed {a.seed} --radius {a.radius:g} --horizon {a.horizon:g} " \
-           f"--dt {a.dt:g} --rtol {a.rtol:g}" + (" --vary-gains" if a.vary_gains else "") + \
-           (f" --scenario {a.scenario}" if a.scenario else "")
+    opts = _rerun_options(a)
     print("worst cases:")
     for r in worst[:a.worst]:
         what = (f"settles at {r['t_settle']:.3g} s" if r["converged"] else
                 f"final error {r['final_max_error']:.3g}, {r['status']}")
         rerun_dir = final / f"run{r['run']}"
         print(f"  run {r['run']}: x0 = ({r['x0']:.3g}, {r['y0']:.3g}) m, psi0 = "
-              f"{r['psi0']:.3g} rad, {what}; re-run: python -m odin.montecarlo {opts} "
+              f"{r['psi0']:.3g} rad, {what}; re-run: odin montecarlo {opts} "
               f"--rerun {r['run']} --out {rerun_dir}")
-    print(f"wrote {final / 'summary.csv'}, {final / 'montecarlo.png'}, "
-          f"{final / output.METADATA}")
+    print("wrote " + ", ".join(str(final / n) for n in written + [output.METADATA]))
     return 0
 
 
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.montecarlo", "montecarlo",
+                           __doc__.split("\n\n")[0], argv)
+
+
 if __name__ == "__main__":
-    from .errors import run
-    sys.exit(run(main, prog="python -m odin.montecarlo"))
+    sys.exit(main())   # main goes through the error boundary (odin.errors.run) itself
