@@ -1,6 +1,8 @@
 """Runtime plumbing: backends, the compile cache key, the parameters at a switch sample, and that
 every element of every parameter vector reaches the function it names (and nothing else)."""
 import dataclasses
+import hashlib
+import json
 import os
 import pathlib
 import shutil
@@ -82,14 +84,15 @@ def test_backend_is_what_was_asked(sigma, rng):
 # ---------------------------------------------------------------- compile cache key
 
 def _fake_compiler(tmp_path):
-    """A 'cc' that logs each call and writes an empty output file."""
+    """A 'cc' that logs each call and writes a stand-in library (ELF magic, no code): enough for
+    the cache, which only checks the magic, size and hash, and never loaded."""
     d = tmp_path / "bin"
     d.mkdir()
     cc = d / "cc"
     log = tmp_path / "cc.log"
     cc.write_text(f"#!{sys.executable}\nimport sys\nopen({str(log)!r}, 'a').write(' '.join("
                   "sys.argv[1:]) + '\\n')\nout = sys.argv[sys.argv.index('-o') + 1]\n"
-                  "open(out, 'w').close()\n")
+                  "open(out, 'wb').write(b'\\x7fELF' + bytes(60))\n")
     cc.chmod(0o755)
     return str(cc), log
 
@@ -103,6 +106,9 @@ def test_cache_key_follows_source_and_flags(monkeypatch, tmp_path):
     shutil.copy(loader.generated_dir() / "tanh" / src_name, src)
     monkeypatch.setenv("ODIN_GENERATED", str(gen))
     monkeypatch.setenv("ODIN_CACHE", str(tmp_path / "cache"))
+    # the copied manifest, whose source hash follows the edit below as `make derive` would
+    m = json.loads((gen / "manifest.json").read_text())
+    monkeypatch.setattr(loader, "manifest", lambda: m)
     cc, log = _fake_compiler(tmp_path)
 
     def calls():
@@ -112,6 +118,8 @@ def test_cache_key_follows_source_and_flags(monkeypatch, tmp_path):
     assert calls() == 1 and a.is_file()
     assert loader.compile_library("tanh", cc) == a and calls() == 1   # cached: not rebuilt
     src.write_bytes(src.read_bytes() + b"\n/* one changed byte of source */\n")
+    m["saturations"]["tanh"].setdefault("sources_sha256", {})[src_name] = \
+        hashlib.sha256(src.read_bytes()).hexdigest()
     b = loader.compile_library("tanh", cc)
     assert b != a and calls() == 2, "a changed C source must change the cache key"
     monkeypatch.setattr(loader, "CFLAGS", ("-O1",) + tuple(loader.CFLAGS[1:]))
