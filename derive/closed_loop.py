@@ -73,7 +73,7 @@ def specs(sigma_name):
     plant_rhs = model.plant_rhs(S, plant_x[:3, 0], plant_x[3:, 0], tau[0], tau[1], env)
     out.append(("plant", "Reduced model (7): x' = f(x, tau; p, tau_E).",
                 [("x", plant_x), ("tau", tau), ("p", p), ("env", env)],
-                [("x_dot", plant_rhs)], False))
+                [("x_dot", plant_rhs)], True))
     ref_rhs = model.reference_rhs(S, ref_x[:3, 0], ref_x[3:, 0], tr["tau_ud"], tr["tau_rd"])
     out.append(("reference", "Reference model (9)/(23).",
                 [("ref", ref_x), ("tauref", tauref), ("p", p)], [("ref_dot", ref_rhs)], False))
@@ -105,6 +105,22 @@ def specs(sigma_name):
                     "derivatives, disturbance estimates out.",
                     [("meas", meas), ("xi", xi), ("ref", ref_x), ("tauref", tauref), ("p", p)],
                     [("tau", ctrl_tau), ("xi_dot", xi_dot), ("tau_hat", tau_hat)], False))
+        # controller-side ODEs of the sampled-data controller (derive/sampled.py): observers
+        # with the measurement and the applied control held, reference model, prefilter
+        tau_held = sp.Matrix(sp.symbols("tau_u tau_r", real=True))
+        pre = sp.Matrix([tr["tau_ud"], tr["dtau_ud"], tr["ddtau_ud"]])
+        rc = sp.Matrix([S.refcmd[n] for n in REFCMD])
+        out.append((f"ctlrhs_{mode}",
+                    f"Controller-side ODEs ({label}) for one sample period: observer "
+                    "derivatives with the measurement and the applied control held, reference "
+                    "model (9), tau_ud prefilter.",
+                    [("meas", meas), ("tau", tau_held), ("xi", xi), ("ref", ref_x),
+                     ("pre", pre), ("cmd", rc), ("p", p)],
+                    [("xi_dot", _observer_rhs(S, sigma, mode, meas, xi, tau_held)),
+                     ("ref_dot", ref_rhs.xreplace({tr["tau_rd"]: S.refcmd["tau_rd"]})),
+                     ("pre_dot", model.ud_prefilter_rhs(tr["tau_ud"], tr["dtau_ud"],
+                                                        tr["ddtau_ud"], S.refcmd["tau_ud_cmd"],
+                                                        S.refcmd["omega_ud"]))], False))
         out.append((f"observer_centre_{mode}",
                     "Observer states xi that put every disturbance estimate at the centre of "
                     "its bounds (argument of sigma = 0); other observer states pass through.",
@@ -171,6 +187,19 @@ def specs(sigma_name):
                      [("x", x_cl), ("p", p_dae)],
                      [(n, e.xreplace(sub)) for n, e in diag_out], False))
     return out
+
+
+def _observer_rhs(S, sigma, mode, meas, xi, tau):
+    """xi' of (24) (state feedback) or (69) (output feedback) for a given applied control tau,
+    the same expressions as in the closed loop with tau* replaced by tau."""
+    if mode == "sf":
+        X2 = model.rotation_l(meas[2]) * sp.Matrix([meas[3], meas[4]])
+        return observers.state_feedback(S, sigma, X2, meas[5], meas[2], tau[0], tau[1], xi)[1]
+    X1 = sp.Matrix([meas[0], meas[1]])
+    X2h = sp.Matrix([xi[2], xi[3]])
+    _, X2h_dot, rh_dot, xiEl_dot, xir_dot, _ = observers.output_feedback(
+        S, sigma, X1, meas[2], X2h, xi[5], tau[0], tau[1], sp.Matrix([xi[0], xi[1]]), xi[4])
+    return sp.Matrix([xiEl_dot[0], xiEl_dot[1], X2h_dot[0], X2h_dot[1], xir_dot, rh_dot])
 
 
 def _xi0(S, sigma, mode, meas, xi, args):

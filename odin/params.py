@@ -204,6 +204,16 @@ class Solver:
 
 
 @dataclass(frozen=True)
+class Controller:
+    """Sampled-data controller (odin.sampled). sample_time Ts in s: the controller runs at
+    t_k = k Ts on the measurement at t_k and holds its controls until t_k + Ts; None (the
+    default) is the continuous controller. substeps: RK4 sub-steps of the controller's own
+    ODEs per period (derive/sampled.py)."""
+    sample_time: float = None
+    substeps: int = 1
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything a simulation needs. The defaults are the Section 6 experiment."""
     vehicle: Vehicle = field(default_factory=Vehicle)
@@ -215,6 +225,7 @@ class Scenario:
     initial: Initial = field(default_factory=Initial)
     solver: Solver = field(default_factory=Solver)
     environment: Environment = field(default_factory=Environment)
+    controller: Controller = field(default_factory=Controller)
 
     def __post_init__(self):
         # Section 6 quantities that scale with the vehicle are filled from it, once, here.
@@ -340,6 +351,7 @@ def validate(s: Scenario):
             raise ParameterError(f"solver.{name} must be positive and finite: got {val}")
     if so.dt > so.t_final:
         raise ParameterError(f"solver.dt = {so.dt} s exceeds solver.t_final = {so.t_final} s")
+    _check_controller(s.controller, so.t_final)
     L = s.true_loads()
     for comp in ("Eu", "Ev", "Er"):
         lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
@@ -349,6 +361,20 @@ def validate(s: Scenario):
                           f"({lo:.6g}, {hi:.6g}): the observers' guarantees do not apply",
                           LoadOutsideBoundsWarning, stacklevel=2)
     return s
+
+
+def _check_controller(c: Controller, t_final):
+    Ts, n = c.sample_time, c.substeps
+    if Ts is not None:
+        if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not math.isfinite(Ts) \
+                or Ts <= 0:
+            raise ParameterError(f"controller.sample_time must be a positive finite number of "
+                                 f"seconds: got {Ts!r}")
+        if Ts > t_final:
+            raise ParameterError(f"controller.sample_time = {Ts} s exceeds solver.t_final = "
+                                 f"{t_final} s")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ParameterError(f"controller.substeps must be a whole number >= 1: got {n!r}")
 
 
 def _check_steps(name, steps, first_at_zero):

@@ -28,7 +28,8 @@ _GROUPS = {f.name: f for f in dataclasses.fields(params.Scenario)}
 _GROUP_TYPES = {"vehicle": params.Vehicle, "bounds": params.Bounds, "loads": params.Loads,
                 "gains": params.Gains, "weights": params.Weights,
                 "reference": params.Reference, "initial": params.Initial,
-                "solver": params.Solver, "environment": params.Environment}
+                "solver": params.Solver, "environment": params.Environment,
+                "controller": params.Controller}
 # shapes of the non-scalar fields: fixed-length tuples or lists of (time, value) pairs
 _TUPLES = {("reference", "eta_d0"): 3, ("reference", "nu_d0"): 3, ("initial", "eta0"): 3,
            ("initial", "nu0"): 3, ("initial", "Xhat2_0"): 2}
@@ -55,6 +56,14 @@ def _convert(path, group, key, value, default):
         return tuple((float(a), float(b)) for a, b in value)
     if isinstance(default, bool):
         raise AssertionError("no boolean parameters")
+    if (group, key) == ("controller", "sample_time"):
+        if not _is_number(value):
+            raise ScenarioFileError(f"{where} must be a number of seconds, got {value!r}")
+        return float(value)
+    if (group, key) == ("controller", "substeps"):
+        if not (isinstance(value, int) and not isinstance(value, bool)):
+            raise ScenarioFileError(f"{where} must be an integer, got {value!r}")
+        return value
     if isinstance(default, int) and not isinstance(default, bool) and key == "max_num_steps":
         if not (isinstance(value, int) and not isinstance(value, bool)):
             raise ScenarioFileError(f"{where} must be an integer, got {value!r}")
@@ -112,6 +121,8 @@ def to_toml(s: params.Scenario, preset="paper") -> str:
     for group in _GROUP_TYPES:
         lines.append(f"\n[{group}]")
         for f in dataclasses.fields(getattr(s, group)):
+            if getattr(getattr(s, group), f.name) is None:   # TOML has no null: omitted = None
+                continue
             lines.append(f"{f.name} = {_toml_value(getattr(getattr(s, group), f.name))}")
     return "\n".join(lines) + "\n"
 

@@ -30,6 +30,7 @@ extern "C" {
 #endif
 
 /* Add prefix to internal symbols */
+#define casadi_copy CASADI_PREFIX(copy)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
@@ -41,14 +42,36 @@ extern "C" {
 #define casadi_f16 CASADI_PREFIX(f16)
 #define casadi_f17 CASADI_PREFIX(f17)
 #define casadi_f18 CASADI_PREFIX(f18)
+#define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
+#define casadi_f20 CASADI_PREFIX(f20)
+#define casadi_f21 CASADI_PREFIX(f21)
+#define casadi_f22 CASADI_PREFIX(f22)
+#define casadi_f23 CASADI_PREFIX(f23)
+#define casadi_f24 CASADI_PREFIX(f24)
+#define casadi_f25 CASADI_PREFIX(f25)
+#define casadi_f26 CASADI_PREFIX(f26)
+#define casadi_f27 CASADI_PREFIX(f27)
+#define casadi_f28 CASADI_PREFIX(f28)
+#define casadi_f29 CASADI_PREFIX(f29)
 #define casadi_f3 CASADI_PREFIX(f3)
+#define casadi_f30 CASADI_PREFIX(f30)
+#define casadi_f31 CASADI_PREFIX(f31)
+#define casadi_f32 CASADI_PREFIX(f32)
+#define casadi_f33 CASADI_PREFIX(f33)
+#define casadi_f34 CASADI_PREFIX(f34)
+#define casadi_f35 CASADI_PREFIX(f35)
+#define casadi_f36 CASADI_PREFIX(f36)
+#define casadi_f37 CASADI_PREFIX(f37)
+#define casadi_f38 CASADI_PREFIX(f38)
+#define casadi_f39 CASADI_PREFIX(f39)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
 #define casadi_f8 CASADI_PREFIX(f8)
 #define casadi_f9 CASADI_PREFIX(f9)
+#define casadi_fill CASADI_PREFIX(fill)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s10 CASADI_PREFIX(s10)
@@ -70,7 +93,12 @@ extern "C" {
 #define casadi_s25 CASADI_PREFIX(s25)
 #define casadi_s26 CASADI_PREFIX(s26)
 #define casadi_s27 CASADI_PREFIX(s27)
+#define casadi_s28 CASADI_PREFIX(s28)
+#define casadi_s29 CASADI_PREFIX(s29)
 #define casadi_s3 CASADI_PREFIX(s3)
+#define casadi_s30 CASADI_PREFIX(s30)
+#define casadi_s31 CASADI_PREFIX(s31)
+#define casadi_s32 CASADI_PREFIX(s32)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
@@ -78,6 +106,7 @@ extern "C" {
 #define casadi_s8 CASADI_PREFIX(s8)
 #define casadi_s9 CASADI_PREFIX(s9)
 #define casadi_sq CASADI_PREFIX(sq)
+#define casadi_zeros CASADI_PREFIX(zeros)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -96,6 +125,30 @@ extern "C" {
 
 casadi_real casadi_sq(casadi_real x) { return x*x;}
 
+void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+  casadi_int i;
+  if (y) {
+    if (x) {
+      for (i=0; i<n; ++i) *y++ = *x++;
+    } else {
+      for (i=0; i<n; ++i) *y++ = 0.;
+    }
+  }
+}
+
+#define casadi_to_int(x) ((casadi_int) x)
+
+#ifndef casadi_nan
+  #define casadi_nan NAN
+#endif
+
+void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = alpha;
+  }
+}
+
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void odin_algebraic_casadi_version(int* major, int* minor, int* patch) {
   *major = 3;
@@ -109,14 +162,31 @@ static const casadi_int casadi_s0[3] = {6, 1, 1};
 static const casadi_int casadi_s1[3] = {2, 1, 1};
 static const casadi_int casadi_s2[3] = {32, 1, 1};
 static const casadi_int casadi_s3[3] = {3, 1, 1};
-static const casadi_int casadi_s4[3] = {4, 1, 1};
-static const casadi_int casadi_s5[3] = {8, 1, 1};
-static const casadi_int casadi_s6[3] = {1, 1, 1};
-static const casadi_int casadi_s7[3] = {18, 1, 1};
-static const casadi_int casadi_s8[3] = {0, 1, 1};
-static const casadi_int casadi_s9[3] = {38, 1, 1};
-static const casadi_int casadi_s10[4] = {18, 1, 0, 0};
-static const casadi_int casadi_s11[128] = 
+static const casadi_int casadi_s4[4] = {6, 1, 0, 0};
+static const casadi_int casadi_s5[25] = 
+  {6, 6, 0, 0, 0, 4, 8, 12,
+  16, 0, 1, 3, 4, 0, 1, 3,
+  4, 0, 1, 3, 4, 2, 3, 4,
+  5};
+static const casadi_int casadi_s6[7] = {6, 2, 0, 1, 2, 3, 5};
+static const casadi_int casadi_s7[44] = 
+  {6, 32, 0, 2, 4, 5, 6, 8,
+  9, 9, 9, 9, 9, 9, 9, 9,
+  9, 9, 9, 9, 9, 9, 9, 9,
+  9, 9, 9, 9, 9, 9, 9, 9,
+  9, 9, 9, 3, 4, 3, 4, 5,
+  5, 3, 4, 5};
+static const casadi_int casadi_s8[11] = 
+  {6, 3, 0, 2, 4, 5, 3, 4,
+  3, 4, 5};
+static const casadi_int casadi_s9[3] = {4, 1, 1};
+static const casadi_int casadi_s10[3] = {8, 1, 1};
+static const casadi_int casadi_s11[3] = {1, 1, 1};
+static const casadi_int casadi_s12[3] = {18, 1, 1};
+static const casadi_int casadi_s13[3] = {0, 1, 1};
+static const casadi_int casadi_s14[3] = {38, 1, 1};
+static const casadi_int casadi_s15[4] = {18, 1, 0, 0};
+static const casadi_int casadi_s16[128] = 
   {18, 18, 0, 5, 10, 18, 26, 34,
   39, 44, 49, 56, 65, 74, 80, 87,
   91, 95, 100, 105, 107, 3, 5, 15,
@@ -133,8 +203,8 @@ static const casadi_int casadi_s11[128] =
   14, 15, 16, 17, 5, 12, 14, 17,
   5, 13, 14, 17, 3, 5, 15, 16,
   17, 3, 5, 15, 16, 17, 5, 17};
-static const casadi_int casadi_s12[3] = {18, 0, 1};
-static const casadi_int casadi_s13[144] = 
+static const casadi_int casadi_s17[3] = {18, 0, 1};
+static const casadi_int casadi_s18[144] = 
   {18, 38, 0, 8, 16, 19, 22, 28,
   31, 36, 41, 46, 51, 53, 55, 55,
   57, 62, 67, 72, 77, 79, 81, 86,
@@ -153,11 +223,11 @@ static const casadi_int casadi_s13[144] =
   5, 17, 3, 5, 15, 16, 17, 3,
   5, 15, 16, 17, 5, 17, 3, 4,
   3, 4, 5, 14, 14, 5, 11, 17};
-static const casadi_int casadi_s14[3] = {0, 18, 1};
-static const casadi_int casadi_s15[3] = {0, 0, 1};
-static const casadi_int casadi_s16[3] = {0, 38, 1};
-static const casadi_int casadi_s17[3] = {43, 1, 1};
-static const casadi_int casadi_s18[158] = 
+static const casadi_int casadi_s19[3] = {0, 18, 1};
+static const casadi_int casadi_s20[3] = {0, 0, 1};
+static const casadi_int casadi_s21[3] = {0, 38, 1};
+static const casadi_int casadi_s22[3] = {43, 1, 1};
+static const casadi_int casadi_s23[158] = 
   {18, 43, 0, 8, 16, 19, 22, 28,
   31, 36, 41, 46, 51, 53, 55, 55,
   57, 62, 67, 72, 77, 79, 81, 86,
@@ -178,11 +248,11 @@ static const casadi_int casadi_s18[158] =
   17, 5, 17, 3, 4, 3, 4, 3,
   4, 3, 4, 5, 3, 4, 3, 4,
   5, 14, 14, 5, 11, 17};
-static const casadi_int casadi_s19[3] = {0, 43, 1};
-static const casadi_int casadi_s20[3] = {7, 1, 1};
-static const casadi_int casadi_s21[3] = {21, 1, 1};
-static const casadi_int casadi_s22[4] = {21, 1, 0, 0};
-static const casadi_int casadi_s23[177] = 
+static const casadi_int casadi_s24[3] = {0, 43, 1};
+static const casadi_int casadi_s25[3] = {7, 1, 1};
+static const casadi_int casadi_s26[3] = {21, 1, 1};
+static const casadi_int casadi_s27[4] = {21, 1, 0, 0};
+static const casadi_int casadi_s28[177] = 
   {21, 21, 0, 8, 16, 27, 31, 35,
   39, 47, 55, 65, 77, 89, 96, 106,
   111, 116, 124, 132, 140, 148, 150, 153,
@@ -206,8 +276,8 @@ static const casadi_int casadi_s23[177] =
   17, 18, 19, 20, 3, 5, 15, 16,
   17, 18, 19, 20, 5, 19, 5, 19,
   20};
-static const casadi_int casadi_s24[3] = {21, 0, 1};
-static const casadi_int casadi_s25[207] = 
+static const casadi_int casadi_s29[3] = {21, 0, 1};
+static const casadi_int casadi_s30[207] = 
   {21, 38, 0, 11, 22, 26, 30, 38,
   42, 50, 58, 66, 74, 76, 78, 78,
   81, 89, 97, 105, 113, 116, 119, 119,
@@ -234,8 +304,8 @@ static const casadi_int casadi_s25[207] =
   3, 5, 15, 16, 17, 18, 19, 20,
   5, 19, 5, 19, 3, 4, 3, 4,
   5, 14, 14, 5, 11, 19, 20};
-static const casadi_int casadi_s26[3] = {0, 21, 1};
-static const casadi_int casadi_s27[221] = 
+static const casadi_int casadi_s31[3] = {0, 21, 1};
+static const casadi_int casadi_s32[221] = 
   {21, 43, 0, 11, 22, 26, 30, 38,
   42, 50, 58, 66, 74, 76, 78, 78,
   81, 89, 97, 105, 113, 116, 119, 119,
@@ -264,6 +334,9 @@ static const casadi_int casadi_s27[221] =
   19, 3, 4, 3, 4, 3, 4, 3,
   4, 5, 3, 4, 3, 4, 5, 14,
   14, 5, 11, 19, 20};
+
+static const casadi_real casadi_zeros[4500] = 
+  {0.};
 
 /* plant:(x[6],tau[2],p[32],env[3])->(x_dot[6]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -401,8 +474,227 @@ CASADI_SYMBOL_EXPORT int plant_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
   return 0;
 }
 
-/* reference:(ref[6],tauref[4],p[32])->(ref_dot[6]) */
+/* jac_plant:(x[6],tau[2],p[32],env[3],out_x_dot[6x1,0nz])->(jac_x_dot_x[6x6,16nz],jac_x_dot_tau[6x2,2nz],jac_x_dot_p[6x32,9nz],jac_x_dot_env[6x3,5nz]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=cos(a00);
+  a02=arg[0]? arg[0][4] : 0;
+  a03=(a01*a02);
+  a04=sin(a00);
+  a05=arg[0]? arg[0][3] : 0;
+  a06=(a04*a05);
+  a03=(a03+a06);
+  a03=(-a03);
+  if (res[0]!=0) res[0][0]=a03;
+  a03=(a01*a05);
+  a06=(a04*a02);
+  a03=(a03-a06);
+  if (res[0]!=0) res[0][1]=a03;
+  a03=arg[3]? arg[3][1] : 0;
+  a06=arg[2]? arg[2][1] : 0;
+  a07=arg[2]? arg[2][0] : 0;
+  a06=(a06+a07);
+  a07=(a03/a06);
+  a07=(a01*a07);
+  a08=arg[3]? arg[3][0] : 0;
+  a09=(a08/a06);
+  a09=(a04*a09);
+  a07=(a07-a09);
+  if (res[0]!=0) res[0][2]=a07;
+  a07=(a08/a06);
+  a01=(a01*a07);
+  a07=(a03/a06);
+  a04=(a04*a07);
+  a01=(a01+a04);
+  a01=(-a01);
+  if (res[0]!=0) res[0][3]=a01;
+  a01=cos(a00);
+  if (res[0]!=0) res[0][4]=a01;
+  a00=sin(a00);
+  if (res[0]!=0) res[0][5]=a00;
+  a04=arg[2]? arg[2][4] : 0;
+  a07=(a04/a06);
+  a07=(-a07);
+  if (res[0]!=0) res[0][6]=a07;
+  a07=arg[0]? arg[0][5] : 0;
+  a09=(-a07);
+  if (res[0]!=0) res[0][7]=a09;
+  a09=(-a00);
+  if (res[0]!=0) res[0][8]=a09;
+  if (res[0]!=0) res[0][9]=a01;
+  if (res[0]!=0) res[0][10]=a07;
+  a09=(a04/a06);
+  a09=(-a09);
+  if (res[0]!=0) res[0][11]=a09;
+  a09=1.;
+  if (res[0]!=0) res[0][12]=a09;
+  if (res[0]!=0) res[0][13]=a02;
+  a09=(-a05);
+  if (res[0]!=0) res[0][14]=a09;
+  a09=arg[2]? arg[2][5] : 0;
+  a10=arg[2]? arg[2][3] : 0;
+  a11=arg[2]? arg[2][2] : 0;
+  a10=(a10+a11);
+  a11=(a09/a10);
+  a11=(-a11);
+  if (res[0]!=0) res[0][15]=a11;
+  a11=(1./a06);
+  if (res[1]!=0) res[1][0]=a11;
+  a11=(1./a10);
+  if (res[1]!=0) res[1][1]=a11;
+  a12=(a02/a06);
+  a12=(a07*a12);
+  a13=arg[1]? arg[1][0] : 0;
+  a14=(a01*a08);
+  a13=(a13+a14);
+  a14=(a00*a03);
+  a13=(a13+a14);
+  a14=(a06*a07);
+  a15=(a14*a02);
+  a13=(a13+a15);
+  a15=(a05*a04);
+  a13=(a13-a15);
+  a13=(a13/a06);
+  a13=(a13/a06);
+  a12=(a12-a13);
+  if (res[2]!=0) res[2][0]=a12;
+  a03=(a01*a03);
+  a08=(a00*a08);
+  a03=(a03-a08);
+  a14=(a14*a05);
+  a03=(a03-a14);
+  a04=(a02*a04);
+  a03=(a03-a04);
+  a03=(a03/a06);
+  a03=(a03/a06);
+  a04=(a05/a06);
+  a04=(a07*a04);
+  a03=(a03+a04);
+  a03=(-a03);
+  if (res[2]!=0) res[2][1]=a03;
+  if (res[2]!=0) res[2][2]=a12;
+  if (res[2]!=0) res[2][3]=a03;
+  a03=arg[3]? arg[3][2] : 0;
+  a12=arg[1]? arg[1][1] : 0;
+  a03=(a03+a12);
+  a09=(a07*a09);
+  a03=(a03-a09);
+  a03=(a03/a10);
+  a03=(a03/a10);
+  a03=(-a03);
+  if (res[2]!=0) res[2][4]=a03;
+  if (res[2]!=0) res[2][5]=a03;
+  a05=(a05/a06);
+  a05=(-a05);
+  if (res[2]!=0) res[2][6]=a05;
+  a02=(a02/a06);
+  a02=(-a02);
+  if (res[2]!=0) res[2][7]=a02;
+  a07=(a07/a10);
+  a07=(-a07);
+  if (res[2]!=0) res[2][8]=a07;
+  a07=(a01/a06);
+  if (res[3]!=0) res[3][0]=a07;
+  a07=(a00/a06);
+  a07=(-a07);
+  if (res[3]!=0) res[3][1]=a07;
+  a00=(a00/a06);
+  if (res[3]!=0) res[3][2]=a00;
+  a01=(a01/a06);
+  if (res[3]!=0) res[3][3]=a01;
+  if (res[3]!=0) res[3][4]=a11;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_plant(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f1(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int jac_plant_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void jac_plant_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_plant_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_plant_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_plant_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_plant_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real jac_plant_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_plant_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "tau";
+    case 2: return "p";
+    case 3: return "env";
+    case 4: return "out_x_dot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_plant_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "jac_x_dot_x";
+    case 1: return "jac_x_dot_tau";
+    case 2: return "jac_x_dot_p";
+    case 3: return "jac_x_dot_env";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_plant_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
+    case 3: return casadi_s3;
+    case 4: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_plant_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
+    case 2: return casadi_s7;
+    case 3: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int jac_plant_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_plant_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* reference:(ref[6],tauref[4],p[32])->(ref_dot[6]) */
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
   a0=arg[0]? arg[0][2] : 0;
   a1=cos(a0);
@@ -450,7 +742,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f1(arg, res, iw, w, mem);
+  return casadi_f2(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int reference_checkout(void) {
@@ -495,7 +787,7 @@ CASADI_SYMBOL_EXPORT const char* reference_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* reference_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s4;
+    case 1: return casadi_s9;
     case 2: return casadi_s2;
     default: return 0;
   }
@@ -525,7 +817,7 @@ CASADI_SYMBOL_EXPORT int reference_work_bytes(casadi_int *sz_arg, casadi_int* sz
 }
 
 /* plant_full:(x[6],tau[2],p[32],env[8])->(x_dot[6]) */
-static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16;
   a00=arg[0]? arg[0][2] : 0;
@@ -611,7 +903,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int plant_full(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int plant_full_checkout(void) {
@@ -659,7 +951,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* plant_full_sparsity_in(casadi_int i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
-    case 3: return casadi_s5;
+    case 3: return casadi_s10;
     default: return 0;
   }
 }
@@ -688,7 +980,7 @@ CASADI_SYMBOL_EXPORT int plant_full_work_bytes(casadi_int *sz_arg, casadi_int* s
 }
 
 /* controller_sf:(meas[6],xi[3],ref[6],tauref[4],p[32])->(tau[2],xi_dot[3],tau_hat[3]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -986,7 +1278,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int controller_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int controller_sf_checkout(void) {
@@ -1037,7 +1329,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* controller_sf_sparsity_in(casadi_int i) {
     case 0: return casadi_s0;
     case 1: return casadi_s3;
     case 2: return casadi_s0;
-    case 3: return casadi_s4;
+    case 3: return casadi_s9;
     case 4: return casadi_s2;
     default: return 0;
   }
@@ -1068,8 +1360,253 @@ CASADI_SYMBOL_EXPORT int controller_sf_work_bytes(casadi_int *sz_arg, casadi_int
   return 0;
 }
 
+/* ctlrhs_sf:(meas[6],tau[2],xi[3],ref[6],pre[3],cmd[3],p[32])->(xi_dot[3],ref_dot[6],pre_dot[3]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15;
+  a00=arg[6]? arg[6][20] : 0;
+  a01=arg[0]? arg[0][2] : 0;
+  a02=cos(a01);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=(a02*a03);
+  a05=arg[0]? arg[0][3] : 0;
+  a06=(a02*a05);
+  a01=sin(a01);
+  a07=arg[0]? arg[0][4] : 0;
+  a08=(a01*a07);
+  a06=(a06-a08);
+  a08=arg[6]? arg[6][4] : 0;
+  a09=(a06*a08);
+  a04=(a04-a09);
+  a04=(a00*a04);
+  a09=5.0000000000000000e-01;
+  a10=arg[6]? arg[6][7] : 0;
+  a10=(a09*a10);
+  a11=arg[6]? arg[6][6] : 0;
+  a11=(a09*a11);
+  a12=(a10+a11);
+  a13=arg[2]? arg[2][0] : 0;
+  a14=arg[6]? arg[6][1] : 0;
+  a15=arg[6]? arg[6][0] : 0;
+  a14=(a14+a15);
+  a06=(a06*a14);
+  a06=(a06*a00);
+  a13=(a13+a06);
+  a06=1.;
+  a15=casadi_sq(a13);
+  a15=(a06+a15);
+  a15=sqrt(a15);
+  a13=(a13/a15);
+  a10=(a10-a11);
+  a13=(a13*a10);
+  a12=(a12+a13);
+  a00=(a00*a12);
+  a04=(a04+a00);
+  a04=(-a04);
+  if (res[0]!=0) res[0][0]=a04;
+  a04=arg[6]? arg[6][21] : 0;
+  a03=(a01*a03);
+  a02=(a02*a07);
+  a01=(a01*a05);
+  a02=(a02+a01);
+  a01=(a02*a08);
+  a03=(a03-a01);
+  a03=(a04*a03);
+  a01=arg[6]? arg[6][9] : 0;
+  a01=(a09*a01);
+  a05=arg[6]? arg[6][8] : 0;
+  a05=(a09*a05);
+  a07=(a01+a05);
+  a00=arg[2]? arg[2][1] : 0;
+  a02=(a14*a02);
+  a02=(a02*a04);
+  a00=(a00+a02);
+  a02=casadi_sq(a00);
+  a02=(a06+a02);
+  a02=sqrt(a02);
+  a00=(a00/a02);
+  a01=(a01-a05);
+  a00=(a00*a01);
+  a07=(a07+a00);
+  a04=(a04*a07);
+  a03=(a03+a04);
+  a03=(-a03);
+  if (res[0]!=0) res[0][1]=a03;
+  a03=arg[6]? arg[6][22] : 0;
+  a04=arg[1]? arg[1][1] : 0;
+  a07=arg[0]? arg[0][5] : 0;
+  a00=arg[6]? arg[6][5] : 0;
+  a01=(a07*a00);
+  a04=(a04-a01);
+  a04=(a03*a04);
+  a01=arg[6]? arg[6][11] : 0;
+  a01=(a09*a01);
+  a05=arg[6]? arg[6][10] : 0;
+  a09=(a09*a05);
+  a05=(a01+a09);
+  a02=arg[2]? arg[2][2] : 0;
+  a12=arg[6]? arg[6][3] : 0;
+  a13=arg[6]? arg[6][2] : 0;
+  a12=(a12+a13);
+  a07=(a12*a07);
+  a07=(a07*a03);
+  a02=(a02+a07);
+  a07=casadi_sq(a02);
+  a06=(a06+a07);
+  a06=sqrt(a06);
+  a02=(a02/a06);
+  a01=(a01-a09);
+  a02=(a02*a01);
+  a05=(a05+a02);
+  a03=(a03*a05);
+  a04=(a04+a03);
+  a04=(-a04);
+  if (res[0]!=0) res[0][2]=a04;
+  a04=arg[3]? arg[3][2] : 0;
+  a03=cos(a04);
+  a05=arg[3]? arg[3][3] : 0;
+  a02=(a03*a05);
+  a04=sin(a04);
+  a01=arg[3]? arg[3][4] : 0;
+  a09=(a04*a01);
+  a02=(a02-a09);
+  if (res[1]!=0) res[1][0]=a02;
+  a03=(a03*a01);
+  a04=(a04*a05);
+  a03=(a03+a04);
+  if (res[1]!=0) res[1][1]=a03;
+  a03=arg[3]? arg[3][5] : 0;
+  if (res[1]!=0) res[1][2]=a03;
+  a04=arg[4]? arg[4][0] : 0;
+  a02=(a14*a03);
+  a09=(a02*a01);
+  a09=(a04+a09);
+  a06=(a05*a08);
+  a09=(a09-a06);
+  a09=(a09/a14);
+  if (res[1]!=0) res[1][3]=a09;
+  a02=(a02*a05);
+  a01=(a01*a08);
+  a02=(a02+a01);
+  a02=(a02/a14);
+  a02=(-a02);
+  if (res[1]!=0) res[1][4]=a02;
+  a02=arg[5]? arg[5][2] : 0;
+  a03=(a03*a00);
+  a02=(a02-a03);
+  a02=(a02/a12);
+  if (res[1]!=0) res[1][5]=a02;
+  a02=arg[4]? arg[4][1] : 0;
+  if (res[2]!=0) res[2][0]=a02;
+  a12=arg[4]? arg[4][2] : 0;
+  if (res[2]!=0) res[2][1]=a12;
+  a03=arg[5]? arg[5][1] : 0;
+  a00=casadi_sq(a03);
+  a00=(a03*a00);
+  a14=arg[5]? arg[5][0] : 0;
+  a14=(a14-a04);
+  a00=(a00*a14);
+  a14=-3.;
+  a12=(a14*a12);
+  a12=(a12*a03);
+  a00=(a00+a12);
+  a14=(a14*a02);
+  a03=casadi_sq(a03);
+  a14=(a14*a03);
+  a00=(a00+a14);
+  if (res[2]!=0) res[2][2]=a00;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ctlrhs_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f5(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int ctlrhs_sf_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void ctlrhs_sf_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void ctlrhs_sf_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void ctlrhs_sf_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int ctlrhs_sf_n_in(void) { return 7;}
+
+CASADI_SYMBOL_EXPORT casadi_int ctlrhs_sf_n_out(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_real ctlrhs_sf_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ctlrhs_sf_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "meas";
+    case 1: return "tau";
+    case 2: return "xi";
+    case 3: return "ref";
+    case 4: return "pre";
+    case 5: return "cmd";
+    case 6: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ctlrhs_sf_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "xi_dot";
+    case 1: return "ref_dot";
+    case 2: return "pre_dot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ctlrhs_sf_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s3;
+    case 3: return casadi_s0;
+    case 4: return casadi_s3;
+    case 5: return casadi_s3;
+    case 6: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ctlrhs_sf_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s0;
+    case 2: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int ctlrhs_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ctlrhs_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* observer_centre_sf:(meas[6],xi[3],p[32])->(xi0[3]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[0]? arg[0][2] : 0;
   a1=sin(a0);
@@ -1122,7 +1659,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_sf_checkout(void) {
@@ -1197,7 +1734,7 @@ CASADI_SYMBOL_EXPORT int observer_centre_sf_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* ode_sf:(t,x[18],z[0],p[38],u[0])->(ode[18],alg[0],quad[0],zero[0]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -1557,7 +2094,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int ode_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int ode_sf_checkout(void) {
@@ -1606,21 +2143,21 @@ CASADI_SYMBOL_EXPORT const char* ode_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s7;
-    case 2: return casadi_s8;
-    case 3: return casadi_s9;
-    case 4: return casadi_s8;
+    case 0: return casadi_s11;
+    case 1: return casadi_s12;
+    case 2: return casadi_s13;
+    case 3: return casadi_s14;
+    case 4: return casadi_s13;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
-    case 1: return casadi_s8;
-    case 2: return casadi_s8;
-    case 3: return casadi_s8;
+    case 0: return casadi_s12;
+    case 1: return casadi_s13;
+    case 2: return casadi_s13;
+    case 3: return casadi_s13;
     default: return 0;
   }
 }
@@ -1642,7 +2179,7 @@ CASADI_SYMBOL_EXPORT int ode_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 }
 
 /* jac_ode_sf:(t,x[18],z[0],p[38],u[0],out_ode[18x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[18x1,0nz],jac_ode_x[18x18,107nz],jac_ode_z[18x0],jac_ode_p[18x38,103nz],jac_ode_u[18x0],jac_alg_t[0],jac_alg_x[0x18],jac_alg_z[],jac_alg_p[0x38],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x18],jac_quad_z[],jac_quad_p[0x38],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x18],jac_zero_z[],jac_zero_p[0x38],jac_zero_u[]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -3307,7 +3844,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_sf_checkout(void) {
@@ -3376,41 +3913,41 @@ CASADI_SYMBOL_EXPORT const char* jac_ode_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s7;
-    case 2: return casadi_s8;
-    case 3: return casadi_s9;
-    case 4: return casadi_s8;
-    case 5: return casadi_s10;
-    case 6: return casadi_s8;
-    case 7: return casadi_s8;
-    case 8: return casadi_s8;
+    case 0: return casadi_s11;
+    case 1: return casadi_s12;
+    case 2: return casadi_s13;
+    case 3: return casadi_s14;
+    case 4: return casadi_s13;
+    case 5: return casadi_s15;
+    case 6: return casadi_s13;
+    case 7: return casadi_s13;
+    case 8: return casadi_s13;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s10;
-    case 1: return casadi_s11;
-    case 2: return casadi_s12;
-    case 3: return casadi_s13;
-    case 4: return casadi_s12;
-    case 5: return casadi_s8;
-    case 6: return casadi_s14;
-    case 7: return casadi_s15;
-    case 8: return casadi_s16;
-    case 9: return casadi_s15;
-    case 10: return casadi_s8;
-    case 11: return casadi_s14;
-    case 12: return casadi_s15;
-    case 13: return casadi_s16;
-    case 14: return casadi_s15;
-    case 15: return casadi_s8;
-    case 16: return casadi_s14;
-    case 17: return casadi_s15;
-    case 18: return casadi_s16;
-    case 19: return casadi_s15;
+    case 0: return casadi_s15;
+    case 1: return casadi_s16;
+    case 2: return casadi_s17;
+    case 3: return casadi_s18;
+    case 4: return casadi_s17;
+    case 5: return casadi_s13;
+    case 6: return casadi_s19;
+    case 7: return casadi_s20;
+    case 8: return casadi_s21;
+    case 9: return casadi_s20;
+    case 10: return casadi_s13;
+    case 11: return casadi_s19;
+    case 12: return casadi_s20;
+    case 13: return casadi_s21;
+    case 14: return casadi_s20;
+    case 15: return casadi_s13;
+    case 16: return casadi_s19;
+    case 17: return casadi_s20;
+    case 18: return casadi_s21;
+    case 19: return casadi_s20;
     default: return 0;
   }
 }
@@ -3432,7 +3969,7 @@ CASADI_SYMBOL_EXPORT int jac_ode_sf_work_bytes(casadi_int *sz_arg, casadi_int* s
 }
 
 /* ode_full_sf:(t,x[18],z[0],p[43],u[0])->(ode[18],alg[0],quad[0],zero[0]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -3805,7 +4342,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int ode_full_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int ode_full_sf_checkout(void) {
@@ -3854,21 +4391,21 @@ CASADI_SYMBOL_EXPORT const char* ode_full_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_full_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s7;
-    case 2: return casadi_s8;
-    case 3: return casadi_s17;
-    case 4: return casadi_s8;
+    case 0: return casadi_s11;
+    case 1: return casadi_s12;
+    case 2: return casadi_s13;
+    case 3: return casadi_s22;
+    case 4: return casadi_s13;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_full_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
-    case 1: return casadi_s8;
-    case 2: return casadi_s8;
-    case 3: return casadi_s8;
+    case 0: return casadi_s12;
+    case 1: return casadi_s13;
+    case 2: return casadi_s13;
+    case 3: return casadi_s13;
     default: return 0;
   }
 }
@@ -3890,7 +4427,7 @@ CASADI_SYMBOL_EXPORT int ode_full_sf_work_bytes(casadi_int *sz_arg, casadi_int* 
 }
 
 /* jac_ode_full_sf:(t,x[18],z[0],p[43],u[0],out_ode[18x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[18x1,0nz],jac_ode_x[18x18,107nz],jac_ode_z[18x0],jac_ode_p[18x43,112nz],jac_ode_u[18x0],jac_alg_t[0],jac_alg_x[0x18],jac_alg_z[],jac_alg_p[0x43],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x18],jac_quad_z[],jac_quad_p[0x43],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x18],jac_zero_z[],jac_zero_p[0x43],jac_zero_u[]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -5624,7 +6161,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_full_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_full_sf_checkout(void) {
@@ -5693,41 +6230,41 @@ CASADI_SYMBOL_EXPORT const char* jac_ode_full_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s7;
-    case 2: return casadi_s8;
-    case 3: return casadi_s17;
-    case 4: return casadi_s8;
-    case 5: return casadi_s10;
-    case 6: return casadi_s8;
-    case 7: return casadi_s8;
-    case 8: return casadi_s8;
+    case 0: return casadi_s11;
+    case 1: return casadi_s12;
+    case 2: return casadi_s13;
+    case 3: return casadi_s22;
+    case 4: return casadi_s13;
+    case 5: return casadi_s15;
+    case 6: return casadi_s13;
+    case 7: return casadi_s13;
+    case 8: return casadi_s13;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s10;
-    case 1: return casadi_s11;
-    case 2: return casadi_s12;
-    case 3: return casadi_s18;
-    case 4: return casadi_s12;
-    case 5: return casadi_s8;
-    case 6: return casadi_s14;
-    case 7: return casadi_s15;
-    case 8: return casadi_s19;
-    case 9: return casadi_s15;
-    case 10: return casadi_s8;
-    case 11: return casadi_s14;
-    case 12: return casadi_s15;
-    case 13: return casadi_s19;
-    case 14: return casadi_s15;
-    case 15: return casadi_s8;
-    case 16: return casadi_s14;
-    case 17: return casadi_s15;
-    case 18: return casadi_s19;
-    case 19: return casadi_s15;
+    case 0: return casadi_s15;
+    case 1: return casadi_s16;
+    case 2: return casadi_s17;
+    case 3: return casadi_s23;
+    case 4: return casadi_s17;
+    case 5: return casadi_s13;
+    case 6: return casadi_s19;
+    case 7: return casadi_s20;
+    case 8: return casadi_s24;
+    case 9: return casadi_s20;
+    case 10: return casadi_s13;
+    case 11: return casadi_s19;
+    case 12: return casadi_s20;
+    case 13: return casadi_s24;
+    case 14: return casadi_s20;
+    case 15: return casadi_s13;
+    case 16: return casadi_s19;
+    case 17: return casadi_s20;
+    case 18: return casadi_s24;
+    case 19: return casadi_s20;
     default: return 0;
   }
 }
@@ -5749,7 +6286,7 @@ CASADI_SYMBOL_EXPORT int jac_ode_full_sf_work_bytes(casadi_int *sz_arg, casadi_i
 }
 
 /* cost_sf:(x[18],p[38])->(cost[7]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -7081,7 +7618,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int cost_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cost_sf_checkout(void) {
@@ -7124,15 +7661,15 @@ CASADI_SYMBOL_EXPORT const char* cost_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
-    case 1: return casadi_s9;
+    case 0: return casadi_s12;
+    case 1: return casadi_s14;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_sf_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s20;
+    case 0: return casadi_s25;
     default: return 0;
   }
 }
@@ -7154,7 +7691,7 @@ CASADI_SYMBOL_EXPORT int cost_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 /* diagnostics_sf:(x[18],p[38])->(errors[6],alphas[4],V[4],tau[2],tau_hat[3],tau_tilde[3],state_tilde[3],sigma_args[3]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -7472,7 +8009,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_sf_checkout(void) {
@@ -7522,8 +8059,8 @@ CASADI_SYMBOL_EXPORT const char* diagnostics_sf_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* diagnostics_sf_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
-    case 1: return casadi_s9;
+    case 0: return casadi_s12;
+    case 1: return casadi_s14;
     default: return 0;
   }
 }
@@ -7531,8 +8068,8 @@ CASADI_SYMBOL_EXPORT const casadi_int* diagnostics_sf_sparsity_in(casadi_int i) 
 CASADI_SYMBOL_EXPORT const casadi_int* diagnostics_sf_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s4;
-    case 2: return casadi_s4;
+    case 1: return casadi_s9;
+    case 2: return casadi_s9;
     case 3: return casadi_s1;
     case 4: return casadi_s3;
     case 5: return casadi_s3;
@@ -7559,7 +8096,7 @@ CASADI_SYMBOL_EXPORT int diagnostics_sf_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* controller_of:(meas[3],xi[6],ref[6],tauref[4],p[32])->(tau[2],xi_dot[6],tau_hat[3]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -7877,7 +8414,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int controller_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int controller_of_checkout(void) {
@@ -7928,7 +8465,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* controller_of_sparsity_in(casadi_int i) {
     case 0: return casadi_s3;
     case 1: return casadi_s0;
     case 2: return casadi_s0;
-    case 3: return casadi_s4;
+    case 3: return casadi_s9;
     case 4: return casadi_s2;
     default: return 0;
   }
@@ -7959,8 +8496,276 @@ CASADI_SYMBOL_EXPORT int controller_of_work_bytes(casadi_int *sz_arg, casadi_int
   return 0;
 }
 
+/* ctlrhs_of:(meas[3],tau[2],xi[6],ref[6],pre[3],cmd[3],p[32])->(xi_dot[6],ref_dot[6],pre_dot[3]) */
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16;
+  a00=5.0000000000000000e-01;
+  a01=arg[6]? arg[6][7] : 0;
+  a01=(a00*a01);
+  a02=arg[6]? arg[6][6] : 0;
+  a02=(a00*a02);
+  a03=(a01+a02);
+  a04=arg[2]? arg[2][0] : 0;
+  a05=arg[0]? arg[0][0] : 0;
+  a06=arg[6]? arg[6][23] : 0;
+  a05=(a05*a06);
+  a04=(a04+a05);
+  a05=arg[6]? arg[6][1] : 0;
+  a07=arg[6]? arg[6][0] : 0;
+  a05=(a05+a07);
+  a07=arg[2]? arg[2][2] : 0;
+  a08=(a05*a07);
+  a09=arg[6]? arg[6][25] : 0;
+  a08=(a08*a09);
+  a04=(a04+a08);
+  a08=1.;
+  a10=casadi_sq(a04);
+  a10=(a08+a10);
+  a10=sqrt(a10);
+  a04=(a04/a10);
+  a01=(a01-a02);
+  a04=(a04*a01);
+  a03=(a03+a04);
+  a04=(a03*a09);
+  a06=(a07*a06);
+  a04=(a04+a06);
+  a06=arg[0]? arg[0][2] : 0;
+  a01=cos(a06);
+  a02=arg[1]? arg[1][0] : 0;
+  a01=(a01*a02);
+  a10=arg[6]? arg[6][4] : 0;
+  a07=(a07*a10);
+  a11=(a01-a07);
+  a09=(a09*a11);
+  a04=(a04+a09);
+  a04=(-a04);
+  if (res[0]!=0) res[0][0]=a04;
+  a04=arg[6]? arg[6][8] : 0;
+  a04=(a00*a04);
+  a09=arg[6]? arg[6][9] : 0;
+  a09=(a00*a09);
+  a11=(a04+a09);
+  a12=arg[2]? arg[2][1] : 0;
+  a13=arg[0]? arg[0][1] : 0;
+  a14=arg[6]? arg[6][24] : 0;
+  a13=(a13*a14);
+  a12=(a12+a13);
+  a13=arg[2]? arg[2][3] : 0;
+  a15=(a05*a13);
+  a16=arg[6]? arg[6][26] : 0;
+  a15=(a15*a16);
+  a12=(a12+a15);
+  a15=casadi_sq(a12);
+  a15=(a08+a15);
+  a15=sqrt(a15);
+  a12=(a12/a15);
+  a09=(a09-a04);
+  a12=(a12*a09);
+  a11=(a11+a12);
+  a12=(a11*a16);
+  a14=(a13*a14);
+  a12=(a12+a14);
+  a14=sin(a06);
+  a14=(a14*a02);
+  a13=(a13*a10);
+  a02=(a14-a13);
+  a16=(a16*a02);
+  a12=(a12+a16);
+  a12=(-a12);
+  if (res[0]!=0) res[0][1]=a12;
+  a03=(a03-a07);
+  a03=(a03+a01);
+  a03=(a03/a05);
+  if (res[0]!=0) res[0][2]=a03;
+  a11=(a11-a13);
+  a11=(a11+a14);
+  a11=(a11/a05);
+  if (res[0]!=0) res[0][3]=a11;
+  a11=arg[6]? arg[6][11] : 0;
+  a11=(a00*a11);
+  a14=arg[6]? arg[6][10] : 0;
+  a00=(a00*a14);
+  a14=(a11+a00);
+  a13=arg[2]? arg[2][4] : 0;
+  a03=arg[6]? arg[6][27] : 0;
+  a06=(a06*a03);
+  a13=(a13+a06);
+  a06=arg[6]? arg[6][3] : 0;
+  a01=arg[6]? arg[6][2] : 0;
+  a06=(a06+a01);
+  a01=arg[2]? arg[2][5] : 0;
+  a07=(a06*a01);
+  a12=arg[6]? arg[6][28] : 0;
+  a07=(a07*a12);
+  a13=(a13+a07);
+  a07=casadi_sq(a13);
+  a08=(a08+a07);
+  a08=sqrt(a08);
+  a13=(a13/a08);
+  a11=(a11-a00);
+  a13=(a13*a11);
+  a14=(a14+a13);
+  a13=(a14*a12);
+  a03=(a01*a03);
+  a13=(a13+a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a11=arg[6]? arg[6][5] : 0;
+  a01=(a01*a11);
+  a00=(a03-a01);
+  a12=(a12*a00);
+  a13=(a13+a12);
+  a13=(-a13);
+  if (res[0]!=0) res[0][4]=a13;
+  a14=(a14+a03);
+  a14=(a14-a01);
+  a14=(a14/a06);
+  if (res[0]!=0) res[0][5]=a14;
+  a14=arg[3]? arg[3][2] : 0;
+  a01=cos(a14);
+  a03=arg[3]? arg[3][3] : 0;
+  a13=(a01*a03);
+  a14=sin(a14);
+  a12=arg[3]? arg[3][4] : 0;
+  a00=(a14*a12);
+  a13=(a13-a00);
+  if (res[1]!=0) res[1][0]=a13;
+  a01=(a01*a12);
+  a14=(a14*a03);
+  a01=(a01+a14);
+  if (res[1]!=0) res[1][1]=a01;
+  a01=arg[3]? arg[3][5] : 0;
+  if (res[1]!=0) res[1][2]=a01;
+  a14=arg[4]? arg[4][0] : 0;
+  a13=(a05*a01);
+  a00=(a13*a12);
+  a00=(a14+a00);
+  a08=(a03*a10);
+  a00=(a00-a08);
+  a00=(a00/a05);
+  if (res[1]!=0) res[1][3]=a00;
+  a13=(a13*a03);
+  a12=(a12*a10);
+  a13=(a13+a12);
+  a13=(a13/a05);
+  a13=(-a13);
+  if (res[1]!=0) res[1][4]=a13;
+  a13=arg[5]? arg[5][2] : 0;
+  a01=(a01*a11);
+  a13=(a13-a01);
+  a13=(a13/a06);
+  if (res[1]!=0) res[1][5]=a13;
+  a13=arg[4]? arg[4][1] : 0;
+  if (res[2]!=0) res[2][0]=a13;
+  a06=arg[4]? arg[4][2] : 0;
+  if (res[2]!=0) res[2][1]=a06;
+  a01=arg[5]? arg[5][1] : 0;
+  a11=casadi_sq(a01);
+  a11=(a01*a11);
+  a05=arg[5]? arg[5][0] : 0;
+  a05=(a05-a14);
+  a11=(a11*a05);
+  a05=-3.;
+  a06=(a05*a06);
+  a06=(a06*a01);
+  a11=(a11+a06);
+  a05=(a05*a13);
+  a01=casadi_sq(a01);
+  a05=(a05*a01);
+  a11=(a11+a05);
+  if (res[2]!=0) res[2][2]=a11;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ctlrhs_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f14(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int ctlrhs_of_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void ctlrhs_of_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void ctlrhs_of_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void ctlrhs_of_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int ctlrhs_of_n_in(void) { return 7;}
+
+CASADI_SYMBOL_EXPORT casadi_int ctlrhs_of_n_out(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_real ctlrhs_of_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ctlrhs_of_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "meas";
+    case 1: return "tau";
+    case 2: return "xi";
+    case 3: return "ref";
+    case 4: return "pre";
+    case 5: return "cmd";
+    case 6: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* ctlrhs_of_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "xi_dot";
+    case 1: return "ref_dot";
+    case 2: return "pre_dot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ctlrhs_of_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s1;
+    case 2: return casadi_s0;
+    case 3: return casadi_s0;
+    case 4: return casadi_s3;
+    case 5: return casadi_s3;
+    case 6: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* ctlrhs_of_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int ctlrhs_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int ctlrhs_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* observer_centre_of:(meas[3],xi[6],p[32])->(xi0[6]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[1]? arg[1][2] : 0;
   a1=arg[2]? arg[2][25] : 0;
@@ -8009,7 +8814,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int observer_centre_of_checkout(void) {
@@ -8084,7 +8889,7 @@ CASADI_SYMBOL_EXPORT int observer_centre_of_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* ode_of:(t,x[21],z[0],p[38],u[0])->(ode[21],alg[0],quad[0],zero[0]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -8475,7 +9280,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int ode_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int ode_of_checkout(void) {
@@ -8524,21 +9329,21 @@ CASADI_SYMBOL_EXPORT const char* ode_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s21;
-    case 2: return casadi_s8;
-    case 3: return casadi_s9;
-    case 4: return casadi_s8;
+    case 0: return casadi_s11;
+    case 1: return casadi_s26;
+    case 2: return casadi_s13;
+    case 3: return casadi_s14;
+    case 4: return casadi_s13;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s21;
-    case 1: return casadi_s8;
-    case 2: return casadi_s8;
-    case 3: return casadi_s8;
+    case 0: return casadi_s26;
+    case 1: return casadi_s13;
+    case 2: return casadi_s13;
+    case 3: return casadi_s13;
     default: return 0;
   }
 }
@@ -8560,7 +9365,7 @@ CASADI_SYMBOL_EXPORT int ode_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 }
 
 /* jac_ode_of:(t,x[21],z[0],p[38],u[0],out_ode[21x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[21x1,0nz],jac_ode_x[21x21,153nz],jac_ode_z[21x0],jac_ode_p[21x38,166nz],jac_ode_u[21x0],jac_alg_t[0],jac_alg_x[0x21],jac_alg_z[],jac_alg_p[0x38],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x21],jac_quad_z[],jac_quad_p[0x38],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x21],jac_zero_z[],jac_zero_p[0x38],jac_zero_u[]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -10839,7 +11644,7 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f14(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_of_checkout(void) {
@@ -10908,41 +11713,41 @@ CASADI_SYMBOL_EXPORT const char* jac_ode_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s21;
-    case 2: return casadi_s8;
-    case 3: return casadi_s9;
-    case 4: return casadi_s8;
-    case 5: return casadi_s22;
-    case 6: return casadi_s8;
-    case 7: return casadi_s8;
-    case 8: return casadi_s8;
+    case 0: return casadi_s11;
+    case 1: return casadi_s26;
+    case 2: return casadi_s13;
+    case 3: return casadi_s14;
+    case 4: return casadi_s13;
+    case 5: return casadi_s27;
+    case 6: return casadi_s13;
+    case 7: return casadi_s13;
+    case 8: return casadi_s13;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s22;
-    case 1: return casadi_s23;
-    case 2: return casadi_s24;
-    case 3: return casadi_s25;
-    case 4: return casadi_s24;
-    case 5: return casadi_s8;
-    case 6: return casadi_s26;
-    case 7: return casadi_s15;
-    case 8: return casadi_s16;
-    case 9: return casadi_s15;
-    case 10: return casadi_s8;
-    case 11: return casadi_s26;
-    case 12: return casadi_s15;
-    case 13: return casadi_s16;
-    case 14: return casadi_s15;
-    case 15: return casadi_s8;
-    case 16: return casadi_s26;
-    case 17: return casadi_s15;
-    case 18: return casadi_s16;
-    case 19: return casadi_s15;
+    case 0: return casadi_s27;
+    case 1: return casadi_s28;
+    case 2: return casadi_s29;
+    case 3: return casadi_s30;
+    case 4: return casadi_s29;
+    case 5: return casadi_s13;
+    case 6: return casadi_s31;
+    case 7: return casadi_s20;
+    case 8: return casadi_s21;
+    case 9: return casadi_s20;
+    case 10: return casadi_s13;
+    case 11: return casadi_s31;
+    case 12: return casadi_s20;
+    case 13: return casadi_s21;
+    case 14: return casadi_s20;
+    case 15: return casadi_s13;
+    case 16: return casadi_s31;
+    case 17: return casadi_s20;
+    case 18: return casadi_s21;
+    case 19: return casadi_s20;
     default: return 0;
   }
 }
@@ -10964,7 +11769,7 @@ CASADI_SYMBOL_EXPORT int jac_ode_of_work_bytes(casadi_int *sz_arg, casadi_int* s
 }
 
 /* ode_full_of:(t,x[21],z[0],p[43],u[0])->(ode[21],alg[0],quad[0],zero[0]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -11383,7 +12188,7 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int ode_full_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f15(arg, res, iw, w, mem);
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int ode_full_of_checkout(void) {
@@ -11432,21 +12237,21 @@ CASADI_SYMBOL_EXPORT const char* ode_full_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_full_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s21;
-    case 2: return casadi_s8;
-    case 3: return casadi_s17;
-    case 4: return casadi_s8;
+    case 0: return casadi_s11;
+    case 1: return casadi_s26;
+    case 2: return casadi_s13;
+    case 3: return casadi_s22;
+    case 4: return casadi_s13;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* ode_full_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s21;
-    case 1: return casadi_s8;
-    case 2: return casadi_s8;
-    case 3: return casadi_s8;
+    case 0: return casadi_s26;
+    case 1: return casadi_s13;
+    case 2: return casadi_s13;
+    case 3: return casadi_s13;
     default: return 0;
   }
 }
@@ -11468,7 +12273,7 @@ CASADI_SYMBOL_EXPORT int ode_full_of_work_bytes(casadi_int *sz_arg, casadi_int* 
 }
 
 /* jac_ode_full_of:(t,x[21],z[0],p[43],u[0],out_ode[21x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[21x1,0nz],jac_ode_x[21x21,153nz],jac_ode_z[21x0],jac_ode_p[21x43,175nz],jac_ode_u[21x0],jac_alg_t[0],jac_alg_x[0x21],jac_alg_z[],jac_alg_p[0x43],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x21],jac_quad_z[],jac_quad_p[0x43],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x21],jac_zero_z[],jac_zero_p[0x43],jac_zero_u[]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -13832,7 +14637,7 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_full_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int jac_ode_full_of_checkout(void) {
@@ -13901,41 +14706,41 @@ CASADI_SYMBOL_EXPORT const char* jac_ode_full_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s21;
-    case 2: return casadi_s8;
-    case 3: return casadi_s17;
-    case 4: return casadi_s8;
-    case 5: return casadi_s22;
-    case 6: return casadi_s8;
-    case 7: return casadi_s8;
-    case 8: return casadi_s8;
+    case 0: return casadi_s11;
+    case 1: return casadi_s26;
+    case 2: return casadi_s13;
+    case 3: return casadi_s22;
+    case 4: return casadi_s13;
+    case 5: return casadi_s27;
+    case 6: return casadi_s13;
+    case 7: return casadi_s13;
+    case 8: return casadi_s13;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_ode_full_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s22;
-    case 1: return casadi_s23;
-    case 2: return casadi_s24;
-    case 3: return casadi_s27;
-    case 4: return casadi_s24;
-    case 5: return casadi_s8;
-    case 6: return casadi_s26;
-    case 7: return casadi_s15;
-    case 8: return casadi_s19;
-    case 9: return casadi_s15;
-    case 10: return casadi_s8;
-    case 11: return casadi_s26;
-    case 12: return casadi_s15;
-    case 13: return casadi_s19;
-    case 14: return casadi_s15;
-    case 15: return casadi_s8;
-    case 16: return casadi_s26;
-    case 17: return casadi_s15;
-    case 18: return casadi_s19;
-    case 19: return casadi_s15;
+    case 0: return casadi_s27;
+    case 1: return casadi_s28;
+    case 2: return casadi_s29;
+    case 3: return casadi_s32;
+    case 4: return casadi_s29;
+    case 5: return casadi_s13;
+    case 6: return casadi_s31;
+    case 7: return casadi_s20;
+    case 8: return casadi_s24;
+    case 9: return casadi_s20;
+    case 10: return casadi_s13;
+    case 11: return casadi_s31;
+    case 12: return casadi_s20;
+    case 13: return casadi_s24;
+    case 14: return casadi_s20;
+    case 15: return casadi_s13;
+    case 16: return casadi_s31;
+    case 17: return casadi_s20;
+    case 18: return casadi_s24;
+    case 19: return casadi_s20;
     default: return 0;
   }
 }
@@ -13957,7 +14762,7 @@ CASADI_SYMBOL_EXPORT int jac_ode_full_of_work_bytes(casadi_int *sz_arg, casadi_i
 }
 
 /* cost_of:(x[21],p[38])->(cost[7]) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -15183,7 +15988,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int cost_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f17(arg, res, iw, w, mem);
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cost_of_checkout(void) {
@@ -15226,15 +16031,15 @@ CASADI_SYMBOL_EXPORT const char* cost_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s21;
-    case 1: return casadi_s9;
+    case 0: return casadi_s26;
+    case 1: return casadi_s14;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* cost_of_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s20;
+    case 0: return casadi_s25;
     default: return 0;
   }
 }
@@ -15256,7 +16061,7 @@ CASADI_SYMBOL_EXPORT int cost_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 /* diagnostics_of:(x[21],p[38])->(errors[6],alphas[4],V[4],tau[2],tau_hat[3],tau_tilde[3],state_tilde[3],sigma_args[3]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -15588,7 +16393,7 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f18(arg, res, iw, w, mem);
+  return casadi_f21(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int diagnostics_of_checkout(void) {
@@ -15638,8 +16443,8 @@ CASADI_SYMBOL_EXPORT const char* diagnostics_of_name_out(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* diagnostics_of_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s21;
-    case 1: return casadi_s9;
+    case 0: return casadi_s26;
+    case 1: return casadi_s14;
     default: return 0;
   }
 }
@@ -15647,8 +16452,8 @@ CASADI_SYMBOL_EXPORT const casadi_int* diagnostics_of_sparsity_in(casadi_int i) 
 CASADI_SYMBOL_EXPORT const casadi_int* diagnostics_of_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s4;
-    case 2: return casadi_s4;
+    case 1: return casadi_s9;
+    case 2: return casadi_s9;
     case 3: return casadi_s1;
     case 4: return casadi_s3;
     case 5: return casadi_s3;
@@ -15671,6 +16476,2677 @@ CASADI_SYMBOL_EXPORT int diagnostics_of_work_bytes(casadi_int *sz_arg, casadi_in
   if (sz_res) *sz_res = 8*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* substep_sf:(h,meas[6],tau[2],xi[3],ref[6],pre[3],cmd[3],p[32])->(xi_next[3],ref_next[6],pre_next[3]) */
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46;
+  a00=arg[3]? arg[3][0] : 0;
+  a01=arg[0]? arg[0][0] : 0;
+  a02=6.;
+  a02=(a01/a02);
+  a03=arg[7]? arg[7][20] : 0;
+  a04=arg[1]? arg[1][2] : 0;
+  a05=cos(a04);
+  a06=arg[2]? arg[2][0] : 0;
+  a07=(a05*a06);
+  a08=arg[1]? arg[1][3] : 0;
+  a09=(a05*a08);
+  a04=sin(a04);
+  a10=arg[1]? arg[1][4] : 0;
+  a11=(a04*a10);
+  a09=(a09-a11);
+  a11=arg[7]? arg[7][4] : 0;
+  a12=(a09*a11);
+  a07=(a07-a12);
+  a07=(a03*a07);
+  a12=5.0000000000000000e-01;
+  a13=arg[7]? arg[7][7] : 0;
+  a13=(a12*a13);
+  a14=arg[7]? arg[7][6] : 0;
+  a14=(a12*a14);
+  a15=(a13+a14);
+  a16=2.;
+  a17=(a01/a16);
+  a18=arg[7]? arg[7][1] : 0;
+  a19=arg[7]? arg[7][0] : 0;
+  a18=(a18+a19);
+  a09=(a09*a18);
+  a09=(a09*a03);
+  a19=(a00+a09);
+  a20=1.;
+  a21=casadi_sq(a19);
+  a21=(a20+a21);
+  a21=sqrt(a21);
+  a19=(a19/a21);
+  a13=(a13-a14);
+  a19=(a19*a13);
+  a19=(a15+a19);
+  a19=(a03*a19);
+  a19=(a07+a19);
+  a14=(a17*a19);
+  a14=(a00-a14);
+  a14=(a14+a09);
+  a21=casadi_sq(a14);
+  a21=(a20+a21);
+  a21=sqrt(a21);
+  a14=(a14/a21);
+  a14=(a14*a13);
+  a14=(a15+a14);
+  a14=(a03*a14);
+  a14=(a07+a14);
+  a21=(-a14);
+  a21=(2.*a21);
+  a21=(a21-a19);
+  a16=(a01/a16);
+  a14=(a16*a14);
+  a14=(a00-a14);
+  a14=(a14+a09);
+  a19=casadi_sq(a14);
+  a19=(a20+a19);
+  a19=sqrt(a19);
+  a14=(a14/a19);
+  a14=(a14*a13);
+  a14=(a15+a14);
+  a14=(a03*a14);
+  a14=(a07+a14);
+  a19=(-a14);
+  a19=(2.*a19);
+  a21=(a21+a19);
+  a14=(a01*a14);
+  a14=(a00-a14);
+  a14=(a14+a09);
+  a09=casadi_sq(a14);
+  a09=(a20+a09);
+  a09=sqrt(a09);
+  a14=(a14/a09);
+  a14=(a14*a13);
+  a15=(a15+a14);
+  a03=(a03*a15);
+  a07=(a07+a03);
+  a21=(a21-a07);
+  a21=(a02*a21);
+  a00=(a00+a21);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[3]? arg[3][1] : 0;
+  a21=arg[7]? arg[7][21] : 0;
+  a06=(a04*a06);
+  a05=(a05*a10);
+  a04=(a04*a08);
+  a05=(a05+a04);
+  a04=(a05*a11);
+  a06=(a06-a04);
+  a06=(a21*a06);
+  a04=arg[7]? arg[7][9] : 0;
+  a04=(a12*a04);
+  a08=arg[7]? arg[7][8] : 0;
+  a08=(a12*a08);
+  a10=(a04+a08);
+  a05=(a18*a05);
+  a05=(a05*a21);
+  a07=(a00+a05);
+  a03=casadi_sq(a07);
+  a03=(a20+a03);
+  a03=sqrt(a03);
+  a07=(a07/a03);
+  a04=(a04-a08);
+  a07=(a07*a04);
+  a07=(a10+a07);
+  a07=(a21*a07);
+  a07=(a06+a07);
+  a08=(a17*a07);
+  a08=(a00-a08);
+  a08=(a08+a05);
+  a03=casadi_sq(a08);
+  a03=(a20+a03);
+  a03=sqrt(a03);
+  a08=(a08/a03);
+  a08=(a08*a04);
+  a08=(a10+a08);
+  a08=(a21*a08);
+  a08=(a06+a08);
+  a03=(-a08);
+  a03=(2.*a03);
+  a03=(a03-a07);
+  a08=(a16*a08);
+  a08=(a00-a08);
+  a08=(a08+a05);
+  a07=casadi_sq(a08);
+  a07=(a20+a07);
+  a07=sqrt(a07);
+  a08=(a08/a07);
+  a08=(a08*a04);
+  a08=(a10+a08);
+  a08=(a21*a08);
+  a08=(a06+a08);
+  a07=(-a08);
+  a07=(2.*a07);
+  a03=(a03+a07);
+  a08=(a01*a08);
+  a08=(a00-a08);
+  a08=(a08+a05);
+  a05=casadi_sq(a08);
+  a05=(a20+a05);
+  a05=sqrt(a05);
+  a08=(a08/a05);
+  a08=(a08*a04);
+  a10=(a10+a08);
+  a21=(a21*a10);
+  a06=(a06+a21);
+  a03=(a03-a06);
+  a03=(a02*a03);
+  a00=(a00+a03);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[3]? arg[3][2] : 0;
+  a03=arg[7]? arg[7][22] : 0;
+  a06=arg[2]? arg[2][1] : 0;
+  a21=arg[1]? arg[1][5] : 0;
+  a10=arg[7]? arg[7][5] : 0;
+  a08=(a21*a10);
+  a06=(a06-a08);
+  a06=(a03*a06);
+  a08=arg[7]? arg[7][11] : 0;
+  a08=(a12*a08);
+  a04=arg[7]? arg[7][10] : 0;
+  a12=(a12*a04);
+  a04=(a08+a12);
+  a05=arg[7]? arg[7][3] : 0;
+  a07=arg[7]? arg[7][2] : 0;
+  a05=(a05+a07);
+  a21=(a05*a21);
+  a21=(a21*a03);
+  a07=(a00+a21);
+  a15=casadi_sq(a07);
+  a15=(a20+a15);
+  a15=sqrt(a15);
+  a07=(a07/a15);
+  a08=(a08-a12);
+  a07=(a07*a08);
+  a07=(a04+a07);
+  a07=(a03*a07);
+  a07=(a06+a07);
+  a12=(a17*a07);
+  a12=(a00-a12);
+  a12=(a12+a21);
+  a15=casadi_sq(a12);
+  a15=(a20+a15);
+  a15=sqrt(a15);
+  a12=(a12/a15);
+  a12=(a12*a08);
+  a12=(a04+a12);
+  a12=(a03*a12);
+  a12=(a06+a12);
+  a15=(-a12);
+  a15=(2.*a15);
+  a15=(a15-a07);
+  a12=(a16*a12);
+  a12=(a00-a12);
+  a12=(a12+a21);
+  a07=casadi_sq(a12);
+  a07=(a20+a07);
+  a07=sqrt(a07);
+  a12=(a12/a07);
+  a12=(a12*a08);
+  a12=(a04+a12);
+  a12=(a03*a12);
+  a12=(a06+a12);
+  a07=(-a12);
+  a07=(2.*a07);
+  a15=(a15+a07);
+  a12=(a01*a12);
+  a12=(a00-a12);
+  a12=(a12+a21);
+  a21=casadi_sq(a12);
+  a20=(a20+a21);
+  a20=sqrt(a20);
+  a12=(a12/a20);
+  a12=(a12*a08);
+  a04=(a04+a12);
+  a03=(a03*a04);
+  a06=(a06+a03);
+  a15=(a15-a06);
+  a15=(a02*a15);
+  a00=(a00+a15);
+  if (res[0]!=0) res[0][2]=a00;
+  a00=arg[4]? arg[4][0] : 0;
+  a15=arg[4]? arg[4][2] : 0;
+  a06=cos(a15);
+  a03=arg[4]? arg[4][3] : 0;
+  a04=(a06*a03);
+  a12=sin(a15);
+  a08=arg[4]? arg[4][4] : 0;
+  a20=(a12*a08);
+  a04=(a04-a20);
+  a20=arg[4]? arg[4][5] : 0;
+  a21=(a17*a20);
+  a21=(a15+a21);
+  a07=cos(a21);
+  a14=arg[5]? arg[5][0] : 0;
+  a13=(a18*a20);
+  a09=(a13*a08);
+  a09=(a14+a09);
+  a19=(a03*a11);
+  a09=(a09-a19);
+  a09=(a09/a18);
+  a19=(a17*a09);
+  a19=(a03+a19);
+  a22=(a07*a19);
+  a21=sin(a21);
+  a13=(a13*a03);
+  a23=(a08*a11);
+  a13=(a13+a23);
+  a13=(a13/a18);
+  a23=(a17*a13);
+  a23=(a08-a23);
+  a24=(a21*a23);
+  a22=(a22-a24);
+  a22=(2.*a22);
+  a04=(a04+a22);
+  a22=arg[6]? arg[6][2] : 0;
+  a24=(a20*a10);
+  a24=(a22-a24);
+  a24=(a24/a05);
+  a25=(a17*a24);
+  a25=(a20+a25);
+  a26=(a16*a25);
+  a26=(a15+a26);
+  a27=cos(a26);
+  a28=arg[5]? arg[5][1] : 0;
+  a29=(a17*a28);
+  a29=(a14+a29);
+  a30=(a18*a25);
+  a31=(a30*a23);
+  a31=(a29+a31);
+  a32=(a19*a11);
+  a31=(a31-a32);
+  a31=(a31/a18);
+  a32=(a16*a31);
+  a32=(a03+a32);
+  a33=(a27*a32);
+  a26=sin(a26);
+  a30=(a30*a19);
+  a34=(a23*a11);
+  a30=(a30+a34);
+  a30=(a30/a18);
+  a34=(a16*a30);
+  a34=(a08-a34);
+  a35=(a26*a34);
+  a33=(a33-a35);
+  a33=(2.*a33);
+  a04=(a04+a33);
+  a33=(a25*a10);
+  a33=(a22-a33);
+  a33=(a33/a05);
+  a35=(a16*a33);
+  a35=(a20+a35);
+  a36=(a01*a35);
+  a36=(a15+a36);
+  a37=cos(a36);
+  a38=arg[5]? arg[5][2] : 0;
+  a39=(a17*a38);
+  a39=(a28+a39);
+  a40=(a16*a39);
+  a40=(a14+a40);
+  a41=(a18*a35);
+  a42=(a41*a34);
+  a42=(a40+a42);
+  a43=(a32*a11);
+  a42=(a42-a43);
+  a42=(a42/a18);
+  a43=(a01*a42);
+  a43=(a03+a43);
+  a44=(a37*a43);
+  a36=sin(a36);
+  a41=(a41*a32);
+  a45=(a34*a11);
+  a41=(a41+a45);
+  a41=(a41/a18);
+  a45=(a01*a41);
+  a45=(a08-a45);
+  a46=(a36*a45);
+  a44=(a44-a46);
+  a04=(a04+a44);
+  a04=(a02*a04);
+  a00=(a00+a04);
+  if (res[1]!=0) res[1][0]=a00;
+  a00=arg[4]? arg[4][1] : 0;
+  a06=(a06*a08);
+  a12=(a12*a03);
+  a06=(a06+a12);
+  a07=(a07*a23);
+  a21=(a21*a19);
+  a07=(a07+a21);
+  a07=(2.*a07);
+  a06=(a06+a07);
+  a27=(a27*a34);
+  a26=(a26*a32);
+  a27=(a27+a26);
+  a27=(2.*a27);
+  a06=(a06+a27);
+  a37=(a37*a45);
+  a36=(a36*a43);
+  a37=(a37+a36);
+  a06=(a06+a37);
+  a06=(a02*a06);
+  a00=(a00+a06);
+  if (res[1]!=0) res[1][1]=a00;
+  a25=(2.*a25);
+  a25=(a20+a25);
+  a00=(2.*a35);
+  a25=(a25+a00);
+  a35=(a35*a10);
+  a35=(a22-a35);
+  a35=(a35/a05);
+  a00=(a01*a35);
+  a00=(a20+a00);
+  a25=(a25+a00);
+  a25=(a02*a25);
+  a15=(a15+a25);
+  if (res[1]!=0) res[1][2]=a15;
+  a31=(2.*a31);
+  a09=(a09+a31);
+  a42=(2.*a42);
+  a09=(a09+a42);
+  a42=arg[6]? arg[6][1] : 0;
+  a31=casadi_sq(a42);
+  a31=(a42*a31);
+  a15=arg[6]? arg[6][0] : 0;
+  a25=(a15-a14);
+  a25=(a31*a25);
+  a06=-3.;
+  a37=(a06*a38);
+  a37=(a37*a42);
+  a25=(a25+a37);
+  a37=(a06*a28);
+  a36=casadi_sq(a42);
+  a37=(a37*a36);
+  a25=(a25+a37);
+  a17=(a17*a25);
+  a17=(a38+a17);
+  a37=(a16*a17);
+  a37=(a28+a37);
+  a27=(a01*a37);
+  a27=(a14+a27);
+  a26=(a18*a00);
+  a32=(a26*a45);
+  a32=(a27+a32);
+  a34=(a43*a11);
+  a32=(a32-a34);
+  a32=(a32/a18);
+  a09=(a09+a32);
+  a09=(a02*a09);
+  a03=(a03+a09);
+  if (res[1]!=0) res[1][3]=a03;
+  a30=(-a30);
+  a30=(2.*a30);
+  a30=(a30-a13);
+  a41=(-a41);
+  a41=(2.*a41);
+  a30=(a30+a41);
+  a26=(a26*a43);
+  a45=(a45*a11);
+  a26=(a26+a45);
+  a26=(a26/a18);
+  a30=(a30-a26);
+  a30=(a02*a30);
+  a08=(a08+a30);
+  if (res[1]!=0) res[1][4]=a08;
+  a33=(2.*a33);
+  a24=(a24+a33);
+  a35=(2.*a35);
+  a24=(a24+a35);
+  a00=(a00*a10);
+  a22=(a22-a00);
+  a22=(a22/a05);
+  a24=(a24+a22);
+  a24=(a02*a24);
+  a20=(a20+a24);
+  if (res[1]!=0) res[1][5]=a20;
+  a20=(2.*a39);
+  a20=(a28+a20);
+  a24=(2.*a37);
+  a20=(a20+a24);
+  a29=(a15-a29);
+  a29=(a31*a29);
+  a24=(a06*a17);
+  a24=(a24*a42);
+  a29=(a29+a24);
+  a39=(a06*a39);
+  a39=(a39*a36);
+  a29=(a29+a39);
+  a16=(a16*a29);
+  a16=(a38+a16);
+  a39=(a01*a16);
+  a39=(a28+a39);
+  a20=(a20+a39);
+  a20=(a02*a20);
+  a14=(a14+a20);
+  if (res[2]!=0) res[2][0]=a14;
+  a17=(2.*a17);
+  a17=(a38+a17);
+  a14=(2.*a16);
+  a17=(a17+a14);
+  a40=(a15-a40);
+  a40=(a31*a40);
+  a16=(a06*a16);
+  a16=(a16*a42);
+  a40=(a40+a16);
+  a37=(a06*a37);
+  a37=(a37*a36);
+  a40=(a40+a37);
+  a01=(a01*a40);
+  a01=(a38+a01);
+  a17=(a17+a01);
+  a17=(a02*a17);
+  a28=(a28+a17);
+  if (res[2]!=0) res[2][1]=a28;
+  a29=(2.*a29);
+  a25=(a25+a29);
+  a40=(2.*a40);
+  a25=(a25+a40);
+  a15=(a15-a27);
+  a31=(a31*a15);
+  a01=(a06*a01);
+  a01=(a01*a42);
+  a31=(a31+a01);
+  a06=(a06*a39);
+  a06=(a06*a36);
+  a31=(a31+a06);
+  a25=(a25+a31);
+  a02=(a02*a25);
+  a38=(a38+a02);
+  if (res[2]!=0) res[2][2]=a38;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int substep_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f22(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int substep_sf_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void substep_sf_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void substep_sf_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void substep_sf_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int substep_sf_n_in(void) { return 8;}
+
+CASADI_SYMBOL_EXPORT casadi_int substep_sf_n_out(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_real substep_sf_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* substep_sf_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "h";
+    case 1: return "meas";
+    case 2: return "tau";
+    case 3: return "xi";
+    case 4: return "ref";
+    case 5: return "pre";
+    case 6: return "cmd";
+    case 7: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* substep_sf_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "xi_next";
+    case 1: return "ref_next";
+    case 2: return "pre_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* substep_sf_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s0;
+    case 2: return casadi_s1;
+    case 3: return casadi_s3;
+    case 4: return casadi_s0;
+    case 5: return casadi_s3;
+    case 6: return casadi_s3;
+    case 7: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* substep_sf_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s0;
+    case 2: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int substep_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 8;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int substep_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* f_false:(i0[45],i1[13])->(o0[12]) */
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real *wr0, *wr1;
+  /* #0: @0 = input[1][0] */
+  wr0 = arg[1] ? arg[1] : casadi_zeros;
+  /* #1: @1 = @0[1:13] */
+  wr1 = wr0+1;
+  /* #2: output[0][0] = @1 */
+  casadi_copy(wr1, 12, res[0]);
+  return 0;
+}
+
+/* f_true:(i0[45],i1[13])->(o0[12]) */
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w01, *w10=w+47, *w11=w+50, *w12=w+56;
+  const casadi_real **arg1=arg+2, *wr00, *wr02, *wr03, *wr04, *wr05, *wr06, *wr07, *wr08, *wr09;
+  /* #0: @0 = input[0][0] */
+  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = @0[0] */
+  w01 = wr00[0];
+  /* #2: @2 = @0[2:8] */
+  wr02 = wr00+2;
+  /* #3: @3 = @0[8:10] */
+  wr03 = wr00+8;
+  /* #4: @4 = input[1][0] */
+  wr04 = arg[1] ? arg[1] : casadi_zeros;
+  /* #5: @5 = @4[1:4] */
+  wr05 = wr04+1;
+  /* #6: @6 = @4[4:10] */
+  wr06 = wr04+4;
+  /* #7: @7 = @4[10:13] */
+  wr07 = wr04+10;
+  /* #8: @8 = @0[10:13] */
+  wr08 = wr00+10;
+  /* #9: @9 = @0[13:45] */
+  wr09 = wr00+13;
+  /* #10: {@10, @11, @12} = substep_sf(@1, @2, @3, @5, @6, @7, @8, @9) */
+  arg1[0]=(&w01);
+  arg1[1]=wr02;
+  arg1[2]=wr03;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  arg1[5]=wr07;
+  arg1[6]=wr08;
+  arg1[7]=wr09;
+  res1[0]=w10;
+  res1[1]=w11;
+  res1[2]=w12;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
+  /* #11: output[0][0] = @10 */
+  casadi_copy(w10, 3, res[0]);
+  /* #12: output[0][1] = @11 */
+  if (res[0]) casadi_copy(w11, 6, res[0]+3);
+  /* #13: output[0][2] = @12 */
+  if (res[0]) casadi_copy(w12, 3, res[0]+9);
+  return 0;
+}
+
+/* switch:(i0,i1[45],i2[13])->(o0[12]) */
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f28(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f27(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* step_sf_substep:(i0[13],i1[45])->(o0[13]) */
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w0, w2, *w4=w+173;
+  const casadi_real **arg1=arg+2, *wr1, *wr3;
+  /* #0: @0 = 1 */
+  w0 = 1.;
+  /* #1: @1 = input[0][0] */
+  wr1 = arg[0] ? arg[0] : casadi_zeros;
+  /* #2: @2 = @1[0] */
+  w2 = wr1[0];
+  /* #3: @0 = (@0+@2) */
+  w0 += w2;
+  /* #4: output[0][0] = @0 */
+  if (res[0]) res[0][0] = w0;
+  /* #5: @0 = @1[0] */
+  w0 = wr1[0];
+  /* #6: @3 = input[1][0] */
+  wr3 = arg[1] ? arg[1] : casadi_zeros;
+  /* #7: @2 = @3[1] */
+  w2 = wr3[1];
+  /* #8: @0 = (@0<@2) */
+  w0  = (w0<w2);
+  /* #9: @4 = switch(@0, @3, @1) */
+  arg1[0]=(&w0);
+  arg1[1]=wr3;
+  arg1[2]=wr1;
+  res1[0]=w4;
+  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  /* #10: output[0][1] = @4 */
+  if (res[0]) casadi_copy(w4, 12, res[0]+1);
+  return 0;
+}
+
+/* step_sf_substep_acc10:(i0[13],i1[45x10])->(o0[13x10]) */
+static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+245, *w2=w+258;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 13, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+45 : casadi_zeros;
+  /* #5: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 13, res[0]+13);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+90 : casadi_zeros;
+  /* #8: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 13, res[0]+26);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+135 : casadi_zeros;
+  /* #11: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 13, res[0]+39);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+180 : casadi_zeros;
+  /* #14: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 13, res[0]+52);
+  /* #16: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+225 : casadi_zeros;
+  /* #17: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #18: output[0][5] = @0 */
+  if (res[0]) casadi_copy(w0, 13, res[0]+65);
+  /* #19: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+270 : casadi_zeros;
+  /* #20: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 13, res[0]+78);
+  /* #22: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+315 : casadi_zeros;
+  /* #23: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #24: output[0][7] = @0 */
+  if (res[0]) casadi_copy(w0, 13, res[0]+91);
+  /* #25: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+360 : casadi_zeros;
+  /* #26: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 13, res[0]+104);
+  /* #28: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+405 : casadi_zeros;
+  /* #29: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #30: output[0][9] = @0 */
+  if (res[0]) casadi_copy(w0, 13, res[0]+117);
+  return 0;
+}
+
+/* step_sf_substep_acc10_acc10:(i0[13],i1[45x100])->(o0[13x100]) */
+static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+316, *w2=w+329;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 130, res[0]);
+  /* #4: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+117, 13, w0);
+  /* #5: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+450 : casadi_zeros;
+  /* #6: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #7: output[0][1] = @2 */
+  if (res[0]) casadi_copy(w2, 130, res[0]+130);
+  /* #8: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+117, 13, w0);
+  /* #9: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+900 : casadi_zeros;
+  /* #10: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #11: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 130, res[0]+260);
+  /* #12: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+117, 13, w0);
+  /* #13: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+1350 : casadi_zeros;
+  /* #14: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][3] = @2 */
+  if (res[0]) casadi_copy(w2, 130, res[0]+390);
+  /* #16: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+117, 13, w0);
+  /* #17: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+1800 : casadi_zeros;
+  /* #18: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #19: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 130, res[0]+520);
+  /* #20: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+117, 13, w0);
+  /* #21: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+2250 : casadi_zeros;
+  /* #22: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][5] = @2 */
+  if (res[0]) casadi_copy(w2, 130, res[0]+650);
+  /* #24: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+117, 13, w0);
+  /* #25: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+2700 : casadi_zeros;
+  /* #26: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 130, res[0]+780);
+  /* #28: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+117, 13, w0);
+  /* #29: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+3150 : casadi_zeros;
+  /* #30: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #31: output[0][7] = @2 */
+  if (res[0]) casadi_copy(w2, 130, res[0]+910);
+  /* #32: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+117, 13, w0);
+  /* #33: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+3600 : casadi_zeros;
+  /* #34: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #35: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 130, res[0]+1040);
+  /* #36: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+117, 13, w0);
+  /* #37: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+4050 : casadi_zeros;
+  /* #38: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #39: output[0][9] = @2 */
+  if (res[0]) casadi_copy(w2, 130, res[0]+1170);
+  return 0;
+}
+
+/* fold_step_sf_substep:(i0[13],i1[45x256])->(o0[13]) */
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+909, *w2=w+922, *w4=w+935, *w6=w+1065;
+  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3, *wr5;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+45 : casadi_zeros;
+  /* #4: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+90 : casadi_zeros;
+  /* #6: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+135 : casadi_zeros;
+  /* #8: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+180 : casadi_zeros;
+  /* #10: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #11: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+225 : casadi_zeros;
+  /* #12: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @3 = input[1][6] */
+  wr3 = arg[1] ? arg[1]+270 : casadi_zeros;
+  /* #14: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #15: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+117, 13, w0);
+  /* #16: @3 = input[1][7] */
+  wr3 = arg[1] ? arg[1]+720 : casadi_zeros;
+  /* #17: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #18: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+117, 13, w0);
+  /* #19: @3 = input[1][8] */
+  wr3 = arg[1] ? arg[1]+1170 : casadi_zeros;
+  /* #20: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #21: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+117, 13, w0);
+  /* #22: @3 = input[1][9] */
+  wr3 = arg[1] ? arg[1]+1620 : casadi_zeros;
+  /* #23: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #24: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+117, 13, w0);
+  /* #25: @3 = input[1][10] */
+  wr3 = arg[1] ? arg[1]+2070 : casadi_zeros;
+  /* #26: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  /* #27: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+117, 13, w0);
+  /* #28: @5 = input[1][11] */
+  wr5 = arg[1] ? arg[1]+2520 : casadi_zeros;
+  /* #29: @6 = step_sf_substep_acc10_acc10(@0, @5) */
+  arg1[0]=w0;
+  arg1[1]=wr5;
+  res1[0]=w6;
+  if (casadi_f30(arg1, res1, iw, w, 0)) return 1;
+  /* #30: {NULL, @0} = horzsplit(@6) */
+  casadi_copy(w6+1287, 13, w0);
+  /* #31: @5 = input[1][12] */
+  wr5 = arg[1] ? arg[1]+7020 : casadi_zeros;
+  /* #32: @6 = step_sf_substep_acc10_acc10(@0, @5) */
+  arg1[0]=w0;
+  arg1[1]=wr5;
+  res1[0]=w6;
+  if (casadi_f30(arg1, res1, iw, w, 0)) return 1;
+  /* #33: @0 = @6[1287:1300] */
+  for (rr=w0, cs=w6+1287; cs!=w6+1300; cs+=1) *rr++ = *cs;
+  /* #34: output[0][0] = @0 */
+  casadi_copy(w0, 13, res[0]);
+  return 0;
+}
+
+/* step_sf:(Ts,substeps,meas[6],xi[3],ref[6],pre[3],cmd[3],p[32])->(tau[2],tau_hat[3],xi_next[3],ref_next[6],pre_next[3]) */
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+5, *rr, w00, w01, w02, w03, w04, *w05=w+7360, *w06=w+7366, *w07=w+7369, *w08=w+7375, *w09=w+7378;
+  casadi_real *w10=w+7381, *w12=w+7385, *w13=w+7387, *w14=w+7390, *w15=w+7392, *w16=w+7394, *w17=w+7397, *w18=w+7410, *w19=w+7455, *w20=w+18975;
+  const casadi_real **arg1=arg+8, *cs, *wr11;
+  /* #0: @0 = 0 */
+  w00 = 0.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @0 = (@0<@1) */
+  w00  = (w00<w01);
+  /* #3: @2 = 1 */
+  w02 = 1.;
+  /* #4: @3 = input[1][0] */
+  w03 = arg[1] ? arg[1][0] : 0;
+  /* #5: @2 = (@2<=@3) */
+  w02  = (w02<=w03);
+  /* #6: @0 = (@0&&@2) */
+  w00  = (w00&&w02);
+  /* #7: @2 = 256 */
+  w02 = 256.;
+  /* #8: @2 = (@3<=@2) */
+  w02  = (w03<=w02);
+  /* #9: @4 = floor(@3) */
+  w04 = floor( w03 );
+  /* #10: @4 = (@4==@3) */
+  w04  = (w04==w03);
+  /* #11: @2 = (@2&&@4) */
+  w02  = (w02&&w04);
+  /* #12: @0 = (@0&&@2) */
+  w00  = (w00&&w02);
+  /* #13: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #14: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #15: @7 = input[4][0] */
+  casadi_copy(arg[4], 6, w07);
+  /* #16: @8 = input[5][0] */
+  casadi_copy(arg[5], 3, w08);
+  /* #17: @9 = input[6][0] */
+  casadi_copy(arg[6], 3, w09);
+  /* #18: @2 = @9[2] */
+  for (rr=(&w02), cs=w09+2; cs!=w09+3; cs+=1) *rr++ = *cs;
+  /* #19: @10 = vertcat(@8, @2) */
+  rr=w10;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w02;
+  /* #20: @11 = input[7][0] */
+  wr11 = arg[7] ? arg[7] : casadi_zeros;
+  /* #21: {@12, NULL, @13} = controller_sf(@5, @6, @7, @10, @11) */
+  arg1[0]=w05;
+  arg1[1]=w06;
+  arg1[2]=w07;
+  arg1[3]=w10;
+  arg1[4]=wr11;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=w13;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
+  /* #22: @14 = (@0?@12:0) */
+  for (i=0, rr=w14, cs=w12; i<2; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #23: @2 = (!@0) */
+  w02 = (! w00 );
+  /* #24: @15 = nan(2x1) */
+  casadi_fill(w15, 2, casadi_nan);
+  /* #25: @15 = (@2?@15:0) */
+  for (i=0, rr=w15, cs=w15; i<2; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #26: @14 = (@14+@15) */
+  for (i=0, rr=w14, cs=w15; i<2; ++i) (*rr++) += (*cs++);
+  /* #27: output[0][0] = @14 */
+  casadi_copy(w14, 2, res[0]);
+  /* #28: @13 = (@0?@13:0) */
+  for (i=0, rr=w13, cs=w13; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #29: @2 = (!@0) */
+  w02 = (! w00 );
+  /* #30: @16 = nan(3x1) */
+  casadi_fill(w16, 3, casadi_nan);
+  /* #31: @16 = (@2?@16:0) */
+  for (i=0, rr=w16, cs=w16; i<3; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #32: @13 = (@13+@16) */
+  for (i=0, rr=w13, cs=w16; i<3; ++i) (*rr++) += (*cs++);
+  /* #33: output[1][0] = @13 */
+  casadi_copy(w13, 3, res[1]);
+  /* #34: @2 = 0 */
+  w02 = 0.;
+  /* #35: @17 = vertcat(@2, @6, @7, @8) */
+  rr=w17;
+  *rr++ = w02;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  /* #36: @1 = (@1/@3) */
+  w01 /= w03;
+  /* #37: @18 = vertcat(@1, @3, @5, @12, @9, @11) */
+  rr=w18;
+  *rr++ = w01;
+  *rr++ = w03;
+  for (i=0, cs=w05; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w09; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr11; i<32; ++i) *rr++ = *cs++;
+  /* #38: @19 = repmat(@18, 256) */
+  for (i=0;i<256;++i) {
+    casadi_copy(w18, 45, w19+ i*45);
+  }
+  /* #39: @20 = fold_step_sf_substep(@17, @19) */
+  arg1[0]=w17;
+  arg1[1]=w19;
+  res1[0]=w20;
+  if (casadi_f24(arg1, res1, iw, w, 0)) return 1;
+  /* #40: @9 = @20[1:4] */
+  for (rr=w09, cs=w20+1; cs!=w20+4; cs+=1) *rr++ = *cs;
+  /* #41: @9 = (@0?@9:0) */
+  for (i=0, rr=w09, cs=w09; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #42: @1 = (!@0) */
+  w01 = (! w00 );
+  /* #43: @6 = nan(3x1) */
+  casadi_fill(w06, 3, casadi_nan);
+  /* #44: @6 = (@1?@6:0) */
+  for (i=0, rr=w06, cs=w06; i<3; ++i) (*rr++)  = (w01?cs[i]:0);
+  /* #45: @9 = (@9+@6) */
+  for (i=0, rr=w09, cs=w06; i<3; ++i) (*rr++) += (*cs++);
+  /* #46: output[2][0] = @9 */
+  casadi_copy(w09, 3, res[2]);
+  /* #47: @5 = @20[4:10] */
+  for (rr=w05, cs=w20+4; cs!=w20+10; cs+=1) *rr++ = *cs;
+  /* #48: @5 = (@0?@5:0) */
+  for (i=0, rr=w05, cs=w05; i<6; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #49: @1 = (!@0) */
+  w01 = (! w00 );
+  /* #50: @7 = nan(6x1) */
+  casadi_fill(w07, 6, casadi_nan);
+  /* #51: @7 = (@1?@7:0) */
+  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w01?cs[i]:0);
+  /* #52: @5 = (@5+@7) */
+  for (i=0, rr=w05, cs=w07; i<6; ++i) (*rr++) += (*cs++);
+  /* #53: output[3][0] = @5 */
+  casadi_copy(w05, 6, res[3]);
+  /* #54: @9 = @20[10:13] */
+  for (rr=w09, cs=w20+10; cs!=w20+13; cs+=1) *rr++ = *cs;
+  /* #55: @9 = (@0?@9:0) */
+  for (i=0, rr=w09, cs=w09; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #56: @0 = (!@0) */
+  w00 = (! w00 );
+  /* #57: @6 = nan(3x1) */
+  casadi_fill(w06, 3, casadi_nan);
+  /* #58: @6 = (@0?@6:0) */
+  for (i=0, rr=w06, cs=w06; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #59: @9 = (@9+@6) */
+  for (i=0, rr=w09, cs=w06; i<3; ++i) (*rr++) += (*cs++);
+  /* #60: output[4][0] = @9 */
+  casadi_copy(w09, 3, res[4]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int step_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f23(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int step_sf_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void step_sf_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void step_sf_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void step_sf_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int step_sf_n_in(void) { return 8;}
+
+CASADI_SYMBOL_EXPORT casadi_int step_sf_n_out(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_real step_sf_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* step_sf_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "Ts";
+    case 1: return "substeps";
+    case 2: return "meas";
+    case 3: return "xi";
+    case 4: return "ref";
+    case 5: return "pre";
+    case 6: return "cmd";
+    case 7: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* step_sf_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    case 1: return "tau_hat";
+    case 2: return "xi_next";
+    case 3: return "ref_next";
+    case 4: return "pre_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* step_sf_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s11;
+    case 2: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s0;
+    case 5: return casadi_s3;
+    case 6: return casadi_s3;
+    case 7: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* step_sf_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    case 1: return casadi_s3;
+    case 2: return casadi_s3;
+    case 3: return casadi_s0;
+    case 4: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int step_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 29;
+  if (sz_res) *sz_res = 14;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 18988;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int step_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 29*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 14*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 18988*sizeof(casadi_real);
+  return 0;
+}
+
+/* substep_of:(h,meas[3],tau[2],xi[6],ref[6],pre[3],cmd[3],p[32])->(xi_next[6],ref_next[6],pre_next[3]) */
+static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46;
+  a00=arg[3]? arg[3][0] : 0;
+  a01=arg[0]? arg[0][0] : 0;
+  a02=6.;
+  a02=(a01/a02);
+  a03=5.0000000000000000e-01;
+  a04=arg[7]? arg[7][7] : 0;
+  a04=(a03*a04);
+  a05=arg[7]? arg[7][6] : 0;
+  a05=(a03*a05);
+  a06=(a04+a05);
+  a07=2.;
+  a08=(a01/a07);
+  a09=arg[1]? arg[1][0] : 0;
+  a10=arg[7]? arg[7][23] : 0;
+  a09=(a09*a10);
+  a11=(a00+a09);
+  a12=arg[7]? arg[7][1] : 0;
+  a13=arg[7]? arg[7][0] : 0;
+  a12=(a12+a13);
+  a13=arg[3]? arg[3][2] : 0;
+  a14=(a12*a13);
+  a15=arg[7]? arg[7][25] : 0;
+  a14=(a14*a15);
+  a11=(a11+a14);
+  a14=1.;
+  a16=casadi_sq(a11);
+  a16=(a14+a16);
+  a16=sqrt(a16);
+  a11=(a11/a16);
+  a04=(a04-a05);
+  a11=(a11*a04);
+  a11=(a06+a11);
+  a05=(a11*a15);
+  a16=(a13*a10);
+  a05=(a05+a16);
+  a16=arg[1]? arg[1][2] : 0;
+  a17=cos(a16);
+  a18=arg[2]? arg[2][0] : 0;
+  a17=(a17*a18);
+  a19=arg[7]? arg[7][4] : 0;
+  a20=(a13*a19);
+  a21=(a17-a20);
+  a21=(a15*a21);
+  a05=(a05+a21);
+  a21=(a08*a05);
+  a21=(a00-a21);
+  a21=(a21+a09);
+  a11=(a11-a20);
+  a11=(a11+a17);
+  a11=(a11/a12);
+  a20=(a08*a11);
+  a20=(a13+a20);
+  a22=(a12*a20);
+  a22=(a22*a15);
+  a21=(a21+a22);
+  a22=casadi_sq(a21);
+  a22=(a14+a22);
+  a22=sqrt(a22);
+  a21=(a21/a22);
+  a21=(a21*a04);
+  a21=(a06+a21);
+  a22=(a21*a15);
+  a23=(a20*a10);
+  a22=(a22+a23);
+  a20=(a20*a19);
+  a23=(a17-a20);
+  a23=(a15*a23);
+  a22=(a22+a23);
+  a23=(-a22);
+  a23=(2.*a23);
+  a23=(a23-a05);
+  a07=(a01/a07);
+  a22=(a07*a22);
+  a22=(a00-a22);
+  a22=(a22+a09);
+  a21=(a21-a20);
+  a21=(a21+a17);
+  a21=(a21/a12);
+  a20=(a07*a21);
+  a20=(a13+a20);
+  a05=(a12*a20);
+  a05=(a05*a15);
+  a22=(a22+a05);
+  a05=casadi_sq(a22);
+  a05=(a14+a05);
+  a05=sqrt(a05);
+  a22=(a22/a05);
+  a22=(a22*a04);
+  a22=(a06+a22);
+  a05=(a22*a15);
+  a24=(a20*a10);
+  a05=(a05+a24);
+  a20=(a20*a19);
+  a24=(a17-a20);
+  a24=(a15*a24);
+  a05=(a05+a24);
+  a24=(-a05);
+  a24=(2.*a24);
+  a23=(a23+a24);
+  a05=(a01*a05);
+  a05=(a00-a05);
+  a05=(a05+a09);
+  a22=(a22-a20);
+  a22=(a22+a17);
+  a22=(a22/a12);
+  a20=(a01*a22);
+  a20=(a13+a20);
+  a09=(a12*a20);
+  a09=(a09*a15);
+  a05=(a05+a09);
+  a09=casadi_sq(a05);
+  a09=(a14+a09);
+  a09=sqrt(a09);
+  a05=(a05/a09);
+  a05=(a05*a04);
+  a06=(a06+a05);
+  a05=(a06*a15);
+  a10=(a20*a10);
+  a05=(a05+a10);
+  a20=(a20*a19);
+  a10=(a17-a20);
+  a15=(a15*a10);
+  a05=(a05+a15);
+  a23=(a23-a05);
+  a23=(a02*a23);
+  a00=(a00+a23);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[3]? arg[3][1] : 0;
+  a23=arg[7]? arg[7][8] : 0;
+  a23=(a03*a23);
+  a05=arg[7]? arg[7][9] : 0;
+  a05=(a03*a05);
+  a15=(a23+a05);
+  a10=arg[1]? arg[1][1] : 0;
+  a04=arg[7]? arg[7][24] : 0;
+  a10=(a10*a04);
+  a09=(a00+a10);
+  a24=arg[3]? arg[3][3] : 0;
+  a25=(a12*a24);
+  a26=arg[7]? arg[7][26] : 0;
+  a25=(a25*a26);
+  a09=(a09+a25);
+  a25=casadi_sq(a09);
+  a25=(a14+a25);
+  a25=sqrt(a25);
+  a09=(a09/a25);
+  a05=(a05-a23);
+  a09=(a09*a05);
+  a09=(a15+a09);
+  a23=(a09*a26);
+  a25=(a24*a04);
+  a23=(a23+a25);
+  a25=sin(a16);
+  a25=(a25*a18);
+  a18=(a24*a19);
+  a27=(a25-a18);
+  a27=(a26*a27);
+  a23=(a23+a27);
+  a27=(a08*a23);
+  a27=(a00-a27);
+  a27=(a27+a10);
+  a09=(a09-a18);
+  a09=(a09+a25);
+  a09=(a09/a12);
+  a18=(a08*a09);
+  a18=(a24+a18);
+  a28=(a12*a18);
+  a28=(a28*a26);
+  a27=(a27+a28);
+  a28=casadi_sq(a27);
+  a28=(a14+a28);
+  a28=sqrt(a28);
+  a27=(a27/a28);
+  a27=(a27*a05);
+  a27=(a15+a27);
+  a28=(a27*a26);
+  a29=(a18*a04);
+  a28=(a28+a29);
+  a18=(a18*a19);
+  a29=(a25-a18);
+  a29=(a26*a29);
+  a28=(a28+a29);
+  a29=(-a28);
+  a29=(2.*a29);
+  a29=(a29-a23);
+  a28=(a07*a28);
+  a28=(a00-a28);
+  a28=(a28+a10);
+  a27=(a27-a18);
+  a27=(a27+a25);
+  a27=(a27/a12);
+  a18=(a07*a27);
+  a18=(a24+a18);
+  a23=(a12*a18);
+  a23=(a23*a26);
+  a28=(a28+a23);
+  a23=casadi_sq(a28);
+  a23=(a14+a23);
+  a23=sqrt(a23);
+  a28=(a28/a23);
+  a28=(a28*a05);
+  a28=(a15+a28);
+  a23=(a28*a26);
+  a30=(a18*a04);
+  a23=(a23+a30);
+  a18=(a18*a19);
+  a30=(a25-a18);
+  a30=(a26*a30);
+  a23=(a23+a30);
+  a30=(-a23);
+  a30=(2.*a30);
+  a29=(a29+a30);
+  a23=(a01*a23);
+  a23=(a00-a23);
+  a23=(a23+a10);
+  a28=(a28-a18);
+  a28=(a28+a25);
+  a28=(a28/a12);
+  a18=(a01*a28);
+  a18=(a24+a18);
+  a10=(a12*a18);
+  a10=(a10*a26);
+  a23=(a23+a10);
+  a10=casadi_sq(a23);
+  a10=(a14+a10);
+  a10=sqrt(a10);
+  a23=(a23/a10);
+  a23=(a23*a05);
+  a15=(a15+a23);
+  a23=(a15*a26);
+  a04=(a18*a04);
+  a23=(a23+a04);
+  a18=(a18*a19);
+  a04=(a25-a18);
+  a26=(a26*a04);
+  a23=(a23+a26);
+  a29=(a29-a23);
+  a29=(a02*a29);
+  a00=(a00+a29);
+  if (res[0]!=0) res[0][1]=a00;
+  a21=(2.*a21);
+  a11=(a11+a21);
+  a22=(2.*a22);
+  a11=(a11+a22);
+  a06=(a06-a20);
+  a06=(a06+a17);
+  a06=(a06/a12);
+  a11=(a11+a06);
+  a11=(a02*a11);
+  a13=(a13+a11);
+  if (res[0]!=0) res[0][2]=a13;
+  a27=(2.*a27);
+  a09=(a09+a27);
+  a28=(2.*a28);
+  a09=(a09+a28);
+  a15=(a15-a18);
+  a15=(a15+a25);
+  a15=(a15/a12);
+  a09=(a09+a15);
+  a09=(a02*a09);
+  a24=(a24+a09);
+  if (res[0]!=0) res[0][3]=a24;
+  a24=arg[3]? arg[3][4] : 0;
+  a09=arg[7]? arg[7][11] : 0;
+  a09=(a03*a09);
+  a15=arg[7]? arg[7][10] : 0;
+  a03=(a03*a15);
+  a15=(a09+a03);
+  a25=arg[7]? arg[7][27] : 0;
+  a16=(a16*a25);
+  a18=(a24+a16);
+  a28=arg[7]? arg[7][3] : 0;
+  a27=arg[7]? arg[7][2] : 0;
+  a28=(a28+a27);
+  a27=arg[3]? arg[3][5] : 0;
+  a13=(a28*a27);
+  a11=arg[7]? arg[7][28] : 0;
+  a13=(a13*a11);
+  a18=(a18+a13);
+  a13=casadi_sq(a18);
+  a13=(a14+a13);
+  a13=sqrt(a13);
+  a18=(a18/a13);
+  a09=(a09-a03);
+  a18=(a18*a09);
+  a18=(a15+a18);
+  a03=(a18*a11);
+  a13=(a27*a25);
+  a03=(a03+a13);
+  a13=arg[2]? arg[2][1] : 0;
+  a06=arg[7]? arg[7][5] : 0;
+  a17=(a27*a06);
+  a20=(a13-a17);
+  a20=(a11*a20);
+  a03=(a03+a20);
+  a20=(a08*a03);
+  a20=(a24-a20);
+  a20=(a20+a16);
+  a18=(a18+a13);
+  a18=(a18-a17);
+  a18=(a18/a28);
+  a17=(a08*a18);
+  a17=(a27+a17);
+  a22=(a28*a17);
+  a22=(a22*a11);
+  a20=(a20+a22);
+  a22=casadi_sq(a20);
+  a22=(a14+a22);
+  a22=sqrt(a22);
+  a20=(a20/a22);
+  a20=(a20*a09);
+  a20=(a15+a20);
+  a22=(a20*a11);
+  a21=(a17*a25);
+  a22=(a22+a21);
+  a17=(a17*a06);
+  a21=(a13-a17);
+  a21=(a11*a21);
+  a22=(a22+a21);
+  a21=(-a22);
+  a21=(2.*a21);
+  a21=(a21-a03);
+  a22=(a07*a22);
+  a22=(a24-a22);
+  a22=(a22+a16);
+  a20=(a20+a13);
+  a20=(a20-a17);
+  a20=(a20/a28);
+  a17=(a07*a20);
+  a17=(a27+a17);
+  a03=(a28*a17);
+  a03=(a03*a11);
+  a22=(a22+a03);
+  a03=casadi_sq(a22);
+  a03=(a14+a03);
+  a03=sqrt(a03);
+  a22=(a22/a03);
+  a22=(a22*a09);
+  a22=(a15+a22);
+  a03=(a22*a11);
+  a00=(a17*a25);
+  a03=(a03+a00);
+  a17=(a17*a06);
+  a00=(a13-a17);
+  a00=(a11*a00);
+  a03=(a03+a00);
+  a00=(-a03);
+  a00=(2.*a00);
+  a21=(a21+a00);
+  a03=(a01*a03);
+  a03=(a24-a03);
+  a03=(a03+a16);
+  a22=(a22+a13);
+  a22=(a22-a17);
+  a22=(a22/a28);
+  a17=(a01*a22);
+  a17=(a27+a17);
+  a16=(a28*a17);
+  a16=(a16*a11);
+  a03=(a03+a16);
+  a16=casadi_sq(a03);
+  a14=(a14+a16);
+  a14=sqrt(a14);
+  a03=(a03/a14);
+  a03=(a03*a09);
+  a15=(a15+a03);
+  a03=(a15*a11);
+  a25=(a17*a25);
+  a03=(a03+a25);
+  a17=(a17*a06);
+  a25=(a13-a17);
+  a11=(a11*a25);
+  a03=(a03+a11);
+  a21=(a21-a03);
+  a21=(a02*a21);
+  a24=(a24+a21);
+  if (res[0]!=0) res[0][4]=a24;
+  a20=(2.*a20);
+  a18=(a18+a20);
+  a22=(2.*a22);
+  a18=(a18+a22);
+  a15=(a15+a13);
+  a15=(a15-a17);
+  a15=(a15/a28);
+  a18=(a18+a15);
+  a18=(a02*a18);
+  a27=(a27+a18);
+  if (res[0]!=0) res[0][5]=a27;
+  a27=arg[4]? arg[4][0] : 0;
+  a18=arg[4]? arg[4][2] : 0;
+  a15=cos(a18);
+  a17=arg[4]? arg[4][3] : 0;
+  a13=(a15*a17);
+  a22=sin(a18);
+  a20=arg[4]? arg[4][4] : 0;
+  a24=(a22*a20);
+  a13=(a13-a24);
+  a24=arg[4]? arg[4][5] : 0;
+  a21=(a08*a24);
+  a21=(a18+a21);
+  a03=cos(a21);
+  a11=arg[5]? arg[5][0] : 0;
+  a25=(a12*a24);
+  a09=(a25*a20);
+  a09=(a11+a09);
+  a14=(a17*a19);
+  a09=(a09-a14);
+  a09=(a09/a12);
+  a14=(a08*a09);
+  a14=(a17+a14);
+  a16=(a03*a14);
+  a21=sin(a21);
+  a25=(a25*a17);
+  a00=(a20*a19);
+  a25=(a25+a00);
+  a25=(a25/a12);
+  a00=(a08*a25);
+  a00=(a20-a00);
+  a29=(a21*a00);
+  a16=(a16-a29);
+  a16=(2.*a16);
+  a13=(a13+a16);
+  a16=arg[6]? arg[6][2] : 0;
+  a29=(a24*a06);
+  a29=(a16-a29);
+  a29=(a29/a28);
+  a23=(a08*a29);
+  a23=(a24+a23);
+  a26=(a07*a23);
+  a26=(a18+a26);
+  a04=cos(a26);
+  a05=arg[5]? arg[5][1] : 0;
+  a10=(a08*a05);
+  a10=(a11+a10);
+  a30=(a12*a23);
+  a31=(a30*a00);
+  a31=(a10+a31);
+  a32=(a14*a19);
+  a31=(a31-a32);
+  a31=(a31/a12);
+  a32=(a07*a31);
+  a32=(a17+a32);
+  a33=(a04*a32);
+  a26=sin(a26);
+  a30=(a30*a14);
+  a34=(a00*a19);
+  a30=(a30+a34);
+  a30=(a30/a12);
+  a34=(a07*a30);
+  a34=(a20-a34);
+  a35=(a26*a34);
+  a33=(a33-a35);
+  a33=(2.*a33);
+  a13=(a13+a33);
+  a33=(a23*a06);
+  a33=(a16-a33);
+  a33=(a33/a28);
+  a35=(a07*a33);
+  a35=(a24+a35);
+  a36=(a01*a35);
+  a36=(a18+a36);
+  a37=cos(a36);
+  a38=arg[5]? arg[5][2] : 0;
+  a39=(a08*a38);
+  a39=(a05+a39);
+  a40=(a07*a39);
+  a40=(a11+a40);
+  a41=(a12*a35);
+  a42=(a41*a34);
+  a42=(a40+a42);
+  a43=(a32*a19);
+  a42=(a42-a43);
+  a42=(a42/a12);
+  a43=(a01*a42);
+  a43=(a17+a43);
+  a44=(a37*a43);
+  a36=sin(a36);
+  a41=(a41*a32);
+  a45=(a34*a19);
+  a41=(a41+a45);
+  a41=(a41/a12);
+  a45=(a01*a41);
+  a45=(a20-a45);
+  a46=(a36*a45);
+  a44=(a44-a46);
+  a13=(a13+a44);
+  a13=(a02*a13);
+  a27=(a27+a13);
+  if (res[1]!=0) res[1][0]=a27;
+  a27=arg[4]? arg[4][1] : 0;
+  a15=(a15*a20);
+  a22=(a22*a17);
+  a15=(a15+a22);
+  a03=(a03*a00);
+  a21=(a21*a14);
+  a03=(a03+a21);
+  a03=(2.*a03);
+  a15=(a15+a03);
+  a04=(a04*a34);
+  a26=(a26*a32);
+  a04=(a04+a26);
+  a04=(2.*a04);
+  a15=(a15+a04);
+  a37=(a37*a45);
+  a36=(a36*a43);
+  a37=(a37+a36);
+  a15=(a15+a37);
+  a15=(a02*a15);
+  a27=(a27+a15);
+  if (res[1]!=0) res[1][1]=a27;
+  a23=(2.*a23);
+  a23=(a24+a23);
+  a27=(2.*a35);
+  a23=(a23+a27);
+  a35=(a35*a06);
+  a35=(a16-a35);
+  a35=(a35/a28);
+  a27=(a01*a35);
+  a27=(a24+a27);
+  a23=(a23+a27);
+  a23=(a02*a23);
+  a18=(a18+a23);
+  if (res[1]!=0) res[1][2]=a18;
+  a31=(2.*a31);
+  a09=(a09+a31);
+  a42=(2.*a42);
+  a09=(a09+a42);
+  a42=arg[6]? arg[6][1] : 0;
+  a31=casadi_sq(a42);
+  a31=(a42*a31);
+  a18=arg[6]? arg[6][0] : 0;
+  a23=(a18-a11);
+  a23=(a31*a23);
+  a15=-3.;
+  a37=(a15*a38);
+  a37=(a37*a42);
+  a23=(a23+a37);
+  a37=(a15*a05);
+  a36=casadi_sq(a42);
+  a37=(a37*a36);
+  a23=(a23+a37);
+  a08=(a08*a23);
+  a08=(a38+a08);
+  a37=(a07*a08);
+  a37=(a05+a37);
+  a04=(a01*a37);
+  a04=(a11+a04);
+  a26=(a12*a27);
+  a32=(a26*a45);
+  a32=(a04+a32);
+  a34=(a43*a19);
+  a32=(a32-a34);
+  a32=(a32/a12);
+  a09=(a09+a32);
+  a09=(a02*a09);
+  a17=(a17+a09);
+  if (res[1]!=0) res[1][3]=a17;
+  a30=(-a30);
+  a30=(2.*a30);
+  a30=(a30-a25);
+  a41=(-a41);
+  a41=(2.*a41);
+  a30=(a30+a41);
+  a26=(a26*a43);
+  a45=(a45*a19);
+  a26=(a26+a45);
+  a26=(a26/a12);
+  a30=(a30-a26);
+  a30=(a02*a30);
+  a20=(a20+a30);
+  if (res[1]!=0) res[1][4]=a20;
+  a33=(2.*a33);
+  a29=(a29+a33);
+  a35=(2.*a35);
+  a29=(a29+a35);
+  a27=(a27*a06);
+  a16=(a16-a27);
+  a16=(a16/a28);
+  a29=(a29+a16);
+  a29=(a02*a29);
+  a24=(a24+a29);
+  if (res[1]!=0) res[1][5]=a24;
+  a24=(2.*a39);
+  a24=(a05+a24);
+  a29=(2.*a37);
+  a24=(a24+a29);
+  a10=(a18-a10);
+  a10=(a31*a10);
+  a29=(a15*a08);
+  a29=(a29*a42);
+  a10=(a10+a29);
+  a39=(a15*a39);
+  a39=(a39*a36);
+  a10=(a10+a39);
+  a07=(a07*a10);
+  a07=(a38+a07);
+  a39=(a01*a07);
+  a39=(a05+a39);
+  a24=(a24+a39);
+  a24=(a02*a24);
+  a11=(a11+a24);
+  if (res[2]!=0) res[2][0]=a11;
+  a08=(2.*a08);
+  a08=(a38+a08);
+  a11=(2.*a07);
+  a08=(a08+a11);
+  a40=(a18-a40);
+  a40=(a31*a40);
+  a07=(a15*a07);
+  a07=(a07*a42);
+  a40=(a40+a07);
+  a37=(a15*a37);
+  a37=(a37*a36);
+  a40=(a40+a37);
+  a01=(a01*a40);
+  a01=(a38+a01);
+  a08=(a08+a01);
+  a08=(a02*a08);
+  a05=(a05+a08);
+  if (res[2]!=0) res[2][1]=a05;
+  a10=(2.*a10);
+  a23=(a23+a10);
+  a40=(2.*a40);
+  a23=(a23+a40);
+  a18=(a18-a04);
+  a31=(a31*a18);
+  a01=(a15*a01);
+  a01=(a01*a42);
+  a31=(a31+a01);
+  a15=(a15*a39);
+  a15=(a15*a36);
+  a31=(a31+a15);
+  a23=(a23+a31);
+  a02=(a02*a23);
+  a38=(a38+a02);
+  if (res[2]!=0) res[2][2]=a38;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int substep_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f31(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int substep_of_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void substep_of_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void substep_of_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void substep_of_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int substep_of_n_in(void) { return 8;}
+
+CASADI_SYMBOL_EXPORT casadi_int substep_of_n_out(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_real substep_of_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* substep_of_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "h";
+    case 1: return "meas";
+    case 2: return "tau";
+    case 3: return "xi";
+    case 4: return "ref";
+    case 5: return "pre";
+    case 6: return "cmd";
+    case 7: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* substep_of_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "xi_next";
+    case 1: return "ref_next";
+    case 2: return "pre_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* substep_of_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s3;
+    case 2: return casadi_s1;
+    case 3: return casadi_s0;
+    case 4: return casadi_s0;
+    case 5: return casadi_s3;
+    case 6: return casadi_s3;
+    case 7: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* substep_of_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int substep_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 8;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int substep_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* f_false:(i0[42],i1[16])->(o0[15]) */
+static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real *wr0, *wr1;
+  /* #0: @0 = input[1][0] */
+  wr0 = arg[1] ? arg[1] : casadi_zeros;
+  /* #1: @1 = @0[1:16] */
+  wr1 = wr0+1;
+  /* #2: output[0][0] = @1 */
+  casadi_copy(wr1, 15, res[0]);
+  return 0;
+}
+
+/* f_true:(i0[42],i1[16])->(o0[15]) */
+static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w01, *w10=w+47, *w11=w+53, *w12=w+59;
+  const casadi_real **arg1=arg+2, *wr00, *wr02, *wr03, *wr04, *wr05, *wr06, *wr07, *wr08, *wr09;
+  /* #0: @0 = input[0][0] */
+  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = @0[0] */
+  w01 = wr00[0];
+  /* #2: @2 = @0[2:5] */
+  wr02 = wr00+2;
+  /* #3: @3 = @0[5:7] */
+  wr03 = wr00+5;
+  /* #4: @4 = input[1][0] */
+  wr04 = arg[1] ? arg[1] : casadi_zeros;
+  /* #5: @5 = @4[1:7] */
+  wr05 = wr04+1;
+  /* #6: @6 = @4[7:13] */
+  wr06 = wr04+7;
+  /* #7: @7 = @4[13:16] */
+  wr07 = wr04+13;
+  /* #8: @8 = @0[7:10] */
+  wr08 = wr00+7;
+  /* #9: @9 = @0[10:42] */
+  wr09 = wr00+10;
+  /* #10: {@10, @11, @12} = substep_of(@1, @2, @3, @5, @6, @7, @8, @9) */
+  arg1[0]=(&w01);
+  arg1[1]=wr02;
+  arg1[2]=wr03;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  arg1[5]=wr07;
+  arg1[6]=wr08;
+  arg1[7]=wr09;
+  res1[0]=w10;
+  res1[1]=w11;
+  res1[2]=w12;
+  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
+  /* #11: output[0][0] = @10 */
+  casadi_copy(w10, 6, res[0]);
+  /* #12: output[0][1] = @11 */
+  if (res[0]) casadi_copy(w11, 6, res[0]+6);
+  /* #13: output[0][2] = @12 */
+  if (res[0]) casadi_copy(w12, 3, res[0]+12);
+  return 0;
+}
+
+/* switch:(i0,i1[42],i2[16])->(o0[15]) */
+static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f37(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f36(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* step_of_substep:(i0[16],i1[42])->(o0[16]) */
+static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w0, w2, *w4=w+176;
+  const casadi_real **arg1=arg+2, *wr1, *wr3;
+  /* #0: @0 = 1 */
+  w0 = 1.;
+  /* #1: @1 = input[0][0] */
+  wr1 = arg[0] ? arg[0] : casadi_zeros;
+  /* #2: @2 = @1[0] */
+  w2 = wr1[0];
+  /* #3: @0 = (@0+@2) */
+  w0 += w2;
+  /* #4: output[0][0] = @0 */
+  if (res[0]) res[0][0] = w0;
+  /* #5: @0 = @1[0] */
+  w0 = wr1[0];
+  /* #6: @3 = input[1][0] */
+  wr3 = arg[1] ? arg[1] : casadi_zeros;
+  /* #7: @2 = @3[1] */
+  w2 = wr3[1];
+  /* #8: @0 = (@0<@2) */
+  w0  = (w0<w2);
+  /* #9: @4 = switch(@0, @3, @1) */
+  arg1[0]=(&w0);
+  arg1[1]=wr3;
+  arg1[2]=wr1;
+  res1[0]=w4;
+  if (casadi_f35(arg1, res1, iw, w, 0)) return 1;
+  /* #10: output[0][1] = @4 */
+  if (res[0]) casadi_copy(w4, 15, res[0]+1);
+  return 0;
+}
+
+/* step_of_substep_acc10:(i0[16],i1[42x10])->(o0[16x10]) */
+static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+251, *w2=w+267;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 16, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+42 : casadi_zeros;
+  /* #5: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 16, res[0]+16);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+84 : casadi_zeros;
+  /* #8: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 16, res[0]+32);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+126 : casadi_zeros;
+  /* #11: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 16, res[0]+48);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+168 : casadi_zeros;
+  /* #14: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 16, res[0]+64);
+  /* #16: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+210 : casadi_zeros;
+  /* #17: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #18: output[0][5] = @0 */
+  if (res[0]) casadi_copy(w0, 16, res[0]+80);
+  /* #19: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+252 : casadi_zeros;
+  /* #20: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 16, res[0]+96);
+  /* #22: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+294 : casadi_zeros;
+  /* #23: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #24: output[0][7] = @0 */
+  if (res[0]) casadi_copy(w0, 16, res[0]+112);
+  /* #25: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+336 : casadi_zeros;
+  /* #26: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 16, res[0]+128);
+  /* #28: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+378 : casadi_zeros;
+  /* #29: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #30: output[0][9] = @0 */
+  if (res[0]) casadi_copy(w0, 16, res[0]+144);
+  return 0;
+}
+
+/* step_of_substep_acc10_acc10:(i0[16],i1[42x100])->(o0[16x100]) */
+static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+325, *w2=w+341;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 160, res[0]);
+  /* #4: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+144, 16, w0);
+  /* #5: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+420 : casadi_zeros;
+  /* #6: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #7: output[0][1] = @2 */
+  if (res[0]) casadi_copy(w2, 160, res[0]+160);
+  /* #8: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+144, 16, w0);
+  /* #9: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+840 : casadi_zeros;
+  /* #10: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #11: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 160, res[0]+320);
+  /* #12: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+144, 16, w0);
+  /* #13: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+1260 : casadi_zeros;
+  /* #14: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][3] = @2 */
+  if (res[0]) casadi_copy(w2, 160, res[0]+480);
+  /* #16: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+144, 16, w0);
+  /* #17: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+1680 : casadi_zeros;
+  /* #18: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #19: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 160, res[0]+640);
+  /* #20: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+144, 16, w0);
+  /* #21: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+2100 : casadi_zeros;
+  /* #22: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][5] = @2 */
+  if (res[0]) casadi_copy(w2, 160, res[0]+800);
+  /* #24: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+144, 16, w0);
+  /* #25: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+2520 : casadi_zeros;
+  /* #26: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 160, res[0]+960);
+  /* #28: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+144, 16, w0);
+  /* #29: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+2940 : casadi_zeros;
+  /* #30: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #31: output[0][7] = @2 */
+  if (res[0]) casadi_copy(w2, 160, res[0]+1120);
+  /* #32: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+144, 16, w0);
+  /* #33: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+3360 : casadi_zeros;
+  /* #34: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #35: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 160, res[0]+1280);
+  /* #36: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+144, 16, w0);
+  /* #37: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+3780 : casadi_zeros;
+  /* #38: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #39: output[0][9] = @2 */
+  if (res[0]) casadi_copy(w2, 160, res[0]+1440);
+  return 0;
+}
+
+/* fold_step_of_substep:(i0[16],i1[42x256])->(o0[16]) */
+static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+921, *w2=w+937, *w4=w+953, *w6=w+1113;
+  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3, *wr5;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+42 : casadi_zeros;
+  /* #4: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+84 : casadi_zeros;
+  /* #6: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+126 : casadi_zeros;
+  /* #8: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+168 : casadi_zeros;
+  /* #10: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #11: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+210 : casadi_zeros;
+  /* #12: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @3 = input[1][6] */
+  wr3 = arg[1] ? arg[1]+252 : casadi_zeros;
+  /* #14: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #15: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+144, 16, w0);
+  /* #16: @3 = input[1][7] */
+  wr3 = arg[1] ? arg[1]+672 : casadi_zeros;
+  /* #17: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #18: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+144, 16, w0);
+  /* #19: @3 = input[1][8] */
+  wr3 = arg[1] ? arg[1]+1092 : casadi_zeros;
+  /* #20: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #21: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+144, 16, w0);
+  /* #22: @3 = input[1][9] */
+  wr3 = arg[1] ? arg[1]+1512 : casadi_zeros;
+  /* #23: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #24: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+144, 16, w0);
+  /* #25: @3 = input[1][10] */
+  wr3 = arg[1] ? arg[1]+1932 : casadi_zeros;
+  /* #26: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #27: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+144, 16, w0);
+  /* #28: @5 = input[1][11] */
+  wr5 = arg[1] ? arg[1]+2352 : casadi_zeros;
+  /* #29: @6 = step_of_substep_acc10_acc10(@0, @5) */
+  arg1[0]=w0;
+  arg1[1]=wr5;
+  res1[0]=w6;
+  if (casadi_f39(arg1, res1, iw, w, 0)) return 1;
+  /* #30: {NULL, @0} = horzsplit(@6) */
+  casadi_copy(w6+1584, 16, w0);
+  /* #31: @5 = input[1][12] */
+  wr5 = arg[1] ? arg[1]+6552 : casadi_zeros;
+  /* #32: @6 = step_of_substep_acc10_acc10(@0, @5) */
+  arg1[0]=w0;
+  arg1[1]=wr5;
+  res1[0]=w6;
+  if (casadi_f39(arg1, res1, iw, w, 0)) return 1;
+  /* #33: @0 = @6[1584:1600] */
+  for (rr=w0, cs=w6+1584; cs!=w6+1600; cs+=1) *rr++ = *cs;
+  /* #34: output[0][0] = @0 */
+  casadi_copy(w0, 16, res[0]);
+  return 0;
+}
+
+/* step_of:(Ts,substeps,meas[3],xi[6],ref[6],pre[3],cmd[3],p[32])->(tau[2],tau_hat[3],xi_next[6],ref_next[6],pre_next[3]) */
+static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+5, *rr, w00, w01, w02, w03, w04, *w05=w+7375, *w06=w+7378, *w07=w+7384, *w08=w+7390, *w09=w+7393;
+  casadi_real *w10=w+7396, *w12=w+7400, *w13=w+7402, *w14=w+7405, *w15=w+7407, *w16=w+7409, *w17=w+7412, *w18=w+7428, *w19=w+7470, *w20=w+18222;
+  const casadi_real **arg1=arg+8, *cs, *wr11;
+  /* #0: @0 = 0 */
+  w00 = 0.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @0 = (@0<@1) */
+  w00  = (w00<w01);
+  /* #3: @2 = 1 */
+  w02 = 1.;
+  /* #4: @3 = input[1][0] */
+  w03 = arg[1] ? arg[1][0] : 0;
+  /* #5: @2 = (@2<=@3) */
+  w02  = (w02<=w03);
+  /* #6: @0 = (@0&&@2) */
+  w00  = (w00&&w02);
+  /* #7: @2 = 256 */
+  w02 = 256.;
+  /* #8: @2 = (@3<=@2) */
+  w02  = (w03<=w02);
+  /* #9: @4 = floor(@3) */
+  w04 = floor( w03 );
+  /* #10: @4 = (@4==@3) */
+  w04  = (w04==w03);
+  /* #11: @2 = (@2&&@4) */
+  w02  = (w02&&w04);
+  /* #12: @0 = (@0&&@2) */
+  w00  = (w00&&w02);
+  /* #13: @5 = input[2][0] */
+  casadi_copy(arg[2], 3, w05);
+  /* #14: @6 = input[3][0] */
+  casadi_copy(arg[3], 6, w06);
+  /* #15: @7 = input[4][0] */
+  casadi_copy(arg[4], 6, w07);
+  /* #16: @8 = input[5][0] */
+  casadi_copy(arg[5], 3, w08);
+  /* #17: @9 = input[6][0] */
+  casadi_copy(arg[6], 3, w09);
+  /* #18: @2 = @9[2] */
+  for (rr=(&w02), cs=w09+2; cs!=w09+3; cs+=1) *rr++ = *cs;
+  /* #19: @10 = vertcat(@8, @2) */
+  rr=w10;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w02;
+  /* #20: @11 = input[7][0] */
+  wr11 = arg[7] ? arg[7] : casadi_zeros;
+  /* #21: {@12, NULL, @13} = controller_of(@5, @6, @7, @10, @11) */
+  arg1[0]=w05;
+  arg1[1]=w06;
+  arg1[2]=w07;
+  arg1[3]=w10;
+  arg1[4]=wr11;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=w13;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  /* #22: @14 = (@0?@12:0) */
+  for (i=0, rr=w14, cs=w12; i<2; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #23: @2 = (!@0) */
+  w02 = (! w00 );
+  /* #24: @15 = nan(2x1) */
+  casadi_fill(w15, 2, casadi_nan);
+  /* #25: @15 = (@2?@15:0) */
+  for (i=0, rr=w15, cs=w15; i<2; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #26: @14 = (@14+@15) */
+  for (i=0, rr=w14, cs=w15; i<2; ++i) (*rr++) += (*cs++);
+  /* #27: output[0][0] = @14 */
+  casadi_copy(w14, 2, res[0]);
+  /* #28: @13 = (@0?@13:0) */
+  for (i=0, rr=w13, cs=w13; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #29: @2 = (!@0) */
+  w02 = (! w00 );
+  /* #30: @16 = nan(3x1) */
+  casadi_fill(w16, 3, casadi_nan);
+  /* #31: @16 = (@2?@16:0) */
+  for (i=0, rr=w16, cs=w16; i<3; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #32: @13 = (@13+@16) */
+  for (i=0, rr=w13, cs=w16; i<3; ++i) (*rr++) += (*cs++);
+  /* #33: output[1][0] = @13 */
+  casadi_copy(w13, 3, res[1]);
+  /* #34: @2 = 0 */
+  w02 = 0.;
+  /* #35: @17 = vertcat(@2, @6, @7, @8) */
+  rr=w17;
+  *rr++ = w02;
+  for (i=0, cs=w06; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  /* #36: @1 = (@1/@3) */
+  w01 /= w03;
+  /* #37: @18 = vertcat(@1, @3, @5, @12, @9, @11) */
+  rr=w18;
+  *rr++ = w01;
+  *rr++ = w03;
+  for (i=0, cs=w05; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w09; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr11; i<32; ++i) *rr++ = *cs++;
+  /* #38: @19 = repmat(@18, 256) */
+  for (i=0;i<256;++i) {
+    casadi_copy(w18, 42, w19+ i*42);
+  }
+  /* #39: @20 = fold_step_of_substep(@17, @19) */
+  arg1[0]=w17;
+  arg1[1]=w19;
+  res1[0]=w20;
+  if (casadi_f33(arg1, res1, iw, w, 0)) return 1;
+  /* #40: @6 = @20[1:7] */
+  for (rr=w06, cs=w20+1; cs!=w20+7; cs+=1) *rr++ = *cs;
+  /* #41: @6 = (@0?@6:0) */
+  for (i=0, rr=w06, cs=w06; i<6; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #42: @1 = (!@0) */
+  w01 = (! w00 );
+  /* #43: @7 = nan(6x1) */
+  casadi_fill(w07, 6, casadi_nan);
+  /* #44: @7 = (@1?@7:0) */
+  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w01?cs[i]:0);
+  /* #45: @6 = (@6+@7) */
+  for (i=0, rr=w06, cs=w07; i<6; ++i) (*rr++) += (*cs++);
+  /* #46: output[2][0] = @6 */
+  casadi_copy(w06, 6, res[2]);
+  /* #47: @6 = @20[7:13] */
+  for (rr=w06, cs=w20+7; cs!=w20+13; cs+=1) *rr++ = *cs;
+  /* #48: @6 = (@0?@6:0) */
+  for (i=0, rr=w06, cs=w06; i<6; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #49: @1 = (!@0) */
+  w01 = (! w00 );
+  /* #50: @7 = nan(6x1) */
+  casadi_fill(w07, 6, casadi_nan);
+  /* #51: @7 = (@1?@7:0) */
+  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w01?cs[i]:0);
+  /* #52: @6 = (@6+@7) */
+  for (i=0, rr=w06, cs=w07; i<6; ++i) (*rr++) += (*cs++);
+  /* #53: output[3][0] = @6 */
+  casadi_copy(w06, 6, res[3]);
+  /* #54: @5 = @20[13:16] */
+  for (rr=w05, cs=w20+13; cs!=w20+16; cs+=1) *rr++ = *cs;
+  /* #55: @5 = (@0?@5:0) */
+  for (i=0, rr=w05, cs=w05; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #56: @0 = (!@0) */
+  w00 = (! w00 );
+  /* #57: @9 = nan(3x1) */
+  casadi_fill(w09, 3, casadi_nan);
+  /* #58: @9 = (@0?@9:0) */
+  for (i=0, rr=w09, cs=w09; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #59: @5 = (@5+@9) */
+  for (i=0, rr=w05, cs=w09; i<3; ++i) (*rr++) += (*cs++);
+  /* #60: output[4][0] = @5 */
+  casadi_copy(w05, 3, res[4]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int step_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f32(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int step_of_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void step_of_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void step_of_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void step_of_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int step_of_n_in(void) { return 8;}
+
+CASADI_SYMBOL_EXPORT casadi_int step_of_n_out(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_real step_of_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* step_of_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "Ts";
+    case 1: return "substeps";
+    case 2: return "meas";
+    case 3: return "xi";
+    case 4: return "ref";
+    case 5: return "pre";
+    case 6: return "cmd";
+    case 7: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* step_of_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    case 1: return "tau_hat";
+    case 2: return "xi_next";
+    case 3: return "ref_next";
+    case 4: return "pre_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* step_of_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s11;
+    case 2: return casadi_s3;
+    case 3: return casadi_s0;
+    case 4: return casadi_s0;
+    case 5: return casadi_s3;
+    case 6: return casadi_s3;
+    case 7: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* step_of_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    case 1: return casadi_s3;
+    case 2: return casadi_s0;
+    case 3: return casadi_s0;
+    case 4: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int step_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 29;
+  if (sz_res) *sz_res = 14;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 18238;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int step_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 29*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 14*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 18238*sizeof(casadi_real);
   return 0;
 }
 

@@ -36,6 +36,24 @@ int plant_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, 
 #define plant_SZ_RES 1
 #define plant_SZ_IW 0
 #define plant_SZ_W 0
+int jac_plant(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int jac_plant_checkout(void);
+void jac_plant_release(int mem);
+void jac_plant_incref(void);
+void jac_plant_decref(void);
+casadi_int jac_plant_n_in(void);
+casadi_int jac_plant_n_out(void);
+casadi_real jac_plant_default_in(casadi_int i);
+const char* jac_plant_name_in(casadi_int i);
+const char* jac_plant_name_out(casadi_int i);
+const casadi_int* jac_plant_sparsity_in(casadi_int i);
+const casadi_int* jac_plant_sparsity_out(casadi_int i);
+int jac_plant_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int jac_plant_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define jac_plant_SZ_ARG 5
+#define jac_plant_SZ_RES 4
+#define jac_plant_SZ_IW 0
+#define jac_plant_SZ_W 0
 int reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int reference_checkout(void);
 void reference_release(int mem);
@@ -90,6 +108,24 @@ int controller_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int 
 #define controller_sf_SZ_RES 3
 #define controller_sf_SZ_IW 0
 #define controller_sf_SZ_W 0
+int ctlrhs_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ctlrhs_sf_checkout(void);
+void ctlrhs_sf_release(int mem);
+void ctlrhs_sf_incref(void);
+void ctlrhs_sf_decref(void);
+casadi_int ctlrhs_sf_n_in(void);
+casadi_int ctlrhs_sf_n_out(void);
+casadi_real ctlrhs_sf_default_in(casadi_int i);
+const char* ctlrhs_sf_name_in(casadi_int i);
+const char* ctlrhs_sf_name_out(casadi_int i);
+const casadi_int* ctlrhs_sf_sparsity_in(casadi_int i);
+const casadi_int* ctlrhs_sf_sparsity_out(casadi_int i);
+int ctlrhs_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ctlrhs_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ctlrhs_sf_SZ_ARG 7
+#define ctlrhs_sf_SZ_RES 3
+#define ctlrhs_sf_SZ_IW 0
+#define ctlrhs_sf_SZ_W 0
 int observer_centre_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int observer_centre_sf_checkout(void);
 void observer_centre_sf_release(int mem);
@@ -234,6 +270,24 @@ int controller_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int 
 #define controller_of_SZ_RES 3
 #define controller_of_SZ_IW 0
 #define controller_of_SZ_W 0
+int ctlrhs_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ctlrhs_of_checkout(void);
+void ctlrhs_of_release(int mem);
+void ctlrhs_of_incref(void);
+void ctlrhs_of_decref(void);
+casadi_int ctlrhs_of_n_in(void);
+casadi_int ctlrhs_of_n_out(void);
+casadi_real ctlrhs_of_default_in(casadi_int i);
+const char* ctlrhs_of_name_in(casadi_int i);
+const char* ctlrhs_of_name_out(casadi_int i);
+const casadi_int* ctlrhs_of_sparsity_in(casadi_int i);
+const casadi_int* ctlrhs_of_sparsity_out(casadi_int i);
+int ctlrhs_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ctlrhs_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ctlrhs_of_SZ_ARG 7
+#define ctlrhs_of_SZ_RES 3
+#define ctlrhs_of_SZ_IW 0
+#define ctlrhs_of_SZ_W 0
 int observer_centre_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int observer_centre_of_checkout(void);
 void observer_centre_of_release(int mem);
@@ -360,6 +414,78 @@ int diagnostics_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define diagnostics_of_SZ_RES 8
 #define diagnostics_of_SZ_IW 0
 #define diagnostics_of_SZ_W 0
+int substep_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int substep_sf_checkout(void);
+void substep_sf_release(int mem);
+void substep_sf_incref(void);
+void substep_sf_decref(void);
+casadi_int substep_sf_n_in(void);
+casadi_int substep_sf_n_out(void);
+casadi_real substep_sf_default_in(casadi_int i);
+const char* substep_sf_name_in(casadi_int i);
+const char* substep_sf_name_out(casadi_int i);
+const casadi_int* substep_sf_sparsity_in(casadi_int i);
+const casadi_int* substep_sf_sparsity_out(casadi_int i);
+int substep_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int substep_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define substep_sf_SZ_ARG 8
+#define substep_sf_SZ_RES 3
+#define substep_sf_SZ_IW 0
+#define substep_sf_SZ_W 0
+int step_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int step_sf_checkout(void);
+void step_sf_release(int mem);
+void step_sf_incref(void);
+void step_sf_decref(void);
+casadi_int step_sf_n_in(void);
+casadi_int step_sf_n_out(void);
+casadi_real step_sf_default_in(casadi_int i);
+const char* step_sf_name_in(casadi_int i);
+const char* step_sf_name_out(casadi_int i);
+const casadi_int* step_sf_sparsity_in(casadi_int i);
+const casadi_int* step_sf_sparsity_out(casadi_int i);
+int step_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int step_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define step_sf_SZ_ARG 29
+#define step_sf_SZ_RES 14
+#define step_sf_SZ_IW 0
+#define step_sf_SZ_W 18988
+int substep_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int substep_of_checkout(void);
+void substep_of_release(int mem);
+void substep_of_incref(void);
+void substep_of_decref(void);
+casadi_int substep_of_n_in(void);
+casadi_int substep_of_n_out(void);
+casadi_real substep_of_default_in(casadi_int i);
+const char* substep_of_name_in(casadi_int i);
+const char* substep_of_name_out(casadi_int i);
+const casadi_int* substep_of_sparsity_in(casadi_int i);
+const casadi_int* substep_of_sparsity_out(casadi_int i);
+int substep_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int substep_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define substep_of_SZ_ARG 8
+#define substep_of_SZ_RES 3
+#define substep_of_SZ_IW 0
+#define substep_of_SZ_W 0
+int step_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int step_of_checkout(void);
+void step_of_release(int mem);
+void step_of_incref(void);
+void step_of_decref(void);
+casadi_int step_of_n_in(void);
+casadi_int step_of_n_out(void);
+casadi_real step_of_default_in(casadi_int i);
+const char* step_of_name_in(casadi_int i);
+const char* step_of_name_out(casadi_int i);
+const casadi_int* step_of_sparsity_in(casadi_int i);
+const casadi_int* step_of_sparsity_out(casadi_int i);
+int step_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int step_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define step_of_SZ_ARG 29
+#define step_of_SZ_RES 14
+#define step_of_SZ_IW 0
+#define step_of_SZ_W 18238
 void odin_tanh_casadi_version(int* major, int* minor, int* patch);
 int odin_tanh_casadi_int_size(void);
 int odin_tanh_casadi_real_size(void);

@@ -1,0 +1,209 @@
+"""Sampled-data simulation: continuous plant, controller run at t_k = k Ts with a zero-order hold.
+
+At every sample t_k the generated step function step_<feedback> (derive/sampled.py) reads the
+measurement of the plant at t_k (eta, and nu for state feedback), returns the controls held on
+[t_k, t_k + Ts) and the controller's states (observers, reference model, tau_ud prefilter) at
+t_k + Ts; the plant (7) (or the full model (1)) is integrated by CVODES over the period with
+the held controls. The reference commands are read at each sample (a switch between samples
+takes effect at the next sample). Without ``controller.sample_time`` the run is the
+continuous loop of odin.core, unchanged.
+
+Expected accuracy: the loop is first order in Ts against the continuous loop (zero-order hold);
+the controller-side RK4 is fourth order in Ts/substeps.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import casadi as ca
+import numpy as np
+
+from . import core, loader, params
+
+# samples per call of the mapped period function (one C++ loop over CVODES restarts)
+CHUNK = 500
+
+
+def run(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
+    """The sampled-data loop when ``scenario.controller.sample_time`` is set, else the
+    continuous loop of odin.core."""
+    if scenario.controller.sample_time is None:
+        return core.simulate(scenario, lib, validate)
+    return simulate(scenario, lib, validate)
+
+
+def sample_times(scenario):
+    """t_k = k Ts for k = 0 .. floor(t_final / Ts) (s)."""
+    Ts, T = scenario.controller.sample_time, scenario.solver.t_final
+    n = int(math.floor(T / Ts * (1 + 1e-12)))
+    return np.arange(n + 1) * Ts
+
+
+def commands(scenario, t):
+    """(tau_ud_cmd N, omega_ud 1/s, tau_rd N m) in force at each time of ``t``: the last step
+    at or before it."""
+    ref = scenario.reference
+    tol = 1e-9 * scenario.controller.sample_time
+
+    def value_at(steps, tk, default):
+        v = default
+        for ts, val in steps:
+            if ts <= tk + tol:
+                v = val
+        return v
+
+    return np.array([[value_at(ref.tau_ud_steps, tk, ref.tau_ud0), ref.omega_ud,
+                      value_at(ref.tau_rd_steps, tk, 0.0)] for tk in t])
+
+
+def _period_function(lib, scenario):
+    """MX function of one sample period: (z = (plant, xi, ref, pre), cmd_k, p, env) ->
+    (z at t_k + Ts, tau_k, tau_hat_k), CVODES on the plant with tau_k held."""
+    so, c = scenario.solver, scenario.controller
+    mode = so.feedback
+    step = lib.function(f"step_{mode}")
+    pname = "plant" if so.plant == "reduced" else "plant_full"
+    plant = lib.function(pname)
+    n_env = plant.size1_in(3)
+    n_p = plant.size1_in(2)
+    X = ca.MX.sym("x", 6)
+    P = ca.MX.sym("P", 2 + n_p + n_env)
+    ode = plant(X, P[:2], P[2:2 + n_p], P[2 + n_p:])
+    integ = ca.integrator("plant_zoh", "cvodes", {"x": X, "p": P, "ode": ode}, 0.0,
+                          float(c.sample_time),
+                          {"abstol": so.atol, "reltol": so.rtol,
+                           "max_num_steps": so.max_num_steps})
+    meas_names = lib.names(f"step_{mode}", "inputs", "meas")
+    i_meas = [("x", "y", "psi", "u", "v", "r").index(n) for n in meas_names]
+    nx = step.size1_in(3)
+    z = ca.MX.sym("z", 6 + nx + 6 + 3)
+    cmd = ca.MX.sym("cmd", 3)
+    p = ca.MX.sym("p", n_p)
+    env = ca.MX.sym("env", n_env)
+    xp, xi, ref, pre = z[:6], z[6:6 + nx], z[6 + nx:12 + nx], z[12 + nx:]
+    meas = ca.vertcat(*[xp[i] for i in i_meas])
+    tau, tau_hat, xi1, ref1, pre1 = step(c.sample_time, c.substeps, meas, xi, ref, pre, cmd, p)
+    xp1 = integ(x0=xp, p=ca.vertcat(tau, p, env))["xf"]
+    return ca.Function("period", [z, cmd, p, env],
+                       [ca.vertcat(xp1, xi1, ref1, pre1), tau, tau_hat],
+                       ["z", "cmd", "p", "env"], ["z_next", "tau", "tau_hat"])
+
+
+def initial_z(lib, scenario):
+    """(plant, xi, ref, pre) at t = 0, from the continuous loop's initial state (the same
+    observer initialization policy)."""
+    mode = scenario.solver.feedback
+    x0 = core.initial_state(lib, scenario)
+    names = lib.names(f"ode_{mode}", "inputs", "x")
+    val = dict(zip(names, x0))
+    order = (["x", "y", "psi", "u", "v", "r"] + lib.names(f"step_{mode}", "inputs", "xi")
+             + lib.names(f"step_{mode}", "inputs", "ref") + lib.names(f"step_{mode}", "inputs",
+                                                                       "pre"))
+    return np.array([val[n] for n in order]), order
+
+
+def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
+    """Sampled-data run of ``scenario`` (controller.sample_time set); diagnostics at the
+    samples on the output grid (every sample when dt is not a multiple of Ts)."""
+    if validate:
+        params.validate(scenario)
+    c, so = scenario.controller, scenario.solver
+    if c.sample_time is None:
+        raise params.ParameterError("odin.sampled.simulate needs controller.sample_time; "
+                                    "odin.sampled.run falls back to the continuous loop")
+    lib = lib or loader.library(so.sigma)
+    n_max = lib.entry["substeps_max"]
+    if c.substeps > n_max:
+        raise params.ParameterError(f"controller.substeps = {c.substeps} exceeds the "
+                                    f"generated step's maximum {n_max} (derive/sampled.py)")
+    mode = so.feedback
+    F = _period_function(lib, scenario)
+    values = scenario.named_values()
+    p = np.array([values[n] for n in lib.names(f"step_{mode}", "inputs", "p")])
+    pname = "plant" if so.plant == "reduced" else "plant_full"
+    env = np.array([values[n] for n in lib.names(pname, "inputs", "env")])
+    t = sample_times(scenario)
+    cmd = commands(scenario, t)
+    z0, order = initial_z(lib, scenario)
+    K = len(t) - 1
+    Z = np.empty((K + 1, z0.size))
+    Z[0] = z0
+    TAU = np.full((K + 1, 2), np.nan)
+    failure = None
+    k = 0
+    maps = {}
+    while k < K:
+        n = min(CHUNK, K - k)
+        Fm = maps.get(n) or maps.setdefault(n, F.mapaccum("chunk", n, [0], [0]))
+        try:
+            zs, taus, _ = Fm(Z[k], cmd[k:k + n].T, p, env)
+            Z[k + 1:k + n + 1] = np.array(zs).T
+            TAU[k:k + n] = np.array(taus).T
+            k += n
+        except RuntimeError:
+            # sample by sample, keeping every period that CVODES completes
+            for j in range(k, k + n):
+                try:
+                    zj, tj, _ = F(Z[j], cmd[j], p, env)
+                except RuntimeError as e:
+                    failure = (j, e)
+                    break
+                Z[j + 1] = np.array(zj).ravel()
+                TAU[j] = np.array(tj).ravel()
+            if failure:
+                break
+            k += n
+        if not np.all(np.isfinite(Z[k])):
+            failure = (k, RuntimeError("non-finite state"))
+            break
+    last = K if failure is None else failure[0]
+    keep = _output_indices(scenario, last)
+    x_cl = _closed_loop_state(lib, mode, Z[keep], order)
+    result = _finish(lib, scenario, t[keep], x_cl, cmd[keep], failure is None)
+    result.stats.update(sample_time=c.sample_time, substeps=c.substeps, samples=last + 1)
+    result.tau_held = TAU[keep]
+    if failure is not None:
+        j, err = failure
+        state = ", ".join(f"{nm}={v:.6g}" for nm, v in zip(order, Z[j]))
+        raise core.SimulationError(
+            f"the sampled-data loop failed in the period starting at t = {t[j]:g} s from the "
+            f"state {state}: {str(err).splitlines()[-1]}. Samples up to t = {t[j]:g} s are "
+            "kept in this error's result. Try a smaller controller.sample_time or more "
+            "controller.substeps.", result)
+    return result
+
+
+def _output_indices(scenario, last):
+    Ts, dt = scenario.controller.sample_time, scenario.solver.dt
+    ratio = dt / Ts
+    every = int(round(ratio)) if ratio >= 1 and abs(ratio - round(ratio)) < 1e-9 else 1
+    idx = list(range(0, last + 1, every))
+    if idx[-1] != last:
+        idx.append(last)
+    return np.array(idx)
+
+
+def _closed_loop_state(lib, mode, Z, order):
+    names = lib.names(f"ode_{mode}", "inputs", "x")
+    return Z[:, [order.index(n) for n in names]]
+
+
+def _finish(lib, scenario, t, x, cmd, complete):
+    """Diagnostics and cost at the samples, with the reference commands in force at each."""
+    mode = scenario.solver.feedback
+    fname = f"ode_{mode}"
+    values = scenario.named_values()
+    base = [values[n] for n in lib.names(fname, "inputs", "p")[:-3]]
+    P = np.array([base + list(ck) for ck in cmd])
+    threads = min(len(t), os.cpu_count() or 1)
+    D = lib.function(f"diagnostics_{mode}").map(len(t), "thread", threads)
+    out = D(x.T, P.T)
+    names = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
+    diag = {n: np.array(o).T for n, o in zip(names, out)}
+    diag_names = {n: lib.names(f"diagnostics_{mode}", "outputs", n) for n in names}
+    cost = lib.function(f"cost_{mode}").map(len(t), "thread", threads)(x.T, P.T)
+    diag["cost"] = np.array(cost).T
+    diag_names["cost"] = lib.names(f"cost_{mode}", "outputs", "cost")
+    return core.Result(scenario, t, x, lib.names(fname, "inputs", "x"), diag, diag_names,
+                       complete, {})

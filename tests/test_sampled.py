@@ -1,0 +1,157 @@
+"""The sampled-data controller: its step function (derive/sampled.py), the sampled-data loop
+(odin.sampled), the orders of convergence, the settings and their validation, and the units
+of the manifest."""
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from odin import core, loader, params, sampled, scenario as scen
+from points import draw
+
+RTOL_CVODES_REF = 1e-13   # the reference integration of the held-input ODEs
+ORDER_TOL = 0.15          # measured ratio within 15 % of the predicted factor
+
+
+def _point(lib, mode, rng):
+    """A step input near a running vehicle; the p vector from the fast preset."""
+    f = lib.entry["functions"][f"step_{mode}"]
+    ins = dict(f["inputs"])
+    vals = params.fast().named_values()
+    p = np.array([vals[n] for n in ins["p"]])
+    meas = draw(rng, ins["meas"])
+    xi = draw(rng, ins["xi"])
+    ref = draw(rng, ins["ref"])
+    pre = np.array([1875.0, 30.0, -5.0])
+    cmd = np.array([1700.0, 1.3, 16.0])
+    return meas, xi, ref, pre, cmd, p
+
+
+def _exact_period(lib, mode, Ts, meas, tau, xi, ref, pre, cmd, p):
+    """The controller-side ODEs over one period with measurement and control held,
+    integrated by CVODES (BDF, its own step control) at tight tolerance: the solution the
+    RK4 step approximates. ``lib`` is the serialized library (CVODES needs derivatives)."""
+    g = lib.function(f"ctlrhs_{mode}")
+    nx = xi.size
+    z = ca.MX.sym("z", nx + 9)
+    rhs = ca.vertcat(*g(meas, tau, z[:nx], z[nx:nx + 6], z[nx + 6:], cmd, p))
+    F = ca.integrator("ref", "cvodes", {"x": z, "ode": rhs}, 0.0, Ts,
+                      {"abstol": RTOL_CVODES_REF, "reltol": RTOL_CVODES_REF})
+    return np.array(F(x0=np.concatenate([xi, ref, pre]))["xf"]).ravel()
+
+
+@pytest.mark.parametrize("mode, Ts, Ns", [("of", 0.05, (4, 8, 16)), ("sf", 0.01, (1, 2, 4))])
+def test_step_is_fourth_order_in_the_substep(lib, lib_serialized, rng, mode, Ts, Ns):
+    """Halving h = Ts/N cuts the step's error against the exact held-input solution by
+    2^4 = 16 (classical RK4); the controls are the continuous controller at t_k."""
+    meas, xi, ref, pre, cmd, p = _point(lib, mode, rng)
+    step = lib.function(f"step_{mode}")
+    tau = np.array(step(Ts, 1, meas, xi, ref, pre, cmd, p)[0]).ravel()
+    ctl = lib.function(f"controller_{mode}")(meas, xi, ref, np.append(pre, cmd[2]), p)
+    np.testing.assert_allclose(tau, np.array(ctl[0]).ravel(), rtol=1e-14)
+    exact = _exact_period(lib_serialized, mode, Ts, meas, tau, xi, ref, pre, cmd, p)
+    errs = []
+    for N in Ns:   # errors well above the reference's accuracy
+        out = step(Ts, N, meas, xi, ref, pre, cmd, p)
+        z = np.concatenate([np.array(o).ravel() for o in out[2:]])
+        errs.append(np.max(np.abs(z - exact) / np.maximum(1.0, np.abs(exact))))
+    ratios = [errs[0] / errs[1], errs[1] / errs[2]]
+    assert all(abs(r / 16 - 1) < 0.25 for r in ratios), (errs, ratios)
+
+
+@pytest.mark.parametrize("Ts, N", [(0.05, 0), (0.05, 2.5), (0.05, 257), (0.0, 2), (-0.1, 2)])
+def test_step_bad_period_or_substeps_is_nan(lib, rng, Ts, N):
+    """A step that would integrate only part of a period, or none, returns NaN, not numbers."""
+    args = _point(lib, "of", rng)
+    out = lib.function("step_of")(Ts, N, *args)
+    assert all(np.all(np.isnan(np.array(o))) for o in out)
+
+
+def _final_plant_error(fb, T, Ts, N=1):
+    base = params.fast(feedback=fb, t_final=T)
+    c = core.simulate(base)
+    r = sampled.simulate(base.replace(controller={"sample_time": Ts, "substeps": N}))
+    assert r.t[-1] == pytest.approx(T, abs=1e-12)
+    return np.max(np.abs(r.x[-1, :6] - c.x[-1, :6]))
+
+
+@pytest.mark.parametrize("fb, T, Ts", [("of", 5.0, 0.02),
+                                       pytest.param("sf", 1.0, 4e-4, marks=pytest.mark.slow)])
+def test_loop_is_first_order_in_the_sample_time(fb, T, Ts):
+    """Zero-order hold: the plant state at T differs from the continuous loop's by O(Ts), so
+    halving Ts halves it (factor 2). State feedback reaches that regime only once
+    Ts * kEl * Delta_El << 1 (kEl Delta = 469 1/s: its observer relaxes within a period)."""
+    e1 = _final_plant_error(fb, T, Ts)
+    e2 = _final_plant_error(fb, T, Ts / 2)
+    assert abs((e1 / e2) / 2 - 1) < ORDER_TOL, (e1, e2)
+
+
+def test_no_sample_time_is_the_continuous_loop():
+    s = params.fast(t_final=5.0)
+    a, b = sampled.run(s), core.simulate(s)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.t, b.t)
+
+
+def test_held_controls_are_the_diagnostics_controls_and_commands_switch_at_samples():
+    """The controls the loop held are what the controller gives on the sampled state, and
+    tau_rd (12 s in Section 6) takes effect at the first sample at or after its switch."""
+    s = params.fast(t_final=13.0).replace(controller={"sample_time": 0.05, "substeps": 5})
+    r = sampled.simulate(s)
+    held = r.tau_held[:-1]
+    np.testing.assert_allclose(held, r.diag["tau"][:-1], rtol=1e-12, atol=1e-9)
+    cmd = sampled.commands(s, r.t)
+    assert np.all(cmd[r.t < 12.0 - 1e-9, 2] == 0.0)
+    assert np.all(cmd[r.t >= 12.0 - 1e-9, 2] == pytest.approx(1.33 * s.vehicle.J))
+
+
+@pytest.mark.parametrize("change, text", [
+    ({"sample_time": 0.0}, "controller.sample_time must be a positive finite number of "
+                           "seconds: got 0.0"),
+    ({"sample_time": -0.01}, "got -0.01"),
+    ({"sample_time": math.nan}, "got nan"),
+    ({"sample_time": math.inf}, "got inf"),
+    ({"sample_time": 61.0}, "controller.sample_time = 61.0 s exceeds solver.t_final = 60.0 s"),
+    ({"sample_time": 0.1, "substeps": 0}, "controller.substeps must be a whole number >= 1: "
+                                          "got 0"),
+    ({"sample_time": 0.1, "substeps": 1.5}, "got 1.5"),
+])
+def test_bad_settings_name_key_and_value(change, text):
+    s = params.fast().replace(controller=change)
+    with pytest.raises(params.ParameterError, match=text.replace("(", r"\(").replace(")", r"\)")):
+        params.validate(s)
+
+
+def test_substeps_beyond_the_generated_maximum(lib):
+    s = params.fast().replace(controller={"sample_time": 0.1, "substeps": 1000})
+    with pytest.raises(params.ParameterError, match="substeps = 1000 exceeds .* maximum 256"):
+        sampled.simulate(s, lib)
+
+
+def test_scenario_file_controller_table(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('preset = "fast"\n[controller]\nsample_time = 0.02\nsubsteps = 4\n')
+    s = scen.load(f)
+    assert (s.controller.sample_time, s.controller.substeps) == (0.02, 4)
+    assert scen.from_dict(scen.tomllib.loads(scen.to_toml(s, "fast"))) == s
+    f.write_text('[controller]\nsubsteps = 2.0\n')
+    with pytest.raises(scen.ScenarioFileError, match=r"\[controller\] substeps must be an "
+                                                     "integer, got 2.0"):
+        scen.load(f)
+
+
+def test_manifest_every_element_named_and_with_unit():
+    m = loader.manifest()
+    for sigma, entry in m["saturations"].items():
+        for fname, f in entry["functions"].items():
+            for io in ("inputs", "outputs"):
+                units = dict(f[f"{io[:-1]}_units"])
+                for arg, els in f[io]:
+                    assert len(units[arg]) == len(els), (fname, arg)
+                    assert all(u for u in units[arg]), (fname, arg)
+                    assert not any("[" in e or "/" in e for e in els), (fname, arg, els)
+    plant = m["saturations"]["tanh"]["functions"]["plant"]
+    assert dict(plant["output_units"])["x_dot"] == ["m/s", "m/s", "rad/s", "m/s^2", "m/s^2",
+                                                     "rad/s^2"]
+    ctl = m["saturations"]["tanh"]["functions"]["step_of"]
+    assert dict(ctl["output_units"])["tau"] == ["N", "N m"]
