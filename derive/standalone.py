@@ -2,8 +2,9 @@
 generated/odin_plant.c/.h.
 
 The controller file holds only what a vehicle runs: the observer initialization
-(observer_centre), the continuous controller (40), (65) and the sampled-data step of
-derive/sampled.py, for both feedback modes. It is CasADi's self-contained C (no CasADi
+(observer_centre), the continuous controller (40), (65), one RK4 sub-step of the
+controller-side ODEs and the sampled-data step of derive/sampled.py written as a plain C loop
+around them (its work arrays on the stack, a few hundred bytes), for both feedback modes. It is CasADi's self-contained C (no CasADi
 runtime, only <math.h>; no heap: every function takes its work arrays from the caller, of the
 sizes the header defines, so it is reentrant). The plant file holds model (7) and one RK4 step
 of it, for simulators, the C example and the plant FMU.
@@ -58,24 +59,26 @@ def _doc(cname, entry):
     return lines
 
 
-def _write(folder, base, header, fns, entries, intro, generate):
+def _write(folder, base, header, fns, entries, intro, generate, names=None, extra_c="",
+           extra_h=""):
     cg = ca.CodeGenerator(f"{base}.c", {"with_header": True, "prefix": f"{base}_"})
     for f in fns:
         cg.add(f)
     generate(cg, folder)
     doc = ["/*", *[f" * {l}" if l else " *" for l in intro], " *"]
-    for f in fns:
-        doc += _doc(f.name(), entries[f.name()])
+    for n in names or [f.name() for f in fns]:
+        doc += _doc(n, entries[n])
     doc += [" */"]
     c = folder / f"{base}.c"
-    c.write_text(f"/* {header} */\n" + mark_unused_parameters(c.read_text()))
+    c.write_text(f"/* {header} */\n" + mark_unused_parameters(c.read_text()) + extra_c)
     h = folder / f"{base}.h"
     text = h.read_text()
-    h.write_text(f"/* {header} */\n" + "\n".join(doc) + "\n" + text)
+    h.write_text(f"/* {header} */\n#ifndef {base.upper()}_H\n#define {base.upper()}_H\n"
+                 + "\n".join(doc) + "\n" + text + extra_h + f"#endif /* {base.upper()}_H */\n")
     return [c.name, h.name]
 
 
-def _call_convention(n_max):
+def _call_convention():
     return [
         "Every function f below is called as",
         "  f(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, 0)",
@@ -90,26 +93,94 @@ def _call_convention(n_max):
         "         pre = (tau_ud(0), 0, 0);",
         "  every k: step(Ts, substeps, meas_k, xi, ref, pre, cmd, p) -> tau (hold it until",
         "         t_k + Ts), tau_hat, and xi, ref, pre for t_k + Ts.",
-        f"substeps is a whole number 1..{n_max}; RK4 sub-steps of Ts/substeps stay stable while",
-        "Ts/substeps * (fastest observer rate) < 2.78. A bad Ts or substeps gives NaN outputs.",
+        "RK4 sub-steps of Ts/substeps stay stable while Ts/substeps times the fastest",
+        "observer rate (about kEl * (tau_Eu_max - tau_Eu_min)/2) is below 2.78.",
     ]
 
 
+_STEP_C = """
+/* Sampled-data step, hand-written around the generated functions above (derive/standalone.py):
+ * tau = controller(meas, xi, ref, (pre, tau_rd), p), held; then `substeps` RK4 sub-steps of
+ * length Ts/substeps of the controller-side ODEs (substep). Returns 0, or 1 (outputs
+ * untouched) when Ts is not positive and finite or substeps < 1. Every array is the
+ * caller's; nothing static, nothing allocated. */
+int {base}_step_{mode}(casadi_real Ts, int substeps, const casadi_real* meas,
+    const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
+    const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
+    casadi_real* xi_next, casadi_real* ref_next, casadi_real* pre_next) {{
+  const casadi_real* arg[{sz_arg}];
+  casadi_real* res[{sz_res}];
+  casadi_int iw[{sz_iw}];
+  casadi_real w[{sz_w}];
+  casadi_real tauref[4], xi_dot[{nx}], z[{nz}], h;
+  int j, i;
+  if (!(Ts > 0) || !(Ts < HUGE_VAL) || substeps < 1) return 1;
+  for (i = 0; i < 3; ++i) tauref[i] = pre[i];
+  tauref[3] = cmd[2];
+  arg[0] = meas; arg[1] = xi; arg[2] = ref; arg[3] = tauref; arg[4] = p;
+  res[0] = tau; res[1] = xi_dot; res[2] = tau_hat;
+  {base}_controller_{mode}(arg, res, iw, w, 0);
+  for (i = 0; i < {nx}; ++i) xi_next[i] = xi[i];
+  for (i = 0; i < 6; ++i) ref_next[i] = ref[i];
+  for (i = 0; i < 3; ++i) pre_next[i] = pre[i];
+  h = Ts / (casadi_real)substeps;
+  for (j = 0; j < substeps; ++j) {{
+    for (i = 0; i < {nx}; ++i) z[i] = xi_next[i];
+    for (i = 0; i < 6; ++i) z[{nx} + i] = ref_next[i];
+    for (i = 0; i < 3; ++i) z[{nx} + 6 + i] = pre_next[i];
+    arg[0] = &h; arg[1] = meas; arg[2] = tau; arg[3] = z; arg[4] = z + {nx};
+    arg[5] = z + {nx} + 6; arg[6] = cmd; arg[7] = p;
+    res[0] = xi_next; res[1] = ref_next; res[2] = pre_next;
+    {base}_substep_{mode}(arg, res, iw, w, 0);
+  }}
+  return 0;
+}}
+"""
+
+_STEP_H = """
+#ifdef __cplusplus
+extern "C" {{
+#endif
+int {base}_step_{mode}(casadi_real Ts, int substeps, const casadi_real* meas,
+    const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
+    const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
+    casadi_real* xi_next, casadi_real* ref_next, casadi_real* pre_next);
+#ifdef __cplusplus
+}}
+#endif
+"""
+
+
 def write(sigma, folder, built, entries, header, generate):
-    """odin_controller_<sigma>.c/.h: observer_centre, controller and step, both modes."""
-    from . import sampled
+    """odin_controller_<sigma>.c/.h: observer_centre, controller, substep and the step, both
+    modes."""
     base = f"odin_controller_{sigma}"
-    fns, ents = [], {}
+    fns, ents, steps_c, steps_h = [], {}, [], []
     for mode in ("of", "sf"):
-        for kind in ("observer_centre", "controller", "step"):
+        for kind in ("observer_centre", "controller", "substep"):
             src = f"{kind}_{mode}"
             cname = f"{base}_{src}"
             fns.append(_renamed(built[src], cname))
             ents[cname] = entries[src]
+        sizes = [built[f"{k}_{mode}"] for k in ("controller", "substep")]
+        fill = dict(base=base, mode=mode, nx=built[f"controller_{mode}"].size1_in(1),
+                    sz_arg=max(f.sz_arg() for f in sizes), sz_res=max(f.sz_res() for f in sizes),
+                    sz_iw=max(1, max(f.sz_iw() for f in sizes)),
+                    sz_w=max(1, max(f.sz_w() for f in sizes)))
+        fill["nz"] = fill["nx"] + 9
+        steps_c.append(_STEP_C.format(**fill))
+        steps_h.append(_STEP_H.format(**fill))
+        ents[f"{base}_step_{mode}"] = {
+            **entries[f"step_{mode}"],
+            "doc": "the sampled-data step: int f(Ts, substeps, meas, xi, ref, pre, cmd, p, "
+                   "tau, tau_hat, xi_next, ref_next, pre_next) with plain arrays in the order "
+                   "below; returns 0, or 1 for a bad Ts or substeps (substeps is an int here)."}
     intro = [f"ODIN sampled-data controller, saturation sigma = {sigma}: output feedback (_of,",
              "Section 5, measures eta) and state feedback (_sf, Section 4, measures eta, nu).",
-             "", *_call_convention(sampled.N_MAX)]
-    return _write(folder, base, header, fns, ents, intro, generate)
+             "", *_call_convention()]
+    names = [f.name() for f in fns] + [f"{base}_step_{m}" for m in ("of", "sf")]
+    return _write(folder, base, header, fns, ents, intro, generate, names,
+                  "".join(steps_c), "".join(steps_h))
 
 
 def write_plant(folder, built, entries, header, generate):
@@ -138,5 +209,5 @@ def write_plant(folder, built, entries, header, generate):
                                "inputs": [["h", ["h_plant"]]] + pe["inputs"],
                                "outputs": [["x_next", pe["inputs"][0][1]]]}}
     intro = ["ODIN plant: reduced model (7) with constant earth-fixed loads, and one RK4 step.",
-             "", *_call_convention(0)[:7]]
+             "", *_call_convention()[:7]]
     return _write(folder, "odin_plant", header, [plant, rk4], ents, intro, generate), ents

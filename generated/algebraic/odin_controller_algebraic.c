@@ -30,32 +30,12 @@ extern "C" {
 #endif
 
 /* Add prefix to internal symbols */
-#define casadi_copy CASADI_PREFIX(copy)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
-#define casadi_f10 CASADI_PREFIX(f10)
-#define casadi_f11 CASADI_PREFIX(f11)
-#define casadi_f12 CASADI_PREFIX(f12)
-#define casadi_f13 CASADI_PREFIX(f13)
-#define casadi_f14 CASADI_PREFIX(f14)
-#define casadi_f15 CASADI_PREFIX(f15)
-#define casadi_f16 CASADI_PREFIX(f16)
-#define casadi_f17 CASADI_PREFIX(f17)
-#define casadi_f18 CASADI_PREFIX(f18)
-#define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
-#define casadi_f20 CASADI_PREFIX(f20)
-#define casadi_f21 CASADI_PREFIX(f21)
-#define casadi_f22 CASADI_PREFIX(f22)
-#define casadi_f23 CASADI_PREFIX(f23)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
-#define casadi_f6 CASADI_PREFIX(f6)
-#define casadi_f7 CASADI_PREFIX(f7)
-#define casadi_f8 CASADI_PREFIX(f8)
-#define casadi_f9 CASADI_PREFIX(f9)
-#define casadi_fill CASADI_PREFIX(fill)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
@@ -63,7 +43,6 @@ extern "C" {
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_sq CASADI_PREFIX(sq)
-#define casadi_zeros CASADI_PREFIX(zeros)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -82,32 +61,6 @@ extern "C" {
 
 casadi_real casadi_sq(casadi_real x) { return x*x;}
 
-void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
-  (void)x; (void)n; (void)y;
-  casadi_int i;
-  if (y) {
-    if (x) {
-      for (i=0; i<n; ++i) *y++ = *x++;
-    } else {
-      for (i=0; i<n; ++i) *y++ = 0.;
-    }
-  }
-}
-
-#define casadi_to_int(x) ((casadi_int) x)
-
-#ifndef casadi_nan
-  #define casadi_nan NAN
-#endif
-
-void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
-  (void)x; (void)n; (void)alpha;
-  casadi_int i;
-  if (x) {
-    for (i=0; i<n; ++i) *x++ = alpha;
-  }
-}
-
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void odin_controller_algebraic__casadi_version(int* major, int* minor, int* patch) {
   (void)major; (void)minor; (void)patch;
@@ -124,9 +77,6 @@ static const casadi_int casadi_s2[3] = {32, 1, 1};
 static const casadi_int casadi_s3[3] = {4, 1, 1};
 static const casadi_int casadi_s4[3] = {2, 1, 1};
 static const casadi_int casadi_s5[3] = {1, 1, 1};
-
-static const casadi_real casadi_zeros[4500] = 
-  {0.};
 
 /* odin_controller_algebraic_observer_centre_of:(meas[3],xi[6],p[32])->(xi0[6]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -673,340 +623,8 @@ CASADI_SYMBOL_EXPORT int odin_controller_algebraic_controller_of_work_bytes(casa
   return 0;
 }
 
-/* controller_of:(meas[3],xi[6],ref[6],tauref[4],p[32])->(tau[2],xi_dot[6],tau_hat[3]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51;
-  a00=arg[0]? arg[0][2] : 0;
-  a01=sin(a00);
-  a02=arg[2]? arg[2][2] : 0;
-  a03=sin(a02);
-  a04=arg[3]? arg[3][0] : 0;
-  a05=(a03*a04);
-  a06=5.0000000000000000e-01;
-  a07=arg[4]? arg[4][9] : 0;
-  a07=(a06*a07);
-  a08=arg[4]? arg[4][8] : 0;
-  a08=(a06*a08);
-  a09=(a07+a08);
-  a10=arg[1]? arg[1][1] : 0;
-  a11=arg[0]? arg[0][1] : 0;
-  a12=arg[4]? arg[4][24] : 0;
-  a13=(a11*a12);
-  a10=(a10+a13);
-  a13=arg[4]? arg[4][1] : 0;
-  a14=arg[4]? arg[4][0] : 0;
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][3] : 0;
-  a15=(a13*a14);
-  a16=arg[4]? arg[4][26] : 0;
-  a15=(a15*a16);
-  a10=(a10+a15);
-  a15=1.;
-  a17=casadi_sq(a10);
-  a17=(a15+a17);
-  a17=sqrt(a17);
-  a10=(a10/a17);
-  a07=(a07-a08);
-  a10=(a10*a07);
-  a09=(a09+a10);
-  a05=(a05-a09);
-  a10=arg[4]? arg[4][15] : 0;
-  a07=arg[2]? arg[2][1] : 0;
-  a11=(a11-a07);
-  a10=(a10*a11);
-  a10=(a14+a10);
-  a11=cos(a02);
-  a07=arg[2]? arg[2][4] : 0;
-  a08=(a11*a07);
-  a10=(a10-a08);
-  a08=arg[2]? arg[2][3] : 0;
-  a17=(a03*a08);
-  a10=(a10-a17);
-  a17=arg[4]? arg[4][17] : 0;
-  a17=(a10*a17);
-  a10=casadi_sq(a10);
-  a10=(a15+a10);
-  a10=sqrt(a10);
-  a17=(a17/a10);
-  a05=(a05-a17);
-  a17=(a01*a05);
-  a10=cos(a00);
-  a18=arg[4]? arg[4][7] : 0;
-  a18=(a06*a18);
-  a19=arg[4]? arg[4][6] : 0;
-  a19=(a06*a19);
-  a20=(a18+a19);
-  a21=arg[1]? arg[1][0] : 0;
-  a22=arg[0]? arg[0][0] : 0;
-  a23=arg[4]? arg[4][23] : 0;
-  a24=(a22*a23);
-  a21=(a21+a24);
-  a24=arg[1]? arg[1][2] : 0;
-  a25=(a13*a24);
-  a26=arg[4]? arg[4][25] : 0;
-  a25=(a25*a26);
-  a21=(a21+a25);
-  a25=casadi_sq(a21);
-  a25=(a15+a25);
-  a25=sqrt(a25);
-  a21=(a21/a25);
-  a18=(a18-a19);
-  a21=(a21*a18);
-  a20=(a20+a21);
-  a21=(a11*a04);
-  a21=(a20-a21);
-  a07=(a03*a07);
-  a07=(a24+a07);
-  a18=arg[4]? arg[4][14] : 0;
-  a19=arg[2]? arg[2][0] : 0;
-  a22=(a22-a19);
-  a18=(a18*a22);
-  a07=(a07+a18);
-  a08=(a11*a08);
-  a07=(a07-a08);
-  a08=arg[4]? arg[4][16] : 0;
-  a08=(a07*a08);
-  a07=casadi_sq(a07);
-  a07=(a15+a07);
-  a07=sqrt(a07);
-  a08=(a08/a07);
-  a21=(a21+a08);
-  a08=(a10*a21);
-  a17=(a17-a08);
-  if (res[0]!=0) res[0][0]=a17;
-  a08=(a11*a21);
-  a07=casadi_sq(a11);
-  a07=(a07*a04);
-  a18=casadi_sq(a03);
-  a18=(a18*a04);
-  a04=(a07+a18);
-  a22=(a05*a03);
-  a04=(a04-a22);
-  a19=(a08+a04);
-  a25=(a11*a21);
-  a27=(a22-a25);
-  a28=(a19/a27);
-  a11=(a11*a05);
-  a05=(a03*a21);
-  a05=(a11+a05);
-  a29=casadi_sq(a27);
-  a30=(a05/a29);
-  a21=(a21*a03);
-  a03=(a21+a11);
-  a31=(a30*a03);
-  a28=(a28-a31);
-  a31=casadi_sq(a05);
-  a32=(a31/a29);
-  a32=(a15+a32);
-  a33=(a28/a32);
-  a33=(a15+a33);
-  a34=arg[3]? arg[3][3] : 0;
-  a35=arg[2]? arg[2][5] : 0;
-  a36=arg[4]? arg[4][5] : 0;
-  a37=(a35*a36);
-  a34=(a34-a37);
-  a34=(a33*a34);
-  a37=arg[4]? arg[4][13] : 0;
-  a38=arg[4]? arg[4][19] : 0;
-  a37=(a37*a38);
-  a38=arg[1]? arg[1][5] : 0;
-  a33=(a33*a35);
-  a39=arg[3]? arg[3][1] : 0;
-  a40=(a39/a32);
-  a41=(a30*a40);
-  a33=(a33-a41);
-  a41=(a38-a33);
-  a42=arg[4]? arg[4][18] : 0;
-  a02=(a00-a02);
-  a43=(a05/a27);
-  a43=atan(a43);
-  a02=(a02-a43);
-  a42=(a42*a02);
-  a41=(a41+a42);
-  a37=(a37*a41);
-  a41=(a34-a37);
-  a33=(a33*a36);
-  a41=(a41+a33);
-  a42=arg[4]? arg[4][3] : 0;
-  a02=arg[4]? arg[4][2] : 0;
-  a42=(a42+a02);
-  a02=casadi_sq(a32);
-  a43=(a39/a02);
-  a44=(-a43);
-  a44=(2.*a44);
-  a45=casadi_sq(a27);
-  a45=casadi_sq(a45);
-  a45=(a27*a45);
-  a44=(a44/a45);
-  a45=casadi_sq(a05);
-  a45=(a05*a45);
-  a44=(a44*a45);
-  a45=-2.;
-  a46=casadi_sq(a27);
-  a46=(a27*a46);
-  a47=(a45/a46);
-  a48=(a05*a40);
-  a49=(a47*a48);
-  a19=(a19/a29);
-  a50=(a05*a03);
-  a51=(a47*a50);
-  a51=(a19+a51);
-  a51=(a51/a32);
-  a47=(a31*a47);
-  a28=(a28/a02);
-  a47=(a47*a28);
-  a51=(a51+a47);
-  a51=(a35*a51);
-  a49=(a49+a51);
-  a44=(a44-a49);
-  a44=(a42*a44);
-  a44=(a44*a39);
-  a41=(a41+a44);
-  a03=(-a03);
-  a03=(2.*a03);
-  a03=(a03*a19);
-  a04=(a04+a25);
-  a04=(a30*a04);
-  a11=(a45*a11);
-  a21=(-a21);
-  a21=(2.*a21);
-  a11=(a11+a21);
-  a11=(a11/a46);
-  a50=(a50*a11);
-  a04=(a04+a50);
-  a27=(a05/a27);
-  a04=(a04+a27);
-  a03=(a03-a04);
-  a03=(a03/a32);
-  a45=(a45*a22);
-  a08=(2.*a08);
-  a45=(a45+a08);
-  a07=(2.*a07);
-  a45=(a45+a07);
-  a18=(2.*a18);
-  a45=(a45+a18);
-  a45=(a30*a45);
-  a31=(a31*a11);
-  a45=(a45+a31);
-  a28=(a28*a45);
-  a03=(a03-a28);
-  a03=(a35*a03);
-  a40=(a40*a19);
-  a48=(a48*a11);
-  a40=(a40+a48);
-  a03=(a03-a40);
-  a43=(a30*a43);
-  a43=(a43*a45);
-  a03=(a03+a43);
-  a03=(a42*a03);
-  a03=(a03*a35);
-  a41=(a41+a03);
-  a30=(a42*a30);
-  a30=(a30/a32);
-  a35=arg[3]? arg[3][2] : 0;
-  a30=(a30*a35);
-  a41=(a41-a30);
-  a30=arg[4]? arg[4][10] : 0;
-  a30=(a06*a30);
-  a43=(a41-a30);
-  a45=arg[4]? arg[4][11] : 0;
-  a06=(a06*a45);
-  a43=(a43-a06);
-  a45=arg[1]? arg[1][4] : 0;
-  a40=arg[4]? arg[4][27] : 0;
-  a00=(a00*a40);
-  a45=(a45+a00);
-  a00=(a42*a38);
-  a48=arg[4]? arg[4][28] : 0;
-  a00=(a00*a48);
-  a45=(a45+a00);
-  a00=casadi_sq(a45);
-  a15=(a15+a00);
-  a15=sqrt(a15);
-  a45=(a45/a15);
-  a15=(a06-a30);
-  a45=(a45*a15);
-  a43=(a43-a45);
-  if (res[0]!=0) res[0][1]=a43;
-  a43=(a20*a26);
-  a23=(a24*a23);
-  a43=(a43+a23);
-  a10=(a10*a17);
-  a23=arg[4]? arg[4][4] : 0;
-  a24=(a24*a23);
-  a15=(a10-a24);
-  a26=(a26*a15);
-  a43=(a43+a26);
-  a43=(-a43);
-  if (res[1]!=0) res[1][0]=a43;
-  a43=(a09*a16);
-  a12=(a14*a12);
-  a43=(a43+a12);
-  a01=(a01*a17);
-  a14=(a14*a23);
-  a23=(a01-a14);
-  a16=(a16*a23);
-  a43=(a43+a16);
-  a43=(-a43);
-  if (res[1]!=0) res[1][1]=a43;
-  a24=(a20-a24);
-  a24=(a24+a10);
-  a24=(a24/a13);
-  if (res[1]!=0) res[1][2]=a24;
-  a14=(a09-a14);
-  a14=(a14+a01);
-  a14=(a14/a13);
-  if (res[1]!=0) res[1][3]=a14;
-  a30=(a30+a06);
-  a30=(a30+a45);
-  a45=(a30*a48);
-  a40=(a38*a40);
-  a45=(a45+a40);
-  a37=(a37+a30);
-  a38=(a38*a36);
-  a37=(a37+a38);
-  a34=(a34-a37);
-  a34=(a34+a33);
-  a34=(a34+a44);
-  a34=(a34+a03);
-  a29=(a42/a29);
-  a29=(a29*a05);
-  a29=(a29/a32);
-  a29=(a29*a35);
-  a34=(a34-a29);
-  a48=(a48*a34);
-  a45=(a45+a48);
-  a45=(-a45);
-  if (res[1]!=0) res[1][4]=a45;
-  a41=(a41-a38);
-  a41=(a41/a42);
-  if (res[1]!=0) res[1][5]=a41;
-  if (res[2]!=0) res[2][0]=a20;
-  if (res[2]!=0) res[2][1]=a09;
-  if (res[2]!=0) res[2][2]=a30;
-  return 0;
-}
-
-/* f_false:(i0[42],i1[16])->(o0[15]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  const casadi_real *wr0, *wr1;
-  /* #0: @0 = input[1][0] */
-  wr0 = arg[1] ? arg[1] : casadi_zeros;
-  /* #1: @1 = @0[1:16] */
-  wr1 = wr0+1;
-  /* #2: output[0][0] = @1 */
-  casadi_copy(wr1, 15, res[0]);
-  return 0;
-}
-
-/* substep_of:(h,meas[3],tau[2],xi[6],ref[6],pre[3],cmd[3],p[32])->(xi_next[6],ref_next[6],pre_next[3]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* odin_controller_algebraic_substep_of:(h,meas[3],tau[2],xi[6],ref[6],pre[3],cmd[3],p[32])->(xi_next[6],ref_next[6],pre_next[3]) */
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1651,626 +1269,42 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-/* f_true:(i0[42],i1[16])->(o0[15]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, w01, *w10=w+47, *w11=w+53, *w12=w+59;
-  const casadi_real **arg1=arg+2, *wr00, *wr02, *wr03, *wr04, *wr05, *wr06, *wr07, *wr08, *wr09;
-  /* #0: @0 = input[0][0] */
-  wr00 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = @0[0] */
-  w01 = wr00[0];
-  /* #2: @2 = @0[2:5] */
-  wr02 = wr00+2;
-  /* #3: @3 = @0[5:7] */
-  wr03 = wr00+5;
-  /* #4: @4 = input[1][0] */
-  wr04 = arg[1] ? arg[1] : casadi_zeros;
-  /* #5: @5 = @4[1:7] */
-  wr05 = wr04+1;
-  /* #6: @6 = @4[7:13] */
-  wr06 = wr04+7;
-  /* #7: @7 = @4[13:16] */
-  wr07 = wr04+13;
-  /* #8: @8 = @0[7:10] */
-  wr08 = wr00+7;
-  /* #9: @9 = @0[10:42] */
-  wr09 = wr00+10;
-  /* #10: {@10, @11, @12} = substep_of(@1, @2, @3, @5, @6, @7, @8, @9) */
-  arg1[0]=(&w01);
-  arg1[1]=wr02;
-  arg1[2]=wr03;
-  arg1[3]=wr05;
-  arg1[4]=wr06;
-  arg1[5]=wr07;
-  arg1[6]=wr08;
-  arg1[7]=wr09;
-  res1[0]=w10;
-  res1[1]=w11;
-  res1[2]=w12;
-  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
-  /* #11: output[0][0] = @10 */
-  casadi_copy(w10, 6, res[0]);
-  /* #12: output[0][1] = @11 */
-  if (res[0]) casadi_copy(w11, 6, res[0]+6);
-  /* #13: output[0][2] = @12 */
-  if (res[0]) casadi_copy(w12, 3, res[0]+12);
-  return 0;
-}
-
-/* switch:(i0,i1[42],i2[16])->(o0[15]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
-    if (casadi_f8(arg+1, res, iw, w, 0)) return 1;
-  } else {
-    if (casadi_f7(arg+1, res, iw, w, 0)) return 1;
-  }
-  return 0;
-}
-
-/* step_of_substep:(i0[16],i1[42])->(o0[16]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, w0, w2, *w4=w+176;
-  const casadi_real **arg1=arg+2, *wr1, *wr3;
-  /* #0: @0 = 1 */
-  w0 = 1.;
-  /* #1: @1 = input[0][0] */
-  wr1 = arg[0] ? arg[0] : casadi_zeros;
-  /* #2: @2 = @1[0] */
-  w2 = wr1[0];
-  /* #3: @0 = (@0+@2) */
-  w0 += w2;
-  /* #4: output[0][0] = @0 */
-  if (res[0]) res[0][0] = w0;
-  /* #5: @0 = @1[0] */
-  w0 = wr1[0];
-  /* #6: @3 = input[1][0] */
-  wr3 = arg[1] ? arg[1] : casadi_zeros;
-  /* #7: @2 = @3[1] */
-  w2 = wr3[1];
-  /* #8: @0 = (@0<@2) */
-  w0  = (w0<w2);
-  /* #9: @4 = switch(@0, @3, @1) */
-  arg1[0]=(&w0);
-  arg1[1]=wr3;
-  arg1[2]=wr1;
-  res1[0]=w4;
-  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
-  /* #10: output[0][1] = @4 */
-  if (res[0]) casadi_copy(w4, 15, res[0]+1);
-  return 0;
-}
-
-/* step_of_substep_acc10:(i0[16],i1[42x10])->(o0[16x10]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, *w0=w+251, *w2=w+267;
-  const casadi_real **arg1=arg+2, *wr0, *wr1;
-  /* #0: @0 = input[0][0] */
-  wr0 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = input[1][0] */
-  wr1 = arg[1] ? arg[1] : casadi_zeros;
-  /* #2: @2 = step_of_substep(@0, @1) */
-  arg1[0]=wr0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #3: output[0][0] = @2 */
-  casadi_copy(w2, 16, res[0]);
-  /* #4: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+42 : casadi_zeros;
-  /* #5: @0 = step_of_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #6: output[0][1] = @0 */
-  if (res[0]) casadi_copy(w0, 16, res[0]+16);
-  /* #7: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+84 : casadi_zeros;
-  /* #8: @2 = step_of_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #9: output[0][2] = @2 */
-  if (res[0]) casadi_copy(w2, 16, res[0]+32);
-  /* #10: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+126 : casadi_zeros;
-  /* #11: @0 = step_of_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #12: output[0][3] = @0 */
-  if (res[0]) casadi_copy(w0, 16, res[0]+48);
-  /* #13: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+168 : casadi_zeros;
-  /* #14: @2 = step_of_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #15: output[0][4] = @2 */
-  if (res[0]) casadi_copy(w2, 16, res[0]+64);
-  /* #16: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+210 : casadi_zeros;
-  /* #17: @0 = step_of_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #18: output[0][5] = @0 */
-  if (res[0]) casadi_copy(w0, 16, res[0]+80);
-  /* #19: @1 = input[1][6] */
-  wr1 = arg[1] ? arg[1]+252 : casadi_zeros;
-  /* #20: @2 = step_of_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #21: output[0][6] = @2 */
-  if (res[0]) casadi_copy(w2, 16, res[0]+96);
-  /* #22: @1 = input[1][7] */
-  wr1 = arg[1] ? arg[1]+294 : casadi_zeros;
-  /* #23: @0 = step_of_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #24: output[0][7] = @0 */
-  if (res[0]) casadi_copy(w0, 16, res[0]+112);
-  /* #25: @1 = input[1][8] */
-  wr1 = arg[1] ? arg[1]+336 : casadi_zeros;
-  /* #26: @2 = step_of_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #27: output[0][8] = @2 */
-  if (res[0]) casadi_copy(w2, 16, res[0]+128);
-  /* #28: @1 = input[1][9] */
-  wr1 = arg[1] ? arg[1]+378 : casadi_zeros;
-  /* #29: @0 = step_of_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #30: output[0][9] = @0 */
-  if (res[0]) casadi_copy(w0, 16, res[0]+144);
-  return 0;
-}
-
-/* step_of_substep_acc10_acc10:(i0[16],i1[42x100])->(o0[16x100]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, *w0=w+325, *w2=w+341;
-  const casadi_real **arg1=arg+2, *wr0, *wr1;
-  /* #0: @0 = input[0][0] */
-  wr0 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = input[1][0] */
-  wr1 = arg[1] ? arg[1] : casadi_zeros;
-  /* #2: @2 = step_of_substep_acc10(@0, @1) */
-  arg1[0]=wr0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #3: output[0][0] = @2 */
-  casadi_copy(w2, 160, res[0]);
-  /* #4: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
-  /* #5: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+420 : casadi_zeros;
-  /* #6: @2 = step_of_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #7: output[0][1] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+160);
-  /* #8: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
-  /* #9: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+840 : casadi_zeros;
-  /* #10: @2 = step_of_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #11: output[0][2] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+320);
-  /* #12: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
-  /* #13: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+1260 : casadi_zeros;
-  /* #14: @2 = step_of_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #15: output[0][3] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+480);
-  /* #16: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
-  /* #17: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+1680 : casadi_zeros;
-  /* #18: @2 = step_of_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #19: output[0][4] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+640);
-  /* #20: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
-  /* #21: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+2100 : casadi_zeros;
-  /* #22: @2 = step_of_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #23: output[0][5] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+800);
-  /* #24: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
-  /* #25: @1 = input[1][6] */
-  wr1 = arg[1] ? arg[1]+2520 : casadi_zeros;
-  /* #26: @2 = step_of_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #27: output[0][6] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+960);
-  /* #28: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
-  /* #29: @1 = input[1][7] */
-  wr1 = arg[1] ? arg[1]+2940 : casadi_zeros;
-  /* #30: @2 = step_of_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #31: output[0][7] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+1120);
-  /* #32: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
-  /* #33: @1 = input[1][8] */
-  wr1 = arg[1] ? arg[1]+3360 : casadi_zeros;
-  /* #34: @2 = step_of_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #35: output[0][8] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+1280);
-  /* #36: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
-  /* #37: @1 = input[1][9] */
-  wr1 = arg[1] ? arg[1]+3780 : casadi_zeros;
-  /* #38: @2 = step_of_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #39: output[0][9] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+1440);
-  return 0;
-}
-
-/* fold_step_of_substep:(i0[16],i1[42x256])->(o0[16]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, *rr, *w0=w+921, *w2=w+937, *w4=w+953, *w6=w+1113;
-  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3, *wr5;
-  /* #0: @0 = input[0][0] */
-  wr0 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = input[1][0] */
-  wr1 = arg[1] ? arg[1] : casadi_zeros;
-  /* #2: @2 = step_of_substep(@0, @1) */
-  arg1[0]=wr0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #3: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+42 : casadi_zeros;
-  /* #4: @0 = step_of_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #5: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+84 : casadi_zeros;
-  /* #6: @2 = step_of_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #7: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+126 : casadi_zeros;
-  /* #8: @0 = step_of_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #9: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+168 : casadi_zeros;
-  /* #10: @2 = step_of_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #11: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+210 : casadi_zeros;
-  /* #12: @0 = step_of_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #13: @3 = input[1][6] */
-  wr3 = arg[1] ? arg[1]+252 : casadi_zeros;
-  /* #14: @4 = step_of_substep_acc10(@0, @3) */
-  arg1[0]=w0;
-  arg1[1]=wr3;
-  res1[0]=w4;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #15: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+144, 16, w0);
-  /* #16: @3 = input[1][7] */
-  wr3 = arg[1] ? arg[1]+672 : casadi_zeros;
-  /* #17: @4 = step_of_substep_acc10(@0, @3) */
-  arg1[0]=w0;
-  arg1[1]=wr3;
-  res1[0]=w4;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #18: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+144, 16, w0);
-  /* #19: @3 = input[1][8] */
-  wr3 = arg[1] ? arg[1]+1092 : casadi_zeros;
-  /* #20: @4 = step_of_substep_acc10(@0, @3) */
-  arg1[0]=w0;
-  arg1[1]=wr3;
-  res1[0]=w4;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #21: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+144, 16, w0);
-  /* #22: @3 = input[1][9] */
-  wr3 = arg[1] ? arg[1]+1512 : casadi_zeros;
-  /* #23: @4 = step_of_substep_acc10(@0, @3) */
-  arg1[0]=w0;
-  arg1[1]=wr3;
-  res1[0]=w4;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #24: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+144, 16, w0);
-  /* #25: @3 = input[1][10] */
-  wr3 = arg[1] ? arg[1]+1932 : casadi_zeros;
-  /* #26: @4 = step_of_substep_acc10(@0, @3) */
-  arg1[0]=w0;
-  arg1[1]=wr3;
-  res1[0]=w4;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #27: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+144, 16, w0);
-  /* #28: @5 = input[1][11] */
-  wr5 = arg[1] ? arg[1]+2352 : casadi_zeros;
-  /* #29: @6 = step_of_substep_acc10_acc10(@0, @5) */
-  arg1[0]=w0;
-  arg1[1]=wr5;
-  res1[0]=w6;
-  if (casadi_f11(arg1, res1, iw, w, 0)) return 1;
-  /* #30: {NULL, @0} = horzsplit(@6) */
-  casadi_copy(w6+1584, 16, w0);
-  /* #31: @5 = input[1][12] */
-  wr5 = arg[1] ? arg[1]+6552 : casadi_zeros;
-  /* #32: @6 = step_of_substep_acc10_acc10(@0, @5) */
-  arg1[0]=w0;
-  arg1[1]=wr5;
-  res1[0]=w6;
-  if (casadi_f11(arg1, res1, iw, w, 0)) return 1;
-  /* #33: @0 = @6[1584:1600] */
-  for (rr=w0, cs=w6+1584; cs!=w6+1600; cs+=1) *rr++ = *cs;
-  /* #34: output[0][0] = @0 */
-  casadi_copy(w0, 16, res[0]);
-  return 0;
-}
-
-/* odin_controller_algebraic_step_of:(Ts,substeps,meas[3],xi[6],ref[6],pre[3],cmd[3],p[32])->(tau[2],tau_hat[3],xi_next[6],ref_next[6],pre_next[3]) */
-static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_int i;
-  casadi_real **res1=res+5, *rr, w00, w01, w02, w03, w04, *w05=w+7375, *w06=w+7378, *w07=w+7384, *w08=w+7390, *w09=w+7393;
-  casadi_real *w10=w+7396, *w12=w+7400, *w13=w+7402, *w14=w+7405, *w15=w+7407, *w16=w+7409, *w17=w+7412, *w18=w+7428, *w19=w+7470, *w20=w+18222;
-  const casadi_real **arg1=arg+8, *cs, *wr11;
-  /* #0: @0 = 0 */
-  w00 = 0.;
-  /* #1: @1 = input[0][0] */
-  w01 = arg[0] ? arg[0][0] : 0;
-  /* #2: @0 = (@0<@1) */
-  w00  = (w00<w01);
-  /* #3: @2 = 1 */
-  w02 = 1.;
-  /* #4: @3 = input[1][0] */
-  w03 = arg[1] ? arg[1][0] : 0;
-  /* #5: @2 = (@2<=@3) */
-  w02  = (w02<=w03);
-  /* #6: @0 = (@0&&@2) */
-  w00  = (w00&&w02);
-  /* #7: @2 = 256 */
-  w02 = 256.;
-  /* #8: @2 = (@3<=@2) */
-  w02  = (w03<=w02);
-  /* #9: @4 = floor(@3) */
-  w04 = floor( w03 );
-  /* #10: @4 = (@4==@3) */
-  w04  = (w04==w03);
-  /* #11: @2 = (@2&&@4) */
-  w02  = (w02&&w04);
-  /* #12: @0 = (@0&&@2) */
-  w00  = (w00&&w02);
-  /* #13: @5 = input[2][0] */
-  casadi_copy(arg[2], 3, w05);
-  /* #14: @6 = input[3][0] */
-  casadi_copy(arg[3], 6, w06);
-  /* #15: @7 = input[4][0] */
-  casadi_copy(arg[4], 6, w07);
-  /* #16: @8 = input[5][0] */
-  casadi_copy(arg[5], 3, w08);
-  /* #17: @9 = input[6][0] */
-  casadi_copy(arg[6], 3, w09);
-  /* #18: @2 = @9[2] */
-  for (rr=(&w02), cs=w09+2; cs!=w09+3; cs+=1) *rr++ = *cs;
-  /* #19: @10 = vertcat(@8, @2) */
-  rr=w10;
-  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
-  *rr++ = w02;
-  /* #20: @11 = input[7][0] */
-  wr11 = arg[7] ? arg[7] : casadi_zeros;
-  /* #21: {@12, NULL, @13} = controller_of(@5, @6, @7, @10, @11) */
-  arg1[0]=w05;
-  arg1[1]=w06;
-  arg1[2]=w07;
-  arg1[3]=w10;
-  arg1[4]=wr11;
-  res1[0]=w12;
-  res1[1]=0;
-  res1[2]=w13;
-  if (casadi_f3(arg1, res1, iw, w, 0)) return 1;
-  /* #22: @14 = (@0?@12:0) */
-  for (i=0, rr=w14, cs=w12; i<2; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #23: @2 = (!@0) */
-  w02 = (! w00 );
-  /* #24: @15 = nan(2x1) */
-  casadi_fill(w15, 2, casadi_nan);
-  /* #25: @15 = (@2?@15:0) */
-  for (i=0, rr=w15, cs=w15; i<2; ++i) (*rr++)  = (w02?cs[i]:0);
-  /* #26: @14 = (@14+@15) */
-  for (i=0, rr=w14, cs=w15; i<2; ++i) (*rr++) += (*cs++);
-  /* #27: output[0][0] = @14 */
-  casadi_copy(w14, 2, res[0]);
-  /* #28: @13 = (@0?@13:0) */
-  for (i=0, rr=w13, cs=w13; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #29: @2 = (!@0) */
-  w02 = (! w00 );
-  /* #30: @16 = nan(3x1) */
-  casadi_fill(w16, 3, casadi_nan);
-  /* #31: @16 = (@2?@16:0) */
-  for (i=0, rr=w16, cs=w16; i<3; ++i) (*rr++)  = (w02?cs[i]:0);
-  /* #32: @13 = (@13+@16) */
-  for (i=0, rr=w13, cs=w16; i<3; ++i) (*rr++) += (*cs++);
-  /* #33: output[1][0] = @13 */
-  casadi_copy(w13, 3, res[1]);
-  /* #34: @2 = 0 */
-  w02 = 0.;
-  /* #35: @17 = vertcat(@2, @6, @7, @8) */
-  rr=w17;
-  *rr++ = w02;
-  for (i=0, cs=w06; i<6; ++i) *rr++ = *cs++;
-  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
-  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
-  /* #36: @1 = (@1/@3) */
-  w01 /= w03;
-  /* #37: @18 = vertcat(@1, @3, @5, @12, @9, @11) */
-  rr=w18;
-  *rr++ = w01;
-  *rr++ = w03;
-  for (i=0, cs=w05; i<3; ++i) *rr++ = *cs++;
-  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
-  for (i=0, cs=w09; i<3; ++i) *rr++ = *cs++;
-  for (i=0, cs=wr11; i<32; ++i) *rr++ = *cs++;
-  /* #38: @19 = repmat(@18, 256) */
-  for (i=0;i<256;++i) {
-    casadi_copy(w18, 42, w19+ i*42);
-  }
-  /* #39: @20 = fold_step_of_substep(@17, @19) */
-  arg1[0]=w17;
-  arg1[1]=w19;
-  res1[0]=w20;
-  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
-  /* #40: @6 = @20[1:7] */
-  for (rr=w06, cs=w20+1; cs!=w20+7; cs+=1) *rr++ = *cs;
-  /* #41: @6 = (@0?@6:0) */
-  for (i=0, rr=w06, cs=w06; i<6; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #42: @1 = (!@0) */
-  w01 = (! w00 );
-  /* #43: @7 = nan(6x1) */
-  casadi_fill(w07, 6, casadi_nan);
-  /* #44: @7 = (@1?@7:0) */
-  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w01?cs[i]:0);
-  /* #45: @6 = (@6+@7) */
-  for (i=0, rr=w06, cs=w07; i<6; ++i) (*rr++) += (*cs++);
-  /* #46: output[2][0] = @6 */
-  casadi_copy(w06, 6, res[2]);
-  /* #47: @6 = @20[7:13] */
-  for (rr=w06, cs=w20+7; cs!=w20+13; cs+=1) *rr++ = *cs;
-  /* #48: @6 = (@0?@6:0) */
-  for (i=0, rr=w06, cs=w06; i<6; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #49: @1 = (!@0) */
-  w01 = (! w00 );
-  /* #50: @7 = nan(6x1) */
-  casadi_fill(w07, 6, casadi_nan);
-  /* #51: @7 = (@1?@7:0) */
-  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w01?cs[i]:0);
-  /* #52: @6 = (@6+@7) */
-  for (i=0, rr=w06, cs=w07; i<6; ++i) (*rr++) += (*cs++);
-  /* #53: output[3][0] = @6 */
-  casadi_copy(w06, 6, res[3]);
-  /* #54: @5 = @20[13:16] */
-  for (rr=w05, cs=w20+13; cs!=w20+16; cs+=1) *rr++ = *cs;
-  /* #55: @5 = (@0?@5:0) */
-  for (i=0, rr=w05, cs=w05; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #56: @0 = (!@0) */
-  w00 = (! w00 );
-  /* #57: @9 = nan(3x1) */
-  casadi_fill(w09, 3, casadi_nan);
-  /* #58: @9 = (@0?@9:0) */
-  for (i=0, rr=w09, cs=w09; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #59: @5 = (@5+@9) */
-  for (i=0, rr=w05, cs=w09; i<3; ++i) (*rr++) += (*cs++);
-  /* #60: output[4][0] = @5 */
-  casadi_copy(w05, 3, res[4]);
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int odin_controller_algebraic_step_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+CASADI_SYMBOL_EXPORT int odin_controller_algebraic_substep_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f2(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int odin_controller_algebraic_step_of_checkout(void) {
+CASADI_SYMBOL_EXPORT int odin_controller_algebraic_substep_of_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void odin_controller_algebraic_step_of_release(int mem) {
+CASADI_SYMBOL_EXPORT void odin_controller_algebraic_substep_of_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void odin_controller_algebraic_step_of_incref(void) {
+CASADI_SYMBOL_EXPORT void odin_controller_algebraic_substep_of_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void odin_controller_algebraic_step_of_decref(void) {
+CASADI_SYMBOL_EXPORT void odin_controller_algebraic_substep_of_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int odin_controller_algebraic_step_of_n_in(void) { return 8;}
+CASADI_SYMBOL_EXPORT casadi_int odin_controller_algebraic_substep_of_n_in(void) { return 8;}
 
-CASADI_SYMBOL_EXPORT casadi_int odin_controller_algebraic_step_of_n_out(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int odin_controller_algebraic_substep_of_n_out(void) { return 3;}
 
-CASADI_SYMBOL_EXPORT casadi_real odin_controller_algebraic_step_of_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real odin_controller_algebraic_substep_of_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* odin_controller_algebraic_step_of_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* odin_controller_algebraic_substep_of_name_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return "Ts";
-    case 1: return "substeps";
-    case 2: return "meas";
+    case 0: return "h";
+    case 1: return "meas";
+    case 2: return "tau";
     case 3: return "xi";
     case 4: return "ref";
     case 5: return "pre";
@@ -2280,24 +1314,22 @@ CASADI_SYMBOL_EXPORT const char* odin_controller_algebraic_step_of_name_in(casad
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* odin_controller_algebraic_step_of_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* odin_controller_algebraic_substep_of_name_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return "tau";
-    case 1: return "tau_hat";
-    case 2: return "xi_next";
-    case 3: return "ref_next";
-    case 4: return "pre_next";
+    case 0: return "xi_next";
+    case 1: return "ref_next";
+    case 2: return "pre_next";
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_algebraic_step_of_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_algebraic_substep_of_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s5;
-    case 1: return casadi_s5;
-    case 2: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s4;
     case 3: return casadi_s1;
     case 4: return casadi_s1;
     case 5: return casadi_s0;
@@ -2307,38 +1339,36 @@ CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_algebraic_step_of_sparsit
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_algebraic_step_of_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_algebraic_substep_of_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s0;
-    case 2: return casadi_s1;
-    case 3: return casadi_s1;
-    case 4: return casadi_s0;
+    case 0: return casadi_s1;
+    case 1: return casadi_s1;
+    case 2: return casadi_s0;
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT int odin_controller_algebraic_step_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int odin_controller_algebraic_substep_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 29;
-  if (sz_res) *sz_res = 14;
+  if (sz_arg) *sz_arg = 8;
+  if (sz_res) *sz_res = 3;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 18238;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int odin_controller_algebraic_step_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int odin_controller_algebraic_substep_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 29*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 14*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 18238*sizeof(casadi_real);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
 /* odin_controller_algebraic_observer_centre_sf:(meas[6],xi[3],p[32])->(xi0[3]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[0]? arg[0][2] : 0;
@@ -2393,7 +1423,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int odin_controller_algebraic_observer_centre_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int odin_controller_algebraic_observer_centre_sf_checkout(void) {
@@ -2476,7 +1506,7 @@ CASADI_SYMBOL_EXPORT int odin_controller_algebraic_observer_centre_sf_work_bytes
 }
 
 /* odin_controller_algebraic_controller_sf:(meas[6],xi[3],ref[6],tauref[4],p[32])->(tau[2],xi_dot[3],tau_hat[3]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2776,7 +1806,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int odin_controller_algebraic_controller_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int odin_controller_algebraic_controller_sf_checkout(void) {
@@ -2866,320 +1896,8 @@ CASADI_SYMBOL_EXPORT int odin_controller_algebraic_controller_sf_work_bytes(casa
   return 0;
 }
 
-/* controller_sf:(meas[6],xi[3],ref[6],tauref[4],p[32])->(tau[2],xi_dot[3],tau_hat[3]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49;
-  a00=arg[0]? arg[0][2] : 0;
-  a01=sin(a00);
-  a02=arg[2]? arg[2][2] : 0;
-  a03=sin(a02);
-  a04=arg[3]? arg[3][0] : 0;
-  a05=(a03*a04);
-  a06=5.0000000000000000e-01;
-  a07=arg[4]? arg[4][9] : 0;
-  a07=(a06*a07);
-  a08=arg[4]? arg[4][8] : 0;
-  a08=(a06*a08);
-  a09=(a07+a08);
-  a10=arg[1]? arg[1][1] : 0;
-  a11=arg[0]? arg[0][3] : 0;
-  a12=(a01*a11);
-  a13=cos(a00);
-  a14=arg[0]? arg[0][4] : 0;
-  a15=(a13*a14);
-  a12=(a12+a15);
-  a15=arg[4]? arg[4][1] : 0;
-  a16=arg[4]? arg[4][0] : 0;
-  a15=(a15+a16);
-  a16=(a12*a15);
-  a17=arg[4]? arg[4][21] : 0;
-  a16=(a16*a17);
-  a10=(a10+a16);
-  a16=1.;
-  a18=casadi_sq(a10);
-  a18=(a16+a18);
-  a18=sqrt(a18);
-  a10=(a10/a18);
-  a07=(a07-a08);
-  a10=(a10*a07);
-  a09=(a09+a10);
-  a05=(a05-a09);
-  a10=arg[4]? arg[4][15] : 0;
-  a07=arg[0]? arg[0][1] : 0;
-  a08=arg[2]? arg[2][1] : 0;
-  a07=(a07-a08);
-  a10=(a10*a07);
-  a10=(a12+a10);
-  a07=arg[2]? arg[2][3] : 0;
-  a08=(a03*a07);
-  a10=(a10-a08);
-  a08=cos(a02);
-  a18=arg[2]? arg[2][4] : 0;
-  a19=(a08*a18);
-  a10=(a10-a19);
-  a19=arg[4]? arg[4][17] : 0;
-  a19=(a10*a19);
-  a10=casadi_sq(a10);
-  a10=(a16+a10);
-  a10=sqrt(a10);
-  a19=(a19/a10);
-  a05=(a05-a19);
-  a19=(a01*a05);
-  a10=arg[4]? arg[4][7] : 0;
-  a10=(a06*a10);
-  a20=arg[4]? arg[4][6] : 0;
-  a20=(a06*a20);
-  a21=(a10+a20);
-  a22=arg[1]? arg[1][0] : 0;
-  a11=(a13*a11);
-  a14=(a01*a14);
-  a11=(a11-a14);
-  a15=(a11*a15);
-  a14=arg[4]? arg[4][20] : 0;
-  a15=(a15*a14);
-  a22=(a22+a15);
-  a15=casadi_sq(a22);
-  a15=(a16+a15);
-  a15=sqrt(a15);
-  a22=(a22/a15);
-  a10=(a10-a20);
-  a22=(a22*a10);
-  a21=(a21+a22);
-  a22=(a08*a04);
-  a22=(a21-a22);
-  a18=(a03*a18);
-  a18=(a11+a18);
-  a10=arg[4]? arg[4][14] : 0;
-  a20=arg[0]? arg[0][0] : 0;
-  a15=arg[2]? arg[2][0] : 0;
-  a20=(a20-a15);
-  a10=(a10*a20);
-  a18=(a18+a10);
-  a07=(a08*a07);
-  a18=(a18-a07);
-  a07=arg[4]? arg[4][16] : 0;
-  a07=(a18*a07);
-  a18=casadi_sq(a18);
-  a18=(a16+a18);
-  a18=sqrt(a18);
-  a07=(a07/a18);
-  a22=(a22+a07);
-  a07=(a22*a13);
-  a19=(a19-a07);
-  if (res[0]!=0) res[0][0]=a19;
-  a07=arg[3]? arg[3][3] : 0;
-  a18=arg[2]? arg[2][5] : 0;
-  a10=arg[4]? arg[4][5] : 0;
-  a20=(a18*a10);
-  a07=(a07-a20);
-  a20=(a22*a08);
-  a15=casadi_sq(a08);
-  a15=(a15*a04);
-  a23=casadi_sq(a03);
-  a23=(a23*a04);
-  a04=(a15+a23);
-  a24=(a03*a05);
-  a04=(a04-a24);
-  a25=(a20+a04);
-  a26=(a22*a08);
-  a27=(a24-a26);
-  a28=(a25/a27);
-  a05=(a05*a08);
-  a08=(a03*a22);
-  a08=(a05+a08);
-  a29=casadi_sq(a27);
-  a30=(a08/a29);
-  a03=(a03*a22);
-  a22=(a03+a05);
-  a31=(a30*a22);
-  a28=(a28-a31);
-  a31=casadi_sq(a08);
-  a32=(a31/a29);
-  a32=(a16+a32);
-  a33=(a28/a32);
-  a33=(a16+a33);
-  a07=(a07*a33);
-  a34=arg[4]? arg[4][10] : 0;
-  a34=(a06*a34);
-  a35=arg[4]? arg[4][11] : 0;
-  a06=(a06*a35);
-  a35=(a34+a06);
-  a36=arg[1]? arg[1][2] : 0;
-  a37=arg[4]? arg[4][3] : 0;
-  a38=arg[4]? arg[4][2] : 0;
-  a37=(a37+a38);
-  a38=arg[0]? arg[0][5] : 0;
-  a39=(a37*a38);
-  a40=arg[4]? arg[4][22] : 0;
-  a39=(a39*a40);
-  a36=(a36+a39);
-  a39=casadi_sq(a36);
-  a16=(a16+a39);
-  a16=sqrt(a16);
-  a36=(a36/a16);
-  a16=(a06-a34);
-  a36=(a36*a16);
-  a35=(a35+a36);
-  a16=arg[4]? arg[4][13] : 0;
-  a39=arg[4]? arg[4][19] : 0;
-  a16=(a16*a39);
-  a33=(a33*a18);
-  a39=arg[3]? arg[3][1] : 0;
-  a41=(a39/a32);
-  a42=(a30*a41);
-  a33=(a33-a42);
-  a42=(a38-a33);
-  a43=arg[4]? arg[4][18] : 0;
-  a00=(a00-a02);
-  a02=(a08/a27);
-  a02=atan(a02);
-  a00=(a00-a02);
-  a43=(a43*a00);
-  a42=(a42+a43);
-  a16=(a16*a42);
-  a35=(a35+a16);
-  a35=(a07-a35);
-  a33=(a33*a10);
-  a35=(a35+a33);
-  a42=casadi_sq(a32);
-  a43=(a39/a42);
-  a00=(-a43);
-  a00=(2.*a00);
-  a02=casadi_sq(a08);
-  a02=(a08*a02);
-  a00=(a00*a02);
-  a02=casadi_sq(a27);
-  a02=casadi_sq(a02);
-  a02=(a27*a02);
-  a00=(a00/a02);
-  a02=-2.;
-  a44=casadi_sq(a27);
-  a44=(a27*a44);
-  a45=(a02/a44);
-  a46=(a08*a41);
-  a47=(a45*a46);
-  a25=(a25/a29);
-  a48=(a08*a22);
-  a49=(a45*a48);
-  a49=(a25+a49);
-  a49=(a49/a32);
-  a45=(a31*a45);
-  a28=(a28/a42);
-  a45=(a45*a28);
-  a49=(a49+a45);
-  a49=(a18*a49);
-  a47=(a47+a49);
-  a00=(a00-a47);
-  a00=(a37*a00);
-  a00=(a00*a39);
-  a35=(a35+a00);
-  a22=(-a22);
-  a22=(2.*a22);
-  a22=(a22*a25);
-  a04=(a04+a26);
-  a04=(a30*a04);
-  a05=(a02*a05);
-  a03=(-a03);
-  a03=(2.*a03);
-  a05=(a05+a03);
-  a05=(a05/a44);
-  a48=(a48*a05);
-  a04=(a04+a48);
-  a27=(a08/a27);
-  a04=(a04+a27);
-  a22=(a22-a04);
-  a22=(a22/a32);
-  a31=(a31*a05);
-  a02=(a02*a24);
-  a20=(2.*a20);
-  a02=(a02+a20);
-  a15=(2.*a15);
-  a02=(a02+a15);
-  a23=(2.*a23);
-  a02=(a02+a23);
-  a02=(a30*a02);
-  a31=(a31+a02);
-  a28=(a28*a31);
-  a22=(a22-a28);
-  a22=(a18*a22);
-  a41=(a41*a25);
-  a46=(a46*a05);
-  a41=(a41+a46);
-  a22=(a22-a41);
-  a43=(a30*a43);
-  a43=(a43*a31);
-  a22=(a22+a43);
-  a22=(a37*a22);
-  a22=(a22*a18);
-  a35=(a35+a22);
-  a18=(a37/a32);
-  a18=(a18*a30);
-  a30=arg[3]? arg[3][2] : 0;
-  a18=(a18*a30);
-  a35=(a35-a18);
-  if (res[0]!=0) res[0][1]=a35;
-  a35=(a21*a14);
-  a13=(a19*a13);
-  a18=arg[4]? arg[4][4] : 0;
-  a11=(a11*a18);
-  a13=(a13-a11);
-  a14=(a14*a13);
-  a35=(a35+a14);
-  a35=(-a35);
-  if (res[1]!=0) res[1][0]=a35;
-  a35=(a09*a17);
-  a01=(a01*a19);
-  a12=(a12*a18);
-  a01=(a01-a12);
-  a17=(a17*a01);
-  a35=(a35+a17);
-  a35=(-a35);
-  if (res[1]!=0) res[1][1]=a35;
-  a06=(a06+a34);
-  a06=(a06+a36);
-  a36=(a06*a40);
-  a16=(a16+a06);
-  a07=(a07-a16);
-  a07=(a07+a33);
-  a38=(a38*a10);
-  a07=(a07-a38);
-  a07=(a07+a00);
-  a07=(a07+a22);
-  a37=(a37*a08);
-  a37=(a37/a29);
-  a37=(a37/a32);
-  a37=(a37*a30);
-  a07=(a07-a37);
-  a40=(a40*a07);
-  a36=(a36+a40);
-  a36=(-a36);
-  if (res[1]!=0) res[1][2]=a36;
-  if (res[2]!=0) res[2][0]=a21;
-  if (res[2]!=0) res[2][1]=a09;
-  if (res[2]!=0) res[2][2]=a06;
-  return 0;
-}
-
-/* f_false:(i0[45],i1[13])->(o0[12]) */
-static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  const casadi_real *wr0, *wr1;
-  /* #0: @0 = input[1][0] */
-  wr0 = arg[1] ? arg[1] : casadi_zeros;
-  /* #1: @1 = @0[1:13] */
-  wr1 = wr0+1;
-  /* #2: output[0][0] = @1 */
-  casadi_copy(wr1, 12, res[0]);
-  return 0;
-}
-
-/* substep_sf:(h,meas[6],tau[2],xi[3],ref[6],pre[3],cmd[3],p[32])->(xi_next[3],ref_next[6],pre_next[3]) */
-static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* odin_controller_algebraic_substep_sf:(h,meas[6],tau[2],xi[3],ref[6],pre[3],cmd[3],p[32])->(xi_next[3],ref_next[6],pre_next[3]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -3663,626 +2381,42 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-/* f_true:(i0[45],i1[13])->(o0[12]) */
-static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+CASADI_SYMBOL_EXPORT int odin_controller_algebraic_substep_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, w01, *w10=w+47, *w11=w+50, *w12=w+56;
-  const casadi_real **arg1=arg+2, *wr00, *wr02, *wr03, *wr04, *wr05, *wr06, *wr07, *wr08, *wr09;
-  /* #0: @0 = input[0][0] */
-  wr00 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = @0[0] */
-  w01 = wr00[0];
-  /* #2: @2 = @0[2:8] */
-  wr02 = wr00+2;
-  /* #3: @3 = @0[8:10] */
-  wr03 = wr00+8;
-  /* #4: @4 = input[1][0] */
-  wr04 = arg[1] ? arg[1] : casadi_zeros;
-  /* #5: @5 = @4[1:4] */
-  wr05 = wr04+1;
-  /* #6: @6 = @4[4:10] */
-  wr06 = wr04+4;
-  /* #7: @7 = @4[10:13] */
-  wr07 = wr04+10;
-  /* #8: @8 = @0[10:13] */
-  wr08 = wr00+10;
-  /* #9: @9 = @0[13:45] */
-  wr09 = wr00+13;
-  /* #10: {@10, @11, @12} = substep_sf(@1, @2, @3, @5, @6, @7, @8, @9) */
-  arg1[0]=(&w01);
-  arg1[1]=wr02;
-  arg1[2]=wr03;
-  arg1[3]=wr05;
-  arg1[4]=wr06;
-  arg1[5]=wr07;
-  arg1[6]=wr08;
-  arg1[7]=wr09;
-  res1[0]=w10;
-  res1[1]=w11;
-  res1[2]=w12;
-  if (casadi_f21(arg1, res1, iw, w, 0)) return 1;
-  /* #11: output[0][0] = @10 */
-  casadi_copy(w10, 3, res[0]);
-  /* #12: output[0][1] = @11 */
-  if (res[0]) casadi_copy(w11, 6, res[0]+3);
-  /* #13: output[0][2] = @12 */
-  if (res[0]) casadi_copy(w12, 3, res[0]+9);
+  return casadi_f5(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int odin_controller_algebraic_substep_sf_checkout(void) {
   return 0;
 }
 
-/* switch:(i0,i1[45],i2[13])->(o0[12]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
-    if (casadi_f20(arg+1, res, iw, w, 0)) return 1;
-  } else {
-    if (casadi_f19(arg+1, res, iw, w, 0)) return 1;
-  }
-  return 0;
-}
-
-/* step_sf_substep:(i0[13],i1[45])->(o0[13]) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, w0, w2, *w4=w+173;
-  const casadi_real **arg1=arg+2, *wr1, *wr3;
-  /* #0: @0 = 1 */
-  w0 = 1.;
-  /* #1: @1 = input[0][0] */
-  wr1 = arg[0] ? arg[0] : casadi_zeros;
-  /* #2: @2 = @1[0] */
-  w2 = wr1[0];
-  /* #3: @0 = (@0+@2) */
-  w0 += w2;
-  /* #4: output[0][0] = @0 */
-  if (res[0]) res[0][0] = w0;
-  /* #5: @0 = @1[0] */
-  w0 = wr1[0];
-  /* #6: @3 = input[1][0] */
-  wr3 = arg[1] ? arg[1] : casadi_zeros;
-  /* #7: @2 = @3[1] */
-  w2 = wr3[1];
-  /* #8: @0 = (@0<@2) */
-  w0  = (w0<w2);
-  /* #9: @4 = switch(@0, @3, @1) */
-  arg1[0]=(&w0);
-  arg1[1]=wr3;
-  arg1[2]=wr1;
-  res1[0]=w4;
-  if (casadi_f18(arg1, res1, iw, w, 0)) return 1;
-  /* #10: output[0][1] = @4 */
-  if (res[0]) casadi_copy(w4, 12, res[0]+1);
-  return 0;
-}
-
-/* step_sf_substep_acc10:(i0[13],i1[45x10])->(o0[13x10]) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, *w0=w+245, *w2=w+258;
-  const casadi_real **arg1=arg+2, *wr0, *wr1;
-  /* #0: @0 = input[0][0] */
-  wr0 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = input[1][0] */
-  wr1 = arg[1] ? arg[1] : casadi_zeros;
-  /* #2: @2 = step_sf_substep(@0, @1) */
-  arg1[0]=wr0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #3: output[0][0] = @2 */
-  casadi_copy(w2, 13, res[0]);
-  /* #4: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+45 : casadi_zeros;
-  /* #5: @0 = step_sf_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #6: output[0][1] = @0 */
-  if (res[0]) casadi_copy(w0, 13, res[0]+13);
-  /* #7: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+90 : casadi_zeros;
-  /* #8: @2 = step_sf_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #9: output[0][2] = @2 */
-  if (res[0]) casadi_copy(w2, 13, res[0]+26);
-  /* #10: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+135 : casadi_zeros;
-  /* #11: @0 = step_sf_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #12: output[0][3] = @0 */
-  if (res[0]) casadi_copy(w0, 13, res[0]+39);
-  /* #13: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+180 : casadi_zeros;
-  /* #14: @2 = step_sf_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #15: output[0][4] = @2 */
-  if (res[0]) casadi_copy(w2, 13, res[0]+52);
-  /* #16: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+225 : casadi_zeros;
-  /* #17: @0 = step_sf_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #18: output[0][5] = @0 */
-  if (res[0]) casadi_copy(w0, 13, res[0]+65);
-  /* #19: @1 = input[1][6] */
-  wr1 = arg[1] ? arg[1]+270 : casadi_zeros;
-  /* #20: @2 = step_sf_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #21: output[0][6] = @2 */
-  if (res[0]) casadi_copy(w2, 13, res[0]+78);
-  /* #22: @1 = input[1][7] */
-  wr1 = arg[1] ? arg[1]+315 : casadi_zeros;
-  /* #23: @0 = step_sf_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #24: output[0][7] = @0 */
-  if (res[0]) casadi_copy(w0, 13, res[0]+91);
-  /* #25: @1 = input[1][8] */
-  wr1 = arg[1] ? arg[1]+360 : casadi_zeros;
-  /* #26: @2 = step_sf_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #27: output[0][8] = @2 */
-  if (res[0]) casadi_copy(w2, 13, res[0]+104);
-  /* #28: @1 = input[1][9] */
-  wr1 = arg[1] ? arg[1]+405 : casadi_zeros;
-  /* #29: @0 = step_sf_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #30: output[0][9] = @0 */
-  if (res[0]) casadi_copy(w0, 13, res[0]+117);
-  return 0;
-}
-
-/* step_sf_substep_acc10_acc10:(i0[13],i1[45x100])->(o0[13x100]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, *w0=w+316, *w2=w+329;
-  const casadi_real **arg1=arg+2, *wr0, *wr1;
-  /* #0: @0 = input[0][0] */
-  wr0 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = input[1][0] */
-  wr1 = arg[1] ? arg[1] : casadi_zeros;
-  /* #2: @2 = step_sf_substep_acc10(@0, @1) */
-  arg1[0]=wr0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #3: output[0][0] = @2 */
-  casadi_copy(w2, 130, res[0]);
-  /* #4: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
-  /* #5: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+450 : casadi_zeros;
-  /* #6: @2 = step_sf_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #7: output[0][1] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+130);
-  /* #8: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
-  /* #9: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+900 : casadi_zeros;
-  /* #10: @2 = step_sf_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #11: output[0][2] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+260);
-  /* #12: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
-  /* #13: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+1350 : casadi_zeros;
-  /* #14: @2 = step_sf_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #15: output[0][3] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+390);
-  /* #16: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
-  /* #17: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+1800 : casadi_zeros;
-  /* #18: @2 = step_sf_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #19: output[0][4] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+520);
-  /* #20: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
-  /* #21: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+2250 : casadi_zeros;
-  /* #22: @2 = step_sf_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #23: output[0][5] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+650);
-  /* #24: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
-  /* #25: @1 = input[1][6] */
-  wr1 = arg[1] ? arg[1]+2700 : casadi_zeros;
-  /* #26: @2 = step_sf_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #27: output[0][6] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+780);
-  /* #28: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
-  /* #29: @1 = input[1][7] */
-  wr1 = arg[1] ? arg[1]+3150 : casadi_zeros;
-  /* #30: @2 = step_sf_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #31: output[0][7] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+910);
-  /* #32: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
-  /* #33: @1 = input[1][8] */
-  wr1 = arg[1] ? arg[1]+3600 : casadi_zeros;
-  /* #34: @2 = step_sf_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #35: output[0][8] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+1040);
-  /* #36: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
-  /* #37: @1 = input[1][9] */
-  wr1 = arg[1] ? arg[1]+4050 : casadi_zeros;
-  /* #38: @2 = step_sf_substep_acc10(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #39: output[0][9] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+1170);
-  return 0;
-}
-
-/* fold_step_sf_substep:(i0[13],i1[45x256])->(o0[13]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, *rr, *w0=w+909, *w2=w+922, *w4=w+935, *w6=w+1065;
-  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3, *wr5;
-  /* #0: @0 = input[0][0] */
-  wr0 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = input[1][0] */
-  wr1 = arg[1] ? arg[1] : casadi_zeros;
-  /* #2: @2 = step_sf_substep(@0, @1) */
-  arg1[0]=wr0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #3: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+45 : casadi_zeros;
-  /* #4: @0 = step_sf_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #5: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+90 : casadi_zeros;
-  /* #6: @2 = step_sf_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #7: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+135 : casadi_zeros;
-  /* #8: @0 = step_sf_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #9: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+180 : casadi_zeros;
-  /* #10: @2 = step_sf_substep(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  res1[0]=w2;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #11: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+225 : casadi_zeros;
-  /* #12: @0 = step_sf_substep(@2, @1) */
-  arg1[0]=w2;
-  arg1[1]=wr1;
-  res1[0]=w0;
-  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
-  /* #13: @3 = input[1][6] */
-  wr3 = arg[1] ? arg[1]+270 : casadi_zeros;
-  /* #14: @4 = step_sf_substep_acc10(@0, @3) */
-  arg1[0]=w0;
-  arg1[1]=wr3;
-  res1[0]=w4;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #15: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+117, 13, w0);
-  /* #16: @3 = input[1][7] */
-  wr3 = arg[1] ? arg[1]+720 : casadi_zeros;
-  /* #17: @4 = step_sf_substep_acc10(@0, @3) */
-  arg1[0]=w0;
-  arg1[1]=wr3;
-  res1[0]=w4;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #18: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+117, 13, w0);
-  /* #19: @3 = input[1][8] */
-  wr3 = arg[1] ? arg[1]+1170 : casadi_zeros;
-  /* #20: @4 = step_sf_substep_acc10(@0, @3) */
-  arg1[0]=w0;
-  arg1[1]=wr3;
-  res1[0]=w4;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #21: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+117, 13, w0);
-  /* #22: @3 = input[1][9] */
-  wr3 = arg[1] ? arg[1]+1620 : casadi_zeros;
-  /* #23: @4 = step_sf_substep_acc10(@0, @3) */
-  arg1[0]=w0;
-  arg1[1]=wr3;
-  res1[0]=w4;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #24: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+117, 13, w0);
-  /* #25: @3 = input[1][10] */
-  wr3 = arg[1] ? arg[1]+2070 : casadi_zeros;
-  /* #26: @4 = step_sf_substep_acc10(@0, @3) */
-  arg1[0]=w0;
-  arg1[1]=wr3;
-  res1[0]=w4;
-  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
-  /* #27: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+117, 13, w0);
-  /* #28: @5 = input[1][11] */
-  wr5 = arg[1] ? arg[1]+2520 : casadi_zeros;
-  /* #29: @6 = step_sf_substep_acc10_acc10(@0, @5) */
-  arg1[0]=w0;
-  arg1[1]=wr5;
-  res1[0]=w6;
-  if (casadi_f23(arg1, res1, iw, w, 0)) return 1;
-  /* #30: {NULL, @0} = horzsplit(@6) */
-  casadi_copy(w6+1287, 13, w0);
-  /* #31: @5 = input[1][12] */
-  wr5 = arg[1] ? arg[1]+7020 : casadi_zeros;
-  /* #32: @6 = step_sf_substep_acc10_acc10(@0, @5) */
-  arg1[0]=w0;
-  arg1[1]=wr5;
-  res1[0]=w6;
-  if (casadi_f23(arg1, res1, iw, w, 0)) return 1;
-  /* #33: @0 = @6[1287:1300] */
-  for (rr=w0, cs=w6+1287; cs!=w6+1300; cs+=1) *rr++ = *cs;
-  /* #34: output[0][0] = @0 */
-  casadi_copy(w0, 13, res[0]);
-  return 0;
-}
-
-/* odin_controller_algebraic_step_sf:(Ts,substeps,meas[6],xi[3],ref[6],pre[3],cmd[3],p[32])->(tau[2],tau_hat[3],xi_next[3],ref_next[6],pre_next[3]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_int i;
-  casadi_real **res1=res+5, *rr, w00, w01, w02, w03, w04, *w05=w+7360, *w06=w+7366, *w07=w+7369, *w08=w+7375, *w09=w+7378;
-  casadi_real *w10=w+7381, *w12=w+7385, *w13=w+7387, *w14=w+7390, *w15=w+7392, *w16=w+7394, *w17=w+7397, *w18=w+7410, *w19=w+7455, *w20=w+18975;
-  const casadi_real **arg1=arg+8, *cs, *wr11;
-  /* #0: @0 = 0 */
-  w00 = 0.;
-  /* #1: @1 = input[0][0] */
-  w01 = arg[0] ? arg[0][0] : 0;
-  /* #2: @0 = (@0<@1) */
-  w00  = (w00<w01);
-  /* #3: @2 = 1 */
-  w02 = 1.;
-  /* #4: @3 = input[1][0] */
-  w03 = arg[1] ? arg[1][0] : 0;
-  /* #5: @2 = (@2<=@3) */
-  w02  = (w02<=w03);
-  /* #6: @0 = (@0&&@2) */
-  w00  = (w00&&w02);
-  /* #7: @2 = 256 */
-  w02 = 256.;
-  /* #8: @2 = (@3<=@2) */
-  w02  = (w03<=w02);
-  /* #9: @4 = floor(@3) */
-  w04 = floor( w03 );
-  /* #10: @4 = (@4==@3) */
-  w04  = (w04==w03);
-  /* #11: @2 = (@2&&@4) */
-  w02  = (w02&&w04);
-  /* #12: @0 = (@0&&@2) */
-  w00  = (w00&&w02);
-  /* #13: @5 = input[2][0] */
-  casadi_copy(arg[2], 6, w05);
-  /* #14: @6 = input[3][0] */
-  casadi_copy(arg[3], 3, w06);
-  /* #15: @7 = input[4][0] */
-  casadi_copy(arg[4], 6, w07);
-  /* #16: @8 = input[5][0] */
-  casadi_copy(arg[5], 3, w08);
-  /* #17: @9 = input[6][0] */
-  casadi_copy(arg[6], 3, w09);
-  /* #18: @2 = @9[2] */
-  for (rr=(&w02), cs=w09+2; cs!=w09+3; cs+=1) *rr++ = *cs;
-  /* #19: @10 = vertcat(@8, @2) */
-  rr=w10;
-  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
-  *rr++ = w02;
-  /* #20: @11 = input[7][0] */
-  wr11 = arg[7] ? arg[7] : casadi_zeros;
-  /* #21: {@12, NULL, @13} = controller_sf(@5, @6, @7, @10, @11) */
-  arg1[0]=w05;
-  arg1[1]=w06;
-  arg1[2]=w07;
-  arg1[3]=w10;
-  arg1[4]=wr11;
-  res1[0]=w12;
-  res1[1]=0;
-  res1[2]=w13;
-  if (casadi_f15(arg1, res1, iw, w, 0)) return 1;
-  /* #22: @14 = (@0?@12:0) */
-  for (i=0, rr=w14, cs=w12; i<2; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #23: @2 = (!@0) */
-  w02 = (! w00 );
-  /* #24: @15 = nan(2x1) */
-  casadi_fill(w15, 2, casadi_nan);
-  /* #25: @15 = (@2?@15:0) */
-  for (i=0, rr=w15, cs=w15; i<2; ++i) (*rr++)  = (w02?cs[i]:0);
-  /* #26: @14 = (@14+@15) */
-  for (i=0, rr=w14, cs=w15; i<2; ++i) (*rr++) += (*cs++);
-  /* #27: output[0][0] = @14 */
-  casadi_copy(w14, 2, res[0]);
-  /* #28: @13 = (@0?@13:0) */
-  for (i=0, rr=w13, cs=w13; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #29: @2 = (!@0) */
-  w02 = (! w00 );
-  /* #30: @16 = nan(3x1) */
-  casadi_fill(w16, 3, casadi_nan);
-  /* #31: @16 = (@2?@16:0) */
-  for (i=0, rr=w16, cs=w16; i<3; ++i) (*rr++)  = (w02?cs[i]:0);
-  /* #32: @13 = (@13+@16) */
-  for (i=0, rr=w13, cs=w16; i<3; ++i) (*rr++) += (*cs++);
-  /* #33: output[1][0] = @13 */
-  casadi_copy(w13, 3, res[1]);
-  /* #34: @2 = 0 */
-  w02 = 0.;
-  /* #35: @17 = vertcat(@2, @6, @7, @8) */
-  rr=w17;
-  *rr++ = w02;
-  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
-  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
-  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
-  /* #36: @1 = (@1/@3) */
-  w01 /= w03;
-  /* #37: @18 = vertcat(@1, @3, @5, @12, @9, @11) */
-  rr=w18;
-  *rr++ = w01;
-  *rr++ = w03;
-  for (i=0, cs=w05; i<6; ++i) *rr++ = *cs++;
-  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
-  for (i=0, cs=w09; i<3; ++i) *rr++ = *cs++;
-  for (i=0, cs=wr11; i<32; ++i) *rr++ = *cs++;
-  /* #38: @19 = repmat(@18, 256) */
-  for (i=0;i<256;++i) {
-    casadi_copy(w18, 45, w19+ i*45);
-  }
-  /* #39: @20 = fold_step_sf_substep(@17, @19) */
-  arg1[0]=w17;
-  arg1[1]=w19;
-  res1[0]=w20;
-  if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
-  /* #40: @9 = @20[1:4] */
-  for (rr=w09, cs=w20+1; cs!=w20+4; cs+=1) *rr++ = *cs;
-  /* #41: @9 = (@0?@9:0) */
-  for (i=0, rr=w09, cs=w09; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #42: @1 = (!@0) */
-  w01 = (! w00 );
-  /* #43: @6 = nan(3x1) */
-  casadi_fill(w06, 3, casadi_nan);
-  /* #44: @6 = (@1?@6:0) */
-  for (i=0, rr=w06, cs=w06; i<3; ++i) (*rr++)  = (w01?cs[i]:0);
-  /* #45: @9 = (@9+@6) */
-  for (i=0, rr=w09, cs=w06; i<3; ++i) (*rr++) += (*cs++);
-  /* #46: output[2][0] = @9 */
-  casadi_copy(w09, 3, res[2]);
-  /* #47: @5 = @20[4:10] */
-  for (rr=w05, cs=w20+4; cs!=w20+10; cs+=1) *rr++ = *cs;
-  /* #48: @5 = (@0?@5:0) */
-  for (i=0, rr=w05, cs=w05; i<6; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #49: @1 = (!@0) */
-  w01 = (! w00 );
-  /* #50: @7 = nan(6x1) */
-  casadi_fill(w07, 6, casadi_nan);
-  /* #51: @7 = (@1?@7:0) */
-  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w01?cs[i]:0);
-  /* #52: @5 = (@5+@7) */
-  for (i=0, rr=w05, cs=w07; i<6; ++i) (*rr++) += (*cs++);
-  /* #53: output[3][0] = @5 */
-  casadi_copy(w05, 6, res[3]);
-  /* #54: @9 = @20[10:13] */
-  for (rr=w09, cs=w20+10; cs!=w20+13; cs+=1) *rr++ = *cs;
-  /* #55: @9 = (@0?@9:0) */
-  for (i=0, rr=w09, cs=w09; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #56: @0 = (!@0) */
-  w00 = (! w00 );
-  /* #57: @6 = nan(3x1) */
-  casadi_fill(w06, 3, casadi_nan);
-  /* #58: @6 = (@0?@6:0) */
-  for (i=0, rr=w06, cs=w06; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #59: @9 = (@9+@6) */
-  for (i=0, rr=w09, cs=w06; i<3; ++i) (*rr++) += (*cs++);
-  /* #60: output[4][0] = @9 */
-  casadi_copy(w09, 3, res[4]);
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int odin_controller_algebraic_step_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f14(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int odin_controller_algebraic_step_sf_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void odin_controller_algebraic_step_sf_release(int mem) {
+CASADI_SYMBOL_EXPORT void odin_controller_algebraic_substep_sf_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void odin_controller_algebraic_step_sf_incref(void) {
+CASADI_SYMBOL_EXPORT void odin_controller_algebraic_substep_sf_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void odin_controller_algebraic_step_sf_decref(void) {
+CASADI_SYMBOL_EXPORT void odin_controller_algebraic_substep_sf_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int odin_controller_algebraic_step_sf_n_in(void) { return 8;}
+CASADI_SYMBOL_EXPORT casadi_int odin_controller_algebraic_substep_sf_n_in(void) { return 8;}
 
-CASADI_SYMBOL_EXPORT casadi_int odin_controller_algebraic_step_sf_n_out(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int odin_controller_algebraic_substep_sf_n_out(void) { return 3;}
 
-CASADI_SYMBOL_EXPORT casadi_real odin_controller_algebraic_step_sf_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real odin_controller_algebraic_substep_sf_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* odin_controller_algebraic_step_sf_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* odin_controller_algebraic_substep_sf_name_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return "Ts";
-    case 1: return "substeps";
-    case 2: return "meas";
+    case 0: return "h";
+    case 1: return "meas";
+    case 2: return "tau";
     case 3: return "xi";
     case 4: return "ref";
     case 5: return "pre";
@@ -4292,24 +2426,22 @@ CASADI_SYMBOL_EXPORT const char* odin_controller_algebraic_step_sf_name_in(casad
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* odin_controller_algebraic_step_sf_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* odin_controller_algebraic_substep_sf_name_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return "tau";
-    case 1: return "tau_hat";
-    case 2: return "xi_next";
-    case 3: return "ref_next";
-    case 4: return "pre_next";
+    case 0: return "xi_next";
+    case 1: return "ref_next";
+    case 2: return "pre_next";
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_algebraic_step_sf_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_algebraic_substep_sf_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s5;
-    case 1: return casadi_s5;
-    case 2: return casadi_s1;
+    case 1: return casadi_s1;
+    case 2: return casadi_s4;
     case 3: return casadi_s0;
     case 4: return casadi_s1;
     case 5: return casadi_s0;
@@ -4319,33 +2451,31 @@ CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_algebraic_step_sf_sparsit
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_algebraic_step_sf_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_algebraic_substep_sf_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s0;
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
     case 2: return casadi_s0;
-    case 3: return casadi_s1;
-    case 4: return casadi_s0;
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT int odin_controller_algebraic_step_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int odin_controller_algebraic_substep_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 29;
-  if (sz_res) *sz_res = 14;
+  if (sz_arg) *sz_arg = 8;
+  if (sz_res) *sz_res = 3;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 18988;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int odin_controller_algebraic_step_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int odin_controller_algebraic_substep_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 29*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 14*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 18988*sizeof(casadi_real);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
@@ -4353,3 +2483,77 @@ CASADI_SYMBOL_EXPORT int odin_controller_algebraic_step_sf_work_bytes(casadi_int
 #ifdef __cplusplus
 } /* extern "C" */
 #endif
+
+/* Sampled-data step, hand-written around the generated functions above (derive/standalone.py):
+ * tau = controller(meas, xi, ref, (pre, tau_rd), p), held; then `substeps` RK4 sub-steps of
+ * length Ts/substeps of the controller-side ODEs (substep). Returns 0, or 1 (outputs
+ * untouched) when Ts is not positive and finite or substeps < 1. Every array is the
+ * caller's; nothing static, nothing allocated. */
+int odin_controller_algebraic_step_of(casadi_real Ts, int substeps, const casadi_real* meas,
+    const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
+    const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
+    casadi_real* xi_next, casadi_real* ref_next, casadi_real* pre_next) {
+  const casadi_real* arg[8];
+  casadi_real* res[3];
+  casadi_int iw[1];
+  casadi_real w[52];
+  casadi_real tauref[4], xi_dot[6], z[15], h;
+  int j, i;
+  if (!(Ts > 0) || !(Ts < HUGE_VAL) || substeps < 1) return 1;
+  for (i = 0; i < 3; ++i) tauref[i] = pre[i];
+  tauref[3] = cmd[2];
+  arg[0] = meas; arg[1] = xi; arg[2] = ref; arg[3] = tauref; arg[4] = p;
+  res[0] = tau; res[1] = xi_dot; res[2] = tau_hat;
+  odin_controller_algebraic_controller_of(arg, res, iw, w, 0);
+  for (i = 0; i < 6; ++i) xi_next[i] = xi[i];
+  for (i = 0; i < 6; ++i) ref_next[i] = ref[i];
+  for (i = 0; i < 3; ++i) pre_next[i] = pre[i];
+  h = Ts / (casadi_real)substeps;
+  for (j = 0; j < substeps; ++j) {
+    for (i = 0; i < 6; ++i) z[i] = xi_next[i];
+    for (i = 0; i < 6; ++i) z[6 + i] = ref_next[i];
+    for (i = 0; i < 3; ++i) z[6 + 6 + i] = pre_next[i];
+    arg[0] = &h; arg[1] = meas; arg[2] = tau; arg[3] = z; arg[4] = z + 6;
+    arg[5] = z + 6 + 6; arg[6] = cmd; arg[7] = p;
+    res[0] = xi_next; res[1] = ref_next; res[2] = pre_next;
+    odin_controller_algebraic_substep_of(arg, res, iw, w, 0);
+  }
+  return 0;
+}
+
+/* Sampled-data step, hand-written around the generated functions above (derive/standalone.py):
+ * tau = controller(meas, xi, ref, (pre, tau_rd), p), held; then `substeps` RK4 sub-steps of
+ * length Ts/substeps of the controller-side ODEs (substep). Returns 0, or 1 (outputs
+ * untouched) when Ts is not positive and finite or substeps < 1. Every array is the
+ * caller's; nothing static, nothing allocated. */
+int odin_controller_algebraic_step_sf(casadi_real Ts, int substeps, const casadi_real* meas,
+    const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
+    const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
+    casadi_real* xi_next, casadi_real* ref_next, casadi_real* pre_next) {
+  const casadi_real* arg[8];
+  casadi_real* res[3];
+  casadi_int iw[1];
+  casadi_real w[50];
+  casadi_real tauref[4], xi_dot[3], z[12], h;
+  int j, i;
+  if (!(Ts > 0) || !(Ts < HUGE_VAL) || substeps < 1) return 1;
+  for (i = 0; i < 3; ++i) tauref[i] = pre[i];
+  tauref[3] = cmd[2];
+  arg[0] = meas; arg[1] = xi; arg[2] = ref; arg[3] = tauref; arg[4] = p;
+  res[0] = tau; res[1] = xi_dot; res[2] = tau_hat;
+  odin_controller_algebraic_controller_sf(arg, res, iw, w, 0);
+  for (i = 0; i < 3; ++i) xi_next[i] = xi[i];
+  for (i = 0; i < 6; ++i) ref_next[i] = ref[i];
+  for (i = 0; i < 3; ++i) pre_next[i] = pre[i];
+  h = Ts / (casadi_real)substeps;
+  for (j = 0; j < substeps; ++j) {
+    for (i = 0; i < 3; ++i) z[i] = xi_next[i];
+    for (i = 0; i < 6; ++i) z[3 + i] = ref_next[i];
+    for (i = 0; i < 3; ++i) z[3 + 6 + i] = pre_next[i];
+    arg[0] = &h; arg[1] = meas; arg[2] = tau; arg[3] = z; arg[4] = z + 3;
+    arg[5] = z + 3 + 6; arg[6] = cmd; arg[7] = p;
+    res[0] = xi_next; res[1] = ref_next; res[2] = pre_next;
+    odin_controller_algebraic_substep_sf(arg, res, iw, w, 0);
+  }
+  return 0;
+}
