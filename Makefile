@@ -1,7 +1,7 @@
 # ODIN: derive -> generated -> runtime. See README.md.
 PYTHON ?= python
 
-.PHONY: derive sim test check-generated figures tune bench
+.PHONY: derive sim test check-generated figures tune bench fmu
 
 ## derive: regenerate generated/ from the SymPy derivation (byte-for-byte reproducible)
 derive:
@@ -32,3 +32,7 @@ tune:
 ## bench: speed table (controller call, 60-s simulation vs SciPy, Monte Carlo, derive)
 bench:
 	$(PYTHON) bench/run.py
+
+## fmu: the controller and plant FMI 2.0 co-simulation FMUs into out/fmu (needs the fmi extra)
+fmu:
+	$(PYTHON) -m odin.fmu --out out/fmu

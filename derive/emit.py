@@ -155,6 +155,10 @@ def main(argv=None):
         n: {**e, "input_units": [[a, [units.unit(x) for x in els]] for a, els in e["inputs"]],
             "output_units": [[a, [units.unit(x) for x in els]] for a, els in e["outputs"]]}
         for n, e in ents.items()}}
+    every = [f for sat in manifest["saturations"].values() for f in sat["functions"].values()]
+    every += list(manifest["plant_standalone"]["functions"].values())
+    used = {e for f in every for io in ("inputs", "outputs") for _, els in f[io] for e in els}
+    manifest["elements"] = units.table(used)
     (outdir / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
 
 

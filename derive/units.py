@@ -122,16 +122,37 @@ UNITS = {
     "V4_dot": ("J/s", "dV4/dt along the closed loop"),
 }
 
+# variables of the FMUs (odin/fmu.py) that are no function's element
+FMU_ONLY = {
+    "tau_rd_before": ("N m", "internal reference: tau_rd before the switch time"),
+    "tau_rd_switch_time": ("s", "internal reference: time at which tau_rd switches"),
+    "tau_rd_after": ("N m", "internal reference: tau_rd from the switch time on"),
+    "reference_internal": ("1", "true: the reference commands come from the schedule "
+                                "parameters; false: from the inputs tau_ud_cmd, tau_rd"),
+}
+UNITS.update(FMU_ONLY)
+
 _PER_SECOND = {"1": "1/s", "m": "m/s", "rad": "rad/s", "m/s": "m/s^2", "rad/s": "rad/s^2",
                "N": "N/s", "N/s": "N/s^2", "N/s^2": "N/s^3", "N m": "N m/s"}
 
 
+def _initial(name):
+    """``<base>0`` or ``<base>_0``: the initial value of ``<base>``, or None."""
+    for cut in ("_0", "0"):
+        if name.endswith(cut) and name[:-len(cut)] in UNITS:
+            return name[:-len(cut)]
+    return None
+
+
 def unit(name):
-    """Unit of the element ``name``; ``<base>_dot`` is the derivative of ``<base>``."""
+    """Unit of the element ``name``; ``<base>_dot`` is the derivative of ``<base>``,
+    ``<base>0`` / ``<base>_0`` its initial value."""
     if name in UNITS:
         return UNITS[name][0]
     if name.endswith("_dot") and name[:-4] in UNITS:
         return _PER_SECOND[UNITS[name[:-4]][0]]
+    if _initial(name):
+        return UNITS[_initial(name)][0]
     raise KeyError(f"no unit for element {name!r}: add it to derive/units.py")
 
 
@@ -141,4 +162,16 @@ def meaning(name):
         return UNITS[name][1]
     if name.endswith("_dot") and name[:-4] in UNITS:
         return f"time derivative of {name[:-4]}"
+    if _initial(name):
+        return f"initial value of {_initial(name)}: {UNITS[_initial(name)][1]}"
     raise KeyError(f"no meaning for element {name!r}: add it to derive/units.py")
+
+
+# initial values the FMUs take as parameters
+INITIAL = ("x0", "y0", "psi0", "u0", "v0", "r0", "x_d0", "y_d0", "psi_d0", "u_d0", "v_d0",
+           "r_d0", "tau_ud0", "Xhat21_0", "Xhat22_0", "r_hat0")
+
+
+def table(names):
+    """{name: [unit, meaning]} for the given element names and every FMU-only variable."""
+    return {n: [unit(n), meaning(n)] for n in sorted(set(names) | set(FMU_ONLY) | set(INITIAL))}

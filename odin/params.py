@@ -208,9 +208,12 @@ class Controller:
     """Sampled-data controller (odin.sampled). sample_time Ts in s: the controller runs at
     t_k = k Ts on the measurement at t_k and holds its controls until t_k + Ts; None (the
     default) is the continuous controller. substeps: RK4 sub-steps of the controller's own
-    ODEs per period (derive/sampled.py)."""
+    ODEs per period (derive/sampled.py). delay: 0, or 1 for one period between the controller
+    and the actuator (the control of t_k acts on [t_k+1, t_k+2); until then the first
+    sample's), the loop a Jacobi co-simulation master such as OSP's runs."""
     sample_time: float = None
     substeps: int = 1
+    delay: int = 0
 
 
 @dataclass(frozen=True)
@@ -375,6 +378,8 @@ def _check_controller(c: Controller, t_final):
                                  f"{t_final} s")
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ParameterError(f"controller.substeps must be a whole number >= 1: got {n!r}")
+    if c.delay not in (0, 1) or isinstance(c.delay, bool):
+        raise ParameterError(f"controller.delay must be 0 or 1 (periods): got {c.delay!r}")
 
 
 def _check_steps(name, steps, first_at_zero):

@@ -77,16 +77,18 @@ def _period_function(lib, scenario):
     meas_names = lib.names(f"step_{mode}", "inputs", "meas")
     i_meas = [("x", "y", "psi", "u", "v", "r").index(n) for n in meas_names]
     nx = step.size1_in(3)
-    z = ca.MX.sym("z", 6 + nx + 6 + 3)
+    z = ca.MX.sym("z", 6 + nx + 6 + 3 + 2 * c.delay)
     cmd = ca.MX.sym("cmd", 3)
     p = ca.MX.sym("p", n_p)
     env = ca.MX.sym("env", n_env)
-    xp, xi, ref, pre = z[:6], z[6:6 + nx], z[6 + nx:12 + nx], z[12 + nx:]
+    xp, xi, ref, pre = z[:6], z[6:6 + nx], z[6 + nx:12 + nx], z[12 + nx:15 + nx]
     meas = ca.vertcat(*[xp[i] for i in i_meas])
     tau, tau_hat, xi1, ref1, pre1 = step(c.sample_time, c.substeps, meas, xi, ref, pre, cmd, p)
-    xp1 = integ(x0=xp, p=ca.vertcat(tau, p, env))["xf"]
-    return ca.Function("period", [z, cmd, p, env],
-                       [ca.vertcat(xp1, xi1, ref1, pre1), tau, tau_hat],
+    # with a delay the actuator applies the control of the previous sample, carried in z
+    applied = z[15 + nx:] if c.delay else tau
+    xp1 = integ(x0=xp, p=ca.vertcat(applied, p, env))["xf"]
+    z1 = ca.vertcat(xp1, xi1, ref1, pre1, tau) if c.delay else ca.vertcat(xp1, xi1, ref1, pre1)
+    return ca.Function("period", [z, cmd, p, env], [z1, applied, tau_hat],
                        ["z", "cmd", "p", "env"], ["z_next", "tau", "tau_hat"])
 
 
@@ -126,6 +128,14 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
     t = sample_times(scenario)
     cmd = commands(scenario, t)
     z0, order = initial_z(lib, scenario)
+    if c.delay:   # until the first delayed control arrives: the first sample's
+        tau0 = lib.function(f"step_{mode}")(c.sample_time, c.substeps, z0[:6][
+            [("x", "y", "psi", "u", "v", "r").index(n)
+             for n in lib.names(f"step_{mode}", "inputs", "meas")]],
+            *np.split(z0[6:], np.cumsum([len(lib.names(f"step_{mode}", "inputs", a))
+                                         for a in ("xi", "ref")])), cmd[0], p)[0]
+        z0 = np.concatenate([z0, np.array(tau0).ravel()])
+        order = order + ["tau_u_applied", "tau_r_applied"]
     K = len(t) - 1
     Z = np.empty((K + 1, z0.size))
     Z[0] = z0
@@ -207,3 +217,93 @@ def _finish(lib, scenario, t, x, cmd, complete):
     diag_names["cost"] = lib.names(f"cost_{mode}", "outputs", "cost")
     return core.Result(scenario, t, x, lib.names(fname, "inputs", "x"), diag, diag_names,
                        complete, {})
+
+
+# --- README table: the sampled-data controller against the continuous one ---------------
+
+TABLE_TS = (0.001, 0.01, 0.02, 0.05, 0.1, 0.2)
+H_MAX = 0.001   # sub-step length the table uses: substeps = ceil(Ts / H_MAX)
+
+
+def substeps_for(Ts, h_max=H_MAX):
+    """Sub-steps that keep the RK4 sub-step at most h_max (s)."""
+    return max(1, int(math.ceil(Ts / h_max - 1e-9)))
+
+
+def metrics(r):
+    """(largest |tracking error| at the end, RMS of ||X1e|| (m) over the last 30 s, largest
+    |tau_tilde| (N or N m) over the last 30 s), or the failure time for a failed run."""
+    e = r.diag["errors"]
+    late = r.t >= r.t[-1] - 30.0 - 1e-9
+    X1e = np.hypot(e[late, 0], e[late, 1])
+    return (float(np.abs(e[-1]).max()), float(np.sqrt(np.mean(X1e ** 2))),
+            float(np.abs(r.diag["tau_tilde"][late]).max()))
+
+
+def run_metrics(s):
+    try:
+        r = run(s)
+    except core.SimulationError as e:
+        return None, e.result.t[-1]
+    m = metrics(r)
+    return (m if all(np.isfinite(m)) else None), r.t[-1]
+
+
+def table(presets=("fast", "paper"), feedbacks=("of", "sf"), sample_times=TABLE_TS,
+          threshold=1e-2, bisections=4, out=print):
+    """Markdown rows: continuous and each Ts, both feedback modes, and the largest Ts (found
+    by bisection between the grid values) with every tracking error below ``threshold`` at
+    the end of the run."""
+    out("| preset, feedback | Ts (ms) | substeps | largest tracking error at 60 s | "
+        "RMS ‖X1e‖ over 30–60 s (m) | largest \\|τ̃\\| over 30–60 s (N, N m) |")
+    out("|---|---|---|---|---|---|")
+    best = {}
+    for preset in presets:
+        for fb in feedbacks:
+            base = params.PRESETS[preset](feedback=fb)
+            rows = [(None, base)] + [
+                (Ts, base.replace(controller={"sample_time": Ts, "substeps": substeps_for(Ts)}))
+                for Ts in sample_times]
+            ok = []
+            for Ts, s in rows:
+                m, t_end = run_metrics(s)
+                label = "continuous" if Ts is None else f"{Ts * 1e3:g}"
+                n = "—" if Ts is None else str(s.controller.substeps)
+                if m is None:
+                    out(f"| {preset}, {fb} | {label} | {n} | fails at t = {t_end:.3g} s | | |")
+                else:
+                    out(f"| {preset}, {fb} | {label} | {n} | {m[0]:.3g} | {m[1]:.3g} | "
+                        f"{m[2]:.3g} |")
+                if Ts is not None:
+                    ok.append((Ts, m is not None and m[0] < threshold))
+            best[(preset, fb)] = _largest_ok(base, ok, threshold, bisections)
+    out("")
+    for (preset, fb), Ts in best.items():
+        out(f"- {preset}, {fb}: largest Ts with every tracking error < {threshold:g} at 60 s: "
+            + ("none of the grid" if Ts is None else f"{Ts * 1e3:.3g} ms"))
+    return best
+
+
+def _largest_ok(base, ok, threshold, bisections):
+    """Bisect between the largest passing grid value and the next failing one."""
+    passing = [Ts for Ts, good in ok if good]
+    if not passing:
+        return None
+    lo = max(passing)
+    above = [Ts for Ts, good in ok if Ts > lo]
+    if not above:
+        return lo
+    hi = min(above)
+    for _ in range(bisections):
+        mid = 0.5 * (lo + hi)
+        m, _ = run_metrics(base.replace(controller={"sample_time": mid,
+                                                    "substeps": substeps_for(mid)}))
+        if m is not None and m[0] < threshold:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+if __name__ == "__main__":
+    table()

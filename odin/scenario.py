@@ -60,7 +60,7 @@ def _convert(path, group, key, value, default):
         if not _is_number(value):
             raise ScenarioFileError(f"{where} must be a number of seconds, got {value!r}")
         return float(value)
-    if (group, key) == ("controller", "substeps"):
+    if (group, key) in (("controller", "substeps"), ("controller", "delay")):
         if not (isinstance(value, int) and not isinstance(value, bool)):
             raise ScenarioFileError(f"{where} must be an integer, got {value!r}")
         return value

@@ -115,6 +115,7 @@ def test_held_controls_are_the_diagnostics_controls_and_commands_switch_at_sampl
     ({"sample_time": 0.1, "substeps": 0}, "controller.substeps must be a whole number >= 1: "
                                           "got 0"),
     ({"sample_time": 0.1, "substeps": 1.5}, "got 1.5"),
+    ({"sample_time": 0.1, "delay": 2}, "controller.delay must be 0 or 1 (periods): got 2"),
 ])
 def test_bad_settings_name_key_and_value(change, text):
     s = params.fast().replace(controller=change)

@@ -1,0 +1,60 @@
+/* ODIN plant FMU: the reduced model (7) with constant earth-fixed loads tau_E (parameters),
+ * from generated/odin_plant.c. fmi2DoStep(t, h) integrates with the inputs tau_u, tau_r held
+ * by ceil(h / h_plant) equal steps of classical RK4 (fourth order; with the default
+ * h_plant = 1 ms and the time constants m/d_l = J/d_r = 0.4 s of Section 6 its error over a
+ * 60-s run is below 1e-9 m). Outputs: eta and nu at the communication point.
+ */
+#include "odin_plant.h"
+
+static void plant_params(const Instance* x, double* p) {
+  int k;
+  for (k = 0; k < NP; ++k) p[k] = P_VRS[k] >= 0 ? x->d.r[P_VRS[k]] : 0.0;
+}
+
+static void publish(Instance* x) {
+  int k;
+  for (k = 0; k < 6; ++k) x->d.r[STATE_VRS[k]] = x->d.ms.x[k];
+}
+
+static fmi2Status model_init(Instance* x) {
+  int k;
+  double p[NP];
+  plant_params(x, p);
+  for (k = 0; k < NP; ++k)
+    if (P_VRS[k] >= 0 && (!isfinite(p[k]) || !(p[k] > 0)))
+      ERRF(x, "parameter %s must be positive and finite: got %g", NAME_R[P_VRS[k]], p[k]);
+  for (k = 0; k < 3; ++k)
+    if (!isfinite(x->d.r[ENV_VRS[k]]))
+      ERRF(x, "load %s must be finite: got %g", NAME_R[ENV_VRS[k]], x->d.r[ENV_VRS[k]]);
+  if (!(x->d.r[VR_h_plant] > 0) || !isfinite(x->d.r[VR_h_plant]))
+    ERRF(x, "h_plant must be positive: got %g s", x->d.r[VR_h_plant]);
+  for (k = 0; k < 6; ++k) {
+    x->d.ms.x[k] = x->d.r[INIT_VRS[k]];
+    if (!isfinite(x->d.ms.x[k])) ERRF(x, "initial state %s is %g", NAME_R[INIT_VRS[k]],
+                                      x->d.ms.x[k]);
+  }
+  publish(x);
+  return fmi2OK;
+}
+
+static fmi2Status model_step(Instance* x, double t, double h) {
+  double p[NP], env[3], tau[2], xn[6], hs;
+  const casadi_real* arg[odin_plant_rk4_SZ_ARG];
+  casadi_real* res[odin_plant_rk4_SZ_RES];
+  long j, n = (long)ceil(h / x->d.r[VR_h_plant] - 1e-9);
+  int k;
+  plant_params(x, p);
+  for (k = 0; k < 3; ++k) env[k] = x->d.r[ENV_VRS[k]];
+  tau[0] = x->d.r[VR_tau_u]; tau[1] = x->d.r[VR_tau_r];
+  if (n < 1) n = 1;
+  hs = h / (double)n;
+  for (j = 0; j < n; ++j) {
+    arg[0] = &hs; arg[1] = x->d.ms.x; arg[2] = tau; arg[3] = p; arg[4] = env; res[0] = xn;
+    odin_plant_rk4(arg, res, 0, 0, 0);
+    for (k = 0; k < 6; ++k) x->d.ms.x[k] = xn[k];
+  }
+  for (k = 0; k < 6; ++k)
+    if (!isfinite(x->d.ms.x[k])) ERRF(x, "the plant state is not finite after t = %g s", t);
+  publish(x);
+  return fmi2OK;
+}

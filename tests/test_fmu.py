@@ -1,0 +1,188 @@
+"""FMI 2.0 co-simulation FMUs (odin.fmu): valid for FMPy, co-simulated by FMPy and by OSP's
+libcosim they reproduce odin.sampled (CasADi step, CVODES plant: a different implementation
+of the same sampled-data loop), bad use is an fmi2Error with a message, and the FMU state can
+be saved and restored."""
+import math
+import re
+import zipfile
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy.fmi1 import FMICallException   # noqa: E402
+from fmpy.validation import validate_fmu   # noqa: E402
+
+from odin import fmu, loader, params, sampled   # noqa: E402
+
+TS = 0.05
+T_FINAL = 20.0           # through the tau_rd switch at 12 s
+RTOL_COSIM = 1e-6        # the issue's agreement target, relative (scale max(1, |x|))
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fmu")
+    return fmu.build(d)
+
+
+def _python(delay=0, **solver):
+    s = params.section6(t_final=T_FINAL, dt=TS, rtol=1e-12, atol=1e-12, **solver)
+    return sampled.simulate(s.replace(controller={"sample_time": TS, "substeps": 5,
+                                                  "delay": delay}))
+
+
+def _rel(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b)))
+
+
+def test_validate_reports_nothing(fmus):
+    for f in fmus:
+        assert validate_fmu(str(f)) == [], f
+
+
+def test_model_description_units_and_descriptions_from_the_manifest(fmus):
+    elements = loader.manifest()["elements"]
+    for f in fmus:
+        with zipfile.ZipFile(f) as z:
+            root = ET.fromstring(z.read("modelDescription.xml"))
+            names = set(z.namelist())
+        assert any(n.startswith("binaries/linux64/") for n in names)
+        assert not any(n.endswith(".py") for n in names)   # no Python inside
+        for sv in root.iter("ScalarVariable"):
+            unit, meaning = elements[sv.get("name")]
+            assert sv.get("description") == meaning
+            real = sv.find("Real")
+            if real is not None:
+                assert real.get("unit") == unit, sv.get("name")
+    ctl = ET.fromstring(zipfile.ZipFile(fmus[0]).read("modelDescription.xml"))
+    start = {sv.get("name"): sv.find("Real").get("start") for sv in ctl.iter("ScalarVariable")
+             if sv.find("Real") is not None and sv.get("causality") == "parameter"}
+    s6 = params.section6().named_values()
+    assert float(start["k21"]) == s6["k21"] == 1.0 and float(start["d_l"]) == 468.0
+
+
+def test_fmpy_cosimulation_matches_sampled_simulation(fmus):
+    t, X, U = fmu.run_fmpy(*fmus, TS, T_FINAL)
+    r = _python()
+    np.testing.assert_allclose(t, r.t, atol=1e-12)
+    assert _rel(X, r.x[:, :6]) < RTOL_COSIM
+    assert _rel(np.array(U)[:-1], r.tau_held[:-1]) < RTOL_COSIM
+    assert np.ptp(np.array(X)[:, 0]) > 20   # it moved
+
+
+def test_fmpy_external_reference_inputs(fmus):
+    """reference_internal off: the master feeds tau_ud_cmd and tau_rd; same loop."""
+    J = params.section6().vehicle.J
+    t, X, _ = fmu.run_fmpy(*fmus, TS, 14.0,
+                           reference=lambda tk: (1875.0, 1.33 * J if tk >= 12.0 - 1e-9 else 0.0))
+    s = params.section6(t_final=14.0, dt=TS, rtol=1e-12, atol=1e-12)
+    r = sampled.simulate(s.replace(controller={"sample_time": TS, "substeps": 5}))
+    assert _rel(X, r.x[:, :6]) < RTOL_COSIM
+
+
+def test_osp_cosimulation_matches_sampled_simulation_with_one_period_delay(fmus, tmp_path):
+    """libcosim's fixed-step algorithm steps both FMUs at once and then passes values on:
+    the plant gets each control one period late, which odin.sampled's delay = 1 models. The
+    undelayed loop differs measurably, so the comparison can tell the two apart."""
+    pytest.importorskip("libcosimpy")
+    t, X = fmu.run_osp(*fmus, TS, T_FINAL, folder=fmus[0].parent)
+    r1, r0 = _python(delay=1), _python(delay=0)
+    assert _rel(X, r1.x[1:, :6]) < RTOL_COSIM
+    assert _rel(X, r0.x[1:, :6]) > 1e-3
+
+
+def _slave(path):
+    s, vr = fmu._fmpy_slave(path, "t")
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    return s, vr
+
+
+def _expect_error(capsys, call, pattern):
+    with pytest.raises(FMICallException, match="status 3"):
+        call()
+    out = capsys.readouterr().out
+    assert re.search(pattern, out), out
+
+
+def test_step_not_a_whole_number_of_periods(fmus, capsys):
+    s, vr = _slave(fmus[0])
+    s.exitInitializationMode()
+    s.doStep(currentCommunicationPoint=0.0, communicationStepSize=2 * TS)   # two periods: fine
+    _expect_error(capsys, lambda: s.doStep(currentCommunicationPoint=2 * TS,
+                                           communicationStepSize=0.07),
+                  r"\[ERROR\] fmi2DoStep: step 0.07.* is not a whole number of controller "
+                  r"periods Ts = 0.05")
+    s.freeInstance()
+
+
+def test_nan_input(fmus, capsys):
+    s, vr = _slave(fmus[0])
+    s.exitInitializationMode()
+    s.setReal([vr["psi"]], [math.nan])
+    _expect_error(capsys, lambda: s.doStep(currentCommunicationPoint=0.0,
+                                           communicationStepSize=TS),
+                  r"\[ERROR\] fmi2DoStep at t = 0 s: input psi is nan")
+    s.freeInstance()
+    p, pv = _slave(fmus[1])
+    p.exitInitializationMode()
+    p.setReal([pv["tau_u"]], [math.inf])
+    _expect_error(capsys, lambda: p.doStep(currentCommunicationPoint=0.0,
+                                           communicationStepSize=TS),
+                  r"input tau_u is inf")
+    p.freeInstance()
+
+
+@pytest.mark.parametrize("name, value, pattern", [
+    ("k21", 2000.0, r"condition \(47\) fails: \|\|\(k21 \+ 281.25, k22 \+ 150\)\|\| = "
+                    r"2286.24 N >= \|tau_ud\| = 1875 N"),
+    ("tau_ud0", 200.0, r"condition \(10\) fails: \|tau_ud\| = 200 N is not > "
+                       r"\|\|tau_El\^max\|\| = 318.\d+ N"),
+    ("d_l", -1.0, r"parameter d_l must be positive and finite: got -1"),
+    ("Ts", 0.0, r"Ts must be positive and finite: got 0 s"),
+])
+def test_parameter_breaking_the_design_is_an_error(fmus, capsys, name, value, pattern):
+    s, vr = _slave(fmus[0])
+    s.setReal([vr[name]], [value])
+    _expect_error(capsys, s.exitInitializationMode, r"\[ERROR\] " + pattern)
+    s.freeInstance()
+
+
+def test_external_command_breaking_condition_10(fmus, capsys):
+    s, vr = _slave(fmus[0])
+    s.setBoolean([vr["reference_internal"]], [False])
+    s.exitInitializationMode()
+    s.setReal([vr["tau_ud_cmd"]], [100.0])
+    _expect_error(capsys, lambda: s.doStep(currentCommunicationPoint=0.0,
+                                           communicationStepSize=TS),
+                  r"condition \(10\) fails: \|tau_ud\| = 100 N")
+    s.freeInstance()
+
+
+def test_fmu_state_get_set_and_serialize(fmus):
+    """Restoring a saved state (directly, or through its serialized bytes) and stepping again
+    gives the same outputs bit for bit."""
+    s, vr = _slave(fmus[0])
+    s.exitInitializationMode()
+    outs = [vr[n] for n in ("tau_u", "tau_r", "tau_hat_Eu", "Xhat21")]
+
+    def advance(k0, n):
+        for k in range(k0, k0 + n):
+            s.setReal([vr["x"], vr["y"], vr["psi"]], [-5.0 + 0.3 * k, 5.0 - 0.1 * k, 0.5])
+            s.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+        return s.getReal(outs)
+
+    advance(0, 10)
+    saved = s.getFMUstate()
+    blob = s.serializeFMUstate(saved)
+    a = advance(10, 20)
+    s.setFMUstate(saved)
+    b = advance(10, 20)
+    s.setFMUstate(s.deSerializeFMUstate(blob))
+    c = advance(10, 20)
+    assert a == b == c
+    s.freeFMUstate(saved)
+    s.freeInstance()
