@@ -38,4 +38,4 @@ bench:
 
 ## fmu: the controller and plant FMI 2.0 co-simulation FMUs into out/fmu (needs the fmi extra)
 fmu:
-	$(PYTHON) -m odin.fmu --out out/fmu
+	$(PYTHON) -m odin fmu --out out/fmu

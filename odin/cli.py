@@ -34,6 +34,7 @@ COMMANDS = {
     "gains": ("odin.gains", "check, tune and compare gain sets"),
     "montecarlo": ("odin.montecarlo", "many random runs: test the global tracking claim"),
     "lyapunov": ("odin.lyapunov", "sample the error space for V4' < 0 (state feedback)"),
+    "fmu": ("odin.fmu", "build the FMI 2.0 co-simulation FMUs of the controller and the plant"),
 }
 
 BASE_PRESET = "paper"   # the paper's Section 6 experiment; a command that differs says so
@@ -88,6 +89,14 @@ SHARED = {
     "atol": (("--atol",), dict(
         type=float, metavar="A", default=None,
         help=f"CVODES absolute tolerance; default: the scenario's ({_SOLVER.atol:g})")),
+    "sample_time": (("--sample-time",), dict(
+        type=float, metavar="TS", default=None,
+        help="run the controller sampled every TS s with its controls held (odin.sampled); "
+             "default: the scenario's [controller] sample_time (none: continuous)")),
+    "substeps": (("--substeps",), dict(
+        type=int, metavar="N", default=None,
+        help="RK4 sub-steps of the sampled controller's ODEs per period; default: the "
+             "scenario's (1)")),
     "seed": (("--seed",), dict(
         type=int, default=0, help="seed of the random draws (default 0)")),
     "out": (("--out",), dict(
@@ -102,6 +111,8 @@ SHARED = {
 }
 # what the solver options of a scenario are called in odin.params.Solver
 _SOLVER_FIELDS = ("feedback", "plant", "sigma", "t_final", "dt", "rtol", "atol")
+# ... and of a scenario's [controller] (odin.params.Controller)
+_CONTROLLER_FIELDS = ("sample_time", "substeps")
 _ALL_FLAGS = {f: dest for dest, (flags, _) in SHARED.items() for f in flags}
 
 
@@ -170,7 +181,10 @@ def scenario(args):
         v = getattr(args, name, None)
         if v is not None:
             solver[name] = FEEDBACK[v] if name == "feedback" else v
-    return s.replace(solver=solver) if solver else s
+    s = s.replace(solver=solver) if solver else s
+    controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
+                  if getattr(args, n, None) is not None}
+    return s.replace(controller=controller) if controller else s
 
 
 def source(args):

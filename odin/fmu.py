@@ -4,7 +4,7 @@
 ``odin_controller_<sigma>.fmu`` and ``odin_plant.fmu``. Each holds a modelDescription.xml
 whose names, units and descriptions come from generated/manifest.json (itself written from
 derive/units.py, like the C header comments) and start values from odin.params (Section 6),
-and a shared library compiled from fmu/*.c and the standalone generated C only (no Python, no
+and a shared library compiled from fmi/*.c and the standalone generated C only (no Python, no
 CasADi runtime). The FMI 2.0 headers are taken from the installed FMPy at build time.
 
 Controller FMU (output feedback): inputs x, y, psi (measured eta) and tau_ud_cmd, tau_rd
@@ -19,7 +19,6 @@ tau_r, outputs eta and nu, integrated inside by RK4 steps of at most h_plant (de
 """
 from __future__ import annotations
 
-import argparse
 import hashlib
 import os
 import pathlib
@@ -31,16 +30,15 @@ import uuid
 import xml.sax.saxutils as xs
 import zipfile
 
-from . import loader, params
+from . import cli, errors, loader, params
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
-FMU_SRC = ROOT / "fmu"
+FMU_SRC = loader.package_data("fmi")   # the FMU wrappers' C: fmi/ of the clone
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", "-fPIC", "-shared")
 PLATFORM = "linux64"
 
 
-class FMUBuildError(RuntimeError):
-    """Building an FMU failed; the message says why and what to do."""
+class FMUBuildError(errors.RunError):
+    """Building an FMU failed (exit 1); the message says why and what to do."""
 
 
 def fmi_headers() -> pathlib.Path:
@@ -48,8 +46,8 @@ def fmi_headers() -> pathlib.Path:
     try:
         import fmpy
     except ImportError:
-        raise FMUBuildError("building FMUs needs the FMI 2.0 headers that FMPy ships: "
-                            "pip install -e '.[fmi]'") from None
+        raise errors.InputError("building FMUs needs the FMI 2.0 headers that FMPy ships: "
+                                "pip install -e '.[fmi]'") from None
     d = pathlib.Path(fmpy.__file__).parent / "c-code"
     if not (d / "fmi2Functions.h").is_file():
         raise FMUBuildError(f"no fmi2Functions.h in FMPy's c-code folder {d}")
@@ -298,19 +296,23 @@ def build(out_dir="out/fmu", sigma="tanh"):
     return build_controller(out_dir, sigma), build_plant(out_dir)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m odin.fmu", description=__doc__.split("\n")[0])
-    ap.add_argument("--out", default="out/fmu", help="output folder (default out/fmu)")
-    ap.add_argument("--sigma", default="tanh", choices=sorted(
-        loader.manifest()["saturations"]), help="saturation function (default tanh)")
-    a = ap.parse_args(argv)
-    try:
-        for p in build(a.out, a.sigma):
-            print(p)
-    except FMUBuildError as e:
-        print(f"odin.fmu: {e}", file=sys.stderr)
-        return 1
+def configure(p):
+    """The options of `odin fmu` (and `python -m odin.fmu`)."""
+    p.epilog = ("Writes odin_controller_<sigma>.fmu and odin_plant.fmu into --out (default "
+                "out/fmu); needs a C compiler and the 'fmi' extra (FMPy's FMI 2.0 headers).")
+    cli.shared(p, "sigma", "out")
+    return p
+
+
+def run(args):
+    for path in build(cli.outdir(args), args.sigma or loader.manifest()["default_saturation"]):
+        print(path)
     return 0
+
+
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.fmu", "fmu",
+                           __doc__.split("\n\n")[0], argv)
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from . import cli, core, errors, loader, params, scenario as scenario_mod
+from . import cli, core, errors, loader, params, sampled, scenario as scenario_mod
 
 TOL = 1e-3   # "converged": every tracking error below this from some time on
 COLUMNS = ("run", "x0", "y0", "psi0", "u0", "v0", "r0", "tau_Eu", "tau_Ev", "tau_Er", "k11",
@@ -125,13 +125,16 @@ def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend):
     lib = loader.library(sigma, backend)
     draws = Draws(base, seed, radius, vary_gains)
     scen = [draws.scenario(i) for i in indices]
+    # the sampled-data loop (controller.sample_time) runs each scenario through odin.sampled
+    integrate = (_integrate if base.controller.sample_time is None else
+                 lambda lib, scen: sampled.summary_rows(lib, scen, TOL))
     try:
-        rows = _integrate(lib, scen)
+        rows = integrate(lib, scen)
     except RuntimeError:
         rows = []
         for s in scen:
             try:
-                rows += _integrate(lib, [s])
+                rows += integrate(lib, [s])
             except RuntimeError as e:
                 rows.append(dict(converged=False, t_settle=math.nan, final_max_error=math.nan,
                                  max_bound_excursion=math.nan, peak_tau_u=math.nan,
@@ -287,7 +290,8 @@ def configure(p):
                 "(unless --no-plot) and metadata.json into --out.")
     p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
     cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt",
-               "rtol", "atol", "backend", "out", "no_plot", base="fast",
+               "rtol", "atol", "sample_time", "substeps", "backend", "out", "no_plot",
+               base="fast",
                base_note=" (not the paper's: with its K2 = I no run converges within 60 s, "
                          "see odin gains check)")
     # the option's name before the shared vocabulary; same meaning as --t-final
@@ -311,7 +315,7 @@ def _rerun_options(a):
     """The options that define the sweep, as the command line that repeats them."""
     opts = [f"-n {a.n}", f"--seed {a.seed}", f"--radius {a.radius:g}"]
     for name in ("preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt", "rtol",
-                 "atol"):
+                 "atol", "sample_time", "substeps"):
         v = getattr(a, name)
         if v is not None:
             opts.append(f"--{name.replace('_', '-')} {v:g}" if isinstance(v, float)
@@ -339,7 +343,7 @@ def run(a):
         s = Draws(base, a.seed, a.radius, a.vary_gains).scenario(a.rerun)
         toml_path = cli.write_text(out / f"run{a.rerun}.toml", scenario_mod.to_toml(s))
         t0 = time.perf_counter()
-        r = core.simulate(s, validate=False)
+        r = sampled.run(s, validate=False)
         wall = time.perf_counter() - t0
         paths = output.write(r, out, wall)
         cli.write_metadata(a, out, **output.metadata(r, wall), rerun=a.rerun)

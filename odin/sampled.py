@@ -219,6 +219,32 @@ def _finish(lib, scenario, t, x, cmd, complete):
                        complete, {})
 
 
+def summary_rows(lib, scenarios, tol):
+    """One Monte Carlo summary row per scenario (odin.montecarlo's columns): converged (every
+    tracking error below ``tol`` from some sample on, to the end), the settling time, the final
+    largest error, the largest excursion of an estimate outside its bounds (8), peak controls.
+    A failed run raises RuntimeError (the caller retries runs alone)."""
+    rows = []
+    for s in scenarios:
+        try:
+            r = simulate(s, lib, validate=False)
+        except core.SimulationError as e:
+            raise RuntimeError(str(e)) from e
+        e = np.abs(r.diag["errors"]).max(axis=1)
+        above = np.nonzero(e >= tol)[0]
+        conv = bool(len(above) == 0 or above[-1] + 1 < len(e))
+        t_settle = 0.0 if len(above) == 0 else (float(r.t[above[-1] + 1]) if conv
+                                                else math.nan)
+        lo, hi = (np.array(v) for v in s.bounds.lo_hi())
+        th = r.diag["tau_hat"]
+        exc = float(max(0.0, (lo - th.min(axis=0)).max(), (th.max(axis=0) - hi).max()))
+        peak = np.nanmax(np.abs(r.tau_held), axis=0)
+        rows.append(dict(converged=conv, t_settle=t_settle, final_max_error=float(e[-1]),
+                         max_bound_excursion=exc, peak_tau_u=float(peak[0]),
+                         peak_tau_r=float(peak[1]), status="ok"))
+    return rows
+
+
 # --- README table: the sampled-data controller against the continuous one ---------------
 
 TABLE_TS = (0.001, 0.01, 0.02, 0.05, 0.1, 0.2)

@@ -57,6 +57,8 @@ def _convert(path, group, key, value, default):
     if isinstance(default, bool):
         raise AssertionError("no boolean parameters")
     if (group, key) == ("controller", "sample_time"):
+        if value is None:   # from a dict (as_dict of a continuous scenario); TOML has no null
+            return None
         if not _is_number(value):
             raise ScenarioFileError(f"{where} must be a number of seconds, got {value!r}")
         return float(value)

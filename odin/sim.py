@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from . import cli, core, errors, loader, output, params
+from . import cli, core, errors, loader, output, params, sampled
 
 
 def configure(p):
@@ -25,7 +25,8 @@ def configure(p):
                    help="initial observer state xi(0): 'centre' puts every estimate at the "
                         "centre of its bounds; 'zero' takes xi(0) = 0; default: the "
                         "scenario's (centre)")
-    cli.shared(p, "t_final", "dt", "rtol", "atol", "backend", "out", "no_plot")
+    cli.shared(p, "t_final", "dt", "rtol", "atol", "sample_time", "substeps", "backend", "out",
+               "no_plot")
     p.add_argument("--pdf", action="store_true", help="also write fig2.pdf (vector)")
     p.add_argument("--north-east", action="store_true",
                    help="draw the path with x (north) up and y (east) to the right, as "
@@ -91,7 +92,7 @@ def run(args):
     t0 = time.perf_counter()
     failed = None
     try:
-        result = core.simulate(s, lib, validate=False)
+        result = sampled.run(s, lib, validate=False)   # the continuous loop without Ts
     except core.SimulationError as e:
         failed, result = e, e.result
     wall = time.perf_counter() - t0

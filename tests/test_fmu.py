@@ -186,3 +186,11 @@ def test_fmu_state_get_set_and_serialize(fmus):
     assert a == b == c
     s.freeFMUstate(saved)
     s.freeInstance()
+
+
+def test_odin_fmu_command(tmp_path, capsys):
+    from odin import cli
+    assert cli.main(["fmu", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.split()
+    assert [p.rsplit("/", 1)[-1] for p in out] == ["odin_controller_tanh.fmu", "odin_plant.fmu"]
+    assert all(validate_fmu(p) == [] for p in out)

@@ -156,3 +156,37 @@ def test_manifest_every_element_named_and_with_unit():
                                                      "rad/s^2"]
     ctl = m["saturations"]["tanh"]["functions"]["step_of"]
     assert dict(ctl["output_units"])["tau"] == ["N", "N m"]
+
+
+def test_odin_sim_sample_time_option(tmp_path, capsys):
+    """--sample-time/--substeps reach the sampled loop: the written final state is
+    odin.sampled's, not the continuous loop's; a bad value is a one-line error, exit 2."""
+    from odin import cli
+    out = tmp_path / "sim"
+    rc = cli.main(["sim", "--preset", "fast", "--t-final", "5", "--sample-time", "0.05",
+                   "--substeps", "5", "--no-plot", "--out", str(out)])
+    assert rc == 0
+    x = np.load(out / "timeseries.npz")["state"]
+    s = params.fast(t_final=5.0).replace(controller={"sample_time": 0.05, "substeps": 5})
+    np.testing.assert_allclose(x[-1], sampled.simulate(s).x[-1], rtol=1e-12, atol=1e-12)
+    assert np.abs(x[-1, :6] - core.simulate(params.fast(t_final=5.0)).x[-1, :6]).max() > 1e-3
+    capsys.readouterr()
+    assert cli.main(["sim", "--sample-time", "-1", "--no-plot", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: controller.sample_time must be a positive finite number of "
+                   "seconds: got -1.0"]
+
+
+def test_odin_montecarlo_sample_time_option(tmp_path, capsys):
+    from odin import cli, montecarlo
+    out = tmp_path / "mc"
+    rc = cli.main(["montecarlo", "-n", "2", "--t-final", "5", "--sample-time", "0.1",
+                   "--substeps", "2", "--no-plot", "--no-progress", "--out", str(out)])
+    assert rc == 0
+    rows = (out / "summary.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    final = float(rows[1].split(",")[head.index("final_max_error")])
+    base = params.fast(t_final=5.0).replace(controller={"sample_time": 0.1, "substeps": 2})
+    s = montecarlo.Draws(base, 0, 50.0, False).scenario(0)
+    r = sampled.simulate(s)
+    assert final == pytest.approx(np.abs(r.diag["errors"][-1]).max(), rel=1e-9)
