@@ -129,12 +129,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
     cmd = commands(scenario, t)
     z0, order = initial_z(lib, scenario)
     if c.delay:   # until the first delayed control arrives: the first sample's
-        tau0 = lib.function(f"step_{mode}")(c.sample_time, c.substeps, z0[:6][
-            [("x", "y", "psi", "u", "v", "r").index(n)
-             for n in lib.names(f"step_{mode}", "inputs", "meas")]],
-            *np.split(z0[6:], np.cumsum([len(lib.names(f"step_{mode}", "inputs", a))
-                                         for a in ("xi", "ref")])), cmd[0], p)[0]
-        z0 = np.concatenate([z0, np.array(tau0).ravel()])
+        z0 = np.concatenate([z0, _first_control(lib, scenario, z0, order, cmd[0], p)])
         order = order + ["tau_u_applied", "tau_r_applied"]
     K = len(t) - 1
     Z = np.empty((K + 1, z0.size))
@@ -182,6 +177,16 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
             "kept in this error's result. Try a smaller controller.sample_time or more "
             "controller.substeps.", result)
     return result
+
+
+def _first_control(lib, scenario, z0, order, cmd0, p):
+    """tau_0 = the controller at t = 0 on the initial measurement and states (N, N m)."""
+    c, mode = scenario.controller, scenario.solver.feedback
+    val = dict(zip(order, z0))
+    args = [[val[n] for n in lib.names(f"step_{mode}", "inputs", a)]
+            for a in ("meas", "xi", "ref", "pre")]
+    out = lib.function(f"step_{mode}")(c.sample_time, c.substeps, *args, cmd0, p)
+    return np.array(out[0]).ravel()
 
 
 def _output_indices(scenario, last):
