@@ -1,7 +1,7 @@
 # ODIN: derive -> generated -> runtime. See README.md.
 PYTHON ?= python
 
-.PHONY: derive sim test check-generated figures tune bench
+.PHONY: derive sim test check-generated figures tune bench fmu
 
 ## derive: regenerate generated/ from the SymPy derivation (byte-for-byte reproducible)
 derive:
@@ -35,3 +35,7 @@ tune:
 ## needs the bench extra: pip install -e '.[bench]' (bench/run.py checks and says so)
 bench:
 	$(PYTHON) bench/run.py
+
+## fmu: the controller and plant FMI 2.0 co-simulation FMUs into out/fmu (needs the fmi extra)
+fmu:
+	$(PYTHON) -m odin fmu --out out/fmu

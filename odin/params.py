@@ -204,6 +204,19 @@ class Solver:
 
 
 @dataclass(frozen=True)
+class Controller:
+    """Sampled-data controller (odin.sampled). sample_time Ts in s: the controller runs at
+    t_k = k Ts on the measurement at t_k and holds its controls until t_k + Ts; None (the
+    default) is the continuous controller. substeps: RK4 sub-steps of the controller's own
+    ODEs per period (derive/sampled.py). delay: 0, or 1 for one period between the controller
+    and the actuator (the control of t_k acts on [t_k+1, t_k+2); until then the first
+    sample's), the loop a Jacobi co-simulation master such as OSP's runs."""
+    sample_time: float = None
+    substeps: int = 1
+    delay: int = 0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything a simulation needs. The defaults are the Section 6 experiment."""
     vehicle: Vehicle = field(default_factory=Vehicle)
@@ -215,6 +228,7 @@ class Scenario:
     initial: Initial = field(default_factory=Initial)
     solver: Solver = field(default_factory=Solver)
     environment: Environment = field(default_factory=Environment)
+    controller: Controller = field(default_factory=Controller)
 
     def __post_init__(self):
         # Section 6 quantities that scale with the vehicle are filled from it, once, here.
@@ -446,6 +460,7 @@ def validate(s: Scenario):
             f"take about {format_bytes(n_samples * BYTES_PER_SAMPLE)} of memory; raise dt or "
             "shorten t_final")
     _check_events(s)
+    _check_controller(s.controller, so.t_final)
     L = s.true_loads()
     for comp in ("Eu", "Ev", "Er"):
         _finite(f"true load tau_{comp}", getattr(L, f"tau_{comp}"))
@@ -457,6 +472,22 @@ def validate(s: Scenario):
                           f"({lo:.6g}, {hi:.6g}): the observers' guarantees do not apply",
                           LoadOutsideBoundsWarning, stacklevel=2)
     return s
+
+
+def _check_controller(c: Controller, t_final):
+    Ts, n = c.sample_time, c.substeps
+    if Ts is not None:
+        if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not math.isfinite(Ts) \
+                or Ts <= 0:
+            raise ParameterError(f"controller.sample_time must be a positive finite number of "
+                                 f"seconds: got {Ts!r}")
+        if Ts > t_final:
+            raise ParameterError(f"controller.sample_time = {Ts} s exceeds solver.t_final = "
+                                 f"{t_final} s")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ParameterError(f"controller.substeps must be a whole number >= 1: got {n!r}")
+    if c.delay not in (0, 1) or isinstance(c.delay, bool):
+        raise ParameterError(f"controller.delay must be 0 or 1 (periods): got {c.delay!r}")
 
 
 def _check_steps(name, steps, first_at_zero):
