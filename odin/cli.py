@@ -97,6 +97,16 @@ SHARED = {
         type=int, metavar="N", default=None,
         help="RK4 sub-steps of the sampled controller's ODEs per period; default: the "
              "scenario's (1)")),
+    # departures from the theory (odin.departures, docs/robustness.md)
+    "departure": (("--departure",), dict(
+        action="append", metavar="GROUP.KEY=VALUE", default=None,
+        help="set a value of a departure table [sensors], [actuators], [sea] or "
+             "[model_error], e.g. sensors.sigma_x=0.1, actuators.tau_r_max=100, sea.Hs=1 "
+             "(repeatable; needs --sample-time, the sea also --plant full)")),
+    "draw": (("--draw",), dict(
+        action="append", metavar="GROUP.KEY=LO:HI", default=None,
+        help="draw a departure value uniformly in [LO, HI] for each run, e.g. "
+             "model_error.d_l=0.7:1.3 (repeatable; adds to the scenario's [draws])")),
     "seed": (("--seed",), dict(
         type=int, default=0, help="seed of the random draws (default 0)")),
     "out": (("--out",), dict(
@@ -184,7 +194,44 @@ def scenario(args):
     s = s.replace(solver=solver) if solver else s
     controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}
-    return s.replace(controller=controller) if controller else s
+    s = s.replace(controller=controller) if controller else s
+    return departures(s, getattr(args, "departure", None))
+
+
+def departures(s, items):
+    """--departure GROUP.KEY=VALUE for the tables [sensors], [actuators], [sea], [model_error]
+    (the value parsed as in a scenario file: a number, inf, or a word for sea.spectrum)."""
+    from . import scenario as scenario_mod
+    changes = {}
+    for item in items or ():
+        name, _, value = item.partition("=")
+        group, _, key = name.strip().partition(".")
+        if group not in ("sensors", "actuators", "sea", "model_error") or not value:
+            raise errors.InputError(f"--departure {item!r}: expected GROUP.KEY=VALUE with GROUP "
+                                    "one of sensors, actuators, sea, model_error")
+        try:
+            import tomllib
+            val = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            val = value.strip()
+        changes.setdefault(group, {})[key] = val
+    if not changes:
+        return s
+    import dataclasses
+    try:
+        out = {}
+        for g, table in changes.items():
+            cur = getattr(s, g)
+            known = {f.name for f in dataclasses.fields(cur)}
+            for k, v in table.items():
+                if k not in known:
+                    raise scenario_mod.ScenarioFileError(
+                        f"--departure: unknown key {k!r} in [{g}]; known: {sorted(known)}")
+                out.setdefault(g, {})[k] = scenario_mod._convert("--departure", g, k, v,
+                                                                 getattr(cur, k))
+        return s.replace(**out)
+    except scenario_mod.ScenarioFileError as e:
+        raise errors.InputError(str(e)) from None
 
 
 def source(args):

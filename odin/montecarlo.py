@@ -27,16 +27,21 @@ from . import cli, core, errors, loader, params, sampled, scenario as scenario_m
 TOL = 1e-3   # "converged": every tracking error below this from some time on
 COLUMNS = ("run", "x0", "y0", "psi0", "u0", "v0", "r0", "tau_Eu", "tau_Ev", "tau_Er", "k11",
            "k21", "k3", "k4", "converged", "t_settle", "final_max_error",
-           "max_bound_excursion", "peak_tau_u", "peak_tau_r", "status")
+           "max_bound_excursion", "peak_tau_u", "peak_tau_r", "rms_position", "rms_heading",
+           "time_at_limit", "max_load_excursion", "max_estimate_error", "status")
+# the robustness columns (odin.departures.metrics), over the second half of each run
+ROBUST = ("rms_position", "rms_heading", "time_at_limit", "max_load_excursion",
+          "max_estimate_error")
 
 
 class Draws:
     """The random parts of run i of a sweep. Units: m, rad, m/s, rad/s, N, N m."""
 
     def __init__(self, base: params.Scenario, seed: int, radius: float, vary_gains: bool,
-                 speed: float = 2.0, yaw_rate: float = 0.5):
+                 speed: float = 2.0, yaw_rate: float = 0.5, draws=()):
         self.base, self.seed, self.radius, self.vary_gains = base, seed, radius, vary_gains
         self.speed, self.yaw_rate = speed, yaw_rate
+        self.draws = tuple(draws)   # ((group, key, lo, hi), ...): uniform on [lo, hi]
 
     def scenario(self, i: int) -> params.Scenario:
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, i]))
@@ -60,7 +65,45 @@ class Draws:
             k3 = math.exp(rng.uniform(math.log(1.0), math.log(20.0)))
             k4 = math.exp(rng.uniform(math.log(1.0), math.log(30.0)))
             changes["gains"] = {"k11": k1, "k12": k1, "k21": k2, "k22": k2, "k3": k3, "k4": k4}
+        # departures: each drawn value uniform in its range, drawn after the draws above (a
+        # sweep without --draw is unchanged); noise and sea seeds of their own per run
+        for group, key, lo, hi in self.draws:
+            changes.setdefault(group, {})[key] = rng.uniform(lo, hi)
+        if params.departures_active(self.base.replace(**changes)):
+            for group in ("sensors", "sea"):
+                changes.setdefault(group, {})["seed"] = int(rng.integers(2 ** 31))
         return self.base.replace(**changes)
+
+
+def parse_draws(items, where="--draw"):
+    """GROUP.KEY=LO:HI (the departure tables [sensors], [actuators], [sea], [model_error])
+    -> ((group, key, lo, hi), ...), with LO <= HI finite."""
+    out = []
+    for item in items or ():
+        try:
+            name, rng = item.split("=")
+            group, key = name.strip().split(".")
+            lo, hi = (float(v) for v in rng.split(":"))
+        except ValueError:
+            raise params.ParameterError(f"{where} {item!r}: expected GROUP.KEY=LO:HI, e.g. "
+                                        "sensors.sigma_x=0:0.5") from None
+        _check_departure_key(where, item, group, key)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            raise params.ParameterError(f"{where} {item!r}: needs finite LO <= HI, got "
+                                        f"{lo} and {hi}")
+        out.append((group, key, lo, hi))
+    return tuple(out)
+
+
+def _check_departure_key(where, item, group, key):
+    tables = {"sensors": params.Sensors, "actuators": params.Actuators, "sea": params.Sea,
+              "model_error": params.ModelError}
+    if group not in tables:
+        raise params.ParameterError(f"{where} {item!r}: {group!r} is not a departure table "
+                                    f"({', '.join(tables)})")
+    fields = {f.name: f for f in __import__("dataclasses").fields(tables[group])}
+    if key not in fields or key in ("seed", "components", "spectrum"):
+        raise params.ParameterError(f"{where} {item!r}: [{group}] has no numeric key {key!r}")
 
 
 _WORKER = {}
@@ -106,7 +149,14 @@ def _pipeline(lib, s):
     thmin = ca.vertcat(*[ca.mmin(th[i, :]) for i in range(3)])
     thmax = ca.vertcat(*[ca.mmax(th[i, :]) for i in range(3)])
     peak = ca.vertcat(*[ca.mmax(ca.fabs(tau[i, :])) for i in range(2)])
-    run = ca.Function("run", [x0] + ps + pd, [emax, thmin, thmax, peak])
+    # robustness columns over the second half: mean squares of X1e and psi_e, estimates' range
+    late = [j for j, tj in enumerate(grid) if tj >= grid[-1] / 2 - 1e-9]
+    el = out[dn.index("errors")][:, late[0]:late[-1] + 1]
+    ms = ca.vertcat(ca.sum2(el[0, :] ** 2 + el[1, :] ** 2), ca.sum2(el[4, :] ** 2)) / len(late)
+    tl = th[:, late[0]:late[-1] + 1]
+    tlmin = ca.vertcat(*[ca.mmin(tl[i, :]) for i in range(3)])
+    tlmax = ca.vertcat(*[ca.mmax(tl[i, :]) for i in range(3)])
+    run = ca.Function("run", [x0] + ps + pd, [emax, thmin, thmax, peak, ms, tlmin, tlmax])
     _WORKER[key] = (fname, dname, grid, segs, run, {})
     return _WORKER[key]
 
@@ -118,12 +168,12 @@ def _mapped(pipe, n):
     return maps[n]
 
 
-def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend):
+def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend, ranges=()):
     """Integrate runs ``indices`` of a sweep; return their summary rows (dicts). Runs that make
     the integrator fail are retried alone and reported with their error."""
     base = scenario_mod.from_dict(base_dict)
     lib = loader.library(sigma, backend)
-    draws = Draws(base, seed, radius, vary_gains)
+    draws = Draws(base, seed, radius, vary_gains, draws=ranges)
     scen = [draws.scenario(i) for i in indices]
     # the sampled-data loop (controller.sample_time) runs each scenario through odin.sampled
     integrate = (_integrate if base.controller.sample_time is None else
@@ -138,7 +188,7 @@ def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend):
             except RuntimeError as e:
                 rows.append(dict(converged=False, t_settle=math.nan, final_max_error=math.nan,
                                  max_bound_excursion=math.nan, peak_tau_u=math.nan,
-                                 peak_tau_r=math.nan,
+                                 peak_tau_r=math.nan, **{c: math.nan for c in ROBUST},
                                  status="integrator failure: " + str(e).splitlines()[-1][:120]))
     out = []
     for i, s, row in zip(indices, scen, rows):
@@ -160,7 +210,8 @@ def _integrate(lib, scen):
              for _, _, cmd, tau_rd in segs]
     args += [np.column_stack([core.parameter_vector(lib, dname, s, cmd, tau_rd) for s in scen])
              for _, _, cmd, tau_rd in segs]
-    emax, thmin, thmax, peak = (np.array(o) for o in _mapped(pipe, n)(*args))
+    emax, thmin, thmax, peak, ms, tlmin, tlmax = (np.array(o) for o in
+                                                  _mapped(pipe, n)(*args))
     if not (np.all(np.isfinite(emax)) and np.all(np.isfinite(peak))):
         raise RuntimeError("non-finite state")
     rows = []
@@ -173,9 +224,16 @@ def _integrate(lib, scen):
         above = np.nonzero(e >= TOL)[0]
         conv = bool(len(above) == 0 or above[-1] + 1 < ns)
         t_settle = 0.0 if len(above) == 0 else (float(grid[above[-1] + 1]) if conv else math.nan)
+        L = np.array([s.loads.tau_Eu, s.loads.tau_Ev, s.loads.tau_Er])
         rows.append(dict(converged=conv, t_settle=t_settle, final_max_error=float(e[-1]),
                          max_bound_excursion=exc, peak_tau_u=float(peak[0, k]),
-                         peak_tau_r=float(peak[1, k]), status="ok"))
+                         peak_tau_r=float(peak[1, k]),
+                         rms_position=float(math.sqrt(ms[0, k])),
+                         rms_heading=float(math.sqrt(ms[1, k])), time_at_limit=0.0,
+                         max_load_excursion=float(max(0.0, (lo - L).max(), (L - hi).max())),
+                         max_estimate_error=float(max((tlmax[:, k] - L).max(),
+                                                      (L - tlmin[:, k]).max())),
+                         status="ok"))
     return rows
 
 
@@ -184,7 +242,7 @@ def _chunks(n, size):
 
 
 def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None,
-          out_csv=None, progress=True, backend="auto"):
+          out_csv=None, progress=True, backend="auto", ranges=()):
     """Run the sweep; stream rows to ``out_csv`` in run order; return a list of the rows'
     (run, converged, t_settle, final_max_error) and counts (the full rows stay on disk)."""
     from tqdm import tqdm
@@ -216,14 +274,14 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
     try:
         if scheduler is None:
             for k, idx in enumerate(chunks):
-                emit(k, run_chunk(*args, idx, seed, radius, vary_gains, sig, be))
+                emit(k, run_chunk(*args, idx, seed, radius, vary_gains, sig, be, ranges))
         else:
             from dask.distributed import Client, as_completed
             own = isinstance(scheduler, str)
             client = Client(scheduler) if own else scheduler
             try:
                 futs = {client.submit(run_chunk, *args, idx, seed, radius, vary_gains, sig, be,
-                                      pure=False): k for k, idx in enumerate(chunks)}
+                                      ranges, pure=False): k for k, idx in enumerate(chunks)}
                 for fut in as_completed(futs):
                     emit(futs[fut], fut.result())
             finally:
@@ -290,8 +348,8 @@ def configure(p):
                 "(unless --no-plot) and metadata.json into --out.")
     p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
     cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt",
-               "rtol", "atol", "sample_time", "substeps", "backend", "out", "no_plot",
-               base="fast",
+               "rtol", "atol", "sample_time", "substeps", "departure", "draw", "backend", "out",
+               "no_plot", base="fast",
                base_note=" (not the paper's: with its K2 = I no run converges within 60 s, "
                          "see odin gains check)")
     # the option's name before the shared vocabulary; same meaning as --t-final
@@ -322,7 +380,21 @@ def _rerun_options(a):
                         else f"--{name.replace('_', '-')} {v}")
     if a.vary_gains:
         opts.append("--vary-gains")
+    opts += [f"--departure {d}" for d in (a.departure or ())]
+    opts += [f"--draw {d}" for d in (a.draw or ())]
     return " ".join(opts)
+
+
+def _ranges(a):
+    """Departure ranges: the scenario file's [draws] table, then --draw (which wins)."""
+    items = []
+    if getattr(a, "scenario", None) is not None:
+        items += scenario_mod.load_draws(cli.scenario_path(a.scenario))
+    items += list(a.draw or ())
+    merged = {}
+    for g, k, lo, hi in parse_draws(items):
+        merged[(g, k)] = (g, k, lo, hi)
+    return tuple(merged.values())
 
 
 def run(a):
@@ -333,6 +405,9 @@ def run(a):
                                         f"{a.radius} > 0, --chunk {a.chunk} >= 1")
     base = cli.scenario(a)
     params.validate(base)
+    ranges = _ranges(a)
+    if ranges:   # a drawn run must be valid too (e.g. noise needs --sample-time)
+        params.validate(Draws(base, a.seed, a.radius, a.vary_gains, draws=ranges).scenario(0))
     if a.rerun is not None and not 0 <= a.rerun < a.n:
         raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
     horizon = base.solver.t_final
@@ -340,7 +415,7 @@ def run(a):
     out.mkdir(parents=True, exist_ok=True)
     if a.rerun is not None:
         from . import output, sim
-        s = Draws(base, a.seed, a.radius, a.vary_gains).scenario(a.rerun)
+        s = Draws(base, a.seed, a.radius, a.vary_gains, draws=ranges).scenario(a.rerun)
         toml_path = cli.write_text(out / f"run{a.rerun}.toml", scenario_mod.to_toml(s))
         t0 = time.perf_counter()
         r = sampled.run(s, validate=False)
@@ -362,7 +437,7 @@ def run(a):
                                     "pip install -e '.[dask]'") from None
     t0 = time.perf_counter()
     rows = sweep(base, a.n, a.seed, a.radius, a.vary_gains, a.chunk, a.scheduler,
-                 out / "summary.csv", not a.no_progress, a.backend)
+                 out / "summary.csv", not a.no_progress, a.backend, ranges)
     wall = time.perf_counter() - t0
     conv = [r for r in rows if r["converged"]]
     fails = [r for r in rows if not r["status"] == "ok"]

@@ -216,6 +216,98 @@ class Controller:
     delay: int = 0
 
 
+# --- departures from the theory (odin.departures; all off by default) ------------------------
+
+@dataclass(frozen=True)
+class Sensors:
+    """Measurement errors of the sampled-data loop, drawn at each controller sample t_k:
+    eta_meas(t_k) = eta(t_k) + b + d(t_k) + w_k, w_k ~ N(0, diag(sigma^2)) white, b a constant
+    bias, d a first-order Gauss-Markov drift d_{k+1} = e^(-Ts/drift_tau) d_k + sqrt(1 -
+    e^(-2 Ts/drift_tau)) drift_sigma n_k (stationary standard deviation drift_sigma, starting
+    at 0). State feedback also measures nu with white noise sigma_u, sigma_v, sigma_r.
+    Units: m, rad, m/s, rad/s; drift_tau in s. ``seed`` seeds the draws."""
+    sigma_x: float = 0.0
+    sigma_y: float = 0.0
+    sigma_psi: float = 0.0
+    sigma_u: float = 0.0
+    sigma_v: float = 0.0
+    sigma_r: float = 0.0
+    bias_x: float = 0.0
+    bias_y: float = 0.0
+    bias_psi: float = 0.0
+    drift_sigma_x: float = 0.0
+    drift_sigma_y: float = 0.0
+    drift_sigma_psi: float = 0.0
+    drift_tau: float = 100.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Actuators:
+    """Actuator limits on the plant side (the controller does not know them): saturation
+    |tau_u| <= tau_u_max (N), |tau_r| <= tau_r_max (N m); rate limits per sample
+    |a_k - a_(k-1)| <= rate_u_max Ts (N/s), rate_r_max Ts (N m/s); an optional first-order
+    thruster lag tau_a' = (a_k - tau_a)/lag (lag in s, 0: none; tau_a starts at 0).
+    inf: no limit."""
+    tau_u_max: float = math.inf
+    tau_r_max: float = math.inf
+    rate_u_max: float = math.inf
+    rate_r_max: float = math.inf
+    lag: float = 0.0
+
+
+SPECTRA = ("jonswap", "pm")
+
+
+@dataclass(frozen=True)
+class Sea:
+    """A varying sea on the full model (1) (solver.plant = 'full'), added to [environment].
+
+    Waves: elevation zeta(t) = sum_j a_j cos(omega_j t + phi_j), a_j = sqrt(2 S(omega_j)
+    d_omega), S the JONSWAP (peak enhancement gamma) or Pierson-Moskowitz spectrum of Hs (m)
+    and Tp (s), ``components`` frequencies on [omega_lo, omega_hi] = [0.5, 3.0] omega_p;
+    earth-fixed wave load tau_Ewave + (wave_gain_x, wave_gain_y, wave_gain_n) zeta(t) (N/m,
+    N/m, N m/m), a force gain per unit elevation (docs/robustness.md).
+    Current (Fossen's first-order Gauss-Markov model): speed V_c = |v_Ec| + dV and direction
+    beta_c = atan2(v_Ecy, v_Ecx) + dbeta, dV' = -current_mu dV + w, stationary standard
+    deviation current_sigma (m/s), V_c limited to [current_min, current_max] (m/s); dbeta
+    likewise with direction_sigma (rad), direction_mu (1/s), |dbeta| <= direction_max (rad).
+    Gusts: first-order Gauss-Markov loads added to the earth-fixed wind load, stationary
+    standard deviations gust_sigma_x, gust_sigma_y (N), gust_sigma_n (N m), time constant
+    gust_tau (s). ``seed`` seeds the draws."""
+    Hs: float = 0.0
+    Tp: float = 8.0
+    spectrum: str = "jonswap"
+    gamma: float = 3.3
+    components: int = 64
+    wave_gain_x: float = 100.0
+    wave_gain_y: float = 100.0
+    wave_gain_n: float = 10.0
+    current_sigma: float = 0.0
+    current_mu: float = 0.05
+    current_min: float = 0.0
+    current_max: float = 1.0
+    direction_sigma: float = 0.0
+    direction_mu: float = 0.05
+    direction_max: float = math.pi
+    gust_sigma_x: float = 0.0
+    gust_sigma_y: float = 0.0
+    gust_sigma_n: float = 0.0
+    gust_tau: float = 5.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class ModelError:
+    """Factors on the plant's parameters that the controller does not know: the plant uses
+    m_RB * m_RB, m_A * m_A, J * (J_RB and J_A), d_l * d_l, d_r * d_r (dimensionless, > 0)."""
+    m_RB: float = 1.0
+    m_A: float = 1.0
+    J: float = 1.0
+    d_l: float = 1.0
+    d_r: float = 1.0
+
+
 @dataclass(frozen=True)
 class Scenario:
     """Everything a simulation needs. The defaults are the Section 6 experiment."""
@@ -229,6 +321,10 @@ class Scenario:
     solver: Solver = field(default_factory=Solver)
     environment: Environment = field(default_factory=Environment)
     controller: Controller = field(default_factory=Controller)
+    sensors: Sensors = field(default_factory=Sensors)
+    actuators: Actuators = field(default_factory=Actuators)
+    sea: Sea = field(default_factory=Sea)
+    model_error: ModelError = field(default_factory=ModelError)
 
     def __post_init__(self):
         # Section 6 quantities that scale with the vehicle are filled from it, once, here.
@@ -355,6 +451,7 @@ def validate(s: Scenario):
     if so.dt > so.t_final:
         raise ParameterError(f"solver.dt = {so.dt} s exceeds solver.t_final = {so.t_final} s")
     _check_controller(s.controller, so.t_final)
+    _check_departures(s)
     L = s.true_loads()
     for comp in ("Eu", "Ev", "Er"):
         lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
@@ -380,6 +477,84 @@ def _check_controller(c: Controller, t_final):
         raise ParameterError(f"controller.substeps must be a whole number >= 1: got {n!r}")
     if c.delay not in (0, 1) or isinstance(c.delay, bool):
         raise ParameterError(f"controller.delay must be 0 or 1 (periods): got {c.delay!r}")
+
+
+def _check_departures(s: Scenario):
+    """[sensors], [actuators], [sea], [model_error]: each value in range and finite; a
+    departure needs the sampled-data loop (and the sea the full model (1))."""
+    def need(group, key, ok, cond):
+        val = getattr(getattr(s, group), key)
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or math.isnan(val) \
+                or not ok(val):
+            raise ParameterError(f"{group}.{key} must be {cond}: got {val!r}")
+    fin = math.isfinite
+    for f in dataclasses.fields(Sensors):
+        if f.name == "seed":
+            continue
+        if f.name.startswith("bias"):
+            need("sensors", f.name, fin, "finite")
+        elif f.name == "drift_tau":
+            need("sensors", f.name, lambda v: fin(v) and v > 0, "positive and finite (s)")
+        else:
+            need("sensors", f.name, lambda v: fin(v) and v >= 0, ">= 0 and finite")
+    for f in dataclasses.fields(Actuators):
+        if f.name == "lag":
+            need("actuators", "lag", lambda v: fin(v) and v >= 0, ">= 0 and finite (s)")
+        else:
+            need("actuators", f.name, lambda v: v > 0, "> 0 (inf: no limit)")
+    sea = s.sea
+    need("sea", "Hs", lambda v: fin(v) and v >= 0, ">= 0 and finite (m)")
+    need("sea", "Tp", lambda v: fin(v) and v > 0, "positive and finite (s)")
+    need("sea", "gamma", lambda v: fin(v) and v >= 1, ">= 1 and finite")
+    if sea.spectrum not in SPECTRA:
+        raise ParameterError(f"sea.spectrum must be one of {SPECTRA}: got {sea.spectrum!r}")
+    if isinstance(sea.components, bool) or not isinstance(sea.components, int) \
+            or sea.components < 1:
+        raise ParameterError(f"sea.components must be a whole number >= 1: got "
+                             f"{sea.components!r}")
+    for key in ("wave_gain_x", "wave_gain_y", "wave_gain_n"):
+        need("sea", key, fin, "finite")
+    for key in ("current_sigma", "direction_sigma", "gust_sigma_x", "gust_sigma_y",
+                "gust_sigma_n", "current_min"):
+        need("sea", key, lambda v: fin(v) and v >= 0, ">= 0 and finite")
+    for key in ("current_mu", "direction_mu", "gust_tau", "current_max", "direction_max"):
+        need("sea", key, lambda v: fin(v) and v > 0, "positive and finite")
+    if sea.current_min > sea.current_max:
+        raise ParameterError(f"sea.current_min = {sea.current_min} exceeds sea.current_max = "
+                             f"{sea.current_max} (m/s)")
+    for f in dataclasses.fields(ModelError):
+        need("model_error", f.name, lambda v: fin(v) and v > 0, "positive and finite")
+    active = departures_active(s)
+    if active and s.controller.sample_time is None:
+        raise ParameterError(f"[{', '.join(active)}] needs the sampled-data loop (noise and "
+                             "limits act at each controller sample): set controller.sample_time "
+                             "(--sample-time TS)")
+    if s.controller.delay and active:
+        raise ParameterError(f"[{', '.join(active)}] is not combined with controller.delay = "
+                             f"{s.controller.delay}: use delay = 0")
+    if sea_active(s.sea) and s.solver.plant != "full":
+        raise ParameterError("[sea] acts on the full model (1): set solver.plant = 'full' "
+                             "(--plant full)")
+
+
+def sea_active(sea: Sea) -> bool:
+    return bool(sea.Hs > 0 or sea.current_sigma > 0 or sea.direction_sigma > 0
+                or sea.gust_sigma_x > 0 or sea.gust_sigma_y > 0 or sea.gust_sigma_n > 0)
+
+
+def departures_active(s: Scenario):
+    """The departure tables that change the run (a table at its defaults, or with zero noise,
+    infinite limits, Hs = 0 and unit factors, changes nothing and is not listed)."""
+    out = []
+    if s.sensors != Sensors(seed=s.sensors.seed):
+        out.append("sensors")
+    if s.actuators != Actuators():
+        out.append("actuators")
+    if sea_active(s.sea):
+        out.append("sea")
+    if s.model_error != ModelError():
+        out.append("model_error")
+    return out
 
 
 def _check_steps(name, steps, first_at_zero):

@@ -9,6 +9,9 @@ starting values; then tables named like the Scenario groups override single fiel
     [solver]
     t_final = 90.0
 
+The departure tables [sensors], [actuators], [sea], [model_error] (odin.params, odin.departures)
+are off by default; [draws] gives odin montecarlo ranges ("sensors.sigma_x" = [0.0, 0.5]).
+
 Bounds, loads and the reference are numbers: changing the vehicle does not rescale them.
 An unknown table or key, or a value of the wrong type, is an error naming the key and the file.
 """
@@ -29,7 +32,9 @@ _GROUP_TYPES = {"vehicle": params.Vehicle, "bounds": params.Bounds, "loads": par
                 "gains": params.Gains, "weights": params.Weights,
                 "reference": params.Reference, "initial": params.Initial,
                 "solver": params.Solver, "environment": params.Environment,
-                "controller": params.Controller}
+                "controller": params.Controller, "sensors": params.Sensors,
+                "actuators": params.Actuators, "sea": params.Sea,
+                "model_error": params.ModelError}
 # shapes of the non-scalar fields: fixed-length tuples or lists of (time, value) pairs
 _TUPLES = {("reference", "eta_d0"): 3, ("reference", "nu_d0"): 3, ("initial", "eta0"): 3,
            ("initial", "nu0"): 3, ("initial", "Xhat2_0"): 2}
@@ -66,7 +71,8 @@ def _convert(path, group, key, value, default):
         if not (isinstance(value, int) and not isinstance(value, bool)):
             raise ScenarioFileError(f"{where} must be an integer, got {value!r}")
         return value
-    if isinstance(default, int) and not isinstance(default, bool) and key == "max_num_steps":
+    if isinstance(default, int) and not isinstance(default, bool) and key in (
+            "max_num_steps", "seed", "components"):
         if not (isinstance(value, int) and not isinstance(value, bool)):
             raise ScenarioFileError(f"{where} must be an integer, got {value!r}")
         return value
@@ -94,6 +100,7 @@ def load(path) -> params.Scenario:
 def from_dict(data: dict, path="<dict>") -> params.Scenario:
     data = dict(data)
     preset = data.pop("preset", "paper")
+    _draw_items(data.pop("draws", {}), path)   # read by odin montecarlo (load_draws)
     if preset not in params.PRESETS:
         raise ScenarioFileError(f"{path}: preset must be one of {sorted(params.PRESETS)}, "
                                 f"got {preset!r}")
@@ -115,6 +122,25 @@ def from_dict(data: dict, path="<dict>") -> params.Scenario:
             vals[key] = _convert(path, group, key, value, getattr(current, key))
         changes[group] = vals
     return base.replace(**changes)
+
+
+def _draw_items(table, path):
+    """[draws]: "group.key" = [lo, hi] ranges of the departures a Monte Carlo sweep draws
+    uniformly -> ["group.key=lo:hi", ...] (checked further by odin.montecarlo.parse_draws)."""
+    if not isinstance(table, dict):
+        raise ScenarioFileError(f"{path}: 'draws' must be a table [draws]")
+    out = []
+    for key, value in table.items():
+        if not (isinstance(value, list) and len(value) == 2 and all(map(_is_number, value))):
+            raise ScenarioFileError(f"{path}: [draws] {key} must be [lo, hi], got {value!r}")
+        out.append(f"{key}={float(value[0])!r}:{float(value[1])!r}")
+    return out
+
+
+def load_draws(path):
+    """The [draws] table of a scenario file as ["group.key=lo:hi", ...] (empty without one)."""
+    with open(path, "rb") as fh:
+        return _draw_items(tomllib.load(fh).get("draws", {}), str(path))
 
 
 def to_toml(s: params.Scenario, preset="paper") -> str:

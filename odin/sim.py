@@ -25,7 +25,8 @@ def configure(p):
                    help="initial observer state xi(0): 'centre' puts every estimate at the "
                         "centre of its bounds; 'zero' takes xi(0) = 0; default: the "
                         "scenario's (centre)")
-    cli.shared(p, "t_final", "dt", "rtol", "atol", "sample_time", "substeps", "backend", "out",
+    cli.shared(p, "t_final", "dt", "rtol", "atol", "sample_time", "substeps", "departure",
+               "backend", "out",
                "no_plot")
     p.add_argument("--pdf", action="store_true", help="also write fig2.pdf (vector)")
     p.add_argument("--north-east", action="store_true",
