@@ -1,7 +1,7 @@
 # ODIN: derive -> generated -> runtime. See README.md.
 PYTHON ?= python
 
-.PHONY: derive sim test check-generated figures tune bench fmu
+.PHONY: derive sim test check-generated figures tune bench fmu robustness
 
 ## derive: regenerate generated/ from the SymPy derivation (byte-for-byte reproducible)
 derive:
@@ -26,6 +26,12 @@ figures:
 	$(PYTHON) -m odin sim --preset fast --out out/fast && cp out/fast/fig2.png docs/figures/fig2_fast.png
 	$(PYTHON) -m odin sim --observer-init zero --out out/paper_zero && cp out/paper_zero/fig2.png docs/figures/fig2_paper_zero.png
 	$(PYTHON) -m odin montecarlo -n 1000 --seed 0 --no-progress --out out/montecarlo-figure && cp out/montecarlo-figure/montecarlo.png docs/figures/montecarlo.png
+
+## robustness: the robustness maps of docs/robustness.md (tables in out/robustness, figures
+## docs/figures/robustness_*.png) and the wall-time cost of each departure
+robustness:
+	$(PYTHON) -m odin.robustness --out out/robustness
+	$(PYTHON) -m odin.robustness --cost --out out/robustness
 
 ## tune: regenerate scenarios/tuned.toml (IPOPT through CVODES); the result also in out/gains-tune
 tune:
