@@ -196,7 +196,8 @@ def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend, rang
         out.append({"run": i, "x0": ini.eta0[0], "y0": ini.eta0[1], "psi0": ini.eta0[2],
                     "u0": ini.nu0[0], "v0": ini.nu0[1], "r0": ini.nu0[2], "tau_Eu": L.tau_Eu,
                     "tau_Ev": L.tau_Ev, "tau_Er": L.tau_Er, "k11": g.k11, "k21": g.k21,
-                    "k3": g.k3, "k4": g.k4, **row})
+                    "k3": g.k3, "k4": g.k4, **row,
+                    **{f"{gr}.{k}": getattr(getattr(s, gr), k) for gr, k, _, _ in ranges}})
     return out
 
 
@@ -252,7 +253,9 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
     writer, fh = None, None
     if out_csv is not None:
         fh = open(out_csv, "w", newline="")
-        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        # the drawn departure values after the fixed columns, one column per range
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS + tuple(f"{g}.{k}"
+                                                               for g, k, _, _ in ranges))
         writer.writeheader()
     kept, pending, next_chunk = [], {}, 0
     bar = tqdm(total=n, unit="run", disable=not progress, file=sys.stderr)

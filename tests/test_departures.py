@@ -360,6 +360,7 @@ def test_montecarlo_draws_departures_and_reports_robustness_columns(tmp_path):
         for c in montecarlo.ROBUST:
             assert math.isfinite(r[c]), c
         assert r["rms_position"] > 0
+        assert 0.7 <= r["model_error.d_l"] <= 1.3   # the drawn value, in its own column
     with pytest.raises(params.ParameterError, match="not a departure table"):
         montecarlo.parse_draws(["gains.k21=1:2"])
     with pytest.raises(params.ParameterError, match="LO <= HI"):
