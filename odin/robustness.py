@@ -165,6 +165,9 @@ def figures(result, bounds, folder):
                 a.plot(x, [min(r[2], 1e3) for r in rows], "s--", color=colour, alpha=0.6,
                        ms=4, label=f"{bname}: RMS heading error (rad)")
                 a.plot(x[lost], pos[lost], "x", color="tab:red", ms=11, mew=2)
+                if not all(math.isfinite(r[0]) for r in rows) and colour == "tab:blue":
+                    a.annotate("no limit", (big, pos[0]), textcoords="offset points",
+                               xytext=(0, 8), ha="center", fontsize=8)
                 bd = bounds.get((name, bname))
                 for v in (bd if isinstance(bd, tuple) else (bd,)):
                     if v is not None and math.isfinite(v):
@@ -175,6 +178,9 @@ def figures(result, bounds, folder):
             if name in ("tau_r_max", "tau_u_max"):
                 a.set_xscale("log")
                 a.invert_xaxis()
+                ticks = [r[0] for r in result[name]["fast"] if math.isfinite(r[0])]
+                a.set_xticks(ticks, [f"{v:g}" for v in ticks], fontsize=8)
+                a.minorticks_off()
             a.set_yscale("log")
             a.set_xlabel(XLABEL[name])
             a.set_ylabel("over 30–60 s: m (position), rad (heading)")
@@ -262,8 +268,22 @@ def main(argv=None):
                        help="folder of the robustness_*.png figures (default docs/figures)")
         p.add_argument("--quick", action="store_true", help="one seed, no bisection")
         p.add_argument("--cost", action="store_true", help="only the wall-time table")
+        p.add_argument("--replot", action="store_true",
+                       help="only redraw the figures from --out's maps.json")
         a = p.parse_args(argv)
         a.out.mkdir(parents=True, exist_ok=True)
+        if a.replot:
+            try:
+                js = json.loads((a.out / "maps.json").read_text())
+            except FileNotFoundError:
+                raise errors.InputError(f"--replot: no {a.out / 'maps.json'}; run the maps "
+                                        "first") from None
+            result = {n: {b: [tuple(r) + (None,) for r in rows] for b, rows in per.items()}
+                      for n, per in js["maps"].items()}
+            bounds = {tuple(k.split(" ")): (tuple(v) if isinstance(v, list) else v)
+                      for k, v in js["boundaries"].items()}
+            print("wrote " + ", ".join(map(str, figures(result, bounds, a.figures))))
+            return 0
         if a.cost:
             text, times = cost()
             print(text)
