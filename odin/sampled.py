@@ -65,6 +65,9 @@ def _period_function(lib, scenario):
     step = lib.function(f"step_{mode}")
     pname = "plant" if so.plant == "reduced" else "plant_full"
     plant = lib.function(pname)
+    if pname == "plant_full" and lib.backend == "compiled":
+        # the compiled plant_full carries no Jacobian and CVODES needs one: its serialized twin
+        plant = loader.library(lib.sigma, "serialized").function(pname)
     n_env = plant.size1_in(3)
     n_p = plant.size1_in(2)
     X = ca.MX.sym("x", 6)
@@ -115,6 +118,11 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         raise params.ParameterError("odin.sampled.simulate needs controller.sample_time; "
                                     "odin.sampled.run falls back to the continuous loop")
     lib = lib or loader.library(so.sigma)
+    # --- departures from the theory (odin.departures): noise, limits, sea, model error ---
+    if params.departures_active(scenario):
+        from . import departures
+        return departures.simulate(scenario, lib, validate=False)
+    # --- end of the departures hook ---
     n_max = lib.entry["substeps_max"]
     if c.substeps > n_max:
         raise params.ParameterError(f"controller.substeps = {c.substeps} exceeds the "
@@ -247,6 +255,8 @@ def summary_rows(lib, scenarios, tol):
         rows.append(dict(converged=conv, t_settle=t_settle, final_max_error=float(e[-1]),
                          max_bound_excursion=exc, peak_tau_u=float(peak[0]),
                          peak_tau_r=float(peak[1]), status="ok"))
+        from . import departures   # robustness columns (odin.departures.metrics)
+        rows[-1].update(departures.metrics(r))
     return rows
 
 

@@ -1,6 +1,7 @@
 """The sampled-data controller: its step function (derive/sampled.py), the sampled-data loop
 (odin.sampled), the orders of convergence, the settings and their validation, and the units
 of the manifest."""
+import dataclasses
 import math
 
 import casadi as ca
@@ -190,3 +191,16 @@ def test_odin_montecarlo_sample_time_option(tmp_path, capsys):
     s = montecarlo.Draws(base, 0, 50.0, False).scenario(0)
     r = sampled.simulate(s)
     assert final == pytest.approx(np.abs(r.diag["errors"][-1]).max(), rel=1e-9)
+
+
+def test_full_plant_sampled_on_the_compiled_backend():
+    """The sampled loop on the full model (1) with the compiled library (whose plant_full has
+    no Jacobian) runs, and equals the reduced model with the equivalent constant load
+    tau_E = D v_Ec + tau_Ewind + tau_Ewave (docs/errata.md, Eq. (5)) to integrator tolerance."""
+    s = params.fast(t_final=2.0).replace(controller={"sample_time": 0.05, "substeps": 5})
+    full = s.replace(solver={"plant": "full"})
+    reduced = s.replace(loads=dataclasses.asdict(s.environment.equivalent_loads(s.vehicle)))
+    a = sampled.simulate(full, loader.library("tanh", "compiled"))
+    b = sampled.simulate(reduced, loader.library("tanh", "compiled"))
+    assert a.complete and b.complete
+    assert np.allclose(a.x, b.x, rtol=1e-7, atol=1e-9), np.abs(a.x - b.x).max()
