@@ -16,13 +16,56 @@ def is_zero(expr):
     if isinstance(expr, sp.MatrixBase):
         return all(is_zero(e) for e in expr)
     e = sp.expand(expr)
-    if e == 0:
-        return True
-    e = sp.expand(sp.expand_trig(e))
-    if e == 0:
+    if e == 0 or trig_zero(e):
         return True
     return sp.simplify(e) == 0
 
+
+
+def expand_sin_cos(e):
+    """expand_trig applied to sines and cosines only (sums of angles split); tanh(a + b) is
+    left alone, so a saturation's argument stays one argument."""
+    return e.replace(lambda x: isinstance(x, (sp.sin, sp.cos)), lambda x: sp.expand_trig(x))
+
+
+def _pythagoras(e):
+    """Replace every sin(a)**n, n >= 2, by (1 - cos(a)**2) sin(a)**(n - 2) and expand."""
+    def is_sin_power(x):
+        return x.is_Pow and isinstance(x.base, sp.sin) and x.exp.is_Integer and x.exp >= 2
+
+    while True:
+        new = sp.expand(e.replace(is_sin_power, lambda x: (1 - sp.cos(x.base.args[0])**2)
+                                  * sp.sin(x.base.args[0])**(x.exp - 2)))
+        if new == e:
+            return e
+        e = new
+
+
+def trig_zero(expr, sub=None):
+    """True when expr is exactly 0 as a polynomial in sines and cosines: sums of angles are
+    expanded, sin^2 = 1 - cos^2 applied, fractions brought over one denominator. ``sub``
+    (symbol -> expression) is applied after a first reduction: an identity in those symbols
+    stays one after substituting any expressions for them. Faster than simplify on the large
+    expressions of the stages, and as exact."""
+    expr = sp.sympify(expr)
+    if isinstance(expr, sp.MatrixBase):
+        return all(trig_zero(e, sub) for e in expr)
+    e = _pythagoras(sp.expand(expand_sin_cos(expr)))
+    if sub:
+        e = _pythagoras(sp.expand(expand_sin_cos(e.xreplace(sub))))
+    if e == 0:
+        return True
+    num = sp.numer(sp.together(e))
+    return _pythagoras(sp.expand(num)) == 0
+
+
+def rational_point(symbols, fixed=None):
+    """An exact point: the symbols, sorted by name, get the distinct rationals 2/3, 3/4, 4/5,
+    ... (distinct, so that no two gains coincide by accident); ``fixed`` overrides some."""
+    pt = {s: sp.Rational(i + 2, i + 3)
+          for i, s in enumerate(sorted(symbols, key=lambda s: s.name))}
+    pt.update(fixed or {})
+    return pt
 
 def exact_counterexample(expr, point, functions=None):
     """The exact value of expr at ``point``: a refutation's counterexample.
@@ -36,11 +79,11 @@ def exact_counterexample(expr, point, functions=None):
     e = sp.sympify(expr)
     for f, lam in (functions or {}).items():
         e = e.replace(f, lam)
-    e = sp.expand_trig(e.doit())
+    e = e.doit()
     pt = {k: sp.sympify(v) for k, v in point.items()}
     assert not any(v.atoms(sp.Float) for v in pt.values()), "the point must be exact, no floats"
     e = e.xreplace(pt).doit()
-    value = e if e.is_Rational else sp.simplify(sp.expand_trig(e))
+    value = e if e.is_Rational else sp.simplify(expand_sin_cos(e))
     assert not value.free_symbols, f"point leaves {value.free_symbols} free"
     assert not value.atoms(sp.Float), f"float in the value {value}"
     assert value.is_Rational, f"value {value} is not a rational number: choose another point"

@@ -1,11 +1,14 @@
 """Model reduction, Section 2: (4) and (6), and (7) from the full model (1) under Assumption 2.1
-with the current-induced load that (5) should define; the cascade forms (22), (23)."""
+with the current-induced load that (5) should define; the cascade forms (22), (23). The reduced
+model (7), the reference (9) and J_l are written from the paper (tests/symbolic.py); derive's
+full model (1) and cascade form (22) are checked against them (derive's (7) and (9) are pinned
+to the same expressions in tests/test_symbolic_pinned.py)."""
 import pytest
 import sympy as sp
 
 from derive import full_model, model
 from derive.symbols import Symbols
-from symbolic import D, is_zero
+from symbolic import D, Paper, exact_counterexample, is_zero, rational_point
 
 pytestmark = pytest.mark.symbolic
 
@@ -54,8 +57,8 @@ def test_eq7_from_eq1_with_current_load():
         sp.Matrix([psi])), nu, tau[0], tau[1], vE, wind, wave)
     M, Dm = model.matrices(S)
     tau_E = Dm * vE + wind + wave
-    reduced = model.plant_rhs(S, sp.Matrix(sp.symbols("x y", real=True)).col_join(
-        sp.Matrix([psi])), nu, tau[0], tau[1], tau_E)
+    # the reduced model (7) as written from the paper (tests/symbolic.py), not derive's
+    reduced = Paper().plant(psi, *nu, tau[0], tau[1], list(tau_E))
     assert is_zero(full - reduced)
     # tau_Ecurrent = D v_Ec is the J-conjugate of D: J(psi) D J^-1(psi) v_Ec = D v_Ec
     Jm = model.rotation(psi)
@@ -63,7 +66,9 @@ def test_eq7_from_eq1_with_current_load():
     # (5) as printed: J(psi) (-D J^-1(psi) nu_c) is not constant in psi, so no constant
     # earth-fixed tau_Ecurrent satisfies it
     printed = Jm * (-Dm * Jm.T * (Jm.T * vE))
-    assert not is_zero(sp.diff(printed, psi))
+    dprinted = sp.diff(printed, psi)[0]
+    pt = rational_point(dprinted.free_symbols, {psi: sp.atan(sp.Rational(3, 4))})
+    assert exact_counterexample(dprinted, pt) != 0
 
 
 def test_eq22_cascade_form():
@@ -73,9 +78,9 @@ def test_eq22_cascade_form():
     tau_u, tau_r = sp.symbols("tau_u tau_r", real=True)
     tE = sp.Matrix([S.env[n] for n in ("tau_Eu", "tau_Ev", "tau_Er")])
     eta = sp.Matrix([S.plant["x"], S.plant["y"], psi])
-    f = model.plant_rhs(S, eta, nu, tau_u, tau_r, tE)
+    f = Paper().plant(psi, *nu, tau_u, tau_r, list(tE))     # (7) written from the paper
     rates = dict(zip(list(eta) + list(nu), f))
-    X2 = model.rotation_l(psi) * sp.Matrix([nu[0], nu[1]])
+    X2 = Paper.Jl(psi) * sp.Matrix([nu[0], nu[1]])
     X2_dot, r_dot = model.cascade_rhs(S, X2, nu[2], psi, tau_u, tau_r,
                                       sp.Matrix([tE[0], tE[1]]), tE[2])
     assert is_zero(D(X2, rates) - X2_dot)
@@ -91,9 +96,9 @@ def test_eq23_reference_cascade():
     eta_d = sp.Matrix([ref["x_d"], ref["y_d"], ref["psi_d"]])
     nu_d = sp.Matrix([ref["u_d"], ref["v_d"], ref["r_d"]])
     tau_ud, tau_rd = S.tauref["tau_ud"], S.tauref["tau_rd"]
-    f = model.reference_rhs(S, eta_d, nu_d, tau_ud, tau_rd)
+    f = Paper().plant(eta_d[2], *nu_d, tau_ud, tau_rd, [0, 0, 0])   # (9) from the paper
     rates = dict(zip(list(eta_d) + list(nu_d), f))
-    X2d = model.rotation_l(eta_d[2]) * sp.Matrix([nu_d[0], nu_d[1]])
-    tau_dl = model.rotation_l(eta_d[2]) * sp.Matrix([tau_ud, 0])
+    X2d = Paper.Jl(eta_d[2]) * sp.Matrix([nu_d[0], nu_d[1]])
+    tau_dl = Paper.Jl(eta_d[2]) * sp.Matrix([tau_ud, 0])
     assert is_zero(S.m * D(X2d, rates) - (-S.p["d_l"] * X2d + tau_dl))
     assert is_zero(S.J * D(nu_d[2], rates) - (-S.p["d_r"] * nu_d[2] + tau_rd))

@@ -1,7 +1,10 @@
 """Lemma 3.3 and Appendix C.3: the Hamilton-Jacobi-Bellman equation for generic f, G, R, V;
 tau_r1 of the form (17) with R_r1 of (C12); what truly holds for tau_u1."""
+import mpmath
 import pytest
 import sympy as sp
+
+from derive import saturation
 
 from symbolic import is_zero
 
@@ -69,11 +72,22 @@ def test_planar_force_has_form_17_and_tau_u1_is_its_projection():
 
 def test_scalar_tau_u1_is_not_of_form_17():
     """For the scalar surge input with direction g = col(cos psi, sin psi)/m, tau_u1 =
-    -R^-1 L_g V forces R^-1 = tau_u1 / (-L_g V), which is negative at psi = 0.45,
-    X2e = (1, -3), K2bar = I, sigma = tanh: no positive R exists, so (C12)'s claim for tau_u1
-    fails (its printed form equates a scalar with a 2-vector)."""
-    psi, x1, x2 = sp.Rational(45, 100), sp.Integer(1), sp.Integer(-3)
+    -R^-1 L_g V forces R^-1 = tau_u1 / (-L_g V). At psi = atan(3/4) (cos = 4/5, sin = 3/5),
+    X2e = (4/3, -12/5), K2bar = I it is negative: exactly -3/13 with sigma = x/sqrt(1 + x^2)
+    (sigma(4/3) = 4/5, sigma(-12/5) = -12/13), and in a rigorous interval enclosure with
+    sigma = tanh. No positive R exists, so (C12)'s claim for tau_u1 fails (its printed form
+    equates a scalar with a 2-vector)."""
+    Q = sp.Rational
+    psi, x1, x2 = sp.atan(Q(3, 4)), Q(4, 3), Q(-12, 5)
     LgV = x1 * sp.cos(psi) + x2 * sp.sin(psi)
-    tau_u1 = -sp.tanh(x1) * sp.cos(psi) - sp.tanh(x2) * sp.sin(psi)
+    assert LgV == Q(-28, 75)
+    alg = saturation.get("algebraic")
+    tau_u1 = -alg(x1) * sp.cos(psi) - alg(x2) * sp.sin(psi)
     Rinv = tau_u1 / (-LgV)
-    assert sp.N(Rinv, 30) < 0
+    assert Rinv == Q(-3, 13)
+    # tanh: interval arithmetic encloses R^-1 in an interval of negative numbers
+    iv = mpmath.iv
+    c, s_, X1, X2 = iv.mpf(4) / 5, iv.mpf(3) / 5, iv.mpf(4) / 3, iv.mpf(-12) / 5
+    tanh = lambda x: (iv.exp(2 * x) - 1) / (iv.exp(2 * x) + 1)   # noqa: E731
+    enclosure = (-tanh(X1) * c - tanh(X2) * s_) / (-(X1 * c + X2 * s_))
+    assert enclosure.b < 0
