@@ -126,3 +126,41 @@ def test_observers_pinned(name, sig):
                                                    xi_El, xi_r),
                          P.observers_of(sig, X1, psi, X2h, r_h, tau_u, tau_r, xi_El, xi_r)):
         assert _same(got, want)
+
+
+@pytest.mark.parametrize("mode", ["sf", "of"])
+def test_controllers_pinned(mode):
+    """closed_loop's controllers, as emitted: the measurement, the observer states (in the
+    order of derive.symbols.OBS_SF / OBS_OF) and the estimates reach the law in their own
+    slots. State feedback: X2 = J_l(psi) col(u, v), estimates (24), control (40), (65).
+    Output feedback: the law with Xhat2, r_hat, estimates (69); xi' = col(xi_El', Xhat2',
+    xi_r', r_hat')."""
+    from derive import closed_loop
+    from derive.symbols import MEAS_OF, OBS_OF, OBS_SF, PLANT
+    S, P = Symbols(), Paper()
+    ref = [S.ref[n] for n in ("x_d", "y_d", "psi_d", "u_d", "v_d", "r_d")]
+    tauref = [S.tauref[n] for n in ("tau_ud", "dtau_ud", "ddtau_ud", "tau_rd")]
+    if mode == "sf":
+        meas, xi = S.vec(S.plant, PLANT), S.vec(S.obs_sf, OBS_SF)
+        law, tau_hat, xi_dot, args, _, _ = closed_loop._controller_sf(S, sigma, meas, xi)
+        x, y, psi, u, v, r = meas
+        X2 = P.Jl(psi) * sp.Matrix([u, v])
+        that = P.observers_sf(sigma, X2, r, psi, 0, 0, xi)[0]
+        want = P.law(sigma, sp.Matrix([x, y]), psi, X2, r, that, ref, tauref)
+        _, w_xi_dot, w_args = P.observers_sf(sigma, X2, r, psi, want["tau_u"], want["tau_r"], xi)
+    else:
+        meas, xi = S.vec(S.plant, MEAS_OF), S.vec(S.obs_of, OBS_OF)
+        law, tau_hat, xi_dot, args, _, _ = closed_loop._controller_of(S, sigma, meas, xi)
+        x, y, psi = meas
+        xi_El, X2h, xi_r, r_h = sp.Matrix(xi[:2]), sp.Matrix(xi[2:4]), xi[4], xi[5]
+        X1 = sp.Matrix([x, y])
+        that = P.observers_of(sigma, X1, psi, X2h, r_h, 0, 0, xi_El, xi_r)[0]
+        want = P.law(sigma, X1, psi, X2h, r_h, that, ref, tauref)
+        _, dX2h, dr_h, dxi_El, dxi_r, w_args = P.observers_of(
+            sigma, X1, psi, X2h, r_h, want["tau_u"], want["tau_r"], xi_El, xi_r)
+        w_xi_dot = sp.Matrix([dxi_El[0], dxi_El[1], dX2h[0], dX2h[1], dxi_r, dr_h])
+    assert _same(tau_hat, that)
+    assert _same(args, w_args)
+    for key in ("tau_u", "tau_r"):
+        assert _same(law[key], want[key]), key
+    assert _same(xi_dot, w_xi_dot)
