@@ -302,15 +302,15 @@ class Paper:
                 "tau_r": self.tau_r_star(r_e, t_r2_z.xreplace(at))}
 
     def cost(self, sigma, X2e, r_e, dVdx, x_dot):
-        """docs/cost.md: x = col(tau~_El, tau~_Er, X1e, X2e, psi_e, r_e); G = M_l^-1 on the X2e
-        rows for v, 1/J on the r_e row for tau_r1; R^-1 = diag(K2bar diag(sigma(X2ie)/X2ie),
+        """docs/cost.md: x = col(tau~_El, tau~_Er, X1e, X2e, psi_e, r_e) (9 entries); G = M_l^-1
+        on the X2e rows (5, 6) for v, 1/J on the r_e row (8) for tau_r1; R^-1 = diag(K2bar diag(sigma(X2ie)/X2ie),
         k4/rho3), K2bar = K2/beta_u1; u = -R^-1 (L_G V)^T (17), u* = diag(beta_u1 I, beta_r1) u
         (18), f = x' - G u*, l of (20) with beta = beta_u1, W = l + u*^T R u* (72).
-        dVdx is the row dV/dx (8 entries), x_dot the closed-loop rates (8 entries)."""
+        dVdx is the row dV/dx (9 entries), x_dot the closed-loop rates (9 entries)."""
         m, J = self.m, self.J
-        G = sp.zeros(8, 3)
+        G = sp.zeros(9, 3)
         G[5, 0] = G[6, 1] = 1 / m
-        G[7, 2] = 1 / J
+        G[8, 2] = 1 / J
         K2bar = self.K2 / self.beta_u1
         Rinv = sp.diag(K2bar[0, 0] * sigma(X2e[0]) / X2e[0], K2bar[1, 1] * sigma(X2e[1]) / X2e[1],
                        self.k4 / self.rho3)

@@ -1,5 +1,11 @@
-"""The three faces of every generated function agree: SymPy (evaluated with mpmath at 30
-digits), the compiled C and the serialized CasADi function."""
+"""Codegen check: the three faces of every generated function agree, element by element.
+
+The reference is the SymPy face, closed_loop.specs(sigma) (the very expressions the C code and
+the serialized functions were generated from), evaluated with mpmath at 30 digits. So these
+tests show that the conversion SymPy -> CasADi -> C (and the serialized CasADi function) is
+faithful to the derivation; they do not show that the derivation is right. That is the job of
+the symbolic proofs (tests/test_symbolic_*.py, with derive/ pinned to independent expressions
+in tests/test_symbolic_pinned.py)."""
 import mpmath
 import numpy as np
 import pytest
@@ -12,6 +18,12 @@ from points import draw
 SIGMAS = ("tanh", "algebraic")
 SPECS = {sig: {s[0]: s for s in closed_loop.specs(sig)} for sig in SIGMAS}
 N_POINTS = 3
+# Absolute floor of the per-element comparison: an element passes when
+# |a - b| <= rtol |b| + ATOL_CODEGEN_FLOOR. Only elements below about 1e-2 (rtol 1e-10) are
+# judged by the floor rather than by rtol, so every element of size ~1 or more is checked to
+# the full relative tolerance (measured worst relative error 2e-14, worst absolute error of an
+# element below 1: 4e-16).
+ATOL_CODEGEN_FLOOR = 1e-12
 
 
 def _sympy_eval(spec, point_inputs):
@@ -31,15 +43,24 @@ def _inputs(rng, spec):
 
 
 def _close(a, b, rtol):
-    """|a - b| <= rtol * max(|b|, ||b||_inf): relative, scaled by the output's magnitude where
-    an element is near zero."""
-    scale = np.maximum(np.abs(b), np.max(np.abs(b)) if b.size else 0.0)
-    return np.all(np.abs(a - b) <= rtol * np.maximum(scale, 1e-300))
+    """|a_i - b_i| <= rtol |b_i| + ATOL_CODEGEN_FLOOR for every element i: relative per
+    element, not scaled by the largest element of the output."""
+    assert a.shape == b.shape
+    return bool(np.all(np.abs(a - b) <= rtol * np.abs(b) + ATOL_CODEGEN_FLOOR))
+
+
+def _worst(a, b):
+    """The element with the largest relative deviation, for the failure message."""
+    rel = np.abs(a - b) / np.maximum(np.abs(b), ATOL_CODEGEN_FLOOR)
+    i = int(np.argmax(rel)) if rel.size else 0
+    return {"element": i, "got": a[i], "reference": b[i], "relative": rel[i]} if rel.size else {}
 
 
 @pytest.mark.parametrize("sigma", SIGMAS)
 @pytest.mark.parametrize("name", sorted(SPECS["tanh"]))
 def test_three_faces_agree(name, sigma, rng):
+    """compiled C == SymPy face (RTOL_CODEGEN) and compiled C == serialized (RTOL_BACKENDS),
+    per element, at N_POINTS seeded points."""
     from odin import loader
     spec = SPECS[sigma][name]
     fc = loader.library(sigma, "compiled").function(name)
@@ -49,8 +70,8 @@ def test_three_faces_agree(name, sigma, rng):
         c = np.concatenate([np.array(o).ravel() for o in fc.call(args)])
         s = np.concatenate([np.array(o).ravel() for o in fs.call(args)])
         ref = _sympy_eval(spec, np.concatenate(args))
-        assert _close(c, ref, RTOL_CODEGEN), (name, np.max(np.abs(c - ref)))
-        assert _close(c, s, RTOL_BACKENDS), (name, np.max(np.abs(c - s)))
+        assert _close(c, ref, RTOL_CODEGEN), (name, _worst(c, ref))
+        assert _close(c, s, RTOL_BACKENDS), (name, _worst(c, s))
 
 
 @pytest.mark.parametrize("name", ["ode_sf", "ode_of"])
@@ -63,7 +84,7 @@ def test_jacobian_compiled_matches_serialized(name, lib, lib_serialized, rng):
     a = np.array(jc.call(args + outs)[1])  # d ode / d x
     b = np.array(js.call(args + outs)[1])
     assert a.shape == (len(spec[2][1][1]),) * 2
-    assert _close(a.ravel(), b.ravel(), RTOL_BACKENDS)
+    assert _close(a.ravel(), b.ravel(), RTOL_BACKENDS), _worst(a.ravel(), b.ravel())
 
 
 def test_saturation_alternative_runs():
