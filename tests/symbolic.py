@@ -1,5 +1,6 @@
-"""Helpers for the symbolic proofs: a total time derivative along given rates, and a zero test
-that simplifies a difference to exactly 0."""
+"""Helpers for the symbolic proofs: a total time derivative along given rates, a zero test that
+reduces a difference to exactly 0, an exact counterexample for refutations, and (class Paper)
+the design written independently from the paper."""
 import sympy as sp
 
 
@@ -11,15 +12,15 @@ def D(expr, rates):
 
 
 def is_zero(expr):
-    """True when expr simplifies to exactly 0 (expand first: cheap and often enough)."""
+    """True when expr reduces to exactly 0: expanded, sums of angles split, sin^2 = 1 - cos^2,
+    one common denominator (trig_zero). Every proof of the suite closes this way; no general
+    simplify is tried, so an identity that fails (a wrong implementation) fails in seconds.
+    False only means "not shown zero": refutations use exact_counterexample instead."""
     expr = sp.sympify(expr)
     if isinstance(expr, sp.MatrixBase):
         return all(is_zero(e) for e in expr)
     e = sp.expand(expr)
-    if e == 0 or trig_zero(e):
-        return True
-    return sp.simplify(e) == 0
-
+    return e == 0 or trig_zero(e)
 
 
 def expand_sin_cos(e):

@@ -12,7 +12,7 @@ import sympy as sp
 
 from derive import control, lyapunov, model, observers, saturation, stage1, stage2
 from derive.symbols import Symbols
-from symbolic import Paper, is_zero, real
+from symbolic import Paper, real, trig_zero
 
 pytestmark = pytest.mark.symbolic
 
@@ -21,11 +21,14 @@ SIGMAS = [("undefined", sigma)] + sorted(saturation.SATURATIONS.items())
 
 
 def _same(a, b):
-    """Two expressions (or matrices) of the same shape whose difference is exactly 0."""
-    a, b = sp.Matrix([a]) if not isinstance(a, sp.MatrixBase) else a, \
-        sp.Matrix([b]) if not isinstance(b, sp.MatrixBase) else b
+    """Two expressions (or matrices) of the same shape whose difference is exactly 0 after
+    expansion and trigonometric reduction (symbolic.trig_zero). No general simplify: the two
+    sides are the same formula, so a difference that does not reduce this way is a failure,
+    and a mutated implementation fails in seconds."""
+    a = a if isinstance(a, sp.MatrixBase) else sp.Matrix([a])
+    b = b if isinstance(b, sp.MatrixBase) else sp.Matrix([b])
     assert a.shape == b.shape
-    return is_zero(a - b)
+    return all(trig_zero(sp.expand(d)) for d in a - b)
 
 
 def test_plant_reference_cascade_pinned():
@@ -108,6 +111,24 @@ def test_lyapunov_functions_pinned():
     X1e, X2e = sp.Matrix(real("e1 e2")), sp.Matrix(real("X2e1 X2e2"))
     psi_e, r_e = real("psi_e r_e")
     assert _same(lyapunov.V_all(S, X1e, X2e, psi_e, r_e), sp.Matrix(P.V(X1e, X2e, psi_e, r_e)))
+
+
+@pytest.mark.parametrize("mode", ["sf", "of"])
+def test_observer_centre_pinned(mode):
+    """closed_loop's observer initialization 'centre': with xi = xi0 every argument of sigma is
+    0, so each estimate starts at delta, the centre of its bounds (8); the observer states that
+    are not behind a sigma (Xhat2, r_hat) pass through."""
+    from derive import closed_loop
+    from derive.symbols import MEAS_OF, OBS_OF, OBS_SF, PLANT
+    S = Symbols()
+    names, meas_names = (OBS_SF, PLANT) if mode == "sf" else (OBS_OF, MEAS_OF)
+    meas, xi = S.vec(S.plant, meas_names), S.vec(S.obs_sf if mode == "sf" else S.obs_of, names)
+    build = closed_loop._controller_sf if mode == "sf" else closed_loop._controller_of
+    args = build(S, sigma, meas, xi)[3]
+    xi0 = closed_loop._xi0(S, sigma, mode, meas, xi, args)
+    assert all(sp.expand(a.xreplace(dict(zip(xi, xi0)))) == 0 for a in args)
+    if mode == "of":
+        assert [xi0[k] for k in (2, 3, 5)] == [xi[k] for k in (2, 3, 5)]
 
 
 @pytest.mark.parametrize("name,sig", SIGMAS, ids=[n for n, _ in SIGMAS])
