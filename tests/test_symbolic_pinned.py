@@ -21,14 +21,20 @@ SIGMAS = [("undefined", sigma)] + sorted(saturation.SATURATIONS.items())
 
 
 def _same(a, b):
-    """Two expressions (or matrices) of the same shape whose difference is exactly 0 after
-    expansion and trigonometric reduction (symbolic.trig_zero). No general simplify: the two
-    sides are the same formula, so a difference that does not reduce this way is a failure,
-    and a mutated implementation fails in seconds."""
+    """Two expressions (or matrices) of the same shape whose difference is exactly 0. The two
+    sides are the same formula written twice, so their difference is 0 as SymPy builds it, or
+    a small expression that expansion and trigonometric reduction take to 0
+    (symbolic.trig_zero); a large nonzero difference (a wrong implementation) is reported at
+    once rather than expanded."""
     a = a if isinstance(a, sp.MatrixBase) else sp.Matrix([a])
     b = b if isinstance(b, sp.MatrixBase) else sp.Matrix([b])
     assert a.shape == b.shape
-    return all(trig_zero(sp.expand(d)) for d in a - b)
+    return all(d == 0 or (sp.count_ops(d) <= MAX_OPS and trig_zero(sp.expand(d)))
+               for d in a - b)
+
+
+# the largest difference _same reduces (the passing pins leave differences of <= 28 ops)
+MAX_OPS = 500
 
 
 def test_plant_reference_cascade_pinned():
