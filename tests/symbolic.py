@@ -185,7 +185,8 @@ class Paper:
         """col(A1, A2) of (44) as corrected in docs/errata.md (item 9):
         A1 = (tau_u* + Omega1 cos a) b1 + Omega2 cos a b2,
         A2 = (tau_u* + Omega2 sin a) b2 + Omega1 sin a b1,
-        b1 = (cos psi_e - 1) cos a - sin psi_e sin a, b2 = (cos psi_e - 1) sin a + sin psi_e cos a."""
+        b1 = (cos psi_e - 1) cos a - sin psi_e sin a,
+        b2 = (cos psi_e - 1) sin a + sin psi_e cos a."""
         ca, sa = sp.cos(a_psi), sp.sin(a_psi)
         b1 = (sp.cos(psi_e) - 1) * ca - sp.sin(psi_e) * sa
         b2 = (sp.cos(psi_e) - 1) * sa + sp.sin(psi_e) * ca
@@ -304,9 +305,10 @@ class Paper:
 
     def cost(self, sigma, X2e, r_e, dVdx, x_dot):
         """docs/cost.md: x = col(tau~_El, tau~_Er, X1e, X2e, psi_e, r_e) (9 entries); G = M_l^-1
-        on the X2e rows (5, 6) for v, 1/J on the r_e row (8) for tau_r1; R^-1 = diag(K2bar diag(sigma(X2ie)/X2ie),
-        k4/rho3), K2bar = K2/beta_u1; u = -R^-1 (L_G V)^T (17), u* = diag(beta_u1 I, beta_r1) u
-        (18), f = x' - G u*, l of (20) with beta = beta_u1, W = l + u*^T R u* (72).
+        on the X2e rows (5, 6) for v, 1/J on the r_e row (8) for tau_r1;
+        R^-1 = diag(K2bar diag(sigma(X2ie)/X2ie), k4/rho3), K2bar = K2/beta_u1;
+        u = -R^-1 (L_G V)^T (17), u* = diag(beta_u1 I, beta_r1) u (18), f = x' - G u*,
+        l of (20) with beta = beta_u1, W = l + u*^T R u* (72).
         dVdx is the row dV/dx (9 entries), x_dot the closed-loop rates (9 entries)."""
         m, J = self.m, self.J
         G = sp.zeros(9, 3)

@@ -3,7 +3,8 @@ Lyapunov function (B6) with V' = -a x2~^2. The observers are derive/'s (pinned t
 (24), (69) in tests/test_symbolic_pinned.py); the plant they run on and every claimed error
 dynamics are written here and in tests/symbolic.py from the paper. Each proof holds for an
 undefined smooth sigma and is repeated with concrete saturations of derive/saturation.py (the
-functions the emitted code uses, tests/test_sat_definition31.py). Refutations are exact counterexamples."""
+functions the emitted code uses, tests/test_sat_definition31.py). Refutations are exact
+counterexamples."""
 import pytest
 import sympy as sp
 

@@ -88,6 +88,9 @@ def test_scalar_tau_u1_is_not_of_form_17():
     # tanh: interval arithmetic encloses R^-1 in an interval of negative numbers
     iv = mpmath.iv
     c, s_, X1, X2 = iv.mpf(4) / 5, iv.mpf(3) / 5, iv.mpf(4) / 3, iv.mpf(-12) / 5
-    tanh = lambda x: (iv.exp(2 * x) - 1) / (iv.exp(2 * x) + 1)   # noqa: E731
+
+    def tanh(x):
+        return (iv.exp(2 * x) - 1) / (iv.exp(2 * x) + 1)
+
     enclosure = (-tanh(X1) * c - tanh(X2) * s_) / (-(X1 * c + X2 * s_))
     assert enclosure.b < 0

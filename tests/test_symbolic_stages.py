@@ -243,11 +243,12 @@ def _alpha_r_paper(P, a_psi, psi_e, psi_d, r_d, tau_ud, dtau_ud):
     return P.alpha_r(a_psi, psi_e, psi_d, r_d, tau_ud, dtau_ud)
 
 
-def stage2_loop(alpha_r_builder=_alpha_r_paper, tau_r=None):
+def stage2_loop(alpha_r_builder=_alpha_r_paper, tau_r=None, tau_r2_builder=None):
     """Coordinates (X1e, X2e, psi, r, psi_d, r_d, tau_ud, tau_ud', tau_ud'', tau_hat) with
     X1e' by (31), X2e' = F (abstract: (51) is proved above), tau_hat' abstract, the heading
     subsystems of (22), (23), alpha_psi an undefined smooth function of
-    (psi_d, tau_ud, tau_hat_El, X2e); alpha_r of (57) and tau_r* of (65) from Paper."""
+    (psi_d, tau_ud, tau_hat_El, X2e); alpha_r of (57) and tau_r* of (65) from Paper (or the
+    printed variants the refutations pass in)."""
     P = Paper()
     J = P.J
     c = {n: sp.Symbol(n, real=True) for n in (
@@ -260,8 +261,9 @@ def stage2_loop(alpha_r_builder=_alpha_r_paper, tau_r=None):
     X2e = sp.Matrix([c["X2e1"], c["X2e2"]])
     K1 = P.K1
     ar_d = alpha_r_builder(P, A, c["PSIE"], c["psi_d"], c["r_d"], c["tau_ud"], c["dtau_ud"])
-    tr2_d = P.tau_r2(A, ar_d, c["psi_d"], c["r_d"], c["tau_ud"], c["dtau_ud"], c["ddtau_ud"],
-                     c["tau_rd"], c["tau_hat_Er"])
+    build_tr2 = tau_r2_builder or (lambda P, *a: P.tau_r2(*a))
+    tr2_d = build_tr2(P, A, ar_d, c["psi_d"], c["r_d"], c["tau_ud"], c["dtau_ud"],
+                      c["ddtau_ud"], c["tau_rd"], c["tau_hat_Er"])
     psi_e = c["psi"] - A
     at = {c["PSIE"]: psi_e}
     a_r = ar_d.xreplace(at)
@@ -434,6 +436,31 @@ def test_eq66_and_eq67(L2):
     pt = _exact_point(resid.replace(*next(iter(fn.items()))).doit(), c,
                       {P.beta_r1: 2, c["r"]: 3})
     assert exact_counterexample(resid, pt, fn) != 0
+
+
+def _printed_tau_r2(P, a_psi, a_r, psi_d, r_d, tau_ud, dtau_ud, ddtau_ud, tau_rd, tau_hat_Er):
+    """(64) as printed: its last term is J d alpha_r/d tau_ud' * tau_ud' (one dot)."""
+    return P.tau_r2(a_psi, a_r, psi_d, r_d, tau_ud, dtau_ud, dtau_ud, tau_rd, tau_hat_Er)
+
+
+def test_eq64_as_printed_fails():
+    """(64) prints J d alpha_r/d tau_ud' * tau_ud' as its last term; (62) and the chain rule in
+    (60) need tau_ud''. With the printed term V4' misses (66) by
+    rho3 J r_e d alpha_r/d tau_ud' (tau_ud' - tau_ud''): proved, and nonzero at an exact point
+    with a concrete alpha_psi."""
+    L = stage2_loop(tau_r2_builder=_printed_tau_r2)
+    P, c = L["P"], L["c"]
+    V2, V3, V4, E2, base = _V(L)
+    rhs66 = base - P.rho2 * P.k3 * L["psi_e"]**2 \
+        - P.rho3 * P.beta_r1 * P.k4 * L["r_e"]**2 + _E4(L, _E3(L, E2))
+    resid = D(V4, L["rates"]) - rhs66
+    gap = P.rho3 * P.J * L["r_e"] * sp.diff(L["ar_d"], c["dtau_ud"]).xreplace(L["at"]) \
+        * (c["dtau_ud"] - c["ddtau_ud"])
+    assert is_zero(resid - gap)
+    fn = _concrete_alpha_psi(c)
+    pt = _exact_point(gap.replace(*next(iter(fn.items()))).doit(), c,
+                      {c["r"]: 3, c["dtau_ud"]: 2, c["ddtau_ud"]: 1})
+    assert exact_counterexample(gap, pt, fn) != 0
 
 
 def test_C1_partials_of_alpha_r(L2):
