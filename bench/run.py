@@ -1,40 +1,110 @@
-"""make bench: the project's speed, measured side by side in one run, printed as a table.
+"""make bench: the project's speed, measured side by side in one run, printed as tables.
 
 1. One controller evaluation (controller_of): generated C in a C harness (ns per call), the
    same function in CasADi's virtual machine (serialized), and NumPy (sympy.lambdify).
-2. The 60-s Section 6 simulation: the runtime (CVODES on the compiled closed loop) against
-   scipy.integrate.solve_ivp (LSODA, RK45) on a NumPy right-hand side lambdified from the same
-   SymPy expressions, at the same tolerance, with the difference in final state.
-3. Monte Carlo throughput (60-s runs per second) on all cores.
+2. The 60-s Section 6 run, output feedback and state feedback: odin's integrators (the one
+   'auto' picks, and CVODES) and core.simulate (with diagnostics and cost at every sample)
+   against the fair baseline: scipy.integrate.odeint and solve_ivp LSODA, BDF, Radau and DOP853
+   on the NumPy right-hand side lambdified from the same SymPy expressions, each given the
+   exact Jacobian (lambdified from sympy's jacobian of the same expressions) where it takes
+   one, at the same tolerance, the same segments and output times. Final-state errors of every
+   method against a tight reference (CVODES at rtol = atol = 1e-13).
+   The physical limit: the evaluations the integrator used x the cost of one evaluation of the
+   generated right-hand side (and Jacobian) measured in a C harness (bench/function_bench.c).
+3. Monte Carlo throughput (fast preset, 60-s runs, samples every 0.1 s, rtol 1e-8) on all
+   cores, with settling times and convergence flags compared to a tight-tolerance reference on
+   the same draws.
 4. `make derive` wall time.
-Timings are medians of repeats; ratios are against baselines measured in the same run.
+Timing: CPU time of the process (time.process_time) for the single runs, every contender
+single-threaded (BLAS limited to one thread below); medians of REPEAT interleaved rounds (each
+round times every contender once, in turn). Wall time for the Monte Carlo (2 threads), with its
+CPU time beside it. Ratios are of medians measured in this run.
 """
+import importlib.util
 import os
-import pathlib
-import subprocess
-import sys
-import tempfile
-import time
 
-import numpy as np
-import sympy as sp
+# one BLAS thread: the SciPy baselines' linear algebra is then single-threaded like odin's,
+# and process_time compares like with like
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import pathlib  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+# the baselines need the 'bench' extra: say so instead of a ModuleNotFoundError
+_MISSING = [m for m in ("scipy", "sympy") if importlib.util.find_spec(m) is None]
+if _MISSING:
+    sys.exit(f"make bench needs the 'bench' extra ({', '.join(_MISSING)} not installed): "
+             "pip install -e '.[bench]'")
+
+import numpy as np  # noqa: E402
+import sympy as sp  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+import casadi as ca  # noqa: E402
+
 from derive import closed_loop  # noqa: E402
-from odin import core, loader, montecarlo, params  # noqa: E402
+from odin import core, integrate, loader, montecarlo, params  # noqa: E402
 
-TOL = 1e-10
+TOL = 1e-10          # rtol = atol of every contender of the 60-s runs
+TOL_REF = 1e-13      # the tight reference
+REPEAT = 5           # interleaved rounds (medians of this many on every side)
 
 
-def median_time(fn, repeat):
-    ts = []
+def cpu(fn):
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
+
+
+def interleaved(contenders, repeat):
+    """{name: median CPU time (s)} of ``repeat`` rounds; each round calls every contender
+    once, in turn, so a change of the machine's load falls on all of them alike."""
+    times = {k: [] for k in contenders}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+        for k, fn in contenders.items():
+            times[k].append(cpu(fn))
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def rel_err(x, ref):
+    return float(np.max(np.abs(x - ref) / np.maximum(np.abs(ref), 1.0)))
+
+
+def compile_harness(src, d, defines):
+    """bench/<src> linked with the generated C of tanh (compiled as the runtime does)."""
+    gen = ROOT / "generated" / "tanh"
+    obj = pathlib.Path(d) / "gen.o"
+    if not obj.exists():
+        subprocess.run(["cc", *loader.CFLAGS[:2], "-c", str(gen / "odin_tanh.c"), "-o",
+                        str(obj)], check=True)
+    exe = pathlib.Path(d) / ("h_" + "_".join(defines))
+    subprocess.run(["cc", "-O2", "-Wall", "-Wextra", "-Werror",
+                    f'-DBENCH_HEADER="{gen / "odin_tanh.h"}"', *[f"-D{x}" for x in defines],
+                    str(ROOT / "bench" / src), str(obj), "-lm", "-o", str(exe)], check=True)
+    return exe
+
+
+def c_cost(lib, fname, x, p, d):
+    """ns of CPU per call of the generated ``fname`` (ode_* or jac_ode_*) at (t = 2, x, p),
+    median of 5 runs of the C harness."""
+    exe = compile_harness("function_bench.c", d, [f"FN={fname}"])
+    F = ca.external(fname, str(lib.path))
+    vals = []
+    for i in range(F.n_in()):
+        name = F.name_in(i)
+        vals += ([2.0] if name == "t" else list(x) if name == "x" else list(p) if name == "p"
+                 else [0.0] * F.nnz_in(i))
+    text = " ".join(repr(float(v)) for v in vals)
+    runs = [float(subprocess.run([str(exe), "200000"], input=text, capture_output=True,
+                                 text=True, check=True).stdout.split()[0]) for _ in range(5)]
+    return float(np.median(runs))
 
 
 def controller_inputs(lib, s):
@@ -51,39 +121,29 @@ def controller_inputs(lib, s):
             [nv[k] for k in lib.names("controller_of", "inputs", "p")]]
 
 
-def bench_controller(lib, s, out):
+def bench_controller(lib, s, specs, out, d):
     args = controller_inputs(lib, s)
-    with tempfile.TemporaryDirectory() as d:
-        exe = pathlib.Path(d) / "bench"
-        gen = ROOT / "generated" / "tanh"
-        obj = pathlib.Path(d) / "gen.o"
-        subprocess.run(["cc", "-O2", "-c", str(gen / "odin_tanh.c"), "-o", str(obj)], check=True)
-        subprocess.run(["cc", "-O2", "-Wall", "-Wextra", "-Werror",
-                        f'-DBENCH_HEADER="{gen / "odin_tanh.h"}"',
-                        str(ROOT / "bench" / "controller_bench.c"), str(obj), "-lm", "-o",
-                        str(exe)], check=True)
-        text = " ".join(f"{v:.17g}" for a in args for v in a)
-        runs = [subprocess.run([str(exe), "2000000"], input=text, capture_output=True,
-                               text=True, check=True).stdout.split("\n") for _ in range(5)]
+    exe = compile_harness("controller_bench.c", d, ["CONTROLLER"])
+    text = " ".join(f"{v:.17g}" for a in args for v in a)
+    runs = [subprocess.run([str(exe), "2000000"], input=text, capture_output=True,
+                           text=True, check=True).stdout.split("\n") for _ in range(5)]
     ns_c = float(np.median([float(r[0]) for r in runs]))
     c_out = np.array([float(v) for line in runs[0][1:] for v in line.split()])
-    # CasADi virtual machine: the serialized SX function, mapped over many points
     fs = loader.library("tanh", "serialized").function("controller_of")
     N = 20000
     fm = fs.map(N)
     big = [np.tile(np.array(a, float)[:, None], (1, N)) for a in args]
-    t_vm = median_time(lambda: fm(*big), 5) / N
-    t_vm_call = median_time(lambda: fs(*args), 2000)
+    t_vm = interleaved({"vm": lambda: fm(*big)}, 5)["vm"] / N
+    t_vm_call = interleaved({"vm": lambda: [fs(*args) for _ in range(200)]}, 5)["vm"] / 200
     vm_out = np.concatenate([np.array(o).ravel() for o in fs(*args)])
-    # NumPy through sympy.lambdify of the same expressions
-    spec = next(sp_ for sp_ in closed_loop.specs("tanh") if sp_[0] == "controller_of")
+    spec = specs["controller_of"]
     syms = [x for _, xs in spec[2] for x in xs]
     exprs = [e for _, es in spec[3] for e in es]
     lam = sp.lambdify(syms, exprs, modules="numpy", cse=True)
     flat = [v for a in args for v in a]
-    t_np = median_time(lambda: lam(*flat), 2000)
+    t_np = interleaved({"np": lambda: [lam(*flat) for _ in range(200)]}, 5)["np"] / 200
     vec = [np.full(N, v) for v in flat]
-    t_np_vec = median_time(lambda: lam(*vec), 5) / N
+    t_np_vec = interleaved({"np": lambda: lam(*vec)}, 5)["np"] / N
     np_out = np.array(lam(*flat), float)
     dev = max(np.max(np.abs(vm_out - c_out) / np.maximum(np.abs(vm_out), 1)),
               np.max(np.abs(np_out - c_out) / np.maximum(np.abs(np_out), 1)))
@@ -96,117 +156,209 @@ def bench_controller(lib, s, out):
         ("NumPy (sympy.lambdify), vectorized over 20000 points",
          f"{t_np_vec * 1e9:.0f} ns/call", t_np_vec * 1e9 / ns_c),
     ], f"largest relative difference of the outputs between the three: {dev:.2e}"))
-    return ns_c
 
 
-def bench_simulation(lib, s, out):
-    from scipy.integrate import solve_ivp
-    grid = core.output_grid(s)
-    segs = core.segments(s)
-    x0 = core.initial_state(lib, s)
-    import casadi as ca
-    F = lib.function("ode_of")
-    opts = {"abstol": TOL, "reltol": TOL, "max_num_steps": s.solver.max_num_steps}
-
-    def odin_integrate(build=False):
-        x = x0
-        for t0, t1, cmd, tau_rd in segs:
-            tout = grid[(grid > t0 + 1e-12) & (grid <= t1 + 1e-12)].tolist()
-            I = (ca.integrator("b", "cvodes", F, t0, tout, opts) if build else
-                 core.segment_integrator(lib, "ode_of", t0, tout, opts))
-            xf = np.array(I(x0=x, p=core.parameter_vector(lib, "ode_of", s, cmd, tau_rd))["xf"])
-            x = xf[:, -1]
-        return x
-
-    odin_integrate()
-    t_odin = median_time(odin_integrate, 9)
-    t_build = median_time(lambda: odin_integrate(True), 5)
-    x_odin = odin_integrate()
-    t_full = median_time(lambda: core.simulate(s, lib), 5)
-    spec = next(sp_ for sp_ in closed_loop.specs("tanh") if sp_[0] == "ode_of")
+def numpy_loop(spec):
+    """(rhs, jac) of a closed loop, lambdified from the SymPy expressions derive emits: the
+    right-hand side and its exact Jacobian (sympy's jacobian of the same expressions)."""
     xs = list(spec[2][1][1])
     ps = list(spec[2][3][1])
-    lam = sp.lambdify([xs, ps], list(spec[3][0][1]), modules="numpy", cse=True)
-    rows = []
-    for method in ("LSODA", "RK45"):
-        def scipy_run():
+    exprs = list(spec[3][0][1])
+    f = sp.lambdify([xs, ps], exprs, modules="numpy", cse=True)
+    J = sp.lambdify([xs, ps], sp.Matrix(exprs).jacobian(xs), modules="numpy", cse=True)
+    return f, J
+
+
+def scipy_runs(lib, s, fname, rhs, jac):
+    """{name: function returning the final state} of the SciPy baselines on the segments."""
+    from scipy.integrate import odeint, solve_ivp
+    grid, segs, x0 = core.output_grid(s), core.segments(s), core.initial_state(lib, s)
+    pv = [core.parameter_vector(lib, fname, s, c, r) for _, _, c, r in segs]
+
+    def ivp(method):
+        def run():
             x = x0
-            for t0, t1, cmd, tau_rd in segs:
-                p = core.parameter_vector(lib, "ode_of", s, cmd, tau_rd)
+            for (t0, t1, _, _), p in zip(segs, pv):
                 tout = grid[(grid >= t0 - 1e-12) & (grid <= t1 + 1e-12)]
-                sol = solve_ivp(lambda t, y: np.array(lam(y, p), float), (t0, t1), x,
-                                method=method, rtol=TOL, atol=TOL, t_eval=tout)
+                kw = {} if method == "DOP853" else {"jac": lambda t, y: np.array(jac(y, p), float)}
+                sol = solve_ivp(lambda t, y: np.array(rhs(y, p), float), (t0, t1), x,
+                                method=method, rtol=TOL, atol=TOL, t_eval=tout, **kw)
                 if not sol.success:
                     raise RuntimeError(f"{method}: {sol.message}")
                 x = sol.y[:, -1]
             return x
-        t0 = time.perf_counter()
-        xs_ = scipy_run()
-        t_m = time.perf_counter() - t0     # one run: these take seconds
-        diff = np.max(np.abs(xs_ - x_odin) / np.maximum(np.abs(x_odin), 1))
-        rows.append((f"scipy solve_ivp {method}, NumPy rhs (lambdify)", f"{t_m:.3f} s",
-                     t_m / t_odin, diff))
-    best = min(r[2] for r in rows)
-    out.append((f"60-s Section 6 simulation (output feedback, rtol = atol = {TOL:g}, 1201 "
-                "output samples)", [
-                    ("odin: CVODES (BDF) on the compiled closed loop with exact Jacobian",
-                     f"{t_odin * 1e3:.1f} ms", 1.0),
-                    ("odin: the same, building the integrators too (first run)",
-                     f"{t_build * 1e3:.1f} ms", t_build / t_odin),
-                    ("odin: core.simulate (integration + diagnostics + cost at every sample)",
-                     f"{t_full * 1e3:.1f} ms", t_full / t_odin)]
-                + [(a, b, c) for a, b, c, _ in rows],
-                "difference in final state against odin (relative, largest element): "
-                + ", ".join(f"{r[0].split()[2]} {r[3]:.1e}" for r in rows)
-                + f"; best SciPy baseline / odin = {best:.0f}x (target >= 30x)"))
+        return run
+
+    def ode():
+        x = x0
+        for (t0, t1, _, _), p in zip(segs, pv):
+            tout = grid[(grid >= t0 - 1e-12) & (grid <= t1 + 1e-12)]
+            y, info = odeint(lambda y, t: np.array(rhs(y, p), float), x, tout,
+                             Dfun=lambda y, t: np.array(jac(y, p), float), rtol=TOL, atol=TOL,
+                             mxstep=100000, full_output=True)
+            if info["message"] != "Integration successful.":
+                raise RuntimeError(f"odeint: {info['message']}")
+            x = y[-1]
+        return x
+
+    runs = {"scipy odeint (LSODA in Fortran), exact Jacobian": ode}
+    for m in ("LSODA", "BDF", "Radau"):
+        runs[f"scipy solve_ivp {m}, exact Jacobian"] = ivp(m)
+    runs["scipy solve_ivp DOP853"] = ivp("DOP853")
+    return runs
 
 
-def bench_montecarlo(out):
-    base = params.fast()
-    n = 2000
-    montecarlo.sweep(base.replace(solver={"t_final": 60.0, "dt": 0.1, "rtol": 1e-8,
-                                          "atol": 1e-8}), 64, 0, progress=False)
-    t0 = time.perf_counter()
-    montecarlo.sweep(base.replace(solver={"t_final": 60.0, "dt": 0.1, "rtol": 1e-8,
-                                          "atol": 1e-8}), n, 0, progress=False)
-    t = time.perf_counter() - t0
-    lib = loader.library("tanh")
-    one = median_time(lambda: core.simulate(base.replace(solver={"rtol": 1e-8, "atol": 1e-8,
-                                                                 "dt": 0.1}), lib), 5)
-    out.append((f"Monte Carlo, {n} runs of 60 s on {os.cpu_count()} cores (rtol 1e-8, "
-                "samples every 0.1 s)", [
-                    ("odin.montecarlo (mapped CVODES + diagnostics in C++ threads)",
-                     f"{n / t:.0f} runs/s", 1.0),
-                    ("core.simulate in a loop, one core", f"{1 / one:.0f} runs/s",
-                     (n / t) * one)],
-                "target >= 200 runs/s"))
+def bench_loop(lib, feedback, specs, out, d, repeat, summary):
+    s = params.section6() if feedback == "of" else params.section6(feedback="sf")
+    fname = f"ode_{feedback}"
+    grid, x0 = core.output_grid(s), core.initial_state(lib, s)
+    auto = integrate.choose(feedback, "auto", lib.backend)
+    runs_odin = {
+        f"odin integration, {auto} (auto)":
+            lambda: core._run_dop853(lib, fname, s, grid, x0, True) if auto == "dop853"
+            else core._run_cvodes(lib, fname, s, grid, x0),
+        "odin integration, CVODES BDF (the previous path)":
+            lambda: core._run_cvodes(lib, fname, s, grid, x0),
+        "odin core.simulate (integration + diagnostics + cost at every sample)":
+            lambda: core.simulate(s, lib),
+    }
+    finals = {}
+    for k, fn in runs_odin.items():
+        r = fn()
+        finals[k] = r.x[-1] if hasattr(r, "x") else np.asarray(r[1][-1])
+    rhs, jac = numpy_loop(specs[fname])
+    base = scipy_runs(lib, s, fname, rhs, jac)
+    for k, fn in base.items():
+        finals[k] = fn()
+    times = interleaved({**runs_odin, **base}, repeat)
+    ref = core.simulate(s.replace(solver={"rtol": TOL_REF, "atol": TOL_REF,
+                                          "integrator": "cvodes"}), lib).x[-1]
+    ref2 = core.simulate(s.replace(solver={"rtol": TOL_REF, "atol": TOL_REF,
+                                           "integrator": "dop853"}), lib).x[-1]
+    best = min(base, key=times.get)
+    k_auto, k_cv, k_sim = list(runs_odin)
+    t_auto = times[k_auto]
+    rows = [(k, f"{times[k] * 1e3:.2f} ms", times[k] / t_auto, rel_err(finals[k], ref))
+            for k in list(runs_odin) + list(base)]
+    # the physical limit: evaluations used x C cost of one
+    st = runs_odin[k_auto]()[2]
+    xm = core.simulate(s.replace(solver={"t_final": 2.0}), lib).x[-1]
+    pm = core.parameter_vector(lib, fname, s, s.reference.tau_ud0, 0.0)
+    ns_f = c_cost(lib, fname, xm, pm, d)
+    ns_j = c_cost(lib, f"jac_{fname}", xm, pm, d) if st["jac_evals"] else 0.0
+    limit = (st["rhs_evals"] * ns_f + st["jac_evals"] * ns_j) * 1e-9
+    fb = "output" if feedback == "of" else "state"
+    summary += [
+        (f"{fb} feedback: best baseline ({best}) / odin integration", times[best] / t_auto,
+         30 if feedback == "of" else 10),
+        (f"{fb} feedback: best baseline / core.simulate", times[best] / times[k_sim],
+         15 if feedback == "of" else 5),
+        (f"{fb} feedback: core.simulate / odin integration", times[k_sim] / t_auto, None),
+    ]
+    if feedback == "of":
+        summary.append((f"{fb} feedback: odin integration / physical limit", t_auto / limit, None))
+    out.append((
+        f"60-s Section 6 run, {fb} feedback (rtol = atol = {TOL:g}, {len(grid)} output "
+        f"samples); CPU time, medians of {repeat} interleaved rounds; ratio = time / odin "
+        f"integration ({auto}); error = largest relative final-state error against CVODES at "
+        f"{TOL_REF:g}", [(a, b, c, f"{e:.1e}") for a, b, c, e in rows],
+        f"best baseline: {best}, {times[best] * 1e3:.1f} ms = {times[best] / t_auto:.1f}x odin "
+        f"integration, {times[best] / times[k_sim]:.1f}x core.simulate. "
+        f"Physical limit: {st['rhs_evals']} right-hand sides x {ns_f:.0f} ns"
+        + (f" + {st['jac_evals']} Jacobians x {ns_j:.0f} ns" if st["jac_evals"] else "")
+        + f" (C harness) = {limit * 1e3:.2f} ms; odin integration = {t_auto / limit:.1f}x the "
+        f"limit ({st['steps']} steps). The two tight references (CVODES and dop853 at "
+        f"{TOL_REF:g}) differ by {rel_err(ref2, ref):.1e}."))
+
+
+def bench_montecarlo(out, summary, n):
+    base = params.fast().replace(solver={"t_final": 60.0, "dt": 0.1, "rtol": 1e-8,
+                                         "atol": 1e-8})
+    montecarlo.sweep(base, 64, 0, progress=False)
+    w0, c0 = time.perf_counter(), time.process_time()
+    rows = montecarlo.sweep(base, n, 0, progress=False)
+    wall, cput = time.perf_counter() - w0, time.process_time() - c0
+    tight = base.replace(solver={"rtol": 1e-12, "atol": 1e-12, "integrator": "cvodes"})
+    ref = montecarlo.sweep(tight, n, 0, progress=False)
+    same_conv = sum(a["converged"] == b["converged"] for a, b in zip(rows, ref))
+    same_t = sum((a["t_settle"] == b["t_settle"]) or (np.isnan(a["t_settle"])
+                                                       and np.isnan(b["t_settle"]))
+                 for a, b in zip(rows, ref))
+    cores = os.cpu_count()
+    summary.append((f"Monte Carlo runs/s on {cores} cores (wall)", n / wall, 600))
+    out.append((f"Monte Carlo, {n} runs of 60 s (fast preset, rtol 1e-8, samples every 0.1 s, "
+                f"integrator {integrate.choose('of', 'auto', 'compiled')})", [
+                    ("odin.montecarlo, wall time", f"{n / wall:.0f} runs/s", 1.0, ""),
+                    (f"the same per CPU second x {cores} cores (CPU time)",
+                     f"{n / cput * cores:.0f} runs/s", (n / cput * cores) / (n / wall), "")],
+                f"against CVODES at rtol = atol = 1e-12 on the same draws: convergence flags "
+                f"identical in {same_conv} of {n} runs, settling times identical in {same_t} "
+                f"of {n}"))
 
 
 def bench_derive(out):
     with tempfile.TemporaryDirectory() as d:
-        t = median_time(lambda: subprocess.run([sys.executable, "-m", "derive", d], cwd=ROOT,
-                                               check=True, env={**os.environ,
-                                                                "PYTHONHASHSEED": "0"}), 1)
-    out.append(("`make derive`", [("python -m derive (SymPy -> CasADi -> C)", f"{t:.1f} s",
-                                   1.0)], ""))
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "derive", d], cwd=ROOT, check=True,
+                       env={**os.environ, "PYTHONHASHSEED": "0"})
+        t = time.perf_counter() - t0
+    out.append(("`make derive` (one run, wall time)",
+                [("python -m derive (SymPy -> CasADi -> C)", f"{t:.1f} s", 1.0, "")], ""))
 
 
-def main():
-    lib = loader.library("tanh", "compiled")
-    s = params.section6()
-    out = []
-    bench_controller(lib, s, out)
-    bench_simulation(lib, s, out)
-    bench_montecarlo(out)
-    bench_derive(out)
-    for title, rows, note in out:
+def show(out):
+    """Print the sections of ``out`` not printed yet (each as soon as it is measured)."""
+    for title, rows, note in out[show.done:]:
         print(f"\n{title}\n")
-        print("| what | time | ratio |")
-        print("|---|---|---|")
-        for name, val, ratio in rows:
-            print(f"| {name} | {val} | {ratio:.3g} |")
+        print("| what | time | ratio | error |")
+        print("|---|---|---|---|")
+        for name, val, ratio, *err in rows:
+            print(f"| {name} | {val} | {ratio:.3g} | {''.join(err)} |")
         if note:
             print(f"\n{note}")
+    sys.stdout.flush()
+    show.done = len(out)
+
+
+show.done = 0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=REPEAT, help="interleaved rounds (>= 5)")
+    ap.add_argument("--runs", type=int, default=2000, help="Monte Carlo runs")
+    ap.add_argument("--skip", nargs="*", default=[], choices=["controller", "of", "sf",
+                                                              "montecarlo", "derive"])
+    a = ap.parse_args(argv)
+    load0 = os.getloadavg()
+    lib = loader.library("tanh", "compiled")
+    s = params.section6()
+    t0 = time.perf_counter()
+    specs = {sp_[0]: sp_ for sp_ in closed_loop.specs("tanh")}
+    out, summary = [], []
+    with tempfile.TemporaryDirectory() as d:
+        if "controller" not in a.skip:
+            bench_controller(lib, s, specs, out, d)
+            show(out)
+        for fb in ("of", "sf"):
+            if fb not in a.skip:
+                bench_loop(lib, fb, specs, out, d, a.repeat, summary)
+                show(out)
+    if "montecarlo" not in a.skip:
+        bench_montecarlo(out, summary, a.runs)
+        show(out)
+    if "derive" not in a.skip:
+        bench_derive(out)
+        show(out)
+    print("\nTargets\n\n| what | measured | target |\n|---|---|---|")
+    for name, val, target in summary:
+        tgt = "" if target is None else (f">= {target}" if val >= target else
+                                         f">= {target} (missed)")
+        print(f"| {name} | {val:.3g} | {tgt} |")
+    print(f"\nload average (1, 5, 15 min) at the start {load0[0]:.1f} {load0[1]:.1f} "
+          f"{load0[2]:.1f}, at the end "
+          + " ".join(f"{v:.1f}" for v in os.getloadavg())
+          + f", on {os.cpu_count()} cores; {time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":

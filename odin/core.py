@@ -1,9 +1,11 @@
-"""Closed-loop simulation with CasADi's CVODES over whole segments.
+"""Closed-loop simulation over whole segments, by CVODES or the explicit dop853 in C.
 
 The closed loop (plant (7) with the true constant loads, reference model (9), tau_ud
 prefilter, observers, controller) is the generated function ode_<feedback>, compiled with its
 exact Jacobian. The reference inputs are piecewise constant (tau_rd steps, tau_ud command
-steps), so the run is cut at every switch and CVODES restarts there.
+steps), so the run is cut at every switch and the integrator restarts there. Which integrator
+runs is solver.integrator (odin.integrate: 'auto' is dop853 for output feedback, CVODES for
+the stiff state-feedback loop); Result.stats['integrator'] records the one that ran.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import os
 import casadi as ca
 import numpy as np
 
-from . import errors, loader, params
+from . import errors, integrate, loader, params
 
 
 class SimulationError(RuntimeError):
@@ -47,9 +49,23 @@ class Result:
         return self.diag[output][:, self.diag_names[output].index(element)]
 
 
+_NAMED = {}
+
+
+def named_values(scenario):
+    """scenario.named_values(), a copy, computed once per scenario object (it walks every
+    dataclass: a tenth of a millisecond, called a few times per run)."""
+    hit = _NAMED.get(id(scenario))
+    if hit is None or hit[0] is not scenario:
+        if len(_NAMED) > 256:
+            _NAMED.clear()
+        hit = _NAMED[id(scenario)] = (scenario, scenario.named_values())
+    return dict(hit[1])
+
+
 def parameter_vector(lib, fname, scenario, tau_ud_cmd, tau_rd):
     """The DAE parameter vector p of ode_<mode>, filled by element name."""
-    values = scenario.named_values()
+    values = named_values(scenario)
     values.update(tau_ud_cmd=tau_ud_cmd, omega_ud=scenario.reference.omega_ud, tau_rd=tau_rd)
     names = lib.names(fname, "inputs", "p")
     missing = [n for n in names if n not in values]
@@ -88,7 +104,7 @@ def output_grid(scenario):
     near = np.minimum(np.abs(grid - switches[np.minimum(k, len(switches) - 1)]),
                       np.abs(grid - switches[np.maximum(k - 1, 0)]))
     keep = grid[(near == 0) | (near >= params.TIME_RESOLUTION)]
-    return np.array(sorted(set(keep.tolist()) | set(switches.tolist())))
+    return np.union1d(keep, switches)     # sorted, each time once
 
 
 def initial_state(lib, scenario):
@@ -106,7 +122,7 @@ def initial_state(lib, scenario):
     if i.observer_init == "centre":
         meas_names = lib.names(f"observer_centre_{mode}", "inputs", "meas")
         meas = [plant[n] for n in meas_names]
-        values = scenario.named_values()
+        values = named_values(scenario)
         p = [values[n] for n in lib.names(f"observer_centre_{mode}", "inputs", "p")]
         xi0 = np.array(lib.function(f"observer_centre_{mode}")(
             meas, [xi[n] for n in obs_names], p)).ravel()
@@ -145,9 +161,55 @@ def _simulate(scenario, lib, validate):
     so = scenario.solver
     lib = lib or loader.library(so.sigma)
     fname = f"ode_{so.feedback}" if so.plant == "reduced" else f"ode_full_{so.feedback}"
-    F = lib.function(fname)
     grid = output_grid(scenario)
     x = initial_state(lib, scenario)
+    which = integrate.choose(so.feedback, so.integrator, lib.backend)
+    if which == "dop853":
+        ts, xs, stats, failure = _run_dop853(lib, fname, scenario, grid, x,
+                                             detect_stiff=so.integrator == "auto")
+        if failure is not None and so.integrator == "auto":
+            # auto: the stiffness test fired (or dop853 stopped otherwise): CVODES runs it
+            fallback = f"dop853 stopped at t = {failure[0]:g} s: {failure[3]}"
+        else:
+            stats["integrator"] = "dop853"
+            return _done(lib, scenario, ts, xs, stats, failure, "dop853")
+    else:
+        fallback = None
+    ts, xs, stats, failure = _run_cvodes(lib, fname, scenario, grid, x)
+    stats["integrator"] = "cvodes"
+    if fallback:
+        stats["fallback"] = fallback
+    return _done(lib, scenario, ts, xs, stats, failure, "CVODES")
+
+
+def _run_dop853(lib, fname, scenario, grid, x, detect_stiff):
+    """dop853 over every segment in one C call (odin.integrate.Dop853)."""
+    so = scenario.solver
+    segs = segments(scenario)
+    tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
+    P = np.array([parameter_vector(lib, fname, scenario, cmd, tau_rd)
+                  for _, _, cmd, tau_rd in segs])
+    xout, xf, st, code = integrate.dop853(lib, fname).run(
+        x, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps, detect_stiff)
+    k = st["outputs"]
+    ts = grid[:k + 1]
+    xs = np.vstack([x[None, :], xout[:k]])
+    stats = {"steps": st["steps"], "rejected_steps": st["rejected_steps"],
+             "rhs_evals": st["rhs_evals"], "jac_evals": 0,
+             "segments": int(np.searchsorted(tseg[1:], ts[-1], side="left")) + (code == 0)}
+    failure = None
+    if code:
+        t_last = float(ts[-1])
+        t1 = next((b for _, b, _, _ in segs if b > t_last), tseg[-1])
+        failure = (t_last, t1, xs[-1],
+                   integrate.IntegratorError(integrate.CODES.get(code, str(code)), code, k))
+    return ts, xs, stats, failure
+
+
+def _run_cvodes(lib, fname, scenario, grid, x):
+    """CVODES segment by segment; a failing segment is retried sample by sample."""
+    so = scenario.solver
+    F = lib.function(fname)
     opts = {"abstol": so.atol, "reltol": so.rtol, "max_num_steps": so.max_num_steps}
     ts, xs = [0.0], [x]
     stats = {"steps": 0, "rhs_evals": 0, "jac_evals": 0, "segments": 0}
@@ -190,13 +252,18 @@ def _simulate(scenario, lib, validate):
         if not np.all(np.isfinite(x)):
             failure = (t0, t1, x, RuntimeError("non-finite state"))
             break
-    result = _finish(lib, scenario, np.array(ts), np.array(xs), stats, failure is None)
+    return ts, xs, stats, failure
+
+
+def _done(lib, scenario, ts, xs, stats, failure, who):
+    result = _finish(lib, scenario, np.asarray(ts, float), np.asarray(xs, float), stats,
+                     failure is None)
     if failure is not None:
         t0, t1, xstart, err = failure
         names = result.state_names
         state = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, xstart))
         raise SimulationError(
-            f"CVODES failed after t = {t0:g} s, within the segment ending at {t1:g} s, from the "
+            f"{who} failed after t = {t0:g} s, within the segment ending at {t1:g} s, from the "
             f"state {state}: {str(err).splitlines()[-1]}. "
             f"Samples up to t = {result.t[-1]:g} s are kept in this error's result. Try looser "
             "tolerances (--rtol/--atol) or a larger max_num_steps, or check the gains.", result)
@@ -213,15 +280,32 @@ def _finish(lib, scenario, t, x, stats, complete):
     pvec = [parameter_vector(lib, fname, scenario, cmd, tau_rd) for _, _, cmd, tau_rd in segs]
     which = np.searchsorted([b for _, b, _, _ in segs], t, side="left")
     which = np.minimum(which, len(segs) - 1)
-    P = np.array(pvec)[which]
-    threads = min(len(t), os.cpu_count() or 1)
-    Dm = D.map(len(t), "thread", threads)
-    out = Dm(x.T, P.T)
     names = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
-    diag = {n: np.array(o).T for n, o in zip(names, out if isinstance(out, (list, tuple)) else [out])}
+    if lib.backend == "compiled":
+        # the compiled functions called from C at every sample with their segment's p
+        diag = integrate.at_samples(lib, D.name())(x, np.array(pvec), which)
+        diag["cost"] = integrate.at_samples(lib, f"cost_{mode}")(x, np.array(pvec),
+                                                                  which)["cost"]
+    else:
+        P = np.array(pvec)[which]
+        out = _mapped(D, len(t))(x.T, P.T)
+        diag = {n: np.array(o).T for n, o in zip(names, out if isinstance(out, (list, tuple))
+                                                  else [out])}
+        diag["cost"] = np.array(_mapped(lib.function(f"cost_{mode}"), len(t))(x.T, P.T)).T
     diag_names = {n: lib.names(f"diagnostics_{mode}", "outputs", n) for n in names}
-    cost = lib.function(f"cost_{mode}").map(len(t), "thread", threads)(x.T, P.T)
-    diag["cost"] = np.array(cost).T
     diag_names["cost"] = lib.names(f"cost_{mode}", "outputs", "cost")
     return Result(scenario, t, x, lib.names(fname, "inputs", "x"), diag, diag_names,
                   complete, stats)
+
+
+_MAPS = {}
+
+
+def _mapped(G, n):
+    """G.map(n) over threads, built once per (function, n): building costs milliseconds."""
+    key = (id(G), n)
+    if key not in _MAPS:
+        if len(_MAPS) > 64:
+            _MAPS.clear()
+        _MAPS[key] = (G, G.map(n, "thread", min(n, os.cpu_count() or 1)))
+    return _MAPS[key][1]

@@ -169,10 +169,19 @@ def compile_library(sigma: str, compiler: str, base: pathlib.Path = None) -> pat
     entry = manifest()["saturations"][sigma]
     src = generated_dir() / sigma / entry["sources"][0]
     code = verified_bytes(src, entry.get("sources_sha256", {}).get(src.name))
-    cmd_id = " ".join((os.path.basename(compiler),) + CFLAGS)
+    return compile_source(src, code, entry["library"], compiler, base)
+
+
+def compile_source(src: pathlib.Path, code: bytes, name: str, compiler: str,
+                   base: pathlib.Path = None, flags=CFLAGS) -> pathlib.Path:
+    """Compile the C file ``src`` (whose bytes are ``code``) into the verified cache as
+    ``<name>.so`` (once per content hash and command) and return the library: the path of the
+    generated code and of the runtime's own C (odin/csrc/). Raises OSError when the cache
+    folder cannot be written. ``flags``: the compiler's options (part of the cache key)."""
+    cmd_id = " ".join((os.path.basename(compiler),) + tuple(flags))
     key = hashlib.sha256(code + b"\0" + cmd_id.encode()).hexdigest()[:24]
     base = cache_dir() if base is None else base
-    target = base / key / f"{entry['library']}.so"
+    target = base / key / f"{name}.so"
     if cached_library_ok(target):
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -187,7 +196,7 @@ def compile_library(sigma: str, compiler: str, base: pathlib.Path = None) -> pat
         fd, tmp = tempfile.mkstemp(suffix=".so.tmp", dir=target.parent)
         os.close(fd)
         try:
-            cmd = [compiler, *CFLAGS, str(src), "-o", tmp, "-lm"]
+            cmd = [compiler, *flags, str(src), "-o", tmp, "-lm"]
             proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
                 raise CompileError(f"compiling {src.name} failed ({' '.join(cmd)}), exit "

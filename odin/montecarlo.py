@@ -21,7 +21,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from . import core, errors, loader, params, scenario as scenario_mod
+from . import core, errors, integrate, loader, params, scenario as scenario_mod
 
 TOL = 1e-3   # "converged": every tracking error below this from some time on
 MAX_RUNS = 10_000_000     # runs a sweep may ask for: one summary row each is kept in memory
@@ -154,6 +154,9 @@ def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend):
 
 def _integrate(lib, scen):
     """Summary rows for scenarios that differ only in initial conditions, loads and gains."""
+    so = scen[0].solver
+    if integrate.choose(so.feedback, so.integrator, lib.backend) == "dop853":
+        return _integrate_dop853(lib, scen)
     n = len(scen)
     pipe = _pipeline(lib, scen[0])
     fname, dname, grid, segs = pipe[:4]
@@ -165,19 +168,72 @@ def _integrate(lib, scen):
     emax, thmin, thmax, peak = (np.array(o) for o in _mapped(pipe, n)(*args))
     if not (np.all(np.isfinite(emax)) and np.all(np.isfinite(peak))):
         raise RuntimeError("non-finite state")
+    return _rows(scen, grid, emax[0].reshape(n, len(grid)), thmin.T, thmax.T, peak.T)
+
+
+def _integrate_dop853(lib, scen):
+    """The same rows by odin.integrate's dop853: each thread runs a batch of whole runs in
+    one C call, then the diagnostics at every sample in another (the GIL is released)."""
+    from concurrent.futures import ThreadPoolExecutor
+    s0 = scen[0]
+    so = s0.solver
+    fname = f"ode_{so.feedback}" if so.plant == "reduced" else f"ode_full_{so.feedback}"
+    dname = f"ode_{so.feedback}"
+    grid, segs = core.output_grid(s0), core.segments(s0)
+    tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
+    dop = integrate.dop853(lib, fname)
+    diag = integrate.at_samples(lib, f"diagnostics_{so.feedback}")
+    which = np.minimum(np.searchsorted(tseg[1:], grid, side="left"), len(segs) - 1)
+    x0s = np.array([core.initial_state(lib, s) for s in scen])
+    P = np.array([[core.parameter_vector(lib, fname, s, c, r) for _, _, c, r in segs]
+                  for s in scen])
+    Pd = np.array([[core.parameter_vector(lib, dname, s, c, r) for _, _, c, r in segs]
+                   for s in scen])
+    n, ns, nseg = len(scen), len(grid), len(segs)
+
+    def part(sl):
+        xout, _, codes = dop.batch(x0s[sl], tseg, P[sl], grid[1:], so.rtol, so.atol,
+                                   so.max_num_steps, so.integrator == "auto")
+        X = np.concatenate([x0s[sl, None, :], xout], axis=1).reshape(-1, dop.n)
+        m = len(codes)
+        seg = (np.arange(m)[:, None] * nseg + which[None, :]).ravel()
+        out = diag(X, Pd[sl].reshape(m * nseg, -1), seg)
+        e = np.abs(out["errors"]).max(axis=1).reshape(m, ns)
+        th = out["tau_hat"].reshape(m, ns, -1)
+        peak = np.abs(out["tau"]).reshape(m, ns, -1).max(axis=1)
+        return codes, e, th.min(axis=1), th.max(axis=1), peak
+
+    threads = max(1, min(n, os.cpu_count() or 1))
+    cuts = np.linspace(0, n, threads + 1).astype(int)
+    with ThreadPoolExecutor(threads) as ex:
+        parts = list(ex.map(part, [slice(a, b) for a, b in zip(cuts, cuts[1:])]))
+    codes, e, thmin, thmax, peak = (np.concatenate(v) for v in zip(*parts))
+    rows = _rows(scen, grid, e, thmin, thmax, peak)
+    for k in np.nonzero(codes)[0]:
+        why = f"dop853: {integrate.CODES.get(int(codes[k]), codes[k])}"
+        if so.integrator != "auto":
+            raise RuntimeError(why)       # run_chunk retries each run alone and reports it
+        alone = scen[k].replace(solver={"integrator": "cvodes"})
+        rows[k] = dict(_integrate(lib, [alone])[0], status=f"ok (cvodes; {why})")
+    return rows
+
+
+def _rows(scen, grid, emax, thmin, thmax, peak):
+    """Summary rows from the largest |tracking error| at every sample (runs x samples), the
+    smallest and largest estimates and the peak |tau_u|, |tau_r| (runs x 3, runs x 2)."""
     rows = []
     ns = len(grid)
     for k, s in enumerate(scen):
-        e = emax[0, k * ns:(k + 1) * ns]
+        e = emax[k]
         b = s.bounds
         lo, hi = (np.array(v) for v in b.lo_hi())
-        exc = float(max(0.0, (lo - thmin[:, k]).max(), (thmax[:, k] - hi).max()))
+        exc = float(max(0.0, (lo - thmin[k]).max(), (thmax[k] - hi).max()))
         above = np.nonzero(~(e < TOL))[0]      # NaN counts as above: never converged
         conv = bool(len(above) == 0 or above[-1] + 1 < ns)
         t_settle = 0.0 if len(above) == 0 else (float(grid[above[-1] + 1]) if conv else math.nan)
         rows.append(dict(converged=conv, t_settle=t_settle, final_max_error=float(e[-1]),
-                         max_bound_excursion=exc, peak_tau_u=float(peak[0, k]),
-                         peak_tau_r=float(peak[1, k]), status="ok"))
+                         max_bound_excursion=exc, peak_tau_u=float(peak[k, 0]),
+                         peak_tau_r=float(peak[k, 1]), status="ok"))
     return rows
 
 

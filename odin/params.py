@@ -186,6 +186,7 @@ class Initial:
 OBSERVER_INIT = ("centre", "zero")
 FEEDBACK = ("of", "sf")
 PLANTS = ("reduced", "full")
+INTEGRATORS = ("auto", "cvodes", "dop853")   # odin.integrate: which one runs the loop
 
 
 @dataclass(frozen=True)
@@ -201,6 +202,9 @@ class Solver:
     sigma: str = "tanh"
     max_num_steps: int = 100000
     plant: str = "reduced"  #: 'reduced': model (7) with loads; 'full': model (1) with environment
+    #: 'cvodes' (BDF, exact Jacobian), 'dop853' (explicit Dormand-Prince 8(5,3) in C) or 'auto'
+    #: (dop853 for output feedback, cvodes for the stiff state-feedback loop; see odin.integrate)
+    integrator: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -407,6 +411,9 @@ def validate(s: Scenario):
         raise ParameterError(f"solver.feedback must be one of {FEEDBACK}: got {so.feedback!r}")
     if so.plant not in PLANTS:
         raise ParameterError(f"solver.plant must be one of {PLANTS}: got {so.plant!r}")
+    if so.integrator not in INTEGRATORS:
+        raise ParameterError(f"solver.integrator must be one of {INTEGRATORS}: got "
+                             f"{so.integrator!r}")
     for name in ("t_final", "dt"):
         val = getattr(so, name)
         if not (math.isfinite(val) and val >= TIME_RESOLUTION):

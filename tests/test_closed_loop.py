@@ -103,8 +103,10 @@ def test_integrator_failure_keeps_computed_samples(lib, tmp_path, capsys, monkey
     CLI still writes them and exits 1. The failure is injected: CVODES is made to give up
     from t = 20 s on."""
     import casadi
-    from odin import sim
+    from odin import integrate, sim
     real = casadi.integrator
+    # the failure is injected into CVODES: every run of this test is a CVODES run
+    monkeypatch.setattr(integrate, "choose", lambda *a: "cvodes")
 
     def failing(name, solver, f, t0, tout, opts):
         integ = real(name, solver, f, t0, tout, opts)

@@ -1,0 +1,404 @@
+/* Dormand-Prince 8(5,3) with dense output of order 7, driving a CasADi-generated function
+ * through its C ABI (int f(const double **arg, double **res, long long *iw, double *w, int mem)).
+ *
+ * Method: E. Hairer, S. P. Norsett, G. Wanner, Solving Ordinary Differential Equations I,
+ * 2nd ed., Springer 1993, Sec. II.5 and II.10 (the code DOP853): 12 stages of order 8, the
+ * error estimate err = h ||e5||^2 / sqrt(||e5||^2 + 0.01 ||e3||^2) / sqrt(n) of the embedded
+ * 5th and 3rd order formulas, 3 more stages for the dense output of order 7. The coefficients
+ * below are Hairer's (dop853.f), as doubles. Step control as in SciPy's solve_ivp(method=
+ * "DOP853"): factor = min(10, 0.9 err^(-1/8)) after an accepted step (at most 1 after a
+ * rejection), max(0.2, 0.9 err^(-1/8)) after a rejected one; first step of each segment by
+ * Hairer's rule (Sec. II.4); scale = atol + rtol max(|y|, |y_new|), RMS norm.
+ * Stiffness test of DOP853 (Sec. IV.2): h |f(y_new) - f(y_12)| / |y_new - y_12| > 6.1 on 15
+ * accepted steps without 6 non-stiff ones between them ends the run with ODIN_STIFF.
+ *
+ * Segments: the run is cut at tseg[0] < tseg[1] < ... < tseg[nseg]; on segment k the inputs
+ * other than t and x are read from pseg + k * np_seg (input after input, in the function's
+ * order), and the integrator restarts (new first step). nout_seg[k] output times of tout lie
+ * in (tseg[k], tseg[k+1]]; the state at each is written to xout (n values per time).
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef long long odin_int;
+typedef int (*odin_fn)(const double **arg, double **res, odin_int *iw, double *w, int mem);
+typedef int (*odin_work_fn)(odin_int *sz_arg, odin_int *sz_res, odin_int *sz_iw,
+                            odin_int *sz_w);
+
+enum { ODIN_OK = 0, ODIN_MAX_STEPS = 1, ODIN_STEP_TOO_SMALL = 2, ODIN_FUNCTION_FAILED = 3,
+       ODIN_STIFF = 4, ODIN_NO_MEMORY = 5, ODIN_BAD_INPUT = 6 };
+/* stats: accepted steps, rejected steps, function evaluations, outputs written, stiff steps
+ * flagged, entries written to hlog */
+enum { ST_ACC, ST_REJ, ST_NFEV, ST_NOUT, ST_STIFF, ST_NHLOG, ST_LEN };
+
+#define N_STAGES 12
+#define SAFETY 0.9
+#define MIN_FACTOR 0.2
+#define MAX_FACTOR 10.0
+#define STIFF_LIMIT 6.1
+
+/* Hairer's DOP853 coefficients (dop853.f), rows of A hold the b of the 8th-order formula
+ * (row 12) and the three dense-output stages (rows 13-15) */
+static const double DP_C[16] = {0, 0.05260015195876773, 0.078900227938151601, 0.1183503419072274, 0.28164965809277259, 0.33333333333333331, 0.25, 0.30769230769230771, 0.6512820512820513, 0.59999999999999998, 0.8571428571428571, 1, 1, 0.10000000000000001, 0.20000000000000001, 0.77777777777777779};
+static const double DP_A[16][16] = {
+  {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {0.05260015195876773, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {0.0197250569845379, 0.059175170953613701, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {0.029587585476806851, 0, 0.088762756430420545, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {0.24136513415926669, 0, -0.88454947932828609, 0.92483400326179199, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {0.037037037037037035, 0, 0, 0.17082860872947386, 0.12546768756682242, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {0.037109375, 0, 0, 0.17025221101954405, 0.060216538980455959, -0.017578125, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {0.037092000118504789, 0, 0, 0.17038392571223998, 0.10726203044637328, -0.015319437748624402, 0.0082737891638140233, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+  {0.62411095871607569, 0, 0, -3.3608926294469414, -0.86821934684172597, 27.59209969944671, 20.154067550477894, -43.489884181069961, 0, 0, 0, 0, 0, 0, 0, 0},
+  {0.47766253643826434, 0, 0, -2.4881146199716677, -0.59029082683684297, 21.230051448181193, 15.279233632882423, -33.288210968984863, -0.020331201708508627, 0, 0, 0, 0, 0, 0, 0},
+  {-0.9371424300859873, 0, 0, 5.1863724288440638, 1.0914373489967295, -8.1497870107469268, -18.520065659996959, 22.739487099350505, 2.4936055526796523, -3.0467644718982196, 0, 0, 0, 0, 0, 0},
+  {2.273310147516538, 0, 0, -10.534495466737249, -2.0008720582248625, -17.958931863118799, 27.94888452941996, -2.8589982771350235, -8.8728569335306293, 12.360567175794303, 0.64339274601576357, 0, 0, 0, 0, 0},
+  {0.054293734116568765, 0, 0, 0, 0, 4.4503128927524092, 1.8915178993145003, -5.8012039600105849, 0.3111643669578199, -0.15216094966251609, 0.20136540080403034, 0.044710615727772587, 0, 0, 0, 0},
+  {0.056167502283047954, 0, 0, 0, 0, 0, 0.25350021021662483, -0.2462390374708025, -0.12419142326381637, 0.15329179827876568, 0.0082010522956346907, 0.0075678976605456994, -0.0082979999999999998, 0, 0, 0},
+  {0.031834648163502142, 0, 0, 0, 0, 0.028300909672366776, 0.053541988307438566, -0.054923748571390991, 0, 0, -0.00010834732869724932, 0.00038257109083565839, -0.00034046500868740456, 0.1413124436746325, 0, 0},
+  {-0.42889630158379194, 0, 0, 0, 0, -4.697621415361164, 7.6834211960625991, 4.0689898183971103, 0.35672718745528109, 0, 0, 0, -0.0013990241651590145, 2.9475147891527724, -9.1509584721798696, 0}};
+static const double DP_E3[13] = {-0.18980075407240762, 0, 0, 0, 0, 4.4503128927524092, 1.8915178993145003, -5.8012039600105849, -0.42268232132379191, -0.15216094966251609, 0.20136540080403034, 0.022651792198360821, 0};
+static const double DP_E5[13] = {0.01312004499419488, 0, 0, 0, 0, -1.2251564463762044, -0.4957589496572502, 1.6643771824549864, -0.35032884874997366, 0.33417911871301748, 0.08192320648511571, -0.022355307863886294, 0};
+static const double DP_D[4][16] = {
+  {-8.4289382761090135, 0, 0, 0, 0, 0.56671495351937773, -3.0689499459498917, 2.3846676565120699, 2.1170345824450281, -0.87139158377797299, 2.2404374302607883, 0.63157877876946877, -0.088990336451333307, 18.148505520854727, -9.194632392478356, -4.4360363875948936},
+  {10.427508642579134, 0, 0, 0, 0, 242.28349177525817, 165.20045171727028, -374.5467547226902, -22.113666853125306, 7.7334326684722638, -30.674084731089398, -9.3321305264302286, 15.697238121770845, -31.139403219565178, -9.3529243588444793, 35.816841486394082},
+  {19.985053242002433, 0, 0, 0, 0, -387.03730874935178, -189.17813819516758, 527.80815920542364, -11.573902539959629, 6.8812326946963003, -1.0006050966910838, 0.77771377980534429, -2.7782057523535082, -60.196695231264123, 84.320405506677162, 11.992291136182789},
+  {-25.69393346270375, 0, 0, 0, 0, -154.18974869023643, -231.5293791760455, 357.63911791061412, 93.405324183624316, -37.458323136451632, 104.0996495089623, 29.840293426660502, -43.533456590011141, 96.324553959188279, -39.177261675615441, -149.72683625798564}};
+
+int odin_dop853_tableau(double *c, double *a, double *e3, double *e5, double *d) {
+  /* the coefficients, for the test that checks their transcription */
+  memcpy(c, DP_C, sizeof DP_C); memcpy(a, DP_A, sizeof DP_A);
+  memcpy(e3, DP_E3, sizeof DP_E3); memcpy(e5, DP_E5, sizeof DP_E5);
+  memcpy(d, DP_D, sizeof DP_D);
+  return 0;
+}
+
+typedef struct {
+  odin_fn f;
+  int n_in, t_index, x_index;
+  const odin_int *in_sizes;
+  const double **arg;
+  double **res;
+  odin_int *iw;
+  double *w;
+  const double *p;    /* inputs of the current segment */
+  double t;
+  long nfev;
+} rhs_t;
+
+static int rhs(rhs_t *r, double t, const double *x, double *out) {
+  const double *p = r->p;
+  for (int i = 0; i < r->n_in; ++i) {
+    if (i == r->t_index) { r->t = t; r->arg[i] = &r->t; }
+    else if (i == r->x_index) r->arg[i] = x;
+    else { r->arg[i] = r->in_sizes[i] ? p : NULL; p += r->in_sizes[i]; }
+  }
+  r->res[0] = out;
+  r->nfev++;
+  if (r->f(r->arg, r->res, r->iw, r->w, 0)) return 1;
+  for (int i = 0; i < (int)r->in_sizes[r->x_index]; ++i)
+    if (!isfinite(out[i])) return 1;
+  return 0;
+}
+
+static double rms(const double *v, const double *scale, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) { double q = v[i] / scale[i]; s += q * q; }
+  return sqrt(s / n);
+}
+
+/* y(t_old + x h) from the dense output F[0..6] of one step (Horner in x and 1 - x) */
+static void dense(const double *F, const double *y_old, int n, double x, double *y) {
+  for (int i = 0; i < n; ++i) {
+    double v = 0.0;
+    for (int j = 6; j >= 0; --j) {
+      v += F[j * n + i];
+      v *= ((6 - j) % 2 == 0) ? x : 1.0 - x;
+    }
+    y[i] = v + y_old[i];
+  }
+}
+
+/* acc_i = sum_{j < s} a_j K_j,i with j ascending for each i (the order of SciPy's dot
+ * product, so the same sums up to the rounding of the library's dot); zero coefficients
+ * skipped, contiguous inner loops */
+static void combine(int n, int s, const double *a, const double *K, double *acc) {
+  for (int i = 0; i < n; ++i) acc[i] = 0.0;
+  for (int j = 0; j < s; ++j) {
+    const double aj = a[j];
+    if (aj == 0.0) continue;
+    const double *Kj = K + (size_t)j * (size_t)n;
+    for (int i = 0; i < n; ++i) acc[i] += aj * Kj[i];
+  }
+}
+
+/* the 12 stages from K[0] = f(t, y): y_new = y + h sum_j b_j K_j, K[12] = f(t + h, y_new);
+ * y12 keeps the argument of the 12th stage (for the stiffness test). 1: f failed. */
+static int dp_step(rhs_t *r, int n, double t, double h, const double *y, double *K,
+                   double *ys, double *y12, double *y_new) {
+  for (int s = 1; s <= N_STAGES; ++s) {     /* stage s = 12 is y_new (row 12 of A holds b) */
+    double *out = s < N_STAGES ? ys : y_new;
+    combine(n, s, DP_A[s], K, out);
+    for (int i = 0; i < n; ++i) out[i] = y[i] + h * out[i];
+    if (s == N_STAGES - 1) memcpy(y12, ys, sizeof(double) * (size_t)n);
+    if (rhs(r, t + (s < N_STAGES ? DP_C[s] : 1.0) * h, out, K + s * n)) return 1;
+  }
+  return 0;
+}
+
+/* the dense output of the step (t, y) -> (t + h, y_new): 3 more stages K[13..15], then
+ * F[0..6] of the interpolant of order 7 (Hairer, Sec. II.6). 1: f failed. */
+static int dp_dense(rhs_t *r, int n, double t, double h, const double *y,
+                    const double *y_new, double *K, double *ys, double *F) {
+  for (int s = N_STAGES + 1; s < 16; ++s) {
+    combine(n, s, DP_A[s], K, ys);
+    for (int i = 0; i < n; ++i) ys[i] = y[i] + h * ys[i];
+    if (rhs(r, t + DP_C[s] * h, ys, K + s * n)) return 1;
+  }
+  for (int i = 0; i < n; ++i) {
+    double dy = y_new[i] - y[i];
+    F[i] = dy;
+    F[n + i] = h * K[i] - dy;
+    F[2 * n + i] = 2 * dy - h * (K[N_STAGES * n + i] + K[i]);
+  }
+  for (int m = 0; m < 4; ++m) {
+    double *Fm = F + (3 + m) * n;
+    combine(n, 16, DP_D[m], K, Fm);
+    for (int i = 0; i < n; ++i) Fm[i] *= h;
+  }
+  return 0;
+}
+
+int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
+                    int t_index, int x_index, int nseg, const double *tseg,
+                    const double *pseg, long np_seg, const int *nout_seg, const double *tout,
+                    double *x, double *xout, double rtol, double atol, long max_steps,
+                    int detect_stiff, long *stats, double *hlog, long nhlog) {
+  if (n_in < 1 || x_index < 0 || x_index >= n_in || t_index >= n_in || nseg < 1)
+    return ODIN_BAD_INPUT;
+  const int n = (int)in_sizes[x_index];
+  odin_int sz_arg = n_in, sz_res = 1, sz_iw = 0, sz_w = 0;
+  if (work && work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
+  if (sz_arg < n_in) sz_arg = n_in;
+  if (sz_res < 1) sz_res = 1;
+  rhs_t r = {f, n_in, t_index, x_index, in_sizes, NULL, NULL, NULL, NULL, pseg, 0.0, 0};
+  r.arg = calloc((size_t)sz_arg, sizeof *r.arg);
+  r.res = calloc((size_t)sz_res, sizeof *r.res);
+  r.iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
+  r.w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  double *mem = malloc(sizeof(double) * (size_t)n * (16 + 7 + 6));
+  if (!r.arg || !r.res || !r.iw || !r.w || !mem) {
+    free(r.arg); free(r.res); free(r.iw); free(r.w); free(mem);
+    return ODIN_NO_MEMORY;
+  }
+  double *K = mem, *F = K + 16 * n, *y = F + 7 * n, *y_new = y + n, *ys = y_new + n,
+         *y12 = ys + n, *scale = y12 + n, *tmp = scale + n;
+  long *st = stats;
+  for (int i = 0; i < ST_LEN; ++i) st[i] = 0;
+  int code = ODIN_OK, iasti = 0, nonsti = 0;
+  long iout = 0, since_out = 0;
+  memcpy(y, x, sizeof(double) * (size_t)n);
+
+  for (int k = 0; k < nseg && code == ODIN_OK; ++k) {
+    r.p = pseg + (size_t)k * (size_t)np_seg;
+    double t = tseg[k];
+    const double tb = tseg[k + 1];
+    long last_out = iout + nout_seg[k];
+    if (rhs(&r, t, y, K)) { code = ODIN_FUNCTION_FAILED; break; }   /* K[0] = f(t, y) */
+    /* first step, Hairer's rule (Sec. II.4, as SciPy's select_initial_step, order 7) */
+    double h_abs;
+    {
+      for (int i = 0; i < n; ++i) scale[i] = atol + fabs(y[i]) * rtol;
+      double d0 = rms(y, scale, n), d1 = rms(K, scale, n), h0;
+      h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+      if (h0 > tb - t) h0 = tb - t;
+      for (int i = 0; i < n; ++i) ys[i] = y[i] + h0 * K[i];
+      if (rhs(&r, t + h0, ys, tmp)) { code = ODIN_FUNCTION_FAILED; break; }
+      for (int i = 0; i < n; ++i) tmp[i] -= K[i];
+      double d2 = rms(tmp, scale, n) / h0, h1;
+      if (d1 <= 1e-15 && d2 <= 1e-15) h1 = fmax(1e-6, h0 * 1e-3);
+      else h1 = pow(0.01 / fmax(d1, d2), 1.0 / 8.0);
+      h_abs = fmin(fmin(100 * h0, h1), tb - t);
+    }
+    while (t < tb) {
+      const double min_step = 10 * fabs(nextafter(t, INFINITY) - t);
+      if (h_abs < min_step) h_abs = min_step;
+      int rejected = 0, accepted = 0;
+      double h = 0.0, t_new = t;
+      while (!accepted) {
+        if (h_abs < min_step) { code = ODIN_STEP_TOO_SMALL; break; }
+        /* max_steps accepted steps between two output times, as CVODES' mxstep */
+        if (max_steps > 0 && since_out >= max_steps) { code = ODIN_MAX_STEPS; break; }
+        t_new = t + h_abs;
+        if (t_new > tb) t_new = tb;
+        h = t_new - t;
+        h_abs = fabs(h);
+        int failed = dp_step(&r, n, t, h, y, K, ys, y12, y_new);
+        double err = NAN;
+        if (!failed) {
+          double e5 = 0.0, e3 = 0.0;
+          combine(n, N_STAGES + 1, DP_E5, K, ys);
+          combine(n, N_STAGES + 1, DP_E3, K, tmp);
+          for (int i = 0; i < n; ++i) {
+            double sc = atol + fmax(fabs(y[i]), fabs(y_new[i])) * rtol;
+            double a5 = ys[i] / sc, a3 = tmp[i] / sc;
+            e5 += a5 * a5; e3 += a3 * a3;
+          }
+          err = (e5 == 0.0 && e3 == 0.0) ? 0.0 : h_abs * e5 / sqrt((e5 + 0.01 * e3) * n);
+        }
+        if (err < 1.0) {     /* false for NaN: a failed evaluation is a rejected step */
+          double factor = err == 0.0 ? MAX_FACTOR : fmin(MAX_FACTOR, SAFETY * pow(err, -1.0 / 8.0));
+          if (rejected && factor > 1.0) factor = 1.0;
+          h_abs *= factor;
+          accepted = 1;
+        } else {
+          double factor = SAFETY * pow(err, -1.0 / 8.0);
+          h_abs *= (factor > MIN_FACTOR) ? factor : MIN_FACTOR;   /* NaN: MIN_FACTOR */
+          rejected = 1;
+          st[ST_REJ]++;
+        }
+      }
+      if (code != ODIN_OK) break;
+      st[ST_ACC]++;
+      ++since_out;
+      if (hlog && st[ST_NHLOG] < nhlog) hlog[st[ST_NHLOG]++] = h;
+      if (detect_stiff) {
+        double num = 0.0, den = 0.0;
+        for (int i = 0; i < n; ++i) {
+          double a = K[N_STAGES * n + i] - K[(N_STAGES - 1) * n + i], b = y_new[i] - y12[i];
+          num += a * a; den += b * b;
+        }
+        if (den > 0.0 && h_abs > 0.0 && fabs(h) * sqrt(num / den) > STIFF_LIMIT) {
+          nonsti = 0;
+          st[ST_STIFF]++;
+          if (++iasti >= 15) code = ODIN_STIFF;
+        } else if (++nonsti == 6) {
+          iasti = 0;
+        }
+      }
+      /* outputs in (t, t_new] */
+      if (iout < last_out && tout[iout] <= t_new) {
+        int have_dense = 0;
+        while (iout < last_out && tout[iout] <= t_new) {
+          double *xo = xout + (size_t)iout * (size_t)n;
+          if (tout[iout] == t_new) {
+            memcpy(xo, y_new, sizeof(double) * (size_t)n);
+          } else {
+            if (!have_dense) {
+              if (dp_dense(&r, n, t, h, y, y_new, K, ys, F)) {
+                code = ODIN_FUNCTION_FAILED;
+                break;
+              }
+              have_dense = 1;
+            }
+            dense(F, y, n, (tout[iout] - t) / h, xo);
+          }
+          ++iout;
+          since_out = 0;
+        }
+        if (code != ODIN_OK) break;
+      }
+      t = t_new;
+      memcpy(y, y_new, sizeof(double) * (size_t)n);
+      memcpy(K, K + N_STAGES * n, sizeof(double) * (size_t)n);   /* FSAL */
+      if (code != ODIN_OK) break;
+    }
+    if (code == ODIN_OK && iout != last_out) code = ODIN_BAD_INPUT;   /* tout outside segment */
+  }
+  memcpy(x, y, sizeof(double) * (size_t)n);
+  st[ST_NOUT] = iout;
+  st[ST_NFEV] = r.nfev;
+  free(r.arg); free(r.res); free(r.iw); free(r.w); free(mem);
+  return code;
+}
+
+/* nrun independent runs of odin_dop853_run (same segments and output times; x0s, psegs,
+ * xouts, stats and codes hold one block per run), for the Monte Carlo. */
+int odin_dop853_batch(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
+                      int t_index, int x_index, int nseg, const double *tseg,
+                      const double *psegs, long np_seg, const int *nout_seg,
+                      const double *tout, long nout, int nrun, double *x0s, double *xouts,
+                      double rtol, double atol, long max_steps, int detect_stiff, long *stats,
+                      int *codes) {
+  const long n = (long)in_sizes[x_index];
+  int worst = ODIN_OK;
+  for (int k = 0; k < nrun; ++k) {
+    codes[k] = odin_dop853_run(f, work, n_in, in_sizes, t_index, x_index, nseg, tseg,
+                               psegs + (size_t)k * (size_t)nseg * (size_t)np_seg, np_seg,
+                               nout_seg, tout, x0s + (size_t)k * (size_t)n,
+                               xouts + (size_t)k * (size_t)nout * (size_t)n, rtol, atol,
+                               max_steps, detect_stiff, stats + (size_t)k * ST_LEN, NULL, 0);
+    if (codes[k] != ODIN_OK) worst = codes[k];
+  }
+  return worst;
+}
+
+/* y_j = g(x_j, p_k(j)) at samples j = 0..nsamp-1 of a generated function g: x_j is row j of
+ * X (the input x_index), the other inputs come from segment seg[j] of pseg (as in
+ * odin_dop853_run); the outputs of g, one after the other, fill row j of out (row_len
+ * values). Diagnostics and cost at every output sample, in one C call. */
+int odin_eval_samples(odin_fn g, odin_work_fn work, int n_in, const odin_int *in_sizes,
+                      int x_index, int n_out, const odin_int *out_sizes, long nsamp,
+                      const double *X, const double *pseg, long np_seg, const int *seg,
+                      double *out, long row_len) {
+  odin_int sz_arg = n_in, sz_res = n_out, sz_iw = 0, sz_w = 0;
+  if (work && work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
+  if (sz_arg < n_in) sz_arg = n_in;
+  if (sz_res < n_out) sz_res = n_out;
+  const double **arg = calloc((size_t)sz_arg, sizeof *arg);
+  double **res = calloc((size_t)sz_res, sizeof *res);
+  odin_int *iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
+  double *w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  int code = ODIN_OK;
+  if (!arg || !res || !iw || !w) code = ODIN_NO_MEMORY;
+  const long nx = (long)in_sizes[x_index];
+  for (long j = 0; j < nsamp && code == ODIN_OK; ++j) {
+    const double *p = pseg + (size_t)seg[j] * (size_t)np_seg;
+    for (int i = 0; i < n_in; ++i) {
+      if (i == x_index) arg[i] = X + (size_t)j * (size_t)nx;
+      else { arg[i] = in_sizes[i] ? p : NULL; p += in_sizes[i]; }
+    }
+    double *o = out + (size_t)j * (size_t)row_len;
+    for (int i = 0; i < n_out; ++i) { res[i] = out_sizes[i] ? o : NULL; o += out_sizes[i]; }
+    if (g(arg, res, iw, w, 0)) code = ODIN_FUNCTION_FAILED;
+  }
+  free(arg); free(res); free(iw); free(w);
+  return code;
+}
+
+
+/* One step of size h from (t, x) with the inputs p, without step control: x becomes the
+ * solution of order 8 at t + h, and dense_out (n values) the dense output at t + theta h.
+ * For the tests of the orders (tests/test_integrator.py). */
+int odin_dop853_step(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
+                     int t_index, int x_index, const double *p, double t, double h, double *x,
+                     double theta, double *dense_out) {
+  const int n = (int)in_sizes[x_index];
+  odin_int sz_arg = n_in, sz_res = 1, sz_iw = 0, sz_w = 0;
+  if (work && work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
+  if (sz_arg < n_in) sz_arg = n_in;
+  if (sz_res < 1) sz_res = 1;
+  rhs_t r = {f, n_in, t_index, x_index, in_sizes, NULL, NULL, NULL, NULL, p, 0.0, 0};
+  r.arg = calloc((size_t)sz_arg, sizeof *r.arg);
+  r.res = calloc((size_t)sz_res, sizeof *r.res);
+  r.iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
+  r.w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  double *mem = malloc(sizeof(double) * (size_t)n * (16 + 7 + 4));
+  int code = ODIN_OK;
+  if (!r.arg || !r.res || !r.iw || !r.w || !mem) code = ODIN_NO_MEMORY;
+  if (code == ODIN_OK) {
+    double *K = mem, *F = K + 16 * n, *ys = F + 7 * n, *y12 = ys + n, *y_new = y12 + n,
+           *y = y_new + n;
+    memcpy(y, x, sizeof(double) * (size_t)n);
+    if (rhs(&r, t, y, K) || dp_step(&r, n, t, h, y, K, ys, y12, y_new) ||
+        dp_dense(&r, n, t, h, y, y_new, K, ys, F)) {
+      code = ODIN_FUNCTION_FAILED;
+    } else {
+      dense(F, y, n, theta, dense_out);
+      memcpy(x, y_new, sizeof(double) * (size_t)n);
+    }
+  }
+  free(r.arg); free(r.res); free(r.iw); free(r.w); free(mem);
+  return code;
+}

@@ -1,0 +1,252 @@
+"""The integrators of the closed loop: which one runs, and the explicit one in C.
+
+dx/dt = f(t, x, p_k) on each segment [t_k, t_k+1] of constant inputs p_k (s), the state
+carried across the cuts and the integrator restarted at each (odin.core's segments; a
+sampled-data loop's periods are segments too). Two integrators:
+
+- ``cvodes``: CVODES BDF with the generated exact Jacobian, through CasADi (odin.core).
+- ``dop853``: Dormand-Prince 8(5,3) with dense output of order 7 (Hairer, Norsett, Wanner,
+  Solving ODEs I, Sec. II.5 and II.10; Hairer's code DOP853), written in C (odin/csrc/dop853.c),
+  calling the generated function through its C ABI: one C call runs every segment of a run and
+  writes the state at every output time. Its step control is SciPy's solve_ivp(method="DOP853")
+  (tests/test_integrator.py compares the accepted steps); its stiffness test is Hairer's.
+
+``auto`` chooses by loop: the output-feedback loop is not stiff (its most negative eigenvalue
+is about -2.7 1/s along the Section 6 run), so dop853 runs it, with Hairer's stiffness test
+switched on: a run it flags as stiff is re-run with CVODES. The state-feedback observers (rate
+k_El Delta, about -260 1/s along the run) make that loop stiff: CVODES runs it. dop853 needs the
+compiled library; with the serialized backend ``auto`` is CVODES.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+import pathlib
+import warnings
+
+import numpy as np
+
+from . import loader
+
+CSRC = pathlib.Path(__file__).resolve().parent / "csrc" / "dop853.c"
+STATS = ("steps", "rejected_steps", "rhs_evals", "outputs", "stiff_steps", "logged_steps")
+CODES = {0: "ok", 1: "more than max_num_steps steps between two output times",
+         2: "step size below 10 ulp of t", 3: "the right-hand side failed or was not finite",
+         4: "the loop is stiff (Hairer's test: h |lambda| > 6.1 on 15 steps)",
+         5: "out of memory", 6: "bad input (an output time outside its segment)"}
+STIFF = 4
+# -O3: its loop vectorization makes the stage sums about 1.2x faster than -O2 (the generated
+# code keeps the loader's -O2)
+CFLAGS = ("-O3", "-fPIC", "-shared")
+
+
+class IntegratorError(RuntimeError):
+    """dop853 stopped early. ``code`` is the C return code (see CODES), ``outputs`` the number
+    of output samples written before it stopped."""
+
+    def __init__(self, message, code, outputs):
+        super().__init__(message)
+        self.code, self.outputs = code, outputs
+
+
+def choose(feedback: str, requested: str, backend: str) -> str:
+    """The integrator that runs: ``requested`` unless 'auto' (dop853 for output feedback on
+    the compiled backend, cvodes otherwise)."""
+    if requested != "auto":
+        return requested
+    return "dop853" if feedback == "of" and backend == "compiled" else "cvodes"
+
+
+@functools.lru_cache(maxsize=None)
+def _c_library() -> ctypes.CDLL:
+    """odin/csrc/dop853.c compiled once into the loader's verified cache."""
+    compiler = loader.find_compiler()
+    if compiler is None:
+        raise loader.CompileError("the dop853 integrator needs a C compiler (set CC or "
+                                  "install cc/gcc), or choose --integrator cvodes")
+    code = CSRC.read_bytes()
+    try:
+        path = loader.compile_source(CSRC, code, "odin_dop853", compiler, flags=CFLAGS)
+    except OSError as e:
+        second = loader.fallback_cache_dir()
+        warnings.warn(f"the cache folder {loader.cache_dir()} cannot be used ({e}): compiling "
+                      f"the integrator into {second} instead", loader.CacheWarning, stacklevel=3)
+        path = loader.compile_source(CSRC, code, "odin_dop853", compiler, second, CFLAGS)
+    c = ctypes.CDLL(str(path))
+    P, I, L = ctypes.c_void_p, ctypes.c_int, ctypes.c_long
+    D = ctypes.c_double
+    c.odin_dop853_run.argtypes = [P, P, I, P, I, I, I, P, P, L, P, P, P, P, D, D, L, I, P, P, L]
+    c.odin_dop853_run.restype = I
+    c.odin_dop853_batch.argtypes = [P, P, I, P, I, I, I, P, P, L, P, P, L, I, P, P, D, D, L, I,
+                                    P, P]
+    c.odin_dop853_batch.restype = I
+    c.odin_dop853_tableau.argtypes = [P] * 5
+    c.odin_dop853_step.argtypes = [P, P, I, P, I, I, P, D, D, P, D, P]
+    c.odin_dop853_step.restype = I
+    c.odin_eval_samples.argtypes = [P, P, I, P, I, I, P, L, P, P, L, P, P, L]
+    c.odin_eval_samples.restype = I
+    return c
+
+
+def tableau():
+    """(c, A, e3, e5, D) of the C code, as arrays (for the test of their transcription)."""
+    c, A, e3, e5, D = (np.zeros(16), np.zeros((16, 16)), np.zeros(13), np.zeros(13),
+                       np.zeros((4, 16)))
+    _c_library().odin_dop853_tableau(*(a.ctypes.data for a in (c, A, e3, e5, D)))
+    return c, A, e3, e5, D
+
+
+def _ptr(a):
+    return a.ctypes.data if a is not None else None
+
+
+class Dop853:
+    """dop853 on a compiled CasADi function f: dx/dt = f(...) where f
+    has inputs in the generated order; 't' (if any) and 'x' are the time (s) and state, every
+    other input is held constant on a segment and given per segment as one vector (the inputs
+    one after the other, their elements in manifest order)."""
+
+    def __init__(self, path, F, state="x", time="t"):
+        """``path``: the compiled library holding the C function named F.name(); ``F``: the
+        same function as a casadi.Function (its input names and sizes)."""
+        self.c = _c_library()
+        gen = ctypes.CDLL(str(path))
+        fname = F.name()
+        self.f = ctypes.cast(getattr(gen, fname), ctypes.c_void_p).value
+        self.work = ctypes.cast(getattr(gen, f"{fname}_work"), ctypes.c_void_p).value
+        self._gen = gen      # keeps the library loaded while the pointers are used
+        names = [F.name_in(i) for i in range(F.n_in())]
+        self.sizes = np.array([F.nnz_in(i) for i in range(F.n_in())], dtype=np.int64)
+        self.x_index = names.index(state)
+        self.t_index = names.index(time) if time in names else -1
+        self.n = int(self.sizes[self.x_index])
+        self.np = int(sum(s for i, s in enumerate(self.sizes)
+                          if i not in (self.x_index, self.t_index)))
+
+    @staticmethod
+    def _layout(tseg, tout):
+        tseg = np.ascontiguousarray(tseg, float)
+        tout = np.ascontiguousarray(tout, float)
+        # output times in (t_k, t_k+1]: a sample at a cut closes the segment before it
+        nout = np.diff(np.searchsorted(tout, tseg, side="right")).astype(np.int32)
+        if np.any(tout <= tseg[0]) or np.any(tout > tseg[-1]):
+            raise ValueError("output times must lie in (t_0, t_end] of the segments")
+        return tseg, tout, np.ascontiguousarray(nout)
+
+    def run(self, x0, tseg, pseg, tout, rtol, atol, max_steps=100000, detect_stiff=False,
+            log_steps=0):
+        """x at every time of ``tout`` (len(tout) x n), the final state, the statistics (dict
+        of STATS) and the C return code (0: done). ``tseg`` (nseg + 1 cut times, s),
+        ``pseg`` (nseg x np). ``log_steps``: keep the first so many accepted step sizes (s) in
+        stats['h']."""
+        tseg, tout, nout = self._layout(tseg, tout)
+        pseg = np.ascontiguousarray(pseg, float).reshape(len(tseg) - 1, self.np)
+        x = np.array(x0, float).copy()
+        xout = np.zeros((len(tout), self.n))
+        st = np.zeros(len(STATS), dtype=np.int64)
+        hlog = np.zeros(max(log_steps, 1))
+        code = self.c.odin_dop853_run(
+            self.f, self.work, len(self.sizes), _ptr(self.sizes), self.t_index, self.x_index,
+            len(tseg) - 1, _ptr(tseg), _ptr(pseg), self.np, _ptr(nout), _ptr(tout), _ptr(x),
+            _ptr(xout), rtol, atol, max_steps, int(detect_stiff), _ptr(st),
+            _ptr(hlog) if log_steps else None, log_steps)
+        stats = dict(zip(STATS, (int(v) for v in st)))
+        if log_steps:
+            stats["h"] = hlog[:stats["logged_steps"]].copy()
+        return xout, x, stats, code
+
+    def step(self, t, x, p, h, theta=0.5):
+        """One step of size h (s) from (t, x) with inputs p, without step control: (x at
+        t + h of order 8, the dense output at t + theta h)."""
+        x = np.array(x, float).copy()
+        p = np.ascontiguousarray(p, float)
+        y = np.zeros(self.n)
+        code = self.c.odin_dop853_step(self.f, self.work, len(self.sizes), _ptr(self.sizes),
+                                       self.t_index, self.x_index, _ptr(p), t, h, _ptr(x),
+                                       theta, _ptr(y))
+        if code:
+            raise IntegratorError(CODES.get(code, str(code)), code, 0)
+        return x, y
+
+    def batch(self, x0s, tseg, psegs, tout, rtol, atol, max_steps=100000, detect_stiff=False):
+        """``run`` for many runs (x0s: nrun x n, psegs: nrun x nseg x np) in one C call:
+        (xout nrun x len(tout) x n, stats nrun x len(STATS), codes nrun). The GIL is released
+        during the call, so threads run batches in parallel."""
+        tseg, tout, nout = self._layout(tseg, tout)
+        x0s = np.array(x0s, float, order="C")
+        nrun = x0s.shape[0]
+        psegs = np.ascontiguousarray(psegs, float).reshape(nrun, len(tseg) - 1, self.np)
+        xout = np.zeros((nrun, len(tout), self.n))
+        st = np.zeros((nrun, len(STATS)), dtype=np.int64)
+        codes = np.zeros(nrun, dtype=np.int32)
+        self.c.odin_dop853_batch(
+            self.f, self.work, len(self.sizes), _ptr(self.sizes), self.t_index, self.x_index,
+            len(tseg) - 1, _ptr(tseg), _ptr(psegs), self.np, _ptr(nout), _ptr(tout),
+            len(tout), nrun, _ptr(x0s), _ptr(xout), rtol, atol, max_steps, int(detect_stiff),
+            _ptr(st), _ptr(codes))
+        return xout, st, codes
+
+
+class AtSamples:
+    """y_j = g(x_j, p_k(j)) for a compiled CasADi function g (the generated diagnostics
+    and cost: inputs x and p) at every sample j, in one C call: the same compiled code
+    casadi.external would call for each column of a map, so the same numbers, without
+    building a map."""
+
+    def __init__(self, path, G, state="x"):
+        self.c = _c_library()
+        gen = ctypes.CDLL(str(path))
+        gname = G.name()
+        self.g = ctypes.cast(getattr(gen, gname), ctypes.c_void_p).value
+        self.work = ctypes.cast(getattr(gen, f"{gname}_work"), ctypes.c_void_p).value
+        self._gen = gen
+        self.names = [G.name_out(i) for i in range(G.n_out())]
+        self.in_sizes = np.array([G.nnz_in(i) for i in range(G.n_in())], dtype=np.int64)
+        self.out_sizes = np.array([G.nnz_out(i) for i in range(G.n_out())], dtype=np.int64)
+        for i in range(G.n_out()):
+            if G.size2_out(i) != 1 or G.nnz_out(i) != G.size1_out(i):
+                raise ValueError(f"{gname}: output {self.names[i]} is not a dense column")
+        self.x_index = [G.name_in(i) for i in range(G.n_in())].index(state)
+
+    def __call__(self, X, pseg, seg):
+        """{output name: array (nsamp x size)} at the rows of X (nsamp x n), segment seg[j]
+        of pseg (nseg x np) for sample j."""
+        X = np.ascontiguousarray(X, float)
+        pseg = np.ascontiguousarray(pseg, float)
+        seg = np.ascontiguousarray(seg, np.int32)
+        row = int(self.out_sizes.sum())
+        out = np.empty((X.shape[0], row))
+        code = self.c.odin_eval_samples(
+            self.g, self.work, len(self.in_sizes), _ptr(self.in_sizes), self.x_index,
+            len(self.out_sizes), _ptr(self.out_sizes), X.shape[0], _ptr(X), _ptr(pseg),
+            pseg.shape[1], _ptr(seg), _ptr(out), row)
+        if code:
+            raise RuntimeError(f"evaluating at the samples failed: {CODES.get(code, code)}")
+        cuts = np.cumsum(self.out_sizes)[:-1]
+        return dict(zip(self.names, np.split(out, cuts, axis=1)))
+
+
+_INSTANCES = {}
+
+
+def _compiled(lib):
+    if lib.backend != "compiled":
+        raise loader.CompileError("the dop853 integrator calls the compiled generated code; "
+                                  "with the serialized backend choose --integrator cvodes")
+    return lib.path
+
+
+def dop853(lib: loader.Library, fname: str) -> Dop853:
+    """The Dop853 of ``fname`` in ``lib``, built once."""
+    key = ("dop853", str(lib.path), fname)
+    if key not in _INSTANCES:
+        _INSTANCES[key] = Dop853(_compiled(lib), lib.function(fname))
+    return _INSTANCES[key]
+
+
+def at_samples(lib: loader.Library, gname: str) -> AtSamples:
+    """The AtSamples of ``gname`` in ``lib``, built once."""
+    key = ("samples", str(lib.path), gname)
+    if key not in _INSTANCES:
+        _INSTANCES[key] = AtSamples(_compiled(lib), lib.function(gname))
+    return _INSTANCES[key]
