@@ -97,6 +97,24 @@ def watching_sigint():
         signal.signal(signal.SIGINT, previous)
 
 
+@contextlib.contextmanager
+def deferred_sigint():
+    """Hold back SIGINT for the duration (a few renames that must not stop half-way), then
+    raise KeyboardInterrupt if one arrived. Main thread only; elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if got:
+        _INTERRUPT.set()
+        raise KeyboardInterrupt
+
+
 # --- crash reports ---------------------------------------------------------------------------
 
 def report_dir() -> pathlib.Path:
@@ -174,6 +192,7 @@ def run(main, argv=None, prog: str | None = None) -> int:
     try:
         with watching_sigint():
             rc = main(argv)
+            sys.stdout.flush()       # a closed pipe shows here, not at interpreter exit
         return EXIT_OK if rc is None else int(rc)
     except SystemExit as e:      # argparse (exit 2 after its own "error:" line), --help (0)
         if e.code is None or isinstance(e.code, int):

@@ -36,10 +36,11 @@ def check_writable(target, option="--out") -> pathlib.Path:
     if target.exists() and not target.is_dir():
         raise errors.InputError(f"{option} {target}: exists and is not a folder; choose a "
                                 "folder")
-    parent = target.absolute().parent
+    full = pathlib.Path(os.path.abspath(target))     # "." and ".." have a real name here
+    parent = full.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.mkdtemp(prefix=f".{target.name}.probe-", dir=parent)
+        probe = tempfile.mkdtemp(prefix=f".{full.name}.probe-", dir=parent)
         os.rmdir(probe)
     except OSError as e:
         raise errors.InputError(f"{option} {target}: cannot write beside it in {parent} "
@@ -48,6 +49,42 @@ def check_writable(target, option="--out") -> pathlib.Path:
         raise errors.InputError(f"{option} {target}: the folder is not writable; choose "
                                 "another one")
     return target
+
+
+def check_file_writable(path, option="--out") -> pathlib.Path:
+    """Raise errors.InputError naming ``option`` unless the file ``path`` can be written in
+    place (atomically, by write_text_atomic): not a folder, and its folder writable."""
+    path = pathlib.Path(path)
+    if path.is_dir():
+        raise errors.InputError(f"{option} {path}: is a folder; give a file name")
+    parent = path.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.probe-", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise errors.InputError(f"{option} {path}: cannot write in {parent} "
+                                f"({e.strerror or e}); choose a writable place") from None
+    return path
+
+
+def write_text_atomic(path, text):
+    """Write ``text`` to a temporary file beside ``path``, then move it into place: a reader
+    sees the old file or the whole new one, never a truncated one."""
+    path = pathlib.Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.absolute().parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return path
 
 
 def _previous(target):
@@ -76,7 +113,8 @@ class OutputSet:
             final = o.commit(meta, complete=True, requested={...}, completed={...})
 
     ``owns`` names every file a set of this command may hold; those the new set does not
-    write are removed, so no stale figure stays beside new data (other files are left). An exception inside the block leaves ``target`` untouched."""
+    write are removed, so no stale figure stays beside new data (other files are left). An
+    exception inside the block leaves ``target`` untouched."""
 
     def __init__(self, target, option="--out", owns=()):
         self.target = pathlib.Path(target)
@@ -87,8 +125,8 @@ class OutputSet:
 
     def __enter__(self):
         check_writable(self.target, self.option)
-        self.dir = pathlib.Path(tempfile.mkdtemp(prefix=f".{self.target.name}.tmp-",
-                                                 dir=self.target.absolute().parent))
+        full = pathlib.Path(os.path.abspath(self.target))
+        self.dir = pathlib.Path(tempfile.mkdtemp(prefix=f".{full.name}.tmp-", dir=full.parent))
         return self
 
     def __exit__(self, exc_type, exc, tb):
@@ -129,18 +167,24 @@ class OutputSet:
         dest = self.target
         prev = _previous(dest)
         if not complete and prev is not None and prev.get("complete"):
-            dest = dest.with_name(dest.name + ".incomplete")
+            full = pathlib.Path(os.path.abspath(dest))
+            dest = full.with_name(full.name + ".incomplete")
         dest.mkdir(parents=True, exist_ok=True)
         stale = self.owns     # only this command's own names: other files in the folder stay
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(dest / METADATA)   # from here on the folder claims no complete set
-        for n in files:
-            os.replace(self.dir / n, dest / n)
-        for n in stale - set(files) - {METADATA}:
-            with contextlib.suppress(FileNotFoundError, IsADirectoryError):
-                os.unlink(dest / n)
-        os.replace(self.dir / METADATA, dest / METADATA)
-        self.final = dest
+        try:
+            with errors.deferred_sigint():     # a Ctrl-C now waits for the last rename
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(dest / METADATA)   # from here on the folder claims no set
+                for n in files:
+                    os.replace(self.dir / n, dest / n)
+                for n in stale - set(files) - {METADATA}:
+                    with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+                        os.unlink(dest / n)
+                os.replace(self.dir / METADATA, dest / METADATA)
+                self.final = dest
+        except KeyboardInterrupt:
+            raise errors.Interrupted(f"the results had been written completely to {dest}"
+                                     + ("" if complete else " (marked incomplete)")) from None
         return dest
 
 
