@@ -171,11 +171,13 @@ def compile_library(sigma: str, compiler: str, base: pathlib.Path = None) -> pat
 
 
 def compile_source(src: pathlib.Path, code: bytes, name: str, compiler: str,
-                   base: pathlib.Path = None, flags=CFLAGS) -> pathlib.Path:
+                   base: pathlib.Path = None, flags=None) -> pathlib.Path:
     """Compile the C file ``src`` (whose bytes are ``code``) into the verified cache as
     ``<name>.so`` (once per content hash and command) and return the library: the path of the
     generated code and of the runtime's own C (odin/csrc/). Raises OSError when the cache
-    folder cannot be written. ``flags``: the compiler's options (part of the cache key)."""
+    folder cannot be written. ``flags``: the compiler's options (part of the cache key;
+    default CFLAGS)."""
+    flags = CFLAGS if flags is None else flags
     cmd_id = " ".join((os.path.basename(compiler),) + tuple(flags))
     key = hashlib.sha256(code + b"\0" + cmd_id.encode()).hexdigest()[:24]
     base = cache_dir() if base is None else base
