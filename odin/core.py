@@ -281,7 +281,7 @@ def _finish(lib, scenario, t, x, stats, complete):
     which = np.searchsorted([b for _, b, _, _ in segs], t, side="left")
     which = np.minimum(which, len(segs) - 1)
     names = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
-    if lib.backend == "compiled":
+    if lib.backend == "compiled" and integrate.available():
         # the compiled functions called from C at every sample with their segment's p
         diag = integrate.at_samples(lib, D.name())(x, np.array(pvec), which)
         diag["cost"] = integrate.at_samples(lib, f"cost_{mode}")(x, np.array(pvec),

@@ -21,20 +21,22 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import threading
 import pathlib
 import warnings
 
 import numpy as np
 
-from . import loader
+from . import errors, loader
 
 CSRC = pathlib.Path(__file__).resolve().parent / "csrc" / "dop853.c"
 STATS = ("steps", "rejected_steps", "rhs_evals", "outputs", "stiff_steps", "logged_steps")
 CODES = {0: "ok", 1: "more than max_num_steps steps between two output times",
          2: "step size below 10 ulp of t", 3: "the right-hand side failed or was not finite",
          4: "the loop is stiff (Hairer's test: h |lambda| > 6.1 on 15 steps)",
-         5: "out of memory", 6: "bad input (an output time outside its segment)"}
-STIFF = 4
+         5: "out of memory", 6: "bad input (an output time outside its segment)",
+         7: "interrupted"}
+STIFF, INTERRUPTED = 4, 7
 # -O3: its loop vectorization makes the stage sums about 1.2x faster than -O2 (the generated
 # code keeps the loader's -O2)
 CFLAGS = ("-O3", "-fPIC", "-shared")
@@ -51,10 +53,56 @@ class IntegratorError(RuntimeError):
 
 def choose(feedback: str, requested: str, backend: str) -> str:
     """The integrator that runs: ``requested`` unless 'auto' (dop853 for output feedback on
-    the compiled backend, cvodes otherwise)."""
+    the compiled backend when the C integrator can be built, cvodes otherwise)."""
     if requested != "auto":
         return requested
-    return "dop853" if feedback == "of" and backend == "compiled" else "cvodes"
+    return "dop853" if feedback == "of" and backend == "compiled" and available() else "cvodes"
+
+
+def available() -> bool:
+    """True when the C integrator can be built and loaded (a C compiler and odin/csrc/);
+    auto falls back to CVODES otherwise, with a warning the first time."""
+    if _AVAILABLE:
+        return _AVAILABLE[0]
+    try:
+        _c_library()
+        _AVAILABLE.append(True)
+    except (loader.CompileError, OSError, AttributeError) as e:   # AttributeError: not ours
+        warnings.warn(f"the dop853 integrator is not available ({e}): CVODES runs every "
+                      "loop", loader.CacheWarning, stacklevel=3)
+        _AVAILABLE.append(False)
+    return _AVAILABLE[0]
+
+
+_AVAILABLE = []
+
+
+def _poll():
+    """Called from C every 32 steps in a worker thread (the Monte Carlo batches): 1 once
+    Ctrl-C arrived (the main thread's handler records it; handlers never run here)."""
+    return int(errors.interrupted())
+
+
+_POLL_T = ctypes.c_void_p
+_POLL_FN = ctypes.CFUNCTYPE(ctypes.c_int)(_poll)       # kept alive: C holds its address
+_POLL_CALLBACK = ctypes.cast(_POLL_FN, ctypes.c_void_p).value
+# in the main thread the C call holds the GIL (ctypes.PyDLL) and polls PyErr_CheckSignals:
+# Ctrl-C runs the Python handler there, the run stops within 32 steps and the
+# KeyboardInterrupt it raised propagates from the call
+_CHECK_SIGNALS = ctypes.cast(ctypes.pythonapi.PyErr_CheckSignals, ctypes.c_void_p).value
+
+
+def _handle_and_poll():
+    """(the library to call, the poll function) for the current thread."""
+    if threading.current_thread() is threading.main_thread():
+        return _py_library(), _CHECK_SIGNALS
+    return _c_library(), _POLL_CALLBACK
+
+
+def _check(code):
+    if code == INTERRUPTED:
+        raise KeyboardInterrupt("interrupted during integration")
+    return code
 
 
 @functools.lru_cache(maxsize=None)
@@ -64,7 +112,7 @@ def _c_library() -> ctypes.CDLL:
     if compiler is None:
         raise loader.CompileError("the dop853 integrator needs a C compiler (set CC or "
                                   "install cc/gcc), or choose --integrator cvodes")
-    code = CSRC.read_bytes()
+    code = CSRC.read_bytes()      # OSError when the package was installed without it
     try:
         path = loader.compile_source(CSRC, code, "odin_dop853", compiler, flags=CFLAGS)
     except OSError as e:
@@ -72,13 +120,24 @@ def _c_library() -> ctypes.CDLL:
         warnings.warn(f"the cache folder {loader.cache_dir()} cannot be used ({e}): compiling "
                       f"the integrator into {second} instead", loader.CacheWarning, stacklevel=3)
         path = loader.compile_source(CSRC, code, "odin_dop853", compiler, second, CFLAGS)
-    c = ctypes.CDLL(str(path))
+    return _declare(ctypes.CDLL(str(path)))
+
+
+@functools.lru_cache(maxsize=None)
+def _py_library() -> ctypes.PyDLL:
+    """The same library through ctypes.PyDLL: calls hold the GIL and check Python's error flag
+    on return (the main thread's runs, see _handle_and_poll)."""
+    return _declare(ctypes.PyDLL(_c_library()._name))
+
+
+def _declare(c):
     P, I, L = ctypes.c_void_p, ctypes.c_int, ctypes.c_long
     D = ctypes.c_double
-    c.odin_dop853_run.argtypes = [P, P, I, P, I, I, I, P, P, L, P, P, P, P, D, D, L, I, P, P, L]
+    c.odin_dop853_run.argtypes = [P, P, I, P, I, I, I, P, P, L, P, P, P, P, D, D, L, I, P, P, L,
+                                  _POLL_T]
     c.odin_dop853_run.restype = I
     c.odin_dop853_batch.argtypes = [P, P, I, P, I, I, I, P, P, L, P, P, L, I, P, P, D, D, L, I,
-                                    P, P]
+                                    P, P, _POLL_T]
     c.odin_dop853_batch.restype = I
     c.odin_dop853_tableau.argtypes = [P] * 5
     c.odin_dop853_step.argtypes = [P, P, I, P, I, I, P, D, D, P, D, P]
@@ -145,11 +204,13 @@ class Dop853:
         xout = np.zeros((len(tout), self.n))
         st = np.zeros(len(STATS), dtype=np.int64)
         hlog = np.zeros(max(log_steps, 1))
-        code = self.c.odin_dop853_run(
+        c, poll = _handle_and_poll()
+        code = c.odin_dop853_run(
             self.f, self.work, len(self.sizes), _ptr(self.sizes), self.t_index, self.x_index,
             len(tseg) - 1, _ptr(tseg), _ptr(pseg), self.np, _ptr(nout), _ptr(tout), _ptr(x),
             _ptr(xout), rtol, atol, max_steps, int(detect_stiff), _ptr(st),
-            _ptr(hlog) if log_steps else None, log_steps)
+            _ptr(hlog) if log_steps else None, log_steps, poll)
+        _check(code)
         stats = dict(zip(STATS, (int(v) for v in st)))
         if log_steps:
             stats["h"] = hlog[:stats["logged_steps"]].copy()
@@ -179,11 +240,14 @@ class Dop853:
         xout = np.zeros((nrun, len(tout), self.n))
         st = np.zeros((nrun, len(STATS)), dtype=np.int64)
         codes = np.zeros(nrun, dtype=np.int32)
-        self.c.odin_dop853_batch(
+        c, poll = _handle_and_poll()
+        c.odin_dop853_batch(
             self.f, self.work, len(self.sizes), _ptr(self.sizes), self.t_index, self.x_index,
             len(tseg) - 1, _ptr(tseg), _ptr(psegs), self.np, _ptr(nout), _ptr(tout),
             len(tout), nrun, _ptr(x0s), _ptr(xout), rtol, atol, max_steps, int(detect_stiff),
-            _ptr(st), _ptr(codes))
+            _ptr(st), _ptr(codes), poll)
+        if np.any(codes == INTERRUPTED):
+            raise KeyboardInterrupt("interrupted during integration")
         return xout, st, codes
 
 

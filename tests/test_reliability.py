@@ -87,7 +87,10 @@ def test_truncated_library_is_rebuilt_not_loaded(tmp_path, monkeypatch, fake_cc)
     path.write_bytes(data[: len(data) // 3])
     code = ("from odin import core, loader, params\n"
             "lib = loader.Library('tanh', 'compiled')\n"
-            "r = core.simulate(params.section6(t_final=0.5), lib)\n"
+            # CVODES: this test is about the generated library's cache (the fake compiler
+            # would hand the C integrator the wrong library)
+            "r = core.simulate(params.section6(t_final=0.5).replace(\n"
+            "    solver={'integrator': 'cvodes'}), lib)\n"
             "print('complete', r.complete, lib.path.stat().st_size)\n")
     p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                        env=dict(os.environ), timeout=120)
@@ -95,7 +98,9 @@ def test_truncated_library_is_rebuilt_not_loaded(tmp_path, monkeypatch, fake_cc)
     assert f"complete True {len(data)}" in p.stdout
     assert "does not match its recorded size and SHA-256" in p.stderr
     assert "compiling generated C once, cached in" in p.stderr
-    assert _calls(fake_cc.log) == 2
+    # the first build, the rebuild, and one attempt at odin/csrc/dop853.c (which the fake
+    # compiler answers with the wrong library: the run falls back to the mapped diagnostics)
+    assert _calls(fake_cc.log) == 3
 
 
 def test_garbage_library_of_the_right_size_is_rebuilt(tmp_path, monkeypatch, fake_cc):
@@ -154,7 +159,8 @@ def test_cache_that_is_a_file_falls_back_to_a_temporary_folder(tmp_path, monkeyp
                                                  r"compiling into .*tmpcache"):
         lib = loader.Library("tanh", "compiled")
     assert lib.backend == "compiled" and (tmp_path / "tmpcache") in lib.path.parents
-    assert core.simulate(params.section6(t_final=0.5), lib).complete
+    cvodes = {"integrator": "cvodes"}     # the fake compiler makes no C integrator
+    assert core.simulate(params.section6(t_final=0.5).replace(solver=cvodes), lib).complete
 
 
 def test_read_only_cache_falls_back(tmp_path, monkeypatch, fake_cc):
@@ -388,7 +394,8 @@ def test_sweep_nan_row_not_converged(monkeypatch):
             return [emax] + list(rest)
         return call
     monkeypatch.setattr(montecarlo, "_mapped", poisoned)
-    base = params.fast().replace(solver={"t_final": 1.0, "dt": 0.5})
+    # the NaN is injected into the mapped CVODES pipeline: a CVODES sweep
+    base = params.fast().replace(solver={"t_final": 1.0, "dt": 0.5, "integrator": "cvodes"})
     rows = montecarlo.run_chunk(montecarlo._as_dict(base), [0, 1], 0, 5.0, False, "tanh",
                                 "auto")
     assert [r["converged"] for r in rows] == [False, False]

@@ -27,7 +27,10 @@ typedef int (*odin_work_fn)(odin_int *sz_arg, odin_int *sz_res, odin_int *sz_iw,
                             odin_int *sz_w);
 
 enum { ODIN_OK = 0, ODIN_MAX_STEPS = 1, ODIN_STEP_TOO_SMALL = 2, ODIN_FUNCTION_FAILED = 3,
-       ODIN_STIFF = 4, ODIN_NO_MEMORY = 5, ODIN_BAD_INPUT = 6 };
+       ODIN_STIFF = 4, ODIN_NO_MEMORY = 5, ODIN_BAD_INPUT = 6, ODIN_INTERRUPTED = 7 };
+/* poll(): nonzero asks the run to stop (Ctrl-C); called every POLL_STEPS accepted steps */
+typedef int (*odin_poll_fn)(void);
+#define POLL_STEPS 32
 /* stats: accepted steps, rejected steps, function evaluations, outputs written, stiff steps
  * flagged, entries written to hlog */
 enum { ST_ACC, ST_REJ, ST_NFEV, ST_NOUT, ST_STIFF, ST_NHLOG, ST_LEN };
@@ -174,7 +177,8 @@ int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
                     int t_index, int x_index, int nseg, const double *tseg,
                     const double *pseg, long np_seg, const int *nout_seg, const double *tout,
                     double *x, double *xout, double rtol, double atol, long max_steps,
-                    int detect_stiff, long *stats, double *hlog, long nhlog) {
+                    int detect_stiff, long *stats, double *hlog, long nhlog,
+                    odin_poll_fn poll) {
   if (n_in < 1 || x_index < 0 || x_index >= n_in || t_index >= n_in || nseg < 1)
     return ODIN_BAD_INPUT;
   const int n = (int)in_sizes[x_index];
@@ -262,6 +266,7 @@ int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
       if (code != ODIN_OK) break;
       st[ST_ACC]++;
       ++since_out;
+      if (poll && st[ST_ACC] % POLL_STEPS == 0 && poll()) code = ODIN_INTERRUPTED;
       if (hlog && st[ST_NHLOG] < nhlog) hlog[st[ST_NHLOG]++] = h;
       if (detect_stiff) {
         double num = 0.0, den = 0.0;
@@ -320,7 +325,7 @@ int odin_dop853_batch(odin_fn f, odin_work_fn work, int n_in, const odin_int *in
                       const double *psegs, long np_seg, const int *nout_seg,
                       const double *tout, long nout, int nrun, double *x0s, double *xouts,
                       double rtol, double atol, long max_steps, int detect_stiff, long *stats,
-                      int *codes) {
+                      int *codes, odin_poll_fn poll) {
   const long n = (long)in_sizes[x_index];
   int worst = ODIN_OK;
   for (int k = 0; k < nrun; ++k) {
@@ -328,8 +333,10 @@ int odin_dop853_batch(odin_fn f, odin_work_fn work, int n_in, const odin_int *in
                                psegs + (size_t)k * (size_t)nseg * (size_t)np_seg, np_seg,
                                nout_seg, tout, x0s + (size_t)k * (size_t)n,
                                xouts + (size_t)k * (size_t)nout * (size_t)n, rtol, atol,
-                               max_steps, detect_stiff, stats + (size_t)k * ST_LEN, NULL, 0);
+                               max_steps, detect_stiff, stats + (size_t)k * ST_LEN, NULL, 0,
+                               poll);
     if (codes[k] != ODIN_OK) worst = codes[k];
+    if (codes[k] == ODIN_INTERRUPTED) break;
   }
   return worst;
 }
