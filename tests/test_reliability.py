@@ -500,9 +500,15 @@ def test_lyapunov_refuses_nan(capsys):
 
 
 def test_gains_tune_checks_out_before_tuning(tmp_path, monkeypatch, capsys):
+    """--out is a folder (as everywhere), --save FILE a file; both are checked first."""
     monkeypatch.setattr(gains, "tune", lambda *a, **k: pytest.fail("tuned first"))
-    rc, _, err = _run(gains.main, ["tune", "--out", str(tmp_path)], capsys)
-    assert rc == 2 and f"--out {tmp_path}: is a folder" in err
+    rc, _, err = _run(gains.main, ["tune", "--save", str(tmp_path), "--out",
+                                   str(tmp_path / "o")], capsys)
+    assert rc == 2 and f"--save {tmp_path}: is a folder" in err
+    f = tmp_path / "a-file"
+    f.write_text("x")
+    rc, _, err = _run(gains.main, ["tune", "--out", str(f)], capsys)
+    assert rc == 2 and f"--out {f}: exists and is not a folder" in err
 
 
 def test_atomic_text_keeps_the_old_file_on_a_full_disk(tmp_path, monkeypatch):
@@ -553,10 +559,12 @@ def test_ctrl_c_in_tuning_writes_nothing(tmp_path, monkeypatch, capsys):
                    "objective_start": 1.0}
     monkeypatch.setattr(gains, "tune", interrupted_tune)
     monkeypatch.setattr(errors, "watching_sigint", _keep_flag)
-    rc, _, err = _run(gains.main, ["tune", "--out", str(target)], capsys)
+    out = tmp_path / "o"
+    rc, _, err = _run(gains.main, ["tune", "--save", str(target), "--out", str(out)], capsys)
     errors._INTERRUPT.clear()
-    assert rc == 130 and f"tuning stopped; nothing was written, {target} is unchanged" in err
-    assert target.read_text() == "previous"
+    assert rc == 130 and (f"tuning stopped; nothing was written, {out} and {target} are "
+                          "unchanged") in err
+    assert target.read_text() == "previous" and not (out / "tuned.toml").exists()
 
 
 import contextlib  # noqa: E402
