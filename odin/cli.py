@@ -98,10 +98,16 @@ SHARED = {
         help=f"output sample period in s; default: the scenario's ({_SOLVER.dt:g})")),
     "rtol": (("--rtol",), dict(
         type=float, metavar="R", default=None,
-        help=f"CVODES relative tolerance; default: the scenario's ({_SOLVER.rtol:g})")),
+        help=f"relative tolerance of the integrator; default: the scenario's ({_SOLVER.rtol:g})")),
     "atol": (("--atol",), dict(
         type=float, metavar="A", default=None,
-        help=f"CVODES absolute tolerance; default: the scenario's ({_SOLVER.atol:g})")),
+        help=f"absolute tolerance of the integrator; default: the scenario's ({_SOLVER.atol:g})")),
+    "integrator": (("--integrator",), dict(
+        choices=params.INTEGRATORS, default=None,
+        help="'cvodes': CVODES BDF with the exact Jacobian; 'dop853': the explicit "
+             "Dormand-Prince 8(5,3) in C (odin.integrate); 'auto': dop853 for output "
+             "feedback, cvodes for the stiff state-feedback loop; default: the scenario's "
+             "(auto)")),
     "sample_time": (("--sample-time",), dict(
         type=float, metavar="TS", default=None,
         help="run the controller sampled every TS s with its controls held (odin.sampled); "
@@ -136,7 +142,7 @@ SHARED = {
 
 
 # what the solver options of a scenario are called in odin.params.Solver
-_SOLVER_FIELDS = ("feedback", "plant", "sigma", "t_final", "dt", "rtol", "atol")
+_SOLVER_FIELDS = ("feedback", "plant", "sigma", "t_final", "dt", "rtol", "atol", "integrator")
 # ... and of a scenario's [controller] (odin.params.Controller)
 _CONTROLLER_FIELDS = ("sample_time", "substeps")
 _ALL_FLAGS = {f: dest for dest, (flags, _) in SHARED.items() for f in flags}
