@@ -1,7 +1,7 @@
 # ODIN: derive -> generated -> runtime. See README.md.
 PYTHON ?= python
 
-.PHONY: derive sim test check-generated figures tune bench
+.PHONY: derive sim test check-generated figures tune bench mutate
 
 ## derive: regenerate generated/ from the SymPy derivation (byte-for-byte reproducible)
 derive:
@@ -32,3 +32,9 @@ tune:
 ## bench: speed table (controller call, 60-s simulation vs SciPy, Monte Carlo, derive)
 bench:
 	$(PYTHON) bench/run.py
+
+## mutate: apply each mutation of tools/mutations.toml in a throwaway copy, run the suite on it,
+## print the killed/survived table and the score (slow: 30-60 min; see python tools/mutate.py --help;
+## add a mutation there, pass options as MUTATE_ARGS="-j 2 --only ID --tests tests/test_cost.py")
+mutate:
+	$(PYTHON) tools/mutate.py $(MUTATE_ARGS)
