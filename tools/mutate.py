@@ -57,6 +57,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 LIST = ROOT / "tools" / "mutations.toml"
 OUT = ROOT / "out" / "mutate"
 PACKAGES = ("derive/", "odin/")
+SELF_TEST = "tests/test_mutations_apply.py"
 KILLED, TIMEOUT, SURVIVED, INVALID, ERROR = "killed", "timeout", "survived", "invalid", "error"
 
 
@@ -200,8 +201,9 @@ def run_one(m, files, work, cache, args, timeout):
                 why = "timed out" if rc is None else f"exit {rc}"
                 return {**res, "status": INVALID, "detail": f"make derive {why}: {tail}",
                         "seconds": time.monotonic() - t0}
+        # the list's own check fails in every mutant by design (its text is replaced): skip it
         cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-               *args.tests]
+               f"--ignore={SELF_TEST}", *args.tests]
         rc, out, _ = run_limited(cmd, copy, env, timeout, args.mem, args.nice)
         if rc is None:
             status, ff = TIMEOUT, f"(past {timeout:.0f} s)"
@@ -280,8 +282,14 @@ def build_parser():
     return p
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _interrupt)   # `kill PID` stops it as cleanly as Ctrl-C
+    signal.signal(signal.SIGINT, signal.default_int_handler)   # also when started with &
     try:
         items = load(args.list)
     except (OSError, tomllib.TOMLDecodeError, MutationError) as e:
