@@ -8,17 +8,19 @@ and the suite runs with `pytest -x -p no:cacheprovider`. The developer's tree is
 
 Outcome of a mutant:
   killed    a test failed (the first failing test is shown)
-  timeout   the suite ran past --timeout seconds (killed by timeout, counted as killed)
+  timeout   the suite ran past its CPU-time or wall-clock cap (killed by timeout, counted
+            as killed)
   survived  every test passed: the suite does not see this mistake
   invalid   the mutation does not apply or `make derive` fails: fix the entry
   error     pytest could not run (collection or internal error, exit code 2-5)
-Every child runs under a memory cap (RLIMIT_AS, --mem-gb per process) and a wall-clock
-timeout, so a diverging mutant fails its test instead of exhausting the machine.
+Every child runs under a memory cap (RLIMIT_AS, --mem-gb per process), a CPU-time cap
+(RLIMIT_CPU per process, --cpu-timeout) and a wall-clock timeout (--timeout), so a diverging
+mutant fails its test instead of exhausting the machine.
 
 Score = (killed + timeout) / (killed + timeout + survived).
 
-Before the mutants the unmutated copy runs once (the baseline): it must pass, and its time sets
-the default timeout (3 x baseline + 60 s). All copies share one compiled-library cache (its key
+Before the mutants the unmutated copy runs once (the baseline): it must pass, and its times set
+the default caps (3 x its CPU time + 60 s, 5 x its wall time + 300 s). All copies share one compiled-library cache (its key
 is a hash of the C source, so odin/ mutants reuse the baseline's library and each derive/
 mutant compiles its own).
 
@@ -30,7 +32,7 @@ Adding a mutation: append a [[mutation]] block to tools/mutations.toml (id, file
 find, replace, optional count), run `python -m pytest -q tests/test_mutations_apply.py` and
 then `python tools/mutate.py --only <id>`.
 
-Results go to out/mutate/ (results.json and table.md, rewritten after every mutant, so an
+Results go to --out, by default out/mutate/ (results.json and table.md, rewritten after every mutant, so an
 interrupted run keeps what it measured). Exit code: 0 done, 1 the baseline failed or a mutant
 is invalid/error, 2 bad input, 130 interrupted.
 """
@@ -118,11 +120,14 @@ def make_copy(dest, files, root=ROOT):
         shutil.copy2(root / f, target)
 
 
-def _limits(mem_bytes, niceness):
+def _limits(mem_bytes, cpu_seconds, niceness):
     def set_limits():
         os.setsid()   # own process group: a timeout ends the whole group
         if mem_bytes:
             resource.setrlimit(resource.RLIMIT_AS, (mem_bytes, mem_bytes))
+        if cpu_seconds:   # SIGXCPU at the soft limit, SIGKILL 5 s later
+            c = int(cpu_seconds) + 1
+            resource.setrlimit(resource.RLIMIT_CPU, (c, c + 5))
         if niceness:
             os.nice(niceness)
     return set_limits
@@ -132,25 +137,34 @@ _CHILDREN = set()
 _LOCK = threading.Lock()
 
 
-def run_limited(cmd, cwd, env, timeout, mem_bytes, niceness):
-    """(returncode or None on timeout, output text, seconds)."""
+def run_limited(cmd, cwd, env, timeout, mem_bytes, niceness, cpu_seconds=0):
+    """(returncode, or None past `timeout` wall seconds; output text; wall s; CPU s of the
+    process and the children it waited for)."""
     t0 = time.monotonic()
     with tempfile.TemporaryFile() as log:
         proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                preexec_fn=_limits(mem_bytes, niceness))
+                                preexec_fn=_limits(mem_bytes, cpu_seconds, niceness))
         with _LOCK:
             _CHILDREN.add(proc)
+        rc, cpu = None, float("nan")
         try:
-            rc = proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            _kill(proc)
-            rc = None
+            while True:
+                pid, status, ru = os.wait4(proc.pid, os.WNOHANG)
+                if pid:
+                    rc = os.waitstatus_to_exitcode(status)
+                    proc.returncode = rc
+                    cpu = ru.ru_utime + ru.ru_stime
+                    break
+                if time.monotonic() - t0 > timeout:
+                    _kill(proc)
+                    break
+                time.sleep(0.2)
         finally:
             with _LOCK:
                 _CHILDREN.discard(proc)
         log.seek(0)
         text = log.read().decode(errors="replace")
-    return rc, text, time.monotonic() - t0
+    return rc, text, time.monotonic() - t0, cpu
 
 
 def _kill(proc):
@@ -178,7 +192,8 @@ def run_one(m, files, work, cache, args, timeout):
     """Outcome dict of one mutant (m None: the unmutated baseline)."""
     ident = m["id"] if m else "baseline"
     res = {"id": ident, "file": m["file"] if m else "", "description":
-           m["description"] if m else "the unmutated tree", "first_failure": "", "detail": ""}
+           m["description"] if m else "the unmutated tree", "first_failure": "", "detail": "",
+           "cpu_seconds": float("nan")}
     t0 = time.monotonic()
     copy = pathlib.Path(tempfile.mkdtemp(prefix=f"{ident}-", dir=work))
     try:
@@ -194,8 +209,8 @@ def run_one(m, files, work, cache, args, timeout):
                 return {**res, "status": INVALID, "detail": str(e),
                         "seconds": time.monotonic() - t0}
         if m and m["file"].startswith("derive/"):
-            rc, out, _ = run_limited(["make", "derive", f"PYTHON={sys.executable}"], copy, env,
-                                     args.derive_timeout, args.mem, args.nice)
+            rc, out, _, _ = run_limited(["make", "derive", f"PYTHON={sys.executable}"], copy,
+                                        env, args.derive_timeout, args.mem, args.nice)
             if rc != 0:
                 tail = "\n".join(out.strip().splitlines()[-5:])
                 why = "timed out" if rc is None else f"exit {rc}"
@@ -204,9 +219,14 @@ def run_one(m, files, work, cache, args, timeout):
         # the list's own check fails in every mutant by design (its text is replaced): skip it
         cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
                f"--ignore={SELF_TEST}", *args.tests]
-        rc, out, _ = run_limited(cmd, copy, env, timeout, args.mem, args.nice)
+        wall, cpu = timeout
+        rc, out, _, res["cpu_seconds"] = run_limited(cmd, copy, env, wall, args.mem, args.nice,
+                                                     cpu)
         if rc is None:
-            status, ff = TIMEOUT, f"(past {timeout:.0f} s)"
+            status, ff = TIMEOUT, f"(past {wall:.0f} s wall)"
+        elif cpu and (rc == -signal.SIGXCPU
+                      or (rc == -signal.SIGKILL and res["cpu_seconds"] >= cpu)):
+            status, ff = TIMEOUT, f"(past {cpu:.0f} s CPU)"
         elif rc == 0:
             status, ff = SURVIVED, ""
         elif rc == 1:
@@ -215,8 +235,8 @@ def run_one(m, files, work, cache, args, timeout):
             status, ff = ERROR, f"pytest exit {rc}"
             res["detail"] = "\n".join(out.strip().splitlines()[-15:])
         if args.keep_logs:
-            (OUT / "logs").mkdir(parents=True, exist_ok=True)
-            (OUT / "logs" / f"{ident}.log").write_text(out)
+            (args.out / "logs").mkdir(parents=True, exist_ok=True)
+            (args.out / "logs" / f"{ident}.log").write_text(out)
         if m is None and rc != 0:
             res["detail"] = "\n".join(out.strip().splitlines()[-30:])
         return {**res, "status": status, "first_failure": ff, "seconds": time.monotonic() - t0}
@@ -245,14 +265,14 @@ def table(results):
     return "\n".join(rows)
 
 
-def _write(results, header):
-    OUT.mkdir(parents=True, exist_ok=True)
+def _write(results, header, out):
+    out.mkdir(parents=True, exist_ok=True)
     for name, body in (("results.json", json.dumps({"header": header, "results": results},
                                                    indent=1) + "\n"),
                        ("table.md", f"{header}\n\n{table(results)}\n\n{score(results)[1]}\n")):
-        tmp = OUT / f".{name}.tmp"
+        tmp = out / f".{name}.tmp"
         tmp.write_text(body)
-        os.replace(tmp, OUT / name)
+        os.replace(tmp, out / name)
 
 
 def build_parser():
@@ -268,7 +288,10 @@ def build_parser():
                    help="pytest selection passed to every run, e.g. \"tests/test_cost.py -m "
                         "'not slow'\" (default: the whole suite)")
     p.add_argument("--timeout", type=float, default=None,
-                   help="seconds per mutant's suite (default 3 x baseline + 60)")
+                   help="wall-clock seconds per mutant's suite (default 5 x baseline + 300)")
+    p.add_argument("--cpu-timeout", type=float, default=None,
+                   help="CPU seconds per process of a mutant's suite (default 3 x baseline's "
+                        "+ 60): unlike wall time it does not grow when the machine is busy")
     p.add_argument("--derive-timeout", type=float, default=600.0,
                    help="seconds for `make derive` of a derive/ mutant (default 600)")
     p.add_argument("--mem-gb", type=float, default=6.0,
@@ -276,6 +299,8 @@ def build_parser():
     p.add_argument("--nice", type=int, default=10, help="niceness of the children (default 10)")
     p.add_argument("--no-baseline", action="store_true",
                    help="skip the unmutated run (then --timeout is required)")
+    p.add_argument("--out", type=pathlib.Path, default=OUT,
+                   help="folder of results.json, table.md and logs (default out/mutate)")
     p.add_argument("--keep-logs", action="store_true", help="keep every pytest log in out/mutate/logs")
     p.add_argument("--dry-run", action="store_true",
                    help="only check that every selected mutation applies, run nothing")
@@ -303,8 +328,9 @@ def main(argv=None):
             print(f"mutate: unknown ids {unknown}; known: {sorted(by_id)}", file=sys.stderr)
             return 2
         items = [by_id[i] for i in want]
-    if args.jobs < 1 or (args.no_baseline and args.timeout is None):
-        print("mutate: -j must be >= 1, and --no-baseline needs --timeout", file=sys.stderr)
+    if args.jobs < 1 or (args.no_baseline and None in (args.timeout, args.cpu_timeout)):
+        print("mutate: -j must be >= 1, and --no-baseline needs --timeout and --cpu-timeout",
+              file=sys.stderr)
         return 2
     args.tests = shlex.split(args.tests)
     args.mem = int(args.mem_gb * 2**30) if args.mem_gb > 0 else 0
@@ -319,7 +345,7 @@ def main(argv=None):
         return 1 if bad else 0
 
     files = tree_files()
-    OUT.mkdir(parents=True, exist_ok=True)
+    args.out.mkdir(parents=True, exist_ok=True)
     work = pathlib.Path(tempfile.mkdtemp(prefix="odin-mutate-"))
     cache = work / "cache"
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
@@ -334,17 +360,19 @@ def main(argv=None):
     pool = None
     t_start = time.monotonic()
     try:
-        timeout = args.timeout
+        timeout = (args.timeout, args.cpu_timeout)
         if not args.no_baseline:
-            b = run_one(None, files, work, cache, args, timeout or 3600.0)
+            b = run_one(None, files, work, cache, args, (args.timeout or 3600.0, 0))
             print(f"baseline: {b['status']} in {b['seconds']:.0f} s", flush=True)
             if b["status"] != SURVIVED:
                 print(f"mutate: the unmutated suite does not pass ({b['status']} "
                       f"{b['first_failure']}); fix it first.\n{b['detail']}", file=sys.stderr)
                 return 1
-            timeout = timeout or 3 * b["seconds"] + 60
-            header += f"; baseline {b['seconds']:.0f} s, timeout {timeout:.0f} s per mutant"
-        print(f"{len(items)} mutants, timeout {timeout:.0f} s each", flush=True)
+            timeout = (args.timeout or 5 * b["seconds"] + 300,
+                       args.cpu_timeout or 3 * b["cpu_seconds"] + 60)
+            header += (f"; baseline {b['seconds']:.0f} s wall, {b['cpu_seconds']:.0f} s CPU")
+        header += f"; caps per mutant {timeout[0]:.0f} s wall, {timeout[1]:.0f} s CPU"
+        print(f"{len(items)} mutants, {header.split('; ')[-1]}", flush=True)
         pool = concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs)
         futures = [pool.submit(run_one, m, files, work, cache, args, timeout) for m in items]
         order = {m["id"]: k for k, m in enumerate(items)}
@@ -355,7 +383,7 @@ def main(argv=None):
             print(f"[{len(results)}/{len(items)}] {r['id']}: {r['status']} "
                   f"{r['first_failure']} ({r['seconds']:.0f} s)"
                   + (f"\n    {r['detail']}" if r["detail"] else ""), flush=True)
-            _write(results, header)
+            _write(results, header, args.out)
         pool.shutdown()
     except KeyboardInterrupt:
         if pool is not None:
@@ -363,14 +391,14 @@ def main(argv=None):
         with _LOCK:
             for proc in list(_CHILDREN):
                 _kill(proc)
-        _write(results, header + " (interrupted)")
-        print(f"\ninterrupted; {len(results)} results kept in {OUT}", file=sys.stderr)
+        _write(results, header + " (interrupted)", args.out)
+        print(f"\ninterrupted; {len(results)} results kept in {args.out}", file=sys.stderr)
         return 130
     finally:
         shutil.rmtree(work, ignore_errors=True)
     n, text = score(results)
     print(f"\n{table(results)}\n\n{text}\ntotal {time.monotonic() - t_start:.0f} s; "
-          f"table in {OUT / 'table.md'}")
+          f"table in {args.out / 'table.md'}")
     return 1 if n[INVALID] or n[ERROR] else 0
 
 
