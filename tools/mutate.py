@@ -275,6 +275,22 @@ def _write(results, header, out):
         os.replace(tmp, out / name)
 
 
+def report(paths):
+    """One table from several results.json files, in the order of the mutation list."""
+    by_id, headers = {}, []
+    for path in paths:
+        data = json.loads(pathlib.Path(path).read_text())
+        headers.append(data["header"])
+        by_id.update((r["id"], r) for r in data["results"])
+    order = {m["id"]: k for k, m in enumerate(load())}
+    results = sorted(by_id.values(), key=lambda r: order.get(r["id"], len(order)))
+    missing = [i for i in order if i not in by_id]
+    print("\n".join(headers) + f"\n\n{table(results)}\n\n{score(results)[1]}")
+    if missing:
+        print(f"not run ({len(missing)}): {','.join(missing)}")
+    return 0
+
+
 def build_parser():
     p = argparse.ArgumentParser(
         prog="python tools/mutate.py", description=__doc__,
@@ -302,6 +318,9 @@ def build_parser():
     p.add_argument("--out", type=pathlib.Path, default=OUT,
                    help="folder of results.json, table.md and logs (default out/mutate)")
     p.add_argument("--keep-logs", action="store_true", help="keep every pytest log in out/mutate/logs")
+    p.add_argument("--report", nargs="+", type=pathlib.Path, metavar="RESULTS_JSON",
+                   help="run nothing: print one table and score from the results.json of "
+                        "earlier runs (a later file's entry replaces an earlier one's)")
     p.add_argument("--dry-run", action="store_true",
                    help="only check that every selected mutation applies, run nothing")
     return p
@@ -315,6 +334,8 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _interrupt)   # `kill PID` stops it as cleanly as Ctrl-C
     signal.signal(signal.SIGINT, signal.default_int_handler)   # also when started with &
+    if args.report:
+        return report(args.report)
     try:
         items = load(args.list)
     except (OSError, tomllib.TOMLDecodeError, MutationError) as e:
