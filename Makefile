@@ -1,7 +1,7 @@
 # ODIN: derive -> generated -> runtime. See README.md.
 PYTHON ?= python
 
-.PHONY: derive sim test check-generated figures tune bench fmu robustness
+.PHONY: derive sim test check-generated figures tune bench fmu robustness mutate
 
 ## derive: regenerate generated/ from the SymPy derivation (byte-for-byte reproducible)
 derive:
@@ -45,3 +45,9 @@ bench:
 ## fmu: the controller and plant FMI 2.0 co-simulation FMUs into out/fmu (needs the fmi extra)
 fmu:
 	$(PYTHON) -m odin fmu --out out/fmu
+
+## mutate: apply each mutation of tools/mutations.toml in a throwaway copy, run the suite on it,
+## print the killed/survived table and the score (slow: 30-60 min; see python tools/mutate.py --help;
+## add a mutation there, pass options as MUTATE_ARGS="-j 2 --only ID --tests tests/test_cost.py")
+mutate:
+	$(PYTHON) tools/mutate.py $(MUTATE_ARGS)
