@@ -58,6 +58,8 @@ def a_value(draw, default):
     sometimes NaN, inf, huge, negative, zero, or of the wrong type."""
     if draw(st.integers(0, 3)) == 0:
         return draw(values)
+    if default is None:                 # an optional number (e.g. controller.sample_time)
+        return draw(st.sampled_from([0.05, 0.01, 0.0, -1.0, 1e9]))
     if isinstance(default, str):
         return draw(st.sampled_from({"feedback": ["of", "sf"], "plant": ["reduced", "full"],
                                      "sigma": ["tanh", "algebraic"],

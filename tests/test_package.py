@@ -19,11 +19,26 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
+# what .gitignore keeps out of a checkout, for a tree that is not one (a copy of the files)
+_IGNORED = ("__pycache__", ".pytest_cache", "out", "build", "dist", ".venv-ci")
+
+
+def _files(*git_args, folder=""):
+    """The files git knows under ``folder`` (``git ls-files`` with ``git_args``), relative to
+    the repository; outside a git checkout (a plain copy of the tree), every file below it but
+    for the ignored folders and egg-info."""
+    proc = subprocess.run(["git", "ls-files", *git_args, *([folder] if folder else [])],
+                          cwd=ROOT, capture_output=True, text=True)
+    if proc.returncode == 0 and (ROOT / ".git").exists():
+        return proc.stdout.split()
+    return [str(p.relative_to(ROOT)) for p in (ROOT / folder).rglob("*") if p.is_file()
+            and not any(part in _IGNORED or part.endswith(".egg-info")
+                        for part in p.relative_to(ROOT).parts)]
+
+
 def _tracked(folder):
     """Every file git tracks under folder (relative to it): what the wheel must carry."""
-    out = subprocess.run(["git", "ls-files", folder], cwd=ROOT, capture_output=True,
-                         text=True, check=True).stdout.split()
-    return {str(pathlib.Path(p).relative_to(folder)) for p in out}
+    return {str(pathlib.Path(p).relative_to(folder)) for p in _files(folder=folder)}
 
 
 @pytest.mark.slow
@@ -31,8 +46,7 @@ def test_wheel_carries_data_and_runs_outside_the_clone(tmp_path):
     # build from a copy of the files git knows (tracked or not ignored): a build folder left
     # in the clone could smuggle stale files into the wheel
     src = tmp_path / "src"
-    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"],
-                           cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    files = _files("--cached", "--others", "--exclude-standard")
     for f in files:
         if (ROOT / f).is_file():
             (src / f).parent.mkdir(parents=True, exist_ok=True)
