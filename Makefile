@@ -34,7 +34,7 @@ bench:
 	$(PYTHON) bench/run.py
 
 ## mutate: apply each mutation of tools/mutations.toml in a throwaway copy, run the suite on it,
-## print the killed/survived table and the score (slow: 30-60 min; see python tools/mutate.py --help;
+## print the killed/survived table and the score (slow: up to 90 min; see python tools/mutate.py --help;
 ## add a mutation there, pass options as MUTATE_ARGS="-j 2 --only ID --tests tests/test_cost.py")
 mutate:
 	$(PYTHON) tools/mutate.py $(MUTATE_ARGS)

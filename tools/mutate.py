@@ -20,13 +20,14 @@ mutant fails its test instead of exhausting the machine.
 Score = (killed + timeout) / (killed + timeout + survived).
 
 Before the mutants the unmutated copy runs once (the baseline): it must pass, and its times set
-the default caps (3 x its CPU time + 60 s, 5 x its wall time + 300 s). All copies share one compiled-library cache (its key
-is a hash of the C source, so odin/ mutants reuse the baseline's library and each derive/
-mutant compiles its own).
+the default caps (3 x its CPU time + 60 s, 5 x its wall time + 300 s). All copies share one
+compiled-library cache (its key is a hash of the C source, so odin/ mutants reuse the
+baseline's library and each derive/ mutant compiles its own).
 
 Time: a killed mutant stops at its first failing test; a surviving one runs the whole suite
 (about 90 s on an idle 2-core machine, more under load), plus about 15 s of `make derive` for
-a derive/ mutant. The full list takes roughly 30-60 min with -j 1.
+a derive/ mutant. The 41 mutations took 90 min with -j 1 on 2 cores under a load of 3-12
+(far less on an idle machine).
 
 Adding a mutation: append a [[mutation]] block to tools/mutations.toml (id, file, description,
 find, replace, optional count), run `python -m pytest -q tests/test_mutations_apply.py` and
