@@ -261,7 +261,8 @@ def table(results):
             "|---|---|---|---|---|---|"]
     for r in results:
         ff = r["first_failure"].replace("|", "\\|")
-        rows.append(f"| {r['id']} | {r['file']} | {r['description']} | {r['status']} | {ff} | "
+        desc = r["description"].replace("|", "\\|")
+        rows.append(f"| {r['id']} | {r['file']} | {desc} | {r['status']} | {ff} | "
                     f"{r['seconds']:.0f} |")
     return "\n".join(rows)
 
