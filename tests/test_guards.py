@@ -1,0 +1,57 @@
+"""Checks of validation, scenario files, output precision and Monte Carlo rows that the
+mutation run found unguarded; each expected value comes from the documented rule, not from
+the code under test."""
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from odin import core, montecarlo, output, params, scenario
+
+
+def test_condition_47_holds_for_every_commanded_tau_ud():
+    """(47) must hold for every value tau_ud takes (the design needs it at every instant):
+    the fast preset satisfies it at 1875 N (||(600 + 281.25, 600 + 150)|| = 1157.2 N), a
+    later command of 1100 N does not, while (10) still holds there: the error names (47)."""
+    s = params.fast().replace(reference={"tau_ud_steps": ((30.0, 1100.0),)})
+    lhs = math.hypot(600 + 281.25, 600 + 150)            # Bounds of Section 6: 1.5 m, 0.8 m
+    assert 1100.0 < lhs
+    with pytest.raises(params.ParameterError, match=r"\(47\)"):
+        params.validate(s)
+    params.validate(params.fast().replace(reference={"tau_ud_steps": ((30.0, 2000.0),)}))
+
+
+def test_scenario_file_without_preset_starts_from_the_paper(tmp_path):
+    """README: a scenario file names its preset; without one it starts from the paper's
+    Section 6 values (K2 = I), not from the fast preset (K2 = 600 I)."""
+    f = tmp_path / "s.toml"
+    f.write_text("[gains]\nk3 = 4.0\n")
+    s = scenario.load(f)
+    assert (s.gains.k21, s.gains.k22) == (1.0, 1.0)
+
+
+def test_csv_keeps_twelve_significant_digits(tmp_path):
+    """timeseries.csv holds the same numbers as timeseries.npz to 12 significant digits."""
+    r = core.simulate(params.fast(t_final=1.0, dt=0.25))
+    output.write_files(r, tmp_path)
+    npz = np.load(tmp_path / "timeseries.npz")
+    rows = list(csv.DictReader(open(tmp_path / "timeseries.csv")))
+    for name in ("x", "tau_hat_Eu", "V_Sigma"):
+        a = np.array([float(row[name]) for row in rows])
+        assert np.allclose(a, npz[name], rtol=1e-11, atol=0), name
+
+
+def test_monte_carlo_row_counts_excursions_below_and_above_the_bounds():
+    """max_bound_excursion = the largest distance of an estimate outside its bounds (8), on
+    either side: synthetic extremes 0.5 N below tau_Eu_min and 0.25 N above tau_Ev_max."""
+    s = params.fast(t_final=1.0)
+    (lo, hi) = (np.array(v) for v in s.bounds.lo_hi())
+    grid = np.array([0.0, 0.5, 1.0])
+    emax = np.zeros((1, 3))
+    mid = (lo + hi) / 2
+    for thmin, thmax, want in ((lo - [0.5, 0, 0], mid, 0.5), (mid, hi + [0, 0.25, 0], 0.25),
+                               (lo, hi, 0.0)):
+        row = montecarlo._rows([s], grid, emax, thmin[None], thmax[None], np.zeros((1, 2)),
+                               np.zeros((1, 2)), mid[None], mid[None])[0]
+        assert row["max_bound_excursion"] == pytest.approx(want, abs=1e-12)
