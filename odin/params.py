@@ -583,13 +583,14 @@ def _check_controller(c: Controller, t_final):
     if Ts is not None:
         if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not math.isfinite(Ts) \
                 or Ts <= 0:
-            raise ParameterError(f"controller.sample_time must be a positive finite number of "
-                                 f"seconds: got {Ts!r}")
+            raise ParameterError(f"controller.sample_time (--sample-time) must be a positive "
+                                 f"finite number of seconds: got {Ts!r}")
         if Ts > t_final:
-            raise ParameterError(f"controller.sample_time = {Ts} s exceeds solver.t_final = "
-                                 f"{t_final} s")
+            raise ParameterError(f"controller.sample_time (--sample-time) = {Ts} s exceeds "
+                                 f"solver.t_final (--t-final) = {t_final} s")
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ParameterError(f"controller.substeps must be a whole number >= 1: got {n!r}")
+        raise ParameterError(f"controller.substeps (--substeps) must be a whole number >= 1: "
+                             f"got {n!r}")
     if c.delay not in (0, 1) or isinstance(c.delay, bool):
         raise ParameterError(f"controller.delay must be 0 or 1 (periods): got {c.delay!r}")
 

@@ -107,14 +107,15 @@ def test_held_controls_are_the_diagnostics_controls_and_commands_switch_at_sampl
 
 
 @pytest.mark.parametrize("change, text", [
-    ({"sample_time": 0.0}, "controller.sample_time must be a positive finite number of "
-                           "seconds: got 0.0"),
+    ({"sample_time": 0.0}, "controller.sample_time (--sample-time) must be a positive "
+                           "finite number of seconds: got 0.0"),
     ({"sample_time": -0.01}, "got -0.01"),
     ({"sample_time": math.nan}, "got nan"),
     ({"sample_time": math.inf}, "got inf"),
-    ({"sample_time": 61.0}, "controller.sample_time = 61.0 s exceeds solver.t_final = 60.0 s"),
-    ({"sample_time": 0.1, "substeps": 0}, "controller.substeps must be a whole number >= 1: "
-                                          "got 0"),
+    ({"sample_time": 61.0}, "controller.sample_time (--sample-time) = 61.0 s exceeds "
+                            "solver.t_final (--t-final) = 60.0 s"),
+    ({"sample_time": 0.1, "substeps": 0}, "controller.substeps (--substeps) must be a whole "
+                                          "number >= 1: got 0"),
     ({"sample_time": 0.1, "substeps": 1.5}, "got 1.5"),
     ({"sample_time": 0.1, "delay": 2}, "controller.delay must be 0 or 1 (periods): got 2"),
 ])
@@ -174,8 +175,8 @@ def test_odin_sim_sample_time_option(tmp_path, capsys):
     capsys.readouterr()
     assert cli.main(["sim", "--sample-time", "-1", "--no-plot", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["error: controller.sample_time must be a positive finite number of "
-                   "seconds: got -1.0"]
+    assert err == ["error: controller.sample_time (--sample-time) must be a positive finite "
+                   "number of seconds: got -1.0"]
 
 
 def test_odin_montecarlo_sample_time_option(tmp_path, capsys):
