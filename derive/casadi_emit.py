@@ -3,6 +3,9 @@
 Common subexpressions are eliminated with sympy.cse first; every remaining node is mapped
 one-to-one onto a CasADi operation. A node without a mapping raises UnsupportedNode naming it,
 so nothing is silently approximated (sympy.lambdify would, for Piecewise, Max, sign, ...).
+
+A LieDerivative placeholder dV/dt = (dV/dx) f(x) is converted by CasADi algorithmic
+differentiation (casadi.jtimes on the SX graph of V and f), not by sympy.diff.
 """
 import casadi as ca
 import sympy as sp
@@ -13,6 +16,19 @@ _FUNCTIONS = {
     sp.acos: ca.acos, sp.tanh: ca.tanh, sp.sinh: ca.sinh, sp.cosh: ca.cosh, sp.exp: ca.exp,
     sp.log: ca.log, sp.asinh: ca.asinh, sp.atanh: ca.atanh,
 }
+
+
+class LieDerivative(sp.Dummy):
+    """dV/dt = (dV/dx) f(x), the derivative of V along x' = f(x), as a placeholder symbol.
+
+    The SymPy expressions V, x, f ride along; to_sx replaces the symbol by
+    casadi.jtimes(V, x, f), the same chain rule by algorithmic differentiation, exact up to
+    floating-point rounding. A Dummy: each placeholder is its own symbol, never shared."""
+
+    def __new__(cls, name, V, x, f):
+        obj = super().__new__(cls, name, real=True)
+        obj.V, obj.x, obj.f = sp.sympify(V), list(x), list(f)
+        return obj
 
 
 class UnsupportedNode(TypeError):
@@ -91,6 +107,10 @@ def to_sx(exprs, inputs):
     expression, with common subexpressions shared."""
     env = dict(inputs)
     exprs = [sp.sympify(e) for e in exprs]
+    lie = sorted({d for e in exprs for d in e.atoms(LieDerivative)}, key=sp.default_sort_key)
+    for d in lie:
+        V, *f = to_sx([d.V] + d.f, env)
+        env[d] = ca.jtimes(V, ca.vertcat(*[env[s] for s in d.x]), ca.vertcat(*f))
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_cse"), order="canonical")
     memo = {}
     for sym, sub in replacements:

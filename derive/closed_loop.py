@@ -7,7 +7,7 @@ p = P + ENV + REFCMD of derive.symbols.
 """
 import sympy as sp
 
-from . import control, cost, full_model, lyapunov, model, observers, saturation
+from . import casadi_emit, control, cost, full_model, lyapunov, model, observers, saturation
 from .symbols import (ENV, ENV_FULL, MEAS_OF, MEAS_SF, OBS_OF, OBS_SF, P, PLANT, REF, REFCMD,
                       TAUREF, Symbols)
 
@@ -168,11 +168,14 @@ def specs(sigma_name):
                     ("tau_hat", tau_hat), ("tau_tilde", tau_tilde),
                     ("state_tilde", state_err), ("sigma_args", args)]
         # cost (19)-(20), (72) with V = V_Sigma of (C6): derivative along the closed loop by
-        # the chain rule through the closed-loop state, exactly (sympy.diff)
+        # the chain rule dV/dt = (dV/dx_cl) ode through the closed-loop state, left to CasADi
+        # AD in the emitted function (placeholder symbols, derive/casadi_emit.py); ell and W
+        # are exact SymPy in terms of it. tests/test_cost.py proves W = -2 beta dV/dt with
+        # SymPy's own derivative; tests/test_reference.py checks the emitted values.
         V_S = (V[3] + (tau_tilde.T * tau_tilde)[0] / 2).xreplace(sub)
-        V_S_dot = sum((sp.diff(V_S, xk) * fk for xk, fk in zip(x_cl, ode)), sp.Integer(0))
+        V_S_dot = casadi_emit.LieDerivative("V_Sigma_dot", V_S, x_cl, ode)
         V4 = V[3].xreplace(sub)
-        V4_dot = sum((sp.diff(V4, xk) * fk for xk, fk in zip(x_cl, ode)), sp.Integer(0))
+        V4_dot = casadi_emit.LieDerivative("V4_dot", V4, x_cl, ode)
         c = cost.cost_terms(S, sigma, law["X2e"].xreplace(sub), law["r_e"].xreplace(sub),
                             V_S, V_S_dot)
         out.append((f"cost_{mode}",

@@ -5,13 +5,19 @@ the serialized functions were generated from), evaluated with mpmath at 30 digit
 tests show that the conversion SymPy -> CasADi -> C (and the serialized CasADi function) is
 faithful to the derivation; they do not show that the derivation is right. That is the job of
 the symbolic proofs (tests/test_symbolic_*.py, with derive/ pinned to independent expressions
-in tests/test_symbolic_pinned.py)."""
+in tests/test_symbolic_pinned.py).
+
+Elements that hold a LieDerivative placeholder (in cost_*: V_Sigma_dot, ell, W, V4_dot, whose
+dV/dt the emitter computes by CasADi AD, derive/casadi_emit.py) have no SymPy value to compare
+with; they are left out here and checked independently against the mpmath reference of
+odin/lyapunov.py by tests/test_reference.py::test_cost. Every placeholder-free element is
+compared, and the C and serialized faces are compared on every element."""
 import mpmath
 import numpy as np
 import pytest
 import sympy as sp
 
-from derive import closed_loop
+from derive import casadi_emit, closed_loop
 from conftest import RTOL_BACKENDS, RTOL_CODEGEN
 from points import draw
 
@@ -26,12 +32,21 @@ N_POINTS = 3
 ATOL_CODEGEN_FLOOR = 1e-12
 
 
+def _placeholder_free(spec):
+    """Mask over the flat outputs: True where the element holds no LieDerivative placeholder."""
+    flat = [sp.sympify(e) for _, es in spec[3] for e in es]
+    return np.array([not e.atoms(casadi_emit.LieDerivative) for e in flat], dtype=bool)
+
+
 def _sympy_eval(spec, point_inputs):
+    """The placeholder-free elements of the SymPy face, at 30 digits."""
     _, _, inputs, outputs, _ = spec
     syms = [s for _, ss in inputs for s in ss]
-    flat = [e for _, es in outputs for e in es]
+    keep = _placeholder_free(spec)
+    flat = [e for (_, es) in outputs for e in es]
+    flat = [e for e, k in zip(flat, keep) if k]
     if not flat:
-        return []
+        return np.array([])
     f = sp.lambdify(syms, flat, modules="mpmath", cse=True)
     with mpmath.workdps(30):
         vals = f(*[mpmath.mpf(float(v)) for v in point_inputs])
@@ -59,10 +74,11 @@ def _worst(a, b):
 @pytest.mark.parametrize("sigma", SIGMAS)
 @pytest.mark.parametrize("name", sorted(SPECS["tanh"]))
 def test_three_faces_agree(name, sigma, rng):
-    """compiled C == SymPy face (RTOL_CODEGEN) and compiled C == serialized (RTOL_BACKENDS),
-    per element, at N_POINTS seeded points."""
+    """compiled C == SymPy face (RTOL_CODEGEN) on every placeholder-free element and compiled
+    C == serialized (RTOL_BACKENDS) on every element, at N_POINTS seeded points."""
     from odin import loader
     spec = SPECS[sigma][name]
+    keep = _placeholder_free(spec)
     fc = loader.library(sigma, "compiled").function(name)
     fs = loader.library(sigma, "serialized").function(name)
     for _ in range(N_POINTS):
@@ -70,7 +86,7 @@ def test_three_faces_agree(name, sigma, rng):
         c = np.concatenate([np.array(o).ravel() for o in fc.call(args)])
         s = np.concatenate([np.array(o).ravel() for o in fs.call(args)])
         ref = _sympy_eval(spec, np.concatenate(args))
-        assert _close(c, ref, RTOL_CODEGEN), (name, _worst(c, ref))
+        assert _close(c[keep], ref, RTOL_CODEGEN), (name, _worst(c[keep], ref))
         assert _close(c, s, RTOL_BACKENDS), (name, _worst(c, s))
 
 
