@@ -340,13 +340,29 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
 
 
 def _connect(scheduler):
+    import gc
+
     from dask.distributed import Client
+    from distributed.comm.addressing import parse_address
+    from distributed.comm.registry import backends
+
+    def refuse(why):
+        return errors.InputError(f"--scheduler {scheduler!r}: cannot reach a Dask scheduler "
+                                 f"there ({why}); check the address (tcp://host:port)")
+    # a malformed address is refused before a Client exists: a half-built Client that fails
+    # later closes itself from the garbage collector and can deadlock the next one
+    try:
+        scheme, _ = parse_address(scheduler, strict=True)
+    except (ValueError, TypeError) as e:
+        raise refuse(str(e).splitlines()[0]) from None
+    if scheme not in backends:
+        raise refuse(f"unknown protocol {scheme!r}; Dask knows {', '.join(sorted(backends))}")
     try:
         return Client(scheduler, timeout=CONNECT_TIMEOUT)
     except (OSError, ValueError, TypeError) as e:
-        raise errors.InputError(f"--scheduler {scheduler!r}: cannot reach a Dask scheduler "
-                                f"there ({str(e).splitlines()[0]}); check the address "
-                                "(tcp://host:port)") from None
+        why = str(e).splitlines()[0]
+    gc.collect()    # let the failed Client close itself now, outside any other Client's start
+    raise refuse(why)
 
 
 def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress, backend,
