@@ -118,15 +118,15 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         raise params.ParameterError("odin.sampled.simulate needs controller.sample_time; "
                                     "odin.sampled.run falls back to the continuous loop")
     lib = lib or loader.library(so.sigma)
+    n_max = lib.entry["substeps_max"]
+    if c.substeps > n_max:
+        raise params.ParameterError(f"controller.substeps = {c.substeps} exceeds the "
+                                    f"generated step's maximum {n_max} (derive/sampled.py)")
     # --- departures from the theory (odin.departures): noise, limits, sea, model error ---
     if params.departures_active(scenario):
         from . import departures
         return departures.simulate(scenario, lib, validate=False)
     # --- end of the departures hook ---
-    n_max = lib.entry["substeps_max"]
-    if c.substeps > n_max:
-        raise params.ParameterError(f"controller.substeps = {c.substeps} exceeds the "
-                                    f"generated step's maximum {n_max} (derive/sampled.py)")
     mode = so.feedback
     F = _period_function(lib, scenario)
     values = scenario.named_values()

@@ -129,6 +129,11 @@ def test_substeps_beyond_the_generated_maximum(lib):
     s = params.fast().replace(controller={"sample_time": 0.1, "substeps": 1000})
     with pytest.raises(params.ParameterError, match="substeps = 1000 exceeds .* maximum 256"):
         sampled.simulate(s, lib)
+    # the same with a departure, which the sampled loop hands to odin.departures
+    noisy = s.replace(sensors={"sigma_x": 0.01})
+    assert params.departures_active(noisy)
+    with pytest.raises(params.ParameterError, match="substeps = 1000 exceeds .* maximum 256"):
+        sampled.simulate(noisy, lib)
 
 
 def test_scenario_file_controller_table(tmp_path):
