@@ -102,6 +102,26 @@ def test_dense_output_local_order(toy):
     assert np.all((ratios > 7.3) & (ratios < 8.7)), (errs, ratios)
 
 
+def test_one_step_equals_scipys(toy):
+    """One step of size h and its dense output equal SciPy's DOP853 step (the same tableau;
+    the C writes every stage sum out term by term): a missing, repeated or wrong term moves
+    the stage arguments by at least |a| h |K| ~ 1e-5 and the result by far more than the
+    1e-13 allowed here."""
+    ivp = pytest.importorskip("scipy.integrate")
+    d, _ = toy
+    p, x0, h = np.array([0.7, 1.3]), np.array([1.0, 0.0, 0.2, 0.0]), 0.5
+
+    def fun(t, y):
+        return np.array([-y[1], y[0], -y[2] ** 2, p[0] * np.cos(p[1] * t)])
+    ref = ivp.DOP853(fun, 0.0, x0, 10.0, first_step=h, rtol=1e3, atol=1e3)
+    ref.step()
+    assert ref.t == h
+    for theta in (0.25, 0.5, 0.9):
+        x1, y = d.step(0.0, x0, p, h, theta)
+        np.testing.assert_allclose(x1, ref.y, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(y, ref.dense_output()(theta * h), rtol=1e-13, atol=1e-15)
+
+
 def test_steps_match_scipy_dop853(lib):
     """The accepted steps of the 60-s Section 6 run (output feedback) equal those of SciPy's
     DOP853 on the same right-hand side (the generated ode_of through CasADi), the same

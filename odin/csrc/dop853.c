@@ -79,30 +79,55 @@ int odin_dop853_tableau(double *c, double *a, double *e3, double *e5, double *d)
 
 typedef struct {
   odin_fn f;
-  int n_in, t_index, x_index;
-  const odin_int *in_sizes;
+  int t_index, x_index, nx;
   const double **arg;
   double **res;
   odin_int *iw;
   double *w;
-  const double *p;    /* inputs of the current segment */
   double t;
   long nfev;
 } rhs_t;
 
-static int rhs(rhs_t *r, double t, const double *x, double *out) {
-  const double *p = r->p;
-  for (int i = 0; i < r->n_in; ++i) {
-    if (i == r->t_index) { r->t = t; r->arg[i] = &r->t; }
-    else if (i == r->x_index) r->arg[i] = x;
-    else { r->arg[i] = r->in_sizes[i] ? p : NULL; p += r->in_sizes[i]; }
+/* point the inputs other than t and x at the segment's values p (input after input) */
+static void rhs_inputs(rhs_t *r, int n_in, const odin_int *in_sizes, const double *p) {
+  for (int i = 0; i < n_in; ++i) {
+    if (i == r->t_index) { r->arg[i] = &r->t; continue; }
+    if (i == r->x_index) continue;
+    r->arg[i] = in_sizes[i] ? p : NULL;
+    p += in_sizes[i];
   }
+}
+
+static int rhs(rhs_t *r, double t, const double *x, double *out) {
+  r->t = t;
+  r->arg[r->x_index] = x;
   r->res[0] = out;
   r->nfev++;
   if (r->f(r->arg, r->res, r->iw, r->w, 0)) return 1;
-  for (int i = 0; i < (int)r->in_sizes[r->x_index]; ++i)
-    if (!isfinite(out[i])) return 1;
-  return 0;
+  int bad = 0;
+  for (int i = 0; i < r->nx; ++i) bad |= !isfinite(out[i]);
+  return bad;
+}
+
+/* the work arrays of f (its _work sizes): ODIN_OK, ODIN_FUNCTION_FAILED (f's _work failed) or
+ * ODIN_NO_MEMORY; rhs_close frees them in every case */
+static int rhs_open(rhs_t *r, odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
+                    int t_index, int x_index) {
+  odin_int sz_arg = n_in, sz_res = 1, sz_iw = 0, sz_w = 0;
+  memset(r, 0, sizeof *r);
+  r->f = f; r->t_index = t_index; r->x_index = x_index; r->nx = (int)in_sizes[x_index];
+  if (work && work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
+  if (sz_arg < n_in) sz_arg = n_in;
+  if (sz_res < 1) sz_res = 1;
+  r->arg = calloc((size_t)sz_arg, sizeof *r->arg);
+  r->res = calloc((size_t)sz_res, sizeof *r->res);
+  r->iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
+  r->w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  return (!r->arg || !r->res || !r->iw || !r->w) ? ODIN_NO_MEMORY : ODIN_OK;
+}
+
+static void rhs_close(rhs_t *r) {
+  free(r->arg); free(r->res); free(r->iw); free(r->w);
 }
 
 static double rms(const double *v, const double *scale, int n) {
@@ -111,28 +136,61 @@ static double rms(const double *v, const double *scale, int n) {
   return sqrt(s / n);
 }
 
-/* y(t_old + x h) from the dense output F[0..6] of one step (Horner in x and 1 - x) */
-static void dense(const double *F, const double *y_old, int n, double x, double *y) {
-  for (int i = 0; i < n; ++i) {
-    double v = 0.0;
-    for (int j = 6; j >= 0; --j) {
-      v += F[j * n + i];
-      v *= ((6 - j) % 2 == 0) ? x : 1.0 - x;
-    }
-    y[i] = v + y_old[i];
-  }
+/* y(t_old + x h) from the dense output F[0..6] of one step:
+ * y_old + x (F0 + (1-x) (F1 + x (F2 + (1-x) (F3 + x (F4 + (1-x) (F5 + x F6)))))) */
+static void dense(const double *restrict F, const double *restrict y_old, int n, double x,
+                  double *restrict y) {
+  const double x1 = 1.0 - x;
+  const double *F0 = F, *F1 = F + n, *F2 = F + 2 * n, *F3 = F + 3 * n, *F4 = F + 4 * n,
+               *F5 = F + 5 * n, *F6 = F + 6 * n;
+  for (int i = 0; i < n; ++i)
+    y[i] = ((((((F6[i] * x + F5[i]) * x1 + F4[i]) * x + F3[i]) * x1 + F2[i]) * x + F1[i]) * x1
+            + F0[i]) * x + y_old[i];
 }
 
-/* acc_i = sum_{j < s} a_j K_j,i with j ascending for each i (the order of SciPy's dot
- * product, so the same sums up to the rounding of the library's dot); zero coefficients
- * skipped, contiguous inner loops */
-static void combine(int n, int s, const double *a, const double *K, double *acc) {
-  for (int i = 0; i < n; ++i) acc[i] = 0.0;
-  for (int j = 0; j < s; ++j) {
-    const double aj = a[j];
-    if (aj == 0.0) continue;
-    const double *Kj = K + (size_t)j * (size_t)n;
-    for (int i = 0; i < n; ++i) acc[i] += aj * Kj[i];
+/* The stage sums sum_j a_j K_j,i, one line per row of the tableau: the terms of the nonzero
+ * coefficients with j ascending (the order of SciPy's dot product, so the same sums up to the
+ * rounding of the library's dot), one pass over i. K points at the 16 stage rows. */
+#define KI(j) K##j[i]
+#define A_(s, j) (DP_A[s][j] * KI(j))
+#define ROWS const double *restrict K0 = K, *restrict K1 = K + n, *restrict K2 = K + 2 * n, \
+  *restrict K3 = K + 3 * n, *restrict K4 = K + 4 * n, *restrict K5 = K + 5 * n, \
+  *restrict K6 = K + 6 * n, *restrict K7 = K + 7 * n, *restrict K8 = K + 8 * n, \
+  *restrict K9 = K + 9 * n, *restrict K10 = K + 10 * n, *restrict K11 = K + 11 * n, \
+  *restrict K12 = K + 12 * n, *restrict K13 = K + 13 * n, *restrict K14 = K + 14 * n, \
+  *restrict K15 = K + 15 * n; \
+  (void)K1; (void)K2; (void)K3; (void)K4; (void)K9; (void)K10; (void)K11; (void)K12; \
+  (void)K13; (void)K14; (void)K15
+#define STAGE(s, SUM) do { for (int i = 0; i < n; ++i) out[i] = y[i] + h * (SUM); } while (0)
+
+/* stage s (1..15) argument y + h sum_{j < s} a_sj K_j into out */
+static void stage_arg(int s, int n, double h, const double *restrict y, const double *K,
+                      double *restrict out) {
+  ROWS;
+  switch (s) {
+  case 1: STAGE(1, A_(1, 0)); break;
+  case 2: STAGE(2, A_(2, 0) + A_(2, 1)); break;
+  case 3: STAGE(3, A_(3, 0) + A_(3, 2)); break;
+  case 4: STAGE(4, A_(4, 0) + A_(4, 2) + A_(4, 3)); break;
+  case 5: STAGE(5, A_(5, 0) + A_(5, 3) + A_(5, 4)); break;
+  case 6: STAGE(6, A_(6, 0) + A_(6, 3) + A_(6, 4) + A_(6, 5)); break;
+  case 7: STAGE(7, A_(7, 0) + A_(7, 3) + A_(7, 4) + A_(7, 5) + A_(7, 6)); break;
+  case 8: STAGE(8, A_(8, 0) + A_(8, 3) + A_(8, 4) + A_(8, 5) + A_(8, 6) + A_(8, 7)); break;
+  case 9: STAGE(9, A_(9, 0) + A_(9, 3) + A_(9, 4) + A_(9, 5) + A_(9, 6) + A_(9, 7)
+                 + A_(9, 8)); break;
+  case 10: STAGE(10, A_(10, 0) + A_(10, 3) + A_(10, 4) + A_(10, 5) + A_(10, 6) + A_(10, 7)
+                   + A_(10, 8) + A_(10, 9)); break;
+  case 11: STAGE(11, A_(11, 0) + A_(11, 3) + A_(11, 4) + A_(11, 5) + A_(11, 6) + A_(11, 7)
+                   + A_(11, 8) + A_(11, 9) + A_(11, 10)); break;
+  case 12: STAGE(12, A_(12, 0) + A_(12, 5) + A_(12, 6) + A_(12, 7) + A_(12, 8) + A_(12, 9)
+                   + A_(12, 10) + A_(12, 11)); break;
+  case 13: STAGE(13, A_(13, 0) + A_(13, 6) + A_(13, 7) + A_(13, 8) + A_(13, 9) + A_(13, 10)
+                   + A_(13, 11) + A_(13, 12)); break;
+  case 14: STAGE(14, A_(14, 0) + A_(14, 5) + A_(14, 6) + A_(14, 7) + A_(14, 10) + A_(14, 11)
+                   + A_(14, 12) + A_(14, 13)); break;
+  case 15: STAGE(15, A_(15, 0) + A_(15, 5) + A_(15, 6) + A_(15, 7) + A_(15, 8) + A_(15, 12)
+                   + A_(15, 13) + A_(15, 14)); break;
+  default: break;
   }
 }
 
@@ -142,33 +200,57 @@ static int dp_step(rhs_t *r, int n, double t, double h, const double *y, double 
                    double *ys, double *y12, double *y_new) {
   for (int s = 1; s <= N_STAGES; ++s) {     /* stage s = 12 is y_new (row 12 of A holds b) */
     double *out = s < N_STAGES ? ys : y_new;
-    combine(n, s, DP_A[s], K, out);
-    for (int i = 0; i < n; ++i) out[i] = y[i] + h * out[i];
+    stage_arg(s, n, h, y, K, out);
     if (s == N_STAGES - 1) memcpy(y12, ys, sizeof(double) * (size_t)n);
     if (rhs(r, t + (s < N_STAGES ? DP_C[s] : 1.0) * h, out, K + s * n)) return 1;
   }
   return 0;
 }
 
+/* err = h ||e5||^2 / sqrt((||e5||^2 + 0.01 ||e3||^2) n) of the step, with the scale
+ * atol + rtol max(|y|, |y_new|) */
+static double dp_error(int n, double h_abs, const double *K, const double *y,
+                       const double *y_new, double rtol, double atol) {
+  ROWS;
+  double e5 = 0.0, e3 = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const double sc = atol + fmax(fabs(y[i]), fabs(y_new[i])) * rtol;
+    const double a5 = (DP_E5[0] * KI(0) + DP_E5[5] * KI(5) + DP_E5[6] * KI(6)
+                       + DP_E5[7] * KI(7) + DP_E5[8] * KI(8) + DP_E5[9] * KI(9)
+                       + DP_E5[10] * KI(10) + DP_E5[11] * KI(11)) / sc;
+    const double a3 = (DP_E3[0] * KI(0) + DP_E3[5] * KI(5) + DP_E3[6] * KI(6)
+                       + DP_E3[7] * KI(7) + DP_E3[8] * KI(8) + DP_E3[9] * KI(9)
+                       + DP_E3[10] * KI(10) + DP_E3[11] * KI(11)) / sc;
+    e5 += a5 * a5; e3 += a3 * a3;
+  }
+  return (e5 == 0.0 && e3 == 0.0) ? 0.0 : h_abs * e5 / sqrt((e5 + 0.01 * e3) * n);
+}
+
+#define D_(m, j) (DP_D[m][j] * KI(j))
+#define DROW(m) (D_(m, 0) + D_(m, 5) + D_(m, 6) + D_(m, 7) + D_(m, 8) + D_(m, 9) + D_(m, 10) \
+                 + D_(m, 11) + D_(m, 12) + D_(m, 13) + D_(m, 14) + D_(m, 15))
+
 /* the dense output of the step (t, y) -> (t + h, y_new): 3 more stages K[13..15], then
  * F[0..6] of the interpolant of order 7 (Hairer, Sec. II.6). 1: f failed. */
 static int dp_dense(rhs_t *r, int n, double t, double h, const double *y,
                     const double *y_new, double *K, double *ys, double *F) {
   for (int s = N_STAGES + 1; s < 16; ++s) {
-    combine(n, s, DP_A[s], K, ys);
-    for (int i = 0; i < n; ++i) ys[i] = y[i] + h * ys[i];
+    stage_arg(s, n, h, y, K, ys);
     if (rhs(r, t + DP_C[s] * h, ys, K + s * n)) return 1;
   }
+  ROWS;
+  double *restrict F0 = F, *restrict F1 = F + n, *restrict F2 = F + 2 * n,
+         *restrict F3 = F + 3 * n, *restrict F4 = F + 4 * n, *restrict F5 = F + 5 * n,
+         *restrict F6 = F + 6 * n;
   for (int i = 0; i < n; ++i) {
-    double dy = y_new[i] - y[i];
-    F[i] = dy;
-    F[n + i] = h * K[i] - dy;
-    F[2 * n + i] = 2 * dy - h * (K[N_STAGES * n + i] + K[i]);
-  }
-  for (int m = 0; m < 4; ++m) {
-    double *Fm = F + (3 + m) * n;
-    combine(n, 16, DP_D[m], K, Fm);
-    for (int i = 0; i < n; ++i) Fm[i] *= h;
+    const double dy = y_new[i] - y[i];
+    F0[i] = dy;
+    F1[i] = h * KI(0) - dy;
+    F2[i] = 2 * dy - h * (KI(12) + KI(0));
+    F3[i] = DROW(0) * h;
+    F4[i] = DROW(1) * h;
+    F5[i] = DROW(2) * h;
+    F6[i] = DROW(3) * h;
   }
   return 0;
 }
@@ -182,19 +264,12 @@ int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
   if (n_in < 1 || x_index < 0 || x_index >= n_in || t_index >= n_in || nseg < 1)
     return ODIN_BAD_INPUT;
   const int n = (int)in_sizes[x_index];
-  odin_int sz_arg = n_in, sz_res = 1, sz_iw = 0, sz_w = 0;
-  if (work && work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
-  if (sz_arg < n_in) sz_arg = n_in;
-  if (sz_res < 1) sz_res = 1;
-  rhs_t r = {f, n_in, t_index, x_index, in_sizes, NULL, NULL, NULL, NULL, pseg, 0.0, 0};
-  r.arg = calloc((size_t)sz_arg, sizeof *r.arg);
-  r.res = calloc((size_t)sz_res, sizeof *r.res);
-  r.iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
-  r.w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  rhs_t r;
   double *mem = malloc(sizeof(double) * (size_t)n * (16 + 7 + 6));
-  if (!r.arg || !r.res || !r.iw || !r.w || !mem) {
-    free(r.arg); free(r.res); free(r.iw); free(r.w); free(mem);
-    return ODIN_NO_MEMORY;
+  int opened = rhs_open(&r, f, work, n_in, in_sizes, t_index, x_index);
+  if (opened || !mem) {
+    rhs_close(&r); free(mem);
+    return opened ? opened : ODIN_NO_MEMORY;
   }
   double *K = mem, *F = K + 16 * n, *y = F + 7 * n, *y_new = y + n, *ys = y_new + n,
          *y12 = ys + n, *scale = y12 + n, *tmp = scale + n;
@@ -205,7 +280,7 @@ int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
   memcpy(y, x, sizeof(double) * (size_t)n);
 
   for (int k = 0; k < nseg && code == ODIN_OK; ++k) {
-    r.p = pseg + (size_t)k * (size_t)np_seg;
+    rhs_inputs(&r, n_in, in_sizes, pseg + (size_t)k * (size_t)np_seg);
     double t = tseg[k];
     const double tb = tseg[k + 1];
     long last_out = iout + nout_seg[k];
@@ -239,18 +314,7 @@ int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
         h = t_new - t;
         h_abs = fabs(h);
         int failed = dp_step(&r, n, t, h, y, K, ys, y12, y_new);
-        double err = NAN;
-        if (!failed) {
-          double e5 = 0.0, e3 = 0.0;
-          combine(n, N_STAGES + 1, DP_E5, K, ys);
-          combine(n, N_STAGES + 1, DP_E3, K, tmp);
-          for (int i = 0; i < n; ++i) {
-            double sc = atol + fmax(fabs(y[i]), fabs(y_new[i])) * rtol;
-            double a5 = ys[i] / sc, a3 = tmp[i] / sc;
-            e5 += a5 * a5; e3 += a3 * a3;
-          }
-          err = (e5 == 0.0 && e3 == 0.0) ? 0.0 : h_abs * e5 / sqrt((e5 + 0.01 * e3) * n);
-        }
+        const double err = failed ? NAN : dp_error(n, h_abs, K, y, y_new, rtol, atol);
         if (err < 1.0) {     /* false for NaN: a failed evaluation is a rejected step */
           double factor = err == 0.0 ? MAX_FACTOR : fmin(MAX_FACTOR, SAFETY * pow(err, -1.0 / 8.0));
           if (rejected && factor > 1.0) factor = 1.0;
@@ -314,7 +378,7 @@ int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
   memcpy(x, y, sizeof(double) * (size_t)n);
   st[ST_NOUT] = iout;
   st[ST_NFEV] = r.nfev;
-  free(r.arg); free(r.res); free(r.iw); free(r.w); free(mem);
+  rhs_close(&r); free(mem);
   return code;
 }
 
@@ -382,18 +446,11 @@ int odin_dop853_step(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_
                      int t_index, int x_index, const double *p, double t, double h, double *x,
                      double theta, double *dense_out) {
   const int n = (int)in_sizes[x_index];
-  odin_int sz_arg = n_in, sz_res = 1, sz_iw = 0, sz_w = 0;
-  if (work && work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
-  if (sz_arg < n_in) sz_arg = n_in;
-  if (sz_res < 1) sz_res = 1;
-  rhs_t r = {f, n_in, t_index, x_index, in_sizes, NULL, NULL, NULL, NULL, p, 0.0, 0};
-  r.arg = calloc((size_t)sz_arg, sizeof *r.arg);
-  r.res = calloc((size_t)sz_res, sizeof *r.res);
-  r.iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
-  r.w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  rhs_t r;
   double *mem = malloc(sizeof(double) * (size_t)n * (16 + 7 + 4));
-  int code = ODIN_OK;
-  if (!r.arg || !r.res || !r.iw || !r.w || !mem) code = ODIN_NO_MEMORY;
+  int code = rhs_open(&r, f, work, n_in, in_sizes, t_index, x_index);
+  if (code == ODIN_OK && !mem) code = ODIN_NO_MEMORY;
+  if (code == ODIN_OK) rhs_inputs(&r, n_in, in_sizes, p);
   if (code == ODIN_OK) {
     double *K = mem, *F = K + 16 * n, *ys = F + 7 * n, *y12 = ys + n, *y_new = y12 + n,
            *y = y_new + n;
@@ -406,6 +463,6 @@ int odin_dop853_step(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_
       memcpy(x, y_new, sizeof(double) * (size_t)n);
     }
   }
-  free(r.arg); free(r.res); free(r.iw); free(r.w); free(mem);
+  rhs_close(&r); free(mem);
   return code;
 }
