@@ -108,9 +108,17 @@ def to_sx(exprs, inputs):
     env = dict(inputs)
     exprs = [sp.sympify(e) for e in exprs]
     lie = sorted({d for e in exprs for d in e.atoms(LieDerivative)}, key=sp.default_sort_key)
+    # the derivatives along the same (x, f) in one forward sweep: jtimes of the stacked V's
+    # (one directional derivative of f's graph instead of one per V)
+    groups = {}
     for d in lie:
-        V, *f = to_sx([d.V] + d.f, env)
-        env[d] = ca.jtimes(V, ca.vertcat(*[env[s] for s in d.x]), ca.vertcat(*f))
+        groups.setdefault((tuple(d.x), tuple(d.f)), []).append(d)
+    for (xs, fs), ds in groups.items():
+        conv = to_sx([d.V for d in ds] + list(fs), env)
+        Vs, f = conv[:len(ds)], conv[len(ds):]
+        J = ca.jtimes(ca.vertcat(*Vs), ca.vertcat(*[env[s] for s in xs]), ca.vertcat(*f))
+        for i, d in enumerate(ds):
+            env[d] = J[i]
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_cse"), order="canonical")
     memo = {}
     for sym, sub in replacements:

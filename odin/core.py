@@ -189,11 +189,12 @@ def _run_dop853(lib, fname, scenario, grid, x, detect_stiff):
     tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
     P = np.array([parameter_vector(lib, fname, scenario, cmd, tau_rd)
                   for _, _, cmd, tau_rd in segs])
-    xout, xf, st, code = integrate.dop853(lib, fname).run(
-        x, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps, detect_stiff)
+    xs, xf, st, code = integrate.dop853(lib, fname).run(
+        x, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps, detect_stiff,
+        with_initial=True)
     k = st["outputs"]
     ts = grid[:k + 1]
-    xs = np.vstack([x[None, :], xout[:k]])
+    xs = xs[:k + 1]
     stats = {"steps": st["steps"], "rejected_steps": st["rejected_steps"],
              "rhs_evals": st["rhs_evals"], "jac_evals": 0,
              "segments": int(np.searchsorted(tseg[1:], ts[-1], side="left")) + (code == 0)}

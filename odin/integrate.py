@@ -193,15 +193,20 @@ class Dop853:
         return tseg, tout, np.ascontiguousarray(nout)
 
     def run(self, x0, tseg, pseg, tout, rtol, atol, max_steps=100000, detect_stiff=False,
-            log_steps=0):
+            log_steps=0, with_initial=False):
         """x at every time of ``tout`` (len(tout) x n), the final state, the statistics (dict
         of STATS) and the C return code (0: done). ``tseg`` (nseg + 1 cut times, s),
         ``pseg`` (nseg x np). ``log_steps``: keep the first so many accepted step sizes (s) in
-        stats['h']."""
+        stats['h']. ``with_initial``: the first row of the samples is x0 (len(tout) + 1 rows;
+        the C code writes the others in place). Rows after the last written one (a run that
+        stopped early, see stats['outputs']) are zero."""
         tseg, tout, nout = self._layout(tseg, tout)
         pseg = np.ascontiguousarray(pseg, float).reshape(len(tseg) - 1, self.np)
         x = np.array(x0, float).copy()
-        xout = np.zeros((len(tout), self.n))
+        full = np.zeros((len(tout) + int(with_initial), self.n))
+        if with_initial:
+            full[0] = x
+        xout = full[int(with_initial):]
         st = np.zeros(len(STATS), dtype=np.int64)
         hlog = np.zeros(max(log_steps, 1))
         c, poll = _handle_and_poll()
@@ -214,7 +219,7 @@ class Dop853:
         stats = dict(zip(STATS, (int(v) for v in st)))
         if log_steps:
             stats["h"] = hlog[:stats["logged_steps"]].copy()
-        return xout, x, stats, code
+        return full, x, stats, code
 
     def step(self, t, x, p, h, theta=0.5):
         """One step of size h (s) from (t, x) with inputs p, without step control: (x at
