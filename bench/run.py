@@ -55,6 +55,7 @@ from odin import core, integrate, loader, montecarlo, params  # noqa: E402
 TOL = 1e-10          # rtol = atol of every contender of the 60-s runs
 TOL_REF = 1e-13      # the tight reference
 REPEAT = 5           # interleaved rounds (medians of this many on every side)
+BLOCK = 0.02         # s of CPU per contender's turn in a round of the 60-s runs (see interleaved)
 
 
 def cpu(fn):
@@ -63,13 +64,31 @@ def cpu(fn):
     return time.process_time() - t0
 
 
-def interleaved(contenders, repeat):
-    """{name: median CPU time (s)} of ``repeat`` rounds; each round calls every contender
-    once, in turn, so a change of the machine's load falls on all of them alike."""
+def interleaved(contenders, repeat, block=0.0, first=None):
+    """{name: median CPU time (s) per call} of ``repeat`` rounds; each round times every
+    contender once, in turn, so a change of the machine's load falls on all of them alike.
+    With ``block`` (s), a contender's turn is a block of k calls lasting at least that long
+    (k from one calibration call, 1 for a call longer than ``block``) and its time is the
+    block's mean per call: the steady cost of a call, as timeit measures it, the same rule on
+    every side. ``first``: a dict that receives the median time of the first call of each
+    turn (the cold call right after the other contenders ran)."""
+    ks = {}
+    for k, fn in contenders.items():
+        ks[k] = 1 if block <= 0 else max(1, int(np.ceil(block / max(cpu(fn), 1e-6))))
     times = {k: [] for k in contenders}
+    firsts = {k: [] for k in contenders}
     for _ in range(repeat):
         for k, fn in contenders.items():
-            times[k].append(cpu(fn))
+            t0 = time.process_time()
+            fn()
+            t1 = time.process_time()
+            for _ in range(ks[k] - 1):
+                fn()
+            firsts[k].append(t1 - t0)
+            times[k].append((time.process_time() - t0) / ks[k])
+    if first is not None:
+        first.update({k: float(np.median(v)) for k, v in firsts.items()})
+        first["calls per block"] = ks
     return {k: float(np.median(v)) for k, v in times.items()}
 
 
@@ -230,7 +249,8 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     base = scipy_runs(lib, s, fname, rhs, jac)
     for k, fn in base.items():
         finals[k] = fn()
-    times = interleaved({**runs_odin, **base}, repeat)
+    cold = {}
+    times = interleaved({**runs_odin, **base}, repeat, BLOCK, cold)
     ref = core.simulate(s.replace(solver={"rtol": TOL_REF, "atol": TOL_REF,
                                           "integrator": "cvodes"}), lib).x[-1]
     ref2 = core.simulate(s.replace(solver={"rtol": TOL_REF, "atol": TOL_REF,
@@ -259,7 +279,8 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         summary.append((f"{fb} feedback: odin integration / physical limit", t_auto / limit, None))
     out.append((
         f"60-s Section 6 run, {fb} feedback (rtol = atol = {TOL:g}, {len(grid)} output "
-        f"samples); CPU time, medians of {repeat} interleaved rounds; ratio = time / odin "
+        f"samples); CPU time per call, medians of {repeat} interleaved rounds, each turn a block "
+        f"of calls lasting >= {BLOCK * 1e3:g} ms; ratio = time / odin "
         f"integration ({auto}); error = largest relative final-state error against CVODES at "
         f"{TOL_REF:g}", [(a, b, c, f"{e:.1e}") for a, b, c, e in rows],
         f"best baseline: {best}, {times[best] * 1e3:.1f} ms = {times[best] / t_auto:.1f}x odin "
@@ -268,7 +289,13 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         + (f" + {st['jac_evals']} Jacobians x {ns_j:.0f} ns" if st["jac_evals"] else "")
         + f" (C harness) = {limit * 1e3:.2f} ms; odin integration = {t_auto / limit:.1f}x the "
         f"limit ({st['steps']} steps). The two tight references (CVODES and dop853 at "
-        f"{TOL_REF:g}) differ by {rel_err(ref2, ref):.1e}."))
+        f"{TOL_REF:g}) differ by {rel_err(ref2, ref):.1e}. Calls per block: "
+        + ", ".join(f"{cold['calls per block'][k]} ({k.replace('odin ', '').split(' (')[0]})"
+                    for k in runs_odin)
+        + ", 1 for each SciPy method. The first call of each odin turn (right after the SciPy "
+        "runs, cold caches): "
+        + ", ".join(f"{cold[k] * 1e3:.2f} ms" for k in runs_odin)
+        + f" (ratio of the best baseline to the first: {times[best] / cold[k_auto]:.1f}x)."))
 
 
 def bench_montecarlo(out, summary, n):

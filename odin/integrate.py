@@ -38,8 +38,13 @@ CODES = {0: "ok", 1: "more than max_num_steps steps between two output times",
          7: "interrupted"}
 STIFF, INTERRUPTED = 4, 7
 # -O3: its loop vectorization makes the stage sums about 1.2x faster than -O2 (the generated
-# code keeps the loader's -O2)
+# code keeps the loader's -O2). NATIVE adds the vector instructions of this machine's CPU
+# (about 3 % of a Section 6 run) with floating-point contraction off, so the numbers are those
+# of the portable build, bit for bit; the CPU's identity is part of the cache key (a cache
+# shared by machines of other CPUs never loads a library built for another). A compiler that
+# refuses these options gets CFLAGS.
 CFLAGS = ("-O3", "-fPIC", "-shared")
+NATIVE = ("-march=native", "-ffp-contract=off")
 
 
 class IntegratorError(RuntimeError):
@@ -113,14 +118,43 @@ def _c_library() -> ctypes.CDLL:
         raise loader.CompileError("the dop853 integrator needs a C compiler (set CC or "
                                   "install cc/gcc), or choose --integrator cvodes")
     code = CSRC.read_bytes()      # OSError when the package was installed without it
+    native = CFLAGS[:1] + NATIVE + (f"-DODIN_CPU={_cpu_id()}",) + CFLAGS[1:]
     try:
-        path = loader.compile_source(CSRC, code, "odin_dop853", compiler, flags=CFLAGS)
+        path = _compile_first(code, compiler, None, (native, CFLAGS))
     except OSError as e:
         second = loader.fallback_cache_dir()
         warnings.warn(f"the cache folder {loader.cache_dir()} cannot be used ({e}): compiling "
                       f"the integrator into {second} instead", loader.CacheWarning, stacklevel=3)
-        path = loader.compile_source(CSRC, code, "odin_dop853", compiler, second, CFLAGS)
+        path = _compile_first(code, compiler, second, (native, CFLAGS))
     return _declare(ctypes.CDLL(str(path)))
+
+
+def _compile_first(code, compiler, base, flag_sets):
+    """The library of the first of ``flag_sets`` the compiler accepts (the last one's error
+    otherwise)."""
+    for i, flags in enumerate(flag_sets):
+        try:
+            return loader.compile_source(CSRC, code, "odin_dop853", compiler, base, flags)
+        except loader.CompileError:
+            if i == len(flag_sets) - 1:
+                raise
+
+
+def _cpu_id() -> str:
+    """12 hex digits naming this CPU: its model and feature flags (Linux /proc/cpuinfo), else
+    what the platform module says."""
+    import hashlib
+    import platform
+    text = f"{platform.machine()} {platform.processor()}"
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            keep = [ln for ln in f.read().splitlines()
+                    if ln.split(":")[0].strip() in ("model name", "flags", "Features",
+                                                    "CPU part", "vendor_id")]
+        text += "\n".join(sorted(set(keep)))
+    except OSError:
+        pass
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 @functools.lru_cache(maxsize=None)
@@ -182,15 +216,29 @@ class Dop853:
         self.np = int(sum(s for i, s in enumerate(self.sizes)
                           if i not in (self.x_index, self.t_index)))
 
-    @staticmethod
-    def _layout(tseg, tout):
+    _LAYOUTS = {}
+
+    @classmethod
+    def _layout(cls, tseg, tout):
+        """(tseg, tout, the number of output times in each segment) as contiguous arrays, kept
+        for the next run on the same times (read only: the C code never writes them)."""
         tseg = np.ascontiguousarray(tseg, float)
         tout = np.ascontiguousarray(tout, float)
+        key = (tseg.tobytes(), tout.tobytes())
+        hit = cls._LAYOUTS.get(key)
+        if hit is not None:
+            return hit
         # output times in (t_k, t_k+1]: a sample at a cut closes the segment before it
         nout = np.diff(np.searchsorted(tout, tseg, side="right")).astype(np.int32)
         if np.any(tout <= tseg[0]) or np.any(tout > tseg[-1]):
             raise ValueError("output times must lie in (t_0, t_end] of the segments")
-        return tseg, tout, np.ascontiguousarray(nout)
+        out = (tseg.copy(), tout.copy(), np.ascontiguousarray(nout))
+        for a in out:
+            a.flags.writeable = False
+        if len(cls._LAYOUTS) > 64:
+            cls._LAYOUTS.clear()
+        cls._LAYOUTS[key] = out
+        return out
 
     def run(self, x0, tseg, pseg, tout, rtol, atol, max_steps=100000, detect_stiff=False,
             log_steps=0, with_initial=False):

@@ -6,7 +6,9 @@ Wanner, Solving ODEs I, Sec. II.2), SciPy's DOP853 (a different implementation o
 method: same steps), a problem with a known solution (order 8), CVODES at tight tolerances
 (the reference of the closed loop) and the diagnostics mapped by CasADi (the previous path).
 """
+import json
 import math
+import pathlib
 
 import casadi as ca
 import numpy as np
@@ -298,3 +300,33 @@ def test_montecarlo_dop853_matches_cvodes(lib):
     assert [r["t_settle"] for r in a] == [r["t_settle"] for r in b]
     np.testing.assert_allclose([r["peak_tau_u"] for r in a], [r["peak_tau_u"] for r in b],
                                rtol=1e-5)
+
+
+def test_compiler_refusing_native_options_gets_the_portable_build(tmp_path, monkeypatch):
+    """A compiler that rejects -march=native still builds the integrator, with the portable
+    options; the first build used the native ones and the CPU's identity (in the cache key)."""
+    real = loader.find_compiler()
+    fake = tmp_path / "cc"
+    fake.write_text("#!/bin/sh\nfor a in \"$@\"; do\n  if [ \"$a\" = -march=native ]; then\n"
+                    "    echo 'error: unrecognized option -march=native' >&2; exit 1\n  fi\n"
+                    f"done\nexec {real} \"$@\"\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("ODIN_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", str(fake))
+    integrate._c_library.cache_clear()
+    try:
+        path = pathlib.Path(integrate._c_library()._name)
+        record = json.loads(path.with_name(path.name + ".json").read_text())
+        assert "-march=native" not in record["command"]
+        assert record["command"].split()[1:] == list(integrate.CFLAGS)
+        c, *_ = integrate.tableau()
+        assert c[11] == 1.0
+    finally:
+        integrate._c_library.cache_clear()
+    monkeypatch.setenv("CC", real)
+    try:
+        path = pathlib.Path(integrate._c_library()._name)
+        command = json.loads(path.with_name(path.name + ".json").read_text())["command"]
+        assert "-march=native" in command and f"-DODIN_CPU={integrate._cpu_id()}" in command
+    finally:
+        integrate._c_library.cache_clear()

@@ -214,13 +214,13 @@ static double dp_error(int n, double h_abs, const double *K, const double *y,
   ROWS;
   double e5 = 0.0, e3 = 0.0;
   for (int i = 0; i < n; ++i) {
-    const double sc = atol + fmax(fabs(y[i]), fabs(y_new[i])) * rtol;
+    const double inv = 1.0 / (atol + fmax(fabs(y[i]), fabs(y_new[i])) * rtol);
     const double a5 = (DP_E5[0] * KI(0) + DP_E5[5] * KI(5) + DP_E5[6] * KI(6)
                        + DP_E5[7] * KI(7) + DP_E5[8] * KI(8) + DP_E5[9] * KI(9)
-                       + DP_E5[10] * KI(10) + DP_E5[11] * KI(11)) / sc;
+                       + DP_E5[10] * KI(10) + DP_E5[11] * KI(11)) * inv;
     const double a3 = (DP_E3[0] * KI(0) + DP_E3[5] * KI(5) + DP_E3[6] * KI(6)
                        + DP_E3[7] * KI(7) + DP_E3[8] * KI(8) + DP_E3[9] * KI(9)
-                       + DP_E3[10] * KI(10) + DP_E3[11] * KI(11)) / sc;
+                       + DP_E3[10] * KI(10) + DP_E3[11] * KI(11)) * inv;
     e5 += a5 * a5; e3 += a3 * a3;
   }
   return (e5 == 0.0 && e3 == 0.0) ? 0.0 : h_abs * e5 / sqrt((e5 + 0.01 * e3) * n);
