@@ -54,16 +54,20 @@ def test_tableau_is_hairers():
     np.testing.assert_array_equal(D, dc.D)
 
 
+def _toy_function():
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 4), ca.SX.sym("p", 2)
+    z, u = ca.SX.sym("z", 0), ca.SX.sym("u", 0)
+    ode = ca.vertcat(-x[1], x[0], -x[2] ** 2, p[0] * ca.cos(p[1] * t))
+    return ca.Function("toy", [t, x, z, p, u], [ode, ca.SX(0, 1), ca.SX(0, 1), ca.SX(0, 1)],
+                       ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
+
+
 @pytest.fixture(scope="module")
 def toy(tmp_path_factory):
     """dx/dt = (-x2, x1, -x3^2, p0 cos(p1 t)) in CasADi's DAE layout, generated and compiled
     like the project's code: x = (cos t, sin t, 1/(5 + t), p0 sin(p1 t)/p1) from
     x(0) = (1, 0, 0.2, 0)."""
-    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 4), ca.SX.sym("p", 2)
-    z, u = ca.SX.sym("z", 0), ca.SX.sym("u", 0)
-    ode = ca.vertcat(-x[1], x[0], -x[2] ** 2, p[0] * ca.cos(p[1] * t))
-    F = ca.Function("toy", [t, x, z, p, u], [ode, ca.SX(0, 1), ca.SX(0, 1), ca.SX(0, 1)],
-                    ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
+    F = _toy_function()
     d = tmp_path_factory.mktemp("toy")
     cg = ca.CodeGenerator("toy.c")
     cg.add(F)
@@ -302,9 +306,19 @@ def test_montecarlo_dop853_matches_cvodes(lib):
                                rtol=1e-5)
 
 
-def test_compiler_refusing_native_options_gets_the_portable_build(tmp_path, monkeypatch):
+def _steps(d):
+    """20 steps of 0.2 s of the toy problem with dense outputs (the numbers to compare)."""
+    x, out, p = np.array([1.0, 0.0, 0.2, 0.0]), [], np.array([0.7, 1.3])
+    for k in range(20):
+        x, y = d.step(0.2 * k, x, p, 0.2, theta=0.37)
+        out += [x, y]
+    return np.array(out)
+
+
+def test_compiler_refusing_native_options_gets_the_portable_build(tmp_path, monkeypatch, toy):
     """A compiler that rejects -march=native still builds the integrator, with the portable
-    options; the first build used the native ones and the CPU's identity (in the cache key)."""
+    options; the default build uses the native ones and the CPU's identity (in the cache key),
+    and gives the same numbers as the portable one, bit for bit (contraction off)."""
     real = loader.find_compiler()
     fake = tmp_path / "cc"
     fake.write_text("#!/bin/sh\nfor a in \"$@\"; do\n  if [ \"$a\" = -march=native ]; then\n"
@@ -321,6 +335,7 @@ def test_compiler_refusing_native_options_gets_the_portable_build(tmp_path, monk
         assert record["command"].split()[1:] == list(integrate.CFLAGS)
         c, *_ = integrate.tableau()
         assert c[11] == 1.0
+        portable = _steps(integrate.Dop853(toy[0]._gen._name, _toy_function()))
     finally:
         integrate._c_library.cache_clear()
     monkeypatch.setenv("CC", real)
@@ -328,5 +343,7 @@ def test_compiler_refusing_native_options_gets_the_portable_build(tmp_path, monk
         path = pathlib.Path(integrate._c_library()._name)
         command = json.loads(path.with_name(path.name + ".json").read_text())["command"]
         assert "-march=native" in command and f"-DODIN_CPU={integrate._cpu_id()}" in command
+        native = _steps(integrate.Dop853(toy[0]._gen._name, _toy_function()))
     finally:
         integrate._c_library.cache_clear()
+    np.testing.assert_array_equal(native, portable)
