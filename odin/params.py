@@ -360,7 +360,8 @@ class Scenario:
         out = {}
         for g in (self.vehicle, self.bounds, self.gains, self.weights, self.true_loads(),
                   self.environment):
-            out.update(dataclasses.asdict(g))
+            # the fields one level deep (numbers; dataclasses.asdict would deep-copy them)
+            out.update({f.name: getattr(g, f.name) for f in dataclasses.fields(g)})
         return out
 
     def as_dict(self):
