@@ -174,7 +174,7 @@ def _declare(c):
                                     P, P, _POLL_T]
     c.odin_dop853_batch.restype = I
     c.odin_dop853_tableau.argtypes = [P] * 5
-    c.odin_dop853_step.argtypes = [P, P, I, P, I, I, P, D, D, P, D, P]
+    c.odin_dop853_step.argtypes = [P, P, I, P, I, I, P, D, D, P, D, P, P]
     c.odin_dop853_step.restype = I
     c.odin_eval_samples.argtypes = [P, P, I, P, I, I, P, L, P, P, L, P, P, L]
     c.odin_eval_samples.restype = I
@@ -269,18 +269,20 @@ class Dop853:
             stats["h"] = hlog[:stats["logged_steps"]].copy()
         return full, x, stats, code
 
-    def step(self, t, x, p, h, theta=0.5):
+    def step(self, t, x, p, h, theta=0.5, direct=False):
         """One step of size h (s) from (t, x) with inputs p, without step control: (x at
-        t + h of order 8, the dense output at t + theta h)."""
+        t + h of order 8, the dense output at t + theta h). The dense output is evaluated as
+        ``run`` does for a step holding many samples (its coefficients F, then Horner), or
+        with ``direct`` as for a step holding few (straight from the stages)."""
         x = np.array(x, float).copy()
         p = np.ascontiguousarray(p, float)
-        y = np.zeros(self.n)
+        y, yd = np.zeros(self.n), np.zeros(self.n)
         code = self.c.odin_dop853_step(self.f, self.work, len(self.sizes), _ptr(self.sizes),
                                        self.t_index, self.x_index, _ptr(p), t, h, _ptr(x),
-                                       theta, _ptr(y))
+                                       theta, _ptr(y), _ptr(yd))
         if code:
             raise IntegratorError(CODES.get(code, str(code)), code, 0)
-        return x, y
+        return x, (yd if direct else y)
 
     def batch(self, x0s, tseg, psegs, tout, rtol, atol, max_steps=100000, detect_stiff=False):
         """``run`` for many runs (x0s: nrun x n, psegs: nrun x nseg x np) in one C call:

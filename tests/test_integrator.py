@@ -109,10 +109,10 @@ def test_dense_output_local_order(toy):
 
 
 def test_one_step_equals_scipys(toy):
-    """One step of size h and its dense output equal SciPy's DOP853 step (the same tableau;
-    the C writes every stage sum out term by term): a missing, repeated or wrong term moves
-    the stage arguments by at least |a| h |K| ~ 1e-5 and the result by far more than the
-    1e-13 allowed here."""
+    """One step of size h and its dense output, in both forms, equal SciPy's DOP853 step (the
+    same tableau; the C writes every stage sum out term by term): a missing, repeated or wrong
+    term moves the stage arguments by at least |a| h |K| ~ 1e-5 and the result by far more
+    than the 1e-13 allowed here."""
     ivp = pytest.importorskip("scipy.integrate")
     d, _ = toy
     p, x0, h = np.array([0.7, 1.3]), np.array([1.0, 0.0, 0.2, 0.0]), 0.5
@@ -123,9 +123,29 @@ def test_one_step_equals_scipys(toy):
     ref.step()
     assert ref.t == h
     for theta in (0.25, 0.5, 0.9):
-        x1, y = d.step(0.0, x0, p, h, theta)
-        np.testing.assert_allclose(x1, ref.y, rtol=1e-13, atol=1e-15)
-        np.testing.assert_allclose(y, ref.dense_output()(theta * h), rtol=1e-13, atol=1e-15)
+        for direct in (False, True):    # both forms of the dense output (see Dop853.step)
+            x1, y = d.step(0.0, x0, p, h, theta, direct)
+            np.testing.assert_allclose(x1, ref.y, rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(y, ref.dense_output()(theta * h), rtol=1e-13,
+                                       atol=1e-15)
+
+
+def test_dense_forms_agree_within_a_run(toy):
+    """A run's samples come from the stages directly when a step holds few of them and from
+    the coefficients F when it holds many (DIRECT_MAX in dop853.c): with samples every 0.01 s
+    (many per step) and every 0.25 s (one or two) the steps are the same, so at the common
+    times the two forms of the one interpolant agree to rounding, and both follow the exact
+    solution."""
+    d, exact = toy
+    p, x0, T = np.array([0.7, 1.3]), np.array([1.0, 0.0, 0.2, 0.0]), 6.0
+    fine, coarse = np.arange(1, 601) * 0.01, np.arange(1, 25) * 0.25
+    xf, _, sf, _ = d.run(x0, [0.0, T], [p], fine, 1e-10, 1e-10)
+    xc, _, sc, _ = d.run(x0, [0.0, T], [p], coarse, 1e-10, 1e-10)
+    assert sf["steps"] == sc["steps"] and fine.size / sf["steps"] > 10 > coarse.size / sc["steps"]
+    common = np.searchsorted(fine, coarse - 1e-9)
+    np.testing.assert_allclose(xf[common], xc, rtol=1e-13, atol=1e-14)
+    worst = max(np.max(np.abs(xf[k] - exact(t, p))) for k, t in enumerate(fine))
+    assert worst < 1e-8, worst
 
 
 def test_steps_match_scipy_dop853(lib):

@@ -230,14 +230,21 @@ static double dp_error(int n, double h_abs, const double *K, const double *y,
 #define DROW(m) (D_(m, 0) + D_(m, 5) + D_(m, 6) + D_(m, 7) + D_(m, 8) + D_(m, 9) + D_(m, 10) \
                  + D_(m, 11) + D_(m, 12) + D_(m, 13) + D_(m, 14) + D_(m, 15))
 
-/* the dense output of the step (t, y) -> (t + h, y_new): 3 more stages K[13..15], then
- * F[0..6] of the interpolant of order 7 (Hairer, Sec. II.6). 1: f failed. */
-static int dp_dense(rhs_t *r, int n, double t, double h, const double *y,
-                    const double *y_new, double *K, double *ys, double *F) {
+/* the 3 more stages K[13..15] of the dense output of the step (t, y) -> (t + h, y_new).
+ * 1: f failed. */
+static int dp_dense_stages(rhs_t *r, int n, double t, double h, const double *y, double *K,
+                           double *ys) {
   for (int s = N_STAGES + 1; s < 16; ++s) {
     stage_arg(s, n, h, y, K, ys);
     if (rhs(r, t + DP_C[s] * h, ys, K + s * n)) return 1;
   }
+  return 0;
+}
+
+/* F[0..6] of the interpolant of order 7 (Hairer, Sec. II.6) from the 16 stages:
+ * F0 = y_new - y, F1 = h K0 - F0, F2 = 2 F0 - h (K12 + K0), F(3+m) = h sum_j d_mj K_j */
+static void dp_dense_coefficients(int n, double h, const double *y, const double *y_new,
+                                  const double *K, double *F) {
   ROWS;
   double *restrict F0 = F, *restrict F1 = F + n, *restrict F2 = F + 2 * n,
          *restrict F3 = F + 3 * n, *restrict F4 = F + 4 * n, *restrict F5 = F + 5 * n,
@@ -252,8 +259,36 @@ static int dp_dense(rhs_t *r, int n, double t, double h, const double *y,
     F5[i] = DROW(2) * h;
     F6[i] = DROW(3) * h;
   }
-  return 0;
 }
+
+/* The same interpolant at one theta straight from the stages, without F:
+ * y + w_dy (y_new - y) + sum_j w_j K_j, where (dense's Horner form expanded) the coefficient
+ * of F_m is c_m = theta^a (1 - theta)^b: c0 = th, c1 = th s, c2 = th^2 s, c3 = th^2 s^2,
+ * c4 = th^3 s^2, c5 = th^3 s^3, c6 = th^4 s^3 (s = 1 - th); so w_dy = c0 - c1 + 2 c2,
+ * w_j = h sum_m c_(3+m) d_mj, plus h (c1 - c2) for K0 and -h c2 for K12. Cheaper than F for
+ * a few samples in a step (DIRECT_MAX). */
+static void dense_direct(int n, double h, double th, const double *restrict y,
+                         const double *restrict y_new, const double *K, double *restrict out) {
+  ROWS;
+  const double s1 = 1.0 - th;
+  const double c0 = th, c1 = th * s1, c2 = c1 * th, c3 = c2 * s1, c4 = c3 * th, c5 = c4 * s1,
+               c6 = c5 * th;
+  double w[16];
+  for (int j = 0; j < 16; ++j)
+    w[j] = h * (c3 * DP_D[0][j] + c4 * DP_D[1][j] + c5 * DP_D[2][j] + c6 * DP_D[3][j]);
+  w[0] += h * (c1 - c2);
+  w[12] -= h * c2;
+  const double wd = c0 - c1 + 2 * c2;
+  for (int i = 0; i < n; ++i)
+    out[i] = y[i] + wd * (y_new[i] - y[i])
+             + (w[0] * KI(0) + w[5] * KI(5) + w[6] * KI(6) + w[7] * KI(7) + w[8] * KI(8)
+                + w[9] * KI(9) + w[10] * KI(10) + w[11] * KI(11) + w[12] * KI(12)
+                + w[13] * KI(13) + w[14] * KI(14) + w[15] * KI(15));
+}
+
+/* samples inside one step up to which dense_direct is used (above, F once and dense: about
+ * 50 products per element for F against 14 per sample, 7 per sample with F) */
+#define DIRECT_MAX 5
 
 int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
                     int t_index, int x_index, int nseg, const double *tseg,
@@ -346,27 +381,24 @@ int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
           iasti = 0;
         }
       }
-      /* outputs in (t, t_new] */
+      /* outputs in (t, t_new]: those inside from the dense output */
       if (iout < last_out && tout[iout] <= t_new) {
-        int have_dense = 0;
+        long inside = 0;
+        while (iout + inside < last_out && tout[iout + inside] < t_new) ++inside;
+        if (inside && dp_dense_stages(&r, n, t, h, y, K, ys)) {
+          code = ODIN_FUNCTION_FAILED;
+          break;
+        }
+        if (inside > DIRECT_MAX) dp_dense_coefficients(n, h, y, y_new, K, F);
         while (iout < last_out && tout[iout] <= t_new) {
           double *xo = xout + (size_t)iout * (size_t)n;
-          if (tout[iout] == t_new) {
-            memcpy(xo, y_new, sizeof(double) * (size_t)n);
-          } else {
-            if (!have_dense) {
-              if (dp_dense(&r, n, t, h, y, y_new, K, ys, F)) {
-                code = ODIN_FUNCTION_FAILED;
-                break;
-              }
-              have_dense = 1;
-            }
-            dense(F, y, n, (tout[iout] - t) / h, xo);
-          }
+          const double th = (tout[iout] - t) / h;
+          if (tout[iout] == t_new) memcpy(xo, y_new, sizeof(double) * (size_t)n);
+          else if (inside > DIRECT_MAX) dense(F, y, n, th, xo);
+          else dense_direct(n, h, th, y, y_new, K, xo);
           ++iout;
           since_out = 0;
         }
-        if (code != ODIN_OK) break;
       }
       t = t_new;
       memcpy(y, y_new, sizeof(double) * (size_t)n);
@@ -440,11 +472,12 @@ int odin_eval_samples(odin_fn g, odin_work_fn work, int n_in, const odin_int *in
 
 
 /* One step of size h from (t, x) with the inputs p, without step control: x becomes the
- * solution of order 8 at t + h, and dense_out (n values) the dense output at t + theta h.
+ * solution of order 8 at t + h, dense_out (n values) the dense output at t + theta h through
+ * F (dense), direct_out the same through dense_direct.
  * For the tests of the orders (tests/test_integrator.py). */
 int odin_dop853_step(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
                      int t_index, int x_index, const double *p, double t, double h, double *x,
-                     double theta, double *dense_out) {
+                     double theta, double *dense_out, double *direct_out) {
   const int n = (int)in_sizes[x_index];
   rhs_t r;
   double *mem = malloc(sizeof(double) * (size_t)n * (16 + 7 + 4));
@@ -456,10 +489,12 @@ int odin_dop853_step(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_
            *y = y_new + n;
     memcpy(y, x, sizeof(double) * (size_t)n);
     if (rhs(&r, t, y, K) || dp_step(&r, n, t, h, y, K, ys, y12, y_new) ||
-        dp_dense(&r, n, t, h, y, y_new, K, ys, F)) {
+        dp_dense_stages(&r, n, t, h, y, K, ys)) {
       code = ODIN_FUNCTION_FAILED;
     } else {
+      dp_dense_coefficients(n, h, y, y_new, K, F);
       dense(F, y, n, theta, dense_out);
+      dense_direct(n, h, theta, y, y_new, K, direct_out);
       memcpy(x, y_new, sizeof(double) * (size_t)n);
     }
   }
