@@ -1,0 +1,78 @@
+"""odin.robustness: the bisection that finds where tracking is lost, and the majority rule
+over seeds, on a stand-in for the closed loop whose boundary is known exactly (a departure
+value is lost beyond a threshold), so no simulation runs here."""
+import math
+
+import pytest
+
+from odin import robustness
+
+
+@pytest.fixture
+def threshold(monkeypatch):
+    """evaluate() replaced by a loop that is lost exactly when the departure value v lies
+    beyond the threshold (above for 'up', below for 'down'); make(v) returns v."""
+    state = {}
+
+    def fake_evaluate(v):
+        lost = v > state["t"] if state["side"] == "up" else v < state["t"]
+        return (2.0 if lost else 0.1), 0.01, lost, None
+    monkeypatch.setattr(robustness, "evaluate", fake_evaluate)
+
+    def set_(t, side):
+        state.update(t=t, side=side)
+        return lambda v: (lambda sd: v)
+    return set_
+
+
+def rows_of(grid, lost):
+    return [(v, 0.0, 0.0, bool(lo), None) for v, lo in zip(grid, lost)]
+
+
+def test_bisection_of_a_growing_departure(threshold):
+    """Grid 1, 2, 4, 8 with the loop lost above 3: 4 geometric bisections of [2, 4] leave an
+    interval of ratio 2^(1/16) whose upper end is returned."""
+    make = threshold(3.0, "up")
+    grid = (1.0, 2.0, 4.0, 8.0)
+    b = robustness.boundary(rows_of(grid, [v > 3.0 for v in grid]), make, (0,), 4)
+    assert 3.0 < b <= 3.0 * 2 ** (1 / 16)
+
+
+def test_bisection_of_a_shrinking_limit_from_infinity(threshold):
+    """Limits shrink along their grid (inf, 100, 50, ...). Lost below 70: geometric
+    bisection of [50, 100], the lost end returned, within 2^(1/16) below 70. Lost below 120:
+    the first finite value is already lost, so the search doubles from 100 (200 kept), then
+    bisects [100, 200] three times."""
+    make = threshold(70.0, "down")
+    grid = robustness.TAU_R_MAX
+    b = robustness.boundary(rows_of(grid, [v < 70.0 for v in grid]), make, (0,), 4)
+    assert 70.0 * 2 ** (-1 / 16) <= b < 70.0
+    make = threshold(120.0, "down")
+    b = robustness.boundary(rows_of(grid, [v < 120.0 for v in grid]), make, (0,), 4)
+    # doubling from 100: 200 kept -> lo = 200, then geometric in [100, 200]
+    assert 120.0 * 2 ** (-1 / 8) <= b < 120.0
+
+
+def test_bisection_from_zero_is_arithmetic(threshold):
+    """The noise grid starts at 0 (no geometric mean): lost above 0.004 -> [0, 0.01] halved 4
+    times, the upper end within 0.01/16 above the threshold."""
+    make = threshold(0.004, "up")
+    grid = robustness.SIGMAS
+    b = robustness.boundary(rows_of(grid, [v > 0.004 for v in grid]), make, (0,), 4)
+    assert 0.004 < b <= 0.004 + 0.01 / 16
+
+
+def test_never_lost_and_lost_at_once(threshold):
+    make = threshold(100.0, "up")
+    assert robustness.boundary(rows_of((1.0, 2.0), [False, False]), make, (0,)) is None
+    assert robustness.boundary(rows_of((1.0, 2.0), [True, True]), make, (0,)) == 1.0
+
+
+def test_majority_over_seeds(monkeypatch):
+    """Lost when more than half of the seeds are lost; the RMS values are medians."""
+    outcomes = {0: (0.2, 0.01, False, None), 1: (5.0, 0.3, True, None), 2: (7.0, 0.4, True, None)}
+    monkeypatch.setattr(robustness, "evaluate", lambda sd: outcomes[sd])
+    pos, hdg, lost, _ = robustness._median_over_seeds(lambda sd: sd, (0, 1, 2))
+    assert lost and pos == 5.0 and hdg == 0.3
+    pos, hdg, lost, _ = robustness._median_over_seeds(lambda sd: sd, (0, 1))
+    assert not lost and math.isclose(pos, 2.6)
