@@ -15,10 +15,15 @@
    cores, with settling times and convergence flags compared to a tight-tolerance reference on
    the same draws.
 4. `make derive` wall time.
+5. `python -m odin.sim` (the Section 6 run) end to end, with and without the figure: wall time
+   of the process, medians of REPEAT interleaved pairs.
 Timing: CPU time of the process (time.process_time) for the single runs, every contender
 single-threaded (BLAS limited to one thread below); medians of REPEAT interleaved rounds (each
-round times every contender once, in turn). Wall time for the Monte Carlo (2 threads), with its
-CPU time beside it. Ratios are of medians measured in this run.
+round times every contender once, in turn; for the 60-s runs each turn is a block of calls
+lasting at least BLOCK, its mean per call taken, so a call of a millisecond is not measured
+on cold caches while one of a hundred is not; the cold first calls are printed too). Wall
+time for the Monte Carlo (2 threads), with its CPU time beside it, and for `odin.sim`.
+Ratios are of medians measured in this run.
 """
 import importlib.util
 import os
@@ -273,10 +278,10 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
          30 if feedback == "of" else 10),
         (f"{fb} feedback: best baseline / core.simulate", times[best] / times[k_sim],
          15 if feedback == "of" else 5),
-        (f"{fb} feedback: core.simulate / odin integration", times[k_sim] / t_auto, None),
+        (f"{fb} feedback: core.simulate / odin integration", times[k_sim] / t_auto, -2),
     ]
     if feedback == "of":
-        summary.append((f"{fb} feedback: odin integration / physical limit", t_auto / limit, None))
+        summary.append((f"{fb} feedback: odin integration / physical limit", t_auto / limit, -5))
     out.append((
         f"60-s Section 6 run, {fb} feedback (rtol = atol = {TOL:g}, {len(grid)} output "
         f"samples); CPU time per call, medians of {repeat} interleaved rounds, each turn a block "
@@ -323,6 +328,33 @@ def bench_montecarlo(out, summary, n):
                 f"of {n}"))
 
 
+def bench_sim(out, summary, repeat):
+    """`python -m odin.sim` end to end (Section 6), with and without the figure: wall time of
+    the whole process, medians of ``repeat`` interleaved pairs (after one warm-up run of each,
+    which fills the compile cache and matplotlib's font cache)."""
+    with tempfile.TemporaryDirectory() as d:
+        cmds = {"without the figure (--no-plot)": ["--no-plot", "--out", f"{d}/a"],
+                "with the figure (fig2.png)": ["--out", f"{d}/b"]}
+
+        def once(args):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "odin.sim", *args], cwd=d, check=True,
+                           stdout=subprocess.DEVNULL)
+            return time.perf_counter() - t0
+        for args in cmds.values():
+            once(args)
+        times = {k: [] for k in cmds}
+        for _ in range(repeat):
+            for k, args in cmds.items():
+                times[k].append(once(args))
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    k0, k1 = list(cmds)
+    summary.append(("python -m odin.sim with the figure / without (wall)", med[k1] / med[k0],
+                    -1.5))
+    out.append((f"`python -m odin.sim` end to end (wall time, medians of {repeat} interleaved "
+                "pairs)", [(k, f"{med[k]:.2f} s", med[k] / med[k0], "") for k in cmds], ""))
+
+
 def bench_derive(out):
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
@@ -331,6 +363,7 @@ def bench_derive(out):
         t = time.perf_counter() - t0
     out.append(("`make derive` (one run, wall time)",
                 [("python -m derive (SymPy -> CasADi -> C)", f"{t:.1f} s", 1.0, "")], ""))
+    return t
 
 
 def show(out):
@@ -355,7 +388,7 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=REPEAT, help="interleaved rounds (>= 5)")
     ap.add_argument("--runs", type=int, default=2000, help="Monte Carlo runs")
     ap.add_argument("--skip", nargs="*", default=[], choices=["controller", "of", "sf",
-                                                              "montecarlo", "derive"])
+                                                              "montecarlo", "derive", "sim"])
     a = ap.parse_args(argv)
     load0 = os.getloadavg()
     lib = loader.library("tanh", "compiled")
@@ -375,12 +408,20 @@ def main(argv=None):
         bench_montecarlo(out, summary, a.runs)
         show(out)
     if "derive" not in a.skip:
-        bench_derive(out)
+        summary.append(("make derive (s, wall)", bench_derive(out), -8))
+        show(out)
+    if "sim" not in a.skip:
+        bench_sim(out, summary, a.repeat)
         show(out)
     print("\nTargets\n\n| what | measured | target |\n|---|---|---|")
     for name, val, target in summary:
-        tgt = "" if target is None else (f">= {target}" if val >= target else
-                                         f">= {target} (missed)")
+        # a negative target is an upper bound (at most -target)
+        if target is None:
+            tgt = ""
+        elif target < 0:
+            tgt = f"<= {-target}" + ("" if val <= -target else " (missed)")
+        else:
+            tgt = f">= {target}" + ("" if val >= target else " (missed)")
         print(f"| {name} | {val:.3g} | {tgt} |")
     print(f"\nload average (1, 5, 15 min) at the start {load0[0]:.1f} {load0[1]:.1f} "
           f"{load0[2]:.1f}, at the end "
