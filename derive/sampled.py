@@ -17,10 +17,10 @@ so they follow the continuous reference to O(h^4). The loop as a whole (plant co
 controls held, observers fed the held measurement) differs from the continuous closed loop by
 O(Ts): the zero-order hold makes it first order in Ts, whatever N.
 
-Sub-steps as an input: the step folds N_MAX sub-steps (CasADi ``fold``, one plain C loop in
-the generated code), each guarded by a counter: sub-step j runs when j < N and otherwise
-copies its state (a short-circuiting ``if_else``), so any whole N in 1..N_MAX costs N RK4
-sub-steps. Ts <= 0, N outside 1..N_MAX or not a whole number give NaN outputs: the step never
+Sub-steps as an input: for each binary digit b of N that is set, the step runs a fold of 2^b
+sub-steps (CasADi ``fold``, one plain C loop in the generated code), skipped by a
+short-circuiting ``if_else`` when the digit is clear, so any whole N in 1..N_MAX costs N RK4
+sub-steps and a test per digit (not N_MAX iterations). Ts <= 0, N outside 1..N_MAX or not a whole number give NaN outputs: the step never
 silently integrates only part of a period.
 """
 import casadi as ca
@@ -69,23 +69,31 @@ def step(controller, sub, name, n_max=N_MAX):
     tauref = ca.vertcat(pre, cmd[2])
     tau, _, tau_hat = controller(meas, xi, ref, tauref, p)
 
-    # fold body: accumulator (count, xi, ref, pre); sub-step j runs only while j < N
+    # N sub-steps as the binary digits of N: for each bit b of N that is set, a fold of 2^b
+    # sub-steps (a plain C loop), skipped by a short-circuiting if_else when the bit is clear.
+    # The sub-step is autonomous (held inputs), so this is the same N applications of it, in
+    # the same order of operations, as one loop of N; it costs N sub-steps and n_bits tests.
     nx, nr = xi.numel(), ref.numel()
-    acc = ca.MX.sym("acc", 1 + nx + nr + 3)
-    ctx = ca.MX.sym("ctx", 1 + 1 + meas.numel() + 2 + 3 + p.numel())
-    h_, N_ = ctx[0], ctx[1]
-    k = 2
+    zc = ca.MX.sym("z", nx + nr + 3)
+    ctx = ca.MX.sym("ctx", 1 + meas.numel() + 2 + 3 + p.numel())
+    h_ = ctx[0]
+    k = 1
     m_ = ctx[k:k + meas.numel()]
     k += meas.numel()
     tau_ = ctx[k:k + 2]
     cmd_ = ctx[k + 2:k + 5]
     p_ = ctx[k + 5:]
-    zc = acc[1:]
     stepped = ca.vertcat(*sub(h_, m_, tau_, zc[:nx], zc[nx:nx + nr], zc[nx + nr:], cmd_, p_))
-    z_next = ca.if_else(acc[0] < N_, stepped, zc, True)
-    body = ca.Function(f"{name}_substep", [acc, ctx], [ca.vertcat(acc[0] + 1, z_next)])
-    loop = body.fold(n_max)
-    zN = loop(ca.vertcat(0, xi, ref, pre), ca.vertcat(Ts / N, N, meas, tau, cmd, p))
+    body = ca.Function(f"{name}_substep", [zc, ctx], [stepped])
+    context = ca.vertcat(Ts / N, meas, tau, cmd, p)
+    zN = ca.vertcat(xi, ref, pre)
+    n_bits = max(1, int(n_max).bit_length())
+    for b in range(n_bits):
+        block = body.fold(2 ** b)
+        run = block(zN, context)
+        run = run[-1] if isinstance(run, list) else run
+        bit = ca.fmod(ca.floor(N / 2 ** b), 2) == 1
+        zN = ca.if_else(bit, run, zN, True)
     valid = ca.logic_and(ca.logic_and(Ts > 0, N >= 1),
                          ca.logic_and(N <= n_max, ca.floor(N) == N))
     nan = ca.MX(float("nan"))
@@ -93,7 +101,6 @@ def step(controller, sub, name, n_max=N_MAX):
     def guard(e):
         return ca.if_else(valid, e, nan * ca.MX.ones(e.sparsity()))
 
-    zN = zN[-1][1:] if isinstance(zN, list) else zN[1:]
     return ca.Function(name, [Ts, N, meas, xi, ref, pre, cmd, p],
                        [guard(tau), guard(tau_hat), guard(zN[:nx]), guard(zN[nx:nx + nr]),
                         guard(zN[nx + nr:])],

@@ -284,6 +284,12 @@ def simulate(s: params.Scenario, lib: loader.Library = None, validate=True) -> c
     if c.sample_time is None:
         raise params.ParameterError("the departures need the sampled-data loop: set "
                                     "controller.sample_time (--sample-time TS)")
+    if so.integrator == "dop853":
+        raise params.ParameterError(
+            "solver.integrator = dop853 (--integrator dop853): with departures from the theory "
+            f"({', '.join(params.departures_active(s)) or 'their sampled-data path'}) the plant "
+            "is integrated by CVODES only (its right-hand side is built at run time, not in "
+            "the compiled library); choose auto or cvodes")
     lib = lib or loader.library(so.sigma)
     mode, act = so.feedback, s.actuators
     F = period_function(lib, s)
@@ -350,7 +356,8 @@ def simulate(s: params.Scenario, lib: loader.Library = None, validate=True) -> c
     if rate:
         prev = np.vstack([[0.0, 0.0], A[done][:-1]])
         at |= np.abs(np.clip(TC[done], -lim, lim) - prev) > rlim * (1 - 1e-12)
-    result.stats.update(sample_time=c.sample_time, substeps=c.substeps, samples=last + 1,
+    result.stats.update(integrator="cvodes", sample_time=c.sample_time, substeps=c.substeps,
+                        samples=last + 1,
                         departures=params.departures_active(s),
                         time_at_limit_u=float(at[:, 0].mean()),
                         time_at_limit_r=float(at[:, 1].mean()))

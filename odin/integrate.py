@@ -176,6 +176,9 @@ def _declare(c):
     c.odin_dop853_tableau.argtypes = [P] * 5
     c.odin_dop853_step.argtypes = [P, P, I, P, I, I, P, D, D, P, D, P, P]
     c.odin_dop853_step.restype = I
+    c.odin_sampled_run.argtypes = [P, P, P, P, P, P, P, L, D, D, P, P, P, P, I, P, P, D, D, L,
+                                   P, P, _POLL_T]
+    c.odin_sampled_run.restype = I
     c.odin_eval_samples.argtypes = [P, P, I, P, I, I, P, L, P, P, L, P, P, L]
     c.odin_eval_samples.restype = I
     return c
@@ -304,6 +307,61 @@ class Dop853:
         if np.any(codes == INTERRUPTED):
             raise KeyboardInterrupt("interrupted during integration")
         return xout, st, codes
+
+
+class SampledLoop:
+    """The sampled-data loop of odin.sampled in one C call (odin_sampled_run in dop853.c): at
+    every sample the compiled step function, then dop853 on the plant over the period with the
+    held control (restarted every period; the plant alone is not stiff in either feedback
+    mode: its rates are those of the damping, d/m)."""
+
+    def __init__(self, path, step, plant):
+        self.c = _c_library()
+        gen = ctypes.CDLL(str(path))
+        self._gen = gen
+        self.fns = []
+        for F in (step, plant):
+            name = F.name()
+            self.fns += [ctypes.cast(getattr(gen, name), ctypes.c_void_p).value,
+                         ctypes.cast(getattr(gen, f"{name}_work"), ctypes.c_void_p).value]
+        self.step_in = np.array([step.nnz_in(i) for i in range(step.n_in())], dtype=np.int64)
+        self.step_out = np.array([step.nnz_out(i) for i in range(step.n_out())], dtype=np.int64)
+        self.plant_in = np.array([plant.nnz_in(i) for i in range(plant.n_in())], dtype=np.int64)
+        expect_step = ["Ts", "substeps", "meas", "xi", "ref", "pre", "cmd", "p"]
+        if ([step.name_in(i) for i in range(step.n_in())] != expect_step
+                or [plant.name_in(i) for i in range(plant.n_in())] != ["x", "tau", "p", "env"]):
+            raise ValueError(f"{step.name()}/{plant.name()}: inputs not in the order the C "
+                             "sampled-data loop reads them")
+
+    def run(self, z0, cmd, Ts, substeps, p, env, i_meas, delay, rtol, atol, max_steps):
+        """(Z (K + 1) x nz, TAU (K + 1) x 2 with NaN in the last row, periods completed, C
+        return code, plant integrator statistics) for K = len(cmd) - 1 periods."""
+        K = len(cmd) - 1
+        Z = np.zeros((K + 1, len(z0)))
+        Z[0] = z0
+        TAU = np.full((K + 1, 2), np.nan)
+        st = np.zeros(len(STATS), dtype=np.int64)
+        done = ctypes.c_long(0)
+        cmd = np.ascontiguousarray(cmd, float)
+        p, env = np.ascontiguousarray(p, float), np.ascontiguousarray(env, float)
+        i_meas = np.ascontiguousarray(i_meas, np.int32)
+        c, poll = _handle_and_poll()
+        code = c.odin_sampled_run(
+            *self.fns[:2], _ptr(self.step_in), _ptr(self.step_out), *self.fns[2:],
+            _ptr(self.plant_in), K, Ts, float(substeps), _ptr(cmd), _ptr(p), _ptr(env),
+            _ptr(i_meas), int(delay), _ptr(Z), _ptr(TAU), rtol, atol, max_steps, _ptr(st),
+            ctypes.addressof(done), poll)
+        _check(code)
+        return Z, TAU, done.value, code, dict(zip(STATS, (int(v) for v in st)))
+
+
+def sampled_loop(lib: loader.Library, mode: str, plant: str) -> SampledLoop:
+    """The SampledLoop of step_<mode> and ``plant`` in ``lib``, built once."""
+    key = ("sampled", str(lib.path), mode, plant)
+    if key not in _INSTANCES:
+        _INSTANCES[key] = SampledLoop(_compiled(lib), lib.function(f"step_{mode}"),
+                                      lib.function(plant))
+    return _INSTANCES[key]
 
 
 class AtSamples:

@@ -19,7 +19,7 @@ import os
 import casadi as ca
 import numpy as np
 
-from . import core, loader, params
+from . import core, integrate, loader, params
 
 # samples per call of the mapped period function (one C++ loop over CVODES restarts)
 CHUNK = 500
@@ -128,7 +128,6 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         return departures.simulate(scenario, lib, validate=False)
     # --- end of the departures hook ---
     mode = so.feedback
-    F = _period_function(lib, scenario)
     values = scenario.named_values()
     p = np.array([values[n] for n in lib.names(f"step_{mode}", "inputs", "p")])
     pname = "plant" if so.plant == "reduced" else "plant_full"
@@ -140,6 +139,19 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         z0 = np.concatenate([z0, _first_control(lib, scenario, z0, order, cmd[0], p)])
         order = order + ["tau_u_applied", "tau_r_applied"]
     K = len(t) - 1
+    which = plant_integrator(scenario, lib)
+    if which == "dop853":
+        meas_names = lib.names(f"step_{mode}", "inputs", "meas")
+        i_meas = [("x", "y", "psi", "u", "v", "r").index(n) for n in meas_names]
+        Z, TAU, done, code, st = integrate.sampled_loop(lib, mode, pname).run(
+            z0, cmd, c.sample_time, c.substeps, p, env, i_meas, c.delay, so.rtol, so.atol,
+            so.max_num_steps)
+        failure = None if code == 0 else (done, integrate.IntegratorError(
+            integrate.CODES.get(code, str(code)), code, done))
+        return _result(lib, scenario, t, cmd, Z, TAU, order, failure, K,
+                       {"integrator": "dop853", "plant_steps": st["steps"],
+                        "plant_rhs_evals": st["rhs_evals"]})
+    F = _period_function(lib, scenario)
     Z = np.empty((K + 1, z0.size))
     Z[0] = z0
     TAU = np.full((K + 1, 2), np.nan)
@@ -170,11 +182,36 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         if not np.all(np.isfinite(Z[k])):
             failure = (k, RuntimeError("non-finite state"))
             break
+    return _result(lib, scenario, t, cmd, Z, TAU, order, failure, K, {"integrator": "cvodes"})
+
+
+def plant_integrator(scenario, lib):
+    """The integrator of the plant over each period: dop853 (odin.integrate.SampledLoop) under
+    'auto' or 'dop853' when the compiled library and a C compiler are there, else CVODES."""
+    req = scenario.solver.integrator
+    if req == "cvodes":
+        return "cvodes"
+    if lib.backend != "compiled":
+        if req == "dop853":
+            raise loader.CompileError("the dop853 integrator calls the compiled generated "
+                                      "code; with the serialized backend choose --integrator "
+                                      "cvodes")
+        return "cvodes"
+    if req == "auto" and not integrate.available():
+        return "cvodes"
+    return "dop853"
+
+
+def _result(lib, scenario, t, cmd, Z, TAU, order, failure, K, stats):
+    """The Result of a sampled run from the states z at the samples (rows up to the failing
+    period when ``failure`` = (period, error)); raises SimulationError with it on failure."""
+    c, mode = scenario.controller, scenario.solver.feedback
     last = K if failure is None else failure[0]
     keep = _output_indices(scenario, last)
     x_cl = _closed_loop_state(lib, mode, Z[keep], order)
     result = _finish(lib, scenario, t[keep], x_cl, cmd[keep], failure is None)
-    result.stats.update(sample_time=c.sample_time, substeps=c.substeps, samples=last + 1)
+    result.stats.update(sample_time=c.sample_time, substeps=c.substeps, samples=last + 1,
+                        **stats)
     result.tau_held = TAU[keep]
     if failure is not None:
         j, err = failure

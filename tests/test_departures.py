@@ -17,8 +17,11 @@ RTOL_CLOSED_FORM = 1e-7  # CVODES at rtol = atol = 1e-10 against a closed-form s
 
 
 def _sampled(feedback="of", plant="reduced", t_final=20.0, **groups):
+    """The fast preset sampled at TS, with CVODES on the plant: the departures' plant runs on
+    CVODES only, so comparisons with odin.sampled are like with like."""
     s = params.fast(feedback=feedback, plant=plant, t_final=t_final)
-    return s.replace(controller={"sample_time": TS, "substeps": 5}, **groups)
+    solver = {"integrator": "cvodes", **groups.pop("solver", {})}
+    return s.replace(controller={"sample_time": TS, "substeps": 5}, solver=solver, **groups)
 
 
 # --- off is today's loop --------------------------------------------------------------------
@@ -26,10 +29,12 @@ def _sampled(feedback="of", plant="reduced", t_final=20.0, **groups):
 @pytest.mark.parametrize("feedback", ["of", "sf"])
 def test_off_through_the_departure_path_is_todays_loop(lib, feedback):
     """Zero noise, limits at inf, unit factors, pushed through odin.departures.simulate (not
-    the shortcut odin.sampled takes when nothing is active): bit-identical to odin.sampled."""
+    the shortcut odin.sampled takes when nothing is active): bit-identical to odin.sampled
+    with the same plant integrator (CVODES; the departures' plant runs on CVODES only)."""
     s = _sampled(feedback, sensors={"seed": 7})
     assert params.departures_active(s) == []
     r0, r1 = sampled.simulate(s, lib), dep.simulate(s, lib)
+    assert r0.stats["integrator"] == r1.stats["integrator"] == "cvodes"
     np.testing.assert_array_equal(r0.x, r1.x)
     np.testing.assert_array_equal(r0.tau_held[:-1], r1.tau_held[:-1])
 

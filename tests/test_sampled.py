@@ -210,3 +210,51 @@ def test_full_plant_sampled_on_the_compiled_backend():
     b = sampled.simulate(reduced, loader.library("tanh", "compiled"))
     assert a.complete and b.complete
     assert np.allclose(a.x, b.x, rtol=1e-7, atol=1e-9), np.abs(a.x - b.x).max()
+
+
+# --- the plant integrator of the sampled-data loop --------------------------------------------
+
+RTOL_SAMPLED = 1e-9   # dop853 at rtol = atol = 1e-10 against the tight references, every sample
+
+
+@pytest.mark.parametrize("fb, Ts, T, plant, delay", [("of", 0.01, 5.0, "reduced", 0),
+                                                     ("of", 0.05, 5.0, "full", 1),
+                                                     ("sf", 0.0002, 0.5, "reduced", 0)])
+def test_dop853_plant_against_tight_references(fb, Ts, T, plant, delay):
+    """The default sampled-data loop (the C loop: step function, then dop853 on the plant over
+    each period) follows CVODES at rtol = atol = 1e-13 and itself at 1e-13 within
+    RTOL_SAMPLED at every sample, with a delay and on the full model too; the run records
+    which integrator ran."""
+    s = params.fast(feedback=fb, plant=plant, t_final=T).replace(
+        controller={"sample_time": Ts, "substeps": 2, "delay": delay})
+    tight = {"rtol": RTOL_CVODES_REF, "atol": RTOL_CVODES_REF}
+    r = sampled.run(s)
+    assert r.stats["integrator"] == "dop853" and r.stats["plant_steps"] >= r.stats["samples"] - 1
+    for integ in ("cvodes", "dop853"):
+        ref = sampled.run(s.replace(solver={"integrator": integ, **tight}))
+        assert ref.stats["integrator"] == integ
+        err = np.max(np.abs(r.x - ref.x) / np.maximum(np.abs(ref.x), 1.0))
+        assert err < RTOL_SAMPLED, (integ, err)
+        np.testing.assert_allclose(r.tau_held[:-1], ref.tau_held[:-1], rtol=RTOL_SAMPLED,
+                                   atol=RTOL_SAMPLED)
+
+
+def test_dop853_plant_failure_keeps_the_samples_before():
+    """A period the plant integrator cannot finish (one accepted step allowed, a period of
+    0.5 s needs more): SimulationError naming the period, with the samples before it."""
+    s = params.fast(t_final=5.0).replace(controller={"sample_time": 0.5, "substeps": 2},
+                                         solver={"max_num_steps": 1})
+    with pytest.raises(core.SimulationError, match="period starting at t = ") as e:
+        sampled.run(s)
+    r = e.value.result
+    assert not r.complete and r.stats["integrator"] == "dop853"
+    assert np.all(np.isfinite(r.x)) and r.t[-1] < 5.0
+
+
+def test_dop853_plant_needs_the_compiled_backend(lib_serialized):
+    s = params.fast(t_final=1.0).replace(controller={"sample_time": 0.05, "substeps": 2},
+                                         solver={"integrator": "dop853"})
+    with pytest.raises(loader.CompileError, match="serialized backend"):
+        sampled.run(s, lib_serialized)
+    r = sampled.run(s.replace(solver={"integrator": "auto"}), lib_serialized)
+    assert r.stats["integrator"] == "cvodes"

@@ -446,10 +446,10 @@ const casadi_int* step_sf_sparsity_in(casadi_int i);
 const casadi_int* step_sf_sparsity_out(casadi_int i);
 int step_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int step_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define step_sf_SZ_ARG 29
-#define step_sf_SZ_RES 14
+#define step_sf_SZ_ARG 171
+#define step_sf_SZ_RES 27
 #define step_sf_SZ_IW 0
-#define step_sf_SZ_W 18988
+#define step_sf_SZ_W 24244
 int substep_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int substep_of_checkout(void);
 void substep_of_release(int mem);
@@ -482,10 +482,10 @@ const casadi_int* step_of_sparsity_in(casadi_int i);
 const casadi_int* step_of_sparsity_out(casadi_int i);
 int step_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int step_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define step_of_SZ_ARG 29
-#define step_of_SZ_RES 14
+#define step_of_SZ_ARG 171
+#define step_of_SZ_RES 27
 #define step_of_SZ_IW 0
-#define step_of_SZ_W 18238
+#define step_of_SZ_W 23113
 void odin_algebraic_casadi_version(int* major, int* minor, int* patch);
 int odin_algebraic_casadi_int_size(void);
 int odin_algebraic_casadi_real_size(void);

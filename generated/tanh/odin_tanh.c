@@ -34,7 +34,21 @@ extern "C" {
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
+#define casadi_f100 CASADI_PREFIX(f100)
+#define casadi_f101 CASADI_PREFIX(f101)
+#define casadi_f102 CASADI_PREFIX(f102)
+#define casadi_f103 CASADI_PREFIX(f103)
+#define casadi_f104 CASADI_PREFIX(f104)
+#define casadi_f105 CASADI_PREFIX(f105)
+#define casadi_f106 CASADI_PREFIX(f106)
+#define casadi_f107 CASADI_PREFIX(f107)
+#define casadi_f108 CASADI_PREFIX(f108)
+#define casadi_f109 CASADI_PREFIX(f109)
 #define casadi_f11 CASADI_PREFIX(f11)
+#define casadi_f110 CASADI_PREFIX(f110)
+#define casadi_f111 CASADI_PREFIX(f111)
+#define casadi_f112 CASADI_PREFIX(f112)
+#define casadi_f113 CASADI_PREFIX(f113)
 #define casadi_f12 CASADI_PREFIX(f12)
 #define casadi_f13 CASADI_PREFIX(f13)
 #define casadi_f14 CASADI_PREFIX(f14)
@@ -66,11 +80,71 @@ extern "C" {
 #define casadi_f38 CASADI_PREFIX(f38)
 #define casadi_f39 CASADI_PREFIX(f39)
 #define casadi_f4 CASADI_PREFIX(f4)
+#define casadi_f40 CASADI_PREFIX(f40)
+#define casadi_f41 CASADI_PREFIX(f41)
+#define casadi_f42 CASADI_PREFIX(f42)
+#define casadi_f43 CASADI_PREFIX(f43)
+#define casadi_f44 CASADI_PREFIX(f44)
+#define casadi_f45 CASADI_PREFIX(f45)
+#define casadi_f46 CASADI_PREFIX(f46)
+#define casadi_f47 CASADI_PREFIX(f47)
+#define casadi_f48 CASADI_PREFIX(f48)
+#define casadi_f49 CASADI_PREFIX(f49)
 #define casadi_f5 CASADI_PREFIX(f5)
+#define casadi_f50 CASADI_PREFIX(f50)
+#define casadi_f51 CASADI_PREFIX(f51)
+#define casadi_f52 CASADI_PREFIX(f52)
+#define casadi_f53 CASADI_PREFIX(f53)
+#define casadi_f54 CASADI_PREFIX(f54)
+#define casadi_f55 CASADI_PREFIX(f55)
+#define casadi_f56 CASADI_PREFIX(f56)
+#define casadi_f57 CASADI_PREFIX(f57)
+#define casadi_f58 CASADI_PREFIX(f58)
+#define casadi_f59 CASADI_PREFIX(f59)
 #define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f60 CASADI_PREFIX(f60)
+#define casadi_f61 CASADI_PREFIX(f61)
+#define casadi_f62 CASADI_PREFIX(f62)
+#define casadi_f63 CASADI_PREFIX(f63)
+#define casadi_f64 CASADI_PREFIX(f64)
+#define casadi_f65 CASADI_PREFIX(f65)
+#define casadi_f66 CASADI_PREFIX(f66)
+#define casadi_f67 CASADI_PREFIX(f67)
+#define casadi_f68 CASADI_PREFIX(f68)
+#define casadi_f69 CASADI_PREFIX(f69)
 #define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f70 CASADI_PREFIX(f70)
+#define casadi_f71 CASADI_PREFIX(f71)
+#define casadi_f72 CASADI_PREFIX(f72)
+#define casadi_f73 CASADI_PREFIX(f73)
+#define casadi_f74 CASADI_PREFIX(f74)
+#define casadi_f75 CASADI_PREFIX(f75)
+#define casadi_f76 CASADI_PREFIX(f76)
+#define casadi_f77 CASADI_PREFIX(f77)
+#define casadi_f78 CASADI_PREFIX(f78)
+#define casadi_f79 CASADI_PREFIX(f79)
 #define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f80 CASADI_PREFIX(f80)
+#define casadi_f81 CASADI_PREFIX(f81)
+#define casadi_f82 CASADI_PREFIX(f82)
+#define casadi_f83 CASADI_PREFIX(f83)
+#define casadi_f84 CASADI_PREFIX(f84)
+#define casadi_f85 CASADI_PREFIX(f85)
+#define casadi_f86 CASADI_PREFIX(f86)
+#define casadi_f87 CASADI_PREFIX(f87)
+#define casadi_f88 CASADI_PREFIX(f88)
+#define casadi_f89 CASADI_PREFIX(f89)
 #define casadi_f9 CASADI_PREFIX(f9)
+#define casadi_f90 CASADI_PREFIX(f90)
+#define casadi_f91 CASADI_PREFIX(f91)
+#define casadi_f92 CASADI_PREFIX(f92)
+#define casadi_f93 CASADI_PREFIX(f93)
+#define casadi_f94 CASADI_PREFIX(f94)
+#define casadi_f95 CASADI_PREFIX(f95)
+#define casadi_f96 CASADI_PREFIX(f96)
+#define casadi_f97 CASADI_PREFIX(f97)
+#define casadi_f98 CASADI_PREFIX(f98)
+#define casadi_f99 CASADI_PREFIX(f99)
 #define casadi_fill CASADI_PREFIX(fill)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
@@ -335,7 +409,7 @@ static const casadi_int casadi_s32[221] =
   4, 5, 3, 4, 3, 4, 5, 14,
   14, 5, 11, 19, 20};
 
-static const casadi_real casadi_zeros[4500] = 
+static const casadi_real casadi_zeros[4400] = 
   {0.};
 
 /* plant:(x[6],tau[2],p[32],env[3])->(x_dot[6]) */
@@ -15265,42 +15339,48 @@ CASADI_SYMBOL_EXPORT int substep_sf_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
-/* f_false:(i0[45],i1[13])->(o0[12]) */
-static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real *wr0, *wr1;
-  /* #0: @0 = input[1][0] */
-  wr0 = arg[1] ? arg[1] : casadi_zeros;
-  /* #1: @1 = @0[1:13] */
-  wr1 = wr0+1;
-  /* #2: output[0][0] = @1 */
-  casadi_copy(wr1, 12, res[0]);
+/* f_false:(i0[3],i1[6],i2[3],i3,i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real *w0=w+0, *w1=w+3;
+  /* #0: @0 = input[0][0] */
+  casadi_copy(arg[0], 3, w0);
+  /* #1: output[0][0] = @0 */
+  casadi_copy(w0, 3, res[0]);
+  /* #2: @1 = input[1][0] */
+  casadi_copy(arg[1], 6, w1);
+  /* #3: output[0][1] = @1 */
+  if (res[0]) casadi_copy(w1, 6, res[0]+3);
+  /* #4: @0 = input[2][0] */
+  casadi_copy(arg[2], 3, w0);
+  /* #5: output[0][2] = @0 */
+  if (res[0]) casadi_copy(w0, 3, res[0]+9);
   return 0;
 }
 
-/* f_true:(i0[45],i1[13])->(o0[12]) */
-static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* fold_step_sf_substep:(i0[12],i1[44])->(o0[12]) */
+static int casadi_f43(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, w01, *w10=w+47, *w11=w+50, *w12=w+56;
   const casadi_real **arg1=arg+2, *wr00, *wr02, *wr03, *wr04, *wr05, *wr06, *wr07, *wr08, *wr09;
-  /* #0: @0 = input[0][0] */
-  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  /* #0: @0 = input[1][0] */
+  wr00 = arg[1] ? arg[1] : casadi_zeros;
   /* #1: @1 = @0[0] */
   w01 = wr00[0];
-  /* #2: @2 = @0[2:8] */
-  wr02 = wr00+2;
-  /* #3: @3 = @0[8:10] */
-  wr03 = wr00+8;
-  /* #4: @4 = input[1][0] */
-  wr04 = arg[1] ? arg[1] : casadi_zeros;
-  /* #5: @5 = @4[1:4] */
-  wr05 = wr04+1;
-  /* #6: @6 = @4[4:10] */
-  wr06 = wr04+4;
-  /* #7: @7 = @4[10:13] */
-  wr07 = wr04+10;
-  /* #8: @8 = @0[10:13] */
-  wr08 = wr00+10;
-  /* #9: @9 = @0[13:45] */
-  wr09 = wr00+13;
+  /* #2: @2 = @0[1:7] */
+  wr02 = wr00+1;
+  /* #3: @3 = @0[7:9] */
+  wr03 = wr00+7;
+  /* #4: @4 = input[0][0] */
+  wr04 = arg[0] ? arg[0] : casadi_zeros;
+  /* #5: @5 = @4[:3] */
+  wr05 = wr04+0;
+  /* #6: @6 = @4[3:9] */
+  wr06 = wr04+3;
+  /* #7: @7 = @4[9:12] */
+  wr07 = wr04+9;
+  /* #8: @8 = @0[9:12] */
+  wr08 = wr00+9;
+  /* #9: @9 = @0[12:44] */
+  wr09 = wr00+12;
   /* #10: {@10, @11, @12} = substep_sf(@1, @2, @3, @5, @6, @7, @8, @9) */
   arg1[0]=(&w01);
   arg1[1]=wr02;
@@ -15323,52 +15403,174 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-/* switch:(i0,i1[45],i2[13])->(o0[12]) */
-static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* f_true:(i0[3],i1[6],i2[3],i3,i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, *w00=w+171, *w01=w+174, *w02=w+180, *w03=w+183, w04, w05, *w06=w+195, *w07=w+201, *w08=w+204, *w10=w+208;
+  casadi_real *w11=w+210, *w12=w+254;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = input[0][0] */
+  casadi_copy(arg[0], 3, w00);
+  /* #1: @1 = input[1][0] */
+  casadi_copy(arg[1], 6, w01);
+  /* #2: @2 = input[2][0] */
+  casadi_copy(arg[2], 3, w02);
+  /* #3: @3 = vertcat(@0, @1, @2) */
+  rr=w03;
+  for (i=0, cs=w00; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w01; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w02; i<3; ++i) *rr++ = *cs++;
+  /* #4: @4 = input[3][0] */
+  w04 = arg[3] ? arg[3][0] : 0;
+  /* #5: @5 = input[4][0] */
+  w05 = arg[4] ? arg[4][0] : 0;
+  /* #6: @4 = (@4/@5) */
+  w04 /= w05;
+  /* #7: @6 = input[5][0] */
+  casadi_copy(arg[5], 6, w06);
+  /* #8: @7 = input[6][0] */
+  casadi_copy(arg[6], 3, w07);
+  /* #9: @5 = @7[2] */
+  for (rr=(&w05), cs=w07+2; cs!=w07+3; cs+=1) *rr++ = *cs;
+  /* #10: @8 = vertcat(@2, @5) */
+  rr=w08;
+  for (i=0, cs=w02; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w05;
+  /* #11: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #12: {@10, NULL, NULL} = controller_sf(@6, @0, @1, @8, @9) */
+  arg1[0]=w06;
+  arg1[1]=w00;
+  arg1[2]=w01;
+  arg1[3]=w08;
+  arg1[4]=wr09;
+  res1[0]=w10;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @11 = vertcat(@4, @6, @10, @7, @9) */
+  rr=w11;
+  *rr++ = w04;
+  for (i=0, cs=w06; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w10; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w07; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #14: @12 = fold_step_sf_substep(@3, @11) */
+  arg1[0]=w03;
+  arg1[1]=w11;
+  res1[0]=w12;
+  if (casadi_f43(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][0] = @12 */
+  casadi_copy(w12, 12, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1[3],i2[6],i3[3],i4,i5,i6[6],i7[3],i8[32])->(o0[12]) */
+static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
-    if (casadi_f28(arg+1, res, iw, w, 0)) return 1;
+    if (casadi_f42(arg+1, res, iw, w, 0)) return 1;
   } else {
-    if (casadi_f27(arg+1, res, iw, w, 0)) return 1;
+    if (casadi_f41(arg+1, res, iw, w, 0)) return 1;
   }
   return 0;
 }
 
-/* step_sf_substep:(i0[13],i1[45])->(o0[13]) */
-static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, w0, w2, *w4=w+173;
-  const casadi_real **arg1=arg+2, *wr1, *wr3;
+/* f_false:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+300, *w05=w+303, *w06=w+309, *w07=w+312, *w08=w+318, *w10=w+321;
+  const casadi_real **arg1=arg+8, *wr09;
   /* #0: @0 = 1 */
-  w0 = 1.;
+  w00 = 1.;
   /* #1: @1 = input[0][0] */
-  wr1 = arg[0] ? arg[0] : casadi_zeros;
-  /* #2: @2 = @1[0] */
-  w2 = wr1[0];
-  /* #3: @0 = (@0+@2) */
-  w0 += w2;
-  /* #4: output[0][0] = @0 */
-  if (res[0]) res[0][0] = w0;
-  /* #5: @0 = @1[0] */
-  w0 = wr1[0];
-  /* #6: @3 = input[1][0] */
-  wr3 = arg[1] ? arg[1] : casadi_zeros;
-  /* #7: @2 = @3[1] */
-  w2 = wr3[1];
-  /* #8: @0 = (@0<@2) */
-  w0  = (w0<w2);
-  /* #9: @4 = switch(@0, @3, @1) */
-  arg1[0]=(&w0);
-  arg1[1]=wr3;
-  arg1[2]=wr1;
-  res1[0]=w4;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
-  /* #10: output[0][1] = @4 */
-  if (res[0]) casadi_copy(w4, 12, res[0]+1);
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = floor(@1) */
+  w02 = floor( w01 );
+  /* #3: @3 = 2 */
+  w03 = 2.;
+  /* #4: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #5: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #6: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #7: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #8: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #9: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #10: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #11: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #12: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #13: @10 = switch(@0, @4, @5, @6, @2, @1, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w06;
+  arg1[4]=(&w02);
+  arg1[5]=(&w01);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f40(arg1, res1, iw, w, 0)) return 1;
+  /* #14: output[0][0] = @10 */
+  casadi_copy(w10, 12, res[0]);
   return 0;
 }
 
-/* step_sf_substep_acc10:(i0[13],i1[45x10])->(o0[13x10]) */
-static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, *w0=w+245, *w2=w+258;
+/* step_sf_substep:(i0[12],i1[44])->(o0[12]) */
+static int casadi_f46(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w01, *w10=w+47, *w11=w+50, *w12=w+56;
+  const casadi_real **arg1=arg+2, *wr00, *wr02, *wr03, *wr04, *wr05, *wr06, *wr07, *wr08, *wr09;
+  /* #0: @0 = input[1][0] */
+  wr00 = arg[1] ? arg[1] : casadi_zeros;
+  /* #1: @1 = @0[0] */
+  w01 = wr00[0];
+  /* #2: @2 = @0[1:7] */
+  wr02 = wr00+1;
+  /* #3: @3 = @0[7:9] */
+  wr03 = wr00+7;
+  /* #4: @4 = input[0][0] */
+  wr04 = arg[0] ? arg[0] : casadi_zeros;
+  /* #5: @5 = @4[:3] */
+  wr05 = wr04+0;
+  /* #6: @6 = @4[3:9] */
+  wr06 = wr04+3;
+  /* #7: @7 = @4[9:12] */
+  wr07 = wr04+9;
+  /* #8: @8 = @0[9:12] */
+  wr08 = wr00+9;
+  /* #9: @9 = @0[12:44] */
+  wr09 = wr00+12;
+  /* #10: {@10, @11, @12} = substep_sf(@1, @2, @3, @5, @6, @7, @8, @9) */
+  arg1[0]=(&w01);
+  arg1[1]=wr02;
+  arg1[2]=wr03;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  arg1[5]=wr07;
+  arg1[6]=wr08;
+  arg1[7]=wr09;
+  res1[0]=w10;
+  res1[1]=w11;
+  res1[2]=w12;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
+  /* #11: output[0][0] = @10 */
+  casadi_copy(w10, 3, res[0]);
+  /* #12: output[0][1] = @11 */
+  if (res[0]) casadi_copy(w11, 6, res[0]+3);
+  /* #13: output[0][2] = @12 */
+  if (res[0]) casadi_copy(w12, 3, res[0]+9);
+  return 0;
+}
+
+/* fold_step_sf_substep:(i0[12],i1[44x2])->(o0[12]) */
+static int casadi_f45(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+171, *w2=w+183;
   const casadi_real **arg1=arg+2, *wr0, *wr1;
   /* #0: @0 = input[0][0] */
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -15378,96 +15580,1615 @@ static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[0]=wr0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
-  /* #3: output[0][0] = @2 */
-  casadi_copy(w2, 13, res[0]);
-  /* #4: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+45 : casadi_zeros;
-  /* #5: @0 = step_sf_substep(@2, @1) */
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #4: @0 = step_sf_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
-  /* #6: output[0][1] = @0 */
-  if (res[0]) casadi_copy(w0, 13, res[0]+13);
-  /* #7: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+90 : casadi_zeros;
-  /* #8: @2 = step_sf_substep(@0, @1) */
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #5: output[0][0] = @0 */
+  casadi_copy(w0, 12, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f44(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+300, *w05=w+303, *w06=w+309, *w07=w+312, *w08=w+318, *w10=w+321;
+  casadi_real *w11=w+333, *w12=w+337, *w13=w+339, *w14=w+383, *w15=w+471;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = floor(@1) */
+  w02 = floor( w01 );
+  /* #3: @3 = 2 */
+  w03 = 2.;
+  /* #4: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #5: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #6: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #7: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #8: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #9: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #10: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #11: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #12: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #13: @10 = switch(@0, @4, @5, @6, @2, @1, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w06;
+  arg1[4]=(&w02);
+  arg1[5]=(&w01);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f40(arg1, res1, iw, w, 0)) return 1;
+  /* #14: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #15: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #16: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #17: {@12, NULL, NULL} = controller_sf(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
+  /* #18: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #19: @14 = repmat(@13, 2) */
+  for (i=0;i<2;++i) {
+    casadi_copy(w13, 44, w14+ i*44);
+  }
+  /* #20: @15 = fold_step_sf_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f45(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][0] = @15 */
+  casadi_copy(w15, 12, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[3],i3[6],i4[3],i5,i6[6],i7[3],i8[32])->(o0[12]) */
+static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f44(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f39(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+519, *w05=w+522, *w06=w+528, *w07=w+531, *w08=w+537, *w10=w+540;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 2 */
+  w02 = 2.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 12, res[0]);
+  return 0;
+}
+
+/* fold_step_sf_substep:(i0[12],i1[44x4])->(o0[12]) */
+static int casadi_f48(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+171, *w2=w+183;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #4: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #6: @2 = step_sf_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
-  /* #9: output[0][2] = @2 */
-  if (res[0]) casadi_copy(w2, 13, res[0]+26);
-  /* #10: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+135 : casadi_zeros;
-  /* #11: @0 = step_sf_substep(@2, @1) */
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
+  /* #8: @0 = step_sf_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
-  /* #12: output[0][3] = @0 */
-  if (res[0]) casadi_copy(w0, 13, res[0]+39);
-  /* #13: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+180 : casadi_zeros;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][0] = @0 */
+  casadi_copy(w0, 12, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f47(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+519, *w05=w+522, *w06=w+528, *w07=w+531, *w08=w+537, *w10=w+540;
+  casadi_real *w11=w+552, *w12=w+556, *w13=w+558, *w14=w+602, *w15=w+778;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 2 */
+  w02 = 2.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_sf(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 4) */
+  for (i=0;i<4;++i) {
+    casadi_copy(w13, 44, w14+ i*44);
+  }
+  /* #22: @15 = fold_step_sf_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f48(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 12, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[3],i3[6],i4[3],i5,i6[6],i7[3],i8[32])->(o0[12]) */
+static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f47(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f37(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+826, *w05=w+829, *w06=w+835, *w07=w+838, *w08=w+844, *w10=w+847;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 4 */
+  w02 = 4.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f36(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 12, res[0]);
+  return 0;
+}
+
+/* fold_step_sf_substep:(i0[12],i1[44x8])->(o0[12]) */
+static int casadi_f50(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+171, *w2=w+183;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #4: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #6: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
+  /* #8: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+176 : casadi_zeros;
+  /* #10: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #11: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+220 : casadi_zeros;
+  /* #12: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+264 : casadi_zeros;
   /* #14: @2 = step_sf_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #15: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+308 : casadi_zeros;
+  /* #16: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #17: output[0][0] = @0 */
+  casadi_copy(w0, 12, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f49(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+826, *w05=w+829, *w06=w+835, *w07=w+838, *w08=w+844, *w10=w+847;
+  casadi_real *w11=w+859, *w12=w+863, *w13=w+865, *w14=w+909, *w15=w+1261;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 4 */
+  w02 = 4.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f36(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_sf(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 8) */
+  for (i=0;i<8;++i) {
+    casadi_copy(w13, 44, w14+ i*44);
+  }
+  /* #22: @15 = fold_step_sf_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f50(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 12, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[3],i3[6],i4[3],i5,i6[6],i7[3],i8[32])->(o0[12]) */
+static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f49(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f35(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+1309, *w05=w+1312, *w06=w+1318, *w07=w+1321, *w08=w+1327, *w10=w+1330;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 8 */
+  w02 = 8.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 12, res[0]);
+  return 0;
+}
+
+/* step_sf_substep_acc10:(i0[12],i1[44x10])->(o0[12x10]) */
+static int casadi_f53(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+171, *w2=w+183;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 12, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #5: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+12);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #8: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+24);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
+  /* #11: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+36);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+176 : casadi_zeros;
+  /* #14: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #15: output[0][4] = @2 */
-  if (res[0]) casadi_copy(w2, 13, res[0]+52);
+  if (res[0]) casadi_copy(w2, 12, res[0]+48);
   /* #16: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+225 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+220 : casadi_zeros;
   /* #17: @0 = step_sf_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #18: output[0][5] = @0 */
-  if (res[0]) casadi_copy(w0, 13, res[0]+65);
+  if (res[0]) casadi_copy(w0, 12, res[0]+60);
   /* #19: @1 = input[1][6] */
-  wr1 = arg[1] ? arg[1]+270 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+264 : casadi_zeros;
   /* #20: @2 = step_sf_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #21: output[0][6] = @2 */
-  if (res[0]) casadi_copy(w2, 13, res[0]+78);
+  if (res[0]) casadi_copy(w2, 12, res[0]+72);
   /* #22: @1 = input[1][7] */
-  wr1 = arg[1] ? arg[1]+315 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+308 : casadi_zeros;
   /* #23: @0 = step_sf_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #24: output[0][7] = @0 */
-  if (res[0]) casadi_copy(w0, 13, res[0]+91);
+  if (res[0]) casadi_copy(w0, 12, res[0]+84);
   /* #25: @1 = input[1][8] */
-  wr1 = arg[1] ? arg[1]+360 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+352 : casadi_zeros;
   /* #26: @2 = step_sf_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #27: output[0][8] = @2 */
-  if (res[0]) casadi_copy(w2, 13, res[0]+104);
+  if (res[0]) casadi_copy(w2, 12, res[0]+96);
   /* #28: @1 = input[1][9] */
-  wr1 = arg[1] ? arg[1]+405 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+396 : casadi_zeros;
   /* #29: @0 = step_sf_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #30: output[0][9] = @0 */
-  if (res[0]) casadi_copy(w0, 13, res[0]+117);
+  if (res[0]) casadi_copy(w0, 12, res[0]+108);
   return 0;
 }
 
-/* step_sf_substep_acc10_acc10:(i0[13],i1[45x100])->(o0[13x100]) */
+/* fold_step_sf_substep:(i0[12],i1[44x16])->(o0[12]) */
+static int casadi_f52(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+239, *w2=w+251, *w4=w+263;
+  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #4: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #6: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
+  /* #8: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+176 : casadi_zeros;
+  /* #10: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #11: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+220 : casadi_zeros;
+  /* #12: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @3 = input[1][6] */
+  wr3 = arg[1] ? arg[1]+264 : casadi_zeros;
+  /* #14: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f53(arg1, res1, iw, w, 0)) return 1;
+  /* #15: @0 = @4[108:120] */
+  for (rr=w0, cs=w4+108; cs!=w4+120; cs+=1) *rr++ = *cs;
+  /* #16: output[0][0] = @0 */
+  casadi_copy(w0, 12, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f51(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+1309, *w05=w+1312, *w06=w+1318, *w07=w+1321, *w08=w+1327, *w10=w+1330;
+  casadi_real *w11=w+1342, *w12=w+1346, *w13=w+1348, *w14=w+1392, *w15=w+2096;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 8 */
+  w02 = 8.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_sf(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 16) */
+  for (i=0;i<16;++i) {
+    casadi_copy(w13, 44, w14+ i*44);
+  }
+  /* #22: @15 = fold_step_sf_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f52(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 12, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[3],i3[6],i4[3],i5,i6[6],i7[3],i8[32])->(o0[12]) */
+static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f51(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f33(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+2144, *w05=w+2147, *w06=w+2153, *w07=w+2156, *w08=w+2162, *w10=w+2165;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 16 */
+  w02 = 16.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f32(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 12, res[0]);
+  return 0;
+}
+
+/* step_sf_substep_acc10:(i0[12],i1[44x10])->(o0[12x10]) */
+static int casadi_f56(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+171, *w2=w+183;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 12, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #5: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+12);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #8: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+24);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
+  /* #11: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+36);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+176 : casadi_zeros;
+  /* #14: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+48);
+  /* #16: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+220 : casadi_zeros;
+  /* #17: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #18: output[0][5] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+60);
+  /* #19: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+264 : casadi_zeros;
+  /* #20: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+72);
+  /* #22: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+308 : casadi_zeros;
+  /* #23: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #24: output[0][7] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+84);
+  /* #25: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+352 : casadi_zeros;
+  /* #26: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+96);
+  /* #28: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+396 : casadi_zeros;
+  /* #29: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #30: output[0][9] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+108);
+  return 0;
+}
+
+/* fold_step_sf_substep:(i0[12],i1[44x32])->(o0[12]) */
+static int casadi_f55(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+239, *w2=w+251, *w4=w+263;
+  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #4: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @3 = input[1][2] */
+  wr3 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #6: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f56(arg1, res1, iw, w, 0)) return 1;
+  /* #7: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+108, 12, w0);
+  /* #8: @3 = input[1][3] */
+  wr3 = arg[1] ? arg[1]+528 : casadi_zeros;
+  /* #9: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f56(arg1, res1, iw, w, 0)) return 1;
+  /* #10: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+108, 12, w0);
+  /* #11: @3 = input[1][4] */
+  wr3 = arg[1] ? arg[1]+968 : casadi_zeros;
+  /* #12: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f56(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @0 = @4[108:120] */
+  for (rr=w0, cs=w4+108; cs!=w4+120; cs+=1) *rr++ = *cs;
+  /* #14: output[0][0] = @0 */
+  casadi_copy(w0, 12, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f54(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+2144, *w05=w+2147, *w06=w+2153, *w07=w+2156, *w08=w+2162, *w10=w+2165;
+  casadi_real *w11=w+2177, *w12=w+2181, *w13=w+2183, *w14=w+2227, *w15=w+3635;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 16 */
+  w02 = 16.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f32(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_sf(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 32) */
+  for (i=0;i<32;++i) {
+    casadi_copy(w13, 44, w14+ i*44);
+  }
+  /* #22: @15 = fold_step_sf_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f55(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 12, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[3],i3[6],i4[3],i5,i6[6],i7[3],i8[32])->(o0[12]) */
 static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, *w0=w+316, *w2=w+329;
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f54(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f31(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+3683, *w05=w+3686, *w06=w+3692, *w07=w+3695, *w08=w+3701, *w10=w+3704;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 32 */
+  w02 = 32.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f30(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 12, res[0]);
+  return 0;
+}
+
+/* step_sf_substep_acc10:(i0[12],i1[44x10])->(o0[12x10]) */
+static int casadi_f59(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+171, *w2=w+183;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 12, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #5: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+12);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #8: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+24);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
+  /* #11: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+36);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+176 : casadi_zeros;
+  /* #14: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+48);
+  /* #16: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+220 : casadi_zeros;
+  /* #17: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #18: output[0][5] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+60);
+  /* #19: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+264 : casadi_zeros;
+  /* #20: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+72);
+  /* #22: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+308 : casadi_zeros;
+  /* #23: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #24: output[0][7] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+84);
+  /* #25: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+352 : casadi_zeros;
+  /* #26: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+96);
+  /* #28: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+396 : casadi_zeros;
+  /* #29: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #30: output[0][9] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+108);
+  return 0;
+}
+
+/* fold_step_sf_substep:(i0[12],i1[44x64])->(o0[12]) */
+static int casadi_f58(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+239, *w2=w+251, *w4=w+263;
+  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #4: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #6: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
+  /* #8: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @3 = input[1][4] */
+  wr3 = arg[1] ? arg[1]+176 : casadi_zeros;
+  /* #10: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f59(arg1, res1, iw, w, 0)) return 1;
+  /* #11: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+108, 12, w0);
+  /* #12: @3 = input[1][5] */
+  wr3 = arg[1] ? arg[1]+616 : casadi_zeros;
+  /* #13: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f59(arg1, res1, iw, w, 0)) return 1;
+  /* #14: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+108, 12, w0);
+  /* #15: @3 = input[1][6] */
+  wr3 = arg[1] ? arg[1]+1056 : casadi_zeros;
+  /* #16: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f59(arg1, res1, iw, w, 0)) return 1;
+  /* #17: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+108, 12, w0);
+  /* #18: @3 = input[1][7] */
+  wr3 = arg[1] ? arg[1]+1496 : casadi_zeros;
+  /* #19: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f59(arg1, res1, iw, w, 0)) return 1;
+  /* #20: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+108, 12, w0);
+  /* #21: @3 = input[1][8] */
+  wr3 = arg[1] ? arg[1]+1936 : casadi_zeros;
+  /* #22: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f59(arg1, res1, iw, w, 0)) return 1;
+  /* #23: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+108, 12, w0);
+  /* #24: @3 = input[1][9] */
+  wr3 = arg[1] ? arg[1]+2376 : casadi_zeros;
+  /* #25: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f59(arg1, res1, iw, w, 0)) return 1;
+  /* #26: @0 = @4[108:120] */
+  for (rr=w0, cs=w4+108; cs!=w4+120; cs+=1) *rr++ = *cs;
+  /* #27: output[0][0] = @0 */
+  casadi_copy(w0, 12, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f57(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+3683, *w05=w+3686, *w06=w+3692, *w07=w+3695, *w08=w+3701, *w10=w+3704;
+  casadi_real *w11=w+3716, *w12=w+3720, *w13=w+3722, *w14=w+3766, *w15=w+6582;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 32 */
+  w02 = 32.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f30(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_sf(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 64) */
+  for (i=0;i<64;++i) {
+    casadi_copy(w13, 44, w14+ i*44);
+  }
+  /* #22: @15 = fold_step_sf_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f58(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 12, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[3],i3[6],i4[3],i5,i6[6],i7[3],i8[32])->(o0[12]) */
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f57(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f29(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+6630, *w05=w+6633, *w06=w+6639, *w07=w+6642, *w08=w+6648, *w10=w+6651;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 64 */
+  w02 = 64.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 12, res[0]);
+  return 0;
+}
+
+/* step_sf_substep_acc10:(i0[12],i1[44x10])->(o0[12x10]) */
+static int casadi_f62(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+171, *w2=w+183;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 12, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #5: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+12);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #8: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+24);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
+  /* #11: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+36);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+176 : casadi_zeros;
+  /* #14: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+48);
+  /* #16: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+220 : casadi_zeros;
+  /* #17: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #18: output[0][5] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+60);
+  /* #19: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+264 : casadi_zeros;
+  /* #20: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+72);
+  /* #22: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+308 : casadi_zeros;
+  /* #23: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #24: output[0][7] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+84);
+  /* #25: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+352 : casadi_zeros;
+  /* #26: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+96);
+  /* #28: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+396 : casadi_zeros;
+  /* #29: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #30: output[0][9] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+108);
+  return 0;
+}
+
+/* step_sf_substep_acc10_acc10:(i0[12],i1[44x100])->(o0[12x100]) */
+static int casadi_f63(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+239, *w2=w+251;
   const casadi_real **arg1=arg+2, *wr0, *wr1;
   /* #0: @0 = input[0][0] */
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -15477,114 +17198,114 @@ static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[0]=wr0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
   /* #3: output[0][0] = @2 */
-  casadi_copy(w2, 130, res[0]);
+  casadi_copy(w2, 120, res[0]);
   /* #4: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
+  casadi_copy(w2+108, 12, w0);
   /* #5: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+450 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+440 : casadi_zeros;
   /* #6: @2 = step_sf_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
   /* #7: output[0][1] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+130);
+  if (res[0]) casadi_copy(w2, 120, res[0]+120);
   /* #8: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
+  casadi_copy(w2+108, 12, w0);
   /* #9: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+900 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+880 : casadi_zeros;
   /* #10: @2 = step_sf_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
   /* #11: output[0][2] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+260);
+  if (res[0]) casadi_copy(w2, 120, res[0]+240);
   /* #12: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
+  casadi_copy(w2+108, 12, w0);
   /* #13: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+1350 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+1320 : casadi_zeros;
   /* #14: @2 = step_sf_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
   /* #15: output[0][3] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+390);
+  if (res[0]) casadi_copy(w2, 120, res[0]+360);
   /* #16: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
+  casadi_copy(w2+108, 12, w0);
   /* #17: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+1800 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+1760 : casadi_zeros;
   /* #18: @2 = step_sf_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
   /* #19: output[0][4] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+520);
+  if (res[0]) casadi_copy(w2, 120, res[0]+480);
   /* #20: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
+  casadi_copy(w2+108, 12, w0);
   /* #21: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+2250 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+2200 : casadi_zeros;
   /* #22: @2 = step_sf_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
   /* #23: output[0][5] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+650);
+  if (res[0]) casadi_copy(w2, 120, res[0]+600);
   /* #24: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
+  casadi_copy(w2+108, 12, w0);
   /* #25: @1 = input[1][6] */
-  wr1 = arg[1] ? arg[1]+2700 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+2640 : casadi_zeros;
   /* #26: @2 = step_sf_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
   /* #27: output[0][6] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+780);
+  if (res[0]) casadi_copy(w2, 120, res[0]+720);
   /* #28: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
+  casadi_copy(w2+108, 12, w0);
   /* #29: @1 = input[1][7] */
-  wr1 = arg[1] ? arg[1]+3150 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+3080 : casadi_zeros;
   /* #30: @2 = step_sf_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
   /* #31: output[0][7] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+910);
+  if (res[0]) casadi_copy(w2, 120, res[0]+840);
   /* #32: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
+  casadi_copy(w2+108, 12, w0);
   /* #33: @1 = input[1][8] */
-  wr1 = arg[1] ? arg[1]+3600 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+3520 : casadi_zeros;
   /* #34: @2 = step_sf_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
   /* #35: output[0][8] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+1040);
+  if (res[0]) casadi_copy(w2, 120, res[0]+960);
   /* #36: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+117, 13, w0);
+  casadi_copy(w2+108, 12, w0);
   /* #37: @1 = input[1][9] */
-  wr1 = arg[1] ? arg[1]+4050 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+3960 : casadi_zeros;
   /* #38: @2 = step_sf_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
   /* #39: output[0][9] = @2 */
-  if (res[0]) casadi_copy(w2, 130, res[0]+1170);
+  if (res[0]) casadi_copy(w2, 120, res[0]+1080);
   return 0;
 }
 
-/* fold_step_sf_substep:(i0[13],i1[45x256])->(o0[13]) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, *rr, *w0=w+909, *w2=w+922, *w4=w+935, *w6=w+1065;
+/* fold_step_sf_substep:(i0[12],i1[44x128])->(o0[12]) */
+static int casadi_f61(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+811, *w2=w+823, *w4=w+835, *w6=w+955;
   const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3, *wr5;
   /* #0: @0 = input[0][0] */
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -15594,115 +17315,670 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[0]=wr0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #3: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+45 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
   /* #4: @0 = step_sf_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #5: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+90 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
   /* #6: @2 = step_sf_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #7: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+135 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
   /* #8: @0 = step_sf_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #9: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+180 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+176 : casadi_zeros;
   /* #10: @2 = step_sf_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #11: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+225 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+220 : casadi_zeros;
   /* #12: @0 = step_sf_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+264 : casadi_zeros;
+  /* #14: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #15: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+308 : casadi_zeros;
+  /* #16: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #17: @3 = input[1][8] */
+  wr3 = arg[1] ? arg[1]+352 : casadi_zeros;
+  /* #18: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
+  /* #19: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+108, 12, w0);
+  /* #20: @3 = input[1][9] */
+  wr3 = arg[1] ? arg[1]+792 : casadi_zeros;
+  /* #21: @4 = step_sf_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f62(arg1, res1, iw, w, 0)) return 1;
+  /* #22: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+108, 12, w0);
+  /* #23: @5 = input[1][10] */
+  wr5 = arg[1] ? arg[1]+1232 : casadi_zeros;
+  /* #24: @6 = step_sf_substep_acc10_acc10(@0, @5) */
+  arg1[0]=w0;
+  arg1[1]=wr5;
+  res1[0]=w6;
+  if (casadi_f63(arg1, res1, iw, w, 0)) return 1;
+  /* #25: @0 = @6[1188:1200] */
+  for (rr=w0, cs=w6+1188; cs!=w6+1200; cs+=1) *rr++ = *cs;
+  /* #26: output[0][0] = @0 */
+  casadi_copy(w0, 12, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f60(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+7039, *w05=w+7042, *w06=w+7048, *w07=w+7051, *w08=w+7057, *w10=w+7060;
+  casadi_real *w11=w+7072, *w12=w+7076, *w13=w+7078, *w14=w+7122, *w15=w+12754;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 64 */
+  w02 = 64.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_sf(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 128) */
+  for (i=0;i<128;++i) {
+    casadi_copy(w13, 44, w14+ i*44);
+  }
+  /* #22: @15 = fold_step_sf_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f61(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 12, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[3],i3[6],i4[3],i5,i6[6],i7[3],i8[32])->(o0[12]) */
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f60(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f27(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+12802, *w05=w+12805, *w06=w+12811, *w07=w+12814, *w08=w+12820, *w10=w+12823;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 128 */
+  w02 = 128.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 12, res[0]);
+  return 0;
+}
+
+/* step_sf_substep_acc10:(i0[12],i1[44x10])->(o0[12x10]) */
+static int casadi_f66(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+171, *w2=w+183;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 12, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #5: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+12);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #8: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+24);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
+  /* #11: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+36);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+176 : casadi_zeros;
+  /* #14: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+48);
+  /* #16: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+220 : casadi_zeros;
+  /* #17: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #18: output[0][5] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+60);
+  /* #19: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+264 : casadi_zeros;
+  /* #20: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+72);
+  /* #22: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+308 : casadi_zeros;
+  /* #23: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #24: output[0][7] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+84);
+  /* #25: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+352 : casadi_zeros;
+  /* #26: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 12, res[0]+96);
+  /* #28: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+396 : casadi_zeros;
+  /* #29: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #30: output[0][9] = @0 */
+  if (res[0]) casadi_copy(w0, 12, res[0]+108);
+  return 0;
+}
+
+/* step_sf_substep_acc10_acc10:(i0[12],i1[44x100])->(o0[12x100]) */
+static int casadi_f67(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+239, *w2=w+251;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 120, res[0]);
+  /* #4: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+108, 12, w0);
+  /* #5: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+440 : casadi_zeros;
+  /* #6: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
+  /* #7: output[0][1] = @2 */
+  if (res[0]) casadi_copy(w2, 120, res[0]+120);
+  /* #8: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+108, 12, w0);
+  /* #9: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+880 : casadi_zeros;
+  /* #10: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
+  /* #11: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 120, res[0]+240);
+  /* #12: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+108, 12, w0);
+  /* #13: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+1320 : casadi_zeros;
+  /* #14: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][3] = @2 */
+  if (res[0]) casadi_copy(w2, 120, res[0]+360);
+  /* #16: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+108, 12, w0);
+  /* #17: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+1760 : casadi_zeros;
+  /* #18: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
+  /* #19: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 120, res[0]+480);
+  /* #20: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+108, 12, w0);
+  /* #21: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+2200 : casadi_zeros;
+  /* #22: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][5] = @2 */
+  if (res[0]) casadi_copy(w2, 120, res[0]+600);
+  /* #24: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+108, 12, w0);
+  /* #25: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+2640 : casadi_zeros;
+  /* #26: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 120, res[0]+720);
+  /* #28: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+108, 12, w0);
+  /* #29: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+3080 : casadi_zeros;
+  /* #30: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
+  /* #31: output[0][7] = @2 */
+  if (res[0]) casadi_copy(w2, 120, res[0]+840);
+  /* #32: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+108, 12, w0);
+  /* #33: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+3520 : casadi_zeros;
+  /* #34: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
+  /* #35: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 120, res[0]+960);
+  /* #36: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+108, 12, w0);
+  /* #37: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+3960 : casadi_zeros;
+  /* #38: @2 = step_sf_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
+  /* #39: output[0][9] = @2 */
+  if (res[0]) casadi_copy(w2, 120, res[0]+1080);
+  return 0;
+}
+
+/* fold_step_sf_substep:(i0[12],i1[44x256])->(o0[12]) */
+static int casadi_f65(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+811, *w2=w+823, *w4=w+835, *w6=w+955;
+  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3, *wr5;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+44 : casadi_zeros;
+  /* #4: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+88 : casadi_zeros;
+  /* #6: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+132 : casadi_zeros;
+  /* #8: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+176 : casadi_zeros;
+  /* #10: @2 = step_sf_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
+  /* #11: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+220 : casadi_zeros;
+  /* #12: @0 = step_sf_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f46(arg1, res1, iw, w, 0)) return 1;
   /* #13: @3 = input[1][6] */
-  wr3 = arg[1] ? arg[1]+270 : casadi_zeros;
+  wr3 = arg[1] ? arg[1]+264 : casadi_zeros;
   /* #14: @4 = step_sf_substep_acc10(@0, @3) */
   arg1[0]=w0;
   arg1[1]=wr3;
   res1[0]=w4;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
   /* #15: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+117, 13, w0);
+  casadi_copy(w4+108, 12, w0);
   /* #16: @3 = input[1][7] */
-  wr3 = arg[1] ? arg[1]+720 : casadi_zeros;
+  wr3 = arg[1] ? arg[1]+704 : casadi_zeros;
   /* #17: @4 = step_sf_substep_acc10(@0, @3) */
   arg1[0]=w0;
   arg1[1]=wr3;
   res1[0]=w4;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
   /* #18: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+117, 13, w0);
+  casadi_copy(w4+108, 12, w0);
   /* #19: @3 = input[1][8] */
-  wr3 = arg[1] ? arg[1]+1170 : casadi_zeros;
+  wr3 = arg[1] ? arg[1]+1144 : casadi_zeros;
   /* #20: @4 = step_sf_substep_acc10(@0, @3) */
   arg1[0]=w0;
   arg1[1]=wr3;
   res1[0]=w4;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
   /* #21: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+117, 13, w0);
+  casadi_copy(w4+108, 12, w0);
   /* #22: @3 = input[1][9] */
-  wr3 = arg[1] ? arg[1]+1620 : casadi_zeros;
+  wr3 = arg[1] ? arg[1]+1584 : casadi_zeros;
   /* #23: @4 = step_sf_substep_acc10(@0, @3) */
   arg1[0]=w0;
   arg1[1]=wr3;
   res1[0]=w4;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
   /* #24: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+117, 13, w0);
+  casadi_copy(w4+108, 12, w0);
   /* #25: @3 = input[1][10] */
-  wr3 = arg[1] ? arg[1]+2070 : casadi_zeros;
+  wr3 = arg[1] ? arg[1]+2024 : casadi_zeros;
   /* #26: @4 = step_sf_substep_acc10(@0, @3) */
   arg1[0]=w0;
   arg1[1]=wr3;
   res1[0]=w4;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f66(arg1, res1, iw, w, 0)) return 1;
   /* #27: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+117, 13, w0);
+  casadi_copy(w4+108, 12, w0);
   /* #28: @5 = input[1][11] */
-  wr5 = arg[1] ? arg[1]+2520 : casadi_zeros;
+  wr5 = arg[1] ? arg[1]+2464 : casadi_zeros;
   /* #29: @6 = step_sf_substep_acc10_acc10(@0, @5) */
   arg1[0]=w0;
   arg1[1]=wr5;
   res1[0]=w6;
-  if (casadi_f30(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f67(arg1, res1, iw, w, 0)) return 1;
   /* #30: {NULL, @0} = horzsplit(@6) */
-  casadi_copy(w6+1287, 13, w0);
+  casadi_copy(w6+1188, 12, w0);
   /* #31: @5 = input[1][12] */
-  wr5 = arg[1] ? arg[1]+7020 : casadi_zeros;
+  wr5 = arg[1] ? arg[1]+6864 : casadi_zeros;
   /* #32: @6 = step_sf_substep_acc10_acc10(@0, @5) */
   arg1[0]=w0;
   arg1[1]=wr5;
   res1[0]=w6;
-  if (casadi_f30(arg1, res1, iw, w, 0)) return 1;
-  /* #33: @0 = @6[1287:1300] */
-  for (rr=w0, cs=w6+1287; cs!=w6+1300; cs+=1) *rr++ = *cs;
+  if (casadi_f67(arg1, res1, iw, w, 0)) return 1;
+  /* #33: @0 = @6[1188:1200] */
+  for (rr=w0, cs=w6+1188; cs!=w6+1200; cs+=1) *rr++ = *cs;
   /* #34: output[0][0] = @0 */
-  casadi_copy(w0, 13, res[0]);
+  casadi_copy(w0, 12, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[3],i2[6],i3[3],i4,i5[6],i6[3],i7[32])->(o0[12]) */
+static int casadi_f64(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+12802, *w05=w+12805, *w06=w+12811, *w07=w+12814, *w08=w+12820, *w10=w+12823;
+  casadi_real *w11=w+12835, *w12=w+12839, *w13=w+12841, *w14=w+12885, *w15=w+24149;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 128 */
+  w02 = 128.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 3, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 6, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_sf(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 256) */
+  for (i=0;i<256;++i) {
+    casadi_copy(w13, 44, w14+ i*44);
+  }
+  /* #22: @15 = fold_step_sf_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f65(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 12, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[3],i3[6],i4[3],i5,i6[6],i7[3],i8[32])->(o0[12]) */
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f64(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f25(arg+1, res, iw, w, 0)) return 1;
+  }
   return 0;
 }
 
 /* step_sf:(Ts,substeps,meas[6],xi[3],ref[6],pre[3],cmd[3],p[32])->(tau[2],tau_hat[3],xi_next[3],ref_next[6],pre_next[3]) */
 static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
-  casadi_real **res1=res+5, *rr, w00, w01, w02, w03, w04, *w05=w+7360, *w06=w+7366, *w07=w+7369, *w08=w+7375, *w09=w+7378;
-  casadi_real *w10=w+7381, *w12=w+7385, *w13=w+7387, *w14=w+7390, *w15=w+7392, *w16=w+7394, *w17=w+7397, *w18=w+7410, *w19=w+7455, *w20=w+18975;
+  casadi_real **res1=res+5, *rr, w00, w01, w02, w03, w04, *w05=w+24197, *w06=w+24203, *w07=w+24206, *w08=w+24212, *w09=w+24215;
+  casadi_real *w10=w+24218, *w12=w+24222, *w13=w+24224, *w14=w+24227, *w15=w+24229, w16, *w17=w+24232;
   const casadi_real **arg1=arg+8, *cs, *wr11;
   /* #0: @0 = 0 */
   w00 = 0.;
@@ -15758,99 +18034,98 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[1]=0;
   res1[2]=w13;
   if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
-  /* #22: @14 = (@0?@12:0) */
-  for (i=0, rr=w14, cs=w12; i<2; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #22: @12 = (@0?@12:0) */
+  for (i=0, rr=w12, cs=w12; i<2; ++i) (*rr++)  = (w00?cs[i]:0);
   /* #23: @2 = (!@0) */
   w02 = (! w00 );
-  /* #24: @15 = nan(2x1) */
-  casadi_fill(w15, 2, casadi_nan);
-  /* #25: @15 = (@2?@15:0) */
-  for (i=0, rr=w15, cs=w15; i<2; ++i) (*rr++)  = (w02?cs[i]:0);
-  /* #26: @14 = (@14+@15) */
-  for (i=0, rr=w14, cs=w15; i<2; ++i) (*rr++) += (*cs++);
-  /* #27: output[0][0] = @14 */
-  casadi_copy(w14, 2, res[0]);
+  /* #24: @14 = nan(2x1) */
+  casadi_fill(w14, 2, casadi_nan);
+  /* #25: @14 = (@2?@14:0) */
+  for (i=0, rr=w14, cs=w14; i<2; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #26: @12 = (@12+@14) */
+  for (i=0, rr=w12, cs=w14; i<2; ++i) (*rr++) += (*cs++);
+  /* #27: output[0][0] = @12 */
+  casadi_copy(w12, 2, res[0]);
   /* #28: @13 = (@0?@13:0) */
   for (i=0, rr=w13, cs=w13; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
   /* #29: @2 = (!@0) */
   w02 = (! w00 );
-  /* #30: @16 = nan(3x1) */
-  casadi_fill(w16, 3, casadi_nan);
-  /* #31: @16 = (@2?@16:0) */
-  for (i=0, rr=w16, cs=w16; i<3; ++i) (*rr++)  = (w02?cs[i]:0);
-  /* #32: @13 = (@13+@16) */
-  for (i=0, rr=w13, cs=w16; i<3; ++i) (*rr++) += (*cs++);
+  /* #30: @15 = nan(3x1) */
+  casadi_fill(w15, 3, casadi_nan);
+  /* #31: @15 = (@2?@15:0) */
+  for (i=0, rr=w15, cs=w15; i<3; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #32: @13 = (@13+@15) */
+  for (i=0, rr=w13, cs=w15; i<3; ++i) (*rr++) += (*cs++);
   /* #33: output[1][0] = @13 */
   casadi_copy(w13, 3, res[1]);
-  /* #34: @2 = 0 */
-  w02 = 0.;
-  /* #35: @17 = vertcat(@2, @6, @7, @8) */
-  rr=w17;
-  *rr++ = w02;
-  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
-  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
-  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
-  /* #36: @1 = (@1/@3) */
-  w01 /= w03;
-  /* #37: @18 = vertcat(@1, @3, @5, @12, @9, @11) */
-  rr=w18;
-  *rr++ = w01;
-  *rr++ = w03;
-  for (i=0, cs=w05; i<6; ++i) *rr++ = *cs++;
-  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
-  for (i=0, cs=w09; i<3; ++i) *rr++ = *cs++;
-  for (i=0, cs=wr11; i<32; ++i) *rr++ = *cs++;
-  /* #38: @19 = repmat(@18, 256) */
-  for (i=0;i<256;++i) {
-    casadi_copy(w18, 45, w19+ i*45);
-  }
-  /* #39: @20 = fold_step_sf_substep(@17, @19) */
-  arg1[0]=w17;
-  arg1[1]=w19;
-  res1[0]=w20;
+  /* #34: @2 = 1 */
+  w02 = 1.;
+  /* #35: @4 = 256 */
+  w04 = 256.;
+  /* #36: @4 = (@3/@4) */
+  w04  = (w03/w04);
+  /* #37: @4 = floor(@4) */
+  w04 = floor( w04 );
+  /* #38: @16 = 2 */
+  w16 = 2.;
+  /* #39: @4 = fmod(@4,@16) */
+  w04  = fmod(w04,w16);
+  /* #40: @2 = (@2==@4) */
+  w02  = (w02==w04);
+  /* #41: @17 = switch(@2, @3, @6, @7, @8, @1, @5, @9, @11) */
+  arg1[0]=(&w02);
+  arg1[1]=(&w03);
+  arg1[2]=w06;
+  arg1[3]=w07;
+  arg1[4]=w08;
+  arg1[5]=(&w01);
+  arg1[6]=w05;
+  arg1[7]=w09;
+  arg1[8]=wr11;
+  res1[0]=w17;
   if (casadi_f24(arg1, res1, iw, w, 0)) return 1;
-  /* #40: @9 = @20[1:4] */
-  for (rr=w09, cs=w20+1; cs!=w20+4; cs+=1) *rr++ = *cs;
-  /* #41: @9 = (@0?@9:0) */
-  for (i=0, rr=w09, cs=w09; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #42: @1 = (!@0) */
-  w01 = (! w00 );
-  /* #43: @6 = nan(3x1) */
-  casadi_fill(w06, 3, casadi_nan);
-  /* #44: @6 = (@1?@6:0) */
-  for (i=0, rr=w06, cs=w06; i<3; ++i) (*rr++)  = (w01?cs[i]:0);
-  /* #45: @9 = (@9+@6) */
-  for (i=0, rr=w09, cs=w06; i<3; ++i) (*rr++) += (*cs++);
-  /* #46: output[2][0] = @9 */
-  casadi_copy(w09, 3, res[2]);
-  /* #47: @5 = @20[4:10] */
-  for (rr=w05, cs=w20+4; cs!=w20+10; cs+=1) *rr++ = *cs;
-  /* #48: @5 = (@0?@5:0) */
-  for (i=0, rr=w05, cs=w05; i<6; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #49: @1 = (!@0) */
-  w01 = (! w00 );
-  /* #50: @7 = nan(6x1) */
-  casadi_fill(w07, 6, casadi_nan);
-  /* #51: @7 = (@1?@7:0) */
-  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w01?cs[i]:0);
-  /* #52: @5 = (@5+@7) */
-  for (i=0, rr=w05, cs=w07; i<6; ++i) (*rr++) += (*cs++);
-  /* #53: output[3][0] = @5 */
-  casadi_copy(w05, 6, res[3]);
-  /* #54: @9 = @20[10:13] */
-  for (rr=w09, cs=w20+10; cs!=w20+13; cs+=1) *rr++ = *cs;
-  /* #55: @9 = (@0?@9:0) */
-  for (i=0, rr=w09, cs=w09; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #56: @0 = (!@0) */
-  w00 = (! w00 );
-  /* #57: @6 = nan(3x1) */
-  casadi_fill(w06, 3, casadi_nan);
-  /* #58: @6 = (@0?@6:0) */
+  /* #42: @6 = @17[:3] */
+  for (rr=w06, cs=w17+0; cs!=w17+3; cs+=1) *rr++ = *cs;
+  /* #43: @6 = (@0?@6:0) */
   for (i=0, rr=w06, cs=w06; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #59: @9 = (@9+@6) */
-  for (i=0, rr=w09, cs=w06; i<3; ++i) (*rr++) += (*cs++);
-  /* #60: output[4][0] = @9 */
-  casadi_copy(w09, 3, res[4]);
+  /* #44: @2 = (!@0) */
+  w02 = (! w00 );
+  /* #45: @8 = nan(3x1) */
+  casadi_fill(w08, 3, casadi_nan);
+  /* #46: @8 = (@2?@8:0) */
+  for (i=0, rr=w08, cs=w08; i<3; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #47: @6 = (@6+@8) */
+  for (i=0, rr=w06, cs=w08; i<3; ++i) (*rr++) += (*cs++);
+  /* #48: output[2][0] = @6 */
+  casadi_copy(w06, 3, res[2]);
+  /* #49: @7 = @17[3:9] */
+  for (rr=w07, cs=w17+3; cs!=w17+9; cs+=1) *rr++ = *cs;
+  /* #50: @7 = (@0?@7:0) */
+  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #51: @2 = (!@0) */
+  w02 = (! w00 );
+  /* #52: @5 = nan(6x1) */
+  casadi_fill(w05, 6, casadi_nan);
+  /* #53: @5 = (@2?@5:0) */
+  for (i=0, rr=w05, cs=w05; i<6; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #54: @7 = (@7+@5) */
+  for (i=0, rr=w07, cs=w05; i<6; ++i) (*rr++) += (*cs++);
+  /* #55: output[3][0] = @7 */
+  casadi_copy(w07, 6, res[3]);
+  /* #56: @6 = @17[9:12] */
+  for (rr=w06, cs=w17+9; cs!=w17+12; cs+=1) *rr++ = *cs;
+  /* #57: @6 = (@0?@6:0) */
+  for (i=0, rr=w06, cs=w06; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #58: @0 = (!@0) */
+  w00 = (! w00 );
+  /* #59: @8 = nan(3x1) */
+  casadi_fill(w08, 3, casadi_nan);
+  /* #60: @8 = (@0?@8:0) */
+  for (i=0, rr=w08, cs=w08; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #61: @6 = (@6+@8) */
+  for (i=0, rr=w06, cs=w08; i<3; ++i) (*rr++) += (*cs++);
+  /* #62: output[4][0] = @6 */
+  casadi_copy(w06, 3, res[4]);
   return 0;
 }
 
@@ -15932,23 +18207,23 @@ CASADI_SYMBOL_EXPORT const casadi_int* step_sf_sparsity_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT int step_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 29;
-  if (sz_res) *sz_res = 14;
+  if (sz_arg) *sz_arg = 171;
+  if (sz_res) *sz_res = 27;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 18988;
+  if (sz_w) *sz_w = 24244;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int step_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 29*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 14*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 171*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 27*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 18988*sizeof(casadi_real);
+  if (sz_w) *sz_w = 24244*sizeof(casadi_real);
   return 0;
 }
 
 /* substep_of:(h,meas[3],tau[2],xi[6],ref[6],pre[3],cmd[3],p[32])->(xi_next[6],ref_next[6],pre_next[3]) */
-static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f68(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -16556,7 +18831,7 @@ static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int substep_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f31(arg, res, iw, w, mem);
+  return casadi_f68(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int substep_of_checkout(void) {
@@ -16644,42 +18919,48 @@ CASADI_SYMBOL_EXPORT int substep_of_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
-/* f_false:(i0[42],i1[16])->(o0[15]) */
-static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real *wr0, *wr1;
-  /* #0: @0 = input[1][0] */
-  wr0 = arg[1] ? arg[1] : casadi_zeros;
-  /* #1: @1 = @0[1:16] */
-  wr1 = wr0+1;
-  /* #2: output[0][0] = @1 */
-  casadi_copy(wr1, 15, res[0]);
+/* f_false:(i0[6],i1[6],i2[3],i3,i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f87(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real *w0=w+0, *w1=w+6;
+  /* #0: @0 = input[0][0] */
+  casadi_copy(arg[0], 6, w0);
+  /* #1: output[0][0] = @0 */
+  casadi_copy(w0, 6, res[0]);
+  /* #2: @0 = input[1][0] */
+  casadi_copy(arg[1], 6, w0);
+  /* #3: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 6, res[0]+6);
+  /* #4: @1 = input[2][0] */
+  casadi_copy(arg[2], 3, w1);
+  /* #5: output[0][2] = @1 */
+  if (res[0]) casadi_copy(w1, 3, res[0]+12);
   return 0;
 }
 
-/* f_true:(i0[42],i1[16])->(o0[15]) */
-static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* fold_step_of_substep:(i0[15],i1[41])->(o0[15]) */
+static int casadi_f89(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, w01, *w10=w+47, *w11=w+53, *w12=w+59;
   const casadi_real **arg1=arg+2, *wr00, *wr02, *wr03, *wr04, *wr05, *wr06, *wr07, *wr08, *wr09;
-  /* #0: @0 = input[0][0] */
-  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  /* #0: @0 = input[1][0] */
+  wr00 = arg[1] ? arg[1] : casadi_zeros;
   /* #1: @1 = @0[0] */
   w01 = wr00[0];
-  /* #2: @2 = @0[2:5] */
-  wr02 = wr00+2;
-  /* #3: @3 = @0[5:7] */
-  wr03 = wr00+5;
-  /* #4: @4 = input[1][0] */
-  wr04 = arg[1] ? arg[1] : casadi_zeros;
-  /* #5: @5 = @4[1:7] */
-  wr05 = wr04+1;
-  /* #6: @6 = @4[7:13] */
-  wr06 = wr04+7;
-  /* #7: @7 = @4[13:16] */
-  wr07 = wr04+13;
-  /* #8: @8 = @0[7:10] */
-  wr08 = wr00+7;
-  /* #9: @9 = @0[10:42] */
-  wr09 = wr00+10;
+  /* #2: @2 = @0[1:4] */
+  wr02 = wr00+1;
+  /* #3: @3 = @0[4:6] */
+  wr03 = wr00+4;
+  /* #4: @4 = input[0][0] */
+  wr04 = arg[0] ? arg[0] : casadi_zeros;
+  /* #5: @5 = @4[:6] */
+  wr05 = wr04+0;
+  /* #6: @6 = @4[6:12] */
+  wr06 = wr04+6;
+  /* #7: @7 = @4[12:15] */
+  wr07 = wr04+12;
+  /* #8: @8 = @0[6:9] */
+  wr08 = wr00+6;
+  /* #9: @9 = @0[9:41] */
+  wr09 = wr00+9;
   /* #10: {@10, @11, @12} = substep_of(@1, @2, @3, @5, @6, @7, @8, @9) */
   arg1[0]=(&w01);
   arg1[1]=wr02;
@@ -16692,7 +18973,7 @@ static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[0]=w10;
   res1[1]=w11;
   res1[2]=w12;
-  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f68(arg1, res1, iw, w, 0)) return 1;
   /* #11: output[0][0] = @10 */
   casadi_copy(w10, 6, res[0]);
   /* #12: output[0][1] = @11 */
@@ -16702,52 +18983,174 @@ static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-/* switch:(i0,i1[42],i2[16])->(o0[15]) */
-static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* f_true:(i0[6],i1[6],i2[3],i3,i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f88(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, *w00=w+174, *w01=w+180, *w02=w+186, *w03=w+189, w04, w05, *w06=w+204, *w07=w+207, *w08=w+210, *w10=w+214;
+  casadi_real *w11=w+216, *w12=w+257;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = input[0][0] */
+  casadi_copy(arg[0], 6, w00);
+  /* #1: @1 = input[1][0] */
+  casadi_copy(arg[1], 6, w01);
+  /* #2: @2 = input[2][0] */
+  casadi_copy(arg[2], 3, w02);
+  /* #3: @3 = vertcat(@0, @1, @2) */
+  rr=w03;
+  for (i=0, cs=w00; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w01; i<6; ++i) *rr++ = *cs++;
+  for (i=0, cs=w02; i<3; ++i) *rr++ = *cs++;
+  /* #4: @4 = input[3][0] */
+  w04 = arg[3] ? arg[3][0] : 0;
+  /* #5: @5 = input[4][0] */
+  w05 = arg[4] ? arg[4][0] : 0;
+  /* #6: @4 = (@4/@5) */
+  w04 /= w05;
+  /* #7: @6 = input[5][0] */
+  casadi_copy(arg[5], 3, w06);
+  /* #8: @7 = input[6][0] */
+  casadi_copy(arg[6], 3, w07);
+  /* #9: @5 = @7[2] */
+  for (rr=(&w05), cs=w07+2; cs!=w07+3; cs+=1) *rr++ = *cs;
+  /* #10: @8 = vertcat(@2, @5) */
+  rr=w08;
+  for (i=0, cs=w02; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w05;
+  /* #11: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #12: {@10, NULL, NULL} = controller_of(@6, @0, @1, @8, @9) */
+  arg1[0]=w06;
+  arg1[1]=w00;
+  arg1[2]=w01;
+  arg1[3]=w08;
+  arg1[4]=wr09;
+  res1[0]=w10;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @11 = vertcat(@4, @6, @10, @7, @9) */
+  rr=w11;
+  *rr++ = w04;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w10; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w07; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #14: @12 = fold_step_of_substep(@3, @11) */
+  arg1[0]=w03;
+  arg1[1]=w11;
+  res1[0]=w12;
+  if (casadi_f89(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][0] = @12 */
+  casadi_copy(w12, 15, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1[6],i2[6],i3[3],i4,i5,i6[3],i7[3],i8[32])->(o0[15]) */
+static int casadi_f86(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
-    if (casadi_f37(arg+1, res, iw, w, 0)) return 1;
+    if (casadi_f88(arg+1, res, iw, w, 0)) return 1;
   } else {
-    if (casadi_f36(arg+1, res, iw, w, 0)) return 1;
+    if (casadi_f87(arg+1, res, iw, w, 0)) return 1;
   }
   return 0;
 }
 
-/* step_of_substep:(i0[16],i1[42])->(o0[16]) */
-static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, w0, w2, *w4=w+176;
-  const casadi_real **arg1=arg+2, *wr1, *wr3;
+/* f_false:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f85(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+306, *w05=w+312, *w06=w+318, *w07=w+321, *w08=w+324, *w10=w+327;
+  const casadi_real **arg1=arg+8, *wr09;
   /* #0: @0 = 1 */
-  w0 = 1.;
+  w00 = 1.;
   /* #1: @1 = input[0][0] */
-  wr1 = arg[0] ? arg[0] : casadi_zeros;
-  /* #2: @2 = @1[0] */
-  w2 = wr1[0];
-  /* #3: @0 = (@0+@2) */
-  w0 += w2;
-  /* #4: output[0][0] = @0 */
-  if (res[0]) res[0][0] = w0;
-  /* #5: @0 = @1[0] */
-  w0 = wr1[0];
-  /* #6: @3 = input[1][0] */
-  wr3 = arg[1] ? arg[1] : casadi_zeros;
-  /* #7: @2 = @3[1] */
-  w2 = wr3[1];
-  /* #8: @0 = (@0<@2) */
-  w0  = (w0<w2);
-  /* #9: @4 = switch(@0, @3, @1) */
-  arg1[0]=(&w0);
-  arg1[1]=wr3;
-  arg1[2]=wr1;
-  res1[0]=w4;
-  if (casadi_f35(arg1, res1, iw, w, 0)) return 1;
-  /* #10: output[0][1] = @4 */
-  if (res[0]) casadi_copy(w4, 15, res[0]+1);
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = floor(@1) */
+  w02 = floor( w01 );
+  /* #3: @3 = 2 */
+  w03 = 2.;
+  /* #4: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #5: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #6: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #7: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #8: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #9: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #10: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #11: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #12: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #13: @10 = switch(@0, @4, @5, @6, @2, @1, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w06;
+  arg1[4]=(&w02);
+  arg1[5]=(&w01);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f86(arg1, res1, iw, w, 0)) return 1;
+  /* #14: output[0][0] = @10 */
+  casadi_copy(w10, 15, res[0]);
   return 0;
 }
 
-/* step_of_substep_acc10:(i0[16],i1[42x10])->(o0[16x10]) */
-static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, *w0=w+251, *w2=w+267;
+/* step_of_substep:(i0[15],i1[41])->(o0[15]) */
+static int casadi_f92(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w01, *w10=w+47, *w11=w+53, *w12=w+59;
+  const casadi_real **arg1=arg+2, *wr00, *wr02, *wr03, *wr04, *wr05, *wr06, *wr07, *wr08, *wr09;
+  /* #0: @0 = input[1][0] */
+  wr00 = arg[1] ? arg[1] : casadi_zeros;
+  /* #1: @1 = @0[0] */
+  w01 = wr00[0];
+  /* #2: @2 = @0[1:4] */
+  wr02 = wr00+1;
+  /* #3: @3 = @0[4:6] */
+  wr03 = wr00+4;
+  /* #4: @4 = input[0][0] */
+  wr04 = arg[0] ? arg[0] : casadi_zeros;
+  /* #5: @5 = @4[:6] */
+  wr05 = wr04+0;
+  /* #6: @6 = @4[6:12] */
+  wr06 = wr04+6;
+  /* #7: @7 = @4[12:15] */
+  wr07 = wr04+12;
+  /* #8: @8 = @0[6:9] */
+  wr08 = wr00+6;
+  /* #9: @9 = @0[9:41] */
+  wr09 = wr00+9;
+  /* #10: {@10, @11, @12} = substep_of(@1, @2, @3, @5, @6, @7, @8, @9) */
+  arg1[0]=(&w01);
+  arg1[1]=wr02;
+  arg1[2]=wr03;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  arg1[5]=wr07;
+  arg1[6]=wr08;
+  arg1[7]=wr09;
+  res1[0]=w10;
+  res1[1]=w11;
+  res1[2]=w12;
+  if (casadi_f68(arg1, res1, iw, w, 0)) return 1;
+  /* #11: output[0][0] = @10 */
+  casadi_copy(w10, 6, res[0]);
+  /* #12: output[0][1] = @11 */
+  if (res[0]) casadi_copy(w11, 6, res[0]+6);
+  /* #13: output[0][2] = @12 */
+  if (res[0]) casadi_copy(w12, 3, res[0]+12);
+  return 0;
+}
+
+/* fold_step_of_substep:(i0[15],i1[41x2])->(o0[15]) */
+static int casadi_f91(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+174, *w2=w+189;
   const casadi_real **arg1=arg+2, *wr0, *wr1;
   /* #0: @0 = input[0][0] */
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -16757,96 +19160,1615 @@ static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[0]=wr0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
-  /* #3: output[0][0] = @2 */
-  casadi_copy(w2, 16, res[0]);
-  /* #4: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+42 : casadi_zeros;
-  /* #5: @0 = step_of_substep(@2, @1) */
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #4: @0 = step_of_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
-  /* #6: output[0][1] = @0 */
-  if (res[0]) casadi_copy(w0, 16, res[0]+16);
-  /* #7: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+84 : casadi_zeros;
-  /* #8: @2 = step_of_substep(@0, @1) */
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #5: output[0][0] = @0 */
+  casadi_copy(w0, 15, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f90(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+306, *w05=w+312, *w06=w+318, *w07=w+321, *w08=w+324, *w10=w+327;
+  casadi_real *w11=w+342, *w12=w+346, *w13=w+348, *w14=w+389, *w15=w+471;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = floor(@1) */
+  w02 = floor( w01 );
+  /* #3: @3 = 2 */
+  w03 = 2.;
+  /* #4: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #5: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #6: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #7: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #8: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #9: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #10: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #11: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #12: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #13: @10 = switch(@0, @4, @5, @6, @2, @1, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w06;
+  arg1[4]=(&w02);
+  arg1[5]=(&w01);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f86(arg1, res1, iw, w, 0)) return 1;
+  /* #14: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #15: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #16: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #17: {@12, NULL, NULL} = controller_of(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  /* #18: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #19: @14 = repmat(@13, 2) */
+  for (i=0;i<2;++i) {
+    casadi_copy(w13, 41, w14+ i*41);
+  }
+  /* #20: @15 = fold_step_of_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f91(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][0] = @15 */
+  casadi_copy(w15, 15, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[6],i3[6],i4[3],i5,i6[3],i7[3],i8[32])->(o0[15]) */
+static int casadi_f84(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f90(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f85(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f83(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+522, *w05=w+528, *w06=w+534, *w07=w+537, *w08=w+540, *w10=w+543;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 2 */
+  w02 = 2.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f84(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 15, res[0]);
+  return 0;
+}
+
+/* fold_step_of_substep:(i0[15],i1[41x4])->(o0[15]) */
+static int casadi_f94(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+174, *w2=w+189;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #4: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #6: @2 = step_of_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
-  /* #9: output[0][2] = @2 */
-  if (res[0]) casadi_copy(w2, 16, res[0]+32);
-  /* #10: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+126 : casadi_zeros;
-  /* #11: @0 = step_of_substep(@2, @1) */
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
+  /* #8: @0 = step_of_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
-  /* #12: output[0][3] = @0 */
-  if (res[0]) casadi_copy(w0, 16, res[0]+48);
-  /* #13: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+168 : casadi_zeros;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][0] = @0 */
+  casadi_copy(w0, 15, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f93(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+522, *w05=w+528, *w06=w+534, *w07=w+537, *w08=w+540, *w10=w+543;
+  casadi_real *w11=w+558, *w12=w+562, *w13=w+564, *w14=w+605, *w15=w+769;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 2 */
+  w02 = 2.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f84(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_of(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 4) */
+  for (i=0;i<4;++i) {
+    casadi_copy(w13, 41, w14+ i*41);
+  }
+  /* #22: @15 = fold_step_of_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f94(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 15, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[6],i3[6],i4[3],i5,i6[3],i7[3],i8[32])->(o0[15]) */
+static int casadi_f82(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f93(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f83(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f81(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+820, *w05=w+826, *w06=w+832, *w07=w+835, *w08=w+838, *w10=w+841;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 4 */
+  w02 = 4.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f82(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 15, res[0]);
+  return 0;
+}
+
+/* fold_step_of_substep:(i0[15],i1[41x8])->(o0[15]) */
+static int casadi_f96(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+174, *w2=w+189;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #4: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #6: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
+  /* #8: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+164 : casadi_zeros;
+  /* #10: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #11: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+205 : casadi_zeros;
+  /* #12: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+246 : casadi_zeros;
   /* #14: @2 = step_of_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #15: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+287 : casadi_zeros;
+  /* #16: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #17: output[0][0] = @0 */
+  casadi_copy(w0, 15, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f95(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+820, *w05=w+826, *w06=w+832, *w07=w+835, *w08=w+838, *w10=w+841;
+  casadi_real *w11=w+856, *w12=w+860, *w13=w+862, *w14=w+903, *w15=w+1231;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 4 */
+  w02 = 4.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f82(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_of(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 8) */
+  for (i=0;i<8;++i) {
+    casadi_copy(w13, 41, w14+ i*41);
+  }
+  /* #22: @15 = fold_step_of_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f96(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 15, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[6],i3[6],i4[3],i5,i6[3],i7[3],i8[32])->(o0[15]) */
+static int casadi_f80(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f95(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f81(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f79(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+1282, *w05=w+1288, *w06=w+1294, *w07=w+1297, *w08=w+1300, *w10=w+1303;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 8 */
+  w02 = 8.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f80(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 15, res[0]);
+  return 0;
+}
+
+/* step_of_substep_acc10:(i0[15],i1[41x10])->(o0[15x10]) */
+static int casadi_f99(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+174, *w2=w+189;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 15, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #5: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+15);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #8: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+30);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
+  /* #11: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+45);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+164 : casadi_zeros;
+  /* #14: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #15: output[0][4] = @2 */
-  if (res[0]) casadi_copy(w2, 16, res[0]+64);
+  if (res[0]) casadi_copy(w2, 15, res[0]+60);
   /* #16: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+210 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+205 : casadi_zeros;
   /* #17: @0 = step_of_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #18: output[0][5] = @0 */
-  if (res[0]) casadi_copy(w0, 16, res[0]+80);
+  if (res[0]) casadi_copy(w0, 15, res[0]+75);
   /* #19: @1 = input[1][6] */
-  wr1 = arg[1] ? arg[1]+252 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+246 : casadi_zeros;
   /* #20: @2 = step_of_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #21: output[0][6] = @2 */
-  if (res[0]) casadi_copy(w2, 16, res[0]+96);
+  if (res[0]) casadi_copy(w2, 15, res[0]+90);
   /* #22: @1 = input[1][7] */
-  wr1 = arg[1] ? arg[1]+294 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+287 : casadi_zeros;
   /* #23: @0 = step_of_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #24: output[0][7] = @0 */
-  if (res[0]) casadi_copy(w0, 16, res[0]+112);
+  if (res[0]) casadi_copy(w0, 15, res[0]+105);
   /* #25: @1 = input[1][8] */
-  wr1 = arg[1] ? arg[1]+336 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+328 : casadi_zeros;
   /* #26: @2 = step_of_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #27: output[0][8] = @2 */
-  if (res[0]) casadi_copy(w2, 16, res[0]+128);
+  if (res[0]) casadi_copy(w2, 15, res[0]+120);
   /* #28: @1 = input[1][9] */
-  wr1 = arg[1] ? arg[1]+378 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+369 : casadi_zeros;
   /* #29: @0 = step_of_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #30: output[0][9] = @0 */
-  if (res[0]) casadi_copy(w0, 16, res[0]+144);
+  if (res[0]) casadi_copy(w0, 15, res[0]+135);
   return 0;
 }
 
-/* step_of_substep_acc10_acc10:(i0[16],i1[42x100])->(o0[16x100]) */
-static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, *w0=w+325, *w2=w+341;
+/* fold_step_of_substep:(i0[15],i1[41x16])->(o0[15]) */
+static int casadi_f98(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+245, *w2=w+260, *w4=w+275;
+  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #4: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #6: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
+  /* #8: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+164 : casadi_zeros;
+  /* #10: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #11: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+205 : casadi_zeros;
+  /* #12: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @3 = input[1][6] */
+  wr3 = arg[1] ? arg[1]+246 : casadi_zeros;
+  /* #14: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f99(arg1, res1, iw, w, 0)) return 1;
+  /* #15: @0 = @4[135:150] */
+  for (rr=w0, cs=w4+135; cs!=w4+150; cs+=1) *rr++ = *cs;
+  /* #16: output[0][0] = @0 */
+  casadi_copy(w0, 15, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f97(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+1282, *w05=w+1288, *w06=w+1294, *w07=w+1297, *w08=w+1300, *w10=w+1303;
+  casadi_real *w11=w+1318, *w12=w+1322, *w13=w+1324, *w14=w+1365, *w15=w+2021;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 8 */
+  w02 = 8.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f80(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_of(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 16) */
+  for (i=0;i<16;++i) {
+    casadi_copy(w13, 41, w14+ i*41);
+  }
+  /* #22: @15 = fold_step_of_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f98(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 15, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[6],i3[6],i4[3],i5,i6[3],i7[3],i8[32])->(o0[15]) */
+static int casadi_f78(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f97(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f79(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f77(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+2072, *w05=w+2078, *w06=w+2084, *w07=w+2087, *w08=w+2090, *w10=w+2093;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 16 */
+  w02 = 16.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f78(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 15, res[0]);
+  return 0;
+}
+
+/* step_of_substep_acc10:(i0[15],i1[41x10])->(o0[15x10]) */
+static int casadi_f102(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+174, *w2=w+189;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 15, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #5: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+15);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #8: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+30);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
+  /* #11: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+45);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+164 : casadi_zeros;
+  /* #14: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+60);
+  /* #16: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+205 : casadi_zeros;
+  /* #17: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #18: output[0][5] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+75);
+  /* #19: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+246 : casadi_zeros;
+  /* #20: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+90);
+  /* #22: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+287 : casadi_zeros;
+  /* #23: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #24: output[0][7] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+105);
+  /* #25: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+328 : casadi_zeros;
+  /* #26: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+120);
+  /* #28: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+369 : casadi_zeros;
+  /* #29: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #30: output[0][9] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+135);
+  return 0;
+}
+
+/* fold_step_of_substep:(i0[15],i1[41x32])->(o0[15]) */
+static int casadi_f101(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+245, *w2=w+260, *w4=w+275;
+  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #4: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @3 = input[1][2] */
+  wr3 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #6: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f102(arg1, res1, iw, w, 0)) return 1;
+  /* #7: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+135, 15, w0);
+  /* #8: @3 = input[1][3] */
+  wr3 = arg[1] ? arg[1]+492 : casadi_zeros;
+  /* #9: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f102(arg1, res1, iw, w, 0)) return 1;
+  /* #10: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+135, 15, w0);
+  /* #11: @3 = input[1][4] */
+  wr3 = arg[1] ? arg[1]+902 : casadi_zeros;
+  /* #12: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f102(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @0 = @4[135:150] */
+  for (rr=w0, cs=w4+135; cs!=w4+150; cs+=1) *rr++ = *cs;
+  /* #14: output[0][0] = @0 */
+  casadi_copy(w0, 15, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f100(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+2072, *w05=w+2078, *w06=w+2084, *w07=w+2087, *w08=w+2090, *w10=w+2093;
+  casadi_real *w11=w+2108, *w12=w+2112, *w13=w+2114, *w14=w+2155, *w15=w+3467;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 16 */
+  w02 = 16.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f78(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_of(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 32) */
+  for (i=0;i<32;++i) {
+    casadi_copy(w13, 41, w14+ i*41);
+  }
+  /* #22: @15 = fold_step_of_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f101(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 15, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[6],i3[6],i4[3],i5,i6[3],i7[3],i8[32])->(o0[15]) */
+static int casadi_f76(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f100(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f77(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f75(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+3518, *w05=w+3524, *w06=w+3530, *w07=w+3533, *w08=w+3536, *w10=w+3539;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 32 */
+  w02 = 32.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f76(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 15, res[0]);
+  return 0;
+}
+
+/* step_of_substep_acc10:(i0[15],i1[41x10])->(o0[15x10]) */
+static int casadi_f105(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+174, *w2=w+189;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 15, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #5: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+15);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #8: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+30);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
+  /* #11: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+45);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+164 : casadi_zeros;
+  /* #14: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+60);
+  /* #16: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+205 : casadi_zeros;
+  /* #17: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #18: output[0][5] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+75);
+  /* #19: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+246 : casadi_zeros;
+  /* #20: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+90);
+  /* #22: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+287 : casadi_zeros;
+  /* #23: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #24: output[0][7] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+105);
+  /* #25: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+328 : casadi_zeros;
+  /* #26: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+120);
+  /* #28: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+369 : casadi_zeros;
+  /* #29: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #30: output[0][9] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+135);
+  return 0;
+}
+
+/* fold_step_of_substep:(i0[15],i1[41x64])->(o0[15]) */
+static int casadi_f104(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+245, *w2=w+260, *w4=w+275;
+  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #4: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #6: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
+  /* #8: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @3 = input[1][4] */
+  wr3 = arg[1] ? arg[1]+164 : casadi_zeros;
+  /* #10: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f105(arg1, res1, iw, w, 0)) return 1;
+  /* #11: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+135, 15, w0);
+  /* #12: @3 = input[1][5] */
+  wr3 = arg[1] ? arg[1]+574 : casadi_zeros;
+  /* #13: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f105(arg1, res1, iw, w, 0)) return 1;
+  /* #14: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+135, 15, w0);
+  /* #15: @3 = input[1][6] */
+  wr3 = arg[1] ? arg[1]+984 : casadi_zeros;
+  /* #16: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f105(arg1, res1, iw, w, 0)) return 1;
+  /* #17: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+135, 15, w0);
+  /* #18: @3 = input[1][7] */
+  wr3 = arg[1] ? arg[1]+1394 : casadi_zeros;
+  /* #19: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f105(arg1, res1, iw, w, 0)) return 1;
+  /* #20: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+135, 15, w0);
+  /* #21: @3 = input[1][8] */
+  wr3 = arg[1] ? arg[1]+1804 : casadi_zeros;
+  /* #22: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f105(arg1, res1, iw, w, 0)) return 1;
+  /* #23: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+135, 15, w0);
+  /* #24: @3 = input[1][9] */
+  wr3 = arg[1] ? arg[1]+2214 : casadi_zeros;
+  /* #25: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f105(arg1, res1, iw, w, 0)) return 1;
+  /* #26: @0 = @4[135:150] */
+  for (rr=w0, cs=w4+135; cs!=w4+150; cs+=1) *rr++ = *cs;
+  /* #27: output[0][0] = @0 */
+  casadi_copy(w0, 15, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f103(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+3518, *w05=w+3524, *w06=w+3530, *w07=w+3533, *w08=w+3536, *w10=w+3539;
+  casadi_real *w11=w+3554, *w12=w+3558, *w13=w+3560, *w14=w+3601, *w15=w+6225;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 32 */
+  w02 = 32.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f76(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_of(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 64) */
+  for (i=0;i<64;++i) {
+    casadi_copy(w13, 41, w14+ i*41);
+  }
+  /* #22: @15 = fold_step_of_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f104(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 15, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[6],i3[6],i4[3],i5,i6[3],i7[3],i8[32])->(o0[15]) */
+static int casadi_f74(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f103(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f75(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f73(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+6276, *w05=w+6282, *w06=w+6288, *w07=w+6291, *w08=w+6294, *w10=w+6297;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 64 */
+  w02 = 64.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f74(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 15, res[0]);
+  return 0;
+}
+
+/* step_of_substep_acc10:(i0[15],i1[41x10])->(o0[15x10]) */
+static int casadi_f108(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+174, *w2=w+189;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 15, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #5: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+15);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #8: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+30);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
+  /* #11: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+45);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+164 : casadi_zeros;
+  /* #14: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+60);
+  /* #16: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+205 : casadi_zeros;
+  /* #17: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #18: output[0][5] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+75);
+  /* #19: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+246 : casadi_zeros;
+  /* #20: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+90);
+  /* #22: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+287 : casadi_zeros;
+  /* #23: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #24: output[0][7] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+105);
+  /* #25: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+328 : casadi_zeros;
+  /* #26: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+120);
+  /* #28: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+369 : casadi_zeros;
+  /* #29: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #30: output[0][9] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+135);
+  return 0;
+}
+
+/* step_of_substep_acc10_acc10:(i0[15],i1[41x100])->(o0[15x100]) */
+static int casadi_f109(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+245, *w2=w+260;
   const casadi_real **arg1=arg+2, *wr0, *wr1;
   /* #0: @0 = input[0][0] */
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -16856,114 +20778,114 @@ static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[0]=wr0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
   /* #3: output[0][0] = @2 */
-  casadi_copy(w2, 160, res[0]);
+  casadi_copy(w2, 150, res[0]);
   /* #4: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
+  casadi_copy(w2+135, 15, w0);
   /* #5: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+420 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+410 : casadi_zeros;
   /* #6: @2 = step_of_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
   /* #7: output[0][1] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+160);
+  if (res[0]) casadi_copy(w2, 150, res[0]+150);
   /* #8: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
+  casadi_copy(w2+135, 15, w0);
   /* #9: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+840 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+820 : casadi_zeros;
   /* #10: @2 = step_of_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
   /* #11: output[0][2] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+320);
+  if (res[0]) casadi_copy(w2, 150, res[0]+300);
   /* #12: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
+  casadi_copy(w2+135, 15, w0);
   /* #13: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+1260 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+1230 : casadi_zeros;
   /* #14: @2 = step_of_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
   /* #15: output[0][3] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+480);
+  if (res[0]) casadi_copy(w2, 150, res[0]+450);
   /* #16: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
+  casadi_copy(w2+135, 15, w0);
   /* #17: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+1680 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+1640 : casadi_zeros;
   /* #18: @2 = step_of_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
   /* #19: output[0][4] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+640);
+  if (res[0]) casadi_copy(w2, 150, res[0]+600);
   /* #20: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
+  casadi_copy(w2+135, 15, w0);
   /* #21: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+2100 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+2050 : casadi_zeros;
   /* #22: @2 = step_of_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
   /* #23: output[0][5] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+800);
+  if (res[0]) casadi_copy(w2, 150, res[0]+750);
   /* #24: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
+  casadi_copy(w2+135, 15, w0);
   /* #25: @1 = input[1][6] */
-  wr1 = arg[1] ? arg[1]+2520 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+2460 : casadi_zeros;
   /* #26: @2 = step_of_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
   /* #27: output[0][6] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+960);
+  if (res[0]) casadi_copy(w2, 150, res[0]+900);
   /* #28: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
+  casadi_copy(w2+135, 15, w0);
   /* #29: @1 = input[1][7] */
-  wr1 = arg[1] ? arg[1]+2940 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+2870 : casadi_zeros;
   /* #30: @2 = step_of_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
   /* #31: output[0][7] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+1120);
+  if (res[0]) casadi_copy(w2, 150, res[0]+1050);
   /* #32: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
+  casadi_copy(w2+135, 15, w0);
   /* #33: @1 = input[1][8] */
-  wr1 = arg[1] ? arg[1]+3360 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+3280 : casadi_zeros;
   /* #34: @2 = step_of_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
   /* #35: output[0][8] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+1280);
+  if (res[0]) casadi_copy(w2, 150, res[0]+1200);
   /* #36: {NULL, @0} = horzsplit(@2) */
-  casadi_copy(w2+144, 16, w0);
+  casadi_copy(w2+135, 15, w0);
   /* #37: @1 = input[1][9] */
-  wr1 = arg[1] ? arg[1]+3780 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+3690 : casadi_zeros;
   /* #38: @2 = step_of_substep_acc10(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
   /* #39: output[0][9] = @2 */
-  if (res[0]) casadi_copy(w2, 160, res[0]+1440);
+  if (res[0]) casadi_copy(w2, 150, res[0]+1350);
   return 0;
 }
 
-/* fold_step_of_substep:(i0[16],i1[42x256])->(o0[16]) */
-static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, *rr, *w0=w+921, *w2=w+937, *w4=w+953, *w6=w+1113;
+/* fold_step_of_substep:(i0[15],i1[41x128])->(o0[15]) */
+static int casadi_f107(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+820, *w2=w+835, *w4=w+850, *w6=w+1000;
   const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3, *wr5;
   /* #0: @0 = input[0][0] */
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -16973,115 +20895,670 @@ static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[0]=wr0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #3: @1 = input[1][1] */
-  wr1 = arg[1] ? arg[1]+42 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
   /* #4: @0 = step_of_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #5: @1 = input[1][2] */
-  wr1 = arg[1] ? arg[1]+84 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
   /* #6: @2 = step_of_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #7: @1 = input[1][3] */
-  wr1 = arg[1] ? arg[1]+126 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
   /* #8: @0 = step_of_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #9: @1 = input[1][4] */
-  wr1 = arg[1] ? arg[1]+168 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+164 : casadi_zeros;
   /* #10: @2 = step_of_substep(@0, @1) */
   arg1[0]=w0;
   arg1[1]=wr1;
   res1[0]=w2;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #11: @1 = input[1][5] */
-  wr1 = arg[1] ? arg[1]+210 : casadi_zeros;
+  wr1 = arg[1] ? arg[1]+205 : casadi_zeros;
   /* #12: @0 = step_of_substep(@2, @1) */
   arg1[0]=w2;
   arg1[1]=wr1;
   res1[0]=w0;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #13: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+246 : casadi_zeros;
+  /* #14: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #15: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+287 : casadi_zeros;
+  /* #16: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #17: @3 = input[1][8] */
+  wr3 = arg[1] ? arg[1]+328 : casadi_zeros;
+  /* #18: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
+  /* #19: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+135, 15, w0);
+  /* #20: @3 = input[1][9] */
+  wr3 = arg[1] ? arg[1]+738 : casadi_zeros;
+  /* #21: @4 = step_of_substep_acc10(@0, @3) */
+  arg1[0]=w0;
+  arg1[1]=wr3;
+  res1[0]=w4;
+  if (casadi_f108(arg1, res1, iw, w, 0)) return 1;
+  /* #22: {NULL, @0} = horzsplit(@4) */
+  casadi_copy(w4+135, 15, w0);
+  /* #23: @5 = input[1][10] */
+  wr5 = arg[1] ? arg[1]+1148 : casadi_zeros;
+  /* #24: @6 = step_of_substep_acc10_acc10(@0, @5) */
+  arg1[0]=w0;
+  arg1[1]=wr5;
+  res1[0]=w6;
+  if (casadi_f109(arg1, res1, iw, w, 0)) return 1;
+  /* #25: @0 = @6[1485:1500] */
+  for (rr=w0, cs=w6+1485; cs!=w6+1500; cs+=1) *rr++ = *cs;
+  /* #26: output[0][0] = @0 */
+  casadi_copy(w0, 15, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f106(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+7051, *w05=w+7057, *w06=w+7063, *w07=w+7066, *w08=w+7069, *w10=w+7072;
+  casadi_real *w11=w+7087, *w12=w+7091, *w13=w+7093, *w14=w+7134, *w15=w+12382;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 64 */
+  w02 = 64.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f74(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_of(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 128) */
+  for (i=0;i<128;++i) {
+    casadi_copy(w13, 41, w14+ i*41);
+  }
+  /* #22: @15 = fold_step_of_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f107(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 15, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[6],i3[6],i4[3],i5,i6[3],i7[3],i8[32])->(o0[15]) */
+static int casadi_f72(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f106(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f73(arg+1, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+
+/* f_false:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f71(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, w00, w01, w02, w03, *w04=w+12433, *w05=w+12439, *w06=w+12445, *w07=w+12448, *w08=w+12451, *w10=w+12454;
+  const casadi_real **arg1=arg+8, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 128 */
+  w02 = 128.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f72(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[0][0] = @10 */
+  casadi_copy(w10, 15, res[0]);
+  return 0;
+}
+
+/* step_of_substep_acc10:(i0[15],i1[41x10])->(o0[15x10]) */
+static int casadi_f112(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+174, *w2=w+189;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 15, res[0]);
+  /* #4: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #5: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #6: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+15);
+  /* #7: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #8: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+30);
+  /* #10: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
+  /* #11: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #12: output[0][3] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+45);
+  /* #13: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+164 : casadi_zeros;
+  /* #14: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+60);
+  /* #16: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+205 : casadi_zeros;
+  /* #17: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #18: output[0][5] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+75);
+  /* #19: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+246 : casadi_zeros;
+  /* #20: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #21: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+90);
+  /* #22: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+287 : casadi_zeros;
+  /* #23: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #24: output[0][7] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+105);
+  /* #25: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+328 : casadi_zeros;
+  /* #26: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 15, res[0]+120);
+  /* #28: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+369 : casadi_zeros;
+  /* #29: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #30: output[0][9] = @0 */
+  if (res[0]) casadi_copy(w0, 15, res[0]+135);
+  return 0;
+}
+
+/* step_of_substep_acc10_acc10:(i0[15],i1[41x100])->(o0[15x100]) */
+static int casadi_f113(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *w0=w+245, *w2=w+260;
+  const casadi_real **arg1=arg+2, *wr0, *wr1;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
+  /* #3: output[0][0] = @2 */
+  casadi_copy(w2, 150, res[0]);
+  /* #4: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+135, 15, w0);
+  /* #5: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+410 : casadi_zeros;
+  /* #6: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
+  /* #7: output[0][1] = @2 */
+  if (res[0]) casadi_copy(w2, 150, res[0]+150);
+  /* #8: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+135, 15, w0);
+  /* #9: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+820 : casadi_zeros;
+  /* #10: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
+  /* #11: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 150, res[0]+300);
+  /* #12: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+135, 15, w0);
+  /* #13: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+1230 : casadi_zeros;
+  /* #14: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
+  /* #15: output[0][3] = @2 */
+  if (res[0]) casadi_copy(w2, 150, res[0]+450);
+  /* #16: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+135, 15, w0);
+  /* #17: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+1640 : casadi_zeros;
+  /* #18: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
+  /* #19: output[0][4] = @2 */
+  if (res[0]) casadi_copy(w2, 150, res[0]+600);
+  /* #20: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+135, 15, w0);
+  /* #21: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+2050 : casadi_zeros;
+  /* #22: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][5] = @2 */
+  if (res[0]) casadi_copy(w2, 150, res[0]+750);
+  /* #24: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+135, 15, w0);
+  /* #25: @1 = input[1][6] */
+  wr1 = arg[1] ? arg[1]+2460 : casadi_zeros;
+  /* #26: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
+  /* #27: output[0][6] = @2 */
+  if (res[0]) casadi_copy(w2, 150, res[0]+900);
+  /* #28: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+135, 15, w0);
+  /* #29: @1 = input[1][7] */
+  wr1 = arg[1] ? arg[1]+2870 : casadi_zeros;
+  /* #30: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
+  /* #31: output[0][7] = @2 */
+  if (res[0]) casadi_copy(w2, 150, res[0]+1050);
+  /* #32: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+135, 15, w0);
+  /* #33: @1 = input[1][8] */
+  wr1 = arg[1] ? arg[1]+3280 : casadi_zeros;
+  /* #34: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
+  /* #35: output[0][8] = @2 */
+  if (res[0]) casadi_copy(w2, 150, res[0]+1200);
+  /* #36: {NULL, @0} = horzsplit(@2) */
+  casadi_copy(w2+135, 15, w0);
+  /* #37: @1 = input[1][9] */
+  wr1 = arg[1] ? arg[1]+3690 : casadi_zeros;
+  /* #38: @2 = step_of_substep_acc10(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
+  /* #39: output[0][9] = @2 */
+  if (res[0]) casadi_copy(w2, 150, res[0]+1350);
+  return 0;
+}
+
+/* fold_step_of_substep:(i0[15],i1[41x256])->(o0[15]) */
+static int casadi_f111(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real **res1=res+1, *rr, *w0=w+820, *w2=w+835, *w4=w+850, *w6=w+1000;
+  const casadi_real **arg1=arg+2, *cs, *wr0, *wr1, *wr3, *wr5;
+  /* #0: @0 = input[0][0] */
+  wr0 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[1][0] */
+  wr1 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = step_of_substep(@0, @1) */
+  arg1[0]=wr0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #3: @1 = input[1][1] */
+  wr1 = arg[1] ? arg[1]+41 : casadi_zeros;
+  /* #4: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = input[1][2] */
+  wr1 = arg[1] ? arg[1]+82 : casadi_zeros;
+  /* #6: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #7: @1 = input[1][3] */
+  wr1 = arg[1] ? arg[1]+123 : casadi_zeros;
+  /* #8: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @1 = input[1][4] */
+  wr1 = arg[1] ? arg[1]+164 : casadi_zeros;
+  /* #10: @2 = step_of_substep(@0, @1) */
+  arg1[0]=w0;
+  arg1[1]=wr1;
+  res1[0]=w2;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
+  /* #11: @1 = input[1][5] */
+  wr1 = arg[1] ? arg[1]+205 : casadi_zeros;
+  /* #12: @0 = step_of_substep(@2, @1) */
+  arg1[0]=w2;
+  arg1[1]=wr1;
+  res1[0]=w0;
+  if (casadi_f92(arg1, res1, iw, w, 0)) return 1;
   /* #13: @3 = input[1][6] */
-  wr3 = arg[1] ? arg[1]+252 : casadi_zeros;
+  wr3 = arg[1] ? arg[1]+246 : casadi_zeros;
   /* #14: @4 = step_of_substep_acc10(@0, @3) */
   arg1[0]=w0;
   arg1[1]=wr3;
   res1[0]=w4;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
   /* #15: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+144, 16, w0);
+  casadi_copy(w4+135, 15, w0);
   /* #16: @3 = input[1][7] */
-  wr3 = arg[1] ? arg[1]+672 : casadi_zeros;
+  wr3 = arg[1] ? arg[1]+656 : casadi_zeros;
   /* #17: @4 = step_of_substep_acc10(@0, @3) */
   arg1[0]=w0;
   arg1[1]=wr3;
   res1[0]=w4;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
   /* #18: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+144, 16, w0);
+  casadi_copy(w4+135, 15, w0);
   /* #19: @3 = input[1][8] */
-  wr3 = arg[1] ? arg[1]+1092 : casadi_zeros;
+  wr3 = arg[1] ? arg[1]+1066 : casadi_zeros;
   /* #20: @4 = step_of_substep_acc10(@0, @3) */
   arg1[0]=w0;
   arg1[1]=wr3;
   res1[0]=w4;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
   /* #21: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+144, 16, w0);
+  casadi_copy(w4+135, 15, w0);
   /* #22: @3 = input[1][9] */
-  wr3 = arg[1] ? arg[1]+1512 : casadi_zeros;
+  wr3 = arg[1] ? arg[1]+1476 : casadi_zeros;
   /* #23: @4 = step_of_substep_acc10(@0, @3) */
   arg1[0]=w0;
   arg1[1]=wr3;
   res1[0]=w4;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
   /* #24: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+144, 16, w0);
+  casadi_copy(w4+135, 15, w0);
   /* #25: @3 = input[1][10] */
-  wr3 = arg[1] ? arg[1]+1932 : casadi_zeros;
+  wr3 = arg[1] ? arg[1]+1886 : casadi_zeros;
   /* #26: @4 = step_of_substep_acc10(@0, @3) */
   arg1[0]=w0;
   arg1[1]=wr3;
   res1[0]=w4;
-  if (casadi_f38(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f112(arg1, res1, iw, w, 0)) return 1;
   /* #27: {NULL, @0} = horzsplit(@4) */
-  casadi_copy(w4+144, 16, w0);
+  casadi_copy(w4+135, 15, w0);
   /* #28: @5 = input[1][11] */
-  wr5 = arg[1] ? arg[1]+2352 : casadi_zeros;
+  wr5 = arg[1] ? arg[1]+2296 : casadi_zeros;
   /* #29: @6 = step_of_substep_acc10_acc10(@0, @5) */
   arg1[0]=w0;
   arg1[1]=wr5;
   res1[0]=w6;
-  if (casadi_f39(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f113(arg1, res1, iw, w, 0)) return 1;
   /* #30: {NULL, @0} = horzsplit(@6) */
-  casadi_copy(w6+1584, 16, w0);
+  casadi_copy(w6+1485, 15, w0);
   /* #31: @5 = input[1][12] */
-  wr5 = arg[1] ? arg[1]+6552 : casadi_zeros;
+  wr5 = arg[1] ? arg[1]+6396 : casadi_zeros;
   /* #32: @6 = step_of_substep_acc10_acc10(@0, @5) */
   arg1[0]=w0;
   arg1[1]=wr5;
   res1[0]=w6;
-  if (casadi_f39(arg1, res1, iw, w, 0)) return 1;
-  /* #33: @0 = @6[1584:1600] */
-  for (rr=w0, cs=w6+1584; cs!=w6+1600; cs+=1) *rr++ = *cs;
+  if (casadi_f113(arg1, res1, iw, w, 0)) return 1;
+  /* #33: @0 = @6[1485:1500] */
+  for (rr=w0, cs=w6+1485; cs!=w6+1500; cs+=1) *rr++ = *cs;
   /* #34: output[0][0] = @0 */
-  casadi_copy(w0, 16, res[0]);
+  casadi_copy(w0, 15, res[0]);
+  return 0;
+}
+
+/* f_true:(i0,i1[6],i2[6],i3[3],i4,i5[3],i6[3],i7[32])->(o0[15]) */
+static int casadi_f110(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, w00, w01, w02, w03, *w04=w+12433, *w05=w+12439, *w06=w+12445, *w07=w+12448, *w08=w+12451, *w10=w+12454;
+  casadi_real *w11=w+12469, *w12=w+12473, *w13=w+12475, *w14=w+12516, *w15=w+23012;
+  const casadi_real **arg1=arg+8, *cs, *wr09;
+  /* #0: @0 = 1 */
+  w00 = 1.;
+  /* #1: @1 = input[0][0] */
+  w01 = arg[0] ? arg[0][0] : 0;
+  /* #2: @2 = 128 */
+  w02 = 128.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @2 = floor(@2) */
+  w02 = floor( w02 );
+  /* #5: @3 = 2 */
+  w03 = 2.;
+  /* #6: @2 = fmod(@2,@3) */
+  w02  = fmod(w02,w03);
+  /* #7: @0 = (@0==@2) */
+  w00  = (w00==w02);
+  /* #8: @4 = input[1][0] */
+  casadi_copy(arg[1], 6, w04);
+  /* #9: @5 = input[2][0] */
+  casadi_copy(arg[2], 6, w05);
+  /* #10: @6 = input[3][0] */
+  casadi_copy(arg[3], 3, w06);
+  /* #11: @2 = input[4][0] */
+  w02 = arg[4] ? arg[4][0] : 0;
+  /* #12: @7 = input[5][0] */
+  casadi_copy(arg[5], 3, w07);
+  /* #13: @8 = input[6][0] */
+  casadi_copy(arg[6], 3, w08);
+  /* #14: @9 = input[7][0] */
+  wr09 = arg[7] ? arg[7] : casadi_zeros;
+  /* #15: @10 = switch(@0, @1, @4, @5, @6, @2, @7, @8, @9) */
+  arg1[0]=(&w00);
+  arg1[1]=(&w01);
+  arg1[2]=w04;
+  arg1[3]=w05;
+  arg1[4]=w06;
+  arg1[5]=(&w02);
+  arg1[6]=w07;
+  arg1[7]=w08;
+  arg1[8]=wr09;
+  res1[0]=w10;
+  if (casadi_f72(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @2 = (@2/@1) */
+  w02 /= w01;
+  /* #17: @1 = @8[2] */
+  for (rr=(&w01), cs=w08+2; cs!=w08+3; cs+=1) *rr++ = *cs;
+  /* #18: @11 = vertcat(@6, @1) */
+  rr=w11;
+  for (i=0, cs=w06; i<3; ++i) *rr++ = *cs++;
+  *rr++ = w01;
+  /* #19: {@12, NULL, NULL} = controller_of(@7, @4, @5, @11, @9) */
+  arg1[0]=w07;
+  arg1[1]=w04;
+  arg1[2]=w05;
+  arg1[3]=w11;
+  arg1[4]=wr09;
+  res1[0]=w12;
+  res1[1]=0;
+  res1[2]=0;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  /* #20: @13 = vertcat(@2, @7, @12, @8, @9) */
+  rr=w13;
+  *rr++ = w02;
+  for (i=0, cs=w07; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr09; i<32; ++i) *rr++ = *cs++;
+  /* #21: @14 = repmat(@13, 256) */
+  for (i=0;i<256;++i) {
+    casadi_copy(w13, 41, w14+ i*41);
+  }
+  /* #22: @15 = fold_step_of_substep(@10, @14) */
+  arg1[0]=w10;
+  arg1[1]=w14;
+  res1[0]=w15;
+  if (casadi_f111(arg1, res1, iw, w, 0)) return 1;
+  /* #23: output[0][0] = @15 */
+  casadi_copy(w15, 15, res[0]);
+  return 0;
+}
+
+/* switch:(i0,i1,i2[6],i3[6],i4[3],i5,i6[3],i7[3],i8[32])->(o0[15]) */
+static int casadi_f70(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  if (arg[0] ? casadi_to_int(*arg[0]) : 0) {
+    if (casadi_f110(arg+1, res, iw, w, 0)) return 1;
+  } else {
+    if (casadi_f71(arg+1, res, iw, w, 0)) return 1;
+  }
   return 0;
 }
 
 /* step_of:(Ts,substeps,meas[3],xi[6],ref[6],pre[3],cmd[3],p[32])->(tau[2],tau_hat[3],xi_next[6],ref_next[6],pre_next[3]) */
-static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f69(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
-  casadi_real **res1=res+5, *rr, w00, w01, w02, w03, w04, *w05=w+7375, *w06=w+7378, *w07=w+7384, *w08=w+7390, *w09=w+7393;
-  casadi_real *w10=w+7396, *w12=w+7400, *w13=w+7402, *w14=w+7405, *w15=w+7407, *w16=w+7409, *w17=w+7412, *w18=w+7428, *w19=w+7470, *w20=w+18222;
+  casadi_real **res1=res+5, *rr, w00, w01, w02, w03, w04, *w05=w+23063, *w06=w+23066, *w07=w+23072, *w08=w+23078, *w09=w+23081;
+  casadi_real *w10=w+23084, *w12=w+23088, *w13=w+23090, *w14=w+23093, *w15=w+23095, w16, *w17=w+23098;
   const casadi_real **arg1=arg+8, *cs, *wr11;
   /* #0: @0 = 0 */
   w00 = 0.;
@@ -17137,104 +21614,103 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[1]=0;
   res1[2]=w13;
   if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
-  /* #22: @14 = (@0?@12:0) */
-  for (i=0, rr=w14, cs=w12; i<2; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #22: @12 = (@0?@12:0) */
+  for (i=0, rr=w12, cs=w12; i<2; ++i) (*rr++)  = (w00?cs[i]:0);
   /* #23: @2 = (!@0) */
   w02 = (! w00 );
-  /* #24: @15 = nan(2x1) */
-  casadi_fill(w15, 2, casadi_nan);
-  /* #25: @15 = (@2?@15:0) */
-  for (i=0, rr=w15, cs=w15; i<2; ++i) (*rr++)  = (w02?cs[i]:0);
-  /* #26: @14 = (@14+@15) */
-  for (i=0, rr=w14, cs=w15; i<2; ++i) (*rr++) += (*cs++);
-  /* #27: output[0][0] = @14 */
-  casadi_copy(w14, 2, res[0]);
+  /* #24: @14 = nan(2x1) */
+  casadi_fill(w14, 2, casadi_nan);
+  /* #25: @14 = (@2?@14:0) */
+  for (i=0, rr=w14, cs=w14; i<2; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #26: @12 = (@12+@14) */
+  for (i=0, rr=w12, cs=w14; i<2; ++i) (*rr++) += (*cs++);
+  /* #27: output[0][0] = @12 */
+  casadi_copy(w12, 2, res[0]);
   /* #28: @13 = (@0?@13:0) */
   for (i=0, rr=w13, cs=w13; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
   /* #29: @2 = (!@0) */
   w02 = (! w00 );
-  /* #30: @16 = nan(3x1) */
-  casadi_fill(w16, 3, casadi_nan);
-  /* #31: @16 = (@2?@16:0) */
-  for (i=0, rr=w16, cs=w16; i<3; ++i) (*rr++)  = (w02?cs[i]:0);
-  /* #32: @13 = (@13+@16) */
-  for (i=0, rr=w13, cs=w16; i<3; ++i) (*rr++) += (*cs++);
+  /* #30: @15 = nan(3x1) */
+  casadi_fill(w15, 3, casadi_nan);
+  /* #31: @15 = (@2?@15:0) */
+  for (i=0, rr=w15, cs=w15; i<3; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #32: @13 = (@13+@15) */
+  for (i=0, rr=w13, cs=w15; i<3; ++i) (*rr++) += (*cs++);
   /* #33: output[1][0] = @13 */
   casadi_copy(w13, 3, res[1]);
-  /* #34: @2 = 0 */
-  w02 = 0.;
-  /* #35: @17 = vertcat(@2, @6, @7, @8) */
-  rr=w17;
-  *rr++ = w02;
-  for (i=0, cs=w06; i<6; ++i) *rr++ = *cs++;
-  for (i=0, cs=w07; i<6; ++i) *rr++ = *cs++;
-  for (i=0, cs=w08; i<3; ++i) *rr++ = *cs++;
-  /* #36: @1 = (@1/@3) */
-  w01 /= w03;
-  /* #37: @18 = vertcat(@1, @3, @5, @12, @9, @11) */
-  rr=w18;
-  *rr++ = w01;
-  *rr++ = w03;
-  for (i=0, cs=w05; i<3; ++i) *rr++ = *cs++;
-  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
-  for (i=0, cs=w09; i<3; ++i) *rr++ = *cs++;
-  for (i=0, cs=wr11; i<32; ++i) *rr++ = *cs++;
-  /* #38: @19 = repmat(@18, 256) */
-  for (i=0;i<256;++i) {
-    casadi_copy(w18, 42, w19+ i*42);
-  }
-  /* #39: @20 = fold_step_of_substep(@17, @19) */
-  arg1[0]=w17;
-  arg1[1]=w19;
-  res1[0]=w20;
-  if (casadi_f33(arg1, res1, iw, w, 0)) return 1;
-  /* #40: @6 = @20[1:7] */
-  for (rr=w06, cs=w20+1; cs!=w20+7; cs+=1) *rr++ = *cs;
-  /* #41: @6 = (@0?@6:0) */
+  /* #34: @2 = 1 */
+  w02 = 1.;
+  /* #35: @4 = 256 */
+  w04 = 256.;
+  /* #36: @4 = (@3/@4) */
+  w04  = (w03/w04);
+  /* #37: @4 = floor(@4) */
+  w04 = floor( w04 );
+  /* #38: @16 = 2 */
+  w16 = 2.;
+  /* #39: @4 = fmod(@4,@16) */
+  w04  = fmod(w04,w16);
+  /* #40: @2 = (@2==@4) */
+  w02  = (w02==w04);
+  /* #41: @17 = switch(@2, @3, @6, @7, @8, @1, @5, @9, @11) */
+  arg1[0]=(&w02);
+  arg1[1]=(&w03);
+  arg1[2]=w06;
+  arg1[3]=w07;
+  arg1[4]=w08;
+  arg1[5]=(&w01);
+  arg1[6]=w05;
+  arg1[7]=w09;
+  arg1[8]=wr11;
+  res1[0]=w17;
+  if (casadi_f70(arg1, res1, iw, w, 0)) return 1;
+  /* #42: @6 = @17[:6] */
+  for (rr=w06, cs=w17+0; cs!=w17+6; cs+=1) *rr++ = *cs;
+  /* #43: @6 = (@0?@6:0) */
   for (i=0, rr=w06, cs=w06; i<6; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #42: @1 = (!@0) */
-  w01 = (! w00 );
-  /* #43: @7 = nan(6x1) */
+  /* #44: @2 = (!@0) */
+  w02 = (! w00 );
+  /* #45: @7 = nan(6x1) */
   casadi_fill(w07, 6, casadi_nan);
-  /* #44: @7 = (@1?@7:0) */
-  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w01?cs[i]:0);
-  /* #45: @6 = (@6+@7) */
+  /* #46: @7 = (@2?@7:0) */
+  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #47: @6 = (@6+@7) */
   for (i=0, rr=w06, cs=w07; i<6; ++i) (*rr++) += (*cs++);
-  /* #46: output[2][0] = @6 */
+  /* #48: output[2][0] = @6 */
   casadi_copy(w06, 6, res[2]);
-  /* #47: @6 = @20[7:13] */
-  for (rr=w06, cs=w20+7; cs!=w20+13; cs+=1) *rr++ = *cs;
-  /* #48: @6 = (@0?@6:0) */
+  /* #49: @6 = @17[6:12] */
+  for (rr=w06, cs=w17+6; cs!=w17+12; cs+=1) *rr++ = *cs;
+  /* #50: @6 = (@0?@6:0) */
   for (i=0, rr=w06, cs=w06; i<6; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #49: @1 = (!@0) */
-  w01 = (! w00 );
-  /* #50: @7 = nan(6x1) */
+  /* #51: @2 = (!@0) */
+  w02 = (! w00 );
+  /* #52: @7 = nan(6x1) */
   casadi_fill(w07, 6, casadi_nan);
-  /* #51: @7 = (@1?@7:0) */
-  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w01?cs[i]:0);
-  /* #52: @6 = (@6+@7) */
+  /* #53: @7 = (@2?@7:0) */
+  for (i=0, rr=w07, cs=w07; i<6; ++i) (*rr++)  = (w02?cs[i]:0);
+  /* #54: @6 = (@6+@7) */
   for (i=0, rr=w06, cs=w07; i<6; ++i) (*rr++) += (*cs++);
-  /* #53: output[3][0] = @6 */
+  /* #55: output[3][0] = @6 */
   casadi_copy(w06, 6, res[3]);
-  /* #54: @5 = @20[13:16] */
-  for (rr=w05, cs=w20+13; cs!=w20+16; cs+=1) *rr++ = *cs;
-  /* #55: @5 = (@0?@5:0) */
-  for (i=0, rr=w05, cs=w05; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #56: @0 = (!@0) */
+  /* #56: @8 = @17[12:15] */
+  for (rr=w08, cs=w17+12; cs!=w17+15; cs+=1) *rr++ = *cs;
+  /* #57: @8 = (@0?@8:0) */
+  for (i=0, rr=w08, cs=w08; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #58: @0 = (!@0) */
   w00 = (! w00 );
-  /* #57: @9 = nan(3x1) */
-  casadi_fill(w09, 3, casadi_nan);
-  /* #58: @9 = (@0?@9:0) */
-  for (i=0, rr=w09, cs=w09; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
-  /* #59: @5 = (@5+@9) */
-  for (i=0, rr=w05, cs=w09; i<3; ++i) (*rr++) += (*cs++);
-  /* #60: output[4][0] = @5 */
-  casadi_copy(w05, 3, res[4]);
+  /* #59: @5 = nan(3x1) */
+  casadi_fill(w05, 3, casadi_nan);
+  /* #60: @5 = (@0?@5:0) */
+  for (i=0, rr=w05, cs=w05; i<3; ++i) (*rr++)  = (w00?cs[i]:0);
+  /* #61: @8 = (@8+@5) */
+  for (i=0, rr=w08, cs=w05; i<3; ++i) (*rr++) += (*cs++);
+  /* #62: output[4][0] = @8 */
+  casadi_copy(w08, 3, res[4]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int step_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f32(arg, res, iw, w, mem);
+  return casadi_f69(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int step_of_checkout(void) {
@@ -17311,18 +21787,18 @@ CASADI_SYMBOL_EXPORT const casadi_int* step_of_sparsity_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT int step_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 29;
-  if (sz_res) *sz_res = 14;
+  if (sz_arg) *sz_arg = 171;
+  if (sz_res) *sz_res = 27;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 18238;
+  if (sz_w) *sz_w = 23113;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int step_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 29*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 14*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 171*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 27*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 18238*sizeof(casadi_real);
+  if (sz_w) *sz_w = 23113*sizeof(casadi_real);
   return 0;
 }
 

@@ -501,3 +501,85 @@ int odin_dop853_step(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_
   rhs_close(&r); free(mem);
   return code;
 }
+
+
+static int all_finite(const double *v, int n) {
+  for (int i = 0; i < n; ++i)
+    if (!isfinite(v[i])) return 0;
+  return 1;
+}
+
+/* The sampled-data loop of odin.sampled in one C call: at t_k = k Ts the generated step
+ * function step(Ts, substeps, meas, xi, ref, pre, cmd_k, p) -> (tau, tau_hat, xi', ref', pre')
+ * reads the measurement meas = x_plant[i_meas] and gives the control held on [t_k, t_k + Ts);
+ * the plant f(x, tau, p, env) is integrated over the period by odin_dop853_run (one segment,
+ * restarted every period). Z ((K + 1) x nz, row 0 given) holds z = (x_plant[6], xi[nxi],
+ * ref[6], pre[3]) and, with delay, the control of the previous sample (2), which the plant
+ * then receives; TAU (K x 2) the control applied on each period. step_in/out_sizes: the
+ * step's input and output sizes; plant_in_sizes those of the plant (x, tau, p, env).
+ * done: the periods completed; stats (ST_LEN) the plant integrator's totals. */
+int odin_sampled_run(odin_fn step, odin_work_fn step_work, const odin_int *step_in_sizes,
+                     const odin_int *step_out_sizes, odin_fn plant, odin_work_fn plant_work,
+                     const odin_int *plant_in_sizes, long K, double Ts, double substeps,
+                     const double *cmd, const double *p, const double *env, const int *i_meas,
+                     int delay, double *Z, double *TAU, double rtol, double atol,
+                     long max_steps, long *stats, long *done, odin_poll_fn poll) {
+  enum { S_TS, S_SUB, S_MEAS, S_XI, S_REF, S_PRE, S_CMD, S_P, S_NIN };
+  enum { O_TAU, O_HAT, O_XI, O_REF, O_PRE, O_NOUT };
+  const int nmeas = (int)step_in_sizes[S_MEAS], nxi = (int)step_in_sizes[S_XI];
+  const long np = (long)plant_in_sizes[2], nenv = (long)plant_in_sizes[3];
+  const long nz = 6 + nxi + 6 + 3 + (delay ? 2 : 0);
+  if (step_in_sizes[S_REF] != 6 || step_in_sizes[S_PRE] != 3 || step_out_sizes[O_TAU] != 2 ||
+      step_out_sizes[O_XI] != nxi || plant_in_sizes[0] != 6 || plant_in_sizes[1] != 2 ||
+      step_in_sizes[S_P] != np)
+    return ODIN_BAD_INPUT;
+  odin_int sz_arg = S_NIN, sz_res = O_NOUT, sz_iw = 0, sz_w = 0;
+  if (step_work && step_work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
+  if (sz_arg < S_NIN) sz_arg = S_NIN;
+  if (sz_res < O_NOUT) sz_res = O_NOUT;
+  const double **arg = calloc((size_t)sz_arg, sizeof *arg);
+  double **res = calloc((size_t)sz_res, sizeof *res);
+  odin_int *iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
+  double *w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  double *buf = malloc(sizeof(double) * (size_t)(nmeas + 3 + 2 + 2 + np + nenv + 6));
+  int code = ODIN_OK;
+  long k = 0;
+  for (int i = 0; i < ST_LEN; ++i) stats[i] = 0;
+  if (!arg || !res || !iw || !w || !buf) code = ODIN_NO_MEMORY;
+  double *meas = buf, *hat = meas + nmeas, *tau = hat + 3, *pseg = tau + 2,
+         *xp = pseg + 2 + np + nenv;
+  if (code == ODIN_OK) {
+    memcpy(pseg + 2, p, sizeof(double) * (size_t)np);
+    memcpy(pseg + 2 + np, env, sizeof(double) * (size_t)nenv);
+  }
+  const double tseg[2] = {0.0, Ts};
+  const int nout0 = 0;
+  for (k = 0; k < K && code == ODIN_OK; ++k) {
+    const double *z = Z + (size_t)k * (size_t)nz;
+    double *z1 = Z + (size_t)(k + 1) * (size_t)nz;
+    for (int j = 0; j < nmeas; ++j) meas[j] = z[i_meas[j]];
+    arg[S_TS] = &Ts; arg[S_SUB] = &substeps; arg[S_MEAS] = meas; arg[S_XI] = z + 6;
+    arg[S_REF] = z + 6 + nxi; arg[S_PRE] = z + 12 + nxi; arg[S_CMD] = cmd + 3 * k;
+    arg[S_P] = p;
+    res[O_TAU] = tau; res[O_HAT] = step_out_sizes[O_HAT] == 3 ? hat : NULL;
+    res[O_XI] = z1 + 6; res[O_REF] = z1 + 6 + nxi; res[O_PRE] = z1 + 12 + nxi;
+    if (step(arg, res, iw, w, 0) || !all_finite(tau, 2)) { code = ODIN_FUNCTION_FAILED; break; }
+    const double *applied = delay ? z + 15 + nxi : tau;
+    pseg[0] = applied[0]; pseg[1] = applied[1];
+    TAU[2 * k] = applied[0]; TAU[2 * k + 1] = applied[1];
+    memcpy(xp, z, sizeof(double) * 6);
+    long st[ST_LEN];
+    code = odin_dop853_run(plant, plant_work, 4, plant_in_sizes, -1, 0, 1, tseg, pseg,
+                           2 + np + nenv, &nout0, NULL, xp, NULL, rtol, atol, max_steps, 0,
+                           st, NULL, 0, NULL);
+    for (int i = 0; i < ST_LEN; ++i) stats[i] += st[i];
+    if (code != ODIN_OK) break;
+    memcpy(z1, xp, sizeof(double) * 6);
+    if (delay) { z1[15 + nxi] = tau[0]; z1[16 + nxi] = tau[1]; }
+    if (!all_finite(z1, (int)nz)) { code = ODIN_FUNCTION_FAILED; break; }
+    if (poll && (k + 1) % 64 == 0 && poll()) { code = ODIN_INTERRUPTED; ++k; break; }
+  }
+  *done = k;
+  free(arg); free(res); free(iw); free(w); free(buf);
+  return code;
+}
