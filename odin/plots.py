@@ -2,17 +2,27 @@
 
 (h) splits into τ_u and τ_r on their own axes (their scales differ by 40), (i) into |W| on a
 log axis (marked where W < 0) and ∫₀ᵗ W dt on a linear one.
+
+Drawn with matplotlib's object-oriented API (``matplotlib.figure.Figure`` on an Agg canvas, no
+pyplot) and, wherever DejaVu Sans has the glyphs, Unicode text rather than mathtext: laying
+out and drawing text is most of the figure's cost. ``fig2`` draws from a Result;
+``figure_data`` takes from it the arrays and numbers the figure shows and ``draw`` draws from
+those alone, so that ``Renderer`` can draw in a process of its own (started before the run,
+it imports matplotlib while the main process simulates).
 """
 from __future__ import annotations
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib import ticker  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
 NEGATIVE = "tab:red"   # colour of the samples where W < 0
+PNG = {"compress_level": 1}   # zlib level of fig2.png: level 6 (Pillow's default) costs 4x longer
+_SUP = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
 
 
 def title(s, source=None):
@@ -21,8 +31,8 @@ def title(s, source=None):
         "state feedback (Section 4)"
     g = s.gains
     return (f"ODIN, {source + ', ' if source else ''}{fb}, {s.solver.plant} plant, "
-            f"σ = {s.solver.sigma}; $K_1$ = {g.k11:g} I, $K_2$ = {g.k21:g} I, "
-            f"$k_3$ = {g.k3:g}, $k_4$ = {g.k4:g}, β = {g.beta_u1:g}; observer init "
+            f"σ = {s.solver.sigma}; K₁ = {g.k11:g} I, K₂ = {g.k21:g} I, "
+            f"k₃ = {g.k3:g}, k₄ = {g.k4:g}, β = {g.beta_u1:g}; observer init "
             f"{s.initial.observer_init}")
 
 
@@ -30,109 +40,158 @@ def path_axes(a, north_east=False):
     """Label a path axis; with ``north_east`` x (north) is drawn up and y (east) right.
     Returns the function that maps (x, y) to the drawn (horizontal, vertical)."""
     if north_east:
-        a.set_xlabel("$y$ east (m)"), a.set_ylabel("$x$ north (m)")
+        a.set_xlabel("y east (m)"), a.set_ylabel("x north (m)")
         return lambda x, y: (y, x)
-    a.set_xlabel("$x$ (m)"), a.set_ylabel("$y$ (m)")
+    a.set_xlabel("x (m)"), a.set_ylabel("y (m)")
     return lambda x, y: (x, y)
 
 
-def _finish(a, xlabel="$t$ (s)", ylabel=None, title_=None, legend=True):
-    # few ticks: drawing the figure is mostly laying out tick labels (~5 ms each)
-    a.xaxis.set_major_locator(ticker.MaxNLocator(6, steps=[1, 2, 5, 10]))
+def _decade(v, pos=None):
+    """Label of a decade tick, 10⁻⁵, in Unicode (LogFormatterSciNotation writes mathtext)."""
+    e = np.log10(v) if v > 0 else np.nan
+    return f"10{int(round(e)):d}".translate(_SUP) if np.isfinite(e) else ""
+
+
+def _finish(a, xlabel="t (s)", ylabel=None, title_=None, legend=True):
+    # few ticks: drawing the figure is mostly laying out tick labels
+    a.xaxis.set_major_locator(ticker.MaxNLocator(4, steps=[1, 2, 5, 10]))
     if a.get_yscale() == "log":
         a.yaxis.set_major_locator(ticker.LogLocator(numticks=6))
         a.yaxis.set_minor_locator(ticker.NullLocator())
+        a.yaxis.set_major_formatter(ticker.FuncFormatter(_decade))
     else:
-        a.yaxis.set_major_locator(ticker.MaxNLocator(6, steps=[1, 2, 2.5, 5, 10]))
-    a.set_xlabel(xlabel)
+        a.yaxis.set_major_locator(ticker.MaxNLocator(5, steps=[1, 2, 2.5, 5, 10]))
+    if xlabel:
+        a.set_xlabel(xlabel)
     if ylabel:
         a.set_ylabel(ylabel)
     if title_:
-        a.set_title(title_, fontsize=10)
+        a.set_title(title_, fontsize=10, y=1.0)   # placed: no search above tick labels
     a.grid(True, alpha=0.35)
     if legend:
         a.legend(fontsize=8)
 
 
+def figure_data(result, title_=None, north_east=False):
+    """Everything fig2 draws, as plain arrays, numbers and strings (picklable, no odin types):
+    the time t (s), the path, the errors, the observer errors, the estimates with their bounds
+    (8) and true values, the controls (40)/(65), the cost integrand W (72) when the run
+    carries it (else the largest tracking error), the title and the path orientation."""
+    r, s = result, result.scenario
+    b, L = s.bounds, s.true_loads()
+    d = {"t": r.t, "title": title_ or "ODIN closed loop", "north_east": bool(north_east),
+         "feedback": s.solver.feedback,
+         "x": r.state("x"), "y": r.state("y"), "x_d": r.state("x_d"), "y_d": r.state("y_d"),
+         "psi_err": r.state("psi") - r.state("psi_d"), "psi_e": r.series("errors", "psi_e"),
+         "tau_u": r.series("tau", "tau_u"), "tau_r": r.series("tau", "tau_r")}
+    for n in ("X2_tilde1", "X2_tilde2", "r_tilde"):
+        d[n] = r.series("state_tilde", n)
+    for comp in ("Eu", "Ev", "Er"):
+        d[f"tau_hat_{comp}"] = r.series("tau_hat", f"tau_hat_{comp}")
+        d[f"tau_{comp}"] = float(getattr(L, f"tau_{comp}"))
+        d[f"tau_{comp}_min"] = float(getattr(b, f"tau_{comp}_min"))
+        d[f"tau_{comp}_max"] = float(getattr(b, f"tau_{comp}_max"))
+    if "cost" in r.diag:
+        d["W"] = r.series("cost", "W")
+    else:
+        d["max_error"] = np.abs(r.diag["errors"]).max(axis=1)
+    return d
+
+
 def fig2(result, title_=None, north_east=False):
+    """Fig. 2 of a Result: ``draw(figure_data(result, title_, north_east))``."""
+    return draw(figure_data(result, title_, north_east))
+
+
+def draw(d):
     """Panels: (a) path; (b) x − x_d, y − y_d; (c) ψ − ψ_d and ψ_e; (d) state-observer errors;
     (e)–(g) estimates with bounds and true values; (h) τ_u and τ_r on their own axes; (i) the
     cost integrand W (72): |W| on a log axis, red where W < 0, and ∫₀ᵗ W dt (when the run
-    carries W, else the largest tracking error)."""
-    r, s = result, result.scenario
-    t = r.t
-    fig = plt.figure(figsize=(14, 11.5))
+    carries W, else the largest tracking error). ``d``: figure_data. The time panels of a
+    column share their t axis, labelled at the bottom of the column."""
+    t = d["t"]
+    fig = Figure(figsize=(14, 11.5))
+    FigureCanvasAgg(fig)
     # fixed margins: tight_layout would lay every tick label out once more (~0.5 s)
     gs = fig.add_gridspec(3, 3, left=0.06, right=0.985, bottom=0.05, top=0.93, wspace=0.28,
                           hspace=0.3)
-    ax = [fig.add_subplot(gs[i // 3, i % 3]) for i in range(7)]
-    a = ax[0]
-    to = path_axes(a, north_east)
-    a.plot(*to(r.state("x"), r.state("y")), label="vehicle")
-    a.plot(*to(r.state("x_d"), r.state("y_d")), "--", label="reference")
+    a = fig.add_subplot(gs[0, 0])
+    to = path_axes(a, d["north_east"])
+    a.plot(*to(d["x"], d["y"]), label="vehicle")
+    a.plot(*to(d["x_d"], d["y_d"]), "--", label="reference")
     a.axis("equal")
     _finish(a, a.get_xlabel(), None, "(a) path")
-    a = ax[1]
-    a.plot(t, r.state("x") - r.state("x_d"), label="$x - x_d$")
-    a.plot(t, r.state("y") - r.state("y_d"), label="$y - y_d$")
-    _finish(a, ylabel="position error (m)", title_="(b) position errors")
-    a = ax[2]
-    a.plot(t, r.state("psi") - r.state("psi_d"), label=r"$\psi - \psi_d$")
-    a.plot(t, r.series("errors", "psi_e"), label=r"$\psi_e$")
-    _finish(a, ylabel="heading error (rad)", title_="(c) heading errors")
-    a = ax[3]
-    for n, lab in (("X2_tilde1", r"$\tilde{X}_{2,1}$ (m/s)"),
-                   ("X2_tilde2", r"$\tilde{X}_{2,2}$ (m/s)"), ("r_tilde", r"$\tilde{r}$ (rad/s)")):
-        a.plot(t, r.series("state_tilde", n), label=lab)
-    _finish(a, ylabel="state-observer error (m/s, rad/s)",
-            title_="(d) state-observer errors" + (" (zero: state feedback)"
-                                                  if s.solver.feedback == "sf" else ""))
-    b, L = s.bounds, s.true_loads()
-    for k, (comp, unit) in enumerate((("Eu", "N"), ("Ev", "N"), ("Er", "N m"))):
-        a = ax[4 + k]
-        sym = r"\tau_{" + comp + "}"
-        a.plot(t, r.series("tau_hat", f"tau_hat_{comp}"), label=rf"$\hat{{\tau}}_{{{comp}}}$")
-        a.axhline(getattr(L, f"tau_{comp}"), color="k", ls="--", label=f"true ${sym}$")
-        a.axhline(getattr(b, f"tau_{comp}_min"), color="r", ls=":", label="bounds (8)")
-        a.axhline(getattr(b, f"tau_{comp}_max"), color="r", ls=":")
-        _finish(a, ylabel=f"${sym}$ ({unit})", title_=f"({'efg'[k]}) estimate of ${sym}$")
+    # the bottom axes of each column of time panels; those above share their t axis
     h = gs[2, 1].subgridspec(2, 1, hspace=0.08)
     hu, hr = fig.add_subplot(h[0]), fig.add_subplot(h[1])
+    i = gs[2, 2].subgridspec(2, 1, hspace=0.08)
+    top, bottom = (fig.add_subplot(i[0]), fig.add_subplot(i[1])) if "W" in d else \
+        (None, fig.add_subplot(gs[2, 2]))
+    g = fig.add_subplot(gs[2, 0])
+    column = {0: g, 1: hr, 2: bottom}
+
+    def above(row, col):
+        ax = fig.add_subplot(gs[row, col], sharex=column[col])
+        ax.tick_params(labelbottom=False)
+        return ax
+
+    a = above(0, 1)
+    a.plot(t, d["x"] - d["x_d"], label="x − x_d")
+    a.plot(t, d["y"] - d["y_d"], label="y − y_d")
+    _finish(a, None, "position error (m)", "(b) position errors")
+    a = above(0, 2)
+    a.plot(t, d["psi_err"], label="ψ − ψ_d")
+    a.plot(t, d["psi_e"], label="ψ_e")
+    _finish(a, None, "heading error (rad)", "(c) heading errors")
+    a = above(1, 0)
+    for n, lab in (("X2_tilde1", "X̃₂,₁ (m/s)"), ("X2_tilde2", "X̃₂,₂ (m/s)"),
+                   ("r_tilde", "r̃ (rad/s)")):
+        a.plot(t, d[n], label=lab)
+    _finish(a, None, "state-observer error (m/s, rad/s)",
+            "(d) state-observer errors" + (" (zero: state feedback)"
+                                           if d["feedback"] == "sf" else ""))
+    for k, (comp, unit) in enumerate((("Eu", "N"), ("Ev", "N"), ("Er", "N m"))):
+        a = g if k == 2 else above(1, k + 1)
+        sym = f"τ_{comp}"
+        a.plot(t, d[f"tau_hat_{comp}"], label=f"τ̂_{comp}")
+        a.axhline(d[f"tau_{comp}"], color="k", ls="--", label=f"true {sym}")
+        a.axhline(d[f"tau_{comp}_min"], color="r", ls=":", label="bounds (8)")
+        a.axhline(d[f"tau_{comp}_max"], color="r", ls=":")
+        _finish(a, "t (s)" if k == 2 else None, f"{sym} ({unit})",
+                f"({'efg'[k]}) estimate of {sym}")
     hu.sharex(hr)
-    hu.plot(t, r.series("tau", "tau_u"), color="tab:blue")
-    hr.plot(t, r.series("tau", "tau_r"), color="tab:orange")
+    hu.plot(t, d["tau_u"], color="tab:blue")
+    hr.plot(t, d["tau_r"], color="tab:orange")
     hu.tick_params(labelbottom=False)
-    _finish(hu, "", r"$\tau_u^*$ (N)", "(h) controls (40), (65)", legend=False)
-    _finish(hr, ylabel=r"$\tau_r^*$ (N m)", legend=False)
-    if "cost" in r.diag:
-        W = r.series("cost", "W")
-        i = gs[2, 2].subgridspec(2, 1, hspace=0.08)
-        iw, ii = fig.add_subplot(i[0]), fig.add_subplot(i[1])
+    _finish(hu, None, "τᵤ* (N)", "(h) controls (40), (65)", legend=False)
+    _finish(hr, ylabel="τᵣ* (N m)", legend=False)
+    if "W" in d:
+        W = d["W"]
+        iw, ii = top, bottom
         iw.sharex(ii)
         tiny = np.finfo(float).tiny
         iw.semilogy(t, np.where(W > 0, W, np.nan).clip(tiny), color="tab:green",
-                    label="$W > 0$")
+                    label="W > 0")
         if (W < 0).any():
             iw.semilogy(t, np.where(W < 0, -W, np.nan), color=NEGATIVE, lw=2,
-                        label="$-W$ where $W < 0$")
+                        label="−W where W < 0")
         iw.tick_params(labelbottom=False)
         peak = np.abs(W).max()
         if peak > 0:   # below 1e-15 of its peak W is round-off (a sum of terms of either sign)
             iw.set_ylim(max(peak * 1e-15, np.abs(W[W != 0]).min()), peak * 3)
-        _finish(iw, "", "$|W|$ (log)", "(i) cost integrand $W$ (72)")
+        _finish(iw, None, "|W| (log)", "(i) cost integrand W (72)")
         cum = np.concatenate([[0.0], np.cumsum((W[1:] + W[:-1]) / 2 * np.diff(t))])
         ii.plot(t, cum, color="tab:green")
         ii.axhline(0.0, color="k", lw=0.6)
-        _finish(ii, ylabel=r"$\int_0^t W\,dt$", legend=False)
-        ii.text(0.98, 0.45, r"$= 2\beta\,(V_\Sigma(0) - V_\Sigma(t))$", ha="right",
+        _finish(ii, ylabel="∫₀ᵗ W dt", legend=False)
+        ii.text(0.98, 0.45, "= 2β (V_Σ(0) − V_Σ(t))", ha="right",
                 transform=ii.transAxes, fontsize=8)
     else:
-        a = fig.add_subplot(gs[2, 2])
-        e = np.abs(r.diag["errors"]).max(axis=1)
-        a.semilogy(t, np.maximum(e, 1e-16))
+        a = bottom
+        a.semilogy(t, np.maximum(d["max_error"], 1e-16))
         _finish(a, ylabel="max |error| (m, m/s, rad, rad/s)",
                 title_="(i) largest tracking error", legend=False)
-    fig.suptitle(title_ or "ODIN closed loop", fontsize=10)
+    fig.suptitle(d["title"], fontsize=10)
     return fig
 
 
@@ -140,6 +199,5 @@ def save(fig, stem, pdf=False, dpi=100):
     """Save as stem.png (and stem.pdf with ``pdf``); return the paths."""
     paths = [f"{stem}.png"] + ([f"{stem}.pdf"] if pdf else [])
     for p in paths:
-        fig.savefig(p, dpi=dpi)
-    plt.close(fig)
+        fig.savefig(p, dpi=dpi, **({"pil_kwargs": PNG} if p.endswith(".png") else {}))
     return paths

@@ -273,12 +273,12 @@ def short_run():
 def test_fig2_controls_on_their_own_axes_and_readable_W(short_run):
     fig = plots.fig2(short_run, plots.title(short_run.scenario, "preset fast"))
     labels = {a.get_ylabel(): a for a in fig.axes}
-    tu, tr = labels[r"$\tau_u^*$ (N)"], labels[r"$\tau_r^*$ (N m)"]
+    tu, tr = labels["τᵤ* (N)"], labels["τᵣ* (N m)"]
     assert tu is not tr
     np.testing.assert_array_equal(tu.lines[0].get_ydata(), short_run.series("tau", "tau_u"))
     np.testing.assert_array_equal(tr.lines[0].get_ydata(), short_run.series("tau", "tau_r"))
     W = short_run.series("cost", "W")
-    iw, ii = labels["$|W|$ (log)"], labels[r"$\int_0^t W\,dt$"]
+    iw, ii = labels["|W| (log)"], labels["∫₀ᵗ W dt"]
     assert iw.get_yscale() == "log"
     neg = [ln for ln in iw.lines if "W < 0" in ln.get_label()]
     assert W.min() < 0 and len(neg) == 1     # W < 0 early in this run (README), and marked
@@ -292,18 +292,14 @@ def test_fig2_controls_on_their_own_axes_and_readable_W(short_run):
     for word in ("preset fast", "output feedback", "reduced plant", "σ = tanh", "600"):
         assert word in title
     assert all(a.xaxis._major_tick_kw.get("gridOn") for a in fig.axes)
-    import matplotlib.pyplot as plt
-    plt.close(fig)
 
 
 def test_north_east_swaps_the_path_axes(short_run):
-    import matplotlib.pyplot as plt
     fig = plots.fig2(short_run, north_east=True)
     a = fig.axes[0]
     np.testing.assert_array_equal(a.lines[0].get_xdata(), short_run.state("y"))
     np.testing.assert_array_equal(a.lines[0].get_ydata(), short_run.state("x"))
     assert "north" in a.get_ylabel() and "east" in a.get_xlabel()
-    plt.close(fig)
 
 
 def test_hull_points_along_the_heading():
