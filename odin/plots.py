@@ -6,9 +6,9 @@ log axis (marked where W < 0) and ∫₀ᵗ W dt on a linear one.
 Drawn with matplotlib's object-oriented API (``matplotlib.figure.Figure`` on an Agg canvas, no
 pyplot) and, wherever DejaVu Sans has the glyphs, Unicode text rather than mathtext: laying
 out and drawing text is most of the figure's cost. ``fig2`` draws from a Result;
-``figure_data`` takes from it the arrays and numbers the figure shows and ``draw`` draws from
-those alone, so that ``Renderer`` can draw in a process of its own (started before the run,
-it imports matplotlib while the main process simulates).
+``odin.render.figure_data`` takes from it the arrays and numbers the figure shows and ``draw``
+draws from those alone, so that ``odin.render.Renderer`` can draw in a process of its own
+(started before the run, it imports matplotlib while the main process simulates).
 """
 from __future__ import annotations
 
@@ -20,20 +20,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
+# plain data and the title (no matplotlib): also what odin.render's process is sent
+from .render import figure_data, title  # noqa: E402,F401
+
 NEGATIVE = "tab:red"   # colour of the samples where W < 0
-PNG = {"compress_level": 1}   # zlib level of fig2.png: level 6 (Pillow's default) costs 4x longer
+# zlib level of fig2.png: Pillow's default 6 takes 1.5x as long for a 10 % smaller file
+PNG = {"compress_level": 1}
 _SUP = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
-
-
-def title(s, source=None):
-    """One line for the figure: where the parameters come from, feedback, plant, sigma, gains."""
-    fb = "output feedback (Section 5)" if s.solver.feedback == "of" else \
-        "state feedback (Section 4)"
-    g = s.gains
-    return (f"ODIN, {source + ', ' if source else ''}{fb}, {s.solver.plant} plant, "
-            f"σ = {s.solver.sigma}; K₁ = {g.k11:g} I, K₂ = {g.k21:g} I, "
-            f"k₃ = {g.k3:g}, k₄ = {g.k4:g}, β = {g.beta_u1:g}; observer init "
-            f"{s.initial.observer_init}")
 
 
 def path_axes(a, north_east=False):
@@ -52,15 +45,32 @@ def _decade(v, pos=None):
     return f"10{int(round(e)):d}".translate(_SUP) if np.isfinite(e) else ""
 
 
+class _InView:
+    """A locator without the ticks beyond the view, for which matplotlib would still build
+    (invisible) tick objects: building and laying out ticks is most of the figure's cost."""
+
+    def __call__(self):
+        lo, hi = sorted(self.axis.get_view_interval())
+        tol = 1e-9 * (hi - lo)
+        return [v for v in super().__call__() if lo - tol <= v <= hi + tol]
+
+
+class _Linear(_InView, ticker.MaxNLocator):
+    pass
+
+
+class _Log(_InView, ticker.LogLocator):
+    pass
+
+
 def _finish(a, xlabel="t (s)", ylabel=None, title_=None, legend=True):
-    # few ticks: drawing the figure is mostly laying out tick labels
-    a.xaxis.set_major_locator(ticker.MaxNLocator(4, steps=[1, 2, 5, 10]))
+    a.xaxis.set_major_locator(_Linear(4, steps=[1, 2, 5, 10]))
     if a.get_yscale() == "log":
-        a.yaxis.set_major_locator(ticker.LogLocator(numticks=6))
+        a.yaxis.set_major_locator(_Log(numticks=6))
         a.yaxis.set_minor_locator(ticker.NullLocator())
         a.yaxis.set_major_formatter(ticker.FuncFormatter(_decade))
     else:
-        a.yaxis.set_major_locator(ticker.MaxNLocator(5, steps=[1, 2, 2.5, 5, 10]))
+        a.yaxis.set_major_locator(_Linear(5, steps=[1, 2, 2.5, 5, 10]))
     if xlabel:
         a.set_xlabel(xlabel)
     if ylabel:
@@ -70,32 +80,6 @@ def _finish(a, xlabel="t (s)", ylabel=None, title_=None, legend=True):
     a.grid(True, alpha=0.35)
     if legend:
         a.legend(fontsize=8)
-
-
-def figure_data(result, title_=None, north_east=False):
-    """Everything fig2 draws, as plain arrays, numbers and strings (picklable, no odin types):
-    the time t (s), the path, the errors, the observer errors, the estimates with their bounds
-    (8) and true values, the controls (40)/(65), the cost integrand W (72) when the run
-    carries it (else the largest tracking error), the title and the path orientation."""
-    r, s = result, result.scenario
-    b, L = s.bounds, s.true_loads()
-    d = {"t": r.t, "title": title_ or "ODIN closed loop", "north_east": bool(north_east),
-         "feedback": s.solver.feedback,
-         "x": r.state("x"), "y": r.state("y"), "x_d": r.state("x_d"), "y_d": r.state("y_d"),
-         "psi_err": r.state("psi") - r.state("psi_d"), "psi_e": r.series("errors", "psi_e"),
-         "tau_u": r.series("tau", "tau_u"), "tau_r": r.series("tau", "tau_r")}
-    for n in ("X2_tilde1", "X2_tilde2", "r_tilde"):
-        d[n] = r.series("state_tilde", n)
-    for comp in ("Eu", "Ev", "Er"):
-        d[f"tau_hat_{comp}"] = r.series("tau_hat", f"tau_hat_{comp}")
-        d[f"tau_{comp}"] = float(getattr(L, f"tau_{comp}"))
-        d[f"tau_{comp}_min"] = float(getattr(b, f"tau_{comp}_min"))
-        d[f"tau_{comp}_max"] = float(getattr(b, f"tau_{comp}_max"))
-    if "cost" in r.diag:
-        d["W"] = r.series("cost", "W")
-    else:
-        d["max_error"] = np.abs(r.diag["errors"]).max(axis=1)
-    return d
 
 
 def fig2(result, title_=None, north_east=False):

@@ -6,14 +6,22 @@ prints a summary. See README.md for every saved array and column.
 """
 from __future__ import annotations
 
-import pathlib
 import sys
-import textwrap
-import time
 
-import numpy as np
+if __name__ == "__main__":
+    # python -m odin.sim: the figure's process starts now, importing matplotlib while this one
+    # imports NumPy and CasADi and simulates (odin.render; not with --no-plot)
+    from . import render as _render
+    _render.start_early(sys.argv[1:])
 
-from . import cli, core, errors, loader, output, params, sampled
+import contextlib  # noqa: E402
+import pathlib  # noqa: E402
+import textwrap  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from . import cli, core, errors, loader, output, params, render, sampled  # noqa: E402
 
 
 # every file `odin sim` may leave in --out: a new set removes those it does not write
@@ -101,7 +109,11 @@ def run(args):
     params.validate(s)
     out = cli.outdir(args)
     # --out is checked before any work; the files appear there only when all are complete
-    with output.OutputSet(out, owns=SIM_FILES) as o:
+    # the figure's process, when the top of python -m odin.sim started one (odin.render)
+    figure = render.take()
+    if args.no_plot and figure is not None:
+        figure = figure.close()
+    with figure or contextlib.nullcontext(), output.OutputSet(out, owns=SIM_FILES) as o:
         try:
             lib = loader.library(s.solver.sigma, args.backend)
         except (ValueError, FileNotFoundError) as e:   # --sigma not generated, no generated/
@@ -115,11 +127,14 @@ def run(args):
         wall = time.perf_counter() - t0
         names = [p.name for p in output.write_files(result, o.dir)]
         if not args.no_plot:
-            from . import plots
-            fig = plots.fig2(result, plots.title(s, cli.source(args)),
-                             north_east=args.north_east)
-            names += [pathlib.Path(p).name
-                      for p in plots.save(fig, o.dir / "fig2", pdf=args.pdf)]
+            data = render.figure_data(result, render.title(s, cli.source(args)),
+                                      north_east=args.north_east)
+            stem = o.dir / "fig2"
+            # without a process started before NumPy was imported there is no time to gain
+            # from one (measured): draw here
+            names += [pathlib.Path(p).name for p in (
+                figure.draw(data, stem, pdf=args.pdf) if figure is not None
+                else render.draw_here(data, stem, pdf=args.pdf))]
         if args.animate:
             from . import animate
             names.append(pathlib.Path(animate.save(result, o.dir / "path",

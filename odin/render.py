@@ -1,0 +1,284 @@
+"""Fig. 2 drawn in a process of its own, started before the run, so that importing matplotlib
+(about 0.3 s) overlaps the main process's own imports and simulation (2 cores).
+
+    r = render.Renderer()                      # starts `python -c ...serve()` at once
+    ...                                        # simulate; the process imports matplotlib
+    paths = r.draw(render.figure_data(result, title), stem, pdf=False)   # waits for it
+
+The main process sends ``figure_data`` (plain arrays, numbers and strings) through a pipe; the
+process draws it with ``odin.plots.draw`` and saves stem.png (and stem.pdf) into the staging
+folder of the output set, so that files still land only by ``odin.output.OutputSet.commit``.
+What fails in the process is raised in the main one: an OSError as the same OSError (errno,
+file name), a missing matplotlib as ``errors.RunError``, anything else as ``RenderError``
+with the process's traceback attached. The process is never left behind: ``draw`` and
+``close`` end and reap it (also on Ctrl-C, which the process itself ignores: the main process
+reports it), an unused one is ended at exit, and it ends by itself when its stdin closes.
+
+This module imports nothing but the standard library at the top: starting the process must
+not wait for NumPy.
+"""
+from __future__ import annotations
+
+import atexit
+import os
+import pathlib
+import pickle
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+
+from . import errors
+
+# the process: the folder holding this odin package first on sys.path, then serve()
+_BOOT = ("import sys; sys.path.insert(0, sys.argv[1]); from odin import render; "
+         "render.serve()")
+_LIVE = set()
+_EARLY = []
+
+
+class RenderError(RuntimeError):
+    """The figure's process failed for a reason that is not an OSError or a missing package
+    (a defect: the boundary reports it with the process's traceback)."""
+
+
+def title(s, source=None):
+    """One line for the figure: where the parameters come from, feedback, plant, sigma, gains."""
+    fb = "output feedback (Section 5)" if s.solver.feedback == "of" else \
+        "state feedback (Section 4)"
+    g = s.gains
+    return (f"ODIN, {source + ', ' if source else ''}{fb}, {s.solver.plant} plant, "
+            f"σ = {s.solver.sigma}; K₁ = {g.k11:g} I, K₂ = {g.k21:g} I, "
+            f"k₃ = {g.k3:g}, k₄ = {g.k4:g}, β = {g.beta_u1:g}; observer init "
+            f"{s.initial.observer_init}")
+
+
+def figure_data(result, title_=None, north_east=False):
+    """Everything Fig. 2 draws, as plain arrays, numbers and strings (picklable, no odin
+    types): the time t (s), the path (m), the tracking errors (m, rad), the observer errors
+    (m/s, rad/s), the estimates with their bounds (8) and true values (N, N m), the controls
+    (40)/(65), the cost integrand W (72) when the run carries it (else the largest tracking
+    error), the title and the path orientation."""
+    import numpy as np
+    r, s = result, result.scenario
+    b, L = s.bounds, s.true_loads()
+    d = {"t": r.t, "title": title_ or "ODIN closed loop", "north_east": bool(north_east),
+         "feedback": s.solver.feedback,
+         "x": r.state("x"), "y": r.state("y"), "x_d": r.state("x_d"), "y_d": r.state("y_d"),
+         "psi_err": r.state("psi") - r.state("psi_d"), "psi_e": r.series("errors", "psi_e"),
+         "tau_u": r.series("tau", "tau_u"), "tau_r": r.series("tau", "tau_r")}
+    for n in ("X2_tilde1", "X2_tilde2", "r_tilde"):
+        d[n] = r.series("state_tilde", n)
+    for comp in ("Eu", "Ev", "Er"):
+        d[f"tau_hat_{comp}"] = r.series("tau_hat", f"tau_hat_{comp}")
+        d[f"tau_{comp}"] = float(getattr(L, f"tau_{comp}"))
+        d[f"tau_{comp}_min"] = float(getattr(b, f"tau_{comp}_min"))
+        d[f"tau_{comp}_max"] = float(getattr(b, f"tau_{comp}_max"))
+    if "cost" in r.diag:
+        d["W"] = r.series("cost", "W")
+    else:
+        d["max_error"] = np.abs(r.diag["errors"]).max(axis=1)
+    return d
+
+
+class Renderer:
+    """The figure's process (see the module docstring). Start it as early as possible.
+
+    ``fork``: copy this process (os.fork) instead of starting a new interpreter, which saves
+    the interpreter's start (~0.05 s); by default only while NumPy and CasADi are not imported
+    yet (no threads of theirs to copy, nothing heavy copied)."""
+
+    def __init__(self, fork=None):
+        if fork is None:
+            fork = (hasattr(os, "fork") and threading.active_count() == 1
+                    and not {"numpy", "casadi"} & set(sys.modules))
+        self._stderr = tempfile.TemporaryFile()     # what the process says on stderr
+        self._proc = None
+        if fork:
+            req_r, req_w = os.pipe()
+            rep_r, rep_w = os.pipe()
+            pid = os.fork()
+            if pid == 0:                 # the figure's process: never returns
+                try:
+                    signal.signal(signal.SIGINT, signal.SIG_IGN)
+                    os.close(req_w)
+                    os.close(rep_r)
+                    os.dup2(self._stderr.fileno(), 2)
+                    serve(os.fdopen(req_r, "rb"), os.fdopen(rep_w, "wb"))
+                finally:
+                    os._exit(0)
+            os.close(req_r)
+            os.close(rep_w)
+            self.pid = pid
+            self._send, self._recv = os.fdopen(req_w, "wb"), os.fdopen(rep_r, "rb")
+        else:
+            root = str(pathlib.Path(__file__).resolve().parent.parent)
+            self._proc = subprocess.Popen([sys.executable, "-c", _BOOT, root],
+                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                          stderr=self._stderr)
+            self.pid, self._send, self._recv = self._proc.pid, self._proc.stdin, \
+                self._proc.stdout
+        self.returncode = None
+        _LIVE.add(self)
+
+    def draw(self, data, stem, pdf=False, dpi=100):
+        """Have the process draw ``data`` (figure_data) and save stem.png (and stem.pdf);
+        wait for it and return the paths. The process ends here, whatever happens."""
+        payload = pickle.dumps((data, str(stem), bool(pdf), dpi),
+                               protocol=pickle.HIGHEST_PROTOCOL)
+        try:
+            try:
+                self._send.write(payload)
+                self._send.close()
+            except BrokenPipeError:      # it ended early; what it said comes next
+                pass
+            out = self._recv.read()      # the reply, complete when the process closes it
+            self._reap(kill=False)
+            self._stderr.seek(0)
+            err = self._stderr.read().decode(errors="replace")
+        finally:
+            self.close()
+        try:
+            reply = pickle.loads(out)
+        except Exception:      # noqa: BLE001 - no reply: the process died
+            tail = " | ".join(err.strip().splitlines()[-3:]) or "nothing on stderr"
+            raise RenderError(f"the figure's process ended (status {self.returncode}) "
+                              f"without drawing the figure ({tail})") from None
+        if reply[0] == "ok":
+            return reply[1]
+        raise _exception(*reply[1:])
+
+    def _reap(self, kill):
+        if self.returncode is not None:
+            return
+        if kill:
+            try:
+                os.kill(self.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if self._proc is not None:
+            self.returncode = self._proc.wait()
+        else:
+            while True:
+                try:
+                    self.returncode = os.waitstatus_to_exitcode(os.waitpid(self.pid, 0)[1])
+                    break
+                except InterruptedError:
+                    continue
+                except ChildProcessError:
+                    self.returncode = -1
+                    break
+
+    def close(self):
+        """End the process (when it still runs) and reap it, so that none is left behind
+        (no zombie, no orphan); idempotent."""
+        if self in _LIVE:
+            _LIVE.discard(self)
+            self._reap(kill=True)
+            for f in (self._send, self._recv, self._stderr):
+                try:
+                    f.close()
+                except (OSError, ValueError):
+                    pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+def draw_here(data, stem, pdf=False, dpi=100):
+    """What the figure's process does, in this process: odin.plots.draw and save; a missing
+    matplotlib is an errors.RunError, as from the process."""
+    try:
+        from . import plots
+    except ImportError as e:
+        if not e.name:
+            raise
+        raise _missing(e.name.split(".")[0], str(e)) from None
+    return plots.save(plots.draw(data), stem, pdf=pdf, dpi=dpi)
+
+
+def _missing(package, message):
+    return errors.RunError(f"the figure needs {package}, which is not installed ({message}): "
+                           f"pip install {package}, or run with --no-plot")
+
+
+def _exception(kind, missing, message, errno_, strerror, filename, trace):
+    """The exception the main process raises for what failed in the figure's process."""
+    if errno_ is not None:
+        return OSError(errno_, strerror, filename)
+    if kind == "MemoryError":
+        return MemoryError(message)
+    if missing:
+        return _missing(missing, message)
+    e = RenderError(f"drawing the figure failed: {kind}: {message}")
+    e.add_note("in the figure's process:\n" + trace)
+    return e
+
+
+def _failure(e):
+    import traceback
+    missing = e.name.split(".")[0] if isinstance(e, ImportError) and e.name else None
+    errno_ = e.errno if isinstance(e, OSError) and e.errno is not None else None
+    return ("error", type(e).__name__, missing, str(e), errno_,
+            getattr(e, "strerror", None), getattr(e, "filename", None),
+            "".join(traceback.format_exception(type(e), e, e.__traceback__)))
+
+
+def serve(request_file=None, reply_file=None):
+    """The figure's process: import matplotlib, read one request (default: from stdin), draw,
+    save, write the reply (default: to stdout). An empty request (the main process needs no
+    figure, or it ended) ends it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the main process's to report
+    request_file = request_file or sys.stdin.buffer
+    reply_file = reply_file or sys.stdout.buffer
+    try:
+        from . import plots
+        failed = None
+    except BaseException as e:  # noqa: BLE001 - reported to the main process
+        failed = _failure(e)
+    request = request_file.read()
+    if not request:
+        os._exit(0)
+    reply = failed
+    if reply is None:
+        try:
+            data, stem, pdf, dpi = pickle.loads(request)
+            reply = ("ok", plots.save(plots.draw(data), stem, pdf=pdf, dpi=dpi))
+        except BaseException as e:  # noqa: BLE001 - reported to the main process
+            reply = _failure(e)
+    reply_file.write(pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL))
+    reply_file.flush()
+    # the files are closed: skip the interpreter's teardown of matplotlib (~0.1 s), for which
+    # the main process would wait
+    os._exit(0)
+
+
+def start_early(argv):
+    """Start the figure's process for ``odin sim`` before anything heavy is imported, unless
+    the command line asks for no figure (--no-plot or an abbreviation of it, --help,
+    --version); ``take`` hands it to the run. Never raises: without it the run starts one."""
+    if any(len(a) >= 5 and "--no-plot".startswith(a) for a in argv) or \
+            any(a in ("-h", "--help", "--version") or
+                (len(a) >= 3 and "--help".startswith(a)) or
+                (len(a) >= 4 and "--version".startswith(a)) for a in argv):
+        return
+    try:
+        _EARLY.append(Renderer())
+    except OSError:
+        pass
+
+
+def take():
+    """The process start_early started (None when there is none); a second call gets None."""
+    return _EARLY.pop() if _EARLY else None
+
+
+@atexit.register
+def _end_all():
+    for r in list(_LIVE):
+        r.close()
