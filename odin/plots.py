@@ -42,7 +42,7 @@ def path_axes(a, north_east=False):
 def _decade(v, pos=None):
     """Label of a decade tick, 10⁻⁵, in Unicode (LogFormatterSciNotation writes mathtext)."""
     e = np.log10(v) if v > 0 else np.nan
-    return f"10{int(round(e)):d}".translate(_SUP) if np.isfinite(e) else ""
+    return "10" + f"{int(round(e)):d}".translate(_SUP) if np.isfinite(e) else ""
 
 
 class _InView:
