@@ -104,6 +104,9 @@ class Renderer:
                     signal.signal(signal.SIGINT, signal.SIG_IGN)
                     os.close(req_w)
                     os.close(rep_r)
+                    null = os.open(os.devnull, os.O_RDWR)   # not the terminal's stdin/stdout
+                    os.dup2(null, 0)
+                    os.dup2(null, 1)
                     os.dup2(self._stderr.fileno(), 2)
                     serve(os.fdopen(req_r, "rb"), os.fdopen(rep_w, "wb"))
                 finally:
