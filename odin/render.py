@@ -1,18 +1,27 @@
 """Fig. 2 drawn in a process of its own, started before the run, so that importing matplotlib
-(about 0.3 s) overlaps the main process's own imports and simulation (2 cores).
+(about 0.3 s, more than the whole run without the figure) overlaps the main process's own
+imports, simulation and writing (2 cores).
 
-    r = render.Renderer()                      # starts `python -c ...serve()` at once
-    ...                                        # simulate; the process imports matplotlib
+    render.start_early(sys.argv[1:])           # top of python -m odin.sim: forks at once
+    ...                                        # imports, simulation; the process imports
+    r = render.take()                          # matplotlib meanwhile
     paths = r.draw(render.figure_data(result, title), stem, pdf=False)   # waits for it
+
+``Renderer`` forks (os.fork) while NumPy and CasADi are not imported yet (no threads of theirs
+to copy), else starts a new interpreter. Started later, after NumPy, a process gains nothing
+over drawing in place (measured), so ``odin sim``, whose console script imports NumPy before
+the command is known, draws in place (``draw_here``); so does python -m odin.sim when the
+process could not be started.
 
 The main process sends ``figure_data`` (plain arrays, numbers and strings) through a pipe; the
 process draws it with ``odin.plots.draw`` and saves stem.png (and stem.pdf) into the staging
 folder of the output set, so that files still land only by ``odin.output.OutputSet.commit``.
 What fails in the process is raised in the main one: an OSError as the same OSError (errno,
-file name), a missing matplotlib as ``errors.RunError``, anything else as ``RenderError``
-with the process's traceback attached. The process is never left behind: ``draw`` and
-``close`` end and reap it (also on Ctrl-C, which the process itself ignores: the main process
-reports it), an unused one is ended at exit, and it ends by itself when its stdin closes.
+file name), a missing matplotlib as ``errors.RunError`` (as from ``draw_here``), anything else
+as ``RenderError`` with the process's traceback attached. No process is left behind: ``draw``
+and ``close`` end and reap it (also on Ctrl-C, which the process itself ignores: the main
+process reports it), an unused one is ended at exit, and one whose main process died ends by
+itself when its request pipe closes.
 
 This module imports nothing but the standard library at the top: starting the process must
 not wait for NumPy.
@@ -206,8 +215,9 @@ def draw_here(data, stem, pdf=False, dpi=100):
 
 
 def _missing(package, message):
-    return errors.RunError(f"the figure needs {package}, which is not installed ({message}): "
-                           f"pip install {package}, or run with --no-plot")
+    return errors.RunError(f"the figure needs {package}, which is not installed ({message}); "
+                           f"nothing was written: pip install {package}, or run with "
+                           f"--no-plot")
 
 
 def _exception(kind, missing, message, errno_, strerror, filename, trace):
@@ -262,13 +272,14 @@ def serve(request_file=None, reply_file=None):
 
 
 def start_early(argv):
-    """Start the figure's process for ``odin sim`` before anything heavy is imported, unless
-    the command line asks for no figure (--no-plot or an abbreviation of it, --help,
-    --version); ``take`` hands it to the run. Never raises: without it the run starts one."""
-    if any(len(a) >= 5 and "--no-plot".startswith(a) for a in argv) or \
-            any(a in ("-h", "--help", "--version") or
-                (len(a) >= 3 and "--help".startswith(a)) or
-                (len(a) >= 4 and "--version".startswith(a)) for a in argv):
+    """Start the figure's process for python -m odin.sim before anything heavy is imported,
+    unless the command line asks for no figure: --no-plot, --help, --version or an
+    abbreviation argparse takes for one of them. ``take`` hands it to the run. Never raises:
+    without it the run draws in place."""
+    def names(a, option, shortest):      # the unambiguous prefixes argparse accepts
+        return len(a) >= shortest and option.startswith(a)
+    if any(a == "-h" or names(a, "--no-plot", 5) or names(a, "--help", 3)
+           or names(a, "--version", 3) for a in argv):
         return
     try:
         _EARLY.append(Renderer())

@@ -179,7 +179,7 @@ def test_a_defect_in_the_process_is_a_render_error_with_its_traceback(run8, tmp_
     assert _gone(r.pid)
 
 
-def test_a_missing_matplotlib_says_what_to_do(run8, tmp_path, monkeypatch):
+def test_a_missing_matplotlib_says_what_to_do(run8, tmp_path, monkeypatch, capsys):
     fake = tmp_path / "fake"
     (fake / "matplotlib").mkdir(parents=True)
     (fake / "matplotlib" / "__init__.py").write_text(
@@ -196,6 +196,16 @@ def test_a_missing_matplotlib_says_what_to_do(run8, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     with pytest.raises(errors.RunError, match="needs matplotlib"):
         render.draw_here(render.figure_data(run8), tmp_path / "fig2")
+    # odin sim: exit 1, one line saying what to do, the previous results unchanged
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "metadata.json").write_text("{}")
+    rc = errors.run(sim.main, SHORT[:2] + ["--t-final", "0.5", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1 and err.startswith("error: the figure needs matplotlib") and \
+        "--no-plot" in err and "Traceback" not in err
+    assert [f.name for f in out.iterdir()] == ["metadata.json"]
+    assert not [f for f in tmp_path.iterdir() if ".tmp-" in f.name]
 
 
 def test_an_unused_process_is_ended_and_reaped():
