@@ -7,9 +7,9 @@ imports, simulation and writing (2 cores).
     r = render.take()                          # matplotlib meanwhile
     paths = r.draw(render.figure_data(result, title), stem, pdf=False)   # waits for it
 
-``Renderer`` forks (os.fork) while NumPy and CasADi are not imported yet (no threads of theirs
-to copy), else starts a new interpreter. Started later, after NumPy, a process gains nothing
-over drawing in place (measured), so ``odin sim``, whose console script imports NumPy before
+python -m odin.sim forks it (``Renderer``) after importing NumPy, before CasADi: the copy has
+NumPy already. Started later, once the runtime is imported, a process gains nothing over
+drawing in place (measured), so ``odin sim``, whose console script imports the runtime before
 the command is known, draws in place (``draw_here``); so does python -m odin.sim when the
 process could not be started.
 
@@ -95,13 +95,16 @@ class Renderer:
     """The figure's process (see the module docstring). Start it as early as possible.
 
     ``fork``: copy this process (os.fork) instead of starting a new interpreter, which saves
-    the interpreter's start (~0.05 s); by default only while NumPy and CasADi are not imported
-    yet (no threads of theirs to copy, nothing heavy copied)."""
+    the interpreter's start and NumPy's import (together ~0.1 s); by default only while no
+    thread but NumPy's could be copied: one Python thread, CasADi not imported, and NumPy not
+    imported either except on Linux, where its OpenBLAS ends its thread pool before a fork
+    (its own pthread_atfork handler) and starts it again when needed."""
 
     def __init__(self, fork=None):
         if fork is None:
             fork = (hasattr(os, "fork") and threading.active_count() == 1
-                    and not {"numpy", "casadi"} & set(sys.modules))
+                    and "casadi" not in sys.modules
+                    and ("numpy" not in sys.modules or sys.platform.startswith("linux")))
         self._stderr = tempfile.TemporaryFile()     # what the process says on stderr
         self._proc = None
         if fork:
@@ -283,7 +286,7 @@ def start_early(argv):
         return
     try:
         _EARLY.append(Renderer())
-    except OSError:
+    except Exception:       # noqa: BLE001 - (fork refused, a warning made an error): draw in place
         pass
 
 

@@ -9,8 +9,10 @@ from __future__ import annotations
 import sys
 
 if __name__ == "__main__":
-    # python -m odin.sim: the figure's process starts now, importing matplotlib while this one
-    # imports NumPy and CasADi and simulates (odin.render; not with --no-plot)
+    # python -m odin.sim: the figure's process is forked now, after NumPy (which it needs too)
+    # and before CasADi, and imports matplotlib while this one imports CasADi and the runtime,
+    # simulates and writes (odin.render; not with --no-plot)
+    import numpy  # noqa: F401
     from . import render as _render
     _render.start_early(sys.argv[1:])
 
