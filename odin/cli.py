@@ -105,9 +105,10 @@ SHARED = {
     "integrator": (("--integrator",), dict(
         choices=params.INTEGRATORS, default=None,
         help="'cvodes': CVODES BDF with the exact Jacobian; 'dop853': the explicit "
-             "Dormand-Prince 8(5,3) in C (odin.integrate); 'auto': dop853 for output "
-             "feedback, cvodes for the stiff state-feedback loop; default: the scenario's "
-             "(auto)")),
+             "Dormand-Prince 8(5,3) in C (odin.integrate); 'auto': for the continuous loop "
+             "dop853 with output feedback, cvodes for the stiff state-feedback loop; with "
+             "--sample-time dop853 on the plant over each period (either feedback; CVODES "
+             "when departures are set); default: the scenario's (auto)")),
     "sample_time": (("--sample-time",), dict(
         type=float, metavar="TS", default=None,
         help="run the controller sampled every TS s with its controls held (odin.sampled); "

@@ -47,6 +47,15 @@ _LIVE = set()
 _EARLY = []
 
 
+# seconds the figure's process may take to answer (it needs about one); beyond, it is ended
+# and the figure drawn in the main process (a process that hangs must not hang the run)
+DRAW_TIMEOUT = 120.0
+
+
+class RenderTimeout(RuntimeError):
+    """The figure's process did not answer within DRAW_TIMEOUT (it was ended)."""
+
+
 class RenderError(RuntimeError):
     """The figure's process failed for a reason that is not an OSError or a missing package
     (a defect: the boundary reports it with the process's traceback)."""
@@ -148,7 +157,7 @@ class Renderer:
                 self._send.close()
             except BrokenPipeError:      # it ended early; what it said comes next
                 pass
-            out = self._recv.read()      # the reply, complete when the process closes it
+            out = self._read_reply()     # complete when the process closes its end
             self._reap(kill=False)
             self._stderr.seek(0)
             err = self._stderr.read().decode(errors="replace")
@@ -163,6 +172,26 @@ class Renderer:
         if reply[0] == "ok":
             return reply[1]
         raise _exception(*reply[1:])
+
+    def _read_reply(self):
+        """Everything the process writes until it closes the pipe; RenderTimeout after
+        DRAW_TIMEOUT s (where select works on pipes: not on Windows)."""
+        if sys.platform.startswith("win"):
+            return self._recv.read()
+        import select
+        import time
+        fd, chunks = self._recv.fileno(), []
+        deadline = time.monotonic() + DRAW_TIMEOUT
+        while True:
+            left = deadline - time.monotonic()
+            ready = select.select([fd], [], [], max(left, 0.0))[0] if left > 0 else []
+            if not ready:
+                raise RenderTimeout(f"the figure's process gave no answer within "
+                                    f"{DRAW_TIMEOUT:g} s")
+            chunk = os.read(fd, 1 << 16)
+            if not chunk:
+                return b"".join(chunks)
+            chunks.append(chunk)
 
     def _reap(self, kill):
         if self.returncode is not None:

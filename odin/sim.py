@@ -134,9 +134,16 @@ def run(args):
             stem = o.dir / "fig2"
             # without a process started before NumPy was imported there is no time to gain
             # from one (measured): draw here
-            names += [pathlib.Path(p).name for p in (
-                figure.draw(data, stem, pdf=args.pdf) if figure is not None
-                else render.draw_here(data, stem, pdf=args.pdf))]
+            paths = None
+            if figure is not None:
+                try:
+                    paths = figure.draw(data, stem, pdf=args.pdf)
+                except render.RenderTimeout as e:   # ended: draw it here after all
+                    print(f"warning: {e}; drawing the figure in this process",
+                          file=sys.stderr)
+            if paths is None:
+                paths = render.draw_here(data, stem, pdf=args.pdf)
+            names += [pathlib.Path(p).name for p in paths]
         if args.animate:
             from . import animate
             names.append(pathlib.Path(animate.save(result, o.dir / "path",

@@ -179,6 +179,18 @@ def test_a_defect_in_the_process_is_a_render_error_with_its_traceback(run8, tmp_
     assert _gone(r.pid)
 
 
+def test_a_process_that_hangs_is_ended_after_the_timeout(run8, tmp_path, monkeypatch):
+    """A process that never answers (stopped here) costs DRAW_TIMEOUT, not the run: draw
+    raises RenderTimeout (odin.sim then draws in place) and the process is killed and
+    reaped."""
+    monkeypatch.setattr(render, "DRAW_TIMEOUT", 0.5)
+    r = render.Renderer(fork=False)
+    os.kill(r.pid, signal.SIGSTOP)
+    with pytest.raises(render.RenderTimeout, match="no answer within 0.5 s"):
+        r.draw(render.figure_data(run8), tmp_path / "fig2")
+    assert _gone(r.pid) and not (tmp_path / "fig2.png").exists()
+
+
 def test_a_missing_matplotlib_says_what_to_do(run8, tmp_path, monkeypatch, capsys):
     fake = tmp_path / "fake"
     (fake / "matplotlib").mkdir(parents=True)
