@@ -11,11 +11,13 @@
    method against a tight reference (CVODES at rtol = atol = 1e-13).
    The physical limit: the evaluations the integrator used x the cost of one evaluation of the
    generated right-hand side (and Jacobian) measured in a C harness (bench/function_bench.c).
-3. Monte Carlo throughput (fast preset, 60-s runs, samples every 0.1 s, rtol 1e-8) on all
+3. The sampled-data loop (fast preset): dop853 on the plant over each period in one C call
+   against CVODES restarted every period, with the errors of both against tight references.
+4. Monte Carlo throughput (fast preset, 60-s runs, samples every 0.1 s, rtol 1e-8) on all
    cores, with settling times and convergence flags compared to a tight-tolerance reference on
    the same draws.
-4. `make derive` wall time.
-5. `python -m odin.sim` (the Section 6 run) end to end, with and without the figure: wall time
+5. `make derive` wall time.
+6. `python -m odin.sim` (the Section 6 run) end to end, with and without the figure: wall time
    of the process, medians of REPEAT interleaved pairs.
 Timing: CPU time of the process (time.process_time) for the single runs, every contender
 single-threaded (BLAS limited to one thread below); medians of REPEAT interleaved rounds (each
@@ -303,6 +305,35 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         + f" (ratio of the best baseline to the first: {times[best] / cold[k_auto]:.1f}x)."))
 
 
+def bench_sampled(out, repeat):
+    """The sampled-data loop (odin.sampled, fast preset): the plant over each period by dop853
+    in the C loop ('auto') against CVODES restarted every period (the previous path), CPU time,
+    medians of interleaved rounds; errors of both at rtol = atol = 1e-10 against the tight
+    references (CVODES and dop853 at 1e-13), largest relative element over every sample."""
+    from odin import sampled
+    cases = [("output feedback, Ts = 10 ms, 60 s", "of", 0.01, 60.0),
+             ("state feedback, Ts = 0.2 ms, 10 s", "sf", 0.0002, 10.0)]
+    rows = []
+    for label, fb, Ts, T in cases:
+        s = params.fast(feedback=fb, t_final=T).replace(
+            controller={"sample_time": Ts, "substeps": 2})
+        runs = {k: (lambda i=i: sampled.run(s.replace(solver={"integrator": i})))
+                for k, i in (("dop853", "auto"), ("cvodes", "cvodes"))}
+        xs = {k: fn().x for k, fn in runs.items()}
+        times = interleaved(runs, repeat)
+        tight = {"rtol": TOL_REF, "atol": TOL_REF}
+        refs = [sampled.run(s.replace(solver={"integrator": i, **tight})).x
+                for i in ("cvodes", "dop853")]
+        for k in runs:
+            errs = "/".join(f"{rel_err(xs[k], r):.1e}" for r in refs)
+            rows.append((f"{label}: {k}" + (" (auto)" if k == "dop853" else
+                                            " (the previous path)"),
+                         f"{times[k] * 1e3:.1f} ms", times[k] / times["dop853"], errs))
+    out.append((f"sampled-data loop (fast preset, 2 controller sub-steps), CPU time, medians of "
+                f"{repeat} interleaved rounds; error = against CVODES / dop853 at "
+                f"{TOL_REF:g}, every sample", rows, ""))
+
+
 def bench_montecarlo(out, summary, n):
     base = params.fast().replace(solver={"t_final": 60.0, "dt": 0.1, "rtol": 1e-8,
                                          "atol": 1e-8})
@@ -388,7 +419,8 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=REPEAT, help="interleaved rounds (>= 5)")
     ap.add_argument("--runs", type=int, default=2000, help="Monte Carlo runs")
     ap.add_argument("--skip", nargs="*", default=[], choices=["controller", "of", "sf",
-                                                              "montecarlo", "derive", "sim"])
+                                                              "sampled", "montecarlo", "derive",
+                                                              "sim"])
     a = ap.parse_args(argv)
     load0 = os.getloadavg()
     lib = loader.library("tanh", "compiled")
@@ -404,6 +436,9 @@ def main(argv=None):
             if fb not in a.skip:
                 bench_loop(lib, fb, specs, out, d, a.repeat, summary)
                 show(out)
+    if "sampled" not in a.skip:
+        bench_sampled(out, a.repeat)
+        show(out)
     if "montecarlo" not in a.skip:
         bench_montecarlo(out, summary, a.runs)
         show(out)

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from odin import core, loader, params, sampled, scenario as scen
+from odin import core, integrate, loader, params, sampled, scenario as scen
 from points import draw
 
 RTOL_CVODES_REF = 1e-13   # the reference integration of the held-input ODEs
@@ -258,3 +258,30 @@ def test_dop853_plant_needs_the_compiled_backend(lib_serialized):
         sampled.run(s, lib_serialized)
     r = sampled.run(s.replace(solver={"integrator": "auto"}), lib_serialized)
     assert r.stats["integrator"] == "cvodes"
+
+
+@pytest.mark.parametrize("Ts", [0.05, 0.0002])
+def test_dop853_plant_period_against_taylor_series(lib, Ts):
+    """One period of the plant (7) with the control held, as the C loop integrates it (dop853
+    at rtol = atol = 1e-10, restarted at the period's start), against mpmath's Taylor-series
+    ODE solver at 30 digits on the independent plant of tests/reference: within 1e-12."""
+    from mpmath import mp
+    from reference import model as ref_model
+    s = params.fast()
+    vals = s.named_values()
+    names = lib.names("plant", "inputs", "p")
+    p = np.array([vals[n] for n in names])
+    env = np.array([vals[n] for n in lib.names("plant", "inputs", "env")])
+    x0 = np.array([-5.0, 5.0, 0.5, 0.3, -0.1, 0.05])
+    tau = np.array([1671.67, -62.7])
+    d = integrate.Dop853(lib.path, lib.function("plant"))
+    _, x1, _, code = d.run(x0, [0.0, Ts], [np.concatenate([tau, p, env])], [Ts], 1e-10, 1e-10)
+    assert code == 0
+    with mp.workdps(30):
+        pm = {n: mp.mpf(float(v)) for n, v in zip(names, p)}
+        tE = [mp.mpf(float(v)) for v in env]
+        f = mp.odefun(lambda t, y: ref_model.plant(pm, y, mp.mpf(float(tau[0])),
+                                                   mp.mpf(float(tau[1])), tE),
+                      0, [mp.mpf(float(v)) for v in x0])
+        exact = np.array([float(v) for v in f(mp.mpf(Ts))])
+    np.testing.assert_allclose(x1, exact, rtol=1e-12, atol=1e-14)
