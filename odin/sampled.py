@@ -3,9 +3,11 @@
 At every sample t_k the generated step function step_<feedback> (derive/sampled.py) reads the
 measurement of the plant at t_k (eta, and nu for state feedback), returns the controls held on
 [t_k, t_k + Ts) and the controller's states (observers, reference model, tau_ud prefilter) at
-t_k + Ts; the plant (7) (or the full model (1)) is integrated by CVODES over the period with
-the held controls. The reference commands are read at each sample (a switch between samples
-takes effect at the next sample). Without ``controller.sample_time`` the run is the
+t_k + Ts; the plant (7) (or the full model (1)) is integrated over the period with the held
+controls: under solver.integrator 'auto' (or 'dop853') on the compiled backend by dop853, the
+whole run in one C call (odin.integrate.SampledLoop), else by CVODES through a CasADi period
+function mapped over chunks of samples. The reference commands are read at each sample (a
+switch between samples takes effect at the next sample). Without ``controller.sample_time`` the run is the
 continuous loop of odin.core, unchanged.
 
 Expected accuracy: the loop is first order in Ts against the continuous loop (zero-order hold);
