@@ -1,6 +1,6 @@
-"""python -m odin: the `odin` command line (odin.cli)."""
+"""python -m odin: the `odin` command line (odin.console, then odin.cli)."""
 import sys
 
-from .cli import main
+from .console import main
 
 sys.exit(main())

@@ -8,6 +8,7 @@ import pathlib
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 
 import numpy as np
@@ -240,6 +241,31 @@ def test_no_plot_never_starts_the_process(monkeypatch, tmp_path):
     assert errors.run(sim.main, SHORT[:2] + ["--t-final", "0.5", "--no-plot", "--out",
                                              str(tmp_path / "o")]) == 0
     assert started == [1]
+
+
+def test_odin_sim_starts_the_process_before_the_runtime(tmp_path):
+    """The console script (odin.console) starts the figure's process for `odin sim`, before
+    CasADi and odin.cli are imported, and the command then draws with it (not in place)."""
+    probe = textwrap.dedent("""
+        import sys
+        from odin import console, render
+        start, draw_here = render.start_early, render.draw_here
+        def spy(argv):
+            print("runtime imported at the start:", "casadi" in sys.modules or
+                  "odin.cli" in sys.modules)
+            return start(argv)
+        def no(*a, **k):
+            raise AssertionError("drawn in place")
+        render.start_early, render.draw_here = spy, no
+        sys.exit(console.main(sys.argv[1:]))
+    """)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    out = tmp_path / "o"
+    p = subprocess.run([sys.executable, "-c", probe, "sim", *SHORT, "--out", str(out)],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "runtime imported at the start: False" in p.stdout
+    assert (out / "fig2.png").exists()
 
 
 def _sim(tmp_path, out, *extra):
