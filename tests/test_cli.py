@@ -35,8 +35,11 @@ def _leaf_parsers():
 
 
 def test_console_script_is_declared():
+    """`odin` is odin.console:main, which hands every command to odin.cli.main."""
     meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    assert meta["project"]["scripts"]["odin"] == "odin.cli:main"
+    assert meta["project"]["scripts"]["odin"] == "odin.console:main"
+    from odin import console
+    assert console.main(["--version"]) == 0
 
 
 def test_every_command_is_there():
