@@ -364,12 +364,15 @@ def bench_sim(out, summary, repeat):
     the whole process, medians of ``repeat`` interleaved pairs (after one warm-up run of each,
     which fills the compile cache and matplotlib's font cache)."""
     with tempfile.TemporaryDirectory() as d:
-        cmds = {"without the figure (--no-plot)": ["--no-plot", "--out", f"{d}/a"],
-                "with the figure (fig2.png)": ["--out", f"{d}/b"]}
+        cmds = {"without the figure (--no-plot)": ["odin.sim", "--no-plot", "--out", f"{d}/a"],
+                "with the figure (fig2.png)": ["odin.sim", "--out", f"{d}/b"],
+                "python -m odin sim --no-plot (the console script's path)":
+                    ["odin", "sim", "--no-plot", "--out", f"{d}/c"],
+                "python -m odin sim, with the figure": ["odin", "sim", "--out", f"{d}/e"]}
 
         def once(args):
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "odin.sim", *args], cwd=d, check=True,
+            subprocess.run([sys.executable, "-m", *args], cwd=d, check=True,
                            stdout=subprocess.DEVNULL)
             return time.perf_counter() - t0
         for args in cmds.values():
@@ -379,11 +382,13 @@ def bench_sim(out, summary, repeat):
             for k, args in cmds.items():
                 times[k].append(once(args))
     med = {k: float(np.median(v)) for k, v in times.items()}
-    k0, k1 = list(cmds)
+    k0, k1, k2, k3 = list(cmds)
     summary.append(("python -m odin.sim with the figure / without (wall)", med[k1] / med[k0],
                     -1.5))
     out.append((f"`python -m odin.sim` end to end (wall time, medians of {repeat} interleaved "
-                "pairs)", [(k, f"{med[k]:.2f} s", med[k] / med[k0], "") for k in cmds], ""))
+                "rounds); ratio = time / the same command with --no-plot",
+                [(k, f"{med[k]:.2f} s", med[k] / med[k2 if "odin sim" in k else k0], "")
+                 for k in cmds], ""))
 
 
 def bench_derive(out):
