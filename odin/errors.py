@@ -192,7 +192,8 @@ def run(main, argv=None, prog: str | None = None) -> int:
     try:
         with watching_sigint():
             rc = main(argv)
-            sys.stdout.flush()       # a closed pipe shows here, not at interpreter exit
+            if sys.stdout is not None:   # None when started with stdout closed (>&-)
+                sys.stdout.flush()       # a closed pipe shows here, not at interpreter exit
         return EXIT_OK if rc is None else int(rc)
     except SystemExit as e:      # argparse (exit 2 after its own "error:" line), --help (0)
         if e.code is None or isinstance(e.code, int):
@@ -213,6 +214,11 @@ def run(main, argv=None, prog: str | None = None) -> int:
             pass
         return EXIT_FAILED
     except Exception as e:       # noqa: BLE001 - this is the boundary
+        if _INTERRUPT.is_set():
+            # Ctrl-C that arrived inside CasADi's Python layer comes out as another error
+            # (SystemError, NotImplementedError from its argument conversion): an interrupt
+            _say("interrupted: nothing was written")
+            return EXIT_INTERRUPTED
         return _classify(e, prog, argv)
 
 

@@ -61,6 +61,11 @@ class RenderError(RuntimeError):
     (a defect: the boundary reports it with the process's traceback)."""
 
 
+class RenderDied(RenderError):
+    """The figure's process ended without an answer (killed: out of memory, a signal);
+    odin.sim then draws the figure in place."""
+
+
 def title(s, source=None):
     """One line for the figure: where the parameters come from, feedback, plant, sigma, gains."""
     fb = "output feedback (Section 5)" if s.solver.feedback == "of" else \
@@ -152,11 +157,16 @@ class Renderer:
         payload = pickle.dumps((data, str(stem), bool(pdf), dpi),
                                protocol=pickle.HIGHEST_PROTOCOL)
         try:
-            try:
-                self._send.write(payload)
-                self._send.close()
-            except BrokenPipeError:      # it ended early; what it said comes next
-                pass
+            def send():
+                # from a thread: a request larger than the pipe's buffer blocks until the
+                # process reads it, and a process that never does must not hang this one
+                # (the timeout of _read_reply covers it; close() kills it, the write fails)
+                try:
+                    self._send.write(payload)
+                    self._send.close()
+                except (OSError, ValueError):   # it ended early; what it said comes next
+                    pass
+            threading.Thread(target=send, name="odin-figure-request", daemon=True).start()
             out = self._read_reply()     # complete when the process closes its end
             self._reap(kill=False)
             self._stderr.seek(0)
@@ -167,8 +177,8 @@ class Renderer:
             reply = pickle.loads(out)
         except Exception:      # noqa: BLE001 - no reply: the process died
             tail = " | ".join(err.strip().splitlines()[-3:]) or "nothing on stderr"
-            raise RenderError(f"the figure's process ended (status {self.returncode}) "
-                              f"without drawing the figure ({tail})") from None
+            raise RenderDied(f"the figure's process ended (status {self.returncode}) "
+                             f"without drawing the figure ({tail})") from None
         if reply[0] == "ok":
             return reply[1]
         raise _exception(*reply[1:])

@@ -138,7 +138,7 @@ def run(args):
             if figure is not None:
                 try:
                     paths = figure.draw(data, stem, pdf=args.pdf)
-                except render.RenderTimeout as e:   # ended: draw it here after all
+                except (render.RenderTimeout, render.RenderDied) as e:   # draw it here
                     print(f"warning: {e}; drawing the figure in this process",
                           file=sys.stderr)
             if paths is None:

@@ -180,16 +180,36 @@ def test_a_defect_in_the_process_is_a_render_error_with_its_traceback(run8, tmp_
     assert _gone(r.pid)
 
 
-def test_a_process_that_hangs_is_ended_after_the_timeout(run8, tmp_path, monkeypatch):
-    """A process that never answers (stopped here) costs DRAW_TIMEOUT, not the run: draw
-    raises RenderTimeout (odin.sim then draws in place) and the process is killed and
-    reaped."""
+def test_a_process_that_hangs_is_ended_after_the_timeout(tmp_path, monkeypatch):
+    """A process that never answers (stopped here) costs DRAW_TIMEOUT, not the run, also when
+    the request (a 60-s run: more than a pipe's buffer) cannot even be written: draw raises
+    RenderTimeout (odin.sim then draws in place) and the process is killed and reaped."""
+    import pickle
+    data = render.figure_data(core.simulate(params.fast(t_final=60.0)))
+    assert len(pickle.dumps(data)) > 1 << 17
     monkeypatch.setattr(render, "DRAW_TIMEOUT", 0.5)
+    for fork in (False, True):
+        r = render.Renderer(fork=fork)
+        os.kill(r.pid, signal.SIGSTOP)
+        t0 = time.monotonic()
+        with pytest.raises(render.RenderTimeout, match="no answer within 0.5 s"):
+            r.draw(data, tmp_path / "fig2")
+        assert time.monotonic() - t0 < 5.0
+        assert _gone(r.pid) and not (tmp_path / "fig2.png").exists()
+
+
+def test_a_process_that_died_gives_way_to_drawing_in_place(run8, tmp_path, monkeypatch):
+    """A process killed before it answers (out of memory, a signal) is RenderDied; odin sim
+    then draws the figure in this process and the run lands complete."""
     r = render.Renderer(fork=False)
-    os.kill(r.pid, signal.SIGSTOP)
-    with pytest.raises(render.RenderTimeout, match="no answer within 0.5 s"):
-        r.draw(render.figure_data(run8), tmp_path / "fig2")
-    assert _gone(r.pid) and not (tmp_path / "fig2.png").exists()
+    os.kill(r.pid, signal.SIGKILL)
+    with pytest.raises(render.RenderDied, match="ended"):
+        r.draw(render.figure_data(run8), tmp_path / "x")
+    dead = render.Renderer(fork=False)
+    os.kill(dead.pid, signal.SIGKILL)
+    monkeypatch.setattr(render, "take", lambda: dead)
+    assert errors.run(sim.main, SHORT + ["--out", str(tmp_path / "o")]) == 0
+    assert (tmp_path / "o" / "fig2.png").exists() and _gone(dead.pid)
 
 
 def test_a_missing_matplotlib_says_what_to_do(run8, tmp_path, monkeypatch, capsys):

@@ -54,6 +54,29 @@ def test_interrupt_says_what_was_kept(capsys):
     assert rc == 130 and "3 of 10 rows kept in x.csv" in err
 
 
+@pytest.mark.parametrize("exc", [
+    NotImplementedError("Wrong number or type of arguments for function 'Function_call'."),
+    SystemError("<method 'get' of 'dict' objects> returned a result with an exception set")])
+def test_ctrl_c_inside_casadi_arriving_as_another_error_is_an_interrupt(capsys, exc,
+                                                                       monkeypatch, tmp_path):
+    """A Ctrl-C that lands inside CasADi's Python layer can come out as one of these; the
+    SIGINT flag says what it was: exit 130, no internal-error report. Without the flag the
+    same exception is an internal error."""
+    monkeypatch.setenv("ODIN_CACHE", str(tmp_path))     # where its report goes
+
+    def main(argv):
+        errors._INTERRUPT.set()      # what the SIGINT handler does
+        raise exc
+    try:
+        code = errors.run(main, [], prog="odin-test")
+    finally:
+        errors._INTERRUPT.clear()
+    err = capsys.readouterr().err
+    assert code == 130 and err.strip() == "interrupted: nothing was written"
+    rc, err = _run(capsys, exc)
+    assert rc == 1 and "internal error" in err
+
+
 def test_unexpected_exception_writes_a_report(capsys, tmp_path, monkeypatch):
     monkeypatch.setenv("ODIN_CACHE", str(tmp_path))
 
