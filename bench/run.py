@@ -282,6 +282,8 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
          15 if feedback == "of" else 5),
         (f"{fb} feedback: core.simulate / odin integration", times[k_sim] / t_auto, -2),
     ]
+    summary.append((f"{fb} feedback: best baseline / odin integration's cold first call "
+                    "(no target: the cold call of each turn)", times[best] / cold[k_auto], None))
     if feedback == "of":
         summary.append((f"{fb} feedback: odin integration / physical limit", t_auto / limit, -5))
     out.append((
@@ -299,7 +301,8 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         f"{TOL_REF:g}) differ by {rel_err(ref2, ref):.1e}. Calls per block: "
         + ", ".join(f"{cold['calls per block'][k]} ({k.replace('odin ', '').split(' (')[0]})"
                     for k in runs_odin)
-        + ", 1 for each SciPy method. The first call of each odin turn (right after the SciPy "
+        + ", and " + ", ".join(str(cold["calls per block"][k]) for k in base)
+        + " for the SciPy methods. The first call of each odin turn (right after the SciPy "
         "runs, cold caches): "
         + ", ".join(f"{cold[k] * 1e3:.2f} ms" for k in runs_odin)
         + f" (ratio of the best baseline to the first: {times[best] / cold[k_auto]:.1f}x)."))
@@ -370,9 +373,13 @@ def bench_sim(out, summary, repeat):
                     ["odin", "sim", "--no-plot", "--out", f"{d}/c"],
                 "python -m odin sim, with the figure": ["odin", "sim", "--out", f"{d}/e"]}
 
+        # this checkout's odin, whatever is installed
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            [str(ROOT)] + [q for q in os.environ.get("PYTHONPATH", "").split(os.pathsep) if q]))
+
         def once(args):
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", *args], cwd=d, check=True,
+            subprocess.run([sys.executable, "-m", *args], cwd=d, env=env, check=True,
                            stdout=subprocess.DEVNULL)
             return time.perf_counter() - t0
         for args in cmds.values():

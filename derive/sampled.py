@@ -20,8 +20,8 @@ O(Ts): the zero-order hold makes it first order in Ts, whatever N.
 Sub-steps as an input: for each binary digit b of N that is set, the step runs a fold of 2^b
 sub-steps (CasADi ``fold``, one plain C loop in the generated code), skipped by a
 short-circuiting ``if_else`` when the digit is clear, so any whole N in 1..N_MAX costs N RK4
-sub-steps and a test per digit (not N_MAX iterations). Ts <= 0, N outside 1..N_MAX or not a whole number give NaN outputs: the step never
-silently integrates only part of a period.
+sub-steps and a test per digit (not N_MAX iterations). Ts <= 0, N outside 1..N_MAX or not a
+whole number give NaN outputs: the step never silently integrates only part of a period.
 """
 import casadi as ca
 

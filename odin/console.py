@@ -8,11 +8,16 @@ import sys
 
 
 def main(argv=None):
-    """Entry point; returns the exit code of odin.cli.main."""
+    """Entry point; returns the exit code of odin.cli.main (130 for a Ctrl-C while the
+    command is still being imported, before odin.errors' boundary is in place)."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["sim"]:
-        import numpy  # noqa: F401 - the figure's process needs it: imported once, before the fork
-        from . import render
-        render.start_early(argv[1:])
-    from . import cli
+    try:
+        if argv[:1] == ["sim"]:
+            import numpy  # noqa: F401 - the figure's process needs it: imported before the fork
+            from . import render
+            render.start_early(argv[1:])
+        from . import cli
+    except KeyboardInterrupt:
+        print("interrupted: nothing was written", file=sys.stderr)
+        return 130
     return cli.main(argv)

@@ -408,8 +408,10 @@ _INSTANCES = {}
 
 def _compiled(lib):
     if lib.backend != "compiled":
-        raise loader.CompileError("the dop853 integrator calls the compiled generated code; "
-                                  "with the serialized backend choose --integrator cvodes")
+        from .params import ParameterError     # a conflict of settings: exit 2
+        raise ParameterError("solver.integrator = dop853 (--integrator dop853) calls the "
+                             "compiled generated code; with the serialized backend "
+                             "(--backend serialized) choose --integrator cvodes or auto")
     return lib.path
 
 

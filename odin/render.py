@@ -7,11 +7,11 @@ imports, simulation and writing (2 cores).
     r = render.take()                          # matplotlib meanwhile
     paths = r.draw(render.figure_data(result, title), stem, pdf=False)   # waits for it
 
-python -m odin.sim forks it (``Renderer``) after importing NumPy, before CasADi: the copy has
-NumPy already. Started later, once the runtime is imported, a process gains nothing over
-drawing in place (measured), so ``odin sim``, whose console script imports the runtime before
-the command is known, draws in place (``draw_here``); so does python -m odin.sim when the
-process could not be started.
+python -m odin.sim and the `odin` console script (odin.console, for `odin sim`) fork it
+(``Renderer``) after importing NumPy, before CasADi: the copy has NumPy already. Started
+later, once the runtime is imported, a process gains nothing over drawing in place (measured):
+a run without one draws in place (``draw_here``), as does odin.sim when the process could not
+be started, gave no answer within DRAW_TIMEOUT or died.
 
 The main process sends ``figure_data`` (plain arrays, numbers and strings) through a pipe; the
 process draws it with ``odin.plots.draw`` and saves stem.png (and stem.pdf) into the staging

@@ -7,8 +7,8 @@ t_k + Ts; the plant (7) (or the full model (1)) is integrated over the period wi
 controls: under solver.integrator 'auto' (or 'dop853') on the compiled backend by dop853, the
 whole run in one C call (odin.integrate.SampledLoop), else by CVODES through a CasADi period
 function mapped over chunks of samples. The reference commands are read at each sample (a
-switch between samples takes effect at the next sample). Without ``controller.sample_time`` the run is the
-continuous loop of odin.core, unchanged.
+switch between samples takes effect at the next sample). Without ``controller.sample_time``
+the run is the continuous loop of odin.core, unchanged.
 
 Expected accuracy: the loop is first order in Ts against the continuous loop (zero-order hold);
 the controller-side RK4 is fourth order in Ts/substeps.
@@ -149,7 +149,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
             z0, cmd, c.sample_time, c.substeps, p, env, i_meas, c.delay, so.rtol, so.atol,
             so.max_num_steps)
         failure = None if code == 0 else (done, integrate.IntegratorError(
-            integrate.CODES.get(code, str(code)), code, done))
+            SAMPLED_CODES.get(code, integrate.CODES.get(code, str(code))), code, done))
         return _result(lib, scenario, t, cmd, Z, TAU, order, failure, K,
                        {"integrator": "dop853", "plant_steps": st["steps"],
                         "plant_rhs_evals": st["rhs_evals"]})
@@ -187,6 +187,15 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
     return _result(lib, scenario, t, cmd, Z, TAU, order, failure, K, {"integrator": "cvodes"})
 
 
+# what a failure of the C loop (odin.integrate.SampledLoop) means in a sampled-data run
+SAMPLED_CODES = {
+    1: "the plant integrator took more than solver.max_num_steps accepted steps within the "
+       "period (raise solver.max_num_steps, or loosen --rtol/--atol)",
+    2: "the plant integrator's step fell below 10 ulp of t within the period",
+    3: "the step function's control or the plant's right-hand side was not finite",
+}
+
+
 def plant_integrator(scenario, lib):
     """The integrator of the plant over each period: dop853 (odin.integrate.SampledLoop) under
     'auto' or 'dop853' when the compiled library and a C compiler are there, else CVODES."""
@@ -195,9 +204,7 @@ def plant_integrator(scenario, lib):
         return "cvodes"
     if lib.backend != "compiled":
         if req == "dop853":
-            raise loader.CompileError("the dop853 integrator calls the compiled generated "
-                                      "code; with the serialized backend choose --integrator "
-                                      "cvodes")
+            integrate._compiled(lib)     # raises ParameterError, naming both settings
         return "cvodes"
     if req == "auto" and not integrate.available():
         return "cvodes"
@@ -221,8 +228,9 @@ def _result(lib, scenario, t, cmd, Z, TAU, order, failure, K, stats):
         raise core.SimulationError(
             f"the sampled-data loop failed in the period starting at t = {t[j]:g} s from the "
             f"state {state}: {str(err).splitlines()[-1]}. Samples up to t = {t[j]:g} s are "
-            "kept in this error's result. Try a smaller controller.sample_time or more "
-            "controller.substeps.", result)
+            "kept in this error's result. "
+            + ("" if getattr(err, "code", None) == 1 else
+               "Try a smaller controller.sample_time or more controller.substeps."), result)
     return result
 
 

@@ -242,6 +242,32 @@ def test_blow_up_stops_with_the_samples_before(toy):
     np.testing.assert_allclose(X[:9], ref, rtol=1e-7)
 
 
+def test_right_hand_side_turning_nan_is_reported_as_such(tmp_path):
+    """x' = sqrt(p0 - t): finite up to t = p0, NaN after. The steps into t > p0 are rejected
+    down to 10 ulp; the code then says the right-hand side was not finite (3), not merely that
+    the step became too small (2), and every output before p0 is on the exact solution
+    x = (2/3) (p0^(3/2) - (p0 - t)^(3/2))."""
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 1), ca.SX.sym("p", 1)
+    z, u = ca.SX.sym("z", 0), ca.SX.sym("u", 0)
+    F = ca.Function("sq", [t, x, z, p, u], [ca.sqrt(p[0] - t), ca.SX(0, 1), ca.SX(0, 1),
+                                            ca.SX(0, 1)], ["t", "x", "z", "p", "u"],
+                    ["ode", "alg", "quad", "zero"])
+    cg = ca.CodeGenerator("sq.c")
+    cg.add(F)
+    cg.generate(str(tmp_path) + "/")
+    src = tmp_path / "sq.c"
+    d = integrate.Dop853(loader.compile_source(src, src.read_bytes(), "sq",
+                                               loader.find_compiler(), tmp_path), F)
+    tout = np.arange(1, 31) * 0.1
+    X, _, st, code = d.run([0.0], [0.0, 3.0], [[2.0]], tout, 1e-10, 1e-10)
+    assert code == 3, integrate.CODES.get(code)
+    k = st["outputs"]
+    assert 19 <= k <= 20
+    exact = 2 / 3 * (2.0 ** 1.5 - (2.0 - tout[:k]) ** 1.5)
+    np.testing.assert_allclose(X[:k, 0], exact,
+                               rtol=1e-7, atol=1e-9)
+
+
 def test_failure_keeps_samples(lib, monkeypatch):
     """core, when dop853 stops (here made to stop after the sample at 12 s): a
     SimulationError naming dop853 and the time, with every sample before it, equal to those
@@ -365,5 +391,9 @@ def test_compiler_refusing_native_options_gets_the_portable_build(tmp_path, monk
         assert "-march=native" in command and f"-DODIN_CPU={integrate._cpu_id()}" in command
         native = _steps(integrate.Dop853(toy[0]._gen._name, _toy_function()))
     finally:
+        # the library the rest of the session uses: built in the real cache with the real
+        # compiler again (other tests swap CC for fakes and rely on it being loaded already)
+        monkeypatch.undo()
         integrate._c_library.cache_clear()
+        integrate._c_library()
     np.testing.assert_array_equal(native, portable)

@@ -233,6 +233,12 @@ def test_dop853_plant_against_tight_references(fb, Ts, T, plant, delay):
     for integ in ("cvodes", "dop853"):
         ref = sampled.run(s.replace(solver={"integrator": integ, **tight}))
         assert ref.stats["integrator"] == integ
+        if integ == "dop853" and ref.stats["plant_steps"] == r.stats["plant_steps"]:
+            # one step per period at either tolerance (Ts below the first step Hairer's rule
+            # picks): the same computation, no reference; CVODES (and the Taylor-series test
+            # below) are
+            assert fb == "sf"
+            continue
         err = np.max(np.abs(r.x - ref.x) / np.maximum(np.abs(ref.x), 1.0))
         assert err < RTOL_SAMPLED, (integ, err)
         np.testing.assert_allclose(r.tau_held[:-1], ref.tau_held[:-1], rtol=RTOL_SAMPLED,
@@ -244,7 +250,7 @@ def test_dop853_plant_failure_keeps_the_samples_before():
     0.5 s needs more): SimulationError naming the period, with the samples before it."""
     s = params.fast(t_final=5.0).replace(controller={"sample_time": 0.5, "substeps": 2},
                                          solver={"max_num_steps": 1})
-    with pytest.raises(core.SimulationError, match="period starting at t = ") as e:
+    with pytest.raises(core.SimulationError, match="period starting at t = .*max_num_steps") as e:
         sampled.run(s)
     r = e.value.result
     assert not r.complete and r.stats["integrator"] == "dop853"
@@ -254,7 +260,7 @@ def test_dop853_plant_failure_keeps_the_samples_before():
 def test_dop853_plant_needs_the_compiled_backend(lib_serialized):
     s = params.fast(t_final=1.0).replace(controller={"sample_time": 0.05, "substeps": 2},
                                          solver={"integrator": "dop853"})
-    with pytest.raises(loader.CompileError, match="serialized backend"):
+    with pytest.raises(params.ParameterError, match="serialized backend"):
         sampled.run(s, lib_serialized)
     r = sampled.run(s.replace(solver={"integrator": "auto"}), lib_serialized)
     assert r.stats["integrator"] == "cvodes"

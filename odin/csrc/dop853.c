@@ -338,17 +338,18 @@ int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
     while (t < tb) {
       const double min_step = 10 * fabs(nextafter(t, INFINITY) - t);
       if (h_abs < min_step) h_abs = min_step;
-      int rejected = 0, accepted = 0;
+      int rejected = 0, accepted = 0, failed = 0;
       double h = 0.0, t_new = t;
       while (!accepted) {
-        if (h_abs < min_step) { code = ODIN_STEP_TOO_SMALL; break; }
+        /* steps rejected down to 10 ulp because f failed or was not finite: say that */
+        if (h_abs < min_step) { code = failed ? ODIN_FUNCTION_FAILED : ODIN_STEP_TOO_SMALL; break; }
         /* max_steps accepted steps between two output times, as CVODES' mxstep */
         if (max_steps > 0 && since_out >= max_steps) { code = ODIN_MAX_STEPS; break; }
         t_new = t + h_abs;
         if (t_new > tb) t_new = tb;
         h = t_new - t;
         h_abs = fabs(h);
-        int failed = dp_step(&r, n, t, h, y, K, ys, y12, y_new);
+        failed = dp_step(&r, n, t, h, y, K, ys, y12, y_new);
         const double err = failed ? NAN : dp_error(n, h_abs, K, y, y_new, rtol, atol);
         if (err < 1.0) {     /* false for NaN: a failed evaluation is a rejected step */
           double factor = err == 0.0 ? MAX_FACTOR : fmin(MAX_FACTOR, SAFETY * pow(err, -1.0 / 8.0));
