@@ -108,7 +108,7 @@ SHARED = {
              "Dormand-Prince 8(5,3) in C (odin.integrate); 'auto': for the continuous loop "
              "dop853 with output feedback, cvodes for the stiff state-feedback loop; with "
              "--sample-time dop853 on the plant over each period (either feedback; CVODES "
-             "when departures are set); default: the scenario's (auto)")),
+             "with a thruster lag or the full model's sea); default: the scenario's (auto)")),
     "sample_time": (("--sample-time",), dict(
         type=float, metavar="TS", default=None,
         help="run the controller sampled every TS s with its controls held (odin.sampled); "

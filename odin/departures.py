@@ -6,7 +6,10 @@ any of the scenario tables [sensors], [actuators], [sea], [model_error] (odin.pa
 all are off by default, and a scenario with none active never comes here (odin.sampled runs
 unchanged, so the Section 6 numbers stay identical).
 
-What the plant integrator sees (CVODES over each period [t_k, t_k + Ts], time t inside it):
+What the plant integrator sees (CVODES over each period [t_k, t_k + Ts], time t inside it;
+with the reduced model and no thruster lag the plant's equations are those of odin.sampled,
+and under solver.integrator 'auto' the run goes through its C loop with dop853, the sensor
+errors, limits and plant parameters passed in, see odin_sampled_run):
 - the actuator output a_k held over the period (after saturation and the per-sample rate limit),
   or with a thruster lag the lag states tau_a (integrated with the plant);
 - the plant's own parameters (vehicle scaled by [model_error]);
@@ -28,7 +31,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import core, loader, params, sampled
+from . import core, integrate, loader, params, sampled
 
 MEAS = ("x", "y", "psi", "u", "v", "r")
 BAND = (0.5, 5.0)   # synthesized wave band [omega_lo, omega_hi] in units of omega_p
@@ -284,16 +287,19 @@ def simulate(s: params.Scenario, lib: loader.Library = None, validate=True) -> c
     if c.sample_time is None:
         raise params.ParameterError("the departures need the sampled-data loop: set "
                                     "controller.sample_time (--sample-time TS)")
-    if so.integrator == "dop853":
-        raise params.ParameterError(
-            "solver.integrator = dop853 (--integrator dop853): with departures from the theory "
-            f"({', '.join(params.departures_active(s)) or 'their sampled-data path'}) the plant "
-            "is integrated by CVODES only (its right-hand side is built at run time, not in "
-            "the compiled library); choose auto or cvodes")
     lib = lib or loader.library(so.sigma)
     mode, act = so.feedback, s.actuators
-    F = period_function(lib, s)
     full = so.plant == "full"
+    lag = act.lag > 0
+    # the plant's equations unchanged (reduced model, no thruster lag): the C loop of
+    # odin.sampled with the sensor errors, the limits and the plant's own parameters
+    in_c = not full and not lag and sampled.plant_integrator(s, lib) == "dop853"
+    if so.integrator == "dop853" and not in_c:
+        raise params.ParameterError(
+            "solver.integrator = dop853 (--integrator dop853): with "
+            + ("the full model (1)" if full else "a thruster lag (actuators.lag > 0)")
+            + " the departures' plant is integrated by CVODES only (its right-hand side is "
+            "built at run time, not in the compiled library); choose auto or cvodes")
     pname = "plant_full" if full else "plant"
     values, pvals = s.named_values(), plant_values(s)
     p = np.array([values[n] for n in lib.names(f"step_{mode}", "inputs", "p")])
@@ -307,7 +313,6 @@ def simulate(s: params.Scenario, lib: loader.Library = None, validate=True) -> c
         E = np.tile([pvals[n] for n in lib.names(pname, "inputs", "env")], (K + 1, 1))
     err = sensor_errors(s, K + 1)
     z0, order = sampled.initial_z(lib, s)
-    lag = act.lag > 0
     rate = not (math.isinf(act.rate_u_max) and math.isinf(act.rate_r_max))
     if lag:   # thrusters start at rest
         z0 = np.concatenate([z0[:6], [0.0, 0.0], z0[6:]])
@@ -315,6 +320,21 @@ def simulate(s: params.Scenario, lib: loader.Library = None, validate=True) -> c
     if rate:
         z0 = np.concatenate([z0, [0.0, 0.0]])
         order = order + ["a_u_prev", "a_r_prev"]
+    if in_c:
+        meas_names = lib.names(f"step_{mode}", "inputs", "meas")
+        TC = np.full((K + 1, 2), np.nan)
+        limits = [act.tau_u_max, act.tau_r_max, act.rate_u_max * c.sample_time,
+                  act.rate_r_max * c.sample_time, 1.0 if rate else 0.0]
+        Z, A, done_k, code, _ = integrate.sampled_loop(lib, mode, pname).run(
+            z0, cmd, c.sample_time, c.substeps, p, E[0], [MEAS.index(n) for n in meas_names],
+            0, so.rtol, so.atol, so.max_num_steps, pp=pp, err=err, limits=limits,
+            commanded=TC)
+        failure = None if code == 0 else (done_k, integrate.IntegratorError(
+            sampled.SAMPLED_CODES.get(code, integrate.CODES.get(code, str(code))), code,
+            done_k))
+        return _result(lib, s, t, cmd, E, err, Z, A, TC, order, failure, K, lag, rate,
+                       "dop853")
+    F = period_function(lib, s)
     Z = np.empty((K + 1, z0.size))
     Z[0] = z0
     A = np.full((K + 1, 2), np.nan)
@@ -345,6 +365,13 @@ def simulate(s: params.Scenario, lib: loader.Library = None, validate=True) -> c
         if not np.all(np.isfinite(Z[k])):
             failure = (k, RuntimeError("non-finite state"))
             break
+    return _result(lib, s, t, cmd, E, err, Z, A, TC, order, failure, K, lag, rate, "cvodes")
+
+
+def _result(lib, s, t, cmd, E, err, Z, A, TC, order, failure, K, lag, rate, integrator):
+    """The Result of a run with departures from the states z, applied (A) and commanded (TC)
+    controls at the samples; raises SimulationError with it on failure."""
+    c, mode, act = s.controller, s.solver.feedback, s.actuators
     last = K if failure is None else failure[0]
     keep = sampled._output_indices(s, last)
     x_cl = sampled._closed_loop_state(lib, mode, Z[keep], order)
@@ -356,7 +383,7 @@ def simulate(s: params.Scenario, lib: loader.Library = None, validate=True) -> c
     if rate:
         prev = np.vstack([[0.0, 0.0], A[done][:-1]])
         at |= np.abs(np.clip(TC[done], -lim, lim) - prev) > rlim * (1 - 1e-12)
-    result.stats.update(integrator="cvodes", sample_time=c.sample_time, substeps=c.substeps,
+    result.stats.update(integrator=integrator, sample_time=c.sample_time, substeps=c.substeps,
                         samples=last + 1,
                         departures=params.departures_active(s),
                         time_at_limit_u=float(at[:, 0].mean()),

@@ -177,7 +177,7 @@ def _declare(c):
     c.odin_dop853_step.argtypes = [P, P, I, P, I, I, P, D, D, P, D, P, P]
     c.odin_dop853_step.restype = I
     c.odin_sampled_run.argtypes = [P, P, P, P, P, P, P, L, D, D, P, P, P, P, I, P, P, D, D, L,
-                                   P, P, _POLL_T]
+                                   P, P, _POLL_T, P, P, P, P]
     c.odin_sampled_run.restype = I
     c.odin_eval_samples.argtypes = [P, P, I, P, I, I, P, L, P, P, L, P, P, L]
     c.odin_eval_samples.restype = I
@@ -333,13 +333,23 @@ class SampledLoop:
             raise ValueError(f"{step.name()}/{plant.name()}: inputs not in the order the C "
                              "sampled-data loop reads them")
 
-    def run(self, z0, cmd, Ts, substeps, p, env, i_meas, delay, rtol, atol, max_steps):
+    def run(self, z0, cmd, Ts, substeps, p, env, i_meas, delay, rtol, atol, max_steps,
+            pp=None, err=None, limits=None, commanded=None):
         """(Z (K + 1) x nz, TAU (K + 1) x 2 with NaN in the last row, periods completed, C
-        return code, plant integrator statistics) for K = len(cmd) - 1 periods."""
+        return code, plant integrator statistics) for K = len(cmd) - 1 periods. The
+        departures that keep the plant's equations (see odin_sampled_run): ``pp`` the plant's
+        parameters, ``err`` ((K + 1) x 6) the sensor errors, ``limits`` (tau_u_max,
+        tau_r_max, rate_u_max Ts, rate_r_max Ts, rate on/off); ``commanded`` ((K + 1) x 2,
+        filled) receives the controller's command."""
         K = len(cmd) - 1
         Z = np.zeros((K + 1, len(z0)))
         Z[0] = z0
         TAU = np.full((K + 1, 2), np.nan)
+        opt = [None if a is None else np.ascontiguousarray(a, float)
+               for a in (pp, err, limits)]
+        if commanded is not None and (commanded.shape != (K + 1, 2)
+                                      or not commanded.flags.c_contiguous):
+            raise ValueError("commanded must be a C-contiguous (K + 1) x 2 array")
         st = np.zeros(len(STATS), dtype=np.int64)
         done = ctypes.c_long(0)
         cmd = np.ascontiguousarray(cmd, float)
@@ -350,7 +360,7 @@ class SampledLoop:
             *self.fns[:2], _ptr(self.step_in), _ptr(self.step_out), *self.fns[2:],
             _ptr(self.plant_in), K, Ts, float(substeps), _ptr(cmd), _ptr(p), _ptr(env),
             _ptr(i_meas), int(delay), _ptr(Z), _ptr(TAU), rtol, atol, max_steps, _ptr(st),
-            ctypes.addressof(done), poll)
+            ctypes.addressof(done), poll, *(_ptr(a) for a in opt), _ptr(commanded))
         _check(code)
         return Z, TAU, done.value, code, dict(zip(STATS, (int(v) for v in st)))
 

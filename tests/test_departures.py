@@ -30,7 +30,7 @@ def _sampled(feedback="of", plant="reduced", t_final=20.0, **groups):
 def test_off_through_the_departure_path_is_todays_loop(lib, feedback):
     """Zero noise, limits at inf, unit factors, pushed through odin.departures.simulate (not
     the shortcut odin.sampled takes when nothing is active): bit-identical to odin.sampled
-    with the same plant integrator (CVODES; the departures' plant runs on CVODES only)."""
+    with the same plant integrator (CVODES here; the C loop below)."""
     s = _sampled(feedback, sensors={"seed": 7})
     assert params.departures_active(s) == []
     r0, r1 = sampled.simulate(s, lib), dep.simulate(s, lib)
@@ -370,3 +370,49 @@ def test_montecarlo_draws_departures_and_reports_robustness_columns(tmp_path):
         montecarlo.parse_draws(["gains.k21=1:2"])
     with pytest.raises(params.ParameterError, match="LO <= HI"):
         montecarlo.parse_draws(["sensors.sigma_x=0.3:0.1"])
+
+
+# --- the departures in the C loop (reduced model, no lag) -----------------------------------
+
+RTOL_C_LOOP = 1e-7   # dop853 at 1e-10 against CVODES at 1e-13 over 20 s (measured <= 4e-9)
+
+
+@pytest.mark.parametrize("groups", [
+    {"sensors": {"sigma_x": 0.05, "sigma_y": 0.05, "sigma_psi": 0.005, "bias_x": 0.02,
+                 "seed": 3}},
+    {"actuators": {"tau_u_max": 1900.0, "tau_r_max": 40.0, "rate_u_max": 5000.0,
+                   "rate_r_max": 200.0}},
+    {"actuators": {"tau_u_max": 1900.0, "tau_r_max": 40.0}},
+    {"model_error": {"m_RB": 1.1, "m_A": 1.1, "J": 0.9, "d_l": 1.2, "d_r": 0.8}}],
+    ids=["sensors", "saturation-rate", "saturation", "model-error"])
+def test_departures_in_the_c_loop_follow_cvodes(lib, groups):
+    """With the reduced model and no thruster lag the departures run in odin.sampled's C loop
+    (sensor errors added to the measurement, saturation and rate limit operation for
+    operation as period_function writes them, the plant's own parameters): the states, the
+    commanded and applied controls and the time at the limits follow the CVODES path at
+    rtol = atol = 1e-13."""
+    s = _sampled(**groups, solver={"integrator": "auto"})
+    assert params.departures_active(s)
+    r = dep.simulate(s, lib)
+    ref = dep.simulate(s.replace(solver={"integrator": "cvodes", "rtol": 1e-13,
+                                         "atol": 1e-13}), lib)
+    assert r.stats["integrator"] == "dop853" and ref.stats["integrator"] == "cvodes"
+    err = np.max(np.abs(r.x - ref.x) / np.maximum(np.abs(ref.x), 1.0))
+    assert err < RTOL_C_LOOP, err
+    for a, b in ((r.tau_cmd, ref.tau_cmd), (r.tau_held, ref.tau_held)):
+        np.testing.assert_allclose(a[:-1], b[:-1], rtol=RTOL_C_LOOP, atol=1e-6)
+    assert r.stats["time_at_limit_u"] == ref.stats["time_at_limit_u"]
+    assert r.stats["time_at_limit_r"] == ref.stats["time_at_limit_r"]
+
+
+def test_departures_that_change_the_plant_stay_on_cvodes(lib):
+    """A thruster lag (extra plant states) or the full model's sea: CVODES under auto, and an
+    explicit dop853 is refused naming why."""
+    lagged = _sampled(actuators={"lag": 0.2}, solver={"integrator": "auto"})
+    assert dep.simulate(lagged, lib).stats["integrator"] == "cvodes"
+    with pytest.raises(params.ParameterError, match="thruster lag"):
+        dep.simulate(lagged.replace(solver={"integrator": "dop853"}), lib)
+    sea = _sampled("of", "full", sea={"Hs": 1.0, "Tp": 8.0}, t_final=2.0,
+                   solver={"integrator": "dop853"})
+    with pytest.raises(params.ParameterError, match="full model"):
+        dep.simulate(sea, lib)

@@ -518,21 +518,30 @@ static int all_finite(const double *v, int n) {
  * ref[6], pre[3]) and, with delay, the control of the previous sample (2), which the plant
  * then receives; TAU (K x 2) the control applied on each period. step_in/out_sizes: the
  * step's input and output sizes; plant_in_sizes those of the plant (x, tau, p, env).
- * done: the periods completed; stats (ST_LEN) the plant integrator's totals. */
+ * done: the periods completed; stats (ST_LEN) the plant integrator's totals.
+ * The departures of odin.departures that need no change of the plant's equations (NULL:
+ * none): pp the plant's own parameters (model error; else p); err ((K + 1) x 6, in the order
+ * x, y, psi, u, v, r) added to the measurement at each sample; limits = (tau_u_max,
+ * tau_r_max, rate_u_max Ts, rate_r_max Ts, rate on/off): the control saturated (an infinite
+ * limit leaves it unchanged), then with the rate on a = a_prev + sat(tau - a_prev, rate Ts),
+ * a_prev carried as the last 2 entries of z (not with delay); TC (K x 2) receives the
+ * commanded control, TAU the applied one. */
 int odin_sampled_run(odin_fn step, odin_work_fn step_work, const odin_int *step_in_sizes,
                      const odin_int *step_out_sizes, odin_fn plant, odin_work_fn plant_work,
                      const odin_int *plant_in_sizes, long K, double Ts, double substeps,
                      const double *cmd, const double *p, const double *env, const int *i_meas,
                      int delay, double *Z, double *TAU, double rtol, double atol,
-                     long max_steps, long *stats, long *done, odin_poll_fn poll) {
+                     long max_steps, long *stats, long *done, odin_poll_fn poll,
+                     const double *pp, const double *err, const double *limits, double *TC) {
   enum { S_TS, S_SUB, S_MEAS, S_XI, S_REF, S_PRE, S_CMD, S_P, S_NIN };
   enum { O_TAU, O_HAT, O_XI, O_REF, O_PRE, O_NOUT };
   const int nmeas = (int)step_in_sizes[S_MEAS], nxi = (int)step_in_sizes[S_XI];
   const long np = (long)plant_in_sizes[2], nenv = (long)plant_in_sizes[3];
-  const long nz = 6 + nxi + 6 + 3 + (delay ? 2 : 0);
+  const int rate = limits && limits[4] != 0.0;
+  const long nz = 6 + nxi + 6 + 3 + (delay ? 2 : 0) + (rate ? 2 : 0);
   if (step_in_sizes[S_REF] != 6 || step_in_sizes[S_PRE] != 3 || step_out_sizes[O_TAU] != 2 ||
       step_out_sizes[O_XI] != nxi || plant_in_sizes[0] != 6 || plant_in_sizes[1] != 2 ||
-      step_in_sizes[S_P] != np)
+      step_in_sizes[S_P] != np || (delay && limits))
     return ODIN_BAD_INPUT;
   odin_int sz_arg = S_NIN, sz_res = O_NOUT, sz_iw = 0, sz_w = 0;
   if (step_work && step_work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
@@ -550,7 +559,7 @@ int odin_sampled_run(odin_fn step, odin_work_fn step_work, const odin_int *step_
   double *meas = buf, *hat = meas + nmeas, *tau = hat + 3, *pseg = tau + 2,
          *xp = pseg + 2 + np + nenv;
   if (code == ODIN_OK) {
-    memcpy(pseg + 2, p, sizeof(double) * (size_t)np);
+    memcpy(pseg + 2, pp ? pp : p, sizeof(double) * (size_t)np);
     memcpy(pseg + 2 + np, env, sizeof(double) * (size_t)nenv);
   }
   const double tseg[2] = {0.0, Ts};
@@ -558,14 +567,29 @@ int odin_sampled_run(odin_fn step, odin_work_fn step_work, const odin_int *step_
   for (k = 0; k < K && code == ODIN_OK; ++k) {
     const double *z = Z + (size_t)k * (size_t)nz;
     double *z1 = Z + (size_t)(k + 1) * (size_t)nz;
-    for (int j = 0; j < nmeas; ++j) meas[j] = z[i_meas[j]];
+    for (int j = 0; j < nmeas; ++j)
+      meas[j] = err ? z[i_meas[j]] + err[6 * k + i_meas[j]] : z[i_meas[j]];
     arg[S_TS] = &Ts; arg[S_SUB] = &substeps; arg[S_MEAS] = meas; arg[S_XI] = z + 6;
     arg[S_REF] = z + 6 + nxi; arg[S_PRE] = z + 12 + nxi; arg[S_CMD] = cmd + 3 * k;
     arg[S_P] = p;
     res[O_TAU] = tau; res[O_HAT] = step_out_sizes[O_HAT] == 3 ? hat : NULL;
     res[O_XI] = z1 + 6; res[O_REF] = z1 + 6 + nxi; res[O_PRE] = z1 + 12 + nxi;
     if (step(arg, res, iw, w, 0) || !all_finite(tau, 2)) { code = ODIN_FUNCTION_FAILED; break; }
+    double a[2];
     const double *applied = delay ? z + 15 + nxi : tau;
+    if (limits) {        /* as odin.departures.period_function, operation for operation */
+      for (int i = 0; i < 2; ++i) {
+        const double sat = isinf(limits[i]) ? tau[i] : fmin(fmax(tau[i], -limits[i]), limits[i]);
+        if (rate) {
+          const double prev = z[nz - 2 + i], d = sat - prev, r = limits[2 + i];
+          a[i] = prev + (isinf(r) ? d : fmin(fmax(d, -r), r));
+        } else {
+          a[i] = sat;
+        }
+      }
+      applied = a;
+    }
+    if (TC) { TC[2 * k] = tau[0]; TC[2 * k + 1] = tau[1]; }
     pseg[0] = applied[0]; pseg[1] = applied[1];
     TAU[2 * k] = applied[0]; TAU[2 * k + 1] = applied[1];
     memcpy(xp, z, sizeof(double) * 6);
@@ -577,6 +601,7 @@ int odin_sampled_run(odin_fn step, odin_work_fn step_work, const odin_int *step_
     if (code != ODIN_OK) break;
     memcpy(z1, xp, sizeof(double) * 6);
     if (delay) { z1[15 + nxi] = tau[0]; z1[16 + nxi] = tau[1]; }
+    if (rate) { z1[nz - 2] = a[0]; z1[nz - 1] = a[1]; }
     if (!all_finite(z1, (int)nz)) { code = ODIN_FUNCTION_FAILED; break; }
     if (poll && (k + 1) % 64 == 0 && poll()) { code = ODIN_INTERRUPTED; ++k; break; }
   }
