@@ -3,14 +3,15 @@
 
     python bench/figure.py [-n 7] [--cli] [-- extra sim options]
 
-Both sides run as fresh processes from a temporary folder outside the clone, interleaved
-(no-plot, figure, no-plot, ...) so that a load change on the machine hits both; prints each
-side's median and the ratio of the medians (`python -m odin.sim`, which draws in a process
-forked at its start; with --cli `python -m odin sim`, the console script's path, which draws
-in place). Then where the figure's time goes: the phases of
-what the figure's process does (odin.render), each timed in a fresh interpreter (medians of
-the same number of repeats): importing NumPy and matplotlib, building the figure
-(odin.plots.draw), drawing it and writing the PNG (odin.plots.save), the PNG encoding alone.
+Both sides run as fresh processes from a temporary folder outside the clone, on this
+checkout's odin, interleaved (no-plot, figure, no-plot, ...) so that a load change on the
+machine hits both; prints each side's median and the ratio of the medians (`python -m
+odin.sim`; with --cli `python -m odin sim`, the console script's path; both draw in a process
+forked at their start). Then where the figure's time goes: the phases of what the figure's
+process does (odin.render), each timed in a fresh interpreter (medians of the same number of
+repeats): importing NumPy and matplotlib, building the figure (odin.plots.draw), drawing it
+and writing the PNG (odin.plots.save), the PNG encoding alone. bench/run.py (make bench) uses
+``end_to_end`` for its table.
 """
 from __future__ import annotations
 
@@ -50,11 +51,36 @@ print(json.dumps({"import NumPy": t1 - t0, "import matplotlib (odin.plots)": t2 
 """
 
 
+def checkout_env():
+    """The environment that runs this checkout's odin, whatever is installed."""
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT)] + [q for q in os.environ.get("PYTHONPATH", "").split(os.pathsep) if q]))
+
+
 def once(cwd, out, extra, env, entry=("odin.sim",)):
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", *entry, "--out", str(out), *extra], cwd=cwd,
                    env=env, check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
+
+
+def end_to_end(n, entries=(("odin.sim",),), extra=(), folder=None):
+    """{entry: {"--no-plot": [s, ...], "figure": [s, ...]}}: n interleaved rounds (each runs
+    every entry without and with the figure, in turn) after one warm-up run of each, which
+    fills the compile cache and matplotlib's font cache."""
+    env = checkout_env()
+    with tempfile.TemporaryDirectory() as d:
+        d = pathlib.Path(folder or d)
+        sides = (("--no-plot", ["--no-plot"]), ("figure", []))
+        for e in entries:
+            for _, opt in sides:
+                once(d, d / "warm", [*extra, *opt], env, e)
+        times = {e: {k: [] for k, _ in sides} for e in entries}
+        for _ in range(n):
+            for e in entries:
+                for k, opt in sides:
+                    times[e][k].append(once(d, d / k.strip("-"), [*extra, *opt], env, e))
+    return times
 
 
 def main(argv=None):
@@ -64,23 +90,16 @@ def main(argv=None):
                    help="time `python -m odin sim` instead of `python -m odin.sim`")
     p.add_argument("extra", nargs="*", help="more options for both sides (after --)")
     a = p.parse_args(argv)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(ROOT)] + [q for q in os.environ.get("PYTHONPATH", "").split(os.pathsep) if q]))
+    entry = ("odin", "sim") if a.cli else ("odin.sim",)
+    print(f"python -m {' '.join(entry)}")
+    sides = end_to_end(a.n, (entry,), a.extra)[entry]
+    med = {k: statistics.median(v) for k, v in sides.items()}
+    for k, v in sides.items():
+        print(f"{k:>9}: median {med[k]:.3f} s  (runs: {' '.join(f'{x:.3f}' for x in v)})")
+    print(f"figure / no-plot: {med['figure'] / med['--no-plot']:.2f}x "
+          f"(+{med['figure'] - med['--no-plot']:.3f} s for the figure)")
     with tempfile.TemporaryDirectory() as d:
-        entry = ("odin", "sim") if a.cli else ("odin.sim",)
-        print(f"python -m {' '.join(entry)}")
-        once(d, pathlib.Path(d) / "warm", a.extra, env, entry)   # the compiled-C cache
-        sides = {"--no-plot": [], "figure": []}
-        for _ in range(a.n):
-            sides["--no-plot"].append(once(d, pathlib.Path(d) / "np", [*a.extra, "--no-plot"],
-                                           env, entry))
-            sides["figure"].append(once(d, pathlib.Path(d) / "fig", a.extra, env, entry))
-        med = {k: statistics.median(v) for k, v in sides.items()}
-        for k, v in sides.items():
-            print(f"{k:>9}: median {med[k]:.3f} s  (runs: {' '.join(f'{x:.3f}' for x in v)})")
-        print(f"figure / no-plot: {med['figure'] / med['--no-plot']:.2f}x "
-              f"(+{med['figure'] - med['--no-plot']:.3f} s for the figure)")
-        phases(pathlib.Path(d), a.n, env)
+        phases(pathlib.Path(d), a.n, checkout_env())
 
 
 def phases(d, n, env):

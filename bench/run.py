@@ -363,39 +363,25 @@ def bench_montecarlo(out, summary, n):
 
 
 def bench_sim(out, summary, repeat):
-    """`python -m odin.sim` end to end (Section 6), with and without the figure: wall time of
-    the whole process, medians of ``repeat`` interleaved pairs (after one warm-up run of each,
-    which fills the compile cache and matplotlib's font cache)."""
-    with tempfile.TemporaryDirectory() as d:
-        cmds = {"without the figure (--no-plot)": ["odin.sim", "--no-plot", "--out", f"{d}/a"],
-                "with the figure (fig2.png)": ["odin.sim", "--out", f"{d}/b"],
-                "python -m odin sim --no-plot (the console script's path)":
-                    ["odin", "sim", "--no-plot", "--out", f"{d}/c"],
-                "python -m odin sim, with the figure": ["odin", "sim", "--out", f"{d}/e"]}
-
-        # this checkout's odin, whatever is installed
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-            [str(ROOT)] + [q for q in os.environ.get("PYTHONPATH", "").split(os.pathsep) if q]))
-
-        def once(args):
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", *args], cwd=d, env=env, check=True,
-                           stdout=subprocess.DEVNULL)
-            return time.perf_counter() - t0
-        for args in cmds.values():
-            once(args)
-        times = {k: [] for k in cmds}
-        for _ in range(repeat):
-            for k, args in cmds.items():
-                times[k].append(once(args))
-    med = {k: float(np.median(v)) for k, v in times.items()}
-    k0, k1, k2, k3 = list(cmds)
-    summary.append(("python -m odin.sim with the figure / without (wall)", med[k1] / med[k0],
-                    -1.5))
-    out.append((f"`python -m odin.sim` end to end (wall time, medians of {repeat} interleaved "
-                "rounds); ratio = time / the same command with --no-plot",
-                [(k, f"{med[k]:.2f} s", med[k] / med[k2 if "odin sim" in k else k0], "")
-                 for k in cmds], ""))
+    """`python -m odin.sim` and `python -m odin sim` end to end (Section 6), with and without
+    the figure: wall time of the whole process, medians of ``repeat`` interleaved rounds
+    (bench/figure.py's end_to_end)."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    import figure
+    entries = (("odin.sim",), ("odin", "sim"))
+    times = figure.end_to_end(repeat, entries)
+    rows = []
+    for e in entries:
+        med = {k: float(np.median(v)) for k, v in times[e].items()}
+        name = "python -m " + " ".join(e)
+        rows += [(f"{name} --no-plot", f"{med['--no-plot']:.2f} s", 1.0, ""),
+                 (f"{name}, with the figure (fig2.png)", f"{med['figure']:.2f} s",
+                  med["figure"] / med["--no-plot"], "")]
+        if e == entries[0]:
+            summary.append(("python -m odin.sim with the figure / without (wall)",
+                            med["figure"] / med["--no-plot"], -1.5))
+    out.append((f"`odin.sim` end to end (wall time, medians of {repeat} interleaved rounds); "
+                "ratio = time / the same command with --no-plot", rows, ""))
 
 
 def bench_derive(out):

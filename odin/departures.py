@@ -31,9 +31,9 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import core, integrate, loader, params, sampled
+from . import core, loader, params, sampled
 
-MEAS = ("x", "y", "psi", "u", "v", "r")
+MEAS = sampled.MEAS
 BAND = (0.5, 5.0)   # synthesized wave band [omega_lo, omega_hi] in units of omega_p
 SEED_SENSORS, SEED_SEA = 101, 202   # stream labels: sensors and sea draw independent streams
 
@@ -241,8 +241,7 @@ def period_function(lib, s: params.Scenario):
     mode, c, act = s.solver.feedback, s.controller, s.actuators
     step = lib.function(f"step_{mode}")
     integ = plant_integrator(lib, s)
-    meas_names = lib.names(f"step_{mode}", "inputs", "meas")
-    i_meas = [MEAS.index(n) for n in meas_names]
+    i_meas = sampled.meas_indices(lib, mode)
     lag = act.lag > 0
     rate = not (math.isinf(act.rate_u_max) and math.isinf(act.rate_r_max))
     nxp = 8 if lag else 6
@@ -321,17 +320,11 @@ def simulate(s: params.Scenario, lib: loader.Library = None, validate=True) -> c
         z0 = np.concatenate([z0, [0.0, 0.0]])
         order = order + ["a_u_prev", "a_r_prev"]
     if in_c:
-        meas_names = lib.names(f"step_{mode}", "inputs", "meas")
         TC = np.full((K + 1, 2), np.nan)
         limits = [act.tau_u_max, act.tau_r_max, act.rate_u_max * c.sample_time,
                   act.rate_r_max * c.sample_time, 1.0 if rate else 0.0]
-        Z, A, done_k, code, _ = integrate.sampled_loop(lib, mode, pname).run(
-            z0, cmd, c.sample_time, c.substeps, p, E[0], [MEAS.index(n) for n in meas_names],
-            0, so.rtol, so.atol, so.max_num_steps, pp=pp, err=err, limits=limits,
-            commanded=TC)
-        failure = None if code == 0 else (done_k, integrate.IntegratorError(
-            sampled.SAMPLED_CODES.get(code, integrate.CODES.get(code, str(code))), code,
-            done_k))
+        Z, A, failure, _ = sampled.run_in_c(lib, s, pname, z0, cmd, p, E[0], 0, pp=pp,
+                                            err=err, limits=limits, commanded=TC)
         return _result(lib, s, t, cmd, E, err, Z, A, TC, order, failure, K, lag, rate,
                        "dop853")
     F = period_function(lib, s)

@@ -25,6 +25,12 @@ from . import core, integrate, loader, params
 
 # samples per call of the mapped period function (one C++ loop over CVODES restarts)
 CHUNK = 500
+MEAS = ("x", "y", "psi", "u", "v", "r")   # the plant's states, in the order of its x
+
+
+def meas_indices(lib, mode):
+    """Indices into the plant's state (MEAS) of the step function's measurement."""
+    return [MEAS.index(n) for n in lib.names(f"step_{mode}", "inputs", "meas")]
 
 
 def run(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
@@ -79,8 +85,7 @@ def _period_function(lib, scenario):
                           float(c.sample_time),
                           {"abstol": so.atol, "reltol": so.rtol,
                            "max_num_steps": so.max_num_steps})
-    meas_names = lib.names(f"step_{mode}", "inputs", "meas")
-    i_meas = [("x", "y", "psi", "u", "v", "r").index(n) for n in meas_names]
+    i_meas = meas_indices(lib, mode)
     nx = step.size1_in(3)
     z = ca.MX.sym("z", 6 + nx + 6 + 3 + 2 * c.delay)
     cmd = ca.MX.sym("cmd", 3)
@@ -104,7 +109,7 @@ def initial_z(lib, scenario):
     x0 = core.initial_state(lib, scenario)
     names = lib.names(f"ode_{mode}", "inputs", "x")
     val = dict(zip(names, x0))
-    order = (["x", "y", "psi", "u", "v", "r"] + lib.names(f"step_{mode}", "inputs", "xi")
+    order = (list(MEAS) + lib.names(f"step_{mode}", "inputs", "xi")
              + lib.names(f"step_{mode}", "inputs", "ref") + lib.names(f"step_{mode}", "inputs",
                                                                        "pre"))
     return np.array([val[n] for n in order]), order
@@ -143,13 +148,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
     K = len(t) - 1
     which = plant_integrator(scenario, lib)
     if which == "dop853":
-        meas_names = lib.names(f"step_{mode}", "inputs", "meas")
-        i_meas = [("x", "y", "psi", "u", "v", "r").index(n) for n in meas_names]
-        Z, TAU, done, code, st = integrate.sampled_loop(lib, mode, pname).run(
-            z0, cmd, c.sample_time, c.substeps, p, env, i_meas, c.delay, so.rtol, so.atol,
-            so.max_num_steps)
-        failure = None if code == 0 else (done, integrate.IntegratorError(
-            SAMPLED_CODES.get(code, integrate.CODES.get(code, str(code))), code, done))
+        Z, TAU, failure, st = run_in_c(lib, scenario, pname, z0, cmd, p, env, c.delay)
         return _result(lib, scenario, t, cmd, Z, TAU, order, failure, K,
                        {"integrator": "dop853", "plant_steps": st["steps"],
                         "plant_rhs_evals": st["rhs_evals"]})
@@ -194,6 +193,20 @@ SAMPLED_CODES = {
     2: "the plant integrator's step fell below 10 ulp of t within the period",
     3: "the step function's control or the plant's right-hand side was not finite",
 }
+
+
+def run_in_c(lib, scenario, pname, z0, cmd, p, env, delay, **departures):
+    """The whole sampled-data run in one C call (odin.integrate.SampledLoop; ``departures``:
+    its pp, err, limits, commanded): (Z, TAU, failure = None or (period, IntegratorError),
+    the plant integrator's statistics)."""
+    c, so = scenario.controller, scenario.solver
+    mode = so.feedback
+    Z, TAU, done, code, st = integrate.sampled_loop(lib, mode, pname).run(
+        z0, cmd, c.sample_time, c.substeps, p, env, meas_indices(lib, mode), delay, so.rtol,
+        so.atol, so.max_num_steps, **departures)
+    failure = None if code == 0 else (done, integrate.IntegratorError(
+        SAMPLED_CODES.get(code, integrate.CODES.get(code, str(code))), code, done))
+    return Z, TAU, failure, st
 
 
 def plant_integrator(scenario, lib):

@@ -62,18 +62,23 @@ def _toy_function():
                        ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
 
 
+def _compiled(F, folder):
+    """F generated as C and compiled like the project's code (the library's path)."""
+    name = F.name()
+    cg = ca.CodeGenerator(f"{name}.c")
+    cg.add(F)
+    cg.generate(str(folder) + "/")
+    src = folder / f"{name}.c"
+    return loader.compile_source(src, src.read_bytes(), name, loader.find_compiler(), folder)
+
+
 @pytest.fixture(scope="module")
 def toy(tmp_path_factory):
     """dx/dt = (-x2, x1, -x3^2, p0 cos(p1 t)) in CasADi's DAE layout, generated and compiled
     like the project's code: x = (cos t, sin t, 1/(5 + t), p0 sin(p1 t)/p1) from
     x(0) = (1, 0, 0.2, 0)."""
     F = _toy_function()
-    d = tmp_path_factory.mktemp("toy")
-    cg = ca.CodeGenerator("toy.c")
-    cg.add(F)
-    cg.generate(str(d) + "/")
-    src = d / "toy.c"
-    path = loader.compile_source(src, src.read_bytes(), "toy", loader.find_compiler(), d)
+    path = _compiled(F, tmp_path_factory.mktemp("toy"))
 
     def exact(tt, pp):
         return np.array([np.cos(tt), np.sin(tt), 1 / (5 + tt), pp[0] * np.sin(pp[1] * tt) / pp[1]])
@@ -252,12 +257,7 @@ def test_right_hand_side_turning_nan_is_reported_as_such(tmp_path):
     F = ca.Function("sq", [t, x, z, p, u], [ca.sqrt(p[0] - t), ca.SX(0, 1), ca.SX(0, 1),
                                             ca.SX(0, 1)], ["t", "x", "z", "p", "u"],
                     ["ode", "alg", "quad", "zero"])
-    cg = ca.CodeGenerator("sq.c")
-    cg.add(F)
-    cg.generate(str(tmp_path) + "/")
-    src = tmp_path / "sq.c"
-    d = integrate.Dop853(loader.compile_source(src, src.read_bytes(), "sq",
-                                               loader.find_compiler(), tmp_path), F)
+    d = integrate.Dop853(_compiled(F, tmp_path), F)
     tout = np.arange(1, 31) * 0.1
     X, _, st, code = d.run([0.0], [0.0, 3.0], [[2.0]], tout, 1e-10, 1e-10)
     assert code == 3, integrate.CODES.get(code)

@@ -98,36 +98,52 @@ static void rhs_inputs(rhs_t *r, int n_in, const odin_int *in_sizes, const doubl
   }
 }
 
+static int all_finite(const double *v, int n) {
+  for (int i = 0; i < n; ++i)
+    if (!isfinite(v[i])) return 0;
+  return 1;
+}
+
 static int rhs(rhs_t *r, double t, const double *x, double *out) {
   r->t = t;
   r->arg[r->x_index] = x;
   r->res[0] = out;
   r->nfev++;
   if (r->f(r->arg, r->res, r->iw, r->w, 0)) return 1;
-  int bad = 0;
-  for (int i = 0; i < r->nx; ++i) bad |= !isfinite(out[i]);
-  return bad;
+  return !all_finite(out, r->nx);
 }
 
-/* the work arrays of f (its _work sizes): ODIN_OK, ODIN_FUNCTION_FAILED (f's _work failed) or
- * ODIN_NO_MEMORY; rhs_close frees them in every case */
-static int rhs_open(rhs_t *r, odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
-                    int t_index, int x_index) {
-  odin_int sz_arg = n_in, sz_res = 1, sz_iw = 0, sz_w = 0;
-  memset(r, 0, sizeof *r);
-  r->f = f; r->t_index = t_index; r->x_index = x_index; r->nx = (int)in_sizes[x_index];
+/* The work arrays of a generated function of n_in inputs and n_out outputs (the sizes its
+ * _work reports, at least n_in and n_out): ODIN_OK, ODIN_FUNCTION_FAILED (_work failed) or
+ * ODIN_NO_MEMORY; the pointers start NULL, so work_free frees them in every case. */
+static int work_alloc(odin_work_fn work, int n_in, int n_out, const double ***arg,
+                      double ***res, odin_int **iw, double **w) {
+  odin_int sz_arg = n_in, sz_res = n_out, sz_iw = 0, sz_w = 0;
+  *arg = NULL; *res = NULL; *iw = NULL; *w = NULL;
   if (work && work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
   if (sz_arg < n_in) sz_arg = n_in;
-  if (sz_res < 1) sz_res = 1;
-  r->arg = calloc((size_t)sz_arg, sizeof *r->arg);
-  r->res = calloc((size_t)sz_res, sizeof *r->res);
-  r->iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
-  r->w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
-  return (!r->arg || !r->res || !r->iw || !r->w) ? ODIN_NO_MEMORY : ODIN_OK;
+  if (sz_res < n_out) sz_res = n_out;
+  *arg = calloc((size_t)sz_arg, sizeof **arg);
+  *res = calloc((size_t)sz_res, sizeof **res);
+  *iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
+  *w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  return (!*arg || !*res || !*iw || !*w) ? ODIN_NO_MEMORY : ODIN_OK;
+}
+
+static void work_free(const double **arg, double **res, odin_int *iw, double *w) {
+  free(arg); free(res); free(iw); free(w);
+}
+
+/* f and its work arrays (work_alloc); rhs_close frees them in every case */
+static int rhs_open(rhs_t *r, odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
+                    int t_index, int x_index) {
+  memset(r, 0, sizeof *r);
+  r->f = f; r->t_index = t_index; r->x_index = x_index; r->nx = (int)in_sizes[x_index];
+  return work_alloc(work, n_in, 1, &r->arg, &r->res, &r->iw, &r->w);
 }
 
 static void rhs_close(rhs_t *r) {
-  free(r->arg); free(r->res); free(r->iw); free(r->w);
+  work_free(r->arg, r->res, r->iw, r->w);
 }
 
 static double rms(const double *v, const double *scale, int n) {
@@ -446,16 +462,11 @@ int odin_eval_samples(odin_fn g, odin_work_fn work, int n_in, const odin_int *in
                       int x_index, int n_out, const odin_int *out_sizes, long nsamp,
                       const double *X, const double *pseg, long np_seg, const int *seg,
                       double *out, long row_len) {
-  odin_int sz_arg = n_in, sz_res = n_out, sz_iw = 0, sz_w = 0;
-  if (work && work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
-  if (sz_arg < n_in) sz_arg = n_in;
-  if (sz_res < n_out) sz_res = n_out;
-  const double **arg = calloc((size_t)sz_arg, sizeof *arg);
-  double **res = calloc((size_t)sz_res, sizeof *res);
-  odin_int *iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
-  double *w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
-  int code = ODIN_OK;
-  if (!arg || !res || !iw || !w) code = ODIN_NO_MEMORY;
+  const double **arg;
+  double **res, *w;
+  odin_int *iw;
+  int code = work_alloc(work, n_in, n_out, &arg, &res, &iw, &w);
+  if (code == ODIN_FUNCTION_FAILED) return code;
   const long nx = (long)in_sizes[x_index];
   for (long j = 0; j < nsamp && code == ODIN_OK; ++j) {
     const double *p = pseg + (size_t)seg[j] * (size_t)np_seg;
@@ -467,7 +478,7 @@ int odin_eval_samples(odin_fn g, odin_work_fn work, int n_in, const odin_int *in
     for (int i = 0; i < n_out; ++i) { res[i] = out_sizes[i] ? o : NULL; o += out_sizes[i]; }
     if (g(arg, res, iw, w, 0)) code = ODIN_FUNCTION_FAILED;
   }
-  free(arg); free(res); free(iw); free(w);
+  work_free(arg, res, iw, w);
   return code;
 }
 
@@ -504,12 +515,6 @@ int odin_dop853_step(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_
 }
 
 
-static int all_finite(const double *v, int n) {
-  for (int i = 0; i < n; ++i)
-    if (!isfinite(v[i])) return 0;
-  return 1;
-}
-
 /* The sampled-data loop of odin.sampled in one C call: at t_k = k Ts the generated step
  * function step(Ts, substeps, meas, xi, ref, pre, cmd_k, p) -> (tau, tau_hat, xi', ref', pre')
  * reads the measurement meas = x_plant[i_meas] and gives the control held on [t_k, t_k + Ts);
@@ -543,19 +548,15 @@ int odin_sampled_run(odin_fn step, odin_work_fn step_work, const odin_int *step_
       step_out_sizes[O_XI] != nxi || plant_in_sizes[0] != 6 || plant_in_sizes[1] != 2 ||
       step_in_sizes[S_P] != np || (delay && limits))
     return ODIN_BAD_INPUT;
-  odin_int sz_arg = S_NIN, sz_res = O_NOUT, sz_iw = 0, sz_w = 0;
-  if (step_work && step_work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return ODIN_FUNCTION_FAILED;
-  if (sz_arg < S_NIN) sz_arg = S_NIN;
-  if (sz_res < O_NOUT) sz_res = O_NOUT;
-  const double **arg = calloc((size_t)sz_arg, sizeof *arg);
-  double **res = calloc((size_t)sz_res, sizeof *res);
-  odin_int *iw = malloc(sizeof(odin_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
-  double *w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  const double **arg;
+  double **res, *w;
+  odin_int *iw;
+  int code = work_alloc(step_work, S_NIN, O_NOUT, &arg, &res, &iw, &w);
+  if (code == ODIN_FUNCTION_FAILED) return code;
   double *buf = malloc(sizeof(double) * (size_t)(nmeas + 3 + 2 + 2 + np + nenv + 6));
-  int code = ODIN_OK;
   long k = 0;
   for (int i = 0; i < ST_LEN; ++i) stats[i] = 0;
-  if (!arg || !res || !iw || !w || !buf) code = ODIN_NO_MEMORY;
+  if (!buf) code = ODIN_NO_MEMORY;
   double *meas = buf, *hat = meas + nmeas, *tau = hat + 3, *pseg = tau + 2,
          *xp = pseg + 2 + np + nenv;
   if (code == ODIN_OK) {
@@ -606,6 +607,6 @@ int odin_sampled_run(odin_fn step, odin_work_fn step_work, const odin_int *step_
     if (poll && (k + 1) % 64 == 0 && poll()) { code = ODIN_INTERRUPTED; ++k; break; }
   }
   *done = k;
-  free(arg); free(res); free(iw); free(w); free(buf);
+  work_free(arg, res, iw, w); free(buf);
   return code;
 }
