@@ -2,9 +2,12 @@
 clone.
 
 Builds the wheel with pip (its build isolation fetches the setuptools pyproject.toml asks for),
-installs it into a fresh virtual environment (system site-packages visible, for CasADi and
-NumPy, but odin itself from the wheel) and runs a short simulation from a folder outside the
-clone.
+installs it into a fresh virtual environment and runs a short simulation from a folder outside
+the clone. The fresh environment sees the packages of the interpreter running the tests (CasADi,
+NumPy, ...) through a path file, whatever that interpreter is (a virtual environment whose base
+Python has nothing but the standard library, as on a fresh machine, or a system Python), but
+odin itself only from the wheel: the path file adds directories, it does not run their .pth
+files, so an editable install of odin there stays invisible.
 """
 import json
 import os
@@ -41,6 +44,22 @@ def _tracked(folder):
     return {str(pathlib.Path(p).relative_to(folder)) for p in _files(folder=folder)}
 
 
+def _site_dirs(python):
+    """The purelib and platlib directories of an interpreter (sysconfig, asked in a subprocess)."""
+    out = subprocess.run(
+        [str(python), "-c", "import sysconfig; p = sysconfig.get_paths(); "
+                            "print(p['purelib']); print(p['platlib'])"],
+        capture_output=True, text=True, check=True).stdout.split()
+    return list(dict.fromkeys(out))
+
+
+def _see_packages_of_this_interpreter(py):
+    """Make the environment of ``py`` import this interpreter's packages, after its own."""
+    (own,) = _site_dirs(py)[:1]
+    lines = [d for d in _site_dirs(sys.executable) if pathlib.Path(d).is_dir()]
+    (pathlib.Path(own) / "outer_environment.pth").write_text("\n".join(lines) + "\n")
+
+
 @pytest.mark.slow
 def test_wheel_carries_data_and_runs_outside_the_clone(tmp_path):
     # build from a copy of the files git knows (tracked or not ignored): a build folder left
@@ -63,11 +82,13 @@ def test_wheel_carries_data_and_runs_outside_the_clone(tmp_path):
         assert not missing, f"the wheel lacks {folder}/: {missing}"
 
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],
-                   check=True)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", "--no-index",
-                    "--force-reinstall", str(whl)], check=True, capture_output=True)
+    _see_packages_of_this_interpreter(py)
+    # this interpreter's pip installs into the new environment (it has none of its own)
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q",
+                    "--no-deps", "--no-index", "--force-reinstall", str(whl)],
+                   check=True, capture_output=True)
     work = tmp_path / "elsewhere"   # not the clone: nothing to find generated/ by accident
     work.mkdir()
     env = {k: v for k, v in os.environ.items()
