@@ -90,23 +90,32 @@ def _dominant(lib, s, x0, p, idx, vec, k=3):
     return [(labels[i], float(mag[i])) for i in order]
 
 
-def local_modes(lib, s):
-    """{'line': ..., 'circle': ...}: slowest time constant (s), its rate, and the states that
-    dominate its mode (normalized eigenvector magnitudes)."""
+def line_mode(lib, s):
+    """The slowest mode of the closed loop linearized on the straight-line segment (an
+    equilibrium of the error dynamics): {'rate': 1/s, 'time_constant': s, 'eigenvalue',
+    'dominant': the states that dominate it}. The eigenvalue is the one of largest real part of
+    the generated exact Jacobian restricted to the error coordinates."""
     mode = s.solver.feedback
     F = lib.function(f"ode_{mode}")
     idx, names = _error_indices(lib, mode)
-    out = {}
-    # straight line: an equilibrium of the error dynamics
     x0, p = _on_reference(lib, s, "line", mode)
     xs = ca.MX.sym("x", len(names))
     ode = F(0, xs, ca.MX(0, 1), p, ca.MX(0, 1))[0]
     A = np.array(ca.Function("A", [xs], [ca.jacobian(ode, xs)])(x0))[np.ix_(idx, idx)]
     lam, vec = np.linalg.eig(A)
     k = int(np.argmax(lam.real))
-    out["line"] = {"rate": float(-lam[k].real), "time_constant": float(-1 / lam[k].real),
-                   "eigenvalue": complex(lam[k]),
-                   "dominant": _dominant(lib, s, x0, p, idx, vec[:, k])}
+    return {"rate": float(-lam[k].real), "time_constant": float(-1 / lam[k].real),
+            "eigenvalue": complex(lam[k]), "dominant": _dominant(lib, s, x0, p, idx, vec[:, k])}
+
+
+def local_modes(lib, s):
+    """{'line': ..., 'circle': ...}: slowest time constant (s), its rate, and the states that
+    dominate its mode (normalized eigenvector magnitudes)."""
+    mode = s.solver.feedback
+    F = lib.function(f"ode_{mode}")
+    idx, names = _error_indices(lib, mode)
+    xs = ca.MX.sym("x", len(names))
+    out = {"line": line_mode(lib, s)}
     # circle: Floquet multipliers of one period 2 pi / r_d
     if s.reference.tau_rd_steps[-1][1] == 0:
         out["circle"] = None   # the scenario's reference never turns

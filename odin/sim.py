@@ -60,7 +60,36 @@ def scenario_from_args(args):
     return s
 
 
-def summary(result, wall):
+def slow_mode_note(time_constant, t_final):
+    """What the slowest closed-loop mode means for a run of ``t_final`` seconds: one line, or two
+    when the mode is too slow for the run to show convergence (the paper's gains: 938 s)."""
+    if time_constant is None:
+        return []
+    if not time_constant > 0:
+        return [f"slowest closed-loop mode on the line (odin gains check): unstable "
+                f"(rate {-1 / time_constant:+.4g} 1/s)"]
+    lines = [f"slowest closed-loop time constant on the line (odin gains check): "
+             f"{time_constant:.4g} s"]
+    if time_constant > t_final / 5:
+        lines.append(f"note: with this time constant the position errors decay like "
+                     f"exp(-t / {time_constant:.4g} s), too slowly to converge within "
+                     f"{t_final:g} s; this is what these gains do, not a failure. "
+                     f"`odin sim --preset fast` (K2 = 600 I) converges within 30 s")
+    return lines
+
+
+def time_constant(lib, s):
+    """The slowest time constant (s) of the loop linearized on the straight line, or None when
+    it cannot be computed for this scenario (it needs the nominal continuous loop's
+    equilibrium, which every scenario has; a failure here must not fail the run)."""
+    from . import gains
+    try:
+        return gains.line_mode(lib, s)["time_constant"]
+    except Exception:   # noqa: BLE001 - an extra line of the summary, never a reason to fail
+        return None
+
+
+def summary(result, wall, time_constant=None):
     r, s = result, result.scenario
     lines = [f"feedback {s.solver.feedback}, sigma {s.solver.sigma}, "
              f"t = 0..{r.t[-1]:g} s, {len(r.t)} samples, wall time {wall:.3f} s"]
@@ -100,6 +129,7 @@ def summary(result, wall):
             rows |= ~np.all(np.isfinite(r.diag[n]), axis=1)
         lines.append(f"NON-FINITE values (NaN or inf) from t = {r.t[np.argmax(rows)]:g} s in "
                      f"{', '.join(bad) or 'the state'}: this run is not converged")
+    lines += slow_mode_note(time_constant, float(r.t[-1]))
     tau = r.diag["tau"]
     lines.append(f"peak |tau_u| = {np.abs(tau[:, 0]).max():.6g} N, "
                  f"peak |tau_r| = {np.abs(tau[:, 1]).max():.6g} N m")
@@ -127,9 +157,10 @@ def run(args):
         except core.SimulationError as e:
             failed, result = e, e.result
         wall = time.perf_counter() - t0
+        tc = time_constant(lib, s)
         names = [p.name for p in output.write_files(result, o.dir)]
         if not args.no_plot:
-            data = render.figure_data(result, render.title(s, cli.source(args)),
+            data = render.figure_data(result, render.title(s, cli.source(args), tc),
                                       north_east=args.north_east)
             stem = o.dir / "fig2"
             # without a process started before NumPy was imported there is no time to gain
@@ -151,7 +182,7 @@ def run(args):
         requested, completed = output.run_progress(result)
         final = o.commit(cli.metadata(args, **output.metadata(result, wall, lib)),
                          result.complete, requested, completed)
-    print(summary(result, wall))
+    print(summary(result, wall, tc))
     print("wrote " + ", ".join(str(final / n) for n in names + [output.METADATA]))
     if failed is not None:
         where = ("" if final == out else
