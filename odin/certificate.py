@@ -44,7 +44,7 @@ from fractions import Fraction
 import casadi as ca
 import numpy as np
 
-from . import core, loader, params
+from . import core, errors, loader, params
 
 SEGMENTS = ("line", "circle")
 MODES = ("sf", "of")
@@ -57,7 +57,7 @@ CERT_PHASES = 256      #: phases of the every-phase bound at fixed rho (every_ph
 SIGMA_INVERSE = {"tanh": ca.atanh, "algebraic": lambda y: y / ca.sqrt(1 - y * y)}
 
 
-class CertificateError(RuntimeError):
+class CertificateError(errors.RunError):
     """The SDP solver failed or returned a status that proves nothing."""
 
 

@@ -18,8 +18,11 @@ import numpy as np
 
 from . import errors, integrate, loader, params
 
+# the plant's states, in the order of its x (eta earth-fixed, nu body-fixed)
+PLANT_STATES = ("x", "y", "psi", "u", "v", "r")
 
-class SimulationError(RuntimeError):
+
+class SimulationError(errors.RunError):
     """The integrator failed. ``result`` holds every sample computed before the failure."""
 
     def __init__(self, message, result):
@@ -29,10 +32,25 @@ class SimulationError(RuntimeError):
 
 @dataclasses.dataclass
 class Result:
-    """A simulated run. ``t`` (s) has one entry per output sample; ``x`` the closed-loop state
-    (columns named by ``state_names``); ``diag`` maps each diagnostics output to an array of
-    shape (len(t), n) with element names in ``diag_names``. ``complete`` is False when the
-    integrator stopped early (see SimulationError)."""
+    """A simulated run, continuous (odin.core) or sampled-data (odin.sampled).
+
+    t: output sample times (s). x: the closed-loop state at each (columns named by
+    ``state_names``, the order of ode_<feedback>'s x). diag: each diagnostics output (and
+    ``cost``) as an array of shape (len(t), n), element names in ``diag_names``. complete:
+    False when the integrator stopped early (see SimulationError). stats: what ran (integrator,
+    steps, evaluations; sampled runs add sample_time, substeps, samples, and with departures
+    the groups in force and the time at each actuator limit).
+
+    The controls and the loads, (len(t), 2) in N and N m, or (len(t), 3) in N, N, N m:
+    loads: the true tau_E of (7) the plant feels at each sample.
+    tau_cmd: the controller's command tau_k at each sample (sampled-data runs; None for the
+        continuous loop, whose control is diag['tau']). The last row is NaN (no period follows).
+    tau_held: the actuator output held over the period from each sample: the command after
+        one period of delay ([controller] delay), saturation and rate limits ([actuators]).
+    plant_input: the control the plant received at each sample: tau_held, or with a thruster
+        lag the lag's state.
+    meas_errors: the sensor errors added to the measurement at each sample, (len(t), 6) in the
+        order of PLANT_STATES (zero without [sensors]; None for the continuous loop)."""
     scenario: params.Scenario
     t: np.ndarray
     x: np.ndarray
@@ -41,6 +59,11 @@ class Result:
     diag_names: dict
     complete: bool = True
     stats: dict = dataclasses.field(default_factory=dict)
+    loads: np.ndarray | None = None
+    tau_cmd: np.ndarray | None = None
+    tau_held: np.ndarray | None = None
+    plant_input: np.ndarray | None = None
+    meas_errors: np.ndarray | None = None
 
     def state(self, name):
         return self.x[:, self.state_names.index(name)]
@@ -256,22 +279,38 @@ def _run_cvodes(lib, fname, scenario, grid, x):
     return ts, xs, stats, failure
 
 
-def _done(lib, scenario, ts, xs, stats, failure, who):
-    result = _finish(lib, scenario, np.asarray(ts, float), np.asarray(xs, float), stats,
-                     failure is None)
-    if failure is not None:
-        t0, t1, xstart, err = failure
-        names = result.state_names
-        state = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, xstart))
-        raise SimulationError(
-            f"{who} failed after t = {t0:g} s, within the segment ending at {t1:g} s, from the "
-            f"state {state}: {str(err).splitlines()[-1]}. "
-            f"Samples up to t = {result.t[-1]:g} s are kept in this error's result. Try looser "
-            "tolerances (--rtol/--atol) or a larger max_num_steps, or check the gains.", result)
+def failure(what, where, names, state, err, result, advice):
+    """The SimulationError of a failed run, one message for every loop: what failed, where
+    (time and interval), from which state, the integrator's last line, what is kept, what to
+    try. ``result`` holds the samples computed before the failure."""
+    values = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, state))
+    return SimulationError(
+        f"{what} failed {where} from the state {values}: {str(err).splitlines()[-1]}. "
+        f"Samples up to t = {result.t[-1]:g} s are kept in this error's result."
+        + (f" {advice}" if advice else ""), result)
+
+
+def _done(lib, scenario, ts, xs, stats, failed, who):
+    result = evaluate(lib, scenario, np.asarray(ts, float), np.asarray(xs, float), stats,
+                      failed is None)
+    if failed is not None:
+        t0, t1, xstart, err = failed
+        raise failure(who, f"after t = {t0:g} s, within the segment ending at {t1:g} s",
+                      result.state_names, xstart, err, result,
+                      "Try looser tolerances (--rtol/--atol) or a larger max_num_steps, or "
+                      "check the gains.")
     return result
 
 
-def _finish(lib, scenario, t, x, stats, complete):
+def constant_loads(scenario, n):
+    """The true loads (tau_Eu N, tau_Ev N, tau_Er N m) of a scenario at n samples."""
+    L = scenario.true_loads()
+    return np.tile([L.tau_Eu, L.tau_Ev, L.tau_Er], (n, 1))
+
+
+def evaluate(lib, scenario, t, x, stats, complete):
+    """The Result of a continuous run: diagnostics and cost of the closed-loop states ``x``
+    at the times ``t``, each with the reference commands of its segment."""
     mode = scenario.solver.feedback
     D = lib.function(f"diagnostics_{mode}")
     fname = f"ode_{mode}"
@@ -296,7 +335,7 @@ def _finish(lib, scenario, t, x, stats, complete):
     diag_names = {n: lib.names(f"diagnostics_{mode}", "outputs", n) for n in names}
     diag_names["cost"] = lib.names(f"cost_{mode}", "outputs", "cost")
     return Result(scenario, t, x, lib.names(fname, "inputs", "x"), diag, diag_names,
-                  complete, stats)
+                  complete, stats, loads=constant_loads(scenario, len(t)))
 
 
 _MAPS = {}

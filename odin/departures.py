@@ -1,15 +1,18 @@
 """Departures from the theory: sensor noise, actuator limits, a varying sea, model error.
 
 The paper's guarantees hold for exact measurements, unlimited actuators, constant loads inside
-the bounds (8) and an exact model. This module runs the sampled-data loop of odin.sampled with
-any of the scenario tables [sensors], [actuators], [sea], [model_error] (odin.params) active;
-all are off by default, and a scenario with none active never comes here (odin.sampled runs
-unchanged, so the Section 6 numbers stay identical).
+the bounds (8) and an exact model. The scenario tables [sensors], [actuators], [sea],
+[model_error] (odin.params) break each on purpose; all are off by default. This module holds
+their physics (spectra, the synthesized sea, Gauss-Markov processes, the plant's parameters
+under model error, the plant over one period with time-varying inputs) and the ``Plan`` that
+says how they plug into the one sampled-data loop of odin.sampled: what is added to the
+measurement, what happens between the command and the plant, and what the plant is. With no
+table active the plan is neutral and the loop is exactly the one without departures.
 
-What the plant integrator sees (CVODES over each period [t_k, t_k + Ts], time t inside it;
-with the reduced model and no thruster lag the plant's equations are those of odin.sampled,
-and under solver.integrator 'auto' the run goes through its C loop with dop853, the sensor
-errors, limits and plant parameters passed in, see odin_sampled_run):
+What the plant integrator sees (over each period [t_k, t_k + Ts], time t inside it; with the
+reduced model and no thruster lag the plant's equations are the generated ones, and under
+solver.integrator 'auto' the run goes through the C loop with dop853, the sensor errors, limits
+and plant parameters passed in, see odin_sampled_run; otherwise CVODES on plant_over_period):
 - the actuator output a_k held over the period (after saturation and the per-sample rate limit),
   or with a thruster lag the lag states tau_a (integrated with the plant);
 - the plant's own parameters (vehicle scaled by [model_error]);
@@ -26,14 +29,14 @@ feedback) plus the [sensors] errors drawn at each sample.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import casadi as ca
 import numpy as np
 
-from . import core, loader, params, sampled
+from . import core, loader, params
 
-MEAS = sampled.MEAS
 BAND = (0.5, 5.0)   # synthesized wave band [omega_lo, omega_hi] in units of omega_p
 SEED_SENSORS, SEED_SEA = 101, 202   # stream labels: sensors and sea draw independent streams
 
@@ -107,12 +110,12 @@ def _gauss_markov(rng, n, dt, sigma, tc):
 
 
 def sensor_errors(s: params.Scenario, n):
-    """Measurement errors at n samples t_k = k Ts, shape (n, 6) in the order of MEAS:
+    """Measurement errors at n samples t_k = k Ts, shape (n, 6) in the order of core.PLANT_STATES:
     white noise + bias + Gauss-Markov drift (eta), white noise (nu)."""
     se, Ts = s.sensors, s.controller.sample_time
     rng = np.random.default_rng(np.random.SeedSequence([se.seed, SEED_SENSORS]))
     out = np.zeros((n, 6))
-    for j, c in enumerate(MEAS):
+    for j, c in enumerate(core.PLANT_STATES):
         sig = getattr(se, f"sigma_{c}")
         if sig > 0:
             out[:, j] = sig * rng.standard_normal(n)
@@ -188,7 +191,7 @@ def plant_values(s: params.Scenario):
 
 # --- the plant over one period, with time-varying inputs ---------------------------------------
 
-def plant_integrator(lib, s: params.Scenario):
+def plant_over_period(lib, s: params.Scenario):
     """CVODES over [0, Ts] of the plant (7) or (1) with inputs P = (a (2), p_plant, env_k,
     env_k+1, t_k): env(t) = env_k + (env_k+1 - env_k) t/Ts, plus G zeta(t_k + t) on the wave
     load; nu' += (M_RB + M_A)^-1 M_A J^-1(psi) v_Ec' (the part of nu_c' = d/dt(J^-1 v_Ec) from
@@ -230,193 +233,87 @@ def plant_integrator(lib, s: params.Scenario):
                                    "max_num_steps": so.max_num_steps})
 
 
-def _limit(x, lim):
-    return x if math.isinf(lim) else ca.fmin(ca.fmax(x, -lim), lim)
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """How the departures of a scenario plug into the one sampled-data loop (odin.sampled):
+    what the controller's measurement gets added, what happens between the controller's command
+    and the plant, and what the plant is. Neutral (every field a no-op) when no departure is
+    active, so that the loop is one piece of code for every run.
+
+    active: the departure groups in force (params.departures_active), [] when neutral.
+    errors: (K + 1) x 6 sensor errors added to the measurement at each sample, in the order of
+        core.PLANT_STATES (m, m, rad, m/s, m/s, rad/s).
+    plant_p: the plant's own parameters, in the order of its input p ([model_error] scales
+        the vehicle; the controller keeps the nominal ones).
+    env: (K + 1) x n_env environment of the plant at the samples (constant without a sea).
+    limits: (tau_u_max N, tau_r_max N m, rate_u_max Ts N, rate_r_max Ts N m), inf for none.
+    rate: whether a rate limit acts (it carries the previous actuator output in the state).
+    lag: the thruster lag, s (0 for none: the plant feels the actuator output at once).
+    plant_changed: the plant's right-hand side is not the generated one (a thruster lag, or the
+        full model (1) with departures: a varying sea), so only CVODES on the run-time plant
+        integrates it (plant_over_period)."""
+    active: list
+    errors: np.ndarray
+    plant_p: np.ndarray
+    env: np.ndarray
+    limits: tuple
+    rate: bool
+    lag: float
+    plant_changed: bool
+
+    def extend(self, z0, order):
+        """The loop's initial state with the departures' own states: the thrusters' lag states
+        after the plant's (thrusters start at rest), the previous actuator output last (zero)
+        with a rate limit."""
+        if self.lag > 0:
+            z0 = np.concatenate([z0[:6], [0.0, 0.0], z0[6:]])
+            order = order[:6] + ["tau_a_u", "tau_a_r"] + order[6:]
+        if self.rate:
+            z0 = np.concatenate([z0, [0.0, 0.0]])
+            order = order + ["a_u_prev", "a_r_prev"]
+        return z0, order
+
+    def c_arguments(self):
+        """The departures' arguments of the C loop (odin.integrate.SampledLoop.run): none when
+        neutral, so that a run without departures is the C loop's plain path."""
+        if not self.active:
+            return {}
+        return dict(pp=self.plant_p, err=self.errors,
+                    limits=[*self.limits, 1.0 if self.rate else 0.0])
+
+    def plant_input(self, Z, A):
+        """What the plant felt at the samples: the lag states, else the actuator output A."""
+        return Z[:, 6:8] if self.lag > 0 else A
 
 
-def period_function(lib, s: params.Scenario):
-    """One sample period with the departures: (z, cmd_k, p, p_plant, env_k, env_k+1, e_k, t_k)
-    -> (z at t_k + Ts, a_k applied, tau_k commanded, tau_hat_k). z = (plant (6), lag states
-    (2, with a lag), xi, ref, pre, a_(k-1) (2, with a rate limit)); e_k the sensor errors."""
-    mode, c, act = s.solver.feedback, s.controller, s.actuators
-    step = lib.function(f"step_{mode}")
-    integ = plant_integrator(lib, s)
-    i_meas = sampled.meas_indices(lib, mode)
-    lag = act.lag > 0
-    rate = not (math.isinf(act.rate_u_max) and math.isinf(act.rate_r_max))
-    nxp = 8 if lag else 6
-    nx = step.size1_in(3)
-    nz = nxp + nx + 9 + (2 if rate else 0)
-    z = ca.MX.sym("z", nz)
-    cmd, tk = ca.MX.sym("cmd", 3), ca.MX.sym("tk")
-    n_p = step.size1_in(7)   # the plant takes the same parameter elements as the step
-    n_env = (integ.size1_in(integ.index_in("p")) - 3 - n_p) // 2
-    p, pp = ca.MX.sym("p", n_p), ca.MX.sym("pp", n_p)
-    e0, e1 = ca.MX.sym("e0", n_env), ca.MX.sym("e1", n_env)
-    err = ca.MX.sym("err", 6)
-    xp = z[:nxp]
-    xi, ref, pre = z[nxp:nxp + nx], z[nxp + nx:nxp + nx + 6], z[nxp + nx + 6:nxp + nx + 9]
-    meas = ca.vertcat(*[xp[i] + err[i] for i in i_meas])
-    tau, tau_hat, xi1, ref1, pre1 = step(c.sample_time, c.substeps, meas, xi, ref, pre, cmd, p)
-    sat = ca.vertcat(_limit(tau[0], act.tau_u_max), _limit(tau[1], act.tau_r_max))
-    if rate:
-        prev = z[nz - 2:]
-        Ts = c.sample_time
-        a = prev + ca.vertcat(_limit(sat[0] - prev[0], act.rate_u_max * Ts),
-                              _limit(sat[1] - prev[1], act.rate_r_max * Ts))
-    else:
-        a = sat
-    xp1 = integ(x0=xp, p=ca.vertcat(a, pp, e0, e1, tk))["xf"]
-    parts = [xp1, xi1, ref1, pre1] + ([a] if rate else [])
-    return ca.Function("period_departures", [z, cmd, p, pp, e0, e1, err, tk],
-                       [ca.vertcat(*parts), a, tau, tau_hat],
-                       ["z", "cmd", "p", "p_plant", "env0", "env1", "err", "tk"],
-                       ["z_next", "a", "tau", "tau_hat"])
-
-
-def simulate(s: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
-    """The sampled-data loop of odin.sampled with the departures of ``s`` (also when none is
-    active: the tests compare that with odin.sampled). Besides the Result of odin.sampled:
-    ``tau_held`` the actuator output at the plant input (N, N m), ``tau_cmd`` the controller's
-    command, ``loads`` the true tau_E at the samples, ``meas_errors`` the sensor errors, and
-    stats ``time_at_limit_u``/``_r`` (fraction of samples at the saturation or rate limit)."""
-    if validate:
-        params.validate(s)
-    c, so = s.controller, s.solver
-    if c.sample_time is None:
-        raise params.ParameterError("the departures need the sampled-data loop: set "
-                                    "controller.sample_time (--sample-time TS)")
-    lib = lib or loader.library(so.sigma)
-    mode, act = so.feedback, s.actuators
-    full = so.plant == "full"
-    lag = act.lag > 0
-    # the plant's equations unchanged (reduced model, no thruster lag): the C loop of
-    # odin.sampled with the sensor errors, the limits and the plant's own parameters
-    in_c = not full and not lag and sampled.plant_integrator(s, lib) == "dop853"
-    if so.integrator == "dop853" and not in_c:
-        raise params.ParameterError(
-            "solver.integrator = dop853 (--integrator dop853): with "
-            + ("the full model (1)" if full else "a thruster lag (actuators.lag > 0)")
-            + " the departures' plant is integrated by CVODES only (its right-hand side is "
-            "built at run time, not in the compiled library); choose auto or cvodes")
+def plan(s: params.Scenario, lib: loader.Library, t) -> Plan:
+    """The Plan of ``s`` for the samples ``t`` (s): neutral when no departure is active."""
+    active = params.departures_active(s)
+    full = s.solver.plant == "full"
     pname = "plant_full" if full else "plant"
-    values, pvals = s.named_values(), plant_values(s)
-    p = np.array([values[n] for n in lib.names(f"step_{mode}", "inputs", "p")])
+    act, Ts = s.actuators, s.controller.sample_time
+    pvals = plant_values(s) if active else s.named_values()
     pp = np.array([pvals[n] for n in lib.names(pname, "inputs", "p")])
-    t = sampled.sample_times(s)
-    K = len(t) - 1
-    cmd = sampled.commands(s, t)
-    if full:
-        E = environment_knots(s, t)
+    if full and active:
+        env = environment_knots(s, t)
     else:
-        E = np.tile([pvals[n] for n in lib.names(pname, "inputs", "env")], (K + 1, 1))
-    err = sensor_errors(s, K + 1)
-    z0, order = sampled.initial_z(lib, s)
+        env = np.tile([pvals[n] for n in lib.names(pname, "inputs", "env")], (len(t), 1))
+    errs = sensor_errors(s, len(t)) if active else np.zeros((len(t), 6))
     rate = not (math.isinf(act.rate_u_max) and math.isinf(act.rate_r_max))
-    if lag:   # thrusters start at rest
-        z0 = np.concatenate([z0[:6], [0.0, 0.0], z0[6:]])
-        order = order[:6] + ["tau_a_u", "tau_a_r"] + order[6:]
-    if rate:
-        z0 = np.concatenate([z0, [0.0, 0.0]])
-        order = order + ["a_u_prev", "a_r_prev"]
-    if in_c:
-        TC = np.full((K + 1, 2), np.nan)
-        limits = [act.tau_u_max, act.tau_r_max, act.rate_u_max * c.sample_time,
-                  act.rate_r_max * c.sample_time, 1.0 if rate else 0.0]
-        Z, A, failure, _ = sampled.run_in_c(lib, s, pname, z0, cmd, p, E[0], 0, pp=pp,
-                                            err=err, limits=limits, commanded=TC)
-        return _result(lib, s, t, cmd, E, err, Z, A, TC, order, failure, K, lag, rate,
-                       "dop853")
-    F = period_function(lib, s)
-    Z = np.empty((K + 1, z0.size))
-    Z[0] = z0
-    A = np.full((K + 1, 2), np.nan)
-    TC = np.full((K + 1, 2), np.nan)
-    failure, k, maps = None, 0, {}
-    while k < K:
-        n = min(sampled.CHUNK, K - k)
-        Fm = maps.get(n) or maps.setdefault(n, F.mapaccum("chunk", n, [0], [0]))
-        args = (cmd[k:k + n].T, p, pp, E[k:k + n].T, E[k + 1:k + n + 1].T, err[k:k + n].T,
-                t[k:k + n][None, :])
-        try:
-            zs, a_s, tc, _ = Fm(Z[k], *args)
-            Z[k + 1:k + n + 1] = np.array(zs).T
-            A[k:k + n], TC[k:k + n] = np.array(a_s).T, np.array(tc).T
-            k += n
-        except RuntimeError:
-            for j in range(k, k + n):
-                try:
-                    zj, aj, tj, _ = F(Z[j], cmd[j], p, pp, E[j], E[j + 1], err[j], t[j])
-                except RuntimeError as e:
-                    failure = (j, e)
-                    break
-                Z[j + 1] = np.array(zj).ravel()
-                A[j], TC[j] = np.array(aj).ravel(), np.array(tj).ravel()
-            if failure:
-                break
-            k += n
-        if not np.all(np.isfinite(Z[k])):
-            failure = (k, RuntimeError("non-finite state"))
-            break
-    return _result(lib, s, t, cmd, E, err, Z, A, TC, order, failure, K, lag, rate, "cvodes")
+    return Plan(active=active, errors=errs, plant_p=pp, env=env,
+                limits=(act.tau_u_max, act.tau_r_max, act.rate_u_max * Ts, act.rate_r_max * Ts),
+                rate=rate, lag=float(act.lag), plant_changed=bool(act.lag > 0 or (full and active)))
 
 
-def _result(lib, s, t, cmd, E, err, Z, A, TC, order, failure, K, lag, rate, integrator):
-    """The Result of a run with departures from the states z, applied (A) and commanded (TC)
-    controls at the samples; raises SimulationError with it on failure."""
-    c, mode, act = s.controller, s.solver.feedback, s.actuators
-    last = K if failure is None else failure[0]
-    keep = sampled._output_indices(s, last)
-    x_cl = sampled._closed_loop_state(lib, mode, Z[keep], order)
-    result = sampled._finish(lib, s, t[keep], x_cl, cmd[keep], failure is None)
-    done = slice(0, max(last, 1))
-    lim = np.array([act.tau_u_max, act.tau_r_max])
-    rlim = np.array([act.rate_u_max, act.rate_r_max]) * c.sample_time
-    at = np.abs(TC[done]) >= lim
-    if rate:
-        prev = np.vstack([[0.0, 0.0], A[done][:-1]])
-        at |= np.abs(np.clip(TC[done], -lim, lim) - prev) > rlim * (1 - 1e-12)
-    result.stats.update(integrator=integrator, sample_time=c.sample_time, substeps=c.substeps,
-                        samples=last + 1,
-                        departures=params.departures_active(s),
-                        time_at_limit_u=float(at[:, 0].mean()),
-                        time_at_limit_r=float(at[:, 1].mean()))
-    result.tau_held, result.tau_cmd = A[keep], TC[keep]
-    result.loads = true_loads(s, t[keep], E[keep])
-    result.meas_errors = err[keep]
-    result.plant_input = Z[keep][:, 6:8] if lag else A[keep]
-    if failure is not None:
-        j, e = failure
-        state = ", ".join(f"{nm}={v:.6g}" for nm, v in zip(order, Z[j]))
-        raise core.SimulationError(
-            f"the sampled-data loop with departures {params.departures_active(s)} failed in "
-            f"the period starting at t = {t[j]:g} s from the state {state}: "
-            f"{str(e).splitlines()[-1]}. Samples up to t = {t[j]:g} s are kept in this "
-            "error's result. Try smaller departures, a smaller controller.sample_time or more "
-            "controller.substeps.", result)
-    return result
-
-
-def metrics(r: core.Result) -> dict:
-    """Robustness columns of a run: RMS position error sqrt(mean(X1e1^2 + X1e2^2)) (m) and
-    RMS heading error (rad) over the second half of the run, peak |tau_u| (N), |tau_r| (N m) at
-    the plant input, fraction of samples at an actuator limit, the largest excursion of the
-    true load outside (8) (N or N m), the largest |tau_hat - tau_E| over the second half."""
-    e = r.diag["errors"]
-    late = r.t >= r.t[-1] / 2 - 1e-9
-    s = r.scenario
-    lo, hi = (np.array(v) for v in s.bounds.lo_hi())
-    L = getattr(r, "loads", None)
-    if L is None:
-        tl = s.true_loads()
-        L = np.tile([tl.tau_Eu, tl.tau_Ev, tl.tau_Er], (len(r.t), 1))
-    exc = float(max(0.0, (lo - L).max(), (L - hi).max()))
-    est = float(np.abs(r.diag["tau_hat"][late] - L[late]).max())
-    peak = np.nanmax(np.abs(r.tau_held), axis=0)
-    st = r.stats
-    return dict(rms_position=float(np.sqrt(np.mean(e[late, 0] ** 2 + e[late, 1] ** 2))),
-                rms_heading=float(np.sqrt(np.mean(e[late, 4] ** 2))),
-                peak_tau_u=float(peak[0]), peak_tau_r=float(peak[1]),
-                time_at_limit=float(max(st.get("time_at_limit_u", 0.0),
-                                        st.get("time_at_limit_r", 0.0))),
-                max_load_excursion=exc, max_estimate_error=est)
+def time_at_limits(plan: Plan, commanded, applied):
+    """Fraction of the samples at which the actuators were at a limit, (surge, yaw): the
+    command at or beyond its saturation, or the saturated command further from the previous
+    output than the rate limit allows."""
+    lim, rlim = np.array(plan.limits[:2]), np.array(plan.limits[2:])
+    if len(commanded) == 0:
+        return 0.0, 0.0
+    at = np.abs(commanded) >= lim
+    if plan.rate:
+        prev = np.vstack([[0.0, 0.0], applied[:-1]])
+        at |= np.abs(np.clip(commanded, -lim, lim) - prev) > rlim * (1 - 1e-12)
+    return float(at[:, 0].mean()), float(at[:, 1].mean())

@@ -1,5 +1,9 @@
 """The error boundary of every command line, and the error classes it maps to exit codes.
 
+This module is the bottom of the runtime: it imports nothing of odin. Each module raises its
+own subclass of InputError (bad input, exit 2) or RunError (a failed run, exit 1), so the
+boundary maps them without knowing them.
+
 Exit codes mean one thing in every command:
 
     0    done
@@ -117,12 +121,17 @@ def deferred_sigint():
 
 # --- crash reports ---------------------------------------------------------------------------
 
-def report_dir() -> pathlib.Path:
-    """Where crash reports go: <cache>/reports (see odin.loader.cache_dir), else the
-    temporary directory."""
+def cache_dir() -> pathlib.Path:
+    """The cache folder: $ODIN_CACHE, else $XDG_CACHE_HOME/odin (~/.cache/odin). It holds the
+    compiled libraries (odin.loader) and the crash reports (reports/)."""
     base = os.environ.get("ODIN_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "odin")
-    return pathlib.Path(base) / "reports"
+    return pathlib.Path(base)
+
+
+def report_dir() -> pathlib.Path:
+    """Where crash reports go: <cache>/reports, else the temporary directory."""
+    return cache_dir() / "reports"
 
 
 def write_report(exc: BaseException, prog: str, argv) -> pathlib.Path | None:
@@ -156,21 +165,6 @@ def _where(exc: BaseException) -> str:
 
 
 # --- the boundary ----------------------------------------------------------------------------
-
-def _input_errors():
-    """The exception classes that mean bad input (exit 2), imported lazily so this module
-    stays at the bottom floor."""
-    from . import params, scenario
-    return (InputError, params.ParameterError, scenario.ScenarioFileError)
-
-
-def _failure_errors():
-    """The exception classes that mean a run that failed (exit 1)."""
-    classes = [RunError]
-    from . import core, loader
-    classes += [core.SimulationError, loader.CompileError, loader.GeneratedFileError]
-    return tuple(classes)
-
 
 def _say(line: str):
     try:
@@ -223,14 +217,11 @@ def run(main, argv=None, prog: str | None = None) -> int:
 
 
 def _classify(e: Exception, prog, argv) -> int:
-    try:
-        inputs, failures = _input_errors(), _failure_errors()
-    except Exception:            # noqa: BLE001 - the runtime itself does not import
-        inputs, failures = (InputError,), (RunError,)
-    if isinstance(e, inputs):
+    # every module's error classes derive from these two (this module imports none of them)
+    if isinstance(e, InputError):
         _say(f"error: {_message(e)}")
         return EXIT_INPUT
-    if isinstance(e, failures):
+    if isinstance(e, RunError):
         _say(f"error: {_message(e)}")
         return EXIT_FAILED
     if isinstance(e, OSError) and e.errno == errno.ENOSPC:

@@ -47,7 +47,7 @@ CFLAGS = ("-O3", "-fPIC", "-shared")
 NATIVE = ("-march=native", "-ffp-contract=off")
 
 
-class IntegratorError(RuntimeError):
+class IntegratorError(errors.RunError):
     """dop853 stopped early. ``code`` is the C return code (see CODES), ``outputs`` the number
     of output samples written before it stopped."""
 
@@ -423,6 +423,12 @@ def _compiled(lib):
                              "compiled generated code; with the serialized backend "
                              "(--backend serialized) choose --integrator cvodes or auto")
     return lib.path
+
+
+def require_compiled(lib):
+    """The path of ``lib``'s compiled library; a ParameterError naming both settings when the
+    library is the serialized one (dop853 calls the compiled C)."""
+    return _compiled(lib)
 
 
 def dop853(lib: loader.Library, fname: str) -> Dop853:

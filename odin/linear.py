@@ -20,7 +20,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import core, gains, loader, lyapunov, params, sampled
+from . import core, departures, gains, loader, lyapunov, params, sampled
 
 
 def _control():
@@ -100,15 +100,16 @@ def sampled_error_map(s: params.Scenario, lib: loader.Library = None):
     names = lib.names(f"ode_{mode}", "inputs", "x")
     x0, p0 = _line_point(lib, s)
     _, order = sampled.initial_z(lib, s)
-    F = sampled._period_function(lib, s)
+    plan = departures.plan(s, lib, [0.0])   # neutral: the nominal loop (no departures)
+    F = sampled.period_function(lib, s, plan)
     vals = s.named_values()
     p = np.array([vals[n] for n in lib.names(f"step_{mode}", "inputs", "p")])
-    env = np.array([vals[n] for n in ("tau_Eu", "tau_Ev", "tau_Er")])
     pn = lib.names(f"ode_{mode}", "inputs", "p")
     cmd = p0[[pn.index(n) for n in ("tau_ud_cmd", "omega_ud", "tau_rd")]]
     z0 = np.array([x0[names.index(n)] for n in order])
     zs = ca.MX.sym("z", len(order))
-    Jz = ca.Function("Jz", [zs], [ca.jacobian(F(zs, cmd, p, env)[0], zs)])
+    z1 = F(zs, cmd, p, plan.plant_p, plan.env[0], plan.env[0], plan.errors[0], 0.0)[0]
+    Jz = ca.Function("Jz", [zs], [ca.jacobian(z1, zs)])
     M = np.array(Jz(z0))
     keep = [i for i, n in enumerate(order) if n not in gains.REFERENCE_STATES]
     A = M[np.ix_(keep, keep)]

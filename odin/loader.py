@@ -36,6 +36,8 @@ except ImportError:        # not POSIX: no lock, os.replace still keeps each fil
 
 import casadi as ca
 
+from . import errors
+from .errors import cache_dir  # noqa: F401 - the compiled libraries live there
 
 
 def package_data(name: str) -> pathlib.Path:
@@ -56,7 +58,7 @@ class CompilerMissingWarning(UserWarning):
     """No C compiler: the slower serialized functions are used."""
 
 
-class CompileError(RuntimeError):
+class CompileError(errors.RunError):
     """The C compiler failed; the message holds its command and output."""
 
 
@@ -65,7 +67,7 @@ class CacheWarning(UserWarning):
     serialized functions are used."""
 
 
-class GeneratedFileError(RuntimeError):
+class GeneratedFileError(errors.RunError):
     """A file of generated/ does not match the SHA-256 hash the manifest records for it."""
 
 
@@ -109,10 +111,6 @@ def verified_bytes(path: pathlib.Path, expected: str | None) -> bytes:
     return data
 
 
-def cache_dir() -> pathlib.Path:
-    base = os.environ.get("ODIN_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "odin")
-    return pathlib.Path(base)
 
 
 def find_compiler():

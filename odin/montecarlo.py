@@ -22,9 +22,9 @@ import time
 import casadi as ca
 import numpy as np
 
-from . import cli, core, errors, integrate, loader, params, sampled, scenario as scenario_mod
+from . import cli, core, errors, integrate, loader, metrics, params, sampled, scenario as scenario_mod
 
-TOL = 1e-3   # "converged": every tracking error below this from some time on
+TOL = metrics.TOL   # "converged": every tracking error below this from some time on
 MAX_RUNS = 10_000_000     # runs a sweep may ask for: one summary row each is kept in memory
 BYTES_PER_ROW = 1_200     # a kept row (a dict of 9 values), measured with tracemalloc
 CONNECT_TIMEOUT = 10.0    # s, to reach a --scheduler before it is called unreachable
@@ -33,7 +33,7 @@ COLUMNS = ("run", "x0", "y0", "psi0", "u0", "v0", "r0", "tau_Eu", "tau_Ev", "tau
            "k21", "k3", "k4", "converged", "t_settle", "final_max_error",
            "max_bound_excursion", "peak_tau_u", "peak_tau_r", "rms_position", "rms_heading",
            "time_at_limit", "max_load_excursion", "max_estimate_error", "status")
-# the robustness columns (odin.departures.metrics), over the second half of each run
+# the robustness columns (odin.metrics.robustness), over the second half of each run
 ROBUST = ("rms_position", "rms_heading", "time_at_limit", "max_load_excursion",
           "max_estimate_error")
 
@@ -181,7 +181,7 @@ def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend, rang
     scen = [draws.scenario(i) for i in indices]
     # the sampled-data loop (controller.sample_time) runs each scenario through odin.sampled
     rows_of = (_integrate if base.controller.sample_time is None else
-               lambda lib, scen: sampled.summary_rows(lib, scen, TOL))
+               lambda lib, scen: _sampled_rows(lib, scen))
     try:
         rows = rows_of(lib, scen)
     except RuntimeError as e:
@@ -205,6 +205,19 @@ def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend, rang
                     "k3": g.k3, "k4": g.k4, **row,
                     **{f"{gr}.{k}": getattr(getattr(s, gr), k) for gr, k, _, _ in ranges}})
     return out
+
+
+def _sampled_rows(lib, scen):
+    """Summary rows of sampled-data runs (odin.metrics.summary_row); a failed run raises
+    RuntimeError (run_chunk then retries the runs alone)."""
+    rows = []
+    for s in scen:
+        try:
+            r = sampled.simulate(s, lib, validate=False)
+        except core.SimulationError as e:
+            raise RuntimeError(str(e)) from e
+        rows.append(metrics.summary_row(r, TOL))
+    return rows
 
 
 def _integrate(lib, scen):
@@ -289,15 +302,12 @@ def _rows(scen, grid, emax, thmin, thmax, peak, ms, tlmin, tlmax):
     over the second half the mean squares of ||X1e|| and psi_e and the estimates' smallest
     and largest values (runs x 2, runs x 3, runs x 3)."""
     rows = []
-    ns = len(grid)
     for k, s in enumerate(scen):
         e = emax[k]
         b = s.bounds
         lo, hi = (np.array(v) for v in b.lo_hi())
         exc = float(max(0.0, (lo - thmin[k]).max(), (thmax[k] - hi).max()))
-        above = np.nonzero(~(e < TOL))[0]      # NaN counts as above: never converged
-        conv = bool(len(above) == 0 or above[-1] + 1 < ns)
-        t_settle = 0.0 if len(above) == 0 else (float(grid[above[-1] + 1]) if conv else math.nan)
+        conv, t_settle = metrics.settling(grid, e, TOL)
         L = np.array([s.loads.tau_Eu, s.loads.tau_Ev, s.loads.tau_Er])
         rows.append(dict(converged=conv, t_settle=t_settle, final_max_error=float(e[-1]),
                          max_bound_excursion=exc, peak_tau_u=float(peak[k, 0]),

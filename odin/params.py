@@ -13,8 +13,10 @@ import math
 import warnings
 from dataclasses import dataclass, field
 
+from . import errors
 
-class ParameterError(ValueError):
+
+class ParameterError(errors.InputError):
     """A parameter violates a condition of the design; the message names it and the numbers."""
 
 

@@ -21,7 +21,7 @@ from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
 # plain data and the title (no matplotlib): also what odin.render's process is sent
-from .render import figure_data, title  # noqa: E402,F401
+from .figure import figure_data, title  # noqa: E402,F401
 
 NEGATIVE = "tab:red"   # colour of the samples where W < 0
 # zlib level of fig2.png: Pillow's default 6 takes 1.5x as long for a 10 % smaller file

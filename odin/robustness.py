@@ -3,7 +3,7 @@
 Each map sweeps one departure (odin.departures) from the clean sampled-data loop of the fast
 preset and of the tuned gains (scenarios/tuned.toml), output feedback, 60 s, Ts = 0.01 s with
 1-ms controller sub-steps unless the map varies Ts, and records per run the RMS position
-error sqrt(mean(X1e1^2 + X1e2^2)) and RMS heading error over 30-60 s (odin.departures.metrics).
+error sqrt(mean(X1e1^2 + X1e2^2)) and RMS heading error over 30-60 s (odin.metrics.robustness).
 Tracking counts as LOST when the run fails or the RMS position error exceeds LOST_POSITION m or
 the RMS heading error LOST_HEADING rad; the boundary is located between grid values by
 bisection. Noise and sea maps take the median over SEEDS seeds.
@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from . import cli, core, departures, errors, loader, params, sampled, scenario as scenario_mod
+from . import cli, core, errors, loader, metrics, params, sampled, scenario as scenario_mod
 
 TS = 0.01
 SUBSTEPS_MAX = 256   # the generated step's limit (derive/sampled.py)
@@ -63,7 +63,7 @@ def evaluate(s):
         r = sampled.run(s, lib, validate=True)
     except core.SimulationError:
         return math.inf, math.inf, True, None
-    m = departures.metrics(r)
+    m = metrics.robustness(r)
     finite = all(math.isfinite(v) for v in m.values())
     pos, hdg = (m["rms_position"], m["rms_heading"]) if finite else (math.inf, math.inf)
     return pos, hdg, (not finite or pos > LOST_POSITION or hdg > LOST_HEADING), m

@@ -1,14 +1,18 @@
 """Sampled-data simulation: continuous plant, controller run at t_k = k Ts with a zero-order hold.
 
-At every sample t_k the generated step function step_<feedback> (derive/sampled.py) reads the
-measurement of the plant at t_k (eta, and nu for state feedback), returns the controls held on
-[t_k, t_k + Ts) and the controller's states (observers, reference model, tau_ud prefilter) at
-t_k + Ts; the plant (7) (or the full model (1)) is integrated over the period with the held
-controls: under solver.integrator 'auto' (or 'dop853') on the compiled backend by dop853, the
-whole run in one C call (odin.integrate.SampledLoop), else by CVODES through a CasADi period
-function mapped over chunks of samples. The reference commands are read at each sample (a
-switch between samples takes effect at the next sample). Without ``controller.sample_time``
-the run is the continuous loop of odin.core, unchanged.
+This is the one sampled-data loop, with or without departures from the theory. At every sample
+t_k the generated step function step_<feedback> (derive/sampled.py) reads the measurement of
+the plant at t_k (eta, and nu for state feedback, plus the sensor errors of the departures),
+returns the command tau_k and the controller's states (observers, reference model, tau_ud
+prefilter) at t_k + Ts; the actuator output (tau_k, or the previous sample's with
+controller.delay, then saturation and rate limits) is held over [t_k, t_k + Ts) while the
+plant (7) (or the full model (1)) is integrated over the period: under solver.integrator 'auto'
+(or 'dop853') on the compiled backend by dop853, the whole run in one C call
+(odin.integrate.SampledLoop), else by CVODES through one CasADi period function mapped over
+chunks of samples. The departures (odin.departures.Plan: sensor errors, limits, lag, sea, model
+error) are what the loop adds to that; with none active the plan is neutral. The reference
+commands are read at each sample (a switch between samples takes effect at the next sample).
+Without ``controller.sample_time`` the run is the continuous loop of odin.core, unchanged.
 
 Expected accuracy: the loop is first order in Ts against the continuous loop (zero-order hold);
 the controller-side RK4 is fourth order in Ts/substeps.
@@ -21,16 +25,21 @@ import os
 import casadi as ca
 import numpy as np
 
-from . import core, integrate, loader, params
+from . import core, departures, integrate, loader, params
 
 # samples per call of the mapped period function (one C++ loop over CVODES restarts)
 CHUNK = 500
-MEAS = ("x", "y", "psi", "u", "v", "r")   # the plant's states, in the order of its x
+H_MAX = 0.001   # the RK4 sub-step length substeps_for keeps to by default (s)
+
+
+def substeps_for(Ts, h_max=H_MAX):
+    """Sub-steps that keep the controller's RK4 sub-step at most h_max (s)."""
+    return max(1, int(math.ceil(Ts / h_max - 1e-9)))
 
 
 def meas_indices(lib, mode):
-    """Indices into the plant's state (MEAS) of the step function's measurement."""
-    return [MEAS.index(n) for n in lib.names(f"step_{mode}", "inputs", "meas")]
+    """Indices into the plant's state (core.PLANT_STATES) of the step function's measurement."""
+    return [core.PLANT_STATES.index(n) for n in lib.names(f"step_{mode}", "inputs", "meas")]
 
 
 def run(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
@@ -65,41 +74,52 @@ def commands(scenario, t):
                       value_at(ref.tau_rd_steps, tk, 0.0)] for tk in t])
 
 
-def _period_function(lib, scenario):
-    """MX function of one sample period: (z = (plant, xi, ref, pre), cmd_k, p, env) ->
-    (z at t_k + Ts, tau_k, tau_hat_k), CVODES on the plant with tau_k held."""
-    so, c = scenario.solver, scenario.controller
-    mode = so.feedback
+def _limit(x, lim):
+    return x if math.isinf(lim) else ca.fmin(ca.fmax(x, -lim), lim)
+
+
+def period_function(lib, s: params.Scenario, plan: departures.Plan):
+    """One sample period as a CasADi function, CVODES on the plant (odin.departures.
+    plant_over_period): (z, cmd_k, p, p_plant, env_k, env_k+1, e_k, t_k) -> (z at t_k + Ts,
+    a_k the actuator output held, tau_k the command, tau_hat_k). z = (plant (6), lag states
+    (2, with a lag), xi, ref, pre, a_(k-1) (2, with a rate limit), tau_(k-1) (2, with a
+    delay)); e_k the sensor errors. The saturation, the rate limit and the delay are the C
+    loop's (odin_sampled_run), operation for operation."""
+    mode, c, act = s.solver.feedback, s.controller, s.actuators
     step = lib.function(f"step_{mode}")
-    pname = "plant" if so.plant == "reduced" else "plant_full"
-    plant = lib.function(pname)
-    if pname == "plant_full" and lib.backend == "compiled":
-        # the compiled plant_full carries no Jacobian and CVODES needs one: its serialized twin
-        plant = loader.library(lib.sigma, "serialized").function(pname)
-    n_env = plant.size1_in(3)
-    n_p = plant.size1_in(2)
-    X = ca.MX.sym("x", 6)
-    P = ca.MX.sym("P", 2 + n_p + n_env)
-    ode = plant(X, P[:2], P[2:2 + n_p], P[2 + n_p:])
-    integ = ca.integrator("plant_zoh", "cvodes", {"x": X, "p": P, "ode": ode}, 0.0,
-                          float(c.sample_time),
-                          {"abstol": so.atol, "reltol": so.rtol,
-                           "max_num_steps": so.max_num_steps})
+    integ = departures.plant_over_period(lib, s)
     i_meas = meas_indices(lib, mode)
+    lag, rate, delay = plan.lag > 0, plan.rate, bool(c.delay)
+    nxp = 8 if lag else 6
     nx = step.size1_in(3)
-    z = ca.MX.sym("z", 6 + nx + 6 + 3 + 2 * c.delay)
-    cmd = ca.MX.sym("cmd", 3)
-    p = ca.MX.sym("p", n_p)
-    env = ca.MX.sym("env", n_env)
-    xp, xi, ref, pre = z[:6], z[6:6 + nx], z[6 + nx:12 + nx], z[12 + nx:15 + nx]
-    meas = ca.vertcat(*[xp[i] for i in i_meas])
+    nz = nxp + nx + 9 + (2 if rate else 0) + (2 if delay else 0)
+    z = ca.MX.sym("z", nz)
+    cmd, tk = ca.MX.sym("cmd", 3), ca.MX.sym("tk")
+    n_p = step.size1_in(7)   # the plant takes the same parameter elements as the step
+    n_env = (integ.size1_in(integ.index_in("p")) - 3 - n_p) // 2
+    p, pp = ca.MX.sym("p", n_p), ca.MX.sym("pp", n_p)
+    e0, e1 = ca.MX.sym("e0", n_env), ca.MX.sym("e1", n_env)
+    err = ca.MX.sym("err", 6)
+    xp = z[:nxp]
+    xi, ref, pre = z[nxp:nxp + nx], z[nxp + nx:nxp + nx + 6], z[nxp + nx + 6:nxp + nx + 9]
+    meas = ca.vertcat(*[xp[i] + err[i] for i in i_meas])
     tau, tau_hat, xi1, ref1, pre1 = step(c.sample_time, c.substeps, meas, xi, ref, pre, cmd, p)
-    # with a delay the actuator applies the control of the previous sample, carried in z
-    applied = z[15 + nx:] if c.delay else tau
-    xp1 = integ(x0=xp, p=ca.vertcat(applied, p, env))["xf"]
-    z1 = ca.vertcat(xp1, xi1, ref1, pre1, tau) if c.delay else ca.vertcat(xp1, xi1, ref1, pre1)
-    return ca.Function("period", [z, cmd, p, env], [z1, applied, tau_hat],
-                       ["z", "cmd", "p", "env"], ["z_next", "tau", "tau_hat"])
+    sat = ca.vertcat(_limit(tau[0], act.tau_u_max), _limit(tau[1], act.tau_r_max))
+    if rate:
+        prev = z[nxp + nx + 9:nxp + nx + 11]
+        Ts = c.sample_time
+        a = prev + ca.vertcat(_limit(sat[0] - prev[0], act.rate_u_max * Ts),
+                              _limit(sat[1] - prev[1], act.rate_r_max * Ts))
+    else:
+        a = sat
+    if delay:   # the actuator applies the previous sample's control, carried in z
+        a = z[nz - 2:]
+    xp1 = integ(x0=xp, p=ca.vertcat(a, pp, e0, e1, tk))["xf"]
+    parts = [xp1, xi1, ref1, pre1] + ([a] if rate else []) + ([tau] if delay else [])
+    return ca.Function("period", [z, cmd, p, pp, e0, e1, err, tk],
+                       [ca.vertcat(*parts), a, tau, tau_hat],
+                       ["z", "cmd", "p", "p_plant", "env0", "env1", "err", "tk"],
+                       ["z_next", "a", "tau", "tau_hat"])
 
 
 def initial_z(lib, scenario):
@@ -109,15 +129,16 @@ def initial_z(lib, scenario):
     x0 = core.initial_state(lib, scenario)
     names = lib.names(f"ode_{mode}", "inputs", "x")
     val = dict(zip(names, x0))
-    order = (list(MEAS) + lib.names(f"step_{mode}", "inputs", "xi")
+    order = (list(core.PLANT_STATES) + lib.names(f"step_{mode}", "inputs", "xi")
              + lib.names(f"step_{mode}", "inputs", "ref") + lib.names(f"step_{mode}", "inputs",
                                                                        "pre"))
     return np.array([val[n] for n in order]), order
 
 
 def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
-    """Sampled-data run of ``scenario`` (controller.sample_time set); diagnostics at the
-    samples on the output grid (every sample when dt is not a multiple of Ts)."""
+    """Sampled-data run of ``scenario`` (controller.sample_time set), with the departures of
+    its tables; diagnostics at the samples on the output grid (every sample when dt is not a
+    multiple of Ts)."""
     if validate:
         params.validate(scenario)
     c, so = scenario.controller, scenario.solver
@@ -129,61 +150,69 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
     if c.substeps > n_max:
         raise params.ParameterError(f"controller.substeps = {c.substeps} exceeds the "
                                     f"generated step's maximum {n_max} (derive/sampled.py)")
-    # --- departures from the theory (odin.departures): noise, limits, sea, model error ---
-    if params.departures_active(scenario):
-        from . import departures
-        return departures.simulate(scenario, lib, validate=False)
-    # --- end of the departures hook ---
     mode = so.feedback
     values = scenario.named_values()
     p = np.array([values[n] for n in lib.names(f"step_{mode}", "inputs", "p")])
     pname = "plant" if so.plant == "reduced" else "plant_full"
-    env = np.array([values[n] for n in lib.names(pname, "inputs", "env")])
     t = sample_times(scenario)
+    K = len(t) - 1
     cmd = commands(scenario, t)
-    z0, order = initial_z(lib, scenario)
+    plan = departures.plan(scenario, lib, t)
+    z0, order = plan.extend(*initial_z(lib, scenario))
     if c.delay:   # until the first delayed control arrives: the first sample's
         z0 = np.concatenate([z0, _first_control(lib, scenario, z0, order, cmd[0], p)])
         order = order + ["tau_u_applied", "tau_r_applied"]
-    K = len(t) - 1
-    which = plant_integrator(scenario, lib)
-    if which == "dop853":
-        Z, TAU, failure, st = run_in_c(lib, scenario, pname, z0, cmd, p, env, c.delay)
-        return _result(lib, scenario, t, cmd, Z, TAU, order, failure, K,
-                       {"integrator": "dop853", "plant_steps": st["steps"],
-                        "plant_rhs_evals": st["rhs_evals"]})
-    F = _period_function(lib, scenario)
+    TC = np.full((K + 1, 2), np.nan)
+    method = plant_method(scenario, lib, plan)
+    if method == "dop853":
+        Z, A, failed, st = run_in_c(lib, scenario, pname, z0, cmd, p, plan.env[0], c.delay,
+                                    commanded=TC, **plan.c_arguments())
+        stats = {"integrator": "dop853", "plant_steps": st["steps"],
+                 "plant_rhs_evals": st["rhs_evals"]}
+    else:
+        Z, A, failed = _cvodes_periods(period_function(lib, scenario, plan), z0, K, TC,
+                                       cmd, p, plan, t)
+        stats = {"integrator": "cvodes"}
+    return _result(lib, scenario, plan, t, cmd, Z, A, TC, order, failed, stats)
+
+
+def _cvodes_periods(F, z0, K, TC, cmd, p, plan, t):
+    """The K periods by the CasADi period function F, mapped over chunks of CHUNK samples; a
+    chunk that fails is retried sample by sample, keeping every period CVODES completes.
+    Returns (Z (K + 1) x nz, A (K + 1) x 2 the actuator outputs, failure = None or
+    (period, error)); TC receives the commands."""
     Z = np.empty((K + 1, z0.size))
     Z[0] = z0
-    TAU = np.full((K + 1, 2), np.nan)
-    failure = None
-    k = 0
-    maps = {}
+    A = np.full((K + 1, 2), np.nan)
+    E, err = plan.env, plan.errors
+    failed, k, maps = None, 0, {}
     while k < K:
         n = min(CHUNK, K - k)
         Fm = maps.get(n) or maps.setdefault(n, F.mapaccum("chunk", n, [0], [0]))
+        args = (cmd[k:k + n].T, p, plan.plant_p, E[k:k + n].T, E[k + 1:k + n + 1].T,
+                err[k:k + n].T, t[k:k + n][None, :])
         try:
-            zs, taus, _ = Fm(Z[k], cmd[k:k + n].T, p, env)
+            zs, a_s, tc, _ = Fm(Z[k], *args)
             Z[k + 1:k + n + 1] = np.array(zs).T
-            TAU[k:k + n] = np.array(taus).T
+            A[k:k + n], TC[k:k + n] = np.array(a_s).T, np.array(tc).T
             k += n
         except RuntimeError:
-            # sample by sample, keeping every period that CVODES completes
             for j in range(k, k + n):
                 try:
-                    zj, tj, _ = F(Z[j], cmd[j], p, env)
+                    zj, aj, tj, _ = F(Z[j], cmd[j], p, plan.plant_p, E[j], E[j + 1], err[j],
+                                      t[j])
                 except RuntimeError as e:
-                    failure = (j, e)
+                    failed = (j, e)
                     break
                 Z[j + 1] = np.array(zj).ravel()
-                TAU[j] = np.array(tj).ravel()
-            if failure:
+                A[j], TC[j] = np.array(aj).ravel(), np.array(tj).ravel()
+            if failed:
                 break
             k += n
         if not np.all(np.isfinite(Z[k])):
-            failure = (k, RuntimeError("non-finite state"))
+            failed = (k, RuntimeError("non-finite state"))
             break
-    return _result(lib, scenario, t, cmd, Z, TAU, order, failure, K, {"integrator": "cvodes"})
+    return Z, A, failed
 
 
 # what a failure of the C loop (odin.integrate.SampledLoop) means in a sampled-data run
@@ -195,55 +224,76 @@ SAMPLED_CODES = {
 }
 
 
-def run_in_c(lib, scenario, pname, z0, cmd, p, env, delay, **departures):
-    """The whole sampled-data run in one C call (odin.integrate.SampledLoop; ``departures``:
-    its pp, err, limits, commanded): (Z, TAU, failure = None or (period, IntegratorError),
-    the plant integrator's statistics)."""
+def run_in_c(lib, scenario, pname, z0, cmd, p, env, delay, **departures_args):
+    """The whole sampled-data run in one C call (odin.integrate.SampledLoop;
+    ``departures_args``: its pp, err, limits (odin.departures.Plan.c_arguments) and
+    commanded): (Z, TAU, failure = None or (period, IntegratorError), the plant integrator's
+    statistics)."""
     c, so = scenario.controller, scenario.solver
     mode = so.feedback
     Z, TAU, done, code, st = integrate.sampled_loop(lib, mode, pname).run(
         z0, cmd, c.sample_time, c.substeps, p, env, meas_indices(lib, mode), delay, so.rtol,
-        so.atol, so.max_num_steps, **departures)
-    failure = None if code == 0 else (done, integrate.IntegratorError(
+        so.atol, so.max_num_steps, **departures_args)
+    failed = None if code == 0 else (done, integrate.IntegratorError(
         SAMPLED_CODES.get(code, integrate.CODES.get(code, str(code))), code, done))
-    return Z, TAU, failure, st
+    return Z, TAU, failed, st
 
 
-def plant_integrator(scenario, lib):
-    """The integrator of the plant over each period: dop853 (odin.integrate.SampledLoop) under
-    'auto' or 'dop853' when the compiled library and a C compiler are there, else CVODES."""
+def plant_method(scenario, lib, plan=None):
+    """The integrator of the plant over each period, 'dop853' (the C loop,
+    odin.integrate.SampledLoop) or 'cvodes': dop853 under 'auto' or 'dop853' when the compiled
+    library and a C compiler are there and the plant is the generated one; CVODES otherwise.
+    An explicit 'dop853' that cannot run is a ParameterError naming why."""
     req = scenario.solver.integrator
     if req == "cvodes":
         return "cvodes"
+    if plan is not None and plan.plant_changed:
+        if req == "dop853":
+            full = scenario.solver.plant == "full"
+            raise params.ParameterError(
+                "solver.integrator = dop853 (--integrator dop853): with "
+                + ("the full model (1)" if full else "a thruster lag (actuators.lag > 0)")
+                + " the departures' plant is integrated by CVODES only (its right-hand side "
+                "is built at run time, not in the compiled library); choose auto or cvodes")
+        return "cvodes"
     if lib.backend != "compiled":
         if req == "dop853":
-            integrate._compiled(lib)     # raises ParameterError, naming both settings
+            integrate.require_compiled(lib)   # a ParameterError naming both settings
         return "cvodes"
     if req == "auto" and not integrate.available():
         return "cvodes"
     return "dop853"
 
 
-def _result(lib, scenario, t, cmd, Z, TAU, order, failure, K, stats):
-    """The Result of a sampled run from the states z at the samples (rows up to the failing
-    period when ``failure`` = (period, error)); raises SimulationError with it on failure."""
-    c, mode = scenario.controller, scenario.solver.feedback
-    last = K if failure is None else failure[0]
-    keep = _output_indices(scenario, last)
-    x_cl = _closed_loop_state(lib, mode, Z[keep], order)
-    result = _finish(lib, scenario, t[keep], x_cl, cmd[keep], failure is None)
+def _result(lib, s, plan, t, cmd, Z, A, TC, order, failed, stats):
+    """The Result of a sampled run from the loop's states z, actuator outputs A and commands
+    TC at the samples (rows up to the failing period when ``failed`` = (period, error));
+    raises SimulationError with it on failure."""
+    c, mode = s.controller, s.solver.feedback
+    K = len(t) - 1
+    last = K if failed is None else failed[0]
+    keep = output_indices(s, last)
+    names = lib.names(f"ode_{mode}", "inputs", "x")
+    x_cl = Z[keep][:, [order.index(n) for n in names]]
+    result = evaluate(lib, s, t[keep], x_cl, cmd[keep], failed is None)
     result.stats.update(sample_time=c.sample_time, substeps=c.substeps, samples=last + 1,
                         **stats)
-    result.tau_held = TAU[keep]
-    if failure is not None:
-        j, err = failure
-        state = ", ".join(f"{nm}={v:.6g}" for nm, v in zip(order, Z[j]))
-        raise core.SimulationError(
-            f"the sampled-data loop failed in the period starting at t = {t[j]:g} s from the "
-            f"state {state}: {str(err).splitlines()[-1]}. Samples up to t = {t[j]:g} s are "
-            "kept in this error's result. "
-            + ("" if getattr(err, "code", None) == 1 else
-               "Try a smaller controller.sample_time or more controller.substeps."), result)
+    if plan.active:
+        done = slice(0, max(last, 1))
+        u, r = departures.time_at_limits(plan, TC[done], A[done])
+        result.stats.update(departures=plan.active, time_at_limit_u=u, time_at_limit_r=r)
+    result.tau_cmd, result.tau_held = TC[keep], A[keep]
+    result.plant_input = plan.plant_input(Z[keep], A[keep])
+    result.loads = departures.true_loads(s, t[keep], plan.env[keep])
+    result.meas_errors = plan.errors[keep]
+    if failed is not None:
+        j, err = failed
+        raise core.failure(
+            "the sampled-data loop" + (f" with departures {plan.active}" if plan.active else ""),
+            f"in the period starting at t = {t[j]:g} s", order, Z[j], err, result,
+            "" if getattr(err, "code", None) == 1 else
+            ("Try smaller departures, a" if plan.active else "Try a")
+            + " smaller controller.sample_time or more controller.substeps.")
     return result
 
 
@@ -257,7 +307,9 @@ def _first_control(lib, scenario, z0, order, cmd0, p):
     return np.array(out[0]).ravel()
 
 
-def _output_indices(scenario, last):
+def output_indices(scenario, last):
+    """The samples 0..last that go to the output: every round(dt / Ts)-th when dt is a
+    multiple of Ts, else every one; the last always."""
     Ts, dt = scenario.controller.sample_time, scenario.solver.dt
     ratio = dt / Ts
     every = int(round(ratio)) if ratio >= 1 and abs(ratio - round(ratio)) < 1e-9 else 1
@@ -267,18 +319,15 @@ def _output_indices(scenario, last):
     return np.array(idx)
 
 
-def _closed_loop_state(lib, mode, Z, order):
-    names = lib.names(f"ode_{mode}", "inputs", "x")
-    return Z[:, [order.index(n) for n in names]]
-
-
-def _finish(lib, scenario, t, x, cmd, complete):
-    """Diagnostics and cost at the samples, with the reference commands in force at each."""
+def evaluate(lib, scenario, t, x, cmd, complete):
+    """Diagnostics and cost at the samples, each with the reference commands ``cmd`` in force
+    there: the Result of a sampled run before its controls are added. The parameter vector of
+    the diagnostics is filled by element name, as odin.core.parameter_vector does."""
     mode = scenario.solver.feedback
     fname = f"ode_{mode}"
-    values = scenario.named_values()
-    base = [values[n] for n in lib.names(fname, "inputs", "p")[:-3]]
-    P = np.array([base + list(ck) for ck in cmd])
+    pnames = lib.names(fname, "inputs", "p")
+    P = np.tile(core.parameter_vector(lib, fname, scenario, 0.0, 0.0), (len(cmd), 1))
+    P[:, [pnames.index(n) for n in ("tau_ud_cmd", "omega_ud", "tau_rd")]] = cmd
     threads = min(len(t), os.cpu_count() or 1)
     D = lib.function(f"diagnostics_{mode}").map(len(t), "thread", threads)
     out = D(x.T, P.T)
@@ -290,121 +339,3 @@ def _finish(lib, scenario, t, x, cmd, complete):
     diag_names["cost"] = lib.names(f"cost_{mode}", "outputs", "cost")
     return core.Result(scenario, t, x, lib.names(fname, "inputs", "x"), diag, diag_names,
                        complete, {})
-
-
-def summary_rows(lib, scenarios, tol):
-    """One Monte Carlo summary row per scenario (odin.montecarlo's columns): converged (every
-    tracking error below ``tol`` from some sample on, to the end), the settling time, the final
-    largest error, the largest excursion of an estimate outside its bounds (8), peak controls.
-    A failed run raises RuntimeError (the caller retries runs alone)."""
-    rows = []
-    for s in scenarios:
-        try:
-            r = simulate(s, lib, validate=False)
-        except core.SimulationError as e:
-            raise RuntimeError(str(e)) from e
-        e = np.abs(r.diag["errors"]).max(axis=1)
-        above = np.nonzero(e >= tol)[0]
-        conv = bool(len(above) == 0 or above[-1] + 1 < len(e))
-        t_settle = 0.0 if len(above) == 0 else (float(r.t[above[-1] + 1]) if conv
-                                                else math.nan)
-        lo, hi = (np.array(v) for v in s.bounds.lo_hi())
-        th = r.diag["tau_hat"]
-        exc = float(max(0.0, (lo - th.min(axis=0)).max(), (th.max(axis=0) - hi).max()))
-        peak = np.nanmax(np.abs(r.tau_held), axis=0)
-        rows.append(dict(converged=conv, t_settle=t_settle, final_max_error=float(e[-1]),
-                         max_bound_excursion=exc, peak_tau_u=float(peak[0]),
-                         peak_tau_r=float(peak[1]), status="ok"))
-        from . import departures   # robustness columns (odin.departures.metrics)
-        rows[-1].update(departures.metrics(r))
-    return rows
-
-
-# --- README table: the sampled-data controller against the continuous one ---------------
-
-TABLE_TS = (0.001, 0.01, 0.02, 0.05, 0.1, 0.2)
-H_MAX = 0.001   # sub-step length the table uses: substeps = ceil(Ts / H_MAX)
-
-
-def substeps_for(Ts, h_max=H_MAX):
-    """Sub-steps that keep the RK4 sub-step at most h_max (s)."""
-    return max(1, int(math.ceil(Ts / h_max - 1e-9)))
-
-
-def metrics(r):
-    """(largest |tracking error| at the end, RMS of ||X1e|| (m) over the last 30 s, largest
-    |tau_tilde| (N or N m) over the last 30 s), or the failure time for a failed run."""
-    e = r.diag["errors"]
-    late = r.t >= r.t[-1] - 30.0 - 1e-9
-    X1e = np.hypot(e[late, 0], e[late, 1])
-    return (float(np.abs(e[-1]).max()), float(np.sqrt(np.mean(X1e ** 2))),
-            float(np.abs(r.diag["tau_tilde"][late]).max()))
-
-
-def run_metrics(s):
-    try:
-        r = run(s)
-    except core.SimulationError as e:
-        return None, e.result.t[-1]
-    m = metrics(r)
-    return (m if all(np.isfinite(m)) else None), r.t[-1]
-
-
-def table(presets=("fast", "paper"), feedbacks=("of", "sf"), sample_times=TABLE_TS,
-          threshold=1e-2, bisections=4, out=print):
-    """Markdown rows: continuous and each Ts, both feedback modes, and the largest Ts (found
-    by bisection between the grid values) with every tracking error below ``threshold`` at
-    the end of the run."""
-    out("| preset, feedback | Ts (ms) | substeps | largest tracking error at 60 s | "
-        "RMS ‖X1e‖ over 30–60 s (m) | largest \\|τ̃\\| over 30–60 s (N, N m) |")
-    out("|---|---|---|---|---|---|")
-    best = {}
-    for preset in presets:
-        for fb in feedbacks:
-            base = params.PRESETS[preset](feedback=fb)
-            rows = [(None, base)] + [
-                (Ts, base.replace(controller={"sample_time": Ts, "substeps": substeps_for(Ts)}))
-                for Ts in sample_times]
-            ok = []
-            for Ts, s in rows:
-                m, t_end = run_metrics(s)
-                label = "continuous" if Ts is None else f"{Ts * 1e3:g}"
-                n = "—" if Ts is None else str(s.controller.substeps)
-                if m is None:
-                    out(f"| {preset}, {fb} | {label} | {n} | fails at t = {t_end:.3g} s | | |")
-                else:
-                    out(f"| {preset}, {fb} | {label} | {n} | {m[0]:.3g} | {m[1]:.3g} | "
-                        f"{m[2]:.3g} |")
-                if Ts is not None:
-                    ok.append((Ts, m is not None and m[0] < threshold))
-            best[(preset, fb)] = _largest_ok(base, ok, threshold, bisections)
-    out("")
-    for (preset, fb), Ts in best.items():
-        out(f"- {preset}, {fb}: largest Ts with every tracking error < {threshold:g} at 60 s: "
-            + ("none of the grid" if Ts is None else f"{Ts * 1e3:.3g} ms"))
-    return best
-
-
-def _largest_ok(base, ok, threshold, bisections):
-    """Bisect between the largest passing grid value and the next failing one."""
-    passing = [Ts for Ts, good in ok if good]
-    if not passing:
-        return None
-    lo = max(passing)
-    above = [Ts for Ts, good in ok if Ts > lo]
-    if not above:
-        return lo
-    hi = min(above)
-    for _ in range(bisections):
-        mid = 0.5 * (lo + hi)
-        m, _ = run_metrics(base.replace(controller={"sample_time": mid,
-                                                    "substeps": substeps_for(mid)}))
-        if m is not None and m[0] < threshold:
-            lo = mid
-        else:
-            hi = mid
-    return lo
-
-
-if __name__ == "__main__":
-    table()

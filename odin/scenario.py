@@ -20,10 +20,10 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 
-from . import params
+from . import errors, params
 
 
-class ScenarioFileError(ValueError):
+class ScenarioFileError(errors.InputError):
     """A scenario file is unreadable, has an unknown key, or a value of the wrong type."""
 
 

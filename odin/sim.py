@@ -23,7 +23,7 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from . import cli, core, errors, loader, output, params, render, sampled  # noqa: E402
+from . import cli, core, errors, loader, metrics, output, params, render, sampled  # noqa: E402
 
 
 # every file `odin sim` may leave in --out: a new set removes those it does not write
@@ -96,11 +96,9 @@ def summary(result, wall, time_constant=None):
     e = r.diag["errors"]
     lines.append("final tracking errors: " + ", ".join(
         f"{n} = {v:+.3e}" for n, v in zip(r.diag_names["errors"], e[-1])))
-    big = np.abs(e).max(axis=1)
-    above = np.nonzero(~(big < 1e-3))[0]     # NaN counts as above: never "converged"
-    lines.append("all tracking errors < 1e-3 from t = "
-                 + (f"{r.t[above[-1] + 1]:g} s" if len(above) and above[-1] + 1 < len(r.t)
-                    else ("0 s" if not len(above) else "never within the run")))
+    conv, t_settle = metrics.settling(r.t, np.abs(e).max(axis=1), metrics.TOL)
+    lines.append(f"all tracking errors < {metrics.TOL_TEXT} from t = "
+                 + (f"{t_settle:g} s" if conv else "never within the run"))
     for i, n in enumerate(r.diag_names["tau_hat"]):
         comp = n.split("_")[-1]
         lo, hi = getattr(s.bounds, f"tau_{comp}_min"), getattr(s.bounds, f"tau_{comp}_max")
@@ -115,10 +113,9 @@ def summary(result, wall, time_constant=None):
                  + (f"halved by t = {r.t[k + half[0]]:g} s" if len(half)
                     else f"not halved within the run ({n1[-1]:.4g} m at the end)"))
     obs = np.abs(np.column_stack([r.diag["state_tilde"], r.diag["tau_tilde"]])).max(axis=1)
-    above = np.nonzero(~(obs < 1e-4))[0]
+    conv, t_obs = metrics.settling(r.t, obs, 1e-4)
     lines.append("observer errors (X2~, r~, tau~) < 1e-4 from t = "
-                 + (f"{r.t[above[-1] + 1]:g} s" if len(above) and above[-1] + 1 < len(r.t)
-                    else ("0 s" if not len(above) else "never within the run")))
+                 + (f"{t_obs:g} s" if conv else "never within the run"))
     W = r.series("cost", "W")
     lines.append(f"cost integrand W (72): {W[0]:.4g} at t = 0, {W[-1]:.4g} at the end, "
                  f"minimum {W.min():.4g}")

@@ -2,6 +2,7 @@
 deterministic per seed; noise statistics; the Gauss-Markov current inside its bounds; the
 synthesized sea against its spectrum; saturation at the plant input; what the plant integrator
 sees (the wave load and a varying current against closed forms); bad input."""
+import dataclasses
 import math
 import subprocess
 import sys
@@ -9,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from odin import departures as dep, params, sampled
+from odin import core, departures as dep, params, sampled
 
 TS = 0.05
 ATOL_ROUNDOFF = 1e-9    # the rate-limit path adds and subtracts a_(k-1): round-off only
@@ -26,23 +27,47 @@ def _sampled(feedback="of", plant="reduced", t_final=20.0, **groups):
 
 # --- off is today's loop --------------------------------------------------------------------
 
+def _through_the_departure_path(monkeypatch, s, lib):
+    """Run ``s`` with its (neutral) plan marked active, so that the loop takes the departures'
+    path: the C loop with the plant parameters, sensor errors and limits passed in, the
+    summary of the time at a limit; on the full model the environment from
+    departures.environment_knots."""
+    real = dep.plan
+
+    def forced(s_, lib_, t):
+        plan = real(s_, lib_, t)
+        assert plan.active == []
+        env = dep.environment_knots(s_, t) if s_.solver.plant == "full" else plan.env
+        return dataclasses.replace(plan, active=["forced"], env=env)
+
+    monkeypatch.setattr(dep, "plan", forced)
+    try:
+        return sampled.simulate(s, lib)
+    finally:
+        monkeypatch.setattr(dep, "plan", real)
+
+
+@pytest.mark.parametrize("integrator", ["cvodes", "auto"])
 @pytest.mark.parametrize("feedback", ["of", "sf"])
-def test_off_through_the_departure_path_is_todays_loop(lib, feedback):
-    """Zero noise, limits at inf, unit factors, pushed through odin.departures.simulate (not
-    the shortcut odin.sampled takes when nothing is active): bit-identical to odin.sampled
-    with the same plant integrator (CVODES here; the C loop below)."""
-    s = _sampled(feedback, sensors={"seed": 7})
+def test_off_through_the_departure_path_is_todays_loop(monkeypatch, lib, feedback, integrator):
+    """Zero noise, limits at inf, unit factors, pushed through the loop's departure path
+    (not the plain path it takes when nothing is active): bit-identical to the plain loop,
+    with CVODES and with the C loop."""
+    s = _sampled(feedback, sensors={"seed": 7}, solver={"integrator": integrator})
     assert params.departures_active(s) == []
-    r0, r1 = sampled.simulate(s, lib), dep.simulate(s, lib)
-    assert r0.stats["integrator"] == r1.stats["integrator"] == "cvodes"
+    r0, r1 = sampled.simulate(s, lib), _through_the_departure_path(monkeypatch, s, lib)
+    assert r0.stats["integrator"] == r1.stats["integrator"]
+    assert r1.stats["departures"] == ["forced"] and "departures" not in r0.stats
     np.testing.assert_array_equal(r0.x, r1.x)
     np.testing.assert_array_equal(r0.tau_held[:-1], r1.tau_held[:-1])
+    np.testing.assert_array_equal(r0.tau_cmd[:-1], r1.tau_cmd[:-1])
 
 
-def test_off_full_plant_zero_spectrum_is_todays_loop(lib_serialized):
+def test_off_full_plant_zero_spectrum_is_todays_loop(monkeypatch, lib_serialized):
     """Hs = 0 (the wave sum is then not built) and constant current knots on the full model."""
     s = _sampled("of", "full", sea={"Hs": 0.0, "Tp": 9.0})
-    r0, r1 = sampled.simulate(s, lib_serialized), dep.simulate(s, lib_serialized)
+    r0 = sampled.simulate(s, lib_serialized)
+    r1 = _through_the_departure_path(monkeypatch, s, lib_serialized)
     np.testing.assert_array_equal(r0.x, r1.x)
 
 
@@ -70,10 +95,10 @@ def test_section6_default_takes_the_untouched_loop():
 ], ids=["sensors", "sea"])
 def test_deterministic_per_seed(lib_serialized, groups):
     s = _sampled("of", "full", t_final=5.0, **groups)
-    a, b = dep.simulate(s, lib_serialized), dep.simulate(s, lib_serialized)
+    a, b = sampled.simulate(s, lib_serialized), sampled.simulate(s, lib_serialized)
     np.testing.assert_array_equal(a.x, b.x)
     g = next(iter(groups))
-    c = dep.simulate(s.replace(**{g: {"seed": 1}}), lib_serialized)
+    c = sampled.simulate(s.replace(**{g: {"seed": 1}}), lib_serialized)
     assert np.abs(c.x - a.x).max() > 1e-6   # another seed, another run
 
 
@@ -88,7 +113,7 @@ def test_white_noise_statistics_match_sigma():
                sigma_r=0.01)
     s = _sampled("sf", sensors={**sig, "bias_x": 0.2, "seed": 3})
     e = dep.sensor_errors(s, n)
-    for j, c in enumerate(dep.MEAS):
+    for j, c in enumerate(core.PLANT_STATES):
         sg = sig[f"sigma_{c}"]
         ratio = e[:, j].var(ddof=1) / sg ** 2
         assert abs(ratio - 1) < 5 * math.sqrt(2 / (n - 1)), (c, ratio)
@@ -137,7 +162,7 @@ def test_saturation_and_rate_never_exceeded_at_the_plant_input(lib):
     """|a_k| <= tau_max, |a_k - a_(k-1)| <= rate Ts at every sample, the lag states tau_a
     (what the plant feels) inside the limits; the limits are reached (a test that they bind)."""
     act = dict(tau_u_max=1500.0, tau_r_max=20.0, rate_u_max=5000.0, rate_r_max=200.0, lag=0.2)
-    r = dep.simulate(_sampled(t_final=20.0, actuators=act), lib)
+    r = sampled.simulate(_sampled(t_final=20.0, actuators=act), lib)
     a = r.tau_held[:-1]
     assert np.abs(a[:, 0]).max() <= act["tau_u_max"] and np.abs(a[:, 1]).max() <= 20.0
     da = np.abs(np.diff(np.vstack([[0, 0], a]), axis=0))
@@ -152,7 +177,7 @@ def test_saturation_and_rate_never_exceeded_at_the_plant_input(lib):
 def test_lag_is_first_order(lib):
     """tau_a' = (a - tau_a)/lag from tau_a = 0 with a held: tau_a(Ts) = a (1 - e^(-Ts/lag))."""
     s = _sampled(actuators={"lag": 0.3})
-    I = dep.plant_integrator(lib, s)
+    I = dep.plant_over_period(lib, s)
     pv = dep.plant_values(s)
     pp = [pv[n] for n in lib.names("plant", "inputs", "p")]
     env = [pv[n] for n in lib.names("plant", "inputs", "env")]
@@ -224,7 +249,7 @@ def _full_plant_at_rest(lib_serialized, sea, vehicle=None):
     env0 = dict(v_Ecx=0.0, v_Ecy=0.0, tau_Ewind1=0.0, tau_Ewind2=0.0, tau_Ewind3=0.0,
                 tau_Ewave1=0.0, tau_Ewave2=0.0, tau_Ewave3=0.0)
     s = _sampled("of", "full", environment=params.Environment(**env0), sea=sea)
-    I = dep.plant_integrator(lib_serialized, s)
+    I = dep.plant_over_period(lib_serialized, s)
     pv = dep.plant_values(s)
     pp = [pv[n] for n in lib_serialized.names("plant_full", "inputs", "p")]
     return s, I, pp, s.vehicle.m_RB + s.vehicle.m_A, s.vehicle.d_l
@@ -292,7 +317,7 @@ def test_model_error_scales_the_plant_only(lib):
     the nominal vehicle."""
     me = {"m_RB": 1.3, "m_A": 0.8, "d_l": 1.7}
     s = _sampled(model_error=me, loads=params.Loads(0.0, 0.0, 0.0))
-    I = dep.plant_integrator(lib, s)
+    I = dep.plant_over_period(lib, s)
     pv = dep.plant_values(s)
     pp = [pv[n] for n in lib.names("plant", "inputs", "p")]
     xf = np.array(I(x0=[0, 0, 0, 1.0, 0, 0], p=[0, 0, *pp, 0, 0, 0, 0, 0, 0, 0.0])["xf"]).ravel()
@@ -393,8 +418,8 @@ def test_departures_in_the_c_loop_follow_cvodes(lib, groups):
     rtol = atol = 1e-13."""
     s = _sampled(**groups, solver={"integrator": "auto"})
     assert params.departures_active(s)
-    r = dep.simulate(s, lib)
-    ref = dep.simulate(s.replace(solver={"integrator": "cvodes", "rtol": 1e-13,
+    r = sampled.simulate(s, lib)
+    ref = sampled.simulate(s.replace(solver={"integrator": "cvodes", "rtol": 1e-13,
                                          "atol": 1e-13}), lib)
     assert r.stats["integrator"] == "dop853" and ref.stats["integrator"] == "cvodes"
     err = np.max(np.abs(r.x - ref.x) / np.maximum(np.abs(ref.x), 1.0))
@@ -409,10 +434,10 @@ def test_departures_that_change_the_plant_stay_on_cvodes(lib):
     """A thruster lag (extra plant states) or the full model's sea: CVODES under auto, and an
     explicit dop853 is refused naming why."""
     lagged = _sampled(actuators={"lag": 0.2}, solver={"integrator": "auto"})
-    assert dep.simulate(lagged, lib).stats["integrator"] == "cvodes"
+    assert sampled.simulate(lagged, lib).stats["integrator"] == "cvodes"
     with pytest.raises(params.ParameterError, match="thruster lag"):
-        dep.simulate(lagged.replace(solver={"integrator": "dop853"}), lib)
+        sampled.simulate(lagged.replace(solver={"integrator": "dop853"}), lib)
     sea = _sampled("of", "full", sea={"Hs": 1.0, "Tp": 8.0}, t_final=2.0,
                    solver={"integrator": "dop853"})
     with pytest.raises(params.ParameterError, match="full model"):
-        dep.simulate(sea, lib)
+        sampled.simulate(sea, lib)
