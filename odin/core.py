@@ -291,8 +291,9 @@ def failure(what, where, names, state, err, result, advice):
 
 
 def _done(lib, scenario, ts, xs, stats, failed, who):
-    result = evaluate(lib, scenario, np.asarray(ts, float), np.asarray(xs, float), stats,
-                      failed is None)
+    t = np.asarray(ts, float)
+    result = evaluate(lib, scenario, t, np.asarray(xs, float),
+                      *segment_parameters(lib, scenario, t), stats, failed is None)
     if failed is not None:
         t0, t1, xstart, err = failed
         raise failure(who, f"after t = {t0:g} s, within the segment ending at {t1:g} s",
@@ -308,26 +309,22 @@ def constant_loads(scenario, n):
     return np.tile([L.tau_Eu, L.tau_Ev, L.tau_Er], (n, 1))
 
 
-def evaluate(lib, scenario, t, x, stats, complete):
-    """The Result of a continuous run: diagnostics and cost of the closed-loop states ``x``
-    at the times ``t``, each with the reference commands of its segment."""
+def evaluate(lib, scenario, t, x, pvec, which, stats, complete):
+    """The Result of a run from its closed-loop states ``x`` at the times ``t``: the
+    diagnostics and the cost at every sample, sample k with the parameter vector
+    ``pvec[which[k]]`` of ode_<feedback> (the reference commands in force there). Every loop,
+    continuous or sampled, builds its Result here."""
     mode = scenario.solver.feedback
     D = lib.function(f"diagnostics_{mode}")
     fname = f"ode_{mode}"
-    # p holds the reference commands in force at each sample (a sample at a switch time
-    # closes the segment before it); diagnostics read tau_rd from it
-    segs = segments(scenario)
-    pvec = [parameter_vector(lib, fname, scenario, cmd, tau_rd) for _, _, cmd, tau_rd in segs]
-    which = np.searchsorted([b for _, b, _, _ in segs], t, side="left")
-    which = np.minimum(which, len(segs) - 1)
+    pvec, which = np.asarray(pvec, float), np.asarray(which)
     names = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
     if lib.backend == "compiled" and integrate.available():
-        # the compiled functions called from C at every sample with their segment's p
-        diag = integrate.at_samples(lib, D.name())(x, np.array(pvec), which)
-        diag["cost"] = integrate.at_samples(lib, f"cost_{mode}")(x, np.array(pvec),
-                                                                  which)["cost"]
+        # the compiled functions called from C at every sample with its parameter vector
+        diag = integrate.at_samples(lib, D.name())(x, pvec, which)
+        diag["cost"] = integrate.at_samples(lib, f"cost_{mode}")(x, pvec, which)["cost"]
     else:
-        P = np.array(pvec)[which]
+        P = pvec[which]
         out = _mapped(D, len(t))(x.T, P.T)
         diag = {n: np.array(o).T for n, o in zip(names, out if isinstance(out, (list, tuple))
                                                   else [out])}
@@ -336,6 +333,17 @@ def evaluate(lib, scenario, t, x, stats, complete):
     diag_names["cost"] = lib.names(f"cost_{mode}", "outputs", "cost")
     return Result(scenario, t, x, lib.names(fname, "inputs", "x"), diag, diag_names,
                   complete, stats, loads=constant_loads(scenario, len(t)))
+
+
+def segment_parameters(lib, scenario, t):
+    """(pvec, which): the parameter vector of ode_<feedback> of each segment of constant
+    reference commands, and the segment of each time of ``t`` (a sample at a switch time closes
+    the segment before it; the diagnostics read tau_rd from p)."""
+    segs = segments(scenario)
+    pvec = [parameter_vector(lib, f"ode_{scenario.solver.feedback}", scenario, cmd, tau_rd)
+            for _, _, cmd, tau_rd in segs]
+    which = np.searchsorted([b for _, b, _, _ in segs], t, side="left")
+    return np.array(pvec), np.minimum(which, len(segs) - 1)
 
 
 _MAPS = {}

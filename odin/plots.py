@@ -63,7 +63,7 @@ class _Log(_InView, ticker.LogLocator):
     pass
 
 
-def _finish(a, xlabel="t (s)", ylabel=None, title_=None, legend=True):
+def _style_axes(a, xlabel="t (s)", ylabel=None, title_=None, legend=True):
     a.xaxis.set_major_locator(_Linear(4, steps=[1, 2, 5, 10]))
     if a.get_yscale() == "log":
         a.yaxis.set_major_locator(_Log(numticks=6))
@@ -104,7 +104,7 @@ def draw(d):
     a.plot(*to(d["x"], d["y"]), label="vehicle")
     a.plot(*to(d["x_d"], d["y_d"]), "--", label="reference")
     a.axis("equal")
-    _finish(a, a.get_xlabel(), None, "(a) path")
+    _style_axes(a, a.get_xlabel(), None, "(a) path")
     # the bottom axes of each column of time panels; those above share their t axis
     h = gs[2, 1].subgridspec(2, 1, hspace=0.08)
     hu, hr = fig.add_subplot(h[0]), fig.add_subplot(h[1])
@@ -122,16 +122,16 @@ def draw(d):
     a = above(0, 1)
     a.plot(t, d["x"] - d["x_d"], label="x − x_d")
     a.plot(t, d["y"] - d["y_d"], label="y − y_d")
-    _finish(a, None, "position error (m)", "(b) position errors")
+    _style_axes(a, None, "position error (m)", "(b) position errors")
     a = above(0, 2)
     a.plot(t, d["psi_err"], label="ψ − ψ_d")
     a.plot(t, d["psi_e"], label="ψ_e")
-    _finish(a, None, "heading error (rad)", "(c) heading errors")
+    _style_axes(a, None, "heading error (rad)", "(c) heading errors")
     a = above(1, 0)
     for n, lab in (("X2_tilde1", "X̃₂,₁ (m/s)"), ("X2_tilde2", "X̃₂,₂ (m/s)"),
                    ("r_tilde", "r̃ (rad/s)")):
         a.plot(t, d[n], label=lab)
-    _finish(a, None, "state-observer error (m/s, rad/s)",
+    _style_axes(a, None, "state-observer error (m/s, rad/s)",
             "(d) state-observer errors" + (" (zero: state feedback)"
                                            if d["feedback"] == "sf" else ""))
     for k, (comp, unit) in enumerate((("Eu", "N"), ("Ev", "N"), ("Er", "N m"))):
@@ -141,14 +141,14 @@ def draw(d):
         a.axhline(d[f"tau_{comp}"], color="k", ls="--", label=f"true {sym}")
         a.axhline(d[f"tau_{comp}_min"], color="r", ls=":", label="bounds (8)")
         a.axhline(d[f"tau_{comp}_max"], color="r", ls=":")
-        _finish(a, "t (s)" if k == 2 else None, f"{sym} ({unit})",
+        _style_axes(a, "t (s)" if k == 2 else None, f"{sym} ({unit})",
                 f"({'efg'[k]}) estimate of {sym}")
     hu.sharex(hr)
     hu.plot(t, d["tau_u"], color="tab:blue")
     hr.plot(t, d["tau_r"], color="tab:orange")
     hu.tick_params(labelbottom=False)
-    _finish(hu, None, "τᵤ* (N)", "(h) controls (40), (65)", legend=False)
-    _finish(hr, ylabel="τᵣ* (N m)", legend=False)
+    _style_axes(hu, None, "τᵤ* (N)", "(h) controls (40), (65)", legend=False)
+    _style_axes(hr, ylabel="τᵣ* (N m)", legend=False)
     if "W" in d:
         W = d["W"]
         iw, ii = top, bottom
@@ -163,17 +163,17 @@ def draw(d):
         peak = np.abs(W).max()
         if peak > 0:   # below 1e-15 of its peak W is round-off (a sum of terms of either sign)
             iw.set_ylim(max(peak * 1e-15, np.abs(W[W != 0]).min()), peak * 3)
-        _finish(iw, None, "|W| (log)", "(i) cost integrand W (72)")
+        _style_axes(iw, None, "|W| (log)", "(i) cost integrand W (72)")
         cum = np.concatenate([[0.0], np.cumsum((W[1:] + W[:-1]) / 2 * np.diff(t))])
         ii.plot(t, cum, color="tab:green")
         ii.axhline(0.0, color="k", lw=0.6)
-        _finish(ii, ylabel="∫₀ᵗ W dt", legend=False)
+        _style_axes(ii, ylabel="∫₀ᵗ W dt", legend=False)
         ii.text(0.98, 0.45, "= 2β (V_Σ(0) − V_Σ(t))", ha="right",
                 transform=ii.transAxes, fontsize=8)
     else:
         a = bottom
         a.semilogy(t, np.maximum(d["max_error"], 1e-16))
-        _finish(a, ylabel="max |error| (m, m/s, rad, rad/s)",
+        _style_axes(a, ylabel="max |error| (m, m/s, rad, rad/s)",
                 title_="(i) largest tracking error", legend=False)
     fig.suptitle(d["title"], fontsize=10)
     return fig

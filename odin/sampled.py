@@ -20,7 +20,6 @@ the controller-side RK4 is fourth order in Ts/substeps.
 from __future__ import annotations
 
 import math
-import os
 
 import casadi as ca
 import numpy as np
@@ -275,7 +274,8 @@ def _result(lib, s, plan, t, cmd, Z, A, TC, order, failed, stats):
     keep = output_indices(s, last)
     names = lib.names(f"ode_{mode}", "inputs", "x")
     x_cl = Z[keep][:, [order.index(n) for n in names]]
-    result = evaluate(lib, s, t[keep], x_cl, cmd[keep], failed is None)
+    result = core.evaluate(lib, s, t[keep], x_cl, *command_parameters(lib, s, cmd[keep]), {},
+                           failed is None)
     result.stats.update(sample_time=c.sample_time, substeps=c.substeps, samples=last + 1,
                         **stats)
     if plan.active:
@@ -319,23 +319,13 @@ def output_indices(scenario, last):
     return np.array(idx)
 
 
-def evaluate(lib, scenario, t, x, cmd, complete):
-    """Diagnostics and cost at the samples, each with the reference commands ``cmd`` in force
-    there: the Result of a sampled run before its controls are added. The parameter vector of
-    the diagnostics is filled by element name, as odin.core.parameter_vector does."""
-    mode = scenario.solver.feedback
-    fname = f"ode_{mode}"
+def command_parameters(lib, scenario, cmd):
+    """(pvec, which) for core.evaluate: the parameter vector of ode_<feedback> (filled by
+    element name) of each distinct row of reference commands ``cmd`` (tau_ud_cmd N, omega_ud
+    1/s, tau_rd N m at each sample), and the row of each sample."""
+    fname = f"ode_{scenario.solver.feedback}"
     pnames = lib.names(fname, "inputs", "p")
-    P = np.tile(core.parameter_vector(lib, fname, scenario, 0.0, 0.0), (len(cmd), 1))
-    P[:, [pnames.index(n) for n in ("tau_ud_cmd", "omega_ud", "tau_rd")]] = cmd
-    threads = min(len(t), os.cpu_count() or 1)
-    D = lib.function(f"diagnostics_{mode}").map(len(t), "thread", threads)
-    out = D(x.T, P.T)
-    names = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
-    diag = {n: np.array(o).T for n, o in zip(names, out)}
-    diag_names = {n: lib.names(f"diagnostics_{mode}", "outputs", n) for n in names}
-    cost = lib.function(f"cost_{mode}").map(len(t), "thread", threads)(x.T, P.T)
-    diag["cost"] = np.array(cost).T
-    diag_names["cost"] = lib.names(f"cost_{mode}", "outputs", "cost")
-    return core.Result(scenario, t, x, lib.names(fname, "inputs", "x"), diag, diag_names,
-                       complete, {})
+    rows, which = np.unique(np.asarray(cmd, float), axis=0, return_inverse=True)
+    P = np.tile(core.parameter_vector(lib, fname, scenario, 0.0, 0.0), (len(rows), 1))
+    P[:, [pnames.index(n) for n in ("tau_ud_cmd", "omega_ud", "tau_rd")]] = rows
+    return P, which.ravel()
