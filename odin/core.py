@@ -82,15 +82,16 @@ def segments(scenario):
     events.update(t for t, _ in ref.tau_ud_steps if 0 < t < T)
     times = sorted(events)
 
-    def value_at(steps, t, default):
-        v = default
-        for ts, val in steps:
-            if ts <= t:
-                v = val
-        return v
+    def value_at(steps, t, default):   # the last step at or before each t (steps sorted)
+        if not steps:
+            return [default] * len(t)
+        at = np.array([ts for ts, _ in steps])
+        vals = [default] + [val for _, val in steps]
+        return [vals[i] for i in np.searchsorted(at, t, side="right")]
 
-    return [(a, b, value_at(ref.tau_ud_steps, a, ref.tau_ud0), value_at(ref.tau_rd_steps, a, 0.0))
-            for a, b in zip(times, times[1:])]
+    starts = times[:-1]
+    return list(zip(starts, times[1:], value_at(ref.tau_ud_steps, starts, ref.tau_ud0),
+                    value_at(ref.tau_rd_steps, starts, 0.0)))
 
 
 def output_grid(scenario):

@@ -54,15 +54,14 @@ def commands(scenario, t):
     ref = scenario.reference
     tol = 1e-9 * scenario.controller.sample_time
 
-    def value_at(steps, tk, default):
-        v = default
-        for ts, val in steps:
-            if ts <= tk + tol:
-                v = val
-        return v
+    def value_at(steps, default):      # the last step at or before each t + tol (sorted)
+        at = np.array([ts for ts, _ in steps], float)
+        vals = np.array([default] + [val for _, val in steps], float)
+        return vals[np.searchsorted(at, np.asarray(t, float) + tol, side="right")]
 
-    return np.array([[value_at(ref.tau_ud_steps, tk, ref.tau_ud0), ref.omega_ud,
-                      value_at(ref.tau_rd_steps, tk, 0.0)] for tk in t])
+    t = np.asarray(t, float)
+    return np.column_stack([value_at(ref.tau_ud_steps, ref.tau_ud0),
+                            np.full(len(t), ref.omega_ud), value_at(ref.tau_rd_steps, 0.0)])
 
 
 def _period_function(lib, scenario):
