@@ -218,7 +218,12 @@ def scenario(args):
     controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}
     s = s.replace(controller=controller) if controller else s
-    return departures(s, getattr(args, "departure", None))
+    s = departures(s, getattr(args, "departure", None))
+    # a mission (--mission FILE, or the scenario file's [mission]) sets the reference (9)
+    # inputs last, since its guidance period is the sample time (odin.mission)
+    from . import mission
+    s, args._mission_plan = mission.from_args(args, s)
+    return s
 
 
 def departures(s, items):

@@ -128,7 +128,7 @@ def lawnmower(x0=0.0, y0=0.0, length=200.0, width=100.0, spacing=20.0, heading=0
 
 
 def racetrack(x0=0.0, y0=0.0, length=100.0, radius=20.0, heading=0.0, laps=1,
-              points_per_turn=8, **mission):
+              points_per_turn=4, **mission):
     """A racetrack: two straights of ``length`` m, 2 ``radius`` m apart, joined by semicircles
     of ``radius`` m drawn with ``points_per_turn`` legs each; starting at (x0, y0) along
     ``heading``, turning counter-clockwise, ``laps`` times round, ending where it began."""
@@ -790,3 +790,109 @@ def legs_csv(rep) -> str:
                lg["cross_track_rms_m"], lg["cross_track_max_m"]]
         out.append(",".join(f"{v:.9g}" if isinstance(v, float) else str(v) for v in row))
     return "\n".join(out) + "\n"
+
+
+# --- the command line and the output set -------------------------------------------------------
+
+FILES = ("mission_legs.csv", "mission_track.csv", "mission.png")
+
+
+def from_args(args, s: params.Scenario):
+    """(scenario, plan or None) for the command-line options: ``--mission FILE`` (odin sim),
+    else the [mission] table of the ``--scenario`` file; the mission is applied after every
+    other option (its guidance period is the sample time). A mission sets the run's duration:
+    --t-final with a mission is an error."""
+    m = None
+    if getattr(args, "mission", None) is not None:
+        m = load(args.mission)
+    elif getattr(args, "scenario", None) is not None:
+        from . import cli
+        path = cli.scenario_path(args.scenario)
+        with open(path, "rb") as fh:
+            table = tomllib.load(fh).get("mission")
+        if table is not None:
+            m = from_table(table, f"{path}: [mission]")
+    if m is None:
+        return s, None
+    if getattr(args, "t_final", None) is not None:
+        raise MissionError("--t-final does not apply with a mission: the run ends after the "
+                           "loiter; set [mission] loiter_time instead")
+    return apply(s, m)
+
+
+def track_csv(rep) -> str:
+    """mission_track.csv: t, leg, cross_track, along_track, tracking_error per output sample."""
+    ser = rep["series"]
+    cols = ("t", "leg", "cross_track", "along_track", "tracking_error")
+    return ",".join(cols) + "\n" + "\n".join(
+        ",".join(f"{ser[c][i]:.12g}" for c in cols) for i in range(len(ser["t"]))) + "\n"
+
+
+def figure(result, p: Plan, rep, title=None):
+    """The mission figure: (a) the path with waypoints, legs, acceptance circles, the loiter
+    circle, the reference and the real vehicle; (b) cross-track and along-track error of the
+    real vehicle; (c) the tracking error ||eta_l - eta_dl||; (d) tau_ud and tau_rd."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig = plt.figure(figsize=(12, 8))
+    gs = fig.add_gridspec(3, 2, width_ratios=(1.3, 1))
+    a = fig.add_subplot(gs[:, 0])
+    w = p.waypoints
+    a.plot(w[:, 0], w[:, 1], "k--", lw=0.8, label="legs")
+    a.plot(w[:, 0], w[:, 1], "ks", ms=4, label="waypoints")
+    for i, (x, y) in enumerate(w[1:]):
+        a.add_patch(plt.Circle((x, y), p.settings["acceptance_radius"], fill=False,
+                               color="0.6", lw=0.6))
+    cx, cy = p.loiter_centre
+    a.add_patch(plt.Circle((cx, cy), p.mission.loiter_radius, fill=False, color="C2",
+                           ls=":", lw=0.8))
+    a.plot(result.state("x_d"), result.state("y_d"), "C0", lw=1.0, label="reference (9)")
+    a.plot(result.state("x"), result.state("y"), "C3", lw=0.8, alpha=0.8,
+           label="real vehicle")
+    a.set_aspect("equal")
+    a.set_xlabel("x (m)")
+    a.set_ylabel("y (m)")
+    a.legend(loc="best", fontsize=8)
+    a.set_title("(a) path" if title is None else f"(a) {title}", fontsize=9)
+    t = rep["series"]["t"]
+    b = fig.add_subplot(gs[0, 1])
+    b.plot(t, rep["series"]["cross_track"], label="cross-track")
+    b.plot(t, rep["series"]["along_track"], label="along-track (vehicle - reference)")
+    b.set_ylabel("m")
+    b.legend(fontsize=8)
+    b.set_title("(b) real vehicle against the legs", fontsize=9)
+    c = fig.add_subplot(gs[1, 1])
+    c.semilogy(t, np.maximum(rep["series"]["tracking_error"], 1e-12))
+    c.set_ylabel("||X1e|| (m)")
+    c.set_title("(c) tracking error against the reference", fontsize=9)
+    d = fig.add_subplot(gs[2, 1])
+    d.plot(t, result.state("tau_ud"), label="tau_ud (N)")
+    d2 = d.twinx()
+    d2.step(p.t[:-1], p.tau_rd, "C1", where="post", lw=0.7)
+    d2.set_ylabel("tau_rd (N m)", color="C1")
+    d.set_ylabel("tau_ud (N)")
+    d.set_xlabel("t (s)")
+    d.set_title("(d) the inputs of (9)", fontsize=9)
+    for ax in (b, c):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def write_outputs(result, p: Plan, folder, plot=True, title=None):
+    """Write mission_legs.csv, mission_track.csv (and mission.png) into ``folder``; return
+    (file names, the metadata entry, the report)."""
+    folder = pathlib.Path(folder)
+    rep = report(result, p)
+    (folder / "mission_legs.csv").write_text(legs_csv(rep))
+    (folder / "mission_track.csv").write_text(track_csv(rep))
+    names = ["mission_legs.csv", "mission_track.csv"]
+    if plot:
+        import matplotlib.pyplot as plt
+        fig = figure(result, p, rep, title)
+        fig.savefig(folder / "mission.png", dpi=100)
+        plt.close(fig)
+        names.append("mission.png")
+    meta = dict(p.as_dict(), legs=rep["legs"], summary=rep["summary"])
+    return names, meta, rep

@@ -133,6 +133,7 @@ def from_dict(data: dict, path="<dict>") -> params.Scenario:
     data = dict(data)
     preset = data.pop("preset", "paper")
     _draw_items(data.pop("draws", {}), path)   # read by odin montecarlo (load_draws)
+    data.pop("mission", None)   # applied by odin.mission.from_args (it needs the options too)
     if not isinstance(preset, str) or preset not in params.PRESETS:
         raise ScenarioFileError(f"{path}: preset must be one of {sorted(params.PRESETS)}, "
                                 f"got {_short(preset)}")

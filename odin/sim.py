@@ -23,11 +23,11 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from . import cli, core, errors, loader, output, params, render, sampled  # noqa: E402
+from . import cli, core, errors, loader, mission, output, params, render, sampled  # noqa: E402
 
 
 # every file `odin sim` may leave in --out: a new set removes those it does not write
-SIM_FILES = output.SIM_FILES + ("path.gif", "path.mp4")
+SIM_FILES = output.SIM_FILES + ("path.gif", "path.mp4") + mission.FILES
 
 
 def configure(p):
@@ -42,6 +42,11 @@ def configure(p):
                         "scenario's (centre)")
     cli.shared(p, "t_final", "dt", "rtol", "atol", "integrator", "sample_time", "substeps",
                "departure", "backend", "out", "no_plot")
+    p.add_argument("--mission", metavar="FILE", type=pathlib.Path, default=None,
+                   help="fly a mission: waypoints or a pattern in a TOML file ([mission] keys) "
+                        "or a CSV file (x,y[,speed]); overrides the scenario file's [mission] "
+                        "(docs/missions.md); writes mission_legs.csv, mission_track.csv, "
+                        "mission.png")
     p.add_argument("--pdf", action="store_true", help="also write fig2.pdf (vector)")
     p.add_argument("--north-east", action="store_true",
                    help="draw the path with x (north) up and y (east) to the right, as "
@@ -148,10 +153,20 @@ def run(args):
             from . import animate
             names.append(pathlib.Path(animate.save(result, o.dir / "path",
                                                    north_east=args.north_east)).name)
+        # --- a mission's results (odin.mission) ---
+        plan, mission_meta = getattr(args, "_mission_plan", None), {}
+        if plan is not None:
+            more, mission_meta["mission"], mission_report = mission.write_outputs(
+                result, plan, o.dir, plot=not args.no_plot, title=cli.source(args))
+            names += more
+        # --- end of the mission hook ---
         requested, completed = output.run_progress(result)
-        final = o.commit(cli.metadata(args, **output.metadata(result, wall, lib)),
+        final = o.commit(cli.metadata(args, **output.metadata(result, wall, lib),
+                                      **mission_meta),
                          result.complete, requested, completed)
     print(summary(result, wall))
+    if plan is not None:
+        print(mission.summary_text(mission_report, plan))
     print("wrote " + ", ".join(str(final / n) for n in names + [output.METADATA]))
     if failed is not None:
         where = ("" if final == out else

@@ -1,0 +1,316 @@
+"""Missions (odin.mission, odin/csrc/guidance.c): the LOS geometry against hand computations,
+the conditions the reference model (9) needs on every mission's inputs, the reference reaching
+every acceptance circle in order, the paper's line and circle as missions, the real vehicle on
+the shipped lawnmower survey, the C guidance against the Python one, and bad input."""
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from odin import core, guidance_c, mission, params, sampled, scenario
+
+S = params.fast()
+V = S.vehicle
+U6 = 10.0 * V.m / V.d_l        # the Section 6 surge speed tau_ud / d_l = 4.006 m/s
+
+
+def cfg_for(m=None, s=S):
+    m = m or mission.Mission(waypoints=((0.0, 0.0), (100.0, 0.0)))
+    return mission.settings(s, m)
+
+
+# --- LOS geometry, by hand ------------------------------------------------------------------
+
+def test_los_on_an_east_leg_by_hand():
+    """Leg (0, 0) -> (10, 0), reference at (5, 2), heading 0, u = 1, v = 0: pi_p = 0,
+    y_e = 2, beta = 0, psi_los = -atan(2/Delta); Delta = 4 gives -0.463647609 rad."""
+    cfg = dict(cfg_for(), lookahead=4.0, tau_rd_max=16.0, heading_gain=18.75)
+    wps = ((0.0, 0.0), (10.0, 0.0))
+    _, trd = mission.guidance([5.0, 2.0, 0.0, 1.0, 0.0, 0.0], 0, wps, cfg)
+    e = -0.4636476090008061            # -atan(0.5)
+    assert trd == pytest.approx(16.0 * math.tanh(18.75 * e / 16.0), abs=1e-14)
+    assert trd < 0                     # left of the leg: turn right (clockwise), towards it
+
+
+def test_los_on_a_diagonal_leg_with_crab_and_wrapping_by_hand():
+    """Leg (0, 0) -> (10, 10), reference at (0, 2): pi_p = pi/4, y_e = 2 cos(pi/4) = sqrt 2;
+    u = 1, v = -0.1: beta = atan(-0.1); psi_d = 6 pi + 0.3 (several turns): the error is
+    wrapped. psi_los = pi/4 + atan(0.1) - atan(sqrt(2)/5)."""
+    cfg = dict(cfg_for(), lookahead=5.0, tau_rd_max=16.0, heading_gain=10.0)
+    wps = ((0.0, 0.0), (10.0, 10.0))
+    psi_los = math.pi / 4 + math.atan(0.1) - math.atan(math.sqrt(2) / 5)
+    psi_d = 6 * math.pi + 0.3
+    _, trd = mission.guidance([0.0, 2.0, psi_d, 1.0, -0.1, 0.0], 0, wps, cfg)
+    e = psi_los - 0.3                  # the same angle less whole turns
+    assert trd == pytest.approx(16.0 * math.tanh(10.0 * e / 16.0), abs=1e-13)
+
+
+def test_leg_command_is_the_straight_line_surge_force():
+    """On a straight line (9) settles at u = tau_ud / d_l: the command of a leg of speed U
+    is d_l U."""
+    m = mission.Mission(waypoints=((0.0, 0.0), (100.0, 0.0), (200.0, 0.0)), speeds=(3.0, 4.0))
+    cfg = mission.settings(S, m)
+    assert cfg["tau_ud_cmd"] == [V.d_l * 3.0, V.d_l * 4.0]
+
+
+def test_c_step_equals_python_law():
+    if not guidance_c.available():
+        pytest.skip("no C compiler: the C guidance is not built")
+    rng = np.random.default_rng(3)
+    m = mission.lawnmower(length=200, width=100, spacing=20)
+    cfg = mission.settings(S, m)
+    worst = 0.0
+    for _ in range(500):
+        leg = int(rng.integers(0, len(m.waypoints)))     # the last index is the loiter
+        z = list(rng.uniform(-50, 250, 2)) + [rng.uniform(-20, 20), rng.uniform(-1, 5),
+                                              rng.uniform(-1, 1), rng.uniform(-1, 1)] + [0] * 3
+        py = mission.guidance(z, leg, m.waypoints, cfg)
+        c = guidance_c.step(S, m, cfg, z, leg)
+        worst = max(worst, abs(py[0] - c[0]), abs(py[1] - c[1]))
+    assert worst <= 1e-12
+
+
+# --- the steady circle of (9), closed form --------------------------------------------------
+
+def test_loiter_radius_inverts_to_the_papers_moment():
+    """The paper's circle: tau_ud = 10 m, tau_rd = 1.33 J. Its radius R by the closed form;
+    the loiter moment for R is 1.33 J again."""
+    R = mission.circle_radius(V, 10 * V.m, 1.33 * V.J)
+    r = 1.33 * V.J / V.d_r
+    u = 10 * V.m * V.d_l / (V.d_l ** 2 + (V.m * r) ** 2)
+    v = -V.m * u * r / V.d_l
+    assert R == pytest.approx(math.hypot(u, v) / r, rel=1e-14)    # from the steady (u, v, r)
+    assert mission.loiter_tau_rd(V, 10 * V.m, R) == pytest.approx(1.33 * V.J, rel=1e-12)
+
+
+# --- the conditions on every mission's inputs -------------------------------------------------
+
+MISSIONS = {
+    "lawnmower": mission.lawnmower(length=200, width=100, spacing=20),
+    "racetrack": mission.racetrack(length=80, radius=20, laps=1),
+    "circle": mission.circle(radius=40, points=12),
+    "transit": scenario  # replaced below by the shipped transit file's mission
+}
+
+
+def _transit():
+    import tomllib
+    from odin import cli
+    with open(cli.scenario_path("transit"), "rb") as fh:
+        return mission.from_table(tomllib.load(fh)["mission"])
+
+
+MISSIONS["transit"] = _transit()
+
+
+@pytest.fixture(scope="module", params=sorted(MISSIONS))
+def planned(request):
+    m = MISSIONS[request.param]
+    return request.param, m, mission.plan(S, m)
+
+
+def test_tau_ud_satisfies_10_and_its_derivatives_are_bounded(planned):
+    """At every guidance sample: |tau_ud| >= ||tau_El^max|| + varpi0 (with the margin of the
+    smallest command) and |tau_ud'|, |tau_ud''| within the bounds of the prefilter's impulse
+    responses (derived independently in prefilter_bounds)."""
+    name, m, p = planned
+    n10 = math.hypot(*S.bounds.tau_El_max())
+    tau, dtau, ddtau = p.ref[:, 6], p.ref[:, 7], p.ref[:, 8]
+    lo, hi = min(p.settings["tau_ud_cmd"]), max(p.settings["tau_ud_cmd"])
+    assert tau.min() >= lo - 1e-9 and tau.max() <= hi + 1e-9
+    assert tau.min() > n10                       # (10), varpi0 = lo - n10 > 0
+    # RK4's own error is 1e-11 relative; a single step reaches the bound (it is sharp)
+    assert np.abs(dtau).max() <= p.bounds["dtau_ud_max"] * (1 + 1e-9) + 1e-9
+    assert np.abs(ddtau).max() <= p.bounds["ddtau_ud_max"] * (1 + 1e-9) + 1e-9
+    if name == "transit":   # a speed change: the derivatives are not zero, the bound is near
+        assert np.abs(dtau).max() > 0.999 * p.bounds["dtau_ud_max"]
+        assert np.abs(ddtau).max() > 0.999 * p.bounds["ddtau_ud_max"]
+
+
+def test_tau_rd_within_its_bound(planned):
+    _, m, p = planned
+    assert np.abs(p.tau_rd).max() < p.settings["tau_rd_max"]
+
+
+def test_reference_reaches_every_acceptance_circle_in_order(planned):
+    """From the reference's positions alone: the first sample inside waypoint i's circle
+    after waypoint i-1's is the recorded switch time, for every waypoint in order."""
+    _, m, p = planned
+    Ra = p.settings["acceptance_radius"]
+    k_prev = 0
+    for i, w in enumerate(m.waypoints[1:]):
+        d = np.hypot(p.ref[k_prev:, 0] - w[0], p.ref[k_prev:, 1] - w[1])
+        inside = np.nonzero(d <= Ra)[0]
+        assert len(inside), f"waypoint {i + 1} never reached"
+        k_prev += inside[0]
+        assert p.t[k_prev] == pytest.approx(p.t_reach[i], abs=1e-9)
+    assert len(p.t_reach) == len(m.waypoints) - 1
+
+
+def test_python_and_c_guidance_agree():
+    if not guidance_c.available():
+        pytest.skip("no C compiler: the C guidance is not built")
+    m = MISSIONS["transit"]
+    pc = mission.plan(S, m, engine="c")
+    pp = mission.plan(S, m, engine="python")
+    assert pc.engine == "c" and pp.engine == "python"
+    assert pc.t_reach == pp.t_reach and np.array_equal(pc.leg, pp.leg)
+    assert np.abs(pc.ref - pp.ref).max() <= 1e-9
+    assert np.abs(pc.tau_rd - pp.tau_rd).max() <= 1e-9
+
+
+def test_guidance_c_compiles_with_the_strict_flags(tmp_path):
+    from odin import loader
+    cc = loader.find_compiler()
+    if cc is None:
+        pytest.skip("no C compiler")
+    out = subprocess.run([cc, *guidance_c.STRICT[:5], "-c", str(guidance_c.CSRC), "-o",
+                          str(tmp_path / "g.o")], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "malloc" not in guidance_c.CSRC.read_text()
+
+
+# --- the paper's line and circle as missions ----------------------------------------------------
+
+def test_straight_two_waypoint_mission_is_the_papers_line():
+    """(0, 0) -> (300, 0) at the Section 6 speed: tau_rd = 0 exactly, psi_d = 0, and x_d(t)
+    the closed form of (9) from rest, u = U (1 - e^(-d_l t/m)),
+    x = U (t - m/d_l (1 - e^(-d_l t/m)))."""
+    m = mission.Mission(waypoints=((0.0, 0.0), (300.0, 0.0)), speed=U6, loiter_time=1.0)
+    p = mission.plan(params.section6(), m)
+    line = p.leg == 0
+    assert np.all(p.tau_rd[line] == 0.0)
+    on = p.ref[:len(line)][line]
+    assert np.all(on[:, 2] == 0.0) and np.all(on[:, 1] == 0.0)
+    t = p.t[:len(line)][line]
+    a = V.d_l / V.m
+    x = U6 * (t - (1 - np.exp(-a * t)) / a)
+    assert np.abs(p.ref[:len(line)][line, 0] - x).max() < 1e-8
+    assert p.settings["tau_ud_cmd"] == [pytest.approx(10 * V.m)]
+
+
+def test_loiter_reproduces_the_papers_circle():
+    """A mission whose loiter radius is the paper's circle's: the loiter moment is 1.33 J,
+    and the reference ends on a circle (fitted by least squares to its last 30 s) of that
+    radius about the recorded centre."""
+    R = mission.circle_radius(V, 10 * V.m, 1.33 * V.J)
+    m = mission.Mission(waypoints=((0.0, 0.0), (60.0, 0.0)), speed=U6, loiter_radius=R,
+                        loiter_time=60.0)
+    p = mission.plan(params.section6(), m)
+    assert p.settings["loiter_tau_rd"] == pytest.approx(1.33 * V.J, rel=1e-12)
+    late = p.t >= p.t[-1] - 30
+    x, y = p.ref[late, 0], p.ref[late, 1]
+    A = np.column_stack([2 * x, 2 * y, np.ones_like(x)])
+    (cx, cy, c), *_ = np.linalg.lstsq(A, x ** 2 + y ** 2, rcond=None)
+    assert math.sqrt(c + cx ** 2 + cy ** 2) == pytest.approx(R, abs=1e-6)
+    assert (cx, cy) == pytest.approx(p.loiter_centre, abs=1e-6)
+
+
+# --- the reference in the loops -----------------------------------------------------------------
+
+def test_sampled_loop_reference_is_the_plans():
+    """The sampled controller integrates (9) by the RK4 the plan uses: its reference states at
+    the samples equal the plan's to rounding; the continuous loop's agree to its tolerance."""
+    m = mission.Mission(waypoints=((0.0, 0.0), (60.0, 0.0), (60.0, 40.0)), loiter_time=5.0)
+    s = S.replace(controller={"sample_time": 0.01, "substeps": 2}, solver={"dt": 0.01})
+    s2, p = mission.apply(s, m)
+    r = sampled.run(s2)
+    assert r.t[-1] == pytest.approx(p.t[-1])
+    names = ("x_d", "y_d", "psi_d", "u_d", "v_d", "r_d", "tau_ud", "dtau_ud", "ddtau_ud")
+    got = np.column_stack([r.state(n) for n in names])
+    assert np.abs(got - p.ref).max() < 1e-9
+    s3, p3 = mission.apply(S, m)
+    r3 = core.simulate(s3)
+    k = np.searchsorted(r3.t, p3.t - 1e-12)
+    assert np.abs(r3.state("x_d")[k] - p3.ref[:, 0]).max() < 1e-7
+
+
+@pytest.mark.slow
+def test_real_vehicle_tracks_the_shipped_lawnmower_survey(tmp_path):
+    """The shipped survey (fast preset, output feedback, Ts = 10 ms, noise 0.1 m / 0.01 rad,
+    limits 2500 N / 30 N m): after the first leg every tracking error ||X1e|| stays below
+    0.5 m (measured 0.16 m), every acceptance circle is reached by the real vehicle too."""
+    from odin import cli
+    args = type("A", (), {"scenario": "survey", "mission": None, "t_final": None})()
+    s, p = mission.from_args(args, scenario.load(cli.scenario_path("survey")))
+    r = sampled.run(s)
+    rep = mission.report(r, p)
+    assert rep["summary"]["tracking_error_max_after_first_leg_m"] < 0.5
+    assert rep["summary"]["waypoints_reached_by_vehicle"] == len(p.waypoints) - 1
+
+
+# --- bad input ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kw, pattern", [
+    (dict(waypoints=((0.0, 0.0),)), r"at least two waypoints.*got 1"),
+    (dict(waypoints=((0.0, 0.0), (0.0, 0.0))), r"waypoint 1 \(0, 0\) repeats waypoint 0"),
+    (dict(waypoints=((0.0, 0.0), (math.nan, 1.0))), r"waypoint 1 must be two finite"),
+    (dict(waypoints=((0.0, 0.0), (100.0, 0.0)), speeds=(0.5,)),
+     r"leg 0 .* speed 0.5 m/s needs tau_ud = d_l U = 234 N, which breaks condition \(10\)"),
+    (dict(waypoints=((0.0, 0.0), (100.0, 0.0)), speeds=(2.0,)),
+     r"leg 0 .* speed 2 m/s .* breaks condition \(47\).*1157"),
+    (dict(waypoints=((0.0, 0.0), (100.0, 0.0), (100.0, 12.0), (0.0, 12.0))),
+     r"leg 1 \(waypoint 1 to 2\) is 12 m long, shorter than the 14.7\d* m"),
+    (dict(waypoints=((0.0, 0.0), (100.0, 0.0), (0.0, 1.0))), r"waypoint 1 .* turns the path"),
+    (dict(waypoints=((0.0, 0.0), (100.0, 0.0)), loiter_radius=3.0),
+     r"loiter_radius 3 m is below the turn radius R_min = 7.3"),
+    (dict(waypoints=((0.0, 0.0), (100.0, 0.0)), acceptance_radius=-1.0),
+     r"acceptance_radius must be a positive"),
+])
+def test_bad_missions_name_the_waypoint_and_numbers(kw, pattern):
+    with pytest.raises(mission.MissionError, match=pattern):
+        mission.plan(S, mission.Mission(**kw))
+
+
+@pytest.mark.parametrize("table, pattern", [
+    ({"waypoints": [[0, 0], [100, 0]], "speeed": 3}, r"unknown key 'speeed'"),
+    ({"pattern": {"type": "lawnmower", "spacng": 20}}, r"lawnmower: unknown parameter 'spacng'"),
+    ({"pattern": {"type": "zigzag"}}, r"pattern type 'zigzag' is not one of"),
+    ({"pattern": {"type": "lawnmower", "spacing": -5}}, r"spacing must be a positive.*-5"),
+    ({"waypoints": [[0, 0], [100, "a"]]}, r"waypoint 1 must be a number"),
+    ({}, r"no waypoints and no pattern"),
+])
+def test_bad_tables(table, pattern):
+    with pytest.raises(mission.MissionError, match=pattern):
+        mission.from_table(table)
+
+
+def test_csv_mission(tmp_path):
+    f = tmp_path / "m.csv"
+    f.write_text("x,y,speed\n0,0,4\n100,0,3.5\n100,60,\n")
+    m = mission.load(f)
+    assert m.waypoints == ((0.0, 0.0), (100.0, 0.0), (100.0, 60.0)) and m.speeds == (4.0, 3.5)
+    f.write_text("x,y\n0,0\n")
+    with pytest.raises(mission.MissionError, match="at least two"):
+        mission.plan(S, mission.load(f))
+    f.write_text("x,y,speed\n0,0,4\n100,0,4\n")
+    with pytest.raises(mission.MissionError, match="last waypoint has a speed"):
+        mission.load(f)
+
+
+def test_cli_bad_mission_file_is_one_line_exit_2(tmp_path):
+    f = tmp_path / "m.toml"
+    f.write_text("waypoints = [[0.0, 0.0], [100.0, 0.0]]\nspeeds = [1.0]\n")
+    p = subprocess.run([sys.executable, "-m", "odin.sim", "--preset", "fast", "--mission",
+                        str(f), "--no-plot", "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "leg 0" in lines[0] and "condition (47)" in lines[0]
+
+
+def test_cli_mission_run_writes_its_results(tmp_path):
+    f = tmp_path / "m.csv"
+    f.write_text("x,y\n0,0\n60,0\n60,40\n")
+    out = tmp_path / "o"
+    p = subprocess.run([sys.executable, "-m", "odin.sim", "--preset", "fast", "--mission",
+                        str(f), "--no-plot", "--out", str(out)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "mission mission: 3 waypoints, 2 legs" in p.stdout
+    import json
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["mission"]["summary"]["legs"] == 2
+    assert (out / "mission_legs.csv").read_text().count("\n") == 3
+    assert "cross_track" in (out / "mission_track.csv").read_text().splitlines()[0]
