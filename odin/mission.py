@@ -498,6 +498,18 @@ def settings(s: params.Scenario, m: Mission) -> dict:
             "condition_47_N": n47}
 
 
+def los_heading(st, a, b, delta):
+    """(psi_los, y_e): Fossen's lookahead-based LOS heading for the leg from a to b at the
+    reference state st = (x_d, y_d, psi_d, u_d, v_d, r_d): pi_p = atan2(b_y - a_y, b_x - a_x),
+    y_e = -(x_d - a_x) sin pi_p + (y_d - a_y) cos pi_p, psi_los = pi_p - beta_d - atan(y_e /
+    Delta) with the crab angle beta_d = atan2(v_d, u_d) (0 while u_d <= 0, at the start)."""
+    (xa, ya), (xb, yb) = a, b
+    pi_p = math.atan2(yb - ya, xb - xa)
+    y_e = -(st[0] - xa) * math.sin(pi_p) + (st[1] - ya) * math.cos(pi_p)
+    beta = math.atan2(st[4], st[3]) if st[3] > 0 else 0.0
+    return pi_p - beta - math.atan(y_e / delta), y_e
+
+
 def guidance(st, leg, wps, cfg):
     """The guidance law at one sample: (tau_ud_cmd, tau_rd) for reference state ``st`` =
     (x_d, y_d, psi_d, u_d, v_d, r_d, ...) on leg ``leg`` (len(wps) - 1: the loiter).
@@ -505,11 +517,7 @@ def guidance(st, leg, wps, cfg):
     n_legs = len(wps) - 1
     if leg >= n_legs:
         return cfg["tau_ud_cmd"][-1], cfg["loiter_tau_rd"]
-    (xa, ya), (xb, yb) = wps[leg], wps[leg + 1]
-    pi_p = math.atan2(yb - ya, xb - xa)
-    y_e = -(st[0] - xa) * math.sin(pi_p) + (st[1] - ya) * math.cos(pi_p)
-    beta = math.atan2(st[4], st[3]) if st[3] > 0 else 0.0
-    psi_los = pi_p - beta - math.atan(y_e / cfg["lookahead"])
+    psi_los, _ = los_heading(st, wps[leg], wps[leg + 1], cfg["lookahead"])
     e = wrap(psi_los - st[2])
     T = cfg["tau_rd_max"]
     return cfg["tau_ud_cmd"][leg], T * math.tanh(cfg["heading_gain"] * e / T)
@@ -704,9 +712,11 @@ def report(result, p: Plan) -> dict:
         cross[sel] = -(x[sel] - xa) * sn + (y[sel] - ya) * c
         along[sel] = ((x[sel] - xa) * c + (y[sel] - ya) * sn) - ((xd[sel] - xa) * c
                                                                   + (yd[sel] - ya) * sn)
+    ref_cross = _cross_track(xd, yd, leg, wps)
     sel = leg == n_legs
     cx, cy = p.loiter_centre
     cross[sel] = np.hypot(x[sel] - cx, y[sel] - cy) - p.mission.loiter_radius
+    ref_cross[sel] = np.hypot(xd[sel] - cx, yd[sel] - cy) - p.mission.loiter_radius
     ang = np.unwrap(np.arctan2(y - cy, x - cx))
     angd = np.unwrap(np.arctan2(yd - cy, xd - cx))
     along[sel] = (p.mission.loiter_radius * (ang - angd))[sel]
@@ -738,6 +748,8 @@ def report(result, p: Plan) -> dict:
                "mission_time_s": float(p.t_reach[-1]) if p.t_reach else math.nan,
                "cross_track_rms_m": _rms(cross[leg < n_legs]),
                "cross_track_rms_after_first_leg_m": _rms(cross[after1 & (leg < n_legs)]),
+               "reference_cross_track_rms_m": _rms(ref_cross[leg < n_legs]),
+               "reference_cross_track_max_m": float(np.nanmax(np.abs(ref_cross[leg < n_legs]))),
                "cross_track_max_after_first_leg_m": float(np.nanmax(np.abs(
                    cross[after1]))) if after1.any() else math.nan,
                "tracking_error_max_after_first_leg_m": float(track[after1].max())
@@ -747,7 +759,19 @@ def report(result, p: Plan) -> dict:
                "peak_tau_u_N": float(np.abs(tau[:, 0]).max()),
                "peak_tau_r_Nm": float(np.abs(tau[:, 1]).max())}
     return {"series": {"t": t, "leg": leg, "cross_track": cross, "along_track": along,
+                       "reference_cross_track": ref_cross,
                        "tracking_error": track}, "legs": legs, "summary": summary}
+
+
+def _cross_track(x, y, leg, wps):
+    """Signed distance (m) of (x, y) from the line of the leg in force, positive to its left."""
+    out = np.full(len(x), np.nan)
+    for i in range(len(wps) - 1):
+        sel = leg == i
+        (xa, ya), (xb, yb) = wps[i], wps[i + 1]
+        pi_p = math.atan2(yb - ya, xb - xa)
+        out[sel] = -(x[sel] - xa) * math.sin(pi_p) + (y[sel] - ya) * math.cos(pi_p)
+    return out
 
 
 def _rms(a):
@@ -765,6 +789,8 @@ def summary_text(rep, p: Plan) -> str:
              f"{p.settings['lookahead']:.4g} m, |tau_rd| <= {p.settings['tau_rd_max']:.4g} N m, "
              f"R_min = {max(p.settings['turn_radius']):.4g} m, acceptance radius "
              f"{p.settings['acceptance_radius']:g} m ({p.engine})",
+             f"reference (9): cross-track RMS {s['reference_cross_track_rms_m']:.4g} m, max "
+             f"{s['reference_cross_track_max_m']:.4g} m (the turns at the acceptance circles)",
              f"real vehicle: cross-track RMS {s['cross_track_rms_m']:.4g} m (after the first "
              f"leg {s['cross_track_rms_after_first_leg_m']:.4g} m, max "
              f"{s['cross_track_max_after_first_leg_m']:.4g} m), largest tracking error after "
@@ -821,9 +847,11 @@ def from_args(args, s: params.Scenario):
 
 
 def track_csv(rep) -> str:
-    """mission_track.csv: t, leg, cross_track, along_track, tracking_error per output sample."""
+    """mission_track.csv: t, leg, cross_track, along_track, reference_cross_track and
+    tracking_error per output sample (m)."""
     ser = rep["series"]
-    cols = ("t", "leg", "cross_track", "along_track", "tracking_error")
+    cols = ("t", "leg", "cross_track", "along_track", "reference_cross_track",
+            "tracking_error")
     return ",".join(cols) + "\n" + "\n".join(
         ",".join(f"{ser[c][i]:.12g}" for c in cols) for i in range(len(ser["t"]))) + "\n"
 

@@ -47,6 +47,27 @@ def test_los_on_a_diagonal_leg_with_crab_and_wrapping_by_hand():
     assert trd == pytest.approx(16.0 * math.tanh(10.0 * e / 16.0), abs=1e-13)
 
 
+def test_los_matches_fossens_reference_implementation():
+    """Fossen's MSS toolbox (GNC/LOSchi.m, for his Handbook, 2nd ed., 2021) computes, for the
+    leg from (xk, yk) to (xk1, yk1): pi_p = atan2(yk1 - yk, xk1 - xk),
+    y_e = -(x - xk) sin(pi_p) + (y - yk) cos(pi_p), chi_d = pi_p - atan(y_e / Delta); the
+    heading law subtracts the crab angle (GNC/ALOSpsi.m: psi_d = pi_h - beta - atan(Kp y_e)),
+    here beta = asin(v / U) (= atan2(v, u) for u > 0). Written out again here, in that form,
+    on random legs and states."""
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        xk, yk, xk1, yk1, x, y = rng.uniform(-100, 100, 6)
+        u, v = rng.uniform(0.1, 5), rng.uniform(-1, 1)
+        Delta = rng.uniform(1, 50)
+        pi_p = math.atan2(yk1 - yk, xk1 - xk)
+        y_e = -(x - xk) * math.sin(pi_p) + (y - yk) * math.cos(pi_p)
+        chi_d = pi_p - math.atan(y_e / Delta)
+        psi_d = chi_d - math.asin(v / math.hypot(u, v))
+        got, ye = mission.los_heading([x, y, 0.0, u, v, 0.0], (xk, yk), (xk1, yk1), Delta)
+        assert ye == pytest.approx(y_e, abs=1e-12)
+        assert mission.wrap(got - psi_d) == pytest.approx(0.0, abs=1e-12)
+
+
 def test_leg_command_is_the_straight_line_surge_force():
     """On a straight line (9) settles at u = tau_ud / d_l: the command of a leg of speed U
     is d_l U."""
@@ -230,14 +251,15 @@ def test_sampled_loop_reference_is_the_plans():
 @pytest.mark.slow
 def test_real_vehicle_tracks_the_shipped_lawnmower_survey(tmp_path):
     """The shipped survey (fast preset, output feedback, Ts = 10 ms, noise 0.1 m / 0.01 rad,
-    limits 2500 N / 30 N m): after the first leg every tracking error ||X1e|| stays below
-    0.5 m (measured 0.16 m), every acceptance circle is reached by the real vehicle too."""
+    limits 2500 N / 30 N m): after the first leg the tracking error ||X1e|| stays below
+    0.1 m (measured 0.040 m; the noise alone gives about 0.02 m), and the real vehicle enters
+    every acceptance circle too."""
     from odin import cli
     args = type("A", (), {"scenario": "survey", "mission": None, "t_final": None})()
     s, p = mission.from_args(args, scenario.load(cli.scenario_path("survey")))
     r = sampled.run(s)
     rep = mission.report(r, p)
-    assert rep["summary"]["tracking_error_max_after_first_leg_m"] < 0.5
+    assert rep["summary"]["tracking_error_max_after_first_leg_m"] < 0.1
     assert rep["summary"]["waypoints_reached_by_vehicle"] == len(p.waypoints) - 1
 
 
