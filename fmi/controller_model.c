@@ -32,9 +32,13 @@ static void params(const Instance* x, double* p) {
   for (k = 0; k < NP; ++k) p[k] = x->d.r[P_VRS[k]];
 }
 
+static void mission_commands(const Instance* x, double* out);
+
 static void commands(const Instance* x, double t, double* cmd) {
   const double* r = x->d.r;
-  if (x->d.b[VB_reference_internal]) {
+  if (x->d.b[VB_mission_internal]) {   /* a mission's guidance (mission_model.c) */
+    mission_commands(x, cmd);
+  } else if (x->d.b[VB_reference_internal]) {
     cmd[0] = r[VR_tau_ud0];
     cmd[2] = t >= r[VR_tau_rd_switch_time] - 1e-9 * r[VR_Ts] ? r[VR_tau_rd_after]
                                                               : r[VR_tau_rd_before];
@@ -55,14 +59,17 @@ static void publish(Instance* x) {
   r[VR_x_d] = m->ref[0]; r[VR_y_d] = m->ref[1]; r[VR_psi_d] = m->ref[2];
 }
 
+#include "mission_model.c"   /* the guidance of a mission (mission_internal) */
+
 /* one sample at time t: the control from the measurement, states to t + Ts */
 static fmi2Status sample(Instance* x, double t) {
   ModelState* m = &x->d.ms;
   double p[NP], cmd[3], meas[3], xi1[6], ref1[6], pre1[3];
   int k;
   params(x, p);
+  mission_switch(x);
   commands(x, t, cmd);
-  if (!x->d.b[VB_reference_internal]) {
+  if (!x->d.b[VB_reference_internal] && !x->d.b[VB_mission_internal]) {
     fmi2Status s = check_reference(x, cmd[0], p);
     if (s != fmi2OK) return s;
   }
@@ -125,6 +132,10 @@ static fmi2Status model_init(Instance* x) {
   m->ref[3] = r[VR_u_d0]; m->ref[4] = r[VR_v_d0]; m->ref[5] = r[VR_r_d0];
   m->pre[0] = r[VR_tau_ud0]; m->pre[1] = 0; m->pre[2] = 0;
   m->samples = 0;
+  if (x->d.b[VB_mission_internal]) {   /* the reference starts at waypoint 0 */
+    s = mission_init(x);
+    if (s != fmi2OK) return s;
+  }
   {  /* the first sample's control, without advancing: what the plant gets first */
     ModelState keep = *m;
     s = sample(x, x->d.time);

@@ -91,6 +91,9 @@ def controller_variables(sigma="tanh", scenario: params.Scenario = None):
              "r_hat", "x_d", "y_d", "psi_d")]
     out += [_var("substeps", "parameter", "fixed", 5, "Integer"),
             _var("reference_internal", "parameter", "fixed", True, "Boolean")]
+    from . import mission   # waypoints as parameters (fmi/mission_model.c)
+    out += [dict(_var(n, "parameter", "fixed", v, t), unit=u, meaning=d)
+            for n, t, v, u, d in mission.fmu_variables(s)]
     return out, p_names
 
 
@@ -157,7 +160,10 @@ def vars_header(variables, guid, extra):
 
 def model_description(variables, model_name, identifier, guid, description):
     elements = loader.manifest()["elements"]
-    units = sorted({elements[v["name"]][0] for v in variables if v["type"] == "Real"})
+    def described(v):   # (unit, meaning): the manifest's, or the variable's own (a mission's)
+        return (v["unit"], v["meaning"]) if "meaning" in v else elements[v["name"]]
+
+    units = sorted({described(v)[0] for v in variables if v["type"] == "Real"})
     L = ['<?xml version="1.0" encoding="UTF-8"?>',
          f'<fmiModelDescription fmiVersion="2.0" modelName="{model_name}" guid="{guid}" '
          f'description={xs.quoteattr(description)} generationTool="odin (odin/fmu.py)" '
@@ -170,7 +176,7 @@ def model_description(variables, model_name, identifier, guid, description):
     L += [f"    <Unit name={xs.quoteattr(u)}/>" for u in units]
     L += ["  </UnitDefinitions>", "  <ModelVariables>"]
     for v in variables:
-        unit, meaning = elements[v["name"]]
+        unit, meaning = described(v)
         attrs = (f'name="{v["name"]}" valueReference="{v["vr"]}" '
                  f'description={xs.quoteattr(meaning)} causality="{v["causality"]}" '
                  f'variability="{v["variability"]}"')
@@ -243,17 +249,19 @@ def build_controller(out_dir, sigma="tanh", scenario=None):
              f'#define ODIN_CONTROLLER_HEADER "{identifier}.h"',
              f"#define ODIN_STEP {identifier}_step_of",
              f"#define ODIN_CENTRE {identifier}_observer_centre_of"]
-    blob = b"".join(p.read_bytes() for p in sources + [FMU_SRC / "controller_model.c"])
+    guide = [FMU_SRC / "mission_model.c", pathlib.Path(__file__).parent / "csrc" / "guidance.c"]
+    blob = b"".join(p.read_bytes() for p in sources + [FMU_SRC / "controller_model.c"] + guide)
     md0 = model_description(variables, identifier, identifier, "", "")
     guid = _guid(blob, md0)
     md = model_description(variables, identifier, identifier, guid,
                            f"ODIN output-feedback sampled-data controller (sigma = {sigma})")
     with tempfile.TemporaryDirectory() as w:
-        so = _compile(identifier, sources, [fmi_headers(), FMU_SRC, gen / sigma],
+        so = _compile(identifier, sources, [fmi_headers(), FMU_SRC, gen / sigma,
+                                            guide[1].parent],
                       ["ODIN_FMU_CONTROLLER"], vars_header(variables, guid, extra),
                       pathlib.Path(w))
         return _package(out_dir / f"{identifier}.fmu", md, so, identifier,
-                        sources + [FMU_SRC / "controller_model.c",
+                        sources + guide + [FMU_SRC / "controller_model.c",
                                    FMU_SRC / "controller_model.h", gen / sigma /
                                    f"{identifier}.h"])
 
@@ -363,11 +371,14 @@ def _fmpy_slave(path, name):
     return s, {v.name: v.valueReference for v in md.modelVariables}
 
 
-def run_fmpy(controller_fmu, plant_fmu, Ts, t_final, substeps=5, real=None, reference=None):
+def run_fmpy(controller_fmu, plant_fmu, Ts, t_final, substeps=5, real=None, reference=None,
+             integer=None, boolean=None):
     """Co-simulate the two FMUs with FMPy in a master loop without delay: at each t_k the
     plant's eta goes to the controller, the controller steps (taking the sample t_k) and its
     tau goes to the plant for [t_k, t_k + Ts). ``real``: extra controller parameters by name;
-    ``reference(t)``: (tau_ud_cmd, tau_rd) inputs, with reference_internal off. Returns
+    ``reference(t)``: (tau_ud_cmd, tau_rd) inputs, with reference_internal off; ``integer``,
+    ``boolean``: parameters of those types by name (a mission: odin.mission.fmu_parameters).
+    Returns
     (t, plant outputs (N x 6), controls held from each t_k (N x 2, NaN at the end))."""
     C, cv = _fmpy_slave(controller_fmu, "controller")
     P, pv = _fmpy_slave(plant_fmu, "plant")
@@ -379,6 +390,10 @@ def run_fmpy(controller_fmu, plant_fmu, Ts, t_final, substeps=5, real=None, refe
         C.setInteger([cv["substeps"]], [substeps])
         for n, v in (real or {}).items():
             C.setReal([cv[n]], [v])
+        for n, v in (integer or {}).items():     # e.g. a mission's n_waypoints
+            C.setInteger([cv[n]], [v])
+        for n, v in (boolean or {}).items():     # e.g. mission_internal
+            C.setBoolean([cv[n]], [v])
         if reference is not None:
             C.setBoolean([cv["reference_internal"]], [False])
             C.setReal([cv["tau_ud_cmd"], cv["tau_rd"]], list(reference(0.0)))

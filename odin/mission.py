@@ -924,3 +924,55 @@ def write_outputs(result, p: Plan, folder, plot=True, title=None):
         names.append("mission.png")
     meta = dict(p.as_dict(), legs=rep["legs"], summary=rep["summary"])
     return names, meta, rep
+
+
+# --- the controller FMU's mission parameters (fmi/mission_model.c) ------------------------------
+
+def fmu_variables(s: params.Scenario):
+    """(name, type, start, unit, description) of the controller FMU's mission parameters, in
+    value-reference order: mission_internal, n_waypoints, wp_x_i, wp_y_i (i < MAX_WAYPOINTS),
+    leg_speed_i (i < MAX_WAYPOINTS - 1), acceptance_radius, lookahead, guidance_tau_rd_max,
+    heading_gain, loiter_tau_rd. Starts: a 100-m leg along x at the scenario's speed."""
+    m = Mission(waypoints=((0.0, 0.0), (100.0, 0.0)))
+    cfg = settings(s, m)
+    out = [("mission_internal", "Boolean", False, "1",
+            "true: the reference (9) flies the mission of the wp_* parameters (odin.mission "
+            "guidance; the reference inputs and schedule parameters are then not used)"),
+           ("n_waypoints", "Integer", 2, "1",
+            f"number of waypoints of the mission, 2..{MAX_WAYPOINTS}")]
+    for axis in ("x", "y"):
+        out += [(f"wp_{axis}_{i}", "Real", float(m.waypoints[i][axis == "y"]) if i < 2 else 0.0,
+                 "m", f"earth-fixed {axis} of waypoint {i}") for i in range(MAX_WAYPOINTS)]
+    out += [(f"leg_speed_{i}", "Real", cfg["speeds"][0], "m/s",
+             f"speed of leg {i} (waypoint {i} to {i + 1}): tau_ud command d_l leg_speed_{i}")
+            for i in range(MAX_WAYPOINTS - 1)]
+    out += [("acceptance_radius", "Real", cfg["acceptance_radius"], "m",
+             "a leg ends when the reference is this close to its end waypoint"),
+            ("lookahead", "Real", cfg["lookahead"], "m", "LOS lookahead distance Delta"),
+            ("guidance_tau_rd_max", "Real", cfg["tau_rd_max"], "N m",
+             "bound of the guidance's reference yaw moment, |tau_rd| < guidance_tau_rd_max"),
+            ("heading_gain", "Real", cfg["heading_gain"], "N m/rad",
+             "k_psi of tau_rd = T tanh(k_psi wrap(psi_los - psi_d) / T)"),
+            ("loiter_tau_rd", "Real", cfg["loiter_tau_rd"], "N m",
+             "the constant tau_rd of the loiter after the last waypoint")]
+    return out
+
+
+def fmu_parameters(s: params.Scenario, m: Mission):
+    """(reals, integers, booleans): the controller FMU's parameters that fly mission m (checked
+    here by plan(), which the FMU does not repeat) with the guidance at every sample, Ts the
+    scenario's controller.sample_time."""
+    if s.controller.sample_time is None:
+        raise MissionError("mission: the controller FMU is sampled; set controller.sample_time")
+    p = plan(s, m)
+    cfg = p.settings
+    reals = {}
+    for i, (x, y) in enumerate(m.waypoints):
+        reals[f"wp_x_{i}"], reals[f"wp_y_{i}"] = float(x), float(y)
+    for i, U in enumerate(cfg["speeds"]):
+        reals[f"leg_speed_{i}"] = float(U)
+    reals.update(acceptance_radius=cfg["acceptance_radius"], lookahead=cfg["lookahead"],
+                 guidance_tau_rd_max=cfg["tau_rd_max"], heading_gain=cfg["heading_gain"],
+                 loiter_tau_rd=cfg["loiter_tau_rd"], Ts=float(s.controller.sample_time))
+    return reals, {"n_waypoints": len(m.waypoints), "substeps": s.controller.substeps}, \
+        {"mission_internal": True}

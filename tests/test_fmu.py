@@ -44,7 +44,10 @@ def test_validate_reports_nothing(fmus):
 
 
 def test_model_description_units_and_descriptions_from_the_manifest(fmus):
-    elements = loader.manifest()["elements"]
+    elements = dict(loader.manifest()["elements"])
+    # a mission's parameters are described by odin.mission (not derived quantities)
+    from odin import mission
+    elements.update({n: [u, d] for n, _, _, u, d in mission.fmu_variables(params.section6())})
     for f in fmus:
         with zipfile.ZipFile(f) as z:
             root = ET.fromstring(z.read("modelDescription.xml"))

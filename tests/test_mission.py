@@ -336,3 +336,89 @@ def test_cli_mission_run_writes_its_results(tmp_path):
     assert meta["mission"]["summary"]["legs"] == 2
     assert (out / "mission_legs.csv").read_text().count("\n") == 3
     assert "cross_track" in (out / "mission_track.csv").read_text().splitlines()[0]
+
+
+# --- the controller FMU with the mission as parameters ------------------------------------------
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    pytest.importorskip("fmpy", reason="the FMU tests need FMPy (pip install -e '.[fmi]')")
+    from odin import fmu, loader
+    if loader.find_compiler() is None:
+        pytest.skip("no C compiler: the FMUs cannot be built")
+    return fmu.build(tmp_path_factory.mktemp("fmu"))
+
+
+FMU_MISSION = mission.Mission(waypoints=((0.0, 0.0), (60.0, 0.0), (60.0, 40.0), (0.0, 40.0)),
+                              loiter_time=10.0)
+FMU_S = params.section6().replace(controller={"sample_time": 0.05, "substeps": 5})
+
+
+def test_fmu_reference_flies_the_mission_as_the_python_guidance(fmus):
+    """The controller FMU alone (its reference does not depend on the measurement): with the
+    mission as parameters, its reference outputs x_d, y_d, psi_d at every sample equal the
+    Python plan's to 1e-9 (the same guidance, the same RK4)."""
+    from odin import fmu
+    reals, ints, bools = mission.fmu_parameters(FMU_S, FMU_MISSION)
+    p = mission.plan(FMU_S, FMU_MISSION)
+    C, cv = fmu._fmpy_slave(fmus[0], "controller")
+    try:
+        C.setupExperiment(startTime=0.0)
+        C.enterInitializationMode()
+        for n, v in reals.items():
+            C.setReal([cv[n]], [v])
+        for n, v in ints.items():
+            C.setInteger([cv[n]], [v])
+        for n, v in bools.items():
+            C.setBoolean([cv[n]], [v])
+        C.setReal([cv["x"], cv["y"], cv["psi"]], [-5.0, 5.0, 0.5])
+        C.exitInitializationMode()
+        got = [C.getReal([cv["x_d"], cv["y_d"], cv["psi_d"]])]
+        Ts = FMU_S.controller.sample_time
+        for k in range(len(p.t) - 1):
+            C.doStep(currentCommunicationPoint=k * Ts, communicationStepSize=Ts)
+            got.append(C.getReal([cv["x_d"], cv["y_d"], cv["psi_d"]]))
+    finally:
+        C.terminate()
+        C.freeInstance()
+    got = np.array(got)
+    # after k steps the outputs hold the reference at t_k (k = 0: the initial one)
+    assert np.abs(got - p.ref[:, :3]).max() < 1e-9
+    assert np.ptp(got[:, 1]) > 30     # it flew the legs
+
+
+def test_fmu_cosimulation_with_the_mission_matches_the_sampled_loop(fmus):
+    """FMPy co-simulation of the two FMUs, the mission as parameters, against odin.sampled
+    on the scenario odin.mission.apply makes (CVODES plant against the plant FMU's RK4: the
+    project's co-simulation tolerance 1e-6)."""
+    from odin import fmu
+    reals, ints, bools = mission.fmu_parameters(FMU_S, FMU_MISSION)
+    s2, p = mission.apply(FMU_S.replace(solver={"dt": 0.05, "rtol": 1e-12, "atol": 1e-12}),
+                          FMU_MISSION)
+    r = sampled.simulate(s2)
+    ints = dict(ints)
+    substeps = ints.pop("substeps")
+    t, X, U = fmu.run_fmpy(fmus[0], fmus[1], 0.05, float(p.t[-1]), substeps=substeps,
+                           real=reals, integer=ints, boolean=bools)
+    X = np.array(X)
+    assert np.max(np.abs(X - r.x[:, :6]) / np.maximum(1.0, np.abs(r.x[:, :6]))) < 1e-6
+    assert np.ptp(X[:, 1]) > 30
+
+
+def test_fmu_refuses_a_mission_breaking_47(fmus, capsys):
+    from fmpy.fmi1 import FMICallException
+    from odin import fmu
+    reals, ints, bools = mission.fmu_parameters(FMU_S, FMU_MISSION)
+    reals["leg_speed_1"] = 0.5      # d_l 0.5 = 234 N < ||tau_El^max|| = 318.75 N
+    C, cv = fmu._fmpy_slave(fmus[0], "controller")
+    try:
+        C.setupExperiment(startTime=0.0)
+        C.enterInitializationMode()
+        for n, v in reals.items():
+            C.setReal([cv[n]], [v])
+        C.setInteger([cv["n_waypoints"]], [ints["n_waypoints"]])
+        C.setBoolean([cv["mission_internal"]], [True])
+        with pytest.raises(FMICallException):
+            C.exitInitializationMode()
+    finally:
+        C.freeInstance()
