@@ -112,7 +112,6 @@ MISSIONS = {
     "lawnmower": mission.lawnmower(length=200, width=100, spacing=20),
     "racetrack": mission.racetrack(length=80, radius=20, laps=1),
     "circle": mission.circle(radius=40, points=12),
-    "transit": scenario  # replaced below by the shipped transit file's mission
 }
 
 
