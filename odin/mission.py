@@ -820,7 +820,17 @@ def legs_csv(rep) -> str:
 
 # --- the command line and the output set -------------------------------------------------------
 
-FILES = ("mission_legs.csv", "mission_track.csv", "mission.png")
+FILES = ("mission_legs.csv", "mission_track.csv", "mission_reference.csv", "mission.png")
+
+
+def load_scenario(path):
+    """(Scenario, Mission or None) of a scenario file: odin.scenario.load reads every table
+    but [mission], which needs the scenario's options and is read here."""
+    from . import scenario as scenario_mod
+    s = scenario_mod.load(path)
+    with open(path, "rb") as fh:
+        table = tomllib.load(fh).get("mission")
+    return s, (None if table is None else from_table(table, f"{path}: [mission]"))
 
 
 def from_args(args, s: params.Scenario):
@@ -844,6 +854,33 @@ def from_args(args, s: params.Scenario):
         raise MissionError("--t-final does not apply with a mission: the run ends after the "
                            "loiter; set [mission] loiter_time instead")
     return apply(s, m)
+
+
+def reference_csv(p: Plan) -> str:
+    """mission_reference.csv: the plan, one row per guidance sample: t, the leg, the held
+    inputs tau_ud_cmd (N) and tau_rd (N m) on [t_k, t_k+1) (empty on the last row), and the
+    reference state (x_d, y_d, psi_d, u_d, v_d, r_d, tau_ud, dtau_ud, ddtau_ud) at t_k."""
+    cols = ["t", "leg", "tau_ud_cmd", "tau_rd", "x_d", "y_d", "psi_d", "u_d", "v_d", "r_d",
+            "tau_ud", "dtau_ud", "ddtau_ud"]
+    rows = [",".join(cols)]
+    n_in = len(p.tau_rd)
+    for k in range(len(p.t)):
+        head = [f"{p.t[k]:.12g}"] + ([str(int(p.leg[k])), f"{p.tau_ud_cmd[k]:.17g}",
+                                      f"{p.tau_rd[k]:.17g}"] if k < n_in else
+                                     [str(len(p.mission.waypoints) - 1), "", ""])
+        rows.append(",".join(head + [f"{v:.17g}" for v in p.ref[k]]))
+    return "\n".join(rows) + "\n"
+
+
+def compact_metadata(meta: dict, p: Plan) -> dict:
+    """The run's metadata with the scenario's tau_rd schedule (one step per guidance sample,
+    thousands) replaced by a pointer to mission_reference.csv, which holds it exactly."""
+    ref = meta.get("scenario", {}).get("reference")
+    if ref is not None and "tau_rd_steps" in ref:
+        ref["tau_rd_steps"] = {"file": "mission_reference.csv", "column": "tau_rd",
+                               "steps": len(p.tau_rd),
+                               "note": "one step per guidance sample, from odin.mission"}
+    return meta
 
 
 def track_csv(rep) -> str:
@@ -915,7 +952,8 @@ def write_outputs(result, p: Plan, folder, plot=True, title=None):
     rep = report(result, p)
     (folder / "mission_legs.csv").write_text(legs_csv(rep))
     (folder / "mission_track.csv").write_text(track_csv(rep))
-    names = ["mission_legs.csv", "mission_track.csv"]
+    (folder / "mission_reference.csv").write_text(reference_csv(p))
+    names = ["mission_legs.csv", "mission_track.csv", "mission_reference.csv"]
     if plot:
         import matplotlib.pyplot as plt
         fig = figure(result, p, rep, title)

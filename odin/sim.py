@@ -161,8 +161,8 @@ def run(args):
             names += more
         # --- end of the mission hook ---
         requested, completed = output.run_progress(result)
-        final = o.commit(cli.metadata(args, **output.metadata(result, wall, lib),
-                                      **mission_meta),
+        meta = cli.metadata(args, **output.metadata(result, wall, lib), **mission_meta)
+        final = o.commit(mission.compact_metadata(meta, plan) if plan is not None else meta,
                          result.complete, requested, completed)
     print(summary(result, wall))
     if plan is not None:

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from odin import core, guidance_c, mission, params, sampled, scenario
+from odin import core, guidance_c, mission, params, sampled
 
 S = params.fast()
 V = S.vehicle
@@ -116,10 +116,8 @@ MISSIONS = {
 
 
 def _transit():
-    import tomllib
     from odin import cli
-    with open(cli.scenario_path("transit"), "rb") as fh:
-        return mission.from_table(tomllib.load(fh)["mission"])
+    return mission.load_scenario(cli.scenario_path("transit"))[1]
 
 
 MISSIONS["transit"] = _transit()
@@ -254,8 +252,8 @@ def test_real_vehicle_tracks_the_shipped_lawnmower_survey(tmp_path):
     0.1 m (measured 0.040 m; the noise alone gives about 0.02 m), and the real vehicle enters
     every acceptance circle too."""
     from odin import cli
-    args = type("A", (), {"scenario": "survey", "mission": None, "t_final": None})()
-    s, p = mission.from_args(args, scenario.load(cli.scenario_path("survey")))
+    base, m = mission.load_scenario(cli.scenario_path("survey"))
+    s, p = mission.apply(base, m)
     r = sampled.run(s)
     rep = mission.report(r, p)
     assert rep["summary"]["tracking_error_max_after_first_leg_m"] < 0.1
@@ -335,6 +333,11 @@ def test_cli_mission_run_writes_its_results(tmp_path):
     assert meta["mission"]["summary"]["legs"] == 2
     assert (out / "mission_legs.csv").read_text().count("\n") == 3
     assert "cross_track" in (out / "mission_track.csv").read_text().splitlines()[0]
+    # the tau_rd schedule is in mission_reference.csv, exactly (the metadata points to it)
+    ref = np.genfromtxt(out / "mission_reference.csv", delimiter=",", names=True)
+    steps = meta["scenario"]["reference"]["tau_rd_steps"]
+    assert steps["file"] == "mission_reference.csv" and steps["steps"] == len(ref) - 1
+    assert np.all(np.abs(ref["tau_rd"][:-1]) < meta["mission"]["settings"]["tau_rd_max"])
 
 
 # --- the controller FMU with the mission as parameters ------------------------------------------
