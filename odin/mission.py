@@ -72,7 +72,8 @@ class Mission:
     of the LOS law (None: 2 R_min, twice the smallest turn radius); tau_rd_max (N m) the bound
     on tau_rd (None: the scenario's largest |tau_rd| step, 1.33 J in Section 6); heading_gain
     k_psi (N m/rad; None: d_r^2 / (4 J), critically damped with the yaw damping alone);
-    guidance_period T_g (s) of the continuous loop (the sampled loop uses its sample time)."""
+    guidance_period T_g (s) of the continuous loop (None: 0.05 s; the sampled loop evaluates
+    the guidance at each controller sample, so there it must be None or the sample time)."""
     waypoints: tuple
     speeds: tuple = None
     speed: float = None
@@ -83,7 +84,7 @@ class Mission:
     lookahead: float = None
     tau_rd_max: float = None
     heading_gain: float = None
-    guidance_period: float = 0.05
+    guidance_period: float = None
     leg_deadline_factor: float = 3.0
     name: str = "mission"
 
@@ -398,12 +399,11 @@ def settings(s: params.Scenario, m: Mission) -> dict:
         if math.dist(wps[i], wps[i + 1]) < 1e-9:
             raise MissionError(f"mission: waypoint {i + 1} ({wps[i + 1][0]:g}, "
                                f"{wps[i + 1][1]:g}) repeats waypoint {i}: a leg of length 0")
-    for key in ("acceptance_radius", "loiter_radius", "loiter_time", "guidance_period",
-                "leg_deadline_factor"):
+    for key in ("acceptance_radius", "loiter_radius", "loiter_time", "leg_deadline_factor"):
         val = getattr(m, key)
         if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
             raise MissionError(f"mission: {key} must be a positive finite number: got {val!r}")
-    for key in ("lookahead", "tau_rd_max", "heading_gain", "speed"):
+    for key in ("lookahead", "tau_rd_max", "heading_gain", "speed", "guidance_period"):
         val = getattr(m, key)
         if val is not None and not (math.isfinite(val) and val > 0):
             raise MissionError(f"mission: {key} must be a positive finite number: got {val!r}")
@@ -485,9 +485,13 @@ def settings(s: params.Scenario, m: Mission) -> dict:
     trd_loiter = m.loiter_direction * loiter_tau_rd(v, tau_last, m.loiter_radius)
     Ts = s.controller.sample_time
     if Ts is not None:
+        if m.guidance_period is not None and abs(m.guidance_period - Ts) > 1e-12 * Ts:
+            raise MissionError(f"mission: guidance_period = {m.guidance_period:g} s differs from "
+                               f"controller.sample_time = {Ts:g} s: the sampled loop evaluates "
+                               "the guidance at each controller sample; leave it out")
         Tg, nsub = float(Ts), int(s.controller.substeps)
     else:
-        Tg = float(m.guidance_period)
+        Tg = float(m.guidance_period if m.guidance_period is not None else 0.05)
         nsub = max(1, int(math.ceil(Tg / RK4_H_CONTINUOUS - 1e-9)))
     return {"speeds": [float(U) for U in speeds], "tau_ud_cmd": [v.d_l * U for U in speeds],
             "tau_rd_max": float(trd_max), "heading_gain": float(k_psi),

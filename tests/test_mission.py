@@ -2,6 +2,7 @@
 the conditions the reference model (9) needs on every mission's inputs, the reference reaching
 every acceptance circle in order, the paper's line and circle as missions, the real vehicle on
 the shipped lawnmower survey, the C guidance against the Python one, and bad input."""
+import dataclasses
 import math
 import subprocess
 import sys
@@ -277,10 +278,22 @@ def test_real_vehicle_tracks_the_shipped_lawnmower_survey(tmp_path):
      r"loiter_radius 3 m is below the turn radius R_min = 7.3"),
     (dict(waypoints=((0.0, 0.0), (100.0, 0.0)), acceptance_radius=-1.0),
      r"acceptance_radius must be a positive"),
+    (dict(waypoints=((0.0, 0.0), (100.0, 0.0)), guidance_period=0.0),
+     r"guidance_period must be a positive"),
 ])
 def test_bad_missions_name_the_waypoint_and_numbers(kw, pattern):
     with pytest.raises(mission.MissionError, match=pattern):
         mission.plan(S, mission.Mission(**kw))
+
+
+def test_guidance_period_must_be_the_sample_time_in_the_sampled_loop():
+    s = S.replace(controller={"sample_time": 0.01})
+    m = mission.Mission(waypoints=((0.0, 0.0), (100.0, 0.0)), guidance_period=0.05)
+    with pytest.raises(mission.MissionError, match=r"guidance_period = 0.05 s differs from "
+                                                   r"controller.sample_time = 0.01 s"):
+        mission.plan(s, m)
+    assert mission.settings(s, dataclasses.replace(m, guidance_period=None))[
+        "guidance_period"] == 0.01
 
 
 @pytest.mark.parametrize("table, pattern", [
