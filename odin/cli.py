@@ -77,7 +77,8 @@ SHARED = {
     "scenario": (("--scenario",), dict(
         metavar="FILE", default=None,
         help="TOML scenario file setting any parameter, or the name of a scenario shipped "
-             "with the package (fast, section6, tuned, survey, transit); not together with --preset")),
+             "with the package (fast, section6, tuned, survey, transit); not together with "
+             "--preset")),
     "feedback": (("--feedback",), dict(
         choices=tuple(FEEDBACK), default=None,
         help="'output' (alias 'of'): output feedback, only eta measured (Section 5); 'state' "
