@@ -437,3 +437,23 @@ def test_fmu_refuses_a_mission_breaking_47(fmus, capsys):
             C.exitInitializationMode()
     finally:
         C.freeInstance()
+
+
+@pytest.mark.slow
+def test_montecarlo_and_gains_check_fly_a_scenario_files_mission(tmp_path):
+    """Every command that reads --scenario applies its [mission] (odin.cli.scenario): a
+    two-run Monte Carlo on the shipped transit converges, and gains check reads the mission's
+    tau_rd schedule (its r_d^max)."""
+    p = subprocess.run([sys.executable, "-m", "odin", "montecarlo", "--scenario", "transit",
+                        "-n", "2", "--no-plot", "--out", str(tmp_path / "mc")],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    rows = (tmp_path / "mc" / "summary.csv").read_text().splitlines()
+    assert len(rows) == 3 and all(",True," in r for r in rows[1:]), rows
+    g = subprocess.run([sys.executable, "-m", "odin", "gains", "check", "--scenario", "transit",
+                        "--out", str(tmp_path / "g")], capture_output=True, text=True)
+    assert g.returncode == 0, g.stderr
+    from odin import cli
+    _, plan = mission.apply(*mission.load_scenario(cli.scenario_path("transit")))
+    # r_d^max below (10) from the largest |tau_rd| the mission's schedule holds
+    assert f"r_d^max = {np.abs(plan.tau_rd).max() / V.d_r:.6g} rad/s" in g.stdout
