@@ -420,7 +420,7 @@ def test_fmu_cosimulation_with_the_mission_matches_the_sampled_loop(fmus):
     assert np.ptp(X[:, 1]) > 30
 
 
-def test_fmu_refuses_a_mission_breaking_47(fmus, capsys):
+def test_fmu_refuses_a_leg_speed_breaking_10(fmus, capsys):
     from fmpy.fmi1 import FMICallException
     from odin import fmu
     reals, ints, bools = mission.fmu_parameters(FMU_S, FMU_MISSION)
