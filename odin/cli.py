@@ -25,6 +25,7 @@ import pathlib
 import platform
 import shlex
 import sys
+import tomllib
 
 from . import __version__, errors, params
 
@@ -77,7 +78,8 @@ SHARED = {
     "scenario": (("--scenario",), dict(
         metavar="FILE", default=None,
         help="TOML scenario file setting any parameter, or the name of a scenario shipped "
-             "with the package (fast, section6, tuned); not together with --preset")),
+             "with the package (fast, section6, tuned, survey, transit); not together with "
+             "--preset")),
     "feedback": (("--feedback",), dict(
         choices=tuple(FEEDBACK), default=None,
         help="'output' (alias 'of'): output feedback, only eta measured (Section 5); 'state' "
@@ -218,7 +220,34 @@ def scenario(args):
     controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}
     s = s.replace(controller=controller) if controller else s
-    return departures(s, getattr(args, "departure", None))
+    s = departures(s, getattr(args, "departure", None))
+    # a mission (--mission FILE, or the scenario file's [mission]) sets the reference (9)
+    # inputs last, since its guidance period is the sample time (odin.mission)
+    s, args._mission_plan = _mission(args, s)
+    return s
+
+
+def _mission(args, s):
+    """(scenario, plan or None) for the command-line options: ``--mission FILE`` (odin sim),
+    else the [mission] table of the ``--scenario`` file; the mission is applied after every
+    other option (its guidance period is the sample time). A mission sets the run's duration:
+    --t-final with a mission is an error."""
+    from . import mission
+    m = None
+    if getattr(args, "mission", None) is not None:
+        m = mission.load(args.mission)
+    elif getattr(args, "scenario", None) is not None:
+        path = scenario_path(args.scenario)
+        with open(path, "rb") as fh:
+            table = tomllib.load(fh).get("mission")
+        if table is not None:
+            m = mission.from_table(table, f"{path}: [mission]")
+    if m is None:
+        return s, None
+    if getattr(args, "t_final", None) is not None:
+        raise mission.MissionError("--t-final does not apply with a mission: the run ends "
+                                   "after the loiter; set [mission] loiter_time instead")
+    return mission.apply(s, m)
 
 
 def departures(s, items):
