@@ -192,6 +192,9 @@ def scenario_path(name):
     path = pathlib.Path(name)
     if path.is_file():
         return path
+    if path.is_dir():
+        raise scenario_mod.ScenarioFileError(f"--scenario {name}: is a folder, not a scenario "
+                                             "file (give a .toml file)")
     shipped = loader.package_data("scenarios")
     for cand in (shipped / name, shipped / f"{name}.toml"):
         if path.parent == pathlib.Path(".") and cand.is_file():

@@ -8,19 +8,32 @@ Exit codes mean one thing in every command:
     2    bad input (a parameter, a scenario file, an option): ``error: ...`` names the file,
          key or option and the value
     130  interrupted (Ctrl-C): ``interrupted: ...`` says what was kept
+    143  terminated (SIGTERM, as a batch scheduler, systemd or ``timeout`` sends it): handled
+         like Ctrl-C, ``terminated: ...`` says what was kept
 
 An unexpected exception prints one line naming it and the report file that holds the full
 traceback (under the cache directory, else the temporary directory); never a bare traceback.
 
 CasADi turns a KeyboardInterrupt raised inside its integrators into a RuntimeError (the
 message does not say so). ``run`` installs a SIGINT handler that records the interrupt, so the
-runtime can tell an interrupt from an integrator failure: ``reraise_if_interrupted``.
+runtime can tell an interrupt from an integrator failure: ``reraise_if_interrupted``. SIGTERM
+gets the same handler (it raises KeyboardInterrupt too), so every path that keeps results on
+Ctrl-C keeps them on SIGTERM.
+
+What CasADi's integrators print on the standard error (CVODES prints a line for every
+failed step, hundreds before a run gives up) is kept out of the terminal while the command
+runs (``solver_messages``): the last NATIVE_TAIL lines go into a report file that the
+command's last line names. Everything else (the progress bar, the messages) still reaches
+the terminal.
+Warnings print as one line, ``warning: ...``.
 """
 from __future__ import annotations
 
+import collections
 import contextlib
 import datetime
 import errno
+import io
 import os
 import pathlib
 import signal
@@ -28,8 +41,11 @@ import sys
 import tempfile
 import threading
 import traceback
+import warnings
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_TERMINATED = 128 + signal.SIGTERM     # 143, the shell's code for a SIGTERM
+NATIVE_TAIL = 20    # lines of the compiled code's own stderr kept in the report file
 
 
 class InputError(ValueError):
@@ -57,10 +73,14 @@ class Interrupted(KeyboardInterrupt):
 # --- interrupts ------------------------------------------------------------------------------
 
 _INTERRUPT = threading.Event()
+_TERMINATED = threading.Event()     # the interrupt was SIGTERM
 _WATCH_DEPTH = [0]
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _on_sigint(signum, frame):
+    if signum == signal.SIGTERM:
+        _TERMINATED.set()
     _INTERRUPT.set()
     raise KeyboardInterrupt
 
@@ -88,13 +108,19 @@ def watching_sigint():
         return
     if _WATCH_DEPTH[0] == 0:
         _INTERRUPT.clear()
+        _TERMINATED.clear()
     previous = signal.signal(signal.SIGINT, _on_sigint)
+    # SIGTERM like Ctrl-C, unless someone else already handles it
+    term = signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, _on_sigint)
+    previous_term = signal.signal(signal.SIGTERM, _on_sigint) if term else None
     _WATCH_DEPTH[0] += 1
     try:
         yield
     finally:
         _WATCH_DEPTH[0] -= 1
         signal.signal(signal.SIGINT, previous)
+        if term:
+            signal.signal(signal.SIGTERM, previous_term)
 
 
 @contextlib.contextmanager
@@ -105,14 +131,143 @@ def deferred_sigint():
         yield
         return
     got = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    previous = {sig: signal.signal(sig, lambda signum, frame: got.append(signum))
+                for sig in _SIGNALS if sig == signal.SIGINT
+                or signal.getsignal(sig) in (signal.SIG_DFL, _on_sigint)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if got:
+        if signal.SIGTERM in got:
+            _TERMINATED.set()
         _INTERRUPT.set()
         raise KeyboardInterrupt
+
+
+def interrupt_word() -> str:
+    """'interrupted' (Ctrl-C) or 'terminated' (SIGTERM): how the last interrupt came."""
+    return "terminated" if _TERMINATED.is_set() else "interrupted"
+
+
+def _interrupt_code() -> int:
+    return EXIT_TERMINATED if _TERMINATED.is_set() else EXIT_INTERRUPTED
+
+
+# --- the compiled code's own stderr, and warnings ----------------------------------------------
+
+class _Native:
+    """The solver's messages: ``lines`` (the last NATIVE_TAIL), ``count`` (all of them)."""
+
+    def __init__(self):
+        self.lines, self.count, self._part = collections.deque(maxlen=NATIVE_TAIL), 0, ""
+
+    def add(self, text):
+        text = self._part + text
+        *done, self._part = text.split("\n")
+        for line in done:
+            if line.strip():
+                self.lines.append(line.rstrip())
+                self.count += 1
+
+    def close(self):
+        self.add("\n")
+
+
+class _Splitter(io.TextIOBase):
+    """sys.stderr while a command runs: what CasADi writes (its integrators' messages come
+    through sys.stderr from C++, so the innermost Python frame is CasADi's own module, or
+    there is none) goes to ``native``; everything else to the terminal stream."""
+
+    def __init__(self, terminal, native):
+        super().__init__()
+        self.terminal, self.native = terminal, native
+        self._casadi = os.path.dirname(getattr(sys.modules.get("casadi"), "__file__", "") or "")
+
+    def _from_casadi(self):
+        try:
+            f = sys._getframe(2)
+        except ValueError:
+            return True               # called from C with no Python frame (a C++ thread)
+        if not self._casadi:
+            mod = sys.modules.get("casadi")
+            self._casadi = os.path.dirname(getattr(mod, "__file__", "") or "")
+        return bool(self._casadi) and f.f_code.co_filename.startswith(self._casadi)
+
+    def write(self, text):
+        if self._from_casadi():
+            self.native.add(text)
+            return len(text)
+        return self.terminal.write(text)
+
+    def flush(self):
+        self.terminal.flush()
+
+    def fileno(self):
+        return self.terminal.fileno()
+
+    def isatty(self):
+        return self.terminal.isatty()
+
+    @property
+    def encoding(self):
+        return getattr(self.terminal, "encoding", "utf-8")
+
+
+@contextlib.contextmanager
+def solver_messages():
+    """Keep the messages CasADi's integrators print on sys.stderr (CVODES: a line for every
+    failed step) out of the terminal for the duration; yields a _Native that holds them.
+    Everything else written to sys.stderr passes through. Main thread only."""
+    got = _Native()
+    if threading.current_thread() is not threading.main_thread() or sys.stderr is None:
+        yield got
+        return
+    old = sys.stderr
+    sys.stderr = _Splitter(old, got)
+    try:
+        yield got
+    finally:
+        if sys.stderr.__class__ is _Splitter:
+            sys.stderr = old
+        got.close()
+
+
+def _write_native(got, prog, argv):
+    """The solver's messages into a report file; returns the clause that names it."""
+    if not got.count:
+        return ""
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    name = f"{prog.replace(' ', '_').replace('/', '_')}-{stamp}-{os.getpid()}-stderr.txt"
+    text = (f"odin solver messages\ncommand: {prog} {' '.join(map(str, argv or []))}\n"
+            f"{got.count} lines printed by the integrators (CasADi, CVODES); the last "
+            f"{len(got.lines)}:\n\n" + "\n".join(got.lines) + "\n")
+    for d in (report_dir(), pathlib.Path(tempfile.gettempdir()) / "odin-reports"):
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            (d / name).write_text(text)
+            return (f" ({got.count} integrator message{'s' if got.count > 1 else ''}, the "
+                    f"last {len(got.lines)} in {d / name})")
+        except OSError:
+            continue
+    return f" ({got.count} integrator messages; no report could be written)"
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    text = " ".join(str(message).split())
+    _say(f"warning: {text}")
+
+
+@contextlib.contextmanager
+def one_line_warnings():
+    """Warnings as one line each, ``warning: <message>``, without Python's source line."""
+    previous = warnings.showwarning
+    warnings.showwarning = _one_line_warning
+    try:
+        yield
+    finally:
+        warnings.showwarning = previous
 
 
 # --- crash reports ---------------------------------------------------------------------------
@@ -189,11 +344,18 @@ def run(main, argv=None, prog: str | None = None) -> int:
     docstring). Use as ``sys.exit(errors.run(main))``."""
     prog = prog or getattr(main, "__module__", "odin")
     argv = sys.argv[1:] if argv is None else list(argv)
+    native = _Native()
+    _NATIVE[0] = ""
     try:
-        with watching_sigint():
-            rc = main(argv)
-            if sys.stdout is not None:   # None when started with stdout closed (>&-)
-                sys.stdout.flush()       # a closed pipe shows here, not at interpreter exit
+        try:
+            with watching_sigint(), one_line_warnings(), solver_messages() as native:
+                rc = main(argv)
+                if sys.stdout is not None:   # None when started with stdout closed (>&-)
+                    sys.stdout.flush()       # a closed pipe shows here, not at interpreter exit
+        finally:
+            _NATIVE[0] = _write_native(native, prog, argv)
+        if _NATIVE[0]:
+            _say(f"note: the integrator printed messages{_NATIVE[0]}")
         return EXIT_OK if rc is None else int(rc)
     except SystemExit as e:      # argparse (exit 2 after its own "error:" line), --help (0)
         if e.code is None or isinstance(e.code, int):
@@ -202,8 +364,8 @@ def run(main, argv=None, prog: str | None = None) -> int:
         return EXIT_INPUT
     except KeyboardInterrupt as e:
         kept = e.kept if isinstance(e, Interrupted) else "nothing was written"
-        _say(f"interrupted: {kept}")
-        return EXIT_INTERRUPTED
+        _say(f"{interrupt_word()}: {kept}")
+        return _interrupt_code()
     except BrokenPipeError:
         # the reader of stdout went away (`| head`): stop quietly, without a second
         # BrokenPipeError when Python flushes stdout at exit
@@ -217,9 +379,27 @@ def run(main, argv=None, prog: str | None = None) -> int:
         if _INTERRUPT.is_set():
             # Ctrl-C that arrived inside CasADi's Python layer comes out as another error
             # (SystemError, NotImplementedError from its argument conversion): an interrupt
-            _say("interrupted: nothing was written")
-            return EXIT_INTERRUPTED
+            _say(f"{interrupt_word()}: nothing was written")
+            return _interrupt_code()
         return _classify(e, prog, argv)
+
+
+_NATIVE = [""]   # the clause naming the report of the compiled code's stderr, for _classify
+
+
+# the errors of writing that are the disk's, not the program's: what they mean and what to do
+_DISK_ERRORS = {errno.ENOSPC: "no space left on device",
+                errno.EDQUOT: "disk quota exceeded",
+                errno.EFBIG: "file too large (a file-size limit, ulimit -f, or the file "
+                             "system's largest file)",
+                errno.EIO: "input/output error of the disk",
+                errno.EROFS: "read-only file system"}
+_DISK_ADVICE = {errno.ENOSPC: "free some space and run again",
+                errno.EDQUOT: "free some space within the quota and run again",
+                errno.EFBIG: "raise the limit, write to another file system, or ask for less "
+                             "output (a larger --dt, a shorter --t-final)",
+                errno.EIO: "check the disk and run again",
+                errno.EROFS: "choose a writable --out"}
 
 
 def _classify(e: Exception, prog, argv) -> int:
@@ -227,16 +407,17 @@ def _classify(e: Exception, prog, argv) -> int:
         inputs, failures = _input_errors(), _failure_errors()
     except Exception:            # noqa: BLE001 - the runtime itself does not import
         inputs, failures = (InputError,), (RunError,)
+    native = _NATIVE[0]
     if isinstance(e, inputs):
         _say(f"error: {_message(e)}")
         return EXIT_INPUT
     if isinstance(e, failures):
-        _say(f"error: {_message(e)}")
+        _say(f"error: {_message(e)}{native}")
         return EXIT_FAILED
-    if isinstance(e, OSError) and e.errno == errno.ENOSPC:
+    if isinstance(e, OSError) and e.errno in _DISK_ERRORS:
         where = f" writing {e.filename}" if e.filename else ""
-        _say(f"error: no space left on device{where}: free some space and run again "
-             "(results are replaced only when complete, so the previous ones are unchanged)")
+        _say(f"error: {_DISK_ERRORS[e.errno]}{where}: {_DISK_ADVICE[e.errno]} (results are "
+             "replaced only when complete, so the previous ones are unchanged)")
         return EXIT_FAILED
     if isinstance(e, OSError) and e.filename:
         _say(f"error: {e.strerror or _message(e)}: {e.filename}")

@@ -134,16 +134,34 @@ def _record_path(lib: pathlib.Path) -> pathlib.Path:
     return lib.with_name(lib.name + ".json")
 
 
-def cached_library_ok(lib: pathlib.Path) -> bool:
-    """True when ``lib`` exists and matches the size and SHA-256 recorded when it was built."""
+def cached_library_ok(lib: pathlib.Path, source_sha256: str = None, name: str = None,
+                      functions=None) -> bool:
+    """True when ``lib`` exists and matches the size and SHA-256 recorded when it was built,
+    and (when given) the record says it is the library wanted: built from the source of
+    SHA-256 ``source_sha256``, named ``name``, exporting ``functions``. A valid library with
+    its valid record copied over another one passes the first check, not the second."""
     try:
         rec = json.loads(_record_path(lib).read_text())
         size = lib.stat().st_size
         if size != rec["bytes"] or size == 0:
             return False
+        if source_sha256 is not None and rec.get("source_sha256") != source_sha256:
+            return False
+        if name is not None and rec.get("library") != name:
+            return False
+        if functions is not None and rec.get("functions") != sorted(functions):
+            return False
         return _sha256(lib.read_bytes()) == rec["sha256"]
     except (OSError, ValueError, KeyError, TypeError):
         return False
+
+
+def _record(lib: pathlib.Path) -> dict:
+    try:
+        rec = json.loads(_record_path(lib).read_text())
+        return rec if isinstance(rec, dict) else {}
+    except (OSError, ValueError):
+        return {}
 
 
 @contextlib.contextmanager
@@ -180,31 +198,44 @@ def compile_library(sigma: str, compiler: str, base: pathlib.Path = None) -> pat
     entry = manifest()["saturations"][sigma]
     src = generated_dir() / sigma / entry["sources"][0]
     code = verified_bytes(src, entry.get("sources_sha256", {}).get(src.name))
-    return compile_source(src, code, entry["library"], compiler, base)
+    return compile_source(src, code, entry["library"], compiler, base,
+                          functions=sorted(entry["functions"]))
 
 
 def compile_source(src: pathlib.Path, code: bytes, name: str, compiler: str,
-                   base: pathlib.Path = None, flags=None) -> pathlib.Path:
+                   base: pathlib.Path = None, flags=None, functions=()) -> pathlib.Path:
     """Compile the C file ``src`` (whose bytes are ``code``) into the verified cache as
     ``<name>.so`` (once per content hash and command) and return the library: the path of the
     generated code and of the runtime's own C (odin/csrc/). Raises OSError when the cache
     folder cannot be written. ``flags``: the compiler's options (part of the cache key;
-    default CFLAGS)."""
+    default CFLAGS). The record beside the library names what it is (the source's SHA-256,
+    ``name``, the ``functions`` it exports), checked before it is loaded."""
     flags = CFLAGS if flags is None else flags
     cmd_id = " ".join((os.path.basename(compiler),) + tuple(flags))
     key = hashlib.sha256(code + b"\0" + cmd_id.encode()).hexdigest()[:24]
     base = cache_dir() if base is None else base
     target = base / key / f"{name}.so"
-    if cached_library_ok(target):
+    identity = dict(source_sha256=_sha256(code), name=name, functions=sorted(functions))
+    if cached_library_ok(target, **identity):
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
     with _locked(target.parent):
-        if cached_library_ok(target):       # another process built it while we waited
+        if cached_library_ok(target, **identity):   # another process built it meanwhile
             return target
         if target.exists():
-            warnings.warn(f"the cached library {target} does not match its recorded size and "
-                          "SHA-256 (truncated or damaged): rebuilding it", CacheWarning,
-                          stacklevel=3)
+            rec = _record(target)
+            if "library" not in rec and cached_library_ok(target):
+                why = None      # a record of an older version, without the identity: rebuilt
+            elif cached_library_ok(target):
+                why = (f"is not the library wanted: its record names the source "
+                       f"{rec.get('source')} (SHA-256 {str(rec.get('source_sha256'))[:12]}...) "
+                       f"and the library {rec.get('library')}, not {src.name} "
+                       f"({identity['source_sha256'][:12]}...) and {name}")
+            else:
+                why = "does not match its recorded size and SHA-256 (truncated or damaged)"
+            if why:
+                warnings.warn(f"the cached library {target} {why}: rebuilding it",
+                              CacheWarning, stacklevel=3)
         _announce(target.parent)
         fd, tmp = tempfile.mkstemp(suffix=".so.tmp", dir=target.parent)
         os.close(fd)
@@ -223,7 +254,8 @@ def compile_source(src: pathlib.Path, code: bytes, name: str, compiler: str,
                     + f"; its output:\n{proc.stdout}{proc.stderr}\nCheck CC, or run with "
                     "--backend serialized")
             rec = {"bytes": len(data), "sha256": _sha256(data), "command": cmd_id,
-                   "source": src.name, "source_sha256": _sha256(code)}
+                   "source": src.name, "source_sha256": _sha256(code), "library": name,
+                   "functions": sorted(functions)}
             rtmp = _record_path(pathlib.Path(tmp))
             rtmp.write_text(json.dumps(rec, indent=1) + "\n")
             # library first, then its record: a reader that finds a record always finds the

@@ -11,6 +11,7 @@ summary row per run is kept (streamed to summary.csv), never the trajectories.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import math
 import os
@@ -108,6 +109,40 @@ def _check_departure_key(where, item, group, key):
     fields = {f.name: f for f in __import__("dataclasses").fields(tables[group])}
     if key not in fields or key in ("seed", "components", "spectrum"):
         raise params.ParameterError(f"{where} {item!r}: [{group}] has no numeric key {key!r}")
+
+
+CORNERS_MAX = 10   # ranges whose 2^k corners are all validated; beyond, each end alone
+
+
+def check_draw_ranges(draws: Draws):
+    """Validate the scenario of every value the --draw ranges can give before any run: run 0's
+    scenario with the ranges' corners (every combination of LO and HI; with more than
+    CORNERS_MAX ranges, each range's ends with the others at run 0's draw). Each condition
+    of params.validate on a departure value is an interval, or a comparison of two values
+    (current_min <= current_max), so the corners decide it for the whole box.
+    ParameterError names the --draw and the failing value."""
+    import itertools
+    import warnings
+    s0 = draws.scenario(0)
+    ranges = draws.draws
+    run0 = [(g, k, getattr(getattr(s0, g), k)) for g, k, _, _ in ranges]
+    if len(ranges) <= CORNERS_MAX:
+        corners = itertools.product(*[((g, k, lo), (g, k, hi)) for g, k, lo, hi in ranges])
+    else:
+        corners = [[(g, k, v)] for g, k, lo, hi in ranges for v in (lo, hi)]
+    for corner in itertools.chain([run0], corners):
+        changes = {}
+        for g, k, v in corner:
+            changes.setdefault(g, {})[k] = v
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", params.LoadOutsideBoundsWarning)
+                params.validate(s0.replace(**changes))
+        except params.ParameterError as e:
+            at = ", ".join(f"{g}.{k} = {v:g}" for g, k, v in corner)
+            names = " ".join(f"--draw {g}.{k}={lo:g}:{hi:g}" for g, k, lo, hi in ranges)
+            raise params.ParameterError(f"{names}: the draw {at} is not a valid run: "
+                                        f"{e}") from None
 
 
 _WORKER = {}
@@ -408,15 +443,59 @@ def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progres
             from dask.distributed import as_completed
             futs = {client.submit(run_chunk, *args, idx, seed, radius, vary_gains, sig, be,
                                   ranges, pure=False): k for k, idx in enumerate(chunks)}
-            for fut in as_completed(futs):
-                emit(futs[fut], fut.result())
+            with _quiet_distributed(), _scheduler_lost(scheduler if own else client):
+                for fut in as_completed(futs):
+                    emit(futs[fut], fut.result())
     finally:
         bar.close()
         if fh:
             fh.close()
         if own and client is not None:
-            client.close()
+            with _quiet_distributed():
+                client.close()
     return kept
+
+
+class SchedulerLost(errors.RunError):
+    """The Dask scheduler (or the connection to it) went away during a sweep."""
+
+
+@contextlib.contextmanager
+def _scheduler_lost(where):
+    """SchedulerLost instead of what distributed raises when the scheduler is gone: a future
+    cancelled (FutureCancelledError), the connection closed (CommClosedError). A worker's own
+    error passes through."""
+    import asyncio
+    import concurrent.futures
+    from distributed.comm.core import CommClosedError
+    try:
+        yield
+    except (concurrent.futures.CancelledError, asyncio.CancelledError, CommClosedError) as e:
+        why = " ".join(str(e).split()) or "no message"
+        where = getattr(where, "scheduler", None) and where.scheduler.address or where
+        raise SchedulerLost(f"the Dask scheduler {str(where)!r} was lost during the sweep "
+                            f"({type(e).__name__}: {why[:160]}); restart it and run the "
+                            "sweep again (run i is the same whatever -n is)") from None
+
+
+@contextlib.contextmanager
+def _quiet_distributed():
+    """distributed logs its own tracebacks (a lost scheduler, a closed connection) on stderr;
+    during the sweep they are kept back (the sweep reports the failure in one line)."""
+    import logging
+    # distributed gives its child loggers (distributed.client, ...) levels of their own, so
+    # each is quietened, not only the parent
+    names = [n for n in list(logging.root.manager.loggerDict)
+             if n.split(".")[0] in ("distributed", "tornado", "asyncio")]
+    loggers = [logging.getLogger(n) for n in set(names) | {"distributed", "tornado", "asyncio"}]
+    saved = [(lg, lg.level) for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for lg, level in saved:
+            lg.setLevel(level)
 
 
 def _as_dict(s):
@@ -533,8 +612,8 @@ def run(a):
     base = cli.scenario(a)
     check_size(a.n, base)
     ranges = _ranges(a)
-    if ranges:   # a drawn run must be valid too (e.g. noise needs --sample-time)
-        params.validate(Draws(base, a.seed, a.radius, a.vary_gains, draws=ranges).scenario(0))
+    if ranges:   # every drawn run must be valid too (e.g. noise needs --sample-time)
+        check_draw_ranges(Draws(base, a.seed, a.radius, a.vary_gains, draws=ranges))
     if a.rerun is not None and not 0 <= a.rerun < a.n:
         raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
     horizon = base.solver.t_final
@@ -586,15 +665,10 @@ def run(a):
         try:
             sweep(base, a.n, a.seed, a.radius, a.vary_gains, a.chunk, a.scheduler,
                   o.dir / "summary.csv", not a.no_progress, a.backend, into=rows, ranges=ranges)
-        except KeyboardInterrupt:
-            final = o.commit(dict(meta, rows_written=len(rows)), complete=False,
-                             requested={"runs": a.n}, completed={"runs": len(rows)})
-            raise errors.Interrupted(
-                f"{len(rows)} of {a.n} runs had finished; their rows are kept in "
-                f"{final / 'summary.csv'} (metadata.json: complete false, rows_written "
-                f"{len(rows)}, seed {a.seed})"
-                + ("" if final == out else f"; the complete previous results in {out} "
-                   "are unchanged")) from None
+        except KeyboardInterrupt:     # Ctrl-C or SIGTERM (odin.errors)
+            raise errors.Interrupted(_keep_partial(o, meta, rows, a, out)) from None
+        except SchedulerLost as e:
+            raise errors.RunError(f"{e}; {_keep_partial(o, meta, rows, a, out)}") from None
         wall = time.perf_counter() - t0
         ok = [r for r in rows if r["status"] == "ok"]
         conv = [r for r in rows if r["converged"]]
@@ -602,14 +676,20 @@ def run(a):
         if ok and not a.no_plot:
             figure(rows, o.dir / "montecarlo.png", horizon)
             written.append("montecarlo.png")
+        # a set in which every run failed is a failed result: marked incomplete, so it never
+        # replaces a complete summary (it goes to <out>.incomplete then)
         final = o.commit(dict(meta, rows_written=len(rows), runs_failed=len(rows) - len(ok),
                               converged=len(conv), wall_time_s=wall),
-                         complete=True, requested={"runs": a.n}, completed={"runs": len(rows)})
+                         complete=bool(ok), requested={"runs": a.n},
+                         completed={"runs": len(rows)})
     if not ok:
         first = rows[0]["status"] if rows else "no run finished"
         raise errors.RunError(f"every one of the {a.n} runs failed (run 0: {first}); their "
-                              f"rows are in {final / 'summary.csv'}. Try a looser --rtol, a "
-                              "shorter --t-final or check the scenario's gains")
+                              f"rows are in {final / 'summary.csv'} (marked incomplete"
+                              + ("" if final == out else f"; the complete previous results in "
+                                 f"{out} are unchanged")
+                              + "). Try a looser --rtol, a shorter --t-final or check the "
+                              "scenario's gains")
     fails = [r for r in rows if not r["status"] == "ok"]
     ts = np.array([r["t_settle"] for r in conv])
     print(f"{a.n} runs in {wall:.2f} s ({a.n / wall:.1f} runs/s): {len(conv)} converged "
@@ -633,6 +713,18 @@ def run(a):
               f"--rerun {r['run']} --out {rerun_dir}")
     print("wrote " + ", ".join(str(final / n) for n in written + [output.METADATA]))
     return 0
+
+
+def _keep_partial(o, meta, rows, a, out):
+    """Commit the rows of a sweep that stopped early (Ctrl-C, SIGTERM, a lost scheduler),
+    marked incomplete; return what was kept, for the message."""
+    final = o.commit(dict(meta, rows_written=len(rows)), complete=False,
+                     requested={"runs": a.n}, completed={"runs": len(rows)})
+    return (f"{len(rows)} of {a.n} runs had finished; their rows are kept in "
+            f"{final / 'summary.csv'} (metadata.json: complete false, rows_written "
+            f"{len(rows)}, seed {a.seed})"
+            + ("" if final == out else f"; the complete previous results in {out} "
+               "are unchanged"))
 
 
 def main(argv=None):

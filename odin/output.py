@@ -103,6 +103,39 @@ def _digest(path):
     return h.hexdigest()
 
 
+def _owner():
+    """host.pid of this process, in a staging folder's name: a later run can tell a folder
+    whose writer is gone (SIGKILL, a power cut) from one still being written."""
+    host = "".join(c if c.isalnum() else "_" for c in platform.node())[:40] or "host"
+    return f"{host}.{os.getpid()}"
+
+
+def remove_dead_staging(full: pathlib.Path):
+    """Remove the staging folders of ``full`` left by a process of this host that no longer
+    exists (killed before it could clean up). Folders of live processes, of other hosts and
+    of the older naming without an owner are left alone."""
+    host = _owner().rsplit(".", 1)[0]
+    prefix = f".{full.name}.tmp-{host}."
+    try:
+        entries = list(full.parent.iterdir())
+    except OSError:
+        return
+    for d in entries:
+        if not d.name.startswith(prefix):
+            continue
+        pid = d.name[len(prefix):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+            continue                    # alive (or not ours to signal): leave it
+        except ProcessLookupError:
+            pass
+        except OSError:
+            continue
+        shutil.rmtree(d, ignore_errors=True)
+
+
 class OutputSet:
     """An output set written into a temporary folder next to ``target`` and moved into place
     by ``commit``::
@@ -126,7 +159,9 @@ class OutputSet:
     def __enter__(self):
         check_writable(self.target, self.option)
         full = pathlib.Path(os.path.abspath(self.target))
-        self.dir = pathlib.Path(tempfile.mkdtemp(prefix=f".{full.name}.tmp-", dir=full.parent))
+        remove_dead_staging(full)
+        self.dir = pathlib.Path(tempfile.mkdtemp(prefix=f".{full.name}.tmp-{_owner()}-",
+                                                 dir=full.parent))
         return self
 
     def __exit__(self, exc_type, exc, tb):
@@ -140,7 +175,7 @@ class OutputSet:
         if isinstance(exc, KeyboardInterrupt):
             raise errors.Interrupted(f"nothing was written; {unchanged}") from None
         if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO,
-                                                      errno.EROFS, errno.EACCES):
+                                                      errno.EROFS, errno.EACCES, errno.EFBIG):
             raise errors.RunError(f"writing the results failed: {exc.strerror or exc}"
                                   f"{' (' + str(exc.filename) + ')' if exc.filename else ''}; "
                                   f"nothing was replaced: {unchanged}") from exc

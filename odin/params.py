@@ -416,6 +416,26 @@ WEIGHT_RANGE = (1e-12, 1e12)
 # parameters are at least 1e-6 (kg, kg m^2, kg/s, kg m^2/s).
 MAX_MAGNITUDE = 1e15
 VEHICLE_MIN = 1e-6
+# The work and memory of a run, estimated before it starts (``check_work``).
+# Controller periods of a sampled-data run, t_final / sample_time: the loop keeps the state,
+# the commands, the sensor errors and the environment of every period, about BYTES_PER_PERIOD
+# (measured with tracemalloc: 240 B at 60 000 periods), and takes about 35 us a period.
+MAX_PERIODS = 10_000_000
+BYTES_PER_PERIOD = 250
+# Wave components of [sea]: each is a cosine in every right-hand-side evaluation and a column
+# of the (samples x components) load table; a period of the default sea (64 components) takes
+# about 1 ms, so periods x components is capped too (2e7 is about 6 minutes).
+MAX_COMPONENTS = 10_000
+MAX_WAVE_WORK = 20_000_000
+# The simulated horizon of the continuous loop: it takes about 15 integrator steps per
+# simulated second (measured: 89 811 steps over 6000 s with the fast gains), so 1e6 s is about
+# 1.5e7 steps, minutes of computing; beyond, a run would go on for hours.
+MAX_T_FINAL = 1e6
+# A seed is an integer NumPy's SeedSequence takes: 0 .. 2^63 - 1.
+SEED_MAX = 2 ** 63 - 1
+# JONSWAP's normalization A_gamma = 1 - 0.287 ln(gamma) (odin.departures.spectrum) is positive
+# only for gamma < e^(1/0.287) = 32.6; beyond, the spectrum turns negative.
+GAMMA_MAX = math.exp(1 / 0.287)
 
 
 def _finite(name, val):
@@ -566,6 +586,7 @@ def validate(s: Scenario):
     _check_events(s)
     _check_controller(s.controller, so.t_final)
     _check_departures(s)
+    check_work(s)
     L = s.true_loads()
     for comp in ("Eu", "Ev", "Er"):
         _finite(f"true load tau_{comp}", getattr(L, f"tau_{comp}"))
@@ -577,6 +598,38 @@ def validate(s: Scenario):
                           f"({lo:.6g}, {hi:.6g}): the observers' guarantees do not apply",
                           LoadOutsideBoundsWarning, stacklevel=2)
     return s
+
+
+def check_work(s: Scenario):
+    """Refuse a run whose work or memory, estimated before it starts, is beyond the caps
+    (MAX_T_FINAL, MAX_PERIODS, MAX_WAVE_WORK): ParameterError naming the options and the
+    numbers. Call after the ranges are checked."""
+    so, c = s.solver, s.controller
+    if c.sample_time is None:
+        if so.t_final > MAX_T_FINAL:
+            raise ParameterError(
+                f"solver.t_final (--t-final) = {so.t_final:g} s exceeds the cap of "
+                f"{MAX_T_FINAL:g} s of simulated time: at about 15 integrator steps per "
+                f"simulated second that is {15 * so.t_final:.3g} steps; split the run or "
+                "shorten it")
+        return
+    periods = so.t_final / c.sample_time
+    if periods > MAX_PERIODS:
+        raise ParameterError(
+            f"solver.t_final / controller.sample_time (--t-final / --sample-time) = "
+            f"{so.t_final:g} s / {c.sample_time:g} s gives {periods:.4g} controller periods, "
+            f"more than the cap of {MAX_PERIODS:,}: they would take about "
+            f"{format_bytes(periods * BYTES_PER_PERIOD)} of memory and about "
+            f"{periods * 35e-6:.3g} s; raise --sample-time or shorten --t-final")
+    if sea_active(s.sea) and s.sea.Hs > 0:
+        work = periods * s.sea.components
+        if work > MAX_WAVE_WORK:
+            raise ParameterError(
+                f"sea.components x controller periods (--t-final / --sample-time) = "
+                f"{s.sea.components:,} x {periods:.4g} = {work:.4g}, more than the cap of "
+                f"{MAX_WAVE_WORK:.3g}: about {work / 64 * 1e-3:.3g} s at 1 ms per period of 64 "
+                f"components, and {format_bytes(8 * work)} for the load table; "
+                "use fewer sea.components, a larger --sample-time or a shorter --t-final")
 
 
 def _check_controller(c: Controller, t_final):
@@ -605,6 +658,26 @@ def _check_departures(s: Scenario):
                 or not ok(val):
             raise ParameterError(f"{group}.{key} must be {cond}: got {val!r}")
     fin = math.isfinite
+
+    def small(v):
+        return fin(v) and abs(v) <= MAX_MAGNITUDE
+    for group in ("sensors", "actuators", "sea", "model_error"):
+        # every number of a departure table at most MAX_MAGNITUDE, as every other parameter
+        # (an actuator limit may also be inf: no limit); the seeds and counts are integers
+        table = getattr(s, group)
+        for f in dataclasses.fields(table):
+            if f.name in ("seed", "components", "spectrum"):
+                continue
+            val = getattr(table, f.name)
+            if group == "actuators" and f.name != "lag" and val == math.inf:
+                continue
+            need(group, f.name, small, f"finite and at most {MAX_MAGNITUDE:g} in magnitude"
+                 + (" (inf: no limit)" if group == "actuators" and f.name != "lag" else ""))
+    for group in ("sensors", "sea"):
+        seed = getattr(s, group).seed
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
+            raise ParameterError(f"{group}.seed must be a whole number in [0, 2^63 - 1]: got "
+                                 f"{seed!r}")
     for f in dataclasses.fields(Sensors):
         if f.name == "seed":
             continue
@@ -621,14 +694,17 @@ def _check_departures(s: Scenario):
             need("actuators", f.name, lambda v: v > 0, "> 0 (inf: no limit)")
     sea = s.sea
     need("sea", "Hs", lambda v: fin(v) and v >= 0, ">= 0 and finite (m)")
-    need("sea", "Tp", lambda v: fin(v) and v > 0, "positive and finite (s)")
-    need("sea", "gamma", lambda v: fin(v) and v >= 1, ">= 1 and finite")
+    need("sea", "Tp", lambda v: fin(v) and v >= TIME_RESOLUTION,
+         f"at least the time resolution {TIME_RESOLUTION:g} s and finite")
+    need("sea", "gamma", lambda v: 1 <= v < GAMMA_MAX,
+         f">= 1 and below {GAMMA_MAX:.4g} (JONSWAP's 1 - 0.287 ln(gamma) > 0)")
     if sea.spectrum not in SPECTRA:
         raise ParameterError(f"sea.spectrum must be one of {SPECTRA}: got {sea.spectrum!r}")
     if isinstance(sea.components, bool) or not isinstance(sea.components, int) \
-            or sea.components < 1:
-        raise ParameterError(f"sea.components must be a whole number >= 1: got "
-                             f"{sea.components!r}")
+            or not 1 <= sea.components <= MAX_COMPONENTS:
+        raise ParameterError(f"sea.components must be a whole number in [1, "
+                             f"{MAX_COMPONENTS:,}] (each is a cosine in every evaluation of "
+                             f"the plant): got {sea.components!r}")
     for key in ("wave_gain_x", "wave_gain_y", "wave_gain_n"):
         need("sea", key, fin, "finite")
     for key in ("current_sigma", "direction_sigma", "gust_sigma_x", "gust_sigma_y",

@@ -123,10 +123,33 @@ def load(path) -> params.Scenario:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ScenarioFileError(f"{path}: not valid TOML: {e}") from None
+        dup = _duplicate(text) if "overwrite" in str(e) else None
+        raise ScenarioFileError(f"{path}: not valid TOML: {dup or e}") from None
     except RecursionError:
         raise ScenarioFileError(f"{path}: nested too deeply to be a scenario file") from None
     return from_dict(data, str(path))
+
+
+def _duplicate(text):
+    """'key k21 in [gains] is given twice (lines 2 and 3)' for the first key that a TOML text
+    sets twice (tomllib says only "Cannot overwrite a value" and a position), else None.
+    Reads the simple form of scenario files: [table] headers and ``key = value`` lines."""
+    table, seen = "", {}
+    for n, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if line.startswith("["):
+            table = line.strip("[] \t")
+            table = ".".join(p.strip().strip('"\'') for p in table.split("."))
+            continue
+        if "=" not in line:
+            continue
+        key = ".".join(p.strip().strip('"\'') for p in line.split("=", 1)[0].split("."))
+        full = f"{table}.{key}" if table else key
+        if full in seen:
+            where = f" in [{table}]" if table else ""
+            return f"key {key!r}{where} is given twice (lines {seen[full]} and {n})"
+        seen[full] = n
+    return None
 
 
 def from_dict(data: dict, path="<dict>") -> params.Scenario:
