@@ -6,7 +6,9 @@
  * tau_rd_switch_time, tau_rd_after). At fmi2ExitInitializationMode the parameters are checked
  * (positivity, bounds (8), beta >= 2, (10), (47)), the observers start at the centre of their
  * bounds from the inputs' eta, and the outputs hold the control of the first sample.
- * fmi2DoStep(t, h) needs h = n Ts with n whole: it takes the n samples t, t + Ts, ... with the
+ * substeps is in 1..ODIN_SUBSTEPS_MAX (the generated step's limit, from the manifest).
+ * fmi2DoStep(t, h) needs h = n Ts with n whole, n <= ODIN_SAMPLES_PER_STEP_MAX: it takes the
+ * n samples t, t + Ts, ... with the
  * inputs held over the step, and leaves in the outputs the control held from the last sample
  * on (a zero-order hold: the outputs change at doStep, never between). A master that sets
  * eta(t_k), steps the controller and then hands tau to the plant for [t_k, t_k + Ts) runs the
@@ -106,8 +108,9 @@ static fmi2Status model_init(Instance* x) {
     ERRF(x, "Lemma 3.3 needs beta_u1, beta_r1 >= 2: got %g, %g", p[12], p[13]);
   if (!(r[VR_Ts] > 0) || !isfinite(r[VR_Ts]))
     ERRF(x, "Ts must be positive and finite: got %g s", r[VR_Ts]);
-  if (x->d.i[VI_substeps] < 1)
-    ERRF(x, "substeps must be >= 1: got %d", (int)x->d.i[VI_substeps]);
+  if (x->d.i[VI_substeps] < 1 || x->d.i[VI_substeps] > ODIN_SUBSTEPS_MAX)
+    ERRF(x, "substeps must be in 1..%d (the generated step's limit): got %d",
+         ODIN_SUBSTEPS_MAX, (int)x->d.i[VI_substeps]);
   if (!(r[VR_omega_ud] > 0) || !isfinite(r[VR_omega_ud]))
     ERRF(x, "omega_ud must be positive: got %g 1/s", r[VR_omega_ud]);
   s = check_reference(x, r[VR_tau_ud0], p);
@@ -139,7 +142,12 @@ static fmi2Status model_init(Instance* x) {
 
 static fmi2Status model_step(Instance* x, double t, double h) {
   double Ts = x->d.r[VR_Ts], n = h / Ts;
-  long k, nk = (long)floor(n + 0.5);
+  long k, nk;
+  /* checked as a double before the conversion (an out-of-range cast is undefined) */
+  if (!(n <= ODIN_SAMPLES_PER_STEP_MAX + 0.5))
+    ERRF(x, "fmi2DoStep: step %g s is %.3g controller periods Ts = %g s, more than %d in one "
+         "call; take shorter communication steps", h, n, Ts, ODIN_SAMPLES_PER_STEP_MAX);
+  nk = (long)floor(n + 0.5);
   if (nk < 1 || fabs(n - (double)nk) > 1e-9 * n)
     ERRF(x, "fmi2DoStep: step %.17g s is not a whole number of controller periods "
          "Ts = %.17g s", h, Ts);

@@ -41,6 +41,15 @@ class FMUBuildError(errors.RunError):
     """Building an FMU failed (exit 1); the message says why and what to do."""
 
 
+# Bounds the FMUs enforce (fmi2Error with a logged message beyond them):
+# controller samples per fmi2DoStep (each a few microseconds times substeps);
+SAMPLES_PER_STEP_MAX = 1_000_000
+# the plant's internal RK4 step h_plant at least the time resolution of odin.params (1e-9 s),
+# and at most PLANT_STEPS_MAX RK4 steps per fmi2DoStep (about a second of computing).
+H_PLANT_MIN = 1e-9
+PLANT_STEPS_MAX = 10_000_000
+
+
 def fmi_headers() -> pathlib.Path:
     """The FMI 2.0 headers shipped with the installed FMPy (fmpy/c-code)."""
     try:
@@ -240,6 +249,10 @@ def build_controller(out_dir, sigma="tanh", scenario=None):
     extra = [f"#define NP {len(p_names)}",
              "static const int P_VRS[] = {" + ", ".join(str(by_name[n]["vr"]) for n in p_names)
              + "};",
+             # the generated step's own limit on RK4 sub-steps (derive/sampled.py), and the
+             # samples one fmi2DoStep may take: beyond, a call would not return for hours
+             f"#define ODIN_SUBSTEPS_MAX {int(loader.manifest()['saturations'][sigma]['substeps_max'])}",
+             f"#define ODIN_SAMPLES_PER_STEP_MAX {SAMPLES_PER_STEP_MAX}",
              f'#define ODIN_CONTROLLER_HEADER "{identifier}.h"',
              f"#define ODIN_STEP {identifier}_step_of",
              f"#define ODIN_CENTRE {identifier}_observer_centre_of"]
@@ -269,6 +282,8 @@ def build_plant(out_dir, scenario=None):
     m = loader.manifest()["plant_standalone"]["functions"]["odin_plant"]
     p_names = dict(m["inputs"])["p"]
     extra = [f"#define NP {len(p_names)}",
+             f"#define ODIN_H_PLANT_MIN {H_PLANT_MIN!r}",
+             f"#define ODIN_PLANT_STEPS_MAX {PLANT_STEPS_MAX}",
              "static const int P_VRS[] = {" + ", ".join(
                  str(by_name[n]["vr"]) if n in by_name else "-1" for n in p_names) + "};",
              "static const int ENV_VRS[] = {" + ", ".join(

@@ -659,25 +659,6 @@ def _check_departures(s: Scenario):
             raise ParameterError(f"{group}.{key} must be {cond}: got {val!r}")
     fin = math.isfinite
 
-    def small(v):
-        return fin(v) and abs(v) <= MAX_MAGNITUDE
-    for group in ("sensors", "actuators", "sea", "model_error"):
-        # every number of a departure table at most MAX_MAGNITUDE, as every other parameter
-        # (an actuator limit may also be inf: no limit); the seeds and counts are integers
-        table = getattr(s, group)
-        for f in dataclasses.fields(table):
-            if f.name in ("seed", "components", "spectrum"):
-                continue
-            val = getattr(table, f.name)
-            if group == "actuators" and f.name != "lag" and val == math.inf:
-                continue
-            need(group, f.name, small, f"finite and at most {MAX_MAGNITUDE:g} in magnitude"
-                 + (" (inf: no limit)" if group == "actuators" and f.name != "lag" else ""))
-    for group in ("sensors", "sea"):
-        seed = getattr(s, group).seed
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
-            raise ParameterError(f"{group}.seed must be a whole number in [0, 2^63 - 1]: got "
-                                 f"{seed!r}")
     for f in dataclasses.fields(Sensors):
         if f.name == "seed":
             continue
@@ -695,7 +676,7 @@ def _check_departures(s: Scenario):
     sea = s.sea
     need("sea", "Hs", lambda v: fin(v) and v >= 0, ">= 0 and finite (m)")
     need("sea", "Tp", lambda v: fin(v) and v >= TIME_RESOLUTION,
-         f"at least the time resolution {TIME_RESOLUTION:g} s and finite")
+         f"positive, at least the time resolution {TIME_RESOLUTION:g} s, and finite")
     need("sea", "gamma", lambda v: 1 <= v < GAMMA_MAX,
          f">= 1 and below {GAMMA_MAX:.4g} (JONSWAP's 1 - 0.287 ln(gamma) > 0)")
     if sea.spectrum not in SPECTRA:
@@ -717,6 +698,26 @@ def _check_departures(s: Scenario):
                              f"{sea.current_max} (m/s)")
     for f in dataclasses.fields(ModelError):
         need("model_error", f.name, lambda v: fin(v) and v > 0, "positive and finite")
+
+    def small(v):
+        return fin(v) and abs(v) <= MAX_MAGNITUDE
+    for group in ("sensors", "actuators", "sea", "model_error"):
+        # every number of a departure table at most MAX_MAGNITUDE, as every other parameter
+        # (an actuator limit may also be inf: no limit); the seeds and counts are integers
+        table = getattr(s, group)
+        for f in dataclasses.fields(table):
+            if f.name in ("seed", "components", "spectrum"):
+                continue
+            val = getattr(table, f.name)
+            if group == "actuators" and f.name != "lag" and val == math.inf:
+                continue
+            need(group, f.name, small, f"finite and at most {MAX_MAGNITUDE:g} in magnitude"
+                 + (" (inf: no limit)" if group == "actuators" and f.name != "lag" else ""))
+    for group in ("sensors", "sea"):
+        seed = getattr(s, group).seed
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
+            raise ParameterError(f"{group}.seed must be a whole number in [0, 2^63 - 1]: got "
+                                 f"{seed!r}")
     active = departures_active(s)
     if active and s.controller.sample_time is None:
         raise ParameterError(f"[{', '.join(active)}] needs the sampled-data loop (noise and "

@@ -194,3 +194,55 @@ def test_odin_fmu_command(tmp_path, capsys):
     out = capsys.readouterr().out.split()
     assert [p.rsplit("/", 1)[-1] for p in out] == ["odin_controller_tanh.fmu", "odin_plant.fmu"]
     assert all(validate_fmu(p) == [] for p in out)
+
+
+# --- bounds (fmi2Error with a logged message, never a hang or an out-of-range cast) ---------
+
+def test_substeps_bounded_by_the_generated_step(fmus, capsys):
+    """substeps = 2^31 - 1 used to hang fmi2ExitInitializationMode (2^31 RK4 sub-steps of the
+    first sample); the generated step's limit (the manifest's substeps_max) is the bound."""
+    n_max = loader.manifest()["saturations"]["tanh"]["substeps_max"]
+    for bad in (2 ** 31 - 1, n_max + 1, 0):
+        s, vr = _slave(fmus[0])
+        s.setInteger([vr["substeps"]], [bad])
+        _expect_error(capsys, s.exitInitializationMode,
+                      rf"\[ERROR\] substeps must be in 1\.\.{n_max} \(the generated step's "
+                      rf"limit\): got {bad}")
+        s.freeInstance()
+    s, vr = _slave(fmus[0])
+    s.setInteger([vr["substeps"]], [n_max])      # the limit itself is fine
+    s.exitInitializationMode()
+    s.doStep(currentCommunicationPoint=0.0, communicationStepSize=TS)
+    assert all(math.isfinite(v) for v in s.getReal([vr["tau_u"], vr["tau_r"]]))
+    s.freeInstance()
+
+
+def test_h_plant_at_least_the_time_resolution(fmus, capsys):
+    """h_plant = 1e-300 made ceil(h / h_plant) overflow the cast to long (undefined
+    behaviour); it is refused at initialization."""
+    for bad, shown in ((1e-300, "1e-300"), (0.0, "0"), (math.inf, "inf")):
+        p, pv = _slave(fmus[1])
+        p.setReal([pv["h_plant"]], [bad])
+        _expect_error(capsys, p.exitInitializationMode,
+                      rf"\[ERROR\] h_plant must be finite and at least 1e-09 s: got {shown} s")
+        p.freeInstance()
+
+
+@pytest.mark.parametrize("which, h, pattern", [
+    (1, 1e12, r"fmi2DoStep: step 1e\+12 s needs 1e\+15 RK4 steps of h_plant = 0.001 s, "
+              r"more than 10000000"),
+    (0, 1e12, r"fmi2DoStep: step 1e\+12 s is 2e\+13 controller periods Ts = 0.05 s, more "
+              r"than 1000000 in one call"),
+    (1, 1e300, r"fmi2DoStep: step 1e\+300 s needs 1e\+303 RK4 steps"),
+])
+def test_huge_do_step_is_an_error_not_a_hang(fmus, capsys, which, h, pattern):
+    """A doStep of 1e12 s used to run for days (1e15 RK4 steps of the plant); the number of
+    steps is computed, and refused, before any is taken."""
+    import time
+    s, vr = _slave(fmus[which])
+    s.exitInitializationMode()
+    t0 = time.monotonic()
+    _expect_error(capsys, lambda: s.doStep(currentCommunicationPoint=0.0,
+                                           communicationStepSize=h), r"\[ERROR\] " + pattern)
+    assert time.monotonic() - t0 < 1.0
+    s.freeInstance()
