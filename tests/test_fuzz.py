@@ -291,3 +291,120 @@ def test_fuzz_lyapunov(argv):
     if rc == 2:
         lines = [l for l in err.splitlines() if "error:" in l]
         assert lines and any(t in l for l in lines for t in _tokens(argv)), err
+
+
+# --- the departure keys (--departure) and the Monte Carlo's ranges (--draw) -------------------
+
+DEPARTURE_TABLES = ("sensors", "actuators", "sea", "model_error")
+DEPARTURE_KEYS = [(g, k) for g in DEPARTURE_TABLES for k in GROUPS[g]]
+HOSTILE = ["0", "-1", "1e15", "-1e15", "1e16", "1e300", "-1e300", "nan", "inf", "-inf", "1e-300",
+           "abc", str(2 ** 64), "1.5", "[1, 2]"]
+
+
+def _departure_value(draw, group, key):
+    default = DEFAULTS[group][key]
+    if isinstance(default, str):
+        return mostly(draw, ['"jonswap"', '"pm"'], ['"flat"', "1"])
+    if not draw(st.integers(0, 2)):
+        return draw(st.sampled_from(HOSTILE))
+    if isinstance(default, int):
+        return draw(st.sampled_from(["1", "7", "64", str(default)]))
+    factor = draw(st.sampled_from([0.5, 1.0, 2.0, 0.1]))
+    return repr(default * factor if default not in (0.0, math.inf) else factor)
+
+
+@st.composite
+def departure_command_lines(draw):
+    argv = ["--t-final", "0.5", "--dt", "0.1", "--no-plot",
+            "--sample-time", mostly(draw, ["0.1", "0.05"], ["0", "-1", "nan", "1e-12"], odds=8)]
+    if draw(st.booleans()):
+        argv += ["--plant", "full"]
+    for group, key in draw(st.lists(st.sampled_from(DEPARTURE_KEYS + [("sea", "bogus")]),
+                                    min_size=1, max_size=3, unique=True)):
+        value = _departure_value(draw, group, key) if key != "bogus" else "1"
+        argv += ["--departure", f"{group}.{key}={value}"]
+    return argv
+
+
+def _in_bounds(group, key, text):
+    """The README's bound on a value a run accepted: a number at most 1e15 in magnitude
+    (an actuator limit may be inf), a seed or count a whole number >= 0."""
+    import tomllib
+    try:
+        v = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return False
+    if key in ("seed", "components"):
+        return isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2 ** 63
+    if key == "spectrum":
+        return v in params.SPECTRA
+    if group == "actuators" and key != "lag" and v == math.inf:
+        return True
+    return isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= params.MAX_MAGNITUDE
+
+
+@settings(max_examples=50, **PROFILE)
+@example(argv=["--t-final", "0.5", "--dt", "0.1", "--no-plot", "--sample-time", "0.1",
+               "--departure", "sensors.seed=-1"])
+@example(argv=["--t-final", "0.5", "--dt", "0.1", "--no-plot", "--sample-time", "0.1",
+               "--plant", "full", "--departure", "sea.Hs=1", "--departure", "sea.Tp=1e-300"])
+@example(argv=["--t-final", "0.5", "--dt", "0.1", "--no-plot", "--sample-time", "0.1",
+               "--departure", "sensors.bias_x=1e300"])
+@given(argv=departure_command_lines())
+def test_fuzz_departures(argv):
+    """Every departure key with hostile values: a run that starts (exit 0 or 1) had every
+    value inside the README's bounds; a refused one (2) names the key."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out_dir = pathlib.Path(tmp) / "out"
+        rc, out, err = run_cli(sim.main, argv + ["--out", str(out_dir)])
+        check_outcome(rc, out, err, argv, out_dir, False)
+        assert "internal error" not in err, err        # validation first, or a mapped error
+        if rc in (0, 1):
+            given_values = [a.split("=", 1) for a in argv[argv.index("--no-plot"):]
+                            if "=" in a]
+            for name, text in given_values:
+                group, key = name.split(".")
+                assert _in_bounds(group, key, text), (name, text, rc, err)
+
+
+@st.composite
+def draw_command_lines(draw):
+    argv = ["-n", "2", "--chunk", "2", "--t-final", "0.5", "--dt", "0.5", "--no-progress",
+            "--no-plot", "--sample-time", "0.1"]
+    valid, hostile = ["0.5", "1", "2"], ["0", "-1", "1e15", "1e16", "1e300", "nan", "inf", "x"]
+    for group, key in draw(st.lists(st.sampled_from(
+            [gk for gk in DEPARTURE_KEYS if gk[0] != "sea"] + [("sensors", "seed")]),
+            min_size=1, max_size=2, unique=True)):
+        lo, hi = mostly(draw, valid, hostile, odds=2), mostly(draw, valid, hostile, odds=2)
+        argv += ["--draw", f"{group}.{key}={lo}:{hi}"]
+    return argv
+
+
+@settings(max_examples=24, **PROFILE)
+@example(argv=["-n", "3", "--t-final", "0.5", "--dt", "0.5", "--no-progress", "--no-plot",
+               "--sample-time", "0.1", "--draw", "sensors.sigma_x=-1:1"])
+@given(argv=draw_command_lines())
+def test_fuzz_draws(argv):
+    """--draw ranges with hostile ends: a sweep that ran only ran valid scenarios (every drawn
+    value in summary.csv is within the bound and its run validates); a refused one (2) before
+    any row was written names the --draw."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out_dir = pathlib.Path(tmp) / "mc"
+        rc, out, err = run_cli(montecarlo.main, argv + ["--out", str(out_dir)])
+        check_outcome(rc, out, err, argv, out_dir, False)
+        assert "internal error" not in err, err
+        if rc == 2:
+            assert "--draw" in err, err
+        if rc == 0:
+            import csv
+            rows = list(csv.DictReader(open(out_dir / "summary.csv")))
+            base = params.fast(t_final=0.5, dt=0.5).replace(controller={"sample_time": 0.1})
+            names = [a.split("=")[0] for a in argv if a.count(".") and "=" in a]
+            for row in rows:
+                for name in names:
+                    group, key = name.split(".")
+                    v = float(row[name])
+                    assert math.isfinite(v) and abs(v) <= params.MAX_MAGNITUDE, (name, v)
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        params.validate(base.replace(**{group: {key: v}}))
