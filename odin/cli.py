@@ -14,7 +14,7 @@ its arguments unparsed. Adding a shared option is one entry of SHARED, plus its 
 ``shared(...)`` call of each command it applies to (and in _SOLVER_FIELDS when it sets a field
 of params.Solver of the same name, which ``scenario(args)`` then applies).
 
-Exit codes (odin.errors.run, the boundary every entry point goes through): 0 done, 1 the run failed, 2 bad input, 130 interrupted.
+Exit codes (odin.errors.run, the boundary every entry point goes through): 0 done, 1 the run failed, 2 bad input, 130 interrupted, 143 terminated.
 """
 from __future__ import annotations
 
@@ -350,7 +350,8 @@ def build_parser():
     p = Parser(prog="odin", description="ODIN: inverse optimal tracking control of an "
                "underactuated omni-directional intelligent navigator, derived with SymPy and "
                "compiled with CasADi. `odin COMMAND --help` explains each command.",
-               epilog="Exit codes: 0 done, 1 the run failed, 2 bad input, 130 interrupted.")
+               epilog="Exit codes: 0 done, 1 the run failed, 2 bad input, 130 interrupted, "
+                      "143 terminated (SIGTERM).")
     p.add_argument("--version", action="version", version=version_line())
     sub = p.add_subparsers(dest="_cmd", metavar="COMMAND", parser_class=Parser)
     for name, (modname, help_) in COMMANDS.items():
