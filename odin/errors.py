@@ -214,6 +214,9 @@ class _Splitter(io.TextIOBase):
     def encoding(self):
         return getattr(self.terminal, "encoding", "utf-8")
 
+    def __getattr__(self, name):      # buffer, errors, ...: the terminal stream's
+        return getattr(self.terminal, name)
+
 
 @contextlib.contextmanager
 def solver_messages():
