@@ -45,7 +45,7 @@ import warnings
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 EXIT_TERMINATED = 128 + signal.SIGTERM     # 143, the shell's code for a SIGTERM
-NATIVE_TAIL = 20    # lines of the compiled code's own stderr kept in the report file
+NATIVE_TAIL = 20    # lines of the integrators' messages kept in the report file
 
 
 class InputError(ValueError):
@@ -155,7 +155,7 @@ def _interrupt_code() -> int:
     return EXIT_TERMINATED if _TERMINATED.is_set() else EXIT_INTERRUPTED
 
 
-# --- the compiled code's own stderr, and warnings ----------------------------------------------
+# --- the integrators' messages, and warnings ------------------------------------------------
 
 class _Native:
     """The solver's messages: ``lines`` (the last NATIVE_TAIL), ``count`` (all of them)."""

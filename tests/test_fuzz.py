@@ -1,8 +1,10 @@
 """Property-based fuzzing of the command lines through the error boundary (Hypothesis).
 
 Generated scenario files (valid and invalid values, unknown keys, wrong types, NaN and inf,
-garbage bytes, a directory) and generated command lines of sim, montecarlo and lyapunov run
-in-process through odin.errors.run. For every input: no traceback, the exit code is 0, 1 or 2,
+garbage bytes, a directory) and generated command lines of sim, montecarlo, lyapunov and
+gains check run in-process through odin.errors.run; every departure key (--departure) and
+--draw ranges get hostile values (0, negative, 1e16, 1e300, NaN, inf, words, 2^64), and a run
+that starts must have had every value inside the bounds of docs/reliability.md. For every input: no traceback, the exit code is 0, 1 or 2,
 a rejected input (2) gets an error line that names an option, a parameter or the file, a
 failed run (1) an error line, and no output folder is left half-written (a metadata.json
 always describes files that are all there, whole; no staging folder stays behind).
@@ -408,3 +410,20 @@ def test_fuzz_draws(argv):
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore")
                         params.validate(base.replace(**{group: {key: v}}))
+
+
+@settings(max_examples=8, **PROFILE)
+@example(scenario=("dir", None))
+@example(scenario=("toml", {"gains": {"k21": 1e300}}))
+@given(scenario=scenario_files)
+def test_fuzz_gains_check(scenario):
+    """odin gains check on generated scenario files, through the `odin` command line."""
+    from odin import cli
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        path = _materialize(*scenario, tmp)
+        out_dir = tmp / "out"
+        argv = ["gains", "check", "--scenario", str(path), "--out", str(out_dir)]
+        rc, out, err = run_cli(cli.main, argv)
+        check_outcome(rc, out, err, argv, out_dir, False, path)
+        assert "internal error" not in err, err
