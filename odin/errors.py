@@ -397,7 +397,7 @@ _DISK_ERRORS = {errno.ENOSPC: "no space left on device",
                              "system's largest file)",
                 errno.EIO: "input/output error of the disk",
                 errno.EROFS: "read-only file system"}
-_DISK_ADVICE = {errno.ENOSPC: "free some space and run again",
+DISK_ADVICE = {errno.ENOSPC: "free some space and run again",
                 errno.EDQUOT: "free some space within the quota and run again",
                 errno.EFBIG: "raise the limit, write to another file system, or ask for less "
                              "output (a larger --dt, a shorter --t-final)",
@@ -419,7 +419,7 @@ def _classify(e: Exception, prog, argv) -> int:
         return EXIT_FAILED
     if isinstance(e, OSError) and e.errno in _DISK_ERRORS:
         where = f" writing {e.filename}" if e.filename else ""
-        _say(f"error: {_DISK_ERRORS[e.errno]}{where}: {_DISK_ADVICE[e.errno]} (results are "
+        _say(f"error: {_DISK_ERRORS[e.errno]}{where}: {DISK_ADVICE[e.errno]} (results are "
              "replaced only when complete, so the previous ones are unchanged)")
         return EXIT_FAILED
     if isinstance(e, OSError) and e.filename:

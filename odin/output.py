@@ -176,8 +176,10 @@ class OutputSet:
             raise errors.Interrupted(f"nothing was written; {unchanged}") from None
         if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO,
                                                       errno.EROFS, errno.EACCES, errno.EFBIG):
+            advice = errors.DISK_ADVICE.get(exc.errno)
             raise errors.RunError(f"writing the results failed: {exc.strerror or exc}"
                                   f"{' (' + str(exc.filename) + ')' if exc.filename else ''}; "
+                                  f"{advice + '; ' if advice else ''}"
                                   f"nothing was replaced: {unchanged}") from exc
         return False
 

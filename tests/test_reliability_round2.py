@@ -390,6 +390,7 @@ def test_file_size_limit_while_writing_keeps_the_previous_results(tmp_path, monk
     monkeypatch.setattr(output.np, "savetxt", savetxt)
     rc, _, err = _run(sim.main, TINY + ["--out", str(out)], capsys)
     assert rc == 1 and "File too large" in err and "nothing was replaced" in err
+    assert "raise the limit, write to another file system" in err
     assert _snapshot(out) == before
 
 
