@@ -398,11 +398,11 @@ _DISK_ERRORS = {errno.ENOSPC: "no space left on device",
                 errno.EIO: "input/output error of the disk",
                 errno.EROFS: "read-only file system"}
 DISK_ADVICE = {errno.ENOSPC: "free some space and run again",
-                errno.EDQUOT: "free some space within the quota and run again",
-                errno.EFBIG: "raise the limit, write to another file system, or ask for less "
-                             "output (a larger --dt, a shorter --t-final)",
-                errno.EIO: "check the disk and run again",
-                errno.EROFS: "choose a writable --out"}
+               errno.EDQUOT: "free some space within the quota and run again",
+               errno.EFBIG: "raise the limit, write to another file system, or ask for less "
+                            "output (a larger --dt, a shorter --t-final)",
+               errno.EIO: "check the disk and run again",
+               errno.EROFS: "choose a writable --out"}
 
 
 def _classify(e: Exception, prog, argv) -> int:

@@ -246,12 +246,13 @@ def build_controller(out_dir, sigma="tanh", scenario=None):
     sources = [FMU_SRC / "odin_fmu.c", csrc]
     by_name = {v["name"]: v for v in variables}
     _numbered(variables)
+    substeps_max = loader.manifest()["saturations"][sigma]["substeps_max"]
     extra = [f"#define NP {len(p_names)}",
              "static const int P_VRS[] = {" + ", ".join(str(by_name[n]["vr"]) for n in p_names)
              + "};",
              # the generated step's own limit on RK4 sub-steps (derive/sampled.py), and the
              # samples one fmi2DoStep may take: beyond, a call would not return for hours
-             f"#define ODIN_SUBSTEPS_MAX {int(loader.manifest()['saturations'][sigma]['substeps_max'])}",
+             f"#define ODIN_SUBSTEPS_MAX {int(substeps_max)}",
              f"#define ODIN_SAMPLES_PER_STEP_MAX {SAMPLES_PER_STEP_MAX}",
              f'#define ODIN_CONTROLLER_HEADER "{identifier}.h"',
              f"#define ODIN_STEP {identifier}_step_of",

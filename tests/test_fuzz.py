@@ -4,8 +4,8 @@ Generated scenario files (valid and invalid values, unknown keys, wrong types, N
 garbage bytes, a directory) and generated command lines of sim, montecarlo, lyapunov and
 gains check run in-process through odin.errors.run; every departure key (--departure) and
 --draw ranges get hostile values (0, negative, 1e16, 1e300, NaN, inf, words, 2^64), and a run
-that starts must have had every value inside the bounds of docs/reliability.md. For every input: no traceback, the exit code is 0, 1 or 2,
-a rejected input (2) gets an error line that names an option, a parameter or the file, a
+that starts must have had every value inside the bounds of docs/reliability.md. For every
+input: no traceback, the exit code is 0, 1 or 2, a rejected input (2) gets an error line that names an option, a parameter or the file, a
 failed run (1) an error line, and no output folder is left half-written (a metadata.json
 always describes files that are all there, whole; no staging folder stays behind).
 
