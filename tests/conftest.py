@@ -61,6 +61,16 @@ def lib_serialized():
 _symbolic = {"n": 0, "seconds": 0.0}
 
 
+@pytest.fixture(autouse=True)
+def _integrator_availability_per_test():
+    """odin.integrate remembers whether its C integrator could be built; a test that runs with
+    a fake or missing compiler ($CC) must not decide that for the tests after it."""
+    from odin import integrate
+    saved = list(integrate._AVAILABLE)
+    yield
+    integrate._AVAILABLE[:] = saved
+
+
 def pytest_runtest_logreport(report):
     if report.when == "call" and "symbolic" in report.keywords:
         _symbolic["n"] += 1
