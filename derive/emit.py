@@ -86,7 +86,8 @@ def write_sigma(sigma_name, outdir):
     for suffix in (".c", ".h"):
         p = folder / f"{lib}{suffix}"
         p.write_text(f"/* {HEADER} */\n" + p.read_text())
-    standalone_files = standalone.write(sigma_name, folder, built, functions, HEADER, _generate)
+    standalone_files = standalone.write(sigma_name, folder, built, functions, HEADER, _generate,
+                                        sampled.N_MAX)
     sources = [f"{lib}.c", f"{lib}.h"]
     return {"library": lib, "sources": sources, "functions": functions,
             # the runtime checks the C source against this before compiling it

@@ -60,8 +60,11 @@ def _doc(cname, entry):
 
 
 def _write(folder, base, header, fns, entries, intro, generate, names=None, extra_c="",
-           extra_h=""):
-    cg = ca.CodeGenerator(f"{base}.c", {"with_header": True, "prefix": f"{base}_"})
+           extra_h="", real="double"):
+    opts = {"with_header": True, "prefix": f"{base}_"}
+    if real == "float":
+        opts["casadi_real"] = "float"
+    cg = ca.CodeGenerator(f"{base}.c", opts)
     for f in fns:
         cg.add(f)
     generate(cg, folder)
@@ -70,7 +73,9 @@ def _write(folder, base, header, fns, entries, intro, generate, names=None, extr
         doc += _doc(n, entries[n])
     doc += [" */"]
     c = folder / f"{base}.c"
-    c.write_text(f"/* {header} */\n" + mark_unused_parameters(c.read_text()) + extra_c)
+    code = mark_unused_parameters(c.read_text())
+    # the hand-written extra_c is float-clean (and double where it must be) as written
+    c.write_text(f"/* {header} */\n" + (floatify(code) if real == "float" else code) + extra_c)
     h = folder / f"{base}.h"
     text = h.read_text()
     h.write_text(f"/* {header} */\n#ifndef {base.upper()}_H\n#define {base.upper()}_H\n"
@@ -98,12 +103,55 @@ def _call_convention():
     ]
 
 
-_STEP_C = """
+# Return codes of the step, in both builds (the header defines them).
+STEP_CODES = (("ODIN_STEP_OK", 0, "success: every output written"),
+              ("ODIN_STEP_BAD_PERIOD", 1, "Ts not positive and finite, substeps outside "
+               "1..ODIN_SUBSTEPS_MAX, or Ts/substeps not positive"),
+              ("ODIN_STEP_NONFINITE_INPUT", 2, "an element of meas, xi, ref, pre, cmd or p is "
+               "NaN or infinite (float build: or beyond float range once relative to the "
+               "reference)"),
+              ("ODIN_STEP_NONFINITE_RESULT", 3, "a result (tau, tau_hat or a next state) is NaN "
+               "or infinite"))
+
+_CODES_H = "".join(f"#ifndef {n}\n#define {n} {v}  /* {d} */\n#endif\n" for n, v, d in STEP_CODES)
+
+# The observer states that carry a position or heading, and the gain that carries it: in (69)
+# (derive/observers.py, lemma32) the sigma argument is xi_Ei + k1El_i X1_i + ... and
+# xi_r + k1Er psi + ..., so shifting X1_i by -o_i (and x_d_i with it) leaves every estimate,
+# control and derivative unchanged when xi_Ei is shifted by +k1El_i o_i (xi_r by +k1Er o_psi).
+# State feedback (24) has no position in its observers. tests/test_standalone_c.py checks this
+# invariance on the CasADi functions themselves.
+XI_SHIFT = {"of": {"xi_El1": ("k1El1", 0), "xi_El2": ("k1El2", 1), "xi_r": ("k1Er", 2)},
+            "sf": {}}
+
+_HELPERS_C = """
+#include <float.h>
+/* 1 when every element is finite (isfinite is type-generic: no promotion). Do not build with
+ * -ffast-math or -ffinite-math-only, which let the compiler assume this is always 1. */
+static int odin_finite_{t}(const {ty}* v, int n) {{
+  int i;
+  for (i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
+  return 1;
+}}
+"""
+
+_STEP_DOC = """
 /* Sampled-data step, hand-written around the generated functions above (derive/standalone.py):
  * tau = controller(meas, xi, ref, (pre, tau_rd), p), held; then `substeps` RK4 sub-steps of
- * length Ts/substeps of the controller-side ODEs (substep). Returns 0, or 1 (outputs
- * untouched) when Ts is not positive and finite or substeps < 1. Every array is the
- * caller's; nothing static, nothing allocated. */
+ * length Ts/substeps of the controller-side ODEs (substep). Returns ODIN_STEP_OK (0), or
+ * ODIN_STEP_BAD_PERIOD (1), ODIN_STEP_NONFINITE_INPUT (2), ODIN_STEP_NONFINITE_RESULT (3) with
+ * every output untouched: the caller keeps its previous state and controls. Every array is
+ * the caller's (outputs may alias the matching inputs); nothing static, nothing allocated.{extra} */"""
+
+_FLOAT_DOC = """
+ * Float build: every computation is float. The positions and the heading (meas, ref) and the
+ * observer states that carry them (xi) are double, because they grow without bound on a
+ * mission while float keeps 24 bits: the step works relative to an origin o at the
+ * reference's position and whole turns of its heading, (x_d, y_d, 2 pi round(psi_d / 2 pi)),
+ * taken in double, shifts xi by k1 o (the observers' invariance), and adds the float increment
+ * of every state over the period to its double value."""
+
+_STEP_D = """
 int {base}_step_{mode}(casadi_real Ts, int substeps, const casadi_real* meas,
     const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
     const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
@@ -112,75 +160,214 @@ int {base}_step_{mode}(casadi_real Ts, int substeps, const casadi_real* meas,
   casadi_real* res[{sz_res}];
   casadi_int iw[{sz_iw}];
   casadi_real w[{sz_w}];
-  casadi_real tauref[4], xi_dot[{nx}], z[{nz}], h;
+  casadi_real tauref[4], t[2], th[3], xi_dot[{nx}], z[{nz}], zn[{nz}], h;
   int j, i;
-  if (!(Ts > 0) || !(Ts < HUGE_VAL) || substeps < 1) return 1;
-  for (i = 0; i < 3; ++i) tauref[i] = pre[i];
-  tauref[3] = cmd[2];
-  arg[0] = meas; arg[1] = xi; arg[2] = ref; arg[3] = tauref; arg[4] = p;
-  res[0] = tau; res[1] = xi_dot; res[2] = tau_hat;
-  {base}_controller_{mode}(arg, res, iw, w, 0);
-  for (i = 0; i < {nx}; ++i) xi_next[i] = xi[i];
-  for (i = 0; i < 6; ++i) ref_next[i] = ref[i];
-  for (i = 0; i < 3; ++i) pre_next[i] = pre[i];
-  h = Ts / (casadi_real)substeps;
-  for (j = 0; j < substeps; ++j) {{
-    for (i = 0; i < {nx}; ++i) z[i] = xi_next[i];
-    for (i = 0; i < 6; ++i) z[{nx} + i] = ref_next[i];
-    for (i = 0; i < 3; ++i) z[{nx} + 6 + i] = pre_next[i];
-    arg[0] = &h; arg[1] = meas; arg[2] = tau; arg[3] = z; arg[4] = z + {nx};
-    arg[5] = z + {nx} + 6; arg[6] = cmd; arg[7] = p;
-    res[0] = xi_next; res[1] = ref_next; res[2] = pre_next;
-    {base}_substep_{mode}(arg, res, iw, w, 0);
-  }}
-  return 0;
-}}
+  if (!(Ts > 0) || !isfinite(Ts) || substeps < 1 || substeps > ODIN_SUBSTEPS_MAX
+      || !(Ts / (casadi_real)substeps > 0)) return ODIN_STEP_BAD_PERIOD;
+  if (!odin_finite_r(meas, {nm}) || !odin_finite_r(xi, {nx}) || !odin_finite_r(ref, 6)
+      || !odin_finite_r(pre, 3) || !odin_finite_r(cmd, 3) || !odin_finite_r(p, {np}))
+    return ODIN_STEP_NONFINITE_INPUT;
+  for (i = 0; i < {nx}; ++i) z[i] = xi[i];
+  for (i = 0; i < 6; ++i) z[{nx} + i] = ref[i];
+  for (i = 0; i < 3; ++i) z[{nx} + 6 + i] = pre[i];
+{body}  for (i = 0; i < {nx}; ++i) xi_next[i] = z[i];
+  for (i = 0; i < 6; ++i) ref_next[i] = z[{nx} + i];
+{tail}}}
 """
 
-_STEP_H = """
+_STEP_F = """
+int {base}_step_{mode}(float Ts, int substeps, const double* meas, const double* xi,
+    const double* ref, const float* pre, const float* cmd, const float* p, float* tau,
+    float* tau_hat, double* xi_next, double* ref_next, float* pre_next) {{
+  const float* arg[{sz_arg}];
+  float* res[{sz_res}];
+  casadi_int iw[{sz_iw}];
+  float w[{sz_w}];
+  float tauref[4], t[2], th[3], xi_dot[{nx}], z[{nz}], zn[{nz}], z0[{nz}], h;
+  float m_[{nm}];
+  double o[3], s[{nx}], v;
+  int j, i;
+  if (!(Ts > 0) || !isfinite(Ts) || substeps < 1 || substeps > ODIN_SUBSTEPS_MAX
+      || !(Ts / (float)substeps > 0)) return ODIN_STEP_BAD_PERIOD;
+  if (!odin_finite_d(meas, {nm}) || !odin_finite_d(xi, {nx}) || !odin_finite_d(ref, 6)
+      || !odin_finite_f(pre, 3) || !odin_finite_f(cmd, 3) || !odin_finite_f(p, {np}))
+    return ODIN_STEP_NONFINITE_INPUT;
+  o[0] = ref[0];
+  o[1] = ref[1];
+  o[2] = 6.283185307179586 * floor(ref[2] / 6.283185307179586 + 0.5);
+  for (i = 0; i < {nx}; ++i) s[i] = 0;
+{shift}  for (i = 0; i < {nm}; ++i) {{
+    v = i < 3 ? meas[i] - o[i] : meas[i];
+    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    m_[i] = (float)v;
+  }}
+  for (i = 0; i < {nx}; ++i) {{
+    v = xi[i] + s[i];
+    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    z[i] = (float)v;
+  }}
+  for (i = 0; i < 6; ++i) {{
+    v = i < 3 ? ref[i] - o[i] : ref[i];
+    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    z[{nx} + i] = (float)v;
+  }}
+  for (i = 0; i < 3; ++i) z[{nx} + 6 + i] = pre[i];
+  for (i = 0; i < {nz}; ++i) z0[i] = z[i];
+{body}  for (i = 0; i < {nx}; ++i) xi_next[i] = xi[i] + (double)(z[i] - z0[i]);
+  for (i = 0; i < 6; ++i) ref_next[i] = ref[i] + (double)(z[{nx} + i] - z0[{nx} + i]);
+{tail}}}
+"""
+
+# shared by both builds: the controller, the sub-steps, the check of the results, the outputs
+_BODY = """  for (i = 0; i < 3; ++i) tauref[i] = pre[i];
+  tauref[3] = cmd[2];
+  arg[0] = {meas}; arg[1] = z; arg[2] = z + {nx}; arg[3] = tauref; arg[4] = p;
+  res[0] = t; res[1] = xi_dot; res[2] = th;
+  {base}_controller_{mode}(arg, res, iw, w, 0);
+  h = Ts / ({real})substeps;
+  for (j = 0; j < substeps; ++j) {{
+    arg[0] = &h; arg[1] = {meas}; arg[2] = t; arg[3] = z; arg[4] = z + {nx};
+    arg[5] = z + {nx} + 6; arg[6] = cmd; arg[7] = p;
+    res[0] = zn; res[1] = zn + {nx}; res[2] = zn + {nx} + 6;
+    {base}_substep_{mode}(arg, res, iw, w, 0);
+    for (i = 0; i < {nz}; ++i) z[i] = zn[i];
+  }}
+  if (!odin_finite_{t}(t, 2) || !odin_finite_{t}(th, 3) || !odin_finite_{t}(z, {nz}))
+    return ODIN_STEP_NONFINITE_RESULT;
+"""
+
+_TAIL = """  for (i = 0; i < 3; ++i) pre_next[i] = z[{nx} + 6 + i];
+  for (i = 0; i < 2; ++i) tau[i] = t[i];
+  for (i = 0; i < 3; ++i) tau_hat[i] = th[i];
+  return ODIN_STEP_OK;
+"""
+
+# the step's limits and return codes, in the header and (the .c does not include it) the .c
+_LIMITS_H = """
+#define ODIN_SUBSTEPS_MAX_{BASE} {n_max}  /* largest substeps the step accepts */
+#ifndef ODIN_SUBSTEPS_MAX
+#define ODIN_SUBSTEPS_MAX {n_max}
+#endif
+{codes}"""
+
+_STEP_H = """{limits}
 #ifdef __cplusplus
 extern "C" {{
 #endif
-int {base}_step_{mode}(casadi_real Ts, int substeps, const casadi_real* meas,
-    const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
-    const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
-    casadi_real* xi_next, casadi_real* ref_next, casadi_real* pre_next);
+{protos}
 #ifdef __cplusplus
 }}
 #endif
 """
 
+_PROTO = {
+    "double": """int {base}_step_{mode}(casadi_real Ts, int substeps, const casadi_real* meas,
+    const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
+    const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
+    casadi_real* xi_next, casadi_real* ref_next, casadi_real* pre_next);
+""",
+    "float": """int {base}_step_{mode}(float Ts, int substeps, const double* meas, const double* xi,
+    const double* ref, const float* pre, const float* cmd, const float* p, float* tau,
+    float* tau_hat, double* xi_next, double* ref_next, float* pre_next);
+"""}
 
-def write(sigma, folder, built, entries, header, generate):
-    """odin_controller_<sigma>.c/.h: observer_centre, controller, substep and the step, both
-    modes."""
-    base = f"odin_controller_{sigma}"
-    fns, ents, steps_c, steps_h = [], {}, [], []
-    for mode in ("of", "sf"):
-        for kind in ("observer_centre", "controller", "substep"):
-            src = f"{kind}_{mode}"
-            cname = f"{base}_{src}"
-            fns.append(_renamed(built[src], cname))
-            ents[cname] = entries[src]
-        sizes = [built[f"{k}_{mode}"] for k in ("controller", "substep")]
-        fill = dict(base=base, mode=mode, nx=built[f"controller_{mode}"].size1_in(1),
-                    sz_arg=max(f.sz_arg() for f in sizes), sz_res=max(f.sz_res() for f in sizes),
-                    sz_iw=max(1, max(f.sz_iw() for f in sizes)),
-                    sz_w=max(1, max(f.sz_w() for f in sizes)))
-        fill["nz"] = fill["nx"] + 9
-        steps_c.append(_STEP_C.format(**fill))
-        steps_h.append(_STEP_H.format(**fill))
-        ents[f"{base}_step_{mode}"] = {
-            **entries[f"step_{mode}"],
-            "doc": "the sampled-data step: int f(Ts, substeps, meas, xi, ref, pre, cmd, p, "
-                   "tau, tau_hat, xi_next, ref_next, pre_next) with plain arrays in the order "
-                   "below; returns 0, or 1 for a bad Ts or substeps (substeps is an int here)."}
-    intro = [f"ODIN sampled-data controller, saturation sigma = {sigma}: output feedback (_of,",
-             "Section 5, measures eta) and state feedback (_sf, Section 4, measures eta, nu).",
-             "", *_call_convention()]
-    names = [f.name() for f in fns] + [f"{base}_step_{m}" for m in ("of", "sf")]
-    return _write(folder, base, header, fns, ents, intro, generate, names,
-                  "".join(steps_c), "".join(steps_h))
+# libm functions the generated code calls, and their float versions
+_MATH = ("sin", "cos", "tan", "atan", "atan2", "tanh", "sqrt", "exp", "log", "pow", "fabs",
+         "fmax", "fmin", "floor", "ceil", "fmod", "sinh", "cosh", "asinh", "acos", "asin")
+_MATH_CALL = re.compile(r"(?<![\w.])(" + "|".join(_MATH) + r")\(")
+_LITERAL = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][+-]?\d+)?|\d+[eE][+-]?\d+)(?![\w.])")
+
+
+def floatify(code):
+    """CasADi's C with casadi_real = float made float throughout: every libm call its float
+    version (sinf, tanhf, ...) and every floating constant a float constant (suffix F), so no
+    value is promoted to double (-Wdouble-promotion). Comments and preprocessor lines are left
+    alone."""
+    out = []
+    for line in code.split("\n"):
+        s = line.lstrip()
+        if s.startswith(("#", "/*", "*")):
+            out.append(line)
+            continue
+        line = _MATH_CALL.sub(lambda m: m.group(1) + "f(", line)
+        out.append(_LITERAL.sub(lambda m: m.group(1) + "F", line))
+    return "\n".join(out)
+
+
+def _step_code(real, base, mode, built, p_names, xi_names):
+    """The hand-written step of one mode and build, from the templates above."""
+    ctl, sub = built[f"controller_{mode}"], built[f"substep_{mode}"]
+    nx = ctl.size1_in(1)
+    fill = dict(base=base, mode=mode, nx=nx, nz=nx + 9, nm=ctl.size1_in(0), np=ctl.size1_in(4),
+                sz_arg=max(f.sz_arg() for f in (ctl, sub)),
+                sz_res=max(f.sz_res() for f in (ctl, sub)),
+                sz_iw=max(1, max(f.sz_iw() for f in (ctl, sub))),
+                sz_w=max(1, max(f.sz_w() for f in (ctl, sub))))
+    if real == "double":
+        body = _BODY.format(meas="meas", real="casadi_real", t="r", **fill)
+        code = _STEP_D.format(body=body, tail=_TAIL.format(**fill), **fill)
+        return _STEP_DOC.format(extra="") + code
+    body = _BODY.format(meas="m_", real="float", t="f", **fill)
+    shift = "".join(f"  s[{xi_names.index(x)}] = (double)p[{p_names.index(k)}] * o[{j}];"
+                    f"  /* {x} + {k} o */\n" for x, (k, j) in XI_SHIFT[mode].items())
+    code = _STEP_F.format(body=body, tail=_TAIL.format(**fill), shift=shift, **fill)
+    return _STEP_DOC.format(extra=_FLOAT_DOC) + code
+
+
+def write(sigma, folder, built, entries, header, generate, n_max):
+    """odin_controller_<sigma>.c/.h (double, or casadi_real as defined) and
+    odin_controller_<sigma>_float.c/.h (float throughout, positions double): observer_centre,
+    controller, substep and the step, both modes."""
+    files = []
+    for real in ("double", "float"):
+        base = f"odin_controller_{sigma}" + ("_float" if real == "float" else "")
+        fns, ents, steps_c, protos = [], {}, [], []
+        for mode in ("of", "sf"):
+            for kind in ("observer_centre", "controller", "substep"):
+                src = f"{kind}_{mode}"
+                cname = f"{base}_{src}"
+                fns.append(_renamed(built[src], cname))
+                ents[cname] = entries[src]
+            p_names = dict(entries[f"controller_{mode}"]["inputs"])["p"]
+            xi_names = dict(entries[f"controller_{mode}"]["inputs"])["xi"]
+            steps_c.append(_step_code(real, base, mode, built, p_names, xi_names))
+            protos.append(_PROTO[real].format(base=base, mode=mode))
+            codes = ", ".join(f"{v} ({n})" for n, v, _ in STEP_CODES)
+            ents[f"{base}_step_{mode}"] = {
+                **entries[f"step_{mode}"],
+                "doc": "the sampled-data step: int f(Ts, substeps, meas, xi, ref, pre, cmd, p, "
+                       "tau, tau_hat, xi_next, ref_next, pre_next) with plain arrays in the order "
+                       f"below, substeps an int in 1..ODIN_SUBSTEPS_MAX ({n_max}); returns "
+                       f"{codes}, every output untouched unless 0"
+                       + ("; float build: Ts, pre, cmd, p, tau, tau_hat, pre_next float, meas, "
+                          "xi, ref, xi_next, ref_next double." if real == "float" else ".")}
+        if real == "double":
+            intro = [f"ODIN sampled-data controller, saturation sigma = {sigma}: output feedback "
+                     "(_of,", "Section 5, measures eta) and state feedback (_sf, Section 4, "
+                     "measures eta, nu).", "", *_call_convention()]
+        else:
+            intro = [f"ODIN sampled-data controller in float, saturation sigma = {sigma}: output "
+                     "feedback (_of,", "Section 5, measures eta) and state feedback (_sf, "
+                     "Section 4, measures eta, nu).",
+                     "Float arithmetic throughout (float libm functions and constants; it "
+                     "compiles with", "-Wdouble-promotion -Werror), for processors with a "
+                     "single-precision FPU. The", "step keeps positions, headings and the "
+                     "observer states carrying them in double (see", "the step below); one "
+                     "build (this or the double one) per translation unit.", "",
+                     *_call_convention()]
+            intro = [l.replace("casadi_real is double unless defined otherwise before "
+                               "inclusion (-Dcasadi_real=float).",
+                               "casadi_real is float.") for l in intro]
+        names = [f.name() for f in fns] + [f"{base}_step_{m}" for m in ("of", "sf")]
+        helpers = (_HELPERS_C.format(t="r", ty="casadi_real") if real == "double" else
+                   _HELPERS_C.format(t="f", ty="float")
+                   + _HELPERS_C.format(t="d", ty="double").replace("#include <float.h>\n", ""))
+        limits = _LIMITS_H.format(BASE=base.upper(), n_max=n_max, codes=_CODES_H)
+        extra_h = _STEP_H.format(limits=limits, protos="".join(protos))
+        files += _write(folder, base, header, fns, ents, intro, generate, names,
+                        limits + helpers + "".join(steps_c), extra_h,
+                        real=real)
+    return files
 
 
 def write_plant(folder, built, entries, header, generate):

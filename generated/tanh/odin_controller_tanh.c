@@ -2380,11 +2380,38 @@ CASADI_SYMBOL_EXPORT int odin_controller_tanh_substep_sf_work_bytes(casadi_int *
 } /* extern "C" */
 #endif
 
+#define ODIN_SUBSTEPS_MAX_ODIN_CONTROLLER_TANH 256  /* largest substeps the step accepts */
+#ifndef ODIN_SUBSTEPS_MAX
+#define ODIN_SUBSTEPS_MAX 256
+#endif
+#ifndef ODIN_STEP_OK
+#define ODIN_STEP_OK 0  /* success: every output written */
+#endif
+#ifndef ODIN_STEP_BAD_PERIOD
+#define ODIN_STEP_BAD_PERIOD 1  /* Ts not positive and finite, substeps outside 1..ODIN_SUBSTEPS_MAX, or Ts/substeps not positive */
+#endif
+#ifndef ODIN_STEP_NONFINITE_INPUT
+#define ODIN_STEP_NONFINITE_INPUT 2  /* an element of meas, xi, ref, pre, cmd or p is NaN or infinite (float build: or beyond float range once relative to the reference) */
+#endif
+#ifndef ODIN_STEP_NONFINITE_RESULT
+#define ODIN_STEP_NONFINITE_RESULT 3  /* a result (tau, tau_hat or a next state) is NaN or infinite */
+#endif
+
+#include <float.h>
+/* 1 when every element is finite (isfinite is type-generic: no promotion). Do not build with
+ * -ffast-math or -ffinite-math-only, which let the compiler assume this is always 1. */
+static int odin_finite_r(const casadi_real* v, int n) {
+  int i;
+  for (i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
+  return 1;
+}
+
 /* Sampled-data step, hand-written around the generated functions above (derive/standalone.py):
  * tau = controller(meas, xi, ref, (pre, tau_rd), p), held; then `substeps` RK4 sub-steps of
- * length Ts/substeps of the controller-side ODEs (substep). Returns 0, or 1 (outputs
- * untouched) when Ts is not positive and finite or substeps < 1. Every array is the
- * caller's; nothing static, nothing allocated. */
+ * length Ts/substeps of the controller-side ODEs (substep). Returns ODIN_STEP_OK (0), or
+ * ODIN_STEP_BAD_PERIOD (1), ODIN_STEP_NONFINITE_INPUT (2), ODIN_STEP_NONFINITE_RESULT (3) with
+ * every output untouched: the caller keeps its previous state and controls. Every array is
+ * the caller's (outputs may alias the matching inputs); nothing static, nothing allocated. */
 int odin_controller_tanh_step_of(casadi_real Ts, int substeps, const casadi_real* meas,
     const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
     const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
@@ -2393,35 +2420,45 @@ int odin_controller_tanh_step_of(casadi_real Ts, int substeps, const casadi_real
   casadi_real* res[3];
   casadi_int iw[1];
   casadi_real w[51];
-  casadi_real tauref[4], xi_dot[6], z[15], h;
+  casadi_real tauref[4], t[2], th[3], xi_dot[6], z[15], zn[15], h;
   int j, i;
-  if (!(Ts > 0) || !(Ts < HUGE_VAL) || substeps < 1) return 1;
+  if (!(Ts > 0) || !isfinite(Ts) || substeps < 1 || substeps > ODIN_SUBSTEPS_MAX
+      || !(Ts / (casadi_real)substeps > 0)) return ODIN_STEP_BAD_PERIOD;
+  if (!odin_finite_r(meas, 3) || !odin_finite_r(xi, 6) || !odin_finite_r(ref, 6)
+      || !odin_finite_r(pre, 3) || !odin_finite_r(cmd, 3) || !odin_finite_r(p, 32))
+    return ODIN_STEP_NONFINITE_INPUT;
+  for (i = 0; i < 6; ++i) z[i] = xi[i];
+  for (i = 0; i < 6; ++i) z[6 + i] = ref[i];
+  for (i = 0; i < 3; ++i) z[6 + 6 + i] = pre[i];
   for (i = 0; i < 3; ++i) tauref[i] = pre[i];
   tauref[3] = cmd[2];
-  arg[0] = meas; arg[1] = xi; arg[2] = ref; arg[3] = tauref; arg[4] = p;
-  res[0] = tau; res[1] = xi_dot; res[2] = tau_hat;
+  arg[0] = meas; arg[1] = z; arg[2] = z + 6; arg[3] = tauref; arg[4] = p;
+  res[0] = t; res[1] = xi_dot; res[2] = th;
   odin_controller_tanh_controller_of(arg, res, iw, w, 0);
-  for (i = 0; i < 6; ++i) xi_next[i] = xi[i];
-  for (i = 0; i < 6; ++i) ref_next[i] = ref[i];
-  for (i = 0; i < 3; ++i) pre_next[i] = pre[i];
   h = Ts / (casadi_real)substeps;
   for (j = 0; j < substeps; ++j) {
-    for (i = 0; i < 6; ++i) z[i] = xi_next[i];
-    for (i = 0; i < 6; ++i) z[6 + i] = ref_next[i];
-    for (i = 0; i < 3; ++i) z[6 + 6 + i] = pre_next[i];
-    arg[0] = &h; arg[1] = meas; arg[2] = tau; arg[3] = z; arg[4] = z + 6;
+    arg[0] = &h; arg[1] = meas; arg[2] = t; arg[3] = z; arg[4] = z + 6;
     arg[5] = z + 6 + 6; arg[6] = cmd; arg[7] = p;
-    res[0] = xi_next; res[1] = ref_next; res[2] = pre_next;
+    res[0] = zn; res[1] = zn + 6; res[2] = zn + 6 + 6;
     odin_controller_tanh_substep_of(arg, res, iw, w, 0);
+    for (i = 0; i < 15; ++i) z[i] = zn[i];
   }
-  return 0;
+  if (!odin_finite_r(t, 2) || !odin_finite_r(th, 3) || !odin_finite_r(z, 15))
+    return ODIN_STEP_NONFINITE_RESULT;
+  for (i = 0; i < 6; ++i) xi_next[i] = z[i];
+  for (i = 0; i < 6; ++i) ref_next[i] = z[6 + i];
+  for (i = 0; i < 3; ++i) pre_next[i] = z[6 + 6 + i];
+  for (i = 0; i < 2; ++i) tau[i] = t[i];
+  for (i = 0; i < 3; ++i) tau_hat[i] = th[i];
+  return ODIN_STEP_OK;
 }
 
 /* Sampled-data step, hand-written around the generated functions above (derive/standalone.py):
  * tau = controller(meas, xi, ref, (pre, tau_rd), p), held; then `substeps` RK4 sub-steps of
- * length Ts/substeps of the controller-side ODEs (substep). Returns 0, or 1 (outputs
- * untouched) when Ts is not positive and finite or substeps < 1. Every array is the
- * caller's; nothing static, nothing allocated. */
+ * length Ts/substeps of the controller-side ODEs (substep). Returns ODIN_STEP_OK (0), or
+ * ODIN_STEP_BAD_PERIOD (1), ODIN_STEP_NONFINITE_INPUT (2), ODIN_STEP_NONFINITE_RESULT (3) with
+ * every output untouched: the caller keeps its previous state and controls. Every array is
+ * the caller's (outputs may alias the matching inputs); nothing static, nothing allocated. */
 int odin_controller_tanh_step_sf(casadi_real Ts, int substeps, const casadi_real* meas,
     const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
     const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
@@ -2430,26 +2467,35 @@ int odin_controller_tanh_step_sf(casadi_real Ts, int substeps, const casadi_real
   casadi_real* res[3];
   casadi_int iw[1];
   casadi_real w[50];
-  casadi_real tauref[4], xi_dot[3], z[12], h;
+  casadi_real tauref[4], t[2], th[3], xi_dot[3], z[12], zn[12], h;
   int j, i;
-  if (!(Ts > 0) || !(Ts < HUGE_VAL) || substeps < 1) return 1;
+  if (!(Ts > 0) || !isfinite(Ts) || substeps < 1 || substeps > ODIN_SUBSTEPS_MAX
+      || !(Ts / (casadi_real)substeps > 0)) return ODIN_STEP_BAD_PERIOD;
+  if (!odin_finite_r(meas, 6) || !odin_finite_r(xi, 3) || !odin_finite_r(ref, 6)
+      || !odin_finite_r(pre, 3) || !odin_finite_r(cmd, 3) || !odin_finite_r(p, 32))
+    return ODIN_STEP_NONFINITE_INPUT;
+  for (i = 0; i < 3; ++i) z[i] = xi[i];
+  for (i = 0; i < 6; ++i) z[3 + i] = ref[i];
+  for (i = 0; i < 3; ++i) z[3 + 6 + i] = pre[i];
   for (i = 0; i < 3; ++i) tauref[i] = pre[i];
   tauref[3] = cmd[2];
-  arg[0] = meas; arg[1] = xi; arg[2] = ref; arg[3] = tauref; arg[4] = p;
-  res[0] = tau; res[1] = xi_dot; res[2] = tau_hat;
+  arg[0] = meas; arg[1] = z; arg[2] = z + 3; arg[3] = tauref; arg[4] = p;
+  res[0] = t; res[1] = xi_dot; res[2] = th;
   odin_controller_tanh_controller_sf(arg, res, iw, w, 0);
-  for (i = 0; i < 3; ++i) xi_next[i] = xi[i];
-  for (i = 0; i < 6; ++i) ref_next[i] = ref[i];
-  for (i = 0; i < 3; ++i) pre_next[i] = pre[i];
   h = Ts / (casadi_real)substeps;
   for (j = 0; j < substeps; ++j) {
-    for (i = 0; i < 3; ++i) z[i] = xi_next[i];
-    for (i = 0; i < 6; ++i) z[3 + i] = ref_next[i];
-    for (i = 0; i < 3; ++i) z[3 + 6 + i] = pre_next[i];
-    arg[0] = &h; arg[1] = meas; arg[2] = tau; arg[3] = z; arg[4] = z + 3;
+    arg[0] = &h; arg[1] = meas; arg[2] = t; arg[3] = z; arg[4] = z + 3;
     arg[5] = z + 3 + 6; arg[6] = cmd; arg[7] = p;
-    res[0] = xi_next; res[1] = ref_next; res[2] = pre_next;
+    res[0] = zn; res[1] = zn + 3; res[2] = zn + 3 + 6;
     odin_controller_tanh_substep_sf(arg, res, iw, w, 0);
+    for (i = 0; i < 12; ++i) z[i] = zn[i];
   }
-  return 0;
+  if (!odin_finite_r(t, 2) || !odin_finite_r(th, 3) || !odin_finite_r(z, 12))
+    return ODIN_STEP_NONFINITE_RESULT;
+  for (i = 0; i < 3; ++i) xi_next[i] = z[i];
+  for (i = 0; i < 6; ++i) ref_next[i] = z[3 + i];
+  for (i = 0; i < 3; ++i) pre_next[i] = z[3 + 6 + i];
+  for (i = 0; i < 2; ++i) tau[i] = t[i];
+  for (i = 0; i < 3; ++i) tau_hat[i] = th[i];
+  return ODIN_STEP_OK;
 }

@@ -448,7 +448,7 @@
  *       [1] dtau_ud [N/s]: first derivative of tau_ud
  *       [2] ddtau_ud [N/s^2]: second derivative of tau_ud
  *
- * odin_controller_tanh_step_of: the sampled-data step: int f(Ts, substeps, meas, xi, ref, pre, cmd, p, tau, tau_hat, xi_next, ref_next, pre_next) with plain arrays in the order below; returns 0, or 1 for a bad Ts or substeps (substeps is an int here).
+ * odin_controller_tanh_step_of: the sampled-data step: int f(Ts, substeps, meas, xi, ref, pre, cmd, p, tau, tau_hat, xi_next, ref_next, pre_next) with plain arrays in the order below, substeps an int in 1..ODIN_SUBSTEPS_MAX (256); returns 0 (ODIN_STEP_OK), 1 (ODIN_STEP_BAD_PERIOD), 2 (ODIN_STEP_NONFINITE_INPUT), 3 (ODIN_STEP_NONFINITE_RESULT), every output untouched unless 0.
  *
  *   inputs:
  *     arg[0] Ts (1 element):
@@ -541,7 +541,7 @@
  *       [1] dtau_ud [N/s]: first derivative of tau_ud
  *       [2] ddtau_ud [N/s^2]: second derivative of tau_ud
  *
- * odin_controller_tanh_step_sf: the sampled-data step: int f(Ts, substeps, meas, xi, ref, pre, cmd, p, tau, tau_hat, xi_next, ref_next, pre_next) with plain arrays in the order below; returns 0, or 1 for a bad Ts or substeps (substeps is an int here).
+ * odin_controller_tanh_step_sf: the sampled-data step: int f(Ts, substeps, meas, xi, ref, pre, cmd, p, tau, tau_hat, xi_next, ref_next, pre_next) with plain arrays in the order below, substeps an int in 1..ODIN_SUBSTEPS_MAX (256); returns 0 (ODIN_STEP_OK), 1 (ODIN_STEP_BAD_PERIOD), 2 (ODIN_STEP_NONFINITE_INPUT), 3 (ODIN_STEP_NONFINITE_RESULT), every output untouched unless 0.
  *
  *   inputs:
  *     arg[0] Ts (1 element):
@@ -766,6 +766,23 @@ int odin_controller_tanh__casadi_real_size(void);
 } /* extern "C" */
 #endif
 
+#define ODIN_SUBSTEPS_MAX_ODIN_CONTROLLER_TANH 256  /* largest substeps the step accepts */
+#ifndef ODIN_SUBSTEPS_MAX
+#define ODIN_SUBSTEPS_MAX 256
+#endif
+#ifndef ODIN_STEP_OK
+#define ODIN_STEP_OK 0  /* success: every output written */
+#endif
+#ifndef ODIN_STEP_BAD_PERIOD
+#define ODIN_STEP_BAD_PERIOD 1  /* Ts not positive and finite, substeps outside 1..ODIN_SUBSTEPS_MAX, or Ts/substeps not positive */
+#endif
+#ifndef ODIN_STEP_NONFINITE_INPUT
+#define ODIN_STEP_NONFINITE_INPUT 2  /* an element of meas, xi, ref, pre, cmd or p is NaN or infinite (float build: or beyond float range once relative to the reference) */
+#endif
+#ifndef ODIN_STEP_NONFINITE_RESULT
+#define ODIN_STEP_NONFINITE_RESULT 3  /* a result (tau, tau_hat or a next state) is NaN or infinite */
+#endif
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -773,17 +790,11 @@ int odin_controller_tanh_step_of(casadi_real Ts, int substeps, const casadi_real
     const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
     const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
     casadi_real* xi_next, casadi_real* ref_next, casadi_real* pre_next);
-#ifdef __cplusplus
-}
-#endif
-
-#ifdef __cplusplus
-extern "C" {
-#endif
 int odin_controller_tanh_step_sf(casadi_real Ts, int substeps, const casadi_real* meas,
     const casadi_real* xi, const casadi_real* ref, const casadi_real* pre,
     const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
     casadi_real* xi_next, casadi_real* ref_next, casadi_real* pre_next);
+
 #ifdef __cplusplus
 }
 #endif
