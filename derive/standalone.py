@@ -183,7 +183,7 @@ int {base}_step_{mode}(float Ts, int substeps, const double* meas, const double*
   float* res[{sz_res}];
   casadi_int iw[{sz_iw}];
   float w[{sz_w}];
-  float tauref[4], t[2], th[3], xi_dot[{nx}], z[{nz}], zn[{nz}], z0[{nz}], h;
+  float tauref[4], t[2], th[3], xi_dot[{nx}], z[{nz}], zn[{nz}], d[{nz}], h;
   float m_[{nm}];
   double o[3], s[{nx}], v;
   int j, i;
@@ -212,9 +212,9 @@ int {base}_step_{mode}(float Ts, int substeps, const double* meas, const double*
     z[{nx} + i] = (float)v;
   }}
   for (i = 0; i < 3; ++i) z[{nx} + 6 + i] = pre[i];
-  for (i = 0; i < {nz}; ++i) z0[i] = z[i];
-{body}  for (i = 0; i < {nx}; ++i) xi_next[i] = xi[i] + (double)(z[i] - z0[i]);
-  for (i = 0; i < 6; ++i) ref_next[i] = ref[i] + (double)(z[{nx} + i] - z0[{nx} + i]);
+  for (i = 0; i < {nz}; ++i) d[i] = 0;
+{body}  for (i = 0; i < {nx}; ++i) xi_next[i] = xi[i] + (double)d[i];
+  for (i = 0; i < 6; ++i) ref_next[i] = ref[i] + (double)d[{nx} + i];
 {tail}}}
 """
 
@@ -229,11 +229,21 @@ _BODY = """  for (i = 0; i < 3; ++i) tauref[i] = pre[i];
     arg[0] = &h; arg[1] = {meas}; arg[2] = t; arg[3] = z; arg[4] = z + {nx};
     arg[5] = z + {nx} + 6; arg[6] = cmd; arg[7] = p;
     res[0] = zn; res[1] = zn + {nx}; res[2] = zn + {nx} + 6;
-    {base}_substep_{mode}(arg, res, iw, w, 0);
-    for (i = 0; i < {nz}; ++i) z[i] = zn[i];
-  }}
+{advance}  }}
   if (!odin_finite_{t}(t, 2) || !odin_finite_{t}(th, 3) || !odin_finite_{t}(z, {nz}))
     return ODIN_STEP_NONFINITE_RESULT;
+"""
+
+# one sub-step: the double build takes the RK4 step z+ of substep; the float build takes the
+# increment dz = z+ - z (increment, computed without forming z+) and adds it both to z and to
+# the period's increment d, so that a state near pi or 1e3 loses nothing of its small change:
+# fl(z + dz) - z is off by up to half an ulp of z every sub-step, always the same way for a
+# steady dz (a heading turning at a constant rate drifted 4e-6 rad/s that way)
+_ADVANCE_D = """    {base}_substep_{mode}(arg, res, iw, w, 0);
+    for (i = 0; i < {nz}; ++i) z[i] = zn[i];
+"""
+_ADVANCE_F = """    {base}_increment_{mode}(arg, res, iw, w, 0);
+    for (i = 0; i < {nz}; ++i) {{ z[i] += zn[i]; d[i] += zn[i]; }}
 """
 
 _TAIL = """  for (i = 0; i < 3; ++i) pre_next[i] = z[{nx} + 6 + i];
@@ -294,9 +304,36 @@ def floatify(code):
     return "\n".join(out)
 
 
+def increment(rhs, name):
+    """The increment dz = h/6 (k1 + 2 k2 + 2 k3 + k4) of one RK4 sub-step (the substep without
+    its final z + dz).
+    Stages as in derive/sampled.py substep: k1 = g(z), k2 = g(z + h/2 k1), k3 = g(z + h/2 k2),
+    k4 = g(z + h k3) with g the controller-side right-hand side; outputs split like z = (xi,
+    ref, pre). tests/test_standalone_c.py checks z + dz against substep."""
+    meas, tau, xi, ref, pre, cmd, p = rhs.sx_in()
+    h = ca.SX.sym("h")
+    nx, nr = xi.numel(), ref.numel()
+    z = ca.vertcat(xi, ref, pre)
+
+    def g(zz):
+        return ca.vertcat(*rhs(meas, tau, zz[:nx], zz[nx:nx + nr], zz[nx + nr:], cmd, p))
+
+    k1 = g(z)
+    k2 = g(z + h / 2 * k1)
+    k3 = g(z + h / 2 * k2)
+    k4 = g(z + h * k3)
+    dz = h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(name, [h, meas, tau, xi, ref, pre, cmd, p],
+                       [dz[:nx], dz[nx:nx + nr], dz[nx + nr:]],
+                       ["h", "meas", "tau", "xi", "ref", "pre", "cmd", "p"],
+                       ["xi_inc", "ref_inc", "pre_inc"])
+
+
 def _step_code(real, base, mode, built, p_names, xi_names):
     """The hand-written step of one mode and build, from the templates above."""
-    ctl, sub = built[f"controller_{mode}"], built[f"substep_{mode}"]
+    ctl = built[f"controller_{mode}"]
+    sub = (built[f"substep_{mode}"] if real == "double" else
+           increment(built[f"ctlrhs_{mode}"], f"increment_{mode}"))
     nx = ctl.size1_in(1)
     fill = dict(base=base, mode=mode, nx=nx, nz=nx + 9, nm=ctl.size1_in(0), np=ctl.size1_in(4),
                 sz_arg=max(f.sz_arg() for f in (ctl, sub)),
@@ -304,10 +341,12 @@ def _step_code(real, base, mode, built, p_names, xi_names):
                 sz_iw=max(1, max(f.sz_iw() for f in (ctl, sub))),
                 sz_w=max(1, max(f.sz_w() for f in (ctl, sub))))
     if real == "double":
-        body = _BODY.format(meas="meas", real="casadi_real", t="r", **fill)
+        body = _BODY.format(meas="meas", real="casadi_real", t="r",
+                            advance=_ADVANCE_D.format(**fill), **fill)
         code = _STEP_D.format(body=body, tail=_TAIL.format(**fill), **fill)
         return _STEP_DOC.format(extra="") + code
-    body = _BODY.format(meas="m_", real="float", t="f", **fill)
+    body = _BODY.format(meas="m_", real="float", t="f", advance=_ADVANCE_F.format(**fill),
+                        **fill)
     shift = "".join(f"  s[{xi_names.index(x)}] = (double)p[{p_names.index(k)}] * o[{j}];"
                     f"  /* {x} + {k} o */\n" for x, (k, j) in XI_SHIFT[mode].items())
     code = _STEP_F.format(body=body, tail=_TAIL.format(**fill), shift=shift, **fill)
@@ -328,6 +367,12 @@ def write(sigma, folder, built, entries, header, generate, n_max):
                 cname = f"{base}_{src}"
                 fns.append(_renamed(built[src], cname))
                 ents[cname] = entries[src]
+            if real == "float":
+                cname = f"{base}_increment_{mode}"
+                fns.append(increment(built[f"ctlrhs_{mode}"], cname))
+                ents[cname] = {**entries[f"substep_{mode}"], "doc": increment.__doc__.split(
+                    "\n")[0], "outputs": [[n.replace("_next", "_inc"), e] for n, e in
+                                          entries[f"substep_{mode}"]["outputs"]]}
             p_names = dict(entries[f"controller_{mode}"]["inputs"])["p"]
             xi_names = dict(entries[f"controller_{mode}"]["inputs"])["xi"]
             steps_c.append(_step_code(real, base, mode, built, p_names, xi_names))

@@ -243,6 +243,93 @@
  *       [1] dtau_ud [N/s]: first derivative of tau_ud
  *       [2] ddtau_ud [N/s^2]: second derivative of tau_ud
  *
+ * odin_controller_algebraic_float_increment_of: The increment dz = h/6 (k1 + 2 k2 + 2 k3 + k4) of one RK4 sub-step (the substep without
+ *
+ *   inputs:
+ *     arg[0] h (1 element):
+ *       [0] h [s]: length of one RK4 sub-step
+ *     arg[1] meas (3 elements):
+ *       [0] x [m]: earth-fixed x position
+ *       [1] y [m]: earth-fixed y position
+ *       [2] psi [rad]: yaw angle, earth-fixed
+ *     arg[2] tau (2 elements):
+ *       [0] tau_u [N]: surge force tau_u* (40)
+ *       [1] tau_r [N m]: yaw moment tau_r* (65)
+ *     arg[3] xi (6 elements):
+ *       [0] xi_El1 [1]: observer state xi_El, x ((24) or (69))
+ *       [1] xi_El2 [1]: observer state xi_El, y ((24) or (69))
+ *       [2] Xhat21 [m/s]: state-observer estimate of X2, x, earth-fixed (69)
+ *       [3] Xhat22 [m/s]: state-observer estimate of X2, y, earth-fixed (69)
+ *       [4] xi_r [1]: observer state xi_r ((24) or (69))
+ *       [5] r_hat [rad/s]: state-observer estimate of r (69)
+ *     arg[4] ref (6 elements):
+ *       [0] x_d [m]: reference model (9): earth-fixed x position
+ *       [1] y_d [m]: reference model (9): earth-fixed y position
+ *       [2] psi_d [rad]: reference model (9): yaw angle, earth-fixed
+ *       [3] u_d [m/s]: reference model (9): surge velocity, body-fixed
+ *       [4] v_d [m/s]: reference model (9): sway velocity, body-fixed
+ *       [5] r_d [rad/s]: reference model (9): yaw rate, body-fixed
+ *     arg[5] pre (3 elements):
+ *       [0] tau_ud [N]: reference surge force tau_ud (prefilter output)
+ *       [1] dtau_ud [N/s]: first derivative of tau_ud
+ *       [2] ddtau_ud [N/s^2]: second derivative of tau_ud
+ *     arg[6] cmd (3 elements):
+ *       [0] tau_ud_cmd [N]: command of the tau_ud prefilter
+ *       [1] omega_ud [1/s]: pole of the third-order tau_ud prefilter, (s + omega_ud)^3
+ *       [2] tau_rd [N m]: reference yaw moment tau_rd
+ *     arg[7] p (32 elements):
+ *       [0] m_RB [kg]: rigid-body mass
+ *       [1] m_A [kg]: added mass
+ *       [2] J_RB [kg m^2]: rigid-body yaw inertia
+ *       [3] J_A [kg m^2]: added yaw inertia
+ *       [4] d_l [kg/s]: surge and sway linear damping
+ *       [5] d_r [kg m^2/s]: yaw linear damping
+ *       [6] tau_Eu_min [N]: lower bound (8) of the earth-fixed load tau_Eu
+ *       [7] tau_Eu_max [N]: upper bound (8) of the earth-fixed load tau_Eu
+ *       [8] tau_Ev_min [N]: lower bound (8) of the earth-fixed load tau_Ev
+ *       [9] tau_Ev_max [N]: upper bound (8) of the earth-fixed load tau_Ev
+ *       [10] tau_Er_min [N m]: lower bound (8) of the earth-fixed load moment tau_Er
+ *       [11] tau_Er_max [N m]: upper bound (8) of the earth-fixed load moment tau_Er
+ *       [12] beta_u1 [1]: beta_u1 of tau_u* (40), >= 2 (Lemma 3.3)
+ *       [13] beta_r1 [1]: beta_r1 of tau_r* (65), >= 2 (Lemma 3.3)
+ *       [14] k11 [1/s]: K1 = diag(k11, k12) of alpha_1 (29), x
+ *       [15] k12 [1/s]: K1 = diag(k11, k12) of alpha_1 (29), y
+ *       [16] k21 [N]: K2 = diag(k21, k22) of tau_u* (39), x
+ *       [17] k22 [N]: K2 = diag(k21, k22) of tau_u* (39), y
+ *       [18] k3 [1/s]: k3 of alpha_r (57)
+ *       [19] k4 [N m s/rad]: k4 of tau_r* (64)-(65)
+ *       [20] kEl1 [1/(N s)]: state-feedback observer gain K_El (24), x
+ *       [21] kEl2 [1/(N s)]: state-feedback observer gain K_El (24), y
+ *       [22] kEr [1/(N m s)]: state-feedback observer gain k_Er (24)
+ *       [23] k1El1 [1/m]: output-feedback observer gain K_1El (69), x
+ *       [24] k1El2 [1/m]: output-feedback observer gain K_1El (69), y
+ *       [25] k2El1 [1/(N s)]: output-feedback observer gain K_2El (69), x
+ *       [26] k2El2 [1/(N s)]: output-feedback observer gain K_2El (69), y
+ *       [27] k1Er [1/rad]: output-feedback observer gain k_1Er (69)
+ *       [28] k2Er [1/(N m s)]: output-feedback observer gain k_2Er (69)
+ *       [29] rho1 [N/m]: Lyapunov weight rho1 (33); changes no control
+ *       [30] rho2 [J/rad^2]: Lyapunov weight rho2 (54); changes no control
+ *       [31] rho3 [1]: Lyapunov weight rho3 (61); changes no control
+ *   outputs:
+ *     res[0] xi_inc (6 elements):
+ *       [0] xi_El1 [1]: observer state xi_El, x ((24) or (69))
+ *       [1] xi_El2 [1]: observer state xi_El, y ((24) or (69))
+ *       [2] Xhat21 [m/s]: state-observer estimate of X2, x, earth-fixed (69)
+ *       [3] Xhat22 [m/s]: state-observer estimate of X2, y, earth-fixed (69)
+ *       [4] xi_r [1]: observer state xi_r ((24) or (69))
+ *       [5] r_hat [rad/s]: state-observer estimate of r (69)
+ *     res[1] ref_inc (6 elements):
+ *       [0] x_d [m]: reference model (9): earth-fixed x position
+ *       [1] y_d [m]: reference model (9): earth-fixed y position
+ *       [2] psi_d [rad]: reference model (9): yaw angle, earth-fixed
+ *       [3] u_d [m/s]: reference model (9): surge velocity, body-fixed
+ *       [4] v_d [m/s]: reference model (9): sway velocity, body-fixed
+ *       [5] r_d [rad/s]: reference model (9): yaw rate, body-fixed
+ *     res[2] pre_inc (3 elements):
+ *       [0] tau_ud [N]: reference surge force tau_ud (prefilter output)
+ *       [1] dtau_ud [N/s]: first derivative of tau_ud
+ *       [2] ddtau_ud [N/s^2]: second derivative of tau_ud
+ *
  * odin_controller_algebraic_float_observer_centre_sf: Observer states xi that put every disturbance estimate at the centre of its bounds (argument of sigma = 0); other observer states pass through.
  *
  *   inputs:
@@ -448,6 +535,90 @@
  *       [4] v_d [m/s]: reference model (9): sway velocity, body-fixed
  *       [5] r_d [rad/s]: reference model (9): yaw rate, body-fixed
  *     res[2] pre_next (3 elements):
+ *       [0] tau_ud [N]: reference surge force tau_ud (prefilter output)
+ *       [1] dtau_ud [N/s]: first derivative of tau_ud
+ *       [2] ddtau_ud [N/s^2]: second derivative of tau_ud
+ *
+ * odin_controller_algebraic_float_increment_sf: The increment dz = h/6 (k1 + 2 k2 + 2 k3 + k4) of one RK4 sub-step (the substep without
+ *
+ *   inputs:
+ *     arg[0] h (1 element):
+ *       [0] h [s]: length of one RK4 sub-step
+ *     arg[1] meas (6 elements):
+ *       [0] x [m]: earth-fixed x position
+ *       [1] y [m]: earth-fixed y position
+ *       [2] psi [rad]: yaw angle, earth-fixed
+ *       [3] u [m/s]: surge velocity, body-fixed
+ *       [4] v [m/s]: sway velocity, body-fixed
+ *       [5] r [rad/s]: yaw rate, body-fixed
+ *     arg[2] tau (2 elements):
+ *       [0] tau_u [N]: surge force tau_u* (40)
+ *       [1] tau_r [N m]: yaw moment tau_r* (65)
+ *     arg[3] xi (3 elements):
+ *       [0] xi_El1 [1]: observer state xi_El, x ((24) or (69))
+ *       [1] xi_El2 [1]: observer state xi_El, y ((24) or (69))
+ *       [2] xi_r [1]: observer state xi_r ((24) or (69))
+ *     arg[4] ref (6 elements):
+ *       [0] x_d [m]: reference model (9): earth-fixed x position
+ *       [1] y_d [m]: reference model (9): earth-fixed y position
+ *       [2] psi_d [rad]: reference model (9): yaw angle, earth-fixed
+ *       [3] u_d [m/s]: reference model (9): surge velocity, body-fixed
+ *       [4] v_d [m/s]: reference model (9): sway velocity, body-fixed
+ *       [5] r_d [rad/s]: reference model (9): yaw rate, body-fixed
+ *     arg[5] pre (3 elements):
+ *       [0] tau_ud [N]: reference surge force tau_ud (prefilter output)
+ *       [1] dtau_ud [N/s]: first derivative of tau_ud
+ *       [2] ddtau_ud [N/s^2]: second derivative of tau_ud
+ *     arg[6] cmd (3 elements):
+ *       [0] tau_ud_cmd [N]: command of the tau_ud prefilter
+ *       [1] omega_ud [1/s]: pole of the third-order tau_ud prefilter, (s + omega_ud)^3
+ *       [2] tau_rd [N m]: reference yaw moment tau_rd
+ *     arg[7] p (32 elements):
+ *       [0] m_RB [kg]: rigid-body mass
+ *       [1] m_A [kg]: added mass
+ *       [2] J_RB [kg m^2]: rigid-body yaw inertia
+ *       [3] J_A [kg m^2]: added yaw inertia
+ *       [4] d_l [kg/s]: surge and sway linear damping
+ *       [5] d_r [kg m^2/s]: yaw linear damping
+ *       [6] tau_Eu_min [N]: lower bound (8) of the earth-fixed load tau_Eu
+ *       [7] tau_Eu_max [N]: upper bound (8) of the earth-fixed load tau_Eu
+ *       [8] tau_Ev_min [N]: lower bound (8) of the earth-fixed load tau_Ev
+ *       [9] tau_Ev_max [N]: upper bound (8) of the earth-fixed load tau_Ev
+ *       [10] tau_Er_min [N m]: lower bound (8) of the earth-fixed load moment tau_Er
+ *       [11] tau_Er_max [N m]: upper bound (8) of the earth-fixed load moment tau_Er
+ *       [12] beta_u1 [1]: beta_u1 of tau_u* (40), >= 2 (Lemma 3.3)
+ *       [13] beta_r1 [1]: beta_r1 of tau_r* (65), >= 2 (Lemma 3.3)
+ *       [14] k11 [1/s]: K1 = diag(k11, k12) of alpha_1 (29), x
+ *       [15] k12 [1/s]: K1 = diag(k11, k12) of alpha_1 (29), y
+ *       [16] k21 [N]: K2 = diag(k21, k22) of tau_u* (39), x
+ *       [17] k22 [N]: K2 = diag(k21, k22) of tau_u* (39), y
+ *       [18] k3 [1/s]: k3 of alpha_r (57)
+ *       [19] k4 [N m s/rad]: k4 of tau_r* (64)-(65)
+ *       [20] kEl1 [1/(N s)]: state-feedback observer gain K_El (24), x
+ *       [21] kEl2 [1/(N s)]: state-feedback observer gain K_El (24), y
+ *       [22] kEr [1/(N m s)]: state-feedback observer gain k_Er (24)
+ *       [23] k1El1 [1/m]: output-feedback observer gain K_1El (69), x
+ *       [24] k1El2 [1/m]: output-feedback observer gain K_1El (69), y
+ *       [25] k2El1 [1/(N s)]: output-feedback observer gain K_2El (69), x
+ *       [26] k2El2 [1/(N s)]: output-feedback observer gain K_2El (69), y
+ *       [27] k1Er [1/rad]: output-feedback observer gain k_1Er (69)
+ *       [28] k2Er [1/(N m s)]: output-feedback observer gain k_2Er (69)
+ *       [29] rho1 [N/m]: Lyapunov weight rho1 (33); changes no control
+ *       [30] rho2 [J/rad^2]: Lyapunov weight rho2 (54); changes no control
+ *       [31] rho3 [1]: Lyapunov weight rho3 (61); changes no control
+ *   outputs:
+ *     res[0] xi_inc (3 elements):
+ *       [0] xi_El1 [1]: observer state xi_El, x ((24) or (69))
+ *       [1] xi_El2 [1]: observer state xi_El, y ((24) or (69))
+ *       [2] xi_r [1]: observer state xi_r ((24) or (69))
+ *     res[1] ref_inc (6 elements):
+ *       [0] x_d [m]: reference model (9): earth-fixed x position
+ *       [1] y_d [m]: reference model (9): earth-fixed y position
+ *       [2] psi_d [rad]: reference model (9): yaw angle, earth-fixed
+ *       [3] u_d [m/s]: reference model (9): surge velocity, body-fixed
+ *       [4] v_d [m/s]: reference model (9): sway velocity, body-fixed
+ *       [5] r_d [rad/s]: reference model (9): yaw rate, body-fixed
+ *     res[2] pre_inc (3 elements):
  *       [0] tau_ud [N]: reference surge force tau_ud (prefilter output)
  *       [1] dtau_ud [N/s]: first derivative of tau_ud
  *       [2] ddtau_ud [N/s^2]: second derivative of tau_ud
@@ -709,6 +880,24 @@ int odin_controller_algebraic_float_substep_of_work_bytes(casadi_int *sz_arg, ca
 #define odin_controller_algebraic_float_substep_of_SZ_RES 3
 #define odin_controller_algebraic_float_substep_of_SZ_IW 0
 #define odin_controller_algebraic_float_substep_of_SZ_W 0
+int odin_controller_algebraic_float_increment_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int odin_controller_algebraic_float_increment_of_checkout(void);
+void odin_controller_algebraic_float_increment_of_release(int mem);
+void odin_controller_algebraic_float_increment_of_incref(void);
+void odin_controller_algebraic_float_increment_of_decref(void);
+casadi_int odin_controller_algebraic_float_increment_of_n_in(void);
+casadi_int odin_controller_algebraic_float_increment_of_n_out(void);
+casadi_real odin_controller_algebraic_float_increment_of_default_in(casadi_int i);
+const char* odin_controller_algebraic_float_increment_of_name_in(casadi_int i);
+const char* odin_controller_algebraic_float_increment_of_name_out(casadi_int i);
+const casadi_int* odin_controller_algebraic_float_increment_of_sparsity_in(casadi_int i);
+const casadi_int* odin_controller_algebraic_float_increment_of_sparsity_out(casadi_int i);
+int odin_controller_algebraic_float_increment_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int odin_controller_algebraic_float_increment_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define odin_controller_algebraic_float_increment_of_SZ_ARG 8
+#define odin_controller_algebraic_float_increment_of_SZ_RES 3
+#define odin_controller_algebraic_float_increment_of_SZ_IW 0
+#define odin_controller_algebraic_float_increment_of_SZ_W 0
 int odin_controller_algebraic_float_observer_centre_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int odin_controller_algebraic_float_observer_centre_sf_checkout(void);
 void odin_controller_algebraic_float_observer_centre_sf_release(int mem);
@@ -763,6 +952,24 @@ int odin_controller_algebraic_float_substep_sf_work_bytes(casadi_int *sz_arg, ca
 #define odin_controller_algebraic_float_substep_sf_SZ_RES 3
 #define odin_controller_algebraic_float_substep_sf_SZ_IW 0
 #define odin_controller_algebraic_float_substep_sf_SZ_W 0
+int odin_controller_algebraic_float_increment_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int odin_controller_algebraic_float_increment_sf_checkout(void);
+void odin_controller_algebraic_float_increment_sf_release(int mem);
+void odin_controller_algebraic_float_increment_sf_incref(void);
+void odin_controller_algebraic_float_increment_sf_decref(void);
+casadi_int odin_controller_algebraic_float_increment_sf_n_in(void);
+casadi_int odin_controller_algebraic_float_increment_sf_n_out(void);
+casadi_real odin_controller_algebraic_float_increment_sf_default_in(casadi_int i);
+const char* odin_controller_algebraic_float_increment_sf_name_in(casadi_int i);
+const char* odin_controller_algebraic_float_increment_sf_name_out(casadi_int i);
+const casadi_int* odin_controller_algebraic_float_increment_sf_sparsity_in(casadi_int i);
+const casadi_int* odin_controller_algebraic_float_increment_sf_sparsity_out(casadi_int i);
+int odin_controller_algebraic_float_increment_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int odin_controller_algebraic_float_increment_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define odin_controller_algebraic_float_increment_sf_SZ_ARG 8
+#define odin_controller_algebraic_float_increment_sf_SZ_RES 3
+#define odin_controller_algebraic_float_increment_sf_SZ_IW 0
+#define odin_controller_algebraic_float_increment_sf_SZ_W 0
 void odin_controller_algebraic_float__casadi_version(int* major, int* minor, int* patch);
 int odin_controller_algebraic_float__casadi_int_size(void);
 int odin_controller_algebraic_float__casadi_real_size(void);

@@ -36,6 +36,8 @@ extern "C" {
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
+#define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
@@ -1315,8 +1317,698 @@ CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_substep_of_work_bytes(casadi
   return 0;
 }
 
-/* odin_controller_tanh_float_observer_centre_sf:(meas[6],xi[3],p[32])->(xi0[3]) */
+/* odin_controller_tanh_float_increment_of:(h,meas[3],tau[2],xi[6],ref[6],pre[3],cmd[3],p[32])->(xi_inc[6],ref_inc[6],pre_inc[3]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=6.F;
+  a01=(a00/a01);
+  a02=5.0000000000000000e-01F;
+  a03=arg[7]? arg[7][7] : 0;
+  a03=(a02*a03);
+  a04=arg[7]? arg[7][6] : 0;
+  a04=(a02*a04);
+  a05=(a03+a04);
+  a03=(a03-a04);
+  a04=arg[3]? arg[3][0] : 0;
+  a06=2.F;
+  a07=(a00/a06);
+  a08=arg[1]? arg[1][0] : 0;
+  a09=arg[7]? arg[7][23] : 0;
+  a08=(a08*a09);
+  a10=(a04+a08);
+  a11=arg[7]? arg[7][1] : 0;
+  a12=arg[7]? arg[7][0] : 0;
+  a11=(a11+a12);
+  a12=arg[3]? arg[3][2] : 0;
+  a13=(a11*a12);
+  a14=arg[7]? arg[7][25] : 0;
+  a13=(a13*a14);
+  a10=(a10+a13);
+  a10=tanhf(a10);
+  a10=(a03*a10);
+  a10=(a05+a10);
+  a13=(a10*a14);
+  a15=(a12*a09);
+  a13=(a13+a15);
+  a15=arg[1]? arg[1][2] : 0;
+  a16=cosf(a15);
+  a17=arg[2]? arg[2][0] : 0;
+  a16=(a16*a17);
+  a18=arg[7]? arg[7][4] : 0;
+  a19=(a12*a18);
+  a20=(a16-a19);
+  a20=(a14*a20);
+  a13=(a13+a20);
+  a20=(a07*a13);
+  a20=(a04-a20);
+  a20=(a20+a08);
+  a10=(a10-a19);
+  a10=(a10+a16);
+  a10=(a10/a11);
+  a19=(a07*a10);
+  a19=(a12+a19);
+  a21=(a11*a19);
+  a21=(a21*a14);
+  a20=(a20+a21);
+  a20=tanhf(a20);
+  a20=(a03*a20);
+  a20=(a05+a20);
+  a21=(a20*a14);
+  a22=(a19*a09);
+  a21=(a21+a22);
+  a19=(a19*a18);
+  a22=(a16-a19);
+  a22=(a14*a22);
+  a21=(a21+a22);
+  a22=(-a21);
+  a22=(2.F*a22);
+  a22=(a22-a13);
+  a06=(a00/a06);
+  a21=(a06*a21);
+  a21=(a04-a21);
+  a21=(a21+a08);
+  a20=(a20-a19);
+  a20=(a20+a16);
+  a20=(a20/a11);
+  a19=(a06*a20);
+  a19=(a12+a19);
+  a13=(a11*a19);
+  a13=(a13*a14);
+  a21=(a21+a13);
+  a21=tanhf(a21);
+  a21=(a03*a21);
+  a21=(a05+a21);
+  a13=(a21*a14);
+  a23=(a19*a09);
+  a13=(a13+a23);
+  a19=(a19*a18);
+  a23=(a16-a19);
+  a23=(a14*a23);
+  a13=(a13+a23);
+  a23=(-a13);
+  a23=(2.F*a23);
+  a22=(a22+a23);
+  a13=(a00*a13);
+  a04=(a04-a13);
+  a04=(a04+a08);
+  a21=(a21-a19);
+  a21=(a21+a16);
+  a21=(a21/a11);
+  a19=(a00*a21);
+  a12=(a12+a19);
+  a19=(a11*a12);
+  a19=(a19*a14);
+  a04=(a04+a19);
+  a04=tanhf(a04);
+  a03=(a03*a04);
+  a05=(a05+a03);
+  a03=(a05*a14);
+  a09=(a12*a09);
+  a03=(a03+a09);
+  a12=(a12*a18);
+  a09=(a16-a12);
+  a14=(a14*a09);
+  a03=(a03+a14);
+  a22=(a22-a03);
+  a22=(a01*a22);
+  if (res[0]!=0) res[0][0]=a22;
+  a22=arg[7]? arg[7][9] : 0;
+  a22=(a02*a22);
+  a03=arg[7]? arg[7][8] : 0;
+  a03=(a02*a03);
+  a14=(a22+a03);
+  a22=(a22-a03);
+  a03=arg[3]? arg[3][1] : 0;
+  a09=arg[1]? arg[1][1] : 0;
+  a04=arg[7]? arg[7][24] : 0;
+  a09=(a09*a04);
+  a19=(a03+a09);
+  a08=arg[3]? arg[3][3] : 0;
+  a13=(a11*a08);
+  a23=arg[7]? arg[7][26] : 0;
+  a13=(a13*a23);
+  a19=(a19+a13);
+  a19=tanhf(a19);
+  a19=(a22*a19);
+  a19=(a14+a19);
+  a13=(a19*a23);
+  a24=(a08*a04);
+  a13=(a13+a24);
+  a24=sinf(a15);
+  a24=(a24*a17);
+  a17=(a08*a18);
+  a25=(a24-a17);
+  a25=(a23*a25);
+  a13=(a13+a25);
+  a25=(a07*a13);
+  a25=(a03-a25);
+  a25=(a25+a09);
+  a19=(a19-a17);
+  a19=(a19+a24);
+  a19=(a19/a11);
+  a17=(a07*a19);
+  a17=(a08+a17);
+  a26=(a11*a17);
+  a26=(a26*a23);
+  a25=(a25+a26);
+  a25=tanhf(a25);
+  a25=(a22*a25);
+  a25=(a14+a25);
+  a26=(a25*a23);
+  a27=(a17*a04);
+  a26=(a26+a27);
+  a17=(a17*a18);
+  a27=(a24-a17);
+  a27=(a23*a27);
+  a26=(a26+a27);
+  a27=(-a26);
+  a27=(2.F*a27);
+  a27=(a27-a13);
+  a26=(a06*a26);
+  a26=(a03-a26);
+  a26=(a26+a09);
+  a25=(a25-a17);
+  a25=(a25+a24);
+  a25=(a25/a11);
+  a17=(a06*a25);
+  a17=(a08+a17);
+  a13=(a11*a17);
+  a13=(a13*a23);
+  a26=(a26+a13);
+  a26=tanhf(a26);
+  a26=(a22*a26);
+  a26=(a14+a26);
+  a13=(a26*a23);
+  a28=(a17*a04);
+  a13=(a13+a28);
+  a17=(a17*a18);
+  a28=(a24-a17);
+  a28=(a23*a28);
+  a13=(a13+a28);
+  a28=(-a13);
+  a28=(2.F*a28);
+  a27=(a27+a28);
+  a13=(a00*a13);
+  a03=(a03-a13);
+  a03=(a03+a09);
+  a26=(a26-a17);
+  a26=(a26+a24);
+  a26=(a26/a11);
+  a17=(a00*a26);
+  a08=(a08+a17);
+  a17=(a11*a08);
+  a17=(a17*a23);
+  a03=(a03+a17);
+  a03=tanhf(a03);
+  a22=(a22*a03);
+  a14=(a14+a22);
+  a22=(a14*a23);
+  a04=(a08*a04);
+  a22=(a22+a04);
+  a08=(a08*a18);
+  a04=(a24-a08);
+  a23=(a23*a04);
+  a22=(a22+a23);
+  a27=(a27-a22);
+  a27=(a01*a27);
+  if (res[0]!=0) res[0][1]=a27;
+  a20=(2.F*a20);
+  a10=(a10+a20);
+  a21=(2.F*a21);
+  a10=(a10+a21);
+  a05=(a05-a12);
+  a05=(a05+a16);
+  a05=(a05/a11);
+  a10=(a10+a05);
+  a10=(a01*a10);
+  if (res[0]!=0) res[0][2]=a10;
+  a25=(2.F*a25);
+  a19=(a19+a25);
+  a26=(2.F*a26);
+  a19=(a19+a26);
+  a14=(a14-a08);
+  a14=(a14+a24);
+  a14=(a14/a11);
+  a19=(a19+a14);
+  a19=(a01*a19);
+  if (res[0]!=0) res[0][3]=a19;
+  a19=arg[7]? arg[7][11] : 0;
+  a19=(a02*a19);
+  a14=arg[7]? arg[7][10] : 0;
+  a02=(a02*a14);
+  a14=(a19+a02);
+  a19=(a19-a02);
+  a02=arg[3]? arg[3][4] : 0;
+  a24=arg[7]? arg[7][27] : 0;
+  a15=(a15*a24);
+  a08=(a02+a15);
+  a26=arg[7]? arg[7][3] : 0;
+  a25=arg[7]? arg[7][2] : 0;
+  a26=(a26+a25);
+  a25=arg[3]? arg[3][5] : 0;
+  a10=(a26*a25);
+  a05=arg[7]? arg[7][28] : 0;
+  a10=(a10*a05);
+  a08=(a08+a10);
+  a08=tanhf(a08);
+  a08=(a19*a08);
+  a08=(a14+a08);
+  a10=(a08*a05);
+  a16=(a25*a24);
+  a10=(a10+a16);
+  a16=arg[2]? arg[2][1] : 0;
+  a12=arg[7]? arg[7][5] : 0;
+  a21=(a25*a12);
+  a20=(a16-a21);
+  a20=(a05*a20);
+  a10=(a10+a20);
+  a20=(a07*a10);
+  a20=(a02-a20);
+  a20=(a20+a15);
+  a08=(a08+a16);
+  a08=(a08-a21);
+  a08=(a08/a26);
+  a21=(a07*a08);
+  a21=(a25+a21);
+  a27=(a26*a21);
+  a27=(a27*a05);
+  a20=(a20+a27);
+  a20=tanhf(a20);
+  a20=(a19*a20);
+  a20=(a14+a20);
+  a27=(a20*a05);
+  a22=(a21*a24);
+  a27=(a27+a22);
+  a21=(a21*a12);
+  a22=(a16-a21);
+  a22=(a05*a22);
+  a27=(a27+a22);
+  a22=(-a27);
+  a22=(2.F*a22);
+  a22=(a22-a10);
+  a27=(a06*a27);
+  a27=(a02-a27);
+  a27=(a27+a15);
+  a20=(a20+a16);
+  a20=(a20-a21);
+  a20=(a20/a26);
+  a21=(a06*a20);
+  a21=(a25+a21);
+  a10=(a26*a21);
+  a10=(a10*a05);
+  a27=(a27+a10);
+  a27=tanhf(a27);
+  a27=(a19*a27);
+  a27=(a14+a27);
+  a10=(a27*a05);
+  a23=(a21*a24);
+  a10=(a10+a23);
+  a21=(a21*a12);
+  a23=(a16-a21);
+  a23=(a05*a23);
+  a10=(a10+a23);
+  a23=(-a10);
+  a23=(2.F*a23);
+  a22=(a22+a23);
+  a10=(a00*a10);
+  a02=(a02-a10);
+  a02=(a02+a15);
+  a27=(a27+a16);
+  a27=(a27-a21);
+  a27=(a27/a26);
+  a21=(a00*a27);
+  a25=(a25+a21);
+  a21=(a26*a25);
+  a21=(a21*a05);
+  a02=(a02+a21);
+  a02=tanhf(a02);
+  a19=(a19*a02);
+  a14=(a14+a19);
+  a19=(a14*a05);
+  a24=(a25*a24);
+  a19=(a19+a24);
+  a25=(a25*a12);
+  a24=(a16-a25);
+  a05=(a05*a24);
+  a19=(a19+a05);
+  a22=(a22-a19);
+  a22=(a01*a22);
+  if (res[0]!=0) res[0][4]=a22;
+  a20=(2.F*a20);
+  a08=(a08+a20);
+  a27=(2.F*a27);
+  a08=(a08+a27);
+  a14=(a14+a16);
+  a14=(a14-a25);
+  a14=(a14/a26);
+  a08=(a08+a14);
+  a08=(a01*a08);
+  if (res[0]!=0) res[0][5]=a08;
+  a08=arg[4]? arg[4][2] : 0;
+  a14=cosf(a08);
+  a25=arg[4]? arg[4][3] : 0;
+  a16=(a14*a25);
+  a27=sinf(a08);
+  a20=arg[4]? arg[4][4] : 0;
+  a22=(a27*a20);
+  a16=(a16-a22);
+  a22=arg[4]? arg[4][5] : 0;
+  a19=(a07*a22);
+  a19=(a08+a19);
+  a05=cosf(a19);
+  a24=arg[5]? arg[5][0] : 0;
+  a02=(a11*a22);
+  a21=(a02*a20);
+  a21=(a24+a21);
+  a15=(a25*a18);
+  a21=(a21-a15);
+  a21=(a21/a11);
+  a15=(a07*a21);
+  a15=(a25+a15);
+  a10=(a05*a15);
+  a19=sinf(a19);
+  a02=(a02*a25);
+  a23=(a20*a18);
+  a02=(a02+a23);
+  a02=(a02/a11);
+  a23=(a07*a02);
+  a23=(a20-a23);
+  a04=(a19*a23);
+  a10=(a10-a04);
+  a10=(2.F*a10);
+  a16=(a16+a10);
+  a10=arg[6]? arg[6][2] : 0;
+  a04=(a22*a12);
+  a04=(a10-a04);
+  a04=(a04/a26);
+  a03=(a07*a04);
+  a03=(a22+a03);
+  a17=(a06*a03);
+  a17=(a08+a17);
+  a09=cosf(a17);
+  a13=arg[5]? arg[5][1] : 0;
+  a28=(a07*a13);
+  a28=(a24+a28);
+  a29=(a11*a03);
+  a30=(a29*a23);
+  a30=(a28+a30);
+  a31=(a15*a18);
+  a30=(a30-a31);
+  a30=(a30/a11);
+  a31=(a06*a30);
+  a31=(a25+a31);
+  a32=(a09*a31);
+  a17=sinf(a17);
+  a29=(a29*a15);
+  a33=(a23*a18);
+  a29=(a29+a33);
+  a29=(a29/a11);
+  a33=(a06*a29);
+  a33=(a20-a33);
+  a34=(a17*a33);
+  a32=(a32-a34);
+  a32=(2.F*a32);
+  a16=(a16+a32);
+  a32=(a03*a12);
+  a32=(a10-a32);
+  a32=(a32/a26);
+  a34=(a06*a32);
+  a34=(a22+a34);
+  a35=(a00*a34);
+  a08=(a08+a35);
+  a35=cosf(a08);
+  a36=arg[5]? arg[5][2] : 0;
+  a37=(a07*a36);
+  a37=(a13+a37);
+  a38=(a06*a37);
+  a38=(a24+a38);
+  a39=(a11*a34);
+  a40=(a39*a33);
+  a40=(a38+a40);
+  a41=(a31*a18);
+  a40=(a40-a41);
+  a40=(a40/a11);
+  a41=(a00*a40);
+  a41=(a25+a41);
+  a42=(a35*a41);
+  a08=sinf(a08);
+  a39=(a39*a31);
+  a43=(a33*a18);
+  a39=(a39+a43);
+  a39=(a39/a11);
+  a43=(a00*a39);
+  a43=(a20-a43);
+  a44=(a08*a43);
+  a42=(a42-a44);
+  a16=(a16+a42);
+  a16=(a01*a16);
+  if (res[1]!=0) res[1][0]=a16;
+  a14=(a14*a20);
+  a27=(a27*a25);
+  a14=(a14+a27);
+  a05=(a05*a23);
+  a19=(a19*a15);
+  a05=(a05+a19);
+  a05=(2.F*a05);
+  a14=(a14+a05);
+  a09=(a09*a33);
+  a17=(a17*a31);
+  a09=(a09+a17);
+  a09=(2.F*a09);
+  a14=(a14+a09);
+  a35=(a35*a43);
+  a08=(a08*a41);
+  a35=(a35+a08);
+  a14=(a14+a35);
+  a14=(a01*a14);
+  if (res[1]!=0) res[1][1]=a14;
+  a03=(2.F*a03);
+  a03=(a22+a03);
+  a14=(2.F*a34);
+  a03=(a03+a14);
+  a34=(a34*a12);
+  a34=(a10-a34);
+  a34=(a34/a26);
+  a14=(a00*a34);
+  a22=(a22+a14);
+  a03=(a03+a22);
+  a03=(a01*a03);
+  if (res[1]!=0) res[1][2]=a03;
+  a30=(2.F*a30);
+  a21=(a21+a30);
+  a40=(2.F*a40);
+  a21=(a21+a40);
+  a40=arg[6]? arg[6][1] : 0;
+  a30=casadi_sq(a40);
+  a30=(a40*a30);
+  a03=arg[6]? arg[6][0] : 0;
+  a14=(a03-a24);
+  a14=(a30*a14);
+  a35=-3.F;
+  a08=(a35*a36);
+  a08=(a08*a40);
+  a14=(a14+a08);
+  a08=(a35*a13);
+  a09=casadi_sq(a40);
+  a08=(a08*a09);
+  a14=(a14+a08);
+  a07=(a07*a14);
+  a07=(a36+a07);
+  a08=(a06*a07);
+  a08=(a13+a08);
+  a17=(a00*a08);
+  a24=(a24+a17);
+  a17=(a11*a22);
+  a31=(a17*a43);
+  a31=(a24+a31);
+  a33=(a41*a18);
+  a31=(a31-a33);
+  a31=(a31/a11);
+  a21=(a21+a31);
+  a21=(a01*a21);
+  if (res[1]!=0) res[1][3]=a21;
+  a29=(-a29);
+  a29=(2.F*a29);
+  a29=(a29-a02);
+  a39=(-a39);
+  a39=(2.F*a39);
+  a29=(a29+a39);
+  a17=(a17*a41);
+  a43=(a43*a18);
+  a17=(a17+a43);
+  a17=(a17/a11);
+  a29=(a29-a17);
+  a29=(a01*a29);
+  if (res[1]!=0) res[1][4]=a29;
+  a32=(2.F*a32);
+  a04=(a04+a32);
+  a34=(2.F*a34);
+  a04=(a04+a34);
+  a22=(a22*a12);
+  a10=(a10-a22);
+  a10=(a10/a26);
+  a04=(a04+a10);
+  a04=(a01*a04);
+  if (res[1]!=0) res[1][5]=a04;
+  a04=(2.F*a37);
+  a04=(a13+a04);
+  a10=(2.F*a08);
+  a04=(a04+a10);
+  a28=(a03-a28);
+  a28=(a30*a28);
+  a10=(a35*a07);
+  a10=(a10*a40);
+  a28=(a28+a10);
+  a37=(a35*a37);
+  a37=(a37*a09);
+  a28=(a28+a37);
+  a06=(a06*a28);
+  a06=(a36+a06);
+  a37=(a00*a06);
+  a13=(a13+a37);
+  a04=(a04+a13);
+  a04=(a01*a04);
+  if (res[2]!=0) res[2][0]=a04;
+  a07=(2.F*a07);
+  a07=(a36+a07);
+  a04=(2.F*a06);
+  a07=(a07+a04);
+  a38=(a03-a38);
+  a38=(a30*a38);
+  a06=(a35*a06);
+  a06=(a06*a40);
+  a38=(a38+a06);
+  a08=(a35*a08);
+  a08=(a08*a09);
+  a38=(a38+a08);
+  a00=(a00*a38);
+  a36=(a36+a00);
+  a07=(a07+a36);
+  a07=(a01*a07);
+  if (res[2]!=0) res[2][1]=a07;
+  a28=(2.F*a28);
+  a14=(a14+a28);
+  a38=(2.F*a38);
+  a14=(a14+a38);
+  a03=(a03-a24);
+  a30=(a30*a03);
+  a36=(a35*a36);
+  a36=(a36*a40);
+  a30=(a30+a36);
+  a35=(a35*a13);
+  a35=(a35*a09);
+  a30=(a30+a35);
+  a14=(a14+a30);
+  a01=(a01*a14);
+  if (res[2]!=0) res[2][2]=a01;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_increment_of(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f3(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_increment_of_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void odin_controller_tanh_float_increment_of_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void odin_controller_tanh_float_increment_of_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void odin_controller_tanh_float_increment_of_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int odin_controller_tanh_float_increment_of_n_in(void) { return 8;}
+
+CASADI_SYMBOL_EXPORT casadi_int odin_controller_tanh_float_increment_of_n_out(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_real odin_controller_tanh_float_increment_of_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* odin_controller_tanh_float_increment_of_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "h";
+    case 1: return "meas";
+    case 2: return "tau";
+    case 3: return "xi";
+    case 4: return "ref";
+    case 5: return "pre";
+    case 6: return "cmd";
+    case 7: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* odin_controller_tanh_float_increment_of_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "xi_inc";
+    case 1: return "ref_inc";
+    case 2: return "pre_inc";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_tanh_float_increment_of_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s0;
+    case 2: return casadi_s4;
+    case 3: return casadi_s1;
+    case 4: return casadi_s1;
+    case 5: return casadi_s0;
+    case 6: return casadi_s0;
+    case 7: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_tanh_float_increment_of_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s1;
+    case 1: return casadi_s1;
+    case 2: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_increment_of_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 8;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_increment_of_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* odin_controller_tanh_float_observer_centre_sf:(meas[6],xi[3],p[32])->(xi0[3]) */
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[0]? arg[0][2] : 0;
@@ -1371,7 +2063,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_observer_centre_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_observer_centre_sf_checkout(void) {
@@ -1454,7 +2146,7 @@ CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_observer_centre_sf_work_byte
 }
 
 /* odin_controller_tanh_float_controller_sf:(meas[6],xi[3],ref[6],tauref[4],p[32])->(tau[2],xi_dot[3],tau_hat[3]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1739,7 +2431,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_controller_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_controller_sf_checkout(void) {
@@ -1830,7 +2522,7 @@ CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_controller_sf_work_bytes(cas
 }
 
 /* odin_controller_tanh_float_substep_sf:(h,meas[6],tau[2],xi[3],ref[6],pre[3],cmd[3],p[32])->(xi_next[3],ref_next[6],pre_next[3]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2279,7 +2971,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_substep_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_substep_sf_checkout(void) {
@@ -2375,6 +3067,538 @@ CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_substep_sf_work_bytes(casadi
   return 0;
 }
 
+/* odin_controller_tanh_float_increment_sf:(h,meas[6],tau[2],xi[3],ref[6],pre[3],cmd[3],p[32])->(xi_inc[3],ref_inc[6],pre_inc[3]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=6.F;
+  a01=(a00/a01);
+  a02=arg[7]? arg[7][20] : 0;
+  a03=arg[1]? arg[1][2] : 0;
+  a04=cosf(a03);
+  a05=arg[2]? arg[2][0] : 0;
+  a06=(a04*a05);
+  a07=arg[1]? arg[1][3] : 0;
+  a08=(a04*a07);
+  a03=sinf(a03);
+  a09=arg[1]? arg[1][4] : 0;
+  a10=(a03*a09);
+  a08=(a08-a10);
+  a10=arg[7]? arg[7][4] : 0;
+  a11=(a08*a10);
+  a06=(a06-a11);
+  a06=(a02*a06);
+  a11=5.0000000000000000e-01F;
+  a12=arg[7]? arg[7][7] : 0;
+  a12=(a11*a12);
+  a13=arg[7]? arg[7][6] : 0;
+  a13=(a11*a13);
+  a14=(a12+a13);
+  a12=(a12-a13);
+  a13=arg[3]? arg[3][0] : 0;
+  a15=2.F;
+  a16=(a00/a15);
+  a17=arg[7]? arg[7][1] : 0;
+  a18=arg[7]? arg[7][0] : 0;
+  a17=(a17+a18);
+  a08=(a08*a17);
+  a08=(a08*a02);
+  a18=(a13+a08);
+  a18=tanhf(a18);
+  a18=(a12*a18);
+  a18=(a14+a18);
+  a18=(a02*a18);
+  a18=(a06+a18);
+  a19=(a16*a18);
+  a19=(a13-a19);
+  a19=(a19+a08);
+  a19=tanhf(a19);
+  a19=(a12*a19);
+  a19=(a14+a19);
+  a19=(a02*a19);
+  a19=(a06+a19);
+  a20=(-a19);
+  a20=(2.F*a20);
+  a20=(a20-a18);
+  a15=(a00/a15);
+  a19=(a15*a19);
+  a19=(a13-a19);
+  a19=(a19+a08);
+  a19=tanhf(a19);
+  a19=(a12*a19);
+  a19=(a14+a19);
+  a19=(a02*a19);
+  a19=(a06+a19);
+  a18=(-a19);
+  a18=(2.F*a18);
+  a20=(a20+a18);
+  a19=(a00*a19);
+  a13=(a13-a19);
+  a13=(a13+a08);
+  a13=tanhf(a13);
+  a12=(a12*a13);
+  a14=(a14+a12);
+  a02=(a02*a14);
+  a06=(a06+a02);
+  a20=(a20-a06);
+  a20=(a01*a20);
+  if (res[0]!=0) res[0][0]=a20;
+  a20=arg[7]? arg[7][21] : 0;
+  a05=(a03*a05);
+  a04=(a04*a09);
+  a03=(a03*a07);
+  a04=(a04+a03);
+  a03=(a04*a10);
+  a05=(a05-a03);
+  a05=(a20*a05);
+  a03=arg[7]? arg[7][9] : 0;
+  a03=(a11*a03);
+  a07=arg[7]? arg[7][8] : 0;
+  a07=(a11*a07);
+  a09=(a03+a07);
+  a03=(a03-a07);
+  a07=arg[3]? arg[3][1] : 0;
+  a04=(a17*a04);
+  a04=(a04*a20);
+  a06=(a07+a04);
+  a06=tanhf(a06);
+  a06=(a03*a06);
+  a06=(a09+a06);
+  a06=(a20*a06);
+  a06=(a05+a06);
+  a02=(a16*a06);
+  a02=(a07-a02);
+  a02=(a02+a04);
+  a02=tanhf(a02);
+  a02=(a03*a02);
+  a02=(a09+a02);
+  a02=(a20*a02);
+  a02=(a05+a02);
+  a14=(-a02);
+  a14=(2.F*a14);
+  a14=(a14-a06);
+  a02=(a15*a02);
+  a02=(a07-a02);
+  a02=(a02+a04);
+  a02=tanhf(a02);
+  a02=(a03*a02);
+  a02=(a09+a02);
+  a02=(a20*a02);
+  a02=(a05+a02);
+  a06=(-a02);
+  a06=(2.F*a06);
+  a14=(a14+a06);
+  a02=(a00*a02);
+  a07=(a07-a02);
+  a07=(a07+a04);
+  a07=tanhf(a07);
+  a03=(a03*a07);
+  a09=(a09+a03);
+  a20=(a20*a09);
+  a05=(a05+a20);
+  a14=(a14-a05);
+  a14=(a01*a14);
+  if (res[0]!=0) res[0][1]=a14;
+  a14=arg[7]? arg[7][22] : 0;
+  a05=arg[2]? arg[2][1] : 0;
+  a20=arg[1]? arg[1][5] : 0;
+  a09=arg[7]? arg[7][5] : 0;
+  a03=(a20*a09);
+  a05=(a05-a03);
+  a05=(a14*a05);
+  a03=arg[7]? arg[7][10] : 0;
+  a03=(a11*a03);
+  a07=arg[7]? arg[7][11] : 0;
+  a11=(a11*a07);
+  a07=(a03+a11);
+  a11=(a11-a03);
+  a03=arg[3]? arg[3][2] : 0;
+  a04=arg[7]? arg[7][3] : 0;
+  a02=arg[7]? arg[7][2] : 0;
+  a04=(a04+a02);
+  a20=(a04*a20);
+  a20=(a20*a14);
+  a02=(a03+a20);
+  a02=tanhf(a02);
+  a02=(a11*a02);
+  a02=(a07+a02);
+  a02=(a14*a02);
+  a02=(a05+a02);
+  a06=(a16*a02);
+  a06=(a03-a06);
+  a06=(a06+a20);
+  a06=tanhf(a06);
+  a06=(a11*a06);
+  a06=(a07+a06);
+  a06=(a14*a06);
+  a06=(a05+a06);
+  a12=(-a06);
+  a12=(2.F*a12);
+  a12=(a12-a02);
+  a06=(a15*a06);
+  a06=(a03-a06);
+  a06=(a06+a20);
+  a06=tanhf(a06);
+  a06=(a11*a06);
+  a06=(a07+a06);
+  a06=(a14*a06);
+  a06=(a05+a06);
+  a02=(-a06);
+  a02=(2.F*a02);
+  a12=(a12+a02);
+  a06=(a00*a06);
+  a03=(a03-a06);
+  a03=(a03+a20);
+  a03=tanhf(a03);
+  a11=(a11*a03);
+  a07=(a07+a11);
+  a14=(a14*a07);
+  a05=(a05+a14);
+  a12=(a12-a05);
+  a12=(a01*a12);
+  if (res[0]!=0) res[0][2]=a12;
+  a12=arg[4]? arg[4][2] : 0;
+  a05=cosf(a12);
+  a14=arg[4]? arg[4][3] : 0;
+  a07=(a05*a14);
+  a11=sinf(a12);
+  a03=arg[4]? arg[4][4] : 0;
+  a20=(a11*a03);
+  a07=(a07-a20);
+  a20=arg[4]? arg[4][5] : 0;
+  a06=(a16*a20);
+  a06=(a12+a06);
+  a02=cosf(a06);
+  a13=arg[5]? arg[5][0] : 0;
+  a08=(a17*a20);
+  a19=(a08*a03);
+  a19=(a13+a19);
+  a18=(a14*a10);
+  a19=(a19-a18);
+  a19=(a19/a17);
+  a18=(a16*a19);
+  a18=(a14+a18);
+  a21=(a02*a18);
+  a06=sinf(a06);
+  a08=(a08*a14);
+  a22=(a03*a10);
+  a08=(a08+a22);
+  a08=(a08/a17);
+  a22=(a16*a08);
+  a22=(a03-a22);
+  a23=(a06*a22);
+  a21=(a21-a23);
+  a21=(2.F*a21);
+  a07=(a07+a21);
+  a21=arg[6]? arg[6][2] : 0;
+  a23=(a20*a09);
+  a23=(a21-a23);
+  a23=(a23/a04);
+  a24=(a16*a23);
+  a24=(a20+a24);
+  a25=(a15*a24);
+  a25=(a12+a25);
+  a26=cosf(a25);
+  a27=arg[5]? arg[5][1] : 0;
+  a28=(a16*a27);
+  a28=(a13+a28);
+  a29=(a17*a24);
+  a30=(a29*a22);
+  a30=(a28+a30);
+  a31=(a18*a10);
+  a30=(a30-a31);
+  a30=(a30/a17);
+  a31=(a15*a30);
+  a31=(a14+a31);
+  a32=(a26*a31);
+  a25=sinf(a25);
+  a29=(a29*a18);
+  a33=(a22*a10);
+  a29=(a29+a33);
+  a29=(a29/a17);
+  a33=(a15*a29);
+  a33=(a03-a33);
+  a34=(a25*a33);
+  a32=(a32-a34);
+  a32=(2.F*a32);
+  a07=(a07+a32);
+  a32=(a24*a09);
+  a32=(a21-a32);
+  a32=(a32/a04);
+  a34=(a15*a32);
+  a34=(a20+a34);
+  a35=(a00*a34);
+  a12=(a12+a35);
+  a35=cosf(a12);
+  a36=arg[5]? arg[5][2] : 0;
+  a37=(a16*a36);
+  a37=(a27+a37);
+  a38=(a15*a37);
+  a38=(a13+a38);
+  a39=(a17*a34);
+  a40=(a39*a33);
+  a40=(a38+a40);
+  a41=(a31*a10);
+  a40=(a40-a41);
+  a40=(a40/a17);
+  a41=(a00*a40);
+  a41=(a14+a41);
+  a42=(a35*a41);
+  a12=sinf(a12);
+  a39=(a39*a31);
+  a43=(a33*a10);
+  a39=(a39+a43);
+  a39=(a39/a17);
+  a43=(a00*a39);
+  a43=(a03-a43);
+  a44=(a12*a43);
+  a42=(a42-a44);
+  a07=(a07+a42);
+  a07=(a01*a07);
+  if (res[1]!=0) res[1][0]=a07;
+  a05=(a05*a03);
+  a11=(a11*a14);
+  a05=(a05+a11);
+  a02=(a02*a22);
+  a06=(a06*a18);
+  a02=(a02+a06);
+  a02=(2.F*a02);
+  a05=(a05+a02);
+  a26=(a26*a33);
+  a25=(a25*a31);
+  a26=(a26+a25);
+  a26=(2.F*a26);
+  a05=(a05+a26);
+  a35=(a35*a43);
+  a12=(a12*a41);
+  a35=(a35+a12);
+  a05=(a05+a35);
+  a05=(a01*a05);
+  if (res[1]!=0) res[1][1]=a05;
+  a24=(2.F*a24);
+  a24=(a20+a24);
+  a05=(2.F*a34);
+  a24=(a24+a05);
+  a34=(a34*a09);
+  a34=(a21-a34);
+  a34=(a34/a04);
+  a05=(a00*a34);
+  a20=(a20+a05);
+  a24=(a24+a20);
+  a24=(a01*a24);
+  if (res[1]!=0) res[1][2]=a24;
+  a30=(2.F*a30);
+  a19=(a19+a30);
+  a40=(2.F*a40);
+  a19=(a19+a40);
+  a40=arg[6]? arg[6][1] : 0;
+  a30=casadi_sq(a40);
+  a30=(a40*a30);
+  a24=arg[6]? arg[6][0] : 0;
+  a05=(a24-a13);
+  a05=(a30*a05);
+  a35=-3.F;
+  a12=(a35*a36);
+  a12=(a12*a40);
+  a05=(a05+a12);
+  a12=(a35*a27);
+  a26=casadi_sq(a40);
+  a12=(a12*a26);
+  a05=(a05+a12);
+  a16=(a16*a05);
+  a16=(a36+a16);
+  a12=(a15*a16);
+  a12=(a27+a12);
+  a25=(a00*a12);
+  a13=(a13+a25);
+  a25=(a17*a20);
+  a31=(a25*a43);
+  a31=(a13+a31);
+  a33=(a41*a10);
+  a31=(a31-a33);
+  a31=(a31/a17);
+  a19=(a19+a31);
+  a19=(a01*a19);
+  if (res[1]!=0) res[1][3]=a19;
+  a29=(-a29);
+  a29=(2.F*a29);
+  a29=(a29-a08);
+  a39=(-a39);
+  a39=(2.F*a39);
+  a29=(a29+a39);
+  a25=(a25*a41);
+  a43=(a43*a10);
+  a25=(a25+a43);
+  a25=(a25/a17);
+  a29=(a29-a25);
+  a29=(a01*a29);
+  if (res[1]!=0) res[1][4]=a29;
+  a32=(2.F*a32);
+  a23=(a23+a32);
+  a34=(2.F*a34);
+  a23=(a23+a34);
+  a20=(a20*a09);
+  a21=(a21-a20);
+  a21=(a21/a04);
+  a23=(a23+a21);
+  a23=(a01*a23);
+  if (res[1]!=0) res[1][5]=a23;
+  a23=(2.F*a37);
+  a23=(a27+a23);
+  a21=(2.F*a12);
+  a23=(a23+a21);
+  a28=(a24-a28);
+  a28=(a30*a28);
+  a21=(a35*a16);
+  a21=(a21*a40);
+  a28=(a28+a21);
+  a37=(a35*a37);
+  a37=(a37*a26);
+  a28=(a28+a37);
+  a15=(a15*a28);
+  a15=(a36+a15);
+  a37=(a00*a15);
+  a27=(a27+a37);
+  a23=(a23+a27);
+  a23=(a01*a23);
+  if (res[2]!=0) res[2][0]=a23;
+  a16=(2.F*a16);
+  a16=(a36+a16);
+  a23=(2.F*a15);
+  a16=(a16+a23);
+  a38=(a24-a38);
+  a38=(a30*a38);
+  a15=(a35*a15);
+  a15=(a15*a40);
+  a38=(a38+a15);
+  a12=(a35*a12);
+  a12=(a12*a26);
+  a38=(a38+a12);
+  a00=(a00*a38);
+  a36=(a36+a00);
+  a16=(a16+a36);
+  a16=(a01*a16);
+  if (res[2]!=0) res[2][1]=a16;
+  a28=(2.F*a28);
+  a05=(a05+a28);
+  a38=(2.F*a38);
+  a05=(a05+a38);
+  a24=(a24-a13);
+  a30=(a30*a24);
+  a36=(a35*a36);
+  a36=(a36*a40);
+  a30=(a30+a36);
+  a35=(a35*a27);
+  a35=(a35*a26);
+  a30=(a30+a35);
+  a05=(a05+a30);
+  a01=(a01*a05);
+  if (res[2]!=0) res[2][2]=a01;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_increment_sf(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_increment_sf_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void odin_controller_tanh_float_increment_sf_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void odin_controller_tanh_float_increment_sf_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void odin_controller_tanh_float_increment_sf_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int odin_controller_tanh_float_increment_sf_n_in(void) { return 8;}
+
+CASADI_SYMBOL_EXPORT casadi_int odin_controller_tanh_float_increment_sf_n_out(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_real odin_controller_tanh_float_increment_sf_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* odin_controller_tanh_float_increment_sf_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "h";
+    case 1: return "meas";
+    case 2: return "tau";
+    case 3: return "xi";
+    case 4: return "ref";
+    case 5: return "pre";
+    case 6: return "cmd";
+    case 7: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* odin_controller_tanh_float_increment_sf_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "xi_inc";
+    case 1: return "ref_inc";
+    case 2: return "pre_inc";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_tanh_float_increment_sf_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s1;
+    case 2: return casadi_s4;
+    case 3: return casadi_s0;
+    case 4: return casadi_s1;
+    case 5: return casadi_s0;
+    case 6: return casadi_s0;
+    case 7: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* odin_controller_tanh_float_increment_sf_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_increment_sf_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 8;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int odin_controller_tanh_float_increment_sf_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 
 #ifdef __cplusplus
 } /* extern "C" */
@@ -2433,7 +3657,7 @@ int odin_controller_tanh_float_step_of(float Ts, int substeps, const double* mea
   float* res[3];
   casadi_int iw[1];
   float w[51];
-  float tauref[4], t[2], th[3], xi_dot[6], z[15], zn[15], z0[15], h;
+  float tauref[4], t[2], th[3], xi_dot[6], z[15], zn[15], d[15], h;
   float m_[3];
   double o[3], s[6], v;
   int j, i;
@@ -2465,7 +3689,7 @@ int odin_controller_tanh_float_step_of(float Ts, int substeps, const double* mea
     z[6 + i] = (float)v;
   }
   for (i = 0; i < 3; ++i) z[6 + 6 + i] = pre[i];
-  for (i = 0; i < 15; ++i) z0[i] = z[i];
+  for (i = 0; i < 15; ++i) d[i] = 0;
   for (i = 0; i < 3; ++i) tauref[i] = pre[i];
   tauref[3] = cmd[2];
   arg[0] = m_; arg[1] = z; arg[2] = z + 6; arg[3] = tauref; arg[4] = p;
@@ -2476,13 +3700,13 @@ int odin_controller_tanh_float_step_of(float Ts, int substeps, const double* mea
     arg[0] = &h; arg[1] = m_; arg[2] = t; arg[3] = z; arg[4] = z + 6;
     arg[5] = z + 6 + 6; arg[6] = cmd; arg[7] = p;
     res[0] = zn; res[1] = zn + 6; res[2] = zn + 6 + 6;
-    odin_controller_tanh_float_substep_of(arg, res, iw, w, 0);
-    for (i = 0; i < 15; ++i) z[i] = zn[i];
+    odin_controller_tanh_float_increment_of(arg, res, iw, w, 0);
+    for (i = 0; i < 15; ++i) { z[i] += zn[i]; d[i] += zn[i]; }
   }
   if (!odin_finite_f(t, 2) || !odin_finite_f(th, 3) || !odin_finite_f(z, 15))
     return ODIN_STEP_NONFINITE_RESULT;
-  for (i = 0; i < 6; ++i) xi_next[i] = xi[i] + (double)(z[i] - z0[i]);
-  for (i = 0; i < 6; ++i) ref_next[i] = ref[i] + (double)(z[6 + i] - z0[6 + i]);
+  for (i = 0; i < 6; ++i) xi_next[i] = xi[i] + (double)d[i];
+  for (i = 0; i < 6; ++i) ref_next[i] = ref[i] + (double)d[6 + i];
   for (i = 0; i < 3; ++i) pre_next[i] = z[6 + 6 + i];
   for (i = 0; i < 2; ++i) tau[i] = t[i];
   for (i = 0; i < 3; ++i) tau_hat[i] = th[i];
@@ -2508,7 +3732,7 @@ int odin_controller_tanh_float_step_sf(float Ts, int substeps, const double* mea
   float* res[3];
   casadi_int iw[1];
   float w[50];
-  float tauref[4], t[2], th[3], xi_dot[3], z[12], zn[12], z0[12], h;
+  float tauref[4], t[2], th[3], xi_dot[3], z[12], zn[12], d[12], h;
   float m_[6];
   double o[3], s[3], v;
   int j, i;
@@ -2537,7 +3761,7 @@ int odin_controller_tanh_float_step_sf(float Ts, int substeps, const double* mea
     z[3 + i] = (float)v;
   }
   for (i = 0; i < 3; ++i) z[3 + 6 + i] = pre[i];
-  for (i = 0; i < 12; ++i) z0[i] = z[i];
+  for (i = 0; i < 12; ++i) d[i] = 0;
   for (i = 0; i < 3; ++i) tauref[i] = pre[i];
   tauref[3] = cmd[2];
   arg[0] = m_; arg[1] = z; arg[2] = z + 3; arg[3] = tauref; arg[4] = p;
@@ -2548,13 +3772,13 @@ int odin_controller_tanh_float_step_sf(float Ts, int substeps, const double* mea
     arg[0] = &h; arg[1] = m_; arg[2] = t; arg[3] = z; arg[4] = z + 3;
     arg[5] = z + 3 + 6; arg[6] = cmd; arg[7] = p;
     res[0] = zn; res[1] = zn + 3; res[2] = zn + 3 + 6;
-    odin_controller_tanh_float_substep_sf(arg, res, iw, w, 0);
-    for (i = 0; i < 12; ++i) z[i] = zn[i];
+    odin_controller_tanh_float_increment_sf(arg, res, iw, w, 0);
+    for (i = 0; i < 12; ++i) { z[i] += zn[i]; d[i] += zn[i]; }
   }
   if (!odin_finite_f(t, 2) || !odin_finite_f(th, 3) || !odin_finite_f(z, 12))
     return ODIN_STEP_NONFINITE_RESULT;
-  for (i = 0; i < 3; ++i) xi_next[i] = xi[i] + (double)(z[i] - z0[i]);
-  for (i = 0; i < 6; ++i) ref_next[i] = ref[i] + (double)(z[3 + i] - z0[3 + i]);
+  for (i = 0; i < 3; ++i) xi_next[i] = xi[i] + (double)d[i];
+  for (i = 0; i < 6; ++i) ref_next[i] = ref[i] + (double)d[3 + i];
   for (i = 0; i < 3; ++i) pre_next[i] = z[3 + 6 + i];
   for (i = 0; i < 2; ++i) tau[i] = t[i];
   for (i = 0; i < 3; ++i) tau_hat[i] = th[i];

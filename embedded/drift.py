@@ -1,0 +1,176 @@
+"""Long-mission accuracy of the float controller: a host closed loop (embedded/closed_loop.c,
+the plant (7) in double) run with the double step, the float build and the naive float build
+(every state in float: the double source compiled with -Dcasadi_real=float), compared with the
+double run.
+
+Reported for each float build against the double build, over the run and at its end: the
+reference drift |p_d - p_d,double| (the reference model integrated by the controller), the
+heading reference drift |psi_d - psi_d,double|, the vehicle path difference |p - p_double|,
+and the tracking error |p - p_d| of each run (its largest value after the first minute).
+
+The reference is any the scenario format expresses (tau_ud and tau_rd schedules, eta_d0):
+--scenario FILE.toml (default: the fast preset, whose reference turns on a circle from 12 s),
+--straight (tau_rd = 0 throughout: a straight line, positions growing to kilometres), or
+--commands FILE.csv with rows "t, tau_ud_cmd, omega_ud, tau_rd" (piecewise constant, from t
+on; a mission's command schedule) replacing the scenario's.
+Run: python embedded/drift.py [--hours 1] [--ts 0.01] [--substeps 2] [--plant-steps 2] ...
+"""
+import argparse
+import math
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+HERE = pathlib.Path(__file__).resolve().parent
+ROOT = HERE.parent
+GEN = ROOT / "generated"
+BUILDS = {"double": ([], "odin_controller_tanh.c"),
+          "float": (["-DODIN_FLOAT"], "odin_controller_tanh_float.c"),
+          "naive float": (["-Dcasadi_real=float"], "odin_controller_tanh.c")}
+TIMEOUT = 600   # s per closed-loop run (one hour of mission takes about a second)
+
+
+def build(cc, out):
+    """The three closed-loop executables; the plant always in double."""
+    plant = []
+    for src in (HERE / "plant_period.c", GEN / "odin_plant.c"):
+        obj = out / (src.stem + ".o")
+        subprocess.run([cc, "-std=c99", "-O2", f"-I{GEN}", f"-I{HERE}", "-c", str(src), "-o",
+                        str(obj)], check=True)
+        plant.append(str(obj))
+    exes = {}
+    for name, (defs, src) in BUILDS.items():
+        exe = out / ("closed_loop_" + name.replace(" ", "_"))
+        subprocess.run([cc, "-std=c99", "-O2", *defs, f"-I{GEN}", f"-I{GEN / 'tanh'}",
+                        f"-I{HERE}", str(HERE / "closed_loop.c"), str(GEN / "tanh" / src),
+                        *plant, "-lm", "-o", str(exe)], check=True)
+        exes[name] = exe
+    return exes
+
+
+def scenario_input(args):
+    """The closed loop's input text and the sample period."""
+    from odin import loader, params, sampled, scenario
+    s = scenario.load(args.scenario) if args.scenario else params.fast()
+    t_final = args.hours * 3600.0
+    s = s.replace(controller={"sample_time": args.ts, "substeps": args.substeps},
+                  solver={"t_final": t_final})
+    if args.straight:
+        s = s.replace(reference={"tau_rd_steps": ((0.0, 0.0),)})
+    lib = loader.library("tanh")
+    z0, order = sampled.initial_z(lib, s)
+    val = dict(zip(order, z0))
+    values = s.named_values()
+    p = [values[n] for n in lib.names("step_of", "inputs", "p")]
+    env = [values[n] for n in lib.names("plant", "inputs", "env")]
+    x0 = sampled_x0(lib, s)
+    n = int(math.floor(t_final / args.ts * (1 + 1e-12)))
+    if args.commands:
+        rows = np.atleast_2d(np.loadtxt(args.commands, delimiter=",", comments="#"))
+        ks = np.ceil(rows[:, 0] / args.ts - 1e-9).astype(int)
+        sched = [(int(k), *r[1:4]) for k, r in zip(ks, rows)]
+    else:
+        t = np.arange(n + 1) * args.ts
+        cmd = sampled.commands(s, t)
+        change = np.flatnonzero(np.any(np.diff(cmd, axis=0) != 0, axis=1)) + 1
+        sched = [(int(k), *cmd[k]) for k in np.concatenate([[0], change])]
+    every = max(1, int(round(args.every / args.ts)))
+    nums = [args.ts, args.substeps, args.plant_steps, n, every, *p, *env, *x0,
+            *[val[k] for k in lib.names("step_of", "inputs", "xi")],
+            *[val[k] for k in lib.names("step_of", "inputs", "ref")],
+            *[val[k] for k in lib.names("step_of", "inputs", "pre")], len(sched)]
+    text = " ".join(float(v).hex() if isinstance(v, float) else str(v) for v in nums) + "\n"
+    text += "".join(f"{k} {float(a).hex()} {float(b).hex()} {float(c).hex()}\n"
+                    for k, a, b, c in sched)
+    return text
+
+
+def sampled_x0(lib, s):
+    """The plant's initial state (x, y, psi, u, v, r) of the scenario."""
+    from odin import core
+    x0 = core.initial_state(lib, s)
+    names = lib.names("ode_of", "inputs", "x")
+    val = dict(zip(names, x0))
+    return [val[n] for n in lib.names("plant", "inputs", "x")]
+
+
+def run(exe, text):
+    proc = subprocess.run([str(exe)], input=text, capture_output=True, text=True,
+                          timeout=TIMEOUT)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{exe.name}: {proc.stderr.strip()}")
+    return np.loadtxt(proc.stdout.splitlines())
+
+
+def compare(runs, ts):
+    """{build: {quantity: (largest over the run, at the end)}} against the double run."""
+    d = runs["double"]
+    t = d[:, 0] * ts
+    late = t >= 60.0
+
+    def track(r):
+        return np.hypot(r[:, 1] - r[:, 4], r[:, 2] - r[:, 5])
+
+    out = {"double": {"tracking error after 1 min (m)": (track(d)[late].max(), track(d)[-1]),
+                      "distance from the start (m)": (np.hypot(d[:, 4] - d[0, 4], d[:, 5] - d[0, 5]).max(),
+                                                      np.hypot(d[-1, 4] - d[0, 4], d[-1, 5] - d[0, 5])),
+                      "heading reference psi_d (rad)": (np.abs(d[:, 6]).max(), d[-1, 6])}}
+    for name, r in runs.items():
+        if name == "double":
+            continue
+        q = {"reference drift |p_d - p_d,double| (m)": np.hypot(r[:, 4] - d[:, 4], r[:, 5] - d[:, 5]),
+             "heading reference drift (rad)": np.abs(r[:, 6] - d[:, 6]),
+             "path difference |p - p_double| (m)": np.hypot(r[:, 1] - d[:, 1], r[:, 2] - d[:, 2]),
+             "tracking error difference (m)": np.abs(track(r) - track(d))}
+        out[name] = {k: (v.max(), v[-1]) for k, v in q.items()}
+        out[name]["tracking error after 1 min (m)"] = (track(r)[late].max(), track(r)[-1])
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python embedded/drift.py",
+                                 description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", help="scenario TOML whose reference and vehicle to use "
+                    "(default: the fast preset)")
+    ap.add_argument("--straight", action="store_true", help="tau_rd = 0 throughout")
+    ap.add_argument("--commands", help="CSV of t, tau_ud_cmd, omega_ud, tau_rd rows")
+    ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--ts", type=float, default=0.01, help="sample period, s")
+    ap.add_argument("--substeps", type=int, default=2)
+    ap.add_argument("--plant-steps", type=int, default=2, help="plant RK4 steps per period")
+    ap.add_argument("--every", type=float, default=1.0, help="output interval, s")
+    a = ap.parse_args(argv)
+    for name, v, ok in (("--hours", a.hours, a.hours > 0), ("--ts", a.ts, a.ts > 0),
+                        ("--substeps", a.substeps, 1 <= a.substeps <= 256),
+                        ("--plant-steps", a.plant_steps, a.plant_steps >= 1),
+                        ("--every", a.every, a.every >= a.ts)):
+        if not ok:
+            print(f"drift: {name} = {v} is out of range", file=sys.stderr)
+            return 2
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        print("drift: no C compiler (cc or gcc) found: install one", file=sys.stderr)
+        return 2
+    text = scenario_input(a)
+    with tempfile.TemporaryDirectory() as w:
+        exes = build(cc, pathlib.Path(w))
+        try:
+            runs = {n: run(e, text) for n, e in exes.items()}
+        except (RuntimeError, subprocess.TimeoutExpired) as e:
+            print(f"drift: {e}", file=sys.stderr)
+            return 1
+    res = compare(runs, a.ts)
+    print(f"| build | quantity | largest over {a.hours:g} h | at the end |")
+    print("|---|---|---|---|")
+    for name, q in res.items():
+        for k, (mx, end) in q.items():
+            print(f"| {name} | {k} | {mx:.3g} | {end:.3g} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
