@@ -125,7 +125,6 @@ XI_SHIFT = {"of": {"xi_El1": ("k1El1", 0), "xi_El2": ("k1El2", 1), "xi_r": ("k1E
             "sf": {}}
 
 _HELPERS_C = """
-#include <float.h>
 /* 1 when every element is finite (isfinite is type-generic: no promotion). Do not build with
  * -ffast-math or -ffinite-math-only, which let the compiler assume this is always 1. */
 static int odin_finite_{t}(const {ty}* v, int n) {{
@@ -133,6 +132,23 @@ static int odin_finite_{t}(const {ty}* v, int n) {{
   for (i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
   return 1;
 }}
+"""
+
+# the double checks of the float build by the exponent bits (C99 union punning, no library
+# call): a processor with a single-precision FPU would otherwise compare doubles in software
+_HELPERS_F = """#include <stdint.h>
+/* the biased exponent of a double: 2047 for NaN and infinities, below 1023 + 127 for |v| < 2^127 */
+static unsigned odin_exponent(double v) {
+  union { double d; uint64_t u; } c;
+  c.d = v;
+  return (unsigned)((c.u >> 52) & 0x7FFu);
+}
+/* 1 when every element is finite */
+static int odin_finite_d(const double* v, int n) {
+  int i;
+  for (i = 0; i < n; ++i) if (odin_exponent(v[i]) == 0x7FFu) return 0;
+  return 1;
+}
 """
 
 _STEP_DOC = """
@@ -194,21 +210,21 @@ int {base}_step_{mode}(float Ts, int substeps, const double* meas, const double*
     return ODIN_STEP_NONFINITE_INPUT;
   o[0] = ref[0];
   o[1] = ref[1];
-  o[2] = 6.283185307179586 * floor(ref[2] / 6.283185307179586 + 0.5);
+  o[2] = 6.283185307179586 * floor(ref[2] * 0.15915494309189535 + 0.5);  /* 2 pi, 1/(2 pi) */
   for (i = 0; i < {nx}; ++i) s[i] = 0;
 {shift}  for (i = 0; i < {nm}; ++i) {{
     v = i < 3 ? meas[i] - o[i] : meas[i];
-    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
     m_[i] = (float)v;
   }}
   for (i = 0; i < {nx}; ++i) {{
     v = xi[i] + s[i];
-    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
     z[i] = (float)v;
   }}
   for (i = 0; i < 6; ++i) {{
     v = i < 3 ? ref[i] - o[i] : ref[i];
-    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
     z[{nx} + i] = (float)v;
   }}
   for (i = 0; i < 3; ++i) z[{nx} + 6 + i] = pre[i];
@@ -405,8 +421,7 @@ def write(sigma, folder, built, entries, header, generate, n_max):
                                "casadi_real is float.") for l in intro]
         names = [f.name() for f in fns] + [f"{base}_step_{m}" for m in ("of", "sf")]
         helpers = (_HELPERS_C.format(t="r", ty="casadi_real") if real == "double" else
-                   _HELPERS_C.format(t="f", ty="float")
-                   + _HELPERS_C.format(t="d", ty="double").replace("#include <float.h>\n", ""))
+                   _HELPERS_C.format(t="f", ty="float") + _HELPERS_F)
         limits = _LIMITS_H.format(BASE=base.upper(), n_max=n_max, codes=_CODES_H)
         extra_h = _STEP_H.format(limits=limits, protos="".join(protos))
         files += _write(folder, base, header, fns, ents, intro, generate, names,

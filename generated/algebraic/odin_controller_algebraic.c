@@ -2501,7 +2501,6 @@ CASADI_SYMBOL_EXPORT int odin_controller_algebraic_substep_sf_work_bytes(casadi_
 #define ODIN_STEP_NONFINITE_RESULT 3  /* a result (tau, tau_hat or a next state) is NaN or infinite */
 #endif
 
-#include <float.h>
 /* 1 when every element is finite (isfinite is type-generic: no promotion). Do not build with
  * -ffast-math or -ffinite-math-only, which let the compiler assume this is always 1. */
 static int odin_finite_r(const casadi_real* v, int n) {

@@ -3799,7 +3799,6 @@ CASADI_SYMBOL_EXPORT int odin_controller_algebraic_float_increment_sf_work_bytes
 #define ODIN_STEP_NONFINITE_RESULT 3  /* a result (tau, tau_hat or a next state) is NaN or infinite */
 #endif
 
-#include <float.h>
 /* 1 when every element is finite (isfinite is type-generic: no promotion). Do not build with
  * -ffast-math or -ffinite-math-only, which let the compiler assume this is always 1. */
 static int odin_finite_f(const float* v, int n) {
@@ -3807,12 +3806,17 @@ static int odin_finite_f(const float* v, int n) {
   for (i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
   return 1;
 }
-
-/* 1 when every element is finite (isfinite is type-generic: no promotion). Do not build with
- * -ffast-math or -ffinite-math-only, which let the compiler assume this is always 1. */
+#include <stdint.h>
+/* the biased exponent of a double: 2047 for NaN and infinities, below 1023 + 127 for |v| < 2^127 */
+static unsigned odin_exponent(double v) {
+  union { double d; uint64_t u; } c;
+  c.d = v;
+  return (unsigned)((c.u >> 52) & 0x7FFu);
+}
+/* 1 when every element is finite */
 static int odin_finite_d(const double* v, int n) {
   int i;
-  for (i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
+  for (i = 0; i < n; ++i) if (odin_exponent(v[i]) == 0x7FFu) return 0;
   return 1;
 }
 
@@ -3846,24 +3850,24 @@ int odin_controller_algebraic_float_step_of(float Ts, int substeps, const double
     return ODIN_STEP_NONFINITE_INPUT;
   o[0] = ref[0];
   o[1] = ref[1];
-  o[2] = 6.283185307179586 * floor(ref[2] / 6.283185307179586 + 0.5);
+  o[2] = 6.283185307179586 * floor(ref[2] * 0.15915494309189535 + 0.5);  /* 2 pi, 1/(2 pi) */
   for (i = 0; i < 6; ++i) s[i] = 0;
   s[0] = (double)p[23] * o[0];  /* xi_El1 + k1El1 o */
   s[1] = (double)p[24] * o[1];  /* xi_El2 + k1El2 o */
   s[4] = (double)p[27] * o[2];  /* xi_r + k1Er o */
   for (i = 0; i < 3; ++i) {
     v = i < 3 ? meas[i] - o[i] : meas[i];
-    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
     m_[i] = (float)v;
   }
   for (i = 0; i < 6; ++i) {
     v = xi[i] + s[i];
-    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
     z[i] = (float)v;
   }
   for (i = 0; i < 6; ++i) {
     v = i < 3 ? ref[i] - o[i] : ref[i];
-    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
     z[6 + i] = (float)v;
   }
   for (i = 0; i < 3; ++i) z[6 + 6 + i] = pre[i];
@@ -3921,21 +3925,21 @@ int odin_controller_algebraic_float_step_sf(float Ts, int substeps, const double
     return ODIN_STEP_NONFINITE_INPUT;
   o[0] = ref[0];
   o[1] = ref[1];
-  o[2] = 6.283185307179586 * floor(ref[2] / 6.283185307179586 + 0.5);
+  o[2] = 6.283185307179586 * floor(ref[2] * 0.15915494309189535 + 0.5);  /* 2 pi, 1/(2 pi) */
   for (i = 0; i < 3; ++i) s[i] = 0;
   for (i = 0; i < 6; ++i) {
     v = i < 3 ? meas[i] - o[i] : meas[i];
-    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
     m_[i] = (float)v;
   }
   for (i = 0; i < 3; ++i) {
     v = xi[i] + s[i];
-    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
     z[i] = (float)v;
   }
   for (i = 0; i < 6; ++i) {
     v = i < 3 ? ref[i] - o[i] : ref[i];
-    if (!(fabs(v) <= (double)FLT_MAX)) return ODIN_STEP_NONFINITE_INPUT;
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
     z[3 + i] = (float)v;
   }
   for (i = 0; i < 3; ++i) z[3 + 6 + i] = pre[i];
