@@ -117,3 +117,239 @@ def test_c_example_rejects_bad_period(tmp_path):
     exe = _example(tmp_path)
     proc = subprocess.run([str(exe), "0", "5"], capture_output=True, text=True)
     assert proc.returncode == 2 and "usage" in proc.stderr
+
+
+# --- the step's bounds and return codes (both builds), the float build -------------------------
+
+FLOAT_SOURCES = [GEN / s / f"odin_controller_{s}_float.c" for s in ("tanh", "algebraic")]
+
+
+@pytest.mark.parametrize("src", FLOAT_SOURCES, ids=lambda p: p.name)
+def test_float_build_is_float_throughout(tmp_path, src):
+    """Strict with double promotion and implicit float conversion as errors, and it calls the
+    float libm functions only (floor, for the heading's whole turns, is the one double call)."""
+    obj = tmp_path / "x.o"
+    proc = subprocess.run([CC, *STRICT, "-Wdouble-promotion", "-Wconversion", "-c", str(src),
+                           "-o", str(obj)], capture_output=True, text=True)
+    assert proc.returncode == 0 and not proc.stderr, proc.stderr
+    nm = subprocess.run(["nm", "-u", str(obj)], capture_output=True, text=True, check=True)
+    undefined = {l.split()[-1] for l in nm.stdout.splitlines() if l.strip()}
+    assert undefined and all(u.endswith("f") for u in undefined - {"floor"}), undefined
+    assert undefined <= LIBM, undefined - LIBM
+    nm = subprocess.run(["nm", str(obj)], capture_output=True, text=True, check=True)
+    assert not [l for l in nm.stdout.splitlines() if re.search(r" [bBdD] ", l)]
+
+
+def test_double_source_as_float_promotes():
+    """The check above can fail: the double source built with -Dcasadi_real=float (the naive
+    float build) is rejected by -Wdouble-promotion."""
+    proc = subprocess.run([CC, *STRICT, "-Wdouble-promotion", "-Dcasadi_real=float",
+                           "-fsyntax-only", str(GEN / "tanh/odin_controller_tanh.c")],
+                          capture_output=True, text=True)
+    assert proc.returncode != 0 and "double-promotion" in proc.stderr
+
+
+_HARNESS = r"""
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include "HEADER"
+/* argv: Ts substeps [array index value]...; arrays: 0 meas 1 xi 2 ref 3 pre 4 cmd 5 p.
+ * Prints the return code and whether every output kept its sentinel. */
+int main(int argc, char** argv) {
+  HI meas[6] = {-5, 5, 0.5, 0, 0, 0}, xi[6] = {0}, ref[6] = {0}, xi1[6], ref1[6];
+  LO pre[3] = {1875, 0, 0}, cmd[3] = {1875, 1, 0}, tau[2], th[3], pre1[3];
+  LO p[32] = {125, 62.5, 8, 4, 468, 30, 93.75, 281.25, 37.5, 150, 6, 18, 2, 2, 0.5, 0.5,
+              600, 600, 4, 8, 5, 5, 5, 5, 5, 5, 5, 5, 5, 1, 1, 1};
+  int i, code, untouched = 1;
+  for (i = 3; i + 2 < argc; i += 3) {
+    int a = atoi(argv[i]), k = atoi(argv[i + 1]);
+    double v = strtod(argv[i + 2], 0);
+    if (a == 0) meas[k] = (HI)v; else if (a == 1) xi[k] = (HI)v; else if (a == 2) ref[k] = (HI)v;
+    else if (a == 3) pre[k] = (LO)v; else if (a == 4) cmd[k] = (LO)v; else p[k] = (LO)v;
+  }
+  for (i = 0; i < 6; ++i) { xi1[i] = 7; ref1[i] = 7; }
+  for (i = 0; i < 3; ++i) { th[i] = 7; pre1[i] = 7; }
+  tau[0] = tau[1] = 7;
+  code = STEPFN((LO)strtod(argv[1], 0), atoi(argv[2]), meas, xi, ref, pre, cmd, p, tau, th, xi1,
+              ref1, pre1);
+  for (i = 0; i < 6; ++i) untouched &= xi1[i] == 7 && ref1[i] == 7;
+  for (i = 0; i < 3; ++i) untouched &= th[i] == 7 && pre1[i] == 7;
+  untouched &= tau[0] == 7 && tau[1] == 7;
+  printf("%d %d %d\n", code, untouched, ODIN_SUBSTEPS_MAX);
+  return 0;
+}
+"""
+
+
+@pytest.fixture(scope="module", params=["double", "float"])
+def harness(request, tmp_path_factory):
+    real = request.param
+    d = tmp_path_factory.mktemp(f"harness_{real}")
+    base = "odin_controller_tanh" + ("_float" if real == "float" else "")
+    src = _HARNESS.replace("HEADER", f"{base}.h").replace("STEPFN", f"{base}_step_of")
+    src = src.replace("HI ", "double ").replace("(HI)", "(double)").replace(
+        "LO ", "float " if real == "float" else "double ").replace(
+        "(LO)", "(float)" if real == "float" else "(double)")
+    (d / "h.c").write_text(src)
+    exe = d / "h"
+    subprocess.run([CC, *STRICT, f"-I{GEN / 'tanh'}", str(d / "h.c"), str(GEN / "tanh" /
+                    f"{base}.c"), "-lm", "-o", str(exe)], check=True)
+
+    def call(Ts, substeps, *sets, timeout=10):
+        args = [str(exe), repr(Ts), str(substeps)] + [str(v) for s in sets for v in s]
+        out = subprocess.run(args, capture_output=True, text=True, check=True,
+                             timeout=timeout).stdout.split()
+        return int(out[0]), out[1] == "1", int(out[2])
+    call.real = real
+    return call
+
+
+def test_step_substeps_bound_is_the_manifests(harness):
+    """ODIN_SUBSTEPS_MAX is defined and is the CasADi step's N_MAX (the manifest's)."""
+    n_max = loader.manifest()["saturations"]["tanh"]["substeps_max"]
+    assert harness(0.01, 2)[2] == n_max == 256
+
+
+@pytest.mark.parametrize("Ts, substeps", [(0.01, 0), (0.01, -3), (0.01, 257),
+                                          (0.01, 2 ** 31 - 1), (0.0, 2), (-0.01, 2),
+                                          ("inf", 2), ("nan", 2), (5e-324, 2)])
+def test_step_rejects_bad_period_untouched(harness, Ts, substeps):
+    """Code 1 (ODIN_STEP_BAD_PERIOD) and no output written; substeps = 2^31-1 returns at once
+    (the timeout of the call would fail it) instead of running for hours. 5e-324 / 2 rounds to
+    0 in double: no sub-step length (in float 5e-324 is 0 itself)."""
+    if Ts == 5e-324 and harness.real == "float":
+        Ts = 0.0
+    code, untouched, _ = harness(float(Ts), substeps, timeout=5)
+    assert (code, untouched) == (1, True)
+
+
+def test_step_accepts_the_bounds(harness):
+    """substeps = 1 and = ODIN_SUBSTEPS_MAX run and write the outputs."""
+    assert harness(0.01, 1)[:2] == (0, False)
+    assert harness(0.01, 256)[:2] == (0, False)
+
+
+@pytest.mark.parametrize("array, n", [(0, 3), (1, 6), (2, 6), (3, 3), (4, 3), (5, 32)],
+                         ids=["meas", "xi", "ref", "pre", "cmd", "p"])
+@pytest.mark.parametrize("bad", ["nan", "inf", "-inf"])
+def test_step_nonfinite_input_is_code_2_untouched(harness, array, n, bad):
+    for k in (0, n - 1):
+        assert harness(0.01, 2, (array, k, bad))[:2] == (2, True), (array, k, bad)
+
+
+def test_step_nonfinite_result_is_code_3_untouched(harness):
+    """Zero mass and inertia (finite inputs): the observers' 1/m and 1/J are infinite, so the
+    estimates and the next states are not finite."""
+    assert harness(0.01, 2, (5, 0, 0), (5, 1, 0), (5, 2, 0), (5, 3, 0))[:2] == (3, True)
+
+
+def test_float_step_refuses_what_float_cannot_hold(harness):
+    """Float build: a measurement 1e39 m from the reference is beyond float (code 2); the double
+    build takes it (a finite, if absurd, input). 1e30 m is within both."""
+    want = 2 if harness.real == "float" else 0
+    assert harness(0.01, 2, (0, 0, "1e39"))[0] == want
+    assert harness(0.01, 2, (0, 0, "1e30"))[0] == 0
+
+
+def _ctl(lib, mode):
+    return lib.function(f"controller_{mode}"), lib.function(f"ctlrhs_{mode}")
+
+
+@pytest.mark.parametrize("mode", ["of", "sf"])
+def test_relative_coordinates_leave_the_controller_unchanged(mode):
+    """What the float step relies on (derive/standalone.py XI_SHIFT): moving the measured and the
+    reference positions by d (and both headings by whole turns), with xi shifted by k1 d,
+    changes no control, estimate or derivative. Checked on the double CasADi functions at
+    random states, a shift of 3 km and 40 turns."""
+    from derive import standalone
+    lib = loader.library("tanh")
+    ctl, rhs = _ctl(lib, mode)
+    names = {a: lib.names(f"controller_{mode}", "inputs", a) for a in ("meas", "xi", "ref", "p")}
+    s = params.fast()
+    vals = s.named_values()
+    p = np.array([vals[n] for n in names["p"]])
+    rng = np.random.default_rng(1)
+    d = np.array([2000.0, -3000.0, 2 * np.pi * 40])
+    for _ in range(5):
+        meas = rng.normal(size=len(names["meas"]))
+        xi = rng.normal(size=len(names["xi"]))
+        ref = rng.normal(size=6)
+        tauref = np.array([1875.0, 10.0, -3.0, 5.0])
+        tau, pre, cmd = rng.normal(size=2) * 100, np.array([1875.0, 10.0, -3.0]), \
+            np.array([1875.0, 1.0, 5.0])
+        meas2, ref2, xi2 = meas.copy(), ref.copy(), xi.copy()
+        meas2[:3] += d
+        ref2[:3] += d
+        for x, (k, j) in standalone.XI_SHIFT[mode].items():
+            xi2[names["xi"].index(x)] -= vals[k] * d[j]
+        a = [np.array(v).ravel() for v in ctl(meas, xi, ref, tauref, p)]
+        b = [np.array(v).ravel() for v in ctl(meas2, xi2, ref2, tauref, p)]
+        for u, v in zip(a, b):
+            assert np.allclose(u, v, rtol=1e-9, atol=1e-7), (u, v)
+        a = [np.array(v).ravel() for v in rhs(meas, tau, xi, ref, pre, cmd, p)]
+        b = [np.array(v).ravel() for v in rhs(meas2, tau, xi2, ref2, pre, cmd, p)]
+        for u, v in zip(a, b):
+            assert np.allclose(u, v, rtol=1e-9, atol=1e-7), (u, v)
+
+
+@pytest.mark.parametrize("mode", ["of", "sf"])
+def test_increment_is_the_substep_without_its_addition(mode):
+    """The float build's increment function: z + dz equals the RK4 sub-step of derive/sampled.py
+    (1e-13) at random states."""
+    from derive import standalone
+    lib = loader.library("tanh", "serialized")
+    inc = standalone.increment(lib.function(f"ctlrhs_{mode}"), "inc")
+    sub = lib.function(f"substep_{mode}")
+    rng = np.random.default_rng(2)
+    vals = params.fast().named_values()
+    p = np.array([vals[n] for n in lib.names(f"controller_{mode}", "inputs", "p")])
+    for _ in range(3):
+        args = [0.005, rng.normal(size=sub.size1_in(1)), rng.normal(size=2) * 100,
+                rng.normal(size=sub.size1_in(3)), rng.normal(size=6),
+                np.array([1875.0, 10.0, -3.0]), np.array([1875.0, 1.0, 5.0]), p]
+        nxt = [np.array(v).ravel() for v in sub(*args)]
+        dz = [np.array(v).ravel() for v in inc(*args)]
+        for z, zn, dd in zip(args[3:6], nxt, dz):
+            assert np.allclose(z + dd, zn, rtol=1e-13, atol=1e-13)
+        assert max(np.abs(dd).max() for dd in dz) > 1e-3   # it moved
+
+
+def test_float_step_tracks_the_double_step_on_the_script():
+    """The float build against the double build on the host, on the embedded check's scripted
+    input (100 steps, Ts = 10 ms, 2 sub-steps): tau within 1e-4 relative (measured 1.6e-5)."""
+    import sys
+    sys.path.insert(0, str(ROOT / "embedded"))
+    import run as emb
+    import tempfile
+    with tempfile.TemporaryDirectory() as w:
+        d = emb.host_run(CC, pathlib.Path(w), "double")
+        f = emb.host_run(CC, pathlib.Path(w), "float")
+    assert not any(d["codes"]) and not any(f["codes"]) and len(d["S"]) == 100
+    tau_rel, worst, _ = emb.errors(f["S"], d["S"], emb.output_names())
+    assert 0 < tau_rel < 1e-4 and worst < 1e-2
+
+
+@pytest.mark.slow
+def test_float_reference_does_not_drift_on_a_long_turn():
+    """Ten minutes of the fast preset's reference (a circle from 12 s: the heading reference
+    reaches 320 rad) in the host closed loop: the float build's reference stays within 1 mm and
+    1e-4 rad of the double build's (measured 2e-4 m, 2.6e-5 rad); the naive float build (every
+    state in float) drifts at least ten times as far."""
+    import sys
+    sys.path.insert(0, str(ROOT / "embedded"))
+    import drift
+    import argparse
+    import tempfile
+    a = argparse.Namespace(scenario=None, straight=False, commands=None, hours=1 / 6, ts=0.01,
+                           substeps=2, plant_steps=2, every=10.0)
+    text = drift.scenario_input(a)
+    with tempfile.TemporaryDirectory() as w:
+        exes = drift.build(CC, pathlib.Path(w))
+        runs = {n: drift.run(e, text) for n, e in exes.items()}
+    res = drift.compare(runs, a.ts)
+    ref_f = res["float"]["reference drift |p_d - p_d,double| (m)"][0]
+    psi_f = res["float"]["heading reference drift (rad)"][0]
+    assert ref_f < 1e-3 and psi_f < 1e-4, (ref_f, psi_f)
+    assert res["naive float"]["reference drift |p_d - p_d,double| (m)"][0] > 10 * ref_f
+    assert res["naive float"]["heading reference drift (rad)"][0] > 10 * psi_f
