@@ -1,7 +1,7 @@
 # ODIN: derive -> generated -> runtime. See README.md.
 PYTHON ?= python
 
-.PHONY: derive sim test check-generated figures tune bench fmu robustness mutate
+.PHONY: derive sim test check-generated figures tune bench fmu robustness mutate embedded
 
 ## derive: regenerate generated/ from the SymPy derivation (byte-for-byte reproducible)
 derive:
@@ -51,3 +51,10 @@ fmu:
 ## add a mutation there, pass options as MUTATE_ARGS="-j 2 --only ID --tests tests/test_cost.py")
 mutate:
 	$(PYTHON) tools/mutate.py $(MUTATE_ARGS)
+
+## embedded: the controller step cross-compiled for Cortex-M4F (float, mps2-an386) and Cortex-M7
+## (double and float, mps2-an500), run under QEMU with semihosting: accuracy against the host,
+## size, stack, instructions per step (docs/embedded.md; needs gcc-arm-none-eabi,
+## libnewlib-arm-none-eabi, qemu-system-arm)
+embedded:
+	$(PYTHON) embedded/run.py --check
