@@ -65,13 +65,23 @@ def _header_doc(path):
     return doc
 
 
+@pytest.mark.parametrize("build", ["", "_float"])
 @pytest.mark.parametrize("sigma", ["tanh", "algebraic"])
-def test_header_documents_manifest_elements_and_units(sigma):
+def test_header_documents_manifest_elements_and_units(sigma, build):
     m = loader.manifest()["saturations"][sigma]["functions"]
-    doc = _header_doc(GEN / sigma / f"odin_controller_{sigma}.h")
-    base = f"odin_controller_{sigma}_"
-    expected = {base + f"{k}_{mode}" for k in ("observer_centre", "controller", "substep",
-                                                "step") for mode in ("of", "sf")}
+    doc = _header_doc(GEN / sigma / f"odin_controller_{sigma}{build}.h")
+    base = f"odin_controller_{sigma}{build}_"
+    kinds = ("observer_centre", "controller", "substep", "step")
+    expected = {base + f"{k}_{mode}" for k in kinds for mode in ("of", "sf")}
+    if build:   # the float build's sub-steps by increments: the substep's inputs, z+ - z out
+        inc = {base + f"increment_{mode}" for mode in ("of", "sf")}
+        assert set(doc) == expected | inc
+        for cname in inc:
+            sub = m["substep_" + cname[-2:]]
+            assert doc[cname]["inputs"] == [(a, list(zip(els, dict(sub["input_units"])[a])))
+                                            for a, els in sub["inputs"]]
+            assert [a for a, _ in doc[cname]["outputs"]] == ["xi_inc", "ref_inc", "pre_inc"]
+            del doc[cname]
     assert set(doc) == expected
     for cname, d in doc.items():
         entry = m[cname[len(base):]]

@@ -46,8 +46,10 @@ int main(int argc, char** argv) {
   casadi_real* res[odin_plant_rk4_SZ_RES];
   long k, n = (long)floor(t_final / Ts * (1 + 1e-12)), stride;
   int i, j;
-  if (!(Ts > 0) || substeps < 1 || M < 1 || every < Ts) {
-    fprintf(stderr, "usage: step_example [Ts>0] [substeps>=1] [M>=1] [t_final] [every>=Ts]\n");
+  int code;
+  if (!(Ts > 0) || substeps < 1 || substeps > ODIN_SUBSTEPS_MAX || M < 1 || every < Ts) {
+    fprintf(stderr, "usage: step_example [Ts>0] [substeps in 1..%d] [M>=1] [t_final] "
+            "[every>=Ts]\n", ODIN_SUBSTEPS_MAX);
     return 2;
   }
   stride = (long)floor(every / Ts + 0.5);
@@ -59,10 +61,12 @@ int main(int argc, char** argv) {
   for (k = 0; k <= n; ++k) {
     const double t = k * Ts;
     cmd[2] = t >= 12.0 - 1e-9 * Ts ? 1.33 * J : 0.0;
-    if (odin_controller_tanh_step_of(Ts, substeps, x, xi, ref, pre, cmd, p, tau, tau_hat,
-                                     xi1, ref1, pre1) != 0) {
-      fprintf(stderr, "bad Ts or substeps\n");
-      return 2;
+    code = odin_controller_tanh_step_of(Ts, substeps, x, xi, ref, pre, cmd, p, tau, tau_hat,
+                                        xi1, ref1, pre1);
+    if (code != ODIN_STEP_OK) {
+      fprintf(stderr, "the step returned %d at t = %g s (1: bad Ts or substeps, 2: a non-finite "
+              "input, 3: a non-finite result)\n", code, t);
+      return code == ODIN_STEP_BAD_PERIOD ? 2 : 1;
     }
     if (k % stride == 0)
       printf("%.3f %.12e %.12e %.12e %.12e %.12e %.12e %.12e %.12e %.12e %.12e %.12e\n", t,
