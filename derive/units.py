@@ -4,6 +4,7 @@ One source: generated/manifest.json, the comments of the standalone controller's
 the FMUs' modelDescription.xml are all written from this table. An element whose name ends in
 ``_dot`` is the time derivative of the element named without it (unit per second).
 """
+from .sampled import N_MAX
 
 _PLANT = {
     "x": ("m", "earth-fixed x position"),
@@ -83,7 +84,8 @@ UNITS = {
     "Ts": ("s", "sample period: the controls are held on [t_k, t_k + Ts)"),
     "h": ("s", "length of one RK4 sub-step"),
     "h_plant": ("s", "length of the RK4 step of the plant"),
-    "substeps": ("1", "number of RK4 sub-steps per sample period, a whole number 1..N_MAX"),
+    "substeps": ("1", "number of RK4 sub-steps per sample period, a whole number 1.."
+                      f"{N_MAX} (ODIN_SUBSTEPS_MAX in C)"),
     # controls and estimates
     "tau_u": ("N", "surge force tau_u* (40)"),
     "tau_r": ("N m", "yaw moment tau_r* (65)"),

@@ -192,12 +192,13 @@ int main(int argc, char** argv) {
 """
 
 
-@pytest.fixture(scope="module", params=["double", "float"])
+@pytest.fixture(scope="module", params=[("double", "of"), ("float", "of"), ("double", "sf"),
+                                        ("float", "sf")], ids="-".join)
 def harness(request, tmp_path_factory):
-    real = request.param
-    d = tmp_path_factory.mktemp(f"harness_{real}")
+    real, mode = request.param
+    d = tmp_path_factory.mktemp(f"harness_{real}_{mode}")
     base = "odin_controller_tanh" + ("_float" if real == "float" else "")
-    src = _HARNESS.replace("HEADER", f"{base}.h").replace("STEPFN", f"{base}_step_of")
+    src = _HARNESS.replace("HEADER", f"{base}.h").replace("STEPFN", f"{base}_step_{mode}")
     src = src.replace("HI ", "double ").replace("(HI)", "(double)").replace(
         "LO ", "float " if real == "float" else "double ").replace(
         "(LO)", "(float)" if real == "float" else "(double)")
@@ -211,7 +212,7 @@ def harness(request, tmp_path_factory):
         out = subprocess.run(args, capture_output=True, text=True, check=True,
                              timeout=timeout).stdout.split()
         return int(out[0]), out[1] == "1", int(out[2])
-    call.real = real
+    call.real, call.mode = real, mode
     return call
 
 
@@ -244,6 +245,8 @@ def test_step_accepts_the_bounds(harness):
                          ids=["meas", "xi", "ref", "pre", "cmd", "p"])
 @pytest.mark.parametrize("bad", ["nan", "inf", "-inf"])
 def test_step_nonfinite_input_is_code_2_untouched(harness, array, n, bad):
+    """The first and the last element of each input array (state feedback: meas has 6, xi 3)."""
+    n = {0: 6, 1: 3}.get(array, n) if harness.mode == "sf" else n
     for k in (0, n - 1):
         assert harness(0.01, 2, (array, k, bad))[:2] == (2, True), (array, k, bad)
 

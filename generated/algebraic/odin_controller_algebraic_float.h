@@ -629,7 +629,7 @@
  *     arg[0] Ts (1 element):
  *       [0] Ts [s]: sample period: the controls are held on [t_k, t_k + Ts)
  *     arg[1] substeps (1 element):
- *       [0] substeps [1]: number of RK4 sub-steps per sample period, a whole number 1..N_MAX
+ *       [0] substeps [1]: number of RK4 sub-steps per sample period, a whole number 1..256 (ODIN_SUBSTEPS_MAX in C)
  *     arg[2] meas (3 elements):
  *       [0] x [m]: earth-fixed x position
  *       [1] y [m]: earth-fixed y position
@@ -722,7 +722,7 @@
  *     arg[0] Ts (1 element):
  *       [0] Ts [s]: sample period: the controls are held on [t_k, t_k + Ts)
  *     arg[1] substeps (1 element):
- *       [0] substeps [1]: number of RK4 sub-steps per sample period, a whole number 1..N_MAX
+ *       [0] substeps [1]: number of RK4 sub-steps per sample period, a whole number 1..256 (ODIN_SUBSTEPS_MAX in C)
  *     arg[2] meas (6 elements):
  *       [0] x [m]: earth-fixed x position
  *       [1] y [m]: earth-fixed y position
