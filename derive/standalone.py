@@ -1,5 +1,5 @@
-"""Standalone C for a vehicle: generated/<sigma>/odin_controller_<sigma>.c/.h and
-generated/odin_plant.c/.h.
+"""Standalone C for a vehicle: generated/<sigma>/odin_controller_<sigma>.c/.h (double),
+generated/<sigma>/odin_controller_<sigma>_float.c/.h (float) and generated/odin_plant.c/.h.
 
 The controller file holds only what a vehicle runs: the observer initialization
 (observer_centre), the continuous controller (40), (65), one RK4 sub-step of the
@@ -14,6 +14,14 @@ whether it uses them or not; -Wextra rejects that, so each function body is open
 ``(void)`` casts of its parameters, the standard C idiom for a parameter unused on purpose.
 The header documents every input and output element, in order, with its unit from
 derive/units.py, the table the manifest is written from.
+
+The step checks its arguments and results and returns one of STEP_CODES (0 or an error, every
+output untouched on an error); substeps is bounded by ODIN_SUBSTEPS_MAX, derive/sampled.py's
+N_MAX. The float build is CasADi's C with casadi_real = float made float throughout by
+floatify (float libm calls and constants: no double promotion); its step keeps the states that
+grow without bound over a mission (positions, headings, the observer states carrying them) in
+double, computes in float relative to the reference (XI_SHIFT) and sums the RK4 increments
+(increment) of the period before adding them to the double state (docs/embedded.md).
 """
 import re
 
