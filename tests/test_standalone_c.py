@@ -347,8 +347,8 @@ def test_float_step_tracks_the_double_step_on_the_script():
 def test_float_reference_does_not_drift_on_a_long_turn():
     """Ten minutes of the fast preset's reference (a circle from 12 s: the heading reference
     reaches 320 rad) in the host closed loop: the float build's reference stays within 1 mm and
-    1e-4 rad of the double build's (measured 2e-4 m, 2.6e-5 rad); the naive float build (every
-    state in float) drifts at least ten times as far."""
+    1e-4 rad of the double build's (measured 2.3e-4 m, 2.7e-5 rad); the naive float build (every
+    state in float, measured 2.1 m, 0.29 rad) drifts at least ten times as far."""
     import sys
     sys.path.insert(0, str(ROOT / "embedded"))
     import drift
