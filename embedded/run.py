@@ -25,8 +25,10 @@ What the table reports, and how:
     median and the largest over the steps are reported.
   time per step: instructions x CPI / clock at a stated clock and CPI range (assumptions about
     a real part, not measurements: QEMU counts instructions, not cycles).
-Run: python embedded/run.py [--out DIR] [--json FILE] [--check]; --check exits 1 when an
-accuracy tolerance or an instruction budget (embedded/budget.json) is exceeded.
+Run: python embedded/run.py [--out DIR] [--json FILE] [--check] [--naive]; --check exits 1
+when an accuracy tolerance or an instruction budget (embedded/budget.json) is exceeded;
+--naive adds a row for the naive float build on the Cortex-M4F (the double source compiled
+with -Dcasadi_real=float), for comparison.
 """
 import argparse
 import json
@@ -59,6 +61,10 @@ TARGETS = {
                      flags=["-mcpu=cortex-m7", "-mfpu=fpv5-d16"], clock_mhz=400,
                      cpi=(0.7, 1.2)),
 }
+# --naive adds the naive float build for comparison: the double source with -Dcasadi_real=float
+# (every state in float, the double libm functions called), not checked against a tolerance
+NAIVE = dict(machine="mps2-an386", cpu="cortex-m4", real="naive",
+             flags=["-mcpu=cortex-m4", "-mfpu=fpv4-sp-d16"], clock_mhz=168, cpi=(1.0, 1.5))
 # Clock and CPI: a Cortex-M4F at 168 MHz (an STM32F4-class part; single-cycle FPU operations,
 # two-cycle loads, flash wait states hidden by its prefetch) and a Cortex-M7 at 400 MHz
 # (dual issue, caches on; dependent floating-point chains keep it near one instruction a cycle).
@@ -162,10 +168,10 @@ def _controller_sizes(map_text, obj):
 
 
 def target_run(name, gcc, qemu, out):
-    t = TARGETS[name]
+    t = TARGETS.get(name, NAIVE)
     real = t["real"]
     arch = ["-mthumb", "-mfloat-abi=hard", *t["flags"], "-O2", "-ffunction-sections",
-            "-fdata-sections"]
+            "-fdata-sections"] + (["-Dcasadi_real=float"] if real == "naive" else [])
     defs = ["-DODIN_TARGET"] + (["-DODIN_FLOAT"] if real == "float" else [])
     src = GEN / ("odin_controller_tanh_float.c" if real == "float" else "odin_controller_tanh.c")
     obj = out / f"{name}-{src.stem}.o"
@@ -188,7 +194,7 @@ def target_run(name, gcc, qemu, out):
     return res
 
 
-def measure(out):
+def measure(out, naive=False):
     """Every target and the host builds; returns the results (a dict per target)."""
     gcc, qemu, host = tools()
     out = pathlib.Path(out)
@@ -201,7 +207,7 @@ def measure(out):
     budget = json.loads((HERE / "budget.json").read_text())["instructions_per_step"]
     results = {"host-float": dict(zip(("tau_rel", "worst_rel", "worst_output"),
                                       errors(hf["S"], hd["S"], names)))}
-    for name, t in TARGETS.items():
+    for name, t in {**TARGETS, **({"m4f-naive": NAIVE} if naive else {})}.items():
         r = target_run(name, gcc, qemu, out)
         if any(r["codes"]) or len(r["S"]) != len(hd["S"]):
             raise RuntimeError(f"{name}: the step returned {r['codes']}")
@@ -209,7 +215,7 @@ def measure(out):
         ipt = n * per / (loop - empty)
         instr = [(ticks - empty) * ipt for ticks, _ in r["T"]]
         tau_rel, worst_rel, worst = errors(r["S"], hd["S"], names)
-        same = errors(r["S"], (hf if t["real"] == "float" else hd)["S"], names)
+        same = errors(r["S"], (hd if t["real"] == "double" else hf)["S"], names)
         med = statistics.median(instr)
         results[name] = dict(
             machine=t["machine"], cpu=t["cpu"], real=t["real"], tau_rel=tau_rel,
@@ -217,7 +223,7 @@ def measure(out):
             bit_identical_to_host_same_build=same[1] == 0, **r["sizes"],
             stack=max(s for _, s in r["T"]), instructions_median=med,
             instructions_max=max(instr), instructions_per_tick=ipt,
-            budget=budget[name], clock_mhz=t["clock_mhz"], cpi=list(t["cpi"]),
+            budget=budget.get(name), clock_mhz=t["clock_mhz"], cpi=list(t["cpi"]),
             time_us=[med * c / t["clock_mhz"] for c in t["cpi"]])
     return results
 
@@ -246,7 +252,7 @@ def table(results):
              "text / data / bss (B) | stack (B) | instructions per step (median, max) | "
              "time per step |",
              "|---|---|---|---|---|---|---|---|"]
-    for name in TARGETS:
+    for name in [n for n in (*TARGETS, "m4f-naive") if n in results]:
         r = results[name]
         lo, hi = r["time_us"]
         lines.append(
@@ -271,9 +277,12 @@ def main(argv=None):
     ap.add_argument("--json", help="write the results to this file")
     ap.add_argument("--check", action="store_true",
                     help="exit 1 when a tolerance or an instruction budget is exceeded")
+    ap.add_argument("--naive", action="store_true",
+                    help="add the naive float build (-Dcasadi_real=float) on the Cortex-M4F, "
+                         "for comparison")
     a = ap.parse_args(argv)
     try:
-        results = measure(a.out)
+        results = measure(a.out, a.naive)
     except ToolMissing as e:
         print(f"embedded: {e}", file=sys.stderr)
         return 2
