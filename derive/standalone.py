@@ -216,11 +216,7 @@ int {base}_step_{mode}(float Ts, int substeps, const double* meas, const double*
   if (!odin_finite_d(meas, {nm}) || !odin_finite_d(xi, {nx}) || !odin_finite_d(ref, 6)
       || !odin_finite_f(pre, 3) || !odin_finite_f(cmd, 3) || !odin_finite_f(p, {np}))
     return ODIN_STEP_NONFINITE_INPUT;
-  o[0] = ref[0];
-  o[1] = ref[1];
-  o[2] = 6.283185307179586 * floor(ref[2] * 0.15915494309189535 + 0.5);  /* 2 pi, 1/(2 pi) */
-  for (i = 0; i < {nx}; ++i) s[i] = 0;
-{shift}  for (i = 0; i < {nm}; ++i) {{
+{origin}  for (i = 0; i < {nm}; ++i) {{
     v = i < 3 ? meas[i] - o[i] : meas[i];
     if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
     m_[i] = (float)v;
@@ -240,6 +236,45 @@ int {base}_step_{mode}(float Ts, int substeps, const double* meas, const double*
 {body}  for (i = 0; i < {nx}; ++i) xi_next[i] = xi[i] + (double)d[i];
   for (i = 0; i < 6; ++i) ref_next[i] = ref[i] + (double)d[{nx} + i];
 {tail}}}
+"""
+
+# the float build's observer initialization, in the step's coordinates
+_INIT_F = """
+/* Observer initialization of the float build: xi = observer_centre(meas, xi_init, p) computed
+ * relative to the reference as the step computes (origin o at the reference's position and
+ * whole turns of its heading, the observer states shifted by k1 o) and returned in double, so
+ * that a vehicle kilometres from the origin starts with its estimates at the centre of their
+ * bounds to float precision. Returns ODIN_STEP_OK, ODIN_STEP_NONFINITE_INPUT or
+ * ODIN_STEP_NONFINITE_RESULT (xi untouched unless 0). */
+int {base}_observer_init_{mode}(const double* meas, const double* xi_init, const double* ref,
+    const float* p, double* xi) {{
+  const float* arg[{sz_arg}];
+  float* res[{sz_res}];
+  casadi_int iw[{sz_iw}];
+  float w[{sz_w}];
+  float m_[{nm}], z[{nx}], zc[{nx}];
+  double o[3], s[{nx}], v;
+  int i;
+  if (!odin_finite_d(meas, {nm}) || !odin_finite_d(xi_init, {nx}) || !odin_finite_d(ref, 6)
+      || !odin_finite_f(p, {np}))
+    return ODIN_STEP_NONFINITE_INPUT;
+{origin}  for (i = 0; i < {nm}; ++i) {{
+    v = i < 3 ? meas[i] - o[i] : meas[i];
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
+    m_[i] = (float)v;
+  }}
+  for (i = 0; i < {nx}; ++i) {{
+    v = xi_init[i] + s[i];
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;
+    z[i] = (float)v;
+  }}
+  arg[0] = m_; arg[1] = z; arg[2] = p;
+  res[0] = zc;
+  {base}_observer_centre_{mode}(arg, res, iw, w, 0);
+  if (!odin_finite_f(zc, {nx})) return ODIN_STEP_NONFINITE_RESULT;
+  for (i = 0; i < {nx}; ++i) xi[i] = (double)zc[i] - s[i];
+  return ODIN_STEP_OK;
+}}
 """
 
 # shared by both builds: the controller, the sub-steps, the check of the results, the outputs
@@ -300,7 +335,9 @@ _PROTO = {
     const casadi_real* cmd, const casadi_real* p, casadi_real* tau, casadi_real* tau_hat,
     casadi_real* xi_next, casadi_real* ref_next, casadi_real* pre_next);
 """,
-    "float": """int {base}_step_{mode}(float Ts, int substeps, const double* meas, const double* xi,
+    "float": """int {base}_observer_init_{mode}(const double* meas, const double* xi_init,
+    const double* ref, const float* p, double* xi);
+int {base}_step_{mode}(float Ts, int substeps, const double* meas, const double* xi,
     const double* ref, const float* pre, const float* cmd, const float* p, float* tau,
     float* tau_hat, double* xi_next, double* ref_next, float* pre_next);
 """}
@@ -371,10 +408,18 @@ def _step_code(real, base, mode, built, p_names, xi_names):
         return _STEP_DOC.format(extra="") + code
     body = _BODY.format(meas="m_", real="float", t="f", advance=_ADVANCE_F.format(**fill),
                         **fill)
-    shift = "".join(f"  s[{xi_names.index(x)}] = (double)p[{p_names.index(k)}] * o[{j}];"
-                    f"  /* {x} + {k} o */\n" for x, (k, j) in XI_SHIFT[mode].items())
-    code = _STEP_F.format(body=body, tail=_TAIL.format(**fill), shift=shift, **fill)
-    return _STEP_DOC.format(extra=_FLOAT_DOC) + code
+    origin = (f"  o[0] = ref[0];\n  o[1] = ref[1];\n"
+              "  o[2] = 6.283185307179586 * floor(ref[2] * 0.15915494309189535 + 0.5);"
+              "  /* 2 pi, 1/(2 pi) */\n"
+              f"  for (i = 0; i < {nx}; ++i) s[i] = 0;\n"
+              + "".join(f"  s[{xi_names.index(x)}] = (double)p[{p_names.index(k)}] * o[{j}];"
+                        f"  /* {x} + {k} o */\n" for x, (k, j) in XI_SHIFT[mode].items()))
+    code = _STEP_F.format(body=body, tail=_TAIL.format(**fill), origin=origin, **fill)
+    cen = built[f"observer_centre_{mode}"]
+    init = _INIT_F.format(**{**fill, "sz_arg": cen.sz_arg(), "sz_res": cen.sz_res(),
+                             "sz_iw": max(1, cen.sz_iw()), "sz_w": max(1, cen.sz_w())},
+                          origin=origin)
+    return init + _STEP_DOC.format(extra=_FLOAT_DOC) + code
 
 
 def write(sigma, folder, built, entries, header, generate, n_max):
@@ -392,6 +437,16 @@ def write(sigma, folder, built, entries, header, generate, n_max):
                 fns.append(_renamed(built[src], cname))
                 ents[cname] = entries[src]
             if real == "float":
+                cen = entries[f"observer_centre_{mode}"]
+                ins = dict(cen["inputs"])
+                ents[f"{base}_observer_init_{mode}"] = {
+                    "doc": "observer_centre in the step's relative coordinates, xi in double: "
+                           "int f(meas, xi_init, ref, p, xi) with plain arrays (meas, xi_init, "
+                           "ref, xi double, p float); returns 0, 2 or 3 like the step",
+                    "inputs": [["meas", ins["meas"]], ["xi_init", ins["xi"]],
+                               ["ref", dict(entries[f"step_{mode}"]["inputs"])["ref"]],
+                               ["p", ins["p"]]],
+                    "outputs": cen["outputs"]}
                 cname = f"{base}_increment_{mode}"
                 fns.append(increment(built[f"ctlrhs_{mode}"], cname))
                 ents[cname] = {**entries[f"substep_{mode}"], "doc": increment.__doc__.split(
@@ -427,7 +482,8 @@ def write(sigma, folder, built, entries, header, generate, n_max):
             intro = [l.replace("casadi_real is double unless defined otherwise before "
                                "inclusion (-Dcasadi_real=float).",
                                "casadi_real is float.") for l in intro]
-        names = [f.name() for f in fns] + [f"{base}_step_{m}" for m in ("of", "sf")]
+        names = [f.name() for f in fns] + [f"{base}_{k}_{m}" for k in (
+            ("observer_init", "step") if real == "float" else ("step",)) for m in ("of", "sf")]
         helpers = (_HELPERS_C.format(t="r", ty="casadi_real") if real == "double" else
                    _HELPERS_C.format(t="f", ty="float") + _HELPERS_F)
         limits = _LIMITS_H.format(BASE=base.upper(), n_max=n_max, codes=_CODES_H)

@@ -75,7 +75,14 @@ def test_header_documents_manifest_elements_and_units(sigma, build):
     expected = {base + f"{k}_{mode}" for k in kinds for mode in ("of", "sf")}
     if build:   # the float build's sub-steps by increments: the substep's inputs, z+ - z out
         inc = {base + f"increment_{mode}" for mode in ("of", "sf")}
-        assert set(doc) == expected | inc
+        init = {base + f"observer_init_{mode}" for mode in ("of", "sf")}
+        assert set(doc) == expected | inc | init
+        for cname in init:   # observer_centre's arguments and the reference
+            cen = m["observer_centre_" + cname[-2:]]
+            assert [a for a, _ in doc[cname]["inputs"]] == ["meas", "xi_init", "ref", "p"]
+            assert doc[cname]["outputs"] == [(a, list(zip(els, dict(cen["output_units"])[a])))
+                                             for a, els in cen["outputs"]]
+            del doc[cname]
         for cname in inc:
             sub = m["substep_" + cname[-2:]]
             assert doc[cname]["inputs"] == [(a, list(zip(els, dict(sub["input_units"])[a])))
@@ -366,3 +373,63 @@ def test_float_reference_does_not_drift_on_a_long_turn():
     assert ref_f < 1e-3 and psi_f < 1e-4, (ref_f, psi_f)
     assert res["naive float"]["reference drift |p_d - p_d,double| (m)"][0] > 10 * ref_f
     assert res["naive float"]["heading reference drift (rad)"][0] > 10 * psi_f
+
+
+_INIT = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include "odin_controller_tanh_float.h"
+/* argv: meas[3] ref[6] p[32]; prints the code and xi (xi_init 0) */
+int main(int argc, char** argv) {
+  double meas[3], ref[6], xi0[6] = {0, 0, 0, 0, 0, 0}, xi[6];
+  float p[32];
+  int i, code;
+  if (argc != 42) return 2;
+  for (i = 0; i < 3; ++i) meas[i] = strtod(argv[1 + i], 0);
+  for (i = 0; i < 6; ++i) ref[i] = strtod(argv[4 + i], 0);
+  for (i = 0; i < 32; ++i) p[i] = (float)strtod(argv[10 + i], 0);
+  code = odin_controller_tanh_float_observer_init_of(meas, xi0, ref, p, xi);
+  printf("%d", code);
+  for (i = 0; i < 6; ++i) printf(" %.17g", xi[i]);
+  printf("\n");
+  return 0;
+}
+"""
+
+
+def test_float_observer_init_starts_at_the_centre_far_from_the_origin(tmp_path):
+    """The float build's observer_init for a vehicle 5-10 km from the origin with a heading of
+    30 turns (5 random cases): the double controller at the xi it returns puts every estimate at
+    the centre of its bounds (what observer_centre means) to 1e-3 N (measured 1.9e-5 N);
+    observer_centre run in float on the absolute measurement, xi kept in float, misses by more
+    than 0.01 N (measured 0.23 N: 24 bits of k1El x = 5e4)."""
+    (tmp_path / "i.c").write_text(_INIT)
+    exe = tmp_path / "i"
+    subprocess.run([CC, *STRICT, f"-I{GEN / 'tanh'}", str(tmp_path / "i.c"),
+                    str(GEN / "tanh/odin_controller_tanh_float.c"), "-lm", "-o", str(exe)],
+                   check=True)
+    lib = loader.library("tanh")
+    vals = params.fast().named_values()
+    p = np.array([vals[n] for n in lib.names("controller_of", "inputs", "p")])
+    p32 = p.astype(np.float32).astype(float)   # what the float build sees
+    ctl = lib.function("controller_of")
+    centre_f = lib.function("observer_centre_of")
+    centre = np.array([(vals[f"tau_E{a}_min"] + vals[f"tau_E{a}_max"]) / 2 for a in "uvr"])
+    rng = np.random.default_rng(3)
+    worst, worst_naive = 0.0, 0.0
+    for _ in range(5):
+        ref = np.array([*rng.uniform(5000, 10000, 2) * rng.choice([-1, 1], 2),
+                        2 * np.pi * 30 + rng.uniform(-3, 3), 4.0, 0.0, 0.5])
+        meas = ref[:3] + rng.normal(size=3)
+        out = subprocess.run([str(exe), *(repr(float(v)) for v in (*meas, *ref, *p32))],
+                             capture_output=True, text=True, check=True).stdout.split()
+        assert out[0] == "0"
+        xi = np.array([float(v) for v in out[1:]])
+        tau_hat = np.array(ctl(meas, xi, ref, [1875.0, 0, 0, 0], p32)[2]).ravel()
+        worst = max(worst, np.abs(tau_hat - centre).max())
+        # the naive float build: observer_centre on the float measurement, xi stored in float
+        naive = np.array(centre_f(meas.astype(np.float32), np.zeros(6), p32)).ravel()
+        naive = naive.astype(np.float32).astype(float)
+        tau_naive = np.array(ctl(meas, naive, ref, [1875.0, 0, 0, 0], p32)[2]).ravel()
+        worst_naive = max(worst_naive, np.abs(tau_naive - centre).max())
+    assert worst < 1e-3 and worst_naive > 1e-2, (worst, worst_naive)

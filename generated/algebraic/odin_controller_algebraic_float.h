@@ -623,6 +623,129 @@
  *       [1] dtau_ud [N/s]: first derivative of tau_ud
  *       [2] ddtau_ud [N/s^2]: second derivative of tau_ud
  *
+ * odin_controller_algebraic_float_observer_init_of: observer_centre in the step's relative coordinates, xi in double: int f(meas, xi_init, ref, p, xi) with plain arrays (meas, xi_init, ref, xi double, p float); returns 0, 2 or 3 like the step
+ *
+ *   inputs:
+ *     arg[0] meas (3 elements):
+ *       [0] x [m]: earth-fixed x position
+ *       [1] y [m]: earth-fixed y position
+ *       [2] psi [rad]: yaw angle, earth-fixed
+ *     arg[1] xi_init (6 elements):
+ *       [0] xi_El1 [1]: observer state xi_El, x ((24) or (69))
+ *       [1] xi_El2 [1]: observer state xi_El, y ((24) or (69))
+ *       [2] Xhat21 [m/s]: state-observer estimate of X2, x, earth-fixed (69)
+ *       [3] Xhat22 [m/s]: state-observer estimate of X2, y, earth-fixed (69)
+ *       [4] xi_r [1]: observer state xi_r ((24) or (69))
+ *       [5] r_hat [rad/s]: state-observer estimate of r (69)
+ *     arg[2] ref (6 elements):
+ *       [0] x_d [m]: reference model (9): earth-fixed x position
+ *       [1] y_d [m]: reference model (9): earth-fixed y position
+ *       [2] psi_d [rad]: reference model (9): yaw angle, earth-fixed
+ *       [3] u_d [m/s]: reference model (9): surge velocity, body-fixed
+ *       [4] v_d [m/s]: reference model (9): sway velocity, body-fixed
+ *       [5] r_d [rad/s]: reference model (9): yaw rate, body-fixed
+ *     arg[3] p (32 elements):
+ *       [0] m_RB [kg]: rigid-body mass
+ *       [1] m_A [kg]: added mass
+ *       [2] J_RB [kg m^2]: rigid-body yaw inertia
+ *       [3] J_A [kg m^2]: added yaw inertia
+ *       [4] d_l [kg/s]: surge and sway linear damping
+ *       [5] d_r [kg m^2/s]: yaw linear damping
+ *       [6] tau_Eu_min [N]: lower bound (8) of the earth-fixed load tau_Eu
+ *       [7] tau_Eu_max [N]: upper bound (8) of the earth-fixed load tau_Eu
+ *       [8] tau_Ev_min [N]: lower bound (8) of the earth-fixed load tau_Ev
+ *       [9] tau_Ev_max [N]: upper bound (8) of the earth-fixed load tau_Ev
+ *       [10] tau_Er_min [N m]: lower bound (8) of the earth-fixed load moment tau_Er
+ *       [11] tau_Er_max [N m]: upper bound (8) of the earth-fixed load moment tau_Er
+ *       [12] beta_u1 [1]: beta_u1 of tau_u* (40), >= 2 (Lemma 3.3)
+ *       [13] beta_r1 [1]: beta_r1 of tau_r* (65), >= 2 (Lemma 3.3)
+ *       [14] k11 [1/s]: K1 = diag(k11, k12) of alpha_1 (29), x
+ *       [15] k12 [1/s]: K1 = diag(k11, k12) of alpha_1 (29), y
+ *       [16] k21 [N]: K2 = diag(k21, k22) of tau_u* (39), x
+ *       [17] k22 [N]: K2 = diag(k21, k22) of tau_u* (39), y
+ *       [18] k3 [1/s]: k3 of alpha_r (57)
+ *       [19] k4 [N m s/rad]: k4 of tau_r* (64)-(65)
+ *       [20] kEl1 [1/(N s)]: state-feedback observer gain K_El (24), x
+ *       [21] kEl2 [1/(N s)]: state-feedback observer gain K_El (24), y
+ *       [22] kEr [1/(N m s)]: state-feedback observer gain k_Er (24)
+ *       [23] k1El1 [1/m]: output-feedback observer gain K_1El (69), x
+ *       [24] k1El2 [1/m]: output-feedback observer gain K_1El (69), y
+ *       [25] k2El1 [1/(N s)]: output-feedback observer gain K_2El (69), x
+ *       [26] k2El2 [1/(N s)]: output-feedback observer gain K_2El (69), y
+ *       [27] k1Er [1/rad]: output-feedback observer gain k_1Er (69)
+ *       [28] k2Er [1/(N m s)]: output-feedback observer gain k_2Er (69)
+ *       [29] rho1 [N/m]: Lyapunov weight rho1 (33); changes no control
+ *       [30] rho2 [J/rad^2]: Lyapunov weight rho2 (54); changes no control
+ *       [31] rho3 [1]: Lyapunov weight rho3 (61); changes no control
+ *   outputs:
+ *     res[0] xi0 (6 elements):
+ *       [0] xi_El1 [1]: observer state xi_El, x ((24) or (69))
+ *       [1] xi_El2 [1]: observer state xi_El, y ((24) or (69))
+ *       [2] Xhat21 [m/s]: state-observer estimate of X2, x, earth-fixed (69)
+ *       [3] Xhat22 [m/s]: state-observer estimate of X2, y, earth-fixed (69)
+ *       [4] xi_r [1]: observer state xi_r ((24) or (69))
+ *       [5] r_hat [rad/s]: state-observer estimate of r (69)
+ *
+ * odin_controller_algebraic_float_observer_init_sf: observer_centre in the step's relative coordinates, xi in double: int f(meas, xi_init, ref, p, xi) with plain arrays (meas, xi_init, ref, xi double, p float); returns 0, 2 or 3 like the step
+ *
+ *   inputs:
+ *     arg[0] meas (6 elements):
+ *       [0] x [m]: earth-fixed x position
+ *       [1] y [m]: earth-fixed y position
+ *       [2] psi [rad]: yaw angle, earth-fixed
+ *       [3] u [m/s]: surge velocity, body-fixed
+ *       [4] v [m/s]: sway velocity, body-fixed
+ *       [5] r [rad/s]: yaw rate, body-fixed
+ *     arg[1] xi_init (3 elements):
+ *       [0] xi_El1 [1]: observer state xi_El, x ((24) or (69))
+ *       [1] xi_El2 [1]: observer state xi_El, y ((24) or (69))
+ *       [2] xi_r [1]: observer state xi_r ((24) or (69))
+ *     arg[2] ref (6 elements):
+ *       [0] x_d [m]: reference model (9): earth-fixed x position
+ *       [1] y_d [m]: reference model (9): earth-fixed y position
+ *       [2] psi_d [rad]: reference model (9): yaw angle, earth-fixed
+ *       [3] u_d [m/s]: reference model (9): surge velocity, body-fixed
+ *       [4] v_d [m/s]: reference model (9): sway velocity, body-fixed
+ *       [5] r_d [rad/s]: reference model (9): yaw rate, body-fixed
+ *     arg[3] p (32 elements):
+ *       [0] m_RB [kg]: rigid-body mass
+ *       [1] m_A [kg]: added mass
+ *       [2] J_RB [kg m^2]: rigid-body yaw inertia
+ *       [3] J_A [kg m^2]: added yaw inertia
+ *       [4] d_l [kg/s]: surge and sway linear damping
+ *       [5] d_r [kg m^2/s]: yaw linear damping
+ *       [6] tau_Eu_min [N]: lower bound (8) of the earth-fixed load tau_Eu
+ *       [7] tau_Eu_max [N]: upper bound (8) of the earth-fixed load tau_Eu
+ *       [8] tau_Ev_min [N]: lower bound (8) of the earth-fixed load tau_Ev
+ *       [9] tau_Ev_max [N]: upper bound (8) of the earth-fixed load tau_Ev
+ *       [10] tau_Er_min [N m]: lower bound (8) of the earth-fixed load moment tau_Er
+ *       [11] tau_Er_max [N m]: upper bound (8) of the earth-fixed load moment tau_Er
+ *       [12] beta_u1 [1]: beta_u1 of tau_u* (40), >= 2 (Lemma 3.3)
+ *       [13] beta_r1 [1]: beta_r1 of tau_r* (65), >= 2 (Lemma 3.3)
+ *       [14] k11 [1/s]: K1 = diag(k11, k12) of alpha_1 (29), x
+ *       [15] k12 [1/s]: K1 = diag(k11, k12) of alpha_1 (29), y
+ *       [16] k21 [N]: K2 = diag(k21, k22) of tau_u* (39), x
+ *       [17] k22 [N]: K2 = diag(k21, k22) of tau_u* (39), y
+ *       [18] k3 [1/s]: k3 of alpha_r (57)
+ *       [19] k4 [N m s/rad]: k4 of tau_r* (64)-(65)
+ *       [20] kEl1 [1/(N s)]: state-feedback observer gain K_El (24), x
+ *       [21] kEl2 [1/(N s)]: state-feedback observer gain K_El (24), y
+ *       [22] kEr [1/(N m s)]: state-feedback observer gain k_Er (24)
+ *       [23] k1El1 [1/m]: output-feedback observer gain K_1El (69), x
+ *       [24] k1El2 [1/m]: output-feedback observer gain K_1El (69), y
+ *       [25] k2El1 [1/(N s)]: output-feedback observer gain K_2El (69), x
+ *       [26] k2El2 [1/(N s)]: output-feedback observer gain K_2El (69), y
+ *       [27] k1Er [1/rad]: output-feedback observer gain k_1Er (69)
+ *       [28] k2Er [1/(N m s)]: output-feedback observer gain k_2Er (69)
+ *       [29] rho1 [N/m]: Lyapunov weight rho1 (33); changes no control
+ *       [30] rho2 [J/rad^2]: Lyapunov weight rho2 (54); changes no control
+ *       [31] rho3 [1]: Lyapunov weight rho3 (61); changes no control
+ *   outputs:
+ *     res[0] xi0 (3 elements):
+ *       [0] xi_El1 [1]: observer state xi_El, x ((24) or (69))
+ *       [1] xi_El2 [1]: observer state xi_El, y ((24) or (69))
+ *       [2] xi_r [1]: observer state xi_r ((24) or (69))
+ *
  * odin_controller_algebraic_float_step_of: the sampled-data step: int f(Ts, substeps, meas, xi, ref, pre, cmd, p, tau, tau_hat, xi_next, ref_next, pre_next) with plain arrays in the order below, substeps an int in 1..ODIN_SUBSTEPS_MAX (256); returns 0 (ODIN_STEP_OK), 1 (ODIN_STEP_BAD_PERIOD), 2 (ODIN_STEP_NONFINITE_INPUT), 3 (ODIN_STEP_NONFINITE_RESULT), every output untouched unless 0; float build: Ts, pre, cmd, p, tau, tau_hat, pre_next float, meas, xi, ref, xi_next, ref_next double.
  *
  *   inputs:
@@ -997,9 +1120,13 @@ int odin_controller_algebraic_float__casadi_real_size(void);
 #ifdef __cplusplus
 extern "C" {
 #endif
+int odin_controller_algebraic_float_observer_init_of(const double* meas, const double* xi_init,
+    const double* ref, const float* p, double* xi);
 int odin_controller_algebraic_float_step_of(float Ts, int substeps, const double* meas, const double* xi,
     const double* ref, const float* pre, const float* cmd, const float* p, float* tau,
     float* tau_hat, double* xi_next, double* ref_next, float* pre_next);
+int odin_controller_algebraic_float_observer_init_sf(const double* meas, const double* xi_init,
+    const double* ref, const float* p, double* xi);
 int odin_controller_algebraic_float_step_sf(float Ts, int substeps, const double* meas, const double* xi,
     const double* ref, const float* pre, const float* cmd, const float* p, float* tau,
     float* tau_hat, double* xi_next, double* ref_next, float* pre_next);

@@ -3642,6 +3642,49 @@ static int odin_finite_d(const double* v, int n) {
   return 1;
 }
 
+/* Observer initialization of the float build: xi = observer_centre(meas, xi_init, p) computed
+ * relative to the reference as the step computes (origin o at the reference's position and
+ * whole turns of its heading, the observer states shifted by k1 o) and returned in double, so
+ * that a vehicle kilometres from the origin starts with its estimates at the centre of their
+ * bounds to float precision. Returns ODIN_STEP_OK, ODIN_STEP_NONFINITE_INPUT or
+ * ODIN_STEP_NONFINITE_RESULT (xi untouched unless 0). */
+int odin_controller_tanh_float_observer_init_of(const double* meas, const double* xi_init, const double* ref,
+    const float* p, double* xi) {
+  const float* arg[3];
+  float* res[1];
+  casadi_int iw[1];
+  float w[6];
+  float m_[3], z[6], zc[6];
+  double o[3], s[6], v;
+  int i;
+  if (!odin_finite_d(meas, 3) || !odin_finite_d(xi_init, 6) || !odin_finite_d(ref, 6)
+      || !odin_finite_f(p, 32))
+    return ODIN_STEP_NONFINITE_INPUT;
+  o[0] = ref[0];
+  o[1] = ref[1];
+  o[2] = 6.283185307179586 * floor(ref[2] * 0.15915494309189535 + 0.5);  /* 2 pi, 1/(2 pi) */
+  for (i = 0; i < 6; ++i) s[i] = 0;
+  s[0] = (double)p[23] * o[0];  /* xi_El1 + k1El1 o */
+  s[1] = (double)p[24] * o[1];  /* xi_El2 + k1El2 o */
+  s[4] = (double)p[27] * o[2];  /* xi_r + k1Er o */
+  for (i = 0; i < 3; ++i) {
+    v = i < 3 ? meas[i] - o[i] : meas[i];
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
+    m_[i] = (float)v;
+  }
+  for (i = 0; i < 6; ++i) {
+    v = xi_init[i] + s[i];
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;
+    z[i] = (float)v;
+  }
+  arg[0] = m_; arg[1] = z; arg[2] = p;
+  res[0] = zc;
+  odin_controller_tanh_float_observer_centre_of(arg, res, iw, w, 0);
+  if (!odin_finite_f(zc, 6)) return ODIN_STEP_NONFINITE_RESULT;
+  for (i = 0; i < 6; ++i) xi[i] = (double)zc[i] - s[i];
+  return ODIN_STEP_OK;
+}
+
 /* Sampled-data step, hand-written around the generated functions above (derive/standalone.py):
  * tau = controller(meas, xi, ref, (pre, tau_rd), p), held; then `substeps` RK4 sub-steps of
  * length Ts/substeps of the controller-side ODEs (substep). Returns ODIN_STEP_OK (0), or
@@ -3714,6 +3757,46 @@ int odin_controller_tanh_float_step_of(float Ts, int substeps, const double* mea
   for (i = 0; i < 3; ++i) pre_next[i] = z[6 + 6 + i];
   for (i = 0; i < 2; ++i) tau[i] = t[i];
   for (i = 0; i < 3; ++i) tau_hat[i] = th[i];
+  return ODIN_STEP_OK;
+}
+
+/* Observer initialization of the float build: xi = observer_centre(meas, xi_init, p) computed
+ * relative to the reference as the step computes (origin o at the reference's position and
+ * whole turns of its heading, the observer states shifted by k1 o) and returned in double, so
+ * that a vehicle kilometres from the origin starts with its estimates at the centre of their
+ * bounds to float precision. Returns ODIN_STEP_OK, ODIN_STEP_NONFINITE_INPUT or
+ * ODIN_STEP_NONFINITE_RESULT (xi untouched unless 0). */
+int odin_controller_tanh_float_observer_init_sf(const double* meas, const double* xi_init, const double* ref,
+    const float* p, double* xi) {
+  const float* arg[3];
+  float* res[1];
+  casadi_int iw[1];
+  float w[10];
+  float m_[6], z[3], zc[3];
+  double o[3], s[3], v;
+  int i;
+  if (!odin_finite_d(meas, 6) || !odin_finite_d(xi_init, 3) || !odin_finite_d(ref, 6)
+      || !odin_finite_f(p, 32))
+    return ODIN_STEP_NONFINITE_INPUT;
+  o[0] = ref[0];
+  o[1] = ref[1];
+  o[2] = 6.283185307179586 * floor(ref[2] * 0.15915494309189535 + 0.5);  /* 2 pi, 1/(2 pi) */
+  for (i = 0; i < 3; ++i) s[i] = 0;
+  for (i = 0; i < 6; ++i) {
+    v = i < 3 ? meas[i] - o[i] : meas[i];
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;  /* |v| >= 2^127 */
+    m_[i] = (float)v;
+  }
+  for (i = 0; i < 3; ++i) {
+    v = xi_init[i] + s[i];
+    if (odin_exponent(v) >= 1023u + 127u) return ODIN_STEP_NONFINITE_INPUT;
+    z[i] = (float)v;
+  }
+  arg[0] = m_; arg[1] = z; arg[2] = p;
+  res[0] = zc;
+  odin_controller_tanh_float_observer_centre_sf(arg, res, iw, w, 0);
+  if (!odin_finite_f(zc, 3)) return ODIN_STEP_NONFINITE_RESULT;
+  for (i = 0; i < 3; ++i) xi[i] = (double)zc[i] - s[i];
   return ODIN_STEP_OK;
 }
 
