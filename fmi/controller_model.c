@@ -76,10 +76,21 @@ static fmi2Status sample(Instance* x, double t) {
     if (s != fmi2OK) return s;
   }
   meas[0] = x->d.r[VR_x]; meas[1] = x->d.r[VR_y]; meas[2] = x->d.r[VR_psi];
-  if (ODIN_STEP(x->d.r[VR_Ts], x->d.i[VI_substeps], meas, m->xi, m->ref, m->pre, cmd, p,
-                m->tau, m->tau_hat, xi1, ref1, pre1) != 0)
-    ERRF(x, "the controller step rejected Ts = %g s or substeps = %d", x->d.r[VR_Ts],
-         (int)x->d.i[VI_substeps]);
+  switch (ODIN_STEP(x->d.r[VR_Ts], x->d.i[VI_substeps], meas, m->xi, m->ref, m->pre, cmd, p,
+                    m->tau, m->tau_hat, xi1, ref1, pre1)) {
+    case ODIN_STEP_OK:
+      break;
+    case ODIN_STEP_NONFINITE_INPUT:
+      ERRF(x, "the controller step got a NaN or infinite input at t = %g s (measurement "
+           "x = %g, y = %g, psi = %g, the commands or a parameter)", t, meas[0], meas[1],
+           meas[2]);
+    case ODIN_STEP_NONFINITE_RESULT:
+      ERRF(x, "the controller step's result is NaN or infinite at t = %g s (the loop "
+           "diverged)", t);
+    default:
+      ERRF(x, "the controller step rejected Ts = %g s or substeps = %d", x->d.r[VR_Ts],
+           (int)x->d.i[VI_substeps]);
+  }
   for (k = 0; k < 6; ++k) {
     m->xi[k] = xi1[k];
     m->ref[k] = ref1[k];
