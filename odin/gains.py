@@ -105,7 +105,7 @@ def local_modes(lib, s):
     lam, vec = np.linalg.eig(A)
     k = int(np.argmax(lam.real))
     out["line"] = {"rate": float(-lam[k].real), "time_constant": float(-1 / lam[k].real),
-                   "eigenvalue": complex(lam[k]),
+                   "eigenvalue": complex(lam[k]), "eigenvalues": [complex(z) for z in lam],
                    "dominant": _dominant(lib, s, x0, p, idx, vec[:, k])}
     # circle: Floquet multipliers of one period 2 pi / r_d
     if s.reference.tau_rd_steps[-1][1] == 0:

@@ -1,0 +1,839 @@
+"""odin app: a design page in the browser. Tune the gains, the sample time and the
+departures, and watch the closed loop respond as you drag.
+
+Starts a Bokeh server on 127.0.0.1 (a free port unless --port), prints the address and serves
+until Ctrl-C. Every change re-simulates the run (the same code as `odin sim`) and redraws the
+path, the tracking errors, the controls with their limits, the estimates inside their bounds
+(8), V_Sigma and W, and the gains check of `odin gains check`. Scenario files are read from,
+and exports (scenario TOML, figure PNG) written to, one folder: --folder (default out/app).
+Needs the extra `app` (pip install -e '.[app]'). See docs/app.md.
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import io
+import ipaddress
+import logging
+import math
+import os
+import pathlib
+import re
+import sys
+import threading
+import time
+import tomllib
+import warnings
+
+import numpy as np
+
+from . import cli, core, errors, loader, params, sampled, scenario as scenario_mod
+
+DEFAULT_HOST = "127.0.0.1"
+# The page re-simulates on every change: it refuses runs that would keep the server busy for
+# long (odin sim has no such cap). A 60-s run at the default dt has 1201 output samples.
+MAX_OUTPUT_SAMPLES = 20_001
+MAX_CONTROLLER_SAMPLES = 60_001
+CHECK_DELAY = 0.3                    # s of rest after a change before the gains check runs
+MAX_TEXT = 64                        # characters of a text field; a number needs far fewer
+MAX_MESSAGE_BYTES = 1 << 20          # websocket messages from the browser: a change is < 1 kB
+NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")   # an export's or a file's stem
+
+# gain sliders: (start, end, step); a loaded value outside is added to the slider's range
+GAIN_RANGES = {
+    "beta_u1": (1.0, 10.0, 0.1), "beta_r1": (1.0, 10.0, 0.1),
+    "k11": (0.05, 5.0, 0.05), "k12": (0.05, 5.0, 0.05),
+    "k21": (0.0, 2000.0, 1.0), "k22": (0.0, 2000.0, 1.0),
+    "k3": (0.1, 20.0, 0.1), "k4": (0.5, 50.0, 0.5),
+}
+OBSERVER_RANGE = (0.5, 50.0, 0.5)
+TS_RANGE = (0.001, 0.5, 0.001)      # controller sample time, s
+SUBSTEPS_RANGE = (1, 20, 1)
+# departure groups, in the order of the tabs, with the page's names
+DEPARTURES = (("sensors", "noise"), ("actuators", "limits"), ("sea", "sea"),
+              ("model_error", "model error"))
+FEEDBACKS = ("of", "sf")
+FEEDBACK_LABELS = ("output feedback (Section 5)", "state feedback (Section 4)")
+
+
+class AppError(errors.InputError):
+    """A request the page refuses (an unknown source, a bad file name, too much work)."""
+
+
+# ----------------------------------------------------------------------------- the model
+# Everything below up to the page is plain Python (no Bokeh): the tests call it directly.
+
+def sources(folder):
+    """The scenarios the page offers: the presets, the scenarios shipped with the package,
+    and the *.toml files directly inside ``folder``, as {label: loader}."""
+    out = {f"preset {n}": (lambda n=n: params.PRESETS[n]()) for n in sorted(params.PRESETS)}
+    shipped = loader.package_data("scenarios")
+    for p in sorted(shipped.glob("*.toml")):
+        out[f"shipped {p.stem}"] = (lambda p=p: scenario_mod.load(p))
+    for p in sorted(pathlib.Path(folder).glob("*.toml")):
+        if NAME_RE.fullmatch(p.stem):
+            out[f"file {p.name}"] = (lambda p=p: load_from(folder, p.name))
+    return out
+
+
+def inside(folder, name):
+    """``folder/name`` when ``name`` is a plain file name (no separator, no '..') and the
+    resolved path stays in ``folder`` (no symbolic link out of it); else AppError."""
+    if not isinstance(name, str) or "/" in name or "\\" in name or "\0" in name \
+            or not NAME_RE.fullmatch(name):
+        raise AppError(f"file name {str(name)[:80]!r}: only letters, digits and _ . - "
+                       "(at most 64), in the page's folder")
+    root = pathlib.Path(folder).resolve()
+    path = (root / name).resolve()
+    if path.parent != root:
+        raise AppError(f"file {name!r} resolves outside the page's folder {root}")
+    return path
+
+
+def load_from(folder, name):
+    """A scenario file of ``folder`` by name (scenario.load: the CLI's reader)."""
+    return scenario_mod.load(inside(folder, name))
+
+
+def tables_of(s):
+    """The scenario as the tables of its TOML file (scenario.to_toml read back): the page's
+    working settings, turned into a Scenario by scenario.from_dict, the scenario files'
+    own reader."""
+    return tomllib.loads(scenario_mod.to_toml(s))
+
+
+def build(tables, departures=()):
+    """The Scenario of the page's settings: ``tables`` through scenario.from_dict, then the
+    departure fields as --departure GROUP.KEY=VALUE items through cli.departures (both the
+    CLI's code), then params.validate and the page's work cap. Returns (scenario, warnings);
+    raises ParameterError, ScenarioFileError, InputError, AppError."""
+    for item in departures:
+        if len(item) > MAX_TEXT + 40:
+            raise AppError(f"departure value {item[:40]!r}...: longer than {MAX_TEXT} "
+                           "characters")
+    s = scenario_mod.from_dict(tables, "page")
+    s = cli.departures(s, list(departures))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", params.LoadOutsideBoundsWarning)
+        params.validate(s)
+    work_cap(s)
+    return s, [str(w.message) for w in caught]
+
+
+def work_cap(s):
+    """AppError when the run is too long for a page that re-simulates on every change."""
+    n = params.output_samples(s.solver)
+    if n > MAX_OUTPUT_SAMPLES:
+        raise AppError(f"solver.t_final / solver.dt = {s.solver.t_final:g} / {s.solver.dt:g} "
+                       f"gives {n} output samples; the page runs at most {MAX_OUTPUT_SAMPLES} "
+                       "(raise dt, or run it with odin sim)")
+    Ts = s.controller.sample_time
+    if Ts is not None and s.solver.t_final / Ts > MAX_CONTROLLER_SAMPLES:
+        raise AppError(f"controller.sample_time = {Ts:g} s over t_final = "
+                       f"{s.solver.t_final:g} s gives {s.solver.t_final / Ts:.0f} controller "
+                       f"samples; the page runs at most {MAX_CONTROLLER_SAMPLES} (raise the "
+                       "sample time, or run it with odin sim)")
+
+
+def gain_conditions(s):
+    """What each gain must satisfy, evaluated by the project's validation code:
+    {gain: [(holds, text), ...]}. (47) for k21, k22 from params.condition_47 (its margin in
+    N); every single-gain condition (positive and finite; beta >= 2 of Lemma 3.3) from
+    params.validate on the fast preset with only this gain changed (the message of the
+    first condition it fails; the fast preset satisfies every condition itself)."""
+    out = {}
+    base = params.fast()
+    for name in (f.name for f in dataclasses.fields(params.Gains)):
+        val = getattr(s.gains, name)
+        rows = []
+        try:
+            params.validate(base.replace(gains={name: val}))
+            rows.append((True, "positive" + (", >= 2 (Lemma 3.3)" if name.startswith("beta")
+                                             else "")))
+        except params.ParameterError as e:
+            msg = str(e)
+            if "condition (47)" in msg and name in ("k21", "k22"):
+                rows.append((True, "positive"))   # (47) is judged on the run's own gains
+            else:
+                rows.append((False, msg))
+        if name in ("k21", "k22"):
+            try:
+                lhs, rhs, margin = params.condition_47(s)
+                eu, ev = s.bounds.tau_El_max()
+                text = (f"(47): ||(k21 + {eu:.6g}, k22 + {ev:.6g})|| = {lhs:.6g} N < "
+                        f"|tau_ud| - varpi0 = {rhs:.6g} N - varpi0: ")
+                text += (f"holds, margin {margin:.6g} N" if margin > 0 else
+                         f"FAILS by {-margin:.6g} N")
+                rows.append((margin > 0, text))
+            except (ValueError, ArithmeticError) as e:   # e.g. an empty tau_ud schedule
+                rows.append((False, f"(47) cannot be evaluated: {e}"))
+        out[name] = rows
+    return out
+
+
+def condition_10_text(s):
+    t, n, margin = params.condition_10(s)
+    return (f"condition (10): |tau_ud| = {t:.6g} N > ||tau_El^max|| = {n:.6g} N: "
+            + (f"holds, varpi0 = {margin:.6g} N" if margin > 0 else
+               f"FAILS by {-margin:.6g} N"))
+
+
+def simulate(s, lib):
+    """The run of ``s``, the code of odin sim: (result, error message or None). A run that
+    fails keeps the samples computed before the failure (core.SimulationError.result)."""
+    try:
+        return sampled.run(s, lib, validate=False), None
+    except core.SimulationError as e:
+        return e.result, str(e)
+
+
+def columns(result):
+    """The plotted columns of a run, as float arrays of one length."""
+    r = result
+    d = {"t": r.t, "x": r.state("x"), "y": r.state("y"), "x_d": r.state("x_d"),
+         "y_d": r.state("y_d")}
+    for group in ("errors", "tau", "tau_hat"):
+        for i, n in enumerate(r.diag_names[group]):
+            d[n] = r.diag[group][:, i]
+    for n in ("V_Sigma", "W"):
+        d[n] = r.series("cost", n)
+    return {k: np.ascontiguousarray(v, dtype=float) for k, v in d.items()}
+
+
+def gains_check(s, lib):
+    """`odin gains check` of ``s``: (its printed text, the eigenvalues of the line's
+    Jacobian or None)."""
+    from . import gains
+    buf = io.StringIO()
+    ok, report = gains.check(s, lib, file=buf)
+    eig = None
+    if ok and report.get("modes", {}).get("line"):
+        eig = report["modes"]["line"].get("eigenvalues")
+    return buf.getvalue(), eig
+
+
+def export_toml(folder, name, s):
+    """Write ``s`` as folder/name.toml (scenario.to_toml, what odin sim --scenario reads);
+    return the path."""
+    from . import output
+    path = inside(folder, f"{name}.toml")
+    output.write_text_atomic(path, scenario_mod.to_toml(s))
+    return path
+
+
+def export_png(folder, name, result, title):
+    """Draw Fig. 2 of ``result`` (odin.plots, as odin sim does) into folder/name.png."""
+    from . import plots
+    path = inside(folder, f"{name}.png")
+    fig = plots.fig2(result, title)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    try:
+        plots.save(fig, str(tmp)[:-len(".png")])
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def check_host(host):
+    """--host: an IP address or 'localhost'; returns (host, is_loopback)."""
+    if host == "localhost":
+        return host, True
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        raise errors.InputError(f"--host {host!r}: not an IP address (e.g. 127.0.0.1, ::1, "
+                                "0.0.0.0) or 'localhost'") from None
+    return host, ip.is_loopback
+
+
+# ----------------------------------------------------------------------------- the page
+
+# JavaScript of the latency hook: the time from a control's change in the browser to the
+# frame after the plots' data changed (two animation frames: the one Bokeh paints in, and the
+# next), kept in window.odin_latency.samples (ms). Read by bench/app_latency.py and the tests.
+JS_INPUT = """
+const L = window.odin_latency || (window.odin_latency = {t0: null, samples: [], runs: 0});
+if (L.t0 === null) { L.t0 = performance.now(); }
+"""
+JS_RENDERED = """
+const L = window.odin_latency || (window.odin_latency = {t0: null, samples: [], runs: 0});
+L.runs += 1;
+const t0 = L.t0;
+L.t0 = null;
+if (t0 !== null) { (L.arrive || (L.arrive = [])).push(performance.now() - t0); }
+requestAnimationFrame(() => requestAnimationFrame(() => {
+    if (t0 !== null) { L.samples.push(performance.now() - t0); }
+    L.rendered = L.runs;
+}));
+"""
+
+
+class Page:
+    """One browser session: its widgets, its settings and its last run."""
+
+    def __init__(self, doc, folder, initial, lib_for, executor):
+        from bokeh import models as bm
+        self.bm, self.doc, self.folder = bm, doc, pathlib.Path(folder)
+        self.lib_for, self.executor = lib_for, executor
+        self.pending = False
+        self.loading = False
+        self.generation = 0
+        self.scenario = self.result = None
+        self.source_label = None
+        self.tables = {}
+        self.dep_text = {}
+        self._build(initial)
+
+    # --- widgets ------------------------------------------------------------------------
+    def _build(self, initial):
+        bm = self.bm
+        from bokeh.layouts import column, row
+        from bokeh.plotting import figure
+        self.sources = sources(self.folder)
+        if initial is not None:
+            self.sources = {initial[0]: initial[1], **self.sources}
+        first = next(iter(self.sources)) if initial is not None else f"preset {cli.BASE_PRESET}"
+        self.w_source = bm.Select(title="scenario", options=list(self.sources), value=first,
+                                  name="source", width=300)
+        self.w_source.on_change("value", self._on_source)
+        self.w_rescan = bm.Button(label="rescan folder", name="rescan", width=100)
+        self.w_rescan.on_event("button_click", self._on_rescan)
+        self.w_feedback = bm.RadioButtonGroup(labels=list(FEEDBACK_LABELS), active=0,
+                                              name="feedback")
+        self.w_feedback.on_change("active", self._on_feedback)
+        self.w_gains, self.w_cond, gain_rows = {}, {}, []
+        for f in dataclasses.fields(params.Gains):
+            lo, hi, step = GAIN_RANGES.get(f.name, OBSERVER_RANGE)
+            sl = bm.Slider(title=f.name, start=lo, end=hi, step=step, value=lo, width=260,
+                           name=f"gain_{f.name}", format="0[.]0000")
+            sl.on_change("value", self._gain_cb(f.name))
+            # fixed sizes: a text change then lays out nothing but itself
+            div = bm.Div(text="", width=380, height=44 if f.name in ("k21", "k22") else 30,
+                         name=f"cond_{f.name}",
+                         styles={"font-size": "11px"})
+            self.w_gains[f.name], self.w_cond[f.name] = sl, div
+            gain_rows.append(row(sl, div))
+        self.w_cond10 = bm.Div(text="", width=640, height=20, name="cond_10",
+                               styles={"font-size": "11px"})
+        self.w_sampled = bm.Checkbox(label="sampled-data controller (sample time, sub-steps)",
+                                     active=False, name="sampled")
+        self.w_sampled.on_change("active", lambda a, o, n: self._controller_changed())
+        self.w_Ts = bm.Slider(title="sample time Ts (s)", start=TS_RANGE[0], end=TS_RANGE[1],
+                              step=TS_RANGE[2], value=0.01, width=300, name="sample_time",
+                              format="0[.]000")
+        self.w_Ts.on_change("value", lambda a, o, n: self._controller_changed())
+        self.w_sub = bm.Slider(title="RK4 sub-steps per period", start=SUBSTEPS_RANGE[0],
+                               end=SUBSTEPS_RANGE[1], step=SUBSTEPS_RANGE[2], value=1,
+                               width=300, name="substeps")
+        self.w_sub.on_change("value", lambda a, o, n: self._controller_changed())
+        self.w_plant = bm.Select(title="plant (the sea needs the full model (1))",
+                                 options=list(params.PLANTS), value="reduced", name="plant",
+                                 width=300)
+        self.w_plant.on_change("value", self._on_plant)
+        tabs, self.w_dep = [], {}
+        for group, label in DEPARTURES:
+            cls = type(getattr(params.Scenario(), group))
+            fields = []
+            for f in dataclasses.fields(cls):
+                ti = bm.TextInput(title=f"{group}.{f.name}", value="", width=150,
+                                  max_length=MAX_TEXT, name=f"dep_{group}.{f.name}")
+                ti.on_change("value", self._dep_cb(group, f.name))
+                self.w_dep[(group, f.name)] = ti
+                fields.append(ti)
+            grid = [row(*fields[i:i + 4]) for i in range(0, len(fields), 4)]
+            tabs.append(bm.TabPanel(child=column(*grid), title=label))
+        self.w_tabs = bm.Tabs(tabs=tabs, width=660)
+        # the missions capability (odin.mission) plugs in here: see mission_controls
+        self.w_mission = column(*mission_controls(self), name="mission")
+        self.w_export_name = bm.TextInput(title="export name (in the page's folder)",
+                                          value="design", max_length=64, width=200,
+                                          name="export_name")
+        self.w_export_toml = bm.Button(label="export scenario TOML", name="export_toml",
+                                       button_type="primary", width=170)
+        self.w_export_toml.on_event("button_click", self._on_export_toml)
+        self.w_export_png = bm.Button(label="export figure PNG", name="export_png", width=150)
+        self.w_export_png.on_event("button_click", self._on_export_png)
+        self.w_status = bm.Div(text="", width=860, height=60, name="status",
+                               styles={"overflow": "auto"})
+        self.w_export_status = bm.Div(text="", width=640, height=40, name="export_status")
+        self.w_check = bm.PreText(text="", width=640, height=150, name="gains_check")
+        for w in [*self.w_gains.values(), self.w_Ts, self.w_sub, *self.w_dep.values()]:
+            w.js_on_change("value", bm.CustomJS(code=JS_INPUT))
+        for w in (self.w_sampled, self.w_feedback):
+            w.js_on_change("active", bm.CustomJS(code=JS_INPUT))
+
+        # views
+        empty = {k: [] for k in ("t", "x", "y", "x_d", "y_d", "X1e1", "X1e2", "X2e1", "X2e2",
+                                 "psi_e", "r_e", "tau_u", "tau_r", "tau_hat_Eu",
+                                 "tau_hat_Ev", "tau_hat_Er", "V_Sigma", "W")}
+        self.src = bm.ColumnDataSource(data=empty, name="run")
+        self.src.js_on_change("data", bm.CustomJS(code=JS_RENDERED))
+        kw = dict(width=420, height=230, tools="pan,wheel_zoom,box_zoom,reset,save",
+                  output_backend="canvas")
+        pal = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+        self.f_path = figure(title="path: vehicle and reference", x_axis_label="x (m)",
+                             y_axis_label="y (m)", match_aspect=True, name="fig_path",
+                             **{**kw, "height": 360})
+        self.f_path.line("x", "y", source=self.src, legend_label="vehicle", line_width=2,
+                         name="path_line")
+        self.f_path.line("x_d", "y_d", source=self.src, legend_label="reference",
+                         line_dash="dashed", color="black")
+        self.f_err = figure(title="tracking errors", x_axis_label="t (s)", name="fig_errors",
+                            **{**kw, "height": 360})
+        for c, n in zip(pal, ("X1e1", "X1e2", "X2e1", "X2e2", "psi_e", "r_e")):
+            self.f_err.line("t", n, source=self.src, color=c, legend_label=n)
+        self.f_tu = figure(title="control tau_u* (40) with its limit", x_axis_label="t (s)",
+                           y_axis_label="N", name="fig_tau_u", **kw)
+        self.f_tu.line("t", "tau_u", source=self.src)
+        self.f_tr = figure(title="control tau_r* (65) with its limit", x_axis_label="t (s)",
+                           y_axis_label="N m", name="fig_tau_r", x_range=self.f_tu.x_range,
+                           **kw)
+        self.f_tr.line("t", "tau_r", source=self.src, color=pal[1])
+        self.spans = {}
+        for key, f in (("u", self.f_tu), ("r", self.f_tr)):
+            for sign in (1, -1):
+                sp = bm.Span(location=0, dimension="width", line_color="red",
+                             line_dash="dotted", visible=False)
+                f.add_layout(sp)
+                self.spans[(key, sign)] = sp
+        self.f_est = {}
+        for comp, unit in (("Eu", "N"), ("Ev", "N"), ("Er", "N m")):
+            f = figure(title=f"estimate of tau_{comp} in its bounds (8)", x_axis_label="t (s)",
+                       y_axis_label=unit, name=f"fig_tau_hat_{comp}",
+                       x_range=self.f_tu.x_range, **kw)
+            f.line("t", f"tau_hat_{comp}", source=self.src, legend_label="estimate")
+            lo = bm.Span(location=0, dimension="width", line_color="red", line_dash="dotted")
+            hi = bm.Span(location=0, dimension="width", line_color="red", line_dash="dotted")
+            true = bm.Span(location=0, dimension="width", line_color="black",
+                           line_dash="dashed")
+            for sp in (lo, hi, true):
+                f.add_layout(sp)
+            self.f_est[comp] = (f, lo, hi, true)
+        self.f_V = figure(title="V_Sigma", x_axis_label="t (s)", name="fig_V",
+                          x_range=self.f_tu.x_range, **kw)
+        self.f_V.line("t", "V_Sigma", source=self.src, color=pal[2])
+        self.f_W = figure(title="cost integrand W (72)", x_axis_label="t (s)", name="fig_W",
+                          x_range=self.f_tu.x_range, **kw)
+        self.f_W.line("t", "W", source=self.src, color=pal[2])
+        self.eig = bm.ColumnDataSource(data={"re": [], "im": []}, name="eigenvalues")
+        self.f_eig = figure(title="eigenvalues on the line (gains check)",
+                            x_axis_label="Re (1/s)", y_axis_label="Im (1/s)", name="fig_eig",
+                            **kw)
+        self.f_eig.scatter("re", "im", source=self.eig, size=7)
+        for f in (self.f_path, self.f_err, *[v[0] for v in self.f_est.values()]):
+            f.legend.location = "top_left"
+            f.legend.label_text_font_size = "8pt"
+            f.legend.background_fill_alpha = 0.6
+
+        controls = column(
+            bm.Div(text="<b>ODIN design page</b>: every change re-simulates the run "
+                        "(the code of odin sim) and redraws the plots."),
+            row(self.w_source, self.w_rescan), self.w_feedback, self.w_cond10,
+            bm.Div(text="<b>gains</b>, each with the conditions it must satisfy"),
+            *gain_rows,
+            bm.Div(text="<b>sample time and departures</b> (the departures need the "
+                        "sampled-data loop; leave a field empty for its scenario value)"),
+            self.w_sampled, row(self.w_Ts, self.w_sub), self.w_plant, self.w_tabs,
+            self.w_mission,
+            row(self.w_export_name, self.w_export_toml, self.w_export_png),
+            self.w_export_status)
+        views = column(self.w_status,
+                       row(self.f_path, self.f_err),
+                       row(self.f_tu, self.f_tr),
+                       row(self.f_est["Eu"][0], self.f_est["Ev"][0]),
+                       row(self.f_est["Er"][0], self.f_V),
+                       row(self.f_W, self.f_eig),
+                       self.w_check)
+        self.doc.add_root(row(controls, views, name="page"))
+        self.doc.title = "ODIN design page"
+        self._load(first)
+
+    # --- callbacks: each one records the change and schedules one update ---------------
+    def _guard(self, fn, *a):
+        """Run a callback; whatever it raises (but Ctrl-C) becomes a message on the page."""
+        try:
+            fn(*a)
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except Exception as e:   # noqa: BLE001 - the page never breaks
+            self._show_error(e)
+
+    def _gain_cb(self, name):
+        def cb(attr, old, new):
+            if not self.loading:
+                self._guard(self._set, "gains", name, new)
+        return cb
+
+    def _dep_cb(self, group, key):
+        def cb(attr, old, new):
+            if not self.loading:
+                self._guard(self._set_dep, group, key, new)
+        return cb
+
+    def _set(self, group, key, value):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise AppError(f"{group}.{key}: expected a number, got {str(value)[:40]!r}")
+        self.tables.setdefault(group, {})[key] = float(value)
+        self.schedule()
+
+    def _set_dep(self, group, key, text):
+        if not isinstance(text, str) or len(text) > MAX_TEXT:
+            raise AppError(f"{group}.{key}: at most {MAX_TEXT} characters")
+        self.dep_text[(group, key)] = text
+        self.schedule()
+
+    def _on_feedback(self, attr, old, new):
+        if self.loading:
+            return
+        def go():
+            if new not in (0, 1):
+                raise AppError(f"feedback: no such choice {new!r}")
+            self.tables.setdefault("solver", {})["feedback"] = FEEDBACKS[new]
+            self.schedule()
+        self._guard(go)
+
+    def _on_plant(self, attr, old, new):
+        if self.loading:
+            return
+        def go():
+            if new not in params.PLANTS:
+                raise AppError(f"plant: must be one of {params.PLANTS}, got {str(new)[:40]!r}")
+            self.tables.setdefault("solver", {})["plant"] = new
+            self.schedule()
+        self._guard(go)
+
+    def _controller_changed(self):
+        if self.loading:
+            return
+        def go():
+            c = self.tables.setdefault("controller", {})
+            if self.w_sampled.active:
+                c["sample_time"] = self.w_Ts.value
+                c["substeps"] = self.w_sub.value
+            else:
+                c.pop("sample_time", None)
+                c["substeps"] = self.w_sub.value
+            self.schedule()
+        self._guard(go)
+
+    def _on_source(self, attr, old, new):
+        self._guard(self._load, new)
+
+    def _on_rescan(self, event=None):
+        def go():
+            fresh = sources(self.folder)
+            keep = {k: v for k, v in self.sources.items() if not k.startswith("file ")}
+            self.sources = {**keep, **{k: v for k, v in fresh.items() if k.startswith("file ")}}
+            self.w_source.options = list(self.sources)
+        self._guard(go)
+
+    def _load(self, label):
+        """Take the settings of a source (a label the page offered, nothing else)."""
+        if label not in self.sources:
+            raise AppError(f"scenario {str(label)[:80]!r}: not one the page offers")
+        s = self.sources[label]()
+        tables = tables_of(s)
+        self.loading = True
+        try:
+            for name, sl in self.w_gains.items():
+                v = getattr(s.gains, name)
+                if math.isfinite(v):
+                    sl.start, sl.end = min(sl.start, v), max(sl.end, v)
+                    sl.value = v
+            self.w_feedback.active = FEEDBACKS.index(s.solver.feedback)
+            self.w_plant.value = s.solver.plant
+            Ts = s.controller.sample_time
+            self.w_sampled.active = Ts is not None
+            if Ts is not None:
+                self.w_Ts.start, self.w_Ts.end = min(self.w_Ts.start, Ts), max(self.w_Ts.end, Ts)
+                self.w_Ts.value = Ts
+            self.w_sub.end = max(self.w_sub.end, s.controller.substeps)
+            self.w_sub.value = s.controller.substeps
+            for (group, key), ti in self.w_dep.items():
+                ti.value = scenario_mod._toml_value(getattr(getattr(s, group), key))
+        finally:
+            self.loading = False
+        self.tables, self.dep_text, self.source_label = tables, {}, label
+        self.schedule()
+
+    # --- the update ---------------------------------------------------------------------
+    def schedule(self):
+        """One update after the messages now waiting: a drag's many changes coalesce."""
+        if not self.pending:
+            self.pending = True
+            self.doc.add_next_tick_callback(self._update)
+
+    def _dep_items(self):
+        return [f"{g}.{k}={v}" for (g, k), v in self.dep_text.items() if v.strip() != ""]
+
+    def _update(self):
+        self.pending = False
+        self._guard(self._update_now)
+
+    def _update_now(self):
+        t0 = time.perf_counter()
+        self.generation += 1
+        try:
+            s0 = scenario_mod.from_dict(self.tables, "page")
+            self._show_conditions(s0)
+        except Exception as e:   # noqa: BLE001 - shown by build below
+            del e
+        try:
+            s, warns = build(self.tables, self._dep_items())
+        except (params.ParameterError, scenario_mod.ScenarioFileError, errors.InputError) as e:
+            self._status(f"not run: {e}", bad=True)
+            self.w_check.text = ""
+            return
+        lib = self.lib_for(s.solver.sigma)
+        result, failed = simulate(s, lib)
+        self.scenario, self.result = s, result
+        self.src.data = columns(result)
+        self._limits(s)
+        wall = (time.perf_counter() - t0) * 1e3
+        if failed:
+            self._status(f"the run failed: {failed}", bad=True)
+        else:
+            e = np.abs(result.diag["errors"][-1]).max()
+            self._status(f"ran {s.solver.t_final:g} s ({len(result.t)} samples, "
+                         f"{result.stats.get('integrator', 'sampled')}) in {wall:.1f} ms on "
+                         f"the server; largest tracking error at the end {e:.3g}"
+                         + "".join(f"<br>warning: {w}" for w in warns), bad=False)
+        self._submit_check(s, lib)
+
+    def _show_conditions(self, s):
+        self.w_cond10.text = _html(condition_10_text(s), None)
+        for name, rows in gain_conditions(s).items():
+            self.w_cond[name].text = "<br>".join(_html(t, ok) for ok, t in rows)
+
+    def _limits(self, s):
+        a = s.actuators
+        for key, lim in (("u", a.tau_u_max), ("r", a.tau_r_max)):
+            for sign in (1, -1):
+                sp = self.spans[(key, sign)]
+                sp.visible = math.isfinite(lim)
+                if math.isfinite(lim):
+                    sp.location = sign * lim
+        b, L = s.bounds, s.true_loads()
+        for comp, (f, lo, hi, true) in self.f_est.items():
+            lo.location = getattr(b, f"tau_{comp}_min")
+            hi.location = getattr(b, f"tau_{comp}_max")
+            true.location = getattr(L, f"tau_{comp}")
+
+    def _submit_check(self, s, lib):
+        """The gains check (about 0.2 s: the Floquet multipliers integrate one period) in a
+        worker thread, started once the settings have rested for CHECK_DELAY s, so that it
+        neither delays nor competes with the redraws of a drag."""
+        gen = self.generation
+        self.doc.add_timeout_callback(lambda: self._start_check(gen, s, lib),
+                                      int(CHECK_DELAY * 1000))
+
+    def _start_check(self, gen, s, lib):
+        if gen != self.generation:      # a newer change came: its own check follows
+            return
+
+        def work():
+            if gen != self.generation:      # a newer change came: skip this one
+                return
+            try:
+                text, eig = gains_check(s, lib)
+            except Exception as e:   # noqa: BLE001 - shown on the page
+                text, eig = f"gains check failed: {type(e).__name__}: {e}", None
+            self.doc.add_next_tick_callback(lambda: self._guard(self._show_check, gen,
+                                                                text, eig))
+        self.executor.submit(work)
+
+    def _show_check(self, gen, text, eig):
+        if gen != self.generation:
+            return
+        self.w_check.text = text
+        eig = eig or []
+        self.eig.data = {"re": [complex(z).real for z in eig],
+                         "im": [complex(z).imag for z in eig]}
+
+    def _status(self, text, bad):
+        self.w_status.text = _html(text, not bad)
+
+    def _show_error(self, e):
+        if isinstance(e, (params.ParameterError, scenario_mod.ScenarioFileError,
+                          errors.InputError)):
+            self._status(f"refused: {e}", bad=True)
+        else:
+            logging.getLogger("odin.app").exception("internal error")
+            self._status(f"internal error {type(e).__name__}: {e} (the page keeps its last "
+                         "run; please report it)", bad=True)
+
+    # --- export -------------------------------------------------------------------------
+    def _export_name(self):
+        name = self.w_export_name.value
+        if not isinstance(name, str) or not NAME_RE.fullmatch(name) or "." in name:
+            raise AppError(f"export name {str(name)[:80]!r}: only letters, digits, _ and - "
+                           "(at most 64)")
+        if self.scenario is None:
+            raise AppError("nothing to export: the current settings do not run")
+        return name
+
+    def _on_export_toml(self, event=None):
+        def go():
+            path = export_toml(self.folder, self._export_name(), self.scenario)
+            self.w_export_status.text = _html(f"wrote {path}", True)
+        self._guard_export(go)
+
+    def _on_export_png(self, event=None):
+        def go():
+            from . import render
+            name = self._export_name()
+            path = export_png(self.folder, name, self.result,
+                              render.title(self.scenario, self.source_label))
+            self.w_export_status.text = _html(f"wrote {path}", True)
+        self._guard_export(go)
+
+    def _guard_export(self, fn):
+        try:
+            fn()
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except OSError as e:
+            self.w_export_status.text = _html(f"export failed: {e.strerror or e}: "
+                                              f"{e.filename or ''}", False)
+        except Exception as e:   # noqa: BLE001
+            self.w_export_status.text = _html(f"export refused: {e}", False)
+
+
+def mission_controls(page):
+    """The place of the missions capability (odin.mission, built separately). When that
+    module exists and provides ``app_controls(page)``, its widgets appear here; they set the
+    scenario's [mission] table through ``page.tables['mission'][key] = value`` followed by
+    ``page.schedule()``, so the run, the validation and the export take the mission like any
+    other table. Until then: a note."""
+    import importlib.util
+    from bokeh.models import Div
+    try:
+        spec = importlib.util.find_spec("odin.mission")
+    except (ImportError, ValueError):
+        spec = None
+    if spec is not None:
+        import importlib
+        mod = importlib.import_module("odin.mission")
+        if hasattr(mod, "app_controls"):
+            return list(mod.app_controls(page))
+    return [Div(text="<b>mission</b>: none (the missions capability is not installed; the "
+                     "reference is the scenario's)", name="mission_note")]
+
+
+def _html(text, ok):
+    import html
+    colour = {True: "#1a7f37", False: "#cf222e", None: "#333"}[ok]
+    return f'<span style="color:{colour}">{html.escape(str(text))}</span>'
+
+
+# ----------------------------------------------------------------------------- the server
+
+def configure(p):
+    p.add_argument("--host", default=DEFAULT_HOST,
+                   help="address to listen on (default 127.0.0.1, this machine only; another "
+                        "address makes the page reachable from the network, without any "
+                        "authentication)")
+    p.add_argument("--port", type=int, default=0,
+                   help="port to listen on (default 0: a free port)")
+    p.add_argument("--folder", type=pathlib.Path, default=None,
+                   help="the one folder the page reads scenario files from and writes its "
+                        "exports to, created if missing (default out/app)")
+    cli.shared(p, "preset", "scenario", "backend")
+    return p
+
+
+def serve(host, port, folder, initial=None, backend="auto", ready=None):
+    """Serve the page until Ctrl-C; call ``ready(url)`` once listening."""
+    try:
+        from bokeh.application import Application
+        from bokeh.application.handlers.function import FunctionHandler
+        from bokeh.server.server import BaseServer
+        from bokeh.server.tornado import BokehTornado
+        from bokeh.server.util import bind_sockets
+        from tornado.httpserver import HTTPServer
+        from tornado.ioloop import IOLoop
+    except ImportError as e:
+        raise errors.InputError(f"odin app needs the extra 'app' (Bokeh): pip install -e "
+                                f"'.[app]' ({e})") from None
+    libs, lock = {}, threading.Lock()
+
+    def lib_for(sigma):
+        with lock:
+            if sigma not in libs:
+                try:
+                    libs[sigma] = loader.library(sigma, backend)
+                except (ValueError, FileNotFoundError) as e:
+                    raise AppError(str(e)) from None
+            return libs[sigma]
+
+    lib_for(params.Solver().sigma)     # compile (or load) before the first page
+    executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="odin-app-check")
+
+    def make_doc(doc):
+        Page(doc, folder, initial, lib_for, executor)
+
+    try:
+        sockets, port = bind_sockets(host, port)
+    except OSError as e:
+        raise errors.InputError(f"--host {host} --port {port}: cannot listen there "
+                                f"({e.strerror or e})") from None
+    url_host = f"[{host}]" if ":" in host else host
+    origin = f"{url_host}:{port}"
+    loop = IOLoop.current()
+    app = BokehTornado({"/": Application(FunctionHandler(make_doc))},
+                       extra_websocket_origins=[origin] + (
+                           [f"localhost:{port}"] if host in ("127.0.0.1", "localhost") else []),
+                       websocket_max_message_size_bytes=MAX_MESSAGE_BYTES,
+                       absolute_url=f"http://{origin}", redirect_root=True)
+    http = HTTPServer(app, xheaders=False)
+    http.add_sockets(sockets)
+    server = BaseServer(loop, app, http)
+    server.start()
+    url = f"http://{origin}/"
+    if ready is not None:
+        ready(url)
+    try:
+        loop.start()
+    finally:
+        server.stop()
+        server.unlisten()
+        executor.shutdown(wait=False, cancel_futures=True)
+    return url
+
+
+def run(args):
+    host, loopback = check_host(args.host)
+    if not 0 <= args.port <= 65535:
+        raise errors.InputError(f"--port {args.port}: must be 0 (a free port) .. 65535")
+    from . import output
+    folder = args.folder if args.folder is not None else pathlib.Path("out") / "app"
+    output.check_writable(folder, "--folder")
+    folder.mkdir(parents=True, exist_ok=True)
+    initial = None
+    if args.scenario is not None or args.preset is not None:
+        s = cli.scenario(args)          # read now: a bad file is an error before serving
+        initial = (f"command line: {cli.source(args)}", lambda: s)
+    for name in ("bokeh", "tornado"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    logging.getLogger("tornado.access").setLevel(logging.ERROR)
+
+    def ready(url):
+        warn = "" if loopback else (" (listening beyond this machine: anyone who reaches "
+                                    "it can use the page)")
+        print(f"odin app: serving {url} (folder {folder}); Ctrl-C stops{warn}", flush=True)
+
+    try:
+        serve(host, args.port, folder, initial, args.backend, ready)
+    except KeyboardInterrupt:
+        raise errors.Interrupted(f"the page stopped; exports in {folder} are kept") from None
+    return 0
+
+
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.app", "app", __doc__, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
