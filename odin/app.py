@@ -307,7 +307,8 @@ class Page:
         for f in dataclasses.fields(params.Gains):
             lo, hi, step = GAIN_RANGES.get(f.name, OBSERVER_RANGE)
             sl = bm.Slider(title=f.name, start=lo, end=hi, step=step, value=lo, width=260,
-                           name=f"gain_{f.name}", format="0[.]0000")
+                           name=f"gain_{f.name}", format="0[.]0000",
+                           css_classes=[f"odin-gain-{f.name}"])
             sl.on_change("value", self._gain_cb(f.name))
             # fixed sizes: a text change then lays out nothing but itself
             div = bm.Div(text="", width=380, height=44 if f.name in ("k21", "k22") else 30,
@@ -596,9 +597,12 @@ class Page:
             self._status(f"the run failed: {failed}", bad=True)
         else:
             e = np.abs(result.diag["errors"][-1]).max()
-            self._status(f"ran {s.solver.t_final:g} s ({len(result.t)} samples, "
-                         f"{result.stats.get('integrator', 'sampled')}) in {wall:.1f} ms on "
-                         f"the server; largest tracking error at the end {e:.3g}"
+            Ts = s.controller.sample_time
+            loop = (f"sampled-data loop, Ts = {Ts:g} s" if Ts is not None else
+                    f"continuous loop, {result.stats.get('integrator', '')}")
+            self._status(f"ran {s.solver.t_final:g} s ({len(result.t)} samples, {loop}) in "
+                         f"{wall:.1f} ms on the server; largest tracking error at the end "
+                         f"{e:.3g}"
                          + "".join(f"<br>warning: {w}" for w in warns), bad=False)
         self._submit_check(s, lib)
 
@@ -837,3 +841,87 @@ def main(argv=None):
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+# ----------------------------------------------------------------------------- the browser
+# Driving the page in headless Chromium (tests/test_app.py, bench/app_latency.py): the
+# system's chromium through Playwright, never a browser Playwright would download.
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync")
+
+
+def browser_missing():
+    """Why the page cannot be driven in a browser here (None when it can)."""
+    import importlib.util
+    for mod, extra in (("bokeh", "app"), ("playwright", "app")):
+        if importlib.util.find_spec(mod) is None:
+            return f"{mod} is not installed (pip install -e '.[app]')"
+    if not os.access(CHROMIUM, os.X_OK):
+        return f"{CHROMIUM} is missing (apt-get install chromium chromium-driver)"
+    return None
+
+
+def launch_browser(playwright, workdir, width=1750, height=1500):
+    """A headless Chromium context with a fresh profile in ``workdir``. Started through a
+    two-line wrapper that lifts the soft address-space limit the test suite sets (Chromium
+    reserves far more address space than it uses, and fails to start under the cap)."""
+    workdir = pathlib.Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    wrapper = workdir / "chromium.sh"
+    wrapper.write_text(f'#!/bin/sh\nulimit -S -v unlimited 2>/dev/null\nexec {CHROMIUM} "$@"\n')
+    wrapper.chmod(0o755)
+    profile = workdir / "profile"
+    return playwright.chromium.launch_persistent_context(
+        str(profile), executable_path=str(wrapper), headless=True,
+        args=list(CHROMIUM_ARGS),
+        viewport={"width": width, "height": height}, timeout=60_000)
+
+
+class Running:
+    """``odin app`` in a subprocess (the real command line): ``url`` once it listens;
+    ``interrupt()`` sends Ctrl-C and returns (exit code, stderr)."""
+
+    def __init__(self, folder, *args, timeout=120):
+        import subprocess
+        import queue
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "odin", "app", "--folder", str(folder), *args],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        lines, self.stderr_lines = queue.Queue(), []
+        threading.Thread(target=lambda: [lines.put(x) for x in self.proc.stdout],
+                         daemon=True).start()
+        self._err = threading.Thread(target=lambda: self.stderr_lines.extend(self.proc.stderr),
+                                     daemon=True)
+        self._err.start()
+        try:
+            first = lines.get(timeout=timeout)
+        except queue.Empty:
+            self.proc.kill()
+            raise RuntimeError(f"odin app printed no address within {timeout} s") from None
+        m = re.search(r"http://\S+/", first)
+        if not m:
+            self.proc.kill()
+            raise RuntimeError(f"odin app said {first!r}")
+        self.url = m.group(0)
+        self.first_line = first
+
+    def interrupt(self, timeout=30):
+        import signal
+        import subprocess
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            rc = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            rc = None
+        self._err.join(timeout=10)
+        return rc, "".join(self.stderr_lines)
+
+    def close(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()

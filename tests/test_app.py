@@ -1,0 +1,438 @@
+"""odin app, the design page: its model without a browser (file access, validation by the
+CLI's code, the conditions next to the gains, the work cap), hostile websocket messages, and
+the page itself in headless Chromium (Debian's, driven by Playwright): it loads, a dragged gain
+slider changes the plotted path to the run of the new gain, an inadmissible gain shows the
+failed condition, the exported TOML reproduces the displayed run through `odin sim`, hostile
+changes from the page are refused, Ctrl-C stops the server with exit 130 and one line.
+
+Skips with the reason when the extra `app` (Bokeh, Playwright) or /usr/bin/chromium is
+absent. Every wait has a timeout.
+"""
+import json
+import math
+import os
+import pathlib
+import re
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("bokeh", reason="the extra 'app' (Bokeh) is not installed: "
+                                    "pip install -e '.[app]'")
+
+from odin import app, cli, params, scenario  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+WAIT_MS = 60_000        # every browser wait: generous for a loaded 2-core machine
+
+# Section 6 numbers by hand: m = 125 + 62.5 = 187.5 kg, tau_ud = 10 m = 1875 N, the bounds
+# (8) give max|tau_Eu| = 1.5 m = 281.25 N, max|tau_Ev| = 0.8 m = 150 N.
+M = 187.5
+TAU_UD = 10 * M
+EU, EV = 1.5 * M, 0.8 * M
+
+
+def margin_47(k21, k22):
+    """|tau_ud| - ||(k21 + max|tau_Eu|, k22 + max|tau_Ev|)||, written out from (47)."""
+    return TAU_UD - math.hypot(k21 + EU, k22 + EV)
+
+
+# ----------------------------------------------------------------------------- no browser
+
+def test_files_only_inside_the_folder(tmp_path):
+    folder = tmp_path / "f"
+    folder.mkdir()
+    outside = tmp_path / "secret.toml"
+    outside.write_text('preset = "fast"\n')
+    (folder / "link.toml").symlink_to(outside)
+    (folder / "ok.toml").write_text('preset = "fast"\n[gains]\nk3 = 5.0\n')
+    for bad in ("../secret.toml", "/etc/passwd", "a/b.toml", "..", ".hidden.toml", "x\0.toml",
+                "link.toml", "", "a" * 300, 17, None):
+        with pytest.raises(app.AppError):
+            app.load_from(folder, bad)
+    assert app.load_from(folder, "ok.toml").gains.k3 == 5.0
+    offered = app.sources(folder)
+    assert "file ok.toml" in offered
+    with pytest.raises(app.AppError):       # offered by name, refused when read
+        offered["file link.toml"]()
+    with pytest.raises(app.AppError):
+        app.export_toml(folder, "../escape", params.fast())
+    assert not (tmp_path / "escape.toml").exists()
+
+
+def test_page_refuses_what_the_cli_refuses(tmp_path, capsys):
+    """The page's message for inadmissible settings is the one `odin sim` prints for the same
+    scenario file (the same validation code, called from both)."""
+    tables = app.tables_of(params.fast())
+    tables["gains"]["k21"] = 1700.0
+    with pytest.raises(params.ParameterError) as page:
+        app.build(tables)
+    path = tmp_path / "bad.toml"
+    path.write_text(scenario.to_toml(scenario.from_dict(tables)))
+    rc = cli.main(["sim", "--scenario", str(path), "--no-plot", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err == f"error: {page.value}"
+    assert "condition (47) fails" in err
+    # a departure field goes through the CLI's --departure parser
+    with pytest.raises(Exception) as dep:
+        app.build(app.tables_of(params.fast()), ["sensors.nonsense=1"])
+    with pytest.raises(Exception) as via_cli:
+        cli.departures(params.fast(), ["sensors.nonsense=1"])
+    assert str(dep.value) == str(via_cli.value) and "unknown key" in str(dep.value)
+
+
+def test_gain_conditions_by_hand():
+    s = params.fast().replace(gains={"k21": 1500.0, "beta_u1": 1.5, "k3": -1.0})
+    c = app.gain_conditions(s)
+    fails = -margin_47(1500.0, 600.0)          # 57.7058 N by hand
+    assert fails > 0
+    for name in ("k21", "k22"):
+        ok, text = c[name][-1]
+        assert not ok and f"FAILS by {fails:.6g} N" in text
+    assert c["beta_u1"] == [(False, "Lemma 3.3 needs beta_u1 >= 2: got 1.5")]
+    assert not c["k3"][0][0] and "gains.k3 must be positive" in c["k3"][0][1]
+    assert all(ok for ok, _ in c["k4"]) and all(ok for ok, _ in c["beta_r1"])
+    ok, text = app.gain_conditions(params.fast())["k21"][-1]
+    assert ok and f"margin {margin_47(600.0, 600.0):.6g} N" in text
+
+
+def test_work_cap():
+    tables = app.tables_of(params.fast())
+    tables["controller"]["sample_time"] = 1e-4      # 600 000 controller samples in 60 s
+    with pytest.raises(app.AppError, match="at most"):
+        app.build(tables)
+    tables = app.tables_of(params.fast())
+    tables["solver"]["dt"] = 1e-3                   # 60 001 output samples
+    with pytest.raises(app.AppError, match="output samples"):
+        app.build(tables)
+
+
+def test_host_and_port_checks():
+    assert app.check_host("127.0.0.1") == ("127.0.0.1", True)
+    assert app.check_host("::1") == ("::1", True)
+    assert app.check_host("0.0.0.0") == ("0.0.0.0", False)
+    with pytest.raises(app.errors.InputError, match="--host"):
+        app.check_host("example.com")
+    r = subprocess.run([sys.executable, "-m", "odin", "app", "--port", "70000"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [
+        "error: --port 70000: must be 0 (a free port) .. 65535"]
+
+
+# ----------------------------------------------------------------------------- the server
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("app-folder")
+    run = app.Running(folder, timeout=180)
+    run.folder = folder
+    yield run
+    run.close()
+
+
+def _alive(url, timeout=30):
+    import urllib.request
+    with urllib.request.urlopen(url, timeout=timeout) as r:
+        return r.status == 200 and b"bokeh" in r.read().lower()
+
+
+def test_listens_on_loopback_only(server):
+    """The kernel's table of listening sockets: the page's port is bound to 127.0.0.1 only."""
+    assert server.url.startswith("http://127.0.0.1:")
+    port = int(server.url.rsplit(":", 1)[1].strip("/"))
+    tables = [pathlib.Path("/proc/net/tcp"), pathlib.Path("/proc/net/tcp6")]
+    if not tables[0].exists():
+        pytest.skip("no /proc/net/tcp on this system")
+    bound = []
+    for t in tables:
+        if t.exists():
+            for line in t.read_text().splitlines()[1:]:
+                local, state = line.split()[1], line.split()[3]
+                addr, p = local.split(":")
+                if int(p, 16) == port and state == "0A":       # 0A: LISTEN
+                    bound.append(addr)
+    assert bound == ["0100007F"], bound                        # 127.0.0.1, little-endian
+
+
+def test_hostile_websocket_messages(server):
+    """Garbage, oversized and forged messages on the page's websocket close that connection
+    (or are answered with an error); the server keeps serving new pages."""
+    from tornado import httpclient, websocket
+    from tornado.ioloop import IOLoop
+    base = server.url.replace("http://", "ws://") + "ws"
+
+    async def attack():
+        outcomes = []
+        # no session token, and a foreign origin: refused at the handshake, or closed at once
+        for headers in ({}, {"Origin": "http://evil.example"}):
+            req = httpclient.HTTPRequest(base, headers=headers, request_timeout=20)
+            outcomes.append(await answer(req, ["bokeh", "x" * 50], []))
+        # a real session token (from the page), then hostile frames
+        import urllib.request
+        html = urllib.request.urlopen(server.url, timeout=30).read().decode()
+        token = re.search(r'"token":\s*"([^"]+)"', html).group(1)
+        origin = server.url.rstrip("/")
+        for frames in (["not json at all"], ["{}", "{}", "{}"],
+                       ['{"msgid": "1", "msgtype": "PATCH-DOC"}', "{}",
+                        '{"events": [{"kind": "ModelChanged", "model": {"id": "nope"}, '
+                        '"attr": "value", "new": "../../etc/passwd"}]}'],
+                       ['{"msgid": "2", "msgtype": "NO-SUCH-TYPE"}', "{}", "{}"],
+                       ["x" * (app.MAX_MESSAGE_BYTES + 10)], [b"\x00\xff" * 100]):
+            req = httpclient.HTTPRequest(base, headers={"Origin": origin}, request_timeout=20)
+            outcomes.append(await answer(req, ["bokeh", token], frames))
+        return outcomes
+
+    async def answer(req, protocols, frames):
+        """'refused' (handshake), 'closed' (by the server), 'error' (an ERROR reply) or
+        'silent' (nothing within 5 s), after sending ``frames``."""
+        import asyncio
+        try:
+            c = await websocket.websocket_connect(req, subprotocols=protocols)
+        except Exception:   # noqa: BLE001 - the handshake failed: refused
+            return "refused"
+        try:
+            got = []
+            if frames:
+                for _ in range(3):                          # the ACK: three frames
+                    got.append(await asyncio.wait_for(c.read_message(), 20))
+            for f in frames:
+                await c.write_message(f, binary=isinstance(f, bytes))
+            while True:
+                msg = await asyncio.wait_for(c.read_message(), 5)
+                if msg is None:
+                    return "closed"
+                if '"ERROR"' in str(msg):
+                    return "error"
+        except asyncio.TimeoutError:
+            return "silent"
+        except Exception:   # noqa: BLE001 - the server closed it
+            return "closed"
+        finally:
+            c.close()
+
+    out = IOLoop.current().run_sync(attack, timeout=120)
+    assert out[:2] in (["refused", "refused"], ["closed", "refused"]), out
+    # a frame that is not a message is dropped ('silent'), a bad message is answered with an
+    # error or closes its connection; none stops the server
+    assert out[2] in ("silent", "closed", "error") and \
+        all(o in ("closed", "error") for o in out[3:]), out
+    assert _alive(server.url)
+    assert server.proc.poll() is None
+
+
+# ----------------------------------------------------------------------------- the browser
+
+NO_BROWSER = app.browser_missing()
+browser_test = pytest.mark.skipif(NO_BROWSER is not None, reason=f"no browser: {NO_BROWSER}")
+
+
+@pytest.fixture(scope="module")
+def page(server, tmp_path_factory):
+    if NO_BROWSER:
+        pytest.skip(NO_BROWSER)
+    from playwright.sync_api import sync_playwright
+    with sync_playwright() as p:
+        ctx = app.launch_browser(p, tmp_path_factory.mktemp("chromium"))
+        try:
+            pg = ctx.new_page()
+            pg.set_default_timeout(WAIT_MS)
+            pg.errors = []
+            pg.on("pageerror", lambda e: pg.errors.append(str(e)))
+            pg.goto(server.url, timeout=WAIT_MS)
+            wait_run(pg, 1)
+            yield pg
+        finally:
+            ctx.close()
+
+
+def model(pg, name, attr):
+    return pg.evaluate(f"() => Bokeh.documents[0].get_model_by_name({name!r}).{attr}")
+
+
+def set_model(pg, name, attr, value):
+    pg.evaluate(f"() => {{ Bokeh.documents[0].get_model_by_name({name!r}).{attr} = "
+                f"{json.dumps(value)}; }}")
+
+
+def runs(pg):
+    return pg.evaluate("() => window.odin_latency ? window.odin_latency.runs : 0")
+
+
+def wait_run(pg, n):
+    """Until the page has drawn its n-th run since it loaded (the first is in the document)."""
+    if n <= 1:
+        pg.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
+                             "Bokeh.documents[0].get_model_by_name('run').data.t.length > 0",
+                             timeout=WAIT_MS)
+        return
+    pg.wait_for_function(f"() => window.odin_latency && window.odin_latency.rendered >= {n - 1}",
+                         timeout=WAIT_MS)
+
+
+def wait_text(pg, name, needle):
+    pg.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name({name!r}).text"
+                         f".includes({json.dumps(needle)})", timeout=WAIT_MS)
+    return model(pg, name, "text")
+
+
+def data(pg, column):
+    return np.array(pg.evaluate(f"() => Array.from(Bokeh.documents[0].get_model_by_name('run')"
+                                f".data[{column!r}])"), dtype=float)
+
+
+@browser_test
+def test_page_loads(page):
+    status = wait_text(page, "status", "ran 60 s")
+    assert "1201 samples" in status
+    assert len(data(page, "x")) == 1201
+    assert model(page, "gain_k21", "value") == params.Gains().k21     # the paper's preset
+    text = wait_text(page, "gains_check", "slowest time constant")
+    assert "condition (47)" in text
+    assert page.errors == []
+
+
+@browser_test
+def test_dragging_a_gain_changes_the_path(page, server):
+    """A real mouse drag on the k21 slider: the plotted path becomes the run of the gain the
+    slider now shows (computed here by odin.sampled, the code odin sim runs)."""
+    from odin import loader, sampled
+    before = data(page, "x")
+    n = runs(page)
+    handle = page.locator(".odin-gain-k21 .noUi-handle")
+    box = handle.bounding_box(timeout=WAIT_MS)
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(box["x"] + 60, box["y"] + box["height"] / 2, steps=6)
+    page.mouse.up()
+    k21 = model(page, "gain_k21", "value")
+    assert k21 > 1
+    page.wait_for_function(f"() => window.odin_latency.rendered > {n}", timeout=WAIT_MS)
+    # the last run drawn is the one of the final value (the drag's changes coalesce)
+    page.wait_for_function(
+        f"() => Bokeh.documents[0].get_model_by_name('status').text.includes('ran')",
+        timeout=WAIT_MS)
+    time.sleep(1.0)
+    after = data(page, "x")
+    assert not np.array_equal(before, after)
+    s = params.section6().replace(gains={"k21": k21})
+    r = sampled.run(s, loader.library(s.solver.sigma))
+    np.testing.assert_array_equal(after, r.state("x"))
+    np.testing.assert_array_equal(data(page, "y"), r.state("y"))
+    assert page.errors == []
+
+
+@browser_test
+def test_inadmissible_gain_shows_the_failed_condition(page):
+    set_model(page, "source", "value", "preset fast")
+    wait_text(page, "cond_k21", "holds, margin")
+    set_model(page, "gain_k21", "value", 1700)
+    text = wait_text(page, "cond_k21", "FAILS")
+    assert f"FAILS by {-margin_47(1700, 600):.6g} N" in text          # 180.3 N by hand
+    status = wait_text(page, "status", "not run")
+    assert "condition (47) fails" in status
+    set_model(page, "gain_beta_u1", "value", 1.5)
+    assert "Lemma 3.3 needs beta_u1 &gt;= 2: got 1.5" in wait_text(page, "cond_beta_u1",
+                                                                   "needs beta_u1")
+    set_model(page, "gain_beta_u1", "value", 2)
+    set_model(page, "gain_k21", "value", 600)
+    wait_text(page, "status", "ran 60 s")
+    assert page.errors == []
+
+
+@browser_test
+def test_export_reproduces_the_displayed_run(page, server, tmp_path):
+    """Settings with every kind of change (a gain, state feedback, the sampled loop, sensor
+    noise with a seed, a saturation), exported, run by `odin sim --scenario`: the numbers the
+    page shows, exactly."""
+    set_model(page, "source", "value", "preset fast")
+    wait_text(page, "status", "ran 60 s")
+    set_model(page, "gain_k3", "value", 5.3)
+    set_model(page, "sampled", "active", True)
+    set_model(page, "sample_time", "value", 0.02)
+    set_model(page, "dep_sensors.sigma_x", "value", "0.05")
+    set_model(page, "dep_sensors.seed", "value", "7")
+    set_model(page, "dep_actuators.tau_u_max", "value", "2500")
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('status').text"
+                           ".includes('ran') && Bokeh.documents[0].get_model_by_name('status')"
+                           ".text.includes('sampled-data')", timeout=WAIT_MS)
+    time.sleep(1.0)
+    set_model(page, "export_name", "value", "reproduce")
+    page.locator(".bk-btn", has_text="export scenario TOML").click(timeout=WAIT_MS)
+    wait_text(page, "export_status", "reproduce.toml")
+    path = server.folder / "reproduce.toml"
+    s = scenario.load(path)
+    assert (s.gains.k3, s.controller.sample_time, s.sensors.sigma_x, s.sensors.seed,
+            s.actuators.tau_u_max) == (5.3, 0.02, 0.05, 7, 2500.0)
+    shown = {c: data(page, c) for c in ("t", "x", "y", "tau_u", "tau_r", "W")}
+    out = tmp_path / "sim"
+    r = subprocess.run([sys.executable, "-m", "odin", "sim", "--scenario", str(path),
+                        "--no-plot", "--out", str(out)], capture_output=True, text=True,
+                       timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    z = np.load(out / "timeseries.npz")
+    for c in ("t", "x", "y", "tau_u", "tau_r", "W"):
+        np.testing.assert_array_equal(shown[c], z[c], err_msg=c)
+    page.locator(".bk-btn", has_text="export figure PNG").click(timeout=WAIT_MS)
+    wait_text(page, "export_status", "reproduce.png")
+    assert (server.folder / "reproduce.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    set_model(page, "source", "value", "preset paper")
+    wait_text(page, "status", "ran 60 s")
+
+
+@browser_test
+def test_hostile_changes_from_the_page(page, server):
+    """Values no widget would send, set on the page's models directly: each is refused with
+    a message on the page, nothing outside the folder is touched, the page keeps working."""
+    cases = [("source", "value", "file ../../../etc/passwd", "not one the page offers"),
+             ("gain_k21", "value", float("nan"), "gains.k21 must be finite"),
+             ("gain_k21", "value", 1.0, "ran 60 s"),
+             ("dep_sensors.sigma_x", "value", "[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[", "not run"),
+             ("dep_sensors.sigma_x", "value", "-1", "sensors.sigma_x must be"),
+             ("feedback", "active", 7, "no such choice"),
+             ("plant", "value", "submarine", "must be one of"),
+             ("plant", "value", "reduced", None),
+             ("dep_sensors.sigma_x", "value", "0.0", None),
+             ("sampled", "active", True, None),
+             ("sample_time", "value", 1e-9, "the page runs at most")]
+    for name, attr, value, needle in cases:
+        set_model(page, name, attr, value)
+        if needle is not None:
+            status = wait_text(page, "status", needle.replace(">", "&gt;"))
+            assert needle in status.replace("&gt;", ">"), (name, value, status)
+    set_model(page, "export_name", "value", "../outside")
+    page.locator(".bk-btn", has_text="export scenario TOML").click(timeout=WAIT_MS)
+    wait_text(page, "export_status", "refused")
+    assert not (server.folder.parent / "outside.toml").exists()
+    # back to sane settings: the page runs again
+    set_model(page, "source", "value", "preset paper")
+    wait_text(page, "status", "ran 60 s")
+    assert _alive(server.url) and server.proc.poll() is None
+
+
+@browser_test
+def test_screenshot(page):
+    """The screenshot of docs/app.md (written there when ODIN_APP_SCREENSHOT names the file,
+    else into the test's folder)."""
+    set_model(page, "source", "value", "preset fast")
+    wait_text(page, "status", "ran 60 s")
+    wait_text(page, "gains_check", "slowest time constant")
+    png = page.screenshot(full_page=True, timeout=WAIT_MS)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
+    target = os.environ.get("ODIN_APP_SCREENSHOT")
+    if target:
+        pathlib.Path(target).write_bytes(png)
+
+
+def test_ctrl_c_stops_with_one_line(tmp_path):
+    run = app.Running(tmp_path, timeout=180)
+    try:
+        assert _alive(run.url)
+        rc, err = run.interrupt()
+    finally:
+        run.close()
+    assert rc == 130
+    assert err.strip().splitlines() == [
+        f"interrupted: the page stopped; exports in {tmp_path} are kept"]
