@@ -38,9 +38,11 @@ tune:
 	$(PYTHON) -m odin gains tune --save scenarios/tuned.toml
 
 ## bench: speed table (controller call, 60-s simulation vs SciPy, Monte Carlo, derive);
-## needs the bench extra: pip install -e '.[bench]' (bench/run.py checks and says so)
+## needs the bench extra: pip install -e '.[bench]' (bench/run.py checks and says so); then the
+## design page's latency in the browser (extra app and chromium, else it says it skipped)
 bench:
 	$(PYTHON) bench/run.py
+	$(PYTHON) bench/app_latency.py
 
 ## fmu: the controller and plant FMI 2.0 co-simulation FMUs into out/fmu (needs the fmi extra)
 fmu:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import io
 import ipaddress
 import logging
@@ -142,20 +143,9 @@ def gain_conditions(s):
     params.validate on the fast preset with only this gain changed (the message of the
     first condition it fails; the fast preset satisfies every condition itself)."""
     out = {}
-    base = params.fast()
     for name in (f.name for f in dataclasses.fields(params.Gains)):
         val = getattr(s.gains, name)
-        rows = []
-        try:
-            params.validate(base.replace(gains={name: val}))
-            rows.append((True, "positive" + (", >= 2 (Lemma 3.3)" if name.startswith("beta")
-                                             else "")))
-        except params.ParameterError as e:
-            msg = str(e)
-            if "condition (47)" in msg and name in ("k21", "k22"):
-                rows.append((True, "positive"))   # (47) is judged on the run's own gains
-            else:
-                rows.append((False, msg))
+        rows = [_single_gain(name, val)]
         if name in ("k21", "k22"):
             try:
                 lhs, rhs, margin = params.condition_47(s)
@@ -169,6 +159,19 @@ def gain_conditions(s):
                 rows.append((False, f"(47) cannot be evaluated: {e}"))
         out[name] = rows
     return out
+
+
+@functools.lru_cache(maxsize=4096)
+def _single_gain(name, val):
+    """(holds, text) of the conditions on one gain alone (see gain_conditions)."""
+    try:
+        params.validate(params.fast().replace(gains={name: val}))
+        return True, "positive" + (", >= 2 (Lemma 3.3)" if name.startswith("beta") else "")
+    except params.ParameterError as e:
+        msg = str(e)
+        if "condition (47)" in msg and name in ("k21", "k22"):
+            return True, "positive"     # (47) is judged on the run's own gains, below
+        return False, msg
 
 
 def condition_10_text(s):
@@ -188,13 +191,19 @@ def simulate(s, lib):
 
 
 def columns(result):
-    """The plotted columns of a run, as float arrays of one length."""
+    """The plotted columns of a run, as float arrays of one length: the estimates as
+    fractions of their bounds (8), frac_Eu = (tau_hat_Eu - tau_Eu_min) / (tau_Eu_max -
+    tau_Eu_min) (inside the bounds: between 0 and 1)."""
     r = result
     d = {"t": r.t, "x": r.state("x"), "y": r.state("y"), "x_d": r.state("x_d"),
          "y_d": r.state("y_d")}
-    for group in ("errors", "tau", "tau_hat"):
+    for group in ("errors", "tau"):
         for i, n in enumerate(r.diag_names[group]):
             d[n] = r.diag[group][:, i]
+    b = r.scenario.bounds
+    for comp in ("Eu", "Ev", "Er"):
+        lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
+        d[f"frac_{comp}"] = (r.series("tau_hat", f"tau_hat_{comp}") - lo) / (hi - lo)
     for n in ("V_Sigma", "W"):
         d[n] = r.series("cost", n)
     return {k: np.ascontiguousarray(v, dtype=float) for k, v in d.items()}
@@ -270,6 +279,18 @@ requestAnimationFrame(() => requestAnimationFrame(() => {
 """
 
 
+PAGE_TEMPLATE = """
+{% block contents %}
+<div style="display: flex; gap: 12px; align-items: flex-start">
+  <div>{{ embed(roots.root_head) }}{{ embed(roots.root_gains) }}
+       {{ embed(roots.root_settings) }}</div>
+  <div>{{ embed(roots.root_status) }}{{ embed(roots.root_views) }}
+       {{ embed(roots.root_check) }}</div>
+</div>
+{% endblock %}
+"""
+
+
 class Page:
     """One browser session: its widgets, its settings and its last run."""
 
@@ -294,7 +315,8 @@ class Page:
         self.sources = sources(self.folder)
         if initial is not None:
             self.sources = {initial[0]: initial[1], **self.sources}
-        first = next(iter(self.sources)) if initial is not None else f"preset {cli.BASE_PRESET}"
+        first = (next(iter(self.sources)) if initial is not None
+                 else f"preset {cli.BASE_PRESET}")
         self.w_source = bm.Select(title="scenario", options=list(self.sources), value=first,
                                   name="source", width=300)
         self.w_source.on_change("value", self._on_source)
@@ -367,8 +389,8 @@ class Page:
 
         # views
         empty = {k: [] for k in ("t", "x", "y", "x_d", "y_d", "X1e1", "X1e2", "X2e1", "X2e2",
-                                 "psi_e", "r_e", "tau_u", "tau_r", "tau_hat_Eu",
-                                 "tau_hat_Ev", "tau_hat_Er", "V_Sigma", "W")}
+                                 "psi_e", "r_e", "tau_u", "tau_r", "frac_Eu",
+                                 "frac_Ev", "frac_Er", "V_Sigma", "W")}
         self.src = bm.ColumnDataSource(data=empty, name="run")
         self.src.js_on_change("data", bm.CustomJS(code=JS_RENDERED))
         kw = dict(width=420, height=230, tools="pan,wheel_zoom,box_zoom,reset,save",
@@ -385,71 +407,89 @@ class Page:
                             **{**kw, "height": 360})
         for c, n in zip(pal, ("X1e1", "X1e2", "X2e1", "X2e2", "psi_e", "r_e")):
             self.f_err.line("t", n, source=self.src, color=c, legend_label=n)
-        self.f_tu = figure(title="control tau_u* (40) with its limit", x_axis_label="t (s)",
-                           y_axis_label="N", name="fig_tau_u", **kw)
-        self.f_tu.line("t", "tau_u", source=self.src)
-        self.f_tr = figure(title="control tau_r* (65) with its limit", x_axis_label="t (s)",
-                           y_axis_label="N m", name="fig_tau_r", x_range=self.f_tu.x_range,
-                           **kw)
-        self.f_tr.line("t", "tau_r", source=self.src, color=pal[1])
+        # six plots, not eleven: Bokeh's repaint of a plot (axes, ticks, grid) costs more
+        # than its lines, so quantities share a plot on twin axes where they can
+        self.f_ctl = figure(title="controls tau_u* (40), left, and tau_r* (65), right, with "
+                                  "their limits", x_axis_label="t (s)", y_axis_label="tau_u (N)",
+                            name="fig_controls", **kw)
+        u = self.f_ctl.line("t", "tau_u", source=self.src, legend_label="tau_u")
+        self.f_ctl.y_range.renderers = [u]
+        self.f_ctl.extra_y_ranges = {"r": bm.DataRange1d()}
+        r_ = self.f_ctl.line("t", "tau_r", source=self.src, color=pal[1], y_range_name="r",
+                             legend_label="tau_r")
+        self.f_ctl.extra_y_ranges["r"].renderers = [r_]
+        self.f_ctl.add_layout(bm.LinearAxis(y_range_name="r", axis_label="tau_r (N m)"),
+                              "right")
         self.spans = {}
-        for key, f in (("u", self.f_tu), ("r", self.f_tr)):
+        for key, colour, rng in (("u", pal[0], "default"), ("r", pal[1], "r")):
             for sign in (1, -1):
-                sp = bm.Span(location=0, dimension="width", line_color="red",
-                             line_dash="dotted", visible=False)
-                f.add_layout(sp)
+                sp = bm.Span(location=0, dimension="width", line_color=colour,
+                             line_dash="dotted", line_width=2, visible=False, y_range_name=rng)
+                self.f_ctl.add_layout(sp)
                 self.spans[(key, sign)] = sp
-        self.f_est = {}
-        for comp, unit in (("Eu", "N"), ("Ev", "N"), ("Er", "N m")):
-            f = figure(title=f"estimate of tau_{comp} in its bounds (8)", x_axis_label="t (s)",
-                       y_axis_label=unit, name=f"fig_tau_hat_{comp}",
-                       x_range=self.f_tu.x_range, **kw)
-            f.line("t", f"tau_hat_{comp}", source=self.src, legend_label="estimate")
-            lo = bm.Span(location=0, dimension="width", line_color="red", line_dash="dotted")
-            hi = bm.Span(location=0, dimension="width", line_color="red", line_dash="dotted")
-            true = bm.Span(location=0, dimension="width", line_color="black",
-                           line_dash="dashed")
-            for sp in (lo, hi, true):
-                f.add_layout(sp)
-            self.f_est[comp] = (f, lo, hi, true)
-        self.f_V = figure(title="V_Sigma", x_axis_label="t (s)", name="fig_V",
-                          x_range=self.f_tu.x_range, **kw)
-        self.f_V.line("t", "V_Sigma", source=self.src, color=pal[2])
-        self.f_W = figure(title="cost integrand W (72)", x_axis_label="t (s)", name="fig_W",
-                          x_range=self.f_tu.x_range, **kw)
-        self.f_W.line("t", "W", source=self.src, color=pal[2])
+        self.f_est = figure(title="estimates in their bounds (8): 0 is the lower bound, 1 the "
+                                  "upper; dashed: the true loads",
+                            x_axis_label="t (s)", y_axis_label="(estimate - min) / (max - min)",
+                            name="fig_estimates", x_range=self.f_ctl.x_range,
+                            y_range=bm.Range1d(-0.08, 1.08), **kw)
+        self.true_spans = {}
+        for colour, comp in zip(pal, ("Eu", "Ev", "Er")):
+            self.f_est.line("t", f"frac_{comp}", source=self.src, color=colour,
+                            legend_label=f"tau_hat_{comp}")
+            sp = bm.Span(location=0, dimension="width", line_color=colour, line_dash="dashed")
+            self.f_est.add_layout(sp)
+            self.true_spans[comp] = sp
+        for level in (0.0, 1.0):
+            self.f_est.add_layout(bm.Span(location=level, dimension="width", line_color="red",
+                                          line_dash="dotted", line_width=2))
+        self.f_VW = figure(title="V_Sigma, left, and the cost integrand W (72), right",
+                           x_axis_label="t (s)", y_axis_label="V_Sigma", name="fig_V_W",
+                           x_range=self.f_ctl.x_range, **kw)
+        v = self.f_VW.line("t", "V_Sigma", source=self.src, color=pal[2], legend_label="V_Sigma")
+        self.f_VW.y_range.renderers = [v]
+        self.f_VW.extra_y_ranges = {"W": bm.DataRange1d()}
+        w = self.f_VW.line("t", "W", source=self.src, color=pal[4], y_range_name="W",
+                           legend_label="W")
+        self.f_VW.extra_y_ranges["W"].renderers = [w]
+        self.f_VW.add_layout(bm.LinearAxis(y_range_name="W", axis_label="W"), "right")
         self.eig = bm.ColumnDataSource(data={"re": [], "im": []}, name="eigenvalues")
         self.f_eig = figure(title="eigenvalues on the line (gains check)",
                             x_axis_label="Re (1/s)", y_axis_label="Im (1/s)", name="fig_eig",
                             **kw)
         self.f_eig.scatter("re", "im", source=self.eig, size=7)
-        for f in (self.f_path, self.f_err, *[v[0] for v in self.f_est.values()]):
-            f.legend.location = "top_left"
+        for f in (self.f_path, self.f_err, self.f_ctl, self.f_est, self.f_VW):
+            f.legend.location = "top_right"
             f.legend.label_text_font_size = "8pt"
             f.legend.background_fill_alpha = 0.6
 
-        controls = column(
-            bm.Div(text="<b>ODIN design page</b>: every change re-simulates the run "
-                        "(the code of odin sim) and redraws the plots."),
-            row(self.w_source, self.w_rescan), self.w_feedback, self.w_cond10,
-            bm.Div(text="<b>gains</b>, each with the conditions it must satisfy"),
-            *gain_rows,
-            bm.Div(text="<b>sample time and departures</b> (the departures need the "
-                        "sampled-data loop; leave a field empty for its scenario value)"),
-            self.w_sampled, row(self.w_Ts, self.w_sub), self.w_plant, self.w_tabs,
-            self.w_mission,
-            row(self.w_export_name, self.w_export_toml, self.w_export_png),
-            self.w_export_status)
-        views = column(self.w_status,
-                       row(self.f_path, self.f_err),
-                       row(self.f_tu, self.f_tr),
-                       row(self.f_est["Eu"][0], self.f_est["Ev"][0]),
-                       row(self.f_est["Er"][0], self.f_V),
-                       row(self.f_W, self.f_eig),
-                       self.w_check)
-        self.doc.add_root(row(controls, views, name="page"))
+        # separate roots, laid out side by side by PAGE_TEMPLATE: a changed text lays out
+        # its own root only, never the plots (a whole-page layout costs more than a redraw)
+        roots = {
+            "head": column(
+                bm.Div(text="<b>ODIN design page</b>: every change re-simulates the run "
+                            "(the code of odin sim) and redraws the plots."),
+                row(self.w_source, self.w_rescan), self.w_feedback, self.w_cond10,
+                bm.Div(text="<b>gains</b>, each with the conditions it must satisfy")),
+            "gains": column(*gain_rows),
+            "settings": column(
+                bm.Div(text="<b>sample time and departures</b> (the departures need the "
+                            "sampled-data loop)"),
+                self.w_sampled, row(self.w_Ts, self.w_sub), self.w_plant, self.w_tabs,
+                self.w_mission,
+                row(self.w_export_name, self.w_export_toml, self.w_export_png),
+                self.w_export_status),
+            "status": column(self.w_status),
+            "views": column(row(self.f_path, self.f_err),
+                            row(self.f_ctl, self.f_est),
+                            row(self.f_VW, self.f_eig)),
+            "check": column(self.w_check),
+        }
+        for name, root in roots.items():
+            root.name = f"root_{name}"
+            self.doc.add_root(root)
+        self.doc.template = PAGE_TEMPLATE
         self.doc.title = "ODIN design page"
-        self._load(first)
+        self._guard(self._load, first)
 
     # --- callbacks: each one records the change and schedules one update ---------------
     def _guard(self, fn, *a):
@@ -535,6 +575,9 @@ class Page:
         if label not in self.sources:
             raise AppError(f"scenario {str(label)[:80]!r}: not one the page offers")
         s = self.sources[label]()
+        if s.solver.feedback not in FEEDBACKS:
+            raise AppError(f"{label}: solver.feedback must be one of {FEEDBACKS}: got "
+                           f"{str(s.solver.feedback)[:40]!r}")
         tables = tables_of(s)
         self.loading = True
         try:
@@ -574,7 +617,7 @@ class Page:
         self._guard(self._update_now)
 
     def _update_now(self):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         self.generation += 1
         try:
             s0 = scenario_mod.from_dict(self.tables, "page")
@@ -593,6 +636,7 @@ class Page:
         self.src.data = columns(result)
         self._limits(s)
         wall = (time.perf_counter() - t0) * 1e3
+        cpu = (time.thread_time() - c0) * 1e3
         if failed:
             self._status(f"the run failed: {failed}", bad=True)
         else:
@@ -601,9 +645,9 @@ class Page:
             loop = (f"sampled-data loop, Ts = {Ts:g} s" if Ts is not None else
                     f"continuous loop, {result.stats.get('integrator', '')}")
             self._status(f"ran {s.solver.t_final:g} s ({len(result.t)} samples, {loop}) in "
-                         f"{wall:.1f} ms on the server; largest tracking error at the end "
-                         f"{e:.3g}"
-                         + "".join(f"<br>warning: {w}" for w in warns), bad=False)
+                         f"{wall:.1f} ms on the server ({cpu:.1f} ms CPU); largest tracking "
+                         f"error at the end {e:.3g}", bad=False,
+                         more=[f"warning: {w}" for w in warns])
         self._submit_check(s, lib)
 
     def _show_conditions(self, s):
@@ -620,10 +664,9 @@ class Page:
                 if math.isfinite(lim):
                     sp.location = sign * lim
         b, L = s.bounds, s.true_loads()
-        for comp, (f, lo, hi, true) in self.f_est.items():
-            lo.location = getattr(b, f"tau_{comp}_min")
-            hi.location = getattr(b, f"tau_{comp}_max")
-            true.location = getattr(L, f"tau_{comp}")
+        for comp, sp in self.true_spans.items():
+            lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
+            sp.location = (getattr(L, f"tau_{comp}") - lo) / (hi - lo)
 
     def _submit_check(self, s, lib):
         """The gains check (about 0.2 s: the Floquet multipliers integrate one period) in a
@@ -656,8 +699,8 @@ class Page:
         self.eig.data = {"re": [complex(z).real for z in eig],
                          "im": [complex(z).imag for z in eig]}
 
-    def _status(self, text, bad):
-        self.w_status.text = _html(text, not bad)
+    def _status(self, text, bad, more=()):
+        self.w_status.text = "<br>".join([_html(text, not bad)] + [_html(m, None) for m in more])
 
     def _show_error(self, e):
         if isinstance(e, (params.ParameterError, scenario_mod.ScenarioFileError,

@@ -25,7 +25,6 @@ pytest.importorskip("bokeh", reason="the extra 'app' (Bokeh) is not installed: "
 
 from odin import app, cli, params, scenario  # noqa: E402
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
 WAIT_MS = 60_000        # every browser wait: generous for a loaded 2-core machine
 
 # Section 6 numbers by hand: m = 125 + 62.5 = 187.5 kg, tau_ud = 10 m = 1875 N, the bounds
@@ -139,6 +138,7 @@ def _alive(url, timeout=30):
         return r.status == 200 and b"bokeh" in r.read().lower()
 
 
+@pytest.mark.slow
 def test_listens_on_loopback_only(server):
     """The kernel's table of listening sockets: the page's port is bound to 127.0.0.1 only."""
     assert server.url.startswith("http://127.0.0.1:")
@@ -157,6 +157,7 @@ def test_listens_on_loopback_only(server):
     assert bound == ["0100007F"], bound                        # 127.0.0.1, little-endian
 
 
+@pytest.mark.slow
 def test_hostile_websocket_messages(server):
     """Garbage, oversized and forged messages on the page's websocket close that connection
     (or are answered with an error); the server keeps serving new pages."""
@@ -187,7 +188,7 @@ def test_hostile_websocket_messages(server):
 
     async def answer(req, protocols, frames):
         """'refused' (handshake), 'closed' (by the server), 'error' (an ERROR reply) or
-        'silent' (nothing within 5 s), after sending ``frames``."""
+        'silent' (nothing within 2 s), after sending ``frames``."""
         import asyncio
         try:
             c = await websocket.websocket_connect(req, subprotocols=protocols)
@@ -201,7 +202,7 @@ def test_hostile_websocket_messages(server):
             for f in frames:
                 await c.write_message(f, binary=isinstance(f, bytes))
             while True:
-                msg = await asyncio.wait_for(c.read_message(), 5)
+                msg = await asyncio.wait_for(c.read_message(), 2)
                 if msg is None:
                     return "closed"
                 if '"ERROR"' in str(msg):
@@ -226,7 +227,10 @@ def test_hostile_websocket_messages(server):
 # ----------------------------------------------------------------------------- the browser
 
 NO_BROWSER = app.browser_missing()
-browser_test = pytest.mark.skipif(NO_BROWSER is not None, reason=f"no browser: {NO_BROWSER}")
+def browser_test(fn):
+    """A test in the browser: skipped without one; slow (a browser and a server start)."""
+    return pytest.mark.slow(pytest.mark.skipif(NO_BROWSER is not None,
+                                               reason=f"no browser: {NO_BROWSER}")(fn))
 
 
 @pytest.fixture(scope="module")
@@ -310,11 +314,11 @@ def test_dragging_a_gain_changes_the_path(page, server):
     k21 = model(page, "gain_k21", "value")
     assert k21 > 1
     page.wait_for_function(f"() => window.odin_latency.rendered > {n}", timeout=WAIT_MS)
-    # the last run drawn is the one of the final value (the drag's changes coalesce)
-    page.wait_for_function(
-        f"() => Bokeh.documents[0].get_model_by_name('status').text.includes('ran')",
-        timeout=WAIT_MS)
-    time.sleep(1.0)
+    # until every change of the drag is answered (they coalesce): no change waits for a
+    # redraw, and every run received is drawn
+    page.wait_for_function("() => window.odin_latency.t0 === null && "
+                           "window.odin_latency.rendered === window.odin_latency.runs",
+                           timeout=WAIT_MS)
     after = data(page, "x")
     assert not np.array_equal(before, after)
     s = params.section6().replace(gains={"k21": k21})
@@ -426,13 +430,11 @@ def test_screenshot(page):
         pathlib.Path(target).write_bytes(png)
 
 
-def test_ctrl_c_stops_with_one_line(tmp_path):
-    run = app.Running(tmp_path, timeout=180)
-    try:
-        assert _alive(run.url)
-        rc, err = run.interrupt()
-    finally:
-        run.close()
+@pytest.mark.slow
+def test_ctrl_c_stops_with_one_line(server):
+    """Last in this file: Ctrl-C ends the shared server (exit 130, one line on stderr)."""
+    assert _alive(server.url)
+    rc, err = server.interrupt()
     assert rc == 130
     assert err.strip().splitlines() == [
-        f"interrupted: the page stopped; exports in {tmp_path} are kept"]
+        f"interrupted: the page stopped; exports in {server.folder} are kept"]
