@@ -36,6 +36,7 @@ DEFAULT_HOST = "127.0.0.1"
 MAX_OUTPUT_SAMPLES = 20_001
 MAX_CONTROLLER_SAMPLES = 60_001
 CHECK_DELAY = 0.3                    # s of rest after a change before the gains check runs
+CHECK_WAITING = "gains check: runs once the settings rest"
 MAX_TEXT = 64                        # characters of a text field; a number needs far fewer
 MAX_MESSAGE_BYTES = 1 << 20          # websocket messages from the browser: a change is < 1 kB
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")   # an export's or a file's stem
@@ -49,6 +50,7 @@ GAIN_RANGES = {
 }
 OBSERVER_RANGE = (0.5, 50.0, 0.5)
 TS_RANGE = (0.001, 0.5, 0.001)      # controller sample time, s
+DEFAULT_TS = 0.01                   # the slider's value while the loop is continuous
 SUBSTEPS_RANGE = (1, 20, 1)
 # departure groups, in the order of the tabs, with the page's names
 DEPARTURES = (("sensors", "noise"), ("actuators", "limits"), ("sea", "sea"),
@@ -344,7 +346,7 @@ class Page:
                                      active=False, name="sampled")
         self.w_sampled.on_change("active", lambda a, o, n: self._controller_changed())
         self.w_Ts = bm.Slider(title="sample time Ts (s)", start=TS_RANGE[0], end=TS_RANGE[1],
-                              step=TS_RANGE[2], value=0.01, width=300, name="sample_time",
+                              step=TS_RANGE[2], value=DEFAULT_TS, width=300, name="sample_time",
                               format="0[.]000")
         self.w_Ts.on_change("value", lambda a, o, n: self._controller_changed())
         self.w_sub = bm.Slider(title="RK4 sub-steps per period", start=SUBSTEPS_RANGE[0],
@@ -409,8 +411,8 @@ class Page:
             self.f_err.line("t", n, source=self.src, color=c, legend_label=n)
         # six plots, not eleven: Bokeh's repaint of a plot (axes, ticks, grid) costs more
         # than its lines, so quantities share a plot on twin axes where they can
-        self.f_ctl = figure(title="controls tau_u* (40), left, and tau_r* (65), right, with "
-                                  "their limits", x_axis_label="t (s)", y_axis_label="tau_u (N)",
+        self.f_ctl = figure(title="controls tau_u* (40) left, tau_r* (65) right; limits dotted",
+                            x_axis_label="t (s)", y_axis_label="tau_u (N)",
                             name="fig_controls", **kw)
         u = self.f_ctl.line("t", "tau_u", source=self.src, legend_label="tau_u")
         self.f_ctl.y_range.renderers = [u]
@@ -427,8 +429,7 @@ class Page:
                              line_dash="dotted", line_width=2, visible=False, y_range_name=rng)
                 self.f_ctl.add_layout(sp)
                 self.spans[(key, sign)] = sp
-        self.f_est = figure(title="estimates in their bounds (8): 0 is the lower bound, 1 the "
-                                  "upper; dashed: the true loads",
+        self.f_est = figure(title="estimates in their bounds (8) = [0, 1]; true loads dashed",
                             x_axis_label="t (s)", y_axis_label="(estimate - min) / (max - min)",
                             name="fig_estimates", x_range=self.f_ctl.x_range,
                             y_range=bm.Range1d(-0.08, 1.08), **kw)
@@ -442,7 +443,7 @@ class Page:
         for level in (0.0, 1.0):
             self.f_est.add_layout(bm.Span(location=level, dimension="width", line_color="red",
                                           line_dash="dotted", line_width=2))
-        self.f_VW = figure(title="V_Sigma, left, and the cost integrand W (72), right",
+        self.f_VW = figure(title="V_Sigma left, cost integrand W (72) right",
                            x_axis_label="t (s)", y_axis_label="V_Sigma", name="fig_V_W",
                            x_range=self.f_ctl.x_range, **kw)
         v = self.f_VW.line("t", "V_Sigma", source=self.src, color=pal[2], legend_label="V_Sigma")
@@ -592,7 +593,7 @@ class Page:
             self.w_sampled.active = Ts is not None
             if Ts is not None:
                 self.w_Ts.start, self.w_Ts.end = min(self.w_Ts.start, Ts), max(self.w_Ts.end, Ts)
-                self.w_Ts.value = Ts
+            self.w_Ts.value = Ts if Ts is not None else DEFAULT_TS
             self.w_sub.end = max(self.w_sub.end, s.controller.substeps)
             self.w_sub.value = s.controller.substeps
             for (group, key), ti in self.w_dep.items():
@@ -628,7 +629,7 @@ class Page:
             s, warns = build(self.tables, self._dep_items())
         except (params.ParameterError, scenario_mod.ScenarioFileError, errors.InputError) as e:
             self._status(f"not run: {e}", bad=True)
-            self.w_check.text = ""
+            self._clear_check("gains check: none (the settings do not run)")
             return
         lib = self.lib_for(s.solver.sigma)
         result, failed = simulate(s, lib)
@@ -671,8 +672,11 @@ class Page:
     def _submit_check(self, s, lib):
         """The gains check (about 0.2 s: the Floquet multipliers integrate one period) in a
         worker thread, started once the settings have rested for CHECK_DELAY s, so that it
-        neither delays nor competes with the redraws of a drag."""
+        neither delays nor competes with the redraws of a drag. Until it is back, the check
+        of earlier settings is not shown (cleared once per burst of changes: unchanged values
+        are not sent again)."""
         gen = self.generation
+        self._clear_check()
         self.doc.add_timeout_callback(lambda: self._start_check(gen, s, lib),
                                       int(CHECK_DELAY * 1000))
 
@@ -690,6 +694,11 @@ class Page:
             self.doc.add_next_tick_callback(lambda: self._guard(self._show_check, gen,
                                                                 text, eig))
         self.executor.submit(work)
+
+    def _clear_check(self, why=CHECK_WAITING):
+        self.w_check.text = why
+        if len(self.eig.data["re"]):
+            self.eig.data = {"re": [], "im": []}
 
     def _show_check(self, gen, text, eig):
         if gen != self.generation:
@@ -850,6 +859,32 @@ def serve(host, port, folder, initial=None, backend="auto", ready=None):
     return url
 
 
+class _OneLine(logging.Formatter):
+    """What Bokeh and Tornado log (a refused or malformed message from a browser, say) as one
+    line on stderr, the exception named but never its traceback."""
+
+    def format(self, record):
+        msg = record.getMessage().strip().splitlines()
+        line = msg[0] if msg else ""
+        if record.exc_info and record.exc_info[1] is not None:
+            e = record.exc_info[1]
+            text = str(e).strip().splitlines()
+            line += f": {type(e).__name__}" + (f": {text[0][:200]}" if text else "")
+        return f"odin app: {record.levelname.lower()}: {line}"
+
+
+def quiet_logs():
+    """Warnings and errors of the server as one line each (_OneLine); no access log."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_OneLine())
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(logging.WARNING)
+    for name in ("bokeh", "tornado"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    logging.getLogger("tornado.access").setLevel(logging.ERROR)
+
+
 def run(args):
     host, loopback = check_host(args.host)
     if not 0 <= args.port <= 65535:
@@ -862,9 +897,7 @@ def run(args):
     if args.scenario is not None or args.preset is not None:
         s = cli.scenario(args)          # read now: a bad file is an error before serving
         initial = (f"command line: {cli.source(args)}", lambda: s)
-    for name in ("bokeh", "tornado"):
-        logging.getLogger(name).setLevel(logging.WARNING)
-    logging.getLogger("tornado.access").setLevel(logging.ERROR)
+    quiet_logs()
 
     def ready(url):
         warn = "" if loopback else (" (listening beyond this machine: anyone who reaches "
@@ -924,8 +957,9 @@ def launch_browser(playwright, workdir, width=1750, height=1500):
 
 
 class Running:
-    """``odin app`` in a subprocess (the real command line): ``url`` once it listens;
-    ``interrupt()`` sends Ctrl-C and returns (exit code, stderr)."""
+    """``odin app`` in a subprocess (the real command line): ``url`` once it listens,
+    ``stderr_lines`` what it said on stderr; ``interrupt()`` sends Ctrl-C and returns (exit
+    code, what it said on stderr after that)."""
 
     def __init__(self, folder, *args, timeout=120):
         import subprocess
@@ -954,6 +988,7 @@ class Running:
     def interrupt(self, timeout=30):
         import signal
         import subprocess
+        before = len(self.stderr_lines)
         self.proc.send_signal(signal.SIGINT)
         try:
             rc = self.proc.wait(timeout=timeout)
@@ -962,7 +997,7 @@ class Running:
             self.proc.wait()
             rc = None
         self._err.join(timeout=10)
-        return rc, "".join(self.stderr_lines)
+        return rc, "".join(self.stderr_lines[before:])
 
     def close(self):
         if self.proc.poll() is None:

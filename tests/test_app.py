@@ -282,6 +282,18 @@ def wait_text(pg, name, needle):
     return model(pg, name, "text")
 
 
+def load(pg, label):
+    """Choose a scenario on the page and wait until its run is drawn (through another one
+    first when it is the one shown: choosing the same again changes nothing)."""
+    if model(pg, "source", "value") == label:
+        load(pg, "preset paper" if label != "preset paper" else "preset fast")
+    n = pg.evaluate("() => window.odin_latency ? (window.odin_latency.rendered || 0) : 0")
+    set_model(pg, "source", "value", label)
+    pg.wait_for_function(f"() => window.odin_latency && window.odin_latency.rendered > {n} "
+                         "&& window.odin_latency.t0 === null", timeout=WAIT_MS)
+    wait_text(pg, "status", "ran 60 s")
+
+
 def data(pg, column):
     return np.array(pg.evaluate(f"() => Array.from(Bokeh.documents[0].get_model_by_name('run')"
                                 f".data[{column!r}])"), dtype=float)
@@ -330,7 +342,8 @@ def test_dragging_a_gain_changes_the_path(page, server):
 
 @browser_test
 def test_inadmissible_gain_shows_the_failed_condition(page):
-    set_model(page, "source", "value", "preset fast")
+    load(page, "preset fast")
+    assert model(page, "gain_k21", "value") == 600
     wait_text(page, "cond_k21", "holds, margin")
     set_model(page, "gain_k21", "value", 1700)
     text = wait_text(page, "cond_k21", "FAILS")
@@ -347,13 +360,28 @@ def test_inadmissible_gain_shows_the_failed_condition(page):
 
 
 @browser_test
+def test_screenshot(page):
+    """A full-page screenshot, written to the file ODIN_APP_SCREENSHOT names (the one of
+    docs/app.md: ODIN_APP_SCREENSHOT=docs/figures/app.png), with the gains check of the
+    settings shown (never one of earlier settings)."""
+    load(page, "preset fast")
+    text = wait_text(page, "gains_check", "slowest time constant")
+    assert f"margin {margin_47(600, 600):.6g} N" in text                # 717.804 N by hand
+    png = page.screenshot(full_page=True, timeout=WAIT_MS)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
+    target = os.environ.get("ODIN_APP_SCREENSHOT")
+    if target:
+        pathlib.Path(target).write_bytes(png)
+
+
+@browser_test
 def test_export_reproduces_the_displayed_run(page, server, tmp_path):
     """Settings with every kind of change (a gain, state feedback, the sampled loop, sensor
     noise with a seed, a saturation), exported, run by `odin sim --scenario`: the numbers the
     page shows, exactly."""
-    set_model(page, "source", "value", "preset fast")
-    wait_text(page, "status", "ran 60 s")
+    load(page, "preset fast")
     set_model(page, "gain_k3", "value", 5.3)
+    set_model(page, "feedback", "active", 1)
     set_model(page, "sampled", "active", True)
     set_model(page, "sample_time", "value", 0.02)
     set_model(page, "dep_sensors.sigma_x", "value", "0.05")
@@ -368,8 +396,8 @@ def test_export_reproduces_the_displayed_run(page, server, tmp_path):
     wait_text(page, "export_status", "reproduce.toml")
     path = server.folder / "reproduce.toml"
     s = scenario.load(path)
-    assert (s.gains.k3, s.controller.sample_time, s.sensors.sigma_x, s.sensors.seed,
-            s.actuators.tau_u_max) == (5.3, 0.02, 0.05, 7, 2500.0)
+    assert (s.gains.k3, s.solver.feedback, s.controller.sample_time, s.sensors.sigma_x,
+            s.sensors.seed, s.actuators.tau_u_max) == (5.3, "sf", 0.02, 0.05, 7, 2500.0)
     shown = {c: data(page, c) for c in ("t", "x", "y", "tau_u", "tau_r", "W")}
     out = tmp_path / "sim"
     r = subprocess.run([sys.executable, "-m", "odin", "sim", "--scenario", str(path),
@@ -382,8 +410,7 @@ def test_export_reproduces_the_displayed_run(page, server, tmp_path):
     page.locator(".bk-btn", has_text="export figure PNG").click(timeout=WAIT_MS)
     wait_text(page, "export_status", "reproduce.png")
     assert (server.folder / "reproduce.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    set_model(page, "source", "value", "preset paper")
-    wait_text(page, "status", "ran 60 s")
+    load(page, "preset paper")
 
 
 @browser_test
@@ -411,30 +438,20 @@ def test_hostile_changes_from_the_page(page, server):
     wait_text(page, "export_status", "refused")
     assert not (server.folder.parent / "outside.toml").exists()
     # back to sane settings: the page runs again
-    set_model(page, "source", "value", "preset paper")
-    wait_text(page, "status", "ran 60 s")
+    load(page, "preset paper")
     assert _alive(server.url) and server.proc.poll() is None
-
-
-@browser_test
-def test_screenshot(page):
-    """The screenshot of docs/app.md (written there when ODIN_APP_SCREENSHOT names the file,
-    else into the test's folder)."""
-    set_model(page, "source", "value", "preset fast")
-    wait_text(page, "status", "ran 60 s")
-    wait_text(page, "gains_check", "slowest time constant")
-    png = page.screenshot(full_page=True, timeout=WAIT_MS)
-    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
-    target = os.environ.get("ODIN_APP_SCREENSHOT")
-    if target:
-        pathlib.Path(target).write_bytes(png)
 
 
 @pytest.mark.slow
 def test_ctrl_c_stops_with_one_line(server):
-    """Last in this file: Ctrl-C ends the shared server (exit 130, one line on stderr)."""
+    """Last in this file: Ctrl-C ends the shared server (exit 130, one line on stderr). Over
+    the whole life of the server, hostile messages included, no traceback was printed."""
     assert _alive(server.url)
     rc, err = server.interrupt()
     assert rc == 130
     assert err.strip().splitlines() == [
         f"interrupted: the page stopped; exports in {server.folder} are kept"]
+    everything = "".join(server.stderr_lines)
+    assert "Traceback" not in everything and 'File "' not in everything, everything[-2000:]
+    assert all(line.startswith(("odin app: ", "interrupted: "))
+               for line in everything.splitlines()), everything[-2000:]
