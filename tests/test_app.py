@@ -414,6 +414,24 @@ def test_export_reproduces_the_displayed_run(page, server, tmp_path):
 
 
 @browser_test
+def test_a_failed_run_shows_its_error(page, server):
+    """A scenario file in the folder whose run the integrator cannot finish (CVODES with
+    max_num_steps = 3): the page shows the integrator's message and draws what was computed
+    up to the failure."""
+    (server.folder / "failing.toml").write_text(
+        'preset = "fast"\n[solver]\nintegrator = "cvodes"\nmax_num_steps = 3\n')
+    page.locator(".bk-btn", has_text="rescan folder").click(timeout=WAIT_MS)
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('source').options"
+                           ".includes('file failing.toml')", timeout=WAIT_MS)
+    set_model(page, "source", "value", "file failing.toml")
+    status = wait_text(page, "status", "the run failed")
+    assert "CVODES failed after t =" in status and "CV_TOO_MUCH_WORK" in status
+    t = data(page, "t")
+    assert 0 < len(t) < 1201 and t[-1] < 60
+    load(page, "preset paper")
+
+
+@browser_test
 def test_hostile_changes_from_the_page(page, server):
     """Values no widget would send, set on the page's models directly: each is refused with
     a message on the page, nothing outside the folder is touched, the page keeps working."""
@@ -445,7 +463,9 @@ def test_hostile_changes_from_the_page(page, server):
 @pytest.mark.slow
 def test_ctrl_c_stops_with_one_line(server):
     """Last in this file: Ctrl-C ends the shared server (exit 130, one line on stderr). Over
-    the whole life of the server, hostile messages included, no traceback was printed."""
+    the whole life of the server, hostile messages included, no traceback was printed: the
+    server's lines start with 'odin app: ' (those of CVODES itself, 'At t = ...', as in
+    odin sim, aside)."""
     assert _alive(server.url)
     rc, err = server.interrupt()
     assert rc == 130
@@ -453,5 +473,5 @@ def test_ctrl_c_stops_with_one_line(server):
         f"interrupted: the page stopped; exports in {server.folder} are kept"]
     everything = "".join(server.stderr_lines)
     assert "Traceback" not in everything and 'File "' not in everything, everything[-2000:]
-    assert all(line.startswith(("odin app: ", "interrupted: "))
+    assert all(line.startswith(("odin app: ", "interrupted: ", "At t = "))
                for line in everything.splitlines()), everything[-2000:]
