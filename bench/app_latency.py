@@ -43,7 +43,8 @@ def pct(v):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=100, help="step changes (default 100)")
-    ap.add_argument("--warmup", type=int, default=5, help="changes not counted (default 5)")
+    ap.add_argument("--warmup", type=int, default=15,
+                    help="changes not counted (default 15: the browser compiles its code)")
     ap.add_argument("--drag-seconds", type=float, default=4.0,
                     help="length of the drag (default 4 s; 0: no drag)")
     ap.add_argument("--screenshot", type=pathlib.Path, default=None,

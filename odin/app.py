@@ -312,7 +312,8 @@ class Page:
     # --- widgets ------------------------------------------------------------------------
     def _build(self, initial):
         bm = self.bm
-        from bokeh.layouts import column, row
+        import html
+        from bokeh.layouts import column, gridplot, row
         from bokeh.plotting import figure
         self.sources = sources(self.folder)
         if initial is not None:
@@ -401,24 +402,23 @@ class Page:
         self.f_path = figure(title="path: vehicle and reference", x_axis_label="x (m)",
                              y_axis_label="y (m)", match_aspect=True, name="fig_path",
                              **{**kw, "height": 360})
-        self.f_path.line("x", "y", source=self.src, legend_label="vehicle", line_width=2,
+        self.f_path.line("x", "y", source=self.src, line_width=2,
                          name="path_line")
-        self.f_path.line("x_d", "y_d", source=self.src, legend_label="reference",
+        self.f_path.line("x_d", "y_d", source=self.src,
                          line_dash="dashed", color="black")
         self.f_err = figure(title="tracking errors", x_axis_label="t (s)", name="fig_errors",
                             **{**kw, "height": 360})
         for c, n in zip(pal, ("X1e1", "X1e2", "X2e1", "X2e2", "psi_e", "r_e")):
-            self.f_err.line("t", n, source=self.src, color=c, legend_label=n)
+            self.f_err.line("t", n, source=self.src, color=c)
         # six plots, not eleven: Bokeh's repaint of a plot (axes, ticks, grid) costs more
         # than its lines, so quantities share a plot on twin axes where they can
         self.f_ctl = figure(title="controls tau_u* (40) left, tau_r* (65) right; limits dotted",
                             x_axis_label="t (s)", y_axis_label="tau_u (N)",
                             name="fig_controls", **kw)
-        u = self.f_ctl.line("t", "tau_u", source=self.src, legend_label="tau_u")
+        u = self.f_ctl.line("t", "tau_u", source=self.src)
         self.f_ctl.y_range.renderers = [u]
         self.f_ctl.extra_y_ranges = {"r": bm.DataRange1d()}
-        r_ = self.f_ctl.line("t", "tau_r", source=self.src, color=pal[1], y_range_name="r",
-                             legend_label="tau_r")
+        r_ = self.f_ctl.line("t", "tau_r", source=self.src, color=pal[1], y_range_name="r")
         self.f_ctl.extra_y_ranges["r"].renderers = [r_]
         self.f_ctl.add_layout(bm.LinearAxis(y_range_name="r", axis_label="tau_r (N m)"),
                               "right")
@@ -435,8 +435,7 @@ class Page:
                             y_range=bm.Range1d(-0.08, 1.08), **kw)
         self.true_spans = {}
         for colour, comp in zip(pal, ("Eu", "Ev", "Er")):
-            self.f_est.line("t", f"frac_{comp}", source=self.src, color=colour,
-                            legend_label=f"tau_hat_{comp}")
+            self.f_est.line("t", f"frac_{comp}", source=self.src, color=colour)
             sp = bm.Span(location=0, dimension="width", line_color=colour, line_dash="dashed")
             self.f_est.add_layout(sp)
             self.true_spans[comp] = sp
@@ -446,11 +445,10 @@ class Page:
         self.f_VW = figure(title="V_Sigma left, cost integrand W (72) right",
                            x_axis_label="t (s)", y_axis_label="V_Sigma", name="fig_V_W",
                            x_range=self.f_ctl.x_range, **kw)
-        v = self.f_VW.line("t", "V_Sigma", source=self.src, color=pal[2], legend_label="V_Sigma")
+        v = self.f_VW.line("t", "V_Sigma", source=self.src, color=pal[2])
         self.f_VW.y_range.renderers = [v]
         self.f_VW.extra_y_ranges = {"W": bm.DataRange1d()}
-        w = self.f_VW.line("t", "W", source=self.src, color=pal[4], y_range_name="W",
-                           legend_label="W")
+        w = self.f_VW.line("t", "W", source=self.src, color=pal[4], y_range_name="W")
         self.f_VW.extra_y_ranges["W"].renderers = [w]
         self.f_VW.add_layout(bm.LinearAxis(y_range_name="W", axis_label="W"), "right")
         self.eig = bm.ColumnDataSource(data={"re": [], "im": []}, name="eigenvalues")
@@ -458,10 +456,21 @@ class Page:
                             x_axis_label="Re (1/s)", y_axis_label="Im (1/s)", name="fig_eig",
                             **kw)
         self.f_eig.scatter("re", "im", source=self.eig, size=7)
-        for f in (self.f_path, self.f_err, self.f_ctl, self.f_est, self.f_VW):
-            f.legend.location = "top_right"
-            f.legend.label_text_font_size = "8pt"
-            f.legend.background_fill_alpha = 0.6
+        # the keys of the plots as static HTML, not Bokeh legends: a legend is drawn on the
+        # canvas at every repaint, its text measured again (a third of the browser's time)
+        def key(*items):
+            return " &nbsp; ".join(f'<span style="color:{c}">&#9644; {html.escape(n)}</span>'
+                                   for c, n in items)
+        keys = [("path", key((pal[0], "vehicle"), ("black", "reference (dashed)"))),
+                ("tracking errors", key(*zip(pal, ("X1e1", "X1e2", "X2e1", "X2e2", "psi_e",
+                                                   "r_e")))),
+                ("controls", key((pal[0], "tau_u (left axis)"), (pal[1], "tau_r (right axis)"),
+                                 ("#666", "limits dotted"))),
+                ("estimates", key(*zip(pal, ("tau_hat_Eu", "tau_hat_Ev", "tau_hat_Er")),
+                                  ("red", "bounds (8)"), ("#666", "true loads dashed"))),
+                ("V and W", key((pal[2], "V_Sigma (left axis)"), (pal[4], "W (right axis)")))]
+        self.w_keys = bm.Div(text="<br>".join(f"<b>{n}</b>: {k}" for n, k in keys),
+                             width=860, styles={"font-size": "11px"})
 
         # separate roots, laid out side by side by PAGE_TEMPLATE: a changed text lays out
         # its own root only, never the plots (a whole-page layout costs more than a redraw)
@@ -480,9 +489,9 @@ class Page:
                 row(self.w_export_name, self.w_export_toml, self.w_export_png),
                 self.w_export_status),
             "status": column(self.w_status),
-            "views": column(row(self.f_path, self.f_err),
-                            row(self.f_ctl, self.f_est),
-                            row(self.f_VW, self.f_eig)),
+            "views": column(gridplot([[self.f_path, self.f_err], [self.f_ctl, self.f_est],
+                                      [self.f_VW, self.f_eig]], merge_tools=True,
+                                     toolbar_location="right"), self.w_keys),
             "check": column(self.w_check),
         }
         for name, root in roots.items():

@@ -37,7 +37,8 @@ COMMANDS = {
     "certificate": ("odin.certificate", "SDP certificate of V4' < 0 near the reference "
                                         "(extra sdp)"),
     "fmu": ("odin.fmu", "build the FMI 2.0 co-simulation FMUs of the controller and the plant"),
-    "app": ("odin.app", "the design page in the browser: tune the gains, watch the run (extra app)"),
+    "app": ("odin.app", "the design page in the browser: tune the gains, watch the run "
+                        "(extra app)"),
 }
 
 BASE_PRESET = "paper"   # the paper's Section 6 experiment; a command that differs says so
