@@ -105,7 +105,8 @@ def line_mode(lib, s):
     lam, vec = np.linalg.eig(A)
     k = int(np.argmax(lam.real))
     return {"rate": float(-lam[k].real), "time_constant": float(-1 / lam[k].real),
-            "eigenvalue": complex(lam[k]), "dominant": _dominant(lib, s, x0, p, idx, vec[:, k])}
+            "eigenvalue": complex(lam[k]), "eigenvalues": [complex(z) for z in lam],
+            "dominant": _dominant(lib, s, x0, p, idx, vec[:, k])}
 
 
 def local_modes(lib, s):
