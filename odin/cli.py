@@ -37,6 +37,8 @@ COMMANDS = {
     "certificate": ("odin.certificate", "SDP certificate of V4' < 0 near the reference "
                                         "(extra sdp)"),
     "fmu": ("odin.fmu", "build the FMI 2.0 co-simulation FMUs of the controller and the plant"),
+    "compare": ("odin.compare", "the paper's controller against PID-LOS and NMPC, same loop "
+                                "and departures"),
 }
 
 BASE_PRESET = "paper"   # the paper's Section 6 experiment; a command that differs says so

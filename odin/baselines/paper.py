@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import sampled
+from .. import loader, sampled
 
 
 class Paper:
@@ -25,7 +25,8 @@ class Paper:
         s = self.scenario or ctx.scenario
         lib, mode = ctx.lib, ctx.mode
         self.ctx = ctx
-        self.f = lib.function(f"step_{mode}")
+        # the compiled step function even where the loop's plant runs serialized (full model)
+        self.f = loader.library(lib.sigma).function(f"step_{mode}")
         values = s.named_values()
         self.p = np.array([values[n] for n in lib.names(f"step_{mode}", "inputs", "p")])
         z0, order = sampled.initial_z(lib, s)

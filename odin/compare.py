@@ -1,0 +1,467 @@
+"""Compare the paper's controller with what marine engineers use instead (docs/comparison.md).
+
+Contenders (odin.baselines): the paper's design (its generated step function), a PID autopilot
+with integral line-of-sight guidance (Fossen 2021), and NMPC in CasADi/IPOPT. All run in the
+same sampled-data loop (odin.baselines.loop: the project's plant, sensors, actuator limits and
+departures), are tuned by the same optimizer with the same budget on one training scenario,
+then evaluated on held-out scenarios of Section 6 (the line, then the circle from 12 s) and a
+Monte Carlo over far initial conditions.
+
+    odin compare [--budget N] [-n N] [--scenarios A,B] [--contenders A,B] [--out DIR]
+
+Writes comparison.csv (one row per contender and scenario), montecarlo.csv, tuned.json,
+metadata.json and the figures comparison_errors.png, comparison_metrics.png into --out.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from . import cli, errors, loader, params
+from .baselines import loop, nmpc, paper, pid_los
+
+TS = 0.02             # s: the nominal controller sample time of the comparison
+SUBSTEP = 0.001       # s: the paper's controller sub-steps (as odin.robustness)
+T_FINAL = 60.0        # s
+TRANSIENT = 30.0      # s: metrics "after the transient" over [TRANSIENT, T_FINAL]
+SETTLE = 0.1          # m: settling time = from when the position error stays below it
+LOST = 1.0            # m: RMS position error over the last MC_TAIL s above it: not converged
+MC_TAIL = 10.0        # s
+MC_RADIUS = 50.0      # m
+TAU_U_MAX, TAU_R_MAX = 2500.0, 100.0   # N, N m: the tuning's actuator limits (odin.gains tune)
+TRAIN_ETA0 = (4.0, -6.0, -0.4)         # the training run's start (held out: Section 6's)
+TRAIN_T = 30.0                          # s
+BUDGET = 20           # closed-loop evaluations per contender in the tuning
+INFEASIBLE = 1e9      # the tuning objective of an inadmissible or failed run
+
+
+def base(feedback="of", t_final=T_FINAL, Ts=TS, rtol=1e-8, atol=1e-8):
+    """Section 6 with the fast preset's gains, sampled at Ts with 1-ms controller sub-steps,
+    plant tolerances 1e-8 (the comparison's nominal scenario)."""
+    s = params.fast(feedback=feedback, t_final=t_final, rtol=rtol, atol=atol, dt=Ts)
+    return s.replace(controller={"sample_time": Ts, "substeps": substeps(Ts)})
+
+
+def substeps(Ts):
+    return max(1, int(math.ceil(Ts / SUBSTEP - 1e-9)))
+
+
+# --- scenarios ------------------------------------------------------------------------------
+# name -> (what it is, function(base scenario) -> scenario, controllers told the limits).
+# A mission (odin.mission's lawnmower survey) is one more entry: a function that replaces the
+# reference of the base scenario by the mission's, e.g.
+#     "lawnmower": ("lawnmower survey", lambda b: mission.lawnmower(b), False),
+
+def _limits(b):
+    return b.replace(actuators={"tau_u_max": 2000.0, "tau_r_max": 20.0})
+
+
+def _ts50(b):
+    return b.replace(controller={"sample_time": 0.05, "substeps": substeps(0.05)},
+                     solver={"dt": 0.05})
+
+
+def _outside(b):
+    # every true load 25 % above the upper bound of (8): 351.6 N, 187.5 N, 22.5 N m
+    hi = b.bounds.lo_hi()[1]
+    return b.replace(loads={"tau_Eu": 1.25 * hi[0], "tau_Ev": 1.25 * hi[1],
+                            "tau_Er": 1.25 * hi[2]})
+
+
+SCENARIOS = {
+    "nominal": ("Section 6, Ts = 20 ms", lambda b: b, False),
+    "noise": ("position noise 0.1 m, heading 0.01 rad", lambda b: b.replace(
+        sensors={"sigma_x": 0.1, "sigma_y": 0.1, "sigma_psi": 0.01, "seed": 0}), False),
+    "ts50": ("Ts = 50 ms", _ts50, False),
+    "limits": ("|tau_u| <= 2000 N, |tau_r| <= 20 N m", _limits, True),
+    "loads_out": ("loads 25 % above the bounds (8)", _outside, False),
+    "model+20": ("plant m, J, d_l, d_r +20 %", lambda b: b.replace(model_error={
+        "m_RB": 1.2, "m_A": 1.2, "J": 1.2, "d_l": 1.2, "d_r": 1.2}), False),
+    "model-20": ("plant m, J, d_l, d_r -20 %", lambda b: b.replace(model_error={
+        "m_RB": 0.8, "m_A": 0.8, "J": 0.8, "d_l": 0.8, "d_r": 0.8}), False),
+    "waves": ("full model (1), JONSWAP Hs = 2 m, Tp = 8 s", lambda b: b.replace(
+        solver={"plant": "full"}, sea={"Hs": 2.0, "Tp": 8.0, "seed": 0}), False),
+}
+
+
+# --- contenders -----------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class Spec:
+    """A contender: its tunable parameters (name -> start value, all > 0, tuned in log
+    space) and how to build it from them for a scenario (the controller and the scenario it
+    runs in: the paper's gains are the scenario's)."""
+    name: str
+    start: dict
+    make: callable   # (values dict, scenario, knows_limits) -> (controller, scenario)
+
+
+def _paper(v, s, knows_limits):
+    g = {"k11": v["k1"], "k12": v["k1"], "k21": v["k2"], "k22": v["k2"], "k3": v["k3"],
+         "k4": v["k4"]}
+    s = s.replace(gains=g)
+    return paper.Paper(), s
+
+
+def _pid(v, s, knows_limits):
+    return pid_los.PIDLOS(pid_los.Gains(**v)), s
+
+
+def _nmpc(v, s, knows_limits):
+    lim = (s.actuators.tau_u_max, s.actuators.tau_r_max) if knows_limits else None
+    return nmpc.NMPC(nmpc.Weights(**v), limits=lim), s
+
+
+_FG = params.FAST_GAINS
+CONTENDERS = {
+    "paper": Spec("paper", {"k1": _FG.k11, "k2": _FG.k21, "k3": _FG.k3, "k4": _FG.k4}, _paper),
+    "pid-los": Spec("pid-los", {n: getattr(pid_los.Gains(), n) for n in pid_los.Gains.TUNED},
+                    _pid),
+    "nmpc": Spec("nmpc", {n: getattr(nmpc.Weights(), n) for n in nmpc.Weights.TUNED}, _nmpc),
+}
+
+
+def run_one(spec, values, s, knows_limits=False, lib=None):
+    """(LoopResult, scenario run) of one contender; the paper's admissibility (47) and every
+    parameter check raise ParameterError."""
+    ctrl, s = spec.make(values, s, knows_limits)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", params.LoadOutsideBoundsWarning)
+        params.validate(s)
+    lib = lib or loader.library(s.solver.sigma,
+                                "serialized" if s.solver.plant == "full" else "auto")
+    return loop.run(s, ctrl, lib, validate=False), s, lib
+
+
+# --- metrics --------------------------------------------------------------------------------
+
+def errors_of(r):
+    """Position error |(x, y) - (x_d, y_d)| (m) and heading error ssa(psi - psi_d) (rad)."""
+    e = np.hypot(r.xp[:, 0] - r.ref[:, 0], r.xp[:, 1] - r.ref[:, 1])
+    h = (r.xp[:, 2] - r.ref[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    return e, h
+
+
+def metrics(r, lib, s):
+    """The comparison's columns for one run (docs/comparison.md)."""
+    e, h = errors_of(r)
+    Ts = s.controller.sample_time
+    T = s.solver.t_final
+    done = r.complete and r.t[-1] >= T - 1e-9
+    late = r.t >= min(TRANSIENT, T / 2) - 1e-9
+    settle = settling_time(r.t, e, SETTLE)
+    a = r.tau_applied[:-1]
+    out = dict(status="ok" if done else "failed",
+               rms_position=_rms(e[late]), peak_position=_max(e[late]),
+               rms_heading=_rms(h[late]), peak_heading=_max(np.abs(h[late])),
+               settling_time=settle if done else math.nan,
+               effort=float(np.sum(a ** 2) * Ts) if len(a) else math.nan,
+               peak_tau_u=_max(np.abs(a[:, 0])), peak_tau_r=_max(np.abs(a[:, 1])),
+               time_at_limit=r.time_at_limit,
+               J_ell=math.nan, J_72=math.nan,
+               compute_median_ms=float(np.median(r.compute) * 1e3) if len(r.compute) else
+               math.nan,
+               compute_max_ms=float(np.max(r.compute) * 1e3) if len(r.compute) else math.nan)
+    if len(r.t) > 1:
+        d = loop.diagnostics(lib, r)
+        ell, W = d.series("cost", "ell"), d.series("cost", "W")
+        out["J_ell"] = float(np.trapezoid(ell, d.t))
+        out["J_72"] = float(np.trapezoid(W, d.t))
+    return out
+
+
+def settling_time(t, e, tol):
+    """The first sample time from which e stays below tol to the end (NaN: never)."""
+    above = np.nonzero(np.asarray(e) >= tol)[0]
+    if len(above) == 0:
+        return float(t[0])
+    return float(t[above[-1] + 1]) if above[-1] + 1 < len(e) else math.nan
+
+
+def _rms(x):
+    return float(np.sqrt(np.mean(np.square(x)))) if len(x) else math.nan
+
+
+def _max(x):
+    return float(np.max(x)) if len(x) else math.nan
+
+
+# --- tuning ---------------------------------------------------------------------------------
+
+def training(b):
+    """The one nominal training scenario: Section 6 from another start, TRAIN_T s."""
+    return b.replace(initial={"eta0": TRAIN_ETA0}, solver={"t_final": min(TRAIN_T,
+                                                                          b.solver.t_final)})
+
+
+def objective(spec, values, s):
+    """int |X1e|^2 dt over the training run, plus INFEASIBLE for an inadmissible or failed
+    run and a penalty when the peak control exceeds (2500 N, 100 N m) (odin.gains tune's
+    limits): (value, the run's metrics or None)."""
+    try:
+        r, s, lib = run_one(spec, values, s)
+    except (params.ParameterError, ValueError):
+        return INFEASIBLE, None
+    e, _ = errors_of(r)
+    if not r.complete or r.t[-1] < s.solver.t_final - 1e-9:
+        return INFEASIBLE, None
+    Ts = s.controller.sample_time
+    ise = float(np.sum(e[:-1] ** 2) * Ts)
+    a = np.abs(r.tau_applied[:-1])
+    over = max(0.0, a[:, 0].max() / TAU_U_MAX - 1) + max(0.0, a[:, 1].max() / TAU_R_MAX - 1)
+    return ise * (1 + 100 * over), r
+
+
+def tune(spec, s_train, budget, log=print):
+    """Nelder-Mead (SciPy) on the logarithms of the contender's parameters from its hand
+    design, stopped after ``budget`` closed-loop evaluations: (best values, best objective,
+    objective at the start, evaluations used)."""
+    names = list(spec.start)
+    x0 = np.log([spec.start[n] for n in names])
+    history = []
+
+    def f(x):
+        if len(history) >= budget:
+            return INFEASIBLE
+        v = dict(zip(names, np.exp(x)))
+        val, _ = objective(spec, v, s_train)
+        history.append((val, v))
+        log(f"  {spec.name} evaluation {len(history)}/{budget}: objective {val:.6g}")
+        return val
+
+    if budget >= 1:
+        from scipy.optimize import minimize
+        # initial simplex: each parameter x 1.5 (log 0.405), the scale of a hand design's doubt
+        simplex = np.vstack([x0] + [x0 + 0.405 * np.eye(len(x0))[i] for i in range(len(x0))])
+        minimize(f, x0, method="Nelder-Mead",
+                 options={"maxfev": budget, "initial_simplex": simplex, "xatol": 1e-3,
+                          "fatol": 1e-9})
+    if not history:
+        return dict(spec.start), math.nan, math.nan, 0
+    best = min(history, key=lambda hv: hv[0])
+    return best[1], best[0], history[0][0], len(history)
+
+
+# --- Monte Carlo over far initial conditions --------------------------------------------------
+
+def far_starts(n, seed, radius=MC_RADIUS):
+    """n initial (x, y, psi): uniform in a disc of ``radius`` m around the reference's start,
+    heading uniform in [-pi, pi); velocities zero."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 2323]))
+    rho = radius * np.sqrt(rng.uniform(0, 1, n))
+    th = rng.uniform(0, 2 * math.pi, n)
+    psi = rng.uniform(-math.pi, math.pi, n)
+    return np.column_stack([rho * np.cos(th), rho * np.sin(th), psi])
+
+
+def montecarlo(spec, values, b, starts, log=print):
+    rows = []
+    for i, eta0 in enumerate(starts):
+        s = b.replace(initial={"eta0": tuple(float(v) for v in eta0)})
+        try:
+            r, s, _ = run_one(spec, values, s)
+            e, _ = errors_of(r)
+            tail = r.t >= s.solver.t_final - min(MC_TAIL, s.solver.t_final / 2) - 1e-9
+            ok = r.complete and r.t[-1] >= s.solver.t_final - 1e-9
+            rms = _rms(e[tail]) if ok else math.nan
+            conv = bool(ok and rms < LOST)
+        except (params.ParameterError, ValueError) as exc:
+            rms, conv, ok = math.nan, False, False
+            log(f"  {spec.name} start {i}: {exc}")
+        rows.append(dict(contender=spec.name, run=i, x0=float(eta0[0]), y0=float(eta0[1]),
+                         psi0=float(eta0[2]), completed=ok, rms_position_tail=rms,
+                         converged=conv))
+    return rows
+
+
+# --- the command ----------------------------------------------------------------------------
+
+COLUMNS = ("contender", "scenario", "status", "rms_position", "peak_position", "rms_heading",
+           "peak_heading", "settling_time", "effort", "peak_tau_u", "peak_tau_r",
+           "time_at_limit", "J_ell", "J_72", "compute_median_ms", "compute_max_ms")
+
+
+def csv_text(rows, cols):
+    def fmt(v):
+        if isinstance(v, float):
+            return "" if math.isnan(v) else f"{v:.6g}"
+        return str(v)
+    return ",".join(cols) + "\n" + "".join(",".join(fmt(r.get(c, "")) for c in cols) + "\n"
+                                           for r in rows)
+
+
+def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None):
+    """Tune, evaluate and run the Monte Carlo: (rows, mc rows, tuned dict, traces)."""
+    tuned, rows, mc = {}, [], []
+    traces = {} if traces is None else traces
+    s_train = training(b)
+    for name in contenders:
+        spec = CONTENDERS[name]
+        t0 = time.perf_counter()
+        v, best, start, used = tune(spec, s_train, budget, log)
+        tuned[name] = dict(values=v, objective=best, objective_start=start, evaluations=used,
+                           seconds=time.perf_counter() - t0)
+        log(f"{name}: tuned in {used} evaluations, objective {start:.6g} -> {best:.6g}: "
+            + ", ".join(f"{k} = {x:.4g}" for k, x in v.items()))
+    for sc in scenarios:
+        what, make, knows = SCENARIOS[sc]
+        for name in contenders:
+            spec = CONTENDERS[name]
+            s = make(b)
+            try:
+                r, s_run, lib = run_one(spec, tuned[name]["values"], s, knows)
+                m = metrics(r, lib, s_run)
+                traces[(name, sc)] = (r.t, *errors_of(r))
+            except (params.ParameterError, ValueError) as exc:
+                m = dict(status=f"refused: {exc}")
+            rows.append(dict(contender=name, scenario=sc, **m))
+            log(f"{sc:10s} {name:8s} " + ", ".join(
+                f"{k} {m[k]:.4g}" for k in ("rms_position", "rms_heading", "effort",
+                                            "compute_median_ms") if k in m))
+    if n_mc:
+        starts = far_starts(n_mc, seed)
+        for name in contenders:
+            mc += montecarlo(CONTENDERS[name], tuned[name]["values"], b, starts, log)
+            got = [r for r in mc if r["contender"] == name]
+            log(f"montecarlo {name}: {sum(r['converged'] for r in got)} of {len(got)} "
+                "converged")
+    return rows, mc, tuned, traces
+
+
+FIGURES = ("comparison_errors.png", "comparison_metrics.png")
+
+
+def figures(rows, traces, contenders, folder):
+    from . import plots  # noqa: F401 - selects the Agg backend
+    import matplotlib.pyplot as plt
+    paths = []
+    scen = sorted({sc for _, sc in traces}, key=list(SCENARIOS).index)
+    fig, axes = plt.subplots(len(scen), 2, figsize=(11, 2.1 * len(scen) + 0.6),
+                             squeeze=False, sharex=True, layout="constrained")
+    for i, sc in enumerate(scen):
+        for name in contenders:
+            if (name, sc) in traces:
+                t, e, h = traces[(name, sc)]
+                axes[i, 0].semilogy(t, np.maximum(e, 1e-4), label=name, lw=0.9)
+                axes[i, 1].plot(t, h, label=name, lw=0.9)
+        axes[i, 0].set_ylabel(f"{sc}\n|X1e| (m)")
+        axes[i, 1].set_ylabel("ψ − ψ_d (rad)")
+        axes[i, 1].set_ylim(-0.5, 0.5)
+        for a in axes[i]:
+            a.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[-1, 1].set_xlabel("t (s)")
+    p = folder / "comparison_errors.png"
+    fig.savefig(p, dpi=80)
+    plt.close(fig)
+    paths.append(p)
+    keys = ("rms_position", "rms_heading", "effort", "time_at_limit", "compute_median_ms")
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.6 + 0.12 * len(scen)),
+                             layout="constrained")
+    width = 0.8 / max(1, len(contenders))
+    for a, key in zip(axes, keys):
+        for j, name in enumerate(contenders):
+            vals = [next((r.get(key, math.nan) for r in rows
+                          if r["contender"] == name and r["scenario"] == sc), math.nan)
+                    for sc in scen]
+            vals = [v if isinstance(v, float) and math.isfinite(v) else np.nan for v in vals]
+            a.barh(np.arange(len(scen)) + j * width, vals, width, label=name)
+        a.set_yticks(np.arange(len(scen)) + 0.4 - width / 2, scen, fontsize=8)
+        a.invert_yaxis()
+        drawn = [p.get_width() for p in a.patches]
+        if key in ("rms_position", "rms_heading", "compute_median_ms", "effort") and any(
+                np.isfinite(w) and w > 0 for w in drawn):
+            a.set_xscale("log")
+        a.set_title(key, fontsize=9)
+        a.grid(True, axis="x", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    p = folder / "comparison_metrics.png"
+    fig.savefig(p, dpi=80)
+    plt.close(fig)
+    paths.append(p)
+    return paths
+
+
+def _names(text, known, option):
+    got = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in got if x not in known]
+    if bad or not got:
+        raise errors.InputError(f"{option}: unknown {', '.join(bad) or '(none given)'}; "
+                                f"choose from {', '.join(known)}")
+    return got
+
+
+def configure(p):
+    """The options of `odin compare` (and `python -m odin.compare`)."""
+    p.epilog = ("The base is the fast preset sampled at Ts = 20 ms with 1-ms controller "
+                "sub-steps (--sample-time, --substeps change it), output feedback. Writes "
+                "comparison.csv, montecarlo.csv, tuned.json, metadata.json and, unless "
+                "--no-plot, comparison_errors.png and comparison_metrics.png into --out.")
+    cli.shared(p, "feedback", "t_final", "sample_time", "substeps", "rtol", "atol", "seed",
+               "out", "no_plot", base="fast", base_note=" (the comparison's nominal)")
+    p.add_argument("--budget", type=int, default=BUDGET,
+                   help=f"closed-loop evaluations of the tuning per contender, the same for "
+                        f"each (default {BUDGET}; 0: the hand designs)")
+    p.add_argument("-n", type=int, default=8, dest="n_mc",
+                   help="Monte Carlo runs from far initial conditions per contender "
+                        "(default 8; 0: none)")
+    p.add_argument("--scenarios", default=",".join(SCENARIOS),
+                   help=f"comma-separated, from {', '.join(SCENARIOS)} (default all)")
+    p.add_argument("--contenders", default=",".join(CONTENDERS),
+                   help=f"comma-separated, from {', '.join(CONTENDERS)} (default all)")
+    return p
+
+
+def run(a):
+    if a.budget < 0 or a.n_mc < 0:
+        raise errors.InputError(f"--budget and -n must be >= 0: got --budget {a.budget}, "
+                                f"-n {a.n_mc}")
+    scen = _names(a.scenarios, list(SCENARIOS), "--scenarios")
+    cont = _names(a.contenders, list(CONTENDERS), "--contenders")
+    Ts = a.sample_time if a.sample_time is not None else TS
+    b = base(cli.FEEDBACK[a.feedback] if a.feedback else "of",
+             a.t_final if a.t_final is not None else T_FINAL, Ts,
+             a.rtol if a.rtol is not None else 1e-8, a.atol if a.atol is not None else 1e-8)
+    if a.substeps is not None:
+        b = b.replace(controller={"substeps": a.substeps})
+    params.validate(b)
+    out = cli.outdir(a)
+    t0 = time.perf_counter()
+    rows, mc, tuned, traces = compare(b, cont, scen, a.budget, a.n_mc, a.seed)
+    wall = time.perf_counter() - t0
+    files = {"comparison.csv": csv_text(rows, COLUMNS),
+             "montecarlo.csv": csv_text(mc, ("contender", "run", "x0", "y0", "psi0",
+                                             "completed", "rms_position_tail", "converged")),
+             "tuned.json": json.dumps(tuned, indent=1, default=float) + "\n"}
+    summary = {name: sum(r["converged"] for r in mc if r["contender"] == name)
+               for name in cont}
+    meta = cli.metadata(a, scenario=b.as_dict(), wall_time_s=wall, budget=a.budget,
+                        tuning=tuned, montecarlo_converged=summary, montecarlo_runs=a.n_mc,
+                        scenarios={k: SCENARIOS[k][0] for k in scen})
+    from . import output
+    with output.OutputSet(out, owns=tuple(files) + FIGURES + (output.METADATA,)) as o:
+        for name, text in files.items():
+            (o.dir / name).write_text(text)
+        if not a.no_plot and traces:
+            figures(rows, traces, cont, o.dir)
+        final = o.commit(json.loads(json.dumps(meta, default=cli._jsonable)))
+    written = sorted(final / n for n in list(files) + [output.METADATA]
+                     + ([] if a.no_plot or not traces else list(FIGURES)))
+    print(f"done in {wall:.1f} s; wrote " + ", ".join(map(str, written)))
+    return 0
+
+
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.compare", "compare",
+                           __doc__.split("\n\n")[0], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
