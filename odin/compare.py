@@ -109,13 +109,20 @@ def _paper(v, s, knows_limits):
     return paper.Paper(), s
 
 
+def known_limits(s, knows_limits):
+    """The limits a controller that can use them is given: the design limits (TAU_U_MAX,
+    TAU_R_MAX) of the tuning, or the scenario's actuators where it says they are known."""
+    if knows_limits:
+        return (min(TAU_U_MAX, s.actuators.tau_u_max), min(TAU_R_MAX, s.actuators.tau_r_max))
+    return (TAU_U_MAX, TAU_R_MAX)
+
+
 def _pid(v, s, knows_limits):
-    return pid_los.PIDLOS(pid_los.Gains(**v)), s
+    return pid_los.PIDLOS(pid_los.Gains(**v), limits=known_limits(s, knows_limits)), s
 
 
 def _nmpc(v, s, knows_limits):
-    lim = (s.actuators.tau_u_max, s.actuators.tau_r_max) if knows_limits else None
-    return nmpc.NMPC(nmpc.Weights(**v), limits=lim), s
+    return nmpc.NMPC(nmpc.Weights(**v), limits=known_limits(s, knows_limits)), s
 
 
 _FG = params.FAST_GAINS
@@ -423,6 +430,11 @@ def run(a):
     if a.budget < 0 or a.n_mc < 0:
         raise errors.InputError(f"--budget and -n must be >= 0: got --budget {a.budget}, "
                                 f"-n {a.n_mc}")
+    import importlib.util
+    if a.budget > 0 and importlib.util.find_spec("scipy") is None:
+        raise errors.InputError("--budget: the tuning uses SciPy's Nelder-Mead, which is not "
+                                "installed; pip install -e '.[compare]', or --budget 0 for the "
+                                "hand designs")
     scen = _names(a.scenarios, list(SCENARIOS), "--scenarios")
     cont = _names(a.contenders, list(CONTENDERS), "--contenders")
     Ts = a.sample_time if a.sample_time is not None else TS

@@ -56,6 +56,7 @@ def test_paper_gains_that_violate_47_are_infeasible_in_the_tuning():
 
 
 def test_every_contender_gets_the_same_budget_and_never_worse_than_its_start():
+    pytest.importorskip("scipy", reason="the tuning needs SciPy (extra compare)")
     s = compare.training(compare.base(t_final=2.0, Ts=0.05))
     for name in ("paper", "pid-los"):
         values, best, start, used = compare.tune(compare.CONTENDERS[name], s, 4,
@@ -66,6 +67,7 @@ def test_every_contender_gets_the_same_budget_and_never_worse_than_its_start():
 
 
 def test_odin_compare_reduced_end_to_end(tmp_path, capsys):
+    pytest.importorskip("scipy", reason="the tuning needs SciPy (extra compare)")
     out = tmp_path / "cmp"
     argv = ["compare", "--budget", "1", "-n", "1", "--scenarios", "nominal",
             "--contenders", "paper,pid-los", "--t-final", "3", "--sample-time", "0.05",

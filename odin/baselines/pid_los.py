@@ -112,11 +112,15 @@ class Gains:
 
 
 class PIDLOS:
-    """The conventional contender (module docstring). Reads only eta of the measurement."""
+    """The conventional contender (module docstring). Reads only eta of the measurement.
+    ``limits``: (tau_u_max, tau_r_max) the autopilot knows: its output is clamped there and
+    the integrator of a saturated channel holds (conditional integration, the simplest
+    anti-windup); None: no clamp."""
     name = "pid-los"
     extra_time = 0.0
 
-    def __init__(self, gains: Gains = Gains()):
+    def __init__(self, gains: Gains = Gains(), limits=None):
+        self.limits = None if limits is None else np.asarray(limits, dtype=float)
         for f in dataclasses.fields(gains):
             v = getattr(gains, f.name)
             if not (math.isfinite(v) and v >= 0) or (f.name == "delta" and v <= 0):
@@ -141,7 +145,12 @@ class PIDLOS:
         x_e, y_e = path_errors((x, y), (x_d, y_d), pi_h)
         psi_los = ilos_heading(psi_d, y_e, self.y_int, g.delta, g.kappa)
         self.y_int += ctx.Ts * ilos_integral_rate(y_e, self.y_int, g.delta, g.kappa)
-        tau_u = ctx.pre[k, 0] - self.surge(x_e)
-        tau_r = ctx.cmd[k, 2] - self.heading(ssa(psi - psi_los))
+        e_u, e_r = x_e, ssa(psi - psi_los)
+        tau = np.array([ctx.pre[k, 0] - self.surge(e_u), ctx.cmd[k, 2] - self.heading(e_r)])
+        if self.limits is not None:
+            for j, (pid, e) in enumerate(((self.surge, e_u), (self.heading, e_r))):
+                if abs(tau[j]) > self.limits[j]:
+                    pid.I -= ctx.Ts * e          # conditional integration: hold
+                    tau[j] = math.copysign(self.limits[j], tau[j])
         self.last = dict(x_e=x_e, y_e=y_e, psi_los=psi_los, y_int=self.y_int)
-        return np.array([tau_u, tau_r])
+        return tau
