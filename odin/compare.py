@@ -287,6 +287,68 @@ def montecarlo(spec, values, b, starts, log=print):
     return rows
 
 
+# --- robustness boundaries (odin.robustness's rule and bisection) -----------------------------
+
+def _noise(b, v):
+    return b.replace(sensors={"sigma_x": v, "sigma_y": v, "sigma_psi": v / 10, "seed": 0})
+
+
+def _ts(b, v):
+    return b.replace(controller={"sample_time": v, "substeps": min(256, substeps(v))},
+                     solver={"dt": v})
+
+
+# name -> (grid, make(base, value), controllers told the limits, geometric bisection)
+BOUNDARIES = {
+    "tau_u_max": ((2500.0, 2000.0, 1800.0, 1500.0, 1000.0),
+                  lambda b, v: b.replace(actuators={"tau_u_max": v}), True, True),
+    "noise": ((0.1, 0.3, 1.0, 3.0, 10.0), _noise, False, True),
+    "sample_time": ((0.05, 0.1, 0.2, 0.5, 1.0), _ts, False, True),
+}
+BOUNDARY_CONTENDERS = ("paper", "pid-los")   # NMPC: a run costs 30-60 times as much
+
+
+def lost(spec, values, s, knows):
+    """odin.robustness's rule: the run fails, or over the second half the RMS position error
+    exceeds robustness.LOST_POSITION or the RMS heading error (psi - psi_d here)
+    robustness.LOST_HEADING."""
+    from . import robustness
+    try:
+        r, s, _ = run_one(spec, values, s, knows)
+    except (params.ParameterError, ValueError):
+        return True
+    if not r.complete or r.t[-1] < s.solver.t_final - 1e-9:
+        return True
+    e, h = errors_of(r)
+    late = r.t >= s.solver.t_final / 2 - 1e-9
+    return bool(_rms(e[late]) > robustness.LOST_POSITION
+                or _rms(h[late]) > robustness.LOST_HEADING)
+
+
+def boundary(spec, values, b, name, bisections=4, log=print):
+    """The first value at which tracking is lost: the grid, then ``bisections`` steps between
+    the last value kept and the first lost (geometric, as odin.robustness.boundary for
+    shrinking limits). None: kept over the whole grid; the first grid value: lost there."""
+    grid, make, knows, geometric = BOUNDARIES[name]
+    kept = None
+    for v in grid:
+        if lost(spec, values, make(b, v), knows):
+            if kept is None:
+                return v
+            lo, hi = kept, v
+            for _ in range(bisections):
+                mid = math.sqrt(lo * hi) if geometric else 0.5 * (lo + hi)
+                if lost(spec, values, make(b, mid), knows):
+                    hi = mid
+                else:
+                    lo = mid
+            log(f"boundary {name} {spec.name}: lost at {hi:.4g}")
+            return hi
+        kept = v
+    log(f"boundary {name} {spec.name}: kept over the grid")
+    return None
+
+
 # --- the command ----------------------------------------------------------------------------
 
 COLUMNS = ("contender", "scenario", "status", "rms_position", "peak_position", "rms_heading",
@@ -303,12 +365,19 @@ def csv_text(rows, cols):
                                            for r in rows)
 
 
-def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None):
-    """Tune, evaluate and run the Monte Carlo: (rows, mc rows, tuned dict, traces)."""
-    tuned, rows, mc = {}, [], []
+def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None,
+            tuned=None, boundaries=()):
+    """Tune (unless ``tuned`` gives the values), evaluate, run the Monte Carlo and the
+    boundaries: (rows, mc rows, tuned dict, traces, boundaries {name: {contender: value}})."""
+    rows, mc = [], []
+    given = dict(tuned or {})
+    tuned = {}
     traces = {} if traces is None else traces
     s_train = training(b)
     for name in contenders:
+        if name in given:
+            tuned[name] = given[name]
+            continue
         spec = CONTENDERS[name]
         t0 = time.perf_counter()
         v, best, start, used = tune(spec, s_train, budget, log)
@@ -338,7 +407,12 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
             got = [r for r in mc if r["contender"] == name]
             log(f"montecarlo {name}: {sum(r['converged'] for r in got)} of {len(got)} "
                 "converged")
-    return rows, mc, tuned, traces
+    bounds = {}
+    for bname in boundaries:
+        bounds[bname] = {name: boundary(CONTENDERS[name], tuned[name]["values"], b, bname,
+                                        log=log)
+                         for name in contenders if name in BOUNDARY_CONTENDERS}
+    return rows, mc, tuned, traces, bounds
 
 
 FIGURES = ("comparison_errors.png", "comparison_metrics.png")
@@ -359,7 +433,7 @@ def figures(rows, traces, contenders, folder):
                 axes[i, 1].plot(t, h, label=name, lw=0.9)
         axes[i, 0].set_ylabel(f"{sc}\n|X1e| (m)")
         axes[i, 1].set_ylabel("ψ − ψ_d (rad)")
-        axes[i, 1].set_ylim(-0.5, 0.5)
+        axes[i, 1].set_ylim(-1.0, 1.0)
         for a in axes[i]:
             a.grid(True, alpha=0.3)
     axes[0, 0].legend(fontsize=8)
@@ -386,6 +460,8 @@ def figures(rows, traces, contenders, folder):
         if key in ("rms_position", "rms_heading", "compute_median_ms", "effort") and any(
                 np.isfinite(w) and w > 0 for w in drawn):
             a.set_xscale("log")
+            from matplotlib.ticker import NullFormatter
+            a.xaxis.set_minor_formatter(NullFormatter())
         a.set_title(key, fontsize=9)
         a.grid(True, axis="x", alpha=0.3)
     axes[0].legend(fontsize=8)
@@ -423,6 +499,13 @@ def configure(p):
                    help=f"comma-separated, from {', '.join(SCENARIOS)} (default all)")
     p.add_argument("--contenders", default=",".join(CONTENDERS),
                    help=f"comma-separated, from {', '.join(CONTENDERS)} (default all)")
+    p.add_argument("--tuned", metavar="FILE", default=None,
+                   help="tuned.json of an earlier run: take those values, tune only the "
+                        "contenders it lacks")
+    p.add_argument("--boundaries", default="",
+                   help=f"comma-separated robustness boundaries to bisect for "
+                        f"{', '.join(BOUNDARY_CONTENDERS)}, from {', '.join(BOUNDARIES)} "
+                        "(default none)")
     return p
 
 
@@ -437,6 +520,17 @@ def run(a):
                                 "hand designs")
     scen = _names(a.scenarios, list(SCENARIOS), "--scenarios")
     cont = _names(a.contenders, list(CONTENDERS), "--contenders")
+    bnames = _names(a.boundaries, list(BOUNDARIES), "--boundaries") if a.boundaries else []
+    given = None
+    if a.tuned is not None:
+        try:
+            given = json.loads(open(a.tuned).read())
+            for k, v in given.items():
+                if k not in CONTENDERS or set(v["values"]) != set(CONTENDERS[k].start):
+                    raise ValueError(f"contender {k!r} or its parameters")
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+            raise errors.InputError(f"--tuned {a.tuned}: not a tuned.json of odin compare "
+                                    f"({e})") from None
     Ts = a.sample_time if a.sample_time is not None else TS
     b = base(cli.FEEDBACK[a.feedback] if a.feedback else "of",
              a.t_final if a.t_final is not None else T_FINAL, Ts,
@@ -446,19 +540,26 @@ def run(a):
     params.validate(b)
     out = cli.outdir(a)
     t0 = time.perf_counter()
-    rows, mc, tuned, traces = compare(b, cont, scen, a.budget, a.n_mc, a.seed)
+    rows, mc, tuned, traces, bounds = compare(b, cont, scen, a.budget, a.n_mc, a.seed,
+                                              tuned=given, boundaries=bnames)
     wall = time.perf_counter() - t0
     files = {"comparison.csv": csv_text(rows, COLUMNS),
              "montecarlo.csv": csv_text(mc, ("contender", "run", "x0", "y0", "psi0",
                                              "completed", "rms_position_tail", "converged")),
              "tuned.json": json.dumps(tuned, indent=1, default=float) + "\n"}
+    if bounds:
+        files["boundaries.csv"] = csv_text(
+            [dict(boundary=k, contender=c, lost_at=("never" if v is None else float(v)))
+             for k, per in bounds.items() for c, v in per.items()],
+            ("boundary", "contender", "lost_at"))
     summary = {name: sum(r["converged"] for r in mc if r["contender"] == name)
                for name in cont}
     meta = cli.metadata(a, scenario=b.as_dict(), wall_time_s=wall, budget=a.budget,
-                        tuning=tuned, montecarlo_converged=summary, montecarlo_runs=a.n_mc,
+                        tuning=tuned, boundaries=bounds, montecarlo_converged=summary, montecarlo_runs=a.n_mc,
                         scenarios={k: SCENARIOS[k][0] for k in scen})
     from . import output
-    with output.OutputSet(out, owns=tuple(files) + FIGURES + (output.METADATA,)) as o:
+    owns = ("comparison.csv", "montecarlo.csv", "tuned.json", "boundaries.csv")
+    with output.OutputSet(out, owns=owns + FIGURES + (output.METADATA,)) as o:
         for name, text in files.items():
             (o.dir / name).write_text(text)
         if not a.no_plot and traces:

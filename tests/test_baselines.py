@@ -208,3 +208,16 @@ def test_nmpc_converges_offset_free_on_the_line(lib):
     L = s.loads
     assert np.abs(c.ekf.z[6:] - [L.tau_Eu, L.tau_Ev, L.tau_Er]).max() < 0.01
     assert e[0] > 7.0 and e[_late(r, 35.0)].max() < 1e-2
+
+
+def test_pid_los_clamps_at_known_limits_and_holds_its_integrators(lib):
+    s = _scenario(t_final=5.0)
+    c = pid_los.PIDLOS(limits=(1900.0, 15.0))
+    r = loop.run(s, c, lib)
+    tc = r.tau_cmd[:-1]
+    assert np.abs(tc[:, 0]).max() <= 1900.0 and np.abs(tc[:, 1]).max() <= 15.0
+    assert (np.abs(tc[:, 1]) == 15.0).any()     # the clamp acted
+    # the held integrator: with the same run unclamped, the heading integral grows larger
+    c2 = pid_los.PIDLOS()
+    loop.run(s, c2, lib)
+    assert abs(c.heading.I) < abs(c2.heading.I)
