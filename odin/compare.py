@@ -366,13 +366,16 @@ def csv_text(rows, cols):
 
 
 def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None,
-            tuned=None, boundaries=()):
+            tuned=None, boundaries=(), acc=None):
     """Tune (unless ``tuned`` gives the values), evaluate, run the Monte Carlo and the
-    boundaries: (rows, mc rows, tuned dict, traces, boundaries {name: {contender: value}})."""
-    rows, mc = [], []
+    boundaries: (rows, mc rows, tuned dict, traces, boundaries {name: {contender: value}}).
+    ``acc``: a dict that holds the same five as they are computed (what an interrupted run
+    keeps)."""
+    acc = {} if acc is None else acc
+    rows, mc = acc.setdefault("rows", []), acc.setdefault("mc", [])
     given = dict(tuned or {})
-    tuned = {}
-    traces = {} if traces is None else traces
+    tuned = acc.setdefault("tuned", {})
+    traces = acc.setdefault("traces", {} if traces is None else traces)
     s_train = training(b)
     for name in contenders:
         if name in given:
@@ -407,7 +410,7 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
             got = [r for r in mc if r["contender"] == name]
             log(f"montecarlo {name}: {sum(r['converged'] for r in got)} of {len(got)} "
                 "converged")
-    bounds = {}
+    bounds = acc.setdefault("bounds", {})
     for bname in boundaries:
         bounds[bname] = {name: boundary(CONTENDERS[name], tuned[name]["values"], b, bname,
                                         log=log)
@@ -540,9 +543,27 @@ def run(a):
     params.validate(b)
     out = cli.outdir(a)
     t0 = time.perf_counter()
-    rows, mc, tuned, traces, bounds = compare(b, cont, scen, a.budget, a.n_mc, a.seed,
-                                              tuned=given, boundaries=bnames)
+    acc = {}
+    try:
+        compare(b, cont, scen, a.budget, a.n_mc, a.seed, tuned=given, boundaries=bnames,
+                acc=acc)
+    except KeyboardInterrupt:
+        final, _ = _write(a, out, b, acc, cont, scen, bnames, time.perf_counter() - t0, False)
+        raise errors.Interrupted(
+            f"{len(acc.get('tuned', {}))} contenders tuned, {len(acc.get('rows', []))} "
+            f"scenario runs and {len(acc.get('mc', []))} Monte Carlo runs had finished; they "
+            f"are kept in {final} (metadata.json: complete false)") from None
     wall = time.perf_counter() - t0
+    final, written = _write(a, out, b, acc, cont, scen, bnames, wall, True)
+    print(f"done in {wall:.1f} s; wrote " + ", ".join(map(str, written)))
+    return 0
+
+
+def _write(a, out, b, acc, cont, scen, bnames, wall, complete):
+    """Write the output set of what ``acc`` holds; (final folder, paths written)."""
+    from . import output
+    rows, mc, tuned = acc.get("rows", []), acc.get("mc", []), acc.get("tuned", {})
+    traces, bounds = acc.get("traces", {}), acc.get("bounds", {})
     files = {"comparison.csv": csv_text(rows, COLUMNS),
              "montecarlo.csv": csv_text(mc, ("contender", "run", "x0", "y0", "psi0",
                                              "completed", "rms_position_tail", "converged")),
@@ -555,20 +576,23 @@ def run(a):
     summary = {name: sum(r["converged"] for r in mc if r["contender"] == name)
                for name in cont}
     meta = cli.metadata(a, scenario=b.as_dict(), wall_time_s=wall, budget=a.budget,
-                        tuning=tuned, boundaries=bounds, montecarlo_converged=summary, montecarlo_runs=a.n_mc,
-                        scenarios={k: SCENARIOS[k][0] for k in scen})
-    from . import output
+                        tuning=tuned, boundaries=bounds, montecarlo_converged=summary,
+                        montecarlo_runs=a.n_mc, scenarios={k: SCENARIOS[k][0] for k in scen})
     owns = ("comparison.csv", "montecarlo.csv", "tuned.json", "boundaries.csv")
+    figs = not a.no_plot and bool(traces)
     with output.OutputSet(out, owns=owns + FIGURES + (output.METADATA,)) as o:
         for name, text in files.items():
             (o.dir / name).write_text(text)
-        if not a.no_plot and traces:
+        if figs:
             figures(rows, traces, cont, o.dir)
-        final = o.commit(json.loads(json.dumps(meta, default=cli._jsonable)))
-    written = sorted(final / n for n in list(files) + [output.METADATA]
-                     + ([] if a.no_plot or not traces else list(FIGURES)))
-    print(f"done in {wall:.1f} s; wrote " + ", ".join(map(str, written)))
-    return 0
+        final = o.commit(json.loads(json.dumps(meta, default=cli._jsonable)),
+                         complete=complete,
+                         requested={"contenders": cont, "scenarios": scen,
+                                    "montecarlo_runs": a.n_mc, "boundaries": bnames},
+                         completed={"tuned": list(tuned), "scenario_runs": len(rows),
+                                    "montecarlo_runs": len(mc)})
+    return final, sorted(final / n for n in list(files) + [output.METADATA]
+                         + (list(FIGURES) if figs else []))
 
 
 def main(argv=None):

@@ -94,3 +94,21 @@ def test_bad_input_is_one_line_exit_2(argv, words, capsys, tmp_path):
     assert cli.main(argv + ["--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert words in err and "Traceback" not in err
+
+
+def test_an_interrupt_keeps_what_was_computed(tmp_path, monkeypatch, capsys):
+    """Ctrl-C during the Monte Carlo: exit 130, the scenario rows already computed are in
+    comparison.csv and metadata.json says the set is incomplete."""
+    def interrupted(*args, **kw):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(compare, "montecarlo", interrupted)
+    out = tmp_path / "cmp"
+    argv = ["compare", "--budget", "0", "-n", "1", "--scenarios", "nominal",
+            "--contenders", "pid-los", "--t-final", "2", "--sample-time", "0.05",
+            "--no-plot", "--out", str(out)]
+    assert cli.main(argv) == 130
+    assert "kept in" in capsys.readouterr().err
+    rows = (out / "comparison.csv").read_text().splitlines()
+    assert len(rows) == 2 and rows[1].startswith("pid-los,nominal,ok")
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["complete"] is False and meta["completed"]["scenario_runs"] == 1

@@ -28,7 +28,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from .. import core, departures, loader, params, sampled
+from .. import core, departures, errors, loader, params, sampled
 
 # a run whose position error exceeds this is stopped as diverged (m)
 DIVERGED = 1e4
@@ -80,7 +80,7 @@ class LoopResult:
         return self.failure is None
 
 
-def _substeps_function(lib, mode, n, with_xi):
+def _substeps_function(lib, mode, n):
     """n RK4 sub-steps of the generated substep function folded into one MX function:
     (h, meas, tau, xi, ref, pre, cmd, p) -> (xi, ref, pre) after the period."""
     f = lib.function(f"substep_{mode}")
@@ -96,7 +96,7 @@ def reference(lib, s, n_periods):
     prefilter advanced by the generated substep function, controller.substeps RK4 sub-steps
     per period, as the paper's step function does (they do not depend on the measurement)."""
     mode, c = s.solver.feedback, s.controller
-    F = _substeps_function(lib, mode, c.substeps, True)
+    F = _substeps_function(lib, mode, c.substeps)
     z0, order = sampled.initial_z(lib, s)
     val = dict(zip(order, z0))
     names = {a: lib.names(f"substep_{mode}", "inputs", a) for a in ("meas", "xi", "ref", "pre")}
@@ -131,7 +131,7 @@ class Observer:
     def __init__(self, ctx: Context):
         s, lib, mode = ctx.scenario, ctx.lib, ctx.mode
         self.ctx = ctx
-        self.F = _substeps_function(lib, mode, s.controller.substeps, True)
+        self.F = _substeps_function(lib, mode, s.controller.substeps)
         self.h = ctx.Ts / s.controller.substeps
         z0, order = sampled.initial_z(lib, s)
         self.xi_names = lib.names(f"substep_{mode}", "inputs", "xi")
@@ -264,6 +264,7 @@ def run(s: params.Scenario, contender, lib=None, validate=True) -> LoopResult:
             xp = np.array(integ(x0=xp, p=np.concatenate([a, pp, E[k], E[min(k + 1, K)],
                                                          [t[k]]]))["xf"]).ravel()
         except RuntimeError as e:
+            errors.reraise_if_interrupted(e)   # CasADi's form of a Ctrl-C
             failure = f"the plant integrator failed in the period from t = {t[k]:g} s: " \
                       f"{str(e).splitlines()[-1]}"
             break
