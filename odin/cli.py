@@ -40,6 +40,8 @@ COMMANDS = {
     "fmu": ("odin.fmu", "build the FMI 2.0 co-simulation FMUs of the controller and the plant"),
     "app": ("odin.app", "the design page in the browser: tune the gains, watch the run "
                         "(extra app)"),
+    "compare": ("odin.compare", "the paper's controller against PID-LOS and NMPC, same loop "
+                                "and departures"),
 }
 
 BASE_PRESET = "paper"   # the paper's Section 6 experiment; a command that differs says so
@@ -345,12 +347,12 @@ def write_outputs(args, folder, files=None, **extra):
     with output.OutputSet(folder, owns=tuple(files) + (output.METADATA,)) as o:
         for name, text in files.items():
             (o.dir / name).write_text(text)
-        final = o.commit(json.loads(json.dumps(metadata(args, **extra), default=_jsonable)),
+        final = o.commit(json.loads(json.dumps(metadata(args, **extra), default=jsonable)),
                          complete=complete)
     return [final / n for n in list(files) + [output.METADATA]]
 
 
-def _jsonable(v):
+def jsonable(v):
     if isinstance(v, pathlib.Path):
         return str(v)
     if hasattr(v, "tolist"):

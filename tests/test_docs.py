@@ -88,7 +88,7 @@ def _command_lines():
         candidates += [line.strip() for line in rest_lines if line.startswith("    ")]
         candidates += [m.group(1).strip() for m in _INLINE.finditer(rest)]
         for line in candidates:
-            line = line.removeprefix("$ ").strip()
+            line = re.sub(r"\s+#\s.*$", "", line.removeprefix("$ ")).strip()
             if not re.match(r"(odin|python -m odin(\.\w+)*)( |$)", line):
                 continue
             words = shlex.split(line)
