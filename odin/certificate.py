@@ -44,7 +44,7 @@ from fractions import Fraction
 import casadi as ca
 import numpy as np
 
-from . import core, loader, params
+from . import cli, core, errors, loader, params
 
 SEGMENTS = ("line", "circle")
 MODES = ("sf", "of")
@@ -484,8 +484,13 @@ def _gain(text):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m odin.certificate",
-                                 description=__doc__.split("\n\n")[0])
+    """``odin certificate``: through the error boundary (one-line errors, exit codes)."""
+    return errors.run(_main, argv, prog="odin certificate")
+
+
+def _main(argv):
+    # cli.Parser: a usage error is one line naming the option (exit 2), as for every command
+    ap = cli.Parser(prog="odin certificate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--preset", choices=sorted(params.PRESETS) + ["all"], default="all",
                     help="gain preset of odin.params (default all)")
     ap.add_argument("--feedback", choices=list(MODES) + ["both"], default="both",

@@ -65,6 +65,11 @@ class CacheWarning(UserWarning):
     serialized functions are used."""
 
 
+class CasadiVersionWarning(UserWarning):
+    """The serialized functions were written by another CasADi than the installed one: the
+    compiled code is used instead."""
+
+
 class GeneratedFileError(RuntimeError):
     """A file of generated/ does not match the SHA-256 hash the manifest records for it."""
 
@@ -294,8 +299,25 @@ class Library:
             else:
                 self.path = compile_with_fallback(sigma, compiler, backend == "compiled")
                 backend = "compiled" if self.path is not None else "serialized"
+        if backend == "serialized" and ca.__version__ != m["casadi"]:
+            backend = self._instead_of_serialized(sigma, m["casadi"])
         self.backend = backend
         self._cache = {}
+
+    def _instead_of_serialized(self, sigma, wrote):
+        """CasADi's serialization format is its version's: the serialized functions are read
+        only by the CasADi that wrote them (manifest "casadi"). With another, the generated C
+        (which any CasADi 3 loads) is compiled and used instead, with a one-line warning."""
+        have = ca.__version__
+        compiler = find_compiler()
+        if compiler is None:
+            raise CompileError(f"the serialized CasADi functions need CasADi {wrote} (installed: "
+                               f"{have}) and no C compiler was found for the compiled code: "
+                               f"install a C compiler (or set CC), or pip install casadi=={wrote}")
+        self.path = compile_with_fallback(sigma, compiler, True)
+        warnings.warn(f"the serialized CasADi functions need CasADi {wrote}, installed is {have}: "
+                      "using the compiled code instead", CasadiVersionWarning, stacklevel=3)
+        return "compiled"
 
     def function(self, name: str) -> ca.Function:
         if name not in self._cache:

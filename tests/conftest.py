@@ -1,4 +1,5 @@
 """Shared fixtures: seeds and tolerances live here, once; and the memory guard of the suite."""
+import importlib.util
 import os
 
 import numpy as np
@@ -35,6 +36,26 @@ def install_memory_guard(limit_gb=None):
     if soft == resource.RLIM_INFINITY or soft > limit:
         resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
     return resource.getrlimit(resource.RLIMIT_AS)[0]
+
+
+def _importable(module):
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:   # a parent package is missing
+        return False
+
+
+def extra_reason(extra, *modules):
+    """The skip reason of a test whose optional ``modules`` (of ``extra``) are absent."""
+    return (f"needs the '{extra}' extra ({', '.join(modules)} not installed): "
+            f"pip install -e '.[{extra}]'")
+
+
+def needs_extra(extra, *modules):
+    """Mark a test (or a module, as ``pytestmark``) of an optional capability: skipped, naming
+    the extra of pyproject.toml to install, when one of ``modules`` cannot be imported."""
+    missing = [m for m in modules if not _importable(m)]
+    return pytest.mark.skipif(bool(missing), reason=extra_reason(extra, *missing))
 
 
 def pytest_configure(config):

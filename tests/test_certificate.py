@@ -12,10 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import needs_extra
 
 from odin import certificate as C
 from odin import lyapunov, params
 
+SDP = needs_extra("sdp", "cvxpy", "clarabel")   # the tests that solve the SDP
 ROOT = Path(__file__).resolve().parent.parent
 RTOL_HESSIAN = 1e-9      # AD Hessian entries against the hand-derived ones
 RTOL_QUADRATIC = 2e-3    # V4'(eps e) / (eps^2 e^T H e / 2) at eps = 1e-4 (cubic terms)
@@ -163,6 +165,7 @@ def _lambda_max_grid(fam, rho):
 
 @pytest.mark.parametrize("preset,segment", [("paper", "line"), ("paper", "circle"),
                                             ("fast", "circle")])
+@SDP
 def test_no_rho_works_for_the_presets(preset, segment, rng):
     fam = C.family(C.Case(preset, "sf", segment), n_phases=16)
     ans = C.solve(fam)
@@ -206,6 +209,7 @@ def test_exact_check_is_on_the_psd_part():
     assert C.verify_certificate(fam, Z) == want
 
 
+@SDP
 def test_decay_rate_against_the_sampling_tool(lib, rng):
     """gamma of every_phase is the decay rate of V4: V4'/V4 from the tool (cost_sf V4_dot over
     diagnostics_sf V4) at small errors is <= -gamma, and = -gamma along the worst direction
@@ -232,6 +236,7 @@ def test_decay_rate_against_the_sampling_tool(lib, rng):
     assert abs(ratio[0] + g) <= RTOL_QUADRATIC * g
 
 
+@SDP
 def test_decay_rate_within_the_slowest_mode(lib):
     """V4 = e^T P e / 2 decaying at gamma makes every tracking mode decay at least at gamma/2,
     so gamma <= 2 x the slowest rate of the linearised closed loop (odin.gains.local_modes, from
@@ -247,6 +252,7 @@ def test_decay_rate_within_the_slowest_mode(lib):
     assert gamma >= 0.9 * 2 * rate     # and the SDP's weights come close to that limit
 
 
+@SDP
 def test_feasible_when_k4_exceeds_the_bound(rng):
     """beta_r1 k4 + d_r > J k3 needs k4 > 9 with the other Section 6 gains; k4 = 10 works on the
     line and, over every phase, on the circle; rho1 outside (168, 208) fails ((35) per axis)."""
@@ -288,6 +294,7 @@ def test_phase_bound_covers_the_phases_between_samples(n, rng):
     assert max(off) <= -g_all       # the bound covers it
 
 
+@SDP
 def test_outside_the_feasible_ranges_no_rho_works(rng):
     """feasible_ranges bounds each rho_i over the feasible set: any rho with one component
     outside its range (the others anywhere in theirs) has a positive eigenvalue; the set is
@@ -304,6 +311,7 @@ def test_outside_the_feasible_ranges_no_rho_works(rng):
     assert C.feasible_ranges(C.family(C.Case("fast", "sf", "line"))) is None
 
 
+@SDP
 def test_cli_in_a_fresh_interpreter_without_sympy():
     code = ("import sys; from odin import certificate as c; "
             "rc = c.main(['--preset', 'paper', '--feedback', 'sf', '--segment', 'line']); "
@@ -314,9 +322,18 @@ def test_cli_in_a_fresh_interpreter_without_sympy():
     assert out.stdout.strip().splitlines()[-1] == "False 0"
 
 
+@SDP
 def test_cli_bad_input(capsys):
     assert C.main(["--preset", "paper", "--gain", "k4=-1", "--segment", "line"]) == 2
     assert "gains.k4 must be positive" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        C.main(["--gain", "k9=1"])
-    assert exc.value.code == 2
+
+
+def test_cli_usage_errors_are_one_line(capsys):
+    # a usage error: one line naming the option and the value, exit 2 (no argparse block)
+    for argv, says in ((["--gain", "k9=1"], "--gain takes NAME=VALUE"),
+                       (["--phases", "2"], "--phases must be >= 4: got 2"),
+                       (["--no-such-option"], "unrecognized arguments: --no-such-option")):
+        assert C.main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("error: odin certificate: "), err
+        assert says in err and "usage:" not in err, err

@@ -10,7 +10,10 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-fmpy = pytest.importorskip("fmpy")
+from conftest import extra_reason   # noqa: E402
+
+pytest.importorskip("fmpy", reason=extra_reason("fmi", "fmpy"))
+import fmpy   # noqa: E402
 from fmpy.fmi1 import FMICallException   # noqa: E402
 from fmpy.validation import validate_fmu   # noqa: E402
 
@@ -87,7 +90,7 @@ def test_osp_cosimulation_matches_sampled_simulation_with_one_period_delay(fmus,
     """libcosim's fixed-step algorithm steps both FMUs at once and then passes values on:
     the plant gets each control one period late, which odin.sampled's delay = 1 models. The
     undelayed loop differs measurably, so the comparison can tell the two apart."""
-    pytest.importorskip("libcosimpy")
+    pytest.importorskip("libcosimpy", reason=extra_reason("fmi", "libcosimpy"))
     t, X = fmu.run_osp(*fmus, TS, T_FINAL, folder=fmus[0].parent)
     r1, r0 = _python(delay=1), _python(delay=0)
     assert _rel(X, r1.x[1:, :6]) < RTOL_COSIM

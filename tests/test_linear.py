@@ -4,7 +4,9 @@ import math
 import numpy as np
 import pytest
 
-control = pytest.importorskip("control")
+from conftest import extra_reason   # noqa: E402
+
+control = pytest.importorskip("control", reason=extra_reason("control", "control"))
 
 from odin import gains, linear, loader, params   # noqa: E402
 

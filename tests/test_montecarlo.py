@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import extra_reason
 
 from odin import core, montecarlo, params
 
@@ -46,7 +47,8 @@ def test_summary_matches_full_simulation(tmp_path):
 
 
 def test_dask_local_cluster_same_table(tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    distributed = pytest.importorskip("dask.distributed",
+                                      reason=extra_reason("dask", "dask.distributed"))
     montecarlo.sweep(BASE, 10, seed=7, chunk=3, out_csv=tmp_path / "local.csv", progress=False)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                                   dashboard_address=None) as cluster, \
@@ -82,7 +84,8 @@ def test_cli_bad_input(args, msg, capsys, tmp_path):
 
 def test_cli_scheduler_address(tmp_path, capsys):
     """--scheduler ADDRESS connects to a running cluster and writes the local table."""
-    distributed = pytest.importorskip("dask.distributed")
+    distributed = pytest.importorskip("dask.distributed",
+                                      reason=extra_reason("dask", "dask.distributed"))
     args = ["-n", "5", "--horizon", "10", "--seed", "11", "--no-progress", "--chunk", "2"]
     assert montecarlo.main(args + ["--out", str(tmp_path / "local")]) == 0
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,

@@ -12,9 +12,11 @@ files, so an editable install of odin there stays invisible.
 import json
 import os
 import pathlib
+import re
 import shutil
 import subprocess
 import sys
+import tomllib
 import zipfile
 
 import pytest
@@ -60,6 +62,27 @@ def _see_packages_of_this_interpreter(py):
     (pathlib.Path(own) / "outer_environment.pth").write_text("\n".join(lines) + "\n")
 
 
+def _relative_links(markdown):
+    """Targets of Markdown links and images that are not absolute URLs (they break on an
+    index page, which has no folder to resolve them against)."""
+    targets = re.findall(r"\]\(([^)\s]+)", markdown) + re.findall(r"<img[^>]*src=\"([^\"]+)", markdown)
+    return [t for t in targets if not re.match(r"[a-z]+://", t)]
+
+
+def test_long_description_renders_on_an_index_page():
+    """The long description pyproject.toml names has no relative link or image, and says
+    the license; the README (which has both) is not it."""
+    text = (ROOT / "pyproject.toml").read_text()
+    readme = tomllib.loads(text)["project"]["readme"]
+    assert readme != "README.md"
+    body = (ROOT / readme).read_text()
+    assert _relative_links(body) == [], _relative_links(body)
+    assert _relative_links("[a](docs/x.md) ![b](f.png) [c](https://example.org)") == \
+        ["docs/x.md", "f.png"]   # the check itself finds them
+    assert "BSD-3-Clause" in body and (ROOT / "LICENSE").read_text().startswith(
+        "BSD 3-Clause License")
+
+
 @pytest.mark.slow
 def test_wheel_carries_data_and_runs_outside_the_clone(tmp_path):
     # build from a copy of the files git knows (tracked or not ignored): a build folder left
@@ -73,13 +96,25 @@ def test_wheel_carries_data_and_runs_outside_the_clone(tmp_path):
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-q",
                     "-w", str(wheels)], check=True, capture_output=True)
-    (whl,) = wheels.glob("odin-*.whl")
+    (whl,) = wheels.glob("odin_navigator-*.whl")
     names = set(zipfile.ZipFile(whl).namelist())
     for folder in ("generated", "scenarios"):
         want = _tracked(folder)
         assert want, folder
         missing = sorted(f for f in want if f"odin/{folder}/{f}" not in names)
         assert not missing, f"the wheel lacks {folder}/: {missing}"
+    # the index page: a free distribution name (the index's "odin" is another project), the
+    # license, the authors, classifiers, and a long description without relative links
+    (meta_name,) = [n for n in names if n.endswith(".dist-info/METADATA")]
+    meta = zipfile.ZipFile(whl).read(meta_name).decode()
+    head, _, body = meta.partition("\n\n")
+    assert "\nName: odin-navigator\n" in head
+    assert "\nAuthor: ODIN developers\n" in head
+    assert "License :: OSI Approved :: BSD License" in head
+    assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE")
+               for n in names), "the wheel carries no LICENSE"
+    assert "Description-Content-Type: text/markdown" in head
+    assert body.strip() and _relative_links(body) == []
 
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
@@ -114,3 +149,37 @@ def test_wheel_carries_data_and_runs_outside_the_clone(tmp_path):
         assert meta["scenario"]["solver"]["t_final"] == 2.0
         assert meta["scenario"]["gains"]["k21"] == 600.0   # the packaged fast.toml was read
         assert (work / out / "timeseries.npz").is_file()
+
+
+def test_another_casadi_uses_the_compiled_code(monkeypatch):
+    """The serialized functions are read only by the CasADi that wrote them (manifest
+    "casadi", the one exact requirement of the runtime, which pyproject.toml does not pin): with
+    another CasADi the serialized backend gives way to the compiled code, with a one-line
+    warning naming both versions; without a compiler it is a clear error instead."""
+    import warnings
+
+    import casadi
+    from odin import loader
+
+    wrote = loader.manifest()["casadi"]
+    assert casadi.__version__ == wrote   # this environment: the serialized backend as usual
+    assert loader.Library("tanh", "serialized").backend == "serialized"
+    monkeypatch.setattr(casadi, "__version__", "3.6.0")
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        lib = loader.Library("tanh", "serialized")
+    assert lib.backend == "compiled" and lib.path is not None
+    (msg,) = [str(x.message) for x in w if x.category is loader.CasadiVersionWarning]
+    assert f"need CasADi {wrote}, installed is 3.6.0" in msg and "\n" not in msg
+    # the compiled code it uses is the generated one: the same numbers as the serialized
+    monkeypatch.setattr(casadi, "__version__", wrote)
+    ref = loader.Library("tanh", "serialized")
+    f, g = lib.function("reference"), ref.function("reference")
+    args = [casadi.DM.ones(f.sparsity_in(i)) * 0.3 for i in range(f.n_in())]
+    for a, b in zip(f.call(args), g.call(args)):
+        assert float(casadi.norm_inf(a - b)) <= 1e-12 * (1 + float(casadi.norm_inf(b)))
+    monkeypatch.setattr(casadi, "__version__", "3.6.0")
+    monkeypatch.setattr(loader, "find_compiler", lambda: None)
+    with pytest.raises(loader.CompileError, match=f"need CasADi {wrote} \\(installed: 3.6.0\\)"
+                                                  ".*no C compiler"):
+        loader.Library("tanh", "serialized")

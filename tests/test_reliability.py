@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import extra_reason
 
 from odin import core, errors, gains, loader, montecarlo, output, params, sim
 
@@ -353,7 +354,8 @@ def test_bad_scheduler_keeps_the_summary(mc_previous, capsys):
 
 
 def test_unreachable_scheduler(mc_previous, monkeypatch, capsys):
-    pytest.importorskip("dask.distributed")
+    pytest.importorskip("dask.distributed",
+                                      reason=extra_reason("dask", "dask.distributed"))
     monkeypatch.setattr(montecarlo, "CONNECT_TIMEOUT", 0.5)
     before = _snapshot(mc_previous)
     rc, _, err = _run(montecarlo.main, MC + ["--scheduler", "tcp://127.0.0.1:9", "--out",
