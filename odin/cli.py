@@ -133,6 +133,11 @@ SHARED = {
     "out": (("--out",), dict(
         type=pathlib.Path, metavar="DIR", default=None,
         help="output folder, created if missing; default out/%(command)s")),
+    "format": (("--format",), dict(
+        choices=("csv", "netcdf"), default="csv",
+        help="the data files: 'csv' (NPZ and CSV, with the units sidecar *.units.csv), "
+             "'netcdf' (a netCDF file with CF-style units and long_name attributes and the "
+             "scenario as global attributes; extra netcdf); default csv")),
     "no_plot": (("--no-plot",), dict(
         action="store_true", default=False, help="write no figure (faster)")),
     "backend": (("--backend",), dict(
@@ -274,7 +279,11 @@ def outdir(args):
 
 def command_line(args):
     """The command line that made a result, as a shell would run it again."""
-    return shlex.join(getattr(args, "_argv", None) or sys.argv)
+    argv = getattr(args, "_argv", None)
+    if not argv:
+        return shlex.join(sys.argv)
+    # the program as the user typed it ("python -m odin.sim", "odin"), the arguments quoted
+    return " ".join([argv[0], *map(shlex.quote, argv[1:])])
 
 
 def version_line():

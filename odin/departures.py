@@ -382,6 +382,9 @@ def _result(lib, s, t, cmd, E, err, Z, A, TC, order, failure, K, lag, rate, inte
                         time_at_limit_u=float(at[:, 0].mean()),
                         time_at_limit_r=float(at[:, 1].mean()))
     result.tau_held, result.tau_cmd = A[keep], TC[keep]
+    at_sample = np.zeros((last + 1, 2), dtype=bool)   # the period from each sample; none after the last
+    at_sample[:min(len(at), last)] = at[:last]
+    result.at_limit = at_sample[keep]
     result.loads = true_loads(s, t[keep], E[keep])
     result.meas_errors = err[keep]
     result.plant_input = Z[keep][:, 6:8] if lag else A[keep]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
 import pathlib
@@ -28,7 +29,8 @@ TOL = 1e-3   # "converged": every tracking error below this from some time on
 MAX_RUNS = 10_000_000     # runs a sweep may ask for: one summary row each is kept in memory
 BYTES_PER_ROW = 1_200     # a kept row (a dict of 9 values), measured with tracemalloc
 CONNECT_TIMEOUT = 10.0    # s, to reach a --scheduler before it is called unreachable
-SUMMARY_FILES = ("summary.csv", "montecarlo.png", "metadata.json")
+SUMMARY_FILES = ("summary.csv", "summary.units.csv", "summary.nc", "montecarlo.png",
+                 "metadata.json")
 COLUMNS = ("run", "x0", "y0", "psi0", "u0", "v0", "r0", "tau_Eu", "tau_Ev", "tau_Er", "k11",
            "k21", "k3", "k4", "converged", "t_settle", "final_max_error",
            "max_bound_excursion", "peak_tau_u", "peak_tau_r", "rms_position", "rms_heading",
@@ -474,7 +476,7 @@ def configure(p):
     p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
     cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt",
                "rtol", "atol", "integrator", "sample_time", "substeps", "departure", "draw",
-               "backend", "out",
+               "backend", "out", "format",
                "no_plot", base="fast",
                base_note=" (not the paper's: with its K2 = I no run converges within 60 s, "
                          "see odin gains check)")
@@ -538,8 +540,9 @@ def run(a):
     if a.rerun is not None and not 0 <= a.rerun < a.n:
         raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
     horizon = base.solver.t_final
-    out = cli.outdir(a)
     from . import output
+    output.check_format(a.format)
+    out = cli.outdir(a)
     if a.rerun is not None:
         from . import sim
         s = Draws(base, a.seed, a.radius, a.vary_gains, draws=ranges).scenario(a.rerun)
@@ -553,7 +556,8 @@ def run(a):
             except core.SimulationError as e:
                 failed, r = e, e.result
             wall = time.perf_counter() - t0
-            names = [p.name for p in output.write_files(r, o.dir)]
+            names = [p.name for p in output.write_files(r, o.dir, a.format,
+                                                        command=cli.command_line(a))]
             if not a.no_plot:
                 from . import plots
                 fig = plots.fig2(r, plots.title(s, f"Monte Carlo run {a.rerun}"))
@@ -573,7 +577,9 @@ def run(a):
             raise errors.InputError("--scheduler needs the 'dask' extra: "
                                     "pip install -e '.[dask]'") from None
     so = base.solver
+    summary_columns = COLUMNS + tuple(f"{g}.{k}" for g, k, _, _ in ranges)
     meta = cli.metadata(a, n_requested=a.n, seed=a.seed, radius_m=a.radius,
+                        columns=output.column_info(summary_columns),
                         horizon_s=so.t_final, dt_s=so.dt, rtol=so.rtol, atol=so.atol,
                         vary_gains=a.vary_gains, scheduler=a.scheduler,
                         draws=[list(r) for r in ranges],
@@ -581,6 +587,7 @@ def run(a):
     # --out is checked before any run; summary.csv is streamed into a temporary folder beside
     # it and replaces the previous summary only when complete
     with output.OutputSet(out, owns=SUMMARY_FILES) as o:
+        output.write_units(o.dir / "summary.units.csv", summary_columns)
         t0 = time.perf_counter()
         rows = []
         try:
@@ -598,7 +605,13 @@ def run(a):
         wall = time.perf_counter() - t0
         ok = [r for r in rows if r["status"] == "ok"]
         conv = [r for r in rows if r["converged"]]
-        written = ["summary.csv"]
+        written = ["summary.csv", "summary.units.csv"]
+        if a.format == "netcdf":
+            output.csv_to_netcdf(o.dir / "summary.csv", o.dir / "summary.nc", "run", {
+                "title": "ODIN Monte Carlo summary", "history": cli.command_line(a),
+                "seed": a.seed, "runs": a.n, "radius_m": a.radius, "horizon_s": so.t_final,
+                "draws": json.dumps([list(r) for r in ranges]), "scenario": base.as_dict()})
+            written.append("summary.nc")
         if ok and not a.no_plot:
             figure(rows, o.dir / "montecarlo.png", horizon)
             written.append("montecarlo.png")

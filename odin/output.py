@@ -189,8 +189,106 @@ class OutputSet:
 
 
 
+# The columns the runtime adds to the generated functions' elements (whose units and meanings
+# generated/manifest.json records): name -> (unit, or the manifest element whose unit it has;
+# description). The sampled-data loop's controls: what the controller commanded (held over
+# the period) and what the plant received after the actuators' saturation, rate limit and lag.
+RUNTIME_COLUMNS = {
+    "tau_u_cmd": ("tau_u", "surge force commanded by the controller at the sample, held over "
+                           "the period (NaN at the last sample)"),
+    "tau_r_cmd": ("tau_r", "yaw moment commanded by the controller at the sample, held over "
+                           "the period (NaN at the last sample)"),
+    "tau_u_plant": ("tau_u", "surge force the plant receives (after saturation, rate limit and "
+                             "thruster lag)"),
+    "tau_r_plant": ("tau_r", "yaw moment the plant receives (after saturation, rate limit and "
+                             "thruster lag)"),
+    "at_limit_u": ("1", "1 when the surge command of the period from this sample is at the "
+                        "saturation or rate limit, else 0"),
+    "at_limit_r": ("1", "1 when the yaw command of the period from this sample is at the "
+                        "saturation or rate limit, else 0"),
+    "tau_Eu_true": ("tau_hat_Eu", "true environmental load, surge (what the observer estimates)"),
+    "tau_Ev_true": ("tau_hat_Ev", "true environmental load, sway (what the observer estimates)"),
+    "tau_Er_true": ("tau_hat_Er", "true environmental load, yaw (what the observer estimates)"),
+}
+
+# The columns of a Monte Carlo summary (odin.montecarlo.COLUMNS) that are not elements of
+# the manifest: (unit or manifest element, description). "nominal": a maximum over quantities
+# of different units (metres and radians, forces and moments), read in each one's own unit.
+SUMMARY_COLUMNS = {
+    "run": ("1", "index of the run in the sweep (its draws are a function of --seed and it)"),
+    "x0": ("x", "initial x"), "y0": ("y", "initial y"), "psi0": ("psi", "initial yaw"),
+    "u0": ("u", "initial surge velocity"), "v0": ("v", "initial sway velocity"),
+    "r0": ("r", "initial yaw rate"),
+    "tau_Eu": ("tau_hat_Eu", "constant environmental load, surge"),
+    "tau_Ev": ("tau_hat_Ev", "constant environmental load, sway"),
+    "tau_Er": ("tau_hat_Er", "constant environmental load, yaw"),
+    "converged": ("1", "1 when every tracking error stays below the tolerance until the end "
+                       "(the tracking claim), else 0"),
+    "t_settle": ("s", "time from which every tracking error stays below the tolerance"),
+    "final_max_error": ("nominal", "largest |tracking error| at the end (m, m/s, rad, rad/s "
+                                   "each in its own unit)"),
+    "max_bound_excursion": ("nominal", "largest excursion of an estimate outside its bounds "
+                                       "(N or N m)"),
+    "peak_tau_u": ("tau_u", "peak |tau_u| at the plant input (after the actuator limits)"),
+    "peak_tau_r": ("tau_r", "peak |tau_r| at the plant input (after the actuator limits)"),
+    "rms_position": ("m", "RMS position error over the second half of the run"),
+    "rms_heading": ("rad", "RMS heading error over the second half of the run"),
+    "time_at_limit": ("1", "fraction of the samples at an actuator limit"),
+    "max_load_excursion": ("nominal", "largest excursion of the true load outside the bounds "
+                                      "(8) (N or N m)"),
+    "max_estimate_error": ("nominal", "largest |tau_hat - tau_E| over the second half (N or "
+                                      "N m)"),
+    "status": ("1", "the integrator's status of the run: ok, or why it failed (not whether "
+                    "it converged: see converged)"),
+}
+
+# Units of the departure tables (odin.params: Sensors, Actuators, Sea, ModelError), for the
+# drawn columns of a Monte Carlo summary and the active departures of a run
+DEPARTURE_UNITS = {
+    "sensors": dict(sigma_x="m", sigma_y="m", sigma_psi="rad", sigma_u="m/s", sigma_v="m/s",
+                    sigma_r="rad/s", bias_x="m", bias_y="m", bias_psi="rad",
+                    drift_sigma_x="m", drift_sigma_y="m", drift_sigma_psi="rad",
+                    drift_tau="s", seed="1"),
+    "actuators": dict(tau_u_max="N", tau_r_max="N m", rate_u_max="N/s", rate_r_max="N m/s",
+                      lag="s"),
+    "sea": dict(Hs="m", Tp="s", spectrum="1", gamma="1", components="1", wave_gain_x="N/m",
+                wave_gain_y="N/m", wave_gain_n="N m/m", current_sigma="m/s",
+                current_mu="1/s", current_min="m/s", current_max="m/s",
+                direction_sigma="rad", direction_mu="1/s", direction_max="rad",
+                gust_sigma_x="N", gust_sigma_y="N", gust_sigma_n="N m", gust_tau="s",
+                seed="1"),
+    "model_error": dict(m_RB="1", m_A="1", J="1", d_l="1", d_r="1"),
+}
+
+
+def describe(name):
+    """(unit, description) of a time-series column or summary quantity ``name``: the
+    manifest's element (a diagnostic repeated under ``output.name`` is the element ``name``),
+    a runtime column, or a departure ``group.key``. KeyError for an unknown name."""
+    elements = loader.manifest()["elements"]
+    group, _, key = name.rpartition(".")
+    if group in DEPARTURE_UNITS and key in DEPARTURE_UNITS[group]:
+        return DEPARTURE_UNITS[group][key], f"departure {name}"
+    for table in (RUNTIME_COLUMNS, SUMMARY_COLUMNS):
+        if name in table:
+            unit, text = table[name]
+            return (elements[unit][0] if unit in elements else unit), text
+    unit, text = elements[key]
+    return unit, text
+
+
+def column_info(names):
+    """{name: {"unit", "long_name"}} for metadata.json and the units sidecar."""
+    info = {}
+    for n in names:
+        unit, text = describe(n)
+        info[n] = {"unit": unit, "long_name": text}
+    return info
+
+
 def columns(result):
-    """Ordered (name, 1-D array) pairs: t, every closed-loop state, every diagnostic element."""
+    """Ordered (name, 1-D array) pairs: t, every closed-loop state, every diagnostic element,
+    and for a sampled-data run the commanded and applied controls (RUNTIME_COLUMNS)."""
     cols = [("t", result.t)]
     cols += [(n, result.x[:, i]) for i, n in enumerate(result.state_names)]
     seen = {n for n, _ in cols}
@@ -200,13 +298,176 @@ def columns(result):
                 n = f"{out}.{n}"
             seen.add(n)
             cols.append((n, arr[:, i]))
+    return cols + plant_input_columns(result)
+
+
+def plant_input_columns(result):
+    """The sampled-data loop's controls at the samples: commanded (held) and at the plant,
+    the samples at an actuator limit and the true loads (what a run with departures has)."""
+    held = getattr(result, "tau_held", None)
+    if held is None:
+        return []
+    cmd = getattr(result, "tau_cmd", None)
+    applied = getattr(result, "plant_input", None)
+    cmd = held if cmd is None else cmd            # no actuator model: the plant gets the command
+    applied = held if applied is None else applied
+    cols = [("tau_u_cmd", cmd[:, 0]), ("tau_r_cmd", cmd[:, 1]),
+            ("tau_u_plant", applied[:, 0]), ("tau_r_plant", applied[:, 1])]
+    at = getattr(result, "at_limit", None)
+    if at is not None:
+        cols += [("at_limit_u", at[:, 0].astype(float)), ("at_limit_r", at[:, 1].astype(float))]
+    loads = getattr(result, "loads", None)
+    if loads is not None:
+        cols += [(n, loads[:, i]) for i, n in enumerate(("tau_Eu_true", "tau_Ev_true",
+                                                        "tau_Er_true"))]
     return cols
 
 
-def metadata(result, wall_time=None, lib=None):
-    """The provenance record of a run: versions, generated/ hash, backend, parameters."""
+def active_departures(scenario):
+    """The departures from the theory a run has: {"group.key": value} of every value that
+    differs from its default in a table that changes the run (params.departures_active),
+    e.g. {"actuators.tau_r_max": 20.0}."""
+    import dataclasses
+
+    from . import params
+    out = {}
+    for group in params.departures_active(scenario):
+        cur = getattr(scenario, group)
+        default = type(cur)()
+        for f in dataclasses.fields(cur):
+            v = getattr(cur, f.name)
+            if v != getattr(default, f.name):
+                out[f"{group}.{f.name}"] = v
+    return out
+
+
+FORMATS = ("csv", "netcdf")   # --format: the time series as NPZ + CSV (+ units), or netCDF
+UNITS_SUFFIX = ".units.csv"    # the CSV's sidecar: name,unit,long_name, one row per column
+
+
+def check_format(fmt, option="--format"):
+    """Raise errors.InputError (before any work) unless ``fmt`` can be written here:
+    netcdf needs xarray and a netCDF engine (the 'netcdf' extra)."""
+    if fmt not in FORMATS:
+        raise errors.InputError(f"{option} {fmt!r}: choose one of {', '.join(FORMATS)}")
+    if fmt == "netcdf":
+        netcdf_engine(f"{option} netcdf")
+    return fmt
+
+
+def netcdf_engine(option="--format netcdf"):
+    """The netCDF engine xarray writes with: netCDF4 (the reference library), else
+    h5netcdf; an InputError naming the extra when neither (or xarray) is installed."""
+    import importlib.util
+    if importlib.util.find_spec("xarray") is not None:
+        for module, engine in (("netCDF4", "netcdf4"), ("h5netcdf", "h5netcdf")):
+            if importlib.util.find_spec(module) is not None:
+                return engine
+    raise errors.InputError(f"{option} needs xarray and netCDF4 (the 'netcdf' extra): "
+                            "pip install 'odin-navigator[netcdf]' (in a clone: "
+                            "pip install -e '.[netcdf]')")
+
+
+def _attr(v):
+    """A value as a netCDF attribute: numbers and strings as they are, the rest as JSON."""
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, (int, float, str)) and not isinstance(v, bool):
+        return v
+    return json.dumps(v, default=str)
+
+
+def _flat(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = _attr(v)
+    return out
+
+
+def write_netcdf(path, dim, cols, global_attrs):
+    """Write ``cols`` ((name, 1-D array), the first the coordinate ``dim``) as a netCDF file
+    with CF-style attributes: units and long_name on every variable (from ``describe``), the
+    global attributes ``global_attrs`` (flattened: "scenario.gains.k11" and so on)."""
+    import xarray as xr
+    info = {n: {"units": i["unit"], "long_name": i["long_name"]}     # CF's attribute names
+            for n, i in column_info([n for n, _ in cols]).items()}
+    (coord, values), rest = cols[0], cols[1:]
+    assert coord == dim, (coord, dim)
+    data = {n: ((dim,), np.asarray(a), info[n]) for n, a in rest}
+    coords = {dim: ((dim,), np.asarray(values), dict(info[coord]))}
+    if dim == "t":
+        coords[dim][2].update(axis="T")
+    ds = xr.Dataset(data, coords=coords,
+                    attrs={"Conventions": "CF-1.10", **_flat(global_attrs)})
+    ds.to_netcdf(path, engine=netcdf_engine())
+    return path
+
+
+def write_units(path, names):
+    """The CSV's units sidecar: name,unit,long_name, one row per column of the CSV."""
+    import csv
+    import io
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(("name", "unit", "long_name"))
+    for n, i in column_info(names).items():
+        w.writerow((n, i["unit"], i["long_name"]))
+    pathlib.Path(path).write_text(buf.getvalue())
+    return path
+
+
+def csv_to_netcdf(csv_path, nc_path, dim, global_attrs):
+    """A table written as CSV (a Monte Carlo summary: first column ``dim``) as netCDF with
+    CF-style attributes: numbers as float64, True/False as 1/0, text as strings."""
+    import csv
+    with open(csv_path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+        names = list(rows[0]) if rows else next(csv.reader(open(csv_path)))
+
+    def column(n):
+        vals = [r[n] for r in rows]
+        if all(v in ("True", "False") for v in vals) and vals:
+            return np.array([v == "True" for v in vals], dtype=np.int8)
+        try:
+            return np.array([float(v) for v in vals])
+        except ValueError:
+            return np.array(vals, dtype=object)
+
+    cols = [(n, column(n)) for n in names]
+    cols[0] = (dim, cols[0][1].astype(np.int64) if cols[0][1].dtype.kind == "f" else cols[0][1])
+    return write_netcdf(nc_path, dim, cols, global_attrs)
+
+
+def netcdf_attrs(result, title=None, command=None):
+    """The global attributes of a run's netCDF file: the scenario, the departures, the
+    provenance."""
     m = loader.manifest()
+    attrs = {"title": title or "ODIN closed-loop simulation",
+             "source": f"odin {__version__} (CasADi {ca.__version__}), generated/ "
+                       f"{loader.generated_hash()[:12]}",
+             "feedback": result.scenario.solver.feedback,
+             "complete": int(bool(result.complete)),
+             "departures": json.dumps(active_departures(result.scenario)),
+             "generated_with": json.dumps({"sympy": m["sympy"], "casadi": m["casadi"]}),
+             "scenario": result.scenario.as_dict()}
+    if command:
+        attrs["history"] = command
+    return attrs
+
+
+def metadata(result, wall_time=None, lib=None):
+    """The provenance record of a run: versions, generated/ hash, backend, parameters, the
+    unit and meaning of every column, the active departures and the time at each limit."""
+    m = loader.manifest()
+    limits = {k: result.stats[k] for k in ("time_at_limit_u", "time_at_limit_r")
+              if k in result.stats}
     return {
+        "columns": column_info([n for n, _ in columns(result)]),
+        "departures": active_departures(result.scenario),
+        **({"time_at_limit": limits} if limits else {}),
         "odin": __version__, "casadi": ca.__version__, "numpy": np.__version__,
         "python": platform.python_version(), "generated_sha256": loader.generated_hash(),
         "generated_with": {"sympy": m["sympy"], "casadi": m["casadi"]},
@@ -216,7 +477,8 @@ def metadata(result, wall_time=None, lib=None):
     }
 
 
-SIM_FILES = ("timeseries.npz", "timeseries.csv", METADATA, "fig2.png", "fig2.pdf")
+SIM_FILES = ("timeseries.npz", "timeseries.csv", "timeseries" + UNITS_SUFFIX, "timeseries.nc",
+             METADATA, "fig2.png", "fig2.pdf")
 
 
 def run_progress(result):
@@ -227,10 +489,15 @@ def run_progress(result):
             {"t_end_s": t_end, "samples": int(len(result.t))})
 
 
-def write_files(result, outdir):
-    """Write timeseries.npz and timeseries.csv into outdir (a staging folder); return paths."""
+def write_files(result, outdir, fmt="csv", command=None):
+    """Write the time series into outdir (a staging folder): timeseries.npz, timeseries.csv
+    and its units sidecar timeseries.units.csv (``fmt`` csv), or timeseries.nc (netcdf, with
+    CF-style attributes and ``command`` as its history); return the paths."""
     outdir = pathlib.Path(outdir)
     cols = columns(result)
+    if fmt == "netcdf":
+        return [write_netcdf(outdir / "timeseries.nc", "t", cols,
+                             netcdf_attrs(result, command=command))]
     npz = outdir / "timeseries.npz"
     arrays = {n: a for n, a in cols}
     arrays["state"] = result.x
@@ -239,14 +506,17 @@ def write_files(result, outdir):
     csv = outdir / "timeseries.csv"
     np.savetxt(csv, np.column_stack([a for _, a in cols]), delimiter=",",
                header=",".join(n for n, _ in cols), comments="", fmt="%.12g")
-    return [npz, csv]
+    units = write_units(outdir / ("timeseries" + UNITS_SUFFIX), [n for n, _ in cols])
+    return [npz, csv, units]
 
 
-def write(result, outdir, wall_time=None, lib=None, figure=None):
-    """Write timeseries.npz, timeseries.csv, metadata.json (and fig2.png/.pdf when ``figure``
-    is a matplotlib figure) as one output set into outdir; return the final paths."""
+def write(result, outdir, wall_time=None, lib=None, figure=None, fmt="csv"):
+    """Write the time series (write_files, ``fmt`` csv or netcdf), metadata.json (and
+    fig2.png/.pdf when ``figure`` is a matplotlib figure) as one output set into outdir;
+    return the final paths."""
+    check_format(fmt)
     with OutputSet(outdir, owns=SIM_FILES) as o:
-        names = [p.name for p in write_files(result, o.dir)]
+        names = [p.name for p in write_files(result, o.dir, fmt)]
         if figure is not None:
             from . import plots
             names += [pathlib.Path(p).name for p in plots.save(figure, o.dir / "fig2")]

@@ -144,11 +144,14 @@ def draw(d):
         _finish(a, "t (s)" if k == 2 else None, f"{sym} ({unit})",
                 f"({'efg'[k]}) estimate of {sym}")
     hu.sharex(hr)
-    hu.plot(t, d["tau_u"], color="tab:blue")
-    hr.plot(t, d["tau_r"], color="tab:orange")
     hu.tick_params(labelbottom=False)
-    _finish(hu, None, "τᵤ* (N)", "(h) controls (40), (65)", legend=False)
-    _finish(hr, ylabel="τᵣ* (N m)", legend=False)
+    if "tau_u_plant" in d:
+        _controls_sampled(hu, hr, t, d)
+    else:
+        hu.plot(t, d["tau_u"], color="tab:blue")
+        hr.plot(t, d["tau_r"], color="tab:orange")
+        _finish(hu, None, "τᵤ* (N)", "(h) controls (40), (65)", legend=False)
+        _finish(hr, ylabel="τᵣ* (N m)", legend=False)
     if "W" in d:
         W = d["W"]
         iw, ii = top, bottom
@@ -175,8 +178,30 @@ def draw(d):
         a.semilogy(t, np.maximum(d["max_error"], 1e-16))
         _finish(a, ylabel="max |error| (m, m/s, rad, rad/s)",
                 title_="(i) largest tracking error", legend=False)
-    fig.suptitle(d["title"], fontsize=10)
+    fig.suptitle(d["title"] + ("\n" + d["departures"] if "departures" in d else ""),
+                 fontsize=10)
     return fig
+
+
+def _controls_sampled(hu, hr, t, d):
+    """(h) of a sampled-data run: the held command (steps) and what the plant received (after
+    saturation, rate limit and lag), the saturation limits dashed, the samples at a limit
+    shaded."""
+    for a, ax, unit, colour in (("u", hu, "N", "tab:blue"), ("r", hr, "N m", "tab:orange")):
+        ax.step(t, d[f"tau_{a}_cmd"], where="post", color=colour, alpha=0.45, lw=1,
+                label="commanded (held)")
+        ax.plot(t, d[f"tau_{a}_plant"], color=colour, lw=1.4, label="at the plant")
+        lim = d[f"tau_{a}_max"]
+        if np.isfinite(lim):
+            ax.axhline(lim, color="r", ls=":", lw=0.8, label="saturation")
+            ax.axhline(-lim, color="r", ls=":", lw=0.8)
+        at = d.get(f"at_limit_{a}")
+        if at is not None and np.any(at):
+            ax.fill_between(t, 0, 1, where=at.astype(bool), step="post", color="r",
+                            alpha=0.12, lw=0, transform=ax.get_xaxis_transform(),
+                            label="at a limit")
+    _finish(hu, None, "τᵤ (N)", "(h) controls: commanded and at the plant")
+    _finish(hr, ylabel="τᵣ (N m)", legend=np.isfinite(d["tau_r_max"]))
 
 
 def save(fig, stem, pdf=False, dpi=100):

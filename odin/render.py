@@ -102,6 +102,25 @@ def figure_data(result, title_=None, north_east=False):
         d["W"] = r.series("cost", "W")
     else:
         d["max_error"] = np.abs(r.diag["errors"]).max(axis=1)
+    held = getattr(r, "tau_held", None)
+    if held is not None:   # a sampled-data run: what was commanded and what the plant got
+        cmd = getattr(r, "tau_cmd", None)
+        plant = getattr(r, "plant_input", None)
+        cmd = held if cmd is None else cmd
+        plant = held if plant is None else plant
+        act = s.actuators
+        for k, a in enumerate("ur"):
+            d[f"tau_{a}_cmd"], d[f"tau_{a}_plant"] = cmd[:, k], plant[:, k]
+            d[f"tau_{a}_max"] = float(getattr(act, f"tau_{a}_max"))
+        at = getattr(r, "at_limit", None)
+        if at is not None:
+            d["at_limit_u"], d["at_limit_r"] = at[:, 0], at[:, 1]
+        from .output import active_departures
+        dep = active_departures(s)
+        if dep:
+            d["departures"] = "departures: " + ", ".join(f"{k} = {v:g}" if isinstance(v, float)
+                                                          else f"{k} = {v}"
+                                                          for k, v in dep.items())
     return d
 
 

@@ -41,7 +41,7 @@ def configure(p):
                         "centre of its bounds; 'zero' takes xi(0) = 0; default: the "
                         "scenario's (centre)")
     cli.shared(p, "t_final", "dt", "rtol", "atol", "integrator", "sample_time", "substeps",
-               "departure", "backend", "out", "no_plot")
+               "departure", "backend", "out", "format", "no_plot")
     p.add_argument("--pdf", action="store_true", help="also write fig2.pdf (vector)")
     p.add_argument("--north-east", action="store_true",
                    help="draw the path with x (north) up and y (east) to the right, as "
@@ -100,15 +100,48 @@ def summary(result, wall):
             rows |= ~np.all(np.isfinite(r.diag[n]), axis=1)
         lines.append(f"NON-FINITE values (NaN or inf) from t = {r.t[np.argmax(rows)]:g} s in "
                      f"{', '.join(bad) or 'the state'}: this run is not converged")
-    tau = r.diag["tau"]
-    lines.append(f"peak |tau_u| = {np.abs(tau[:, 0]).max():.6g} N, "
-                 f"peak |tau_r| = {np.abs(tau[:, 1]).max():.6g} N m")
+    lines += controls_summary(r)
     return "\n".join(lines)
+
+
+def controls_summary(r):
+    """The controls' lines of the summary: the peaks of the control law, and for a
+    sampled-data run what the controller commanded and what the plant received (after the
+    actuators' saturation, rate limit and lag), the time at each limit and the departures."""
+    tau = r.diag["tau"]
+    cols = dict(output.plant_input_columns(r))
+    if not cols:
+        return [f"peak |tau_u| = {np.abs(tau[:, 0]).max():.6g} N, "
+                f"peak |tau_r| = {np.abs(tau[:, 1]).max():.6g} N m"]
+    lines = []
+    act = r.scenario.actuators
+    if act.lag > 0:
+        lines.append(f"thruster lag {act.lag:g} s: the plant receives the lagged actuator "
+                     "output")
+    for a, unit in (("u", "N"), ("r", "N m")):
+        cmd, plant = cols[f"tau_{a}_cmd"], cols[f"tau_{a}_plant"]
+        line = (f"peak |tau_{a}| commanded {np.nanmax(np.abs(cmd)):.6g} {unit}, at the plant "
+                f"{np.nanmax(np.abs(plant)):.6g} {unit}")
+        limits = [f"{what} {v:g} {u}" for what, v, u in (
+            ("saturation", getattr(act, f"tau_{a}_max"), unit),
+            ("rate", getattr(act, f"rate_{a}_max"), unit + "/s")) if np.isfinite(v)]
+        frac = r.stats.get(f"time_at_limit_{a}")
+        if limits and frac is not None:
+            periods = max(r.stats.get("samples", 1) - 1, 1)
+            line += (f" ({', '.join(limits)}; at the limit {frac * 100:.3g} % of the time, "
+                     f"{frac * periods * r.scenario.controller.sample_time:.4g} s)")
+        lines.append(line)
+    dep = output.active_departures(r.scenario)
+    if dep:
+        lines.append("departures: " + ", ".join(f"{k} = {v:g}" if isinstance(v, float)
+                                                else f"{k} = {v}" for k, v in dep.items()))
+    return lines
 
 
 def run(args):
     s = scenario_from_args(args)
     params.validate(s)
+    output.check_format(args.format)
     out = cli.outdir(args)
     # --out is checked before any work; the files appear there only when all are complete
     # the figure's process, when the top of python -m odin.sim started one (odin.render)
@@ -127,7 +160,8 @@ def run(args):
         except core.SimulationError as e:
             failed, result = e, e.result
         wall = time.perf_counter() - t0
-        names = [p.name for p in output.write_files(result, o.dir)]
+        names = [p.name for p in output.write_files(result, o.dir, args.format,
+                                                    command=cli.command_line(args))]
         if not args.no_plot:
             data = render.figure_data(result, render.title(s, cli.source(args)),
                                       north_east=args.north_east)

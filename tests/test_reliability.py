@@ -302,7 +302,8 @@ def test_no_plot_removes_the_old_figure(previous, capsys):
     assert not (previous / "fig2.png").exists() and not (previous / "fig2.pdf").exists()
     assert (previous / "notes.txt").read_text() == "the user's own file"   # not ours: kept
     meta = json.loads((previous / "metadata.json").read_text())
-    assert meta["complete"] and sorted(meta["files"]) == ["timeseries.csv", "timeseries.npz"]
+    assert meta["complete"] and sorted(meta["files"]) == ["timeseries.csv", "timeseries.npz",
+                                                      "timeseries.units.csv"]
     for name, info in meta["files"].items():
         assert (previous / name).stat().st_size == info["bytes"]
 

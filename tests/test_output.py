@@ -1,0 +1,184 @@
+"""Units and descriptions in every output: the CSV's units sidecar, metadata.json's columns,
+the netCDF files (--format netcdf) with CF-style attributes, the Monte Carlo summary; and the
+plant input of the sampled-data loop (commanded, applied, at a limit) in the time series.
+
+The units checked against come from generated/manifest.json, which the derivation writes
+(derive/), not from the output code; the applied control is checked against the saturation
+applied by hand to the commanded one."""
+import csv
+import json
+
+import numpy as np
+import pytest
+from conftest import needs_extra
+
+from odin import loader, montecarlo, output, params, sampled, sim
+
+NETCDF = needs_extra("netcdf", "xarray", "netCDF4")
+ELEMENTS = loader.manifest()["elements"]
+SIM = ["--preset", "fast", "--t-final", "4", "--dt", "0.05", "--no-plot"]
+LIMITED = SIM + ["--sample-time", "0.05", "--departure", "actuators.tau_r_max=20"]
+
+
+def _unit_expected(name):
+    """The unit a column must have, from the manifest: the element itself, or for the
+    runtime's columns the element of the same quantity (a control, a load) or 1 (a flag)."""
+    base = name.rpartition(".")[2]
+    if base in ELEMENTS:
+        return ELEMENTS[base][0]
+    same = {"tau_u_cmd": "tau_u", "tau_u_plant": "tau_u", "tau_r_cmd": "tau_r",
+            "tau_r_plant": "tau_r", "tau_Eu_true": "tau_hat_Eu", "tau_Ev_true": "tau_hat_Ev",
+            "tau_Er_true": "tau_hat_Er"}
+    if name in same:
+        return ELEMENTS[same[name]][0]
+    assert name.startswith("at_limit_"), name
+    return "1"
+
+
+def _sim(tmp_path, argv, name="o"):
+    out = tmp_path / name
+    assert sim.main(argv + ["--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize("argv", [SIM, LIMITED], ids=["continuous", "sampled-limited"])
+def test_every_column_has_its_unit_in_the_sidecar_and_metadata(tmp_path, capsys, argv):
+    out = _sim(tmp_path, argv)
+    header = next(csv.reader(open(out / "timeseries.csv")))
+    side = list(csv.DictReader(open(out / "timeseries.units.csv")))
+    assert [r["name"] for r in side] == header          # one row per column, in order
+    cols = json.loads((out / "metadata.json").read_text())["columns"]
+    assert list(cols) == header
+    for r in side:
+        want = _unit_expected(r["name"])
+        assert r["unit"] == want == cols[r["name"]]["unit"], r
+        assert r["long_name"] and cols[r["name"]]["long_name"] == r["long_name"]
+    assert ("tau_r_plant" in header) == ("--sample-time" in argv)
+
+
+def test_the_plant_input_is_the_saturated_command(tmp_path, capsys):
+    """actuators.tau_r_max = 20 N m: the plant receives clip(command, -20, 20) at every
+    sample, the flags mark the samples where |command| >= 20, their mean is the summary's
+    and metadata's time at the limit, and the summary prints what the plant received beside
+    the commanded peak."""
+    out = _sim(tmp_path, LIMITED)
+    text = capsys.readouterr().out
+    d = np.load(out / "timeseries.npz")
+    cmd, plant, at = d["tau_r_cmd"][:-1], d["tau_r_plant"][:-1], d["at_limit_r"][:-1]
+    assert np.abs(cmd).max() > 20.0                  # the controller asks for more ...
+    np.testing.assert_array_equal(plant, np.clip(cmd, -20.0, 20.0))   # ... the plant gets this
+    np.testing.assert_array_equal(at, (np.abs(cmd) >= 20.0).astype(float))
+    np.testing.assert_array_equal(d["tau_u_plant"][:-1], d["tau_u_cmd"][:-1])  # no surge limit
+    assert np.isnan(d["tau_r_cmd"][-1])              # no period after the last sample
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["departures"] == {"actuators.tau_r_max": 20.0}
+    assert meta["time_at_limit"]["time_at_limit_r"] == pytest.approx(at.mean(), abs=1e-12)
+    peak = np.abs(cmd).max()
+    assert f"peak |tau_r| commanded {peak:.6g} N m, at the plant 20 N m" in text, text
+    assert f"at the limit {at.mean() * 100:.3g} % of the time" in text
+    assert "departures: actuators.tau_r_max = 20" in text
+
+
+def test_held_command_without_departures_is_the_control_law(tmp_path, capsys):
+    """Without an actuator model the plant gets the held command, which at each sample is
+    the control law tau* (the diagnostics' tau, evaluated separately) at that sample."""
+    out = _sim(tmp_path, SIM + ["--sample-time", "0.05"])
+    d = np.load(out / "timeseries.npz")
+    for a in ("u", "r"):
+        np.testing.assert_array_equal(d[f"tau_{a}_plant"], d[f"tau_{a}_cmd"])
+        np.testing.assert_allclose(d[f"tau_{a}_cmd"][:-1], d[f"tau_{a}"][:-1], rtol=1e-12,
+                                   atol=1e-9)
+    assert "at_limit_u" not in d.files               # no limits: no flags
+
+
+@NETCDF
+def test_netcdf_opens_in_xarray_with_the_manifests_units(tmp_path, capsys):
+    import xarray as xr
+    nc = _sim(tmp_path, LIMITED + ["--format", "netcdf"], "nc")
+    ref = _sim(tmp_path, LIMITED, "csv")
+    assert sorted(p.name for p in nc.iterdir()) == ["metadata.json", "timeseries.nc"]
+    d = np.load(ref / "timeseries.npz")
+    with xr.open_dataset(nc / "timeseries.nc") as ds:
+        assert ds.attrs["Conventions"].startswith("CF-")
+        assert json.loads(ds.attrs["departures"]) == {"actuators.tau_r_max": 20.0}
+        assert ds.attrs["scenario.actuators.tau_r_max"] == 20.0
+        assert ds.attrs["scenario.gains.k21"] == 600.0          # the fast preset
+        assert ds.attrs["history"].startswith("python -m odin.sim --preset fast")
+        names = ["t"] + list(ds.data_vars)
+        assert names == next(csv.reader(open(ref / "timeseries.csv")))
+        for n in names:
+            assert ds[n].attrs["units"] == _unit_expected(n), n
+            assert ds[n].attrs["long_name"], n
+            np.testing.assert_array_equal(ds[n].values, d[n], err_msg=n)   # the same numbers
+
+
+@NETCDF
+def test_monte_carlo_summary_units_and_netcdf(tmp_path, capsys):
+    import xarray as xr
+    out = tmp_path / "mc"
+    argv = ["-n", "4", "--chunk", "2", "--t-final", "4", "--no-plot", "--no-progress",
+            "--draw", "model_error.d_l=0.8:1.2", "--sample-time", "0.1", "--out", str(out),
+            "--format", "netcdf"]
+    assert montecarlo.main(argv) == 0
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    units = {r["name"]: r["unit"] for r in csv.DictReader(open(out / "summary.units.csv"))}
+    assert list(units) == list(rows[0])
+    # units by the quantity: the initial state as the state, loads as the estimates, gains
+    # as the manifest's, the drawn model-error factor dimensionless
+    for col, element in (("x0", "x"), ("psi0", "psi"), ("r0", "r"), ("tau_Er", "tau_hat_Er"),
+                         ("k4", "k4"), ("peak_tau_r", "tau_r"), ("t_settle", "t")):
+        assert units[col] == ELEMENTS[element][0], col
+    assert units["model_error.d_l"] == "1"
+    meta = json.loads((out / "metadata.json").read_text())
+    assert {k: v["unit"] for k, v in meta["columns"].items()} == units
+    with xr.open_dataset(out / "summary.nc") as ds:
+        assert list(ds["run"].values) == [0, 1, 2, 3]
+        for col in ("x0", "final_max_error", "model_error.d_l"):
+            assert ds[col].attrs["units"] == units[col]
+            np.testing.assert_array_equal(ds[col].values, [float(r[col]) for r in rows])
+        assert list(ds["converged"].values) == [int(r["converged"] == "True") for r in rows]
+        assert ds.attrs["seed"] == 0 and ds.attrs["runs"] == 4
+
+
+def test_netcdf_without_its_extra_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "xarray" else real(name, *a))
+    assert sim.main(SIM + ["--format", "netcdf", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--format netcdf needs xarray" in err
+    assert "pip install -e '.[netcdf]'" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_every_departure_key_has_a_unit():
+    import dataclasses
+    classes = {"sensors": params.Sensors, "actuators": params.Actuators, "sea": params.Sea,
+               "model_error": params.ModelError}
+    assert sorted(output.DEPARTURE_UNITS) == sorted(classes)
+    for group, table in output.DEPARTURE_UNITS.items():
+        cls = classes[group]
+        assert sorted(f.name for f in dataclasses.fields(cls)) == sorted(table), group
+    with pytest.raises(KeyError):
+        output.describe("no_such_column")
+
+
+def test_figure_shows_what_the_plant_received():
+    """Panel (h) of a sampled run with a yaw-moment limit: the plant's input (the clipped
+    command) and the held command are both drawn, and the limit; the title names the
+    departure."""
+    from odin import plots
+    s = params.fast(t_final=4.0, dt=0.05).replace(controller={"sample_time": 0.05},
+                                                  actuators={"tau_r_max": 20.0})
+    r = sampled.run(s)
+    fig = plots.fig2(r, "t")
+    axes = [a for a in fig.axes if a.get_ylabel() == "τᵣ (N m)"]
+    assert len(axes) == 1
+    lines = {ln.get_label(): ln for ln in axes[0].get_lines()}
+    plant = lines["at the plant"].get_ydata()
+    cmd = lines["commanded (held)"].get_ydata()
+    assert np.nanmax(np.abs(cmd)) > 20.0 and np.nanmax(np.abs(plant)) == 20.0
+    np.testing.assert_array_equal(plant[:-1], np.clip(cmd[:-1], -20.0, 20.0))
+    assert sorted(lines["saturation"].get_ydata()) == [20.0, 20.0]
+    assert "departures: actuators.tau_r_max = 20" in fig._suptitle.get_text()
