@@ -40,7 +40,8 @@ COMMANDS = {
 }
 
 BASE_PRESET = "paper"   # the paper's Section 6 experiment; a command that differs says so
-FEEDBACK = {"output": "of", "of": "of", "state": "sf", "sf": "sf"}
+FEEDBACK = {"output": "of", "state": "sf"}   # the option's words -> odin.params' modes
+_OLD_FEEDBACK = {"of": "output", "sf": "state", "both": "output or state"}
 BACKENDS = ("auto", "compiled", "serialized")
 _SOLVER = params.Solver()   # the one source of the numeric defaults below
 
@@ -67,6 +68,28 @@ def _seed(text):
     return v
 
 
+def _feedback(text):
+    """--feedback: 'output' or 'state'; the old spellings are refused naming the new one."""
+    if text in _OLD_FEEDBACK:
+        raise argparse.ArgumentTypeError(f"{text!r} is no longer accepted: write --feedback "
+                                         f"{_OLD_FEEDBACK[text]}")
+    return text
+
+
+def _gain(text):
+    """--gain NAME=VALUE: a field of odin.params.Gains and a number."""
+    import dataclasses
+    name, eq, val = text.partition("=")
+    known = [f.name for f in dataclasses.fields(params.Gains)]
+    if name.strip() not in known or not eq:
+        raise argparse.ArgumentTypeError(f"--gain takes NAME=VALUE with NAME one of "
+                                         f"{', '.join(known)}: got {text!r}")
+    try:
+        return name.strip(), float(val)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--gain {name}: {val!r} is not a number") from None
+
+
 # The shared options: dest -> (flags, add_argument keywords). Defaults of None mean "the
 # scenario's value"; the help states what that is for both presets.
 SHARED = {
@@ -79,9 +102,14 @@ SHARED = {
         help="TOML scenario file setting any parameter, or the name of a scenario shipped "
              "with the package (fast, section6, tuned); not together with --preset")),
     "feedback": (("--feedback",), dict(
-        choices=tuple(FEEDBACK), default=None,
-        help="'output' (alias 'of'): output feedback, only eta measured (Section 5); 'state' "
-             "(alias 'sf'): state feedback (Section 4); default: the scenario's (output)")),
+        type=_feedback, choices=tuple(FEEDBACK), default=None,
+        help="'output': output feedback, only eta measured (Section 5); 'state': state "
+             "feedback (Section 4); default: the scenario's (output)")),
+    "gain": (("--gain",), dict(
+        type=_gain, action="append", metavar="NAME=VALUE", default=None,
+        help="set a gain of the scenario, e.g. k4=16 (repeatable; NAME a field of "
+             "odin.params.Gains: k11, k12, k21, k22, k3, k4, beta_u1, beta_r1, the "
+             "observer gains kEl1, ...)")),
     "plant": (("--plant",), dict(
         choices=params.PLANTS, default=None,
         help="'reduced': model (7) with the constant loads [loads]; 'full': model (1) with "
@@ -161,10 +189,18 @@ class Parser(argparse.ArgumentParser):
         raise errors.InputError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
-def shared(parser, *names, base=BASE_PRESET, base_note=""):
+# what --seed seeds in a single run: the departures' draws (sensor noise, the sea), unless
+# --departure sets their seeds itself
+SEED_DEPARTURES = ("seed of the departures' random draws (sets sensors.seed and sea.seed, "
+                   "unless --departure sets them), an integer >= 0; default: the scenario's "
+                   "(0)")
+
+
+def shared(parser, *names, base=BASE_PRESET, base_note="", seed_note=""):
     """Add the shared options ``names`` (keys of SHARED) to ``parser``. ``base``: the preset
     used when neither --preset nor --scenario is given; a command whose base is not the
-    paper's says why in ``base_note``."""
+    paper's says why in ``base_note``; ``seed_note`` what --seed seeds beyond the command's
+    own draws (SEED_DEPARTURES: the departures' seeds, applied by ``scenario(args)``)."""
     group = parser.add_mutually_exclusive_group() if {"preset", "scenario"} <= set(names) \
         else parser
     command = parser.get_default("_command") or "sim"
@@ -172,9 +208,13 @@ def shared(parser, *names, base=BASE_PRESET, base_note=""):
         flags, kw = SHARED[name]
         kw = dict(kw)
         kw["help"] = kw["help"] % {"base": base + base_note, "command": command}
+        if name == "seed" and seed_note:   # a run's seeds are its scenario's unless given
+            kw.update(help=seed_note, default=None)
         (group if name in ("preset", "scenario") else parser).add_argument(
             *flags, dest=name, **kw)
     parser.set_defaults(_base=base)
+    if seed_note is SEED_DEPARTURES:
+        parser.set_defaults(_seeds_departures=True)
     return parser
 
 
@@ -223,6 +263,10 @@ def scenario(args):
     controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}
     s = s.replace(controller=controller) if controller else s
+    if getattr(args, "gain", None):
+        s = s.replace(gains=dict(args.gain))
+    if getattr(args, "_seeds_departures", False) and getattr(args, "seed", None) is not None:
+        s = s.replace(sensors={"seed": args.seed}, sea={"seed": args.seed})
     return departures(s, getattr(args, "departure", None))
 
 

@@ -54,6 +54,14 @@ def fmi_headers() -> pathlib.Path:
     return d
 
 
+# The start value of the controller FMU's Ts when the scenario's controller is continuous
+# (controller.sample_time unset, the CLI's and the API's default): an FMU is a sampled-data
+# controller, so it needs a period; the master sets its own. Its substeps start at the
+# scenario's controller.substeps, the default of odin sim --substeps and odin.params alike.
+TS_START = 0.05
+SUBSTEPS = params.Controller().substeps
+
+
 def _var(name, causality, variability, start=None, vtype="Real", initial=None):
     return dict(name=name, causality=causality, variability=variability, start=start,
                 type=vtype, initial=initial)
@@ -68,7 +76,8 @@ def controller_variables(sigma="tanh", scenario: params.Scenario = None):
     ref, ini = s.reference, s.initial
     tau_rd = ref.tau_rd_steps
     out = [_var(n, "parameter", "fixed", vals[n]) for n in p_names]
-    out += [_var("Ts", "parameter", "fixed", 0.05), _var("omega_ud", "parameter", "fixed",
+    Ts = s.controller.sample_time or TS_START
+    out += [_var("Ts", "parameter", "fixed", Ts), _var("omega_ud", "parameter", "fixed",
                                                          ref.omega_ud),
             _var("tau_ud0", "parameter", "fixed", ref.tau_ud0),
             _var("tau_rd_before", "parameter", "fixed", tau_rd[0][1]),
@@ -89,7 +98,7 @@ def controller_variables(sigma="tanh", scenario: params.Scenario = None):
     out += [_var(n, "output", "discrete", initial="calculated") for n in
             ("tau_u", "tau_r", "tau_hat_Eu", "tau_hat_Ev", "tau_hat_Er", "Xhat21", "Xhat22",
              "r_hat", "x_d", "y_d", "psi_d")]
-    out += [_var("substeps", "parameter", "fixed", 5, "Integer"),
+    out += [_var("substeps", "parameter", "fixed", s.controller.substeps, "Integer"),
             _var("reference_internal", "parameter", "fixed", True, "Boolean")]
     return out, p_names
 
@@ -291,22 +300,41 @@ def build_plant(out_dir, scenario=None):
                                    gen / "odin_plant.h"])
 
 
-def build(out_dir="out/fmu", sigma="tanh"):
-    """Both FMUs; returns (controller path, plant path)."""
-    return build_controller(out_dir, sigma), build_plant(out_dir)
+def build(out_dir="out/fmu", sigma="tanh", scenario=None):
+    """Both FMUs, their start values from ``scenario`` (default: Section 6); returns
+    (controller path, plant path)."""
+    return build_controller(out_dir, sigma, scenario), build_plant(out_dir, scenario)
 
 
 def configure(p):
     """The options of `odin fmu` (and `python -m odin.fmu`)."""
-    p.epilog = ("Writes odin_controller_<sigma>.fmu and odin_plant.fmu into --out (default "
-                "out/fmu); needs a C compiler and the 'fmi' extra (FMPy's FMI 2.0 headers).")
-    cli.shared(p, "sigma", "out")
+    p.epilog = ("Writes odin_controller_<sigma>.fmu, odin_plant.fmu and metadata.json into "
+                "--out (default out/fmu); the FMUs' start values are the scenario's (Ts: its "
+                f"[controller] sample_time, else {TS_START:g} s; substeps: its [controller] "
+                "substeps). Needs a C compiler and the 'fmi' extra (FMPy's FMI 2.0 headers).")
+    cli.shared(p, "preset", "scenario", "sigma", "gain", "out")
     return p
 
 
 def run(args):
-    for path in build(cli.outdir(args), args.sigma or loader.manifest()["default_saturation"]):
-        print(path)
+    s = cli.scenario(args)
+    params.validate(s)
+    sigma = s.solver.sigma
+    if sigma not in loader.manifest()["saturations"]:
+        raise errors.InputError(f"--sigma {sigma}: not generated")
+    out = cli.outdir(args)
+    from . import output
+    names = (f"odin_controller_{sigma}.fmu", "odin_plant.fmu")
+    with output.OutputSet(out, owns=names + (output.METADATA,)) as o:
+        paths = build(o.dir, sigma, s)
+        c = s.controller
+        final = o.commit(cli.metadata(args, scenario=s.as_dict(), fmus={
+            "controller": {"file": paths[0].name, "Ts_start_s": c.sample_time or TS_START,
+                           "substeps_start": c.substeps},
+            "plant": {"file": paths[1].name}}))
+    for n in names:
+        print(final / n)
+    print(final / output.METADATA)
     return 0
 
 
@@ -319,7 +347,7 @@ if __name__ == "__main__":
     sys.exit(main())
 
 
-def osp_system_structure(folder, controller_fmu, plant_fmu, Ts, substeps=5):
+def osp_system_structure(folder, controller_fmu, plant_fmu, Ts, substeps=SUBSTEPS):
     """OspSystemStructure.xml in ``folder`` connecting the two FMUs (plant eta -> controller
     measurement, controller tau -> plant), libcosim's fixed-step algorithm at step Ts. That
     algorithm steps both FMUs at once and then passes values on, so the plant gets the
@@ -363,7 +391,7 @@ def _fmpy_slave(path, name):
     return s, {v.name: v.valueReference for v in md.modelVariables}
 
 
-def run_fmpy(controller_fmu, plant_fmu, Ts, t_final, substeps=5, real=None, reference=None):
+def run_fmpy(controller_fmu, plant_fmu, Ts, t_final, substeps=SUBSTEPS, real=None, reference=None):
     """Co-simulate the two FMUs with FMPy in a master loop without delay: at each t_k the
     plant's eta goes to the controller, the controller steps (taking the sample t_k) and its
     tau goes to the plant for [t_k, t_k + Ts). ``real``: extra controller parameters by name;
@@ -410,7 +438,7 @@ def run_fmpy(controller_fmu, plant_fmu, Ts, t_final, substeps=5, real=None, refe
             s.freeInstance()
 
 
-def run_osp(controller_fmu, plant_fmu, Ts, t_final, substeps=5, folder=None):
+def run_osp(controller_fmu, plant_fmu, Ts, t_final, substeps=SUBSTEPS, folder=None):
     """Co-simulate the two FMUs with libcosim (OSP) from an OspSystemStructure.xml, fixed-step
     algorithm at Ts. Returns (t_k for k >= 1, plant outputs at t_k (N x 6))."""
     from libcosimpy.CosimExecution import CosimExecution

@@ -349,7 +349,7 @@ def configure(p):
                                     "line, Floquet multipliers on the circle); exit 1 when a "
                                     "condition fails")
     sp.set_defaults(_command="gains-check", _prog=f"{p.prog} check", _run=run_check)
-    cli.shared(sp, "preset", "scenario", "feedback", "sigma", "backend", "out")
+    cli.shared(sp, "preset", "scenario", "feedback", "sigma", "gain", "backend", "out")
     t = sub.add_parser("tune", help="find gains that minimize int (||X1e||^2 + psi_e^2) dt",
                        description="minimize the objective with IPOPT (exact sensitivities "
                                    "through CVODES) over K1 = k1 I, K2 = k2 I, k3, k4; writes "
@@ -357,8 +357,8 @@ def configure(p):
                                    "FILE also the scenario file FILE; refuses (exit 1) a "
                                    "result worse than its start")
     t.set_defaults(_command="gains-tune", _prog=f"{p.prog} tune", _run=run_tune)
-    cli.shared(t, "preset", "scenario", "feedback", "sigma", "t_final", "dt", "rtol", "atol",
-               "out", base="fast", base_note=" (the start of the search: the paper's gains "
+    cli.shared(t, "preset", "scenario", "feedback", "sigma", "gain", "t_final", "dt", "rtol",
+               "atol", "out", base="fast", base_note=" (the start of the search: the paper's gains "
                                              "are far from any optimum)")
     t.add_argument("--tau-u-max", type=float, default=2500.0, metavar="N",
                    help="actuator limit |tau_u| <= this at every sample, N (default 2500)")

@@ -138,8 +138,8 @@ def configure(p):
     p.epilog = textwrap.fill("State feedback only (V4 is the Lyapunov function of Section 4): --feedback "
                 "does not apply. Writes lyapunov.csv (one row per scale, segment and case) and "
                 "metadata.json into --out.")
-    cli.shared(p, "preset", "scenario", "sigma", "seed", "t_final", "dt", "rtol", "atol",
-               "backend", "out")
+    cli.shared(p, "preset", "scenario", "sigma", "gain", "seed", "t_final", "dt", "rtol",
+               "atol", "backend", "out")
     p.add_argument("-n", type=int, default=2000, help="points per segment and case "
                                                       "(default 2000)")
     p.add_argument("--radius", type=float, default=10.0,

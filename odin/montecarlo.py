@@ -474,7 +474,8 @@ def configure(p):
                 "with the same -n, --seed and options). Writes summary.csv, montecarlo.png "
                 "(unless --no-plot) and metadata.json into --out.")
     p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
-    cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt",
+    cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "sigma", "gain", "t_final",
+               "dt",
                "rtol", "atol", "integrator", "sample_time", "substeps", "departure", "draw",
                "backend", "out", "format",
                "no_plot", base="fast",

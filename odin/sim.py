@@ -35,13 +35,14 @@ def configure(p):
     p.epilog = textwrap.fill("Command-line options override the preset or the scenario file. Writes "
                 "timeseries.npz, timeseries.csv, metadata.json, fig2.png (unless --no-plot) "
                 "and, with --animate, path.gif or path.mp4 into --out.")
-    cli.shared(p, "preset", "scenario", "feedback", "plant", "sigma")
+    cli.shared(p, "preset", "scenario", "feedback", "plant", "sigma", "gain")
     p.add_argument("--observer-init", choices=params.OBSERVER_INIT,
                    help="initial observer state xi(0): 'centre' puts every estimate at the "
                         "centre of its bounds; 'zero' takes xi(0) = 0; default: the "
                         "scenario's (centre)")
     cli.shared(p, "t_final", "dt", "rtol", "atol", "integrator", "sample_time", "substeps",
-               "departure", "backend", "out", "format", "no_plot")
+               "departure", "seed", "backend", "out", "format", "no_plot",
+               seed_note=cli.SEED_DEPARTURES)
     p.add_argument("--pdf", action="store_true", help="also write fig2.pdf (vector)")
     p.add_argument("--north-east", action="store_true",
                    help="draw the path with x (north) up and y (east) to the right, as "

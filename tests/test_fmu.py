@@ -32,8 +32,8 @@ def fmus(tmp_path_factory):
 
 def _python(delay=0, **solver):
     s = params.section6(t_final=T_FINAL, dt=TS, rtol=1e-12, atol=1e-12, **solver)
-    return sampled.simulate(s.replace(controller={"sample_time": TS, "substeps": 5,
-                                                  "delay": delay}))
+    # the API's default substeps: the FMU's start value is the same (no setting on either side)
+    return sampled.simulate(s.replace(controller={"sample_time": TS, "delay": delay}))
 
 
 def _rel(a, b):
@@ -82,7 +82,7 @@ def test_fmpy_external_reference_inputs(fmus):
     t, X, _ = fmu.run_fmpy(*fmus, TS, 14.0,
                            reference=lambda tk: (1875.0, 1.33 * J if tk >= 12.0 - 1e-9 else 0.0))
     s = params.section6(t_final=14.0, dt=TS, rtol=1e-12, atol=1e-12)
-    r = sampled.simulate(s.replace(controller={"sample_time": TS, "substeps": 5}))
+    r = sampled.simulate(s.replace(controller={"sample_time": TS}))
     assert _rel(X, r.x[:, :6]) < RTOL_COSIM
 
 
@@ -193,7 +193,19 @@ def test_fmu_state_get_set_and_serialize(fmus):
 
 def test_odin_fmu_command(tmp_path, capsys):
     from odin import cli
-    assert cli.main(["fmu", "--out", str(tmp_path)]) == 0
+    import json
+    assert cli.main(["fmu", "--out", str(tmp_path), "--preset", "fast", "--gain", "k4=9"]) == 0
     out = capsys.readouterr().out.split()
-    assert [p.rsplit("/", 1)[-1] for p in out] == ["odin_controller_tanh.fmu", "odin_plant.fmu"]
-    assert all(validate_fmu(p) == [] for p in out)
+    assert [p.rsplit("/", 1)[-1] for p in out] == ["odin_controller_tanh.fmu", "odin_plant.fmu",
+                                                   "metadata.json"]
+    assert all(validate_fmu(p) == [] for p in out[:2])
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    assert meta["complete"] and sorted(meta["files"]) == ["odin_controller_tanh.fmu",
+                                                          "odin_plant.fmu"]
+    assert meta["scenario"]["gains"]["k4"] == 9.0 and meta["scenario"]["gains"]["k21"] == 600.0
+    # the start values are the scenario's: the gain given, the API's default substeps
+    md = fmpy.read_model_description(out[0])
+    start = {v.name: v.start for v in md.modelVariables}
+    assert float(start["k4"]) == 9.0 and float(start["k21"]) == 600.0
+    assert int(start["substeps"]) == params.Controller().substeps == fmu.SUBSTEPS
+    assert meta["fmus"]["controller"]["substeps_start"] == params.Controller().substeps
