@@ -1,4 +1,4 @@
-"""python -m odin.certificate: is V4' negative definite near the reference for some rho > 0?
+"""odin certificate: is V4' negative definite near the reference for some rho > 0?
 
 H(rho, phi) = d^2 V4'/de^2 at e = 0, e = col(X1e, X2e, psi_e, r_e) (26), (52), with the
 estimate errors held at zero (tau~ = 0 (25); with output feedback also X2~ = 0, r~ = 0 (70)).
@@ -34,11 +34,11 @@ so proves, or fails to prove, V4' <= -gamma V4 to second order at every phase.
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import importlib.util
 import math
 import sys
+import textwrap
 from fractions import Fraction
 
 import casadi as ca
@@ -191,8 +191,12 @@ class Family:
 
 
 def scenario_of(preset, mode, gains=None):
-    """The preset's scenario in the given feedback mode with optional gain overrides."""
-    s = params.PRESETS[preset](feedback=mode)
+    """The preset's scenario (``preset`` a name of odin.params.PRESETS, or a Scenario) in the
+    given feedback mode with optional gain overrides."""
+    if isinstance(preset, params.Scenario):
+        s = preset.replace(solver={"feedback": mode})
+    else:
+        s = params.PRESETS[preset](feedback=mode)
     if gains:
         s = s.replace(gains=dict(gains))
     return params.validate(s)
@@ -472,111 +476,107 @@ def certify(case, gains=None, n_phases=N_PHASES, solver=None, lib=None,
     return row
 
 
-def _gain(text):
-    name, _, val = text.partition("=")
-    if name not in {f.name for f in dataclasses.fields(params.Gains)} or not val:
-        raise argparse.ArgumentTypeError(f"--gain takes NAME=VALUE with NAME a field of "
-                                         f"params.Gains: got {text!r}")
-    try:
-        return name, float(val)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--gain {name}: {val!r} is not a number") from None
+CSV_COLUMNS = ("preset", "feedback", "segment", "t", "rho1", "rho2", "rho3", "lmax_numpy",
+               "lmax_mpmath", "gamma_sampled", "gamma_all", "H3_re_re", "answer")
 
 
-def main(argv=None):
-    """``odin certificate``: through the error boundary (one-line errors, exit codes)."""
-    return errors.run(_main, argv, prog="odin certificate")
+def configure(p):
+    """The options of `odin certificate` (and `python -m odin.certificate`)."""
+    p.epilog = textwrap.fill(
+        "Prints one row per segment and writes certificate.csv and metadata.json into --out. "
+        "Needs the 'sdp' extra (cvxpy, Clarabel, mpmath). The Hessian is taken by CasADi's "
+        "automatic differentiation through the serialized functions, so --backend does not "
+        "apply.")
+    cli.shared(p, "preset", "scenario", "feedback", "sigma", "gain", "out")
+    p.add_argument("--segment", choices=list(SEGMENTS) + ["both"], default="both",
+                   help="steady state of the Section 6 reference: the straight line "
+                        "(psi_d = 0) or the circle (every phase) (default both)")
+    p.add_argument("--phases", type=int, default=N_PHASES,
+                   help=f"phases sampled on the circle (default {N_PHASES})")
+    p.add_argument("--solver", choices=("CLARABEL", "SCS"), default="CLARABEL",
+                   help="SDP solver of cvxpy (default CLARABEL)")
+    return p
 
 
-def _main(argv):
-    # cli.Parser: a usage error is one line naming the option (exit 2), as for every command
-    ap = cli.Parser(prog="odin certificate", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--preset", choices=sorted(params.PRESETS) + ["all"], default="all",
-                    help="gain preset of odin.params (default all)")
-    ap.add_argument("--feedback", choices=list(MODES) + ["both"], default="both",
-                    help="sf: state feedback, V4 of (61) on the measured errors; of: output "
-                         "feedback, V4 on the errors of the estimates (Section 5), with the "
-                         "observer errors at zero (default both)")
-    ap.add_argument("--segment", choices=list(SEGMENTS) + ["both"], default="both",
-                    help="steady state of the Section 6 reference: the straight line "
-                         "(psi_d = 0) or the circle (every phase) (default both)")
-    ap.add_argument("--phases", type=int, default=N_PHASES,
-                    help=f"phases sampled on the circle (default {N_PHASES})")
-    ap.add_argument("--gain", type=_gain, action="append", default=[],
-                    help="override a gain of the preset, NAME=VALUE (repeatable), e.g. k4=16")
-    ap.add_argument("--solver", choices=("CLARABEL", "SCS"), default="CLARABEL",
-                    help="SDP solver of cvxpy (default CLARABEL)")
-    a = ap.parse_args(argv)
+def run(a):
     if a.phases < 4:
-        ap.error(f"--phases must be >= 4: got {a.phases}")
+        raise errors.InputError(f"--phases must be >= 4: got {a.phases}")
+    s = cli.scenario(a)
+    params.validate(s)
     missing = [m for m in ("cvxpy", "clarabel", "mpmath") if importlib.util.find_spec(m) is None]
     if missing:
-        print(f"error: {', '.join(missing)} missing; install the optional extra: "
-              "pip install -e '.[sdp]'", file=sys.stderr)
-        return 2
-    presets = sorted(params.PRESETS) if a.preset == "all" else [a.preset]
-    modes = list(MODES) if a.feedback == "both" else [a.feedback]
+        raise errors.InputError(f"{', '.join(missing)} missing: odin certificate needs the "
+                                "'sdp' extra: pip install -e '.[sdp]'")
+    out = cli.outdir(a)
+    label = cli.source(a).removeprefix("preset ").removeprefix("scenario ")
+    mode = s.solver.feedback
     segs = list(SEGMENTS) if a.segment == "both" else [a.segment]
-    gains = dict(a.gain)
-    try:
-        for pr in presets:
-            scenario_of(pr, "sf", gains)
-    except params.ParameterError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     print("H(rho, phi) = d^2 V4'/de^2 at e = 0, e = (X1e, X2e in the path frame, psi_e, "
           "r_e), estimate errors 0. t: the SDP's largest margin, H + t I <= 0 at the sampled "
           "phases, rho >= 0; lmax: max eigenvalue of H at its rho; gamma: decay rate of V4 "
           "(V4' <= -gamma V4 to second order) at that rho, at the samples and bounded over every "
           "phase (1/s); H3[r_e,r_e] = 2 (J k3 - d_r - beta_r1 k4).")
-    if gains:
-        print(f"gain overrides: {gains}")
+    if a.gain:
+        print(f"gain overrides: {dict(a.gain)}")
     print(f"{'preset':6} {'fb':2} {'segment':7} {'t':>10} {'rho':>30} {'lmax numpy':>11} "
           f"{'lmax mpmath':>11} {'gamma samp':>10} {'gamma all':>10} {'H3[r,r]':>7}  answer",
           flush=True)
-    status = 0
-    for pr in presets:
-        for mo in modes:
-            for sg in segs:
-                try:
-                    row = certify(Case(pr, mo, sg), gains, a.phases, a.solver)
-                except KeyboardInterrupt:
-                    print("interrupted", file=sys.stderr)
-                    return 130
-                except (CertificateError, np.linalg.LinAlgError, ArithmeticError) as exc:
-                    print(f"error: {pr} {mo} {sg}: {type(exc).__name__}: {exc}; the rows "
-                          "printed above stand", file=sys.stderr)
-                    status = 1
-                    continue
-                ans = row["answer"]
-                rho = "(" + ", ".join(f"{x:.4g}" for x in ans.rho) + ")"
-                g_s, g_all, _ = row["every_phase"] or (math.nan, math.nan, 0)
-                if ans.t <= 0:
-                    s = row.get("s")
-                    ok = s is not None and s[0] > 0 and min(s[1:]) >= 0
-                    text = (f"NO rho >= 0: exact dual certificate s0 = {float(s[0]):.6g} > 0, "
-                            f"s1..s3 = {', '.join(f'{float(x):.3g}' for x in s[1:])} >= 0"
-                            if ok else "infeasible at the samples; dual certificate NOT "
-                                       "verified")
-                    status = status if ok else 1
-                elif row["t_all"] is not None:
-                    text = (f"FEASIBLE at every phase: H <= -{row['t_all']:.4g} I, "
-                            f"V4' <= -{g_all:.4g} V4 to second order")
-                else:
-                    text = ("feasible at the sampled phases; the bound between phases does "
-                            "not close: raise --phases")
-                if ans.status != "optimal":
-                    text += f" (solver status {ans.status})"
-                lm = row["lambda_max"]
-                print(f"{pr:6} {mo:2} {sg:7} {ans.t:10.5g} {rho:>30} {lm[0]:11.5g} "
-                      f"{lm[1]:11.5g} {g_s:10.4g} {g_all:10.4g} "
-                      f"{row['r_e_diagonal'][3]:7.4g}  {text}", flush=True)
-                if row.get("ranges") is not None:
-                    print("    feasible set at the samples (closure), each rho_i over it: " +
-                          ", ".join(f"rho{i + 1} in [{lo:.4g}, "
-                                    f"{'unbounded' if hi >= RHO_CAP * (1 - 1e-6) else f'{hi:.4g}'}]"
-                                    for i, (lo, hi) in enumerate(row["ranges"])), flush=True)
+    status, rows, failed = 0, [], []
+    for sg in segs:
+        try:
+            row = certify(Case(s, mode, sg), None, a.phases, a.solver)
+        except (CertificateError, np.linalg.LinAlgError, ArithmeticError) as exc:
+            print(f"error: {label} {mode} {sg}: {type(exc).__name__}: {exc}; the rows "
+                  "printed above stand", file=sys.stderr)
+            failed.append(sg)
+            status = 1
+            continue
+        ans = row["answer"]
+        rho = "(" + ", ".join(f"{x:.4g}" for x in ans.rho) + ")"
+        g_s, g_all, _ = row["every_phase"] or (math.nan, math.nan, 0)
+        if ans.t <= 0:
+            sv = row.get("s")
+            ok = sv is not None and sv[0] > 0 and min(sv[1:]) >= 0
+            text = (f"NO rho >= 0: exact dual certificate s0 = {float(sv[0]):.6g} > 0, "
+                    f"s1..s3 = {', '.join(f'{float(x):.3g}' for x in sv[1:])} >= 0"
+                    if ok else "infeasible at the samples; dual certificate NOT verified")
+            status = status if ok else 1
+        elif row["t_all"] is not None:
+            text = (f"FEASIBLE at every phase: H <= -{row['t_all']:.4g} I, "
+                    f"V4' <= -{g_all:.4g} V4 to second order")
+        else:
+            text = ("feasible at the sampled phases; the bound between phases does "
+                    "not close: raise --phases")
+        if ans.status != "optimal":
+            text += f" (solver status {ans.status})"
+        lm = row["lambda_max"]
+        print(f"{label[:6]:6} {mode:2} {sg:7} {ans.t:10.5g} {rho:>30} {lm[0]:11.5g} "
+              f"{lm[1]:11.5g} {g_s:10.4g} {g_all:10.4g} "
+              f"{row['r_e_diagonal'][3]:7.4g}  {text}", flush=True)
+        if row.get("ranges") is not None:
+            print("    feasible set at the samples (closure), each rho_i over it: " +
+                  ", ".join(f"rho{i + 1} in [{lo:.4g}, "
+                            f"{'unbounded' if hi >= RHO_CAP * (1 - 1e-6) else f'{hi:.4g}'}]"
+                            for i, (lo, hi) in enumerate(row["ranges"])), flush=True)
+        rows.append(dict(zip(CSV_COLUMNS, (label, cli.feedback_word(mode), sg, ans.t,
+                                           *ans.rho, lm[0], lm[1], g_s, g_all,
+                                           row["r_e_diagonal"][3], text))))
+    import csv
+    import io
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    paths = cli.write_outputs(a, out, {"certificate.csv": buf.getvalue()},
+                              scenario=s.as_dict(), segments_failed=failed,
+                              complete=not failed)
+    print("wrote " + ", ".join(map(str, paths)))
     return status
+
+
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.certificate", "certificate",
+                           __doc__.split("\n\n")[0], argv)
 
 
 if __name__ == "__main__":

@@ -68,6 +68,11 @@ def _seed(text):
     return v
 
 
+def feedback_word(mode):
+    """The option's word for a mode of odin.params: 'of' -> 'output', 'sf' -> 'state'."""
+    return {v: k for k, v in FEEDBACK.items()}[mode]
+
+
 def _feedback(text):
     """--feedback: 'output' or 'state'; the old spellings are refused naming the new one."""
     if text in _OLD_FEEDBACK:

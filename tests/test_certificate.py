@@ -312,28 +312,42 @@ def test_outside_the_feasible_ranges_no_rho_works(rng):
 
 
 @SDP
-def test_cli_in_a_fresh_interpreter_without_sympy():
+def test_cli_in_a_fresh_interpreter_without_sympy(tmp_path):
     code = ("import sys; from odin import certificate as c; "
-            "rc = c.main(['--preset', 'paper', '--feedback', 'sf', '--segment', 'line']); "
+            f"rc = c.main(['--preset', 'paper', '--feedback', 'state', '--segment', 'line', "
+            f"'--out', {str(tmp_path / 'c')!r}]); "
             "print('sympy' in sys.modules, rc)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          check=True)
     assert "NO rho >= 0: exact dual certificate" in out.stdout
     assert out.stdout.strip().splitlines()[-1] == "False 0"
+    # the table as a file, with the metadata every command writes
+    import csv
+    import json
+    rows = list(csv.DictReader(open(tmp_path / "c" / "certificate.csv")))
+    assert [(r["preset"], r["feedback"], r["segment"]) for r in rows] == [
+        ("paper", "state", "line")]
+    assert float(rows[0]["t"]) < 0 and rows[0]["answer"].startswith("NO rho")
+    meta = json.loads((tmp_path / "c" / "metadata.json").read_text())
+    assert meta["complete"] and meta["scenario"]["solver"]["feedback"] == "sf"
+    assert "certificate.csv" in meta["files"]
 
 
 @SDP
-def test_cli_bad_input(capsys):
-    assert C.main(["--preset", "paper", "--gain", "k4=-1", "--segment", "line"]) == 2
+def test_cli_bad_input(capsys, tmp_path):
+    assert C.main(["--preset", "paper", "--gain", "k4=-1", "--segment", "line",
+                   "--out", str(tmp_path / "o")]) == 2
     assert "gains.k4 must be positive" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_cli_usage_errors_are_one_line(capsys):
     # a usage error: one line naming the option and the value, exit 2 (no argparse block)
     for argv, says in ((["--gain", "k9=1"], "--gain takes NAME=VALUE"),
                        (["--phases", "2"], "--phases must be >= 4: got 2"),
-                       (["--no-such-option"], "unrecognized arguments: --no-such-option")):
+                       (["--feedback", "both"], "'both' is no longer accepted"),
+                       (["--no-such-option"], "unrecognized argument '--no-such-option'")):
         assert C.main(argv) == 2
         err = capsys.readouterr().err
-        assert err.count("\n") == 1 and err.startswith("error: odin certificate: "), err
+        assert err.count("\n") == 1 and err.startswith("error: "), err
         assert says in err and "usage:" not in err, err

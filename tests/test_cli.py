@@ -10,7 +10,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from odin import animate, cli, core, gains, loader, params, plots
+from odin import animate, cli, core, errors, gains, loader, params, plots
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
@@ -60,10 +60,11 @@ def test_help_of_each_command(argv, capsys):
     assert out.startswith("usage: odin " + " ".join(argv[:-1]))
 
 
-def test_a_command_with_its_own_parser_gets_its_arguments(capsys):
-    """odin certificate has only main(argv): `odin certificate ARGS` is main(ARGS)."""
+def test_certificate_is_a_command_like_the_others(capsys):
+    """odin certificate parses with the shared vocabulary (it once had a parser of its own)."""
     assert cli.main(["certificate", "--help"]) == 0
-    assert "--preset" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert out.startswith("usage: odin certificate") and "--scenario FILE" in out
     assert cli.main(["certificate", "--no-such-option"]) == 2
     assert "--no-such-option" in capsys.readouterr().err
 
@@ -97,6 +98,10 @@ def test_shared_options_have_one_definition():
                 continue
             flags, kw = cli.SHARED[act.dest]
             assert tuple(act.option_strings) == flags, (cmd, act.dest)
+            if act.dest == "seed" and act.help == cli.SEED_DEPARTURES:
+                # a single run's seeds: the scenario's unless given (tests/test_conventions.py)
+                assert act.default is None, cmd
+                kw = dict(kw, default=None, help=act.help)
             assert act.default == kw.get("default"), (cmd, act.dest)
             assert act.type == kw.get("type"), (cmd, act.dest)
             assert tuple(act.choices or ()) == tuple(kw.get("choices") or ()), (cmd, act.dest)
@@ -139,10 +144,15 @@ def test_base_presets():
         assert "default fast (" in preset.help and "paper" in preset.help
 
 
-def test_feedback_aliases():
+def test_feedback_words():
+    """output and state; the old aliases of and sf are refused, naming the new word."""
     p = dict(_parsers())[("odin", "sim")]
-    for word, want in (("output", "of"), ("of", "of"), ("state", "sf"), ("sf", "sf")):
+    for word, want in (("output", "of"), ("state", "sf")):
         assert cli.scenario(p.parse_args(["--feedback", word])).solver.feedback == want
+    for old, new in (("of", "output"), ("sf", "state")):
+        with pytest.raises(errors.InputError, match=f"'{old}' is no longer accepted: write "
+                                                    f"--feedback {new}"):
+            p.parse_args(["--feedback", old])
 
 
 def test_version(capsys):
@@ -171,7 +181,8 @@ def _one_line_error(capsys):
     (["sim", "--preset", "fast", "--scenario", "fast"], ["--scenario", "--preset"]),
     (["lyapunov", "--feedback", "state"], ["--feedback does not apply to odin lyapunov"]),
     (["gains", "check", "--no-plot"], ["--no-plot does not apply to odin gains check"]),
-    (["sim", "--seed", "3"], ["--seed does not apply to odin sim"]),
+    (["gains", "check", "--seed", "3"], ["--seed does not apply to odin gains check"]),
+    (["sim", "--feedback", "sf"], ["--feedback", "'sf' is no longer accepted", "state"]),
     (["sim", "--frobnicate"], ["unrecognized argument '--frobnicate'"]),
     (["sim", "--sigma", "relu"], ["--sigma", "'relu'", "algebraic", "tanh"]),
     (["sim", "--t-final", "soon"], ["--t-final", "'soon'"]),

@@ -187,7 +187,7 @@ def check_outcome(rc, out, err, argv, out_dir, existed, path=None):
 T_FINAL = (["0.2", "0.5", "1"], ["0", "-1", "nan", "inf", "abc", "1e12"])
 DT = (["0.1", "0.05", "0.25"], ["0", "1e-12", "nan", "x", "2"])
 OPTIONAL = {
-    "--preset": (["paper", "fast"], ["bogus"]), "--feedback": (["of", "state"], ["xx"]),
+    "--preset": (["paper", "fast"], ["bogus"]), "--feedback": (["output", "state"], ["xx", "of"]),
     "--plant": (["reduced", "full"], ["mixed"]), "--sigma": (["tanh", "algebraic"], ["erf"]),
     "--observer-init": (["centre", "zero"], ["middle"]),
     "--rtol": (["1e-8", "1e-6"], ["1", "nan", "0", "1e-20", "x"]),
