@@ -486,7 +486,7 @@ def configure(p):
         "Prints one row per segment and writes certificate.csv and metadata.json into --out. "
         "Needs the 'sdp' extra (cvxpy, Clarabel, mpmath). The Hessian is taken by CasADi's "
         "automatic differentiation through the serialized functions, so --backend does not "
-        "apply.")
+        "apply.", break_on_hyphens=False)
     cli.shared(p, "preset", "scenario", "feedback", "sigma", "gain", "out")
     p.add_argument("--segment", choices=list(SEGMENTS) + ["both"], default="both",
                    help="steady state of the Section 6 reference: the straight line "

@@ -57,6 +57,12 @@ def _sigmas():
 
 _SIGMAS, _SIGMA_DEFAULT = _sigmas()
 
+
+def _shipped():
+    """The names of the scenarios shipped with the package (scenarios/*.toml)."""
+    from . import loader
+    return sorted(p.stem for p in loader.package_data("scenarios").glob("*.toml"))
+
 def _seed(text):
     """--seed: an integer >= 0 (NumPy's SeedSequence takes no negative entropy)."""
     try:
@@ -105,7 +111,7 @@ SHARED = {
     "scenario": (("--scenario",), dict(
         metavar="FILE", default=None,
         help="TOML scenario file setting any parameter, or the name of a scenario shipped "
-             "with the package (fast, section6, tuned); not together with --preset")),
+             f"with the package ({', '.join(_shipped())}); not together with --preset")),
     "feedback": (("--feedback",), dict(
         type=_feedback, choices=tuple(FEEDBACK), default=None,
         help="'output': output feedback, only eta measured (Section 5); 'state': state "
@@ -246,7 +252,7 @@ def scenario_path(name):
     for cand in (shipped / name, shipped / f"{name}.toml"):
         if path.parent == pathlib.Path(".") and cand.is_file():
             return cand
-    have = sorted(p.stem for p in shipped.glob("*.toml"))
+    have = _shipped()
     raise scenario_mod.ScenarioFileError(
         f"--scenario {name}: no such file, and not a shipped scenario ({', '.join(have)})")
 
@@ -422,6 +428,64 @@ def build_parser():
     return p
 
 
+REFERENCE = "docs/commands.md"
+REGENERATE = "python -m odin.cli --reference > docs/commands.md"
+
+
+def leaf_parsers(p=None, path=("odin",)):
+    """Every (command words, parser) that runs something, nested subcommands included, in the
+    order of `odin --help` (what docs/commands.md and tests/test_conventions.py walk)."""
+    p = p or build_parser()
+    out = []
+    for act in p._actions:
+        if isinstance(act, argparse._SubParsersAction):
+            for name, sp in act.choices.items():
+                subs = [a for a in sp._actions if isinstance(a, argparse._SubParsersAction)]
+                out += leaf_parsers(sp, path + (name,)) if subs else [(path + (name,), sp)]
+    return out
+
+
+def reference():
+    """docs/commands.md: every command's usage, description and options (flags, default,
+    help), written from the parsers themselves (REGENERATE), so it cannot drift from them."""
+    def cell(text):
+        return " ".join(str(text).split()).replace("|", "\\|")
+
+    lines = ["# Command reference", "",
+             f"Generated from the parsers by `{REGENERATE}`; `tests/test_conventions.py` "
+             "fails when it differs from them. The options several commands take are defined "
+             "once (odin/cli.py) and mean the same everywhere; an option a command does not "
+             "take is refused by name. Exit codes: 0 done, 1 the run failed, 2 bad input, "
+             "130 interrupted.", ""]
+    for words, p in leaf_parsers():
+        fmt = argparse.HelpFormatter(p.prog, width=100, max_help_position=100)
+        fmt.add_usage(p.usage, p._actions, p._mutually_exclusive_groups, prefix="")
+        usage = fmt.format_help().strip()
+        lines += [f"## {' '.join(words)}", "", "```", usage, "```", ""]
+        desc = (p.description or "").strip().split("\n\n")[0]
+        if desc:
+            lines += [cell(desc), ""]
+        if p.epilog:
+            lines += [cell(p.epilog), ""]
+        lines += ["| option | default | meaning |", "|---|---|---|"]
+        for act in p._actions:
+            if act.help == argparse.SUPPRESS or isinstance(act, argparse._HelpAction):
+                continue
+            flags = ", ".join(act.option_strings) or act.metavar or act.dest
+            if act.choices is not None and not isinstance(act.choices, dict):
+                arg = "{" + ",".join(map(str, act.choices)) + "}"
+            elif act.nargs == 0:
+                arg = ""
+            else:
+                arg = act.metavar or (act.dest.upper() if act.option_strings else "")
+            name = f"`{flags} {arg}`".replace(" `", "`") if act.option_strings else f"`{flags}`"
+            default = ("" if act.default in (None, False, argparse.SUPPRESS, [])
+                       or act.nargs == 0 else f"`{act.default}`")
+            lines.append(f"| {name} | {default} | {cell(fmt._expand_help(act))} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def module_main(configure, run, prog, command, description, argv=None):
     """``python -m odin.<command>``: the same parser and run as ``odin <command>``, through the
     error boundary; returns the exit code."""
@@ -452,4 +516,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    if sys.argv[1:] == ["--reference"]:   # REGENERATE: the command reference from the parsers
+        print(reference())
+        sys.exit(0)
     sys.exit(main())

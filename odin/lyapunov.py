@@ -137,7 +137,7 @@ def configure(p):
     """The options of `odin lyapunov` (and `python -m odin.lyapunov`)."""
     p.epilog = textwrap.fill("State feedback only (V4 is the Lyapunov function of Section 4): --feedback "
                 "does not apply. Writes lyapunov.csv (one row per scale, segment and case) and "
-                "metadata.json into --out.")
+                "metadata.json into --out.", break_on_hyphens=False)
     cli.shared(p, "preset", "scenario", "sigma", "gain", "seed", "t_final", "dt", "rtol",
                "atol", "backend", "out")
     p.add_argument("-n", type=int, default=2000, help="points per segment and case "

@@ -471,8 +471,9 @@ def figure(rows, path, horizon):
 def configure(p):
     """The options of `odin montecarlo` (and `python -m odin.montecarlo`)."""
     p.epilog = textwrap.fill("Worst cases are printed with the command that re-runs each alone (--rerun I "
-                "with the same -n, --seed and options). Writes summary.csv, montecarlo.png "
-                "(unless --no-plot) and metadata.json into --out.")
+                "with the same -n, --seed and options). Writes summary.csv, its units "
+                "summary.units.csv (and with --format netcdf summary.nc), montecarlo.png "
+                "(unless --no-plot) and metadata.json into --out.", break_on_hyphens=False)
     p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
     cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "sigma", "gain", "t_final",
                "dt",

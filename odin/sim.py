@@ -33,8 +33,9 @@ SIM_FILES = output.SIM_FILES + ("path.gif", "path.mp4")
 def configure(p):
     """The options of `odin sim` (and `python -m odin.sim`)."""
     p.epilog = textwrap.fill("Command-line options override the preset or the scenario file. Writes "
-                "timeseries.npz, timeseries.csv, metadata.json, fig2.png (unless --no-plot) "
-                "and, with --animate, path.gif or path.mp4 into --out.")
+                "timeseries.npz, timeseries.csv and its units timeseries.units.csv (with --format "
+                "netcdf timeseries.nc instead), metadata.json, fig2.png (unless --no-plot) "
+                "and, with --animate, path.gif or path.mp4 into --out.", break_on_hyphens=False)
     cli.shared(p, "preset", "scenario", "feedback", "plant", "sigma", "gain")
     p.add_argument("--observer-init", choices=params.OBSERVER_INIT,
                    help="initial observer state xi(0): 'centre' puts every estimate at the "

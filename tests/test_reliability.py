@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import extra_reason
+from conftest import extra_reason, needs_extra
 
 from odin import core, errors, gains, loader, montecarlo, output, params, sim
 
@@ -344,6 +344,7 @@ def mc_previous(tmp_path, capsys):
     return out
 
 
+@needs_extra("dask", "dask.distributed")
 def test_bad_scheduler_keeps_the_summary(mc_previous, capsys):
     before = _snapshot(mc_previous)
     for address in ("not-an-address", "xyz://host:1"):
