@@ -16,6 +16,7 @@ import json
 import math
 import os
 import pathlib
+import shlex
 import sys
 import textwrap
 import time
@@ -313,8 +314,8 @@ def _rows(scen, grid, emax, thmin, thmax, peak, ms, tlmin, tlmax):
     return rows
 
 
-def _chunks(n, size):
-    return [list(range(a, min(n, a + size))) for a in range(0, n, size)]
+def _chunks(n, size, start=0):
+    return [list(range(a, min(n, a + size))) for a in range(start, n, size)]
 
 
 def check_size(n, base):
@@ -329,16 +330,19 @@ def check_size(n, base):
 
 
 def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None,
-          out_csv=None, progress=True, backend="auto", into=None, ranges=()):
+          out_csv=None, progress=True, backend="auto", into=None, ranges=(), start=0,
+          head=None):
     """Run the sweep; stream rows to ``out_csv`` in run order; return a list of the rows'
     (run, converged, t_settle, final_max_error) and counts (the full rows stay on disk).
     ``into``, a list, receives the same rows as they finish, so a caller still has them
     when the sweep is interrupted (KeyboardInterrupt propagates; the rows written to
-    ``out_csv`` are exactly those in ``into``)."""
+    ``out_csv`` are exactly those in ``into``). ``start``, ``head``: a resumed sweep (resume)
+    runs only runs start..n-1 and writes ``head`` (the header and the rows already done, as
+    they were) instead of the header; ``into`` then holds those rows already."""
     check_size(n, base)
     with errors.watching_sigint():
         return _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress,
-                      backend, [] if into is None else into, ranges)
+                      backend, [] if into is None else into, ranges, start, head)
 
 
 def _connect(scheduler):
@@ -368,10 +372,10 @@ def _connect(scheduler):
 
 
 def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress, backend,
-           kept, ranges=()):
-    from tqdm import tqdm
+           kept, ranges=(), start=0, head=None):
+    from .progress import Progress
     args = (_as_dict(base),)
-    chunks = _chunks(n, chunk)
+    chunks = _chunks(n, chunk, start)
     own = isinstance(scheduler, str)
     client = _connect(scheduler) if own else scheduler   # before any file is opened
     writer, fh = None, None
@@ -380,9 +384,13 @@ def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progres
         # the drawn departure values after the fixed columns, one column per range
         writer = csv.DictWriter(fh, fieldnames=COLUMNS + tuple(f"{g}.{k}"
                                                                for g, k, _, _ in ranges))
-        writer.writeheader()
+        if head is None:
+            writer.writeheader()
+        else:
+            fh.write(head)
     pending, next_chunk = {}, 0
-    bar = tqdm(total=n, unit="run", disable=not progress, file=sys.stderr)
+    bar = Progress(n, "montecarlo", "run", enabled=progress)
+    bar.update(start)
 
     def emit(k, rows):
         nonlocal next_chunk
@@ -495,8 +503,79 @@ def configure(p):
     p.add_argument("--worst", type=int, default=5, help="worst cases to list (default 5)")
     p.add_argument("--rerun", type=int, metavar="I",
                    help="re-run run I alone with full output (time series, Fig. 2) in --out")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress on stderr (a bar on a terminal, else a line per 10 %%)")
+    p.add_argument("--resume", metavar="DIR", type=pathlib.Path,
+                   help="continue the incomplete set in DIR (metadata.json complete false, as "
+                        "Ctrl-C leaves it) with its own options, to the numbers one run of the "
+                        "whole set gives; the complete set replaces DIR (DIR.incomplete: the "
+                        "folder beside it); only " + ", ".join(RESUME_FREE) + " may be given")
     return p
+
+
+# the options a resumed sweep may change: none changes a number of the summary
+RESUME_FREE = ("--no-progress", "--no-plot", "--worst", "--scheduler")
+
+
+def _resume(a):
+    """--resume DIR: the options of the incomplete set in DIR (its metadata.json), the CSV
+    text of the rows it holds (header included) and those rows as the sweep keeps them;
+    refuses a complete set, a missing or unreadable one, and any option that would change
+    the numbers."""
+    d = a.resume
+    try:
+        meta = json.loads((d / "metadata.json").read_text())
+        head = (d / "summary.csv").read_text()
+    except (OSError, ValueError) as e:
+        why = e.strerror if isinstance(e, OSError) else e
+        raise errors.InputError(f"--resume {d}: not a Monte Carlo set ({why}: "
+                                f"{getattr(e, 'filename', None) or 'metadata.json'})") from None
+    if meta.get("complete"):
+        raise errors.InputError(f"--resume {d}: the set is complete ({meta.get('rows_written')} "
+                                "runs); nothing to resume")
+    defaults, flags = _defaults()
+    given = {k for k, v in vars(a).items() if not k.startswith("_") and k != "resume"
+             and v != defaults.get(k)}
+    free = {f.lstrip("-").replace("-", "_") for f in RESUME_FREE}
+    if given - free:
+        bad = ", ".join(flags.get(k, k) for k in sorted(given - free))
+        raise errors.InputError(f"--resume takes the set's own options; only "
+                                f"{', '.join(RESUME_FREE)} may be given with it, not {bad}")
+    opts = dict(meta["options"])
+    b = argparse.Namespace(**{k: v for k, v in vars(a).items() if k.startswith("_")})
+    for k, v in opts.items():
+        setattr(b, k, v)
+    for k in free:
+        setattr(b, k, getattr(a, k))
+    b.resume = None
+    b.out = d.with_name(d.name[:-len(".incomplete")]) if d.name.endswith(".incomplete") else d
+    b.gain = [tuple(g) for g in b.gain] if b.gain else b.gain
+    b._argv = shlex.split(meta["command"])
+    lines = head.splitlines(keepends=True)
+    if len(lines) - 1 != meta.get("rows_written"):
+        raise errors.InputError(f"--resume {d}: summary.csv has {len(lines) - 1} rows, "
+                                f"metadata.json says {meta.get('rows_written')}")
+    rows = []
+    for r in csv.DictReader(lines):
+        rows.append({"run": int(r["run"]), "converged": r["converged"] == "True",
+                     "status": r["status"],
+                     **{c: float(r[c]) for c in ("x0", "y0", "psi0", "t_settle",
+                                                 "final_max_error", "max_bound_excursion")}})
+    if [r["run"] for r in rows] != list(range(len(rows))):
+        raise errors.InputError(f"--resume {d}: summary.csv does not hold runs 0.."
+                                f"{len(rows) - 1} in order")
+    return b, head, rows, d
+
+
+def _defaults():
+    """The options' defaults and each one's flag, by dest (for --resume's check)."""
+    p = cli.command_parser("odin montecarlo", "montecarlo", "")
+    configure(p)
+    flags = {}
+    for act in p._actions:
+        if act.option_strings and act.help != argparse.SUPPRESS:
+            flags.setdefault(act.dest, act.option_strings[0])
+    return vars(p.parse_args([])), flags
 
 
 def _rerun_options(a):
@@ -528,6 +607,9 @@ def _ranges(a):
 
 
 def run(a):
+    resumed = None
+    if getattr(a, "resume", None) is not None:
+        a, head, done, resumed = _resume(a)
     for name, cond in (("-n", a.n >= 1), ("--radius", 0 < a.radius < math.inf),
                        ("--chunk", a.chunk >= 1), ("--seed", a.seed >= 0)):
         if not cond:
@@ -591,10 +673,11 @@ def run(a):
     with output.OutputSet(out, owns=SUMMARY_FILES) as o:
         output.write_units(o.dir / "summary.units.csv", summary_columns)
         t0 = time.perf_counter()
-        rows = []
+        rows = list(done) if resumed else []
         try:
             sweep(base, a.n, a.seed, a.radius, a.vary_gains, a.chunk, a.scheduler,
-                  o.dir / "summary.csv", not a.no_progress, a.backend, into=rows, ranges=ranges)
+                  o.dir / "summary.csv", not a.no_progress, a.backend, into=rows, ranges=ranges,
+                  start=len(rows), head=head if resumed else None)
         except KeyboardInterrupt:
             final = o.commit(dict(meta, rows_written=len(rows)), complete=False,
                              requested={"runs": a.n}, completed={"runs": len(rows)})
@@ -620,6 +703,9 @@ def run(a):
         final = o.commit(dict(meta, rows_written=len(rows), runs_failed=len(rows) - len(ok),
                               converged=len(conv), wall_time_s=wall),
                          complete=True, requested={"runs": a.n}, completed={"runs": len(rows)})
+    if resumed is not None and resumed != final:   # the incomplete copy beside it: now whole
+        import shutil
+        shutil.rmtree(resumed, ignore_errors=True)
     if not ok:
         first = rows[0]["status"] if rows else "no run finished"
         raise errors.RunError(f"every one of the {a.n} runs failed (run 0: {first}); their "
@@ -627,7 +713,9 @@ def run(a):
                               "shorter --t-final or check the scenario's gains")
     fails = [r for r in rows if not r["status"] == "ok"]
     ts = np.array([r["t_settle"] for r in conv])
-    print(f"{a.n} runs in {wall:.2f} s ({a.n / wall:.1f} runs/s): {len(conv)} converged "
+    ran = a.n - (len(done) if resumed else 0)
+    print((f"{a.n} runs ({len(done)} from {resumed}, {ran} now)" if resumed else f"{a.n} runs")
+          + f" in {wall:.2f} s ({ran / wall:.1f} runs/s): {len(conv)} converged "
           f"(every tracking error < {TOL:g} until {horizon:g} s), {a.n - len(conv)} not"
           + (f", {len(fails)} integrator failures" if fails else ""))
     if len(conv):
@@ -640,8 +728,9 @@ def run(a):
     opts = _rerun_options(a)
     print("worst cases:")
     for r in worst[:a.worst]:
-        what = (f"settles at {r['t_settle']:.3g} s" if r["converged"] else
-                f"final error {r['final_max_error']:.3g}, {r['status']}")
+        what = (f"converged, settles at {r['t_settle']:.3g} s" if r["converged"] else
+                f"NOT converged, final max error {r['final_max_error']:.3g}")
+        what += f" (integrator: {r['status']})"
         rerun_dir = final / f"run{r['run']}"
         print(f"  run {r['run']}: x0 = ({r['x0']:.3g}, {r['y0']:.3g}) m, psi0 = "
               f"{r['psi0']:.3g} rad, {what}; re-run: odin montecarlo {opts} "
