@@ -177,6 +177,9 @@ SHARED = {
         help="the data files: 'csv' (NPZ and CSV, with the units sidecar *.units.csv), "
              "'netcdf' (a netCDF file with CF-style units and long_name attributes and the "
              "scenario as global attributes; extra netcdf); default csv")),
+    "no_progress": (("--no-progress",), dict(
+        action="store_true", default=False,
+        help="no progress on stderr (a bar on a terminal, else a line per 10 percent)")),
     "no_plot": (("--no-plot",), dict(
         action="store_true", default=False, help="write no figure (faster)")),
     "backend": (("--backend",), dict(
@@ -223,7 +226,10 @@ def shared(parser, *names, base=BASE_PRESET, base_note="", seed_note=""):
             kw.update(help=seed_note, default=None)
         (group if name in ("preset", "scenario") else parser).add_argument(
             *flags, dest=name, **kw)
-    parser.set_defaults(_base=base)
+    if {"preset", "scenario"} & set(names):   # a later call for other options keeps it
+        parser.set_defaults(_base=base)
+    elif parser.get_default("_base") is None:
+        parser.set_defaults(_base=base)
     if seed_note is SEED_DEPARTURES:
         parser.set_defaults(_seeds_departures=True)
     return parser
@@ -365,19 +371,25 @@ def metadata(args, **extra):
     return meta
 
 
-def write_outputs(args, folder, files=None, **extra):
-    """Write ``files`` (name -> text) and metadata.json as one output set into ``folder``
-    (odin.output.OutputSet: staged beside it, moved into place when complete); return the
-    paths written."""
+def write_outputs(args, folder, files=None, figures=None, owns=(), **extra):
+    """Write ``files`` (name -> text), ``figures`` (name.png -> matplotlib Figure) and
+    metadata.json as one output set into ``folder`` (odin.output.OutputSet: staged beside
+    it, moved into place when complete; ``owns``: other names of the command's set, removed
+    when not written, e.g. a figure --no-plot leaves out); return the paths written."""
     from . import output
     files = files or {}
+    figures = figures or {}
     complete = extra.pop("complete", True)
-    with output.OutputSet(folder, owns=tuple(files) + (output.METADATA,)) as o:
+    names = tuple(files) + tuple(figures)
+    with output.OutputSet(folder, owns=names + tuple(owns) + (output.METADATA,)) as o:
         for name, text in files.items():
             (o.dir / name).write_text(text)
+        for name, fig in figures.items():
+            from .plots import PNG
+            fig.savefig(o.dir / name, dpi=100, pil_kwargs=PNG)
         final = o.commit(json.loads(json.dumps(metadata(args, **extra), default=_jsonable)),
                          complete=complete)
-    return [final / n for n in list(files) + [output.METADATA]]
+    return [final / n for n in list(names) + [output.METADATA]]
 
 
 def _jsonable(v):

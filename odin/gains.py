@@ -105,7 +105,7 @@ def local_modes(lib, s):
     lam, vec = np.linalg.eig(A)
     k = int(np.argmax(lam.real))
     out["line"] = {"rate": float(-lam[k].real), "time_constant": float(-1 / lam[k].real),
-                   "eigenvalue": complex(lam[k]),
+                   "eigenvalue": complex(lam[k]), "eigenvalues": [complex(v) for v in lam],
                    "dominant": _dominant(lib, s, x0, p, idx, vec[:, k])}
     # circle: Floquet multipliers of one period 2 pi / r_d
     if s.reference.tau_rd_steps[-1][1] == 0:
@@ -124,6 +124,7 @@ def local_modes(lib, s):
     k = int(np.argmax(np.abs(mu)))
     rate = -math.log(abs(mu[k])) / T
     out["circle"] = {"rate": rate, "time_constant": 1 / rate, "multiplier": complex(mu[k]),
+                     "multipliers": [complex(v) for v in mu],
                      "period": T, "dominant": _dominant(lib, s, x0, p, idx, vec[:, k])}
     return out
 
@@ -349,7 +350,7 @@ def configure(p):
                                     "line, Floquet multipliers on the circle); exit 1 when a "
                                     "condition fails")
     sp.set_defaults(_command="gains-check", _prog=f"{p.prog} check", _run=run_check)
-    cli.shared(sp, "preset", "scenario", "feedback", "sigma", "gain", "backend", "out")
+    cli.shared(sp, "preset", "scenario", "feedback", "sigma", "gain", "backend", "out", "no_plot")
     t = sub.add_parser("tune", help="find gains that minimize int (||X1e||^2 + psi_e^2) dt",
                        description="minimize the objective with IPOPT (exact sensitivities "
                                    "through CVODES) over K1 = k1 I, K2 = k2 I, k3, k4; writes "
@@ -358,7 +359,7 @@ def configure(p):
                                    "result worse than its start")
     t.set_defaults(_command="gains-tune", _prog=f"{p.prog} tune", _run=run_tune)
     cli.shared(t, "preset", "scenario", "feedback", "sigma", "gain", "t_final", "dt", "rtol",
-               "atol", "out", base="fast", base_note=" (the start of the search: the paper's gains "
+               "atol", "out", "no_plot", base="fast", base_note=" (the start of the search: the paper's gains "
                                              "are far from any optimum)")
     t.add_argument("--tau-u-max", type=float, default=2500.0, metavar="N",
                    help="actuator limit |tau_u| <= this at every sample, N (default 2500)")
@@ -399,7 +400,14 @@ def run_check(args):
     out = cli.outdir(args)
     params.validate_numbers(s)   # a NaN would pass (10) and (47) and reach eig()
     ok, report = _checked(s, lib)
-    cli.write_outputs(args, out, scenario=s.as_dict(), admissible=ok, report=_plain(report))
+    figures = {}
+    if not args.no_plot and "modes" in report:   # (no modes: a condition failed first)
+        from . import plots
+        figures["gains_check.png"] = plots.gains_check_figure(
+            report["modes"], plots.title(s, cli.source(args)))
+    written = cli.write_outputs(args, out, figures=figures, owns=("gains_check.png",),
+                                scenario=s.as_dict(), admissible=ok, report=_plain(report))
+    print("wrote " + ", ".join(map(str, written)))
     if not ok:   # the failed condition is printed with its numbers above
         return 1
     try:
@@ -434,13 +442,16 @@ def run_tune(args):
     out = cli.outdir(args)         # both checked before minutes of tuning
     if args.save is not None:
         output.check_file_writable(args.save, "--save")
+    history = []   # (iteration, objective): the figure's cost panel
+
+    def iteration(k, f, z):   # the progress of the tuning: one line per IPOPT iteration
+        history.append((k, f))
+        print(f"iteration {k:3d} of at most {args.max_iter}: objective {f:.6g}, k1 = "
+              f"{z[0]:.4g}, k2 = {z[1]:.4g}, k3 = {z[2]:.4g}, k4 = {z[3]:.4g}", flush=True)
     try:
         tuned, stats = tune(s, args.tau_u_max, args.tau_r_max, args.varpi0,
                             max_iter=args.max_iter, objective=args.objective,
-                            verbose=args.verbose, progress=lambda k, f, z: print(
-                                f"iteration {k:3d}: objective {f:.6g}, k1 = {z[0]:.4g}, "
-                                f"k2 = {z[1]:.4g}, k3 = {z[2]:.4g}, k4 = {z[3]:.4g}",
-                                flush=True))
+                            verbose=args.verbose, progress=iteration)
     except RuntimeError as e:
         errors.reraise_if_interrupted(e)
         raise
@@ -469,7 +480,15 @@ def run_tune(args):
             f"# |tau_u| <= {args.tau_u_max:g} N, |tau_r| <= {args.tau_r_max:g} N m at every "
             "sample.\n")
     text = head + scenario_mod.to_toml(tuned, "paper")
-    written = cli.write_outputs(args, out, {"tuned.toml": text}, scenario_start=s.as_dict(),
+    figures = {}
+    if not args.no_plot:
+        from . import plots
+        figures["gains_tune.png"] = plots.gains_tune_figure(
+            core.simulate(s), r, history, OBJECTIVES[args.objective],
+            f"odin gains tune from {cli.source(args)}: {OBJECTIVES[args.objective]} "
+            f"{j0:.4g} -> {j1:.4g}")
+    written = cli.write_outputs(args, out, {"tuned.toml": text}, figures=figures,
+                                owns=("gains_tune.png",), scenario_start=s.as_dict(),
                                 scenario=tuned.as_dict(), ipopt=_plain(stats),
                                 peak_tau=peak.tolist())
     if args.save is not None:

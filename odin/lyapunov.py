@@ -93,9 +93,11 @@ def sample_errors(rng, n, radius):
                             rng.uniform(-np.pi, np.pi, n), rng.normal(0, 1.0, n)])
 
 
-def evaluate(lib, scenario, n, seed, radius, scale=1.0):
+def evaluate(lib, scenario, n, seed, radius, scale=1.0, samples=None, tick=None):
     """Rows: (segment, tau~ case, points, fraction V4' < 0, worst V4', where it fails most).
-    ``scale`` multiplies every sampled error (tracking and estimate errors alike)."""
+    ``scale`` multiplies every sampled error (tracking and estimate errors alike).
+    ``samples``, a list, receives (scale, segment, case, |X1e|, V4') of each row's points
+    (the figure); ``tick()`` is called after each row (the progress)."""
     rng = np.random.default_rng(seed)
     f = lib.function("cost_sf")
     k_dot = lib.names("cost_sf", "outputs", "cost").index("V4_dot")
@@ -121,6 +123,10 @@ def evaluate(lib, scenario, n, seed, radius, scale=1.0):
                          if fails.any() else None,
                          "median_abs_psi_e_where_fails": float(np.median(np.abs(errs[fails, 4])))
                          if fails.any() else None})
+            if samples is not None:
+                samples.append((scale, segment, case, r, vd))
+            if tick is not None:
+                tick()
     return rows
 
 
@@ -136,10 +142,11 @@ def along_run(lib, scenario):
 def configure(p):
     """The options of `odin lyapunov` (and `python -m odin.lyapunov`)."""
     p.epilog = textwrap.fill("State feedback only (V4 is the Lyapunov function of Section 4): --feedback "
-                "does not apply. Writes lyapunov.csv (one row per scale, segment and case) and "
-                "metadata.json into --out.", break_on_hyphens=False)
+                "does not apply. Writes lyapunov.csv (one row per scale, segment and case), "
+                "lyapunov.png (the sampled V4' against 0; unless --no-plot) and metadata.json "
+                "into --out.", break_on_hyphens=False)
     cli.shared(p, "preset", "scenario", "sigma", "gain", "seed", "t_final", "dt", "rtol",
-               "atol", "backend", "out")
+               "atol", "backend", "out", "no_plot", "no_progress")
     p.add_argument("-n", type=int, default=2000, help="points per segment and case "
                                                       "(default 2000)")
     p.add_argument("--radius", type=float, default=10.0,
@@ -175,7 +182,13 @@ def run(a):
           f"X1e in a disc of {a.radius:g} m, X2e ~ N(0, 2), psi_e ~ U(-pi, pi), r_e ~ N(0, 1)")
     print(f"{'scale':>6} {'segment':8} {'case':10} {'V4dot<0':>8} {'max V4dot':>11} "
           f"{'med|X1e| fail':>14} {'med|psi_e| fail':>16}")
-    rows = [row for sc in scales for row in evaluate(lib, s, a.n, a.seed, a.radius, sc)]
+    from .progress import Progress
+    samples = []
+    with Progress(4 * len(scales) + 1, "lyapunov", "row", enabled=not a.no_progress) as bar:
+        rows = [row for sc in scales
+                for row in evaluate(lib, s, a.n, a.seed, a.radius, sc, samples, bar.update)]
+        run_ = along_run(lib, s)
+        bar.update()
     for row in rows:
         fx = row["median_X1e_norm_where_fails"]
         fp = row["median_abs_psi_e_where_fails"]
@@ -183,15 +196,21 @@ def run(a):
               f"{row['fraction_negative']:8.4f} "
               f"{row['max_V4_dot']:11.4g} {('-' if fx is None else f'{fx:.3g}'):>14} "
               f"{('-' if fp is None else f'{fp:.3g}'):>16}")
-    run_ = along_run(lib, s)
     print(f"along the Section 6 run ({run_['samples']} samples): V4' < 0 at "
           f"{run_['fraction_negative']:.4f} of them, last V4' > 0 at t = "
           f"{run_['last_time_positive']} s, max V4' = {run_['max_V4_dot']:.4g}")
     keys = list(rows[0])
     table = ",".join(keys) + "\n" + "".join(
         ",".join("" if r[k] is None else str(r[k]) for k in keys) + "\n" for r in rows)
-    written = cli.write_outputs(a, out, {"lyapunov.csv": table}, scenario=s.as_dict(),
-                                rows=rows, along_run=run_)
+    figures = {}
+    if not a.no_plot:
+        from . import plots
+        figures["lyapunov.png"] = plots.lyapunov_figure(
+            samples, f"odin lyapunov, {source}, rho = ({w.rho1:g}, {w.rho2:g}, {w.rho3:g}): "
+                     f"{a.n} points per row, seed {a.seed}")
+    written = cli.write_outputs(a, out, {"lyapunov.csv": table}, figures=figures,
+                                owns=("lyapunov.png",), scenario=s.as_dict(), rows=rows,
+                                along_run=run_)
     print("wrote " + ", ".join(map(str, written)))
     return 0
 

@@ -503,8 +503,7 @@ def configure(p):
     p.add_argument("--worst", type=int, default=5, help="worst cases to list (default 5)")
     p.add_argument("--rerun", type=int, metavar="I",
                    help="re-run run I alone with full output (time series, Fig. 2) in --out")
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress on stderr (a bar on a terminal, else a line per 10 %%)")
+    cli.shared(p, "no_progress")
     p.add_argument("--resume", metavar="DIR", type=pathlib.Path,
                    help="continue the incomplete set in DIR (metadata.json complete false, as "
                         "Ctrl-C leaves it) with its own options, to the numbers one run of the "

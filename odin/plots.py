@@ -210,3 +210,110 @@ def save(fig, stem, pdf=False, dpi=100):
     for p in paths:
         fig.savefig(p, dpi=dpi, **({"pil_kwargs": PNG} if p.endswith(".png") else {}))
     return paths
+
+
+def _figure(w, h):
+    fig = Figure(figsize=(w, h))
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _labels(a, xlabel, ylabel, title_, legend=True):
+    """Labels, title, grid and legend of an axis whose scale chooses its own ticks (log,
+    symlog, equal aspect): _finish's locators are for linear and log axes."""
+    a.set_xlabel(xlabel)
+    a.set_ylabel(ylabel)
+    a.set_title(title_, fontsize=10, y=1.0)
+    a.grid(True, alpha=0.35)
+    if legend:
+        a.legend(fontsize=8)
+
+
+def gains_check_figure(modes, title_):
+    """`odin gains check`: (a) the eigenvalues of the linearized error dynamics on the straight
+    line, (b) the Floquet multipliers of one period on the circle with the unit circle, (c) the
+    time constant of every mode (1/s of decay: -1/Re(lambda), -T/ln|mu|), the slowest marked.
+    ``modes``: odin.gains.local_modes."""
+    fig = _figure(14, 4.6)
+    ax = fig.subplots(1, 3)
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.13, top=0.84, wspace=0.3)
+    line, circle = modes.get("line"), modes.get("circle")
+    taus = []
+    if line is not None:
+        lam = np.array(line["eigenvalues"])
+        ax[0].plot(lam.real, lam.imag, "x", color="tab:blue", label="eigenvalues")
+        ax[0].plot([line["eigenvalue"].real], [line["eigenvalue"].imag], "o", mfc="none",
+                   color="r", ms=10, label=f"slowest: τ = {line['time_constant']:.4g} s")
+        ax[0].axvline(0.0, color="k", lw=0.6)
+        ax[0].set_xscale("symlog", linthresh=1e-3)
+        _labels(ax[0], "Re λ (1/s)", "Im λ (1/s)", "(a) straight line: eigenvalues")
+        taus.append(("line", np.sort(-1.0 / lam.real)[::-1]))
+    if circle is not None:
+        mu = np.array(circle["multipliers"])
+        phi = np.linspace(0, 2 * np.pi, 361)
+        ax[1].plot(np.cos(phi), np.sin(phi), color="k", lw=0.6, label="|μ| = 1")
+        ax[1].plot(mu.real, mu.imag, "x", color="tab:orange", label="multipliers")
+        ax[1].plot([circle["multiplier"].real], [circle["multiplier"].imag], "o", mfc="none",
+                   color="r", ms=10, label=f"slowest: τ = {circle['time_constant']:.4g} s")
+        ax[1].axis("equal")
+        _labels(ax[1], "Re μ", "Im μ", f"(b) circle: Floquet multipliers, T = "
+                                        f"{circle['period']:.4g} s")
+        with np.errstate(divide="ignore"):
+            taus.append(("circle", np.sort(-circle["period"] / np.log(np.abs(mu)))[::-1]))
+    for name, t in taus:
+        ax[2].semilogy(np.arange(1, len(t) + 1), np.where(t > 0, t, np.nan), "o-", ms=4,
+                       label=name)
+    _finish(ax[2], "mode (slowest first)", "time constant (s)", "(c) time constants",
+            legend=bool(taus))
+    fig.suptitle(title_, fontsize=10)
+    return fig
+
+
+def gains_tune_figure(start, tuned, history, objective, title_):
+    """`odin gains tune`: (a) ‖X1e‖ and (b) |ψ_e| of the start and the tuned gains over the
+    run (log), (c) the objective at each IPOPT iteration. ``start``, ``tuned``: Results;
+    ``history``: (iteration, objective) pairs."""
+    fig = _figure(14, 4.6)
+    ax = fig.subplots(1, 3)
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.13, top=0.84, wspace=0.3)
+    for r, label, style in ((start, "start", "--"), (tuned, "tuned", "-")):
+        n1 = np.hypot(r.series("errors", "X1e1"), r.series("errors", "X1e2"))
+        ax[0].semilogy(r.t, np.maximum(n1, 1e-16), style, label=label)
+        ax[1].semilogy(r.t, np.maximum(np.abs(r.series("errors", "psi_e")), 1e-16), style,
+                       label=label)
+    _finish(ax[0], ylabel="‖X1e‖ (m)", title_="(a) position error")
+    _finish(ax[1], ylabel="|ψ_e| (rad)", title_="(b) heading error")
+    if history:
+        k, f = zip(*history)
+        ax[2].plot(k, f, "o-", ms=4)
+    _finish(ax[2], "IPOPT iteration", objective, "(c) objective", legend=False)
+    ax[2].xaxis.set_major_locator(_Linear(5, integer=True))
+    fig.suptitle(title_, fontsize=10)
+    return fig
+
+
+def lyapunov_figure(samples, title_):
+    """`odin lyapunov`: the sampled V̇4 against the bound the theory claims (V̇4 < 0), over
+    ‖X1e‖, one panel per segment: each scale and case a colour, the points above 0 (where the
+    claim fails) drawn over the rest. ``samples``: (scale, segment, case, ‖X1e‖, V̇4)."""
+    segs = sorted({s[1] for s in samples}, key=("line", "circle").index)
+    fig = _figure(6.5 * max(len(segs), 1), 4.8)
+    ax = np.atleast_1d(fig.subplots(1, max(len(segs), 1)))
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.12, top=0.84, wspace=0.25)
+    for a, seg in zip(ax, segs):
+        for scale, s, case, r, vd in samples:
+            if s != seg:
+                continue
+            neg = vd < 0
+            frac = neg.mean()
+            a.plot(r[neg], vd[neg], ".", ms=2, alpha=0.5,
+                   label=f"scale {scale:g}, {case}: V̇4 < 0 at {frac:.1%}")
+            if (~neg).any():
+                a.plot(r[~neg], vd[~neg], ".", ms=3, color="r")
+        a.axhline(0.0, color="k", lw=1.0, label="bound V̇4 = 0 (red: above it)")
+        a.set_xscale("log")
+        a.set_yscale("symlog", linthresh=1e-6)
+        _labels(a, "‖X1e‖ (m)", "V̇4 (J/s)", f"{seg}: sampled V̇4", legend=False)
+        a.legend(fontsize=7, markerscale=4)
+    fig.suptitle(title_, fontsize=10)
+    return fig

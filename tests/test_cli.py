@@ -180,7 +180,7 @@ def _one_line_error(capsys):
     (["simulate"], ["'simulate'", "choose from"]),
     (["sim", "--preset", "fast", "--scenario", "fast"], ["--scenario", "--preset"]),
     (["lyapunov", "--feedback", "state"], ["--feedback does not apply to odin lyapunov"]),
-    (["gains", "check", "--no-plot"], ["--no-plot does not apply to odin gains check"]),
+    (["gains", "table", "fast", "--no-plot"], ["--no-plot does not apply to odin gains table"]),
     (["gains", "check", "--seed", "3"], ["--seed does not apply to odin gains check"]),
     (["sim", "--feedback", "sf"], ["--feedback", "'sf' is no longer accepted", "state"]),
     (["sim", "--frobnicate"], ["unrecognized argument '--frobnicate'"]),
@@ -263,7 +263,8 @@ def test_tune_refuses_a_worse_result(tmp_path, capsys, lib):
     j1 = float(err.split("at the start, ")[1].split(" at the result")[0])
     assert j0 == pytest.approx(start, rel=1e-3)
     assert j1 > j0
-    assert "iteration   0: objective" in stdout and "iteration   1: objective" in stdout
+    assert "iteration   0 of at most 1: objective" in stdout and \
+        "iteration   1 of at most 1: objective" in stdout
     assert "Ipopt" not in stdout + err and "******" not in stdout   # no banner
     assert not (out / "tuned.toml").exists()
     assert (ROOT / "scenarios" / "tuned.toml").read_text().startswith("# Gains tuned by")

@@ -1,12 +1,15 @@
 """Long commands: progress (a bar on a terminal, a plain line per 10 % elsewhere), `odin
 montecarlo --resume DIR` continuing an interrupted set to exactly the numbers one whole run
-gives, and labels that tell convergence from the integrator's status."""
+gives, labels that tell convergence from the integrator's status, and the figures of `gains
+check`, `gains tune` and `lyapunov` (their data checked against what the command reports)."""
 import io
 import json
 
 import pytest
 
-from odin import montecarlo, progress
+import numpy as np
+
+from odin import cli, montecarlo, plots, progress
 
 MC = ["-n", "7", "--chunk", "2", "--t-final", "5", "--no-plot", "--no-progress", "--seed", "3"]
 
@@ -129,3 +132,69 @@ def test_monte_carlo_logs_plain_lines(tmp_path, capsys):
     assert montecarlo.main(argv) == 0
     err = capsys.readouterr().err
     assert "\r" not in err and err.count("montecarlo: 100 %") == 1
+
+
+def test_gains_check_figure_draws_every_mode(tmp_path, capsys):
+    assert cli.main(["gains", "check", "--preset", "fast", "--out", str(tmp_path)]) == 0
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    assert "gains_check.png" in meta["files"]
+    modes = meta["report"]["modes"]
+    lam = np.array([complex(*v) for v in modes["line"]["eigenvalues"]])
+    # the slowest mode reported is the eigenvalue of largest real part, its time constant
+    assert modes["line"]["time_constant"] == pytest.approx(-1 / lam.real.max(), rel=1e-12)
+    mu = np.array([complex(*v) for v in modes["circle"]["multipliers"]])
+    assert modes["circle"]["time_constant"] == pytest.approx(
+        -modes["circle"]["period"] / np.log(np.abs(mu).max()), rel=1e-12)
+    # the figure shows exactly those eigenvalues and multipliers
+    report = {seg: dict(m, eigenvalues=lam) if seg == "line" else dict(m, multipliers=mu)
+              for seg, m in modes.items()}
+    for seg in report:
+        for k in ("eigenvalue", "multiplier"):
+            if k in report[seg]:
+                report[seg][k] = complex(*report[seg][k])
+    fig = plots.gains_check_figure(report, "t")
+    xs = np.sort(fig.axes[0].get_lines()[0].get_xdata())
+    np.testing.assert_array_equal(xs, np.sort(lam.real))
+    tau = fig.axes[2].get_lines()[0].get_ydata()
+    assert tau[0] == pytest.approx(modes["line"]["time_constant"], rel=1e-12)
+    assert cli.main(["gains", "check", "--preset", "fast", "--no-plot", "--out",
+                     str(tmp_path)]) == 0
+    assert not (tmp_path / "gains_check.png").exists()      # the stale figure is removed
+
+
+@pytest.mark.slow
+def test_gains_tune_figure(tmp_path, capsys):
+    out = tmp_path / "t"
+    assert cli.main(["gains", "tune", "--max-iter", "6", "--t-final", "10", "--objective",
+                     "ise", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "iteration   0 of at most 6: objective" in text
+    meta = json.loads((out / "metadata.json").read_text())
+    assert "gains_tune.png" in meta["files"] and (out / "gains_tune.png").stat().st_size > 0
+
+
+def test_lyapunov_progress_and_figure(tmp_path, capsys):
+    """One progress line per 10 % of the rows on a log, and a figure whose points are the
+    samples: the fraction of points below the bound 0 in each label is the table's."""
+    out = tmp_path / "l"
+    assert cli.main(["lyapunov", "-n", "40", "--scales", "1,0.1", "--t-final", "5",
+                     "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "\r" not in err and err.count("lyapunov: 100 %") == 1
+    meta = json.loads((out / "metadata.json").read_text())
+    assert "lyapunov.png" in meta["files"]
+    from odin import loader, lyapunov, params
+    s = params.section6(t_final=5.0, feedback="sf")
+    samples = []
+    rows = lyapunov.evaluate(loader.library("tanh"), s, 40, 0, 10.0, 1.0, samples)
+    assert [r["fraction_negative"] for r in rows] == [float((v < 0).mean())
+                                                      for *_, v in samples]
+    assert [r["fraction_negative"] for r in rows] == [
+        r["fraction_negative"] for r in meta["rows"] if r["scale"] == 1.0]
+    fig = plots.lyapunov_figure(samples, "t")
+    for a in fig.axes:
+        for ln in a.get_lines():
+            if ln.get_label().startswith("scale"):
+                assert np.all(ln.get_ydata() < 0)          # the colour points: below 0
+            elif ln.get_color() == "r":
+                assert np.all(ln.get_ydata() >= 0)         # red: above the bound
