@@ -38,6 +38,15 @@ RANDOM = {"odin sim": "the departures' sensor noise and sea",
           "odin lyapunov": "the sampled error points"}
 
 
+# the commands that can run longer than a few seconds, and how they show progress: a bar
+# (odin.progress: tqdm on a terminal, a line per 10 % in a log; --no-progress) or lines of
+# their own results as each is done
+LONG = {"odin montecarlo": "bar", "odin lyapunov": "bar",
+        "odin gains tune": "a line per IPOPT iteration",
+        "odin gains table": "a table row per preset or file",
+        "odin certificate": "a table row per segment as it is solved"}
+
+
 def _dests(p):
     return {a.dest for a in p._actions}
 
@@ -113,6 +122,14 @@ def test_errors_are_one_line(command, capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("error: "), (command, argv, err)
         assert says in err and "usage:" not in err and "Traceback" not in err, (argv, err)
+
+
+def test_long_commands_show_progress():
+    for command, how in LONG.items():
+        assert ("no_progress" in _dests(COMMANDS[command])) == (how == "bar"), command
+    for command, p in COMMANDS.items():   # --no-progress only where there is a bar
+        if "no_progress" in _dests(p):
+            assert LONG.get(command) == "bar", command
 
 
 def test_feedback_words_everywhere():
