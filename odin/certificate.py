@@ -483,7 +483,8 @@ CSV_COLUMNS = ("preset", "feedback", "segment", "t", "rho1", "rho2", "rho3", "lm
 def configure(p):
     """The options of `odin certificate` (and `python -m odin.certificate`)."""
     p.epilog = textwrap.fill(
-        "Prints one row per segment and writes certificate.csv and metadata.json into --out. "
+        "Prints one row per segment and writes certificate.csv, its units "
+        "certificate.units.csv and metadata.json into --out. "
         "Needs the 'sdp' extra (cvxpy, Clarabel, mpmath). The Hessian is taken by CasADi's "
         "automatic differentiation through the serialized functions, so --backend does not "
         "apply.", break_on_hyphens=False)
@@ -567,7 +568,10 @@ def run(a):
     w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
     w.writeheader()
     w.writerows(rows)
-    paths = cli.write_outputs(a, out, {"certificate.csv": buf.getvalue()},
+    from . import output
+    paths = cli.write_outputs(a, out, {"certificate.csv": buf.getvalue(),
+                                       "certificate.units.csv": output.units_text(CSV_COLUMNS)},
+                              columns=output.column_info(CSV_COLUMNS),
                               scenario=s.as_dict(), segments_failed=failed,
                               complete=not failed)
     print("wrote " + ", ".join(map(str, paths)))

@@ -142,7 +142,8 @@ def along_run(lib, scenario):
 def configure(p):
     """The options of `odin lyapunov` (and `python -m odin.lyapunov`)."""
     p.epilog = textwrap.fill("State feedback only (V4 is the Lyapunov function of Section 4): --feedback "
-                "does not apply. Writes lyapunov.csv (one row per scale, segment and case), "
+                "does not apply. Writes lyapunov.csv (one row per scale, segment and case) with its "
+                "units lyapunov.units.csv, "
                 "lyapunov.png (the sampled V4' against 0; unless --no-plot) and metadata.json "
                 "into --out.", break_on_hyphens=False)
     cli.shared(p, "preset", "scenario", "sigma", "gain", "seed", "t_final", "dt", "rtol",
@@ -208,7 +209,10 @@ def run(a):
         figures["lyapunov.png"] = plots.lyapunov_figure(
             samples, f"odin lyapunov, {source}, rho = ({w.rho1:g}, {w.rho2:g}, {w.rho3:g}): "
                      f"{a.n} points per row, seed {a.seed}")
-    written = cli.write_outputs(a, out, {"lyapunov.csv": table}, figures=figures,
+    from . import output
+    written = cli.write_outputs(a, out, {"lyapunov.csv": table,
+                                         "lyapunov.units.csv": output.units_text(keys)},
+                                figures=figures, columns=output.column_info(keys),
                                 owns=("lyapunov.png",), scenario=s.as_dict(), rows=rows,
                                 along_run=run_)
     print("wrote " + ", ".join(map(str, written)))

@@ -242,6 +242,30 @@ SUMMARY_COLUMNS = {
                     "it converged: see converged)"),
 }
 
+# The columns of the tables of odin lyapunov (lyapunov.csv) and odin certificate
+# (certificate.csv): (unit or manifest element, description). "nominal": the units of the
+# Hessian H of V4' (W per squared unit of each error pair).
+TABLE_COLUMNS = {
+    "segment": ("1", "steady state of the Section 6 reference: line or circle"),
+    "case": ("1", "tau~ = 0: estimates at the true loads; tau~ != 0: estimates inside (8)"),
+    "n": ("1", "points sampled"),
+    "scale": ("1", "factor on every sampled error"),
+    "fraction_negative": ("1", "fraction of the points with V4' < 0"),
+    "max_V4_dot": ("V4_dot", "largest V4' over the points"),
+    "median_X1e_norm_where_fails": ("m", "median ||X1e|| of the points with V4' >= 0"),
+    "median_abs_psi_e_where_fails": ("psi_e", "median |psi_e| of the points with V4' >= 0"),
+    "preset": ("1", "the preset or scenario file"),
+    "feedback": ("1", "output or state feedback"),
+    "t": ("nominal", "the SDP's largest margin t: H(rho, phi_k) + t I <= 0 at the sampled "
+                     "phases (units of H)"),
+    "lmax_numpy": ("nominal", "largest eigenvalue of H at the SDP's rho (NumPy; units of H)"),
+    "lmax_mpmath": ("nominal", "largest eigenvalue of H at the SDP's rho (mpmath, 50 digits)"),
+    "gamma_sampled": ("1/s", "decay rate of V4 at the SDP's rho, at the sampled phases"),
+    "gamma_all": ("1/s", "decay rate of V4 at the SDP's rho, bounded over every phase"),
+    "H3_re_re": ("nominal", "H3[r_e, r_e] = 2 (J k3 - d_r - beta_r1 k4)"),
+    "answer": ("1", "the verdict: no rho (with the exact dual certificate) or feasible"),
+}
+
 # Units of the departure tables (odin.params: Sensors, Actuators, Sea, ModelError), for the
 # drawn columns of a Monte Carlo summary and the active departures of a run
 DEPARTURE_UNITS = {
@@ -269,7 +293,7 @@ def describe(name):
     group, _, key = name.rpartition(".")
     if group in DEPARTURE_UNITS and key in DEPARTURE_UNITS[group]:
         return DEPARTURE_UNITS[group][key], f"departure {name}"
-    for table in (RUNTIME_COLUMNS, SUMMARY_COLUMNS):
+    for table in (RUNTIME_COLUMNS, SUMMARY_COLUMNS, TABLE_COLUMNS):
         if name in table:
             unit, text = table[name]
             return (elements[unit][0] if unit in elements else unit), text
@@ -406,8 +430,8 @@ def write_netcdf(path, dim, cols, global_attrs):
     return path
 
 
-def write_units(path, names):
-    """The CSV's units sidecar: name,unit,long_name, one row per column of the CSV."""
+def units_text(names):
+    """A CSV's units sidecar: name,unit,long_name, one row per column of the CSV."""
     import csv
     import io
     buf = io.StringIO()
@@ -415,7 +439,12 @@ def write_units(path, names):
     w.writerow(("name", "unit", "long_name"))
     for n, i in column_info(names).items():
         w.writerow((n, i["unit"], i["long_name"]))
-    pathlib.Path(path).write_text(buf.getvalue())
+    return buf.getvalue()
+
+
+def write_units(path, names):
+    """Write the units sidecar of a CSV with columns ``names`` (units_text) to ``path``."""
+    pathlib.Path(path).write_text(units_text(names))
     return path
 
 

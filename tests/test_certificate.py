@@ -330,7 +330,10 @@ def test_cli_in_a_fresh_interpreter_without_sympy(tmp_path):
     assert float(rows[0]["t"]) < 0 and rows[0]["answer"].startswith("NO rho")
     meta = json.loads((tmp_path / "c" / "metadata.json").read_text())
     assert meta["complete"] and meta["scenario"]["solver"]["feedback"] == "sf"
-    assert "certificate.csv" in meta["files"]
+    assert "certificate.csv" in meta["files"] and "certificate.units.csv" in meta["files"]
+    units = list(csv.DictReader(open(tmp_path / "c" / "certificate.units.csv")))
+    assert [u["name"] for u in units] == list(rows[0])
+    assert meta["columns"]["rho1"]["unit"] == "N/m"
 
 
 @SDP

@@ -182,3 +182,25 @@ def test_figure_shows_what_the_plant_received():
     np.testing.assert_array_equal(plant[:-1], np.clip(cmd[:-1], -20.0, 20.0))
     assert sorted(lines["saturation"].get_ydata()) == [20.0, 20.0]
     assert "departures: actuators.tau_r_max = 20" in fig._suptitle.get_text()
+
+
+def test_lyapunov_and_certificate_tables_have_units(tmp_path, capsys):
+    """lyapunov.csv's sidecar names every column; V4' in the manifest's unit of V4_dot, the
+    failing points' |X1e| and |psi_e| in those of X1e1 and psi_e. certificate.csv's columns
+    (written only with the sdp extra) are described too: rho in the manifest's units."""
+    from odin import certificate, cli
+    out = tmp_path / "l"
+    assert cli.main(["lyapunov", "-n", "10", "--scales", "1", "--t-final", "2", "--no-plot",
+                     "--no-progress", "--out", str(out)]) == 0
+    header = next(csv.reader(open(out / "lyapunov.csv")))
+    units = {r["name"]: r["unit"] for r in csv.DictReader(open(out / "lyapunov.units.csv"))}
+    assert list(units) == header
+    assert units["max_V4_dot"] == ELEMENTS["V4_dot"][0]
+    assert units["median_X1e_norm_where_fails"] == ELEMENTS["X1e1"][0]
+    assert units["median_abs_psi_e_where_fails"] == ELEMENTS["psi_e"][0]
+    meta = json.loads((out / "metadata.json").read_text())
+    assert {k: v["unit"] for k, v in meta["columns"].items()} == units
+    info = output.column_info(certificate.CSV_COLUMNS)
+    for k in ("rho1", "rho2", "rho3"):
+        assert info[k]["unit"] == ELEMENTS[k][0]
+    assert info["gamma_all"]["unit"] == "1/s"
