@@ -476,8 +476,8 @@ def certify(case, gains=None, n_phases=N_PHASES, solver=None, lib=None,
     return row
 
 
-CSV_COLUMNS = ("preset", "feedback", "segment", "t", "rho1", "rho2", "rho3", "lmax_numpy",
-               "lmax_mpmath", "gamma_sampled", "gamma_all", "H3_re_re", "answer")
+CSV_COLUMNS = ("preset", "feedback", "segment", "margin_t", "rho1", "rho2", "rho3",
+               "lmax_numpy", "lmax_mpmath", "gamma_sampled", "gamma_all", "H3_re_re", "answer")
 
 
 def configure(p):

@@ -206,22 +206,18 @@ RUNTIME_COLUMNS = {
                         "saturation or rate limit, else 0"),
     "at_limit_r": ("1", "1 when the yaw command of the period from this sample is at the "
                         "saturation or rate limit, else 0"),
-    "tau_Eu_true": ("tau_hat_Eu", "true environmental load, surge (what the observer estimates)"),
-    "tau_Ev_true": ("tau_hat_Ev", "true environmental load, sway (what the observer estimates)"),
-    "tau_Er_true": ("tau_hat_Er", "true environmental load, yaw (what the observer estimates)"),
+    "tau_Eu_true": ("tau_Eu", "the true load at the sample, earth-fixed x (what tau_hat_Eu "
+                              "estimates)"),
+    "tau_Ev_true": ("tau_Ev", "the true load at the sample, earth-fixed y (what tau_hat_Ev "
+                              "estimates)"),
+    "tau_Er_true": ("tau_Er", "the true load moment at the sample (what tau_hat_Er estimates)"),
 }
 
 # The columns of a Monte Carlo summary (odin.montecarlo.COLUMNS) that are not elements of
-# the manifest: (unit or manifest element, description). "nominal": a maximum over quantities
+# the manifest (x0, ..., tau_Eu, ..., k11, ... are): (unit or manifest element, description). "nominal": a maximum over quantities
 # of different units (metres and radians, forces and moments), read in each one's own unit.
 SUMMARY_COLUMNS = {
     "run": ("1", "index of the run in the sweep (its draws are a function of --seed and it)"),
-    "x0": ("x", "initial x"), "y0": ("y", "initial y"), "psi0": ("psi", "initial yaw"),
-    "u0": ("u", "initial surge velocity"), "v0": ("v", "initial sway velocity"),
-    "r0": ("r", "initial yaw rate"),
-    "tau_Eu": ("tau_hat_Eu", "constant environmental load, surge"),
-    "tau_Ev": ("tau_hat_Ev", "constant environmental load, sway"),
-    "tau_Er": ("tau_hat_Er", "constant environmental load, yaw"),
     "converged": ("1", "1 when every tracking error stays below the tolerance until the end "
                        "(the tracking claim), else 0"),
     "t_settle": ("s", "time from which every tracking error stays below the tolerance"),
@@ -256,8 +252,8 @@ TABLE_COLUMNS = {
     "median_abs_psi_e_where_fails": ("psi_e", "median |psi_e| of the points with V4' >= 0"),
     "preset": ("1", "the preset or scenario file"),
     "feedback": ("1", "output or state feedback"),
-    "t": ("nominal", "the SDP's largest margin t: H(rho, phi_k) + t I <= 0 at the sampled "
-                     "phases (units of H)"),
+    "margin_t": ("nominal", "the SDP's largest margin t: H(rho, phi_k) + t I <= 0 at the "
+                            "sampled phases (units of H)"),
     "lmax_numpy": ("nominal", "largest eigenvalue of H at the SDP's rho (NumPy; units of H)"),
     "lmax_mpmath": ("nominal", "largest eigenvalue of H at the SDP's rho (mpmath, 50 digits)"),
     "gamma_sampled": ("1/s", "decay rate of V4 at the SDP's rho, at the sampled phases"),

@@ -327,7 +327,7 @@ def test_cli_in_a_fresh_interpreter_without_sympy(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "c" / "certificate.csv")))
     assert [(r["preset"], r["feedback"], r["segment"]) for r in rows] == [
         ("paper", "state", "line")]
-    assert float(rows[0]["t"]) < 0 and rows[0]["answer"].startswith("NO rho")
+    assert float(rows[0]["margin_t"]) < 0 and rows[0]["answer"].startswith("NO rho")
     meta = json.loads((tmp_path / "c" / "metadata.json").read_text())
     assert meta["complete"] and meta["scenario"]["solver"]["feedback"] == "sf"
     assert "certificate.csv" in meta["files"] and "certificate.units.csv" in meta["files"]

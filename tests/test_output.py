@@ -28,7 +28,7 @@ def _unit_expected(name):
         return ELEMENTS[base][0]
     same = {"tau_u_cmd": "tau_u", "tau_u_plant": "tau_u", "tau_r_cmd": "tau_r",
             "tau_r_plant": "tau_r", "tau_Eu_true": "tau_hat_Eu", "tau_Ev_true": "tau_hat_Ev",
-            "tau_Er_true": "tau_hat_Er"}
+            "tau_Er_true": "tau_hat_Er"}   # a load in the unit of its estimate
     if name in same:
         return ELEMENTS[same[name]][0]
     assert name.startswith("at_limit_"), name
@@ -126,6 +126,7 @@ def test_monte_carlo_summary_units_and_netcdf(tmp_path, capsys):
     # units by the quantity: the initial state as the state, loads as the estimates, gains
     # as the manifest's, the drawn model-error factor dimensionless
     for col, element in (("x0", "x"), ("psi0", "psi"), ("r0", "r"), ("tau_Er", "tau_hat_Er"),
+                         ("tau_Eu", "tau_hat_Eu"),
                          ("k4", "k4"), ("peak_tau_r", "tau_r"), ("t_settle", "t")):
         assert units[col] == ELEMENTS[element][0], col
     assert units["model_error.d_l"] == "1"
@@ -162,6 +163,9 @@ def test_every_departure_key_has_a_unit():
         assert sorted(f.name for f in dataclasses.fields(cls)) == sorted(table), group
     with pytest.raises(KeyError):
         output.describe("no_such_column")
+    # the runtime's own tables never shadow an element of the manifest (its unit wins)
+    for table in (output.RUNTIME_COLUMNS, output.SUMMARY_COLUMNS, output.TABLE_COLUMNS):
+        assert not set(table) & set(ELEMENTS), set(table) & set(ELEMENTS)
 
 
 def test_figure_shows_what_the_plant_received():
