@@ -183,3 +183,24 @@ def test_another_casadi_uses_the_compiled_code(monkeypatch):
     with pytest.raises(loader.CompileError, match=f"need CasADi {wrote} \\(installed: 3.6.0\\)"
                                                   ".*no C compiler"):
         loader.Library("tanh", "serialized")
+
+
+def test_extras_test_is_the_core_and_all_is_everything():
+    """`test` pulls no other capability's extra (only derive, which the core tests check);
+    `all` names every extra; CI installs `all` before README's test command."""
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    name, extras = meta["name"], meta["optional-dependencies"]
+    assert name == "odin-navigator"
+    (everything,) = extras["all"]
+    assert everything.startswith(f"{name}[")
+    named = set(everything[len(name) + 1:-1].split(","))
+    assert named == set(extras) - {"all"}, set(extras) - {"all"} - named
+    others = {"dask", "sdp", "fmi", "control", "netcdf", "bench"}
+    own = {r.split("[")[1].rstrip("]") for r in extras["test"] if r.startswith(name + "[")}
+    assert own == {"derive"} and not own & others
+    heavy = ("dask", "cvxpy", "fmpy", "libcosimpy", "control", "xarray")
+    assert not [r for r in extras["test"] if r.split(">")[0].split("[")[0] in heavy]
+    ci = (ROOT / ".ci" / "run").read_text()
+    readme_command = "pip install -e '.[test]' && python -m pytest"
+    assert readme_command in (ROOT / "README.md").read_text() and readme_command in ci
+    assert ci.index("pip install -q -e '.[all]'") < ci.index('eval "$test_command"')
