@@ -382,7 +382,8 @@ def _result(lib, s, t, cmd, E, err, Z, A, TC, order, failure, K, lag, rate, inte
                         time_at_limit_u=float(at[:, 0].mean()),
                         time_at_limit_r=float(at[:, 1].mean()))
     result.tau_held, result.tau_cmd = A[keep], TC[keep]
-    at_sample = np.zeros((last + 1, 2), dtype=bool)   # the period from each sample; none after the last
+    # at a limit in the period from each sample (none starts at the last)
+    at_sample = np.zeros((last + 1, 2), dtype=bool)
     at_sample[:min(len(at), last)] = at[:last]
     result.at_limit = at_sample[keep]
     result.loads = true_loads(s, t[keep], E[keep])

@@ -359,8 +359,9 @@ def configure(p):
                                    "result worse than its start")
     t.set_defaults(_command="gains-tune", _prog=f"{p.prog} tune", _run=run_tune)
     cli.shared(t, "preset", "scenario", "feedback", "sigma", "gain", "t_final", "dt", "rtol",
-               "atol", "out", "no_plot", base="fast", base_note=" (the start of the search: the paper's gains "
-                                             "are far from any optimum)")
+               "atol", "out", "no_plot", base="fast",
+               base_note=" (the start of the search: the paper's gains are far from any "
+                         "optimum)")
     t.add_argument("--tau-u-max", type=float, default=2500.0, metavar="N",
                    help="actuator limit |tau_u| <= this at every sample, N (default 2500)")
     t.add_argument("--tau-r-max", type=float, default=100.0, metavar="NM",

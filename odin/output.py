@@ -213,9 +213,10 @@ RUNTIME_COLUMNS = {
     "tau_Er_true": ("tau_Er", "the true load moment at the sample (what tau_hat_Er estimates)"),
 }
 
-# The columns of a Monte Carlo summary (odin.montecarlo.COLUMNS) that are not elements of
-# the manifest (x0, ..., tau_Eu, ..., k11, ... are): (unit or manifest element, description). "nominal": a maximum over quantities
-# of different units (metres and radians, forces and moments), read in each one's own unit.
+# The columns of a Monte Carlo summary (odin.montecarlo.COLUMNS) that are not elements of the
+# manifest (x0, ..., tau_Eu, ..., k11, ... are): (unit or manifest element, description).
+# "nominal": a maximum over quantities of different units (metres and radians, forces and
+# moments), read in each one's own unit.
 SUMMARY_COLUMNS = {
     "run": ("1", "index of the run in the sweep (its draws are a function of --seed and it)"),
     "converged": ("1", "1 when every tracking error stays below the tolerance until the end "
