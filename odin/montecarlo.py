@@ -507,8 +507,9 @@ def configure(p):
     p.add_argument("--resume", metavar="DIR", type=pathlib.Path,
                    help="continue the incomplete set in DIR (metadata.json complete false, as "
                         "Ctrl-C leaves it) with its own options, to the numbers one run of the "
-                        "whole set gives; the complete set replaces DIR (DIR.incomplete: the "
-                        "folder beside it); only " + ", ".join(RESUME_FREE) + " may be given")
+                        "whole set gives; the complete set goes to DIR, or for OUT.incomplete "
+                        "to OUT (which it replaces; OUT.incomplete is removed); only "
+                        + ", ".join(RESUME_FREE) + " may be given with it")
     return p
 
 
