@@ -5,7 +5,7 @@ Starts a Bokeh server on 127.0.0.1 (a free port unless --port), prints the addre
 until Ctrl-C. Every change re-simulates the run (the same code as `odin sim`) and redraws the
 path, the tracking errors, the controls with their limits, the estimates inside their bounds
 (8), V_Sigma and W, and the gains check of `odin gains check`. Scenario files are read from,
-and exports (scenario TOML, figure PNG) written to, one folder: --folder (default out/app).
+and exports (scenario TOML, figure PNG) written to, one folder: --out (default out/app).
 Needs the extra `app` (pip install -e '.[app]'). See docs/app.md.
 """
 from __future__ import annotations
@@ -809,10 +809,10 @@ def configure(p):
                         "authentication)")
     p.add_argument("--port", type=int, default=0,
                    help="port to listen on (default 0: a free port)")
-    p.add_argument("--folder", type=pathlib.Path, default=None,
+    cli.shared(p, "preset", "scenario", "feedback", "sigma", "gain", "backend")
+    p.add_argument("--out", type=pathlib.Path, default=None, metavar="DIR",
                    help="the one folder the page reads scenario files from and writes its "
                         "exports to, created if missing (default out/app)")
-    cli.shared(p, "preset", "scenario", "backend")
     return p
 
 
@@ -906,11 +906,12 @@ def run(args):
     if not 0 <= args.port <= 65535:
         raise errors.InputError(f"--port {args.port}: must be 0 (a free port) .. 65535")
     from . import output
-    folder = args.folder if args.folder is not None else pathlib.Path("out") / "app"
-    output.check_writable(folder, "--folder")
+    folder = args.out if args.out is not None else pathlib.Path("out") / "app"
+    output.check_writable(folder, "--out")
     folder.mkdir(parents=True, exist_ok=True)
     initial = None
-    if args.scenario is not None or args.preset is not None:
+    if any(getattr(args, n, None) is not None
+           for n in ("scenario", "preset", "feedback", "sigma", "gain")):
         s = cli.scenario(args)          # read now: a bad file is an error before serving
         initial = (f"command line: {cli.source(args)}", lambda: s)
     quiet_logs()
@@ -981,7 +982,7 @@ class Running:
         import subprocess
         import queue
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "odin", "app", "--folder", str(folder), *args],
+            [sys.executable, "-m", "odin", "app", "--out", str(folder), *args],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         lines, self.stderr_lines = queue.Queue(), []
         threading.Thread(target=lambda: [lines.put(x) for x in self.proc.stdout],

@@ -45,7 +45,8 @@ COMMANDS = {
 }
 
 BASE_PRESET = "paper"   # the paper's Section 6 experiment; a command that differs says so
-FEEDBACK = {"output": "of", "of": "of", "state": "sf", "sf": "sf"}
+FEEDBACK = {"output": "of", "state": "sf"}   # the option's words -> odin.params' modes
+_OLD_FEEDBACK = {"of": "output", "sf": "state", "both": "output or state"}
 BACKENDS = ("auto", "compiled", "serialized")
 _SOLVER = params.Solver()   # the one source of the numeric defaults below
 
@@ -61,6 +62,12 @@ def _sigmas():
 
 _SIGMAS, _SIGMA_DEFAULT = _sigmas()
 
+
+def _shipped():
+    """The names of the scenarios shipped with the package (scenarios/*.toml)."""
+    from . import loader
+    return sorted(p.stem for p in loader.package_data("scenarios").glob("*.toml"))
+
 def _seed(text):
     """--seed: an integer >= 0 (NumPy's SeedSequence takes no negative entropy)."""
     try:
@@ -70,6 +77,33 @@ def _seed(text):
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0: got {v}")
     return v
+
+
+def feedback_word(mode):
+    """The option's word for a mode of odin.params: 'of' -> 'output', 'sf' -> 'state'."""
+    return {v: k for k, v in FEEDBACK.items()}[mode]
+
+
+def _feedback(text):
+    """--feedback: 'output' or 'state'; the old spellings are refused naming the new one."""
+    if text in _OLD_FEEDBACK:
+        raise argparse.ArgumentTypeError(f"{text!r} is no longer accepted: write --feedback "
+                                         f"{_OLD_FEEDBACK[text]}")
+    return text
+
+
+def _gain(text):
+    """--gain NAME=VALUE: a field of odin.params.Gains and a number."""
+    import dataclasses
+    name, eq, val = text.partition("=")
+    known = [f.name for f in dataclasses.fields(params.Gains)]
+    if name.strip() not in known or not eq:
+        raise argparse.ArgumentTypeError(f"--gain takes NAME=VALUE with NAME one of "
+                                         f"{', '.join(known)}: got {text!r}")
+    try:
+        return name.strip(), float(val)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--gain {name}: {val!r} is not a number") from None
 
 
 # The shared options: dest -> (flags, add_argument keywords). Defaults of None mean "the
@@ -82,12 +116,16 @@ SHARED = {
     "scenario": (("--scenario",), dict(
         metavar="FILE", default=None,
         help="TOML scenario file setting any parameter, or the name of a scenario shipped "
-             "with the package (fast, section6, tuned, survey, transit); not together with "
-             "--preset")),
+             f"with the package ({', '.join(_shipped())}); not together with --preset")),
     "feedback": (("--feedback",), dict(
-        choices=tuple(FEEDBACK), default=None,
-        help="'output' (alias 'of'): output feedback, only eta measured (Section 5); 'state' "
-             "(alias 'sf'): state feedback (Section 4); default: the scenario's (output)")),
+        type=_feedback, choices=tuple(FEEDBACK), default=None,
+        help="'output': output feedback, only eta measured (Section 5); 'state': state "
+             "feedback (Section 4); default: the scenario's (output)")),
+    "gain": (("--gain",), dict(
+        type=_gain, action="append", metavar="NAME=VALUE", default=None,
+        help="set a gain of the scenario, e.g. k4=16 (repeatable; NAME a field of "
+             "odin.params.Gains: k11, k12, k21, k22, k3, k4, beta_u1, beta_r1, the "
+             "observer gains kEl1, ...)")),
     "plant": (("--plant",), dict(
         choices=params.PLANTS, default=None,
         help="'reduced': model (7) with the constant loads [loads]; 'full': model (1) with "
@@ -139,6 +177,14 @@ SHARED = {
     "out": (("--out",), dict(
         type=pathlib.Path, metavar="DIR", default=None,
         help="output folder, created if missing; default out/%(command)s")),
+    "format": (("--format",), dict(
+        choices=("csv", "netcdf"), default="csv",
+        help="the data files: 'csv' (NPZ and CSV, with the units sidecar *.units.csv), "
+             "'netcdf' (a netCDF file with CF-style units and long_name attributes and the "
+             "scenario as global attributes; extra netcdf); default csv")),
+    "no_progress": (("--no-progress",), dict(
+        action="store_true", default=False,
+        help="no progress on stderr (a bar on a terminal, else a line per 10 percent)")),
     "no_plot": (("--no-plot",), dict(
         action="store_true", default=False, help="write no figure (faster)")),
     "backend": (("--backend",), dict(
@@ -162,10 +208,18 @@ class Parser(argparse.ArgumentParser):
         raise errors.InputError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
-def shared(parser, *names, base=BASE_PRESET, base_note=""):
+# what --seed seeds in a single run: the departures' draws (sensor noise, the sea), unless
+# --departure sets their seeds itself
+SEED_DEPARTURES = ("seed of the departures' random draws (sets sensors.seed and sea.seed, "
+                   "unless --departure sets them), an integer >= 0; default: the scenario's "
+                   "(0)")
+
+
+def shared(parser, *names, base=BASE_PRESET, base_note="", seed_note=""):
     """Add the shared options ``names`` (keys of SHARED) to ``parser``. ``base``: the preset
     used when neither --preset nor --scenario is given; a command whose base is not the
-    paper's says why in ``base_note``."""
+    paper's says why in ``base_note``; ``seed_note`` what --seed seeds beyond the command's
+    own draws (SEED_DEPARTURES: the departures' seeds, applied by ``scenario(args)``)."""
     group = parser.add_mutually_exclusive_group() if {"preset", "scenario"} <= set(names) \
         else parser
     command = parser.get_default("_command") or "sim"
@@ -173,9 +227,16 @@ def shared(parser, *names, base=BASE_PRESET, base_note=""):
         flags, kw = SHARED[name]
         kw = dict(kw)
         kw["help"] = kw["help"] % {"base": base + base_note, "command": command}
+        if name == "seed" and seed_note:   # a run's seeds are its scenario's unless given
+            kw.update(help=seed_note, default=None)
         (group if name in ("preset", "scenario") else parser).add_argument(
             *flags, dest=name, **kw)
-    parser.set_defaults(_base=base)
+    if {"preset", "scenario"} & set(names):   # a later call for other options keeps it
+        parser.set_defaults(_base=base)
+    elif parser.get_default("_base") is None:
+        parser.set_defaults(_base=base)
+    if seed_note is SEED_DEPARTURES:
+        parser.set_defaults(_seeds_departures=True)
     return parser
 
 
@@ -205,7 +266,7 @@ def scenario_path(name):
     for cand in (shipped / name, shipped / f"{name}.toml"):
         if path.parent == pathlib.Path(".") and cand.is_file():
             return cand
-    have = sorted(p.stem for p in shipped.glob("*.toml"))
+    have = _shipped()
     raise scenario_mod.ScenarioFileError(
         f"--scenario {name}: no such file, and not a shipped scenario ({', '.join(have)})")
 
@@ -227,6 +288,10 @@ def scenario(args):
     controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}
     s = s.replace(controller=controller) if controller else s
+    if getattr(args, "gain", None):
+        s = s.replace(gains=dict(args.gain))
+    if getattr(args, "_seeds_departures", False) and getattr(args, "seed", None) is not None:
+        s = s.replace(sensors={"seed": args.seed}, sea={"seed": args.seed})
     s = departures(s, getattr(args, "departure", None))
     # a mission (--mission FILE, or the scenario file's [mission]) sets the reference (9)
     # inputs last, since its guidance period is the sample time (odin.mission)
@@ -310,7 +375,11 @@ def outdir(args):
 
 def command_line(args):
     """The command line that made a result, as a shell would run it again."""
-    return shlex.join(getattr(args, "_argv", None) or sys.argv)
+    argv = getattr(args, "_argv", None)
+    if not argv:
+        return shlex.join(sys.argv)
+    # the program as the user typed it ("python -m odin.sim", "odin"), the arguments quoted
+    return " ".join([argv[0], *map(shlex.quote, argv[1:])])
 
 
 def version_line():
@@ -337,19 +406,25 @@ def metadata(args, **extra):
     return meta
 
 
-def write_outputs(args, folder, files=None, **extra):
-    """Write ``files`` (name -> text) and metadata.json as one output set into ``folder``
-    (odin.output.OutputSet: staged beside it, moved into place when complete); return the
-    paths written."""
+def write_outputs(args, folder, files=None, figures=None, owns=(), **extra):
+    """Write ``files`` (name -> text), ``figures`` (name.png -> matplotlib Figure) and
+    metadata.json as one output set into ``folder`` (odin.output.OutputSet: staged beside
+    it, moved into place when complete; ``owns``: other names of the command's set, removed
+    when not written, e.g. a figure --no-plot leaves out); return the paths written."""
     from . import output
     files = files or {}
+    figures = figures or {}
     complete = extra.pop("complete", True)
-    with output.OutputSet(folder, owns=tuple(files) + (output.METADATA,)) as o:
+    names = tuple(files) + tuple(figures)
+    with output.OutputSet(folder, owns=names + tuple(owns) + (output.METADATA,)) as o:
         for name, text in files.items():
             (o.dir / name).write_text(text)
+        for name, fig in figures.items():
+            from .plots import PNG
+            fig.savefig(o.dir / name, dpi=100, pil_kwargs=PNG)
         final = o.commit(json.loads(json.dumps(metadata(args, **extra), default=jsonable)),
                          complete=complete)
-    return [final / n for n in list(files) + [output.METADATA]]
+    return [final / n for n in list(names) + [output.METADATA]]
 
 
 def jsonable(v):
@@ -401,6 +476,64 @@ def build_parser():
     return p
 
 
+REFERENCE = "docs/commands.md"
+REGENERATE = "python -m odin.cli --reference > docs/commands.md"
+
+
+def leaf_parsers(p=None, path=("odin",)):
+    """Every (command words, parser) that runs something, nested subcommands included, in the
+    order of `odin --help` (what docs/commands.md and tests/test_conventions.py walk)."""
+    p = p or build_parser()
+    out = []
+    for act in p._actions:
+        if isinstance(act, argparse._SubParsersAction):
+            for name, sp in act.choices.items():
+                subs = [a for a in sp._actions if isinstance(a, argparse._SubParsersAction)]
+                out += leaf_parsers(sp, path + (name,)) if subs else [(path + (name,), sp)]
+    return out
+
+
+def reference():
+    """docs/commands.md: every command's usage, description and options (flags, default,
+    help), written from the parsers themselves (REGENERATE), so it cannot drift from them."""
+    def cell(text):
+        return " ".join(str(text).split()).replace("|", "\\|")
+
+    lines = ["# Command reference", "",
+             f"Generated from the parsers by `{REGENERATE}`; `tests/test_conventions.py` "
+             "fails when it differs from them. The options several commands take are defined "
+             "once (odin/cli.py) and mean the same everywhere; an option a command does not "
+             "take is refused by name. Exit codes: 0 done, 1 the run failed, 2 bad input, "
+             "130 interrupted.", ""]
+    for words, p in leaf_parsers():
+        fmt = argparse.HelpFormatter(p.prog, width=100, max_help_position=100)
+        fmt.add_usage(p.usage, p._actions, p._mutually_exclusive_groups, prefix="")
+        usage = fmt.format_help().strip()
+        lines += [f"## {' '.join(words)}", "", "```", usage, "```", ""]
+        desc = (p.description or "").strip().split("\n\n")[0]
+        if desc:
+            lines += [cell(desc), ""]
+        if p.epilog:
+            lines += [cell(p.epilog), ""]
+        lines += ["| option | default | meaning |", "|---|---|---|"]
+        for act in p._actions:
+            if act.help == argparse.SUPPRESS or isinstance(act, argparse._HelpAction):
+                continue
+            flags = ", ".join(act.option_strings) or act.metavar or act.dest
+            if act.choices is not None and not isinstance(act.choices, dict):
+                arg = "{" + ",".join(map(str, act.choices)) + "}"
+            elif act.nargs == 0:
+                arg = ""
+            else:
+                arg = act.metavar or (act.dest.upper() if act.option_strings else "")
+            name = f"`{flags} {arg}`".replace(" `", "`") if act.option_strings else f"`{flags}`"
+            default = ("" if act.default in (None, False, argparse.SUPPRESS, [])
+                       or act.nargs == 0 else f"`{act.default}`")
+            lines.append(f"| {name} | {default} | {cell(fmt._expand_help(act))} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def module_main(configure, run, prog, command, description, argv=None):
     """``python -m odin.<command>``: the same parser and run as ``odin <command>``, through the
     error boundary; returns the exit code."""
@@ -431,4 +564,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    if sys.argv[1:] == ["--reference"]:   # REGENERATE: the command reference from the parsers
+        print(reference())
+        sys.exit(0)
     sys.exit(main())

@@ -50,7 +50,10 @@ class Result:
     plant_input: the control the plant received at each sample: tau_held, or with a thruster
         lag the lag's state.
     meas_errors: the sensor errors added to the measurement at each sample, (len(t), 6) in the
-        order of PLANT_STATES (zero without [sensors]; None for the continuous loop)."""
+        order of PLANT_STATES (zero without [sensors]; None for the continuous loop).
+    at_limit: (len(t), 2) booleans, whether the surge and the yaw actuator were at a limit
+        (saturation or rate) in the period from each sample (sampled runs with [actuators] or
+        another departure active; else None)."""
     scenario: params.Scenario
     t: np.ndarray
     x: np.ndarray
@@ -64,6 +67,7 @@ class Result:
     tau_held: np.ndarray | None = None
     plant_input: np.ndarray | None = None
     meas_errors: np.ndarray | None = None
+    at_limit: np.ndarray | None = None
 
     def state(self, name):
         return self.x[:, self.state_names.index(name)]

@@ -305,15 +305,13 @@ def plan(s: params.Scenario, lib: loader.Library, t) -> Plan:
                 rate=rate, lag=float(act.lag), plant_changed=bool(act.lag > 0 or (full and active)))
 
 
-def time_at_limits(plan: Plan, commanded, applied):
-    """Fraction of the samples at which the actuators were at a limit, (surge, yaw): the
-    command at or beyond its saturation, or the saturated command further from the previous
-    output than the rate limit allows."""
+def at_limits(plan: Plan, commanded, applied):
+    """Whether the actuators were at a limit in the period from each sample, (samples, 2)
+    booleans (surge, yaw): the command at or beyond its saturation, or the saturated command
+    further from the previous output than the rate limit allows."""
     lim, rlim = np.array(plan.limits[:2]), np.array(plan.limits[2:])
-    if len(commanded) == 0:
-        return 0.0, 0.0
     at = np.abs(commanded) >= lim
-    if plan.rate:
+    if plan.rate and len(commanded):
         prev = np.vstack([[0.0, 0.0], applied[:-1]])
         at |= np.abs(np.clip(commanded, -lim, lim) - prev) > rlim * (1 - 1e-12)
-    return float(at[:, 0].mean()), float(at[:, 1].mean())
+    return at

@@ -46,4 +46,19 @@ def figure_data(result, title_=None, north_east=False):
         d["W"] = r.series("cost", "W")
     else:
         d["max_error"] = np.abs(r.diag["errors"]).max(axis=1)
+    if r.tau_held is not None:   # a sampled-data run: what was commanded and what the plant got
+        cmd = r.tau_held if r.tau_cmd is None else r.tau_cmd
+        plant = r.tau_held if r.plant_input is None else r.plant_input
+        act = s.actuators
+        for k, a in enumerate("ur"):
+            d[f"tau_{a}_cmd"], d[f"tau_{a}_plant"] = cmd[:, k], plant[:, k]
+            d[f"tau_{a}_max"] = float(getattr(act, f"tau_{a}_max"))
+        if r.at_limit is not None:
+            d["at_limit_u"], d["at_limit_r"] = r.at_limit[:, 0], r.at_limit[:, 1]
+        from .params import departure_values
+        dep = departure_values(s)
+        if dep:
+            d["departures"] = "departures: " + ", ".join(f"{k} = {v:g}" if isinstance(v, float)
+                                                          else f"{k} = {v}"
+                                                          for k, v in dep.items())
     return d

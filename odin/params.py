@@ -738,6 +738,21 @@ def sea_active(sea: Sea) -> bool:
                 or sea.gust_sigma_x > 0 or sea.gust_sigma_y > 0 or sea.gust_sigma_n > 0)
 
 
+def departure_values(s: Scenario):
+    """The departures from the theory a run has: {"group.key": value} of every value that
+    differs from its default in a table that changes the run (departures_active), e.g.
+    {"actuators.tau_r_max": 20.0}."""
+    out = {}
+    for group in departures_active(s):
+        cur = getattr(s, group)
+        default = type(cur)()
+        for f in dataclasses.fields(cur):
+            v = getattr(cur, f.name)
+            if v != getattr(default, f.name):
+                out[f"{group}.{f.name}"] = v
+    return out
+
+
 def departures_active(s: Scenario):
     """The departure tables that change the run (a table at its defaults, or with zero noise,
     infinite limits, Hs = 0 and unit factors, changes nothing and is not listed)."""

@@ -278,9 +278,13 @@ def _result(lib, s, plan, t, cmd, Z, A, TC, order, failed, stats):
     result.stats.update(sample_time=c.sample_time, substeps=c.substeps, samples=last + 1,
                         **stats)
     if plan.active:
-        done = slice(0, max(last, 1))
-        u, r = departures.time_at_limits(plan, TC[done], A[done])
-        result.stats.update(departures=plan.active, time_at_limit_u=u, time_at_limit_r=r)
+        at = departures.at_limits(plan, TC[:max(last, 1)], A[:max(last, 1)])
+        result.stats.update(departures=plan.active, time_at_limit_u=float(at[:, 0].mean()),
+                            time_at_limit_r=float(at[:, 1].mean()))
+        # at a limit in the period from each sample (none starts at the last)
+        at_sample = np.zeros((last + 1, 2), dtype=bool)
+        at_sample[:min(len(at), last)] = at[:last]
+        result.at_limit = at_sample[keep]
     result.tau_cmd, result.tau_held = TC[keep], A[keep]
     result.plant_input = plan.plant_input(Z[keep], A[keep])
     result.loads = departures.true_loads(s, t[keep], plan.env[keep])

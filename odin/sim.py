@@ -33,15 +33,17 @@ SIM_FILES = output.SIM_FILES + ("path.gif", "path.mp4") + mission.FILES
 def configure(p):
     """The options of `odin sim` (and `python -m odin.sim`)."""
     p.epilog = textwrap.fill("Command-line options override the preset or the scenario file. Writes "
-                "timeseries.npz, timeseries.csv, metadata.json, fig2.png (unless --no-plot) "
-                "and, with --animate, path.gif or path.mp4 into --out.")
-    cli.shared(p, "preset", "scenario", "feedback", "plant", "sigma")
+                "timeseries.npz, timeseries.csv and its units timeseries.units.csv (with --format "
+                "netcdf timeseries.nc instead), metadata.json, fig2.png (unless --no-plot) "
+                "and, with --animate, path.gif or path.mp4 into --out.", break_on_hyphens=False)
+    cli.shared(p, "preset", "scenario", "feedback", "plant", "sigma", "gain")
     p.add_argument("--observer-init", choices=params.OBSERVER_INIT,
                    help="initial observer state xi(0): 'centre' puts every estimate at the "
                         "centre of its bounds; 'zero' takes xi(0) = 0; default: the "
                         "scenario's (centre)")
     cli.shared(p, "t_final", "dt", "rtol", "atol", "integrator", "sample_time", "substeps",
-               "departure", "backend", "out", "no_plot")
+               "departure", "seed", "backend", "out", "format", "no_plot",
+               seed_note=cli.SEED_DEPARTURES)
     p.add_argument("--mission", metavar="FILE", type=pathlib.Path, default=None,
                    help="fly a mission: waypoints or a pattern in a TOML file ([mission] keys) "
                         "or a CSV file (x,y[,speed]); overrides the scenario file's [mission] "
@@ -132,15 +134,48 @@ def summary(result, wall, time_constant=None):
         lines.append(f"NON-FINITE values (NaN or inf) from t = {r.t[np.argmax(rows)]:g} s in "
                      f"{', '.join(bad) or 'the state'}: this run is not converged")
     lines += slow_mode_note(time_constant, float(r.t[-1]))
-    tau = r.diag["tau"]
-    lines.append(f"peak |tau_u| = {np.abs(tau[:, 0]).max():.6g} N, "
-                 f"peak |tau_r| = {np.abs(tau[:, 1]).max():.6g} N m")
+    lines += controls_summary(r)
     return "\n".join(lines)
+
+
+def controls_summary(r):
+    """The controls' lines of the summary: the peaks of the control law, and for a
+    sampled-data run what the controller commanded and what the plant received (after the
+    actuators' saturation, rate limit and lag), the time at each limit and the departures."""
+    tau = r.diag["tau"]
+    cols = dict(output.plant_input_columns(r))
+    if not cols:
+        return [f"peak |tau_u| = {np.abs(tau[:, 0]).max():.6g} N, "
+                f"peak |tau_r| = {np.abs(tau[:, 1]).max():.6g} N m"]
+    lines = []
+    act = r.scenario.actuators
+    if act.lag > 0:
+        lines.append(f"thruster lag {act.lag:g} s: the plant receives the lagged actuator "
+                     "output")
+    for a, unit in (("u", "N"), ("r", "N m")):
+        cmd, plant = cols[f"tau_{a}_cmd"], cols[f"tau_{a}_plant"]
+        line = (f"peak |tau_{a}| commanded {np.nanmax(np.abs(cmd)):.6g} {unit}, at the plant "
+                f"{np.nanmax(np.abs(plant)):.6g} {unit}")
+        limits = [f"{what} {v:g} {u}" for what, v, u in (
+            ("saturation", getattr(act, f"tau_{a}_max"), unit),
+            ("rate", getattr(act, f"rate_{a}_max"), unit + "/s")) if np.isfinite(v)]
+        frac = r.stats.get(f"time_at_limit_{a}")
+        if limits and frac is not None:
+            periods = max(r.stats.get("samples", 1) - 1, 1)
+            line += (f" ({', '.join(limits)}; at the limit {frac * 100:.3g} % of the time, "
+                     f"{frac * periods * r.scenario.controller.sample_time:.4g} s)")
+        lines.append(line)
+    dep = params.departure_values(r.scenario)
+    if dep:
+        lines.append("departures: " + ", ".join(f"{k} = {v:g}" if isinstance(v, float)
+                                                else f"{k} = {v}" for k, v in dep.items()))
+    return lines
 
 
 def run(args):
     s = scenario_from_args(args)
     params.validate(s)
+    output.check_format(args.format)
     out = cli.outdir(args)
     # --out is checked before any work; the files appear there only when all are complete
     # the figure's process, when the top of python -m odin.sim started one (odin.render)
@@ -160,7 +195,8 @@ def run(args):
             failed, result = e, e.result
         wall = time.perf_counter() - t0
         tc = time_constant(lib, s)
-        names = [p.name for p in output.write_files(result, o.dir)]
+        names = [p.name for p in output.write_files(result, o.dir, args.format,
+                                                    command=cli.command_line(args))]
         if not args.no_plot:
             data = render.figure_data(result, render.title(s, cli.source(args), tc),
                                       north_east=args.north_east)

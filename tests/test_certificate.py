@@ -12,10 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import needs_extra
 
 from odin import certificate as C
 from odin import lyapunov, params
 
+SDP = needs_extra("sdp", "cvxpy", "clarabel")   # the tests that solve the SDP
 ROOT = Path(__file__).resolve().parent.parent
 RTOL_HESSIAN = 1e-9      # AD Hessian entries against the hand-derived ones
 RTOL_QUADRATIC = 2e-3    # V4'(eps e) / (eps^2 e^T H e / 2) at eps = 1e-4 (cubic terms)
@@ -163,6 +165,7 @@ def _lambda_max_grid(fam, rho):
 
 @pytest.mark.parametrize("preset,segment", [("paper", "line"), ("paper", "circle"),
                                             ("fast", "circle")])
+@SDP
 def test_no_rho_works_for_the_presets(preset, segment, rng):
     fam = C.family(C.Case(preset, "sf", segment), n_phases=16)
     ans = C.solve(fam)
@@ -206,6 +209,7 @@ def test_exact_check_is_on_the_psd_part():
     assert C.verify_certificate(fam, Z) == want
 
 
+@SDP
 def test_decay_rate_against_the_sampling_tool(lib, rng):
     """gamma of every_phase is the decay rate of V4: V4'/V4 from the tool (cost_sf V4_dot over
     diagnostics_sf V4) at small errors is <= -gamma, and = -gamma along the worst direction
@@ -232,6 +236,7 @@ def test_decay_rate_against_the_sampling_tool(lib, rng):
     assert abs(ratio[0] + g) <= RTOL_QUADRATIC * g
 
 
+@SDP
 def test_decay_rate_within_the_slowest_mode(lib):
     """V4 = e^T P e / 2 decaying at gamma makes every tracking mode decay at least at gamma/2,
     so gamma <= 2 x the slowest rate of the linearised closed loop (odin.gains.local_modes, from
@@ -247,6 +252,7 @@ def test_decay_rate_within_the_slowest_mode(lib):
     assert gamma >= 0.9 * 2 * rate     # and the SDP's weights come close to that limit
 
 
+@SDP
 def test_feasible_when_k4_exceeds_the_bound(rng):
     """beta_r1 k4 + d_r > J k3 needs k4 > 9 with the other Section 6 gains; k4 = 10 works on the
     line and, over every phase, on the circle; rho1 outside (168, 208) fails ((35) per axis)."""
@@ -288,6 +294,7 @@ def test_phase_bound_covers_the_phases_between_samples(n, rng):
     assert max(off) <= -g_all       # the bound covers it
 
 
+@SDP
 def test_outside_the_feasible_ranges_no_rho_works(rng):
     """feasible_ranges bounds each rho_i over the feasible set: any rho with one component
     outside its range (the others anywhere in theirs) has a positive eigenvalue; the set is
@@ -304,19 +311,46 @@ def test_outside_the_feasible_ranges_no_rho_works(rng):
     assert C.feasible_ranges(C.family(C.Case("fast", "sf", "line"))) is None
 
 
-def test_cli_in_a_fresh_interpreter_without_sympy():
+@SDP
+def test_cli_in_a_fresh_interpreter_without_sympy(tmp_path):
     code = ("import sys; from odin import certificate as c; "
-            "rc = c.main(['--preset', 'paper', '--feedback', 'sf', '--segment', 'line']); "
+            f"rc = c.main(['--preset', 'paper', '--feedback', 'state', '--segment', 'line', "
+            f"'--out', {str(tmp_path / 'c')!r}]); "
             "print('sympy' in sys.modules, rc)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          check=True)
     assert "NO rho >= 0: exact dual certificate" in out.stdout
     assert out.stdout.strip().splitlines()[-1] == "False 0"
+    # the table as a file, with the metadata every command writes
+    import csv
+    import json
+    rows = list(csv.DictReader(open(tmp_path / "c" / "certificate.csv")))
+    assert [(r["preset"], r["feedback"], r["segment"]) for r in rows] == [
+        ("paper", "state", "line")]
+    assert float(rows[0]["margin_t"]) < 0 and rows[0]["answer"].startswith("NO rho")
+    meta = json.loads((tmp_path / "c" / "metadata.json").read_text())
+    assert meta["complete"] and meta["scenario"]["solver"]["feedback"] == "sf"
+    assert "certificate.csv" in meta["files"] and "certificate.units.csv" in meta["files"]
+    units = list(csv.DictReader(open(tmp_path / "c" / "certificate.units.csv")))
+    assert [u["name"] for u in units] == list(rows[0])
+    assert meta["columns"]["rho1"]["unit"] == "N/m"
 
 
-def test_cli_bad_input(capsys):
-    assert C.main(["--preset", "paper", "--gain", "k4=-1", "--segment", "line"]) == 2
+@SDP
+def test_cli_bad_input(capsys, tmp_path):
+    assert C.main(["--preset", "paper", "--gain", "k4=-1", "--segment", "line",
+                   "--out", str(tmp_path / "o")]) == 2
     assert "gains.k4 must be positive" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        C.main(["--gain", "k9=1"])
-    assert exc.value.code == 2
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_usage_errors_are_one_line(capsys):
+    # a usage error: one line naming the option and the value, exit 2 (no argparse block)
+    for argv, says in ((["--gain", "k9=1"], "--gain takes NAME=VALUE"),
+                       (["--phases", "2"], "--phases must be >= 4: got 2"),
+                       (["--feedback", "both"], "'both' is no longer accepted"),
+                       (["--no-such-option"], "unrecognized argument '--no-such-option'")):
+        assert C.main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("error: "), err
+        assert says in err and "usage:" not in err, err

@@ -10,7 +10,10 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-fmpy = pytest.importorskip("fmpy")
+from conftest import extra_reason   # noqa: E402
+
+pytest.importorskip("fmpy", reason=extra_reason("fmi", "fmpy"))
+import fmpy   # noqa: E402
 from fmpy.fmi1 import FMICallException   # noqa: E402
 from fmpy.validation import validate_fmu   # noqa: E402
 
@@ -29,8 +32,8 @@ def fmus(tmp_path_factory):
 
 def _python(delay=0, **solver):
     s = params.section6(t_final=T_FINAL, dt=TS, rtol=1e-12, atol=1e-12, **solver)
-    return sampled.simulate(s.replace(controller={"sample_time": TS, "substeps": 5,
-                                                  "delay": delay}))
+    # the API's default substeps: the FMU's start value is the same (no setting on either side)
+    return sampled.simulate(s.replace(controller={"sample_time": TS, "delay": delay}))
 
 
 def _rel(a, b):
@@ -82,7 +85,7 @@ def test_fmpy_external_reference_inputs(fmus):
     t, X, _ = fmu.run_fmpy(*fmus, TS, 14.0,
                            reference=lambda tk: (1875.0, 1.33 * J if tk >= 12.0 - 1e-9 else 0.0))
     s = params.section6(t_final=14.0, dt=TS, rtol=1e-12, atol=1e-12)
-    r = sampled.simulate(s.replace(controller={"sample_time": TS, "substeps": 5}))
+    r = sampled.simulate(s.replace(controller={"sample_time": TS}))
     assert _rel(X, r.x[:, :6]) < RTOL_COSIM
 
 
@@ -90,7 +93,7 @@ def test_osp_cosimulation_matches_sampled_simulation_with_one_period_delay(fmus,
     """libcosim's fixed-step algorithm steps both FMUs at once and then passes values on:
     the plant gets each control one period late, which odin.sampled's delay = 1 models. The
     undelayed loop differs measurably, so the comparison can tell the two apart."""
-    pytest.importorskip("libcosimpy")
+    pytest.importorskip("libcosimpy", reason=extra_reason("fmi", "libcosimpy"))
     t, X = fmu.run_osp(*fmus, TS, T_FINAL, folder=fmus[0].parent)
     r1, r0 = _python(delay=1), _python(delay=0)
     assert _rel(X, r1.x[1:, :6]) < RTOL_COSIM
@@ -193,10 +196,22 @@ def test_fmu_state_get_set_and_serialize(fmus):
 
 def test_odin_fmu_command(tmp_path, capsys):
     from odin import cli
-    assert cli.main(["fmu", "--out", str(tmp_path)]) == 0
+    import json
+    assert cli.main(["fmu", "--out", str(tmp_path), "--preset", "fast", "--gain", "k4=9"]) == 0
     out = capsys.readouterr().out.split()
-    assert [p.rsplit("/", 1)[-1] for p in out] == ["odin_controller_tanh.fmu", "odin_plant.fmu"]
-    assert all(validate_fmu(p) == [] for p in out)
+    assert [p.rsplit("/", 1)[-1] for p in out] == ["odin_controller_tanh.fmu", "odin_plant.fmu",
+                                                   "metadata.json"]
+    assert all(validate_fmu(p) == [] for p in out[:2])
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    assert meta["complete"] and sorted(meta["files"]) == ["odin_controller_tanh.fmu",
+                                                          "odin_plant.fmu"]
+    assert meta["scenario"]["gains"]["k4"] == 9.0 and meta["scenario"]["gains"]["k21"] == 600.0
+    # the start values are the scenario's: the gain given, the API's default substeps
+    md = fmpy.read_model_description(out[0])
+    start = {v.name: v.start for v in md.modelVariables}
+    assert float(start["k4"]) == 9.0 and float(start["k21"]) == 600.0
+    assert int(start["substeps"]) == params.Controller().substeps == fmu.SUBSTEPS
+    assert meta["fmus"]["controller"]["substeps_start"] == params.Controller().substeps
 
 
 # --- bounds (fmi2Error with a logged message, never a hang or an out-of-range cast) ---------

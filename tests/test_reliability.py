@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import extra_reason, needs_extra
 
 from odin import core, errors, gains, loader, montecarlo, output, params, sim
 
@@ -301,7 +302,8 @@ def test_no_plot_removes_the_old_figure(previous, capsys):
     assert not (previous / "fig2.png").exists() and not (previous / "fig2.pdf").exists()
     assert (previous / "notes.txt").read_text() == "the user's own file"   # not ours: kept
     meta = json.loads((previous / "metadata.json").read_text())
-    assert meta["complete"] and sorted(meta["files"]) == ["timeseries.csv", "timeseries.npz"]
+    assert meta["complete"] and sorted(meta["files"]) == ["timeseries.csv", "timeseries.npz",
+                                                      "timeseries.units.csv"]
     for name, info in meta["files"].items():
         assert (previous / name).stat().st_size == info["bytes"]
 
@@ -342,6 +344,7 @@ def mc_previous(tmp_path, capsys):
     return out
 
 
+@needs_extra("dask", "dask.distributed")
 def test_bad_scheduler_keeps_the_summary(mc_previous, capsys):
     before = _snapshot(mc_previous)
     for address in ("not-an-address", "xyz://host:1"):
@@ -353,7 +356,8 @@ def test_bad_scheduler_keeps_the_summary(mc_previous, capsys):
 
 
 def test_unreachable_scheduler(mc_previous, monkeypatch, capsys):
-    pytest.importorskip("dask.distributed")
+    pytest.importorskip("dask.distributed",
+                                      reason=extra_reason("dask", "dask.distributed"))
     monkeypatch.setattr(montecarlo, "CONNECT_TIMEOUT", 0.5)
     before = _snapshot(mc_previous)
     rc, _, err = _run(montecarlo.main, MC + ["--scheduler", "tcp://127.0.0.1:9", "--out",
