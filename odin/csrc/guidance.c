@@ -13,55 +13,90 @@
  * nsub RK4 steps with the inputs held (the sampled controller's own scheme).
  *
  * C99, libm only, no heap: every array is the caller's. Waypoints at most ODIN_GUIDANCE_MAX_WP.
+ *
+ * Arithmetic: odin_greal, double unless ODIN_GUIDANCE_FLOAT is defined, then float throughout
+ * (float libm functions and constants: it compiles with -Wdouble-promotion -Werror, for a
+ * single-precision FPU such as the Cortex-M4F's; docs/embedded.md). The double build is the
+ * one odin.guidance_c and the controller FMU use; its arithmetic does not depend on the macro.
+ * With ODIN_GUIDANCE_DECLARATIONS_ONLY defined, only the types and prototypes (a driver that
+ * links this file compiled on its own).
  */
+#ifndef ODIN_GUIDANCE_C
+#define ODIN_GUIDANCE_C
 #include <math.h>
+
+#ifdef ODIN_GUIDANCE_FLOAT
+typedef float odin_greal;
+#define GF(fn) fn##f /* the float libm function */
+#define GK(c) c##f   /* a float constant */
+#else
+typedef double odin_greal;
+#define GF(fn) fn
+#define GK(c) c
+#endif
 
 #define ODIN_GUIDANCE_MAX_WP 64
 #define NZ 9
 
 /* Vehicle and reference-model parameters. */
 typedef struct {
-    double m, J, d_l, d_r, omega_ud;
+    odin_greal m, J, d_l, d_r, omega_ud;
 } odin_vehicle;
 
 /* Guidance settings (odin.mission.settings). */
 typedef struct {
-    double acceptance_radius; /* R_a, m */
-    double lookahead;         /* Delta, m */
-    double tau_rd_max;        /* T, N m */
-    double heading_gain;      /* k_psi, N m/rad */
-    double loiter_tau_rd;     /* N m, signed */
-    double period;            /* T_g, s */
+    odin_greal acceptance_radius; /* R_a, m */
+    odin_greal lookahead;         /* Delta, m */
+    odin_greal tau_rd_max;        /* T, N m */
+    odin_greal heading_gain;      /* k_psi, N m/rad */
+    odin_greal loiter_tau_rd;     /* N m, signed */
+    odin_greal period;            /* T_g, s */
     int substeps;             /* RK4 steps per period */
 } odin_guidance_cfg;
 
-static const double PI = 3.14159265358979323846;
+int odin_guidance_switch(const odin_greal *z, int leg, const odin_greal *wp, int n_wp,
+                         odin_greal Ra);
+void odin_guidance_step(const odin_greal *z, int leg, const odin_greal *wp, int n_wp,
+                        const odin_greal *tau_cmd, const odin_guidance_cfg *c, odin_greal *cmd,
+                        odin_greal *tau_rd);
+void odin_guidance_period(odin_greal *z, odin_greal c, odin_greal trd, const odin_vehicle *v,
+                          odin_greal Tg, int nsub);
+int odin_guidance_run(const odin_vehicle *v, const odin_greal *wp, int n_wp,
+                      const odin_greal *tau_cmd, const odin_greal *deadline,
+                      const odin_guidance_cfg *c, int loiter_steps, const odin_greal *z0,
+                      int n_max, odin_greal *Z, int *LEG, odin_greal *CMD, odin_greal *TRD,
+                      int *K_REACH, int *out);
 
-static double wrap(double a)
+#ifndef ODIN_GUIDANCE_DECLARATIONS_ONLY
+
+static const odin_greal PI = GK(3.14159265358979323846);
+
+static odin_greal wrap(odin_greal a)
 {
-    double two_pi = 2.0 * PI;
-    double b = fmod(a + PI, two_pi);
-    if (b < 0.0)
+    odin_greal two_pi = GK(2.0) * PI;
+    odin_greal b = GF(fmod)(a + PI, two_pi);
+    if (b < GK(0.0))
         b += two_pi;
     return b - PI;
 }
 
-int odin_guidance_switch(const double *z, int leg, const double *wp, int n_wp, double Ra)
+int odin_guidance_switch(const odin_greal *z, int leg, const odin_greal *wp, int n_wp,
+                         odin_greal Ra)
 {
     while (leg < n_wp - 1) {
-        double dx = z[0] - wp[2 * (leg + 1)], dy = z[1] - wp[2 * (leg + 1) + 1];
-        if (sqrt(dx * dx + dy * dy) > Ra)
+        odin_greal dx = z[0] - wp[2 * (leg + 1)], dy = z[1] - wp[2 * (leg + 1) + 1];
+        if (GF(sqrt)(dx * dx + dy * dy) > Ra)
             break;
         leg++;
     }
     return leg;
 }
 
-void odin_guidance_step(const double *z, int leg, const double *wp, int n_wp,
-                        const double *tau_cmd, const odin_guidance_cfg *c, double *cmd,
-                        double *tau_rd)
+void odin_guidance_step(const odin_greal *z, int leg, const odin_greal *wp, int n_wp,
+                        const odin_greal *tau_cmd, const odin_guidance_cfg *c, odin_greal *cmd,
+                        odin_greal *tau_rd)
 {
-    double xa, ya, xb, yb, pi_p, y_e, beta, e;
+    odin_greal xa, ya, xb, yb, pi_p, y_e, beta, e;
     if (leg >= n_wp - 1) {
         *cmd = tau_cmd[n_wp - 2];
         *tau_rd = c->loiter_tau_rd;
@@ -71,17 +106,18 @@ void odin_guidance_step(const double *z, int leg, const double *wp, int n_wp,
     ya = wp[2 * leg + 1];
     xb = wp[2 * leg + 2];
     yb = wp[2 * leg + 3];
-    pi_p = atan2(yb - ya, xb - xa);
-    y_e = -(z[0] - xa) * sin(pi_p) + (z[1] - ya) * cos(pi_p);
-    beta = z[3] > 0.0 ? atan2(z[4], z[3]) : 0.0;
-    e = wrap(pi_p - beta - atan(y_e / c->lookahead) - z[2]);
+    pi_p = GF(atan2)(yb - ya, xb - xa);
+    y_e = -(z[0] - xa) * GF(sin)(pi_p) + (z[1] - ya) * GF(cos)(pi_p);
+    beta = z[3] > GK(0.0) ? GF(atan2)(z[4], z[3]) : GK(0.0);
+    e = wrap(pi_p - beta - GF(atan)(y_e / c->lookahead) - z[2]);
     *cmd = tau_cmd[leg];
-    *tau_rd = c->tau_rd_max * tanh(c->heading_gain * e / c->tau_rd_max);
+    *tau_rd = c->tau_rd_max * GF(tanh)(c->heading_gain * e / c->tau_rd_max);
 }
 
-static void rhs(const double *z, double c, double trd, const odin_vehicle *v, double *f)
+static void rhs(const odin_greal *z, odin_greal c, odin_greal trd, const odin_vehicle *v,
+                odin_greal *f)
 {
-    double cs = cos(z[2]), sn = sin(z[2]), w = v->omega_ud;
+    odin_greal cs = GF(cos)(z[2]), sn = GF(sin)(z[2]), w = v->omega_ud;
     f[0] = z[3] * cs - z[4] * sn;
     f[1] = z[3] * sn + z[4] * cs;
     f[2] = z[5];
@@ -90,13 +126,13 @@ static void rhs(const double *z, double c, double trd, const odin_vehicle *v, do
     f[5] = (-v->d_r * z[5] + trd) / v->J;
     f[6] = z[7];
     f[7] = z[8];
-    f[8] = w * w * w * (c - z[6]) - 3.0 * w * w * z[7] - 3.0 * w * z[8];
+    f[8] = w * w * w * (c - z[6]) - GK(3.0) * w * w * z[7] - GK(3.0) * w * z[8];
 }
 
-void odin_guidance_period(double *z, double c, double trd, const odin_vehicle *v, double Tg,
-                          int nsub)
+void odin_guidance_period(odin_greal *z, odin_greal c, odin_greal trd, const odin_vehicle *v,
+                          odin_greal Tg, int nsub)
 {
-    double h = Tg / nsub, k1[NZ], k2[NZ], k3[NZ], k4[NZ], y[NZ];
+    odin_greal h = Tg / (odin_greal)nsub, k1[NZ], k2[NZ], k3[NZ], k4[NZ], y[NZ];
     int s, i;
     for (s = 0; s < nsub; s++) {
         rhs(z, c, trd, v, k1);
@@ -118,13 +154,13 @@ void odin_guidance_period(double *z, double c, double trd, const odin_vehicle *v
  * 2 n_max samples without finishing, 3 bad input. out[0] = samples written.
  * Z: n_max x 9 reference states at t_k; LEG, CMD, TRD: the leg and the held inputs on
  * [t_k, t_k+1); K_REACH[i]: the sample at which waypoint i+1's circle was entered. */
-int odin_guidance_run(const odin_vehicle *v, const double *wp, int n_wp,
-                      const double *tau_cmd, const double *deadline,
-                      const odin_guidance_cfg *c, int loiter_steps, const double *z0,
-                      int n_max, double *Z, int *LEG, double *CMD, double *TRD, int *K_REACH,
-                      int *out)
+int odin_guidance_run(const odin_vehicle *v, const odin_greal *wp, int n_wp,
+                      const odin_greal *tau_cmd, const odin_greal *deadline,
+                      const odin_guidance_cfg *c, int loiter_steps, const odin_greal *z0,
+                      int n_max, odin_greal *Z, int *LEG, odin_greal *CMD, odin_greal *TRD,
+                      int *K_REACH, int *out)
 {
-    double z[NZ], t_leg0 = 0.0, cmd, trd;
+    odin_greal z[NZ], t_leg0 = GK(0.0), cmd, trd;
     int k, i, leg = 0, loiter_left = -1, n_legs = n_wp - 1;
     out[0] = 0;
     out[1] = 0;
@@ -133,7 +169,7 @@ int odin_guidance_run(const odin_vehicle *v, const double *wp, int n_wp,
     for (i = 0; i < NZ; i++)
         z[i] = z0[i];
     for (k = 0; k < n_max; k++) {
-        double t = k * c->period;
+        odin_greal t = (odin_greal)k * c->period;
         int was = leg;
         leg = odin_guidance_switch(z, leg, wp, n_wp, c->acceptance_radius);
         for (i = was; i < leg; i++)
@@ -168,3 +204,5 @@ int odin_guidance_run(const odin_vehicle *v, const double *wp, int n_wp,
     out[1] = leg;
     return 2;
 }
+#endif /* ODIN_GUIDANCE_DECLARATIONS_ONLY */
+#endif /* ODIN_GUIDANCE_C */
