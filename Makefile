@@ -52,9 +52,10 @@ fmu:
 mutate:
 	$(PYTHON) tools/mutate.py $(MUTATE_ARGS)
 
-## embedded: the controller step cross-compiled for Cortex-M4F (float, mps2-an386) and Cortex-M7
-## (double and float, mps2-an500), run under QEMU with semihosting: accuracy against the host,
-## size, stack, instructions per step (docs/embedded.md; needs gcc-arm-none-eabi,
-## libnewlib-arm-none-eabi, qemu-system-arm)
+## embedded: the controller step and the mission guidance step (odin/csrc/guidance.c)
+## cross-compiled for Cortex-M4F (float, mps2-an386) and Cortex-M7 (double and float,
+## mps2-an500), run under QEMU with semihosting: accuracy against the host, size, stack,
+## instructions per step (docs/embedded.md; needs gcc-arm-none-eabi, libnewlib-arm-none-eabi,
+## qemu-system-arm)
 embedded:
 	$(PYTHON) embedded/run.py --check

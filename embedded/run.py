@@ -25,6 +25,12 @@ What the table reports, and how:
     median and the largest over the steps are reported.
   time per step: instructions x CPI / clock at a stated clock and CPI range (assumptions about
     a real part, not measurements: QEMU counts instructions, not cycles).
+The guidance step (odin/csrc/guidance.c: odin_guidance_switch then odin_guidance_step, as
+firmware and the controller FMU run it at each controller sample) is checked the same way on
+the scripted transit of embedded/guidance_script.h (embedded/guidance_drive.c), float on the M4F
+and the M7, double on the M7 and, for its cost, on the M4F: tau_rd and the tau_ud command
+against the host double build (relative to their largest magnitude), the leg at every sample,
+sizes, stack and instructions per guidance step, with the budgets of embedded/budget.json.
 Run: python embedded/run.py [--out DIR] [--json FILE] [--check] [--naive]; --check exits 1
 when an accuracy tolerance or an instruction budget (embedded/budget.json) is exceeded;
 --naive adds a row for the naive float build on the Cortex-M4F (the double source compiled
@@ -39,6 +45,8 @@ import statistics
 import struct
 import subprocess
 import sys
+
+import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -61,6 +69,21 @@ TARGETS = {
                      flags=["-mcpu=cortex-m7", "-mfpu=fpv5-d16"], clock_mhz=400,
                      cpi=(0.7, 1.2)),
 }
+# The guidance step (odin/csrc/guidance.c: odin_guidance_switch then odin_guidance_step, what
+# firmware runs at each controller sample) on the same boards: float (-DODIN_GUIDANCE_FLOAT) on
+# the M4F and the M7, double on the M7, and double on the M4F (its FPU is single precision:
+# every double operation and libm call in software) to show what double guidance costs there.
+GSRC = ROOT / "odin" / "csrc" / "guidance.c"
+GUIDANCE_TARGETS = {
+    "m4f-float": TARGETS["m4f-float"],
+    "m4f-double": dict(TARGETS["m4f-float"], real="double"),
+    "m7-double": TARGETS["m7-double"],
+    "m7-float": TARGETS["m7-float"],
+}
+GUIDANCE_NAMES = ["leg", "tau_ud_cmd", "tau_rd"]
+# tolerances against the host double build, relative to the largest |tau_rd| (|tau_ud_cmd|)
+# over the script; the leg identical on every sample
+GTOL = {"double": 1e-12, "float": 1e-4}
 # --naive adds the naive float build for comparison: the double source with -Dcasadi_real=float
 # (every state in float, the double libm functions called), not checked against a tolerance
 NAIVE = dict(machine="mps2-an386", cpu="cortex-m4", real="naive",
@@ -185,13 +208,96 @@ def target_run(name, gcc, qemu, out):
           "--specs=rdimon.specs", "-nostartfiles", "-T", str(HERE / "mps2.ld"),
           "-Wl,--gc-sections", f"-Wl,-Map={mp}", str(HERE / "startup.c"), str(HERE / "drive.c"),
           str(obj), "-lm", "-o", str(elf)])
-    run = _run([qemu, "-M", t["machine"], "-cpu", t["cpu"], "-nographic", "-monitor", "none",
-                "-serial", "none", "-semihosting-config", "enable=on,target=native",
-                "-icount", f"shift={ICOUNT_SHIFT},align=off,sleep=off", "-kernel", str(elf)],
-               timeout=QEMU_TIMEOUT)
-    res = parse(run.stdout)
+    res = parse(_qemu(qemu, t, elf))
     res["sizes"] = _controller_sizes(mp.read_text(), obj.name)
     return res
+
+
+def _qemu(qemu, t, elf):
+    return _run([qemu, "-M", t["machine"], "-cpu", t["cpu"], "-nographic", "-monitor", "none",
+                 "-serial", "none", "-semihosting-config", "enable=on,target=native",
+                 "-icount", f"shift={ICOUNT_SHIFT},align=off,sleep=off", "-kernel", str(elf)],
+                timeout=QEMU_TIMEOUT).stdout
+
+
+def _instructions(r):
+    """(instructions of each step, instructions per tick) from the driver's T and C lines."""
+    n, per, loop, empty = r["C"]
+    ipt = n * per / (loop - empty)
+    return [(ticks - empty) * ipt for ticks, _ in r["T"]], ipt
+
+
+def guidance_host_run(host, out, real, offset=0.0):
+    """The host build of the guidance driver; ``offset`` (m) shifts the waypoints and the
+    reference positions by (offset, offset)."""
+    exe = out / f"host-guidance-{real}-{offset:g}"
+    _run([host, "-std=c99", "-O2", *(["-DODIN_GUIDANCE_FLOAT"] if real == "float" else []),
+          f"-DGSCRIPT_OFFSET={float(offset)!r}",
+          f"-I{GSRC.parent}", f"-I{HERE}", str(HERE / "guidance_drive.c"), str(GSRC), "-lm",
+          "-o", str(exe)])
+    return parse(_run([str(exe)], timeout=QEMU_TIMEOUT).stdout)
+
+
+def guidance_target_run(name, gcc, qemu, out):
+    """guidance.c compiled on its own with the strict flags (-Wdouble-promotion in the float
+    build), linked with embedded/guidance_drive.c, run under QEMU."""
+    t = GUIDANCE_TARGETS[name]
+    real = t["real"]
+    arch = ["-mthumb", "-mfloat-abi=hard", *t["flags"], "-O2", "-ffunction-sections",
+            "-fdata-sections"]
+    defs = ["-DODIN_GUIDANCE_FLOAT"] if real == "float" else []
+    obj = out / f"guidance-{name}.o"
+    proc = _run([gcc, *arch, *STRICT, *(FLOAT_STRICT if real == "float" else []), *defs, "-c",
+                 str(GSRC), "-o", str(obj)])
+    if proc.stderr.strip():
+        raise RuntimeError(f"guidance.c for {name} printed warnings:\n{proc.stderr}")
+    elf, mp = out / f"guidance-{name}.elf", out / f"guidance-{name}.map"
+    _run([gcc, *arch, "-std=c99", "-Wall", "-Wextra", "-DODIN_TARGET", *defs,
+          f"-I{GSRC.parent}", f"-I{HERE}", "--specs=rdimon.specs", "-nostartfiles", "-T",
+          str(HERE / "mps2.ld"), "-Wl,--gc-sections", f"-Wl,-Map={mp}",
+          str(HERE / "startup.c"), str(HERE / "guidance_drive.c"), str(obj), "-lm", "-o",
+          str(elf)])
+    res = parse(_qemu(qemu, t, elf))
+    res["sizes"] = _controller_sizes(mp.read_text(), obj.name)
+    return res
+
+
+def guidance_errors(rows, ref):
+    """(tau_rd, tau_ud_cmd differences relative to their largest magnitude over the script,
+    whether the leg is the same at every sample)."""
+    a, b = np.asarray(rows), np.asarray(ref)
+    rel = [np.abs(a[:, j] - b[:, j]).max() / np.abs(b[:, j]).max() for j in (2, 1)]
+    return rel[0], rel[1], bool(np.array_equal(a[:, 0], b[:, 0]))
+
+
+def measure_guidance(out, gcc, qemu, host):
+    """Every guidance target and the host builds; a dict per target."""
+    gd = guidance_host_run(host, out, "double")
+    gf = guidance_host_run(host, out, "float")
+    budget = json.loads((HERE / "budget.json").read_text())["guidance_instructions_per_step"]
+    hf = guidance_errors(gf["S"], gd["S"])
+    # the float build 10 km from the origin (positions rounded to float's 1 mm there)
+    far = guidance_errors(guidance_host_run(host, out, "float", 1e4)["S"], gd["S"])
+    results = {"host-float": dict(tau_rd_rel=hf[0], cmd_rel=hf[1], same_legs=hf[2]),
+               "host-float-10km": dict(tau_rd_rel=far[0], cmd_rel=far[1], same_legs=far[2]),
+               "host-double-rows": gd["S"]}
+    for name, t in GUIDANCE_TARGETS.items():
+        r = guidance_target_run(name, gcc, qemu, out)
+        if len(r["S"]) != len(gd["S"]):
+            raise RuntimeError(f"guidance {name}: {len(r['S'])} samples, the script has "
+                               f"{len(gd['S'])}")
+        instr, ipt = _instructions(r)
+        tau_rd, cmd, legs = guidance_errors(r["S"], gd["S"])
+        same = guidance_errors(r["S"], (gd if t["real"] == "double" else gf)["S"])
+        med = statistics.median(instr)
+        results[name] = dict(
+            machine=t["machine"], cpu=t["cpu"], real=t["real"], tau_rd_rel=tau_rd,
+            cmd_rel=cmd, same_legs=legs, vs_host_same_build=max(same[:2]), **r["sizes"],
+            stack=max(s for _, s in r["T"]), instructions_median=med,
+            instructions_max=max(instr), instructions_per_tick=ipt, budget=budget.get(name),
+            clock_mhz=t["clock_mhz"], cpi=list(t["cpi"]),
+            time_us=[med * c / t["clock_mhz"] for c in t["cpi"]])
+    return results
 
 
 def measure(out, naive=False):
@@ -211,9 +317,7 @@ def measure(out, naive=False):
         r = target_run(name, gcc, qemu, out)
         if any(r["codes"]) or len(r["S"]) != len(hd["S"]):
             raise RuntimeError(f"{name}: the step returned {r['codes']}")
-        n, per, loop, empty = r["C"]
-        ipt = n * per / (loop - empty)
-        instr = [(ticks - empty) * ipt for ticks, _ in r["T"]]
+        instr, ipt = _instructions(r)
         tau_rel, worst_rel, worst = errors(r["S"], hd["S"], names)
         same = errors(r["S"], (hd if t["real"] == "double" else hf)["S"], names)
         med = statistics.median(instr)
@@ -225,6 +329,7 @@ def measure(out, naive=False):
             instructions_max=max(instr), instructions_per_tick=ipt,
             budget=budget.get(name), clock_mhz=t["clock_mhz"], cpi=list(t["cpi"]),
             time_us=[med * c / t["clock_mhz"] for c in t["cpi"]])
+    results["guidance"] = measure_guidance(out, gcc, qemu, host)
     return results
 
 
@@ -244,6 +349,19 @@ def failures(results):
         if r["instructions_max"] > r["budget"]:
             bad.append(f"{name}: {r['instructions_max']:.0f} instructions in a step, above the "
                        f"budget of {r['budget']} (embedded/budget.json)")
+    for name, r in results.get("guidance", {}).items():
+        if name not in GUIDANCE_TARGETS:
+            continue
+        tol = GTOL[r["real"]]
+        for q in ("tau_rd", "cmd"):
+            if r[f"{q}_rel"] > tol:
+                bad.append(f"guidance {name}: {q} differs from the host double build by "
+                           f"{r[f'{q}_rel']:.2e} relative, above {tol:.0e}")
+        if not r["same_legs"]:
+            bad.append(f"guidance {name}: the leg differs from the host double build's")
+        if r["instructions_max"] > r["budget"]:
+            bad.append(f"guidance {name}: {r['instructions_max']:.0f} instructions in a step, "
+                       f"above the budget of {r['budget']} (embedded/budget.json)")
     return bad
 
 
@@ -267,6 +385,31 @@ def table(results):
                  f"{hf['worst_rel']:.1e} ({hf['worst_output']}). Each target against the host "
                  "build of the same precision: " + ", ".join(
                      f"{n} {results[n]['vs_host_same_build']:.1e}" for n in TARGETS) + ".")
+    g = results.get("guidance")
+    if g:
+        lines += ["", "Guidance step (odin_guidance_switch + odin_guidance_step):", "",
+                  "| target | build | tau_rd vs host double | tau_ud_cmd vs host double | "
+                  "legs | text / data / bss (B) | stack (B) | instructions per step "
+                  "(median, max) | time per step |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for name in GUIDANCE_TARGETS:
+            r = g[name]
+            lo, hi = r["time_us"]
+            lines.append(
+                f"| {name} ({r['machine']}) | {r['real']} | {r['tau_rd_rel']:.1e} | "
+                f"{r['cmd_rel']:.1e} | {'same' if r['same_legs'] else 'DIFFER'} | "
+                f"{r['text']} / {r['data']} / {r['bss']} | {r['stack']} | "
+                f"{r['instructions_median']:.0f}, {r['instructions_max']:.0f} | "
+                f"{lo:.1f}-{hi:.1f} us at {r['clock_mhz']} MHz, CPI {r['cpi'][0]}-{r['cpi'][1]} |")
+        hg = g["host-float"]
+        h10 = g["host-float-10km"]
+        lines += ["", f"Host float guidance against host double: tau_rd {hg['tau_rd_rel']:.1e}, "
+                  f"tau_ud_cmd {hg['cmd_rel']:.1e}, legs "
+                  f"{'same' if hg['same_legs'] else 'DIFFER'}; with the mission 10 km from the "
+                  f"origin: tau_rd {h10['tau_rd_rel']:.1e}, legs "
+                  f"{'same' if h10['same_legs'] else 'DIFFER'}. Each target against the host "
+                  "build of the same precision: " + ", ".join(
+                      f"{n} {g[n]['vs_host_same_build']:.1e}" for n in GUIDANCE_TARGETS) + "."]
     return "\n".join(lines)
 
 

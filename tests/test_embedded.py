@@ -1,11 +1,12 @@
-"""The controller step on Cortex-M under QEMU (embedded/run.py, `make embedded`): outputs
-against the host, the float build's strict flags, the instruction budget, the measurement method
-itself, and that a hung guest cannot hang the suite. Skipped when the cross toolchain or QEMU is
-absent (.ci/run installs them)."""
+"""The controller step and the guidance step on Cortex-M under QEMU (embedded/run.py, `make
+embedded`): outputs against the host, the float builds' strict flags, the instruction budgets,
+the measurement method itself, and that a hung guest cannot hang the suite. Skipped when the
+cross toolchain or QEMU is absent (.ci/run installs them)."""
 import pathlib
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -103,3 +104,90 @@ def test_hung_guest_is_stopped_by_the_timeout(tmp_path):
         emb._run([QEMU, "-M", "mps2-an386", "-cpu", "cortex-m4", "-nographic", "-monitor",
                   "none", "-serial", "none", "-semihosting-config", "enable=on,target=native",
                   "-kernel", str(elf)], timeout=2)
+
+
+# --- the guidance step (odin/csrc/guidance.c) on the same boards --------------------------
+
+@pytest.mark.parametrize("target", ["m4f-double", "m7-double"])
+def test_guidance_double_on_target_matches_host(results, target):
+    """Double guidance (hardware double on the M7, software double on the M4F): within 1e-12 of
+    the host double build on tau_rd and the tau_ud command, the same leg at every sample."""
+    r = results["guidance"][target]
+    assert r["tau_rd_rel"] <= 1e-12 and r["cmd_rel"] <= 1e-12 and r["same_legs"], r
+
+
+@pytest.mark.parametrize("target", ["m4f-float", "m7-float"])
+def test_guidance_float_matches_host_double(results, target):
+    """The float guidance within 1e-4 relative of the host double build on tau_rd (and it is
+    float: it does differ), the same leg at every sample of the scripted transit."""
+    r = results["guidance"][target]
+    assert 0 < r["tau_rd_rel"] <= 1e-4 and r["cmd_rel"] <= 1e-6 and r["same_legs"], r
+
+
+def test_float_guidance_far_from_the_origin(results):
+    """10 km out float spaces positions 1/1024 m apart: y_e off by up to ~1 mm, the LOS angle
+    by 1e-3 / Delta (14.7 m) = 7e-5 rad, tau_rd by k_psi (18.75) x 7e-5 = 1.3e-3 N m, 8e-5 of
+    tau_rd^max (15.96): the host float build with the script shifted by 10 km stays within
+    1e-4 of the host double build, the same legs, and it is worse than at the origin."""
+    g = results["guidance"]
+    far, near = g["host-float-10km"], g["host-float"]
+    assert near["tau_rd_rel"] < far["tau_rd_rel"] <= 1e-4 and far["same_legs"], (far, near)
+
+
+def test_guidance_host_build_agrees_with_the_python_guidance(results):
+    """The reference the targets are compared with is right: the host double build of
+    guidance.c, fed the script, gives the leg, tau_ud command and tau_rd of a fresh run of the
+    Python guidance (odin.mission, engine 'python') at the scripted samples to 1e-9, and the
+    script visits every leg and the loiter."""
+    import guidance_script
+    _, p = guidance_script.plan()
+    ks, expected = guidance_script.samples(p)
+    rows = np.asarray(results["guidance"]["host-double-rows"])
+    assert rows.shape == expected.shape
+    assert np.array_equal(rows[:, 0], expected[:, 0])
+    assert set(rows[:, 0]) == set(range(len(p.waypoints)))
+    assert np.abs(rows[:, 1:] - expected[:, 1:]).max() <= 1e-9 * np.abs(expected[:, 1:]).max()
+
+
+def test_float_guidance_passes_strict_flags_and_calls_float_libm_only(tmp_path):
+    """guidance.c with -DODIN_GUIDANCE_FLOAT for the Cortex-M4F compiles with -Werror
+    -Wdouble-promotion -Wconversion silently and its object calls only float libm functions;
+    with float states but the double libm functions (its GF macro made the identity: the naive
+    float build) the same flags reject it, i.e. the check can fail."""
+    arch = ["-mthumb", "-mcpu=cortex-m4", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-O2"]
+    obj = tmp_path / "g.o"
+    proc = subprocess.run([GCC, *arch, *emb.STRICT, *emb.FLOAT_STRICT, "-Wconversion",
+                           "-DODIN_GUIDANCE_FLOAT", "-c", str(emb.GSRC), "-o", str(obj)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and not proc.stderr, proc.stderr
+    nm = set(subprocess.run([GCC.replace("gcc", "nm"), "-u", str(obj)], capture_output=True,
+                            text=True, check=True).stdout.split()) - {"U"}
+    assert {"tanhf", "atan2f", "sinf", "cosf"} <= nm
+    assert {"tanh", "atan2", "sin", "cos", "atan", "sqrt", "fmod"}.isdisjoint(nm), nm
+    assert not any(n.startswith("__aeabi_d") for n in nm), nm   # no software double
+    naive = emb.GSRC.read_text().replace("#define GF(fn) fn##f", "#define GF(fn) fn")
+    assert naive != emb.GSRC.read_text()
+    src = tmp_path / "naive.c"
+    src.write_text(naive)
+    proc = subprocess.run([GCC, *arch, *emb.STRICT, *emb.FLOAT_STRICT, "-DODIN_GUIDANCE_FLOAT",
+                           "-c", str(src), "-o", str(tmp_path / "n.o")], capture_output=True,
+                          text=True)
+    assert proc.returncode != 0 and "double-promotion" in proc.stderr
+
+
+@pytest.mark.parametrize("target", list(emb.GUIDANCE_TARGETS))
+def test_guidance_instructions_under_budget_and_measured(results, target):
+    """The budget guard of embedded/budget.json; the stack and the code are measured (within
+    the painted window, kept by the linker), no static data."""
+    r = results["guidance"][target]
+    assert 100 < r["instructions_max"] <= r["budget"], r
+    assert 16 < r["stack"] < 4096 and 200 < r["text"] and r["data"] == r["bss"] == 0, r
+
+
+def test_double_guidance_costs_the_m4f_software_double(results):
+    """On the M4F's single-precision FPU the double guidance runs in software: it takes many
+    times the float build's instructions (the reason the float build exists); on the M7 the
+    two cost about the same."""
+    g = results["guidance"]
+    assert g["m4f-double"]["instructions_median"] > 5 * g["m4f-float"]["instructions_median"]
+    assert g["m7-double"]["instructions_median"] < 2 * g["m7-float"]["instructions_median"]
