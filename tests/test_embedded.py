@@ -1,8 +1,10 @@
 """The controller step and the guidance step on Cortex-M under QEMU (embedded/run.py, `make
 embedded`): outputs against the host, the float builds' strict flags, the instruction budgets,
-the measurement method itself, and that a hung guest cannot hang the suite. Skipped when the
-cross toolchain or QEMU is absent (.ci/run installs them)."""
+the measurement method itself, and that a hung guest cannot hang the suite, skipped when the
+cross toolchain or QEMU is absent (.ci/run installs them); and the float controller on the
+shipped survey mission in the host closed loop of embedded/drift.py (a host compiler only)."""
 import pathlib
+import shutil
 import subprocess
 import sys
 
@@ -18,7 +20,8 @@ try:
     MISSING = None
 except emb.ToolMissing as e:
     MISSING = str(e)
-pytestmark = pytest.mark.skipif(MISSING is not None, reason=f"embedded toolchain: {MISSING}")
+toolchain = pytest.mark.skipif(MISSING is not None,
+                               reason=f"embedded toolchain: {MISSING}")
 
 
 @pytest.fixture(scope="module")
@@ -26,6 +29,7 @@ def results(tmp_path_factory):
     return emb.measure(tmp_path_factory.mktemp("embedded"))
 
 
+@toolchain
 def test_double_on_cortex_m7_matches_host(results):
     """Double on the Cortex-M7's double-precision FPU: within 1e-12 relative of the host on
     every output (IEEE double both; only the libm differs, newlib against the host's)."""
@@ -33,6 +37,7 @@ def test_double_on_cortex_m7_matches_host(results):
     assert r["tau_rel"] <= 1e-12 and r["worst_rel"] <= 1e-12, r
 
 
+@toolchain
 @pytest.mark.parametrize("target", ["m4f-float", "m7-float"])
 def test_float_matches_host_double_on_tau(results, target):
     """The float build within 1e-4 relative of the host double build on tau, and not the double
@@ -41,6 +46,7 @@ def test_float_matches_host_double_on_tau(results, target):
     assert 0 < r["tau_rel"] <= 1e-4, r
 
 
+@toolchain
 def test_float_build_passes_strict_flags_with_double_promotion_an_error(tmp_path):
     """The float controller for the Cortex-M4F (single-precision FPU) compiles with -Werror
     -Wdouble-promotion silently, and the object calls no double libm function; the naive float
@@ -61,6 +67,7 @@ def test_float_build_passes_strict_flags_with_double_promotion_an_error(tmp_path
     assert proc.returncode != 0 and "double-promotion" in proc.stderr
 
 
+@toolchain
 @pytest.mark.parametrize("target", list(emb.TARGETS))
 def test_instructions_per_step_under_budget(results, target):
     """A regression guard against embedded/budget.json, not a timing test."""
@@ -68,6 +75,7 @@ def test_instructions_per_step_under_budget(results, target):
     assert 1000 < r["instructions_max"] <= r["budget"], r
 
 
+@toolchain
 def test_icount_calibration_is_what_the_method_says(results):
     """With -icount shift=7 a guest instruction takes 2^7 = 128 ns of virtual time and SysTick
     runs at the MPS2 boards' 25 MHz processor clock (40 ns a tick), so one tick is 40/128 =
@@ -76,6 +84,7 @@ def test_icount_calibration_is_what_the_method_says(results):
         assert abs(results[name]["instructions_per_tick"] - 40 / 128) < 0.01 * 40 / 128
 
 
+@toolchain
 def test_stack_and_sizes_are_measured(results):
     """The painted stack shows a use within the window (0 or the whole 4 KiB window would mean
     the measurement failed), the controller's code is kept by the linker and it has no static
@@ -85,12 +94,14 @@ def test_stack_and_sizes_are_measured(results):
         assert 64 < r["stack"] < 4096 and 2000 < r["text"] and r["data"] == r["bss"] == 0, r
 
 
+@toolchain
 def test_table_and_check(results):
     text = emb.table(results)
     assert all(f"| {n} (" in text for n in emb.TARGETS)
     assert emb.failures(results) == []
 
 
+@toolchain
 def test_hung_guest_is_stopped_by_the_timeout(tmp_path):
     """A guest that never exits: the QEMU run ends at its timeout with a message, not a hang."""
     src = tmp_path / "hang.c"
@@ -108,6 +119,7 @@ def test_hung_guest_is_stopped_by_the_timeout(tmp_path):
 
 # --- the guidance step (odin/csrc/guidance.c) on the same boards --------------------------
 
+@toolchain
 @pytest.mark.parametrize("target", ["m4f-double", "m7-double"])
 def test_guidance_double_on_target_matches_host(results, target):
     """Double guidance (hardware double on the M7, software double on the M4F): within 1e-12 of
@@ -116,6 +128,7 @@ def test_guidance_double_on_target_matches_host(results, target):
     assert r["tau_rd_rel"] <= 1e-12 and r["cmd_rel"] <= 1e-12 and r["same_legs"], r
 
 
+@toolchain
 @pytest.mark.parametrize("target", ["m4f-float", "m7-float"])
 def test_guidance_float_matches_host_double(results, target):
     """The float guidance within 1e-4 relative of the host double build on tau_rd (and it is
@@ -124,6 +137,7 @@ def test_guidance_float_matches_host_double(results, target):
     assert 0 < r["tau_rd_rel"] <= 1e-4 and r["cmd_rel"] <= 1e-6 and r["same_legs"], r
 
 
+@toolchain
 def test_float_guidance_far_from_the_origin(results):
     """10 km out float spaces positions 1/1024 m apart: y_e off by up to ~1 mm, the LOS angle
     by 1e-3 / Delta (14.7 m) = 7e-5 rad, tau_rd by k_psi (18.75) x 7e-5 = 1.3e-3 N m, 8e-5 of
@@ -134,6 +148,7 @@ def test_float_guidance_far_from_the_origin(results):
     assert near["tau_rd_rel"] < far["tau_rd_rel"] <= 1e-4 and far["same_legs"], (far, near)
 
 
+@toolchain
 def test_guidance_host_build_agrees_with_the_python_guidance(results):
     """The reference the targets are compared with is right: the host double build of
     guidance.c, fed the script, gives the leg, tau_ud command and tau_rd of a fresh run of the
@@ -149,6 +164,7 @@ def test_guidance_host_build_agrees_with_the_python_guidance(results):
     assert np.abs(rows[:, 1:] - expected[:, 1:]).max() <= 1e-9 * np.abs(expected[:, 1:]).max()
 
 
+@toolchain
 def test_float_guidance_passes_strict_flags_and_calls_float_libm_only(tmp_path):
     """guidance.c with -DODIN_GUIDANCE_FLOAT for the Cortex-M4F compiles with -Werror
     -Wdouble-promotion -Wconversion silently and its object calls only float libm functions;
@@ -175,6 +191,7 @@ def test_float_guidance_passes_strict_flags_and_calls_float_libm_only(tmp_path):
     assert proc.returncode != 0 and "double-promotion" in proc.stderr
 
 
+@toolchain
 @pytest.mark.parametrize("target", list(emb.GUIDANCE_TARGETS))
 def test_guidance_instructions_under_budget_and_measured(results, target):
     """The budget guard of embedded/budget.json; the stack and the code are measured (within
@@ -184,6 +201,7 @@ def test_guidance_instructions_under_budget_and_measured(results, target):
     assert 16 < r["stack"] < 4096 and 200 < r["text"] and r["data"] == r["bss"] == 0, r
 
 
+@toolchain
 def test_double_guidance_costs_the_m4f_software_double(results):
     """On the M4F's single-precision FPU the double guidance runs in software: it takes many
     times the float build's instructions (the reason the float build exists); on the M7 the
@@ -191,3 +209,35 @@ def test_double_guidance_costs_the_m4f_software_double(results):
     g = results["guidance"]
     assert g["m4f-double"]["instructions_median"] > 5 * g["m4f-float"]["instructions_median"]
     assert g["m7-double"]["instructions_median"] < 2 * g["m7-float"]["instructions_median"]
+
+
+# --- the long mission in float (embedded/drift.py; a host C compiler only) -----------------
+
+HOST_CC = shutil.which("cc") or shutil.which("gcc")
+
+
+@pytest.mark.skipif(HOST_CC is None, reason="no host C compiler (cc or gcc)")
+def test_float_controller_flies_the_survey_mission_without_drift(tmp_path):
+    """The shipped survey (scenarios/survey.toml: the lawnmower's 11 legs in 336 s, then the
+    loiter; 6 min) in the host closed loop of embedded/drift.py: the double controller's
+    reference is the mission plan's (the guidance's RK4 of (9) against the generated step's, both
+    with 10 sub-steps: 1e-9 m); the float build's reference stays within 1 mm of the double
+    build's (float's 24 bits give about 1e-7 of the 1.35 km flown: measured 0.19 mm) and the
+    tracking error changes by under 1 mm; the naive float build (every state in float) drifts at
+    least 100 times as far (measured 0.22 m)."""
+    import argparse
+
+    import drift
+    a = argparse.Namespace(scenario=str(ROOT / "scenarios" / "survey.toml"), straight=False,
+                           commands=None, extend=False, hours=0.1, ts=None, substeps=None,
+                           plant_steps=2, every=1.0)
+    text, _, plan = drift.reference_input(a)
+    assert (a.ts, a.substeps) == (0.01, 10)        # the scenario's sampled controller
+    runs = {n: drift.run(e, text) for n, e in drift.build(HOST_CC, tmp_path).items()}
+    dev, upto = drift.plan_check(runs["double"], plan, a.ts)
+    assert dev < 1e-9 and upto >= 336, (dev, upto)
+    res = drift.compare(runs, a.ts)
+    ref = "reference drift |p_d - p_d,double| (m)"
+    f, n = res["float"], res["naive float"]
+    assert 0 < f[ref][0] < 1e-3 and f["tracking error difference (m)"][0] < 1e-3, f
+    assert n[ref][0] > 100 * f[ref][0], (n, f)
