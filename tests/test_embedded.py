@@ -98,7 +98,24 @@ def test_stack_and_sizes_are_measured(results):
 def test_table_and_check(results):
     text = emb.table(results)
     assert all(f"| {n} (" in text for n in emb.TARGETS)
+    guidance = text[text.index("Guidance step"):]
+    assert all(f"| {n} (" in guidance for n in emb.GUIDANCE_TARGETS)
     assert emb.failures(results) == []
+
+
+@toolchain
+def test_check_fails_on_a_guidance_budget_tolerance_or_leg(results):
+    """--check can fail on the guidance rows: a budget below the count, a float error above
+    its tolerance, a differing leg each give a line naming the target."""
+    import copy
+    bad = copy.deepcopy(results)
+    g = bad["guidance"]
+    g["m4f-float"]["budget"] = g["m4f-float"]["instructions_max"] - 1
+    g["m7-float"]["tau_rd_rel"] = 2e-4
+    g["m7-double"]["same_legs"] = False
+    lines = emb.failures(bad)
+    assert len(lines) == 3 and all(line.startswith("guidance ") for line in lines), lines
+    assert "m4f-float" in lines[0] and "m7-double" in lines[1] and "m7-float" in lines[2], lines
 
 
 @toolchain
