@@ -15,8 +15,8 @@
  * C99, libm only, no heap: every array is the caller's. Waypoints at most ODIN_GUIDANCE_MAX_WP.
  *
  * Arithmetic: odin_greal, double unless ODIN_GUIDANCE_FLOAT is defined, then float throughout
- * (float libm functions and constants: it compiles with -Wdouble-promotion -Werror, for a
- * single-precision FPU such as the Cortex-M4F's; docs/embedded.md). The double build is the
+ * (float libm functions and constants: it compiles with -Wdouble-promotion -Wconversion
+ * -Werror, for a single-precision FPU such as the Cortex-M4F's; docs/embedded.md). The double build is the
  * one odin.guidance_c and the controller FMU use; its arithmetic does not depend on the macro.
  * With ODIN_GUIDANCE_DECLARATIONS_ONLY defined, only the types and prototypes (a driver that
  * links this file compiled on its own).
@@ -51,7 +51,7 @@ typedef struct {
     odin_greal heading_gain;      /* k_psi, N m/rad */
     odin_greal loiter_tau_rd;     /* N m, signed */
     odin_greal period;            /* T_g, s */
-    int substeps;             /* RK4 steps per period */
+    int substeps;                 /* RK4 steps per period */
 } odin_guidance_cfg;
 
 int odin_guidance_switch(const odin_greal *z, int leg, const odin_greal *wp, int n_wp,
