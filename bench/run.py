@@ -59,6 +59,9 @@ import casadi as ca  # noqa: E402
 from derive import closed_loop  # noqa: E402
 from odin import core, integrate, loader, montecarlo, params  # noqa: E402
 
+sys.path.insert(0, str(ROOT / "bench"))
+import peers  # noqa: E402
+
 TOL = 1e-10          # rtol = atol of every contender of the 60-s runs
 TOL_REF = 1e-13      # the tight reference
 REPEAT = 5           # interleaved rounds (medians of this many on every side)
@@ -227,10 +230,10 @@ def scipy_runs(lib, s, fname, rhs, jac):
             x = y[-1]
         return x
 
-    runs = {"scipy odeint (LSODA in Fortran), exact Jacobian": ode}
+    runs = {"NumPy rhs + scipy odeint (LSODA in Fortran), exact Jacobian": ode}
     for m in ("LSODA", "BDF", "Radau"):
-        runs[f"scipy solve_ivp {m}, exact Jacobian"] = ivp(m)
-    runs["scipy solve_ivp DOP853"] = ivp("DOP853")
+        runs[f"NumPy rhs + scipy solve_ivp {m}, exact Jacobian"] = ivp(m)
+    runs["NumPy rhs + scipy solve_ivp DOP853"] = ivp("DOP853")
     return runs
 
 
@@ -254,6 +257,11 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         finals[k] = r.x[-1] if hasattr(r, "x") else np.asarray(r[1][-1])
     rhs, jac = numpy_loop(specs[fname])
     base = scipy_runs(lib, s, fname, rhs, jac)
+    # the peers a skilled user would pick (bench/peers.py), each checked to integrate odin's
+    # right-hand side before it is timed
+    prs, skipped, checks, notes = peers.peers(lib, loader.library("tanh", "serialized"),
+                                              specs[fname], fname, s, TOL, core)
+    base.update(prs)
     for k, fn in base.items():
         finals[k] = fn()
     cold = {}
@@ -273,31 +281,42 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     pm = core.parameter_vector(lib, fname, s, s.reference.tau_ud0, 0.0)
     ns_f = c_cost(lib, fname, xm, pm, d)
     ns_j = c_cost(lib, f"jac_{fname}", xm, pm, d) if st["jac_evals"] else 0.0
+    if not ns_j:
+        ns_j = c_cost(lib, f"jac_{fname}", xm, pm, d)
     limit = (st["rhs_evals"] * ns_f + st["jac_evals"] * ns_j) * 1e-9
+    # the method-independent limit: the fewest evaluations any contender needs at TOL (those
+    # whose driver counts them) x the C cost of one
+    counts = {**peers.COUNTS, f"odin {auto}": (st["rhs_evals"], st["jac_evals"])}
+    cheapest = min(counts, key=lambda k: counts[k][0] * ns_f + counts[k][1] * ns_j)
+    limit_any = (counts[cheapest][0] * ns_f + counts[cheapest][1] * ns_j) * 1e-9
     fb = "output" if feedback == "of" else "state"
     summary += [
-        (f"{fb} feedback: best baseline ({best}) / odin integration", times[best] / t_auto,
-         30 if feedback == "of" else 10),
-        (f"{fb} feedback: best baseline / core.simulate", times[best] / times[k_sim],
-         15 if feedback == "of" else 5),
-        (f"{fb} feedback: core.simulate / odin integration", times[k_sim] / t_auto, -2),
+        (f"{fb} feedback: best peer ({best}) / odin integration", times[best] / t_auto, 3),
+        (f"{fb} feedback: best peer / core.simulate", times[best] / times[k_sim], None),
+        (f"{fb} feedback: core.simulate / odin integration", times[k_sim] / t_auto, -1.3),
     ]
-    summary.append((f"{fb} feedback: best baseline / odin integration's cold first call "
+    summary.append((f"{fb} feedback: best peer / odin integration's cold first call "
                     "(no target: the cold call of each turn)", times[best] / cold[k_auto], None))
-    if feedback == "of":
-        summary.append((f"{fb} feedback: odin integration / physical limit", t_auto / limit, -5))
+    summary.append((f"{fb} feedback: odin integration / its method's limit ({auto})",
+                    t_auto / limit, -3 if feedback == "sf" else None))
+    summary.append((f"{fb} feedback: odin integration / method-independent limit "
+                    f"({cheapest})", t_auto / limit_any, -2 if feedback == "of" else None))
     out.append((
         f"60-s Section 6 run, {fb} feedback (rtol = atol = {TOL:g}, {len(grid)} output "
         f"samples); CPU time per call, medians of {repeat} interleaved rounds, each turn a block "
         f"of calls lasting >= {BLOCK * 1e3:g} ms; ratio = time / odin "
         f"integration ({auto}); error = largest relative final-state error against CVODES at "
         f"{TOL_REF:g}", [(a, b, c, f"{e:.1e}") for a, b, c, e in rows],
-        f"best baseline: {best}, {times[best] * 1e3:.1f} ms = {times[best] / t_auto:.1f}x odin "
+        f"best peer: {best}, {times[best] * 1e3:.1f} ms = {times[best] / t_auto:.1f}x odin "
         f"integration, {times[best] / times[k_sim]:.1f}x core.simulate. "
         f"Physical limit: {st['rhs_evals']} right-hand sides x {ns_f:.0f} ns"
         + (f" + {st['jac_evals']} Jacobians x {ns_j:.0f} ns" if st["jac_evals"] else "")
         + f" (C harness) = {limit * 1e3:.2f} ms; odin integration = {t_auto / limit:.1f}x the "
-        f"limit ({st['steps']} steps). The two tight references (CVODES and dop853 at "
+        f"limit ({st['steps']} steps). Method-independent limit: the fewest evaluations of "
+        "any contender that counts them ("
+        + ", ".join(f"{k} {a} + {b} Jacobians" for k, (a, b) in counts.items())
+        + f"): {cheapest}, {limit_any * 1e3:.2f} ms; odin integration = "
+        f"{t_auto / limit_any:.1f}x it. The two tight references (CVODES and dop853 at "
         f"{TOL_REF:g}) differ by {rel_err(ref2, ref):.1e}. Calls per block: "
         + ", ".join(f"{cold['calls per block'][k]} ({k.replace('odin ', '').split(' (')[0]})"
                     for k in runs_odin)
@@ -305,7 +324,12 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         + " for the SciPy methods. The first call of each odin turn (right after the SciPy "
         "runs, cold caches): "
         + ", ".join(f"{cold[k] * 1e3:.2f} ms" for k in runs_odin)
-        + f" (ratio of the best baseline to the first: {times[best] / cold[k_auto]:.1f}x)."))
+        + f" (ratio of the best peer to the first: {times[best] / cold[k_auto]:.1f}x). "
+        "Right-hand sides of the peers against odin's generated one at "
+        f"{peers.N_CHECK} random points (largest relative difference): "
+        + ", ".join(f"{k} {v:.1e}" for k, v in checks.items()) + ". "
+        + "; ".join(notes) + "."
+        + "".join(f" Skipped: {k} ({why})." for k, why in skipped)))
 
 
 def bench_sampled(out, repeat):

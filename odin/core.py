@@ -173,6 +173,10 @@ def _simulate(scenario, lib, validate):
         else:
             stats["integrator"] = "dop853"
             return _done(lib, scenario, ts, xs, stats, failure, "dop853")
+    elif which == "rodas":
+        ts, xs, stats, failure = _run_rodas(lib, fname, scenario, grid, x)
+        stats["integrator"] = "rodas"
+        return _done(lib, scenario, ts, xs, stats, failure, "rodas")
     else:
         fallback = None
     ts, xs, stats, failure = _run_cvodes(lib, fname, scenario, grid, x)
@@ -203,6 +207,27 @@ def _run_dop853(lib, fname, scenario, grid, x, detect_stiff):
         t_last = float(ts[-1])
         t1 = next((b for _, b, _, _ in segs if b > t_last), tseg[-1])
         failure = (t_last, t1, xs[-1],
+                   integrate.IntegratorError(integrate.CODES.get(code, str(code)), code, k))
+    return ts, xs, stats, failure
+
+
+def _run_rodas(lib, fname, scenario, grid, x):
+    """RODAS on the exact Jacobian over every segment in one C call (odin.integrate.Rodas)."""
+    so = scenario.solver
+    segs = segments(scenario)
+    tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
+    P = np.array([parameter_vector(lib, fname, scenario, cmd, tau_rd)
+                  for _, _, cmd, tau_rd in segs])
+    xs, xf, st, code = integrate.rodas(lib, fname).run(
+        x, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps, with_initial=True)
+    k = st["outputs"]
+    ts, xs = grid[:k + 1], xs[:k + 1]
+    stats = {key: st[key] for key in ("steps", "rejected_steps", "rhs_evals", "jac_evals")}
+    stats["segments"] = int(np.searchsorted(tseg[1:], ts[-1], side="left")) + (code == 0)
+    failure = None
+    if code:
+        t1 = next((b for _, b, _, _ in segs if b > float(ts[-1])), tseg[-1])
+        failure = (float(ts[-1]), t1, xs[-1],
                    integrate.IntegratorError(integrate.CODES.get(code, str(code)), code, k))
     return ts, xs, stats, failure
 

@@ -25,17 +25,22 @@ import threading
 import pathlib
 import warnings
 
+import casadi as ca
 import numpy as np
 
 from . import errors, loader
 
 CSRC = pathlib.Path(__file__).resolve().parent / "csrc" / "dop853.c"
+RODAS_SRC = CSRC.parent / "rodas.c"      # includes dop853.c
 STATS = ("steps", "rejected_steps", "rhs_evals", "outputs", "stiff_steps", "logged_steps")
+RODAS_STATS = ("steps", "rejected_steps", "rhs_evals", "outputs", "jac_evals",
+               "decompositions", "logged_steps")
 CODES = {0: "ok", 1: "more than max_num_steps steps between two output times",
-         2: "step size below 10 ulp of t", 3: "the right-hand side failed or was not finite",
+         2: "step size below 10 ulp of t",
+         3: "the right-hand side (or its Jacobian) failed or was not finite",
          4: "the loop is stiff (Hairer's test: h |lambda| > 6.1 on 15 steps)",
          5: "out of memory", 6: "bad input (an output time outside its segment)",
-         7: "interrupted"}
+         7: "interrupted", 8: "the matrix I/(h gamma) - J is singular (5 times in a row)"}
 STIFF, INTERRUPTED = 4, 7
 # -O3: its loop vectorization makes the stage sums about 1.2x faster than -O2 (the generated
 # code keeps the loader's -O2). NATIVE adds the vector instructions of this machine's CPU
@@ -113,28 +118,46 @@ def _check(code):
 @functools.lru_cache(maxsize=None)
 def _c_library() -> ctypes.CDLL:
     """odin/csrc/dop853.c compiled once into the loader's verified cache."""
+    return _declare(ctypes.CDLL(str(_build(CSRC, CSRC.read_bytes(), "odin_dop853"))))
+
+
+@functools.lru_cache(maxsize=None)
+def _rodas_library() -> ctypes.CDLL:
+    """odin/csrc/rodas.c (with the dop853.c it includes) compiled once into the cache."""
+    code = CSRC.read_bytes() + RODAS_SRC.read_bytes()    # the cache key: both files
+    return _declare_rodas(ctypes.CDLL(str(_build(RODAS_SRC, code, "odin_rodas"))))
+
+
+@functools.lru_cache(maxsize=None)
+def _py_rodas_library() -> ctypes.PyDLL:
+    """_rodas_library through ctypes.PyDLL (the main thread's runs, see _handle_and_poll)."""
+    return _declare_rodas(ctypes.PyDLL(_rodas_library()._name))
+
+
+def _build(src, code, name):
+    """The library of ``src`` (cache key ``code``) in the loader's cache, with the native
+    flags if the compiler takes them; into the fallback cache when the cache cannot be
+    written."""
     compiler = loader.find_compiler()
     if compiler is None:
-        raise loader.CompileError("the dop853 integrator needs a C compiler (set CC or "
-                                  "install cc/gcc), or choose --integrator cvodes")
-    code = CSRC.read_bytes()      # OSError when the package was installed without it
+        raise loader.CompileError("the C integrators (dop853, rodas) need a C compiler (set CC "
+                                  "or install cc/gcc), or choose --integrator cvodes")
     native = CFLAGS[:1] + NATIVE + (f"-DODIN_CPU={_cpu_id()}",) + CFLAGS[1:]
     try:
-        path = _compile_first(code, compiler, None, (native, CFLAGS))
+        return _compile_first(src, code, name, compiler, None, (native, CFLAGS))
     except OSError as e:
         second = loader.fallback_cache_dir()
         warnings.warn(f"the cache folder {loader.cache_dir()} cannot be used ({e}): compiling "
-                      f"the integrator into {second} instead", loader.CacheWarning, stacklevel=3)
-        path = _compile_first(code, compiler, second, (native, CFLAGS))
-    return _declare(ctypes.CDLL(str(path)))
+                      f"the integrator into {second} instead", loader.CacheWarning, stacklevel=4)
+        return _compile_first(src, code, name, compiler, second, (native, CFLAGS))
 
 
-def _compile_first(code, compiler, base, flag_sets):
+def _compile_first(src, code, name, compiler, base, flag_sets):
     """The library of the first of ``flag_sets`` the compiler accepts (the last one's error
     otherwise)."""
     for i, flags in enumerate(flag_sets):
         try:
-            return loader.compile_source(CSRC, code, "odin_dop853", compiler, base, flags)
+            return loader.compile_source(src, code, name, compiler, base, flags)
         except loader.CompileError:
             if i == len(flag_sets) - 1:
                 raise
@@ -182,6 +205,27 @@ def _declare(c):
     c.odin_eval_samples.argtypes = [P, P, I, P, I, I, P, L, P, P, L, P, P, L]
     c.odin_eval_samples.restype = I
     return c
+
+
+def _declare_rodas(c):
+    P, I, L, D = ctypes.c_void_p, ctypes.c_int, ctypes.c_long, ctypes.c_double
+    c.odin_rodas_run.argtypes = [P, P, I, P, I, I, P, P, I, P, I, I, P, P, I, I, P, P, L, P,
+                                 P, P, P, D, D, L, P, P, L, _POLL_T]
+    c.odin_rodas_run.restype = I
+    c.odin_rodas_step.argtypes = [P, P, I, P, I, I, P, P, I, P, I, I, P, P, I, P, D, D, P, D,
+                                  P, P, P]
+    c.odin_rodas_step.restype = I
+    c.odin_rodas_tableau.argtypes = [P] * 5
+    return c
+
+
+def rodas_tableau():
+    """(gamma and c2..c4, a (6 x 5), c (6 x 5), d1..d4, the dense output's d (2 x 5)) of
+    the C code, in rodas.f's transformed form (for the test of the order conditions)."""
+    g, a, cc, d, dd = np.zeros(4), np.zeros((6, 5)), np.zeros((6, 5)), np.zeros(4), \
+        np.zeros((2, 5))
+    _rodas_library().odin_rodas_tableau(*(x.ctypes.data for x in (g, a, cc, d, dd)))
+    return g, a, cc, d, dd
 
 
 def tableau():
@@ -309,6 +353,101 @@ class Dop853:
         return xout, st, codes
 
 
+class Rodas:
+    """RODAS (odin/csrc/rodas.c: Hairer's stiffly accurate Rosenbrock method of order 4(3))
+    on a compiled CasADi function f (inputs as for Dop853) and its generated exact Jacobian
+    jac_<f> (the function CasADi generates beside f: inputs those of f and then seeds of
+    zero size, output jac_ode_x its Jacobian with respect to x)."""
+
+    def __init__(self, path, F, state="x", time="t", jac_out="jac_ode_x"):
+        self.c = _rodas_library()
+        gen = ctypes.CDLL(str(path))
+        self._gen = gen
+        fname = F.name()
+        J = ca.external(f"jac_{fname}", str(path))
+        self.fns = []
+        for name in (fname, f"jac_{fname}"):
+            self.fns += [ctypes.cast(getattr(gen, name), ctypes.c_void_p).value,
+                         ctypes.cast(getattr(gen, f"{name}_work"), ctypes.c_void_p).value]
+        names = [F.name_in(i) for i in range(F.n_in())]
+        jnames = [J.name_in(i) for i in range(J.n_in())]
+        if jnames[:len(names)] != names or any(J.nnz_in(i) for i in range(len(names),
+                                                                          J.n_in())):
+            raise ValueError(f"jac_{fname}: its inputs do not start with those of {fname}")
+        self.sizes = np.array([F.nnz_in(i) for i in range(F.n_in())], dtype=np.int64)
+        self.jsizes = np.array([J.nnz_in(i) for i in range(J.n_in())], dtype=np.int64)
+        self.x_index = names.index(state)
+        self.t_index = names.index(time) if time in names else -1
+        self.n = int(self.sizes[self.x_index])
+        self.np = int(sum(s for i, s in enumerate(self.sizes)
+                          if i not in (self.x_index, self.t_index)))
+        self.jn_out = J.n_out()
+        self.jx_out = J.index_out(jac_out)
+        sp = J.sparsity_out(self.jx_out)
+        if sp.size1() != self.n or sp.size2() != self.n:
+            raise ValueError(f"jac_{fname}: {jac_out} is not {self.n} x {self.n}")
+        colind, row = sp.get_ccs()
+        self.colind = np.array(colind, dtype=np.int64)
+        self.row = np.array(row, dtype=np.int64)
+        # f does not depend on t when the Jacobian's t column is structurally zero
+        t_out = f"jac_ode_{time}"
+        self.autonomous = int(self.t_index < 0 or (t_out in [J.name_out(i) for i in
+                                                              range(J.n_out())]
+                                                   and J.nnz_out(t_out) == 0))
+        self._J = J
+
+    def _args(self):
+        return (*self.fns[:2], len(self.sizes), _ptr(self.sizes), self.t_index, self.x_index,
+                *self.fns[2:], len(self.jsizes), _ptr(self.jsizes), self.jn_out, self.jx_out,
+                _ptr(self.colind), _ptr(self.row), self.autonomous)
+
+    def run(self, x0, tseg, pseg, tout, rtol, atol, max_steps=100000, log_steps=0,
+            with_initial=False):
+        """As Dop853.run: (samples, final state, statistics (dict of RODAS_STATS), C return
+        code)."""
+        tseg, tout, nout = Dop853._layout(tseg, tout)
+        pseg = np.ascontiguousarray(pseg, float).reshape(len(tseg) - 1, self.np)
+        x = np.array(x0, float).copy()
+        full = np.zeros((len(tout) + int(with_initial), self.n))
+        if with_initial:
+            full[0] = x
+        xout = full[int(with_initial):]
+        st = np.zeros(len(RODAS_STATS), dtype=np.int64)
+        hlog = np.zeros(max(log_steps, 1))
+        main = threading.current_thread() is threading.main_thread()
+        c = _py_rodas_library() if main else self.c
+        poll = _CHECK_SIGNALS if main else _POLL_CALLBACK
+        code = c.odin_rodas_run(
+            *self._args(), len(tseg) - 1, _ptr(tseg), _ptr(pseg), self.np, _ptr(nout),
+            _ptr(tout), _ptr(x), _ptr(xout), rtol, atol, max_steps, _ptr(st),
+            _ptr(hlog) if log_steps else None, log_steps, poll)
+        _check(code)
+        stats = dict(zip(RODAS_STATS, (int(v) for v in st)))
+        if log_steps:
+            stats["h"] = hlog[:stats["logged_steps"]].copy()
+        return full, x, stats, code
+
+    def step(self, t, x, p, h, theta=0.5):
+        """One step of size h from (t, x) without step control: (solution of order 4, the
+        embedded one of order 3, the dense output at t + theta h)."""
+        x = np.ascontiguousarray(x, float)
+        p = np.ascontiguousarray(p, float)
+        y, ye, yd = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
+        code = self.c.odin_rodas_step(*self._args(), _ptr(p), t, h, _ptr(x), theta, _ptr(y),
+                                      _ptr(ye), _ptr(yd))
+        if code:
+            raise IntegratorError(CODES.get(code, str(code)), code, 0)
+        return y, ye, yd
+
+
+def rodas(lib: loader.Library, fname: str) -> Rodas:
+    """The Rodas of ``fname`` in ``lib``, built once."""
+    key = ("rodas", str(lib.path), fname)
+    if key not in _INSTANCES:
+        _INSTANCES[key] = Rodas(_compiled(lib, "rodas"), lib.function(fname))
+    return _INSTANCES[key]
+
+
 class SampledLoop:
     """The sampled-data loop of odin.sampled in one C call (odin_sampled_run in dop853.c): at
     every sample the compiled step function, then dop853 on the plant over the period with the
@@ -416,10 +555,10 @@ class AtSamples:
 _INSTANCES = {}
 
 
-def _compiled(lib):
+def _compiled(lib, which="dop853"):
     if lib.backend != "compiled":
         from .params import ParameterError     # a conflict of settings: exit 2
-        raise ParameterError("solver.integrator = dop853 (--integrator dop853) calls the "
+        raise ParameterError(f"solver.integrator = {which} (--integrator {which}) calls the "
                              "compiled generated code; with the serialized backend "
                              "(--backend serialized) choose --integrator cvodes or auto")
     return lib.path

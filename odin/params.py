@@ -186,7 +186,7 @@ class Initial:
 OBSERVER_INIT = ("centre", "zero")
 FEEDBACK = ("of", "sf")
 PLANTS = ("reduced", "full")
-INTEGRATORS = ("auto", "cvodes", "dop853")   # odin.integrate: which one runs the loop
+INTEGRATORS = ("auto", "cvodes", "dop853", "rodas")   # odin.integrate: which one runs the loop
 
 
 @dataclass(frozen=True)
