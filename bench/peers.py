@@ -82,7 +82,6 @@ class NumbaLoop:
     cfunc reading p from its data pointer)."""
 
     def __init__(self, spec, with_jac=True):
-        import math  # noqa: F401  (the printed source calls math.*)
         import numba as nb
         xs, ps, exprs = loop_exprs(spec)
         n = self.n = len(xs)
@@ -399,3 +398,191 @@ def peers(lib, lib_serialized, spec, fname, s, tol, core, rng=None):
     else:
         skipped.append(("diffrax", "jax or diffrax not installed (pip install -e '.[peers]')"))
     return runs, skipped, checks, notes
+
+
+def numba_function(spec):
+    """numba.njit f(in_0, ..., in_m, out) of a spec (name, doc, inputs, outputs, ...): every
+    input a float array, the outputs one after the other in out; with the sizes of each."""
+    import numba as nb
+    groups = [list(xs) for _, xs in spec[2]]
+    exprs = [e for _, es in spec[3] for e in es]
+    syms = [sp.Symbol(f"a{g}_{i}") for g, xs in enumerate(groups) for i in range(len(xs))]
+    flat = [x for xs in groups for x in xs]
+    sub = dict(zip(flat, syms))
+    red_in = [sp.sympify(e).xreplace(sub) for e in exprs]
+    reps, red = sp.cse(red_in, symbols=sp.numbered_symbols("c_"))
+    pr = sp.printing.pycode
+    args = [f"a{g}" for g in range(len(groups))]
+    lines = [f"def {spec[0]}_nb({', '.join(args)}, out):"]
+    used = set().union(*(e.free_symbols for e in red), *(e.free_symbols for _, e in reps))
+    for g, xs in enumerate(groups):
+        lines += [f"    a{g}_{i} = a{g}[{i}]" for i in range(len(xs))
+                  if sp.Symbol(f"a{g}_{i}") in used]
+    lines += [f"    {s} = {pr(e, fully_qualified_modules=True)}" for s, e in reps]
+    lines += [f"    out[{k}] = {pr(e, fully_qualified_modules=True)}" for k, e in enumerate(red)]
+    ns = {"math": __import__("math")}
+    exec(compile("\n".join(lines) + "\n", f"<numba {spec[0]}>", "exec"), ns)
+    return nb.njit(ns[f"{spec[0]}_nb"]), [len(xs) for xs in groups], [len(es) for _, es in
+                                                                         spec[3]]
+
+
+def check_function(name, nbf, F, sizes_in, rng, centres):
+    """Largest relative difference of the numba function from odin's generated F (a
+    casadi.Function of the same inputs) at N_CHECK random points around ``centres`` (one
+    array per input); raises above CHECK_TOL."""
+    n_out = sum(F.nnz_out(i) for i in range(F.n_out()))
+    worst = 0.0
+    for _ in range(N_CHECK):
+        args = [c * rng.uniform(0.9, 1.1, len(c)) + rng.normal(0, 0.05, len(c))
+                for c in centres]
+        out = np.empty(n_out)
+        nbf(*[np.asarray(a, float) for a in args], out)
+        res = F(*args)
+        res = res if isinstance(res, (list, tuple)) else [res]
+        ref = np.concatenate([np.array(o, float).ravel() for o in res])
+        worst = max(worst, float(np.max(np.abs(out - ref) / np.maximum(np.abs(ref), 1.0))))
+    if not worst <= CHECK_TOL:
+        raise AssertionError(f"peer {name}: differs from odin's {F.name()} by {worst:.2e}")
+    return worst
+
+
+def sampled_peer(lib, specs, s, z0, cmd, p, env, i_meas, rng=None):
+    """The sampled-data loop written the obvious way: the controller (controller_<fb>) and the
+    RK4 sub-steps of its own ODEs (ctlrhs_<fb>) compiled by numba, the plant (numba) over
+    each period by scipy.integrate.odeint; a Python loop over the periods. Returns (run
+    returning the state z at every sample, {function: largest difference from odin's})."""
+    import numba as nb
+    from scipy.integrate import odeint
+    rng = rng or np.random.default_rng(1)
+    fb = s.solver.feedback
+    c, so = s.controller, s.solver
+    ctl, _, ctl_out = numba_function(specs[f"controller_{fb}"])
+    rhs, _, rhs_out = numba_function(specs[f"ctlrhs_{fb}"])
+    plant, _, _ = numba_function(specs["plant"])
+    nxi = specs[f"controller_{fb}"][2][1][1].__len__()
+    nref = 6
+    im = np.asarray(i_meas)
+    checks = {}
+    xp0, xi0, ref0, pre0 = z0[:6], z0[6:6 + nxi], z0[6 + nxi:12 + nxi], z0[12 + nxi:15 + nxi]
+    meas0 = xp0[im]
+    checks["controller"] = check_function(
+        "controller", ctl, lib.function(f"controller_{fb}"), None, rng,
+        [meas0, xi0, ref0, np.array([*pre0, cmd[0][2]]), p])
+    tau0 = np.array([1.0, 1.0])
+    checks["controller ODEs"] = check_function(
+        "ctlrhs", rhs, lib.function(f"ctlrhs_{fb}"), None, rng,
+        [meas0, tau0, xi0, ref0, pre0, cmd[0], p])
+    checks["plant"] = check_function("plant", plant, lib.function("plant"), None, rng,
+                                     [xp0, tau0, p, env])
+    n_ctl, n_rhs = sum(ctl_out), sum(rhs_out)
+    nz = nxi + nref + 3
+
+    @nb.njit
+    def step(meas, xi, ref, pre, cmdk, p, Ts, N):
+        out = np.empty(n_ctl)
+        ctl(meas, xi, ref, np.array([pre[0], pre[1], pre[2], cmdk[2]]), p, out)
+        tau = out[:2].copy()
+        z = np.concatenate((xi, ref, pre))
+        h = Ts / N
+        k1, k2, k3, k4 = np.empty(n_rhs), np.empty(n_rhs), np.empty(n_rhs), np.empty(n_rhs)
+        for _ in range(N):
+            rhs(meas, tau, z[:nxi], z[nxi:nxi + nref], z[nxi + nref:], cmdk, p, k1)
+            zz = z + h / 2 * k1
+            rhs(meas, tau, zz[:nxi], zz[nxi:nxi + nref], zz[nxi + nref:], cmdk, p, k2)
+            zz = z + h / 2 * k2
+            rhs(meas, tau, zz[:nxi], zz[nxi:nxi + nref], zz[nxi + nref:], cmdk, p, k3)
+            zz = z + h * k3
+            rhs(meas, tau, zz[:nxi], zz[nxi:nxi + nref], zz[nxi + nref:], cmdk, p, k4)
+            z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return tau, z
+
+    @nb.njit
+    def plant_ode(x, t, tau, p, env):
+        out = np.empty(6)
+        plant(x, tau, p, env, out)
+        return out
+
+    Ts, N = float(c.sample_time), int(c.substeps)
+    tspan = np.array([0.0, Ts])
+
+    def run():
+        K = len(cmd) - 1
+        Z = np.empty((K + 1, 6 + nz))
+        Z[0] = z0
+        xp, zc = z0[:6].copy(), z0[6:].copy()
+        for k in range(K):
+            tau, zc = step(xp[im], zc[:nxi], zc[nxi:nxi + nref], zc[nxi + nref:], cmd[k], p,
+                           Ts, N)
+            xp = odeint(plant_ode, xp, tspan, args=(tau, p, env), rtol=so.rtol, atol=so.atol,
+                        mxstep=so.max_num_steps)[-1]
+            Z[k + 1, :6], Z[k + 1, 6:] = xp, zc
+        return Z
+    return run, checks
+
+
+def batch_peers(lib, spec, scenarios, fname, core, tol):
+    """{name: run returning the final states of every scenario} of the batch peers on the
+    Monte Carlo's draws: numbalsoda LSODA in a numba loop over the runs (no Python in the
+    loop), diffrax Dopri8 vmapped over the runs (one jit-compiled batch). Integration only:
+    no diagnostics. Skipped (absent) when the package is missing."""
+    runs, skipped = {}, []
+    s0 = scenarios[0]
+    grid, segs = core.output_grid(s0), core.segments(s0)
+    touts = segment_times(grid, segs)
+    X0 = np.array([core.initial_state(lib, s) for s in scenarios])
+    P = np.array([[core.parameter_vector(lib, fname, s, c, r) for _, _, c, r in segs]
+                  for s in scenarios])
+    if have("numba") and have("numbalsoda"):
+        import numba as nb
+        from numbalsoda import lsoda
+        nbl = NumbaLoop(spec, with_jac=False)
+        addr = nbl.cfunc().address
+        ta, tb = touts
+
+        @nb.njit
+        def loop(X0, P):
+            out = np.empty_like(X0)
+            ok = True
+            for k in range(X0.shape[0]):
+                u1, ok1 = lsoda(addr, X0[k].copy(), ta, data=P[k, 0].copy(), rtol=tol,
+                                atol=tol, mxstep=100000)
+                u2, ok2 = lsoda(addr, u1[-1].copy(), tb, data=P[k, 1].copy(), rtol=tol,
+                                atol=tol, mxstep=100000)
+                out[k] = u2[-1]
+                ok = ok and ok1 and ok2
+            return out, ok
+
+        def run_nbl():
+            x, ok = loop(X0, P)
+            if not ok:
+                raise RuntimeError("numbalsoda failed on a run")
+            return x
+        runs["numbalsoda LSODA, numba loop over the runs (1 thread)"] = run_nbl
+    else:
+        skipped.append(("numbalsoda batch", "numba or numbalsoda not installed"))
+    if have("jax") and have("diffrax"):
+        jax = jax_setup()
+        import diffrax
+        import jax.numpy as jnp
+        f = jax_rhs(spec)
+        term = diffrax.ODETerm(lambda t, y, args: f(y, args))
+        T = [jnp.asarray(t) for t in touts]
+
+        def one(x, p2):
+            for t, p in zip(T, (p2[0], p2[1])):
+                sol = diffrax.diffeqsolve(
+                    term, diffrax.Dopri8(), t0=t[0], t1=t[-1], dt0=None, y0=x, args=p,
+                    saveat=diffrax.SaveAt(t1=True),
+                    stepsize_controller=diffrax.PIDController(rtol=tol, atol=tol),
+                    max_steps=200000, throw=False)
+                x = sol.ys[-1]
+            return x
+        jb = jax.jit(jax.vmap(one))
+        Xj, Pj = jnp.asarray(X0), jnp.asarray(P)
+
+        def run_jax():
+            return np.asarray(jax.block_until_ready(jb(Xj, Pj)))
+        runs["diffrax Dopri8, jax.vmap over the runs (JAX jit, 1 XLA thread)"] = run_jax
+    else:
+        skipped.append(("diffrax batch", "jax or diffrax not installed"))
+    return runs, skipped, X0, P

@@ -36,6 +36,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
+import logging  # noqa: E402
 import pathlib  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -251,6 +252,10 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         "odin core.simulate (integration + diagnostics + cost at every sample)":
             lambda: core.simulate(s, lib),
     }
+    if feedback == "sf":
+        # the implicit method in C on the exact Jacobian (selectable, not auto's choice)
+        runs_odin["odin integration, rodas (Rosenbrock 4(3) in C, exact Jacobian)"] = \
+            lambda: core._run_rodas(lib, fname, s, grid, x0)
     finals = {}
     for k, fn in runs_odin.items():
         r = fn()
@@ -271,7 +276,7 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     ref2 = core.simulate(s.replace(solver={"rtol": TOL_REF, "atol": TOL_REF,
                                            "integrator": "dop853"}), lib).x[-1]
     best = min(base, key=times.get)
-    k_auto, k_cv, k_sim = list(runs_odin)
+    k_auto, k_cv, k_sim = list(runs_odin)[:3]
     t_auto = times[k_auto]
     rows = [(k, f"{times[k] * 1e3:.2f} ms", times[k] / t_auto, rel_err(finals[k], ref))
             for k in list(runs_odin) + list(base)]
@@ -332,7 +337,7 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         + "".join(f" Skipped: {k} ({why})." for k, why in skipped)))
 
 
-def bench_sampled(out, repeat):
+def bench_sampled(out, repeat, specs=None, summary=None):
     """The sampled-data loop (odin.sampled, fast preset): the plant over each period by dop853
     in the C loop ('auto') against CVODES restarted every period (the previous path), CPU time,
     medians of interleaved rounds; errors of both at rtol = atol = 1e-10 against the tight
@@ -340,50 +345,163 @@ def bench_sampled(out, repeat):
     from odin import sampled
     cases = [("output feedback, Ts = 10 ms, 60 s", "of", 0.01, 60.0),
              ("state feedback, Ts = 0.2 ms, 10 s", "sf", 0.0002, 10.0)]
-    rows = []
+    rows, notes = [], []
     for label, fb, Ts, T in cases:
         s = params.fast(feedback=fb, t_final=T).replace(
             controller={"sample_time": Ts, "substeps": 2})
         runs = {k: (lambda i=i: sampled.run(s.replace(solver={"integrator": i})))
                 for k, i in (("dop853", "auto"), ("cvodes", "cvodes"))}
         xs = {k: fn().x for k, fn in runs.items()}
+        peer = None
+        if fb == "of" and specs is not None and peers.have("numba") and peers.have("scipy"):
+            # the peer written the obvious way (bench/peers.py), its functions checked
+            # against odin's generated ones first; its states at the same samples
+            lib = loader.library("tanh", "compiled")
+            vals = s.named_values()
+            pv = np.array([vals[n] for n in lib.names("step_of", "inputs", "p")])
+            env = np.array([vals[n] for n in lib.names("plant", "inputs", "env")])
+            cmd = sampled.commands(s, sampled.sample_times(s))
+            z0, _ = sampled.initial_z(lib, s)
+            prun, pchecks = peers.sampled_peer(lib, specs, s, z0, cmd, pv, env,
+                                               sampled.meas_indices(lib, "of"))
+            peer = "numba step + scipy odeint per period (peer)"
+            Zp = prun()
+            runs[peer] = prun
         times = interleaved(runs, repeat)
         tight = {"rtol": TOL_REF, "atol": TOL_REF}
-        refs = [sampled.run(s.replace(solver={"integrator": i, **tight})).x
-                for i in ("cvodes", "dop853")]
+        refs_r = [sampled.run(s.replace(solver={"integrator": i, **tight}))
+                  for i in ("cvodes", "dop853")]
+        refs = [r.x for r in refs_r]
         for k in runs:
-            errs = "/".join(f"{rel_err(xs[k], r):.1e}" for r in refs)
-            rows.append((f"{label}: {k}" + (" (auto)" if k == "dop853" else
-                                            " (the previous path)"),
-                         f"{times[k] * 1e3:.1f} ms", times[k] / times["dop853"], errs))
+            if k == peer:
+                # the plant's states at the samples the results hold
+                ip = [refs_r[0].state_names.index(n) for n in sampled.MEAS]
+                mine = Zp[np.round(refs_r[0].t / Ts).astype(int), :6]
+                errs = ("/".join(f"{rel_err(mine, r[:, ip]):.1e}" for r in refs)
+                        + " (the plant's states)")
+                name = f"{label}: {k}"
+            else:
+                errs = "/".join(f"{rel_err(xs[k], r):.1e}" for r in refs)
+                name = f"{label}: {k}" + (" (auto)" if k == "dop853" else
+                                          " (the previous path)")
+            rows.append((name, f"{times[k] * 1e3:.1f} ms", times[k] / times["dop853"], errs))
+        if peer:
+            summary.append((f"sampled-data loop ({label}): peer / odin", times[peer] /
+                            times["dop853"], 5))
+            notes.append(f"The peer's functions against odin's generated ones at "
+                         f"{peers.N_CHECK} random points (largest relative difference): "
+                         + ", ".join(f"{a} {b:.1e}" for a, b in pchecks.items()) + ".")
     out.append((f"sampled-data loop (fast preset, 2 controller sub-steps), CPU time, medians of "
                 f"{repeat} interleaved rounds; error = against CVODES / dop853 at "
-                f"{TOL_REF:g}, every sample", rows, ""))
+                f"{TOL_REF:g}, every sample", rows, " ".join(notes)))
 
 
-def bench_montecarlo(out, summary, n):
-    base = params.fast().replace(solver={"t_final": 60.0, "dt": 0.1, "rtol": 1e-8,
-                                         "atol": 1e-8})
+def bench_montecarlo(out, summary, n, specs, repeat):
+    """Monte Carlo at the project's default settings (fast preset, 60-s runs, samples every
+    dt = 0.05 s, rtol = atol = 1e-10, the integrator auto picks): odin.montecarlo.sweep's
+    throughput in threads on every core (wall), and per CPU second; against the batch peers
+    (bench/peers.py: numbalsoda in a numba loop, diffrax vmap) on the same draws, integration
+    only, CPU time; Dask LocalCluster with 1 and 2 single-threaded workers, scaling
+    efficiency = (rate with 2) / (2 x rate with 1), wall, interleaved rounds."""
+    base = params.fast()
+    so = base.solver
+    settings = (f"fast preset, {so.t_final:g}-s runs, samples every dt = {so.dt:g} s, "
+                f"rtol = atol = {so.rtol:g}, integrator "
+                f"{integrate.choose(so.feedback, so.integrator, 'compiled')}")
     montecarlo.sweep(base, 64, 0, progress=False)
-    w0, c0 = time.perf_counter(), time.process_time()
-    rows = montecarlo.sweep(base, n, 0, progress=False)
-    wall, cput = time.perf_counter() - w0, time.process_time() - c0
+    walls, cpus = [], []
+    for _ in range(3):
+        w0, c0 = time.perf_counter(), time.process_time()
+        rows = montecarlo.sweep(base, n, 0, progress=False)
+        walls.append(time.perf_counter() - w0)
+        cpus.append(time.process_time() - c0)
+    wall, cput = float(np.median(walls)), float(np.median(cpus))
     tight = base.replace(solver={"rtol": 1e-12, "atol": 1e-12, "integrator": "cvodes"})
-    ref = montecarlo.sweep(tight, n, 0, progress=False)
+    nref = min(n, 400)
+    ref = montecarlo.sweep(tight, nref, 0, progress=False)
     same_conv = sum(a["converged"] == b["converged"] for a, b in zip(rows, ref))
     same_t = sum((a["t_settle"] == b["t_settle"]) or (np.isnan(a["t_settle"])
                                                        and np.isnan(b["t_settle"]))
                  for a, b in zip(rows, ref))
     cores = os.cpu_count()
-    summary.append((f"Monte Carlo runs/s on {cores} cores (wall)", n / wall, 600))
-    out.append((f"Monte Carlo, {n} runs of 60 s (fast preset, rtol 1e-8, samples every 0.1 s, "
-                f"integrator {integrate.choose('of', 'auto', 'compiled')})", [
-                    ("odin.montecarlo, wall time", f"{n / wall:.0f} runs/s", 1.0, ""),
-                    (f"the same per CPU second x {cores} cores (CPU time)",
-                     f"{n / cput * cores:.0f} runs/s", (n / cput * cores) / (n / wall), "")],
-                f"against CVODES at rtol = atol = 1e-12 on the same draws: convergence flags "
-                f"identical in {same_conv} of {n} runs, settling times identical in {same_t} "
-                f"of {n}"))
+    table = [(f"odin.montecarlo.sweep, {n} runs, threads on {cores} cores (wall)",
+              f"{n / wall:.0f} runs/s", 1.0, ""),
+             ("the same per CPU second (CPU time of the process)", f"{n / cput:.0f} runs/s",
+              (n / cput) / (n / wall), "")]
+    summary.append((f"Monte Carlo runs/s on {cores} cores (wall; {settings})", n / wall,
+                    1000))
+    # the batch peers on the first m draws, against odin's batch integration of the same
+    m = min(n, 256)
+    draws = montecarlo.Draws(base, 0, 50.0, False)
+    scen = [draws.scenario(i) for i in range(m)]
+    lib = loader.library("tanh", "compiled")
+    bruns, skipped, X0, P = peers.batch_peers(lib, specs["ode_of"], scen, "ode_of", core,
+                                              so.rtol)
+    grid, segs = core.output_grid(base), core.segments(base)
+    tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
+    dop = integrate.dop853(lib, "ode_of")
+
+    def odin_batch():
+        xout, _, codes = dop.batch(X0, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps,
+                                   True)
+        return xout[:, -1]
+    contenders = {"odin dop853 batch (integration only, 1 thread)": odin_batch, **bruns}
+    finals = {k: fn() for k, fn in contenders.items()}
+    t_b = interleaved(contenders, repeat)
+    k0 = list(contenders)[0]
+    for k in contenders:
+        err = max(rel_err(finals[k][i], finals[k0][i]) for i in range(m))
+        table.append((f"{k}: {m} runs", f"{m / t_b[k]:.0f} runs/s (CPU)", t_b[k] / t_b[k0],
+                      f"{err:.1e}" if k != k0 else ""))
+    if bruns:
+        best = min(bruns, key=t_b.get)
+        summary.append((f"Monte Carlo: odin's sweep per CPU second / best batch peer's ({best}"
+                        ", integration only, CPU)", (n / cput) / (m / t_b[best]), 5))
+    note = (f"Settings: {settings}. Against CVODES at rtol = atol = 1e-12 on the first {nref} "
+            f"draws: convergence flags identical in {same_conv} of {nref} runs, settling "
+            f"times identical in {same_t} of {nref}. The batch rows: final states of the "
+            f"same {m} draws, error = largest relative difference from odin's. Medians of 3 "
+            f"sweeps (wall {', '.join(f'{w:.2f}' for w in walls)} s) and of {repeat} "
+            "interleaved batch rounds."
+            + "".join(f" Skipped: {k} ({why})." for k, why in skipped))
+    if peers.have("dask") and peers.have("distributed"):
+        note += " " + dask_scaling(base, n, repeat, table, summary)
+    out.append((f"Monte Carlo at the default settings ({settings})", table, note))
+
+
+def dask_scaling(base, n, repeat, table, summary):
+    """Throughput of the sweep on a Dask LocalCluster of 1 and of 2 single-threaded worker
+    processes (wall, medians of interleaved rounds); appends rows, returns a note."""
+    from dask.distributed import Client, LocalCluster
+    rates = {1: [], 2: []}
+    clusters = {}
+    try:
+        for w in (1, 2):
+            clusters[w] = LocalCluster(n_workers=w, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.ERROR)
+        clients = {w: Client(c) for w, c in clusters.items()}
+        for w, c in clients.items():          # warm: each worker compiles/loads once
+            montecarlo.sweep(base, 64 * w, 0, progress=False, scheduler=c)
+        for _ in range(max(3, repeat // 2)):
+            for w, c in clients.items():
+                t0 = time.perf_counter()
+                montecarlo.sweep(base, n, 0, progress=False, scheduler=c)
+                rates[w].append(n / (time.perf_counter() - t0))
+        for c in clients.values():
+            c.close()
+    finally:
+        for c in clusters.values():
+            c.close()
+    r1, r2 = float(np.median(rates[1])), float(np.median(rates[2]))
+    eff = r2 / (2 * r1)
+    table.append((f"Dask LocalCluster, 1 worker (1 thread), {n} runs (wall)",
+                  f"{r1:.0f} runs/s", 1.0, ""))
+    table.append((f"Dask LocalCluster, 2 workers (1 thread each), {n} runs (wall)",
+                  f"{r2:.0f} runs/s", r2 / r1, ""))
+    summary.append(("Monte Carlo: Dask 1 -> 2 workers scaling efficiency", eff, 0.8))
+    return (f"Dask: {len(rates[1])} interleaved rounds, rates "
+            + "; ".join(f"{w} worker(s) " + ", ".join(f"{r:.0f}" for r in v)
+                        for w, v in rates.items()) + " runs/s.")
 
 
 def bench_sim(out, summary, repeat):
@@ -439,7 +557,7 @@ show.done = 0
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=REPEAT, help="interleaved rounds (>= 5)")
-    ap.add_argument("--runs", type=int, default=2000, help="Monte Carlo runs")
+    ap.add_argument("--runs", type=int, default=1000, help="Monte Carlo runs")
     ap.add_argument("--skip", nargs="*", default=[], choices=["controller", "of", "sf",
                                                               "sampled", "montecarlo", "derive",
                                                               "sim"])
@@ -459,10 +577,10 @@ def main(argv=None):
                 bench_loop(lib, fb, specs, out, d, a.repeat, summary)
                 show(out)
     if "sampled" not in a.skip:
-        bench_sampled(out, a.repeat)
+        bench_sampled(out, a.repeat, specs, summary)
         show(out)
     if "montecarlo" not in a.skip:
-        bench_montecarlo(out, summary, a.runs)
+        bench_montecarlo(out, summary, a.runs, specs, a.repeat)
         show(out)
     if "derive" not in a.skip:
         summary.append(("make derive (s, wall)", bench_derive(out), -8))
