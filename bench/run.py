@@ -267,8 +267,12 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     prs, skipped, checks, notes = peers.peers(lib, loader.library("tanh", "serialized"),
                                               specs[fname], fname, s, TOL, core)
     base.update(prs)
-    for k, fn in base.items():
-        finals[k] = fn()
+    for k, fn in list(base.items()):
+        try:
+            finals[k] = fn()
+        except RuntimeError as e:       # a peer that fails is reported, not timed
+            skipped.append((k, f"failed: {str(e).splitlines()[0]}"))
+            del base[k]
     cold = {}
     times = interleaved({**runs_odin, **base}, repeat, BLOCK, cold)
     ref = core.simulate(s.replace(solver={"rtol": TOL_REF, "atol": TOL_REF,

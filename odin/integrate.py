@@ -1,8 +1,8 @@
-"""The integrators of the closed loop: which one runs, and the explicit one in C.
+"""The integrators of the closed loop: which one runs, and the two in C.
 
 dx/dt = f(t, x, p_k) on each segment [t_k, t_k+1] of constant inputs p_k (s), the state
 carried across the cuts and the integrator restarted at each (odin.core's segments; a
-sampled-data loop's periods are segments too). Two integrators:
+sampled-data loop's periods are segments too). Three integrators:
 
 - ``cvodes``: CVODES BDF with the generated exact Jacobian, through CasADi (odin.core).
 - ``dop853``: Dormand-Prince 8(5,3) with dense output of order 7 (Hairer, Norsett, Wanner,
@@ -10,6 +10,13 @@ sampled-data loop's periods are segments too). Two integrators:
   calling the generated function through its C ABI: one C call runs every segment of a run and
   writes the state at every output time. Its step control is SciPy's solve_ivp(method="DOP853")
   (tests/test_integrator.py compares the accepted steps); its stiffness test is Hairer's.
+- ``rodas``: Hairer's RODAS, the stiffly accurate Rosenbrock method of order 4(3) with dense
+  output of order 3 (Hairer, Wanner, Solving ODEs II, Sec. IV.7 and VI.3; Hairer's code
+  RODAS), in C (odin/csrc/rodas.c) on the generated exact Jacobian (jac_ode_*), one C call per
+  run as dop853. Selectable for the continuous loop (core.simulate); ``auto`` never picks it:
+  on the Section 6 state-feedback run at 1e-10 it takes about ten times CVODES' steps (its
+  order and the tolerance, not stability, set the step; docs/speed.md). The sampled-data
+  loop and the Monte Carlo refuse it (ParameterError naming the setting).
 
 ``auto`` chooses by loop: the output-feedback loop is not stiff (its most negative eigenvalue
 is about -2.7 1/s along the Section 6 run), so dop853 runs it, with Hairer's stiffness test

@@ -334,6 +334,10 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
     when the sweep is interrupted (KeyboardInterrupt propagates; the rows written to
     ``out_csv`` are exactly those in ``into``)."""
     check_size(n, base)
+    if base.solver.integrator == "rodas":
+        raise params.ParameterError("solver.integrator = rodas (--integrator rodas) runs the "
+                                    "continuous loop only; the Monte Carlo takes auto, cvodes "
+                                    "or dop853")
     with errors.watching_sigint():
         return _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress,
                       backend, [] if into is None else into, ranges)

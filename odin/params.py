@@ -202,8 +202,9 @@ class Solver:
     sigma: str = "tanh"
     max_num_steps: int = 100000
     plant: str = "reduced"  #: 'reduced': model (7) with loads; 'full': model (1) with environment
-    #: 'cvodes' (BDF, exact Jacobian), 'dop853' (explicit Dormand-Prince 8(5,3) in C) or 'auto'
-    #: (dop853 for output feedback, cvodes for the stiff state-feedback loop; see odin.integrate)
+    #: 'cvodes' (BDF, exact Jacobian), 'dop853' (explicit Dormand-Prince 8(5,3) in C), 'rodas'
+    #: (Rosenbrock 4(3) in C, exact Jacobian; the continuous loop) or 'auto' (dop853 for output
+    #: feedback, cvodes for the stiff state-feedback loop; see odin.integrate)
     integrator: str = "auto"
 
 

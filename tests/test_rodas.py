@@ -228,3 +228,14 @@ def test_right_hand_side_turning_nan_is_reported_as_such(tmp_path):
     assert 19 <= k <= 20
     exact = 2 / 3 * (2.0 ** 1.5 - (2.0 - tout[:k]) ** 1.5)
     np.testing.assert_allclose(X[:k, 0], exact, rtol=1e-7, atol=1e-9)
+
+
+def test_refused_where_it_does_not_run(lib):
+    """The sampled-data loop and the Monte Carlo do not run rodas: each refuses it with a
+    ParameterError naming the setting, rather than running another integrator silently."""
+    from odin import montecarlo, sampled
+    s = params.fast(t_final=1.0).replace(solver={"integrator": "rodas"})
+    with pytest.raises(params.ParameterError, match="integrator = rodas"):
+        sampled.simulate(s.replace(controller={"sample_time": 0.01}), lib)
+    with pytest.raises(params.ParameterError, match="integrator = rodas"):
+        montecarlo.sweep(s, 2, 0, progress=False)
