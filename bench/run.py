@@ -477,6 +477,7 @@ def dask_scaling(base, n, repeat, table, summary):
     """Throughput of the sweep on a Dask LocalCluster of 1 and of 2 single-threaded worker
     processes (wall, medians of interleaved rounds); appends rows, returns a note."""
     from dask.distributed import Client, LocalCluster
+    logging.getLogger("distributed").setLevel(logging.ERROR)   # the scheduler's INFO lines
     rates = {1: [], 2: []}
     clusters = {}
     try:
