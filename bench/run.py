@@ -3,19 +3,24 @@
 1. One controller evaluation (controller_of): generated C in a C harness (ns per call), the
    same function in CasADi's virtual machine (serialized), and NumPy (sympy.lambdify).
 2. The 60-s Section 6 run, output feedback and state feedback: odin's integrators (the one
-   'auto' picks, and CVODES) and core.simulate (with diagnostics and cost at every sample)
-   against the fair baseline: scipy.integrate.odeint and solve_ivp LSODA, BDF, Radau and DOP853
-   on the NumPy right-hand side lambdified from the same SymPy expressions, each given the
-   exact Jacobian (lambdified from sympy's jacobian of the same expressions) where it takes
-   one, at the same tolerance, the same segments and output times. Final-state errors of every
-   method against a tight reference (CVODES at rtol = atol = 1e-13).
-   The physical limit: the evaluations the integrator used x the cost of one evaluation of the
-   generated right-hand side (and Jacobian) measured in a C harness (bench/function_bench.c).
+   'auto' picks, CVODES, and for state feedback rodas) and core.simulate (with diagnostics and
+   cost at every sample) against the peers a skilled user would pick (bench/peers.py: numba
+   right-hand sides with scipy.integrate.odeint and solve_ivp LSODA, BDF, Radau and DOP853,
+   numbalsoda, CasADi CVODES Adams/BDF on the jit-compiled loop, diffrax Dopri8/Kvaerno5), each
+   peer's right-hand side checked against odin's at random points before it is timed, and the
+   NumPy baseline of before (lambdified right-hand side and exact Jacobian with SciPy's
+   drivers); the baseline is the best of them. Same tolerance, segments and output times.
+   Final-state errors of every method against a tight reference (CVODES at 1e-13).
+   Limits: the evaluations the integrator used x the cost of one evaluation of the generated
+   right-hand side (and Jacobian) in a C harness (bench/function_bench.c); the
+   method-independent limit takes the fewest evaluations of any contender that counts them.
 3. The sampled-data loop (fast preset): dop853 on the plant over each period in one C call
-   against CVODES restarted every period, with the errors of both against tight references.
-4. Monte Carlo throughput (fast preset, 60-s runs, samples every 0.1 s, rtol 1e-8) on all
-   cores, with settling times and convergence flags compared to a tight-tolerance reference on
-   the same draws.
+   against CVODES restarted every period and against the peer written the obvious way (numba
+   controller step, odeint per period), with the errors against tight references.
+4. Monte Carlo at the default settings (fast preset, 60-s runs, dt = 0.05 s, rtol 1e-10):
+   odin.montecarlo.sweep's throughput on all cores, its convergence flags and settling times
+   against a tight-tolerance reference on the same draws, the batch peers (numbalsoda loop,
+   diffrax vmap) on the same draws, and Dask LocalCluster 1 -> 2 workers scaling.
 5. `make derive` wall time.
 6. `python -m odin.sim` (the Section 6 run) end to end, with and without the figure: wall time
    of the process, medians of REPEAT interleaved pairs.
