@@ -3,19 +3,24 @@
 1. One controller evaluation (controller_of): generated C in a C harness (ns per call), the
    same function in CasADi's virtual machine (serialized), and NumPy (sympy.lambdify).
 2. The 60-s Section 6 run, output feedback and state feedback: odin's integrators (the one
-   'auto' picks, and CVODES) and core.simulate (with diagnostics and cost at every sample)
-   against the fair baseline: scipy.integrate.odeint and solve_ivp LSODA, BDF, Radau and DOP853
-   on the NumPy right-hand side lambdified from the same SymPy expressions, each given the
-   exact Jacobian (lambdified from sympy's jacobian of the same expressions) where it takes
-   one, at the same tolerance, the same segments and output times. Final-state errors of every
-   method against a tight reference (CVODES at rtol = atol = 1e-13).
-   The physical limit: the evaluations the integrator used x the cost of one evaluation of the
-   generated right-hand side (and Jacobian) measured in a C harness (bench/function_bench.c).
+   'auto' picks, CVODES, and for state feedback rodas) and core.simulate (with diagnostics and
+   cost at every sample) against the peers a skilled user would pick (bench/peers.py: numba
+   right-hand sides with scipy.integrate.odeint and solve_ivp LSODA, BDF, Radau and DOP853,
+   numbalsoda, CasADi CVODES Adams/BDF on the jit-compiled loop, diffrax Dopri8/Kvaerno5), each
+   peer's right-hand side checked against odin's at random points before it is timed, and the
+   NumPy baseline of before (lambdified right-hand side and exact Jacobian with SciPy's
+   drivers); the baseline is the best of them. Same tolerance, segments and output times.
+   Final-state errors of every method against a tight reference (CVODES at 1e-13).
+   Limits: the evaluations the integrator used x the cost of one evaluation of the generated
+   right-hand side (and Jacobian) in a C harness (bench/function_bench.c); the
+   method-independent limit takes the fewest evaluations of any contender that counts them.
 3. The sampled-data loop (fast preset): dop853 on the plant over each period in one C call
-   against CVODES restarted every period, with the errors of both against tight references.
-4. Monte Carlo throughput (fast preset, 60-s runs, samples every 0.1 s, rtol 1e-8) on all
-   cores, with settling times and convergence flags compared to a tight-tolerance reference on
-   the same draws.
+   against CVODES restarted every period and against the peer written the obvious way (numba
+   controller step, odeint per period), with the errors against tight references.
+4. Monte Carlo at the default settings (fast preset, 60-s runs, dt = 0.05 s, rtol 1e-10):
+   odin.montecarlo.sweep's throughput on all cores, its convergence flags and settling times
+   against a tight-tolerance reference on the same draws, the batch peers (numbalsoda loop,
+   diffrax vmap) on the same draws, and Dask LocalCluster 1 -> 2 workers scaling.
 5. `make derive` wall time.
 6. `python -m odin.sim` (the Section 6 run) end to end, with and without the figure: wall time
    of the process, medians of REPEAT interleaved pairs.
@@ -36,6 +41,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
+import logging  # noqa: E402
 import pathlib  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -58,6 +64,9 @@ import casadi as ca  # noqa: E402
 
 from derive import closed_loop  # noqa: E402
 from odin import core, integrate, loader, montecarlo, params  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "bench"))
+import peers  # noqa: E402
 
 TOL = 1e-10          # rtol = atol of every contender of the 60-s runs
 TOL_REF = 1e-13      # the tight reference
@@ -227,10 +236,10 @@ def scipy_runs(lib, s, fname, rhs, jac):
             x = y[-1]
         return x
 
-    runs = {"scipy odeint (LSODA in Fortran), exact Jacobian": ode}
+    runs = {"NumPy rhs + scipy odeint (LSODA in Fortran), exact Jacobian": ode}
     for m in ("LSODA", "BDF", "Radau"):
-        runs[f"scipy solve_ivp {m}, exact Jacobian"] = ivp(m)
-    runs["scipy solve_ivp DOP853"] = ivp("DOP853")
+        runs[f"NumPy rhs + scipy solve_ivp {m}, exact Jacobian"] = ivp(m)
+    runs["NumPy rhs + scipy solve_ivp DOP853"] = ivp("DOP853")
     return runs
 
 
@@ -248,14 +257,27 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         "odin core.simulate (integration + diagnostics + cost at every sample)":
             lambda: core.simulate(s, lib),
     }
+    if feedback == "sf":
+        # the implicit method in C on the exact Jacobian (selectable, not auto's choice)
+        runs_odin["odin integration, rodas (Rosenbrock 4(3) in C, exact Jacobian)"] = \
+            lambda: core._run_rodas(lib, fname, s, grid, x0)
     finals = {}
     for k, fn in runs_odin.items():
         r = fn()
         finals[k] = r.x[-1] if hasattr(r, "x") else np.asarray(r[1][-1])
     rhs, jac = numpy_loop(specs[fname])
     base = scipy_runs(lib, s, fname, rhs, jac)
-    for k, fn in base.items():
-        finals[k] = fn()
+    # the peers a skilled user would pick (bench/peers.py), each checked to integrate odin's
+    # right-hand side before it is timed
+    prs, skipped, checks, notes = peers.peers(lib, loader.library("tanh", "serialized"),
+                                              specs[fname], fname, s, TOL, core)
+    base.update(prs)
+    for k, fn in list(base.items()):
+        try:
+            finals[k] = fn()
+        except RuntimeError as e:       # a peer that fails is reported, not timed
+            skipped.append((k, f"failed: {str(e).splitlines()[0]}"))
+            del base[k]
     cold = {}
     times = interleaved({**runs_odin, **base}, repeat, BLOCK, cold)
     ref = core.simulate(s.replace(solver={"rtol": TOL_REF, "atol": TOL_REF,
@@ -263,7 +285,7 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     ref2 = core.simulate(s.replace(solver={"rtol": TOL_REF, "atol": TOL_REF,
                                            "integrator": "dop853"}), lib).x[-1]
     best = min(base, key=times.get)
-    k_auto, k_cv, k_sim = list(runs_odin)
+    k_auto, k_cv, k_sim = list(runs_odin)[:3]
     t_auto = times[k_auto]
     rows = [(k, f"{times[k] * 1e3:.2f} ms", times[k] / t_auto, rel_err(finals[k], ref))
             for k in list(runs_odin) + list(base)]
@@ -273,31 +295,42 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     pm = core.parameter_vector(lib, fname, s, s.reference.tau_ud0, 0.0)
     ns_f = c_cost(lib, fname, xm, pm, d)
     ns_j = c_cost(lib, f"jac_{fname}", xm, pm, d) if st["jac_evals"] else 0.0
+    if not ns_j:
+        ns_j = c_cost(lib, f"jac_{fname}", xm, pm, d)
     limit = (st["rhs_evals"] * ns_f + st["jac_evals"] * ns_j) * 1e-9
+    # the method-independent limit: the fewest evaluations any contender needs at TOL (those
+    # whose driver counts them) x the C cost of one
+    counts = {**peers.COUNTS, f"odin {auto}": (st["rhs_evals"], st["jac_evals"])}
+    cheapest = min(counts, key=lambda k: counts[k][0] * ns_f + counts[k][1] * ns_j)
+    limit_any = (counts[cheapest][0] * ns_f + counts[cheapest][1] * ns_j) * 1e-9
     fb = "output" if feedback == "of" else "state"
     summary += [
-        (f"{fb} feedback: best baseline ({best}) / odin integration", times[best] / t_auto,
-         30 if feedback == "of" else 10),
-        (f"{fb} feedback: best baseline / core.simulate", times[best] / times[k_sim],
-         15 if feedback == "of" else 5),
-        (f"{fb} feedback: core.simulate / odin integration", times[k_sim] / t_auto, -2),
+        (f"{fb} feedback: best peer ({best}) / odin integration", times[best] / t_auto, 3),
+        (f"{fb} feedback: best peer / core.simulate", times[best] / times[k_sim], None),
+        (f"{fb} feedback: core.simulate / odin integration", times[k_sim] / t_auto, -1.3),
     ]
-    summary.append((f"{fb} feedback: best baseline / odin integration's cold first call "
+    summary.append((f"{fb} feedback: best peer / odin integration's cold first call "
                     "(no target: the cold call of each turn)", times[best] / cold[k_auto], None))
-    if feedback == "of":
-        summary.append((f"{fb} feedback: odin integration / physical limit", t_auto / limit, -5))
+    summary.append((f"{fb} feedback: odin integration / its method's limit ({auto})",
+                    t_auto / limit, -3 if feedback == "sf" else None))
+    summary.append((f"{fb} feedback: odin integration / method-independent limit "
+                    f"({cheapest})", t_auto / limit_any, -2 if feedback == "of" else None))
     out.append((
         f"60-s Section 6 run, {fb} feedback (rtol = atol = {TOL:g}, {len(grid)} output "
         f"samples); CPU time per call, medians of {repeat} interleaved rounds, each turn a block "
         f"of calls lasting >= {BLOCK * 1e3:g} ms; ratio = time / odin "
         f"integration ({auto}); error = largest relative final-state error against CVODES at "
         f"{TOL_REF:g}", [(a, b, c, f"{e:.1e}") for a, b, c, e in rows],
-        f"best baseline: {best}, {times[best] * 1e3:.1f} ms = {times[best] / t_auto:.1f}x odin "
+        f"best peer: {best}, {times[best] * 1e3:.1f} ms = {times[best] / t_auto:.1f}x odin "
         f"integration, {times[best] / times[k_sim]:.1f}x core.simulate. "
         f"Physical limit: {st['rhs_evals']} right-hand sides x {ns_f:.0f} ns"
         + (f" + {st['jac_evals']} Jacobians x {ns_j:.0f} ns" if st["jac_evals"] else "")
         + f" (C harness) = {limit * 1e3:.2f} ms; odin integration = {t_auto / limit:.1f}x the "
-        f"limit ({st['steps']} steps). The two tight references (CVODES and dop853 at "
+        f"limit ({st['steps']} steps). Method-independent limit: the fewest evaluations of "
+        "any contender that counts them ("
+        + ", ".join(f"{k} {a} + {b} Jacobians" for k, (a, b) in counts.items())
+        + f"): {cheapest}, {limit_any * 1e3:.2f} ms; odin integration = "
+        f"{t_auto / limit_any:.1f}x it. The two tight references (CVODES and dop853 at "
         f"{TOL_REF:g}) differ by {rel_err(ref2, ref):.1e}. Calls per block: "
         + ", ".join(f"{cold['calls per block'][k]} ({k.replace('odin ', '').split(' (')[0]})"
                     for k in runs_odin)
@@ -305,10 +338,15 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         + " for the SciPy methods. The first call of each odin turn (right after the SciPy "
         "runs, cold caches): "
         + ", ".join(f"{cold[k] * 1e3:.2f} ms" for k in runs_odin)
-        + f" (ratio of the best baseline to the first: {times[best] / cold[k_auto]:.1f}x)."))
+        + f" (ratio of the best peer to the first: {times[best] / cold[k_auto]:.1f}x). "
+        "Right-hand sides of the peers against odin's generated one at "
+        f"{peers.N_CHECK} random points (largest relative difference): "
+        + ", ".join(f"{k} {v:.1e}" for k, v in checks.items()) + ". "
+        + "; ".join(notes) + "."
+        + "".join(f" Skipped: {k} ({why})." for k, why in skipped)))
 
 
-def bench_sampled(out, repeat):
+def bench_sampled(out, repeat, specs=None, summary=None):
     """The sampled-data loop (odin.sampled, fast preset): the plant over each period by dop853
     in the C loop ('auto') against CVODES restarted every period (the previous path), CPU time,
     medians of interleaved rounds; errors of both at rtol = atol = 1e-10 against the tight
@@ -316,50 +354,164 @@ def bench_sampled(out, repeat):
     from odin import sampled
     cases = [("output feedback, Ts = 10 ms, 60 s", "of", 0.01, 60.0),
              ("state feedback, Ts = 0.2 ms, 10 s", "sf", 0.0002, 10.0)]
-    rows = []
+    rows, notes = [], []
     for label, fb, Ts, T in cases:
         s = params.fast(feedback=fb, t_final=T).replace(
             controller={"sample_time": Ts, "substeps": 2})
         runs = {k: (lambda i=i: sampled.run(s.replace(solver={"integrator": i})))
                 for k, i in (("dop853", "auto"), ("cvodes", "cvodes"))}
         xs = {k: fn().x for k, fn in runs.items()}
+        peer = None
+        if fb == "of" and specs is not None and peers.have("numba") and peers.have("scipy"):
+            # the peer written the obvious way (bench/peers.py), its functions checked
+            # against odin's generated ones first; its states at the same samples
+            lib = loader.library("tanh", "compiled")
+            vals = s.named_values()
+            pv = np.array([vals[n] for n in lib.names("step_of", "inputs", "p")])
+            env = np.array([vals[n] for n in lib.names("plant", "inputs", "env")])
+            cmd = sampled.commands(s, sampled.sample_times(s))
+            z0, _ = sampled.initial_z(lib, s)
+            prun, pchecks = peers.sampled_peer(lib, specs, s, z0, cmd, pv, env,
+                                               sampled.meas_indices(lib, "of"))
+            peer = "numba step + scipy odeint per period (peer)"
+            Zp = prun()
+            runs[peer] = prun
         times = interleaved(runs, repeat)
         tight = {"rtol": TOL_REF, "atol": TOL_REF}
-        refs = [sampled.run(s.replace(solver={"integrator": i, **tight})).x
-                for i in ("cvodes", "dop853")]
+        refs_r = [sampled.run(s.replace(solver={"integrator": i, **tight}))
+                  for i in ("cvodes", "dop853")]
+        refs = [r.x for r in refs_r]
         for k in runs:
-            errs = "/".join(f"{rel_err(xs[k], r):.1e}" for r in refs)
-            rows.append((f"{label}: {k}" + (" (auto)" if k == "dop853" else
-                                            " (the previous path)"),
-                         f"{times[k] * 1e3:.1f} ms", times[k] / times["dop853"], errs))
+            if k == peer:
+                # the plant's states at the samples the results hold
+                ip = [refs_r[0].state_names.index(n) for n in sampled.MEAS]
+                mine = Zp[np.round(refs_r[0].t / Ts).astype(int), :6]
+                errs = ("/".join(f"{rel_err(mine, r[:, ip]):.1e}" for r in refs)
+                        + " (the plant's states)")
+                name = f"{label}: {k}"
+            else:
+                errs = "/".join(f"{rel_err(xs[k], r):.1e}" for r in refs)
+                name = f"{label}: {k}" + (" (auto)" if k == "dop853" else
+                                          " (the previous path)")
+            rows.append((name, f"{times[k] * 1e3:.1f} ms", times[k] / times["dop853"], errs))
+        if peer:
+            summary.append((f"sampled-data loop ({label}): peer / odin", times[peer] /
+                            times["dop853"], 5))
+            notes.append(f"The peer's functions against odin's generated ones at "
+                         f"{peers.N_CHECK} random points (largest relative difference): "
+                         + ", ".join(f"{a} {b:.1e}" for a, b in pchecks.items()) + ".")
     out.append((f"sampled-data loop (fast preset, 2 controller sub-steps), CPU time, medians of "
                 f"{repeat} interleaved rounds; error = against CVODES / dop853 at "
-                f"{TOL_REF:g}, every sample", rows, ""))
+                f"{TOL_REF:g}, every sample", rows, " ".join(notes)))
 
 
-def bench_montecarlo(out, summary, n):
-    base = params.fast().replace(solver={"t_final": 60.0, "dt": 0.1, "rtol": 1e-8,
-                                         "atol": 1e-8})
+def bench_montecarlo(out, summary, n, specs, repeat):
+    """Monte Carlo at the project's default settings (fast preset, 60-s runs, samples every
+    dt = 0.05 s, rtol = atol = 1e-10, the integrator auto picks): odin.montecarlo.sweep's
+    throughput in threads on every core (wall), and per CPU second; against the batch peers
+    (bench/peers.py: numbalsoda in a numba loop, diffrax vmap) on the same draws, integration
+    only, CPU time; Dask LocalCluster with 1 and 2 single-threaded workers, scaling
+    efficiency = (rate with 2) / (2 x rate with 1), wall, interleaved rounds."""
+    base = params.fast()
+    so = base.solver
+    settings = (f"fast preset, {so.t_final:g}-s runs, samples every dt = {so.dt:g} s, "
+                f"rtol = atol = {so.rtol:g}, integrator "
+                f"{integrate.choose(so.feedback, so.integrator, 'compiled')}")
     montecarlo.sweep(base, 64, 0, progress=False)
-    w0, c0 = time.perf_counter(), time.process_time()
-    rows = montecarlo.sweep(base, n, 0, progress=False)
-    wall, cput = time.perf_counter() - w0, time.process_time() - c0
+    walls, cpus = [], []
+    for _ in range(3):
+        w0, c0 = time.perf_counter(), time.process_time()
+        rows = montecarlo.sweep(base, n, 0, progress=False)
+        walls.append(time.perf_counter() - w0)
+        cpus.append(time.process_time() - c0)
+    wall, cput = float(np.median(walls)), float(np.median(cpus))
     tight = base.replace(solver={"rtol": 1e-12, "atol": 1e-12, "integrator": "cvodes"})
-    ref = montecarlo.sweep(tight, n, 0, progress=False)
+    nref = min(n, 400)
+    ref = montecarlo.sweep(tight, nref, 0, progress=False)
     same_conv = sum(a["converged"] == b["converged"] for a, b in zip(rows, ref))
     same_t = sum((a["t_settle"] == b["t_settle"]) or (np.isnan(a["t_settle"])
                                                        and np.isnan(b["t_settle"]))
                  for a, b in zip(rows, ref))
     cores = os.cpu_count()
-    summary.append((f"Monte Carlo runs/s on {cores} cores (wall)", n / wall, 600))
-    out.append((f"Monte Carlo, {n} runs of 60 s (fast preset, rtol 1e-8, samples every 0.1 s, "
-                f"integrator {integrate.choose('of', 'auto', 'compiled')})", [
-                    ("odin.montecarlo, wall time", f"{n / wall:.0f} runs/s", 1.0, ""),
-                    (f"the same per CPU second x {cores} cores (CPU time)",
-                     f"{n / cput * cores:.0f} runs/s", (n / cput * cores) / (n / wall), "")],
-                f"against CVODES at rtol = atol = 1e-12 on the same draws: convergence flags "
-                f"identical in {same_conv} of {n} runs, settling times identical in {same_t} "
-                f"of {n}"))
+    table = [(f"odin.montecarlo.sweep, {n} runs, threads on {cores} cores (wall)",
+              f"{n / wall:.0f} runs/s", 1.0, ""),
+             ("the same per CPU second (CPU time of the process)", f"{n / cput:.0f} runs/s",
+              (n / cput) / (n / wall), "")]
+    summary.append((f"Monte Carlo runs/s on {cores} cores (wall; {settings})", n / wall,
+                    1000))
+    # the batch peers on the first m draws, against odin's batch integration of the same
+    m = min(n, 256)
+    draws = montecarlo.Draws(base, 0, 50.0, False)
+    scen = [draws.scenario(i) for i in range(m)]
+    lib = loader.library("tanh", "compiled")
+    bruns, skipped, X0, P = peers.batch_peers(lib, specs["ode_of"], scen, "ode_of", core,
+                                              so.rtol)
+    grid, segs = core.output_grid(base), core.segments(base)
+    tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
+    dop = integrate.dop853(lib, "ode_of")
+
+    def odin_batch():
+        xout, _, codes = dop.batch(X0, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps,
+                                   True)
+        return xout[:, -1]
+    contenders = {"odin dop853 batch (integration only, 1 thread)": odin_batch, **bruns}
+    finals = {k: fn() for k, fn in contenders.items()}
+    t_b = interleaved(contenders, repeat)
+    k0 = list(contenders)[0]
+    for k in contenders:
+        err = max(rel_err(finals[k][i], finals[k0][i]) for i in range(m))
+        table.append((f"{k}: {m} runs", f"{m / t_b[k]:.0f} runs/s (CPU)", t_b[k] / t_b[k0],
+                      f"{err:.1e}" if k != k0 else ""))
+    if bruns:
+        best = min(bruns, key=t_b.get)
+        summary.append((f"Monte Carlo: odin's sweep per CPU second / best batch peer's ({best}"
+                        ", integration only, CPU)", (n / cput) / (m / t_b[best]), 5))
+    note = (f"Settings: {settings}. Against CVODES at rtol = atol = 1e-12 on the first {nref} "
+            f"draws: convergence flags identical in {same_conv} of {nref} runs, settling "
+            f"times identical in {same_t} of {nref}. The batch rows: final states of the "
+            f"same {m} draws, error = largest relative difference from odin's. Medians of 3 "
+            f"sweeps (wall {', '.join(f'{w:.2f}' for w in walls)} s) and of {repeat} "
+            "interleaved batch rounds."
+            + "".join(f" Skipped: {k} ({why})." for k, why in skipped))
+    if peers.have("dask") and peers.have("distributed"):
+        note += " " + dask_scaling(base, n, repeat, table, summary)
+    out.append((f"Monte Carlo at the default settings ({settings})", table, note))
+
+
+def dask_scaling(base, n, repeat, table, summary):
+    """Throughput of the sweep on a Dask LocalCluster of 1 and of 2 single-threaded worker
+    processes (wall, medians of interleaved rounds); appends rows, returns a note."""
+    from dask.distributed import Client, LocalCluster
+    logging.getLogger("distributed").setLevel(logging.ERROR)   # the scheduler's INFO lines
+    rates = {1: [], 2: []}
+    clusters = {}
+    try:
+        for w in (1, 2):
+            clusters[w] = LocalCluster(n_workers=w, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.ERROR)
+        clients = {w: Client(c) for w, c in clusters.items()}
+        for w, c in clients.items():          # warm: each worker compiles/loads once
+            montecarlo.sweep(base, 64 * w, 0, progress=False, scheduler=c)
+        for _ in range(max(3, repeat // 2)):
+            for w, c in clients.items():
+                t0 = time.perf_counter()
+                montecarlo.sweep(base, n, 0, progress=False, scheduler=c)
+                rates[w].append(n / (time.perf_counter() - t0))
+        for c in clients.values():
+            c.close()
+    finally:
+        for c in clusters.values():
+            c.close()
+    r1, r2 = float(np.median(rates[1])), float(np.median(rates[2]))
+    eff = r2 / (2 * r1)
+    table.append((f"Dask LocalCluster, 1 worker (1 thread), {n} runs (wall)",
+                  f"{r1:.0f} runs/s", 1.0, ""))
+    table.append((f"Dask LocalCluster, 2 workers (1 thread each), {n} runs (wall)",
+                  f"{r2:.0f} runs/s", r2 / r1, ""))
+    summary.append(("Monte Carlo: Dask 1 -> 2 workers scaling efficiency", eff, 0.8))
+    return (f"Dask: {len(rates[1])} interleaved rounds, rates "
+            + "; ".join(f"{w} worker(s) " + ", ".join(f"{r:.0f}" for r in v)
+                        for w, v in rates.items()) + " runs/s.")
 
 
 def bench_sim(out, summary, repeat):
@@ -415,7 +567,7 @@ show.done = 0
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=REPEAT, help="interleaved rounds (>= 5)")
-    ap.add_argument("--runs", type=int, default=2000, help="Monte Carlo runs")
+    ap.add_argument("--runs", type=int, default=1000, help="Monte Carlo runs")
     ap.add_argument("--skip", nargs="*", default=[], choices=["controller", "of", "sf",
                                                               "sampled", "montecarlo", "derive",
                                                               "sim"])
@@ -435,10 +587,10 @@ def main(argv=None):
                 bench_loop(lib, fb, specs, out, d, a.repeat, summary)
                 show(out)
     if "sampled" not in a.skip:
-        bench_sampled(out, a.repeat)
+        bench_sampled(out, a.repeat, specs, summary)
         show(out)
     if "montecarlo" not in a.skip:
-        bench_montecarlo(out, summary, a.runs)
+        bench_montecarlo(out, summary, a.runs, specs, a.repeat)
         show(out)
     if "derive" not in a.skip:
         summary.append(("make derive (s, wall)", bench_derive(out), -8))

@@ -149,7 +149,9 @@ SHARED = {
     "integrator": (("--integrator",), dict(
         choices=params.INTEGRATORS, default=None,
         help="'cvodes': CVODES BDF with the exact Jacobian; 'dop853': the explicit "
-             "Dormand-Prince 8(5,3) in C (odin.integrate); 'auto': for the continuous loop "
+             "Dormand-Prince 8(5,3) in C (odin.integrate); 'rodas': Hairer's RODAS, a "
+             "Rosenbrock 4(3) method in C on the exact Jacobian (continuous loop only); "
+             "'auto': for the continuous loop "
              "dop853 with output feedback, cvodes for the stiff state-feedback loop; with "
              "--sample-time dop853 on the plant over each period (either feedback; CVODES "
              "with a thruster lag or the full model's sea); default: the scenario's (auto)")),

@@ -385,6 +385,10 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
     runs only runs start..n-1 and writes ``head`` (the header and the rows already done, as
     they were) instead of the header; ``into`` then holds those rows already."""
     check_size(n, base)
+    if base.solver.integrator == "rodas":
+        raise params.ParameterError("solver.integrator = rodas (--integrator rodas) runs the "
+                                    "continuous loop only; the Monte Carlo takes auto, cvodes "
+                                    "or dop853")
     with errors.watching_sigint():
         return _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress,
                       backend, [] if into is None else into, ranges, start, head)

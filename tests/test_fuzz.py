@@ -427,3 +427,160 @@ def test_fuzz_gains_check(scenario):
         rc, out, err = run_cli(cli.main, argv)
         check_outcome(rc, out, err, argv, out_dir, False, path)
         assert "internal error" not in err, err
+
+
+# --- missions and every command's parser -------------------------------------------------------
+
+def _toml_value(v):
+    """A TOML literal of a Python value (numbers, NaN, inf, bools, strings, nested lists)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v == math.inf else
+                                            "-inf" if v == -math.inf else repr(v))
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+
+
+coords = st.one_of(st.floats(-300, 300), st.sampled_from([0.0, 1e300, math.nan, math.inf]))
+MISSION_KEYS = {"speeds": st.lists(st.one_of(st.floats(0.5, 5), st.sampled_from(
+                    [0.0, -1.0, 1e9, math.nan])), max_size=5),
+                "speed": st.one_of(st.floats(0.5, 5), st.sampled_from([0.0, -3.0, math.inf])),
+                "acceptance_radius": st.sampled_from([5.0, 0.0, -1.0, 1e6, math.nan]),
+                "loiter_radius": st.sampled_from([25.0, 0.1, -5.0, math.inf]),
+                "loiter_time": st.sampled_from([10.0, 0.0, -1.0, 1e12]),
+                "lookahead": st.sampled_from([10.0, 0.0, math.nan]),
+                "tau_rd_max": st.sampled_from([30.0, 0.0, 1e16]),
+                "guidance_period": st.sampled_from([0.05, 0.0, 1e-9, 10.0]),
+                "bogus_key": st.just(1.0), "name": st.sampled_from(["m", 3.0])}
+
+
+@st.composite
+def mission_tables(draw):
+    """[mission] tables: waypoints (few, repeated, non-finite, too close) or a pattern with
+    good and bad parameters, plus some of the other keys with hostile values."""
+    table = {}
+    if draw(st.booleans()):
+        n = draw(st.integers(0, 5))
+        wps = [[draw(coords), draw(coords)] for _ in range(n)]
+        if n and draw(st.integers(0, 3)) == 0:
+            wps.append(list(wps[-1]))                       # a repeated waypoint
+        table["waypoints"] = wps if draw(st.integers(0, 5)) else "[[0, 0]]"
+    else:
+        kind = draw(st.sampled_from(["lawnmower", "racetrack", "circle", "spiral"]))
+        pat = {"type": kind}
+        for k in draw(st.lists(st.sampled_from(["length", "width", "spacing", "radius",
+                                                "laps", "points", "x0", "wobble"]),
+                               max_size=3, unique=True)):
+            pat[k] = draw(st.sampled_from([20.0, 60.0, 0.0, -10.0, 1e9, math.nan]))
+        table["pattern"] = pat
+    for k in draw(st.lists(st.sampled_from(sorted(MISSION_KEYS)), max_size=3, unique=True)):
+        table[k] = draw(MISSION_KEYS[k])
+    return table
+
+
+def _mission_toml(table):
+    lines = ["[mission]"]
+    pattern = table.get("pattern")
+    for k, v in table.items():
+        if k != "pattern":
+            lines.append(f"{k} = {v if isinstance(v, str) and v.startswith('[') else _toml_value(v)}")
+    if pattern is not None:
+        lines.append("[mission.pattern]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in pattern.items()]
+    return "\n".join(lines) + "\n"
+
+
+@settings(max_examples=25, **PROFILE)
+@example(table={"waypoints": [[0.0, 0.0], [60.0, 0.0]], "speed": 3.0, "loiter_time": 10.0})
+@example(table={"waypoints": [[0.0, 0.0]]})
+@example(table={"waypoints": [[0.0, 0.0], [0.0, 0.0]]})
+@example(table={"waypoints": [[0.0, 0.0], [math.nan, 1.0]]})
+@example(table={"pattern": {"type": "lawnmower", "spacing": -10.0}})
+@given(table=mission_tables())
+def test_fuzz_mission(table):
+    """odin sim --mission FILE with generated missions: a mission is flown or refused with one
+    line naming the waypoint, leg or key (exit 2), never an internal error."""
+    from odin import cli
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        path = tmp / "mission.toml"
+        path.write_text(_mission_toml(table))
+        out_dir = tmp / "out"
+        argv = ["sim", "--preset", "fast", "--mission", str(path), "--dt", "0.5", "--no-plot",
+                "--out", str(out_dir)]
+        rc, out, err = run_cli(cli.main, argv)
+        names = set(table) | set(table.get("pattern", {})) | {"waypoint", "leg", "mission",
+                                                              "speed", "(10)", "(47)"}
+        assert "internal error" not in err, err
+        check_outcome(rc, out, err, argv + [f"--{n}" for n in names], out_dir, False, path)
+        event("flown" if rc == 0 else f"exit {rc}")
+
+
+def _parser_of(command):
+    from odin import cli
+    p = cli.build_parser()
+    sub = next(a for a in p._actions if isinstance(a, type(p._subparsers._group_actions[0])))
+    sp = sub.choices[command.split()[0]]
+    if " " in command:
+        subsub = next(a for a in sp._actions if hasattr(a, "choices") and isinstance(
+            a.choices, dict))
+        sp = subsub.choices[command.split()[1]]
+    return p, sp
+
+
+def _all_commands():
+    from odin import cli
+    p = cli.build_parser()
+    sub = next(a for a in p._actions if hasattr(a, "choices") and isinstance(a.choices, dict))
+    out = []
+    for name, sp in sub.choices.items():
+        subsub = [a for a in sp._actions if hasattr(a, "choices") and isinstance(a.choices, dict)]
+        out += [f"{name} {s}" for s in subsub[0].choices] if subsub else [name]
+    return sorted(out)
+
+
+ALL_COMMANDS = _all_commands()
+TOKENS = ["1", "0", "-1", "nan", "inf", "1e300", "abc", "", "--", "-", "=", "output", "state",
+          "of", "paper", "fast", "x=1", "k21=nan", "sensors.seed=-1", "--no-such-option"]
+
+
+@st.composite
+def any_command_line(draw):
+    """A command and a few of its own options with generated values (a third of them not the
+    option's type), or stray tokens."""
+    from odin import cli
+    command = draw(st.sampled_from(ALL_COMMANDS))
+    _, sp = _parser_of(command)
+    opts = sorted({o for a in sp._actions for o in a.option_strings
+                   if o.startswith("--") and o not in ("--help", "--version")})
+    argv = command.split()
+    for o in draw(st.lists(st.sampled_from(opts or ["--out"]), max_size=3, unique=True)):
+        argv += [o, draw(st.sampled_from(TOKENS))]
+    if draw(st.integers(0, 4)) == 0:
+        argv.append(draw(st.sampled_from(TOKENS)))
+    return argv
+
+
+@settings(max_examples=150, **PROFILE)
+@given(argv=any_command_line())
+def test_fuzz_every_command_parses_or_says_why(argv):
+    """Every command's parser (odin.cli, the one every command uses) on generated option
+    values: it parses, or refuses in one line naming an option or value (InputError, exit 2);
+    never another exception. Parsing only: running each command is the tests above and each
+    command's own tests (some take minutes)."""
+    from odin import cli
+    p = cli.build_parser()
+    try:
+        cli.parse(p, argv)
+        event("parsed")
+    except errors.InputError as e:
+        msg = str(e)
+        assert "\n" not in msg.strip(), msg
+        assert msg.startswith("odin"), msg
+        event("refused")
+    except SystemExit as e:    # argparse's own --help/--version paths only
+        assert e.code in (0, None), (argv, e.code)
