@@ -185,6 +185,11 @@ def test_another_casadi_uses_the_compiled_code(monkeypatch):
         loader.Library("tanh", "serialized")
 
 
+# the extras `all` leaves out, and why (pyproject.toml says the same beside each)
+NOT_IN_ALL = {"peers": "make bench's comparison packages: no test needs them, numbalsoda "
+                       "builds only with a Fortran compiler and JAX is 600 MB"}
+
+
 def test_extras_test_is_the_core_and_all_is_everything():
     """`test` pulls no other capability's extra (only derive, which the core tests check);
     `all` names every extra; CI installs `all` before README's test command."""
@@ -194,7 +199,8 @@ def test_extras_test_is_the_core_and_all_is_everything():
     (everything,) = extras["all"]
     assert everything.startswith(f"{name}[")
     named = set(everything[len(name) + 1:-1].split(","))
-    assert named == set(extras) - {"all"}, set(extras) - {"all"} - named
+    assert named == set(extras) - {"all"} - set(NOT_IN_ALL), \
+        set(extras) - {"all"} - set(NOT_IN_ALL) - named
     others = {"dask", "sdp", "fmi", "control", "netcdf", "bench"}
     own = {r.split("[")[1].rstrip("]") for r in extras["test"] if r.startswith(name + "[")}
     assert own == {"derive"} and not own & others
