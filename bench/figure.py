@@ -105,7 +105,7 @@ def main(argv=None):
 def phases(d, n, env):
     sys.path.insert(0, str(ROOT))
     from odin import params, render, sampled
-    s = params.section6()
+    s = params.paper()
     r = sampled.run(s)
     (d / "data.pkl").write_bytes(pickle.dumps(render.figure_data(r, render.title(s))))
     runs = [json.loads(subprocess.run([sys.executable, "-c", PHASES, str(d / "data.pkl"),

@@ -244,7 +244,7 @@ def scipy_runs(lib, s, fname, rhs, jac):
 
 
 def bench_loop(lib, feedback, specs, out, d, repeat, summary):
-    s = params.section6() if feedback == "of" else params.section6(feedback="sf")
+    s = params.paper() if feedback == "of" else params.paper(feedback="sf")
     fname = f"ode_{feedback}"
     grid, x0 = core.output_grid(s), core.initial_state(lib, s)
     auto = integrate.choose(feedback, "auto", lib.backend)
@@ -574,7 +574,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     load0 = os.getloadavg()
     lib = loader.library("tanh", "compiled")
-    s = params.section6()
+    s = params.paper()
     t0 = time.perf_counter()
     specs = {sp_[0]: sp_ for sp_ in closed_loop.specs("tanh")}
     out, summary = [], []

@@ -130,9 +130,9 @@ SHARED = {
         choices=params.PLANTS, default=None,
         help="'reduced': model (7) with the constant loads [loads]; 'full': model (1) with "
              "ocean current, wind and waves [environment]; default: the scenario's (reduced)")),
-    "sigma": (("--sigma",), dict(
+    "sigma": (("--saturation",), dict(
         choices=_SIGMAS, default=None,
-        help=f"saturation function of Definition 3.1 (a folder of generated/): "
+        help=f"the saturation function σ of Definition 3.1 (a folder of generated/): "
              f"{', '.join(_SIGMAS)}; default: the scenario's ({_SIGMA_DEFAULT})")),
     "t_final": (("--t-final",), dict(
         type=float, metavar="S", default=None,
@@ -437,8 +437,18 @@ def jsonable(v):
     raise TypeError(f"not JSON serializable: {type(v).__name__}")
 
 
+# options that were renamed: the old spelling is refused naming the new one
+RENAMED = {"--sigma": ("--saturation", "the saturation function sigma of Definition 3.1; "
+                                       "sigma_* keys are standard deviations")}
+
+
 def parse(parser, argv):
     """Parse ``argv``; an argument no option of the command takes is one line naming it."""
+    for a in argv:
+        flag = a.split("=")[0]
+        if flag in RENAMED:
+            new, what = RENAMED[flag]
+            raise errors.InputError(f"{parser.prog}: {flag} is now {new} ({what})")
     args, extra = parser.parse_known_args(argv)
     if extra:
         prog = getattr(args, "_prog", parser.prog)

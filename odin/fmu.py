@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation FMUs of the ODIN controller and plant, built from the standalone C.
 
-``python -m odin.fmu [--out DIR] [--sigma S]`` (or ``make fmu``) writes
+``odin fmu [--out DIR] [--saturation S]`` (or ``make fmu``) writes
 ``odin_controller_<sigma>.fmu`` and ``odin_plant.fmu``. Each holds a modelDescription.xml
 whose names, units and descriptions come from generated/manifest.json (itself written from
 derive/units.py, like the C header comments) and start values from odin.params (Section 6),
@@ -78,7 +78,7 @@ def _var(name, causality, variability, start=None, vtype="Real", initial=None):
 
 def controller_variables(sigma="tanh", scenario: params.Scenario = None):
     """The controller FMU's variables, in value-reference order per type."""
-    s = scenario or params.section6()
+    s = scenario or params.paper()
     fn = loader.manifest()["saturations"][sigma]["functions"]["step_of"]
     vals = s.named_values()
     p_names = dict(fn["inputs"])["p"]
@@ -116,7 +116,7 @@ def controller_variables(sigma="tanh", scenario: params.Scenario = None):
 
 
 def plant_variables(scenario: params.Scenario = None):
-    s = scenario or params.section6()
+    s = scenario or params.paper()
     vals = s.named_values()
     vehicle = ("m_RB", "m_A", "J_RB", "J_A", "d_l", "d_r")
     out = [_var(n, "parameter", "fixed", vals[n]) for n in vehicle]
@@ -345,7 +345,7 @@ def run(args):
     params.validate(s)
     sigma = s.solver.sigma
     if sigma not in loader.manifest()["saturations"]:
-        raise errors.InputError(f"--sigma {sigma}: not generated")
+        raise errors.InputError(f"--saturation {sigma}: not generated")
     out = cli.outdir(args)
     from . import output
     names = (f"odin_controller_{sigma}.fmu", "odin_plant.fmu")

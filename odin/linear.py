@@ -73,7 +73,7 @@ def plant(s: params.Scenario = None, u0: float = None, psi0: float = 0.0,
     speed tau_ud/d_l the Section 6 reference settles at), v = r = 0, heading psi0, no load,
     through the compiled plant's generated Jacobian."""
     control = _control()
-    s = s or params.section6()
+    s = s or params.paper()
     lib = lib or loader.library(s.solver.sigma)
     f = lib.function("plant")
     u0 = s.reference.tau_ud0 / s.vehicle.d_l if u0 is None else u0

@@ -795,8 +795,9 @@ def _check_events(s):
                 f"the time resolution {TIME_RESOLUTION:g} s: merge the two switches")
 
 
-def section6(**solver):
-    """The Section 6 experiment exactly as printed (output feedback, the paper's gains)."""
+def paper(**solver):
+    """The preset 'paper': the Section 6 experiment exactly as printed (output feedback, the
+    paper's gains); ``odin sim --preset paper`` and scenarios/section6.toml."""
     return Scenario(solver=Solver(**solver))
 
 
@@ -808,7 +809,16 @@ FAST_GAINS = Gains(k11=0.5, k12=0.5, k21=600.0, k22=600.0, k3=4.0, k4=8.0)
 
 
 def fast(**solver):
+    """The preset 'fast': the paper's experiment with K2 = 600 I (FAST_GAINS)."""
     return Scenario(gains=FAST_GAINS, solver=Solver(**solver))
 
 
-PRESETS = {"paper": section6, "fast": fast}
+PRESETS = {"paper": paper, "fast": fast}   # the CLI's --preset names are these functions
+
+
+def __getattr__(name):
+    """The old spelling of a preset, refused naming the new one."""
+    if name == "section6":
+        raise AttributeError("odin.params.section6 is now odin.params.paper, the name of the "
+                             "preset on the command line (--preset paper)")
+    raise AttributeError(f"module 'odin.params' has no attribute {name!r}")

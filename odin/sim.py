@@ -185,7 +185,7 @@ def run(args):
     with figure or contextlib.nullcontext(), output.OutputSet(out, owns=SIM_FILES) as o:
         try:
             lib = loader.library(s.solver.sigma, args.backend)
-        except (ValueError, FileNotFoundError) as e:   # --sigma not generated, no generated/
+        except (ValueError, FileNotFoundError) as e:   # --saturation not generated, no generated/
             raise errors.InputError(str(e)) from None
         t0 = time.perf_counter()
         failed = None

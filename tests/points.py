@@ -13,7 +13,7 @@ _SCALES = {"x": 10, "y": 10, "psi": 3, "u": 3, "v": 1, "r": 0.5, "x_d": 10, "y_d
 
 
 def base_values():
-    s = params.section6()
+    s = params.paper()
     vals = s.named_values()
     vals.update(tau_ud=s.reference.tau_ud0, tau_ud_cmd=s.reference.tau_ud0, omega_ud=1.0,
                 tau_rd=1.33 * s.vehicle.J)

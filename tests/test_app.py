@@ -333,7 +333,7 @@ def test_dragging_a_gain_changes_the_path(page, server):
                            timeout=WAIT_MS)
     after = data(page, "x")
     assert not np.array_equal(before, after)
-    s = params.section6().replace(gains={"k21": k21})
+    s = params.paper().replace(gains={"k21": k21})
     r = sampled.run(s, loader.library(s.solver.sigma))
     np.testing.assert_array_equal(after, r.state("x"))
     np.testing.assert_array_equal(data(page, "y"), r.state("y"))

@@ -126,7 +126,7 @@ def test_weight_matrix_is_V4(lib, rng):
     """e^T P e / 2 with P = weight_matrix equals V4 of diagnostics_sf at states the sampling
     tool places at errors e (rho asymmetric)."""
     rho = np.array([3.0, 5.0, 7.0])
-    s = params.section6(feedback="sf").replace(weights=dict(zip(C.RHO, rho)))
+    s = params.paper(feedback="sf").replace(weights=dict(zip(C.RHO, rho)))
     fam = C.family(C.Case("paper", "sf", "line"))
     P = C.weight_matrix(fam, rho)
     E = rng.normal(size=(6, 6))
@@ -143,7 +143,7 @@ def test_hessian_agrees_with_the_sampling_tool(lib, rng, segment, psi_d):
     EPS^2 d^T H d / 2 to second order, H in earth-frame coordinates; the tool's circle heading
     is psi_d = 1. Along r_e alone V4' > 0 for every rho3 > 0 (the preset's gains)."""
     rho = np.array([150.0, 900.0, 7.0])
-    s = params.section6(feedback="sf").replace(weights=dict(zip(C.RHO, rho)))
+    s = params.paper(feedback="sf").replace(weights=dict(zip(C.RHO, rho)))
     H = C.hessian_at(C.Case("paper", "sf", segment), rho, psi_d, frame="earth")
     D = np.vstack([np.eye(6)[5], np.linalg.eigh(H)[1][:, -1], rng.normal(size=(6, 6))])
     L = s.loads

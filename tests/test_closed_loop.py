@@ -31,12 +31,12 @@ def test_fast_preset_tracks_within_60s(feedback, lib):
 @pytest.mark.parametrize("init", params.OBSERVER_INIT)
 @pytest.mark.parametrize("feedback", ["sf", "of"])
 def test_paper_gains_estimates_within_bounds(feedback, init, lib):
-    s = params.section6(feedback=feedback).replace(initial={"observer_init": init})
+    s = params.paper(feedback=feedback).replace(initial={"observer_init": init})
     assert_estimates_within_bounds(core.simulate(s, lib))
 
 
 def test_centre_initialization_starts_at_centre(lib):
-    s = params.section6()
+    s = params.paper()
     r = core.simulate(s.replace(solver={"t_final": 1.0}), lib)
     b = s.bounds
     centre = [(b.tau_Eu_min + b.tau_Eu_max) / 2, (b.tau_Ev_min + b.tau_Ev_max) / 2,
@@ -49,7 +49,7 @@ def test_reference_switches_to_circle(lib):
     """tau_rd = 1.33 J after 12 s: r_d tends to tau_rd/d_r; on the circle the Coriolis terms of
     (9) couple surge and sway, m v_d r_d - d_l u_d + tau_ud = 0 and m u_d r_d + d_l v_d = 0, so
     u_d tends to tau_ud d_l / (d_l^2 + m^2 r_d^2)."""
-    s = params.section6(t_final=60.0)
+    s = params.paper(t_final=60.0)
     r = core.simulate(s, lib)
     v = s.vehicle
     assert np.abs(r.state("r_d")[r.t <= 12.0]).max() < 1e-15  # straight line until 12 s
@@ -75,7 +75,7 @@ def test_smooth_surge_change_is_tracked(lib):
 
 
 def test_compiled_and_serialized_trajectories_agree(lib, lib_serialized):
-    s = params.section6(t_final=20.0)
+    s = params.paper(t_final=20.0)
     a = core.simulate(s, lib)
     b = core.simulate(s, lib_serialized)
     assert a.x.shape == b.x.shape
@@ -84,7 +84,7 @@ def test_compiled_and_serialized_trajectories_agree(lib, lib_serialized):
 
 
 def test_deterministic(lib):
-    s = params.section6()
+    s = params.paper()
     a, b = core.simulate(s, lib), core.simulate(s, lib)
     np.testing.assert_array_equal(a.x, b.x)
 
@@ -92,7 +92,7 @@ def test_deterministic(lib):
 def test_default_run_observer_errors_small_after_30s(lib):
     """Section 6 default (output feedback, centre initialization): X2~, r~, tau~_El, tau~_Er are
     below 1e-4 from t = 30 s on (Lemma 3.2's convergence)."""
-    r = core.simulate(params.section6(), lib)
+    r = core.simulate(params.paper(), lib)
     obs = np.abs(np.column_stack([r.diag["state_tilde"], r.diag["tau_tilde"]]))
     assert obs[r.t >= 30.0].max() < 1e-4
 
@@ -120,12 +120,12 @@ def test_integrator_failure_keeps_computed_samples(lib, tmp_path, capsys, monkey
     monkeypatch.setattr(casadi, "integrator", failing)
     monkeypatch.setattr(core, "_INTEGRATORS", {})
     with pytest.raises(core.SimulationError, match=r"failed after t = 20 s.*x=.*injected") as e:
-        core.simulate(params.section6(), lib)
+        core.simulate(params.paper(), lib)
     r = e.value.result
     assert not r.complete and r.t[-1] == pytest.approx(20.0) and len(r.t) == 401
     monkeypatch.setattr(casadi, "integrator", real)
     monkeypatch.setattr(core, "_INTEGRATORS", {})
-    ok = core.simulate(params.section6(t_final=20.0), lib)
+    ok = core.simulate(params.paper(t_final=20.0), lib)
     # the kept samples are right (restarting at every sample costs a little accuracy)
     scale = np.maximum(np.abs(ok.x).max(axis=0), 1.0)
     assert np.max(np.abs(r.x - ok.x) / scale) < 1e-6

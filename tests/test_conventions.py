@@ -72,7 +72,7 @@ def test_out_and_usage(command):
 
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 def test_shared_options_where_they_apply(command):
-    """A command that builds a scenario (--preset) takes --scenario, --sigma and --gain, and
+    """A command that builds a scenario (--preset) takes --scenario, --saturation and --gain, and
     --feedback and --backend unless NOT_APPLICABLE says why; a command that draws random
     numbers takes --seed; one with --departure or --draw takes --seed too."""
     d = _dests(COMMANDS[command])
@@ -187,7 +187,7 @@ def test_same_defaults_for_the_same_quantity():
     var = {v["name"]: v for v in fmu.controller_variables()[0]}
     assert var["substeps"]["start"] == api
     assert params.Controller().sample_time is None and var["Ts"]["start"] == fmu.TS_START
-    s = params.section6().replace(controller={"sample_time": 0.1, "substeps": 3})
+    s = params.paper().replace(controller={"sample_time": 0.1, "substeps": 3})
     var = {v["name"]: v for v in fmu.controller_variables(scenario=s)[0]}
     assert (var["Ts"]["start"], var["substeps"]["start"]) == (0.1, 3)
     import inspect
@@ -257,3 +257,14 @@ def test_parsers_have_no_duplicate_options():
                 assert f not in seen, (command, f)
                 seen[f] = a.dest
 
+
+
+def test_one_name_for_each_preset_in_the_cli_and_the_api():
+    """--preset NAME is odin.params.NAME(); the old API name is refused naming the new one."""
+    from odin import params
+    (preset,) = [a for a in COMMANDS["odin sim"]._actions if a.dest == "preset"]
+    assert set(preset.choices) == set(params.PRESETS)
+    for name, fn in params.PRESETS.items():
+        assert getattr(params, name) is fn
+    with pytest.raises(AttributeError, match=r"odin\.params\.section6 is now odin\.params\.paper"):
+        params.section6

@@ -83,7 +83,7 @@ def test_finite_limits_never_reached_change_nothing(lib):
 
 
 def test_section6_default_takes_the_untouched_loop():
-    assert params.departures_active(params.section6()) == []
+    assert params.departures_active(params.paper()) == []
     assert params.departures_active(params.fast()) == []
 
 

@@ -44,7 +44,7 @@ def test_a_converging_run_gets_no_note():
 
 
 def test_the_figure_title_says_it():
-    s = params.section6()
+    s = params.paper()
     t = render.title(s, "preset paper", 937.6)
     assert t.splitlines()[1] == ("slowest closed-loop time constant 937.6 s: too slow to "
                                  "converge within 60 s (try --preset fast)")

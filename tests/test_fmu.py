@@ -31,7 +31,7 @@ def fmus(tmp_path_factory):
 
 
 def _python(delay=0, **solver):
-    s = params.section6(t_final=T_FINAL, dt=TS, rtol=1e-12, atol=1e-12, **solver)
+    s = params.paper(t_final=T_FINAL, dt=TS, rtol=1e-12, atol=1e-12, **solver)
     # the API's default substeps: the FMU's start value is the same (no setting on either side)
     return sampled.simulate(s.replace(controller={"sample_time": TS, "delay": delay}))
 
@@ -50,7 +50,7 @@ def test_model_description_units_and_descriptions_from_the_manifest(fmus):
     elements = dict(loader.manifest()["elements"])
     # a mission's parameters are described by odin.mission (not derived quantities)
     from odin import mission
-    elements.update({n: [u, d] for n, _, _, u, d in mission.fmu_variables(params.section6())})
+    elements.update({n: [u, d] for n, _, _, u, d in mission.fmu_variables(params.paper())})
     for f in fmus:
         with zipfile.ZipFile(f) as z:
             root = ET.fromstring(z.read("modelDescription.xml"))
@@ -66,7 +66,7 @@ def test_model_description_units_and_descriptions_from_the_manifest(fmus):
     ctl = ET.fromstring(zipfile.ZipFile(fmus[0]).read("modelDescription.xml"))
     start = {sv.get("name"): sv.find("Real").get("start") for sv in ctl.iter("ScalarVariable")
              if sv.find("Real") is not None and sv.get("causality") == "parameter"}
-    s6 = params.section6().named_values()
+    s6 = params.paper().named_values()
     assert float(start["k21"]) == s6["k21"] == 1.0 and float(start["d_l"]) == 468.0
 
 
@@ -81,10 +81,10 @@ def test_fmpy_cosimulation_matches_sampled_simulation(fmus):
 
 def test_fmpy_external_reference_inputs(fmus):
     """reference_internal off: the master feeds tau_ud_cmd and tau_rd; same loop."""
-    J = params.section6().vehicle.J
+    J = params.paper().vehicle.J
     t, X, _ = fmu.run_fmpy(*fmus, TS, 14.0,
                            reference=lambda tk: (1875.0, 1.33 * J if tk >= 12.0 - 1e-9 else 0.0))
-    s = params.section6(t_final=14.0, dt=TS, rtol=1e-12, atol=1e-12)
+    s = params.paper(t_final=14.0, dt=TS, rtol=1e-12, atol=1e-12)
     r = sampled.simulate(s.replace(controller={"sample_time": TS}))
     assert _rel(X, r.x[:, :6]) < RTOL_COSIM
 

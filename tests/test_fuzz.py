@@ -190,7 +190,7 @@ T_FINAL = (["0.2", "0.5", "1"], ["0", "-1", "nan", "inf", "abc", "1e12"])
 DT = (["0.1", "0.05", "0.25"], ["0", "1e-12", "nan", "x", "2"])
 OPTIONAL = {
     "--preset": (["paper", "fast"], ["bogus"]), "--feedback": (["output", "state"], ["xx", "of"]),
-    "--plant": (["reduced", "full"], ["mixed"]), "--sigma": (["tanh", "algebraic"], ["erf"]),
+    "--plant": (["reduced", "full"], ["mixed"]), "--saturation": (["tanh", "algebraic"], ["erf"]),
     "--observer-init": (["centre", "zero"], ["middle"]),
     "--rtol": (["1e-8", "1e-6"], ["1", "nan", "0", "1e-20", "x"]),
     "--atol": (["1e-8", "1e-10"], ["-1", "inf"]),

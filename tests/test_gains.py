@@ -45,7 +45,7 @@ def test_tuning_improves_and_respects_limits(lib, tmp_path):
     params.validate(tuned)
     lhs, rhs, margin = params.condition_47(tuned)
     assert margin >= 50.0 - 1e-6
-    paper = gains.objective_value(lib, params.section6())
+    paper = gains.objective_value(lib, params.paper())
     got = gains.objective_value(lib, tuned)
     assert got < paper / 100            # measured: ~750 with the full tuning
     assert got < gains.objective_value(lib, s)  # better than its start, the fast preset

@@ -67,7 +67,7 @@ def test_odin_does_not_import_sympy():
     code = ("import sys, odin, odin.sim, odin.core, odin.loader, odin.scenario, odin.plots, "
             "odin.output, odin.gains, odin.lyapunov, odin.montecarlo; "
             "from odin import core, params; "
-            "core.simulate(params.section6(t_final=1.0)); "
+            "core.simulate(params.paper(t_final=1.0)); "
             "print('sympy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          check=True)

@@ -158,7 +158,7 @@ def test_steps_match_scipy_dop853(lib):
     DOP853 on the same right-hand side (the generated ode_of through CasADi), the same
     tolerances and segments: same number, sizes within RTOL_STEPS."""
     ivp = pytest.importorskip("scipy.integrate")
-    s = params.section6().replace(solver={"rtol": 1e-8, "atol": 1e-8})
+    s = params.paper().replace(solver={"rtol": 1e-8, "atol": 1e-8})
     F = lib.function("ode_of")
     segs = core.segments(s)
     x = core.initial_state(lib, s)
@@ -185,7 +185,7 @@ def test_steps_match_scipy_dop853(lib):
 def test_agrees_with_cvodes(lib, feedback):
     """dop853 at 1e-10 against CVODES at 1e-12, every output sample, both loops (a shorter
     run of state feedback: there dop853 is slow, which is why auto does not choose it)."""
-    s = params.section6(feedback=feedback) if feedback == "sf" else params.section6()
+    s = params.paper(feedback=feedback) if feedback == "sf" else params.paper()
     s = s.replace(solver={"t_final": 60.0 if feedback == "of" else 15.0})
     a = core.simulate(s.replace(solver={"integrator": "dop853"}), lib)
     b = core.simulate(s.replace(solver={"integrator": "cvodes", "rtol": 1e-12,
@@ -198,8 +198,8 @@ def test_agrees_with_cvodes(lib, feedback):
 
 def test_auto_by_loop_and_recorded(lib):
     """auto: dop853 for output feedback, CVODES for state feedback; the metadata says so."""
-    r_of = core.simulate(params.section6().replace(solver={"t_final": 2.0}), lib)
-    r_sf = core.simulate(params.section6(feedback="sf").replace(solver={"t_final": 2.0}), lib)
+    r_of = core.simulate(params.paper().replace(solver={"t_final": 2.0}), lib)
+    r_sf = core.simulate(params.paper(feedback="sf").replace(solver={"t_final": 2.0}), lib)
     assert r_of.stats["integrator"] == "dop853" and r_sf.stats["integrator"] == "cvodes"
     assert output.metadata(r_of, 0.0)["integrator_stats"]["integrator"] == "dop853"
     assert r_of.scenario.solver.integrator == "auto"
@@ -209,7 +209,7 @@ def test_stiffness_test_fires_on_state_feedback(lib):
     """Hairer's stiffness test stops dop853 on the stiff state-feedback loop and not on the
     output-feedback loop; auto then runs CVODES and records why."""
     for fb, stiff in (("sf", True), ("of", False)):
-        s = params.section6(feedback=fb) if fb == "sf" else params.section6()
+        s = params.paper(feedback=fb) if fb == "sf" else params.paper()
         segs = core.segments(s)
         tseg = [0.0] + [b for _, b, _, _ in segs]
         P = np.array([core.parameter_vector(lib, f"ode_{fb}", s, c, r) for _, _, c, r in segs])
@@ -224,7 +224,7 @@ def test_auto_falls_back_to_cvodes(lib, monkeypatch):
     choice forced to dop853), CVODES runs the loop; the fallback is recorded."""
     monkeypatch.setattr(integrate, "choose",
                         lambda fb, req, be: "dop853" if req == "auto" else req)
-    s = params.section6(feedback="sf").replace(solver={"t_final": 20.0})
+    s = params.paper(feedback="sf").replace(solver={"t_final": 20.0})
     r = core.simulate(s, lib)
     assert r.stats["integrator"] == "cvodes" and "stiff" in r.stats["fallback"]
     ref = core.simulate(s.replace(solver={"integrator": "cvodes"}), lib)
@@ -272,7 +272,7 @@ def test_failure_keeps_samples(lib, monkeypatch):
     """core, when dop853 stops (here made to stop after the sample at 12 s): a
     SimulationError naming dop853 and the time, with every sample before it, equal to those
     of the complete run."""
-    s = params.section6().replace(solver={"integrator": "dop853"})
+    s = params.paper().replace(solver={"integrator": "dop853"})
     full = core.simulate(s, lib)
     run = integrate.Dop853.run
 
@@ -294,7 +294,7 @@ def test_periods_with_held_inputs(lib):
     """The generic use (a sampled-data loop's periods): the plant (7) with tau held on each
     period of 0.1 s, inputs (x, tau, p, env) without t, against CVODES."""
     plant = lib.function("plant")
-    s = params.section6()
+    s = params.paper()
     vals = s.named_values()
     p = [vals[n] for n in lib.names("plant", "inputs", "p")]
     env = [vals[n] for n in lib.names("plant", "inputs", "env")]
@@ -322,7 +322,7 @@ def test_diagnostics_bit_identical_to_mapped(lib):
     """The diagnostics and cost evaluated from C at every sample are bit for bit those of the
     previous path (CasADi's map over the samples with the parameter matrix), on a CVODES run
     with a tau_rd step (two segments, a sample at the switch)."""
-    s = params.section6().replace(solver={"integrator": "cvodes", "t_final": 20.0})
+    s = params.paper().replace(solver={"integrator": "cvodes", "t_final": 20.0})
     r = core.simulate(s, lib)
     segs = core.segments(s)
     pv = [core.parameter_vector(lib, "ode_of", s, c, tr) for _, _, c, tr in segs]

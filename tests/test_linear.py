@@ -68,7 +68,7 @@ def test_plant_linearization_about_steady_motion():
     """Model (7) about u = u0, v = r = 0, heading psi0, by hand: x' = u cos psi - v sin psi,
     y' = u sin psi + v cos psi, psi' = r, m u' = m v r - d_l u + tau_u,
     m v' = -m u r - d_l v, J r' = -d_r r + tau_r."""
-    s = params.section6()
+    s = params.paper()
     v = s.vehicle
     u0, psi0 = 3.7, 0.3
     P = linear.plant(s, u0=u0, psi0=psi0)

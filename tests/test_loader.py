@@ -15,7 +15,7 @@ def test_no_compiler_falls_back_with_warning(monkeypatch):
     with pytest.warns(loader.CompilerMissingWarning, match="no C compiler found"):
         lib = loader.Library("tanh", "auto")
     assert lib.backend == "serialized"
-    r = core.simulate(params.section6(t_final=2.0), lib)
+    r = core.simulate(params.paper(t_final=2.0), lib)
     assert r.complete
 
 

@@ -198,7 +198,7 @@ def test_straight_two_waypoint_mission_is_the_papers_line():
     the closed form of (9) from rest, u = U (1 - e^(-d_l t/m)),
     x = U (t - m/d_l (1 - e^(-d_l t/m)))."""
     m = mission.Mission(waypoints=((0.0, 0.0), (300.0, 0.0)), speed=U6, loiter_time=1.0)
-    p = mission.plan(params.section6(), m)
+    p = mission.plan(params.paper(), m)
     line = p.leg == 0
     assert np.all(p.tau_rd[line] == 0.0)
     on = p.ref[:len(line)][line]
@@ -217,7 +217,7 @@ def test_loiter_reproduces_the_papers_circle():
     R = mission.circle_radius(V, 10 * V.m, 1.33 * V.J)
     m = mission.Mission(waypoints=((0.0, 0.0), (60.0, 0.0)), speed=U6, loiter_radius=R,
                         loiter_time=60.0)
-    p = mission.plan(params.section6(), m)
+    p = mission.plan(params.paper(), m)
     assert p.settings["loiter_tau_rd"] == pytest.approx(1.33 * V.J, rel=1e-12)
     late = p.t >= p.t[-1] - 30
     x, y = p.ref[late, 0], p.ref[late, 1]
@@ -366,7 +366,7 @@ def fmus(tmp_path_factory):
 
 FMU_MISSION = mission.Mission(waypoints=((0.0, 0.0), (60.0, 0.0), (60.0, 40.0), (0.0, 40.0)),
                               loiter_time=10.0)
-FMU_S = params.section6().replace(controller={"sample_time": 0.05, "substeps": 5})
+FMU_S = params.paper().replace(controller={"sample_time": 0.05, "substeps": 5})
 
 
 def test_fmu_reference_flies_the_mission_as_the_python_guidance(fmus):

@@ -90,7 +90,7 @@ def test_truncated_library_is_rebuilt_not_loaded(tmp_path, monkeypatch, fake_cc)
             "lib = loader.Library('tanh', 'compiled')\n"
             # CVODES: this test is about the generated library's cache (the fake compiler
             # would hand the C integrator the wrong library)
-            "r = core.simulate(params.section6(t_final=0.5).replace(\n"
+            "r = core.simulate(params.paper(t_final=0.5).replace(\n"
             "    solver={'integrator': 'cvodes'}), lib)\n"
             "print('complete', r.complete, lib.path.stat().st_size)\n")
     p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
@@ -161,7 +161,7 @@ def test_cache_that_is_a_file_falls_back_to_a_temporary_folder(tmp_path, monkeyp
         lib = loader.Library("tanh", "compiled")
     assert lib.backend == "compiled" and (tmp_path / "tmpcache") in lib.path.parents
     cvodes = {"integrator": "cvodes"}     # the fake compiler makes no C integrator
-    assert core.simulate(params.section6(t_final=0.5).replace(solver=cvodes), lib).complete
+    assert core.simulate(params.paper(t_final=0.5).replace(solver=cvodes), lib).complete
 
 
 def test_read_only_cache_falls_back(tmp_path, monkeypatch, fake_cc):

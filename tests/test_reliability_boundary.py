@@ -113,7 +113,7 @@ def test_interrupt_flag_is_not_an_integrator_failure(monkeypatch):
     monkeypatch.setattr(core, "segment_integrator", lambda *a, **k: Interrupted())
     monkeypatch.setattr(errors, "watching_sigint", _no_clear_watch)
     with pytest.raises(KeyboardInterrupt):
-        core.simulate(params.section6(t_final=1.0).replace(solver={"integrator": "cvodes"}))
+        core.simulate(params.paper(t_final=1.0).replace(solver={"integrator": "cvodes"}))
     assert calls == [1]
     errors._INTERRUPT.clear()
 

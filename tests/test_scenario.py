@@ -10,9 +10,9 @@ ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
 
 def test_section6_file_equals_default(lib):
     s_file = scenario.load(ROOT / "scenarios" / "section6.toml")
-    assert s_file == params.section6()
+    assert s_file == params.paper()
     a = core.simulate(s_file, lib)
-    b = core.simulate(params.section6(), lib)
+    b = core.simulate(params.paper(), lib)
     np.testing.assert_array_equal(a.x, b.x)
 
 

@@ -8,7 +8,7 @@ from odin import params
 
 
 def bad(**groups):
-    return params.section6().replace(**groups)
+    return params.paper().replace(**groups)
 
 
 @pytest.mark.parametrize("field", ["m_RB", "m_A", "J_RB", "J_A", "d_l", "d_r"])
@@ -19,7 +19,7 @@ def test_vehicle_positive(field):
 
 @pytest.mark.parametrize("comp", ["Eu", "Ev", "Er"])
 def test_bounds_ordered(comp):
-    b = params.section6().bounds
+    b = params.paper().bounds
     hi = getattr(b, f"tau_{comp}_max")
     with pytest.raises(params.ParameterError, match=rf"bounds \(8\): tau_{comp}_min < "):
         params.validate(bad(bounds={f"tau_{comp}_min": hi + 1.0}))
@@ -80,7 +80,7 @@ def test_other_rules(group, field, value, pattern):
 
 
 def test_section6_is_valid():
-    params.validate(params.section6())
+    params.validate(params.paper())
     params.validate(params.fast())
 
 
@@ -88,7 +88,7 @@ def test_section6_is_valid():
 # "held" and the run failed later as an integrator error blaming the tolerances) -------------
 
 NAN, INF = float("nan"), float("inf")
-S6 = params.section6()
+S6 = params.paper()
 
 
 @pytest.mark.parametrize("group,field,value,name", [
