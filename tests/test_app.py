@@ -473,5 +473,7 @@ def test_ctrl_c_stops_with_one_line(server):
         f"interrupted: the page stopped; exports in {server.folder} are kept"]
     everything = "".join(server.stderr_lines)
     assert "Traceback" not in everything and 'File "' not in everything, everything[-2000:]
-    assert all(line.startswith(("odin app: ", "interrupted: ", "At t = "))
+    # and the runtime's own one-line notice of a first compilation (a fresh cache)
+    assert all(line.startswith(("odin app: ", "interrupted: ", "At t = ",
+                                "compiling generated C once, cached in "))
                for line in everything.splitlines()), everything[-2000:]
