@@ -124,8 +124,10 @@ def make_copy(dest, files, root=ROOT):
 def _limits(mem_bytes, cpu_seconds, niceness):
     def set_limits():
         os.setsid()   # own process group: a timeout ends the whole group
-        if mem_bytes:
-            resource.setrlimit(resource.RLIMIT_AS, (mem_bytes, mem_bytes))
+        if mem_bytes:   # the soft limit: a diverging mutant's Python fails with MemoryError,
+            # while the headless browser of tests/test_app.py may lift its own (as in the suite)
+            hard = resource.getrlimit(resource.RLIMIT_AS)[1]
+            resource.setrlimit(resource.RLIMIT_AS, (mem_bytes, hard))
         if cpu_seconds:   # SIGXCPU at the soft limit, SIGKILL 5 s later
             c = int(cpu_seconds) + 1
             resource.setrlimit(resource.RLIMIT_CPU, (c, c + 5))
