@@ -4,8 +4,9 @@ Contenders (odin.baselines): the paper's design (its generated step function), a
 with integral line-of-sight guidance (Fossen 2021), and NMPC in CasADi/IPOPT. All run in the
 same sampled-data loop (odin.baselines.loop: the project's plant, sensors, actuator limits and
 departures), are tuned by the same optimizer with the same budget on one training scenario,
-then evaluated on held-out scenarios of Section 6 (the line, then the circle from 12 s) and a
-Monte Carlo over far initial conditions.
+then evaluated on held-out scenarios of Section 6 (the line, then the circle from 12 s), the
+lawnmower survey of odin.mission (cross-track error against its legs) and a Monte Carlo over
+far initial conditions.
 
     odin compare [--budget N] [-n N] [--scenarios A,B] [--contenders A,B] [--out DIR]
 
@@ -54,9 +55,9 @@ def substeps(Ts):
 
 # --- scenarios ------------------------------------------------------------------------------
 # name -> (what it is, function(base scenario) -> scenario, controllers told the limits).
-# A mission (odin.mission's lawnmower survey) is one more entry: a function that replaces the
-# reference of the base scenario by the mission's, e.g.
-#     "lawnmower": ("lawnmower survey", lambda b: mission.lawnmower(b), False),
+# A mission scenario's function returns (scenario, odin.mission.Plan): the base scenario with
+# the mission's reference (9) inputs (odin.mission.apply), and the plan whose legs the
+# cross-track error is measured against.
 
 def _limits(b):
     return b.replace(actuators={"tau_u_max": 2000.0, "tau_r_max": 20.0})
@@ -74,10 +75,37 @@ def _outside(b):
                             "tau_Er": 1.25 * hi[2]})
 
 
+def survey():
+    """The shipped lawnmower survey (scenarios/survey.toml's [mission]): a 200 m x 100 m box,
+    lines 20 m apart, acceptance radius 5 m, then a 30-s clockwise loiter of radius 20 m."""
+    from . import mission
+    return mission.lawnmower(x0=0.0, y0=0.0, length=200.0, width=100.0, spacing=20.0,
+                             acceptance_radius=5.0, loiter_radius=20.0, loiter_direction=-1,
+                             loiter_time=30.0, name="lawnmower 200 m x 100 m, 20 m spacing")
+
+
+def _mission(depart, m=survey):
+    """A mission scenario: the departure ``depart`` on the base, then the mission's reference
+    (the guidance at every controller sample): function(base) -> (scenario, plan)."""
+    def make(b):
+        from . import mission
+        return mission.apply(depart(b), m())
+    return make
+
+
+def scenario_of(name, b):
+    """(scenario, mission plan or None) of SCENARIOS[name] on the base b."""
+    out = SCENARIOS[name][1](b)
+    return out if isinstance(out, tuple) else (out, None)
+
+
+def _noise01(b):
+    return b.replace(sensors={"sigma_x": 0.1, "sigma_y": 0.1, "sigma_psi": 0.01, "seed": 0})
+
+
 SCENARIOS = {
     "nominal": ("Section 6, Ts = 20 ms", lambda b: b, False),
-    "noise": ("position noise 0.1 m, heading 0.01 rad", lambda b: b.replace(
-        sensors={"sigma_x": 0.1, "sigma_y": 0.1, "sigma_psi": 0.01, "seed": 0}), False),
+    "noise": ("position noise 0.1 m, heading 0.01 rad", _noise01, False),
     "ts50": ("Ts = 50 ms", _ts50, False),
     "limits": ("|tau_u| <= 2000 N, |tau_r| <= 20 N m", _limits, True),
     "loads_out": ("loads 25 % above the bounds (8)", _outside, False),
@@ -87,7 +115,16 @@ SCENARIOS = {
         "m_RB": 0.8, "m_A": 0.8, "J": 0.8, "d_l": 0.8, "d_r": 0.8}), False),
     "waves": ("full model (1), JONSWAP Hs = 2 m, Tp = 8 s", lambda b: b.replace(
         solver={"plant": "full"}, sea={"Hs": 2.0, "Tp": 8.0, "seed": 0}), False),
+    # held out too: the tuning never sees a mission
+    "lawnmower": ("lawnmower survey (scenarios/survey.toml's mission), Ts = 20 ms",
+                  _mission(lambda b: b), False),
+    "lawnmower_noise": ("lawnmower survey, position noise 0.1 m, heading 0.01 rad",
+                        _mission(_noise01), False),
+    "lawnmower_limits": ("lawnmower survey, |tau_u| <= 2500 N, |tau_r| <= 30 N m (the "
+                         "shipped survey's)", _mission(lambda b: b.replace(
+                             actuators={"tau_u_max": 2500.0, "tau_r_max": 30.0})), True),
 }
+MISSION_SCENARIOS = tuple(k for k in SCENARIOS if k.startswith("lawnmower"))
 
 
 # --- contenders -----------------------------------------------------------------------------
@@ -181,6 +218,45 @@ def metrics(r, lib, s):
         out["J_ell"] = float(np.trapezoid(ell, d.t))
         out["J_72"] = float(np.trapezoid(W, d.t))
     return out
+
+
+def cross_track(t, x, y, plan):
+    """(signed cross-track error (m), leg in force) at times t of the positions (x, y)
+    against the mission's legs: the leg in force is the reference's (plan.leg on the
+    guidance period [t_k, t_k+1) that holds t), the error the distance from that leg's line,
+    positive to its left (the cross product of the leg's direction with the position from its
+    start, over its length); NaN on the loiter after the last waypoint."""
+    t, x, y = (np.asarray(a, dtype=float) for a in (t, x, y))
+    k = np.clip(np.searchsorted(plan.t, t + 1e-9, side="right") - 1, 0, len(plan.leg) - 1)
+    leg = np.asarray(plan.leg)[k]
+    w = plan.waypoints
+    on = leg < len(w) - 1
+    out = np.full(len(t), np.nan)
+    a, d = w[leg[on]], w[leg[on] + 1] - w[leg[on]]
+    out[on] = (d[:, 0] * (y[on] - a[:, 1]) - d[:, 1] * (x[on] - a[:, 0])) / np.hypot(
+        d[:, 0], d[:, 1])
+    return out, leg
+
+
+def mission_metrics(r, plan):
+    """The mission columns of a run (LoopResult) against the plan's legs: cross-track RMS over
+    every leg, RMS and peak |.| after the first leg (the initial transient over), and the
+    acceptance circles the real vehicle entered (in order, each after the previous leg's
+    reference reached its own); and the reference's own cross-track RMS (it cuts the corners
+    inside the acceptance circles), the same for every contender."""
+    e, leg = cross_track(r.t, r.xp[:, 0], r.xp[:, 1], plan)
+    n = len(plan.waypoints) - 1
+    after = (leg >= 1) & (leg < n)
+    Ra = plan.settings["acceptance_radius"]
+    reached, t_start = 0, 0.0
+    for i in range(n):
+        d = np.hypot(r.xp[:, 0] - plan.waypoints[i + 1][0], r.xp[:, 1] - plan.waypoints[i + 1][1])
+        reached += bool(np.any((d <= Ra) & (r.t >= t_start - 1e-9)))
+        t_start = plan.t_reach[i] if i < len(plan.t_reach) else math.inf
+    e_ref, _ = cross_track(r.t, r.ref[:, 0], r.ref[:, 1], plan)
+    return dict(xtrack_rms=_rms(e[leg < n]), xtrack_rms_after_leg0=_rms(e[after]),
+                xtrack_peak_after_leg0=_max(np.abs(e[after])), waypoints_reached=reached,
+                xtrack_rms_reference=_rms(e_ref[leg < n]))
 
 
 def settling_time(t, e, tol):
@@ -353,7 +429,9 @@ def boundary(spec, values, b, name, bisections=4, log=print):
 
 COLUMNS = ("contender", "scenario", "status", "rms_position", "peak_position", "rms_heading",
            "peak_heading", "settling_time", "effort", "peak_tau_u", "peak_tau_r",
-           "time_at_limit", "J_ell", "J_72", "compute_median_ms", "compute_max_ms")
+           "time_at_limit", "J_ell", "J_72", "compute_median_ms", "compute_max_ms",
+           "xtrack_rms", "xtrack_rms_after_leg0", "xtrack_peak_after_leg0",
+           "waypoints_reached", "xtrack_rms_reference")
 
 
 def csv_text(rows, cols):
@@ -390,19 +468,21 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
             + ", ".join(f"{k} = {x:.4g}" for k, x in v.items()))
     for sc in scenarios:
         what, make, knows = SCENARIOS[sc]
+        s, plan = scenario_of(sc, b)
         for name in contenders:
             spec = CONTENDERS[name]
-            s = make(b)
             try:
                 r, s_run, lib = run_one(spec, tuned[name]["values"], s, knows)
                 m = metrics(r, lib, s_run)
+                if plan is not None:
+                    m.update(mission_metrics(r, plan))
                 traces[(name, sc)] = (r.t, *errors_of(r))
             except (params.ParameterError, ValueError) as exc:
                 m = dict(status=f"refused: {exc}")
             rows.append(dict(contender=name, scenario=sc, **m))
             log(f"{sc:10s} {name:8s} " + ", ".join(
-                f"{k} {m[k]:.4g}" for k in ("rms_position", "rms_heading", "effort",
-                                            "compute_median_ms") if k in m))
+                f"{k} {m[k]:.4g}" for k in ("rms_position", "rms_heading", "xtrack_rms",
+                                            "effort", "compute_median_ms") if k in m))
     if n_mc:
         starts = far_starts(n_mc, seed)
         for name in contenders:
@@ -427,7 +507,7 @@ def figures(rows, traces, contenders, folder):
     paths = []
     scen = sorted({sc for _, sc in traces}, key=list(SCENARIOS).index)
     fig, axes = plt.subplots(len(scen), 2, figsize=(11, 2.1 * len(scen) + 0.6),
-                             squeeze=False, sharex=True, layout="constrained")
+                             squeeze=False, layout="constrained")
     for i, sc in enumerate(scen):
         for name in contenders:
             if (name, sc) in traces:
