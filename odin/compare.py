@@ -242,8 +242,10 @@ def mission_metrics(r, plan):
     """The mission columns of a run (LoopResult) against the plan's legs: cross-track RMS over
     every leg, RMS and peak |.| after the first leg (the initial transient over), and the
     acceptance circles the real vehicle entered (in order, each after the previous leg's
-    reference reached its own); and the reference's own cross-track RMS (it cuts the corners
-    inside the acceptance circles), the same for every contender."""
+    reference reached its own); the reference's own cross-track RMS (it cuts the corners
+    inside the acceptance circles), the same for every contender; and the RMS after the
+    first leg of the vehicle's cross-track error minus the reference's, the part of the
+    cross-track error that is the controller's."""
     e, leg = cross_track(r.t, r.xp[:, 0], r.xp[:, 1], plan)
     n = len(plan.waypoints) - 1
     after = (leg >= 1) & (leg < n)
@@ -256,7 +258,8 @@ def mission_metrics(r, plan):
     e_ref, _ = cross_track(r.t, r.ref[:, 0], r.ref[:, 1], plan)
     return dict(xtrack_rms=_rms(e[leg < n]), xtrack_rms_after_leg0=_rms(e[after]),
                 xtrack_peak_after_leg0=_max(np.abs(e[after])), waypoints_reached=reached,
-                xtrack_rms_reference=_rms(e_ref[leg < n]))
+                xtrack_rms_reference=_rms(e_ref[leg < n]),
+                xtrack_rms_vs_reference=_rms((e - e_ref)[after]))
 
 
 def settling_time(t, e, tol):
@@ -431,7 +434,7 @@ COLUMNS = ("contender", "scenario", "status", "rms_position", "peak_position", "
            "peak_heading", "settling_time", "effort", "peak_tau_u", "peak_tau_r",
            "time_at_limit", "J_ell", "J_72", "compute_median_ms", "compute_max_ms",
            "xtrack_rms", "xtrack_rms_after_leg0", "xtrack_peak_after_leg0",
-           "waypoints_reached", "xtrack_rms_reference")
+           "waypoints_reached", "xtrack_rms_reference", "xtrack_rms_vs_reference")
 
 
 def csv_text(rows, cols):

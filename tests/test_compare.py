@@ -79,7 +79,7 @@ def test_mission_metrics_by_hand():
     p = _Plan([(0, 0), (10, 0), (10, 10)], [0, 1, 2, 3, 4], [0, 0, 1, 1, 2], [2.0, 4.0])
     t = np.arange(5.0)
     xp = np.array([[0, 3, 0], [9.5, 1, 0], [11, 0.5, 0], [8, 9.7, 0], [30, 30, 0]], float)
-    ref = np.array([[0, 0], [5, 0.5], [10, 0], [10, 5], [30, 30]], float)
+    ref = np.array([[0, 0], [5, 0.5], [10, 0], [10.5, 5], [30, 30]], float)
     r = type("R", (), dict(t=t, xp=xp, ref=ref))
     m = compare.mission_metrics(r, p)
     # cross-track on the legs: 3, 1 (leg 0), -1, 2 (leg 1); after leg 0: -1, 2
@@ -88,7 +88,10 @@ def test_mission_metrics_by_hand():
     assert m["xtrack_peak_after_leg0"] == pytest.approx(2.0)
     # (9.5, 1) is within 1 m of (10, 0)? |(-0.5, 1)| = 1.118: no; (8, 9.7): |(-2, -0.3)|: no
     assert m["waypoints_reached"] == 0
-    assert m["xtrack_rms_reference"] == pytest.approx(math.sqrt((0 + 0.25 + 0 + 0) / 4))
+    # the reference's: 0, 0.5 (leg 0), 0, -0.5 (leg 1); the vehicle's less the reference's
+    # after leg 0: -1 - 0, 2 - (-0.5)
+    assert m["xtrack_rms_reference"] == pytest.approx(math.sqrt((0 + 0.25 + 0 + 0.25) / 4))
+    assert m["xtrack_rms_vs_reference"] == pytest.approx(math.sqrt((1 + 6.25) / 2))
     r.xp[1, 1] = 0.5       # now |(-0.5, 0.5)| = 0.707 <= 1: the first circle entered
     assert compare.mission_metrics(r, p)["waypoints_reached"] == 1
 
