@@ -212,7 +212,8 @@ def metrics(r, lib, s):
                compute_median_ms=float(np.median(r.compute) * 1e3) if len(r.compute) else
                math.nan,
                compute_max_ms=float(np.max(r.compute) * 1e3) if len(r.compute) else math.nan,
-               compute_total_s=float(np.sum(r.compute)) if len(r.compute) else math.nan)
+               compute_total_s=float(np.sum(r.compute)) if len(r.compute) else math.nan,
+               compute_over_ts=float(np.mean(r.compute > Ts)) if len(r.compute) else math.nan)
     if len(r.t) > 1:
         d = loop.diagnostics(lib, r)
         ell, W = d.series("cost", "ell"), d.series("cost", "W")
@@ -434,7 +435,7 @@ def boundary(spec, values, b, name, bisections=4, log=print):
 COLUMNS = ("contender", "scenario", "status", "rms_position", "peak_position", "rms_heading",
            "peak_heading", "settling_time", "effort", "peak_tau_u", "peak_tau_r",
            "time_at_limit", "J_ell", "J_72", "compute_median_ms", "compute_max_ms",
-           "compute_total_s",
+           "compute_total_s", "compute_over_ts",
            "xtrack_rms", "xtrack_rms_after_leg0", "xtrack_peak_after_leg0",
            "waypoints_reached", "xtrack_rms_reference", "xtrack_rms_vs_reference")
 
