@@ -84,12 +84,13 @@ def survey():
                              loiter_time=30.0, name="lawnmower 200 m x 100 m, 20 m spacing")
 
 
-def _mission(depart, m=survey):
+def _mission(depart, m=None):
     """A mission scenario: the departure ``depart`` on the base, then the mission's reference
-    (the guidance at every controller sample): function(base) -> (scenario, plan)."""
+    (the guidance at every controller sample) of m() (None: survey()): function(base) ->
+    (scenario, plan)."""
     def make(b):
         from . import mission
-        return mission.apply(depart(b), m())
+        return mission.apply(depart(b), (m or survey)())
     return make
 
 
@@ -254,7 +255,8 @@ def mission_metrics(r, plan):
     Ra = plan.settings["acceptance_radius"]
     reached, t_start = 0, 0.0
     for i in range(n):
-        d = np.hypot(r.xp[:, 0] - plan.waypoints[i + 1][0], r.xp[:, 1] - plan.waypoints[i + 1][1])
+        wx, wy = plan.waypoints[i + 1]
+        d = np.hypot(r.xp[:, 0] - wx, r.xp[:, 1] - wy)
         reached += bool(np.any((d <= Ra) & (r.t >= t_start - 1e-9)))
         t_start = plan.t_reach[i] if i < len(plan.t_reach) else math.inf
     e_ref, _ = cross_track(r.t, r.ref[:, 0], r.ref[:, 1], plan)
@@ -474,7 +476,13 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
             + ", ".join(f"{k} = {x:.4g}" for k, x in v.items()))
     for sc in scenarios:
         what, make, knows = SCENARIOS[sc]
-        s, plan = scenario_of(sc, b)
+        try:
+            s, plan = scenario_of(sc, b)
+        except errors.InputError as exc:      # a mission the base cannot fly (MissionError)
+            for name in contenders:
+                rows.append(dict(contender=name, scenario=sc, status=f"refused: {exc}"))
+            log(f"{sc}: refused: {exc}")
+            continue
         for name in contenders:
             spec = CONTENDERS[name]
             try:
@@ -573,7 +581,8 @@ def _names(text, known, option):
 def configure(p):
     """The options of `odin compare` (and `python -m odin.compare`)."""
     p.epilog = ("The base is the fast preset sampled at Ts = 20 ms with 1-ms controller "
-                "sub-steps (--sample-time, --substeps change it), output feedback. Writes "
+                "sub-steps (--sample-time, --substeps change it), output feedback; the "
+                "lawnmower scenarios run the mission's own duration (not --t-final). Writes "
                 "comparison.csv, montecarlo.csv, tuned.json, metadata.json and, unless "
                 "--no-plot, comparison_errors.png and comparison_metrics.png into --out.")
     cli.shared(p, "feedback", "t_final", "sample_time", "substeps", "rtol", "atol", "seed",

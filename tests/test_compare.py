@@ -130,6 +130,18 @@ def test_every_contender_flies_a_short_mission_on_the_same_reference():
     assert np.max(np.abs(refs["paper"][:, :6] - plan.ref[:, :6])) < 1e-6
 
 
+def test_a_mission_the_reference_cannot_fly_is_a_refused_row(monkeypatch):
+    from odin import mission
+    # the reference turns too wide for a 12-m second leg: it misses waypoint 2 by 6 m
+    monkeypatch.setattr(compare, "survey", lambda: mission.Mission(
+        waypoints=((0.0, 0.0), (15.0, 0.0), (15.0, 12.0))))
+    tuned = {"pid-los": {"values": compare.CONTENDERS["pid-los"].start}}
+    rows, *_ = compare.compare(compare.base(Ts=0.05), ["pid-los"], ["lawnmower"], 0, 0, 0,
+                               log=lambda *a: None, tuned=tuned)
+    assert len(rows) == 1 and rows[0]["status"].startswith(
+        "refused: mission: the reference did not reach waypoint 2")
+
+
 def test_settling_time_by_hand():
     t = np.arange(6.0)
     assert compare.settling_time(t, [5, 3, 0.2, 0.05, 0.01, 0.0], 0.1) == 3.0
