@@ -31,16 +31,16 @@ from . import __version__, errors, params
 
 # name: (module, one-line help). The order is the order of `odin --help`.
 COMMANDS = {
-    "sim": ("odin.sim", "simulate the closed loop (default: the paper's Section 6 run)"),
-    "gains": ("odin.gains", "check, tune and compare gain sets"),
-    "montecarlo": ("odin.montecarlo", "many random runs: test the global tracking claim"),
-    "lyapunov": ("odin.lyapunov", "sample the error space for V4' < 0 (state feedback)"),
-    "certificate": ("odin.certificate", "SDP certificate of V4' < 0 near the reference "
+    "sim": ("odin.commands.sim", "simulate the closed loop (default: the paper's Section 6 run)"),
+    "gains": ("odin.commands.gains", "check, tune and compare gain sets"),
+    "montecarlo": ("odin.commands.montecarlo", "many random runs: test the global tracking claim"),
+    "lyapunov": ("odin.commands.lyapunov", "sample the error space for V4' < 0 (state feedback)"),
+    "certificate": ("odin.commands.certificate", "SDP certificate of V4' < 0 near the reference "
                                         "(extra sdp)"),
-    "fmu": ("odin.fmu", "build the FMI 2.0 co-simulation FMUs of the controller and the plant"),
-    "app": ("odin.app", "the design page in the browser: tune the gains, watch the run "
+    "fmu": ("odin.commands.fmu", "build the FMI 2.0 co-simulation FMUs of the controller and the plant"),
+    "app": ("odin.commands.app", "the design page in the browser: tune the gains, watch the run "
                         "(extra app)"),
-    "compare": ("odin.compare", "the paper's controller against PID-LOS and NMPC, same loop "
+    "compare": ("odin.commands.compare", "the paper's controller against PID-LOS and NMPC, same loop "
                                 "and departures"),
 }
 

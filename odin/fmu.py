@@ -30,7 +30,7 @@ import uuid
 import xml.sax.saxutils as xs
 import zipfile
 
-from . import cli, errors, loader, params
+from . import errors, loader, params
 
 FMU_SRC = loader.package_data("fmi")   # the FMU wrappers' C: fmi/ of the clone
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", "-fPIC", "-shared")
@@ -328,47 +328,6 @@ def build(out_dir="out/fmu", sigma="tanh", scenario=None):
     """Both FMUs, their start values from ``scenario`` (default: Section 6); returns
     (controller path, plant path)."""
     return build_controller(out_dir, sigma, scenario), build_plant(out_dir, scenario)
-
-
-def configure(p):
-    """The options of `odin fmu` (and `python -m odin.fmu`)."""
-    p.epilog = ("Writes odin_controller_<sigma>.fmu, odin_plant.fmu and metadata.json into "
-                "--out (default out/fmu); the FMUs' start values are the scenario's (Ts: its "
-                f"[controller] sample_time, else {TS_START:g} s; substeps: its [controller] "
-                "substeps). Needs a C compiler and the 'fmi' extra (FMPy's FMI 2.0 headers).")
-    cli.shared(p, "preset", "scenario", "sigma", "gain", "out")
-    return p
-
-
-def run(args):
-    s = cli.scenario(args)
-    params.validate(s)
-    sigma = s.solver.sigma
-    if sigma not in loader.manifest()["saturations"]:
-        raise errors.InputError(f"--saturation {sigma}: not generated")
-    out = cli.outdir(args)
-    from . import output
-    names = (f"odin_controller_{sigma}.fmu", "odin_plant.fmu")
-    with output.OutputSet(out, owns=names + (output.METADATA,)) as o:
-        paths = build(o.dir, sigma, s)
-        c = s.controller
-        final = o.commit(cli.metadata(args, scenario=s.as_dict(), fmus={
-            "controller": {"file": paths[0].name, "Ts_start_s": c.sample_time or TS_START,
-                           "substeps_start": c.substeps},
-            "plant": {"file": paths[1].name}}))
-    for n in names:
-        print(final / n)
-    print(final / output.METADATA)
-    return 0
-
-
-def main(argv=None):
-    return cli.module_main(configure, run, "python -m odin.fmu", "fmu",
-                           __doc__.split("\n\n")[0], argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
 
 
 def osp_system_structure(folder, controller_fmu, plant_fmu, Ts, substeps=SUBSTEPS):

@@ -1,4 +1,4 @@
-"""Robustness maps (python -m odin.robustness): tracking outside the theory.
+"""Robustness maps (python -m odin.commands.robustness): tracking outside the theory.
 
 Each map sweeps one departure (odin.departures) from the clean sampled-data loop of the fast
 preset and of the tuned gains (scenarios/tuned.toml), output feedback, 60 s, Ts = 0.01 s with
@@ -8,8 +8,8 @@ Tracking counts as LOST when the run fails or the RMS position error exceeds LOS
 the RMS heading error LOST_HEADING rad; the boundary is located between grid values by
 bisection. Noise and sea maps take the median over SEEDS seeds.
 
-    python -m odin.robustness [--out DIR] [--quick]     maps, figures, robustness.md table
-    python -m odin.robustness --cost                    wall time of each departure / clean
+    python -m odin.commands.robustness [--out DIR] [--quick]     maps, figures, robustness.md table
+    python -m odin.commands.robustness --cost                    wall time of each departure / clean
 """
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from . import cli, core, errors, loader, metrics, params, sampled, scenario as scenario_mod
+from . import core, errors, loader, metrics, params, sampled, scenario as scenario_mod
 
 TS = 0.01
 SUBSTEPS_MAX = 256   # the generated step's limit (derive/sampled.py)
@@ -45,7 +45,7 @@ def substeps(Ts):
 
 def bases():
     """The two gain sets the maps are drawn for, sampled at TS."""
-    tuned = scenario_mod.load(cli.scenario_path("tuned"))
+    tuned = scenario_mod.load(loader.package_data("scenarios") / "tuned.toml")
     out = {}
     for name, s in (("fast", params.fast()), ("tuned", tuned)):
         out[name] = s.replace(solver={"feedback": "of"},
@@ -258,65 +258,3 @@ def cost(repeats=5):
         ref = times["clean (full)" if "full" in name else "clean (reduced)"]
         lines.append(f"| {name} | {t:.3f} | {t / ref:.2f} |")
     return "\n".join(lines), times
-
-
-def main(argv=None):
-    def go(argv):
-        p = cli.Parser(prog="python -m odin.robustness", description=__doc__.split("\n\n")[0])
-        p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/robustness"))
-        p.add_argument("--figures", type=pathlib.Path, default=pathlib.Path("docs/figures"),
-                       help="folder of the robustness_*.png figures (default docs/figures)")
-        p.add_argument("--quick", action="store_true", help="one seed, no bisection")
-        p.add_argument("--cost", action="store_true", help="only the wall-time table")
-        p.add_argument("--replot", action="store_true",
-                       help="only redraw the figures from --out's maps.json")
-        a = p.parse_args(argv)
-        a.out.mkdir(parents=True, exist_ok=True)
-        if a.replot:
-            try:
-                js = json.loads((a.out / "maps.json").read_text())
-            except FileNotFoundError:
-                raise errors.InputError(f"--replot: no {a.out / 'maps.json'}; run the maps "
-                                        "first") from None
-            result = {n: {b: [tuple(r) + (None,) for r in rows] for b, rows in per.items()}
-                      for n, per in js["maps"].items()}
-            bounds = {tuple(k.split(" ")): (tuple(v) if isinstance(v, list) else v)
-                      for k, v in js["boundaries"].items()}
-            print("wrote " + ", ".join(map(str, figures(result, bounds, a.figures))))
-            return 0
-        if a.cost:
-            text, times = cost()
-            print(text)
-            (a.out / "cost.md").write_text(text + "\n")
-            return 0
-        t0 = time.perf_counter()
-        result, specs, seeds = maps(a.quick)
-        bounds = {}
-        for name, per in result.items():
-            _, make, seeded = specs[name]
-            for bname, rows in per.items():
-                mk = (lambda v, b=bases()[bname]: make(b, v))
-                sd, nb = (seeds if seeded else (0,)), (0 if a.quick else 4)
-                if name in FACTOR_MAPS:   # from the exact model outward, on each side
-                    i1 = [r[0] for r in rows].index(1.0)
-                    bounds[(name, bname)] = (boundary(rows[i1::-1], mk, sd, nb),
-                                             boundary(rows[i1:], mk, sd, nb))
-                else:
-                    bounds[(name, bname)] = boundary(rows, mk, sd, nb)
-        text = table(result, bounds)
-        (a.out / "robustness.md").write_text(text + "\n")
-        js = {n: {b: [[r[0], r[1], r[2], r[3]] for r in rows] for b, rows in per.items()}
-              for n, per in result.items()}
-        (a.out / "maps.json").write_text(json.dumps(
-            {"maps": js, "boundaries": {f"{n} {b}": v for (n, b), v in bounds.items()}},
-            default=str, indent=1))
-        paths = figures(result, bounds, a.figures)
-        print(text)
-        print(f"\n{time.perf_counter() - t0:.0f} s; wrote {a.out / 'robustness.md'}, "
-              f"{a.out / 'maps.json'}, " + ", ".join(map(str, paths)))
-        return 0
-    return errors.run(go, argv, "python -m odin.robustness")
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,6 +1,6 @@
 """The sampled-data controller against the continuous one, as a table (docs/deployment.md).
 
-``python -m odin.ts_table`` prints, for both presets and both feedback modes, the continuous
+``python -m odin.commands.ts_table`` prints, for both presets and both feedback modes, the continuous
 run and each sample time of TABLE_TS with sub-steps of at most 1 ms (odin.sampled.H_MAX): the
 largest tracking error at the end, the RMS of ||X1e|| and the largest estimate error over the
 last 30 s; then the largest Ts keeping every tracking error below 1e-2 at the end, found by
@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from . import cli, core, errors, params, sampled
+from . import core, errors, params, sampled
 
 TABLE_TS = (0.001, 0.01, 0.02, 0.05, 0.1, 0.2)
 
@@ -91,17 +91,3 @@ def _largest_ok(base, ok, threshold, bisections):
         else:
             hi = mid
     return lo
-
-
-def main(argv=None):
-    """python -m odin.ts_table: print the table (no options but --help)."""
-    def go(argv):
-        cli.Parser(prog="python -m odin.ts_table", description=__doc__,
-                   formatter_class=argparse.RawDescriptionHelpFormatter).parse_args(argv)
-        table()
-        return 0
-    return errors.run(go, argv, prog="python -m odin.ts_table")
-
-
-if __name__ == "__main__":
-    sys.exit(main())

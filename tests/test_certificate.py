@@ -15,6 +15,7 @@ import pytest
 from conftest import needs_extra
 
 from odin import certificate as C
+from odin.commands import certificate as C_cmd
 from odin import lyapunov, params
 
 SDP = needs_extra("sdp", "cvxpy", "clarabel")   # the tests that solve the SDP
@@ -313,7 +314,7 @@ def test_outside_the_feasible_ranges_no_rho_works(rng):
 
 @SDP
 def test_cli_in_a_fresh_interpreter_without_sympy(tmp_path):
-    code = ("import sys; from odin import certificate as c; "
+    code = ("import sys; from odin.commands import certificate as c; "
             f"rc = c.main(['--preset', 'paper', '--feedback', 'state', '--segment', 'line', "
             f"'--out', {str(tmp_path / 'c')!r}]); "
             "print('sympy' in sys.modules, rc)")
@@ -338,7 +339,7 @@ def test_cli_in_a_fresh_interpreter_without_sympy(tmp_path):
 
 @SDP
 def test_cli_bad_input(capsys, tmp_path):
-    assert C.main(["--preset", "paper", "--gain", "k4=-1", "--segment", "line",
+    assert C_cmd.main(["--preset", "paper", "--gain", "k4=-1", "--segment", "line",
                    "--out", str(tmp_path / "o")]) == 2
     assert "gains.k4 must be positive" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
@@ -350,7 +351,7 @@ def test_cli_usage_errors_are_one_line(capsys):
                        (["--phases", "2"], "--phases must be >= 4: got 2"),
                        (["--feedback", "both"], "'both' is no longer accepted"),
                        (["--no-such-option"], "unrecognized argument '--no-such-option'")):
-        assert C.main(argv) == 2
+        assert C_cmd.main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("error: "), err
         assert says in err and "usage:" not in err, err

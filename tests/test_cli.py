@@ -204,13 +204,15 @@ def _signature(parser):
 
 
 def test_module_entry_points_share_the_parser(capsys):
-    """`python -m odin.X` takes exactly the options of `odin X`, with the same defaults."""
-    from odin import gains, lyapunov, montecarlo, sim
+    """`python -m odin.commands.X` (and `python -m odin.sim`) takes exactly the options of
+    `odin X`, with the same defaults."""
+    from odin.commands import gains, lyapunov, montecarlo, sim
     for mod, name in ((sim, "sim"), (montecarlo, "montecarlo"), (lyapunov, "lyapunov"),
                       (gains, "gains")):
+        prog = "python -m odin.sim" if name == "sim" else f"python -m odin.commands.{name}"
         assert mod.main(["--help"]) == 0
-        assert capsys.readouterr().out.startswith(f"usage: python -m odin.{name}")
-        alone = cli.command_parser(f"python -m odin.{name}", name, "")
+        assert capsys.readouterr().out.startswith(f"usage: {prog}")
+        alone = cli.command_parser(prog, name, "")
         mod.configure(alone)
         assert _signature(alone) == _signature(dict(_parsers())[("odin", name)])
 

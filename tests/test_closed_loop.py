@@ -4,6 +4,7 @@ import pytest
 
 from conftest import ATOL_TRAJECTORY, TRACKING_TOL
 from odin import core, params
+from odin.commands import sim as sim_cmd
 
 
 def assert_estimates_within_bounds(r):
@@ -130,7 +131,7 @@ def test_integrator_failure_keeps_computed_samples(lib, tmp_path, capsys, monkey
     scale = np.maximum(np.abs(ok.x).max(axis=0), 1.0)
     assert np.max(np.abs(r.x - ok.x) / scale) < 1e-6
     monkeypatch.setattr(casadi, "integrator", failing)
-    assert sim.main(["--no-plot", "--out", str(tmp_path / "o")]) == 1
+    assert sim_cmd.main(["--no-plot", "--out", str(tmp_path / "o")]) == 1
     assert (tmp_path / "o" / "timeseries.csv").is_file()
     assert "CVODES failed after t = 20 s" in capsys.readouterr().err
     monkeypatch.setattr(core, "_INTEGRATORS", {})

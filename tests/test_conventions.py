@@ -16,6 +16,7 @@ import sys
 import pytest
 
 from odin import cli, params
+from odin.commands import sim as sim_cmd
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 COMMANDS = {" ".join(w): p for w, p in cli.leaf_parsers()}
@@ -161,7 +162,7 @@ def test_sim_seed_seeds_the_departures(tmp_path, capsys):
             "--departure", "sensors.sigma_x=0.5"]
 
     def x(name, *more):
-        assert sim.main(base + list(more) + ["--out", str(tmp_path / name)]) == 0
+        assert sim_cmd.main(base + list(more) + ["--out", str(tmp_path / name)]) == 0
         return np.load(tmp_path / name / "timeseries.npz")["x"]
 
     a, b = x("a", "--seed", "3"), x("b", "--departure", "sensors.seed=3")

@@ -6,6 +6,8 @@ import math
 import pytest
 
 from odin import gains, loader, params, render, sim
+from odin.commands import sim as sim_cmd
+from odin import summary
 
 
 def _slow_root(s):
@@ -20,12 +22,12 @@ def _slow_root(s):
 @pytest.mark.parametrize("preset", ["paper", "fast"])
 def test_time_constant_matches_the_hand_linearization(preset):
     s = params.PRESETS[preset]()
-    tc = sim.time_constant(loader.library("tanh"), s)
+    tc = summary.time_constant(loader.library("tanh"), s)
     assert tc == pytest.approx(-1 / _slow_root(s), rel=0.02)
 
 
 def test_the_paper_run_explains_its_slow_convergence(capsys, tmp_path):
-    assert sim.main(["--no-plot", "--out", str(tmp_path / "sim")]) == 0
+    assert sim_cmd.main(["--no-plot", "--out", str(tmp_path / "sim")]) == 0
     out = capsys.readouterr().out
     assert "all tracking errors < 1e-3 from t = never within the run" in out
     (line,) = [ln for ln in out.splitlines() if ln.startswith("slowest closed-loop")]
@@ -36,11 +38,11 @@ def test_the_paper_run_explains_its_slow_convergence(capsys, tmp_path):
 
 
 def test_a_converging_run_gets_no_note():
-    assert sim.slow_mode_note(3.375, 60.0) == [
+    assert summary.slow_mode_note(3.375, 60.0) == [
         "slowest closed-loop time constant on the line (odin gains check): 3.375 s"]
-    assert len(sim.slow_mode_note(937.6, 60.0)) == 2
-    assert sim.slow_mode_note(None, 60.0) == []
-    assert "unstable" in sim.slow_mode_note(-10.0, 60.0)[0]
+    assert len(summary.slow_mode_note(937.6, 60.0)) == 2
+    assert summary.slow_mode_note(None, 60.0) == []
+    assert "unstable" in summary.slow_mode_note(-10.0, 60.0)[0]
 
 
 def test_the_figure_title_says_it():

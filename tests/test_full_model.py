@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from odin import core, params, sim
+from odin.commands import sim as sim_cmd
 
 TOL = 1e-7   # integrator tolerance 1e-10 over a 60 s run, relative to each state's range
 
@@ -25,6 +26,6 @@ def test_full_equals_reduced(feedback, env, lib):
 
 
 def test_cli_full_plant(tmp_path, capsys):
-    assert sim.main(["--plant", "full", "--t-final", "5", "--no-plot",
+    assert sim_cmd.main(["--plant", "full", "--t-final", "5", "--no-plot",
                      "--out", str(tmp_path)]) == 0
     assert "feedback of" in capsys.readouterr().out

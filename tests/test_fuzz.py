@@ -24,6 +24,9 @@ import warnings
 from hypothesis import HealthCheck, event, example, given, settings, strategies as st
 
 from odin import errors, lyapunov, montecarlo, params, sim
+from odin.commands import lyapunov as lyapunov_cmd
+from odin.commands import montecarlo as montecarlo_cmd
+from odin.commands import sim as sim_cmd
 
 PROFILE = dict(derandomize=True, deadline=None, database=None,
                suppress_health_check=[HealthCheck.too_slow])
@@ -236,7 +239,7 @@ def test_fuzz_sim(argv, scenario, out_kind):
             out_dir.mkdir()
         elif out_kind == "file":
             out_dir.write_text("x")
-        rc, out, err = run_cli(sim.main, argv + ["--out", str(out_dir)])
+        rc, out, err = run_cli(sim_cmd.main, argv + ["--out", str(out_dir)])
         if out_kind == "file":      # refused before any work, the file untouched
             assert rc == 2 and "Traceback" not in out + err, err
             assert out_dir.read_text() == "x"
@@ -266,7 +269,7 @@ def mc_command_lines(draw):
 def test_fuzz_montecarlo(argv):
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = pathlib.Path(tmp) / "mc"
-        rc, out, err = run_cli(montecarlo.main, argv + ["--out", str(out_dir)])
+        rc, out, err = run_cli(montecarlo_cmd.main, argv + ["--out", str(out_dir)])
         check_outcome(rc, out, err, argv, out_dir, False)
 
 
@@ -287,7 +290,7 @@ def lyapunov_command_lines(draw):
 @settings(max_examples=10, **PROFILE)
 @given(argv=lyapunov_command_lines())
 def test_fuzz_lyapunov(argv):
-    rc, out, err = run_cli(lyapunov.main, argv)
+    rc, out, err = run_cli(lyapunov_cmd.main, argv)
     assert "Traceback" not in out + err, err
     assert rc in (0, 1, 2)
     if rc == 2:
@@ -358,7 +361,7 @@ def test_fuzz_departures(argv):
     value inside the README's bounds; a refused one (2) names the key."""
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = pathlib.Path(tmp) / "out"
-        rc, out, err = run_cli(sim.main, argv + ["--out", str(out_dir)])
+        rc, out, err = run_cli(sim_cmd.main, argv + ["--out", str(out_dir)])
         check_outcome(rc, out, err, argv, out_dir, False)
         assert "internal error" not in err, err        # validation first, or a mapped error
         if rc in (0, 1):
@@ -392,7 +395,7 @@ def test_fuzz_draws(argv):
     any row was written names the --draw."""
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = pathlib.Path(tmp) / "mc"
-        rc, out, err = run_cli(montecarlo.main, argv + ["--out", str(out_dir)])
+        rc, out, err = run_cli(montecarlo_cmd.main, argv + ["--out", str(out_dir)])
         check_outcome(rc, out, err, argv, out_dir, False)
         assert "internal error" not in err, err
         if rc == 2:

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from odin import core, gains, params
+from odin.commands import gains as gains_cmd
 
 
 def _measured_rate(lib, s, t1, t2, period=None):
@@ -57,13 +58,13 @@ def test_tuning_improves_and_respects_limits(lib, tmp_path):
 def test_check_fails_on_47(capsys, tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text("[gains]\nk21 = 1600.0\nk22 = 1600.0\n")
-    assert gains.main(["check", "--scenario", str(f)]) == 1
+    assert gains_cmd.main(["check", "--scenario", str(f)]) == 1
     out = capsys.readouterr().out
     assert "condition (47)" in out and "FAILS" in out and "1875" in out
 
 
 def test_check_prints_everything(capsys):
-    assert gains.main(["check", "--preset", "fast"]) == 0
+    assert gains_cmd.main(["check", "--preset", "fast"]) == 0
     out = capsys.readouterr().out
     for key in ("condition (10)", "condition (47)", "eps0 of (48)", "bound (41)", "r_d^max",
                 "local convergence, line", "local convergence, circle"):
@@ -71,12 +72,12 @@ def test_check_prints_everything(capsys):
 
 
 def test_tune_rejects_negative_limit(capsys):
-    assert gains.main(["tune", "--tau-u-max", "-5"]) == 2
+    assert gains_cmd.main(["tune", "--tau-u-max", "-5"]) == 2
     assert "--tau-u-max must be positive: got -5" in capsys.readouterr().err
 
 
 def test_unknown_option(capsys):
-    assert gains.main(["check", "--no-such-option"]) == 2
+    assert gains_cmd.main(["check", "--no-such-option"]) == 2
     assert "--no-such-option" in capsys.readouterr().err
 
 

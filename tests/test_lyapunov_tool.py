@@ -3,6 +3,7 @@ V4' it evaluates is the derivative of V4 along trajectories."""
 import numpy as np
 
 from odin import core, lyapunov, params
+from odin.commands import lyapunov as lyapunov_cmd
 
 
 def test_error_states_hit_requested_errors(lib, rng):
@@ -32,6 +33,6 @@ def test_V4_dot_integrates_to_V4(lib):
 
 
 def test_cli_runs(capsys):
-    assert lyapunov.main(["-n", "20", "--scales", "1"]) == 0
+    assert lyapunov_cmd.main(["-n", "20", "--scales", "1"]) == 0
     out = capsys.readouterr().out
     assert "along the Section 6 run" in out and "circle" in out

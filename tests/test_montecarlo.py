@@ -8,6 +8,7 @@ import pytest
 from conftest import extra_reason
 
 from odin import core, montecarlo, params
+from odin.commands import montecarlo as montecarlo_cmd
 
 BASE = params.fast().replace(solver={"t_final": 20.0, "dt": 0.1, "rtol": 1e-8, "atol": 1e-8})
 
@@ -59,12 +60,12 @@ def test_dask_local_cluster_same_table(tmp_path):
 
 
 def test_cli_sweep_and_rerun(tmp_path, capsys):
-    assert montecarlo.main(["-n", "6", "--horizon", "10", "--out", str(tmp_path),
+    assert montecarlo_cmd.main(["-n", "6", "--horizon", "10", "--out", str(tmp_path),
                             "--no-progress", "--worst", "2"]) == 0
     out = capsys.readouterr().out
     assert "6 runs in" in out and "--rerun" in out
     assert (tmp_path / "summary.csv").is_file() and (tmp_path / "montecarlo.png").is_file()
-    assert montecarlo.main(["-n", "6", "--horizon", "10", "--rerun", "2",
+    assert montecarlo_cmd.main(["-n", "6", "--horizon", "10", "--rerun", "2",
                             "--out", str(tmp_path / "r2")]) == 0
     assert (tmp_path / "r2" / "timeseries.npz").is_file()
     # the re-run reproduces the sweep's run 2
@@ -78,7 +79,7 @@ def test_cli_sweep_and_rerun(tmp_path, capsys):
                                       (["--rerun", "9", "-n", "3"], "--rerun 9 is not a run"),
                                       (["--radius", "-1"], "--radius is out of range")])
 def test_cli_bad_input(args, msg, capsys, tmp_path):
-    assert montecarlo.main(args + ["--out", str(tmp_path)]) == 2
+    assert montecarlo_cmd.main(args + ["--out", str(tmp_path)]) == 2
     assert msg in capsys.readouterr().err
 
 
@@ -87,9 +88,9 @@ def test_cli_scheduler_address(tmp_path, capsys):
     distributed = pytest.importorskip("dask.distributed",
                                       reason=extra_reason("dask", "dask.distributed"))
     args = ["-n", "5", "--horizon", "10", "--seed", "11", "--no-progress", "--chunk", "2"]
-    assert montecarlo.main(args + ["--out", str(tmp_path / "local")]) == 0
+    assert montecarlo_cmd.main(args + ["--out", str(tmp_path / "local")]) == 0
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
-        assert montecarlo.main(args + ["--out", str(tmp_path / "dask"), "--scheduler",
+        assert montecarlo_cmd.main(args + ["--out", str(tmp_path / "dask"), "--scheduler",
                                        cluster.scheduler_address]) == 0
     assert _rows(tmp_path / "local" / "summary.csv") == _rows(tmp_path / "dask" / "summary.csv")

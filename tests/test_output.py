@@ -13,6 +13,8 @@ import pytest
 from conftest import needs_extra
 
 from odin import loader, montecarlo, output, params, sampled, sim
+from odin.commands import montecarlo as montecarlo_cmd
+from odin.commands import sim as sim_cmd
 
 NETCDF = needs_extra("netcdf", "xarray", "netCDF4")
 ELEMENTS = loader.manifest()["elements"]
@@ -37,7 +39,7 @@ def _unit_expected(name):
 
 def _sim(tmp_path, argv, name="o"):
     out = tmp_path / name
-    assert sim.main(argv + ["--out", str(out)]) == 0
+    assert sim_cmd.main(argv + ["--out", str(out)]) == 0
     return out
 
 
@@ -119,7 +121,7 @@ def test_monte_carlo_summary_units_and_netcdf(tmp_path, capsys):
     argv = ["-n", "4", "--chunk", "2", "--t-final", "4", "--no-plot", "--no-progress",
             "--draw", "model_error.d_l=0.8:1.2", "--sample-time", "0.1", "--out", str(out),
             "--format", "netcdf"]
-    assert montecarlo.main(argv) == 0
+    assert montecarlo_cmd.main(argv) == 0
     rows = list(csv.DictReader(open(out / "summary.csv")))
     units = {r["name"]: r["unit"] for r in csv.DictReader(open(out / "summary.units.csv"))}
     assert list(units) == list(rows[0])
@@ -146,7 +148,7 @@ def test_netcdf_without_its_extra_is_refused_before_the_run(tmp_path, monkeypatc
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name == "xarray" else real(name, *a))
-    assert sim.main(SIM + ["--format", "netcdf", "--out", str(tmp_path / "o")]) == 2
+    assert sim_cmd.main(SIM + ["--format", "netcdf", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--format netcdf needs xarray" in err
     assert "pip install -e '.[netcdf]'" in err

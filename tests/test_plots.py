@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from odin import core, errors, params, plots, render, sim
+from odin.commands import sim as sim_cmd
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 SHORT = ["--preset", "fast", "--t-final", "8", "--dt", "0.1"]
@@ -208,7 +209,7 @@ def test_a_process_that_died_gives_way_to_drawing_in_place(run8, tmp_path, monke
     dead = render.Renderer(fork=False)
     os.kill(dead.pid, signal.SIGKILL)
     monkeypatch.setattr(render, "take", lambda: dead)
-    assert errors.run(sim.main, SHORT + ["--out", str(tmp_path / "o")]) == 0
+    assert errors.run(sim_cmd.main, SHORT + ["--out", str(tmp_path / "o")]) == 0
     assert (tmp_path / "o" / "fig2.png").exists() and _gone(dead.pid)
 
 
@@ -233,7 +234,7 @@ def test_a_missing_matplotlib_says_what_to_do(run8, tmp_path, monkeypatch, capsy
     out = tmp_path / "out"
     out.mkdir()
     (out / "metadata.json").write_text("{}")
-    rc = errors.run(sim.main, SHORT[:2] + ["--t-final", "0.5", "--out", str(out)])
+    rc = errors.run(sim_cmd.main, SHORT[:2] + ["--t-final", "0.5", "--out", str(out)])
     err = capsys.readouterr().err
     assert rc == 1 and err.startswith("error: the figure needs matplotlib") and \
         "--no-plot" in err and "Traceback" not in err
@@ -258,7 +259,7 @@ def test_no_plot_never_starts_the_process(monkeypatch, tmp_path):
     render.start_early(["--out", "x"])
     assert started == [1] and render.take() is not None and render.take() is None
     # and odin sim --no-plot builds none either
-    assert errors.run(sim.main, SHORT[:2] + ["--t-final", "0.5", "--no-plot", "--out",
+    assert errors.run(sim_cmd.main, SHORT[:2] + ["--t-final", "0.5", "--no-plot", "--out",
                                              str(tmp_path / "o")]) == 0
     assert started == [1]
 
@@ -296,13 +297,13 @@ def _sim(tmp_path, out, *extra):
 
 
 def test_python_m_odin_sim_draws_in_its_process_the_figure_odin_sim_draws(tmp_path):
-    """python -m odin.sim forks the figure's process at its top; in this process sim.main
+    """python -m odin.sim forks the figure's process at its top; in this process sim_cmd.main
     draws in place: the same figure, pixel for pixel."""
     p = _sim(tmp_path, tmp_path / "forked")
     out, err = p.communicate(timeout=120)
     assert p.returncode == 0, err
     assert "fig2.png" in out and not err
-    assert errors.run(sim.main, SHORT + ["--out", str(tmp_path / "here")]) == 0
+    assert errors.run(sim_cmd.main, SHORT + ["--out", str(tmp_path / "here")]) == 0
     np.testing.assert_array_equal(_pixels(tmp_path / "forked" / "fig2.png"),
                                   _pixels(tmp_path / "here" / "fig2.png"))
 
@@ -318,7 +319,7 @@ def _children(pid):
 @pytest.mark.skipif(not pathlib.Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
 def test_ctrl_c_while_the_figure_is_drawn_replaces_nothing_and_leaves_no_process(tmp_path):
     out = tmp_path / "out"
-    assert errors.run(sim.main, SHORT + ["--no-plot", "--out", str(out)]) == 0
+    assert errors.run(sim_cmd.main, SHORT + ["--no-plot", "--out", str(out)]) == 0
     before = {f.name: f.read_bytes() for f in out.iterdir()}
     p = _sim(tmp_path, out)
     deadline = time.monotonic() + 60

@@ -10,6 +10,7 @@ import pytest
 import numpy as np
 
 from odin import cli, montecarlo, plots, progress
+from odin.commands import montecarlo as montecarlo_cmd
 
 MC = ["-n", "7", "--chunk", "2", "--t-final", "5", "--no-plot", "--no-progress", "--seed", "3"]
 
@@ -28,18 +29,18 @@ def _interrupt_after(monkeypatch, first_stopped):
 @pytest.fixture(scope="module")
 def whole(tmp_path_factory):
     out = tmp_path_factory.mktemp("mc") / "whole"
-    assert montecarlo.main(MC + ["--out", str(out)]) == 0
+    assert montecarlo_cmd.main(MC + ["--out", str(out)]) == 0
     return (out / "summary.csv").read_text()
 
 
 def test_resume_gives_the_numbers_of_one_run(tmp_path, monkeypatch, capsys, whole):
     out = tmp_path / "part"
     _interrupt_after(monkeypatch, 4)
-    assert montecarlo.main(MC + ["--out", str(out)]) == 130
+    assert montecarlo_cmd.main(MC + ["--out", str(out)]) == 130
     monkeypatch.undo()
     meta = json.loads((out / "metadata.json").read_text())
     assert not meta["complete"] and meta["rows_written"] == 4
-    assert montecarlo.main(["--resume", str(out)]) == 0
+    assert montecarlo_cmd.main(["--resume", str(out)]) == 0
     assert (out / "summary.csv").read_text() == whole        # byte for byte
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["complete"] and meta["rows_written"] == 7
@@ -53,39 +54,39 @@ def test_resume_of_the_incomplete_copy_replaces_the_complete_previous(tmp_path, 
     """With a complete set in --out, an interrupted sweep goes to --out.incomplete; resuming
     that folder completes the set into --out and removes the incomplete copy."""
     out = tmp_path / "mc"
-    assert montecarlo.main(MC[:1] + ["3"] + MC[2:] + ["--out", str(out)]) == 0   # -n 3
+    assert montecarlo_cmd.main(MC[:1] + ["3"] + MC[2:] + ["--out", str(out)]) == 0   # -n 3
     _interrupt_after(monkeypatch, 2)
-    assert montecarlo.main(MC + ["--out", str(out)]) == 130
+    assert montecarlo_cmd.main(MC + ["--out", str(out)]) == 130
     monkeypatch.undo()
     inc = tmp_path / "mc.incomplete"
     assert json.loads((inc / "metadata.json").read_text())["rows_written"] == 2
-    assert montecarlo.main(["--resume", str(inc), "--worst", "1"]) == 0
+    assert montecarlo_cmd.main(["--resume", str(inc), "--worst", "1"]) == 0
     assert (out / "summary.csv").read_text() == whole and not inc.exists()
 
 
 def test_resume_refuses_what_would_change_the_numbers(tmp_path, monkeypatch, capsys):
     out = tmp_path / "part"
     _interrupt_after(monkeypatch, 2)
-    assert montecarlo.main(MC + ["--out", str(out)]) == 130
+    assert montecarlo_cmd.main(MC + ["--out", str(out)]) == 130
     monkeypatch.undo()
     capsys.readouterr()
     for argv, says in ((["-n", "9"], "not -n"), (["--seed", "4"], "not --seed"),
                        (["--t-final", "6"], "not --t-final")):
-        assert montecarlo.main(["--resume", str(out)] + argv) == 2
+        assert montecarlo_cmd.main(["--resume", str(out)] + argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "--resume takes the set's own options" in err, err
         assert says in err, err
-    assert montecarlo.main(["--resume", str(tmp_path / "nowhere")]) == 2
+    assert montecarlo_cmd.main(["--resume", str(tmp_path / "nowhere")]) == 2
     assert "not a Monte Carlo set" in capsys.readouterr().err
-    assert montecarlo.main(["--resume", str(out)]) == 0          # untouched by the refusals
-    assert montecarlo.main(["--resume", str(out)]) == 2
+    assert montecarlo_cmd.main(["--resume", str(out)]) == 0          # untouched by the refusals
+    assert montecarlo_cmd.main(["--resume", str(out)]) == 2
     assert "the set is complete (7 runs); nothing to resume" in capsys.readouterr().err
 
 
 def test_worst_cases_tell_convergence_from_the_integrator(tmp_path, capsys):
     """A run that does not converge within 5 s is 'NOT converged', whatever the integrator's
     status (here ok), and the two are labelled apart."""
-    assert montecarlo.main(MC + ["--out", str(tmp_path / "o")]) == 0
+    assert montecarlo_cmd.main(MC + ["--out", str(tmp_path / "o")]) == 0
     lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  run ")]
     assert lines and all("NOT converged, final max error" in ln and "(integrator: ok)" in ln
                          for ln in lines)
@@ -129,7 +130,7 @@ def test_monte_carlo_logs_plain_lines(tmp_path, capsys):
     """Without --no-progress, stderr that is not a terminal (pytest's capture, a log file)
     gets plain lines."""
     argv = [a for a in MC if a != "--no-progress"] + ["--out", str(tmp_path / "o")]
-    assert montecarlo.main(argv) == 0
+    assert montecarlo_cmd.main(argv) == 0
     err = capsys.readouterr().err
     assert "\r" not in err and err.count("montecarlo: 100 %") == 1
 

@@ -18,6 +18,11 @@ import pytest
 from conftest import extra_reason, needs_extra
 
 from odin import core, errors, gains, loader, montecarlo, output, params, sim
+from odin.commands import gains as gains_cmd
+from odin.commands import lyapunov as lyapunov_cmd
+from odin.commands import montecarlo as montecarlo_cmd
+from odin.commands import sim as sim_cmd
+from odin import summary
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
@@ -134,7 +139,7 @@ def test_compiler_that_writes_nothing(tmp_path, monkeypatch, fake_cc):
     # and through the boundary: exit 1, nothing written
     loader.library.cache_clear()
     try:
-        rc = errors.run(sim.main, TINY + ["--backend", "compiled", "--out", str(tmp_path / "o")])
+        rc = errors.run(sim_cmd.main, TINY + ["--backend", "compiled", "--out", str(tmp_path / "o")])
     finally:
         loader.library.cache_clear()
     assert rc == 1 and not (tmp_path / "o").exists()
@@ -255,7 +260,7 @@ def test_manifest_records_hashes_of_every_generated_file():
 def previous(tmp_path, capsys):
     """An output folder holding a complete previous run (with a figure)."""
     out = tmp_path / "out"
-    assert errors.run(sim.main, TINY + ["--out", str(out)]) == 0
+    assert errors.run(sim_cmd.main, TINY + ["--out", str(out)]) == 0
     (out / "fig2.png").write_bytes(b"old figure")
     (out / "notes.txt").write_text("the user's own file")
     capsys.readouterr()
@@ -270,7 +275,7 @@ def test_full_disk_keeps_previous_results(previous, monkeypatch, capsys):
             fh.write("t,x\n0,1\n")               # half a file, then the disk is full
         raise OSError(errno.ENOSPC, "No space left on device", str(fname))
     monkeypatch.setattr(output.np, "savetxt", savetxt)
-    rc, _, err = _run(sim.main, TINY + ["--out", str(previous)], capsys)
+    rc, _, err = _run(sim_cmd.main, TINY + ["--out", str(previous)], capsys)
     assert rc == 1
     assert "No space left on device" in err and "nothing was replaced" in err
     assert f"the previous results in {previous} are unchanged" in err
@@ -282,7 +287,7 @@ def test_out_that_is_a_file_is_refused_before_simulating(tmp_path, monkeypatch, 
     target = tmp_path / "results"
     target.write_text("a file")
     monkeypatch.setattr(core, "simulate", lambda *a, **k: pytest.fail("simulated first"))
-    rc, _, err = _run(sim.main, TINY + ["--out", str(target)], capsys)
+    rc, _, err = _run(sim_cmd.main, TINY + ["--out", str(target)], capsys)
     assert rc == 2 and f"--out {target}: exists and is not a folder" in err
 
 
@@ -292,12 +297,12 @@ def test_unwritable_out_is_refused_before_simulating(tmp_path, monkeypatch, caps
     def mkdtemp(*a, **k):
         raise PermissionError(errno.EACCES, "Permission denied", k.get("dir"))
     monkeypatch.setattr(output.tempfile, "mkdtemp", mkdtemp)
-    rc, _, err = _run(sim.main, TINY + ["--out", str(tmp_path / "o")], capsys)
+    rc, _, err = _run(sim_cmd.main, TINY + ["--out", str(tmp_path / "o")], capsys)
     assert rc == 2 and "--out" in err and "Permission denied" in err
 
 
 def test_no_plot_removes_the_old_figure(previous, capsys):
-    rc, _, _ = _run(sim.main, TINY + ["--out", str(previous)], capsys)
+    rc, _, _ = _run(sim_cmd.main, TINY + ["--out", str(previous)], capsys)
     assert rc == 0
     assert not (previous / "fig2.png").exists() and not (previous / "fig2.pdf").exists()
     assert (previous / "notes.txt").read_text() == "the user's own file"   # not ours: kept
@@ -312,7 +317,7 @@ def test_failed_run_never_replaces_a_complete_one(previous, tmp_path, capsys):
     before = _snapshot(previous)
     f = tmp_path / "s.toml"
     f.write_text("[solver]\nmax_num_steps = 1\n")   # CVODES gives up at once
-    rc, out, err = _run(sim.main, ["--scenario", str(f)] + TINY + ["--out", str(previous)],
+    rc, out, err = _run(sim_cmd.main, ["--scenario", str(f)] + TINY + ["--out", str(previous)],
                         capsys)
     assert rc == 1 and "CVODES failed" in err
     assert _snapshot(previous) == before
@@ -326,7 +331,7 @@ def test_failed_run_never_replaces_a_complete_one(previous, tmp_path, capsys):
 def test_nan_is_never_called_converged():
     r = core.simulate(params.fast(t_final=1.0))
     r.diag["errors"][-3:] = np.nan
-    text = sim.summary(r, 0.0)
+    text = summary.summary(r, 0.0)
     assert "all tracking errors < 1e-3 from t = never within the run" in text
     assert "NON-FINITE values (NaN or inf) from t = 0.9 s in errors" in text
 
@@ -339,7 +344,7 @@ MC = ["-n", "4", "--chunk", "2", "--horizon", "2", "--dt", "0.5", "--no-progress
 @pytest.fixture
 def mc_previous(tmp_path, capsys):
     out = tmp_path / "mc"
-    assert errors.run(montecarlo.main, MC + ["--out", str(out)]) == 0
+    assert errors.run(montecarlo_cmd.main, MC + ["--out", str(out)]) == 0
     capsys.readouterr()
     return out
 
@@ -348,7 +353,7 @@ def mc_previous(tmp_path, capsys):
 def test_bad_scheduler_keeps_the_summary(mc_previous, capsys):
     before = _snapshot(mc_previous)
     for address in ("not-an-address", "xyz://host:1"):
-        rc, _, err = _run(montecarlo.main, MC + ["--scheduler", address, "--out",
+        rc, _, err = _run(montecarlo_cmd.main, MC + ["--scheduler", address, "--out",
                                                  str(mc_previous)], capsys)
         assert rc == 2 and f"--scheduler '{address}': cannot reach a Dask scheduler" in err
         assert _snapshot(mc_previous) == before
@@ -360,7 +365,7 @@ def test_unreachable_scheduler(mc_previous, monkeypatch, capsys):
                                       reason=extra_reason("dask", "dask.distributed"))
     monkeypatch.setattr(montecarlo, "CONNECT_TIMEOUT", 0.5)
     before = _snapshot(mc_previous)
-    rc, _, err = _run(montecarlo.main, MC + ["--scheduler", "tcp://127.0.0.1:9", "--out",
+    rc, _, err = _run(montecarlo_cmd.main, MC + ["--scheduler", "tcp://127.0.0.1:9", "--out",
                                              str(mc_previous)], capsys)
     assert rc == 2 and "Timed out" in err and _snapshot(mc_previous) == before
 
@@ -369,7 +374,7 @@ def test_every_run_failing_is_a_clear_error(tmp_path, capsys):
     f = tmp_path / "s.toml"
     f.write_text('preset = "fast"\n[solver]\nmax_num_steps = 1\n')
     out = tmp_path / "mc"
-    rc, _, err = _run(montecarlo.main, MC + ["--scenario", str(f), "--out", str(out)], capsys)
+    rc, _, err = _run(montecarlo_cmd.main, MC + ["--scenario", str(f), "--out", str(out)], capsys)
     assert rc == 1 and "every one of the 4 runs failed" in err and "max()" not in err
     rows = list(csv.DictReader(open(out / "summary.csv")))
     assert len(rows) == 4 and all(r["status"].startswith("integrator failure") for r in rows)
@@ -378,7 +383,7 @@ def test_every_run_failing_is_a_clear_error(tmp_path, capsys):
 
 
 def test_monte_carlo_size_cap_names_memory(capsys):
-    rc, _, err = _run(montecarlo.main, ["-n", "20000000", "--out", "unused"], capsys)
+    rc, _, err = _run(montecarlo_cmd.main, ["-n", "20000000", "--out", "unused"], capsys)
     assert rc == 2 and "-n 20,000,000 runs exceed the cap of 10,000,000" in err
     assert "24 GB of memory" in err
 
@@ -458,7 +463,7 @@ def test_ctrl_c_in_a_monte_carlo(mc_previous, tmp_path):
     """Ctrl-C in a long sweep: exit 130 within a second or two; the finished rows are kept,
     marked incomplete, beside the previous complete summary, which is untouched."""
     before = _snapshot(mc_previous)
-    cmd = [sys.executable, "-m", "odin.montecarlo", "-n", "100000", "--chunk", "4",
+    cmd = [sys.executable, "-m", "odin", "montecarlo", "-n", "100000", "--chunk", "4",
            "--horizon", "20", "--dt", "0.5", "--no-progress", "--seed", "11", "--out",
            str(mc_previous)]
     parent = mc_previous.parent
@@ -490,28 +495,28 @@ def test_ctrl_c_in_a_monte_carlo(mc_previous, tmp_path):
 def test_gains_check_refuses_nan_before_eig(tmp_path, capsys):
     f = tmp_path / "nan.toml"
     f.write_text("[gains]\nk21 = nan\n")
-    rc, out, err = _run(gains.main, ["check", "--scenario", str(f)], capsys)
+    rc, out, err = _run(gains_cmd.main, ["check", "--scenario", str(f)], capsys)
     assert rc == 2 and "gains.k21 must be finite: got nan" in err
     assert "local convergence" not in out
 
 
 def test_lyapunov_refuses_nan(capsys):
     from odin import lyapunov
-    rc, _, err = _run(lyapunov.main, ["--rho1", "nan", "-n", "5"], capsys)
+    rc, _, err = _run(lyapunov_cmd.main, ["--rho1", "nan", "-n", "5"], capsys)
     assert rc == 2 and "weights.rho1 must be finite: got nan" in err
-    rc, _, err = _run(lyapunov.main, ["--radius", "nan", "-n", "5"], capsys)
+    rc, _, err = _run(lyapunov_cmd.main, ["--radius", "nan", "-n", "5"], capsys)
     assert rc == 2 and "--radius" in err
 
 
 def test_gains_tune_checks_out_before_tuning(tmp_path, monkeypatch, capsys):
     """--out is a folder (as everywhere), --save FILE a file; both are checked first."""
     monkeypatch.setattr(gains, "tune", lambda *a, **k: pytest.fail("tuned first"))
-    rc, _, err = _run(gains.main, ["tune", "--save", str(tmp_path), "--out",
+    rc, _, err = _run(gains_cmd.main, ["tune", "--save", str(tmp_path), "--out",
                                    str(tmp_path / "o")], capsys)
     assert rc == 2 and f"--save {tmp_path}: is a folder" in err
     f = tmp_path / "a-file"
     f.write_text("x")
-    rc, _, err = _run(gains.main, ["tune", "--out", str(f)], capsys)
+    rc, _, err = _run(gains_cmd.main, ["tune", "--out", str(f)], capsys)
     assert rc == 2 and f"--out {f}: exists and is not a folder" in err
 
 
@@ -564,7 +569,7 @@ def test_ctrl_c_in_tuning_writes_nothing(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(gains, "tune", interrupted_tune)
     monkeypatch.setattr(errors, "watching_sigint", _keep_flag)
     out = tmp_path / "o"
-    rc, _, err = _run(gains.main, ["tune", "--save", str(target), "--out", str(out)], capsys)
+    rc, _, err = _run(gains_cmd.main, ["tune", "--save", str(target), "--out", str(out)], capsys)
     errors._INTERRUPT.clear()
     assert rc == 130 and (f"tuning stopped; nothing was written, {out} and {target} are "
                           "unchanged") in err
@@ -583,7 +588,7 @@ def test_gains_check_numerical_failure_is_a_failed_run(monkeypatch, capsys):
     def overflow(s, lib=None, file=None):
         raise OverflowError(34, "Numerical result out of range")
     monkeypatch.setattr(gains, "check", overflow)
-    rc, _, err = _run(gains.main, ["check", "--preset", "fast"], capsys)
+    rc, _, err = _run(gains_cmd.main, ["check", "--preset", "fast"], capsys)
     assert rc == 1 and "the local convergence analysis failed numerically" in err
     assert "OverflowError" in err and "internal error" not in err
 

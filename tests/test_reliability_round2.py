@@ -32,6 +32,8 @@ import numpy as np
 import pytest
 
 from odin import departures, errors, loader, montecarlo, output, params, sampled, sim
+from odin.commands import montecarlo as montecarlo_cmd
+from odin.commands import sim as sim_cmd
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 TINY = ["--t-final", "0.5", "--dt", "0.1", "--no-plot"]
@@ -86,7 +88,7 @@ def test_seeds_are_validated_first(group, seed, capsys):
         argv = ["--plant", "full", "--departure", "sea.Hs=0.5"]
     else:
         argv = ["--departure", "sensors.sigma_x=0.1"]
-    rc, _, err = _run(sim.main, TINY + ["--sample-time", "0.1", *argv, "--departure",
+    rc, _, err = _run(sim_cmd.main, TINY + ["--sample-time", "0.1", *argv, "--departure",
                                         f"{group}.seed={seed}", "--out", "unused"], capsys)
     assert rc == 2 and err.strip() == (f"error: {group}.seed must be a whole number in "
                                        f"[0, 2^63 - 1]: got {seed}")
@@ -112,7 +114,7 @@ def test_every_valid_sea_has_a_finite_spectrum(Hs, Tp, gamma):
     ("gamma", 40.0, "sea.gamma must be >= 1 and below 32.6"),
 ])
 def test_a_sea_that_would_overflow_or_turn_negative_is_refused(key, value, words, capsys):
-    rc, _, err = _run(sim.main, TINY + ["--sample-time", "0.1", "--plant", "full",
+    rc, _, err = _run(sim_cmd.main, TINY + ["--sample-time", "0.1", "--plant", "full",
                                         "--departure", "sea.Hs=0.5", "--departure",
                                         f"sea.{key}={value!r}", "--out", "unused"], capsys)
     assert rc == 2 and words in err and len(err.strip().splitlines()) == 1, err
@@ -124,7 +126,7 @@ def test_draw_range_is_validated_before_any_run(monkeypatch, tmp_path, capsys):
     """--draw sensors.sigma_x=-1:1 ran and reported draws with negative sigma as ok (only run
     0's draw was validated, and it happened to be >= 0)."""
     monkeypatch.setattr(montecarlo, "sweep", lambda *a, **k: pytest.fail("a run started"))
-    rc, _, err = _run(montecarlo.main, MC + ["--sample-time", "0.1", "--draw",
+    rc, _, err = _run(montecarlo_cmd.main, MC + ["--sample-time", "0.1", "--draw",
                                              "sensors.sigma_x=-1:1", "--out",
                                              str(tmp_path / "mc")], capsys)
     assert rc == 2 and not (tmp_path / "mc").exists()
@@ -146,7 +148,7 @@ def test_draw_corners_are_validated(draws, culprit, monkeypatch, tmp_path, capsy
     argv = MC + ["--sample-time", "0.1", "--plant", "full", "--departure", "sea.Hs=0.5"]
     for d in draws:
         argv += ["--draw", d]
-    rc, _, err = _run(montecarlo.main, argv + ["--out", str(tmp_path / "mc")], capsys)
+    rc, _, err = _run(montecarlo_cmd.main, argv + ["--out", str(tmp_path / "mc")], capsys)
     assert rc == 2 and f"the draw {culprit}" in err and "is not a valid run" in err, err
 
 
@@ -186,14 +188,14 @@ def test_work_is_estimated_and_refused_before_the_run(argv, words, monkeypatch, 
     option and the numbers, before any array is made."""
     monkeypatch.setattr(sampled, "sample_times", lambda s: pytest.fail("the run started"))
     t0 = time.monotonic()
-    rc, _, err = _run(sim.main, ["--no-plot", "--out", "unused"] + argv, capsys)
+    rc, _, err = _run(sim_cmd.main, ["--no-plot", "--out", "unused"] + argv, capsys)
     assert rc == 2 and words in err and len(err.strip().splitlines()) == 1, err
     assert time.monotonic() - t0 < 5.0
 
 
 def test_monte_carlo_periods_are_capped_per_run(monkeypatch, capsys):
     monkeypatch.setattr(montecarlo, "sweep", lambda *a, **k: pytest.fail("a run started"))
-    rc, _, err = _run(montecarlo.main, ["-n", "10", "--sample-time", "1e-7", "--out",
+    rc, _, err = _run(montecarlo_cmd.main, ["-n", "10", "--sample-time", "1e-7", "--out",
                                         "unused"], capsys)
     assert rc == 2 and "--sample-time" in err and "6e+08 controller periods" in err
 
@@ -203,7 +205,7 @@ def test_monte_carlo_periods_are_capped_per_run(monkeypatch, capsys):
 @pytest.fixture
 def mc_previous(tmp_path, capsys):
     out = tmp_path / "mc"
-    assert errors.run(montecarlo.main, MC + ["--out", str(out)]) == 0
+    assert errors.run(montecarlo_cmd.main, MC + ["--out", str(out)]) == 0
     capsys.readouterr()
     return out
 
@@ -217,7 +219,7 @@ def test_a_failed_sweep_never_replaces_a_complete_summary(mc_previous, tmp_path,
     before = _snapshot(mc_previous)
     f = tmp_path / "s.toml"
     f.write_text('preset = "fast"\n[solver]\nmax_num_steps = 1\n')
-    rc, _, err = _run(montecarlo.main, MC + ["--scenario", str(f), "--out", str(mc_previous)],
+    rc, _, err = _run(montecarlo_cmd.main, MC + ["--scenario", str(f), "--out", str(mc_previous)],
                       capsys)
     partial = mc_previous.with_name(mc_previous.name + ".incomplete")
     assert rc == 1 and "every one of the 4 runs failed" in err
@@ -268,7 +270,7 @@ def _wait_for_rows(parent, name, p, rows=8, wait=60.0):
     pytest.fail(f"no rows appeared: {p.poll()} {p.communicate() if p.poll() is not None else ''}")
 
 
-LONG_MC = [sys.executable, "-m", "odin.montecarlo", "-n", "100000", "--chunk", "4",
+LONG_MC = [sys.executable, "-m", "odin", "montecarlo", "-n", "100000", "--chunk", "4",
            "--t-final", "20", "--dt", "0.5", "--no-progress", "--seed", "11"]
 
 
@@ -304,7 +306,7 @@ def test_a_killed_runs_staging_folder_is_removed_by_the_next_run(tmp_path, capsy
     live = tmp_path / f".mc.tmp-{output._owner().rsplit('.', 1)[0]}.{os.getppid()}-abc"
     old = tmp_path / ".mc.tmp-xyz123"
     live.mkdir(), old.mkdir()
-    assert errors.run(montecarlo.main, MC + ["--out", str(out)]) == 0
+    assert errors.run(montecarlo_cmd.main, MC + ["--out", str(out)]) == 0
     assert not stale.exists() and live.exists() and old.exists()
 
 
@@ -333,7 +335,8 @@ def test_a_lost_dask_scheduler_is_one_line_and_keeps_the_rows(tmp_path):
         worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker",
                                    address, "--nthreads", "1", "--no-dashboard"], **quiet)
         out = tmp_path / "mc"
-        p = _start(LONG_MC[:4] + ["400"] + LONG_MC[5:] + ["--scheduler", address, "--out",
+        n = LONG_MC.index("-n") + 1   # 400 runs instead of 100000
+        p = _start(LONG_MC[:n] + ["400"] + LONG_MC[n + 1:] + ["--scheduler", address, "--out",
                                                           str(out)])
         _wait_for_rows(tmp_path, "mc", p, rows=4, wait=120.0)
         sched.kill()
@@ -381,14 +384,14 @@ def test_disk_errors_are_one_line(code, words, capsys):
 def test_file_size_limit_while_writing_keeps_the_previous_results(tmp_path, monkeypatch,
                                                                   capsys):
     out = tmp_path / "out"
-    assert errors.run(sim.main, TINY + ["--out", str(out)]) == 0
+    assert errors.run(sim_cmd.main, TINY + ["--out", str(out)]) == 0
     capsys.readouterr()
     before = _snapshot(out)
 
     def savetxt(fname, *a, **k):
         raise OSError(errno.EFBIG, "File too large", str(fname))
     monkeypatch.setattr(output.np, "savetxt", savetxt)
-    rc, _, err = _run(sim.main, TINY + ["--out", str(out)], capsys)
+    rc, _, err = _run(sim_cmd.main, TINY + ["--out", str(out)], capsys)
     assert rc == 1 and "File too large" in err and "nothing was replaced" in err
     assert "raise the limit, write to another file system" in err
     assert _snapshot(out) == before
@@ -467,13 +470,13 @@ def test_the_session_library_records_its_identity(lib):
 def test_duplicated_toml_key_names_the_key(tmp_path, capsys):
     f = tmp_path / "dup.toml"
     f.write_text('preset = "fast"\n[gains]\nk21 = 500.0\n# k21 again\nk21 = 600.0\n')
-    rc, _, err = _run(sim.main, ["--scenario", str(f), "--out", "unused"], capsys)
+    rc, _, err = _run(sim_cmd.main, ["--scenario", str(f), "--out", "unused"], capsys)
     assert rc == 2 and err.strip() == (f"error: {f}: not valid TOML: key 'k21' in [gains] is "
                                        "given twice (lines 3 and 5)")
 
 
 def test_folder_as_scenario_says_so(tmp_path, capsys):
-    rc, _, err = _run(sim.main, ["--scenario", str(tmp_path), "--out", "unused"], capsys)
+    rc, _, err = _run(sim_cmd.main, ["--scenario", str(tmp_path), "--out", "unused"], capsys)
     assert rc == 2 and err.strip() == (f"error: --scenario {tmp_path}: is a folder, not a "
                                        "scenario file (give a .toml file)")
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from odin import core, params, scenario, sim
+from odin.commands import sim as sim_cmd
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
 
@@ -49,7 +50,7 @@ def test_bad_files(tmp_path, text, pattern):
 def test_cli_reports_bad_file(tmp_path, capsys):
     f = tmp_path / "bad.toml"
     f.write_text("[gains]\nk99 = 1.0\n")
-    assert sim.main(["--scenario", str(f), "--out", str(tmp_path / "o"), "--no-plot"]) == 2
+    assert sim_cmd.main(["--scenario", str(f), "--out", str(tmp_path / "o"), "--no-plot"]) == 2
     err = capsys.readouterr().err
     assert "k99" in err and "bad.toml" in err
 
@@ -57,7 +58,7 @@ def test_cli_reports_bad_file(tmp_path, capsys):
 def test_cli_reports_violated_condition(tmp_path, capsys):
     f = tmp_path / "s.toml"
     f.write_text("[gains]\nk21 = 1600.0\nk22 = 1600.0\n")
-    assert sim.main(["--scenario", str(f), "--out", str(tmp_path / "o"), "--no-plot"]) == 2
+    assert sim_cmd.main(["--scenario", str(f), "--out", str(tmp_path / "o"), "--no-plot"]) == 2
     assert "condition (47) fails" in capsys.readouterr().err
 
 

@@ -1,0 +1,147 @@
+"""odin compare: the command line over odin.compare (its options and run; odin.compare holds
+what it runs, for Python users too)."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+import warnings
+import numpy as np
+from .. import cli, errors, loader, params
+from ..baselines import loop, nmpc, paper, pid_los
+from .. import compare  # noqa: E402
+
+# `odin compare --help` describes the command with its library module's text
+__doc__ = compare.__doc__
+
+
+def _names(text, known, option):
+    got = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in got if x not in known]
+    if bad or not got:
+        raise errors.InputError(f"{option}: unknown {', '.join(bad) or '(none given)'}; "
+                                f"choose from {', '.join(known)}")
+    return got
+
+
+def configure(p):
+    """The options of `odin compare` (and `python -m odin.compare`)."""
+    p.epilog = ("The base is the fast preset sampled at Ts = 20 ms with 1-ms controller "
+                "sub-steps (--sample-time, --substeps change it), output feedback; the "
+                "lawnmower scenarios run the mission's own duration (not --t-final). Writes "
+                "comparison.csv, montecarlo.csv, tuned.json, metadata.json and, unless "
+                "--no-plot, comparison_errors.png and comparison_metrics.png into --out.")
+    cli.shared(p, "feedback", "t_final", "sample_time", "substeps", "rtol", "atol", "seed",
+               "out", "no_plot", base="fast", base_note=" (the comparison's nominal)")
+    p.add_argument("--budget", type=int, default=compare.BUDGET,
+                   help=f"closed-loop evaluations of the tuning per contender, the same for "
+                        f"each (default {compare.BUDGET}; 0: the hand designs)")
+    p.add_argument("-n", type=int, default=8, dest="n_mc",
+                   help="Monte Carlo runs from far initial conditions per contender "
+                        "(default 8; 0: none)")
+    p.add_argument("--scenarios", default=",".join(compare.SCENARIOS),
+                   help=f"comma-separated, from {', '.join(compare.SCENARIOS)} (default all)")
+    p.add_argument("--contenders", default=",".join(compare.CONTENDERS),
+                   help=f"comma-separated, from {', '.join(compare.CONTENDERS)} (default all)")
+    p.add_argument("--tuned", metavar="FILE", default=None,
+                   help="tuned.json of an earlier run: take those values, tune only the "
+                        "contenders it lacks")
+    p.add_argument("--boundaries", default="",
+                   help=f"comma-separated robustness boundaries to bisect for "
+                        f"{', '.join(compare.BOUNDARY_CONTENDERS)}, from {', '.join(compare.BOUNDARIES)} "
+                        "(default none)")
+    return p
+
+
+def run(a):
+    if a.budget < 0 or a.n_mc < 0:
+        raise errors.InputError(f"--budget and -n must be >= 0: got --budget {a.budget}, "
+                                f"-n {a.n_mc}")
+    import importlib.util
+    if a.budget > 0 and importlib.util.find_spec("scipy") is None:
+        raise errors.InputError("--budget: the tuning uses SciPy's Nelder-Mead, which is not "
+                                "installed; pip install -e '.[compare]', or --budget 0 for the "
+                                "hand designs")
+    scen = _names(a.scenarios, list(compare.SCENARIOS), "--scenarios")
+    cont = _names(a.contenders, list(compare.CONTENDERS), "--contenders")
+    bnames = _names(a.boundaries, list(compare.BOUNDARIES), "--boundaries") if a.boundaries else []
+    given = None
+    if a.tuned is not None:
+        try:
+            given = json.loads(open(a.tuned).read())
+            for k, v in given.items():
+                if k not in compare.CONTENDERS or set(v["values"]) != set(compare.CONTENDERS[k].start):
+                    raise ValueError(f"contender {k!r} or its parameters")
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+            raise errors.InputError(f"--tuned {a.tuned}: not a tuned.json of odin compare "
+                                    f"({e})") from None
+    Ts = a.sample_time if a.sample_time is not None else compare.TS
+    b = compare.base(cli.FEEDBACK[a.feedback] if a.feedback else "of",
+             a.t_final if a.t_final is not None else compare.T_FINAL, Ts,
+             a.rtol if a.rtol is not None else 1e-8, a.atol if a.atol is not None else 1e-8)
+    if a.substeps is not None:
+        b = b.replace(controller={"substeps": a.substeps})
+    params.validate(b)
+    out = cli.outdir(a)
+    t0 = time.perf_counter()
+    acc = {}
+    try:
+        compare.compare(b, cont, scen, a.budget, a.n_mc, a.seed, tuned=given, boundaries=bnames,
+                acc=acc)
+    except KeyboardInterrupt:
+        final, _ = _write(a, out, b, acc, cont, scen, bnames, time.perf_counter() - t0, False)
+        raise errors.Interrupted(
+            f"{len(acc.get('tuned', {}))} contenders tuned, {len(acc.get('rows', []))} "
+            f"scenario runs and {len(acc.get('mc', []))} Monte Carlo runs had finished; they "
+            f"are kept in {final} (metadata.json: complete false)") from None
+    wall = time.perf_counter() - t0
+    final, written = _write(a, out, b, acc, cont, scen, bnames, wall, True)
+    print(f"done in {wall:.1f} s; wrote " + ", ".join(map(str, written)))
+    return 0
+
+
+def _write(a, out, b, acc, cont, scen, bnames, wall, complete):
+    """Write the output set of what ``acc`` holds; (final folder, paths written)."""
+    from .. import output
+    rows, mc, tuned = acc.get("rows", []), acc.get("mc", []), acc.get("tuned", {})
+    traces, bounds = acc.get("traces", {}), acc.get("bounds", {})
+    files = {"comparison.csv": compare.csv_text(rows, compare.COLUMNS),
+             "montecarlo.csv": compare.csv_text(mc, ("contender", "run", "x0", "y0", "psi0",
+                                             "completed", "rms_position_tail", "converged")),
+             "tuned.json": json.dumps(tuned, indent=1, default=float) + "\n"}
+    if bounds:
+        files["boundaries.csv"] = compare.csv_text(
+            [dict(boundary=k, contender=c, lost_at=("never" if v is None else float(v)))
+             for k, per in bounds.items() for c, v in per.items()],
+            ("boundary", "contender", "lost_at"))
+    summary = {name: sum(r["converged"] for r in mc if r["contender"] == name)
+               for name in cont}
+    meta = cli.metadata(a, scenario=b.as_dict(), wall_time_s=wall, budget=a.budget,
+                        tuning=tuned, boundaries=bounds, montecarlo_converged=summary,
+                        montecarlo_runs=a.n_mc, scenarios={k: compare.SCENARIOS[k][0] for k in scen})
+    owns = ("comparison.csv", "montecarlo.csv", "tuned.json", "boundaries.csv")
+    figs = not a.no_plot and bool(traces)
+    with output.OutputSet(out, owns=owns + compare.FIGURES + (output.METADATA,)) as o:
+        for name, text in files.items():
+            (o.dir / name).write_text(text)
+        if figs:
+            compare.figures(rows, traces, cont, o.dir)
+        final = o.commit(json.loads(json.dumps(meta, default=cli.jsonable)),
+                         complete=complete,
+                         requested={"contenders": cont, "scenarios": scen,
+                                    "montecarlo_runs": a.n_mc, "boundaries": bnames},
+                         completed={"tuned": list(tuned), "scenario_runs": len(rows),
+                                    "montecarlo_runs": len(mc)})
+    return final, sorted(final / n for n in list(files) + [output.METADATA]
+                         + (list(compare.FIGURES) if figs else []))
+
+
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.commands.compare", "compare",
+                           __doc__.split("\n\n")[0], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

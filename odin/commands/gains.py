@@ -1,0 +1,220 @@
+"""odin gains: the command line over odin.gains (its options and run; odin.gains holds
+what it runs, for Python users too)."""
+from __future__ import annotations
+
+import math
+import pathlib
+import sys
+import casadi as ca
+import numpy as np
+from .. import cli, core, errors, loader, lyapunov, output, params, scenario as scenario_mod
+from .. import gains  # noqa: E402
+
+# `odin gains --help` describes the command with its library module's text
+__doc__ = gains.__doc__
+
+
+def configure(p):
+    """`odin gains check|tune|table` (and `odin gains ...`)."""
+    sub = p.add_subparsers(dest="gains_cmd", metavar="{check,tune,table}")
+    sp = sub.add_parser("check", help="admissibility and local convergence of a gain set",
+                        description="conditions (10), (47), eps0 of (48), the bound (41), "
+                                    "r_d^max and the local convergence (eigenvalues on the "
+                                    "line, Floquet multipliers on the circle); exit 1 when a "
+                                    "condition fails")
+    sp.set_defaults(_command="gains-check", _prog=f"{p.prog} check", _run=run_check)
+    cli.shared(sp, "preset", "scenario", "feedback", "sigma", "gain", "backend", "out", "no_plot")
+    t = sub.add_parser("tune", help="find gains that minimize int (||X1e||^2 + psi_e^2) dt",
+                       description="minimize the objective with IPOPT (exact sensitivities "
+                                   "through CVODES) over K1 = k1 I, K2 = k2 I, k3, k4; writes "
+                                   "tuned.toml and metadata.json into --out, and with --save "
+                                   "FILE also the scenario file FILE; refuses (exit 1) a "
+                                   "result worse than its start")
+    t.set_defaults(_command="gains-tune", _prog=f"{p.prog} tune", _run=run_tune)
+    cli.shared(t, "preset", "scenario", "feedback", "sigma", "gain", "t_final", "dt", "rtol",
+               "atol", "out", "no_plot", base="fast",
+               base_note=" (the start of the search: the paper's gains are far from any "
+                         "optimum)")
+    t.add_argument("--tau-u-max", type=float, default=2500.0, metavar="N",
+                   help="actuator limit |tau_u| <= this at every sample, N (default 2500)")
+    t.add_argument("--tau-r-max", type=float, default=100.0, metavar="NM",
+                   help="actuator limit |tau_r| <= this at every sample, N m (default 100)")
+    t.add_argument("--varpi0", type=float, default=50.0, metavar="N",
+                   help="margin kept in (47): lhs <= |tau_ud| - varpi0, N (default 50)")
+    t.add_argument("--max-iter", type=int, default=60, help="IPOPT iterations (default 60)")
+    t.add_argument("--objective", choices=sorted(gains.OBJECTIVES), default="itse",
+                   help="; ".join(f"{k}: {v}" for k, v in gains.OBJECTIVES.items())
+                   + " (default itse: the weight t penalizes slow tails)")
+    t.add_argument("--save", type=pathlib.Path, metavar="FILE",
+                   help="also write the tuned scenario to FILE, replacing it if it exists "
+                        "(`make tune` uses --save scenarios/tuned.toml)")
+    t.add_argument("--verbose", action="store_true", help="show IPOPT's own output")
+    tb = sub.add_parser("table", help="measure and print the comparison table of the README",
+                        description="slowest time constants, time to 1e-3, peak controls and "
+                                    "the tuning objectives for presets and scenario files "
+                                    "(output feedback, 60 s unless a file says otherwise)")
+    tb.set_defaults(_command="gains-table", _prog=f"{p.prog} table", _run=run_table)
+    tb.add_argument("items", nargs="+", metavar="PRESET_OR_FILE",
+                    help=f"a preset ({', '.join(sorted(params.PRESETS))}), a scenario file or "
+                         "the name of a shipped scenario")
+    cli.shared(tb, "out")
+    p.set_defaults(_run=run)
+    return p
+
+
+def run(args):
+    """`odin gains` without a subcommand: its help."""
+    raise errors.InputError(f"{args._prog}: choose a subcommand: check, tune or table (see "
+                            f"{args._prog} --help)")
+
+
+def run_check(args):
+    s = cli.scenario(args)
+    lib = loader.library(s.solver.sigma, args.backend)
+    out = cli.outdir(args)
+    params.validate_numbers(s)   # a NaN would pass (10) and (47) and reach eig()
+    ok, report = _checked(s, lib)
+    figures = {}
+    if not args.no_plot and "modes" in report:   # (no modes: a condition failed first)
+        from .. import plots
+        figures["gains_check.png"] = plots.gains_check_figure(
+            report["modes"], plots.title(s, cli.source(args)))
+    written = cli.write_outputs(args, out, figures=figures, owns=("gains_check.png",),
+                                scenario=s.as_dict(), admissible=ok, report=_plain(report))
+    print("wrote " + ", ".join(map(str, written)))
+    if not ok:   # the failed condition is printed with its numbers above
+        return 1
+    try:
+        params.validate(s)
+    except params.ParameterError as e:   # after the report: the gain set fails, exit 1
+        raise errors.RunError(str(e)) from None
+    return 0
+
+
+def _plain(v):
+    """A report as JSON-able values (complex numbers as [re, im])."""
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, complex):
+        return [v.real, v.imag]
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def run_tune(args):
+    s = cli.scenario(args)
+    for name in ("tau_u_max", "tau_r_max", "varpi0"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v > 0):
+            raise params.ParameterError(f"--{name.replace('_', '-')} must be positive: got {v}")
+    if args.max_iter < 1:
+        raise params.ParameterError(f"--max-iter must be >= 1: got {args.max_iter}")
+    params.validate(s)
+    out = cli.outdir(args)         # both checked before minutes of tuning
+    if args.save is not None:
+        output.check_file_writable(args.save, "--save")
+    history = []   # (iteration, objective): the figure's cost panel
+
+    def iteration(k, f, z):   # the progress of the tuning: one line per IPOPT iteration
+        history.append((k, f))
+        print(f"iteration {k:3d} of at most {args.max_iter}: objective {f:.6g}, k1 = "
+              f"{z[0]:.4g}, k2 = {z[1]:.4g}, k3 = {z[2]:.4g}, k4 = {z[3]:.4g}", flush=True)
+    try:
+        tuned, stats = gains.tune(s, args.tau_u_max, args.tau_r_max, args.varpi0,
+                            max_iter=args.max_iter, objective=args.objective,
+                            verbose=args.verbose, progress=iteration)
+    except RuntimeError as e:
+        errors.reraise_if_interrupted(e)
+        raise
+    if errors.interrupted():      # IPOPT stops on Ctrl-C and returns: not a tuned result
+        kept = f"{out} and {args.save} are" if args.save is not None else f"{out} is"
+        raise errors.Interrupted(f"tuning stopped; nothing was written, {kept} unchanged")
+    g = tuned.gains
+    j0, j1 = stats["objective_start"], stats["objective"]
+    print(f"IPOPT: {stats['status']} after {stats['iterations']} iterations; objective "
+          f"{gains.OBJECTIVES[args.objective]}: {j0:.6g} -> {j1:.6g}")
+    if not j1 < j0:
+        raise errors.RunError(
+            f"tuning did not improve the objective {gains.OBJECTIVES[args.objective]}: {j0:.6g} at "
+            f"the start, {j1:.6g} at the result (IPOPT: {stats['status']}); nothing written. "
+            "Try another start (--preset, --scenario) or more iterations (--max-iter)")
+    params.validate(tuned)
+    print(f"gains: K1 = {g.k11:.6g} I, K2 = {g.k21:.6g} I, k3 = {g.k3:.6g}, k4 = {g.k4:.6g} "
+          f"(factor {j0 / j1:.3g})")
+    r = core.simulate(tuned)
+    peak = np.abs(r.diag["tau"]).max(axis=0)
+    print(f"peak |tau_u| = {peak[0]:.6g} N (limit {args.tau_u_max:g}), peak |tau_r| = "
+          f"{peak[1]:.6g} N m (limit {args.tau_r_max:g})")
+    head = (f"# Gains tuned by `odin gains tune --objective {args.objective}` (IPOPT, "
+            f"{stats['status']}):\n# minimize {gains.OBJECTIVES[args.objective]} subject to (47) "
+            f"with varpi0 = {args.varpi0:g} N,\n"
+            f"# |tau_u| <= {args.tau_u_max:g} N, |tau_r| <= {args.tau_r_max:g} N m at every "
+            "sample.\n")
+    text = head + scenario_mod.to_toml(tuned, "paper")
+    figures = {}
+    if not args.no_plot:
+        from .. import plots
+        figures["gains_tune.png"] = plots.gains_tune_figure(
+            core.simulate(s), r, history, gains.OBJECTIVES[args.objective],
+            f"odin gains tune from {cli.source(args)}: {gains.OBJECTIVES[args.objective]} "
+            f"{j0:.4g} -> {j1:.4g}")
+    written = cli.write_outputs(args, out, {"tuned.toml": text}, figures=figures,
+                                owns=("gains_tune.png",), scenario_start=s.as_dict(),
+                                scenario=tuned.as_dict(), ipopt=_plain(stats),
+                                peak_tau=peak.tolist())
+    if args.save is not None:
+        output.write_text_atomic(args.save, text)
+        written.append(args.save)
+    print("wrote " + ", ".join(map(str, written)))
+    return 0
+
+
+def run_table(args):
+    out = cli.outdir(args)
+    rows = _table(args.items)
+    cli.write_outputs(args, out, rows=rows)
+    return 0
+
+
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.commands.gains", "gains",
+                           __doc__.split("\n\n")[0], argv)
+
+
+def _checked(s, lib=None):
+    """check(s), with a numerical failure of the linearization reported as a failed run."""
+    try:
+        return gains.check(s, lib)
+    except (RuntimeError, ArithmeticError) as e:
+        errors.reraise_if_interrupted(e)
+        raise errors.RunError(f"the local convergence analysis failed numerically for these "
+                              f"parameters ({type(e).__name__}: {str(e).splitlines()[0][:160]}); "
+                              "they are far from the design's range: check the scenario") from e
+
+
+def _table(items):
+    print("| gains | slowest time constant, line (s) | circle (s) | all errors < 1e-3 from (s) "
+          "| peak \\|tau_u\\| (N) | peak \\|tau_r\\| (N m) | int(‖X1e‖² + ψ_e²) dt "
+          "| int t(‖X1e‖² + ψ_e²) dt |")
+    print("|---|---|---|---|---|---|---|---|")
+    scen = [params.PRESETS[item]() if item in params.PRESETS
+            else scenario_mod.load(cli.scenario_path(item)) for item in items]
+    for s in scen:   # every item is checked before the first (slow) row
+        params.validate(s)
+    rows = []
+    for item, s in zip(items, scen):
+        row = gains.table_row(s)
+        row["objective_ise"] = gains.objective_value(loader.library(s.solver.sigma), s, "ise")
+        t3 = "never within the run" if row["t_1e-3"] is None else f"{row['t_1e-3']:g}"
+        print(f"| {item} | {row['tau_line']:.4g} | {row['tau_circle']:.4g} | {t3} | "
+              f"{row['peak_tau_u']:.5g} | {row['peak_tau_r']:.4g} | {row['objective_ise']:.5g} "
+              f"| {row['objective']:.5g} |", flush=True)
+        rows.append({"item": item, **row})
+    return rows
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,307 @@
+"""odin montecarlo: the command line over odin.montecarlo (its options and run; odin.montecarlo holds
+what it runs, for Python users too)."""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import json
+import math
+import os
+import pathlib
+import shlex
+import sys
+import textwrap
+import time
+import casadi as ca
+import numpy as np
+from .. import cli, core, errors, integrate, loader, metrics, params, sampled, scenario as scenario_mod
+from .. import montecarlo  # noqa: E402
+
+# `odin montecarlo --help` describes the command with its library module's text
+__doc__ = montecarlo.__doc__
+
+
+def configure(p):
+    """The options of `odin montecarlo` (and `odin montecarlo`)."""
+    p.epilog = textwrap.fill("Worst cases are printed with the command that re-runs each alone (--rerun I "
+                "with the same -n, --seed and options). Writes summary.csv, its units "
+                "summary.units.csv (and with --format netcdf summary.nc), montecarlo.png "
+                "(unless --no-plot) and metadata.json into --out.", break_on_hyphens=False)
+    p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
+    cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "sigma", "gain", "t_final",
+               "dt",
+               "rtol", "atol", "integrator", "sample_time", "substeps", "departure", "draw",
+               "backend", "out", "format",
+               "no_plot", base="fast",
+               base_note=" (not the paper's: with its K2 = I no run converges within 60 s, "
+                         "see odin gains check)")
+    # the option's name before the shared vocabulary; same meaning as --t-final
+    p.add_argument("--horizon", dest="t_final", type=float, help=argparse.SUPPRESS)
+    p.add_argument("--radius", type=float, default=50.0,
+                   help="initial positions uniform in a disc of this radius, m (default 50)")
+    p.add_argument("--vary-gains", action="store_true",
+                   help="also draw K1, K2 (satisfying (47)), k3, k4")
+    p.add_argument("--chunk", type=int, default=64, help="runs per mapped integrator call "
+                                                         "(default 64)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on the Dask distributed cluster at ADDRESS (extra 'dask')")
+    p.add_argument("--worst", type=int, default=5, help="worst cases to list (default 5)")
+    p.add_argument("--rerun", type=int, metavar="I",
+                   help="re-run run I alone with full output (time series, Fig. 2) in --out")
+    cli.shared(p, "no_progress")
+    p.add_argument("--resume", metavar="DIR", type=pathlib.Path,
+                   help="continue the incomplete set in DIR (metadata.json complete false, as "
+                        "Ctrl-C leaves it) with its own options, to the numbers one run of the "
+                        "whole set gives; the complete set goes to DIR, or for OUT.incomplete "
+                        "to OUT (which it replaces; OUT.incomplete is removed); only "
+                        + ", ".join(RESUME_FREE) + " may be given with it")
+    return p
+
+
+# the options a resumed sweep may change: none changes a number of the summary
+RESUME_FREE = ("--no-progress", "--no-plot", "--worst", "--scheduler")
+
+
+def _resume(a):
+    """--resume DIR: the options of the incomplete set in DIR (its metadata.json), the CSV
+    text of the rows it holds (header included) and those rows as the sweep keeps them;
+    refuses a complete set, a missing or unreadable one, and any option that would change
+    the numbers."""
+    d = a.resume
+    try:
+        meta = json.loads((d / "metadata.json").read_text())
+        head = (d / "summary.csv").read_text()
+    except (OSError, ValueError) as e:
+        why = e.strerror if isinstance(e, OSError) else e
+        raise errors.InputError(f"--resume {d}: not a Monte Carlo set ({why}: "
+                                f"{getattr(e, 'filename', None) or 'metadata.json'})") from None
+    if meta.get("complete"):
+        raise errors.InputError(f"--resume {d}: the set is complete ({meta.get('rows_written')} "
+                                "runs); nothing to resume")
+    defaults, flags = _defaults()
+    given = {k for k, v in vars(a).items() if not k.startswith("_") and k != "resume"
+             and v != defaults.get(k)}
+    free = {f.lstrip("-").replace("-", "_") for f in RESUME_FREE}
+    if given - free:
+        bad = ", ".join(flags.get(k, k) for k in sorted(given - free))
+        raise errors.InputError(f"--resume takes the set's own options; only "
+                                f"{', '.join(RESUME_FREE)} may be given with it, not {bad}")
+    opts = dict(meta["options"])
+    b = argparse.Namespace(**{k: v for k, v in vars(a).items() if k.startswith("_")})
+    for k, v in opts.items():
+        setattr(b, k, v)
+    for k in free:
+        setattr(b, k, getattr(a, k))
+    b.resume = None
+    b.out = d.with_name(d.name[:-len(".incomplete")]) if d.name.endswith(".incomplete") else d
+    b.gain = [tuple(g) for g in b.gain] if b.gain else b.gain
+    b._argv = shlex.split(meta["command"])
+    lines = head.splitlines(keepends=True)
+    if len(lines) - 1 != meta.get("rows_written"):
+        raise errors.InputError(f"--resume {d}: summary.csv has {len(lines) - 1} rows, "
+                                f"metadata.json says {meta.get('rows_written')}")
+    rows = []
+    for r in csv.DictReader(lines):
+        rows.append({"run": int(r["run"]), "converged": r["converged"] == "True",
+                     "status": r["status"],
+                     **{c: float(r[c]) for c in ("x0", "y0", "psi0", "t_settle",
+                                                 "final_max_error", "max_bound_excursion")}})
+    if [r["run"] for r in rows] != list(range(len(rows))):
+        raise errors.InputError(f"--resume {d}: summary.csv does not hold runs 0.."
+                                f"{len(rows) - 1} in order")
+    return b, head, rows, d
+
+
+def _defaults():
+    """The options' defaults and each one's flag, by dest (for --resume's check)."""
+    p = cli.command_parser("odin montecarlo", "montecarlo", "")
+    configure(p)
+    flags = {}
+    for act in p._actions:
+        if act.option_strings and act.help != argparse.SUPPRESS:
+            flags.setdefault(act.dest, act.option_strings[0])
+    return vars(p.parse_args([])), flags
+
+
+def _rerun_options(a):
+    """The options that define the sweep, as the command line that repeats them."""
+    opts = [f"-n {a.n}", f"--seed {a.seed}", f"--radius {a.radius:g}"]
+    for name in ("preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt", "rtol",
+                 "atol", "sample_time", "substeps"):
+        v = getattr(a, name)
+        if v is not None:
+            opts.append(f"--{name.replace('_', '-')} {v:g}" if isinstance(v, float)
+                        else f"--{name.replace('_', '-')} {v}")
+    if a.vary_gains:
+        opts.append("--vary-gains")
+    opts += [f"--departure {d}" for d in (a.departure or ())]
+    opts += [f"--draw {d}" for d in (a.draw or ())]
+    return " ".join(opts)
+
+
+def _ranges(a):
+    """Departure ranges: the scenario file's [draws] table, then --draw (which wins)."""
+    items = []
+    if getattr(a, "scenario", None) is not None:
+        items += scenario_mod.load_draws(cli.scenario_path(a.scenario))
+    items += list(a.draw or ())
+    merged = {}
+    for g, k, lo, hi in montecarlo.parse_draws(items):
+        merged[(g, k)] = (g, k, lo, hi)
+    return tuple(merged.values())
+
+
+def run(a):
+    resumed = None
+    if getattr(a, "resume", None) is not None:
+        a, head, done, resumed = _resume(a)
+    for name, cond in (("-n", a.n >= 1), ("--radius", 0 < a.radius < math.inf),
+                       ("--chunk", a.chunk >= 1), ("--seed", a.seed >= 0)):
+        if not cond:
+            raise params.ParameterError(f"{name} is out of range: -n {a.n} >= 1, --radius "
+                                        f"{a.radius} > 0, --chunk {a.chunk} >= 1, --seed "
+                                        f"{a.seed} >= 0")
+    base = cli.scenario(a)
+    montecarlo.check_size(a.n, base)
+    ranges = _ranges(a)
+    if ranges:   # every drawn run must be valid too (e.g. noise needs --sample-time)
+        montecarlo.check_draw_ranges(montecarlo.Draws(base, a.seed, a.radius, a.vary_gains, draws=ranges))
+    if a.rerun is not None and not 0 <= a.rerun < a.n:
+        raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
+    horizon = base.solver.t_final
+    from .. import output
+    output.check_format(a.format)
+    out = cli.outdir(a)
+    if a.rerun is not None:
+        from .. import summary as summary_mod
+        s = montecarlo.Draws(base, a.seed, a.radius, a.vary_gains, draws=ranges).scenario(a.rerun)
+        toml_name = f"run{a.rerun}.toml"
+        with output.OutputSet(out, owns=output.SIM_FILES + (toml_name,)) as o:
+            (o.dir / toml_name).write_text(scenario_mod.to_toml(s))
+            t0 = time.perf_counter()
+            failed = None
+            try:
+                r = sampled.run(s, validate=False)
+            except core.SimulationError as e:
+                failed, r = e, e.result
+            wall = time.perf_counter() - t0
+            names = [p.name for p in output.write_files(r, o.dir, a.format,
+                                                        command=cli.command_line(a))]
+            if not a.no_plot:
+                from .. import plots
+                fig = plots.fig2(r, plots.title(s, f"Monte Carlo run {a.rerun}"))
+                names += [pathlib.Path(p).name for p in plots.save(fig, o.dir / "fig2")]
+            requested, completed = output.run_progress(r)
+            final = o.commit(cli.metadata(a, **output.metadata(r, wall), rerun=a.rerun),
+                             r.complete, requested, completed)
+        print(summary_mod.summary(r, wall))
+        print("wrote " + ", ".join(str(final / n) for n in names + [output.METADATA, toml_name]))
+        if failed is not None:
+            raise errors.RunError(f"{failed} (kept in {final})")
+        return 0
+    if a.scheduler:
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise errors.InputError("--scheduler needs the 'dask' extra: "
+                                    "pip install -e '.[dask]'") from None
+    so = base.solver
+    summary_columns = montecarlo.COLUMNS + tuple(f"{g}.{k}" for g, k, _, _ in ranges)
+    meta = cli.metadata(a, n_requested=a.n, seed=a.seed, radius_m=a.radius,
+                        columns=output.column_info(summary_columns),
+                        horizon_s=so.t_final, dt_s=so.dt, rtol=so.rtol, atol=so.atol,
+                        vary_gains=a.vary_gains, scheduler=a.scheduler,
+                        draws=[list(r) for r in ranges],
+                        scenario=base.as_dict())
+    # --out is checked before any run; summary.csv is streamed into a temporary folder beside
+    # it and replaces the previous summary only when complete
+    with output.OutputSet(out, owns=montecarlo.SUMMARY_FILES) as o:
+        output.write_units(o.dir / "summary.units.csv", summary_columns)
+        t0 = time.perf_counter()
+        rows = list(done) if resumed else []
+        try:
+            montecarlo.sweep(base, a.n, a.seed, a.radius, a.vary_gains, a.chunk, a.scheduler,
+                  o.dir / "summary.csv", not a.no_progress, a.backend, into=rows, ranges=ranges,
+                  start=len(rows), head=head if resumed else None)
+        except KeyboardInterrupt:     # Ctrl-C or SIGTERM (odin.errors)
+            raise errors.Interrupted(_keep_partial(o, meta, rows, a, out)) from None
+        except montecarlo.SchedulerLost as e:
+            raise errors.RunError(f"{e}; {_keep_partial(o, meta, rows, a, out)}") from None
+        wall = time.perf_counter() - t0
+        ok = [r for r in rows if r["status"] == "ok"]
+        conv = [r for r in rows if r["converged"]]
+        written = ["summary.csv", "summary.units.csv"]
+        if a.format == "netcdf":
+            output.csv_to_netcdf(o.dir / "summary.csv", o.dir / "summary.nc", "run", {
+                "title": "ODIN Monte Carlo summary", "history": cli.command_line(a),
+                "seed": a.seed, "runs": a.n, "radius_m": a.radius, "horizon_s": so.t_final,
+                "draws": json.dumps([list(r) for r in ranges]), "scenario": base.as_dict()})
+            written.append("summary.nc")
+        if ok and not a.no_plot:
+            montecarlo.figure(rows, o.dir / "montecarlo.png", horizon)
+            written.append("montecarlo.png")
+        # a set in which every run failed is a failed result: marked incomplete, so it never
+        # replaces a complete summary (it goes to <out>.incomplete then)
+        final = o.commit(dict(meta, rows_written=len(rows), runs_failed=len(rows) - len(ok),
+                              converged=len(conv), wall_time_s=wall),
+                         complete=bool(ok), requested={"runs": a.n},
+                         completed={"runs": len(rows)})
+    if resumed is not None and resumed != final:   # the incomplete copy beside it: now whole
+        import shutil
+        shutil.rmtree(resumed, ignore_errors=True)
+    if not ok:
+        first = rows[0]["status"] if rows else "no run finished"
+        raise errors.RunError(f"every one of the {a.n} runs failed (run 0: {first}); their "
+                              f"rows are in {final / 'summary.csv'} (marked incomplete"
+                              + ("" if final == out else f"; the complete previous results in "
+                                 f"{out} are unchanged")
+                              + "). Try a looser --rtol, a shorter --t-final or check the "
+                              "scenario's gains")
+    fails = [r for r in rows if not r["status"] == "ok"]
+    ts = np.array([r["t_settle"] for r in conv])
+    ran = a.n - (len(done) if resumed else 0)
+    print((f"{a.n} runs ({len(done)} from {resumed}, {ran} now)" if resumed else f"{a.n} runs")
+          + f" in {wall:.2f} s ({ran / wall:.1f} runs/s): {len(conv)} converged "
+          f"(every tracking error < {montecarlo.TOL:g} until {horizon:g} s), {a.n - len(conv)} not"
+          + (f", {len(fails)} integrator failures" if fails else ""))
+    if len(conv):
+        print(f"settling time: median {np.median(ts):.3g} s, 95th percentile "
+              f"{np.percentile(ts, 95):.3g} s, max {ts.max():.3g} s")
+    exc = max(r["max_bound_excursion"] for r in ok)
+    print(f"largest excursion of an estimate outside its bounds: {exc:.3g}")
+    worst = sorted(rows, key=lambda r: (r["converged"], -(r["t_settle"] if r["converged"]
+                                                          else r["final_max_error"])))
+    opts = _rerun_options(a)
+    print("worst cases:")
+    for r in worst[:a.worst]:
+        what = (f"converged, settles at {r['t_settle']:.3g} s" if r["converged"] else
+                f"NOT converged, final max error {r['final_max_error']:.3g}")
+        what += f" (integrator: {r['status']})"
+        rerun_dir = final / f"run{r['run']}"
+        print(f"  run {r['run']}: x0 = ({r['x0']:.3g}, {r['y0']:.3g}) m, psi0 = "
+              f"{r['psi0']:.3g} rad, {what}; re-run: odin montecarlo {opts} "
+              f"--rerun {r['run']} --out {rerun_dir}")
+    print("wrote " + ", ".join(str(final / n) for n in written + [output.METADATA]))
+    return 0
+
+
+def _keep_partial(o, meta, rows, a, out):
+    """Commit the rows of a sweep that stopped early (Ctrl-C, SIGTERM, a lost scheduler),
+    marked incomplete; return what was kept, for the message."""
+    final = o.commit(dict(meta, rows_written=len(rows)), complete=False,
+                     requested={"runs": a.n}, completed={"runs": len(rows)})
+    return (f"{len(rows)} of {a.n} runs had finished; their rows are kept in "
+            f"{final / 'summary.csv'} (metadata.json: complete false, rows_written "
+            f"{len(rows)}, seed {a.seed})"
+            + ("" if final == out else f"; the complete previous results in {out} "
+               "are unchanged"))
+
+
+def main(argv=None):
+    return cli.module_main(configure, run, "python -m odin.commands.montecarlo", "montecarlo",
+                           __doc__.split("\n\n")[0], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

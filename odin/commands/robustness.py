@@ -1,0 +1,78 @@
+"""odin robustness: the command line over odin.robustness (its options and run; odin.robustness holds
+what it runs, for Python users too)."""
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import statistics
+import sys
+import time
+import numpy as np
+from .. import cli, core, errors, loader, metrics, params, sampled, scenario as scenario_mod
+from .. import robustness  # noqa: E402
+
+# `odin robustness --help` describes the command with its library module's text
+__doc__ = robustness.__doc__
+
+
+def main(argv=None):
+    def go(argv):
+        p = cli.Parser(prog="python -m odin.commands.robustness", description=__doc__.split("\n\n")[0])
+        p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/robustness"))
+        p.add_argument("--figures", type=pathlib.Path, default=pathlib.Path("docs/figures"),
+                       help="folder of the robustness_*.png figures (default docs/figures)")
+        p.add_argument("--quick", action="store_true", help="one seed, no bisection")
+        p.add_argument("--cost", action="store_true", help="only the wall-time table")
+        p.add_argument("--replot", action="store_true",
+                       help="only redraw the figures from --out's maps.json")
+        a = p.parse_args(argv)
+        a.out.mkdir(parents=True, exist_ok=True)
+        if a.replot:
+            try:
+                js = json.loads((a.out / "maps.json").read_text())
+            except FileNotFoundError:
+                raise errors.InputError(f"--replot: no {a.out / 'maps.json'}; run the maps "
+                                        "first") from None
+            result = {n: {b: [tuple(r) + (None,) for r in rows] for b, rows in per.items()}
+                      for n, per in js["maps"].items()}
+            bounds = {tuple(k.split(" ")): (tuple(v) if isinstance(v, list) else v)
+                      for k, v in js["boundaries"].items()}
+            print("wrote " + ", ".join(map(str, robustness.figures(result, bounds, a.figures))))
+            return 0
+        if a.cost:
+            text, times = robustness.cost()
+            print(text)
+            (a.out / "cost.md").write_text(text + "\n")
+            return 0
+        t0 = time.perf_counter()
+        result, specs, seeds = robustness.maps(a.quick)
+        bounds = {}
+        for name, per in result.items():
+            _, make, seeded = specs[name]
+            for bname, rows in per.items():
+                mk = (lambda v, b=robustness.bases()[bname]: make(b, v))
+                sd, nb = (seeds if seeded else (0,)), (0 if a.quick else 4)
+                if name in robustness.FACTOR_MAPS:   # from the exact model outward, on each side
+                    i1 = [r[0] for r in rows].index(1.0)
+                    bounds[(name, bname)] = (robustness.boundary(rows[i1::-1], mk, sd, nb),
+                                             robustness.boundary(rows[i1:], mk, sd, nb))
+                else:
+                    bounds[(name, bname)] = robustness.boundary(rows, mk, sd, nb)
+        text = robustness.table(result, bounds)
+        (a.out / "robustness.md").write_text(text + "\n")
+        js = {n: {b: [[r[0], r[1], r[2], r[3]] for r in rows] for b, rows in per.items()}
+              for n, per in result.items()}
+        (a.out / "maps.json").write_text(json.dumps(
+            {"maps": js, "boundaries": {f"{n} {b}": v for (n, b), v in bounds.items()}},
+            default=str, indent=1))
+        paths = robustness.figures(result, bounds, a.figures)
+        print(text)
+        print(f"\n{time.perf_counter() - t0:.0f} s; wrote {a.out / 'robustness.md'}, "
+              f"{a.out / 'maps.json'}, " + ", ".join(map(str, paths)))
+        return 0
+    return errors.run(go, argv, "python -m odin.commands.robustness")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""The console summary of a run (odin sim, odin montecarlo --rerun): errors, settling,
+estimates inside their bounds (8), the slowest closed-loop mode, the controls commanded and
+at the plant."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import metrics, output, params
+
+
+def slow_mode_note(time_constant, t_final):
+    """What the slowest closed-loop mode means for a run of ``t_final`` seconds: one line, or two
+    when the mode is too slow for the run to show convergence (the paper's gains: 938 s)."""
+    if time_constant is None:
+        return []
+    if not time_constant > 0:
+        return [f"slowest closed-loop mode on the line (odin gains check): unstable "
+                f"(rate {-1 / time_constant:+.4g} 1/s)"]
+    lines = [f"slowest closed-loop time constant on the line (odin gains check): "
+             f"{time_constant:.4g} s"]
+    if time_constant > t_final / 5:
+        lines.append(f"note: with this time constant the position errors decay like "
+                     f"exp(-t / {time_constant:.4g} s), too slowly to converge within "
+                     f"{t_final:g} s; this is what these gains do, not a failure. "
+                     f"`odin sim --preset fast` (K2 = 600 I) converges within 30 s")
+    return lines
+
+
+def time_constant(lib, s):
+    """The slowest time constant (s) of the loop linearized on the straight line, or None when
+    it cannot be computed for this scenario (it needs the nominal continuous loop's
+    equilibrium, which every scenario has; a failure here must not fail the run)."""
+    from . import gains
+    try:
+        return gains.line_mode(lib, s)["time_constant"]
+    except Exception:   # noqa: BLE001 - an extra line of the summary, never a reason to fail
+        return None
+
+
+def summary(result, wall, time_constant=None):
+    r, s = result, result.scenario
+    lines = [f"feedback {s.solver.feedback}, sigma {s.solver.sigma}, "
+             f"t = 0..{r.t[-1]:g} s, {len(r.t)} samples, wall time {wall:.3f} s"]
+    e = r.diag["errors"]
+    lines.append("final tracking errors: " + ", ".join(
+        f"{n} = {v:+.3e}" for n, v in zip(r.diag_names["errors"], e[-1])))
+    conv, t_settle = metrics.settling(r.t, np.abs(e).max(axis=1), metrics.TOL)
+    lines.append(f"all tracking errors < {metrics.TOL_TEXT} from t = "
+                 + (f"{t_settle:g} s" if conv else "never within the run"))
+    for i, n in enumerate(r.diag_names["tau_hat"]):
+        comp = n.split("_")[-1]
+        lo, hi = getattr(s.bounds, f"tau_{comp}_min"), getattr(s.bounds, f"tau_{comp}_max")
+        col = r.diag["tau_hat"][:, i]
+        lines.append(f"{n}: range [{col.min():.6g}, {col.max():.6g}] within bounds "
+                     f"[{lo:.6g}, {hi:.6g}]: {bool(col.min() >= lo and col.max() <= hi)}; "
+                     f"final error {r.diag['tau_tilde'][-1, i]:+.3e}")
+    n1 = np.hypot(r.series("errors", "X1e1"), r.series("errors", "X1e2"))
+    k = int(np.argmax(n1))
+    half = np.nonzero(n1[k:] <= n1[k] / 2)[0]
+    lines.append(f"||X1e||: {n1[0]:.4g} m at t = 0, peak {n1[k]:.4g} m at t = {r.t[k]:g} s, "
+                 + (f"halved by t = {r.t[k + half[0]]:g} s" if len(half)
+                    else f"not halved within the run ({n1[-1]:.4g} m at the end)"))
+    obs = np.abs(np.column_stack([r.diag["state_tilde"], r.diag["tau_tilde"]])).max(axis=1)
+    conv, t_obs = metrics.settling(r.t, obs, 1e-4)
+    lines.append("observer errors (X2~, r~, tau~) < 1e-4 from t = "
+                 + (f"{t_obs:g} s" if conv else "never within the run"))
+    W = r.series("cost", "W")
+    lines.append(f"cost integrand W (72): {W[0]:.4g} at t = 0, {W[-1]:.4g} at the end, "
+                 f"minimum {W.min():.4g}")
+    bad = [n for n, a in r.diag.items() if not np.all(np.isfinite(a))]
+    if bad or not np.all(np.isfinite(r.x)):
+        rows = ~np.all(np.isfinite(r.x), axis=1)
+        for n in bad:
+            rows |= ~np.all(np.isfinite(r.diag[n]), axis=1)
+        lines.append(f"NON-FINITE values (NaN or inf) from t = {r.t[np.argmax(rows)]:g} s in "
+                     f"{', '.join(bad) or 'the state'}: this run is not converged")
+    lines += slow_mode_note(time_constant, float(r.t[-1]))
+    lines += controls_summary(r)
+    return "\n".join(lines)
+
+
+def controls_summary(r):
+    """The controls' lines of the summary: the peaks of the control law, and for a
+    sampled-data run what the controller commanded and what the plant received (after the
+    actuators' saturation, rate limit and lag), the time at each limit and the departures."""
+    tau = r.diag["tau"]
+    cols = dict(output.plant_input_columns(r))
+    if not cols:
+        return [f"peak |tau_u| = {np.abs(tau[:, 0]).max():.6g} N, "
+                f"peak |tau_r| = {np.abs(tau[:, 1]).max():.6g} N m"]
+    lines = []
+    act = r.scenario.actuators
+    if act.lag > 0:
+        lines.append(f"thruster lag {act.lag:g} s: the plant receives the lagged actuator "
+                     "output")
+    for a, unit in (("u", "N"), ("r", "N m")):
+        cmd, plant = cols[f"tau_{a}_cmd"], cols[f"tau_{a}_plant"]
+        line = (f"peak |tau_{a}| commanded {np.nanmax(np.abs(cmd)):.6g} {unit}, at the plant "
+                f"{np.nanmax(np.abs(plant)):.6g} {unit}")
+        limits = [f"{what} {v:g} {u}" for what, v, u in (
+            ("saturation", getattr(act, f"tau_{a}_max"), unit),
+            ("rate", getattr(act, f"rate_{a}_max"), unit + "/s")) if np.isfinite(v)]
+        frac = r.stats.get(f"time_at_limit_{a}")
+        if limits and frac is not None:
+            periods = max(r.stats.get("samples", 1) - 1, 1)
+            line += (f" ({', '.join(limits)}; at the limit {frac * 100:.3g} % of the time, "
+                     f"{frac * periods * r.scenario.controller.sample_time:.4g} s)")
+        lines.append(line)
+    dep = params.departure_values(r.scenario)
+    if dep:
+        lines.append("departures: " + ", ".join(f"{k} = {v:g}" if isinstance(v, float)
+                                                else f"{k} = {v}" for k, v in dep.items()))
+    return lines
