@@ -454,7 +454,8 @@ def sampled_peer(lib, specs, s, z0, cmd, p, env, i_meas, rng=None):
     import numba as nb
     from scipy.integrate import odeint
     rng = rng or np.random.default_rng(1)
-    fb = s.solver.feedback
+    from odin import params
+    fb = params.SUFFIX[s.solver.feedback]   # the generated functions' suffix
     c, so = s.controller, s.solver
     ctl, _, ctl_out = numba_function(specs[f"controller_{fb}"])
     rhs, _, rhs_out = numba_function(specs[f"ctlrhs_{fb}"])

@@ -244,8 +244,8 @@ def scipy_runs(lib, s, fname, rhs, jac):
 
 
 def bench_loop(lib, feedback, specs, out, d, repeat, summary):
-    s = params.paper() if feedback == "of" else params.paper(feedback="sf")
-    fname = f"ode_{feedback}"
+    s = params.paper(feedback=feedback)
+    fname = f"ode_{params.SUFFIX[feedback]}"
     grid, x0 = core.output_grid(s), core.initial_state(lib, s)
     auto = integrate.choose(feedback, "auto", lib.backend)
     runs_odin = {
@@ -257,7 +257,7 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         "odin core.simulate (integration + diagnostics + cost at every sample)":
             lambda: core.simulate(s, lib),
     }
-    if feedback == "sf":
+    if feedback == "state":
         # the implicit method in C on the exact Jacobian (selectable, not auto's choice)
         runs_odin["odin integration, rodas (Rosenbrock 4(3) in C, exact Jacobian)"] = \
             lambda: core._run_rodas(lib, fname, s, grid, x0)
@@ -303,7 +303,7 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     counts = {**peers.COUNTS, f"odin {auto}": (st["rhs_evals"], st["jac_evals"])}
     cheapest = min(counts, key=lambda k: counts[k][0] * ns_f + counts[k][1] * ns_j)
     limit_any = (counts[cheapest][0] * ns_f + counts[cheapest][1] * ns_j) * 1e-9
-    fb = "output" if feedback == "of" else "state"
+    fb = feedback
     summary += [
         (f"{fb} feedback: best peer ({best}) / odin integration", times[best] / t_auto, 3),
         (f"{fb} feedback: best peer / core.simulate", times[best] / times[k_sim], None),
@@ -312,9 +312,9 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     summary.append((f"{fb} feedback: best peer / odin integration's cold first call "
                     "(no target: the cold call of each turn)", times[best] / cold[k_auto], None))
     summary.append((f"{fb} feedback: odin integration / its method's limit ({auto})",
-                    t_auto / limit, -3 if feedback == "sf" else None))
+                    t_auto / limit, -3 if feedback == "state" else None))
     summary.append((f"{fb} feedback: odin integration / method-independent limit "
-                    f"({cheapest})", t_auto / limit_any, -2 if feedback == "of" else None))
+                    f"({cheapest})", t_auto / limit_any, -2 if feedback == "output" else None))
     out.append((
         f"60-s Section 6 run, {fb} feedback (rtol = atol = {TOL:g}, {len(grid)} output "
         f"samples); CPU time per call, medians of {repeat} interleaved rounds, each turn a block "
@@ -352,8 +352,8 @@ def bench_sampled(out, repeat, specs=None, summary=None):
     medians of interleaved rounds; errors of both at rtol = atol = 1e-10 against the tight
     references (CVODES and dop853 at 1e-13), largest relative element over every sample."""
     from odin import sampled
-    cases = [("output feedback, Ts = 10 ms, 60 s", "of", 0.01, 60.0),
-             ("state feedback, Ts = 0.2 ms, 10 s", "sf", 0.0002, 10.0)]
+    cases = [("output feedback, Ts = 10 ms, 60 s", "output", 0.01, 60.0),
+             ("state feedback, Ts = 0.2 ms, 10 s", "state", 0.0002, 10.0)]
     rows, notes = [], []
     for label, fb, Ts, T in cases:
         s = params.fast(feedback=fb, t_final=T).replace(
@@ -362,7 +362,7 @@ def bench_sampled(out, repeat, specs=None, summary=None):
                 for k, i in (("dop853", "auto"), ("cvodes", "cvodes"))}
         xs = {k: fn().x for k, fn in runs.items()}
         peer = None
-        if fb == "of" and specs is not None and peers.have("numba") and peers.have("scipy"):
+        if fb == "output" and specs is not None and peers.have("numba") and peers.have("scipy"):
             # the peer written the obvious way (bench/peers.py), its functions checked
             # against odin's generated ones first; its states at the same samples
             lib = loader.library("tanh", "compiled")
@@ -372,7 +372,7 @@ def bench_sampled(out, repeat, specs=None, summary=None):
             cmd = sampled.commands(s, sampled.sample_times(s))
             z0, _ = sampled.initial_z(lib, s)
             prun, pchecks = peers.sampled_peer(lib, specs, s, z0, cmd, pv, env,
-                                               sampled.meas_indices(lib, "of"))
+                                               sampled.meas_indices(lib, "output"))
             peer = "numba step + scipy odeint per period (peer)"
             Zp = prun()
             runs[peer] = prun
@@ -568,7 +568,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=REPEAT, help="interleaved rounds (>= 5)")
     ap.add_argument("--runs", type=int, default=1000, help="Monte Carlo runs")
-    ap.add_argument("--skip", nargs="*", default=[], choices=["controller", "of", "sf",
+    ap.add_argument("--skip", nargs="*", default=[], choices=["controller", "output", "state",
                                                               "sampled", "montecarlo", "derive",
                                                               "sim"])
     a = ap.parse_args(argv)
@@ -582,7 +582,7 @@ def main(argv=None):
         if "controller" not in a.skip:
             bench_controller(lib, s, specs, out, d)
             show(out)
-        for fb in ("of", "sf"):
+        for fb in ("output", "state"):
             if fb not in a.skip:
                 bench_loop(lib, fb, specs, out, d, a.repeat, summary)
                 show(out)

@@ -7,7 +7,7 @@ import numpy as np
 
 from odin import core, gains, loader, params
 
-lib = loader.library()             # the generated functions for the default sigma (tanh)
+lib = loader.library()             # the generated functions for the default saturation function (tanh)
 print("| gains | margin of (47) (N) | slowest time constant (s) | max |X1e| at 60 s (m) |")
 print("|---|---|---|---|")
 for name in ("paper", "fast"):

@@ -13,7 +13,7 @@ from odin import core, params, scenario
 out = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "out/examples/custom")
 out.mkdir(parents=True, exist_ok=True)
 
-s = params.fast(feedback="sf", t_final=80.0)       # state feedback (Section 4), 80 s
+s = params.fast(feedback="state", t_final=80.0)       # state feedback (Section 4), 80 s
 s = s.replace(loads={"tau_Eu": 250.0})            # inside its bounds (8): [93.75, 281.25] N
 params.validate(s)                                 # raises ParameterError naming what fails
 

@@ -55,7 +55,7 @@ SUBSTEPS_RANGE = (1, 20, 1)
 # departure groups, in the order of the tabs, with the page's names
 DEPARTURES = (("sensors", "noise"), ("actuators", "limits"), ("sea", "sea"),
               ("model_error", "model error"))
-FEEDBACKS = ("of", "sf")
+FEEDBACKS = ("output", "state")
 FEEDBACK_LABELS = ("output feedback (Section 5)", "state feedback (Section 4)")
 
 
@@ -647,7 +647,7 @@ class Page:
             self._status(f"not run: {e}", bad=True)
             self._clear_check("gains check: none (the settings do not run)")
             return
-        lib = self.lib_for(s.solver.sigma)
+        lib = self.lib_for(s.solver.saturation)
         result, failed = simulate(s, lib)
         self.scenario, self.result = s, result
         self.src.data = columns(result)
@@ -818,16 +818,16 @@ def serve(host, port, folder, initial=None, backend="auto", ready=None):
                                 f"'.[app]' ({e})") from None
     libs, lock = {}, threading.Lock()
 
-    def lib_for(sigma):
+    def lib_for(saturation):
         with lock:
-            if sigma not in libs:
+            if saturation not in libs:
                 try:
-                    libs[sigma] = loader.library(sigma, backend)
+                    libs[saturation] = loader.library(saturation, backend)
                 except (ValueError, FileNotFoundError) as e:
                     raise AppError(str(e)) from None
-            return libs[sigma]
+            return libs[saturation]
 
-    lib_for(params.Solver().sigma)     # compile (or load) before the first page
+    lib_for(params.Solver().saturation)     # compile (or load) before the first page
     executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="odin-app-check")
 
     def make_doc(doc):

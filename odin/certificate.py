@@ -47,7 +47,7 @@ import numpy as np
 from . import core, errors, loader, params
 
 SEGMENTS = ("line", "circle")
-MODES = ("sf", "of")
+MODES = ("state", "output")
 ERRORS = ("X1e1", "X1e2", "X2e1", "X2e2", "psi_e", "r_e")
 RHO = ("rho1", "rho2", "rho3")
 N_PHASES = 64          #: phases sampled on the circle in the SDP, spacing 2 pi / 64 rad
@@ -81,17 +81,18 @@ def state_at_errors(lib, mode, e, psi_d, nu_d, p):
     alpha_1 depends only on X1e and the reference, alpha_psi not on psi, alpha_r not on r, and
     the estimates fix xi given the measurements: three passes through diagnostics_<mode> and
     observer_centre_<mode> place the state exactly (the same order as odin.lyapunov)."""
-    names = lib.names(f"ode_{mode}", "inputs", "x")
-    pn = lib.names(f"ode_{mode}", "inputs", "p")
+    names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
+    pn = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "p")
     P = {n: p[i] for i, n in enumerate(pn)}
     idx = {n: i for i, n in enumerate(names)}
-    diag = lib.function(f"diagnostics_{mode}")
-    centre = lib.function(f"observer_centre_{mode}")
-    meas_names = lib.names(f"observer_centre_{mode}", "inputs", "meas")
-    xi_names = lib.names(f"observer_centre_{mode}", "inputs", "xi")
-    pc = ca.vertcat(*[P[n] for n in lib.names(f"observer_centre_{mode}", "inputs", "p")])
-    alpha_names = lib.names(f"diagnostics_{mode}", "outputs", "alphas")
-    sig_inv = SIGMA_INVERSE[lib.sigma]
+    diag = lib.function(f"diagnostics_{params.SUFFIX[mode]}")
+    centre = lib.function(f"observer_centre_{params.SUFFIX[mode]}")
+    meas_names = lib.names(f"observer_centre_{params.SUFFIX[mode]}", "inputs", "meas")
+    xi_names = lib.names(f"observer_centre_{params.SUFFIX[mode]}", "inputs", "xi")
+    pc = ca.vertcat(*[P[n] for n in lib.names(f"observer_centre_{params.SUFFIX[mode]}", "inputs",
+                                              "p")])
+    alpha_names = lib.names(f"diagnostics_{params.SUFFIX[mode]}", "outputs", "alphas")
+    sig_inv = SIGMA_INVERSE[lib.saturation]
     target = []
     for c in ("Eu", "Ev", "Er"):
         lo, hi = P[f"tau_{c}_min"], P[f"tau_{c}_max"]
@@ -121,7 +122,7 @@ def state_at_errors(lib, mode, e, psi_d, nu_d, p):
         psi = x[idx["psi"]]
         put("u", ca.cos(psi) * X2[0] + ca.sin(psi) * X2[1])
         put("v", -ca.sin(psi) * X2[0] + ca.cos(psi) * X2[1])
-        if mode == "of":
+        if mode == "output":
             put("Xhat21", X2[0])
             put("Xhat22", X2[1])
             put("r_hat", x[idx["r"]])
@@ -153,10 +154,10 @@ def hessian_function(lib, mode):
     e = ca.SX.sym("e", 6)
     psi_d = ca.SX.sym("psi_d")
     nu_d = ca.SX.sym("nu_d", 3)
-    p = ca.SX.sym("p", len(lib.names(f"ode_{mode}", "inputs", "p")))
+    p = ca.SX.sym("p", len(lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "p")))
     x = state_at_errors(lib, mode, e, psi_d, nu_d, p)
-    k = lib.names(f"cost_{mode}", "outputs", "cost").index("V4_dot")
-    vdot = lib.function(f"cost_{mode}")(x, p)[k]
+    k = lib.names(f"cost_{params.SUFFIX[mode]}", "outputs", "cost").index("V4_dot")
+    vdot = lib.function(f"cost_{params.SUFFIX[mode]}")(x, p)[k]
     c, s = ca.cos(psi_d), ca.sin(psi_d)
     R = ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
     T = ca.diagcat(R, R, ca.SX.eye(2))
@@ -208,10 +209,10 @@ def family(case, gains=None, n_phases=N_PHASES, lib=None):
     phases psi_d = 2 pi k / n_phases. H at rho = 0 and at the three unit vectors gives H0..H3;
     H at a fifth rho checks the affinity."""
     s = scenario_of(case.preset, case.mode, gains)
-    lib = lib or loader.Library(s.solver.sigma, backend="serialized")
+    lib = lib or loader.Library(s.solver.saturation, backend="serialized")
     FH, _ = _hessian_function_cached(lib, case.mode)
     u_d, v_d, r_d, tau_rd = steady_reference(s, case.segment)
-    fname = f"ode_{case.mode}"
+    fname = f"ode_{params.SUFFIX[case.mode]}"
     p = core.parameter_vector(lib, fname, s, s.reference.tau_ud0, tau_rd)
     pn = lib.names(fname, "inputs", "p")
     ir = [pn.index(n) for n in RHO]
@@ -240,10 +241,10 @@ def hessian_at(case, rho, psi_d, gains=None, frame="path", lib=None):
     in path-frame (``frame='path'``) or earth-frame (``'earth'``, e = (X1e, X2e earth-fixed,
     psi_e, r_e) as in diagnostics_<mode>) coordinates."""
     s = scenario_of(case.preset, case.mode, gains)
-    lib = lib or loader.Library(s.solver.sigma, backend="serialized")
+    lib = lib or loader.Library(s.solver.saturation, backend="serialized")
     FH, _ = _hessian_function_cached(lib, case.mode)
     u_d, v_d, r_d, tau_rd = steady_reference(s, case.segment)
-    fname = f"ode_{case.mode}"
+    fname = f"ode_{params.SUFFIX[case.mode]}"
     p = core.parameter_vector(lib, fname, s, s.reference.tau_ud0, tau_rd)
     pn = lib.names(fname, "inputs", "p")
     p[[pn.index(n) for n in RHO]] = rho
@@ -263,7 +264,7 @@ _F_CACHE = {}
 
 
 def _hessian_function_cached(lib, mode):
-    key = (lib.sigma, lib.backend, mode)
+    key = (lib.saturation, lib.backend, mode)
     if key not in _F_CACHE:
         _F_CACHE[key] = hessian_function(lib, mode)
     return _F_CACHE[key]
@@ -403,7 +404,7 @@ def lambda_max(fam, rho, dps=50):
 def weight_matrix(fam, rho):
     """P(rho) = diag(rho1, rho1, m, m, rho2, rho3 J) with V4 = e^T P e / 2 (61); kg, kg m^2."""
     lib, nu, p, ir = fam.context
-    pn = lib.names(f"ode_{fam.case.mode}", "inputs", "p")
+    pn = lib.names(f"ode_{params.SUFFIX[fam.case.mode]}", "inputs", "p")
     val = dict(zip(pn, p))
     m, J = val["m_RB"] + val["m_A"], val["J_RB"] + val["J_A"]
     return np.diag([rho[0], rho[0], m, m, rho[1], rho[2] * J])

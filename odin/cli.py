@@ -45,8 +45,7 @@ COMMANDS = {
 }
 
 BASE_PRESET = "paper"   # the paper's Section 6 experiment; a command that differs says so
-FEEDBACK = {"output": "of", "state": "sf"}   # the option's words -> odin.params' modes
-_OLD_FEEDBACK = {"of": "output", "sf": "state", "both": "output or state"}
+_OLD_FEEDBACK = {**params.OLD_FEEDBACK, "both": "output or state"}
 BACKENDS = ("auto", "compiled", "serialized")
 _SOLVER = params.Solver()   # the one source of the numeric defaults below
 
@@ -57,7 +56,7 @@ def _sigmas():
         m = loader.manifest()
         return tuple(sorted(m["saturations"])), m["default_saturation"]
     except FileNotFoundError:   # reported by the command that needs generated/
-        return ("algebraic", "tanh"), _SOLVER.sigma
+        return ("algebraic", "tanh"), _SOLVER.saturation
 
 
 _SIGMAS, _SIGMA_DEFAULT = _sigmas()
@@ -77,11 +76,6 @@ def _seed(text):
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0: got {v}")
     return v
-
-
-def feedback_word(mode):
-    """The option's word for a mode of odin.params: 'of' -> 'output', 'sf' -> 'state'."""
-    return {v: k for k, v in FEEDBACK.items()}[mode]
 
 
 def _feedback(text):
@@ -118,7 +112,7 @@ SHARED = {
         help="TOML scenario file setting any parameter, or the name of a scenario shipped "
              f"with the package ({', '.join(_shipped())}); not together with --preset")),
     "feedback": (("--feedback",), dict(
-        type=_feedback, choices=tuple(FEEDBACK), default=None,
+        type=_feedback, choices=params.FEEDBACK, default=None,
         help="'output': output feedback, only eta measured (Section 5); 'state': state "
              "feedback (Section 4); default: the scenario's (output)")),
     "gain": (("--gain",), dict(
@@ -130,7 +124,7 @@ SHARED = {
         choices=params.PLANTS, default=None,
         help="'reduced': model (7) with the constant loads [loads]; 'full': model (1) with "
              "ocean current, wind and waves [environment]; default: the scenario's (reduced)")),
-    "sigma": (("--saturation",), dict(
+    "saturation": (("--saturation",), dict(
         choices=_SIGMAS, default=None,
         help=f"the saturation function σ of Definition 3.1 (a folder of generated/): "
              f"{', '.join(_SIGMAS)}; default: the scenario's ({_SIGMA_DEFAULT})")),
@@ -197,7 +191,7 @@ SHARED = {
 
 
 # what the solver options of a scenario are called in odin.params.Solver
-_SOLVER_FIELDS = ("feedback", "plant", "sigma", "t_final", "dt", "rtol", "atol", "integrator")
+_SOLVER_FIELDS = ("feedback", "plant", "saturation", "t_final", "dt", "rtol", "atol", "integrator")
 # ... and of a scenario's [controller] (odin.params.Controller)
 _CONTROLLER_FIELDS = ("sample_time", "substeps")
 _ALL_FLAGS = {f: dest for dest, (flags, _) in SHARED.items() for f in flags}
@@ -285,7 +279,7 @@ def scenario(args):
     for name in _SOLVER_FIELDS:
         v = getattr(args, name, None)
         if v is not None:
-            solver[name] = FEEDBACK[v] if name == "feedback" else v
+            solver[name] = v
     s = s.replace(solver=solver) if solver else s
     controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}

@@ -42,7 +42,7 @@ BUDGET = 20           # closed-loop evaluations per contender in the tuning
 INFEASIBLE = 1e9      # the tuning objective of an inadmissible or failed run
 
 
-def base(feedback="of", t_final=T_FINAL, Ts=TS, rtol=1e-8, atol=1e-8):
+def base(feedback="output", t_final=T_FINAL, Ts=TS, rtol=1e-8, atol=1e-8):
     """Section 6 with the fast preset's gains, sampled at Ts with 1-ms controller sub-steps,
     plant tolerances 1e-8 (the comparison's nominal scenario)."""
     s = params.fast(feedback=feedback, t_final=t_final, rtol=rtol, atol=atol, dt=Ts)
@@ -179,7 +179,7 @@ def run_one(spec, values, s, knows_limits=False, lib=None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", params.LoadOutsideBoundsWarning)
         params.validate(s)
-    lib = lib or loader.library(s.solver.sigma,
+    lib = lib or loader.library(s.solver.saturation,
                                 "serialized" if s.solver.plant == "full" else "auto")
     return loop.run(s, ctrl, lib, validate=False), s, lib
 

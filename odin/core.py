@@ -139,20 +139,20 @@ def initial_state(lib, scenario):
     """Closed-loop state at t = 0 in the order of ode_<mode>'s x."""
     mode = scenario.solver.feedback
     i, ref = scenario.initial, scenario.reference
-    names = lib.names(f"ode_{mode}", "inputs", "x")
+    names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
     plant = dict(zip(("x", "y", "psi", "u", "v", "r"), (*i.eta0, *i.nu0)))
     refs = dict(zip(("x_d", "y_d", "psi_d", "u_d", "v_d", "r_d"), (*ref.eta_d0, *ref.nu_d0)))
     tau_ud = {"tau_ud": ref.tau_ud0, "dtau_ud": 0.0, "ddtau_ud": 0.0}
-    obs_names = lib.names(f"controller_{mode}", "inputs", "xi")
+    obs_names = lib.names(f"controller_{params.SUFFIX[mode]}", "inputs", "xi")
     xi = {n: 0.0 for n in obs_names}
-    if mode == "of":
+    if mode == "output":
         xi.update(Xhat21=i.Xhat2_0[0], Xhat22=i.Xhat2_0[1], r_hat=i.r_hat0)
     if i.observer_init == "centre":
-        meas_names = lib.names(f"observer_centre_{mode}", "inputs", "meas")
+        meas_names = lib.names(f"observer_centre_{params.SUFFIX[mode]}", "inputs", "meas")
         meas = [plant[n] for n in meas_names]
         values = named_values(scenario)
-        p = [values[n] for n in lib.names(f"observer_centre_{mode}", "inputs", "p")]
-        xi0 = np.array(lib.function(f"observer_centre_{mode}")(
+        p = [values[n] for n in lib.names(f"observer_centre_{params.SUFFIX[mode]}", "inputs", "p")]
+        xi0 = np.array(lib.function(f"observer_centre_{params.SUFFIX[mode]}")(
             meas, [xi[n] for n in obs_names], p)).ravel()
         xi = dict(zip(obs_names, xi0))
     values = {**plant, **refs, **tau_ud, **xi}
@@ -165,7 +165,7 @@ _INTEGRATORS = {}
 def segment_integrator(lib, fname, t0, tout, opts):
     """CVODES over one segment, built once per (library, function, times, options): building
     costs about as much as a 60-s run, so repeated runs reuse it."""
-    key = (str(lib.path), lib.backend, lib.sigma, fname, float(t0), tuple(tout),
+    key = (str(lib.path), lib.backend, lib.saturation, fname, float(t0), tuple(tout),
            tuple(sorted(opts.items())))
     integ = _INTEGRATORS.get(key)
     if integ is None:
@@ -187,8 +187,8 @@ def _simulate(scenario, lib, validate):
     if validate:
         params.validate(scenario)
     so = scenario.solver
-    lib = lib or loader.library(so.sigma)
-    fname = f"ode_{so.feedback}" if so.plant == "reduced" else f"ode_full_{so.feedback}"
+    lib = lib or loader.library(so.saturation)
+    fname = ("ode_" if so.plant == "reduced" else "ode_full_") + params.SUFFIX[so.feedback]
     grid = output_grid(scenario)
     x = initial_state(lib, scenario)
     which = integrate.choose(so.feedback, so.integrator, lib.backend)
@@ -345,22 +345,24 @@ def evaluate(lib, scenario, t, x, pvec, which, stats, complete):
     ``pvec[which[k]]`` of ode_<feedback> (the reference commands in force there). Every loop,
     continuous or sampled, builds its Result here."""
     mode = scenario.solver.feedback
-    D = lib.function(f"diagnostics_{mode}")
-    fname = f"ode_{mode}"
+    D = lib.function(f"diagnostics_{params.SUFFIX[mode]}")
+    fname = f"ode_{params.SUFFIX[mode]}"
     pvec, which = np.asarray(pvec, float), np.asarray(which)
-    names = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
+    names = [n for n, _ in lib.entry["functions"][f"diagnostics_{params.SUFFIX[mode]}"]["outputs"]]
     if lib.backend == "compiled" and integrate.available():
         # the compiled functions called from C at every sample with its parameter vector
         diag = integrate.at_samples(lib, D.name())(x, pvec, which)
-        diag["cost"] = integrate.at_samples(lib, f"cost_{mode}")(x, pvec, which)["cost"]
+        cost = integrate.at_samples(lib, f"cost_{params.SUFFIX[mode]}")
+        diag["cost"] = cost(x, pvec, which)["cost"]
     else:
         P = pvec[which]
         out = _mapped(D, len(t))(x.T, P.T)
         diag = {n: np.array(o).T for n, o in zip(names, out if isinstance(out, (list, tuple))
                                                   else [out])}
-        diag["cost"] = np.array(_mapped(lib.function(f"cost_{mode}"), len(t))(x.T, P.T)).T
-    diag_names = {n: lib.names(f"diagnostics_{mode}", "outputs", n) for n in names}
-    diag_names["cost"] = lib.names(f"cost_{mode}", "outputs", "cost")
+        cost = _mapped(lib.function(f"cost_{params.SUFFIX[mode]}"), len(t))
+        diag["cost"] = np.array(cost(x.T, P.T)).T
+    diag_names = {n: lib.names(f"diagnostics_{params.SUFFIX[mode]}", "outputs", n) for n in names}
+    diag_names["cost"] = lib.names(f"cost_{params.SUFFIX[mode]}", "outputs", "cost")
     return Result(scenario, t, x, lib.names(fname, "inputs", "x"), diag, diag_names,
                   complete, stats, loads=constant_loads(scenario, len(t)))
 
@@ -370,7 +372,8 @@ def segment_parameters(lib, scenario, t):
     reference commands, and the segment of each time of ``t`` (a sample at a switch time closes
     the segment before it; the diagnostics read tau_rd from p)."""
     segs = segments(scenario)
-    pvec = [parameter_vector(lib, f"ode_{scenario.solver.feedback}", scenario, cmd, tau_rd)
+    fname = f"ode_{params.SUFFIX[scenario.solver.feedback]}"
+    pvec = [parameter_vector(lib, fname, scenario, cmd, tau_rd)
             for _, _, cmd, tau_rd in segs]
     which = np.searchsorted([b for _, b, _, _ in segs], t, side="left")
     return np.array(pvec), np.minimum(which, len(segs) - 1)

@@ -200,7 +200,7 @@ def plant_over_period(lib, s: params.Scenario):
     so, c, act = s.solver, s.controller, s.actuators
     full = so.plant == "full"
     # the compiled plant_full carries no Jacobian, CVODES needs one: its serialized twin
-    plant = (loader.library(lib.sigma, "serialized").function("plant_full") if full
+    plant = (loader.library(lib.saturation, "serialized").function("plant_full") if full
              else lib.function("plant"))
     pnames = lib.names("plant_full" if full else "plant", "inputs", "p")
     n_p, n_env = plant.size1_in(2), plant.size1_in(3)

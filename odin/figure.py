@@ -6,13 +6,14 @@ from __future__ import annotations
 
 
 def title(s, source=None, time_constant=None):
-    """The figure's title: where the parameters come from, feedback, plant, sigma, gains; with
-    ``time_constant`` (s, the slowest closed-loop mode on the line) a second line saying it."""
-    fb = "output feedback (Section 5)" if s.solver.feedback == "of" else \
+    """The figure's title: where the parameters come from, feedback, plant, saturation
+    function, gains; with ``time_constant`` (s, the slowest closed-loop mode on the line) a
+    second line saying it."""
+    fb = "output feedback (Section 5)" if s.solver.feedback == "output" else \
         "state feedback (Section 4)"
     g = s.gains
     return (f"ODIN, {source + ', ' if source else ''}{fb}, {s.solver.plant} plant, "
-            f"σ = {s.solver.sigma}; K₁ = {g.k11:g} I, K₂ = {g.k21:g} I, "
+            f"σ = {s.solver.saturation}; K₁ = {g.k11:g} I, K₂ = {g.k21:g} I, "
             f"k₃ = {g.k3:g}, k₄ = {g.k4:g}, β = {g.beta_u1:g}; observer init "
             f"{s.initial.observer_init}"
             + (f"\nslowest closed-loop time constant {time_constant:.4g} s"

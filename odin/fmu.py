@@ -1,7 +1,7 @@
 """FMI 2.0 co-simulation FMUs of the ODIN controller and plant, built from the standalone C.
 
 ``odin fmu [--out DIR] [--saturation S]`` (or ``make fmu``) writes
-``odin_controller_<sigma>.fmu`` and ``odin_plant.fmu``. Each holds a modelDescription.xml
+``odin_controller_<saturation>.fmu`` and ``odin_plant.fmu``. Each holds a modelDescription.xml
 whose names, units and descriptions come from generated/manifest.json (itself written from
 derive/units.py, like the C header comments) and start values from odin.params (Section 6),
 and a shared library compiled from fmi/*.c and the standalone generated C only (no Python, no
@@ -76,10 +76,10 @@ def _var(name, causality, variability, start=None, vtype="Real", initial=None):
                 type=vtype, initial=initial)
 
 
-def controller_variables(sigma="tanh", scenario: params.Scenario = None):
+def controller_variables(saturation="tanh", scenario: params.Scenario = None):
     """The controller FMU's variables, in value-reference order per type."""
     s = scenario or params.paper()
-    fn = loader.manifest()["saturations"][sigma]["functions"]["step_of"]
+    fn = loader.manifest()["saturations"][saturation]["functions"]["step_of"]
     vals = s.named_values()
     p_names = dict(fn["inputs"])["p"]
     ref, ini = s.reference, s.initial
@@ -250,18 +250,18 @@ def _package(target, md, so, identifier, sources):
     return target
 
 
-def build_controller(out_dir, sigma="tanh", scenario=None):
-    """odin_controller_<sigma>.fmu in ``out_dir``; returns its path."""
+def build_controller(out_dir, saturation="tanh", scenario=None):
+    """odin_controller_<saturation>.fmu in ``out_dir``; returns its path."""
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    identifier = f"odin_controller_{sigma}"
-    variables, p_names = controller_variables(sigma, scenario)
+    identifier = f"odin_controller_{saturation}"
+    variables, p_names = controller_variables(saturation, scenario)
     gen = loader.generated_dir()
-    csrc = gen / sigma / f"{identifier}.c"
+    csrc = gen / saturation / f"{identifier}.c"
     sources = [FMU_SRC / "odin_fmu.c", csrc]
     by_name = {v["name"]: v for v in variables}
     _numbered(variables)
-    substeps_max = loader.manifest()["saturations"][sigma]["substeps_max"]
+    substeps_max = loader.manifest()["saturations"][saturation]["substeps_max"]
     extra = [f"#define NP {len(p_names)}",
              "static const int P_VRS[] = {" + ", ".join(str(by_name[n]["vr"]) for n in p_names)
              + "};",
@@ -277,15 +277,16 @@ def build_controller(out_dir, sigma="tanh", scenario=None):
     md0 = model_description(variables, identifier, identifier, "", "")
     guid = _guid(blob, md0)
     md = model_description(variables, identifier, identifier, guid,
-                           f"ODIN output-feedback sampled-data controller (sigma = {sigma})")
+                           "ODIN output-feedback sampled-data controller "
+                           f"(saturation = {saturation})")
     with tempfile.TemporaryDirectory() as w:
-        so = _compile(identifier, sources, [fmi_headers(), FMU_SRC, gen / sigma,
+        so = _compile(identifier, sources, [fmi_headers(), FMU_SRC, gen / saturation,
                                             guide[1].parent],
                       ["ODIN_FMU_CONTROLLER"], vars_header(variables, guid, extra),
                       pathlib.Path(w))
         return _package(out_dir / f"{identifier}.fmu", md, so, identifier,
                         sources + guide + [FMU_SRC / "controller_model.c",
-                                   FMU_SRC / "controller_model.h", gen / sigma /
+                                   FMU_SRC / "controller_model.h", gen / saturation /
                                    f"{identifier}.h"])
 
 
@@ -324,10 +325,10 @@ def build_plant(out_dir, scenario=None):
                                    gen / "odin_plant.h"])
 
 
-def build(out_dir="out/fmu", sigma="tanh", scenario=None):
+def build(out_dir="out/fmu", saturation="tanh", scenario=None):
     """Both FMUs, their start values from ``scenario`` (default: Section 6); returns
     (controller path, plant path)."""
-    return build_controller(out_dir, sigma, scenario), build_plant(out_dir, scenario)
+    return build_controller(out_dir, saturation, scenario), build_plant(out_dir, scenario)
 
 
 def osp_system_structure(folder, controller_fmu, plant_fmu, Ts, substeps=SUBSTEPS):

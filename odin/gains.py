@@ -41,7 +41,7 @@ def r_d_max(s):
 
 
 def _error_indices(lib, mode):
-    names = lib.names(f"ode_{mode}", "inputs", "x")
+    names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
     return [i for i, n in enumerate(names) if n not in REFERENCE_STATES], names
 
 
@@ -59,8 +59,8 @@ def _dominant(lib, s, x0, p, idx, vec, k=3):
     differentiated by central differences along the eigenvector: this labels the mode, the
     eigenvalue itself is exact."""
     mode = s.solver.feedback
-    D = lib.function(f"diagnostics_{mode}")
-    dn = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
+    D = lib.function(f"diagnostics_{params.SUFFIX[mode]}")
+    dn = [n for n, _ in lib.entry["functions"][f"diagnostics_{params.SUFFIX[mode]}"]["outputs"]]
     b = s.bounds
     half = np.array([b.tau_Eu_max - b.tau_Eu_min, b.tau_Ev_max - b.tau_Ev_min,
                      b.tau_Er_max - b.tau_Er_min]) / 2
@@ -71,10 +71,10 @@ def _dominant(lib, s, x0, p, idx, vec, k=3):
                                np.array(out[dn.index("tau_hat")]).ravel() / half,
                                np.array(out[dn.index("state_tilde")]).ravel()])
 
-    labels = (lib.names(f"diagnostics_{mode}", "outputs", "errors")
-              + lib.names(f"diagnostics_{mode}", "outputs", "tau_hat")
-              + (lib.names(f"diagnostics_{mode}", "outputs", "state_tilde")
-                 if mode == "of" else []))
+    labels = (lib.names(f"diagnostics_{params.SUFFIX[mode]}", "outputs", "errors")
+              + lib.names(f"diagnostics_{params.SUFFIX[mode]}", "outputs", "tau_hat")
+              + (lib.names(f"diagnostics_{params.SUFFIX[mode]}", "outputs", "state_tilde")
+                 if mode == "output" else []))
     mag = np.zeros(len(labels))
     for part in (vec.real, vec.imag):
         full = np.zeros(len(x0))
@@ -96,7 +96,7 @@ def line_mode(lib, s):
     'dominant': the states that dominate it}. The eigenvalue is the one of largest real part of
     the generated exact Jacobian restricted to the error coordinates."""
     mode = s.solver.feedback
-    F = lib.function(f"ode_{mode}")
+    F = lib.function(f"ode_{params.SUFFIX[mode]}")
     idx, names = _error_indices(lib, mode)
     x0, p = _on_reference(lib, s, "line", mode)
     xs = ca.MX.sym("x", len(names))
@@ -113,7 +113,7 @@ def local_modes(lib, s):
     """{'line': ..., 'circle': ...}: slowest time constant (s), its rate, and the states that
     dominate its mode (normalized eigenvector magnitudes)."""
     mode = s.solver.feedback
-    F = lib.function(f"ode_{mode}")
+    F = lib.function(f"ode_{params.SUFFIX[mode]}")
     idx, names = _error_indices(lib, mode)
     xs = ca.MX.sym("x", len(names))
     out = {"line": line_mode(lib, s)}
@@ -158,7 +158,7 @@ def check(s, lib=None, file=None):
     say(f"bound (41): |tau_u*| <= {b41:.6g} N (as printed, tau_Ev fixed); tighter "
         f"|tau_u*| <= |Omega| <= {tight:.6g} N")
     say(f"r_d^max = {r_d_max(s):.6g} rad/s")
-    lib = lib or loader.library(s.solver.sigma)
+    lib = lib or loader.library(s.solver.saturation)
     modes = local_modes(lib, s)
     for seg, m in modes.items():
         if m is None:
@@ -200,7 +200,7 @@ def build_problem(lib, s, objective="itse"):
     function of z = (k1, k2, k3, k4), with the samples of tau_u, tau_r for the actuator
     constraints. Sensitivities come from CVODES."""
     mode = s.solver.feedback
-    fname = f"ode_{mode}"
+    fname = f"ode_{params.SUFFIX[mode]}"
     F = lib.function(fname)
     names_p = lib.names(fname, "inputs", "p")
     z = ca.MX.sym("z", 4)
@@ -222,9 +222,10 @@ def build_problem(lib, s, objective="itse"):
     X = ca.horzcat(*xs)
     P = ca.horzcat(*ps)
     # the serialized (SX) diagnostics carry derivatives; the compiled ones carry none
-    D = loader.library(lib.sigma, "serialized").function(f"diagnostics_{mode}").map(len(grid))
+    D = loader.library(lib.saturation, "serialized").function(
+        f"diagnostics_{params.SUFFIX[mode]}").map(len(grid))
     out = D(X, P)
-    dnames = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
+    dnames = [n for n, _ in lib.entry["functions"][f"diagnostics_{params.SUFFIX[mode]}"]["outputs"]]
     errors = out[dnames.index("errors")]
     tau = out[dnames.index("tau")]
     integrand = _integrand(objective, ca.sum1(errors[0:2, :] ** 2) + errors[4, :] ** 2, grid)
@@ -296,7 +297,7 @@ def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse
     sample (each aggregated into one KS constraint). Start: the scenario's gains. IPOPT is
     silent unless ``verbose``; ``progress(k, J, z)`` is called at every iteration.
     Returns (tuned scenario, solver stats)."""
-    lib = lib or loader.library(s.solver.sigma)
+    lib = lib or loader.library(s.solver.saturation)
     z, J, tau = build_problem(lib, s, objective)
     eu, ev = s.bounds.tau_El_max()
     tud = min(abs(t) for t in s.reference.tau_ud_values())
@@ -332,7 +333,7 @@ def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse
 
 def table_row(s, lib=None):
     """Measured numbers of a scenario for the README table."""
-    lib = lib or loader.library(s.solver.sigma)
+    lib = lib or loader.library(s.solver.saturation)
     modes = local_modes(lib, s)
     r = core.simulate(s, lib)
     big = np.abs(r.diag["errors"]).max(axis=1)

@@ -35,7 +35,7 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from . import errors, loader
+from . import errors, loader, params
 
 CSRC = pathlib.Path(__file__).resolve().parent / "csrc" / "dop853.c"
 RODAS_SRC = CSRC.parent / "rodas.c"      # includes dop853.c
@@ -73,7 +73,7 @@ def choose(feedback: str, requested: str, backend: str) -> str:
     the compiled backend when the C integrator can be built, cvodes otherwise)."""
     if requested != "auto":
         return requested
-    return "dop853" if feedback == "of" and backend == "compiled" and available() else "cvodes"
+    return "dop853" if feedback == "output" and backend == "compiled" and available() else "cvodes"
 
 
 def available() -> bool:
@@ -515,7 +515,7 @@ def sampled_loop(lib: loader.Library, mode: str, plant: str) -> SampledLoop:
     """The SampledLoop of step_<mode> and ``plant`` in ``lib``, built once."""
     key = ("sampled", str(lib.path), mode, plant)
     if key not in _INSTANCES:
-        _INSTANCES[key] = SampledLoop(_compiled(lib), lib.function(f"step_{mode}"),
+        _INSTANCES[key] = SampledLoop(_compiled(lib), lib.function(f"step_{params.SUFFIX[mode]}"),
                                       lib.function(plant))
     return _INSTANCES[key]
 

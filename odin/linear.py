@@ -44,11 +44,11 @@ def error_dynamics(s: params.Scenario = None, lib: loader.Library = None):
     loads (tau_Eu, tau_Ev, tau_Er), outputs (X1e1, X1e2); see the module docstring."""
     control = _control()
     s = s or params.fast()
-    lib = lib or loader.library(s.solver.sigma)
+    lib = lib or loader.library(s.solver.saturation)
     mode = s.solver.feedback
-    F = lib.function(f"ode_{mode}")
-    names = lib.names(f"ode_{mode}", "inputs", "x")
-    pn = lib.names(f"ode_{mode}", "inputs", "p")
+    F = lib.function(f"ode_{params.SUFFIX[mode]}")
+    names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
+    pn = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "p")
     idx = [i for i, n in enumerate(names) if n not in gains.REFERENCE_STATES]
     ienv = [pn.index(n) for n in ("tau_Eu", "tau_Ev", "tau_Er")]
     x0, p0 = _line_point(lib, s)
@@ -74,7 +74,7 @@ def plant(s: params.Scenario = None, u0: float = None, psi0: float = 0.0,
     through the compiled plant's generated Jacobian."""
     control = _control()
     s = s or params.paper()
-    lib = lib or loader.library(s.solver.sigma)
+    lib = lib or loader.library(s.solver.saturation)
     f = lib.function("plant")
     u0 = s.reference.tau_ud0 / s.vehicle.d_l if u0 is None else u0
     x0 = np.array([0.0, 0.0, psi0, u0, 0.0, 0.0])
@@ -95,16 +95,16 @@ def sampled_error_map(s: params.Scenario, lib: loader.Library = None):
     derivative goes through CVODES and the RK4 step, so the serialized functions are used
     (the compiled step carries no derivatives)."""
     control = _control()
-    lib = lib or loader.library(s.solver.sigma, "serialized")
+    lib = lib or loader.library(s.solver.saturation, "serialized")
     mode = s.solver.feedback
-    names = lib.names(f"ode_{mode}", "inputs", "x")
+    names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
     x0, p0 = _line_point(lib, s)
     _, order = sampled.initial_z(lib, s)
     plan = departures.plan(s, lib, [0.0])   # neutral: the nominal loop (no departures)
     F = sampled.period_function(lib, s, plan)
     vals = s.named_values()
-    p = np.array([vals[n] for n in lib.names(f"step_{mode}", "inputs", "p")])
-    pn = lib.names(f"ode_{mode}", "inputs", "p")
+    p = np.array([vals[n] for n in lib.names(f"step_{params.SUFFIX[mode]}", "inputs", "p")])
+    pn = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "p")
     cmd = p0[[pn.index(n) for n in ("tau_ud_cmd", "omega_ud", "tau_rd")]]
     z0 = np.array([x0[names.index(n)] for n in order])
     zs = ca.MX.sym("z", len(order))

@@ -195,11 +195,11 @@ def _announce(folder):
     print(f"compiling generated C once, cached in {folder}", file=sys.stderr, flush=True)
 
 
-def compile_library(sigma: str, compiler: str, base: pathlib.Path = None) -> pathlib.Path:
-    """Compile generated/<sigma>/odin_<sigma>.c into the cache (once per content hash) and
+def compile_library(saturation: str, compiler: str, base: pathlib.Path = None) -> pathlib.Path:
+    """Compile generated/<saturation>/odin_<saturation>.c into the cache (once per content hash) and
     return the verified library. Raises OSError when the cache folder cannot be written."""
-    entry = manifest()["saturations"][sigma]
-    src = generated_dir() / sigma / entry["sources"][0]
+    entry = manifest()["saturations"][saturation]
+    src = generated_dir() / saturation / entry["sources"][0]
     code = verified_bytes(src, entry.get("sources_sha256", {}).get(src.name))
     return compile_source(src, code, entry["library"], compiler, base,
                           functions=sorted(entry["functions"]))
@@ -279,13 +279,13 @@ def fallback_cache_dir() -> pathlib.Path:
     return pathlib.Path(tempfile.gettempdir()) / f"odin-cache-{uid}"
 
 
-def compile_with_fallback(sigma: str, compiler: str, required: bool):
+def compile_with_fallback(saturation: str, compiler: str, required: bool):
     """compile_library into the cache, else into a temporary cache, with a warning; returns
     the library path, or None (serialized functions) when neither can be written and the
     compiled backend is not ``required``."""
     first = cache_dir()
     try:
-        return compile_library(sigma, compiler, first)
+        return compile_library(saturation, compiler, first)
     except OSError as e:
         reason = f"{e.strerror or e}{': ' + str(e.filename) if e.filename else ''}"
     second = fallback_cache_dir()
@@ -293,7 +293,7 @@ def compile_with_fallback(sigma: str, compiler: str, required: bool):
                   f"{second} instead (set ODIN_CACHE to choose another)", CacheWarning,
                   stacklevel=3)
     try:
-        return compile_library(sigma, compiler, second)
+        return compile_library(saturation, compiler, second)
     except OSError as e:
         msg = (f"no writable cache folder ({first}: {reason}; {second}: {e.strerror or e})")
     if required:
@@ -306,16 +306,16 @@ def compile_with_fallback(sigma: str, compiler: str, required: bool):
 class Library:
     """The generated functions of one saturation function, compiled or serialized."""
 
-    def __init__(self, sigma: str = None, backend: str = "auto"):
+    def __init__(self, saturation: str = None, backend: str = "auto"):
         m = manifest()
-        sigma = sigma or m["default_saturation"]
-        if sigma not in m["saturations"]:
-            raise ValueError(f"saturation {sigma!r} is not generated; choose one of "
+        saturation = saturation or m["default_saturation"]
+        if saturation not in m["saturations"]:
+            raise ValueError(f"saturation {saturation!r} is not generated; choose one of "
                              f"{sorted(m['saturations'])}")
         if backend not in ("auto", "compiled", "serialized"):
             raise ValueError(f"backend must be 'auto', 'compiled' or 'serialized': {backend!r}")
-        self.sigma = sigma
-        self.entry = m["saturations"][sigma]
+        self.saturation = saturation
+        self.entry = m["saturations"][saturation]
         self.path = None
         if backend in ("auto", "compiled"):
             compiler = find_compiler()
@@ -327,14 +327,14 @@ class Library:
                               CompilerMissingWarning, stacklevel=2)
                 backend = "serialized"
             else:
-                self.path = compile_with_fallback(sigma, compiler, backend == "compiled")
+                self.path = compile_with_fallback(saturation, compiler, backend == "compiled")
                 backend = "compiled" if self.path is not None else "serialized"
         if backend == "serialized" and ca.__version__ != m["casadi"]:
-            backend = self._instead_of_serialized(sigma, m["casadi"])
+            backend = self._instead_of_serialized(saturation, m["casadi"])
         self.backend = backend
         self._cache = {}
 
-    def _instead_of_serialized(self, sigma, wrote):
+    def _instead_of_serialized(self, saturation, wrote):
         """CasADi's serialization format is its version's: the serialized functions are read
         only by the CasADi that wrote them (manifest "casadi"). With another, the generated C
         (which any CasADi 3 loads) is compiled and used instead, with a one-line warning."""
@@ -344,7 +344,7 @@ class Library:
             raise CompileError(f"the serialized CasADi functions need CasADi {wrote} (installed: "
                                f"{have}) and no C compiler was found for the compiled code: "
                                f"install a C compiler (or set CC), or pip install casadi=={wrote}")
-        self.path = compile_with_fallback(sigma, compiler, True)
+        self.path = compile_with_fallback(saturation, compiler, True)
         warnings.warn(f"the serialized CasADi functions need CasADi {wrote}, installed is {have}: "
                       "using the compiled code instead", CasadiVersionWarning, stacklevel=3)
         return "compiled"
@@ -358,7 +358,7 @@ class Library:
                 f = ca.external(name, str(self.path))
             else:
                 info = self.entry["functions"][name]
-                text = verified_bytes(generated_dir() / self.sigma / info["serialized"],
+                text = verified_bytes(generated_dir() / self.saturation / info["serialized"],
                                       info.get("serialized_sha256")).decode()
                 body = "".join(l for l in text.splitlines() if not l.startswith("#"))
                 f = ca.Function.deserialize(body)
@@ -374,5 +374,5 @@ class Library:
 
 
 @functools.lru_cache(maxsize=None)
-def library(sigma: str = None, backend: str = "auto") -> Library:
-    return Library(sigma, backend)
+def library(saturation: str = None, backend: str = "auto") -> Library:
+    return Library(saturation, backend)

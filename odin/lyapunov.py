@@ -32,26 +32,27 @@ def reference_state(scenario, segment):
     return np.array([0.0, 0.0, 1.0, ud, -v.m * ud * rd / v.d_l, rd]), tau_rd
 
 
-def error_states(lib, scenario, errors, tau_hat, segment, mode="sf"):
+def error_states(lib, scenario, errors, tau_hat, segment, mode="state"):
     """Closed-loop states (ode_<mode> order) with the given tracking errors (N x 6: X1e, X2e,
     psi_e, r_e) and estimates tau_hat (N x 3) about the reference of ``segment``; for output
     feedback the state estimates are exact (X2~ = 0, r~ = 0).
     Returns (states N x n, parameter vectors N x m)."""
-    names = lib.names(f"ode_{mode}", "inputs", "x")
-    obs_names = lib.names(f"controller_{mode}", "inputs", "xi")
-    meas_names = lib.names(f"observer_centre_{mode}", "inputs", "meas")
+    names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
+    obs_names = lib.names(f"controller_{params.SUFFIX[mode]}", "inputs", "xi")
+    meas_names = lib.names(f"observer_centre_{params.SUFFIX[mode]}", "inputs", "meas")
     ref, tau_rd = reference_state(scenario, segment)
     k1 = np.array([scenario.gains.k11, scenario.gains.k12])
     b = scenario.bounds
     lo, hi = (np.array(v) for v in b.lo_hi())
-    inv = SIGMA_INVERSE[scenario.solver.sigma]
+    inv = SIGMA_INVERSE[scenario.solver.saturation]
     target_args = inv((tau_hat - (hi + lo) / 2) / ((hi - lo) / 2))
-    fname = f"ode_{mode}"
+    fname = f"ode_{params.SUFFIX[mode]}"
     p = core.parameter_vector(lib, fname, scenario, scenario.reference.tau_ud0, tau_rd)
-    diag = lib.function(f"diagnostics_{mode}")
-    centre = lib.function(f"observer_centre_{mode}")
+    diag = lib.function(f"diagnostics_{params.SUFFIX[mode]}")
+    centre = lib.function(f"observer_centre_{params.SUFFIX[mode]}")
     values = scenario.named_values()
-    p_centre = [values[n] for n in lib.names(f"observer_centre_{mode}", "inputs", "p")]
+    p_centre = [values[n]
+                for n in lib.names(f"observer_centre_{params.SUFFIX[mode]}", "inputs", "p")]
     xi_args = [n for n in obs_names if n.startswith("xi_")]   # the estimators' xi
     X = np.zeros((len(errors), len(names)))
     idx = {n: i for i, n in enumerate(names)}
@@ -69,7 +70,7 @@ def error_states(lib, scenario, errors, tau_hat, segment, mode="sf"):
             psi = x[idx["psi"]]
             c, s = math.cos(psi), math.sin(psi)
             x[idx["u"]], x[idx["v"]] = c * X2[0] + s * X2[1], -s * X2[0] + c * X2[1]
-            if mode == "of":
+            if mode == "output":
                 x[idx["Xhat21"]], x[idx["Xhat22"]], x[idx["r_hat"]] = X2[0], X2[1], x[idx["r"]]
             meas = x[[idx[n] for n in meas_names]]
             xi_now = x[[idx[n] for n in obs_names]]
@@ -131,7 +132,7 @@ def evaluate(lib, scenario, n, seed, radius, scale=1.0, samples=None, tick=None)
 
 
 def along_run(lib, scenario):
-    r = core.simulate(scenario.replace(solver={"feedback": "sf"}), lib)
+    r = core.simulate(scenario.replace(solver={"feedback": "state"}), lib)
     vd = r.series("cost", "V4_dot")
     pos = vd > 0
     return {"samples": len(vd), "fraction_negative": float((vd < 0).mean()),

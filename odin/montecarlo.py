@@ -156,14 +156,14 @@ def _pipeline(lib, s):
     segment for the diagnostics) -> (largest |tracking error| at every output sample, smallest
     and largest estimates, peak |tau_u| and |tau_r|). It chains CVODES over the segments and
     the diagnostics over the samples, so a mapped call runs whole runs in C++ threads."""
-    key = (lib.sigma, lib.backend, s.solver.feedback, s.solver.plant, s.solver.t_final,
+    key = (lib.saturation, lib.backend, s.solver.feedback, s.solver.plant, s.solver.t_final,
            s.solver.dt, s.solver.rtol, s.solver.atol, s.solver.max_num_steps,
            tuple(core.segments(s)))
     if key in _WORKER:
         return _WORKER[key]
     so = s.solver
-    fname = f"ode_{so.feedback}" if so.plant == "reduced" else f"ode_full_{so.feedback}"
-    dname = f"ode_{so.feedback}"
+    fname = ("ode_" if so.plant == "reduced" else "ode_full_") + params.SUFFIX[so.feedback]
+    dname = f"ode_{params.SUFFIX[so.feedback]}"
     F = lib.function(fname)
     grid = core.output_grid(s)
     opts = {"abstol": so.atol, "reltol": so.rtol, "max_num_steps": so.max_num_steps}
@@ -180,7 +180,7 @@ def _pipeline(lib, s):
         pcols.append(ca.repmat(pd[k], 1, len(tout)))
         x = xf[:, -1]
     X, P = ca.horzcat(*cols), ca.horzcat(*pcols)
-    D = lib.function(f"diagnostics_{so.feedback}")
+    D = lib.function(f"diagnostics_{params.SUFFIX[so.feedback]}")
     dn = [n for n, _ in lib.entry["functions"][D.name()]["outputs"]]
     out = D.map(len(grid))(X, P)
     e = ca.fabs(out[dn.index("errors")])
@@ -210,11 +210,11 @@ def _mapped(pipe, n):
     return maps[n]
 
 
-def run_chunk(base_dict, indices, seed, radius, vary_gains, sigma, backend, ranges=()):
+def run_chunk(base_dict, indices, seed, radius, vary_gains, saturation, backend, ranges=()):
     """Integrate runs ``indices`` of a sweep; return their summary rows (dicts). Runs that make
     the integrator fail are retried alone and reported with their error."""
     base = scenario_mod.from_dict(base_dict)
-    lib = loader.library(sigma, backend)
+    lib = loader.library(saturation, backend)
     draws = Draws(base, seed, radius, vary_gains, draws=ranges)
     scen = [draws.scenario(i) for i in indices]
     # the sampled-data loop (controller.sample_time) runs each scenario through odin.sampled
@@ -285,12 +285,12 @@ def _integrate_dop853(lib, scen):
     from concurrent.futures import ThreadPoolExecutor
     s0 = scen[0]
     so = s0.solver
-    fname = f"ode_{so.feedback}" if so.plant == "reduced" else f"ode_full_{so.feedback}"
-    dname = f"ode_{so.feedback}"
+    fname = ("ode_" if so.plant == "reduced" else "ode_full_") + params.SUFFIX[so.feedback]
+    dname = f"ode_{params.SUFFIX[so.feedback]}"
     grid, segs = core.output_grid(s0), core.segments(s0)
     tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
     dop = integrate.dop853(lib, fname)
-    diag = integrate.at_samples(lib, f"diagnostics_{so.feedback}")
+    diag = integrate.at_samples(lib, f"diagnostics_{params.SUFFIX[so.feedback]}")
     which = np.minimum(np.searchsorted(tseg[1:], grid, side="left"), len(segs) - 1)
     x0s = np.array([core.initial_state(lib, s) for s in scen])
     P = np.array([[core.parameter_vector(lib, fname, s, c, r) for _, _, c, r in segs]
@@ -458,7 +458,7 @@ def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progres
             next_chunk += 1
         bar.update(len(rows))
 
-    sig, be = base.solver.sigma, backend
+    sig, be = base.solver.saturation, backend
     try:
         if client is None:
             for k, idx in enumerate(chunks):

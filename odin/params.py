@@ -186,22 +186,28 @@ class Initial:
 
 
 OBSERVER_INIT = ("centre", "zero")
-FEEDBACK = ("of", "sf")
+FEEDBACK = ("output", "state")
+#: The suffix of each feedback's generated functions (ode_of, step_sf, ... in generated/ and the
+#: C symbols of the standalone step): the generated code's names, not a second word for the idea.
+SUFFIX = {"output": "of", "state": "sf"}
+#: Old spellings, refused naming the new one: solver.feedback values, and renamed fields.
+OLD_FEEDBACK = {"of": "output", "sf": "state"}
+RENAMED_FIELDS = {("solver", "sigma"): "saturation"}
 PLANTS = ("reduced", "full")
 INTEGRATORS = ("auto", "cvodes", "dop853", "rodas")   # odin.integrate: which one runs the loop
 
 
 @dataclass(frozen=True)
 class Solver:
-    """Integration and output options. feedback: 'of' output feedback (Section 5, the paper's
-    experiment), 'sf' state feedback (Section 4). sigma: saturation function of Definition 3.1
-    (a folder of generated/). t_final and dt in s."""
+    """Integration and output options. feedback: 'output' feedback (Section 5, the paper's
+    experiment) or 'state' feedback (Section 4). saturation: the saturation function sigma of
+    Definition 3.1 (a folder of generated/). t_final and dt in s."""
     t_final: float = 60.0
     dt: float = 0.05
     rtol: float = 1e-10
     atol: float = 1e-10
-    feedback: str = "of"
-    sigma: str = "tanh"
+    feedback: str = "output"
+    saturation: str = "tanh"
     max_num_steps: int = 100000
     plant: str = "reduced"  #: 'reduced': model (7) with loads; 'full': model (1) with environment
     #: 'cvodes' (BDF, exact Jacobian), 'dop853' (explicit Dormand-Prince 8(5,3) in C), 'rodas'
@@ -347,6 +353,8 @@ class Scenario:
         ``s.replace(gains={'k21': 500.0})``."""
         new = {}
         for g, val in groups.items():
+            if isinstance(val, dict):
+                renamed(g, val)
             cur = getattr(self, g)
             new[g] = dataclasses.replace(cur, **val) if isinstance(val, dict) else val
         return dataclasses.replace(self, **new)
@@ -554,6 +562,9 @@ def validate(s: Scenario):
         if len(val) != n_el or not all(math.isfinite(x) for x in val):
             raise ParameterError(f"initial.{name} must be {n_el} finite numbers: got {val}")
     so = s.solver
+    if so.feedback in OLD_FEEDBACK:
+        raise ParameterError(f"solver.feedback {so.feedback!r} is the old spelling: write "
+                             f"{OLD_FEEDBACK[so.feedback]!r}")
     if so.feedback not in FEEDBACK:
         raise ParameterError(f"solver.feedback must be one of {FEEDBACK}: got {so.feedback!r}")
     if so.plant not in PLANTS:
@@ -795,9 +806,17 @@ def _check_events(s):
                 f"the time resolution {TIME_RESOLUTION:g} s: merge the two switches")
 
 
+def renamed(group, fields):
+    """Refuse the old name of a field (ParameterError naming the new one)."""
+    for key in fields:
+        if (group, key) in RENAMED_FIELDS:
+            raise ParameterError(f"{group}.{key} is now {group}.{RENAMED_FIELDS[group, key]}")
+
+
 def paper(**solver):
     """The preset 'paper': the Section 6 experiment exactly as printed (output feedback, the
     paper's gains); ``odin sim --preset paper`` and scenarios/section6.toml."""
+    renamed("solver", solver)
     return Scenario(solver=Solver(**solver))
 
 
@@ -810,6 +829,7 @@ FAST_GAINS = Gains(k11=0.5, k12=0.5, k21=600.0, k22=600.0, k3=4.0, k4=8.0)
 
 def fast(**solver):
     """The preset 'fast': the paper's experiment with K2 = 600 I (FAST_GAINS)."""
+    renamed("solver", solver)
     return Scenario(gains=FAST_GAINS, solver=Solver(**solver))
 
 

@@ -133,7 +133,7 @@ def draw(d):
         a.plot(t, d[n], label=lab)
     _style_axes(a, None, "state-observer error (m/s, rad/s)",
             "(d) state-observer errors" + (" (zero: state feedback)"
-                                           if d["feedback"] == "sf" else ""))
+                                           if d["feedback"] == "state" else ""))
     for k, (comp, unit) in enumerate((("Eu", "N"), ("Ev", "N"), ("Er", "N m"))):
         a = g if k == 2 else above(1, k + 1)
         sym = f"τ_{comp}"

@@ -48,7 +48,7 @@ def bases():
     tuned = scenario_mod.load(loader.package_data("scenarios") / "tuned.toml")
     out = {}
     for name, s in (("fast", params.fast()), ("tuned", tuned)):
-        out[name] = s.replace(solver={"feedback": "of"},
+        out[name] = s.replace(solver={"feedback": "output"},
                               controller={"sample_time": TS,
                                           "substeps": substeps(TS)})
     return out
@@ -58,7 +58,7 @@ def evaluate(s):
     """(rms_position m, rms_heading rad, lost, metrics or None) of one run."""
     # the full model through the serialized functions: the compiled plant_full has no
     # Jacobian, which CVODES needs (odin.departures does the same)
-    lib = loader.library(s.solver.sigma, "serialized") if s.solver.plant == "full" else None
+    lib = loader.library(s.solver.saturation, "serialized") if s.solver.plant == "full" else None
     try:
         r = sampled.run(s, lib, validate=True)
     except core.SimulationError:
@@ -244,7 +244,7 @@ def cost(repeats=5):
     }
     times = {}
     for name, s in cases.items():
-        lib = loader.library(s.solver.sigma, "serialized" if s.solver.plant == "full"
+        lib = loader.library(s.solver.saturation, "serialized" if s.solver.plant == "full"
                              else "auto")
         sampled.run(s, lib)   # build and warm
         ts = []

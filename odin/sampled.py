@@ -38,7 +38,8 @@ def substeps_for(Ts, h_max=H_MAX):
 
 def meas_indices(lib, mode):
     """Indices into the plant's state (core.PLANT_STATES) of the step function's measurement."""
-    return [core.PLANT_STATES.index(n) for n in lib.names(f"step_{mode}", "inputs", "meas")]
+    step = f"step_{params.SUFFIX[mode]}"
+    return [core.PLANT_STATES.index(n) for n in lib.names(step, "inputs", "meas")]
 
 
 def run(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
@@ -84,7 +85,7 @@ def period_function(lib, s: params.Scenario, plan: departures.Plan):
     delay)); e_k the sensor errors. The saturation, the rate limit and the delay are the C
     loop's (odin_sampled_run), operation for operation."""
     mode, c, act = s.solver.feedback, s.controller, s.actuators
-    step = lib.function(f"step_{mode}")
+    step = lib.function(f"step_{params.SUFFIX[mode]}")
     integ = departures.plant_over_period(lib, s)
     i_meas = meas_indices(lib, mode)
     lag, rate, delay = plan.lag > 0, plan.rate, bool(c.delay)
@@ -125,11 +126,11 @@ def initial_z(lib, scenario):
     observer initialization policy)."""
     mode = scenario.solver.feedback
     x0 = core.initial_state(lib, scenario)
-    names = lib.names(f"ode_{mode}", "inputs", "x")
+    names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
     val = dict(zip(names, x0))
-    order = (list(core.PLANT_STATES) + lib.names(f"step_{mode}", "inputs", "xi")
-             + lib.names(f"step_{mode}", "inputs", "ref") + lib.names(f"step_{mode}", "inputs",
-                                                                       "pre"))
+    step = f"step_{params.SUFFIX[mode]}"
+    order = (list(core.PLANT_STATES) + lib.names(step, "inputs", "xi")
+             + lib.names(step, "inputs", "ref") + lib.names(step, "inputs", "pre"))
     return np.array([val[n] for n in order]), order
 
 
@@ -147,14 +148,14 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         raise params.ParameterError("solver.integrator = rodas (--integrator rodas) runs the "
                                     "continuous loop only; with controller.sample_time "
                                     "(--sample-time) choose auto, cvodes or dop853")
-    lib = lib or loader.library(so.sigma)
+    lib = lib or loader.library(so.saturation)
     n_max = lib.entry["substeps_max"]
     if c.substeps > n_max:
         raise params.ParameterError(f"controller.substeps = {c.substeps} exceeds the "
                                     f"generated step's maximum {n_max} (derive/sampled.py)")
     mode = so.feedback
     values = scenario.named_values()
-    p = np.array([values[n] for n in lib.names(f"step_{mode}", "inputs", "p")])
+    p = np.array([values[n] for n in lib.names(f"step_{params.SUFFIX[mode]}", "inputs", "p")])
     pname = "plant" if so.plant == "reduced" else "plant_full"
     t = sample_times(scenario)
     K = len(t) - 1
@@ -275,7 +276,7 @@ def _result(lib, s, plan, t, cmd, Z, A, TC, order, failed, stats):
     K = len(t) - 1
     last = K if failed is None else failed[0]
     keep = output_indices(s, last)
-    names = lib.names(f"ode_{mode}", "inputs", "x")
+    names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
     x_cl = Z[keep][:, [order.index(n) for n in names]]
     result = core.evaluate(lib, s, t[keep], x_cl, *command_parameters(lib, s, cmd[keep]), {},
                            failed is None)
@@ -308,9 +309,9 @@ def _first_control(lib, scenario, z0, order, cmd0, p):
     """tau_0 = the controller at t = 0 on the initial measurement and states (N, N m)."""
     c, mode = scenario.controller, scenario.solver.feedback
     val = dict(zip(order, z0))
-    args = [[val[n] for n in lib.names(f"step_{mode}", "inputs", a)]
+    args = [[val[n] for n in lib.names(f"step_{params.SUFFIX[mode]}", "inputs", a)]
             for a in ("meas", "xi", "ref", "pre")]
-    out = lib.function(f"step_{mode}")(c.sample_time, c.substeps, *args, cmd0, p)
+    out = lib.function(f"step_{params.SUFFIX[mode]}")(c.sample_time, c.substeps, *args, cmd0, p)
     return np.array(out[0]).ravel()
 
 
@@ -330,7 +331,7 @@ def command_parameters(lib, scenario, cmd):
     """(pvec, which) for core.evaluate: the parameter vector of ode_<feedback> (filled by
     element name) of each distinct row of reference commands ``cmd`` (tau_ud_cmd N, omega_ud
     1/s, tau_rd N m at each sample), and the row of each sample."""
-    fname = f"ode_{scenario.solver.feedback}"
+    fname = f"ode_{params.SUFFIX[scenario.solver.feedback]}"
     pnames = lib.names(fname, "inputs", "p")
     rows, which = np.unique(np.asarray(cmd, float), axis=0, return_inverse=True)
     P = np.tile(core.parameter_vector(lib, fname, scenario, 0.0, 0.0), (len(rows), 1))

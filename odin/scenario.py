@@ -172,6 +172,9 @@ def from_dict(data: dict, path="<dict>") -> params.Scenario:
         fields = {f.name for f in dataclasses.fields(current)}
         vals = {}
         for key, value in table.items():
+            if (group, key) in params.RENAMED_FIELDS:
+                raise ScenarioFileError(f"{path}: [{group}] {key} is now "
+                                        f"{params.RENAMED_FIELDS[group, key]}")
             if key not in fields:
                 raise ScenarioFileError(f"{path}: unknown key {key!r} in [{group}]; known: "
                                         f"{sorted(fields)}")

@@ -39,7 +39,7 @@ def time_constant(lib, s):
 
 def summary(result, wall, time_constant=None):
     r, s = result, result.scenario
-    lines = [f"feedback {s.solver.feedback}, sigma {s.solver.sigma}, "
+    lines = [f"feedback {s.solver.feedback}, saturation {s.solver.saturation}, "
              f"t = 0..{r.t[-1]:g} s, {len(r.t)} samples, wall time {wall:.3f} s"]
     e = r.diag["errors"]
     lines.append("final tracking errors: " + ", ".join(

@@ -37,7 +37,7 @@ def run_metrics(s):
     return (m if all(np.isfinite(m)) else None), r.t[-1]
 
 
-def table(presets=("fast", "paper"), feedbacks=("of", "sf"), sample_times=TABLE_TS,
+def table(presets=("fast", "paper"), feedbacks=("output", "state"), sample_times=TABLE_TS,
           threshold=1e-2, bisections=4, out=print):
     """Markdown rows: continuous and each Ts, both feedback modes, and the largest Ts (found
     by bisection between the grid values) with every tracking error below ``threshold`` at

@@ -334,7 +334,7 @@ def test_dragging_a_gain_changes_the_path(page, server):
     after = data(page, "x")
     assert not np.array_equal(before, after)
     s = params.paper().replace(gains={"k21": k21})
-    r = sampled.run(s, loader.library(s.solver.sigma))
+    r = sampled.run(s, loader.library(s.solver.saturation))
     np.testing.assert_array_equal(after, r.state("x"))
     np.testing.assert_array_equal(data(page, "y"), r.state("y"))
     assert page.errors == []
@@ -397,7 +397,7 @@ def test_export_reproduces_the_displayed_run(page, server, tmp_path):
     path = server.folder / "reproduce.toml"
     s = scenario.load(path)
     assert (s.gains.k3, s.solver.feedback, s.controller.sample_time, s.sensors.sigma_x,
-            s.sensors.seed, s.actuators.tau_u_max) == (5.3, "sf", 0.02, 0.05, 7, 2500.0)
+            s.sensors.seed, s.actuators.tau_u_max) == (5.3, "state", 0.02, 0.05, 7, 2500.0)
     shown = {c: data(page, c) for c in ("t", "x", "y", "tau_u", "tau_r", "W")}
     out = tmp_path / "sim"
     r = subprocess.run([sys.executable, "-m", "odin", "sim", "--scenario", str(path),

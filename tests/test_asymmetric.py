@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import RTOL_REFERENCE, TRACKING_TOL
-from odin import core, scenario
+from odin import core, params, scenario
 from reference import functions, lyapunov, model, mpf, observers, workdps
 
 SCENARIO = pathlib.Path(__file__).resolve().parent.parent / "scenarios" / "asymmetric.toml"
@@ -36,7 +36,7 @@ def asym():
     return scenario.load(SCENARIO)
 
 
-@pytest.fixture(scope="module", params=["of", "sf"])
+@pytest.fixture(scope="module", params=["output", "state"])
 def run(request, asym):
     s = asym.replace(solver={"feedback": request.param})
     return core.simulate(s)
@@ -63,13 +63,13 @@ def test_initial_state_matches_reference(run):
     want.update(tau_ud=ref.tau_ud0, dtau_ud=0.0, ddtau_ud=0.0)
     with workdps():
         P = {k: mpf(float(val)) for k, val in v.items() if not isinstance(val, str)}
-        if s.solver.feedback == "sf":
+        if s.solver.feedback == "state":
             xi = observers.centre_sf(P, [mpf(want[n]) for n in lyapunov.PLANT])
         else:
             xi = observers.centre_of(P, [mpf(want[n]) for n in lyapunov.PLANT[:3]],
                                      [0, 0, mpf(i.Xhat2_0[0]), mpf(i.Xhat2_0[1]), 0,
                                       mpf(i.r_hat0)])
-    want.update(zip(lyapunov.OBS[s.solver.feedback], (float(z) for z in xi)))
+    want.update(zip(lyapunov.OBS[params.SUFFIX[s.solver.feedback]], (float(z) for z in xi)))
     assert set(want) == set(x0)
     bad = {n: (x0[n], want[n]) for n in want
            if abs(x0[n] - want[n]) > INIT_RTOL * abs(want[n])}
@@ -130,7 +130,7 @@ def test_sampled_diagnostics_match_the_reference(run, rng):
     reference when every input moves by INPUT_ROUNDING relative (a property of the element,
     measured on the reference, not on the implementation)."""
     s = run.scenario
-    mode = s.solver.feedback
+    mode = params.SUFFIX[s.solver.feedback]
     base = {**s.named_values(), "omega_ud": s.reference.omega_ud}
     segs = core.segments(s)
     for t in (0.0, 5.0, 7.3, 12.0, 12.05, 30.0, s.solver.t_final):
@@ -139,12 +139,12 @@ def test_sampled_diagnostics_match_the_reference(run, rng):
         _, _, cmd, tau_rd = next(g for g in segs if g[1] >= run.t[k] - 1e-12)
         values = {**base, **dict(zip(run.state_names, run.x[k])), "tau_ud_cmd": cmd,
                   "tau_rd": tau_rd}
-        want = _reference_rows(mode, s.solver.sigma, values)
+        want = _reference_rows(mode, s.solver.saturation, values)
         spread = {out: np.zeros_like(w) for out, w in want.items()}
         for _ in range(N_CONDITIONING):
             noisy = {n: v * (1 + INPUT_ROUNDING * rng.standard_normal())
                      for n, v in values.items()}
-            for out, w in _reference_rows(mode, s.solver.sigma, noisy).items():
+            for out, w in _reference_rows(mode, s.solver.saturation, noisy).items():
                 spread[out] = np.maximum(spread[out], np.abs(w - want[out]))
         for out, w in want.items():
             got = run.diag[out][k]

@@ -143,7 +143,7 @@ def _single_shooting_first_move(lib, s, ctrl, P):
     import casadi as ca
     N, h = ctrl.N, ctrl.h
     plant = __import__("odin.loader", fromlist=["library"]).library(
-        lib.sigma, "serialized").function("plant")
+        lib.saturation, "serialized").function("plant")
     vals = s.named_values()
     p = [vals[n] for n in lib.names("plant", "inputs", "p")]
     x0, d = P[:6], P[6:9]

@@ -73,14 +73,14 @@ def test_line_hessian_matches_hand_derivation(mode):
 def test_r_e_diagonal_of_the_presets_is_positive():
     """Section 6 gains (shared by the fast preset): 2 (J k3 - d_r - beta_r1 k4) = 2 (48 - 46)."""
     for preset in params.PRESETS:
-        fam = C.family(C.Case(preset, "sf", "circle"), n_phases=8)
+        fam = C.family(C.Case(preset, "state", "circle"), n_phases=8)
         np.testing.assert_allclose(fam.H[:, 3, 5, 5], 4.0, rtol=RTOL_HESSIAN)
         np.testing.assert_allclose(fam.H[:, :3, 5, 5], 0.0, atol=1e-9)
 
 
 def test_affine_in_rho_and_loop_free_of_rho(lib_serialized, rng):
     """H at four rho reconstructs H at a fifth; the reason: ode_sf does not depend on rho."""
-    case = C.Case("fast", "sf", "circle")
+    case = C.Case("fast", "state", "circle")
     rhos = rng.uniform(0.5, 500.0, (5, 3))
     H = [C.hessian_at(case, r, 0.7) for r in rhos]
     # H(r4) = sum_j c_j H(r_j) with sum c_j = 1, sum c_j r_j = r4 (affine combination)
@@ -90,7 +90,7 @@ def test_affine_in_rho_and_loop_free_of_rho(lib_serialized, rng):
     assert np.abs(rec - H[4]).max() <= 1e-9 * np.abs(H[4]).max()
     f = lib_serialized.function("ode_sf")
     pn = lib_serialized.names("ode_sf", "inputs", "p")
-    s = params.fast(feedback="sf")
+    s = params.fast(feedback="state")
     from odin import core
     p = core.parameter_vector(lib_serialized, "ode_sf", s, s.reference.tau_ud0, 16.0)
     x = rng.normal(size=18)
@@ -109,12 +109,14 @@ def test_state_map_hits_the_errors(lib_serialized, rng):
     for mode in C.MODES:
         s = C.scenario_of("fast", mode, ASYM)
         u_d, v_d, r_d, tau_rd = C.steady_reference(s, "circle")
-        p = core.parameter_vector(lib_serialized, f"ode_{mode}", s, s.reference.tau_ud0, tau_rd)
+        p = core.parameter_vector(lib_serialized, f"ode_{params.SUFFIX[mode]}", s,
+                                  s.reference.tau_ud0, tau_rd)
         e = ca.SX.sym("e", 6)
         x = C.state_at_errors(lib_serialized, mode, e, 0.9, [u_d, v_d, r_d], ca.DM(p))
         fx = ca.Function("x", [e], [x])
-        diag = lib_serialized.function(f"diagnostics_{mode}")
-        names = [n for n, _ in lib_serialized.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
+        diag = lib_serialized.function(f"diagnostics_{params.SUFFIX[mode]}")
+        names = [n for n, _ in
+                 lib_serialized.entry["functions"][f"diagnostics_{params.SUFFIX[mode]}"]["outputs"]]
         for _ in range(5):
             ev = rng.normal(0, [3, 3, 1, 1, 0.5, 0.3])
             out = dict(zip(names, (np.array(o).ravel() for o in diag(fx(ev), p))))
@@ -127,8 +129,8 @@ def test_weight_matrix_is_V4(lib, rng):
     """e^T P e / 2 with P = weight_matrix equals V4 of diagnostics_sf at states the sampling
     tool places at errors e (rho asymmetric)."""
     rho = np.array([3.0, 5.0, 7.0])
-    s = params.paper(feedback="sf").replace(weights=dict(zip(C.RHO, rho)))
-    fam = C.family(C.Case("paper", "sf", "line"))
+    s = params.paper(feedback="state").replace(weights=dict(zip(C.RHO, rho)))
+    fam = C.family(C.Case("paper", "state", "line"))
     P = C.weight_matrix(fam, rho)
     E = rng.normal(size=(6, 6))
     L = s.loads
@@ -144,8 +146,8 @@ def test_hessian_agrees_with_the_sampling_tool(lib, rng, segment, psi_d):
     EPS^2 d^T H d / 2 to second order, H in earth-frame coordinates; the tool's circle heading
     is psi_d = 1. Along r_e alone V4' > 0 for every rho3 > 0 (the preset's gains)."""
     rho = np.array([150.0, 900.0, 7.0])
-    s = params.paper(feedback="sf").replace(weights=dict(zip(C.RHO, rho)))
-    H = C.hessian_at(C.Case("paper", "sf", segment), rho, psi_d, frame="earth")
+    s = params.paper(feedback="state").replace(weights=dict(zip(C.RHO, rho)))
+    H = C.hessian_at(C.Case("paper", "state", segment), rho, psi_d, frame="earth")
     D = np.vstack([np.eye(6)[5], np.linalg.eigh(H)[1][:, -1], rng.normal(size=(6, 6))])
     L = s.loads
     true = np.array([L.tau_Eu, L.tau_Ev, L.tau_Er])
@@ -168,7 +170,7 @@ def _lambda_max_grid(fam, rho):
                                             ("fast", "circle")])
 @SDP
 def test_no_rho_works_for_the_presets(preset, segment, rng):
-    fam = C.family(C.Case(preset, "sf", segment), n_phases=16)
+    fam = C.family(C.Case(preset, "state", segment), n_phases=16)
     ans = C.solve(fam)
     assert ans.t < 0
     # the optimum: eigenvalues at its rho by numpy and mpmath, and no other rho does better
@@ -187,7 +189,7 @@ def test_no_rho_works_for_the_presets(preset, segment, rng):
 
 def test_exact_check_rejects_a_wrong_certificate():
     """Z = e_X1e1 e_X1e1^T at one phase: tr(Z H1) = -2 k11 < 0, so it proves nothing."""
-    fam = C.family(C.Case("paper", "sf", "line"))
+    fam = C.family(C.Case("paper", "state", "line"))
     Z = np.zeros((1, 6, 6))
     Z[0, 0, 0] = 1.0
     s = C.verify_certificate(fam, Z)
@@ -202,7 +204,7 @@ def test_exact_check_rejects_a_wrong_certificate():
 def test_exact_check_is_on_the_psd_part():
     """verify_certificate checks V V^T with the negative eigenvalues of Z dropped (so what it
     checks is PSD exactly): -e_1 e_1^T + e_r e_r^T is checked as e_r e_r^T."""
-    fam = C.family(C.Case("paper", "sf", "line"))
+    fam = C.family(C.Case("paper", "state", "line"))
     Z = np.zeros((1, 6, 6))
     Z[0, 5, 5] = 1.0
     want = C.verify_certificate(fam, Z)
@@ -216,7 +218,7 @@ def test_decay_rate_against_the_sampling_tool(lib, rng):
     diagnostics_sf V4) at small errors is <= -gamma, and = -gamma along the worst direction
     P^-1/2 v (v the top eigenvector of P^-1/2 H P^-1/2)."""
     gains = {"k4": 10.0}
-    line = C.family(C.Case("paper", "sf", "line"), gains=gains)
+    line = C.family(C.Case("paper", "state", "line"), gains=gains)
     rho = C.solve(line).rho
     g, _, _ = C.every_phase(line, rho)
     assert g > 0
@@ -224,7 +226,7 @@ def test_decay_rate_against_the_sampling_tool(lib, rng):
     W = np.diag(1 / np.sqrt(np.diag(P)))
     v = np.linalg.eigh(W @ line.at(rho)[0] @ W)[1][:, -1]
     D = np.vstack([W @ v] + [W @ d for d in rng.normal(size=(8, 6))])
-    s = C.scenario_of("paper", "sf", gains).replace(weights=dict(zip(C.RHO, rho)))
+    s = C.scenario_of("paper", "state", gains).replace(weights=dict(zip(C.RHO, rho)))
     L = s.loads
     true = np.array([L.tau_Eu, L.tau_Ev, L.tau_Er])
     E = EPS * D / np.linalg.norm(D, axis=1)[:, None]
@@ -244,10 +246,10 @@ def test_decay_rate_within_the_slowest_mode(lib):
     the Jacobian of ode_sf; its slowest mode on the line is a tracking mode, X1e)."""
     from odin import gains as gains_cmd
     g = {"k4": 10.0}
-    line = C.family(C.Case("paper", "sf", "line"), gains=g)
+    line = C.family(C.Case("paper", "state", "line"), gains=g)
     rho = C.solve(line).rho
     gamma = C.every_phase(line, rho)[0]
-    s = C.scenario_of("paper", "sf", g).replace(reference={"tau_rd_steps": ((0.0, 0.0),)})
+    s = C.scenario_of("paper", "state", g).replace(reference={"tau_rd_steps": ((0.0, 0.0),)})
     rate = gains_cmd.local_modes(lib, s)["line"]["rate"]
     assert 0 < gamma <= 2 * rate
     assert gamma >= 0.9 * 2 * rate     # and the SDP's weights come close to that limit
@@ -258,7 +260,7 @@ def test_feasible_when_k4_exceeds_the_bound(rng):
     """beta_r1 k4 + d_r > J k3 needs k4 > 9 with the other Section 6 gains; k4 = 10 works on the
     line and, over every phase, on the circle; rho1 outside (168, 208) fails ((35) per axis)."""
     gains = {"k4": 10.0}
-    line = C.family(C.Case("paper", "sf", "line"), gains=gains)
+    line = C.family(C.Case("paper", "state", "line"), gains=gains)
     ans = C.solve(line)
     assert ans.t > 0
     npv, mpv = C.lambda_max(line, ans.rho)
@@ -266,7 +268,7 @@ def test_feasible_when_k4_exceeds_the_bound(rng):
     bad = ans.rho.copy()
     bad[0] = 100.0
     assert _lambda_max_grid(line, bad) > 0
-    circle = C.family(C.Case("paper", "sf", "circle"), gains=gains, n_phases=32)
+    circle = C.family(C.Case("paper", "state", "circle"), gains=gains, n_phases=32)
     ans_c = C.solve(circle)
     assert ans_c.t > 0
     g_s, g_all, h = C.every_phase(circle, ans_c.rho, 256)
@@ -274,7 +276,7 @@ def test_feasible_when_k4_exceeds_the_bound(rng):
     # the bound between phases, checked at phases off the grid
     P = C.weight_matrix(circle, ans_c.rho)
     W = np.diag(1 / np.sqrt(np.diag(P)))
-    case = C.Case("paper", "sf", "circle")
+    case = C.Case("paper", "state", "circle")
     for phi in rng.uniform(0, 2 * np.pi, 40):
         S = W @ C.hessian_at(case, ans_c.rho, phi, gains=gains) @ W
         assert np.linalg.eigvalsh(S).max() <= -g_all
@@ -284,7 +286,7 @@ def test_feasible_when_k4_exceeds_the_bound(rng):
 def test_phase_bound_covers_the_phases_between_samples(n, rng):
     """On a coarse grid the bound between phases must still cover the largest eigenvalue at
     phases off the grid (a bound that only restated the samples would not)."""
-    case = C.Case("paper", "sf", "circle")
+    case = C.Case("paper", "state", "circle")
     fam = C.family(case, n_phases=4)
     rho = np.array([150.0, 900.0, 7.0])
     g_s, g_all, h = C.every_phase(fam, rho, n)
@@ -300,7 +302,7 @@ def test_outside_the_feasible_ranges_no_rho_works(rng):
     """feasible_ranges bounds each rho_i over the feasible set: any rho with one component
     outside its range (the others anywhere in theirs) has a positive eigenvalue; the set is
     empty (None) for the preset's own k4."""
-    fam = C.family(C.Case("fast", "sf", "line"), gains={"k4": 80.0})
+    fam = C.family(C.Case("fast", "state", "line"), gains={"k4": 80.0})
     R = C.feasible_ranges(fam)
     assert np.all(R[:, 0] > 0) and np.all(R[:, 1] > R[:, 0]) and np.all(R[:, 1] < C.RHO_CAP)
     for i in range(3):
@@ -309,7 +311,7 @@ def test_outside_the_feasible_ranges_no_rho_works(rng):
                 rho = rng.uniform(R[:, 0], R[:, 1])
                 rho[i] = R[i, 0] * factor if factor < 1 else R[i, 1] * factor
                 assert _lambda_max_grid(fam, rho) > 0, (i, rho)
-    assert C.feasible_ranges(C.family(C.Case("fast", "sf", "line"))) is None
+    assert C.feasible_ranges(C.family(C.Case("fast", "state", "line"))) is None
 
 
 @SDP
@@ -330,7 +332,7 @@ def test_cli_in_a_fresh_interpreter_without_sympy(tmp_path):
         ("paper", "state", "line")]
     assert float(rows[0]["margin_t"]) < 0 and rows[0]["answer"].startswith("NO rho")
     meta = json.loads((tmp_path / "c" / "metadata.json").read_text())
-    assert meta["complete"] and meta["scenario"]["solver"]["feedback"] == "sf"
+    assert meta["complete"] and meta["scenario"]["solver"]["feedback"] == "state"
     assert "certificate.csv" in meta["files"] and "certificate.units.csv" in meta["files"]
     units = list(csv.DictReader(open(tmp_path / "c" / "certificate.units.csv")))
     assert [u["name"] for u in units] == list(rows[0])

@@ -80,7 +80,7 @@ def test_every_option_is_explained_and_lists_its_choices():
                 assert f"'{choice}'" in act.help or choice in text, (cmd, act.dest, choice)
     # the shared option that used to hide its choices
     sim = dict(_parsers())[("odin", "sim")]
-    (sigma,) = [a for a in sim._actions if a.dest == "sigma"]
+    (sigma,) = [a for a in sim._actions if a.dest == "saturation"]
     assert set(sigma.choices) == set(loader.manifest()["saturations"])
     for name in sigma.choices:
         assert name in sigma.help
@@ -110,7 +110,7 @@ def test_shared_options_have_one_definition():
                 assert act.help == kw["help"], (cmd, act.dest)
     # the vocabulary the issue asks for is really shared
     for name, n in (("scenario", 5), ("preset", 5), ("t_final", 3), ("dt", 3), ("rtol", 3),
-                    ("atol", 3), ("seed", 2), ("out", 6), ("feedback", 3), ("sigma", 4),
+                    ("atol", 3), ("seed", 2), ("out", 6), ("feedback", 3), ("saturation", 4),
                     ("no_plot", 2), ("backend", 4), ("plant", 2)):
         assert len(seen[name]) >= n, (name, seen[name])
 
@@ -147,8 +147,8 @@ def test_base_presets():
 def test_feedback_words():
     """output and state; the old aliases of and sf are refused, naming the new word."""
     p = dict(_parsers())[("odin", "sim")]
-    for word, want in (("output", "of"), ("state", "sf")):
-        assert cli.scenario(p.parse_args(["--feedback", word])).solver.feedback == want
+    for word in ("output", "state"):
+        assert cli.scenario(p.parse_args(["--feedback", word])).solver.feedback == word
     for old, new in (("of", "output"), ("sf", "state")):
         with pytest.raises(errors.InputError, match=f"'{old}' is no longer accepted: write "
                                                     f"--feedback {new}"):

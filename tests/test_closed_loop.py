@@ -16,7 +16,7 @@ def assert_estimates_within_bounds(r):
         assert lo <= col.min() and col.max() <= hi, (comp, col.min(), col.max(), lo, hi)
 
 
-@pytest.mark.parametrize("feedback", ["sf", "of"])
+@pytest.mark.parametrize("feedback", ["state", "output"])
 def test_fast_preset_tracks_within_60s(feedback, lib):
     """With K2 = 600 I, which satisfies (47), every tracking error is below 1e-3 at t = 60 s."""
     s = params.fast(feedback=feedback)
@@ -30,7 +30,7 @@ def test_fast_preset_tracks_within_60s(feedback, lib):
 
 
 @pytest.mark.parametrize("init", params.OBSERVER_INIT)
-@pytest.mark.parametrize("feedback", ["sf", "of"])
+@pytest.mark.parametrize("feedback", ["state", "output"])
 def test_paper_gains_estimates_within_bounds(feedback, init, lib):
     s = params.paper(feedback=feedback).replace(initial={"observer_init": init})
     assert_estimates_within_bounds(core.simulate(s, lib))
@@ -64,7 +64,7 @@ def test_reference_switches_to_circle(lib):
 def test_smooth_surge_change_is_tracked(lib):
     """A commanded change of tau_ud, smoothed by the prefilter, is tracked: tau_ud'' exists and
     the fast gains keep every error below 1e-3 at the end."""
-    s = params.fast(feedback="sf", t_final=60.0)
+    s = params.fast(feedback="state", t_final=60.0)
     s = s.replace(reference={"tau_ud_steps": ((20.0, 2500.0),), "omega_ud": 1.0})
     params.validate(s)
     r = core.simulate(s, lib)

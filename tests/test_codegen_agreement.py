@@ -106,7 +106,7 @@ def test_jacobian_compiled_matches_serialized(name, lib, lib_serialized, rng):
 def test_saturation_alternative_runs():
     """The algebraic saturation x/sqrt(1+x^2) derives, generates and drives a simulation."""
     from odin import core, loader, params
-    s = params.fast(feedback="sf", sigma="algebraic", t_final=60.0)
+    s = params.fast(feedback="state", saturation="algebraic", t_final=60.0)
     r = core.simulate(s, loader.library("algebraic"))
     assert np.abs(r.diag["errors"][-1]).max() < 1e-3
     # the estimates obey the bounds with this sigma too (Theorem 4.1, item 2)

@@ -78,7 +78,7 @@ def test_shared_options_where_they_apply(command):
     numbers takes --seed; one with --departure or --draw takes --seed too."""
     d = _dests(COMMANDS[command])
     if "preset" in d:
-        need = {"scenario", "sigma", "gain", "feedback", "backend"}
+        need = {"scenario", "saturation", "gain", "feedback", "backend"}
         for name in sorted(need):
             if (command, name) in NOT_APPLICABLE:
                 assert name not in d, f"{command} takes --{name}: drop the stated exception"
@@ -205,7 +205,7 @@ def test_same_defaults_for_the_same_quantity():
 def test_shared_defaults_in_the_help_are_the_apis():
     """Each shared option whose default is the scenario's names the API's value in its help."""
     so = params.Solver()
-    for dest in ("t_final", "dt", "rtol", "atol", "sigma", "integrator", "plant"):
+    for dest in ("t_final", "dt", "rtol", "atol", "saturation", "integrator", "plant"):
         v = getattr(so, dest)
         text = f"({v:g})" if isinstance(v, float) else f"({v})"
         assert text in cli.SHARED[dest][1]["help"], dest

@@ -73,7 +73,8 @@ def _cumulative_simpson(t, y):
     return np.concatenate([[0.0], np.cumsum(pieces)])
 
 
-@pytest.mark.parametrize("preset,feedback", [("paper", "of"), ("fast", "of"), ("fast", "sf")])
+@pytest.mark.parametrize("preset,feedback",
+                         [("paper", "output"), ("fast", "output"), ("fast", "state")])
 def test_W_integrates_to_the_drop_of_V(preset, feedback, lib):
     """Along a run, the integral of W over [0, t] equals 2 beta (V_Sigma(0) - V_Sigma(t)):
     W (from the generated symbolic derivative) agrees with V sampled on the trajectory."""

@@ -17,7 +17,7 @@ ATOL_ROUNDOFF = 1e-9    # the rate-limit path adds and subtracts a_(k-1): round-
 RTOL_CLOSED_FORM = 1e-7  # CVODES at rtol = atol = 1e-10 against a closed-form solution
 
 
-def _sampled(feedback="of", plant="reduced", t_final=20.0, **groups):
+def _sampled(feedback="output", plant="reduced", t_final=20.0, **groups):
     """The fast preset sampled at TS, with CVODES on the plant: the departures' plant runs on
     CVODES only, so comparisons with odin.sampled are like with like."""
     s = params.fast(feedback=feedback, plant=plant, t_final=t_final)
@@ -48,7 +48,7 @@ def _through_the_departure_path(monkeypatch, s, lib):
 
 
 @pytest.mark.parametrize("integrator", ["cvodes", "auto"])
-@pytest.mark.parametrize("feedback", ["of", "sf"])
+@pytest.mark.parametrize("feedback", ["output", "state"])
 def test_off_through_the_departure_path_is_todays_loop(monkeypatch, lib, feedback, integrator):
     """Zero noise, limits at inf, unit factors, pushed through the loop's departure path
     (not the plain path it takes when nothing is active): bit-identical to the plain loop,
@@ -65,7 +65,7 @@ def test_off_through_the_departure_path_is_todays_loop(monkeypatch, lib, feedbac
 
 def test_off_full_plant_zero_spectrum_is_todays_loop(monkeypatch, lib_serialized):
     """Hs = 0 (the wave sum is then not built) and constant current knots on the full model."""
-    s = _sampled("of", "full", sea={"Hs": 0.0, "Tp": 9.0})
+    s = _sampled("output", "full", sea={"Hs": 0.0, "Tp": 9.0})
     r0 = sampled.simulate(s, lib_serialized)
     r1 = _through_the_departure_path(monkeypatch, s, lib_serialized)
     np.testing.assert_array_equal(r0.x, r1.x)
@@ -94,7 +94,7 @@ def test_section6_default_takes_the_untouched_loop():
     {"sea": {"Hs": 1.0, "current_sigma": 0.05, "gust_sigma_x": 20.0}},
 ], ids=["sensors", "sea"])
 def test_deterministic_per_seed(lib_serialized, groups):
-    s = _sampled("of", "full", t_final=5.0, **groups)
+    s = _sampled("output", "full", t_final=5.0, **groups)
     a, b = sampled.simulate(s, lib_serialized), sampled.simulate(s, lib_serialized)
     np.testing.assert_array_equal(a.x, b.x)
     g = next(iter(groups))
@@ -111,7 +111,7 @@ def test_white_noise_statistics_match_sigma():
     n = 40000
     sig = dict(sigma_x=0.3, sigma_y=0.1, sigma_psi=0.02, sigma_u=0.05, sigma_v=0.04,
                sigma_r=0.01)
-    s = _sampled("sf", sensors={**sig, "bias_x": 0.2, "seed": 3})
+    s = _sampled("state", sensors={**sig, "bias_x": 0.2, "seed": 3})
     e = dep.sensor_errors(s, n)
     for j, c in enumerate(core.PLANT_STATES):
         sg = sig[f"sigma_{c}"]
@@ -194,7 +194,7 @@ def test_gauss_markov_current_stays_inside_its_bounds():
     """Speed limited to [V_min, V_max] and direction to beta0 +- direction_max at every knot;
     between knots the integrator interpolates linearly, a convex combination, so inside too.
     The noise is large enough that the limits are reached (the test binds)."""
-    s = _sampled("of", "full", t_final=600.0, sea={
+    s = _sampled("output", "full", t_final=600.0, sea={
         "current_sigma": 0.3, "current_mu": 0.1, "current_min": 0.1, "current_max": 0.3,
         "direction_sigma": 1.0, "direction_max": 0.4})
     t = sampled.sample_times(s)
@@ -248,7 +248,7 @@ def test_spectrum_closed_forms():
 def _full_plant_at_rest(lib_serialized, sea, vehicle=None):
     env0 = dict(v_Ecx=0.0, v_Ecy=0.0, tau_Ewind1=0.0, tau_Ewind2=0.0, tau_Ewind3=0.0,
                 tau_Ewave1=0.0, tau_Ewave2=0.0, tau_Ewave3=0.0)
-    s = _sampled("of", "full", environment=params.Environment(**env0), sea=sea)
+    s = _sampled("output", "full", environment=params.Environment(**env0), sea=sea)
     I = dep.plant_over_period(lib_serialized, s)
     pv = dep.plant_values(s)
     pp = [pv[n] for n in lib_serialized.names("plant_full", "inputs", "p")]
@@ -345,7 +345,7 @@ def test_model_error_scales_the_plant_only(lib):
     ("model_error", "m_A", math.inf, "positive"),
 ])
 def test_bad_input_names_key_and_value(group, key, value, words):
-    s = _sampled("of", "full", **{group: {key: value}})
+    s = _sampled("output", "full", **{group: {key: value}})
     with pytest.raises(params.ParameterError) as e:
         params.validate(s)
     msg = str(e.value)
@@ -437,7 +437,7 @@ def test_departures_that_change_the_plant_stay_on_cvodes(lib):
     assert sampled.simulate(lagged, lib).stats["integrator"] == "cvodes"
     with pytest.raises(params.ParameterError, match="thruster lag"):
         sampled.simulate(lagged.replace(solver={"integrator": "dop853"}), lib)
-    sea = _sampled("of", "full", sea={"Hs": 1.0, "Tp": 8.0}, t_final=2.0,
+    sea = _sampled("output", "full", sea={"Hs": 1.0, "Tp": 8.0}, t_final=2.0,
                    solver={"integrator": "dop853"})
     with pytest.raises(params.ParameterError, match="full model"):
         sampled.simulate(sea, lib)

@@ -57,7 +57,7 @@ def test_compare_gains(tmp_path):
 def test_custom_scenario(tmp_path):
     out = _run("custom_scenario.py", tmp_path, tmp_path / "c")
     toml = tmp_path / "c" / "heavy_surge_load.toml"
-    assert toml.is_file() and 'feedback = "sf"' in toml.read_text()
+    assert toml.is_file() and 'feedback = "state"' in toml.read_text()
     final = float(re.search(r"([\d.]+) N at t = 80 s \(true 250 N\)", out).group(1))
     assert final == pytest.approx(250.0, abs=1e-3)
     # and the file runs from the command line as the script says

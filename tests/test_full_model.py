@@ -10,7 +10,7 @@ from odin.commands import sim as sim_cmd
 TOL = 1e-7   # integrator tolerance 1e-10 over a 60 s run, relative to each state's range
 
 
-@pytest.mark.parametrize("feedback", ["sf", "of"])
+@pytest.mark.parametrize("feedback", ["state", "output"])
 @pytest.mark.parametrize("env", [{}, {"v_Ecx": 0.3, "v_Ecy": 0.15, "tau_Ewind3": 4.0,
                                       "tau_Ewave1": 60.0}])
 def test_full_equals_reduced(feedback, env, lib):
@@ -28,4 +28,4 @@ def test_full_equals_reduced(feedback, env, lib):
 def test_cli_full_plant(tmp_path, capsys):
     assert sim_cmd.main(["--plant", "full", "--t-final", "5", "--no-plot",
                      "--out", str(tmp_path)]) == 0
-    assert "feedback of" in capsys.readouterr().out
+    assert "feedback output" in capsys.readouterr().out

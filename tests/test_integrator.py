@@ -181,12 +181,12 @@ def test_steps_match_scipy_dop853(lib):
     np.testing.assert_allclose(xf, x, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("feedback", ["of", "sf"])
+@pytest.mark.parametrize("feedback", ["output", "state"])
 def test_agrees_with_cvodes(lib, feedback):
     """dop853 at 1e-10 against CVODES at 1e-12, every output sample, both loops (a shorter
     run of state feedback: there dop853 is slow, which is why auto does not choose it)."""
-    s = params.paper(feedback=feedback) if feedback == "sf" else params.paper()
-    s = s.replace(solver={"t_final": 60.0 if feedback == "of" else 15.0})
+    s = params.paper(feedback=feedback) if feedback == "state" else params.paper()
+    s = s.replace(solver={"t_final": 60.0 if feedback == "output" else 15.0})
     a = core.simulate(s.replace(solver={"integrator": "dop853"}), lib)
     b = core.simulate(s.replace(solver={"integrator": "cvodes", "rtol": 1e-12,
                                         "atol": 1e-12}), lib)
@@ -199,7 +199,7 @@ def test_agrees_with_cvodes(lib, feedback):
 def test_auto_by_loop_and_recorded(lib):
     """auto: dop853 for output feedback, CVODES for state feedback; the metadata says so."""
     r_of = core.simulate(params.paper().replace(solver={"t_final": 2.0}), lib)
-    r_sf = core.simulate(params.paper(feedback="sf").replace(solver={"t_final": 2.0}), lib)
+    r_sf = core.simulate(params.paper(feedback="state").replace(solver={"t_final": 2.0}), lib)
     assert r_of.stats["integrator"] == "dop853" and r_sf.stats["integrator"] == "cvodes"
     assert output.metadata(r_of, 0.0)["integrator_stats"]["integrator"] == "dop853"
     assert r_of.scenario.solver.integrator == "auto"
@@ -208,12 +208,13 @@ def test_auto_by_loop_and_recorded(lib):
 def test_stiffness_test_fires_on_state_feedback(lib):
     """Hairer's stiffness test stops dop853 on the stiff state-feedback loop and not on the
     output-feedback loop; auto then runs CVODES and records why."""
-    for fb, stiff in (("sf", True), ("of", False)):
-        s = params.paper(feedback=fb) if fb == "sf" else params.paper()
+    for fb, stiff in (("state", True), ("output", False)):
+        s = params.paper(feedback=fb) if fb == "state" else params.paper()
         segs = core.segments(s)
         tseg = [0.0] + [b for _, b, _, _ in segs]
-        P = np.array([core.parameter_vector(lib, f"ode_{fb}", s, c, r) for _, _, c, r in segs])
-        _, _, st, code = integrate.dop853(lib, f"ode_{fb}").run(
+        fname = f"ode_{params.SUFFIX[fb]}"
+        P = np.array([core.parameter_vector(lib, fname, s, c, r) for _, _, c, r in segs])
+        _, _, st, code = integrate.dop853(lib, fname).run(
             core.initial_state(lib, s), tseg, P, core.output_grid(s)[1:], 1e-10, 1e-10,
             detect_stiff=True)
         assert (code == integrate.STIFF) == stiff, (fb, code, st)
@@ -224,7 +225,7 @@ def test_auto_falls_back_to_cvodes(lib, monkeypatch):
     choice forced to dop853), CVODES runs the loop; the fallback is recorded."""
     monkeypatch.setattr(integrate, "choose",
                         lambda fb, req, be: "dop853" if req == "auto" else req)
-    s = params.paper(feedback="sf").replace(solver={"t_final": 20.0})
+    s = params.paper(feedback="state").replace(solver={"t_final": 20.0})
     r = core.simulate(s, lib)
     assert r.stats["integrator"] == "cvodes" and "stiff" in r.stats["fallback"]
     ref = core.simulate(s.replace(solver={"integrator": "cvodes"}), lib)

@@ -11,7 +11,7 @@ control = pytest.importorskip("control", reason=extra_reason("control", "control
 from odin import gains, linear, loader, params   # noqa: E402
 
 
-@pytest.fixture(scope="module", params=["of", "sf"])
+@pytest.fixture(scope="module", params=["output", "state"])
 def fast(request):
     s = params.fast(feedback=request.param)
     return s, linear.error_dynamics(s)
@@ -27,7 +27,7 @@ def test_poles_are_the_gains_check_eigenvalues(fast):
     assert abs(slow - g) < 1e-9 * abs(g)
     assert np.all(lam.real < 0)
     assert sys.ninputs == 3 and sys.noutputs == 2
-    assert sys.nstates == len(lam) == (12 if s.solver.feedback == "of" else 9)
+    assert sys.nstates == len(lam) == (12 if s.solver.feedback == "output" else 9)
 
 
 def test_constant_loads_give_no_steady_position_error(fast):
@@ -39,7 +39,7 @@ def test_constant_loads_give_no_steady_position_error(fast):
     assert np.abs(G).max() > 1e-4
 
 
-@pytest.mark.parametrize("mode, Ts", [("of", 0.004), ("sf", 0.002)])
+@pytest.mark.parametrize("mode, Ts", [("output", 0.004), ("state", 0.002)])
 def test_sample_system_matches_the_sampled_data_loop(mode, Ts):
     """control.sample_system(error_dynamics, Ts) (zero-order hold, poles exp(lambda Ts)) against
     the linearized period map of odin.sampled: each slow pole has a sampled-data multiplier

@@ -7,7 +7,7 @@ from odin.commands import lyapunov as lyapunov_cmd
 
 
 def test_error_states_hit_requested_errors(lib, rng):
-    s = params.fast(feedback="sf")
+    s = params.fast(feedback="state")
     errs = lyapunov.sample_errors(rng, 20, 10.0)
     b = s.bounds
     lo, hi = (np.array(v) for v in b.lo_hi())
@@ -23,7 +23,7 @@ def test_error_states_hit_requested_errors(lib, rng):
 
 
 def test_V4_dot_integrates_to_V4(lib):
-    s = params.fast(feedback="sf", t_final=2.0, dt=1e-4)
+    s = params.fast(feedback="state", t_final=2.0, dt=1e-4)
     r = core.simulate(s, lib)
     Vd, V = r.series("cost", "V4_dot"), r.series("cost", "V4")
     h = r.t[1] - r.t[0]

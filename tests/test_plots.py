@@ -132,7 +132,7 @@ def test_decade_labels_in_unicode():
 
 
 def test_state_feedback_says_the_observer_errors_are_zero():
-    r = core.simulate(params.fast(feedback="sf", t_final=1.0, dt=0.1))
+    r = core.simulate(params.fast(feedback="state", t_final=1.0, dt=0.1))
     d = render.figure_data(r)
     assert np.all(d["X2_tilde1"] == 0)
     assert "(zero: state feedback)" in _panels(plots.draw(d))["d"].get_title()

@@ -135,7 +135,7 @@ def test_diagnostics_at_a_switch_use_the_segment_that_ends_there():
     switch samples are those of the earlier segment's parameters (tau_rd enters tau_r* through
     (64) and V_Sigma' through r_d'), and differ from the later segment's by far more than the
     tolerance."""
-    s = params.fast(t_final=3.0, dt=0.5, feedback="of").replace(
+    s = params.fast(t_final=3.0, dt=0.5, feedback="output").replace(
         reference={"tau_rd_steps": ((0.0, 0.0), (2.0, 8.0)),
                    "tau_ud_steps": ((1.0, 2000.0),)})
     r = core.simulate(s)

@@ -185,7 +185,7 @@ def test_lyapunov_progress_and_figure(tmp_path, capsys):
     meta = json.loads((out / "metadata.json").read_text())
     assert "lyapunov.png" in meta["files"]
     from odin import loader, lyapunov, params
-    s = params.paper(t_final=5.0, feedback="sf")
+    s = params.paper(t_final=5.0, feedback="state")
     samples = []
     rows = lyapunov.evaluate(loader.library("tanh"), s, 40, 0, 10.0, 1.0, samples)
     assert [r["fraction_negative"] for r in rows] == [float((v < 0).mean())

@@ -458,10 +458,10 @@ def test_the_session_library_records_its_identity(lib):
     if lib.backend != "compiled":
         pytest.skip("no compiled library")
     rec = json.loads(lib.path.with_name(lib.path.name + ".json").read_text())
-    entry = loader.manifest()["saturations"][lib.sigma]
+    entry = loader.manifest()["saturations"][lib.saturation]
     assert rec["library"] == entry["library"]
     assert rec["functions"] == sorted(entry["functions"])
-    src = loader.generated_dir() / lib.sigma / entry["sources"][0]
+    src = loader.generated_dir() / lib.saturation / entry["sources"][0]
     assert rec["source_sha256"] == loader._sha256(src.read_bytes())
 
 

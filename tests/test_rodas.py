@@ -189,7 +189,7 @@ def test_agrees_with_cvodes_on_the_state_feedback_loop(lib):
     """The Section 6 state-feedback run at rtol = atol = 1e-10 against CVODES at 1e-13:
     within 1e-8 (largest relative element, every sample), through core.simulate with
     --integrator rodas (recorded in the statistics)."""
-    s = params.paper(feedback="sf")
+    s = params.paper(feedback="state")
     ref = core.simulate(s.replace(solver={"rtol": 1e-13, "atol": 1e-13,
                                           "integrator": "cvodes"}), lib)
     r = core.simulate(s.replace(solver={"integrator": "rodas"}), lib)

@@ -77,8 +77,8 @@ def _final_plant_error(fb, T, Ts, N=1):
     return np.max(np.abs(r.x[-1, :6] - c.x[-1, :6]))
 
 
-@pytest.mark.parametrize("fb, T, Ts", [("of", 5.0, 0.02),
-                                       pytest.param("sf", 1.0, 4e-4, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("fb, T, Ts", [("output", 5.0, 0.02),
+                                       pytest.param("state", 1.0, 4e-4, marks=pytest.mark.slow)])
 def test_loop_is_first_order_in_the_sample_time(fb, T, Ts):
     """Zero-order hold: the plant state at T differs from the continuous loop's by O(Ts), so
     halving Ts halves it (factor 2). State feedback reaches that regime only once
@@ -217,9 +217,9 @@ def test_full_plant_sampled_on_the_compiled_backend():
 RTOL_SAMPLED = 1e-9   # dop853 at rtol = atol = 1e-10 against the tight references, every sample
 
 
-@pytest.mark.parametrize("fb, Ts, T, plant, delay", [("of", 0.01, 5.0, "reduced", 0),
-                                                     ("of", 0.05, 5.0, "full", 1),
-                                                     ("sf", 0.0002, 0.5, "reduced", 0)])
+@pytest.mark.parametrize("fb, Ts, T, plant, delay", [("output", 0.01, 5.0, "reduced", 0),
+                                                     ("output", 0.05, 5.0, "full", 1),
+                                                     ("state", 0.0002, 0.5, "reduced", 0)])
 def test_dop853_plant_against_tight_references(fb, Ts, T, plant, delay):
     """The default sampled-data loop (the C loop: step function, then dop853 on the plant over
     each period) follows CVODES at rtol = atol = 1e-13 and itself at 1e-13 within
@@ -237,7 +237,7 @@ def test_dop853_plant_against_tight_references(fb, Ts, T, plant, delay):
             # one step per period at either tolerance (Ts below the first step Hairer's rule
             # picks): the same computation, no reference; CVODES (and the Taylor-series test
             # below) are
-            assert fb == "sf"
+            assert fb == "state"
             continue
         err = np.max(np.abs(r.x - ref.x) / np.maximum(np.abs(ref.x), 1.0))
         assert err < RTOL_SAMPLED, (integ, err)

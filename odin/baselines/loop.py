@@ -47,7 +47,7 @@ class Context:
     pre: np.ndarray      #: (K + extra + 1, 3) tau_ud, its first and second derivative
     cmd: np.ndarray      #: (K + extra + 1, 3) tau_ud_cmd, omega_ud, tau_rd in force at t_k
     p: np.ndarray        #: the step/plant parameter vector (nominal)
-    mode: str            #: 'of' or 'sf'
+    mode: str            #: 'output' or 'state'
     meas_names: list     #: names of the measurement elements
     observer: "Observer" = None
 
@@ -83,7 +83,7 @@ class LoopResult:
 def _substeps_function(lib, mode, n):
     """n RK4 sub-steps of the generated substep function folded into one MX function:
     (h, meas, tau, xi, ref, pre, cmd, p) -> (xi, ref, pre) after the period."""
-    f = lib.function(f"substep_{mode}")
+    f = lib.function(f"substep_{params.SUFFIX[mode]}")
     args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
     h, meas, tau, xi, ref, pre, cmd, p = args
     for _ in range(n):
@@ -99,7 +99,8 @@ def reference(lib, s, n_periods):
     F = _substeps_function(lib, mode, c.substeps)
     z0, order = sampled.initial_z(lib, s)
     val = dict(zip(order, z0))
-    names = {a: lib.names(f"substep_{mode}", "inputs", a) for a in ("meas", "xi", "ref", "pre")}
+    names = {a: lib.names(f"substep_{params.SUFFIX[mode]}", "inputs", a)
+             for a in ("meas", "xi", "ref", "pre")}
     r0 = np.array([val[n] for n in names["ref"]])
     q0 = np.array([val[n] for n in names["pre"]])
     xi0 = np.array([val[n] for n in names["xi"]])
@@ -120,7 +121,8 @@ def reference(lib, s, n_periods):
 
 def _p(lib, s):
     values = s.named_values()
-    return np.array([values[n] for n in lib.names(f"step_{s.solver.feedback}", "inputs", "p")])
+    step = f"step_{params.SUFFIX[s.solver.feedback]}"
+    return np.array([values[n] for n in lib.names(step, "inputs", "p")])
 
 
 class Observer:
@@ -134,14 +136,15 @@ class Observer:
         self.F = _substeps_function(lib, mode, s.controller.substeps)
         self.h = ctx.Ts / s.controller.substeps
         z0, order = sampled.initial_z(lib, s)
-        self.xi_names = lib.names(f"substep_{mode}", "inputs", "xi")
+        self.xi_names = lib.names(f"substep_{params.SUFFIX[mode]}", "inputs", "xi")
         val = dict(zip(order, z0))
         self.xi = np.array([val[n] for n in self.xi_names])
-        self.D = lib.function(f"diagnostics_{mode}")
-        self.x_names = lib.names(f"ode_{mode}", "inputs", "x")
-        self.p_names = lib.names(f"diagnostics_{mode}", "inputs", "p")
+        self.D = lib.function(f"diagnostics_{params.SUFFIX[mode]}")
+        self.x_names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
+        self.p_names = lib.names(f"diagnostics_{params.SUFFIX[mode]}", "inputs", "p")
         self._pbase = [s.named_values()[n] for n in self.p_names[:-3]]
-        self._out = [n for n, _ in lib.entry["functions"][f"diagnostics_{mode}"]["outputs"]]
+        self._out = [n for n, _ in
+                     lib.entry["functions"][f"diagnostics_{params.SUFFIX[mode]}"]["outputs"]]
 
     def estimates(self, k, meas):
         """(tau_hat (3), velocity estimate (u, v, r) body frame) at t_k from the observer
@@ -149,7 +152,7 @@ class Observer:
         ctx, mode = self.ctx, self.ctx.mode
         m = dict(zip(ctx.meas_names, meas))
         psi = m["psi"]
-        if mode == "of":
+        if mode == "output":
             xi = dict(zip(self.xi_names, self.xi))
             X2 = np.array([xi["Xhat21"], xi["Xhat22"]])
             c, s_ = math.cos(psi), math.sin(psi)
@@ -177,14 +180,14 @@ def context(s: params.Scenario, lib=None, extra_time=0.0):
     if s.controller.sample_time is None:
         raise params.ParameterError("the comparison runs the sampled-data loop: set "
                                     "controller.sample_time (--sample-time TS)")
-    lib = lib or loader.library(s.solver.sigma)
+    lib = lib or loader.library(s.solver.saturation)
     Ts = s.controller.sample_time
     K = len(sampled.sample_times(s)) - 1
     extra = int(math.ceil(extra_time / Ts - 1e-9))
     t, ref, pre, cmd = reference(lib, s, K + extra)
     mode = s.solver.feedback
     ctx = Context(s, lib, Ts, t, K, ref, pre, cmd, _p(lib, s), mode,
-                  lib.names(f"step_{mode}", "inputs", "meas"))
+                  lib.names(f"step_{params.SUFFIX[mode]}", "inputs", "meas"))
     ctx.observer = Observer(ctx)
     return ctx
 
@@ -199,7 +202,7 @@ def run(s: params.Scenario, contender, lib=None, validate=True) -> LoopResult:
         raise params.ParameterError("the comparison loop takes controller.delay = 0")
     # the full model runs through the serialized plant (the compiled plant_full has no
     # Jacobian; odin.departures does the same)
-    lib = lib or loader.library(s.solver.sigma,
+    lib = lib or loader.library(s.solver.saturation,
                                 "serialized" if s.solver.plant == "full" else "auto")
     ctx = context(s, lib, getattr(contender, "extra_time", 0.0))
     contender.start(ctx)
@@ -278,11 +281,11 @@ def closed_loop_state(lib, r: LoopResult):
     """The states of ode_<mode> at the samples (plant, reference, prefilter, observers): the
     input of the generated diagnostics and cost functions."""
     mode = r.scenario.solver.feedback
-    names = lib.names(f"ode_{mode}", "inputs", "x")
+    names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
     cols = {**dict(zip(core.PLANT_STATES, r.xp.T)),
             **dict(zip(("x_d", "y_d", "psi_d", "u_d", "v_d", "r_d"), r.ref.T)),
             **dict(zip(("tau_ud", "dtau_ud", "ddtau_ud"), r.pre.T)),
-            **dict(zip(lib.names(f"substep_{mode}", "inputs", "xi"), r.xi.T))}
+            **dict(zip(lib.names(f"substep_{params.SUFFIX[mode]}", "inputs", "xi"), r.xi.T))}
     return np.column_stack([cols[n] for n in names])
 
 

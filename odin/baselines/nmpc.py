@@ -114,7 +114,7 @@ class NMPC:
     # --- the problem ------------------------------------------------------------------------
     def model(self, lib, s):
         """x' = f(x, tau, tau_hat) of the nominal plant (7), an SX function."""
-        plant = loader.library(lib.sigma, "serialized").function("plant")
+        plant = loader.library(lib.saturation, "serialized").function("plant")
         values = s.named_values()
         p = np.array([values[n] for n in lib.names("plant", "inputs", "p")])
         x, u, d = ca.SX.sym("x", 6), ca.SX.sym("u", 2), ca.SX.sym("d", 3)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import loader, sampled
+from .. import loader, params, sampled
 
 
 class Paper:
@@ -26,12 +26,13 @@ class Paper:
         lib, mode = ctx.lib, ctx.mode
         self.ctx = ctx
         # the compiled step function even where the loop's plant runs serialized (full model)
-        self.f = loader.library(lib.sigma).function(f"step_{mode}")
+        self.f = loader.library(lib.saturation).function(f"step_{params.SUFFIX[mode]}")
         values = s.named_values()
-        self.p = np.array([values[n] for n in lib.names(f"step_{mode}", "inputs", "p")])
+        step = f"step_{params.SUFFIX[mode]}"
+        self.p = np.array([values[n] for n in lib.names(step, "inputs", "p")])
         z0, order = sampled.initial_z(lib, s)
         val = dict(zip(order, z0))
-        self.names = {a: lib.names(f"step_{mode}", "inputs", a) for a in ("xi", "ref", "pre")}
+        self.names = {a: lib.names(step, "inputs", a) for a in ("xi", "ref", "pre")}
         self.xi, self.ref, self.pre = (np.array([val[n] for n in self.names[a]])
                                        for a in ("xi", "ref", "pre"))
         self.Ts, self.n = float(ctx.Ts), int(ctx.scenario.controller.substeps)

@@ -32,7 +32,7 @@ def configure(p):
                         "authentication)")
     p.add_argument("--port", type=int, default=0,
                    help="port to listen on (default 0: a free port)")
-    cli.shared(p, "preset", "scenario", "feedback", "sigma", "gain", "backend")
+    cli.shared(p, "preset", "scenario", "feedback", "saturation", "gain", "backend")
     p.add_argument("--out", type=pathlib.Path, default=None, metavar="DIR",
                    help="the one folder the page reads scenario files from and writes its "
                         "exports to, created if missing (default out/app)")
@@ -49,7 +49,7 @@ def run(args):
     folder.mkdir(parents=True, exist_ok=True)
     initial = None
     if any(getattr(args, n, None) is not None
-           for n in ("scenario", "preset", "feedback", "sigma", "gain")):
+           for n in ("scenario", "preset", "feedback", "saturation", "gain")):
         s = cli.scenario(args)          # read now: a bad file is an error before serving
         initial = (f"command line: {cli.source(args)}", lambda: s)
     app.quiet_logs()

@@ -25,7 +25,7 @@ def configure(p):
         "Needs the 'sdp' extra (cvxpy, Clarabel, mpmath). The Hessian is taken by CasADi's "
         "automatic differentiation through the serialized functions, so --backend does not "
         "apply.", break_on_hyphens=False)
-    cli.shared(p, "preset", "scenario", "feedback", "sigma", "gain", "out")
+    cli.shared(p, "preset", "scenario", "feedback", "saturation", "gain", "out")
     p.add_argument("--segment", choices=list(certificate.SEGMENTS) + ["both"], default="both",
                    help="steady state of the Section 6 reference: the straight line "
                         "(psi_d = 0) or the circle (every phase) (default both)")
@@ -96,7 +96,7 @@ def run(a):
                   ", ".join(f"rho{i + 1} in [{lo:.4g}, "
                             f"{'unbounded' if hi >= certificate.RHO_CAP * (1 - 1e-6) else f'{hi:.4g}'}]"
                             for i, (lo, hi) in enumerate(row["ranges"])), flush=True)
-        rows.append(dict(zip(certificate.CSV_COLUMNS, (label, cli.feedback_word(mode), sg, ans.t,
+        rows.append(dict(zip(certificate.CSV_COLUMNS, (label, mode, sg, ans.t,
                                            *ans.rho, lm[0], lm[1], g_s, g_all,
                                            row["r_e_diagonal"][3], text))))
     import csv

@@ -78,7 +78,7 @@ def run(a):
             raise errors.InputError(f"--tuned {a.tuned}: not a tuned.json of odin compare "
                                     f"({e})") from None
     Ts = a.sample_time if a.sample_time is not None else compare.TS
-    b = compare.base(cli.FEEDBACK[a.feedback] if a.feedback else "of",
+    b = compare.base(a.feedback or "output",
              a.t_final if a.t_final is not None else compare.T_FINAL, Ts,
              a.rtol if a.rtol is not None else 1e-8, a.atol if a.atol is not None else 1e-8)
     if a.substeps is not None:

@@ -21,25 +21,25 @@ __doc__ = fmu.__doc__
 
 def configure(p):
     """The options of `odin fmu` (and `odin fmu`)."""
-    p.epilog = ("Writes odin_controller_<sigma>.fmu, odin_plant.fmu and metadata.json into "
+    p.epilog = ("Writes odin_controller_<saturation>.fmu, odin_plant.fmu and metadata.json into "
                 "--out (default out/fmu); the FMUs' start values are the scenario's (Ts: its "
                 f"[controller] sample_time, else {fmu.TS_START:g} s; substeps: its [controller] "
                 "substeps). Needs a C compiler and the 'fmi' extra (FMPy's FMI 2.0 headers).")
-    cli.shared(p, "preset", "scenario", "sigma", "gain", "out")
+    cli.shared(p, "preset", "scenario", "saturation", "gain", "out")
     return p
 
 
 def run(args):
     s = cli.scenario(args)
     params.validate(s)
-    sigma = s.solver.sigma
-    if sigma not in loader.manifest()["saturations"]:
-        raise errors.InputError(f"--saturation {sigma}: not generated")
+    saturation = s.solver.saturation
+    if saturation not in loader.manifest()["saturations"]:
+        raise errors.InputError(f"--saturation {saturation}: not generated")
     out = cli.outdir(args)
     from .. import output
-    names = (f"odin_controller_{sigma}.fmu", "odin_plant.fmu")
+    names = (f"odin_controller_{saturation}.fmu", "odin_plant.fmu")
     with output.OutputSet(out, owns=names + (output.METADATA,)) as o:
-        paths = fmu.build(o.dir, sigma, s)
+        paths = fmu.build(o.dir, saturation, s)
         c = s.controller
         final = o.commit(cli.metadata(args, scenario=s.as_dict(), fmus={
             "controller": {"file": paths[0].name, "Ts_start_s": c.sample_time or fmu.TS_START,

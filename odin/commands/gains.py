@@ -23,7 +23,8 @@ def configure(p):
                                     "line, Floquet multipliers on the circle); exit 1 when a "
                                     "condition fails")
     sp.set_defaults(_command="gains-check", _prog=f"{p.prog} check", _run=run_check)
-    cli.shared(sp, "preset", "scenario", "feedback", "sigma", "gain", "backend", "out", "no_plot")
+    cli.shared(sp, "preset", "scenario", "feedback", "saturation", "gain", "backend", "out",
+               "no_plot")
     t = sub.add_parser("tune", help="find gains that minimize int (||X1e||^2 + psi_e^2) dt",
                        description="minimize the objective with IPOPT (exact sensitivities "
                                    "through CVODES) over K1 = k1 I, K2 = k2 I, k3, k4; writes "
@@ -31,7 +32,7 @@ def configure(p):
                                    "FILE also the scenario file FILE; refuses (exit 1) a "
                                    "result worse than its start")
     t.set_defaults(_command="gains-tune", _prog=f"{p.prog} tune", _run=run_tune)
-    cli.shared(t, "preset", "scenario", "feedback", "sigma", "gain", "t_final", "dt", "rtol",
+    cli.shared(t, "preset", "scenario", "feedback", "saturation", "gain", "t_final", "dt", "rtol",
                "atol", "out", "no_plot", base="fast",
                base_note=" (the start of the search: the paper's gains are far from any "
                          "optimum)")
@@ -70,7 +71,7 @@ def run(args):
 
 def run_check(args):
     s = cli.scenario(args)
-    lib = loader.library(s.solver.sigma, args.backend)
+    lib = loader.library(s.solver.saturation, args.backend)
     out = cli.outdir(args)
     params.validate_numbers(s)   # a NaN would pass (10) and (47) and reach eig()
     ok, report = _checked(s, lib)
@@ -207,7 +208,7 @@ def _table(items):
     rows = []
     for item, s in zip(items, scen):
         row = gains.table_row(s)
-        row["objective_ise"] = gains.objective_value(loader.library(s.solver.sigma), s, "ise")
+        row["objective_ise"] = gains.objective_value(loader.library(s.solver.saturation), s, "ise")
         t3 = "never within the run" if row["t_1e-3"] is None else f"{row['t_1e-3']:g}"
         print(f"| {item} | {row['tau_line']:.4g} | {row['tau_circle']:.4g} | {t3} | "
               f"{row['peak_tau_u']:.5g} | {row['peak_tau_r']:.4g} | {row['objective_ise']:.5g} "

@@ -20,7 +20,7 @@ def configure(p):
                 "units lyapunov.units.csv, "
                 "lyapunov.png (the sampled V4' against 0; unless --no-plot) and metadata.json "
                 "into --out.", break_on_hyphens=False)
-    cli.shared(p, "preset", "scenario", "sigma", "gain", "seed", "t_final", "dt", "rtol",
+    cli.shared(p, "preset", "scenario", "saturation", "gain", "seed", "t_final", "dt", "rtol",
                "atol", "backend", "out", "no_plot", "no_progress")
     p.add_argument("-n", type=int, default=2000, help="points per segment and case "
                                                       "(default 2000)")
@@ -44,12 +44,12 @@ def run(a):
     if a.n < 1 or not 0 < a.radius < math.inf or not all(0 < x < math.inf for x in scales):
         raise errors.InputError(f"-n must be >= 1, --radius and --scales > 0: got -n {a.n}, "
                                 f"--radius {a.radius}, --scales {a.scales}")
-    s = cli.scenario(a).replace(solver={"feedback": "sf"})
+    s = cli.scenario(a).replace(solver={"feedback": "state"})
     rho = {f"rho{k}": getattr(a, f"rho{k}") for k in (1, 2, 3) if getattr(a, f"rho{k}")}
     s = s.replace(weights=rho)
     params.validate(s)
     out = cli.outdir(a)
-    lib = loader.library(s.solver.sigma, a.backend)
+    lib = loader.library(s.solver.saturation, a.backend)
     w = s.weights
     source = f"scenario {a.scenario}" if a.scenario else f"preset {a.preset or a._base}"
     print(f"{source}, rho = ({w.rho1:g}, {w.rho2:g}, {w.rho3:g}), state feedback, "

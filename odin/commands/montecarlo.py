@@ -29,8 +29,8 @@ def configure(p):
                 "summary.units.csv (and with --format netcdf summary.nc), montecarlo.png "
                 "(unless --no-plot) and metadata.json into --out.", break_on_hyphens=False)
     p.add_argument("-n", type=int, default=1000, help="number of runs (default 1000)")
-    cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "sigma", "gain", "t_final",
-               "dt",
+    cli.shared(p, "seed", "preset", "scenario", "feedback", "plant", "saturation", "gain",
+               "t_final", "dt",
                "rtol", "atol", "integrator", "sample_time", "substeps", "departure", "draw",
                "backend", "out", "format",
                "no_plot", base="fast",
@@ -127,7 +127,7 @@ def _defaults():
 def _rerun_options(a):
     """The options that define the sweep, as the command line that repeats them."""
     opts = [f"-n {a.n}", f"--seed {a.seed}", f"--radius {a.radius:g}"]
-    for name in ("preset", "scenario", "feedback", "plant", "sigma", "t_final", "dt", "rtol",
+    for name in ("preset", "scenario", "feedback", "plant", "saturation", "t_final", "dt", "rtol",
                  "atol", "sample_time", "substeps"):
         v = getattr(a, name)
         if v is not None:

@@ -37,7 +37,7 @@ def configure(p):
                 "timeseries.npz, timeseries.csv and its units timeseries.units.csv (with --format "
                 "netcdf timeseries.nc instead), metadata.json, fig2.png (unless --no-plot) "
                 "and, with --animate, path.gif or path.mp4 into --out.", break_on_hyphens=False)
-    cli.shared(p, "preset", "scenario", "feedback", "plant", "sigma", "gain")
+    cli.shared(p, "preset", "scenario", "feedback", "plant", "saturation", "gain")
     p.add_argument("--observer-init", choices=params.OBSERVER_INIT,
                    help="initial observer state xi(0): 'centre' puts every estimate at the "
                         "centre of its bounds; 'zero' takes xi(0) = 0; default: the "
@@ -80,7 +80,7 @@ def run(args):
         figure = figure.close()
     with figure or contextlib.nullcontext(), output.OutputSet(out, owns=SIM_FILES) as o:
         try:
-            lib = loader.library(s.solver.sigma, args.backend)
+            lib = loader.library(s.solver.saturation, args.backend)
         except (ValueError, FileNotFoundError) as e:   # --saturation not generated, no generated/
             raise errors.InputError(str(e)) from None
         t0 = time.perf_counter()
