@@ -325,18 +325,24 @@ def test_dragging_a_gain_changes_the_path(page, server):
     page.mouse.up()
     k21 = model(page, "gain_k21", "value")
     assert k21 > 1
+    s = params.paper().replace(gains={"k21": k21})
+    r = sampled.run(s, loader.library(s.solver.sigma))
     page.wait_for_function(f"() => window.odin_latency.rendered > {n}", timeout=WAIT_MS)
-    # until every change of the drag is answered (they coalesce): no change waits for a
-    # redraw, and every run received is drawn
+    # until the run of the value the slider shows is drawn: the drag's changes coalesce on
+    # the server, and under load a run of an earlier value of the drag can be drawn (every
+    # change answered, as far as the browser knows) while the last one is still being
+    # computed; so wait for the condition itself, then check it exactly
+    deadline = time.monotonic() + WAIT_MS / 1000
+    while not np.array_equal(after := data(page, "x"), r.state("x")) \
+            and time.monotonic() < deadline:
+        time.sleep(0.2)
     page.wait_for_function("() => window.odin_latency.t0 === null && "
                            "window.odin_latency.rendered === window.odin_latency.runs",
                            timeout=WAIT_MS)
-    after = data(page, "x")
     assert not np.array_equal(before, after)
-    s = params.paper().replace(gains={"k21": k21})
-    r = sampled.run(s, loader.library(s.solver.sigma))
     np.testing.assert_array_equal(after, r.state("x"))
     np.testing.assert_array_equal(data(page, "y"), r.state("y"))
+    assert model(page, "gain_k21", "value") == k21
     assert page.errors == []
 
 
