@@ -2,8 +2,8 @@
 departures, and watch the closed loop respond as you drag.
 
 Starts a Bokeh server on 127.0.0.1 (a free port unless --port), prints the address and serves
-until Ctrl-C. Every change re-simulates the run (the same code as `odin sim`) and redraws the
-path, the tracking errors, the controls with their limits, the estimates inside their bounds
+until Ctrl-C. Every change re-simulates the run (the same code as `odin sim`, a mission of
+odin.mission included) and redraws the path (with the mission's waypoints), the tracking errors, the controls with their limits, the estimates inside their bounds
 (8), V_Sigma and W, and the gains check of `odin gains check`. Scenario files are read from,
 and exports (scenario TOML, figure PNG) written to, one folder: --out (default out/app).
 Needs the extra `app` (pip install -e '.[app]'). See docs/app.md.
@@ -28,7 +28,7 @@ import warnings
 
 import numpy as np
 
-from . import cli, core, errors, loader, params, sampled, scenario as scenario_mod
+from . import cli, core, errors, loader, mission, params, sampled, scenario as scenario_mod
 
 DEFAULT_HOST = "127.0.0.1"
 # The page re-simulates on every change: it refuses runs that would keep the server busy for
@@ -56,6 +56,11 @@ SUBSTEPS_RANGE = (1, 20, 1)
 DEPARTURES = (("sensors", "noise"), ("actuators", "limits"), ("sea", "sea"),
               ("model_error", "model error"))
 FEEDBACKS = ("output", "state")
+# the mission box: none, the [mission] table of the scenario's file, or a pattern of
+# odin.mission with its parameters and these Mission keys (empty: the default)
+MISSION_KINDS = ("none", "the scenario's") + tuple(mission.PATTERNS)
+MISSION_KEYS = ("speed", "acceptance_radius", "loiter_radius", "loiter_direction",
+                "loiter_time")
 FEEDBACK_LABELS = ("output feedback (Section 5)", "state feedback (Section 4)")
 
 
@@ -77,6 +82,93 @@ def sources(folder):
         if NAME_RE.fullmatch(p.stem):
             out[f"file {p.name}"] = (lambda p=p: load_from(folder, p.name))
     return out
+
+
+def source_mission(folder, label):
+    """The [mission] table of a source's scenario file (None for a preset, or a file
+    without one); read as odin.cli reads it, checked when the page builds its run."""
+    if label.startswith("shipped "):
+        path = loader.package_data("scenarios") / f"{label[len('shipped '):]}.toml"
+    elif label.startswith("file "):
+        path = inside(folder, label[len("file "):])
+    else:
+        return None
+    return source_mission_file(path)
+
+
+def source_mission_file(path):
+    """The [mission] table of the scenario file ``path``, or None."""
+    with open(path, "rb") as fh:
+        return tomllib.load(fh).get("mission")
+
+
+def pattern_parameters(kind):
+    """{parameter: default} of the pattern generator ``kind`` of odin.mission.PATTERNS."""
+    import inspect
+    if kind not in mission.PATTERNS:
+        raise AppError(f"mission pattern {str(kind)[:40]!r}: not one of "
+                       f"{', '.join(mission.PATTERNS)}")
+    return {n: p.default for n, p in inspect.signature(mission.PATTERNS[kind]).parameters.items()
+            if p.kind is not p.VAR_KEYWORD}
+
+
+def _field_value(text):
+    """A text field's value as a scenario file would hold it (a number, inf, true, a word)."""
+    try:
+        return tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text.strip()
+
+
+def mission_table(kind, pattern_texts, key_texts, scenario_table=None):
+    """The [mission] table of the mission box: None for 'none', the scenario file's table for
+    "the scenario's", else {'pattern': {'type': kind, ...}, ...} from the non-empty text
+    fields (odin.mission.from_table checks them when the page builds its run)."""
+    if kind == "none":
+        return None
+    if kind == "the scenario's":
+        if scenario_table is None:
+            raise AppError("mission: this scenario's file has no [mission] table")
+        return scenario_table
+    allowed = pattern_parameters(kind)
+    table = {"pattern": {"type": kind}}
+    for key, text in pattern_texts.items():
+        if key not in allowed:
+            raise AppError(f"mission pattern {kind}: no parameter {str(key)[:40]!r}")
+        if isinstance(text, str) and text.strip():
+            table["pattern"][key] = _field_value(text)
+    for key, text in key_texts.items():
+        if key not in MISSION_KEYS:
+            raise AppError(f"mission: no key {str(key)[:40]!r} on the page")
+        if isinstance(text, str) and text.strip():
+            table[key] = _field_value(text)
+    return table
+
+
+def toml_table(name, table):
+    """``table`` as the TOML text of [name] (sub-tables as [name.key]): values are the
+    numbers, strings, booleans and lists of a [mission] table."""
+    import json as json_mod
+
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, int):
+            return str(v)
+        if isinstance(v, float):
+            return "nan" if math.isnan(v) else ("inf" if v == math.inf else
+                                                "-inf" if v == -math.inf else repr(v))
+        if isinstance(v, str):
+            return json_mod.dumps(v)
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        raise AppError(f"[{name}]: a value of type {type(v).__name__} has no TOML form")
+    lines = [f"[{name}]"] + [f"{k} = {value(v)}" for k, v in table.items()
+                             if v is not None and not isinstance(v, dict)]
+    for k, v in table.items():
+        if isinstance(v, dict):
+            lines += ["", toml_table(f"{name}.{k}", v).rstrip("\n")]
+    return "\n".join(lines) + "\n"
 
 
 def inside(folder, name):
@@ -106,23 +198,35 @@ def tables_of(s):
 
 
 def build(tables, departures=()):
+    """The Scenario of the page's settings (build_run without the mission's plan): returns
+    (scenario, warnings)."""
+    s, warns, _, _ = build_run(tables, departures)
+    return s, warns
+
+
+def build_run(tables, departures=()):
     """The Scenario of the page's settings: ``tables`` through scenario.from_dict, then the
-    departure fields as --departure GROUP.KEY=VALUE items through cli.departures (both the
-    CLI's code), then params.validate and the page's work cap. Returns (scenario, warnings);
-    raises ParameterError, ScenarioFileError, InputError, AppError."""
+    departure fields as --departure GROUP.KEY=VALUE items through cli.departures, then the
+    table ``tables['mission']`` (if any) through odin.mission.from_table and apply (all the
+    CLI's code, in the CLI's order), then the page's work cap and params.validate. Returns
+    (scenario, warnings, the mission's Plan or None, the scenario before the mission); raises
+    ParameterError, ScenarioFileError, InputError (MissionError), AppError."""
     for item in departures:
         if len(item) > MAX_TEXT + 40:
             raise AppError(f"departure value {item[:40]!r}...: longer than {MAX_TEXT} "
                            "characters")
     s = scenario_mod.from_dict(tables, "page")
     s = cli.departures(s, list(departures))
+    base, plan = s, None
+    if tables.get("mission") is not None:
+        s, plan = mission.apply(s, mission.from_table(tables["mission"], "mission"))
     # the page's own cap first: it is tighter than the project's (params.validate refuses
     # only runs too large for any machine), and names what the page can do instead
     work_cap(s)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", params.LoadOutsideBoundsWarning)
         params.validate(s)
-    return s, [str(w.message) for w in caught]
+    return s, [str(w.message) for w in caught], plan, base
 
 
 def work_cap(s):
@@ -230,12 +334,16 @@ def gains_check(s, lib):
     return buf.getvalue(), eig
 
 
-def export_toml(folder, name, s):
-    """Write ``s`` as folder/name.toml (scenario.to_toml, what odin sim --scenario reads);
-    return the path."""
+def export_toml(folder, name, s, mission_tbl=None):
+    """Write ``s`` as folder/name.toml (scenario.to_toml, what odin sim --scenario reads),
+    with ``mission_tbl`` as its [mission] table (``s`` then the settings before the mission:
+    odin sim applies it); return the path."""
     from . import output
     path = inside(folder, f"{name}.toml")
-    output.write_text_atomic(path, scenario_mod.to_toml(s))
+    text = scenario_mod.to_toml(s)
+    if mission_tbl is not None:
+        text += "\n" + toml_table("mission", mission_tbl)
+    output.write_text_atomic(path, text)
     return path
 
 
@@ -314,6 +422,9 @@ class Page:
         self.source_label = None
         self.tables = {}
         self.dep_text = {}
+        self.base = self.plan = None          # the settings before the mission, its Plan
+        self.source_missions = {}             # label -> the [mission] table of its file
+        self.waypoints = None
         self._build(initial)
 
     # --- widgets ------------------------------------------------------------------------
@@ -325,6 +436,8 @@ class Page:
         self.sources = sources(self.folder)
         if initial is not None:
             self.sources = {initial[0]: initial[1], **self.sources}
+            if len(initial) > 2:
+                self.source_missions[initial[0]] = initial[2]
         first = (next(iter(self.sources)) if initial is not None
                  else f"preset {cli.BASE_PRESET}")
         self.w_source = bm.Select(title="scenario", options=list(self.sources), value=first,
@@ -378,8 +491,7 @@ class Page:
             grid = [row(*fields[i:i + 4]) for i in range(0, len(fields), 4)]
             tabs.append(bm.TabPanel(child=column(*grid), title=label))
         self.w_tabs = bm.Tabs(tabs=tabs, width=660)
-        # the missions capability (odin.mission) plugs in here: see mission_controls
-        self.w_mission = column(*mission_controls(self), name="mission")
+        self.w_mission = column(*self._mission_widgets(), name="mission")
         self.w_export_name = bm.TextInput(title="export name (in the page's folder)",
                                           value="design", max_length=64, width=200,
                                           name="export_name")
@@ -413,6 +525,9 @@ class Page:
                          name="path_line")
         self.f_path.line("x_d", "y_d", source=self.src,
                          line_dash="dashed", color="black")
+        self.wp = bm.ColumnDataSource(data={"wx": [], "wy": []}, name="waypoints")
+        self.f_path.scatter("wx", "wy", source=self.wp, size=7, color="#d62728",
+                            marker="circle")
         self.f_err = figure(title="tracking errors", x_axis_label="t (s)", name="fig_errors",
                             **{**kw, "height": 360})
         for c, n in zip(pal, ("X1e1", "X1e2", "X2e1", "X2e2", "psi_e", "r_e")):
@@ -468,7 +583,8 @@ class Page:
         def key(*items):
             return " &nbsp; ".join(f'<span style="color:{c}">&#9644; {html.escape(n)}</span>'
                                    for c, n in items)
-        keys = [("path", key((pal[0], "vehicle"), ("black", "reference (dashed)"))),
+        keys = [("path", key((pal[0], "vehicle"), ("black", "reference (dashed)"),
+                             ("#d62728", "waypoints of the mission"))),
                 ("tracking errors", key(*zip(pal, ("X1e1", "X1e2", "X2e1", "X2e2", "psi_e",
                                                    "r_e")))),
                 ("controls", key((pal[0], "tau_u (left axis)"), (pal[1], "tau_r (right axis)"),
@@ -507,6 +623,93 @@ class Page:
         self.doc.template = PAGE_TEMPLATE
         self.doc.title = "ODIN design page"
         self._guard(self._load, first)
+
+    def _mission_widgets(self):
+        """The mission box: its kind, the chosen pattern's parameters, the Mission keys, a
+        line on the mission of the last run."""
+        bm = self.bm
+        from bokeh.layouts import column, row
+        self.w_mission_kind = bm.Select(title="mission (odin.mission: waypoints flown by "
+                                              "LOS guidance of the reference, then a loiter)",
+                                        options=list(MISSION_KINDS), value="none",
+                                        name="mission_kind", width=420)
+        self.w_mission_kind.on_change("value", lambda a, o, n: self._mission_changed())
+        self.w_pattern, boxes = {}, []
+        for kind in mission.PATTERNS:
+            fields = []
+            for key, default in pattern_parameters(kind).items():
+                ti = bm.TextInput(title=f"{kind}.{key}", value="", width=120,
+                                  placeholder=f"{default:g}", max_length=MAX_TEXT,
+                                  name=f"mission_{kind}.{key}")
+                ti.on_change("value", lambda a, o, n: self._mission_changed())
+                self.w_pattern[(kind, key)] = ti
+                fields.append(ti)
+            box = column(*[row(*fields[i:i + 5]) for i in range(0, len(fields), 5)],
+                         visible=False, name=f"mission_box_{kind}")
+            boxes.append(box)
+        self.w_pattern_box = dict(zip(mission.PATTERNS, boxes))
+        defaults = {f.name: f.default for f in dataclasses.fields(mission.Mission)}
+        self.w_mission_key = {}
+        for key in MISSION_KEYS:
+            d = defaults[key]
+            ti = bm.TextInput(title=key, value="", width=120, max_length=MAX_TEXT,
+                              placeholder="scenario's" if d is None else f"{d:g}",
+                              name=f"mission_key.{key}")
+            ti.on_change("value", lambda a, o, n: self._mission_changed())
+            self.w_mission_key[key] = ti
+        self.w_mission_keys = row(*self.w_mission_key.values(), visible=False,
+                                  name="mission_keys")
+        self.w_mission_note = bm.Div(text="mission: none", width=640, height=36,
+                                     name="mission_note", styles={"font-size": "11px"})
+        for w in [*self.w_pattern.values(), *self.w_mission_key.values()]:
+            w.js_on_change("value", bm.CustomJS(code=JS_INPUT))
+        self.w_mission_kind.js_on_change("value", bm.CustomJS(code=JS_INPUT))
+        return [self.w_mission_kind, *boxes, self.w_mission_keys, self.w_mission_note]
+
+    def _mission_changed(self):
+        if self.loading:
+            return
+
+        def go():
+            kind = self.w_mission_kind.value
+            if kind not in MISSION_KINDS:
+                raise AppError(f"mission: no such choice {str(kind)[:40]!r}")
+            for k, box in self.w_pattern_box.items():
+                box.visible = k == kind
+            self.w_mission_keys.visible = kind in mission.PATTERNS
+            texts = {key: ti.value for (k, key), ti in self.w_pattern.items() if k == kind}
+            keys = {key: ti.value for key, ti in self.w_mission_key.items()}
+            for text in [*texts.values(), *keys.values()]:
+                if not isinstance(text, str) or len(text) > MAX_TEXT:
+                    raise AppError(f"mission: a field holds at most {MAX_TEXT} characters")
+            table = mission_table(kind, texts, keys,
+                                  self.source_missions.get(self.source_label))
+            if table is None:
+                self.tables.pop("mission", None)
+            else:
+                self.tables["mission"] = table
+            self.schedule()
+        self._guard(go)
+
+    def _show_mission(self, plan, result):
+        """The waypoints on the path (sent only when they change) and the mission's line."""
+        wps = None if plan is None else tuple(map(tuple, plan.waypoints.tolist()))
+        if wps != self.waypoints:
+            self.waypoints = wps
+            self.wp.data = {"wx": [w[0] for w in wps or ()], "wy": [w[1] for w in wps or ()]}
+        if plan is None:
+            text = "mission: none (the reference is the scenario's line and circle)"
+        elif result is None:
+            text = f"mission {plan.mission.name}: the run failed before its end"
+        else:
+            rep = mission.report(result, plan)["summary"]
+            text = (f"mission {plan.mission.name}: {rep['waypoints']} waypoints, the "
+                    f"reference reached the last at t = {rep['mission_time_s']:.1f} s; the "
+                    f"vehicle reached {rep['waypoints_reached_by_vehicle']}/{rep['legs']} "
+                    f"acceptance circles, cross-track RMS after the first leg "
+                    f"{rep['cross_track_rms_after_first_leg_m']:.3g} m")
+        if self.w_mission_note.text != _html(text, None):
+            self.w_mission_note.text = _html(text, None)
 
     # --- callbacks: each one records the change and schedules one update ---------------
     def _guard(self, fn, *a):
@@ -596,8 +799,17 @@ class Page:
             raise AppError(f"{label}: solver.feedback must be one of {FEEDBACKS}: got "
                            f"{str(s.solver.feedback)[:40]!r}")
         tables = tables_of(s)
+        if label not in self.source_missions:
+            self.source_missions[label] = source_mission(self.folder, label)
+        own = self.source_missions[label]
+        if own is not None:
+            tables["mission"] = own
         self.loading = True
         try:
+            self.w_mission_kind.value = "none" if own is None else "the scenario's"
+            for k, box in self.w_pattern_box.items():
+                box.visible = False
+            self.w_mission_keys.visible = False
             for name, sl in self.w_gains.items():
                 v = getattr(s.gains, name)
                 if math.isfinite(v):
@@ -642,16 +854,17 @@ class Page:
         except Exception as e:   # noqa: BLE001 - shown by build below
             del e
         try:
-            s, warns = build(self.tables, self._dep_items())
+            s, warns, plan, base = build_run(self.tables, self._dep_items())
         except (params.ParameterError, scenario_mod.ScenarioFileError, errors.InputError) as e:
             self._status(f"not run: {e}", bad=True)
             self._clear_check("gains check: none (the settings do not run)")
             return
         lib = self.lib_for(s.solver.saturation)
         result, failed = simulate(s, lib)
-        self.scenario, self.result = s, result
+        self.scenario, self.result, self.plan, self.base = s, result, plan, base
         self.src.data = columns(result)
         self._limits(s)
+        self._show_mission(plan, None if failed else result)
         wall = (time.perf_counter() - t0) * 1e3
         cpu = (time.thread_time() - c0) * 1e3
         if failed:
@@ -748,7 +961,11 @@ class Page:
 
     def _on_export_toml(self, event=None):
         def go():
-            path = export_toml(self.folder, self._export_name(), self.scenario)
+            name = self._export_name()
+            if self.plan is None:
+                path = export_toml(self.folder, name, self.scenario)
+            else:   # the settings before the mission and its table: odin sim applies it
+                path = export_toml(self.folder, name, self.base, self.tables["mission"])
             self.w_export_status.text = _html(f"wrote {path}", True)
         self._guard_export(go)
 
@@ -771,27 +988,6 @@ class Page:
                                               f"{e.filename or ''}", False)
         except Exception as e:   # noqa: BLE001
             self.w_export_status.text = _html(f"export refused: {e}", False)
-
-
-def mission_controls(page):
-    """The place of the missions capability (odin.mission, built separately). When that
-    module exists and provides ``app_controls(page)``, its widgets appear here; they set the
-    scenario's [mission] table through ``page.tables['mission'][key] = value`` followed by
-    ``page.schedule()``, so the run, the validation and the export take the mission like any
-    other table. Until then: a note."""
-    import importlib.util
-    from bokeh.models import Div
-    try:
-        spec = importlib.util.find_spec("odin.mission")
-    except (ImportError, ValueError):
-        spec = None
-    if spec is not None:
-        import importlib
-        mod = importlib.import_module("odin.mission")
-        if hasattr(mod, "app_controls"):
-            return list(mod.app_controls(page))
-    return [Div(text="<b>mission</b>: none (the missions capability is not installed; the "
-                     "reference is the scenario's)", name="mission_note")]
 
 
 def _html(text, ok):

@@ -267,9 +267,10 @@ def scenario_path(name):
         f"--scenario {name}: no such file, and not a shipped scenario ({', '.join(have)})")
 
 
-def scenario(args):
+def scenario(args, with_mission=True):
     """The Scenario the options ask for: --scenario or --preset (else the command's base
-    preset), then every solver option given on the command line. Not yet validated."""
+    preset), then every solver option given on the command line, then the mission (unless
+    ``with_mission`` is false: the settings a mission is applied to). Not yet validated."""
     from . import scenario as scenario_mod
     if getattr(args, "scenario", None) is not None:
         s = scenario_mod.load(scenario_path(args.scenario))
@@ -291,6 +292,8 @@ def scenario(args):
     s = departures(s, getattr(args, "departure", None))
     # a mission (--mission FILE, or the scenario file's [mission]) sets the reference (9)
     # inputs last, since its guidance period is the sample time (odin.mission)
+    if not with_mission:
+        return s
     s, args._mission_plan = _mission(args, s)
     return s
 

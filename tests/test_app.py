@@ -16,6 +16,7 @@ import re
 import subprocess
 import sys
 import time
+import tomllib
 
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ import pytest
 pytest.importorskip("bokeh", reason="the extra 'app' (Bokeh) is not installed: "
                                     "pip install -e '.[app]'")
 
-from odin import app, cli, params, scenario  # noqa: E402
+from odin import app, cli, errors, params, scenario  # noqa: E402
 
 WAIT_MS = 60_000        # every browser wait: generous for a loaded 2-core machine
 
@@ -107,6 +108,71 @@ def test_work_cap():
     tables["solver"]["dt"] = 1e-3                   # 60 001 output samples
     with pytest.raises(app.AppError, match="output samples"):
         app.build(tables)
+
+
+# ----------------------------------------------------------------------------- missions
+
+def test_the_pages_mission_is_the_clis(tmp_path):
+    """A shipped scenario with a [mission] (the lawnmower survey): the page's settings give
+    the scenario `odin sim --scenario survey` runs (cli.scenario, mission applied), and the
+    export, read back by the CLI, gives it again (odin sim applies the exported [mission] to
+    the exported settings before it)."""
+    from odin import mission
+    offered = app.sources(tmp_path)
+    tables = app.tables_of(offered["shipped survey"]())
+    tables["mission"] = app.source_mission(tmp_path, "shipped survey")
+    assert tables["mission"]["pattern"]["type"] == "lawnmower"
+    s, warns, plan, base = app.build_run(tables)
+    sim_parser = dict(cli.leaf_parsers())[("odin", "sim")]
+    s_cli = cli.scenario(sim_parser.parse_args(["--scenario", "survey"]))
+    assert s == s_cli
+    assert len(plan.waypoints) == 12                 # 6 lines of the 200 m x 100 m box
+    assert base.solver.t_final == 60.0 and s.solver.t_final > 300.0
+    path = app.export_toml(tmp_path, "survey_again", base, tables["mission"])
+    again = cli.scenario(sim_parser.parse_args(["--scenario", str(path)]))
+    assert again == s
+    s2, _ = mission.load_scenario(path)
+    assert s2 == base
+
+
+def test_a_pattern_from_the_mission_box():
+    """The box's fields become a [mission] table with a pattern; odin.mission builds it."""
+    tbl = app.mission_table("lawnmower", {"length": "100", "width": "40", "spacing": " 20 ",
+                                          "x0": ""}, {"speed": "2.5", "loiter_time": ""})
+    assert tbl == {"pattern": {"type": "lawnmower", "length": 100, "width": 40,
+                               "spacing": 20}, "speed": 2.5}
+    s, _, plan, base = app.build_run({**app.tables_of(params.fast()), "mission": tbl})
+    # by hand: lines at y = 0, 20, 40, flown out and back along x in [0, 100]
+    assert plan.waypoints.tolist() == [[0, 0], [100, 0], [100, 20], [0, 20], [0, 40],
+                                       [100, 40]]
+    assert app.mission_table("none", {}, {}) is None
+    assert app.mission_table("the scenario's", {}, {}, {"waypoints": [[0, 0], [50, 0]]}) == \
+        {"waypoints": [[0, 0], [50, 0]]}
+
+
+@pytest.mark.parametrize("kind, pattern, keys, says", [
+    ("lawnmower", {"spacing": "-5"}, {}, "spacing must be a positive number"),
+    ("lawnmower", {"length": "abc"}, {}, "length must be a number"),
+    ("circle", {}, {"loiter_direction": "0"}, "loiter_direction"),
+    ("racetrack", {"no_such": "1"}, {}, "no parameter 'no_such'"),
+    ("circle", {}, {"tau_rd_max": "1"}, "no key 'tau_rd_max' on the page"),
+    ("the scenario's", {}, {}, "has no [mission] table"),
+    ("bogus", {}, {}, "not one of")])
+def test_bad_mission_fields_are_refused_naming_them(kind, pattern, keys, says):
+    with pytest.raises(errors.InputError, match=re.escape(says)):
+        tbl = app.mission_table(kind, pattern, keys)
+        app.build_run({**app.tables_of(params.fast()), "mission": tbl})
+
+
+@pytest.mark.parametrize("table", [
+    {"waypoints": [[0.0, 0.0], [120.5, -3.0]], "speeds": [2, 3.5], "name": 'a "quoted" name',
+     "loiter_direction": -1},
+    {"pattern": {"type": "circle", "radius": 25.0, "points": 8}, "lookahead": 1e-3},
+    {"pattern": {"type": "racetrack", "length": 80.0}, "acceptance_radius": 4.0,
+     "loiter_time": 0.0}])
+def test_mission_table_as_toml_reads_back(table):
+    text = app.toml_table("mission", table)
+    assert tomllib.loads(text)["mission"] == table
 
 
 def test_host_and_port_checks():
@@ -417,6 +483,54 @@ def test_export_reproduces_the_displayed_run(page, server, tmp_path):
     wait_text(page, "export_status", "reproduce.png")
     assert (server.folder / "reproduce.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     load(page, "preset paper")
+
+
+@browser_test
+def test_a_mission_on_the_page(page):
+    """A lawnmower from the mission box: the path plot shows its waypoints and the page's
+    line on the mission; the shipped survey comes with its own mission; 'none' clears it."""
+    load(page, "preset fast")
+    set_model(page, "mission_lawnmower.length", "value", "100")
+    set_model(page, "mission_lawnmower.width", "value", "40")
+    set_model(page, "mission_kind", "value", "lawnmower")
+    wait_text(page, "mission_note", "6 waypoints")
+    wx = np.array(page.evaluate("() => Array.from(Bokeh.documents[0].get_model_by_name("
+                                "'waypoints').data.wx)"))
+    assert wx.tolist() == [0, 100, 100, 0, 0, 100]
+    assert "ran " in model(page, "status", "text") and page.errors == []
+    set_model(page, "mission_kind", "value", "none")
+    wait_text(page, "mission_note", "mission: none")
+    assert page.evaluate("() => Bokeh.documents[0].get_model_by_name('waypoints')"
+                         ".data.wx.length") == 0
+    set_model(page, "source", "value", "shipped survey")
+    wait_text(page, "mission_note", "12 waypoints")
+    assert model(page, "mission_kind", "value") == "the scenario's"
+    load(page, "preset paper")
+
+
+@browser_test
+def test_a_scenario_with_a_mission_from_the_command_line(tmp_path):
+    """odin app --scenario survey: the page starts on the survey with its own mission."""
+    from playwright.sync_api import sync_playwright
+    run = app.Running(tmp_path / "f", "--scenario", "survey", timeout=180)
+    try:
+        with sync_playwright() as p:
+            ctx = app.launch_browser(p, tmp_path / "chromium")
+            try:
+                pg = ctx.new_page()
+                pg.set_default_timeout(WAIT_MS)
+                pg.goto(run.url, timeout=WAIT_MS)
+                wait_run(pg, 1)
+                pg.wait_for_function("() => Bokeh.documents[0].get_model_by_name("
+                                     "'mission_note').text.includes('12 waypoints')",
+                                     timeout=WAIT_MS)
+                assert model(pg, "source", "value").startswith("command line")
+                assert model(pg, "mission_kind", "value") == "the scenario's"
+                assert "ran 366.08 s" in model(pg, "status", "text")
+            finally:
+                ctx.close()
+    finally:
+        run.interrupt()
 
 
 @browser_test

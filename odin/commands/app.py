@@ -50,8 +50,12 @@ def run(args):
     initial = None
     if any(getattr(args, n, None) is not None
            for n in ("scenario", "preset", "feedback", "saturation", "gain")):
-        s = cli.scenario(args)          # read now: a bad file is an error before serving
-        initial = (f"command line: {cli.source(args)}", lambda: s)
+        cli.scenario(args)              # read now: a bad file is an error before serving
+        s = cli.scenario(args, with_mission=False)    # the page applies the mission itself
+        table = None
+        if getattr(args, "scenario", None) is not None:
+            table = app.source_mission_file(cli.scenario_path(args.scenario))
+        initial = (f"command line: {cli.source(args)}", lambda: s, table)
     app.quiet_logs()
 
     def ready(url):
