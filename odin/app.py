@@ -396,6 +396,13 @@ requestAnimationFrame(() => requestAnimationFrame(() => {
 """
 
 
+def js_texts(names):
+    """CustomJS code that copies the one-row columns of the texts source into the Divs of the
+    same names (given as args), in the one browser task of the message that changed it."""
+    return "\n".join(f"if ({n}.text !== texts.data[{n!r}][0]) {{ {n}.text = "
+                     f"texts.data[{n!r}][0]; }}" for n in names)
+
+
 PAGE_TEMPLATE = """
 {% block contents %}
 <div style="display: flex; gap: 12px; align-items: flex-start">
@@ -504,6 +511,20 @@ class Page:
                                styles={"overflow": "auto"})
         self.w_export_status = bm.Div(text="", width=640, height=40, name="export_status")
         self.w_check = bm.PreText(text="", width=640, height=150, name="gains_check")
+        # the texts an update changes travel in one message (one source, copied into the
+        # Divs by CustomJS in the browser): each Div's own message would be laid out and
+        # painted on its own, a few ms each (docs/app.md, Latency)
+        self.text_divs = {"status": self.w_status, "cond_10": self.w_cond10,
+                          "mission_note": self.w_mission_note, "gains_check": self.w_check,
+                          **{f"cond_{n}": d for n, d in self.w_cond.items()}}
+        self.text_now = {k: d.text for k, d in self.text_divs.items()}
+        self.text_next, self.batching = {}, False
+        self.texts = bm.ColumnDataSource(data={k: [v] for k, v in self.text_now.items()},
+                                         name="texts")
+        copy = bm.CustomJS(args={"texts": self.texts, **self.text_divs},
+                           code=js_texts(self.text_divs))
+        self.texts.js_on_change("data", copy)
+        self.doc.js_on_event("document_ready", copy)    # the texts of the first run
         for w in [*self.w_gains.values(), self.w_Ts, self.w_sub, *self.w_dep.values()]:
             w.js_on_change("value", bm.CustomJS(code=JS_INPUT))
         for w in (self.w_sampled, self.w_feedback):
@@ -617,9 +638,11 @@ class Page:
                                      toolbar_location="right"), self.w_keys),
             "check": column(self.w_check),
         }
+        roots["status"].tags = [self.texts]   # the texts source is in the document by it
         for name, root in roots.items():
             root.name = f"root_{name}"
             self.doc.add_root(root)
+
         self.doc.template = PAGE_TEMPLATE
         self.doc.title = "ODIN design page"
         self._guard(self._load, first)
@@ -708,8 +731,21 @@ class Page:
                     f"vehicle reached {rep['waypoints_reached_by_vehicle']}/{rep['legs']} "
                     f"acceptance circles, cross-track RMS after the first leg "
                     f"{rep['cross_track_rms_after_first_leg_m']:.3g} m")
-        if self.w_mission_note.text != _html(text, None):
-            self.w_mission_note.text = _html(text, None)
+        self._text("mission_note", _html(text, None))
+
+    def _text(self, name, html):
+        """Set the text of Div ``name`` (a key of text_divs): sent with the other texts of
+        the same update in one message, or at once outside an update."""
+        if html != self.text_now[name]:
+            self.text_next[name] = html
+        if not self.batching:
+            self._flush_texts()
+
+    def _flush_texts(self):
+        if self.text_next:
+            self.text_now.update(self.text_next)
+            self.text_next = {}
+            self.texts.data = {k: [v] for k, v in self.text_now.items()}
 
     # --- callbacks: each one records the change and schedules one update ---------------
     def _guard(self, fn, *a):
@@ -843,7 +879,12 @@ class Page:
 
     def _update(self):
         self.pending = False
-        self._guard(self._update_now)
+        self.batching = True
+        try:
+            self._guard(self._update_now)
+        finally:
+            self.batching = False
+            self._flush_texts()
 
     def _update_now(self):
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -881,9 +922,9 @@ class Page:
         self._submit_check(s, lib)
 
     def _show_conditions(self, s):
-        self.w_cond10.text = _html(condition_10_text(s), None)
+        self._text("cond_10", _html(condition_10_text(s), None))
         for name, rows in gain_conditions(s).items():
-            self.w_cond[name].text = "<br>".join(_html(t, ok) for ok, t in rows)
+            self._text(f"cond_{name}", "<br>".join(_html(t, ok) for ok, t in rows))
 
     def _limits(self, s):
         a = s.actuators
@@ -925,20 +966,20 @@ class Page:
         self.executor.submit(work)
 
     def _clear_check(self, why=CHECK_WAITING):
-        self.w_check.text = why
+        self._text("gains_check", why)
         if len(self.eig.data["re"]):
             self.eig.data = {"re": [], "im": []}
 
     def _show_check(self, gen, text, eig):
         if gen != self.generation:
             return
-        self.w_check.text = text
+        self._text("gains_check", text)
         eig = eig or []
         self.eig.data = {"re": [complex(z).real for z in eig],
                          "im": [complex(z).imag for z in eig]}
 
     def _status(self, text, bad, more=()):
-        self.w_status.text = "<br>".join([_html(text, not bad)] + [_html(m, None) for m in more])
+        self._text("status", "<br>".join([_html(text, not bad)] + [_html(m, None) for m in more]))
 
     def _show_error(self, e):
         if isinstance(e, (params.ParameterError, scenario_mod.ScenarioFileError,

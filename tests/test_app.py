@@ -509,26 +509,22 @@ def test_a_mission_on_the_page(page):
 
 
 @browser_test
-def test_a_scenario_with_a_mission_from_the_command_line(tmp_path):
-    """odin app --scenario survey: the page starts on the survey with its own mission."""
-    from playwright.sync_api import sync_playwright
+def test_a_scenario_with_a_mission_from_the_command_line(page, tmp_path):
+    """odin app --scenario survey: the page starts on the survey with its own mission (a
+    second server, opened in a new tab of the suite's browser)."""
     run = app.Running(tmp_path / "f", "--scenario", "survey", timeout=180)
     try:
-        with sync_playwright() as p:
-            ctx = app.launch_browser(p, tmp_path / "chromium")
-            try:
-                pg = ctx.new_page()
-                pg.set_default_timeout(WAIT_MS)
-                pg.goto(run.url, timeout=WAIT_MS)
-                wait_run(pg, 1)
-                pg.wait_for_function("() => Bokeh.documents[0].get_model_by_name("
-                                     "'mission_note').text.includes('12 waypoints')",
-                                     timeout=WAIT_MS)
-                assert model(pg, "source", "value").startswith("command line")
-                assert model(pg, "mission_kind", "value") == "the scenario's"
-                assert "ran 366.08 s" in model(pg, "status", "text")
-            finally:
-                ctx.close()
+        pg = page.context.new_page()
+        try:
+            pg.set_default_timeout(WAIT_MS)
+            pg.goto(run.url, timeout=WAIT_MS)
+            wait_run(pg, 1)
+            wait_text(pg, "mission_note", "12 waypoints")
+            wait_text(pg, "status", "ran 366.08 s")
+            assert model(pg, "source", "value").startswith("command line")
+            assert model(pg, "mission_kind", "value") == "the scenario's"
+        finally:
+            pg.close()
     finally:
         run.interrupt()
 
