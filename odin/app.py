@@ -11,6 +11,7 @@ Needs the extra `app` (pip install -e '.[app]'). See docs/app.md.
 from __future__ import annotations
 
 import concurrent.futures
+import copy
 import dataclasses
 import functools
 import io
@@ -112,12 +113,18 @@ def pattern_parameters(kind):
             if p.kind is not p.VAR_KEYWORD}
 
 
-def _field_value(text):
-    """A text field's value as a scenario file would hold it (a number, inf, true, a word)."""
+def _field_value(field, text):
+    """A mission field's number: an integer, or else a decimal number (inf and nan are
+    numbers here: odin.mission refuses them by name); anything else is refused."""
+    text = text.strip()
     try:
-        return tomllib.loads(f"v = {text.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text.strip()
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        raise AppError(f"mission {field}: {text[:40]!r} is not a number") from None
 
 
 def mission_table(kind, pattern_texts, key_texts, scenario_table=None):
@@ -136,12 +143,12 @@ def mission_table(kind, pattern_texts, key_texts, scenario_table=None):
         if key not in allowed:
             raise AppError(f"mission pattern {kind}: no parameter {str(key)[:40]!r}")
         if isinstance(text, str) and text.strip():
-            table["pattern"][key] = _field_value(text)
+            table["pattern"][key] = _field_value(f"{kind}.{key}", text)
     for key, text in key_texts.items():
         if key not in MISSION_KEYS:
             raise AppError(f"mission: no key {str(key)[:40]!r} on the page")
         if isinstance(text, str) and text.strip():
-            table[key] = _field_value(text)
+            table[key] = _field_value(key, text)
     return table
 
 
@@ -158,16 +165,21 @@ def toml_table(name, table):
         if isinstance(v, float):
             return "nan" if math.isnan(v) else ("inf" if v == math.inf else
                                                 "-inf" if v == -math.inf else repr(v))
-        if isinstance(v, str):
-            return json_mod.dumps(v)
+        if isinstance(v, str):     # a TOML basic string: JSON's escapes, non-ASCII as it is
+            return json_mod.dumps(v, ensure_ascii=False)
         if isinstance(v, (list, tuple)):
             return "[" + ", ".join(value(x) for x in v) + "]"
         raise AppError(f"[{name}]: a value of type {type(v).__name__} has no TOML form")
-    lines = [f"[{name}]"] + [f"{k} = {value(v)}" for k, v in table.items()
+    def key(k):
+        if not isinstance(k, str):
+            raise AppError(f"[{name}]: a key must be text: got {k!r}")
+        return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json_mod.dumps(k,
+                                                                            ensure_ascii=False)
+    lines = [f"[{name}]"] + [f"{key(k)} = {value(v)}" for k, v in table.items()
                              if v is not None and not isinstance(v, dict)]
     for k, v in table.items():
         if isinstance(v, dict):
-            lines += ["", toml_table(f"{name}.{k}", v).rstrip("\n")]
+            lines += ["", toml_table(f"{name}.{key(k)}", v).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 
@@ -204,7 +216,7 @@ def build(tables, departures=()):
     return s, warns
 
 
-def build_run(tables, departures=()):
+def build_run(tables, departures=(), mission_where="mission"):
     """The Scenario of the page's settings: ``tables`` through scenario.from_dict, then the
     departure fields as --departure GROUP.KEY=VALUE items through cli.departures, then the
     table ``tables['mission']`` (if any) through odin.mission.from_table and apply (all the
@@ -219,7 +231,9 @@ def build_run(tables, departures=()):
     s = cli.departures(s, list(departures))
     base, plan = s, None
     if tables.get("mission") is not None:
-        s, plan = mission.apply(s, mission.from_table(tables["mission"], "mission"))
+        m = mission.from_table(tables["mission"], mission_where)
+        mission_cap(s, m)           # before the planner integrates the reference
+        s, plan = mission.apply(s, m)
     # the page's own cap first: it is tighter than the project's (params.validate refuses
     # only runs too large for any machine), and names what the page can do instead
     work_cap(s)
@@ -227,6 +241,25 @@ def build_run(tables, departures=()):
         warnings.simplefilter("always", params.LoadOutsideBoundsWarning)
         params.validate(s)
     return s, [str(w.message) for w in caught], plan, base
+
+
+def mission_cap(s, m):
+    """AppError, before planning, when mission ``m`` would last longer than the page runs:
+    its legs at their speeds and the loiter (odin.mission.duration_estimate) against the
+    page's caps on output and controller samples (the run's own duration is checked again
+    once planned, by work_cap)."""
+    T = mission.duration_estimate(s, m)
+    Ts, dt = s.controller.sample_time, s.solver.dt
+    what = (f"mission {m.name!r}: {len(m.waypoints) - 1} legs at their speeds and the loiter "
+            f"({m.loiter_time:g} s) take about {T:.6g} s")
+    if isinstance(dt, (int, float)) and dt > 0 and T / dt > MAX_OUTPUT_SAMPLES:
+        raise AppError(f"{what}: {T / dt:.0f} output samples at solver.dt = {dt:g} s, more "
+                       f"than the page runs ({MAX_OUTPUT_SAMPLES}); run it with odin sim")
+    if Ts is not None and isinstance(Ts, (int, float)) and Ts > 0 \
+            and T / Ts > MAX_CONTROLLER_SAMPLES:
+        raise AppError(f"{what}: {T / Ts:.0f} controller samples at Ts = {Ts:g} s, more than "
+                       f"the page runs ({MAX_CONTROLLER_SAMPLES}); raise the sample time, or "
+                       "run it with odin sim")
 
 
 def work_cap(s):
@@ -430,6 +463,7 @@ class Page:
         self.tables = {}
         self.dep_text = {}
         self.base = self.plan = None          # the settings before the mission, its Plan
+        self.mission_shown = None             # the [mission] table of the run shown
         self.source_missions = {}             # label -> the [mission] table of its file
         self.waypoints = None
         self._build(initial)
@@ -444,7 +478,7 @@ class Page:
         if initial is not None:
             self.sources = {initial[0]: initial[1], **self.sources}
             if len(initial) > 2:
-                self.source_missions[initial[0]] = initial[2]
+                self.source_missions[initial[0]] = initial[2]   # read when the page started
         first = (next(iter(self.sources)) if initial is not None
                  else f"preset {cli.BASE_PRESET}")
         self.w_source = bm.Select(title="scenario", options=list(self.sources), value=first,
@@ -726,11 +760,12 @@ class Page:
             text = f"mission {plan.mission.name}: the run failed before its end"
         else:
             rep = mission.report(result, plan)["summary"]
+            rms = rep["cross_track_rms_after_first_leg_m"]
             text = (f"mission {plan.mission.name}: {rep['waypoints']} waypoints, the "
                     f"reference reached the last at t = {rep['mission_time_s']:.1f} s; the "
                     f"vehicle reached {rep['waypoints_reached_by_vehicle']}/{rep['legs']} "
                     f"acceptance circles, cross-track RMS after the first leg "
-                    f"{rep['cross_track_rms_after_first_leg_m']:.3g} m")
+                    + (f"{rms:.3g} m" if math.isfinite(rms) else "none (one leg)"))
         self._text("mission_note", _html(text, None))
 
     def _text(self, name, html):
@@ -831,13 +866,16 @@ class Page:
         if label not in self.sources:
             raise AppError(f"scenario {str(label)[:80]!r}: not one the page offers")
         s = self.sources[label]()
+        if s.solver.feedback in params.OLD_FEEDBACK:
+            raise AppError(f"{label}: solver.feedback {s.solver.feedback!r} is the old "
+                           f"spelling: write {params.OLD_FEEDBACK[s.solver.feedback]!r}")
         if s.solver.feedback not in FEEDBACKS:
             raise AppError(f"{label}: solver.feedback must be one of {FEEDBACKS}: got "
                            f"{str(s.solver.feedback)[:40]!r}")
         tables = tables_of(s)
-        if label not in self.source_missions:
+        if label.startswith(("file ", "shipped ")):     # read again: the file may have changed
             self.source_missions[label] = source_mission(self.folder, label)
-        own = self.source_missions[label]
+        own = self.source_missions.get(label)
         if own is not None:
             tables["mission"] = own
         self.loading = True
@@ -895,7 +933,9 @@ class Page:
         except Exception as e:   # noqa: BLE001 - shown by build below
             del e
         try:
-            s, warns, plan, base = build_run(self.tables, self._dep_items())
+            where = (f"{self.source_label}: [mission]"
+                     if self.w_mission_kind.value == "the scenario's" else "mission box")
+            s, warns, plan, base = build_run(self.tables, self._dep_items(), where)
         except (params.ParameterError, scenario_mod.ScenarioFileError, errors.InputError) as e:
             self._status(f"not run: {e}", bad=True)
             self._clear_check("gains check: none (the settings do not run)")
@@ -903,6 +943,7 @@ class Page:
         lib = self.lib_for(s.solver.saturation)
         result, failed = simulate(s, lib)
         self.scenario, self.result, self.plan, self.base = s, result, plan, base
+        self.mission_shown = copy.deepcopy(self.tables.get("mission"))
         self.src.data = columns(result)
         self._limits(s)
         self._show_mission(plan, None if failed else result)
@@ -1006,7 +1047,7 @@ class Page:
             if self.plan is None:
                 path = export_toml(self.folder, name, self.scenario)
             else:   # the settings before the mission and its table: odin sim applies it
-                path = export_toml(self.folder, name, self.base, self.tables["mission"])
+                path = export_toml(self.folder, name, self.base, self.mission_shown)
             self.w_export_status.text = _html(f"wrote {path}", True)
         self._guard_export(go)
 

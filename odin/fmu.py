@@ -79,7 +79,7 @@ def _var(name, causality, variability, start=None, vtype="Real", initial=None):
 def controller_variables(saturation="tanh", scenario: params.Scenario = None):
     """The controller FMU's variables, in value-reference order per type."""
     s = scenario or params.paper()
-    fn = loader.manifest()["saturations"][saturation]["functions"]["step_of"]
+    fn = loader.manifest()["saturations"][saturation]["functions"][f"step_{params.SUFFIX['output']}"]
     vals = s.named_values()
     p_names = dict(fn["inputs"])["p"]
     ref, ini = s.reference, s.initial
@@ -270,8 +270,8 @@ def build_controller(out_dir, saturation="tanh", scenario=None):
              f"#define ODIN_SUBSTEPS_MAX {int(substeps_max)}",
              f"#define ODIN_SAMPLES_PER_STEP_MAX {SAMPLES_PER_STEP_MAX}",
              f'#define ODIN_CONTROLLER_HEADER "{identifier}.h"',
-             f"#define ODIN_STEP {identifier}_step_of",
-             f"#define ODIN_CENTRE {identifier}_observer_centre_of"]
+             f"#define ODIN_STEP {identifier}_step_{params.SUFFIX['output']}",
+             f"#define ODIN_CENTRE {identifier}_observer_centre_{params.SUFFIX['output']}"]
     guide = [FMU_SRC / "mission_model.c", pathlib.Path(__file__).parent / "csrc" / "guidance.c"]
     blob = b"".join(p.read_bytes() for p in sources + [FMU_SRC / "controller_model.c"] + guide)
     md0 = model_description(variables, identifier, identifier, "", "")

@@ -58,6 +58,10 @@ class CompilerMissingWarning(UserWarning):
     """No C compiler: the slower serialized functions are used."""
 
 
+class NotGeneratedError(errors.InputError, ValueError):
+    """A saturation function or backend that generated/ does not have (exit 2)."""
+
+
 class CompileError(errors.RunError):
     """The C compiler failed; the message holds its command and output."""
 
@@ -310,10 +314,11 @@ class Library:
         m = manifest()
         saturation = saturation or m["default_saturation"]
         if saturation not in m["saturations"]:
-            raise ValueError(f"saturation {saturation!r} is not generated; choose one of "
-                             f"{sorted(m['saturations'])}")
+            raise NotGeneratedError(f"solver.saturation {saturation!r} is not generated; "
+                                    f"choose one of {sorted(m['saturations'])}")
         if backend not in ("auto", "compiled", "serialized"):
-            raise ValueError(f"backend must be 'auto', 'compiled' or 'serialized': {backend!r}")
+            raise NotGeneratedError(f"backend must be 'auto', 'compiled' or 'serialized': "
+                                    f"{backend!r}")
         self.saturation = saturation
         self.entry = m["saturations"][saturation]
         self.path = None

@@ -100,8 +100,9 @@ def evaluate(lib, scenario, n, seed, radius, scale=1.0, samples=None, tick=None)
     ``samples``, a list, receives (scale, segment, case, |X1e|, V4') of each row's points
     (the figure); ``tick()`` is called after each row (the progress)."""
     rng = np.random.default_rng(seed)
-    f = lib.function("cost_sf")
-    k_dot = lib.names("cost_sf", "outputs", "cost").index("V4_dot")
+    cost = f"cost_{params.SUFFIX['state']}"     # V4 is the state-feedback loop's (61)
+    f = lib.function(cost)
+    k_dot = lib.names(cost, "outputs", "cost").index("V4_dot")
     b = scenario.bounds
     lo, hi = (np.array(v) for v in b.lo_hi())
     L = scenario.loads

@@ -100,6 +100,15 @@ KEYS = tuple(f.name for f in dataclasses.fields(Mission))
 
 # --- pattern generators ------------------------------------------------------------------------
 
+def _finite(pattern, **values):
+    """Every number of a pattern finite and at most params.MAX_MAGNITUDE in magnitude."""
+    for k, v in values.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or abs(v) > params.MAX_MAGNITUDE:
+            raise MissionError(f"pattern {pattern}: {k} must be a finite number of magnitude "
+                               f"at most {params.MAX_MAGNITUDE:g}: got {v!r}")
+
+
 def _rot(x, y, x0, y0, heading):
     c, s = math.cos(heading), math.sin(heading)
     return (x0 + c * x - s * y, y0 + s * x + c * y)
@@ -111,11 +120,18 @@ def lawnmower(x0=0.0, y0=0.0, length=200.0, width=100.0, spacing=20.0, heading=0
     rotated by ``heading`` (rad) about (x0, y0): lines along the length, ``spacing`` apart,
     flown alternately out and back, joined by cross legs of length ``spacing``. The last
     line is at ``width`` when it is a multiple of the spacing (else one more line covers it)."""
+    _finite("lawnmower", x0=x0, y0=y0, length=length, width=width, spacing=spacing,
+            heading=heading)
     for k, v in (("length", length), ("width", width), ("spacing", spacing)):
-        if not (math.isfinite(v) and v > 0):
+        if not v > 0:
             raise MissionError(f"pattern lawnmower: {k} must be a positive number of metres: "
                                f"got {v!r}")
-    n_lines = int(math.ceil(width / spacing - 1e-9)) + 1
+    ratio = width / spacing
+    if not ratio < MAX_WAYPOINTS:     # also an infinite ratio, before it becomes an integer
+        raise MissionError(f"pattern lawnmower: width {width:g} m / spacing {spacing:g} m = "
+                           f"{ratio:.6g} lines, more than MAX_WAYPOINTS = {MAX_WAYPOINTS} "
+                           "waypoints need")
+    n_lines = int(math.ceil(ratio - 1e-9)) + 1
     if n_lines > MAX_WAYPOINTS // 2:
         raise MissionError(f"pattern lawnmower: {n_lines} lines (width {width:g} m / spacing "
                            f"{spacing:g} m + 1) need {2 * n_lines} waypoints, more than "
@@ -133,12 +149,18 @@ def racetrack(x0=0.0, y0=0.0, length=100.0, radius=20.0, heading=0.0, laps=1,
     """A racetrack: two straights of ``length`` m, 2 ``radius`` m apart, joined by semicircles
     of ``radius`` m drawn with ``points_per_turn`` legs each; starting at (x0, y0) along
     ``heading``, turning counter-clockwise, ``laps`` times round, ending where it began."""
+    _finite("racetrack", x0=x0, y0=y0, length=length, radius=radius, heading=heading)
     for k, v in (("length", length), ("radius", radius)):
-        if not (math.isfinite(v) and v > 0):
+        if not v > 0:
             raise MissionError(f"pattern racetrack: {k} must be a positive number of metres: "
                                f"got {v!r}")
     _whole("racetrack", "laps", laps, 1)
     _whole("racetrack", "points_per_turn", points_per_turn, 2)
+    count = 1 + (2 * points_per_turn + 2) * laps     # counted before any point is made
+    if count > MAX_WAYPOINTS:
+        raise MissionError(f"pattern racetrack: {count} waypoints ({laps} laps of "
+                           f"{2 * points_per_turn + 2}), more than MAX_WAYPOINTS = "
+                           f"{MAX_WAYPOINTS}")
     lap = [(0.0, 0.0), (length, 0.0)]
     n = points_per_turn
     lap += [(length + radius * math.sin(math.pi * k / n), radius - radius * math.cos(
@@ -158,7 +180,8 @@ def circle(cx=0.0, cy=0.0, radius=30.0, points=12, laps=1, start_angle=-math.pi 
     """A circle of ``radius`` m about (cx, cy) drawn with ``points`` legs per lap,
     counter-clockwise from the point at ``start_angle`` (rad; default: south of the centre,
     so the first leg heads along +x), ``laps`` times round."""
-    if not (math.isfinite(radius) and radius > 0):
+    _finite("circle", cx=cx, cy=cy, radius=radius, start_angle=start_angle)
+    if not radius > 0:
         raise MissionError(f"pattern circle: radius must be a positive number of metres: got "
                            f"{radius!r}")
     _whole("circle", "points", points, 3)
@@ -231,6 +254,9 @@ def from_table(table, where="[mission]") -> Mission:
 def _number(where, key, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise MissionError(f"{where} {key} must be a number: got {v!r}")
+    if not math.isfinite(v) or abs(v) > params.MAX_MAGNITUDE:
+        raise MissionError(f"{where} {key} must be a finite number of magnitude at most "
+                           f"{params.MAX_MAGNITUDE:g}: got {v!r}")
     return float(v)
 
 
@@ -605,6 +631,16 @@ def _deadlines(m, cfg):
             for i in range(len(wps) - 1)]
 
 
+def duration_estimate(s: params.Scenario, m: Mission) -> float:
+    """About how long the mission's run lasts (s), before planning it: every leg at its
+    speed and the loiter (the turns make it a little longer; the planner stops a leg at its
+    deadline, leg_deadline_factor times this and more). Checks the mission as ``plan`` does
+    first."""
+    cfg, wps = settings(s, m), m.waypoints
+    return sum(math.dist(wps[i], wps[i + 1]) / cfg["speeds"][i]
+               for i in range(len(wps) - 1)) + m.loiter_time
+
+
 def plan(s: params.Scenario, m: Mission, engine="auto") -> Plan:
     """Check mission m on scenario s and compute the reference trajectory: the guidance at
     every guidance sample and (9) between them. engine: 'c' (odin.guidance_c), 'python', or
@@ -615,9 +651,13 @@ def plan(s: params.Scenario, m: Mission, engine="auto") -> Plan:
     total = sum(_deadlines(m, cfg)) + m.loiter_time
     n_max = int(math.ceil(total / cfg["guidance_period"])) + 2
     if n_max > params.MAX_SAMPLES:
+        how = ("raise the sample time (the sampled loop runs the guidance at each controller "
+               "sample)" if s.controller.sample_time is not None else
+               "use a longer guidance_period")
         raise MissionError(f"mission: up to {n_max} guidance samples (the legs' deadlines "
-                           f"{total:.6g} s / T_g = {cfg['guidance_period']:g} s), more than "
-                           f"{params.MAX_SAMPLES}; use a longer guidance_period")
+                           f"and the loiter, {total:.6g} s / T_g = "
+                           f"{cfg['guidance_period']:g} s), more than {params.MAX_SAMPLES}; "
+                           f"{how}")
     used = "python"
     if engine in ("auto", "c"):
         from . import guidance_c

@@ -229,20 +229,20 @@ class OutputSet:
 # The columns the runtime adds to the generated functions' elements (whose units and meanings
 # generated/manifest.json records): name -> (unit, or the manifest element whose unit it has;
 # description). The sampled-data loop's controls: what the controller commanded (held over
-# the period) and what the plant received after the actuators' saturation, rate limit and lag.
+# the period) and what the plant received after the actuators' magnitude limit, rate limit and lag.
 RUNTIME_COLUMNS = {
     "tau_u_cmd": ("tau_u", "surge force commanded by the controller at the sample, held over "
                            "the period (NaN at the last sample)"),
     "tau_r_cmd": ("tau_r", "yaw moment commanded by the controller at the sample, held over "
                            "the period (NaN at the last sample)"),
-    "tau_u_plant": ("tau_u", "surge force the plant receives (after saturation, rate limit and "
+    "tau_u_plant": ("tau_u", "surge force the plant receives (after the magnitude limit, rate limit and "
                              "thruster lag)"),
-    "tau_r_plant": ("tau_r", "yaw moment the plant receives (after saturation, rate limit and "
+    "tau_r_plant": ("tau_r", "yaw moment the plant receives (after the magnitude limit, rate limit and "
                              "thruster lag)"),
     "at_limit_u": ("1", "1 when the surge command of the period from this sample is at the "
-                        "saturation or rate limit, else 0"),
+                        "magnitude or rate limit, else 0"),
     "at_limit_r": ("1", "1 when the yaw command of the period from this sample is at the "
-                        "saturation or rate limit, else 0"),
+                        "magnitude or rate limit, else 0"),
     "tau_Eu_true": ("tau_Eu", "the true load at the sample, earth-fixed x (what tau_hat_Eu "
                               "estimates)"),
     "tau_Ev_true": ("tau_Ev", "the true load at the sample, earth-fixed y (what tau_hat_Ev "

@@ -489,11 +489,33 @@ def output_samples(so) -> float:
     return math.floor(so.t_final / so.dt + 1e-9) + 1
 
 
+def validate_choices(s: Scenario):
+    """Every choice of a word one of its words: solver.feedback (the old spellings refused
+    naming the new one), solver.plant, solver.integrator, initial.observer_init, and
+    solver.saturation a name (whether it is generated, odin.loader says)."""
+    so = s.solver
+    if so.feedback in OLD_FEEDBACK:
+        raise ParameterError(f"solver.feedback {so.feedback!r} is the old spelling: write "
+                             f"{OLD_FEEDBACK[so.feedback]!r}")
+    for name, value, words in (("solver.feedback", so.feedback, FEEDBACK),
+                               ("solver.plant", so.plant, PLANTS),
+                               ("solver.integrator", so.integrator, INTEGRATORS),
+                               ("initial.observer_init", s.initial.observer_init,
+                                OBSERVER_INIT)):
+        if value not in words:
+            raise ParameterError(f"{name} must be one of {words}: got {str(value)[:40]!r}")
+    if not isinstance(so.saturation, str) or not so.saturation:
+        raise ParameterError(f"solver.saturation must be the name of a saturation function: "
+                             f"got {str(so.saturation)[:40]!r}")
+
+
 def validate_numbers(s: Scenario):
     """Every number of every group finite and at most MAX_MAGNITUDE (NaN compares false, so a
     NaN would pass the conditions of ``validate``), the vehicle's parameters at least
     VEHICLE_MIN, the gains positive; raise ParameterError naming the first that is not.
-    These are what any analysis of the design (gains check) needs to be meaningful."""
+    These are what any analysis of the design (gains check) needs to be meaningful; so is
+    every choice of a word (validate_choices)."""
+    validate_choices(s)
     for group in ("vehicle", "bounds", "loads", "gains", "weights", "reference", "initial",
                   "solver", "environment"):
         _finite_all(group, getattr(s, group))

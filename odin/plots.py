@@ -185,7 +185,7 @@ def draw(d):
 
 def _controls_sampled(hu, hr, t, d):
     """(h) of a sampled-data run: the held command (steps) and what the plant received (after
-    saturation, rate limit and lag), the saturation limits dashed, the samples at a limit
+    magnitude limit, rate limit and lag), the magnitude limits dashed, the samples at a limit
     shaded."""
     for a, ax, unit, colour in (("u", hu, "N", "tab:blue"), ("r", hr, "N m", "tab:orange")):
         ax.step(t, d[f"tau_{a}_cmd"], where="post", color=colour, alpha=0.45, lw=1,
@@ -193,7 +193,7 @@ def _controls_sampled(hu, hr, t, d):
         ax.plot(t, d[f"tau_{a}_plant"], color=colour, lw=1.4, label="at the plant")
         lim = d[f"tau_{a}_max"]
         if np.isfinite(lim):
-            ax.axhline(lim, color="r", ls=":", lw=0.8, label="saturation")
+            ax.axhline(lim, color="r", ls=":", lw=0.8, label="magnitude limit")
             ax.axhline(-lim, color="r", ls=":", lw=0.8)
         at = d.get(f"at_limit_{a}")
         if at is not None and np.any(at):

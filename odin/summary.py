@@ -82,7 +82,7 @@ def summary(result, wall, time_constant=None):
 def controls_summary(r):
     """The controls' lines of the summary: the peaks of the control law, and for a
     sampled-data run what the controller commanded and what the plant received (after the
-    actuators' saturation, rate limit and lag), the time at each limit and the departures."""
+    actuators' magnitude limit, rate limit and lag), the time at each limit and the departures."""
     tau = r.diag["tau"]
     cols = dict(output.plant_input_columns(r))
     if not cols:
@@ -98,7 +98,7 @@ def controls_summary(r):
         line = (f"peak |tau_{a}| commanded {np.nanmax(np.abs(cmd)):.6g} {unit}, at the plant "
                 f"{np.nanmax(np.abs(plant)):.6g} {unit}")
         limits = [f"{what} {v:g} {u}" for what, v, u in (
-            ("saturation", getattr(act, f"tau_{a}_max"), unit),
+            ("limit", getattr(act, f"tau_{a}_max"), unit),
             ("rate", getattr(act, f"rate_{a}_max"), unit + "/s")) if np.isfinite(v)]
         frac = r.stats.get(f"time_at_limit_{a}")
         if limits and frac is not None:

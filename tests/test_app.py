@@ -152,7 +152,7 @@ def test_a_pattern_from_the_mission_box():
 
 @pytest.mark.parametrize("kind, pattern, keys, says", [
     ("lawnmower", {"spacing": "-5"}, {}, "spacing must be a positive number"),
-    ("lawnmower", {"length": "abc"}, {}, "length must be a number"),
+    ("lawnmower", {"length": "abc"}, {}, "lawnmower.length: 'abc' is not a number"),
     ("circle", {}, {"loiter_direction": "0"}, "loiter_direction"),
     ("racetrack", {"no_such": "1"}, {}, "no parameter 'no_such'"),
     ("circle", {}, {"tau_rd_max": "1"}, "no key 'tau_rd_max' on the page"),
@@ -164,12 +164,46 @@ def test_bad_mission_fields_are_refused_naming_them(kind, pattern, keys, says):
         app.build_run({**app.tables_of(params.fast()), "mission": tbl})
 
 
+@pytest.mark.parametrize("kind, pattern, keys, says", [
+    ("racetrack", {"laps": "100000000"}, {}, "1000000001 waypoints"),
+    ("racetrack", {"points_per_turn": "100000000"}, {}, "200000003 waypoints"),
+    ("lawnmower", {"heading": "inf"}, {}, "heading must be a finite number"),
+    ("circle", {"start_angle": "nan"}, {}, "start_angle must be a finite number"),
+    ("lawnmower", {"width": "1e15", "spacing": "1e-300"}, {}, "more than MAX_WAYPOINTS"),
+    ("circle", {}, {"loiter_radius": "1e300"}, "loiter_radius must be a finite number"),
+    ("lawnmower", {}, {"loiter_time": "40000"}, "take about 40"),
+    ("lawnmower", {"length": "1\n[solver]\nt_final = 1e9"}, {}, "is not a number"),
+    ("lawnmower", {"length": "100 # a comment"}, {}, "is not a number")])
+def test_hostile_mission_fields_are_refused_at_once(kind, pattern, keys, says):
+    """Refused with one message naming the field, before any guidance is planned (within a
+    second, where planning the longest would take minutes or never end)."""
+    t0 = time.perf_counter()
+    with pytest.raises(errors.InputError, match=re.escape(says)):
+        tbl = app.mission_table(kind, pattern, keys)
+        app.build_run({**app.tables_of(params.fast()), "mission": tbl})
+    assert time.perf_counter() - t0 < 1.0
+
+
+def test_the_work_cap_names_the_missions_numbers():
+    """By hand: the default lawnmower (200 m x 100 m, 20 m apart: 11 legs, 6 x 200 m + 5 x
+    20 m = 1300 m) at the scenario's speed tau_ud0 / d_l = 1875 / 468 m/s (324.48 s), and a
+    100-s loiter: 424.48 s, 212 240 controller samples at Ts = 2 ms."""
+    tables = app.tables_of(params.fast().replace(controller={"sample_time": 0.002}))
+    tables["mission"] = app.mission_table("lawnmower", {}, {"loiter_time": "100"})
+    with pytest.raises(app.AppError, match=r"mission 'mission': 11 legs at their speeds and "
+                                           r"the loiter \(100 s\) take about 424.48 s: 212240 "
+                                           r"controller samples at Ts = 0.002 s"):
+        app.build_run(tables)
+
+
 @pytest.mark.parametrize("table", [
     {"waypoints": [[0.0, 0.0], [120.5, -3.0]], "speeds": [2, 3.5], "name": 'a "quoted" name',
      "loiter_direction": -1},
     {"pattern": {"type": "circle", "radius": 25.0, "points": 8}, "lookahead": 1e-3},
     {"pattern": {"type": "racetrack", "length": 80.0}, "acceptance_radius": 4.0,
-     "loiter_time": 0.0}])
+     "loiter_time": 0.0},
+    {"name": "boat \U0001f6a2 \\ \" \n\t end", "a b": 1, "": 2, "a.b": {"c d": [1, [2.5, -0.0]]},
+     'x"]\n[solver]\nt': 1e-320}])
 def test_mission_table_as_toml_reads_back(table):
     text = app.toml_table("mission", table)
     assert tomllib.loads(text)["mission"] == table
@@ -505,6 +539,39 @@ def test_a_mission_on_the_page(page):
     set_model(page, "source", "value", "shipped survey")
     wait_text(page, "mission_note", "12 waypoints")
     assert model(page, "mission_kind", "value") == "the scenario's"
+    load(page, "preset paper")
+
+
+@browser_test
+def test_export_after_a_refused_mission_is_the_run_shown(page, server):
+    """A mission runs, then a field is made bad (not run): the export is still the run on
+    the screen, its mission included; a file's mission edited on disk is read again."""
+    load(page, "preset fast")
+    set_model(page, "mission_lawnmower.length", "value", "100")
+    set_model(page, "mission_lawnmower.width", "value", "40")
+    set_model(page, "mission_lawnmower.spacing", "value", "20")
+    set_model(page, "mission_kind", "value", "lawnmower")
+    wait_text(page, "mission_note", "6 waypoints")
+    set_model(page, "mission_lawnmower.spacing", "value", "-5")
+    wait_text(page, "status", "spacing must be a positive number")
+    set_model(page, "export_name", "value", "shown")
+    page.locator(".bk-btn", has_text="export scenario TOML").click(timeout=WAIT_MS)
+    wait_text(page, "export_status", "shown.toml")
+    exported = tomllib.loads((server.folder / "shown.toml").read_text())
+    assert exported["mission"]["pattern"]["spacing"] == 20
+    set_model(page, "mission_kind", "value", "none")
+    wait_text(page, "mission_note", "mission: none")
+    f = server.folder / "edited.toml"
+    f.write_text('preset = "fast"\n[mission]\nwaypoints = [[0, 0], [80, 0]]\n')
+    page.locator(".bk-btn", has_text="rescan folder").click(timeout=WAIT_MS)
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('source').options"
+                           ".includes('file edited.toml')", timeout=WAIT_MS)
+    set_model(page, "source", "value", "file edited.toml")
+    wait_text(page, "mission_note", "2 waypoints")
+    f.write_text('preset = "fast"\n[mission]\nwaypoints = [[0, 0], [80, 0], [80, 40]]\n')
+    load(page, "preset paper")
+    set_model(page, "source", "value", "file edited.toml")
+    wait_text(page, "mission_note", "3 waypoints")
     load(page, "preset paper")
 
 

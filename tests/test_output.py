@@ -186,7 +186,7 @@ def test_figure_shows_what_the_plant_received():
     cmd = lines["commanded (held)"].get_ydata()
     assert np.nanmax(np.abs(cmd)) > 20.0 and np.nanmax(np.abs(plant)) == 20.0
     np.testing.assert_array_equal(plant[:-1], np.clip(cmd[:-1], -20.0, 20.0))
-    assert sorted(lines["saturation"].get_ydata()) == [20.0, 20.0]
+    assert sorted(lines["magnitude limit"].get_ydata()) == [20.0, 20.0]
     assert "departures: actuators.tau_r_max = 20" in fig._suptitle.get_text()
 
 

@@ -92,16 +92,42 @@ def _string_literals(path):
 ALLOWED = {"odin/params.py": "SUFFIX and OLD_FEEDBACK", "odin/cli.py": "--feedback's old words"}
 
 
+def _suffixed_names(path):
+    """String literals that spell a generated name with its suffix (step_of, cost_sf)."""
+    toks = tokenize.generate_tokens(io.StringIO(path.read_text()).readline)
+    for t in toks:
+        one_line = not t.string.lstrip("rbfRBF").startswith(('"""', "'''"))
+        if t.type == tokenize.STRING and one_line and re.search(r"[a-z]_(of|sf)\b", t.string):
+            yield t.start[0], t.string
+
+
 def test_no_module_speaks_of_or_sf():
-    """No runtime module compares a feedback against, or passes, 'of' or 'sf': generated
-    names are formed through params.SUFFIX."""
+    """No runtime module compares a feedback against, or passes, 'of' or 'sf', nor spells a
+    generated name with its suffix: generated names are formed through params.SUFFIX."""
     found = []
     for p in sorted((ROOT / "odin").rglob("*.py")):
         rel = p.relative_to(ROOT).as_posix()
         if rel in ALLOWED:
             continue
         found += [f"{rel}:{line}: {s}" for line, s in _string_literals(p)]
+        found += [f"{rel}:{line}: {s}" for line, s in _suffixed_names(p)]
     assert not found, found
+
+
+@pytest.mark.parametrize("command", [["gains", "check"], ["lyapunov", "-n", "8"],
+                                     ["certificate"], ["montecarlo", "-n", "2"], ["sim"]])
+@pytest.mark.parametrize("text, says", [
+    ('[solver]\nfeedback = "sf"\n', "solver.feedback 'sf' is the old spelling: write 'state'"),
+    ('[solver]\nfeedback = "xyz"\n', "solver.feedback must be one of ('output', 'state')"),
+    ('[solver]\nsaturation = "erf"\n', "solver.saturation 'erf' is not generated")])
+def test_every_command_refuses_a_bad_word_of_a_file(tmp_path, capsys, command, text, says):
+    """A scenario file's feedback or saturation that is not one of the words: exit 2 with the
+    message, never an internal error, whatever the command does with the scenario."""
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    rc = cli.main([*command, "--scenario", str(f), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and says in err and "internal error" not in err, (rc, err)
 
 
 def test_shipped_scenarios_and_docs_use_the_words():
@@ -111,6 +137,8 @@ def test_shipped_scenarios_and_docs_use_the_words():
     for p in texts:
         for n, line in enumerate(p.read_text().splitlines(), 1):
             if (re.search(r"""feedback\s*[=:]\s*["'](of|sf)["']""", line)
+                    or re.search(r"\|\s*(fast|paper), (of|sf)\s*\|", line)
+                    or re.search(r"\b(sf and of|of and sf)\b", line)
                     or re.match(r"\s*sigma\s*=\s*\"", line) or "solver.sigma" in line):
                 bad.append(f"{p.relative_to(ROOT)}:{n}: {line.strip()}")
     assert not bad, bad

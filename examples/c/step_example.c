@@ -1,6 +1,6 @@
 /* Sampled-data ODIN controller against the ODIN plant, in plain C.
  *
- * The controller (output feedback, sigma = tanh) runs every Ts seconds on the measured
+ * The controller (output feedback, saturation function tanh) runs every Ts seconds on the measured
  * eta = (x, y, psi) and holds its controls; the plant (7) with the Section 6 loads is
  * integrated over each period by M steps of classical RK4 (odin_plant_rk4). Parameters: the
  * fast preset (Section 6 vehicle, bounds and loads, K2 = 600 I), the Section 6 reference

@@ -50,7 +50,9 @@ def run(args):
     initial = None
     if any(getattr(args, n, None) is not None
            for n in ("scenario", "preset", "feedback", "saturation", "gain")):
-        cli.scenario(args)              # read now: a bad file is an error before serving
+        # now: a bad file or an old spelling is an error before serving (inadmissible gains
+        # are not: the page shows which condition fails)
+        params.validate_numbers(cli.scenario(args))
         s = cli.scenario(args, with_mission=False)    # the page applies the mission itself
         table = None
         if getattr(args, "scenario", None) is not None:

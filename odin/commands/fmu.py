@@ -34,7 +34,9 @@ def run(args):
     params.validate(s)
     saturation = s.solver.saturation
     if saturation not in loader.manifest()["saturations"]:
-        raise errors.InputError(f"--saturation {saturation}: not generated")
+        raise errors.InputError(f"solver.saturation {saturation!r} (--saturation or the "
+                                f"scenario's): not generated; choose one of "
+                                f"{sorted(loader.manifest()['saturations'])}")
     out = cli.outdir(args)
     from .. import output
     names = (f"odin_controller_{saturation}.fmu", "odin_plant.fmu")

@@ -44,7 +44,9 @@ def run(a):
     if a.n < 1 or not 0 < a.radius < math.inf or not all(0 < x < math.inf for x in scales):
         raise errors.InputError(f"-n must be >= 1, --radius and --scales > 0: got -n {a.n}, "
                                 f"--radius {a.radius}, --scales {a.scales}")
-    s = cli.scenario(a).replace(solver={"feedback": "state"})
+    s = cli.scenario(a)
+    params.validate_choices(s)          # the file's words, before state feedback is chosen
+    s = s.replace(solver={"feedback": "state"})
     rho = {f"rho{k}": getattr(a, f"rho{k}") for k in (1, 2, 3) if getattr(a, f"rho{k}")}
     s = s.replace(weights=rho)
     params.validate(s)
