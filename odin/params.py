@@ -576,24 +576,11 @@ def validate(s: Scenario):
             raise ParameterError(f"reference.{name} must be {n_el} finite numbers: got "
                                  f"{getattr(ref, name)}")
     i = s.initial
-    if i.observer_init not in OBSERVER_INIT:
-        raise ParameterError(f"initial.observer_init must be one of {OBSERVER_INIT}: "
-                             f"got {i.observer_init!r}")
     for name, n_el in (("eta0", 3), ("nu0", 3), ("Xhat2_0", 2)):
         val = getattr(i, name)
         if len(val) != n_el or not all(math.isfinite(x) for x in val):
             raise ParameterError(f"initial.{name} must be {n_el} finite numbers: got {val}")
-    so = s.solver
-    if so.feedback in OLD_FEEDBACK:
-        raise ParameterError(f"solver.feedback {so.feedback!r} is the old spelling: write "
-                             f"{OLD_FEEDBACK[so.feedback]!r}")
-    if so.feedback not in FEEDBACK:
-        raise ParameterError(f"solver.feedback must be one of {FEEDBACK}: got {so.feedback!r}")
-    if so.plant not in PLANTS:
-        raise ParameterError(f"solver.plant must be one of {PLANTS}: got {so.plant!r}")
-    if so.integrator not in INTEGRATORS:
-        raise ParameterError(f"solver.integrator must be one of {INTEGRATORS}: got "
-                             f"{so.integrator!r}")
+    so = s.solver      # its words: validate_choices, through validate_numbers above
     for name in ("t_final", "dt"):
         val = getattr(so, name)
         if not (math.isfinite(val) and val >= TIME_RESOLUTION):
