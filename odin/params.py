@@ -216,6 +216,18 @@ class Solver:
     integrator: str = "auto"
 
 
+_SOLVER_INIT = Solver.__init__
+
+
+def _solver_init(self, *args, **fields):
+    """Solver(...), refusing a renamed field by its new name (Solver(sigma=...))."""
+    renamed("solver", fields)
+    _SOLVER_INIT(self, *args, **fields)
+
+
+Solver.__init__ = _solver_init
+
+
 @dataclass(frozen=True)
 class Controller:
     """Sampled-data controller (odin.sampled). sample_time Ts in s: the controller runs at

@@ -37,8 +37,9 @@ def test_old_feedback_refused_in_the_api(old, new):
 
 @pytest.mark.parametrize("build", [lambda: params.paper(sigma="tanh"),
                                    lambda: params.fast(sigma="algebraic"),
-                                   lambda: params.paper().replace(solver={"sigma": "tanh"})],
-                         ids=["paper", "fast", "replace"])
+                                   lambda: params.paper().replace(solver={"sigma": "tanh"}),
+                                   lambda: params.Solver(sigma="tanh")],
+                         ids=["paper", "fast", "replace", "Solver"])
 def test_old_saturation_field_refused_in_the_api(build):
     with pytest.raises(params.ParameterError, match="solver.sigma is now solver.saturation"):
         build()
