@@ -384,7 +384,7 @@ def bench_sampled(out, repeat, specs=None, summary=None):
         for k in runs:
             if k == peer:
                 # the plant's states at the samples the results hold
-                ip = [refs_r[0].state_names.index(n) for n in sampled.MEAS]
+                ip = [refs_r[0].state_names.index(n) for n in core.PLANT_STATES]
                 mine = Zp[np.round(refs_r[0].t / Ts).astype(int), :6]
                 errs = ("/".join(f"{rel_err(mine, r[:, ip]):.1e}" for r in refs)
                         + " (the plant's states)")
