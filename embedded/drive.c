@@ -3,7 +3,7 @@
  *
  * Each step k feeds the scripted measurement meas_k and command cmd_k to
  * odin_controller_tanh[_float]_step_of with the controller's own states of the previous step,
- * and prints one line "S k code" and the 23 results (tau, tau_hat, xi, ref, pre next) as the
+ * and prints one line "S k code" and the 20 results (tau, tau_hat, xi, ref, pre next) as the
  * 16 hexadecimal digits of their IEEE double (float results widened, exactly), so a port's
  * outputs can be compared bit for bit. Built with -DODIN_FLOAT, the float build.
  * With -DODIN_TARGET (Cortex-M): each step is timed with SysTick (processor clock; under QEMU
@@ -11,9 +11,7 @@
  * use measured by painting the STACK_WINDOW bytes below the caller's stack pointer and finding
  * the lowest word the step overwrote; lines "T k ticks stack_bytes" and "C iterations
  * instructions_per_iteration loop_ticks empty_ticks", then "END". */
-#include <stdint.h>
-#include <stdio.h>
-#include <string.h>
+#include "harness.h"
 
 #ifdef ODIN_FLOAT
 #include "odin_controller_tanh_float.h"
@@ -28,53 +26,29 @@ typedef casadi_real hi_t;
 #endif
 #include "script.h"
 
-#define NOUT 23
+#define NOUT 20
 static double out[SCRIPT_N][NOUT];
 static int codes[SCRIPT_N];
 
-static void hex(double v) {
-  uint64_t b;
-  memcpy(&b, &v, sizeof b);
-  printf(" %08lx%08lx", (unsigned long)(b >> 32), (unsigned long)(b & 0xffffffffu));
-}
 
 #ifdef ODIN_TARGET
-#define SYST_CSR (*(volatile uint32_t*)0xE000E010u)
-#define SYST_RVR (*(volatile uint32_t*)0xE000E014u)
-#define SYST_CVR (*(volatile uint32_t*)0xE000E018u)
-#define STACK_WINDOW 4096u
-#define PAINT 0xA5C3E1F7u
 static uint32_t ticks[SCRIPT_N], stack[SCRIPT_N];
 
 /* one step, timed and its stack measured; noinline so its frame is the caller's of STEP */
 __attribute__((noinline)) static int timed_step(int k, lo_t Ts, const hi_t* meas,
     const hi_t* xi, const hi_t* ref, const lo_t* pre, const lo_t* cmd, const lo_t* p,
     lo_t* tau, lo_t* tau_hat, hi_t* xi1, hi_t* ref1, lo_t* pre1) {
-  uint32_t *sp, *w, t0, t1;
+  uint32_t *sp, t0, t1;
   int code;
-  __asm volatile("mov %0, sp" : "=r"(sp));
-  for (w = sp - STACK_WINDOW / 4; w < sp; ++w) *w = PAINT;
+  HARNESS_PAINT(sp);
   t0 = SYST_CVR;
   code = STEP(Ts, SCRIPT_SUBSTEPS, meas, xi, ref, pre, cmd, p, tau, tau_hat, xi1, ref1, pre1);
   t1 = SYST_CVR;
-  ticks[k] = (t0 - t1) & 0xFFFFFFu;
-  for (w = sp - STACK_WINDOW / 4; w < sp && *w == PAINT; ++w) {}
-  stack[k] = (uint32_t)(sp - w) * 4u;
+  ticks[k] = SYST_ELAPSED(t0, t1);
+  HARNESS_STACK_USED(sp, stack[k]);
   return code;
 }
 
-/* n iterations of two instructions (subs, bne) */
-__attribute__((noinline)) static uint32_t loop_ticks(uint32_t n) {
-  uint32_t t0 = SYST_CVR, t1;
-  __asm volatile("1: subs %0, %0, #1\n bne 1b" : "+r"(n) : : "cc");
-  t1 = SYST_CVR;
-  return (t0 - t1) & 0xFFFFFFu;
-}
-
-__attribute__((noinline)) static uint32_t empty_ticks(void) {
-  uint32_t t0 = SYST_CVR, t1 = SYST_CVR;
-  return (t0 - t1) & 0xFFFFFFu;
-}
 #endif
 
 int main(void) {
@@ -86,9 +60,7 @@ int main(void) {
   for (i = 0; i < 6; ++i) { xi[i] = (hi_t)script_xi0[i]; ref[i] = (hi_t)script_ref0[i]; }
   for (i = 0; i < 3; ++i) pre[i] = (lo_t)script_pre0[i];
 #ifdef ODIN_TARGET
-  SYST_RVR = 0xFFFFFFu;
-  SYST_CVR = 0;
-  SYST_CSR = 5u;  /* processor clock, enabled, no interrupt */
+  systick_start();
 #endif
   for (k = 0; k < SCRIPT_N; ++k) {
     for (i = 0; i < 3; ++i) { meas[i] = (hi_t)script_meas[k][i]; cmd[i] = (lo_t)script_cmd[k][i]; }
@@ -108,18 +80,14 @@ int main(void) {
   }
   for (k = 0; k < SCRIPT_N; ++k) {
     printf("S %d %d", k, codes[k]);
-    for (i = 0; i < 20; ++i) hex(out[k][i]);
+    for (i = 0; i < NOUT; ++i) hex(out[k][i]);
     printf("\n");
     if (codes[k] != 0) break;
   }
 #ifdef ODIN_TARGET
   for (k = 0; k < SCRIPT_N && codes[k] == 0; ++k)
     printf("T %d %lu %lu\n", k, (unsigned long)ticks[k], (unsigned long)stack[k]);
-  {
-    const uint32_t n = 100000u;
-    uint32_t e = empty_ticks();
-    printf("C %lu 2 %lu %lu\n", (unsigned long)n, (unsigned long)loop_ticks(n), (unsigned long)e);
-  }
+  print_calibration();
 #endif
   printf("END\n");
   return codes[SCRIPT_N - 1] != 0 || codes[0] != 0;

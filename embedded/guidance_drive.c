@@ -12,9 +12,7 @@
  * before the rounding to the build's type): the float build's accuracy far from the origin.
  * With -DODIN_TARGET (Cortex-M): each step timed with SysTick and its stack measured by
  * painting, as in drive.c: lines "T k ticks stack_bytes", "C ...", then "END". */
-#include <stdint.h>
-#include <stdio.h>
-#include <string.h>
+#include "harness.h"
 
 #define ODIN_GUIDANCE_DECLARATIONS_ONLY
 #include "guidance.c"
@@ -26,11 +24,6 @@
 #define NOUT 3
 static double out[GSCRIPT_N][NOUT];
 
-static void hex(double v) {
-  uint64_t b;
-  memcpy(&b, &v, sizeof b);
-  printf(" %08lx%08lx", (unsigned long)(b >> 32), (unsigned long)(b & 0xffffffffu));
-}
 
 /* one guidance step: the switch, then the law */
 static int gstep(const odin_greal* z, int leg, const odin_greal* wp, const odin_greal* tc,
@@ -41,40 +34,21 @@ static int gstep(const odin_greal* z, int leg, const odin_greal* wp, const odin_
 }
 
 #ifdef ODIN_TARGET
-#define SYST_CSR (*(volatile uint32_t*)0xE000E010u)
-#define SYST_RVR (*(volatile uint32_t*)0xE000E014u)
-#define SYST_CVR (*(volatile uint32_t*)0xE000E018u)
-#define STACK_WINDOW 4096u
-#define PAINT 0xA5C3E1F7u
 static uint32_t ticks[GSCRIPT_N], stack[GSCRIPT_N];
 
 __attribute__((noinline)) static int timed_step(int k, const odin_greal* z, int leg,
     const odin_greal* wp, const odin_greal* tc, const odin_guidance_cfg* c, odin_greal* cmd,
     odin_greal* trd) {
-  uint32_t *sp, *w, t0, t1;
-  __asm volatile("mov %0, sp" : "=r"(sp));
-  for (w = sp - STACK_WINDOW / 4; w < sp; ++w) *w = PAINT;
+  uint32_t *sp, t0, t1;
+  HARNESS_PAINT(sp);
   t0 = SYST_CVR;
   leg = gstep(z, leg, wp, tc, c, cmd, trd);
   t1 = SYST_CVR;
-  ticks[k] = (t0 - t1) & 0xFFFFFFu;
-  for (w = sp - STACK_WINDOW / 4; w < sp && *w == PAINT; ++w) {}
-  stack[k] = (uint32_t)(sp - w) * 4u;
+  ticks[k] = SYST_ELAPSED(t0, t1);
+  HARNESS_STACK_USED(sp, stack[k]);
   return leg;
 }
 
-/* n iterations of two instructions (subs, bne) */
-__attribute__((noinline)) static uint32_t loop_ticks(uint32_t n) {
-  uint32_t t0 = SYST_CVR, t1;
-  __asm volatile("1: subs %0, %0, #1\n bne 1b" : "+r"(n) : : "cc");
-  t1 = SYST_CVR;
-  return (t0 - t1) & 0xFFFFFFu;
-}
-
-__attribute__((noinline)) static uint32_t empty_ticks(void) {
-  uint32_t t0 = SYST_CVR, t1 = SYST_CVR;
-  return (t0 - t1) & 0xFFFFFFu;
-}
 #endif
 
 int main(void) {
@@ -91,9 +65,7 @@ int main(void) {
   c.period = (odin_greal)gscript_cfg[5];
   c.substeps = GSCRIPT_SUBSTEPS;
 #ifdef ODIN_TARGET
-  SYST_RVR = 0xFFFFFFu;
-  SYST_CVR = 0;
-  SYST_CSR = 5u;  /* processor clock, enabled, no interrupt */
+  systick_start();
 #endif
   for (k = 0; k < GSCRIPT_N; ++k) {
     for (i = 0; i < 6; ++i)
@@ -115,11 +87,7 @@ int main(void) {
 #ifdef ODIN_TARGET
   for (k = 0; k < GSCRIPT_N; ++k)
     printf("T %d %lu %lu\n", k, (unsigned long)ticks[k], (unsigned long)stack[k]);
-  {
-    const uint32_t n = 100000u;
-    uint32_t e = empty_ticks();
-    printf("C %lu 2 %lu %lu\n", (unsigned long)n, (unsigned long)loop_ticks(n), (unsigned long)e);
-  }
+  print_calibration();
 #endif
   printf("END\n");
   return 0;

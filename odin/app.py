@@ -56,7 +56,6 @@ SUBSTEPS_RANGE = (1, 20, 1)
 # departure groups, in the order of the tabs, with the page's names
 DEPARTURES = (("sensors", "noise"), ("actuators", "limits"), ("sea", "sea"),
               ("model_error", "model error"))
-FEEDBACKS = ("output", "state")
 # the mission box: none, the [mission] table of the scenario's file, or a pattern of
 # odin.mission with its parameters and these Mission keys (empty: the default)
 MISSION_KINDS = ("none", "the scenario's") + tuple(mission.PATTERNS)
@@ -94,13 +93,7 @@ def source_mission(folder, label):
         path = inside(folder, label[len("file "):])
     else:
         return None
-    return source_mission_file(path)
-
-
-def source_mission_file(path):
-    """The [mission] table of the scenario file ``path``, or None."""
-    with open(path, "rb") as fh:
-        return tomllib.load(fh).get("mission")
+    return mission.file_table(path)
 
 
 def pattern_parameters(kind):
@@ -150,37 +143,6 @@ def mission_table(kind, pattern_texts, key_texts, scenario_table=None):
         if isinstance(text, str) and text.strip():
             table[key] = _field_value(key, text)
     return table
-
-
-def toml_table(name, table):
-    """``table`` as the TOML text of [name] (sub-tables as [name.key]): values are the
-    numbers, strings, booleans and lists of a [mission] table."""
-    import json as json_mod
-
-    def value(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, int):
-            return str(v)
-        if isinstance(v, float):
-            return "nan" if math.isnan(v) else ("inf" if v == math.inf else
-                                                "-inf" if v == -math.inf else repr(v))
-        if isinstance(v, str):     # a TOML basic string: JSON's escapes, non-ASCII as it is
-            return json_mod.dumps(v, ensure_ascii=False)
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        raise AppError(f"[{name}]: a value of type {type(v).__name__} has no TOML form")
-    def key(k):
-        if not isinstance(k, str):
-            raise AppError(f"[{name}]: a key must be text: got {k!r}")
-        return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json_mod.dumps(k,
-                                                                            ensure_ascii=False)
-    lines = [f"[{name}]"] + [f"{key(k)} = {value(v)}" for k, v in table.items()
-                             if v is not None and not isinstance(v, dict)]
-    for k, v in table.items():
-        if isinstance(v, dict):
-            lines += ["", toml_table(f"{name}.{key(k)}", v).rstrip("\n")]
-    return "\n".join(lines) + "\n"
 
 
 def inside(folder, name):
@@ -375,7 +337,7 @@ def export_toml(folder, name, s, mission_tbl=None):
     path = inside(folder, f"{name}.toml")
     text = scenario_mod.to_toml(s)
     if mission_tbl is not None:
-        text += "\n" + toml_table("mission", mission_tbl)
+        text += "\n" + scenario_mod.toml_table("mission", mission_tbl)
     output.write_text_atomic(path, text)
     return path
 
@@ -822,7 +784,7 @@ class Page:
         def go():
             if new not in (0, 1):
                 raise AppError(f"feedback: no such choice {new!r}")
-            self.tables.setdefault("solver", {})["feedback"] = FEEDBACKS[new]
+            self.tables.setdefault("solver", {})["feedback"] = params.FEEDBACK[new]
             self.schedule()
         self._guard(go)
 
@@ -866,12 +828,10 @@ class Page:
         if label not in self.sources:
             raise AppError(f"scenario {str(label)[:80]!r}: not one the page offers")
         s = self.sources[label]()
-        if s.solver.feedback in params.OLD_FEEDBACK:
-            raise AppError(f"{label}: solver.feedback {s.solver.feedback!r} is the old "
-                           f"spelling: write {params.OLD_FEEDBACK[s.solver.feedback]!r}")
-        if s.solver.feedback not in FEEDBACKS:
-            raise AppError(f"{label}: solver.feedback must be one of {FEEDBACKS}: got "
-                           f"{str(s.solver.feedback)[:40]!r}")
+        try:
+            params.validate_choices(s)      # the widgets below hold only these words
+        except params.ParameterError as e:
+            raise AppError(f"{label}: {e}") from None
         tables = tables_of(s)
         if label.startswith(("file ", "shipped ")):     # read again: the file may have changed
             self.source_missions[label] = source_mission(self.folder, label)
@@ -889,7 +849,7 @@ class Page:
                 if math.isfinite(v):
                     sl.start, sl.end = min(sl.start, v), max(sl.end, v)
                     sl.value = v
-            self.w_feedback.active = FEEDBACKS.index(s.solver.feedback)
+            self.w_feedback.active = params.FEEDBACK.index(s.solver.feedback)
             self.w_plant.value = s.solver.plant
             Ts = s.controller.sample_time
             self.w_sampled.active = Ts is not None
@@ -899,7 +859,7 @@ class Page:
             self.w_sub.end = max(self.w_sub.end, s.controller.substeps)
             self.w_sub.value = s.controller.substeps
             for (group, key), ti in self.w_dep.items():
-                ti.value = scenario_mod._toml_value(getattr(getattr(s, group), key))
+                ti.value = scenario_mod.toml_value(getattr(getattr(s, group), key))
         finally:
             self.loading = False
         self.tables, self.dep_text, self.source_label = tables, {}, label

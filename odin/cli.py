@@ -309,8 +309,7 @@ def _mission(args, s):
         m = mission.load(args.mission)
     elif getattr(args, "scenario", None) is not None:
         path = scenario_path(args.scenario)
-        with open(path, "rb") as fh:
-            table = tomllib.load(fh).get("mission")
+        table = mission.file_table(path)
         if table is not None:
             m = mission.from_table(table, f"{path}: [mission]")
     if m is None:

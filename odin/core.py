@@ -216,41 +216,31 @@ def _simulate(scenario, lib, validate):
 
 def _run_dop853(lib, fname, scenario, grid, x, detect_stiff):
     """dop853 over every segment in one C call (odin.integrate.Dop853)."""
-    so = scenario.solver
-    segs = segments(scenario)
-    tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
-    P = np.array([parameter_vector(lib, fname, scenario, cmd, tau_rd)
-                  for _, _, cmd, tau_rd in segs])
-    xs, xf, st, code = integrate.dop853(lib, fname).run(
-        x, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps, detect_stiff,
-        with_initial=True)
-    k = st["outputs"]
-    ts = grid[:k + 1]
-    xs = xs[:k + 1]
-    stats = {"steps": st["steps"], "rejected_steps": st["rejected_steps"],
-             "rhs_evals": st["rhs_evals"], "jac_evals": 0,
-             "segments": int(np.searchsorted(tseg[1:], ts[-1], side="left")) + (code == 0)}
-    failure = None
-    if code:
-        t_last = float(ts[-1])
-        t1 = next((b for _, b, _, _ in segs if b > t_last), tseg[-1])
-        failure = (t_last, t1, xs[-1],
-                   integrate.IntegratorError(integrate.CODES.get(code, str(code)), code, k))
-    return ts, xs, stats, failure
+    return _run_in_c(lib, fname, scenario, grid, x,
+                     lambda *a: integrate.dop853(lib, fname).run(*a, detect_stiff,
+                                                                  with_initial=True))
 
 
 def _run_rodas(lib, fname, scenario, grid, x):
     """RODAS on the exact Jacobian over every segment in one C call (odin.integrate.Rodas)."""
+    return _run_in_c(lib, fname, scenario, grid, x,
+                     lambda *a: integrate.rodas(lib, fname).run(*a, with_initial=True))
+
+
+def _run_in_c(lib, fname, scenario, grid, x, run):
+    """A C integrator over every segment in one call: ``run(x, tseg, P, tout, rtol, atol,
+    max_steps)`` returns (samples, final state, statistics, code) as integrate.Dop853.run;
+    here (times, states, stats, failure) as _run_cvodes gives them."""
     so = scenario.solver
     segs = segments(scenario)
     tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
     P = np.array([parameter_vector(lib, fname, scenario, cmd, tau_rd)
                   for _, _, cmd, tau_rd in segs])
-    xs, xf, st, code = integrate.rodas(lib, fname).run(
-        x, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps, with_initial=True)
+    xs, xf, st, code = run(x, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps)
     k = st["outputs"]
     ts, xs = grid[:k + 1], xs[:k + 1]
-    stats = {key: st[key] for key in ("steps", "rejected_steps", "rhs_evals", "jac_evals")}
+    stats = {key: st.get(key, 0)      # dop853 evaluates no Jacobian
+             for key in ("steps", "rejected_steps", "rhs_evals", "jac_evals")}
     stats["segments"] = int(np.searchsorted(tseg[1:], ts[-1], side="left")) + (code == 0)
     failure = None
     if code:

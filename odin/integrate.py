@@ -109,11 +109,37 @@ _POLL_CALLBACK = ctypes.cast(_POLL_FN, ctypes.c_void_p).value
 _CHECK_SIGNALS = ctypes.cast(ctypes.pythonapi.PyErr_CheckSignals, ctypes.c_void_p).value
 
 
-def _handle_and_poll():
-    """(the library to call, the poll function) for the current thread."""
+def _handle_and_poll(py_library=None, c_library=None):
+    """(the library to call, the poll function) for the current thread: in the main thread
+    the library loaded as a PyDLL (the poll checks Python's signals), else the plain CDLL
+    (the poll only reads the flag). Default: the dop853 library."""
     if threading.current_thread() is threading.main_thread():
-        return _py_library(), _CHECK_SIGNALS
-    return _c_library(), _POLL_CALLBACK
+        return (py_library or _py_library)(), _CHECK_SIGNALS
+    return (c_library or _c_library)(), _POLL_CALLBACK
+
+
+def _run_buffers(integrator, x0, tseg, pseg, tout, n_stats, log_steps, with_initial):
+    """The arrays a C run reads and fills: (tseg, tout, nout, pseg, x, full, xout, st,
+    hlog); ``full`` holds the samples (its first row x0 ``with_initial``), ``xout`` the rows
+    the C code writes, ``st`` the statistics, ``hlog`` the logged step sizes."""
+    tseg, tout, nout = Dop853._layout(tseg, tout)
+    pseg = np.ascontiguousarray(pseg, float).reshape(len(tseg) - 1, integrator.np)
+    x = np.array(x0, float).copy()
+    full = np.zeros((len(tout) + int(with_initial), integrator.n))
+    if with_initial:
+        full[0] = x
+    xout = full[int(with_initial):]
+    st = np.zeros(n_stats, dtype=np.int64)
+    hlog = np.zeros(max(log_steps, 1))
+    return tseg, tout, nout, pseg, x, full, xout, st, hlog
+
+
+def _run_stats(names, st, hlog, log_steps):
+    """The statistics of a C run as a dict of ``names``, with the logged step sizes."""
+    stats = dict(zip(names, (int(v) for v in st)))
+    if log_steps:
+        stats["h"] = hlog[:stats["logged_steps"]].copy()
+    return stats
 
 
 def _check(code):
@@ -302,15 +328,8 @@ class Dop853:
         stats['h']. ``with_initial``: the first row of the samples is x0 (len(tout) + 1 rows;
         the C code writes the others in place). Rows after the last written one (a run that
         stopped early, see stats['outputs']) are zero."""
-        tseg, tout, nout = self._layout(tseg, tout)
-        pseg = np.ascontiguousarray(pseg, float).reshape(len(tseg) - 1, self.np)
-        x = np.array(x0, float).copy()
-        full = np.zeros((len(tout) + int(with_initial), self.n))
-        if with_initial:
-            full[0] = x
-        xout = full[int(with_initial):]
-        st = np.zeros(len(STATS), dtype=np.int64)
-        hlog = np.zeros(max(log_steps, 1))
+        tseg, tout, nout, pseg, x, full, xout, st, hlog = _run_buffers(
+            self, x0, tseg, pseg, tout, len(STATS), log_steps, with_initial)
         c, poll = _handle_and_poll()
         code = c.odin_dop853_run(
             self.f, self.work, len(self.sizes), _ptr(self.sizes), self.t_index, self.x_index,
@@ -318,10 +337,7 @@ class Dop853:
             _ptr(xout), rtol, atol, max_steps, int(detect_stiff), _ptr(st),
             _ptr(hlog) if log_steps else None, log_steps, poll)
         _check(code)
-        stats = dict(zip(STATS, (int(v) for v in st)))
-        if log_steps:
-            stats["h"] = hlog[:stats["logged_steps"]].copy()
-        return full, x, stats, code
+        return full, x, _run_stats(STATS, st, hlog, log_steps), code
 
     def step(self, t, x, p, h, theta=0.5, direct=False):
         """One step of size h (s) from (t, x) with inputs p, without step control: (x at
@@ -412,27 +428,15 @@ class Rodas:
             with_initial=False):
         """As Dop853.run: (samples, final state, statistics (dict of RODAS_STATS), C return
         code)."""
-        tseg, tout, nout = Dop853._layout(tseg, tout)
-        pseg = np.ascontiguousarray(pseg, float).reshape(len(tseg) - 1, self.np)
-        x = np.array(x0, float).copy()
-        full = np.zeros((len(tout) + int(with_initial), self.n))
-        if with_initial:
-            full[0] = x
-        xout = full[int(with_initial):]
-        st = np.zeros(len(RODAS_STATS), dtype=np.int64)
-        hlog = np.zeros(max(log_steps, 1))
-        main = threading.current_thread() is threading.main_thread()
-        c = _py_rodas_library() if main else self.c
-        poll = _CHECK_SIGNALS if main else _POLL_CALLBACK
+        tseg, tout, nout, pseg, x, full, xout, st, hlog = _run_buffers(
+            self, x0, tseg, pseg, tout, len(RODAS_STATS), log_steps, with_initial)
+        c, poll = _handle_and_poll(_py_rodas_library, _rodas_library)
         code = c.odin_rodas_run(
             *self._args(), len(tseg) - 1, _ptr(tseg), _ptr(pseg), self.np, _ptr(nout),
             _ptr(tout), _ptr(x), _ptr(xout), rtol, atol, max_steps, _ptr(st),
             _ptr(hlog) if log_steps else None, log_steps, poll)
         _check(code)
-        stats = dict(zip(RODAS_STATS, (int(v) for v in st)))
-        if log_steps:
-            stats["h"] = hlog[:stats["logged_steps"]].copy()
-        return full, x, stats, code
+        return full, x, _run_stats(RODAS_STATS, st, hlog, log_steps), code
 
     def step(self, t, x, p, h, theta=0.5):
         """One step of size h from (t, x) without step control: (solution of order 4, the

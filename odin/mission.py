@@ -867,13 +867,19 @@ def legs_csv(rep) -> str:
 FILES = ("mission_legs.csv", "mission_track.csv", "mission_reference.csv", "mission.png")
 
 
+def file_table(path):
+    """The [mission] table of the scenario file ``path`` as read (None without one); checked
+    by from_table. (odin.scenario.load reads every other table.)"""
+    with open(path, "rb") as fh:
+        return tomllib.load(fh).get("mission")
+
+
 def load_scenario(path):
     """(Scenario, Mission or None) of a scenario file: odin.scenario.load reads every table
     but [mission], which needs the scenario's options and is read here."""
     from . import scenario as scenario_mod
     s = scenario_mod.load(path)
-    with open(path, "rb") as fh:
-        table = tomllib.load(fh).get("mission")
+    table = file_table(path)
     return s, (None if table is None else from_table(table, f"{path}: [mission]"))
 
 

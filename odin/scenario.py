@@ -18,6 +18,9 @@ An unknown table or key, or a value of the wrong type, is an error naming the ke
 from __future__ import annotations
 
 import dataclasses
+import json
+import numbers
+import re
 import tomllib
 
 from . import errors, params
@@ -210,15 +213,37 @@ def to_toml(s: params.Scenario, preset="paper") -> str:
         for f in dataclasses.fields(getattr(s, group)):
             if getattr(getattr(s, group), f.name) is None:   # TOML has no null: omitted = None
                 continue
-            lines.append(f"{f.name} = {_toml_value(getattr(getattr(s, group), f.name))}")
+            lines.append(f"{f.name} = {toml_value(getattr(getattr(s, group), f.name))}")
     return "\n".join(lines) + "\n"
 
 
-def _toml_value(v):
-    if isinstance(v, str):
-        return f'"{v}"'
-    if isinstance(v, tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+def toml_value(v):
+    """A value of a scenario file as TOML text: a boolean, an integer, a number (inf and nan
+    included), a string (a TOML basic string: JSON's escapes, DEL escaped too, other
+    non-ASCII as it is), or a list or tuple of them."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
     if isinstance(v, int):
         return str(v)
-    return repr(float(v))
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, numbers.Real):
+        return repr(float(v))       # repr gives inf, -inf and nan, TOML's spellings
+    raise ScenarioFileError(f"a value of type {type(v).__name__} has no TOML form")
+
+
+def toml_table(name, table):
+    """``table`` as the TOML text of [name], its sub-tables as [name.key] (a [mission] table,
+    say); keys that are not bare are quoted, None values left out."""
+    def key(k):
+        if not isinstance(k, str):
+            raise ScenarioFileError(f"[{name}]: a key must be text: got {k!r}")
+        return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else toml_value(k)
+    lines = [f"[{name}]"] + [f"{key(k)} = {toml_value(v)}" for k, v in table.items()
+                             if v is not None and not isinstance(v, dict)]
+    for k, v in table.items():
+        if isinstance(v, dict):
+            lines += ["", toml_table(f"{name}.{key(k)}", v).rstrip("\n")]
+    return "\n".join(lines) + "\n"

@@ -205,7 +205,7 @@ def test_the_work_cap_names_the_missions_numbers():
     {"name": "boat \U0001f6a2 \\ \" \n\t end", "a b": 1, "": 2, "a.b": {"c d": [1, [2.5, -0.0]]},
      'x"]\n[solver]\nt': 1e-320}])
 def test_mission_table_as_toml_reads_back(table):
-    text = app.toml_table("mission", table)
+    text = scenario.toml_table("mission", table)
     assert tomllib.loads(text)["mission"] == table
 
 

@@ -18,7 +18,7 @@ import time
 import tomllib
 import warnings
 import numpy as np
-from .. import cli, core, errors, loader, params, sampled, scenario as scenario_mod
+from .. import cli, core, errors, loader, mission, params, sampled, scenario as scenario_mod
 from .. import app  # noqa: E402
 
 # `odin app --help` describes the command with its library module's text
@@ -56,7 +56,7 @@ def run(args):
         s = cli.scenario(args, with_mission=False)    # the page applies the mission itself
         table = None
         if getattr(args, "scenario", None) is not None:
-            table = app.source_mission_file(cli.scenario_path(args.scenario))
+            table = mission.file_table(cli.scenario_path(args.scenario))
         initial = (f"command line: {cli.source(args)}", lambda: s, table)
     app.quiet_logs()
 
