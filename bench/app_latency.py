@@ -70,8 +70,8 @@ def main(argv=None):
                                        ".data.t.length > 0", timeout=60_000)
                 cdp = ctx.new_cdp_session(page)
                 cdp.send("Performance.enable")
-                step, server_ms, server_cpu, browser_cpu = measure_steps(page, cdp, a.warmup,
-                                                                         a.n)
+                step, arrive, server_ms, server_cpu, browser_cpu = measure_steps(
+                    page, cdp, a.warmup, a.n)
                 drag = measure_drag(page, a.drag_seconds) if a.drag_seconds > 0 else []
                 if a.screenshot:
                     shoot(page, a.screenshot)
@@ -83,6 +83,8 @@ def main(argv=None):
     print("odin app latency, slider change to redrawn plots, measured in the browser "
           "(default 60-s run, 1201 samples)")
     print(f"  step: {pct(step)}")
+    print(f"  step, change to the run's columns in the browser (websocket both ways, the "
+          f"server): {pct(arrive)}")
     if drag:
         print(f"  drag: {pct(drag)}")
     print(f"  server's update (validation, conditions, simulation, columns), wall: "
@@ -109,7 +111,7 @@ def _cpu_seconds(cdp):
 def measure_steps(page, cdp, warmup, n):
     import re
     values = [2.0 + (k % 40) for k in range(warmup + n)]     # k21, the paper's preset
-    out, server, cpu = [], [], []
+    out, arrive, server, cpu = [], [], [], []
     task = np.zeros(2)
     for k, v in enumerate(values):
         t_task = _cpu_seconds(cdp)
@@ -121,6 +123,7 @@ def measure_steps(page, cdp, warmup, n):
         if k >= warmup:
             task += _cpu_seconds(cdp) - t_task
             out.append(page.evaluate("() => window.odin_latency.samples.slice(-1)[0]"))
+            arrive.append(page.evaluate("() => window.odin_latency.arrive.slice(-1)[0]"))
             m = re.search(r"in ([0-9.]+) ms on the server \(([0-9.]+) ms CPU\)",
                           page.evaluate("() => Bokeh.documents[0].get_model_by_name("
                                         "'status').text"))
@@ -128,7 +131,7 @@ def measure_steps(page, cdp, warmup, n):
                 server.append(float(m.group(1)))
                 cpu.append(float(m.group(2)))
         time.sleep(0.1)
-    return out, server, cpu, task / n * 1e3
+    return out, arrive, server, cpu, task / n * 1e3
 
 
 def measure_drag(page, seconds):

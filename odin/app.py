@@ -36,7 +36,7 @@ DEFAULT_HOST = "127.0.0.1"
 # long (odin sim has no such cap). A 60-s run at the default dt has 1201 output samples.
 MAX_OUTPUT_SAMPLES = 20_001
 MAX_CONTROLLER_SAMPLES = 60_001
-CHECK_DELAY = 0.3                    # s of rest after a change before the gains check runs
+CHECK_DELAY = 0.3
 CHECK_WAITING = "gains check: runs once the settings rest"
 MAX_TEXT = 64                        # characters of a text field; a number needs far fewer
 MAX_MESSAGE_BYTES = 1 << 20          # websocket messages from the browser: a change is < 1 kB
@@ -394,12 +394,49 @@ requestAnimationFrame(() => requestAnimationFrame(() => {
 def js_texts(names):
     """CustomJS code that copies the one-row columns of the texts source into the Divs of the
     same names (given as args), in the one browser task of the message that changed it."""
-    return "\n".join(f"if ({n}.text !== texts.data[{n!r}][0]) {{ {n}.text = "
-                     f"texts.data[{n!r}][0]; }}" for n in names)
+    return "\n".join(f"if ({n}.text !== texts.data[{n!r}][0]) {{ {n}.setv({{text: "
+                     f"texts.data[{n!r}][0]}}, {{sync: false}}); }}" for n in names)
 
+
+# Two costs of Bokeh 3's paint that this page does not need, measured in Chrome's profiler
+# (docs/app.md, Latency): every visual property (a line's colour, a tick label's font, ...)
+# is first looked up as a CSS variable (--bk-*) in the element's computed style, thousands of
+# style reads per redraw; and every text asks for its plot's font size through
+# getComputedStyle again. The page styles nothing through --bk-* variables and never changes
+# a plot's font size, so the lookup answers "none" and the font size is read once per plot.
+# Bokeh's own names (core/visuals/visual, models/plots/plot); if a version of Bokeh has
+# other ones, nothing is changed and the page is only slower (window.odin_fast_paint false).
+# Bokeh's own functions are kept in window.odin_bokeh_paint (tests/test_app.py draws the same
+# run with them and without, and compares the pixels).
+JS_FAST_PAINT = """
+(function () {
+  try {
+    const V = Bokeh.require("core/visuals/visual").VisualProperties;
+    const P = Bokeh.require("models/plots/plot").PlotView;
+    const d = Object.getOwnPropertyDescriptor(P.prototype, "base_font_size");
+    if (typeof V.prototype._get_css_value !== "function" || d == null || d.get == null) {
+      window.odin_fast_paint = false;
+      return;
+    }
+    window.odin_bokeh_paint = {css_value: V.prototype._get_css_value, font_size: d};
+    V.prototype._get_css_value = function () { return ""; };
+    Object.defineProperty(P.prototype, "base_font_size", {
+      configurable: true,
+      get() {
+        if (this.odin_font_size == null) { this.odin_font_size = d.get.call(this); }
+        return this.odin_font_size;
+      },
+    });
+    window.odin_fast_paint = true;
+  } catch (e) {
+    window.odin_fast_paint = false;
+  }
+})();
+"""
 
 PAGE_TEMPLATE = """
 {% block contents %}
+<script>""" + JS_FAST_PAINT + """</script>
 <div style="display: flex; gap: 12px; align-items: flex-start">
   <div>{{ embed(roots.root_head) }}{{ embed(roots.root_gains) }}
        {{ embed(roots.root_settings) }}</div>

@@ -447,6 +447,51 @@ def test_dragging_a_gain_changes_the_path(page, server):
 
 
 @browser_test
+def test_fast_paint_draws_the_same_pixels(page):
+    """odin.app.JS_FAST_PAINT is in force with the Bokeh installed (else the page would be
+    slower, not wrong), and it changes no pixel: the same run drawn with Bokeh's own CSS
+    lookups and font-size reads, then with the page's, gives the same image of the plots."""
+    assert page.evaluate("() => window.odin_fast_paint") is True
+    grid = page.locator(".bk-GridPlot")
+
+    def drawn(k21):
+        n = runs(page)
+        set_model(page, "gain_k21", "value", k21)
+        page.wait_for_function(f"() => window.odin_latency.rendered > {n} && "
+                               "window.odin_latency.rendered === window.odin_latency.runs",
+                               timeout=WAIT_MS)
+        wait_text(page, "gains_check", "slowest time constant")   # the eigenvalues' plot
+        page.evaluate("() => new Promise(done => requestAnimationFrame("
+                      "() => requestAnimationFrame(done)))")
+        return grid.screenshot(timeout=WAIT_MS, animations="disabled")
+
+    load(page, "preset paper")
+    fast = drawn(7.0)
+    page.evaluate("""() => {
+        const V = Bokeh.require("core/visuals/visual").VisualProperties;
+        const P = Bokeh.require("models/plots/plot").PlotView;
+        window.odin_fast_fns = {css_value: V.prototype._get_css_value,
+                                font_size: Object.getOwnPropertyDescriptor(P.prototype,
+                                                                           "base_font_size")};
+        V.prototype._get_css_value = window.odin_bokeh_paint.css_value;
+        Object.defineProperty(P.prototype, "base_font_size", window.odin_bokeh_paint.font_size);
+    }""")
+    try:
+        drawn(8.0)
+        bokeh_own = drawn(7.0)
+    finally:
+        page.evaluate("""() => {
+            Bokeh.require("core/visuals/visual").VisualProperties.prototype._get_css_value =
+                window.odin_fast_fns.css_value;
+            Object.defineProperty(Bokeh.require("models/plots/plot").PlotView.prototype,
+                                  "base_font_size", window.odin_fast_fns.font_size);
+        }""")
+    assert len(fast) > 10_000                 # a picture of six plots, not an empty box
+    assert fast == bokeh_own
+    assert page.errors == []
+
+
+@browser_test
 def test_inadmissible_gain_shows_the_failed_condition(page):
     load(page, "preset fast")
     assert model(page, "gain_k21", "value") == 600
