@@ -14,8 +14,10 @@ import concurrent.futures
 import copy
 import dataclasses
 import functools
+import html
 import io
 import ipaddress
+import json
 import logging
 import math
 import os
@@ -38,6 +40,7 @@ MAX_OUTPUT_SAMPLES = 20_001
 MAX_CONTROLLER_SAMPLES = 60_001
 CHECK_DELAY = 0.3
 CHECK_WAITING = "gains check: runs once the settings rest"
+STRIP_WAITING = "robustness strip: runs after the gains check"
 MAX_TEXT = 64                        # characters of a text field; a number needs far fewer
 MAX_MESSAGE_BYTES = 1 << 20          # websocket messages from the browser: a change is < 1 kB
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")   # an export's or a file's stem
@@ -317,6 +320,28 @@ def columns(result):
     return {k: np.ascontiguousarray(v, dtype=float) for k, v in d.items()}
 
 
+RUN_COLUMNS = ("t", "x", "y", "x_d", "y_d", "X1e1", "X1e2", "X2e1", "X2e2", "psi_e", "r_e",
+               "tau_u", "tau_r", "frac_Eu", "frac_Ev", "frac_Er", "V_Sigma", "W")
+JS_UNPACK = """
+const v = packed.data.v;
+const keys = %s;
+const n = v.length / keys.length;
+const d = {};
+for (let i = 0; i < keys.length; i++) {
+    d[keys[i]] = new Float64Array(v.buffer, v.byteOffset + 8 * i * n, n);
+}
+src.setv({data: d}, {sync: false});
+""" % json.dumps(list(RUN_COLUMNS))
+
+
+def packed_columns(result):
+    """columns(result) in the order of RUN_COLUMNS, one after the other in one float64 array
+    (JS_UNPACK cuts it into the plotted source in the browser)."""
+    d = columns(result)
+    assert tuple(d) == RUN_COLUMNS, (tuple(d), RUN_COLUMNS)
+    return np.concatenate([d[k] for k in RUN_COLUMNS])
+
+
 def gains_check(s, lib):
     """`odin gains check` of ``s``: (its printed text, the eigenvalues of the line's
     Jacobian or None)."""
@@ -327,6 +352,33 @@ def gains_check(s, lib):
     if ok and report.get("modes", {}).get("line"):
         eig = report["modes"]["line"].get("eigenvalues")
     return buf.getvalue(), eig
+
+
+def strip_html(s, cancelled=lambda: False):
+    """The robustness strip of ``s`` (odin.robustness.strip: one departure of the maps each,
+    on the sampled-data loop) as one row of HTML cells, or its reason not to run; None when
+    ``cancelled()`` turned true (newer settings: their own strip follows)."""
+    from . import robustness
+    try:
+        rows = robustness.strip(s, cancelled)
+    except robustness.StripError as e:
+        return html.escape(f"robustness strip: not run: {e}")
+    except Exception as e:   # noqa: BLE001 - shown on the page
+        return html.escape(f"robustness strip failed: {type(e).__name__}: {e}")
+    if rows is None:
+        return None
+    Ts = s.controller.sample_time if s.controller.sample_time is not None else robustness.TS
+    cells = []
+    for label, pos, hdg, lost in rows:
+        colour = "#c00" if lost else "#060"
+        mark = ' <b style="color: #c00">LOST</b>' if lost else ""
+        cells.append(f'<td style="padding: 2px 8px; border-left: 3px solid {colour}">'
+                     f"{html.escape(label)}<br><b>{pos:.3g} m</b>, {hdg:.2g} rad{mark}</td>")
+    head = (f"<b>robustness strip</b>: RMS position and heading errors over the second half, "
+            f"each departure alone on these settings (sampled-data loop, Ts = {Ts:g} s); "
+            f"LOST: above {robustness.LOST_POSITION:g} m or {robustness.LOST_HEADING:g} rad "
+            f"(the rule of the robustness maps)")
+    return f"{head}<table><tr>{''.join(cells)}</tr></table>"
 
 
 def export_toml(folder, name, s, mission_tbl=None):
@@ -470,7 +522,6 @@ class Page:
     # --- widgets ------------------------------------------------------------------------
     def _build(self, initial):
         bm = self.bm
-        import html
         from bokeh.layouts import column, gridplot, row
         from bokeh.plotting import figure
         self.sources = sources(self.folder)
@@ -544,11 +595,14 @@ class Page:
                                styles={"overflow": "auto"})
         self.w_export_status = bm.Div(text="", width=640, height=40, name="export_status")
         self.w_check = bm.PreText(text="", width=640, height=150, name="gains_check")
+        self.w_strip = bm.Div(text=STRIP_WAITING, width=860, name="robustness_strip",
+                              styles={"font-size": "12px"})
         # the texts an update changes travel in one message (one source, copied into the
         # Divs by CustomJS in the browser): each Div's own message would be laid out and
         # painted on its own, a few ms each (docs/app.md, Latency)
         self.text_divs = {"status": self.w_status, "cond_10": self.w_cond10,
                           "mission_note": self.w_mission_note, "gains_check": self.w_check,
+                          "robustness_strip": self.w_strip,
                           **{f"cond_{n}": d for n, d in self.w_cond.items()}}
         self.text_now = {k: d.text for k, d in self.text_divs.items()}
         self.text_next, self.batching = {}, False
@@ -564,11 +618,16 @@ class Page:
             w.js_on_change("active", bm.CustomJS(code=JS_INPUT))
 
         # views
-        empty = {k: [] for k in ("t", "x", "y", "x_d", "y_d", "X1e1", "X1e2", "X2e1", "X2e2",
-                                 "psi_e", "r_e", "tau_u", "tau_r", "frac_Eu",
-                                 "frac_Ev", "frac_Er", "V_Sigma", "W")}
-        self.src = bm.ColumnDataSource(data=empty, name="run")
+        # the run's columns travel as one array (odin.app.RUN_COLUMNS one after the other) and
+        # are cut into the plotted source in the browser: one websocket frame for the data of
+        # a run instead of two per column, each of which wakes the browser on this 2-core
+        # machine (docs/app.md, Latency)
+        self.src = bm.ColumnDataSource(data={k: [] for k in RUN_COLUMNS}, name="run")
         self.src.js_on_change("data", bm.CustomJS(code=JS_RENDERED))
+        self.packed = bm.ColumnDataSource(data={"v": np.zeros(0)}, name="run_packed")
+        unpack = bm.CustomJS(args={"packed": self.packed, "src": self.src}, code=JS_UNPACK)
+        self.packed.js_on_change("data", unpack)
+        self.doc.js_on_event("document_ready", unpack)
         kw = dict(width=420, height=230, tools="pan,wheel_zoom,box_zoom,reset,save",
                   output_backend="canvas")
         pal = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
@@ -669,9 +728,9 @@ class Page:
             "views": column(gridplot([[self.f_path, self.f_err], [self.f_ctl, self.f_est],
                                       [self.f_VW, self.f_eig]], merge_tools=True,
                                      toolbar_location="right"), self.w_keys),
-            "check": column(self.w_check),
+            "check": column(self.w_check, self.w_strip),
         }
-        roots["status"].tags = [self.texts]   # the texts source is in the document by it
+        roots["status"].tags = [self.texts, self.packed]   # in the document by these
         for name, root in roots.items():
             root.name = f"root_{name}"
             self.doc.add_root(root)
@@ -935,13 +994,14 @@ class Page:
             s, warns, plan, base = build_run(self.tables, self._dep_items(), where)
         except (params.ParameterError, scenario_mod.ScenarioFileError, errors.InputError) as e:
             self._status(f"not run: {e}", bad=True)
-            self._clear_check("gains check: none (the settings do not run)")
+            self._clear_check("gains check: none (the settings do not run)",
+                              "robustness strip: none (the settings do not run)")
             return
         lib = self.lib_for(s.solver.saturation)
         result, failed = simulate(s, lib)
         self.scenario, self.result, self.plan, self.base = s, result, plan, base
         self.mission_shown = copy.deepcopy(self.tables.get("mission"))
-        self.src.data = columns(result)
+        self.packed.data = {"v": packed_columns(result)}
         self._limits(s)
         self._show_mission(plan, None if failed else result)
         wall = (time.perf_counter() - t0) * 1e3
@@ -1001,12 +1061,21 @@ class Page:
                 text, eig = f"gains check failed: {type(e).__name__}: {e}", None
             self.doc.add_next_tick_callback(lambda: self._guard(self._show_check, gen,
                                                                 text, eig))
+            html_ = strip_html(s, lambda: gen != self.generation)
+            if html_ is not None:
+                self.doc.add_next_tick_callback(lambda: self._guard(self._show_strip, gen,
+                                                                    html_))
         self.executor.submit(work)
 
-    def _clear_check(self, why=CHECK_WAITING):
+    def _clear_check(self, why=CHECK_WAITING, strip_why=STRIP_WAITING):
         self._text("gains_check", why)
+        self._text("robustness_strip", strip_why)
         if len(self.eig.data["re"]):
             self.eig.data = {"re": [], "im": []}
+
+    def _show_strip(self, gen, html_):
+        if gen == self.generation:
+            self._text("robustness_strip", html_)
 
     def _show_check(self, gen, text, eig):
         if gen != self.generation:
@@ -1070,7 +1139,6 @@ class Page:
 
 
 def _html(text, ok):
-    import html
     colour = {True: "#1a7f37", False: "#cf222e", None: "#333"}[ok]
     return f'<span style="color:{colour}">{html.escape(str(text))}</span>'
 

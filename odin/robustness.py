@@ -69,6 +69,44 @@ def evaluate(s):
     return pos, hdg, (not finite or pos > LOST_POSITION or hdg > LOST_HEADING), m
 
 
+#: The robustness strip of the design page (odin app): one departure of the maps each, at a
+#: value of the maps' grids, on the settings the page shows (label, the scenario's change).
+STRIP = (
+    ("as set", {}),
+    ("noise 0.1 m", {"sensors": {"sigma_x": 0.1, "sigma_y": 0.1, "sigma_psi": 0.01,
+                                 "seed": 0}}),
+    ("Ts 0.05 s", {"controller": {"sample_time": 0.05, "substeps": substeps(0.05)}}),
+    ("tau_r limit 15 N m", {"actuators": {"tau_r_max": 15.0}}),
+    ("tau_u limit 2000 N", {"actuators": {"tau_u_max": 2000.0}}),
+    ("mass, inertia +20 %", {"model_error": {"m_RB": 1.2, "m_A": 1.2, "J": 1.2}}),
+    ("damping -20 %", {"model_error": {"d_l": 0.8, "d_r": 0.8}}),
+)
+
+
+class StripError(errors.InputError):
+    """The strip cannot run for these settings (the full plant: a few seconds per run)."""
+
+
+def strip(s, cancelled=lambda: False):
+    """The robustness strip of the settings ``s``: [(label, RMS position m, RMS heading rad,
+    lost)] for each row of STRIP, on the sampled-data loop at the sample time of ``s`` (at TS
+    with 1-ms sub-steps when ``s`` is continuous), the measures and the LOST rule of the
+    maps (evaluate). None when ``cancelled()`` turned true between two runs. The full plant
+    (the sea) is refused: through the serialized functions one run takes seconds."""
+    if s.solver.plant == "full":
+        raise StripError("the robustness strip runs on the reduced plant (the full model, "
+                         "which the sea needs, takes seconds per run)")
+    if s.controller.sample_time is None:
+        s = s.replace(controller={"sample_time": TS, "substeps": substeps(TS)})
+    rows = []
+    for label, change in STRIP:
+        if cancelled():
+            return None
+        pos, hdg, lost, _ = evaluate(s.replace(**change) if change else s)
+        rows.append((label, pos, hdg, lost))
+    return rows
+
+
 def _median_over_seeds(make, seeds):
     vals = [evaluate(make(sd)) for sd in seeds]
     pos = statistics.median(v[0] for v in vals)

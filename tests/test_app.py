@@ -407,6 +407,19 @@ def test_page_loads(page):
     assert model(page, "gain_k21", "value") == params.Gains().k21     # the paper's preset
     text = wait_text(page, "gains_check", "slowest time constant")
     assert "condition (47)" in text
+    # the strip of the paper's preset (continuous, so drawn at Ts = 0.01 s): its "as set"
+    # cell is the RMS position error over 30-60 s of that run, computed here from the
+    # run's own columns (odin.sampled, the code odin sim --sample-time 0.01 runs)
+    strip = wait_text(page, "robustness_strip", "RMS position")
+    assert strip.count("<td") == 7 and "Ts = 0.01 s" in strip
+    from odin import loader, robustness, sampled
+    s = params.paper().replace(controller={"sample_time": 0.01,
+                                           "substeps": robustness.substeps(0.01)})
+    r = sampled.run(s, loader.library(s.solver.saturation))
+    late = r.t >= 30.0 - 1e-9
+    e = r.diag["errors"]
+    rms = np.sqrt(np.mean(e[late, 0] ** 2 + e[late, 1] ** 2))
+    assert f"as set<br><b>{rms:.3g} m</b>" in strip
     assert page.errors == []
 
 
@@ -460,7 +473,10 @@ def test_fast_paint_draws_the_same_pixels(page):
         page.wait_for_function(f"() => window.odin_latency.rendered > {n} && "
                                "window.odin_latency.rendered === window.odin_latency.runs",
                                timeout=WAIT_MS)
-        wait_text(page, "gains_check", "slowest time constant")   # the eigenvalues' plot
+        # the check of these settings (the eigenvalues' plot): first the text that says it
+        # is on its way, then the check itself
+        wait_text(page, "gains_check", "runs once the settings rest")
+        wait_text(page, "gains_check", "slowest time constant")
         page.evaluate("() => new Promise(done => requestAnimationFrame("
                       "() => requestAnimationFrame(done)))")
         return grid.screenshot(timeout=WAIT_MS, animations="disabled")
@@ -518,6 +534,7 @@ def test_screenshot(page):
     load(page, "preset fast")
     text = wait_text(page, "gains_check", "slowest time constant")
     assert f"margin {margin_47(600, 600):.6g} N" in text                # 717.804 N by hand
+    wait_text(page, "robustness_strip", "RMS position")
     png = page.screenshot(full_page=True, timeout=WAIT_MS)
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
     target = os.environ.get("ODIN_APP_SCREENSHOT")

@@ -1,6 +1,7 @@
 """odin.robustness: the bisection that finds where tracking is lost, and the majority rule
 over seeds, on a stand-in for the closed loop whose boundary is known exactly (a departure
-value is lost beyond a threshold), so no simulation runs here."""
+value is lost beyond a threshold), so no simulation runs there; and the design page's
+robustness strip against the maps' published values (real runs)."""
 import math
 
 import pytest
@@ -76,3 +77,57 @@ def test_majority_over_seeds(monkeypatch):
     assert lost and pos == 5.0 and hdg == 0.3
     pos, hdg, lost, _ = robustness._median_over_seeds(lambda sd: sd, (0, 1))
     assert not lost and math.isclose(pos, 2.6)
+
+
+# --- the robustness strip of the design page (real runs: 7 sampled-data runs, ~0.3 s) -----
+
+STRIP_DEPARTURES = """
+[sensors]
+sigma_x = 0.1
+sigma_y = 0.1
+sigma_psi = 0.01
+seed = 0
+"""
+
+
+def test_strip_reproduces_the_maps():
+    """odin.robustness.strip on the fast preset gives the maps' published values at the same
+    grid points (docs/robustness.md, computed by the maps' own sweep): 0.058 m at Ts = 0.05 s,
+    0.24 m with a 2-kN surge limit, no cost from a 15-N m yaw limit, a damping error of -20 %
+    lost (the map loses it below -13 %), and mass and inertia +20 % kept (never lost within
+    +-30 %, 0.49 m at +30 %)."""
+    from odin import params
+    rows = {label: (pos, hdg, lost) for label, pos, hdg, lost in
+            robustness.strip(params.fast())}
+    assert list(rows) == [label for label, _ in robustness.STRIP]
+    clean = rows["as set"][0]
+    assert rows["Ts 0.05 s"][0] == pytest.approx(0.058, abs=5e-4)
+    assert rows["tau_u limit 2000 N"][0] == pytest.approx(0.24, abs=5e-3)
+    assert rows["tau_r limit 15 N m"][0] == pytest.approx(clean, rel=1e-3)
+    assert rows["damping -20 %"][2] and not rows["mass, inertia +20 %"][2]
+    assert clean < rows["mass, inertia +20 %"][0] < 0.49
+    assert not any(rows[k][2] for k in rows if k != "damping -20 %")
+
+
+def test_strip_rows_are_their_departures():
+    """Each row is the run of its departure written out here as a scenario file's tables
+    (the noise row; the sample-time row; the page's own sampled settings are kept)."""
+    import tomllib
+    from odin import params
+    s = params.fast().replace(controller={"sample_time": 0.02, "substeps": 20})
+    rows = robustness.strip(s)
+    noisy = s.replace(**tomllib.loads(STRIP_DEPARTURES))
+    assert rows[0][1] == robustness.evaluate(s)[0]
+    assert rows[1][1] == robustness.evaluate(noisy)[0]
+    assert rows[2][1] == robustness.evaluate(
+        s.replace(controller={"sample_time": 0.05, "substeps": 50}))[0]
+
+
+def test_strip_refuses_the_full_plant_and_stops_when_cancelled():
+    from odin import params
+    with pytest.raises(robustness.StripError, match="reduced plant"):
+        robustness.strip(params.fast().replace(solver={"plant": "full"}))
+    calls = []
+    assert robustness.strip(params.fast(), cancelled=lambda: calls.append(1) or
+                            len(calls) > 2) is None
+    assert len(calls) == 3
