@@ -23,6 +23,7 @@ import math
 import os
 import pathlib
 import re
+import signal
 import sys
 import threading
 import time
@@ -381,6 +382,154 @@ def strip_html(s, cancelled=lambda: False):
     return f"{head}<table><tr>{''.join(cells)}</tr></table>"
 
 
+# --- the slow work of a page, in a process of its own ------------------------------------
+_GENS = None        # in the worker process: the newest generation of every page's slot
+_LIBS = {}          # in the worker process: the loaded libraries by saturation
+
+
+def _background_init(gens, backend):
+    """The worker process: lowest CPU priority, Ctrl-C left to the server (which stops the
+    worker), the library loaded once."""
+    global _GENS
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        os.nice(19)
+    except OSError:      # not allowed: the worker then shares the CPU as any process
+        pass
+    _GENS = gens
+    _LIBS["backend"] = backend
+    threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True,
+                     name="odin-app-parent").start()
+
+
+def _watch_parent(ppid):
+    """End the worker when the server is gone (killed, so it could not stop it): a process
+    pool's worker would otherwise wait for its next job forever."""
+    while True:
+        time.sleep(0.5)
+        if os.getppid() != ppid:
+            os._exit(0)
+
+
+def _worker_lib(saturation):
+    if saturation not in _LIBS:
+        _LIBS[saturation] = loader.library(saturation, _LIBS.get("backend", "auto"))
+    return _LIBS[saturation]
+
+
+def _stale(slot, gen):
+    return _GENS is not None and _GENS[slot] != gen
+
+
+def background_warm(saturation):
+    """Load the library in the worker (the first page's check then starts at once)."""
+    _worker_lib(saturation)
+    return os.getpid()
+
+
+def background_check(slot, gen, s):
+    """(text, eigenvalues) of gains_check in the worker, or None when the page's settings
+    changed since (slot, gen)."""
+    if _stale(slot, gen):
+        return None
+    try:
+        return gains_check(s, _worker_lib(s.solver.saturation))
+    except Exception as e:   # noqa: BLE001 - shown on the page
+        return f"gains check failed: {type(e).__name__}: {e}", None
+
+
+def background_strip(slot, gen, s):
+    """(html,) of strip_html in the worker, None when the settings changed (it stops between
+    two runs of the strip)."""
+    if _stale(slot, gen):
+        return None
+    h = strip_html(s, lambda: _stale(slot, gen))
+    return None if h is None else (h,)
+
+
+class Background:
+    """The slow work of the pages (the gains check, the robustness strip: about 0.5 s once
+    the settings rest) in one worker process at the lowest CPU priority (nice 19), so that
+    it takes neither the server's interpreter lock nor CPU time the redraws of a change need
+    (docs/app.md, Latency). Jobs run one after the other; each page has a slot holding the
+    generation of its newest settings, and a job of older settings returns None. A worker
+    that dies is started again for the next job; its jobs report the failure."""
+
+    SLOTS = 4096
+
+    def __init__(self, backend="auto", saturation=None):
+        import multiprocessing
+        self._ctx = multiprocessing.get_context("spawn")
+        self.gens = self._ctx.Array("q", self.SLOTS, lock=False)
+        self.backend = backend
+        self._lock = threading.Lock()
+        self._slots = iter(range(1 << 62))
+        self.pool = None
+        self.pid = None
+        self._start(saturation or params.Solver().saturation)
+
+    def _start(self, saturation):
+        # the worker is spawned inside submit(), in this thread: with SIGINT and SIGTERM
+        # blocked here it starts with them blocked, so a Ctrl-C while it imports cannot
+        # print its traceback; _background_init ignores SIGINT, then unblocks
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        try:
+            self.pool = concurrent.futures.ProcessPoolExecutor(
+                1, mp_context=self._ctx, initializer=_background_init,
+                initargs=(self.gens, self.backend))
+            first = self.pool.submit(background_warm, saturation)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        first.add_done_callback(self._started)
+
+    def _started(self, fut):
+        if fut.exception() is None:
+            self.pid = fut.result()
+
+    def slot(self):
+        with self._lock:
+            return next(self._slots) % self.SLOTS
+
+    def current(self, slot, gen):
+        self.gens[slot] = gen
+
+    def submit(self, fn, slot, gen, *args, done):
+        """Run fn(slot, gen, *args) in the worker; done(result, error) afterwards, in another
+        thread (error: a one-line text, or None)."""
+        def finished(fut):
+            if fut.cancelled():
+                return
+            e = fut.exception()
+            if e is None:
+                done(fut.result(), None)
+            else:
+                what = ("the worker process stopped" if isinstance(
+                    e, concurrent.futures.process.BrokenProcessPool) else type(e).__name__)
+                done(None, f"{what}: {e}")
+        with self._lock:
+            try:
+                fut = self.pool.submit(fn, slot, gen, *args)
+            except concurrent.futures.process.BrokenProcessPool:
+                self.pool.shutdown(wait=False, cancel_futures=True)
+                self._start(args[0].solver.saturation if args else None)
+                fut = self.pool.submit(fn, slot, gen, *args)
+        fut.add_done_callback(finished)
+
+    def close(self):
+        """Stop the worker now, whatever it is doing (the server is stopping)."""
+        pool, self.pool = self.pool, None
+        if pool is None:
+            return
+        procs = list(getattr(pool, "_processes", None) or {})   # pids; private, so guarded
+        pool.shutdown(wait=False, cancel_futures=True)
+        for pid in procs:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (OSError, TypeError):
+                pass
+
+
 def export_toml(folder, name, s, mission_tbl=None):
     """Write ``s`` as folder/name.toml (scenario.to_toml, what odin sim --scenario reads),
     with ``mission_tbl`` as its [mission] table (``s`` then the settings before the mission:
@@ -506,6 +655,7 @@ class Page:
         from bokeh import models as bm
         self.bm, self.doc, self.folder = bm, doc, pathlib.Path(folder)
         self.lib_for, self.executor = lib_for, executor
+        self.slot = executor.slot()           # this page's generation in the worker
         self.pending = False
         self.loading = False
         self.generation = 0
@@ -983,6 +1133,7 @@ class Page:
     def _update_now(self):
         t0, c0 = time.perf_counter(), time.thread_time()
         self.generation += 1
+        self.executor.current(self.slot, self.generation)   # a running strip stops
         try:
             s0 = scenario_mod.from_dict(self.tables, "page")
             self._show_conditions(s0)
@@ -1038,9 +1189,10 @@ class Page:
             sp.location = (getattr(L, f"tau_{comp}") - lo) / (hi - lo)
 
     def _submit_check(self, s, lib):
-        """The gains check (about 0.2 s: the Floquet multipliers integrate one period) in a
-        worker thread, started once the settings have rested for CHECK_DELAY s, so that it
-        neither delays nor competes with the redraws of a drag. Until it is back, the check
+        """The gains check (about 0.2 s: the Floquet multipliers integrate one period), then
+        the robustness strip, in the worker process (Background), started once the settings
+        have rested for CHECK_DELAY s, so that they neither delay nor compete with the
+        redraws of a drag. Until it is back, the check
         of earlier settings is not shown (cleared once per burst of changes: unchanged values
         are not sent again)."""
         gen = self.generation
@@ -1051,21 +1203,21 @@ class Page:
     def _start_check(self, gen, s, lib):
         if gen != self.generation:      # a newer change came: its own check follows
             return
+        del lib                         # the worker process loads its own
+        bg = self.executor
+        bg.current(self.slot, gen)
 
-        def work():
-            if gen != self.generation:      # a newer change came: skip this one
-                return
-            try:
-                text, eig = gains_check(s, lib)
-            except Exception as e:   # noqa: BLE001 - shown on the page
-                text, eig = f"gains check failed: {type(e).__name__}: {e}", None
-            self.doc.add_next_tick_callback(lambda: self._guard(self._show_check, gen,
-                                                                text, eig))
-            html_ = strip_html(s, lambda: gen != self.generation)
-            if html_ is not None:
-                self.doc.add_next_tick_callback(lambda: self._guard(self._show_strip, gen,
-                                                                    html_))
-        self.executor.submit(work)
+        def later(show, fail):
+            def done(result, error):
+                if error is not None:
+                    result = fail(error)
+                if result is not None:  # None: a newer change came first
+                    self.doc.add_next_tick_callback(lambda: self._guard(show, gen, *result))
+            return done
+        bg.submit(background_check, self.slot, gen, s, done=later(
+            self._show_check, lambda e: (f"gains check failed: {e}", None)))
+        bg.submit(background_strip, self.slot, gen, s, done=later(
+            self._show_strip, lambda e: (html.escape(f"robustness strip failed: {e}"),)))
 
     def _clear_check(self, why=CHECK_WAITING, strip_why=STRIP_WAITING):
         self._text("gains_check", why)
@@ -1171,7 +1323,7 @@ def serve(host, port, folder, initial=None, backend="auto", ready=None):
             return libs[saturation]
 
     lib_for(params.Solver().saturation)     # compile (or load) before the first page
-    executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="odin-app-check")
+    executor = Background(backend)
 
     def make_doc(doc):
         Page(doc, folder, initial, lib_for, executor)
@@ -1201,7 +1353,7 @@ def serve(host, port, folder, initial=None, backend="auto", ready=None):
     finally:
         server.stop()
         server.unlisten()
-        executor.shutdown(wait=False, cancel_futures=True)
+        executor.close()
     return url
 
 

@@ -706,6 +706,41 @@ def test_hostile_changes_from_the_page(page, server):
 
 
 @pytest.mark.slow
+def _children(pid):
+    """{pid: nice} of the processes whose parent is ``pid`` (from /proc)."""
+    out = {}
+    for d in pathlib.Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(f[1]) == pid:
+                out[int(d.name)] = int(f[16])
+    return out
+
+
+@pytest.mark.skipif(not pathlib.Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_the_worker_is_low_priority_and_ends_with_the_server(tmp_path):
+    """The gains check and the strip run in a worker process at nice 19 (odin.app.Background),
+    and a server killed outright (no chance to stop its worker) leaves no worker behind."""
+    running = app.Running(tmp_path / "folder", timeout=120)
+    try:
+        assert _alive(running.url)
+        deadline = time.monotonic() + 30
+        while 19 not in (kids := _children(running.proc.pid)).values() and \
+                time.monotonic() < deadline:
+            time.sleep(0.2)
+        worker = [p for p, nice in kids.items() if nice == 19]
+        assert len(worker) == 1, kids
+    finally:
+        running.close()                      # SIGKILL
+    deadline = time.monotonic() + 10
+    while pathlib.Path(f"/proc/{worker[0]}").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not pathlib.Path(f"/proc/{worker[0]}").exists()
+
+
 def test_ctrl_c_stops_with_one_line(server):
     """Last in this file: Ctrl-C ends the shared server (exit 130, one line on stderr). Over
     the whole life of the server, hostile messages included, no traceback was printed: the
