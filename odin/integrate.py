@@ -17,6 +17,14 @@ sampled-data loop's periods are segments too). Three integrators:
   on the Section 6 state-feedback run at 1e-10 it takes about ten times CVODES' steps (its
   order and the tolerance, not stability, set the step; docs/speed.md). The sampled-data
   loop and the Monte Carlo refuse it (ParameterError naming the setting).
+- ``adams``: the variable-step, variable-order Adams-Bashforth-Moulton PECE method of
+  Shampine and Gordon (Computer Solution of Ordinary Differential Equations, 1975: the codes
+  DE/STEP/INTRP, as SLATEC's DDEABM and MATLAB's ode113), orders 1 to 12 with local
+  extrapolation, in C (odin/csrc/adams.c), one C call per run as dop853 and with its
+  arguments. Two evaluations per step and a step that grows with the order: for the
+  non-stiff output-feedback loop it needs a fraction of dop853's evaluations
+  (docs/speed.md). Selectable for the continuous loop and the Monte Carlo; ``auto`` does not
+  pick it; the sampled-data loop refuses it.
 
 ``auto`` chooses by loop: the output-feedback loop is not stiff (its most negative eigenvalue
 is about -2.7 1/s along the Section 6 run), so dop853 runs it, with Hairer's stiffness test
@@ -39,6 +47,7 @@ from . import errors, loader, params
 
 CSRC = pathlib.Path(__file__).resolve().parent / "csrc" / "dop853.c"
 RODAS_SRC = CSRC.parent / "rodas.c"      # includes dop853.c
+ADAMS_SRC = CSRC.parent / "adams.c"      # includes dop853.c
 STATS = ("steps", "rejected_steps", "rhs_evals", "outputs", "stiff_steps", "logged_steps")
 RODAS_STATS = ("steps", "rejected_steps", "rhs_evals", "outputs", "jac_evals",
                "decompositions", "logged_steps")
@@ -167,6 +176,19 @@ def _py_rodas_library() -> ctypes.PyDLL:
     return _declare_rodas(ctypes.PyDLL(_rodas_library()._name))
 
 
+@functools.lru_cache(maxsize=None)
+def _adams_library() -> ctypes.CDLL:
+    """odin/csrc/adams.c (with the dop853.c it includes) compiled once into the cache."""
+    code = CSRC.read_bytes() + ADAMS_SRC.read_bytes()    # the cache key: both files
+    return _declare_adams(ctypes.CDLL(str(_build(ADAMS_SRC, code, "odin_adams"))))
+
+
+@functools.lru_cache(maxsize=None)
+def _py_adams_library() -> ctypes.PyDLL:
+    """_adams_library through ctypes.PyDLL (the main thread's runs, see _handle_and_poll)."""
+    return _declare_adams(ctypes.PyDLL(_adams_library()._name))
+
+
 def _build(src, code, name):
     """The library of ``src`` (cache key ``code``) in the loader's cache, with the native
     flags if the compiler takes them; into the fallback cache when the cache cannot be
@@ -240,6 +262,15 @@ def _declare(c):
     return c
 
 
+def _declare_adams(c):
+    _declare(c)       # the library holds dop853.c's functions too
+    c.odin_adams_run.argtypes = c.odin_dop853_run.argtypes
+    c.odin_adams_run.restype = ctypes.c_int
+    c.odin_adams_batch.argtypes = c.odin_dop853_batch.argtypes
+    c.odin_adams_batch.restype = ctypes.c_int
+    return c
+
+
 def _declare_rodas(c):
     P, I, L, D = ctypes.c_void_p, ctypes.c_int, ctypes.c_long, ctypes.c_double
     c.odin_rodas_run.argtypes = [P, P, I, P, I, I, P, P, I, P, I, I, P, P, I, I, P, P, L, P,
@@ -279,10 +310,13 @@ class Dop853:
     other input is held constant on a segment and given per segment as one vector (the inputs
     one after the other, their elements in manifest order)."""
 
+    _libraries = (None, None)      # _handle_and_poll's: the dop853 library
+    _run_name, _batch_name = "odin_dop853_run", "odin_dop853_batch"
+
     def __init__(self, path, F, state="x", time="t"):
         """``path``: the compiled library holding the C function named F.name(); ``F``: the
         same function as a casadi.Function (its input names and sizes)."""
-        self.c = _c_library()
+        self.c = (self._libraries[1] or _c_library)()
         gen = ctypes.CDLL(str(path))
         fname = F.name()
         self.f = ctypes.cast(getattr(gen, fname), ctypes.c_void_p).value
@@ -330,8 +364,8 @@ class Dop853:
         stopped early, see stats['outputs']) are zero."""
         tseg, tout, nout, pseg, x, full, xout, st, hlog = _run_buffers(
             self, x0, tseg, pseg, tout, len(STATS), log_steps, with_initial)
-        c, poll = _handle_and_poll()
-        code = c.odin_dop853_run(
+        c, poll = _handle_and_poll(*self._libraries)
+        code = getattr(c, self._run_name)(
             self.f, self.work, len(self.sizes), _ptr(self.sizes), self.t_index, self.x_index,
             len(tseg) - 1, _ptr(tseg), _ptr(pseg), self.np, _ptr(nout), _ptr(tout), _ptr(x),
             _ptr(xout), rtol, atol, max_steps, int(detect_stiff), _ptr(st),
@@ -365,8 +399,8 @@ class Dop853:
         xout = np.zeros((nrun, len(tout), self.n))
         st = np.zeros((nrun, len(STATS)), dtype=np.int64)
         codes = np.zeros(nrun, dtype=np.int32)
-        c, poll = _handle_and_poll()
-        c.odin_dop853_batch(
+        c, poll = _handle_and_poll(*self._libraries)
+        getattr(c, self._batch_name)(
             self.f, self.work, len(self.sizes), _ptr(self.sizes), self.t_index, self.x_index,
             len(tseg) - 1, _ptr(tseg), _ptr(psegs), self.np, _ptr(nout), _ptr(tout),
             len(tout), nrun, _ptr(x0s), _ptr(xout), rtol, atol, max_steps, int(detect_stiff),
@@ -374,6 +408,20 @@ class Dop853:
         if np.any(codes == INTERRUPTED):
             raise KeyboardInterrupt("interrupted during integration")
         return xout, st, codes
+
+
+class Adams(Dop853):
+    """The Adams-Bashforth-Moulton PECE method of Shampine and Gordon (odin/csrc/adams.c) on a
+    compiled CasADi function f, with Dop853's arguments and results: ``run`` and ``batch``
+    (stats as STATS: 'stiff_steps' counts the accepted steps that DE's stiffness indicator,
+    50 steps in a row at order <= 4, flags; with ``detect_stiff`` a run that exceeds
+    max_steps while it is on returns code 4). ``step`` (one dop853 step) is not Adams'."""
+
+    _libraries = (_py_adams_library, _adams_library)
+    _run_name, _batch_name = "odin_adams_run", "odin_adams_batch"
+
+    def step(self, *a, **k):
+        raise NotImplementedError("Adams is a multistep method: use run")
 
 
 class Rodas:
@@ -586,6 +634,14 @@ def dop853(lib: loader.Library, fname: str) -> Dop853:
     key = ("dop853", str(lib.path), fname)
     if key not in _INSTANCES:
         _INSTANCES[key] = Dop853(_compiled(lib), lib.function(fname))
+    return _INSTANCES[key]
+
+
+def adams(lib: loader.Library, fname: str) -> Adams:
+    """The Adams of ``fname`` in ``lib``, built once."""
+    key = ("adams", str(lib.path), fname)
+    if key not in _INSTANCES:
+        _INSTANCES[key] = Adams(_compiled(lib, "adams"), lib.function(fname))
     return _INSTANCES[key]
 
 

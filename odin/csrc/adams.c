@@ -1,0 +1,439 @@
+/* Variable-step, variable-order Adams-Bashforth-Moulton PECE with local extrapolation, driving
+ * a CasADi-generated function through its C ABI. For the non-stiff output-feedback loop
+ * (odin.integrate 'adams').
+ *
+ * Method: L. F. Shampine, M. K. Gordon, Computer Solution of Ordinary Differential Equations:
+ * the Initial Value Problem, Freeman 1975: the codes DE / STEP / INTRP (the same algorithm as
+ * SLATEC's DDEABM / DSTEPS and MATLAB's ode113). The past derivatives are kept as modified
+ * divided differences phi_i (n values each); psi, alpha, beta, sig, the integration
+ * coefficients g (through v and w) follow STEP's blocks 1-4 statement for statement: orders
+ * 1..12, a predictor of order k, the corrector of order k + 1 (local extrapolation), the error
+ * estimates at orders k - 2, k - 1, k and k + 1 as if the step had been constant (gstr), the
+ * order lowered or raised as there, the step doubled, kept or set to
+ * h max(0.5, min(0.9, (eps/2 / erk)^(1/(k+1)))); after the third consecutive failure order 1
+ * and from the fourth the step sqrt(eps/2 / erk) h; phase 1 (order and step raised on every
+ * step until an estimate says otherwise) after each start. The first step is STEP's:
+ * h = 0.25 sqrt(eps / ||f(t, y)||) unless the interval is shorter; compensated summation of the
+ * predictor and corrector (phi_15, phi_16) when the tolerance is within 100x of the rounding
+ * level, as there. Output at the sample times by INTRP (the interpolating polynomial of the
+ * last step, kold + 1 differences).
+ *
+ * Error scale, as close to dop853's as the method allows: STEP requires the L2 norm of
+ * (local error) / wt below eps; here eps = 1 and wt_l = sqrt(n) (atol + rtol |y_l|) with y at
+ * the start of the step (DE's weights, set before each step), so the test is dop853's RMS
+ * norm of the error over atol + rtol |y| (dop853 scales by max(|y|, |y_new|); the Adams
+ * estimate is formed before y_new exists).
+ *
+ * Segments as odin_dop853_run: the run is cut at tseg[0] < ... < tseg[nseg], the inputs of
+ * segment k come from pseg + k np_seg, the integrator restarts at each cut (order 1, new first
+ * step), and no step crosses a cut: the step is limited to the distance to it (as DDEABM with
+ * TSTOP; within 4 u |t| of it the state is extrapolated along f, as DE does).
+ *
+ * It includes dop853.c (one translation unit, odin.integrate compiles this file) for what they
+ * share: rhs_t, rhs_inputs, rhs (non-finite results count as failures), work_alloc, the ODIN_*
+ * codes, POLL_STEPS and the statistics layout ST_*. A failed or non-finite evaluation fails
+ * the step (as an error-test failure: restore, halve); steps rejected below 10 ulp of t end
+ * the run with ODIN_FUNCTION_FAILED (or ODIN_STEP_TOO_SMALL when f did not fail).
+ * ST_STIFF counts DE's stiffness indicator: accepted steps after 50 consecutive steps at order
+ * <= 4; with detect_stiff, a run that exceeds max_steps while it is set ends with ODIN_STIFF
+ * (DE's iflag 5) instead of ODIN_MAX_STEPS.
+ */
+#include "dop853.c"
+#include <float.h>
+
+#define AB_KMAX 12
+/* twou, fouru: 2 u and 4 u, u the unit roundoff (DBL_EPSILON / 2) */
+#define AB_TWOU DBL_EPSILON
+#define AB_FOURU (2.0 * DBL_EPSILON)
+
+/* STEP's constants: 2^(k+1) and the error constants of the constant-step formulas */
+static const double AB_TWO[14] = {0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0, 512.0,
+                                  1024.0, 2048.0, 4096.0, 8192.0};
+static const double AB_GSTR[14] = {0, 0.5, 0.0833, 0.0417, 0.0264, 0.0188, 0.0143, 0.0114,
+                                   0.00936, 0.00789, 0.00679, 0.00592, 0.00524, 0.00468};
+
+/* The state of STEP between calls; arrays indexed from 1 as in the Fortran */
+typedef struct {
+  int n, k, kold, ns, ifail, phase1, nornd, start;
+  double h, hold, xold, eps;
+  int to_end;          /* the step was limited to end the segment at xend */
+  double h_end, xend;
+  double psi[AB_KMAX + 1], alpha[AB_KMAX + 1], beta[AB_KMAX + 1], sig[AB_KMAX + 2],
+         v[AB_KMAX + 1], w[AB_KMAX + 2], g[AB_KMAX + 2];
+  double *phi;      /* 17 columns of n: PHI(l, i) = phi[i n + l], i = 1..16 */
+  double *p, *yp, *iwt, *ynew;
+} ab_t;
+
+#define PHI(s, i) ((s)->phi + (size_t)(i) * (size_t)(s)->n)
+
+/* The short triangular recurrences of the coefficients run scalar: vectorized, each pass
+ * reloads what the one before stored, off by one element, and stalls on store forwarding */
+#if defined(__GNUC__) && !defined(__clang__)
+#define AB_SCALAR __attribute__((optimize("no-tree-vectorize")))
+#else
+#define AB_SCALAR
+#endif
+
+/* STEP's block 1 where the coefficients change (k >= ns): psi, alpha, beta, sig and the
+ * integration coefficients g through v and w */
+static AB_SCALAR void ab_coefficients(ab_t *s, int k, int ns, double h) {
+  const int kp1 = k + 1, kp2 = k + 2, nsp1 = ns + 1;
+  s->beta[ns] = 1.0;
+  s->alpha[ns] = 1.0 / ns;
+  double temp1 = h * ns;
+  s->sig[nsp1] = 1.0;
+  for (int i = nsp1; i <= k; ++i) {
+    const double temp2 = s->psi[i - 1];
+    s->psi[i - 1] = temp1;
+    s->beta[i] = s->beta[i - 1] * s->psi[i - 1] / temp2;
+    temp1 = temp2 + h;
+    s->alpha[i] = h / temp1;
+    s->sig[i + 1] = i * s->alpha[i] * s->sig[i];
+  }
+  s->psi[k] = temp1;
+  /* g through v and w */
+  if (ns <= 1) {
+    for (int iq = 1; iq <= k; ++iq) { s->v[iq] = 1.0 / (iq * (iq + 1)); s->w[iq] = s->v[iq]; }
+  } else {
+    if (k > s->kold) {     /* the order was raised: the diagonal part of v */
+      s->v[k] = 1.0 / (k * kp1);
+      for (int j = 1; j <= ns - 2; ++j) {
+        const int i = k - j;
+        s->v[i] -= s->alpha[j + 1] * s->v[i + 1];
+      }
+    }
+    const int limit1 = kp1 - ns;
+    const double temp5 = s->alpha[ns];
+    for (int iq = 1; iq <= limit1; ++iq) { s->v[iq] -= temp5 * s->v[iq + 1]; s->w[iq] = s->v[iq]; }
+    s->g[nsp1] = s->w[1];
+  }
+  for (int i = ns + 2; i <= kp1; ++i) {
+    const int limit2 = kp2 - i;
+    const double temp6 = s->alpha[i - 1];
+    for (int iq = 1; iq <= limit2; ++iq) s->w[iq] -= temp6 * s->w[iq + 1];
+    s->g[i] = s->w[1];
+  }
+}
+
+/* One step of STEP from (x, y) with the weights 1/wt in s->iwt: 0 a step was taken (x, y
+ * advanced; s->h the next step), 1 f failed on every try down to the smallest step
+ * (min_step), 2 the step fell below min_step otherwise, 3 the tolerance is below the rounding
+ * level. rejected counts the failed tries. On s->start, yp must hold f(x, y). */
+static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, long *rejected) {
+  const int n = s->n;
+  const double *iwt = s->iwt;
+  double *p = s->p, *yp = s->yp;
+  int failed = 0;
+  /* block 0: the tolerance against the rounding level; first step */
+  const double p5eps = 0.5 * s->eps;
+  double round = 0.0;
+  for (int l = 0; l < n; ++l) { const double q = y[l] * iwt[l]; round += q * q; }
+  round = AB_TWOU * sqrt(round);
+  if (p5eps < round) return 3;
+  s->g[1] = 1.0; s->g[2] = 0.5; s->sig[1] = 1.0;
+  if (s->start) {
+    double sum = 0.0;
+    double *phi1 = PHI(s, 1), *phi2 = PHI(s, 2);
+    for (int l = 0; l < n; ++l) {
+      phi1[l] = yp[l]; phi2[l] = 0.0;
+      const double q = yp[l] * iwt[l];
+      sum += q * q;
+    }
+    sum = sqrt(sum);
+    double absh = fabs(s->h);
+    if (s->eps < 16.0 * sum * s->h * s->h) absh = 0.25 * sqrt(s->eps / sum);
+    s->h = fmax(absh, min_step);
+    s->hold = 0.0; s->k = 1; s->kold = 0; s->start = 0; s->phase1 = 1; s->nornd = 1;
+    if (p5eps <= 100.0 * round) {
+      s->nornd = 0;
+      memset(PHI(s, 15), 0, sizeof(double) * (size_t)n);
+    }
+  }
+  s->ifail = 0;
+  for (;;) {
+    /* block 1: the coefficients of this step (only those that change with h) */
+    const int k = s->k, kp1 = k + 1, kp2 = k + 2, km1 = k - 1, km2 = k - 2;
+    const double h = s->h;
+    if (h != s->hold) s->ns = 0;
+    if (s->ns <= s->kold) s->ns++;
+    const int ns = s->ns, nsp1 = ns + 1;
+    if (k >= ns) ab_coefficients(s, k, ns, h);
+    /* block 2: phi to phi star, predict, evaluate, estimate the errors */
+    for (int i = nsp1; i <= k; ++i) {
+      const double b = s->beta[i];
+      double *ph = PHI(s, i);
+      for (int l = 0; l < n; ++l) ph[l] *= b;
+    }
+    {
+      double *pk1 = PHI(s, kp1), *pk2 = PHI(s, kp2);
+      for (int l = 0; l < n; ++l) { pk2[l] = pk1[l]; pk1[l] = 0.0; p[l] = 0.0; }
+    }
+    for (int j = 1; j <= k; ++j) {
+      const int i = kp1 - j;
+      const double gi = s->g[i];
+      double *ph = PHI(s, i);
+      const double *ph1 = PHI(s, i + 1);
+      for (int l = 0; l < n; ++l) { p[l] += gi * ph[l]; ph[l] += ph1[l]; }
+    }
+    if (!s->nornd) {
+      double *p15 = PHI(s, 15), *p16 = PHI(s, 16);
+      for (int l = 0; l < n; ++l) {
+        const double tau = h * p[l] - p15[l];
+        p[l] = y[l] + tau;
+        p16[l] = (p[l] - y[l]) - tau;
+      }
+    } else {
+      for (int l = 0; l < n; ++l) p[l] = y[l] + h * p[l];
+    }
+    s->xold = *x;
+    const double xnew = (s->to_end && h == s->h_end) ? s->xend : *x + h;
+    const double absh = fabs(h);
+    failed = rhs(r, xnew, p, yp);
+    double erkm2 = 0.0, erkm1 = 0.0, erk = 0.0, err = NAN;
+    int knew = k;
+    if (!failed) {
+      const double *phi1 = PHI(s, 1), *phik = PHI(s, k), *phikm1 = PHI(s, km1 > 0 ? km1 : 1);
+      for (int l = 0; l < n; ++l) {
+        const double temp3 = iwt[l], temp4 = yp[l] - phi1[l];
+        if (km2 > 0) { const double q = (phikm1[l] + temp4) * temp3; erkm2 += q * q; }
+        if (km2 >= 0) { const double q = (phik[l] + temp4) * temp3; erkm1 += q * q; }
+        const double q = temp4 * temp3;
+        erk += q * q;
+      }
+      if (km2 > 0) erkm2 = absh * s->sig[km1] * AB_GSTR[km2] * sqrt(erkm2);
+      if (km2 >= 0) erkm1 = absh * s->sig[k] * AB_GSTR[km1] * sqrt(erkm1);
+      const double temp5 = absh * sqrt(erk);
+      err = temp5 * (s->g[k] - s->g[kp1]);
+      erk = temp5 * s->sig[kp1] * AB_GSTR[k];
+      if (km2 > 0) { if (fmax(erkm1, erkm2) <= erk) knew = km1; }
+      else if (km2 == 0) { if (erkm1 <= 0.5 * erk) knew = km1; }
+    }
+    double *ynew = s->ynew;
+    if (err <= s->eps) {        /* false for NaN: a failed evaluation fails the step */
+      /* block 4 (first part): correct and evaluate */
+      const double temp1 = h * s->g[kp1];
+      const double *phi1 = PHI(s, 1);
+      if (!s->nornd) {
+        double *p15 = PHI(s, 15);
+        const double *p16 = PHI(s, 16);
+        for (int l = 0; l < n; ++l) {
+          const double rho = temp1 * (yp[l] - phi1[l]) - p16[l];
+          ynew[l] = p[l] + rho;
+          p15[l] = (ynew[l] - p[l]) - rho;
+        }
+      } else {
+        for (int l = 0; l < n; ++l) ynew[l] = p[l] + temp1 * (yp[l] - phi1[l]);
+      }
+      failed = rhs(r, xnew, ynew, yp);
+      if (!failed) {
+        s->kold = k;
+        s->hold = h;
+        *x = xnew;
+        memcpy(y, ynew, sizeof(double) * (size_t)n);
+        /* the differences for the next step */
+        double *pk1 = PHI(s, kp1), *pk2 = PHI(s, kp2);
+        for (int l = 0; l < n; ++l) { pk1[l] = yp[l] - phi1[l]; pk2[l] = pk1[l] - pk2[l]; }
+        for (int i = 1; i <= k; ++i) {
+          double *ph = PHI(s, i);
+          for (int l = 0; l < n; ++l) ph[l] += pk1[l];
+        }
+        /* the order for the next step: the estimate at k + 1 unless in phase 1, the order
+         * already lowered, or the step not constant long enough */
+        double erkp1 = 0.0;
+        int kn = k, decided = 0;
+        if (knew == km1 || k == AB_KMAX) s->phase1 = 0;
+        if (s->phase1) { kn = kp1; erk = 0.0; decided = 1; /* erk unused in phase 1 */ }
+        else if (knew == km1) { kn = km1; erk = erkm1; decided = 1; }
+        else if (kp1 > ns) decided = 1;
+        if (!decided) {
+          for (int l = 0; l < n; ++l) { const double q = pk2[l] * iwt[l]; erkp1 += q * q; }
+          erkp1 = absh * AB_GSTR[kp1] * sqrt(erkp1);
+          if (k == 1) {
+            if (erkp1 < 0.5 * erk) { kn = kp1; erk = erkp1; }
+          } else if (erkm1 <= fmin(erk, erkp1)) {
+            kn = km1; erk = erkm1;
+          } else if (!(erkp1 >= erk || k == AB_KMAX)) {
+            kn = kp1; erk = erkp1;
+          }
+        }
+        s->k = kn;
+        /* the step for the next step */
+        double hnew = h + h;
+        if (!s->phase1 && !(p5eps >= erk * AB_TWO[kn + 1])) {
+          hnew = h;
+          if (!(p5eps >= erk)) {
+            const double rr = pow(p5eps / erk, 1.0 / (kn + 1));
+            hnew = absh * fmax(0.5, fmin(0.9, rr));
+            hnew = fmax(hnew, min_step);
+          }
+        }
+        s->h = hnew;
+        return 0;
+      }
+    }
+    /* block 3: the step failed; restore phi and psi, halve (order 1 on the third failure,
+     * the optimal step from the fourth) */
+    ++*rejected;
+    s->phase1 = 0;
+    for (int i = 1; i <= k; ++i) {
+      const double tb = 1.0 / s->beta[i];
+      double *ph = PHI(s, i);
+      const double *ph1 = PHI(s, i + 1);
+      for (int l = 0; l < n; ++l) ph[l] = tb * (ph[l] - ph1[l]);
+    }
+    for (int i = 2; i <= k; ++i) s->psi[i - 1] = s->psi[i] - h;
+    s->ifail++;
+    double temp2 = 0.5;
+    if (s->ifail > 3 && !failed && p5eps < 0.25 * erk) temp2 = sqrt(p5eps / erk);
+    if (s->ifail >= 3) knew = 1;
+    s->h = temp2 * h;
+    s->k = knew;
+    s->ns = 0;
+    if (fabs(s->h) < min_step) return failed ? 1 : 2;
+  }
+}
+
+/* INTRP's coefficients g[1..kold+1] at xout = x + hi */
+static AB_SCALAR void ab_intrp_g(const ab_t *s, double hi, double *restrict g) {
+  const int ki = s->kold + 1;
+  double w[AB_KMAX + 3];
+  for (int i = 1; i <= ki; ++i) w[i] = 1.0 / i;
+  g[1] = 1.0;
+  double term = 0.0;
+  for (int j = 2; j <= ki; ++j) {
+    const double psijm1 = s->psi[j - 1];
+    const double gamma = (hi + term) / psijm1, eta = hi / psijm1;
+    for (int i = 1; i <= ki + 1 - j; ++i) w[i] = gamma * w[i] - eta * w[i + 1];
+    g[j] = w[1];
+    term = psijm1;
+  }
+}
+
+/* INTRP: y(xout) from the polynomial of the last step (x, y after it; kold + 1 differences) */
+static void ab_intrp(const ab_t *s, double x, const double *restrict y, double xout,
+                     double *restrict yout) {
+  const int n = s->n, ki = s->kold + 1;
+  const double hi = xout - x;
+  double g[AB_KMAX + 3];
+  ab_intrp_g(s, hi, g);
+  for (int l = 0; l < n; ++l) yout[l] = 0.0;
+  for (int j = 1; j <= ki; ++j) {
+    const int i = ki + 1 - j;
+    const double gi = g[i];
+    const double *ph = PHI(s, i);
+    for (int l = 0; l < n; ++l) yout[l] += gi * ph[l];
+  }
+  for (int l = 0; l < n; ++l) yout[l] = y[l] + hi * yout[l];
+}
+
+/* The arguments and semantics of odin_dop853_run (segments, outputs, codes, stats ST_*,
+ * hlog: the accepted step sizes), by the Adams PECE method above. */
+int odin_adams_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
+                   int t_index, int x_index, int nseg, const double *tseg, const double *pseg,
+                   long np_seg, const int *nout_seg, const double *tout, double *x,
+                   double *xout, double rtol, double atol, long max_steps, int detect_stiff,
+                   long *stats, double *hlog, long nhlog, odin_poll_fn poll) {
+  if (n_in < 1 || x_index < 0 || x_index >= n_in || t_index >= n_in || nseg < 1)
+    return ODIN_BAD_INPUT;
+  const int n = (int)in_sizes[x_index];
+  rhs_t r;
+  double *mem = malloc(sizeof(double) * (size_t)(n > 0 ? n : 1) * (17 + 5));
+  int opened = rhs_open(&r, f, work, n_in, in_sizes, t_index, x_index);
+  if (opened || !mem) {
+    rhs_close(&r); free(mem);
+    return opened ? opened : ODIN_NO_MEMORY;
+  }
+  ab_t s;
+  memset(&s, 0, sizeof s);
+  s.n = n;
+  s.phi = mem;
+  s.p = mem + 17 * (size_t)n; s.yp = s.p + n; s.iwt = s.yp + n; s.ynew = s.iwt + n;
+  double *y = s.ynew + n;
+  memset(mem, 0, sizeof(double) * (size_t)n * 17);
+  const double sqrt_n = sqrt((double)n);
+  long *st = stats;
+  for (int i = 0; i < ST_LEN; ++i) st[i] = 0;
+  int code = ODIN_OK;
+  long iout = 0, since_out = 0, kle4 = 0;
+  memcpy(y, x, sizeof(double) * (size_t)n);
+
+  for (int k = 0; k < nseg && code == ODIN_OK; ++k) {
+    rhs_inputs(&r, n_in, in_sizes, pseg + (size_t)k * (size_t)np_seg);
+    double t = tseg[k];
+    const double tb = tseg[k + 1];
+    const long last_out = iout + nout_seg[k];
+    if (rhs(&r, t, y, s.yp)) { code = ODIN_FUNCTION_FAILED; break; }
+    s.start = 1; s.eps = 1.0; s.h = tb - t;
+    kle4 = 0;
+    while (t < tb) {
+      if (tb - t <= AB_FOURU * fabs(t)) {      /* DE: close enough, extrapolate along f */
+        for (int l = 0; l < n; ++l) y[l] += (tb - t) * s.yp[l];
+        t = tb;
+        if (!all_finite(y, n)) { code = ODIN_FUNCTION_FAILED; break; }
+        while (iout < last_out && tout[iout] <= t) {
+          memcpy(xout + (size_t)iout * (size_t)n, y, sizeof(double) * (size_t)n);
+          ++iout;
+          since_out = 0;
+        }
+        break;
+      }
+      /* max_steps accepted steps between two output times, as CVODES' mxstep */
+      if (max_steps > 0 && since_out >= max_steps) {
+        code = (detect_stiff && kle4 >= 50) ? ODIN_STIFF : ODIN_MAX_STEPS;
+        break;
+      }
+      const double min_step = fmax(10 * fabs(nextafter(t, INFINITY) - t), AB_FOURU * fabs(t));
+      s.to_end = 0;
+      if (s.h >= tb - t) { s.h = tb - t; s.to_end = 1; s.h_end = s.h; s.xend = tb; }
+      for (int l = 0; l < n; ++l) s.iwt[l] = 1.0 / (sqrt_n * (atol + rtol * fabs(y[l])));
+      const int rc = ab_step(&s, &r, &t, y, min_step, &st[ST_REJ]);
+      if (rc) {
+        code = rc == 1 ? ODIN_FUNCTION_FAILED : rc == 2 ? ODIN_STEP_TOO_SMALL : ODIN_BAD_INPUT;
+        break;
+      }
+      st[ST_ACC]++;
+      ++since_out;
+      if (poll && st[ST_ACC] % POLL_STEPS == 0 && poll()) code = ODIN_INTERRUPTED;
+      if (hlog && st[ST_NHLOG] < nhlog) hlog[st[ST_NHLOG]++] = s.hold;
+      ++kle4;
+      if (s.kold > 4) kle4 = 0;
+      if (kle4 >= 50) st[ST_STIFF]++;
+      while (iout < last_out && tout[iout] <= t) {
+        double *xo = xout + (size_t)iout * (size_t)n;
+        if (tout[iout] == t) memcpy(xo, y, sizeof(double) * (size_t)n);
+        else ab_intrp(&s, t, y, tout[iout], xo);
+        ++iout;
+        since_out = 0;
+      }
+      if (code != ODIN_OK) break;
+    }
+    if (code == ODIN_OK && iout != last_out) code = ODIN_BAD_INPUT;   /* tout outside segment */
+  }
+  memcpy(x, y, sizeof(double) * (size_t)n);
+  st[ST_NOUT] = iout;
+  st[ST_NFEV] = r.nfev;
+  rhs_close(&r); free(mem);
+  return code;
+}
+
+/* nrun independent runs of odin_adams_run, as odin_dop853_batch (the Monte Carlo) */
+int odin_adams_batch(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
+                     int t_index, int x_index, int nseg, const double *tseg,
+                     const double *psegs, long np_seg, const int *nout_seg,
+                     const double *tout, long nout, int nrun, double *x0s, double *xouts,
+                     double rtol, double atol, long max_steps, int detect_stiff, long *stats,
+                     int *codes, odin_poll_fn poll) {
+  const long n = (long)in_sizes[x_index];
+  int worst = ODIN_OK;
+  for (int k = 0; k < nrun; ++k) {
+    codes[k] = odin_adams_run(f, work, n_in, in_sizes, t_index, x_index, nseg, tseg,
+                              psegs + (size_t)k * (size_t)nseg * (size_t)np_seg, np_seg,
+                              nout_seg, tout, x0s + (size_t)k * (size_t)n,
+                              xouts + (size_t)k * (size_t)nout * (size_t)n, rtol, atol,
+                              max_steps, detect_stiff, stats + (size_t)k * ST_LEN, NULL, 0,
+                              poll);
+    if (codes[k] != ODIN_OK) worst = codes[k];
+    if (codes[k] == ODIN_INTERRUPTED) break;
+  }
+  return worst;
+}
