@@ -54,17 +54,32 @@ static const double AB_GSTR[14] = {0, 0.5, 0.0833, 0.0417, 0.0264, 0.0188, 0.014
 
 /* The state of STEP between calls; arrays indexed from 1 as in the Fortran */
 typedef struct {
-  int n, k, kold, ns, ifail, phase1, nornd, start;
+  int n, np, k, kold, ns, ifail, phase1, nornd, start;   /* np: n rounded up to AB_V */
   double h, hold, xold, eps;
   int to_end;          /* the step was limited to end the segment at xend */
   double h_end, xend;
   double psi[AB_KMAX + 1], alpha[AB_KMAX + 1], beta[AB_KMAX + 1], sig[AB_KMAX + 2],
          v[AB_KMAX + 1], w[AB_KMAX + 2], g[AB_KMAX + 2];
-  double *phi;      /* 17 columns of n: PHI(l, i) = phi[i n + l], i = 1..16 */
+  double *phi;      /* 17 columns of np: PHI(l, i) = phi[i np + l], i = 1..16; every vector
+                     * np long, its entries n..np-1 zero throughout */
   double *p, *yp, *iwt, *ynew;
 } ab_t;
 
-#define PHI(s, i) ((s)->phi + (size_t)(i) * (size_t)(s)->n)
+#define PHI(s, i) ((s)->phi + (size_t)(i) * (size_t)(s)->np)
+/* the inner loops run over AB_V components at a time (the vectors padded with zeros), as
+ * vectors of the compiler's vector extension (GCC and Clang) */
+#define AB_V 4
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wpsabi"   /* static inline helpers: no ABI is crossed */
+#endif
+typedef double ab_v __attribute__((vector_size(AB_V * sizeof(double))));
+static inline ab_v ab_ld(const double *p) { ab_v v; memcpy(&v, p, sizeof v); return v; }
+static inline void ab_st(double *p, ab_v v) { memcpy(p, &v, sizeof v); }
+static inline double ab_sum(ab_v v) {
+  double s = 0.0;
+  for (int m = 0; m < AB_V; ++m) s += v[m];
+  return s;
+}
 
 /* The short triangular recurrences of the coefficients run scalar: vectorized, each pass
  * reloads what the one before stored, off by one element, and stalls on store forwarding */
@@ -120,7 +135,7 @@ static AB_SCALAR void ab_coefficients(ab_t *s, int k, int ns, double h) {
  * (min_step), 2 the step fell below min_step otherwise, 3 the tolerance is below the rounding
  * level. rejected counts the failed tries. On s->start, yp must hold f(x, y). */
 static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, long *rejected) {
-  const int n = s->n;
+  const int n = s->n, np = s->np;
   const double *iwt = s->iwt;
   double *p = s->p, *yp = s->yp;
   int failed = 0;
@@ -158,32 +173,34 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
     if (s->ns <= s->kold) s->ns++;
     const int ns = s->ns, nsp1 = ns + 1;
     if (k >= ns) ab_coefficients(s, k, ns, h);
-    /* block 2: phi to phi star, predict, evaluate, estimate the errors */
-    for (int i = nsp1; i <= k; ++i) {
-      const double b = s->beta[i];
-      double *ph = PHI(s, i);
-      for (int l = 0; l < n; ++l) ph[l] *= b;
-    }
-    {
-      double *pk1 = PHI(s, kp1), *pk2 = PHI(s, kp2);
-      for (int l = 0; l < n; ++l) { pk2[l] = pk1[l]; pk1[l] = 0.0; p[l] = 0.0; }
-    }
-    for (int j = 1; j <= k; ++j) {
-      const int i = kp1 - j;
-      const double gi = s->g[i];
-      double *ph = PHI(s, i);
-      const double *ph1 = PHI(s, i + 1);
-      for (int l = 0; l < n; ++l) { p[l] += gi * ph[l]; ph[l] += ph1[l]; }
-    }
-    if (!s->nornd) {
-      double *p15 = PHI(s, 15), *p16 = PHI(s, 16);
-      for (int l = 0; l < n; ++l) {
-        const double tau = h * p[l] - p15[l];
-        p[l] = y[l] + tau;
-        p16[l] = (p[l] - y[l]) - tau;
+    /* block 2: phi to phi star, predict, evaluate, estimate the errors. One pass over the
+     * components, AB_V at a time: phi_i* = beta_i phi_i (i > ns), p = sum_i g_i phi_i* and
+     * phi_i = sum_{m >= i} phi_m* (i = k down to 1, STEP's order of operations); phi_{k+2}
+     * = phi_{k+1}, phi_{k+1} = 0 */
+    double bsc[AB_KMAX + 2];
+    for (int i = 1; i <= k; ++i) bsc[i] = i >= nsp1 ? s->beta[i] : 1.0;
+    const double *g = s->g;
+    for (int l0 = 0; l0 < np; l0 += AB_V) {
+      ab_v acc = {0}, pp = {0};
+      for (int i = k; i >= 1; --i) {
+        double *ph = PHI(s, i) + l0;
+        const ab_v v = bsc[i] * ab_ld(ph);
+        pp += g[i] * v;
+        acc += v;
+        ab_st(ph, acc);
       }
-    } else {
-      for (int l = 0; l < n; ++l) p[l] = y[l] + h * p[l];
+      double *pk1 = PHI(s, kp1) + l0, *pk2 = PHI(s, kp2) + l0;
+      ab_st(pk2, ab_ld(pk1));
+      ab_st(pk1, (ab_v){0});
+      const ab_v yv = ab_ld(y + l0);
+      if (s->nornd) {
+        ab_st(p + l0, yv + h * pp);
+      } else {
+        double *p15 = PHI(s, 15) + l0, *p16 = PHI(s, 16) + l0;
+        const ab_v tau = h * pp - ab_ld(p15), pv = yv + tau;
+        ab_st(p + l0, pv);
+        ab_st(p16, (pv - yv) - tau);
+      }
     }
     s->xold = *x;
     const double xnew = (s->to_end && h == s->h_end) ? s->xend : *x + h;
@@ -191,51 +208,62 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
     failed = rhs(r, xnew, p, yp);
     double erkm2 = 0.0, erkm1 = 0.0, erk = 0.0, err = NAN;
     int knew = k;
+    double *ynew = s->ynew;
+    const double temp1 = h * g[kp1];
     if (!failed) {
-      const double *phi1 = PHI(s, 1), *phik = PHI(s, k), *phikm1 = PHI(s, km1 > 0 ? km1 : 1);
-      for (int l = 0; l < n; ++l) {
-        const double temp3 = iwt[l], temp4 = yp[l] - phi1[l];
-        if (km2 > 0) { const double q = (phikm1[l] + temp4) * temp3; erkm2 += q * q; }
-        if (km2 >= 0) { const double q = (phik[l] + temp4) * temp3; erkm1 += q * q; }
-        const double q = temp4 * temp3;
-        erk += q * q;
+      /* the estimates at orders k - 2, k - 1, k (sums of AB_V partial sums) and, for the
+       * corrector below, ynew = p + h g_{k+1} (f(p) - phi_1) */
+      const double *phi1 = PHI(s, 1), *phik = PHI(s, k), *phikm1 = PHI(s, km1 > 0 ? km1 : 1),
+                   *p16 = PHI(s, 16);
+      ab_v e2 = {0}, e1 = {0}, e0 = {0};
+      for (int l0 = 0; l0 < np; l0 += AB_V) {
+        const ab_v temp3 = ab_ld(iwt + l0), temp4 = ab_ld(yp + l0) - ab_ld(phi1 + l0);
+        const ab_v q2 = (ab_ld(phikm1 + l0) + temp4) * temp3,
+                   q1 = (ab_ld(phik + l0) + temp4) * temp3, q0 = temp4 * temp3;
+        e2 += q2 * q2; e1 += q1 * q1; e0 += q0 * q0;
+        if (s->nornd) ab_st(ynew + l0, ab_ld(p + l0) + temp1 * temp4);
+        else ab_st(ynew + l0, temp1 * temp4 - ab_ld(p16 + l0));     /* rho */
       }
+      erkm2 = ab_sum(e2); erkm1 = ab_sum(e1); erk = ab_sum(e0);
       if (km2 > 0) erkm2 = absh * s->sig[km1] * AB_GSTR[km2] * sqrt(erkm2);
       if (km2 >= 0) erkm1 = absh * s->sig[k] * AB_GSTR[km1] * sqrt(erkm1);
       const double temp5 = absh * sqrt(erk);
-      err = temp5 * (s->g[k] - s->g[kp1]);
+      err = temp5 * (g[k] - g[kp1]);
       erk = temp5 * s->sig[kp1] * AB_GSTR[k];
       if (km2 > 0) { if (fmax(erkm1, erkm2) <= erk) knew = km1; }
       else if (km2 == 0) { if (erkm1 <= 0.5 * erk) knew = km1; }
     }
-    double *ynew = s->ynew;
     if (err <= s->eps) {        /* false for NaN: a failed evaluation fails the step */
-      /* block 4 (first part): correct and evaluate */
-      const double temp1 = h * s->g[kp1];
-      const double *phi1 = PHI(s, 1);
+      /* block 4: correct (above) and evaluate */
       if (!s->nornd) {
         double *p15 = PHI(s, 15);
-        const double *p16 = PHI(s, 16);
         for (int l = 0; l < n; ++l) {
-          const double rho = temp1 * (yp[l] - phi1[l]) - p16[l];
+          const double rho = ynew[l];
           ynew[l] = p[l] + rho;
           p15[l] = (ynew[l] - p[l]) - rho;
         }
-      } else {
-        for (int l = 0; l < n; ++l) ynew[l] = p[l] + temp1 * (yp[l] - phi1[l]);
       }
       failed = rhs(r, xnew, ynew, yp);
       if (!failed) {
         s->kold = k;
         s->hold = h;
         *x = xnew;
-        memcpy(y, ynew, sizeof(double) * (size_t)n);
-        /* the differences for the next step */
-        double *pk1 = PHI(s, kp1), *pk2 = PHI(s, kp2);
-        for (int l = 0; l < n; ++l) { pk1[l] = yp[l] - phi1[l]; pk2[l] = pk1[l] - pk2[l]; }
-        for (int i = 1; i <= k; ++i) {
-          double *ph = PHI(s, i);
-          for (int l = 0; l < n; ++l) ph[l] += pk1[l];
+        /* the differences for the next step (phi_{k+1} = f(ynew) - phi_1, phi_{k+2} =
+         * phi_{k+1} - phi_{k+2}, phi_i += phi_{k+1}), the estimate at order k + 1, y = ynew,
+         * in one pass */
+        ab_v e3 = {0};
+        for (int l0 = 0; l0 < np; l0 += AB_V) {
+          double *pk1 = PHI(s, kp1) + l0, *pk2 = PHI(s, kp2) + l0;
+          const ab_v e = ab_ld(yp + l0) - ab_ld(PHI(s, 1) + l0), d = e - ab_ld(pk2);
+          ab_st(pk1, e);
+          ab_st(pk2, d);
+          const ab_v q = d * ab_ld(iwt + l0);
+          e3 += q * q;
+          ab_st(y + l0, ab_ld(ynew + l0));
+          for (int i = 1; i <= k; ++i) {
+            double *ph = PHI(s, i) + l0;
+            ab_st(ph, ab_ld(ph) + e);
+          }
         }
         /* the order for the next step: the estimate at k + 1 unless in phase 1, the order
          * already lowered, or the step not constant long enough */
@@ -246,7 +274,7 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
         else if (knew == km1) { kn = km1; erk = erkm1; decided = 1; }
         else if (kp1 > ns) decided = 1;
         if (!decided) {
-          for (int l = 0; l < n; ++l) { const double q = pk2[l] * iwt[l]; erkp1 += q * q; }
+          erkp1 = ab_sum(e3);
           erkp1 = absh * AB_GSTR[kp1] * sqrt(erkp1);
           if (k == 1) {
             if (erkp1 < 0.5 * erk) { kn = kp1; erk = erkp1; }
@@ -316,14 +344,12 @@ static void ab_intrp(const ab_t *s, double x, const double *restrict y, double x
   const double hi = xout - x;
   double g[AB_KMAX + 3];
   ab_intrp_g(s, hi, g);
-  for (int l = 0; l < n; ++l) yout[l] = 0.0;
-  for (int j = 1; j <= ki; ++j) {
-    const int i = ki + 1 - j;
-    const double gi = g[i];
-    const double *ph = PHI(s, i);
-    for (int l = 0; l < n; ++l) yout[l] += gi * ph[l];
+  for (int l0 = 0; l0 < n; l0 += AB_V) {     /* AB_V components at a time */
+    ab_v acc = {0};
+    for (int i = ki; i >= 1; --i) acc += g[i] * ab_ld(PHI(s, i) + l0);
+    acc = ab_ld(y + l0) + hi * acc;
+    memcpy(yout + l0, &acc, sizeof(double) * (size_t)(n - l0 < AB_V ? n - l0 : AB_V));
   }
-  for (int l = 0; l < n; ++l) yout[l] = y[l] + hi * yout[l];
 }
 
 /* The arguments and semantics of odin_dop853_run (segments, outputs, codes, stats ST_*,
@@ -337,7 +363,8 @@ int odin_adams_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_si
     return ODIN_BAD_INPUT;
   const int n = (int)in_sizes[x_index];
   rhs_t r;
-  double *mem = malloc(sizeof(double) * (size_t)(n > 0 ? n : 1) * (17 + 5));
+  const int np = (n + AB_V - 1) / AB_V * AB_V;
+  double *mem = calloc((size_t)(np > 0 ? np : AB_V) * (17 + 5), sizeof(double));   /* zeros */
   int opened = rhs_open(&r, f, work, n_in, in_sizes, t_index, x_index);
   if (opened || !mem) {
     rhs_close(&r); free(mem);
@@ -345,11 +372,10 @@ int odin_adams_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_si
   }
   ab_t s;
   memset(&s, 0, sizeof s);
-  s.n = n;
+  s.n = n; s.np = np;
   s.phi = mem;
-  s.p = mem + 17 * (size_t)n; s.yp = s.p + n; s.iwt = s.yp + n; s.ynew = s.iwt + n;
-  double *y = s.ynew + n;
-  memset(mem, 0, sizeof(double) * (size_t)n * 17);
+  s.p = mem + 17 * (size_t)np; s.yp = s.p + np; s.iwt = s.yp + np; s.ynew = s.iwt + np;
+  double *y = s.ynew + np;
   const double sqrt_n = sqrt((double)n);
   long *st = stats;
   for (int i = 0; i < ST_LEN; ++i) st[i] = 0;
