@@ -145,6 +145,8 @@ SHARED = {
         help="'cvodes': CVODES BDF with the exact Jacobian; 'dop853': the explicit "
              "Dormand-Prince 8(5,3) in C (odin.integrate); 'rodas': Hairer's RODAS, a "
              "Rosenbrock 4(3) method in C on the exact Jacobian (continuous loop only); "
+             "'adams': Shampine and Gordon's variable-order Adams-Bashforth-Moulton PECE in C "
+             "(continuous loop and montecarlo); "
              "'auto': for the continuous loop "
              "dop853 with output feedback, cvodes for the stiff state-feedback loop; with "
              "--sample-time dop853 on the plant over each period (either feedback; CVODES "

@@ -1,4 +1,5 @@
-"""Closed-loop simulation over whole segments, by CVODES or the explicit dop853 in C.
+"""Closed-loop simulation over whole segments, by CVODES or an integrator in C (dop853,
+rodas, adams).
 
 The closed loop (plant (7) with the true constant loads, reference model (9), tau_ud
 prefilter, observers, controller) is the generated function ode_<feedback>, compiled with its
@@ -205,6 +206,10 @@ def _simulate(scenario, lib, validate):
         ts, xs, stats, failure = _run_rodas(lib, fname, scenario, grid, x)
         stats["integrator"] = "rodas"
         return _done(lib, scenario, ts, xs, stats, failure, "rodas")
+    elif which == "adams":
+        ts, xs, stats, failure = _run_adams(lib, fname, scenario, grid, x)
+        stats["integrator"] = "adams"
+        return _done(lib, scenario, ts, xs, stats, failure, "adams")
     else:
         fallback = None
     ts, xs, stats, failure = _run_cvodes(lib, fname, scenario, grid, x)
@@ -225,6 +230,13 @@ def _run_rodas(lib, fname, scenario, grid, x):
     """RODAS on the exact Jacobian over every segment in one C call (odin.integrate.Rodas)."""
     return _run_in_c(lib, fname, scenario, grid, x,
                      lambda *a: integrate.rodas(lib, fname).run(*a, with_initial=True))
+
+
+def _run_adams(lib, fname, scenario, grid, x):
+    """Shampine and Gordon's Adams PECE over every segment in one C call
+    (odin.integrate.Adams)."""
+    return _run_in_c(lib, fname, scenario, grid, x,
+                     lambda *a: integrate.adams(lib, fname).run(*a, with_initial=True))
 
 
 def _run_in_c(lib, fname, scenario, grid, x, run):

@@ -261,7 +261,7 @@ def _sampled_rows(lib, scen):
 def _integrate(lib, scen):
     """Summary rows for scenarios that differ only in initial conditions, loads and gains."""
     so = scen[0].solver
-    if integrate.choose(so.feedback, so.integrator, lib.backend) == "dop853":
+    if integrate.choose(so.feedback, so.integrator, lib.backend) in ("dop853", "adams"):
         return _integrate_dop853(lib, scen)
     n = len(scen)
     pipe = _pipeline(lib, scen[0])
@@ -280,8 +280,9 @@ def _integrate(lib, scen):
 
 
 def _integrate_dop853(lib, scen):
-    """The same rows by odin.integrate's dop853: each thread runs a batch of whole runs in
-    one C call, then the diagnostics at every sample in another (the GIL is released)."""
+    """The same rows by odin.integrate's dop853 (or adams, when chosen): each thread runs a
+    batch of whole runs in one C call, then the diagnostics at every sample in another (the
+    GIL is released)."""
     from concurrent.futures import ThreadPoolExecutor
     s0 = scen[0]
     so = s0.solver
@@ -289,7 +290,8 @@ def _integrate_dop853(lib, scen):
     dname = f"ode_{params.SUFFIX[so.feedback]}"
     grid, segs = core.output_grid(s0), core.segments(s0)
     tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
-    dop = integrate.dop853(lib, fname)
+    method = integrate.choose(so.feedback, so.integrator, lib.backend)
+    dop = (integrate.adams if method == "adams" else integrate.dop853)(lib, fname)
     diag = integrate.at_samples(lib, f"diagnostics_{params.SUFFIX[so.feedback]}")
     which = np.minimum(np.searchsorted(tseg[1:], grid, side="left"), len(segs) - 1)
     x0s = np.array([core.initial_state(lib, s) for s in scen])
@@ -326,7 +328,7 @@ def _integrate_dop853(lib, scen):
     codes, e, thmin, thmax, peak, ms, tlmin, tlmax = (np.concatenate(v) for v in zip(*parts))
     rows = _rows(scen, grid, e, thmin, thmax, peak, ms, tlmin, tlmax)
     for k in np.nonzero(codes)[0]:
-        why = f"dop853: {integrate.CODES.get(int(codes[k]), codes[k])}"
+        why = f"{method}: {integrate.CODES.get(int(codes[k]), codes[k])}"
         if so.integrator != "auto":
             raise RuntimeError(why)       # run_chunk retries each run alone and reports it
         alone = scen[k].replace(solver={"integrator": "cvodes"})
@@ -387,8 +389,8 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
     check_size(n, base)
     if base.solver.integrator == "rodas":
         raise params.ParameterError("solver.integrator = rodas (--integrator rodas) runs the "
-                                    "continuous loop only; the Monte Carlo takes auto, cvodes "
-                                    "or dop853")
+                                    "continuous loop only; the Monte Carlo takes auto, cvodes, "
+                                    "dop853 or adams")
     with errors.watching_sigint():
         return _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress,
                       backend, [] if into is None else into, ranges, start, head)

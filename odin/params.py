@@ -194,7 +194,7 @@ SUFFIX = {"output": "of", "state": "sf"}
 OLD_FEEDBACK = {"of": "output", "sf": "state"}
 RENAMED_FIELDS = {("solver", "sigma"): "saturation"}
 PLANTS = ("reduced", "full")
-INTEGRATORS = ("auto", "cvodes", "dop853", "rodas")   # odin.integrate: which one runs the loop
+INTEGRATORS = ("auto", "cvodes", "dop853", "rodas", "adams")   # odin.integrate: which one runs the loop
 
 
 @dataclass(frozen=True)
@@ -211,8 +211,10 @@ class Solver:
     max_num_steps: int = 100000
     plant: str = "reduced"  #: 'reduced': model (7) with loads; 'full': model (1) with environment
     #: 'cvodes' (BDF, exact Jacobian), 'dop853' (explicit Dormand-Prince 8(5,3) in C), 'rodas'
-    #: (Rosenbrock 4(3) in C, exact Jacobian; the continuous loop) or 'auto' (dop853 for output
-    #: feedback, cvodes for the stiff state-feedback loop; see odin.integrate)
+    #: (Rosenbrock 4(3) in C, exact Jacobian; the continuous loop), 'adams' (Shampine and
+    #: Gordon's variable-order Adams PECE in C; the continuous loop and the Monte Carlo) or
+    #: 'auto' (dop853 for output feedback, cvodes for the stiff state-feedback loop; see
+    #: odin.integrate)
     integrator: str = "auto"
 
 

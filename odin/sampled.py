@@ -144,10 +144,11 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
     if c.sample_time is None:
         raise params.ParameterError("odin.sampled.simulate needs controller.sample_time; "
                                     "odin.sampled.run falls back to the continuous loop")
-    if so.integrator == "rodas":
-        raise params.ParameterError("solver.integrator = rodas (--integrator rodas) runs the "
-                                    "continuous loop only; with controller.sample_time "
-                                    "(--sample-time) choose auto, cvodes or dop853")
+    if so.integrator in ("rodas", "adams"):
+        raise params.ParameterError(f"solver.integrator = {so.integrator} (--integrator "
+                                    f"{so.integrator}) runs the continuous loop only; with "
+                                    "controller.sample_time (--sample-time) choose auto, "
+                                    "cvodes or dop853")
     lib = lib or loader.library(so.saturation)
     n_max = lib.entry["substeps_max"]
     if c.substeps > n_max:

@@ -74,10 +74,10 @@ typedef struct {
 #endif
 typedef double ab_v __attribute__((vector_size(AB_V * sizeof(double))));
 static inline ab_v ab_ld(const double *p) { ab_v v; memcpy(&v, p, sizeof v); return v; }
-static inline void ab_st(double *p, ab_v v) { memcpy(p, &v, sizeof v); }
-static inline double ab_sum(ab_v v) {
+#define ab_st(p, v) do { const ab_v ab_st_ = (v); memcpy((p), &ab_st_, sizeof ab_st_); } while (0)
+static inline double ab_sum(const ab_v *v) {
   double s = 0.0;
-  for (int m = 0; m < AB_V; ++m) s += v[m];
+  for (int m = 0; m < AB_V; ++m) s += (*v)[m];
   return s;
 }
 
@@ -224,7 +224,7 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
         if (s->nornd) ab_st(ynew + l0, ab_ld(p + l0) + temp1 * temp4);
         else ab_st(ynew + l0, temp1 * temp4 - ab_ld(p16 + l0));     /* rho */
       }
-      erkm2 = ab_sum(e2); erkm1 = ab_sum(e1); erk = ab_sum(e0);
+      erkm2 = ab_sum(&e2); erkm1 = ab_sum(&e1); erk = ab_sum(&e0);
       if (km2 > 0) erkm2 = absh * s->sig[km1] * AB_GSTR[km2] * sqrt(erkm2);
       if (km2 >= 0) erkm1 = absh * s->sig[k] * AB_GSTR[km1] * sqrt(erkm1);
       const double temp5 = absh * sqrt(erk);
@@ -274,7 +274,7 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
         else if (knew == km1) { kn = km1; erk = erkm1; decided = 1; }
         else if (kp1 > ns) decided = 1;
         if (!decided) {
-          erkp1 = ab_sum(e3);
+          erkp1 = ab_sum(&e3);
           erkp1 = absh * AB_GSTR[kp1] * sqrt(erkp1);
           if (k == 1) {
             if (erkp1 < 0.5 * erk) { kn = kp1; erk = erkp1; }
