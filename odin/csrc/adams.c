@@ -55,7 +55,7 @@ static const double AB_GSTR[14] = {0, 0.5, 0.0833, 0.0417, 0.0264, 0.0188, 0.014
 /* The state of STEP between calls; arrays indexed from 1 as in the Fortran */
 typedef struct {
   int n, np, k, kold, ns, ifail, phase1, nornd, start;   /* np: n rounded up to AB_V */
-  double h, hold, xold, eps;
+  double h, hold, xold, eps, rtol;
   int to_end;          /* the step was limited to end the segment at xend */
   double h_end, xend;
   double psi[AB_KMAX + 1], alpha[AB_KMAX + 1], beta[AB_KMAX + 1], sig[AB_KMAX + 2],
@@ -79,6 +79,19 @@ static inline double ab_sum(const ab_v *v) {
   double s = 0.0;
   for (int m = 0; m < AB_V; ++m) s += (*v)[m];
   return s;
+}
+
+/* rhs (dop853.c) with the test for non-finite results over the padded vector at once:
+ * 0 x is 0 for every finite x and NaN otherwise. 1: f failed or a result is not finite. */
+static int ab_rhs(rhs_t *r, int np, double t, const double *x, double *out) {
+  r->t = t;
+  r->arg[r->x_index] = x;
+  r->res[0] = out;
+  r->nfev++;
+  if (r->f(r->arg, r->res, r->iw, r->w, 0)) return 1;
+  ab_v z = {0};
+  for (int l0 = 0; l0 < np; l0 += AB_V) z += 0.0 * ab_ld(out + l0);
+  return !(ab_sum(&z) == 0.0);
 }
 
 /* The short triangular recurrences of the coefficients run scalar: vectorized, each pass
@@ -141,10 +154,18 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
   int failed = 0;
   /* block 0: the tolerance against the rounding level; first step */
   const double p5eps = 0.5 * s->eps;
+  /* with wt_l >= sqrt(n) rtol |y_l|, ||y / wt|| <= 1 / rtol: for rtol >= 4 twou the test
+   * below cannot fail, and round is needed only to choose the summation at a start */
   double round = 0.0;
-  for (int l = 0; l < n; ++l) { const double q = y[l] * iwt[l]; round += q * q; }
-  round = AB_TWOU * sqrt(round);
-  if (p5eps < round) return 3;
+  if (s->start || s->rtol < 4.0 * AB_TWOU) {
+    ab_v rv = {0};
+    for (int l0 = 0; l0 < np; l0 += AB_V) {
+      const ab_v q = ab_ld(y + l0) * ab_ld(iwt + l0);
+      rv += q * q;
+    }
+    round = AB_TWOU * sqrt(ab_sum(&rv));
+    if (p5eps < round) return 3;
+  }
   s->g[1] = 1.0; s->g[2] = 0.5; s->sig[1] = 1.0;
   if (s->start) {
     double sum = 0.0;
@@ -205,7 +226,7 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
     s->xold = *x;
     const double xnew = (s->to_end && h == s->h_end) ? s->xend : *x + h;
     const double absh = fabs(h);
-    failed = rhs(r, xnew, p, yp);
+    failed = ab_rhs(r, np, xnew, p, yp);
     double erkm2 = 0.0, erkm1 = 0.0, erk = 0.0, err = NAN;
     int knew = k;
     double *ynew = s->ynew;
@@ -243,7 +264,7 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
           p15[l] = (ynew[l] - p[l]) - rho;
         }
       }
-      failed = rhs(r, xnew, ynew, yp);
+      failed = ab_rhs(r, np, xnew, ynew, yp);
       if (!failed) {
         s->kold = k;
         s->hold = h;
@@ -321,34 +342,36 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
   }
 }
 
-/* INTRP's coefficients g[1..kold+1] at xout = x + hi */
-static AB_SCALAR void ab_intrp_g(const ab_t *s, double hi, double *restrict g) {
-  const int ki = s->kold + 1;
-  double w[AB_KMAX + 3];
-  for (int i = 1; i <= ki; ++i) w[i] = 1.0 / i;
-  g[1] = 1.0;
+/* INTRP: the solution at m <= AB_V output times xo[0..m-1] of the last step (x, y after
+ * it; kold + 1 differences) into the rows of yout (n values each). Each output is a lane of
+ * the vectors of the coefficient recurrence, so m of them cost about one. */
+static void ab_intrp(const ab_t *s, double x, const double *restrict y, const double *xo,
+                     int m, double *restrict yout) {
+  const int n = s->n, ki = s->kold + 1;
+  ab_v hi = {0}, w[AB_KMAX + 3], g[AB_KMAX + 3];
+  for (int j = 0; j < m; ++j) hi[j] = xo[j] - x;
+  for (int i = 1; i <= ki; ++i) w[i] = (ab_v){0} + 1.0 / i;
+  g[1] = (ab_v){0} + 1.0;
   double term = 0.0;
   for (int j = 2; j <= ki; ++j) {
     const double psijm1 = s->psi[j - 1];
-    const double gamma = (hi + term) / psijm1, eta = hi / psijm1;
+    const ab_v gamma = (hi + term) / psijm1, eta = hi / psijm1;
     for (int i = 1; i <= ki + 1 - j; ++i) w[i] = gamma * w[i] - eta * w[i + 1];
     g[j] = w[1];
     term = psijm1;
   }
-}
-
-/* INTRP: y(xout) from the polynomial of the last step (x, y after it; kold + 1 differences) */
-static void ab_intrp(const ab_t *s, double x, const double *restrict y, double xout,
-                     double *restrict yout) {
-  const int n = s->n, ki = s->kold + 1;
-  const double hi = xout - x;
-  double g[AB_KMAX + 3];
-  ab_intrp_g(s, hi, g);
   for (int l0 = 0; l0 < n; l0 += AB_V) {     /* AB_V components at a time */
-    ab_v acc = {0};
-    for (int i = ki; i >= 1; --i) acc += g[i] * ab_ld(PHI(s, i) + l0);
-    acc = ab_ld(y + l0) + hi * acc;
-    memcpy(yout + l0, &acc, sizeof(double) * (size_t)(n - l0 < AB_V ? n - l0 : AB_V));
+    ab_v acc[AB_V] = {{0}};
+    for (int i = ki; i >= 1; --i) {
+      const ab_v ph = ab_ld(PHI(s, i) + l0);
+      for (int j = 0; j < m; ++j) acc[j] += g[i][j] * ph;
+    }
+    const ab_v yv = ab_ld(y + l0);
+    const size_t len = sizeof(double) * (size_t)(n - l0 < AB_V ? n - l0 : AB_V);
+    for (int j = 0; j < m; ++j) {
+      const ab_v v = yv + hi[j] * acc[j];
+      memcpy(yout + (size_t)j * (size_t)n + l0, &v, len);
+    }
   }
 }
 
@@ -372,7 +395,7 @@ int odin_adams_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_si
   }
   ab_t s;
   memset(&s, 0, sizeof s);
-  s.n = n; s.np = np;
+  s.n = n; s.np = np; s.rtol = rtol;
   s.phi = mem;
   s.p = mem + 17 * (size_t)np; s.yp = s.p + np; s.iwt = s.yp + np; s.ynew = s.iwt + np;
   double *y = s.ynew + np;
@@ -426,9 +449,15 @@ int odin_adams_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_si
       if (kle4 >= 50) st[ST_STIFF]++;
       while (iout < last_out && tout[iout] <= t) {
         double *xo = xout + (size_t)iout * (size_t)n;
-        if (tout[iout] == t) memcpy(xo, y, sizeof(double) * (size_t)n);
-        else ab_intrp(&s, t, y, tout[iout], xo);
-        ++iout;
+        int m = 0;          /* the outputs inside the step, up to AB_V at a time */
+        while (m < AB_V && iout + m < last_out && tout[iout + m] < t) ++m;
+        if (m) {
+          ab_intrp(&s, t, y, tout + iout, m, xo);
+          iout += m;
+        } else {            /* at the step's end */
+          memcpy(xo, y, sizeof(double) * (size_t)n);
+          ++iout;
+        }
         since_out = 0;
       }
       if (code != ODIN_OK) break;
