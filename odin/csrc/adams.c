@@ -68,7 +68,7 @@ typedef struct {
 #define PHI(s, i) ((s)->phi + (size_t)(i) * (size_t)(s)->np)
 /* the inner loops run over AB_V components at a time (the vectors padded with zeros), as
  * vectors of the compiler's vector extension (GCC and Clang) */
-#define AB_V 4
+#define AB_V 4     /* ab_intrp writes out its four lanes */
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wpsabi"   /* static inline helpers: no ABI is crossed */
 #endif
@@ -349,7 +349,7 @@ static void ab_intrp(const ab_t *s, double x, const double *restrict y, const do
                      int m, double *restrict yout) {
   const int n = s->n, ki = s->kold + 1;
   ab_v hi = {0}, w[AB_KMAX + 3], g[AB_KMAX + 3];
-  for (int j = 0; j < m; ++j) hi[j] = xo[j] - x;
+  for (int j = 0; j < m; ++j) hi[j] = xo[j] - x;     /* lanes m..AB_V-1: hi = 0, unused */
   for (int i = 1; i <= ki; ++i) w[i] = (ab_v){0} + 1.0 / i;
   g[1] = (ab_v){0} + 1.0;
   double term = 0.0;
@@ -360,17 +360,18 @@ static void ab_intrp(const ab_t *s, double x, const double *restrict y, const do
     g[j] = w[1];
     term = psijm1;
   }
-  for (int l0 = 0; l0 < n; l0 += AB_V) {     /* AB_V components at a time */
-    ab_v acc[AB_V] = {{0}};
+  for (int l0 = 0; l0 < n; l0 += AB_V) {     /* AB_V components at a time, AB_V lanes */
+    ab_v a0 = {0}, a1 = {0}, a2 = {0}, a3 = {0};
     for (int i = ki; i >= 1; --i) {
       const ab_v ph = ab_ld(PHI(s, i) + l0);
-      for (int j = 0; j < m; ++j) acc[j] += g[i][j] * ph;
+      a0 += g[i][0] * ph; a1 += g[i][1] * ph; a2 += g[i][2] * ph; a3 += g[i][3] * ph;
     }
     const ab_v yv = ab_ld(y + l0);
-    const size_t len = sizeof(double) * (size_t)(n - l0 < AB_V ? n - l0 : AB_V);
+    const ab_v v[AB_V] = {yv + hi[0] * a0, yv + hi[1] * a1, yv + hi[2] * a2, yv + hi[3] * a3};
     for (int j = 0; j < m; ++j) {
-      const ab_v v = yv + hi[j] * acc[j];
-      memcpy(yout + (size_t)j * (size_t)n + l0, &v, len);
+      double *o = yout + (size_t)j * (size_t)n + l0;
+      if (l0 + AB_V <= n) ab_st(o, v[j]);
+      else for (int c = 0; c < n - l0; ++c) o[c] = v[j][c];
     }
   }
 }
