@@ -70,6 +70,9 @@ import peers  # noqa: E402
 
 TOL = 1e-10          # rtol = atol of every contender of the 60-s runs
 TOL_REF = 1e-13      # the tight reference
+# adams' tolerance whose final-state error is no larger than dop853's at TOL for every
+# tolerance of the half-decade around it (docs/speed.md: the calibration)
+TOL_ADAMS = 1e-12
 REPEAT = 5           # interleaved rounds (medians of this many on every side)
 BLOCK = 0.02         # s of CPU per contender's turn in a round of the 60-s runs (see interleaved)
 
@@ -257,6 +260,14 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         "odin core.simulate (integration + diagnostics + cost at every sample)":
             lambda: core.simulate(s, lib),
     }
+    if feedback == "output":
+        # the variable-order Adams method in C (selectable, not auto's choice), at TOL and at
+        # the tolerance where its final-state error matches dop853's at TOL
+        s_m = s.replace(solver={"rtol": TOL_ADAMS, "atol": TOL_ADAMS})
+        runs_odin[f"odin integration, adams (Shampine-Gordon Adams PECE in C), {TOL:g}"] = \
+            lambda: core._run_adams(lib, fname, s, grid, x0)
+        runs_odin[f"odin integration, adams at {TOL_ADAMS:g} (error matched to dop853's)"] = \
+            lambda: core._run_adams(lib, fname, s_m, grid, x0)
     if feedback == "state":
         # the implicit method in C on the exact Jacobian (selectable, not auto's choice)
         runs_odin["odin integration, rodas (Rosenbrock 4(3) in C, exact Jacobian)"] = \
@@ -287,8 +298,8 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     best = min(base, key=times.get)
     k_auto, k_cv, k_sim = list(runs_odin)[:3]
     t_auto = times[k_auto]
-    rows = [(k, f"{times[k] * 1e3:.2f} ms", times[k] / t_auto, rel_err(finals[k], ref))
-            for k in list(runs_odin) + list(base)]
+    rows = [(k, f"{times[k] * 1e3:.2f} ms", times[k] / t_auto, rel_err(finals[k], ref),
+             rel_err(finals[k], ref2)) for k in list(runs_odin) + list(base)]
     # the physical limit: evaluations used x C cost of one
     st = runs_odin[k_auto]()[2]
     xm = core.simulate(s.replace(solver={"t_final": 2.0}), lib).x[-1]
@@ -301,6 +312,10 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     # the method-independent limit: the fewest evaluations any contender needs at TOL (those
     # whose driver counts them) x the C cost of one
     counts = {**peers.COUNTS, f"odin {auto}": (st["rhs_evals"], st["jac_evals"])}
+    adams = [k for k in runs_odin if "adams" in k]
+    st_adams = [runs_odin[k]()[2] for k in adams]
+    if adams:
+        counts["odin adams"] = (st_adams[0]["rhs_evals"], 0)
     cheapest = min(counts, key=lambda k: counts[k][0] * ns_f + counts[k][1] * ns_j)
     limit_any = (counts[cheapest][0] * ns_f + counts[cheapest][1] * ns_j) * 1e-9
     fb = feedback
@@ -315,12 +330,22 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
                     t_auto / limit, -3 if feedback == "state" else None))
     summary.append((f"{fb} feedback: odin integration / method-independent limit "
                     f"({cheapest})", t_auto / limit_any, -2 if feedback == "output" else None))
+    for k, sta in zip(adams, st_adams):
+        what = k.replace("odin integration, ", "").split(" (")[0]
+        if "matched" in k:
+            what += " (error matched)"
+        summary.append((f"{fb} feedback: best peer / odin {what}", times[best] / times[k], 3))
+        summary.append((f"{fb} feedback: odin {what} / method-independent limit",
+                        times[k] / limit_any, -2))
+        summary.append((f"{fb} feedback: odin {what} / its own limit ({sta['rhs_evals']} "
+                        "evaluations)", times[k] / (sta["rhs_evals"] * ns_f * 1e-9), None))
     out.append((
         f"60-s Section 6 run, {fb} feedback (rtol = atol = {TOL:g}, {len(grid)} output "
         f"samples); CPU time per call, medians of {repeat} interleaved rounds, each turn a block "
         f"of calls lasting >= {BLOCK * 1e3:g} ms; ratio = time / odin "
         f"integration ({auto}); error = largest relative final-state error against CVODES at "
-        f"{TOL_REF:g}", [(a, b, c, f"{e:.1e}") for a, b, c, e in rows],
+        f"{TOL_REF:g} and against dop853 at {TOL_REF:g}",
+        [(a, b, c, f"{e:.1e} / {e2:.1e}") for a, b, c, e, e2 in rows],
         f"best peer: {best}, {times[best] * 1e3:.1f} ms = {times[best] / t_auto:.1f}x odin "
         f"integration, {times[best] / times[k_sim]:.1f}x core.simulate. "
         f"Physical limit: {st['rhs_evals']} right-hand sides x {ns_f:.0f} ns"
@@ -330,7 +355,14 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         "any contender that counts them ("
         + ", ".join(f"{k} {a} + {b} Jacobians" for k, (a, b) in counts.items())
         + f"): {cheapest}, {limit_any * 1e3:.2f} ms; odin integration = "
-        f"{t_auto / limit_any:.1f}x it. The two tight references (CVODES and dop853 at "
+        f"{t_auto / limit_any:.1f}x it. "
+        + "".join(f"{k.replace('odin integration, ', '')}: {sta['rhs_evals']} right-hand sides "
+                  f"({sta['steps']} steps), its own limit "
+                  f"{sta['rhs_evals'] * ns_f * 1e-6:.2f} ms, {times[k] * 1e3:.2f} ms = "
+                  f"{times[k] / (sta['rhs_evals'] * ns_f * 1e-9):.1f}x it and "
+                  f"{times[k] / limit_any:.1f}x the method-independent limit, best peer / it "
+                  f"{times[best] / times[k]:.1f}. " for k, sta in zip(adams, st_adams))
+        + "The two tight references (CVODES and dop853 at "
         f"{TOL_REF:g}) differ by {rel_err(ref2, ref):.1e}. Calls per block: "
         + ", ".join(f"{cold['calls per block'][k]} ({k.replace('odin ', '').split(' (')[0]})"
                     for k in runs_odin)
