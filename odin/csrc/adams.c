@@ -68,7 +68,7 @@ typedef struct {
 #define PHI(s, i) ((s)->phi + (size_t)(i) * (size_t)(s)->np)
 /* the inner loops run over AB_V components at a time (the vectors padded with zeros), as
  * vectors of the compiler's vector extension (GCC and Clang) */
-#define AB_V 4     /* ab_intrp writes out its four lanes */
+#define AB_V 4
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wpsabi"   /* static inline helpers: no ABI is crossed */
 #endif
@@ -342,12 +342,34 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
   }
 }
 
+/* y + hi_j sum_i g_i,j phi_i for the outputs j < m into the rows of yout; M >= m lanes
+ * accumulated (a constant where it is inlined: the accumulators stay in registers) */
+static inline __attribute__((always_inline)) void
+ab_intrp_sum(const ab_t *s, int ki, const ab_v *g, ab_v hi, const double *restrict y, int m,
+             const int M, double *restrict yout) {
+  const int n = s->n;
+  for (int l0 = 0; l0 < n; l0 += AB_V) {     /* AB_V components at a time */
+    ab_v acc[AB_V] = {{0}};
+    for (int i = ki; i >= 1; --i) {
+      const ab_v ph = ab_ld(PHI(s, i) + l0);
+      for (int j = 0; j < M; ++j) acc[j] += g[i][j] * ph;
+    }
+    const ab_v yv = ab_ld(y + l0);
+    for (int j = 0; j < m; ++j) {
+      const ab_v v = yv + hi[j] * acc[j];
+      double *o = yout + (size_t)j * (size_t)n + l0;
+      if (l0 + AB_V <= n) ab_st(o, v);
+      else for (int c = 0; c < n - l0; ++c) o[c] = v[c];
+    }
+  }
+}
+
 /* INTRP: the solution at m <= AB_V output times xo[0..m-1] of the last step (x, y after
  * it; kold + 1 differences) into the rows of yout (n values each). Each output is a lane of
  * the vectors of the coefficient recurrence, so m of them cost about one. */
 static void ab_intrp(const ab_t *s, double x, const double *restrict y, const double *xo,
                      int m, double *restrict yout) {
-  const int n = s->n, ki = s->kold + 1;
+  const int ki = s->kold + 1;
   ab_v hi = {0}, w[AB_KMAX + 3], g[AB_KMAX + 3];
   for (int j = 0; j < m; ++j) hi[j] = xo[j] - x;     /* lanes m..AB_V-1: hi = 0, unused */
   for (int i = 1; i <= ki; ++i) w[i] = (ab_v){0} + 1.0 / i;
@@ -360,20 +382,9 @@ static void ab_intrp(const ab_t *s, double x, const double *restrict y, const do
     g[j] = w[1];
     term = psijm1;
   }
-  for (int l0 = 0; l0 < n; l0 += AB_V) {     /* AB_V components at a time, AB_V lanes */
-    ab_v a0 = {0}, a1 = {0}, a2 = {0}, a3 = {0};
-    for (int i = ki; i >= 1; --i) {
-      const ab_v ph = ab_ld(PHI(s, i) + l0);
-      a0 += g[i][0] * ph; a1 += g[i][1] * ph; a2 += g[i][2] * ph; a3 += g[i][3] * ph;
-    }
-    const ab_v yv = ab_ld(y + l0);
-    const ab_v v[AB_V] = {yv + hi[0] * a0, yv + hi[1] * a1, yv + hi[2] * a2, yv + hi[3] * a3};
-    for (int j = 0; j < m; ++j) {
-      double *o = yout + (size_t)j * (size_t)n + l0;
-      if (l0 + AB_V <= n) ab_st(o, v[j]);
-      else for (int c = 0; c < n - l0; ++c) o[c] = v[j][c];
-    }
-  }
+  if (m == 1) ab_intrp_sum(s, ki, g, hi, y, 1, 1, yout);
+  else if (m == 2) ab_intrp_sum(s, ki, g, hi, y, 2, 2, yout);
+  else ab_intrp_sum(s, ki, g, hi, y, m, AB_V, yout);
 }
 
 /* The arguments and semantics of odin_dop853_run (segments, outputs, codes, stats ST_*,
