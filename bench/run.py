@@ -272,6 +272,9 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         # the implicit method in C on the exact Jacobian (selectable, not auto's choice)
         runs_odin["odin integration, rodas (Rosenbrock 4(3) in C, exact Jacobian)"] = \
             lambda: core._run_rodas(lib, fname, s, grid, x0)
+        # the explicit multistep method, its step bound by stability on this loop
+        runs_odin["odin integration, adams (explicit: its step bound by stability here)"] = \
+            lambda: core._run_adams(lib, fname, s, grid, x0)
     finals = {}
     for k, fn in runs_odin.items():
         r = fn()
@@ -330,7 +333,7 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
                     t_auto / limit, -3 if feedback == "state" else None))
     summary.append((f"{fb} feedback: odin integration / method-independent limit "
                     f"({cheapest})", t_auto / limit_any, -2 if feedback == "output" else None))
-    for k, sta in zip(adams, st_adams):
+    for k, sta in zip(adams if feedback == "output" else [], st_adams):
         what = k.replace("odin integration, ", "").split(" (")[0]
         if "matched" in k:
             what += " (error matched)"

@@ -3,7 +3,11 @@
 algorithm), transliterated statement for statement into Python with NumPy for the loops
 over the components: the reference that tests/test_adams.py compares odin's C Adams with.
 
-Arrays are indexed from 1 as in the Fortran (element 0 unused); phi is (17, n). The driver
+Arrays are indexed from 1 as in the Fortran (element 0 unused); phi is (17, n). The sums of
+squares of the norms are accumulated in the C code's order (four partial sums, over the
+components four at a time, then added) and every ratio to wt is a product with 1/wt, as
+STEP's block 2 writes it (the C code does so everywhere), so that a comparison decided at
+the rounding level (keep the step or double it) is decided alike on both sides. The driver
 ``run`` is DE's with the conventions odin's C code documents (odin/csrc/adams.c): eps = 1,
 weights wt = sqrt(n) (atol + rtol |y|) set before every step, segments with a restart at each
 cut, the step limited to the distance to the cut (as DDEABM with TSTOP) and, within 4 u |t|
@@ -18,6 +22,20 @@ TWOU, FOURU = 2 * U, 4 * U
 TWO = [0.0] + [2.0 ** (i + 1) for i in range(13)]
 GSTR = [0.0, 0.5, 0.0833, 0.0417, 0.0264, 0.0188, 0.0143, 0.0114, 0.00936, 0.00789, 0.00679,
         0.00592, 0.00524, 0.00468]
+
+
+def _ss(v):
+    """sum(v**2) in the C code's order: four lanes over the components four at a time, then
+    the lanes added in turn."""
+    q = np.zeros(-(-len(v) // 4) * 4)
+    q[:len(v)] = v
+    lanes = np.zeros(4)
+    for row in (q * q).reshape(-1, 4):
+        lanes = lanes + row
+    total = 0.0
+    for x in lanes:
+        total += x
+    return total
 
 
 class Step:
@@ -49,14 +67,15 @@ class Step:
         y, eps = self.y, self.eps
         # block 0
         p5eps = 0.5 * eps
-        rnd = TWOU * math.sqrt(float(np.sum((y / wt) ** 2)))
+        iwt = 1.0 / wt
+        rnd = TWOU * math.sqrt(_ss(y * iwt))
         if p5eps < rnd:
             raise ValueError("tolerance below the rounding level")
         g[1], g[2], sig[1] = 1.0, 0.5, 1.0
         if self.start:
             phi[1] = self.yp
             phi[2] = 0.0
-            total = math.sqrt(float(np.sum((self.yp / wt) ** 2)))
+            total = math.sqrt(_ss(self.yp * iwt))
             absh = abs(self.h)
             if eps < 16.0 * total * self.h * self.h:
                 absh = 0.25 * math.sqrt(eps / total)
@@ -133,12 +152,10 @@ class Step:
             temp4 = yp - phi[1]
             erkm2 = erkm1 = 0.0
             if km2 > 0:
-                erkm2 = absh * sig[km1] * GSTR[km2] * math.sqrt(
-                    float(np.sum(((phi[km1] + temp4) / wt) ** 2)))
+                erkm2 = absh * sig[km1] * GSTR[km2] * math.sqrt(_ss((phi[km1] + temp4) * iwt))
             if km2 >= 0:
-                erkm1 = absh * sig[k] * GSTR[km1] * math.sqrt(
-                    float(np.sum(((phi[k] + temp4) / wt) ** 2)))
-            temp5 = absh * math.sqrt(float(np.sum((temp4 / wt) ** 2)))
+                erkm1 = absh * sig[k] * GSTR[km1] * math.sqrt(_ss((phi[k] + temp4) * iwt))
+            temp5 = absh * math.sqrt(_ss(temp4 * iwt))
             err = temp5 * (g[k] - g[kp1])
             erk = temp5 * sig[kp1] * GSTR[k]
             knew = k
@@ -191,7 +208,7 @@ class Step:
         elif knew == km1:
             knext, erk = km1, erkm1
         elif kp1 <= ns:
-            erkp1 = absh * GSTR[kp1] * math.sqrt(float(np.sum((phi[kp2] / wt) ** 2)))
+            erkp1 = absh * GSTR[kp1] * math.sqrt(_ss(phi[kp2] * iwt))
             if k == 1:
                 if not erkp1 >= 0.5 * erk:
                     knext, erk = kp1, erkp1

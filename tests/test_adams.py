@@ -90,6 +90,31 @@ def test_steps_orders_and_samples_are_the_published_algorithms(kepler):
     assert orders.max() >= 8 and st["rhs_evals"] == 1 + 2 * st["steps"] + rejected
 
 
+@pytest.mark.parametrize("tol", [1e-10, 5e-11])
+def test_the_output_feedback_run_is_the_published_algorithms(lib, tol):
+    """The Section 6 output-feedback run (two segments, 21 states, 1201 samples): the C code
+    and the transliterated STEP/INTRP take the same accepted and rejected steps and give the
+    same samples and final state (to 1e-13; the arithmetic is the same, operation for
+    operation), at the default tolerance and at one where the final-state error is 10x
+    dop853's (docs/speed.md): that error is the method's, not the C code's."""
+    s = params.paper(feedback="output")
+    fname = "ode_of"
+    grid, x0 = core.output_grid(s), core.initial_state(lib, s)
+    segs = core.segments(s)
+    tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
+    P = np.array([core.parameter_vector(lib, fname, s, c, r) for _, _, c, r in segs])
+    xs, xf, st, code = integrate.adams(lib, fname).run(x0, tseg, P, grid[1:], tol, tol,
+                                                       log_steps=100000)
+    F = lib.function(fname)
+    ys, yf, hs, rejected, _ = sg_run(lambda t, x, p: np.asarray(F(t, x, [], p, [])[0]).ravel(),
+                                     x0, tseg, P, grid[1:], tol, tol)
+    assert code == 0 and st["steps"] == len(hs) and st["rejected_steps"] == rejected
+    np.testing.assert_allclose(st["h"], hs, rtol=1e-13)
+    scale = np.maximum(np.abs(ys), 1.0)
+    assert np.max(np.abs(xs - ys) / scale) < 1e-13
+    assert np.max(np.abs(xf - yf) / np.maximum(np.abs(yf), 1.0)) < 1e-13
+
+
 def test_kepler_orbit_error_follows_the_tolerance(kepler):
     """DETEST D3 over 5 orbits against Kepler's equation: the tolerance bounds the error of
     each step, and the error at the samples is larger by the orbit's amplification (the phase

@@ -168,14 +168,14 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
   }
   s->g[1] = 1.0; s->g[2] = 0.5; s->sig[1] = 1.0;
   if (s->start) {
-    double sum = 0.0;
-    double *phi1 = PHI(s, 1), *phi2 = PHI(s, 2);
-    for (int l = 0; l < n; ++l) {
-      phi1[l] = yp[l]; phi2[l] = 0.0;
-      const double q = yp[l] * iwt[l];
-      sum += q * q;
+    ab_v sv = {0};
+    for (int l0 = 0; l0 < np; l0 += AB_V) {
+      const ab_v ypv = ab_ld(yp + l0), q = ypv * ab_ld(iwt + l0);
+      ab_st(PHI(s, 1) + l0, ypv);
+      ab_st(PHI(s, 2) + l0, (ab_v){0});
+      sv += q * q;
     }
-    sum = sqrt(sum);
+    const double sum = sqrt(ab_sum(&sv));
     double absh = fabs(s->h);
     if (s->eps < 16.0 * sum * s->h * s->h) absh = 0.25 * sqrt(s->eps / sum);
     s->h = fmax(absh, min_step);
