@@ -46,6 +46,10 @@
 #define AB_TWOU DBL_EPSILON
 #define AB_FOURU (2.0 * DBL_EPSILON)
 
+/* 1 / i (as 1.0 / i computes it: a correctly rounded quotient), for INTRP */
+static const double AB_INV[14] = {0, 1.0 / 1, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6,
+                                  1.0 / 7, 1.0 / 8, 1.0 / 9, 1.0 / 10, 1.0 / 11, 1.0 / 12,
+                                  1.0 / 13};
 /* STEP's constants: 2^(k+1) and the error constants of the constant-step formulas */
 static const double AB_TWO[14] = {0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0, 512.0,
                                   1024.0, 2048.0, 4096.0, 8192.0};
@@ -199,7 +203,8 @@ static int ab_step(ab_t *s, rhs_t *r, double *x, double *y, double min_step, lon
      * phi_i = sum_{m >= i} phi_m* (i = k down to 1, STEP's order of operations); phi_{k+2}
      * = phi_{k+1}, phi_{k+1} = 0 */
     double bsc[AB_KMAX + 2];
-    for (int i = 1; i <= k; ++i) bsc[i] = i >= nsp1 ? s->beta[i] : 1.0;
+    for (int i = 1; i <= k; ++i) bsc[i] = 1.0;
+    for (int i = nsp1; i <= k; ++i) bsc[i] = s->beta[i];
     const double *g = s->g;
     for (int l0 = 0; l0 < np; l0 += AB_V) {
       ab_v acc = {0}, pp = {0};
@@ -372,7 +377,7 @@ static void ab_intrp(const ab_t *s, double x, const double *restrict y, const do
   const int ki = s->kold + 1;
   ab_v hi = {0}, w[AB_KMAX + 3], g[AB_KMAX + 3];
   for (int j = 0; j < m; ++j) hi[j] = xo[j] - x;     /* lanes m..AB_V-1: hi = 0, unused */
-  for (int i = 1; i <= ki; ++i) w[i] = (ab_v){0} + 1.0 / i;
+  for (int i = 1; i <= ki; ++i) w[i] = (ab_v){0} + AB_INV[i];
   g[1] = (ab_v){0} + 1.0;
   double term = 0.0;
   for (int j = 2; j <= ki; ++j) {
