@@ -2,7 +2,7 @@
 
 dx/dt = f(t, x, p_k) on each segment [t_k, t_k+1] of constant inputs p_k (s), the state
 carried across the cuts and the integrator restarted at each (odin.core's segments; a
-sampled-data loop's periods are segments too). Three integrators:
+sampled-data loop's periods are segments too). Four integrators:
 
 - ``cvodes``: CVODES BDF with the generated exact Jacobian, through CasADi (odin.core).
 - ``dop853``: Dormand-Prince 8(5,3) with dense output of order 7 (Hairer, Norsett, Wanner,
@@ -195,8 +195,8 @@ def _build(src, code, name):
     written."""
     compiler = loader.find_compiler()
     if compiler is None:
-        raise loader.CompileError("the C integrators (dop853, rodas) need a C compiler (set CC "
-                                  "or install cc/gcc), or choose --integrator cvodes")
+        raise loader.CompileError("the C integrators (dop853, rodas, adams) need a C compiler "
+                                  "(set CC or install cc/gcc), or choose --integrator cvodes")
     native = CFLAGS[:1] + NATIVE + (f"-DODIN_CPU={_cpu_id()}",) + CFLAGS[1:]
     try:
         return _compile_first(src, code, name, compiler, None, (native, CFLAGS))

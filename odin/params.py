@@ -194,7 +194,8 @@ SUFFIX = {"output": "of", "state": "sf"}
 OLD_FEEDBACK = {"of": "output", "sf": "state"}
 RENAMED_FIELDS = {("solver", "sigma"): "saturation"}
 PLANTS = ("reduced", "full")
-INTEGRATORS = ("auto", "cvodes", "dop853", "rodas", "adams")   # odin.integrate: which one runs the loop
+# odin.integrate: which one runs the loop
+INTEGRATORS = ("auto", "cvodes", "dop853", "rodas", "adams")
 
 
 @dataclass(frozen=True)
