@@ -90,6 +90,22 @@ def test_steps_orders_and_samples_are_the_published_algorithms(kepler):
     assert orders.max() >= 8 and st["rhs_evals"] == 1 + 2 * st["steps"] + rejected
 
 
+def test_compensated_summation_is_the_published_algorithms(kepler):
+    """At rtol = atol = 1e-14 the tolerance is within 100x of the rounding level and STEP sums
+    the predictor and corrector with compensation (phi_15, phi_16): one orbit, the same steps
+    and samples as the transliteration, and within 1e-12 of Kepler's equation."""
+    a, F = kepler
+    tout = np.linspace(0.1, 2 * math.pi, 20)
+    xs, xf, st, code = a.run(X0, [0.0, 2 * math.pi], [[1.0]], tout, 1e-14, 1e-14,
+                             log_steps=100000)
+    f = (lambda t, x, p: np.asarray(F(t, x, [], p, [])[0]).ravel())
+    ys, yf, hs, rejected, _ = sg_run(f, X0, [0.0, 2 * math.pi], [[1.0]], tout, 1e-14, 1e-14)
+    assert code == 0 and st["steps"] == len(hs) and st["rejected_steps"] == rejected
+    np.testing.assert_allclose(st["h"], hs, rtol=1e-13)
+    np.testing.assert_allclose(xs, ys, rtol=0, atol=1e-14)
+    assert np.max(np.abs(xs - kepler_exact(tout))) < 1e-12
+
+
 @pytest.mark.parametrize("tol", [1e-10, 5e-11])
 def test_the_output_feedback_run_is_the_published_algorithms(lib, tol):
     """The Section 6 output-feedback run (two segments, 21 states, 1201 samples): the C code
