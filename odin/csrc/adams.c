@@ -453,7 +453,7 @@ int odin_adams_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_si
       if (s.h >= tb - t) { s.h = tb - t; s.to_end = 1; s.h_end = s.h; s.xend = tb; }
       for (int l = 0; l < n; ++l) s.iwt[l] = 1.0 / (sqrt_n * (atol + rtol * fabs(y[l])));
       const int rc = ab_step(&s, &r, &t, y, min_step, &st[ST_REJ]);
-      if (rc) {
+      if (rc) {   /* 3, a tolerance below the rounding level (rtol < 4 twou): bad input */
         code = rc == 1 ? ODIN_FUNCTION_FAILED : rc == 2 ? ODIN_STEP_TOO_SMALL : ODIN_BAD_INPUT;
         break;
       }
