@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import functools
 import json
 import math
 import os
@@ -203,22 +204,33 @@ def _pipeline(lib, s):
     return _WORKER[key]
 
 
-def _mapped(pipe, n):
+def _threads(n, threads):
+    """Threads for a chunk of n runs: ``threads`` when given (a Dask task: one, the workers
+    and their threads are the parallelism), else every core."""
+    return max(1, min(n, threads or os.cpu_count() or 1))
+
+
+def _mapped(pipe, n, threads=None):
     run, maps = pipe[4], pipe[5]
-    if n not in maps:
-        maps[n] = run.map(n, "thread", min(n, os.cpu_count() or 1)) if n > 1 else run
-    return maps[n]
+    k = _threads(n, threads)
+    if (n, k) not in maps:
+        maps[(n, k)] = run.map(n, "thread", k) if n > 1 else run
+    return maps[(n, k)]
 
 
-def run_chunk(base_dict, indices, seed, radius, vary_gains, saturation, backend, ranges=()):
+def run_chunk(base_dict, indices, seed, radius, vary_gains, saturation, backend, ranges=(),
+              threads=None):
     """Integrate runs ``indices`` of a sweep; return their summary rows (dicts). Runs that make
-    the integrator fail are retried alone and reported with their error."""
+    the integrator fail are retried alone and reported with their error. ``threads``: how
+    many threads the chunk's runs share (default: every core; a Dask task is given one, so
+    that a worker of one thread uses one core and the workers scale)."""
     base = scenario_mod.from_dict(base_dict)
     lib = loader.library(saturation, backend)
     draws = Draws(base, seed, radius, vary_gains, draws=ranges)
     scen = [draws.scenario(i) for i in indices]
     # the sampled-data loop (controller.sample_time) runs each scenario through odin.sampled
-    rows_of = (_integrate if base.controller.sample_time is None else
+    rows_of = (functools.partial(_integrate, threads=threads)
+               if base.controller.sample_time is None else
                lambda lib, scen: _sampled_rows(lib, scen))
     try:
         rows = rows_of(lib, scen)
@@ -258,11 +270,11 @@ def _sampled_rows(lib, scen):
     return rows
 
 
-def _integrate(lib, scen):
+def _integrate(lib, scen, threads=None):
     """Summary rows for scenarios that differ only in initial conditions, loads and gains."""
     so = scen[0].solver
     if integrate.choose(so.feedback, so.integrator, lib.backend) in ("dop853", "adams"):
-        return _integrate_dop853(lib, scen)
+        return _integrate_dop853(lib, scen, threads)
     n = len(scen)
     pipe = _pipeline(lib, scen[0])
     fname, dname, grid, segs = pipe[:4]
@@ -272,14 +284,14 @@ def _integrate(lib, scen):
     args += [np.column_stack([core.parameter_vector(lib, dname, s, cmd, tau_rd) for s in scen])
              for _, _, cmd, tau_rd in segs]
     emax, thmin, thmax, peak, ms, tlmin, tlmax = (np.array(o) for o in
-                                                  _mapped(pipe, n)(*args))
+                                                  _mapped(pipe, n, threads)(*args))
     if not (np.all(np.isfinite(emax)) and np.all(np.isfinite(peak))):
         raise RuntimeError("non-finite state")
     return _rows(scen, grid, emax[0].reshape(n, len(grid)), thmin.T, thmax.T, peak.T, ms.T,
                  tlmin.T, tlmax.T)
 
 
-def _integrate_dop853(lib, scen):
+def _integrate_dop853(lib, scen, threads=None):
     """The same rows by odin.integrate's dop853 (or adams, when chosen): each thread runs a
     batch of whole runs in one C call, then the diagnostics at every sample in another (the
     GIL is released)."""
@@ -321,7 +333,7 @@ def _integrate_dop853(lib, scen):
         tl = th[:, late]
         return codes, e, th.min(axis=1), th.max(axis=1), peak, ms, tl.min(axis=1), tl.max(axis=1)
 
-    threads = max(1, min(n, os.cpu_count() or 1))
+    threads = _threads(n, threads)
     cuts = np.linspace(0, n, threads + 1).astype(int)
     with ThreadPoolExecutor(threads) as ex:
         parts = list(ex.map(part, [slice(a, b) for a, b in zip(cuts, cuts[1:])]))
@@ -332,7 +344,7 @@ def _integrate_dop853(lib, scen):
         if so.integrator != "auto":
             raise RuntimeError(why)       # run_chunk retries each run alone and reports it
         alone = scen[k].replace(solver={"integrator": "cvodes"})
-        rows[k] = dict(_integrate(lib, [alone])[0], status=f"ok (cvodes; {why})")
+        rows[k] = dict(_integrate(lib, [alone], 1)[0], status=f"ok (cvodes; {why})")
     return rows
 
 
@@ -467,8 +479,9 @@ def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progres
                 emit(k, run_chunk(*args, idx, seed, radius, vary_gains, sig, be, ranges))
         else:
             from dask.distributed import as_completed
+            # one thread per task: Dask's workers and their threads are the parallelism
             futs = {client.submit(run_chunk, *args, idx, seed, radius, vary_gains, sig, be,
-                                  ranges, pure=False): k for k, idx in enumerate(chunks)}
+                                  ranges, 1, pure=False): k for k, idx in enumerate(chunks)}
             with _quiet_distributed(), _scheduler_lost(scheduler if own else client):
                 for fut in as_completed(futs):
                     emit(futs[fut], fut.result())

@@ -3,6 +3,8 @@ same run, the Dask path gives the same table as the local one, and bad input is 
 import csv
 import math
 
+import os
+
 import numpy as np
 import pytest
 from conftest import extra_reason
@@ -57,6 +59,30 @@ def test_dask_local_cluster_same_table(tmp_path):
         montecarlo.sweep(BASE, 10, seed=7, chunk=3, scheduler=client,
                          out_csv=tmp_path / "dask.csv", progress=False)
     assert _rows(tmp_path / "local.csv") == _rows(tmp_path / "dask.csv")
+
+
+def test_a_dask_task_runs_on_one_thread(monkeypatch):
+    """On Dask, the workers and their threads are the parallelism: each task (a chunk) runs
+    its runs on one thread, so a worker of one thread uses one core (a chunk on every core
+    made a '1-worker' cluster use both cores, and two workers no faster: efficiency 0.58);
+    without Dask a chunk uses every core."""
+    distributed = pytest.importorskip("dask.distributed",
+                                      reason=extra_reason("dask", "dask.distributed"))
+    seen = []
+    real = montecarlo._integrate_dop853
+
+    def spy(lib, scen, threads=None):
+        seen.append(montecarlo._threads(len(scen), threads))
+        return real(lib, scen, threads)
+    monkeypatch.setattr(montecarlo, "_integrate_dop853", spy)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        montecarlo.sweep(BASE, 8, seed=7, chunk=4, scheduler=client, progress=False)
+    assert seen == [1, 1]
+    seen.clear()
+    montecarlo.sweep(BASE, 8, seed=7, chunk=8, progress=False)
+    assert seen == [min(8, os.cpu_count())]
 
 
 def test_cli_sweep_and_rerun(tmp_path, capsys):

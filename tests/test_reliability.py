@@ -393,8 +393,8 @@ def test_sweep_nan_row_not_converged(monkeypatch):
     so a NaN once passed as 'below tolerance'): it is reported as a failure."""
     real = montecarlo._mapped
 
-    def poisoned(pipe, n):
-        f = real(pipe, n)
+    def poisoned(pipe, n, threads=None):
+        f = real(pipe, n, threads)
 
         def call(*args):
             emax, *rest = f(*args)
