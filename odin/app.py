@@ -592,11 +592,30 @@ requestAnimationFrame(() => requestAnimationFrame(() => {
 """
 
 
+JS_SET_TEXT = """
+// a Div's new text written into its view's element, the model's text set without a change
+// event: Bokeh would render the view again and lay out its whole root (a root of 17 gain
+// rows for a changed condition), about 14 ms of the browser's time per change; the browser
+// lays the element out itself. Not a Div, or no view yet: Bokeh's own way.
+function odin_set_text(div, text) {
+    if (div.text === text) { return; }
+    const view = div.type === "Div" && !div.render_as_text ? Bokeh.index.find_one(div) : null;
+    if (view != null && view.markup_el != null && !text.includes("$")) {
+        div.setv({text: text}, {silent: true});
+        view.markup_el.innerHTML = text;
+    } else {
+        div.setv({text: text}, {sync: false});
+    }
+}
+"""
+
+
 def js_texts(names):
     """CustomJS code that copies the one-row columns of the texts source into the Divs of the
-    same names (given as args), in the one browser task of the message that changed it."""
-    return "\n".join(f"if ({n}.text !== texts.data[{n!r}][0]) {{ {n}.setv({{text: "
-                     f"texts.data[{n!r}][0]}}, {{sync: false}}); }}" for n in names)
+    same names (given as args), in the one browser task of the message that changed it; not
+    sent back to the server (JS_SET_TEXT)."""
+    return JS_SET_TEXT + "\n".join(f"odin_set_text({n}, texts.data[{n!r}][0]);"
+                                    for n in names)
 
 
 # Two costs of Bokeh 3's paint that this page does not need, measured in Chrome's profiler

@@ -412,6 +412,7 @@ def test_page_loads(page):
     # run's own columns (odin.sampled, the code odin sim --sample-time 0.01 runs)
     strip = wait_text(page, "robustness_strip", "RMS position")
     assert strip.count("<td") == 7 and "Ts = 0.01 s" in strip
+    page.get_by_text("mass, inertia +20 %").first.wait_for(state="visible", timeout=WAIT_MS)
     from odin import loader, robustness, sampled
     s = params.paper().replace(controller={"sample_time": 0.01,
                                            "substeps": robustness.substeps(0.01)})
@@ -514,7 +515,10 @@ def test_inadmissible_gain_shows_the_failed_condition(page):
     wait_text(page, "cond_k21", "holds, margin")
     set_model(page, "gain_k21", "value", 1700)
     text = wait_text(page, "cond_k21", "FAILS")
-    assert f"FAILS by {-margin_47(1700, 600):.6g} N" in text          # 180.3 N by hand
+    assert f"FAILS by {-margin_47(1700, 600):.6g} N" in text          # 243.455 N by hand
+    # and on the screen, not only in the model (odin.app.JS_SET_TEXT writes the element)
+    shown = page.get_by_text(f"FAILS by {-margin_47(1700, 600):.6g} N").first
+    shown.wait_for(state="visible", timeout=WAIT_MS)
     status = wait_text(page, "status", "not run")
     assert "condition (47) fails" in status
     set_model(page, "gain_beta_u1", "value", 1.5)
