@@ -45,7 +45,8 @@ def configure(p):
     p.add_argument("--chunk", type=int, default=64, help="runs per mapped integrator call "
                                                          "(default 64)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on the Dask distributed cluster at ADDRESS (extra 'dask')")
+                   help="run on the Dask distributed cluster at ADDRESS (extra 'dask'); "
+                        "each chunk runs on one thread of a worker")
     p.add_argument("--worst", type=int, default=5, help="worst cases to list (default 5)")
     p.add_argument("--rerun", type=int, metavar="I",
                    help="re-run run I alone with full output (time series, Fig. 2) in --out")
