@@ -1318,7 +1318,10 @@ def _html(text, ok):
 
 
 def serve(host, port, folder, initial=None, backend="auto", ready=None):
-    """Serve the page until Ctrl-C; call ``ready(url)`` once listening."""
+    """Serve the page until Ctrl-C; call ``ready(url)`` once listening. The gains check and
+    the robustness strip run in a worker process started by multiprocessing's "spawn", which
+    imports the main module again: a script that calls serve() itself must do so under
+    ``if __name__ == "__main__":`` (the commands `odin app` and `python -m odin app` do)."""
     try:
         from bokeh.application import Application
         from bokeh.application.handlers.function import FunctionHandler
