@@ -448,6 +448,9 @@ def background_strip(slot, gen, s):
     return None if h is None else (h,)
 
 
+QUIET_TRACKER = "ignore:resource_tracker:UserWarning"
+
+
 class Background:
     """The slow work of the pages (the gains check, the robustness strip: about 0.5 s once
     the settings rest) in one worker process at the lowest CPU priority (nice 19), so that
@@ -465,6 +468,7 @@ class Background:
         self.backend = backend
         self._lock = threading.Lock()
         self._slots = iter(range(1 << 62))
+        self._free = []
         self.pool = None
         self.pid = None
         self._start(saturation or params.Solver().saturation)
@@ -473,6 +477,11 @@ class Background:
         # the worker is spawned inside submit(), in this thread: with SIGINT and SIGTERM
         # blocked here it starts with them blocked, so a Ctrl-C while it imports cannot
         # print its traceback; _background_init ignores SIGINT, then unblocks
+        # multiprocessing's resource tracker (a process of its own, started with this
+        # interpreter's -W options) warns in two lines on the terminal about the queues'
+        # semaphores when the server was killed outright; it cleans them up either way
+        if QUIET_TRACKER not in sys.warnoptions:
+            sys.warnoptions.append(QUIET_TRACKER)
         old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
             self.pool = concurrent.futures.ProcessPoolExecutor(
@@ -488,8 +497,14 @@ class Background:
             self.pid = fut.result()
 
     def slot(self):
+        """A slot no open page holds (pages beyond SLOTS at once share slots: their checks
+        may then be skipped as stale, never shown for other settings)."""
         with self._lock:
-            return next(self._slots) % self.SLOTS
+            return self._free.pop() if self._free else next(self._slots) % self.SLOTS
+
+    def release(self, slot):
+        with self._lock:
+            self._free.append(slot)
 
     def current(self, slot, gen):
         self.gens[slot] = gen
@@ -596,11 +611,13 @@ JS_SET_TEXT = """
 // a Div's new text written into its view's element, the model's text set without a change
 // event: Bokeh would render the view again and lay out its whole root (a root of 17 gain
 // rows for a changed condition), about 14 ms of the browser's time per change; the browser
-// lays the element out itself. Not a Div, or no view yet: Bokeh's own way.
+// lays the element out itself, as DivView.render writes it (innerHTML, no TeX: every text
+// Div of the page has disable_math). Otherwise, or with no view yet: Bokeh's own way.
 function odin_set_text(div, text) {
     if (div.text === text) { return; }
-    const view = div.type === "Div" && !div.render_as_text ? Bokeh.index.find_one(div) : null;
-    if (view != null && view.markup_el != null && !text.includes("$")) {
+    const plain = div.type === "Div" && !div.render_as_text && div.disable_math;
+    const view = plain ? Bokeh.index.find_one(div) : null;
+    if (view != null && view.markup_el != null) {
         div.setv({text: text}, {silent: true});
         view.markup_el.innerHTML = text;
     } else {
@@ -675,6 +692,8 @@ class Page:
         self.bm, self.doc, self.folder = bm, doc, pathlib.Path(folder)
         self.lib_for, self.executor = lib_for, executor
         self.slot = executor.slot()           # this page's generation in the worker
+        self.closed = False
+        doc.on_session_destroyed(lambda ctx: self._close())
         self.pending = False
         self.loading = False
         self.generation = 0
@@ -766,6 +785,10 @@ class Page:
         self.w_check = bm.PreText(text="", width=640, height=150, name="gains_check")
         self.w_strip = bm.Div(text=STRIP_WAITING, width=860, name="robustness_strip",
                               styles={"font-size": "12px"})
+        # no Div of the page typesets TeX: a typed or file-given "$$...$$" is shown as typed
+        for d in (*self.w_cond.values(), self.w_cond10, self.w_status, self.w_export_status,
+                  self.w_strip, self.w_mission_note):
+            d.disable_math = True
         # the texts an update changes travel in one message (one source, copied into the
         # Divs by CustomJS in the browser): each Div's own message would be laid out and
         # painted on its own, a few ms each (docs/app.md, Latency)
@@ -1230,13 +1253,25 @@ class Page:
             def done(result, error):
                 if error is not None:
                     result = fail(error)
-                if result is not None:  # None: a newer change came first
+                if result is None or self.closed:   # a newer change came first, or gone
+                    return
+                try:
                     self.doc.add_next_tick_callback(lambda: self._guard(show, gen, *result))
+                except Exception:   # noqa: BLE001 - the page closed meanwhile: no one to tell
+                    if not self.closed:
+                        raise
             return done
         bg.submit(background_check, self.slot, gen, s, done=later(
             self._show_check, lambda e: (f"gains check failed: {e}", None)))
         bg.submit(background_strip, self.slot, gen, s, done=later(
             self._show_strip, lambda e: (html.escape(f"robustness strip failed: {e}"),)))
+
+    def _close(self):
+        """The browser left: the page's jobs in the worker stop, its slot is free again."""
+        self.closed = True
+        self.generation += 1
+        self.executor.current(self.slot, self.generation)
+        self.executor.release(self.slot)
 
     def _clear_check(self, why=CHECK_WAITING, strip_why=STRIP_WAITING):
         self._text("gains_check", why)

@@ -700,6 +700,12 @@ def test_hostile_changes_from_the_page(page, server):
         if needle is not None:
             status = wait_text(page, "status", needle.replace(">", "&gt;"))
             assert needle in status.replace("&gt;", ">"), (name, value, status)
+    # a typed text is shown as typed, never typeset as TeX (nor run as HTML)
+    set_model(page, "dep_sensors.sigma_x", "value", "$$x^2$$")
+    wait_text(page, "status", "must be a number")
+    page.get_by_text("got '$$x^2$$'").first.wait_for(state="visible", timeout=WAIT_MS)
+    assert page.locator("mjx-container").count() == 0
+    set_model(page, "dep_sensors.sigma_x", "value", "0.0")
     set_model(page, "export_name", "value", "../outside")
     page.locator(".bk-btn", has_text="export scenario TOML").click(timeout=WAIT_MS)
     wait_text(page, "export_status", "refused")
@@ -709,7 +715,6 @@ def test_hostile_changes_from_the_page(page, server):
     assert _alive(server.url) and server.proc.poll() is None
 
 
-@pytest.mark.slow
 def _children(pid):
     """{pid: nice} of the processes whose parent is ``pid`` (from /proc)."""
     out = {}
@@ -724,6 +729,31 @@ def _children(pid):
     return out
 
 
+def test_slots_of_closed_pages_are_reused():
+    """Each open page holds its own slot of generations in the worker; a closed page's slot is
+    handed out again (a counter alone wraps after SLOTS pages and two open pages would then
+    cancel each other's checks), and a job of older settings is skipped as stale."""
+    bg = app.Background.__new__(app.Background)     # the bookkeeping only: no worker
+    bg._lock, bg._free, bg._slots = __import__("threading").Lock(), [], iter(range(1 << 62))
+    bg.gens = [0] * app.Background.SLOTS
+    a, b = bg.slot(), bg.slot()
+    assert a != b
+    bg.release(a)
+    assert bg.slot() == a
+    for _ in range(app.Background.SLOTS):          # open, close, open, ...: never wraps
+        s = bg.slot()
+        bg.release(s)
+    assert bg.slot() not in (a, b)
+    old, app._GENS = app._GENS, bg.gens
+    try:
+        bg.current(b, 5)
+        assert app._stale(b, 4) and not app._stale(b, 5)
+        assert app.background_check(b, 4, None) is None
+    finally:
+        app._GENS = old
+
+
+@pytest.mark.slow
 @pytest.mark.skipif(not pathlib.Path("/proc/self/stat").exists(), reason="needs /proc")
 def test_the_worker_is_low_priority_and_ends_with_the_server(tmp_path):
     """The gains check and the strip run in a worker process at nice 19 (odin.app.Background),
@@ -745,6 +775,7 @@ def test_the_worker_is_low_priority_and_ends_with_the_server(tmp_path):
     assert not pathlib.Path(f"/proc/{worker[0]}").exists()
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_with_one_line(server):
     """Last in this file: Ctrl-C ends the shared server (exit 130, one line on stderr). Over
     the whole life of the server, hostile messages included, no traceback was printed: the
