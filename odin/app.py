@@ -392,6 +392,13 @@ def _background_init(gens, backend):
     worker), the library loaded once."""
     global _GENS
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # the strip's runs may fail on purpose (settings the integrator cannot finish): CVODES and
+    # CasADi then print to the terminal the server shares; the page shows the outcome, so the
+    # worker's own output goes nowhere (its errors come back through the jobs' results)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+    os.close(devnull)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
         os.nice(19)
@@ -879,9 +886,11 @@ class Page:
         self.f_VW.extra_y_ranges["W"].renderers = [w]
         self.f_VW.add_layout(bm.LinearAxis(y_range_name="W", axis_label="W"), "right")
         self.eig = bm.ColumnDataSource(data={"re": [], "im": []}, name="eigenvalues")
+        # its ranges set from each check's eigenvalues (_show_check): a DataRange1d with no
+        # data (between two checks) warns in the browser's console at every paint
         self.f_eig = figure(title="eigenvalues on the line (gains check)",
                             x_axis_label="Re (1/s)", y_axis_label="Im (1/s)", name="fig_eig",
-                            **kw)
+                            x_range=bm.Range1d(-1.0, 0.1), y_range=bm.Range1d(-1.0, 1.0), **kw)
         self.f_eig.scatter("re", "im", source=self.eig, size=7)
         # the keys of the plots as static HTML, not Bokeh legends: a legend is drawn on the
         # canvas at every repaint, its text measured again (a third of the browser's time)
@@ -1287,9 +1296,14 @@ class Page:
         if gen != self.generation:
             return
         self._text("gains_check", text)
-        eig = eig or []
-        self.eig.data = {"re": [complex(z).real for z in eig],
-                         "im": [complex(z).imag for z in eig]}
+        eig = [complex(z) for z in eig or [] if np.isfinite(complex(z))]
+        self.eig.data = {"re": [z.real for z in eig], "im": [z.imag for z in eig]}
+        if eig:
+            for rng, vals in ((self.f_eig.x_range, [z.real for z in eig] + [0.0]),
+                              (self.f_eig.y_range, [z.imag for z in eig])):
+                lo, hi = min(vals), max(vals)
+                pad = 0.05 * (hi - lo) if hi > lo else max(abs(lo), 1.0)
+                rng.update(start=lo - pad, end=hi + pad)
 
     def _status(self, text, bad, more=()):
         self._text("status", "<br>".join([_html(text, not bad)] + [_html(m, None) for m in more]))
