@@ -163,11 +163,16 @@ def _c_library() -> ctypes.CDLL:
     return _declare(ctypes.CDLL(str(_build(CSRC, CSRC.read_bytes(), "odin_dop853"))))
 
 
+def _including_dop853(src, name):
+    """The library of ``src``, a file that includes dop853.c, compiled once into the cache
+    (the cache key: both files)."""
+    return ctypes.CDLL(str(_build(src, CSRC.read_bytes() + src.read_bytes(), name)))
+
+
 @functools.lru_cache(maxsize=None)
 def _rodas_library() -> ctypes.CDLL:
     """odin/csrc/rodas.c (with the dop853.c it includes) compiled once into the cache."""
-    code = CSRC.read_bytes() + RODAS_SRC.read_bytes()    # the cache key: both files
-    return _declare_rodas(ctypes.CDLL(str(_build(RODAS_SRC, code, "odin_rodas"))))
+    return _declare_rodas(_including_dop853(RODAS_SRC, "odin_rodas"))
 
 
 @functools.lru_cache(maxsize=None)
@@ -179,8 +184,7 @@ def _py_rodas_library() -> ctypes.PyDLL:
 @functools.lru_cache(maxsize=None)
 def _adams_library() -> ctypes.CDLL:
     """odin/csrc/adams.c (with the dop853.c it includes) compiled once into the cache."""
-    code = CSRC.read_bytes() + ADAMS_SRC.read_bytes()    # the cache key: both files
-    return _declare_adams(ctypes.CDLL(str(_build(ADAMS_SRC, code, "odin_adams"))))
+    return _declare_adams(_including_dop853(ADAMS_SRC, "odin_adams"))
 
 
 @functools.lru_cache(maxsize=None)

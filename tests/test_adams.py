@@ -16,6 +16,7 @@ import time
 import casadi as ca
 import numpy as np
 import pytest
+from c_functions import check_nan_rhs, compiled
 from shampine_gordon import run as sg_run
 
 from odin import core, errors, integrate, loader, params
@@ -40,19 +41,12 @@ def _kepler_function():
                        ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
 
 
-def _compiled(F, folder):
-    name = F.name()
-    cg = ca.CodeGenerator(f"{name}.c")
-    cg.add(F)
-    cg.generate(str(folder) + "/")
-    src = folder / f"{name}.c"
-    return loader.compile_source(src, src.read_bytes(), name, loader.find_compiler(), folder)
 
 
 @pytest.fixture(scope="module")
 def kepler(tmp_path_factory):
     F = _kepler_function()
-    return integrate.Adams(_compiled(F, tmp_path_factory.mktemp("kepler_ab")), F), F
+    return integrate.Adams(compiled(F, tmp_path_factory.mktemp("kepler_ab")), F), F
 
 
 X0 = np.array([1 - E, 0.0, 0.0, math.sqrt((1 + E) / (1 - E))])
@@ -186,19 +180,7 @@ def test_right_hand_side_turning_nan_is_reported_as_such(tmp_path):
     """x' = sqrt(p0 - t): NaN after t = p0. The code says the right-hand side was not finite
     (3), and the outputs before p0 are on the exact solution x = (2/3) (p0^(3/2) -
     (p0 - t)^(3/2))."""
-    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 1), ca.SX.sym("p", 1)
-    z, u = ca.SX.sym("z", 0), ca.SX.sym("u", 0)
-    F = ca.Function("sq_ab", [t, x, z, p, u], [ca.sqrt(p[0] - t), ca.SX(0, 1), ca.SX(0, 1),
-                                               ca.SX(0, 1)], ["t", "x", "z", "p", "u"],
-                    ["ode", "alg", "quad", "zero"])
-    a = integrate.Adams(_compiled(F, tmp_path), F)
-    tout = np.arange(1, 31) * 0.1
-    X, _, st, code = a.run([0.0], [0.0, 3.0], [[2.0]], tout, 1e-10, 1e-10)
-    assert code == 3, integrate.CODES.get(code)
-    k = st["outputs"]
-    assert 19 <= k <= 20
-    exact = 2 / 3 * (2.0 ** 1.5 - (2.0 - tout[:k]) ** 1.5)
-    np.testing.assert_allclose(X[:k, 0], exact, rtol=1e-7, atol=1e-9)
+    check_nan_rhs(integrate.Adams, tmp_path, "sq_ab")
 
 
 def test_ctrl_c_stops_a_run(kepler):

@@ -13,6 +13,7 @@ import pathlib
 import casadi as ca
 import numpy as np
 import pytest
+from c_functions import check_nan_rhs, compiled, dae
 
 from odin import core, integrate, loader, montecarlo, output, params
 
@@ -56,20 +57,7 @@ def test_tableau_is_hairers():
 
 def _toy_function():
     t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 4), ca.SX.sym("p", 2)
-    z, u = ca.SX.sym("z", 0), ca.SX.sym("u", 0)
-    ode = ca.vertcat(-x[1], x[0], -x[2] ** 2, p[0] * ca.cos(p[1] * t))
-    return ca.Function("toy", [t, x, z, p, u], [ode, ca.SX(0, 1), ca.SX(0, 1), ca.SX(0, 1)],
-                       ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
-
-
-def _compiled(F, folder):
-    """F generated as C and compiled like the project's code (the library's path)."""
-    name = F.name()
-    cg = ca.CodeGenerator(f"{name}.c")
-    cg.add(F)
-    cg.generate(str(folder) + "/")
-    src = folder / f"{name}.c"
-    return loader.compile_source(src, src.read_bytes(), name, loader.find_compiler(), folder)
+    return dae("toy", t, x, p, ca.vertcat(-x[1], x[0], -x[2] ** 2, p[0] * ca.cos(p[1] * t)))
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +66,7 @@ def toy(tmp_path_factory):
     like the project's code: x = (cos t, sin t, 1/(5 + t), p0 sin(p1 t)/p1) from
     x(0) = (1, 0, 0.2, 0)."""
     F = _toy_function()
-    path = _compiled(F, tmp_path_factory.mktemp("toy"))
+    path = compiled(F, tmp_path_factory.mktemp("toy"))
 
     def exact(tt, pp):
         return np.array([np.cos(tt), np.sin(tt), 1 / (5 + tt), pp[0] * np.sin(pp[1] * tt) / pp[1]])
@@ -253,20 +241,7 @@ def test_right_hand_side_turning_nan_is_reported_as_such(tmp_path):
     down to 10 ulp; the code then says the right-hand side was not finite (3), not merely that
     the step became too small (2), and every output before p0 is on the exact solution
     x = (2/3) (p0^(3/2) - (p0 - t)^(3/2))."""
-    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 1), ca.SX.sym("p", 1)
-    z, u = ca.SX.sym("z", 0), ca.SX.sym("u", 0)
-    F = ca.Function("sq", [t, x, z, p, u], [ca.sqrt(p[0] - t), ca.SX(0, 1), ca.SX(0, 1),
-                                            ca.SX(0, 1)], ["t", "x", "z", "p", "u"],
-                    ["ode", "alg", "quad", "zero"])
-    d = integrate.Dop853(_compiled(F, tmp_path), F)
-    tout = np.arange(1, 31) * 0.1
-    X, _, st, code = d.run([0.0], [0.0, 3.0], [[2.0]], tout, 1e-10, 1e-10)
-    assert code == 3, integrate.CODES.get(code)
-    k = st["outputs"]
-    assert 19 <= k <= 20
-    exact = 2 / 3 * (2.0 ** 1.5 - (2.0 - tout[:k]) ** 1.5)
-    np.testing.assert_allclose(X[:k, 0], exact,
-                               rtol=1e-7, atol=1e-9)
+    check_nan_rhs(integrate.Dop853, tmp_path, "sq")
 
 
 def test_failure_keeps_samples(lib, monkeypatch):

@@ -15,6 +15,7 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from c_functions import check_nan_rhs, compiled
 
 from odin import core, integrate, loader, params
 
@@ -96,15 +97,8 @@ def _vdpol_function():
 
 
 def _compiled(F, folder):
-    """F and its Jacobian (CasADi's jac_<F>, as derive emits them) generated as C and
-    compiled like the project's code."""
-    name = F.name()
-    cg = ca.CodeGenerator(f"{name}.c")
-    cg.add(F)
-    cg.add(F.jacobian())
-    cg.generate(str(folder) + "/")
-    src = folder / f"{name}.c"
-    return loader.compile_source(src, src.read_bytes(), name, loader.find_compiler(), folder)
+    """F and its Jacobian (CasADi's jac_<F>, as derive emits them), compiled."""
+    return compiled(F, folder, jacobian=True)
 
 
 @pytest.fixture(scope="module")
@@ -215,19 +209,7 @@ def test_right_hand_side_turning_nan_is_reported_as_such(tmp_path):
     """x' = sqrt(p0 - t): NaN after t = p0. The code says the right-hand side was not finite
     (3), not merely that the step became too small, and the outputs before p0 are on the exact
     solution x = (2/3) (p0^(3/2) - (p0 - t)^(3/2))."""
-    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 1), ca.SX.sym("p", 1)
-    z, u = ca.SX.sym("z", 0), ca.SX.sym("u", 0)
-    F = ca.Function("sq_ro", [t, x, z, p, u], [ca.sqrt(p[0] - t), ca.SX(0, 1), ca.SX(0, 1),
-                                               ca.SX(0, 1)], ["t", "x", "z", "p", "u"],
-                    ["ode", "alg", "quad", "zero"])
-    r = integrate.Rodas(_compiled(F, tmp_path), F)
-    tout = np.arange(1, 31) * 0.1
-    X, _, st, code = r.run([0.0], [0.0, 3.0], [[2.0]], tout, 1e-10, 1e-10)
-    assert code == 3, integrate.CODES.get(code)
-    k = st["outputs"]
-    assert 19 <= k <= 20
-    exact = 2 / 3 * (2.0 ** 1.5 - (2.0 - tout[:k]) ** 1.5)
-    np.testing.assert_allclose(X[:k, 0], exact, rtol=1e-7, atol=1e-9)
+    check_nan_rhs(integrate.Rodas, tmp_path, "sq_ro", jacobian=True)
 
 
 def test_refused_where_it_does_not_run(lib):

@@ -495,17 +495,7 @@ int odin_adams_batch(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_
                      const double *tout, long nout, int nrun, double *x0s, double *xouts,
                      double rtol, double atol, long max_steps, int detect_stiff, long *stats,
                      int *codes, odin_poll_fn poll) {
-  const long n = (long)in_sizes[x_index];
-  int worst = ODIN_OK;
-  for (int k = 0; k < nrun; ++k) {
-    codes[k] = odin_adams_run(f, work, n_in, in_sizes, t_index, x_index, nseg, tseg,
-                              psegs + (size_t)k * (size_t)nseg * (size_t)np_seg, np_seg,
-                              nout_seg, tout, x0s + (size_t)k * (size_t)n,
-                              xouts + (size_t)k * (size_t)nout * (size_t)n, rtol, atol,
-                              max_steps, detect_stiff, stats + (size_t)k * ST_LEN, NULL, 0,
-                              poll);
-    if (codes[k] != ODIN_OK) worst = codes[k];
-    if (codes[k] == ODIN_INTERRUPTED) break;
-  }
-  return worst;
+  return batch_of(odin_adams_run, f, work, n_in, in_sizes, t_index, x_index, nseg, tseg,
+                  psegs, np_seg, nout_seg, tout, nout, nrun, x0s, xouts, rtol, atol,
+                  max_steps, detect_stiff, stats, codes, poll);
 }

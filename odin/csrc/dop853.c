@@ -431,27 +431,44 @@ int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
   return code;
 }
 
-/* nrun independent runs of odin_dop853_run (same segments and output times; x0s, psegs,
- * xouts, stats and codes hold one block per run), for the Monte Carlo. */
+/* a whole run with odin_dop853_run's arguments (odin_adams_run has the same) */
+typedef int (*odin_run_fn)(odin_fn, odin_work_fn, int, const odin_int *, int, int, int,
+                           const double *, const double *, long, const int *, const double *,
+                           double *, double *, double, double, long, int, long *, double *,
+                           long, odin_poll_fn);
+
+/* nrun independent runs of ``run`` (same segments and output times; x0s, psegs, xouts,
+ * stats and codes hold one block per run), for the Monte Carlo; stops at a Ctrl-C. */
+static int batch_of(odin_run_fn run, odin_fn f, odin_work_fn work, int n_in,
+                    const odin_int *in_sizes, int t_index, int x_index, int nseg,
+                    const double *tseg, const double *psegs, long np_seg,
+                    const int *nout_seg, const double *tout, long nout, int nrun,
+                    double *x0s, double *xouts, double rtol, double atol, long max_steps,
+                    int detect_stiff, long *stats, int *codes, odin_poll_fn poll) {
+  const long n = (long)in_sizes[x_index];
+  int worst = ODIN_OK;
+  for (int k = 0; k < nrun; ++k) {
+    codes[k] = run(f, work, n_in, in_sizes, t_index, x_index, nseg, tseg,
+                   psegs + (size_t)k * (size_t)nseg * (size_t)np_seg, np_seg, nout_seg, tout,
+                   x0s + (size_t)k * (size_t)n, xouts + (size_t)k * (size_t)nout * (size_t)n,
+                   rtol, atol, max_steps, detect_stiff, stats + (size_t)k * ST_LEN, NULL, 0,
+                   poll);
+    if (codes[k] != ODIN_OK) worst = codes[k];
+    if (codes[k] == ODIN_INTERRUPTED) break;
+  }
+  return worst;
+}
+
+/* nrun independent runs of odin_dop853_run (batch_of) */
 int odin_dop853_batch(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_sizes,
                       int t_index, int x_index, int nseg, const double *tseg,
                       const double *psegs, long np_seg, const int *nout_seg,
                       const double *tout, long nout, int nrun, double *x0s, double *xouts,
                       double rtol, double atol, long max_steps, int detect_stiff, long *stats,
                       int *codes, odin_poll_fn poll) {
-  const long n = (long)in_sizes[x_index];
-  int worst = ODIN_OK;
-  for (int k = 0; k < nrun; ++k) {
-    codes[k] = odin_dop853_run(f, work, n_in, in_sizes, t_index, x_index, nseg, tseg,
-                               psegs + (size_t)k * (size_t)nseg * (size_t)np_seg, np_seg,
-                               nout_seg, tout, x0s + (size_t)k * (size_t)n,
-                               xouts + (size_t)k * (size_t)nout * (size_t)n, rtol, atol,
-                               max_steps, detect_stiff, stats + (size_t)k * ST_LEN, NULL, 0,
-                               poll);
-    if (codes[k] != ODIN_OK) worst = codes[k];
-    if (codes[k] == ODIN_INTERRUPTED) break;
-  }
-  return worst;
+  return batch_of(odin_dop853_run, f, work, n_in, in_sizes, t_index, x_index, nseg, tseg,
+                  psegs, np_seg, nout_seg, tout, nout, nrun, x0s, xouts, rtol, atol,
+                  max_steps, detect_stiff, stats, codes, poll);
 }
 
 /* y_j = g(x_j, p_k(j)) at samples j = 0..nsamp-1 of a generated function g: x_j is row j of
