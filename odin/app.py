@@ -642,36 +642,85 @@ def js_texts(names):
                                     for n in names)
 
 
-# Two costs of Bokeh 3's paint that this page does not need, measured in Chrome's profiler
-# (docs/app.md, Latency): every visual property (a line's colour, a tick label's font, ...)
-# is first looked up as a CSS variable (--bk-*) in the element's computed style, thousands of
-# style reads per redraw; and every text asks for its plot's font size through
-# getComputedStyle again. The page styles nothing through --bk-* variables and never changes
-# a plot's font size, so the lookup answers "none" and the font size is read once per plot.
-# Bokeh's own names (core/visuals/visual, models/plots/plot); if a version of Bokeh has
-# other ones, nothing is changed and the page is only slower (window.odin_fast_paint false).
-# Bokeh's own functions are kept in window.odin_bokeh_paint (tests/test_app.py draws the same
-# run with them and without, and compares the pixels).
+# Costs of Bokeh 3's paint that this page does not need, measured in Chrome's profiler and
+# its trace (docs/app.md, Latency):
+# - every visual property (a line's colour, a tick label's font, ...) is first looked up as a
+#   CSS variable (--bk-*) in the element's computed style, thousands of style reads per
+#   redraw; the page styles nothing through --bk-* variables, so the lookup answers "none";
+# - every text asks for its plot's font size through getComputedStyle again; the page never
+#   changes a plot's font size, so it is read once per plot;
+# - every paint writes each renderer's stylesheets again (its CSS variables, its element's
+#   position), almost always the same text; Chrome parses a written stylesheet again and
+#   marks the style dirty, and the next tick label's font (ctx.font needs the canvas's style)
+#   recomputes the style in the middle of the paint, a dozen times per change. A stylesheet
+#   is now written only when its text changes, and the position of a renderer's element (an
+#   empty element: this page's renderers draw on the canvas only) is written after the paint
+#   instead of inside it, from the geometry Bokeh has then.
+# Bokeh's own names (core/visuals/visual, models/plots/plot, core/dom,
+# models/renderers/renderer); if a version of Bokeh has other ones, nothing is changed and
+# the page is only slower (window.odin_fast_paint false). window.odin_paint_patches(false)
+# puts Bokeh's own functions back, (true) the page's (tests/test_app.py draws the same run
+# both ways and compares the pixels).
 JS_FAST_PAINT = """
 (function () {
   try {
-    const V = Bokeh.require("core/visuals/visual").VisualProperties;
-    const P = Bokeh.require("models/plots/plot").PlotView;
-    const d = Object.getOwnPropertyDescriptor(P.prototype, "base_font_size");
-    if (typeof V.prototype._get_css_value !== "function" || d == null || d.get == null) {
+    const V = Bokeh.require("core/visuals/visual").VisualProperties.prototype;
+    const P = Bokeh.require("models/plots/plot").PlotView.prototype;
+    const S = Bokeh.require("core/dom").InlineStyleSheet.prototype;
+    const R = Bokeh.require("models/renderers/renderer").RendererView.prototype;
+    const font = Object.getOwnPropertyDescriptor(P, "base_font_size");
+    const own = {css_value: V._get_css_value, font_size: font, sheet: S._update,
+                 position: R.update_position, paint: P._actual_paint};
+    if (typeof own.css_value !== "function" || font == null || font.get == null
+        || typeof own.sheet !== "function" || typeof own.position !== "function"
+        || typeof own.paint !== "function") {
       window.odin_fast_paint = false;
       return;
     }
-    window.odin_bokeh_paint = {css_value: V.prototype._get_css_value, font_size: d};
-    V.prototype._get_css_value = function () { return ""; };
-    Object.defineProperty(P.prototype, "base_font_size", {
-      configurable: true,
-      get() {
-        if (this.odin_font_size == null) { this.odin_font_size = d.get.call(this); }
-        return this.odin_font_size;
+    let painting = 0;
+    const moved = new Set();
+    const place = () => {
+      const views = [...moved];
+      moved.clear();
+      for (const v of views) { own.position.call(v); }
+    };
+    const fast = {
+      css_value() { return ""; },
+      font_size: {
+        configurable: true,
+        get() {
+          if (this.odin_font_size == null) { this.odin_font_size = font.get.call(this); }
+          return this.odin_font_size;
+        },
       },
-    });
-    window.odin_fast_paint = true;
+      sheet(text) {
+        if (this.el.textContent !== text) { own.sheet.call(this, text); }
+      },
+      position() {
+        // a view of its own update_position (a legend, an HTML label) reads its element back
+        if (painting === 0 || this.update_position !== fast.position) {
+          return own.position.call(this);
+        }
+        if (moved.size === 0) { setTimeout(place, 0); }
+        moved.add(this);
+      },
+      paint(...args) {
+        painting += 1;
+        try { return own.paint.apply(this, args); } finally { painting -= 1; }
+      },
+    };
+    window.odin_bokeh_paint = own;
+    window.odin_paint_patches = function (on) {
+      const f = on ? fast : own;
+      if (!on) { place(); }
+      V._get_css_value = f.css_value;
+      Object.defineProperty(P, "base_font_size", f.font_size);
+      S._update = f.sheet;
+      R.update_position = f.position;
+      P._actual_paint = f.paint;
+      window.odin_fast_paint = on;
+    };
+    window.odin_paint_patches(true);
   } catch (e) {
     window.odin_fast_paint = false;
   }

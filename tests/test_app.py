@@ -464,7 +464,9 @@ def test_dragging_a_gain_changes_the_path(page, server):
 def test_fast_paint_draws_the_same_pixels(page):
     """odin.app.JS_FAST_PAINT is in force with the Bokeh installed (else the page would be
     slower, not wrong), and it changes no pixel: the same run drawn with Bokeh's own CSS
-    lookups and font-size reads, then with the page's, gives the same image of the plots."""
+    lookups, font-size reads, stylesheet writes and element positions, then with the page's,
+    gives the same image of the plots; and the elements of the renderers end where Bokeh
+    puts them."""
     assert page.evaluate("() => window.odin_fast_paint") is True
     grid = page.locator(".bk-GridPlot")
 
@@ -479,32 +481,28 @@ def test_fast_paint_draws_the_same_pixels(page):
         wait_text(page, "gains_check", "runs once the settings rest")
         wait_text(page, "gains_check", "slowest time constant")
         page.evaluate("() => new Promise(done => requestAnimationFrame("
-                      "() => requestAnimationFrame(done)))")
+                      "() => requestAnimationFrame(() => setTimeout(done, 0))))")
         return grid.screenshot(timeout=WAIT_MS, animations="disabled")
 
+    # where each renderer's element is: its stylesheets' text, and its box on the screen
+    placed = """() => [...Bokeh.index.query(() => true)].filter(v => v.position != null
+        && typeof v.position.css === "string" && v.el != null).map(v => [v.model.id,
+        v.position.css, JSON.stringify(v.el.getBoundingClientRect())])"""
     load(page, "preset paper")
     fast = drawn(7.0)
-    page.evaluate("""() => {
-        const V = Bokeh.require("core/visuals/visual").VisualProperties;
-        const P = Bokeh.require("models/plots/plot").PlotView;
-        window.odin_fast_fns = {css_value: V.prototype._get_css_value,
-                                font_size: Object.getOwnPropertyDescriptor(P.prototype,
-                                                                           "base_font_size")};
-        V.prototype._get_css_value = window.odin_bokeh_paint.css_value;
-        Object.defineProperty(P.prototype, "base_font_size", window.odin_bokeh_paint.font_size);
-    }""")
+    fast_placed = page.evaluate(placed)
+    page.evaluate("() => window.odin_paint_patches(false)")
     try:
+        assert page.evaluate("() => window.odin_fast_paint") is False
         drawn(8.0)
         bokeh_own = drawn(7.0)
+        own_placed = page.evaluate(placed)
     finally:
-        page.evaluate("""() => {
-            Bokeh.require("core/visuals/visual").VisualProperties.prototype._get_css_value =
-                window.odin_fast_fns.css_value;
-            Object.defineProperty(Bokeh.require("models/plots/plot").PlotView.prototype,
-                                  "base_font_size", window.odin_fast_fns.font_size);
-        }""")
+        page.evaluate("() => window.odin_paint_patches(true)")
     assert len(fast) > 10_000                 # a picture of six plots, not an empty box
     assert fast == bokeh_own
+    assert len(own_placed) > 20               # axes, grids, glyphs, spans of six plots
+    assert sorted(fast_placed) == sorted(own_placed)
     assert page.errors == []
 
 
