@@ -620,15 +620,33 @@ JS_SET_TEXT = """
 // rows for a changed condition), about 14 ms of the browser's time per change; the browser
 // lays the element out itself, as DivView.render writes it (innerHTML, no TeX: every text
 // Div of the page has disable_math). Otherwise, or with no view yet: Bokeh's own way.
-function odin_set_text(div, text) {
-    if (div.text === text) { return; }
-    const plain = div.type === "Div" && !div.render_as_text && div.disable_math;
-    const view = plain ? Bokeh.index.find_one(div) : null;
-    if (view != null && view.markup_el != null) {
-        div.setv({text: text}, {silent: true});
-        view.markup_el.innerHTML = text;
-    } else {
-        div.setv({text: text}, {sync: false});
+// A Div's view is kept from one change to the next while its element is on the page (a walk
+// of the page's views to find it costs about 1.4 ms); the views not kept are found in one
+// walk.
+const odin_text_views = window.odin_text_views || (window.odin_text_views = new Map());
+function odin_set_texts(pairs) {
+    const changed = pairs.filter(([div, text]) => div.text !== text);
+    if (changed.length === 0) { return; }
+    const kept = (div) => {
+        const v = odin_text_views.get(div);
+        return v != null && v.model === div && v.markup_el != null && v.markup_el.isConnected;
+    };
+    const wanted = new Set(changed.map(([div]) => div).filter(div => !kept(div)));
+    if (wanted.size > 0) {
+        for (const div of wanted) { odin_text_views.delete(div); }
+        for (const v of Bokeh.index.query(v => wanted.has(v.model))) {
+            if (!odin_text_views.has(v.model)) { odin_text_views.set(v.model, v); }
+        }
+    }
+    for (const [div, text] of changed) {
+        const plain = div.type === "Div" && !div.render_as_text && div.disable_math;
+        const view = plain && kept(div) ? odin_text_views.get(div) : null;
+        if (view != null) {
+            div.setv({text: text}, {silent: true});
+            view.markup_el.innerHTML = text;
+        } else {
+            div.setv({text: text}, {sync: false});
+        }
     }
 }
 """
@@ -638,8 +656,8 @@ def js_texts(names):
     """CustomJS code that copies the one-row columns of the texts source into the Divs of the
     same names (given as args), in the one browser task of the message that changed it; not
     sent back to the server (JS_SET_TEXT)."""
-    return JS_SET_TEXT + "\n".join(f"odin_set_text({n}, texts.data[{n!r}][0]);"
-                                    for n in names)
+    return JS_SET_TEXT + "odin_set_texts([" + ", ".join(
+        f"[{n}, texts.data[{n!r}][0]]" for n in names) + "]);"
 
 
 # Costs of Bokeh 3's paint that this page does not need, measured in Chrome's profiler and

@@ -529,6 +529,44 @@ def test_inadmissible_gain_shows_the_failed_condition(page):
 
 
 @browser_test
+def test_text_shown_after_its_view_is_drawn_again(page):
+    """A condition's text reaches the screen after Bokeh has built its Div's view again (a
+    new view and element: odin.app.JS_SET_TEXT keeps a Div's view only while its element is
+    on the page)."""
+    load(page, "preset fast")
+    set_model(page, "gain_k21", "value", 1700)
+    wait_text(page, "cond_k21", "FAILS")
+    page.get_by_text(f"FAILS by {-margin_47(1700, 600):.6g} N").first.wait_for(
+        state="visible", timeout=WAIT_MS)
+    # the Div taken out of its row and put back: Bokeh builds a new view and element for it
+    page.evaluate("""async () => {
+        const div = Bokeh.documents[0].get_model_by_name('cond_k21');
+        window.odin_old_markup = Bokeh.index.find_one(div).markup_el;
+        const parent = [...Bokeh.documents[0].all_models].find(
+            m => Array.isArray(m.children) && m.children.includes(div));
+        const children = [...parent.children];
+        parent.children = children.filter(c => c !== div);
+        await new Promise(done => setTimeout(done, 200));
+        parent.children = children;
+        await new Promise(done => setTimeout(done, 200));
+    }""")
+    page.get_by_text(f"FAILS by {-margin_47(1700, 600):.6g} N").first.wait_for(
+        state="visible", timeout=WAIT_MS)
+    assert page.evaluate("() => window.odin_old_markup.isConnected") is False
+    set_model(page, "gain_k21", "value", 1800)
+    wait_text(page, "cond_k21", f"FAILS by {-margin_47(1800, 600):.6g} N")
+    # in the element of cond_k21's view now on the page (cond_k22 shows (47) too)
+    shown = page.evaluate("""() => {
+        const el = Bokeh.index.find_one(Bokeh.documents[0].get_model_by_name('cond_k21'))
+            .markup_el;
+        return [el.isConnected, el.textContent];
+    }""")
+    assert shown[0] is True
+    assert f"FAILS by {-margin_47(1800, 600):.6g} N" in shown[1]
+    assert page.errors == []
+
+
+@browser_test
 def test_screenshot(page):
     """A full-page screenshot, written to the file ODIN_APP_SCREENSHOT names (the one of
     docs/app.md: ODIN_APP_SCREENSHOT=docs/figures/app.png), with the gains check of the
