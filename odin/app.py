@@ -670,15 +670,20 @@ def js_texts(names):
 # - every paint writes each renderer's stylesheets again (its CSS variables, its element's
 #   position), almost always the same text; Chrome parses a written stylesheet again and
 #   marks the style dirty, and the next tick label's font (ctx.font needs the canvas's style)
-#   recomputes the style in the middle of the paint, a dozen times per change. A stylesheet
-#   is now written only when its text changes, and the position of a renderer's element (an
-#   empty element: this page's renderers draw on the canvas only) is written after the paint
-#   instead of inside it, from the geometry Bokeh has then.
+#   recomputed the style in the middle of the paint, a dozen times per change. A stylesheet
+#   is now written only when its text changes, and the position of a renderer's element is
+#   written after the paint instead of inside it, from the geometry Bokeh has then, for the
+#   renderers of this page that draw on the canvas only (DEFERRED_PLACING: their elements
+#   are empty); any other (a legend, an HTML label, which place their elements in the
+#   paint themselves) is left to Bokeh.
 # Bokeh's own names (core/visuals/visual, models/plots/plot, core/dom,
 # models/renderers/renderer); if a version of Bokeh has other ones, nothing is changed and
 # the page is only slower (window.odin_fast_paint false). window.odin_paint_patches(false)
-# puts Bokeh's own functions back, (true) the page's (tests/test_app.py draws the same run
-# both ways and compares the pixels).
+# puts Bokeh's own functions back (window.odin_bokeh_paint), (true) the page's
+# (window.odin_page_paint); tests/test_app.py draws the same run both ways and compares.
+# the renderers of the page whose elements are placed after the paint (JS_FAST_PAINT): they
+# draw on the canvas and leave their elements empty
+DEFERRED_PLACING = ("GlyphRenderer", "LinearAxis", "Grid", "Span", "Title", "BoxAnnotation")
 JS_FAST_PAINT = """
 (function () {
   try {
@@ -695,12 +700,15 @@ JS_FAST_PAINT = """
       window.odin_fast_paint = false;
       return;
     }
+    const deferred = new Set(%s);
     let painting = 0;
     const moved = new Set();
     const place = () => {
       const views = [...moved];
       moved.clear();
-      for (const v of views) { own.position.call(v); }
+      for (const v of views) {
+        try { own.position.call(v); } catch (e) { console.error(e); }
+      }
     };
     const fast = {
       css_value() { return ""; },
@@ -715,8 +723,8 @@ JS_FAST_PAINT = """
         if (this.el.textContent !== text) { own.sheet.call(this, text); }
       },
       position() {
-        // a view of its own update_position (a legend, an HTML label) reads its element back
-        if (painting === 0 || this.update_position !== fast.position) {
+        if (painting === 0 || this.update_position !== fast.position
+            || !deferred.has(this.model.type)) {
           return own.position.call(this);
         }
         if (moved.size === 0) { setTimeout(place, 0); }
@@ -728,6 +736,7 @@ JS_FAST_PAINT = """
       },
     };
     window.odin_bokeh_paint = own;
+    window.odin_page_paint = fast;
     window.odin_paint_patches = function (on) {
       const f = on ? fast : own;
       if (!on) { place(); }
@@ -743,7 +752,7 @@ JS_FAST_PAINT = """
     window.odin_fast_paint = false;
   }
 })();
-"""
+""" % json.dumps(DEFERRED_PLACING)
 
 PAGE_TEMPLATE = """
 {% block contents %}

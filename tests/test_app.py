@@ -460,6 +460,22 @@ def test_dragging_a_gain_changes_the_path(page, server):
     assert page.errors == []
 
 
+# which of the functions of a set (window.odin_bokeh_paint: Bokeh's own, window.odin_page_paint:
+# the page's) are those BokehJS uses now
+IN_FORCE = """() => {
+    const f = window.%s;
+    const P = Bokeh.require("models/plots/plot").PlotView.prototype;
+    return [
+        Bokeh.require("core/visuals/visual").VisualProperties.prototype._get_css_value
+            === f.css_value,
+        Object.getOwnPropertyDescriptor(P, "base_font_size").get === f.font_size.get,
+        Bokeh.require("core/dom").InlineStyleSheet.prototype._update === f.sheet,
+        Bokeh.require("models/renderers/renderer").RendererView.prototype.update_position
+            === f.position,
+        P._actual_paint === f.paint];
+}"""
+
+
 @browser_test
 def test_fast_paint_draws_the_same_pixels(page):
     """odin.app.JS_FAST_PAINT is in force with the Bokeh installed (else the page would be
@@ -494,15 +510,56 @@ def test_fast_paint_draws_the_same_pixels(page):
     page.evaluate("() => window.odin_paint_patches(false)")
     try:
         assert page.evaluate("() => window.odin_fast_paint") is False
+        assert page.evaluate(IN_FORCE % "odin_bokeh_paint") == [True] * 5
+        assert page.evaluate(IN_FORCE % "odin_page_paint") == [False] * 5
         drawn(8.0)
         bokeh_own = drawn(7.0)
         own_placed = page.evaluate(placed)
     finally:
         page.evaluate("() => window.odin_paint_patches(true)")
+    assert page.evaluate(IN_FORCE % "odin_page_paint") == [True] * 5
     assert len(fast) > 10_000                 # a picture of six plots, not an empty box
     assert fast == bokeh_own
     assert len(own_placed) > 20               # axes, grids, glyphs, spans of six plots
     assert sorted(fast_placed) == sorted(own_placed)
+    assert page.errors == []
+
+
+@browser_test
+def test_html_label_placed_as_bokeh_places_it(page):
+    """A renderer that places its element in the paint itself (an HTML label, none on the
+    page today) is left to Bokeh by odin.app.JS_FAST_PAINT: its element ends where Bokeh's
+    own functions put it."""
+    load(page, "preset paper")
+    placed = page.evaluate("""() => new Promise(done => {
+        const plot = Bokeh.documents[0].get_model_by_name("fig_errors");
+        const {HTMLLabel} = Bokeh.require("models/annotations");
+        const label = new HTMLLabel({x: 30, y: 0, x_units: "data", y_units: "data",
+                                     text: "an HTML label"});
+        plot.add_layout(label);
+        const view = () => [...Bokeh.index.query(v => v.model === plot)][0];
+        const settle = (f) => requestAnimationFrame(() => requestAnimationFrame(
+            () => setTimeout(f, 50)));
+        const where = () => {
+            const v = [...Bokeh.index.query(v => v.model === label)][0];
+            const box = v.el.getBoundingClientRect();
+            return [v.position.css, box.width, box.height];
+        };
+        const out = {};
+        settle(() => {
+            out.page = where();
+            window.odin_paint_patches(false);
+            view().request_paint();
+            settle(() => {
+                out.bokeh = where();
+                window.odin_paint_patches(true);
+                done(out);
+            });
+        });
+    })""")
+    assert placed["page"] == placed["bokeh"]
+    assert "position: absolute" in placed["bokeh"][0]
+    assert placed["bokeh"][1] > 20 and placed["bokeh"][2] > 5      # on the screen
     assert page.errors == []
 
 
