@@ -343,6 +343,23 @@ def diffrax_runs(spec, x0, touts, pv, tol):
     return runs
 
 
+def odin_functions(lib, fname):
+    """(f(x, p, t=0), J(x, p, t=0)) as NumPy arrays: odin's compiled right-hand side
+    ``fname`` and its generated exact Jacobian jac_<fname>."""
+    import casadi as ca
+    F = lib.function(fname)
+    J = ca.external(f"jac_{fname}", str(lib.path))
+
+    def f(x, p, t=0.0):
+        return np.array(F(t=t, x=x, p=p, z=[], u=[])["ode"]).ravel()
+
+    def jac(x, p, t=0.0):
+        kw = {J.name_in(i): np.zeros(J.nnz_in(i)) for i in range(J.n_in())}
+        kw.update(t=t, x=x, p=p)
+        return np.array(J(**kw)["jac_ode_x"])
+    return f, jac
+
+
 def peers(lib, lib_serialized, spec, fname, s, tol, core, rng=None):
     """({name: run returning the final state}, [(peer, reason skipped)], {peer family: largest
     right-hand side difference from odin's at random points}, notes)."""
@@ -350,10 +367,7 @@ def peers(lib, lib_serialized, spec, fname, s, tol, core, rng=None):
     grid, segs, x0 = core.output_grid(s), core.segments(s), core.initial_state(lib, s)
     pv = [core.parameter_vector(lib, fname, s, c, r) for _, _, c, r in segs]
     touts = segment_times(grid, segs)
-    F = lib.function(fname)        # odin's compiled right-hand side: the reference
-
-    def odin_f(x, p):
-        return np.array(F(t=0.0, x=x, p=p, z=[], u=[])["ode"]).ravel()
+    odin_f, jac_odin = odin_functions(lib, fname)     # the reference
 
     runs, skipped, checks, notes = {}, [], {}, []
     if have("numba") and have("scipy"):
@@ -364,13 +378,6 @@ def peers(lib, lib_serialized, spec, fname, s, tol, core, rng=None):
             out = np.empty((nbl.n, nbl.n))
             nbl.j_core(np.asarray(x, float), np.asarray(p, float), out)
             return out
-        import casadi as ca
-        J = ca.external(f"jac_{fname}", str(lib.path))   # odin's generated exact Jacobian
-
-        def jac_odin(x, p):
-            kw = {J.name_in(i): np.zeros(J.nnz_in(i)) for i in range(J.n_in())}
-            kw.update(t=0.0, x=x, p=p)
-            return np.array(J(**kw)["jac_ode_x"])
         checks["numba Jacobian"] = check_rhs("numba Jacobian", jac_nb, jac_odin, x0, pv[0], rng)
         notes.append(f"sympy's Jacobian of the {nbl.n} expressions took {nbl.jac_seconds:.1f} s "
                      f"(numba source and compilation {nbl.build_seconds:.1f} s)")

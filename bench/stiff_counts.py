@@ -1,9 +1,9 @@
 """Work counts of the stiff methods on the 60-s Section 6 state-feedback run: how many steps,
 right-hand sides, Jacobians and LU factorizations LSODA (scipy.integrate.odeint, the same
 Fortran as numbalsoda's) and scipy's solve_ivp BDF and Radau need at rtol = atol = 1e-10, on
-odin's own right-hand side and its exact Jacobian (CasADi's, of the generated ode_sf). Times
-are not measured here (the callbacks are Python): docs/speed.md multiplies these counts by the
-C costs of the bench to bound what a BDF in C could reach.
+odin's own right-hand side and its generated exact Jacobian (jac_ode_sf). Times are not
+measured here (the callbacks are Python): docs/speed.md multiplies these counts by the C costs
+of the bench to bound what a BDF in C could reach.
 
     python bench/stiff_counts.py
 """
@@ -15,11 +15,13 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.integrate import odeint, solve_ivp  # noqa: E402
 
 from odin import core, loader, params  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "bench"))
+import peers  # noqa: E402
 
 TOL = 1e-10
 
@@ -28,12 +30,7 @@ def main():
     s = params.paper(feedback="state")
     lib = loader.library(s.solver.saturation)
     fname = "ode_sf"
-    F = lib.function(fname)
-    n, m = F.size1_in(1), F.size1_in(3)
-    t, x, p = ca.MX.sym("t"), ca.MX.sym("x", n), ca.MX.sym("p", m)
-    rhs = F.call([t, x, ca.MX(0, 1), p, ca.MX(0, 1)])[0]
-    f = ca.Function("f", [t, x, p], [rhs])
-    J = ca.Function("J", [t, x, p], [ca.jacobian(rhs, x)])
+    rhs, jac = peers.odin_functions(lib, fname)
     grid, x0 = core.output_grid(s), core.initial_state(lib, s)
     segs = core.segments(s)
     pv = [core.parameter_vector(lib, fname, s, cmd, trd) for _, _, cmd, trd in segs]
@@ -44,8 +41,8 @@ def main():
     x_ = x0
     for (a, b, _, _), pp in zip(segs, pv):
         tout = grid[(grid >= a - 1e-12) & (grid <= b + 1e-12)]
-        y, info = odeint(lambda y, tt: np.array(f(tt, y, pp)).ravel(), x_, tout,
-                         Dfun=lambda y, tt: np.array(J(tt, y, pp)), rtol=TOL, atol=TOL,
+        y, info = odeint(lambda y, tt: rhs(y, pp, tt), x_, tout,
+                         Dfun=lambda y, tt: jac(y, pp, tt), rtol=TOL, atol=TOL,
                          full_output=True, mxstep=100000)
         x_ = y[-1]
         tot["steps"] += int(info["nst"][-1])
@@ -61,9 +58,9 @@ def main():
         x_ = x0
         for (a, b, _, _), pp in zip(segs, pv):
             tout = grid[(grid >= a - 1e-12) & (grid <= b + 1e-12)]
-            sol = solve_ivp(lambda tt, y: np.array(f(tt, y, pp)).ravel(), (a, b), x_,
+            sol = solve_ivp(lambda tt, y: rhs(y, pp, tt), (a, b), x_,
                             method=method, t_eval=tout, rtol=TOL, atol=TOL,
-                            jac=lambda tt, y: np.array(J(tt, y, pp)))
+                            jac=lambda tt, y: jac(y, pp, tt))
             if not sol.success:
                 raise SystemExit(f"{method}: {sol.message}")
             x_ = sol.y[:, -1]
