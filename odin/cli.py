@@ -288,6 +288,11 @@ def scenario(args, with_mission=True):
                   if getattr(args, n, None) is not None}
     s = s.replace(controller=controller) if controller else s
     if getattr(args, "gain", None):
+        twice = _given_twice(n for n, _ in args.gain)
+        if twice:
+            raise errors.InputError(f"--gain {twice} is given twice: "
+                                    + ", ".join(f"{n}={v:g}" for n, v in args.gain if n == twice)
+                                    + "; give each gain once")
         s = s.replace(gains=dict(args.gain))
     if getattr(args, "_seeds_departures", False) and getattr(args, "seed", None) is not None:
         s = s.replace(sensors={"seed": args.seed}, sea={"seed": args.seed})
@@ -322,6 +327,16 @@ def _mission(args, s):
     return mission.apply(s, m)
 
 
+def _given_twice(names):
+    """The first name that occurs twice in ``names``, else None."""
+    seen = set()
+    for n in names:
+        if n in seen:
+            return n
+        seen.add(n)
+    return None
+
+
 def departures(s, items):
     """--departure GROUP.KEY=VALUE for the tables [sensors], [actuators], [sea], [model_error]
     (the value parsed as in a scenario file: a number, inf, or a word for sea.spectrum)."""
@@ -338,6 +353,9 @@ def departures(s, items):
             val = tomllib.loads(f"v = {value.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             val = value.strip()
+        if key in changes.get(group, {}):
+            raise errors.InputError(f"--departure {group}.{key} is given twice: "
+                                    f"{changes[group][key]!r} and {val!r}; give each key once")
         changes.setdefault(group, {})[key] = val
     if not changes:
         return s

@@ -129,8 +129,8 @@ def lawnmower(x0=0.0, y0=0.0, length=200.0, width=100.0, spacing=20.0, heading=0
     ratio = width / spacing
     if not ratio < MAX_WAYPOINTS:     # also an infinite ratio, before it becomes an integer
         raise MissionError(f"pattern lawnmower: width {width:g} m / spacing {spacing:g} m = "
-                           f"{ratio:.6g} lines, more than MAX_WAYPOINTS = {MAX_WAYPOINTS} "
-                           "waypoints need")
+                           f"{ratio:.6g} lines need at least {2 * ratio:.6g} waypoints, more "
+                           f"than MAX_WAYPOINTS = {MAX_WAYPOINTS}; use a wider spacing")
     n_lines = int(math.ceil(ratio - 1e-9)) + 1
     if n_lines > MAX_WAYPOINTS // 2:
         raise MissionError(f"pattern lawnmower: {n_lines} lines (width {width:g} m / spacing "
@@ -298,7 +298,7 @@ def load(path) -> Mission:
     if len(raw) > 1 << 20:
         raise MissionError(f"--mission {path}: larger than 1 MiB")
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")      # a leading byte-order mark (Excel's CSV) is skipped
     except UnicodeDecodeError as e:
         raise MissionError(f"--mission {path}: not UTF-8 text (byte {e.start})") from None
     if path.suffix.lower() == ".csv":
@@ -418,9 +418,15 @@ def settings(s: params.Scenario, m: Mission) -> dict:
         raise MissionError(f"mission: {len(wps)} waypoints, more than MAX_WAYPOINTS = "
                            f"{MAX_WAYPOINTS}")
     for i, w in enumerate(wps):
-        if len(w) != 2 or not all(isinstance(c, (int, float)) and math.isfinite(c) for c in w):
+        if len(w) != 2 or not all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                                  and math.isfinite(c) for c in w):
             raise MissionError(f"mission: waypoint {i} must be two finite numbers (x, y) in m: "
                                f"got {w!r}")
+        for name, c in zip("xy", w):
+            if abs(c) > params.MAX_MAGNITUDE:
+                raise MissionError(f"mission: waypoint {i} {name} must be at most "
+                                   f"{params.MAX_MAGNITUDE:.0e} m in magnitude: got {c:g}"
+                                   .replace("e+", "e"))
     for i in range(len(wps) - 1):
         if math.dist(wps[i], wps[i + 1]) < 1e-9:
             raise MissionError(f"mission: waypoint {i + 1} ({wps[i + 1][0]:g}, "
@@ -823,6 +829,11 @@ def _rms(a):
     return float(np.sqrt(np.mean(a ** 2))) if len(a) else math.nan
 
 
+def _after_first(rms):
+    """A cross-track RMS over the legs after the first: a mission of one leg has none."""
+    return f"{rms:.4g} m" if math.isfinite(rms) else "none (one leg)"
+
+
 def summary_text(rep, p: Plan) -> str:
     """The console's mission summary."""
     s = rep["summary"]
@@ -836,7 +847,7 @@ def summary_text(rep, p: Plan) -> str:
              f"reference (9): cross-track RMS {s['reference_cross_track_rms_m']:.4g} m, max "
              f"{s['reference_cross_track_max_m']:.4g} m (the turns at the acceptance circles)",
              f"real vehicle: cross-track RMS {s['cross_track_rms_m']:.4g} m (after the first "
-             f"leg {s['cross_track_rms_after_first_leg_m']:.4g} m, max "
+             f"leg {_after_first(s['cross_track_rms_after_first_leg_m'])}, max "
              f"{s['cross_track_max_after_first_leg_m']:.4g} m), largest tracking error after "
              f"the first leg {s['tracking_error_max_after_first_leg_m']:.4g} m, reached "
              f"{s['waypoints_reached_by_vehicle']}/{s['legs']} acceptance circles, peak "
@@ -870,8 +881,8 @@ FILES = ("mission_legs.csv", "mission_track.csv", "mission_reference.csv", "miss
 def file_table(path):
     """The [mission] table of the scenario file ``path`` as read (None without one); checked
     by from_table. (odin.scenario.load reads every other table.)"""
-    with open(path, "rb") as fh:
-        return tomllib.load(fh).get("mission")
+    from . import scenario as scenario_mod
+    return scenario_mod.read_toml(path).get("mission")
 
 
 def load_scenario(path):

@@ -609,9 +609,9 @@ def validate(s: Scenario):
                                  "beyond double precision; above, CVODES' error control "
                                  f"means nothing): got {val}")
     if isinstance(so.max_num_steps, bool) or not isinstance(so.max_num_steps, int) \
-            or so.max_num_steps < 1:
-        raise ParameterError(f"solver.max_num_steps must be an integer >= 1: got "
-                             f"{so.max_num_steps!r}")
+            or not 1 <= so.max_num_steps <= MAX_MAGNITUDE:
+        raise ParameterError(f"solver.max_num_steps must be an integer in [1, "
+                             f"{MAX_MAGNITUDE:.0e}]: got {so.max_num_steps!r}".replace("e+", "e"))
     if so.dt > so.t_final:
         raise ParameterError(f"solver.dt = {so.dt} s exceeds solver.t_final = {so.t_final} s")
     n_samples = output_samples(so)

@@ -119,7 +119,7 @@ def load(path) -> params.Scenario:
         raise ScenarioFileError(f"{path}: larger than {MAX_FILE_BYTES} bytes; a scenario file "
                                 "is a few hundred bytes")
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")      # a leading byte-order mark is skipped
     except UnicodeDecodeError as e:
         raise ScenarioFileError(f"{path}: not UTF-8 text (byte {e.start}); TOML files are "
                                 "UTF-8") from None
@@ -201,8 +201,14 @@ def _draw_items(table, path):
 
 def load_draws(path):
     """The [draws] table of a scenario file as ["group.key=lo:hi", ...] (empty without one)."""
+    return _draw_items(read_toml(path).get("draws", {}), str(path))
+
+
+def read_toml(path) -> dict:
+    """The tables of a TOML file that ``load`` has read before (so it exists, is UTF-8 and
+    TOML), a leading byte-order mark skipped as there."""
     with open(path, "rb") as fh:
-        return _draw_items(tomllib.load(fh).get("draws", {}), str(path))
+        return tomllib.loads(fh.read().decode("utf-8-sig"))
 
 
 def to_toml(s: params.Scenario, preset="paper") -> str:

@@ -101,9 +101,9 @@ def test_cli_sweep_and_rerun(tmp_path, capsys):
     assert data["psi"][0] == pytest.approx(float(row["psi0"]))
 
 
-@pytest.mark.parametrize("args,msg", [(["-n", "0"], "-n is out of range"),
+@pytest.mark.parametrize("args,msg", [(["-n", "0"], "-n must be >= 1: got 0"),
                                       (["--rerun", "9", "-n", "3"], "--rerun 9 is not a run"),
-                                      (["--radius", "-1"], "--radius is out of range")])
+                                      (["--radius", "-1"], "--radius must be > 0")])
 def test_cli_bad_input(args, msg, capsys, tmp_path):
     assert montecarlo_cmd.main(args + ["--out", str(tmp_path)]) == 2
     assert msg in capsys.readouterr().err

@@ -83,6 +83,34 @@ def test_resume_refuses_what_would_change_the_numbers(tmp_path, monkeypatch, cap
     assert "the set is complete (7 runs); nothing to resume" in capsys.readouterr().err
 
 
+
+def test_resume_names_the_damaged_file_and_the_way_out(tmp_path, monkeypatch, capsys):
+    """A summary.csv that is not UTF-8 is named as such (metadata.json is intact); a row
+    added or mangled by hand is named by its line, and the message says what to do."""
+    out = tmp_path / "part"
+    _interrupt_after(monkeypatch, 2)
+    assert montecarlo_cmd.main(MC + ["--out", str(out)]) == 130
+    monkeypatch.undo()
+    capsys.readouterr()
+    csv_path = out / "summary.csv"
+    good = csv_path.read_bytes()
+    csv_path.write_bytes(good + b"\xff\xff")
+    assert montecarlo_cmd.main(["--resume", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "summary.csv: not UTF-8 text" in err and "metadata.json" not in err, err
+    csv_path.write_bytes(good + b"garbage,row\n")
+    assert montecarlo_cmd.main(["--resume", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "summary.csv has 3 rows, metadata.json says 2" in err, err
+    assert "run the sweep again without --resume" in err, err
+    lines = good.decode().splitlines(keepends=True)
+    csv_path.write_text(lines[0] + lines[1] + "x" + lines[2][1:])     # run index mangled
+    assert montecarlo_cmd.main(["--resume", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "summary.csv line 3 is not a row of the sweep" in err, err
+    csv_path.write_bytes(good)
+    assert montecarlo_cmd.main(["--resume", str(out)]) == 0
+
 def test_worst_cases_tell_convergence_from_the_integrator(tmp_path, capsys):
     """A run that does not converge within 5 s is 'NOT converged', whatever the integrator's
     status (here ok), and the two are labelled apart."""

@@ -114,9 +114,9 @@ def test_every_valid_sea_has_a_finite_spectrum(Hs, Tp, gamma):
     ("gamma", 40.0, "sea.gamma must be >= 1 and below 32.6"),
 ])
 def test_a_sea_that_would_overflow_or_turn_negative_is_refused(key, value, words, capsys):
-    rc, _, err = _run(sim_cmd.main, TINY + ["--sample-time", "0.1", "--plant", "full",
-                                        "--departure", "sea.Hs=0.5", "--departure",
-                                        f"sea.{key}={value!r}", "--out", "unused"], capsys)
+    hs = [] if key == "Hs" else ["--departure", "sea.Hs=0.5"]    # a key is given once
+    rc, _, err = _run(sim_cmd.main, TINY + ["--sample-time", "0.1", "--plant", "full"] + hs
+                      + ["--departure", f"sea.{key}={value!r}", "--out", "unused"], capsys)
     assert rc == 2 and words in err and len(err.strip().splitlines()) == 1, err
 
 

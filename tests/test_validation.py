@@ -127,10 +127,17 @@ def test_tolerance_range_ends_accepted():
     params.validate(bad(solver={"rtol": 1e-2, "atol": 1e-14}))
 
 
-@pytest.mark.parametrize("value", [0, -5, 2.5, True])
-def test_max_num_steps_integer_at_least_one(value):
-    with pytest.raises(params.ParameterError, match="solver.max_num_steps must be an integer "
-                                                    ">= 1"):
+@pytest.mark.parametrize("value", [0, -5, 2.5, True, 10 ** 15 + 1, 10 ** 20])
+def test_max_num_steps_integer_in_range(value):
+    # at most 1e15 as every other number (docs/reliability.md): 1e20 would not even fit the
+    # C integrators' 64-bit step counter
+    with pytest.raises(params.ParameterError, match=r"solver.max_num_steps must be an integer "
+                                                    r"in \[1, 1e15\]"):
+        params.validate(bad(solver={"max_num_steps": value}))
+
+
+def test_max_num_steps_range_ends_accepted():
+    for value in (1, 10 ** 15):
         params.validate(bad(solver={"max_num_steps": value}))
 
 

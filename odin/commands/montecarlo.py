@@ -70,13 +70,21 @@ def _resume(a):
     refuses a complete set, a missing or unreadable one, and any option that would change
     the numbers."""
     d = a.resume
+    texts = {}
+    for name in ("metadata.json", "summary.csv"):
+        try:
+            texts[name] = (d / name).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            why = e.strerror if isinstance(e, OSError) else f"not UTF-8 text (byte {e.start})"
+            raise errors.InputError(f"--resume {d}: not a Monte Carlo set ({name}: {why})") \
+                from None
     try:
-        meta = json.loads((d / "metadata.json").read_text())
-        head = (d / "summary.csv").read_text()
-    except (OSError, ValueError) as e:
-        why = e.strerror if isinstance(e, OSError) else e
-        raise errors.InputError(f"--resume {d}: not a Monte Carlo set ({why}: "
-                                f"{getattr(e, 'filename', None) or 'metadata.json'})") from None
+        meta = json.loads(texts["metadata.json"])
+    except ValueError as e:
+        raise errors.InputError(f"--resume {d}: not a Monte Carlo set (metadata.json: {e})") \
+            from None
+    head = texts["summary.csv"]
+    redo = "; the set was changed after it was written: run the sweep again without --resume"
     if meta.get("complete"):
         raise errors.InputError(f"--resume {d}: the set is complete ({meta.get('rows_written')} "
                                 "runs); nothing to resume")
@@ -101,16 +109,21 @@ def _resume(a):
     lines = head.splitlines(keepends=True)
     if len(lines) - 1 != meta.get("rows_written"):
         raise errors.InputError(f"--resume {d}: summary.csv has {len(lines) - 1} rows, "
-                                f"metadata.json says {meta.get('rows_written')}")
+                                f"metadata.json says {meta.get('rows_written')}{redo}")
     rows = []
-    for r in csv.DictReader(lines):
-        rows.append({"run": int(r["run"]), "converged": r["converged"] == "True",
-                     "status": r["status"],
-                     **{c: float(r[c]) for c in ("x0", "y0", "psi0", "t_settle",
-                                                 "final_max_error", "max_bound_excursion")}})
+    for n, r in enumerate(csv.DictReader(lines), start=2):
+        try:
+            rows.append({"run": int(r["run"]), "converged": r["converged"] == "True",
+                         "status": r["status"],
+                         **{c: float(r[c]) for c in ("x0", "y0", "psi0", "t_settle",
+                                                     "final_max_error",
+                                                     "max_bound_excursion")}})
+        except (KeyError, TypeError, ValueError):
+            raise errors.InputError(f"--resume {d}: summary.csv line {n} is not a row of the "
+                                    f"sweep{redo}") from None
     if [r["run"] for r in rows] != list(range(len(rows))):
         raise errors.InputError(f"--resume {d}: summary.csv does not hold runs 0.."
-                                f"{len(rows) - 1} in order")
+                                f"{len(rows) - 1} in order{redo}")
     return b, head, rows, d
 
 
@@ -146,9 +159,21 @@ def _ranges(a):
     items = []
     if getattr(a, "scenario", None) is not None:
         items += scenario_mod.load_draws(cli.scenario_path(a.scenario))
-    items += list(a.draw or ())
+    cli_draws = montecarlo.parse_draws(a.draw or ())
+    twice = cli._given_twice(f"{g}.{k}" for g, k, _, _ in cli_draws)
+    if twice:
+        raise params.ParameterError(
+            f"--draw {twice} is given twice: "
+            + ", ".join(f"{lo:g}:{hi:g}" for g, k, lo, hi in cli_draws if f"{g}.{k}" == twice)
+            + "; give each key one range")
+    fixed = {item.partition("=")[0].strip() for item in (getattr(a, "departure", None) or ())}
+    both = sorted(fixed & {f"{g}.{k}" for g, k, _, _ in cli_draws})
+    if both:
+        raise params.ParameterError(
+            f"{both[0]} is both set (--departure) and drawn (--draw): a drawn value replaces "
+            "the set one in every run; give one of the two")
     merged = {}
-    for g, k, lo, hi in montecarlo.parse_draws(items):
+    for g, k, lo, hi in montecarlo.parse_draws(items) + cli_draws:
         merged[(g, k)] = (g, k, lo, hi)
     return tuple(merged.values())
 
@@ -157,12 +182,14 @@ def run(a):
     resumed = None
     if getattr(a, "resume", None) is not None:
         a, head, done, resumed = _resume(a)
-    for name, cond in (("-n", a.n >= 1), ("--radius", 0 < a.radius < math.inf),
-                       ("--chunk", a.chunk >= 1), ("--seed", a.seed >= 0)):
+    for name, value, cond, need in (
+            ("-n", a.n, a.n >= 1, ">= 1"),
+            ("--radius", a.radius, 0 < a.radius <= params.MAX_MAGNITUDE,
+             f"> 0 and at most {params.MAX_MAGNITUDE:.0e} m".replace("e+", "e")),
+            ("--chunk", a.chunk, a.chunk >= 1, ">= 1"), ("--seed", a.seed, a.seed >= 0, ">= 0"),
+            ("--worst", a.worst, a.worst >= 0, ">= 0")):
         if not cond:
-            raise params.ParameterError(f"{name} is out of range: -n {a.n} >= 1, --radius "
-                                        f"{a.radius} > 0, --chunk {a.chunk} >= 1, --seed "
-                                        f"{a.seed} >= 0")
+            raise params.ParameterError(f"{name} must be {need}: got {value:g}")
     base = cli.scenario(a)
     montecarlo.check_size(a.n, base)
     ranges = _ranges(a)
