@@ -287,8 +287,13 @@ def scenario(args, with_mission=True):
     controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}
     s = s.replace(controller=controller) if controller else s
+    if getattr(args, "substeps", None) is not None and s.controller.sample_time is None \
+            and "sample_time" in _dests(args):
+        raise errors.InputError(f"--substeps {args.substeps} sets the sub-steps of the "
+                                "sampled-data controller, and this run has none: give "
+                                "--sample-time TS (or controller.sample_time) too")
     if getattr(args, "gain", None):
-        twice = _given_twice(n for n, _ in args.gain)
+        twice = given_twice(n for n, _ in args.gain)
         if twice:
             raise errors.InputError(f"--gain {twice} is given twice: "
                                     + ", ".join(f"{n}={v:g}" for n, v in args.gain if n == twice)
@@ -327,7 +332,12 @@ def _mission(args, s):
     return mission.apply(s, m)
 
 
-def _given_twice(names):
+def _dests(args):
+    """The option names (dests) of the parsed ``args``."""
+    return set(vars(args))
+
+
+def given_twice(names):
     """The first name that occurs twice in ``names``, else None."""
     seen = set()
     for n in names:
@@ -532,7 +542,7 @@ def reference():
              "fails when it differs from them. The options several commands take are defined "
              "once (odin/cli.py) and mean the same everywhere; an option a command does not "
              "take is refused by name. Exit codes: 0 done, 1 the run failed, 2 bad input, "
-             "130 interrupted.", ""]
+             "130 interrupted (Ctrl-C), 143 terminated (SIGTERM).", ""]
     for words, p in leaf_parsers():
         fmt = argparse.HelpFormatter(p.prog, width=100, max_help_position=100)
         fmt.add_usage(p.usage, p._actions, p._mutually_exclusive_groups, prefix="")

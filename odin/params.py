@@ -24,6 +24,12 @@ class LoadOutsideBoundsWarning(UserWarning):
     """A true load lies outside the bounds (8) the observers assume: a robustness experiment."""
 
 
+class UnusedSettingWarning(UserWarning):
+    """A setting that cannot act in this run (an [environment] with the reduced model): kept,
+    but said. (A reference step after solver.t_final is not one: a run shorter than its
+    scenario's schedule is a usual quick look.)"""
+
+
 @dataclass(frozen=True)
 class Vehicle:
     """ODIN vehicle, Section 2.1 and Section 6."""
@@ -635,6 +641,10 @@ def validate(s: Scenario):
             warnings.warn(f"true load tau_{comp} = {val:.6g} lies outside the bounds (8) "
                           f"({lo:.6g}, {hi:.6g}): the observers' guarantees do not apply",
                           LoadOutsideBoundsWarning, stacklevel=2)
+    if so.plant == "reduced" and s.environment != Environment():
+        warnings.warn("[environment] acts on the full model (1) only: with solver.plant = "
+                      "'reduced' the loads are [loads] (set --plant full to use it)",
+                      UnusedSettingWarning, stacklevel=2)
     return s
 
 

@@ -107,3 +107,39 @@ def test_a_mission_of_one_leg_says_it_has_no_later_legs(tmp_path, capsys):
     line = next(ln for ln in capsys.readouterr().out.splitlines()
                 if ln.startswith("real vehicle:"))
     assert "after the first leg none (one leg)" in line and "nan" not in line, line
+
+
+@pytest.mark.parametrize("argv,says", [
+    (["--substeps", "300"], "--substeps 300 sets the sub-steps of the sampled-data "
+                            "controller, and this run has none: give --sample-time"),
+    (["--pdf"], "--pdf changes the figure, and --no-plot draws none"),
+    (["--pdf", "--north-east"], "--pdf and --north-east change the figure, and --no-plot"),
+])
+def test_an_option_that_cannot_act_is_refused(argv, says, tmp_path, capsys):
+    assert sim_cmd.main(argv + ["--no-plot", "--out", str(tmp_path / "s")]) == 2
+    assert says in _one_line_error(capsys)
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("toml,says", [
+    ("[environment]\nv_Ecx = 5\n", "[environment] acts on the full model (1) only"),
+])
+def test_a_setting_that_cannot_act_is_said(toml, says, tmp_path, capsys):
+    f = tmp_path / "s.toml"
+    f.write_text(toml)
+    assert sim_cmd.main(["--scenario", str(f), "--t-final", "60", "--no-plot", "--out",
+                         str(tmp_path / "s")]) == 0
+    err = capsys.readouterr().err
+    assert f"warning: {says}" in err, err
+
+
+def test_the_shipped_scenarios_and_presets_warn_of_nothing(tmp_path, capsys):
+    """Every setting of the shipped files acts: the new warnings stay silent on them."""
+    import warnings
+    from odin import loader, params, scenario
+    shipped = sorted(loader.package_data("scenarios").glob("*.toml"))
+    assert len(shipped) >= 3
+    for s in [params.paper(), params.fast()] + [mission.load_scenario(p)[0] for p in shipped]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", params.UnusedSettingWarning)
+            params.validate(s)

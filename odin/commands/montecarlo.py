@@ -160,7 +160,7 @@ def _ranges(a):
     if getattr(a, "scenario", None) is not None:
         items += scenario_mod.load_draws(cli.scenario_path(a.scenario))
     cli_draws = montecarlo.parse_draws(a.draw or ())
-    twice = cli._given_twice(f"{g}.{k}" for g, k, _, _ in cli_draws)
+    twice = cli.given_twice(f"{g}.{k}" for g, k, _, _ in cli_draws)
     if twice:
         raise params.ParameterError(
             f"--draw {twice} is given twice: "

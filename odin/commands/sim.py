@@ -49,7 +49,7 @@ def configure(p):
                    help="fly a mission: waypoints or a pattern in a TOML file ([mission] keys) "
                         "or a CSV file (x,y[,speed]); overrides the scenario file's [mission] "
                         "(docs/missions.md); writes mission_legs.csv, mission_track.csv, "
-                        "mission.png")
+                        "mission_reference.csv and, unless --no-plot, mission.png")
     p.add_argument("--pdf", action="store_true", help="also write fig2.pdf (vector)")
     p.add_argument("--north-east", action="store_true",
                    help="draw the path with x (north) up and y (east) to the right, as "
@@ -69,6 +69,12 @@ def scenario_from_args(args):
 
 
 def run(args):
+    if args.no_plot:
+        drawn = [f for f, on in (("--pdf", args.pdf), ("--north-east", args.north_east)) if on]
+        if drawn:
+            raise errors.InputError(f"{' and '.join(drawn)} "
+                                    f"{'changes' if len(drawn) == 1 else 'change'} the figure, "
+                                    "and --no-plot draws none: give one or the other")
     s = scenario_from_args(args)
     params.validate(s)
     output.check_format(args.format)
