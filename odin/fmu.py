@@ -14,6 +14,14 @@ reference); outputs tau_u, tau_r, the estimates tau_hat_E*, Xhat2, r_hat and the
 position x_d, y_d, psi_d; every parameter of p, Ts, substeps, omega_ud and the initial
 reference and observer states. fmi2DoStep must advance a whole number of periods Ts.
 
+The reference the FMU starts with is the scenario's, or the build is refused: the schedule
+parameters hold a constant tau_ud and at most one tau_rd switch, so a scenario with more
+tau_rd switches or with tau_ud steps is an FMUReferenceError (exit 2) naming the key and the
+numbers (``reference_schedule``). A mission (``build(..., mission=m)``; ``odin fmu`` passes
+the scenario file's [mission]) goes in as the FMU's mission parameters (mission_internal
+true, n_waypoints, wp_*, leg_speed_*, ...: fmi/mission_model.c), whose guidance computes the
+reference at each sample as odin.mission.plan does (``mission_start_values``).
+
 Plant FMU: model (7) with the loads tau_Eu, tau_Ev, tau_Er as parameters, inputs tau_u,
 tau_r, outputs eta and nu, integrated inside by RK4 steps of at most h_plant (default 1 ms).
 """
@@ -39,6 +47,86 @@ PLATFORM = "linux64"
 
 class FMUBuildError(errors.RunError):
     """Building an FMU failed (exit 1); the message says why and what to do."""
+
+
+class FMUReferenceError(errors.InputError):
+    """The scenario's reference cannot be held by the controller FMU's parameters (exit 2):
+    the message names the key, what the FMU holds, what the scenario has and what to do."""
+
+
+def _steps_text(steps, unit, at="from", shown=4):
+    """The steps as text, at most ``shown`` of them (the first ones and the last)."""
+    words = [f"{v:g} {unit} {at} {t:g} s" for t, v in steps]
+    if len(words) > shown:
+        words = words[:shown - 1] + [f"... {len(words) - shown} more ...", words[-1]]
+    return ", ".join(words)
+
+
+def reference_schedule(s: params.Scenario):
+    """(tau_ud0, tau_rd_before, tau_rd_switch_time, tau_rd_after): the controller FMU's
+    schedule parameters that reproduce the scenario's reference inputs exactly (a switch time
+    of 1e300 s: no switch). Steps that repeat the value in force change nothing and are
+    dropped. Raises FMUReferenceError when the scenario has more than one tau_rd switch or a
+    tau_ud command other than tau_ud0 (the FMU holds tau_ud0 constant)."""
+    ref = s.reference
+    rd = [tuple(map(float, ref.tau_rd_steps[0]))]
+    for t, v in ref.tau_rd_steps[1:]:
+        if float(v) != rd[-1][1]:
+            rd.append((float(t), float(v)))
+    ud, now = [], float(ref.tau_ud0)
+    for t, c in ref.tau_ud_steps:
+        if float(c) != now:
+            ud.append((float(t), float(c)))
+            now = float(c)
+    problems = []
+    if len(rd) > 2:
+        problems.append(
+            f"reference.tau_rd_steps has {len(rd) - 1} switches (tau_rd = "
+            f"{_steps_text(rd, 'N m')}), the FMU's parameters tau_rd_before, "
+            "tau_rd_switch_time, tau_rd_after hold at most one")
+    if ud:
+        problems.append(
+            f"reference.tau_ud_steps changes the tau_ud command {len(ud)} time"
+            f"{'s' if len(ud) > 1 else ''} (to {_steps_text(ud, 'N', 'at')}), "
+            f"the FMU's parameter tau_ud0 holds one constant command ({ref.tau_ud0:g} N)")
+    if problems:
+        raise FMUReferenceError(
+            "the controller FMU cannot start with this scenario's reference: "
+            + "; ".join(problems) + ". Either remove these steps from the scenario and drive "
+            "the reference from the importing tool through the FMU's inputs tau_ud_cmd and "
+            "tau_rd (parameter reference_internal = false), or give the scenario a [mission] "
+            "(the FMU flies a mission's waypoints itself, mission_internal)")
+    if len(rd) == 1:
+        return float(ref.tau_ud0), rd[0][1], 1e300, rd[0][1]
+    return float(ref.tau_ud0), rd[0][1], rd[1][0], rd[1][1]
+
+
+def mission_scenario(s: params.Scenario, m):
+    """The scenario the controller FMU flies mission m on: s itself when its controller is
+    sampled; a continuous one (the FMU is sampled-data) with controller.sample_time the
+    mission's guidance period T_g, at which the continuous loop's guidance runs too (the
+    FMU's guidance runs at every sample, on its own reference)."""
+    if s.controller.sample_time is not None:
+        return s
+    from . import mission
+    return s.replace(controller={"sample_time": mission.settings(s, m)["guidance_period"]})
+
+
+def mission_start_values(s: params.Scenario, m):
+    """{name: start value} of the controller FMU's parameters that fly mission m on scenario s
+    (the scenario without the mission applied): odin.mission.fmu_parameters on
+    mission_scenario(s, m), with the reference schedule parameters at the mission's start
+    (at waypoint 0 heading along leg 0, at rest, tau_ud0 leg 0's command, no tau_rd switch;
+    the FMU does not use them while mission_internal is true). Raises MissionError."""
+    from . import mission
+    s_m = mission_scenario(s, m)
+    reals, ints, bools = mission.fmu_parameters(s_m, m)
+    start = dict(reals, **ints, **bools)
+    x, y, psi, u, v, r = mission.initial_reference(s_m, m)
+    start.update(x_d0=x, y_d0=y, psi_d0=psi, u_d0=u, v_d0=v, r_d0=r,
+                 tau_ud0=s.vehicle.d_l * reals["leg_speed_0"], tau_rd_before=0.0,
+                 tau_rd_switch_time=1e300, tau_rd_after=0.0, reference_internal=True)
+    return start
 
 
 # Bounds the FMUs enforce (fmi2Error with a logged message beyond them):
@@ -76,42 +164,55 @@ def _var(name, causality, variability, start=None, vtype="Real", initial=None):
                 type=vtype, initial=initial)
 
 
-def controller_variables(saturation="tanh", scenario: params.Scenario = None):
-    """The controller FMU's variables, in value-reference order per type."""
+def controller_variables(saturation="tanh", scenario: params.Scenario = None, mission=None):
+    """The controller FMU's variables, in value-reference order per type. Start values: the
+    scenario's (its reference schedule through reference_schedule, which refuses one the
+    parameters cannot hold), or with ``mission`` (an odin.mission.Mission; ``scenario`` then
+    is the scenario without it applied) the mission's (mission_start_values)."""
     s = scenario or params.paper()
     fn = loader.manifest()["saturations"][saturation]["functions"][f"step_{params.SUFFIX['output']}"]
     vals = s.named_values()
     p_names = dict(fn["inputs"])["p"]
     ref, ini = s.reference, s.initial
-    tau_rd = ref.tau_rd_steps
+    if mission is None:
+        tau_ud0, rd_before, rd_switch, rd_after = reference_schedule(s)
+        eta_d0, nu_d0 = ref.eta_d0, ref.nu_d0
+    else:
+        start = mission_start_values(s, mission)
+        tau_ud0, rd_before, rd_switch, rd_after = (
+            start[n] for n in ("tau_ud0", "tau_rd_before", "tau_rd_switch_time", "tau_rd_after"))
+        eta_d0 = [start[n] for n in ("x_d0", "y_d0", "psi_d0")]
+        nu_d0 = [start[n] for n in ("u_d0", "v_d0", "r_d0")]
     out = [_var(n, "parameter", "fixed", vals[n]) for n in p_names]
     Ts = s.controller.sample_time or TS_START
     out += [_var("Ts", "parameter", "fixed", Ts), _var("omega_ud", "parameter", "fixed",
                                                          ref.omega_ud),
-            _var("tau_ud0", "parameter", "fixed", ref.tau_ud0),
-            _var("tau_rd_before", "parameter", "fixed", tau_rd[0][1]),
-            _var("tau_rd_switch_time", "parameter", "fixed",
-                 tau_rd[1][0] if len(tau_rd) > 1 else 1e300),
-            _var("tau_rd_after", "parameter", "fixed",
-                 tau_rd[1][1] if len(tau_rd) > 1 else tau_rd[0][1])]
+            _var("tau_ud0", "parameter", "fixed", tau_ud0),
+            _var("tau_rd_before", "parameter", "fixed", rd_before),
+            _var("tau_rd_switch_time", "parameter", "fixed", rd_switch),
+            _var("tau_rd_after", "parameter", "fixed", rd_after)]
     out += [_var(n + "0", "parameter", "fixed", v)
             for n, v in zip(("x_d", "y_d", "psi_d", "u_d", "v_d", "r_d"),
-                            (*ref.eta_d0, *ref.nu_d0))]
+                            (*eta_d0, *nu_d0))]
     out += [_var("Xhat21_0", "parameter", "fixed", ini.Xhat2_0[0]),
             _var("Xhat22_0", "parameter", "fixed", ini.Xhat2_0[1]),
             _var("r_hat0", "parameter", "fixed", ini.r_hat0)]
     out += [_var(n, "input", "continuous", v) for n, v in
             zip(("x", "y", "psi"), ini.eta0)]
-    out += [_var("tau_ud_cmd", "input", "continuous", ref.tau_ud0),
+    out += [_var("tau_ud_cmd", "input", "continuous", tau_ud0),
             _var("tau_rd", "input", "continuous", 0.0)]
     out += [_var(n, "output", "discrete", initial="calculated") for n in
             ("tau_u", "tau_r", "tau_hat_Eu", "tau_hat_Ev", "tau_hat_Er", "Xhat21", "Xhat22",
              "r_hat", "x_d", "y_d", "psi_d")]
     out += [_var("substeps", "parameter", "fixed", s.controller.substeps, "Integer"),
             _var("reference_internal", "parameter", "fixed", True, "Boolean")]
-    from . import mission   # waypoints as parameters (fmi/mission_model.c)
+    from . import mission as mission_mod   # waypoints as parameters (fmi/mission_model.c)
     out += [dict(_var(n, "parameter", "fixed", v, t), unit=u, meaning=d)
-            for n, t, v, u, d in mission.fmu_variables(s)]
+            for n, t, v, u, d in mission_mod.fmu_variables(s)]
+    if mission is not None:   # the mission's start values, over the defaults above
+        for v in out:
+            if v["name"] in start:
+                v["start"] = start[v["name"]]
     return out, p_names
 
 
@@ -250,12 +351,15 @@ def _package(target, md, so, identifier, sources):
     return target
 
 
-def build_controller(out_dir, saturation="tanh", scenario=None):
-    """odin_controller_<saturation>.fmu in ``out_dir``; returns its path."""
+def build_controller(out_dir, saturation="tanh", scenario=None, mission=None):
+    """odin_controller_<saturation>.fmu in ``out_dir``; returns its path. ``mission``: an
+    odin.mission.Mission flown by the FMU itself (``scenario`` without it applied). Raises
+    FMUReferenceError (before writing anything) when the scenario's reference does not fit
+    the FMU's parameters."""
+    variables, p_names = controller_variables(saturation, scenario, mission)
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     identifier = f"odin_controller_{saturation}"
-    variables, p_names = controller_variables(saturation, scenario)
     gen = loader.generated_dir()
     csrc = gen / saturation / f"{identifier}.c"
     sources = [FMU_SRC / "odin_fmu.c", csrc]
@@ -325,10 +429,13 @@ def build_plant(out_dir, scenario=None):
                                    gen / "odin_plant.h"])
 
 
-def build(out_dir="out/fmu", saturation="tanh", scenario=None):
-    """Both FMUs, their start values from ``scenario`` (default: Section 6); returns
-    (controller path, plant path)."""
-    return build_controller(out_dir, saturation, scenario), build_plant(out_dir, scenario)
+def build(out_dir="out/fmu", saturation="tanh", scenario=None, mission=None):
+    """Both FMUs, their start values from ``scenario`` (default: Section 6) and ``mission``
+    (an odin.mission.Mission the controller FMU flies itself; ``scenario`` is then the one
+    without the mission applied: mission.apply's schedule of one tau_rd step per sample does
+    not fit the FMU's parameters and is refused); returns (controller path, plant path)."""
+    return (build_controller(out_dir, saturation, scenario, mission),
+            build_plant(out_dir, scenario))
 
 
 def osp_system_structure(folder, controller_fmu, plant_fmu, Ts, substeps=SUBSTEPS):

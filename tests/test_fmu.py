@@ -264,3 +264,203 @@ def test_huge_do_step_is_an_error_not_a_hang(fmus, capsys, which, h, pattern):
                                            communicationStepSize=h), r"\[ERROR\] " + pattern)
     assert time.monotonic() - t0 < 1.0
     s.freeInstance()
+
+
+# --- the scenario's reference in the FMU: held exactly, or refused ----------------------------
+
+def _odin(argv, capsys):
+    from odin import cli
+    code = cli.main(argv)
+    return code, capsys.readouterr()
+
+
+def _start_values(path):
+    return {v.name: v.start for v in fmpy.read_model_description(str(path)).modelVariables}
+
+
+@pytest.mark.parametrize("table, present, absent", [
+    # the reviewer's scenario: two tau_rd switches and a tau_ud step
+    ("tau_rd_steps = [[0, 0], [12, 15.96], [30, -10]]\ntau_ud_steps = [[20, 2000]]\n",
+     ["reference.tau_rd_steps has 2 switches",
+      "tau_rd = 0 N m from 0 s, 15.96 N m from 12 s, -10 N m from 30 s",
+      "tau_rd_before, tau_rd_switch_time, tau_rd_after hold at most one",
+      "reference.tau_ud_steps changes the tau_ud command 1 time (to 2000 N at 20 s)",
+      "tau_ud0 holds one constant command (1875 N)"], []),
+    # a tau_ud step alone (the tau_rd schedule fits)
+    ("tau_ud_steps = [[20, 2000], [40, 1900]]\n",
+     ["reference.tau_ud_steps changes the tau_ud command 2 times (to 2000 N at 20 s, "
+      "1900 N at 40 s)"], ["tau_rd_steps"]),
+    # two tau_rd switches alone
+    ("tau_rd_steps = [[0, 5], [10, 0], [20, 5]]\n",
+     ["reference.tau_rd_steps has 2 switches (tau_rd = 5 N m from 0 s, 0 N m from 10 s, "
+      "5 N m from 20 s)"], ["tau_ud_steps"]),
+])
+def test_odin_fmu_refuses_a_reference_the_fmu_cannot_hold(tmp_path, capsys, table, present,
+                                                         absent):
+    """The FMU used to take the first tau_rd switch and tau_ud0 only and exit 0; now nothing
+    is built and the message names the key, the FMU's parameters, the scenario's numbers and
+    what to do instead (exit 2, one line)."""
+    f = tmp_path / "three.toml"
+    f.write_text("[reference]\n" + table)
+    code, cap = _odin(["fmu", "--scenario", str(f), "--out", str(tmp_path / "fm")], capsys)
+    assert code == 2
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: scenario three.toml: the "
+                                                   "controller FMU cannot"), cap.err
+    for words in present + ["tau_ud_cmd and tau_rd", "reference_internal = false",
+                            "[mission]"]:
+        assert words in lines[0], (words, lines[0])
+    for words in absent:
+        assert words not in lines[0]
+    assert not (tmp_path / "fm").exists() and cap.out == ""
+
+
+def test_steps_that_change_nothing_still_fit(tmp_path, capsys):
+    """A step to the value already in force is no switch: the schedule fits the parameters
+    exactly (the one real switch at 12 s), and the FMU runs it as odin.sampled does."""
+    f = tmp_path / "same.toml"
+    f.write_text("[reference]\ntau_rd_steps = [[0, 0], [12, 15.96], [30, 15.96]]\n"
+                 "tau_ud_steps = [[20, 1875]]\n")
+    code, cap = _odin(["fmu", "--scenario", str(f), "--out", str(tmp_path / "fm")], capsys)
+    assert code == 0, cap.err
+    start = _start_values(tmp_path / "fm" / "odin_controller_tanh.fmu")
+    assert (float(start["tau_rd_before"]), float(start["tau_rd_switch_time"]),
+            float(start["tau_rd_after"]), float(start["tau_ud0"])) == (0.0, 12.0, 15.96, 1875.0)
+    assert start["mission_internal"] == "false"
+
+
+def test_the_library_refuses_an_applied_missions_schedule():
+    """fmu.build with the scenario mission.apply returns (one tau_rd step per sample) is
+    refused before compiling; the mission itself goes in as build(..., mission=m)."""
+    from odin import mission
+    m = mission.Mission(waypoints=((0.0, 0.0), (60.0, 0.0), (60.0, 40.0)), loiter_time=5.0)
+    s = params.paper().replace(controller={"sample_time": TS})
+    s2, p = mission.apply(s, m)
+    changes = np.nonzero(np.diff(p.tau_rd))[0] + 1     # straight legs and the loiter hold it
+    switches, last = len(changes), changes[-1]
+    assert switches > 100
+    with pytest.raises(fmu.FMUReferenceError,
+                       match=rf"reference.tau_rd_steps has {switches} switches \(tau_rd = "
+                             rf"0 N m from 0 s, .*, \.\.\. {switches + 1 - 4} more \.\.\., "
+                             rf"{p.tau_rd[last]:g} N m from {p.t[last]:g} s\), the FMU's"):
+        fmu.controller_variables("tanh", s2)
+    start = {v["name"]: v["start"] for v in fmu.controller_variables("tanh", s, m)[0]}
+    assert start["mission_internal"] is True and start["n_waypoints"] == 3
+    assert (start["wp_x_2"], start["wp_y_2"]) == (60.0, 40.0)
+
+
+MISSION_TOML = """\
+[solver]
+dt = 0.05
+rtol = 1e-12
+atol = 1e-12
+
+[controller]
+sample_time = 0.05
+substeps = 5
+
+[mission]
+waypoints = [[0.0, 0.0], [60.0, 0.0], [60.0, 40.0], [0.0, 40.0]]
+loiter_time = 10.0
+"""
+
+
+def test_odin_fmu_embeds_a_scenarios_mission_and_flies_it_as_odin_sim(tmp_path, capsys):
+    """`odin fmu --scenario` with a [mission]: the controller FMU's start values are the
+    mission's (mission_internal, the waypoints, the leg speeds, the guidance settings), so a
+    master that sets nothing but Ts and substeps co-simulates the mission; it matches
+    `odin sim` of the same scenario (CasADi step and CVODES plant at rtol 1e-12 against the
+    generated C and the plant FMU's RK4: the co-simulation tolerance RTOL_COSIM). The FMU of
+    the mission's default (a 100 m leg along x) or of its first tau_rd step would miss by
+    tens of metres. The metadata holds the mission, not its per-sample schedule."""
+    import json
+    f = tmp_path / "mission.toml"
+    f.write_text(MISSION_TOML)
+    code, cap = _odin(["fmu", "--scenario", str(f), "--out", str(tmp_path / "fm")], capsys)
+    assert code == 0, cap.err
+    code, cap = _odin(["sim", "--scenario", str(f), "--no-plot", "--out",
+                       str(tmp_path / "sim")], capsys)
+    assert code == 0, cap.err
+    ctl, plant = (tmp_path / "fm" / n for n in ("odin_controller_tanh.fmu", "odin_plant.fmu"))
+    assert validate_fmu(str(ctl)) == []
+    start = _start_values(ctl)
+    assert start["mission_internal"] == "true" and int(start["n_waypoints"]) == 4
+    assert [float(start[f"wp_{a}_3"]) for a in "xy"] == [0.0, 40.0]
+    meta = json.loads((tmp_path / "fm" / "metadata.json").read_text())
+    ref = meta["scenario"]["reference"]
+    assert ref["tau_rd_steps"]["from"] == "mission" and ref["tau_rd_steps"]["steps"] > 500
+    assert meta["mission"]["mission"]["waypoints"][3] == [0.0, 40.0]
+    c = meta["fmus"]["controller"]
+    assert c["reference"]["mission_internal"] and c["Ts_start_s"] == 0.05
+    r = np.load(tmp_path / "sim" / "timeseries.npz")
+    names = list(r["state_names"])
+    x_sim = r["state"][:, [names.index(n) for n in fmu.PLANT_OUT]]
+    t_final = c["reference"]["stop_time_s"]
+    assert t_final == pytest.approx(float(r["t"][-1]), abs=1e-12)
+    t, X, _ = fmu.run_fmpy(ctl, plant, 0.05, t_final, substeps=int(start["substeps"]))
+    np.testing.assert_allclose(t, r["t"], atol=1e-9)
+    assert _rel(X, x_sim) < RTOL_COSIM
+    assert np.ptp(np.array(X)[:, 1]) > 30     # it flew the legs (y from 0 to 40 m)
+
+
+def _reference_of_controller(path, every, n):
+    """The controller FMU alone from its start values: x_d, y_d, psi_d at samples 0, every,
+    2 every, ... (doStep of `every` periods; the reference does not depend on eta)."""
+    start = _start_values(path)
+    Ts = float(start["Ts"])
+    s, vr = _slave(path)
+    try:
+        s.exitInitializationMode()
+        out = [s.getReal([vr["x_d"], vr["y_d"], vr["psi_d"]])]
+        for k in range(0, n - every + 1, every):
+            s.doStep(currentCommunicationPoint=k * Ts, communicationStepSize=every * Ts)
+            out.append(s.getReal([vr["x_d"], vr["y_d"], vr["psi_d"]]))
+    finally:
+        s.terminate()
+        s.freeInstance()
+    return np.array(out)
+
+
+def test_odin_fmu_survey_flies_the_lawnmower_with_small_metadata(tmp_path, capsys):
+    """The shipped survey (12 waypoints, Ts = 0.01 s): the FMU used to get the default two
+    waypoints and metadata.json 1.8 MB of tau_rd steps. Its reference now equals the
+    scenario's plan at every 100th sample through the loiter (the same guidance and RK4 in
+    C: 1e-9 m, as tests/test_mission.py), and metadata.json is a few kB."""
+    import json
+    from odin import cli, mission
+    code, cap = _odin(["fmu", "--scenario", "survey", "--out", str(tmp_path)], capsys)
+    assert code == 0, cap.err
+    assert (tmp_path / "metadata.json").stat().st_size < 20_000
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    s, m = mission.load_scenario(cli.scenario_path("survey"))
+    p = mission.plan(s, m)
+    assert meta["scenario"]["reference"]["tau_rd_steps"]["steps"] == len(p.tau_rd)
+    assert meta["mission"]["t_reach"] == p.t_reach
+    start = _start_values(tmp_path / "odin_controller_tanh.fmu")
+    assert int(start["n_waypoints"]) == len(m.waypoints) == 12
+    assert float(start["Ts"]) == 0.01 and int(start["substeps"]) == 10
+    got = _reference_of_controller(tmp_path / "odin_controller_tanh.fmu", 100, len(p.t) - 1)
+    assert np.abs(got - p.ref[::100, :3][:len(got)]).max() < 1e-9
+    assert np.ptp(got[:, 1]) > 90       # across the 100 m box
+
+
+def test_odin_fmu_transit_a_continuous_mission_at_its_guidance_period(tmp_path, capsys):
+    """The shipped transit has a continuous controller: the FMU (sampled-data, Ts = the
+    mission's guidance period 0.05 s, the default) runs the guidance at each sample as the
+    continuous loop's plan does at its guidance samples. Its reference equals the plan of
+    that sampled scenario to 1e-9 m, which switches legs at the same samples as the
+    continuous plan and differs from it by RK4's error only (the FMU integrates (9) with
+    h = Ts / substeps = 0.05 s, the plan with 0.005 s: 1.3e-6 m measured, 1e-5 allowed)."""
+    from odin import cli, mission
+    code, cap = _odin(["fmu", "--scenario", "transit", "--out", str(tmp_path)], capsys)
+    assert code == 0, cap.err
+    s, m = mission.load_scenario(cli.scenario_path("transit"))
+    assert s.controller.sample_time is None
+    p_cont = mission.plan(s, m)
+    p_fmu = mission.plan(fmu.mission_scenario(s, m), m)
+    assert p_fmu.t_reach == p_cont.t_reach and np.array_equal(p_fmu.leg, p_cont.leg)
+    assert np.abs(p_fmu.ref[:, :3] - p_cont.ref[:, :3]).max() < 1e-5
+    start = _start_values(tmp_path / "odin_controller_tanh.fmu")
+    assert float(start["Ts"]) == fmu.TS_START == p_cont.settings["guidance_period"]
+    got = _reference_of_controller(tmp_path / "odin_controller_tanh.fmu", 20, len(p_fmu.t) - 1)
+    assert np.abs(got - p_fmu.ref[::20, :3][:len(got)]).max() < 1e-9

@@ -3,6 +3,7 @@ what it runs, for Python users too)."""
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import pathlib
 import shutil
@@ -37,16 +38,51 @@ def run(args):
         raise errors.InputError(f"solver.saturation {saturation!r} (--saturation or the "
                                 f"scenario's): not generated; choose one of "
                                 f"{sorted(loader.manifest()['saturations'])}")
+    # the reference the FMU starts with is the scenario's, or nothing is built (exit 2): a
+    # schedule goes into the schedule parameters (one tau_rd switch at most, tau_ud constant),
+    # a [mission] into the mission parameters (the FMU's guidance flies it at each sample)
+    plan = getattr(args, "_mission_plan", None)
+    if plan is None:
+        base, m = s, None
+        try:
+            tau_ud0, before, switch, after = fmu.reference_schedule(s)
+        except fmu.FMUReferenceError as e:
+            raise fmu.FMUReferenceError(f"{cli.source(args)}: {e}") from None
+        reference = {"reference_internal": True, "tau_ud0": tau_ud0, "tau_rd_before": before,
+                     "tau_rd_switch_time": switch if switch < 1e300 else None,
+                     "tau_rd_after": after}
+        Ts = s.controller.sample_time or fmu.TS_START
+    else:
+        base, m = cli.scenario(args, with_mission=False), plan.mission
+        start = fmu.mission_start_values(base, m)
+        Ts = start["Ts"]
+        reference = {"mission_internal": True, "n_waypoints": start["n_waypoints"],
+                     "guidance_period_s": Ts, "stop_time_s": s.solver.t_final,
+                     "note": "the FMU's guidance computes the reference at each sample "
+                             "(mission_internal); after the last waypoint it loiters until "
+                             "the master stops, odin sim stops at stop_time_s"}
     out = cli.outdir(args)
     from .. import output
     names = (f"odin_controller_{saturation}.fmu", "odin_plant.fmu")
     with output.OutputSet(out, owns=names + (output.METADATA,)) as o:
-        paths = fmu.build(o.dir, saturation, s)
+        paths = fmu.build(o.dir, saturation, base, mission=m)
         c = s.controller
-        final = o.commit(cli.metadata(args, scenario=s.as_dict(), fmus={
-            "controller": {"file": paths[0].name, "Ts_start_s": c.sample_time or fmu.TS_START,
-                           "substeps_start": c.substeps},
-            "plant": {"file": paths[1].name}}))
+        scenario = s.as_dict()
+        extra = {}
+        if plan is not None:
+            # one tau_rd step per guidance sample (tens of thousands): the FMU computes them,
+            # the metadata keeps the mission that makes them
+            for key, n in (("tau_rd_steps", len(plan.tau_rd)),
+                           ("tau_ud_steps", len(s.reference.tau_ud_steps))):
+                scenario["reference"][key] = {
+                    "from": "mission", "steps": n,
+                    "note": "odin.mission's guidance, computed inside the controller FMU at "
+                            "each sample (mission_internal); the mission is under 'mission'"}
+            extra["mission"] = json.loads(json.dumps(plan.as_dict(), default=cli.jsonable))
+        final = o.commit(cli.metadata(args, scenario=scenario, fmus={
+            "controller": {"file": paths[0].name, "Ts_start_s": Ts,
+                           "substeps_start": c.substeps, "reference": reference},
+            "plant": {"file": paths[1].name}}, **extra))
     for n in names:
         print(final / n)
     print(final / output.METADATA)
