@@ -793,7 +793,9 @@ def report(result, p: Plan) -> dict:
                      else math.nan})
         t_start = t_end
     after1 = leg >= 1     # after the first leg: the initial transient is over
-    tau = result.diag["tau"]
+    # the controller's commands: held ones of a sampled-data run (as the run's summary
+    # prints them), else the control law at the samples
+    tau = result.tau_cmd if result.tau_cmd is not None else result.diag["tau"]
     summary = {"legs": n_legs, "waypoints": int(len(wps)), "t_final_s": float(t[-1]),
                "mission_time_s": float(p.t_reach[-1]) if p.t_reach else math.nan,
                "cross_track_rms_m": _rms(cross[leg < n_legs]),
@@ -806,8 +808,8 @@ def report(result, p: Plan) -> dict:
                if after1.any() else math.nan,
                "waypoints_reached_by_vehicle": sum(lg["vehicle_reached_s"] is not None
                                                    for lg in legs),
-               "peak_tau_u_N": float(np.abs(tau[:, 0]).max()),
-               "peak_tau_r_Nm": float(np.abs(tau[:, 1]).max())}
+               "peak_tau_u_N": float(np.nanmax(np.abs(tau[:, 0]))),
+               "peak_tau_r_Nm": float(np.nanmax(np.abs(tau[:, 1])))}
     return {"series": {"t": t, "leg": leg, "cross_track": cross, "along_track": along,
                        "reference_cross_track": ref_cross,
                        "tracking_error": track}, "legs": legs, "summary": summary}
@@ -851,7 +853,7 @@ def summary_text(rep, p: Plan) -> str:
              f"{s['cross_track_max_after_first_leg_m']:.4g} m), largest tracking error after "
              f"the first leg {s['tracking_error_max_after_first_leg_m']:.4g} m, reached "
              f"{s['waypoints_reached_by_vehicle']}/{s['legs']} acceptance circles, peak "
-             f"|tau_u| {s['peak_tau_u_N']:.5g} N, |tau_r| {s['peak_tau_r_Nm']:.5g} N m"]
+             f"commanded |tau_u| {s['peak_tau_u_N']:.5g} N, |tau_r| {s['peak_tau_r_Nm']:.5g} N m"]
     for lg in rep["legs"]:
         lines.append(f"  leg {lg['leg']:2d} ({lg['from'][0]:g}, {lg['from'][1]:g}) -> "
                      f"({lg['to'][0]:g}, {lg['to'][1]:g}): {lg['time_s']:.2f} s, cross-track "
