@@ -72,11 +72,11 @@ def _convert(path, group, key, value, default):
         if value is None:   # from a dict (as_dict of a continuous scenario); TOML has no null
             return None
         if not _is_number(value):
-            raise ScenarioFileError(f"{where} must be a number of seconds, got {value!r}")
+            raise ScenarioFileError(f"{where} must be a number of seconds, got {_short(value)}")
         return float(value)
     if (group, key) in (("controller", "substeps"), ("controller", "delay")):
         if not (isinstance(value, int) and not isinstance(value, bool)):
-            raise ScenarioFileError(f"{where} must be an integer, got {value!r}")
+            raise ScenarioFileError(f"{where} must be an integer, got {_short(value)}")
         return value
     if isinstance(default, int) and not isinstance(default, bool) and key in (
             "max_num_steps", "seed", "components"):
@@ -100,7 +100,9 @@ def _float(where, x):
 
 
 def _short(value):
-    r = repr(value)
+    """A value as the file spells it (TOML's true and false, not Python's), at most 80
+    characters."""
+    r = ("true" if value else "false") if isinstance(value, bool) else repr(value)
     return r if len(r) <= 80 else r[:77] + "..."
 
 

@@ -32,7 +32,7 @@ def test_round_trip(tmp_path):
     ("[gains]\nk99 = 1.0\n", r"unknown key 'k99' in \[gains\]"),
     ("[gainz]\nk21 = 1.0\n", r"unknown key 'gainz'"),
     ("[gains]\nk21 = 'big'\n", r"\[gains\] k21 must be a number, got 'big'"),
-    ("[gains]\nk21 = true\n", r"\[gains\] k21 must be a number, got True"),
+    ("[gains]\nk21 = true\n", r"\[gains\] k21 must be a number, got true"),  # as TOML spells it
     ("[initial]\neta0 = [1.0, 2.0]\n", r"\[initial\] eta0 must be a list of 3 numbers"),
     ("[reference]\ntau_rd_steps = [[0.0]]\n", r"tau_rd_steps must be a list of \[time, value\]"),
     ("[solver]\nfeedback = 3\n", r"\[solver\] feedback must be a string"),
