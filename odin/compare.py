@@ -41,6 +41,17 @@ TRAIN_T = 30.0                          # s
 BUDGET = 20           # closed-loop evaluations per contender in the tuning
 INFEASIBLE = 1e9      # the tuning objective of an inadmissible or failed run
 
+# The work of a comparison, estimated before it starts (``work``, ``check``): wall time per
+# controller period of the loop and per run (the reference computed ahead, the contender's
+# set-up), measured on the project's 2-core machine at load average about 1 with the
+# hand designs on the 30-s training run and 60-s runs at Ts = 20 ms (the full model with
+# waves and Ts = 50 ms within 15 %): paper 0.40-0.51 ms per period, PID-LOS 0.26-0.36 ms,
+# NMPC 3.5 ms (hand design) and 5.0 ms (the tuned weights of docs/comparison.md); a 10-period
+# run 0.011 s, 0.009 s and 0.16 s. A heavily loaded machine took up to 3 times as long.
+COST_PER_PERIOD = {"paper": 0.5e-3, "pid-los": 0.4e-3, "nmpc": 5e-3}   # s
+COST_PER_RUN = {"paper": 0.01, "pid-los": 0.01, "nmpc": 0.15}          # s
+MAX_WORK = 86_400.0   # s: a comparison estimated beyond a day of work is refused
+
 
 def base(feedback="output", t_final=T_FINAL, Ts=TS, rtol=1e-8, atol=1e-8):
     """Section 6 with the fast preset's gains, sampled at Ts with 1-ms controller sub-steps,
@@ -294,35 +305,47 @@ def objective(spec, values, s):
     """int |X1e|^2 dt over the training run, plus INFEASIBLE for an inadmissible or failed
     run and a penalty when the peak control exceeds (2500 N, 100 N m) (odin.gains tune's
     limits): (value, the run's metrics or None)."""
+    value, r, _ = evaluate(spec, values, s)
+    return value, r
+
+
+def evaluate(spec, values, s):
+    """objective(), and why a run scored INFEASIBLE: (value, LoopResult or None, None or
+    the reason: the parameter check refused the values, or the run failed)."""
     try:
         r, s, lib = run_one(spec, values, s)
-    except (params.ParameterError, ValueError):
-        return INFEASIBLE, None
+    except (params.ParameterError, ValueError) as exc:
+        return INFEASIBLE, None, f"refused: {exc}"
     e, _ = errors_of(r)
     if not r.complete or r.t[-1] < s.solver.t_final - 1e-9:
-        return INFEASIBLE, None
+        return INFEASIBLE, None, f"failed: {r.failure or f'stopped at t = {r.t[-1]:g} s'}"
     Ts = s.controller.sample_time
     ise = float(np.sum(e[:-1] ** 2) * Ts)
     a = np.abs(r.tau_applied[:-1])
     over = max(0.0, a[:, 0].max() / TAU_U_MAX - 1) + max(0.0, a[:, 1].max() / TAU_R_MAX - 1)
-    return ise * (1 + 100 * over), r
+    return ise * (1 + 100 * over), r, None
 
 
-def tune(spec, s_train, budget, log=print):
+def tune(spec, s_train, budget, log=print, failures=None):
     """Nelder-Mead (SciPy) on the logarithms of the contender's parameters from its hand
     design, stopped after ``budget`` closed-loop evaluations: (best values, best objective,
-    objective at the start, evaluations used)."""
+    objective at the start, evaluations used). ``failures``, a list, receives the reason of
+    every evaluation that scored INFEASIBLE (each is also logged)."""
     names = list(spec.start)
     x0 = np.log([spec.start[n] for n in names])
     history = []
+    failures = [] if failures is None else failures
 
     def f(x):
         if len(history) >= budget:
             return INFEASIBLE
         v = dict(zip(names, np.exp(x)))
-        val, _ = objective(spec, v, s_train)
+        val, _, why = evaluate(spec, v, s_train)
         history.append((val, v))
-        log(f"  {spec.name} evaluation {len(history)}/{budget}: objective {val:.6g}")
+        if why is not None:
+            failures.append(why)
+        log(f"  {spec.name} evaluation {len(history)}/{budget}: objective {val:.6g}"
+            + (f" ({why})" if why else ""))
         return val
 
     if budget >= 1:
@@ -354,6 +377,7 @@ def montecarlo(spec, values, b, starts, log=print):
     rows = []
     for i, eta0 in enumerate(starts):
         s = b.replace(initial={"eta0": tuple(float(v) for v in eta0)})
+        why = None
         try:
             r, s, _ = run_one(spec, values, s)
             e, _ = errors_of(r)
@@ -361,12 +385,16 @@ def montecarlo(spec, values, b, starts, log=print):
             ok = r.complete and r.t[-1] >= s.solver.t_final - 1e-9
             rms = _rms(e[tail]) if ok else math.nan
             conv = bool(ok and rms < LOST)
+            if not ok:
+                why = f"failed: {r.failure or f'stopped at t = {r.t[-1]:g} s'}"
         except (params.ParameterError, ValueError) as exc:
             rms, conv, ok = math.nan, False, False
-            log(f"  {spec.name} start {i}: {exc}")
+            why = f"refused: {exc}"
+        if why is not None:
+            log(f"  montecarlo {spec.name} start {i}: {why}")
         rows.append(dict(contender=spec.name, run=i, x0=float(eta0[0]), y0=float(eta0[1]),
                          psi0=float(eta0[2]), completed=ok, rms_position_tail=rms,
-                         converged=conv))
+                         converged=conv, **({} if why is None else {"reason": why})))
     return rows
 
 
@@ -432,6 +460,144 @@ def boundary(spec, values, b, name, bisections=4, log=print):
     return None
 
 
+# --- checks before any run -------------------------------------------------------------------
+
+def periods(s):
+    """Controller periods of a run of ``s`` (odin.sampled.sample_times)."""
+    return int(math.floor(s.solver.t_final / s.controller.sample_time * (1 + 1e-12)))
+
+
+def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):
+    """Refuse before any run what compare() would only find out running: every scenario it
+    builds, as each contender would run it (the training run when it tunes, each of
+    ``scenarios``, the base of the Monte Carlo), checked by params.validate and
+    odin.baselines.loop.check, the checks odin sim makes; then the work, estimated
+    (``work``), at most MAX_WORK. ParameterError (or the mission's MissionError) naming the
+    scenario, the contender and the condition. Returns the estimate."""
+    given = dict(tuned or {})
+    from_tuned = " with its values from --tuned"
+
+    def one(s, name, knows, where):
+        spec = CONTENDERS[name]
+        values = given[name]["values"] if name in given else spec.start
+        Ts, T = s.controller.sample_time, s.solver.t_final
+        if Ts is not None and T is not None and Ts > T:
+            raise params.ParameterError(
+                f"{where}: its sample time {Ts:g} s exceeds its duration {T:g} s (--t-final): "
+                "a run needs at least one controller period")
+        try:
+            _, s_run = spec.make(values, s, knows)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", params.LoadOutsideBoundsWarning)
+                params.validate(s_run)
+            loop.check(s_run, loader.library(s_run.solver.saturation))
+        except (params.ParameterError, ValueError) as exc:
+            raise params.ParameterError(f"{where}, {name}"
+                                        f"{from_tuned if name in given else ''}: {exc}") \
+                from None
+
+    built = []
+    for name in contenders:
+        one(b, name, False, "the base scenario (the Monte Carlo's, and every scenario's)")
+    if budget > 0 and any(name not in given for name in contenders):
+        s_train = training(b)
+        for name in contenders:
+            if name not in given:
+                one(s_train, name, False,
+                    f"the tuning's training run (--budget {budget}: {s_train.solver.t_final:g} s "
+                    f"from eta0 = {TRAIN_ETA0})")
+    for sc in scenarios:
+        what, _, knows = SCENARIOS[sc]
+        try:
+            s, plan = scenario_of(sc, b)
+        except errors.InputError as exc:      # a mission the base cannot fly (MissionError)
+            raise type(exc)(f"--scenarios {sc} ({what}): {exc}") from None
+        for name in contenders:
+            one(s, name, knows, f"--scenarios {sc} ({what})")
+        built.append(s)
+    est = work(b, contenders, built, budget, n_mc, given, boundaries)
+    total = sum(p[2] for p in est.values())
+    if total > MAX_WORK:
+        raise params.ParameterError(_too_much(est, total, b, contenders, budget, n_mc, given))
+    return est
+
+
+def work(b, contenders, built, budget, n_mc, tuned=None, boundaries=()):
+    """The work of compare(), estimated before it starts from COST_PER_PERIOD and
+    COST_PER_RUN: {part: (runs, controller periods, seconds)} for "tuning" (``budget``
+    evaluations of the training run per contender not in ``tuned``), "scenarios" (each of
+    the scenarios ``built`` per contender), "montecarlo" (``n_mc`` runs of the base per
+    contender) and "boundaries" (at most the grid and 4 bisections of the base per boundary
+    and contender of BOUNDARY_CONTENDERS)."""
+    given = tuned or {}
+    to_tune = [c for c in contenders if c not in given]
+    bound = [c for c in contenders if c in BOUNDARY_CONTENDERS]
+
+    def part(jobs):   # jobs: (contender, runs, periods per run)
+        jobs = list(jobs)
+        return (sum(r for _, r, _ in jobs), sum(r * p for _, r, p in jobs),
+                sum(_float(r) * (COST_PER_RUN[c] + p * COST_PER_PERIOD[c])
+                    for c, r, p in jobs))
+    p_train, p_base = periods(training(b)), periods(b)
+    return {
+        "tuning": part((c, budget if budget > 0 else 0, p_train) for c in to_tune),
+        "scenarios": part((c, 1, periods(s)) for c in contenders for s in built),
+        "montecarlo": part((c, n_mc, p_base) for c in contenders),
+        "boundaries": part((c, len(BOUNDARIES[k][0]) + 4, p_base)
+                           for k in boundaries for c in bound),
+    }
+
+
+def _float(n):
+    """An integer option as a float, inf beyond what a float holds (-n 10**400)."""
+    return float(n) if n < 10 ** 300 else math.inf
+
+
+def _count(n):
+    return f"{n:,}" if n < 10 ** 15 else f"about 1e{len(str(int(n))) - 1}"
+
+
+def duration_text(sec):
+    if not math.isfinite(sec):
+        return "more than 1e300 s"
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600),
+                       ("min", 60)):
+        if sec >= size:
+            return f"{sec:.3g} s ({sec / size:.3g} {unit})"
+    return f"{sec:.3g} s"
+
+
+def _too_much(est, total, b, contenders, budget, n_mc, given):
+    """The message of a comparison whose estimated work exceeds MAX_WORK: the option that
+    asks for most of it, the parts, the costs they are estimated from and, for --budget and
+    -n, the largest value that fits."""
+    names = {"tuning": "the tuning", "scenarios": "the scenario runs",
+             "montecarlo": "the Monte Carlo", "boundaries": "the boundaries"}
+    parts = "; ".join(f"{names[k]} {_count(r)} run{'s' * (r != 1)}, {_count(p)} controller "
+                      f"periods in all, {duration_text(sec)}"
+                      for k, (r, p, sec) in est.items() if r)
+    rates = ", ".join(f"{COST_PER_PERIOD[c] * 1e3:g} ms ({c})" for c in contenders)
+    top = max(est, key=lambda k: est[k][2])
+    rest = total - est[top][2]
+    option, value = {"tuning": ("--budget", budget), "montecarlo": ("-n", n_mc)}.get(
+        top, (None, None))
+    if option is None:
+        head = (f"{names[top]} at --t-final {b.solver.t_final:g} s and --sample-time "
+                f"{b.controller.sample_time:g} s")
+        fit = "shorten --t-final, raise --sample-time or choose fewer --scenarios"
+    else:
+        what = "tuning evaluations" if top == "tuning" else "Monte Carlo runs"
+        head = f"{option} {_count(value)} {what} per contender"
+        per = work(b, contenders, [], 1, 1, given)[top][2]   # s per unit of the option
+        n_fit = int((MAX_WORK - rest) / per) if rest < MAX_WORK and per > 0 else 0
+        fit = (f"at most {option} {n_fit:,} fits with these settings" if n_fit >= 1 else
+               f"not even {option} 1 fits with these settings")
+    return (f"{head}: the comparison's work, estimated before it starts, is about "
+            f"{duration_text(total)}, more than the cap of {MAX_WORK:,.0f} s (a day): {parts} "
+            f"(at {rates} per controller period, measured: odin.compare.COST_PER_PERIOD); "
+            f"{fit}, or choose fewer --contenders")
+
+
 # --- the command ----------------------------------------------------------------------------
 
 COLUMNS = ("contender", "scenario", "status", "rms_position", "peak_position", "rms_heading",
@@ -443,12 +609,20 @@ COLUMNS = ("contender", "scenario", "status", "rms_position", "peak_position", "
 
 
 def csv_text(rows, cols):
+    """CSV of the rows' columns ``cols``: floats to 6 digits (NaN empty); a field with a
+    comma, a quote or a line break (a status with its reason) quoted as RFC 4180 says."""
+    import csv
+    import io
+
     def fmt(v):
         if isinstance(v, float):
             return "" if math.isnan(v) else f"{v:.6g}"
         return str(v)
-    return ",".join(cols) + "\n" + "".join(",".join(fmt(r.get(c, "")) for c in cols) + "\n"
-                                           for r in rows)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    w.writerows([fmt(r.get(c, "")) for c in cols] for r in rows)
+    return buf.getvalue()
 
 
 def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None,
@@ -466,14 +640,24 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
     for name in contenders:
         if name in given:
             tuned[name] = given[name]
+            log(f"{name}: the values given (not tuned here): " + _values(given[name]["values"]))
             continue
         spec = CONTENDERS[name]
         t0 = time.perf_counter()
-        v, best, start, used = tune(spec, s_train, budget, log)
-        tuned[name] = dict(values=v, objective=best, objective_start=start, evaluations=used,
-                           seconds=time.perf_counter() - t0)
+        failed = []
+        v, best, start, used = tune(spec, s_train, budget, log, failures=failed)
+        tuned[name] = dict(values=v, objective=best if used else None,
+                           objective_start=start if used else None, evaluations=used,
+                           failed_evaluations=len(failed), seconds=time.perf_counter() - t0)
+        if not used:
+            log(f"{name}: not tuned (--budget 0): the hand design, " + _values(v))
+            continue
         log(f"{name}: tuned in {used} evaluations, objective {start:.6g} -> {best:.6g}: "
-            + ", ".join(f"{k} = {x:.4g}" for k, x in v.items()))
+            + _values(v))
+        if len(failed) == used:
+            tuned[name]["reason"] = (f"every one of the {used} tuning evaluations failed "
+                                     f"(the first: {failed[0]}); kept the hand design")
+            log(f"{name}: {tuned[name]['reason']}")
     for sc in scenarios:
         what, make, knows = SCENARIOS[sc]
         try:
@@ -490,10 +674,16 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
                 m = metrics(r, lib, s_run)
                 if plan is not None:
                     m.update(mission_metrics(r, plan))
+                if m["status"] != "ok":
+                    m["status"] = "failed: " + (r.failure or f"stopped at t = {r.t[-1]:g} s "
+                                                f"of {s_run.solver.t_final:g} s")
                 traces[(name, sc)] = (r.t, *errors_of(r))
             except (params.ParameterError, ValueError) as exc:
                 m = dict(status=f"refused: {exc}")
             rows.append(dict(contender=name, scenario=sc, **m))
+            if m["status"] != "ok":
+                log(f"{sc:10s} {name:8s} {m['status']}")
+                continue
             log(f"{sc:10s} {name:8s} " + ", ".join(
                 f"{k} {m[k]:.4g}" for k in ("rms_position", "rms_heading", "xtrack_rms",
                                             "effort", "compute_median_ms") if k in m))
@@ -510,6 +700,24 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
                                         log=log)
                          for name in contenders if name in BOUNDARY_CONTENDERS}
     return rows, mc, tuned, traces, bounds
+
+
+def _values(v):
+    return ", ".join(f"{k} = {x:.4g}" for k, x in v.items())
+
+
+def failures(rows, mc, tuned):
+    """Every run of a comparison that failed or was refused, with its reason (the metadata's
+    "failures"): scenario rows whose status is not ok, Monte Carlo runs that did not
+    complete, and contenders whose every tuning evaluation failed."""
+    out = [dict(contender=r["contender"], scenario=r["scenario"], reason=r["status"])
+           for r in rows if r.get("status") != "ok"]
+    out += [dict(contender=r["contender"], montecarlo_run=r["run"],
+                 reason=r.get("reason", "failed"))
+            for r in mc if not r["completed"]]
+    out += [dict(contender=name, tuning=True, reason=v["reason"])
+            for name, v in tuned.items() if "reason" in v]
+    return out
 
 
 FIGURES = ("comparison_errors.png", "comparison_metrics.png")

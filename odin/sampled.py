@@ -134,6 +134,15 @@ def initial_z(lib, scenario):
     return np.array([val[n] for n in order]), order
 
 
+def check_substeps(c: params.Controller, lib: loader.Library):
+    """controller.substeps at most the generated step's maximum (beyond it the generated step
+    returns NaN): ParameterError naming the value, before any run."""
+    n_max = lib.entry["substeps_max"]
+    if c.substeps > n_max:
+        raise params.ParameterError(f"controller.substeps = {c.substeps} exceeds the "
+                                    f"generated step's maximum {n_max} (derive/sampled.py)")
+
+
 def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
     """Sampled-data run of ``scenario`` (controller.sample_time set), with the departures of
     its tables; diagnostics at the samples on the output grid (every sample when dt is not a
@@ -150,10 +159,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
                                     "controller.sample_time (--sample-time) choose auto, "
                                     "cvodes or dop853")
     lib = lib or loader.library(so.saturation)
-    n_max = lib.entry["substeps_max"]
-    if c.substeps > n_max:
-        raise params.ParameterError(f"controller.substeps = {c.substeps} exceeds the "
-                                    f"generated step's maximum {n_max} (derive/sampled.py)")
+    check_substeps(c, lib)
     mode = so.feedback
     values = scenario.named_values()
     p = np.array([values[n] for n in lib.names(f"step_{params.SUFFIX[mode]}", "inputs", "p")])

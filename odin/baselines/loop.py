@@ -192,18 +192,31 @@ def context(s: params.Scenario, lib=None, extra_time=0.0):
     return ctx
 
 
+def check(s: params.Scenario, lib=None):
+    """What the loop needs beyond params.validate, as odin.sampled.simulate checks it before
+    a run (the same messages): controller.sample_time set, controller.substeps at most the
+    generated step's maximum (beyond it the generated step returns NaN), and no delay.
+    ParameterError naming the value."""
+    c = s.controller
+    if c.sample_time is None:
+        raise params.ParameterError("the comparison runs the sampled-data loop: set "
+                                    "controller.sample_time (--sample-time TS)")
+    sampled.check_substeps(c, lib or loader.library(s.solver.saturation))
+    if c.delay:
+        raise params.ParameterError("the comparison loop takes controller.delay = 0")
+
+
 def run(s: params.Scenario, contender, lib=None, validate=True) -> LoopResult:
     """The sampled-data loop of ``s`` with ``contender`` (an object with ``extra_time`` (s of
     reference it reads beyond t_k), ``start(ctx)`` and ``step(k, meas)`` -> (tau_u, tau_r));
     a contender with its own observer states exposes them as ``xi`` after each step."""
     if validate:
         params.validate(s)
-    if s.controller.delay:
-        raise params.ParameterError("the comparison loop takes controller.delay = 0")
     # the full model runs through the serialized plant (the compiled plant_full has no
     # Jacobian; odin.departures does the same)
     lib = lib or loader.library(s.solver.saturation,
                                 "serialized" if s.solver.plant == "full" else "auto")
+    check(s, lib)
     ctx = context(s, lib, getattr(contender, "extra_time", 0.0))
     contender.start(ctx)
     act, Ts, K = s.actuators, ctx.Ts, ctx.K

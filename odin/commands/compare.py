@@ -77,14 +77,13 @@ def run(a):
         except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
             raise errors.InputError(f"--tuned {a.tuned}: not a tuned.json of odin compare "
                                     f"({e})") from None
-    Ts = a.sample_time if a.sample_time is not None else compare.TS
-    b = compare.base(a.feedback or "output",
-             a.t_final if a.t_final is not None else compare.T_FINAL, Ts,
-             a.rtol if a.rtol is not None else 1e-8, a.atol if a.atol is not None else 1e-8)
-    if a.substeps is not None:
-        b = b.replace(controller={"substeps": a.substeps})
-    params.validate(b)
+    b = _base(a, cont, given)
+    # every scenario the comparison builds, checked as odin sim checks a run, and the work
+    # estimated: refused here (exit 2), before any tuning
+    est = compare.check(b, cont, scen, a.budget, a.n_mc, tuned=given, boundaries=bnames)
     out = cli.outdir(a)
+    print(f"estimated work: about {compare.duration_text(sum(p[2] for p in est.values()))} "
+          f"({_runs(sum(p[0] for p in est.values()), 'closed-loop')})", flush=True)
     t0 = time.perf_counter()
     acc = {}
     try:
@@ -99,7 +98,82 @@ def run(a):
     wall = time.perf_counter() - t0
     final, written = _write(a, out, b, acc, cont, scen, bnames, wall, True)
     print(f"done in {wall:.1f} s; wrote " + ", ".join(map(str, written)))
+    rows, mc = acc["rows"], acc["mc"]
+    failed = compare.failures(rows, mc, acc["tuned"])
+    runs = [f for f in failed if "tuning" not in f]
+    if runs:
+        first = runs[0]
+        where = (f"{first['contender']} on {first['scenario']}" if "scenario" in first else
+                 f"{first['contender']} Monte Carlo run {first['montecarlo_run']}")
+        what = (f"every run failed ({_runs(len(rows), 'scenario')}, "
+                f"{_runs(len(mc), 'Monte Carlo')})"
+                if len(runs) == len(rows) + len(mc) else
+                f"{len(runs)} of {len(rows) + len(mc)} runs failed")
+        msg = (f"{what}; the first, {where}: {first['reason']}; every reason is in "
+               f"{final / 'metadata.json'} (\"failures\")")
+        if len(runs) == len(rows) + len(mc):
+            raise errors.RunError(msg)
+        print(f"warning: {msg}", file=sys.stderr)
     return 0
+
+
+def _runs(n, kind):
+    return f"{n} {kind} run{'s' * (n != 1)}"
+
+
+def _base(a, cont, given):
+    """The comparison's base scenario of the options, --sample-time, --t-final and
+    --substeps checked first with messages that name them (the base also sets the output
+    step solver.dt to Ts)."""
+    res = params.TIME_RESOLUTION
+    T = a.t_final if a.t_final is not None else compare.T_FINAL
+    t_opt = f"--t-final {T:g} s" + (" (the default)" if a.t_final is None else "")
+    if not (math.isfinite(T) and T >= res):
+        raise errors.InputError(f"--t-final {T:g} s: the duration of a run must be at least "
+                                f"the time resolution {res:g} s and finite (solver.t_final)")
+    Ts = a.sample_time if a.sample_time is not None else compare.TS
+    if a.sample_time is not None:
+        if not (math.isfinite(Ts) and Ts >= res):
+            raise errors.InputError(
+                f"--sample-time {Ts:g} s: the controller's sample time must be positive, at "
+                f"least the time resolution {res:g} s, and finite (controller.sample_time; "
+                "the comparison's output step solver.dt is Ts too)")
+        if Ts > T:
+            raise errors.InputError(
+                f"--sample-time {Ts:g} s exceeds {t_opt}: a run needs at least one controller "
+                "period (controller.sample_time <= solver.t_final)")
+        T_train = compare.training(compare.base(t_final=T)).solver.t_final
+        if a.budget > 0 and Ts > T_train and any(c not in (given or {}) for c in cont):
+            raise errors.InputError(
+                f"--sample-time {Ts:g} s exceeds the tuning's training run of {T_train:g} s "
+                f"(--budget {a.budget}): a run needs at least one controller period; give "
+                f"--sample-time {T_train:g} or less, or --budget 0")
+    tol = {}
+    lo, hi = params.TOL_RANGE
+    for opt, v in (("rtol", a.rtol), ("atol", a.atol)):
+        tol[opt] = 1e-8 if v is None else v
+        if not lo <= tol[opt] <= hi:
+            raise errors.InputError(f"--{opt} {tol[opt]:g}: the plant integrator's tolerance "
+                                    f"must lie in [{lo:g}, {hi:g}] (solver.{opt})")
+    b = compare.base(a.feedback or "output", T, Ts, tol["rtol"], tol["atol"])
+    n_max = loader.library(b.solver.saturation).entry["substeps_max"]
+    if a.substeps is not None:
+        if not isinstance(a.substeps, int) or a.substeps < 1:
+            raise errors.InputError(f"--substeps {a.substeps}: controller.substeps must be a "
+                                    "whole number >= 1")
+        if a.substeps > n_max:
+            raise errors.InputError(f"--substeps {a.substeps}: controller.substeps = "
+                                    f"{a.substeps} exceeds the generated step's maximum "
+                                    f"{n_max} (derive/sampled.py)")
+        b = b.replace(controller={"substeps": a.substeps})
+    elif b.controller.substeps > n_max:
+        raise errors.InputError(
+            f"--sample-time {Ts:g} s at the comparison's {compare.SUBSTEP * 1e3:g}-ms "
+            f"controller sub-steps needs controller.substeps = {b.controller.substeps}, more "
+            f"than the generated step's maximum {n_max} (derive/sampled.py): give --substeps "
+            f"{n_max} or fewer (sub-steps of Ts/N), or --sample-time "
+            f"{n_max * compare.SUBSTEP:g} s or less")
+    return b
 
 
 def _write(a, out, b, acc, cont, scen, bnames, wall, complete):
@@ -119,7 +193,8 @@ def _write(a, out, b, acc, cont, scen, bnames, wall, complete):
     summary = {name: sum(r["converged"] for r in mc if r["contender"] == name)
                for name in cont}
     meta = cli.metadata(a, scenario=b.as_dict(), wall_time_s=wall, budget=a.budget,
-                        tuning=tuned, boundaries=bounds, montecarlo_converged=summary,
+                        tuning=tuned, failures=compare.failures(rows, mc, tuned),
+                        boundaries=bounds, montecarlo_converged=summary,
                         montecarlo_runs=a.n_mc, scenarios={k: compare.SCENARIOS[k][0] for k in scen})
     owns = ("comparison.csv", "montecarlo.csv", "tuned.json", "boundaries.csv")
     figs = not a.no_plot and bool(traces)
