@@ -53,6 +53,32 @@ RHO = ("rho1", "rho2", "rho3")
 N_PHASES = 64          #: phases sampled on the circle in the SDP, spacing 2 pi / 64 rad
 CERT_PHASES = 256      #: phases of the every-phase bound at fixed rho (every_phase)
 
+# The work and memory of a run, estimated before it starts (check_work). Measured on 2 shared
+# cores, the circle of the paper's gains (no rho: SDP, dual SDP, exact check in fractions) at
+# --phases 4096 and 8192: 66.9 s and 149 s, 914 MB and 1.58 GB peak, so about 165 kB and
+# 18 ms a phase above some 250 MB; a feasible case (fast, k4 = 80: SDP, six range SDPs, the
+# every-phase bound) at 256 and 512 phases: 25 ms and 130 kB a phase. MAX_PHASES = 10^4 keeps a
+# run near 2 GB and 4 minutes. (CLARABEL already fails on the feasible case at 1024 phases.)
+MAX_PHASES = 10_000
+BYTES_BASE, BYTES_PER_PHASE = 250e6, 165e3
+SECONDS_PER_PHASE = 25e-3
+
+
+def check_work(n_phases):
+    """Refuse (ParameterError, exit 2) more than MAX_PHASES phases, with the estimated time and
+    memory; call before any work."""
+    if n_phases > MAX_PHASES:
+        raise params.ParameterError(
+            f"--phases {n_phases:,} exceeds the cap of {MAX_PHASES:,}: the SDPs and the exact "
+            f"check of the circle would take about "
+            f"{params.format_bytes(BYTES_BASE + BYTES_PER_PHASE * n_phases)} of memory "
+            f"({BYTES_PER_PHASE / 1e3:g} kB a phase) and about "
+            f"{SECONDS_PER_PHASE * n_phases:.3g} s ({SECONDS_PER_PHASE * n_phases / 3600:.3g} h "
+            f"at {SECONDS_PER_PHASE * 1e3:g} ms a phase); "
+            f"the default {N_PHASES} phases already space them 2 pi / {N_PHASES} rad, and "
+            "every_phase bounds H between them")
+
+
 # sigma^-1 of each generated saturation function, as CasADi expressions
 SIGMA_INVERSE = {"tanh": ca.atanh, "algebraic": lambda y: y / ca.sqrt(1 - y * y)}
 
@@ -138,10 +164,14 @@ def state_at_errors(lib, mode, e, psi_d, nu_d, p):
 
 @dataclasses.dataclass
 class Case:
-    """One local question: preset, feedback mode, segment."""
+    """One local question: preset (a name or a Scenario), feedback mode, segment."""
     preset: str
     mode: str
     segment: str
+
+    def __str__(self):   # in messages: not the whole Scenario a scenario file gives
+        what = self.preset if isinstance(self.preset, str) else "the scenario"
+        return f"{what}, {self.mode} feedback, {self.segment}"
 
 
 def hessian_function(lib, mode):

@@ -46,6 +46,12 @@ def _error_indices(lib, mode):
 
 
 def _on_reference(lib, s, segment, mode):
+    """The closed-loop state on the reference of ``segment`` with zero errors (every estimate
+    at its true load) and its parameter vector; lyapunov.LoadOutsideBoundsError (exit 2) when
+    a true load is not strictly inside its bounds: then there is no such state
+    (lyapunov.NO_EQUILIBRIUM)."""
+    lyapunov.require_loads_inside(s, "the local convergence (the loop linearized on the "
+                                     "reference)")
     L = s.true_loads()
     th = np.array([[L.tau_Eu, L.tau_Ev, L.tau_Er]])
     X, P = lyapunov.error_states(lib, s, np.zeros((1, 6)), th, segment, mode)
@@ -158,6 +164,12 @@ def check(s, lib=None, file=None):
     say(f"bound (41): |tau_u*| <= {b41:.6g} N (as printed, tau_Ev fixed); tighter "
         f"|tau_u*| <= |Omega| <= {tight:.6g} N")
     say(f"r_d^max = {r_d_max(s):.6g} rad/s")
+    report.update(eps0=m47, bound_41=b41, bound_41_tight=tight, r_d_max=r_d_max(s))
+    undefined = lyapunov.why_undefined(s)
+    if undefined:   # (10), (47), (48), (41), r_d^max: gains and bounds; the linearization: loads
+        say(f"local convergence, line and circle: not defined: {undefined}")
+        report["local_convergence"] = f"not defined: {undefined}"
+        return True, report
     lib = lib or loader.library(s.solver.saturation)
     modes = local_modes(lib, s)
     for seg, m in modes.items():
@@ -169,8 +181,7 @@ def check(s, lib=None, file=None):
                 f"Floquet multiplier {m['multiplier']:.6g} over T = {m['period']:.4g} s")
         say(f"local convergence, {seg}: slowest time constant {m['time_constant']:.6g} s "
             f"({what}); mode dominated by {dom}")
-    report.update(eps0=m47, bound_41=b41, bound_41_tight=tight, r_d_max=r_d_max(s),
-                  modes=modes)
+    report.update(modes=modes)
     return True, report
 
 
@@ -290,6 +301,41 @@ class _Progress(ca.Callback):
         return [0]
 
 
+# the box of the search over z = (k1, k2, k3, k4); the upper bound of k2 is |tau_ud| (47)
+Z_LOWER = (0.05, 1.0, 0.5, 0.5)
+Z_UPPER = (5.0, None, 50.0, 100.0)
+
+
+def varpi0_limit(s):
+    """The margins varpi0 for which some gains of the search satisfy (47): (47) asks
+    ||(k2 + max|tau_Eu|, k2 + max|tau_Ev|)|| < |tau_ud| - varpi0, whose left side grows with
+    k2 >= 0 and is smallest at the smallest k2 searched (Z_LOWER[1]); so varpi0 must be below
+    |tau_ud| - ||(k2_min + max|tau_Eu|, k2_min + max|tau_Ev|)||. Returns (that limit,
+    |tau_ud| (the smallest value of the schedule), the smallest left side). (47) with
+    varpi0 > 0 implies (10)."""
+    eu, ev = s.bounds.tau_El_max()
+    tud = min(abs(t) for t in s.reference.tau_ud_values())
+    lhs = math.hypot(Z_LOWER[1] + eu, Z_LOWER[1] + ev)
+    return tud - lhs, tud, lhs
+
+
+def check_varpi0(s, varpi0):
+    """Refuse (ParameterError, exit 2) a margin varpi0 no gains of the search can keep in
+    (47), before IPOPT runs."""
+    limit, tud, lhs = varpi0_limit(s)
+    if not varpi0 < limit:
+        eu, ev = s.bounds.tau_El_max()
+        raise params.ParameterError(
+            f"--varpi0 = {varpi0:g} N: no gains satisfy (47) with this margin. (47) asks "
+            f"||(k21 + {eu:.6g}, k22 + {ev:.6g})|| < |tau_ud| - varpi0 = {tud:.6g} N - varpi0, "
+            f"and its left side is at least ||({Z_LOWER[1]:g} + {eu:.6g}, {Z_LOWER[1]:g} + "
+            f"{ev:.6g})|| = {lhs:.6g} N at the smallest K2 the tuning searches "
+            f"(k2 >= {Z_LOWER[1]:g}); so varpi0 must be below {tud:.6g} - {lhs:.6g} = "
+            f"{limit:.6g} N" + ("" if limit > 0 else
+                                " (not positive: with these bounds and tau_ud no varpi0 > 0 "
+                                "works; (10) itself needs |tau_ud| > ||tau_El^max||)"))
+
+
 def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse",
          verbose=False, progress=None):
     """Minimize J over (k1, k2, k3, k4) subject to (47) with margin varpi0, beta >= 2 (kept at
@@ -297,6 +343,7 @@ def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse
     sample (each aggregated into one KS constraint). Start: the scenario's gains. IPOPT is
     silent unless ``verbose``; ``progress(k, J, z)`` is called at every iteration.
     Returns (tuned scenario, solver stats)."""
+    check_varpi0(s, varpi0)
     lib = lib or loader.library(s.solver.saturation)
     z, J, tau = build_problem(lib, s, objective)
     eu, ev = s.bounds.tau_El_max()
@@ -321,8 +368,8 @@ def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse
         opts["iteration_callback"] = cb
     solver = ca.nlpsol("tune", "ipopt", {"x": zz, "f": Jz / abs(J0), "g": gz}, opts)
     # box: the admissible K2 is bounded by (47) itself
-    lbz = [0.05, 1.0, 0.5, 0.5]
-    ubz = [5.0, tud, 50.0, 100.0]
+    lbz = list(Z_LOWER)
+    ubz = [tud if u is None else u for u in Z_UPPER]
     sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=[-np.inf] * 3, ubg=[0.0] * 3)
     stats = solver.stats()
     zt = np.array(sol["x"]).ravel()
@@ -334,14 +381,20 @@ def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse
 def table_row(s, lib=None):
     """Measured numbers of a scenario for the README table."""
     lib = lib or loader.library(s.solver.saturation)
-    modes = local_modes(lib, s)
+    undefined = lyapunov.why_undefined(s)
+    modes = {"line": None, "circle": None} if undefined else local_modes(lib, s)
     r = core.simulate(s, lib)
     big = np.abs(r.diag["errors"]).max(axis=1)
     above = np.nonzero(big >= 1e-3)[0]
     t3 = (r.t[above[-1] + 1] if above[-1] + 1 < len(r.t) else None) if len(above) else 0.0
     peak = np.abs(r.diag["tau"]).max(axis=0)
-    return {"tau_line": modes["line"]["time_constant"],
-            "tau_circle": modes["circle"]["time_constant"] if modes["circle"] else float("nan"),
+    if undefined:   # no equilibrium to linearize about; the run itself is well defined
+        tau_line = tau_circle = None
+    else:
+        tau_line = modes["line"]["time_constant"]
+        tau_circle = modes["circle"]["time_constant"] if modes["circle"] else float("nan")
+    return {"tau_line": tau_line, "tau_circle": tau_circle,
+            "time_constants_not_defined": undefined,
             "t_1e-3": t3,
             "peak_tau_u": float(peak[0]), "peak_tau_r": float(peak[1]),
             "objective": objective_value(lib, s)}

@@ -8,16 +8,19 @@ import numpy as np
 from . import metrics, output, params
 
 
-def slow_mode_note(time_constant, t_final):
+TIME_CONSTANT = "slowest closed-loop time constant on the line (odin gains check)"
+
+
+def slow_mode_note(time_constant, t_final, undefined=None):
     """What the slowest closed-loop mode means for a run of ``t_final`` seconds: one line, or two
-    when the mode is too slow for the run to show convergence (the paper's gains: 938 s)."""
+    when the mode is too slow for the run to show convergence (the paper's gains: 938 s).
+    ``undefined``: why there is no time constant (lyapunov.why_undefined), said in its line."""
     if time_constant is None:
-        return []
+        return [f"{TIME_CONSTANT}: not defined: {undefined}"] if undefined else []
     if not time_constant > 0:
         return [f"slowest closed-loop mode on the line (odin gains check): unstable "
                 f"(rate {-1 / time_constant:+.4g} 1/s)"]
-    lines = [f"slowest closed-loop time constant on the line (odin gains check): "
-             f"{time_constant:.4g} s"]
+    lines = [f"{TIME_CONSTANT}: {time_constant:.4g} s"]
     if time_constant > t_final / 5:
         lines.append(f"note: with this time constant the position errors decay like "
                      f"exp(-t / {time_constant:.4g} s), too slowly to converge within "
@@ -28,9 +31,13 @@ def slow_mode_note(time_constant, t_final):
 
 def time_constant(lib, s):
     """The slowest time constant (s) of the loop linearized on the straight line, or None when
-    it cannot be computed for this scenario (it needs the nominal continuous loop's
-    equilibrium, which every scenario has; a failure here must not fail the run)."""
-    from . import gains
+    it cannot be computed for this scenario: it needs the nominal continuous loop's
+    equilibrium, which a true load on or beyond its bounds (8) takes away
+    (lyapunov.why_undefined says so; ``summary`` prints it); a failure here must not fail the
+    run."""
+    from . import gains, lyapunov
+    if lyapunov.why_undefined(s):
+        return None
     try:
         return gains.line_mode(lib, s)["time_constant"]
     except Exception:   # noqa: BLE001 - an extra line of the summary, never a reason to fail
@@ -74,7 +81,12 @@ def summary(result, wall, time_constant=None):
             rows |= ~np.all(np.isfinite(r.diag[n]), axis=1)
         lines.append(f"NON-FINITE values (NaN or inf) from t = {r.t[np.argmax(rows)]:g} s in "
                      f"{', '.join(bad) or 'the state'}: this run is not converged")
-    lines += slow_mode_note(time_constant, float(r.t[-1]))
+    if time_constant is None:
+        from . import lyapunov
+        undefined = lyapunov.why_undefined(s)
+    else:
+        undefined = None
+    lines += slow_mode_note(time_constant, float(r.t[-1]), undefined)
     lines += controls_summary(r)
     return "\n".join(lines)
 

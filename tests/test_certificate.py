@@ -357,3 +357,37 @@ def test_cli_usage_errors_are_one_line(capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("error: "), err
         assert says in err and "usage:" not in err, err
+
+
+def test_cli_refuses_too_many_phases_at_once(capsys, tmp_path):
+    """--phases 10^8 ran until killed; now refused before any work (exit 2) with its estimate:
+    165 kB a phase x 1e8 + 250 MB = 16.5 TB, 25 ms a phase x 1e8 = 2.5e6 s (694 h)."""
+    import time
+    t0 = time.monotonic()
+    assert C_cmd.main(["--phases", "100000000", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert time.monotonic() - t0 < 5 and err.count("\n") == 1
+    assert err.startswith("error: --phases 100,000,000 exceeds the cap of 10,000: ")
+    assert "about 16.5 TB of memory" in err and "about 2.5e+06 s (694 h" in err
+    assert not (tmp_path / "o").exists()
+    assert C_cmd.main(["--phases", "10001"]) == 2
+    assert "about 1.9 GB of memory" in capsys.readouterr().err
+
+
+@pytest.mark.filterwarnings("default::odin.params.LoadOutsideBoundsWarning")
+def test_cli_refuses_a_load_outside_its_bounds(capsys, tmp_path):
+    """H is taken with the estimates at the true loads, which no estimator state gives when a
+    load lies outside its bounds: exit 2 naming it (it was an internal error on NaN data)."""
+    f = tmp_path / "o8b.toml"
+    f.write_text("[loads]\ntau_Eu=400\n")
+    assert C_cmd.main(["--scenario", str(f), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "NaN" not in err
+    assert ("error: H(rho, phi) at the reference with tau~ = 0 is not defined: loads.tau_Eu = "
+            "400 lies outside its bounds [93.75, 281.25]") in err
+
+
+def test_a_case_reads_briefly_in_messages():
+    s = params.paper()
+    assert str(C.Case(s, "state", "circle")) == "the scenario, state feedback, circle"
+    assert str(C.Case("fast", "output", "line")) == "fast, output feedback, line"

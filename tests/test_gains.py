@@ -73,7 +73,7 @@ def test_check_prints_everything(capsys):
 
 def test_tune_rejects_negative_limit(capsys):
     assert gains_cmd.main(["tune", "--tau-u-max", "-5"]) == 2
-    assert "--tau-u-max must be positive: got -5" in capsys.readouterr().err
+    assert "--tau-u-max must be positive and finite: got -5" in capsys.readouterr().err
 
 
 def test_unknown_option(capsys):
@@ -106,3 +106,84 @@ def test_bound_41(lib):
     assert tight == pytest.approx(math.hypot(881.25, 750.0) + 1875.0)
     r = core.simulate(s, lib)
     assert np.abs(r.series("tau", "tau_u")).max() <= tight
+
+
+# --- a load outside its bounds, the names of the arguments, preconditions of tune -------------
+
+PAPER_EU = "[93.75, 281.25]"   # bounds.tau_Eu_min, tau_Eu_max of Section 6
+
+
+def _o8b(tmp_path):
+    f = tmp_path / "o8b.toml"
+    f.write_text("[loads]\ntau_Eu=400\n")
+    return f
+
+
+@pytest.mark.filterwarnings("default::odin.params.LoadOutsideBoundsWarning")
+def test_check_with_a_load_outside_its_bounds_gives_what_is_defined(tmp_path, capsys):
+    """(10), (47), eps0, (41) and r_d^max depend on the gains and the bounds only: printed.
+    The local convergence needs an equilibrium, which a load the estimate cannot reach takes
+    away (arg' = k (tau - tau_hat) != 0, test_summary.py): 'not defined', naming the load, its
+    value and its bounds; exit 0 (a load outside its bounds only warns), no linear algebra."""
+    assert gains_cmd.main(["check", "--scenario", str(_o8b(tmp_path)), "--no-plot",
+                           "--out", str(tmp_path / "c")]) == 0
+    cap = capsys.readouterr()
+    assert "linear algebra" not in cap.err and "arctanh" not in cap.err
+    assert cap.err.startswith("warning: true load tau_Eu = 400 lies outside the bounds (8)")
+    for key in ("condition (10)", "condition (47)", "eps0 of (48)", "bound (41)", "r_d^max"):
+        assert key in cap.out
+    assert (f"local convergence, line and circle: not defined: loads.tau_Eu = 400 lies outside "
+            f"its bounds {PAPER_EU}") in cap.out
+
+
+@pytest.mark.filterwarnings("default::odin.params.LoadOutsideBoundsWarning")
+def test_table_with_a_load_outside_its_bounds(tmp_path, capsys):
+    """The run is well defined (its columns are measured); the time constants are not."""
+    f = _o8b(tmp_path)
+    f.write_text(f.read_text() + "[solver]\nt_final = 5.0\n")
+    assert gains_cmd.main(["table", str(f), "--out", str(tmp_path / "t")]) == 0
+    cap = capsys.readouterr()
+    assert "linear algebra" not in cap.err and cap.err.count("warning:") == 1
+    (row,) = [ln for ln in cap.out.splitlines() if ln.startswith(f"| {f} |")]
+    assert row.startswith(f"| {f} | not defined | not defined | never within the run | ")
+    assert cap.out.splitlines()[-1].startswith(
+        f"note: {f}: time constants not defined: loads.tau_Eu = 400 lies outside its bounds "
+        f"{PAPER_EU}")
+
+
+def test_gains_on_the_reference_refuse_a_load_outside(lib):
+    """The library refuses too (exit 2 at a command line), naming the load, not a NaN."""
+    from odin import lyapunov
+    s = params.paper().replace(loads={"tau_Eu": 400.0})
+    with pytest.raises(lyapunov.LoadOutsideBoundsError, match=r"loads\.tau_Eu = 400 lies outside"):
+        gains.line_mode(lib, s)
+
+
+def test_table_names_its_positional_argument(capsys):
+    assert gains_cmd.main(["table", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: PRESET_OR_FILE nope: not a preset (fast, paper), and as a "
+                          "file: no such file")
+    assert "--scenario" not in err and "| gains |" not in err
+
+
+def test_tune_refuses_an_infinite_limit(capsys):
+    assert gains_cmd.main(["tune", "--tau-r-max", "inf"]) == 2
+    assert "--tau-r-max must be positive and finite: got inf" in capsys.readouterr().err
+
+
+def test_tune_refuses_a_margin_no_gains_can_keep(capsys):
+    """(47): ||(k2 + 281.25, k2 + 150)|| < |tau_ud| - varpi0 with |tau_ud| = 1875 N (Section 6)
+    and the search's k2 >= 1: the left side is at least hypot(282.25, 151) = 320.103 N, so
+    varpi0 must be below 1875 - 320.103 = 1554.9 N. 1e6 is refused before IPOPT runs."""
+    lhs = math.hypot(1 + 281.25, 1 + 150)
+    assert gains_cmd.main(["tune", "--varpi0", "1e6"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --varpi0 = 1e+06 N: no gains satisfy (47) with this margin")
+    assert f"= {lhs:.6g} N at the smallest K2" in err
+    assert f"varpi0 must be below 1875 - {lhs:.6g} = {1875 - lhs:.6g} N" in err
+    assert "iteration" not in capsys.readouterr().out
+    s = params.fast()
+    gains.check_varpi0(s, 1875 - lhs - 1e-6)            # just below: accepted
+    with pytest.raises(params.ParameterError):
+        gains.check_varpi0(s, 1875 - lhs)               # at it: (47) is strict

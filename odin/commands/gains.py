@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import pathlib
 import sys
+import warnings
 import casadi as ca
 import numpy as np
 from .. import cli, core, errors, loader, lyapunov, output, params, scenario as scenario_mod
@@ -110,10 +111,12 @@ def run_tune(args):
     for name in ("tau_u_max", "tau_r_max", "varpi0"):
         v = getattr(args, name)
         if not (math.isfinite(v) and v > 0):
-            raise params.ParameterError(f"--{name.replace('_', '-')} must be positive: got {v}")
+            raise params.ParameterError(f"--{name.replace('_', '-')} must be positive and "
+                                        f"finite: got {v}")
     if args.max_iter < 1:
         raise params.ParameterError(f"--max-iter must be >= 1: got {args.max_iter}")
     params.validate(s)
+    gains.check_varpi0(s, args.varpi0)   # before minutes of tuning: (47) must be satisfiable
     out = cli.outdir(args)         # both checked before minutes of tuning
     if args.save is not None:
         output.check_file_writable(args.save, "--save")
@@ -197,24 +200,50 @@ def _checked(s, lib=None):
 
 
 def _table(items):
+    scen = [_table_item(item) for item in items]
+    for s in scen:   # every item is checked before the first (slow) row
+        params.validate(s)
     print("| gains | slowest time constant, line (s) | circle (s) | all errors < 1e-3 from (s) "
           "| peak \\|tau_u\\| (N) | peak \\|tau_r\\| (N m) | int(‖X1e‖² + ψ_e²) dt "
           "| int t(‖X1e‖² + ψ_e²) dt |")
     print("|---|---|---|---|---|---|---|---|")
-    scen = [params.PRESETS[item]() if item in params.PRESETS
-            else scenario_mod.load(cli.scenario_path(item)) for item in items]
-    for s in scen:   # every item is checked before the first (slow) row
-        params.validate(s)
-    rows = []
+    rows, notes = [], []
     for item, s in zip(items, scen):
-        row = gains.table_row(s)
-        row["objective_ise"] = gains.objective_value(loader.library(s.solver.saturation), s, "ise")
+        with warnings.catch_warnings():   # validate above warned once per item; the runs
+            warnings.simplefilter("ignore", params.LoadOutsideBoundsWarning)   # would again
+            row = gains.table_row(s)
+            row["objective_ise"] = gains.objective_value(loader.library(s.solver.saturation),
+                                                         s, "ise")
         t3 = "never within the run" if row["t_1e-3"] is None else f"{row['t_1e-3']:g}"
-        print(f"| {item} | {row['tau_line']:.4g} | {row['tau_circle']:.4g} | {t3} | "
+        tl, tc = (("not defined",) * 2 if row["time_constants_not_defined"] else
+                  (f"{row['tau_line']:.4g}", f"{row['tau_circle']:.4g}"))
+        print(f"| {item} | {tl} | {tc} | {t3} | "
               f"{row['peak_tau_u']:.5g} | {row['peak_tau_r']:.4g} | {row['objective_ise']:.5g} "
               f"| {row['objective']:.5g} |", flush=True)
+        if row["time_constants_not_defined"]:
+            notes.append(f"{item}: time constants not defined: "
+                         f"{row['time_constants_not_defined']}")
         rows.append({"item": item, **row})
+    for note in notes:   # after the table, which stays one block
+        print(f"note: {note}")
     return rows
+
+
+def _table_item(item):
+    """The scenario of one PRESET_OR_FILE of `gains table`: a preset, a scenario file or a
+    shipped scenario; a ScenarioFileError naming the positional argument otherwise."""
+    if item in params.PRESETS:
+        return params.PRESETS[item]()
+    try:
+        path = cli.scenario_path(item)
+    except scenario_mod.ScenarioFileError as e:
+        # cli.scenario_path words its message for --scenario: name the positional argument
+        msg, prefix = str(e), f"--scenario {item}: "
+        rest = msg[len(prefix):] if msg.startswith(prefix) else msg
+        raise scenario_mod.ScenarioFileError(
+            f"PRESET_OR_FILE {item}: not a preset ({', '.join(sorted(params.PRESETS))}), and "
+            f"as a file: {rest}") from None
+    return scenario_mod.load(path)
 
 
 if __name__ == "__main__":

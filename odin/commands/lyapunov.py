@@ -44,12 +44,14 @@ def run(a):
     if a.n < 1 or not 0 < a.radius < math.inf or not all(0 < x < math.inf for x in scales):
         raise errors.InputError(f"-n must be >= 1, --radius and --scales > 0: got -n {a.n}, "
                                 f"--radius {a.radius}, --scales {a.scales}")
+    lyapunov.check_work(a.n, scales, figure=not a.no_plot)
     s = cli.scenario(a)
     params.validate_choices(s)          # the file's words, before state feedback is chosen
     s = s.replace(solver={"feedback": "state"})
     rho = {f"rho{k}": getattr(a, f"rho{k}") for k in (1, 2, 3) if getattr(a, f"rho{k}")}
     s = s.replace(weights=rho)
     params.validate(s)
+    _check_estimates(s, scales)
     out = cli.outdir(a)
     lib = loader.library(s.solver.saturation, a.backend)
     w = s.weights
@@ -60,7 +62,7 @@ def run(a):
     print(f"{'scale':>6} {'segment':8} {'case':10} {'V4dot<0':>8} {'max V4dot':>11} "
           f"{'med|X1e| fail':>14} {'med|psi_e| fail':>16}")
     from ..progress import Progress
-    samples = []
+    samples = None if a.no_plot else []   # the figure's points: kept only for the figure
     with Progress(4 * len(scales) + 1, "lyapunov", "row", enabled=not a.no_progress) as bar:
         rows = [row for sc in scales
                 for row in lyapunov.evaluate(lib, s, a.n, a.seed, a.radius, sc, samples, bar.update)]
@@ -93,6 +95,27 @@ def run(a):
                                 along_run=run_)
     print("wrote " + ", ".join(map(str, written)))
     return 0
+
+
+def _check_estimates(s, scales):
+    """The estimates the rows place must be ones the estimators reach: strictly inside the
+    bounds (8). ParameterError (exit 2) naming the load or the scale otherwise."""
+    bad = lyapunov.loads_outside_bounds(s)
+    if bad:
+        raise params.ParameterError(
+            f"{'; '.join(bad)}: the rows tau~ = 0 place every estimate at its true load, and "
+            "the estimates lie strictly inside their bounds (8) (tau_hat = centre + half-width "
+            "sigma, |sigma| < 1), so no such state exists; odin lyapunov needs the true loads "
+            "strictly inside the bounds")
+    limit, comp = lyapunov.scale_limit(s)
+    over = [x for x in scales if x >= limit]
+    if over:
+        raise params.ParameterError(
+            f"--scales {over[0]:g}: the rows tau~ != 0 place the estimates at true + scale "
+            f"(u - true), u uniform over {lyapunov.DRAWN[0]:g}..{lyapunov.DRAWN[1]:g} of the "
+            f"bounds; beyond scale {limit:.6g} tau_hat_{comp} leaves its bounds "
+            f"(bounds.tau_{comp}_min, bounds.tau_{comp}_max), where no estimator state puts "
+            f"it: every scale must be below {limit:.6g}")
 
 
 def main(argv=None):
