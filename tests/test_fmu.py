@@ -329,6 +329,31 @@ def test_steps_that_change_nothing_still_fit(tmp_path, capsys):
     assert start["mission_internal"] == "false"
 
 
+
+def test_odin_fmu_refuses_state_feedback(tmp_path, capsys):
+    """The controller FMU is the output-feedback controller: a state-feedback scenario built
+    into it would run another controller than the scenario's; nothing is built (exit 2)."""
+    f = tmp_path / "sf.toml"
+    f.write_text('preset = "fast"\n[solver]\nfeedback = "state"\n')
+    code, cap = _odin(["fmu", "--scenario", str(f), "--out", str(tmp_path / "fm")], capsys)
+    assert code == 2
+    assert cap.err.startswith("error: solver.feedback = 'state': the controller FMU is the "
+                              "output-feedback controller"), cap.err
+    assert not (tmp_path / "fm").exists()
+
+
+def test_odin_fmu_says_which_departures_it_leaves_to_the_importer(tmp_path, capsys):
+    """The FMUs model neither sensor errors nor actuator limits: a scenario with them is
+    built (the importing tool adds them), with a one-line warning naming the tables."""
+    f = tmp_path / "dep.toml"
+    f.write_text('preset = "fast"\n[controller]\nsample_time = 0.01\n'
+                 "[sensors]\nsigma_x = 0.1\n[actuators]\ntau_u_max = 2500.0\n")
+    code, cap = _odin(["fmu", "--scenario", str(f), "--out", str(tmp_path / "fm")], capsys)
+    assert code == 0, cap.err
+    assert "warning: the FMUs do not model [sensors], [actuators]" in cap.err, cap.err
+    code, cap = _odin(["fmu", "--preset", "fast", "--out", str(tmp_path / "fm2")], capsys)
+    assert code == 0 and "warning" not in cap.err, cap.err
+
 def test_the_library_refuses_an_applied_missions_schedule():
     """fmu.build with the scenario mission.apply returns (one tau_rd step per sample) is
     refused before compiling; the mission itself goes in as build(..., mission=m)."""

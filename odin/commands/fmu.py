@@ -11,6 +11,7 @@ import subprocess
 import sys
 import tempfile
 import uuid
+import warnings
 import xml.sax.saxutils as xs
 import zipfile
 from .. import cli, errors, loader, params
@@ -33,6 +34,20 @@ def configure(p):
 def run(args):
     s = cli.scenario(args)
     params.validate(s)
+    if s.solver.feedback != "output":
+        raise errors.InputError(f"solver.feedback = {s.solver.feedback!r}: the controller FMU "
+                                "is the output-feedback controller (Section 5: eta measured, "
+                                "the observers inside); set solver.feedback = 'output' to "
+                                "build it")
+    # what the two FMUs do not model is the importing tool's to add: said, not dropped silently
+    left = [f"[{g}]" for g in params.departures_active(s)]
+    if s.controller.delay:
+        left.append(f"controller.delay = {s.controller.delay} (libcosim's fixed-step "
+                    "algorithm delays by one period itself, docs/deployment.md)")
+    if left:
+        warnings.warn(f"the FMUs do not model {', '.join(left)}: the importing tool adds "
+                      "sensor errors, actuator limits, waves or model error itself",
+                      params.UnusedSettingWarning)
     saturation = s.solver.saturation
     if saturation not in loader.manifest()["saturations"]:
         raise errors.InputError(f"solver.saturation {saturation!r} (--saturation or the "
