@@ -365,7 +365,7 @@ def departures(s, items):
             val = value.strip()
         if key in changes.get(group, {}):
             raise errors.InputError(f"--departure {group}.{key} is given twice: "
-                                    f"{changes[group][key]!r} and {val!r}; give each key once")
+                                    f"{changes[group][key]} and {val}; give each key once")
         changes.setdefault(group, {})[key] = val
     if not changes:
         return s

@@ -94,6 +94,16 @@ def interrupted() -> bool:
     return _INTERRUPT.is_set()
 
 
+def interrupt_point():
+    """Raise KeyboardInterrupt if SIGINT or SIGTERM arrived while ``watching_sigint`` is
+    active but its KeyboardInterrupt was lost: CasADi's argument conversion (SWIG) clears a
+    KeyboardInterrupt raised inside it and carries on, so a long loop of CasADi calls would run
+    to its end. Long loops call this between their pieces. Outside a watch it does nothing (a
+    flag left from an earlier interrupt must not stop later work)."""
+    if _WATCH_DEPTH[0] > 0 and _INTERRUPT.is_set():
+        raise KeyboardInterrupt
+
+
 def reraise_if_interrupted(exc: BaseException):
     """Raise KeyboardInterrupt (from ``exc``) when ``exc`` is CasADi's RuntimeError for an
     interrupt, not an integrator failure."""

@@ -86,8 +86,8 @@ def reference_schedule(s: params.Scenario):
             "tau_rd_switch_time, tau_rd_after hold at most one")
     if ud:
         problems.append(
-            f"reference.tau_ud_steps changes the tau_ud command {len(ud)} time"
-            f"{'s' if len(ud) > 1 else ''} (to {_steps_text(ud, 'N', 'at')}), "
+            f"reference.tau_ud_steps changes the tau_ud command "
+            f"{'once' if len(ud) == 1 else f'{len(ud)} times'} (to {_steps_text(ud, 'N', 'at')}), "
             f"the FMU's parameter tau_ud0 holds one constant command ({ref.tau_ud0:g} N)")
     if problems:
         raise FMUReferenceError(

@@ -121,8 +121,7 @@ def _interrupt_point():
     KeyboardInterrupt raised inside it and carries on, so a long loop of CasADi calls would
     run to its end after Ctrl-C or SIGTERM. Called between chunks (CHUNK points, well under a
     second each)."""
-    if errors.interrupted():
-        raise KeyboardInterrupt
+    errors.interrupt_point()
 
 
 # points per CasADi call (map): a chunk takes about 0.2 s (20 us a point, measured), so an

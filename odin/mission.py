@@ -839,7 +839,15 @@ def _after_first(rms):
 def summary_text(rep, p: Plan) -> str:
     """The console's mission summary."""
     s = rep["summary"]
-    lines = [f"mission {p.mission.name}: {s['waypoints']} waypoints, {s['legs']} legs, the "
+    one = s["legs"] == 1
+    if one:     # no leg after the first: the loiter follows it
+        later = "after the first leg none (one leg)"
+    else:
+        later = (f"after the first leg {_after_first(s['cross_track_rms_after_first_leg_m'])}, "
+                 f"max {s['cross_track_max_after_first_leg_m']:.4g} m), largest tracking "
+                 f"error after the first leg {s['tracking_error_max_after_first_leg_m']:.4g} m")
+    lines = [f"mission {p.mission.name}: {s['waypoints']} waypoints, {s['legs']} "
+             f"leg{'' if one else 's'}, the "
              f"reference reached the last at t = {s['mission_time_s']:.2f} s, then loitered "
              f"(radius {p.mission.loiter_radius:g} m) to {s['t_final_s']:g} s",
              f"guidance: T_g = {p.settings['guidance_period']:g} s, lookahead "
@@ -847,11 +855,10 @@ def summary_text(rep, p: Plan) -> str:
              f"R_min = {max(p.settings['turn_radius']):.4g} m, acceptance radius "
              f"{p.settings['acceptance_radius']:g} m ({p.engine})",
              f"reference (9): cross-track RMS {s['reference_cross_track_rms_m']:.4g} m, max "
-             f"{s['reference_cross_track_max_m']:.4g} m (the turns at the acceptance circles)",
-             f"real vehicle: cross-track RMS {s['cross_track_rms_m']:.4g} m (after the first "
-             f"leg {_after_first(s['cross_track_rms_after_first_leg_m'])}, max "
-             f"{s['cross_track_max_after_first_leg_m']:.4g} m), largest tracking error after "
-             f"the first leg {s['tracking_error_max_after_first_leg_m']:.4g} m, reached "
+             f"{s['reference_cross_track_max_m']:.4g} m "
+             + ("(one leg: no turn)" if one else "(the turns at the acceptance circles)"),
+             f"real vehicle: cross-track RMS {s['cross_track_rms_m']:.4g} m ("
+             + (f"{later})" if one else later) + ", reached "
              f"{s['waypoints_reached_by_vehicle']}/{s['legs']} acceptance circles, peak "
              f"commanded |tau_u| {s['peak_tau_u_N']:.5g} N, |tau_r| {s['peak_tau_r_Nm']:.5g} N m"]
     for lg in rep["legs"]:

@@ -638,13 +638,15 @@ def validate(s: Scenario):
         lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
         val = getattr(L, f"tau_{comp}")
         if not lo < val < hi:
-            warnings.warn(f"true load tau_{comp} = {val:.6g} lies outside the bounds (8) "
+            where = "on" if val in (lo, hi) else "outside"
+            warnings.warn(f"true load tau_{comp} = {val:.6g} lies {where} the bounds (8) "
                           f"({lo:.6g}, {hi:.6g}): the observers' guarantees do not apply",
                           LoadOutsideBoundsWarning, stacklevel=2)
     if so.plant == "reduced" and s.environment != Environment():
         warnings.warn("[environment] acts on the full model (1) only: with solver.plant = "
-                      "'reduced' the loads are [loads] (set --plant full to use it)",
-                      UnusedSettingWarning, stacklevel=2)
+                      "'reduced' the loads are [loads] (set solver.plant = 'full', or --plant "
+                      "full where a command takes it, to use it)", UnusedSettingWarning,
+                      stacklevel=2)
     return s
 
 

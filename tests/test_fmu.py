@@ -284,7 +284,7 @@ def _start_values(path):
      ["reference.tau_rd_steps has 2 switches",
       "tau_rd = 0 N m from 0 s, 15.96 N m from 12 s, -10 N m from 30 s",
       "tau_rd_before, tau_rd_switch_time, tau_rd_after hold at most one",
-      "reference.tau_ud_steps changes the tau_ud command 1 time (to 2000 N at 20 s)",
+      "reference.tau_ud_steps changes the tau_ud command once (to 2000 N at 20 s)",
       "tau_ud0 holds one constant command (1875 N)"], []),
     # a tau_ud step alone (the tau_rd schedule fits)
     ("tau_ud_steps = [[20, 2000], [40, 1900]]\n",

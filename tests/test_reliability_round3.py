@@ -143,3 +143,39 @@ def test_the_shipped_scenarios_and_presets_warn_of_nothing(tmp_path, capsys):
         with warnings.catch_warnings():
             warnings.simplefilter("error", params.UnusedSettingWarning)
             params.validate(s)
+
+
+def test_north_east_with_an_animation_and_no_figure_still_acts(tmp_path, monkeypatch):
+    """--north-east orients the animation too: with --animate it is not refused under
+    --no-plot, and the animation receives it."""
+    from odin import animate
+    got = {}
+
+    def save(result, stem, **kw):
+        got.update(kw)
+        path = stem.with_suffix(".gif")
+        path.write_bytes(b"GIF89a")
+        return path
+    monkeypatch.setattr(animate, "save", save)
+    assert sim_cmd.main(["--preset", "fast", "--t-final", "1", "--animate", "--north-east",
+                         "--no-plot", "--out", str(tmp_path / "s")]) == 0
+    assert got.get("north_east") is True
+
+
+def test_a_swallowed_interrupt_stops_the_next_comparison_run():
+    """CasADi's wrappers can clear the KeyboardInterrupt of Ctrl-C or SIGTERM; the handler's
+    flag then stops the next closed-loop run of odin compare (baselines.loop.run), but only
+    while the command watches for it: a flag left from an earlier interrupt stops nothing."""
+    from odin import errors, params
+    from odin.baselines import loop, paper
+    s = params.fast().replace(solver={"t_final": 0.1}, controller={"sample_time": 0.02})
+    loop.run(s, paper.Paper())           # runs: no interrupt
+    with errors.watching_sigint():
+        errors._INTERRUPT.set()
+        with pytest.raises(KeyboardInterrupt):
+            loop.run(s, paper.Paper())
+    errors._INTERRUPT.set()              # outside a watch: stale, ignored
+    try:
+        errors.interrupt_point()
+    finally:
+        errors._INTERRUPT.clear()

@@ -210,6 +210,9 @@ def run(s: params.Scenario, contender, lib=None, validate=True) -> LoopResult:
     """The sampled-data loop of ``s`` with ``contender`` (an object with ``extra_time`` (s of
     reference it reads beyond t_k), ``start(ctx)`` and ``step(k, meas)`` -> (tau_u, tau_r));
     a contender with its own observer states exposes them as ``xi`` after each step."""
+    # every tuning evaluation and every run of odin compare passes here: an interrupt whose
+    # KeyboardInterrupt CasADi swallowed stops the next run (odin.errors.interrupt_point)
+    errors.interrupt_point()
     if validate:
         params.validate(s)
     # the full model runs through the serialized plant (the compiled plant_full has no

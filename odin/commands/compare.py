@@ -29,7 +29,10 @@ def _names(text, known, option):
 def configure(p):
     """The options of `odin compare` (and `python -m odin.compare`)."""
     p.epilog = ("The base is the fast preset sampled at Ts = 20 ms with 1-ms controller "
-                "sub-steps (--sample-time, --substeps change it), output feedback; the "
+                "sub-steps (--sample-time, --substeps change it), output feedback; its "
+                f"defaults, which the shared options' 'default: the scenario's' refer to: "
+                f"--t-final {compare.T_FINAL:g}, --sample-time {compare.TS:g}, --substeps "
+                f"Ts / {compare.SUBSTEP * 1e3:g} ms (20), --rtol and --atol 1e-8; the "
                 "lawnmower scenarios run the mission's own duration (not --t-final). Writes "
                 "comparison.csv, montecarlo.csv, tuned.json, metadata.json and, unless "
                 "--no-plot, comparison_errors.png and comparison_metrics.png into --out.")

@@ -70,7 +70,8 @@ def scenario_from_args(args):
 
 def run(args):
     if args.no_plot:
-        drawn = [f for f, on in (("--pdf", args.pdf), ("--north-east", args.north_east)) if on]
+        drawn = [f for f, on in (("--pdf", args.pdf),
+                                 ("--north-east", args.north_east and not args.animate)) if on]
         if drawn:
             raise errors.InputError(f"{' and '.join(drawn)} "
                                     f"{'changes' if len(drawn) == 1 else 'change'} the figure, "
