@@ -253,10 +253,10 @@ def from_table(table, where="[mission]") -> Mission:
 
 def _number(where, key, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise MissionError(f"{where} {key} must be a number: got {v!r}")
+        raise MissionError(f"{where}: {key} must be a number: got {v!r}")
     if not math.isfinite(v) or abs(v) > params.MAX_MAGNITUDE:
-        raise MissionError(f"{where} {key} must be a finite number of magnitude at most "
-                           f"{params.MAX_MAGNITUDE:g}: got {v!r}")
+        raise MissionError(f"{where}: {key} must be a finite number of magnitude at most "
+                           f"{params.MAX_MAGNITUDE:.0e}: got {v:g}".replace("e+", "e"))
     return float(v)
 
 
@@ -265,8 +265,8 @@ def _value(where, key, v):
         if not isinstance(v, list) or not all(isinstance(w, list) and len(w) == 2 for w in v):
             raise MissionError(f"{where} waypoints must be a list of [x, y] pairs (m): got "
                                f"{str(v)[:60]}")
-        return tuple((_number(where, f"waypoint {i}", w[0]), _number(where, f"waypoint {i}",
-                                                                      w[1]))
+        return tuple((_number(where, f"waypoint {i} x (m)", w[0]),
+                      _number(where, f"waypoint {i} y (m)", w[1]))
                      for i, w in enumerate(v))
     if key == "speeds":
         if not isinstance(v, list):

@@ -301,7 +301,7 @@ def test_guidance_period_must_be_the_sample_time_in_the_sampled_loop():
     ({"pattern": {"type": "lawnmower", "spacng": 20}}, r"lawnmower: unknown parameter 'spacng'"),
     ({"pattern": {"type": "zigzag"}}, r"pattern type 'zigzag' is not one of"),
     ({"pattern": {"type": "lawnmower", "spacing": -5}}, r"spacing must be a positive.*-5"),
-    ({"waypoints": [[0, 0], [100, "a"]]}, r"waypoint 1 must be a number"),
+    ({"waypoints": [[0, 0], [100, "a"]]}, r"waypoint 1 y \(m\) must be a number"),
     ({}, r"no waypoints and no pattern"),
 ])
 def test_bad_tables(table, pattern):
