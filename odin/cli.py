@@ -287,8 +287,7 @@ def scenario(args, with_mission=True):
     controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}
     s = s.replace(controller=controller) if controller else s
-    if getattr(args, "substeps", None) is not None and s.controller.sample_time is None \
-            and "sample_time" in _dests(args):
+    if getattr(args, "substeps", None) is not None and s.controller.sample_time is None:
         raise errors.InputError(f"--substeps {args.substeps} sets the sub-steps of the "
                                 "sampled-data controller, and this run has none: give "
                                 "--sample-time TS (or controller.sample_time) too")
@@ -330,11 +329,6 @@ def _mission(args, s):
         raise mission.MissionError("--t-final does not apply with a mission: the run ends "
                                    "after the loiter; set [mission] loiter_time instead")
     return mission.apply(s, m)
-
-
-def _dests(args):
-    """The option names (dests) of the parsed ``args``."""
-    return set(vars(args))
 
 
 def given_twice(names):

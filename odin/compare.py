@@ -557,16 +557,6 @@ def _count(n):
     return f"{n:,}" if n < 10 ** 15 else f"about 1e{len(str(int(n))) - 1}"
 
 
-def duration_text(sec):
-    if not math.isfinite(sec):
-        return "more than 1e300 s"
-    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600),
-                       ("min", 60)):
-        if sec >= size:
-            return f"{sec:.3g} s ({sec / size:.3g} {unit})"
-    return f"{sec:.3g} s"
-
-
 def _too_much(est, total, b, contenders, budget, n_mc, given):
     """The message of a comparison whose estimated work exceeds MAX_WORK: the option that
     asks for most of it, the parts, the costs they are estimated from and, for --budget and
@@ -574,7 +564,7 @@ def _too_much(est, total, b, contenders, budget, n_mc, given):
     names = {"tuning": "the tuning", "scenarios": "the scenario runs",
              "montecarlo": "the Monte Carlo", "boundaries": "the boundaries"}
     parts = "; ".join(f"{names[k]} {_count(r)} run{'s' * (r != 1)}, {_count(p)} controller "
-                      f"periods in all, {duration_text(sec)}"
+                      f"periods in all, {params.format_duration(sec)}"
                       for k, (r, p, sec) in est.items() if r)
     rates = ", ".join(f"{COST_PER_PERIOD[c] * 1e3:g} ms ({c})" for c in contenders)
     top = max(est, key=lambda k: est[k][2])
@@ -593,7 +583,7 @@ def _too_much(est, total, b, contenders, budget, n_mc, given):
         fit = (f"at most {option} {n_fit:,} fits with these settings" if n_fit >= 1 else
                f"not even {option} 1 fits with these settings")
     return (f"{head}: the comparison's work, estimated before it starts, is about "
-            f"{duration_text(total)}, more than the cap of {MAX_WORK:,.0f} s (a day): {parts} "
+            f"{params.format_duration(total)}, more than the cap of {MAX_WORK:,.0f} s (a day): {parts} "
             f"(at {rates} per controller period, measured: odin.compare.COST_PER_PERIOD); "
             f"{fit}, or choose fewer --contenders")
 

@@ -57,7 +57,7 @@ def check_work(n, scales, figure=True):
     raise params.ParameterError(
         f"-n x 4 rows x {len(scales)} --scales = {n:,} x 4 x {len(scales)} = {points:.4g} "
         f"sampled points, more than the cap of {MAX_POINTS:.3g}: they would take about "
-        f"{points * SECONDS_PER_POINT:.3g} s ({points * SECONDS_PER_POINT / 3600:.3g} h) at "
+        f"{params.format_duration(points * SECONDS_PER_POINT)} at "
         f"{SECONDS_PER_POINT * 1e6:g} us a point and about {params.format_bytes(memory)} of "
         f"memory{' (with the figure; --no-plot keeps less)' if figure else ''}; lower -n "
         f"(at most {MAX_POINTS // (4 * len(scales)):,} with {len(scales)} scale"

@@ -497,6 +497,18 @@ def _finite_all(prefix, obj):
             _finite(f"{prefix}.{f.name}", val)
 
 
+def format_duration(sec):
+    """A duration in seconds, with the largest unit it reaches (min, h, days, years) beside:
+    '3e+04 s (8.33 h)'. For the work estimates of the caps."""
+    if not math.isfinite(sec):
+        return "more than 1e300 s"
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600),
+                       ("min", 60)):
+        if sec >= size:
+            return f"{sec:.3g} s ({sec / size:.3g} {unit})"
+    return f"{sec:.3g} s"
+
+
 def format_bytes(n):
     for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
         if n < 1000:

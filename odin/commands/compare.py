@@ -9,7 +9,7 @@ import sys
 import time
 import warnings
 import numpy as np
-from .. import cli, errors, loader, params
+from .. import cli, errors, loader, params, sampled
 from ..baselines import loop, nmpc, paper, pid_los
 from .. import compare  # noqa: E402
 
@@ -85,7 +85,7 @@ def run(a):
     # estimated: refused here (exit 2), before any tuning
     est = compare.check(b, cont, scen, a.budget, a.n_mc, tuned=given, boundaries=bnames)
     out = cli.outdir(a)
-    print(f"estimated work: about {compare.duration_text(sum(p[2] for p in est.values()))} "
+    print(f"estimated work: about {params.format_duration(sum(p[2] for p in est.values()))} "
           f"({_runs(sum(p[0] for p in est.values()), 'closed-loop')})", flush=True)
     t0 = time.perf_counter()
     acc = {}
@@ -159,23 +159,24 @@ def _base(a, cont, given):
             raise errors.InputError(f"--{opt} {tol[opt]:g}: the plant integrator's tolerance "
                                     f"must lie in [{lo:g}, {hi:g}] (solver.{opt})")
     b = compare.base(a.feedback or "output", T, Ts, tol["rtol"], tol["atol"])
-    n_max = loader.library(b.solver.saturation).entry["substeps_max"]
+    lib = loader.library(b.solver.saturation)
     if a.substeps is not None:
         if not isinstance(a.substeps, int) or a.substeps < 1:
             raise errors.InputError(f"--substeps {a.substeps}: controller.substeps must be a "
                                     "whole number >= 1")
-        if a.substeps > n_max:
-            raise errors.InputError(f"--substeps {a.substeps}: controller.substeps = "
-                                    f"{a.substeps} exceeds the generated step's maximum "
-                                    f"{n_max} (derive/sampled.py)")
         b = b.replace(controller={"substeps": a.substeps})
-    elif b.controller.substeps > n_max:
+    try:
+        sampled.check_substeps(b.controller, lib)
+    except params.ParameterError as e:
+        if a.substeps is not None:
+            raise errors.InputError(f"--substeps {a.substeps}: {e}") from None
+        n_max = lib.entry["substeps_max"]
         raise errors.InputError(
             f"--sample-time {Ts:g} s at the comparison's {compare.SUBSTEP * 1e3:g}-ms "
             f"controller sub-steps needs controller.substeps = {b.controller.substeps}, more "
             f"than the generated step's maximum {n_max} (derive/sampled.py): give --substeps "
             f"{n_max} or fewer (sub-steps of Ts/N), or --sample-time "
-            f"{n_max * compare.SUBSTEP:g} s or less")
+            f"{n_max * compare.SUBSTEP:g} s or less") from None
     return b
 
 
