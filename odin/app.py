@@ -194,7 +194,7 @@ def build_run(tables, departures=(), mission_where="mission"):
             raise AppError(f"departure value {item[:40]!r}...: longer than {MAX_TEXT} "
                            "characters")
     s = scenario_mod.from_dict(tables, "page")
-    s = cli.departures(s, list(departures))
+    s = cli.departures(s, list(departures), label="departure")
     base, plan = s, None
     if tables.get("mission") is not None:
         m = mission.from_table(tables["mission"], mission_where)
@@ -209,6 +209,11 @@ def build_run(tables, departures=(), mission_where="mission"):
     return s, [str(w.message) for w in caught], plan, base
 
 
+def _count(x):
+    """A sample count for a message: whole up to 1e15, else in three significant digits."""
+    return f"{x:.0f}" if x < 1e15 else f"{x:.3g}"
+
+
 def mission_cap(s, m):
     """AppError, before planning, when mission ``m`` would last longer than the page runs:
     its legs at their speeds and the loiter (odin.mission.duration_estimate) against the
@@ -219,12 +224,12 @@ def mission_cap(s, m):
     what = (f"mission {m.name!r}: {len(m.waypoints) - 1} legs at their speeds and the loiter "
             f"({m.loiter_time:g} s) take about {T:.6g} s")
     if isinstance(dt, (int, float)) and dt > 0 and T / dt > MAX_OUTPUT_SAMPLES:
-        raise AppError(f"{what}: {T / dt:.0f} output samples at solver.dt = {dt:g} s, more "
+        raise AppError(f"{what}: {_count(T / dt)} output samples at solver.dt = {dt:g} s, more "
                        f"than the page runs ({MAX_OUTPUT_SAMPLES}); run it with odin sim")
     if Ts is not None and isinstance(Ts, (int, float)) and Ts > 0 \
             and T / Ts > MAX_CONTROLLER_SAMPLES:
-        raise AppError(f"{what}: {T / Ts:.0f} controller samples at Ts = {Ts:g} s, more than "
-                       f"the page runs ({MAX_CONTROLLER_SAMPLES}); raise the sample time, or "
+        raise AppError(f"{what}: {_count(T / Ts)} controller samples at Ts = {Ts:g} s, more "
+                       f"than the page runs ({MAX_CONTROLLER_SAMPLES}); raise the sample time, or "
                        "run it with odin sim")
 
 
@@ -238,12 +243,13 @@ def work_cap(s):
     n = params.output_samples(s.solver)
     if n > MAX_OUTPUT_SAMPLES:
         raise AppError(f"solver.t_final / solver.dt = {s.solver.t_final:g} / {s.solver.dt:g} "
-                       f"gives {n} output samples; the page runs at most {MAX_OUTPUT_SAMPLES} "
+                       f"gives {_count(n)} output samples; the page runs at most "
+                       f"{MAX_OUTPUT_SAMPLES} "
                        "(raise dt, or run it with odin sim)")
     Ts = s.controller.sample_time
     if Ts is not None and s.solver.t_final / Ts > MAX_CONTROLLER_SAMPLES:
         raise AppError(f"controller.sample_time = {Ts:g} s over t_final = "
-                       f"{s.solver.t_final:g} s gives {s.solver.t_final / Ts:.0f} controller "
+                       f"{s.solver.t_final:g} s gives {_count(s.solver.t_final / Ts)} controller "
                        f"samples; the page runs at most {MAX_CONTROLLER_SAMPLES} (raise the "
                        "sample time, or run it with odin sim)")
 
@@ -350,7 +356,7 @@ def gains_check(s, lib):
     buf = io.StringIO()
     ok, report = gains.check(s, lib, file=buf)
     eig = None
-    if ok and report.get("modes", {}).get("line"):
+    if report.get("modes", {}).get("line"):
         eig = report["modes"]["line"].get("eigenvalues")
     return buf.getvalue(), eig
 
@@ -1442,6 +1448,15 @@ def _html(text, ok):
 # ----------------------------------------------------------------------------- the server
 
 
+def require_bokeh():
+    """The InputError naming the extra when Bokeh is not installed (odin app checks it before
+    it writes anything)."""
+    import importlib.util
+    if importlib.util.find_spec("bokeh") is None:
+        raise errors.InputError("odin app needs the extra 'app' (Bokeh), which is not "
+                                f"installed: {errors.install_extra('app')}")
+
+
 def serve(host, port, folder, initial=None, backend="auto", ready=None):
     """Serve the page until Ctrl-C; call ``ready(url)`` once listening. The gains check and
     the robustness strip run in a worker process started by multiprocessing's "spawn", which
@@ -1456,8 +1471,8 @@ def serve(host, port, folder, initial=None, backend="auto", ready=None):
         from tornado.httpserver import HTTPServer
         from tornado.ioloop import IOLoop
     except ImportError as e:
-        raise errors.InputError(f"odin app needs the extra 'app' (Bokeh): pip install -e "
-                                f"'.[app]' ({e})") from None
+        raise errors.InputError(f"odin app needs the extra 'app' (Bokeh): "
+                                f"{errors.install_extra('app')} ({e})") from None
     libs, lock = {}, threading.Lock()
 
     def lib_for(saturation):
@@ -1545,7 +1560,7 @@ def browser_missing():
     import importlib.util
     for mod, extra in (("bokeh", "app"), ("playwright", "app")):
         if importlib.util.find_spec(mod) is None:
-            return f"{mod} is not installed (pip install -e '.[app]')"
+            return f"{mod} is not installed ({errors.install_extra(extra)})"
     if not os.access(CHROMIUM, os.X_OK):
         return f"{CHROMIUM} is missing (apt-get install chromium chromium-driver)"
     return None

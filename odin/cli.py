@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import pathlib
 import platform
 import shlex
@@ -37,11 +38,12 @@ COMMANDS = {
     "lyapunov": ("odin.commands.lyapunov", "sample the error space for V4' < 0 (state feedback)"),
     "certificate": ("odin.commands.certificate", "SDP certificate of V4' < 0 near the reference "
                                         "(extra sdp)"),
-    "fmu": ("odin.commands.fmu", "build the FMI 2.0 co-simulation FMUs of the controller and the plant"),
+    "fmu": ("odin.commands.fmu", "build the FMI 2.0 co-simulation FMUs of the controller and the plant "
+                                "(extra fmi)"),
     "app": ("odin.commands.app", "the design page in the browser: tune the gains, watch the run "
                         "(extra app)"),
     "compare": ("odin.commands.compare", "the paper's controller against PID-LOS and NMPC, same loop "
-                                "and departures"),
+                                "and departures (extra compare for the tuning)"),
 }
 
 BASE_PRESET = "paper"   # the paper's Section 6 experiment; a command that differs says so
@@ -84,6 +86,14 @@ def _feedback(text):
         raise argparse.ArgumentTypeError(f"{text!r} is no longer accepted: write --feedback "
                                          f"{_OLD_FEEDBACK[text]}")
     return text
+
+
+def path(text):
+    """A file or folder name on the command line: an empty one is refused (pathlib would take
+    it for the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path: give a file or folder name")
+    return pathlib.Path(text)
 
 
 def _gain(text):
@@ -173,7 +183,7 @@ SHARED = {
         type=_seed, metavar="S", default=0,
         help="seed of the random draws, an integer >= 0 (default 0)")),
     "out": (("--out",), dict(
-        type=pathlib.Path, metavar="DIR", default=None,
+        type=path, metavar="DIR", default=None,
         help="output folder, created if missing; default out/%(command)s")),
     "format": (("--format",), dict(
         choices=("csv", "netcdf"), default="csv",
@@ -213,11 +223,13 @@ SEED_DEPARTURES = ("seed of the departures' random draws (sets sensors.seed and 
                    "(0)")
 
 
-def shared(parser, *names, base=BASE_PRESET, base_note="", seed_note=""):
+def shared(parser, *names, base=BASE_PRESET, base_note="", seed_note="", defaults=None):
     """Add the shared options ``names`` (keys of SHARED) to ``parser``. ``base``: the preset
     used when neither --preset nor --scenario is given; a command whose base is not the
     paper's says why in ``base_note``; ``seed_note`` what --seed seeds beyond the command's
-    own draws (SEED_DEPARTURES: the departures' seeds, applied by ``scenario(args)``)."""
+    own draws (SEED_DEPARTURES: the departures' seeds, applied by ``scenario(args)``);
+    ``defaults``: {name: text} for a command whose own base sets other defaults than the
+    scenario's (the text replaces what follows 'default:' in the option's help)."""
     group = parser.add_mutually_exclusive_group() if {"preset", "scenario"} <= set(names) \
         else parser
     command = parser.get_default("_command") or "sim"
@@ -225,6 +237,8 @@ def shared(parser, *names, base=BASE_PRESET, base_note="", seed_note=""):
         flags, kw = SHARED[name]
         kw = dict(kw)
         kw["help"] = kw["help"] % {"base": base + base_note, "command": command}
+        if defaults and name in defaults:
+            kw["help"] = kw["help"].split("; default:")[0] + f"; default: {defaults[name]}"
         if name == "seed" and seed_note:   # a run's seeds are its scenario's unless given
             kw.update(help=seed_note, default=None)
         (group if name in ("preset", "scenario") else parser).add_argument(
@@ -254,12 +268,18 @@ def command_parser(prog, command, description, parent=None, **kw):
 def scenario_path(name):
     """A scenario file: the path given, or a scenario shipped with the package by name."""
     from . import loader, scenario as scenario_mod
+    if not str(name).strip():
+        raise scenario_mod.ScenarioFileError("--scenario: an empty name: give a .toml file or "
+                                             f"a shipped scenario ({', '.join(_shipped())})")
     path = pathlib.Path(name)
     if path.is_file():
         return path
     if path.is_dir():
         raise scenario_mod.ScenarioFileError(f"--scenario {name}: is a folder, not a scenario "
                                              "file (give a .toml file)")
+    if os.path.lexists(path):      # a device, a FIFO, a socket, a broken or looping link
+        raise scenario_mod.ScenarioFileError(f"--scenario {name}: not a regular file (give a "
+                                             ".toml file)")
     shipped = loader.package_data("scenarios")
     for cand in (shipped / name, shipped / f"{name}.toml"):
         if path.parent == pathlib.Path(".") and cand.is_file():
@@ -341,16 +361,17 @@ def given_twice(names):
     return None
 
 
-def departures(s, items):
+def departures(s, items, label="--departure"):
     """--departure GROUP.KEY=VALUE for the tables [sensors], [actuators], [sea], [model_error]
-    (the value parsed as in a scenario file: a number, inf, or a word for sea.spectrum)."""
+    (the value parsed as in a scenario file: a number, inf, or a word for sea.spectrum);
+    ``label`` names the items in messages (the option, or the page's field)."""
     from . import scenario as scenario_mod
     changes = {}
     for item in items or ():
         name, _, value = item.partition("=")
         group, _, key = name.strip().partition(".")
         if group not in ("sensors", "actuators", "sea", "model_error") or not value:
-            raise errors.InputError(f"--departure {item!r}: expected GROUP.KEY=VALUE with GROUP "
+            raise errors.InputError(f"{label} {item!r}: expected GROUP.KEY=VALUE with GROUP "
                                     "one of sensors, actuators, sea, model_error")
         try:
             import tomllib
@@ -358,7 +379,7 @@ def departures(s, items):
         except tomllib.TOMLDecodeError:
             val = value.strip()
         if key in changes.get(group, {}):
-            raise errors.InputError(f"--departure {group}.{key} is given twice: "
+            raise errors.InputError(f"{label} {group}.{key} is given twice: "
                                     f"{changes[group][key]} and {val}; give each key once")
         changes.setdefault(group, {})[key] = val
     if not changes:
@@ -372,8 +393,8 @@ def departures(s, items):
             for k, v in table.items():
                 if k not in known:
                     raise scenario_mod.ScenarioFileError(
-                        f"--departure: unknown key {k!r} in [{g}]; known: {sorted(known)}")
-                out.setdefault(g, {})[k] = scenario_mod._convert("--departure", g, k, v,
+                        f"{label}: unknown key {k!r} in [{g}]; known: {sorted(known)}")
+                out.setdefault(g, {})[k] = scenario_mod._convert(label, g, k, v,
                                                                  getattr(cur, k))
         return s.replace(**out)
     except scenario_mod.ScenarioFileError as e:

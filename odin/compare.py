@@ -29,6 +29,7 @@ from .baselines import loop, nmpc, paper, pid_los
 
 TS = 0.02             # s: the nominal controller sample time of the comparison
 SUBSTEP = 0.001       # s: the paper's controller sub-steps (as odin.robustness)
+TOL = 1e-8            # the plant's integration tolerances, rtol = atol
 T_FINAL = 60.0        # s
 TRANSIENT = 30.0      # s: metrics "after the transient" over [TRANSIENT, T_FINAL]
 SETTLE = 0.1          # m: settling time = from when the position error stays below it
@@ -53,7 +54,7 @@ COST_PER_RUN = {"paper": 0.01, "pid-los": 0.01, "nmpc": 0.15}          # s
 MAX_WORK = 86_400.0   # s: a comparison estimated beyond a day of work is refused
 
 
-def base(feedback="output", t_final=T_FINAL, Ts=TS, rtol=1e-8, atol=1e-8):
+def base(feedback="output", t_final=T_FINAL, Ts=TS, rtol=TOL, atol=TOL):
     """Section 6 with the fast preset's gains, sampled at Ts with 1-ms controller sub-steps,
     plant tolerances 1e-8 (the comparison's nominal scenario)."""
     s = params.fast(feedback=feedback, t_final=t_final, rtol=rtol, atol=atol, dt=Ts)

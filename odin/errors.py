@@ -60,6 +60,11 @@ class InputError(ValueError):
 UsageError = InputError
 
 
+def install_extra(extra: str) -> str:
+    """How to install the optional extra ``extra``, for an installed package and in a clone."""
+    return f"pip install 'odin-navigator[{extra}]' (in a clone: pip install -e '.[{extra}]')"
+
+
 class RunError(RuntimeError):
     """A run that failed for a reason other than its input (exit 1); the message says what
     happened, what was kept and what to do."""
@@ -111,30 +116,49 @@ def reraise_if_interrupted(exc: BaseException):
         raise KeyboardInterrupt("interrupted during integration") from exc
 
 
+def _ours(sig) -> bool:
+    """True when odin may handle ``sig`` here: SIGINT with Python's default handler (not
+    ignored, as a shell ignores it in a background job), SIGTERM with the system's default;
+    or either already with odin's."""
+    handler = signal.getsignal(sig)
+    return handler in ((signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL),
+                       _on_sigint)
+
+
 @contextlib.contextmanager
 def watching_sigint():
-    """Record SIGINT in a flag for the duration (main thread only; elsewhere a no-op). The
-    handler still raises KeyboardInterrupt, as Python's default one does."""
-    install = (threading.current_thread() is threading.main_thread()
-               and signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _on_sigint))
-    if not install:
+    """Record SIGINT and SIGTERM in a flag for the duration (main thread only; elsewhere a
+    no-op). The handler still raises KeyboardInterrupt, as Python's default one does for
+    SIGINT. Each signal is watched only where ``_ours``: an ignored SIGINT (a background job)
+    stays ignored, and SIGTERM is watched there all the same."""
+    main = threading.current_thread() is threading.main_thread()
+    sigs = [sig for sig in _SIGNALS if main and _ours(sig)]
+    if not sigs:
         yield
         return
     if _WATCH_DEPTH[0] == 0:
         _INTERRUPT.clear()
         _TERMINATED.clear()
-    previous = signal.signal(signal.SIGINT, _on_sigint)
-    # SIGTERM like Ctrl-C, unless someone else already handles it
-    term = signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, _on_sigint)
-    previous_term = signal.signal(signal.SIGTERM, _on_sigint) if term else None
+    previous = {sig: signal.signal(sig, _on_sigint) for sig in sigs}
+    hook = sys.unraisablehook
+
+    def unraisable(u):
+        # the handler's KeyboardInterrupt raised inside a weak-reference callback or a
+        # __del__, where Python can only print it ("Exception ignored in ..." and a
+        # traceback): the flag has it, and the command stops at its next check (the C
+        # integrators' poll, interrupt_point)
+        if isinstance(u.exc_value, KeyboardInterrupt) and _INTERRUPT.is_set():
+            return
+        hook(u)
+    sys.unraisablehook = unraisable
     _WATCH_DEPTH[0] += 1
     try:
         yield
     finally:
         _WATCH_DEPTH[0] -= 1
-        signal.signal(signal.SIGINT, previous)
-        if term:
-            signal.signal(signal.SIGTERM, previous_term)
+        sys.unraisablehook = hook
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 @contextlib.contextmanager
@@ -146,8 +170,7 @@ def deferred_sigint():
         return
     got = []
     previous = {sig: signal.signal(sig, lambda signum, frame: got.append(signum))
-                for sig in _SIGNALS if sig == signal.SIGINT
-                or signal.getsignal(sig) in (signal.SIG_DFL, _on_sigint)}
+                for sig in _SIGNALS if _ours(sig)}
     try:
         yield
     finally:

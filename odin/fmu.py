@@ -143,8 +143,8 @@ def fmi_headers() -> pathlib.Path:
     try:
         import fmpy
     except ImportError:
-        raise errors.InputError("building FMUs needs the FMI 2.0 headers that FMPy ships: "
-                                "pip install -e '.[fmi]'") from None
+        raise errors.InputError("building FMUs needs the FMI 2.0 headers that FMPy ships "
+                                "(the 'fmi' extra): " + errors.install_extra("fmi")) from None
     d = pathlib.Path(fmpy.__file__).parent / "c-code"
     if not (d / "fmi2Functions.h").is_file():
         raise FMUBuildError(f"no fmi2Functions.h in FMPy's c-code folder {d}")

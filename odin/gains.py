@@ -172,6 +172,7 @@ def check(s, lib=None, file=None):
         return True, report
     lib = lib or loader.library(s.solver.saturation)
     modes = local_modes(lib, s)
+    diverging = []
     for seg, m in modes.items():
         if m is None:
             say(f"local convergence, {seg}: no such segment (tau_rd is 0 at the end)")
@@ -179,9 +180,24 @@ def check(s, lib=None, file=None):
         dom = ", ".join(f"{n} {w:.2f}" for n, w in m["dominant"])
         what = (f"eigenvalue {m['eigenvalue']:.6g}" if seg == "line" else
                 f"Floquet multiplier {m['multiplier']:.6g} over T = {m['period']:.4g} s")
-        say(f"local convergence, {seg}: slowest time constant {m['time_constant']:.6g} s "
-            f"({what}); mode dominated by {dom}")
+        if m["rate"] > 0:
+            say(f"local convergence, {seg}: slowest time constant {m['time_constant']:.6g} s "
+                f"({what}); mode dominated by {dom}")
+            continue
+        # a mode that does not decay: the loop leaves the reference from nearby
+        grows = ("real part >= 0" if seg == "line" else
+                 f"|multiplier| = {abs(m['multiplier']):.6g} >= 1: the errors grow by that "
+                 "factor every period")
+        say(f"local convergence, {seg}: FAILS, the loop diverges from the reference ({what}: "
+            f"{grows}; growth time constant {-m['time_constant']:.6g} s); mode dominated by "
+            f"{dom}")
+        diverging.append(seg)
     report.update(modes=modes)
+    if diverging:
+        say("Theorem 4.1 also needs k3 and k4 large enough (k3* = rho2 k3 - c3 > 0, k4* = "
+            "rho3 k4 - c4 > 0), which (10) and (47) do not check: raise k3 or k4")
+        report["local_convergence"] = "diverges on the " + " and the ".join(diverging)
+        return False, report
     return True, report
 
 

@@ -206,8 +206,10 @@ def _build(src, code, name):
         return _compile_first(src, code, name, compiler, None, (native, CFLAGS))
     except OSError as e:
         second = loader.fallback_cache_dir()
-        warnings.warn(f"the cache folder {loader.cache_dir()} cannot be used ({e}): compiling "
-                      f"the integrator into {second} instead", loader.CacheWarning, stacklevel=4)
+        reason = f"{e.strerror or e}{': ' + str(e.filename) if e.filename else ''}"
+        warnings.warn(f"the cache folder {loader.cache_dir()} cannot be used ({reason}): "
+                      f"compiling the integrator into {second} instead (set ODIN_CACHE to "
+                      "choose another)", loader.CacheWarning, stacklevel=4)
         return _compile_first(src, code, name, compiler, second, (native, CFLAGS))
 
 
@@ -621,9 +623,12 @@ _INSTANCES = {}
 def _compiled(lib, which="dop853"):
     if lib.backend != "compiled":
         from .params import ParameterError     # a conflict of settings: exit 2
+        why = getattr(lib, "why_serialized", None)
         raise ParameterError(f"solver.integrator = {which} (--integrator {which}) calls the "
-                             "compiled generated code; with the serialized backend "
-                             "(--backend serialized) choose --integrator cvodes or auto")
+                             "compiled generated code, "
+                             + (f"which cannot run here ({why})" if why else
+                                "not the serialized backend (--backend serialized)")
+                             + ": choose --integrator cvodes or auto")
     return lib.path
 
 

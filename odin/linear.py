@@ -20,15 +20,15 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import core, departures, gains, loader, lyapunov, params, sampled
+from . import core, departures, errors, gains, loader, lyapunov, params, sampled
 
 
 def _control():
     try:
         import control
     except ImportError:
-        raise ImportError("odin.linear needs python-control: pip install -e '.[control]'") \
-            from None
+        raise ImportError("odin.linear needs python-control (the 'control' extra): "
+                          + errors.install_extra("control")) from None
     return control
 
 

@@ -250,8 +250,12 @@ def compile_source(src: pathlib.Path, code: bytes, name: str, compiler: str,
             cmd = [compiler, *flags, str(src), "-o", tmp, "-lm"]
             proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
-                raise CompileError(f"compiling {src.name} failed ({' '.join(cmd)}), exit "
-                                   f"{proc.returncode}:\n{proc.stdout}{proc.stderr}")
+                said = (proc.stdout + proc.stderr).strip()
+                raise CompileError(f"compiling {src.name} failed: {compiler} exited "
+                                   f"{proc.returncode}{'' if said else ' with no output'}; "
+                                   "check CC (or install gcc), or run with --backend "
+                                   f"serialized (the command: {' '.join(cmd)})"
+                                   + (f"; its output:\n{said}" if said else ""))
             data = pathlib.Path(tmp).read_bytes()
             if not _looks_like_library(data):
                 raise CompileError(
@@ -322,18 +326,26 @@ class Library:
         self.saturation = saturation
         self.entry = m["saturations"][saturation]
         self.path = None
+        # why the serialized functions run though they were not asked for (None: asked for,
+        # or compiled)
+        self.why_serialized = None
         if backend in ("auto", "compiled"):
             compiler = find_compiler()
             if compiler is None:
                 if backend == "compiled":
                     raise CompileError("no C compiler found (set CC or install cc/gcc)")
                 warnings.warn("no C compiler found (set CC or install gcc): using the "
-                              "serialized CasADi functions, which run slower",
-                              CompilerMissingWarning, stacklevel=2)
+                              "serialized CasADi functions, which run slower, and CVODES for "
+                              "every loop (the C integrators need the compiler too); the "
+                              "numbers agree with a compiled run to the tolerances, not bit "
+                              "for bit", CompilerMissingWarning, stacklevel=2)
                 backend = "serialized"
+                self.why_serialized = "no C compiler was found"
             else:
                 self.path = compile_with_fallback(saturation, compiler, backend == "compiled")
                 backend = "compiled" if self.path is not None else "serialized"
+                if self.path is None:
+                    self.why_serialized = "no writable cache folder for the compiled code"
         if backend == "serialized" and ca.__version__ != m["casadi"]:
             backend = self._instead_of_serialized(saturation, m["casadi"])
         self.backend = backend

@@ -446,7 +446,9 @@ def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progres
         fh = open(out_csv, "w", newline="")
         # the drawn departure values after the fixed columns, one column per range
         writer = csv.DictWriter(fh, fieldnames=COLUMNS + tuple(f"{g}.{k}"
-                                                               for g, k, _, _ in ranges))
+                                                               for g, k, _, _ in ranges),
+                                lineterminator="\n")   # as every CSV of odin, and the kept
+        # rows of a resumed set (read back as text) are written as they were read
         if head is None:
             writer.writeheader()
         else:

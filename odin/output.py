@@ -29,6 +29,15 @@ from . import __version__, errors, loader, params
 METADATA = "metadata.json"
 
 
+def _file_above(path):
+    """The nearest existing ancestor of ``path`` when it is not a folder (a file where a
+    folder would have to be made), else None."""
+    for up in pathlib.Path(os.path.abspath(path)).parents:
+        if up.exists() or up.is_symlink():
+            return None if up.is_dir() else up
+    return None
+
+
 def check_writable(target, option="--out") -> pathlib.Path:
     """Raise errors.InputError naming ``option`` unless ``target`` can receive an output set:
     it is a folder or does not exist yet, and a temporary folder can be made beside it."""
@@ -38,6 +47,10 @@ def check_writable(target, option="--out") -> pathlib.Path:
                                 "folder")
     full = pathlib.Path(os.path.abspath(target))     # "." and ".." have a real name here
     parent = full.parent
+    above = _file_above(full)
+    if above is not None:
+        raise errors.InputError(f"{option} {target}: {above} is a file, not a folder; choose "
+                                "another path")
     try:
         parent.mkdir(parents=True, exist_ok=True)
         probe = tempfile.mkdtemp(prefix=f".{full.name}.probe-", dir=parent)
@@ -58,6 +71,10 @@ def check_file_writable(path, option="--out") -> pathlib.Path:
     if path.is_dir():
         raise errors.InputError(f"{option} {path}: is a folder; give a file name")
     parent = path.absolute().parent
+    above = _file_above(path)
+    if above is not None:
+        raise errors.InputError(f"{option} {path}: {above} is a file, not a folder; choose "
+                                "another path")
     try:
         parent.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=f".{path.name}.probe-", dir=parent)
@@ -404,8 +421,7 @@ def netcdf_engine(option="--format netcdf"):
             if importlib.util.find_spec(module) is not None:
                 return engine
     raise errors.InputError(f"{option} needs xarray and netCDF4 (the 'netcdf' extra): "
-                            "pip install 'odin-navigator[netcdf]' (in a clone: "
-                            "pip install -e '.[netcdf]')")
+                            + errors.install_extra("netcdf"))
 
 
 def _attr(v):

@@ -86,6 +86,9 @@ def test_every_option_is_explained_and_lists_its_choices():
         assert name in sigma.help
 
 
+OWN_DEFAULTS = ("t_final", "sample_time", "substeps", "rtol", "atol")
+
+
 def test_shared_options_have_one_definition():
     """Wherever a shared option appears it has the same flags, default, type and choices as
     cli.SHARED says, and the same help (only --preset's base may be annotated)."""
@@ -107,7 +110,12 @@ def test_shared_options_have_one_definition():
             assert tuple(act.choices or ()) == tuple(kw.get("choices") or ()), (cmd, act.dest)
             seen.setdefault(act.dest, set()).add(cmd)
             if act.dest not in ("preset", "out"):
-                assert act.help == kw["help"], (cmd, act.dest)
+                if cmd[-1] == "compare" and act.dest in OWN_DEFAULTS:
+                    # its own base's defaults (tests/test_compare_checks.py): the same text
+                    # before them
+                    assert act.help.split("; default:")[0] == kw["help"].split("; default:")[0]
+                else:
+                    assert act.help == kw["help"], (cmd, act.dest)
     # the vocabulary the issue asks for is really shared
     for name, n in (("scenario", 5), ("preset", 5), ("t_final", 3), ("dt", 3), ("rtol", 3),
                     ("atol", 3), ("seed", 2), ("out", 6), ("feedback", 3), ("saturation", 4),

@@ -195,3 +195,20 @@ def test_a_mission_the_settings_cannot_fly_is_refused_before_any_run(tmp_path, c
     err = capsys.readouterr().err
     assert "--scenarios lawnmower (lawnmower survey" in err
     assert "mission: the reference did not reach waypoint 2" in err
+
+
+def test_the_help_states_the_defaults_the_comparison_runs():
+    """`odin compare --help` gives, for each option whose default is the comparison's own
+    base and not the scenario's, the value the nominal scenario really has."""
+    import re
+    from odin.commands import compare as compare_cmd
+    p = cli.command_parser("odin compare", "compare", "")
+    compare_cmd.configure(p)
+    helps = {a.dest: a.help for a in p._actions}
+    stated = {k: float(re.search(r"default: (?:Ts / 1 ms \()?([0-9.e+-]+)", helps[k]).group(1))
+              for k in ("t_final", "sample_time", "substeps", "rtol", "atol")}
+    s = compare.base()
+    assert stated == {"t_final": s.solver.t_final, "sample_time": s.controller.sample_time,
+                      "substeps": s.controller.substeps, "rtol": s.solver.rtol,
+                      "atol": s.solver.atol}
+    assert (stated["t_final"], stated["sample_time"], stated["substeps"]) == (60, 0.02, 20)

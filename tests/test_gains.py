@@ -146,7 +146,7 @@ def test_table_with_a_load_outside_its_bounds(tmp_path, capsys):
     assert "linear algebra" not in cap.err and cap.err.count("warning:") == 1
     (row,) = [ln for ln in cap.out.splitlines() if ln.startswith(f"| {f} |")]
     assert row.startswith(f"| {f} | not defined | not defined | never within the run | ")
-    assert cap.out.splitlines()[-1].startswith(
+    assert cap.out.splitlines()[-2].startswith(
         f"note: {f}: time constants not defined: loads.tau_Eu = 400 lies outside its bounds "
         f"{PAPER_EU}")
 
@@ -187,3 +187,48 @@ def test_tune_refuses_a_margin_no_gains_can_keep(capsys):
     gains.check_varpi0(s, 1875 - lhs - 1e-6)            # just below: accepted
     with pytest.raises(params.ParameterError):
         gains.check_varpi0(s, 1875 - lhs)               # at it: (47) is strict
+
+
+def _monodromy_by_differences(s):
+    """The largest |Floquet multiplier| of one period on the circle, from a monodromy matrix
+    of central differences of dop853 runs (not CVODES' adjoint Jacobian, as gains does)."""
+    import math
+    from odin import integrate, loader
+    lib = loader.library()
+    idx, names = gains._error_indices(lib, "output")
+    x0, p = gains._on_reference(lib, s, "circle", "output")
+    T = 2 * math.pi / abs(x0[names.index("r_d")])
+    D = integrate.dop853(lib, "ode_of")
+
+    def flow(x):
+        _, xf, _, code = D.run(x, [0.0, T], np.array([p]), [T], 1e-12, 1e-12)
+        assert code == 0
+        return xf
+    M = np.zeros((len(x0), len(x0)))
+    for j in range(len(x0)):
+        e = np.zeros(len(x0))
+        e[j] = 1e-5 * max(1.0, abs(x0[j]))
+        M[:, j] = (flow(x0 + e) - flow(x0 - e)) / (2 * e[j])
+    return float(np.abs(np.linalg.eigvals(M[np.ix_(idx, idx)])).max())
+
+
+@pytest.mark.parametrize("k3, diverges", [(1e-4, True), (4.0, False)])
+def test_check_fails_a_loop_that_diverges_on_the_circle(k3, diverges, capsys, tmp_path):
+    """(10) and (47) hold for any k3 > 0, but with k3 = 1e-4 the circle's Floquet multiplier
+    exceeds 1 (Theorem 4.1 needs k3 large enough): the check says so and exits 1. The
+    multiplier is checked against an independent monodromy matrix first."""
+    import json
+    s = params.paper().replace(gains={"k3": k3})
+    mu = _monodromy_by_differences(s)
+    assert (mu > 1.0) is diverges
+    rc = gains_cmd.main(["check", "--gain", f"k3={k3}", "--no-plot", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    circle = meta["report"]["modes"]["circle"]
+    assert abs(math.hypot(*circle["multiplier"]) - mu) < 2e-3
+    if diverges:
+        assert rc == 1 and meta["admissible"] is False
+        assert "local convergence, circle: FAILS, the loop diverges from the reference" in out
+        assert "raise k3 or k4" in out
+    else:
+        assert rc == 0 and meta["admissible"] is True and "FAILS" not in out

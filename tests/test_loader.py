@@ -25,7 +25,7 @@ def test_failing_compiler_shows_its_output(monkeypatch, tmp_path):
     fake.chmod(0o755)
     monkeypatch.setenv("ODIN_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", str(fake))
-    with pytest.raises(loader.CompileError, match=r"(?s)exit 3.*always fails") as e:
+    with pytest.raises(loader.CompileError, match=r"(?s)exited 3; check CC.*--backend serialized.*always fails") as e:
         loader.Library("tanh", "compiled")
     assert "odin_tanh.c" in str(e.value)
 

@@ -4,6 +4,7 @@ import csv
 import math
 
 import os
+import pathlib
 
 import numpy as np
 import pytest
@@ -99,6 +100,49 @@ def test_cli_sweep_and_rerun(tmp_path, capsys):
     data = np.load(tmp_path / "r2" / "timeseries.npz")
     assert data["x"][0] == pytest.approx(float(row["x0"]))
     assert data["psi"][0] == pytest.approx(float(row["psi0"]))
+
+
+def _mc_namespace(argv):
+    p = montecarlo_cmd.cli.command_parser("odin montecarlo", "montecarlo", "")
+    montecarlo_cmd.configure(p)
+    return vars(p.parse_args(argv))
+
+
+def test_rerun_command_repeats_every_option(tmp_path, capsys):
+    """The re-run command printed for a worst case parses back to the sweep's own options,
+    every one that can change a number (all but montecarlo_cmd.RERUN_FREE), values exact;
+    and running it uses them (the gain and the integrator of its metadata)."""
+    import json
+    import shlex
+    argv = ["-n", "3", "--seed", "4", "--t-final", "5.123456789", "--dt", "0.05",
+            "--rtol", "1.5e-9", "--atol", "2.5e-9", "--gain", "k4=9.123456789",
+            "--gain", "k3=2", "--integrator", "adams", "--backend", "compiled",
+            "--radius", "30.25", "--chunk", "2", "--worst", "1"]
+    out = tmp_path / "sweep"
+    assert montecarlo_cmd.main(argv + ["--out", str(out), "--no-progress", "--no-plot"]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if "re-run:" in ln)
+    words = shlex.split(line.split("re-run:", 1)[1])
+    assert words[:2] == ["odin", "montecarlo"]
+    again, first = _mc_namespace(words[2:]), _mc_namespace(argv)
+    for k in first:
+        if k not in montecarlo_cmd.RERUN_FREE and not k.startswith("_"):
+            assert again[k] == first[k], k
+    rerun_out = pathlib.Path(again["out"])
+    assert montecarlo_cmd.main(words[2:]) == 0
+    meta = json.loads((rerun_out / "metadata.json").read_text())
+    assert meta["scenario"]["gains"]["k4"] == 9.123456789
+    assert meta["scenario"]["solver"]["integrator"] == "adams"
+    # the other options, switches, repeated and quoted ones (parsed only)
+    import argparse
+    argv = ["--vary-gains", "--scenario", "my dir/x.toml", "--sample-time", "0.01",
+            "--substeps", "3", "--departure", "sensors.sigma_x=0.1", "--draw",
+            "model_error.d_l=0.7:1.3", "--plant", "full", "--feedback",
+            "state", "--saturation", "tanh", "--format", "netcdf", "--scheduler", "tcp://h:1"]
+    first = _mc_namespace(argv)
+    again = _mc_namespace(shlex.split(montecarlo_cmd._rerun_options(argparse.Namespace(**first))))
+    for k in first:
+        if k not in montecarlo_cmd.RERUN_FREE and not k.startswith("_"):
+            assert again[k] == first[k], k
 
 
 @pytest.mark.parametrize("args,msg", [(["-n", "0"], "-n must be >= 1: got 0"),

@@ -30,7 +30,7 @@ def _interrupt_after(monkeypatch, first_stopped):
 def whole(tmp_path_factory):
     out = tmp_path_factory.mktemp("mc") / "whole"
     assert montecarlo_cmd.main(MC + ["--out", str(out)]) == 0
-    return (out / "summary.csv").read_text()
+    return (out / "summary.csv").read_bytes()
 
 
 def test_resume_gives_the_numbers_of_one_run(tmp_path, monkeypatch, capsys, whole):
@@ -41,7 +41,7 @@ def test_resume_gives_the_numbers_of_one_run(tmp_path, monkeypatch, capsys, whol
     meta = json.loads((out / "metadata.json").read_text())
     assert not meta["complete"] and meta["rows_written"] == 4
     assert montecarlo_cmd.main(["--resume", str(out)]) == 0
-    assert (out / "summary.csv").read_text() == whole        # byte for byte
+    assert (out / "summary.csv").read_bytes() == whole       # byte for byte
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["complete"] and meta["rows_written"] == 7
     assert meta["command"].endswith(f"--seed 3 --out {out}")  # the set's own command line
@@ -61,7 +61,7 @@ def test_resume_of_the_incomplete_copy_replaces_the_complete_previous(tmp_path, 
     inc = tmp_path / "mc.incomplete"
     assert json.loads((inc / "metadata.json").read_text())["rows_written"] == 2
     assert montecarlo_cmd.main(["--resume", str(inc), "--worst", "1"]) == 0
-    assert (out / "summary.csv").read_text() == whole and not inc.exists()
+    assert (out / "summary.csv").read_bytes() == whole and not inc.exists()
 
 
 def test_resume_refuses_what_would_change_the_numbers(tmp_path, monkeypatch, capsys):

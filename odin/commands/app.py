@@ -33,7 +33,7 @@ def configure(p):
     p.add_argument("--port", type=int, default=0,
                    help="port to listen on (default 0: a free port)")
     cli.shared(p, "preset", "scenario", "feedback", "saturation", "gain", "backend")
-    p.add_argument("--out", type=pathlib.Path, default=None, metavar="DIR",
+    p.add_argument("--out", type=cli.path, default=None, metavar="DIR",
                    help="the one folder the page reads scenario files from and writes its "
                         "exports to, created if missing (default out/app)")
     return p
@@ -46,7 +46,7 @@ def run(args):
     from .. import output
     folder = args.out if args.out is not None else pathlib.Path("out") / "app"
     output.check_writable(folder, "--out")
-    folder.mkdir(parents=True, exist_ok=True)
+    app.require_bokeh()
     initial = None
     if any(getattr(args, n, None) is not None
            for n in ("scenario", "preset", "feedback", "saturation", "gain")):
@@ -58,6 +58,7 @@ def run(args):
         if getattr(args, "scenario", None) is not None:
             table = mission.file_table(cli.scenario_path(args.scenario))
         initial = (f"command line: {cli.source(args)}", lambda: s, table)
+    folder.mkdir(parents=True, exist_ok=True)     # once the input is known to be good
     app.quiet_logs()
 
     def ready(url):

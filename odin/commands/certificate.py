@@ -48,7 +48,7 @@ def run(a):
     missing = [m for m in ("cvxpy", "clarabel", "mpmath") if importlib.util.find_spec(m) is None]
     if missing:
         raise errors.InputError(f"{', '.join(missing)} missing: odin certificate needs the "
-                                "'sdp' extra: pip install -e '.[sdp]'")
+                                "'sdp' extra: " + errors.install_extra("sdp"))
     out = cli.outdir(a)
     label = cli.source(a).removeprefix("preset ").removeprefix("scenario ")
     mode = s.solver.feedback

@@ -32,12 +32,19 @@ def configure(p):
                 "sub-steps (--sample-time, --substeps change it), output feedback; its "
                 f"defaults, which the shared options' 'default: the scenario's' refer to: "
                 f"--t-final {compare.T_FINAL:g}, --sample-time {compare.TS:g}, --substeps "
-                f"Ts / {compare.SUBSTEP * 1e3:g} ms (20), --rtol and --atol 1e-8; the "
+                f"Ts / {compare.SUBSTEP * 1e3:g} ms ({compare.substeps(compare.TS)}), --rtol and --atol "
+                f"{compare.TOL:g}; the "
                 "lawnmower scenarios run the mission's own duration (not --t-final). Writes "
                 "comparison.csv, montecarlo.csv, tuned.json, metadata.json and, unless "
                 "--no-plot, comparison_errors.png and comparison_metrics.png into --out.")
     cli.shared(p, "feedback", "t_final", "sample_time", "substeps", "rtol", "atol", "seed",
-               "out", "no_plot", base="fast", base_note=" (the comparison's nominal)")
+               "out", "no_plot", base="fast", base_note=" (the comparison's nominal)",
+               defaults={"t_final": f"{compare.T_FINAL:g} (the lawnmowers: their mission's "
+                                    "duration)",
+                         "sample_time": f"{compare.TS:g}",
+                         "substeps": f"Ts / {compare.SUBSTEP * 1e3:g} ms "
+                                     f"({compare.substeps(compare.TS)})",
+                         "rtol": f"{compare.TOL:g}", "atol": f"{compare.TOL:g}"})
     p.add_argument("--budget", type=int, default=compare.BUDGET,
                    help=f"closed-loop evaluations of the tuning per contender, the same for "
                         f"each (default {compare.BUDGET}; 0: the hand designs)")
@@ -65,8 +72,9 @@ def run(a):
     import importlib.util
     if a.budget > 0 and importlib.util.find_spec("scipy") is None:
         raise errors.InputError("--budget: the tuning uses SciPy's Nelder-Mead, which is not "
-                                "installed; pip install -e '.[compare]', or --budget 0 for the "
-                                "hand designs")
+                                "installed (the 'compare' extra): "
+                                + errors.install_extra("compare")
+                                + ", or --budget 0 for the hand designs")
     scen = _names(a.scenarios, list(compare.SCENARIOS), "--scenarios")
     cont = _names(a.contenders, list(compare.CONTENDERS), "--contenders")
     bnames = _names(a.boundaries, list(compare.BOUNDARIES), "--boundaries") if a.boundaries else []

@@ -47,7 +47,7 @@ def configure(p):
     t.add_argument("--objective", choices=sorted(gains.OBJECTIVES), default="itse",
                    help="; ".join(f"{k}: {v}" for k, v in gains.OBJECTIVES.items())
                    + " (default itse: the weight t penalizes slow tails)")
-    t.add_argument("--save", type=pathlib.Path, metavar="FILE",
+    t.add_argument("--save", type=cli.path, metavar="FILE",
                    help="also write the tuned scenario to FILE, replacing it if it exists "
                         "(`make tune` uses --save scenarios/tuned.toml)")
     t.add_argument("--verbose", action="store_true", help="show IPOPT's own output")
@@ -113,17 +113,20 @@ def run_tune(args):
         if not (math.isfinite(v) and v > 0):
             raise params.ParameterError(f"--{name.replace('_', '-')} must be positive and "
                                         f"finite: got {v}")
-    if args.max_iter < 1:
-        raise params.ParameterError(f"--max-iter must be >= 1: got {args.max_iter}")
+    if not 1 <= args.max_iter <= 2**31 - 1:      # IPOPT's max_iter is a C int
+        raise params.ParameterError(f"--max-iter must be 1 .. 2147483647 (IPOPT's iteration "
+                                    f"limit is a 32-bit integer): got {args.max_iter}")
     params.validate(s)
     gains.check_varpi0(s, args.varpi0)   # before minutes of tuning: (47) must be satisfiable
     out = cli.outdir(args)         # both checked before minutes of tuning
     if args.save is not None:
         output.check_file_writable(args.save, "--save")
     history = []   # (iteration, objective): the figure's cost panel
+    last = []      # the last iterate (k1, k2, k3, k4), for a tuning that is stopped
 
     def iteration(k, f, z):   # the progress of the tuning: one line per IPOPT iteration
         history.append((k, f))
+        last[:] = [float(v) for v in z]
         print(f"iteration {k:3d} of at most {args.max_iter}: objective {f:.6g}, k1 = "
               f"{z[0]:.4g}, k2 = {z[1]:.4g}, k3 = {z[2]:.4g}, k4 = {z[3]:.4g}", flush=True)
     try:
@@ -135,7 +138,16 @@ def run_tune(args):
         raise
     if errors.interrupted():      # IPOPT stops on Ctrl-C and returns: not a tuned result
         kept = f"{out} and {args.save} are" if args.save is not None else f"{out} is"
-        raise errors.Interrupted(f"tuning stopped; nothing was written, {kept} unchanged")
+        where = ""
+        if history and last:     # what the iterations found is not lost with the stop
+            k1, k2, k3, k4 = last
+            where = (f"; after {history[-1][0]} iterations (objective {history[0][1]:.6g} -> "
+                     f"{history[-1][1]:.6g}) the last iterate, not an optimum and not checked "
+                     f"against (47) or the limits, is --gain k11={k1!r} --gain k12={k1!r} "
+                     f"--gain k21={k2!r} --gain k22={k2!r} --gain k3={k3!r} --gain k4={k4!r} "
+                     "(odin gains check it)")
+        raise errors.Interrupted(f"tuning stopped; nothing was written, {kept} "
+                                 f"unchanged{where}")
     g = tuned.gains
     j0, j1 = stats["objective_start"], stats["objective"]
     print(f"IPOPT: {stats['status']} after {stats['iterations']} iterations; objective "
@@ -179,8 +191,14 @@ def run_tune(args):
 def run_table(args):
     out = cli.outdir(args)
     rows = _table(args.items)
-    cli.write_outputs(args, out, rows=rows)
+    written = cli.write_outputs(args, out, rows=rows)
+    print("wrote " + ", ".join(map(str, written)))
     return 0
+
+
+def _time_constant(tau):
+    """A time constant (s) for the table: a mode that grows (tau < 0) says so."""
+    return f"{tau:.4g}" if not tau < 0 else f"diverges (grows by e in {-tau:.4g} s)"
 
 
 def main(argv=None):
@@ -216,7 +234,7 @@ def _table(items):
                                                          s, "ise")
         t3 = "never within the run" if row["t_1e-3"] is None else f"{row['t_1e-3']:g}"
         tl, tc = (("not defined",) * 2 if row["time_constants_not_defined"] else
-                  (f"{row['tau_line']:.4g}", f"{row['tau_circle']:.4g}"))
+                  (_time_constant(row["tau_line"]), _time_constant(row["tau_circle"])))
         print(f"| {item} | {tl} | {tc} | {t3} | "
               f"{row['peak_tau_u']:.5g} | {row['peak_tau_r']:.4g} | {row['objective_ise']:.5g} "
               f"| {row['objective']:.5g} |", flush=True)

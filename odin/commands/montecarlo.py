@@ -51,7 +51,7 @@ def configure(p):
     p.add_argument("--rerun", type=int, metavar="I",
                    help="re-run run I alone with full output (time series, Fig. 2) in --out")
     cli.shared(p, "no_progress")
-    p.add_argument("--resume", metavar="DIR", type=pathlib.Path,
+    p.add_argument("--resume", metavar="DIR", type=cli.path,
                    help="continue the incomplete set in DIR (metadata.json complete false, as "
                         "Ctrl-C leaves it) with its own options, to the numbers one run of the "
                         "whole set gives; the complete set goes to DIR, or for OUT.incomplete "
@@ -85,10 +85,21 @@ def _resume(a):
             from None
     head = texts["summary.csv"]
     redo = "; the set was changed after it was written: run the sweep again without --resume"
+    defaults, flags = _defaults()
+    if not isinstance(meta, dict):
+        raise errors.InputError(f"--resume {d}: not a Monte Carlo set (metadata.json holds a "
+                                f"{type(meta).__name__}, not a table)")
+    opts = meta.get("options")
+    lacking = (["options"] if not isinstance(opts, dict) else
+               sorted(k for k in defaults if k not in opts and not k.startswith("_")))
+    if not isinstance(meta.get("command"), str):
+        lacking.append("command")
+    if lacking:
+        raise errors.InputError(f"--resume {d}: not a Monte Carlo set (metadata.json has no "
+                                f"{', '.join(lacking)}){redo}")
     if meta.get("complete"):
         raise errors.InputError(f"--resume {d}: the set is complete ({meta.get('rows_written')} "
                                 "runs); nothing to resume")
-    defaults, flags = _defaults()
     given = {k for k, v in vars(a).items() if not k.startswith("_") and k != "resume"
              and v != defaults.get(k)}
     free = {f.lstrip("-").replace("-", "_") for f in RESUME_FREE}
@@ -96,15 +107,25 @@ def _resume(a):
         bad = ", ".join(flags.get(k, k) for k in sorted(given - free))
         raise errors.InputError(f"--resume takes the set's own options; only "
                                 f"{', '.join(RESUME_FREE)} may be given with it, not {bad}")
-    opts = dict(meta["options"])
+    # the set's options through the command's own parser (their types and checks), written
+    # as the command line that gives them
+    opts = dict(meta["options"], resume=None, rerun=None, out=None)
+    if isinstance(opts["gain"], list):
+        opts["gain"] = [tuple(g) if isinstance(g, list) else g for g in opts["gain"]]
+    try:
+        line = _rerun_options(argparse.Namespace(**opts), skip=("resume", "rerun", "out"))
+        parsed = vars(_parser().parse_args(shlex.split(line)))
+    except (errors.InputError, TypeError, ValueError) as e:
+        raise errors.InputError(f"--resume {d}: metadata.json's options do not parse "
+                                f"({str(e).splitlines()[0]}){redo}") from None
     b = argparse.Namespace(**{k: v for k, v in vars(a).items() if k.startswith("_")})
-    for k, v in opts.items():
-        setattr(b, k, v)
+    for k, v in parsed.items():
+        if not k.startswith("_"):
+            setattr(b, k, v)
     for k in free:
         setattr(b, k, getattr(a, k))
     b.resume = None
     b.out = d.with_name(d.name[:-len(".incomplete")]) if d.name.endswith(".incomplete") else d
-    b.gain = [tuple(g) for g in b.gain] if b.gain else b.gain
     b._argv = shlex.split(meta["command"])
     lines = head.splitlines(keepends=True)
     if len(lines) - 1 != meta.get("rows_written"):
@@ -127,10 +148,15 @@ def _resume(a):
     return b, head, rows, d
 
 
-def _defaults():
-    """The options' defaults and each one's flag, by dest (for --resume's check)."""
+def _parser():
     p = cli.command_parser("odin montecarlo", "montecarlo", "")
     configure(p)
+    return p
+
+
+def _defaults():
+    """The options' defaults and each one's flag, by dest (for --resume's check)."""
+    p = _parser()
     flags = {}
     for act in p._actions:
         if act.option_strings and act.help != argparse.SUPPRESS:
@@ -138,20 +164,43 @@ def _defaults():
     return vars(p.parse_args([])), flags
 
 
-def _rerun_options(a):
-    """The options that define the sweep, as the command line that repeats them."""
-    opts = [f"-n {a.n}", f"--seed {a.seed}", f"--radius {a.radius:g}"]
-    for name in ("preset", "scenario", "feedback", "plant", "saturation", "t_final", "dt", "rtol",
-                 "atol", "sample_time", "substeps"):
-        v = getattr(a, name)
-        if v is not None:
-            opts.append(f"--{name.replace('_', '-')} {v:g}" if isinstance(v, float)
-                        else f"--{name.replace('_', '-')} {v}")
-    if a.vary_gains:
-        opts.append("--vary-gains")
-    opts += [f"--departure {d}" for d in (a.departure or ())]
-    opts += [f"--draw {d}" for d in (a.draw or ())]
+# the options that change no number of run I: where and how the results are written and
+# shown, and how the sweep is spread over threads or a cluster
+RERUN_FREE = ("out", "format", "no_plot", "worst", "rerun", "resume", "no_progress", "scheduler",
+              "chunk")
+
+
+def _rerun_options(a, skip=RERUN_FREE):
+    """The options that define the sweep, as the command line that repeats them: every option
+    of the command outside ``skip`` that differs from its default (-n, --seed and --radius
+    always), each value written so that it parses back to the same one."""
+    p = _parser()
+    opts = []
+    for act in p._actions:
+        if (not act.option_strings or act.help == argparse.SUPPRESS or act.dest in skip
+                or isinstance(act, (argparse._HelpAction, argparse._VersionAction))):
+            continue
+        v = getattr(a, act.dest, None)
+        if v == act.default and act.dest not in ("n", "seed", "radius"):
+            continue
+        flag = max(act.option_strings, key=len)
+        if act.nargs == 0:                 # a switch (--vary-gains, --no-...)
+            opts.append(flag)
+            continue
+        for item in (v if isinstance(act, argparse._AppendAction) else [v]):
+            opts.append(f"{flag} {_rerun_value(item)}")
     return " ".join(opts)
+
+
+def _rerun_value(v):
+    """One option's value as the command line gives it back: floats in their shortest
+    round-trip form (repr), a --gain pair as NAME=VALUE, text quoted for the shell."""
+    if isinstance(v, tuple):
+        name, value = v
+        return f"{name}={_rerun_value(value)}"
+    if isinstance(v, float):
+        return repr(v)
+    return shlex.quote(str(v))
 
 
 def _ranges(a):
@@ -233,7 +282,7 @@ def run(a):
             import dask.distributed  # noqa: F401
         except ImportError:
             raise errors.InputError("--scheduler needs the 'dask' extra: "
-                                    "pip install -e '.[dask]'") from None
+                                    + errors.install_extra("dask")) from None
     so = base.solver
     summary_columns = montecarlo.COLUMNS + tuple(f"{g}.{k}" for g, k, _, _ in ranges)
     meta = cli.metadata(a, n_requested=a.n, seed=a.seed, radius_m=a.radius,
@@ -301,7 +350,8 @@ def run(a):
     worst = sorted(rows, key=lambda r: (r["converged"], -(r["t_settle"] if r["converged"]
                                                           else r["final_max_error"])))
     opts = _rerun_options(a)
-    print("worst cases:")
+    if a.worst > 0:
+        print("worst cases:")
     for r in worst[:a.worst]:
         what = (f"converged, settles at {r['t_settle']:.3g} s" if r["converged"] else
                 f"NOT converged, final max error {r['final_max_error']:.3g}")
@@ -309,7 +359,7 @@ def run(a):
         rerun_dir = final / f"run{r['run']}"
         print(f"  run {r['run']}: x0 = ({r['x0']:.3g}, {r['y0']:.3g}) m, psi0 = "
               f"{r['psi0']:.3g} rad, {what}; re-run: odin montecarlo {opts} "
-              f"--rerun {r['run']} --out {rerun_dir}")
+              f"--rerun {r['run']} --out {shlex.quote(str(rerun_dir))}")
     print("wrote " + ", ".join(str(final / n) for n in written + [output.METADATA]))
     return 0
 
@@ -323,7 +373,8 @@ def _keep_partial(o, meta, rows, a, out):
             f"{final / 'summary.csv'} (metadata.json: complete false, rows_written "
             f"{len(rows)}, seed {a.seed})"
             + ("" if final == out else f"; the complete previous results in {out} "
-               "are unchanged"))
+               "are unchanged")
+            + f"; continue it with: odin montecarlo --resume {shlex.quote(str(final))}")
 
 
 def main(argv=None):

@@ -1,8 +1,8 @@
 """odin sim (python -m odin.sim): simulate the ODIN closed loop; by default the paper's
 Section 6 experiment (output feedback, the paper's gains, 60 s).
 
-Writes timeseries.npz, timeseries.csv, metadata.json and fig2.png into the output folder and
-prints a summary. See README.md for every saved array and column.
+Prints a summary and writes into the output folder the files the epilog below lists; every
+saved array and column: docs/output.md.
 """
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def configure(p):
     cli.shared(p, "t_final", "dt", "rtol", "atol", "integrator", "sample_time", "substeps",
                "departure", "seed", "backend", "out", "format", "no_plot",
                seed_note=cli.SEED_DEPARTURES)
-    p.add_argument("--mission", metavar="FILE", type=pathlib.Path, default=None,
+    p.add_argument("--mission", metavar="FILE", type=cli.path, default=None,
                    help="fly a mission: waypoints or a pattern in a TOML file ([mission] keys) "
                         "or a CSV file (x,y[,speed]); overrides the scenario file's [mission] "
                         "(docs/missions.md); writes mission_legs.csv, mission_track.csv, "
