@@ -76,12 +76,14 @@ def test_page_refuses_what_the_cli_refuses(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert rc == 2 and err == f"error: {page.value}"
     assert "condition (47) fails" in err
-    # a departure field goes through the CLI's --departure parser
+    # a departure field goes through the CLI's --departure parser, its message naming the
+    # page's field instead of the option
     with pytest.raises(Exception) as dep:
         app.build(app.tables_of(params.fast()), ["sensors.nonsense=1"])
     with pytest.raises(Exception) as via_cli:
         cli.departures(params.fast(), ["sensors.nonsense=1"])
-    assert str(dep.value) == str(via_cli.value) and "unknown key" in str(dep.value)
+    assert str(via_cli.value).startswith("--departure: unknown key")
+    assert str(dep.value) == str(via_cli.value).replace("--departure", "departure", 1)
 
 
 def test_gain_conditions_by_hand():

@@ -286,3 +286,20 @@ def test_an_interrupt_inside_a_finalizer_prints_no_traceback(monkeypatch):
             errors._INTERRUPT.clear()
     Stops()           # outside a watch: reported as Python reports it
     assert reported == [ValueError, KeyboardInterrupt]
+
+
+def test_tuned_gains_that_diverge_on_the_circle_are_not_written(tmp_path, monkeypatch, capsys):
+    """A tuning result that satisfies (47) but whose loop diverges near the circle (k3 =
+    1e-4: Floquet multiplier 1.016, tests/test_gains.py) is refused: exit 1, nothing
+    written."""
+    from odin import gains
+
+    def tune_to_small_k3(s, *a, **k):
+        return s.replace(gains={"k3": 1e-4}), {"status": "Solve_Succeeded", "iterations": 5,
+                                               "objective": 1.0, "objective_start": 2.0}
+    monkeypatch.setattr(gains, "tune", tune_to_small_k3)
+    out, saved = tmp_path / "o", tmp_path / "tuned.toml"
+    assert gains_cmd.main(["tune", "--out", str(out), "--no-plot", "--save", str(saved)]) == 1
+    err = capsys.readouterr().err
+    assert "the tuned gains satisfy (47) but the loop linearized on the circle diverges" in err
+    assert not out.exists() and not saved.exists()

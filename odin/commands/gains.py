@@ -158,6 +158,15 @@ def run_tune(args):
             f"the start, {j1:.6g} at the result (IPOPT: {stats['status']}); nothing written. "
             "Try another start (--preset, --scenario) or more iterations (--max-iter)")
     params.validate(tuned)
+    if lyapunov.why_undefined(tuned) is None:     # (47) holds; the loop must also converge
+        grows = [seg for seg, m in gains.local_modes(loader.library(tuned.solver.saturation),
+                                                     tuned).items()
+                 if m is not None and not m["rate"] > 0]
+        if grows:
+            raise errors.RunError(
+                f"the tuned gains satisfy (47) but the loop linearized on the "
+                f"{' and the '.join(grows)} diverges (odin gains check says how); nothing "
+                "written. Try another start (--preset, --scenario)")
     print(f"gains: K1 = {g.k11:.6g} I, K2 = {g.k21:.6g} I, k3 = {g.k3:.6g}, k4 = {g.k4:.6g} "
           f"(factor {j0 / j1:.3g})")
     r = core.simulate(tuned)
