@@ -29,12 +29,21 @@ from . import __version__, errors, loader, params
 METADATA = "metadata.json"
 
 
-def _file_above(path):
-    """The nearest existing ancestor of ``path`` when it is not a folder (a file where a
-    folder would have to be made), else None."""
-    for up in pathlib.Path(os.path.abspath(path)).parents:
-        if up.exists() or up.is_symlink():
-            return None if up.is_dir() else up
+def _not_a_folder(path):
+    """Why a folder cannot be made at or below ``path`` because of what already exists on
+    the way (as written: 'a/../b' passes through 'a'): 'X is a file, not a folder' or 'X is
+    a broken link (to T)'; None when nothing stands in the way."""
+    full = pathlib.Path(path).absolute()        # '..' kept: the system walks through a
+    parts = full.parts
+    for i in range(1, len(parts) + 1):
+        p = pathlib.Path(*parts[:i])
+        if p.is_dir():
+            continue
+        if p.is_symlink():
+            return f"{p} is a broken link (to {os.readlink(p)})"
+        if p.exists():
+            return f"{p} is a file, not a folder"
+        return None                             # from here on everything is made new
     return None
 
 
@@ -47,10 +56,9 @@ def check_writable(target, option="--out") -> pathlib.Path:
                                 "folder")
     full = pathlib.Path(os.path.abspath(target))     # "." and ".." have a real name here
     parent = full.parent
-    above = _file_above(full)
-    if above is not None:
-        raise errors.InputError(f"{option} {target}: {above} is a file, not a folder; choose "
-                                "another path")
+    why = _not_a_folder(target)
+    if why is not None:
+        raise errors.InputError(f"{option} {target}: {why}; choose another path")
     try:
         parent.mkdir(parents=True, exist_ok=True)
         probe = tempfile.mkdtemp(prefix=f".{full.name}.probe-", dir=parent)
@@ -71,10 +79,9 @@ def check_file_writable(path, option="--out") -> pathlib.Path:
     if path.is_dir():
         raise errors.InputError(f"{option} {path}: is a folder; give a file name")
     parent = path.absolute().parent
-    above = _file_above(path)
-    if above is not None:
-        raise errors.InputError(f"{option} {path}: {above} is a file, not a folder; choose "
-                                "another path")
+    why = _not_a_folder(pathlib.Path(path).parent)
+    if why is not None:
+        raise errors.InputError(f"{option} {path}: {why}; choose another path")
     try:
         parent.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=f".{path.name}.probe-", dir=parent)

@@ -510,6 +510,12 @@ def format_duration(sec):
 
 
 def format_bytes(n):
+    """``n`` bytes in three significant digits of B, kB, ... EB; any size, even an integer
+    beyond a float's range (a count of runs typed with 400 digits)."""
+    if isinstance(n, int) and n >= 10**300:       # beyond a float: its order of magnitude
+        digits = str(n)
+        return f"{digits[0]}e{len(digits) - 19} EB"
+    n = float(n)
     for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
         if n < 1000:
             return f"{n:.3g} {unit}"

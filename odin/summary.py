@@ -24,7 +24,8 @@ def slow_mode_note(time_constant, t_final, undefined=None):
     if time_constant > t_final / 5:
         lines.append(f"note: with this time constant the position errors decay like "
                      f"exp(-t / {time_constant:.4g} s), too slowly to converge within "
-                     f"{t_final:g} s; this is what these gains do, not a failure. "
+                     f"{t_final:g} s; on the line this is what these gains do, not a failure "
+                     "(odin gains check also tests the circle). "
                      f"`odin sim --preset fast` (K2 = 600 I) converges within 30 s")
     return lines
 

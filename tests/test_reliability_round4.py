@@ -126,6 +126,55 @@ def test_resume_of_a_damaged_set_is_refused(damage, says, stopped, tmp_path, cap
     assert f"--resume {d}: " in err and says in err, err
 
 
+@pytest.mark.parametrize("damage, says", [
+    (lambda m: dict(m, command="odin montecarlo 'x"),
+     "metadata.json's options do not parse (No closing quotation)"),
+    (lambda m: dict(m, options=dict(m["options"], vary_gains=None)),
+     "metadata.json: vary_gains of the wrong type"),
+    (lambda m: dict(m, complete="false"), "metadata.json: complete of the wrong type"),
+    (lambda m: dict(m, rows_written="3"), "metadata.json: rows_written of the wrong type"),
+    (lambda m: dict(m, options=dict(m["options"], n=2)), "3 rows are kept of a set of -n 2 runs"),
+])
+def test_resume_refuses_values_of_the_wrong_type_or_size(damage, says, stopped, tmp_path,
+                                                         capsys):
+    """A switch stored as null or 2 would have turned it on (--vary-gains drawn from the
+    resumed rows on); a row count or completeness in text, or more rows than runs, is a
+    damaged set too."""
+    src, meta = stopped
+    d = tmp_path / "set"
+    d.mkdir()
+    (d / "summary.csv").write_bytes((src / "summary.csv").read_bytes())
+    (d / "metadata.json").write_text(json.dumps(damage(meta)))
+    assert montecarlo_cmd.main(["--resume", str(d)]) == 2
+    err = _one_line_error(capsys)
+    assert f"--resume {d}: " in err and says in err, err
+
+
+def test_a_scenario_named_like_an_option_reruns_and_resumes(tmp_path, capsys, monkeypatch):
+    """A scenario file -s.toml: the printed re-run command and --resume pass it as
+    --scenario=-s.toml, which parses back to the same file."""
+    import shlex
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "-s.toml").write_text((ROOT / "scenarios" / "fast.toml").read_text())
+    argv = ["-n", "3", "--scenario=-s.toml", "--t-final", "2", "--worst", "1", "--no-plot",
+            "--no-progress", "--out", "mc"]
+    assert montecarlo_cmd.main(argv) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if "re-run:" in ln)
+    words = shlex.split(line.split("re-run:", 1)[1])
+    assert "--scenario=-s.toml" in words
+    assert montecarlo_cmd.main(words[2:]) == 0
+    meta = json.loads((tmp_path / "mc" / "metadata.json").read_text())
+    meta["complete"] = False
+    (tmp_path / "mc" / "metadata.json").write_text(json.dumps(meta))
+    assert montecarlo_cmd.main(["--resume", "mc"]) == 0
+
+
+def test_a_count_of_runs_beyond_a_float_is_refused_by_the_cap(tmp_path, capsys):
+    assert montecarlo_cmd.main(["-n", "3" + "0" * 320, "--out", str(tmp_path / "mc")]) == 2
+    err = _one_line_error(capsys)
+    assert "-n 3e320 runs exceed the cap of 10,000,000" in err and "3e305 EB" in err
+
+
 def test_worst_0_prints_no_empty_heading(tmp_path, capsys):
     assert montecarlo_cmd.main(MC + ["--worst", "0", "--out", str(tmp_path / "mc")]) == 0
     assert "worst cases" not in capsys.readouterr().out
@@ -152,6 +201,32 @@ def test_an_output_folder_below_a_file_names_the_file(tmp_path, capsys):
     assert f"{tmp_path / 'afile'} is a file, not a folder" in _one_line_error(capsys)
     with pytest.raises(errors.InputError, match="is a file, not a folder"):
         output.check_file_writable(tmp_path / "afile" / "x" / "saved.toml", "--save")
+
+
+@pytest.mark.parametrize("out, says", [
+    ("afile/../realdir/x", "afile is a file, not a folder"),
+    ("broken/x", "broken is a broken link (to "),
+    ("broken", "broken is a broken link (to "),
+])
+def test_the_way_to_an_output_folder_is_walked_as_written(out, says, tmp_path, capsys,
+                                                         monkeypatch):
+    """'afile/../realdir' passes through the file afile (the system does not normalize it
+    away); a link to nothing is said to be one."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "realdir").mkdir()
+    (tmp_path / "broken").symlink_to(tmp_path / "nowhere" / "dir")
+    assert sim_cmd.main(["--no-plot", "--out", out]) == 2
+    assert says in _one_line_error(capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "broken", "realdir"]
+
+
+def test_the_table_says_no_such_segment_without_a_circle(tmp_path, capsys):
+    f = tmp_path / "line.toml"
+    f.write_text("[reference]\ntau_rd_steps = [[0.0, 0.0]]\n")
+    assert gains_cmd.main(["table", str(f), "--out", str(tmp_path / "t")]) == 0
+    (row,) = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith(f"| {f} |")]
+    assert row.split(" | ")[2] == "no such segment" and "nan" not in row
 
 
 # --- odin gains ----------------------------------------------------------------------------

@@ -30,7 +30,7 @@ def configure(p):
     """The options of `odin compare` (and `python -m odin.compare`)."""
     p.epilog = ("The base is the fast preset sampled at Ts = 20 ms with 1-ms controller "
                 "sub-steps (--sample-time, --substeps change it), output feedback; its "
-                f"defaults, which the shared options' 'default: the scenario's' refer to: "
+                f"defaults, as the options above state them: "
                 f"--t-final {compare.T_FINAL:g}, --sample-time {compare.TS:g}, --substeps "
                 f"Ts / {compare.SUBSTEP * 1e3:g} ms ({compare.substeps(compare.TS)}), --rtol and --atol "
                 f"{compare.TOL:g}; the "

@@ -206,7 +206,10 @@ def run_table(args):
 
 
 def _time_constant(tau):
-    """A time constant (s) for the table: a mode that grows (tau < 0) says so."""
+    """A time constant (s) for the table: a mode that grows (tau < 0) says so, a segment the
+    reference never has (NaN: tau_rd is 0 at the end, no circle) too."""
+    if math.isnan(tau):
+        return "no such segment"
     return f"{tau:.4g}" if not tau < 0 else f"diverges (grows by e in {-tau:.4g} s)"
 
 

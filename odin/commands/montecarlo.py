@@ -97,6 +97,14 @@ def _resume(a):
     if lacking:
         raise errors.InputError(f"--resume {d}: not a Monte Carlo set (metadata.json has no "
                                 f"{', '.join(lacking)}){redo}")
+    # the values the resume reads: of their JSON types (a switch a JSON boolean)
+    wrong = [k for k, t in (("complete", bool), ("rows_written", int)) if
+             type(meta.get(k)) is not t]
+    wrong += sorted(k for k, v in defaults.items() if isinstance(v, bool)
+                    and type(opts.get(k)) is not bool)
+    if wrong:
+        raise errors.InputError(f"--resume {d}: not a Monte Carlo set (metadata.json: "
+                                f"{', '.join(wrong)} of the wrong type){redo}")
     if meta.get("complete"):
         raise errors.InputError(f"--resume {d}: the set is complete ({meta.get('rows_written')} "
                                 "runs); nothing to resume")
@@ -115,6 +123,7 @@ def _resume(a):
     try:
         line = _rerun_options(argparse.Namespace(**opts), skip=("resume", "rerun", "out"))
         parsed = vars(_parser().parse_args(shlex.split(line)))
+        argv = shlex.split(meta["command"])
     except (errors.InputError, TypeError, ValueError) as e:
         raise errors.InputError(f"--resume {d}: metadata.json's options do not parse "
                                 f"({str(e).splitlines()[0]}){redo}") from None
@@ -126,11 +135,14 @@ def _resume(a):
         setattr(b, k, getattr(a, k))
     b.resume = None
     b.out = d.with_name(d.name[:-len(".incomplete")]) if d.name.endswith(".incomplete") else d
-    b._argv = shlex.split(meta["command"])
+    b._argv = argv
     lines = head.splitlines(keepends=True)
-    if len(lines) - 1 != meta.get("rows_written"):
+    if len(lines) - 1 != meta["rows_written"]:
         raise errors.InputError(f"--resume {d}: summary.csv has {len(lines) - 1} rows, "
-                                f"metadata.json says {meta.get('rows_written')}{redo}")
+                                f"metadata.json says {meta['rows_written']}{redo}")
+    if meta["rows_written"] > b.n:
+        raise errors.InputError(f"--resume {d}: {meta['rows_written']} rows are kept of a set of "
+                                f"-n {b.n} runs{redo}")
     rows = []
     for n, r in enumerate(csv.DictReader(lines), start=2):
         try:
@@ -188,7 +200,10 @@ def _rerun_options(a, skip=RERUN_FREE):
             opts.append(flag)
             continue
         for item in (v if isinstance(act, argparse._AppendAction) else [v]):
-            opts.append(f"{flag} {_rerun_value(item)}")
+            text = _rerun_value(item)
+            # a value that looks like an option (a file named -s.toml) joined with '='
+            opts.append(f"{flag}={text}" if text.startswith("-") and flag.startswith("--")
+                        else f"{flag} {text}")
     return " ".join(opts)
 
 
