@@ -128,7 +128,9 @@ def find_compiler():
     if cc:
         path = shutil.which(cc)
         if path is None:
-            raise CompileError(f"CC={cc!r} is set but not found on PATH; unset CC or fix it")
+            where = ("not an executable file" if os.sep in cc or os.path.exists(cc) else
+                     "not found on PATH")
+            raise CompileError(f"CC={cc!r} is set but {where}; unset CC or fix it")
         return path
     for name in ("cc", "gcc", "clang"):
         path = shutil.which(name)

@@ -378,3 +378,13 @@ def test_tuned_gains_that_diverge_on_the_circle_are_not_written(tmp_path, monkey
     err = capsys.readouterr().err
     assert "the tuned gains satisfy (47) but the loop linearized on the circle diverges" in err
     assert not out.exists() and not saved.exists()
+
+
+@pytest.mark.parametrize("cc, says", [("/", "not an executable file"),
+                                      ("/nonexistent/cc", "not an executable file"),
+                                      ("no-such-compiler-xyz", "not found on PATH")])
+def test_a_cc_that_is_no_compiler_is_named_as_such(cc, says, monkeypatch):
+    from odin import loader
+    monkeypatch.setenv("CC", cc)
+    with pytest.raises(loader.CompileError, match=f"CC={cc!r} is set but {says}; unset CC"):
+        loader.find_compiler()
