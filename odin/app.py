@@ -1508,6 +1508,11 @@ def serve(host, port, folder, initial=None, backend="auto", ready=None):
     server = BaseServer(loop, app, http)
     server.start()
     url = f"http://{origin}/"
+    # Python runs a signal's handler in the main thread once it next executes: a Ctrl-C that
+    # the kernel gives to another thread of the process would wait for the loop's next event
+    # (Bokeh's own timers: tens of seconds). Waking the loop four times a second bounds that.
+    from tornado.ioloop import PeriodicCallback
+    PeriodicCallback(lambda: None, 250).start()
     if ready is not None:
         ready(url)
     try:

@@ -145,9 +145,21 @@ def watching_sigint():
     def unraisable(u):
         # the handler's KeyboardInterrupt raised inside a weak-reference callback or a
         # __del__, where Python can only print it ("Exception ignored in ..." and a
-        # traceback): the flag has it, and the command stops at its next check (the C
-        # integrators' poll, interrupt_point)
+        # traceback) and drops it: not printed, but delivered again to the main thread, where
+        # the handler raises it once the callback has returned (a server's loop, which checks
+        # no flag, would otherwise run on)
         if isinstance(u.exc_value, KeyboardInterrupt) and _INTERRUPT.is_set():
+            # from another thread, so that it lands after the callback (one that lands in a
+            # callback again comes back here and is sent again); a signal whose handler is
+            # no longer Python's is not delivered (interrupt_main does nothing then)
+            import _thread
+            import time
+            signum = signal.SIGTERM if _TERMINATED.is_set() else signal.SIGINT
+
+            def again():        # a bare thread: starting it does not wait (which the
+                time.sleep(0.001)   # interrupt would break) and it needs no teardown
+                _thread.interrupt_main(signum)
+            _thread.start_new_thread(again, ())
             return
         hook(u)
     sys.unraisablehook = unraisable

@@ -338,10 +338,13 @@ def _keep_flag():
 def test_an_interrupt_inside_a_finalizer_prints_no_traceback(monkeypatch):
     """Ctrl-C whose KeyboardInterrupt the handler raises inside a __del__ or a weak-reference
     callback: Python can only report it (sys.unraisablehook: "Exception ignored in ...", a
-    traceback); while a command watches, the flag keeps the interrupt and nothing is reported.
+    traceback) and drops it. While a command watches, it is not reported but raised again in
+    the main thread once the finalizer has returned (a server's loop would run on otherwise).
     Other exceptions there still reach the hook."""
     reported = []
     monkeypatch.setattr(sys, "unraisablehook", lambda u: reported.append(type(u.exc_value)))
+    monkeypatch.setattr(signal, "getsignal", signal.getsignal)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)   # even under nohup
 
     class Stops:
         def __del__(self):
@@ -350,17 +353,23 @@ def test_an_interrupt_inside_a_finalizer_prints_no_traceback(monkeypatch):
     class Fails:
         def __del__(self):
             raise ValueError("a real error in a finalizer")
-    with errors.watching_sigint():
-        errors._INTERRUPT.set()
-        try:
-            Stops()
-            assert reported == []
-            Fails()
-            assert reported == [ValueError]
-        finally:
-            errors._INTERRUPT.clear()
-    Stops()           # outside a watch: reported as Python reports it
-    assert reported == [ValueError, KeyboardInterrupt]
+    try:
+        with errors.watching_sigint():
+            errors._INTERRUPT.set()
+            try:
+                with pytest.raises(KeyboardInterrupt):
+                    Stops()
+                    for _ in range(400):       # the interrupt comes back here
+                        time.sleep(0.005)
+                assert reported == []
+                Fails()
+                assert reported == [ValueError]
+            finally:
+                errors._INTERRUPT.clear()
+        Stops()           # outside a watch: reported as Python reports it
+        assert reported == [ValueError, KeyboardInterrupt]
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_tuned_gains_that_diverge_on_the_circle_are_not_written(tmp_path, monkeypatch, capsys):
