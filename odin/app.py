@@ -209,11 +209,6 @@ def build_run(tables, departures=(), mission_where="mission"):
     return s, [str(w.message) for w in caught], plan, base
 
 
-def _count(x):
-    """A sample count for a message: whole up to 1e15, else in three significant digits."""
-    return f"{x:.0f}" if x < 1e15 else f"{x:.3g}"
-
-
 def mission_cap(s, m):
     """AppError, before planning, when mission ``m`` would last longer than the page runs:
     its legs at their speeds and the loiter (odin.mission.duration_estimate) against the
@@ -224,13 +219,14 @@ def mission_cap(s, m):
     what = (f"mission {m.name!r}: {len(m.waypoints) - 1} legs at their speeds and the loiter "
             f"({m.loiter_time:g} s) take about {T:.6g} s")
     if isinstance(dt, (int, float)) and dt > 0 and T / dt > MAX_OUTPUT_SAMPLES:
-        raise AppError(f"{what}: {_count(T / dt)} output samples at solver.dt = {dt:g} s, more "
-                       f"than the page runs ({MAX_OUTPUT_SAMPLES}); run it with odin sim")
+        raise AppError(f"{what}: {params.format_count(T / dt)} output samples at solver.dt = "
+                       f"{dt:g} s, more than the page runs ({MAX_OUTPUT_SAMPLES}); run it with "
+                       "odin sim")
     if Ts is not None and isinstance(Ts, (int, float)) and Ts > 0 \
             and T / Ts > MAX_CONTROLLER_SAMPLES:
-        raise AppError(f"{what}: {_count(T / Ts)} controller samples at Ts = {Ts:g} s, more "
-                       f"than the page runs ({MAX_CONTROLLER_SAMPLES}); raise the sample time, or "
-                       "run it with odin sim")
+        raise AppError(f"{what}: {params.format_count(T / Ts)} controller samples at Ts = "
+                       f"{Ts:g} s, more than the page runs ({MAX_CONTROLLER_SAMPLES}); raise the "
+                       "sample time, or run it with odin sim")
 
 
 def work_cap(s):
@@ -243,15 +239,15 @@ def work_cap(s):
     n = params.output_samples(s.solver)
     if n > MAX_OUTPUT_SAMPLES:
         raise AppError(f"solver.t_final / solver.dt = {s.solver.t_final:g} / {s.solver.dt:g} "
-                       f"gives {_count(n)} output samples; the page runs at most "
-                       f"{MAX_OUTPUT_SAMPLES} "
-                       "(raise dt, or run it with odin sim)")
+                       f"gives {params.format_count(n)} output samples; the page runs at most "
+                       f"{MAX_OUTPUT_SAMPLES} (raise dt, or run it with odin sim)")
     Ts = s.controller.sample_time
     if Ts is not None and s.solver.t_final / Ts > MAX_CONTROLLER_SAMPLES:
         raise AppError(f"controller.sample_time = {Ts:g} s over t_final = "
-                       f"{s.solver.t_final:g} s gives {_count(s.solver.t_final / Ts)} controller "
-                       f"samples; the page runs at most {MAX_CONTROLLER_SAMPLES} (raise the "
-                       "sample time, or run it with odin sim)")
+                       f"{s.solver.t_final:g} s gives "
+                       f"{params.format_count(s.solver.t_final / Ts)} controller samples; the "
+                       f"page runs at most {MAX_CONTROLLER_SAMPLES} (raise the sample time, or "
+                       "run it with odin sim)")
 
 
 def gain_conditions(s):

@@ -537,7 +537,7 @@ def work(b, contenders, built, budget, n_mc, tuned=None, boundaries=()):
     def part(jobs):   # jobs: (contender, runs, periods per run)
         jobs = list(jobs)
         return (sum(r for _, r, _ in jobs), sum(r * p for _, r, p in jobs),
-                sum(_float(r) * (COST_PER_RUN[c] + p * COST_PER_PERIOD[c])
+                sum(params.as_float(r) * (COST_PER_RUN[c] + p * COST_PER_PERIOD[c])
                     for c, r, p in jobs))
     p_train, p_base = periods(training(b)), periods(b)
     return {
@@ -547,11 +547,6 @@ def work(b, contenders, built, budget, n_mc, tuned=None, boundaries=()):
         "boundaries": part((c, len(BOUNDARIES[k][0]) + 4, p_base)
                            for k in boundaries for c in bound),
     }
-
-
-def _float(n):
-    """An integer option as a float, inf beyond what a float holds (-n 10**400)."""
-    return float(n) if n < 10 ** 300 else math.inf
 
 
 def _count(n):

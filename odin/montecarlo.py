@@ -381,11 +381,11 @@ def check_size(n, base):
     """Refuse a sweep whose kept rows would not fit: -n at most MAX_RUNS (ParameterError with
     the numbers and the memory they would take)."""
     if n > MAX_RUNS:
-        runs = f"{n:,}" if n < 10**15 else f"{str(n)[0]}e{len(str(n)) - 1}"   # any integer
         raise params.ParameterError(
-            f"-n {runs} runs exceed the cap of {MAX_RUNS:,}: their summary rows alone would take "
-            f"about {params.format_bytes(n * BYTES_PER_ROW)} of memory; split the sweep "
-            "(run i is the same whatever -n is)")
+            f"-n {params.format_count(n, grouped=True)} runs exceed the cap of {MAX_RUNS:,}: "
+            f"their summary rows alone would take about "
+            f"{params.format_bytes(n * BYTES_PER_ROW)} of memory; split the sweep (run i is the "
+            "same whatever -n is)")
     params.validate(base)   # the samples per run are capped there
 
 

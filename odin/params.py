@@ -509,6 +509,23 @@ def format_duration(sec):
     return f"{sec:.3g} s"
 
 
+def as_float(n):
+    """An integer option as a float for a work estimate, inf beyond what a float holds (-n
+    10**400)."""
+    return float(n) if n < 10 ** 300 else math.inf
+
+
+def format_count(n, grouped=False):
+    """A count for a message: whole below 1e15 (``grouped``: with thousands separators);
+    above, in three significant digits (an integer beyond a float's range by its leading
+    digit and length: '3e320')."""
+    if n < 10**15:
+        return f"{n:,.0f}" if grouped else f"{n:.0f}"
+    if isinstance(n, int) and n >= 10**300:
+        return f"{str(n)[0]}e{len(str(n)) - 1}"
+    return f"{float(n):.3g}"
+
+
 def format_bytes(n):
     """``n`` bytes in three significant digits of B, kB, ... EB; any size, even an integer
     beyond a float's range (a count of runs typed with 400 digits)."""
@@ -516,6 +533,8 @@ def format_bytes(n):
         digits = str(n)
         return f"{digits[0]}e{len(digits) - 19} EB"
     n = float(n)
+    if not math.isfinite(n):
+        return "more than 1e300 B"
     for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
         if n < 1000:
             return f"{n:.3g} {unit}"

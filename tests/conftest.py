@@ -1,4 +1,5 @@
 """Shared fixtures: seeds and tolerances live here, once; and the memory guard of the suite."""
+import contextlib
 import importlib.util
 import os
 
@@ -36,6 +37,31 @@ def install_memory_guard(limit_gb=None):
     if soft == resource.RLIM_INFINITY or soft > limit:
         resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
     return resource.getrlimit(resource.RLIMIT_AS)[0]
+
+
+def one_line_error(capsys):
+    """The command's stderr, checked to be one line 'error: ...' and no traceback."""
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+@contextlib.contextmanager
+def keep_interrupt_flag():
+    """In place of errors.watching_sigint: a test sets the interrupt flag itself and it
+    stays set through the command."""
+    yield
+
+
+def staging_rows(parent, more_than=8):
+    """True once an output set being written in ``parent`` (its staging folder
+    .<out>.tmp-...) holds a summary.csv of more than ``more_than`` rows: a sweep under way,
+    ready to be interrupted."""
+    for d in parent.iterdir():
+        f = d / "summary.csv"
+        if ".tmp-" in d.name and f.exists() and len(f.read_text().splitlines()) > more_than:
+            return True
+    return False
 
 
 def _importable(module):

@@ -9,6 +9,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from conftest import one_line_error
 
 from odin import animate, cli, core, errors, gains, loader, params, plots
 
@@ -177,13 +178,6 @@ def test_alone_prints_help(capsys):
         assert name in out
 
 
-def _one_line_error(capsys):
-    err = capsys.readouterr().err.strip()
-    assert "Traceback" not in err and len(err.splitlines()) == 1, err
-    assert err.startswith("error: ")
-    return err
-
-
 @pytest.mark.parametrize("argv,names", [
     (["simulate"], ["'simulate'", "choose from"]),
     (["sim", "--preset", "fast", "--scenario", "fast"], ["--scenario", "--preset"]),
@@ -201,7 +195,7 @@ def _one_line_error(capsys):
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, names, capsys, tmp_path):
     assert cli.main(argv + (["--out", str(tmp_path)] if argv[0] == "sim" else [])) == 2
-    err = _one_line_error(capsys)
+    err = one_line_error(capsys)
     for n in names:
         assert n in err, err
 

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import extra_reason, needs_extra
+from conftest import extra_reason, keep_interrupt_flag, needs_extra, staging_rows
 
 from odin import core, errors, gains, loader, montecarlo, output, params, sim
 from odin.commands import gains as gains_cmd
@@ -466,15 +466,7 @@ def test_ctrl_c_in_a_monte_carlo(mc_previous, tmp_path):
     cmd = [sys.executable, "-m", "odin", "montecarlo", "-n", "100000", "--chunk", "4",
            "--horizon", "20", "--dt", "0.5", "--no-progress", "--seed", "11", "--out",
            str(mc_previous)]
-    parent = mc_previous.parent
-
-    def some_rows():
-        for d in parent.iterdir():
-            f = d / "summary.csv"
-            if ".tmp-" in d.name and f.exists() and len(f.read_text().splitlines()) > 8:
-                return True
-        return False
-    rc, dt, err = _interrupt(cmd, some_rows, tmp_path, wait=60.0)
+    rc, dt, err = _interrupt(cmd, lambda: staging_rows(mc_previous.parent), tmp_path, wait=60.0)
     assert rc == 130, err
     assert dt < 2.0
     partial = mc_previous.with_name(mc_previous.name + ".incomplete")
@@ -567,21 +559,13 @@ def test_ctrl_c_in_tuning_writes_nothing(tmp_path, monkeypatch, capsys):
         return s, {"status": "User_Requested_Stop", "iterations": 3, "objective": 0.0,
                    "objective_start": 1.0}
     monkeypatch.setattr(gains, "tune", interrupted_tune)
-    monkeypatch.setattr(errors, "watching_sigint", _keep_flag)
+    monkeypatch.setattr(errors, "watching_sigint", keep_interrupt_flag)
     out = tmp_path / "o"
     rc, _, err = _run(gains_cmd.main, ["tune", "--save", str(target), "--out", str(out)], capsys)
     errors._INTERRUPT.clear()
     assert rc == 130 and (f"tuning stopped; nothing was written, {out} and {target} are "
                           "unchanged") in err
     assert target.read_text() == "previous" and not (out / "tuned.toml").exists()
-
-
-import contextlib  # noqa: E402
-
-
-@contextlib.contextmanager
-def _keep_flag():
-    yield
 
 
 def test_gains_check_numerical_failure_is_a_failed_run(monkeypatch, capsys):

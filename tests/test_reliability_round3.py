@@ -4,18 +4,13 @@ as a user would, and checks the exit code and that the one-line message names th
 key or file, the condition and the value."""
 import numpy as np
 import pytest
+from conftest import one_line_error
 
 from odin import mission
 from odin.commands import montecarlo as montecarlo_cmd
 from odin.commands import sim as sim_cmd
 
 MC = ["-n", "2", "--preset", "fast", "--t-final", "2", "--no-plot", "--no-progress"]
-
-
-def _one_line_error(capsys):
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and err.count("\n") == 1, err
-    return err
 
 
 @pytest.mark.parametrize("argv,says", [
@@ -32,7 +27,7 @@ def test_monte_carlo_refuses_before_any_run(argv, says, tmp_path, capsys, monkey
     ran = []
     monkeypatch.setattr(montecarlo_cmd.montecarlo, "sweep", lambda *a, **k: ran.append(a))
     assert montecarlo_cmd.main(MC + argv + ["--out", str(tmp_path / "mc")]) == 2
-    assert says in _one_line_error(capsys)
+    assert says in one_line_error(capsys)
     assert not ran and not (tmp_path / "mc").exists()
 
 
@@ -50,7 +45,7 @@ def test_the_radius_bound_itself_is_accepted(tmp_path, capsys):
 ])
 def test_an_option_value_given_twice_is_refused(argv, says, tmp_path, capsys):
     assert sim_cmd.main(argv + ["--no-plot", "--out", str(tmp_path / "s")]) == 2
-    assert says in _one_line_error(capsys)
+    assert says in one_line_error(capsys)
 
 
 def test_distinct_gains_and_departures_still_combine(tmp_path, capsys):
@@ -66,7 +61,7 @@ def test_a_huge_waypoint_is_refused_by_name(tmp_path, capsys):
     assert sim_cmd.main(["--preset", "fast", "--mission", str(f), "--no-plot", "--out",
                          str(tmp_path / "s")]) == 2
     assert "mission: waypoint 1 x must be at most 1e15 m in magnitude: got 1e300" \
-        in _one_line_error(capsys)
+        in one_line_error(capsys)
 
 
 def _final_state(out):
@@ -117,7 +112,7 @@ def test_a_mission_of_one_leg_says_it_has_no_later_legs(tmp_path, capsys):
 ])
 def test_an_option_that_cannot_act_is_refused(argv, says, tmp_path, capsys):
     assert sim_cmd.main(argv + ["--no-plot", "--out", str(tmp_path / "s")]) == 2
-    assert says in _one_line_error(capsys)
+    assert says in one_line_error(capsys)
     assert not (tmp_path / "s").exists()
 
 

@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+from conftest import keep_interrupt_flag, one_line_error, staging_rows
 
 from odin import app, errors, output
 from odin.commands import app as app_cmd
@@ -21,12 +22,6 @@ from odin.commands import sim as sim_cmd
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 MC = ["-n", "3", "--t-final", "2", "--no-plot", "--no-progress"]
-
-
-def _one_line_error(capsys):
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and err.count("\n") == 1, err
-    return err
 
 
 # --- signals -------------------------------------------------------------------------------
@@ -69,16 +64,9 @@ def test_sigterm_of_a_background_monte_carlo_keeps_its_rows(tmp_path):
     p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"),
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
-
-    def some_rows():
-        for d in tmp_path.iterdir():
-            f = d / "summary.csv"
-            if ".tmp-" in d.name and f.exists() and len(f.read_text().splitlines()) > 8:
-                return True
-        return False
     try:
         t_end = time.monotonic() + 90
-        while not some_rows() and time.monotonic() < t_end and p.poll() is None:
+        while not staging_rows(tmp_path) and time.monotonic() < t_end and p.poll() is None:
             time.sleep(0.05)
         assert p.poll() is None, p.communicate()
         p.send_signal(signal.SIGTERM)
@@ -114,19 +102,6 @@ def stopped(tmp_path_factory):
     (lambda m: dict(m, options=dict(m["options"], n="many")),
      "metadata.json's options do not parse (odin montecarlo: argument -n: invalid int value"),
     (lambda m: dict(m, command=None), "metadata.json has no command"),
-])
-def test_resume_of_a_damaged_set_is_refused(damage, says, stopped, tmp_path, capsys):
-    src, meta = stopped
-    d = tmp_path / "set"
-    d.mkdir()
-    (d / "summary.csv").write_bytes((src / "summary.csv").read_bytes())
-    (d / "metadata.json").write_text(json.dumps(damage(meta)))
-    assert montecarlo_cmd.main(["--resume", str(d)]) == 2
-    err = _one_line_error(capsys)
-    assert f"--resume {d}: " in err and says in err, err
-
-
-@pytest.mark.parametrize("damage, says", [
     (lambda m: dict(m, command="odin montecarlo 'x"),
      "metadata.json's options do not parse (No closing quotation)"),
     (lambda m: dict(m, options=dict(m["options"], vary_gains=None)),
@@ -135,18 +110,17 @@ def test_resume_of_a_damaged_set_is_refused(damage, says, stopped, tmp_path, cap
     (lambda m: dict(m, rows_written="3"), "metadata.json: rows_written of the wrong type"),
     (lambda m: dict(m, options=dict(m["options"], n=2)), "3 rows are kept of a set of -n 2 runs"),
 ])
-def test_resume_refuses_values_of_the_wrong_type_or_size(damage, says, stopped, tmp_path,
-                                                         capsys):
-    """A switch stored as null or 2 would have turned it on (--vary-gains drawn from the
-    resumed rows on); a row count or completeness in text, or more rows than runs, is a
-    damaged set too."""
+def test_resume_of_a_damaged_set_is_refused(damage, says, stopped, tmp_path, capsys):
+    """Damaged or edited sets: a missing key, another shape, a command line that does not
+    split, a switch stored as null or 2 (it would have turned --vary-gains on from the resumed
+    rows on), a row count or completeness in text, more rows than runs."""
     src, meta = stopped
     d = tmp_path / "set"
     d.mkdir()
     (d / "summary.csv").write_bytes((src / "summary.csv").read_bytes())
     (d / "metadata.json").write_text(json.dumps(damage(meta)))
     assert montecarlo_cmd.main(["--resume", str(d)]) == 2
-    err = _one_line_error(capsys)
+    err = one_line_error(capsys)
     assert f"--resume {d}: " in err and says in err, err
 
 
@@ -171,7 +145,7 @@ def test_a_scenario_named_like_an_option_reruns_and_resumes(tmp_path, capsys, mo
 
 def test_a_count_of_runs_beyond_a_float_is_refused_by_the_cap(tmp_path, capsys):
     assert montecarlo_cmd.main(["-n", "3" + "0" * 320, "--out", str(tmp_path / "mc")]) == 2
-    err = _one_line_error(capsys)
+    err = one_line_error(capsys)
     assert "-n 3e320 runs exceed the cap of 10,000,000" in err and "3e305 EB" in err
 
 
@@ -191,14 +165,14 @@ def test_worst_0_prints_no_empty_heading(tmp_path, capsys):
 def test_empty_and_special_paths_are_refused(argv, says, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert sim_cmd.main(argv + ["--no-plot"]) == 2
-    assert says in _one_line_error(capsys)
+    assert says in one_line_error(capsys)
     assert list(tmp_path.iterdir()) == []         # nothing written into the current folder
 
 
 def test_an_output_folder_below_a_file_names_the_file(tmp_path, capsys):
     (tmp_path / "afile").write_text("x")
     assert sim_cmd.main(["--no-plot", "--out", str(tmp_path / "afile" / "sim")]) == 2
-    assert f"{tmp_path / 'afile'} is a file, not a folder" in _one_line_error(capsys)
+    assert f"{tmp_path / 'afile'} is a file, not a folder" in one_line_error(capsys)
     with pytest.raises(errors.InputError, match="is a file, not a folder"):
         output.check_file_writable(tmp_path / "afile" / "x" / "saved.toml", "--save")
 
@@ -217,7 +191,7 @@ def test_the_way_to_an_output_folder_is_walked_as_written(out, says, tmp_path, c
     (tmp_path / "realdir").mkdir()
     (tmp_path / "broken").symlink_to(tmp_path / "nowhere" / "dir")
     assert sim_cmd.main(["--no-plot", "--out", out]) == 2
-    assert says in _one_line_error(capsys)
+    assert says in one_line_error(capsys)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "broken", "realdir"]
 
 
@@ -234,7 +208,7 @@ def test_the_table_says_no_such_segment_without_a_circle(tmp_path, capsys):
 @pytest.mark.parametrize("value", ["2147483648", "4294967297", "99999999999999999999"])
 def test_max_iter_beyond_ipopts_integer_is_refused(value, tmp_path, capsys):
     assert gains_cmd.main(["tune", "--max-iter", value, "--out", str(tmp_path / "t")]) == 2
-    err = _one_line_error(capsys)
+    err = one_line_error(capsys)
     assert f"--max-iter must be 1 .. 2147483647" in err and f"got {value}" in err
 
 
@@ -270,7 +244,7 @@ def test_a_missing_extra_is_named_with_its_install_command(main, argv, hidden, e
     _hide(monkeypatch, *hidden)
     out = tmp_path / "o"
     assert main(argv + ["--out", str(out)]) == 2
-    err = _one_line_error(capsys)
+    err = one_line_error(capsys)
     assert f"pip install 'odin-navigator[{extra}]' (in a clone: pip install -e '.[{extra}]')" \
         in err, err
     assert not out.exists()
@@ -313,7 +287,7 @@ def test_a_stopped_tuning_says_its_last_iterate(tmp_path, monkeypatch, capsys):
         return s, {"status": "User_Requested_Stop", "iterations": 1, "objective": 0.0,
                    "objective_start": 366.5}
     monkeypatch.setattr(gains, "tune", stopped_tune)
-    monkeypatch.setattr(errors, "watching_sigint", _keep_flag)
+    monkeypatch.setattr(errors, "watching_sigint", keep_interrupt_flag)
     out = tmp_path / "o"
     try:
         rc = gains_cmd.main(["tune", "--out", str(out), "--no-plot"])
@@ -325,14 +299,6 @@ def test_a_stopped_tuning_says_its_last_iterate(tmp_path, monkeypatch, capsys):
     assert ("--gain k11=0.61234567891 --gain k12=0.61234567891 --gain k21=1.5 --gain k22=1.5 "
             "--gain k3=4.25 --gain k4=8.125") in err
     assert not out.exists()
-
-
-import contextlib  # noqa: E402
-
-
-@contextlib.contextmanager
-def _keep_flag():
-    yield
 
 
 def test_an_interrupt_inside_a_finalizer_prints_no_traceback(monkeypatch):
@@ -397,3 +363,4 @@ def test_a_cc_that_is_no_compiler_is_named_as_such(cc, says, monkeypatch):
     monkeypatch.setenv("CC", cc)
     with pytest.raises(loader.CompileError, match=f"CC={cc!r} is set but {says}; unset CC"):
         loader.find_compiler()
+
