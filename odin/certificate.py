@@ -68,13 +68,16 @@ def check_work(n_phases):
     """Refuse (ParameterError, exit 2) more than MAX_PHASES phases, with the estimated time and
     memory; call before any work."""
     if n_phases > MAX_PHASES:
+        phases = params.as_float(n_phases)     # any integer: --phases of 400 digits too
+        t = SECONDS_PER_PHASE * phases
+        took = (f"{t:.3g} s ({t / 3600:.3g} h " if math.isfinite(t) else
+                f"{params.format_duration(t)} (")
         raise params.ParameterError(
-            f"--phases {n_phases:,} exceeds the cap of {MAX_PHASES:,}: the SDPs and the exact "
-            f"check of the circle would take about "
-            f"{params.format_bytes(BYTES_BASE + BYTES_PER_PHASE * n_phases)} of memory "
+            f"--phases {params.format_count(n_phases, grouped=True)} exceeds the cap of "
+            f"{MAX_PHASES:,}: the SDPs and the exact check of the circle would take about "
+            f"{params.format_bytes(BYTES_BASE + BYTES_PER_PHASE * phases)} of memory "
             f"({BYTES_PER_PHASE / 1e3:g} kB a phase) and about "
-            f"{SECONDS_PER_PHASE * n_phases:.3g} s ({SECONDS_PER_PHASE * n_phases / 3600:.3g} h "
-            f"at {SECONDS_PER_PHASE * 1e3:g} ms a phase); "
+            f"{took}at {SECONDS_PER_PHASE * 1e3:g} ms a phase); "
             f"the default {N_PHASES} phases already space them 2 pi / {N_PHASES} rad, and "
             "every_phase bounds H between them")
 

@@ -53,10 +53,13 @@ def check_work(n, scales, figure=True):
     points = 4 * n * len(scales)
     if points <= MAX_POINTS:
         return
-    memory = BYTES_PER_N * n + (BYTES_PER_FIGURE_POINT * points if figure else 0)
+    points = params.as_float(points)       # any integer: -n of 400 digits too
+    memory = BYTES_PER_N * params.as_float(n) + (BYTES_PER_FIGURE_POINT * points if figure
+                                                 else 0)
+    many = f"{points:.4g}" if math.isfinite(points) else "more than 1e300"
     raise params.ParameterError(
-        f"-n x 4 rows x {len(scales)} --scales = {n:,} x 4 x {len(scales)} = {points:.4g} "
-        f"sampled points, more than the cap of {MAX_POINTS:.3g}: they would take about "
+        f"-n x 4 rows x {len(scales)} --scales = {params.format_count(n, grouped=True)} x 4 x "
+        f"{len(scales)} = {many} sampled points, more than the cap of {MAX_POINTS:.3g}: they would take about "
         f"{params.format_duration(points * SECONDS_PER_POINT)} at "
         f"{SECONDS_PER_POINT * 1e6:g} us a point and about {params.format_bytes(memory)} of "
         f"memory{' (with the figure; --no-plot keeps less)' if figure else ''}; lower -n "

@@ -364,3 +364,17 @@ def test_a_cc_that_is_no_compiler_is_named_as_such(cc, says, monkeypatch):
     with pytest.raises(loader.CompileError, match=f"CC={cc!r} is set but {says}; unset CC"):
         loader.find_compiler()
 
+
+@pytest.mark.parametrize("argv, says", [
+    (["lyapunov", "-n", "1" + "0" * 400],
+     "= more than 1e300 sampled points, more than the cap of 1.2e+07: they would take about "
+     "more than 1e300 s"),
+    (["certificate", "--phases", "1" + "0" * 400],
+     "--phases 1e400 exceeds the cap of 10,000: the SDPs and the exact check of the circle "
+     "would take about more than 1e300 B of memory"),
+])
+def test_work_caps_take_an_integer_beyond_a_float(argv, says, tmp_path, capsys):
+    """A count of 401 digits was an OverflowError (an internal error) in the estimate."""
+    from odin import cli
+    assert cli.main(argv + ["--out", str(tmp_path / "o")]) == 2
+    assert says in one_line_error(capsys)
