@@ -24,6 +24,7 @@ import json
 import os
 import pathlib
 import platform
+import re
 import shlex
 import sys
 import tomllib
@@ -295,7 +296,8 @@ def scenario(args, with_mission=True):
     ``with_mission`` is false: the settings a mission is applied to). Not yet validated."""
     from . import scenario as scenario_mod
     if getattr(args, "scenario", None) is not None:
-        s = scenario_mod.load(scenario_path(args.scenario))
+        args._scenario_file = scenario_path(args.scenario)
+        s = scenario_mod.load(args._scenario_file)
     else:
         s = params.PRESETS[getattr(args, "preset", None) or args._base]()
     solver = {}
@@ -307,6 +309,14 @@ def scenario(args, with_mission=True):
     controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}
     s = s.replace(controller=controller) if controller else s
+    # the fields an option sets: a message about one of them is not the file's (_set_in_file)
+    args._options_set = ({("solver", n) for n in solver}
+                         | {("controller", n) for n in controller}
+                         | {("gains", n) for n, _ in getattr(args, "gain", None) or ()}
+                         | {tuple(i.partition("=")[0].strip().split(".", 1))
+                            for i in getattr(args, "departure", None) or ()})
+    if getattr(args, "_seeds_departures", False) and getattr(args, "seed", None) is not None:
+        args._options_set |= {("sensors", "seed"), ("sea", "seed")}
     if getattr(args, "substeps", None) is not None and s.controller.sample_time is None:
         raise errors.InputError(f"--substeps {args.substeps} sets the sub-steps of the "
                                 "sampled-data controller, and this run has none: give "
@@ -326,6 +336,8 @@ def scenario(args, with_mission=True):
     if not with_mission:
         return s
     s, args._mission_plan = _mission(args, s)
+    if args._mission_plan is not None:   # the mission sets the reference and the duration
+        args._options_set |= {("reference", "*"), ("solver", "t_final")}
     return s
 
 
@@ -587,6 +599,39 @@ def reference():
     return "\n".join(lines)
 
 
+_FIELD = re.compile(r"([a-z_]+)\.([A-Za-z_][A-Za-z_0-9]*)\b")
+
+
+def _run_command(run, args):
+    """``run(args)``, a ParameterError about a value that the --scenario file set (and no
+    option replaced) naming the file and its key: validation runs on the merged scenario,
+    whose messages name only the parameter."""
+    try:
+        return run(args)
+    except params.ParameterError as e:
+        where = _set_in_file(args, str(e))
+        if where is None:
+            raise
+        raise params.ParameterError(f"{e} (set by {where})") from None
+
+
+def _set_in_file(args, message):
+    """'[gains] k4 in FILE' when ``message`` begins with a parameter group.key that the
+    --scenario file sets and no command-line option replaced; else None."""
+    from . import scenario as scenario_mod
+    path, m = getattr(args, "_scenario_file", None), _FIELD.match(message)
+    replaced = getattr(args, "_options_set", set())
+    if path is None or m is None or {(m[1], m[2]), (m[1], "*")} & replaced:
+        return None
+    try:
+        table = scenario_mod.read_toml(path).get(m[1])
+    except errors.InputError:     # the file changed since it was read: say nothing of it
+        return None
+    if not isinstance(table, dict) or m[2] not in table:
+        return None
+    return f"[{m[1]}] {m[2]} in {path}"
+
+
 def module_main(configure, run, prog, command, description, argv=None):
     """``python -m odin.<command>``: the same parser and run as ``odin <command>``, through the
     error boundary; returns the exit code."""
@@ -595,7 +640,7 @@ def module_main(configure, run, prog, command, description, argv=None):
         configure(p)
         args = parse(p, argv)
         args._argv = [prog, *argv]
-        return getattr(args, "_run", run)(args)
+        return _run_command(getattr(args, "_run", run), args)
     return errors.run(go, argv, prog=prog)
 
 
@@ -612,7 +657,7 @@ def main(argv=None):
             return 0
         args = parse(p, argv)
         args._argv = ["odin", *argv]
-        return args._run(args)
+        return _run_command(args._run, args)
     return errors.run(go, argv, prog="odin")
 
 

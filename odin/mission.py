@@ -45,11 +45,10 @@ import dataclasses
 import io
 import math
 import pathlib
-import tomllib
 
 import numpy as np
 
-from . import errors, params
+from . import errors, params, scenario
 
 MAX_WAYPOINTS = 64      #: the most waypoints a mission may have (the C guidance's arrays)
 RK4_H_CONTINUOUS = 0.005  #: longest RK4 sub-step of the reference for the continuous loop, s
@@ -289,25 +288,12 @@ def load(path) -> Mission:
     [mission] table) or CSV (a header x,y[,speed] then one waypoint per row; the speed of a
     row is that of the leg starting there, the last row has none)."""
     path = pathlib.Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise MissionError(f"--mission {path}: no such file") from None
-    except OSError as e:
-        raise MissionError(f"--mission {path}: cannot be read ({e.strerror or e})") from None
-    if len(raw) > 1 << 20:
-        raise MissionError(f"--mission {path}: larger than 1 MiB")
-    try:
-        text = raw.decode("utf-8-sig")      # a leading byte-order mark (Excel's CSV) is skipped
-    except UnicodeDecodeError as e:
-        raise MissionError(f"--mission {path}: not UTF-8 text (byte {e.start})") from None
+    label = f"--mission {path}"
+    text = scenario.read_text(path, error=MissionError, name="mission file", label=label)
     if path.suffix.lower() == ".csv":
         return _from_csv(text, path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise MissionError(f"--mission {path}: not valid TOML ({e}); a mission file is TOML "
-                           "or CSV (.csv)") from None
+    data = scenario.parse_toml(text, error=MissionError, label=label,
+                               hint="; a mission file is TOML or CSV (.csv)")
     if set(data) == {"mission"}:
         data = data["mission"]
     return from_table(data, f"{path}")
@@ -890,16 +876,15 @@ FILES = ("mission_legs.csv", "mission_track.csv", "mission_reference.csv", "miss
 def file_table(path):
     """The [mission] table of the scenario file ``path`` as read (None without one); checked
     by from_table. (odin.scenario.load reads every other table.)"""
-    from . import scenario as scenario_mod
-    return scenario_mod.read_toml(path).get("mission")
+    return scenario.read_toml(path).get("mission")
 
 
 def load_scenario(path):
     """(Scenario, Mission or None) of a scenario file: odin.scenario.load reads every table
     but [mission], which needs the scenario's options and is read here."""
-    from . import scenario as scenario_mod
-    s = scenario_mod.load(path)
-    table = file_table(path)
+    data = scenario.read_toml(path)
+    s = scenario.from_dict(data, str(path))
+    table = data.get("mission")
     return s, (None if table is None else from_table(table, f"{path}: [mission]"))
 
 

@@ -106,33 +106,50 @@ def _short(value):
     return r if len(r) <= 80 else r[:77] + "..."
 
 
-def load(path) -> params.Scenario:
-    """Read a scenario TOML file into a Scenario (not yet validated)."""
+def read_text(path, *, error=ScenarioFileError, name="scenario file", label=None) -> str:
+    """The text of a TOML or CSV input file, at most MAX_FILE_BYTES of UTF-8 (a leading
+    byte-order mark skipped); anything else is ``error`` naming ``label`` (the path by
+    default) and what is wrong."""
+    label = str(path) if label is None else label
     try:
         with open(path, "rb") as fh:
             raw = fh.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
-        raise ScenarioFileError(f"{path}: no such scenario file") from None
+        raise error(f"{label}: no such {name}") from None
     except IsADirectoryError:
-        raise ScenarioFileError(f"{path}: is a directory, not a scenario file") from None
+        raise error(f"{label}: is a directory, not a {name}") from None
     except OSError as e:
-        raise ScenarioFileError(f"{path}: cannot be read ({e.strerror or e})") from None
+        raise error(f"{label}: cannot be read ({e.strerror or e})") from None
     if len(raw) > MAX_FILE_BYTES:
-        raise ScenarioFileError(f"{path}: larger than {MAX_FILE_BYTES} bytes; a scenario file "
-                                "is a few hundred bytes")
+        raise error(f"{label}: larger than {MAX_FILE_BYTES} bytes (1 MiB); a {name} is a "
+                    "few hundred bytes")
     try:
-        text = raw.decode("utf-8-sig")      # a leading byte-order mark is skipped
+        return raw.decode("utf-8-sig")      # a leading byte-order mark is skipped
     except UnicodeDecodeError as e:
-        raise ScenarioFileError(f"{path}: not UTF-8 text (byte {e.start}); TOML files are "
-                                "UTF-8") from None
+        raise error(f"{label}: not UTF-8 text (byte {e.start}); TOML files are "
+                    "UTF-8") from None
+
+
+def parse_toml(text, *, error=ScenarioFileError, label="<text>", hint="") -> dict:
+    """The tables of a TOML text; invalid TOML is ``error`` naming ``label``, the key given
+    twice when that is the fault, and ``hint``."""
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         dup = _duplicate(text) if "overwrite" in str(e) else None
-        raise ScenarioFileError(f"{path}: not valid TOML: {dup or e}") from None
+        raise error(f"{label}: not valid TOML: {dup or e}{hint}") from None
     except RecursionError:
-        raise ScenarioFileError(f"{path}: nested too deeply to be a scenario file") from None
-    return from_dict(data, str(path))
+        raise error(f"{label}: nested too deeply to be a TOML input file") from None
+
+
+def read_toml(path) -> dict:
+    """The tables of the scenario file ``path`` (read_text, then parse_toml)."""
+    return parse_toml(read_text(path), label=str(path))
+
+
+def load(path) -> params.Scenario:
+    """Read a scenario TOML file into a Scenario (not yet validated)."""
+    return from_dict(read_toml(path), str(path))
 
 
 def _duplicate(text):
@@ -204,13 +221,6 @@ def _draw_items(table, path):
 def load_draws(path):
     """The [draws] table of a scenario file as ["group.key=lo:hi", ...] (empty without one)."""
     return _draw_items(read_toml(path).get("draws", {}), str(path))
-
-
-def read_toml(path) -> dict:
-    """The tables of a TOML file that ``load`` has read before (so it exists, is UTF-8 and
-    TOML), a leading byte-order mark skipped as there."""
-    with open(path, "rb") as fh:
-        return tomllib.loads(fh.read().decode("utf-8-sig"))
 
 
 def to_toml(s: params.Scenario, preset="paper") -> str:
