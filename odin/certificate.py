@@ -44,7 +44,7 @@ from fractions import Fraction
 import casadi as ca
 import numpy as np
 
-from . import core, errors, loader, params
+from . import core, errors, loader, lyapunov, params
 
 SEGMENTS = ("line", "circle")
 MODES = ("state", "output")
@@ -65,8 +65,10 @@ SECONDS_PER_PHASE = 25e-3
 
 
 def check_work(n_phases):
-    """Refuse (ParameterError, exit 2) more than MAX_PHASES phases, with the estimated time and
-    memory; call before any work."""
+    """Refuse (ParameterError, exit 2) fewer than 4 phases, or more than MAX_PHASES with the
+    estimated time and memory; call before any work."""
+    if isinstance(n_phases, bool) or not isinstance(n_phases, int) or n_phases < 4:
+        raise params.ParameterError(f"--phases must be a whole number >= 4: got {n_phases!r}")
     if n_phases > MAX_PHASES:
         phases = params.as_float(n_phases)     # any integer: --phases of 400 digits too
         t = SECONDS_PER_PHASE * phases
@@ -226,13 +228,17 @@ class Family:
 
 def scenario_of(preset, mode, gains=None):
     """The preset's scenario (``preset`` a name of odin.params.PRESETS, or a Scenario) in the
-    given feedback mode with optional gain overrides."""
+    given feedback mode with optional gain overrides, validated; LoadOutsideBoundsError when a
+    true load is not strictly inside its bounds."""
     if isinstance(preset, params.Scenario):
         s = preset.replace(solver={"feedback": mode})
     else:
         s = params.PRESETS[preset](feedback=mode)
     if gains:
         s = s.replace(gains=dict(gains))
+    # H is taken with every estimate at its true load (tau~ = 0): a state that exists only
+    # for loads strictly inside their bounds (odin.lyapunov.NO_EQUILIBRIUM)
+    lyapunov.require_loads_inside(s, "H(rho, phi) at the reference with tau~ = 0")
     return params.validate(s)
 
 
@@ -241,6 +247,7 @@ def family(case, gains=None, n_phases=N_PHASES, lib=None):
     on the line at the Section 6 heading psi_d = eta_d0[2], on the circle at the n_phases
     phases psi_d = 2 pi k / n_phases. H at rho = 0 and at the three unit vectors gives H0..H3;
     H at a fifth rho checks the affinity."""
+    check_work(n_phases)
     s = scenario_of(case.preset, case.mode, gains)
     lib = lib or loader.Library(s.solver.saturation, backend="serialized")
     FH, _ = _hessian_function_cached(lib, case.mode)

@@ -70,14 +70,9 @@ def check_work(n, scales, figure=True):
 def loads_outside_bounds(scenario):
     """The true loads (Scenario.true_loads) not strictly inside the bounds (8), one text each
     naming the load, its value and its bounds; [] when every load is inside."""
-    L, b = scenario.true_loads(), scenario.bounds
     full = scenario.solver.plant == "full"
     out = []
-    for comp in ("Eu", "Ev", "Er"):
-        val = getattr(L, f"tau_{comp}")
-        lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
-        if lo < val < hi:
-            continue
+    for comp, val, lo, hi in params.loads_not_inside(scenario):
         name = (f"tau_{comp} of [environment] (the load (7) the full model amounts to)"
                 if full else f"loads.tau_{comp}")
         where = ("lies outside" if not lo <= val <= hi else

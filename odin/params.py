@@ -671,20 +671,30 @@ def validate(s: Scenario):
     L = s.true_loads()
     for comp in ("Eu", "Ev", "Er"):
         _finite(f"true load tau_{comp}", getattr(L, f"tau_{comp}"))
-    for comp in ("Eu", "Ev", "Er"):
-        lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
-        val = getattr(L, f"tau_{comp}")
-        if not lo < val < hi:
-            where = "on" if val in (lo, hi) else "outside"
-            warnings.warn(f"true load tau_{comp} = {val:.6g} lies {where} the bounds (8) "
-                          f"({lo:.6g}, {hi:.6g}): the observers' guarantees do not apply",
-                          LoadOutsideBoundsWarning, stacklevel=2)
+    for comp, val, lo, hi in loads_not_inside(s):
+        where = "on" if val in (lo, hi) else "outside"
+        warnings.warn(f"true load tau_{comp} = {val:.6g} lies {where} the bounds (8) "
+                      f"({lo:.6g}, {hi:.6g}): the observers' guarantees do not apply",
+                      LoadOutsideBoundsWarning, stacklevel=2)
     if so.plant == "reduced" and s.environment != Environment():
         warnings.warn("[environment] acts on the full model (1) only: with solver.plant = "
                       "'reduced' the loads are [loads] (set solver.plant = 'full', or --plant "
                       "full where a command takes it, to use it)", UnusedSettingWarning,
                       stacklevel=2)
     return s
+
+
+def loads_not_inside(s: Scenario):
+    """(component, true load, lower bound, upper bound) of each true load (Scenario.true_loads)
+    not strictly inside its bounds (8), in the order Eu, Ev, Er; [] when all are inside."""
+    L, b = s.true_loads(), s.bounds
+    out = []
+    for comp in ("Eu", "Ev", "Er"):
+        val = getattr(L, f"tau_{comp}")
+        lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
+        if not lo < val < hi:
+            out.append((comp, val, lo, hi))
+    return out
 
 
 def check_work(s: Scenario):

@@ -350,7 +350,7 @@ def test_cli_bad_input(capsys, tmp_path):
 def test_cli_usage_errors_are_one_line(capsys):
     # a usage error: one line naming the option and the value, exit 2 (no argparse block)
     for argv, says in ((["--gain", "k9=1"], "--gain takes NAME=VALUE"),
-                       (["--phases", "2"], "--phases must be >= 4: got 2"),
+                       (["--phases", "2"], "--phases must be a whole number >= 4: got 2"),
                        (["--feedback", "both"], "'both' is no longer accepted"),
                        (["--no-such-option"], "unrecognized argument '--no-such-option'")):
         assert C_cmd.main(argv) == 2

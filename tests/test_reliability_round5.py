@@ -100,3 +100,22 @@ def test_a_message_on_a_key_the_file_does_not_set_is_left_as_it_is(nan_k4):
     assert cli._set_in_file(a, "gains.k3 must be finite: got nan") is None
     assert cli._set_in_file(a, "solver.dt = 0.1 s exceeds solver.t_final = 0.01 s") is None
     assert cli._set_in_file(a, "condition (47) fails: gains.k4 ...") is None
+
+
+def test_the_certificate_library_refuses_what_its_command_refuses():
+    """odin.certificate.family (every caller of certify passes it) checks the loads and the
+    phases itself: a Python caller with a true load on its bound got H at a state that does
+    not exist (every estimate at a true load the observers cannot hold), with only a warning,
+    and --phases' bounds were the command's alone."""
+    from odin import certificate, lyapunov, params
+    s = params.paper()
+    on_bound = s.replace(loads={"tau_Eu": s.bounds.tau_Eu_max})
+    with pytest.raises(lyapunov.LoadOutsideBoundsError, match=r"loads.tau_Eu = .* lies on the "
+                       r"upper end of its bounds"):
+        certificate.family(certificate.Case(on_bound, "state", "line"))
+    for n, says in ((3, "--phases must be a whole number >= 4: got 3"),
+                    (True, "--phases must be a whole number >= 4: got True"),
+                    (10_001, "--phases 10,001 exceeds the cap of 10,000")):
+        with pytest.raises(params.ParameterError) as e:
+            certificate.family(certificate.Case("paper", "state", "circle"), n_phases=n)
+        assert str(e.value).startswith(says), e.value

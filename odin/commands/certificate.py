@@ -2,16 +2,14 @@
 what it runs, for Python users too)."""
 from __future__ import annotations
 
-import dataclasses
 import importlib.util
 import math
 import sys
 import textwrap
-from fractions import Fraction
-import casadi as ca
+
 import numpy as np
-from .. import cli, core, errors, loader, lyapunov, params
-from .. import certificate  # noqa: E402
+
+from .. import certificate, cli, errors
 
 # `odin certificate --help` describes the command with its library module's text
 __doc__ = certificate.__doc__
@@ -37,14 +35,9 @@ def configure(p):
 
 
 def run(a):
-    if a.phases < 4:
-        raise errors.InputError(f"--phases must be >= 4: got {a.phases}")
-    certificate.check_work(a.phases)
+    certificate.check_work(a.phases)      # before any work; certificate.family checks again
     s = cli.scenario(a)
-    params.validate(s)
-    # H is taken with every estimate at its true load (tau~ = 0): a state that exists only
-    # for loads strictly inside their bounds (odin.lyapunov.NO_EQUILIBRIUM)
-    lyapunov.require_loads_inside(s, "H(rho, phi) at the reference with tau~ = 0")
+    s = certificate.scenario_of(s, s.solver.feedback)   # validated, its loads inside the bounds
     missing = [m for m in ("cvxpy", "clarabel", "mpmath") if importlib.util.find_spec(m) is None]
     if missing:
         raise errors.InputError(f"{', '.join(missing)} missing: odin certificate needs the "
