@@ -205,12 +205,23 @@ def errors_of(r):
     return e, h
 
 
+def finished(r, T):
+    """The run completed and reached t = T s (to the time resolution of the samples)."""
+    return r.complete and r.t[-1] >= T - 1e-9
+
+
+def failure(r, T):
+    """Why a run did not finish, for a status or a log: 'failed: ' and the loop's reason, or
+    where it stopped."""
+    return "failed: " + (r.failure or f"stopped at t = {r.t[-1]:g} s of {T:g} s")
+
+
 def metrics(r, lib, s):
     """The comparison's columns for one run (docs/comparison.md)."""
     e, h = errors_of(r)
     Ts = s.controller.sample_time
     T = s.solver.t_final
-    done = r.complete and r.t[-1] >= T - 1e-9
+    done = finished(r, T)
     late = r.t >= min(TRANSIENT, T / 2) - 1e-9
     settle = settling_time(r.t, e, SETTLE)
     a = r.tau_applied[:-1]
@@ -318,8 +329,8 @@ def evaluate(spec, values, s):
     except (params.ParameterError, ValueError) as exc:
         return INFEASIBLE, None, f"refused: {exc}"
     e, _ = errors_of(r)
-    if not r.complete or r.t[-1] < s.solver.t_final - 1e-9:
-        return INFEASIBLE, None, f"failed: {r.failure or f'stopped at t = {r.t[-1]:g} s'}"
+    if not finished(r, s.solver.t_final):
+        return INFEASIBLE, None, failure(r, s.solver.t_final)
     Ts = s.controller.sample_time
     ise = float(np.sum(e[:-1] ** 2) * Ts)
     a = np.abs(r.tau_applied[:-1])
@@ -383,11 +394,11 @@ def montecarlo(spec, values, b, starts, log=print):
             r, s, _ = run_one(spec, values, s)
             e, _ = errors_of(r)
             tail = r.t >= s.solver.t_final - min(MC_TAIL, s.solver.t_final / 2) - 1e-9
-            ok = r.complete and r.t[-1] >= s.solver.t_final - 1e-9
+            ok = finished(r, s.solver.t_final)
             rms = _rms(e[tail]) if ok else math.nan
             conv = bool(ok and rms < LOST)
             if not ok:
-                why = f"failed: {r.failure or f'stopped at t = {r.t[-1]:g} s'}"
+                why = failure(r, s.solver.t_final)
         except (params.ParameterError, ValueError) as exc:
             rms, conv, ok = math.nan, False, False
             why = f"refused: {exc}"
@@ -429,7 +440,7 @@ def lost(spec, values, s, knows):
         r, s, _ = run_one(spec, values, s, knows)
     except (params.ParameterError, ValueError):
         return True
-    if not r.complete or r.t[-1] < s.solver.t_final - 1e-9:
+    if not finished(r, s.solver.t_final):
         return True
     e, h = errors_of(r)
     late = r.t >= s.solver.t_final / 2 - 1e-9
@@ -661,8 +672,7 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
                 if plan is not None:
                     m.update(mission_metrics(r, plan))
                 if m["status"] != "ok":
-                    m["status"] = "failed: " + (r.failure or f"stopped at t = {r.t[-1]:g} s "
-                                                f"of {s_run.solver.t_final:g} s")
+                    m["status"] = failure(r, s_run.solver.t_final)
                 traces[(name, sc)] = (r.t, *errors_of(r))
             except (params.ParameterError, ValueError) as exc:
                 m = dict(status=f"refused: {exc}")

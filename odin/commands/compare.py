@@ -169,7 +169,7 @@ def _base(a, cont, given):
     b = compare.base(a.feedback or "output", T, Ts, tol["rtol"], tol["atol"])
     lib = loader.library(b.solver.saturation)
     if a.substeps is not None:
-        if not isinstance(a.substeps, int) or a.substeps < 1:
+        if a.substeps < 1:       # an int: the parser's type
             raise errors.InputError(f"--substeps {a.substeps}: controller.substeps must be a "
                                     "whole number >= 1")
         b = b.replace(controller={"substeps": a.substeps})
