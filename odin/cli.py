@@ -296,8 +296,10 @@ def scenario(args, with_mission=True):
     ``with_mission`` is false: the settings a mission is applied to). Not yet validated."""
     from . import scenario as scenario_mod
     if getattr(args, "scenario", None) is not None:
-        args._scenario_file = scenario_path(args.scenario)
-        s = scenario_mod.load(args._scenario_file)
+        path = scenario_path(args.scenario)
+        tables = scenario_mod.read_toml(path)    # kept: the messages name what the file set
+        s = scenario_mod.from_dict(tables, str(path))
+        args._scenario_file, args._scenario_tables = path, tables
     else:
         s = params.PRESETS[getattr(args, "preset", None) or args._base]()
     solver = {}
@@ -309,14 +311,8 @@ def scenario(args, with_mission=True):
     controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}
     s = s.replace(controller=controller) if controller else s
-    # the fields an option sets: a message about one of them is not the file's (_set_in_file)
-    args._options_set = ({("solver", n) for n in solver}
-                         | {("controller", n) for n in controller}
-                         | {("gains", n) for n, _ in getattr(args, "gain", None) or ()}
-                         | {tuple(i.partition("=")[0].strip().split(".", 1))
-                            for i in getattr(args, "departure", None) or ()})
-    if getattr(args, "_seeds_departures", False) and getattr(args, "seed", None) is not None:
-        args._options_set |= {("sensors", "seed"), ("sea", "seed")}
+    set_by_option(args, "solver", *solver)      # a message on these is not the file's
+    set_by_option(args, "controller", *controller)
     if getattr(args, "substeps", None) is not None and s.controller.sample_time is None:
         raise errors.InputError(f"--substeps {args.substeps} sets the sub-steps of the "
                                 "sampled-data controller, and this run has none: give "
@@ -328,16 +324,24 @@ def scenario(args, with_mission=True):
                                     + ", ".join(f"{n}={v:g}" for n, v in args.gain if n == twice)
                                     + "; give each gain once")
         s = s.replace(gains=dict(args.gain))
+        set_by_option(args, "gains", *dict(args.gain))
     if getattr(args, "_seeds_departures", False) and getattr(args, "seed", None) is not None:
         s = s.replace(sensors={"seed": args.seed}, sea={"seed": args.seed})
+        set_by_option(args, "sensors", "seed")
+        set_by_option(args, "sea", "seed")
     s = departures(s, getattr(args, "departure", None))
+    for item in getattr(args, "departure", None) or ():
+        group, _, key = item.partition("=")[0].strip().partition(".")
+        set_by_option(args, group, key)
     # a mission (--mission FILE, or the scenario file's [mission]) sets the reference (9)
     # inputs last, since its guidance period is the sample time (odin.mission)
     if not with_mission:
         return s
     s, args._mission_plan = _mission(args, s)
-    if args._mission_plan is not None:   # the mission sets the reference and the duration
-        args._options_set |= {("reference", "*"), ("solver", "t_final")}
+    if args._mission_plan is not None:   # the fields mission.apply sets
+        from . import mission as mission_mod
+        set_by_option(args, "reference", *mission_mod.APPLIED["reference"])
+        set_by_option(args, "solver", *mission_mod.APPLIED["solver"])
     return s
 
 
@@ -351,8 +355,7 @@ def _mission(args, s):
     if getattr(args, "mission", None) is not None:
         m = mission.load(args.mission)
     elif getattr(args, "scenario", None) is not None:
-        path = scenario_path(args.scenario)
-        table = mission.file_table(path)
+        path, table = args._scenario_file, args._scenario_tables.get("mission")
         if table is not None:
             m = mission.from_table(table, f"{path}: [mission]")
     if m is None:
@@ -599,37 +602,47 @@ def reference():
     return "\n".join(lines)
 
 
-_FIELD = re.compile(r"([a-z_]+)\.([A-Za-z_][A-Za-z_0-9]*)\b")
+_FIELD = re.compile(r"(?<![\w.])([a-z_]+)\.([A-Za-z_][A-Za-z_0-9]*)\b")
+_FLAG = re.compile(r"(?<![\w-])--[a-z][a-z0-9-]*")
 
 
 def _run_command(run, args):
-    """``run(args)``, a ParameterError about a value that the --scenario file set (and no
-    option replaced) naming the file and its key: validation runs on the merged scenario,
-    whose messages name only the parameter."""
+    """``run(args)``, a ParameterError about values that the --scenario file set (and no
+    option replaced) naming the file and its keys: validation runs on the merged scenario,
+    whose messages name only the parameters."""
     try:
         return run(args)
     except params.ParameterError as e:
         where = _set_in_file(args, str(e))
         if where is None:
             raise
-        raise params.ParameterError(f"{e} (set by {where})") from None
+        raise params.ParameterError(f"{e}; set by {where}") from None
+
+
+def set_by_option(args, group, *keys):
+    """Record that a command-line option set these fields of ``group`` (a message about
+    them is then not the scenario file's: _set_in_file)."""
+    if not hasattr(args, "_options_set"):
+        args._options_set = set()
+    args._options_set |= {(group, k) for k in keys}
 
 
 def _set_in_file(args, message):
-    """'[gains] k4 in FILE' when ``message`` begins with a parameter group.key that the
-    --scenario file sets and no command-line option replaced; else None."""
+    """'[gains] k4 in FILE' (every key of the file that ``message`` names) when the message
+    names parameters (group.key) that the --scenario file sets and names none that a
+    command-line option set, nor an option the command line gives; else None."""
     from . import scenario as scenario_mod
-    path, m = getattr(args, "_scenario_file", None), _FIELD.match(message)
-    replaced = getattr(args, "_options_set", set())
-    if path is None or m is None or {(m[1], m[2]), (m[1], "*")} & replaced:
+    path, tables = getattr(args, "_scenario_file", None), getattr(args, "_scenario_tables", {})
+    if path is None or str(path) in message:     # the message names the file itself
         return None
-    try:
-        table = scenario_mod.read_toml(path).get(m[1])
-    except errors.InputError:     # the file changed since it was read: say nothing of it
+    named = [(m[1], m[2]) for m in _FIELD.finditer(message) if m[1] in scenario_mod.GROUPS]
+    given = {t.partition("=")[0] for t in getattr(args, "_argv", ())[1:] if t.startswith("--")}
+    if set(named) & getattr(args, "_options_set", set()) or \
+            given & set(_FLAG.findall(message)):
         return None
-    if not isinstance(table, dict) or m[2] not in table:
-        return None
-    return f"[{m[1]}] {m[2]} in {path}"
+    keys = [f"[{g}] {k}" for g, k in dict.fromkeys(named)
+            if isinstance(tables.get(g), dict) and k in tables[g]]
+    return f"{', '.join(keys)} in {path}" if keys else None
 
 
 def module_main(configure, run, prog, command, description, argv=None):

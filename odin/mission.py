@@ -300,7 +300,15 @@ def load(path) -> Mission:
 
 
 def _from_csv(text, path):
-    rows = [r for r in csv.reader(io.StringIO(text)) if r and any(c.strip() for c in r)]
+    reader = csv.reader(io.StringIO(text, newline=""))   # CR, LF or CRLF line ends
+    numbered = []   # (line of the file, row), blank lines left out
+    try:
+        for r in reader:
+            if r and any(c.strip() for c in r):
+                numbered.append((reader.line_num, r))
+    except csv.Error as e:
+        raise MissionError(f"--mission {path} line {reader.line_num}: not CSV ({e})") from None
+    rows = [r for _, r in numbered]
     if not rows:
         raise MissionError(f"--mission {path}: empty; expected a header x,y[,speed] and rows")
     head = [c.strip().lower() for c in rows[0]]
@@ -308,7 +316,7 @@ def _from_csv(text, path):
         raise MissionError(f"--mission {path}: the header must be x,y or x,y,speed: got "
                            f"{','.join(rows[0])}")
     wps, speeds = [], []
-    for n, r in enumerate(rows[1:], start=2):
+    for n, r in numbered[1:]:
         if len(r) > len(head) or len(r) < 2:
             raise MissionError(f"--mission {path} line {n}: {len(r)} fields, expected "
                                f"{len(head)}")
@@ -720,6 +728,11 @@ def apply(s: params.Scenario, m: Mission, engine="auto"):
                               "eta_d0": tuple(p.ref[0, :3]), "nu_d0": (0.0, 0.0, 0.0)},
                    solver={"t_final": float(t[-1])})
     return s2, p
+
+
+# the fields apply() sets (a message about one of them is the mission's, not the file's)
+APPLIED = {"reference": ("tau_ud0", "tau_ud_steps", "tau_rd_steps", "eta_d0", "nu_d0"),
+           "solver": ("t_final",)}
 
 
 # --- the real vehicle against the path ---------------------------------------------------------

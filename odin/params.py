@@ -603,7 +603,7 @@ def validate(s: Scenario):
     g = s.gains
     for name in ("beta_u1", "beta_r1"):
         if getattr(g, name) < 2:
-            raise ParameterError(f"Lemma 3.3 needs {name} >= 2: got {getattr(g, name)}")
+            raise ParameterError(f"Lemma 3.3 needs gains.{name} >= 2: got {getattr(g, name)}")
     lo_w, hi_w = WEIGHT_RANGE
     for name, val in dataclasses.asdict(s.weights).items():
         if not (math.isfinite(val) and lo_w <= val <= hi_w):

@@ -19,8 +19,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import numbers
+import os
 import re
+import stat
 import tomllib
 
 from . import errors, params
@@ -38,6 +41,7 @@ _GROUP_TYPES = {"vehicle": params.Vehicle, "bounds": params.Bounds, "loads": par
                 "controller": params.Controller, "sensors": params.Sensors,
                 "actuators": params.Actuators, "sea": params.Sea,
                 "model_error": params.ModelError}
+GROUPS = frozenset(_GROUP_TYPES)     # the tables of a scenario file that set parameters
 # shapes of the non-scalar fields: fixed-length tuples or lists of (time, value) pairs
 _TUPLES = {("reference", "eta_d0"): 3, ("reference", "nu_d0"): 3, ("initial", "eta0"): 3,
            ("initial", "nu0"): 3, ("initial", "Xhat2_0"): 2}
@@ -107,11 +111,14 @@ def _short(value):
 
 
 def read_text(path, *, error=ScenarioFileError, name="scenario file", label=None) -> str:
-    """The text of a TOML or CSV input file, at most MAX_FILE_BYTES of UTF-8 (a leading
-    byte-order mark skipped); anything else is ``error`` naming ``label`` (the path by
-    default) and what is wrong."""
+    """The text of a TOML or CSV input file: a regular file of at most MAX_FILE_BYTES of
+    UTF-8 (a leading byte-order mark skipped); anything else is ``error`` naming ``label``
+    (the path by default) and what is wrong."""
     label = str(path) if label is None else label
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode) and not os.path.isdir(path):
+            raise error(f"{label}: not a regular file (a device, a FIFO or a socket); give "
+                        f"the {name} itself")     # a FIFO would block open() for ever
         with open(path, "rb") as fh:
             raw = fh.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
@@ -126,20 +133,43 @@ def read_text(path, *, error=ScenarioFileError, name="scenario file", label=None
     try:
         return raw.decode("utf-8-sig")      # a leading byte-order mark is skipped
     except UnicodeDecodeError as e:
-        raise error(f"{label}: not UTF-8 text (byte {e.start}); TOML files are "
+        raise error(f"{label}: not UTF-8 text (byte {e.start}); save the {name} as "
                     "UTF-8") from None
+
+
+MAX_DEPTH = 32   # tables and arrays inside each other; a scenario file needs 3
 
 
 def parse_toml(text, *, error=ScenarioFileError, label="<text>", hint="") -> dict:
     """The tables of a TOML text; invalid TOML is ``error`` naming ``label``, the key given
-    twice when that is the fault, and ``hint``."""
+    twice when that is the fault, and ``hint``; so is nesting deeper than MAX_DEPTH (dotted
+    headers [a.a.a...] nest without brackets, and every later repr would recurse)."""
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         dup = _duplicate(text) if "overwrite" in str(e) else None
         raise error(f"{label}: not valid TOML: {dup or e}{hint}") from None
     except RecursionError:
-        raise error(f"{label}: nested too deeply to be a TOML input file") from None
+        data = None
+    if data is None or _depth(data) > MAX_DEPTH:
+        raise error(f"{label}: nested more than {MAX_DEPTH} tables or arrays deep; not an "
+                    f"input file of odin{hint}")
+    return data
+
+
+def _depth(value):
+    """How deeply tables and arrays nest in ``value`` (a scalar 0), without recursion."""
+    deepest, todo = 0, [(value, 0)]
+    while todo:
+        v, d = todo.pop()
+        if isinstance(v, dict):
+            v = list(v.values())
+        if isinstance(v, list):
+            d += 1
+            deepest = max(deepest, d)
+            if d <= MAX_DEPTH:
+                todo.extend((x, d) for x in v)
+    return deepest
 
 
 def read_toml(path) -> dict:
@@ -152,20 +182,29 @@ def load(path) -> params.Scenario:
     return from_dict(read_toml(path), str(path))
 
 
+_HEADER = re.compile(r"^\[\[?\s*([A-Za-z0-9_.\"' -]+?)\s*\]\]?$")
+
+
 def _duplicate(text):
     """'key k21 in [gains] is given twice (lines 2 and 3)' for the first key that a TOML text
     sets twice (tomllib says only "Cannot overwrite a value" and a position), else None.
-    Reads the simple form of scenario files: [table] headers and ``key = value`` lines."""
-    table, seen = "", {}
+    Reads the simple form of scenario files: [table] headers and ``key = value`` lines, an
+    array's value over several lines (its rows are not headers)."""
+    table, seen, depth = "", {}, 0
     for n, raw in enumerate(text.splitlines(), 1):
         line = raw.split("#", 1)[0].strip()
-        if line.startswith("["):
-            table = line.strip("[] \t")
-            table = ".".join(p.strip().strip('"\'') for p in table.split("."))
+        if depth > 0:                       # inside a multi-line array
+            depth += line.count("[") - line.count("]")
+            continue
+        head = _HEADER.match(line)
+        if head:
+            table = ".".join(p.strip().strip('"\'') for p in head[1].split("."))
             continue
         if "=" not in line:
             continue
-        key = ".".join(p.strip().strip('"\'') for p in line.split("=", 1)[0].split("."))
+        name, value = line.split("=", 1)
+        depth = max(0, value.count("[") - value.count("]"))
+        key = ".".join(p.strip().strip('"\'') for p in name.split("."))
         full = f"{table}.{key}" if table else key
         if full in seen:
             where = f" in [{table}]" if table else ""
@@ -213,8 +252,13 @@ def _draw_items(table, path):
     out = []
     for key, value in table.items():
         if not (isinstance(value, list) and len(value) == 2 and all(map(_is_number, value))):
-            raise ScenarioFileError(f"{path}: [draws] {key} must be [lo, hi], got {value!r}")
-        out.append(f"{key}={float(value[0])!r}:{float(value[1])!r}")
+            raise ScenarioFileError(f"{path}: [draws] {key} must be [lo, hi], got "
+                                    f"{_short(value)}")
+        lo, hi = (_float(f"{path}: [draws] {key}", v) for v in value)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            raise ScenarioFileError(f"{path}: [draws] {key} needs finite lo <= hi: got "
+                                    f"[{lo!r}, {hi!r}]")
+        out.append(f"{key}={lo!r}:{hi!r}")
     return out
 
 

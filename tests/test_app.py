@@ -94,7 +94,7 @@ def test_gain_conditions_by_hand():
     for name in ("k21", "k22"):
         ok, text = c[name][-1]
         assert not ok and f"FAILS by {fails:.6g} N" in text
-    assert c["beta_u1"] == [(False, "Lemma 3.3 needs beta_u1 >= 2: got 1.5")]
+    assert c["beta_u1"] == [(False, "Lemma 3.3 needs gains.beta_u1 >= 2: got 1.5")]
     assert not c["k3"][0][0] and "gains.k3 must be positive" in c["k3"][0][1]
     assert all(ok for ok, _ in c["k4"]) and all(ok for ok, _ in c["beta_r1"])
     ok, text = app.gain_conditions(params.fast())["k21"][-1]
@@ -579,7 +579,7 @@ def test_inadmissible_gain_shows_the_failed_condition(page):
     status = wait_text(page, "status", "not run")
     assert "condition (47) fails" in status
     set_model(page, "gain_beta_u1", "value", 1.5)
-    assert "Lemma 3.3 needs beta_u1 &gt;= 2: got 1.5" in wait_text(page, "cond_beta_u1",
+    assert "Lemma 3.3 needs gains.beta_u1 &gt;= 2: got 1.5" in wait_text(page, "cond_beta_u1",
                                                                    "needs beta_u1")
     set_model(page, "gain_beta_u1", "value", 2)
     set_model(page, "gain_k21", "value", 600)

@@ -1,6 +1,8 @@
 """Hostile input, fifth round: scenario files read through one reader wherever they are read,
 and a bad value of a scenario file named with the file (docs/reliability.md). Each test gives
 the input as a user would and checks the exit code and the one-line message."""
+import os
+
 import pytest
 from conftest import one_line_error
 
@@ -18,7 +20,12 @@ NOT_UTF8 = b'preset = "fast"\n# caf\xe9\n[draws]\n"sensors.sigma_x" = [0.0, 0.1]
     (b"x" * (scenario.MAX_FILE_BYTES + 1), f"larger than {scenario.MAX_FILE_BYTES} bytes"),
     (b'[gains]\nk21 = 1.0\nk21 = 2.0\n',
      "not valid TOML: key 'k21' in [gains] is given twice (lines 2 and 3)"),
-    (b"a = " + b"[" * 2000 + b"]" * 2000 + b"\n", "nested too deeply"),
+    (b"a = " + b"[" * 2000 + b"]" * 2000 + b"\n", "nested more than 32 tables or arrays"),
+    # dotted headers nest without brackets: tomllib reads it, every later repr recursed
+    (b"[draws." + b".".join([b"a"] * 3000) + b"]\nx = 1\n",
+     "nested more than 32 tables or arrays"),
+    (b"[solver]\ntau_rd_steps = [\n  [0.0, 1.0],\n  [5.0, 2.0],\n]\nx = 1\nx = 2\n",
+     "not valid TOML: key 'x' in [solver] is given twice (lines 6 and 7)"),
 ])
 def test_every_reader_of_a_scenario_file_checks_it(read, content, says, tmp_path):
     """The [draws] and [mission] tables were read again without load's checks: a file that
@@ -36,8 +43,15 @@ def test_every_reader_of_a_scenario_file_checks_it(read, content, says, tmp_path
     ("m.toml", b"waypoints = [[0, 0], [10, 0]\n",
      "--mission {f}: not valid TOML: "),
     ("m.csv", b"x" * (scenario.MAX_FILE_BYTES + 1), "--mission {f}: larger than"),
+    ("m.csv", b"x,y\n0,0\n# caf\xe9\n", "--mission {f}: not UTF-8 text (byte 13); save the "
+     "mission file as UTF-8"),
     ("nothere.toml", None, "--mission {f}: no such mission file"),
     ("adir", "dir", "--mission {f}: is a directory, not a mission file"),
+    ("fifo.toml", "fifo", "--mission {f}: not a regular file"),    # open() blocked for ever
+    # a multi-line array's rows are not table headers ("key 'speeds' in [50.0, 0.0],]")
+    ("m.toml", b"waypoints = [\n  [0.0, 0.0],\n  [50.0, 0.0],\n]\nspeeds = [3.0]\n"
+     b"speeds = [2.0]\n",
+     "--mission {f}: not valid TOML: key 'speeds' is given twice (lines 5 and 6)"),
 ])
 def test_a_mission_file_is_checked_by_the_same_reader(name, content, says, tmp_path):
     """--mission FILE: the same reader, its messages naming the option; invalid TOML still
@@ -45,6 +59,8 @@ def test_a_mission_file_is_checked_by_the_same_reader(name, content, says, tmp_p
     f = tmp_path / name
     if content == "dir":
         f.mkdir()
+    elif content == "fifo":
+        os.mkfifo(f)
     elif content is not None:
         f.write_bytes(content)
     with pytest.raises(mission.MissionError) as e:
@@ -52,6 +68,41 @@ def test_a_mission_file_is_checked_by_the_same_reader(name, content, says, tmp_p
     assert str(e.value).startswith(says.format(f=f)), e.value
     if "TOML" in says:
         assert str(e.value).endswith("; a mission file is TOML or CSV (.csv)")
+
+
+@pytest.mark.parametrize("text, line", [
+    ("x,y\r0,0\r50,0\r", None),                 # classic Mac line ends: was a csv.Error
+    ("x,y\r\n0,0\r\n50,0\r\n", None),
+    ("x,y\n\n0,0\n\n50,abc\n", 5),            # the file's line, blank lines counted
+])
+def test_a_csv_mission_any_line_ends_and_the_files_line_numbers(text, line, tmp_path):
+    f = tmp_path / "m.csv"
+    f.write_bytes(text.encode())
+    if line is None:
+        assert mission.load(f).waypoints == ((0.0, 0.0), (50.0, 0.0))
+    else:
+        with pytest.raises(mission.MissionError, match=rf"--mission {f} line {line}: not "
+                                                       r"numbers: 50,abc"):
+            mission.load(f)
+
+
+@pytest.mark.parametrize("table, says", [
+    ('"sensors.sigma_x" = [1.0, 0.0]', "{f}: [draws] sensors.sigma_x needs finite lo <= hi: "
+     "got [1.0, 0.0]"),
+    ('"sensors.sigma_x" = [0.0, ' + ", ".join(["1.0"] * 5000) + "]",
+     "{f}: [draws] sensors.sigma_x must be [lo, hi], got [0.0, 1.0, 1.0"),
+    ('"sensors.foo" = [0.0, 1.0]', "{f}: [draws] 'sensors.foo=0.0:1.0': [sensors] has no "
+     "numeric key 'foo'"),
+])
+def test_a_scenario_files_draws_are_named_as_the_files(table, says, tmp_path, capsys):
+    """[draws] faults were labelled --draw (an option the user had not given), and a long
+    value was echoed whole."""
+    f = tmp_path / "d.toml"
+    f.write_text(f"[draws]\n{table}\n")
+    assert montecarlo_cmd.main(["--scenario", str(f), "-n", "2", "--no-progress",
+                                "--no-plot"]) == 2
+    err = one_line_error(capsys)
+    assert err.startswith("error: " + says.format(f=f)) and len(err) < 300, err
 
 
 @pytest.fixture
@@ -66,19 +117,79 @@ def test_a_bad_value_of_a_scenario_file_names_the_file(nan_k4, capsys):
     the parameter: the user had to find which file set it."""
     assert sim_cmd.main(["--scenario", str(nan_k4), "--no-plot"]) == 2
     err = one_line_error(capsys)
-    assert err == f"error: gains.k4 must be finite: got nan (set by [gains] k4 in {nan_k4})\n"
+    assert err == f"error: gains.k4 must be finite: got nan; set by [gains] k4 in {nan_k4}\n"
 
 
 @pytest.mark.parametrize("options, says", [
     (["--gain", "k4=-1"], "error: gains.k4 must be positive and finite: got -1.0\n"),
     (["--gain", "k4=2", "--dt", "0.05"],
      "error: solver.dt = 0.05 s exceeds solver.t_final = 0.01 s\n"),
+    # the file sets dt, the option the other side of the condition
+    (["--gain", "k4=2", "--t-final", "0.02"],
+     "error: solver.dt = 0.1 s exceeds solver.t_final = 0.02 s\n"),
 ])
 def test_a_value_an_option_replaced_is_not_said_to_come_from_the_file(nan_k4, options, says,
                                                                        capsys):
-    """The file sets k4 and dt; an option that replaces one of them owns the message."""
+    """The file sets k4, t_final and dt; a message that names a value an option set is the
+    option's, even when the file set the other value it names."""
     assert sim_cmd.main(["--scenario", str(nan_k4), "--no-plot", *options]) == 2
     assert one_line_error(capsys) == says
+
+
+def test_every_key_of_the_file_that_the_message_names_is_named(nan_k4, capsys):
+    assert sim_cmd.main(["--scenario", str(nan_k4), "--no-plot", "--gain", "k4=2"]) == 2
+    assert one_line_error(capsys) == ("error: solver.dt = 0.1 s exceeds solver.t_final = "
+                                      f"0.01 s; set by [solver] dt, [solver] t_final in "
+                                      f"{nan_k4}\n")
+
+
+def test_a_message_that_names_an_option_given_is_the_options(tmp_path, capsys):
+    """The wave-work cap names the file's sea.components and the options --t-final and
+    --sample-time: with --t-final given the file is not blamed; without, it is."""
+    f = tmp_path / "sea.toml"
+    f.write_text('[solver]\nplant = "full"\n[controller]\nsample_time = 0.01\n'
+                 "[sea]\nHs = 1.0\ncomponents = 10000\n")
+    assert sim_cmd.main(["--scenario", str(f), "--no-plot", "--t-final", "100"]) == 2
+    err = one_line_error(capsys)
+    assert err.startswith("error: sea.components x controller periods") and "set by" not in err
+    assert sim_cmd.main(["--scenario", str(f), "--no-plot"]) == 2
+    assert one_line_error(capsys).endswith(f"; set by [sea] components in {f}\n")
+
+
+def test_an_option_of_a_command_itself_is_not_the_files(tmp_path, capsys):
+    """odin lyapunov's --rho1 sets weights.rho1 after the scenario is read; --rho1 0 was
+    taken for 'not given' and ignored."""
+    from odin.commands import lyapunov as lyapunov_cmd
+    f = tmp_path / "w.toml"
+    f.write_text("[weights]\nrho1 = 2.0\n")
+    base = ["--scenario", str(f), "-n", "2", "--no-plot", "--no-progress"]
+    assert lyapunov_cmd.main(base + ["--rho1", "1e13"]) == 2
+    err = one_line_error(capsys)
+    assert err.startswith("error: weights.rho1 must lie in") and "set by" not in err, err
+    assert lyapunov_cmd.main(["-n", "2", "--no-plot", "--no-progress", "--rho1", "0"]) == 2
+    assert one_line_error(capsys).startswith("error: weights.rho1 must lie in [1e-12, 1e+12]")
+
+
+def test_a_mission_owns_only_the_fields_it_sets(tmp_path, capsys):
+    """A [mission] sets the reference's inputs and start and the duration, not every
+    [reference] key: the file's omega_ud = nan is the file's. mission.APPLIED lists the
+    fields mission.apply changes (checked against what it changes)."""
+    f = tmp_path / "m.toml"
+    f.write_text('preset = "fast"\n[reference]\nomega_ud = nan\n[mission]\n'
+                 "waypoints = [[0.0, 0.0], [50.0, 0.0]]\nspeeds = [3.0]\n")
+    assert sim_cmd.main(["--scenario", str(f), "--no-plot"]) == 2
+    assert one_line_error(capsys) == (f"error: reference.omega_ud must be finite: got nan; set "
+                                      f"by [reference] omega_ud in {f}\n")
+    import dataclasses
+    from odin import params
+    s = params.fast()
+    s2, _ = mission.apply(s, mission.Mission(waypoints=((0.0, 0.0), (60.0, 20.0),
+                                                        (0.0, 40.0)), speeds=(3.0, 3.5)))
+    changed = {(g.name, k.name) for g in dataclasses.fields(s)
+               for k in dataclasses.fields(getattr(s, g.name))
+               if getattr(getattr(s, g.name), k.name) != getattr(getattr(s2, g.name), k.name)}
+    declared = {(g, k) for g, keys in mission.APPLIED.items() for k in keys}
+    assert changed <= declared and len(changed) >= 5, (changed, declared)
 
 
 def test_the_file_is_named_through_every_command(nan_k4, capsys):
@@ -86,36 +197,21 @@ def test_the_file_is_named_through_every_command(nan_k4, capsys):
     montecarlo, whose validation is its own."""
     assert montecarlo_cmd.main(["--scenario", str(nan_k4), "-n", "2", "--no-progress",
                                 "--no-plot"]) == 2
-    assert f"(set by [gains] k4 in {nan_k4})" in one_line_error(capsys)
+    assert one_line_error(capsys).endswith(f"; set by [gains] k4 in {nan_k4}\n")
 
 
-def test_a_message_on_a_key_the_file_does_not_set_is_left_as_it_is(nan_k4):
-    """Only a key the file sets, and no option replaced, is attributed to it; a message that
-    does not begin with a parameter (a condition of the design) is left alone."""
+def test_a_message_on_a_key_the_file_does_not_set_is_left_as_it_is(tmp_path):
+    """Only a key the file set, as read when the scenario was loaded (the file is not read
+    again: it may have changed, or become a FIFO), and no option replaced, is attributed
+    to it; a message that names none (a condition of the design) is left alone."""
     class Args:
-        _scenario_file = nan_k4
-        _options_set = {("solver", "dt")}
+        _scenario_file = tmp_path / "gone.toml"        # does not exist any more
+        _scenario_tables = {"gains": {"k4": float("nan")}, "solver": {"dt": 0.1}}
+        _options_set = {("solver", "t_final")}
+        _argv = ["odin", "sim"]
     a = Args()
-    assert cli._set_in_file(a, "gains.k4 must be finite: got nan") == f"[gains] k4 in {nan_k4}"
+    f = a._scenario_file
+    assert cli._set_in_file(a, "gains.k4 must be finite: got nan") == f"[gains] k4 in {f}"
     assert cli._set_in_file(a, "gains.k3 must be finite: got nan") is None
     assert cli._set_in_file(a, "solver.dt = 0.1 s exceeds solver.t_final = 0.01 s") is None
-    assert cli._set_in_file(a, "condition (47) fails: gains.k4 ...") is None
-
-
-def test_the_certificate_library_refuses_what_its_command_refuses():
-    """odin.certificate.family (every caller of certify passes it) checks the loads and the
-    phases itself: a Python caller with a true load on its bound got H at a state that does
-    not exist (every estimate at a true load the observers cannot hold), with only a warning,
-    and --phases' bounds were the command's alone."""
-    from odin import certificate, lyapunov, params
-    s = params.paper()
-    on_bound = s.replace(loads={"tau_Eu": s.bounds.tau_Eu_max})
-    with pytest.raises(lyapunov.LoadOutsideBoundsError, match=r"loads.tau_Eu = .* lies on the "
-                       r"upper end of its bounds"):
-        certificate.family(certificate.Case(on_bound, "state", "line"))
-    for n, says in ((3, "--phases must be a whole number >= 4: got 3"),
-                    (True, "--phases must be a whole number >= 4: got True"),
-                    (10_001, "--phases 10,001 exceeds the cap of 10,000")):
-        with pytest.raises(params.ParameterError) as e:
-            certificate.family(certificate.Case("paper", "state", "circle"), n_phases=n)
-        assert str(e.value).startswith(says), e.value
+    assert cli._set_in_file(a, "condition (47) fails: ||(k21 + 1, k22 + 2)|| = 3") is None

@@ -55,7 +55,7 @@ def test_gains_positive(g):
 
 
 def test_beta_at_least_two():
-    with pytest.raises(params.ParameterError, match=r"Lemma 3.3 needs beta_r1 >= 2: got 1.5"):
+    with pytest.raises(params.ParameterError, match=r"Lemma 3.3 needs gains.beta_r1 >= 2: got 1.5"):
         params.validate(bad(gains={"beta_r1": 1.5}))
 
 

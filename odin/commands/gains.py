@@ -231,8 +231,11 @@ def _checked(s, lib=None):
 
 def _table(items):
     scen = [_table_item(item) for item in items]
-    for s in scen:   # every item is checked before the first (slow) row
-        params.validate(s)
+    for item, s in zip(items, scen):   # every item is checked before the first (slow) row
+        try:
+            params.validate(s)
+        except params.ParameterError as e:
+            raise params.ParameterError(f"PRESET_OR_FILE {item}: {e}") from None
     print("| gains | slowest time constant, line (s) | circle (s) | all errors < 1e-3 from (s) "
           "| peak \\|tau_u\\| (N) | peak \\|tau_r\\| (N m) | int(‖X1e‖² + ψ_e²) dt "
           "| int t(‖X1e‖² + ψ_e²) dt |")

@@ -48,8 +48,11 @@ def run(a):
     s = cli.scenario(a)
     params.validate_choices(s)          # the file's words, before state feedback is chosen
     s = s.replace(solver={"feedback": "state"})
-    rho = {f"rho{k}": getattr(a, f"rho{k}") for k in (1, 2, 3) if getattr(a, f"rho{k}")}
+    rho = {f"rho{k}": getattr(a, f"rho{k}") for k in (1, 2, 3)
+           if getattr(a, f"rho{k}") is not None}
     s = s.replace(weights=rho)
+    cli.set_by_option(a, "solver", "feedback")
+    cli.set_by_option(a, "weights", *rho)
     params.validate(s)
     _check_estimates(s, scales)
     out = cli.outdir(a)

@@ -220,9 +220,11 @@ def _rerun_value(v):
 
 def _ranges(a):
     """Departure ranges: the scenario file's [draws] table, then --draw (which wins)."""
-    items = []
+    file_draws = ()
     if getattr(a, "scenario", None) is not None:
-        items += scenario_mod.load_draws(cli.scenario_path(a.scenario))
+        path = cli.scenario_path(a.scenario)
+        file_draws = montecarlo.parse_draws(scenario_mod.load_draws(path),
+                                            where=f"{path}: [draws]")
     cli_draws = montecarlo.parse_draws(a.draw or ())
     twice = cli.given_twice(f"{g}.{k}" for g, k, _, _ in cli_draws)
     if twice:
@@ -237,7 +239,7 @@ def _ranges(a):
             f"{both[0]} is both set (--departure) and drawn (--draw): a drawn value replaces "
             "the set one in every run; give one of the two")
     merged = {}
-    for g, k, lo, hi in montecarlo.parse_draws(items) + cli_draws:
+    for g, k, lo, hi in file_draws + cli_draws:
         merged[(g, k)] = (g, k, lo, hi)
     return tuple(merged.values())
 

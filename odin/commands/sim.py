@@ -65,6 +65,7 @@ def scenario_from_args(args):
     s = cli.scenario(args)
     if args.observer_init is not None:
         s = s.replace(initial={"observer_init": args.observer_init})
+        cli.set_by_option(args, "initial", "observer_init")
     return s
 
 
