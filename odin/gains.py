@@ -1,4 +1,4 @@
-"""odin gains (odin gains): is a gain set admissible, how fast does it converge, and better gains.
+"""odin gains: is a gain set admissible, how fast does it converge, and better gains.
 
 ``check`` prints condition (10) and (47) with their margins, eps0 of (48), the bound (41) on
 |tau_u*|, r_d^max, and the local convergence of the closed loop: the eigenvalues of its

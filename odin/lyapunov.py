@@ -1,4 +1,4 @@
-"""odin lyapunov (odin lyapunov): where does V4' < 0 hold? (Theorem 4.1 rests on it.)
+"""odin lyapunov: where does V4' < 0 hold? (Theorem 4.1 rests on it.)
 
 Samples the tracking-error space of the state-feedback loop (X1e, X2e, psi_e, r_e, and the
 estimate errors tau~, zero or not), maps each point to a closed-loop state on the straight-line
@@ -53,13 +53,13 @@ def check_work(n, scales, figure=True):
     points = 4 * n * len(scales)
     if points <= MAX_POINTS:
         return
-    points = params.as_float(points)       # any integer: -n of 400 digits too
+    many = params.format_count(points, grouped=True)    # any integer: -n of 400 digits too
+    points = params.as_float(points)
     memory = BYTES_PER_N * params.as_float(n) + (BYTES_PER_FIGURE_POINT * points if figure
                                                  else 0)
-    many = f"{points:.4g}" if math.isfinite(points) else "more than 1e300"
     raise params.ParameterError(
         f"-n x 4 rows x {len(scales)} --scales = {params.format_count(n, grouped=True)} x 4 x "
-        f"{len(scales)} = {many} sampled points, more than the cap of {MAX_POINTS:.3g}: they would take about "
+        f"{len(scales)} = {many} sampled points, more than the cap of {MAX_POINTS:,}: they would take about "
         f"{params.format_duration(points * SECONDS_PER_POINT)} at "
         f"{SECONDS_PER_POINT * 1e6:g} us a point and about {params.format_bytes(memory)} of "
         f"memory{' (with the figure; --no-plot keeps less)' if figure else ''}; lower -n "

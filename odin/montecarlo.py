@@ -1,12 +1,15 @@
-"""odin montecarlo (odin montecarlo): test the global tracking claim on many random runs.
+"""odin montecarlo: test the global tracking claim on many random runs.
 
 Each run draws an initial position in a disc around the reference's start, an initial heading
 in [-3 pi, 3 pi] (errors beyond +-pi are the interesting global cases), initial velocities,
 true loads uniformly inside their bounds (8) and, with --vary-gains, gains that satisfy (47).
 Run i is drawn from its own seed sequence (seed, i), so it is the same whatever -n is and
-wherever it runs. Runs are integrated in chunks by a mapped CVODES integrator (CasADi
-Function.map with threads on all cores) or, with --scheduler, on a Dask cluster; only one
-summary row per run is kept (streamed to summary.csv), never the trajectories.
+wherever it runs. Runs are integrated in chunks on threads over all cores (or, with
+--scheduler, on a Dask cluster): each chunk one C call of the integrator that `auto` chooses
+(dop853; adams with --integrator adams) over whole runs, then one of the diagnostics at every
+sample; CVODES (--integrator cvodes, a stiff loop, or the serialized backend) runs the chunk
+as a mapped CasADi function. Only one summary row per run is kept (streamed to summary.csv),
+never the trajectories.
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Writing a run: NPZ and CSV time series and a JSON metadata record, set in place atomically.
 
-Columns (CSV) and arrays (NPZ) are named in README.md, section "Output files".
+Columns (CSV) and arrays (NPZ) are named in docs/usage.md, section "Output files".
 
 Every command writes its results through ``OutputSet``: the files go into a temporary folder
 next to the output folder, and only when every one of them is complete are they moved into

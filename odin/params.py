@@ -497,6 +497,16 @@ def _finite_all(prefix, obj):
             _finite(f"{prefix}.{f.name}", val)
 
 
+def format_exact(x):
+    """A float in the fewest significant digits (at least 6, as %g) that give it back exactly:
+    a value just beyond a cap is never printed as the cap (1000001, not 1e+06)."""
+    for digits in range(6, 18):
+        text = f"{x:.{digits}g}"
+        if float(text) == x:
+            return text
+    return repr(x)
+
+
 def format_duration(sec):
     """A duration in seconds, with the largest unit it reaches (min, h, days, years) beside:
     '3e+04 s (8.33 h)'. For the work estimates of the caps."""
@@ -705,7 +715,7 @@ def check_work(s: Scenario):
     if c.sample_time is None:
         if so.t_final > MAX_T_FINAL:
             raise ParameterError(
-                f"solver.t_final (--t-final) = {so.t_final:g} s exceeds the cap of "
+                f"solver.t_final (--t-final) = {format_exact(so.t_final)} s exceeds the cap of "
                 f"{MAX_T_FINAL:g} s of simulated time: at about 15 integrator steps per "
                 f"simulated second that is {15 * so.t_final:.3g} steps; split the run or "
                 "shorten it")

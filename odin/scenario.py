@@ -226,7 +226,8 @@ def from_dict(data: dict, path="<dict>") -> params.Scenario:
     for group, table in data.items():
         if group not in _GROUP_TYPES:
             raise ScenarioFileError(f"{path}: unknown key {group!r}; the tables are "
-                                    f"{sorted(_GROUP_TYPES)} and the key 'preset'")
+                                    f"{sorted(_GROUP_TYPES | {'draws': 0, 'mission': 0})} "
+                                    "and the key 'preset'")
         if not isinstance(table, dict):
             raise ScenarioFileError(f"{path}: {group!r} must be a table [{group}]")
         current = getattr(base, group)

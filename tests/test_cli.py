@@ -87,7 +87,7 @@ def test_every_option_is_explained_and_lists_its_choices():
         assert name in sigma.help
 
 
-OWN_DEFAULTS = ("t_final", "sample_time", "substeps", "rtol", "atol")
+OWN_DEFAULTS = ("t_final", "sample_time", "substeps", "rtol", "atol", "feedback")
 
 
 def test_shared_options_have_one_definition():

@@ -212,3 +212,5 @@ def test_the_help_states_the_defaults_the_comparison_runs():
                       "substeps": s.controller.substeps, "rtol": s.solver.rtol,
                       "atol": s.solver.atol}
     assert (stated["t_final"], stated["sample_time"], stated["substeps"]) == (60, 0.02, 20)
+    # compare takes no --scenario: its feedback default is its base's, not "the scenario's"
+    assert helps["feedback"].endswith(f"default: {s.solver.feedback}"), helps["feedback"]

@@ -157,8 +157,8 @@ def test_too_many_points_are_refused_at_once(capsys):
     assert cli_main(["lyapunov", "-n", "100000000", "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert time.monotonic() - t0 < 5
-    assert err.startswith("error: -n x 4 rows x 3 --scales = 100,000,000 x 4 x 3 = 1.2e+09 "
-                          "sampled points, more than the cap of 1.2e+07")
+    assert err.startswith("error: -n x 4 rows x 3 --scales = 100,000,000 x 4 x 3 = "
+                          "1,200,000,000 sampled points, more than the cap of 12,000,000")
     assert "about 3e+04 s (8.33 h)" in err and "about 129 GB of memory" in err
     assert "at most 1,000,000 with 3 scales" in err
     assert cli_main(["lyapunov", "-n", "100000000", "--no-plot"]) == 2

@@ -367,7 +367,7 @@ def test_a_cc_that_is_no_compiler_is_named_as_such(cc, says, monkeypatch):
 
 @pytest.mark.parametrize("argv, says", [
     (["lyapunov", "-n", "1" + "0" * 400],
-     "= more than 1e300 sampled points, more than the cap of 1.2e+07: they would take about "
+     "= 1e401 sampled points, more than the cap of 12,000,000: they would take about "
      "more than 1e300 s"),
     (["certificate", "--phases", "1" + "0" * 400],
      "--phases 1e400 exceeds the cap of 10,000: the SDPs and the exact check of the circle "

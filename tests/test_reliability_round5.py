@@ -215,3 +215,28 @@ def test_a_message_on_a_key_the_file_does_not_set_is_left_as_it_is(tmp_path):
     assert cli._set_in_file(a, "gains.k3 must be finite: got nan") is None
     assert cli._set_in_file(a, "solver.dt = 0.1 s exceeds solver.t_final = 0.01 s") is None
     assert cli._set_in_file(a, "condition (47) fails: ||(k21 + 1, k22 + 2)|| = 3") is None
+
+
+def test_a_value_just_beyond_a_cap_is_not_printed_as_the_cap(capsys):
+    """--t-final 1000001 read '= 1e+06 s exceeds the cap of 1e+06 s'; lyapunov -n 1000001
+    '1.2e+07 sampled points, more than the cap of 1.2e+07'. By hand: 4 rows x 3 scales x
+    1,000,001 = 12,000,012."""
+    from odin import params
+    assert [params.format_exact(x) for x in (1000001.0, 1e9, 0.1, 1000000.5, 60.0)] == \
+        ["1000001", "1e+09", "0.1", "1000000.5", "60"]
+    assert sim_cmd.main(["--t-final", "1000001", "--dt", "100", "--no-plot"]) == 2
+    assert one_line_error(capsys).startswith("error: solver.t_final (--t-final) = 1000001 s "
+                                             "exceeds the cap of 1e+06 s")
+    from odin.commands import lyapunov as lyapunov_cmd
+    assert lyapunov_cmd.main(["-n", "1000001", "--no-plot"]) == 2
+    assert "= 12,000,012 sampled points, more than the cap of 12,000,000:" in \
+        one_line_error(capsys)
+
+
+def test_an_unknown_table_names_every_table_a_scenario_file_takes(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text("[gainz]\nk4 = 1.0\n")
+    with pytest.raises(scenario.ScenarioFileError) as e:
+        scenario.load(f)
+    assert "'draws'" in str(e.value) and "'mission'" in str(e.value) and \
+        "unknown key 'gainz'" in str(e.value)

@@ -44,7 +44,8 @@ def configure(p):
                          "sample_time": f"{compare.TS:g}",
                          "substeps": f"Ts / {compare.SUBSTEP * 1e3:g} ms "
                                      f"({compare.substeps(compare.TS)})",
-                         "rtol": f"{compare.TOL:g}", "atol": f"{compare.TOL:g}"})
+                         "rtol": f"{compare.TOL:g}", "atol": f"{compare.TOL:g}",
+                         "feedback": "output"})
     p.add_argument("--budget", type=int, default=compare.BUDGET,
                    help=f"closed-loop evaluations of the tuning per contender, the same for "
                         f"each (default {compare.BUDGET}; 0: the hand designs)")

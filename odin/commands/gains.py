@@ -51,7 +51,7 @@ def configure(p):
                    help="also write the tuned scenario to FILE, replacing it if it exists "
                         "(`make tune` uses --save scenarios/tuned.toml)")
     t.add_argument("--verbose", action="store_true", help="show IPOPT's own output")
-    tb = sub.add_parser("table", help="measure and print the comparison table of the README",
+    tb = sub.add_parser("table", help="measure and print the comparison table of gain sets (docs/gains.md)",
                         description="slowest time constants, time to 1e-3, peak controls and "
                                     "the tuning objectives for presets and scenario files "
                                     "(output feedback, 60 s unless a file says otherwise)")

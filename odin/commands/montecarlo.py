@@ -42,8 +42,8 @@ def configure(p):
                    help="initial positions uniform in a disc of this radius, m (default 50)")
     p.add_argument("--vary-gains", action="store_true",
                    help="also draw K1, K2 (satisfying (47)), k3, k4")
-    p.add_argument("--chunk", type=int, default=64, help="runs per mapped integrator call "
-                                                         "(default 64)")
+    p.add_argument("--chunk", type=int, default=64, help="runs per integrator call, the unit "
+                   "of work of a thread or a Dask task (default 64)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on the Dask distributed cluster at ADDRESS (extra 'dask'); "
                         "each chunk runs on one thread of a worker")
