@@ -47,10 +47,12 @@ def test_every_reader_of_a_scenario_file_checks_it(read, content, says, tmp_path
      "mission file as UTF-8"),
     ("nothere.toml", None, "--mission {f}: no such mission file"),
     ("adir", "dir", "--mission {f}: is a directory, not a mission file"),
-    ("fifo.toml", "fifo", "--mission {f}: not a regular file"),    # open() blocked for ever
     # a multi-line array's rows are not table headers ("key 'speeds' in [50.0, 0.0],]")
     ("m.toml", b"waypoints = [\n  [0.0, 0.0],\n  [50.0, 0.0],\n]\nspeeds = [3.0]\n"
      b"speeds = [2.0]\n",
+     "--mission {f}: not valid TOML: key 'speeds' is given twice (lines 5 and 6)"),
+    # a row that reads like a header on its own line
+    ("m.toml", b"waypoints = [\n  [0.0, 0.0],\n  [50.0]\n]\nspeeds = [3.0]\nspeeds = [2.0]\n",
      "--mission {f}: not valid TOML: key 'speeds' is given twice (lines 5 and 6)"),
 ])
 def test_a_mission_file_is_checked_by_the_same_reader(name, content, says, tmp_path):
@@ -59,8 +61,6 @@ def test_a_mission_file_is_checked_by_the_same_reader(name, content, says, tmp_p
     f = tmp_path / name
     if content == "dir":
         f.mkdir()
-    elif content == "fifo":
-        os.mkfifo(f)
     elif content is not None:
         f.write_bytes(content)
     with pytest.raises(mission.MissionError) as e:
@@ -68,6 +68,30 @@ def test_a_mission_file_is_checked_by_the_same_reader(name, content, says, tmp_p
     assert str(e.value).startswith(says.format(f=f)), e.value
     if "TOML" in says:
         assert str(e.value).endswith("; a mission file is TOML or CSV (.csv)")
+
+
+def test_a_fifo_as_a_mission_file_is_refused_at_once(tmp_path):
+    """`--mission f.toml` where f.toml is a FIFO: open() blocked for ever. The call runs in a
+    thread so that the test fails in seconds, not at the suite's time limit, if it blocks."""
+    import threading
+    f = tmp_path / "fifo.toml"
+    os.mkfifo(f)
+    said = []
+
+    def load():
+        try:
+            mission.load(f)
+        except mission.MissionError as e:
+            said.append(str(e))
+    t = threading.Thread(target=load, daemon=True)
+    t.start()
+    t.join(10)
+    if t.is_alive():       # unblock the reader, then fail
+        with open(f, "w"):
+            pass
+        pytest.fail("mission.load blocked on a FIFO")
+    assert said == [f"--mission {f}: not a regular file (a device, a FIFO or a socket); give "
+                    "the mission file itself"]
 
 
 @pytest.mark.parametrize("text, line", [
