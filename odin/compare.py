@@ -56,9 +56,17 @@ MAX_WORK = 86_400.0   # s: a comparison estimated beyond a day of work is refuse
 
 def base(feedback="output", t_final=T_FINAL, Ts=TS, rtol=TOL, atol=TOL):
     """Section 6 with the fast preset's gains, sampled at Ts with 1-ms controller sub-steps,
-    plant tolerances 1e-8 (the comparison's nominal scenario)."""
+    plant tolerances 1e-8 (the comparison's nominal scenario); validated (the sample time
+    positive, finite and at most t_final, ...): ParameterError naming the value."""
+    if not (isinstance(Ts, (int, float)) and not isinstance(Ts, bool) and math.isfinite(Ts)
+            and Ts > 0):
+        raise params.ParameterError(f"compare.base: Ts must be a positive finite number of "
+                                    f"seconds (controller.sample_time): got {Ts!r}")
     s = params.fast(feedback=feedback, t_final=t_final, rtol=rtol, atol=atol, dt=Ts)
-    return s.replace(controller={"sample_time": Ts, "substeps": substeps(Ts)})
+    s = s.replace(controller={"sample_time": Ts, "substeps": substeps(Ts)})
+    params.validate_numbers(s)
+    params.check_controller(s.controller, s.solver.t_final)
+    return s
 
 
 def substeps(Ts):
@@ -108,6 +116,9 @@ def _mission(depart, m=None):
 
 def scenario_of(name, b):
     """(scenario, mission plan or None) of SCENARIOS[name] on the base b."""
+    if name not in SCENARIOS:
+        raise params.ParameterError(f"compare: no scenario {name!r}; the scenarios are "
+                                    f"{', '.join(SCENARIOS)}")
     out = SCENARIOS[name][1](b)
     return out if isinstance(out, tuple) else (out, None)
 
@@ -291,6 +302,8 @@ def mission_metrics(r, plan):
 
 def settling_time(t, e, tol):
     """The first sample time from which e stays below tol to the end (NaN: never)."""
+    if len(t) == 0:
+        return math.nan
     above = np.nonzero(np.asarray(e) >= tol)[0]
     if len(above) == 0:
         return float(t[0])

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import threading
 
 import casadi as ca
 import numpy as np
@@ -71,9 +72,21 @@ class Result:
     at_limit: np.ndarray | None = None
 
     def state(self, name):
+        """The samples of state ``name`` (one of state_names)."""
+        if name not in self.state_names:
+            raise errors.InputError(f"Result.state({name!r}): no such state; the states are "
+                                    f"{', '.join(self.state_names)}")
         return self.x[:, self.state_names.index(name)]
 
     def series(self, output, element):
+        """The samples of ``element`` of diagnostics output ``output`` (diag_names)."""
+        if output not in self.diag_names:
+            raise errors.InputError(f"Result.series({output!r}, ...): no such output; the "
+                                    f"outputs are {', '.join(self.diag_names)}")
+        if element not in self.diag_names[output]:
+            raise errors.InputError(f"Result.series({output!r}, {element!r}): no such "
+                                    f"element; {output} has "
+                                    f"{', '.join(self.diag_names[output])}")
         return self.diag[output][:, self.diag_names[output].index(element)]
 
 
@@ -164,9 +177,12 @@ _INTEGRATORS = {}
 
 
 def segment_integrator(lib, fname, t0, tout, opts):
-    """CVODES over one segment, built once per (library, function, times, options): building
-    costs about as much as a 60-s run, so repeated runs reuse it."""
-    key = (str(lib.path), lib.backend, lib.saturation, fname, float(t0), tuple(tout),
+    """CVODES over one segment, built once per (library, function, times, options) and
+    thread: building costs about as much as a 60-s run, so repeated runs reuse it; a CasADi
+    integrator holds its memory, so two threads calling one at once corrupt each other (a
+    crash, or wrong states without an error), and each thread gets its own."""
+    key = (threading.get_ident(), str(lib.path), lib.backend, lib.saturation, fname,
+           float(t0), tuple(tout),
            tuple(sorted(opts.items())))
     integ = _INTEGRATORS.get(key)
     if integ is None:
@@ -188,7 +204,7 @@ def _simulate(scenario, lib, validate):
     if validate:
         params.validate(scenario)
     so = scenario.solver
-    lib = lib or loader.library(so.saturation)
+    lib = loader.library_for(so.saturation, lib)
     fname = ("ode_" if so.plant == "reduced" else "ode_full_") + params.SUFFIX[so.feedback]
     grid = output_grid(scenario)
     x = initial_state(lib, scenario)

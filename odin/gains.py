@@ -170,7 +170,7 @@ def check(s, lib=None, file=None):
         say(f"local convergence, line and circle: not defined: {undefined}")
         report["local_convergence"] = f"not defined: {undefined}"
         return True, report
-    lib = lib or loader.library(s.solver.saturation)
+    lib = loader.library_for(s.solver.saturation, lib)
     modes = local_modes(lib, s)
     diverging = []
     for seg, m in modes.items():
@@ -360,7 +360,7 @@ def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse
     silent unless ``verbose``; ``progress(k, J, z)`` is called at every iteration.
     Returns (tuned scenario, solver stats)."""
     check_varpi0(s, varpi0)
-    lib = lib or loader.library(s.solver.saturation)
+    lib = loader.library_for(s.solver.saturation, lib)
     z, J, tau = build_problem(lib, s, objective)
     eu, ev = s.bounds.tau_El_max()
     tud = min(abs(t) for t in s.reference.tau_ud_values())
@@ -396,7 +396,7 @@ def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse
 
 def table_row(s, lib=None):
     """Measured numbers of a scenario for the README table."""
-    lib = lib or loader.library(s.solver.saturation)
+    lib = loader.library_for(s.solver.saturation, lib)
     undefined = lyapunov.why_undefined(s)
     modes = {"line": None, "circle": None} if undefined else local_modes(lib, s)
     r = core.simulate(s, lib)

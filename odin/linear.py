@@ -44,7 +44,7 @@ def error_dynamics(s: params.Scenario = None, lib: loader.Library = None):
     loads (tau_Eu, tau_Ev, tau_Er), outputs (X1e1, X1e2); see the module docstring."""
     control = _control()
     s = s or params.fast()
-    lib = lib or loader.library(s.solver.saturation)
+    lib = loader.library_for(s.solver.saturation, lib)
     mode = s.solver.feedback
     F = lib.function(f"ode_{params.SUFFIX[mode]}")
     names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
@@ -74,7 +74,7 @@ def plant(s: params.Scenario = None, u0: float = None, psi0: float = 0.0,
     through the compiled plant's generated Jacobian."""
     control = _control()
     s = s or params.paper()
-    lib = lib or loader.library(s.solver.saturation)
+    lib = loader.library_for(s.solver.saturation, lib)
     f = lib.function("plant")
     u0 = s.reference.tau_ud0 / s.vehicle.d_l if u0 is None else u0
     x0 = np.array([0.0, 0.0, psi0, u0, 0.0, 0.0])

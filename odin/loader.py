@@ -385,13 +385,26 @@ class Library:
         return self._cache[name]
 
     def names(self, function: str, io: str, arg: str):
-        """Ordered element names of input or output ``arg`` of ``function``."""
+        """Ordered element names of input or output ``arg`` of ``function``: a new list (a
+        caller that sorts or extends it, a Result's state_names, leaves the library's alone)."""
         for n, elements in self.entry["functions"][function][io]:
             if n == arg:
-                return elements
+                return list(elements)
         raise KeyError(f"{function} has no {io[:-1]} {arg!r}")
 
 
 @functools.lru_cache(maxsize=None)
 def library(saturation: str = None, backend: str = "auto") -> Library:
     return Library(saturation, backend)
+
+
+def library_for(saturation: str, lib: Library = None, backend: str = "auto") -> Library:
+    """``lib`` when given (its saturation must be the scenario's ``saturation``: a library of
+    another one would run another controller, silently), else library(saturation, backend)."""
+    if lib is None:
+        return library(saturation, backend)
+    if lib.saturation != saturation:
+        raise errors.InputError(f"lib is the library of saturation {lib.saturation!r}, the "
+                                f"scenario's solver.saturation is {saturation!r}: give "
+                                f"loader.library({saturation!r}) or set solver.saturation")
+    return lib

@@ -44,11 +44,12 @@ import csv
 import dataclasses
 import io
 import math
+import numbers
 import pathlib
 
 import numpy as np
 
-from . import errors, params, scenario
+from . import errors, loader, params, scenario
 
 MAX_WAYPOINTS = 64      #: the most waypoints a mission may have (the C guidance's arrays)
 RK4_H_CONTINUOUS = 0.005  #: longest RK4 sub-step of the reference for the continuous loop, s
@@ -86,6 +87,20 @@ class Mission:
     guidance_period: float = None
     leg_deadline_factor: float = 3.0
     name: str = "mission"
+
+    def __post_init__(self):
+        """NumPy arrays and numbers as the tuples and floats a Mission holds (what is not a
+        number stays as given, for settings() to refuse by name)."""
+        def plain(x):
+            if isinstance(x, np.ndarray):
+                x = x.tolist()
+            if isinstance(x, (list, tuple)):
+                return tuple(plain(v) for v in x)
+            return float(x) if _real(x) and not isinstance(x, int) else x
+        for key in ("waypoints", "speeds", "speed", "acceptance_radius", "loiter_radius",
+                    "loiter_time", "lookahead", "tau_rd_max", "heading_gain",
+                    "guidance_period", "leg_deadline_factor"):
+            object.__setattr__(self, key, plain(getattr(self, key)))
 
     def as_dict(self):
         d = dataclasses.asdict(self)
@@ -233,7 +248,7 @@ def from_table(table, where="[mission]") -> Mission:
                                f"{', '.join(PATTERNS)})")
         pattern = dict(pattern)
         kind = pattern.pop("type")
-        if kind not in PATTERNS:
+        if not isinstance(kind, str) or kind not in PATTERNS:
             raise MissionError(f"{where} pattern type {kind!r} is not one of "
                                f"{', '.join(PATTERNS)}")
         allowed = _pattern_keys(PATTERNS[kind])
@@ -400,9 +415,23 @@ class Plan:
                 "guidance_samples": int(len(self.t))}
 
 
+def _real(x):
+    """A real number that is not a bool (NumPy's included)."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
 def settings(s: params.Scenario, m: Mission) -> dict:
     """The numbers of the guidance for mission m on scenario s (defaults filled in), checked:
-    every problem is a MissionError naming the waypoint, leg or key and the numbers."""
+    every problem is a MissionError naming the waypoint, leg or key and the numbers. The
+    scenario's numbers and controller are checked first (the plan divides by them, and its
+    guidance runs controller.substeps RK4 steps a sample): ParameterError naming them."""
+    params.validate_numbers(s)
+    params.check_controller(s.controller, s.solver.t_final)
+    n_max = loader.manifest()["saturations"].get(s.solver.saturation, {}).get("substeps_max")
+    if n_max is not None and s.controller.substeps > n_max:
+        raise params.ParameterError(f"controller.substeps = {s.controller.substeps} exceeds "
+                                    f"the generated step's maximum {n_max} "
+                                    "(derive/sampled.py)")
     v = s.vehicle
     wps = m.waypoints
     if not isinstance(wps, (tuple, list)) or len(wps) < 2:
@@ -412,8 +441,8 @@ def settings(s: params.Scenario, m: Mission) -> dict:
         raise MissionError(f"mission: {len(wps)} waypoints, more than MAX_WAYPOINTS = "
                            f"{MAX_WAYPOINTS}")
     for i, w in enumerate(wps):
-        if len(w) != 2 or not all(isinstance(c, (int, float)) and not isinstance(c, bool)
-                                  and math.isfinite(c) for c in w):
+        if not isinstance(w, (tuple, list)) or len(w) != 2 or \
+                not all(_real(c) and math.isfinite(c) for c in w):
             raise MissionError(f"mission: waypoint {i} must be two finite numbers (x, y) in m: "
                                f"got {w!r}")
         for name, c in zip("xy", w):
@@ -427,15 +456,22 @@ def settings(s: params.Scenario, m: Mission) -> dict:
                                f"{wps[i + 1][1]:g}) repeats waypoint {i}: a leg of length 0")
     for key in ("acceptance_radius", "loiter_radius", "loiter_time", "leg_deadline_factor"):
         val = getattr(m, key)
-        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+        if not (_real(val) and math.isfinite(val) and val > 0):
             raise MissionError(f"mission: {key} must be a positive finite number: got {val!r}")
     for key in ("lookahead", "tau_rd_max", "heading_gain", "speed", "guidance_period"):
         val = getattr(m, key)
-        if val is not None and not (math.isfinite(val) and val > 0):
+        if val is not None and not (_real(val) and math.isfinite(val) and val > 0):
             raise MissionError(f"mission: {key} must be a positive finite number: got {val!r}")
+    if m.speeds is not None and not (isinstance(m.speeds, (tuple, list)) and
+                                     all(_real(u) for u in m.speeds)):
+        raise MissionError(f"mission: speeds must be a list of numbers (m/s), one per leg: "
+                           f"got {m.speeds!r}")
     if m.loiter_direction not in (1, -1):
         raise MissionError(f"mission: loiter_direction must be 1 or -1: got "
                            f"{m.loiter_direction!r}")
+    if m.speeds is not None and m.speed is not None:
+        raise MissionError(f"mission: give speeds (one per leg) or speed (every leg), not "
+                           f"both: got speeds = {m.speeds!r} and speed = {m.speed!r}")
     n_legs = len(wps) - 1
     default_u = m.speed if m.speed is not None else s.reference.tau_ud0 / v.d_l
     speeds = m.speeds if m.speeds is not None else (default_u,) * n_legs
@@ -646,6 +682,8 @@ def plan(s: params.Scenario, m: Mission, engine="auto") -> Plan:
     every guidance sample and (9) between them. engine: 'c' (odin.guidance_c), 'python', or
     'auto' (C when a compiler is there). Raises MissionError when a condition fails or the
     reference misses an acceptance circle within its deadline."""
+    if engine not in ("auto", "c", "python"):
+        raise MissionError(f"mission: engine must be 'auto', 'c' or 'python': got {engine!r}")
     cfg = settings(s, m)
     z0 = initial_reference(s, m) + [cfg["tau_ud_cmd"][0], 0.0, 0.0]
     total = sum(_deadlines(m, cfg)) + m.loiter_time

@@ -19,6 +19,7 @@ import csv
 import functools
 import json
 import math
+import numbers
 import os
 import pathlib
 import shlex
@@ -402,7 +403,11 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
     ``out_csv`` are exactly those in ``into``). ``start``, ``head``: a resumed sweep (resume)
     runs only runs start..n-1 and writes ``head`` (the header and the rows already done, as
     they were) instead of the header; ``into`` then holds those rows already."""
+    _check_sweep(n, seed, radius, chunk, start)
     check_size(n, base)
+    if ranges:   # the ranges' corners decide every drawn run (check_draw_ranges)
+        ranges = _checked_ranges(ranges)
+        check_draw_ranges(Draws(base, seed, radius, vary_gains, draws=ranges))
     if base.solver.integrator == "rodas":
         raise params.ParameterError("solver.integrator = rodas (--integrator rodas) runs the "
                                     "continuous loop only; the Monte Carlo takes auto, cvodes, "
@@ -410,6 +415,42 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
     with errors.watching_sigint():
         return _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress,
                       backend, [] if into is None else into, ranges, start, head)
+
+
+def _whole(x):
+    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
+
+
+def _check_sweep(n, seed, radius, chunk, start):
+    """sweep's own arguments (the command checks its options the same way, by their names)."""
+    for name, val, ok, need in (
+            ("n", n, _whole(n) and n >= 1, "a whole number >= 1"),
+            ("seed", seed, _whole(seed) and 0 <= seed <= params.SEED_MAX,
+             f"a whole number in [0, {params.SEED_MAX}]"),
+            ("chunk", chunk, _whole(chunk) and chunk >= 1, "a whole number >= 1"),
+            ("start", start, _whole(start) and 0 <= start <= (n if _whole(n) else 0),
+             "a whole number in [0, n]"),
+            ("radius", radius, isinstance(radius, numbers.Real) and not isinstance(radius, bool)
+             and 0 < radius <= params.MAX_MAGNITUDE, f"a number in (0, {params.MAX_MAGNITUDE:g}] m")):
+        if not ok:
+            raise params.ParameterError(f"montecarlo.sweep: {name} must be {need}: got {val!r}")
+
+
+def _checked_ranges(ranges):
+    """sweep's ``ranges`` ((group, key, lo, hi), ...) checked as parse_draws checks --draw."""
+    out = []
+    for item in ranges:
+        if not (isinstance(item, (tuple, list)) and len(item) == 4):
+            raise params.ParameterError(f"montecarlo.sweep: ranges must be (group, key, lo, hi) "
+                                        f"tuples: got {item!r}")
+        group, key, lo, hi = item
+        where = f"montecarlo.sweep: range {item!r}"
+        _check_departure_key("montecarlo.sweep: range", tuple(item), group, key)
+        if not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in (lo, hi)) \
+                or not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            raise params.ParameterError(f"{where}: needs finite lo <= hi")
+        out.append((group, key, float(lo), float(hi)))
+    return tuple(out)
 
 
 def _connect(scheduler):

@@ -9,9 +9,13 @@ so the mapping to the vectors the compiled code takes is by name, never by posit
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import numbers
 import warnings
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from . import errors
 
@@ -371,13 +375,22 @@ class Scenario:
 
     def replace(self, **groups):
         """A copy with whole groups or fields of groups replaced:
-        ``s.replace(gains={'k21': 500.0})``."""
+        ``s.replace(gains={'k21': 500.0})``. An unknown group or field, or a group that is
+        not of its type, is a ParameterError naming it; NumPy numbers become Python ones and
+        sequences of numbers tuples, as the fields hold them (``eta0=np.array(...)``)."""
         new = {}
         for g, val in groups.items():
-            if isinstance(val, dict):
-                renamed(g, val)
+            if g not in _GROUP_NAMES:
+                raise ParameterError(f"Scenario.replace: unknown group {g!r}; the groups are "
+                                     f"{', '.join(_GROUP_NAMES)}")
             cur = getattr(self, g)
-            new[g] = dataclasses.replace(cur, **val) if isinstance(val, dict) else val
+            if isinstance(val, dict):
+                new[g] = replaced_fields(g, cur, val)
+            elif isinstance(val, type(cur)):
+                new[g] = val
+            else:
+                raise ParameterError(f"Scenario.replace: {g} must be a dict of its fields or a "
+                                     f"{type(cur).__name__}: got {type(val).__name__}")
         return dataclasses.replace(self, **new)
 
     def true_loads(self) -> Loads:
@@ -399,6 +412,9 @@ class Scenario:
     def as_dict(self):
         return {f.name: dataclasses.asdict(getattr(self, f.name))
                 for f in dataclasses.fields(self)}
+
+
+_GROUP_NAMES = tuple(f.name for f in dataclasses.fields(Scenario))
 
 
 def _gain_condition_47(s: Scenario):
@@ -480,12 +496,28 @@ def _finite(name, val):
                              f"of parameters must stay inside the double range): got {val:g}")
 
 
+@functools.lru_cache(maxsize=None)
+def _preset_defaults():
+    """Scenario(): the shapes of the tuple fields (eta0, the schedules) to check against."""
+    return Scenario()
+
+
 def _finite_all(prefix, obj):
-    """Every number of a parameter group is finite, tuples and (time, value) pairs included."""
+    """Every number of a parameter group is finite, tuples and (time, value) pairs included;
+    a tuple field (eta0, a schedule of steps) of its shape."""
+    defaults = getattr(_preset_defaults(), prefix)
     for f in dataclasses.fields(obj):
-        val = getattr(obj, f.name)
-        if isinstance(val, str) or f.name == "max_num_steps":   # checked as an integer below
-            continue
+        val, like = getattr(obj, f.name), getattr(defaults, f.name)
+        if f.name in ("tau_rd_steps", "tau_ud_steps"):     # schedules
+            if not (isinstance(val, tuple) and all(isinstance(x, tuple) and len(x) == 2
+                                                   for x in val)):
+                raise ParameterError(f"{prefix}.{f.name} must be (time, value) pairs: got "
+                                     f"{str(val)[:80]}")
+        elif isinstance(like, tuple) and not (isinstance(val, tuple) and len(val) == len(like)):
+            raise ParameterError(f"{prefix}.{f.name} must be {len(like)} numbers: got "
+                                 f"{str(val)[:80]}")
+        if isinstance(f.default, str) or f.name == "max_num_steps":   # words: validate_choices;
+            continue                                                  # an integer: below
         if isinstance(val, tuple):
             for k, x in enumerate(val):
                 if isinstance(x, tuple):
@@ -675,7 +707,7 @@ def validate(s: Scenario):
             f"take about {format_bytes(n_samples * BYTES_PER_SAMPLE)} of memory; raise dt or "
             "shorten t_final")
     _check_events(s)
-    _check_controller(s.controller, so.t_final)
+    check_controller(s.controller, so.t_final)
     _check_departures(s)
     check_work(s)
     L = s.true_loads()
@@ -739,7 +771,9 @@ def check_work(s: Scenario):
                 "use fewer sea.components, a larger --sample-time or a shorter --t-final")
 
 
-def _check_controller(c: Controller, t_final):
+def check_controller(c: Controller, t_final):
+    """controller.sample_time (None, or positive, finite and at most t_final), substeps (a
+    whole number >= 1), delay (0 or 1): ParameterError naming the first that is not."""
     Ts, n = c.sample_time, c.substeps
     if Ts is not None:
         if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not math.isfinite(Ts) \
@@ -899,6 +933,39 @@ def _check_events(s):
                 f"the time resolution {TIME_RESOLUTION:g} s: merge the two switches")
 
 
+def _plain(value, like):
+    """``value`` as a field holding ``like`` holds it: a NumPy or other real number as a
+    Python float (or int where the field is a whole number), a sequence (a list, an array)
+    as a tuple of such values; anything else as it is, for validate to judge."""
+    if isinstance(value, bool) or isinstance(value, str):
+        return value
+    if isinstance(value, numbers.Integral) and (isinstance(like, int) and
+                                                not isinstance(like, bool) or like is None):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        return float(value)
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        return _plain(value.item(), like)
+    if isinstance(like, tuple) and isinstance(value, (list, tuple, np.ndarray)):
+        inner = like[0] if like else 0.0
+        return tuple(_plain(v, inner) for v in value)
+    return value
+
+
+def replaced_fields(group, current, changes: dict):
+    """dataclasses.replace(current, **changes) with every key checked (an old name refused
+    naming the new one, an unknown one naming the known ones) and every value plain
+    (_plain)."""
+    renamed(group, changes)
+    known = {f.name for f in dataclasses.fields(current)}
+    unknown = sorted(set(changes) - known)
+    if unknown:
+        raise ParameterError(f"{group}.{unknown[0]} is not a parameter; {group} has "
+                             f"{', '.join(sorted(known))}")
+    return dataclasses.replace(current, **{k: _plain(v, getattr(current, k))
+                                           for k, v in changes.items()})
+
+
 def renamed(group, fields):
     """Refuse the old name of a field (ParameterError naming the new one)."""
     for key in fields:
@@ -908,9 +975,9 @@ def renamed(group, fields):
 
 def paper(**solver):
     """The preset 'paper': the Section 6 experiment exactly as printed (output feedback, the
-    paper's gains); ``odin sim --preset paper`` and scenarios/section6.toml."""
-    renamed("solver", solver)
-    return Scenario(solver=Solver(**solver))
+    paper's gains); ``odin sim --preset paper`` and scenarios/section6.toml. Keywords set
+    fields of [solver] (``paper(t_final=10)``)."""
+    return Scenario().replace(solver=solver)
 
 
 # A gain set that satisfies (47) and brings every tracking error below 1e-3 within 60 s.
@@ -921,9 +988,9 @@ FAST_GAINS = Gains(k11=0.5, k12=0.5, k21=600.0, k22=600.0, k3=4.0, k4=8.0)
 
 
 def fast(**solver):
-    """The preset 'fast': the paper's experiment with K2 = 600 I (FAST_GAINS)."""
-    renamed("solver", solver)
-    return Scenario(gains=FAST_GAINS, solver=Solver(**solver))
+    """The preset 'fast': the paper's experiment with K2 = 600 I (FAST_GAINS); keywords
+    set fields of [solver]."""
+    return Scenario(gains=FAST_GAINS).replace(solver=solver)
 
 
 PRESETS = {"paper": paper, "fast": fast}   # the CLI's --preset names are these functions

@@ -20,6 +20,7 @@ the controller-side RK4 is fourth order in Ts/substeps.
 from __future__ import annotations
 
 import math
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -158,13 +159,18 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
                                     f"{so.integrator}) runs the continuous loop only; with "
                                     "controller.sample_time (--sample-time) choose auto, "
                                     "cvodes or dop853")
-    lib = lib or loader.library(so.saturation)
+    lib = loader.library_for(so.saturation, lib)
     check_substeps(c, lib)
     mode = so.feedback
     values = scenario.named_values()
     p = np.array([values[n] for n in lib.names(f"step_{params.SUFFIX[mode]}", "inputs", "p")])
     pname = "plant" if so.plant == "reduced" else "plant_full"
     t = sample_times(scenario)
+    if so.t_final - t[-1] > 1e-9 * max(1.0, so.t_final):
+        warnings.warn(f"solver.t_final = {so.t_final:g} s is not a whole number of controller "
+                      f"periods of {c.sample_time:g} s: the run ends at {t[-1]:.12g} s, the "
+                      "last whole period (give a t_final that is a multiple of the sample "
+                      "time to run to the end)", params.UnusedSettingWarning, stacklevel=2)
     K = len(t) - 1
     cmd = commands(scenario, t)
     plan = departures.plan(scenario, lib, t)

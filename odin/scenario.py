@@ -59,13 +59,15 @@ def _convert(path, group, key, value, default):
     where = f"{path}: [{group}] {key}"
     if (group, key) in _TUPLES:
         n = _TUPLES[(group, key)]
-        if not (isinstance(value, list) and len(value) == n and all(map(_is_number, value))):
+        if not (isinstance(value, (list, tuple)) and len(value) == n
+                and all(map(_is_number, value))):     # a tuple: Scenario.as_dict's
             raise ScenarioFileError(f"{where} must be a list of {n} numbers, got "
                                     f"{_short(value)}")
         return tuple(_float(where, v) for v in value)
     if (group, key) in _STEPS:
-        ok = isinstance(value, list) and all(
-            isinstance(s, list) and len(s) == 2 and all(map(_is_number, s)) for s in value)
+        ok = isinstance(value, (list, tuple)) and all(
+            isinstance(s, (list, tuple)) and len(s) == 2 and all(map(_is_number, s))
+            for s in value)
         if not ok:
             raise ScenarioFileError(f"{where} must be a list of [time, value] pairs, "
                                     f"got {_short(value)}")
@@ -214,6 +216,11 @@ def _duplicate(text):
 
 
 def from_dict(data: dict, path="<dict>") -> params.Scenario:
+    """A Scenario from the tables of a scenario file (or Scenario.as_dict()), not yet
+    validated; ScenarioFileError naming ``path`` and the key for anything else."""
+    if not isinstance(data, dict):
+        raise ScenarioFileError(f"{path}: a scenario is a table (a dict of groups): got "
+                                f"{type(data).__name__}")
     data = dict(data)
     preset = data.pop("preset", "paper")
     _draw_items(data.pop("draws", {}), path)   # read by odin montecarlo (load_draws)

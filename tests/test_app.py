@@ -580,7 +580,7 @@ def test_inadmissible_gain_shows_the_failed_condition(page):
     assert "condition (47) fails" in status
     set_model(page, "gain_beta_u1", "value", 1.5)
     assert "Lemma 3.3 needs gains.beta_u1 &gt;= 2: got 1.5" in wait_text(page, "cond_beta_u1",
-                                                                   "needs beta_u1")
+                                                                         "needs gains.beta_u1")
     set_model(page, "gain_beta_u1", "value", 2)
     set_model(page, "gain_k21", "value", 600)
     wait_text(page, "status", "ran 60 s")

@@ -42,11 +42,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import casadi as ca
 import numpy as np
 
-from .. import loader
+from .. import loader, params
+
+
+def _real(x):
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,14 +101,14 @@ class NMPC:
     def __init__(self, weights: Weights = Weights(), N=20, h=0.1, limits=None, rk4_steps=1,
                  ipopt_tol=1e-6, max_iter=100, estimator="ekf"):
         if estimator not in ("ekf", "paper"):
-            raise ValueError(f"nmpc estimator must be 'ekf' or 'paper': got {estimator!r}")
+            raise params.ParameterError(f"nmpc estimator must be 'ekf' or 'paper': got {estimator!r}")
         self.estimator = estimator
         for f in dataclasses.fields(weights):
             v = getattr(weights, f.name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"nmpc weight {f.name} must be finite and >= 0: got {v}")
+            if not (_real(v) and math.isfinite(v) and v >= 0):
+                raise params.ParameterError(f"nmpc weight {f.name} must be finite and >= 0: got {v}")
         if not (isinstance(N, int) and N >= 1 and h > 0):
-            raise ValueError(f"nmpc horizon: need N >= 1 intervals of h > 0 s: got N = {N}, "
+            raise params.ParameterError(f"nmpc horizon: need N >= 1 intervals of h > 0 s: got N = {N}, "
                              f"h = {h}")
         self.w, self.N, self.h, self.limits = weights, N, float(h), limits
         self.rk4_steps, self.tol, self.max_iter = rk4_steps, ipopt_tol, max_iter

@@ -43,8 +43,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
+
+from .. import params
+
+
+def _real(x):
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
 
 
 def ssa(a):
@@ -58,7 +65,7 @@ class PID:
 
     def __init__(self, kp, ki, kd, tf, Ts, angle=False):
         if not (Ts > 0 and tf >= 0):
-            raise ValueError(f"PID: need Ts > 0 and Tf >= 0: got Ts = {Ts}, Tf = {tf}")
+            raise params.ParameterError(f"PID: need Ts > 0 and Tf >= 0: got Ts = {Ts}, Tf = {tf}")
         self.kp, self.ki, self.kd, self.tf, self.Ts, self.angle = kp, ki, kd, tf, Ts, angle
         self.I = 0.0
         self.D = 0.0
@@ -123,9 +130,10 @@ class PIDLOS:
         self.limits = None if limits is None else np.asarray(limits, dtype=float)
         for f in dataclasses.fields(gains):
             v = getattr(gains, f.name)
-            if not (math.isfinite(v) and v >= 0) or (f.name == "delta" and v <= 0):
-                raise ValueError(f"pid-los gain {f.name} must be finite and >= 0 (delta > 0): "
-                                 f"got {v}")
+            if not (_real(v) and math.isfinite(v) and v >= 0) or \
+                    (f.name == "delta" and v <= 0):
+                raise params.ParameterError(f"pid-los gain {f.name} must be finite and >= 0 "
+                                            f"(delta > 0): got {v!r}")
         self.gains = gains
 
     def start(self, ctx):
