@@ -37,7 +37,9 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import math
+import numbers
 import sys
+import warnings
 import textwrap
 from fractions import Fraction
 
@@ -67,7 +69,7 @@ SECONDS_PER_PHASE = 25e-3
 def check_work(n_phases):
     """Refuse (ParameterError, exit 2) fewer than 4 phases, or more than MAX_PHASES with the
     estimated time and memory; call before any work."""
-    if isinstance(n_phases, bool) or not isinstance(n_phases, int) or n_phases < 4:
+    if isinstance(n_phases, bool) or not isinstance(n_phases, numbers.Integral) or n_phases < 4:
         raise params.ParameterError(f"--phases must be a whole number >= 4: got {n_phases!r}")
     if n_phases > MAX_PHASES:
         phases = params.as_float(n_phases)     # any integer: --phases of 400 digits too
@@ -236,10 +238,13 @@ def scenario_of(preset, mode, gains=None):
         s = params.PRESETS[preset](feedback=mode)
     if gains:
         s = s.replace(gains=dict(gains))
+    with warnings.catch_warnings():    # a load on or outside its bounds: refused below
+        warnings.simplefilter("ignore", params.LoadOutsideBoundsWarning)
+        params.validate(s)
     # H is taken with every estimate at its true load (tau~ = 0): a state that exists only
     # for loads strictly inside their bounds (odin.lyapunov.NO_EQUILIBRIUM)
     lyapunov.require_loads_inside(s, "H(rho, phi) at the reference with tau~ = 0")
-    return params.validate(s)
+    return s
 
 
 def family(case, gains=None, n_phases=N_PHASES, lib=None):
@@ -249,7 +254,7 @@ def family(case, gains=None, n_phases=N_PHASES, lib=None):
     H at a fifth rho checks the affinity."""
     check_work(n_phases)
     s = scenario_of(case.preset, case.mode, gains)
-    lib = lib or loader.Library(s.solver.saturation, backend="serialized")
+    lib = loader.library_for(s.solver.saturation, lib, backend="serialized")
     FH, _ = _hessian_function_cached(lib, case.mode)
     u_d, v_d, r_d, tau_rd = steady_reference(s, case.segment)
     fname = f"ode_{params.SUFFIX[case.mode]}"
@@ -281,7 +286,7 @@ def hessian_at(case, rho, psi_d, gains=None, frame="path", lib=None):
     in path-frame (``frame='path'``) or earth-frame (``'earth'``, e = (X1e, X2e earth-fixed,
     psi_e, r_e) as in diagnostics_<mode>) coordinates."""
     s = scenario_of(case.preset, case.mode, gains)
-    lib = lib or loader.Library(s.solver.saturation, backend="serialized")
+    lib = loader.library_for(s.solver.saturation, lib, backend="serialized")
     FH, _ = _hessian_function_cached(lib, case.mode)
     u_d, v_d, r_d, tau_rd = steady_reference(s, case.segment)
     fname = f"ode_{params.SUFFIX[case.mode]}"

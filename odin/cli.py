@@ -616,7 +616,7 @@ def _run_command(run, args):
         where = _set_in_file(args, str(e))
         if where is None:
             raise
-        raise params.ParameterError(f"{e}; set by {where}") from None
+        raise type(e)(f"{e}; set by {where}") from None
 
 
 def set_by_option(args, group, *keys):

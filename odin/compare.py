@@ -202,8 +202,8 @@ def run_one(spec, values, s, knows_limits=False, lib=None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", params.LoadOutsideBoundsWarning)
         params.validate(s)
-    lib = lib or loader.library(s.solver.saturation,
-                                "serialized" if s.solver.plant == "full" else "auto")
+    lib = loader.library_for(s.solver.saturation, lib,
+                              "serialized" if s.solver.plant == "full" else "auto")
     return loop.run(s, ctrl, lib, validate=False), s, lib
 
 

@@ -173,7 +173,7 @@ def initial_state(lib, scenario):
     return np.array([float(values[n]) for n in names])
 
 
-_INTEGRATORS = {}
+_INTEGRATORS = threading.local()   # .cache: each thread's integrators (segment_integrator)
 
 
 def segment_integrator(lib, fname, t0, tout, opts):
@@ -181,15 +181,17 @@ def segment_integrator(lib, fname, t0, tout, opts):
     thread: building costs about as much as a 60-s run, so repeated runs reuse it; a CasADi
     integrator holds its memory, so two threads calling one at once corrupt each other (a
     crash, or wrong states without an error), and each thread gets its own."""
-    key = (threading.get_ident(), str(lib.path), lib.backend, lib.saturation, fname,
-           float(t0), tuple(tout),
+    key = (str(lib.path), lib.backend, lib.saturation, fname, float(t0), tuple(tout),
            tuple(sorted(opts.items())))
-    integ = _INTEGRATORS.get(key)
+    cache = getattr(_INTEGRATORS, "cache", None)
+    if cache is None:
+        cache = _INTEGRATORS.cache = {}
+    integ = cache.get(key)
     if integ is None:
-        if len(_INTEGRATORS) > 64:
-            _INTEGRATORS.clear()
-        integ = _INTEGRATORS[key] = ca.integrator(f"seg_{fname}", "cvodes",
-                                                  lib.function(fname), t0, list(tout), opts)
+        if len(cache) > 64:
+            cache.clear()
+        integ = cache[key] = ca.integrator(f"seg_{fname}", "cvodes", lib.function(fname), t0,
+                                           list(tout), opts)
     return integ
 
 

@@ -95,7 +95,7 @@ def sampled_error_map(s: params.Scenario, lib: loader.Library = None):
     derivative goes through CVODES and the RK4 step, so the serialized functions are used
     (the compiled step carries no derivatives)."""
     control = _control()
-    lib = lib or loader.library(s.solver.saturation, "serialized")
+    lib = loader.library_for(s.solver.saturation, lib, "serialized")
     mode = s.solver.feedback
     names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
     x0, p0 = _line_point(lib, s)

@@ -49,7 +49,7 @@ import pathlib
 
 import numpy as np
 
-from . import errors, loader, params, scenario
+from . import errors, params, scenario
 
 MAX_WAYPOINTS = 64      #: the most waypoints a mission may have (the C guidance's arrays)
 RK4_H_CONTINUOUS = 0.005  #: longest RK4 sub-step of the reference for the continuous loop, s
@@ -425,8 +425,9 @@ def settings(s: params.Scenario, m: Mission) -> dict:
     every problem is a MissionError naming the waypoint, leg or key and the numbers. The
     scenario's numbers and controller are checked first (the plan divides by them, and its
     guidance runs controller.substeps RK4 steps a sample): ParameterError naming them."""
+    from . import loader           # here: importing it at load would import CasADi
     params.validate_numbers(s)
-    params.check_controller(s.controller, s.solver.t_final)
+    params.check_controller(s.controller, math.inf)   # the plan sets t_final
     n_max = loader.manifest()["saturations"].get(s.solver.saturation, {}).get("substeps_max")
     if n_max is not None and s.controller.substeps > n_max:
         raise params.ParameterError(f"controller.substeps = {s.controller.substeps} exceeds "

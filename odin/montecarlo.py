@@ -122,13 +122,14 @@ def _check_departure_key(where, item, group, key):
 CORNERS_MAX = 10   # ranges whose 2^k corners are all validated; beyond, each end alone
 
 
-def check_draw_ranges(draws: Draws):
+def check_draw_ranges(draws: Draws, labels=None):
     """Validate the scenario of every value the --draw ranges can give before any run: run 0's
     scenario with the ranges' corners (every combination of LO and HI; with more than
     CORNERS_MAX ranges, each range's ends with the others at run 0's draw). Each condition
     of params.validate on a departure value is an interval, or a comparison of two values
     (current_min <= current_max), so the corners decide it for the whole box.
-    ParameterError names the --draw and the failing value."""
+    ParameterError names the --draw and the failing value (``labels``: {(group, key): text}
+    for a range given otherwise, a scenario file's [draws])."""
     import itertools
     import warnings
     s0 = draws.scenario(0)
@@ -148,7 +149,8 @@ def check_draw_ranges(draws: Draws):
                 params.validate(s0.replace(**changes))
         except params.ParameterError as e:
             at = ", ".join(f"{g}.{k} = {v:g}" for g, k, v in corner)
-            names = " ".join(f"--draw {g}.{k}={lo:g}:{hi:g}" for g, k, lo, hi in ranges)
+            names = " ".join((labels or {}).get((g, k), f"--draw {g}.{k}={lo:g}:{hi:g}")
+                             for g, k, lo, hi in ranges)
             raise params.ParameterError(f"{names}: the draw {at} is not a valid run: "
                                         f"{e}") from None
 

@@ -386,8 +386,8 @@ class Scenario:
             cur = getattr(self, g)
             if isinstance(val, dict):
                 new[g] = replaced_fields(g, cur, val)
-            elif isinstance(val, type(cur)):
-                new[g] = val
+            elif isinstance(val, type(cur)) or val is None and _NONE_REFILLS.get(g):
+                new[g] = val         # None: bounds, loads, reference filled from the vehicle
             else:
                 raise ParameterError(f"Scenario.replace: {g} must be a dict of its fields or a "
                                      f"{type(cur).__name__}: got {type(val).__name__}")
@@ -415,6 +415,8 @@ class Scenario:
 
 
 _GROUP_NAMES = tuple(f.name for f in dataclasses.fields(Scenario))
+# the groups whose None Scenario.__post_init__ fills from the vehicle (Section 6's values)
+_NONE_REFILLS = {f.name: f.default is None for f in dataclasses.fields(Scenario)}
 
 
 def _gain_condition_47(s: Scenario):
@@ -947,7 +949,12 @@ def _plain(value, like):
     if isinstance(value, np.ndarray) and value.ndim == 0:
         return _plain(value.item(), like)
     if isinstance(like, tuple) and isinstance(value, (list, tuple, np.ndarray)):
-        inner = like[0] if like else 0.0
+        if type(value) is tuple and all(type(v) is float for v in value):
+            return value             # already plain (a long schedule: no copy)
+        if type(value) is tuple and all(type(v) is tuple and all(type(u) is float for u in v)
+                                        for v in value):
+            return value
+        inner = like[0] if like else (0.0, 0.0)      # an empty schedule holds pairs
         return tuple(_plain(v, inner) for v in value)
     return value
 

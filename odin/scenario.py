@@ -184,6 +184,7 @@ def load(path) -> params.Scenario:
     return from_dict(read_toml(path), str(path))
 
 
+_STRINGS = re.compile(r'"(?:[^"\\]|\\.)*"|\'[^\']*\'')
 _HEADER = re.compile(r"^\[\[?\s*([A-Za-z0-9_.\"' -]+?)\s*\]\]?$")
 
 
@@ -195,8 +196,9 @@ def _duplicate(text):
     table, seen, depth = "", {}, 0
     for n, raw in enumerate(text.splitlines(), 1):
         line = raw.split("#", 1)[0].strip()
+        bare = _STRINGS.sub('""', line)      # brackets inside strings do not nest
         if depth > 0:                       # inside a multi-line array
-            depth += line.count("[") - line.count("]")
+            depth += bare.count("[") - bare.count("]")
             continue
         head = _HEADER.match(line)
         if head:
@@ -205,7 +207,8 @@ def _duplicate(text):
         if "=" not in line:
             continue
         name, value = line.split("=", 1)
-        depth = max(0, value.count("[") - value.count("]"))
+        bare_value = _STRINGS.sub('""', value)
+        depth = max(0, bare_value.count("[") - bare_value.count("]"))
         key = ".".join(p.strip().strip('"\'') for p in name.split("."))
         full = f"{table}.{key}" if table else key
         if full in seen:

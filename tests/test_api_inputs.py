@@ -165,14 +165,28 @@ def test_validation_names_a_wrong_type_or_shape(changes, says):
 
 def test_numpy_numbers_and_arrays_are_taken_as_python_ones():
     """np.int64, np.float32 and arrays were refused as 'must be a number' (np.float64 was
-    taken): the same run as with Python floats and tuples."""
+    taken): the same run as with Python floats and tuples. Both schedules, the empty default
+    of tau_ud_steps too, take lists of pairs."""
     s = params.fast(t_final=1.0)
-    plain = s.replace(gains={"k21": 600.0}, initial={"eta0": (-5.0, 5.0, 0.5)},
-                      reference={"tau_rd_steps": ((0.0, 0.0), (1.0, 10.0))})
-    numpy = s.replace(gains={"k21": np.int64(600)}, initial={"eta0": np.array([-5, 5, 0.5])},
-                      reference={"tau_rd_steps": [[0, 0], [1, 10]]})
+    plain = s.replace(gains={"k21": 600.0, "k22": 600.0}, initial={"eta0": (-5.0, 5.0, 0.5)},
+                      reference={"tau_rd_steps": ((0.0, 0.0), (1.0, 10.0)),
+                                 "tau_ud_steps": ((0.5, 4000.0),)})
+    numpy = s.replace(gains={"k21": np.int64(600), "k22": np.float32(600.0)},
+                      initial={"eta0": np.array([-5, 5, 0.5])},
+                      reference={"tau_rd_steps": [[0, 0], [1, 10]],
+                                 "tau_ud_steps": np.array([[0.5, 4000.0]])})
     assert numpy == plain and type(numpy.gains.k21) is float
     assert np.array_equal(core.simulate(numpy).x, core.simulate(plain).x)
+    assert s.replace(reference={"tau_ud_steps": [[10, 500.0]]}).reference.tau_ud_steps == \
+        ((10.0, 500.0),)
+
+
+def test_the_section6_values_refill_from_the_vehicle():
+    """bounds=None (and loads, reference) is filled from the vehicle by Scenario, as before."""
+    s = params.paper().replace(vehicle={"m_RB": 200.0})
+    assert s.replace(bounds=None).bounds == params.Scenario(vehicle=s.vehicle).bounds
+    with pytest.raises(params.ParameterError, match="gains must be a dict"):
+        s.replace(gains=None)
 
 
 def test_a_scenarios_own_dict_reads_back():
@@ -192,6 +206,45 @@ def test_a_sampled_run_that_ends_before_t_final_says_so():
                                                          "whole period"):
         r = sampled.simulate(s)
     assert r.t[-1] == pytest.approx(2.8)
+
+
+def test_every_public_entry_refuses_a_library_of_another_saturation():
+    """The same check at the baselines' loop, compare's run, the certificate and the linear
+    analysis (each had its own `lib or loader.library(...)`)."""
+    from odin import certificate, linear
+    from odin.baselines import loop
+    other = loader.library("algebraic")
+    says = "lib is the library of saturation 'algebraic'"
+    b = compare.base(t_final=1.0)
+    with pytest.raises(errors.InputError, match=says):
+        compare.run_one(compare.CONTENDERS["paper"], compare.CONTENDERS["paper"].start, b,
+                        lib=other)
+    with pytest.raises(errors.InputError, match=says):
+        certificate.family(certificate.Case("fast", "state", "line"), lib=other)
+    with pytest.raises(errors.InputError, match=says):
+        linear.error_dynamics(params.fast(), lib=other)
+    spec = compare.CONTENDERS["pid-los"]
+    ctrl, s = spec.make(spec.start, b, False)
+    with pytest.raises(errors.InputError, match=says):
+        loop.run(s, ctrl, other)
+
+
+def test_a_mission_on_a_short_base_is_planned_to_its_own_duration():
+    """The mission sets t_final: a base of 0.05 s with Ts = 0.1 s was refused for a duration
+    the mission replaces."""
+    m = mission.Mission(waypoints=((0.0, 0.0), (100.0, 0.0), (100.0, 40.0)))
+    s, plan = mission.apply(params.fast(t_final=0.05).replace(controller={"sample_time": 0.1}),
+                            m)
+    assert s.solver.t_final == plan.t[-1] > 60
+
+
+def test_the_certificate_validates_before_it_asks_for_the_loads():
+    """A load in text or NaN was a TypeError or 'lies outside its bounds [nan, ...]'."""
+    from odin import certificate
+    for bad, says in (("100", "loads.tau_Eu must be a number: got '100'"),
+                      (float("nan"), "loads.tau_Eu must be finite: got nan")):
+        with pytest.raises(params.ParameterError, match=re.escape(says)):
+            certificate.scenario_of(params.fast().replace(loads={"tau_Eu": bad}), "state")
 
 
 def test_compare_refuses_by_name():

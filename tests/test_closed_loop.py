@@ -1,4 +1,6 @@
 """Closed-loop behaviour the theory guarantees (Theorem 4.1) on the Section 6 scenario."""
+import threading
+
 import numpy as np
 import pytest
 
@@ -119,13 +121,13 @@ def test_integrator_failure_keeps_computed_samples(lib, tmp_path, capsys, monkey
         return call
 
     monkeypatch.setattr(casadi, "integrator", failing)
-    monkeypatch.setattr(core, "_INTEGRATORS", {})
+    monkeypatch.setattr(core, "_INTEGRATORS", threading.local())   # an empty cache
     with pytest.raises(core.SimulationError, match=r"failed after t = 20 s.*x=.*injected") as e:
         core.simulate(params.paper(), lib)
     r = e.value.result
     assert not r.complete and r.t[-1] == pytest.approx(20.0) and len(r.t) == 401
     monkeypatch.setattr(casadi, "integrator", real)
-    monkeypatch.setattr(core, "_INTEGRATORS", {})
+    monkeypatch.setattr(core, "_INTEGRATORS", threading.local())   # an empty cache
     ok = core.simulate(params.paper(t_final=20.0), lib)
     # the kept samples are right (restarting at every sample costs a little accuracy)
     scale = np.maximum(np.abs(ok.x).max(axis=0), 1.0)
@@ -134,4 +136,4 @@ def test_integrator_failure_keeps_computed_samples(lib, tmp_path, capsys, monkey
     assert sim_cmd.main(["--no-plot", "--out", str(tmp_path / "o")]) == 1
     assert (tmp_path / "o" / "timeseries.csv").is_file()
     assert "CVODES failed after t = 20 s" in capsys.readouterr().err
-    monkeypatch.setattr(core, "_INTEGRATORS", {})
+    monkeypatch.setattr(core, "_INTEGRATORS", threading.local())   # an empty cache

@@ -241,6 +241,28 @@ def test_a_message_on_a_key_the_file_does_not_set_is_left_as_it_is(tmp_path):
     assert cli._set_in_file(a, "condition (47) fails: ||(k21 + 1, k22 + 2)|| = 3") is None
 
 
+def test_a_bad_draws_range_of_the_file_is_named_as_the_files(tmp_path, capsys):
+    """A range of the file's [draws] that gives invalid runs named '--draw' (not given) and
+    blamed the valid [sensors] key of the file."""
+    f = tmp_path / "d.toml"
+    f.write_text('[solver]\nt_final = 2.0\n[controller]\nsample_time = 0.05\n[sensors]\n'
+                 'sigma_x = 0.1\n[draws]\n"sensors.sigma_x" = [-1.0, 0.5]\n')
+    assert montecarlo_cmd.main(["--scenario", str(f), "-n", "2", "--no-progress",
+                                "--no-plot"]) == 2
+    err = one_line_error(capsys)
+    assert err.startswith(f"error: {f}: [draws] sensors.sigma_x = [-1, 0.5]: the draw "
+                          "sensors.sigma_x = ") and "--draw" not in err and "set by" not in err
+
+
+def test_brackets_inside_strings_do_not_nest(tmp_path):
+    f = tmp_path / "m.toml"
+    f.write_text('name = "leg [a"\nwaypoints = [[0.0, 0.0], [50.0, 0.0]]\nspeeds = [3.0]\n'
+                 "speeds = [2.0]\n")
+    with pytest.raises(mission.MissionError, match="key 'speeds' is given twice "
+                                                   r"\(lines 3 and 4\)"):
+        mission.load(f)
+
+
 def test_a_value_just_beyond_a_cap_is_not_printed_as_the_cap(capsys):
     """--t-final 1000001 read '= 1e+06 s exceeds the cap of 1e+06 s'; lyapunov -n 1000001
     '1.2e+07 sampled points, more than the cap of 1.2e+07'. By hand: 4 rows x 3 scales x

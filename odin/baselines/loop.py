@@ -180,7 +180,7 @@ def context(s: params.Scenario, lib=None, extra_time=0.0):
     if s.controller.sample_time is None:
         raise params.ParameterError("the comparison runs the sampled-data loop: set "
                                     "controller.sample_time (--sample-time TS)")
-    lib = lib or loader.library(s.solver.saturation)
+    lib = loader.library_for(s.solver.saturation, lib)
     Ts = s.controller.sample_time
     K = len(sampled.sample_times(s)) - 1
     extra = int(math.ceil(extra_time / Ts - 1e-9))
@@ -201,7 +201,7 @@ def check(s: params.Scenario, lib=None):
     if c.sample_time is None:
         raise params.ParameterError("the comparison runs the sampled-data loop: set "
                                     "controller.sample_time (--sample-time TS)")
-    sampled.check_substeps(c, lib or loader.library(s.solver.saturation))
+    sampled.check_substeps(c, loader.library_for(s.solver.saturation, lib))
     if c.delay:
         raise params.ParameterError("the comparison loop takes controller.delay = 0")
 
@@ -217,8 +217,8 @@ def run(s: params.Scenario, contender, lib=None, validate=True) -> LoopResult:
         params.validate(s)
     # the full model runs through the serialized plant (the compiled plant_full has no
     # Jacobian; odin.departures does the same)
-    lib = lib or loader.library(s.solver.saturation,
-                                "serialized" if s.solver.plant == "full" else "auto")
+    lib = loader.library_for(s.solver.saturation, lib,
+                              "serialized" if s.solver.plant == "full" else "auto")
     check(s, lib)
     ctx = context(s, lib, getattr(contender, "extra_time", 0.0))
     contender.start(ctx)

@@ -107,7 +107,7 @@ class NMPC:
             v = getattr(weights, f.name)
             if not (_real(v) and math.isfinite(v) and v >= 0):
                 raise params.ParameterError(f"nmpc weight {f.name} must be finite and >= 0: got {v}")
-        if not (isinstance(N, int) and N >= 1 and h > 0):
+        if not (isinstance(N, int) and N >= 1 and _real(h) and h > 0):
             raise params.ParameterError(f"nmpc horizon: need N >= 1 intervals of h > 0 s: got N = {N}, "
                              f"h = {h}")
         self.w, self.N, self.h, self.limits = weights, N, float(h), limits

@@ -64,8 +64,9 @@ class PID:
     docstring); ``angle``: the error differences taken modulo 2 pi."""
 
     def __init__(self, kp, ki, kd, tf, Ts, angle=False):
-        if not (Ts > 0 and tf >= 0):
-            raise params.ParameterError(f"PID: need Ts > 0 and Tf >= 0: got Ts = {Ts}, Tf = {tf}")
+        if not (_real(Ts) and _real(tf) and Ts > 0 and tf >= 0):
+            raise params.ParameterError(f"PID: need Ts > 0 and Tf >= 0: got Ts = {Ts!r}, "
+                                        f"Tf = {tf!r}")
         self.kp, self.ki, self.kd, self.tf, self.Ts, self.angle = kp, ki, kd, tf, Ts, angle
         self.I = 0.0
         self.D = 0.0

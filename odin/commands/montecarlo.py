@@ -241,6 +241,10 @@ def _ranges(a):
     merged = {}
     for g, k, lo, hi in file_draws + cli_draws:
         merged[(g, k)] = (g, k, lo, hi)
+        cli.set_by_option(a, g, k)        # a drawn value's message is not the file's [g] k
+    a._draw_labels = {(g, k): f"{path}: [draws] {g}.{k} = [{lo:g}, {hi:g}]"
+                      for g, k, lo, hi in file_draws
+                      if (g, k) not in {(c[0], c[1]) for c in cli_draws}}
     return tuple(merged.values())
 
 
@@ -260,7 +264,9 @@ def run(a):
     montecarlo.check_size(a.n, base)
     ranges = _ranges(a)
     if ranges:   # every drawn run must be valid too (e.g. noise needs --sample-time)
-        montecarlo.check_draw_ranges(montecarlo.Draws(base, a.seed, a.radius, a.vary_gains, draws=ranges))
+        montecarlo.check_draw_ranges(montecarlo.Draws(base, a.seed, a.radius, a.vary_gains,
+                                                      draws=ranges),
+                                     getattr(a, "_draw_labels", None))
     if a.rerun is not None and not 0 <= a.rerun < a.n:
         raise params.ParameterError(f"--rerun {a.rerun} is not a run of -n {a.n}")
     horizon = base.solver.t_final
