@@ -17,16 +17,16 @@ THREADS = """
 from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from odin import core, params
-s = params.fast(t_final=3.0, feedback="state")            # auto: CVODES
+s = params.fast(t_final=30.0, feedback="state")           # auto: CVODES
 ref = core.simulate(s)
-with ThreadPoolExecutor(4) as ex:
-    rs = list(ex.map(core.simulate, [s] * 8))
+with ThreadPoolExecutor(4) as ex:      # 32 runs long enough to overlap on a loaded machine
+    rs = list(ex.map(core.simulate, [s] * 32))
 print(max(float(np.abs(r.x - ref.x).max()) for r in rs))
 """
 
 
 def test_cvodes_runs_from_threads_equal_the_sequential_run():
-    """Eight state-feedback runs (CVODES) on four threads shared one cached CasADi integrator:
+    """State-feedback runs (CVODES) on four threads shared one cached CasADi integrator:
     a segfault, a corrupted heap, or states 4 km off without an error. In a process of its
     own, since the failure was a crash."""
     p = subprocess.run([sys.executable, "-c", THREADS], cwd=ROOT, capture_output=True,
