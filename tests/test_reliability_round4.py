@@ -65,12 +65,13 @@ def test_sigterm_of_a_background_monte_carlo_keeps_its_rows(tmp_path):
                          text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"),
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
-        t_end = time.monotonic() + 90
+        t_end = time.monotonic() + 180      # generous: a mutation run loads both cores
         while not staging_rows(tmp_path) and time.monotonic() < t_end and p.poll() is None:
             time.sleep(0.05)
         assert p.poll() is None, p.communicate()
+        assert staging_rows(tmp_path), "no rows staged within 180 s"
         p.send_signal(signal.SIGTERM)
-        _, err = p.communicate(timeout=20)
+        _, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
             p.kill()
