@@ -508,17 +508,20 @@ def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progres
         nonlocal next_chunk
         pending[k] = rows
         while next_chunk in pending:   # write in run order, whatever order chunks finish in
-            done = pending.pop(next_chunk)
-            for row in done:
-                if writer:
-                    writer.writerow(row)
-            if fh:
-                fh.flush()             # the file holds whole chunks only, like ``kept``
-            kept.extend({c: row[c] for c in ("run", "x0", "y0", "psi0", "converged",
-                                             "t_settle", "final_max_error",
-                                             "max_bound_excursion", "status")}
-                        for row in done)
-            next_chunk += 1
+            # a Ctrl-C or SIGTERM waits until the chunk is both in the file and in ``kept``:
+            # between the two, the file held rows that the count of rows written did not
+            with errors.deferred_sigint():
+                done = pending.pop(next_chunk)
+                for row in done:
+                    if writer:
+                        writer.writerow(row)
+                if fh:
+                    fh.flush()             # the file holds whole chunks only, like ``kept``
+                kept.extend({c: row[c] for c in ("run", "x0", "y0", "psi0", "converged",
+                                                 "t_settle", "final_max_error",
+                                                 "max_bound_excursion", "status")}
+                            for row in done)
+                next_chunk += 1
         bar.update(len(rows))
 
     sig, be = base.solver.saturation, backend

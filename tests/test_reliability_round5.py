@@ -286,3 +286,29 @@ def test_an_unknown_table_names_every_table_a_scenario_file_takes(tmp_path):
         scenario.load(f)
     assert "'draws'" in str(e.value) and "'mission'" in str(e.value) and \
         "unknown key 'gainz'" in str(e.value)
+
+
+def test_an_interrupt_while_a_chunk_is_written_keeps_file_and_count_equal(tmp_path,
+                                                                          monkeypatch):
+    """SIGTERM in a Monte Carlo once left 33 rows in summary.csv and rows_written 32 (a run of
+    .ci/run): it landed between writing a chunk's rows and counting them. Here the signal is
+    sent from inside the writing of the second chunk's second row; the whole chunk is then in
+    the file and in the count, and the interrupt follows."""
+    import csv
+    import signal
+    from odin import montecarlo, params
+    sent = []
+
+    class Writer(csv.DictWriter):
+        def writerow(self, row):
+            if row.get("run") == 5 and not sent:
+                sent.append(True)
+                os.kill(os.getpid(), signal.SIGINT)
+            return super().writerow(row)
+    monkeypatch.setattr(montecarlo.csv, "DictWriter", Writer)
+    out, kept = tmp_path / "summary.csv", []
+    with pytest.raises(KeyboardInterrupt):
+        montecarlo.sweep(params.fast(t_final=1.0, dt=0.5), 8, 0, chunk=4, out_csv=out,
+                         progress=False, into=kept)
+    rows = list(csv.DictReader(open(out)))
+    assert sent and len(rows) == len(kept) == 8, (len(rows), len(kept))
