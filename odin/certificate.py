@@ -37,7 +37,6 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import math
-import numbers
 import sys
 import warnings
 import textwrap
@@ -69,7 +68,7 @@ SECONDS_PER_PHASE = 25e-3
 def check_work(n_phases):
     """Refuse (ParameterError, exit 2) fewer than 4 phases, or more than MAX_PHASES with the
     estimated time and memory; call before any work."""
-    if isinstance(n_phases, bool) or not isinstance(n_phases, numbers.Integral) or n_phases < 4:
+    if not params.is_whole(n_phases) or n_phases < 4:
         raise params.ParameterError(f"--phases must be a whole number >= 4: got {n_phases!r}")
     if n_phases > MAX_PHASES:
         phases = params.as_float(n_phases)     # any integer: --phases of 400 digits too

@@ -44,7 +44,6 @@ import csv
 import dataclasses
 import io
 import math
-import numbers
 import pathlib
 
 import numpy as np
@@ -96,7 +95,7 @@ class Mission:
                 x = x.tolist()
             if isinstance(x, (list, tuple)):
                 return tuple(plain(v) for v in x)
-            return float(x) if _real(x) and not isinstance(x, int) else x
+            return float(x) if params.is_real(x) and not isinstance(x, int) else x
         for key in ("waypoints", "speeds", "speed", "acceptance_radius", "loiter_radius",
                     "loiter_time", "lookahead", "tau_rd_max", "heading_gain",
                     "guidance_period", "leg_deadline_factor"):
@@ -415,11 +414,6 @@ class Plan:
                 "guidance_samples": int(len(self.t))}
 
 
-def _real(x):
-    """A real number that is not a bool (NumPy's included)."""
-    return isinstance(x, numbers.Real) and not isinstance(x, bool)
-
-
 def settings(s: params.Scenario, m: Mission) -> dict:
     """The numbers of the guidance for mission m on scenario s (defaults filled in), checked:
     every problem is a MissionError naming the waypoint, leg or key and the numbers. The
@@ -443,7 +437,7 @@ def settings(s: params.Scenario, m: Mission) -> dict:
                            f"{MAX_WAYPOINTS}")
     for i, w in enumerate(wps):
         if not isinstance(w, (tuple, list)) or len(w) != 2 or \
-                not all(_real(c) and math.isfinite(c) for c in w):
+                not all(params.is_real(c) and math.isfinite(c) for c in w):
             raise MissionError(f"mission: waypoint {i} must be two finite numbers (x, y) in m: "
                                f"got {w!r}")
         for name, c in zip("xy", w):
@@ -457,14 +451,14 @@ def settings(s: params.Scenario, m: Mission) -> dict:
                                f"{wps[i + 1][1]:g}) repeats waypoint {i}: a leg of length 0")
     for key in ("acceptance_radius", "loiter_radius", "loiter_time", "leg_deadline_factor"):
         val = getattr(m, key)
-        if not (_real(val) and math.isfinite(val) and val > 0):
+        if not (params.is_real(val) and math.isfinite(val) and val > 0):
             raise MissionError(f"mission: {key} must be a positive finite number: got {val!r}")
     for key in ("lookahead", "tau_rd_max", "heading_gain", "speed", "guidance_period"):
         val = getattr(m, key)
-        if val is not None and not (_real(val) and math.isfinite(val) and val > 0):
+        if val is not None and not (params.is_real(val) and math.isfinite(val) and val > 0):
             raise MissionError(f"mission: {key} must be a positive finite number: got {val!r}")
     if m.speeds is not None and not (isinstance(m.speeds, (tuple, list)) and
-                                     all(_real(u) for u in m.speeds)):
+                                     all(params.is_real(u) for u in m.speeds)):
         raise MissionError(f"mission: speeds must be a list of numbers (m/s), one per leg: "
                            f"got {m.speeds!r}")
     if m.loiter_direction not in (1, -1):

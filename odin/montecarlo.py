@@ -19,7 +19,6 @@ import csv
 import functools
 import json
 import math
-import numbers
 import os
 import pathlib
 import shlex
@@ -419,20 +418,16 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
                       backend, [] if into is None else into, ranges, start, head)
 
 
-def _whole(x):
-    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
-
-
 def _check_sweep(n, seed, radius, chunk, start):
     """sweep's own arguments (the command checks its options the same way, by their names)."""
     for name, val, ok, need in (
-            ("n", n, _whole(n) and n >= 1, "a whole number >= 1"),
-            ("seed", seed, _whole(seed) and 0 <= seed <= params.SEED_MAX,
+            ("n", n, params.is_whole(n) and n >= 1, "a whole number >= 1"),
+            ("seed", seed, params.is_whole(seed) and 0 <= seed <= params.SEED_MAX,
              f"a whole number in [0, {params.SEED_MAX}]"),
-            ("chunk", chunk, _whole(chunk) and chunk >= 1, "a whole number >= 1"),
-            ("start", start, _whole(start) and 0 <= start <= (n if _whole(n) else 0),
+            ("chunk", chunk, params.is_whole(chunk) and chunk >= 1, "a whole number >= 1"),
+            ("start", start, params.is_whole(start) and 0 <= start <= (n if params.is_whole(n) else 0),
              "a whole number in [0, n]"),
-            ("radius", radius, isinstance(radius, numbers.Real) and not isinstance(radius, bool)
+            ("radius", radius, params.is_real(radius)
              and 0 < radius <= params.MAX_MAGNITUDE, f"a number in (0, {params.MAX_MAGNITUDE:g}] m")):
         if not ok:
             raise params.ParameterError(f"montecarlo.sweep: {name} must be {need}: got {val!r}")
@@ -448,7 +443,7 @@ def _checked_ranges(ranges):
         group, key, lo, hi = item
         where = f"montecarlo.sweep: range {item!r}"
         _check_departure_key("montecarlo.sweep: range", tuple(item), group, key)
-        if not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in (lo, hi)) \
+        if not all(params.is_real(v) for v in (lo, hi)) \
                 or not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
             raise params.ParameterError(f"{where}: needs finite lo <= hi")
         out.append((group, key, float(lo), float(hi)))

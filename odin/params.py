@@ -935,6 +935,16 @@ def _check_events(s):
                 f"the time resolution {TIME_RESOLUTION:g} s: merge the two switches")
 
 
+def is_real(x) -> bool:
+    """A real number that is not a bool (NumPy's numbers included)."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
+def is_whole(x) -> bool:
+    """An integer that is not a bool (NumPy's included)."""
+    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
+
+
 def _plain(value, like):
     """``value`` as a field holding ``like`` holds it: a NumPy or other real number as a
     Python float (or int where the field is a whole number), a sequence (a list, an array)

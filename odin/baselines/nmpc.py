@@ -42,16 +42,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 
 import casadi as ca
 import numpy as np
 
 from .. import loader, params
-
-
-def _real(x):
-    return isinstance(x, numbers.Real) and not isinstance(x, bool)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,9 +100,9 @@ class NMPC:
         self.estimator = estimator
         for f in dataclasses.fields(weights):
             v = getattr(weights, f.name)
-            if not (_real(v) and math.isfinite(v) and v >= 0):
+            if not (params.is_real(v) and math.isfinite(v) and v >= 0):
                 raise params.ParameterError(f"nmpc weight {f.name} must be finite and >= 0: got {v}")
-        if not (isinstance(N, int) and N >= 1 and _real(h) and h > 0):
+        if not (isinstance(N, int) and N >= 1 and params.is_real(h) and h > 0):
             raise params.ParameterError(f"nmpc horizon: need N >= 1 intervals of h > 0 s: got N = {N}, "
                              f"h = {h}")
         self.w, self.N, self.h, self.limits = weights, N, float(h), limits

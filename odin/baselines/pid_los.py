@@ -43,15 +43,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 
 import numpy as np
 
 from .. import params
-
-
-def _real(x):
-    return isinstance(x, numbers.Real) and not isinstance(x, bool)
 
 
 def ssa(a):
@@ -64,7 +59,7 @@ class PID:
     docstring); ``angle``: the error differences taken modulo 2 pi."""
 
     def __init__(self, kp, ki, kd, tf, Ts, angle=False):
-        if not (_real(Ts) and _real(tf) and Ts > 0 and tf >= 0):
+        if not (params.is_real(Ts) and params.is_real(tf) and Ts > 0 and tf >= 0):
             raise params.ParameterError(f"PID: need Ts > 0 and Tf >= 0: got Ts = {Ts!r}, "
                                         f"Tf = {tf!r}")
         self.kp, self.ki, self.kd, self.tf, self.Ts, self.angle = kp, ki, kd, tf, Ts, angle
@@ -131,7 +126,7 @@ class PIDLOS:
         self.limits = None if limits is None else np.asarray(limits, dtype=float)
         for f in dataclasses.fields(gains):
             v = getattr(gains, f.name)
-            if not (_real(v) and math.isfinite(v) and v >= 0) or \
+            if not (params.is_real(v) and math.isfinite(v) and v >= 0) or \
                     (f.name == "delta" and v <= 0):
                 raise params.ParameterError(f"pid-los gain {f.name} must be finite and >= 0 "
                                             f"(delta > 0): got {v!r}")
