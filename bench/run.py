@@ -254,6 +254,7 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     runs_odin = {
         f"odin integration, {auto} (auto)":
             lambda: core._run_dop853(lib, fname, s, grid, x0, True) if auto == "dop853"
+            else core._run_bdf(lib, fname, s, grid, x0) if auto == "bdf"
             else core._run_cvodes(lib, fname, s, grid, x0),
         "odin integration, CVODES BDF (the previous path)":
             lambda: core._run_cvodes(lib, fname, s, grid, x0),

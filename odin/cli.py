@@ -157,9 +157,11 @@ SHARED = {
              "Dormand-Prince 8(5,3) in C (odin.integrate); 'rodas': Hairer's RODAS, a "
              "Rosenbrock 4(3) method in C on the exact Jacobian (continuous loop only); "
              "'adams': Shampine and Gordon's variable-order Adams-Bashforth-Moulton PECE in C "
-             "(continuous loop and montecarlo); "
+             "(continuous loop and montecarlo); 'bdf': SciPy's variable-order BDF (NDF) in C "
+             "on the exact Jacobian (continuous loop and montecarlo); "
              "'auto': for the continuous loop "
-             "dop853 with output feedback, cvodes for the stiff state-feedback loop; with "
+             "dop853 with output feedback, bdf for the stiff state-feedback loop (CVODES "
+             "when either stops); with "
              "--sample-time dop853 on the plant over each period (either feedback; CVODES "
              "with a thruster lag or the full model's sea); default: the scenario's (auto)")),
     "sample_time": (("--sample-time",), dict(

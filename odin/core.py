@@ -1,5 +1,5 @@
 """Closed-loop simulation over whole segments, by CVODES or an integrator in C (dop853,
-rodas, adams).
+rodas, adams, bdf).
 
 The closed loop (plant (7) with the true constant loads, reference model (9), tau_ud
 prefilter, observers, controller) is the generated function ode_<feedback>, compiled with its
@@ -228,6 +228,13 @@ def _simulate(scenario, lib, validate):
         ts, xs, stats, failure = _run_adams(lib, fname, scenario, grid, x)
         stats["integrator"] = "adams"
         return _done(lib, scenario, ts, xs, stats, failure, "adams")
+    elif which == "bdf":
+        ts, xs, stats, failure = _run_bdf(lib, fname, scenario, grid, x)
+        if failure is not None and so.integrator == "auto":
+            fallback = f"bdf stopped at t = {failure[0]:g} s: {failure[3]}"
+        else:
+            stats["integrator"] = "bdf"
+            return _done(lib, scenario, ts, xs, stats, failure, "bdf")
     else:
         fallback = None
     ts, xs, stats, failure = _run_cvodes(lib, fname, scenario, grid, x)
@@ -255,6 +262,13 @@ def _run_adams(lib, fname, scenario, grid, x):
     (odin.integrate.Adams)."""
     return _run_in_c(lib, fname, scenario, grid, x,
                      lambda *a: integrate.adams(lib, fname).run(*a, with_initial=True))
+
+
+def _run_bdf(lib, fname, scenario, grid, x):
+    """SciPy's BDF in C on the exact Jacobian over every segment in one C call
+    (odin.integrate.Bdf)."""
+    return _run_in_c(lib, fname, scenario, grid, x,
+                     lambda *a: integrate.bdf(lib, fname).run(*a, with_initial=True))
 
 
 def _run_in_c(lib, fname, scenario, grid, x, run):

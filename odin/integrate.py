@@ -1,8 +1,8 @@
-"""The integrators of the closed loop: which one runs, and the two in C.
+"""The integrators of the closed loop: which one runs, and those in C.
 
 dx/dt = f(t, x, p_k) on each segment [t_k, t_k+1] of constant inputs p_k (s), the state
 carried across the cuts and the integrator restarted at each (odin.core's segments; a
-sampled-data loop's periods are segments too). Four integrators:
+sampled-data loop's periods are segments too). Five integrators:
 
 - ``cvodes``: CVODES BDF with the generated exact Jacobian, through CasADi (odin.core).
 - ``dop853``: Dormand-Prince 8(5,3) with dense output of order 7 (Hairer, Norsett, Wanner,
@@ -25,12 +25,20 @@ sampled-data loop's periods are segments too). Four integrators:
   non-stiff output-feedback loop it needs a fraction of dop853's evaluations
   (docs/speed.md). Selectable for the continuous loop and the Monte Carlo; ``auto`` does not
   pick it; the sampled-data loop refuses it.
+- ``bdf``: the variable-order (1 to 5) backward differentiation formulas in Shampine and
+  Reichelt's NDF form, SciPy's scipy.integrate.BDF statement for statement (the same accepted
+  steps, evaluations, Jacobians and LU factorizations on stiff test problems,
+  tests/test_bdf.py), in C (odin/csrc/bdf.c) on the generated exact Jacobian, one C call per
+  run with rodas' arguments (the Monte Carlo: one call per run). ``auto``'s choice for state
+  feedback; the sampled-data loop refuses it.
 
 ``auto`` chooses by loop: the output-feedback loop is not stiff (its most negative eigenvalue
 is about -2.7 1/s along the Section 6 run), so dop853 runs it, with Hairer's stiffness test
 switched on: a run it flags as stiff is re-run with CVODES. The state-feedback observers (rate
-k_El Delta, about -260 1/s along the run) make that loop stiff: CVODES runs it. dop853 needs the
-compiled library; with the serialized backend ``auto`` is CVODES.
+k_El Delta, about -260 1/s along the run) make that loop stiff: bdf runs it (on the Section 6
+run at 1e-10 about three times faster than CVODES through CasADi, docs/speed.md), and a run it
+cannot finish is re-run with CVODES. dop853 and bdf need the compiled library; with the
+serialized backend ``auto`` is CVODES.
 """
 from __future__ import annotations
 
@@ -48,6 +56,7 @@ from . import errors, loader, params
 CSRC = pathlib.Path(__file__).resolve().parent / "csrc" / "dop853.c"
 RODAS_SRC = CSRC.parent / "rodas.c"      # includes dop853.c
 ADAMS_SRC = CSRC.parent / "adams.c"      # includes dop853.c
+BDF_SRC = CSRC.parent / "bdf.c"          # includes rodas.c, which includes dop853.c
 STATS = ("steps", "rejected_steps", "rhs_evals", "outputs", "stiff_steps", "logged_steps")
 RODAS_STATS = ("steps", "rejected_steps", "rhs_evals", "outputs", "jac_evals",
                "decompositions", "logged_steps")
@@ -78,11 +87,14 @@ class IntegratorError(errors.RunError):
 
 
 def choose(feedback: str, requested: str, backend: str) -> str:
-    """The integrator that runs: ``requested`` unless 'auto' (dop853 for output feedback on
-    the compiled backend when the C integrator can be built, cvodes otherwise)."""
+    """The integrator that runs: ``requested`` unless 'auto' (on the compiled backend when the
+    C integrators can be built: dop853 for output feedback, bdf for state feedback; cvodes
+    otherwise)."""
     if requested != "auto":
         return requested
-    return "dop853" if feedback == "output" and backend == "compiled" and available() else "cvodes"
+    if backend == "compiled" and available():
+        return "dop853" if feedback == "output" else "bdf"
+    return "cvodes"
 
 
 def available() -> bool:
@@ -182,6 +194,20 @@ def _py_rodas_library() -> ctypes.PyDLL:
 
 
 @functools.lru_cache(maxsize=None)
+def _bdf_library() -> ctypes.CDLL:
+    """odin/csrc/bdf.c (with the rodas.c and dop853.c it includes) compiled once into the
+    cache (the cache key: the three files)."""
+    code = CSRC.read_bytes() + RODAS_SRC.read_bytes() + BDF_SRC.read_bytes()
+    return _declare_bdf(ctypes.CDLL(str(_build(BDF_SRC, code, "odin_bdf"))))
+
+
+@functools.lru_cache(maxsize=None)
+def _py_bdf_library() -> ctypes.PyDLL:
+    """_bdf_library through ctypes.PyDLL (the main thread's runs, see _handle_and_poll)."""
+    return _declare_bdf(ctypes.PyDLL(_bdf_library()._name))
+
+
+@functools.lru_cache(maxsize=None)
 def _adams_library() -> ctypes.CDLL:
     """odin/csrc/adams.c (with the dop853.c it includes) compiled once into the cache."""
     return _declare_adams(_including_dop853(ADAMS_SRC, "odin_adams"))
@@ -199,7 +225,7 @@ def _build(src, code, name):
     written."""
     compiler = loader.find_compiler()
     if compiler is None:
-        raise loader.CompileError("the C integrators (dop853, rodas, adams) need a C compiler "
+        raise loader.CompileError("the C integrators (dop853, rodas, adams, bdf) need a C compiler "
                                   "(set CC or install cc/gcc), or choose --integrator cvodes")
     native = CFLAGS[:1] + NATIVE + (f"-DODIN_CPU={_cpu_id()}",) + CFLAGS[1:]
     try:
@@ -286,6 +312,13 @@ def _declare_rodas(c):
                                   P, P, P]
     c.odin_rodas_step.restype = I
     c.odin_rodas_tableau.argtypes = [P] * 5
+    return c
+
+
+def _declare_bdf(c):
+    _declare_rodas(c)     # the library holds rodas.c's functions too
+    c.odin_bdf_run.argtypes = c.odin_rodas_run.argtypes
+    c.odin_bdf_run.restype = ctypes.c_int
     return c
 
 
@@ -436,8 +469,11 @@ class Rodas:
     jac_<f> (the function CasADi generates beside f: inputs those of f and then seeds of
     zero size, output jac_ode_x its Jacobian with respect to x)."""
 
+    _libraries = (_py_rodas_library, _rodas_library)
+    _run_name = "odin_rodas_run"
+
     def __init__(self, path, F, state="x", time="t", jac_out="jac_ode_x"):
-        self.c = _rodas_library()
+        self.c = self._libraries[1]()
         gen = ctypes.CDLL(str(path))
         self._gen = gen
         fname = F.name()
@@ -484,8 +520,8 @@ class Rodas:
         code)."""
         tseg, tout, nout, pseg, x, full, xout, st, hlog = _run_buffers(
             self, x0, tseg, pseg, tout, len(RODAS_STATS), log_steps, with_initial)
-        c, poll = _handle_and_poll(_py_rodas_library, _rodas_library)
-        code = c.odin_rodas_run(
+        c, poll = _handle_and_poll(*self._libraries)
+        code = getattr(c, self._run_name)(
             *self._args(), len(tseg) - 1, _ptr(tseg), _ptr(pseg), self.np, _ptr(nout),
             _ptr(tout), _ptr(x), _ptr(xout), rtol, atol, max_steps, _ptr(st),
             _ptr(hlog) if log_steps else None, log_steps, poll)
@@ -503,6 +539,36 @@ class Rodas:
         if code:
             raise IntegratorError(CODES.get(code, str(code)), code, 0)
         return y, ye, yd
+
+
+class Bdf(Rodas):
+    """The variable-order BDF (NDF) of SciPy's scipy.integrate.BDF (odin/csrc/bdf.c) on a
+    compiled CasADi function f and its generated exact Jacobian, with Rodas's arguments and
+    results (stats as RODAS_STATS; 'rejected_steps' counts the error-test and Newton
+    failures). ``step`` (one RODAS step) is not the BDF's."""
+
+    _libraries = (_py_bdf_library, _bdf_library)
+    _run_name = "odin_bdf_run"
+
+    def step(self, *a, **k):
+        raise NotImplementedError("BDF is a multistep method: use run")
+
+    def batch(self, x0s, tseg, psegs, tout, rtol, atol, max_steps=100000, detect_stiff=False):
+        """``run`` for many runs (x0s: nrun x n, psegs: nrun x nseg x np), one C call each,
+        as Dop853.batch returns them: (xout nrun x len(tout) x n, stats nrun x
+        len(RODAS_STATS), codes nrun). ``detect_stiff`` has no meaning here (the method is
+        for stiff loops) and is ignored. From a worker thread each call releases the GIL."""
+        x0s = np.array(x0s, float, order="C")
+        nrun = x0s.shape[0]
+        psegs = np.ascontiguousarray(psegs, float).reshape(nrun, len(tseg) - 1, self.np)
+        xout = np.zeros((nrun, len(tout), self.n))
+        st = np.zeros((nrun, len(RODAS_STATS)), dtype=np.int64)
+        codes = np.zeros(nrun, dtype=np.int32)
+        for k in range(nrun):
+            xout[k], _, s, codes[k] = self.run(x0s[k], tseg, psegs[k], tout, rtol, atol,
+                                               max_steps)
+            st[k] = [s[name] for name in RODAS_STATS]
+        return xout, st, codes
 
 
 def rodas(lib: loader.Library, fname: str) -> Rodas:
@@ -643,6 +709,14 @@ def dop853(lib: loader.Library, fname: str) -> Dop853:
     key = ("dop853", str(lib.path), fname)
     if key not in _INSTANCES:
         _INSTANCES[key] = Dop853(_compiled(lib), lib.function(fname))
+    return _INSTANCES[key]
+
+
+def bdf(lib: loader.Library, fname: str) -> Bdf:
+    """The Bdf of ``fname`` in ``lib``, built once."""
+    key = ("bdf", str(lib.path), fname)
+    if key not in _INSTANCES:
+        _INSTANCES[key] = Bdf(_compiled(lib, "bdf"), lib.function(fname))
     return _INSTANCES[key]
 
 

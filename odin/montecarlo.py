@@ -6,9 +6,9 @@ true loads uniformly inside their bounds (8) and, with --vary-gains, gains that 
 Run i is drawn from its own seed sequence (seed, i), so it is the same whatever -n is and
 wherever it runs. Runs are integrated in chunks on threads over all cores (or, with
 --scheduler, on a Dask cluster): each chunk one C call of the integrator that `auto` chooses
-(dop853; adams with --integrator adams) over whole runs, then one of the diagnostics at every
-sample; CVODES (--integrator cvodes, a stiff loop, or the serialized backend) runs the chunk
-as a mapped CasADi function. Only one summary row per run is kept (streamed to summary.csv),
+(dop853 for output feedback, adams with --integrator adams) over whole runs, or of bdf (state
+feedback) per run, then one of the diagnostics at every sample; CVODES (--integrator cvodes,
+or the serialized backend) runs the chunk as a mapped CasADi function. Only one summary row per run is kept (streamed to summary.csv),
 never the trajectories.
 """
 from __future__ import annotations
@@ -278,7 +278,7 @@ def _sampled_rows(lib, scen):
 def _integrate(lib, scen, threads=None):
     """Summary rows for scenarios that differ only in initial conditions, loads and gains."""
     so = scen[0].solver
-    if integrate.choose(so.feedback, so.integrator, lib.backend) in ("dop853", "adams"):
+    if integrate.choose(so.feedback, so.integrator, lib.backend) in ("dop853", "adams", "bdf"):
         return _integrate_dop853(lib, scen, threads)
     n = len(scen)
     pipe = _pipeline(lib, scen[0])
@@ -297,9 +297,9 @@ def _integrate(lib, scen, threads=None):
 
 
 def _integrate_dop853(lib, scen, threads=None):
-    """The same rows by odin.integrate's dop853 (or adams, when chosen): each thread runs a
-    batch of whole runs in one C call, then the diagnostics at every sample in another (the
-    GIL is released)."""
+    """The same rows by odin.integrate's dop853 (or adams or bdf, when chosen): each thread
+    runs a batch of whole runs in one C call (bdf: one per run), then the diagnostics at
+    every sample in another (the GIL is released)."""
     from concurrent.futures import ThreadPoolExecutor
     s0 = scen[0]
     so = s0.solver
@@ -308,7 +308,8 @@ def _integrate_dop853(lib, scen, threads=None):
     grid, segs = core.output_grid(s0), core.segments(s0)
     tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
     method = integrate.choose(so.feedback, so.integrator, lib.backend)
-    dop = (integrate.adams if method == "adams" else integrate.dop853)(lib, fname)
+    dop = {"adams": integrate.adams, "bdf": integrate.bdf}.get(method, integrate.dop853)(
+        lib, fname)
     diag = integrate.at_samples(lib, f"diagnostics_{params.SUFFIX[so.feedback]}")
     which = np.minimum(np.searchsorted(tseg[1:], grid, side="left"), len(segs) - 1)
     x0s = np.array([core.initial_state(lib, s) for s in scen])
@@ -412,7 +413,7 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
     if base.solver.integrator == "rodas":
         raise params.ParameterError("solver.integrator = rodas (--integrator rodas) runs the "
                                     "continuous loop only; the Monte Carlo takes auto, cvodes, "
-                                    "dop853 or adams")
+                                    "dop853, adams or bdf")
     with errors.watching_sigint():
         return _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress,
                       backend, [] if into is None else into, ranges, start, head)

@@ -205,7 +205,7 @@ OLD_FEEDBACK = {"of": "output", "sf": "state"}
 RENAMED_FIELDS = {("solver", "sigma"): "saturation"}
 PLANTS = ("reduced", "full")
 # odin.integrate: which one runs the loop
-INTEGRATORS = ("auto", "cvodes", "dop853", "rodas", "adams")
+INTEGRATORS = ("auto", "cvodes", "dop853", "rodas", "adams", "bdf")
 
 
 @dataclass(frozen=True)
@@ -223,9 +223,10 @@ class Solver:
     plant: str = "reduced"  #: 'reduced': model (7) with loads; 'full': model (1) with environment
     #: 'cvodes' (BDF, exact Jacobian), 'dop853' (explicit Dormand-Prince 8(5,3) in C), 'rodas'
     #: (Rosenbrock 4(3) in C, exact Jacobian; the continuous loop), 'adams' (Shampine and
-    #: Gordon's variable-order Adams PECE in C; the continuous loop and the Monte Carlo) or
-    #: 'auto' (dop853 for output feedback, cvodes for the stiff state-feedback loop; see
-    #: odin.integrate)
+    #: Gordon's variable-order Adams PECE in C; the continuous loop and the Monte Carlo), 'bdf'
+    #: (SciPy's variable-order BDF/NDF in C, exact Jacobian; the continuous loop and the Monte
+    #: Carlo) or 'auto' (dop853 for output feedback, bdf for the stiff state-feedback loop,
+    #: CVODES when either stops; see odin.integrate)
     integrator: str = "auto"
 
 

@@ -154,7 +154,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
     if c.sample_time is None:
         raise params.ParameterError("odin.sampled.simulate needs controller.sample_time; "
                                     "odin.sampled.run falls back to the continuous loop")
-    if so.integrator in ("rodas", "adams"):
+    if so.integrator in ("rodas", "adams", "bdf"):
         raise params.ParameterError(f"solver.integrator = {so.integrator} (--integrator "
                                     f"{so.integrator}) runs the continuous loop only; with "
                                     "controller.sample_time (--sample-time) choose auto, "
