@@ -3,7 +3,8 @@ right-hand sides, Jacobians and LU factorizations LSODA (scipy.integrate.odeint,
 Fortran as numbalsoda's) and scipy's solve_ivp BDF and Radau need at rtol = atol = 1e-10, on
 odin's own right-hand side and its generated exact Jacobian (jac_ode_sf). Times are not
 measured here (the callbacks are Python): docs/speed.md multiplies these counts by the C costs
-of the bench to bound what a BDF in C could reach.
+of the bench to bound what a BDF in C could reach, and compares them with odin's bdf (SciPy's
+BDF in C, `make bench`), whose counts are solve_ivp BDF's to 2 %.
 
     python bench/stiff_counts.py
 """
