@@ -270,6 +270,9 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
         runs_odin[f"odin integration, adams at {TOL_ADAMS:g} (error matched to dop853's)"] = \
             lambda: core._run_adams(lib, fname, s_m, grid, x0)
     if feedback == "state":
+        # SciPy's BDF in C on the exact Jacobian (selectable, not auto's choice)
+        runs_odin["odin integration, bdf (SciPy's BDF in C, exact Jacobian)"] = \
+            lambda: core._run_bdf(lib, fname, s, grid, x0)
         # the implicit method in C on the exact Jacobian (selectable, not auto's choice)
         runs_odin["odin integration, rodas (Rosenbrock 4(3) in C, exact Jacobian)"] = \
             lambda: core._run_rodas(lib, fname, s, grid, x0)
@@ -320,6 +323,10 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
     st_adams = [runs_odin[k]()[2] for k in adams]
     if adams:
         counts["odin adams"] = (st_adams[0]["rhs_evals"], 0)
+    k_bdf = next((k for k in runs_odin if ", bdf " in k), None)
+    st_bdf = runs_odin[k_bdf]()[2] if k_bdf else None
+    if st_bdf:
+        counts["odin bdf"] = (st_bdf["rhs_evals"], st_bdf["jac_evals"])
     cheapest = min(counts, key=lambda k: counts[k][0] * ns_f + counts[k][1] * ns_j)
     limit_any = (counts[cheapest][0] * ns_f + counts[cheapest][1] * ns_j) * 1e-9
     fb = feedback
@@ -334,6 +341,15 @@ def bench_loop(lib, feedback, specs, out, d, repeat, summary):
                     t_auto / limit, -3 if feedback == "state" else None))
     summary.append((f"{fb} feedback: odin integration / method-independent limit "
                     f"({cheapest})", t_auto / limit_any, -2 if feedback == "output" else None))
+    if st_bdf:
+        lim_bdf = (st_bdf["rhs_evals"] * ns_f + st_bdf["jac_evals"] * ns_j) * 1e-9
+        summary += [
+            (f"{fb} feedback: best peer / odin bdf (--integrator bdf)",
+             times[best] / times[k_bdf], 3),
+            (f"{fb} feedback: odin bdf / its own limit ({st_bdf['rhs_evals']} right-hand sides "
+             f"+ {st_bdf['jac_evals']} Jacobians)", times[k_bdf] / lim_bdf, -3),
+            (f"{fb} feedback: odin bdf / method-independent limit", times[k_bdf] / limit_any,
+             None)]
     for k, sta in zip(adams if feedback == "output" else [], st_adams):
         what = k.replace("odin integration, ", "").split(" (")[0]
         if "matched" in k:

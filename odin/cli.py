@@ -160,8 +160,7 @@ SHARED = {
              "(continuous loop and montecarlo); 'bdf': SciPy's variable-order BDF (NDF) in C "
              "on the exact Jacobian (continuous loop and montecarlo); "
              "'auto': for the continuous loop "
-             "dop853 with output feedback, bdf for the stiff state-feedback loop (CVODES "
-             "when either stops); with "
+             "dop853 with output feedback, cvodes for the stiff state-feedback loop; with "
              "--sample-time dop853 on the plant over each period (either feedback; CVODES "
              "with a thruster lag or the full model's sea); default: the scenario's (auto)")),
     "sample_time": (("--sample-time",), dict(

@@ -230,11 +230,8 @@ def _simulate(scenario, lib, validate):
         return _done(lib, scenario, ts, xs, stats, failure, "adams")
     elif which == "bdf":
         ts, xs, stats, failure = _run_bdf(lib, fname, scenario, grid, x)
-        if failure is not None and so.integrator == "auto":
-            fallback = f"bdf stopped at t = {failure[0]:g} s: {failure[3]}"
-        else:
-            stats["integrator"] = "bdf"
-            return _done(lib, scenario, ts, xs, stats, failure, "bdf")
+        stats["integrator"] = "bdf"
+        return _done(lib, scenario, ts, xs, stats, failure, "bdf")
     else:
         fallback = None
     ts, xs, stats, failure = _run_cvodes(lib, fname, scenario, grid, x)

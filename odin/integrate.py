@@ -29,16 +29,18 @@ sampled-data loop's periods are segments too). Five integrators:
   Reichelt's NDF form, SciPy's scipy.integrate.BDF statement for statement (the same accepted
   steps, evaluations, Jacobians and LU factorizations on stiff test problems,
   tests/test_bdf.py), in C (odin/csrc/bdf.c) on the generated exact Jacobian, one C call per
-  run with rodas' arguments (the Monte Carlo: one call per run). ``auto``'s choice for state
-  feedback; the sampled-data loop refuses it.
+  run with rodas' arguments (the Monte Carlo: one call per run). Selectable for the
+  continuous loop and the Monte Carlo: on the Section 6 state-feedback run at 1e-10 it is
+  2.3-2.6 times faster than CVODES through CasADi with the same error, but ``auto`` does not
+  pick it: with observer gains 200 times the paper's and more, or at loose tolerances, SciPy's
+  algorithm is far less accurate or far slower than CVODES (docs/speed.md). The sampled-data
+  loop refuses it.
 
 ``auto`` chooses by loop: the output-feedback loop is not stiff (its most negative eigenvalue
 is about -2.7 1/s along the Section 6 run), so dop853 runs it, with Hairer's stiffness test
 switched on: a run it flags as stiff is re-run with CVODES. The state-feedback observers (rate
-k_El Delta, about -260 1/s along the run) make that loop stiff: bdf runs it (on the Section 6
-run at 1e-10 about three times faster than CVODES through CasADi, docs/speed.md), and a run it
-cannot finish is re-run with CVODES. dop853 and bdf need the compiled library; with the
-serialized backend ``auto`` is CVODES.
+k_El Delta, about -260 1/s along the run) make that loop stiff: CVODES runs it. dop853 needs the
+compiled library; with the serialized backend ``auto`` is CVODES.
 """
 from __future__ import annotations
 
@@ -65,7 +67,8 @@ CODES = {0: "ok", 1: "more than max_num_steps steps between two output times",
          3: "the right-hand side (or its Jacobian) failed or was not finite",
          4: "the loop is stiff (Hairer's test: h |lambda| > 6.1 on 15 steps)",
          5: "out of memory", 6: "bad input (an output time outside its segment)",
-         7: "interrupted", 8: "the matrix I/(h gamma) - J is singular (5 times in a row)"}
+         7: "interrupted", 8: "the iteration matrix is singular (rodas: I/(h gamma) - J 5 "
+                              "times in a row; bdf: I - cJ down to a step of 10 ulp)"}
 STIFF, INTERRUPTED = 4, 7
 # -O3: its loop vectorization makes the stage sums about 1.2x faster than -O2 (the generated
 # code keeps the loader's -O2). NATIVE adds the vector instructions of this machine's CPU
@@ -87,14 +90,11 @@ class IntegratorError(errors.RunError):
 
 
 def choose(feedback: str, requested: str, backend: str) -> str:
-    """The integrator that runs: ``requested`` unless 'auto' (on the compiled backend when the
-    C integrators can be built: dop853 for output feedback, bdf for state feedback; cvodes
-    otherwise)."""
+    """The integrator that runs: ``requested`` unless 'auto' (dop853 for output feedback on
+    the compiled backend when the C integrator can be built, cvodes otherwise)."""
     if requested != "auto":
         return requested
-    if backend == "compiled" and available():
-        return "dop853" if feedback == "output" else "bdf"
-    return "cvodes"
+    return "dop853" if feedback == "output" and backend == "compiled" and available() else "cvodes"
 
 
 def available() -> bool:

@@ -6,9 +6,9 @@ true loads uniformly inside their bounds (8) and, with --vary-gains, gains that 
 Run i is drawn from its own seed sequence (seed, i), so it is the same whatever -n is and
 wherever it runs. Runs are integrated in chunks on threads over all cores (or, with
 --scheduler, on a Dask cluster): each chunk one C call of the integrator that `auto` chooses
-(dop853 for output feedback, adams with --integrator adams) over whole runs, or of bdf (state
-feedback) per run, then one of the diagnostics at every sample; CVODES (--integrator cvodes,
-or the serialized backend) runs the chunk as a mapped CasADi function. Only one summary row per run is kept (streamed to summary.csv),
+(dop853; adams with --integrator adams) over whole runs, or one per run with --integrator bdf,
+then one of the diagnostics at every sample; CVODES (--integrator cvodes, a stiff loop, or the
+serialized backend) runs the chunk as a mapped CasADi function. Only one summary row per run is kept (streamed to summary.csv),
 never the trajectories.
 """
 from __future__ import annotations
@@ -352,6 +352,12 @@ def _integrate_dop853(lib, scen, threads=None):
         alone = scen[k].replace(solver={"integrator": "cvodes"})
         rows[k] = dict(_integrate(lib, [alone], 1)[0], status=f"ok (cvodes; {why})")
     return rows
+
+
+def finished(row) -> bool:
+    """True when the run's summary row is complete: status 'ok', or 'ok (cvodes; ...)' when
+    auto's integrator stopped and CVODES ran the run alone (the reason in the status)."""
+    return row["status"] == "ok" or row["status"].startswith("ok (")
 
 
 def _rows(scen, grid, emax, thmin, thmax, peak, ms, tlmin, tlmax):

@@ -225,8 +225,8 @@ class Solver:
     #: (Rosenbrock 4(3) in C, exact Jacobian; the continuous loop), 'adams' (Shampine and
     #: Gordon's variable-order Adams PECE in C; the continuous loop and the Monte Carlo), 'bdf'
     #: (SciPy's variable-order BDF/NDF in C, exact Jacobian; the continuous loop and the Monte
-    #: Carlo) or 'auto' (dop853 for output feedback, bdf for the stiff state-feedback loop,
-    #: CVODES when either stops; see odin.integrate)
+    #: Carlo) or 'auto' (dop853 for output feedback, cvodes for the stiff state-feedback loop;
+    #: see odin.integrate)
     integrator: str = "auto"
 
 

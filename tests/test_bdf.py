@@ -39,7 +39,7 @@ def _robertson():
         k[1] * x[1] ** 2))
 
 
-def _scipy_steps(F, J, jx, t0, t1, x0, p, tol):
+def _scipy_steps(F, J, jx, t0, t1, x0, p, rtol, atol):
     """SciPy's BDF on F and its Jacobian J (output jx) through Python: (accepted step
     sizes, final state, solver)."""
     def fun(t, y):
@@ -47,7 +47,7 @@ def _scipy_steps(F, J, jx, t0, t1, x0, p, tol):
 
     def jac(t, y):
         return np.array(J(t, y, [], p, [], *[0] * (J.n_in() - 5))[jx])
-    sol = BDF(fun, t0, np.array(x0, float), t1, rtol=tol, atol=tol, jac=jac)
+    sol = BDF(fun, t0, np.array(x0, float), t1, rtol=rtol, atol=atol, jac=jac)
     ts = [sol.t]
     while sol.status == "running":
         sol.step()
@@ -67,8 +67,11 @@ def problems(tmp_path_factory):
 
 
 @pytest.mark.parametrize("name, x0, p, t1, tol", [
-    ("vdpol_bdf", [2.0, 0.0], [1e-3], 2.0, 1e-6),
-    ("rober_bdf", [1.0, 0.0, 0.0], [0.04, 3e7, 1e4], 1e5, 1e-8)])
+    ("vdpol_bdf", [2.0, 0.0], [1e-3], 2.0, (1e-6, 1e-6)),
+    ("vdpol_bdf", [2.0, 0.0], [1e-6], 2.0, (1e-6, 1e-6)),
+    ("vdpol_bdf", [2.0, 0.0], [1e-3], 2.0, (1e-5, 1e-8)),
+    ("rober_bdf", [1.0, 0.0, 0.0], [0.04, 3e7, 1e4], 1e5, (1e-8, 1e-8)),
+    ("rober_bdf", [1.0, 0.0, 0.0], [0.04, 3e7, 1e4], 1e5, (1e-6, 1e-10))])
 def test_same_steps_as_scipy(problems, name, x0, p, t1, tol):
     """The whole run takes SciPy's decisions: as many accepted steps, right-hand sides,
     Jacobians and LU factorizations, every step size within 1e-4 (relative), the final
@@ -77,8 +80,9 @@ def test_same_steps_as_scipy(problems, name, x0, p, t1, tol):
     b, F = problems[name]
     J = F.jacobian()
     jx = [J.name_out(i) for i in range(J.n_out())].index("jac_ode_x")
-    hs, y, sol = _scipy_steps(F, J, jx, 0.0, t1, x0, p, tol)
-    _, xf, st, code = b.run(x0, [0.0, t1], [p], [t1], tol, tol, 10 ** 6, log_steps=10 ** 6)
+    rtol, atol = tol
+    hs, y, sol = _scipy_steps(F, J, jx, 0.0, t1, x0, p, rtol, atol)
+    _, xf, st, code = b.run(x0, [0.0, t1], [p], [t1], rtol, atol, 10 ** 6, log_steps=10 ** 6)
     assert code == 0
     assert (st["steps"], st["rhs_evals"], st["jac_evals"], st["decompositions"]) == (
         len(hs), sol.nfev, sol.njev, sol.nlu)
@@ -102,7 +106,8 @@ def test_same_steps_as_scipy_on_the_state_feedback_loop(lib):
     F = lib.function(fname)
     hs, y, nfev = [], x0, 0
     for k in range(len(tseg) - 1):
-        h, y, sol = _scipy_steps(F, b._J, b.jx_out, tseg[k], tseg[k + 1], y, P[k], 1e-10)
+        h, y, sol = _scipy_steps(F, b._J, b.jx_out, tseg[k], tseg[k + 1], y, P[k], 1e-10,
+                                 1e-10)
         hs += list(h)
         nfev += sol.nfev
     hs = np.array(hs)
@@ -205,54 +210,88 @@ def test_refused_by_the_sampled_data_loop(lib):
 
 
 def test_monte_carlo_runs_it_for_state_feedback(tmp_path):
-    """A state-feedback sweep under auto runs bdf run by run: its summary rows equal what
-    core.simulate gives for the same draws (another code path: the diagnostics in NumPy),
-    and its convergence flags and final errors those of the same sweep by CVODES."""
+    """A state-feedback sweep with --integrator bdf runs bdf run by run: every column of its
+    summary rows equals what core.simulate and metrics.summary_row give for the same draws
+    (another code path: the diagnostics in NumPy), and its convergence flags and final
+    errors those of the same sweep by CVODES."""
     import csv
-    from odin import montecarlo
+    from odin import metrics, montecarlo
     base = params.fast().replace(solver={"feedback": "state", "t_final": 20.0, "dt": 0.1})
     rows = {}
-    for which in ("auto", "cvodes"):
+    for which in ("bdf", "cvodes"):
         out = tmp_path / f"{which}.csv"
         montecarlo.sweep(base.replace(solver={"integrator": which}), 4, seed=5, chunk=2,
                          out_csv=out, progress=False)
         with open(out) as fh:
             rows[which] = list(csv.DictReader(fh))
-    draws = montecarlo.Draws(base, 5, 50.0, False)
+    draws = montecarlo.Draws(base.replace(solver={"integrator": "bdf"}), 5, 50.0, False)
     for i in range(4):
-        a, c = rows["auto"][i], rows["cvodes"][i]
+        a, c = rows["bdf"][i], rows["cvodes"][i]
         assert a["status"] == "ok", a["status"]
         r = core.simulate(draws.scenario(i))
         assert r.stats["integrator"] == "bdf"
-        peak = np.abs(r.diag["tau"]).max(axis=0)
-        assert float(a["peak_tau_u"]) == pytest.approx(peak[0], rel=1e-9)
-        assert float(a["final_max_error"]) == pytest.approx(
-            np.abs(r.diag["errors"][-1]).max(), rel=1e-9, abs=1e-12)
+        want = metrics.summary_row(r, montecarlo.TOL)
+        for key, v in want.items():
+            if isinstance(v, float) and key in a:
+                assert float(a[key]) == pytest.approx(v, rel=1e-6, abs=1e-12, nan_ok=True), key
         assert a["converged"] == c["converged"]
         assert float(a["final_max_error"]) == pytest.approx(float(c["final_max_error"]),
                                                             rel=1e-3, abs=1e-8)
 
 
-def test_auto_falls_back_to_cvodes_when_bdf_stops(lib, monkeypatch):
-    """Under auto a state-feedback run that bdf cannot finish (here it is made to report a
-    failed right-hand side at once) is re-run with CVODES, which records why; with
-    --integrator bdf the failure is the run's."""
-    real = integrate.bdf
+def test_monte_carlo_reports_runs_bdf_cannot_finish(tmp_path):
+    """A run that stops (here: max_num_steps = 5) is reported in its row's status, not
+    written as if it had finished."""
+    from odin import montecarlo
+    base = params.fast().replace(solver={"feedback": "state", "t_final": 5.0,
+                                         "integrator": "bdf", "max_num_steps": 5})
+    rows = montecarlo.sweep(base, 2, seed=5, chunk=2, progress=False)
+    assert all(r["status"].startswith("integrator failure") for r in rows), rows
 
-    class Failing:
-        def __init__(self, b):
-            self.b = b
 
-        def run(self, x0, tseg, pseg, tout, *a, with_initial=False):
-            full, x, st, _ = self.b.run(x0, tseg, pseg, tout[:1], *a, with_initial=True)
-            st["outputs"] = 0
-            return full[:1].repeat(len(tout) + 1, axis=0), x, st, 3
-    monkeypatch.setattr(integrate, "bdf", lambda lib_, f: Failing(real(lib_, f)))
-    s = params.paper(feedback="state").replace(solver={"t_final": 2.0})
-    r = core.simulate(s, lib)
-    assert r.stats["integrator"] == "cvodes" and r.stats["fallback"].startswith(
-        "bdf stopped at t = 0 s: the right-hand side"), r.stats
-    ref = core.simulate(s.replace(solver={"integrator": "cvodes"}), lib)
-    np.testing.assert_array_equal(r.x, ref.x)
-    with pytest.raises(core.SimulationError, match="bdf"):
-        core.simulate(s.replace(solver={"integrator": "bdf"}), lib)
+def test_max_steps_counts_between_outputs_only(problems):
+    """max_steps bounds the steps between two output times, not the run: with an output
+    every 0.01 s the run takes more steps than max_steps and finishes."""
+    b, _ = problems["vdpol_bdf"]
+    tout = np.linspace(0.01, 2.0, 200)
+    _, _, st, code = b.run([2.0, 0.0], [0.0, 2.0], [[1e-3]], tout, 1e-6, 1e-6, 150)
+    assert code == 0 and st["steps"] > 150, st
+
+
+def test_ctrl_c_stops_a_run(problems):
+    """Ctrl-C in the main thread (the C code polls Python's signals every 32 steps) raises
+    KeyboardInterrupt from a long run within a second; in a worker thread the flag that
+    odin.errors' handler sets stops it (KeyboardInterrupt)."""
+    import signal
+    import threading
+    import time
+    from odin import errors
+    b, _ = problems["vdpol_bdf"]
+
+    def long_run():
+        b.run([2.0, 0.0], [0.0, 1e5], [[1.0]], [1e5], 1e-12, 1e-12, max_steps=0)
+    old = signal.signal(signal.SIGALRM, signal.default_int_handler)
+    t0 = time.monotonic()
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.3)
+        with pytest.raises(KeyboardInterrupt):
+            long_run()
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    assert time.monotonic() - t0 < 1.0
+    caught = []
+
+    def worker():
+        try:
+            long_run()
+        except KeyboardInterrupt as e:
+            caught.append(e)
+    errors._INTERRUPT.set()
+    try:
+        th = threading.Thread(target=worker)
+        th.start()
+        th.join(10)
+    finally:
+        errors._INTERRUPT.clear()
+    assert len(caught) == 1

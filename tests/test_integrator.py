@@ -185,11 +185,10 @@ def test_agrees_with_cvodes(lib, feedback):
 
 
 def test_auto_by_loop_and_recorded(lib):
-    """auto: dop853 for output feedback, bdf for state feedback; the metadata says so."""
+    """auto: dop853 for output feedback, CVODES for state feedback; the metadata says so."""
     r_of = core.simulate(params.paper().replace(solver={"t_final": 2.0}), lib)
     r_sf = core.simulate(params.paper(feedback="state").replace(solver={"t_final": 2.0}), lib)
-    assert r_of.stats["integrator"] == "dop853" and r_sf.stats["integrator"] == "bdf"
-    assert "fallback" not in r_sf.stats
+    assert r_of.stats["integrator"] == "dop853" and r_sf.stats["integrator"] == "cvodes"
     assert output.metadata(r_of, 0.0)["integrator_stats"]["integrator"] == "dop853"
     assert r_of.scenario.solver.integrator == "auto"
 

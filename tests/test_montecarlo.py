@@ -164,3 +164,26 @@ def test_cli_scheduler_address(tmp_path, capsys):
         assert montecarlo_cmd.main(args + ["--out", str(tmp_path / "dask"), "--scheduler",
                                        cluster.scheduler_address]) == 0
     assert _rows(tmp_path / "local" / "summary.csv") == _rows(tmp_path / "dask" / "summary.csv")
+
+
+def test_runs_cvodes_finished_count_as_finished(tmp_path, monkeypatch, capsys):
+    """Under auto a run that dop853 stops (here every run: its batch made to report the
+    stiffness code) is run again alone by CVODES, its status 'ok (cvodes; ...)': the
+    command counts such rows as finished runs (exit 0, a complete set, none failed), not as
+    integrator failures."""
+    import json
+    from odin import integrate
+    real = integrate.Dop853.batch
+
+    def stiff(self, *a, **k):
+        xout, st, codes = real(self, *a, **k)
+        return xout, st, np.full_like(codes, integrate.STIFF)
+    monkeypatch.setattr(integrate.Dop853, "batch", stiff)
+    out = tmp_path / "mc"
+    assert montecarlo_cmd.main(["-n", "2", "--t-final", "5", "--backend", "compiled",
+                                "--no-plot", "--no-progress", "--out", str(out)]) == 0
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["runs_failed"] == 0 and meta["rows_written"] == 2
+    rows = _rows(out / "summary.csv")
+    assert all(r["status"].startswith("ok (cvodes; dop853: the loop is stiff") for r in rows)
+    assert "integrator failures" not in capsys.readouterr().out

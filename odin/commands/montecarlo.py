@@ -329,7 +329,7 @@ def run(a):
         except montecarlo.SchedulerLost as e:
             raise errors.RunError(f"{e}; {_keep_partial(o, meta, rows, a, out)}") from None
         wall = time.perf_counter() - t0
-        ok = [r for r in rows if r["status"] == "ok"]
+        ok = [r for r in rows if montecarlo.finished(r)]
         conv = [r for r in rows if r["converged"]]
         written = ["summary.csv", "summary.units.csv"]
         if a.format == "netcdf":
@@ -358,7 +358,7 @@ def run(a):
                                  f"{out} are unchanged")
                               + "). Try a looser --rtol, a shorter --t-final or check the "
                               "scenario's gains")
-    fails = [r for r in rows if not r["status"] == "ok"]
+    fails = [r for r in rows if not montecarlo.finished(r)]
     ts = np.array([r["t_settle"] for r in conv])
     ran = a.n - (len(done) if resumed else 0)
     print((f"{a.n} runs ({len(done)} from {resumed}, {ran} now)" if resumed else f"{a.n} runs")
