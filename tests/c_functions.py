@@ -1,10 +1,14 @@
 """Small CasADi test problems in the generated code's DAE layout (inputs t, x, z, p, u;
 outputs ode, alg, quad, zero), generated as C and compiled like the project's code, for the C
 integrators' tests (tests/test_integrator.py, test_rodas.py, test_adams.py)."""
+import signal
+import threading
+import time
+
 import casadi as ca
 import numpy as np
 
-from odin import integrate, loader
+from odin import errors, integrate, loader
 
 
 def dae(name, t, x, p, ode):
@@ -42,3 +46,38 @@ def check_nan_rhs(make, folder, name, jacobian=False):
     assert 19 <= k <= 20
     exact = 2 / 3 * (2.0 ** 1.5 - (2.0 - tout[:k]) ** 1.5)
     np.testing.assert_allclose(X[:k, 0], exact, rtol=1e-7, atol=1e-9)
+
+
+def check_ctrl_c(main_call, worker_calls):
+    """``main_call()``, a run of many seconds, raises KeyboardInterrupt within a second of a
+    Ctrl-C in the main thread (the C code polls Python's signals every 32 steps; the call
+    holds the GIL, so the signal comes from the kernel, a timer, and its handler is Python's
+    Ctrl-C handler); each of ``worker_calls`` raises it in a worker thread when the flag that
+    odin.errors' handler sets is up."""
+    import pytest
+    old = signal.signal(signal.SIGALRM, signal.default_int_handler)
+    t0 = time.monotonic()
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.3)
+        with pytest.raises(KeyboardInterrupt):
+            main_call()
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    assert time.monotonic() - t0 < 1.0
+    caught = []
+
+    def worker():
+        for call in worker_calls:
+            try:
+                call()
+            except KeyboardInterrupt as e:
+                caught.append(e)
+    errors._INTERRUPT.set()
+    try:
+        th = threading.Thread(target=worker)
+        th.start()
+        th.join(10)
+    finally:
+        errors._INTERRUPT.clear()
+    assert len(caught) == len(worker_calls)

@@ -9,17 +9,14 @@ chained = one run of two segments); and CVODES at tight tolerances on the projec
 output-feedback loop (the reference of the closed loop).
 """
 import math
-import signal
-import threading
-import time
 
 import casadi as ca
 import numpy as np
 import pytest
-from c_functions import check_nan_rhs, compiled
+from c_functions import check_ctrl_c, check_nan_rhs, compiled
 from shampine_gordon import run as sg_run
 
-from odin import core, errors, integrate, loader, params
+from odin import core, integrate, loader, params
 
 E = 0.5        # eccentricity of the orbit (DETEST D3)
 
@@ -189,36 +186,10 @@ def test_ctrl_c_stops_a_run(kepler):
     odin.errors' handler sets stops run and batch (code 7, KeyboardInterrupt)."""
     a, _ = kepler
     T = 2e5 * math.pi          # seconds of steps at this tolerance
-    # the call holds the GIL: the signal comes from the kernel (a timer), its handler is
-    # Python's Ctrl-C handler (KeyboardInterrupt)
-    old = signal.signal(signal.SIGALRM, signal.default_int_handler)
-    t0 = time.monotonic()
-    try:
-        signal.setitimer(signal.ITIMER_REAL, 0.3)
-        with pytest.raises(KeyboardInterrupt):
-            a.run(X0, [0.0, T], [[1.0]], [T], 1e-12, 1e-12, max_steps=0)
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
-    assert time.monotonic() - t0 < 1.0
-    caught = []
-
-    def worker():
-        for call in (lambda: a.run(X0, [0.0, T], [[1.0]], [T], 1e-12, 1e-12, max_steps=0),
-                     lambda: a.batch(np.array([X0, X0]), [0.0, T], [[[1.0]], [[1.0]]], [T],
-                                     1e-12, 1e-12, max_steps=0)):
-            try:
-                call()
-            except KeyboardInterrupt as e:
-                caught.append(e)
-    errors._INTERRUPT.set()
-    try:
-        th = threading.Thread(target=worker)
-        th.start()
-        th.join(10)
-    finally:
-        errors._INTERRUPT.clear()
-    assert len(caught) == 2
+    check_ctrl_c(lambda: a.run(X0, [0.0, T], [[1.0]], [T], 1e-12, 1e-12, max_steps=0),
+                 [lambda: a.run(X0, [0.0, T], [[1.0]], [T], 1e-12, 1e-12, max_steps=0),
+                  lambda: a.batch(np.array([X0, X0]), [0.0, T], [[[1.0]], [[1.0]]], [T],
+                                  1e-12, 1e-12, max_steps=0)])
 
 
 def test_batch_is_runs_one_by_one(kepler):

@@ -13,7 +13,7 @@ loop (the reference of the closed loop).
 import casadi as ca
 import numpy as np
 import pytest
-from c_functions import check_nan_rhs, compiled, dae
+from c_functions import check_ctrl_c, check_nan_rhs, compiled, dae
 from scipy.integrate import BDF
 
 from odin import core, integrate, loader, params
@@ -262,36 +262,8 @@ def test_ctrl_c_stops_a_run(problems):
     """Ctrl-C in the main thread (the C code polls Python's signals every 32 steps) raises
     KeyboardInterrupt from a long run within a second; in a worker thread the flag that
     odin.errors' handler sets stops it (KeyboardInterrupt)."""
-    import signal
-    import threading
-    import time
-    from odin import errors
     b, _ = problems["vdpol_bdf"]
 
     def long_run():
         b.run([2.0, 0.0], [0.0, 1e5], [[1.0]], [1e5], 1e-12, 1e-12, max_steps=0)
-    old = signal.signal(signal.SIGALRM, signal.default_int_handler)
-    t0 = time.monotonic()
-    try:
-        signal.setitimer(signal.ITIMER_REAL, 0.3)
-        with pytest.raises(KeyboardInterrupt):
-            long_run()
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
-    assert time.monotonic() - t0 < 1.0
-    caught = []
-
-    def worker():
-        try:
-            long_run()
-        except KeyboardInterrupt as e:
-            caught.append(e)
-    errors._INTERRUPT.set()
-    try:
-        th = threading.Thread(target=worker)
-        th.start()
-        th.join(10)
-    finally:
-        errors._INTERRUPT.clear()
-    assert len(caught) == 1
+    check_ctrl_c(long_run, [long_run])

@@ -204,20 +204,10 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
     const double tb = tseg[k + 1];
     const long last_out = iout + nout_seg[k];
     if (rhs(&r, t, y, fv)) { code = ODIN_FUNCTION_FAILED; break; }
-    double h_abs;
-    {   /* select_initial_step, order 1 */
-      for (int i = 0; i < n; ++i) scale[i] = atol + fabs(y[i]) * rtol;
-      const double len = tb - t;
-      double d0 = rms(y, scale, n), d1 = rms(fv, scale, n), h0;
-      h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-      if (h0 > len) h0 = len;
-      for (int i = 0; i < n; ++i) y1[i] = y[i] + h0 * fv[i];
-      if (rhs(&r, t + h0, y1, f1)) { code = ODIN_FUNCTION_FAILED; break; }
-      for (int i = 0; i < n; ++i) f1[i] -= fv[i];
-      double d2 = rms(f1, scale, n) / h0, h1;
-      if (d1 <= 1e-15 && d2 <= 1e-15) h1 = fmax(1e-6, h0 * 1e-3);
-      else h1 = pow(0.01 / fmax(d1, d2), 1.0 / 2.0);
-      h_abs = fmin(fmin(100 * h0, h1), len);
+    double h_abs;   /* select_initial_step, order 1 */
+    if (first_step(&r, n, t, tb - t, y, fv, 1, rtol, atol, scale, y1, f1, &h_abs)) {
+      code = ODIN_FUNCTION_FAILED;
+      break;
     }
     if (jac_eval(&jc, t, y, J, n)) { code = ODIN_FUNCTION_FAILED; break; }
     memcpy(D, y, sizeof(double) * (size_t)n);

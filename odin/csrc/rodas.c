@@ -206,6 +206,26 @@ static void ro_dense(int n, double s, const double *restrict y, const double *re
   }
 }
 
+/* The first step of a segment by Hairer's rule (Solving ODEs I, Sec. II.4; SciPy's
+ * select_initial_step) for a method of the given order, from (t, y) with f0 = f(t, y), at most
+ * len: *h; 1 when f fails. scale, y1, f1: scratch of n. */
+static int first_step(rhs_t *r, int n, double t, double len, const double *y,
+                      const double *f0, int order, double rtol, double atol, double *scale,
+                      double *y1, double *f1, double *h) {
+  for (int i = 0; i < n; ++i) scale[i] = atol + fabs(y[i]) * rtol;
+  double d0 = rms(y, scale, n), d1 = rms(f0, scale, n), h0;
+  h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+  if (h0 > len) h0 = len;
+  for (int i = 0; i < n; ++i) y1[i] = y[i] + h0 * f0[i];
+  if (rhs(r, t + h0, y1, f1)) return 1;
+  for (int i = 0; i < n; ++i) f1[i] -= f0[i];
+  double d2 = rms(f1, scale, n) / h0, h1;
+  if (d1 <= 1e-15 && d2 <= 1e-15) h1 = fmax(1e-6, h0 * 1e-3);
+  else h1 = pow(0.01 / fmax(d1, d2), 1.0 / (double)(order + 1));
+  *h = fmin(fmin(100 * h0, h1), len);
+  return 0;
+}
+
 /* f_t at (t, y) by a forward difference (rodas.f): fx = (f(t + d, y) - dy1) / d */
 static int ro_ft(rhs_t *r, int n, double t, const double *y, const double *dy1, double *fx) {
   const double d = sqrt(1e-16 * fmax(1e-5, fabs(t)));
@@ -252,19 +272,10 @@ int odin_rodas_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_si
     const double tb = tseg[k + 1];
     const long last_out = iout + nout_seg[k];
     if (rhs(&r, t, y, dy1)) { code = ODIN_FUNCTION_FAILED; break; }
-    double h;
-    {   /* first step: Hairer's rule (Solving ODEs I, Sec. II.4), order 4 */
-      for (int i = 0; i < n; ++i) scale[i] = atol + fabs(y[i]) * rtol;
-      double d0 = rms(y, scale, n), d1 = rms(dy1, scale, n), h0;
-      h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-      if (h0 > tb - t) h0 = tb - t;
-      for (int i = 0; i < n; ++i) ys[i] = y[i] + h0 * dy1[i];
-      if (rhs(&r, t + h0, ys, tmp)) { code = ODIN_FUNCTION_FAILED; break; }
-      for (int i = 0; i < n; ++i) tmp[i] -= dy1[i];
-      double d2 = rms(tmp, scale, n) / h0, h1;
-      if (d1 <= 1e-15 && d2 <= 1e-15) h1 = fmax(1e-6, h0 * 1e-3);
-      else h1 = pow(0.01 / fmax(d1, d2), 1.0 / 5.0);
-      h = fmin(fmin(100 * h0, h1), tb - t);
+    double h;   /* first step: Hairer's rule, order 4 */
+    if (first_step(&r, n, t, tb - t, y, dy1, 4, rtol, atol, scale, ys, tmp, &h)) {
+      code = ODIN_FUNCTION_FAILED;
+      break;
     }
     int reject = 0, fresh = 1, nsing = 0, failed = 0;   /* fresh: dy1, J are those of (t, y) */
     long nacc_seg = 0;
