@@ -312,3 +312,22 @@ def test_an_interrupt_while_a_chunk_is_written_keeps_file_and_count_equal(tmp_pa
                          progress=False, into=kept)
     rows = list(csv.DictReader(open(out)))
     assert sent and len(rows) == len(kept) == 8, (len(rows), len(kept))
+
+
+@pytest.mark.parametrize("missing", ["sympy", "casadi"])
+def test_make_derive_without_its_packages_says_what_to_install(tmp_path, missing):
+    """python -m derive (what make derive runs) where SymPy or CasADi is not installed: one
+    line naming the package and the install command, exit 1, no traceback, nothing written."""
+    import pathlib
+    import subprocess
+    import sys
+    root = pathlib.Path(__file__).resolve().parent.parent
+    out = tmp_path / "generated"
+    code = (f"import sys, runpy; sys.modules[{missing!r}] = None; "
+            f"sys.argv = ['derive', {str(out)!r}]; runpy.run_module('derive', run_name='__main__')")
+    p = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 1, p.stderr
+    assert "Traceback" not in p.stderr
+    assert f"package {missing!r}" in p.stderr and "pip install -e '.[derive]'" in p.stderr
+    assert not out.exists()
