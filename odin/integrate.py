@@ -225,8 +225,9 @@ def _build(src, code, name):
     written."""
     compiler = loader.find_compiler()
     if compiler is None:
-        raise loader.CompileError("the C integrators (dop853, rodas, adams, bdf) need a C compiler "
-                                  "(set CC or install cc/gcc), or choose --integrator cvodes")
+        raise loader.CompileError("the C integrators (dop853, rodas, adams, bdf) need a C "
+                                  "compiler (set CC or install cc/gcc), or choose --integrator "
+                                  "cvodes")
     native = CFLAGS[:1] + NATIVE + (f"-DODIN_CPU={_cpu_id()}",) + CFLAGS[1:]
     try:
         return _compile_first(src, code, name, compiler, None, (native, CFLAGS))

@@ -8,8 +8,8 @@ wherever it runs. Runs are integrated in chunks on threads over all cores (or, w
 --scheduler, on a Dask cluster): each chunk one C call of the integrator that `auto` chooses
 (dop853; adams with --integrator adams) over whole runs, or one per run with --integrator bdf,
 then one of the diagnostics at every sample; CVODES (--integrator cvodes, a stiff loop, or the
-serialized backend) runs the chunk as a mapped CasADi function. Only one summary row per run is kept (streamed to summary.csv),
-never the trajectories.
+serialized backend) runs the chunk as a mapped CasADi function. Only one summary row per run
+is kept (streamed to summary.csv), never the trajectories.
 """
 from __future__ import annotations
 
