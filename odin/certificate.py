@@ -38,8 +38,8 @@ import dataclasses
 import importlib.util
 import math
 import sys
-import warnings
 import textwrap
+import warnings
 from fractions import Fraction
 
 import casadi as ca

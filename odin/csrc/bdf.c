@@ -27,9 +27,8 @@
  *   rescaled); every segment starts at order 1 with its own Jacobian;
  * - the dense output of a step is BdfDenseOutput: the polynomial of the differences at its
  *   end (after the step's order and step changes, as SciPy evaluates it).
- * The LU is LAPACK's dgetf2 (partial pivoting, column-major, the column scaled by the
- * pivot's reciprocal) and the solves dgetrs's (reference dtrsm: unit lower, then upper with
- * a division by the diagonal), so the numbers follow SciPy's lu_factor/lu_solve to rounding.
+ * The LU and the solves are rodas.c's lu_factor and lu_solve (LAPACK's dgetf2 and dgetrs),
+ * so the numbers follow SciPy's lu_factor/lu_solve to rounding.
  * Departures from SciPy, where it has no counterpart: a singular I - c J counts as a Newton
  * failure (SciPy's lu_factor only warns); the statistics, max_steps between outputs, the poll
  * and the codes are rodas.c's, a step too small after a failed evaluation or a singular
@@ -79,55 +78,14 @@ static void bdf_change_D(double *D, int order, double factor, int n, double *W) 
   memcpy(D, Dn, sizeof(double) * (size_t)m * (size_t)n);
 }
 
-/* A = I - c J (column-major; J row-major), LU-factored in place by dgetf2, and the
- * reciprocals of U's diagonal in inv: 1 when a pivot is zero or not finite */
+/* A = I - c J (J row-major; A column-major, n * n + n doubles), LU-factored (rodas.c's
+ * lu_factor, LAPACK's dgetf2): 1 when a pivot is zero or not finite */
 static int bdf_lu(int n, const double *restrict J, double c, double *restrict A,
-                  double *restrict inv, int *restrict piv) {
+                  int *restrict piv) {
   for (int col = 0; col < n; ++col)
     for (int r = 0; r < n; ++r)
       A[(size_t)col * n + r] = (r == col ? 1.0 : 0.0) - c * J[(size_t)r * n + col];
-  for (int j = 0; j < n; ++j) {
-    double *Aj = A + (size_t)j * n;
-    int p = j;
-    double big = fabs(Aj[j]);
-    for (int i = j + 1; i < n; ++i)
-      if (fabs(Aj[i]) > big) { big = fabs(Aj[i]); p = i; }
-    piv[j] = p;
-    if (big == 0.0 || !isfinite(big)) return 1;
-    if (p != j)
-      for (int k = 0; k < n; ++k) {
-        double *Ak = A + (size_t)k * n;
-        const double s = Ak[j]; Ak[j] = Ak[p]; Ak[p] = s;
-      }
-    inv[j] = 1.0 / Aj[j];
-    for (int i = j + 1; i < n; ++i) Aj[i] *= inv[j];
-    for (int k = j + 1; k < n; ++k) {
-      double *restrict Ak = A + (size_t)k * n;
-      const double a = Ak[j];
-      if (a != 0.0)
-        for (int i = j + 1; i < n; ++i) Ak[i] -= Aj[i] * a;
-    }
-  }
-  return 0;
-}
-
-/* b <- A^-1 b from bdf_lu's factors (dgetrs's order: the row swaps, unit lower, upper, each
- * as reference dtrsm's column sweeps; the diagonal's reciprocals, inv, multiply) */
-static void bdf_solve(int n, const double *restrict A, const double *restrict inv,
-                      const int *restrict piv, double *restrict b) {
-  for (int k = 0; k < n; ++k)
-    if (piv[k] != k) { const double s = b[k]; b[k] = b[piv[k]]; b[piv[k]] = s; }
-  for (int k = 0; k < n; ++k) {
-    const double bk = b[k];
-    const double *restrict Ak = A + (size_t)k * n;
-    for (int i = k + 1; i < n; ++i) b[i] -= bk * Ak[i];
-  }
-  for (int k = n - 1; k >= 0; --k) {
-    const double bk = b[k] * inv[k];
-    const double *restrict Ak = A + (size_t)k * n;
-    b[k] = bk;
-    for (int i = 0; i < k; ++i) b[i] -= bk * Ak[i];
-  }
+  return lu_factor(n, A, piv);
 }
 
 /* the dense output of BdfDenseOutput at time s from a step ending at t with size h, order
@@ -176,8 +134,8 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
   }
   double *D = mem, *y = D + (size_t)nd * n, *y_new = y + n, *yp = y_new + n, *psi = yp + n,
          *d = psi + n, *fv = d + n, *dy = fv + n, *scale = dy + n, *y1 = scale + n,
-         *f1 = y1 + n, *inv = f1 + n, *J = inv + n, *A = J + (size_t)n * (size_t)n,
-         *W = A + (size_t)n * (size_t)n;
+         *f1 = y1 + n, *J = f1 + n, *A = J + (size_t)n * (size_t)n,
+         *W = A + (size_t)n * (size_t)n + n;
   /* SciPy's constants: gamma_k = sum_{j<=k} 1/j, alpha_k = (1 - kappa_k) gamma_k,
    * error_const_k = kappa_k gamma_k + 1/(k + 1) */
   const double kappa[BDF_MAX_ORDER + 1] = {0, -0.1850, -1.0 / 9.0, -0.0823, -0.0415, 0};
@@ -253,7 +211,7 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
         for (;;) {
           int singular = 0;
           if (!lu_ok) {
-            if (bdf_lu(n, J, c, A, inv, piv)) singular = 1;
+            if (bdf_lu(n, J, c, A, piv)) singular = 1;
             else { lu_ok = 1; st[RS_NDEC]++; }
           }
           if (!singular) {
@@ -266,7 +224,7 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
             for (kk = 0; kk < BDF_NEWTON_MAXITER; ++kk) {
               if (rhs(&r, t_new, y_new, fv)) { why = 1; break; }
               for (int i = 0; i < n; ++i) dy[i] = c * fv[i] - psi[i] - d[i];
-              bdf_solve(n, A, inv, piv, dy);
+              lu_solve(n, A, piv, dy);
               const double dy_norm = rms(dy, scale, n);
               const double rate = dy_norm_old < 0 ? -1.0 : dy_norm / dy_norm_old;
               if (rate >= 0 && (rate >= 1 || pow(rate, BDF_NEWTON_MAXITER - kk) / (1 - rate)

@@ -114,45 +114,66 @@ static int jac_eval(jac_t *j, double t, const double *x, double *J, int n) {
   return 0;
 }
 
-/* LU with partial pivoting of E = fac I - J (row-major, in place into E): 1 when singular */
-static int ro_decompose(int n, const double *restrict J, double fac, double *restrict E,
-                        int *restrict piv) {
-  for (int i = 0; i < n * n; ++i) E[i] = -J[i];
-  for (int i = 0; i < n; ++i) E[i * n + i] += fac;
-  for (int k = 0; k < n; ++k) {
-    int p = k;
-    double big = fabs(E[k * n + k]);
-    for (int i = k + 1; i < n; ++i)
-      if (fabs(E[i * n + k]) > big) { big = fabs(E[i * n + k]); p = i; }
-    piv[k] = p;
+/* The LU of an n x n matrix A (column-major, in place) as LAPACK's dgetf2 factors it: partial
+ * pivoting (piv), the column below the pivot scaled by the pivot's reciprocal; A holds n * n + n
+ * doubles, the reciprocals of U's diagonal after the factors. 1 when a pivot is zero or not
+ * finite. odin's implicit integrators (rodas, bdf) share it. */
+static int lu_factor(int n, double *restrict A, int *restrict piv) {
+  double *restrict inv = A + (size_t)n * n;
+  for (int j = 0; j < n; ++j) {
+    double *Aj = A + (size_t)j * n;
+    int p = j;
+    double big = fabs(Aj[j]);
+    for (int i = j + 1; i < n; ++i)
+      if (fabs(Aj[i]) > big) { big = fabs(Aj[i]); p = i; }
+    piv[j] = p;
     if (big == 0.0 || !isfinite(big)) return 1;
-    if (p != k)
-      for (int c = 0; c < n; ++c) { double s = E[k * n + c]; E[k * n + c] = E[p * n + c]; E[p * n + c] = s; }
-    const double inv = 1.0 / E[k * n + k];
-    for (int i = k + 1; i < n; ++i) {
-      const double m = E[i * n + k] * inv;
-      E[i * n + k] = m;
-      if (m != 0.0)
-        for (int c = k + 1; c < n; ++c) E[i * n + c] -= m * E[k * n + c];
+    if (p != j)
+      for (int k = 0; k < n; ++k) {
+        double *Ak = A + (size_t)k * n;
+        const double s = Ak[j]; Ak[j] = Ak[p]; Ak[p] = s;
+      }
+    inv[j] = 1.0 / Aj[j];
+    for (int i = j + 1; i < n; ++i) Aj[i] *= inv[j];
+    for (int k = j + 1; k < n; ++k) {
+      double *restrict Ak = A + (size_t)k * n;
+      const double a = Ak[j];
+      if (a != 0.0)
+        for (int i = j + 1; i < n; ++i) Ak[i] -= Aj[i] * a;
     }
   }
   return 0;
 }
 
-static void ro_solve(int n, const double *restrict E, const int *restrict piv, double *restrict b) {
+/* b <- A^-1 b from lu_factor's factors, in dgetrs's order: the row swaps, then the unit lower
+ * and the upper triangle, each as reference dtrsm's column sweeps (no dependent reductions),
+ * the upper one multiplying by the diagonal's reciprocals */
+static void lu_solve(int n, const double *restrict A, const int *restrict piv,
+                     double *restrict b) {
+  const double *restrict inv = A + (size_t)n * n;
+  for (int k = 0; k < n; ++k)
+    if (piv[k] != k) { const double s = b[k]; b[k] = b[piv[k]]; b[piv[k]] = s; }
   for (int k = 0; k < n; ++k) {
-    if (piv[k] != k) { double s = b[k]; b[k] = b[piv[k]]; b[piv[k]] = s; }
+    const double bk = b[k];
+    const double *restrict Ak = A + (size_t)k * n;
+    for (int i = k + 1; i < n; ++i) b[i] -= bk * Ak[i];
   }
-  for (int i = 1; i < n; ++i) {
-    double s = b[i];
-    for (int c = 0; c < i; ++c) s -= E[i * n + c] * b[c];
-    b[i] = s;
+  for (int k = n - 1; k >= 0; --k) {
+    const double bk = b[k] * inv[k];
+    const double *restrict Ak = A + (size_t)k * n;
+    b[k] = bk;
+    for (int i = 0; i < k; ++i) b[i] -= bk * Ak[i];
   }
-  for (int i = n - 1; i >= 0; --i) {
-    double s = b[i];
-    for (int c = i + 1; c < n; ++c) s -= E[i * n + c] * b[c];
-    b[i] = s / E[i * n + i];
-  }
+}
+
+/* E = fac I - J (J row-major; E column-major, n * n + n doubles), LU-factored: 1 when
+ * singular */
+static int ro_decompose(int n, const double *restrict J, double fac, double *restrict E,
+                        int *restrict piv) {
+  for (int col = 0; col < n; ++col)
+    for (int r = 0; r < n; ++r)
+      E[(size_t)col * n + r] = (r == col ? fac : 0.0) - J[(size_t)r * n + col];
+  return lu_factor(n, E, piv);
 }
 
 /* The six stages of one step of size h from (t, y) given dy1 = f(t, y), the LU of E, and
@@ -186,7 +207,7 @@ static int ro_stages(rhs_t *r, int n, double t, double h, const double *restrict
       if (fx && s < 4) a += h * RO_D[s] * fx[i];
       u[i] = a;
     }
-    ro_solve(n, E, piv, u);
+    lu_solve(n, E, piv, u);
   }
   for (int i = 0; i < n; ++i) y_new[i] = ys[i] + U[5 * (size_t)n + i];
   return 0;
@@ -247,7 +268,7 @@ int odin_rodas_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_si
   const int n = (int)in_sizes[x_index];
   rhs_t r;
   jac_t jc;
-  double *mem = malloc(sizeof(double) * ((size_t)n * (6 + 8) + 2 * (size_t)n * (size_t)n));
+  double *mem = malloc(sizeof(double) * ((size_t)n * (6 + 9) + 2 * (size_t)n * (size_t)n));
   int *piv = malloc(sizeof(int) * (size_t)(n > 0 ? n : 1));
   int opened = rhs_open(&r, f, work, n_in, in_sizes, t_index, x_index);
   int jopened = jac_open(&jc, jf, jwork, jn_in, t_index, x_index, jn_out, jx_out,
@@ -374,7 +395,7 @@ int odin_rodas_step(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
   const int n = (int)in_sizes[x_index];
   rhs_t r;
   jac_t jc;
-  double *mem = malloc(sizeof(double) * ((size_t)n * 11 + 2 * (size_t)n * (size_t)n));
+  double *mem = malloc(sizeof(double) * ((size_t)n * 12 + 2 * (size_t)n * (size_t)n));
   int *piv = malloc(sizeof(int) * (size_t)(n > 0 ? n : 1));
   int opened = rhs_open(&r, f, work, n_in, in_sizes, t_index, x_index);
   int jopened = jac_open(&jc, jf, jwork, jn_in, t_index, x_index, jn_out, jx_out,
