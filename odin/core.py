@@ -238,7 +238,9 @@ def _simulate(scenario, lib, validate):
     stats["integrator"] = "cvodes"
     if fallback:
         stats["fallback"] = fallback
-    return _done(lib, scenario, ts, xs, stats, failure, "CVODES")
+    # a failure names both attempts: CVODES ran because dop853 had stopped
+    return _done(lib, scenario, ts, xs, stats, failure,
+                 f"CVODES (run because {fallback})" if fallback else "CVODES")
 
 
 def _run_dop853(lib, fname, scenario, grid, x, detect_stiff):
@@ -345,8 +347,9 @@ def failure(what, where, names, state, err, result, advice):
     (time and interval), from which state, the integrator's last line, what is kept, what to
     try. ``result`` holds the samples computed before the failure."""
     values = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, state))
+    last = str(err).splitlines()[-1].rstrip(".")     # CasADi's ends with a full stop
     return SimulationError(
-        f"{what} failed {where} from the state {values}: {str(err).splitlines()[-1]}. "
+        f"{what} failed {where} from the state {values}: {last}. "
         f"Samples up to t = {result.t[-1]:g} s are kept in this error's result."
         + (f" {advice}" if advice else ""), result)
 

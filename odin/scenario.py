@@ -195,7 +195,10 @@ def _duplicate(text):
     array's value over several lines (its rows are not headers)."""
     table, seen, depth = "", {}, 0
     for n, raw in enumerate(text.splitlines(), 1):
-        line = raw.split("#", 1)[0].strip()
+        # strings masked to their length first: a '#' inside one starts no comment
+        masked = _STRINGS.sub(lambda m: '""'.ljust(len(m[0]), "_"), raw)
+        cut = masked.find("#")
+        line = (raw if cut < 0 else raw[:cut]).strip()
         bare = _STRINGS.sub('""', line)      # brackets inside strings do not nest
         if depth > 0:                       # inside a multi-line array
             depth += bare.count("[") - bare.count("]")

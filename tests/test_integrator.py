@@ -220,6 +220,19 @@ def test_auto_falls_back_to_cvodes(lib, monkeypatch):
     np.testing.assert_array_equal(r.x, ref.x)
 
 
+def test_auto_failing_twice_names_both_attempts(lib, monkeypatch):
+    """When CVODES, run because dop853 stopped under auto, fails too, the error names both:
+    CVODES' failure and why dop853 had stopped (it named only CVODES)."""
+    monkeypatch.setattr(integrate, "choose",
+                        lambda fb, req, be: "dop853" if req == "auto" else req)
+    s = params.paper().replace(solver={"t_final": 20.0, "dt": 10.0, "max_num_steps": 3})
+    with pytest.raises(core.SimulationError) as e:
+        core.simulate(s, lib)
+    msg = str(e.value)
+    assert msg.startswith("CVODES (run because dop853 stopped at t = "), msg
+    assert f"{integrate.CODES[1]}) failed after t = " in msg, msg
+
+
 def test_blow_up_stops_with_the_samples_before(toy):
     """x3' = -x3^2 from x3(0) = -1 is -1/(1 - t), infinite at t = 1 s: dop853 stops there
     with 'step size too small' (or a non-finite right-hand side) and keeps every output

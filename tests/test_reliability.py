@@ -319,7 +319,8 @@ def test_failed_run_never_replaces_a_complete_one(previous, tmp_path, capsys):
     f.write_text("[solver]\nmax_num_steps = 1\n")   # CVODES gives up at once
     rc, out, err = _run(sim_cmd.main, ["--scenario", str(f)] + TINY + ["--out", str(previous)],
                         capsys)
-    assert rc == 1 and "CVODES failed" in err
+    # auto's dop853 stopped first; CVODES, run because of it, failed too
+    assert rc == 1 and "CVODES (run because dop853 stopped at t = 0 s: more than" in err
     assert _snapshot(previous) == before
     partial = previous.with_name(previous.name + ".incomplete")
     assert f"kept in {partial} (marked incomplete)" in err

@@ -26,6 +26,12 @@ NOT_UTF8 = b'preset = "fast"\n# caf\xe9\n[draws]\n"sensors.sigma_x" = [0.0, 0.1]
      "nested more than 32 tables or arrays"),
     (b"[solver]\ntau_rd_steps = [\n  [0.0, 1.0],\n  [5.0, 2.0],\n]\nx = 1\nx = 2\n",
      "not valid TOML: key 'x' in [solver] is given twice (lines 6 and 7)"),
+    # a '#' inside a string starts no comment: cut there, '"[' read as an open array and
+    # hid the later key; a quoted key holding '#' was no key at all
+    (b'[solver]\nlabel = "[#"\nx = 1\nx = 2\n',
+     "not valid TOML: key 'x' in [solver] is given twice (lines 3 and 4)"),
+    (b'[solver]\n"a#b" = 1 # a comment\n"a#b" = 2\n',
+     "not valid TOML: key 'a#b' in [solver] is given twice (lines 2 and 3)"),
 ])
 def test_every_reader_of_a_scenario_file_checks_it(read, content, says, tmp_path):
     """The [draws] and [mission] tables were read again without load's checks: a file that
