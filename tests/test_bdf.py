@@ -10,6 +10,9 @@ of the stiff Van der Pol problem (Hairer-Wanner's VDPOL, y(2) of the Test Set fo
 Solvers); exact solutions; and CVODES at a tight tolerance on the project's state-feedback
 loop (the reference of the closed loop).
 """
+import inspect
+import sys
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -39,20 +42,43 @@ def _robertson():
         k[1] * x[1] ** 2))
 
 
+def _rejection_lines():
+    """The lines of SciPy's BDF._step_impl that shrink a step it rejects (a Newton iteration
+    that failed on a current Jacobian, an error test that failed): ``h_abs *= factor``."""
+    lines, first = inspect.getsourcelines(BDF._step_impl)
+    found = {first + i for i, text in enumerate(lines) if text.strip() == "h_abs *= factor"}
+    assert len(found) == 2, found      # SciPy's two rejections; else this reading is stale
+    return found
+
+
 def _scipy_steps(F, J, jx, t0, t1, x0, p, rtol, atol):
     """SciPy's BDF on F and its Jacobian J (output jx) through Python: (accepted step
-    sizes, final state, solver)."""
+    sizes, final state, solver); ``solver.rejected`` counts the steps SciPy rejected (SciPy
+    keeps no count: the lines that shrink a rejected step are counted as they run)."""
     def fun(t, y):
         return np.array(F(t, y, [], p, [])[0]).ravel()
 
     def jac(t, y):
         return np.array(J(t, y, [], p, [], *[0] * (J.n_in() - 5))[jx])
     sol = BDF(fun, t0, np.array(x0, float), t1, rtol=rtol, atol=atol, jac=jac)
+    code, lines, rejected = BDF._step_impl.__code__, _rejection_lines(), [0]
+
+    def trace(frame, event, arg):
+        if frame.f_code is not code:
+            return None
+        if event == "line" and frame.f_lineno in lines:
+            rejected[0] += 1
+        return trace
     ts = [sol.t]
-    while sol.status == "running":
-        sol.step()
-        ts.append(sol.t)
+    sys.settrace(trace)
+    try:
+        while sol.status == "running":
+            sol.step()
+            ts.append(sol.t)
+    finally:
+        sys.settrace(None)
     assert sol.status == "finished"
+    sol.rejected = rejected[0]
     return np.diff(ts), sol.y, sol
 
 
@@ -73,8 +99,8 @@ def problems(tmp_path_factory):
     ("rober_bdf", [1.0, 0.0, 0.0], [0.04, 3e7, 1e4], 1e5, (1e-8, 1e-8)),
     ("rober_bdf", [1.0, 0.0, 0.0], [0.04, 3e7, 1e4], 1e5, (1e-6, 1e-10))])
 def test_same_steps_as_scipy(problems, name, x0, p, t1, tol):
-    """The whole run takes SciPy's decisions: as many accepted steps, right-hand sides,
-    Jacobians and LU factorizations, every step size within 1e-4 (relative), the final
+    """The whole run takes SciPy's decisions: as many accepted and rejected steps,
+    right-hand sides, Jacobians and LU factorizations, every step size within 1e-4 (relative), the final
     state within 1e-9. An error in the NDF coefficients, the order selection, the rescaling
     of the differences or the Newton test changes the counts."""
     b, F = problems[name]
@@ -84,8 +110,9 @@ def test_same_steps_as_scipy(problems, name, x0, p, t1, tol):
     hs, y, sol = _scipy_steps(F, J, jx, 0.0, t1, x0, p, rtol, atol)
     _, xf, st, code = b.run(x0, [0.0, t1], [p], [t1], rtol, atol, 10 ** 6, log_steps=10 ** 6)
     assert code == 0
-    assert (st["steps"], st["rhs_evals"], st["jac_evals"], st["decompositions"]) == (
-        len(hs), sol.nfev, sol.njev, sol.nlu)
+    assert (st["steps"], st["rejected_steps"], st["rhs_evals"], st["jac_evals"],
+            st["decompositions"]) == (len(hs), sol.rejected, sol.nfev, sol.njev, sol.nlu)
+    assert sol.rejected > 0 or name == "rober_bdf"   # Van der Pol rejects 28 to 57 steps
     rel = np.abs(st["h"] - hs) / hs
     assert rel.max() < 1e-4, rel.max()
     assert np.max(np.abs(xf - y) / np.maximum(np.abs(y), 1e-3)) < 1e-9
