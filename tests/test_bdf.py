@@ -100,9 +100,11 @@ def problems(tmp_path_factory):
     ("rober_bdf", [1.0, 0.0, 0.0], [0.04, 3e7, 1e4], 1e5, (1e-6, 1e-10))])
 def test_same_steps_as_scipy(problems, name, x0, p, t1, tol):
     """The whole run takes SciPy's decisions: as many accepted and rejected steps,
-    right-hand sides, Jacobians and LU factorizations, every step size within 1e-4 (relative), the final
-    state within 1e-9. An error in the NDF coefficients, the order selection, the rescaling
-    of the differences or the Newton test changes the counts."""
+    right-hand sides, Jacobians and LU factorizations, every step size within 5e-4 (relative:
+    rounding, amplified most on Van der Pol at eps = 1e-6, 1.3e-4 there; odin integrates
+    with the step a double can take from t, SciPy with the requested one), the final state
+    within 1e-9. An error in the NDF coefficients, the order selection, the rescaling of the
+    differences or the Newton test changes the counts."""
     b, F = problems[name]
     J = F.jacobian()
     jx = [J.name_out(i) for i in range(J.n_out())].index("jac_ode_x")
@@ -114,8 +116,36 @@ def test_same_steps_as_scipy(problems, name, x0, p, t1, tol):
             st["decompositions"]) == (len(hs), sol.rejected, sol.nfev, sol.njev, sol.nlu)
     assert sol.rejected > 0 or name == "rober_bdf"   # Van der Pol rejects 28 to 57 steps
     rel = np.abs(st["h"] - hs) / hs
-    assert rel.max() < 1e-4, rel.max()
+    assert rel.max() < 5e-4, rel.max()
     assert np.max(np.abs(xf - y) / np.maximum(np.abs(y), 1e-3)) < 1e-9
+
+
+def _rotation():
+    """x' = p (-x2, x1): a rotation at p rad/s, x = A (cos p(t - t0), sin p(t - t0))."""
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("p", 1)
+    return dae("rotation_bdf", t, x, p, ca.vertcat(-p[0] * x[1], p[0] * x[0]))
+
+
+def test_the_time_origin_does_not_matter(tmp_path):
+    """A rotation of radius 1000 at 1 rad/s over 20 s at rtol = atol = 1e-10, started at
+    t0 = 0, 1e3, ..., 1e6: the same error against the exact solution and the same work from
+    every origin. Near t = 1e5 a double's spacing is 1.5e-11 s, in which x moves by 1.5e-8,
+    150 times atol: a difference table kept at the requested step instead of the one taken
+    fails the error test at every step size there (SciPy's BDF stops at t0 with "Required
+    step size is less than spacing between numbers"; so did this code)."""
+    F = _rotation()
+    b = integrate.Bdf(compiled(F, tmp_path, jacobian=True), F)
+    A, runs = 1000.0, {}
+    for t0 in (0.0, 1e3, 1e4, 1e5, 1e6):
+        tout = t0 + np.linspace(0.0, 20.0, 41)[1:]
+        X, _, st, code = b.run([A, 0.0], [t0, t0 + 20.0], [[1.0]], tout, 1e-10, 1e-10, 10 ** 5)
+        assert code == 0 and st["outputs"] == 40, (t0, code, st)
+        exact = A * np.c_[np.cos(tout - t0), np.sin(tout - t0)]
+        runs[t0] = (np.max(np.abs(X - exact)) / A, st["steps"])
+    err0, steps0 = runs[0.0]
+    assert err0 < 1e-7, runs
+    for t0, (err, steps) in runs.items():
+        assert err < 2 * err0 and abs(steps / steps0 - 1) < 0.02, runs
 
 
 def test_same_steps_as_scipy_on_the_state_feedback_loop(lib):
@@ -294,3 +324,16 @@ def test_ctrl_c_stops_a_run(problems):
     def long_run():
         b.run([2.0, 0.0], [0.0, 1e5], [[1.0]], [1e5], 1e-12, 1e-12, max_steps=0)
     check_ctrl_c(long_run, [long_run])
+
+
+def test_a_long_tight_state_feedback_run_finishes():
+    """The Section 6 state-feedback loop over 600 s at rtol = atol = 1e-12: bdf reaches the
+    end (it stopped at t = 532 s, "step size below 10 ulp of t", where xi_El2 crosses zero
+    at about 2000 per second: a double's spacing in t moves it by 2e-10, 200 times atol) and
+    its final state is CVODES' at the same tolerance within 1e-8 (4.9e-10 measured)."""
+    s = params.paper(feedback="state").replace(solver={
+        "t_final": 600.0, "dt": 10.0, "rtol": 1e-12, "atol": 1e-12, "max_num_steps": 10 ** 6})
+    r = core.simulate(s.replace(solver={"integrator": "bdf"}))
+    ref = core.simulate(s.replace(solver={"integrator": "cvodes"}))
+    assert r.t[-1] == 600.0
+    assert np.max(np.abs(r.x[-1] - ref.x[-1]) / np.maximum(np.abs(ref.x[-1]), 1.0)) < 1e-8

@@ -29,10 +29,12 @@
  *   end (after the step's order and step changes, as SciPy evaluates it).
  * The LU and the solves are rodas.c's lu_factor and lu_solve (LAPACK's dgetf2 and dgetrs),
  * so the numbers follow SciPy's lu_factor/lu_solve to rounding.
- * Departures from SciPy, where it has no counterpart: a singular I - c J counts as a Newton
- * failure (SciPy's lu_factor only warns); the statistics, max_steps between outputs, the poll
- * and the codes are rodas.c's, a step too small after a failed evaluation or a singular
- * matrix is reported as such (codes 3 and 8).
+ * Departures from SciPy: when t + h_abs rounds to a step other than h_abs, the differences
+ * are rescaled to the step taken (SciPy integrates with the requested one, and fails near
+ * large t: see the comment at the rescaling); a singular I - c J counts as a Newton failure
+ * (SciPy's lu_factor only warns); the statistics, max_steps between outputs, the poll and
+ * the codes are rodas.c's, a step too small after a failed evaluation or a singular matrix
+ * is reported as such (codes 3 and 8).
  *
  * It includes rodas.c (one translation unit, odin.integrate compiles this file) for the
  * Jacobian (jac_t) and, through it, dop853.c's helpers.
@@ -194,6 +196,14 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
           bdf_change_D(D, order, fabs(t_new - t) / h_abs, n, W);
           n_equal = 0;
           lu_ok = 0;
+        } else if (t_new - t != h_abs) {
+          /* the step a double can take from t, t_new - t, is not h_abs (|t| large against
+           * h_abs): the differences rescaled to it, so the polynomial's spacing is the step
+           * taken. SciPy keeps them at h_abs; then d carries (t_new - t - h_abs) f, up to
+           * ulp(t) |f| / 2 whatever the step, and where that exceeds atol the error test
+           * fails at every step size ("Required step size is less than spacing between
+           * numbers"; tests/test_bdf.py: a rotation started at t = 1e5) */
+          bdf_change_D(D, order, (t_new - t) / h_abs, n, W);
         }
         h = t_new - t;
         h_abs = fabs(h);
