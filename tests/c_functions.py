@@ -1,6 +1,6 @@
 """Small CasADi test problems in the generated code's DAE layout (inputs t, x, z, p, u;
 outputs ode, alg, quad, zero), generated as C and compiled like the project's code, for the C
-integrators' tests (tests/test_integrator.py, test_rodas.py, test_adams.py)."""
+integrators' tests (tests/test_integrator.py, test_rodas.py, test_adams.py, test_bdf.py)."""
 import signal
 import threading
 import time
@@ -81,3 +81,27 @@ def check_ctrl_c(main_call, worker_calls):
     finally:
         errors._INTERRUPT.clear()
     assert len(caught) == len(worker_calls)
+
+
+def check_time_origin(make, folder, jacobian=False, origins=(0.0, 1e3, 1e4, 1e5, 1e6, 1e7)):
+    """A rotation of radius 1000 at 1 rad/s, x = 1000 (cos(t - t0), sin(t - t0)), over 20 s
+    at rtol = atol = 1e-10 from each origin t0, by ``make(path, F)`` (an integrator of
+    odin.integrate): the same error against the exact solution (within 2x) and the same work
+    (within 2 %) from every origin. At t = 1e7 a double's spacing is 1.9e-9 s, in which x
+    moves by 1.9e-6: an integrator that steps by h but labels the result t + h rounded drifts
+    by up to half of it a step."""
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("p", 1)
+    F = dae("rotation", t, x, p, ca.vertcat(-p[0] * x[1], p[0] * x[0]))
+    integ = make(compiled(F, folder, jacobian=jacobian), F)
+    A, runs = 1000.0, {}
+    for t0 in origins:
+        tout = t0 + np.linspace(0.0, 20.0, 41)[1:]
+        X, _, st, code = integ.run([A, 0.0], [t0, t0 + 20.0], [[1.0]], tout, 1e-10, 1e-10,
+                                   10 ** 5)
+        assert code == 0 and st["outputs"] == 40, (t0, code, st)
+        exact = A * np.c_[np.cos(tout - t0), np.sin(tout - t0)]
+        runs[t0] = (np.max(np.abs(X - exact)) / A, st["steps"])
+    err0, steps0 = runs[origins[0]]
+    assert err0 < 1e-7, runs
+    for err, steps in runs.values():
+        assert err < 2 * err0 and abs(steps / steps0 - 1) < 0.02, runs

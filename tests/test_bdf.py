@@ -16,7 +16,7 @@ import sys
 import casadi as ca
 import numpy as np
 import pytest
-from c_functions import check_ctrl_c, check_nan_rhs, compiled, dae
+from c_functions import check_ctrl_c, check_nan_rhs, check_time_origin, compiled, dae
 from scipy.integrate import BDF
 
 from odin import core, integrate, loader, params
@@ -120,32 +120,13 @@ def test_same_steps_as_scipy(problems, name, x0, p, t1, tol):
     assert np.max(np.abs(xf - y) / np.maximum(np.abs(y), 1e-3)) < 1e-9
 
 
-def _rotation():
-    """x' = p (-x2, x1): a rotation at p rad/s, x = A (cos p(t - t0), sin p(t - t0))."""
-    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("p", 1)
-    return dae("rotation_bdf", t, x, p, ca.vertcat(-p[0] * x[1], p[0] * x[0]))
-
-
 def test_the_time_origin_does_not_matter(tmp_path):
-    """A rotation of radius 1000 at 1 rad/s over 20 s at rtol = atol = 1e-10, started at
-    t0 = 0, 1e3, ..., 1e6: the same error against the exact solution and the same work from
-    every origin. Near t = 1e5 a double's spacing is 1.5e-11 s, in which x moves by 1.5e-8,
-    150 times atol: a difference table kept at the requested step instead of the one taken
-    fails the error test at every step size there (SciPy's BDF stops at t0 with "Required
-    step size is less than spacing between numbers"; so did this code)."""
-    F = _rotation()
-    b = integrate.Bdf(compiled(F, tmp_path, jacobian=True), F)
-    A, runs = 1000.0, {}
-    for t0 in (0.0, 1e3, 1e4, 1e5, 1e6):
-        tout = t0 + np.linspace(0.0, 20.0, 41)[1:]
-        X, _, st, code = b.run([A, 0.0], [t0, t0 + 20.0], [[1.0]], tout, 1e-10, 1e-10, 10 ** 5)
-        assert code == 0 and st["outputs"] == 40, (t0, code, st)
-        exact = A * np.c_[np.cos(tout - t0), np.sin(tout - t0)]
-        runs[t0] = (np.max(np.abs(X - exact)) / A, st["steps"])
-    err0, steps0 = runs[0.0]
-    assert err0 < 1e-7, runs
-    for t0, (err, steps) in runs.items():
-        assert err < 2 * err0 and abs(steps / steps0 - 1) < 0.02, runs
+    """The same run from t0 = 0 to 1e7 (c_functions.check_time_origin). Near t = 1e5 a
+    double's spacing is 1.5e-11 s, in which x moves by 1.5e-8, 150 times atol: a difference
+    table kept at the requested step instead of the one taken fails the error test at every
+    step size there (SciPy's BDF stops at t0 with "Required step size is less than spacing
+    between numbers"; so did this code)."""
+    check_time_origin(integrate.Bdf, tmp_path, jacobian=True)
 
 
 def test_same_steps_as_scipy_on_the_state_feedback_loop(lib):

@@ -13,7 +13,7 @@ import pathlib
 import casadi as ca
 import numpy as np
 import pytest
-from c_functions import check_nan_rhs, compiled, dae
+from c_functions import check_nan_rhs, check_time_origin, compiled, dae
 
 from odin import core, integrate, loader, montecarlo, output, params
 
@@ -386,3 +386,9 @@ def test_compiler_refusing_native_options_gets_the_portable_build(tmp_path, monk
         integrate._c_library.cache_clear()
         integrate._c_library()
     np.testing.assert_array_equal(native, portable)
+
+
+def test_the_time_origin_does_not_matter(tmp_path):
+    """The same run from t0 = 0 to 1e7 (c_functions.check_time_origin): dop853 takes the
+    step t_new - t a double can take, as SciPy's DOP853 does."""
+    check_time_origin(integrate.Dop853, tmp_path)

@@ -15,7 +15,7 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
-from c_functions import check_nan_rhs, compiled
+from c_functions import check_nan_rhs, check_time_origin, compiled
 
 from odin import core, integrate, loader, params
 
@@ -221,3 +221,10 @@ def test_refused_where_it_does_not_run(lib):
         sampled.simulate(s.replace(controller={"sample_time": 0.01}), lib)
     with pytest.raises(params.ParameterError, match="integrator = rodas"):
         montecarlo.sweep(s, 2, 0, progress=False)
+
+
+def test_the_time_origin_does_not_matter(tmp_path):
+    """The same run from t0 = 0 to 1e7 (c_functions.check_time_origin): the step is the one
+    a double can take from t, so t + h is the time of the new state (with Hairer's step by h
+    labelled t + h the error grew with t0: 1.6e-8 of the radius at 1e7 against 1.8e-10)."""
+    check_time_origin(integrate.Rodas, tmp_path, jacobian=True)

@@ -11,7 +11,9 @@
  * controller after the first accepted step; after a rejection the step does not grow; a
  * rejected step keeps the Jacobian and f(t, y) of its start. First step of each segment by
  * Hairer's rule (Solving ODEs I, Sec. II.4) for order 4, as dop853's for order 8. A step of
- * at most 1.0001 h to the end of a segment is stretched to it (as RODAS does).
+ * at most 1.0001 h to the end of a segment is stretched to it (as RODAS does); any other is
+ * the step a double can take from t, (t + h) - t (RODAS steps by h and stores t + h rounded,
+ * a drift of up to ulp(t) / 2 a step; dop853 and SciPy's codes take t_new - t).
  *
  * One step from (t, y) with E = I / (h gamma) - J(t, y), LU-factored once:
  *   E u_i = f(t + c_i h, y + sum_{j<i} a_ij u_j) + sum_{j<i} (c_ij / h) u_j  (+ h d_i f_t),
@@ -308,6 +310,9 @@ int odin_rodas_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_si
       if (max_steps > 0 && since_out >= max_steps) { code = ODIN_MAX_STEPS; break; }
       int last = 0;
       if (t + h * 1.0001 >= tb) { h = tb - t; last = 1; }
+      else h = (t + h) - t;   /* the step a double can take from t, so t + h is the time of
+                               * y_new (Hairer's code steps by h and labels it t + h: their
+                               * difference, up to ulp(t) / 2 a step, drifts with |t|) */
       if (fresh) {
         if (jac_eval(&jc, t, y, J, n)) { code = ODIN_FUNCTION_FAILED; break; }
         if (!autonomous && ro_ft(&r, n, t, y, dy1, fx)) { code = ODIN_FUNCTION_FAILED; break; }
