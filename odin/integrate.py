@@ -66,7 +66,8 @@ CODES = {0: "ok", 1: "more than max_num_steps steps between two output times",
          2: "step size below 10 ulp of t",
          3: "the right-hand side (or its Jacobian) failed or was not finite",
          4: "the loop is stiff (Hairer's test: h |lambda| > 6.1 on 15 steps)",
-         5: "out of memory", 6: "bad input (an output time outside its segment)",
+         5: "out of memory", 6: "bad input (an output time outside its segment; adams: a "
+                           "tolerance below the rounding level, rtol < 4 eps)",
          7: "interrupted", 8: "the iteration matrix is singular (rodas: I/(h gamma) - J 5 "
                               "times in a row; bdf: I - cJ down to a step of 10 ulp)"}
 STIFF, INTERRUPTED = 4, 7
@@ -144,8 +145,8 @@ def _run_buffers(integrator, x0, tseg, pseg, tout, n_stats, log_steps, with_init
     hlog); ``full`` holds the samples (its first row x0 ``with_initial``), ``xout`` the rows
     the C code writes, ``st`` the statistics, ``hlog`` the logged step sizes."""
     tseg, tout, nout = Dop853._layout(tseg, tout)
-    pseg = np.ascontiguousarray(pseg, float).reshape(len(tseg) - 1, integrator.np)
-    x = np.array(x0, float).copy()
+    pseg = _per_segment("pseg", pseg, (), len(tseg) - 1, integrator.np)
+    x = _sized("x0", x0, (integrator.n,), "the state").copy()
     full = np.zeros((len(tout) + int(with_initial), integrator.n))
     if with_initial:
         full[0] = x
@@ -344,6 +345,30 @@ def _ptr(a):
     return a.ctypes.data if a is not None else None
 
 
+def _sized(name, a, shape, what):
+    """``a`` as a contiguous float array of ``shape``; a ValueError naming ``name`` and both
+    shapes otherwise (the C code reads and writes as many values as the shape says)."""
+    a = np.ascontiguousarray(a, float)
+    if a.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)} ({what}): got {a.shape}")
+    return a
+
+
+def _per_segment(name, a, lead, nseg, np_):
+    """``a`` (lead + (nseg, np_) values) reshaped so; a ValueError naming ``name`` otherwise."""
+    a = np.ascontiguousarray(a, float)
+    if a.size != int(np.prod(lead, dtype=np.int64)) * nseg * np_:
+        raise ValueError(f"{name} must hold {tuple(lead) + (nseg, np_)} values (runs, "
+                         f"segments, inputs of a segment): got shape {a.shape}")
+    return a.reshape(*lead, nseg, np_)
+
+
+def _check_tolerances(rtol, atol):
+    if not (np.isfinite(rtol) and np.isfinite(atol) and rtol > 0 and atol > 0):
+        raise ValueError(f"rtol and atol must be finite and > 0: got rtol = {rtol!r}, "
+                         f"atol = {atol!r}")
+
+
 class Dop853:
     """dop853 on a compiled CasADi function f: dx/dt = f(...) where f
     has inputs in the generated order; 't' (if any) and 'x' are the time (s) and state, every
@@ -382,6 +407,17 @@ class Dop853:
         hit = cls._LAYOUTS.get(key)
         if hit is not None:
             return hit
+        if tseg.ndim != 1 or len(tseg) < 2 or tout.ndim != 1:
+            raise ValueError(f"tseg must be 1-D with at least 2 cut times and tout 1-D: got "
+                             f"shapes {tseg.shape} and {tout.shape}")
+        for name, a in (("tseg", tseg), ("tout", tout)):
+            if not np.all(np.isfinite(a)):
+                i = int(np.argmin(np.isfinite(a)))
+                raise ValueError(f"{name} must be finite: {name}[{i}] = {float(a[i])}")
+            if np.any(np.diff(a) < 0):
+                i = int(np.argmax(np.diff(a) < 0))
+                raise ValueError(f"{name} must not decrease: {name}[{i}] = {float(a[i])!r} "
+                                 f"> {name}[{i + 1}] = {float(a[i + 1])!r}")
         # output times in (t_k, t_k+1]: a sample at a cut closes the segment before it
         nout = np.diff(np.searchsorted(tout, tseg, side="right")).astype(np.int32)
         if np.any(tout <= tseg[0]) or np.any(tout > tseg[-1]):
@@ -402,6 +438,7 @@ class Dop853:
         stats['h']. ``with_initial``: the first row of the samples is x0 (len(tout) + 1 rows;
         the C code writes the others in place). Rows after the last written one (a run that
         stopped early, see stats['outputs']) are zero."""
+        _check_tolerances(rtol, atol)
         tseg, tout, nout, pseg, x, full, xout, st, hlog = _run_buffers(
             self, x0, tseg, pseg, tout, len(STATS), log_steps, with_initial)
         c, poll = _handle_and_poll(*self._libraries)
@@ -418,8 +455,8 @@ class Dop853:
         t + h of order 8, the dense output at t + theta h). The dense output is evaluated as
         ``run`` does for a step holding many samples (its coefficients F, then Horner), or
         with ``direct`` as for a step holding few (straight from the stages)."""
-        x = np.array(x, float).copy()
-        p = np.ascontiguousarray(p, float)
+        x = _sized("x", x, (self.n,), "the state").copy()
+        p = _sized("p", np.ravel(p), (self.np,), "the inputs of a segment")
         y, yd = np.zeros(self.n), np.zeros(self.n)
         code = self.c.odin_dop853_step(self.f, self.work, len(self.sizes), _ptr(self.sizes),
                                        self.t_index, self.x_index, _ptr(p), t, h, _ptr(x),
@@ -432,10 +469,12 @@ class Dop853:
         """``run`` for many runs (x0s: nrun x n, psegs: nrun x nseg x np) in one C call:
         (xout nrun x len(tout) x n, stats nrun x len(STATS), codes nrun). The GIL is released
         during the call, so threads run batches in parallel."""
+        _check_tolerances(rtol, atol)
         tseg, tout, nout = self._layout(tseg, tout)
         x0s = np.array(x0s, float, order="C")
+        x0s = _sized("x0s", x0s, (len(x0s), self.n), "runs x the state")
         nrun = x0s.shape[0]
-        psegs = np.ascontiguousarray(psegs, float).reshape(nrun, len(tseg) - 1, self.np)
+        psegs = _per_segment("psegs", psegs, (nrun,), len(tseg) - 1, self.np)
         xout = np.zeros((nrun, len(tout), self.n))
         st = np.zeros((nrun, len(STATS)), dtype=np.int64)
         codes = np.zeros(nrun, dtype=np.int32)
@@ -519,6 +558,7 @@ class Rodas:
             with_initial=False):
         """As Dop853.run: (samples, final state, statistics (dict of RODAS_STATS), C return
         code)."""
+        _check_tolerances(rtol, atol)
         tseg, tout, nout, pseg, x, full, xout, st, hlog = _run_buffers(
             self, x0, tseg, pseg, tout, len(RODAS_STATS), log_steps, with_initial)
         c, poll = _handle_and_poll(*self._libraries)
@@ -532,8 +572,8 @@ class Rodas:
     def step(self, t, x, p, h, theta=0.5):
         """One step of size h from (t, x) without step control: (solution of order 4, the
         embedded one of order 3, the dense output at t + theta h)."""
-        x = np.ascontiguousarray(x, float)
-        p = np.ascontiguousarray(p, float)
+        x = _sized("x", x, (self.n,), "the state")
+        p = _sized("p", np.ravel(p), (self.np,), "the inputs of a segment")
         y, ye, yd = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
         code = self.c.odin_rodas_step(*self._args(), _ptr(p), t, h, _ptr(x), theta, _ptr(y),
                                       _ptr(ye), _ptr(yd))
@@ -560,9 +600,10 @@ class Bdf(Rodas):
         len(RODAS_STATS), codes nrun). ``detect_stiff`` has no meaning here (the method is
         for stiff loops) and is ignored. From a worker thread each call releases the GIL."""
         x0s = np.array(x0s, float, order="C")
+        x0s = _sized("x0s", x0s, (len(x0s), self.n), "runs x the state")
         nrun = x0s.shape[0]
-        psegs = np.ascontiguousarray(psegs, float).reshape(nrun, len(tseg) - 1, self.np)
-        xout = np.zeros((nrun, len(tout), self.n))
+        psegs = _per_segment("psegs", psegs, (nrun,), len(np.ravel(tseg)) - 1, self.np)
+        xout = np.zeros((nrun, len(np.ravel(tout)), self.n))
         st = np.zeros((nrun, len(RODAS_STATS)), dtype=np.int64)
         codes = np.zeros(nrun, dtype=np.int32)
         for k in range(nrun):
@@ -670,8 +711,18 @@ class AtSamples:
         """{output name: array (nsamp x size)} at the rows of X (nsamp x n), segment seg[j]
         of pseg (nseg x np) for sample j."""
         X = np.ascontiguousarray(X, float)
+        nx = int(self.in_sizes[self.x_index])
+        X = _sized("X", X, (len(X), nx), "samples x the state")
+        width = int(self.in_sizes.sum()) - nx
         pseg = np.ascontiguousarray(pseg, float)
+        if pseg.ndim != 2 or pseg.shape[1] < width:
+            raise ValueError(f"pseg must be segments x at least {width} values (the inputs "
+                             f"other than the state, in order): got shape {pseg.shape}")
         seg = np.ascontiguousarray(seg, np.int32)
+        if seg.shape != (len(X),) or (len(seg) and (seg.min() < 0 or seg.max() >= len(pseg))):
+            raise ValueError(f"seg must give each of the {len(X)} samples a segment in 0.."
+                             f"{len(pseg) - 1}: got shape {seg.shape}"
+                             + (f", values {seg.min()}..{seg.max()}" if seg.size else ""))
         row = int(self.out_sizes.sum())
         out = np.empty((X.shape[0], row))
         code = self.c.odin_eval_samples(

@@ -422,6 +422,8 @@ int odin_adams_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_si
   int code = ODIN_OK;
   long iout = 0, since_out = 0, kle4 = 0;
   memcpy(y, x, sizeof(double) * (size_t)n);
+  /* a state that is not finite fails as in the other integrators (f may be finite there) */
+  if (!all_finite(y, n)) code = ODIN_FUNCTION_FAILED;
 
   for (int k = 0; k < nseg && code == ODIN_OK; ++k) {
     rhs_inputs(&r, n_in, in_sizes, pseg + (size_t)k * (size_t)np_seg);

@@ -274,7 +274,7 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
           dy[i] = econst[order] * d[i];
         }
         err_norm = rms(dy, scale, n);
-        if (err_norm > 1) {
+        if (!(err_norm <= 1)) {      /* a NaN estimate rejects the step */
           const double factor = fmax(BDF_MIN_FACTOR, safety * pow(err_norm,
                                                                  -1.0 / (order + 1)));
           h_abs *= factor;

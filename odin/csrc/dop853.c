@@ -394,7 +394,7 @@ int odin_dop853_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_s
           nonsti = 0;
           st[ST_STIFF]++;
           if (++iasti >= 15) code = ODIN_STIFF;
-        } else if (++nonsti == 6) {
+        } else if (nonsti < 6 && ++nonsti == 6) {   /* counts to 6, no further: no overflow */
           iasti = 0;
         }
       }
