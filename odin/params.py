@@ -587,9 +587,22 @@ def format_bytes(n):
     return f"{n:.3g} EB"
 
 
-def output_samples(so) -> float:
-    """Number of output samples of a run, t_final / dt + 1 (a float: it may be huge)."""
-    return math.floor(so.t_final / so.dt + 1e-9) + 1
+def output_every(dt, Ts) -> int:
+    """The controller periods between two output samples of a sampled-data run: dt / Ts when
+    dt is a whole multiple of Ts, else the nearest whole number of periods (at least 1)."""
+    ratio = dt / Ts
+    return max(1, int(round(ratio)))
+
+
+def output_samples(so, sample_time=None) -> float:
+    """Number of output samples of a run, t_final / dt + 1 (it may be huge); for a
+    sampled-data run (``sample_time`` Ts) one every output_every(dt, Ts) periods, and the
+    last period."""
+    if sample_time is None:
+        return math.floor(so.t_final / so.dt + 1e-9) + 1
+    periods = math.floor(so.t_final / sample_time + 1e-9)
+    every = output_every(so.dt, sample_time)
+    return periods // every + 1 + int(periods % every != 0)
 
 
 def validate_choices(s: Scenario):
@@ -709,6 +722,7 @@ def validate(s: Scenario):
             f"{n_samples:.4g} output samples, more than the cap of {MAX_SAMPLES:,}: they would "
             f"take about {format_bytes(n_samples * BYTES_PER_SAMPLE)} of memory; raise dt or "
             "shorten t_final")
+    _check_sampled_output(s)
     _check_events(s)
     check_controller(s.controller, so.t_final)
     _check_departures(s)
@@ -726,7 +740,41 @@ def validate(s: Scenario):
                       "'reduced' the loads are [loads] (set solver.plant = 'full', or --plant "
                       "full where a command takes it, to use it)", UnusedSettingWarning,
                       stacklevel=2)
+    _warn_sampled_output(s)
     return s
+
+
+def _check_sampled_output(s: Scenario):
+    """A sampled-data run writes a sample every output_every(dt, Ts) controller periods: the
+    samples it writes under the cap, and a dt that is not a whole multiple of Ts said (the
+    spacing is then the nearest multiple)."""
+    so, Ts = s.solver, s.controller.sample_time
+    if Ts is None or not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
+        return          # check_controller names a bad sample time
+    every = output_every(so.dt, Ts)
+    n_samples = output_samples(so, Ts)
+    if n_samples > MAX_SAMPLES:
+        raise ParameterError(
+            f"solver.t_final = {so.t_final:g} s with a sample every {every} controller "
+            f"period(s) of controller.sample_time = {Ts:g} s (--t-final, --dt, --sample-time) "
+            f"gives {n_samples:.4g} output samples, more than the cap of {MAX_SAMPLES:,}: they "
+            f"would take about {format_bytes(n_samples * BYTES_PER_SAMPLE)} of memory; raise "
+            "dt or shorten t_final")
+
+
+def _warn_sampled_output(s: Scenario):
+    """A dt that is not a whole multiple of Ts said: the samples are every
+    output_every(dt, Ts) periods (after every check that refuses: no warning before an
+    error)."""
+    so, Ts = s.solver, s.controller.sample_time
+    if Ts is None:
+        return
+    every = output_every(so.dt, Ts)
+    if abs(so.dt / Ts - round(so.dt / Ts)) > 1e-9 or so.dt < Ts:
+        warnings.warn(
+            f"solver.dt = {so.dt:g} s is not a whole multiple of controller.sample_time = "
+            f"{Ts:g} s (--dt, --sample-time): the sampled loop writes a sample every {every} "
+            f"period(s), every {every * Ts:g} s", UnusedSettingWarning, stacklevel=3)
 
 
 def loads_not_inside(s: Scenario):

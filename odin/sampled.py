@@ -329,11 +329,10 @@ def _first_control(lib, scenario, z0, order, cmd0, p):
 
 
 def output_indices(scenario, last):
-    """The samples 0..last that go to the output: every round(dt / Ts)-th when dt is a
-    multiple of Ts, else every one; the last always."""
-    Ts, dt = scenario.controller.sample_time, scenario.solver.dt
-    ratio = dt / Ts
-    every = int(round(ratio)) if ratio >= 1 and abs(ratio - round(ratio)) < 1e-9 else 1
+    """The samples 0..last that go to the output: every params.output_every(dt, Ts)-th
+    (dt / Ts when dt is a whole multiple of Ts, else the nearest whole number of periods:
+    params.validate says so); the last always."""
+    every = params.output_every(scenario.solver.dt, scenario.controller.sample_time)
     idx = list(range(0, last + 1, every))
     if idx[-1] != last:
         idx.append(last)

@@ -2,6 +2,7 @@
 (odin.sampled), the orders of convergence, the settings and their validation, and the units
 of the manifest."""
 import dataclasses
+import warnings
 import math
 
 import casadi as ca
@@ -291,3 +292,37 @@ def test_dop853_plant_period_against_taylor_series(lib, Ts):
                       0, [mp.mpf(float(v)) for v in x0])
         exact = np.array([float(v) for v in f(mp.mpf(Ts))])
     np.testing.assert_allclose(x1, exact, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("Ts, dt, every", [(0.02, 0.05, 2), (0.02, 0.07, 4), (0.1, 0.05, 1),
+                                           (0.02, 0.04, 2)])
+def test_output_every_nearest_whole_number_of_periods_and_said(Ts, dt, every):
+    """A dt that is not a whole multiple of Ts gives a sample every round(dt / Ts) periods
+    (at least 1), and params.validate says so; a whole multiple says nothing. The samples were
+    written at every period, silently: --sample-time 7e-5 --dt 0.05 over 100 s wrote 1.4
+    million rows past the 10^6-sample cap, which only looked at t_final / dt."""
+    s = params.fast(t_final=1.0).replace(solver={"dt": dt}, controller={"sample_time": Ts})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = sampled.simulate(s)
+    said = [str(w.message) for w in caught if issubclass(w.category,
+                                                          params.UnusedSettingWarning)]
+    exact = abs(dt / Ts - round(dt / Ts)) < 1e-9
+    assert said == ([] if exact else [
+        f"solver.dt = {dt:g} s is not a whole multiple of controller.sample_time = {Ts:g} s "
+        f"(--dt, --sample-time): the sampled loop writes a sample every {every} period(s), "
+        f"every {every * Ts:g} s"]), said
+    np.testing.assert_allclose(np.diff(r.t)[:-1], every * Ts, rtol=1e-9)
+    assert abs(r.t[-1] - 1.0) < 1e-9
+
+
+def test_the_sample_cap_counts_the_samples_a_sampled_run_writes():
+    """Ts = 1e-4 s and dt = 2.49e-4 s over 200 s: t_final / dt is 803 213 samples, under the
+    cap of 10^6, but the loop writes one every round(2.49) = 2 periods: 10^6 + 1 rows, and
+    that is refused."""
+    s = params.fast(t_final=200.0).replace(solver={"dt": 2.49e-4},
+                                           controller={"sample_time": 1e-4})
+    assert params.output_samples(s.solver) == 803213
+    with pytest.raises(params.ParameterError, match=r"gives 1e\+06 output samples, more "
+                                                    r"than the cap of 1,000,000"):
+        params.validate(s)
