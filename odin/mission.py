@@ -130,28 +130,42 @@ def _rot(x, y, x0, y0, heading):
 def lawnmower(x0=0.0, y0=0.0, length=200.0, width=100.0, spacing=20.0, heading=0.0,
               **mission):
     """A lawnmower (boustrophedon) survey of the box [0, length] x [0, width] in the frame
-    rotated by ``heading`` (rad) about (x0, y0): lines along the length, ``spacing`` apart,
-    flown alternately out and back, joined by cross legs of length ``spacing``. The last
-    line is at ``width`` when it is a multiple of the spacing (else one more line covers it)."""
+    rotated by ``heading`` (rad) about (x0, y0): lines along the length at y = 0, spacing,
+    2 spacing, ... (the multiples of ``spacing`` up to ``width``) and, when ``width`` is not
+    a multiple of the spacing, one more line at y = ``width``, so the lines cover the box and
+    none leaves it. They are flown alternately out and back, joined by cross legs of length
+    ``spacing`` (the last one shorter, width - k spacing, when width is not a multiple; the
+    turn-radius condition of ``plan`` may refuse it). ``spacing`` greater than ``width`` is
+    refused. A width within 1e-9 spacing of a multiple of the spacing counts as that multiple
+    (its last line is at width: no sliver of a cross leg for a rounding error)."""
     _finite("lawnmower", x0=x0, y0=y0, length=length, width=width, spacing=spacing,
             heading=heading)
     for k, v in (("length", length), ("width", width), ("spacing", spacing)):
         if not v > 0:
             raise MissionError(f"pattern lawnmower: {k} must be a positive number of metres: "
                                f"got {v!r}")
+    if spacing > width:
+        raise MissionError(f"pattern lawnmower: spacing must be at most width (the lines run "
+                           f"spacing apart across the width, the first at 0, the last at "
+                           f"width): got spacing {params.format_exact(float(spacing))} m > "
+                           f"width {params.format_exact(float(width))} m")
     ratio = width / spacing
     if not ratio < MAX_WAYPOINTS:     # also an infinite ratio, before it becomes an integer
         raise MissionError(f"pattern lawnmower: width {width:g} m / spacing {spacing:g} m = "
                            f"{ratio:.6g} lines need at least {2 * ratio:.6g} waypoints, more "
                            f"than MAX_WAYPOINTS = {MAX_WAYPOINTS}; use a wider spacing")
-    n_lines = int(math.ceil(ratio - 1e-9)) + 1
+    k = int(math.floor(ratio + 1e-9))          # whole spacings within the width (ratio >= 1)
+    lines = [j * spacing for j in range(k)]    # y = 0, spacing, ..., (k - 1) spacing
+    if ratio - k > 1e-9:                       # not a multiple: a line at k spacing too
+        lines.append(k * spacing)
+    lines.append(width)                        # the last line, on the box's far edge
+    n_lines = len(lines)
     if n_lines > MAX_WAYPOINTS // 2:
         raise MissionError(f"pattern lawnmower: {n_lines} lines (width {width:g} m / spacing "
-                           f"{spacing:g} m + 1) need {2 * n_lines} waypoints, more than "
-                           f"MAX_WAYPOINTS = {MAX_WAYPOINTS}")
+                           f"{spacing:g} m, rounded up, + 1) need {2 * n_lines} waypoints, "
+                           f"more than MAX_WAYPOINTS = {MAX_WAYPOINTS}")
     pts = []
-    for j in range(n_lines):
-        yj = min(j * spacing, max(width, (n_lines - 1) * spacing))
+    for j, yj in enumerate(lines):
         ends = ((0.0, yj), (length, yj)) if j % 2 == 0 else ((length, yj), (0.0, yj))
         pts += [_rot(*e, x0, y0, heading) for e in ends]
     return Mission(waypoints=tuple(pts), **mission)
