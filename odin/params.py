@@ -740,6 +740,16 @@ def validate(s: Scenario):
                       "'reduced' the loads are [loads] (set solver.plant = 'full', or --plant "
                       "full where a command takes it, to use it)", UnusedSettingWarning,
                       stacklevel=2)
+    # [loads] given (not the Section 6 default of the bounds) and not what the full plant feels
+    L, E = s.loads, s.true_loads()
+    same = lambda a, b: all(math.isclose(getattr(a, k), getattr(b, k), rel_tol=1e-9,  # noqa: E731
+                                         abs_tol=1e-9) for k in ("tau_Eu", "tau_Ev", "tau_Er"))
+    if so.plant == "full" and not same(L, Loads.section6(s.bounds)) and not same(L, E):
+        warnings.warn(f"[loads] acts on the reduced model (7) only: with solver.plant = 'full' "
+                      f"the plant feels [environment]'s equivalent load ({E.tau_Eu:.6g} N, "
+                      f"{E.tau_Ev:.6g} N, {E.tau_Er:.6g} N m), not [loads] ({L.tau_Eu:.6g} N, "
+                      f"{L.tau_Ev:.6g} N, {L.tau_Er:.6g} N m); set the loads in [environment] "
+                      "(current, wind, waves)", UnusedSettingWarning, stacklevel=2)
     _warn_sampled_output(s)
     return s
 

@@ -1,6 +1,8 @@
 """The controller on the full model (1) (current, wind, waves constant in the earth frame)
 follows the same trajectory as on the reduced model (7) with tau_E = D v_Ec + tau_Ewind +
 tau_Ewave, to integrator tolerance."""
+import warnings
+
 import numpy as np
 import pytest
 
@@ -29,3 +31,20 @@ def test_cli_full_plant(tmp_path, capsys):
     assert sim_cmd.main(["--plant", "full", "--t-final", "5", "--no-plot",
                      "--out", str(tmp_path)]) == 0
     assert "feedback output" in capsys.readouterr().out
+
+
+def test_loads_the_full_plant_does_not_feel_are_said():
+    """[loads] with solver.plant = 'full': the plant feels [environment]'s equivalent load
+    (125, 62.5, 8 with the defaults), so a [loads] that differs is said, naming both (it was
+    ignored silently: the estimate converged to 125 N where the file said 200 N). Equal ones,
+    the defaults, say nothing."""
+    s = params.paper().replace(solver={"plant": "full"})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        params.validate(s)
+        params.validate(s.replace(loads={"tau_Eu": 200.0}))
+    said = [str(w.message) for w in caught if w.category is params.UnusedSettingWarning]
+    assert said == ["[loads] acts on the reduced model (7) only: with solver.plant = 'full' "
+                    "the plant feels [environment]'s equivalent load (125 N, 62.5 N, 8 N m), "
+                    "not [loads] (200 N, 62.5 N, 8 N m); set the loads in [environment] "
+                    "(current, wind, waves)"], said
