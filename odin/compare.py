@@ -216,15 +216,32 @@ def errors_of(r):
     return e, h
 
 
+def end_time(T, Ts):
+    """When a run of T s sampled at Ts s ends: its last whole controller period,
+    floor(T / Ts) Ts, T itself when T is a whole number of periods (odin.sampled's
+    sample_times: the sampled loop runs whole periods, and odin sim warns and ends there);
+    T for a continuous run (Ts None)."""
+    return T if Ts is None else _whole_periods(T, Ts) * Ts
+
+
+def _whole_periods(T, Ts):
+    return int(math.floor(T / Ts * (1 + 1e-12)))
+
+
 def finished(r, T):
-    """The run completed and reached t = T s (to the time resolution of the samples)."""
-    return r.complete and r.t[-1] >= T - 1e-9
+    """The run completed and reached the end of its last whole controller period of the
+    T s asked (end_time: T itself when T is a multiple of the sample time), to the time
+    resolution of the samples."""
+    end = end_time(T, r.scenario.controller.sample_time)
+    return r.complete and r.t[-1] >= end - 1e-9 * max(1.0, T)
 
 
 def failure(r, T):
     """Why a run did not finish, for a status or a log: 'failed: ' and the loop's reason, or
     where it stopped."""
-    return "failed: " + (r.failure or f"stopped at t = {r.t[-1]:g} s of {T:g} s")
+    end = end_time(T, r.scenario.controller.sample_time)
+    return "failed: " + (r.failure or f"stopped at t = {r.t[-1]:g} s of {end:.12g} s (the "
+                                      f"last whole controller period of {T:g} s)")
 
 
 def metrics(r, lib, s):
@@ -489,7 +506,7 @@ def boundary(spec, values, b, name, bisections=4, log=print):
 
 def periods(s):
     """Controller periods of a run of ``s`` (odin.sampled.sample_times)."""
-    return int(math.floor(s.solver.t_final / s.controller.sample_time * (1 + 1e-12)))
+    return _whole_periods(s.solver.t_final, s.controller.sample_time)
 
 
 def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):
@@ -522,6 +539,7 @@ def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):
                 from None
 
     built = []
+    s_train = None
     for name in contenders:
         one(b, name, False, "the base scenario (the Monte Carlo's, and every scenario's)")
     if budget > 0 and any(name not in given for name in contenders):
@@ -544,7 +562,57 @@ def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):
     total = sum(p[2] for p in est.values())
     if total > MAX_WORK:
         raise params.ParameterError(_too_much(est, total, b, contenders, budget, n_mc, given))
+    # accepted: a duration that is not a whole number of periods is said here, not refused
+    short = short_runs(b, scenarios, built, n_mc, boundaries, s_train, budget)
+    if short:
+        warnings.warn(short, params.UnusedSettingWarning, stacklevel=2)
     return est
+
+
+def _short(s):
+    """(the run of s stops before t_final, t_final, the sample time, where it ends)."""
+    T, Ts = s.solver.t_final, s.controller.sample_time
+    end = end_time(T, Ts)
+    return T - end > 1e-9 * max(1.0, T), T, Ts, end
+
+
+def short_runs(b, scenarios, built, n_mc, boundaries=(), s_train=None, budget=0):
+    """The warning check() gives (None: none) when runs of a comparison are not a whole
+    number of controller periods: they end at their last whole period (end_time), where
+    they count as finished, as odin.sampled ends a run and odin sim warns. ``built``: the
+    scenarios of ``scenarios``; ``s_train``: the training run when the comparison tunes.
+    Names --t-final and --sample-time, the runs concerned and where they end."""
+    short, T, Ts, end = _short(b)
+    users = (["the tuning's training run"]
+             if s_train is not None and s_train.solver.t_final == T else [])
+    users += (["the Monte Carlo"] if n_mc else []) + [
+        f"--boundaries {k}" for k in boundaries if k != "sample_time"]
+    same = [sc for sc, s in zip(scenarios, built)
+            if (s.solver.t_final, s.controller.sample_time) == (T, Ts)]
+    if same:
+        users.append(f"--scenarios {', '.join(same)}")
+    parts, fix = [], []
+    if short and users:
+        parts.append(f"--t-final {T:g} s at --sample-time {Ts:g} s ({', '.join(users)}) ends "
+                     f"at {end:.12g} s")
+        fix.append("a --t-final that is a whole number of --sample-time periods")
+    if s_train is not None and s_train.solver.t_final != T and _short(s_train)[0]:
+        _, T_tr, Ts_tr, end_tr = _short(s_train)
+        parts.append(f"the tuning's training run (--budget {budget}) of {T_tr:g} s at "
+                     f"--sample-time {Ts_tr:g} s ends at {end_tr:.12g} s")
+        fix.append(f"a --sample-time that divides the training run's {T_tr:g} s")
+    for sc, s in zip(scenarios, built):
+        if sc not in same and _short(s)[0]:
+            _, T_sc, Ts_sc, end_sc = _short(s)
+            parts.append(f"--scenarios {sc} ({SCENARIOS[sc][0]}) of {T_sc:g} s at Ts = "
+                         f"{Ts_sc:g} s ends at {end_sc:.12g} s")
+            fix.append(f"a --t-final that is a whole number of {sc}'s {Ts_sc:g}-s periods")
+    if not parts:
+        return None
+    return ("not a whole number of controller periods, so these runs end at their last whole "
+            "period, as odin sim ends a run, and count as finished there: "
+            + "; ".join(parts) + "; to run to the end give " + " and ".join(
+                dict.fromkeys(fix)))
 
 
 def work(b, contenders, built, budget, n_mc, tuned=None, boundaries=()):

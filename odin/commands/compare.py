@@ -23,6 +23,11 @@ def _names(text, known, option):
     if bad or not got:
         raise errors.InputError(f"{option}: unknown {', '.join(bad) or '(none given)'}; "
                                 f"choose from {', '.join(known)}")
+    twice = list(dict.fromkeys(x for x in got if got.count(x) > 1))   # in order, once each
+    if twice:
+        counts = ", ".join(f"{x} is given {got.count(x)} times" for x in twice)
+        raise errors.InputError(f"{option} {','.join(got)}: {counts}; give each name once "
+                                "(a name given again would only repeat its runs)")
     return got
 
 
