@@ -499,6 +499,10 @@ def test_lyapunov_refuses_nan(capsys):
     assert rc == 2 and "weights.rho1 must be finite: got nan" in err
     rc, _, err = _run(lyapunov_cmd.main, ["--radius", "nan", "-n", "5"], capsys)
     assert rc == 2 and "--radius" in err
+    # X1e of 1e300 m: V4 overflowed and every row showed max V4dot = nan, exit 0
+    rc, _, err = _run(lyapunov_cmd.main, ["--radius", "1e300", "-n", "5"], capsys)
+    assert rc == 2 and "error: --radius must be at most 1e+15 m (as montecarlo --radius): got " \
+                       "1e+300" in err, err
 
 
 def test_gains_tune_checks_out_before_tuning(tmp_path, monkeypatch, capsys):

@@ -42,8 +42,11 @@ def run(a):
         raise errors.InputError(f"--scales must be numbers separated by commas: got "
                                 f"{a.scales!r}") from None
     if a.n < 1 or not 0 < a.radius < math.inf or not all(0 < x < math.inf for x in scales):
-        raise errors.InputError(f"-n must be >= 1, --radius and --scales > 0: got -n {a.n}, "
-                                f"--radius {a.radius}, --scales {a.scales}")
+        raise errors.InputError(f"-n must be >= 1, --radius and --scales > 0 and finite: got "
+                                f"-n {a.n}, --radius {a.radius}, --scales {a.scales}")
+    if a.radius > params.MAX_MAGNITUDE:       # V4 squares X1e: 1e300 m gave NaN rows, exit 0
+        raise errors.InputError(f"--radius must be at most {params.MAX_MAGNITUDE:g} m (as "
+                                f"montecarlo --radius): got {a.radius:g}")
     lyapunov.check_work(a.n, scales, figure=not a.no_plot)
     s = cli.scenario(a)
     params.validate_choices(s)          # the file's words, before state feedback is chosen
