@@ -41,6 +41,8 @@ COLUMNS = ("run", "x0", "y0", "psi0", "u0", "v0", "r0", "tau_Eu", "tau_Ev", "tau
            "k21", "k3", "k4", "converged", "t_settle", "final_max_error",
            "max_bound_excursion", "peak_tau_u", "peak_tau_r", "rms_position", "rms_heading",
            "time_at_limit", "max_load_excursion", "max_estimate_error", "status")
+# the gains --vary-gains draws in every run (Draws.scenario): a value set for them is replaced
+VARIED_GAINS = ("k11", "k12", "k21", "k22", "k3", "k4")
 # the robustness columns (odin.metrics.robustness), over the second half of each run
 ROBUST = ("rms_position", "rms_heading", "time_at_limit", "max_load_excursion",
           "max_estimate_error")
@@ -76,7 +78,7 @@ class Draws:
             k2 = rng.uniform(50.0, k2max)
             k3 = math.exp(rng.uniform(math.log(1.0), math.log(20.0)))
             k4 = math.exp(rng.uniform(math.log(1.0), math.log(30.0)))
-            changes["gains"] = {"k11": k1, "k12": k1, "k21": k2, "k22": k2, "k3": k3, "k4": k4}
+            changes["gains"] = dict(zip(VARIED_GAINS, (k1, k1, k2, k2, k3, k4)))
         # departures: each drawn value uniform in its range, drawn after the draws above (a
         # sweep without --draw is unchanged); noise and sea seeds of their own per run
         for group, key, lo, hi in self.draws:

@@ -13,6 +13,7 @@ import shlex
 import sys
 import textwrap
 import time
+import warnings
 import casadi as ca
 import numpy as np
 from .. import cli, core, errors, integrate, loader, metrics, params, sampled, scenario as scenario_mod
@@ -94,6 +95,7 @@ def _resume(a):
                sorted(k for k in defaults if k not in opts and not k.startswith("_")))
     if not isinstance(meta.get("command"), str):
         lacking.append("command")
+    lacking += [k for k in ("scenario", "draws") if k not in meta]
     if lacking:
         raise errors.InputError(f"--resume {d}: not a Monte Carlo set (metadata.json has no "
                                 f"{', '.join(lacking)}){redo}")
@@ -136,7 +138,36 @@ def _resume(a):
     b.resume = None
     b.out = d.with_name(d.name[:-len(".incomplete")]) if d.name.endswith(".incomplete") else d
     b._argv = argv
-    lines = head.splitlines(keepends=True)
+    gains = _drawn_gains(b)
+    if gains:
+        raise errors.InputError(
+            f"--resume {d}: the set was started with --vary-gains and {gains}, which odin "
+            "now refuses (--vary-gains draws that gain in every run: the --gain did not act); "
+            "its runs are those of the sweep without that --gain: run the sweep again without "
+            "--resume and without it")
+    # the scenario and the draw ranges the set ran, as metadata.json records them: the runs
+    # still to do are those of the same sweep whatever the --scenario file holds now (or
+    # wherever it is from here)
+    try:
+        base = scenario_mod.from_dict(meta["scenario"], "scenario")
+        ranges = _recorded_ranges(meta["draws"])
+        with warnings.catch_warnings():     # the sweep's own check says them, once
+            warnings.simplefilter("ignore")
+            params.validate(base)
+    except (errors.InputError, TypeError, ValueError) as e:
+        raise errors.InputError(f"--resume {d}: metadata.json's scenario is not one the "
+                                f"sweep can run ({str(e).splitlines()[0]}){redo}") from None
+    b._resume_base, b._resume_ranges = base, ranges
+    # the rows as written, every one ending with LF (a line without one, the last, is what
+    # an interrupted write leaves: SIGKILL, a power cut before the file reached the disk)
+    parts = head.split("\n")
+    lines = [ln + "\n" for ln in parts[:-1]] + ([parts[-1]] if parts[-1] else [])
+    cut = len(lines) > 1 and not lines[-1].endswith("\n")
+    columns = montecarlo.COLUMNS + tuple(f"{g}.{k}" for g, k, _, _ in ranges)
+    if not lines or lines[0] != ",".join(columns) + "\n":
+        raise errors.InputError(f"--resume {d}: summary.csv line 1 is not the header of the "
+                                f"sweep (its columns and those of the draws in metadata.json)"
+                                f"{redo}")
     if len(lines) - 1 != meta["rows_written"]:
         raise errors.InputError(f"--resume {d}: summary.csv has {len(lines) - 1} rows, "
                                 f"metadata.json says {meta['rows_written']}{redo}")
@@ -144,20 +175,83 @@ def _resume(a):
         raise errors.InputError(f"--resume {d}: {meta['rows_written']} rows are kept of a set of "
                                 f"-n {b.n} runs{redo}")
     rows = []
-    for n, r in enumerate(csv.DictReader(lines), start=2):
+    for n, line in enumerate(lines[1:len(lines) - cut], start=2):
         try:
+            fields = next(csv.reader([line]), [])
+            if len(fields) != len(columns) or fields[columns.index("converged")] not in (
+                    "True", "False"):
+                raise ValueError
+            r = dict(zip(columns, fields))
+            nums = {c: float(r[c]) for c in columns if c not in ("run", "converged", "status")}
             rows.append({"run": int(r["run"]), "converged": r["converged"] == "True",
                          "status": r["status"],
-                         **{c: float(r[c]) for c in ("x0", "y0", "psi0", "t_settle",
-                                                     "final_max_error",
-                                                     "max_bound_excursion")}})
-        except (KeyError, TypeError, ValueError):
+                         **{c: nums[c] for c in ("x0", "y0", "psi0", "t_settle",
+                                                 "final_max_error", "max_bound_excursion")}})
+        except (csv.Error, ValueError):
             raise errors.InputError(f"--resume {d}: summary.csv line {n} is not a row of the "
                                     f"sweep{redo}") from None
     if [r["run"] for r in rows] != list(range(len(rows))):
         raise errors.InputError(f"--resume {d}: summary.csv does not hold runs 0.."
                                 f"{len(rows) - 1} in order{redo}")
+    if cut:
+        head = "".join(lines[:-1])
+        warnings.warn(f"--resume {d}: summary.csv line {len(lines)}, the last, is cut short "
+                      f"(it has no end of line: its write was interrupted); it is dropped and "
+                      f"its run {len(rows)} is run again, the {len(rows)} rows before it kept",
+                      stacklevel=2)
+    _scenario_file_note(b, base, ranges, d)
     return b, head, rows, d
+
+
+def _drawn_gains(a):
+    """'--gain k4=3' (each --gain, joined) that --vary-gains would override: the gains it
+    draws in every run (odin.montecarlo.VARIED_GAINS), else ''."""
+    if not getattr(a, "vary_gains", False):
+        return ""
+    return ", ".join(f"--gain {n}={v:g}" for n, v in getattr(a, "gain", None) or ()
+                     if n in montecarlo.VARIED_GAINS)
+
+
+def _recorded_ranges(items):
+    """metadata.json's draws ([[group, key, lo, hi], ...]) -> the sweep's ranges, checked as
+    --draw is (ValueError or ParameterError naming the item otherwise)."""
+    if not isinstance(items, list):
+        raise ValueError(f"draws is a {type(items).__name__}, not a list")
+    text = []
+    for r in items:
+        if not (isinstance(r, list) and len(r) == 4 and all(isinstance(x, str) for x in r[:2])
+                and all(params.is_real(x) for x in r[2:])):
+            raise ValueError(f"draws: {json.dumps(r)[:80]} is not [group, key, lo, hi]")
+        text.append(f"{r[0]}.{r[1]}={float(r[2])!r}:{float(r[3])!r}")
+    return montecarlo.parse_draws(text, where="draws")
+
+
+def _scenario_file_note(b, base, ranges, d):
+    """A resumed set runs the scenario its metadata.json records; when its --scenario file,
+    read from here, now gives another one (or cannot be read), say so: the file's change is
+    not taken, and the re-run commands printed for the worst cases read the file as it is."""
+    if b.scenario is None:
+        return
+    c = argparse.Namespace(**vars(b))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            now, now_ranges = cli.scenario(c), _ranges(c)
+        same = (json.dumps(now.as_dict(), sort_keys=True) ==
+                json.dumps(base.as_dict(), sort_keys=True) and now_ranges == ranges)
+        why = "now gives another scenario than the set's"
+    except (errors.InputError, OSError) as e:
+        same = False
+        text = str(e).splitlines()[0] if str(e) else type(e).__name__
+        for prefix in (f"--scenario {b.scenario}: ", f"{b.scenario}: "):
+            text = text[len(prefix):] if text.startswith(prefix) else text
+        why = f"cannot be read from here ({text})"
+    if not same:
+        warnings.warn(f"--resume {d}: the set's scenario file {b.scenario} {why}; the runs "
+                      f"still to do run the scenario recorded in {d / 'metadata.json'}, as "
+                      "the first ones did"
+                      + ("; the re-run commands printed for the worst cases read the file as "
+                         "it is when they run" if b.worst > 0 else ""), stacklevel=2)
 
 
 def _parser():
@@ -260,9 +354,15 @@ def run(a):
             ("--worst", a.worst, a.worst >= 0, ">= 0")):
         if not cond:
             raise params.ParameterError(f"{name} must be {need}: got {value:g}")
-    base = cli.scenario(a)
+    gains = _drawn_gains(a)
+    if gains:
+        raise errors.InputError(f"{gains} cannot act with --vary-gains, which draws "
+                                f"{', '.join(montecarlo.VARIED_GAINS)} in every run: give "
+                                "the one or the other (--gain of any other gain acts)")
+    # a resumed set runs the scenario and ranges it recorded (_resume), not the file's now
+    base = a._resume_base if resumed else cli.scenario(a)
     montecarlo.check_size(a.n, base)
-    ranges = _ranges(a)
+    ranges = a._resume_ranges if resumed else _ranges(a)
     if ranges:   # every drawn run must be valid too (e.g. noise needs --sample-time)
         montecarlo.check_draw_ranges(montecarlo.Draws(base, a.seed, a.radius, a.vary_gains,
                                                       draws=ranges),
