@@ -146,8 +146,7 @@ def check_substeps(c: params.Controller, lib: loader.Library):
 
 def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
     """Sampled-data run of ``scenario`` (controller.sample_time set), with the departures of
-    its tables; diagnostics at the samples on the output grid (every sample when dt is not a
-    multiple of Ts)."""
+    its tables; diagnostics at the samples on the output grid (output_indices)."""
     if validate:
         params.validate(scenario)
     c, so = scenario.controller, scenario.solver
@@ -309,13 +308,30 @@ def _result(lib, s, plan, t, cmd, Z, A, TC, order, failed, stats):
     result.meas_errors = plan.errors[keep]
     if failed is not None:
         j, err = failed
+        runaway = [n for n, v in zip(order, Z[j]) if not abs(v) <= RUNAWAY]
+        if runaway:
+            # the loop's own states ran away before the plant integrator gave up: that is
+            # the controller's RK4 sub-step (or the hold) unstable, not the plant's tolerance
+            h = c.sample_time / c.substeps
+            err = integrate.IntegratorError(
+                f"the loop's states ran away ({', '.join(runaway[:4])}"
+                + (", ..." if len(runaway) > 4 else "") + f" beyond {RUNAWAY:g} or not "
+                f"finite): the controller's RK4 sub-step controller.sample_time / "
+                f"controller.substeps = {h:g} s, or the hold over {c.sample_time:g} s, is "
+                "beyond what the loop tolerates", getattr(err, "code", 0), j)
         raise core.failure(
             "the sampled-data loop" + (f" with departures {plan.active}" if plan.active else ""),
             f"in the period starting at t = {t[j]:g} s", order, Z[j], err, result,
-            "" if getattr(err, "code", None) == 1 else
+            "" if getattr(err, "code", None) == 1 and not runaway else
             ("Try smaller departures, a" if plan.active else "Try a")
-            + " smaller controller.sample_time or more controller.substeps.")
+            + " smaller controller.sample_time (--sample-time) or more controller.substeps "
+            "(--substeps).")
     return result
+
+
+# a state of the loop beyond this (m, rad, m/s, N, ...) has run away: far beyond any vehicle,
+# reference or estimate the design produces, and below what UTM coordinates need (1e7 m)
+RUNAWAY = 1e10
 
 
 def _first_control(lib, scenario, z0, order, cmd0, p):

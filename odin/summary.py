@@ -11,22 +11,25 @@ from . import metrics, output, params
 TIME_CONSTANT = "slowest closed-loop time constant on the line (odin gains check)"
 
 
-def slow_mode_note(time_constant, t_final, undefined=None):
+def slow_mode_note(time_constant, t_final, undefined=None, fast_gains=False, failed=False):
     """What the slowest closed-loop mode means for a run of ``t_final`` seconds: one line, or two
     when the mode is too slow for the run to show convergence (the paper's gains: 938 s).
-    ``undefined``: why there is no time constant (lyapunov.why_undefined), said in its line."""
+    ``undefined``: why there is no time constant (lyapunov.why_undefined), said in its line.
+    ``fast_gains``: the run has the fast preset's gains (no advice to use them); ``failed``:
+    the run failed or is not finite (the mode explains nothing of it: no note)."""
     if time_constant is None:
         return [f"{TIME_CONSTANT}: not defined: {undefined}"] if undefined else []
     if not time_constant > 0:
         return [f"slowest closed-loop mode on the line (odin gains check): unstable "
                 f"(rate {-1 / time_constant:+.4g} 1/s)"]
     lines = [f"{TIME_CONSTANT}: {time_constant:.4g} s"]
-    if time_constant > t_final / 5:
+    if time_constant > t_final / 5 and not failed:
         lines.append(f"note: with this time constant the position errors decay like "
                      f"exp(-t / {time_constant:.4g} s), too slowly to converge within "
                      f"{t_final:g} s; on the line this is what these gains do, not a failure "
-                     "(odin gains check also tests the circle). "
-                     f"`odin sim --preset fast` (K2 = 600 I) converges within 30 s")
+                     "(odin gains check also tests the circle)"
+                     + ("" if fast_gains else
+                        ". `odin sim --preset fast` (K2 = 600 I) converges within 30 s"))
     return lines
 
 
@@ -87,7 +90,10 @@ def summary(result, wall, time_constant=None):
         undefined = lyapunov.why_undefined(s)
     else:
         undefined = None
-    lines += slow_mode_note(time_constant, float(r.t[-1]), undefined)
+    finite = np.all(np.isfinite(r.x)) and not bad
+    lines += slow_mode_note(time_constant, float(r.t[-1]), undefined,
+                            fast_gains=s.gains == params.FAST_GAINS,
+                            failed=not (r.complete and finite))
     lines += controls_summary(r)
     return "\n".join(lines)
 

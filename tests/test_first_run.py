@@ -45,6 +45,17 @@ def test_a_converging_run_gets_no_note():
     assert "unstable" in summary.slow_mode_note(-10.0, 60.0)[0]
 
 
+def test_the_note_does_not_explain_a_failure_or_advise_what_is_used():
+    """A failed run (the sampled loop diverged at Ts = 1.2 s) was told "on the line this is
+    what these gains do, not a failure"; a run on the fast preset's gains was told to use
+    the fast preset."""
+    assert len(summary.slow_mode_note(937.6, 60.0, failed=True)) == 1
+    (_, note) = summary.slow_mode_note(5.0, 10.0, fast_gains=True)
+    assert note.endswith("(odin gains check also tests the circle)"), note
+    (_, note) = summary.slow_mode_note(5.0, 10.0)
+    assert note.endswith("`odin sim --preset fast` (K2 = 600 I) converges within 30 s"), note
+
+
 def test_the_figure_title_says_it():
     s = params.paper()
     t = render.title(s, "preset paper", 937.6)

@@ -326,3 +326,21 @@ def test_the_sample_cap_counts_the_samples_a_sampled_run_writes():
     with pytest.raises(params.ParameterError, match=r"gives 1e\+06 output samples, more "
                                                     r"than the cap of 1,000,000"):
         params.validate(s)
+
+
+def test_a_loop_that_runs_away_is_said_so():
+    """Ts = 1.2 s with one RK4 sub-step: the controller's reference model (d_l / m = 2.5 1/s)
+    is outside RK4's stability region (h |lambda| = 3 > 2.78), its states grow to 1e148 and
+    the plant integrator then gives up. The error said only "more than max_num_steps ...
+    (raise solver.max_num_steps, or loosen --rtol/--atol)": now it names the states that ran
+    away and the sub-step, and advises --sample-time or --substeps."""
+    s = params.paper().replace(controller={"sample_time": 1.2, "substeps": 1},
+                               solver={"dt": 1.2})
+    with pytest.raises(core.SimulationError) as e:
+        sampled.simulate(s)
+    msg = str(e.value)
+    assert "the loop's states ran away (x_d, y_d, u_d, v_d beyond 1e+10 or not finite): the " \
+           "controller's RK4 sub-step controller.sample_time / controller.substeps = 1.2 s" in msg
+    assert msg.endswith("Try a smaller controller.sample_time (--sample-time) or more "
+                        "controller.substeps (--substeps)."), msg
+    assert "raise solver.max_num_steps" not in msg
