@@ -386,6 +386,17 @@ def run(main, argv=None, prog: str | None = None) -> int:
     docstring). Use as ``sys.exit(errors.run(main))``."""
     prog = prog or getattr(main, "__module__", "odin")
     argv = sys.argv[1:] if argv is None else list(argv)
+    stdout = sys.stdout
+    if stdout is not None and not isinstance(stdout, _WatchedStdout):
+        sys.stdout = _WatchedStdout(stdout)
+    try:
+        return _run(main, argv, prog)
+    finally:
+        if isinstance(sys.stdout, _WatchedStdout) and sys.stdout is not stdout:
+            sys.stdout = stdout
+
+
+def _run(main, argv, prog):
     native = _Native()
     _NATIVE[0] = ""
     try:
@@ -444,6 +455,39 @@ DISK_ADVICE = {errno.ENOSPC: "free some space and run again",
                errno.EROFS: "choose a writable --out"}
 
 
+class _WatchedStdout:
+    """sys.stdout as ``run`` leaves it to the command: every write and flush passed on, the
+    errno of one that failed kept (a full disk under a redirected stdout must not be taken
+    for a failed write of the results: Python drops the buffer, so it cannot be asked
+    afterwards)."""
+
+    def __init__(self, stream):
+        self._stream, self.failed = stream, None
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except OSError as e:
+            self.failed = e.errno
+            raise
+
+    def flush(self):
+        try:
+            return self._stream.flush()
+        except OSError as e:
+            self.failed = e.errno
+            raise
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _stdout_fails(code) -> bool:
+    """True when printing to the standard output failed for the reason ``code`` (an errno)
+    during the command: the error came from printing, not from writing the results."""
+    return isinstance(sys.stdout, _WatchedStdout) and sys.stdout.failed == code
+
+
 def _classify(e: Exception, prog, argv) -> int:
     # every module's error classes derive from these two (this module imports none of them)
     native = _NATIVE[0]
@@ -454,6 +498,12 @@ def _classify(e: Exception, prog, argv) -> int:
         _say(f"error: {_message(e)}{native}")
         return EXIT_FAILED
     if isinstance(e, OSError) and e.errno in _DISK_ERRORS:
+        if not e.filename and _stdout_fails(e.errno):
+            # the printed lines, not the results (stdout redirected to a full disk)
+            _say(f"error: {_DISK_ERRORS[e.errno]} writing the standard output: what the "
+                 f"command printed is cut short; {DISK_ADVICE[e.errno]} (results are "
+                 "replaced only when complete: --out's metadata.json says whether they are)")
+            return EXIT_FAILED
         where = f" writing {e.filename}" if e.filename else ""
         _say(f"error: {_DISK_ERRORS[e.errno]}{where}: {DISK_ADVICE[e.errno]} (results are "
              "replaced only when complete, so the previous ones are unchanged)")

@@ -68,6 +68,14 @@ class Draws:
         loads = {f"tau_{c}": rng.uniform(getattr(b, f"tau_{c}_min"), getattr(b, f"tau_{c}_max"))
                  for c in ("Eu", "Ev", "Er")}
         changes = {"initial": {"eta0": eta0, "nu0": nu0}, "loads": loads}
+        if self.base.solver.plant == "full":
+            # the full model (1) feels [environment]'s equivalent load, not [loads]: the drawn
+            # load acts through the wind load, the current and the waves kept
+            env, d_l = self.base.environment, self.base.vehicle.d_l
+            changes["environment"] = {
+                "tau_Ewind1": loads["tau_Eu"] - d_l * env.v_Ecx - env.tau_Ewave1,
+                "tau_Ewind2": loads["tau_Ev"] - d_l * env.v_Ecy - env.tau_Ewave2,
+                "tau_Ewind3": loads["tau_Er"] - env.tau_Ewave3}
         if self.vary_gains:
             # K2 up to 90 % of what (47) admits, K1, k3, k4 log-uniform around the fast preset
             eu, ev = b.tau_El_max()
@@ -374,7 +382,8 @@ def _rows(scen, grid, emax, thmin, thmax, peak, ms, tlmin, tlmax):
         lo, hi = (np.array(v) for v in b.lo_hi())
         exc = float(max(0.0, (lo - thmin[k]).max(), (thmax[k] - hi).max()))
         conv, t_settle = metrics.settling(grid, e, TOL)
-        L = np.array([s.loads.tau_Eu, s.loads.tau_Ev, s.loads.tau_Er])
+        T = s.true_loads()                    # what the plant feels (the full model's too)
+        L = np.array([T.tau_Eu, T.tau_Ev, T.tau_Er])
         rows.append(dict(converged=conv, t_settle=t_settle, final_max_error=float(e[-1]),
                          max_bound_excursion=exc, peak_tau_u=float(peak[k, 0]),
                          peak_tau_r=float(peak[k, 1]),

@@ -187,3 +187,28 @@ def test_runs_cvodes_finished_count_as_finished(tmp_path, monkeypatch, capsys):
     rows = _rows(out / "summary.csv")
     assert all(r["status"].startswith("ok (cvodes; dop853: the loop is stiff") for r in rows)
     assert "integrator failures" not in capsys.readouterr().out
+
+
+def test_the_full_plant_feels_the_drawn_loads(tmp_path):
+    """--plant full: the full model (1) feels [environment]'s equivalent load, not [loads],
+    so the drawn loads did nothing while the rows listed them (and max_estimate_error was
+    the drawn load minus the environment's 125 N). Now each run's environment carries its
+    drawn load through the wind (current and waves kept), and every row equals the reduced
+    plant's with the same draws (the full model is the reduced one with tau_E = D v_Ec +
+    tau_Ewind + tau_Ewave, docs/errata.md, Eq. (5))."""
+    base = BASE.replace(solver={"plant": "full", "t_final": 30.0})
+    draws = montecarlo.Draws(base, 3, 50.0, False)
+    for i in range(4):
+        s = draws.scenario(i)
+        T, L = s.true_loads(), s.loads
+        assert (T.tau_Eu, T.tau_Ev, T.tau_Er) == pytest.approx((L.tau_Eu, L.tau_Ev, L.tau_Er),
+                                                               rel=1e-12)
+        assert s.environment.v_Ecx == base.environment.v_Ecx        # the current kept
+        assert not 124 < L.tau_Eu < 126 or i > 0       # drawn, not the default 125 N
+    montecarlo.sweep(base, 3, seed=3, chunk=3, out_csv=tmp_path / "f.csv", progress=False)
+    montecarlo.sweep(base.replace(solver={"plant": "reduced"}), 3, seed=3, chunk=3,
+                     out_csv=tmp_path / "r.csv", progress=False)
+    for full, red in zip(_rows(tmp_path / "f.csv"), _rows(tmp_path / "r.csv")):
+        assert full["converged"] == red["converged"]
+        for key in ("final_max_error", "max_estimate_error", "peak_tau_u"):
+            assert float(full[key]) == pytest.approx(float(red[key]), rel=1e-6, abs=1e-9), key

@@ -124,3 +124,35 @@ from contextlib import contextmanager  # noqa: E402
 @contextmanager
 def _no_clear_watch():
     yield
+
+
+class _FullDisk:
+    """A standard output on a full disk: every write fails with ENOSPC (as > /dev/full)."""
+
+    def write(self, text):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def flush(self):
+        pass
+
+
+def test_a_full_disk_under_the_standard_output_is_not_taken_for_the_results(capsys,
+                                                                             monkeypatch):
+    """`odin sim > /dev/full` wrote its results completely, then failed printing the
+    summary: the error said the results were unchanged. Now it names the standard output.
+    A write of a file that fails the same way (no filename: f.write) still says the
+    results are replaced only when complete."""
+    def main(argv):
+        print("the summary")
+        return 0
+    monkeypatch.setattr("sys.stdout", _FullDisk())
+    rc = errors.run(main, [], prog="odin-test")
+    err = capsys.readouterr().err
+    assert rc == 1 and err == (
+        "error: no space left on device writing the standard output: what the command "
+        "printed is cut short; free some space and run again (results are replaced only "
+        "when complete: --out's metadata.json says whether they are)\n"), err
+    monkeypatch.undo()
+    rc, err = _run(capsys, OSError(errno.ENOSPC, "No space left on device"))
+    assert rc == 1 and err.startswith("error: no space left on device: free some space") \
+        and "previous ones are unchanged" in err, err
