@@ -232,3 +232,22 @@ def test_check_fails_a_loop_that_diverges_on_the_circle(k3, diverges, capsys, tm
         assert "raise k3 or k4" in out
     else:
         assert rc == 0 and meta["admissible"] is True and "FAILS" not in out
+
+
+def test_table_says_what_of_a_scenario_it_does_not_run(tmp_path, capsys):
+    """gains table runs the continuous loop along [reference]: a scenario's [mission],
+    sample time and departures were dropped without a word (survey's row showed peak
+    |tau_r| above its 30-N m actuator limit). Each is named in a note after the table; a
+    scenario with none of them gets none."""
+    f = tmp_path / "s.toml"
+    f.write_text('preset = "fast"\n[solver]\nt_final = 5.0\n[controller]\nsample_time = 0.05\n'
+                 '[actuators]\ntau_r_max = 30.0\n'
+                 '[mission]\nwaypoints = [[0.0, 0.0], [40.0, 0.0]]\n')
+    g = tmp_path / "plain.toml"
+    g.write_text('preset = "fast"\n[solver]\nt_final = 5.0\n')
+    assert gains_cmd.main(["table", str(f), str(g), "--out", str(tmp_path / "t")]) == 0
+    notes = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("note:")]
+    assert notes == [f"note: {f}: not run by the table, which measures the gains on the "
+                     "continuous loop along [reference]: [mission], controller.sample_time "
+                     f"(0.05 s), departures ([actuators]) (odin sim --scenario {f} runs the "
+                     "scenario whole)"], notes

@@ -35,7 +35,7 @@ def test_V4_dot_integrates_to_V4(lib):
 def test_cli_runs(capsys):
     assert lyapunov_cmd.main(["-n", "20", "--scales", "1"]) == 0
     out = capsys.readouterr().out
-    assert "along the Section 6 run" in out and "circle" in out
+    assert "along the run of the preset paper (" in out and "circle" in out
 
 
 # --- the vectorized error states, the cap, interrupts, loads outside their bounds ------------

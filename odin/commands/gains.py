@@ -231,6 +231,7 @@ def _checked(s, lib=None):
 
 def _table(items):
     scen = [_table_item(item) for item in items]
+    dropped = [(item, _not_run(item, s)) for item, s in zip(items, scen)]
     for item, s in zip(items, scen):   # every item is checked before the first (slow) row
         try:
             params.validate(s)
@@ -257,9 +258,28 @@ def _table(items):
             notes.append(f"{item}: time constants not defined: "
                          f"{row['time_constants_not_defined']}")
         rows.append({"item": item, **row})
+    notes += [f"{item}: not run by the table, which measures the gains on the continuous "
+              f"loop along [reference]: {', '.join(parts)} (odin sim --scenario {item} runs "
+              "the scenario whole)" for item, parts in dropped if parts]
     for note in notes:   # after the table, which stays one block
         print(f"note: {note}")
     return rows
+
+
+def _not_run(item, s):
+    """What of the scenario of ``item`` gains.table_row does not run (it simulates the
+    continuous loop of s): its [mission], its sample time, its departure tables."""
+    parts = []
+    if item not in params.PRESETS:
+        from .. import mission
+        if mission.load_scenario(cli.scenario_path(item))[1] is not None:
+            parts.append("[mission]")
+    if s.controller.sample_time is not None:
+        parts.append(f"controller.sample_time ({s.controller.sample_time:g} s)")
+    active = params.departures_active(s)
+    if active:
+        parts.append("departures (" + ", ".join(f"[{t}]" for t in active) + ")")
+    return parts
 
 
 def _table_item(item):

@@ -81,7 +81,7 @@ def run(a):
               f"{row['fraction_negative']:8.4f} "
               f"{row['max_V4_dot']:11.4g} {('-' if fx is None else f'{fx:.3g}'):>14} "
               f"{('-' if fp is None else f'{fp:.3g}'):>16}")
-    print(f"along the Section 6 run ({run_['samples']} samples): V4' < 0 at "
+    print(f"along the run of the {source} ({run_['samples']} samples): V4' < 0 at "
           f"{run_['fraction_negative']:.4f} of them, last V4' > 0 at t = "
           f"{run_['last_time_positive']} s, max V4' = {run_['max_V4_dot']:.4g}")
     keys = list(rows[0])
