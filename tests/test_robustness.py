@@ -131,3 +131,21 @@ def test_strip_refuses_the_full_plant_and_stops_when_cancelled():
     assert robustness.strip(params.fast(), cancelled=lambda: calls.append(1) or
                             len(calls) > 2) is None
     assert len(calls) == 3
+
+
+def test_the_command_checks_out_before_any_work(tmp_path, capsys):
+    """--out under a file was 'error: Not a directory' with exit 1, a file 'File exists',
+    an empty path meant the current folder, and --replot created --out before failing. Each
+    is now an input error naming the option, exit 2, and nothing is created."""
+    from odin.commands import robustness as robustness_cmd
+    f = tmp_path / "afile"
+    f.write_text("")
+    for out, says in ((f / "x", f"--out {f / 'x'}: {f} is a file, not a folder"),
+                      (f, f"--out {f}: exists and is not a folder"),
+                      ("", "argument --out: an empty path")):
+        assert robustness_cmd.main(["--cost", "--out", str(out)]) == 2
+        assert says in capsys.readouterr().err
+    missing = tmp_path / "none"
+    assert robustness_cmd.main(["--replot", "--out", str(missing)]) == 2
+    assert f"--replot: no {missing / 'maps.json'}" in capsys.readouterr().err
+    assert not missing.exists()

@@ -19,27 +19,33 @@ __doc__ = robustness.__doc__
 def main(argv=None):
     def go(argv):
         p = cli.Parser(prog="python -m odin.commands.robustness", description=__doc__.split("\n\n")[0])
-        p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/robustness"))
-        p.add_argument("--figures", type=pathlib.Path, default=pathlib.Path("docs/figures"),
+        p.add_argument("--out", type=cli.path, default=pathlib.Path("out/robustness"),
+                       help="output folder of robustness.md and maps.json, created if missing "
+                            "(default out/robustness)")
+        p.add_argument("--figures", type=cli.path, default=pathlib.Path("docs/figures"),
                        help="folder of the robustness_*.png figures (default docs/figures)")
         p.add_argument("--quick", action="store_true", help="one seed, no bisection")
         p.add_argument("--cost", action="store_true", help="only the wall-time table")
         p.add_argument("--replot", action="store_true",
                        help="only redraw the figures from --out's maps.json")
         a = p.parse_args(argv)
-        a.out.mkdir(parents=True, exist_ok=True)
-        if a.replot:
+        from .. import output
+        if a.replot:       # reads --out: it must exist, and is not created
             try:
                 js = json.loads((a.out / "maps.json").read_text())
-            except FileNotFoundError:
+            except (FileNotFoundError, NotADirectoryError):
                 raise errors.InputError(f"--replot: no {a.out / 'maps.json'}; run the maps "
                                         "first") from None
+            a.figures = output.check_writable(a.figures, "--figures")
             result = {n: {b: [tuple(r) + (None,) for r in rows] for b, rows in per.items()}
                       for n, per in js["maps"].items()}
             bounds = {tuple(k.split(" ")): (tuple(v) if isinstance(v, list) else v)
                       for k, v in js["boundaries"].items()}
             print("wrote " + ", ".join(map(str, robustness.figures(result, bounds, a.figures))))
             return 0
+        a.out = output.check_writable(a.out)   # an InputError naming --out, before any work
+        a.figures = output.check_writable(a.figures, "--figures")
+        a.out.mkdir(parents=True, exist_ok=True)
         if a.cost:
             text, times = robustness.cost()
             print(text)
