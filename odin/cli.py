@@ -71,13 +71,16 @@ def _shipped():
     return sorted(p.stem for p in loader.package_data("scenarios").glob("*.toml"))
 
 def _seed(text):
-    """--seed: an integer >= 0 (NumPy's SeedSequence takes no negative entropy)."""
+    """--seed: an integer in [0, 2^63 - 1] (NumPy's SeedSequence takes no negative entropy;
+    the seeds are kept as 64-bit integers)."""
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0: got {v}")
+    if v > 2 ** 63 - 1:       # sensors.seed's and the sweep's range: named here, as --seed
+        raise argparse.ArgumentTypeError(f"must be at most 2^63 - 1: got {v}")
     return v
 
 
@@ -183,7 +186,7 @@ SHARED = {
              "model_error.d_l=0.7:1.3 (repeatable; adds to the scenario's [draws])")),
     "seed": (("--seed",), dict(
         type=_seed, metavar="S", default=0,
-        help="seed of the random draws, an integer >= 0 (default 0)")),
+        help="seed of the random draws, an integer in [0, 2^63 - 1] (default 0)")),
     "out": (("--out",), dict(
         type=path, metavar="DIR", default=None,
         help="output folder, created if missing; default out/%(command)s")),
@@ -611,9 +614,10 @@ def _run_command(run, args):
     """``run(args)``, a ParameterError about values that the --scenario file set (and no
     option replaced) naming the file and its keys: validation runs on the merged scenario,
     whose messages name only the parameters."""
+    from .loader import NotGeneratedError      # solver.saturation: a word the file may set
     try:
         return run(args)
-    except params.ParameterError as e:
+    except (params.ParameterError, NotGeneratedError) as e:
         where = _set_in_file(args, str(e))
         if where is None:
             raise

@@ -675,8 +675,10 @@ def validate(s: Scenario):
                              f"schedule {ref.tau_ud_values()}")
     t, n, margin = condition_10(s)
     if margin <= 0:
-        raise ParameterError(f"condition (10) fails: |tau_ud| = {t:.6g} N is not > "
-                             f"||tau_El^max|| = {n:.6g} N (varpi0 must be > 0)")
+        raise ParameterError(f"condition (10) fails: |tau_ud| = {t:.6g} N (the smallest of "
+                             f"reference.tau_ud0 and reference.tau_ud_steps) is not > "
+                             f"||tau_El^max|| = {n:.6g} N of the bounds (8) (varpi0 must be "
+                             "> 0)")
     lhs, rhs, margin = condition_47(s)
     if margin <= 0:
         eu, ev = b.tau_El_max()

@@ -89,7 +89,9 @@ def run(args):
     with figure or contextlib.nullcontext(), output.OutputSet(out, owns=SIM_FILES) as o:
         try:
             lib = loader.library(s.solver.saturation, args.backend)
-        except (ValueError, FileNotFoundError) as e:   # --saturation not generated, no generated/
+        except loader.NotGeneratedError:   # an input error already; cli names the file's key
+            raise
+        except (ValueError, FileNotFoundError) as e:   # no generated/
             raise errors.InputError(str(e)) from None
         t0 = time.perf_counter()
         failed = None
