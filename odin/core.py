@@ -279,7 +279,10 @@ def _run_in_c(lib, fname, scenario, grid, x, run):
     tseg = [segs[0][0]] + [b for _, b, _, _ in segs]
     P = np.array([parameter_vector(lib, fname, scenario, cmd, tau_rd)
                   for _, _, cmd, tau_rd in segs])
-    xs, xf, st, code = run(x, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps)
+    try:
+        xs, xf, st, code = run(x, tseg, P, grid[1:], so.rtol, so.atol, so.max_num_steps)
+    except integrate.RunInterrupted as e:        # Ctrl-C: the samples before it kept
+        raise interrupted(lib, scenario, grid[:e.rows], e.samples[:e.rows]) from None
     k = st["outputs"]
     ts, xs = grid[:k + 1], xs[:k + 1]
     stats = {key: st.get(key, 0)      # dop853 evaluates no Jacobian
@@ -307,8 +310,11 @@ def _run_cvodes(lib, fname, scenario, grid, x):
         integ = segment_integrator(lib, fname, t0, tout.tolist(), opts)
         try:
             xf = np.array(integ(x0=x, p=p)["xf"]).T
+        except KeyboardInterrupt:      # Ctrl-C: the segments before this one kept
+            raise interrupted(lib, scenario, ts, xs) from None
         except RuntimeError as e:
-            errors.reraise_if_interrupted(e)   # Ctrl-C, not an integrator failure
+            if errors.interrupted():   # Ctrl-C, not an integrator failure
+                raise interrupted(lib, scenario, ts, xs) from None
             # salvage the segment sample by sample up to where CVODES gives up
             t_prev, x_prev, err = t0, x, e
             for tk in tout:
@@ -316,7 +322,8 @@ def _run_cvodes(lib, fname, scenario, grid, x):
                     one = ca.integrator("salvage", "cvodes", F, t_prev, [float(tk)], opts)
                     x_prev = np.array(one(x0=x_prev, p=p)["xf"]).ravel()
                 except RuntimeError as e_one:
-                    errors.reraise_if_interrupted(e_one)
+                    if errors.interrupted():
+                        raise interrupted(lib, scenario, ts, xs) from None
                     err = e_one
                     break
                 ts.append(float(tk))
@@ -340,6 +347,25 @@ def _run_cvodes(lib, fname, scenario, grid, x):
             failure = (t0, t1, x, RuntimeError("non-finite state"))
             break
     return ts, xs, stats, failure
+
+
+class InterruptedRun(errors.Interrupted):
+    """Ctrl-C stopped a run: ``result`` holds the samples computed before it (its
+    ``complete`` False). A KeyboardInterrupt, as every interrupt of a run."""
+
+    def __init__(self, kept, result):
+        super().__init__(kept)
+        self.result = result
+
+
+def interrupted(lib, scenario, t, x):
+    """The InterruptedRun of a run stopped after the samples (t, x) of its closed-loop state
+    (t[0] = 0, its initial state): their Result, diagnostics and cost evaluated."""
+    t = np.asarray(t, float)
+    result = evaluate(lib, scenario, t, np.asarray(x, float),
+                      *segment_parameters(lib, scenario, t), {}, False)
+    return InterruptedRun(f"interrupted at t = {t[-1]:g} s; the samples before are kept in "
+                          "this error's result", result)
 
 
 def failure(what, where, names, state, err, result, advice):

@@ -164,9 +164,26 @@ def _run_stats(names, st, hlog, log_steps):
     return stats
 
 
-def _check(code):
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a C run: ``samples`` are the rows of its samples as ``run`` returns
+    them, the first ``rows`` of them written (``extra``: the sampled loop's controls), so a
+    caller can keep what was computed."""
+
+    def __init__(self, samples, rows, extra=None):
+        super().__init__("interrupted during integration")
+        self.samples, self.rows, self.extra = samples, rows, extra
+
+
+def _call_keeping(call, samples, rows, extra=None):
+    """``call()`` (a C run), its return code; on Ctrl-C (the KeyboardInterrupt the main
+    thread's poll raises from the call, or code 7) a RunInterrupted with the rows written,
+    ``rows()`` of them."""
+    try:
+        code = call()
+    except KeyboardInterrupt:
+        raise RunInterrupted(samples, rows(), extra) from None
     if code == INTERRUPTED:
-        raise KeyboardInterrupt("interrupted during integration")
+        raise RunInterrupted(samples, rows(), extra)
     return code
 
 
@@ -442,12 +459,12 @@ class Dop853:
         tseg, tout, nout, pseg, x, full, xout, st, hlog = _run_buffers(
             self, x0, tseg, pseg, tout, len(STATS), log_steps, with_initial)
         c, poll = _handle_and_poll(*self._libraries)
-        code = getattr(c, self._run_name)(
+        code = _call_keeping(lambda: getattr(c, self._run_name)(
             self.f, self.work, len(self.sizes), _ptr(self.sizes), self.t_index, self.x_index,
             len(tseg) - 1, _ptr(tseg), _ptr(pseg), self.np, _ptr(nout), _ptr(tout), _ptr(x),
             _ptr(xout), rtol, atol, max_steps, int(detect_stiff), _ptr(st),
-            _ptr(hlog) if log_steps else None, log_steps, poll)
-        _check(code)
+            _ptr(hlog) if log_steps else None, log_steps, poll),
+            full, lambda: int(st[STATS.index("outputs")]) + int(with_initial))
         return full, x, _run_stats(STATS, st, hlog, log_steps), code
 
     def step(self, t, x, p, h, theta=0.5, direct=False):
@@ -562,11 +579,11 @@ class Rodas:
         tseg, tout, nout, pseg, x, full, xout, st, hlog = _run_buffers(
             self, x0, tseg, pseg, tout, len(RODAS_STATS), log_steps, with_initial)
         c, poll = _handle_and_poll(*self._libraries)
-        code = getattr(c, self._run_name)(
+        code = _call_keeping(lambda: getattr(c, self._run_name)(
             *self._args(), len(tseg) - 1, _ptr(tseg), _ptr(pseg), self.np, _ptr(nout),
             _ptr(tout), _ptr(x), _ptr(xout), rtol, atol, max_steps, _ptr(st),
-            _ptr(hlog) if log_steps else None, log_steps, poll)
-        _check(code)
+            _ptr(hlog) if log_steps else None, log_steps, poll),
+            full, lambda: int(st[RODAS_STATS.index("outputs")]) + int(with_initial))
         return full, x, _run_stats(RODAS_STATS, st, hlog, log_steps), code
 
     def step(self, t, x, p, h, theta=0.5):
@@ -668,12 +685,12 @@ class SampledLoop:
         p, env = np.ascontiguousarray(p, float), np.ascontiguousarray(env, float)
         i_meas = np.ascontiguousarray(i_meas, np.int32)
         c, poll = _handle_and_poll()
-        code = c.odin_sampled_run(
+        code = _call_keeping(lambda: c.odin_sampled_run(
             *self.fns[:2], _ptr(self.step_in), _ptr(self.step_out), *self.fns[2:],
             _ptr(self.plant_in), K, Ts, float(substeps), _ptr(cmd), _ptr(p), _ptr(env),
             _ptr(i_meas), int(delay), _ptr(Z), _ptr(TAU), rtol, atol, max_steps, _ptr(st),
-            ctypes.addressof(done), poll, *(_ptr(a) for a in opt), _ptr(commanded))
-        _check(code)
+            ctypes.addressof(done), poll, *(_ptr(a) for a in opt), _ptr(commanded)),
+            Z, lambda: done.value + 1, TAU)      # Z's rows 0..done: the periods completed
         return Z, TAU, done.value, code, dict(zip(STATS, (int(v) for v in st)))
 
 

@@ -180,8 +180,21 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
     TC = np.full((K + 1, 2), np.nan)
     method = plant_method(scenario, lib, plan)
     if method == "dop853":
-        Z, A, failed, st = run_in_c(lib, scenario, pname, z0, cmd, p, plan.env[0], c.delay,
-                                    commanded=TC, **plan.c_arguments())
+        try:
+            Z, A, failed, st = run_in_c(lib, scenario, pname, z0, cmd, p, plan.env[0],
+                                        c.delay, commanded=TC, **plan.c_arguments())
+        except integrate.RunInterrupted as e:
+            # Ctrl-C: the periods completed kept, as a failure there keeps them
+            j = e.rows - 1
+            try:
+                _result(lib, scenario, plan, t, cmd, e.samples, e.extra, TC, order,
+                        (j, integrate.IntegratorError("interrupted", integrate.INTERRUPTED, j)),
+                        {"integrator": "dop853"})
+            except core.SimulationError as stopped:
+                raise core.InterruptedRun(
+                    f"interrupted at t = {t[j]:g} s; the samples before are kept in this "
+                    "error's result", stopped.result) from None
+            raise
         stats = {"integrator": "dop853", "plant_steps": st["steps"],
                  "plant_rhs_evals": st["rhs_evals"]}
     else:

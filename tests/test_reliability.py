@@ -7,6 +7,7 @@ import errno
 import json
 import os
 import pathlib
+import re
 import shutil
 import signal
 import subprocess
@@ -436,8 +437,9 @@ def _interrupt(cmd, ready, tmp_path, wait=30.0):
 
 @pytest.mark.slow
 def test_ctrl_c_in_a_simulation(previous, tmp_path):
-    """Ctrl-C inside CVODES: exit 130 within a second or two, no salvage run, no SimulationError,
-    the previous complete results untouched."""
+    """Ctrl-C inside the integrator: exit 130 within a second or two, no salvage run, no
+    SimulationError; the samples computed kept beside the previous complete results
+    (<out>.incomplete), which are untouched (test_reliability_round6.py checks the samples)."""
     before = _snapshot(previous)
     cmd = [sys.executable, "-m", "odin.sim", "--t-final", "1e6", "--dt", "1000", "--rtol",
            "1e-13", "--atol", "1e-13", "--no-plot", "--out", str(previous)]
@@ -452,10 +454,14 @@ def test_ctrl_c_in_a_simulation(previous, tmp_path):
     rc, dt, err = _interrupt(cmd, integrating, tmp_path)
     assert rc == 130, err
     assert dt < 2.0
-    assert f"interrupted: nothing was written; the previous results in {previous} are " \
-           "unchanged" in err
+    assert re.search(r"interrupted: the samples up to t = \S+ s are kept in "
+                     + re.escape(f"{previous}.incomplete (marked incomplete), the complete "
+                                 f"previous results in {previous} are unchanged"), err), err
     assert "CVODES failed" not in err and "Traceback" not in err
     assert _snapshot(previous) == before
+    meta = json.loads((previous.with_name(previous.name + ".incomplete")
+                       / "metadata.json").read_text())
+    assert meta["complete"] is False
     _no_staging_left(previous)
 
 

@@ -36,3 +36,64 @@ def test_a_value_the_file_set_names_the_file(content, says, capsys, tmp_path):
     f.write_text(content)
     assert sim_cmd.main(["--scenario", str(f), "--no-plot", "--out", str(tmp_path / "o")]) == 2
     assert one_line_error(capsys) == f"error: {says.format(f=f)}\n"
+
+
+@pytest.mark.parametrize("extra, T, loop", [
+    ([], 200000, "dop853, one C call"),
+    (["--feedback", "state"], 20000, "CVODES, segment by segment: the segments finished kept"),
+    (["--sample-time", "0.01"], 20000, "the sampled loop in C: the periods finished kept")])
+def test_ctrl_c_keeps_the_samples_computed(extra, T, loop, tmp_path, capsys, monkeypatch):
+    """Ctrl-C in a long `odin sim` said "interrupted: nothing was written" and kept nothing
+    (a failure kept its samples in .incomplete). Now the samples before it are written,
+    marked incomplete, exit 130; they are a clean run's samples over the same time (the
+    same steps up to there). A real SIGINT, 0.2 s after the integration starts."""
+    import json
+    import os
+    import signal
+
+    import numpy as np
+
+    from odin import core, integrate
+    base = ["--preset", "fast", "--dt", "1", "--no-plot", *extra]
+    timers = []
+
+    def arm():
+        # a kernel timer, then SIGINT from its handler: a thread could not send it while the
+        # C call holds the GIL, and a terminal's Ctrl-C comes from the kernel too
+        timers.append(signal.signal(signal.SIGALRM,
+                                    lambda *a: os.kill(os.getpid(), signal.SIGINT)))
+        signal.setitimer(signal.ITIMER_REAL, 0.2)
+    keeping, segment = integrate._call_keeping, core.segment_integrator
+
+    def call_keeping(*a, **k):
+        arm()
+        return keeping(*a, **k)
+
+    def segment_integrator(lib, fname, t0, *a):
+        if t0 > 0:             # the second segment: the first is kept
+            arm()
+        return segment(lib, fname, t0, *a)
+    monkeypatch.setattr(integrate, "_call_keeping", call_keeping)
+    monkeypatch.setattr(core, "segment_integrator", segment_integrator)
+    out = tmp_path / "o"
+    try:
+        rc = sim_cmd.main(base + ["--t-final", str(T), "--out", str(out)])
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        if timers:
+            signal.signal(signal.SIGALRM, timers[0])
+    monkeypatch.undo()
+    err = capsys.readouterr().err
+    assert (out / "metadata.json").exists(), (loop, rc, err)
+    meta = json.loads((out / "metadata.json").read_text())
+    end = meta["completed"]["t_end_s"]
+    assert rc == 130 and err == (f"interrupted: the samples up to t = {end:g} s are kept in "
+                                 f"{out} (marked incomplete)\n"), (loop, err)
+    assert meta["complete"] is False and 0 < end < T, meta
+    kept = np.load(out / "timeseries.npz")
+    assert sim_cmd.main(base + ["--t-final", f"{end:g}", "--out", str(tmp_path / "clean")]) == 0
+    clean = np.load(tmp_path / "clean" / "timeseries.npz")
+    n = len(kept["t"]) - 2     # the last steps end at another time
+    assert n > 5, n
+    np.testing.assert_array_equal(kept["t"][:n], clean["t"][:n])
+    np.testing.assert_allclose(kept["x"][:n], clean["x"][:n], rtol=1e-9, atol=1e-9)

@@ -94,16 +94,18 @@ def run(args):
         except (ValueError, FileNotFoundError) as e:   # no generated/
             raise errors.InputError(str(e)) from None
         t0 = time.perf_counter()
-        failed = None
+        failed = stopped = None
         try:
             result = sampled.run(s, lib, validate=False)   # the continuous loop without Ts
         except core.SimulationError as e:
             failed, result = e, e.result
+        except core.InterruptedRun as e:   # Ctrl-C: the samples before it written, no figure
+            stopped, result = e, e.result
         wall = time.perf_counter() - t0
-        tc = summary_mod.time_constant(lib, s)
+        tc = None if stopped is not None else summary_mod.time_constant(lib, s)
         names = [p.name for p in output.write_files(result, o.dir, args.format,
                                                     command=cli.command_line(args))]
-        if not args.no_plot:
+        if not args.no_plot and stopped is None:
             data = render.figure_data(result, render.title(s, cli.source(args), tc),
                                       north_east=args.north_east)
             stem = o.dir / "fig2"
@@ -119,7 +121,7 @@ def run(args):
             if paths is None:
                 paths = render.draw_here(data, stem, pdf=args.pdf)
             names += [pathlib.Path(p).name for p in paths]
-        if args.animate:
+        if args.animate and stopped is None:
             from .. import animate
             names.append(pathlib.Path(animate.save(result, o.dir / "path",
                                                    north_east=args.north_east)).name)
@@ -134,6 +136,11 @@ def run(args):
         meta = cli.metadata(args, **output.metadata(result, wall, lib), **mission_meta)
         final = o.commit(mission.compact_metadata(meta, plan) if plan is not None else meta,
                          result.complete, requested, completed)
+    if stopped is not None:
+        raise errors.Interrupted(
+            f"the samples up to t = {result.t[-1]:g} s are kept in {final} (marked "
+            "incomplete)" + ("" if final == out else
+                             f", the complete previous results in {out} are unchanged"))
     print(summary_mod.summary(result, wall, tc))
     if plan is not None:
         print(mission.summary_text(mission_report, plan))
