@@ -218,6 +218,12 @@ class OutputSet:
         went to: ``target``, or ``<target>.incomplete`` when an incomplete set would
         otherwise replace a complete one."""
         files = sorted(p.name for p in self.dir.iterdir() if p.is_file() and p.name != METADATA)
+        for n in files:     # on disk before metadata.json vouches for them (a power cut)
+            fd = os.open(self.dir / n, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
         meta = dict(meta, complete=bool(complete), requested=requested, completed=completed,
                     files={n: {"bytes": (self.dir / n).stat().st_size,
                                "sha256": _digest(self.dir / n)} for n in files})

@@ -210,3 +210,25 @@ def test_lyapunov_and_certificate_tables_have_units(tmp_path, capsys):
     for k in ("rho1", "rho2", "rho3"):
         assert info[k]["unit"] == ELEMENTS[k][0]
     assert info["gamma_all"]["unit"] == "1/s"
+
+
+def test_every_file_is_on_disk_before_metadata_vouches_for_it(tmp_path, monkeypatch):
+    """metadata.json (with every file's size and SHA-256) was synced to disk, the files it
+    names were not: after a power cut the set could claim files whose data was lost (a
+    summary.csv cut short). Each file is synced before metadata.json is written."""
+    import os
+    synced, order = set(), []
+    real_fsync = os.fsync
+
+    def fsync(fd):
+        name = os.path.basename(os.readlink(f"/proc/self/fd/{fd}"))
+        synced.add(name)
+        order.append(name)
+        return real_fsync(fd)
+    monkeypatch.setattr(os, "fsync", fsync)
+    with output.OutputSet(tmp_path / "out") as o:
+        for name in ("a.csv", "b.npz"):
+            (o.dir / name).write_text("data\n")
+        o.commit({"what": "test"})
+    assert {"a.csv", "b.npz"} <= synced
+    assert order.index(output.METADATA) > max(order.index("a.csv"), order.index("b.npz"))
