@@ -25,7 +25,7 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from . import core, departures, integrate, loader, params
+from . import core, departures, errors, integrate, loader, params
 
 # samples per call of the mapped period function (one C++ loop over CVODES restarts)
 CHUNK = 500
@@ -185,23 +185,40 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
                                         c.delay, commanded=TC, **plan.c_arguments())
         except integrate.RunInterrupted as e:
             # Ctrl-C: the periods completed kept, as a failure there keeps them
-            j = e.rows - 1
-            try:
-                _result(lib, scenario, plan, t, cmd, e.samples, e.extra, TC, order,
-                        (j, integrate.IntegratorError("interrupted", integrate.INTERRUPTED, j)),
-                        {"integrator": "dop853"})
-            except core.SimulationError as stopped:
-                raise core.InterruptedRun(
-                    f"interrupted at t = {t[j]:g} s; the samples before are kept in this "
-                    "error's result", stopped.result) from None
-            raise
+            raise _interrupted(lib, scenario, plan, t, cmd, e.samples, e.extra, TC, order,
+                               e.rows - 1, "dop853") from None
         stats = {"integrator": "dop853", "plant_steps": st["steps"],
                  "plant_rhs_evals": st["rhs_evals"]}
     else:
-        Z, A, failed = _cvodes_periods(period_function(lib, scenario, plan), z0, K, TC,
-                                       cmd, p, plan, t)
+        try:
+            Z, A, failed = _cvodes_periods(period_function(lib, scenario, plan), z0, K, TC,
+                                           cmd, p, plan, t)
+        except _PeriodsInterrupted as e:
+            raise _interrupted(lib, scenario, plan, t, cmd, e.Z, e.A, TC, order, e.k,
+                               "cvodes") from None
         stats = {"integrator": "cvodes"}
     return _result(lib, scenario, plan, t, cmd, Z, A, TC, order, failed, stats)
+
+
+class _PeriodsInterrupted(KeyboardInterrupt):
+    """Ctrl-C during _cvodes_periods: Z and A hold the periods before period k."""
+
+    def __init__(self, Z, A, k):
+        super().__init__("interrupted during integration")
+        self.Z, self.A, self.k = Z, A, k
+
+
+def _interrupted(lib, scenario, plan, t, cmd, Z, A, TC, order, j, method):
+    """The core.InterruptedRun of a sampled run stopped in period j: the samples up to t_j,
+    built as a failure there builds them (_result)."""
+    try:
+        _result(lib, scenario, plan, t, cmd, Z, A, TC, order,
+                (j, integrate.IntegratorError("interrupted", integrate.INTERRUPTED, j)),
+                {"integrator": method})
+    except core.SimulationError as stopped:
+        return core.InterruptedRun(f"interrupted at t = {t[j]:g} s; the samples before are "
+                                   "kept in this error's result", stopped.result)
+    raise AssertionError("_result returned for a stopped run")
 
 
 def _cvodes_periods(F, z0, K, TC, cmd, p, plan, t):
@@ -224,12 +241,20 @@ def _cvodes_periods(F, z0, K, TC, cmd, p, plan, t):
             Z[k + 1:k + n + 1] = np.array(zs).T
             A[k:k + n], TC[k:k + n] = np.array(a_s).T, np.array(tc).T
             k += n
+        except KeyboardInterrupt:          # Ctrl-C: the chunks before this one kept
+            raise _PeriodsInterrupted(Z, A, k) from None
         except RuntimeError:
+            if errors.interrupted():      # Ctrl-C inside CasADi, not a failure
+                raise _PeriodsInterrupted(Z, A, k) from None
             for j in range(k, k + n):
                 try:
                     zj, aj, tj, _ = F(Z[j], cmd[j], p, plan.plant_p, E[j], E[j + 1], err[j],
                                       t[j])
+                except KeyboardInterrupt:
+                    raise _PeriodsInterrupted(Z, A, j) from None
                 except RuntimeError as e:
+                    if errors.interrupted():
+                        raise _PeriodsInterrupted(Z, A, j) from None
                     failed = (j, e)
                     break
                 Z[j + 1] = np.array(zj).ravel()

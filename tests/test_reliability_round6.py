@@ -41,7 +41,9 @@ def test_a_value_the_file_set_names_the_file(content, says, capsys, tmp_path):
 @pytest.mark.parametrize("extra, T, loop", [
     ([], 200000, "dop853, one C call"),
     (["--feedback", "state"], 20000, "CVODES, segment by segment: the segments finished kept"),
-    (["--sample-time", "0.01"], 20000, "the sampled loop in C: the periods finished kept")])
+    (["--sample-time", "0.01"], 20000, "the sampled loop in C: the periods finished kept"),
+    (["--sample-time", "0.01", "--departure", "actuators.lag=0.05"], 20000,
+     "the sampled loop by CVODES (a thruster lag): the chunks of periods finished kept")])
 def test_ctrl_c_keeps_the_samples_computed(extra, T, loop, tmp_path, capsys, monkeypatch):
     """Ctrl-C in a long `odin sim` said "interrupted: nothing was written" and kept nothing
     (a failure kept its samples in .incomplete). Now the samples before it are written,
@@ -53,7 +55,7 @@ def test_ctrl_c_keeps_the_samples_computed(extra, T, loop, tmp_path, capsys, mon
 
     import numpy as np
 
-    from odin import core, integrate
+    from odin import core, integrate, sampled
     base = ["--preset", "fast", "--dt", "1", "--no-plot", *extra]
     timers = []
 
@@ -63,7 +65,8 @@ def test_ctrl_c_keeps_the_samples_computed(extra, T, loop, tmp_path, capsys, mon
         timers.append(signal.signal(signal.SIGALRM,
                                     lambda *a: os.kill(os.getpid(), signal.SIGINT)))
         signal.setitimer(signal.ITIMER_REAL, 0.2)
-    keeping, segment = integrate._call_keeping, core.segment_integrator
+    keeping, segment, periods = (integrate._call_keeping, core.segment_integrator,
+                                 sampled.period_function)
 
     def call_keeping(*a, **k):
         arm()
@@ -73,6 +76,21 @@ def test_ctrl_c_keeps_the_samples_computed(extra, T, loop, tmp_path, capsys, mon
         if t0 > 0:             # the second segment: the first is kept
             arm()
         return segment(lib, fname, t0, *a)
+    class Armed:      # the period function, armed once its chunks are built
+        def __init__(self, F):
+            self.F = F
+
+        def mapaccum(self, *a):
+            if not timers:
+                arm()
+            return self.F.mapaccum(*a)
+
+        def __call__(self, *a):
+            return self.F(*a)
+
+    def period_function(*a, **k):
+        return Armed(periods(*a, **k))
+    monkeypatch.setattr(sampled, "period_function", period_function)
     monkeypatch.setattr(integrate, "_call_keeping", call_keeping)
     monkeypatch.setattr(core, "segment_integrator", segment_integrator)
     out = tmp_path / "o"
