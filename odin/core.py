@@ -304,48 +304,48 @@ def _run_cvodes(lib, fname, scenario, grid, x):
     ts, xs = [0.0], [x]
     stats = {"steps": 0, "rhs_evals": 0, "jac_evals": 0, "segments": 0}
     failure = None
-    for t0, t1, cmd, tau_rd in segments(scenario):
-        p = parameter_vector(lib, fname, scenario, cmd, tau_rd)
-        tout = grid[(grid > t0 + 1e-12) & (grid <= t1 + 1e-12)]
-        integ = segment_integrator(lib, fname, t0, tout.tolist(), opts)
-        try:
-            xf = np.array(integ(x0=x, p=p)["xf"]).T
-        except KeyboardInterrupt:      # Ctrl-C: the segments before this one kept
-            raise interrupted(lib, scenario, ts, xs) from None
-        except RuntimeError as e:
-            if errors.interrupted():   # Ctrl-C, not an integrator failure
-                raise interrupted(lib, scenario, ts, xs) from None
-            # salvage the segment sample by sample up to where CVODES gives up
-            t_prev, x_prev, err = t0, x, e
-            for tk in tout:
-                try:
-                    one = ca.integrator("salvage", "cvodes", F, t_prev, [float(tk)], opts)
-                    x_prev = np.array(one(x0=x_prev, p=p)["xf"]).ravel()
-                except RuntimeError as e_one:
-                    if errors.interrupted():
-                        raise interrupted(lib, scenario, ts, xs) from None
-                    err = e_one
-                    break
-                ts.append(float(tk))
-                xs.append(x_prev)
-                t_prev = float(tk)
-            else:   # sample by sample it went through: carry on
-                x = x_prev
-                stats["segments"] += 1
-                continue
-            failure = (t_prev, t1, x_prev, err)
-            break
-        st = integ.stats()
-        stats["steps"] += int(st.get("nsteps", 0))
-        stats["rhs_evals"] += int(st.get("nfevals", 0))
-        stats["jac_evals"] += int(st.get("n_call_jacF", 0))
-        stats["segments"] += 1
-        ts.extend(tout.tolist())
-        xs.extend(xf)
-        x = xf[-1]
-        if not np.all(np.isfinite(x)):
-            failure = (t0, t1, x, RuntimeError("non-finite state"))
-            break
+    try:
+        for t0, t1, cmd, tau_rd in segments(scenario):
+            p = parameter_vector(lib, fname, scenario, cmd, tau_rd)
+            tout = grid[(grid > t0 + 1e-12) & (grid <= t1 + 1e-12)]
+            integ = segment_integrator(lib, fname, t0, tout.tolist(), opts)
+            try:
+                xf = np.array(integ(x0=x, p=p)["xf"]).T
+            except RuntimeError as e:
+                errors.reraise_if_interrupted(e)   # Ctrl-C, not an integrator failure
+                # salvage the segment sample by sample up to where CVODES gives up
+                t_prev, x_prev, err = t0, x, e
+                for tk in tout:
+                    try:
+                        one = ca.integrator("salvage", "cvodes", F, t_prev, [float(tk)], opts)
+                        x_prev = np.array(one(x0=x_prev, p=p)["xf"]).ravel()
+                    except RuntimeError as e_one:
+                        errors.reraise_if_interrupted(e_one)
+                        err = e_one
+                        break
+                    ts.append(float(tk))
+                    xs.append(x_prev)
+                    t_prev = float(tk)
+                else:   # sample by sample it went through: carry on
+                    x = x_prev
+                    stats["segments"] += 1
+                    continue
+                failure = (t_prev, t1, x_prev, err)
+                break
+            st = integ.stats()
+            stats["steps"] += int(st.get("nsteps", 0))
+            stats["rhs_evals"] += int(st.get("nfevals", 0))
+            stats["jac_evals"] += int(st.get("n_call_jacF", 0))
+            stats["segments"] += 1
+            ts.extend(tout.tolist())
+            xs.extend(xf)
+            x = xf[-1]
+            if not np.all(np.isfinite(x)):
+                failure = (t0, t1, x, RuntimeError("non-finite state"))
+                break
+    except KeyboardInterrupt:     # Ctrl-C: the samples of the segments finished kept
+        n = min(len(ts), len(xs))
+        raise interrupted(lib, scenario, ts[:n], xs[:n]) from None
     return ts, xs, stats, failure
 
 

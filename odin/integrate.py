@@ -165,9 +165,10 @@ def _run_stats(names, st, hlog, log_steps):
 
 
 class RunInterrupted(KeyboardInterrupt):
-    """Ctrl-C stopped a C run: ``samples`` are the rows of its samples as ``run`` returns
+    """Ctrl-C stopped a run: ``samples`` are the rows of its samples as ``run`` returns
     them, the first ``rows`` of them written (``extra``: the sampled loop's controls), so a
-    caller can keep what was computed."""
+    caller can keep what was computed. The C runs raise it, and the sampled loop's CVODES
+    periods (odin.sampled) too."""
 
     def __init__(self, samples, rows, extra=None):
         super().__init__("interrupted during integration")

@@ -179,46 +179,29 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         order = order + ["tau_u_applied", "tau_r_applied"]
     TC = np.full((K + 1, 2), np.nan)
     method = plant_method(scenario, lib, plan)
-    if method == "dop853":
-        try:
+    try:
+        if method == "dop853":
             Z, A, failed, st = run_in_c(lib, scenario, pname, z0, cmd, p, plan.env[0],
                                         c.delay, commanded=TC, **plan.c_arguments())
-        except integrate.RunInterrupted as e:
-            # Ctrl-C: the periods completed kept, as a failure there keeps them
-            raise _interrupted(lib, scenario, plan, t, cmd, e.samples, e.extra, TC, order,
-                               e.rows - 1, "dop853") from None
-        stats = {"integrator": "dop853", "plant_steps": st["steps"],
-                 "plant_rhs_evals": st["rhs_evals"]}
-    else:
-        try:
+            stats = {"integrator": "dop853", "plant_steps": st["steps"],
+                     "plant_rhs_evals": st["rhs_evals"]}
+        else:
             Z, A, failed = _cvodes_periods(period_function(lib, scenario, plan), z0, K, TC,
                                            cmd, p, plan, t)
-        except _PeriodsInterrupted as e:
-            raise _interrupted(lib, scenario, plan, t, cmd, e.Z, e.A, TC, order, e.k,
-                               "cvodes") from None
-        stats = {"integrator": "cvodes"}
+            stats = {"integrator": "cvodes"}
+    except integrate.RunInterrupted as e:
+        # Ctrl-C: the periods completed kept, built as a failure in the next one keeps them
+        j = e.rows - 1
+        try:
+            _result(lib, scenario, plan, t, cmd, e.samples, e.extra, TC, order,
+                    (j, integrate.IntegratorError("interrupted", integrate.INTERRUPTED, j)),
+                    {"integrator": method})
+        except core.SimulationError as stopped:
+            raise core.InterruptedRun(f"interrupted at t = {t[j]:g} s; the samples before "
+                                      "are kept in this error's result",
+                                      stopped.result) from None
+        raise
     return _result(lib, scenario, plan, t, cmd, Z, A, TC, order, failed, stats)
-
-
-class _PeriodsInterrupted(KeyboardInterrupt):
-    """Ctrl-C during _cvodes_periods: Z and A hold the periods before period k."""
-
-    def __init__(self, Z, A, k):
-        super().__init__("interrupted during integration")
-        self.Z, self.A, self.k = Z, A, k
-
-
-def _interrupted(lib, scenario, plan, t, cmd, Z, A, TC, order, j, method):
-    """The core.InterruptedRun of a sampled run stopped in period j: the samples up to t_j,
-    built as a failure there builds them (_result)."""
-    try:
-        _result(lib, scenario, plan, t, cmd, Z, A, TC, order,
-                (j, integrate.IntegratorError("interrupted", integrate.INTERRUPTED, j)),
-                {"integrator": method})
-    except core.SimulationError as stopped:
-        return core.InterruptedRun(f"interrupted at t = {t[j]:g} s; the samples before are "
-                                   "kept in this error's result", stopped.result)
-    raise AssertionError("_result returned for a stopped run")
 
 
 def _cvodes_periods(F, z0, K, TC, cmd, p, plan, t):
@@ -231,40 +214,40 @@ def _cvodes_periods(F, z0, K, TC, cmd, p, plan, t):
     A = np.full((K + 1, 2), np.nan)
     E, err = plan.env, plan.errors
     failed, k, maps = None, 0, {}
-    while k < K:
-        n = min(CHUNK, K - k)
-        Fm = maps.get(n) or maps.setdefault(n, F.mapaccum("chunk", n, [0], [0]))
-        args = (cmd[k:k + n].T, p, plan.plant_p, E[k:k + n].T, E[k + 1:k + n + 1].T,
-                err[k:k + n].T, t[k:k + n][None, :])
-        try:
-            zs, a_s, tc, _ = Fm(Z[k], *args)
-            Z[k + 1:k + n + 1] = np.array(zs).T
-            A[k:k + n], TC[k:k + n] = np.array(a_s).T, np.array(tc).T
-            k += n
-        except KeyboardInterrupt:          # Ctrl-C: the chunks before this one kept
-            raise _PeriodsInterrupted(Z, A, k) from None
-        except RuntimeError:
-            if errors.interrupted():      # Ctrl-C inside CasADi, not a failure
-                raise _PeriodsInterrupted(Z, A, k) from None
-            for j in range(k, k + n):
-                try:
-                    zj, aj, tj, _ = F(Z[j], cmd[j], p, plan.plant_p, E[j], E[j + 1], err[j],
-                                      t[j])
-                except KeyboardInterrupt:
-                    raise _PeriodsInterrupted(Z, A, j) from None
-                except RuntimeError as e:
-                    if errors.interrupted():
-                        raise _PeriodsInterrupted(Z, A, j) from None
-                    failed = (j, e)
+    at = 0       # the period running: Z's rows 0..at hold periods finished
+    try:
+        while k < K:
+            n = min(CHUNK, K - k)
+            Fm = maps.get(n) or maps.setdefault(n, F.mapaccum("chunk", n, [0], [0]))
+            args = (cmd[k:k + n].T, p, plan.plant_p, E[k:k + n].T, E[k + 1:k + n + 1].T,
+                    err[k:k + n].T, t[k:k + n][None, :])
+            at = k
+            try:
+                zs, a_s, tc, _ = Fm(Z[k], *args)
+                Z[k + 1:k + n + 1] = np.array(zs).T
+                A[k:k + n], TC[k:k + n] = np.array(a_s).T, np.array(tc).T
+                k += n
+            except RuntimeError as e:
+                errors.reraise_if_interrupted(e)   # Ctrl-C inside CasADi, not a failure
+                for j in range(k, k + n):
+                    at = j
+                    try:
+                        zj, aj, tj, _ = F(Z[j], cmd[j], p, plan.plant_p, E[j], E[j + 1],
+                                          err[j], t[j])
+                    except RuntimeError as e:
+                        errors.reraise_if_interrupted(e)
+                        failed = (j, e)
+                        break
+                    Z[j + 1] = np.array(zj).ravel()
+                    A[j], TC[j] = np.array(aj).ravel(), np.array(tj).ravel()
+                if failed:
                     break
-                Z[j + 1] = np.array(zj).ravel()
-                A[j], TC[j] = np.array(aj).ravel(), np.array(tj).ravel()
-            if failed:
+                k += n
+            if not np.all(np.isfinite(Z[k])):
+                failed = (k, RuntimeError("non-finite state"))
                 break
-            k += n
-        if not np.all(np.isfinite(Z[k])):
-            failed = (k, RuntimeError("non-finite state"))
-            break
+    except KeyboardInterrupt:     # Ctrl-C: the periods before the one running kept
+        raise integrate.RunInterrupted(Z, at + 1, A) from None
     return Z, A, failed
 
 
