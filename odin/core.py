@@ -151,26 +151,46 @@ def output_grid(scenario):
 
 def initial_state(lib, scenario):
     """Closed-loop state at t = 0 in the order of ode_<mode>'s x."""
-    mode = scenario.solver.feedback
-    i, ref = scenario.initial, scenario.reference
-    names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
-    plant = dict(zip(("x", "y", "psi", "u", "v", "r"), (*i.eta0, *i.nu0)))
-    refs = dict(zip(("x_d", "y_d", "psi_d", "u_d", "v_d", "r_d"), (*ref.eta_d0, *ref.nu_d0)))
-    tau_ud = {"tau_ud": ref.tau_ud0, "dtau_ud": 0.0, "ddtau_ud": 0.0}
-    obs_names = lib.names(f"controller_{params.SUFFIX[mode]}", "inputs", "xi")
-    xi = {n: 0.0 for n in obs_names}
-    if mode == "output":
-        xi.update(Xhat21=i.Xhat2_0[0], Xhat22=i.Xhat2_0[1], r_hat=i.r_hat0)
-    if i.observer_init == "centre":
-        meas_names = lib.names(f"observer_centre_{params.SUFFIX[mode]}", "inputs", "meas")
-        meas = [plant[n] for n in meas_names]
-        values = named_values(scenario)
-        p = [values[n] for n in lib.names(f"observer_centre_{params.SUFFIX[mode]}", "inputs", "p")]
-        xi0 = np.array(lib.function(f"observer_centre_{params.SUFFIX[mode]}")(
-            meas, [xi[n] for n in obs_names], p)).ravel()
-        xi = dict(zip(obs_names, xi0))
-    values = {**plant, **refs, **tau_ud, **xi}
-    return np.array([float(values[n]) for n in names])
+    return initial_states(lib, [scenario])[0]
+
+
+def initial_states(lib, scenarios):
+    """initial_state of each scenario (one row each; scenarios of one feedback): the
+    observers' centres of all of them in one call of the generated function (one column
+    each: the numbers of one call per scenario, a tenth of the time)."""
+    if not scenarios:
+        return np.zeros((0, 0))
+    mode = scenarios[0].solver.feedback
+    sfx = params.SUFFIX[mode]
+    names = lib.names(f"ode_{sfx}", "inputs", "x")
+    obs_names = lib.names(f"controller_{sfx}", "inputs", "xi")
+    values, centre = [], []
+    for scenario in scenarios:
+        if scenario.solver.feedback != mode:
+            raise ValueError("initial_states: the scenarios differ in solver.feedback")
+        i, ref = scenario.initial, scenario.reference
+        plant = dict(zip(("x", "y", "psi", "u", "v", "r"), (*i.eta0, *i.nu0)))
+        refs = dict(zip(("x_d", "y_d", "psi_d", "u_d", "v_d", "r_d"),
+                        (*ref.eta_d0, *ref.nu_d0)))
+        tau_ud = {"tau_ud": ref.tau_ud0, "dtau_ud": 0.0, "ddtau_ud": 0.0}
+        xi = {n: 0.0 for n in obs_names}
+        if mode == "output":
+            xi.update(Xhat21=i.Xhat2_0[0], Xhat22=i.Xhat2_0[1], r_hat=i.r_hat0)
+        values.append({**plant, **refs, **tau_ud, **xi})
+        if i.observer_init == "centre":
+            centre.append((len(values) - 1, plant, xi))
+    if centre:
+        fname = f"observer_centre_{sfx}"
+        meas_names = lib.names(fname, "inputs", "meas")
+        p_names = lib.names(fname, "inputs", "p")
+        xi0 = np.array(lib.function(fname)(
+            np.array([[plant[n] for n in meas_names] for _, plant, _ in centre], float).T,
+            np.array([[xi[n] for n in obs_names] for _, _, xi in centre], float).T,
+            np.array([[nv[n] for n in p_names]
+                      for nv in (named_values(scenarios[k]) for k, _, _ in centre)], float).T))
+        for j, (k, _, _) in enumerate(centre):
+            values[k].update(zip(obs_names, xi0[:, j]))
+    return np.array([[float(v[n]) for n in names] for v in values])
 
 
 _INTEGRATORS = threading.local()   # .cache: each thread's integrators (segment_integrator)

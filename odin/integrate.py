@@ -372,6 +372,24 @@ def _sized(name, a, shape, what):
     return a
 
 
+def _out_buffer(out, shape, what, zero=True):
+    """``out`` (zeroed unless not ``zero``) when it is a writeable, C-contiguous float64
+    array of ``shape`` (a buffer the caller reuses), a new array when it is None; a
+    ValueError naming ``out`` otherwise (the C code writes as many values as the shape
+    says)."""
+    if out is None:
+        return np.zeros(shape) if zero else np.empty(shape)
+    if not (isinstance(out, np.ndarray) and out.dtype == np.float64
+            and out.flags.c_contiguous and out.flags.writeable and out.shape == tuple(shape)):
+        got = (f"shape {out.shape}, dtype {out.dtype}" if isinstance(out, np.ndarray)
+               else type(out).__name__)
+        raise ValueError(f"out must be a writeable, C-contiguous float64 array of shape "
+                         f"{tuple(shape)} ({what}): got {got}")
+    if zero:
+        out.fill(0.0)
+    return out
+
+
 def _per_segment(name, a, lead, nseg, np_):
     """``a`` (lead + (nseg, np_) values) reshaped so; a ValueError naming ``name`` otherwise."""
     a = np.ascontiguousarray(a, float)
@@ -483,17 +501,19 @@ class Dop853:
             raise IntegratorError(CODES.get(code, str(code)), code, 0)
         return x, (yd if direct else y)
 
-    def batch(self, x0s, tseg, psegs, tout, rtol, atol, max_steps=100000, detect_stiff=False):
+    def batch(self, x0s, tseg, psegs, tout, rtol, atol, max_steps=100000, detect_stiff=False,
+              out=None):
         """``run`` for many runs (x0s: nrun x n, psegs: nrun x nseg x np) in one C call:
         (xout nrun x len(tout) x n, stats nrun x len(STATS), codes nrun). The GIL is released
-        during the call, so threads run batches in parallel."""
+        during the call, so threads run batches in parallel. ``out``: an array of xout's
+        shape to fill and return as xout (a caller's reused buffer), else a new one."""
         _check_tolerances(rtol, atol)
         tseg, tout, nout = self._layout(tseg, tout)
         x0s = np.array(x0s, float, order="C")
         x0s = _sized("x0s", x0s, (len(x0s), self.n), "runs x the state")
         nrun = x0s.shape[0]
         psegs = _per_segment("psegs", psegs, (nrun,), len(tseg) - 1, self.np)
-        xout = np.zeros((nrun, len(tout), self.n))
+        xout = _out_buffer(out, (nrun, len(tout), self.n), "runs x output times x the state")
         st = np.zeros((nrun, len(STATS)), dtype=np.int64)
         codes = np.zeros(nrun, dtype=np.int32)
         c, poll = _handle_and_poll(*self._libraries)
@@ -612,16 +632,19 @@ class Bdf(Rodas):
     def step(self, *a, **k):
         raise NotImplementedError("BDF is a multistep method: use run")
 
-    def batch(self, x0s, tseg, psegs, tout, rtol, atol, max_steps=100000, detect_stiff=False):
+    def batch(self, x0s, tseg, psegs, tout, rtol, atol, max_steps=100000, detect_stiff=False,
+              out=None):
         """``run`` for many runs (x0s: nrun x n, psegs: nrun x nseg x np), one C call each,
         as Dop853.batch returns them: (xout nrun x len(tout) x n, stats nrun x
-        len(RODAS_STATS), codes nrun). ``detect_stiff`` has no meaning here (the method is
-        for stiff loops) and is ignored. From a worker thread each call releases the GIL."""
+        len(RODAS_STATS), codes nrun); ``out`` as there. ``detect_stiff`` has no meaning
+        here (the method is for stiff loops) and is ignored. From a worker thread each call
+        releases the GIL."""
         x0s = np.array(x0s, float, order="C")
         x0s = _sized("x0s", x0s, (len(x0s), self.n), "runs x the state")
         nrun = x0s.shape[0]
         psegs = _per_segment("psegs", psegs, (nrun,), len(np.ravel(tseg)) - 1, self.np)
-        xout = np.zeros((nrun, len(np.ravel(tout)), self.n))
+        xout = _out_buffer(out, (nrun, len(np.ravel(tout)), self.n),
+                           "runs x output times x the state")
         st = np.zeros((nrun, len(RODAS_STATS)), dtype=np.int64)
         codes = np.zeros(nrun, dtype=np.int32)
         for k in range(nrun):
@@ -725,9 +748,10 @@ class AtSamples:
                 raise ValueError(f"{gname}: output {self.names[i]} is not a dense column")
         self.x_index = [G.name_in(i) for i in range(G.n_in())].index(state)
 
-    def __call__(self, X, pseg, seg):
+    def __call__(self, X, pseg, seg, out=None):
         """{output name: array (nsamp x size)} at the rows of X (nsamp x n), segment seg[j]
-        of pseg (nseg x np) for sample j."""
+        of pseg (nseg x np) for sample j. ``out``: an array (nsamp x the outputs' total
+        size) to fill (a caller's reused buffer; the arrays returned are views of it)."""
         X = np.ascontiguousarray(X, float)
         nx = int(self.in_sizes[self.x_index])
         X = _sized("X", X, (len(X), nx), "samples x the state")
@@ -742,7 +766,7 @@ class AtSamples:
                              f"{len(pseg) - 1}: got shape {seg.shape}"
                              + (f", values {seg.min()}..{seg.max()}" if seg.size else ""))
         row = int(self.out_sizes.sum())
-        out = np.empty((X.shape[0], row))
+        out = _out_buffer(out, (X.shape[0], row), "samples x the outputs", zero=False)
         code = self.c.odin_eval_samples(
             self.g, self.work, len(self.in_sizes), _ptr(self.in_sizes), self.x_index,
             len(self.out_sizes), _ptr(self.out_sizes), X.shape[0], _ptr(X), _ptr(pseg),

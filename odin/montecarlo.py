@@ -21,6 +21,7 @@ import json
 import math
 import os
 import pathlib
+import queue
 import shlex
 import sys
 import textwrap
@@ -91,10 +92,12 @@ class Draws:
         # sweep without --draw is unchanged); noise and sea seeds of their own per run
         for group, key, lo, hi in self.draws:
             changes.setdefault(group, {})[key] = rng.uniform(lo, hi)
-        if params.departures_active(self.base.replace(**changes)):
+        s = self.base.replace(**changes)
+        if params.departures_active(s):
             for group in ("sensors", "sea"):
                 changes.setdefault(group, {})["seed"] = int(rng.integers(2 ** 31))
-        return self.base.replace(**changes)
+            s = self.base.replace(**changes)
+        return s
 
 
 def parse_draws(items, where="--draw"):
@@ -293,7 +296,7 @@ def _integrate(lib, scen, threads=None):
     n = len(scen)
     pipe = _pipeline(lib, scen[0])
     fname, dname, grid, segs = pipe[:4]
-    args = [np.column_stack([core.initial_state(lib, s) for s in scen])]
+    args = [core.initial_states(lib, scen).T]
     args += [np.column_stack([core.parameter_vector(lib, fname, s, cmd, tau_rd) for s in scen])
              for _, _, cmd, tau_rd in segs]
     args += [np.column_stack([core.parameter_vector(lib, dname, s, cmd, tau_rd) for s in scen])
@@ -304,6 +307,26 @@ def _integrate(lib, scen, threads=None):
         raise RuntimeError("non-finite state")
     return _rows(scen, grid, emax[0].reshape(n, len(grid)), thmin.T, thmax.T, peak.T, ms.T,
                  tlmin.T, tlmax.T)
+
+
+BLOCK = 8   # runs per C call of a thread in _integrate_dop853
+# the arrays of a block (the samples of BLOCK runs, with and without the initial states, and
+# their diagnostics), reused by the next block of any thread: fresh arrays of this size come
+# as new pages from the kernel every time, a tenth of the sweep's time
+_BUFFERS = queue.SimpleQueue()
+
+
+def _buffer(shape_x, shape_d):
+    """(xout, X, diagnostics) arrays for a block of runs: a reused set when one of these
+    shapes is free, else a new one."""
+    try:
+        buf = _BUFFERS.get_nowait()
+    except queue.Empty:
+        buf = None
+    if buf is None or buf[1].shape != shape_x or buf[2].shape != shape_d:
+        m, ns, n = shape_x
+        buf = (np.empty((m, ns - 1, n)), np.empty(shape_x), np.empty(shape_d))
+    return buf
 
 
 def _integrate_dop853(lib, scen, threads=None):
@@ -322,7 +345,7 @@ def _integrate_dop853(lib, scen, threads=None):
         lib, fname)
     diag = integrate.at_samples(lib, f"diagnostics_{params.SUFFIX[so.feedback]}")
     which = np.minimum(np.searchsorted(tseg[1:], grid, side="left"), len(segs) - 1)
-    x0s = np.array([core.initial_state(lib, s) for s in scen])
+    x0s = core.initial_states(lib, scen)
     P = np.array([[core.parameter_vector(lib, fname, s, c, r) for _, _, c, r in segs]
                   for s in scen])
     Pd = np.array([[core.parameter_vector(lib, dname, s, c, r) for _, _, c, r in segs]
@@ -330,24 +353,44 @@ def _integrate_dop853(lib, scen, threads=None):
     n, ns, nseg = len(scen), len(grid), len(segs)
     late = grid >= grid[-1] / 2 - 1e-9      # the second half, as in _pipeline
 
-    def part(sl):
+    def block(sl):
+        m = sl.stop - sl.start
+        buf = _buffer((m, ns, dop.n), (m * ns, int(diag.out_sizes.sum())))
         xout, _, codes = dop.batch(x0s[sl], tseg, P[sl], grid[1:], so.rtol, so.atol,
-                                   so.max_num_steps, so.integrator == "auto")
-        X = np.concatenate([x0s[sl, None, :], xout], axis=1).reshape(-1, dop.n)
-        m = len(codes)
+                                   so.max_num_steps, so.integrator == "auto", out=buf[0])
+        X = buf[1]
+        X[:, 0], X[:, 1:] = x0s[sl], xout
+        X = X.reshape(-1, dop.n)
         seg = (np.arange(m)[:, None] * nseg + which[None, :]).ravel()
-        out = diag(X, Pd[sl].reshape(m * nseg, -1), seg)
-        e = np.abs(out["errors"]).max(axis=1).reshape(m, ns)
-        th = out["tau_hat"].reshape(m, ns, -1)
-        peak = np.abs(out["tau"]).reshape(m, ns, -1).max(axis=1)
+        out = diag(X, Pd[sl].reshape(m * nseg, -1), seg, out=buf[2])
+        # largest and smallest values over the samples (exact in any order: a column at a
+        # time and the samples last, where numpy's reductions are fast)
+        errs = out["errors"]
+        e = np.abs(errs[:, 0])
+        for c in range(1, errs.shape[1]):
+            np.maximum(e, np.abs(errs[:, c]), out=e)
+        e = e.reshape(m, ns)
+        th = np.ascontiguousarray(out["tau_hat"].reshape(m, ns, -1).transpose(0, 2, 1))
+        peak = np.abs(np.ascontiguousarray(out["tau"].reshape(m, ns, -1).transpose(0, 2, 1)))
         # robustness columns over the second half, as _pipeline computes them
         # (run by run on contiguous rows: a reduction over a batch axis may round differently
         # with the batch's size, and a run's row must not depend on its chunk)
-        el = out["errors"].reshape(m, ns, -1)[:, late]
+        el = errs.reshape(m, ns, -1)[:, late]
         ms = np.array([[np.ascontiguousarray(r[:, 0] ** 2 + r[:, 1] ** 2).mean(),
                         np.ascontiguousarray(r[:, 4] ** 2).mean()] for r in el])
-        tl = th[:, late]
-        return codes, e, th.min(axis=1), th.max(axis=1), peak, ms, tl.min(axis=1), tl.max(axis=1)
+        tl = th[:, :, late]
+        rows = (codes, e, th.min(axis=2), th.max(axis=2), peak.max(axis=2), ms, tl.min(axis=2),
+                tl.max(axis=2))
+        _BUFFERS.put(buf)         # nothing returned is a view of it
+        return rows
+
+    def part(sl):
+        # a thread's runs a few at a time: the samples and diagnostics of BLOCK runs stay in
+        # the cache and the allocator's reach (a whole slice's arrays, tens of MB, came as
+        # fresh pages from the kernel in every chunk)
+        blocks = [block(slice(a, min(a + BLOCK, sl.stop)))
+                  for a in range(sl.start, sl.stop, BLOCK)]
+        return tuple(np.concatenate(v) for v in zip(*blocks))
 
     threads = _threads(n, threads)
     cuts = np.linspace(0, n, threads + 1).astype(int)

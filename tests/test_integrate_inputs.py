@@ -118,3 +118,51 @@ def test_a_state_that_is_not_finite_fails_the_run(loop, which):
     x[0] = np.inf
     _, _, st, code = _integrator(lib, fname, which).run(x, tseg, P, tout, 1e-8, 1e-8)
     assert code == 3 and st["outputs"] == 0, (code, st)
+
+
+@pytest.mark.parametrize("which", ("dop853", "adams", "bdf"))
+def test_a_batch_fills_a_reused_buffer_as_a_new_array(loop, which):
+    """``out`` (the Monte Carlo reuses its buffers): the same samples as a new array, whatever
+    the buffer held, and a run that stops at once leaves zero rows there too (the rows after
+    the last written one are zero, as in a new array)."""
+    lib, fname, x0, tseg, P, tout = loop
+    b = _integrator(lib, fname, which)
+    x0s = np.array([x0, np.full_like(x0, np.nan), x0 * 0.5])     # run 1 fails at t = 0
+    fresh, st, codes = b.batch(x0s, tseg, np.tile(P, (3, 1, 1)), tout, 1e-8, 1e-8)
+    assert codes[1] != 0 and codes[0] == codes[2] == 0 and np.all(fresh[1] == 0.0)
+    buf = np.full((3, len(tout), len(x0)), np.nan)
+    got, st2, codes2 = b.batch(x0s, tseg, np.tile(P, (3, 1, 1)), tout, 1e-8, 1e-8, out=buf)
+    assert got is buf and np.array_equal(got, fresh) and np.array_equal(codes2, codes)
+
+
+@pytest.mark.parametrize("bad, says", [
+    (lambda k: np.zeros((3, k + 1, 21)), r"got shape \(3, 5, 21\), dtype float64"),
+    (lambda k: np.zeros((3, k, 21), np.float32), r"got shape \(3, 4, 21\), dtype float32"),
+    (lambda k: np.zeros((3, 21, k)).transpose(0, 2, 1), r"got shape \(3, 4, 21\), dtype "
+                                                        r"float64"),       # not contiguous
+    (lambda k: [[0.0]], r"got list"),
+])
+def test_a_batch_refuses_an_unfit_buffer(loop, bad, says):
+    lib, fname, x0, tseg, P, tout = loop
+    assert len(tout) == 4
+    b = _integrator(lib, fname, "dop853")
+    with pytest.raises(ValueError, match=r"out must be a writeable, C-contiguous float64 array "
+                                         r"of shape \(3, 4, 21\) \(runs x output times x the "
+                                         r"state\): " + says):
+        b.batch(np.tile(x0, (3, 1)), tseg, np.tile(P, (3, 1, 1)), tout, 1e-8, 1e-8,
+                out=bad(len(tout)))
+
+
+def test_diagnostics_fill_a_reused_buffer(loop):
+    lib, fname, x0, tseg, P, tout = loop
+    d = integrate.at_samples(lib, "diagnostics_of")
+    X = np.array([x0, x0 * 0.9, x0 * 1.1])
+    Pd = P[:1]
+    fresh = d(X, Pd, [0, 0, 0])
+    row = sum(v.shape[1] for v in fresh.values())
+    buf = np.full((3, row), np.nan)
+    got = d(X, Pd, [0, 0, 0], out=buf)
+    assert all(np.array_equal(got[k], fresh[k]) for k in fresh)
+    with pytest.raises(ValueError, match=rf"out must be .* of shape \(3, {row}\) \(samples x "
+                                         r"the outputs\): got shape \(2, "):
+        d(X, Pd, [0, 0, 0], out=np.zeros((2, row)))

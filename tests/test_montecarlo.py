@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import extra_reason
 
-from odin import core, montecarlo, params
+from odin import core, integrate, loader, montecarlo, params
 from odin.commands import montecarlo as montecarlo_cmd
 
 BASE = params.fast().replace(solver={"t_final": 20.0, "dt": 0.1, "rtol": 1e-8, "atol": 1e-8})
@@ -212,3 +212,62 @@ def test_the_full_plant_feels_the_drawn_loads(tmp_path):
         assert full["converged"] == red["converged"]
         for key in ("final_max_error", "max_estimate_error", "peak_tau_u"):
             assert float(full[key]) == pytest.approx(float(red[key]), rel=1e-6, abs=1e-9), key
+
+
+@pytest.mark.parametrize("feedback", ["output", "state"])
+def test_initial_states_of_many_scenarios_at_once(feedback):
+    """core.initial_states (the sweep's: the observers' centres of every run in one call)
+    gives each run what the generated observer_centre gives for that run alone, called here
+    directly with the run's own measurements and parameters; an observer started at zero
+    keeps the zeros (and the output-feedback observer's initial values)."""
+    lib = loader.library()
+    draws = montecarlo.Draws(params.fast(feedback=feedback), 11, 50.0, True)
+    scen = [draws.scenario(i) for i in range(5)]
+    scen[2] = scen[2].replace(initial={"observer_init": "zero", "Xhat2_0": (0.3, -0.2),
+                                       "r_hat0": 0.05})
+    X = core.initial_states(lib, scen)
+    sfx = params.SUFFIX[feedback]
+    xnames = lib.names(f"ode_{sfx}", "inputs", "x")
+    obs = lib.names(f"controller_{sfx}", "inputs", "xi")
+    F = lib.function(f"observer_centre_{sfx}")
+    for k, s in enumerate(scen):
+        row = dict(zip(xnames, X[k]))
+        assert [row[n] for n in ("x", "y", "psi", "u", "v", "r")] == [*s.initial.eta0,
+                                                                     *s.initial.nu0]
+        xi = {n: 0.0 for n in obs}
+        if feedback == "output":
+            xi.update(Xhat21=s.initial.Xhat2_0[0], Xhat22=s.initial.Xhat2_0[1],
+                      r_hat=s.initial.r_hat0)
+        if s.initial.observer_init == "centre":
+            plant = dict(zip(("x", "y", "psi", "u", "v", "r"), (*s.initial.eta0,
+                                                               *s.initial.nu0)))
+            values = s.named_values()
+            meas = [plant[n] for n in lib.names(F.name(), "inputs", "meas")]
+            p = [values[n] for n in lib.names(F.name(), "inputs", "p")]
+            xi = dict(zip(obs, np.array(F(meas, [xi[n] for n in obs], p)).ravel()))
+        assert [row[n] for n in obs] == [xi[n] for n in obs]
+    with pytest.raises(ValueError, match="differ in solver.feedback"):
+        core.initial_states(lib, [scen[0], scen[1].replace(
+            solver={"feedback": "state" if feedback == "output" else "output"})])
+
+
+def test_rows_do_not_depend_on_the_block_or_reused_buffers(monkeypatch, tmp_path):
+    """A thread integrates its runs BLOCK at a time into buffers the next block reuses: one
+    run per block, or buffers left full of NaN by an earlier sweep, give the same table."""
+    base = BASE.replace(solver={"integrator": "dop853"})
+    montecarlo.sweep(base, 11, seed=4, chunk=11, out_csv=tmp_path / "ref.csv", progress=False)
+    monkeypatch.setattr(montecarlo, "BLOCK", 1)
+    montecarlo.sweep(base, 11, seed=4, chunk=11, out_csv=tmp_path / "one.csv", progress=False)
+    monkeypatch.setattr(montecarlo, "BLOCK", 4)
+    lib = loader.library()
+    ns, n = len(core.output_grid(base)), integrate.dop853(lib, "ode_of").n
+    width = int(integrate.at_samples(lib, "diagnostics_of").out_sizes.sum())
+    for _ in range(4):           # buffers of every shape this sweep asks for, full of NaN
+        for m in (1, 2, 3, 4):
+            montecarlo._BUFFERS.put((np.full((m, ns - 1, n), np.nan), np.full((m, ns, n), np.nan),
+                                     np.full((m * ns, width), np.nan)))
+    montecarlo.sweep(base, 11, seed=4, chunk=11, out_csv=tmp_path / "nan.csv", progress=False)
+    ref = _rows(tmp_path / "ref.csv")
+    assert len(ref) == 11 and all(r["status"] == "ok" for r in ref)
+    assert _rows(tmp_path / "one.csv") == ref
+    assert _rows(tmp_path / "nan.csv") == ref

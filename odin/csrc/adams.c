@@ -77,6 +77,7 @@ typedef struct {
 #pragma GCC diagnostic ignored "-Wpsabi"   /* static inline helpers: no ABI is crossed */
 #endif
 typedef double ab_v __attribute__((vector_size(AB_V * sizeof(double))));
+typedef double ab_v2 __attribute__((vector_size(2 * sizeof(double))));
 static inline ab_v ab_ld(const double *p) { ab_v v; memcpy(&v, p, sizeof v); return v; }
 #define ab_st(p, v) do { const ab_v ab_st_ = (v); memcpy((p), &ab_st_, sizeof ab_st_); } while (0)
 static inline double ab_sum(const ab_v *v) {
@@ -382,7 +383,22 @@ static void ab_intrp(const ab_t *s, double x, const double *restrict y, const do
   double term = 0.0;
   for (int j = 2; j <= ki; ++j) {
     const double psijm1 = s->psi[j - 1];
-    const ab_v gamma = (hi + term) / psijm1, eta = hi / psijm1;
+    /* gamma = (hi + term) / psi_{j-1}, eta = hi / psi_{j-1}: for one or two outputs the
+     * two quotients share one division of a vector as wide as they need (the division unit
+     * is the bottleneck here; each lane's quotient is the same to the bit) */
+    ab_v gamma, eta;
+    if (m == 1) {
+      const ab_v2 q = (ab_v2){hi[0] + term, hi[0]} / psijm1;
+      gamma = (ab_v){q[0], 0, 0, 0};
+      eta = (ab_v){q[1], 0, 0, 0};
+    } else if (m == 2) {
+      const ab_v q = (ab_v){hi[0] + term, hi[1] + term, hi[0], hi[1]} / psijm1;
+      gamma = (ab_v){q[0], q[1], 0, 0};
+      eta = (ab_v){q[2], q[3], 0, 0};
+    } else {
+      gamma = (hi + term) / psijm1;
+      eta = hi / psijm1;
+    }
     for (int i = 1; i <= ki + 1 - j; ++i) w[i] = gamma * w[i] - eta * w[i + 1];
     g[j] = w[1];
     term = psijm1;

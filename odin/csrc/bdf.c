@@ -58,26 +58,38 @@ static void bdf_R(int order, double factor, double *R) {
     }
 }
 
-/* D[0..order] <- (R U)^T D[0..order] (SciPy's change_D), n components each; W: scratch of
- * 3 (MAX_ORDER + 1)^2 + (MAX_ORDER + 1) n */
-static void bdf_change_D(double *D, int order, double factor, int n, double *W) {
+/* D[0..order] <- (R U)^T D[0..order] (SciPy's change_D), n components each; U is R at
+ * factor 1 of the order, Us[order] (bdf_U); W: scratch of 2 (MAX_ORDER + 1)^2 +
+ * (MAX_ORDER + 1) n. Each new difference is summed over k in ascending order from 0.0, the
+ * components AB-vectorized (the loop over them innermost). */
+static void bdf_change_D(double *D, int order, double factor, int n, const double *U,
+                         double *W) {
   const int m = order + 1;
-  double *R = W, *U = R + m * m, *RU = U + m * m, *Dn = RU + m * m;
+  const size_t N = (size_t)n;
+  double *R = W, *RU = R + m * m, *Dn = RU + m * m;
   bdf_R(order, factor, R);
-  bdf_R(order, 1.0, U);
   for (int i = 0; i < m; ++i)
     for (int j = 0; j < m; ++j) {
       double s = 0.0;
       for (int k = 0; k < m; ++k) s += R[i * m + k] * U[k * m + j];
       RU[i * m + j] = s;
     }
-  for (int j = 0; j < m; ++j)
-    for (int c = 0; c < n; ++c) {
-      double s = 0.0;
-      for (int k = 0; k < m; ++k) s += RU[k * m + j] * D[(size_t)k * (size_t)n + c];
-      Dn[(size_t)j * (size_t)n + c] = s;
+  for (int j = 0; j < m; ++j) {
+    double *restrict dn = Dn + (size_t)j * N;
+    for (size_t c = 0; c < N; ++c) dn[c] = 0.0;
+    for (int k = 0; k < m; ++k) {
+      const double a = RU[k * m + j];
+      const double *restrict dk = D + (size_t)k * N;
+      for (size_t c = 0; c < N; ++c) dn[c] += a * dk[c];
     }
-  memcpy(D, Dn, sizeof(double) * (size_t)m * (size_t)n);
+  }
+  memcpy(D, Dn, sizeof(double) * (size_t)m * N);
+}
+
+/* U of every order (bdf_R at factor 1), Us + order (MAX_ORDER + 1)^2 */
+static void bdf_U(double *Us) {
+  const int M = (BDF_MAX_ORDER + 1) * (BDF_MAX_ORDER + 1);
+  for (int order = 0; order <= BDF_MAX_ORDER; ++order) bdf_R(order, 1.0, Us + order * M);
 }
 
 /* A = I - c J (J row-major; A column-major, n * n + n doubles), LU-factored (rodas.c's
@@ -120,7 +132,7 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
     return ODIN_BAD_INPUT;
   const int n = (int)in_sizes[x_index];
   const int nd = BDF_MAX_ORDER + 3;
-  const size_t sw = 3 * (BDF_MAX_ORDER + 1) * (BDF_MAX_ORDER + 1)
+  const size_t sw = 2 * (BDF_MAX_ORDER + 1) * (BDF_MAX_ORDER + 1)
                     + (size_t)(BDF_MAX_ORDER + 1) * (size_t)n;
   rhs_t r;
   jac_t jc;
@@ -149,6 +161,9 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
     econst[k] = kappa[k] * gam[k] + 1.0 / (double)(k + 1);
   }
   econst[BDF_MAX_ORDER + 1] = 1.0 / (double)(BDF_MAX_ORDER + 2);  /* kappa, gamma: 0 there */
+  enum { UM = (BDF_MAX_ORDER + 1) * (BDF_MAX_ORDER + 1) };
+  double Us[(BDF_MAX_ORDER + 1) * UM];
+  bdf_U(Us);
   const double eps = 2.220446049250313e-16;
   const double newton_tol = fmax(10 * eps / rtol, fmin(0.03, sqrt(rtol)));
   long *st = stats;
@@ -177,7 +192,7 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
       const double min_step = 10 * fabs(nextafter(t, INFINITY) - t);
       if (max_steps > 0 && since_out >= max_steps) { code = ODIN_MAX_STEPS; break; }
       if (h_abs < min_step) {
-        bdf_change_D(D, order, min_step / h_abs, n, W);
+        bdf_change_D(D, order, min_step / h_abs, n, Us + order * UM, W);
         h_abs = min_step;
         n_equal = 0;
       }
@@ -193,7 +208,7 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
         t_new = t + h;
         if (t_new - tb > 0) {
           t_new = tb;
-          bdf_change_D(D, order, fabs(t_new - t) / h_abs, n, W);
+          bdf_change_D(D, order, fabs(t_new - t) / h_abs, n, Us + order * UM, W);
           n_equal = 0;
           lu_ok = 0;
         } else if (t_new - t != h_abs) {
@@ -203,18 +218,25 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
            * ulp(t) |f| / 2 whatever the step, and where that exceeds atol the error test
            * fails at every step size ("Required step size is less than spacing between
            * numbers"; tests/test_bdf.py: a rotation started at t = 1e5) */
-          bdf_change_D(D, order, (t_new - t) / h_abs, n, W);
+          bdf_change_D(D, order, (t_new - t) / h_abs, n, Us + order * UM, W);
         }
         h = t_new - t;
         h_abs = fabs(h);
+        /* y_p = sum_j D_j and psi = sum_{j>=1} gamma_j D_j / alpha, each summed over j in
+         * ascending order from 0.0 (the components innermost) */
+        for (int i = 0; i < n; ++i) { yp[i] = 0.0; psi[i] = 0.0; }
+        for (int j = 0; j <= order; ++j) {
+          const double *restrict Dj = D + (size_t)j * n;
+          for (int i = 0; i < n; ++i) yp[i] += Dj[i];
+        }
+        for (int j = 1; j <= order; ++j) {
+          const double *restrict Dj = D + (size_t)j * n;
+          const double gj = gam[j];
+          for (int i = 0; i < n; ++i) psi[i] += Dj[i] * gj;
+        }
         for (int i = 0; i < n; ++i) {
-          double s = 0.0;
-          for (int j = 0; j <= order; ++j) s += D[(size_t)j * n + i];
-          yp[i] = s;
-          scale[i] = atol + rtol * fabs(s);
-          double q = 0.0;
-          for (int j = 1; j <= order; ++j) q += D[(size_t)j * n + i] * gam[j];
-          psi[i] = q / alpha[order];
+          scale[i] = atol + rtol * fabs(yp[i]);
+          psi[i] = psi[i] / alpha[order];
         }
         const double c = h / alpha[order];
         int converged = 0;
@@ -261,7 +283,7 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
         if (code != ODIN_OK) break;
         if (!converged) {
           h_abs *= 0.5;
-          bdf_change_D(D, order, 0.5, n, W);
+          bdf_change_D(D, order, 0.5, n, Us + order * UM, W);
           n_equal = 0;
           lu_ok = 0;
           st[RS_REJ]++;
@@ -278,7 +300,7 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
           const double factor = fmax(BDF_MIN_FACTOR, safety * pow(err_norm,
                                                                  -1.0 / (order + 1)));
           h_abs *= factor;
-          bdf_change_D(D, order, factor, n, W);
+          bdf_change_D(D, order, factor, n, Us + order * UM, W);
           n_equal = 0;
           st[RS_REJ]++;
           /* SciPy keeps the LU here, that of the larger step's c: Newton converged, so the
@@ -316,7 +338,7 @@ int odin_bdf_run(odin_fn f, odin_work_fn work, int n_in, const odin_int *in_size
             order += arg - 1;
             const double factor = fmin(BDF_MAX_FACTOR, safety * best);
             h_abs *= factor;
-            bdf_change_D(D, order, factor, n, W);
+            bdf_change_D(D, order, factor, n, Us + order * UM, W);
             n_equal = 0;
             lu_ok = 0;
           }

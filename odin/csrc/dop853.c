@@ -147,8 +147,13 @@ static void rhs_close(rhs_t *r) {
 }
 
 static double rms(const double *v, const double *scale, int n) {
-  double s = 0.0;
-  for (int i = 0; i < n; ++i) { double q = v[i] / scale[i]; s += q * q; }
+  /* the quotients and squares a block at a time (vectorized), summed in order */
+  double s = 0.0, q[16];
+  for (int i0 = 0; i0 < n; i0 += 16) {
+    const int m = n - i0 < 16 ? n - i0 : 16;
+    for (int i = 0; i < m; ++i) { const double d = v[i0 + i] / scale[i0 + i]; q[i] = d * d; }
+    for (int i = 0; i < m; ++i) s += q[i];
+  }
   return sqrt(s / n);
 }
 

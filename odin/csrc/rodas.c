@@ -149,20 +149,47 @@ static int lu_factor(int n, double *restrict A, int *restrict piv) {
 
 /* b <- A^-1 b from lu_factor's factors, in dgetrs's order: the row swaps, then the unit lower
  * and the upper triangle, each as reference dtrsm's column sweeps (no dependent reductions),
- * the upper one multiplying by the diagonal's reciprocals */
+ * the upper one multiplying by the diagonal's reciprocals. The sweeps take four columns at a
+ * time: their four solved values stay in registers and each remaining b_i is loaded and stored
+ * once for the four (every b_i still receives the columns' products one at a time, in the
+ * column order of the plain sweep, so the result is the same to the bit). */
 static void lu_solve(int n, const double *restrict A, const int *restrict piv,
                      double *restrict b) {
   const double *restrict inv = A + (size_t)n * n;
+  const size_t N = (size_t)n;
   for (int k = 0; k < n; ++k)
     if (piv[k] != k) { const double s = b[k]; b[k] = b[piv[k]]; b[piv[k]] = s; }
-  for (int k = 0; k < n; ++k) {
+  int k = 0;
+  for (; k + 4 <= n; k += 4) {
+    const double *c0 = A + (size_t)k * N, *c1 = c0 + N, *c2 = c1 + N, *c3 = c2 + N;
+    const double x0 = b[k];
+    const double x1 = b[k + 1] - x0 * c0[k + 1];
+    const double x2 = (b[k + 2] - x0 * c0[k + 2]) - x1 * c1[k + 2];
+    const double x3 = ((b[k + 3] - x0 * c0[k + 3]) - x1 * c1[k + 3]) - x2 * c2[k + 3];
+    b[k + 1] = x1; b[k + 2] = x2; b[k + 3] = x3;
+    for (int i = k + 4; i < n; ++i)
+      b[i] = (((b[i] - x0 * c0[i]) - x1 * c1[i]) - x2 * c2[i]) - x3 * c3[i];
+  }
+  for (; k < n; ++k) {
     const double bk = b[k];
-    const double *restrict Ak = A + (size_t)k * n;
+    const double *restrict Ak = A + (size_t)k * N;
     for (int i = k + 1; i < n; ++i) b[i] -= bk * Ak[i];
   }
-  for (int k = n - 1; k >= 0; --k) {
+  k = n - 1;
+  for (; k >= 3; k -= 4) {
+    const double *c3 = A + (size_t)k * N, *c2 = c3 - N, *c1 = c2 - N, *c0 = c1 - N;
+    const double x3 = b[k] * inv[k];
+    const double x2 = (b[k - 1] - x3 * c3[k - 1]) * inv[k - 1];
+    const double x1 = ((b[k - 2] - x3 * c3[k - 2]) - x2 * c2[k - 2]) * inv[k - 2];
+    const double x0 = (((b[k - 3] - x3 * c3[k - 3]) - x2 * c2[k - 3]) - x1 * c1[k - 3])
+                      * inv[k - 3];
+    b[k] = x3; b[k - 1] = x2; b[k - 2] = x1; b[k - 3] = x0;
+    for (int i = 0; i < k - 3; ++i)
+      b[i] = (((b[i] - x3 * c3[i]) - x2 * c2[i]) - x1 * c1[i]) - x0 * c0[i];
+  }
+  for (; k >= 0; --k) {
     const double bk = b[k] * inv[k];
-    const double *restrict Ak = A + (size_t)k * n;
+    const double *restrict Ak = A + (size_t)k * N;
     b[k] = bk;
     for (int i = 0; i < k; ++i) b[i] -= bk * Ak[i];
   }
