@@ -31,7 +31,7 @@ sampled-data loop's periods are segments too). Five integrators:
   tests/test_bdf.py), in C (odin/csrc/bdf.c) on the generated exact Jacobian, one C call per
   run with rodas' arguments (the Monte Carlo: one call per run). Selectable for the
   continuous loop and the Monte Carlo: on the Section 6 state-feedback run at 1e-10 it is
-  2.3-2.9 times faster than CVODES through CasADi with the same error, but ``auto`` does not
+  about 3 times faster than CVODES through CasADi with the same error, but ``auto`` does not
   pick it: with observer gains 200 times the paper's and more, or at loose tolerances, SciPy's
   algorithm is far less accurate or far slower than CVODES (docs/speed.md). The sampled-data
   loop refuses it.
