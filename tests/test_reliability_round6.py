@@ -115,3 +115,66 @@ def test_ctrl_c_keeps_the_samples_computed(extra, T, loop, tmp_path, capsys, mon
     assert n > 5, n
     np.testing.assert_array_equal(kept["t"][:n], clean["t"][:n])
     np.testing.assert_allclose(kept["x"][:n], clean["x"][:n], rtol=1e-9, atol=1e-9)
+
+
+def _casadi_swallows_the_interrupt():
+    """A real SIGINT inside a call, turned into the SystemError that CasADi's Python layer
+    (SWIG) raises when the handler's KeyboardInterrupt lands inside it."""
+    import os
+    import signal
+    import time
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)                       # the handler raises here
+    except KeyboardInterrupt as e:
+        raise SystemError("<built-in function Function_call> returned a result with an "
+                          "exception set") from e
+    raise AssertionError("SIGINT did not arrive")
+
+
+def test_an_interrupt_inside_casadi_keeps_the_monte_carlos_rows(tmp_path, capsys,
+                                                                monkeypatch):
+    """SIGTERM in a sweep said "terminated: nothing was written" although 8 rows were staged
+    (a run of .ci/run, 1 in 40 in a loop of it): it landed inside the CasADi call of the
+    observers' initial centres, and CasADi's Python layer turned the KeyboardInterrupt into
+    an AttributeError or a SystemError, which passed the handler that keeps the rows. Now the
+    rows of the chunks finished are kept, marked incomplete, exit 130."""
+    import json
+
+    from odin import core
+    calls, real = [], core.initial_states
+
+    def initial_states(lib, scen):
+        calls.append(1)
+        if len(calls) == 3:                 # two chunks of 4 runs finished
+            _casadi_swallows_the_interrupt()
+        return real(lib, scen)
+    monkeypatch.setattr(core, "initial_states", initial_states)
+    out = tmp_path / "mc"
+    rc = montecarlo_cmd.main(["-n", "1000", "--chunk", "4", "--t-final", "2", "--dt", "0.5",
+                              "--no-progress", "--no-plot", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 130 and err.startswith("interrupted: 8 of 1000 runs had finished"), err
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["complete"] is False and meta["rows_written"] == 8
+    assert len((out / "summary.csv").read_text().splitlines()) == 9
+
+
+def test_an_interrupt_inside_casadi_keeps_what_compare_finished(tmp_path, capsys,
+                                                                monkeypatch):
+    """The same for odin compare: its finished runs kept, marked incomplete."""
+    import json
+
+    from odin import compare
+    from odin.commands import compare as compare_cmd
+
+    def interrupted_compare(*a, acc, **k):
+        acc.update(tuned={}, rows=[], mc=[])
+        _casadi_swallows_the_interrupt()
+    monkeypatch.setattr(compare, "compare", interrupted_compare)
+    out = tmp_path / "cmp"
+    rc = compare_cmd.main(["--contenders", "paper", "--scenarios", "nominal", "-n", "0",
+                           "--budget", "0", "--no-plot", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 130 and err.startswith("interrupted: 0 contenders tuned, 0 scenario runs"), err
+    assert json.loads((out / "metadata.json").read_text())["complete"] is False

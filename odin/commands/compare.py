@@ -106,7 +106,11 @@ def run(a):
     try:
         compare.compare(b, cont, scen, a.budget, a.n_mc, a.seed, tuned=given, boundaries=bnames,
                 acc=acc)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Exception) as e:
+        # Ctrl-C or SIGTERM; or one that landed inside a call of CasADi's Python layer, which
+        # turns it into another error (a SystemError, an AttributeError)
+        if not (isinstance(e, KeyboardInterrupt) or errors.interrupted()):
+            raise
         final, _ = _write(a, out, b, acc, cont, scen, bnames, time.perf_counter() - t0, False)
         raise errors.Interrupted(
             f"{len(acc.get('tuned', {}))} contenders tuned, {len(acc.get('rows', []))} "

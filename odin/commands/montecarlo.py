@@ -428,6 +428,12 @@ def run(a):
             raise errors.Interrupted(_keep_partial(o, meta, rows, a, out)) from None
         except montecarlo.SchedulerLost as e:
             raise errors.RunError(f"{e}; {_keep_partial(o, meta, rows, a, out)}") from None
+        except Exception:
+            if not errors.interrupted():
+                raise
+            # the interrupt landed inside a call of CasADi's Python layer, which turns it into
+            # another error (a SystemError, an AttributeError): the finished rows are kept
+            raise errors.Interrupted(_keep_partial(o, meta, rows, a, out)) from None
         wall = time.perf_counter() - t0
         ok = [r for r in rows if montecarlo.finished(r)]
         conv = [r for r in rows if r["converged"]]
