@@ -372,11 +372,12 @@ def _sized(name, a, shape, what):
     return a
 
 
-def _out_buffer(out, shape, what, zero=True):
+def _out_buffer(out, shape, what, zero=True, inputs=()):
     """``out`` (zeroed unless not ``zero``) when it is a writeable, C-contiguous float64
-    array of ``shape`` (a buffer the caller reuses), a new array when it is None; a
-    ValueError naming ``out`` otherwise (the C code writes as many values as the shape
-    says)."""
+    array of ``shape`` (a buffer the caller reuses) that shares no memory with ``inputs``
+    ((name, array) pairs the call reads), a new array when it is None; a ValueError naming
+    ``out`` otherwise (the C code writes as many values as the shape says, and would
+    overwrite an input it is still reading)."""
     if out is None:
         return np.zeros(shape) if zero else np.empty(shape)
     if not (isinstance(out, np.ndarray) and out.dtype == np.float64
@@ -385,6 +386,10 @@ def _out_buffer(out, shape, what, zero=True):
                else type(out).__name__)
         raise ValueError(f"out must be a writeable, C-contiguous float64 array of shape "
                          f"{tuple(shape)} ({what}): got {got}")
+    for name, a in inputs:
+        if np.shares_memory(out, a):
+            raise ValueError(f"out must not share memory with {name}: the call writes out "
+                             f"while it reads {name}")
     if zero:
         out.fill(0.0)
     return out
@@ -513,7 +518,8 @@ class Dop853:
         x0s = _sized("x0s", x0s, (len(x0s), self.n), "runs x the state")
         nrun = x0s.shape[0]
         psegs = _per_segment("psegs", psegs, (nrun,), len(tseg) - 1, self.np)
-        xout = _out_buffer(out, (nrun, len(tout), self.n), "runs x output times x the state")
+        xout = _out_buffer(out, (nrun, len(tout), self.n), "runs x output times x the state",
+                           inputs=(("psegs", psegs),))
         st = np.zeros((nrun, len(STATS)), dtype=np.int64)
         codes = np.zeros(nrun, dtype=np.int32)
         c, poll = _handle_and_poll(*self._libraries)
@@ -644,7 +650,7 @@ class Bdf(Rodas):
         nrun = x0s.shape[0]
         psegs = _per_segment("psegs", psegs, (nrun,), len(np.ravel(tseg)) - 1, self.np)
         xout = _out_buffer(out, (nrun, len(np.ravel(tout)), self.n),
-                           "runs x output times x the state")
+                           "runs x output times x the state", inputs=(("psegs", psegs),))
         st = np.zeros((nrun, len(RODAS_STATS)), dtype=np.int64)
         codes = np.zeros(nrun, dtype=np.int32)
         for k in range(nrun):
@@ -766,7 +772,8 @@ class AtSamples:
                              f"{len(pseg) - 1}: got shape {seg.shape}"
                              + (f", values {seg.min()}..{seg.max()}" if seg.size else ""))
         row = int(self.out_sizes.sum())
-        out = _out_buffer(out, (X.shape[0], row), "samples x the outputs", zero=False)
+        out = _out_buffer(out, (X.shape[0], row), "samples x the outputs", zero=False,
+                          inputs=(("X", X), ("pseg", pseg)))
         code = self.c.odin_eval_samples(
             self.g, self.work, len(self.in_sizes), _ptr(self.in_sizes), self.x_index,
             len(self.out_sizes), _ptr(self.out_sizes), X.shape[0], _ptr(X), _ptr(pseg),

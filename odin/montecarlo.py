@@ -312,8 +312,20 @@ def _integrate(lib, scen, threads=None):
 BLOCK = 8   # runs per C call of a thread in _integrate_dop853
 # the arrays of a block (the samples of BLOCK runs, with and without the initial states, and
 # their diagnostics), reused by the next block of any thread: fresh arrays of this size come
-# as new pages from the kernel every time, a tenth of the sweep's time
+# as new pages from the kernel every time, a tenth of the sweep's time. A set larger than
+# POOLED_BYTES is not kept (its runs are long: the pages are a small part of their time), and
+# a sweep empties the pool when it ends (_release_buffers), so none is held after it (a Dask
+# worker's process keeps at most one set per thread between its tasks)
 _BUFFERS = queue.SimpleQueue()
+POOLED_BYTES = 32 * 2**20
+
+
+def _release_buffers():
+    while True:
+        try:
+            _BUFFERS.get_nowait()
+        except queue.Empty:
+            return
 
 
 def _buffer(shape_x, shape_d):
@@ -381,7 +393,8 @@ def _integrate_dop853(lib, scen, threads=None):
         tl = th[:, :, late]
         rows = (codes, e, th.min(axis=2), th.max(axis=2), peak.max(axis=2), ms, tl.min(axis=2),
                 tl.max(axis=2))
-        _BUFFERS.put(buf)         # nothing returned is a view of it
+        if sum(a.nbytes for a in buf) <= POOLED_BYTES:
+            _BUFFERS.put(buf)     # nothing returned is a view of it
         return rows
 
     def part(sl):
@@ -594,6 +607,7 @@ def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progres
                 for fut in as_completed(futs):
                     emit(futs[fut], fut.result())
     finally:
+        _release_buffers()
         bar.close()
         if fh:
             fh.close()

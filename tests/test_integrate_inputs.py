@@ -166,3 +166,24 @@ def test_diagnostics_fill_a_reused_buffer(loop):
     with pytest.raises(ValueError, match=rf"out must be .* of shape \(3, {row}\) \(samples x "
                                          r"the outputs\): got shape \(2, "):
         d(X, Pd, [0, 0, 0], out=np.zeros((2, row)))
+
+
+def test_a_buffer_that_shares_memory_with_an_input_is_refused(loop):
+    """``out`` overlapping the parameters (a batch) or the samples (the diagnostics) would be
+    overwritten while the C code reads them: the runs failed with code 3, the diagnostics
+    came out wrong. Now a ValueError names both."""
+    lib, fname, x0, tseg, P, tout = loop
+    b = _integrator(lib, fname, "dop853")
+    P3 = np.tile(P, (3, 1, 1))
+    buf = np.zeros((3, len(tout), len(x0)))
+    inside = buf.reshape(-1)[:P3.size].reshape(P3.shape)
+    inside[...] = P3
+    with pytest.raises(ValueError, match=r"out must not share memory with psegs"):
+        b.batch(np.tile(x0, (3, 1)), tseg, inside, tout, 1e-8, 1e-8, out=buf)
+    d = integrate.at_samples(lib, "diagnostics_of")
+    X = np.tile(x0, (4, 1))
+    out = np.zeros((4, int(d.out_sizes.sum())))
+    Xin = out.reshape(-1)[-X.size:].reshape(X.shape)
+    Xin[...] = X
+    with pytest.raises(ValueError, match=r"out must not share memory with X"):
+        d(Xin, P[:1], [0, 0, 0, 0], out=out)

@@ -271,3 +271,24 @@ def test_rows_do_not_depend_on_the_block_or_reused_buffers(monkeypatch, tmp_path
     assert len(ref) == 11 and all(r["status"] == "ok" for r in ref)
     assert _rows(tmp_path / "one.csv") == ref
     assert _rows(tmp_path / "nan.csv") == ref
+
+
+def test_a_sweep_holds_no_buffers_after_it_ends(monkeypatch):
+    """The blocks' buffers are reused within a sweep and released when it ends (a long run's
+    set, hundreds of MB, stayed held for the life of the process); a set larger than
+    POOLED_BYTES is not kept even during it."""
+    import queue
+    base = BASE.replace(solver={"integrator": "dop853"})
+    seen = []
+
+    class Pool(queue.SimpleQueue):       # the pool, counting what is put back
+        def put(self, b):
+            seen.append(b)
+            super().put(b)
+    monkeypatch.setattr(montecarlo, "_BUFFERS", Pool())
+    montecarlo.sweep(base, 12, seed=2, chunk=12, progress=False)
+    assert seen and montecarlo._BUFFERS.empty()
+    seen.clear()
+    monkeypatch.setattr(montecarlo, "POOLED_BYTES", 1000)
+    montecarlo.sweep(base, 12, seed=2, chunk=12, progress=False)
+    assert not seen and montecarlo._BUFFERS.empty()
