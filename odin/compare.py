@@ -221,11 +221,7 @@ def end_time(T, Ts):
     floor(T / Ts) Ts, T itself when T is a whole number of periods (odin.sampled's
     sample_times: the sampled loop runs whole periods, and odin sim warns and ends there);
     T for a continuous run (Ts None)."""
-    return T if Ts is None else _whole_periods(T, Ts) * Ts
-
-
-def _whole_periods(T, Ts):
-    return int(math.floor(T / Ts * (1 + 1e-12)))
+    return T if Ts is None else params.whole_periods(T, Ts) * Ts
 
 
 def finished(r, T):
@@ -506,7 +502,7 @@ def boundary(spec, values, b, name, bisections=4, log=print):
 
 def periods(s):
     """Controller periods of a run of ``s`` (odin.sampled.sample_times)."""
-    return _whole_periods(s.solver.t_final, s.controller.sample_time)
+    return params.whole_periods(s.solver.t_final, s.controller.sample_time)
 
 
 def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):

@@ -109,6 +109,14 @@ def interrupt_point():
         raise KeyboardInterrupt
 
 
+def is_interrupt(exc: BaseException) -> bool:
+    """True when ``exc`` is an interrupt: a KeyboardInterrupt, or any error raised after
+    SIGINT or SIGTERM arrived (CasADi's Python layer turns a KeyboardInterrupt raised inside
+    one of its calls into a SystemError, an AttributeError or a RuntimeError). A command that
+    keeps partial results catches both."""
+    return isinstance(exc, KeyboardInterrupt) or _INTERRUPT.is_set()
+
+
 def reraise_if_interrupted(exc: BaseException):
     """Raise KeyboardInterrupt (from ``exc``) when ``exc`` is CasADi's RuntimeError for an
     interrupt, not an integrator failure."""
@@ -429,7 +437,7 @@ def _run(main, argv, prog):
             pass
         return EXIT_FAILED
     except Exception as e:       # noqa: BLE001 - this is the boundary
-        if _INTERRUPT.is_set():
+        if is_interrupt(e):
             # Ctrl-C that arrived inside CasADi's Python layer comes out as another error
             # (SystemError, NotImplementedError from its argument conversion): an interrupt
             _say(f"{interrupt_word()}: nothing was written")

@@ -156,6 +156,20 @@ def _run_buffers(integrator, x0, tseg, pseg, tout, n_stats, log_steps, with_init
     return tseg, tout, nout, pseg, x, full, xout, st, hlog
 
 
+def _batch_buffers(integrator, x0s, nseg, psegs, nout, n_stats, out):
+    """The arrays a batch of runs reads and fills: (x0s, psegs, xout, st, codes), the
+    initial states a copy (the C code leaves each run's final state there), every argument
+    checked against the integrator's sizes; ``out`` as _out_buffer takes it."""
+    x0s = np.array(x0s, float, order="C")
+    x0s = _sized("x0s", x0s, (len(x0s), integrator.n), "runs x the state")
+    nrun = x0s.shape[0]
+    psegs = _per_segment("psegs", psegs, (nrun,), nseg, integrator.np)
+    xout = _out_buffer(out, (nrun, nout, integrator.n), "runs x output times x the state",
+                       inputs=(("psegs", psegs),))
+    return (x0s, psegs, xout, np.zeros((nrun, n_stats), dtype=np.int64),
+            np.zeros(nrun, dtype=np.int32))
+
+
 def _run_stats(names, st, hlog, log_steps):
     """The statistics of a C run as a dict of ``names``, with the logged step sizes."""
     stats = dict(zip(names, (int(v) for v in st)))
@@ -514,14 +528,9 @@ class Dop853:
         shape to fill and return as xout (a caller's reused buffer), else a new one."""
         _check_tolerances(rtol, atol)
         tseg, tout, nout = self._layout(tseg, tout)
-        x0s = np.array(x0s, float, order="C")
-        x0s = _sized("x0s", x0s, (len(x0s), self.n), "runs x the state")
-        nrun = x0s.shape[0]
-        psegs = _per_segment("psegs", psegs, (nrun,), len(tseg) - 1, self.np)
-        xout = _out_buffer(out, (nrun, len(tout), self.n), "runs x output times x the state",
-                           inputs=(("psegs", psegs),))
-        st = np.zeros((nrun, len(STATS)), dtype=np.int64)
-        codes = np.zeros(nrun, dtype=np.int32)
+        x0s, psegs, xout, st, codes = _batch_buffers(self, x0s, len(tseg) - 1, psegs,
+                                                     len(tout), len(STATS), out)
+        nrun = len(x0s)
         c, poll = _handle_and_poll(*self._libraries)
         getattr(c, self._batch_name)(
             self.f, self.work, len(self.sizes), _ptr(self.sizes), self.t_index, self.x_index,
@@ -645,15 +654,10 @@ class Bdf(Rodas):
         len(RODAS_STATS), codes nrun); ``out`` as there. ``detect_stiff`` has no meaning
         here (the method is for stiff loops) and is ignored. From a worker thread each call
         releases the GIL."""
-        x0s = np.array(x0s, float, order="C")
-        x0s = _sized("x0s", x0s, (len(x0s), self.n), "runs x the state")
-        nrun = x0s.shape[0]
-        psegs = _per_segment("psegs", psegs, (nrun,), len(np.ravel(tseg)) - 1, self.np)
-        xout = _out_buffer(out, (nrun, len(np.ravel(tout)), self.n),
-                           "runs x output times x the state", inputs=(("psegs", psegs),))
-        st = np.zeros((nrun, len(RODAS_STATS)), dtype=np.int64)
-        codes = np.zeros(nrun, dtype=np.int32)
-        for k in range(nrun):
+        x0s, psegs, xout, st, codes = _batch_buffers(self, x0s, len(np.ravel(tseg)) - 1, psegs,
+                                                     len(np.ravel(tout)), len(RODAS_STATS),
+                                                     out)
+        for k in range(len(x0s)):
             xout[k], _, s, codes[k] = self.run(x0s[k], tseg, psegs[k], tout, rtol, atol,
                                                max_steps)
             st[k] = [s[name] for name in RODAS_STATS]

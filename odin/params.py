@@ -594,13 +594,19 @@ def output_every(dt, Ts) -> int:
     return max(1, int(round(ratio)))
 
 
+def whole_periods(T, Ts) -> int:
+    """The controller periods of Ts s in a run of T s: floor(T / Ts), a T that is a whole
+    number of periods to rounding counted whole (odin.sampled runs these periods)."""
+    return int(math.floor(T / Ts * (1 + 1e-12)))
+
+
 def output_samples(so, sample_time=None) -> float:
     """Number of output samples of a run, t_final / dt + 1 (it may be huge); for a
     sampled-data run (``sample_time`` Ts) one every output_every(dt, Ts) periods, and the
     last period."""
     if sample_time is None:
         return math.floor(so.t_final / so.dt + 1e-9) + 1
-    periods = math.floor(so.t_final / sample_time + 1e-9)
+    periods = whole_periods(so.t_final, sample_time)
     every = output_every(so.dt, sample_time)
     return periods // every + 1 + int(periods % every != 0)
 

@@ -54,8 +54,7 @@ def run(scenario: params.Scenario, lib: loader.Library = None, validate=True) ->
 def sample_times(scenario):
     """t_k = k Ts for k = 0 .. floor(t_final / Ts) (s)."""
     Ts, T = scenario.controller.sample_time, scenario.solver.t_final
-    n = int(math.floor(T / Ts * (1 + 1e-12)))
-    return np.arange(n + 1) * Ts
+    return np.arange(params.whole_periods(T, Ts) + 1) * Ts
 
 
 def commands(scenario, t):

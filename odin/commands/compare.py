@@ -107,9 +107,7 @@ def run(a):
         compare.compare(b, cont, scen, a.budget, a.n_mc, a.seed, tuned=given, boundaries=bnames,
                 acc=acc)
     except (KeyboardInterrupt, Exception) as e:
-        # Ctrl-C or SIGTERM; or one that landed inside a call of CasADi's Python layer, which
-        # turns it into another error (a SystemError, an AttributeError)
-        if not (isinstance(e, KeyboardInterrupt) or errors.interrupted()):
+        if not errors.is_interrupt(e):         # Ctrl-C or SIGTERM, also inside CasADi
             raise
         final, _ = _write(a, out, b, acc, cont, scen, bnames, time.perf_counter() - t0, False)
         raise errors.Interrupted(

@@ -424,15 +424,11 @@ def run(a):
             montecarlo.sweep(base, a.n, a.seed, a.radius, a.vary_gains, a.chunk, a.scheduler,
                   o.dir / "summary.csv", not a.no_progress, a.backend, into=rows, ranges=ranges,
                   start=len(rows), head=head if resumed else None)
-        except KeyboardInterrupt:     # Ctrl-C or SIGTERM (odin.errors)
-            raise errors.Interrupted(_keep_partial(o, meta, rows, a, out)) from None
         except montecarlo.SchedulerLost as e:
             raise errors.RunError(f"{e}; {_keep_partial(o, meta, rows, a, out)}") from None
-        except Exception:
-            if not errors.interrupted():
+        except (KeyboardInterrupt, Exception) as e:
+            if not errors.is_interrupt(e):     # Ctrl-C or SIGTERM, also inside CasADi
                 raise
-            # the interrupt landed inside a call of CasADi's Python layer, which turns it into
-            # another error (a SystemError, an AttributeError): the finished rows are kept
             raise errors.Interrupted(_keep_partial(o, meta, rows, a, out)) from None
         wall = time.perf_counter() - t0
         ok = [r for r in rows if montecarlo.finished(r)]
