@@ -120,8 +120,9 @@ def compile_harness(src, d, defines):
     gen = ROOT / "generated" / "tanh"
     obj = pathlib.Path(d) / "gen.o"
     if not obj.exists():
-        subprocess.run(["cc", *loader.CFLAGS[:2], "-c", str(gen / "odin_tanh.c"), "-o",
-                        str(obj)], check=True)
+        flags = [f for f in loader.CFLAGS if f != "-shared"]
+        subprocess.run(["cc", *flags, "-c", str(gen / "odin_tanh.c"), "-o", str(obj)],
+                       check=True)
     exe = pathlib.Path(d) / ("h_" + "_".join(defines))
     subprocess.run(["cc", "-O2", "-Wall", "-Wextra", "-Werror",
                     f'-DBENCH_HEADER="{gen / "odin_tanh.h"}"', *[f"-D{x}" for x in defines],

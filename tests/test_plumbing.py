@@ -128,6 +128,38 @@ def test_cache_key_follows_source_and_flags(monkeypatch, tmp_path):
     assert "-O1" in log.read_text().splitlines()[-1]
 
 
+def test_a_compiler_refusing_the_inlining_option_gets_the_portable_build(monkeypatch, tmp_path):
+    """A compiler that rejects -fno-semantic-interposition still builds the generated code,
+    with loader.PORTABLE; the default build has the option, and every generated function of it
+    gives the same numbers as the portable build's, bit for bit, at random inputs (inlining
+    CasADi's helpers changes where a product is computed, not the product)."""
+    import casadi as ca
+    real = loader.find_compiler()
+    fake = tmp_path / "cc"
+    fake.write_text("#!/bin/sh\nfor a in \"$@\"; do\n  if [ \"$a\" = -fno-semantic-interposition ];"
+                    " then\n    echo 'error: unrecognized option' >&2; exit 1\n  fi\ndone\n"
+                    f"exec {real} \"$@\"\n")
+    fake.chmod(0o755)
+
+    def built(compiler, cache):
+        path = loader.compile_library("tanh", compiler, tmp_path / cache)
+        return path, json.loads(path.with_name(path.name + ".json").read_text())["command"]
+
+    portable, cmd_p = built(str(fake), "a")
+    default, cmd_d = built(real, "b")
+    assert cmd_p.split()[1:] == list(loader.PORTABLE)
+    assert cmd_d.split()[1:] == list(loader.CFLAGS)
+    assert "-fno-semantic-interposition" in cmd_d
+    rng = np.random.default_rng(7)
+    functions = loader.manifest()["saturations"]["tanh"]["functions"]
+    for name in sorted(functions):
+        a, b = ca.external(name, str(portable)), ca.external(name, str(default))
+        for _ in range(20):
+            ins = [rng.normal(0, 3, a.size_in(i)) for i in range(a.n_in())]
+            for oa, ob in zip(a.call(ins), b.call(ins)):
+                np.testing.assert_array_equal(np.array(oa), np.array(ob), err_msg=name)
+
+
 # ---------------------------------------------------------------- switch samples
 
 def test_diagnostics_at_a_switch_use_the_segment_that_ends_there():
