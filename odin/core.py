@@ -402,8 +402,17 @@ def failure(what, where, names, state, err, result, advice):
 
 def _done(lib, scenario, ts, xs, stats, failed, who):
     t = np.asarray(ts, float)
-    result = evaluate(lib, scenario, t, np.asarray(xs, float),
-                      *segment_parameters(lib, scenario, t), stats, failed is None)
+    try:
+        result = evaluate(lib, scenario, t, np.asarray(xs, float),
+                          *segment_parameters(lib, scenario, t), stats, failed is None)
+    except Exception as e:
+        # Ctrl-C during the diagnostics; inside CasADi's Python layer (the serialized
+        # backend) it arrives as another error: every sample is computed, keep them
+        if not errors.is_interrupt(e):
+            raise
+        raise interrupted(lib, scenario, ts, xs) from None
+    except KeyboardInterrupt:
+        raise interrupted(lib, scenario, ts, xs) from None
     if failed is not None:
         t0, t1, xstart, err = failed
         raise failure(who, f"after t = {t0:g} s, within the segment ending at {t1:g} s",

@@ -29,10 +29,18 @@ def settling(t, e_max, tol=TOL):
 
 
 def bound_excursion(lo, hi, values):
-    """Largest distance (>= 0) by which ``values`` (rows x 3) leave [lo, hi] (N or N m)."""
+    """Largest distance (>= 0) by which ``values`` (rows x 3) leave [lo, hi] (N or N m); NaN
+    when a value is NaN."""
     values = np.asarray(values, float)
-    return float(max(0.0, (np.asarray(lo) - values.min(axis=0)).max(),
-                     (values.max(axis=0) - np.asarray(hi)).max()))
+    return excursion(lo, hi, values.min(axis=0), values.max(axis=0))
+
+
+def excursion(lo, hi, smallest, largest):
+    """Largest distance (>= 0) by which values whose smallest and largest (per column) are
+    ``smallest`` and ``largest`` leave [lo, hi]; NaN when any of them is NaN (Python's
+    max(0.0, nan) is 0.0: a NaN estimate would read as no excursion)."""
+    return float(np.max([0.0, np.max(np.asarray(lo) - smallest),
+                         np.max(largest - np.asarray(hi))]))
 
 
 def robustness(r) -> dict:

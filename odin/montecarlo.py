@@ -436,18 +436,18 @@ def _rows(scen, grid, emax, thmin, thmax, peak, ms, tlmin, tlmax):
         e = emax[k]
         b = s.bounds
         lo, hi = (np.array(v) for v in b.lo_hi())
-        exc = float(max(0.0, (lo - thmin[k]).max(), (thmax[k] - hi).max()))
         conv, t_settle = metrics.settling(grid, e, TOL)
         T = s.true_loads()                    # what the plant feels (the full model's too)
         L = np.array([T.tau_Eu, T.tau_Ev, T.tau_Er])
         rows.append(dict(converged=conv, t_settle=t_settle, final_max_error=float(e[-1]),
-                         max_bound_excursion=exc, peak_tau_u=float(peak[k, 0]),
+                         max_bound_excursion=metrics.excursion(lo, hi, thmin[k], thmax[k]),
+                         peak_tau_u=float(peak[k, 0]),
                          peak_tau_r=float(peak[k, 1]),
                          rms_position=float(math.sqrt(ms[k, 0])),
                          rms_heading=float(math.sqrt(ms[k, 1])), time_at_limit=0.0,
-                         max_load_excursion=float(max(0.0, (lo - L).max(), (L - hi).max())),
-                         max_estimate_error=float(max((tlmax[k] - L).max(),
-                                                      (L - tlmin[k]).max())),
+                         max_load_excursion=metrics.excursion(lo, hi, L, L),
+                         max_estimate_error=float(np.max([(tlmax[k] - L).max(),
+                                                          (L - tlmin[k]).max()])),
                          status="ok"))
     return rows
 

@@ -189,18 +189,35 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
                                            cmd, p, plan, t)
             stats = {"integrator": "cvodes"}
     except integrate.RunInterrupted as e:
-        # Ctrl-C: the periods completed kept, built as a failure in the next one keeps them
-        j = e.rows - 1
-        try:
-            _result(lib, scenario, plan, t, cmd, e.samples, e.extra, TC, order,
-                    (j, integrate.IntegratorError("interrupted", integrate.INTERRUPTED, j)),
-                    {"integrator": method})
-        except core.SimulationError as stopped:
-            raise core.InterruptedRun(f"interrupted at t = {t[j]:g} s; the samples before "
-                                      "are kept in this error's result",
-                                      stopped.result) from None
+        # Ctrl-C: the periods completed kept
+        raise _interrupted(lib, scenario, plan, t, cmd, e.samples, e.extra, TC, order,
+                           e.rows - 1, method) from None
+    try:
+        return _result(lib, scenario, plan, t, cmd, Z, A, TC, order, failed, stats)
+    except core.SimulationError:
         raise
-    return _result(lib, scenario, plan, t, cmd, Z, A, TC, order, failed, stats)
+    except Exception as e:
+        # Ctrl-C during the diagnostics; inside CasADi's Python layer (the serialized
+        # backend) it arrives as another error: the periods are computed, keep them
+        if not errors.is_interrupt(e):
+            raise
+        j = K if failed is None else failed[0]
+    except KeyboardInterrupt:
+        j = K if failed is None else failed[0]
+    raise _interrupted(lib, scenario, plan, t, cmd, Z, A, TC, order, j, method) from None
+
+
+def _interrupted(lib, scenario, plan, t, cmd, Z, A, TC, order, j, method):
+    """The InterruptedRun of a sampled run stopped after period j: its samples up to t[j],
+    built as a failure in the next period (which keeps them)."""
+    try:
+        _result(lib, scenario, plan, t, cmd, Z, A, TC, order,
+                (j, integrate.IntegratorError("interrupted", integrate.INTERRUPTED, j)),
+                {"integrator": method})
+    except core.SimulationError as stopped:
+        return core.InterruptedRun(f"interrupted at t = {t[j]:g} s; the samples before are "
+                                   "kept in this error's result", stopped.result)
+    raise AssertionError("a run built as a failure did not fail")
 
 
 def _cvodes_periods(F, z0, K, TC, cmd, p, plan, t):

@@ -55,3 +55,27 @@ def test_monte_carlo_row_counts_excursions_below_and_above_the_bounds():
         row = montecarlo._rows([s], grid, emax, thmin[None], thmax[None], np.zeros((1, 2)),
                                np.zeros((1, 2)), mid[None], mid[None])[0]
         assert row["max_bound_excursion"] == pytest.approx(want, abs=1e-12)
+
+
+def test_a_nan_estimate_is_not_read_as_no_excursion():
+    """A NaN among the estimates makes max_bound_excursion NaN, not 0 (Python's max(0.0, nan)
+    is 0.0), in a Monte Carlo row and in metrics.bound_excursion; a NaN among the second
+    half's estimates makes max_estimate_error NaN, on either side of the load."""
+    s = params.fast(t_final=1.0)
+    (lo, hi) = (np.array(v) for v in s.bounds.lo_hi())
+    mid = (lo + hi) / 2
+    nan = np.array([math.nan, mid[1], mid[2]])
+    grid, emax = np.array([0.0, 0.5, 1.0]), np.zeros((1, 3))
+
+    def row(thmin, thmax, tlmin, tlmax):
+        return montecarlo._rows([s], grid, emax, thmin[None], thmax[None], np.zeros((1, 2)),
+                                np.zeros((1, 2)), tlmin[None], tlmax[None])[0]
+
+    for thmin, thmax in ((nan, mid), (mid, nan)):
+        assert math.isnan(row(thmin, thmax, mid, mid)["max_bound_excursion"])
+    for tlmin, tlmax in ((nan, mid), (mid, nan)):
+        assert math.isnan(row(mid, mid, tlmin, tlmax)["max_estimate_error"])
+    assert row(mid, mid, mid, mid)["max_bound_excursion"] == 0.0
+    from odin import metrics
+    assert math.isnan(metrics.bound_excursion(lo, hi, np.array([mid, nan])))
+    assert metrics.bound_excursion(lo, hi, np.array([mid, hi + [0, 0, 2.0]])) == 2.0

@@ -178,3 +178,43 @@ def test_an_interrupt_inside_casadi_keeps_what_compare_finished(tmp_path, capsys
     err = capsys.readouterr().err
     assert rc == 130 and err.startswith("interrupted: 0 contenders tuned, 0 scenario runs"), err
     assert json.loads((out / "metadata.json").read_text())["complete"] is False
+
+
+@pytest.mark.parametrize("extra", [[], ["--sample-time", "0.05"],
+                                   ["--sample-time", "0.05", "--departure", "actuators.lag=0.05"]])
+def test_an_interrupt_inside_casadi_at_the_last_evaluation_keeps_the_samples(extra, tmp_path,
+                                                                              capsys,
+                                                                              monkeypatch):
+    """On the serialized backend the diagnostics and the cost of a finished run are CasADi
+    calls from Python; a Ctrl-C there arrived as a SystemError and `odin sim` said
+    "interrupted: nothing was written" although every sample was computed. Now they are
+    kept, marked incomplete, exit 130: all of them, equal to a clean run's."""
+    import json
+
+    import numpy as np
+
+    from odin import core
+    calls, real = [], core.evaluate
+
+    def evaluate(*a, **k):
+        calls.append(1)
+        if len(calls) == 1:        # the finished run's diagnostics
+            _casadi_swallows_the_interrupt()
+        return real(*a, **k)
+    base = ["--preset", "fast", "--t-final", "4", "--dt", "0.5", "--no-plot", "--backend",
+            "serialized", *extra]
+    monkeypatch.setattr(core, "evaluate", evaluate)
+    out = tmp_path / "o"
+    rc = sim_cmd.main(base + ["--out", str(out)])
+    monkeypatch.undo()
+    err = capsys.readouterr().err
+    assert rc == 130 and err == (f"interrupted: the samples up to t = 4 s are kept in {out} "
+                                 "(marked incomplete)\n"), err
+    assert len(calls) == 2
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["complete"] is False and meta["completed"]["t_end_s"] == 4.0
+    assert sim_cmd.main(base + ["--out", str(tmp_path / "clean")]) == 0
+    kept, clean = np.load(out / "timeseries.npz"), np.load(tmp_path / "clean" / "timeseries.npz")
+    assert len(kept["t"]) == len(clean["t"]) == 9
+    for name in ("t", "x", "V_Sigma"):
+        np.testing.assert_array_equal(kept[name], clean[name])

@@ -470,7 +470,7 @@ def run(a):
     if len(conv):
         print(f"settling time: median {np.median(ts):.3g} s, 95th percentile "
               f"{np.percentile(ts, 95):.3g} s, max {ts.max():.3g} s")
-    exc = max(r["max_bound_excursion"] for r in ok)
+    exc = np.max([r["max_bound_excursion"] for r in ok])   # NaN shows (Python's max hides it)
     print(f"largest excursion of an estimate outside its bounds: {exc:.3g}")
     worst = sorted(rows, key=lambda r: (r["converged"], -(r["t_settle"] if r["converged"]
                                                           else r["final_max_error"])))
