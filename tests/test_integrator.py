@@ -388,6 +388,50 @@ def test_compiler_refusing_native_options_gets_the_portable_build(tmp_path, monk
     np.testing.assert_array_equal(native, portable)
 
 
+_LIBRARIES = ("_c_library", "_py_library", "_rodas_library", "_py_rodas_library",
+              "_bdf_library", "_py_bdf_library", "_adams_library", "_py_adams_library")
+
+
+def _clear_integrator_libraries():
+    for name in _LIBRARIES:
+        getattr(integrate, name).cache_clear()
+
+
+def test_every_integrator_gives_the_portable_builds_numbers(tmp_path, monkeypatch):
+    """The four C integrators built with -march=native (contraction off) give the samples of
+    their portable build bit for bit on the Section 6 loop. -ffp-contract=off alone does not
+    promise it: GCC 12's vectorizer emits a fused vfmaddsub in CasADi's plant function in
+    spite of it (docs/speed.md), so a change of the C code or of the compiler could fuse a
+    product here too."""
+    real = loader.find_compiler()
+    fake = tmp_path / "cc"
+    fake.write_text("#!/bin/sh\nfor a in \"$@\"; do\n  if [ \"$a\" = -march=native ]; then\n"
+                    "    exit 1\n  fi\ndone\n"
+                    f"exec {real} \"$@\"\n")
+    fake.chmod(0o755)
+    lib = loader.library("tanh", "compiled")
+    runs = [(m, params.fast(t_final=20.0, integrator=m, feedback=fb))
+            for m, fb in (("dop853", "output"), ("adams", "output"), ("bdf", "state"),
+                          ("rodas", "state"))]
+    native = {m: core.simulate(s, lib) for m, s in runs}
+    monkeypatch.setattr(integrate, "_INSTANCES", {})
+    monkeypatch.setenv("ODIN_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", str(fake))
+    _clear_integrator_libraries()
+    try:
+        portable = {m: core.simulate(s, lib) for m, s in runs}
+        commands = [json.loads(pathlib.Path(p).read_text())["command"]
+                    for p in (tmp_path / "cache").glob("*/*.so.json")]
+    finally:
+        monkeypatch.undo()
+        _clear_integrator_libraries()      # the real cache's libraries, for the other tests
+        integrate._c_library()
+    assert len(commands) == 4 and not any("-march=native" in c for c in commands), commands
+    for m, _ in runs:
+        assert portable[m].stats["integrator"] == native[m].stats["integrator"] == m
+        np.testing.assert_array_equal(portable[m].x, native[m].x, err_msg=m)
+
+
 def test_the_time_origin_does_not_matter(tmp_path):
     """The same run from t0 = 0 to 1e7 (c_functions.check_time_origin): dop853 takes the
     step t_new - t a double can take, as SciPy's DOP853 does."""
