@@ -378,12 +378,13 @@ class InterruptedRun(errors.Interrupted):
         self.result = result
 
 
-def interrupted(lib, scenario, t, x):
+def interrupted(lib, scenario, t, x, stats=None):
     """The InterruptedRun of a run stopped after the samples (t, x) of its closed-loop state
-    (t[0] = 0, its initial state): their Result, diagnostics and cost evaluated."""
+    (t[0] = 0, its initial state): their Result, diagnostics and cost evaluated (``stats``:
+    the integrator's, when it finished)."""
     t = np.asarray(t, float)
     result = evaluate(lib, scenario, t, np.asarray(x, float),
-                      *segment_parameters(lib, scenario, t), {}, False)
+                      *segment_parameters(lib, scenario, t), stats or {}, False)
     return InterruptedRun(f"interrupted at t = {t[-1]:g} s; the samples before are kept in "
                           "this error's result", result)
 
@@ -410,9 +411,9 @@ def _done(lib, scenario, ts, xs, stats, failed, who):
         # backend) it arrives as another error: every sample is computed, keep them
         if not errors.is_interrupt(e):
             raise
-        raise interrupted(lib, scenario, ts, xs) from None
+        raise interrupted(lib, scenario, ts, xs, stats) from None
     except KeyboardInterrupt:
-        raise interrupted(lib, scenario, ts, xs) from None
+        raise interrupted(lib, scenario, ts, xs, stats) from None
     if failed is not None:
         t0, t1, xstart, err = failed
         raise failure(who, f"after t = {t0:g} s, within the segment ending at {t1:g} s",

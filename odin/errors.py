@@ -110,11 +110,13 @@ def interrupt_point():
 
 
 def is_interrupt(exc: BaseException) -> bool:
-    """True when ``exc`` is an interrupt: a KeyboardInterrupt, or any error raised after
-    SIGINT or SIGTERM arrived (CasADi's Python layer turns a KeyboardInterrupt raised inside
-    one of its calls into a SystemError, an AttributeError or a RuntimeError). A command that
-    keeps partial results catches both."""
-    return isinstance(exc, KeyboardInterrupt) or _INTERRUPT.is_set()
+    """True when ``exc`` is an interrupt: a KeyboardInterrupt, or any error raised while
+    ``watching_sigint`` is active after SIGINT or SIGTERM arrived (CasADi's Python layer turns
+    a KeyboardInterrupt raised inside one of its calls into a SystemError, an AttributeError or
+    a RuntimeError). A command that keeps partial results catches both. Outside a watch the
+    flag does not count: one left from an earlier interrupt must not turn a real error into
+    an interrupt."""
+    return isinstance(exc, KeyboardInterrupt) or (_WATCH_DEPTH[0] > 0 and _INTERRUPT.is_set())
 
 
 def reraise_if_interrupted(exc: BaseException):
@@ -410,7 +412,15 @@ def _run(main, argv, prog):
     try:
         try:
             with watching_sigint(), one_line_warnings(), solver_messages() as native:
-                rc = main(argv)
+                try:
+                    rc = main(argv)
+                except Exception as e:     # noqa: BLE001 - re-raised, or as what it was
+                    if is_interrupt(e):
+                        # Ctrl-C that arrived inside CasADi's Python layer comes out as
+                        # another error (SystemError, NotImplementedError from its argument
+                        # conversion): an interrupt
+                        raise KeyboardInterrupt from e
+                    raise
                 if sys.stdout is not None:   # None when started with stdout closed (>&-)
                     sys.stdout.flush()       # a closed pipe shows here, not at interpreter exit
         finally:
@@ -437,11 +447,6 @@ def _run(main, argv, prog):
             pass
         return EXIT_FAILED
     except Exception as e:       # noqa: BLE001 - this is the boundary
-        if is_interrupt(e):
-            # Ctrl-C that arrived inside CasADi's Python layer comes out as another error
-            # (SystemError, NotImplementedError from its argument conversion): an interrupt
-            _say(f"{interrupt_word()}: nothing was written")
-            return _interrupt_code()
         return _classify(e, prog, argv)
 
 

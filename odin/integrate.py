@@ -263,25 +263,14 @@ def _build(src, code, name):
                                   "cvodes")
     native = CFLAGS[:1] + NATIVE + (f"-DODIN_CPU={_cpu_id()}",) + CFLAGS[1:]
     try:
-        return _compile_first(src, code, name, compiler, None, (native, CFLAGS))
+        return loader.compile_first(src, code, name, compiler, None, (native, CFLAGS))
     except OSError as e:
         second = loader.fallback_cache_dir()
         reason = f"{e.strerror or e}{': ' + str(e.filename) if e.filename else ''}"
         warnings.warn(f"the cache folder {loader.cache_dir()} cannot be used ({reason}): "
                       f"compiling the integrator into {second} instead (set ODIN_CACHE to "
                       "choose another)", loader.CacheWarning, stacklevel=4)
-        return _compile_first(src, code, name, compiler, second, (native, CFLAGS))
-
-
-def _compile_first(src, code, name, compiler, base, flag_sets):
-    """The library of the first of ``flag_sets`` the compiler accepts (the last one's error
-    otherwise)."""
-    for i, flags in enumerate(flag_sets):
-        try:
-            return loader.compile_source(src, code, name, compiler, base, flags)
-        except loader.CompileError:
-            if i == len(flag_sets) - 1:
-                raise
+        return loader.compile_first(src, code, name, compiler, second, (native, CFLAGS))
 
 
 def _cpu_id() -> str:

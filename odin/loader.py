@@ -69,7 +69,9 @@ class NotGeneratedError(errors.InputError, ValueError):
 
 
 class CompileError(errors.RunError):
-    """The C compiler failed; the message holds its command and output."""
+    """The C compiler failed; the message holds its command and output (``output``: what the
+    compiler printed)."""
+    output = ""
 
 
 class CacheWarning(UserWarning):
@@ -213,14 +215,56 @@ def compile_library(saturation: str, compiler: str, base: pathlib.Path = None) -
     entry = manifest()["saturations"][saturation]
     src = generated_dir() / saturation / entry["sources"][0]
     code = verified_bytes(src, entry.get("sources_sha256", {}).get(src.name))
+    return compile_first(src, code, entry["library"], compiler, base, (CFLAGS, PORTABLE),
+                         functions=sorted(entry["functions"]))
+
+
+REFUSED = "refused.json"    # in a cache folder: the compiler refused that folder's options
+
+
+def compile_first(src, code, name, compiler, base, flag_sets, functions=()):
+    """compile_source with the first of ``flag_sets`` the compiler takes. A set is given up
+    for the next one when the compiler's output names one of its options that the next set
+    lacks (the compiler refuses them); the refusal is recorded in that set's cache folder with
+    the compiler's identity, so that later processes go straight to the next set until the
+    compiler changes. Any other failure is raised as it is."""
+    base = cache_dir() if base is None else base
+    for flags, then in zip(flag_sets, flag_sets[1:]):
+        if flags == then:
+            continue
+        record = base / _cache_key(code, compiler, flags) / REFUSED
+        if _refused(record, compiler):
+            continue
+        try:
+            return compile_source(src, code, name, compiler, base, flags, functions)
+        except CompileError as e:
+            named = {f.split("=")[0] for f in flags if f not in then}
+            if not any(o in e.output for o in named):
+                raise
+            with contextlib.suppress(OSError):   # only an optimization: tried again next time
+                record.write_text(json.dumps(dict(_compiler_identity(compiler),
+                                                  output=e.output[-2000:]), indent=1) + "\n")
+    return compile_source(src, code, name, compiler, base, flag_sets[-1], functions)
+
+
+def _compiler_identity(compiler) -> dict:
+    path = os.path.realpath(compiler)
+    st = os.stat(path)
+    return {"compiler": path, "size": st.st_size, "mtime_ns": st.st_mtime_ns}
+
+
+def _refused(record, compiler) -> bool:
     try:
-        return compile_source(src, code, entry["library"], compiler, base,
-                              functions=sorted(entry["functions"]))
-    except CompileError:
-        if CFLAGS == PORTABLE:
-            raise
-    return compile_source(src, code, entry["library"], compiler, base, PORTABLE,
-                          functions=sorted(entry["functions"]))
+        rec = json.loads(record.read_text())
+        return {k: rec.get(k) for k in ("compiler", "size", "mtime_ns")} == \
+            _compiler_identity(compiler)
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _cache_key(code: bytes, compiler: str, flags) -> str:
+    cmd_id = " ".join((os.path.basename(compiler),) + tuple(flags))
+    return hashlib.sha256(code + b"\0" + cmd_id.encode()).hexdigest()[:24]
 
 
 def compile_source(src: pathlib.Path, code: bytes, name: str, compiler: str,
@@ -233,9 +277,8 @@ def compile_source(src: pathlib.Path, code: bytes, name: str, compiler: str,
     ``name``, the ``functions`` it exports), checked before it is loaded."""
     flags = CFLAGS if flags is None else flags
     cmd_id = " ".join((os.path.basename(compiler),) + tuple(flags))
-    key = hashlib.sha256(code + b"\0" + cmd_id.encode()).hexdigest()[:24]
     base = cache_dir() if base is None else base
-    target = base / key / f"{name}.so"
+    target = base / _cache_key(code, compiler, flags) / f"{name}.so"
     identity = dict(source_sha256=_sha256(code), name=name, functions=sorted(functions))
     if cached_library_ok(target, **identity):
         return target
@@ -265,11 +308,13 @@ def compile_source(src: pathlib.Path, code: bytes, name: str, compiler: str,
             proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
                 said = (proc.stdout + proc.stderr).strip()
-                raise CompileError(f"compiling {src.name} failed: {compiler} exited "
+                err = CompileError(f"compiling {src.name} failed: {compiler} exited "
                                    f"{proc.returncode}{'' if said else ' with no output'}; "
                                    "check CC (or install gcc), or run with --backend "
                                    f"serialized (the command: {' '.join(cmd)})"
                                    + (f"; its output:\n{said}" if said else ""))
+                err.output = said
+                raise err
             data = pathlib.Path(tmp).read_bytes()
             if not _looks_like_library(data):
                 raise CompileError(

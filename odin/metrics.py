@@ -38,9 +38,9 @@ def bound_excursion(lo, hi, values):
 def excursion(lo, hi, smallest, largest):
     """Largest distance (>= 0) by which values whose smallest and largest (per column) are
     ``smallest`` and ``largest`` leave [lo, hi]; NaN when any of them is NaN (Python's
-    max(0.0, nan) is 0.0: a NaN estimate would read as no excursion)."""
+    max(0.0, nan) is 0.0: a NaN estimate would read as no excursion); never -0.0."""
     return float(np.max([0.0, np.max(np.asarray(lo) - smallest),
-                         np.max(largest - np.asarray(hi))]))
+                         np.max(largest - np.asarray(hi))])) + 0.0
 
 
 def robustness(r) -> dict:

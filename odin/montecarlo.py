@@ -217,7 +217,12 @@ def _pipeline(lib, s):
     tl = th[:, late[0]:late[-1] + 1]
     tlmin = ca.vertcat(*[ca.mmin(tl[i, :]) for i in range(3)])
     tlmax = ca.vertcat(*[ca.mmax(tl[i, :]) for i in range(3)])
-    run = ca.Function("run", [x0] + ps + pd, [emax, thmin, thmax, peak, ms, tlmin, tlmax])
+    # fmax, mmin and mmax pass over a NaN: the sum of every value reduced here is NaN or
+    # infinite when one of them is (x - x would say so exactly, but CasADi simplifies it to
+    # 0), and such a run is reported, not summarized
+    nonfinite = sum(ca.sum2(ca.sum1(v)) for v in (out[dn.index("errors")], th, tau))
+    run = ca.Function("run", [x0] + ps + pd,
+                      [emax, thmin, thmax, peak, ms, tlmin, tlmax, nonfinite])
     _WORKER[key] = (fname, dname, grid, segs, run, {})
     return _WORKER[key]
 
@@ -301,10 +306,12 @@ def _integrate(lib, scen, threads=None):
              for _, _, cmd, tau_rd in segs]
     args += [np.column_stack([core.parameter_vector(lib, dname, s, cmd, tau_rd) for s in scen])
              for _, _, cmd, tau_rd in segs]
-    emax, thmin, thmax, peak, ms, tlmin, tlmax = (np.array(o) for o in
-                                                  _mapped(pipe, n, threads)(*args))
+    emax, thmin, thmax, peak, ms, tlmin, tlmax, nonfinite = (
+        np.array(o) for o in _mapped(pipe, n, threads)(*args))
     if not (np.all(np.isfinite(emax)) and np.all(np.isfinite(peak))):
         raise RuntimeError("non-finite state")
+    if not np.all(np.isfinite(nonfinite)):
+        raise RuntimeError("non-finite diagnostics")
     return _rows(scen, grid, emax[0].reshape(n, len(grid)), thmin.T, thmax.T, peak.T, ms.T,
                  tlmin.T, tlmax.T)
 

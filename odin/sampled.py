@@ -191,7 +191,7 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
     except integrate.RunInterrupted as e:
         # Ctrl-C: the periods completed kept
         raise _interrupted(lib, scenario, plan, t, cmd, e.samples, e.extra, TC, order,
-                           e.rows - 1, method) from None
+                           e.rows - 1, {"integrator": method}) from None
     try:
         return _result(lib, scenario, plan, t, cmd, Z, A, TC, order, failed, stats)
     except core.SimulationError:
@@ -204,16 +204,15 @@ def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=Tru
         j = K if failed is None else failed[0]
     except KeyboardInterrupt:
         j = K if failed is None else failed[0]
-    raise _interrupted(lib, scenario, plan, t, cmd, Z, A, TC, order, j, method) from None
+    raise _interrupted(lib, scenario, plan, t, cmd, Z, A, TC, order, j, stats) from None
 
 
-def _interrupted(lib, scenario, plan, t, cmd, Z, A, TC, order, j, method):
+def _interrupted(lib, scenario, plan, t, cmd, Z, A, TC, order, j, stats):
     """The InterruptedRun of a sampled run stopped after period j: its samples up to t[j],
-    built as a failure in the next period (which keeps them)."""
+    built as a failure in the next period (which keeps them); ``stats`` the integrator's."""
     try:
         _result(lib, scenario, plan, t, cmd, Z, A, TC, order,
-                (j, integrate.IntegratorError("interrupted", integrate.INTERRUPTED, j)),
-                {"integrator": method})
+                (j, integrate.IntegratorError("interrupted", integrate.INTERRUPTED, j)), stats)
     except core.SimulationError as stopped:
         return core.InterruptedRun(f"interrupted at t = {t[j]:g} s; the samples before are "
                                    "kept in this error's result", stopped.result)

@@ -79,3 +79,38 @@ def test_a_nan_estimate_is_not_read_as_no_excursion():
     from odin import metrics
     assert math.isnan(metrics.bound_excursion(lo, hi, np.array([mid, nan])))
     assert metrics.bound_excursion(lo, hi, np.array([mid, hi + [0, 0, 2.0]])) == 2.0
+
+
+def test_a_nan_diagnostic_in_the_cvodes_sweep_is_reported_not_summarized(monkeypatch):
+    """The mapped CVODES pipeline reduces the estimates with CasADi's mmin and mmax, which
+    pass over a NaN (all NaN gives +inf and -inf, an excursion of 0): estimates that are NaN
+    at every sample made a row of 'ok' with no excursion. Now such a run is an integrator
+    failure naming the diagnostics, as a non-finite state is."""
+    import casadi as ca
+
+    from odin import loader
+    lib = loader.library("tanh", "compiled")
+    real = lib.function("diagnostics_of")
+    k = [n for n, _ in lib.entry["functions"]["diagnostics_of"]["outputs"]].index("tau_hat")
+    ins = [ca.MX.sym(real.name_in(i), real.sparsity_in(i)) for i in range(real.n_in())]
+    outs = list(real(*ins))
+    outs[k] = outs[k] + ca.sqrt(-1 - ca.fabs(ins[0][0]))         # NaN at every sample
+    poisoned = ca.Function("diagnostics_of", ins, outs)
+    monkeypatch.setattr(lib, "function",
+                        lambda name: poisoned if name == "diagnostics_of" else
+                        loader.Library.function(lib, name))
+    monkeypatch.setattr(loader, "library", lambda *a, **kw: lib)
+    monkeypatch.setattr(montecarlo, "_WORKER", {})
+    base = params.fast().replace(solver={"t_final": 1.0, "dt": 0.5, "integrator": "cvodes"})
+    rows = montecarlo.run_chunk(montecarlo._as_dict(base), [0, 1], 0, 5.0, False, "tanh",
+                                "auto")
+    assert [r["status"] for r in rows] == ["integrator failure: non-finite diagnostics"] * 2
+
+
+def test_an_excursion_is_never_negative_zero():
+    """A bound of exactly 0 and a value of -0.0 made np.max give -0.0 (Python's max gave
+    0.0): the excursion, none, is +0.0, so the CSV's bytes do not depend on a zero's sign."""
+    from odin import metrics
+    got = metrics.bound_excursion([-1.0, -1.0, -1.0], [0.0, 1.0, 1.0],
+                                  np.array([[-0.5, 0.0, 0.0], [-0.0, 0.0, 0.0]]))
+    assert got == 0.0 and math.copysign(1.0, got) == 1.0

@@ -406,6 +406,7 @@ def test_every_integrator_gives_the_portable_builds_numbers(tmp_path, monkeypatc
     real = loader.find_compiler()
     fake = tmp_path / "cc"
     fake.write_text("#!/bin/sh\nfor a in \"$@\"; do\n  if [ \"$a\" = -march=native ]; then\n"
+                    "    echo \"cc: error: unrecognized command-line option '-march=native'\" >&2\n"
                     "    exit 1\n  fi\ndone\n"
                     f"exec {real} \"$@\"\n")
     fake.chmod(0o755)

@@ -129,35 +129,60 @@ def test_cache_key_follows_source_and_flags(monkeypatch, tmp_path):
 
 
 def test_a_compiler_refusing_the_inlining_option_gets_the_portable_build(monkeypatch, tmp_path):
-    """A compiler that rejects -fno-semantic-interposition still builds the generated code,
-    with loader.PORTABLE; the default build has the option, and every generated function of it
-    gives the same numbers as the portable build's, bit for bit, at random inputs (inlining
-    CasADi's helpers changes where a product is computed, not the product)."""
+    """A compiler that rejects -fno-semantic-interposition (saying so, as gcc and clang do)
+    still builds the generated code, with loader.PORTABLE, and the refusal is remembered: the
+    next build (another process) does not ask again. The default build has the option, and
+    every generated function of it, the Jacobians too, gives the same bits as the portable
+    build's at random inputs (inlining CasADi's helpers changes where a product is computed,
+    not the product). A compiler that fails for another reason fails once, with its error."""
     import casadi as ca
     real = loader.find_compiler()
-    fake = tmp_path / "cc"
-    fake.write_text("#!/bin/sh\nfor a in \"$@\"; do\n  if [ \"$a\" = -fno-semantic-interposition ];"
-                    " then\n    echo 'error: unrecognized option' >&2; exit 1\n  fi\ndone\n"
-                    f"exec {real} \"$@\"\n")
-    fake.chmod(0o755)
+    log = tmp_path / "calls"
+
+    def fake(name, says):
+        cc = tmp_path / name
+        cc.write_text(f"#!/bin/sh\necho \"$@\" >> {log}\nfor a in \"$@\"; do\n"
+                      "  if [ \"$a\" = -fno-semantic-interposition ]; then\n"
+                      f"    echo \"{says}\" >&2; exit 1\n  fi\ndone\nexec {real} \"$@\"\n")
+        cc.chmod(0o755)
+        return str(cc)
 
     def built(compiler, cache):
         path = loader.compile_library("tanh", compiler, tmp_path / cache)
         return path, json.loads(path.with_name(path.name + ".json").read_text())["command"]
 
-    portable, cmd_p = built(str(fake), "a")
+    refusing = fake("cc", "cc: error: unrecognized command-line option "
+                          "'-fno-semantic-interposition'")
+    portable, cmd_p = built(refusing, "a")
+    assert len(log.read_text().splitlines()) == 2          # refused, then PORTABLE
+    assert built(refusing, "a")[0] == portable
+    assert len(log.read_text().splitlines()) == 2, "the refusal is asked again"
     default, cmd_d = built(real, "b")
     assert cmd_p.split()[1:] == list(loader.PORTABLE)
     assert cmd_d.split()[1:] == list(loader.CFLAGS)
     assert "-fno-semantic-interposition" in cmd_d
+    broken = fake("gcc", "cc1: internal compiler error: Segmentation fault")
+    log.unlink()
+    with pytest.raises(loader.CompileError, match="internal compiler error") as e:
+        loader.compile_library("tanh", broken, tmp_path / "c")
+    assert "-fno-semantic-interposition" in str(e.value)          # the first command's error
+    assert len(log.read_text().splitlines()) == 1
     rng = np.random.default_rng(7)
-    functions = loader.manifest()["saturations"]["tanh"]["functions"]
-    for name in sorted(functions):
-        a, b = ca.external(name, str(portable)), ca.external(name, str(default))
+    names = sorted(loader.manifest()["saturations"]["tanh"]["functions"])
+    names += [f"jac_{n}" for n in names]
+    compared = 0
+    for name in names:
+        try:
+            a, b = ca.external(name, str(portable)), ca.external(name, str(default))
+        except RuntimeError:        # not every function has an exported Jacobian
+            continue
+        compared += 1
         for _ in range(20):
             ins = [rng.normal(0, 3, a.size_in(i)) for i in range(a.n_in())]
             for oa, ob in zip(a.call(ins), b.call(ins)):
-                np.testing.assert_array_equal(np.array(oa), np.array(ob), err_msg=name)
+                bits_a, bits_b = (np.array(o, dtype=float).view(np.uint64) for o in (oa, ob))
+                np.testing.assert_array_equal(bits_a, bits_b, err_msg=name)
+    assert compared == 26
 
 
 # ---------------------------------------------------------------- switch samples

@@ -218,3 +218,114 @@ def test_an_interrupt_inside_casadi_at_the_last_evaluation_keeps_the_samples(ext
     assert len(kept["t"]) == len(clean["t"]) == 9
     for name in ("t", "x", "V_Sigma"):
         np.testing.assert_array_equal(kept[name], clean[name])
+
+
+def _sigint_swallowed():
+    """A real SIGINT whose KeyboardInterrupt CasADi's argument conversion clears: the call
+    carries on and returns, only the flag says it came."""
+    import os
+    import signal
+    import time
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)
+    except KeyboardInterrupt:
+        return
+    raise AssertionError("SIGINT did not arrive")
+
+
+@pytest.mark.parametrize("where, how, says", [
+    ("time_constant", "swallowed", "while computing the summary"),
+    ("time_constant", "as another error", "while computing the summary"),
+    ("write_files", "mid-way", "while writing the samples"),
+    ("draw_here", "after a partial fig2.png", "while drawing the figure")])
+def test_an_interrupt_after_the_run_keeps_the_samples(where, how, says, tmp_path, capsys,
+                                                      monkeypatch):
+    """After the run `odin sim` still computes the summary's time constant (CasADi calls from
+    Python), writes the files and draws the figure, most of a short run's time; a Ctrl-C there
+    said "interrupted: nothing was written", or went unnoticed and exited 0 when CasADi
+    swallowed it. Now the samples are kept, whole and equal to a clean run's, marked
+    incomplete, exit 130, and what the interrupt stopped leaves no partial file."""
+    import json
+    import os
+    import pathlib
+    import signal
+
+    import numpy as np
+
+    from odin import output, render
+    from odin import summary as summary_mod
+    target = {"time_constant": summary_mod, "write_files": output, "draw_here": render}[where]
+    real = getattr(target, where)
+
+    def step(*a, **k):
+        if how == "swallowed":          # at the end, where nothing else would look
+            done = real(*a, **k)
+            _sigint_swallowed()
+            return done
+        if where == "write_files":
+            os.kill(os.getpid(), signal.SIGINT)       # held until the files are whole
+            return real(*a, **k)
+        if where == "draw_here":
+            pathlib.Path(f"{a[1]}.png").write_bytes(b"\x89PNG partial")
+        _casadi_swallows_the_interrupt()
+    monkeypatch.setattr(target, where, step)
+    base = ["--preset", "fast", "--t-final", "4", "--dt", "0.5"]
+    plot = [] if where == "draw_here" else ["--no-plot"]
+    out = tmp_path / "o"
+    rc = sim_cmd.main(base + plot + ["--out", str(out)])
+    monkeypatch.undo()
+    err = capsys.readouterr().err
+    assert rc == 130 and err == (f"interrupted: the samples up to t = 4 s are kept in {out} "
+                                 f"(marked incomplete; interrupted after the run, {says})\n"), err
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["complete"] is False and meta["completed"]["t_end_s"] == 4.0
+    assert not list(out.glob("fig2*"))
+    assert sim_cmd.main(base + ["--no-plot", "--out", str(tmp_path / "clean")]) == 0
+    for name in ("timeseries.npz", "timeseries.csv"):
+        if name.endswith(".npz"):
+            kept, clean = np.load(out / name), np.load(tmp_path / "clean" / name)
+            for k in ("t", "x", "V_Sigma"):
+                np.testing.assert_array_equal(kept[k], clean[k])
+        else:
+            assert (out / name).read_bytes() == (tmp_path / "clean" / name).read_bytes()
+
+
+def test_a_flag_left_from_an_earlier_interrupt_does_not_turn_an_error_into_one(monkeypatch):
+    """errors.is_interrupt counts the signal's flag only while a watch is active: with a flag
+    left set (an earlier Ctrl-C, handled) and no watch, an error in the diagnostics is that
+    error, in the sampled loop and in a run on a worker thread, not an interrupted run."""
+    import threading
+
+    from odin import core, errors, params, sampled
+    calls, real = [], core.evaluate
+
+    def evaluate(*a, **k):
+        calls.append(1)
+        if len(calls) == 1:
+            raise MemoryError("the diagnostics' arrays")
+        return real(*a, **k)
+    monkeypatch.setattr(core, "evaluate", evaluate)
+    errors._INTERRUPT.set()
+    try:
+        s = params.fast(t_final=1.0, dt=0.5).replace(controller={"sample_time": 0.05})
+        # caught as BaseException: an InterruptedRun is a KeyboardInterrupt, which would stop
+        # pytest instead of failing the test
+        assert isinstance(_raised(lambda: sampled.simulate(s)), MemoryError)
+        calls.clear()
+        got = []
+        worker = threading.Thread(target=lambda: got.append(_raised(
+            lambda: core.simulate(params.fast(t_final=1.0, dt=0.5)))))
+        worker.start()
+        worker.join()
+        assert isinstance(got[0], MemoryError), got
+    finally:
+        errors._INTERRUPT.clear()
+
+
+def _raised(call):
+    try:
+        call()
+    except BaseException as e:       # noqa: BLE001 - what the thread saw
+        return e
+    return None

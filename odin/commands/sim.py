@@ -18,6 +18,7 @@ if __name__ == "__main__":
 
 import contextlib  # noqa: E402
 import pathlib  # noqa: E402
+import shutil  # noqa: E402
 import textwrap  # noqa: E402
 import time  # noqa: E402
 
@@ -102,45 +103,84 @@ def run(args):
         except core.InterruptedRun as e:   # Ctrl-C: the samples before it written, no figure
             stopped, result = e, e.result
         wall = time.perf_counter() - t0
-        tc = None if stopped is not None else summary_mod.time_constant(lib, s)
-        names = [p.name for p in output.write_files(result, o.dir, args.format,
-                                                    command=cli.command_line(args))]
+        # after the run an interrupt keeps the samples all the same: what it stops is not made
+        # (its partial files removed), the set is marked incomplete
+        late = []
+
+        def unless_interrupted(what, step):
+            if stopped is not None:     # interrupted in the run: its flag stays set
+                return step()
+            if late:
+                return None
+            before = set(o.dir.iterdir())
+            try:
+                done = step()
+                errors.interrupt_point()    # one that CasADi's Python layer swallowed
+                return done
+            except Exception as e:          # inside CasADi's Python layer: another error
+                if not errors.is_interrupt(e):
+                    raise
+            except KeyboardInterrupt:
+                pass
+            for f in set(o.dir.iterdir()) - before:
+                shutil.rmtree(f) if f.is_dir() else f.unlink()
+            late.append(what)
+            return None
+
+        tc = None if stopped is not None else unless_interrupted(
+            "while computing the summary", lambda: summary_mod.time_constant(lib, s))
+        try:
+            with errors.deferred_sigint():      # the samples' files whole
+                names = [p.name for p in output.write_files(result, o.dir, args.format,
+                                                            command=cli.command_line(args))]
+        except KeyboardInterrupt:
+            late.append(late[0] if late else "while writing the samples")
         if not args.no_plot and stopped is None:
-            data = render.figure_data(result, render.title(s, cli.source(args), tc),
-                                      north_east=args.north_east)
-            stem = o.dir / "fig2"
-            # without a process started before NumPy was imported there is no time to gain
-            # from one (measured): draw here
-            paths = None
-            if figure is not None:
-                try:
-                    paths = figure.draw(data, stem, pdf=args.pdf)
-                except (render.RenderTimeout, render.RenderDied) as e:   # draw it here
-                    print(f"warning: {e}; drawing the figure in this process",
-                          file=sys.stderr)
-            if paths is None:
-                paths = render.draw_here(data, stem, pdf=args.pdf)
-            names += [pathlib.Path(p).name for p in paths]
+            def draw():
+                data = render.figure_data(result, render.title(s, cli.source(args), tc),
+                                          north_east=args.north_east)
+                stem = o.dir / "fig2"
+                # without a process started before NumPy was imported there is no time to
+                # gain from one (measured): draw here
+                paths = None
+                if figure is not None:
+                    try:
+                        paths = figure.draw(data, stem, pdf=args.pdf)
+                    except (render.RenderTimeout, render.RenderDied) as e:
+                        errors.interrupt_point()    # the signal reached its process too
+                        print(f"warning: {e}; drawing the figure in this process",
+                              file=sys.stderr)
+                if paths is None:
+                    paths = render.draw_here(data, stem, pdf=args.pdf)
+                return [pathlib.Path(p).name for p in paths]
+            names += unless_interrupted("while drawing the figure", draw) or []
         if args.animate and stopped is None:
-            from .. import animate
-            names.append(pathlib.Path(animate.save(result, o.dir / "path",
-                                                   north_east=args.north_east)).name)
+            def animation():
+                from .. import animate
+                return [pathlib.Path(animate.save(result, o.dir / "path",
+                                                  north_east=args.north_east)).name]
+            names += unless_interrupted("while drawing the animation", animation) or []
         # --- a mission's results (odin.mission) ---
-        plan, mission_meta = getattr(args, "_mission_plan", None), {}
+        plan, mission_meta, mission_report = getattr(args, "_mission_plan", None), {}, None
         if plan is not None:
-            more, mission_meta["mission"], mission_report = mission.write_outputs(
-                result, plan, o.dir, plot=not args.no_plot, title=cli.source(args))
-            names += more
+            def mission_files():
+                return mission.write_outputs(result, plan, o.dir, plot=not args.no_plot,
+                                             title=cli.source(args))
+            made = unless_interrupted("while writing the mission's files", mission_files)
+            if made is not None:
+                more, mission_meta["mission"], mission_report = made
+                names += more
         # --- end of the mission hook ---
         requested, completed = output.run_progress(result)
         meta = cli.metadata(args, **output.metadata(result, wall, lib), **mission_meta)
-        final = o.commit(mission.compact_metadata(meta, plan) if plan is not None else meta,
-                         result.complete, requested, completed)
-    if stopped is not None:
+        final = o.commit(mission.compact_metadata(meta, plan) if mission_meta else meta,
+                         result.complete and not late, requested, completed)
+    if stopped is not None or late:
         raise errors.Interrupted(
             f"the samples up to t = {result.t[-1]:g} s are kept in {final} (marked "
-            "incomplete)" + ("" if final == out else
-                             f", the complete previous results in {out} are unchanged"))
+            "incomplete" + (f"; interrupted after the run, {late[0]}" if late else "")
+            + ")" + ("" if final == out else
+                     f", the complete previous results in {out} are unchanged"))
     print(summary_mod.summary(result, wall, tc))
     if plan is not None:
         print(mission.summary_text(mission_report, plan))
