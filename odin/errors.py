@@ -121,8 +121,8 @@ def is_interrupt(exc: BaseException) -> bool:
 
 def reraise_if_interrupted(exc: BaseException):
     """Raise KeyboardInterrupt (from ``exc``) when ``exc`` is CasADi's RuntimeError for an
-    interrupt, not an integrator failure."""
-    if _INTERRUPT.is_set():
+    interrupt, not an integrator failure (is_interrupt: the flag counts inside a watch)."""
+    if is_interrupt(exc):
         raise KeyboardInterrupt("interrupted during integration") from exc
 
 

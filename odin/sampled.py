@@ -145,7 +145,13 @@ def check_substeps(c: params.Controller, lib: loader.Library):
 
 def simulate(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
     """Sampled-data run of ``scenario`` (controller.sample_time set), with the departures of
-    its tables; diagnostics at the samples on the output grid (output_indices)."""
+    its tables; diagnostics at the samples on the output grid (output_indices). Ctrl-C raises
+    KeyboardInterrupt (core.InterruptedRun with the periods finished), as core.simulate."""
+    with errors.watching_sigint():
+        return _simulate(scenario, lib, validate)
+
+
+def _simulate(scenario, lib, validate):
     if validate:
         params.validate(scenario)
     c, so = scenario.controller, scenario.solver

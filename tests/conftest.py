@@ -49,8 +49,14 @@ def one_line_error(capsys):
 @contextlib.contextmanager
 def keep_interrupt_flag():
     """In place of errors.watching_sigint: a test sets the interrupt flag itself and it
-    stays set through the command."""
-    yield
+    stays set through the command (a watch is active, as with the real one, which would
+    clear the flag when it starts)."""
+    from odin import errors
+    errors._WATCH_DEPTH[0] += 1
+    try:
+        yield
+    finally:
+        errors._WATCH_DEPTH[0] -= 1
 
 
 def staging_rows(parent, more_than=8):

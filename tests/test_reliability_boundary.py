@@ -4,6 +4,7 @@ import errno
 
 import numpy as np
 import pytest
+from conftest import keep_interrupt_flag
 
 from odin import core, errors, loader, params, scenario
 
@@ -111,19 +112,11 @@ def test_interrupt_flag_is_not_an_integrator_failure(monkeypatch):
         def stats(self):
             return {}
     monkeypatch.setattr(core, "segment_integrator", lambda *a, **k: Interrupted())
-    monkeypatch.setattr(errors, "watching_sigint", _no_clear_watch)
+    monkeypatch.setattr(errors, "watching_sigint", keep_interrupt_flag)
     with pytest.raises(KeyboardInterrupt):
         core.simulate(params.paper(t_final=1.0).replace(solver={"integrator": "cvodes"}))
     assert calls == [1]
     errors._INTERRUPT.clear()
-
-
-from contextlib import contextmanager  # noqa: E402
-
-
-@contextmanager
-def _no_clear_watch():
-    yield
 
 
 class _FullDisk:

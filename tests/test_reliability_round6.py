@@ -303,7 +303,7 @@ def test_a_flag_left_from_an_earlier_interrupt_does_not_turn_an_error_into_one(m
     def evaluate(*a, **k):
         calls.append(1)
         if len(calls) == 1:
-            raise MemoryError("the diagnostics' arrays")
+            raise ValueError("the diagnostics' arrays")
         return real(*a, **k)
     monkeypatch.setattr(core, "evaluate", evaluate)
     errors._INTERRUPT.set()
@@ -311,14 +311,14 @@ def test_a_flag_left_from_an_earlier_interrupt_does_not_turn_an_error_into_one(m
         s = params.fast(t_final=1.0, dt=0.5).replace(controller={"sample_time": 0.05})
         # caught as BaseException: an InterruptedRun is a KeyboardInterrupt, which would stop
         # pytest instead of failing the test
-        assert isinstance(_raised(lambda: sampled.simulate(s)), MemoryError)
+        assert isinstance(_raised(lambda: sampled.simulate(s)), ValueError)
         calls.clear()
         got = []
         worker = threading.Thread(target=lambda: got.append(_raised(
             lambda: core.simulate(params.fast(t_final=1.0, dt=0.5)))))
         worker.start()
         worker.join()
-        assert isinstance(got[0], MemoryError), got
+        assert isinstance(got[0], ValueError), got
     finally:
         errors._INTERRUPT.clear()
 
@@ -329,3 +329,68 @@ def _raised(call):
     except BaseException as e:       # noqa: BLE001 - what the thread saw
         return e
     return None
+
+
+def test_a_cvodes_failure_after_an_earlier_interrupt_is_a_failure():
+    """CasADi's RuntimeError is taken for an interrupt only while a watch is active and its
+    flag is set: with a flag left from an earlier, handled interrupt and no watch (a library
+    call on a worker thread) it is the integrator failure it says, which the callers salvage
+    and report; inside a watch it is the interrupt."""
+    import threading
+
+    from conftest import keep_interrupt_flag
+
+    from odin import errors
+    failure = RuntimeError('CVode returned "CV_CONV_FAILURE"')
+    errors._INTERRUPT.set()
+    try:
+        got = []
+        worker = threading.Thread(target=lambda: got.append(_raised(
+            lambda: errors.reraise_if_interrupted(failure))))
+        worker.start()
+        worker.join()
+        assert got == [None]
+        with keep_interrupt_flag():
+            assert isinstance(_raised(lambda: errors.reraise_if_interrupted(failure)),
+                              KeyboardInterrupt)
+    finally:
+        errors._INTERRUPT.clear()
+
+
+def test_ctrl_c_in_a_library_call_of_the_sampled_loop_stops_it(monkeypatch):
+    """odin.sampled.simulate watches the signal as core.simulate does: a real SIGINT inside
+    CasADi's CVODES periods (a thruster lag), which CasADi reports as a RuntimeError, stops
+    the run with its periods kept instead of being taken for a failed chunk re-run period by
+    period, also when it is called as a library, outside a command."""
+    import os
+    import signal
+    import time
+
+    from odin import core, params, sampled
+    periods, armed = sampled.period_function, []
+
+    class Armed:
+        def __init__(self, F):
+            self.F = F
+
+        def mapaccum(self, *a):
+            if not armed:
+                armed.append(signal.signal(signal.SIGALRM,
+                                           lambda *a: os.kill(os.getpid(), signal.SIGINT)))
+                signal.setitimer(signal.ITIMER_REAL, 0.2)
+            return self.F.mapaccum(*a)
+
+        def __call__(self, *a):
+            return self.F(*a)
+    monkeypatch.setattr(sampled, "period_function", lambda *a, **k: Armed(periods(*a, **k)))
+    s = params.fast(t_final=20000.0, dt=1.0).replace(controller={"sample_time": 0.01},
+                                                     actuators={"lag": 0.05})
+    t0 = time.monotonic()
+    try:
+        got = _raised(lambda: sampled.simulate(s))
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        if armed:
+            signal.signal(signal.SIGALRM, armed[0])
+    assert isinstance(got, core.InterruptedRun), got
+    assert 0 < got.result.t[-1] < 20000.0 and time.monotonic() - t0 < 30
