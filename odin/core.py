@@ -406,13 +406,11 @@ def _done(lib, scenario, ts, xs, stats, failed, who):
     try:
         result = evaluate(lib, scenario, t, np.asarray(xs, float),
                           *segment_parameters(lib, scenario, t), stats, failed is None)
-    except Exception as e:
+    except BaseException as e:
         # Ctrl-C during the diagnostics; inside CasADi's Python layer (the serialized
         # backend) it arrives as another error: every sample is computed, keep them
         if not errors.is_interrupt(e):
             raise
-        raise interrupted(lib, scenario, ts, xs, stats) from None
-    except KeyboardInterrupt:
         raise interrupted(lib, scenario, ts, xs, stats) from None
     if failed is not None:
         t0, t1, xstart, err = failed

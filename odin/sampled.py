@@ -202,14 +202,12 @@ def _simulate(scenario, lib, validate):
         return _result(lib, scenario, plan, t, cmd, Z, A, TC, order, failed, stats)
     except core.SimulationError:
         raise
-    except Exception as e:
+    except BaseException as e:
         # Ctrl-C during the diagnostics; inside CasADi's Python layer (the serialized
         # backend) it arrives as another error: the periods are computed, keep them
         if not errors.is_interrupt(e):
             raise
-        j = K if failed is None else failed[0]
-    except KeyboardInterrupt:
-        j = K if failed is None else failed[0]
+    j = K if failed is None else failed[0]
     raise _interrupted(lib, scenario, plan, t, cmd, Z, A, TC, order, j, stats) from None
 
 

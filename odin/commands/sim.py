@@ -117,11 +117,9 @@ def run(args):
                 done = step()
                 errors.interrupt_point()    # one that CasADi's Python layer swallowed
                 return done
-            except Exception as e:          # inside CasADi's Python layer: another error
+            except BaseException as e:      # inside CasADi's Python layer: another error
                 if not errors.is_interrupt(e):
                     raise
-            except KeyboardInterrupt:
-                pass
             for f in set(o.dir.iterdir()) - before:
                 shutil.rmtree(f) if f.is_dir() else f.unlink()
             late.append(what)
