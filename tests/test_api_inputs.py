@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import needs_extra
 
 from odin import compare, core, errors, loader, mission, montecarlo, params, scenario
 
@@ -209,9 +210,9 @@ def test_a_sampled_run_that_ends_before_t_final_says_so():
 
 
 def test_every_public_entry_refuses_a_library_of_another_saturation():
-    """The same check at the baselines' loop, compare's run, the certificate and the linear
-    analysis (each had its own `lib or loader.library(...)`)."""
-    from odin import certificate, linear
+    """The same check at the baselines' loop, compare's run and the certificate (each had
+    its own `lib or loader.library(...)`); the linear analysis in the test below."""
+    from odin import certificate
     from odin.baselines import loop
     other = loader.library("algebraic")
     says = "lib is the library of saturation 'algebraic'"
@@ -221,12 +222,18 @@ def test_every_public_entry_refuses_a_library_of_another_saturation():
                         lib=other)
     with pytest.raises(errors.InputError, match=says):
         certificate.family(certificate.Case("fast", "state", "line"), lib=other)
-    with pytest.raises(errors.InputError, match=says):
-        linear.error_dynamics(params.fast(), lib=other)
     spec = compare.CONTENDERS["pid-los"]
     ctrl, s = spec.make(spec.start, b, False)
     with pytest.raises(errors.InputError, match=says):
         loop.run(s, ctrl, other)
+
+
+@needs_extra("control", "control")
+def test_the_linear_analysis_refuses_a_library_of_another_saturation():
+    """The same check in the linear analysis (odin.linear needs python-control)."""
+    from odin import linear
+    with pytest.raises(errors.InputError, match="lib is the library of saturation 'algebraic'"):
+        linear.error_dynamics(params.fast(), lib=loader.library("algebraic"))
 
 
 def test_a_mission_on_a_short_base_is_planned_to_its_own_duration():

@@ -11,6 +11,7 @@ import re
 import tokenize
 
 import pytest
+from conftest import needs_extra
 
 from odin import cli, params, scenario
 from odin.commands import sim as sim_cmd
@@ -116,7 +117,9 @@ def test_no_module_speaks_of_or_sf():
 
 
 @pytest.mark.parametrize("command", [["gains", "check"], ["lyapunov", "-n", "8"],
-                                     ["certificate"], ["montecarlo", "-n", "2"], ["sim"]])
+                                     pytest.param(["certificate"], marks=needs_extra(
+                                         "sdp", "cvxpy", "clarabel")),
+                                     ["montecarlo", "-n", "2"], ["sim"]])
 @pytest.mark.parametrize("text, says", [
     ('[solver]\nfeedback = "sf"\n', "solver.feedback 'sf' is the old spelling: write 'state'"),
     ('[solver]\nfeedback = "xyz"\n', "solver.feedback must be one of ('output', 'state')"),
