@@ -30,8 +30,8 @@ figures:
 ## robustness: the robustness maps of docs/robustness.md (tables in out/robustness, figures
 ## docs/figures/robustness_*.png) and the wall-time cost of each departure
 robustness:
-	$(PYTHON) -m odin.robustness --out out/robustness
-	$(PYTHON) -m odin.robustness --cost --out out/robustness
+	$(PYTHON) -m odin.commands.robustness --out out/robustness
+	$(PYTHON) -m odin.commands.robustness --cost --out out/robustness
 
 ## tune: regenerate scenarios/tuned.toml (IPOPT through CVODES); the result also in out/gains-tune
 tune:

@@ -13,7 +13,7 @@ from odin import core, output, params, plots
 out = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "out/examples/quickstart")
 
 s = params.fast()                  # a frozen Scenario: the Section 6 experiment with K2 = 600 I
-r = core.simulate(s)               # validates, compiles the generated C once, runs CVODES
+r = core.simulate(s)               # validates, compiles the generated C once, runs dop853
 
 e = np.abs(r.diag["errors"]).max(axis=1)          # largest tracking error at each sample
 above = np.nonzero(e >= 1e-3)[0]

@@ -74,6 +74,12 @@ static fmi2Status sample(Instance* x, double t) {
   if (!x->d.b[VB_reference_internal] && !x->d.b[VB_mission_internal]) {
     fmi2Status s = check_reference(x, cmd[0], p);
     if (s != fmi2OK) return s;
+    /* the prefilter starts at tau_ud0: a command of the other sign takes tau_ud through 0,
+       where (10) fails (the reference reversed) */
+    if (!(cmd[0] * x->d.r[VR_tau_ud0] > 0))
+      ERRF(x, "tau_ud_cmd = %g N at t = %g s has the other sign than tau_ud0 = %g N, where "
+           "the reference starts: tau_ud may not change sign ((10) fails on the way)",
+           cmd[0], t, x->d.r[VR_tau_ud0]);
   }
   meas[0] = x->d.r[VR_x]; meas[1] = x->d.r[VR_y]; meas[2] = x->d.r[VR_psi];
   switch (ODIN_STEP(x->d.r[VR_Ts], x->d.i[VI_substeps], meas, m->xi, m->ref, m->pre, cmd, p,
@@ -131,6 +137,16 @@ static fmi2Status model_init(Instance* x) {
          ODIN_SUBSTEPS_MAX, (int)x->d.i[VI_substeps]);
   if (!(r[VR_omega_ud] > 0) || !isfinite(r[VR_omega_ud]))
     ERRF(x, "omega_ud must be positive: got %g 1/s", r[VR_omega_ud]);
+  {  /* the schedule and the initial reference and estimates: a NaN switch time never
+        switched, a NaN start was only named as "a NaN input" */
+    const int vr[12] = {VR_tau_rd_before, VR_tau_rd_switch_time, VR_tau_rd_after, VR_x_d0,
+                        VR_y_d0, VR_psi_d0, VR_u_d0, VR_v_d0, VR_r_d0, VR_Xhat21_0,
+                        VR_Xhat22_0, VR_r_hat0};
+    for (k = 0; k < 12; ++k)
+      if (!isfinite(r[vr[k]]))
+        ERRF(x, "parameter %s must be finite: got %g%s", NAME_R[vr[k]], r[vr[k]],
+             k == 1 ? " (a switch time of 1e300 s: no switch)" : "");
+  }
   s = check_reference(x, r[VR_tau_ud0], p);
   if (s != fmi2OK) return s;
   meas[0] = r[VR_x]; meas[1] = r[VR_y]; meas[2] = r[VR_psi];

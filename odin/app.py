@@ -1630,3 +1630,7 @@ class Running:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait()
+
+
+if __name__ == "__main__":
+    errors.not_a_command("odin.app", "odin app")

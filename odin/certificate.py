@@ -523,3 +523,7 @@ def certify(case, gains=None, n_phases=N_PHASES, solver=None, lib=None,
 
 CSV_COLUMNS = ("preset", "feedback", "segment", "margin_t", "rho1", "rho2", "rho3",
                "lmax_numpy", "lmax_mpmath", "gamma_sampled", "gamma_all", "H3_re_re", "answer")
+
+
+if __name__ == "__main__":
+    errors.not_a_command("odin.certificate", "odin certificate")

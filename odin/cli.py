@@ -11,7 +11,7 @@ not apply to odin lyapunov"), exit 2.
 Adding a command is one line of COMMANDS: the module either provides ``configure(parser)``
 (its options) and ``run(args)`` (returns the exit code), or only ``main(argv)``, which then gets
 its arguments unparsed. Adding a shared option is one entry of SHARED, plus its name in the
-``shared(...)`` call of each command it applies to (and in _SOLVER_FIELDS when it sets a field
+``shared(...)`` call of each command it applies to (and in SOLVER_FIELDS when it sets a field
 of params.Solver of the same name, which ``scenario(args)`` then applies).
 
 Exit codes (odin.errors.run, the boundary every entry point goes through): 0 done, 1 the run failed, 2 bad input, 130 interrupted, 143 terminated.
@@ -208,14 +208,36 @@ SHARED = {
 
 
 # what the solver options of a scenario are called in odin.params.Solver
-_SOLVER_FIELDS = ("feedback", "plant", "saturation", "t_final", "dt", "rtol", "atol", "integrator")
+SOLVER_FIELDS = ("feedback", "plant", "saturation", "t_final", "dt", "rtol", "atol", "integrator")
 # ... and of a scenario's [controller] (odin.params.Controller)
-_CONTROLLER_FIELDS = ("sample_time", "substeps")
+CONTROLLER_FIELDS = ("sample_time", "substeps")
 _ALL_FLAGS = {f: dest for dest, (flags, _) in SHARED.items() for f in flags}
 
 
+class _Once(argparse._StoreAction):
+    """An option that takes one value, given twice, is refused naming both (argparse keeps the
+    last one: `--preset fast --preset paper` ran the paper's)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = namespace.__dict__.setdefault("_given_once", {})
+        if option_string is not None and self.dest in given:
+            flag, first = given[self.dest]
+            raise errors.InputError(f"{parser.prog}: {option_string} is given twice ({flag} "
+                                    f"{first}, {option_string} {values}); give it once")
+        given[self.dest] = (option_string, values)
+        setattr(namespace, self.dest, values)
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors raised as errors.InputError (exit 2 through the boundary)."""
+    """argparse with one-line errors raised as errors.InputError (exit 2 through the boundary),
+    every option spelled in full (a prefix such as --t-fin is refused: it would change meaning
+    when an option is added) and an option of one value refused when given twice."""
+
+    def __init__(self, *args, **kw):
+        kw.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kw)
+        self.register("action", None, _Once)
+        self.register("action", "store", _Once)
 
     def error(self, message):
         raise errors.InputError(f"{self.prog}: {message} (see {self.prog} --help)")
@@ -307,12 +329,12 @@ def scenario(args, with_mission=True):
     else:
         s = params.PRESETS[getattr(args, "preset", None) or args._base]()
     solver = {}
-    for name in _SOLVER_FIELDS:
+    for name in SOLVER_FIELDS:
         v = getattr(args, name, None)
         if v is not None:
             solver[name] = v
     s = s.replace(solver=solver) if solver else s
-    controller = {n: getattr(args, n) for n in _CONTROLLER_FIELDS
+    controller = {n: getattr(args, n) for n in CONTROLLER_FIELDS
                   if getattr(args, n, None) is not None}
     s = s.replace(controller=controller) if controller else s
     set_by_option(args, "solver", *solver)      # a message on these is not the file's

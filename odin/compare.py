@@ -848,3 +848,7 @@ def figures(rows, traces, contenders, folder):
     plt.close(fig)
     paths.append(p)
     return paths
+
+
+if __name__ == "__main__":
+    errors.not_a_command("odin.compare", "odin compare")

@@ -237,6 +237,7 @@ def _simulate(scenario, lib, validate):
         if failure is not None and so.integrator == "auto":
             # auto: the stiffness test fired (or dop853 stopped otherwise): CVODES runs it
             fallback = f"dop853 stopped at t = {failure[0]:g} s: {failure[3]}"
+            first = (ts, xs)
         else:
             stats["integrator"] = "dop853"
             return _done(lib, scenario, ts, xs, stats, failure, "dop853")
@@ -258,6 +259,10 @@ def _simulate(scenario, lib, validate):
     stats["integrator"] = "cvodes"
     if fallback:
         stats["fallback"] = fallback
+        if failure is not None and len(first[0]) > len(ts):
+            # both stopped: the error keeps the samples of the one that got further
+            ts, xs = first
+            stats["samples_from"] = "dop853"
     # a failure names both attempts: CVODES ran because dop853 had stopped
     return _done(lib, scenario, ts, xs, stats, failure,
                  f"CVODES (run because {fallback})" if fallback else "CVODES")

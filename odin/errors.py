@@ -65,6 +65,15 @@ def install_extra(extra: str) -> str:
     return f"pip install 'odin-navigator[{extra}]' (in a clone: pip install -e '.[{extra}]')"
 
 
+def not_a_command(module: str, command: str):
+    """``python -m <module>`` of a library module whose program is ``command`` (odin.gains:
+    `odin gains`): says so on stderr and exits 2, where Python would run the module, do
+    nothing and exit 0."""
+    sys.stderr.write(f"error: {module} is a library module, not a program: run `{command}` "
+                     "(`odin --help` lists the commands)\n")
+    raise SystemExit(2)
+
+
 class RunError(RuntimeError):
     """A run that failed for a reason other than its input (exit 1); the message says what
     happened, what was kept and what to do."""

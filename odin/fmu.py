@@ -558,3 +558,7 @@ def run_osp(controller_fmu, plant_fmu, Ts, t_final, substeps=SUBSTEPS, folder=No
                                f"{ex.status()}")
         X.append(list(obs.last_real_values(ip, [pv[m] for m in PLANT_OUT])))
     return [(k + 1) * Ts for k in range(n)], X
+
+
+if __name__ == "__main__":
+    errors.not_a_command("odin.fmu", "odin fmu")

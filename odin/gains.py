@@ -419,3 +419,7 @@ def table_row(s, lib=None):
 def _z0(s):
     g = s.gains
     return [g.k11, g.k21, g.k3, g.k4]
+
+
+if __name__ == "__main__":
+    errors.not_a_command("odin.gains", "odin gains")

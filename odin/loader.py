@@ -74,6 +74,11 @@ class CompileError(errors.RunError):
     output = ""
 
 
+class CompilerSettingError(CompileError, errors.InputError):
+    """$CC is set but names no executable: bad input (exit 2), never passed over for another
+    compiler or the serialized functions."""
+
+
 class CacheWarning(UserWarning):
     """The compile cache was bad or unusable: rebuilt, moved to a temporary folder, or the
     serialized functions are used."""
@@ -138,7 +143,7 @@ def find_compiler():
         if path is None:
             where = ("not an executable file" if os.sep in cc or os.path.exists(cc) else
                      "not found on PATH")
-            raise CompileError(f"CC={cc!r} is set but {where}; unset CC or fix it")
+            raise CompilerSettingError(f"CC={cc!r} is set but {where}; unset CC or fix it")
         return path
     for name in ("cc", "gcc", "clang"):
         path = shutil.which(name)

@@ -254,11 +254,12 @@ def scale_limit(scenario):
     return best
 
 
-def evaluate(lib, scenario, n, seed, radius, scale=1.0, samples=None, tick=None):
+def evaluate(lib, scenario, n, seed, radius, scale=1.0, samples=None, tick=None, into=None):
     """Rows: (segment, tau~ case, points, fraction V4' < 0, worst V4', where it fails most).
     ``scale`` multiplies every sampled error (tracking and estimate errors alike).
     ``samples``, a list, receives (scale, segment, case, |X1e|, V4') of each row's points
-    (the figure); ``tick()`` is called after each row (the progress)."""
+    (the figure); ``tick()`` is called after each row (the progress); ``into``, a list,
+    receives each row as it is finished, so a caller keeps them when interrupted."""
     rng = np.random.default_rng(seed)
     cost = f"cost_{params.SUFFIX['state']}"     # V4 is the state-feedback loop's (61)
     f = lib.function(cost)
@@ -290,6 +291,8 @@ def evaluate(lib, scenario, n, seed, radius, scale=1.0, samples=None, tick=None)
                          if fails.any() else None,
                          "median_abs_psi_e_where_fails": float(np.median(np.abs(errs[fails, 4])))
                          if fails.any() else None})
+            if into is not None:
+                into.append(rows[-1])
             if samples is not None:
                 samples.append((scale, segment, case, r, vd))
             if tick is not None:
@@ -304,3 +307,7 @@ def along_run(lib, scenario):
     return {"samples": len(vd), "fraction_negative": float((vd < 0).mean()),
             "last_time_positive": float(r.t[pos][-1]) if pos.any() else None,
             "max_V4_dot": float(vd.max())}
+
+
+if __name__ == "__main__":
+    errors.not_a_command("odin.lyapunov", "odin lyapunov")

@@ -1062,9 +1062,22 @@ def fmu_variables(s: params.Scenario):
     """(name, type, start, unit, description) of the controller FMU's mission parameters, in
     value-reference order: mission_internal, n_waypoints, wp_x_i, wp_y_i (i < MAX_WAYPOINTS),
     leg_speed_i (i < MAX_WAYPOINTS - 1), acceptance_radius, lookahead, guidance_tau_rd_max,
-    heading_gain, loiter_tau_rd. Starts: a 100-m leg along x at the scenario's speed."""
+    heading_gain, loiter_tau_rd. Starts: a 100-m leg along x at the scenario's speed, with the
+    guidance's defaults for the scenario's reference; when that reference cannot fly it (a
+    straight line, tau_rd = 0 throughout, gives the guidance no bound to take; a fast one can
+    need a loiter wider than the default's), the paper's reference on the scenario's vehicle.
+    They are only starts: with mission_internal false the FMU does not use them, and when it is
+    set the FMU checks the values it is given (fmi/mission_model.c)."""
     m = Mission(waypoints=((0.0, 0.0), (100.0, 0.0)))
-    cfg = settings(s, m)
+    try:
+        cfg = settings(s, m)
+    except MissionError as e:
+        try:
+            cfg = settings(s.replace(reference=params.paper().reference), m)
+        except MissionError:
+            raise MissionError(f"the controller FMU's mission parameters need start values, and "
+                               f"neither this scenario's reference nor the paper's can fly their "
+                               f"100-m leg: {e}") from None
     out = [("mission_internal", "Boolean", False, "1",
             "true: the reference (9) flies the mission of the wp_* parameters (odin.mission "
             "guidance; the reference inputs and schedule parameters are then not used)"),

@@ -79,12 +79,8 @@ class Draws:
                 "tau_Ewind3": loads["tau_Er"] - env.tau_Ewave3}
         if self.vary_gains:
             # K2 up to 90 % of what (47) admits, K1, k3, k4 log-uniform around the fast preset
-            eu, ev = b.tau_El_max()
-            tud = min(abs(t) for t in self.base.reference.tau_ud_values())
-            # largest k with ||(k + eu, k + ev)|| = 0.9 tud
-            k2max = (-(eu + ev) + math.sqrt((eu + ev) ** 2 - 2 * (eu**2 + ev**2 - (0.9 * tud) ** 2))) / 2
             k1 = math.exp(rng.uniform(math.log(0.2), math.log(2.0)))
-            k2 = rng.uniform(50.0, k2max)
+            k2 = rng.uniform(K2_MIN, k2_max(self.base))
             k3 = math.exp(rng.uniform(math.log(1.0), math.log(20.0)))
             k4 = math.exp(rng.uniform(math.log(1.0), math.log(30.0)))
             changes["gains"] = dict(zip(VARIED_GAINS, (k1, k1, k2, k2, k3, k4)))
@@ -486,6 +482,7 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
     runs only runs start..n-1 and writes ``head`` (the header and the rows already done, as
     they were) instead of the header; ``into`` then holds those rows already."""
     _check_sweep(n, seed, radius, chunk, start)
+    check_vary_gains(base, vary_gains)
     check_size(n, base)
     if ranges:   # the ranges' corners decide every drawn run (check_draw_ranges)
         ranges = _checked_ranges(ranges)
@@ -497,6 +494,40 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
     with errors.watching_sigint():
         return _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress,
                       backend, [] if into is None else into, ranges, start, head)
+
+
+K2_MIN = 50.0    #: N, the smallest K2 (k21 = k22) vary_gains draws
+
+
+def k2_max(base) -> float:
+    """The largest K2 = k21 = k22 vary_gains draws: 90 % of the smallest |tau_ud| the reference
+    commands in place of |tau_ud| in (47), ||(K2 + tau_Eu^max, K2 + tau_Ev^max)|| = 0.9 |tau_ud|
+    (nan when no K2 >= 0 satisfies it)."""
+    eu, ev = base.bounds.tau_El_max()
+    tud = min(abs(t) for t in base.reference.tau_ud_values())
+    disc = (eu + ev) ** 2 - 2 * (eu**2 + ev**2 - (0.9 * tud) ** 2)
+    return (-(eu + ev) + math.sqrt(disc)) / 2 if disc >= 0 else math.nan
+
+
+def check_vary_gains(base, vary_gains):
+    """vary_gains must be a bool, and with it (47) must leave room for K2 above K2_MIN: a
+    ParameterError naming |tau_ud|, the bounds and the largest K2 otherwise (rng.uniform's
+    'high - low < 0' was the message)."""
+    if not isinstance(vary_gains, (bool, np.bool_)):
+        raise params.ParameterError(f"montecarlo.sweep: vary_gains must be True or False: got "
+                                    f"{vary_gains!r}")
+    if not vary_gains:
+        return
+    top = k2_max(base)
+    if not top > K2_MIN:
+        eu, ev = base.bounds.tau_El_max()
+        tud = min(abs(t) for t in base.reference.tau_ud_values())
+        raise params.ParameterError(
+            f"vary_gains (--vary-gains) draws K2 = k21 = k22 uniform in [{K2_MIN:g}, K2max] N, "
+            f"K2max the largest K2 with ||(K2 + {eu:g}, K2 + {ev:g})|| = 0.9 |tau_ud| = {0.9 * tud:g} N "
+            f"(90 % of (47) at the smallest |tau_ud| = {tud:g} N): here K2max = {top:.6g} N, "
+            f"not above {K2_MIN:g}; raise tau_ud, narrow the load bounds, or sweep without "
+            "--vary-gains")
 
 
 def _check_sweep(n, seed, radius, chunk, start):
@@ -711,3 +742,7 @@ def figure(rows, path, horizon):
                     f"within {horizon:g} s", fontsize=10)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+if __name__ == "__main__":
+    errors.not_a_command("odin.montecarlo", "odin montecarlo")

@@ -32,26 +32,45 @@ METADATA = "metadata.json"
 def _not_a_folder(path):
     """Why a folder cannot be made at or below ``path`` because of what already exists on
     the way (as written: 'a/../b' passes through 'a'): 'X is a file, not a folder' or 'X is
-    a broken link (to T)'; None when nothing stands in the way."""
+    a broken link (to T)', or 'the folder X cannot be entered (Permission denied)'; None when
+    nothing stands in the way."""
     full = pathlib.Path(path).absolute()        # '..' kept: the system walks through a
     parts = full.parts
     for i in range(1, len(parts) + 1):
         p = pathlib.Path(*parts[:i])
-        if p.is_dir():
-            continue
-        if p.is_symlink():
-            return f"{p} is a broken link (to {os.readlink(p)})"
-        if p.exists():
-            return f"{p} is a file, not a folder"
+        try:
+            if p.is_dir():
+                continue
+            if p.is_symlink():
+                return f"{p} is a broken link (to {os.readlink(p)})"
+            if p.exists():
+                return f"{p} is a file, not a folder"
+        except OSError as e:                    # a folder on the way the user cannot search
+            return f"the folder {p.parent} cannot be entered ({e.strerror or e})"
         return None                             # from here on everything is made new
     return None
+
+
+def _deepest_folder(path):
+    """The deepest folder on the way to ``path`` that exists (``path`` itself if it does)."""
+    for p in (path, *path.parents):
+        try:
+            if p.is_dir():
+                return p
+        except OSError:
+            continue
+    return pathlib.Path(path.anchor)
 
 
 def check_writable(target, option="--out") -> pathlib.Path:
     """Raise errors.InputError naming ``option`` unless ``target`` can receive an output set:
     it is a folder or does not exist yet, and a temporary folder can be made beside it."""
     target = pathlib.Path(target)
-    if target.exists() and not target.is_dir():
+    try:
+        a_file = target.exists() and not target.is_dir()
+    except OSError:           # a folder on the way cannot be entered: _not_a_folder names it
+        a_file = False
+    if a_file:
         raise errors.InputError(f"{option} {target}: exists and is not a folder; choose a "
                                 "folder")
     full = pathlib.Path(os.path.abspath(target))     # "." and ".." have a real name here
@@ -64,8 +83,11 @@ def check_writable(target, option="--out") -> pathlib.Path:
         probe = tempfile.mkdtemp(prefix=f".{full.name}.probe-", dir=parent)
         os.rmdir(probe)
     except OSError as e:
-        raise errors.InputError(f"{option} {target}: cannot write beside it in {parent} "
-                                f"({e.strerror or e}); choose a writable folder") from None
+        here = _deepest_folder(parent)
+        where = (f"cannot write beside it in {parent}" if here == parent else
+                 f"cannot make the folder {parent} in {here}")
+        raise errors.InputError(f"{option} {target}: {where} ({e.strerror or e}); choose a "
+                                "writable folder") from None
     if target.is_dir() and not os.access(target, os.W_OK | os.X_OK):
         raise errors.InputError(f"{option} {target}: the folder is not writable; choose "
                                 "another one")
@@ -76,7 +98,11 @@ def check_file_writable(path, option="--out") -> pathlib.Path:
     """Raise errors.InputError naming ``option`` unless the file ``path`` can be written in
     place (atomically, by write_text_atomic): not a folder, and its folder writable."""
     path = pathlib.Path(path)
-    if path.is_dir():
+    try:
+        a_folder = path.is_dir()
+    except OSError:           # a folder on the way cannot be entered: _not_a_folder names it
+        a_folder = False
+    if a_folder:
         raise errors.InputError(f"{option} {path}: is a folder; give a file name")
     parent = path.absolute().parent
     why = _not_a_folder(pathlib.Path(path).parent)
@@ -88,8 +114,11 @@ def check_file_writable(path, option="--out") -> pathlib.Path:
         os.close(fd)
         os.unlink(probe)
     except OSError as e:
-        raise errors.InputError(f"{option} {path}: cannot write in {parent} "
-                                f"({e.strerror or e}); choose a writable place") from None
+        here = _deepest_folder(parent)
+        where = (f"cannot write in {parent}" if here == parent else
+                 f"cannot make the folder {parent} in {here}")
+        raise errors.InputError(f"{option} {path}: {where} ({e.strerror or e}); choose a "
+                                "writable place") from None
     return path
 
 

@@ -286,8 +286,8 @@ class Actuators:
     """Actuator limits on the plant side (the controller does not know them): saturation
     |tau_u| <= tau_u_max (N), |tau_r| <= tau_r_max (N m); rate limits per sample
     |a_k - a_(k-1)| <= rate_u_max Ts (N/s), rate_r_max Ts (N m/s); an optional first-order
-    thruster lag tau_a' = (a_k - tau_a)/lag (lag in s, 0: none; tau_a starts at 0).
-    inf: no limit."""
+    thruster lag tau_a' = (a_k - tau_a)/lag (lag in s, 0: none, else at least 1e-9 s; tau_a
+    starts at 0). inf: no limit."""
     tau_u_max: float = math.inf
     tau_r_max: float = math.inf
     rate_u_max: float = math.inf
@@ -519,14 +519,18 @@ def _finite_all(prefix, obj):
         elif isinstance(like, tuple) and not (isinstance(val, tuple) and len(val) == len(like)):
             raise ParameterError(f"{prefix}.{f.name} must be {len(like)} numbers: got "
                                  f"{str(val)[:80]}")
+        elif isinstance(val, tuple) and not isinstance(like, tuple):
+            # a scalar field given (1.0,) passed here and failed later inside numpy or CasADi
+            raise ParameterError(f"{prefix}.{f.name} must be a number: got {str(val)[:80]}")
         if isinstance(f.default, str) or f.name == "max_num_steps":   # words: validate_choices;
             continue                                                  # an integer: below
         if isinstance(val, tuple):
+            pairs = f.name in ("tau_rd_steps", "tau_ud_steps")
             for k, x in enumerate(val):
-                if isinstance(x, tuple):
+                if pairs:
                     for j, y in enumerate(x):
                         _finite(f"{prefix}.{f.name}[{k}][{j}]", y)
-                else:
+                else:      # an element that is itself a tuple is not a number
                     _finite(f"{prefix}.{f.name}[{k}]", x)
         else:
             _finite(f"{prefix}.{f.name}", val)
@@ -880,7 +884,10 @@ def _check_departures(s: Scenario):
             need("sensors", f.name, lambda v: fin(v) and v >= 0, ">= 0 and finite")
     for f in dataclasses.fields(Actuators):
         if f.name == "lag":
-            need("actuators", "lag", lambda v: fin(v) and v >= 0, ">= 0 and finite (s)")
+            # 0 < lag < 1e-9 s: CVODES' first step on (a - tau_a)/lag underflowed (lag
+            # 1e-300: "t + h = t", the plant never moved, and the run said it was complete)
+            need("actuators", "lag", lambda v: fin(v) and (v == 0 or v >= TIME_RESOLUTION),
+                 f"0 (no lag) or at least the time resolution {TIME_RESOLUTION:g} s, and finite")
         else:
             need("actuators", f.name, lambda v: v > 0, "> 0 (inf: no limit)")
     sea = s.sea

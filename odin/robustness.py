@@ -296,3 +296,7 @@ def cost(repeats=5):
         ref = times["clean (full)" if "full" in name else "clean (reduced)"]
         lines.append(f"| {name} | {t:.3f} | {t / ref:.2f} |")
     return "\n".join(lines), times
+
+
+if __name__ == "__main__":
+    errors.not_a_command("odin.robustness", "python -m odin.commands.robustness")

@@ -91,3 +91,7 @@ def _largest_ok(base, ok, threshold, bisections):
         else:
             hi = mid
     return lo
+
+
+if __name__ == "__main__":
+    errors.not_a_command("odin.ts_table", "python -m odin.commands.ts_table")

@@ -264,3 +264,22 @@ def test_compare_refuses_by_name():
     with pytest.raises(params.ParameterError, match="pid-los gain"):
         pid_los.PIDLOS(pid_los.Gains(delta=0.0))
     assert np.isnan(compare.settling_time([], [], 0.1))
+
+
+@pytest.mark.parametrize("groups, says", [
+    ({"initial": {"r_hat0": (1.0,)}}, "initial.r_hat0 must be a number: got (1.0,)"),
+    ({"vehicle": {"m_RB": (1.0,)}}, "vehicle.m_RB must be a number: got (1.0,)"),
+    ({"solver": {"dt": (0.1,)}}, "solver.dt must be a number: got (0.1,)"),
+    ({"gains": {"k4": (1.0, 2.0)}}, "gains.k4 must be a number: got (1.0, 2.0)"),
+    ({"reference": {"eta_d0": ((1.0,), 0.0, 0.0)}},
+     "reference.eta_d0[0] must be a number: got (1.0,)"),
+])
+def test_a_tuple_where_a_number_goes_is_refused_by_validation(groups, says):
+    """A 1-tuple in a scalar field passed validation, then failed inside numpy ('setting an
+    array element with a sequence') or CasADi; one in a triple passed too."""
+    s = params.fast(t_final=1.0).replace(**groups)
+    with pytest.raises(params.ParameterError) as e:
+        params.validate(s)
+    assert str(e.value) == says
+    with pytest.raises(params.ParameterError):
+        core.simulate(s)

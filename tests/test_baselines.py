@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import extra_reason
 
 from odin import params, sampled
 from odin.baselines import loop, nmpc, paper, pid_los
@@ -74,7 +75,7 @@ def test_path_errors_and_los_heading_by_hand():
 # --- the discrete PID against python-control --------------------------------------------------
 
 def test_discrete_pid_is_the_backward_euler_discretization():
-    control = pytest.importorskip("control", reason="python-control (extra control/test)")
+    control = pytest.importorskip("control", reason=extra_reason("control", "control"))
     kp, ki, kd, tf, Ts = 3.0, 1.5, 0.7, 0.2, 0.05
     # C(s) = Kp + Ki/s + Kd s/(Tf s + 1) = ((Kp Tf + Kd) s^2 + (Kp + Ki Tf) s + Ki)/(Tf s^2 + s)
     C = control.tf([kp * tf + kd, kp + ki * tf, ki], [tf, 1.0, 0.0])

@@ -54,8 +54,9 @@ def test_invalid_settings_are_refused_before_any_run(extra, words, tmp_path, cap
         pytest.importorskip("scipy", reason="the tuning needs SciPy (extra compare)")
     _no_runs(monkeypatch)
     out = tmp_path / "cmp"
-    argv = ["compare", "--budget", "0", "-n", "0", "--scenarios", "nominal", "--contenders",
-            "paper", "--no-plot", "--out", str(out)]
+    base = {"--budget": "0", "-n": "0", "--scenarios": "nominal", "--contenders": "paper"}
+    base = {k: v for k, v in base.items() if k not in extra}   # an option is given once
+    argv = ["compare", *[w for kv in base.items() for w in kv], "--no-plot", "--out", str(out)]
     assert cli.main(argv + extra) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.count("\n") == 1, err

@@ -3,6 +3,7 @@ deterministic per seed; noise statistics; the Gauss-Markov current inside its bo
 synthesized sea against its spectrum; saturation at the plant input; what the plant integrator
 sees (the wave load and a varying current against closed forms); bad input."""
 import dataclasses
+import re
 import math
 import subprocess
 import sys
@@ -188,6 +189,32 @@ def test_lag_is_first_order(lib):
                                rtol=RTOL_CLOSED_FORM)
 
 
+@pytest.mark.parametrize("lag", [1e-300, 1e-12, 5e-10])
+def test_a_lag_below_the_time_resolution_is_refused(lag):
+    """lag = 1e-300 ran: CVODES' first step underflowed ("t + h = t"), the plant never moved,
+    and the run said it was complete."""
+    with pytest.raises(params.ParameterError, match=re.escape(
+            f"actuators.lag must be 0 (no lag) or at least the time resolution 1e-09 s, and "
+            f"finite: got {lag!r}")):
+        params.validate(_sampled(actuators={"lag": lag}))
+
+
+def test_the_shortest_lag_is_no_lag_after_a_period(lib):
+    """lag = 1e-9 s, the floor, against Ts = 20 ms: tau_a reaches the held a within the period
+    (e^(-Ts/lag) = 0), and the run is the one without a lag to the integration tolerance."""
+    s = _sampled(actuators={"lag": 1e-9})
+    I = dep.plant_over_period(lib, s)
+    pv = dep.plant_values(s)
+    pp = [pv[n] for n in lib.names("plant", "inputs", "p")]
+    env = [pv[n] for n in lib.names("plant", "inputs", "env")]
+    a = [400.0, -3.0]
+    xf = np.array(I(x0=[0] * 8, p=[*a, *pp, *env, *env, 0.0])["xf"]).ravel()
+    np.testing.assert_allclose(xf[6:], a, rtol=1e-6)
+    r = sampled.run(s.replace(solver={"t_final": 2.0}))
+    r0 = sampled.run(s.replace(solver={"t_final": 2.0}, actuators={"lag": 0.0}))
+    assert r.complete and np.abs(r.x[-1][:6] - r0.x[-1][:6]).max() < 1e-3
+
+
 # --- sea ------------------------------------------------------------------------------------
 
 def test_gauss_markov_current_stays_inside_its_bounds():
@@ -336,7 +363,7 @@ def test_model_error_scales_the_plant_only(lib):
     ("actuators", "tau_u_max", 0.0, "> 0"),
     ("actuators", "tau_r_max", -5.0, "> 0"),
     ("actuators", "rate_u_max", math.nan, "> 0"),
-    ("actuators", "lag", -1.0, ">= 0"),
+    ("actuators", "lag", -1.0, "0 (no lag) or at least"),
     ("sea", "Hs", -1.0, ">= 0"),
     ("sea", "Tp", 0.0, "positive"),
     ("sea", "Tp", math.inf, "positive"),

@@ -166,6 +166,63 @@ def test_the_command_check_refuses_a_wrong_line():
     assert _parses(["sim", "--preset", "fast", "--scenario", "fast"])   # mutually exclusive
 
 
+# --- python -m odin.X names a program ---------------------------------------------------------
+
+_PYTHON_M = re.compile(r"-m (odin(?:\.\w+)*)(?!\w|\.[\w<])")  # whole; not odin.commands.<name>
+# where a command line can be written down: the Makefile, CI, the pages, the scenarios' headers,
+# the code's messages and docstrings, the examples, the bench and the tools
+_WRITTEN = ["Makefile", ".ci/run", "README.md", "docs/*.md", "scenarios/*.toml", "odin/**/*.py",
+            "examples/*", "bench/*.py", "tools/*.py"]
+
+
+def _runs_as_program(module):
+    """True when ``python -m module`` runs something: a package with __main__.py, or a module
+    whose ``if __name__ == "__main__":`` block does more than say it is a library."""
+    path = ROOT.joinpath(*module.split("."))
+    if (path / "__main__.py").is_file():
+        return True
+    src = path.with_suffix(".py")
+    if not src.is_file():
+        return False
+    block = src.read_text().partition('if __name__ == "__main__":')[2]
+    return bool(block.strip()) and "not_a_command" not in block
+
+
+def test_every_python_m_written_down_names_a_program():
+    """`make robustness` ran `python -m odin.robustness`, a library module since the programs
+    moved to odin/commands/: it did nothing and exited 0; scenarios/tuned.toml named
+    `python -m odin.gains tune` the same way."""
+    bad, seen = [], set()
+    for pattern in _WRITTEN:
+        for f in sorted(ROOT.glob(pattern)):
+            if not f.is_file():
+                continue
+            for n, line in enumerate(f.read_text(errors="replace").splitlines(), 1):
+                for m in _PYTHON_M.finditer(line):
+                    seen.add(m.group(1))
+                    if not _runs_as_program(m.group(1)):
+                        bad.append(f"{f.relative_to(ROOT)}:{n}: python -m {m.group(1)}")
+    assert {"odin", "odin.sim", "odin.cli", "odin.commands.robustness"} <= seen, seen
+    assert not bad, "python -m of a module that is not a program:\n" + "\n".join(bad)
+
+
+def test_the_program_check_tells_a_library_from_a_program():
+    assert _runs_as_program("odin.commands.robustness") and _runs_as_program("odin")
+    assert not _runs_as_program("odin.robustness") and not _runs_as_program("odin.metrics")
+    assert not _runs_as_program("odin.no_such_module")
+
+
+@pytest.mark.parametrize("module, command", [("odin.gains", "odin gains"),
+                                             ("odin.robustness",
+                                              "python -m odin.commands.robustness")])
+def test_a_library_module_run_as_a_program_says_which_command_to_run(module, command):
+    out = subprocess.run([sys.executable, "-m", module, "tune"], capture_output=True,
+                         text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 2 and out.stdout == ""
+    assert out.stderr == (f"error: {module} is a library module, not a program: run "
+                          f"`{command}` (`odin --help` lists the commands)\n")
+
+
 def test_the_readme_is_a_front_page():
     size = len((ROOT / "README.md").read_bytes())
     assert size <= 16_000, f"README.md is {size} bytes: move detail to a page under docs/"

@@ -489,3 +489,49 @@ def test_odin_fmu_transit_a_continuous_mission_at_its_guidance_period(tmp_path, 
     assert float(start["Ts"]) == fmu.TS_START == p_cont.settings["guidance_period"]
     got = _reference_of_controller(tmp_path / "odin_controller_tanh.fmu", 20, len(p_fmu.t) - 1)
     assert np.abs(got - p_fmu.ref[::20, :3][:len(got)]).max() < 1e-9
+
+
+@pytest.mark.parametrize("name, bad, shown", [
+    ("tau_rd_switch_time", math.nan, "nan"), ("tau_rd_before", -math.inf, "-inf"),
+    ("x_d0", math.nan, "nan"), ("psi_d0", math.inf, "inf"), ("r_hat0", math.nan, "nan")])
+def test_a_start_that_is_not_finite_is_named(fmus, capsys, name, bad, shown):
+    """A NaN tau_rd_switch_time ran with fmi2OK and never switched; a NaN x_d0 was 'a NaN or
+    infinite input ... the commands or a parameter'."""
+    s, vr = _slave(fmus[0])
+    s.setReal([vr[name]], [bad])
+    _expect_error(capsys, s.exitInitializationMode,
+                  rf"\[ERROR\] parameter {name} must be finite: got {shown}")
+    s.freeInstance()
+
+
+def test_a_surge_command_of_the_other_sign_is_refused(fmus, capsys):
+    """tau_ud_cmd = -1875 N with tau_ud0 = 1875 N ran with fmi2OK: the prefilter took tau_ud
+    through 0 and the reference reversed (x_d to -54 m)."""
+    s, vr = _slave(fmus[0])
+    s.setBoolean([vr["reference_internal"]], [False])
+    s.setReal([vr["tau_ud_cmd"]], [-1875.0])
+    _expect_error(capsys, s.exitInitializationMode,
+                  r"\[ERROR\] tau_ud_cmd = -1875 N at t = 0 s has the other sign than tau_ud0 "
+                  r"= 1875 N")
+    s.freeInstance()
+    s, vr = _slave(fmus[0])            # the same sign is fine; a later change of sign is not
+    s.setBoolean([vr["reference_internal"]], [False])
+    s.setReal([vr["tau_ud_cmd"]], [1875.0])
+    s.exitInitializationMode()
+    s.doStep(currentCommunicationPoint=0.0, communicationStepSize=TS)
+    s.setReal([vr["tau_ud_cmd"]], [-2000.0])
+    _expect_error(capsys, lambda: s.doStep(currentCommunicationPoint=TS,
+                                           communicationStepSize=TS),
+                  r"\[ERROR\] tau_ud_cmd = -2000 N at t = 0.05 s has the other sign")
+    s.freeInstance()
+
+
+@pytest.mark.parametrize("speed, shown", [(-4.0, "-4"), (0.0, "0"), (math.nan, "nan")])
+def test_a_mission_leg_speed_that_is_not_positive_is_refused(fmus, capsys, speed, shown):
+    """leg_speed_1 = -4 ran with fmi2OK and the mission's reference flew off backwards."""
+    s, vr = _slave(fmus[0])
+    s.setBoolean([vr["mission_internal"]], [True])
+    s.setReal([vr["leg_speed_0"]], [speed])
+    _expect_error(capsys, s.exitInitializationMode,
+                  rf"\[ERROR\] leg_speed_0 must be positive and finite: got {shown} m/s")
+    s.freeInstance()

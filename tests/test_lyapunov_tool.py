@@ -1,8 +1,12 @@
 """odin.lyapunov: the error-space states it builds have exactly the requested errors, and the
 V4' it evaluates is the derivative of V4 along trajectories."""
-import numpy as np
+import csv
+import json
 
-from odin import core, lyapunov, params
+import numpy as np
+import pytest
+
+from odin import cli, core, lyapunov, params
 from odin.commands import lyapunov as lyapunov_cmd
 
 
@@ -201,3 +205,46 @@ def test_a_scale_that_pushes_estimates_out_is_refused(capsys):
     assert cli_main(["lyapunov", "--scales", "1,1.1", "-n", "10"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: --scales 1.1: ") and "must be below 1.02459" in err
+
+
+@pytest.mark.parametrize("at, finished", [("second scale", 4), ("run along the reference", 8)])
+def test_an_interrupt_keeps_the_rows_that_finished(at, finished, tmp_path, monkeypatch, capsys):
+    """Ctrl-C in odin lyapunov lost every row already computed ("nothing was written"): now
+    exit 130 with the finished rows in lyapunov.csv, metadata.json complete false."""
+    evaluate = lyapunov.evaluate
+    calls = []
+
+    def second_scale_interrupted(*args, **kw):
+        calls.append(1)
+        if at == "second scale" and len(calls) == 2:
+            raise KeyboardInterrupt
+        return evaluate(*args, **kw)
+
+    def along_run(*args, **kw):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(lyapunov, "evaluate", second_scale_interrupted)
+    if at != "second scale":
+        monkeypatch.setattr(lyapunov, "along_run", along_run)
+    out = tmp_path / "ly"
+    assert cli.main(["lyapunov", "-n", "40", "--scales", "1,0.1", "--no-plot", "--no-progress",
+                     "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert f"{finished} of 8 rows had finished" in err and str(out / "lyapunov.csv") in err
+    rows = list(csv.DictReader(open(out / "lyapunov.csv")))
+    assert len(rows) == finished
+    assert [r["scale"] for r in rows] == ["1.0"] * 4 + ["0.1"] * (finished - 4)
+    assert [r["segment"] + " " + r["case"] for r in rows[:4]] == [
+        "line tau~ = 0", "line tau~ != 0", "circle tau~ = 0", "circle tau~ != 0"]
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["complete"] is False and meta["along_run"] is None
+    assert len(meta["rows"]) == finished
+
+
+def test_an_interrupt_before_any_row_writes_nothing(tmp_path, monkeypatch, capsys):
+    def interrupted(*args, **kw):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(lyapunov, "evaluate", interrupted)
+    out = tmp_path / "ly"
+    assert cli.main(["lyapunov", "-n", "40", "--no-plot", "--no-progress",
+                     "--out", str(out)]) == 130
+    assert "nothing was written" in capsys.readouterr().err and not out.exists()

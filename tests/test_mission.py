@@ -457,3 +457,30 @@ def test_montecarlo_and_gains_check_fly_a_scenario_files_mission(tmp_path):
     _, plan = mission.apply(*mission.load_scenario(cli.scenario_path("transit")))
     # r_d^max below (10) from the largest |tau_rd| the mission's schedule holds
     assert f"r_d^max = {np.abs(plan.tau_rd).max() / V.d_r:.6g} rad/s" in g.stdout
+
+
+@pytest.mark.parametrize("reference", [{"tau_rd_steps": ((0.0, 0.0),)},      # a straight line
+                                       {"tau_ud0": 6000.0}])                 # 12.8 m/s
+def test_the_fmus_mission_starts_for_a_reference_that_cannot_fly_the_placeholder_leg(reference):
+    """odin fmu on a scenario with no mission refused it with errors about a mission nobody
+    gave (tau_rd_max not given; loiter_radius below the turn radius): the mission parameters'
+    starts are then those of the paper's reference on the same vehicle."""
+    s = params.paper().replace(reference=reference)
+    leg = mission.Mission(waypoints=((0.0, 0.0), (100.0, 0.0)))
+    with pytest.raises(mission.MissionError):
+        mission.settings(s, leg)
+    got = mission.fmu_variables(s)
+    assert got == mission.fmu_variables(s.replace(reference=params.paper().reference))
+    starts = {n: v for n, _, v, _, _ in got}
+    assert starts["mission_internal"] is False
+    cfg = mission.settings(params.paper(), leg)
+    assert (starts["guidance_tau_rd_max"], starts["loiter_tau_rd"], starts["leg_speed_0"]) == (
+        cfg["tau_rd_max"], cfg["loiter_tau_rd"], cfg["speeds"][0])
+
+
+def test_the_fmus_mission_starts_follow_a_reference_that_can_fly_the_leg():
+    s = params.paper().replace(reference={"tau_ud0": 1500.0})
+    cfg = mission.settings(s, mission.Mission(waypoints=((0.0, 0.0), (100.0, 0.0))))
+    starts = {n: v for n, _, v, _, _ in mission.fmu_variables(s)}
+    assert starts["leg_speed_0"] == cfg["speeds"][0] != mission.settings(
+        params.paper(), mission.Mission(waypoints=((0.0, 0.0), (100.0, 0.0))))["speeds"][0]

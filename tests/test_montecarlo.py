@@ -5,6 +5,7 @@ import math
 
 import os
 import pathlib
+import re
 
 import numpy as np
 import pytest
@@ -292,3 +293,31 @@ def test_a_sweep_holds_no_buffers_after_it_ends(monkeypatch):
     monkeypatch.setattr(montecarlo, "POOLED_BYTES", 1000)
     montecarlo.sweep(base, 12, seed=2, chunk=12, progress=False)
     assert not seen and montecarlo._BUFFERS.empty()
+
+
+def test_vary_gains_without_room_for_k2_is_refused_by_name():
+    """A valid scenario whose |tau_ud| leaves (47) no K2 above 50 N: sweep(vary_gains=True)
+    ended in numpy's 'high - low < 0'. K2max by hand: ||(K + 281.25, K + 150)|| = 0.9 * 340
+    = 306 N, a quadratic 2 K^2 + 2 (431.25) K + 281.25^2 + 150^2 - 306^2 = 0."""
+    base = params.paper(t_final=2.0).replace(reference={"tau_ud0": 340.0})
+    params.validate(base)
+    eu, ev = base.bounds.tau_El_max()
+    assert (eu, ev) == (281.25, 150.0)
+    a, b, c = 2.0, 2 * (eu + ev), eu ** 2 + ev ** 2 - 306.0 ** 2
+    root = (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a)
+    assert montecarlo.k2_max(base) == pytest.approx(root, rel=1e-12)
+    with pytest.raises(params.ParameterError, match=re.escape(
+            f"here K2max = {root:.6g} N, not above 50; raise tau_ud")):
+        montecarlo.sweep(base, 3, 0, vary_gains=True, progress=False)
+    # the fast preset has room: K2 drawn inside [50, K2max]
+    fast = params.fast()
+    top = montecarlo.k2_max(fast)
+    assert top > 50
+    k2 = [montecarlo.Draws(fast, 0, 50.0, True).scenario(i).gains.k21 for i in range(20)]
+    assert all(50 <= k <= top for k in k2)
+
+
+@pytest.mark.parametrize("flag", ["no", 1, None])
+def test_vary_gains_must_be_a_bool(flag):
+    with pytest.raises(params.ParameterError, match="vary_gains must be True or False"):
+        montecarlo.sweep(params.fast(), 3, 0, vary_gains=flag, progress=False)

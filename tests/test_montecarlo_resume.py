@@ -147,6 +147,17 @@ def test_resume_names_a_row_short_of_fields(tmp_path, monkeypatch, capsys):
      "metadata.json's scenario is not one the sweep can run (draws: "),
     (lambda m: dict(m, draws=[["sensors", "sigma_x", 0.0, 0.5]]),
      "summary.csv line 1 is not the header of the sweep"),
+    # the options the re-run lines repeat against the scenario the set ran: a NaN resumed,
+    # wrote NaN into metadata.json and printed re-run lines with --t-final nan; another
+    # number printed lines that run other runs than the rows'
+    (lambda m: dict(m, options=dict(m["options"], t_final=float("nan"))),
+     "metadata.json's options and its scenario disagree (--t-final nan against "
+     "solver.t_final = 5.0)"),
+    (lambda m: dict(m, options=dict(m["options"], t_final=6.0)),
+     "metadata.json's options and its scenario disagree (--t-final 6.0 against "
+     "solver.t_final = 5.0)"),
+    (lambda m: dict(m, options=dict(m["options"], gain=[["k4", 9.0]])),
+     "metadata.json's options and its scenario disagree (--gain k4=9.0 against gains.k4 = "),
 ])
 def test_resume_checks_the_recorded_scenario(damage, says, tmp_path, monkeypatch, capsys):
     out = tmp_path / "part"

@@ -6,13 +6,17 @@ The units checked against come from generated/manifest.json, which the derivatio
 (derive/), not from the output code; the applied control is checked against the saturation
 applied by hand to the commanded one."""
 import csv
+import errno
 import json
+import os
+import pathlib
+import re
 
 import numpy as np
 import pytest
 from conftest import needs_extra
 
-from odin import loader, montecarlo, output, params, sampled, sim
+from odin import errors, loader, montecarlo, output, params, sampled, sim
 from odin.commands import montecarlo as montecarlo_cmd
 from odin.commands import sim as sim_cmd
 
@@ -232,3 +236,71 @@ def test_every_file_is_on_disk_before_metadata_vouches_for_it(tmp_path, monkeypa
         o.commit({"what": "test"})
     assert {"a.csv", "b.npz"} <= synced
     assert order.index(output.METADATA) > max(order.index("a.csv"), order.index("b.npz"))
+
+
+def _unenterable(monkeypatch, blocked):
+    """Path.stat of anything inside ``blocked`` fails as for a user who cannot search it (the
+    tests may run as root, for whom no permission bit stops anything)."""
+    real = pathlib.Path.stat
+
+    def stat(self, *args, **kw):
+        if blocked in pathlib.Path(os.path.abspath(self)).parents:
+            raise PermissionError(errno.EACCES, "Permission denied", str(self))
+        return real(self, *args, **kw)
+    monkeypatch.setattr(pathlib.Path, "stat", stat)
+
+
+def test_an_out_inside_a_folder_that_cannot_be_entered_is_bad_input(tmp_path, monkeypatch,
+                                                                     capsys):
+    """--out /root/x as a user: Path.exists raised PermissionError, and every command ended
+    with 'error: Permission denied: /root/x', exit 1, naming neither --out nor the folder."""
+    from odin import cli
+    blocked = tmp_path / "blocked"
+    blocked.mkdir()
+    _unenterable(monkeypatch, blocked)
+    says = (f"--out {blocked / 'x'}: the folder {blocked} cannot be entered (Permission "
+            "denied); choose another path")
+    with pytest.raises(errors.InputError) as e:
+        output.check_writable(blocked / "x")
+    assert str(e.value) == says
+    with pytest.raises(errors.InputError, match=re.escape(
+            f"--save {blocked / 'a' / 't.toml'}: the folder {blocked} cannot be entered")):
+        output.check_file_writable(blocked / "a" / "t.toml", "--save")
+    assert cli.main(["sim", "--t-final", "0.5", "--no-plot", "--out", str(blocked / "x")]) == 2
+    assert capsys.readouterr().err.strip().endswith(says)
+
+
+def test_an_out_whose_folders_cannot_be_made_names_the_folder_that_exists(tmp_path,
+                                                                           monkeypatch):
+    """--out ro/a/b under a read-only ro said 'cannot write beside it in ro/a', a folder that
+    does not exist."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    real = os.mkdir
+
+    def mkdir(path, *args, **kw):       # what pathlib and tempfile make folders with
+        if ro in pathlib.Path(path).parents:
+            raise PermissionError(errno.EACCES, "Permission denied", str(path))
+        return real(path, *args, **kw)
+    monkeypatch.setattr(os, "mkdir", mkdir)
+    with pytest.raises(errors.InputError) as e:
+        output.check_writable(ro / "a" / "b")
+    assert str(e.value) == (f"--out {ro / 'a' / 'b'}: cannot make the folder {ro / 'a'} in "
+                            f"{ro} (Permission denied); choose a writable folder")
+    with pytest.raises(errors.InputError) as e:
+        output.check_writable(ro / "b")
+    assert f"cannot write beside it in {ro} (Permission denied)" in str(e.value)
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
+                    reason="root enters any folder: the permission bits stop nothing")
+def test_a_real_folder_without_search_permission(tmp_path):
+    from odin import cli
+    blocked = tmp_path / "blocked"
+    blocked.mkdir()
+    blocked.chmod(0o600)
+    try:
+        assert cli.main(["sim", "--t-final", "0.5", "--no-plot",
+                         "--out", str(blocked / "x")]) == 2
+    finally:
+        blocked.chmod(0o700)

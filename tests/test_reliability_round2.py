@@ -30,6 +30,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import extra_reason
 
 from odin import departures, errors, loader, montecarlo, output, params, sampled, sim
 from odin.commands import montecarlo as montecarlo_cmd
@@ -321,7 +322,8 @@ def test_staging_folder_names_its_writer(tmp_path):
 def test_a_lost_dask_scheduler_is_one_line_and_keeps_the_rows(tmp_path):
     """The scheduler killed mid-sweep: FutureCancelledError or CommClosedError came out as an
     internal error, with distributed's own traceback logged on stderr."""
-    pytest.importorskip("dask.distributed")
+    pytest.importorskip("dask.distributed",
+                        reason=extra_reason("dask", "dask.distributed"))
     import socket
     with socket.socket() as sk:
         sk.bind(("127.0.0.1", 0))
@@ -356,7 +358,8 @@ def test_a_lost_dask_scheduler_is_one_line_and_keeps_the_rows(tmp_path):
 
 
 def test_lost_scheduler_mapping_passes_a_workers_own_error():
-    pytest.importorskip("dask.distributed")
+    pytest.importorskip("dask.distributed",
+                        reason=extra_reason("dask", "dask.distributed"))
     from distributed.client import FutureCancelledError
     with pytest.raises(montecarlo.SchedulerLost, match="was lost during the sweep "
                                                        r"\(FutureCancelledError"):

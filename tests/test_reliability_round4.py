@@ -366,6 +366,20 @@ def test_a_cc_that_is_no_compiler_is_named_as_such(cc, says, monkeypatch):
         loader.find_compiler()
 
 
+def test_a_cc_that_is_no_compiler_is_bad_input_exit_2(tmp_path, monkeypatch, capsys):
+    """A set $CC that names nothing is the user's setting, so exit 2 (bad input), not 1; and
+    no fallback to another compiler or the serialized functions."""
+    from odin import cli
+    monkeypatch.setenv("CC", str(tmp_path / "no-cc"))
+    monkeypatch.setenv("ODIN_CACHE", str(tmp_path / "cache"))   # nothing compiled yet
+    from odin import loader
+    loader.library.cache_clear()          # nor loaded in this process
+    assert cli.main(["sim", "--t-final", "1", "--no-plot", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"error: CC='{tmp_path / 'no-cc'}' is set but not an executable file; unset CC" in err
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize("argv, says", [
     (["lyapunov", "-n", "1" + "0" * 400],
      "= 1e401 sampled points, more than the cap of 12,000,000: they would take about "

@@ -1,8 +1,10 @@
 """Hostile input, sixth round: errors that named the wrong thing. Each test gives the input
 as a user would and checks the exit code and the one-line message (docs/reliability.md)."""
+import numpy as np
 import pytest
 from conftest import one_line_error
 
+from odin import core, params
 from odin.commands import montecarlo as montecarlo_cmd
 from odin.commands import sim as sim_cmd
 
@@ -394,3 +396,20 @@ def test_ctrl_c_in_a_library_call_of_the_sampled_loop_stops_it(monkeypatch):
             signal.signal(signal.SIGALRM, armed[0])
     assert isinstance(got, core.InterruptedRun), got
     assert 0 < got.result.t[-1] < 20000.0 and time.monotonic() - t0 < 30
+
+
+def test_auto_keeps_the_samples_of_dop853_when_cvodes_then_stops_earlier():
+    """auto: dop853 reached t = 0.5 s and stopped, CVODES restarted from 0 and failed at once,
+    and the error kept CVODES' one sample: the 11 samples dop853 had computed were lost."""
+    s = params.fast(t_final=1.0).replace(reference={"omega_ud": 1e15,
+                                                    "tau_ud_steps": ((0.5, 2000.0),)})
+    with pytest.raises(core.SimulationError) as auto:
+        core.simulate(s)
+    with pytest.raises(core.SimulationError) as dop:
+        core.simulate(s.replace(solver={"integrator": "dop853"}))
+    r, d = auto.value.result, dop.value.result
+    assert len(r.t) == len(d.t) == 11 and r.t[-1] == d.t[-1] == 0.5
+    assert np.array_equal(r.x, d.x) and not r.complete
+    assert r.stats["integrator"] == "cvodes" and r.stats["samples_from"] == "dop853"
+    assert str(auto.value).startswith("CVODES (run because dop853 stopped at t = 0.5 s")
+    assert "Samples up to t = 0.5 s are kept in this error's result." in str(auto.value)

@@ -32,7 +32,7 @@ def _names(text, known, option):
 
 
 def configure(p):
-    """The options of `odin compare` (and `python -m odin.compare`)."""
+    """The options of `odin compare` (and `python -m odin.commands.compare`)."""
     p.epilog = ("The base is the fast preset sampled at Ts = 20 ms with 1-ms controller "
                 "sub-steps (--sample-time, --substeps change it), output feedback; its "
                 f"defaults, as the options above state them: "

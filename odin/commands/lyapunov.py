@@ -69,11 +69,21 @@ def run(a):
           f"{'med|X1e| fail':>14} {'med|psi_e| fail':>16}")
     from ..progress import Progress
     samples = None if a.no_plot else []   # the figure's points: kept only for the figure
-    with Progress(4 * len(scales) + 1, "lyapunov", "row", enabled=not a.no_progress) as bar:
-        rows = [row for sc in scales
-                for row in lyapunov.evaluate(lib, s, a.n, a.seed, a.radius, sc, samples, bar.update)]
-        run_ = lyapunov.along_run(lib, s)
-        bar.update()
+    rows = []                            # every finished row: kept when interrupted
+    try:
+        with Progress(4 * len(scales) + 1, "lyapunov", "row", enabled=not a.no_progress) as bar:
+            for sc in scales:
+                lyapunov.evaluate(lib, s, a.n, a.seed, a.radius, sc, samples, bar.update, rows)
+            run_ = lyapunov.along_run(lib, s)
+            bar.update()
+    except BaseException as e:
+        if not errors.is_interrupt(e) or not rows:
+            raise
+        final = _write(a, out, s, rows, None, {}, complete=False)[0].parent
+        raise errors.Interrupted(
+            f"{len(rows)} of {4 * len(scales)} rows had finished (the run along the reference "
+            f"not done); they are kept in {final / 'lyapunov.csv'} (metadata.json: complete "
+            "false)") from None
     for row in rows:
         fx = row["median_X1e_norm_where_fails"]
         fp = row["median_abs_psi_e_where_fails"]
@@ -84,23 +94,29 @@ def run(a):
     print(f"along the run of the {source} ({run_['samples']} samples): V4' < 0 at "
           f"{run_['fraction_negative']:.4f} of them, last V4' > 0 at t = "
           f"{run_['last_time_positive']} s, max V4' = {run_['max_V4_dot']:.4g}")
-    keys = list(rows[0])
-    table = ",".join(keys) + "\n" + "".join(
-        ",".join("" if r[k] is None else str(r[k]) for k in keys) + "\n" for r in rows)
     figures = {}
     if not a.no_plot:
         from .. import plots
         figures["lyapunov.png"] = plots.lyapunov_figure(
             samples, f"odin lyapunov, {source}, rho = ({w.rho1:g}, {w.rho2:g}, {w.rho3:g}): "
                      f"{a.n} points per row, seed {a.seed}")
-    from .. import output
-    written = cli.write_outputs(a, out, {"lyapunov.csv": table,
-                                         "lyapunov.units.csv": output.units_text(keys)},
-                                figures=figures, columns=output.column_info(keys),
-                                owns=("lyapunov.png",), scenario=s.as_dict(), rows=rows,
-                                along_run=run_)
+    written = _write(a, out, s, rows, run_, figures)
     print("wrote " + ", ".join(map(str, written)))
     return 0
+
+
+def _write(a, out, s, rows, run_, figures, complete=True):
+    """lyapunov.csv, its units, the figures and metadata.json into --out; the paths. An
+    interrupted command writes the rows it finished with complete false (no figure)."""
+    from .. import output
+    keys = list(rows[0])
+    table = ",".join(keys) + "\n" + "".join(
+        ",".join("" if r[k] is None else str(r[k]) for k in keys) + "\n" for r in rows)
+    return cli.write_outputs(a, out, {"lyapunov.csv": table,
+                                      "lyapunov.units.csv": output.units_text(keys)},
+                             figures=figures, columns=output.column_info(keys),
+                             owns=("lyapunov.png",), scenario=s.as_dict(), rows=rows,
+                             along_run=run_, complete=complete)
 
 
 def _check_estimates(s, scales):

@@ -157,6 +157,20 @@ def _resume(a):
     except (errors.InputError, TypeError, ValueError) as e:
         raise errors.InputError(f"--resume {d}: metadata.json's scenario is not one the "
                                 f"sweep can run ({str(e).splitlines()[0]}){redo}") from None
+    # the options are what the printed re-run lines repeat: they must be the numbers the set
+    # ran (a NaN or another t_final written into metadata.json ran the recorded scenario and
+    # printed re-run lines that fail or run other runs)
+    differ = [f"{flags.get(n, n)} {parsed[n]!r} against {group}.{n} = "
+              f"{getattr(getattr(base, group), n)!r}"
+              for group, names in (("solver", cli.SOLVER_FIELDS),
+                                   ("controller", cli.CONTROLLER_FIELDS))
+              for n in names if parsed.get(n) is not None
+              and parsed[n] != getattr(getattr(base, group), n)]
+    differ += [f"--gain {n}={v!r} against gains.{n} = {getattr(base.gains, n, None)!r}"
+               for n, v in parsed.get("gain") or () if getattr(base.gains, n, None) != v]
+    if differ:
+        raise errors.InputError(f"--resume {d}: metadata.json's options and its scenario "
+                                f"disagree ({'; '.join(differ)}){redo}")
     b._resume_base, b._resume_ranges = base, ranges
     # the rows as written, every one ending with LF (a line without one, the last, is what
     # an interrupted write leaves: SIGKILL, a power cut before the file reached the disk)
@@ -362,6 +376,7 @@ def run(a):
     # a resumed set runs the scenario and ranges it recorded (_resume), not the file's now
     base = a._resume_base if resumed else cli.scenario(a)
     montecarlo.check_size(a.n, base)
+    montecarlo.check_vary_gains(base, a.vary_gains)   # before a --rerun draws its gains
     ranges = a._resume_ranges if resumed else _ranges(a)
     if ranges:   # every drawn run must be valid too (e.g. noise needs --sample-time)
         montecarlo.check_draw_ranges(montecarlo.Draws(base, a.seed, a.radius, a.vary_gains,
