@@ -326,6 +326,11 @@ def scenario(args, with_mission=True):
         tables = scenario_mod.read_toml(path)    # kept: the messages name what the file set
         s = scenario_mod.from_dict(tables, str(path))
         args._scenario_file, args._scenario_tables = path, tables
+        command = getattr(args, "_command", None)
+        if tables.get("draws") and command != "montecarlo":
+            import warnings
+            warnings.warn(f"{path}: its [draws] ranges are read by odin montecarlo only; odin "
+                          f"{command} runs the scenario's own values", params.UnusedSettingWarning)
     else:
         s = params.PRESETS[getattr(args, "preset", None) or args._base]()
     solver = {}

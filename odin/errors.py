@@ -390,6 +390,15 @@ def _where(exc: BaseException) -> str:
 
 def _say(line: str):
     try:
+        buf = getattr(sys.stderr, "buffer", None)
+        if buf is not None and any("\udc80" <= ch <= "\udcff" for ch in line):
+            # a path of non-UTF-8 bytes (surrogate-escaped by os.fsdecode): its own bytes, as
+            # stdout prints them, so that a command the line suggests can be pasted; stderr's
+            # text layer would print them as \udcff
+            sys.stderr.flush()
+            buf.write(line.encode(sys.stderr.encoding or "utf-8", "surrogateescape") + b"\n")
+            buf.flush()
+            return
         print(line, file=sys.stderr, flush=True)
     except (OSError, ValueError):
         pass

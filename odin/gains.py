@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import pathlib
+import re
 import sys
 
 import casadi as ca
@@ -135,7 +136,17 @@ def local_modes(lib, s):
     # derivatives of the closed loop, which the generated code does not carry
     flow = ca.Function("flow", [xs], [I(x0=xs, p=p)["xf"]], {"ad_weight": 1.0,
                                                              "ad_weight_sp": 1.0})
-    M = np.array(flow.jacobian()(x0, 0))[np.ix_(idx, idx)]
+    try:
+        M = np.array(flow.jacobian()(x0, 0))[np.ix_(idx, idx)]
+    except RuntimeError as e:        # CasADi's CVODES (k3 = 1e4: CV_TOO_MUCH_WORK)
+        errors.reraise_if_interrupted(e)
+        said = re.search(r'CVode\w* returned "\w+"', str(e))
+        last = said.group(0) if said else str(e).strip().splitlines()[-1].rstrip(".")
+        raise AnalysisError(
+            f"the local convergence check on the circle failed: CVODES could not integrate "
+            f"one period (T = {T:.4g} s) of the closed loop and its sensitivities with this "
+            f"scenario's gains and reference ({last}); the conditions above hold, and odin "
+            "sim shows the run itself") from None
     mu, vec = np.linalg.eig(M)
     k = int(np.argmax(np.abs(mu)))
     rate = -math.log(abs(mu[k])) / T
@@ -277,6 +288,10 @@ def _ks(v, rho=KS_RHO):
     constraint for the limits at every sample (its gradient costs one adjoint sweep)."""
     m = ca.mmax(v)
     return m + ca.log(ca.sum2(ca.exp(rho * (v - m)))) / rho
+
+
+class AnalysisError(errors.RunError):
+    """The numerical analysis of the gains (the circle's Floquet multipliers) failed (exit 1)."""
 
 
 class _Progress(ca.Callback):

@@ -52,6 +52,7 @@ from . import errors, params, scenario
 
 MAX_WAYPOINTS = 64      #: the most waypoints a mission may have (the C guidance's arrays)
 RK4_H_CONTINUOUS = 0.005  #: longest RK4 sub-step of the reference for the continuous loop, s
+MAX_RK4_STEPS = 10 ** 7   #: the continuous loop's reference: RK4 sub-steps over a mission
 
 
 class MissionError(errors.InputError):
@@ -701,10 +702,20 @@ def plan(s: params.Scenario, m: Mission, engine="auto") -> Plan:
         how = ("raise the sample time (the sampled loop runs the guidance at each controller "
                "sample)" if s.controller.sample_time is not None else
                "use a longer guidance_period")
-        raise MissionError(f"mission: up to {n_max} guidance samples (the legs' deadlines "
+        raise MissionError(f"mission: up to {params.format_count(n_max)} guidance samples "
+                           f"(the legs' deadlines "
                            f"and the loiter, {total:.6g} s / T_g = "
                            f"{cfg['guidance_period']:g} s), more than {params.MAX_SAMPLES}; "
                            f"{how}")
+    # the continuous loop's reference: RK4 sub-steps of at most RK4_H_CONTINUOUS per guidance
+    # sample (guidance_period = 1e7 s: 2e9 a sample, which hung; 1e10 s overflowed the C int)
+    steps = n_max * cfg["rk4_substeps"]
+    if s.controller.sample_time is None and steps > MAX_RK4_STEPS:
+        raise MissionError(f"mission: guidance_period = {cfg['guidance_period']:g} s takes "
+                           f"{cfg['rk4_substeps']:.4g} RK4 sub-steps of at most "
+                           f"{RK4_H_CONTINUOUS:g} s a guidance sample, {steps:.3g} over the "
+                           f"mission's up to {n_max} samples, more than {MAX_RK4_STEPS:.0e}; "
+                           "use a shorter guidance_period")
     used = "python"
     if engine in ("auto", "c"):
         from . import guidance_c

@@ -20,6 +20,7 @@ import pathlib
 import platform
 import shutil
 import tempfile
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -62,22 +63,26 @@ def _deepest_folder(path):
     return pathlib.Path(path.anchor)
 
 
-def check_writable(target, option="--out") -> pathlib.Path:
+def check_writable(target, option="--out", advice=None) -> pathlib.Path:
     """Raise errors.InputError naming ``option`` unless ``target`` can receive an output set:
-    it is a folder or does not exist yet, and a temporary folder can be made beside it."""
+    it is a folder or does not exist yet, and a temporary folder can be made beside it.
+    ``advice``: what to do, in place of choosing another folder (--resume, whose folder is the
+    set's own)."""
     target = pathlib.Path(target)
+
+    def refuse(what, instead):
+        return errors.InputError(f"{option} {target}: {what}; {advice or instead}")
     try:
         a_file = target.exists() and not target.is_dir()
     except OSError:           # a folder on the way cannot be entered: _not_a_folder names it
         a_file = False
     if a_file:
-        raise errors.InputError(f"{option} {target}: exists and is not a folder; choose a "
-                                "folder")
+        raise refuse("exists and is not a folder", "choose a folder")
     full = pathlib.Path(os.path.abspath(target))     # "." and ".." have a real name here
     parent = full.parent
     why = _not_a_folder(target)
     if why is not None:
-        raise errors.InputError(f"{option} {target}: {why}; choose another path")
+        raise refuse(why, "choose another path")
     try:
         parent.mkdir(parents=True, exist_ok=True)
         probe = tempfile.mkdtemp(prefix=f".{full.name}.probe-", dir=parent)
@@ -86,11 +91,9 @@ def check_writable(target, option="--out") -> pathlib.Path:
         here = _deepest_folder(parent)
         where = (f"cannot write beside it in {parent}" if here == parent else
                  f"cannot make the folder {parent} in {here}")
-        raise errors.InputError(f"{option} {target}: {where} ({e.strerror or e}); choose a "
-                                "writable folder") from None
+        raise refuse(f"{where} ({e.strerror or e})", "choose a writable folder") from None
     if target.is_dir() and not os.access(target, os.W_OK | os.X_OK):
-        raise errors.InputError(f"{option} {target}: the folder is not writable; choose "
-                                "another one")
+        raise refuse("the folder is not writable", "choose another one")
     return target
 
 
@@ -189,6 +192,11 @@ def remove_dead_staging(full: pathlib.Path):
         shutil.rmtree(d, ignore_errors=True)
 
 
+class MixedFolderWarning(UserWarning):
+    """An output set written into a folder that keeps files of an earlier set of another
+    command (its metadata.json no longer lists them)."""
+
+
 class OutputSet:
     """An output set written into a temporary folder next to ``target`` and moved into place
     by ``commit``::
@@ -281,6 +289,17 @@ class OutputSet:
         except KeyboardInterrupt:
             raise errors.Interrupted(f"the results had been written completely to {dest}"
                                      + ("" if complete else " (marked incomplete)")) from None
+        # files of the set written there before that this command does not write (another
+        # command's results): left in place, but no metadata.json vouches for them any more
+        before = prev.get("files") if isinstance(prev, dict) else None
+        left = sorted(n for n in before if isinstance(n, str) and n not in files
+                      and n not in stale and (dest / n).is_file()) \
+            if isinstance(before, dict) and dest == self.target else []
+        if left:
+            warnings.warn(f"{dest} also holds {', '.join(left)} of the results written there "
+                          f"before ({prev.get('command', 'another command')}); its "
+                          "metadata.json now describes this command's results only: give each "
+                          "command its own folder", MixedFolderWarning)
         return dest
 
 

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from odin import core, gains, params
+from odin import core, errors, gains, params
 from odin.commands import gains as gains_cmd
 
 
@@ -251,3 +251,39 @@ def test_table_says_what_of_a_scenario_it_does_not_run(tmp_path, capsys):
                      "continuous loop along [reference]: [mission], controller.sample_time "
                      f"(0.05 s), departures ([actuators]) (odin sim --scenario {f} runs the "
                      "scenario whole)"], notes
+
+
+def test_a_scenarios_draws_are_named_where_they_do_not_act(tmp_path, capsys):
+    """A scenario file's [draws] (odin montecarlo's ranges) was dropped without a word by
+    gains table and odin sim."""
+    from odin.commands import sim as sim_cmd
+    f = tmp_path / "d.toml"
+    f.write_text('preset = "fast"\n[solver]\nt_final = 2.0\n'
+                 '[draws]\n"model_error.d_l" = [0.7, 1.3]\n')
+    assert gains_cmd.main(["table", str(f), "--out", str(tmp_path / "t")]) == 0
+    notes = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("note:")]
+    assert notes == [f"note: {f}: not run by the table, which measures the gains on the "
+                     "continuous loop along [reference]: [draws] (odin montecarlo's ranges) "
+                     f"(odin montecarlo --scenario {f} draws its [draws])"], notes
+    assert sim_cmd.main(["--scenario", str(f), "--no-plot", "--out", str(tmp_path / "s")]) == 0
+    assert (f"warning: {f}: its [draws] ranges are read by odin montecarlo only; odin sim runs "
+            "the scenario's own values") in capsys.readouterr().err
+
+
+def test_a_circle_cvodes_cannot_integrate_is_an_analysis_error(capsys):
+    """k3 = 1e4 (valid: (10) and (47) hold): the Floquet analysis' CVODES stops with
+    CV_TOO_MUCH_WORK, and gains.check let CasADi's RuntimeError out to an API user."""
+    import contextlib
+    import io
+    s = params.fast().replace(gains={"k3": 1e4})
+    with pytest.raises(gains.AnalysisError) as e, contextlib.redirect_stdout(io.StringIO()):
+        gains.check(s)
+    assert isinstance(e.value, errors.RunError)
+    assert str(e.value).startswith("the local convergence check on the circle failed: CVODES "
+                                   "could not integrate one period (T = 11.81 s)")
+    assert 'CVodeB returned "CV_TOO_MUCH_WORK"' in str(e.value)
+    capsys.readouterr()
+    assert gains_cmd.main(["check", "--preset", "fast", "--gain", "k3=1e4"]) == 1
+    err = capsys.readouterr().err
+    assert "error: the local convergence check on the circle failed" in err
+    assert "internal error" not in err and "Traceback" not in err

@@ -4,6 +4,7 @@ every acceptance circle in order, the paper's line and circle as missions, the r
 the shipped lawnmower survey, the C guidance against the Python one, and bad input."""
 import dataclasses
 import math
+import re
 import subprocess
 import sys
 
@@ -484,3 +485,24 @@ def test_the_fmus_mission_starts_follow_a_reference_that_can_fly_the_leg():
     starts = {n: v for n, _, v, _, _ in mission.fmu_variables(s)}
     assert starts["leg_speed_0"] == cfg["speeds"][0] != mission.settings(
         params.paper(), mission.Mission(waypoints=((0.0, 0.0), (100.0, 0.0))))["speeds"][0]
+
+
+@pytest.mark.parametrize("tg, engine", [(1e7, "auto"), (1e10, "auto"), (1e10, "python")])
+def test_a_guidance_period_whose_rk4_work_is_beyond_the_cap_is_refused(tg, engine):
+    """guidance_period = 1e7 s asked for ceil(1e7 / 0.005) = 2e9 RK4 sub-steps a sample and
+    hung; 1e10 s overflowed the C guidance's int ('refused its input (waypoints 3 ...')."""
+    W = ((0.0, 0.0), (200.0, 0.0), (200.0, 200.0))
+    nsub = math.ceil(tg / mission.RK4_H_CONTINUOUS)
+    with pytest.raises(mission.MissionError, match=re.escape(
+            f"mission: guidance_period = {tg:g} s takes {nsub:.4g} RK4 sub-steps of at most "
+            "0.005 s a guidance sample")) as e:
+        mission.apply(params.fast(), mission.Mission(waypoints=W, guidance_period=tg),
+                      engine=engine)
+    assert "more than 1e+07; use a shorter guidance_period" in str(e.value)
+
+
+def test_a_tiny_guidance_period_prints_its_sample_count_short():
+    W = ((0.0, 0.0), (200.0, 0.0))
+    with pytest.raises(mission.MissionError, match=r"mission: up to 2e302 guidance samples \(") as e:
+        mission.apply(params.fast(), mission.Mission(waypoints=W, guidance_period=1e-300))
+    assert len(str(e.value)) < 300

@@ -205,3 +205,20 @@ def test_resume_of_a_set_with_a_gain_vary_gains_overrode(tmp_path, monkeypatch, 
     err = capsys.readouterr().err
     assert _one_line(err) and err.startswith(f"error: --resume {out}: the set was started with "
                                              "--vary-gains and --gain k4=3"), err
+
+
+def test_resume_of_a_folder_it_cannot_write_says_what_to_do(tmp_path, monkeypatch, capsys):
+    """It said '--out DIR: the folder is not writable; choose another one', but --out cannot
+    be given with --resume (the tests may run as root: the permission is taken away here)."""
+    import os
+    from odin import output
+    out = tmp_path / "part"
+    _stopped(monkeypatch, MC, out)
+    real = os.access
+    monkeypatch.setattr(output.os, "access",
+                        lambda p, mode: False if str(p) == str(out) else real(p, mode))
+    capsys.readouterr()
+    assert montecarlo_cmd.main(["--resume", str(out)]) == 2
+    assert _one_line(capsys.readouterr().err) == [
+        f"error: --resume {out}: the folder is not writable; make it writable, or copy the set "
+        "to a writable place and resume the copy"]

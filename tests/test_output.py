@@ -304,3 +304,40 @@ def test_a_real_folder_without_search_permission(tmp_path):
                          "--out", str(blocked / "x")]) == 2
     finally:
         blocked.chmod(0o700)
+
+
+def test_another_commands_results_left_in_a_folder_are_named(tmp_path, capsys):
+    """odin sim --out DIR over a Monte Carlo set left summary.csv beside the new run with no
+    word, and metadata.json no longer listed it."""
+    from odin import cli
+    out = tmp_path / "o"
+    assert cli.main(["montecarlo", "-n", "2", "--t-final", "0.5", "--no-plot", "--no-progress",
+                     "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert cli.main(["sim", "--t-final", "0.5", "--no-plot", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert (f"warning: {out} also holds summary.csv, summary.units.csv of the results written "
+            "there before (") in err
+    assert "give each command its own folder" in err
+    meta = json.loads((out / "metadata.json").read_text())
+    assert "summary.csv" not in meta["files"] and (out / "summary.csv").is_file()
+    # a command over its own earlier set: nothing to say
+    own = tmp_path / "own"
+    assert cli.main(["sim", "--t-final", "0.5", "--out", str(own)]) == 0
+    capsys.readouterr()
+    assert cli.main(["sim", "--t-final", "0.5", "--no-plot", "--out", str(own)]) == 0
+    assert "also holds" not in capsys.readouterr().err
+
+
+def test_a_non_utf8_path_is_printed_as_its_own_bytes_on_stderr(tmp_path):
+    """An --out of non-UTF-8 bytes was printed as '\\udcff' in error and interrupt lines (the
+    'wrote' lines on stdout were right), so a command a message suggests could not be pasted."""
+    import subprocess
+    import sys
+    bad = os.fsencode(tmp_path) + b"/bad\xff\xfe/f"
+    (tmp_path / os.fsdecode(b"bad\xff\xfe")).write_text("a file, not a folder")
+    out = subprocess.run([sys.executable, "-m", "odin", "sim", "--t-final", "0.5", "--no-plot",
+                          "--out", bad], capture_output=True, timeout=120)
+    assert out.returncode == 2
+    assert b"bad\xff\xfe" in out.stderr and b"\\udcff" not in out.stderr, out.stderr
+    assert out.stderr.startswith(b"error: --out " + bad + b": ")

@@ -222,6 +222,8 @@ def _checked(s, lib=None):
     """check(s), with a numerical failure of the linearization reported as a failed run."""
     try:
         return gains.check(s, lib)
+    except gains.AnalysisError:          # its own message: what failed and what to do
+        raise
     except (RuntimeError, ArithmeticError) as e:
         errors.reraise_if_interrupted(e)
         raise errors.RunError(f"the local convergence analysis failed numerically for these "
@@ -258,9 +260,16 @@ def _table(items):
             notes.append(f"{item}: time constants not defined: "
                          f"{row['time_constants_not_defined']}")
         rows.append({"item": item, **row})
-    notes += [f"{item}: not run by the table, which measures the gains on the continuous "
-              f"loop along [reference]: {', '.join(parts)} (odin sim --scenario {item} runs "
-              "the scenario whole)" for item, parts in dropped if parts]
+    for item, parts in dropped:
+        if not parts:
+            continue
+        who = ([f"odin sim --scenario {item} runs the scenario whole"]
+               if any(not p.startswith("[draws]") for p in parts) else [])
+        who += ([f"odin montecarlo --scenario {item} draws its [draws]"]
+                if any(p.startswith("[draws]") for p in parts) else [])
+        notes.append(f"{item}: not run by the table, which measures the gains on the "
+                     f"continuous loop along [reference]: {', '.join(parts)} "
+                     f"({'; '.join(who)})")
     for note in notes:   # after the table, which stays one block
         print(f"note: {note}")
     return rows
@@ -268,12 +277,16 @@ def _table(items):
 
 def _not_run(item, s):
     """What of the scenario of ``item`` gains.table_row does not run (it simulates the
-    continuous loop of s): its [mission], its sample time, its departure tables."""
+    continuous loop of s): its [mission], its [draws], its sample time, its departure
+    tables."""
     parts = []
     if item not in params.PRESETS:
         from .. import mission
-        if mission.load_scenario(cli.scenario_path(item))[1] is not None:
+        path = cli.scenario_path(item)
+        if mission.load_scenario(path)[1] is not None:
             parts.append("[mission]")
+        if scenario_mod.load_draws(path):
+            parts.append("[draws] (odin montecarlo's ranges)")
     if s.controller.sample_time is not None:
         parts.append(f"controller.sample_time ({s.controller.sample_time:g} s)")
     active = params.departures_active(s)

@@ -387,7 +387,10 @@ def run(a):
     horizon = base.solver.t_final
     from .. import output
     output.check_format(a.format)
-    out = cli.outdir(a)
+    # a resumed set is written where it is: no other folder to choose (--out is refused)
+    out = (output.check_writable(a.out, "--resume", "make it writable, or copy the set to a "
+                                 "writable place and resume the copy") if resumed
+           else cli.outdir(a))
     if a.rerun is not None:
         from .. import summary as summary_mod
         s = montecarlo.Draws(base, a.seed, a.radius, a.vary_gains, draws=ranges).scenario(a.rerun)
