@@ -16,6 +16,8 @@
  */
 #include ODIN_CONTROLLER_HEADER
 
+#define ODIN_MAX_MAGNITUDE 1e15   /* odin.params.MAX_MAGNITUDE */
+
 static fmi2Status check_reference(Instance* x, double tau_ud, const double* p) {
   /* (10): |tau_ud| > ||tau_El^max||; (47): ||(k21 + tau_Eu^max, k22 + tau_Ev^max)|| < |tau_ud| */
   double eu = fmax(fabs(p[6]), fabs(p[7])), ev = fmax(fabs(p[8]), fabs(p[9]));
@@ -123,6 +125,9 @@ static fmi2Status model_init(Instance* x) {
     if (!isfinite(p[k]) || (!bound && !(p[k] > 0)))
       ERRF(x, "parameter %s must be %s and finite: got %g", NAME_R[P_VRS[k]],
            bound ? "a number" : "positive", p[k]);
+    if (fabs(p[k]) > ODIN_MAX_MAGNITUDE)   /* odin.params.MAX_MAGNITUDE, as odin sim refuses */
+      ERRF(x, "parameter %s must be at most %g in magnitude: got %g", NAME_R[P_VRS[k]],
+           ODIN_MAX_MAGNITUDE, p[k]);
   }
   for (k = 6; k < 12; k += 2)
     if (!(p[k] < p[k + 1]))
@@ -142,10 +147,14 @@ static fmi2Status model_init(Instance* x) {
     const int vr[12] = {VR_tau_rd_before, VR_tau_rd_switch_time, VR_tau_rd_after, VR_x_d0,
                         VR_y_d0, VR_psi_d0, VR_u_d0, VR_v_d0, VR_r_d0, VR_Xhat21_0,
                         VR_Xhat22_0, VR_r_hat0};
-    for (k = 0; k < 12; ++k)
+    for (k = 0; k < 12; ++k) {
       if (!isfinite(r[vr[k]]))
         ERRF(x, "parameter %s must be finite: got %g%s", NAME_R[vr[k]], r[vr[k]],
              k == 1 ? " (a switch time of 1e300 s: no switch)" : "");
+      if (k != 1 && fabs(r[vr[k]]) > ODIN_MAX_MAGNITUDE)
+        ERRF(x, "parameter %s must be at most %g in magnitude: got %g", NAME_R[vr[k]],
+             ODIN_MAX_MAGNITUDE, r[vr[k]]);
+    }
   }
   s = check_reference(x, r[VR_tau_ud0], p);
   if (s != fmi2OK) return s;

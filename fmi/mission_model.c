@@ -50,13 +50,14 @@ static fmi2Status mission_init(Instance* x) {
       ERRF(x, "waypoint %d must be finite: got (%g, %g)", k / 2, wp[k - k % 2],
            wp[k - k % 2 + 1]);
   for (k = 0; k + 1 < n; ++k)   /* a negative speed flew the legs backwards, away */
-    if (!(r[VR_leg_speed_0 + k] > 0) || !isfinite(r[VR_leg_speed_0 + k]))
-      ERRF(x, "leg_speed_%d must be positive and finite: got %g m/s", k,
-           r[VR_leg_speed_0 + k]);
+    if (!(r[VR_leg_speed_0 + k] > 0) || !(r[VR_leg_speed_0 + k] <= ODIN_MAX_MAGNITUDE))
+      ERRF(x, "leg_speed_%d must be positive and at most %g: got %g m/s", k,
+           ODIN_MAX_MAGNITUDE, r[VR_leg_speed_0 + k]);
   for (k = 0; k + 1 < n; ++k)
     if (hypot(wp[2 * k + 2] - wp[2 * k], wp[2 * k + 3] - wp[2 * k + 1]) < 1e-9)
-      ERRF(x, "waypoint %d (%g, %g) repeats waypoint %d: a leg of length 0", k + 1,
-           wp[2 * k + 2], wp[2 * k + 3], k);
+      ERRF(x, "waypoint %d (%g, %g) repeats waypoint %d: a leg of length %g m, below 1e-9 m",
+           k + 1, wp[2 * k + 2], wp[2 * k + 3], k,
+           hypot(wp[2 * k + 2] - wp[2 * k], wp[2 * k + 3] - wp[2 * k + 1]));
   {
     const char* names[4] = {"acceptance_radius", "lookahead", "guidance_tau_rd_max",
                             "heading_gain"};

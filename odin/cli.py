@@ -382,19 +382,25 @@ def _mission(args, s):
     other option (its guidance period is the sample time). A mission sets the run's duration:
     --t-final with a mission is an error."""
     from . import mission
-    m = None
+    m, where = None, None
     if getattr(args, "mission", None) is not None:
-        m = mission.load(args.mission)
+        m, where = mission.load(args.mission), f"--mission {args.mission}:"
     elif getattr(args, "scenario", None) is not None:
         path, table = args._scenario_file, args._scenario_tables.get("mission")
         if table is not None:
-            m = mission.from_table(table, f"{path}: [mission]")
+            m, where = mission.from_table(table, f"{path}: [mission]"), f"{path}: [mission]"
     if m is None:
         return s, None
     if getattr(args, "t_final", None) is not None:
         raise mission.MissionError("--t-final does not apply with a mission: the run ends "
                                    "after the loiter; set [mission] loiter_time instead")
-    return mission.apply(s, m)
+    try:
+        return mission.apply(s, m)
+    except mission.MissionError as e:    # the checks of the plan: named with the file
+        msg = str(e)
+        if not msg.startswith("mission: "):
+            raise
+        raise type(e)(f"{where} {msg[len('mission: '):]}") from None
 
 
 def given_twice(names):

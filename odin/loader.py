@@ -143,6 +143,11 @@ def find_compiler():
         if path is None:
             where = ("not an executable file" if os.sep in cc or os.path.exists(cc) else
                      "not found on PATH")
+            if len(cc.split()) > 1 and shutil.which(cc.split()[0]):
+                raise CompilerSettingError(
+                    f"CC={cc!r} is a command with arguments: odin runs $CC alone, with its own "
+                    f"options; set CC to the compiler alone (e.g. CC={cc.split()[0]}) or unset "
+                    "it")
             raise CompilerSettingError(f"CC={cc!r} is set but {where}; unset CC or fix it")
         return path
     for name in ("cc", "gcc", "clang"):

@@ -116,9 +116,8 @@ KEYS = tuple(f.name for f in dataclasses.fields(Mission))
 
 def _finite(pattern, **values):
     """Every number of a pattern finite and at most params.MAX_MAGNITUDE in magnitude."""
-    for k, v in values.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or abs(v) > params.MAX_MAGNITUDE:
+    for k, v in values.items():      # NumPy's numbers too (np.int64(200) was refused)
+        if not params.is_real(v) or not math.isfinite(v) or abs(v) > params.MAX_MAGNITUDE:
             raise MissionError(f"pattern {pattern}: {k} must be a finite number of magnitude "
                                f"at most {params.MAX_MAGNITUDE:g}: got {v!r}")
 
@@ -182,8 +181,8 @@ def racetrack(x0=0.0, y0=0.0, length=100.0, radius=20.0, heading=0.0, laps=1,
         if not v > 0:
             raise MissionError(f"pattern racetrack: {k} must be a positive number of metres: "
                                f"got {v!r}")
-    _whole("racetrack", "laps", laps, 1)
-    _whole("racetrack", "points_per_turn", points_per_turn, 2)
+    laps = _whole("racetrack", "laps", laps, 1)
+    points_per_turn = _whole("racetrack", "points_per_turn", points_per_turn, 2)
     count = 1 + (2 * points_per_turn + 2) * laps     # counted before any point is made
     if count > MAX_WAYPOINTS:
         raise MissionError(f"pattern racetrack: {count} waypoints ({laps} laps of "
@@ -212,8 +211,8 @@ def circle(cx=0.0, cy=0.0, radius=30.0, points=12, laps=1, start_angle=-math.pi 
     if not radius > 0:
         raise MissionError(f"pattern circle: radius must be a positive number of metres: got "
                            f"{radius!r}")
-    _whole("circle", "points", points, 3)
-    _whole("circle", "laps", laps, 1)
+    points = _whole("circle", "points", points, 3)
+    laps = _whole("circle", "laps", laps, 1)
     n = points * laps + 1
     if n > MAX_WAYPOINTS:
         raise MissionError(f"pattern circle: {n} waypoints ({laps} laps of {points}), more "
@@ -224,9 +223,11 @@ def circle(cx=0.0, cy=0.0, radius=30.0, points=12, laps=1, start_angle=-math.pi 
 
 
 def _whole(pattern, key, v, least):
-    if isinstance(v, bool) or not isinstance(v, int) or v < least:
+    """``v`` as an int (NumPy's integers too) when it is a whole number >= least."""
+    if not params.is_whole(v) or v < least:
         raise MissionError(f"pattern {pattern}: {key} must be a whole number >= {least}: got "
                            f"{v!r}")
+    return int(v)
 
 
 PATTERNS = {"lawnmower": lawnmower, "racetrack": racetrack, "circle": circle}
@@ -461,9 +462,12 @@ def settings(s: params.Scenario, m: Mission) -> dict:
                                    f"{params.MAX_MAGNITUDE:.0e} m in magnitude: got {c:g}"
                                    .replace("e+", "e"))
     for i in range(len(wps) - 1):
-        if math.dist(wps[i], wps[i + 1]) < 1e-9:
+        d = math.dist(wps[i], wps[i + 1])
+        if d < 1e-9:
+            length = "0" if d == 0 else f"{d:.3g} m, below 1e-9 m"
             raise MissionError(f"mission: waypoint {i + 1} ({wps[i + 1][0]:g}, "
-                               f"{wps[i + 1][1]:g}) repeats waypoint {i}: a leg of length 0")
+                               f"{wps[i + 1][1]:g}) repeats waypoint {i}: a leg of length "
+                               f"{length}")
     for key in ("acceptance_radius", "loiter_radius", "loiter_time", "leg_deadline_factor"):
         val = getattr(m, key)
         if not (params.is_real(val) and math.isfinite(val) and val > 0):
@@ -476,7 +480,7 @@ def settings(s: params.Scenario, m: Mission) -> dict:
                                      all(params.is_real(u) for u in m.speeds)):
         raise MissionError(f"mission: speeds must be a list of numbers (m/s), one per leg: "
                            f"got {m.speeds!r}")
-    if m.loiter_direction not in (1, -1):
+    if isinstance(m.loiter_direction, bool) or m.loiter_direction not in (1, -1):
         raise MissionError(f"mission: loiter_direction must be 1 or -1: got "
                            f"{m.loiter_direction!r}")
     if m.speeds is not None and m.speed is not None:

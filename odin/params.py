@@ -492,6 +492,10 @@ GAMMA_MAX = math.exp(1 / 0.287)
 def _finite(name, val):
     if isinstance(val, bool) or not isinstance(val, (int, float)):
         raise ParameterError(f"{name} must be a number: got {val!r}")
+    if isinstance(val, int) and abs(val) > MAX_MAGNITUDE:    # 10**400: no float holds it
+        raise ParameterError(f"{name} must be at most {MAX_MAGNITUDE:g} in magnitude (products "
+                             f"of parameters must stay inside the double range): got "
+                             f"{format_count(abs(val)) if val > 0 else '-' + format_count(-val)}")
     if not math.isfinite(val):
         raise ParameterError(f"{name} must be finite: got {val}")
     if abs(val) > MAX_MAGNITUDE:
@@ -620,7 +624,7 @@ def validate_choices(s: Scenario):
     naming the new one), solver.plant, solver.integrator, initial.observer_init, and
     solver.saturation a name (whether it is generated, odin.loader says)."""
     so = s.solver
-    if so.feedback in OLD_FEEDBACK:
+    if isinstance(so.feedback, str) and so.feedback in OLD_FEEDBACK:
         raise ParameterError(f"solver.feedback {so.feedback!r} is the old spelling: write "
                              f"{OLD_FEEDBACK[so.feedback]!r}")
     for name, value, words in (("solver.feedback", so.feedback, FEEDBACK),
@@ -628,7 +632,7 @@ def validate_choices(s: Scenario):
                                ("solver.integrator", so.integrator, INTEGRATORS),
                                ("initial.observer_init", s.initial.observer_init,
                                 OBSERVER_INIT)):
-        if value not in words:
+        if not isinstance(value, str) or value not in words:   # a list, an array: not a word
             raise ParameterError(f"{name} must be one of {words}: got {str(value)[:40]!r}")
     if not isinstance(so.saturation, str) or not so.saturation:
         raise ParameterError(f"solver.saturation must be the name of a saturation function: "
@@ -734,9 +738,9 @@ def validate(s: Scenario):
             f"{n_samples:.4g} output samples, more than the cap of {MAX_SAMPLES:,}: they would "
             f"take about {format_bytes(n_samples * BYTES_PER_SAMPLE)} of memory; raise dt or "
             "shorten t_final")
+    check_controller(s.controller, so.t_final)   # before the sample time divides anything
     _check_sampled_output(s)
     _check_events(s)
-    check_controller(s.controller, so.t_final)
     _check_departures(s)
     check_work(s)
     L = s.true_loads()
@@ -853,13 +857,16 @@ def check_controller(c: Controller, t_final):
                 or Ts <= 0:
             raise ParameterError(f"controller.sample_time (--sample-time) must be a positive "
                                  f"finite number of seconds: got {Ts!r}")
+        if Ts < TIME_RESOLUTION:     # 5e-324: T / Ts overflowed counting the periods
+            raise ParameterError(f"controller.sample_time (--sample-time) must be at least "
+                                 f"the time resolution {TIME_RESOLUTION:g} s: got {Ts!r} s")
         if Ts > t_final:
             raise ParameterError(f"controller.sample_time (--sample-time) = {Ts} s exceeds "
                                  f"solver.t_final (--t-final) = {t_final} s")
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ParameterError(f"controller.substeps (--substeps) must be a whole number >= 1: "
                              f"got {n!r}")
-    if c.delay not in (0, 1) or isinstance(c.delay, bool):
+    if isinstance(c.delay, bool) or not isinstance(c.delay, int) or c.delay not in (0, 1):
         raise ParameterError(f"controller.delay must be 0 or 1 (periods): got {c.delay!r}")
 
 
@@ -896,7 +903,7 @@ def _check_departures(s: Scenario):
          f"positive, at least the time resolution {TIME_RESOLUTION:g} s, and finite")
     need("sea", "gamma", lambda v: 1 <= v < GAMMA_MAX,
          f">= 1 and below {GAMMA_MAX:.4g} (JONSWAP's 1 - 0.287 ln(gamma) > 0)")
-    if sea.spectrum not in SPECTRA:
+    if not isinstance(sea.spectrum, str) or sea.spectrum not in SPECTRA:
         raise ParameterError(f"sea.spectrum must be one of {SPECTRA}: got {sea.spectrum!r}")
     if isinstance(sea.components, bool) or not isinstance(sea.components, int) \
             or not 1 <= sea.components <= MAX_COMPONENTS:
@@ -1029,7 +1036,10 @@ def _plain(value, like):
                                                 not isinstance(like, bool) or like is None):
         return int(value)
     if isinstance(value, numbers.Real):
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:      # an integer beyond the double range: validate names it
+            return int(value)
     if isinstance(value, np.ndarray) and value.ndim == 0:
         return _plain(value.item(), like)
     if isinstance(like, tuple) and isinstance(value, (list, tuple, np.ndarray)):

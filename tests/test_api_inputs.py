@@ -283,3 +283,39 @@ def test_a_tuple_where_a_number_goes_is_refused_by_validation(groups, says):
     assert str(e.value) == says
     with pytest.raises(params.ParameterError):
         core.simulate(s)
+
+
+@pytest.mark.parametrize("groups, says", [
+    # T / Ts overflowed counting the periods: OverflowError
+    ({"controller": {"sample_time": 5e-324}},
+     "controller.sample_time (--sample-time) must be at least the time resolution 1e-09 s: "
+     "got 5e-324 s"),
+    # a list or an array in a word field: TypeError (unhashable) or numpy's truth-value error
+    ({"solver": {"feedback": ["output"]}},
+     "solver.feedback must be one of ('output', 'state'): got \"['output']\""),
+    ({"solver": {"integrator": np.array([1.0, 2.0])}}, "solver.integrator must be one of ("),
+    ({"controller": {"delay": np.array([1.0, 2.0])}}, "controller.delay must be 0 or 1"),
+    ({"sea": {"spectrum": ["pm"]}}, "sea.spectrum must be one of ('jonswap', 'pm')"),
+    # an integer no double holds: OverflowError inside replace()
+    ({"vehicle": {"m_RB": 10 ** 400}},
+     "vehicle.m_RB must be at most 1e+15 in magnitude (products of parameters must stay "
+     "inside the double range): got 1e400"),
+])
+def test_values_that_crashed_inside_validation_are_named(groups, says):
+    s = params.fast(t_final=1.0).replace(**groups)
+    with pytest.raises(params.ParameterError) as e:
+        params.validate(s)
+    assert str(e.value).startswith(says), str(e.value)
+
+
+def test_patterns_take_numpys_numbers_and_a_bool_is_no_direction():
+    """lawnmower(length=np.int64(200)) was refused as 'must be a finite number ... got
+    np.int64(200)'; loiter_direction=True was taken as 1."""
+    assert mission.lawnmower(length=np.int64(200)) == mission.lawnmower(length=200)
+    assert mission.racetrack(laps=np.int64(2)) == mission.racetrack(laps=2)
+    assert mission.circle(points=np.int64(5)) == mission.circle(points=5)
+    with pytest.raises(mission.MissionError, match="laps must be a whole number >= 1: got True"):
+        mission.racetrack(laps=True)
+    with pytest.raises(mission.MissionError, match="loiter_direction must be 1 or -1: got True"):
+        mission.settings(params.fast(), mission.Mission(waypoints=((0, 0), (100, 0)),
+                                                        loiter_direction=True))

@@ -343,3 +343,13 @@ def test_animation_gif(short_run, tmp_path):
     assert animate.writer_for("mp4")[0] == "mp4"
     with pytest.raises(ValueError, match="'gif' or 'mp4'"):
         animate.writer_for("avi")
+
+
+def test_gains_table_names_an_empty_item_as_its_own_argument(capsys):
+    """`odin gains table ''` said 'as a file: --scenario: an empty name', naming an option
+    that was not given."""
+    from odin.commands import gains as gains_cmd
+    assert gains_cmd.main(["table", ""]) == 2
+    assert capsys.readouterr().err.startswith(
+        "error: PRESET_OR_FILE '': not a preset (fast, paper), and as a file: an empty name: "
+        "give a .toml file or a shipped scenario (")

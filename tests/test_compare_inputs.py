@@ -104,3 +104,21 @@ def test_the_sample_time_boundary_does_not_lose_a_period_that_is_not_whole():
     assert len(r.t) == 172 and r.t[-1] == pytest.approx(59.85, abs=1e-9)
     assert compare.finished(r, s_run.solver.t_final)
     assert compare.lost(spec, spec.start, s, False) is False
+
+
+@pytest.mark.parametrize("contender, key, value", [("pid-los", "kp_u", 1e300),
+                                                   ("pid-los", "kp_u", -1.0)])
+def test_a_tuned_value_beyond_the_parameter_cap_is_refused(contender, key, value, tmp_path,
+                                                           capsys):
+    """A tuned.json with kp_u = 1e300 ran (only negative and NaN values were refused), where
+    every other parameter is capped at 1e15 in magnitude."""
+    values = dict(compare.CONTENDERS[contender].start, **{key: value})
+    tuned = tmp_path / "tuned.json"
+    tuned.write_text(json.dumps({contender: {"values": values}}))
+    out = tmp_path / "cmp"
+    assert cli.main(["compare", "--tuned", str(tuned), "--budget", "0", "-n", "0",
+                     "--scenarios", "nominal", "--contenders", contender, "--t-final", "2",
+                     "--no-plot", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert (f"pid-los gain {key} must be finite, >= 0 and at most 1e+15 (delta > 0): got "
+            f"{value!r}") in err and not out.exists()

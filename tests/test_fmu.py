@@ -526,12 +526,27 @@ def test_a_surge_command_of_the_other_sign_is_refused(fmus, capsys):
     s.freeInstance()
 
 
-@pytest.mark.parametrize("speed, shown", [(-4.0, "-4"), (0.0, "0"), (math.nan, "nan")])
+@pytest.mark.parametrize("speed, shown", [(-4.0, "-4"), (0.0, "0"), (math.nan, "nan"),
+                                         (1e300, r"1e\+300")])
 def test_a_mission_leg_speed_that_is_not_positive_is_refused(fmus, capsys, speed, shown):
     """leg_speed_1 = -4 ran with fmi2OK and the mission's reference flew off backwards."""
     s, vr = _slave(fmus[0])
     s.setBoolean([vr["mission_internal"]], [True])
     s.setReal([vr["leg_speed_0"]], [speed])
     _expect_error(capsys, s.exitInitializationMode,
-                  rf"\[ERROR\] leg_speed_0 must be positive and finite: got {shown} m/s")
+                  rf"\[ERROR\] leg_speed_0 must be positive and at most 1e\+15: got {shown} "
+                  "m/s")
+    s.freeInstance()
+
+
+@pytest.mark.parametrize("name, bad, shown", [("m_RB", 1e300, r"1e\+300"),
+                                              ("rho1", 1e300, r"1e\+300"),
+                                              ("psi_d0", 1e300, r"1e\+300")])
+def test_a_parameter_beyond_the_magnitude_cap_is_refused(fmus, capsys, name, bad, shown):
+    """psi_d0 = 1e300 gave tau_r = 4.2e301 N m with fmi2OK; m_RB and rho1 = 1e300 were taken,
+    where odin sim refuses anything beyond 1e15 in magnitude."""
+    s, vr = _slave(fmus[0])
+    s.setReal([vr[name]], [bad])
+    _expect_error(capsys, s.exitInitializationMode,
+                  rf"\[ERROR\] parameter {name} must be at most 1e\+15 in magnitude: got {shown}")
     s.freeInstance()

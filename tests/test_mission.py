@@ -506,3 +506,20 @@ def test_a_tiny_guidance_period_prints_its_sample_count_short():
     with pytest.raises(mission.MissionError, match=r"mission: up to 2e302 guidance samples \(") as e:
         mission.apply(params.fast(), mission.Mission(waypoints=W, guidance_period=1e-300))
     assert len(str(e.value)) < 300
+
+
+def test_a_plan_check_names_the_file_that_set_the_mission(tmp_path, capsys):
+    """'error: mission: acceptance_radius must be ...' did not say which file; a leg of 1e-10
+    m was 'a leg of length 0'."""
+    from odin import cli
+    f = tmp_path / "s.toml"
+    f.write_text('preset = "fast"\n[mission]\nwaypoints = [[0.0, 0.0], [100.0, 0.0]]\n'
+                 'acceptance_radius = 0.0\n')
+    assert cli.main(["sim", "--scenario", str(f), "--no-plot", "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == (f"error: {f}: [mission] acceptance_radius must be a "
+                                       "positive finite number: got 0.0\n")
+    m = tmp_path / "m.toml"
+    m.write_text("waypoints = [[0.0, 0.0], [1e-10, 0.0]]\n")
+    assert cli.main(["sim", "--mission", str(m), "--no-plot", "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == (f"error: --mission {m}: waypoint 1 (1e-10, 0) repeats "
+                                       "waypoint 0: a leg of length 1e-10 m, below 1e-9 m\n")

@@ -60,7 +60,7 @@ def test_a_huge_waypoint_is_refused_by_name(tmp_path, capsys):
     f.write_text("x,y\n0,0\n1e300,0\n")
     assert sim_cmd.main(["--preset", "fast", "--mission", str(f), "--no-plot", "--out",
                          str(tmp_path / "s")]) == 2
-    assert "mission: waypoint 1 x must be at most 1e15 m in magnitude: got 1e300" \
+    assert f"--mission {f}: waypoint 1 x must be at most 1e15 m in magnitude: got 1e300" \
         in one_line_error(capsys)
 
 

@@ -4,6 +4,7 @@ would and checks the exit code, the one-line message and what was (not) written.
 import json
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -363,6 +364,16 @@ def test_a_cc_that_is_no_compiler_is_named_as_such(cc, says, monkeypatch):
     from odin import loader
     monkeypatch.setenv("CC", cc)
     with pytest.raises(loader.CompileError, match=f"CC={cc!r} is set but {says}; unset CC"):
+        loader.find_compiler()
+
+
+def test_a_cc_with_arguments_is_named_as_such(monkeypatch):
+    """CC='gcc -m64' was 'not found on PATH', which misstates why."""
+    from odin import loader
+    monkeypatch.setenv("CC", "sh -c true")      # sh is on every PATH the tests run on
+    with pytest.raises(loader.CompilerSettingError, match=re.escape(
+            "CC='sh -c true' is a command with arguments: odin runs $CC alone, with its own "
+            "options; set CC to the compiler alone (e.g. CC=sh) or unset it")):
         loader.find_compiler()
 
 

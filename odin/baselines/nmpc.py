@@ -100,8 +100,9 @@ class NMPC:
         self.estimator = estimator
         for f in dataclasses.fields(weights):
             v = getattr(weights, f.name)
-            if not (params.is_real(v) and math.isfinite(v) and v >= 0):
-                raise params.ParameterError(f"nmpc weight {f.name} must be finite and >= 0: got {v}")
+            if not (params.is_real(v) and math.isfinite(v) and 0 <= v <= params.MAX_MAGNITUDE):
+                raise params.ParameterError(f"nmpc weight {f.name} must be finite, >= 0 and at "
+                                            f"most {params.MAX_MAGNITUDE:g}: got {v}")
         if not (isinstance(N, int) and N >= 1 and params.is_real(h) and h > 0):
             raise params.ParameterError(f"nmpc horizon: need N >= 1 intervals of h > 0 s: got N = {N}, "
                              f"h = {h}")

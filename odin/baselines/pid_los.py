@@ -126,10 +126,11 @@ class PIDLOS:
         self.limits = None if limits is None else np.asarray(limits, dtype=float)
         for f in dataclasses.fields(gains):
             v = getattr(gains, f.name)
-            if not (params.is_real(v) and math.isfinite(v) and v >= 0) or \
-                    (f.name == "delta" and v <= 0):
-                raise params.ParameterError(f"pid-los gain {f.name} must be finite and >= 0 "
-                                            f"(delta > 0): got {v!r}")
+            if not (params.is_real(v) and math.isfinite(v) and 0 <= v <= params.MAX_MAGNITUDE) \
+                    or (f.name == "delta" and v <= 0):
+                raise params.ParameterError(f"pid-los gain {f.name} must be finite, >= 0 and at "
+                                            f"most {params.MAX_MAGNITUDE:g} (delta > 0): got "
+                                            f"{v!r}")
         self.gains = gains
 
     def start(self, ctx):

@@ -304,10 +304,13 @@ def _table_item(item):
         path = cli.scenario_path(item)
     except scenario_mod.ScenarioFileError as e:
         # cli.scenario_path words its message for --scenario: name the positional argument
-        msg, prefix = str(e), f"--scenario {item}: "
-        rest = msg[len(prefix):] if msg.startswith(prefix) else msg
+        msg = str(e)
+        prefix = next((p for p in (f"--scenario {item}: ", "--scenario: ")
+                       if msg.startswith(p)), "")
+        rest = msg[len(prefix):]
+        shown = item if item.strip() else repr(item)
         raise scenario_mod.ScenarioFileError(
-            f"PRESET_OR_FILE {item}: not a preset ({', '.join(sorted(params.PRESETS))}), and "
+            f"PRESET_OR_FILE {shown}: not a preset ({', '.join(sorted(params.PRESETS))}), and "
             f"as a file: {rest}") from None
     return scenario_mod.load(path)
 
