@@ -269,3 +269,31 @@ def test_one_name_for_each_preset_in_the_cli_and_the_api():
         assert getattr(params, name) is fn
     with pytest.raises(AttributeError, match=r"odin\.params\.section6 is now odin\.params\.paper"):
         params.section6
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["sim", "--preset", "fast", "--preset", "paper"],
+     "error: odin sim: --preset is given twice (--preset fast, --preset paper); give it once"),
+    (["sim", "--t-final", "0.5", "--t-final", "1"],
+     "error: odin sim: --t-final is given twice (--t-final 0.5, --t-final 1.0); give it once"),
+    (["montecarlo", "-n", "5", "-n", "6"],
+     "error: odin montecarlo: -n is given twice (-n 5, -n 6); give it once"),
+    (["gains", "check", "--out", "a", "--out", "b"],
+     "error: odin gains check: --out is given twice (--out a, --out b); give it once"),
+    # a prefix of an option is not the option: it would change meaning when one is added
+    (["sim", "--t-fin", "1"], "error: odin sim: unrecognized argument '--t-fin' (see odin sim "
+                              "--help)"),
+    (["montecarlo", "--rad", "5"], "error: odin montecarlo: unrecognized argument '--rad' (see "
+                                   "odin montecarlo --help)"),
+])
+def test_an_option_given_twice_or_shortened_is_refused(argv, says, tmp_path, capsys):
+    """argparse kept the last of two values (--preset fast --preset paper ran the paper's) and
+    took any unambiguous prefix (--t-fin for --t-final)."""
+    assert cli.main(argv) == 2
+    assert capsys.readouterr().err == says + "\n"
+
+
+def test_a_standalone_module_refuses_an_option_given_twice(capsys):
+    from odin.commands import robustness
+    assert robustness.main(["--out", "a", "--out", "b"]) == 2
+    assert "--out is given twice (--out a, --out b); give it once" in capsys.readouterr().err

@@ -83,9 +83,17 @@ def test_ctrl_c_keeps_the_samples_computed(extra, T, loop, tmp_path, capsys, mon
             self.F = F
 
         def mapaccum(self, *a):
-            if not timers:
-                arm()
-            return self.F.mapaccum(*a)
+            fm = self.F.mapaccum(*a)
+
+            def first_chunk_then_arm(*args):
+                # armed once a chunk is done: under load building the map and the first
+                # chunk took more than the 0.2 s, and the interrupt then came before any
+                # period had finished ("nothing was written")
+                out = fm(*args)
+                if not timers:
+                    arm()
+                return out
+            return first_chunk_then_arm
 
         def __call__(self, *a):
             return self.F(*a)
