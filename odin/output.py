@@ -241,7 +241,9 @@ class OutputSet:
             raise errors.RunError(f"writing the results failed: {exc.strerror or exc}"
                                   f"{' (' + str(exc.filename) + ')' if exc.filename else ''}; "
                                   f"{advice + '; ' if advice else ''}"
-                                  f"nothing was replaced: {unchanged}") from exc
+                                  f"nothing was replaced: {unchanged}; the results of this "
+                                  "run could not be kept: run it again once they can be "
+                                  "written") from exc
         return False
 
     def _unchanged(self):

@@ -670,8 +670,8 @@ def validate(s: Scenario):
     for comp in ("Eu", "Ev", "Er"):
         lo, hi = getattr(b, f"tau_{comp}_min"), getattr(b, f"tau_{comp}_max")
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ParameterError(f"bounds (8): tau_{comp}_min < tau_{comp}_max fails: "
-                                 f"{lo} >= {hi}")
+            raise ParameterError(f"bounds (8): bounds.tau_{comp}_min < "
+                                 f"bounds.tau_{comp}_max fails: {lo} >= {hi}")
     g = s.gains
     for name in ("beta_u1", "beta_r1"):
         if getattr(g, name) < 2:
@@ -698,7 +698,7 @@ def validate(s: Scenario):
         eu, ev = b.tau_El_max()
         raise ParameterError(f"condition (47) fails: ||(k21 + {eu:.6g}, k22 + {ev:.6g})|| = "
                              f"{lhs:.6g} N >= |tau_ud| - varpi0 with |tau_ud| = {rhs:.6g} N "
-                             f"(k21 = {g.k21:.6g}, k22 = {g.k22:.6g})")
+                             f"(gains.k21 = {g.k21:.6g}, gains.k22 = {g.k22:.6g})")
     if not (ref.omega_ud > 0 and math.isfinite(ref.omega_ud)):
         raise ParameterError(f"reference.omega_ud must be positive: got {ref.omega_ud}")
     _check_steps("reference.tau_rd_steps", ref.tau_rd_steps, first_at_zero=True)

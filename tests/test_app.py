@@ -74,7 +74,8 @@ def test_page_refuses_what_the_cli_refuses(tmp_path, capsys):
     path.write_text(scenario.to_toml(scenario.from_dict(tables)))
     rc = cli.main(["sim", "--scenario", str(path), "--no-plot", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip()
-    assert rc == 2 and err == f"error: {page.value}"
+    # the command line also names the file that set the gains; the page has no file
+    assert rc == 2 and err == f"error: {page.value}; set by [gains] k21, [gains] k22 in {path}"
     assert "condition (47) fails" in err
     # a departure field goes through the CLI's --departure parser, its message naming the
     # page's field instead of the option

@@ -280,6 +280,9 @@ def test_full_disk_keeps_previous_results(previous, monkeypatch, capsys):
     assert rc == 1
     assert "No space left on device" in err and "nothing was replaced" in err
     assert f"the previous results in {previous} are unchanged" in err
+    # the computed results are lost with the staging folder: said, not left to be guessed
+    assert "the results of this run could not be kept: run it again once they can be " \
+        "written" in err
     assert _snapshot(previous) == before
     _no_staging_left(previous)
 

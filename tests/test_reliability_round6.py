@@ -421,3 +421,19 @@ def test_auto_keeps_the_samples_of_dop853_when_cvodes_then_stops_earlier():
     assert r.stats["integrator"] == "cvodes" and r.stats["samples_from"] == "dop853"
     assert str(auto.value).startswith("CVODES (run because dop853 stopped at t = 0.5 s")
     assert "Samples up to t = 0.5 s are kept in this error's result." in str(auto.value)
+
+
+@pytest.mark.parametrize("text, says", [
+    ("[bounds]\ntau_Eu_min = 300.0\ntau_Eu_max = 200.0\n",
+     "error: bounds (8): bounds.tau_Eu_min < bounds.tau_Eu_max fails: 300.0 >= 200.0; set by "
+     "[bounds] tau_Eu_min, [bounds] tau_Eu_max in {f}"),
+    ("[gains]\nk21 = 5000.0\nk22 = 5000.0\n",
+     "(gains.k21 = 5000, gains.k22 = 5000); set by [gains] k21, [gains] k22 in {f}"),
+])
+def test_a_bound_or_47_the_file_broke_names_the_file(text, says, tmp_path, capsys):
+    """A bound pair or the gains of (47) set wrong by a scenario file were refused without
+    naming the file ('a bad value that a scenario file sets is named with the file')."""
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    assert sim_cmd.main(["--scenario", str(f), "--no-plot", "--out", str(tmp_path / "o")]) == 2
+    assert one_line_error(capsys).rstrip("\n").endswith(says.format(f=f))

@@ -21,7 +21,7 @@ def test_vehicle_positive(field):
 def test_bounds_ordered(comp):
     b = params.paper().bounds
     hi = getattr(b, f"tau_{comp}_max")
-    with pytest.raises(params.ParameterError, match=rf"bounds \(8\): tau_{comp}_min < "):
+    with pytest.raises(params.ParameterError, match=rf"bounds \(8\): bounds.tau_{comp}_min < "):
         params.validate(bad(bounds={f"tau_{comp}_min": hi + 1.0}))
 
 
