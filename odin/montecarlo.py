@@ -499,12 +499,17 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
 K2_MIN = 50.0    #: N, the smallest K2 (k21 = k22) vary_gains draws
 
 
+def _k2_terms(base):
+    """(tau_Eu^max, tau_Ev^max, the smallest |tau_ud| the reference commands) of (47)."""
+    eu, ev = base.bounds.tau_El_max()
+    return eu, ev, min(abs(t) for t in base.reference.tau_ud_values())
+
+
 def k2_max(base) -> float:
     """The largest K2 = k21 = k22 vary_gains draws: 90 % of the smallest |tau_ud| the reference
     commands in place of |tau_ud| in (47), ||(K2 + tau_Eu^max, K2 + tau_Ev^max)|| = 0.9 |tau_ud|
     (nan when no K2 >= 0 satisfies it)."""
-    eu, ev = base.bounds.tau_El_max()
-    tud = min(abs(t) for t in base.reference.tau_ud_values())
+    eu, ev, tud = _k2_terms(base)
     disc = (eu + ev) ** 2 - 2 * (eu**2 + ev**2 - (0.9 * tud) ** 2)
     return (-(eu + ev) + math.sqrt(disc)) / 2 if disc >= 0 else math.nan
 
@@ -520,8 +525,7 @@ def check_vary_gains(base, vary_gains):
         return
     top = k2_max(base)
     if not top > K2_MIN:
-        eu, ev = base.bounds.tau_El_max()
-        tud = min(abs(t) for t in base.reference.tau_ud_values())
+        eu, ev, tud = _k2_terms(base)
         raise params.ParameterError(
             f"vary_gains (--vary-gains) draws K2 = k21 = k22 uniform in [{K2_MIN:g}, K2max] N, "
             f"K2max the largest K2 with ||(K2 + {eu:g}, K2 + {ev:g})|| = 0.9 |tau_ud| = {0.9 * tud:g} N "

@@ -52,15 +52,20 @@ def _not_a_folder(path):
     return None
 
 
-def _deepest_folder(path):
-    """The deepest folder on the way to ``path`` that exists (``path`` itself if it does)."""
-    for p in (path, *path.parents):
-        try:
-            if p.is_dir():
-                return p
-        except OSError:
-            continue
-    return pathlib.Path(path.anchor)
+def _blocked(folder, verb, e):
+    """'cannot <verb> in FOLDER (why)', or, when FOLDER does not exist yet, 'cannot make the
+    folder FOLDER in F (why)' with F the deepest folder on the way that exists."""
+    here = next((p for p in (folder, *folder.parents) if _is_dir(p)), pathlib.Path(folder.anchor))
+    where = f"cannot {verb} in {folder}" if here == folder else \
+        f"cannot make the folder {folder} in {here}"
+    return f"{where} ({e.strerror or e})"
+
+
+def _is_dir(p):
+    try:
+        return p.is_dir()
+    except OSError:
+        return False
 
 
 def check_writable(target, option="--out", advice=None) -> pathlib.Path:
@@ -88,10 +93,8 @@ def check_writable(target, option="--out", advice=None) -> pathlib.Path:
         probe = tempfile.mkdtemp(prefix=f".{full.name}.probe-", dir=parent)
         os.rmdir(probe)
     except OSError as e:
-        here = _deepest_folder(parent)
-        where = (f"cannot write beside it in {parent}" if here == parent else
-                 f"cannot make the folder {parent} in {here}")
-        raise refuse(f"{where} ({e.strerror or e})", "choose a writable folder") from None
+        raise refuse(_blocked(parent, "write beside it", e), "choose a writable folder") \
+            from None
     if target.is_dir() and not os.access(target, os.W_OK | os.X_OK):
         raise refuse("the folder is not writable", "choose another one")
     return target
@@ -117,10 +120,7 @@ def check_file_writable(path, option="--out") -> pathlib.Path:
         os.close(fd)
         os.unlink(probe)
     except OSError as e:
-        here = _deepest_folder(parent)
-        where = (f"cannot write in {parent}" if here == parent else
-                 f"cannot make the folder {parent} in {here}")
-        raise errors.InputError(f"{option} {path}: {where} ({e.strerror or e}); choose a "
+        raise errors.InputError(f"{option} {path}: {_blocked(parent, 'write', e)}; choose a "
                                 "writable place") from None
     return path
 

@@ -515,7 +515,8 @@ def _finite_all(prefix, obj):
     defaults = getattr(_preset_defaults(), prefix)
     for f in dataclasses.fields(obj):
         val, like = getattr(obj, f.name), getattr(defaults, f.name)
-        if f.name in ("tau_rd_steps", "tau_ud_steps"):     # schedules
+        pairs = f.name in ("tau_rd_steps", "tau_ud_steps")    # schedules: (time, value)
+        if pairs:
             if not (isinstance(val, tuple) and all(isinstance(x, tuple) and len(x) == 2
                                                    for x in val)):
                 raise ParameterError(f"{prefix}.{f.name} must be (time, value) pairs: got "
@@ -529,7 +530,6 @@ def _finite_all(prefix, obj):
         if isinstance(f.default, str) or f.name == "max_num_steps":   # words: validate_choices;
             continue                                                  # an integer: below
         if isinstance(val, tuple):
-            pairs = f.name in ("tau_rd_steps", "tau_ud_steps")
             for k, x in enumerate(val):
                 if pairs:
                     for j, y in enumerate(x):

@@ -263,10 +263,12 @@ def _table(items):
     for item, parts in dropped:
         if not parts:
             continue
-        who = ([f"odin sim --scenario {item} runs the scenario whole"]
-               if any(not p.startswith("[draws]") for p in parts) else [])
-        who += ([f"odin montecarlo --scenario {item} draws its [draws]"]
-                if any(p.startswith("[draws]") for p in parts) else [])
+        draws = [p.startswith("[draws]") for p in parts]
+        who = []
+        if not all(draws):
+            who.append(f"odin sim --scenario {item} runs the scenario whole")
+        if any(draws):
+            who.append(f"odin montecarlo --scenario {item} draws its [draws]")
         notes.append(f"{item}: not run by the table, which measures the gains on the "
                      f"continuous loop along [reference]: {', '.join(parts)} "
                      f"({'; '.join(who)})")
