@@ -16,8 +16,6 @@
  */
 #include ODIN_CONTROLLER_HEADER
 
-#define ODIN_MAX_MAGNITUDE 1e15   /* odin.params.MAX_MAGNITUDE */
-
 static fmi2Status check_reference(Instance* x, double tau_ud, const double* p) {
   /* (10): |tau_ud| > ||tau_El^max||; (47): ||(k21 + tau_Eu^max, k22 + tau_Ev^max)|| < |tau_ud| */
   double eu = fmax(fabs(p[6]), fabs(p[7])), ev = fmax(fabs(p[8]), fabs(p[9]));

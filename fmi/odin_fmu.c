@@ -353,10 +353,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
   if (fabs(t - x->d.time) > 1e-9 * (1.0 + fabs(t)))
     ERRF(x, "fmi2DoStep: communication point %.17g s differs from the FMU's time %.17g s",
          t, x->d.time);
-  for (k = 0; k < N_INPUTS_R; ++k)
+  for (k = 0; k < N_INPUTS_R; ++k) {
     if (!isfinite(x->d.r[INPUTS_R[k]]))
       ERRF(x, "fmi2DoStep at t = %g s: input %s is %g", t, NAME_R[INPUTS_R[k]],
            x->d.r[INPUTS_R[k]]);
+    if (fabs(x->d.r[INPUTS_R[k]]) > ODIN_MAX_MAGNITUDE)   /* odin.params.MAX_MAGNITUDE */
+      ERRF(x, "fmi2DoStep at t = %g s: input %s must be at most %g in magnitude: got %g", t,
+           NAME_R[INPUTS_R[k]], ODIN_MAX_MAGNITUDE, x->d.r[INPUTS_R[k]]);
+  }
   s = model_step(x, t, h);
   if (s != fmi2OK) return s;
   x->d.time = t + h;

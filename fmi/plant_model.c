@@ -21,19 +21,24 @@ static fmi2Status model_init(Instance* x) {
   int k;
   double p[NP];
   plant_params(x, p);
+  /* beyond ODIN_MAX_MAGNITUDE (odin.params.MAX_MAGNITUDE) odin sim refuses a number: the
+   * states would follow it to 1e300 with fmi2OK */
   for (k = 0; k < NP; ++k)
-    if (P_VRS[k] >= 0 && (!isfinite(p[k]) || !(p[k] > 0)))
-      ERRF(x, "parameter %s must be positive and finite: got %g", NAME_R[P_VRS[k]], p[k]);
+    if (P_VRS[k] >= 0 && (!isfinite(p[k]) || !(p[k] > 0) || p[k] > ODIN_MAX_MAGNITUDE))
+      ERRF(x, "parameter %s must be positive, finite and at most %g: got %g",
+           NAME_R[P_VRS[k]], ODIN_MAX_MAGNITUDE, p[k]);
   for (k = 0; k < 3; ++k)
-    if (!isfinite(x->d.r[ENV_VRS[k]]))
-      ERRF(x, "load %s must be finite: got %g", NAME_R[ENV_VRS[k]], x->d.r[ENV_VRS[k]]);
+    if (!isfinite(x->d.r[ENV_VRS[k]]) || fabs(x->d.r[ENV_VRS[k]]) > ODIN_MAX_MAGNITUDE)
+      ERRF(x, "load %s must be finite and at most %g in magnitude: got %g", NAME_R[ENV_VRS[k]],
+           ODIN_MAX_MAGNITUDE, x->d.r[ENV_VRS[k]]);
   if (!(x->d.r[VR_h_plant] >= ODIN_H_PLANT_MIN) || !isfinite(x->d.r[VR_h_plant]))
     ERRF(x, "h_plant must be finite and at least %g s: got %g s", ODIN_H_PLANT_MIN,
          x->d.r[VR_h_plant]);
   for (k = 0; k < 6; ++k) {
     x->d.ms.x[k] = x->d.r[INIT_VRS[k]];
-    if (!isfinite(x->d.ms.x[k])) ERRF(x, "initial state %s is %g", NAME_R[INIT_VRS[k]],
-                                      x->d.ms.x[k]);
+    if (!isfinite(x->d.ms.x[k]) || fabs(x->d.ms.x[k]) > ODIN_MAX_MAGNITUDE)
+      ERRF(x, "initial state %s must be finite and at most %g in magnitude: got %g",
+           NAME_R[INIT_VRS[k]], ODIN_MAX_MAGNITUDE, x->d.ms.x[k]);
   }
   publish(x);
   return fmi2OK;

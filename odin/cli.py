@@ -147,7 +147,9 @@ SHARED = {
         help=f"duration of a run in s; default: the scenario's ({_SOLVER.t_final:g})")),
     "dt": (("--dt",), dict(
         type=float, metavar="S", default=None,
-        help=f"output sample period in s; default: the scenario's ({_SOLVER.dt:g})")),
+        help=f"output sample period in s (the continuous loop samples the multiples of dt, "
+             f"every switch of the commands and t_final; a sampled-data one every "
+             f"round(dt / Ts) periods and the last); default: the scenario's ({_SOLVER.dt:g})")),
     "rtol": (("--rtol",), dict(
         type=float, metavar="R", default=None,
         help=f"relative tolerance of the integrator; default: the scenario's ({_SOLVER.rtol:g})")),

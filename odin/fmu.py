@@ -367,6 +367,7 @@ def build_controller(out_dir, saturation="tanh", scenario=None, mission=None):
     _numbered(variables)
     substeps_max = loader.manifest()["saturations"][saturation]["substeps_max"]
     extra = [f"#define NP {len(p_names)}",
+             f"#define ODIN_MAX_MAGNITUDE {params.MAX_MAGNITUDE!r}",   # as odin sim refuses
              "static const int P_VRS[] = {" + ", ".join(str(by_name[n]["vr"]) for n in p_names)
              + "};",
              # the generated step's own limit on RK4 sub-steps (derive/sampled.py), and the
@@ -405,6 +406,7 @@ def build_plant(out_dir, scenario=None):
     m = loader.manifest()["plant_standalone"]["functions"]["odin_plant"]
     p_names = dict(m["inputs"])["p"]
     extra = [f"#define NP {len(p_names)}",
+             f"#define ODIN_MAX_MAGNITUDE {params.MAX_MAGNITUDE!r}",   # as odin sim refuses
              f"#define ODIN_H_PLANT_MIN {H_PLANT_MIN!r}",
              f"#define ODIN_PLANT_STEPS_MAX {PLANT_STEPS_MAX}",
              "static const int P_VRS[] = {" + ", ".join(

@@ -116,6 +116,11 @@ def line_mode(lib, s):
             "dominant": _dominant(lib, s, x0, p, idx, vec[:, k])}
 
 
+# CVODES' step limit over the circle's period in the Floquet analysis: at k3 = 1e8 it is
+# reached after about 30 s
+FLOQUET_MAX_STEPS = 1000000
+
+
 def local_modes(lib, s):
     """{'line': ..., 'circle': ...}: slowest time constant (s), its rate, and the states that
     dominate its mode (normalized eigenvector magnitudes)."""
@@ -130,15 +135,20 @@ def local_modes(lib, s):
         return out
     x0, p = _on_reference(lib, s, "circle", mode)
     T = 2 * math.pi / abs(x0[names.index("r_d")])
-    opts = {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 1000000}
+    # forward sensitivities (the 21 columns of the monodromy matrix integrated with the state),
+    # their Newton matrix the state's: without the second-order correction of the augmented
+    # Jacobian they need no second derivatives, which the generated code does not carry. The
+    # adjoint sweep used before stopped with CV_TOO_MUCH_WORK from k3 = 300 on (its
+    # interpolation between checkpoints); this takes k3 up to 1e6 (the fast mode of k3 is a
+    # lightly damped oscillation at about 1.2 sqrt(k3) rad/s that every step must resolve)
+    opts = {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": FLOQUET_MAX_STEPS,
+            "second_order_correction": False}
     I = ca.integrator("period", "cvodes", F, 0.0, [T], opts)
-    # reverse mode (adjoint sensitivities): forward sensitivities of CVODES would need second
-    # derivatives of the closed loop, which the generated code does not carry
-    flow = ca.Function("flow", [xs], [I(x0=xs, p=p)["xf"]], {"ad_weight": 1.0,
-                                                             "ad_weight_sp": 1.0})
+    flow = ca.Function("flow", [xs], [I(x0=xs, p=p)["xf"]], {"ad_weight": 0.0,
+                                                             "ad_weight_sp": 0.0})
     try:
         M = np.array(flow.jacobian()(x0, 0))[np.ix_(idx, idx)]
-    except RuntimeError as e:        # CasADi's CVODES (k3 = 1e4: CV_TOO_MUCH_WORK)
+    except RuntimeError as e:        # CasADi's CVODES (k3 = 1e8: CV_TOO_MUCH_WORK)
         errors.reraise_if_interrupted(e)
         said = re.search(r'CVode\w* returned "\w+"', str(e))
         last = said.group(0) if said else str(e).strip().splitlines()[-1].rstrip(".")

@@ -550,3 +550,57 @@ def test_a_parameter_beyond_the_magnitude_cap_is_refused(fmus, capsys, name, bad
     _expect_error(capsys, s.exitInitializationMode,
                   rf"\[ERROR\] parameter {name} must be at most 1e\+15 in magnitude: got {shown}")
     s.freeInstance()
+
+
+@pytest.mark.parametrize("name, bad, pattern", [
+    ("m_RB", 1e300, r"parameter m_RB must be positive, finite and at most 1e\+15: got 1e\+300"),
+    ("d_r", -2.0, r"parameter d_r must be positive, finite and at most 1e\+15: got -2"),
+    ("tau_Eu", 1e300, r"load tau_Eu must be finite and at most 1e\+15 in magnitude: got "
+                      r"1e\+300"),
+    ("tau_Er", -1e16, r"load tau_Er must be finite and at most 1e\+15 in magnitude: got "
+                      r"-1e\+16"),
+    ("u0", 1e300, r"initial state u0 must be finite and at most 1e\+15 in magnitude: got "
+                  r"1e\+300"),
+    ("psi0", math.nan, r"initial state psi0 must be finite and at most 1e\+15 in magnitude: "
+                       r"got nan")])
+def test_a_plant_number_beyond_the_magnitude_cap_is_refused(fmus, capsys, name, bad, pattern):
+    """tau_Eu = 1e300 gave plant states near 1e300 with fmi2OK, where odin sim refuses
+    anything beyond 1e15 in magnitude."""
+    p, pv = _slave(fmus[1])
+    p.setReal([pv[name]], [bad])
+    _expect_error(capsys, p.exitInitializationMode, r"\[ERROR\] " + pattern)
+    p.freeInstance()
+
+
+def test_a_plant_number_at_the_magnitude_cap_is_taken(fmus):
+    """The cap is odin sim's: 1e15 itself is a number odin sim takes. At rest, heading 0, with
+    only tau_Eu = F acting, surge is m u' = F - d_l u: x(t) = x0 + (F/d_l)(t - (m/d_l)(1 -
+    exp(-d_l t/m))), m = m_RB + m_A."""
+    start = {k: float(v) for k, v in _start_values(fmus[1]).items()
+             if k in ("m_RB", "m_A", "d_l")}
+    p, pv = _slave(fmus[1])
+    names = ["tau_Eu", "tau_Ev", "tau_Er", "x0", "y0", "psi0", "u0", "v0", "r0"]
+    p.setReal([pv[n] for n in names], [1e15, 0, 0, -1e15, 0, 0, 0, 0, 0])
+    p.exitInitializationMode()
+    p.setReal([pv["tau_u"], pv["tau_r"]], [0.0, 0.0])
+    p.doStep(currentCommunicationPoint=0.0, communicationStepSize=TS)
+    m, d = start["m_RB"] + start["m_A"], start["d_l"]
+    moved = (1e15 / d) * (TS - (m / d) * -math.expm1(-d * TS / m))
+    assert moved > 1e9
+    assert p.getReal([pv["x"]])[0] + 1e15 == pytest.approx(moved, rel=1e-6)
+    p.freeInstance()
+
+
+@pytest.mark.parametrize("which, name, bad, shown", [(1, "tau_u", 1e300, r"1e\+300"),
+                                                     (1, "tau_r", -2e15, r"-2e\+15"),
+                                                     (0, "psi", 1e16, r"1e\+16")])
+def test_an_input_beyond_the_magnitude_cap_is_refused(fmus, capsys, which, name, bad, shown):
+    """tau_u = 1e300 into the plant ran with fmi2OK (states near 1e298 after one step)."""
+    s, vr = _slave(fmus[which])
+    s.exitInitializationMode()
+    s.setReal([vr[name]], [bad])
+    _expect_error(capsys, lambda: s.doStep(currentCommunicationPoint=0.0,
+                                           communicationStepSize=TS),
+                  rf"\[ERROR\] fmi2DoStep at t = 0 s: input {name} must be at most 1e\+15 in "
+                  rf"magnitude: got {shown}")
+    s.freeInstance()

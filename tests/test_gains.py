@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from odin import core, errors, gains, params
+from odin import core, errors, gains, loader, params
 from odin.commands import gains as gains_cmd
 
 
@@ -270,18 +270,32 @@ def test_a_scenarios_draws_are_named_where_they_do_not_act(tmp_path, capsys):
             "the scenario's own values") in capsys.readouterr().err
 
 
-def test_a_circle_cvodes_cannot_integrate_is_an_analysis_error(capsys):
-    """k3 = 1e4 (valid: (10) and (47) hold): the Floquet analysis' CVODES stops with
-    CV_TOO_MUCH_WORK, and gains.check let CasADi's RuntimeError out to an API user."""
+@pytest.mark.parametrize("k3", [300.0, 1e4])
+def test_the_circle_of_a_large_k3_is_analysed(k3):
+    """From k3 = 300 the adjoint sweep of the Floquet analysis stopped with CV_TOO_MUCH_WORK
+    (its interpolation between checkpoints); the forward sensitivities take these gains. The
+    multiplier against the independent monodromy matrix of dop853's central differences,
+    which at k3 = 1e4 is itself good to about 2e-6 (perturbations of 1e-5 and 1e-6 at
+    tolerances 1e-12 and 1e-13 spread over 0.9874817-0.9874837)."""
+    s = params.paper().replace(gains={"k3": k3})
+    m = gains.local_modes(loader.library(), s)["circle"]
+    assert abs(abs(m["multiplier"]) - _monodromy_by_differences(s)) < 5e-6
+
+
+def test_a_circle_cvodes_cannot_integrate_is_an_analysis_error(capsys, monkeypatch):
+    """k3 = 1e4 (valid: (10) and (47) hold) with CVODES allowed 200 steps over the period (k3
+    = 1e8 reaches the real limit, after half a minute): the Floquet analysis' CVODES stops
+    with CV_TOO_MUCH_WORK, and gains.check let CasADi's RuntimeError out to an API user."""
     import contextlib
     import io
+    monkeypatch.setattr(gains, "FLOQUET_MAX_STEPS", 200)
     s = params.fast().replace(gains={"k3": 1e4})
     with pytest.raises(gains.AnalysisError) as e, contextlib.redirect_stdout(io.StringIO()):
         gains.check(s)
     assert isinstance(e.value, errors.RunError)
     assert str(e.value).startswith("the local convergence check on the circle failed: CVODES "
                                    "could not integrate one period (T = 11.81 s)")
-    assert 'CVodeB returned "CV_TOO_MUCH_WORK"' in str(e.value)
+    assert 'CVode returned "CV_TOO_MUCH_WORK"' in str(e.value)
     capsys.readouterr()
     assert gains_cmd.main(["check", "--preset", "fast", "--gain", "k3=1e4"]) == 1
     err = capsys.readouterr().err

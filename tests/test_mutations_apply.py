@@ -21,7 +21,7 @@ def test_list_is_large_and_keeps_the_reported_mutations():
     ids = {m["id"] for m in MUTATIONS}
     assert len(MUTATIONS) >= 30
     assert REQUIRED <= ids, f"missing: {sorted(REQUIRED - ids)}"
-    assert {m["file"].split("/")[0] for m in MUTATIONS} == {"derive", "odin"}
+    assert {m["file"].split("/")[0] for m in MUTATIONS} == {"derive", "odin", "fmi"}
 
 
 @pytest.mark.parametrize("m", MUTATIONS, ids=[m["id"] for m in MUTATIONS])

@@ -59,7 +59,7 @@ import tomllib
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 LIST = ROOT / "tools" / "mutations.toml"
 OUT = ROOT / "out" / "mutate"
-PACKAGES = ("derive/", "odin/")
+PACKAGES = ("derive/", "odin/", "fmi/")
 SELF_TEST = "tests/test_mutations_apply.py"
 KILLED, TIMEOUT, SURVIVED, INVALID, ERROR = "killed", "timeout", "survived", "invalid", "error"
 
