@@ -135,11 +135,16 @@ static fmi2Status model_init(Instance* x) {
     ERRF(x, "Lemma 3.3 needs beta_u1, beta_r1 >= 2: got %g, %g", p[12], p[13]);
   if (!(r[VR_Ts] > 0) || !isfinite(r[VR_Ts]))
     ERRF(x, "Ts must be positive and finite: got %g s", r[VR_Ts]);
+  if (r[VR_Ts] > ODIN_MAX_MAGNITUDE)   /* Ts = 1e300 read "the loop diverged" */
+    ERRF(x, "Ts must be at most %g s: got %g s", ODIN_MAX_MAGNITUDE, r[VR_Ts]);
   if (x->d.i[VI_substeps] < 1 || x->d.i[VI_substeps] > ODIN_SUBSTEPS_MAX)
     ERRF(x, "substeps must be in 1..%d (the generated step's limit): got %d",
          ODIN_SUBSTEPS_MAX, (int)x->d.i[VI_substeps]);
   if (!(r[VR_omega_ud] > 0) || !isfinite(r[VR_omega_ud]))
     ERRF(x, "omega_ud must be positive: got %g 1/s", r[VR_omega_ud]);
+  if (r[VR_omega_ud] > ODIN_MAX_MAGNITUDE)
+    ERRF(x, "omega_ud must be at most %g 1/s: got %g 1/s", ODIN_MAX_MAGNITUDE,
+         r[VR_omega_ud]);
   {  /* the schedule and the initial reference and estimates: a NaN switch time never
         switched, a NaN start was only named as "a NaN input" */
     const int vr[12] = {VR_tau_rd_before, VR_tau_rd_switch_time, VR_tau_rd_after, VR_x_d0,

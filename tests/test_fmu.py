@@ -604,3 +604,14 @@ def test_an_input_beyond_the_magnitude_cap_is_refused(fmus, capsys, which, name,
                   rf"\[ERROR\] fmi2DoStep at t = 0 s: input {name} must be at most 1e\+15 in "
                   rf"magnitude: got {shown}")
     s.freeInstance()
+
+
+@pytest.mark.parametrize("name, bad, pattern", [
+    ("Ts", 1e300, r"Ts must be at most 1e\+15 s: got 1e\+300 s"),
+    ("omega_ud", 1e16, r"omega_ud must be at most 1e\+15 1/s: got 1e\+16 1/s")])
+def test_a_period_or_rate_beyond_the_magnitude_cap_is_refused(fmus, capsys, name, bad, pattern):
+    """Ts = 1e300 was taken at initialization and the first doStep said "the loop diverged"."""
+    s, vr = _slave(fmus[0])
+    s.setReal([vr[name]], [bad])
+    _expect_error(capsys, s.exitInitializationMode, r"\[ERROR\] " + pattern)
+    s.freeInstance()
