@@ -87,11 +87,22 @@ def _write(folder, base, header, fns, entries, intro, generate, names=None, extr
     h = folder / f"{base}.h"
     text = h.read_text()
     h.write_text(f"/* {header} */\n#ifndef {base.upper()}_H\n#define {base.upper()}_H\n"
-                 + "\n".join(doc) + "\n" + text + extra_h + f"#endif /* {base.upper()}_H */\n")
+                 + "\n".join(doc) + "\n" + _ONE_REAL[real] + text + extra_h
+                 + f"#endif /* {base.upper()}_H */\n")
     return [c.name, h.name]
 
 
-def _call_convention():
+# Each header defines casadi_real only where it is not defined yet, so a header of the other
+# build in the same translation unit would silently declare its functions with the wrong type
+# (the float build's called through double prototypes): refused at compile time.
+_ONE_REAL = {real: (f"#ifdef ODIN_{other.upper()}_HEADER\n"
+                    f"#error \"a header of odin's {other} build is already included: casadi_real "
+                    f"is one type in a translation unit; call the {real} build from a .c file "
+                    f"of its own\"\n#endif\n#define ODIN_{real.upper()}_HEADER 1\n")
+             for real, other in (("double", "float"), ("float", "double"))}
+
+
+def _call_convention(real="double"):
     return [
         "Every function f below is called as",
         "  f(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, 0)",
@@ -102,8 +113,11 @@ def _call_convention():
         "casadi_real is double unless defined otherwise before inclusion (-Dcasadi_real=float).",
         "",
         "Sampled-data use, at every sample t_k = k Ts (derive/sampled.py):",
-        "  k = 0: xi = observer_centre(meas_0, xi_init, p), ref = initial reference state,",
-        "         pre = (tau_ud(0), 0, 0);",
+        *(["  k = 0: xi = observer_centre(meas_0, xi_init, p), ref = initial reference state,",
+           "         pre = (tau_ud(0), 0, 0);"] if real == "double" else
+          ["  k = 0: ref = initial reference state, xi = observer_init(meas_0, xi_init, ref, p)",
+           "         (in the step's relative coordinates: far from the origin observer_centre",
+           "         on absolute positions loses float's digits), pre = (tau_ud(0), 0, 0);"]),
         "  every k: step(Ts, substeps, meas_k, xi, ref, pre, cmd, p) -> tau (hold it until",
         "         t_k + Ts), tau_hat, and xi, ref, pre for t_k + Ts.",
         "RK4 sub-steps of Ts/substeps stay stable while Ts/substeps times the fastest",
@@ -478,7 +492,7 @@ def write(sigma, folder, built, entries, header, generate, n_max):
                      "single-precision FPU. The", "step keeps positions, headings and the "
                      "observer states carrying them in double (see", "the step below); one "
                      "build (this or the double one) per translation unit.", "",
-                     *_call_convention()]
+                     *_call_convention("float")]
             intro = [l.replace("casadi_real is double unless defined otherwise before "
                                "inclusion (-Dcasadi_real=float).",
                                "casadi_real is float.") for l in intro]

@@ -43,6 +43,9 @@ BUILDS = {"double": ([], "odin_controller_tanh.c"),
           "float": (["-DODIN_FLOAT"], "odin_controller_tanh_float.c"),
           "naive float": (["-Dcasadi_real=float"], "odin_controller_tanh.c")}
 TIMEOUT = 600   # s per closed-loop run (one hour of mission takes about a second)
+LATE = 60.0     # s: the tracking error is compared after the first minute
+# the command of every period is evaluated in memory (32 bytes each): 27.8 h at Ts = 10 ms
+MAX_PERIODS = 10_000_000
 
 
 def build(cc, out, naive=True):
@@ -140,7 +143,7 @@ def reference_input(args):
     x0 = sampled_x0(lib, s)
     n = int(math.floor(t_final / args.ts * (1 + 1e-12)))
     if args.commands:
-        rows = np.atleast_2d(np.loadtxt(args.commands, delimiter=",", comments="#"))
+        rows = command_rows(args.commands)
         ks = np.ceil(rows[:, 0] / args.ts - 1e-9).astype(int)
         sched = [(int(k), *r[1:4]) for k, r in zip(ks, rows)]
     else:
@@ -157,6 +160,34 @@ def reference_input(args):
     text += "".join(f"{k} {float(a).hex()} {float(b).hex()} {float(c).hex()}\n"
                     for k, a, b, c in sched)
     return text, what, plan
+
+
+def command_rows(path):
+    """The rows (t, tau_ud_cmd, omega_ud, tau_rd) of a --commands CSV, checked: errors.InputError
+    naming the file for one that cannot be read, a row that is not four finite numbers, or
+    times that do not increase from 0 or later."""
+    from odin import errors
+    try:
+        rows = np.atleast_2d(np.loadtxt(path, delimiter=",", comments="#", ndmin=2))
+    except OSError as e:
+        raise errors.InputError(f"--commands {path}: cannot be read: "
+                                f"{e.strerror or e}") from None
+    except ValueError as e:
+        raise errors.InputError(f"--commands {path}: every row must be four numbers "
+                                f"t, tau_ud_cmd, omega_ud, tau_rd (a header line starts with "
+                                f"#): {e}") from None
+    if rows.size == 0 or rows.shape[1] != 4:
+        raise errors.InputError(f"--commands {path}: every row must be four numbers t, "
+                                f"tau_ud_cmd, omega_ud, tau_rd: got "
+                                f"{rows.shape[1] if rows.size else 0} columns")
+    bad = np.flatnonzero(~np.isfinite(rows).all(axis=1))
+    if bad.size:
+        raise errors.InputError(f"--commands {path}: row {int(bad[0]) + 1} holds a value that "
+                                f"is not finite: {', '.join(f'{v:g}' for v in rows[bad[0]])}")
+    if rows[0, 0] < 0 or np.any(np.diff(rows[:, 0]) <= 0):
+        raise errors.InputError(f"--commands {path}: the times must start at 0 or later and "
+                                f"increase: got {', '.join(f'{v:g}' for v in rows[:6, 0])}")
+    return rows
 
 
 def sampled_x0(lib, s):
@@ -215,7 +246,7 @@ def plan_check(double, plan, ts):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python embedded/drift.py",
-                                 description=__doc__.split("\n")[0])
+                                 description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--scenario", help="scenario TOML whose reference and vehicle to use "
                     "(default: the fast preset)")
     ap.add_argument("--straight", action="store_true", help="tau_rd = 0 throughout")
@@ -232,14 +263,26 @@ def main(argv=None):
     ap.add_argument("--plant-steps", type=int, default=2, help="plant RK4 steps per period")
     ap.add_argument("--every", type=float, default=1.0, help="output interval, s")
     a = ap.parse_args(argv)
-    for name, v, ok in (("--hours", a.hours, a.hours > 0),
-                        ("--ts", a.ts, a.ts is None or a.ts > 0),
+    for name, v, ok in (("--hours", a.hours, math.isfinite(a.hours) and a.hours > 0),
+                        ("--ts", a.ts, a.ts is None or (math.isfinite(a.ts) and a.ts > 0)),
                         ("--substeps", a.substeps, a.substeps is None or 1 <= a.substeps <= 256),
                         ("--plant-steps", a.plant_steps, a.plant_steps >= 1),
-                        ("--every", a.every, a.every >= (a.ts or 0.01))):
+                        ("--every", a.every, math.isfinite(a.every)
+                         and a.every >= (a.ts or 0.01))):
         if not ok:
             print(f"drift: {name} = {v} is out of range", file=sys.stderr)
             return 2
+    if a.hours * 3600.0 <= LATE:
+        print(f"drift: --hours = {a.hours:g} is out of range: the tracking error is compared "
+              f"after the first {LATE:g} s, so the run must be longer (--hours > "
+              f"{LATE / 3600.0:.4g})", file=sys.stderr)
+        return 2
+    periods = a.hours * 3600.0 / (a.ts or 0.01)
+    if periods > MAX_PERIODS:
+        print(f"drift: --hours = {a.hours:g} at --ts = {a.ts or 0.01:g} s is {periods:.3g} "
+              f"controller periods, more than {MAX_PERIODS:,} (the commands of every period "
+              f"are held in memory): shorten the run or raise --ts", file=sys.stderr)
+        return 2
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         print("drift: no C compiler (cc or gcc) found: install one", file=sys.stderr)

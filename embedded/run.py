@@ -414,7 +414,8 @@ def table(results):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python embedded/run.py", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python embedded/run.py",
+                                 description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--out", default=str(ROOT / "out" / "embedded"),
                     help="build folder (default out/embedded)")
     ap.add_argument("--json", help="write the results to this file")
@@ -424,6 +425,14 @@ def main(argv=None):
                     help="add the naive float build (-Dcasadi_real=float) on the Cortex-M4F, "
                          "for comparison")
     a = ap.parse_args(argv)
+    from odin import errors, output
+    try:       # before the builds and the runs, not after them
+        output.check_writable(a.out)
+        if a.json:
+            output.check_file_writable(a.json, "--json")
+    except errors.InputError as e:
+        print(f"embedded: {e}", file=sys.stderr)
+        return 2
     try:
         results = measure(a.out, a.naive)
     except ToolMissing as e:
@@ -434,7 +443,12 @@ def main(argv=None):
         return 1
     print(table(results))
     if a.json:
-        pathlib.Path(a.json).write_text(json.dumps(results, indent=1) + "\n")
+        try:
+            output.write_text_atomic(a.json, json.dumps(results, indent=1) + "\n")
+        except OSError as e:
+            print(f"embedded: --json {a.json}: could not be written ({e.strerror or e}); the "
+                  "table above is the result", file=sys.stderr)
+            return 1
     bad = failures(results)
     for b in bad:
         print(f"embedded: {b}", file=sys.stderr)

@@ -433,3 +433,25 @@ def test_float_observer_init_starts_at_the_centre_far_from_the_origin(tmp_path):
         tau_naive = np.array(ctl(meas, naive, ref, [1875.0, 0, 0, 0], p32)[2]).ravel()
         worst_naive = max(worst_naive, np.abs(tau_naive - centre).max())
     assert worst < 1e-3 and worst_naive > 1e-2, (worst, worst_naive)
+
+
+@pytest.mark.parametrize("first, second", [
+    ("tanh/odin_controller_tanh.h", "tanh/odin_controller_tanh_float.h"),
+    ("tanh/odin_controller_tanh_float.h", "odin_plant.h"),
+    ("algebraic/odin_controller_algebraic_float.h", "tanh/odin_controller_tanh.h")])
+def test_headers_of_both_builds_in_one_unit_are_refused(tmp_path, first, second):
+    """Each header defines casadi_real only where it is not defined yet: the double header and
+    then the float one compiled with no warning, and the float observer_centre called through
+    double prototypes returned -1e-314 for 25 m. Now the second header stops the compiler."""
+    src = tmp_path / "both.c"
+    src.write_text(f'#include "{first}"\n#include "{second}"\nint main(void) {{ return 0; }}\n')
+    proc = subprocess.run([CC, *STRICT, f"-I{GEN}", "-c", str(src), "-o", str(tmp_path / "o")],
+                          capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert "a header of odin's" in proc.stderr and "build is already included" in proc.stderr
+    ok = tmp_path / "one.c"     # one build with the plant (both double) is fine
+    ok.write_text('#include "tanh/odin_controller_tanh.h"\n#include "odin_plant.h"\n'
+                  "int main(void) { return 0; }\n")
+    proc = subprocess.run([CC, *STRICT, f"-I{GEN}", "-c", str(ok), "-o", str(tmp_path / "o")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr

@@ -44,14 +44,17 @@ int main(int argc, char** argv) {
   casadi_real tau[2], tau_hat[3], xi1[6], ref1[6], pre1[3], xn[6], h;
   const casadi_real* arg[odin_plant_rk4_SZ_ARG];
   casadi_real* res[odin_plant_rk4_SZ_RES];
-  long k, n = (long)floor(t_final / Ts * (1 + 1e-12)), stride;
+  long k, n, stride;
   int i, j;
   int code;
-  if (!(Ts > 0) || substeps < 1 || substeps > ODIN_SUBSTEPS_MAX || M < 1 || every < Ts) {
-    fprintf(stderr, "usage: step_example [Ts>0] [substeps in 1..%d] [M>=1] [t_final] "
-            "[every>=Ts]\n", ODIN_SUBSTEPS_MAX);
+  /* checked as doubles before the conversions to long (an out-of-range cast is undefined) */
+  if (!(Ts > 0) || substeps < 1 || substeps > ODIN_SUBSTEPS_MAX || M < 1 ||
+      !(t_final >= 0) || !(t_final / Ts <= 1e9) || !(every >= Ts) || !(every / Ts <= 1e9)) {
+    fprintf(stderr, "usage: step_example [Ts>0] [substeps in 1..%d] [M>=1] "
+            "[t_final in 0..1e9 Ts] [every in Ts..1e9 Ts]\n", ODIN_SUBSTEPS_MAX);
     return 2;
   }
+  n = (long)floor(t_final / Ts * (1 + 1e-12));
   stride = (long)floor(every / Ts + 0.5);
   /* observer initialization: every estimate at the centre of its bounds */
   arg[0] = x; arg[1] = xi; arg[2] = p; res[0] = xi1;
