@@ -303,16 +303,19 @@ def scenario_path(name):
     path = pathlib.Path(name)
     if path.is_file():
         return path
-    if path.is_dir():
-        raise scenario_mod.ScenarioFileError(f"--scenario {name}: is a folder, not a scenario "
-                                             "file (give a .toml file)")
-    if os.path.lexists(path):      # a device, a FIFO, a socket, a broken or looping link
+    if os.path.lexists(path) and not path.is_dir():   # a device, a FIFO, a socket, a link
         raise scenario_mod.ScenarioFileError(f"--scenario {name}: not a regular file (give a "
                                              ".toml file)")
     shipped = loader.package_data("scenarios")
     for cand in (shipped / name, shipped / f"{name}.toml"):
+        # a bare name: the shipped scenario, also where a folder of that name (an --out of an
+        # earlier run: `--scenario survey --out survey`) is in the way, since a folder is no
+        # scenario file
         if path.parent == pathlib.Path(".") and cand.is_file():
             return cand
+    if path.is_dir():
+        raise scenario_mod.ScenarioFileError(f"--scenario {name}: is a folder, not a scenario "
+                                             "file (give a .toml file)")
     have = _shipped()
     raise scenario_mod.ScenarioFileError(
         f"--scenario {name}: no such file, and not a shipped scenario ({', '.join(have)})")

@@ -273,7 +273,10 @@ def from_table(table, where="[mission]") -> Mission:
                                    f"{', '.join(allowed)}")
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise MissionError(f"{where} pattern {kind}: {k} must be a number: got {v!r}")
-        return PATTERNS[kind](**pattern, **kw)
+        try:
+            return PATTERNS[kind](**pattern, **kw)
+        except MissionError as e:     # the generator's own check, named with the file
+            raise MissionError(f"{where} {e}") from None
     if "waypoints" not in kw:
         raise MissionError(f"{where}: no waypoints and no pattern; give waypoints = [[x, y], "
                            "...] or a [mission.pattern] table")
@@ -732,12 +735,18 @@ def plan(s: params.Scenario, m: Mission, engine="auto") -> Plan:
     wps = m.waypoints
     if code == 1:
         dist = min(math.dist(z[:2], wps[leg + 1]) for z, lg in zip(Z, LEG) if lg == leg)
+        # the guidance samples the reference every T_g: a reference that moves more than the
+        # acceptance circle's diameter in one period can step over it
+        hop = cfg["guidance_period"] * cfg["speeds"][leg]
+        coarse = (f", or shorten guidance_period = {cfg['guidance_period']:g} s: the "
+                  f"reference moves {hop:.4g} m between two guidance samples"
+                  if hop > 2 * cfg["acceptance_radius"] else "")
         raise MissionError(
             f"mission: the reference did not reach waypoint {leg + 1} ({wps[leg + 1][0]:g}, "
             f"{wps[leg + 1][1]:g}) within {_deadlines(m, cfg)[leg]:.4g} s of leaving waypoint "
             f"{leg}: its closest approach is {dist:.4g} m, outside the acceptance radius "
             f"{cfg['acceptance_radius']:g} m (raise acceptance_radius or lookahead = "
-            f"{cfg['lookahead']:.4g} m, or lengthen the leg)")
+            f"{cfg['lookahead']:.4g} m, or lengthen the leg{coarse})")
     if code != 0:
         raise MissionError(f"mission: the guidance did not finish within {n_max} samples")
     ref = np.array(Z, float)

@@ -18,7 +18,11 @@ __doc__ = compare.__doc__
 
 
 def _names(text, known, option):
-    got = [x.strip() for x in text.split(",") if x.strip()]
+    got = [x.strip() for x in text.split(",")]
+    if any(not x for x in got) and any(got):        # "a,,b", "a,": a typo, not a list
+        raise errors.InputError(f"{option} {text}: an empty name in the list; give the "
+                                f"names separated by single commas, from {', '.join(known)}")
+    got = [x for x in got if x]
     bad = [x for x in got if x not in known]
     if bad or not got:
         raise errors.InputError(f"{option}: unknown {', '.join(bad) or '(none given)'}; "
@@ -84,6 +88,11 @@ def run(a):
     scen = _names(a.scenarios, list(compare.SCENARIOS), "--scenarios")
     cont = _names(a.contenders, list(compare.CONTENDERS), "--contenders")
     bnames = _names(a.boundaries, list(compare.BOUNDARIES), "--boundaries") if a.boundaries else []
+    if bnames and not any(c in compare.BOUNDARY_CONTENDERS for c in cont):
+        raise errors.InputError(
+            f"--boundaries {a.boundaries}: the boundaries are bisected for "
+            f"{' and '.join(compare.BOUNDARY_CONTENDERS)} only, and --contenders {a.contenders} "
+            "names neither: add one of them, or leave --boundaries out")
     given = None
     if a.tuned is not None:
         try:
