@@ -149,13 +149,26 @@ def mission_table(kind, pattern_texts, key_texts, scenario_table=None):
     return table
 
 
+FILE_SUFFIXES = (".toml", ".png")   # what the page reads (scenarios) and writes (exports)
+
+
+def _stem_suffix(name):
+    """(stem, suffix) of a file name ending in one of FILE_SUFFIXES, else (name, None)."""
+    if isinstance(name, str):
+        for suffix in FILE_SUFFIXES:
+            if name.endswith(suffix):
+                return name[:-len(suffix)], suffix
+    return name if isinstance(name, str) else "", None
+
+
 def inside(folder, name):
     """``folder/name`` when ``name`` is a plain file name (no separator, no '..') and the
     resolved path stays in ``folder`` (no symbolic link out of it); else AppError."""
+    stem, suffix = _stem_suffix(name)
     if not isinstance(name, str) or "/" in name or "\\" in name or "\0" in name \
-            or not NAME_RE.fullmatch(name):
-        raise AppError(f"file name {str(name)[:80]!r}: only letters, digits and _ . - "
-                       "(at most 64), in the page's folder")
+            or not NAME_RE.fullmatch(stem) or suffix not in FILE_SUFFIXES:
+        raise AppError(f"file name {str(name)[:80]!r}: a name of letters, digits and _ . - "
+                       f"(at most 64) and {' or '.join(FILE_SUFFIXES)}, in the page's folder")
     root = pathlib.Path(folder).resolve()
     path = (root / name).resolve()
     if path.parent != root:
@@ -257,10 +270,14 @@ def gain_conditions(s):
     params.validate on the fast preset with only this gain changed (the message of the
     first condition it fails; the fast preset satisfies every condition itself)."""
     out = {}
+    refused = [g for g in ("k21", "k22") if not _single_gain(g, getattr(s.gains, g))[0]]
     for name in (f.name for f in dataclasses.fields(params.Gains)):
         val = getattr(s.gains, name)
         rows = [_single_gain(name, val)]
-        if name in ("k21", "k22"):
+        if name in ("k21", "k22") and refused:    # a NaN or 1e20 gain: (47) would be noise
+            rows.append((False, f"(47): not evaluated while {' and '.join(refused)} "
+                                f"{'is' if len(refused) == 1 else 'are'} refused"))
+        elif name in ("k21", "k22"):
             try:
                 lhs, rhs, margin = params.condition_47(s)
                 eu, ev = s.bounds.tau_El_max()

@@ -116,8 +116,9 @@ def _median_over_seeds(make, seeds):
     return pos, hdg, lost, (extra[0] if extra else None)
 
 
-def maps(quick=False):
-    """Every map for every base: {map: {base: [(value, pos, hdg, lost, metrics), ...]}}."""
+def maps(quick=False, into=None):
+    """Every map for every base: {map: {base: [(value, pos, hdg, lost, metrics), ...]}}.
+    ``into``: a dict that receives the rows as they finish (what an interrupt leaves)."""
     seeds = SEEDS[:1] if quick else SEEDS
     specs = {
         "noise": (SIGMAS, lambda b, v: lambda sd: b.replace(sensors={
@@ -135,17 +136,16 @@ def maps(quick=False):
         "Hs": (HS, lambda b, v: lambda sd: b.replace(solver={"plant": "full"}, sea={
             "Hs": v, "Tp": 8.0, "seed": sd}), True),
     }
-    out = {}
+    out = {} if into is None else into
     for name, (grid, make, seeded) in specs.items():
         out[name] = {}
         for bname, b in bases().items():
-            rows = []
+            rows = out[name][bname] = []
             for v in grid:
                 pos, hdg, lost, m = _median_over_seeds(make(b, v), seeds if seeded else (0,))
                 rows.append((v, pos, hdg, lost, m))
                 print(f"{name:15s} {bname:6s} {v:>8g}: RMS position {pos:.4g} m, heading "
                       f"{hdg:.4g} rad{'  LOST' if lost else ''}", flush=True)
-            out[name][bname] = rows
     return out, specs, seeds
 
 

@@ -126,3 +126,117 @@ def test_drift_refuses_what_gave_a_traceback(args, says, capsys, tmp_path):
     fill = {k: str(v) for k, v in files.items()}
     assert drift.main([a.format(**fill) for a in args]) == 2
     assert capsys.readouterr().err.startswith(says.format(**fill))
+
+
+# --- the robustness tool, the page, lyapunov, certificate -------------------------------------
+
+def test_robustness_replot_of_a_damaged_maps_file_is_named(capsys, tmp_path):
+    """'{bad' and '{"a": 1}' as maps.json were internal errors (JSONDecodeError, KeyError)."""
+    from odin.commands import robustness as rb_cmd
+    for text, why in (("{bad", "JSONDecodeError"), ('{"a": 1}', "KeyError: 'maps'")):
+        (tmp_path / "maps.json").write_text(text)
+        assert rb_cmd.main(["--replot", "--out", str(tmp_path), "--figures",
+                            str(tmp_path / "f")]) == 2
+        err = one_line_error(capsys)
+        assert err.startswith(f"error: --replot: {tmp_path / 'maps.json'} is not a maps.json "
+                              f"of this tool ({why}") and err.endswith("run the maps again\n")
+
+
+def test_robustness_replot_refuses_what_it_would_drop(capsys, tmp_path):
+    """--replot --cost --quick redrew the figures and dropped --cost and --quick unsaid."""
+    from odin.commands import robustness as rb_cmd
+    assert rb_cmd.main(["--replot", "--cost", "--quick", "--out", str(tmp_path)]) == 2
+    assert one_line_error(capsys) == (
+        "error: --replot with --quick and --cost: --replot only redraws the figures of --out's "
+        "maps.json and runs nothing; leave --quick and --cost out\n")
+
+
+def test_robustness_interrupt_keeps_the_finished_rows(capsys, tmp_path, monkeypatch):
+    """Ctrl-C said 'the samples before are kept in this error's result' (a library message
+    about one run) and wrote nothing; the grid rows finished are kept now."""
+    import json
+
+    from odin import robustness
+    from odin.commands import robustness as rb_cmd
+    calls = []
+
+    def median(make, seeds):
+        calls.append(1)
+        if len(calls) > 3:
+            raise KeyboardInterrupt
+        return 0.5 * len(calls), 0.01, False, {}
+    monkeypatch.setattr(robustness, "_median_over_seeds", median)
+    assert rb_cmd.main(["--quick", "--out", str(tmp_path / "o"), "--figures",
+                        str(tmp_path / "f")]) == 130
+    kept = tmp_path / "o" / "maps.incomplete.json"
+    assert capsys.readouterr().err.endswith(
+        f"interrupted: the 3 grid rows finished are in {kept}; the maps, their boundaries and "
+        "the figures need the whole grid: run again\n")
+    js = json.loads(kept.read_text())
+    assert js["complete"] is False
+    (name, per), = js["maps"].items()
+    (base, rows), = per.items()
+    assert [r[1] for r in rows] == [0.5, 1.0, 1.5]          # the three rows, in order
+    assert not (tmp_path / "o" / "maps.json").exists()
+
+
+def test_an_export_name_of_64_characters_is_taken():
+    """The field takes 64 characters and the message said at most 64, but the check counted
+    '.toml' too: 60 to 64 were refused."""
+    import tempfile
+
+    from odin import app
+    with tempfile.TemporaryDirectory() as d:
+        assert app.inside(d, "a" * 64 + ".toml").name == "a" * 64 + ".toml"
+        for bad in ("a" * 65 + ".toml", "x.txt", "x", "../x.toml"):
+            with pytest.raises(app.AppError, match="a name of letters, digits and _ . - "
+                               r"\(at most 64\) and .toml or .png"):
+                app.inside(d, bad)
+
+
+def test_condition_47_is_not_judged_on_a_refused_gain():
+    """k21 = 1e20 showed the magnitude refusal and a (47) line whose verdict fell out of its
+    box; NaN gave 'FAILS by nan N'."""
+    from odin import app, params
+    for bad in (1e20, float("nan")):
+        c = app.gain_conditions(params.fast().replace(gains={"k21": bad}))
+        assert not c["k21"][0][0]
+        assert c["k21"][1] == c["k22"][1] == (False, "(47): not evaluated while k21 is refused")
+
+
+@pytest.mark.parametrize("args, says", [
+    (["-n", "0"], "-n must be >= 1 (points per segment and case): got 0"),
+    (["--radius", "0"], "--radius must be > 0 and finite: got 0"),
+    (["--scales", "1,0,0.1"], "--scales must be > 0 and finite: got 0 in 1,0,0.1"),
+    (["--scales", "1,1"], "--scales 1,1: 1 is given 2 times; give each scale once (a scale "
+                          "given again would only repeat its rows)")])
+def test_lyapunov_names_the_one_option_that_fails(args, says, capsys, tmp_path):
+    """One message named -n, --radius and --scales for any of them; a scale given twice ran
+    twice."""
+    from odin.commands import lyapunov as lyapunov_cmd
+    assert lyapunov_cmd.main([*args, "--no-plot", "--out", str(tmp_path / "o")]) == 2
+    assert one_line_error(capsys) == f"error: {says}\n"
+
+
+def test_certificate_phases_with_the_line_alone_is_refused(capsys, tmp_path):
+    """--segment line --phases 5 ran (and --phases 3 was refused) though the line has no
+    phases."""
+    from odin.commands import certificate as certificate_cmd
+    assert certificate_cmd.main(["--segment", "line", "--phases", "5", "--out",
+                                 str(tmp_path / "o")]) == 2
+    assert one_line_error(capsys) == (
+        "error: --phases 5 sets the phases sampled on the circle, and --segment line has none: "
+        "leave --phases out, or give --segment circle or both\n")
+
+
+def test_certificate_says_it_does_not_certify_a_mission(capsys, tmp_path):
+    """--scenario survey certified the line and circle with the survey's [mission] applied to
+    the reference, without a word."""
+    pytest.importorskip("cvxpy")
+    from odin.commands import certificate as certificate_cmd
+    certificate_cmd.main(["--scenario", "survey", "--segment", "line", "--out",
+                          str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert "survey.toml: its [mission] is not certified: odin certificate takes the steady " \
+           "states of the scenario's [reference] (the line and the circle)" in err, err
+    assert "Traceback" not in err

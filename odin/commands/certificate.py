@@ -9,7 +9,7 @@ import textwrap
 
 import numpy as np
 
-from .. import certificate, cli, errors
+from .. import certificate, cli, errors, params
 
 # `odin certificate --help` describes the command with its library module's text
 __doc__ = certificate.__doc__
@@ -27,7 +27,7 @@ def configure(p):
     p.add_argument("--segment", choices=list(certificate.SEGMENTS) + ["both"], default="both",
                    help="steady state of the Section 6 reference: the straight line "
                         "(psi_d = 0) or the circle (every phase) (default both)")
-    p.add_argument("--phases", type=int, default=certificate.N_PHASES,
+    p.add_argument("--phases", type=int, default=None,
                    help=f"phases sampled on the circle (default {certificate.N_PHASES})")
     p.add_argument("--solver", choices=("CLARABEL", "SCS"), default="CLARABEL",
                    help="SDP solver of cvxpy (default CLARABEL)")
@@ -35,8 +35,19 @@ def configure(p):
 
 
 def run(a):
+    if a.phases is not None and a.segment == "line":
+        raise errors.InputError(f"--phases {a.phases} sets the phases sampled on the circle, "
+                                "and --segment line has none: leave --phases out, or give "
+                                "--segment circle or both")
+    a.phases = certificate.N_PHASES if a.phases is None else a.phases
     certificate.check_work(a.phases)      # before any work; certificate.family checks again
-    s = cli.scenario(a)
+    s = cli.scenario(a, with_mission=False)
+    if getattr(a, "_scenario_tables", {}).get("mission") is not None:
+        import warnings
+        warnings.warn(f"{a._scenario_file}: its [mission] is not certified: odin certificate "
+                      "takes the steady states of the scenario's [reference] (the line and "
+                      "the circle), with its vehicle, bounds and gains",
+                      params.UnusedSettingWarning)
     s = certificate.scenario_of(s, s.solver.feedback)   # validated, its loads inside the bounds
     missing = [m for m in ("cvxpy", "clarabel", "mpmath") if importlib.util.find_spec(m) is None]
     if missing:

@@ -41,9 +41,19 @@ def run(a):
     except ValueError:
         raise errors.InputError(f"--scales must be numbers separated by commas: got "
                                 f"{a.scales!r}") from None
-    if a.n < 1 or not 0 < a.radius < math.inf or not all(0 < x < math.inf for x in scales):
-        raise errors.InputError(f"-n must be >= 1, --radius and --scales > 0 and finite: got "
-                                f"-n {a.n}, --radius {a.radius}, --scales {a.scales}")
+    if a.n < 1:
+        raise errors.InputError(f"-n must be >= 1 (points per segment and case): got {a.n}")
+    if not 0 < a.radius < math.inf:
+        raise errors.InputError(f"--radius must be > 0 and finite: got {a.radius:g}")
+    bad = [x for x in scales if not 0 < x < math.inf]
+    if bad:
+        raise errors.InputError(f"--scales must be > 0 and finite: got {bad[0]:g} in "
+                                f"{a.scales}")
+    twice = sorted({x for x in scales if scales.count(x) > 1})
+    if twice:
+        raise errors.InputError(f"--scales {a.scales}: {twice[0]:g} is given "
+                                f"{scales.count(twice[0])} times; give each scale once (a "
+                                "scale given again would only repeat its rows)")
     if a.radius > params.MAX_MAGNITUDE:       # V4 squares X1e: 1e300 m gave NaN rows, exit 0
         raise errors.InputError(f"--radius must be at most {params.MAX_MAGNITUDE:g} m (as "
                                 f"montecarlo --radius): got {a.radius:g}")

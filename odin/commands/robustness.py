@@ -16,6 +16,25 @@ from .. import robustness  # noqa: E402
 __doc__ = robustness.__doc__
 
 
+def _keep_rows(done, out):
+    """What an interrupt leaves: the grid rows finished, in ``out``/maps.incomplete.json (the
+    maps.json layout, no boundaries), or nothing."""
+    from .. import output
+    rows = {n: {b: [[r[0], r[1], r[2], r[3]] for r in rs] for b, rs in per.items() if rs}
+            for n, per in done.items()}
+    rows = {n: per for n, per in rows.items() if per}
+    count = sum(len(rs) for per in rows.values() for rs in per.values())
+    if not count:
+        return "nothing was written: no grid row had finished"
+    path = out / "maps.incomplete.json"
+    try:
+        output.write_text_atomic(path, json.dumps({"complete": False, "maps": rows}, indent=1))
+    except OSError as e:
+        return f"the {count} finished grid rows could not be written to {path} ({e})"
+    return (f"the {count} grid rows finished are in {path}; the maps, their boundaries and "
+            "the figures need the whole grid: run again")
+
+
 def main(argv=None):
     def go(argv):
         p = cli.Parser(prog="python -m odin.commands.robustness", description=__doc__.split("\n\n")[0])
@@ -31,16 +50,26 @@ def main(argv=None):
         a = p.parse_args(argv)
         from .. import output
         if a.replot:       # reads --out: it must exist, and is not created
+            given = [o for o, v in (("--quick", a.quick), ("--cost", a.cost)) if v]
+            if given:
+                raise errors.InputError(f"--replot with {' and '.join(given)}: --replot only "
+                                        "redraws the figures of --out's maps.json and runs "
+                                        "nothing; leave " + " and ".join(given) + " out")
+            maps_file = a.out / "maps.json"
             try:
-                js = json.loads((a.out / "maps.json").read_text())
+                js = json.loads(maps_file.read_text())
+                result = {n: {b: [tuple(r) + (None,) for r in rows] for b, rows in per.items()}
+                          for n, per in js["maps"].items()}
+                bounds = {tuple(k.split(" ")): (tuple(v) if isinstance(v, list) else v)
+                          for k, v in js["boundaries"].items()}
             except (FileNotFoundError, NotADirectoryError):
-                raise errors.InputError(f"--replot: no {a.out / 'maps.json'}; run the maps "
+                raise errors.InputError(f"--replot: no {maps_file}; run the maps "
                                         "first") from None
+            except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as e:
+                raise errors.InputError(f"--replot: {maps_file} is not a maps.json of this "
+                                        f"tool ({type(e).__name__}: {e}); run the maps "
+                                        "again") from None
             a.figures = output.check_writable(a.figures, "--figures")
-            result = {n: {b: [tuple(r) + (None,) for r in rows] for b, rows in per.items()}
-                      for n, per in js["maps"].items()}
-            bounds = {tuple(k.split(" ")): (tuple(v) if isinstance(v, list) else v)
-                      for k, v in js["boundaries"].items()}
             print("wrote " + ", ".join(map(str, robustness.figures(result, bounds, a.figures))))
             return 0
         a.out = output.check_writable(a.out)   # an InputError naming --out, before any work
@@ -52,7 +81,11 @@ def main(argv=None):
             (a.out / "cost.md").write_text(text + "\n")
             return 0
         t0 = time.perf_counter()
-        result, specs, seeds = robustness.maps(a.quick)
+        done = {}
+        try:
+            result, specs, seeds = robustness.maps(a.quick, into=done)
+        except KeyboardInterrupt:      # Ctrl-C, SIGTERM: the finished rows kept
+            raise errors.Interrupted(_keep_rows(done, a.out)) from None
         bounds = {}
         for name, per in result.items():
             _, make, seeded = specs[name]
