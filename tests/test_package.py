@@ -110,7 +110,7 @@ def test_wheel_carries_data_and_runs_outside_the_clone(tmp_path):
     head, _, body = meta.partition("\n\n")
     assert "\nName: odin-navigator\n" in head
     assert "\nAuthor: ODIN developers\n" in head
-    assert "License :: OSI Approved :: BSD License" in head
+    assert "\nLicense-Expression: BSD-3-Clause\n" in head
     assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE")
                for n in names), "the wheel carries no LICENSE"
     assert "Description-Content-Type: text/markdown" in head
