@@ -2,6 +2,7 @@
 import contextlib
 import importlib.util
 import os
+import signal
 
 import numpy as np
 import pytest
@@ -92,6 +93,13 @@ def needs_extra(extra, *modules):
 
 def pytest_configure(config):
     install_memory_guard()
+    # A background job of a shell (`python -m pytest &`, a script's `cmd &`) starts with SIGINT
+    # ignored, and so does every program it starts: the Ctrl-C tests, which send SIGINT to the
+    # suite's own process and to the commands they start, then fail with "SIGINT did not
+    # arrive". Python's own handler back on: a program started from here gets SIGINT's default
+    # (a caught signal is reset at exec), as from a terminal.
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture
