@@ -1,4 +1,5 @@
-"""Mutation run: how many small, plausible mistakes in derive/ and odin/ the test suite catches.
+"""Mutation run: how many small, plausible mistakes in derive/, odin/ and fmi/ the test suite
+catches.
 
 For each mutation of tools/mutations.toml (an exact text replacement that must match the stated
 number of times in its file), a throwaway copy of the tree is made (the files git tracks plus
