@@ -15,6 +15,15 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 QUICK = ["--budget", "0", "-n", "0", "--t-final", "2", "--no-plot"]
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _compiled_before_stderr_is_read(lib):
+    """The compiled libraries built before any test reads stderr: with a cold cache the first
+    build prints 'compiling generated C once' there, before the line the tests check."""
+    from odin import guidance_c, integrate
+    integrate.available()
+    guidance_c.available()
+
+
 @pytest.mark.parametrize("option, value", [("--scenarios", "nominal,,noise"),
                                            ("--contenders", "paper,"),
                                            ("--boundaries", ",sample_time")])
