@@ -56,8 +56,8 @@ def summary(result, wall, time_constant=None):
     lines.append("final tracking errors: " + ", ".join(
         f"{n} = {v:+.3e}" for n, v in zip(r.diag_names["errors"], e[-1])))
     conv, t_settle = metrics.settling(r.t, np.abs(e).max(axis=1), metrics.TOL)
-    lines.append(f"all tracking errors < {metrics.TOL_TEXT} from t = "
-                 + (f"{t_settle:g} s" if conv else "never within the run"))
+    lines.append(f"all tracking errors < {metrics.TOL_TEXT}"
+                 + (f" from t = {t_settle:g} s" if conv else ": not within the run"))
     for i, n in enumerate(r.diag_names["tau_hat"]):
         comp = n.split("_")[-1]
         lo, hi = getattr(s.bounds, f"tau_{comp}_min"), getattr(s.bounds, f"tau_{comp}_max")
@@ -73,8 +73,8 @@ def summary(result, wall, time_constant=None):
                     else f"not halved within the run ({n1[-1]:.4g} m at the end)"))
     obs = np.abs(np.column_stack([r.diag["state_tilde"], r.diag["tau_tilde"]])).max(axis=1)
     conv, t_obs = metrics.settling(r.t, obs, 1e-4)
-    lines.append("observer errors (X2~, r~, tau~) < 1e-4 from t = "
-                 + (f"{t_obs:g} s" if conv else "never within the run"))
+    lines.append("observer errors (X2~, r~, tau~) < 1e-4"
+                 + (f" from t = {t_obs:g} s" if conv else ": not within the run"))
     W = r.series("cost", "W")
     lines.append(f"cost integrand W (72): {W[0]:.4g} at t = 0, {W[-1]:.4g} at the end, "
                  f"minimum {W.min():.4g}")

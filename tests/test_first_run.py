@@ -29,7 +29,7 @@ def test_time_constant_matches_the_hand_linearization(preset):
 def test_the_paper_run_explains_its_slow_convergence(capsys, tmp_path):
     assert sim_cmd.main(["--no-plot", "--out", str(tmp_path / "sim")]) == 0
     out = capsys.readouterr().out
-    assert "all tracking errors < 1e-3 from t = never within the run" in out
+    assert "all tracking errors < 1e-3: not within the run" in out
     (line,) = [ln for ln in out.splitlines() if ln.startswith("slowest closed-loop")]
     tc = float(line.split(": ")[-1].removesuffix(" s"))
     assert 930 < tc < 945   # 937.6 s; -1/slow root of the hand linearization: 938.0 s

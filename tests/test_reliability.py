@@ -337,7 +337,7 @@ def test_nan_is_never_called_converged():
     r = core.simulate(params.fast(t_final=1.0))
     r.diag["errors"][-3:] = np.nan
     text = summary.summary(r, 0.0)
-    assert "all tracking errors < 1e-3 from t = never within the run" in text
+    assert "all tracking errors < 1e-3: not within the run" in text
     assert "NON-FINITE values (NaN or inf) from t = 0.9 s in errors" in text
 
 
