@@ -152,21 +152,12 @@ def mission_table(kind, pattern_texts, key_texts, scenario_table=None):
 FILE_SUFFIXES = (".toml", ".png")   # what the page reads (scenarios) and writes (exports)
 
 
-def _stem_suffix(name):
-    """(stem, suffix) of a file name ending in one of FILE_SUFFIXES, else (name, None)."""
-    if isinstance(name, str):
-        for suffix in FILE_SUFFIXES:
-            if name.endswith(suffix):
-                return name[:-len(suffix)], suffix
-    return name if isinstance(name, str) else "", None
-
-
 def inside(folder, name):
     """``folder/name`` when ``name`` is a plain file name (no separator, no '..') and the
     resolved path stays in ``folder`` (no symbolic link out of it); else AppError."""
-    stem, suffix = _stem_suffix(name)
     if not isinstance(name, str) or "/" in name or "\\" in name or "\0" in name \
-            or not NAME_RE.fullmatch(stem) or suffix not in FILE_SUFFIXES:
+            or not NAME_RE.fullmatch(pathlib.PurePath(name).stem) \
+            or pathlib.PurePath(name).suffix not in FILE_SUFFIXES:
         raise AppError(f"file name {str(name)[:80]!r}: a name of letters, digits and _ . - "
                        f"(at most 64) and {' or '.join(FILE_SUFFIXES)}, in the page's folder")
     root = pathlib.Path(folder).resolve()

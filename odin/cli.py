@@ -408,6 +408,17 @@ def _mission(args, s):
         raise type(e)(f"{where} {msg[len('mission: '):]}") from None
 
 
+def refuse_repeats(option, values, word, repeats, shown=str):
+    """InputError naming each value given more than once in the comma-separated ``option``
+    (``word``: what a value is; ``repeats``: what giving it again would repeat)."""
+    twice = list(dict.fromkeys(x for x in values if values.count(x) > 1))   # in order, once each
+    if twice:
+        counts = ", ".join(f"{shown(x)} is given {values.count(x)} times" for x in twice)
+        raise errors.InputError(f"{option} {','.join(map(shown, values))}: {counts}; give each "
+                                f"{word} once (a {word} given again would only repeat its "
+                                f"{repeats})")
+
+
 def given_twice(names):
     """The first name that occurs twice in ``names``, else None."""
     seen = set()

@@ -512,6 +512,11 @@ def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):
     odin.baselines.loop.check, the checks odin sim makes; then the work, estimated
     (``work``), at most MAX_WORK. ParameterError (or the mission's MissionError) naming the
     scenario, the contender and the condition. Returns the estimate."""
+    if boundaries and not any(c in BOUNDARY_CONTENDERS for c in contenders):
+        raise params.ParameterError(
+            f"--boundaries {','.join(boundaries)}: the boundaries are bisected for "
+            f"{' and '.join(BOUNDARY_CONTENDERS)} only, and --contenders {','.join(contenders)} "
+            "names neither: add one of them, or leave --boundaries out")
     given = dict(tuned or {})
     from_tuned = " with its values from --tuned"
 

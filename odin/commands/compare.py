@@ -27,11 +27,7 @@ def _names(text, known, option):
     if bad or not got:
         raise errors.InputError(f"{option}: unknown {', '.join(bad) or '(none given)'}; "
                                 f"choose from {', '.join(known)}")
-    twice = list(dict.fromkeys(x for x in got if got.count(x) > 1))   # in order, once each
-    if twice:
-        counts = ", ".join(f"{x} is given {got.count(x)} times" for x in twice)
-        raise errors.InputError(f"{option} {','.join(got)}: {counts}; give each name once "
-                                "(a name given again would only repeat its runs)")
+    cli.refuse_repeats(option, got, "name", "runs")
     return got
 
 
@@ -88,11 +84,6 @@ def run(a):
     scen = _names(a.scenarios, list(compare.SCENARIOS), "--scenarios")
     cont = _names(a.contenders, list(compare.CONTENDERS), "--contenders")
     bnames = _names(a.boundaries, list(compare.BOUNDARIES), "--boundaries") if a.boundaries else []
-    if bnames and not any(c in compare.BOUNDARY_CONTENDERS for c in cont):
-        raise errors.InputError(
-            f"--boundaries {a.boundaries}: the boundaries are bisected for "
-            f"{' and '.join(compare.BOUNDARY_CONTENDERS)} only, and --contenders {a.contenders} "
-            "names neither: add one of them, or leave --boundaries out")
     given = None
     if a.tuned is not None:
         try:

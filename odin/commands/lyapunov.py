@@ -49,11 +49,7 @@ def run(a):
     if bad:
         raise errors.InputError(f"--scales must be > 0 and finite: got {bad[0]:g} in "
                                 f"{a.scales}")
-    twice = sorted({x for x in scales if scales.count(x) > 1})
-    if twice:
-        raise errors.InputError(f"--scales {a.scales}: {twice[0]:g} is given "
-                                f"{scales.count(twice[0])} times; give each scale once (a "
-                                "scale given again would only repeat its rows)")
+    cli.refuse_repeats("--scales", scales, "scale", "rows", shown="{:g}".format)
     if a.radius > params.MAX_MAGNITUDE:       # V4 squares X1e: 1e300 m gave NaN rows, exit 0
         raise errors.InputError(f"--radius must be at most {params.MAX_MAGNITUDE:g} m (as "
                                 f"montecarlo --radius): got {a.radius:g}")
