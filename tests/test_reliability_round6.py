@@ -121,8 +121,13 @@ def test_ctrl_c_keeps_the_samples_computed(extra, T, loop, tmp_path, capsys, mon
     kept = np.load(out / "timeseries.npz")
     assert sim_cmd.main(base + ["--t-final", f"{end:g}", "--out", str(tmp_path / "clean")]) == 0
     clean = np.load(tmp_path / "clean" / "timeseries.npz")
+    # at least what was finished when the interrupt was armed: the sampled CVODES loop keeps
+    # whole chunks of sampled.CHUNK periods (5 s of 10-ms periods: 6 samples at dt = 1 s,
+    # all that is kept when the machine is so loaded that the second chunk is still running
+    # 0.2 s later); the state-feedback CVODES loop keeps at least its first segment (12 s),
+    # and the C loops what ran in the 0.2 s after their call started (hundreds of seconds)
+    assert len(kept["t"]) >= sampled.CHUNK * 0.01 / 1 + 1, len(kept["t"])
     n = len(kept["t"]) - 2     # the last steps end at another time
-    assert n > 5, n
     np.testing.assert_array_equal(kept["t"][:n], clean["t"][:n])
     np.testing.assert_allclose(kept["x"][:n], clean["x"][:n], rtol=1e-9, atol=1e-9)
 
@@ -384,11 +389,19 @@ def test_ctrl_c_in_a_library_call_of_the_sampled_loop_stops_it(monkeypatch):
             self.F = F
 
         def mapaccum(self, *a):
-            if not armed:
-                armed.append(signal.signal(signal.SIGALRM,
-                                           lambda *a: os.kill(os.getpid(), signal.SIGINT)))
-                signal.setitimer(signal.ITIMER_REAL, 0.2)
-            return self.F.mapaccum(*a)
+            fm = self.F.mapaccum(*a)
+
+            def first_chunk_then_arm(*args):
+                # armed once a chunk is done, so that there are periods to keep: on a loaded
+                # machine the first chunk took more than 0.2 s, and the interrupt inside it
+                # rightly kept none
+                out = fm(*args)
+                if not armed:
+                    armed.append(signal.signal(signal.SIGALRM,
+                                               lambda *a: os.kill(os.getpid(), signal.SIGINT)))
+                    signal.setitimer(signal.ITIMER_REAL, 0.2)
+                return out
+            return first_chunk_then_arm
 
         def __call__(self, *a):
             return self.F(*a)
