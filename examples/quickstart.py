@@ -24,6 +24,6 @@ for name in r.diag_names["tau_hat"]:
 print(f"true loads: tau_Eu = {s.loads.tau_Eu:g} N, tau_Ev = {s.loads.tau_Ev:g} N, "
       f"tau_Er = {s.loads.tau_Er:g} N m")
 
-paths = output.write(r, out)                      # timeseries.npz, .csv, metadata.json
-paths += plots.save(plots.fig2(r, plots.title(s, "preset fast")), out / "fig2")
+# one output set: timeseries.npz, .csv, .units.csv, fig2.png and metadata.json, which lists them
+paths = output.write(r, out, figure=plots.fig2(r, plots.title(s, "preset fast")))
 print("wrote " + ", ".join(map(str, paths)))

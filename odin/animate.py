@@ -14,7 +14,7 @@ import matplotlib.animation as mpl_animation  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from . import plots  # noqa: E402
+from . import errors, plots  # noqa: E402
 
 FPS = 15
 MAX_FRAMES = 120     # a 60-s run plays in 8 s: frames are a subsample of the output grid
@@ -54,7 +54,9 @@ def writer_for(fmt=None):
 
 
 def save(result, stem, north_east=False, fmt=None, dpi=72):
-    """Write stem.mp4 or stem.gif; return its path."""
+    """Write stem.mp4 or stem.gif into stem's folder, which must exist (an OSError
+    otherwise); return its path."""
+    errors.check_path(stem, "animate.save: stem")
     ext, writer = writer_for(fmt)
     r = result
     t, x, y, psi = r.t, r.state("x"), r.state("y"), r.state("psi")

@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import os
 import pathlib
 import platform
 import re
@@ -67,8 +66,8 @@ _SIGMAS, _SIGMA_DEFAULT = _sigmas()
 
 def _shipped():
     """The names of the scenarios shipped with the package (scenarios/*.toml)."""
-    from . import loader
-    return sorted(p.stem for p in loader.package_data("scenarios").glob("*.toml"))
+    from . import mission
+    return mission.shipped_scenarios()
 
 def _seed(text):
     """--seed: an integer in [0, 2^63 - 1] (NumPy's SeedSequence takes no negative entropy;
@@ -295,30 +294,10 @@ def command_parser(prog, command, description, parent=None, **kw):
 
 
 def scenario_path(name):
-    """A scenario file: the path given, or a scenario shipped with the package by name."""
-    from . import loader, scenario as scenario_mod
-    if not str(name).strip():
-        raise scenario_mod.ScenarioFileError("--scenario: an empty name: give a .toml file or "
-                                             f"a shipped scenario ({', '.join(_shipped())})")
-    path = pathlib.Path(name)
-    if path.is_file():
-        return path
-    if os.path.lexists(path) and not path.is_dir():   # a device, a FIFO, a socket, a link
-        raise scenario_mod.ScenarioFileError(f"--scenario {name}: not a regular file (give a "
-                                             ".toml file)")
-    shipped = loader.package_data("scenarios")
-    for cand in (shipped / name, shipped / f"{name}.toml"):
-        # a bare name: the shipped scenario, also where a folder of that name (an --out of an
-        # earlier run: `--scenario survey --out survey`) is in the way, since a folder is no
-        # scenario file
-        if path.parent == pathlib.Path(".") and cand.is_file():
-            return cand
-    if path.is_dir():
-        raise scenario_mod.ScenarioFileError(f"--scenario {name}: is a folder, not a scenario "
-                                             "file (give a .toml file)")
-    have = _shipped()
-    raise scenario_mod.ScenarioFileError(
-        f"--scenario {name}: no such file, and not a shipped scenario ({', '.join(have)})")
+    """A scenario file: the path given, or a scenario shipped with the package by name
+    (odin.mission.scenario_file, its messages naming --scenario)."""
+    from . import mission
+    return mission.scenario_file(name, "--scenario")
 
 
 def scenario(args, with_mission=True):

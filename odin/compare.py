@@ -58,10 +58,10 @@ def base(feedback="output", t_final=T_FINAL, Ts=TS, rtol=TOL, atol=TOL):
     """Section 6 with the fast preset's gains, sampled at Ts with 1-ms controller sub-steps,
     plant tolerances 1e-8 (the comparison's nominal scenario); validated (the sample time
     positive, finite and at most t_final, ...): ParameterError naming the value."""
-    if not (isinstance(Ts, (int, float)) and not isinstance(Ts, bool) and math.isfinite(Ts)
-            and Ts > 0):
+    if not (params.is_real(Ts) and math.isfinite(Ts) and Ts > 0):
         raise params.ParameterError(f"compare.base: Ts must be a positive finite number of "
                                     f"seconds (controller.sample_time): got {Ts!r}")
+    Ts = float(Ts)
     s = params.fast(feedback=feedback, t_final=t_final, rtol=rtol, atol=atol, dt=Ts)
     s = s.replace(controller={"sample_time": Ts, "substeps": substeps(Ts)})
     params.validate_numbers(s)
@@ -505,13 +505,40 @@ def periods(s):
     return params.whole_periods(s.solver.t_final, s.controller.sample_time)
 
 
+def check_arguments(b, contenders, scenarios, budget, n_mc, boundaries=(), seed=0):
+    """Refuse (ParameterError) arguments of check() and compare() that are not what they
+    take: ``b`` a Scenario; ``contenders``, ``scenarios`` and ``boundaries`` lists (or
+    tuples) of the names of CONTENDERS, SCENARIOS and BOUNDARIES; ``budget``, ``n_mc`` and
+    ``seed`` whole numbers >= 0 (the seed at most params.SEED_MAX)."""
+    params.check_groups(b, "the base scenario")
+    for what, names, known in (("contenders", contenders, CONTENDERS),
+                               ("scenarios", scenarios, SCENARIOS),
+                               ("boundaries", boundaries, BOUNDARIES)):
+        if not isinstance(names, (list, tuple)):
+            raise params.ParameterError(f"{what} must be a list of names from "
+                                        f"{', '.join(known)}: got {type(names).__name__} "
+                                        f"{str(names)[:40]!r}")
+        bad = [n for n in names if not (isinstance(n, str) and n in known)]
+        if bad:
+            raise params.ParameterError(f"{what}: unknown {str(bad[0])[:40]!r}; choose from "
+                                        f"{', '.join(known)}")
+    for what, v, top in (("budget", budget, None), ("n_mc", n_mc, None),
+                         ("seed", seed, params.SEED_MAX)):
+        if not (params.is_whole(v) and v >= 0 and (top is None or v <= top)):
+            raise params.ParameterError(f"{what} must be a whole number >= 0"
+                                        + (f" and at most 2^63 - 1" if top else "")
+                                        + f": got {v!r}")
+
+
 def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):
-    """Refuse before any run what compare() would only find out running: every scenario it
-    builds, as each contender would run it (the training run when it tunes, each of
-    ``scenarios``, the base of the Monte Carlo), checked by params.validate and
-    odin.baselines.loop.check, the checks odin sim makes; then the work, estimated
-    (``work``), at most MAX_WORK. ParameterError (or the mission's MissionError) naming the
-    scenario, the contender and the condition. Returns the estimate."""
+    """Refuse before any run what compare() would only find out running: arguments that are
+    not what it takes (check_arguments); every scenario it builds, as each contender would
+    run it (the training run when it tunes, each of ``scenarios``, the base of the Monte
+    Carlo), checked by params.validate and odin.baselines.loop.check, the checks odin sim
+    makes; then the work, estimated (``work``), at most MAX_WORK. ParameterError (or the
+    mission's MissionError) naming the scenario, the contender and the condition. Returns
+    the estimate."""
+    check_arguments(b, contenders, scenarios, budget, n_mc, boundaries)
     if boundaries and not any(c in BOUNDARY_CONTENDERS for c in contenders):
         raise params.ParameterError(
             f"--boundaries {','.join(boundaries)}: the boundaries are bisected for "
@@ -709,7 +736,9 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
     """Tune (unless ``tuned`` gives the values), evaluate, run the Monte Carlo and the
     boundaries: (rows, mc rows, tuned dict, traces, boundaries {name: {contender: value}}).
     ``acc``: a dict that holds the same five as they are computed (what an interrupted run
-    keeps)."""
+    keeps). Arguments that are not what it takes are refused first (check_arguments; check()
+    refuses what the runs would)."""
+    check_arguments(b, contenders, scenarios, budget, n_mc, boundaries, seed)
     acc = {} if acc is None else acc
     rows, mc = acc.setdefault("rows", []), acc.setdefault("mc", [])
     given = dict(tuned or {})

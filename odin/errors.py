@@ -60,6 +60,17 @@ class InputError(ValueError):
 UsageError = InputError
 
 
+def check_path(target, what):
+    """Refuse (InputError naming ``what``) a path that is not a str or an os.PathLike, or is
+    empty: pathlib would take "" for the current folder."""
+    if not isinstance(target, (str, os.PathLike)):
+        raise InputError(f"{what} must be a file or folder path (a str or a pathlib.Path): "
+                         f"got {type(target).__name__}")
+    if not os.fspath(target).strip():
+        raise InputError(f"{what} is an empty path: give a file or folder name (an empty "
+                         "one would mean the current folder)")
+
+
 def install_extra(extra: str) -> str:
     """How to install the optional extra ``extra``, for an installed package and in a clone."""
     return f"pip install 'odin-navigator[{extra}]' (in a clone: pip install -e '.[{extra}]')"

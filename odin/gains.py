@@ -124,6 +124,7 @@ FLOQUET_MAX_STEPS = 1000000
 def local_modes(lib, s):
     """{'line': ..., 'circle': ...}: slowest time constant (s), its rate, and the states that
     dominate its mode (normalized eigenvector magnitudes)."""
+    params.check_groups(s)
     mode = s.solver.feedback
     F = lib.function(f"ode_{params.SUFFIX[mode]}")
     idx, names = _error_indices(lib, mode)
@@ -167,7 +168,10 @@ def local_modes(lib, s):
 
 
 def check(s, lib=None, file=None):
-    """Print the admissibility report; return (ok, report dict)."""
+    """Print the admissibility report; return (ok, report dict). A scenario whose numbers
+    are not finite (or not a Scenario) is refused first (params.validate_numbers): a NaN
+    would pass (10) and (47)."""
+    params.validate_numbers(s)
     say = lambda *a: print(*a, file=file or sys.stdout)  # noqa: E731
     t10, n10, m10 = params.condition_10(s)
     lhs, rhs, m47 = params.condition_47(s)
@@ -284,6 +288,7 @@ def build_problem(lib, s, objective="itse"):
 
 def objective_value(lib, s, objective="itse"):
     """The tuning objective of a scenario, by plain simulation (no sensitivities)."""
+    check_objective(objective)
     r = core.simulate(s, lib)
     e = r.diag["errors"]
     f = _integrand(objective, e[:, 0] ** 2 + e[:, 1] ** 2 + e[:, 4] ** 2, r.t)
@@ -360,14 +365,14 @@ def varpi0_limit(s):
     return tud - lhs, tud, lhs
 
 
-def check_varpi0(s, varpi0):
+def check_varpi0(s, varpi0, option="varpi0"):
     """Refuse (ParameterError, exit 2) a margin varpi0 no gains of the search can keep in
     (47), before IPOPT runs."""
     limit, tud, lhs = varpi0_limit(s)
     if not varpi0 < limit:
         eu, ev = s.bounds.tau_El_max()
         raise params.ParameterError(
-            f"--varpi0 = {varpi0:g} N: no gains satisfy (47) with this margin. (47) asks "
+            f"{option} = {varpi0:g} N: no gains satisfy (47) with this margin. (47) asks "
             f"||(k21 + {eu:.6g}, k22 + {ev:.6g})|| < |tau_ud| - varpi0 = {tud:.6g} N - varpi0, "
             f"and its left side is at least ||({Z_LOWER[1]:g} + {eu:.6g}, {Z_LOWER[1]:g} + "
             f"{ev:.6g})|| = {lhs:.6g} N at the smallest K2 the tuning searches "
@@ -377,14 +382,46 @@ def check_varpi0(s, varpi0):
                                 "works; (10) itself needs |tau_ud| > ||tau_El^max||)"))
 
 
+def check_objective(objective, option="objective"):
+    """Refuse (ParameterError) an objective that is not one of OBJECTIVES' names."""
+    if not (isinstance(objective, str) and objective in OBJECTIVES):
+        raise params.ParameterError(f"{option} must be one of {', '.join(sorted(OBJECTIVES))}:"
+                                    f" got {objective!r}")
+
+
+# IPOPT's max_iter is a C int
+MAX_ITER = 2 ** 31 - 1
+
+
+def check_tune(s, tau_u_max, tau_r_max, varpi0, max_iter, objective,
+               option=lambda name: name):
+    """Refuse (ParameterError) what ``tune`` cannot take, before IPOPT runs: the scenario
+    (params.validate), limits and margin that are not positive finite numbers, an iteration
+    limit that is not a whole number 1 .. MAX_ITER, an unknown objective, and a margin no
+    gains of the search can keep (check_varpi0). ``option(name)`` names an argument in the
+    messages (the command line's --tau-u-max)."""
+    params.validate(s)
+    for name, v in (("tau_u_max", tau_u_max), ("tau_r_max", tau_r_max), ("varpi0", varpi0)):
+        if not (params.is_real(v) and math.isfinite(v) and v > 0):
+            raise params.ParameterError(f"{option(name)} must be positive and finite: got "
+                                        f"{float(v) if params.is_real(v) else repr(v)}")
+    if not (params.is_whole(max_iter) and 1 <= max_iter <= MAX_ITER):
+        raise params.ParameterError(f"{option('max_iter')} must be 1 .. {MAX_ITER} (IPOPT's "
+                                    f"iteration limit is a 32-bit integer): got {max_iter!r}")
+    check_objective(objective, option("objective"))
+    check_varpi0(s, varpi0, option("varpi0"))
+
+
 def tune(s, tau_u_max, tau_r_max, varpi0, lib=None, max_iter=60, objective="itse",
          verbose=False, progress=None):
     """Minimize J over (k1, k2, k3, k4) subject to (47) with margin varpi0, beta >= 2 (kept at
     the scenario's values), |tau_u| <= tau_u_max and |tau_r| <= tau_r_max at every output
     sample (each aggregated into one KS constraint). Start: the scenario's gains. IPOPT is
     silent unless ``verbose``; ``progress(k, J, z)`` is called at every iteration.
-    Returns (tuned scenario, solver stats)."""
-    check_varpi0(s, varpi0)
+    Returns (tuned scenario, solver stats). What it cannot take is refused first
+    (check_tune)."""
+    check_tune(s, tau_u_max, tau_r_max, varpi0, max_iter, objective)
+    tau_u_max, tau_r_max, varpi0 = float(tau_u_max), float(tau_r_max), float(varpi0)
     lib = loader.library_for(s.solver.saturation, lib)
     z, J, tau = build_problem(lib, s, objective)
     eu, ev = s.bounds.tau_El_max()

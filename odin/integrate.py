@@ -92,7 +92,11 @@ class IntegratorError(errors.RunError):
 
 def choose(feedback: str, requested: str, backend: str) -> str:
     """The integrator that runs: ``requested`` unless 'auto' (dop853 for output feedback on
-    the compiled backend when the C integrator can be built, cvodes otherwise)."""
+    the compiled backend when the C integrator can be built, cvodes otherwise). An unknown
+    ``requested`` is a ParameterError (params.INTEGRATORS)."""
+    if not (isinstance(requested, str) and requested in params.INTEGRATORS):
+        raise params.ParameterError(f"solver.integrator must be one of {params.INTEGRATORS}: "
+                                    f"got {requested!r}")
     if requested != "auto":
         return requested
     return "dop853" if feedback == "output" and backend == "compiled" and available() else "cvodes"
@@ -407,10 +411,18 @@ def _per_segment(name, a, lead, nseg, np_):
     return a.reshape(*lead, nseg, np_)
 
 
-def _check_tolerances(rtol, atol):
+def _check_tolerances(rtol, atol, max_steps=0):
+    """rtol and atol real, finite and > 0; max_steps (the accepted steps allowed between two
+    output times, as CVODES' mxstep) a whole number >= 0, 0 for no limit. ValueError."""
+    if not (params.is_real(rtol) and params.is_real(atol)):
+        raise ValueError(f"rtol and atol must be numbers: got rtol = {rtol!r}, "
+                         f"atol = {atol!r}")
     if not (np.isfinite(rtol) and np.isfinite(atol) and rtol > 0 and atol > 0):
         raise ValueError(f"rtol and atol must be finite and > 0: got rtol = {rtol!r}, "
                          f"atol = {atol!r}")
+    if not (params.is_whole(max_steps) and 0 <= max_steps <= 2 ** 63 - 1):
+        raise ValueError(f"max_steps must be a whole number >= 0 (0: no limit): got "
+                         f"{max_steps!r}")
 
 
 class Dop853:
@@ -478,11 +490,12 @@ class Dop853:
             log_steps=0, with_initial=False):
         """x at every time of ``tout`` (len(tout) x n), the final state, the statistics (dict
         of STATS) and the C return code (0: done). ``tseg`` (nseg + 1 cut times, s),
-        ``pseg`` (nseg x np). ``log_steps``: keep the first so many accepted step sizes (s) in
+        ``pseg`` (nseg x np). ``max_steps``: the accepted steps allowed between two output
+        times (0: no limit). ``log_steps``: keep the first so many accepted step sizes (s) in
         stats['h']. ``with_initial``: the first row of the samples is x0 (len(tout) + 1 rows;
         the C code writes the others in place). Rows after the last written one (a run that
         stopped early, see stats['outputs']) are zero."""
-        _check_tolerances(rtol, atol)
+        _check_tolerances(rtol, atol, max_steps)
         tseg, tout, nout, pseg, x, full, xout, st, hlog = _run_buffers(
             self, x0, tseg, pseg, tout, len(STATS), log_steps, with_initial)
         c, poll = _handle_and_poll(*self._libraries)
@@ -515,7 +528,7 @@ class Dop853:
         (xout nrun x len(tout) x n, stats nrun x len(STATS), codes nrun). The GIL is released
         during the call, so threads run batches in parallel. ``out``: an array of xout's
         shape to fill and return as xout (a caller's reused buffer), else a new one."""
-        _check_tolerances(rtol, atol)
+        _check_tolerances(rtol, atol, max_steps)
         tseg, tout, nout = self._layout(tseg, tout)
         x0s, psegs, xout, st, codes = _batch_buffers(self, x0s, len(tseg) - 1, psegs,
                                                      len(tout), len(STATS), out)
@@ -600,7 +613,7 @@ class Rodas:
             with_initial=False):
         """As Dop853.run: (samples, final state, statistics (dict of RODAS_STATS), C return
         code)."""
-        _check_tolerances(rtol, atol)
+        _check_tolerances(rtol, atol, max_steps)
         tseg, tout, nout, pseg, x, full, xout, st, hlog = _run_buffers(
             self, x0, tseg, pseg, tout, len(RODAS_STATS), log_steps, with_initial)
         c, poll = _handle_and_poll(*self._libraries)

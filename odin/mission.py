@@ -44,11 +44,12 @@ import csv
 import dataclasses
 import io
 import math
+import os
 import pathlib
 
 import numpy as np
 
-from . import errors, params, scenario
+from . import core, errors, loader, params, scenario
 
 MAX_WAYPOINTS = 64      #: the most waypoints a mission may have (the C guidance's arrays)
 RK4_H_CONTINUOUS = 0.005  #: longest RK4 sub-step of the reference for the continuous loop, s
@@ -284,7 +285,7 @@ def from_table(table, where="[mission]") -> Mission:
 
 
 def _number(where, key, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
+    if not params.is_real(v):      # NumPy's numbers are numbers; a bool is not
         raise MissionError(f"{where}: {key} must be a number: got {v!r}")
     if not math.isfinite(v) or abs(v) > params.MAX_MAGNITUDE:
         raise MissionError(f"{where}: {key} must be a finite number of magnitude at most "
@@ -293,15 +294,16 @@ def _number(where, key, v):
 
 
 def _value(where, key, v):
-    if key == "waypoints":
-        if not isinstance(v, list) or not all(isinstance(w, list) and len(w) == 2 for w in v):
+    if key == "waypoints":      # a TOML file's lists; from Python also tuples and arrays
+        seq = (list, tuple, np.ndarray)
+        if not isinstance(v, seq) or not all(isinstance(w, seq) and len(w) == 2 for w in v):
             raise MissionError(f"{where} waypoints must be a list of [x, y] pairs (m): got "
                                f"{str(v)[:60]}")
         return tuple((_number(where, f"waypoint {i} x (m)", w[0]),
                       _number(where, f"waypoint {i} y (m)", w[1]))
                      for i, w in enumerate(v))
     if key == "speeds":
-        if not isinstance(v, list):
+        if not isinstance(v, (list, tuple, np.ndarray)):
             raise MissionError(f"{where} speeds must be a list of one speed per leg (m/s)")
         return tuple(_number(where, f"speeds[{i}]", x) for i, x in enumerate(v))
     if key == "name":
@@ -790,15 +792,39 @@ def apply(s: params.Scenario, m: Mission, engine="auto"):
     unchanged: tau_rd as the schedule of its held values (one step per guidance sample),
     tau_ud through its prefilter commands (one step per leg change). Raises MissionError."""
     p = plan(s, m, engine)
+    s2 = s.replace(reference=_reference(p), solver={"t_final": float(p.t[-1])})
+    return s2, p
+
+
+def _reference(p: Plan) -> dict:
+    """The [reference] fields apply() gives a scenario for the plan ``p``."""
     t = p.t
     trd_steps = tuple((float(a), float(b)) for a, b in zip(t[:-1], p.tau_rd))
     cmd_steps = tuple((float(t[k]), float(p.tau_ud_cmd[k])) for k in range(1, len(t) - 1)
                       if p.tau_ud_cmd[k] != p.tau_ud_cmd[k - 1])
-    s2 = s.replace(reference={"tau_ud0": float(p.tau_ud_cmd[0]), "tau_ud_steps": cmd_steps,
-                              "tau_rd_steps": trd_steps,
-                              "eta_d0": tuple(p.ref[0, :3]), "nu_d0": (0.0, 0.0, 0.0)},
-                   solver={"t_final": float(t[-1])})
-    return s2, p
+    return {"tau_ud0": float(p.tau_ud_cmd[0]), "tau_ud_steps": cmd_steps,
+            "tau_rd_steps": trd_steps, "eta_d0": tuple(float(v) for v in p.ref[0, :3]),
+            "nu_d0": (0.0, 0.0, 0.0)}
+
+
+def check_run_of(result, p: Plan):
+    """Refuse (MissionError) a ``result`` that is not a run of the plan ``p``: not a
+    core.Result, or a run whose reference is not the one apply() gave for ``p`` (the
+    cross-track errors would be measured against another path)."""
+    if not isinstance(p, Plan):
+        raise MissionError(f"the plan must be an odin.mission.Plan (the second value of "
+                           f"mission.apply): got {type(p).__name__}")
+    if not isinstance(result, core.Result):
+        raise MissionError(f"the result must be an odin.core.Result (a run of the scenario "
+                           f"mission.apply returned): got {type(result).__name__}")
+    ref, want = result.scenario.reference, _reference(p)
+    differ = [k for k, v in want.items() if getattr(ref, k) != v]
+    if differ:
+        raise MissionError(f"the result is not a run of this mission's plan: its "
+                           f"{' and '.join('reference.' + k for k in differ)} "
+                           f"{'differs' if len(differ) == 1 else 'differ'} from what "
+                           f"mission.apply gives for the plan; simulate the scenario apply "
+                           f"returned with it")
 
 
 # the fields apply() sets (a message about one of them is the mission's, not the file's)
@@ -814,7 +840,9 @@ def report(result, p: Plan) -> dict:
     loiter: distance from the loiter centre minus its radius) and the along-track error (the
     real vehicle's along-track position minus the reference's, m); per leg the reference's
     time, the real vehicle's first entry into the acceptance circle, cross-track RMS and
-    maximum. Returns {'series': {...arrays...}, 'legs': [...], 'summary': {...}}."""
+    maximum. Returns {'series': {...arrays...}, 'legs': [...], 'summary': {...}}. A result
+    that is not a run of ``p`` is refused (check_run_of)."""
+    check_run_of(result, p)
     t = result.t
     x, y = result.state("x"), result.state("y")
     xd, yd = result.state("x_d"), result.state("y_d")
@@ -916,7 +944,9 @@ def summary_text(rep, p: Plan) -> str:
         later = (f"after the first leg {_after_first(s['cross_track_rms_after_first_leg_m'])}, "
                  f"max {s['cross_track_max_after_first_leg_m']:.4g} m), largest tracking "
                  f"error after the first leg {s['tracking_error_max_after_first_leg_m']:.4g} m")
-    lines = [f"mission {p.mission.name}: {s['waypoints']} waypoints, {s['legs']} "
+    name = p.mission.name       # the default name is the word itself: "mission: ..."
+    lines = [f"mission{'' if name == 'mission' else ' ' + name}: {s['waypoints']} waypoints, "
+             f"{s['legs']} "
              f"leg{'' if one else 's'}, the "
              f"reference reached the last at t = {s['mission_time_s']:.2f} s, then loitered "
              f"(radius {p.mission.loiter_radius:g} m) to {s['t_final_s']:g} s",
@@ -963,9 +993,48 @@ def file_table(path):
     return scenario.read_toml(path).get("mission")
 
 
+def shipped_scenarios():
+    """The names of the scenarios shipped with the package (scenarios/*.toml)."""
+    return sorted(p.stem for p in loader.package_data("scenarios").glob("*.toml"))
+
+
+def scenario_file(name, option="scenario"):
+    """A scenario file: the path given, or a scenario shipped with the package by its name
+    ("survey", "transit": shipped_scenarios), a bare name finding the shipped one also where
+    a folder of that name is in the way. ScenarioFileError naming ``option`` otherwise."""
+    if not isinstance(name, (str, os.PathLike)):
+        raise scenario.ScenarioFileError(f"{option} must be a file path or the name of a "
+                                         f"shipped scenario: got {type(name).__name__}")
+    if not str(name).strip():
+        raise scenario.ScenarioFileError(f"{option}: an empty name: give a .toml file or "
+                                         f"a shipped scenario "
+                                         f"({', '.join(shipped_scenarios())})")
+    path = pathlib.Path(name)
+    if path.is_file():
+        return path
+    if os.path.lexists(path) and not path.is_dir():   # a device, a FIFO, a socket, a link
+        raise scenario.ScenarioFileError(f"{option} {name}: not a regular file (give a "
+                                         ".toml file)")
+    shipped = loader.package_data("scenarios")
+    for cand in (shipped / name, shipped / f"{name}.toml"):
+        # a bare name: the shipped scenario, also where a folder of that name (an --out of an
+        # earlier run: `--scenario survey --out survey`) is in the way, since a folder is no
+        # scenario file
+        if path.parent == pathlib.Path(".") and cand.is_file():
+            return cand
+    if path.is_dir():
+        raise scenario.ScenarioFileError(f"{option} {name}: is a folder, not a scenario "
+                                         "file (give a .toml file)")
+    raise scenario.ScenarioFileError(
+        f"{option} {name}: no such file, and not a shipped scenario "
+        f"({', '.join(shipped_scenarios())})")
+
+
 def load_scenario(path):
-    """(Scenario, Mission or None) of a scenario file: odin.scenario.load reads every table
-    but [mission], which needs the scenario's options and is read here."""
+    """(Scenario, Mission or None) of a scenario file, or of a shipped scenario by its name
+    (scenario_file: ``load_scenario("survey")``): odin.scenario.load reads every table but
+    [mission], which needs the scenario's options and is read here."""
+    path = scenario_file(path)
     data = scenario.read_toml(path)
     s = scenario.from_dict(data, str(path))
     table = data.get("mission")

@@ -30,7 +30,8 @@ import time
 import casadi as ca
 import numpy as np
 
-from . import core, errors, integrate, loader, metrics, params, sampled, scenario as scenario_mod
+from . import core, errors, integrate, loader, metrics, output, params, sampled
+from . import scenario as scenario_mod
 
 TOL = metrics.TOL   # "converged": every tracking error below this from some time on
 MAX_RUNS = 10_000_000     # runs a sweep may ask for: one summary row each is kept in memory
@@ -42,6 +43,9 @@ COLUMNS = ("run", "x0", "y0", "psi0", "u0", "v0", "r0", "tau_Eu", "tau_Ev", "tau
            "k21", "k3", "k4", "converged", "t_settle", "final_max_error",
            "max_bound_excursion", "peak_tau_u", "peak_tau_r", "rms_position", "rms_heading",
            "time_at_limit", "max_load_excursion", "max_estimate_error", "status")
+# the columns of the rows sweep() returns (and gives ``into``)
+SUMMARY_COLUMNS = ("run", "x0", "y0", "psi0", "converged", "t_settle", "final_max_error",
+                   "max_bound_excursion", "status")
 # the gains --vary-gains draws in every run (Draws.scenario): a value set for them is replaced
 VARIED_GAINS = ("k11", "k12", "k21", "k22", "k3", "k4")
 # the robustness columns (odin.metrics.robustness), over the second half of each run
@@ -474,14 +478,28 @@ def check_size(n, base):
 def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None,
           out_csv=None, progress=True, backend="auto", into=None, ranges=(), start=0,
           head=None):
-    """Run the sweep; stream rows to ``out_csv`` in run order; return a list of the rows'
-    (run, converged, t_settle, final_max_error) and counts (the full rows stay on disk).
-    ``into``, a list, receives the same rows as they finish, so a caller still has them
-    when the sweep is interrupted (KeyboardInterrupt propagates; the rows written to
-    ``out_csv`` are exactly those in ``into``). ``start``, ``head``: a resumed sweep (resume)
-    runs only runs start..n-1 and writes ``head`` (the header and the rows already done, as
-    they were) instead of the header; ``into`` then holds those rows already."""
+    """Run the sweep; stream rows to ``out_csv`` (a file path, or None) in run order; return
+    a list with one dict per run, in run order, of its columns SUMMARY_COLUMNS (the full rows,
+    COLUMNS, are what ``out_csv`` receives). ``into``, a list, receives the same dicts as they
+    finish, so a caller still has them when the sweep is interrupted (KeyboardInterrupt
+    propagates; the rows written to ``out_csv`` are exactly those in ``into``). ``start``,
+    ``head``: a resumed sweep (resume) runs only runs start..n-1 and writes ``head`` (the
+    header and the rows already done, as they were) instead of the header; ``into`` then
+    holds those rows already. ``scheduler``: None (threads on this machine), a Dask
+    scheduler's address, or a dask.distributed Client; ``progress``: True or False."""
     _check_sweep(n, seed, radius, chunk, start)
+    if not (scheduler is None or isinstance(scheduler, str) or hasattr(scheduler, "submit")):
+        raise params.ParameterError(f"montecarlo.sweep: scheduler must be None, a Dask "
+                                    f"scheduler's address or a dask.distributed Client: got "
+                                    f"{type(scheduler).__name__}")
+    if not (into is None or isinstance(into, list)):
+        raise params.ParameterError(f"montecarlo.sweep: into must be a list (or None): got "
+                                    f"{type(into).__name__}")
+    if not isinstance(progress, (bool, np.bool_)):
+        raise params.ParameterError(f"montecarlo.sweep: progress must be True or False: got "
+                                    f"{progress!r}")
+    if out_csv is not None:
+        output.check_file_writable(out_csv, "montecarlo.sweep: out_csv")
     check_vary_gains(base, vary_gains)
     check_size(n, base)
     if ranges:   # the ranges' corners decide every drawn run (check_draw_ranges)
@@ -628,10 +646,7 @@ def _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progres
                         writer.writerow(row)
                 if fh:
                     fh.flush()             # the file holds whole chunks only, like ``kept``
-                kept.extend({c: row[c] for c in ("run", "x0", "y0", "psi0", "converged",
-                                                 "t_settle", "final_max_error",
-                                                 "max_bound_excursion", "status")}
-                            for row in done)
+                kept.extend({c: row[c] for c in SUMMARY_COLUMNS} for row in done)
                 next_chunk += 1
         bar.update(len(rows))
 

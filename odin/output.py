@@ -25,7 +25,7 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from . import __version__, errors, loader, params
+from . import __version__, core, errors, loader, params
 
 METADATA = "metadata.json"
 
@@ -73,6 +73,7 @@ def check_writable(target, option="--out", advice=None) -> pathlib.Path:
     it is a folder or does not exist yet, and a temporary folder can be made beside it.
     ``advice``: what to do, in place of choosing another folder (--resume, whose folder is the
     set's own)."""
+    errors.check_path(target, option)
     target = pathlib.Path(target)
 
     def refuse(what, instead):
@@ -103,6 +104,7 @@ def check_writable(target, option="--out", advice=None) -> pathlib.Path:
 def check_file_writable(path, option="--out") -> pathlib.Path:
     """Raise errors.InputError naming ``option`` unless the file ``path`` can be written in
     place (atomically, by write_text_atomic): not a folder, and its folder writable."""
+    errors.check_path(path, option)
     path = pathlib.Path(path)
     try:
         a_folder = path.is_dir()
@@ -211,6 +213,7 @@ class OutputSet:
     exception inside the block leaves ``target`` untouched."""
 
     def __init__(self, target, option="--out", owns=()):
+        errors.check_path(target, option)
         self.target = pathlib.Path(target)
         self.option = option
         self.owns = set(owns)
@@ -639,7 +642,14 @@ def write(result, outdir, wall_time=None, lib=None, figure=None, fmt="csv"):
     fig2.png/.pdf when ``figure`` is a matplotlib figure) as one output set into outdir;
     return the final paths."""
     check_format(fmt)
-    with OutputSet(outdir, owns=SIM_FILES) as o:
+    if not isinstance(result, core.Result):
+        raise errors.InputError(f"output.write: result must be an odin.core.Result (what "
+                                f"core.simulate or sampled.run returns): got "
+                                f"{type(result).__name__}")
+    if figure is not None and not hasattr(figure, "savefig"):
+        raise errors.InputError(f"output.write: figure must be a matplotlib figure (or None): "
+                                f"got {type(figure).__name__}")
+    with OutputSet(outdir, "output.write: outdir", owns=SIM_FILES) as o:
         names = [p.name for p in write_files(result, o.dir, fmt)]
         if figure is not None:
             from . import plots

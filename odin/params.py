@@ -34,8 +34,25 @@ class UnusedSettingWarning(UserWarning):
     scenario's schedule is a usual quick look.)"""
 
 
+class _Group:
+    """A parameter group: its __post_init__ makes every field plain as Scenario.replace does
+    (_plain: a NumPy or other real number a Python float, or an int where the field is a
+    whole number; a list or an array a tuple), so that a group built directly holds what
+    validate checks (Gains(k21=np.int64(600)) and Initial(eta0=[1, 2, 3]) included)."""
+    __slots__ = ()
+
+    def __post_init__(self):
+        for name, like in _likes(type(self)):
+            v = getattr(self, name)
+            if type(v) is type(like) and type(v) is not tuple:   # already plain
+                continue
+            plain = _plain(v, like)
+            if plain is not v:
+                object.__setattr__(self, name, plain)
+
+
 @dataclass(frozen=True)
-class Vehicle:
+class Vehicle(_Group):
     """ODIN vehicle, Section 2.1 and Section 6."""
     m_RB: float = 125.0   #: rigid-body mass, kg
     m_A: float = 62.5     #: added mass, kg
@@ -56,7 +73,7 @@ class Vehicle:
 
 
 @dataclass(frozen=True)
-class Bounds:
+class Bounds(_Group):
     """Bounds (8) on the earth-fixed loads: tau_Eu, tau_Ev in N, tau_Er in N m."""
     tau_Eu_min: float
     tau_Eu_max: float
@@ -82,7 +99,7 @@ class Bounds:
 
 
 @dataclass(frozen=True)
-class Loads:
+class Loads(_Group):
     """True constant earth-fixed loads tau_E of Assumption 2.1 / Eq. (7) that the plant feels."""
     tau_Eu: float  #: N
     tau_Ev: float  #: N
@@ -96,7 +113,7 @@ class Loads:
 
 
 @dataclass(frozen=True)
-class Environment:
+class Environment(_Group):
     """Environment of the full model (1), used with ``solver.plant = 'full'``: a constant
     earth-fixed ocean current v_Ec (m/s) and constant earth-fixed wind and wave loads (N, N, N m),
     Assumption 2.1. It is equivalent to the reduced model (7) with
@@ -119,7 +136,7 @@ class Environment:
 
 
 @dataclass(frozen=True)
-class Gains:
+class Gains(_Group):
     """Control and observer gains.
 
     beta_u1, beta_r1: dimensionless, >= 2 (Lemma 3.3). K1 = diag(k11, k12), 1/s (29).
@@ -148,7 +165,7 @@ class Gains:
 
 
 @dataclass(frozen=True)
-class Weights:
+class Weights(_Group):
     """Lyapunov weights rho1 (33), rho2 (54), rho3 (61). They change no control, only the values
     of V1..V4 and the cost integrand W. The paper gives no values; 1 is this project's choice."""
     rho1: float = 1.0
@@ -157,7 +174,7 @@ class Weights:
 
 
 @dataclass(frozen=True)
-class Reference:
+class Reference(_Group):
     """Reference model (9) and its inputs.
 
     tau_ud0 is the initial surge force, N. tau_ud_steps are (time s, new command N) pairs: at each
@@ -182,7 +199,7 @@ class Reference:
 
 
 @dataclass(frozen=True)
-class Initial:
+class Initial(_Group):
     """Initial conditions. eta0 = (x m, y m, psi rad), nu0 = (u m/s, v m/s, r rad/s).
 
     observer_init: 'centre' chooses xi(0) so that every estimate starts at the centre of its
@@ -209,7 +226,7 @@ INTEGRATORS = ("auto", "cvodes", "dop853", "rodas", "adams", "bdf")
 
 
 @dataclass(frozen=True)
-class Solver:
+class Solver(_Group):
     """Integration and output options. feedback: 'output' feedback (Section 5, the paper's
     experiment) or 'state' feedback (Section 4). saturation: the saturation function sigma of
     Definition 3.1 (a folder of generated/). t_final and dt in s."""
@@ -243,7 +260,7 @@ Solver.__init__ = _solver_init
 
 
 @dataclass(frozen=True)
-class Controller:
+class Controller(_Group):
     """Sampled-data controller (odin.sampled). sample_time Ts in s: the controller runs at
     t_k = k Ts on the measurement at t_k and holds its controls until t_k + Ts; None (the
     default) is the continuous controller. substeps: RK4 sub-steps of the controller's own
@@ -258,7 +275,7 @@ class Controller:
 # --- departures from the theory (odin.departures; all off by default) ------------------------
 
 @dataclass(frozen=True)
-class Sensors:
+class Sensors(_Group):
     """Measurement errors of the sampled-data loop, drawn at each controller sample t_k:
     eta_meas(t_k) = eta(t_k) + b + d(t_k) + w_k, w_k ~ N(0, diag(sigma^2)) white, b a constant
     bias, d a first-order Gauss-Markov drift d_{k+1} = e^(-Ts/drift_tau) d_k + sqrt(1 -
@@ -282,7 +299,7 @@ class Sensors:
 
 
 @dataclass(frozen=True)
-class Actuators:
+class Actuators(_Group):
     """Actuator limits on the plant side (the controller does not know them): saturation
     |tau_u| <= tau_u_max (N), |tau_r| <= tau_r_max (N m); rate limits per sample
     |a_k - a_(k-1)| <= rate_u_max Ts (N/s), rate_r_max Ts (N m/s); an optional first-order
@@ -299,7 +316,7 @@ SPECTRA = ("jonswap", "pm")
 
 
 @dataclass(frozen=True)
-class Sea:
+class Sea(_Group):
     """A varying sea on the full model (1) (solver.plant = 'full'), added to [environment].
 
     Waves: elevation zeta(t) = sum_j a_j cos(omega_j t + phi_j), a_j = sqrt(2 S(omega_j)
@@ -337,7 +354,7 @@ class Sea:
 
 
 @dataclass(frozen=True)
-class ModelError:
+class ModelError(_Group):
     """Factors on the plant's parameters that the controller does not know: the plant uses
     m_RB * m_RB, m_A * m_A, J * (J_RB and J_A), d_l * d_l, d_r * d_r (dimensionless, > 0)."""
     m_RB: float = 1.0
@@ -349,7 +366,14 @@ class ModelError:
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything a simulation needs. The defaults are the Section 6 experiment."""
+    """Everything a simulation needs. The defaults are the Section 6 experiment.
+
+    bounds, loads and reference left out (None) are filled here from the vehicle, as
+    Section 6 scales them (Bounds.section6, Loads.section6, Reference.section6):
+    ``Scenario(vehicle=Vehicle(m_RB=250.0))`` is Section 6 scaled to the heavier vehicle.
+    ``replace(vehicle=...)`` and a scenario file's [vehicle] change the vehicle only and keep
+    the bounds, loads and reference they have (give them None in ``replace`` to refill them
+    from the new vehicle)."""
     vehicle: Vehicle = field(default_factory=Vehicle)
     bounds: Bounds = None
     loads: Loads = None
@@ -366,6 +390,7 @@ class Scenario:
     model_error: ModelError = field(default_factory=ModelError)
 
     def __post_init__(self):
+        check_groups(self, "Scenario")
         # Section 6 quantities that scale with the vehicle are filled from it, once, here.
         if self.bounds is None:
             object.__setattr__(self, "bounds", Bounds.section6(self.vehicle))
@@ -418,6 +443,43 @@ class Scenario:
 _GROUP_NAMES = tuple(f.name for f in dataclasses.fields(Scenario))
 # the groups whose None Scenario.__post_init__ fills from the vehicle (Section 6's values)
 _NONE_REFILLS = {f.name: f.default is None for f in dataclasses.fields(Scenario)}
+# each group's class (the annotations are strings: from __future__ import annotations)
+_GROUP_TYPES = {f.name: globals()[f.type] for f in dataclasses.fields(Scenario)}
+
+
+def check_groups(s, where="scenario"):
+    """Refuse (ParameterError) a ``s`` that is not a Scenario, or a group of it that is not of
+    its class (None only where Scenario() fills it from the vehicle: bounds, loads,
+    reference, and only before it is filled)."""
+    if not isinstance(s, Scenario):
+        raise ParameterError(f"{where} must be an odin.params.Scenario (params.paper(), "
+                             f"params.fast(), odin.scenario.load(FILE)): got "
+                             f"{type(s).__name__}")
+    filled = where != "Scenario"
+    for g, cls in _GROUP_TYPES.items():
+        val = getattr(s, g)
+        if type(val) is cls:          # the usual case, first
+            continue
+        if not (isinstance(val, cls) or val is None and _NONE_REFILLS[g] and not filled):
+            raise ParameterError(f"{where}.{g} must be a {cls.__name__} (or a dict of its "
+                                 f"fields given to Scenario.replace): got "
+                                 f"{type(val).__name__}")
+
+
+@functools.lru_cache(maxsize=None)
+def _likes(cls):
+    """(field, a value of its kind) for each field of a group: its default, or for a field
+    without one a float (the annotation says float for every such field)."""
+    out = []
+    for f in dataclasses.fields(cls):
+        if f.default is not dataclasses.MISSING:
+            like = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            like = f.default_factory()
+        else:
+            like = 0 if f.type == "int" else 0.0
+        out.append((f.name, like))
+    return tuple(out)
 
 
 def _gain_condition_47(s: Scenario):
@@ -623,6 +685,7 @@ def validate_choices(s: Scenario):
     """Every choice of a word one of its words: solver.feedback (the old spellings refused
     naming the new one), solver.plant, solver.integrator, initial.observer_init, and
     solver.saturation a name (whether it is generated, odin.loader says)."""
+    check_groups(s)
     so = s.solver
     if isinstance(so.feedback, str) and so.feedback in OLD_FEEDBACK:
         raise ParameterError(f"solver.feedback {so.feedback!r} is the old spelling: write "
@@ -633,10 +696,16 @@ def validate_choices(s: Scenario):
                                ("initial.observer_init", s.initial.observer_init,
                                 OBSERVER_INIT)):
         if not isinstance(value, str) or value not in words:   # a list, an array: not a word
-            raise ParameterError(f"{name} must be one of {words}: got {str(value)[:40]!r}")
+            raise ParameterError(f"{name} must be one of {words}: got {_word(value)}")
     if not isinstance(so.saturation, str) or not so.saturation:
         raise ParameterError(f"solver.saturation must be the name of a saturation function: "
-                             f"got {str(so.saturation)[:40]!r}")
+                             f"got {_word(so.saturation)}")
+
+
+def _word(value):
+    """A value given where a word goes, for a message: a string quoted (at most 40
+    characters), anything else as Python writes it (None, not 'None')."""
+    return repr(value[:40]) if isinstance(value, str) else repr(value)[:40]
 
 
 def validate_numbers(s: Scenario):

@@ -20,6 +20,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
+from . import errors  # noqa: E402
+
 # plain data and the title (no matplotlib): also what odin.render's process is sent
 from .figure import figure_data, title  # noqa: E402,F401
 
@@ -205,7 +207,9 @@ def _controls_sampled(hu, hr, t, d):
 
 
 def save(fig, stem, pdf=False, dpi=100):
-    """Save as stem.png (and stem.pdf with ``pdf``); return the paths."""
+    """Save as stem.png (and stem.pdf with ``pdf``) into stem's folder, which must exist (an
+    OSError otherwise); return the paths."""
+    errors.check_path(stem, "plots.save: stem")
     paths = [f"{stem}.png"] + ([f"{stem}.pdf"] if pdf else [])
     for p in paths:
         fig.savefig(p, dpi=dpi, **({"pil_kwargs": PNG} if p.endswith(".png") else {}))

@@ -46,6 +46,7 @@ def meas_indices(lib, mode):
 def run(scenario: params.Scenario, lib: loader.Library = None, validate=True) -> core.Result:
     """The sampled-data loop when ``scenario.controller.sample_time`` is set, else the
     continuous loop of odin.core."""
+    params.check_groups(scenario)
     if scenario.controller.sample_time is None:
         return core.simulate(scenario, lib, validate)
     return simulate(scenario, lib, validate)

@@ -283,6 +283,7 @@ def load_draws(path):
 
 def to_toml(s: params.Scenario, preset="paper") -> str:
     """Write every parameter of a scenario as a TOML scenario file."""
+    params.check_groups(s)
     lines = [f'preset = "{preset}"']
     for group in _GROUP_TYPES:
         lines.append(f"\n[{group}]")

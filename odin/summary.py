@@ -112,10 +112,12 @@ def controls_summary(r):
     if act.lag > 0:
         lines.append(f"thruster lag {act.lag:g} s: the plant receives the lagged actuator "
                      "output")
+    def peak(v, unit):   # the last row is NaN (no period follows it): none finished, none
+        v = np.abs(v[np.isfinite(v)])
+        return f"{v.max():.6g} {unit}" if v.size else "none (no controller period finished)"
     for a, unit in (("u", "N"), ("r", "N m")):
         cmd, plant = cols[f"tau_{a}_cmd"], cols[f"tau_{a}_plant"]
-        line = (f"peak |tau_{a}| commanded {np.nanmax(np.abs(cmd)):.6g} {unit}, at the plant "
-                f"{np.nanmax(np.abs(plant)):.6g} {unit}")
+        line = f"peak |tau_{a}| commanded {peak(cmd, unit)}, at the plant {peak(plant, unit)}"
         limits = [f"{what} {v:g} {u}" for what, v, u in (
             ("limit", getattr(act, f"tau_{a}_max"), unit),
             ("rate", getattr(act, f"rate_{a}_max"), unit + "/s")) if np.isfinite(v)]

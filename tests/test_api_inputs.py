@@ -292,7 +292,7 @@ def test_a_tuple_where_a_number_goes_is_refused_by_validation(groups, says):
      "got 5e-324 s"),
     # a list or an array in a word field: TypeError (unhashable) or numpy's truth-value error
     ({"solver": {"feedback": ["output"]}},
-     "solver.feedback must be one of ('output', 'state'): got \"['output']\""),
+     "solver.feedback must be one of ('output', 'state'): got ['output']"),
     ({"solver": {"integrator": np.array([1.0, 2.0])}}, "solver.integrator must be one of ("),
     ({"controller": {"delay": np.array([1.0, 2.0])}}, "controller.delay must be 0 or 1"),
     ({"sea": {"spectrum": ["pm"]}}, "sea.spectrum must be one of ('jonswap', 'pm')"),

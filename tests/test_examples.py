@@ -1,5 +1,6 @@
 """Every script in examples/ runs as a user would run it (a fresh interpreter, from a folder
 outside the clone) and prints what its docstring promises."""
+import json
 import os
 import pathlib
 import re
@@ -38,6 +39,9 @@ def test_quickstart(tmp_path):
     assert float(est["tau_hat_Er"]) == pytest.approx(8.0, abs=1e-3)
     for f in ("timeseries.npz", "timeseries.csv", "metadata.json", "fig2.png"):
         assert (tmp_path / "q" / f).is_file()
+    # one output set: its metadata lists the figure with the time series
+    listed = json.loads((tmp_path / "q" / "metadata.json").read_text())["files"]
+    assert "fig2.png" in str(listed), listed
 
 
 def test_compare_gains(tmp_path):

@@ -341,7 +341,7 @@ def test_cli_mission_run_writes_its_results(tmp_path):
     p = subprocess.run([sys.executable, "-m", "odin.sim", "--preset", "fast", "--mission",
                         str(f), "--no-plot", "--out", str(out)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
-    assert "mission mission: 3 waypoints, 2 legs" in p.stdout
+    assert "mission: 3 waypoints, 2 legs" in p.stdout
     import json
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["mission"]["summary"]["legs"] == 2

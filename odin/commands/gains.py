@@ -108,16 +108,9 @@ def _plain(v):
 
 def run_tune(args):
     s = cli.scenario(args)
-    for name in ("tau_u_max", "tau_r_max", "varpi0"):
-        v = getattr(args, name)
-        if not (math.isfinite(v) and v > 0):
-            raise params.ParameterError(f"--{name.replace('_', '-')} must be positive and "
-                                        f"finite: got {v}")
-    if not 1 <= args.max_iter <= 2**31 - 1:      # IPOPT's max_iter is a C int
-        raise params.ParameterError(f"--max-iter must be 1 .. 2147483647 (IPOPT's iteration "
-                                    f"limit is a 32-bit integer): got {args.max_iter}")
-    params.validate(s)
-    gains.check_varpi0(s, args.varpi0)   # before minutes of tuning: (47) must be satisfiable
+    # before minutes of tuning: the arguments, and (47) satisfiable with the margin
+    gains.check_tune(s, args.tau_u_max, args.tau_r_max, args.varpi0, args.max_iter,
+                     args.objective, option=lambda name: "--" + name.replace("_", "-"))
     out = cli.outdir(args)         # both checked before minutes of tuning
     if args.save is not None:
         output.check_file_writable(args.save, "--save")
