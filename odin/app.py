@@ -1102,11 +1102,11 @@ class Page:
         if plan is None:
             text = "mission: none (the reference is the scenario's line and circle)"
         elif result is None:
-            text = f"mission {plan.mission.name}: the run failed before its end"
+            text = f"{mission.title(plan.mission)}: the run failed before its end"
         else:
             rep = mission.report(result, plan)["summary"]
             rms = rep["cross_track_rms_after_first_leg_m"]
-            text = (f"mission {plan.mission.name}: {rep['waypoints']} waypoints, the "
+            text = (f"{mission.title(plan.mission)}: {rep['waypoints']} waypoints, the "
                     f"reference reached the last at t = {rep['mission_time_s']:.1f} s; the "
                     f"vehicle reached {rep['waypoints_reached_by_vehicle']}/{rep['legs']} "
                     f"acceptance circles, cross-track RMS after the first leg "

@@ -395,12 +395,11 @@ MAX_ITER = 2 ** 31 - 1
 
 def check_tune(s, tau_u_max, tau_r_max, varpi0, max_iter, objective,
                option=lambda name: name):
-    """Refuse (ParameterError) what ``tune`` cannot take, before IPOPT runs: the scenario
-    (params.validate), limits and margin that are not positive finite numbers, an iteration
-    limit that is not a whole number 1 .. MAX_ITER, an unknown objective, and a margin no
-    gains of the search can keep (check_varpi0). ``option(name)`` names an argument in the
+    """Refuse (ParameterError) what ``tune`` cannot take, before IPOPT runs: limits and
+    margin that are not positive finite numbers, an iteration limit that is not a whole
+    number 1 .. MAX_ITER, an unknown objective, then the scenario (params.validate) and a
+    margin no gains of the search can keep (check_varpi0). ``option(name)`` names an argument in the
     messages (the command line's --tau-u-max)."""
-    params.validate(s)
     for name, v in (("tau_u_max", tau_u_max), ("tau_r_max", tau_r_max), ("varpi0", varpi0)):
         if not (params.is_real(v) and math.isfinite(v) and v > 0):
             raise params.ParameterError(f"{option(name)} must be positive and finite: got "
@@ -409,6 +408,7 @@ def check_tune(s, tau_u_max, tau_r_max, varpi0, max_iter, objective,
         raise params.ParameterError(f"{option('max_iter')} must be 1 .. {MAX_ITER} (IPOPT's "
                                     f"iteration limit is a 32-bit integer): got {max_iter!r}")
     check_objective(objective, option("objective"))
+    params.validate(s)
     check_varpi0(s, varpi0, option("varpi0"))
 
 

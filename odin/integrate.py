@@ -706,6 +706,7 @@ class SampledLoop:
         parameters, ``err`` ((K + 1) x 6) the sensor errors, ``limits`` (tau_u_max,
         tau_r_max, rate_u_max Ts, rate_r_max Ts, rate on/off); ``commanded`` ((K + 1) x 2,
         filled) receives the controller's command."""
+        _check_tolerances(rtol, atol, max_steps)
         K = len(cmd) - 1
         Z = np.zeros((K + 1, len(z0)))
         Z[0] = z0

@@ -934,6 +934,12 @@ def _after_first(rms):
     return f"{rms:.4g} m" if math.isfinite(rms) else "none (one leg)"
 
 
+def title(m: Mission) -> str:
+    """'mission NAME' as the summaries head a mission; 'mission' for the default name, which
+    is that word itself."""
+    return "mission" if m.name == Mission.name else f"mission {m.name}"
+
+
 def summary_text(rep, p: Plan) -> str:
     """The console's mission summary."""
     s = rep["summary"]
@@ -944,9 +950,7 @@ def summary_text(rep, p: Plan) -> str:
         later = (f"after the first leg {_after_first(s['cross_track_rms_after_first_leg_m'])}, "
                  f"max {s['cross_track_max_after_first_leg_m']:.4g} m), largest tracking "
                  f"error after the first leg {s['tracking_error_max_after_first_leg_m']:.4g} m")
-    name = p.mission.name       # the default name is the word itself: "mission: ..."
-    lines = [f"mission{'' if name == 'mission' else ' ' + name}: {s['waypoints']} waypoints, "
-             f"{s['legs']} "
+    lines = [f"{title(p.mission)}: {s['waypoints']} waypoints, {s['legs']} "
              f"leg{'' if one else 's'}, the "
              f"reference reached the last at t = {s['mission_time_s']:.2f} s, then loitered "
              f"(radius {p.mission.loiter_radius:g} m) to {s['t_final_s']:g} s",
@@ -1002,6 +1006,8 @@ def scenario_file(name, option="scenario"):
     """A scenario file: the path given, or a scenario shipped with the package by its name
     ("survey", "transit": shipped_scenarios), a bare name finding the shipped one also where
     a folder of that name is in the way. ScenarioFileError naming ``option`` otherwise."""
+    if isinstance(name, bytes):          # a path as the file system gives it
+        name = os.fsdecode(name)
     if not isinstance(name, (str, os.PathLike)):
         raise scenario.ScenarioFileError(f"{option} must be a file path or the name of a "
                                          f"shipped scenario: got {type(name).__name__}")

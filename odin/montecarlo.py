@@ -30,7 +30,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from . import core, errors, integrate, loader, metrics, output, params, sampled
+from . import core, errors, integrate, loader, metrics, params, sampled
 from . import scenario as scenario_mod
 
 TOL = metrics.TOL   # "converged": every tracking error below this from some time on
@@ -492,14 +492,13 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
         raise params.ParameterError(f"montecarlo.sweep: scheduler must be None, a Dask "
                                     f"scheduler's address or a dask.distributed Client: got "
                                     f"{type(scheduler).__name__}")
-    if not (into is None or isinstance(into, list)):
+    if not (into is None or hasattr(into, "extend")):
         raise params.ParameterError(f"montecarlo.sweep: into must be a list (or None): got "
                                     f"{type(into).__name__}")
-    if not isinstance(progress, (bool, np.bool_)):
+    if not (isinstance(progress, (bool, np.bool_)) or params.is_whole(progress)
+            and progress in (0, 1)):
         raise params.ParameterError(f"montecarlo.sweep: progress must be True or False: got "
                                     f"{progress!r}")
-    if out_csv is not None:
-        output.check_file_writable(out_csv, "montecarlo.sweep: out_csv")
     check_vary_gains(base, vary_gains)
     check_size(n, base)
     if ranges:   # the ranges' corners decide every drawn run (check_draw_ranges)
@@ -509,9 +508,29 @@ def sweep(base, n, seed, radius=50.0, vary_gains=False, chunk=64, scheduler=None
         raise params.ParameterError("solver.integrator = rodas (--integrator rodas) runs the "
                                     "continuous loop only; the Monte Carlo takes auto, cvodes, "
                                     "dop853, adams or bdf")
+    if out_csv is not None:     # last: nothing made for a sweep refused above
+        _check_out_csv(out_csv)
     with errors.watching_sigint():
         return _sweep(base, n, seed, radius, vary_gains, chunk, scheduler, out_csv, progress,
                       backend, [] if into is None else into, ranges, start, head)
+
+
+def _check_out_csv(path):
+    """sweep's out_csv, which it opens and writes in place: a path (errors.check_path), not
+    a folder, in a folder that exists, and writable there (ParameterError naming it)."""
+    where = "montecarlo.sweep: out_csv"
+    errors.check_path(path, where)
+    path = pathlib.Path(path)
+    if path.is_dir():
+        raise params.ParameterError(f"{where} {path}: is a folder; give a file name")
+    folder = path.absolute().parent
+    if not folder.is_dir():
+        raise params.ParameterError(f"{where} {path}: its folder {folder} does not exist; "
+                                    "make it first")
+    if not os.access(path if path.exists() else folder, os.W_OK):
+        raise params.ParameterError(f"{where} {path}: "
+                                    + ("the file is not writable" if path.exists() else
+                                       f"its folder {folder} is not writable"))
 
 
 K2_MIN = 50.0    #: N, the smallest K2 (k21 = k22) vary_gains draws

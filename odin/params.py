@@ -444,7 +444,7 @@ _GROUP_NAMES = tuple(f.name for f in dataclasses.fields(Scenario))
 # the groups whose None Scenario.__post_init__ fills from the vehicle (Section 6's values)
 _NONE_REFILLS = {f.name: f.default is None for f in dataclasses.fields(Scenario)}
 # each group's class (the annotations are strings: from __future__ import annotations)
-_GROUP_TYPES = {f.name: globals()[f.type] for f in dataclasses.fields(Scenario)}
+GROUP_TYPES = {f.name: globals()[f.type] for f in dataclasses.fields(Scenario)}
 
 
 def check_groups(s, where="scenario"):
@@ -456,7 +456,7 @@ def check_groups(s, where="scenario"):
                              f"params.fast(), odin.scenario.load(FILE)): got "
                              f"{type(s).__name__}")
     filled = where != "Scenario"
-    for g, cls in _GROUP_TYPES.items():
+    for g, cls in GROUP_TYPES.items():
         val = getattr(s, g)
         if type(val) is cls:          # the usual case, first
             continue
@@ -469,7 +469,7 @@ def check_groups(s, where="scenario"):
 @functools.lru_cache(maxsize=None)
 def _likes(cls):
     """(field, a value of its kind) for each field of a group: its default, or for a field
-    without one a float (the annotation says float for every such field)."""
+    without one a value of its annotation (float, int, or tuple: reference.tau_rd_steps)."""
     out = []
     for f in dataclasses.fields(cls):
         if f.default is not dataclasses.MISSING:
@@ -477,7 +477,7 @@ def _likes(cls):
         elif f.default_factory is not dataclasses.MISSING:
             like = f.default_factory()
         else:
-            like = 0 if f.type == "int" else 0.0
+            like = {"float": 0.0, "int": 0, "tuple": ()}[f.type]
         out.append((f.name, like))
     return tuple(out)
 
@@ -1101,14 +1101,17 @@ def _plain(value, like):
     as a tuple of such values; anything else as it is, for validate to judge."""
     if isinstance(value, bool) or isinstance(value, str):
         return value
-    if isinstance(value, numbers.Integral) and (isinstance(like, int) and
-                                                not isinstance(like, bool) or like is None):
-        return int(value)
-    if isinstance(value, numbers.Real):
-        try:
-            return float(value)
-        except OverflowError:      # an integer beyond the double range: validate names it
+    try:
+        if isinstance(value, numbers.Integral) and (isinstance(like, int) and
+                                                    not isinstance(like, bool) or like is None):
             return int(value)
+        if isinstance(value, numbers.Real):
+            try:
+                return float(value)
+            except OverflowError:   # an integer beyond the double range: validate names it
+                return int(value)
+    except TypeError:      # a number that is no quantity (np.timedelta64): validate names it
+        return value
     if isinstance(value, np.ndarray) and value.ndim == 0:
         return _plain(value.item(), like)
     if isinstance(like, tuple) and isinstance(value, (list, tuple, np.ndarray)):

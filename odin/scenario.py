@@ -34,13 +34,7 @@ class ScenarioFileError(errors.InputError):
 
 
 _GROUPS = {f.name: f for f in dataclasses.fields(params.Scenario)}
-_GROUP_TYPES = {"vehicle": params.Vehicle, "bounds": params.Bounds, "loads": params.Loads,
-                "gains": params.Gains, "weights": params.Weights,
-                "reference": params.Reference, "initial": params.Initial,
-                "solver": params.Solver, "environment": params.Environment,
-                "controller": params.Controller, "sensors": params.Sensors,
-                "actuators": params.Actuators, "sea": params.Sea,
-                "model_error": params.ModelError}
+_GROUP_TYPES = params.GROUP_TYPES   # the tables that set a group, and its class
 GROUPS = frozenset(_GROUP_TYPES)     # the tables of a scenario file that set parameters
 # shapes of the non-scalar fields: fixed-length tuples or lists of (time, value) pairs
 _TUPLES = {("reference", "eta_d0"): 3, ("reference", "nu_d0"): 3, ("initial", "eta0"): 3,

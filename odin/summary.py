@@ -113,7 +113,7 @@ def controls_summary(r):
         lines.append(f"thruster lag {act.lag:g} s: the plant receives the lagged actuator "
                      "output")
     def peak(v, unit):   # the last row is NaN (no period follows it): none finished, none
-        v = np.abs(v[np.isfinite(v)])
+        v = np.abs(v[~np.isnan(v)])
         return f"{v.max():.6g} {unit}" if v.size else "none (no controller period finished)"
     for a, unit in (("u", "N"), ("r", "N m")):
         cmd, plant = cols[f"tau_{a}_cmd"], cols[f"tau_{a}_plant"]

@@ -268,12 +268,22 @@ def test_sweep_refuses_an_output_file_it_cannot_write(small, tmp_path):
              f"montecarlo.sweep: out_csv {tmp_path}: is a folder; give a file name")
 
 
+def test_sweep_refuses_an_output_file_in_a_missing_folder(small, tmp_path):
+    """out_csv in a folder that does not exist was a FileNotFoundError; nothing is made for
+    the refused sweep."""
+    _refused(lambda: montecarlo.sweep(small, 2, 0, out_csv=tmp_path / "new" / "runs.csv",
+                                      progress=False),
+             f"montecarlo.sweep: out_csv {tmp_path / 'new' / 'runs.csv'}: its folder "
+             f"{tmp_path / 'new'} does not exist; make it first")
+    assert not (tmp_path / "new").exists()
+
+
 def test_sweep_returns_what_its_docstring_says(small, tmp_path):
     """The docstring promised '(run, converged, t_settle, final_max_error) and counts'; it
-    returns one dict per run of SUMMARY_COLUMNS, in run order, and a missing folder of
-    out_csv is made as output.write makes its folder."""
-    out = tmp_path / "new" / "runs.csv"
-    rows = montecarlo.sweep(small, 3, 0, out_csv=out, progress=False)
+    returns one dict per run of SUMMARY_COLUMNS, in run order, and writes them to out_csv
+    with the header; progress may be given as 0 or 1 as well."""
+    out = tmp_path / "runs.csv"
+    rows = montecarlo.sweep(small, 3, 0, out_csv=out, progress=0)
     assert [r["run"] for r in rows] == [0, 1, 2]
     assert all(tuple(r) == montecarlo.SUMMARY_COLUMNS for r in rows)
     assert out.read_text().count("\n") == 4
@@ -411,3 +421,64 @@ def test_examples_write_one_output_set(tmp_path):
     files = json.loads((tmp_path / "mine" / "metadata.json").read_text())["files"]
     assert set(files) == {"fig2.png", "timeseries.npz", "timeseries.csv",
                           "timeseries.units.csv"}
+
+
+# --- a review of the change above -----------------------------------------------------------
+
+def test_a_linearization_checks_the_numbers_only():
+    """With the full validate, linear.error_dynamics refused gains (47) rejects and warned
+    about the run's sampling, which a linearization never uses; it checks what
+    odin.gains' analyses check (validate_numbers)."""
+    pytest.importorskip("control")
+    s = params.fast().replace(gains={"k21": 1700.0, "k22": 1700.0})
+    with pytest.raises(params.ParameterError, match=r"condition \(47\)"):
+        params.validate(s)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sys_ = linear.error_dynamics(s)
+        linear.sampled_error_map(params.fast(dt=0.05).replace(controller={"sample_time": 0.02}))
+    assert sys_.nstates > 0
+
+
+def test_a_schedule_without_a_default_is_made_plain_too():
+    """Reference(tau_rd_steps=[[0, 0], [12, 15.96]]) kept the list (the field has no
+    default, and was taken for a float): validate refused it as not (time, value) pairs."""
+    r = params.Reference(tau_ud0=1875.0, tau_rd_steps=[[0, 0], [12, 15.96]])
+    assert r.tau_rd_steps == ((0.0, 0.0), (12.0, 15.96))
+    assert params.Reference(tau_ud0=1875.0,
+                            tau_rd_steps=np.array([[0, 0], [12, 15.96]])).tau_rd_steps == \
+        r.tau_rd_steps
+    params.validate_numbers(params.fast().replace(reference=r))
+
+
+def test_a_number_that_is_no_quantity_is_refused_by_validate():
+    """np.timedelta64 was a bare TypeError from inside the conversion."""
+    g = params.Gains(k21=np.timedelta64(5, "s"))
+    _refused(lambda: params.validate(params.Scenario(gains=g)),
+             "gains.k21 must be a number: got np.timedelta64(5,'s')", kind=params.ParameterError)
+
+
+def test_tune_names_a_bad_argument_before_a_bad_scenario(monkeypatch):
+    """As the command did: its options first, then the scenario."""
+    monkeypatch.setattr(gains, "build_problem", lambda *a: pytest.fail("reached the solve"))
+    bad = params.fast(t_final=2.0).replace(gains={"k21": -5.0})
+    _refused(lambda: gains.tune(bad, -1.0, 100.0, 100.0),
+             "tau_u_max must be positive and finite: got -1.0")
+
+
+def test_the_controls_summary_shows_an_infinite_command():
+    """Only the NaN rows (no period after them) are left out; an infinite command is shown."""
+    s = params.fast(t_final=1.0).replace(controller={"sample_time": 0.01})
+    r = sampled.run(s)
+    cmd = r.tau_cmd.copy()
+    cmd[3, 0] = -np.inf
+    line = summary.controls_summary(dataclasses_replace(r, tau_cmd=cmd))[0]
+    assert line.startswith("peak |tau_u| commanded inf N"), line
+
+
+def test_a_shipped_scenario_by_a_bytes_name_and_the_missions_title():
+    """A bytes path loaded before scenario_file; the design page printed 'mission
+    mission:' as odin sim did (mission.title heads both)."""
+    s, m = mission.load_scenario(b"survey")
+    assert mission.title(m) == "mission lawnmower 200 m x 100 m, 20 m spacing"
+    assert mission.title(mission.Mission(waypoints=((0, 0), (1, 0)))) == "mission"

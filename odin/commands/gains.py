@@ -74,8 +74,7 @@ def run_check(args):
     s = cli.scenario(args)
     lib = loader.library(s.solver.saturation, args.backend)
     out = cli.outdir(args)
-    params.validate_numbers(s)   # a NaN would pass (10) and (47) and reach eig()
-    ok, report = _checked(s, lib)
+    ok, report = _checked(s, lib)   # gains.check refuses a NaN first (validate_numbers)
     figures = {}
     if not args.no_plot and "modes" in report:   # (no modes: a condition failed first)
         from .. import plots
