@@ -42,9 +42,9 @@ def _line_point(lib, s):
 def error_dynamics(s: params.Scenario = None, lib: loader.Library = None):
     """control.StateSpace of the error dynamics about the straight-line reference: inputs the
     loads (tau_Eu, tau_Ev, tau_Er), outputs (X1e1, X1e2); see the module docstring."""
-    control = _control()
     # the numbers a linearization needs (as odin.gains' analyses): not (47) or the run's caps
     s = params.validate_numbers(params.fast() if s is None else s)
+    control = _control()
     lib = loader.library_for(s.solver.saturation, lib)
     mode = s.solver.feedback
     F = lib.function(f"ode_{params.SUFFIX[mode]}")
@@ -73,12 +73,12 @@ def plant(s: params.Scenario = None, u0: float = None, psi0: float = 0.0,
     """control.StateSpace of model (7) about the steady motion u = u0 (default: the surge
     speed tau_ud/d_l the Section 6 reference settles at), v = r = 0, heading psi0, no load,
     through the compiled plant's generated Jacobian."""
-    control = _control()
     s = params.validate_numbers(params.paper() if s is None else s)
     for name, v in (("u0", u0), ("psi0", psi0)):
         if v is not None and not (params.is_real(v) and math.isfinite(v)):
             raise params.ParameterError(f"linear.plant: {name} must be a finite number "
                                         f"(m/s for u0, rad for psi0): got {v!r}")
+    control = _control()
     lib = loader.library_for(s.solver.saturation, lib)
     f = lib.function("plant")
     u0 = s.reference.tau_ud0 / s.vehicle.d_l if u0 is None else float(u0)
@@ -100,7 +100,6 @@ def sampled_error_map(s: params.Scenario, lib: loader.Library = None):
     linearized about the straight-line reference, the same states as error_dynamics. The
     derivative goes through CVODES and the RK4 step, so the serialized functions are used
     (the compiled step carries no derivatives)."""
-    control = _control()
     params.validate_numbers(s)
     if s.controller.sample_time is None:
         raise params.ParameterError("linear.sampled_error_map needs a sampled-data loop: "
@@ -108,6 +107,7 @@ def sampled_error_map(s: params.Scenario, lib: loader.Library = None):
                                     "controller); give it one, e.g. s.replace(controller="
                                     "{'sample_time': 0.01})")
     params.check_controller(s.controller, s.solver.t_final)
+    control = _control()
     lib = loader.library_for(s.solver.saturation, lib, "serialized")
     mode = s.solver.feedback
     names = lib.names(f"ode_{params.SUFFIX[mode]}", "inputs", "x")
