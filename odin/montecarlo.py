@@ -30,8 +30,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from . import core, errors, integrate, loader, metrics, params, sampled
-from . import scenario as scenario_mod
+from . import core, errors, integrate, loader, metrics, params, sampled, scenario as scenario_mod
 
 TOL = metrics.TOL   # "converged": every tracking error below this from some time on
 MAX_RUNS = 10_000_000     # runs a sweep may ask for: one summary row each is kept in memory
