@@ -45,10 +45,10 @@ static fmi2Status mission_init(Instance* x) {
   if (n < 2 || n > ODIN_GUIDANCE_MAX_WP)
     ERRF(x, "n_waypoints must lie in [2, %d]: got %d", ODIN_GUIDANCE_MAX_WP, n);
   mission_arrays(x, wp, cmd, n);
-  for (k = 0; k < 2 * n; ++k)
-    if (!isfinite(wp[k]))
-      ERRF(x, "waypoint %d must be finite: got (%g, %g)", k / 2, wp[k - k % 2],
-           wp[k - k % 2 + 1]);
+  for (k = 0; k < 2 * n; ++k)   /* at most ODIN_MAX_MAGNITUDE, as odin sim refuses */
+    if (!isfinite(wp[k]) || fabs(wp[k]) > ODIN_MAX_MAGNITUDE)
+      ERRF(x, "waypoint %d must be finite and at most %g m in magnitude: got (%g, %g)", k / 2,
+           ODIN_MAX_MAGNITUDE, wp[k - k % 2], wp[k - k % 2 + 1]);
   for (k = 0; k + 1 < n; ++k)   /* a negative speed flew the legs backwards, away */
     if (!(r[VR_leg_speed_0 + k] > 0) || !(r[VR_leg_speed_0 + k] <= ODIN_MAX_MAGNITUDE))
       ERRF(x, "leg_speed_%d must be positive and at most %g: got %g m/s", k,
@@ -64,8 +64,9 @@ static fmi2Status mission_init(Instance* x) {
     const double vals[4] = {r[VR_acceptance_radius], r[VR_lookahead],
                             r[VR_guidance_tau_rd_max], r[VR_heading_gain]};
     for (k = 0; k < 4; ++k)
-      if (!(vals[k] > 0) || !isfinite(vals[k]))
-        ERRF(x, "%s must be positive and finite: got %g", names[k], vals[k]);
+      if (!(vals[k] > 0) || !(vals[k] <= ODIN_MAX_MAGNITUDE))
+        ERRF(x, "%s must be positive and at most %g: got %g", names[k], ODIN_MAX_MAGNITUDE,
+             vals[k]);
   }
   if (!isfinite(r[VR_loiter_tau_rd]) || !(fabs(r[VR_loiter_tau_rd]) <= r[VR_guidance_tau_rd_max]))
     ERRF(x, "loiter_tau_rd must be finite with |loiter_tau_rd| <= guidance_tau_rd_max = %g N m:"

@@ -143,7 +143,8 @@ SHARED = {
              f"{', '.join(_SIGMAS)}; default: the scenario's ({_SIGMA_DEFAULT})")),
     "t_final": (("--t-final",), dict(
         type=float, metavar="S", default=None,
-        help=f"duration of a run in s; default: the scenario's ({_SOLVER.t_final:g})")),
+        help=f"duration of a run in s; default: the scenario's ({_SOLVER.t_final:g}); "
+             "refused with a mission, whose loiter_time sets the end")),
     "dt": (("--dt",), dict(
         type=float, metavar="S", default=None,
         help=f"output sample period in s (the continuous loop samples the multiples of dt, "

@@ -101,15 +101,25 @@ def reference_schedule(s: params.Scenario):
     return float(ref.tau_ud0), rd[0][1], rd[1][0], rd[1][1]
 
 
+class SampledFMUWarning(UserWarning):
+    """odin fmu of a continuous-loop scenario: the controller FMU is sampled-data."""
+
+
 def mission_scenario(s: params.Scenario, m):
     """The scenario the controller FMU flies mission m on: s itself when its controller is
     sampled; a continuous one (the FMU is sampled-data) with controller.sample_time the
     mission's guidance period T_g, at which the continuous loop's guidance runs too (the
-    FMU's guidance runs at every sample, on its own reference)."""
+    FMU's guidance runs at every sample, on its own reference), and controller.substeps the
+    RK4 sub-steps the continuous loop's plan takes per guidance sample (at most
+    mission.RK4_H_CONTINUOUS each, within the generated step's maximum), so the FMU's
+    reference is the plan's."""
     if s.controller.sample_time is not None:
         return s
-    from . import mission
-    return s.replace(controller={"sample_time": mission.settings(s, m)["guidance_period"]})
+    from . import loader, mission
+    cfg = mission.settings(s, m)
+    n_max = loader.manifest()["saturations"].get(s.solver.saturation, {}).get("substeps_max")
+    nsub = cfg["rk4_substeps"] if n_max is None else min(cfg["rk4_substeps"], n_max)
+    return s.replace(controller={"sample_time": cfg["guidance_period"], "substeps": nsub})
 
 
 def mission_start_values(s: params.Scenario, m):

@@ -123,6 +123,17 @@ def _finite(pattern, **values):
                                f"at most {params.MAX_MAGNITUDE:g}: got {v!r}")
 
 
+def _mission_of(pattern, pts, mission):
+    """The Mission of a pattern's waypoints, with the Mission keys given to the pattern
+    (an unknown one is refused by name, not as a TypeError of Mission)."""
+    unknown = sorted(set(mission) - set(KEYS) | ({"waypoints"} & set(mission)))
+    if unknown:
+        raise MissionError(f"pattern {pattern}: unknown parameter {unknown[0]!r}; known: "
+                           f"{', '.join(_pattern_keys(PATTERNS[pattern]))} and the mission's "
+                           f"{', '.join(k for k in KEYS if k != 'waypoints')}")
+    return Mission(waypoints=tuple(pts), **mission)
+
+
 def _rot(x, y, x0, y0, heading):
     c, s = math.cos(heading), math.sin(heading)
     return (x0 + c * x - s * y, y0 + s * x + c * y)
@@ -169,7 +180,7 @@ def lawnmower(x0=0.0, y0=0.0, length=200.0, width=100.0, spacing=20.0, heading=0
     for j, yj in enumerate(lines):
         ends = ((0.0, yj), (length, yj)) if j % 2 == 0 else ((length, yj), (0.0, yj))
         pts += [_rot(*e, x0, y0, heading) for e in ends]
-    return Mission(waypoints=tuple(pts), **mission)
+    return _mission_of("lawnmower", pts, mission)
 
 
 def racetrack(x0=0.0, y0=0.0, length=100.0, radius=20.0, heading=0.0, laps=1,
@@ -200,7 +211,7 @@ def racetrack(x0=0.0, y0=0.0, length=100.0, radius=20.0, heading=0.0, laps=1,
     if len(pts) > MAX_WAYPOINTS:
         raise MissionError(f"pattern racetrack: {len(pts)} waypoints ({laps} laps of "
                            f"{len(lap)}), more than MAX_WAYPOINTS = {MAX_WAYPOINTS}")
-    return Mission(waypoints=tuple(_rot(x, y, x0, y0, heading) for x, y in pts), **mission)
+    return _mission_of("racetrack", [_rot(x, y, x0, y0, heading) for x, y in pts], mission)
 
 
 def circle(cx=0.0, cy=0.0, radius=30.0, points=12, laps=1, start_angle=-math.pi / 2,
@@ -220,7 +231,7 @@ def circle(cx=0.0, cy=0.0, radius=30.0, points=12, laps=1, start_angle=-math.pi 
                            f"than MAX_WAYPOINTS = {MAX_WAYPOINTS}")
     pts = [(cx + radius * math.cos(start_angle + 2 * math.pi * k / points),
             cy + radius * math.sin(start_angle + 2 * math.pi * k / points)) for k in range(n)]
-    return Mission(waypoints=tuple(pts), **mission)
+    return _mission_of("circle", pts, mission)
 
 
 def _whole(pattern, key, v, least):
@@ -435,12 +446,27 @@ class Plan:
                 "guidance_samples": int(len(self.t))}
 
 
+OPTIONAL = ("lookahead", "tau_rd_max", "heading_gain", "speed", "guidance_period")
+
+
+def _positive(key, val):
+    """A mission number: positive, finite and at most params.MAX_MAGNITUDE (as a scenario
+    file's numbers are: 1e300 overflowed the turn radius and the loiter's tau_rd)."""
+    if not (params.is_real(val) and math.isfinite(val) and 0 < val <= params.MAX_MAGNITUDE):
+        raise MissionError(f"mission: {key} must be a positive finite number at most "
+                           f"{params.MAX_MAGNITUDE:.0e}: got {val!r}".replace("e+", "e"))
+
+
 def settings(s: params.Scenario, m: Mission) -> dict:
     """The numbers of the guidance for mission m on scenario s (defaults filled in), checked:
     every problem is a MissionError naming the waypoint, leg or key and the numbers. The
     scenario's numbers and controller are checked first (the plan divides by them, and its
     guidance runs controller.substeps RK4 steps a sample): ParameterError naming them."""
     from . import loader           # here: importing it at load would import CasADi
+    if not isinstance(m, Mission):
+        raise MissionError(f"mission: expected an odin.mission.Mission (mission.from_table, "
+                           f"mission.load or a pattern makes one): got {m!r} "
+                           f"({type(m).__name__})")
     params.validate_numbers(s)
     params.check_controller(s.controller, math.inf)   # the plan sets t_final
     n_max = loader.manifest()["saturations"].get(s.solver.saturation, {}).get("substeps_max")
@@ -473,18 +499,18 @@ def settings(s: params.Scenario, m: Mission) -> dict:
             raise MissionError(f"mission: waypoint {i + 1} ({wps[i + 1][0]:g}, "
                                f"{wps[i + 1][1]:g}) repeats waypoint {i}: a leg of length "
                                f"{length}")
-    for key in ("acceptance_radius", "loiter_radius", "loiter_time", "leg_deadline_factor"):
+    for key in ("acceptance_radius", "loiter_radius", "loiter_time", "leg_deadline_factor",
+                "lookahead", "tau_rd_max", "heading_gain", "speed", "guidance_period"):
         val = getattr(m, key)
-        if not (params.is_real(val) and math.isfinite(val) and val > 0):
-            raise MissionError(f"mission: {key} must be a positive finite number: got {val!r}")
-    for key in ("lookahead", "tau_rd_max", "heading_gain", "speed", "guidance_period"):
-        val = getattr(m, key)
-        if val is not None and not (params.is_real(val) and math.isfinite(val) and val > 0):
-            raise MissionError(f"mission: {key} must be a positive finite number: got {val!r}")
+        if val is None and key in OPTIONAL:
+            continue
+        _positive(key, val)
     if m.speeds is not None and not (isinstance(m.speeds, (tuple, list)) and
                                      all(params.is_real(u) for u in m.speeds)):
         raise MissionError(f"mission: speeds must be a list of numbers (m/s), one per leg: "
                            f"got {m.speeds!r}")
+    if not isinstance(m.name, str):
+        raise MissionError(f"mission: name must be a string: got {m.name!r}")
     if isinstance(m.loiter_direction, bool) or m.loiter_direction not in (1, -1):
         raise MissionError(f"mission: loiter_direction must be 1 or -1: got "
                            f"{m.loiter_direction!r}")
@@ -504,9 +530,11 @@ def settings(s: params.Scenario, m: Mission) -> dict:
     n47 = math.hypot(s.gains.k21 + eu, s.gains.k22 + ev)
     tau0 = s.reference.tau_ud0
     for i, U in enumerate(speeds):
-        if not (isinstance(U, (int, float)) and math.isfinite(U) and U > 0):
+        if not (isinstance(U, (int, float)) and math.isfinite(U) and
+                0 < U <= params.MAX_MAGNITUDE):
             raise MissionError(f"mission: leg {i} speed must be a positive finite number "
-                               f"(m/s): got {U!r}")
+                               f"(m/s) at most {params.MAX_MAGNITUDE:.0e}: got {U!r}"
+                               .replace("e+", "e"))
         tau = v.d_l * U
         if tau <= n10:
             raise MissionError(
@@ -533,6 +561,10 @@ def settings(s: params.Scenario, m: Mission) -> dict:
     r_min = [circle_radius(v, v.d_l * U, trd_max) for U in speeds]
     R_min = max(r_min)
     delta = m.lookahead if m.lookahead is not None else 2.0 * R_min
+    if not delta > 0:     # 2 R_min underflows to 0 under a tau_rd_max near the cap
+        raise MissionError(f"mission: the default lookahead 2 R_min = {delta:g} m is not "
+                           f"positive (R_min = {R_min:g} m under tau_rd_max = {trd_max:g} N m); "
+                           "set lookahead (m)")
     Ra = m.acceptance_radius
     # legs and turns: the fillet condition L_i >= R_min,i (tan(theta_i/2) + tan(theta_i+1/2))
     course = [math.atan2(wps[i + 1][1] - wps[i][1], wps[i + 1][0] - wps[i][0])
@@ -545,7 +577,7 @@ def settings(s: params.Scenario, m: Mission) -> dict:
                                f"not more than twice the acceptance radius {Ra:g} m: the two "
                                "circles overlap")
         for th, at in ((turn[i], i), (turn[i + 1], i + 1)):
-            if th > math.radians(150):
+            if math.degrees(th) > 150 + 1e-9:    # a turn of exactly 150 deg is taken
                 raise MissionError(
                     f"mission: waypoint {at} ({wps[at][0]:g}, {wps[at][1]:g}) turns the path "
                     f"by {math.degrees(th):.1f} deg; at most 150 deg per waypoint (split a "
@@ -715,7 +747,9 @@ def plan(s: params.Scenario, m: Mission, engine="auto") -> Plan:
                            f"(the legs' deadlines "
                            f"and the loiter, {total:.6g} s / T_g = "
                            f"{cfg['guidance_period']:g} s), more than {params.MAX_SAMPLES}; "
-                           f"{how}")
+                           f"{how}, or lower leg_deadline_factor = {m.leg_deadline_factor:g} "
+                           "(each leg may take that many times its length and a half turn at "
+                           "its speed, + 20 s)")
     # the continuous loop's reference: RK4 sub-steps of at most RK4_H_CONTINUOUS per guidance
     # sample (guidance_period = 1e7 s: 2e9 a sample, which hung; 1e10 s overflowed the C int)
     steps = n_max * cfg["rk4_substeps"]
@@ -735,6 +769,14 @@ def plan(s: params.Scenario, m: Mission, engine="auto") -> Plan:
         out = run_python(s, m, cfg, z0, n_max)
     T, Z, LEG, CMD, TRD, t_reach, code, leg = out
     wps = m.waypoints
+    ref = np.array(Z, float)
+    rows = np.flatnonzero(~np.isfinite(ref).all(axis=1))
+    if len(rows):      # never counted as reaching a circle (C and Python alike)
+        bad = int(rows[0])
+        raise MissionError(f"mission: the reference is not finite from t = {T[bad]:g} s on "
+                           f"(leg {LEG[min(bad, len(LEG) - 1)] if LEG else 0}): a number of "
+                           "the mission or of the scenario's vehicle and reference makes the "
+                           "guidance overflow")
     if code == 1:
         dist = min(math.dist(z[:2], wps[leg + 1]) for z, lg in zip(Z, LEG) if lg == leg)
         # the guidance samples the reference every T_g: a reference that moves more than the
@@ -743,15 +785,17 @@ def plan(s: params.Scenario, m: Mission, engine="auto") -> Plan:
         coarse = (f", or shorten guidance_period = {cfg['guidance_period']:g} s: the "
                   f"reference moves {hop:.4g} m between two guidance samples"
                   if hop > 2 * cfg["acceptance_radius"] else "")
+        # the default lookahead 2 R_min shrinks as tau_rd_max grows: say where it came from
+        default = (f", the default 2 R_min under tau_rd_max = {cfg['tau_rd_max']:.4g} N m"
+                   if m.lookahead is None else "")
         raise MissionError(
             f"mission: the reference did not reach waypoint {leg + 1} ({wps[leg + 1][0]:g}, "
             f"{wps[leg + 1][1]:g}) within {_deadlines(m, cfg)[leg]:.4g} s of leaving waypoint "
             f"{leg}: its closest approach is {dist:.4g} m, outside the acceptance radius "
             f"{cfg['acceptance_radius']:g} m (raise acceptance_radius or lookahead = "
-            f"{cfg['lookahead']:.4g} m, or lengthen the leg{coarse})")
+            f"{cfg['lookahead']:.4g} m{default}, or lengthen the leg{coarse})")
     if code != 0:
         raise MissionError(f"mission: the guidance did not finish within {n_max} samples")
-    ref = np.array(Z, float)
     t = np.array(T, float)
     cmd, trd, legs = np.array(CMD, float), np.array(TRD, float), np.array(LEG, int)
     centre = _loiter_centre(ref[-1], s.vehicle)
@@ -940,6 +984,28 @@ def title(m: Mission) -> str:
     return "mission" if m.name == Mission.name else f"mission {m.name}"
 
 
+class NotFlownWarning(UserWarning):
+    """The run ended with acceptance circles the real vehicle never entered."""
+
+
+def not_flown(rep, p: Plan, s: params.Scenario):
+    """The warning's text when the real vehicle missed acceptance circles the reference
+    entered (None when it entered every one): how many, and how far the vehicle started
+    from the reference, which leaves the first waypoint at once."""
+    sm = rep["summary"]
+    if sm["waypoints_reached_by_vehicle"] == sm["legs"]:
+        return None
+    missed = [lg["leg"] + 1 for lg in rep["legs"] if lg["vehicle_reached_s"] is None]
+    start = math.dist(s.initial.eta0[:2], p.ref[0, :2])
+    far = (f"; it starts {start:.4g} m from the reference's start at waypoint 0 "
+           f"({p.ref[0, 0]:g}, {p.ref[0, 1]:g}), which leaves at once at the mission's speed: "
+           "set [initial] eta0 near it" if start > p.settings["acceptance_radius"] else "")
+    return (f"the real vehicle entered {sm['waypoints_reached_by_vehicle']} of the {sm['legs']} "
+            f"acceptance circles the reference flew (missed: waypoint"
+            f"{'' if len(missed) == 1 else 's'} {', '.join(map(str, missed[:8]))}"
+            f"{', ...' if len(missed) > 8 else ''}){far}")
+
+
 def summary_text(rep, p: Plan) -> str:
     """The console's mission summary."""
     s = rep["summary"]
@@ -1084,31 +1150,32 @@ def track_csv(rep) -> str:
         ",".join(f"{ser[c][i]:.12g}" for c in cols) for i in range(len(ser["t"]))) + "\n"
 
 
-def figure(result, p: Plan, rep, title=None):
+def figure(result, p: Plan, rep, title=None, north_east=False):
     """The mission figure: (a) the path with waypoints, legs, acceptance circles, the loiter
-    circle, the reference and the real vehicle; (b) cross-track and along-track error of the
-    real vehicle; (c) the tracking error ||eta_l - eta_dl||; (d) tau_ud and tau_rd."""
+    circle, the reference and the real vehicle (``north_east``: x north up, y east right, as
+    odin sim --north-east draws fig2); (b) cross-track and along-track error of the real
+    vehicle; (c) the tracking error ||eta_l - eta_dl||; (d) tau_ud and tau_rd."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from . import plots
     fig = plt.figure(figsize=(12, 8))
     gs = fig.add_gridspec(3, 2, width_ratios=(1.3, 1))
     a = fig.add_subplot(gs[:, 0])
+    to = plots.path_axes(a, north_east)
     w = p.waypoints
-    a.plot(w[:, 0], w[:, 1], "k--", lw=0.8, label="legs")
-    a.plot(w[:, 0], w[:, 1], "ks", ms=4, label="waypoints")
+    a.plot(*to(w[:, 0], w[:, 1]), "k--", lw=0.8, label="legs")
+    a.plot(*to(w[:, 0], w[:, 1]), "ks", ms=4, label="waypoints")
     for i, (x, y) in enumerate(w[1:]):
-        a.add_patch(plt.Circle((x, y), p.settings["acceptance_radius"], fill=False,
+        a.add_patch(plt.Circle(to(x, y), p.settings["acceptance_radius"], fill=False,
                                color="0.6", lw=0.6))
     cx, cy = p.loiter_centre
-    a.add_patch(plt.Circle((cx, cy), p.mission.loiter_radius, fill=False, color="C2",
+    a.add_patch(plt.Circle(to(cx, cy), p.mission.loiter_radius, fill=False, color="C2",
                            ls=":", lw=0.8))
-    a.plot(result.state("x_d"), result.state("y_d"), "C0", lw=1.0, label="reference (9)")
-    a.plot(result.state("x"), result.state("y"), "C3", lw=0.8, alpha=0.8,
+    a.plot(*to(result.state("x_d"), result.state("y_d")), "C0", lw=1.0, label="reference (9)")
+    a.plot(*to(result.state("x"), result.state("y")), "C3", lw=0.8, alpha=0.8,
            label="real vehicle")
     a.set_aspect("equal")
-    a.set_xlabel("x (m)")
-    a.set_ylabel("y (m)")
     a.legend(loc="best", fontsize=8)
     a.set_title("(a) path" if title is None else f"(a) {title}", fontsize=9)
     t = rep["series"]["t"]
@@ -1136,9 +1203,10 @@ def figure(result, p: Plan, rep, title=None):
     return fig
 
 
-def write_outputs(result, p: Plan, folder, plot=True, title=None):
-    """Write mission_legs.csv, mission_track.csv (and mission.png) into ``folder``; return
-    (file names, the metadata entry, the report)."""
+def write_outputs(result, p: Plan, folder, plot=True, title=None, north_east=False):
+    """Write mission_legs.csv, mission_track.csv (and mission.png, its path drawn north up
+    with ``north_east``) into ``folder``; return (file names, the metadata entry, the
+    report)."""
     folder = pathlib.Path(folder)
     rep = report(result, p)
     (folder / "mission_legs.csv").write_text(legs_csv(rep))
@@ -1147,7 +1215,7 @@ def write_outputs(result, p: Plan, folder, plot=True, title=None):
     names = ["mission_legs.csv", "mission_track.csv", "mission_reference.csv"]
     if plot:
         import matplotlib.pyplot as plt
-        fig = figure(result, p, rep, title)
+        fig = figure(result, p, rep, title, north_east)
         fig.savefig(folder / "mission.png", dpi=100)
         plt.close(fig)
         names.append("mission.png")

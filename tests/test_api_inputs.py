@@ -88,8 +88,9 @@ def test_a_mission_checks_the_controller_before_it_plans():
     (dict(speeds=(3.0, 3.0), speed=2.0), "give speeds (one per leg) or speed (every leg), "
                                           "not both"),
     (dict(speeds=4.0), "speeds must be a list of numbers"),
-    (dict(speed="4"), "speed must be a positive finite number: got '4'"),
-    (dict(loiter_radius=True), "loiter_radius must be a positive finite number: got True"),
+    (dict(speed="4"), "speed must be a positive finite number at most 1e15: got '4'"),
+    (dict(loiter_radius=True), "loiter_radius must be a positive finite number at most 1e15: "
+                                "got True"),
     (dict(waypoints=(0, 0, 100, 0)), "waypoint 0 must be two finite numbers"),
 ])
 def test_a_mission_refuses_by_name(kw, says):

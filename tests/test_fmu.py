@@ -2,6 +2,7 @@
 libcosim they reproduce odin.sampled (CasADi step, CVODES plant: a different implementation
 of the same sampled-data loop), bad use is an fmi2Error with a message, and the FMU state can
 be saved and restored."""
+import json
 import math
 import re
 import zipfile
@@ -472,23 +473,30 @@ def test_odin_fmu_survey_flies_the_lawnmower_with_small_metadata(tmp_path, capsy
 def test_odin_fmu_transit_a_continuous_mission_at_its_guidance_period(tmp_path, capsys):
     """The shipped transit has a continuous controller: the FMU (sampled-data, Ts = the
     mission's guidance period 0.05 s, the default) runs the guidance at each sample as the
-    continuous loop's plan does at its guidance samples. Its reference equals the plan of
-    that sampled scenario to 1e-9 m, which switches legs at the same samples as the
-    continuous plan and differs from it by RK4's error only (the FMU integrates (9) with
-    h = Ts / substeps = 0.05 s, the plan with 0.005 s: 1.3e-6 m measured, 1e-5 allowed)."""
+    continuous loop's plan does at its guidance samples, and integrates (9) with the plan's
+    RK4 sub-steps (substeps = 10: h = 0.005 s). So the plan of that sampled scenario is the
+    continuous plan, and the FMU's reference equals it to 1e-9 m (with substeps = 1, as
+    before, they differed by RK4's error: 1.3e-6 m). odin fmu says that the FMU flies the
+    sampled loop, and which."""
     from odin import cli, mission
     code, cap = _odin(["fmu", "--scenario", "transit", "--out", str(tmp_path)], capsys)
     assert code == 0, cap.err
+    assert ("its loop is continuous and the controller FMU is sampled-data: it starts at "
+            "Ts = 0.05 s (the mission's guidance period) with substeps = 10, the loop `odin sim "
+            "--sample-time 0.05 --substeps 10` flies") in cap.err
     s, m = mission.load_scenario(cli.scenario_path("transit"))
     assert s.controller.sample_time is None
     p_cont = mission.plan(s, m)
     p_fmu = mission.plan(fmu.mission_scenario(s, m), m)
     assert p_fmu.t_reach == p_cont.t_reach and np.array_equal(p_fmu.leg, p_cont.leg)
-    assert np.abs(p_fmu.ref[:, :3] - p_cont.ref[:, :3]).max() < 1e-5
+    assert np.abs(p_fmu.ref[:, :3] - p_cont.ref[:, :3]).max() < 1e-12
     start = _start_values(tmp_path / "odin_controller_tanh.fmu")
     assert float(start["Ts"]) == fmu.TS_START == p_cont.settings["guidance_period"]
+    assert int(start["substeps"]) == 10 == p_cont.settings["rk4_substeps"]
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    assert meta["fmus"]["controller"]["substeps_start"] == 10
     got = _reference_of_controller(tmp_path / "odin_controller_tanh.fmu", 20, len(p_fmu.t) - 1)
-    assert np.abs(got - p_fmu.ref[::20, :3][:len(got)]).max() < 1e-9
+    assert np.abs(got - p_cont.ref[::20, :3][:len(got)]).max() < 1e-9
 
 
 @pytest.mark.parametrize("name, bad, shown", [
@@ -536,6 +544,31 @@ def test_a_mission_leg_speed_that_is_not_positive_is_refused(fmus, capsys, speed
     _expect_error(capsys, s.exitInitializationMode,
                   rf"\[ERROR\] leg_speed_0 must be positive and at most 1e\+15: got {shown} "
                   "m/s")
+    s.freeInstance()
+
+
+@pytest.mark.parametrize("name, bad, pattern", [
+    ("wp_x_1", 1e300, r"waypoint 1 must be finite and at most 1e\+15 m in magnitude: got "
+                      r"\(1e\+300, 0\)"),
+    ("wp_y_0", -1e16, r"waypoint 0 must be finite and at most 1e\+15 m in magnitude: got "
+                      r"\(0, -1e\+16\)"),
+    ("acceptance_radius", 1e300, r"acceptance_radius must be positive and at most 1e\+15: "
+                                 r"got 1e\+300"),
+    ("lookahead", 1e300, r"lookahead must be positive and at most 1e\+15: got 1e\+300"),
+    ("heading_gain", 1e16, r"heading_gain must be positive and at most 1e\+15: got 1e\+16"),
+    ("guidance_tau_rd_max", 1e300, r"guidance_tau_rd_max must be positive and at most "
+                                   r"1e\+15: got 1e\+300"),
+    ("lookahead", math.nan, r"lookahead must be positive and at most 1e\+15: got nan")])
+def test_a_mission_parameter_beyond_the_magnitude_cap_is_refused(fmus, capsys, name, bad,
+                                                                  pattern):
+    """wp_x_1 = 1e300, acceptance_radius, lookahead, heading_gain or guidance_tau_rd_max =
+    1e300 initialized and stepped with fmi2OK, where odin sim refuses a mission number beyond
+    1e15 (docs/deployment.md)."""
+    s, vr = _slave(fmus[0])
+    s.setBoolean([vr["mission_internal"]], [True])
+    s.setReal([vr["wp_x_0"], vr["wp_y_0"], vr["wp_x_1"], vr["wp_y_1"]], [0.0, 0.0, 100.0, 0.0])
+    s.setReal([vr[name]], [bad])
+    _expect_error(capsys, s.exitInitializationMode, r"\[ERROR\] " + pattern)
     s.freeInstance()
 
 

@@ -517,7 +517,7 @@ def test_a_plan_check_names_the_file_that_set_the_mission(tmp_path, capsys):
                  'acceptance_radius = 0.0\n')
     assert cli.main(["sim", "--scenario", str(f), "--no-plot", "--out", str(tmp_path / "o")]) == 2
     assert capsys.readouterr().err == (f"error: {f}: [mission] acceptance_radius must be a "
-                                       "positive finite number: got 0.0\n")
+                                       "positive finite number at most 1e15: got 0.0\n")
     m = tmp_path / "m.toml"
     m.write_text("waypoints = [[0.0, 0.0], [1e-10, 0.0]]\n")
     assert cli.main(["sim", "--mission", str(m), "--no-plot", "--out", str(tmp_path / "o")]) == 2

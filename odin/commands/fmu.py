@@ -25,8 +25,9 @@ def configure(p):
     """The options of `odin fmu` (and `odin fmu`)."""
     p.epilog = ("Writes odin_controller_<saturation>.fmu, odin_plant.fmu and metadata.json into "
                 "--out (default out/fmu); the FMUs' start values are the scenario's (Ts: its "
-                f"[controller] sample_time, else {fmu.TS_START:g} s; substeps: its [controller] "
-                "substeps). Needs a C compiler and the 'fmi' extra (FMPy's FMI 2.0 headers).")
+                "[controller] sample_time, else a mission's guidance_period, else "
+                f"{fmu.TS_START:g} s; substeps: its [controller] substeps, else for a mission "
+                "the RK4 sub-steps of its continuous plan). Needs a C compiler and the 'fmi' extra (FMPy's FMI 2.0 headers).")
     cli.shared(p, "preset", "scenario", "saturation", "gain", "out")
     return p
 
@@ -66,11 +67,17 @@ def run(args):
         reference = {"reference_internal": True, "tau_ud0": tau_ud0, "tau_rd_before": before,
                      "tau_rd_switch_time": switch if switch < 1e300 else None,
                      "tau_rd_after": after}
-        Ts = s.controller.sample_time or fmu.TS_START
+        Ts, substeps = s.controller.sample_time or fmu.TS_START, s.controller.substeps
     else:
         base, m = cli.scenario(args, with_mission=False), plan.mission
         start = fmu.mission_start_values(base, m)
-        Ts = start["Ts"]
+        Ts, substeps = start["Ts"], start["substeps"]
+        if base.controller.sample_time is None:     # the FMU is sampled-data, odin sim was not
+            warnings.warn(f"{cli.source(args)}: its loop is continuous and the "
+                          f"controller FMU is sampled-data: it starts at Ts = {Ts:g} s (the "
+                          f"mission's guidance period) with substeps = {substeps}, the loop "
+                          f"`odin sim --sample-time {Ts:g} --substeps {substeps}` flies, not "
+                          "the continuous one of odin sim", fmu.SampledFMUWarning)
         reference = {"mission_internal": True, "n_waypoints": start["n_waypoints"],
                      "guidance_period_s": Ts, "stop_time_s": s.solver.t_final,
                      "note": "the FMU's guidance computes the reference at each sample "
@@ -81,7 +88,6 @@ def run(args):
     names = (f"odin_controller_{saturation}.fmu", "odin_plant.fmu")
     with output.OutputSet(out, owns=names + (output.METADATA,)) as o:
         paths = fmu.build(o.dir, saturation, base, mission=m)
-        c = s.controller
         scenario = s.as_dict()
         extra = {}
         if plan is not None:
@@ -96,7 +102,7 @@ def run(args):
             extra["mission"] = json.loads(json.dumps(plan.as_dict(), default=cli.jsonable))
         final = o.commit(cli.metadata(args, scenario=scenario, fmus={
             "controller": {"file": paths[0].name, "Ts_start_s": Ts,
-                           "substeps_start": c.substeps, "reference": reference},
+                           "substeps_start": substeps, "reference": reference},
             "plant": {"file": paths[1].name}}, **extra))
     for n in names:
         print(final / n)

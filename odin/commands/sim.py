@@ -21,6 +21,7 @@ import pathlib  # noqa: E402
 import shutil  # noqa: E402
 import textwrap  # noqa: E402
 import time  # noqa: E402
+import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -163,7 +164,7 @@ def run(args):
         if plan is not None:
             def mission_files():
                 return mission.write_outputs(result, plan, o.dir, plot=not args.no_plot,
-                                             title=cli.source(args))
+                                             title=cli.source(args), north_east=args.north_east)
             made = unless_interrupted("while writing the mission's files", mission_files)
             if made is not None:
                 more, mission_meta["mission"], mission_report = made
@@ -182,6 +183,9 @@ def run(args):
     print(summary_mod.summary(result, wall, tc))
     if plan is not None:
         print(mission.summary_text(mission_report, plan))
+        missed = mission.not_flown(mission_report, plan, result.scenario)
+        if missed and result.complete:
+            warnings.warn(missed, mission.NotFlownWarning)
     print("wrote " + ", ".join(str(final / n) for n in names + [output.METADATA]))
     if failed is not None:
         where = ("" if final == out else

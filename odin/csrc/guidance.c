@@ -85,7 +85,7 @@ int odin_guidance_switch(const odin_greal *z, int leg, const odin_greal *wp, int
 {
     while (leg < n_wp - 1) {
         odin_greal dx = z[0] - wp[2 * (leg + 1)], dy = z[1] - wp[2 * (leg + 1) + 1];
-        if (GF(sqrt)(dx * dx + dy * dy) > Ra)
+        if (!(GF(sqrt)(dx * dx + dy * dy) <= Ra))   /* a NaN distance is outside */
             break;
         leg++;
     }

@@ -1,0 +1,176 @@
+"""Round 9 of the reliability work: a review of the missions as a vehicle engineer flies them
+(the Python planner, the C guidance, the FMU, odin sim). One test per finding; each fails on
+the code before its fix."""
+import math
+import re
+
+import numpy as np
+import pytest
+
+from odin import cli, guidance_c, mission, params
+
+WPS = ((0.0, 0.0), (100.0, 0.0), (100.0, 100.0))
+
+
+def _plan_error(m, engine, s=None):
+    with pytest.raises(mission.MissionError) as e:
+        mission.plan(s or params.fast(), m, engine=engine)
+    return str(e.value)
+
+
+# --- a NaN position is outside every acceptance circle, in C as in Python -------------------
+
+@pytest.mark.skipif(not guidance_c.available(), reason="no C compiler: the C guidance is not built")
+def test_the_c_switch_counts_a_nan_position_as_outside():
+    """odin_guidance_switch tested `dist > Ra` to stay: a NaN distance fell through and
+    counted as reached, so a NaN reference jumped from leg 0 to the loiter (the Python rule,
+    dist <= Ra, says outside)."""
+    legs = (*WPS, (0.0, 100.0))
+    assert guidance_c.inside_circle_test([math.nan] * 9, 0, legs, 5.0) == 0
+    assert guidance_c.inside_circle_test([math.nan, 0.0] + [0.0] * 7, 1, legs, 5.0) == 1
+    # and a position inside still switches (the rule is not merely never)
+    assert guidance_c.inside_circle_test([100.0, 0.0] + [0.0] * 7, 0, legs, 5.0) == 1
+
+
+@pytest.mark.parametrize("engine", ["python", "c"])
+def test_a_reference_that_turns_non_finite_is_refused(monkeypatch, engine):
+    """A plan whose reference became NaN (tau_rd_max = 1e300 overflowed the turn radius) was
+    accepted by the C engine with both waypoints 'reached' at 0.05 s; the Python engine
+    raised ZeroDivisionError. A non-finite reference is now refused, whichever engine."""
+    if engine == "c" and not guidance_c.available():
+        pytest.skip("no C compiler: the C guidance is not built")
+    real = guidance_c.run if engine == "c" else mission.run_python
+
+    def poisoned(*a, **k):
+        T, Z, LEG, CMD, TRD, t_reach, code, leg = real(*a, **k)
+        Z = [list(z) for z in Z]
+        Z[7][0] = math.nan
+        return T, Z, LEG, CMD, TRD, t_reach, code, leg
+    monkeypatch.setattr(guidance_c if engine == "c" else mission,
+                        "run" if engine == "c" else "run_python", poisoned)
+    msg = _plan_error(mission.Mission(waypoints=WPS), engine)
+    assert msg.startswith("mission: the reference is not finite from t = 0.35 s on (leg 0)")
+
+
+# --- the Python API refuses what a mission file refuses ---------------------------------------
+
+@pytest.mark.parametrize("kw, says", [
+    (dict(tau_rd_max=1e300), "mission: tau_rd_max must be a positive finite number at most "
+                             "1e15: got 1e300"),
+    (dict(loiter_radius=1e300), "mission: loiter_radius must be a positive finite number at "
+                                "most 1e15: got 1e300"),
+    (dict(lookahead=2e15), "mission: lookahead must be a positive finite number at most 1e15: "
+                           "got 2000000000000000.0"),
+    (dict(speeds=(1e20, 1e20)), "mission: leg 0 speed must be a positive finite number (m/s) "
+                                "at most 1e15: got 1e20"),
+    (dict(name=3), "mission: name must be a string: got 3"),
+])
+@pytest.mark.parametrize("engine", ["python", "auto"])
+def test_a_mission_number_beyond_the_cap_is_refused_by_name(kw, says, engine):
+    """tau_rd_max = 1e300 planned a NaN reference (C) or raised ZeroDivisionError (Python);
+    loiter_radius = 1e300 an OverflowError; a speed of 1e20 was refused only through its turn
+    radius; name = 3 was taken. A scenario file caps its numbers at 1e15: so does the API."""
+    msg = _plan_error(mission.Mission(waypoints=WPS, **kw), engine)
+    assert msg == says
+
+
+def test_the_cap_itself_is_taken():
+    """1e15 is within the cap (the check is not 'refuse every large number')."""
+    cfg = mission.settings(params.fast(), mission.Mission(waypoints=WPS, lookahead=1e15))
+    assert cfg["lookahead"] == 1e15
+
+
+def test_a_pattern_names_an_unknown_key_and_apply_names_a_non_mission():
+    """lawnmower(foo=1) was Mission's TypeError; mission.apply(s, 'x') an AttributeError."""
+    with pytest.raises(mission.MissionError, match=r"^pattern lawnmower: unknown parameter "
+                                                   r"'foo'; known: x0, y0, length"):
+        mission.lawnmower(foo=1)
+    with pytest.raises(mission.MissionError, match=r"^pattern racetrack: unknown parameter "
+                                                   r"'waypoints'"):
+        mission.racetrack(waypoints=WPS)
+    with pytest.raises(mission.MissionError, match=r"^mission: expected an odin.mission.Mission "
+                                                   r".*: got 'x' \(str\)$"):
+        mission.apply(params.fast(), "x")
+    # a Mission key given to a pattern still acts
+    assert mission.circle(speed=4.0).speed == 4.0
+
+
+# --- the plan's messages name what the user can change --------------------------------------------
+
+def test_a_turn_of_exactly_150_degrees_is_taken():
+    """The turn of a waypoint placed at exactly 150 deg computed as 150.00000000000003 and was
+    refused as 'turns the path by 150.0 deg; at most 150 deg'."""
+    a = math.radians(150)
+    wps = ((0.0, 0.0), (100.0, 0.0), (100.0 + 100.0 * math.cos(a), 100.0 * math.sin(a)))
+    cfg = mission.settings(params.fast(), mission.Mission(waypoints=wps))
+    assert cfg["turn_deg"][1] == pytest.approx(150.0, abs=1e-9)
+    b = math.radians(150.001)
+    wps = ((0.0, 0.0), (100.0, 0.0), (100.0 + 100.0 * math.cos(b), 100.0 * math.sin(b)))
+    with pytest.raises(mission.MissionError, match="turns the path by 150.0 deg; at most 150"):
+        mission.settings(params.fast(), mission.Mission(waypoints=wps))
+
+
+def test_the_sample_cap_names_the_leg_deadline_factor():
+    """A 2.5-km survey at Ts = 10 ms needs about 381,000 samples but its legs' deadlines
+    (3 x each leg) make 1.17 million: the refusal now names leg_deadline_factor, and a lower
+    factor flies it."""
+    s = params.fast().replace(controller={"sample_time": 0.01, "substeps": 10})
+    msg = _plan_error(mission.lawnmower(length=2500), "auto", s)
+    assert "more than 1000000; raise the sample time" in msg
+    assert msg.endswith("or lower leg_deadline_factor = 3 (each leg may take that many times "
+                        "its length and a half turn at its speed, + 20 s)")
+    p = mission.plan(s, mission.lawnmower(length=2500, leg_deadline_factor=1.5))
+    assert len(p.t) < params.MAX_SAMPLES and len(p.t_reach) == 11
+
+
+def test_an_unreached_waypoint_says_where_the_default_lookahead_came_from():
+    """tau_rd_max = 1e6 made the default lookahead 2 R_min = 1.8e-8 m, and the refusal said
+    'raise ... lookahead = 1.8e-08 m', a value the user never set."""
+    msg = _plan_error(mission.Mission(waypoints=WPS, tau_rd_max=1e6), "auto")
+    assert re.search(r"lookahead = [0-9.e+-]+ m, the default 2 R_min under tau_rd_max = "
+                     r"1e\+06 N m, or lengthen the leg", msg), msg
+    given = _plan_error(mission.Mission(waypoints=WPS, tau_rd_max=1e6, lookahead=1e-8), "auto")
+    assert "lookahead = 1e-08 m, or lengthen the leg" in given
+
+
+# --- odin sim says when the vehicle missed what the reference flew ------------------------------
+
+def test_odin_sim_warns_when_the_vehicle_enters_none_of_the_circles(tmp_path, capsys):
+    """A survey placed 1.1 km from the vehicle's start ended with exit 0, no warning and
+    'reached 0/11 acceptance circles' in the summary."""
+    f = tmp_path / "far.toml"
+    f.write_text('[pattern]\ntype = "lawnmower"\nheading = 0.7\nx0 = 1000\ny0 = -500\n')
+    assert cli.main(["sim", "--preset", "fast", "--mission", str(f), "--no-plot",
+                     "--out", str(tmp_path / "o")]) == 0
+    err = capsys.readouterr().err
+    assert ("warning: the real vehicle entered 0 of the 11 acceptance circles the reference "
+            "flew (missed: waypoints 1, 2, 3, 4, 5, 6, 7, 8, ...); it starts 1125 m from the "
+            "reference's start at waypoint 0 (1000, -500)") in err
+
+
+def test_odin_sim_does_not_warn_when_every_circle_is_entered(tmp_path, capsys):
+    f = tmp_path / "near.toml"
+    f.write_text("waypoints = [[-5.0, 5.0], [120.0, 5.0]]\nloiter_time = 5.0\n")
+    assert cli.main(["sim", "--preset", "fast", "--mission", str(f), "--no-plot",
+                     "--out", str(tmp_path / "o")]) == 0
+    assert "warning" not in capsys.readouterr().err
+
+
+def test_mission_png_follows_north_east(tmp_path):
+    """--north-east drew fig2 north up and left mission.png with x to the right."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from odin import core
+    s, p = mission.apply(params.fast(), mission.Mission(waypoints=WPS, loiter_time=5.0))
+    r = core.simulate(s)
+    rep = mission.report(r, p)
+    for ne, labels in ((False, ("x (m)", "y (m)")), (True, ("y east (m)", "x north (m)"))):
+        fig = mission.figure(r, p, rep, north_east=ne)
+        a = fig.axes[0]
+        assert (a.get_xlabel(), a.get_ylabel()) == labels
+        # the waypoints' marker line holds (x, y) or (y, x)
+        line = next(ln for ln in a.get_lines() if ln.get_label() == "waypoints")
+        xy = np.column_stack(line.get_data())
+        assert np.array_equal(xy, p.waypoints[:, ::-1] if ne else p.waypoints)
+        plt.close(fig)
