@@ -261,7 +261,8 @@ def metrics(r, lib, s):
                math.nan,
                compute_max_ms=float(np.max(r.compute) * 1e3) if len(r.compute) else math.nan,
                compute_total_s=float(np.sum(r.compute)) if len(r.compute) else math.nan,
-               compute_over_ts=float(np.mean(r.compute > Ts)) if len(r.compute) else math.nan)
+               compute_over_ts=float(np.mean(r.compute > Ts)) if len(r.compute) else math.nan,
+               solver_failures=r.solver_failures, solves=r.solves)
     if len(r.t) > 1:
         d = loop.diagnostics(lib, r)
         ell, W = d.series("cost", "ell"), d.series("cost", "W")
@@ -415,9 +416,10 @@ def montecarlo(spec, values, b, starts, log=print):
     rows = []
     for i, eta0 in enumerate(starts):
         s = b.replace(initial={"eta0": tuple(float(v) for v in eta0)})
-        why = None
+        why, unconverged = None, None
         try:
             r, s, _ = run_one(spec, values, s)
+            unconverged = r.solver_failures
             e, _ = errors_of(r)
             tail = r.t >= s.solver.t_final - min(MC_TAIL, s.solver.t_final / 2) - 1e-9
             ok = finished(r, s.solver.t_final)
@@ -432,7 +434,8 @@ def montecarlo(spec, values, b, starts, log=print):
             log(f"  montecarlo {spec.name} start {i}: {why}")
         rows.append(dict(contender=spec.name, run=i, x0=float(eta0[0]), y0=float(eta0[1]),
                          psi0=float(eta0[2]), completed=ok, rms_position_tail=rms,
-                         converged=conv, **({} if why is None else {"reason": why})))
+                         converged=conv, **({} if why is None else {"reason": why}),
+                         **({} if unconverged is None else {"solver_failures": unconverged})))
     return rows
 
 
@@ -709,7 +712,7 @@ def _too_much(est, total, b, contenders, budget, n_mc, given):
 COLUMNS = ("contender", "scenario", "status", "rms_position", "peak_position", "rms_heading",
            "peak_heading", "settling_time", "effort", "peak_tau_u", "peak_tau_r",
            "time_at_limit", "J_ell", "J_72", "compute_median_ms", "compute_max_ms",
-           "compute_total_s", "compute_over_ts",
+           "compute_total_s", "compute_over_ts", "solver_failures",
            "xtrack_rms", "xtrack_rms_after_leg0", "xtrack_peak_after_leg0",
            "waypoints_reached", "xtrack_rms_reference", "xtrack_rms_vs_reference")
 
@@ -793,7 +796,9 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
                 continue
             log(f"{sc:10s} {name:8s} " + ", ".join(
                 f"{k} {m[k]:.4g}" for k in ("rms_position", "rms_heading", "xtrack_rms",
-                                            "effort", "compute_median_ms") if k in m))
+                                            "effort", "compute_median_ms") if k in m)
+                + (f"; {m['solver_failures']} of {m['solves']} solves did not converge"
+                   if m.get("solver_failures") else ""))
     if n_mc:
         starts = far_starts(n_mc, seed)
         for name in contenders:
@@ -824,6 +829,19 @@ def failures(rows, mc, tuned):
             for r in mc if not r["completed"]]
     out += [dict(contender=name, tuning=True, reason=v["reason"])
             for name, v in tuned.items() if "reason" in v]
+    return out
+
+
+def unconverged(rows, mc):
+    """The runs in which an optimizing contender (NMPC) applied solves that did not converge
+    (IPOPT's last iterate), with their counts (the metadata's "unconverged_solves"): the run
+    finished and counts, but not silently."""
+    out = [dict(contender=r["contender"], scenario=r["scenario"],
+                solver_failures=r["solver_failures"], solves=r.get("solves"))
+           for r in rows if r.get("solver_failures")]
+    out += [dict(contender=r["contender"], montecarlo_run=r["run"],
+                 solver_failures=r["solver_failures"])
+            for r in mc if r.get("solver_failures")]
     return out
 
 

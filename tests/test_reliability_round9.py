@@ -174,3 +174,78 @@ def test_mission_png_follows_north_east(tmp_path):
         xy = np.column_stack(line.get_data())
         assert np.array_equal(xy, p.waypoints[:, ::-1] if ne else p.waypoints)
         plt.close(fig)
+
+
+# --- the comparison: what NMPC is told, and its unconverged solves -------------------------------
+
+def test_the_ekf_is_told_the_sensors_white_noise():
+    """The EKF's measurement noise was fixed at 0.01 m (0.001 rad) whatever the scenario's
+    [sensors]: on the noise scenario (sigma 0.1 m, 0.01 rad) it trusted the noise, and NMPC
+    tracked 2.8 times worse than the paper's design. It now takes the larger of its design
+    floor and the sensor's sigma per measured channel, as R is set from a data sheet."""
+    from odin import loader
+    from odin.baselines import loop, nmpc
+    lib = loader.library_for("tanh", None)
+    b = params.fast().replace(controller={"sample_time": 0.05}, solver={"t_final": 1.0})
+    c = nmpc.NMPC(N=2)
+    for sensors, want in (({}, (0.01, 0.01, 0.001)),
+                          ({"sigma_x": 0.1, "sigma_y": 0.1, "sigma_psi": 0.01}, (0.1, 0.1, 0.01)),
+                          ({"sigma_x": 0.003, "sigma_psi": 0.05}, (0.01, 0.01, 0.05))):
+        s = b.replace(sensors=sensors)
+        ekf = nmpc.EKF(c.model(lib, s), loop.context(s, lib, c.extra_time))
+        assert np.allclose(np.sqrt(np.diag(ekf.Rm)), want, rtol=1e-15, atol=0), sensors
+
+
+def test_nmpc_solves_that_did_not_converge_are_not_silent(tmp_path, capsys):
+    """q_p = 1e12, q_v = q_r = 0: IPOPT stops at its iteration limit in some samples and the
+    last iterate is applied. The row said status ok, metadata.json's failures [], and nothing
+    on screen. Now comparison.csv counts them (solver_failures), metadata.json lists the run
+    under unconverged_solves and a warning names it; the run still counts (it finished)."""
+    import json
+    tuned = tmp_path / "bad.json"
+    tuned.write_text(json.dumps({"nmpc": {"values": {"q_p": 1e12, "q_v": 0, "q_r": 0}}}))
+    out = tmp_path / "o"
+    assert cli.main(["compare", "--tuned", str(tuned), "--budget", "0", "-n", "0",
+                     "--scenarios", "nominal", "--contenders", "nmpc", "--t-final", "5",
+                     "--no-plot", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    m = re.search(r"warning: 1 run applied solves that did not converge \(the solver's last "
+                  r"iterate\); the first, nmpc on nominal: (\d+) of 250 solves", err)
+    assert m and int(m.group(1)) >= 1, err
+    import csv
+    row = next(csv.DictReader((out / "comparison.csv").open()))
+    assert row["status"] == "ok" and int(row["solver_failures"]) == int(m.group(1))
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["failures"] == []
+    assert meta["unconverged_solves"] == [dict(contender="nmpc", scenario="nominal",
+                                               solver_failures=int(m.group(1)), solves=250)]
+
+
+def test_a_contender_that_solves_nothing_has_no_solver_column(tmp_path):
+    """The paper's design and PID-LOS solve no optimization: their solver_failures are empty
+    (not 0, which would claim a count)."""
+    from odin import compare
+    b = compare.base(t_final=1.0)
+    for name in ("paper", "pid-los"):
+        spec = compare.CONTENDERS[name]
+        r, s, lib = compare.run_one(spec, spec.start, b)
+        assert r.solver_failures is None and r.solves is None
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--t-final", "1e300"], "error: --t-final 1e+300 s: the duration of a run must be at most "
+                             "1e+15 s (solver.t_final)\n"),
+    (["--sample-time", "1e-9"], "error: --t-final 60 s (the default) at --sample-time 1e-09 s: "
+                                "6e+10 controller periods, each a sample of the comparison, "
+                                "more than the cap of 1,000,000; give a --sample-time of at "
+                                "least 6e-05 s or a shorter --t-final\n"),
+])
+def test_odin_compare_names_the_option_of_a_duration_or_sample_time_too_large(argv, says,
+                                                                               tmp_path, capsys):
+    """--t-final 1e300 read 'solver.t_final must be at most 1e+15', --sample-time 1e-9
+    'solver.t_final / solver.dt = 60 s / 1e-09 s', where the docs say the message names the
+    option (and that solver.dt never appears)."""
+    assert cli.main(["compare", *argv, "-n", "0", "--budget", "0", "--out",
+                     str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == says
+    assert not (tmp_path / "o").exists()

@@ -69,6 +69,10 @@ class LoopResult:
     loads: np.ndarray       #: (n, 3) true tau_E at t_k
     time_at_limit_ur: np.ndarray   #: fraction of periods tau_u, tau_r at a saturation/rate limit
     failure: str = None
+    #: an optimizing contender's solves that did not converge, and its solves in all (the
+    #: contender's ``failures`` and ``iterations``; None for one that solves nothing)
+    solver_failures: int = None
+    solves: int = None
 
     @property
     def time_at_limit(self):
@@ -209,7 +213,9 @@ def check(s: params.Scenario, lib=None):
 def run(s: params.Scenario, contender, lib=None, validate=True) -> LoopResult:
     """The sampled-data loop of ``s`` with ``contender`` (an object with ``extra_time`` (s of
     reference it reads beyond t_k), ``start(ctx)`` and ``step(k, meas)`` -> (tau_u, tau_r));
-    a contender with its own observer states exposes them as ``xi`` after each step."""
+    a contender with its own observer states exposes them as ``xi`` after each step; one that
+    solves an optimization each step counts the solves that did not converge in ``failures``
+    and lists its solves in ``iterations`` (NMPC), which the result keeps."""
     # every tuning evaluation and every run of odin compare passes here: an interrupt whose
     # KeyboardInterrupt CasADi swallowed stops the next run (odin.errors.interrupt_point)
     errors.interrupt_point()
@@ -289,8 +295,11 @@ def run(s: params.Scenario, contender, lib=None, validate=True) -> LoopResult:
             break
     n = k + 1
     loads = departures.true_loads(s, t[:n], E[:n])
+    solves = getattr(contender, "iterations", None)
     return LoopResult(s, t[:n], XP[:n], TC[:n], A[:n], XI[:n], ctx.ref[:n], ctx.pre[:n],
-                      ctx.cmd[:n], CT[:max(n - 1, 0)], loads, at_limit / max(n - 1, 1), failure)
+                      ctx.cmd[:n], CT[:max(n - 1, 0)], loads, at_limit / max(n - 1, 1), failure,
+                      getattr(contender, "failures", None),
+                      None if solves is None else len(solves))
 
 
 def closed_loop_state(lib, r: LoopResult):

@@ -245,8 +245,12 @@ class EKF:
     held control (RK4, 1-ms steps over the sample period), tau_E a random walk; measured eta
     (and nu for state feedback), the heading innovation taken modulo 2 pi. Process noise:
     the loads' random walk SIGMA_LOAD (N/sqrt(s), N m/sqrt(s)) and a small velocity noise;
-    measurement noise SIGMA_MEAS (m, rad, m/s, rad/s), the filter's fixed design values (not
-    told the scenario's [sensors])."""
+    measurement noise: per measured channel the larger of SIGMA_MEAS (m, rad, m/s, rad/s),
+    the filter's design floor, and the scenario's white-noise [sensors] sigma, as an engineer
+    sets R from the sensor's data sheet (the bias and the drift are not in its model). With
+    the floor alone on the noise scenario (sigma 0.1 m against 0.01 m) the filter trusted
+    the noise and NMPC tracked 2.8 times worse than the paper's design; told the sensor, it
+    tracks about as well."""
     SIGMA_LOAD = (20.0, 20.0, 2.0)
     SIGMA_VEL = (0.05, 0.05, 0.02)
     SIGMA_MEAS = (0.01, 0.01, 0.001, 0.01, 0.01, 0.001)
@@ -260,7 +264,10 @@ class EKF:
         self.F = ca.Function("ekf_f", [z, u], [z1, ca.jacobian(z1, z)])
         self.im = [("x", "y", "psi", "u", "v", "r").index(m) for m in ctx.meas_names]
         self.H = np.eye(9)[self.im]
-        self.Rm = np.diag(np.array(self.SIGMA_MEAS)[self.im] ** 2)
+        sn = ctx.scenario.sensors
+        sheet = (sn.sigma_x, sn.sigma_y, sn.sigma_psi, sn.sigma_u, sn.sigma_v, sn.sigma_r)
+        sigma = np.maximum(self.SIGMA_MEAS, sheet)
+        self.Rm = np.diag(sigma[self.im] ** 2)
         self.Q = np.diag([1e-8] * 3 + [v ** 2 * Ts for v in self.SIGMA_VEL]
                          + [v ** 2 * Ts for v in self.SIGMA_LOAD])
         s = ctx.scenario

@@ -118,6 +118,18 @@ def run(a):
     final, written = _write(a, out, b, acc, cont, scen, bnames, wall, True)
     print(f"done in {wall:.1f} s; wrote " + ", ".join(map(str, written)))
     rows, mc = acc["rows"], acc["mc"]
+    slack = compare.unconverged(rows, mc)
+    if slack:        # finished runs, but an optimizer's unconverged solves were applied
+        first = slack[0]
+        where = (f"{first['contender']} on {first['scenario']}" if "scenario" in first else
+                 f"{first['contender']} Monte Carlo run {first['montecarlo_run']}")
+        print(f"warning: {len(slack)} run{'s' * (len(slack) != 1)} applied solves that did "
+              f"not converge (the solver's last iterate); the first, {where}: "
+              f"{first['solver_failures']}"
+              + (f" of {first['solves']}" if first.get("solves") else "")
+              + f" solves; the counts are comparison.csv's and montecarlo.csv's "
+              f"solver_failures and {final / 'metadata.json'} (\"unconverged_solves\")",
+              file=sys.stderr)
     failed = compare.failures(rows, mc, acc["tuned"])
     runs = [f for f in failed if "tuning" not in f]
     if runs:
@@ -150,6 +162,9 @@ def _base(a, cont, given):
     if not (math.isfinite(T) and T >= res):
         raise errors.InputError(f"--t-final {T:g} s: the duration of a run must be at least "
                                 f"the time resolution {res:g} s and finite (solver.t_final)")
+    if T > params.MAX_MAGNITUDE:
+        raise errors.InputError(f"--t-final {T:g} s: the duration of a run must be at most "
+                                f"{params.MAX_MAGNITUDE:g} s (solver.t_final)")
     Ts = a.sample_time if a.sample_time is not None else compare.TS
     if a.sample_time is not None:
         if not (math.isfinite(Ts) and Ts >= res):
@@ -161,6 +176,15 @@ def _base(a, cont, given):
             raise errors.InputError(
                 f"--sample-time {Ts:g} s exceeds {t_opt}: a run needs at least one controller "
                 "period (controller.sample_time <= solver.t_final)")
+    periods = T / Ts
+    if periods > params.MAX_SAMPLES:    # a sample every period (solver.dt = Ts)
+        ts_opt = (f"--sample-time {Ts:g} s" if a.sample_time is not None else
+                  f"the default sample time {Ts:g} s")
+        raise errors.InputError(
+            f"{t_opt} at {ts_opt}: {periods:.3g} controller periods, each a sample of the "
+            f"comparison, more than the cap of {params.MAX_SAMPLES:,}; give a --sample-time of "
+            f"at least {T / params.MAX_SAMPLES:.3g} s or a shorter --t-final")
+    if a.sample_time is not None:
         T_train = compare.training(compare.base(t_final=T)).solver.t_final
         if a.budget > 0 and Ts > T_train and any(c not in (given or {}) for c in cont):
             raise errors.InputError(
@@ -203,7 +227,8 @@ def _write(a, out, b, acc, cont, scen, bnames, wall, complete):
     traces, bounds = acc.get("traces", {}), acc.get("bounds", {})
     files = {"comparison.csv": compare.csv_text(rows, compare.COLUMNS),
              "montecarlo.csv": compare.csv_text(mc, ("contender", "run", "x0", "y0", "psi0",
-                                             "completed", "rms_position_tail", "converged")),
+                                             "completed", "rms_position_tail", "converged",
+                                             "solver_failures")),
              "tuned.json": json.dumps(tuned, indent=1, default=float) + "\n"}
     if bounds:
         files["boundaries.csv"] = compare.csv_text(
@@ -214,6 +239,7 @@ def _write(a, out, b, acc, cont, scen, bnames, wall, complete):
                for name in cont}
     meta = cli.metadata(a, scenario=b.as_dict(), wall_time_s=wall, budget=a.budget,
                         tuning=tuned, failures=compare.failures(rows, mc, tuned),
+                        unconverged_solves=compare.unconverged(rows, mc),
                         boundaries=bounds, montecarlo_converged=summary,
                         montecarlo_runs=a.n_mc, scenarios={k: compare.SCENARIOS[k][0] for k in scen})
     owns = ("comparison.csv", "montecarlo.csv", "tuned.json", "boundaries.csv")
