@@ -4,9 +4,11 @@ Contenders (odin.baselines): the paper's design (its generated step function), a
 with integral line-of-sight guidance (Fossen 2021), and NMPC in CasADi/IPOPT. All run in the
 same sampled-data loop (odin.baselines.loop: the project's plant, sensors, actuator limits and
 departures), are tuned by the same optimizer with the same budget on one training scenario,
-then evaluated on held-out scenarios of Section 6 (the line, then the circle from 12 s), the
-lawnmower survey of odin.mission (cross-track error against its legs) and a Monte Carlo over
-far initial conditions.
+then evaluated on scenarios of Section 6 (the line, then the circle from 12 s) from another
+start, with departures the tuning never ran, the lawnmower survey of odin.mission
+(cross-track error against its legs) and a Monte Carlo over far initial conditions. The
+verdict between the paper's design and PID-LOS depends on the tuning budget
+(docs/comparison.md).
 
     odin compare [--budget N] [-n N] [--scenarios A,B] [--contenders A,B] [--out DIR]
 
