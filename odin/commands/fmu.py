@@ -27,7 +27,8 @@ def configure(p):
                 "--out (default out/fmu); the FMUs' start values are the scenario's (Ts: its "
                 "[controller] sample_time, else a mission's guidance_period, else "
                 f"{fmu.TS_START:g} s; substeps: its [controller] substeps, else for a mission "
-                "the RK4 sub-steps of its continuous plan). Needs a C compiler and the 'fmi' extra (FMPy's FMI 2.0 headers).")
+                "the RK4 sub-steps of its continuous plan). Needs a C compiler and the 'fmi' "
+                "extra (FMPy's FMI 2.0 headers).")
     cli.shared(p, "preset", "scenario", "saturation", "gain", "out")
     return p
 
