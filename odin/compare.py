@@ -42,6 +42,13 @@ TAU_U_MAX, TAU_R_MAX = 2500.0, 100.0   # N, N m: the tuning's actuator limits (o
 TRAIN_ETA0 = (4.0, -6.0, -0.4)         # the training run's start (held out: Section 6's)
 TRAIN_T = 30.0                          # s
 BUDGET = 20           # closed-loop evaluations per contender in the tuning
+# what the tuning minimizes on the training run (docs/comparison.md, Fair tuning): its ISE
+# from the start, which the transient dominates (the default), or the ISE over the second
+# half of a run twice as long, the steady state the scenario tables score
+OBJECTIVES = {"transient": f"int_0^{TRAIN_T:g} |X1e|^2 dt of the {TRAIN_T:g}-s training run",
+              "steady": f"int_{TRAIN_T:g}^{2 * TRAIN_T:g} |X1e|^2 dt of the training run "
+                        f"continued to {2 * TRAIN_T:g} s (the scored steady state)"}
+OBJECTIVE = "transient"
 INFEASIBLE = 1e9      # the tuning objective of an inadmissible or failed run
 
 # The work of a comparison, estimated before it starts (``work``, ``check``): wall time per
@@ -336,21 +343,23 @@ def _max(x):
 
 # --- tuning ---------------------------------------------------------------------------------
 
-def training(b):
-    """The one nominal training scenario: Section 6 from another start, TRAIN_T s."""
-    return b.replace(initial={"eta0": TRAIN_ETA0}, solver={"t_final": min(TRAIN_T,
-                                                                          b.solver.t_final)})
+def training(b, objective=OBJECTIVE):
+    """The one nominal training scenario: Section 6 from another start, TRAIN_T s (2 TRAIN_T
+    for the 'steady' objective), at most the base's duration."""
+    T = TRAIN_T if objective == "transient" else 2 * TRAIN_T
+    return b.replace(initial={"eta0": TRAIN_ETA0}, solver={"t_final": min(T, b.solver.t_final)})
 
 
-def objective(spec, values, s):
-    """int |X1e|^2 dt over the training run, plus INFEASIBLE for an inadmissible or failed
-    run and a penalty when the peak control exceeds (2500 N, 100 N m) (odin.gains tune's
-    limits): (value, the run's metrics or None)."""
-    value, r, _ = evaluate(spec, values, s)
+def objective(spec, values, s, objective=OBJECTIVE):
+    """int |X1e|^2 dt over the training run (the 'steady' objective: over its second half),
+    plus INFEASIBLE for an inadmissible or failed run and a penalty when the peak control
+    exceeds (2500 N, 100 N m) (odin.gains tune's limits): (value, the run's metrics or
+    None)."""
+    value, r, _ = evaluate(spec, values, s, objective)
     return value, r
 
 
-def evaluate(spec, values, s):
+def evaluate(spec, values, s, objective=OBJECTIVE):
     """objective(), and why a run scored INFEASIBLE: (value, LoopResult or None, None or
     the reason: the parameter check refused the values, or the run failed)."""
     try:
@@ -361,13 +370,15 @@ def evaluate(spec, values, s):
     if not finished(r, s.solver.t_final):
         return INFEASIBLE, None, failure(r, s.solver.t_final)
     Ts = s.controller.sample_time
-    ise = float(np.sum(e[:-1] ** 2) * Ts)
+    # the rectangle rule over the periods [t_k, t_k+1) (of the second half for 'steady')
+    k = (r.t[:-1] >= s.solver.t_final / 2 - 1e-9) if objective == "steady" else slice(None)
+    ise = float(np.sum(e[:-1][k] ** 2) * Ts)
     a = np.abs(r.tau_applied[:-1])
     over = max(0.0, a[:, 0].max() / TAU_U_MAX - 1) + max(0.0, a[:, 1].max() / TAU_R_MAX - 1)
     return ise * (1 + 100 * over), r, None
 
 
-def tune(spec, s_train, budget, log=print, failures=None):
+def tune(spec, s_train, budget, log=print, failures=None, objective=OBJECTIVE):
     """Nelder-Mead (SciPy) on the logarithms of the contender's parameters from its hand
     design, stopped after ``budget`` closed-loop evaluations: (best values, best objective,
     objective at the start, evaluations used). ``failures``, a list, receives the reason of
@@ -381,7 +392,7 @@ def tune(spec, s_train, budget, log=print, failures=None):
         if len(history) >= budget:
             return INFEASIBLE
         v = dict(zip(names, np.exp(x)))
-        val, _, why = evaluate(spec, v, s_train)
+        val, _, why = evaluate(spec, v, s_train, objective)
         history.append((val, v))
         if why is not None:
             failures.append(why)
@@ -510,12 +521,17 @@ def periods(s):
     return params.whole_periods(s.solver.t_final, s.controller.sample_time)
 
 
-def check_arguments(b, contenders, scenarios, budget, n_mc, boundaries=(), seed=0):
+def check_arguments(b, contenders, scenarios, budget, n_mc, boundaries=(), seed=0,
+                    objective=OBJECTIVE):
     """Refuse (ParameterError) arguments of check() and compare() that are not what they
     take: ``b`` a Scenario; ``contenders``, ``scenarios`` and ``boundaries`` lists (or
     tuples) of the names of CONTENDERS, SCENARIOS and BOUNDARIES; ``budget``, ``n_mc`` and
-    ``seed`` whole numbers >= 0 (the seed at most params.SEED_MAX)."""
+    ``seed`` whole numbers >= 0 (the seed at most params.SEED_MAX); ``objective`` one of
+    OBJECTIVES."""
     params.check_groups(b, "the base scenario")
+    if not (isinstance(objective, str) and objective in OBJECTIVES):
+        raise params.ParameterError(f"objective must be one of {', '.join(OBJECTIVES)}: got "
+                                    f"{str(objective)[:40]!r}")
     for what, names, known in (("contenders", contenders, CONTENDERS),
                                ("scenarios", scenarios, SCENARIOS),
                                ("boundaries", boundaries, BOUNDARIES)):
@@ -535,7 +551,8 @@ def check_arguments(b, contenders, scenarios, budget, n_mc, boundaries=(), seed=
                                         + f": got {v!r}")
 
 
-def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):
+def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=(),
+          objective=OBJECTIVE):
     """Refuse before any run what compare() would only find out running: arguments that are
     not what it takes (check_arguments); every scenario it builds, as each contender would
     run it (the training run when it tunes, each of ``scenarios``, the base of the Monte
@@ -543,7 +560,7 @@ def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):
     makes; then the work, estimated (``work``), at most MAX_WORK. ParameterError (or the
     mission's MissionError) naming the scenario, the contender and the condition. Returns
     the estimate."""
-    check_arguments(b, contenders, scenarios, budget, n_mc, boundaries)
+    check_arguments(b, contenders, scenarios, budget, n_mc, boundaries, objective=objective)
     if boundaries and not any(c in BOUNDARY_CONTENDERS for c in contenders):
         raise params.ParameterError(
             f"--boundaries {','.join(boundaries)}: the boundaries are bisected for "
@@ -576,7 +593,7 @@ def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):
     for name in contenders:
         one(b, name, False, "the base scenario (the Monte Carlo's, and every scenario's)")
     if budget > 0 and any(name not in given for name in contenders):
-        s_train = training(b)
+        s_train = training(b, objective)
         for name in contenders:
             if name not in given:
                 one(s_train, name, False,
@@ -591,7 +608,7 @@ def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=()):
         for name in contenders:
             one(s, name, knows, f"--scenarios {sc} ({what})")
         built.append(s)
-    est = work(b, contenders, built, budget, n_mc, given, boundaries)
+    est = work(b, contenders, built, budget, n_mc, given, boundaries, objective)
     total = sum(p[2] for p in est.values())
     if total > MAX_WORK:
         raise params.ParameterError(_too_much(est, total, b, contenders, budget, n_mc, given))
@@ -648,7 +665,7 @@ def short_runs(b, scenarios, built, n_mc, boundaries=(), s_train=None, budget=0)
                 dict.fromkeys(fix)))
 
 
-def work(b, contenders, built, budget, n_mc, tuned=None, boundaries=()):
+def work(b, contenders, built, budget, n_mc, tuned=None, boundaries=(), objective=OBJECTIVE):
     """The work of compare(), estimated before it starts from COST_PER_PERIOD and
     COST_PER_RUN: {part: (runs, controller periods, seconds)} for "tuning" (``budget``
     evaluations of the training run per contender not in ``tuned``), "scenarios" (each of
@@ -664,7 +681,7 @@ def work(b, contenders, built, budget, n_mc, tuned=None, boundaries=()):
         return (sum(r for _, r, _ in jobs), sum(r * p for _, r, p in jobs),
                 sum(params.as_float(r) * (COST_PER_RUN[c] + p * COST_PER_PERIOD[c])
                     for c, r, p in jobs))
-    p_train, p_base = periods(training(b)), periods(b)
+    p_train, p_base = periods(training(b, objective)), periods(b)
     return {
         "tuning": part((c, budget if budget > 0 else 0, p_train) for c in to_tune),
         "scenarios": part((c, 1, periods(s)) for c in contenders for s in built),
@@ -726,6 +743,8 @@ def csv_text(rows, cols):
     import io
 
     def fmt(v):
+        if v is None:            # not measured for this contender (e.g. solver_failures)
+            return ""
         if isinstance(v, float):
             return "" if math.isnan(v) else f"{v:.6g}"
         return str(v)
@@ -737,19 +756,19 @@ def csv_text(rows, cols):
 
 
 def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None,
-            tuned=None, boundaries=(), acc=None):
+            tuned=None, boundaries=(), acc=None, objective=OBJECTIVE):
     """Tune (unless ``tuned`` gives the values), evaluate, run the Monte Carlo and the
     boundaries: (rows, mc rows, tuned dict, traces, boundaries {name: {contender: value}}).
     ``acc``: a dict that holds the same five as they are computed (what an interrupted run
     keeps). Arguments that are not what it takes are refused first (check_arguments; check()
-    refuses what the runs would)."""
-    check_arguments(b, contenders, scenarios, budget, n_mc, boundaries, seed)
+    refuses what the runs would). ``objective``: what the tuning minimizes (OBJECTIVES)."""
+    check_arguments(b, contenders, scenarios, budget, n_mc, boundaries, seed, objective)
     acc = {} if acc is None else acc
     rows, mc = acc.setdefault("rows", []), acc.setdefault("mc", [])
     given = dict(tuned or {})
     tuned = acc.setdefault("tuned", {})
     traces = acc.setdefault("traces", {} if traces is None else traces)
-    s_train = training(b)
+    s_train = training(b, objective)
     for name in contenders:
         if name in given:
             tuned[name] = given[name]
@@ -758,9 +777,11 @@ def compare(b, contenders, scenarios, budget, n_mc, seed, log=print, traces=None
         spec = CONTENDERS[name]
         t0 = time.perf_counter()
         failed = []
-        v, best, start, used = tune(spec, s_train, budget, log, failures=failed)
+        v, best, start, used = tune(spec, s_train, budget, log, failures=failed,
+                                    objective=objective)
         tuned[name] = dict(values=v, objective=best if used else None,
-                           objective_start=start if used else None, evaluations=used,
+                           objective_start=start if used else None,
+                           objective_kind=objective if used else None, evaluations=used,
                            failed_evaluations=len(failed), seconds=time.perf_counter() - t0)
         if not used:
             log(f"{name}: not tuned (--budget 0): the hand design, " + _values(v))

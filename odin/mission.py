@@ -453,8 +453,9 @@ def _positive(key, val):
     """A mission number: positive, finite and at most params.MAX_MAGNITUDE (as a scenario
     file's numbers are: 1e300 overflowed the turn radius and the loiter's tau_rd)."""
     if not (params.is_real(val) and math.isfinite(val) and 0 < val <= params.MAX_MAGNITUDE):
+        got = f"{val:g}" if params.is_real(val) else repr(val)
         raise MissionError(f"mission: {key} must be a positive finite number at most "
-                           f"{params.MAX_MAGNITUDE:.0e}: got {val!r}".replace("e+", "e"))
+                           f"{params.MAX_MAGNITUDE:.0e}: got {got}".replace("e+", "e"))
 
 
 def settings(s: params.Scenario, m: Mission) -> dict:
@@ -740,6 +741,13 @@ def plan(s: params.Scenario, m: Mission, engine="auto") -> Plan:
     total = sum(_deadlines(m, cfg)) + m.loiter_time
     n_max = int(math.ceil(total / cfg["guidance_period"])) + 2
     if n_max > params.MAX_SAMPLES:
+        legs = sum(_deadlines(m, cfg))       # the larger part of the budget first
+        deadlines = (f"lower leg_deadline_factor = {m.leg_deadline_factor:g} (each leg may "
+                     "take that many times its length and a half turn at its speed, + 20 s: "
+                     f"{legs:.6g} s in all)")
+        loiter = f"shorten loiter_time = {m.loiter_time:g} s"
+        lower = (f"{deadlines}, or {loiter}" if legs >= m.loiter_time else
+                 f"{loiter}, or {deadlines}")
         how = ("raise the sample time (the sampled loop runs the guidance at each controller "
                "sample)" if s.controller.sample_time is not None else
                "use a longer guidance_period")
@@ -747,9 +755,7 @@ def plan(s: params.Scenario, m: Mission, engine="auto") -> Plan:
                            f"(the legs' deadlines "
                            f"and the loiter, {total:.6g} s / T_g = "
                            f"{cfg['guidance_period']:g} s), more than {params.MAX_SAMPLES}; "
-                           f"{how}, or lower leg_deadline_factor = {m.leg_deadline_factor:g} "
-                           "(each leg may take that many times its length and a half turn at "
-                           "its speed, + 20 s)")
+                           f"{how}, or {lower}")
     # the continuous loop's reference: RK4 sub-steps of at most RK4_H_CONTINUOUS per guidance
     # sample (guidance_period = 1e7 s: 2e9 a sample, which hung; 1e10 s overflowed the C int)
     steps = n_max * cfg["rk4_substeps"]
@@ -996,14 +1002,19 @@ def not_flown(rep, p: Plan, s: params.Scenario):
     if sm["waypoints_reached_by_vehicle"] == sm["legs"]:
         return None
     missed = [lg["leg"] + 1 for lg in rep["legs"] if lg["vehicle_reached_s"] is None]
+    first = missed[0]
+    t_ref = p.t_reach[first - 1] if first - 1 < len(p.t_reach) else float(p.t[-1])
+    ser = rep["series"]
+    e = float(np.interp(t_ref, ser["t"], ser["tracking_error"]))
     start = math.dist(s.initial.eta0[:2], p.ref[0, :2])
-    far = (f"; it starts {start:.4g} m from the reference's start at waypoint 0 "
-           f"({p.ref[0, 0]:g}, {p.ref[0, 1]:g}), which leaves at once at the mission's speed: "
-           "set [initial] eta0 near it" if start > p.settings["acceptance_radius"] else "")
     return (f"the real vehicle entered {sm['waypoints_reached_by_vehicle']} of the {sm['legs']} "
             f"acceptance circles the reference flew (missed: waypoint"
             f"{'' if len(missed) == 1 else 's'} {', '.join(map(str, missed[:8]))}"
-            f"{', ...' if len(missed) > 8 else ''}){far}")
+            f"{', ...' if len(missed) > 8 else ''}): its tracking error ||X1e|| was {e:.4g} m "
+            f"when the reference entered waypoint {first}'s circle at t = {t_ref:.4g} s "
+            f"(acceptance radius {p.settings['acceptance_radius']:g} m); it started {start:.4g} "
+            f"m from the reference's start at waypoint 0 ({p.ref[0, 0]:g}, {p.ref[0, 1]:g}). "
+            "Start it nearer ([initial] eta0), or give it gains that converge sooner")
 
 
 def summary_text(rep, p: Plan) -> str:

@@ -505,7 +505,8 @@ def test_a_tiny_guidance_period_prints_its_sample_count_short():
     W = ((0.0, 0.0), (200.0, 0.0))
     with pytest.raises(mission.MissionError, match=r"mission: up to 2e302 guidance samples \(") as e:
         mission.apply(params.fast(), mission.Mission(waypoints=W, guidance_period=1e-300))
-    assert len(str(e.value)) < 300
+    import re      # the count in three digits, not the 303 of the integer
+    assert not re.search(r"[0-9]{20}", str(e.value)), str(e.value)
 
 
 def test_a_plan_check_names_the_file_that_set_the_mission(tmp_path, capsys):
@@ -517,7 +518,7 @@ def test_a_plan_check_names_the_file_that_set_the_mission(tmp_path, capsys):
                  'acceptance_radius = 0.0\n')
     assert cli.main(["sim", "--scenario", str(f), "--no-plot", "--out", str(tmp_path / "o")]) == 2
     assert capsys.readouterr().err == (f"error: {f}: [mission] acceptance_radius must be a "
-                                       "positive finite number at most 1e15: got 0.0\n")
+                                       "positive finite number at most 1e15: got 0\n")
     m = tmp_path / "m.toml"
     m.write_text("waypoints = [[0.0, 0.0], [1e-10, 0.0]]\n")
     assert cli.main(["sim", "--mission", str(m), "--no-plot", "--out", str(tmp_path / "o")]) == 2

@@ -60,7 +60,7 @@ def test_a_reference_that_turns_non_finite_is_refused(monkeypatch, engine):
     (dict(loiter_radius=1e300), "mission: loiter_radius must be a positive finite number at "
                                 "most 1e15: got 1e300"),
     (dict(lookahead=2e15), "mission: lookahead must be a positive finite number at most 1e15: "
-                           "got 2000000000000000.0"),
+                           "got 2e15"),
     (dict(speeds=(1e20, 1e20)), "mission: leg 0 speed must be a positive finite number (m/s) "
                                 "at most 1e15: got 1e20"),
     (dict(name=3), "mission: name must be a string: got 3"),
@@ -117,10 +117,19 @@ def test_the_sample_cap_names_the_leg_deadline_factor():
     s = params.fast().replace(controller={"sample_time": 0.01, "substeps": 10})
     msg = _plan_error(mission.lawnmower(length=2500), "auto", s)
     assert "more than 1000000; raise the sample time" in msg
+    # the legs' deadlines (11717.5 s) are most of the 11747.5 s: they are named first
     assert msg.endswith("or lower leg_deadline_factor = 3 (each leg may take that many times "
-                        "its length and a half turn at its speed, + 20 s)")
+                        "its length and a half turn at its speed, + 20 s: 11717.5 s in all), "
+                        "or shorten loiter_time = 30 s")
     p = mission.plan(s, mission.lawnmower(length=2500, leg_deadline_factor=1.5))
     assert len(p.t) < params.MAX_SAMPLES and len(p.t_reach) == 11
+    # a loiter of 1e5 s on a 100-m leg: the loiter is named first (lowering the factor
+    # could not help)
+    msg = _plan_error(mission.Mission(waypoints=((0.0, 0.0), (100.0, 0.0)),
+                                      loiter_time=1e5), "auto")
+    assert re.search(r"more than 1000000; use a longer guidance_period, or shorten "
+                     r"loiter_time = 100000 s, or lower leg_deadline_factor = 3 .*: [0-9.]+ s "
+                     r"in all\)$", msg), msg
 
 
 def test_an_unreached_waypoint_says_where_the_default_lookahead_came_from():
@@ -143,9 +152,15 @@ def test_odin_sim_warns_when_the_vehicle_enters_none_of_the_circles(tmp_path, ca
     assert cli.main(["sim", "--preset", "fast", "--mission", str(f), "--no-plot",
                      "--out", str(tmp_path / "o")]) == 0
     err = capsys.readouterr().err
-    assert ("warning: the real vehicle entered 0 of the 11 acceptance circles the reference "
-            "flew (missed: waypoints 1, 2, 3, 4, 5, 6, 7, 8, ...); it starts 1125 m from the "
-            "reference's start at waypoint 0 (1000, -500)") in err
+    m = re.search(r"warning: the real vehicle entered 0 of the 11 acceptance circles the "
+                  r"reference flew \(missed: waypoints 1, 2, 3, 4, 5, 6, 7, 8, \.\.\.\): its "
+                  r"tracking error \|\|X1e\|\| was ([0-9.]+) m when the reference entered "
+                  r"waypoint 1's circle at t = 49.1 s \(acceptance radius 5 m\); it started "
+                  r"1125 m from the reference's start at waypoint 0 \(1000, -500\)", err)
+    assert m, err
+    # the start is hypot(1005, 505) = 1125 m away and the reference moves off at 4 m/s:
+    # 49 s later the vehicle is still about a kilometre behind
+    assert 900 < float(m.group(1)) < 1125
 
 
 def test_odin_sim_does_not_warn_when_every_circle_is_entered(tmp_path, capsys):
@@ -236,9 +251,15 @@ def test_a_contender_that_solves_nothing_has_no_solver_column(tmp_path):
     (["--t-final", "1e300"], "error: --t-final 1e+300 s: the duration of a run must be at most "
                              "1e+15 s (solver.t_final)\n"),
     (["--sample-time", "1e-9"], "error: --t-final 60 s (the default) at --sample-time 1e-09 s: "
-                                "6e+10 controller periods, each a sample of the comparison, "
-                                "more than the cap of 1,000,000; give a --sample-time of at "
-                                "least 6e-05 s or a shorter --t-final\n"),
+                                "60,000,000,001 samples (one every controller period), more "
+                                "than the cap of 1,000,000; give a --t-final of at most "
+                                "0.000999999 s at this sample time, or a longer --sample-time\n"),
+    # exactly 1e6 periods are 1e6 + 1 samples: refused here, naming the options (the check
+    # let them through to validation, whose message named solver.dt)
+    (["--t-final", "20000"], "error: --t-final 20000 s at the default sample time 0.02 s: "
+                             "1,000,001 samples (one every controller period), more than the "
+                             "cap of 1,000,000; give a --t-final of at most 19999.98 s at this "
+                             "sample time, or a longer --sample-time\n"),
 ])
 def test_odin_compare_names_the_option_of_a_duration_or_sample_time_too_large(argv, says,
                                                                                tmp_path, capsys):
@@ -249,3 +270,69 @@ def test_odin_compare_names_the_option_of_a_duration_or_sample_time_too_large(ar
                      str(tmp_path / "o")]) == 2
     assert capsys.readouterr().err == says
     assert not (tmp_path / "o").exists()
+
+
+# --- the comparison's tuning objective ----------------------------------------------------------
+
+def test_the_steady_objective_is_the_scored_metric_of_the_training_run():
+    """--objective steady tunes for what the tables score: the ISE over the second half of
+    the training run continued to 60 s is 30 s times the square of metrics()' RMS position
+    error over 30-60 s (two code paths: the rectangle rule over the periods against the RMS
+    over the samples, which differ by one sample)."""
+    from odin import compare
+    b = compare.base()
+    s = compare.training(b, "steady")
+    assert s.solver.t_final == 60.0 and compare.training(b).solver.t_final == 30.0
+    assert s.initial.eta0 == compare.TRAIN_ETA0
+    spec = compare.CONTENDERS["pid-los"]
+    value, r, why = compare.evaluate(spec, spec.start, s, "steady")
+    assert why is None
+    from odin import loader
+    m = compare.metrics(r, loader.library_for("tanh", None), r.scenario)
+    assert value == pytest.approx(30.0 * m["rms_position"] ** 2, rel=0.02)
+    # and the transient objective of the same values is the ISE from the start (larger)
+    v_tr, _, _ = compare.evaluate(spec, spec.start, compare.training(b), "transient")
+    assert v_tr > 10 * value
+
+
+def test_odin_compare_records_the_objective(tmp_path):
+    import json
+    pytest.importorskip("scipy", reason="the tuning needs SciPy (extra compare)")
+    out = tmp_path / "o"
+    assert cli.main(["compare", "--objective", "steady", "--budget", "1", "-n", "0",
+                     "--scenarios", "nominal", "--contenders", "paper", "--t-final", "4",
+                     "--no-plot", "--out", str(out)]) == 0
+    tuned = json.loads((out / "tuned.json").read_text())
+    assert tuned["paper"]["objective_kind"] == "steady" and tuned["paper"]["evaluations"] == 1
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["objective"]["name"] == "steady"
+    from odin import compare
+    with pytest.raises(params.ParameterError, match="objective must be one of transient, "
+                                                    "steady: got 'bogus'"):
+        compare.check_arguments(compare.base(), ["paper"], ["nominal"], 1, 0,
+                                objective="bogus")
+
+
+def test_a_measure_a_contender_does_not_have_is_an_empty_field():
+    """solver_failures of the paper's design and PID-LOS was written as the text 'None' in
+    comparison.csv, where every other missing value is empty."""
+    from odin import compare
+    text = compare.csv_text([dict(contender="paper", solver_failures=None),
+                             dict(contender="nmpc", solver_failures=3)],
+                            ("contender", "solver_failures"))
+    assert text == "contender,solver_failures\npaper,\nnmpc,3\n"
+
+
+def test_the_fmu_of_a_long_guidance_period_keeps_the_steps_maximum():
+    """A continuous-loop mission at T_g = 2 s plans 400 RK4 sub-steps of 5 ms; the generated
+    step takes at most 256, so the FMU starts at 256 (h = 7.8 ms: its reference then differs
+    from the plan by RK4's error), where 400 would make odin fmu refuse the mission."""
+    from odin import fmu, loader
+    m = mission.Mission(waypoints=WPS, guidance_period=2.0)
+    base = params.fast()
+    assert mission.settings(base, m)["rk4_substeps"] == 400
+    n_max = loader.manifest()["saturations"]["tanh"]["substeps_max"]
+    assert n_max == 256
+    s = fmu.mission_scenario(base, m)
+    assert (s.controller.sample_time, s.controller.substeps) == (2.0, 256)
+    assert fmu.mission_start_values(base, m)["substeps"] == 256

@@ -54,6 +54,10 @@ def configure(p):
     p.add_argument("--budget", type=int, default=compare.BUDGET,
                    help=f"closed-loop evaluations of the tuning per contender, the same for "
                         f"each (default {compare.BUDGET}; 0: the hand designs)")
+    p.add_argument("--objective", choices=list(compare.OBJECTIVES), default=compare.OBJECTIVE,
+                   help="what the tuning minimizes on the training run: "
+                        + "; ".join(f"{k}: {v}" for k, v in compare.OBJECTIVES.items())
+                        + f" (default {compare.OBJECTIVE})")
     p.add_argument("-n", type=int, default=8, dest="n_mc",
                    help="Monte Carlo runs from far initial conditions per contender "
                         "(default 8; 0: none)")
@@ -97,7 +101,8 @@ def run(a):
     b = _base(a, cont, given)
     # every scenario the comparison builds, checked as odin sim checks a run, and the work
     # estimated: refused here (exit 2), before any tuning
-    est = compare.check(b, cont, scen, a.budget, a.n_mc, tuned=given, boundaries=bnames)
+    est = compare.check(b, cont, scen, a.budget, a.n_mc, tuned=given, boundaries=bnames,
+                        objective=a.objective)
     out = cli.outdir(a)
     print(f"estimated work: about {params.format_duration(sum(p[2] for p in est.values()))} "
           f"({_runs(sum(p[0] for p in est.values()), 'closed-loop')})", flush=True)
@@ -105,7 +110,7 @@ def run(a):
     acc = {}
     try:
         compare.compare(b, cont, scen, a.budget, a.n_mc, a.seed, tuned=given, boundaries=bnames,
-                acc=acc)
+                        acc=acc, objective=a.objective)
     except (KeyboardInterrupt, Exception) as e:
         if not errors.is_interrupt(e):         # Ctrl-C or SIGTERM, also inside CasADi
             raise
@@ -176,16 +181,17 @@ def _base(a, cont, given):
             raise errors.InputError(
                 f"--sample-time {Ts:g} s exceeds {t_opt}: a run needs at least one controller "
                 "period (controller.sample_time <= solver.t_final)")
-    periods = T / Ts
-    if periods > params.MAX_SAMPLES:    # a sample every period (solver.dt = Ts)
+    samples = T / Ts + 1                # a sample every period and at 0 (solver.dt = Ts)
+    if samples > params.MAX_SAMPLES:
         ts_opt = (f"--sample-time {Ts:g} s" if a.sample_time is not None else
                   f"the default sample time {Ts:g} s")
         raise errors.InputError(
-            f"{t_opt} at {ts_opt}: {periods:.3g} controller periods, each a sample of the "
-            f"comparison, more than the cap of {params.MAX_SAMPLES:,}; give a --sample-time of "
-            f"at least {T / params.MAX_SAMPLES:.3g} s or a shorter --t-final")
+            f"{t_opt} at {ts_opt}: {params.format_count(math.floor(samples + 1e-9), True)} samples "
+            f"(one every controller period), more than the cap of {params.MAX_SAMPLES:,}; "
+            f"give a --t-final of at most {(params.MAX_SAMPLES - 1) * Ts:.10g} s at this sample "
+            "time, or a longer --sample-time")
     if a.sample_time is not None:
-        T_train = compare.training(compare.base(t_final=T)).solver.t_final
+        T_train = compare.training(compare.base(t_final=T), a.objective).solver.t_final
         if a.budget > 0 and Ts > T_train and any(c not in (given or {}) for c in cont):
             raise errors.InputError(
                 f"--sample-time {Ts:g} s exceeds the tuning's training run of {T_train:g} s "
@@ -238,6 +244,7 @@ def _write(a, out, b, acc, cont, scen, bnames, wall, complete):
     summary = {name: sum(r["converged"] for r in mc if r["contender"] == name)
                for name in cont}
     meta = cli.metadata(a, scenario=b.as_dict(), wall_time_s=wall, budget=a.budget,
+                        objective=dict(name=a.objective, what=compare.OBJECTIVES[a.objective]),
                         tuning=tuned, failures=compare.failures(rows, mc, tuned),
                         unconverged_solves=compare.unconverged(rows, mc),
                         boundaries=bounds, montecarlo_converged=summary,

@@ -26,8 +26,9 @@ def configure(p):
     p.epilog = ("Writes odin_controller_<saturation>.fmu, odin_plant.fmu and metadata.json into "
                 "--out (default out/fmu); the FMUs' start values are the scenario's (Ts: its "
                 "[controller] sample_time, else a mission's guidance_period, else "
-                f"{fmu.TS_START:g} s; substeps: its [controller] substeps, else for a mission "
-                "the RK4 sub-steps of its continuous plan). Needs a C compiler and the 'fmi' "
+                f"{fmu.TS_START:g} s; substeps: its [controller] substeps, but for a mission "
+                "on a continuous loop the RK4 sub-steps of its plan, at most 256). Needs a C "
+                "compiler and the 'fmi' "
                 "extra (FMPy's FMI 2.0 headers).")
     cli.shared(p, "preset", "scenario", "saturation", "gain", "out")
     return p
