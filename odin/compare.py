@@ -47,7 +47,8 @@ BUDGET = 20           # closed-loop evaluations per contender in the tuning
 # half of a run twice as long, the steady state the scenario tables score
 OBJECTIVES = {"transient": f"int_0^{TRAIN_T:g} |X1e|^2 dt of the {TRAIN_T:g}-s training run",
               "steady": f"int_{TRAIN_T:g}^{2 * TRAIN_T:g} |X1e|^2 dt of the training run "
-                        f"continued to {2 * TRAIN_T:g} s (the scored steady state)"}
+                        f"continued to {2 * TRAIN_T:g} s, the scored steady state (with a "
+                        "shorter --t-final, the second half of the run)"}
 OBJECTIVE = "transient"
 INFEASIBLE = 1e9      # the tuning objective of an inadmissible or failed run
 
@@ -611,7 +612,8 @@ def check(b, contenders, scenarios, budget, n_mc, tuned=None, boundaries=(),
     est = work(b, contenders, built, budget, n_mc, given, boundaries, objective)
     total = sum(p[2] for p in est.values())
     if total > MAX_WORK:
-        raise params.ParameterError(_too_much(est, total, b, contenders, budget, n_mc, given))
+        raise params.ParameterError(_too_much(est, total, b, contenders, budget, n_mc, given,
+                                              objective))
     # accepted: a duration that is not a whole number of periods is said here, not refused
     short = short_runs(b, scenarios, built, n_mc, boundaries, s_train, budget)
     if short:
@@ -695,7 +697,7 @@ def _count(n):
     return f"{n:,}" if n < 10 ** 15 else f"about 1e{len(str(int(n))) - 1}"
 
 
-def _too_much(est, total, b, contenders, budget, n_mc, given):
+def _too_much(est, total, b, contenders, budget, n_mc, given, objective=OBJECTIVE):
     """The message of a comparison whose estimated work exceeds MAX_WORK: the option that
     asks for most of it, the parts, the costs they are estimated from and, for --budget and
     -n, the largest value that fits."""
@@ -716,7 +718,7 @@ def _too_much(est, total, b, contenders, budget, n_mc, given):
     else:
         what = "tuning evaluations" if top == "tuning" else "Monte Carlo runs"
         head = f"{option} {_count(value)} {what} per contender"
-        per = work(b, contenders, [], 1, 1, given)[top][2]   # s per unit of the option
+        per = work(b, contenders, [], 1, 1, given, objective=objective)[top][2]  # s a unit
         n_fit = int((MAX_WORK - rest) / per) if rest < MAX_WORK and per > 0 else 0
         fit = (f"at most {option} {n_fit:,} fits with these settings" if n_fit >= 1 else
                f"not even {option} 1 fits with these settings")

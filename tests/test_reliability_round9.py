@@ -336,3 +336,67 @@ def test_the_fmu_of_a_long_guidance_period_keeps_the_steps_maximum():
     s = fmu.mission_scenario(base, m)
     assert (s.controller.sample_time, s.controller.substeps) == (2.0, 256)
     assert fmu.mission_start_values(base, m)["substeps"] == 256
+
+
+def test_the_objective_reaches_the_check_the_estimate_and_the_tuner(monkeypatch):
+    """--objective steady trains on a 60-s run: the check builds it, the work estimate counts
+    its 3000 periods at Ts = 20 ms (1500 for the 30-s transient run), the budget advice of the
+    work cap halves, and the tuner evaluates the steady objective on it."""
+    from odin import compare
+    b = compare.base()
+    for objective, periods in (("transient", 1500), ("steady", 3000)):
+        est = compare.check(b, ["paper"], ["nominal"], 2, 0, objective=objective)
+        assert est["tuning"][:2] == (2, 2 * periods)
+    fits = {}
+    for objective in ("transient", "steady"):
+        with pytest.raises(params.ParameterError) as e:
+            compare.check(b, ["paper"], ["nominal"], 10 ** 7, 0, objective=objective)
+        fits[objective] = int(re.search(r"at most --budget ([0-9,]+) fits",
+                                        str(e.value)).group(1).replace(",", ""))
+    assert 0.45 < fits["steady"] / fits["transient"] < 0.55
+    seen = []
+
+    def evaluate(spec, values, s, objective="transient"):
+        seen.append((s.solver.t_final, objective))
+        return 1.0, None, None
+    monkeypatch.setattr(compare, "evaluate", evaluate)
+    rows, mc, tuned, _, _ = compare.compare(b, ["pid-los"], [], 2, 0, 0, log=lambda *a: None,
+                                            objective="steady")
+    assert seen == [(60.0, "steady")] * 2 and tuned["pid-los"]["objective_kind"] == "steady"
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--objective", "steady", "--budget", "0"],
+     "error: --objective steady acts on the tuning, and this comparison tunes nothing "
+     "(--budget 0); leave --objective out\n"),
+    (["--objective", "steady", "--budget", "3", "--t-final", "1", "--sample-time", "0.6",
+      "--substeps", "200"],
+     "error: --sample-time 0.6 s with --objective steady: the objective integrates the second "
+     "half of the 1-s training run, which needs a controller period of at most 0.5 s\n"),
+])
+def test_an_objective_that_cannot_act_is_refused(argv, says, tmp_path, capsys):
+    """With --budget 0 the objective was recorded for a comparison that tuned nothing; with no
+    period in the training run's second half every evaluation scored 0 and the contenders
+    were 'tuned 0 -> 0'."""
+    assert cli.main(["compare", *argv, "-n", "0", "--contenders", "paper", "--scenarios",
+                     "nominal", "--no-plot", "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == says
+
+
+def test_the_advised_duration_passes_the_sample_cap(monkeypatch, tmp_path, capsys):
+    """At Ts = 0.03 s the advice was 29999.97 s, which the check then refused as 1,000,000
+    samples 'more than the cap of 1,000,000' (29999.97 / 0.03 + 1 = 1000000.0000000001):
+    periods are now counted as the loop counts them, so the advice is accepted."""
+    from odin import compare, errors
+    argv = ["compare", "--sample-time", "0.03", "-n", "0", "--budget", "0", "--contenders",
+            "paper", "--scenarios", "nominal", "--no-plot", "--out", str(tmp_path / "o")]
+    assert cli.main([*argv, "--t-final", "40000"]) == 2
+    err = capsys.readouterr().err
+    advised = re.search(r"give a --t-final of at most ([0-9.]+) s", err).group(1)
+    assert advised == "29999.97"     # (1e6 - 1) periods of 0.03 s
+
+    def stop(*a, **k):                # the options passed: stop before the runs
+        raise errors.InputError("the options passed")
+    monkeypatch.setattr(compare, "check", stop)
+    assert cli.main([*argv, "--t-final", advised]) == 2
+    assert capsys.readouterr().err == "error: the options passed\n"

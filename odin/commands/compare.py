@@ -181,15 +181,31 @@ def _base(a, cont, given):
             raise errors.InputError(
                 f"--sample-time {Ts:g} s exceeds {t_opt}: a run needs at least one controller "
                 "period (controller.sample_time <= solver.t_final)")
-    samples = T / Ts + 1                # a sample every period and at 0 (solver.dt = Ts)
+    # a sample every whole period and at 0 (solver.dt = Ts), periods counted as the loop does
+    samples = params.whole_periods(T, Ts) + 1
     if samples > params.MAX_SAMPLES:
-        ts_opt = (f"--sample-time {Ts:g} s" if a.sample_time is not None else
-                  f"the default sample time {Ts:g} s")
+        ts_opt = (f"--sample-time {params.format_exact(Ts)} s" if a.sample_time is not None
+                  else f"the default sample time {Ts:g} s")
         raise errors.InputError(
-            f"{t_opt} at {ts_opt}: {params.format_count(math.floor(samples + 1e-9), True)} samples "
-            f"(one every controller period), more than the cap of {params.MAX_SAMPLES:,}; "
-            f"give a --t-final of at most {(params.MAX_SAMPLES - 1) * Ts:.10g} s at this sample "
-            "time, or a longer --sample-time")
+            f"--t-final {params.format_exact(T)} s" + (" (the default)" if a.t_final is None
+                                                      else "")
+            + f" at {ts_opt}: {params.format_count(samples, True)} samples (one every controller "
+            f"period), more than the cap of {params.MAX_SAMPLES:,}; give a --t-final of at most "
+            f"{(params.MAX_SAMPLES - 1) * Ts:.10g} s at this sample time, or a "
+            "longer --sample-time")
+    tunes = a.budget > 0 and any(c not in (given or {}) for c in cont)
+    if a.objective != compare.OBJECTIVE and not tunes:
+        raise errors.InputError(
+            f"--objective {a.objective} acts on the tuning, and this comparison tunes nothing "
+            f"(--budget {a.budget}" + ("" if a.budget == 0 else ", every contender given by "
+                                       "--tuned") + "); leave --objective out")
+    if a.objective == "steady":     # at least one period in the training run's second half
+        T_tr = compare.training(compare.base(t_final=T), "steady").solver.t_final
+        if Ts > T_tr / 2:
+            raise errors.InputError(
+                f"--sample-time {Ts:g} s with --objective steady: the objective integrates the "
+                f"second half of the {T_tr:g}-s training run, which needs a controller period "
+                f"of at most {T_tr / 2:g} s")
     if a.sample_time is not None:
         T_train = compare.training(compare.base(t_final=T), a.objective).solver.t_final
         if a.budget > 0 and Ts > T_train and any(c not in (given or {}) for c in cont):
@@ -244,7 +260,9 @@ def _write(a, out, b, acc, cont, scen, bnames, wall, complete):
     summary = {name: sum(r["converged"] for r in mc if r["contender"] == name)
                for name in cont}
     meta = cli.metadata(a, scenario=b.as_dict(), wall_time_s=wall, budget=a.budget,
-                        objective=dict(name=a.objective, what=compare.OBJECTIVES[a.objective]),
+                        objective=(dict(name=a.objective, what=compare.OBJECTIVES[a.objective])
+                                   if any(v.get("evaluations") for v in tuned.values())
+                                   else None),
                         tuning=tuned, failures=compare.failures(rows, mc, tuned),
                         unconverged_solves=compare.unconverged(rows, mc),
                         boundaries=bounds, montecarlo_converged=summary,
