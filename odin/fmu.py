@@ -117,7 +117,7 @@ def mission_scenario(s: params.Scenario, m):
         return s
     from . import loader, mission
     cfg = mission.settings(s, m)
-    n_max = loader.manifest()["saturations"].get(s.solver.saturation, {}).get("substeps_max")
+    n_max = loader.substeps_max(s.solver.saturation)
     nsub = cfg["rk4_substeps"] if n_max is None else min(cfg["rk4_substeps"], n_max)
     return s.replace(controller={"sample_time": cfg["guidance_period"], "substeps": nsub})
 

@@ -108,6 +108,12 @@ def manifest() -> dict:
     return json.loads((generated_dir() / "manifest.json").read_text())
 
 
+def substeps_max(saturation):
+    """The most controller sub-steps the generated step function of ``saturation`` takes
+    (derive/sampled.py), or None for a saturation the manifest does not know."""
+    return manifest()["saturations"].get(saturation, {}).get("substeps_max")
+
+
 def generated_hash() -> str:
     """SHA-256 over every file of generated/, in sorted order of their relative paths."""
     h = hashlib.sha256()

@@ -470,7 +470,7 @@ def settings(s: params.Scenario, m: Mission) -> dict:
                            f"({type(m).__name__})")
     params.validate_numbers(s)
     params.check_controller(s.controller, math.inf)   # the plan sets t_final
-    n_max = loader.manifest()["saturations"].get(s.solver.saturation, {}).get("substeps_max")
+    n_max = loader.substeps_max(s.solver.saturation)
     if n_max is not None and s.controller.substeps > n_max:
         raise params.ParameterError(f"controller.substeps = {s.controller.substeps} exceeds "
                                     f"the generated step's maximum {n_max} "
@@ -562,10 +562,6 @@ def settings(s: params.Scenario, m: Mission) -> dict:
     r_min = [circle_radius(v, v.d_l * U, trd_max) for U in speeds]
     R_min = max(r_min)
     delta = m.lookahead if m.lookahead is not None else 2.0 * R_min
-    if not delta > 0:     # 2 R_min underflows to 0 under a tau_rd_max near the cap
-        raise MissionError(f"mission: the default lookahead 2 R_min = {delta:g} m is not "
-                           f"positive (R_min = {R_min:g} m under tau_rd_max = {trd_max:g} N m); "
-                           "set lookahead (m)")
     Ra = m.acceptance_radius
     # legs and turns: the fillet condition L_i >= R_min,i (tan(theta_i/2) + tan(theta_i+1/2))
     course = [math.atan2(wps[i + 1][1] - wps[i][1], wps[i + 1][0] - wps[i][0])

@@ -126,10 +126,8 @@ def run(a):
     slack = compare.unconverged(rows, mc)
     if slack:        # finished runs, but an optimizer's unconverged solves were applied
         first = slack[0]
-        where = (f"{first['contender']} on {first['scenario']}" if "scenario" in first else
-                 f"{first['contender']} Monte Carlo run {first['montecarlo_run']}")
         print(f"warning: {len(slack)} run{'s' * (len(slack) != 1)} applied solves that did "
-              f"not converge (the solver's last iterate); the first, {where}: "
+              f"not converge (the solver's last iterate); the first, {_where(first)}: "
               f"{first['solver_failures']}"
               + (f" of {first['solves']}" if first.get("solves") else "")
               + f" solves; the counts are comparison.csv's and montecarlo.csv's "
@@ -139,8 +137,7 @@ def run(a):
     runs = [f for f in failed if "tuning" not in f]
     if runs:
         first = runs[0]
-        where = (f"{first['contender']} on {first['scenario']}" if "scenario" in first else
-                 f"{first['contender']} Monte Carlo run {first['montecarlo_run']}")
+        where = _where(first)
         what = (f"every run failed ({_runs(len(rows), 'scenario')}, "
                 f"{_runs(len(mc), 'Monte Carlo')})"
                 if len(runs) == len(rows) + len(mc) else
@@ -151,6 +148,12 @@ def run(a):
             raise errors.RunError(msg)
         print(f"warning: {msg}", file=sys.stderr)
     return 0
+
+
+def _where(entry):
+    """Which run an entry of compare.failures or compare.unconverged names."""
+    return (f"{entry['contender']} on {entry['scenario']}" if "scenario" in entry else
+            f"{entry['contender']} Monte Carlo run {entry['montecarlo_run']}")
 
 
 def _runs(n, kind):
@@ -208,7 +211,7 @@ def _base(a, cont, given):
                 f"of at most {T_tr / 2:g} s")
     if a.sample_time is not None:
         T_train = compare.training(compare.base(t_final=T), a.objective).solver.t_final
-        if a.budget > 0 and Ts > T_train and any(c not in (given or {}) for c in cont):
+        if tunes and Ts > T_train:
             raise errors.InputError(
                 f"--sample-time {Ts:g} s exceeds the tuning's training run of {T_train:g} s "
                 f"(--budget {a.budget}): a run needs at least one controller period; give "
